@@ -1,0 +1,59 @@
+"""A plain, obviously correct solver of eq. (22), kept as the yardstick for the fast one.
+
+Value iteration of eq. (22) over all m = D + 3 modes of eq. (5), one point at a time, on
+the full matrices, started at Y = 0:
+
+    Y_j <- sum_i p_ij pi_i g_j(Y_i / pi_i)      (terms with pi_i = 0 are 0)
+
+The iterates increase monotonically to the fixed point. It stops when the estimated
+remaining error, (last increment) * r / (1 - r) with r the ratio of the last two
+increments, is below ``tol`` relative; it reports +inf when the trace exceeds
+DIVERGENCE_RATIO * tr(W) or ``max_iter`` is reached without converging.
+Used by the tests and ``benchmarks/bench_sweep.py``; never by the tool itself.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .bound import DIVERGENCE_RATIO, EstimationProblem
+from .chain import mode_matrices, stationary_distribution, transition_matrix
+
+
+def j_est_reference(problem: EstimationProblem, p: float, q: float, alpha: float, wait: int,
+                    tol: float = 1e-10, max_iter: int = 200_000) -> float:
+    """tr(sum_j Y_j) at the fixed point of eq. (22), by plain value iteration."""
+    if p + q == 0:
+        return float("nan")
+    a, w = problem.a, problem.w
+    P = transition_matrix(p, q, alpha, wait)
+    pi = stationary_distribution(p, q, alpha, wait)
+    cs, rs = mode_matrices(problem.c, problem.v_gps, problem.v_camera, wait)
+    m, n = P.shape[0], a.shape[0]
+    y = np.zeros((m, n, n))
+    limit = DIVERGENCE_RATIO * np.trace(w)
+    j_old, inc_old = 0.0, None
+    for _ in range(max_iter):
+        new = np.zeros_like(y)
+        for j in range(m):
+            for i in range(m):
+                if P[i, j] == 0.0 or pi[i] == 0.0:
+                    continue
+                x = y[i] / pi[i]  # Pibar_i
+                g = a @ x @ a.T + w
+                if np.any(cs[j]):
+                    s = cs[j] @ x @ cs[j].T + rs[j]
+                    g = g - a @ x @ cs[j].T @ np.linalg.solve(s, cs[j] @ x @ a.T)
+                new[j] += P[i, j] * pi[i] * g
+        y = 0.5 * (new + np.transpose(new, (0, 2, 1)))
+        j_new = float(np.trace(y.sum(axis=0)))
+        if not np.isfinite(j_new) or j_new > limit:
+            return float("inf")
+        inc = j_new - j_old
+        if inc_old is not None and inc_old > 0:
+            r = inc / inc_old
+            if r < 1 and inc * r / (1 - r) <= tol * j_new and inc <= tol * j_new:
+                return j_new
+        if inc == 0.0:
+            return j_new
+        j_old, inc_old = j_new, inc
+    return float("inf")
