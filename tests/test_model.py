@@ -1,0 +1,97 @@
+"""Quadrotor model: linearisation against a numerical Jacobian, ZOH, structure checks."""
+import numpy as np
+import pytest
+import scipy.linalg
+
+from securetrack_cli.model import (
+    N_STATES, STATE_NAMES, QuadrotorParams, continuous_dynamics, continuous_linearisation,
+    hover_input, linear_model, output_matrix, rotation_matrix, uncontrollable_states,
+    unobservable_states, zoh)
+
+
+def numerical_jacobian(params, eps=1e-6):
+    x0 = np.zeros(N_STATES)
+    u0 = hover_input(params)
+    ac = np.zeros((N_STATES, N_STATES))
+    bc = np.zeros((N_STATES, 4))
+    for i in range(N_STATES):
+        dx = np.zeros(N_STATES); dx[i] = eps
+        ac[:, i] = (continuous_dynamics(x0 + dx, u0, params)
+                    - continuous_dynamics(x0 - dx, u0, params)) / (2 * eps)
+    for i in range(4):
+        du = np.zeros(4); du[i] = eps
+        bc[:, i] = (continuous_dynamics(x0, u0 + du, params)
+                    - continuous_dynamics(x0, u0 - du, params)) / (2 * eps)
+    return ac, bc
+
+
+@pytest.mark.parametrize("params", [QuadrotorParams(),
+                                    QuadrotorParams(mass=1.3, drag=(0.2, 0.5, 0.9),
+                                                    inertia=(0.01, 0.02, 0.03))])
+def test_linearisation_matches_numerical_jacobian(params):
+    ac, bc = continuous_linearisation(params)
+    an, bn = numerical_jacobian(params)
+    np.testing.assert_allclose(ac, an, atol=1e-6)
+    np.testing.assert_allclose(bc, bn, atol=1e-6)
+
+
+def test_hover_is_equilibrium():
+    p = QuadrotorParams()
+    np.testing.assert_allclose(continuous_dynamics(np.zeros(12), hover_input(p), p), 0, atol=1e-12)
+
+
+def test_rotation_matrix_zyx_and_orthogonal():
+    r = rotation_matrix(0.3, -0.2, 1.1)
+    np.testing.assert_allclose(r @ r.T, np.eye(3), atol=1e-12)
+    assert np.isclose(np.linalg.det(r), 1.0)
+    # a pure pitch tilts the thrust axis towards +x, a pure roll towards -y
+    assert rotation_matrix(0, 0.1, 0)[0, 2] > 0
+    assert rotation_matrix(0.1, 0, 0)[1, 2] < 0
+
+
+def test_zoh_against_fine_euler_integration():
+    ac, bc = continuous_linearisation(QuadrotorParams())
+    a, b = zoh(ac, bc, 0.1)
+    np.testing.assert_allclose(a, scipy.linalg.expm(ac * 0.1), rtol=1e-12)
+    # integrate x' = Ac x + Bc u with u held, from x = 0, by tiny RK steps
+    u = np.array([0.3, 1e-3, -2e-3, 5e-4])
+    x = np.zeros(12)
+    h = 1e-4
+    for _ in range(1000):
+        k1 = ac @ x + bc @ u
+        k2 = ac @ (x + h / 2 * k1) + bc @ u
+        k3 = ac @ (x + h / 2 * k2) + bc @ u
+        k4 = ac @ (x + h * k3) + bc @ u
+        x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    np.testing.assert_allclose(b @ u, x, rtol=1e-8, atol=1e-12)
+
+
+def test_controllable_and_observable_with_full_state():
+    a, b = linear_model()
+    assert uncontrollable_states(a, b) == []
+    assert unobservable_states(a, np.eye(12)) == []
+
+
+def test_unobservable_states_named():
+    a, _ = linear_model()
+    # positions only: yaw is decoupled from position at hover
+    assert unobservable_states(a, output_matrix(["x", "y", "z"])) == ["yaw", "yaw_rate"]
+    # velocities only: positions cannot be recovered
+    bad = unobservable_states(a, output_matrix(["vx", "vy", "vz", "yaw"]))
+    assert {"x", "y", "z"} <= set(bad)
+    assert unobservable_states(a, output_matrix(["x", "y", "z", "yaw"])) == []
+
+
+def test_uncontrollable_detected():
+    a, b = linear_model()
+    b2 = b.copy(); b2[:, 3] = 0.0  # no yaw torque
+    assert set(uncontrollable_states(a, b2)) == {"yaw", "yaw_rate"}
+
+
+def test_output_matrix_selects_by_name():
+    c = output_matrix(["z", "x"])
+    assert c.shape == (2, 12)
+    assert c[0, STATE_NAMES.index("z")] == 1 and c[1, STATE_NAMES.index("x")] == 1
+    np.testing.assert_array_equal(output_matrix("all"), np.eye(12))
+    with pytest.raises(ValueError, match="unknown state"):
+        output_matrix(["altitude"])
