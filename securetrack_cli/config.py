@@ -246,6 +246,33 @@ def _fmt(x: float) -> str:
     return f"{x:.6g}"
 
 
+@lru_cache(maxsize=64)
+def _model_checks(mc: ModelConfig, measured: tuple[str, ...]) -> tuple[str, Any]:
+    """("model" | "measured", message) on failure, else ("ok", unobservable state names).
+
+    Cached: repeated parses of the same physics (round trips, sweeps over one file) skip
+    the matrix exponential and the SVD.
+    """
+    try:
+        with np.errstate(all="ignore"), warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            a, b = _model.linear_model(mc.params())
+    except Exception as exc:  # noqa: BLE001 - extreme parameters inside scipy
+        return "model", f"cannot discretise the model ({_one_line(str(exc))})"
+    if not (np.all(np.isfinite(a)) and np.all(np.isfinite(b))):
+        return "model", ("the discretised model (A, B) is not finite: check the magnitudes "
+                         "of mass, drag, inertia and sample_time")
+    c = _model.output_matrix(list(measured))
+    try:
+        with np.errstate(all="ignore"), warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            bad = _model.unobservable_states(a, c)
+    except Exception as exc:  # noqa: BLE001
+        return "measured", (f"cannot check the observability of (A, C) "
+                            f"({_one_line(str(exc))}): check the model parameters")
+    return "ok", tuple(bad)
+
+
 class _Parser:
     """Validation with key paths; one instance per parse."""
 
@@ -520,29 +547,15 @@ class _Parser:
             seen.append(s)
         return tuple(seen)
 
-    def linear_model(self, mc: ModelConfig) -> tuple[np.ndarray, np.ndarray]:
-        try:
-            with np.errstate(all="ignore"), warnings.catch_warnings():
-                warnings.simplefilter("ignore")
-                a, b = _model.linear_model(mc.params())
-        except Exception as exc:  # noqa: BLE001 - extreme parameters inside scipy
-            self.fail("model", f"cannot discretise the model ({_one_line(str(exc))})")
-        if not (np.all(np.isfinite(a)) and np.all(np.isfinite(b))):
-            self.fail("model", "the discretised model (A, B) is not finite: check the "
-                               "magnitudes of mass, drag, inertia and sample_time")
-        return a, b
-
-    def observability(self, a: np.ndarray, measured: tuple[str, ...]) -> None:
-        c = _model.output_matrix(list(measured))
-        try:
-            with np.errstate(all="ignore"), warnings.catch_warnings():
-                warnings.simplefilter("ignore")
-                bad = _model.unobservable_states(a, c)
-        except Exception as exc:  # noqa: BLE001
-            self.fail("measured", f"cannot check the observability of (A, C) "
-                                  f"({_one_line(str(exc))}): check the model parameters")
-        if bad:
-            self.fail("measured", f"(A, C) is unobservable in {', '.join(bad)}: "
+    def physics(self, mc: ModelConfig, measured: tuple[str, ...]) -> None:
+        """The discretised model must be finite and (A, C) observable."""
+        status, detail = _model_checks(mc, measured)
+        if status == "model":
+            self.fail("model", detail)
+        if status == "measured":
+            self.fail("measured", detail)
+        if detail:  # the unobservable states
+            self.fail("measured", f"(A, C) is unobservable in {', '.join(detail)}: "
                                   "J would be infinite for every policy")
 
     def simulation(self, value: Any, sample_time: float) -> SimulationConfig:
@@ -605,8 +618,7 @@ class _Parser:
 
         mc = self.model(top.get("model"))
         measured = self.measured(top.get("measured"))
-        a, _ = self.linear_model(mc)
-        self.observability(a, measured)
+        self.physics(mc, measured)
         b = len(measured)
 
         noise = {}
@@ -724,13 +736,17 @@ def _check_duplicate_keys(node: yaml.Node, source: str) -> None:
 def loads_config(text: str, source: str = "<string>") -> Scenario:
     """Parse YAML text (safe_load only) and validate it; raises UserError."""
     source = _one_line(str(source))
+    # This is yaml.safe_load(text) split in its two halves (yaml.load with SafeLoader:
+    # get_single_node, then construct_document) so that duplicate keys can be refused on
+    # the node tree in between without parsing twice. Only SafeLoader constructors run.
+    loader = yaml.SafeLoader(text)
     try:
-        node = yaml.compose(text, Loader=yaml.SafeLoader)  # nodes only, nothing constructed
+        node = loader.get_single_node()  # nodes only, nothing constructed
         if node is None:
             raise UserError(f"{source}: the file is empty (expected a YAML mapping with at "
                             "least 'name')")
         _check_duplicate_keys(node, source)
-        data = yaml.safe_load(text)
+        data = loader.construct_document(node)
     except UserError:
         raise
     except yaml.YAMLError as exc:
@@ -739,6 +755,8 @@ def loads_config(text: str, source: str = "<string>") -> Scenario:
         raise UserError(f"{source}: the YAML is nested too deeply") from None
     except (ValueError, TypeError, OverflowError, MemoryError) as exc:
         raise UserError(f"{source}: invalid YAML ({_one_line(str(exc))})") from None
+    finally:
+        loader.dispose()
     return parse_config(data, source)
 
 
