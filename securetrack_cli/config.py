@@ -232,6 +232,9 @@ def _describe(value: Any) -> str:
         return f"boolean {str(bool(value)).lower()}"
     if isinstance(value, str):
         return f"string {_short(value)}"
+    if isinstance(value, numbers.Integral) and abs(int(value)).bit_length() > 128:
+        digits = int(abs(int(value)).bit_length() * math.log10(2)) + 1
+        return f"{'a negative' if value < 0 else 'an'} integer of about {digits} digits"
     if isinstance(value, numbers.Number):
         r = repr(value)
         return r if len(r) <= 40 else r[:36] + "..."
@@ -293,7 +296,8 @@ class _Parser:
             if not isinstance(key, str) or key not in allowed:
                 shown = _short(key) if isinstance(key, str) else _describe(key)
                 hint = ""
-                close = difflib.get_close_matches(str(key), allowed, n=1, cutoff=0.6)
+                close = difflib.get_close_matches(key, allowed, n=1, cutoff=0.6) \
+                    if isinstance(key, str) else []
                 if close:
                     hint = f" (did you mean '{close[0]}'?)"
                 else:
@@ -356,9 +360,9 @@ class _Parser:
                 self.fail(path, f"must be at most {maximum}, got {_fmt(x)}")
             i = int(x)
         if i < minimum:
-            self.fail(path, f"must be an integer >= {minimum}, got {i}")
+            self.fail(path, f"must be an integer >= {minimum}, got {_describe(i)}")
         if i > maximum:
-            self.fail(path, f"must be at most {maximum}, got {_fmt(float(i))}")
+            self.fail(path, f"must be at most {maximum}, got {_describe(i)}")
         return i
 
     def vector(self, value: Any, path: str, n: int, kind: str) -> tuple[float, ...]:
@@ -496,9 +500,9 @@ class _Parser:
                     self.fail(sub, f"D must be a non-negative integer, got {_describe(v)}")
                 d = int(x)
             if d < 0:
-                self.fail(sub, f"D must be a non-negative integer, got {d}")
+                self.fail(sub, f"D must be a non-negative integer, got {_describe(d)}")
             if d > MAX_WAIT:
-                self.fail(sub, f"D = {d} is too large (at most {MAX_WAIT})")
+                self.fail(sub, f"D = {_describe(d)} is too large (at most {MAX_WAIT})")
             if out and d <= out[-1]:
                 self.fail(sub, f"values must be strictly increasing, without duplicates "
                                f"({d} follows {out[-1]})")

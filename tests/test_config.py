@@ -580,6 +580,19 @@ def test_huge_integer_refused(tmp_path):
           "must be a finite number")
 
 
+def test_huge_python_integers_from_parse_config():
+    big = 10**5000  # str(big) raises in Python >= 3.11: messages must not call it
+    for data, path in [({"name": "x", "simulation": {"seed": big}}, "simulation.seed"),
+                       ({"name": "x", "wait": -big}, "wait"),
+                       ({"name": "x", "alpha": [big]}, "alpha[0]"),
+                       ({big: 1, "name": "x"}, "unknown key"),
+                       ({"name": "x", "measured": [big]}, "measured[0]")]:
+        with pytest.raises(UserError) as info:
+            parse_config(data)
+        assert path in str(info.value) and "internal error" not in str(info.value)
+        assert "integer of about 5001 digits" in str(info.value)
+
+
 def test_python_tag_refused_and_not_executed(tmp_path):
     target = tmp_path / "pwned"
     text = f'name: x\nmodel: !!python/object/apply:os.system ["touch {target}"]\n'
@@ -699,7 +712,7 @@ def test_fuzz_random_documents(value):
     _assert_scenario_or_user_error(parse_config, {"name": "x", "noise": value})
     try:
         text = yaml.safe_dump(value)
-    except yaml.YAMLError:
+    except (yaml.YAMLError, ValueError):  # e.g. ints beyond Python's str() digit limit
         return
     _assert_scenario_or_user_error(loads_config, text)
 
