@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import copy
+import dataclasses
 import math
 import os
 import time
@@ -197,9 +198,9 @@ def test_to_dict_plain_types_and_schema():
 
 def test_frozen():
     s = default_scenario()
-    with pytest.raises(Exception):
+    with pytest.raises(dataclasses.FrozenInstanceError):
         s.name = "other"  # type: ignore[misc]
-    with pytest.raises(Exception):
+    with pytest.raises(dataclasses.FrozenInstanceError):
         s.model.mass = 1.0  # type: ignore[misc]
     assert hash(s) == hash(load_config(PAPER))
 
@@ -625,28 +626,23 @@ def test_deeply_nested_input(tmp_path):
         parse_config({"name": "x", "alpha": deep})
 
 
+def _alias_bomb(depth: int = 8) -> str:
+    """A YAML flow list standing for 12**(depth+1) numbers when expanded (12 KB as text)."""
+    level = "&a0 [1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1]"
+    for i in range(1, depth + 1):
+        level = f"&a{i} [{level}, " + ", ".join([f"*a{i - 1}"] * 11) + "]"
+    return level
+
+
 def test_alias_bomb_is_cheap(tmp_path):
-    # *a8 stands for 12**9 numbers if expanded: neither loading nor validation may walk it
-    anchors = ["  - &a0 [1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1]"]
-    for i in range(1, 9):
-        anchors.append(f"  - &a{i} [" + ", ".join([f"*a{i - 1}"] * 12) + "]")
+    bomb = _alias_bomb()
     t0 = time.perf_counter()
-    check(tmp_path, "defs:\n" + "\n".join(anchors) + "\nname: x\n", "unknown key 'defs'")
-    bomb = "[" + ", ".join(["*a7"] * 12) + "]"
-    check(tmp_path, "name: x\nmeasured: &a0 all\n"
-          + "\n".join(f"alpha{i}: {a.split('- ', 1)[1]}" for i, a in enumerate(anchors[1:8], 1))
-          .replace("alpha1:", "x1:") + "\n", "unknown key")
-    check(tmp_path, "d: &a0 [1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1]\n"
-          + "".join(f"d{i}: &a{i} [" + ", ".join([f"*a{i - 1}"] * 12) + "]\n"
-                    for i in range(1, 8))
-          + f"name: x\nnoise: {{process: {bomb}}}\n", "unknown key 'd'")
-    s = {"name": "x", "noise": {"process": None}}
-    leaf: list = [1.0] * 12
-    for _ in range(8):
-        leaf = [leaf] * 12
-    s["noise"]["process"] = leaf
-    with pytest.raises(UserError, match=r"noise.process\[0\]\[0\]: must be a number, got a list"):
-        parse_config(s)
+    check(tmp_path, f"name: x\nnoise: {{process: {bomb}}}\n",
+          "noise.process[0][0]: must be a number, got a list of 12 items")
+    check(tmp_path, f"name: x\nalpha: {bomb}\n", "alpha[0]: must be a number")
+    check(tmp_path, f"name: x\nsimulation: {{weights: {{input: {bomb}}}}}\n",
+          "simulation.weights.input: must be 4 x 4")
+    check(tmp_path, f"name: x\nbomb: {bomb}\n", "unknown key 'bomb'")
     assert time.perf_counter() - t0 < 5.0
 
 
