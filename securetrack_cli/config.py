@@ -308,10 +308,6 @@ class _Parser:
                 self.fail(path, f"missing required key '{key}'")
         return value
 
-    @staticmethod
-    def join(path: str, key: str) -> str:
-        return f"{path}.{key}" if path else key
-
     # ---- scalars
     def number(self, value: Any, path: str) -> float:
         if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):

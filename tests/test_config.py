@@ -343,7 +343,8 @@ def test_wrong_type(tmp_path, text, path, nature):
 
 @pytest.mark.parametrize("value", [".nan", ".inf", "-.inf", ".NaN"])
 @pytest.mark.parametrize("where", ["model: {{mass: {v}}}", "noise: {{gps: {v}}}",
-                                   "noise: {{process: [1, 1, 1, {v}, 1, 1, 1, 1, 1, 1, 1, 1]}}", "alpha: [{v}]",
+                                   "noise: {{process: [1, 1, 1, {v}, 1, 1, 1, 1, 1, 1, 1, 1]}}",
+                                   "alpha: [{v}]",
                                    "simulation: {{reference: {{center: [0, {v}, 0]}}}}",
                                    "grid: {{p: {{start: 0, stop: {v}, step: 0.1}}}}",
                                    "solver: {{tol: {v}}}"])
