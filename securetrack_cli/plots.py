@@ -500,6 +500,7 @@ def fig_cost_distribution(costs: Mapping[str, np.ndarray], alpha=None, wait=None
         box.set_edgecolor("black")
         box.set_label(label)
         med.set_color("white" if label == "optimal" else "black")
+        med.set_gid(f"median-{label}")
     for flier, label in zip(bp["fliers"], labels):
         flier.set_markeredgecolor(colours[label])
         flier.set_markersize(3)
@@ -528,11 +529,18 @@ def fig_covariance(time, trace_cov: Mapping[str, np.ndarray], j_bound: Mapping[s
         if t.shape[1] != time.size:
             raise ValueError(f"trace_cov[{label!r}] has {t.shape[1]} steps, expected {time.size}")
         ax.plot(time, t.mean(axis=0), color=colours[label], linewidth=1.2, label=label)
+    bounds = []
     for label in labels:
         b = float(j_bound.get(label, np.nan))
         if np.isfinite(b):
+            bounds.append(b)
             ax.axhline(b, color=colours[label], linestyle="--", linewidth=1.0,
                        label=f"{label} bound")
+    if bounds:  # axhline does not autoscale: keep every bound inside the axes
+        lo, hi = ax.get_ylim()
+        lo, hi = min(lo, min(bounds)), max(hi, max(bounds))
+        pad = 0.05 * (hi - lo if hi > lo else 1.0)
+        ax.set_ylim(lo - pad, hi + pad)
     _style(ax, "time [s]", r"mean tr($\Pi_k$) [-]",
            f"Estimation error covariance{_title_suffix(alpha, wait)}\n"
            r"(solid: mean over runs, dashed: bound tr$\,\bar{\Pi}$)")
