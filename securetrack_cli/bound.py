@@ -43,6 +43,9 @@ from .chain import stationary_distribution
 DIVERGENCE_RATIO = 1e12
 #: Certify a policy evaluation only if every recurrent Y_j >= CERT_MARGIN * pi_j * lambda_min(W).
 CERT_MARGIN = 0.5
+#: Stationary probabilities below this are treated as transient (exactly 0): such a mode
+#: changes J by O(pi_j) relative, far below any tolerance, and would underflow the solver.
+PI_TRANSIENT = 1e-13
 _MAX_NEWTON = 60
 _CHUNK_ELEMENTS = 2e7
 
@@ -245,6 +248,7 @@ class _Folded:
         self.wait, self.alpha = wait, float(alpha)
         self.p, self.q = p, q
         pi = stationary_distribution(p, q, alpha, wait)
+        pi = np.where(pi < PI_TRANSIENT, 0.0, pi)
         self.pi1, self.pi2, self.pic = pi[:, 0], pi[:, 1], pi[:, -1]
         self.pis = np.stack([self.pi1, self.pi2, self.pic], axis=1)  # (N, 3)
         self.recurrent = self.pis > 0
@@ -263,6 +267,16 @@ class _Folded:
         iu = np.triu_indices(n)
         self.iu = iu
         self.s = len(iu[0])
+        dup = np.zeros((n * n, self.s))  # duplication matrix: vec(Y) = dup @ vech(Y)
+        for col, (i, k) in enumerate(zip(*iu)):
+            dup[i * n + k, col] = dup[k * n + i, col] = 1.0
+        self.dup = dup
+        self.eye3s = np.eye(3 * self.s)
+        self.a_op = self._vech_op(self.a[None])[0]
+        al = self.alpha
+        self.w1 = np.stack([(1 - p) * (1 - al), (1 - p) * (1 - al), q * (1 - al)], axis=1)
+        self.w2 = np.stack([(1 - p) * al, (1 - p) * al, q * al], axis=1)
+        self.wm = np.stack([p, p, 1 - q], axis=1)
 
     # ---- value iteration
     def apply(self, y: np.ndarray) -> np.ndarray:
@@ -299,77 +313,68 @@ class _Folded:
 
     # ---- policy evaluation
     def _vech_op(self, phi: np.ndarray) -> np.ndarray:
-        """Matrix of Y -> Phi Y Phi' on vech(Y) (upper triangle), (N, s, s)."""
-        i, k = self.iu
-        ia, ka = i[:, None], k[:, None]
-        jb, lb = i[None, :], k[None, :]
-        op = phi[:, ia, jb] * phi[:, ka, lb]
-        off = (jb != lb)
-        op = op + np.where(off, phi[:, ia, lb] * phi[:, ka, jb], 0.0)
-        return op
+        """Matrices of Y -> Phi Y Phi' on vech(Y) (upper triangle), (..., s, s).
 
-    def evaluate(self, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        Row a = (i, k), column b = (j, l): Phi[i, j] Phi[k, l] (+ Phi[i, l] Phi[k, j] if
+        j != l), computed as (rows of Phi (x) Phi) @ duplication matrix: one BLAS matmul.
+        """
+        i, k = self.iu
+        lead = phi.shape[:-2]
+        rows = phi[..., i, :, None] * phi[..., k, None, :]  # (..., s, n, n)
+        flat = rows.reshape(-1, self.n * self.n) @ self.dup
+        return flat.reshape(lead + (self.s, self.s))
+
+    def evaluate(self, y: np.ndarray, check: bool = True) -> tuple[np.ndarray, np.ndarray]:
         """Policy evaluation at the gains optimal for Y: solve the linear eq. (22).
 
         Returns (Z (N, 3, n, n), certified (N,) bool). Certified means every recurrent
         Z_j >= CERT_MARGIN * pi_j * lambda_min(W) > 0, which holds iff the gains are
-        mean-square stabilising (then Z bounds the fixed point from above).
+        mean-square stabilising (then Z bounds the fixed point from above). With
+        ``check=False`` only finiteness is checked (used inside policy iteration, where
+        stabilisation is inherited and monotone decrease is checked instead).
         """
         nb = y.shape[0]
         a, w, c, al, s, n = self.a, self.w, self.c, self.alpha, self.s, self.n
-        p, q = self.p, self.q
-        pis = self.pis
-        eye = np.eye(n)
-        k1 = _gain(y, pis, a, c, self.v1)  # gains into the GPS mode from each source
-        phi1 = a - k1 @ c
-        const1 = pis[:, :, None, None] * (w + k1 @ self.v1 @ np.swapaxes(k1, -1, -2))
-        t = np.zeros((nb, 3, s, 3, s))
-        c_vec = np.zeros((nb, 3, s))
-        w1 = np.stack([(1 - p) * (1 - al), (1 - p) * (1 - al), q * (1 - al)], axis=1)
-        for i in range(3):
-            t[:, 0, :, i, :] = w1[:, i, None, None] * self._vech_op(phi1[:, i])
-        c_vec[:, 0] = self._vech(np.einsum("bi,bijk->bjk", w1, const1))
-        a_op = self._vech_op(np.broadcast_to(a, (nb, n, n)))
-        w2 = np.stack([(1 - p) * al, (1 - p) * al, q * al], axis=1)
-        for i in range(3):
-            t[:, 1, :, i, :] = w2[:, i, None, None] * a_op
-        c_vec[:, 1] = self._vech(self.pi2[:, None, None] * w)
+        p, q, pis = self.p, self.q, self.pis
+        kt = np.swapaxes
+        k1 = _gain(y, pis, a, c, self.v1)  # gains into the GPS mode, one per source mode
+        phis = [a - k1 @ c]  # (N, 3, n, n)
+        c1 = np.einsum("bi,bijk->bjk", self.w1 * pis, w + k1 @ self.v1 @ kt(k1, -1, -2))
+        c2 = self.pi2[:, None, None] * w
         if self.wait == 0:
             kc = _gain(y, pis, a, c, self.v2)
-            phic = a - kc @ c
-            constc = pis[:, :, None, None] * (w + kc @ self.v2 @ np.swapaxes(kc, -1, -2))
-            wm = np.stack([p, p, 1 - q], axis=1)
-            for i in range(3):
-                t[:, 2, :, i, :] = wm[:, i, None, None] * self._vech_op(phic[:, i])
-            c_vec[:, 2] = self._vech(np.einsum("bi,bijk->bjk", wm, constc))
+            phis.append(a - kc @ c)
+            cm = np.einsum("bi,bijk->bjk", self.wm * pis,
+                           w + kc @ self.v2 @ kt(kc, -1, -2))
         else:
-            pre = self._pre_camera(y)
-            kc = _gain(pre, self.pic, a, c, self.v2)
+            kc = _gain(self._pre_camera(y), self.pic, a, c, self.v2)
             phic = a - kc @ c
-            op = self._vech_op(phic @ self.ad)
-            for i, wt in enumerate((p, p, 1 - q)):
-                t[:, 2, :, i, :] = wt[:, None, None] * op
-            constc = phic @ self.sd @ np.swapaxes(phic, -1, -2) + w \
-                + kc @ self.v2 @ np.swapaxes(kc, -1, -2)
-            c_vec[:, 2] = self._vech(self.pic[:, None, None] * constc)
-        # transient modes: Y_j = 0 exactly
-        transient = ~self.recurrent
+            phis.append((phic @ self.ad)[:, None])  # one map, shared by the three sources
+            cm = self.pic[:, None, None] * (phic @ self.sd @ kt(phic, -1, -2) + w
+                                            + kc @ self.v2 @ kt(kc, -1, -2))
+        ops = self._vech_op(np.concatenate(phis, axis=1))  # (N, 6 or 4, s, s)
+        t = np.empty((nb, 3, 3, s, s))
+        t[:, 0] = self.w1[:, :, None, None] * ops[:, 0:3]
+        t[:, 1] = self.w2[:, :, None, None] * self.a_op
+        t[:, 2] = self.wm[:, :, None, None] * ops[:, 3:]
+        rhs = np.stack([self._vech(c1), self._vech(c2), self._vech(cm)], axis=1)
+        transient = ~self.recurrent  # Y_j = 0 exactly: identity rows, zero right-hand side
         t[transient] = 0.0
-        c_vec[transient] = 0.0
-        lhs = np.eye(3 * s)[None] - t.reshape(nb, 3 * s, 3 * s)
+        rhs[transient] = 0.0
+        lhs = self.eye3s - t.transpose(0, 1, 3, 2, 4).reshape(nb, 3 * s, 3 * s)
         with np.errstate(all="ignore"):
             try:
-                z = np.linalg.solve(lhs, c_vec.reshape(nb, 3 * s, 1))[..., 0]
+                z = np.linalg.solve(lhs, rhs.reshape(nb, 3 * s, 1))[..., 0]
             except np.linalg.LinAlgError:
-                z = np.stack([_safe_solve(m_, v_) for m_, v_ in
-                              zip(lhs, c_vec.reshape(nb, 3 * s))])
+                z = np.stack([_safe_solve(m_, v_) for m_, v_ in zip(lhs, rhs.reshape(nb, -1))])
         zmat = self._unvech(z.reshape(nb, 3, s))
         finite = np.all(np.isfinite(zmat), axis=(1, 2, 3))
-        zmat = np.where(finite[:, None, None, None], zmat, 0.0)
+        zmat[~finite] = 0.0
+        if not check:
+            return zmat, finite
         lam = np.linalg.eigvalsh(zmat)[..., 0]  # (N, 3)
         ok = (lam >= CERT_MARGIN * pis * self.lam_w) | ~self.recurrent
-        certified = finite & np.all(ok, axis=1)
-        return zmat, certified
+        return zmat, finite & np.all(ok, axis=1)
 
     def _vech(self, x: np.ndarray) -> np.ndarray:
         return x[..., self.iu[0], self.iu[1]]
@@ -383,7 +388,8 @@ class _Folded:
     def subset(self, mask: np.ndarray) -> "_Folded":
         new = object.__new__(_Folded)
         new.__dict__.update(self.__dict__)
-        for name in ("p", "q", "pi1", "pi2", "pic", "pis", "recurrent", "linear"):
+        for name in ("p", "q", "pi1", "pi2", "pic", "pis", "recurrent", "linear", "w1", "w2",
+                     "wm"):
             setattr(new, name, getattr(self, name)[mask])
         return new
 
@@ -400,37 +406,57 @@ def _safe_solve(m: np.ndarray, v: np.ndarray) -> np.ndarray:
 
 def _solve_block(prob: EstimationProblem, wait: int, alpha: float, p: np.ndarray,
                  q: np.ndarray, tol: float, max_iter: int) -> np.ndarray:
-    """J of one block at points (p, q), shape (N,); +inf where the bound diverges."""
+    """J of one block at points (p, q), shape (N,); +inf where the bound diverges.
+
+    Value iteration from Y = 0 runs for the points not yet solved; at iterations 1, 2, 3,
+    4, 6, 9, ... the gains of the current iterate are tried: certified ones go to policy
+    iteration. A point whose value iteration itself converges (geometric error estimate
+    below ``tol``, as in the plain reference) is accepted from it.
+    """
     fold = _Folded(prob, wait, alpha, p, q)
     nb = len(p)
     out = np.full(nb, np.inf)
     limit = DIVERGENCE_RATIO * max(float(np.trace(prob.w)), 1e-300)
     y = np.zeros((nb, 3) + prob.a.shape)
+    j_prev = np.zeros(nb)
+    inc_prev = np.full(nb, np.nan)
     pending = np.arange(nb)
     k, next_try = 0, 1
     while pending.size and k < max_iter:
         sub = fold.subset(pending)
         y[pending] = sub.apply(y[pending])
         k += 1
-        if k == next_try or k == max_iter:
+        done = np.zeros(pending.size, dtype=bool)
+        if k == next_try:
             next_try = max(next_try + 1, int(next_try * 1.5))
             z, cert = sub.evaluate(y[pending])
-            done = np.zeros(pending.size, dtype=bool)
             if cert.any():
                 idx = np.flatnonzero(cert)
                 j, conv = _newton(sub.subset(cert), z[cert], tol)
                 out[pending[idx[conv]]] = j[conv]
                 done[idx[conv]] = True
             done |= sub.linear  # a linear system is decided by one evaluation
-            pending = pending[~done]
-        if pending.size:
-            grown = fold.subset(pending).trace(y[pending]) > limit
-            pending = pending[~grown]
+        jv = sub.trace(y[pending])
+        inc = jv - j_prev[pending]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            r = inc / inc_prev[pending]
+            settled = (r < 1) & (inc * r / (1 - r) <= tol * jv) & (inc <= tol * jv)
+        settled |= inc == 0
+        settled &= ~done & np.isfinite(jv)
+        out[pending[settled]] = jv[settled]
+        j_prev[pending], inc_prev[pending] = jv, inc
+        grown = ~np.isfinite(jv) | (jv > limit)
+        pending = pending[~(done | settled | grown)]
     return out
 
 
 def _newton(fold: _Folded, z: np.ndarray, tol: float) -> tuple[np.ndarray, np.ndarray]:
-    """Policy iteration from certified iterates z; returns (J (N,), converged (N,))."""
+    """Policy iteration from certified iterates z; returns (J (N,), converged (N,)).
+
+    Each step evaluates the gains optimal for the last iterate; a stabilising policy's
+    successor is stabilising and its value no larger, so a step that increases J or is not
+    finite marks the point failed. The final iterate is certified positive definite again.
+    """
     nb = z.shape[0]
     j = fold.trace(z)
     result = np.full(nb, np.nan)
@@ -439,15 +465,20 @@ def _newton(fold: _Folded, z: np.ndarray, tol: float) -> tuple[np.ndarray, np.nd
         if not active.size:
             break
         sub = fold.subset(active)
-        znew, cert = sub.evaluate(z[active])
+        znew, finite = sub.evaluate(z[active], check=False)
         jnew = sub.trace(znew)
-        # a stabilising policy improves monotonically; anything else is a failure
-        bad = ~cert | ~np.isfinite(jnew) | (jnew > j[active] * (1 + 1e-8) + 1e-300)
+        bad = ~finite | ~np.isfinite(jnew) | (jnew > j[active] * (1 + 1e-8))
         conv = ~bad & (np.abs(j[active] - jnew) <= tol * np.abs(jnew))
         z[active] = np.where(bad[:, None, None, None], z[active], znew)
         j[active] = np.where(bad, j[active], jnew)
         result[active[conv]] = jnew[conv]
         active = active[~(conv | bad)]
+    done = np.flatnonzero(np.isfinite(result))
+    if done.size:
+        sub = fold.subset(done)
+        lam = np.linalg.eigvalsh(z[done])[..., 0]
+        ok = np.all((lam >= CERT_MARGIN * sub.pis * sub.lam_w) | ~sub.recurrent, axis=1)
+        result[done[~ok]] = np.nan
     return result, np.isfinite(result)
 
 

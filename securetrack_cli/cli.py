@@ -1,0 +1,242 @@
+"""Command-line edge: parse, call, print, map errors to exit codes.
+
+User errors (:class:`UserError`, bad options) exit 2 with one line on stderr; Ctrl-C
+exits 130; anything unexpected prints one line asking to rerun with ``--debug`` (which
+shows the traceback) and exits 1.
+"""
+from __future__ import annotations
+
+import os
+import sys
+import time
+from pathlib import Path
+from typing import List, Optional
+
+import click
+import numpy as np
+import typer
+from rich.console import Console
+from rich.progress import (BarColumn, MofNCompleteColumn, Progress, ProgressColumn,
+                           TextColumn, TimeElapsedColumn, TimeRemainingColumn)
+from rich.text import Text
+
+from . import __version__
+from .errors import UserError
+
+app = typer.Typer(add_completion=False, no_args_is_help=True, rich_markup_mode=None,
+                  help="Optimal GPS/camera sensor selection for a UAV under GPS denial of "
+                       "service (Katewa et al., eqs. 1-24).")
+err = Console(stderr=True, highlight=False)
+out = Console(highlight=False, soft_wrap=True)
+_STATE = {"debug": False}
+
+
+def _version(value: bool) -> None:
+    if value:
+        typer.echo(f"securetrack {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _root(debug: bool = typer.Option(False, "--debug", help="Show tracebacks of unexpected errors."),
+          version: bool = typer.Option(False, "--version", callback=_version, is_eager=True,
+                                       help="Print the version and exit.")) -> None:
+    _STATE["debug"] = debug
+
+
+# --------------------------------------------------------------------------- helpers
+
+
+class _RateColumn(ProgressColumn):
+    def render(self, task) -> Text:
+        speed = task.finished_speed or task.speed
+        return Text(f"{speed:.2f} slices/s" if speed else "-- slices/s", style="cyan")
+
+
+def _progress(quiet: bool, what: str):
+    """A rich progress bar on stderr; a no-op when quiet or not a terminal-less caller."""
+    if quiet:
+        return None, (lambda done, total: None)
+    bar = Progress(TextColumn(f"[bold]{what}"), BarColumn(), MofNCompleteColumn(),
+                   _RateColumn(), TimeElapsedColumn(), TextColumn("left"),
+                   TimeRemainingColumn(), console=err, transient=False)
+    task = bar.add_task(what, total=None)
+
+    def update(done: int, total: int) -> None:
+        bar.update(task, completed=done, total=total)
+
+    return bar, update
+
+
+def _load(config: Optional[Path]):
+    from .config import default_scenario, load_config
+
+    return load_config(config) if config is not None else default_scenario()
+
+
+def _output_path(option: Optional[Path], name: str, suffix: str = "") -> Path:
+    if option is not None:
+        return option
+    if "/" in name or "\\" in name or name.startswith(".") or not name:
+        raise UserError(f"name {name!r}: cannot be used as a file name (no path separators, "
+                        "no leading dot); pass -o")
+    return Path("results") / f"{name}{suffix}.h5"
+
+
+def _cache(no_cache: bool, cache_dir: Optional[Path]):
+    from .store import SliceCache, resolve_cache_dir
+
+    if no_cache:
+        return None
+    return SliceCache(resolve_cache_dir(cache_dir),
+                      on_damaged=lambda msg: err.print(f"warning: {msg}"))
+
+
+def _jobs(jobs: int) -> int:
+    if jobs == 0 or jobs < -1:
+        raise UserError(f"--jobs {jobs}: must be a positive number of workers or -1 (all cores)")
+    return jobs
+
+
+def _optima_table(wait, alpha, p_star, q_star, j_star) -> list[str]:
+    """Rows where the optimal policy changes along alpha (and the last), per D."""
+    lines = [f"{'D':>3} {'alpha':>6} {'p*':>5} {'q*':>5} {'J*':>12}"]
+    for i, d in enumerate(wait):
+        prev = None
+        for k, a in enumerate(alpha):
+            pol = (p_star[i, k], q_star[i, k])
+            if pol != prev or k == len(alpha) - 1:
+                lines.append(f"{int(d):>3} {a:>6.3f} {p_star[i, k]:>5.2f} {q_star[i, k]:>5.2f} "
+                             f"{j_star[i, k]:>12.6g}")
+            prev = pol
+    return lines
+
+
+# --------------------------------------------------------------------------- commands
+
+
+@app.command()
+def sweep(
+    config: Optional[Path] = typer.Argument(None, help="Scenario YAML (default: the paper's Fig. 2)."),
+    output: Optional[Path] = typer.Option(None, "-o", "--output", help="Output HDF5 (default results/<name>.h5)."),
+    jobs: int = typer.Option(-1, "-j", "--jobs", help="Parallel workers (-1: all cores)."),
+    force: bool = typer.Option(False, "--force", help="Recompute every slice and refresh the cache."),
+    no_cache: bool = typer.Option(False, "--no-cache", help="Neither read nor write the cache."),
+    cache_dir: Optional[Path] = typer.Option(None, "--cache-dir", help="Cache directory (else $SECURETRACK_CACHE_DIR, else results/.cache)."),
+    quiet: bool = typer.Option(False, "-q", "--quiet", help="No progress bar."),
+) -> None:
+    """Evaluate the bound J_est(p, q) over the p-q grid for every (D, alpha); write HDF5."""
+    from .store import Provenance, atomic_h5, write_sweep
+    from .sweep import run_sweep
+
+    scenario = _load(config)
+    path = _output_path(output, scenario.name)
+    cache = _cache(no_cache, cache_dir)
+    n_jobs = _jobs(jobs)
+    start = time.perf_counter()
+    bar, update = _progress(quiet, "sweep")
+    if bar is not None:
+        bar.start()
+    try:
+        result = run_sweep(scenario, cache=cache, n_jobs=n_jobs, force=force, progress=update)
+    finally:
+        if bar is not None:
+            bar.stop()
+    prov = Provenance(scenario.to_yaml(), scenario.config_sha256(), scenario.physics_sha256())
+    with atomic_h5(path, prov) as f:
+        write_sweep(f, result.alpha, result.wait, result.p, result.q, result.J,
+                    result.p_star, result.q_star, result.J_star, scenario.tol, scenario.max_iter)
+    elapsed = time.perf_counter() - start
+    if not quiet:
+        for line in _optima_table(result.wait, result.alpha, result.p_star, result.q_star,
+                                  result.J_star):
+            out.print(line)
+    source = ("all from cache" if result.n_computed == 0 else
+              f"{result.n_computed} computed, {result.n_cached} from cache")
+    out.print(f"wrote {path}  ({result.J.size} points in "
+              f"{len(result.wait) * len(result.alpha)} slices: {source}; {elapsed:.1f} s)")
+
+
+@app.command()
+def validate(config: Path = typer.Argument(..., help="Scenario YAML to check.")) -> None:
+    """Check a scenario file and print the resolved scenario."""
+    scenario = _load(config)
+    out.print(scenario.to_yaml(), end="", markup=False)
+    out.print(f"# {config}: ok ({len(scenario.wait)} D x {len(scenario.alpha)} alpha x "
+              f"{len(scenario.p)} p x {len(scenario.q)} q)", markup=False)
+
+
+@app.command()
+def show(file: Path = typer.Argument(..., help="A securetrack HDF5 file."),
+         check: bool = typer.Option(False, "--check", help="Verify every checksum too.")) -> None:
+    """Summarise a result file: scenario, grids, optima, provenance."""
+    import yaml
+
+    from .store import SIMULATE_GROUP, SWEEP_GROUP, open_result, read_sweep, verify_file
+
+    with open_result(file) as (f, info):
+        sim_attrs = dict(f[SIMULATE_GROUP].attrs) if SIMULATE_GROUP in f else None
+        policies = ({k: dict(v.attrs) for k, v in f[SIMULATE_GROUP].items()
+                     if hasattr(v, "keys")} if sim_attrs is not None else {})
+    cfg = yaml.safe_load(info.config_yaml) or {}
+    out.print(f"file       {file}", markup=False)
+    out.print(f"scenario   {cfg.get('name', '?')}", markup=False)
+    out.print(f"version    securetrack {info.version}", markup=False)
+    out.print(f"created    {info.created}", markup=False)
+    out.print(f"config     sha256 {info.config_sha256}", markup=False)
+    if SWEEP_GROUP in info.groups:
+        s = read_sweep(file)
+        out.print(f"sweep      D {list(map(int, s.wait))}, {len(s.alpha)} alpha "
+                  f"[{s.alpha.min():g}, {s.alpha.max():g}], p {len(s.p)} x q {len(s.q)} "
+                  f"({s.J.size} points, {int(np.isinf(s.J).sum())} divergent)", markup=False)
+        for line in _optima_table(s.wait, s.alpha, s.p_star, s.q_star, s.J_star):
+            out.print("  " + line, markup=False)
+    if sim_attrs is not None:
+        out.print("simulate   " + ", ".join(f"{k}={_fmt(v)}" for k, v in sim_attrs.items()),
+                  markup=False)
+        for label, attrs in policies.items():
+            out.print(f"  {label:<14} " + ", ".join(f"{k}={_fmt(v)}" for k, v in attrs.items()),
+                      markup=False)
+    if check:
+        names = verify_file(file)
+        out.print(f"checksums  ok ({len(names)} datasets)", markup=False)
+
+
+def _fmt(v) -> str:
+    if isinstance(v, bytes):
+        return v.decode()
+    if isinstance(v, (float, np.floating)):
+        return f"{v:.6g}"
+    return str(v)
+
+
+# --------------------------------------------------------------------------- entry point
+
+
+def main(argv: Optional[List[str]] = None) -> int:
+    """Console entry point; returns the exit code."""
+    args = sys.argv[1:] if argv is None else argv
+    try:
+        rv = app(args=args, prog_name="securetrack", standalone_mode=False)
+        return int(rv) if isinstance(rv, int) else 0
+    except click.exceptions.Exit as exc:
+        return exc.exit_code
+    except click.ClickException as exc:
+        exc.show()
+        return exc.exit_code
+    except (click.exceptions.Abort, KeyboardInterrupt):
+        err.print("interrupted: finished slices are kept in the cache; rerun to resume")
+        return 130
+    except UserError as exc:
+        err.print(f"error: {exc}", markup=False)
+        return exc.exit_code
+    except Exception as exc:  # noqa: BLE001 - the one place unexpected errors are mapped
+        if _STATE["debug"] or "--debug" in args:
+            raise
+        err.print(f"internal error: {type(exc).__name__}: {exc} (rerun with --debug for the "
+                  "traceback and please report it)", markup=False)
+        return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

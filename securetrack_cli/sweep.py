@@ -1,0 +1,146 @@
+"""The p-q sweep: split into (D, alpha) slices, served from cache or computed in parallel.
+
+The unit of work and of caching is one slice: J over the whole p x q grid for one
+(physics, D, alpha, p-grid, q-grid, solver). Its key is a sha256 of exactly those inputs
+(and the solver's algorithm version), so overlapping configs share slices. Slices run on
+joblib workers and come back as they finish; only this (parent) process writes the cache,
+one entry per finished slice, so an interrupted sweep loses only the slices in flight.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass
+from typing import Callable, Iterable
+
+import numpy as np
+from joblib import Parallel, delayed
+
+from .bound import EstimationProblem, j_est_grid, optimum
+from .config import Scenario
+from .store import SliceCache
+
+#: Bumped whenever the solver could give different numbers for the same inputs.
+SOLVER_VERSION = "1"
+
+
+@dataclass(frozen=True)
+class SweepResult:
+    """J (n_D, n_alpha, n_p, n_q) and its optima (n_D, n_alpha), plus where slices came from."""
+
+    wait: np.ndarray
+    alpha: np.ndarray
+    p: np.ndarray
+    q: np.ndarray
+    J: np.ndarray
+    p_star: np.ndarray
+    q_star: np.ndarray
+    J_star: np.ndarray
+    n_cached: int
+    n_computed: int
+
+
+def slice_key(scenario: Scenario, wait: int, alpha: float) -> str:
+    """sha256 of what determines one slice's numbers (not the name, the other D/alphas...)."""
+    payload = {
+        "physics": scenario.physics_sha256(),
+        "wait": int(wait),
+        "alpha": repr(float(alpha)),
+        "p": [repr(float(v)) for v in scenario.p],
+        "q": [repr(float(v)) for v in scenario.q],
+        "tol": repr(float(scenario.tol)),
+        "max_iter": int(scenario.max_iter),
+        "solver": SOLVER_VERSION,
+    }
+    return hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()
+
+
+def compute_slice(problem: EstimationProblem, wait: int, alpha: float, p: np.ndarray,
+                  q: np.ndarray, tol: float, max_iter: int) -> np.ndarray:
+    """J over the p x q grid for one (D, alpha): the worker's job, (n_p, n_q)."""
+    return j_est_grid(problem, wait, alpha, p, q, tol, max_iter)
+
+
+def _tasks(scenario: Scenario) -> list[tuple[int, int]]:
+    """(D index, alpha index) pairs, one per slice."""
+    return [(i, k) for i in range(len(scenario.wait)) for k in range(len(scenario.alpha))]
+
+
+def run_sweep(scenario: Scenario, cache: SliceCache | None = None, n_jobs: int = -1,
+              force: bool = False, progress: Callable[[int, int], None] | None = None,
+              backend: str | None = None) -> SweepResult:
+    """Evaluate J over the whole grid for every (D, alpha) and the optimum of each slice.
+
+    ``cache``: read finished slices from it (unless ``force``) and write every computed one
+    to it as soon as it arrives. ``progress(done, total)`` is called in this process.
+    """
+    wait = np.asarray(scenario.wait, dtype=np.int64)
+    alpha = np.asarray(scenario.alpha, dtype=float)
+    p = np.asarray(scenario.p, dtype=float)
+    q = np.asarray(scenario.q, dtype=float)
+    j = np.full((len(wait), len(alpha), len(p), len(q)), np.nan)
+    todo: list[tuple[int, int, str]] = []
+    for i, k in _tasks(scenario):
+        key = slice_key(scenario, wait[i], alpha[k])
+        hit = None if (cache is None or force) else cache.get(key)
+        if hit is not None and hit.shape == (len(p), len(q)):
+            j[i, k] = hit
+        else:
+            todo.append((i, k, key))
+    total = len(wait) * len(alpha)
+    done = total - len(todo)
+    if progress:
+        progress(done, total)
+    if todo:
+        problem = scenario.problem()
+        _ = problem.blocks  # decouple once here, not in every worker task
+        for (i, k, key), value in _run_parallel(problem, scenario, todo, n_jobs, backend):
+            j[i, k] = value
+            if cache is not None:
+                cache.put(key, value)
+            done += 1
+            if progress:
+                progress(done, total)
+    p_star = np.full((len(wait), len(alpha)), np.nan)
+    q_star = np.full_like(p_star, np.nan)
+    j_star = np.full_like(p_star, np.inf)
+    for i in range(len(wait)):
+        for k in range(len(alpha)):
+            p_star[i, k], q_star[i, k], j_star[i, k] = optimum(j[i, k], p, q)
+    return SweepResult(wait, alpha, p, q, j, p_star, q_star, j_star,
+                       n_cached=total - len(todo), n_computed=len(todo))
+
+
+def _run_parallel(problem: EstimationProblem, scenario: Scenario,
+                  todo: list[tuple[int, int, str]], n_jobs: int,
+                  backend: str | None) -> Iterable[tuple[tuple[int, int, str], np.ndarray]]:
+    """Yield (task, J slice) as slices finish, in any order."""
+    p = np.asarray(scenario.p, dtype=float)
+    q = np.asarray(scenario.q, dtype=float)
+    calls = ((problem, task, int(scenario.wait[task[0]]), float(scenario.alpha[task[1]]), p, q,
+              scenario.tol, scenario.max_iter) for task in todo)
+    if n_jobs == 1 or len(todo) == 1:
+        for args in calls:
+            yield _slice_task(*args)
+        return
+    parallel = Parallel(n_jobs=n_jobs, backend=backend, return_as="generator_unordered",
+                        batch_size=1, pre_dispatch="2*n_jobs")
+    yield from parallel(delayed(_slice_task)(*args) for args in calls)
+
+
+def _slice_task(problem, task, wait, alpha, p, q, tol, max_iter):
+    return task, compute_slice(problem, wait, alpha, p, q, tol, max_iter)
+
+
+def slice_optimum(scenario: Scenario, wait: int, alpha: float,
+                  cache: SliceCache | None = None) -> tuple[float, float, float]:
+    """(p*, q*, J*) for one (D, alpha) on the scenario's p-q grid, through the cache."""
+    key = slice_key(scenario, wait, alpha)
+    value = cache.get(key) if cache is not None else None
+    if value is None or value.shape != (len(scenario.p), len(scenario.q)):
+        value = compute_slice(scenario.problem(), int(wait), float(alpha),
+                              np.asarray(scenario.p), np.asarray(scenario.q),
+                              scenario.tol, scenario.max_iter)
+        if cache is not None:
+            cache.put(key, value)
+    return optimum(value, np.asarray(scenario.p), np.asarray(scenario.q))
