@@ -22,13 +22,14 @@ Solver (production path, :func:`j_est_points`):
   a linear (coupled Stein) equation; its solution is positive definite *iff* the gains
   stabilise the jump system, which certifies the fixed point exists. From there each
   gain update decreases the iterate monotonically to the fixed point, quadratically.
-  Stabilising gains are taken from plain value iteration Y <- F(Y) started at 0.
+  Stabilising gains are taken from the previous grid point's solution (warm start) or
+  from plain value iteration Y <- F(Y) started at 0.
 * divergence: value iteration from 0 increases monotonically to the fixed point if it
   exists. A point is +inf when no stabilising gains are found and the iterate exceeds
   DIVERGENCE_RATIO * tr(W), or when ``max_iter`` value iterations do not certify it,
   or (immediately) when no recurrent mode measures and A is not Schur.
 
-Everything is batched over many (p, q) points at once.
+The per-point work runs in a compiled kernel (:mod:`securetrack_cli.kernel`).
 """
 from __future__ import annotations
 
@@ -46,8 +47,6 @@ CERT_MARGIN = 0.5
 #: Stationary probabilities below this are treated as transient (exactly 0): such a mode
 #: changes J by O(pi_j) relative, far below any tolerance, and would underflow the solver.
 PI_TRANSIENT = 1e-13
-_MAX_NEWTON = 60
-_CHUNK_ELEMENTS = 2e7
 
 
 @dataclass(frozen=True, eq=False)
@@ -227,180 +226,6 @@ def _equivalent(x: EstimationProblem, y: EstimationProblem) -> bool:
     return False
 
 
-# --------------------------------------------------------------------------- folded system
-
-
-class _Folded:
-    """Eq. (22) for one block with the wait modes folded in: unknowns Y_1, Y_2, Y_m.
-
-    Y_1 = (1-p)(1-a)[h1(Y_1) + h1(Y_2)] + q(1-a) h1(Y_m)
-    Y_2 = (1-p) a  [h0(Y_1) + h0(Y_2)] + q a   h0(Y_m)           (h0: no measurement)
-    D = 0:  Y_m = p [hc(Y_1) + hc(Y_2)] + (1-q) hc(Y_m)
-    D >= 1: Y_m = hc(A^D M A^D' + pi_c S_D, pi_c),  M = p (Y_1 + Y_2) + (1-q) Y_m,
-            S_D = sum_{l<D} A^l W A^l', and the wait modes hold A^l M A^l' + pi_c S_l.
-    """
-
-    def __init__(self, prob: EstimationProblem, wait: int, alpha: float,
-                 p: np.ndarray, q: np.ndarray):
-        self.a, self.w, self.c = prob.a, prob.w, prob.c
-        self.v1, self.v2 = prob.v_gps, prob.v_camera
-        self.n = n = prob.a.shape[0]
-        self.wait, self.alpha = wait, float(alpha)
-        self.p, self.q = p, q
-        pi = stationary_distribution(p, q, alpha, wait)
-        pi = np.where(pi < PI_TRANSIENT, 0.0, pi)
-        self.pi1, self.pi2, self.pic = pi[:, 0], pi[:, 1], pi[:, -1]
-        self.pis = np.stack([self.pi1, self.pi2, self.pic], axis=1)  # (N, 3)
-        self.recurrent = self.pis > 0
-        self.linear = ~(self.recurrent[:, 0] | self.recurrent[:, 2]) | (prob.c.shape[0] == 0)
-        ad = np.eye(n)
-        sd = np.zeros((n, n))
-        gram = np.zeros((n, n))
-        s_total = 0.0
-        for _ in range(wait):
-            sd = sd + ad @ self.w @ ad.T
-            ad = self.a @ ad
-            gram = gram + ad.T @ ad
-            s_total += np.trace(sd)
-        self.ad, self.sd, self.gram, self.s_total = ad, sd, gram, s_total
-        self.lam_w = float(np.linalg.eigvalsh(self.w)[0])
-        iu = np.triu_indices(n)
-        self.iu = iu
-        self.s = len(iu[0])
-        dup = np.zeros((n * n, self.s))  # duplication matrix: vec(Y) = dup @ vech(Y)
-        for col, (i, k) in enumerate(zip(*iu)):
-            dup[i * n + k, col] = dup[k * n + i, col] = 1.0
-        self.dup = dup
-        self.eye3s = np.eye(3 * self.s)
-        self.a_op = self._vech_op(self.a[None])[0]
-        al = self.alpha
-        self.w1 = np.stack([(1 - p) * (1 - al), (1 - p) * (1 - al), q * (1 - al)], axis=1)
-        self.w2 = np.stack([(1 - p) * al, (1 - p) * al, q * al], axis=1)
-        self.wm = np.stack([p, p, 1 - q], axis=1)
-
-    # ---- value iteration
-    def apply(self, y: np.ndarray) -> np.ndarray:
-        """F(Y) for stacked Y (N, 3, n, n)."""
-        a, w, c, al = self.a, self.w, self.c, self.alpha
-        p, q = self.p[:, None, None], self.q[:, None, None]
-        pis = self.pis
-        h1 = perspective_map(y, pis, a, w, c, self.v1)  # (N, 3, n, n)
-        y1 = (1 - p) * (1 - al) * (h1[:, 0] + h1[:, 1]) + q * (1 - al) * h1[:, 2]
-        ay = a @ y @ a.T
-        y2 = (1 - p) * al * (ay[:, 0] + ay[:, 1]) + q * al * ay[:, 2] \
-            + self.pi2[:, None, None] * w
-        if self.wait == 0:
-            hc = perspective_map(y, pis, a, w, c, self.v2)
-            ym = p * (hc[:, 0] + hc[:, 1]) + (1 - q) * hc[:, 2]
-        else:
-            ym = perspective_map(self._pre_camera(y), self.pic, a, w, c, self.v2)
-        return np.stack([y1, y2, ym], axis=1)
-
-    def _pre_camera(self, y: np.ndarray) -> np.ndarray:
-        """Y_{m-1} = A^D M A^D' + pi_c S_D (D >= 1)."""
-        return self.ad @ self._m(y) @ self.ad.T + self.pic[:, None, None] * self.sd
-
-    def _m(self, y: np.ndarray) -> np.ndarray:
-        p, q = self.p[:, None, None], self.q[:, None, None]
-        return p * (y[:, 0] + y[:, 1]) + (1 - q) * y[:, 2]
-
-    def trace(self, y: np.ndarray) -> np.ndarray:
-        """J = tr(sum over all m modes), the wait modes included (N,)."""
-        j = np.einsum("bkii->b", y)
-        if self.wait:
-            j = j + np.einsum("ij,bij->b", self.gram, self._m(y)) + self.pic * self.s_total
-        return j
-
-    # ---- policy evaluation
-    def _vech_op(self, phi: np.ndarray) -> np.ndarray:
-        """Matrices of Y -> Phi Y Phi' on vech(Y) (upper triangle), (..., s, s).
-
-        Row a = (i, k), column b = (j, l): Phi[i, j] Phi[k, l] (+ Phi[i, l] Phi[k, j] if
-        j != l), computed as (rows of Phi (x) Phi) @ duplication matrix: one BLAS matmul.
-        """
-        i, k = self.iu
-        lead = phi.shape[:-2]
-        rows = phi[..., i, :, None] * phi[..., k, None, :]  # (..., s, n, n)
-        flat = rows.reshape(-1, self.n * self.n) @ self.dup
-        return flat.reshape(lead + (self.s, self.s))
-
-    def evaluate(self, y: np.ndarray, check: bool = True) -> tuple[np.ndarray, np.ndarray]:
-        """Policy evaluation at the gains optimal for Y: solve the linear eq. (22).
-
-        Returns (Z (N, 3, n, n), certified (N,) bool). Certified means every recurrent
-        Z_j >= CERT_MARGIN * pi_j * lambda_min(W) > 0, which holds iff the gains are
-        mean-square stabilising (then Z bounds the fixed point from above). With
-        ``check=False`` only finiteness is checked (used inside policy iteration, where
-        stabilisation is inherited and monotone decrease is checked instead).
-        """
-        nb = y.shape[0]
-        a, w, c, al, s, n = self.a, self.w, self.c, self.alpha, self.s, self.n
-        p, q, pis = self.p, self.q, self.pis
-        kt = np.swapaxes
-        k1 = _gain(y, pis, a, c, self.v1)  # gains into the GPS mode, one per source mode
-        phis = [a - k1 @ c]  # (N, 3, n, n)
-        c1 = np.einsum("bi,bijk->bjk", self.w1 * pis, w + k1 @ self.v1 @ kt(k1, -1, -2))
-        c2 = self.pi2[:, None, None] * w
-        if self.wait == 0:
-            kc = _gain(y, pis, a, c, self.v2)
-            phis.append(a - kc @ c)
-            cm = np.einsum("bi,bijk->bjk", self.wm * pis,
-                           w + kc @ self.v2 @ kt(kc, -1, -2))
-        else:
-            kc = _gain(self._pre_camera(y), self.pic, a, c, self.v2)
-            phic = a - kc @ c
-            phis.append((phic @ self.ad)[:, None])  # one map, shared by the three sources
-            cm = self.pic[:, None, None] * (phic @ self.sd @ kt(phic, -1, -2) + w
-                                            + kc @ self.v2 @ kt(kc, -1, -2))
-        ops = self._vech_op(np.concatenate(phis, axis=1))  # (N, 6 or 4, s, s)
-        t = np.empty((nb, 3, 3, s, s))
-        t[:, 0] = self.w1[:, :, None, None] * ops[:, 0:3]
-        t[:, 1] = self.w2[:, :, None, None] * self.a_op
-        t[:, 2] = self.wm[:, :, None, None] * ops[:, 3:]
-        rhs = np.stack([self._vech(c1), self._vech(c2), self._vech(cm)], axis=1)
-        transient = ~self.recurrent  # Y_j = 0 exactly: identity rows, zero right-hand side
-        t[transient] = 0.0
-        rhs[transient] = 0.0
-        lhs = self.eye3s - t.transpose(0, 1, 3, 2, 4).reshape(nb, 3 * s, 3 * s)
-        with np.errstate(all="ignore"):
-            try:
-                z = np.linalg.solve(lhs, rhs.reshape(nb, 3 * s, 1))[..., 0]
-            except np.linalg.LinAlgError:
-                z = np.stack([_safe_solve(m_, v_) for m_, v_ in zip(lhs, rhs.reshape(nb, -1))])
-        zmat = self._unvech(z.reshape(nb, 3, s))
-        finite = np.all(np.isfinite(zmat), axis=(1, 2, 3))
-        zmat[~finite] = 0.0
-        if not check:
-            return zmat, finite
-        lam = np.linalg.eigvalsh(zmat)[..., 0]  # (N, 3)
-        ok = (lam >= CERT_MARGIN * pis * self.lam_w) | ~self.recurrent
-        return zmat, finite & np.all(ok, axis=1)
-
-    def _vech(self, x: np.ndarray) -> np.ndarray:
-        return x[..., self.iu[0], self.iu[1]]
-
-    def _unvech(self, v: np.ndarray) -> np.ndarray:
-        out = np.zeros(v.shape[:-1] + (self.n, self.n))
-        out[..., self.iu[0], self.iu[1]] = v
-        out[..., self.iu[1], self.iu[0]] = v
-        return out
-
-    def subset(self, mask: np.ndarray) -> "_Folded":
-        new = object.__new__(_Folded)
-        new.__dict__.update(self.__dict__)
-        for name in ("p", "q", "pi1", "pi2", "pic", "pis", "recurrent", "linear", "w1", "w2",
-                     "wm"):
-            setattr(new, name, getattr(self, name)[mask])
-        return new
-
-
-def _safe_solve(m: np.ndarray, v: np.ndarray) -> np.ndarray:
-    try:
-        return np.linalg.solve(m, v)
-    except np.linalg.LinAlgError:
-        return np.full_like(v, np.nan)
-
-
 # --------------------------------------------------------------------------- solver
 
 
@@ -408,78 +233,22 @@ def _solve_block(prob: EstimationProblem, wait: int, alpha: float, p: np.ndarray
                  q: np.ndarray, tol: float, max_iter: int) -> np.ndarray:
     """J of one block at points (p, q), shape (N,); +inf where the bound diverges.
 
-    Value iteration from Y = 0 runs for the points not yet solved; at iterations 1, 2, 3,
-    4, 6, 9, ... the gains of the current iterate are tried: certified ones go to policy
-    iteration. A point whose value iteration itself converges (geometric error estimate
-    below ``tol``, as in the plain reference) is accepted from it.
+    The folded system, for unknowns Y_1, Y_2, Y_m (h1, hc: GPS / camera measurement
+    update of eq. 21 in perspective form; h0 = A Y A' + pi W: no measurement):
+
+    Y_1 = (1-p)(1-a)[h1(Y_1) + h1(Y_2)] + q(1-a) h1(Y_m)
+    Y_2 = (1-p) a  [h0(Y_1) + h0(Y_2)] + q a   h0(Y_m)
+    D = 0:  Y_m = p [hc(Y_1) + hc(Y_2)] + (1-q) hc(Y_m)
+    D >= 1: Y_m = hc(A^D M A^D' + pi_c S_D, pi_c),  M = p (Y_1 + Y_2) + (1-q) Y_m,
+            S_D = sum_{l<D} A^l W A^l'; the wait modes hold A^l M A^l' + pi_c S_l.
+
+    Solved point by point by the compiled kernel (:mod:`securetrack_cli.kernel`).
     """
-    fold = _Folded(prob, wait, alpha, p, q)
-    nb = len(p)
-    out = np.full(nb, np.inf)
+    from . import kernel
+
     limit = DIVERGENCE_RATIO * max(float(np.trace(prob.w)), 1e-300)
-    y = np.zeros((nb, 3) + prob.a.shape)
-    j_prev = np.zeros(nb)
-    inc_prev = np.full(nb, np.nan)
-    pending = np.arange(nb)
-    k, next_try = 0, 1
-    while pending.size and k < max_iter:
-        sub = fold.subset(pending)
-        y[pending] = sub.apply(y[pending])
-        k += 1
-        done = np.zeros(pending.size, dtype=bool)
-        if k == next_try:
-            next_try = max(next_try + 1, int(next_try * 1.5))
-            z, cert = sub.evaluate(y[pending])
-            if cert.any():
-                idx = np.flatnonzero(cert)
-                j, conv = _newton(sub.subset(cert), z[cert], tol)
-                out[pending[idx[conv]]] = j[conv]
-                done[idx[conv]] = True
-            done |= sub.linear  # a linear system is decided by one evaluation
-        jv = sub.trace(y[pending])
-        inc = jv - j_prev[pending]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            r = inc / inc_prev[pending]
-            settled = (r < 1) & (inc * r / (1 - r) <= tol * jv) & (inc <= tol * jv)
-        settled |= inc == 0
-        settled &= ~done & np.isfinite(jv)
-        out[pending[settled]] = jv[settled]
-        j_prev[pending], inc_prev[pending] = jv, inc
-        grown = ~np.isfinite(jv) | (jv > limit)
-        pending = pending[~(done | settled | grown)]
-    return out
-
-
-def _newton(fold: _Folded, z: np.ndarray, tol: float) -> tuple[np.ndarray, np.ndarray]:
-    """Policy iteration from certified iterates z; returns (J (N,), converged (N,)).
-
-    Each step evaluates the gains optimal for the last iterate; a stabilising policy's
-    successor is stabilising and its value no larger, so a step that increases J or is not
-    finite marks the point failed. The final iterate is certified positive definite again.
-    """
-    nb = z.shape[0]
-    j = fold.trace(z)
-    result = np.full(nb, np.nan)
-    active = np.arange(nb)
-    for _ in range(_MAX_NEWTON):
-        if not active.size:
-            break
-        sub = fold.subset(active)
-        znew, finite = sub.evaluate(z[active], check=False)
-        jnew = sub.trace(znew)
-        bad = ~finite | ~np.isfinite(jnew) | (jnew > j[active] * (1 + 1e-8))
-        conv = ~bad & (np.abs(j[active] - jnew) <= tol * np.abs(jnew))
-        z[active] = np.where(bad[:, None, None, None], z[active], znew)
-        j[active] = np.where(bad, j[active], jnew)
-        result[active[conv]] = jnew[conv]
-        active = active[~(conv | bad)]
-    done = np.flatnonzero(np.isfinite(result))
-    if done.size:
-        sub = fold.subset(done)
-        lam = np.linalg.eigvalsh(z[done])[..., 0]
-        ok = np.all((lam >= CERT_MARGIN * sub.pis * sub.lam_w) | ~sub.recurrent, axis=1)
-        result[done[~ok]] = np.nan
-    return result, np.isfinite(result)
+    return kernel.solve(prob.a, prob.w, prob.c, prob.v_gps, prob.v_camera, wait, alpha, p, q,
+                        tol, max_iter, limit, PI_TRANSIENT, CERT_MARGIN)
 
 
 def j_est_points(problem: EstimationProblem, wait: int, alpha: float, p: np.ndarray,
@@ -493,16 +262,10 @@ def j_est_points(problem: EstimationProblem, wait: int, alpha: float, p: np.ndar
     qf = np.broadcast_to(q, shape).ravel()
     valid = (pf + qf) > 0
     total = np.zeros(pf.size)
+    idx = np.flatnonzero(valid)
     for blk in problem.blocks:
-        s = len(blk.states)
-        chunk = max(1, int(_CHUNK_ELEMENTS // (3 * s * (s + 1) // 2) ** 2))
-        idx = np.flatnonzero(valid)
-        part = np.empty(idx.size)
-        for lo in range(0, idx.size, chunk):
-            sel = idx[lo:lo + chunk]
-            part[lo:lo + chunk] = _solve_block(blk.problem, wait, alpha, pf[sel], qf[sel],
-                                               tol, max_iter)
-        total[idx] += blk.multiplicity * part
+        total[idx] += blk.multiplicity * _solve_block(blk.problem, wait, alpha, pf[idx],
+                                                      qf[idx], tol, max_iter)
     total[~valid] = np.nan
     return total.reshape(shape)
 
