@@ -1,0 +1,113 @@
+"""The LQG reference tracker of Lemma 4.2 (paper eqs. 9-11, 14-15) and the circular
+reference of Section V-C.
+
+With the tracking error x~(k) = x(k) - d_k the plant (1) reads (eq. 14)
+
+    x~(k+1) = A x~(k) + B u(k) + d~_{k+1} + w(k),    d~_{k+1} = A d_k - d_{k+1},
+
+and minimising the cost-to-go ||x~||_S^2 + 2 q' x~ + c over u(k) gives
+u = -L^-1 B' (S (A x~(k) + d~_{k+1}) + q_{k+1}). Since A x~(k) + d~_{k+1} = A x(k) - d_{k+1},
+this is eq. (15), u(k) = -L^-1 B' (S (A xhat(k) - d_{k+1}) + q_{k+1}): A multiplies the
+state estimate only, and the reference enters un-propagated at time k+1. The tests check
+it on a noise-free plant with exact state, which must follow the reference.
+
+Everything here is pure numpy/scipy, with no I/O.
+"""
+from __future__ import annotations
+
+import numpy as np
+import scipy.linalg
+
+from .model import N_STATES
+
+
+def lqr_steady_state(a: np.ndarray, b: np.ndarray, q: np.ndarray,
+                     r: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Steady state (S, L, Z) of the Riccati recursion (9)-(10).
+
+    S solves S = A' S Z A + Q with Z = I - B L^-1 B' S and L = B' S B + R, i.e. the
+    discrete algebraic Riccati equation S = A'SA - A'SB (B'SB + R)^-1 B'SA + Q
+    (scipy.linalg.solve_discrete_are). Returns S (n, n) symmetric, L (l, l), Z (n, n).
+    """
+    a, b, q, r = (np.asarray(x, dtype=float) for x in (a, b, q, r))
+    s = scipy.linalg.solve_discrete_are(a, b, q, r)
+    s = 0.5 * (s + s.T)
+    ell = b.T @ s @ b + r
+    ell = 0.5 * (ell + ell.T)
+    z = np.eye(a.shape[0]) - b @ np.linalg.solve(ell, b.T @ s)
+    return s, ell, z
+
+
+def feedforward(a: np.ndarray, s: np.ndarray, z: np.ndarray, d: np.ndarray) -> np.ndarray:
+    """Feed-forward terms q_0..q_{N+1} of the backward recursion (11) at steady state (S, Z).
+
+    q_k = A' Z' (q_{k+1} + S d~_{k+1}),  d~_{k+1} = A d_k - d_{k+1},  q_{N+1} = 0,
+    over the whole known reference ``d`` = (d_0, ..., d_{N+1}), shape (N+2, n).
+    Returns q, shape (N+2, n). (Lemma 4.2 uses the steady-state S, Z in place of S_k, Z_k.)
+    """
+    d = np.asarray(d, dtype=float)
+    n_ref = d.shape[0]
+    dtil = d[:-1] @ a.T - d[1:]          # row k is d~_{k+1}, k = 0..N
+    sd = dtil @ s.T                      # S d~_{k+1}
+    m = (a.T @ z.T)                      # A' Z'
+    out = np.zeros_like(d)
+    acc = np.zeros(d.shape[1])
+    for k in range(n_ref - 2, -1, -1):
+        acc = m @ (acc + sd[k])
+        out[k] = acc
+    return out
+
+
+def tracking_gains(a: np.ndarray, b: np.ndarray, s: np.ndarray,
+                   ell: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(K, G) with eq. (15) written as u(k) = -K xhat(k) + G (S d_{k+1} - q_{k+1}):
+    K = L^-1 B' S A (l, n), G = L^-1 B' (l, n)."""
+    g = np.linalg.solve(ell, b.T)
+    return g @ s @ a, g
+
+
+def tracking_input(xhat: np.ndarray, d_next: np.ndarray, q_next: np.ndarray, b: np.ndarray,
+                   s: np.ndarray, ell: np.ndarray, a: np.ndarray) -> np.ndarray:
+    """Eq. (15): u(k) = -L^-1 B' (S (A xhat(k) - d_{k+1}) + q_{k+1}).
+
+    ``xhat`` (runs, n) or (n,): the Kalman estimate x^(k) of eq. (17) (based on I_k);
+    ``d_next`` (n,): d_{k+1}; ``q_next`` (n,): q_{k+1} of eq. (11); (S, L) from
+    :func:`lqr_steady_state`. A is needed (it propagates the estimate) and comes last.
+    Returns u (runs, l) or (l,), the input as a deviation from hover.
+    """
+    xhat = np.asarray(xhat, dtype=float)
+    arg = (xhat @ a.T - d_next) @ s.T + q_next     # rows: S (A xhat - d_{k+1}) + q_{k+1}
+    return -np.linalg.solve(ell, b.T @ np.atleast_2d(arg).T).T.reshape(
+        xhat.shape[:-1] + (b.shape[1],))
+
+
+def circle_reference(center, radius: float, period: float, sample_time: float, steps: int,
+                     phase: float | None = None) -> np.ndarray:
+    """Reference d_0..d_{steps+1} of Section V-C, shape (steps+2, 12) (state order of
+    :mod:`model`).
+
+    The horizontal circle of ``radius`` about ``center`` (paper: (0, 0, 30), radius 30),
+    flown counter-clockwise once per ``period`` seconds:
+    position c + radius (cos th_k, sin th_k, 0), velocity radius w (-sin th_k, cos th_k, 0),
+    th_k = phase + w k Ts, w = 2 pi / period; every other state (z velocity, angles,
+    rates) is 0. Starting point: the point of the circle closest to the UAV's start at
+    the origin, phase = atan2(-c_y, -c_x). When the centre is straight above the origin
+    (the paper's case) every point is equally close, and phase = 0 is taken: the circle
+    starts at c + (radius, 0, 0). ``phase`` (radians) overrides the choice.
+    """
+    center = np.asarray(center, dtype=float)
+    if center.shape != (3,):
+        raise ValueError(f"center must have 3 coordinates, got shape {center.shape}")
+    if period <= 0 or sample_time <= 0:
+        raise ValueError("period and sample_time must be positive")
+    if phase is None:
+        phase = float(np.arctan2(-center[1], -center[0])) if np.hypot(*center[:2]) > 0 else 0.0
+    omega = 2.0 * np.pi / period
+    th = phase + omega * sample_time * np.arange(steps + 2)
+    d = np.zeros((steps + 2, N_STATES))
+    d[:, 0] = center[0] + radius * np.cos(th)
+    d[:, 1] = center[1] + radius * np.sin(th)
+    d[:, 2] = center[2]
+    d[:, 6] = -radius * omega * np.sin(th)
+    d[:, 7] = radius * omega * np.cos(th)
+    return d
