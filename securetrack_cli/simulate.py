@@ -50,7 +50,7 @@ from . import bound, chain, control
 from .model import QuadrotorParams
 
 #: Runs per work unit (a joblib task); fixed so the partition never depends on n_jobs.
-CHUNK_RUNS = 200
+CHUNK_RUNS = 125
 #: RK4 substeps per sample of the nonlinear plant.
 NONLINEAR_SUBSTEPS = 4
 #: The position error statistics "after the transient" start at this time [s].
