@@ -1,0 +1,102 @@
+"""Benchmark of the closed-loop Monte Carlo (securetrack_cli.simulate).
+
+1. The vectorised path (simulate_batch) against the plain per-run, per-step loop
+   (simulate_plain) on the same draws for a subset of runs: time per run, ratio, max
+   abs difference of every output array.
+2. The production call: RUNS runs x STEPS steps x 3 policies on the linear plant with
+   n_jobs=2 (floor: < 30 s).
+
+Scenario: the paper's (Section V): quadrotor of V-A, C = I, W = V1 = I, V2 = 4 I,
+X0 = 0.01 I, Q = I, R = I, circle of radius 30 m about (0, 0, 30), period 60 s, 60 s.
+Run from the repository root:  python benchmarks/bench_simulate.py
+"""
+from __future__ import annotations
+
+import os
+import platform
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from securetrack_cli import model, simulate  # noqa: E402
+
+RUNS, SUBSET, ALPHA, WAIT, SEED = 1000, 10, 0.2, 1, 2024
+POLICIES = {"gps": (0.0, 1.0), "camera": (1.0, 0.0), "mixed": (0.3, 0.6)}
+
+
+def blas_info() -> str:
+    try:
+        from threadpoolctl import threadpool_info
+
+        return "; ".join(f"{d.get('internal_api')} {d.get('version')} threads={d.get('num_threads')}"
+                         for d in threadpool_info() if d.get("user_api") == "blas")
+    except ImportError:
+        pass
+    try:
+        cfg = np.show_config(mode="dicts")
+        blas = cfg["Build Dependencies"]["blas"]
+        return f"{blas.get('name')} {blas.get('version', '')} (numpy.show_config)"
+    except Exception as exc:  # pragma: no cover - depends on the numpy build
+        return f"unknown ({exc})"
+
+
+def paper_inputs() -> simulate.SimulationInputs:
+    a, b = model.linear_model()
+    eye = np.eye(12)
+    return simulate.SimulationInputs(A=a, B=b, C=eye, W=eye, V1=eye, V2=4 * eye,
+                                     X0=0.01 * eye, Q=eye, R=np.eye(4),
+                                     center=(0.0, 0.0, 30.0), radius=30.0, period=60.0,
+                                     duration=60.0, sample_time=0.1)
+
+
+def main() -> None:
+    inputs = paper_inputs()
+    steps = inputs.steps
+    print(f"machine: {platform.platform()}, python {platform.python_version()}, "
+          f"os.cpu_count()={os.cpu_count()}, numpy {np.__version__}, BLAS: {blas_info()}")
+    print(f"scenario: paper V-C, alpha={ALPHA}, D={WAIT}, steps={steps}, policies={POLICIES}")
+
+    # 1. vectorised vs plain loop on the same SUBSET runs, one policy
+    draws = simulate.draw_runs(SEED, RUNS, range(SUBSET), 12, 12, steps)
+    tracker = simulate.Tracker.build(inputs)
+    p, q = POLICIES["mixed"]
+    t0 = time.perf_counter()
+    fast = simulate.simulate_batch(inputs, tracker, p, q, ALPHA, WAIT, draws)
+    t_fast = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    slow = simulate.simulate_plain(inputs, p, q, ALPHA, WAIT, draws)
+    t_slow = time.perf_counter() - t0
+    diff = max(float(np.max(np.abs(fast[k].astype(float) - slow[k].astype(float)))) for k in fast)
+    print(f"[{SUBSET} runs x {steps} steps, policy (p, q) = ({p}, {q})]")
+    print(f"  plain loop : {t_slow / SUBSET * 1e3:8.2f} ms/run")
+    print(f"  vectorised : {t_fast / SUBSET * 1e3:8.2f} ms/run (batch of {SUBSET})")
+    print(f"  ratio plain/vectorised: {t_slow / t_fast:.1f}x; max abs difference {diff:.3e}")
+    big = simulate.draw_runs(SEED, RUNS, range(simulate.CHUNK_RUNS), 12, 12, steps)
+    t0 = time.perf_counter()
+    simulate.simulate_batch(inputs, tracker, p, q, ALPHA, WAIT, big)
+    t_big = time.perf_counter() - t0
+    print(f"  vectorised : {t_big / simulate.CHUNK_RUNS * 1e3:8.2f} ms/run (batch of "
+          f"{simulate.CHUNK_RUNS} = CHUNK_RUNS); ratio plain/vectorised {t_slow / SUBSET / (t_big / simulate.CHUNK_RUNS):.1f}x")
+
+    # 2. production call
+    done = []
+    t0 = time.perf_counter()
+    res = simulate.run_policies(inputs, POLICIES, ALPHA, WAIT, RUNS, SEED, plant="linear",
+                                n_jobs=2, progress=done.append)
+    elapsed = time.perf_counter() - t0
+    verdict = "OK" if elapsed < 30 else "TOO SLOW"
+    print(f"[run_policies: {RUNS} runs x {steps} steps x {len(POLICIES)} policies, linear, "
+          f"n_jobs=2] {elapsed:.2f} s (floor 30 s: {verdict}); progress calls {len(done)} "
+          f"summing to {sum(done)}")
+    for row in simulate.summarize(res):
+        print(f"  {row['policy']:7s} rms={row['rms_error']:.3f} m, rms(t>=10s)={row['rms_error_settled']:.3f} m, "
+              f"cost={row['cost_mean']:.1f} [{row['cost_ci95'][0]:.1f}, {row['cost_ci95'][1]:.1f}], "
+              f"tr(Pi) ss={row['trace_cov_ss']:.3f}+-{row['trace_cov_ss_se']:.3f} vs J_bound={row['J_bound']:.3f}")
+
+
+if __name__ == "__main__":
+    main()
