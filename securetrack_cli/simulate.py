@@ -106,6 +106,9 @@ class SimulationInputs:
             raise ValueError("duration, sample_time and period must be positive")
         if n < 3:
             raise ValueError("the state must start with the 3 positions")
+        if abs(self.sample_time - self.params.sample_time) > 1e-12 * self.sample_time:
+            raise ValueError(f"sample_time {self.sample_time} differs from the model's "
+                             f"{self.params.sample_time} (A, B are discretised at the latter)")
 
     @property
     def steps(self) -> int:
@@ -364,8 +367,9 @@ def simulate_batch(inputs: SimulationInputs, tracker: Tracker, p: float, q: floa
         noise = _rowmul(draws.zw[:, k], fw)
         if plant == "linear":
             x = _rowmul(x, a) + _rowmul(u, b) + noise              # eq. (1)
-        else:
-            x = nonlinear_step(x, u, inputs.params, inputs.sample_time) + noise
+        else:  # a run that tumbles becomes NaN and is counted by summarize()
+            with np.errstate(over="ignore", invalid="ignore"):
+                x = nonlinear_step(x, u, inputs.params, inputs.sample_time) + noise
     position[:, steps] = x[:, :3]
     trace_cov[:, steps] = np.trace(pi, axis1=1, axis2=2)
     error = np.linalg.norm(position - d[None, :steps + 1, :3], axis=2)
@@ -507,7 +511,8 @@ def summarize(result: SimulationResult, settle_time: float = SETTLE_TIME) -> lis
     """Per policy: RMS position error over the run and for t >= settle_time, mean cost
     with a 95 % t confidence interval, the steady-state mean of tr(Pi_k) (over runs and
     the second half of the steps, with its Monte Carlo standard error over runs) and
-    J_bound = J_est(p, q) (eq. 22)."""
+    J_bound = J_est(p, q) (eq. 22), and the number of runs whose state diverged (NaN or
+    inf, possible on the nonlinear plant; the error statistics then are NaN)."""
     from scipy import stats
 
     rows = []
@@ -531,5 +536,6 @@ def summarize(result: SimulationResult, settle_time: float = SETTLE_TIME) -> lis
             trace_cov_ss=float(per_run.mean()), trace_cov_ss_se=ss_se,
             J_bound=pr.J_bound,
             ratio_to_bound=float(per_run.mean() / pr.J_bound) if np.isfinite(pr.J_bound) else 0.0,
+            diverged_runs=int(np.sum(~np.all(np.isfinite(pr.error), axis=1))),
         ))
     return rows

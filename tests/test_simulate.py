@@ -244,3 +244,20 @@ def test_from_scenario_and_validation():
         sm.run_policies(inp, {"x": (0.0, 0.0)}, 0.2, 0, 2, 1)
     with pytest.raises(ValueError):
         sm.run_policies(inp, {"x": (0.0, 1.0)}, 0.2, 0, 2, 1, plant="quantum")
+
+
+def test_nonlinear_divergence_is_reported_not_raised():
+    """With the linear study's tuning (Q = I, R = I, W = I) the 42 m start-up demands tilts
+    beyond 90 deg: the rigid body tumbles. Such runs become NaN and are counted."""
+    res = sm.run_policies(paper_inputs(duration=20), {"gps": (0.0, 1.0)}, 0.2, 0, runs=2,
+                          seed=1, plant="nonlinear")
+    row = sm.summarize(res)[0]
+    assert row["diverged_runs"] == 2 and np.isnan(row["rms_error"])
+    lin = sm.summarize(sm.run_policies(paper_inputs(duration=20), {"gps": (0.0, 1.0)}, 0.2, 0,
+                                       runs=2, seed=1))[0]
+    assert lin["diverged_runs"] == 0
+
+
+def test_sample_time_must_match_the_model():
+    with pytest.raises(ValueError, match="sample_time"):
+        paper_inputs(sample_time=0.05)
