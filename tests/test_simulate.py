@@ -70,13 +70,13 @@ def test_covariance_recursion_vectorised_equals_loop(general_c):
     rng = np.random.default_rng(4)
     n, wait, runs, steps = 12, 2, 9, 60
     a, _ = model.linear_model()
-    if general_c:   # a dense C and noise matrices: the generic path
+    if general_c:   # dense C, W, V2 and a small random system
         n, b = 5, 3
         a = rng.standard_normal((n, n)) * 0.5
         c = rng.standard_normal((b, n))
         w = np.eye(n) + 0.1 * np.ones((n, n))
         v1, v2 = np.eye(b) * 0.5, np.eye(b) * 2 + 0.3 * np.ones((b, b))
-    else:           # C selects positions and attitude: the selection shortcut
+    else:           # the quadrotor, C reading positions and attitude only
         c = EYE[:6]
         w, v1, v2 = EYE, np.eye(6), 4 * np.eye(6)
     x0 = 0.3 * np.eye(n)
