@@ -316,3 +316,147 @@ class SliceCache:
             path.unlink()
         if self.on_damaged is not None:
             self.on_damaged(f"{path}: damaged cache entry ({why}); recomputing")
+
+
+# --------------------------------------------------------------------------- simulate
+
+#: Root attributes of ``/simulate`` (all required).
+SIMULATE_ATTRS = ("alpha", "wait", "runs", "steps", "seed", "plant", "sample_time")
+#: Attributes of each policy group ``/simulate/<label>``.
+POLICY_ATTRS = ("p", "q", "J_bound")
+#: Datasets of each policy group: name -> (dtype, shape as a function of runs, steps).
+POLICY_DATASETS = {
+    "position": (np.float64, lambda r, s: (r, s + 1, 3)),
+    "error": (np.float64, lambda r, s: (r, s + 1)),
+    "trace_cov": (np.float64, lambda r, s: (r, s + 1)),
+    "sensor": (np.int8, lambda r, s: (r, s)),
+    "attack": (np.bool_, lambda r, s: (r, s)),
+    "cost": (np.float64, lambda r, s: (r,)),
+}
+_SIM_DATASETS = ("time", "reference")
+
+
+@dataclass(frozen=True)
+class SimulateData:
+    """The arrays of ``/simulate``.
+
+    ``policies[label]`` is a dict with floats ``p``, ``q``, ``J_bound`` and arrays
+    ``position`` (runs, steps+1, 3), ``error`` and ``trace_cov`` (runs, steps+1),
+    ``sensor`` (runs, steps; int8, 1-based chain state), ``attack`` (runs, steps; bool)
+    and ``cost`` (runs,): the mapping :func:`securetrack_cli.plots.simulate_figures` takes.
+    Policies are in the order they were written.
+    """
+
+    info: ResultFile
+    alpha: float
+    wait: int
+    runs: int
+    steps: int
+    seed: int
+    plant: str
+    sample_time: float
+    time: np.ndarray
+    reference: np.ndarray
+    policies: dict[str, dict[str, np.ndarray | float]]
+
+
+def _run_chunks(shape: tuple[int, ...], itemsize: int, target: int = 1 << 18) -> tuple[int, ...]:
+    """Chunks of whole runs (full time axis), about ``target`` bytes each."""
+    row = int(np.prod(shape[1:], dtype=np.int64)) * itemsize or 1
+    return (max(1, min(shape[0], target // row)),) + tuple(shape[1:])
+
+
+def write_simulate(f: h5py.File, time: np.ndarray, reference: np.ndarray, attrs: dict,
+                   policies: dict[str, dict]) -> None:
+    """The ``/simulate`` layout (read back by :func:`read_simulate`).
+
+    ``attrs`` must hold ``alpha``, ``wait``, ``runs``, ``steps``, ``seed``, ``plant`` and
+    ``sample_time`` (further keys are stored as extra attributes). ``policies[label]``
+    holds exactly ``p``, ``q``, ``J_bound`` (stored as attributes of ``/simulate/<label>``)
+    and the arrays of :data:`POLICY_DATASETS`; the (runs, ...) arrays are chunked by run
+    and compressed. Shapes are checked against ``runs`` and ``steps``: a mismatch is a
+    programming error (ValueError), raised before anything is written.
+    """
+    missing = [k for k in SIMULATE_ATTRS if k not in attrs]
+    if missing:
+        raise ValueError(f"write_simulate: attrs missing {', '.join(missing)}")
+    runs, steps = int(attrs["runs"]), int(attrs["steps"])
+    time = np.asarray(time, dtype=np.float64)
+    reference = np.asarray(reference, dtype=np.float64)
+    if time.shape != (steps + 1,) or reference.shape != (steps + 1, 3):
+        raise ValueError(f"write_simulate: time {time.shape} / reference {reference.shape}, "
+                         f"expected ({steps + 1},) / ({steps + 1}, 3)")
+    if not policies:
+        raise ValueError("write_simulate: no policies")
+    arrays: dict[str, dict[str, np.ndarray]] = {}
+    for label, pol in policies.items():
+        if (not isinstance(label, str) or not label or "/" in label or label in (".", "..")
+                or label in _SIM_DATASETS):
+            raise ValueError(f"write_simulate: {label!r} cannot be a policy group name")
+        want = set(POLICY_ATTRS) | set(POLICY_DATASETS)
+        if set(pol) != want:
+            raise ValueError(f"write_simulate: policy {label!r}: missing "
+                             f"{sorted(want - set(pol))}, unknown {sorted(set(pol) - want)}")
+        arrays[label] = {}
+        for name, (dtype, shape) in POLICY_DATASETS.items():
+            arr = np.asarray(pol[name])
+            if arr.shape != shape(runs, steps):
+                raise ValueError(f"write_simulate: {label}/{name} has shape {arr.shape}, "
+                                 f"expected {shape(runs, steps)}")
+            arrays[label][name] = arr.astype(dtype, copy=False)
+    g = f.create_group(SIMULATE_GROUP, track_order=True)
+    for key, val in attrs.items():
+        g.attrs[key] = val
+    write_dataset(g, "time", time, long_name="time [s]")
+    write_dataset(g, "reference", reference, long_name="reference position [m]")
+    for label, pol in policies.items():
+        pg = g.create_group(label)
+        for key in POLICY_ATTRS:
+            pg.attrs[key] = float(pol[key])
+        for name, arr in arrays[label].items():
+            chunks = _run_chunks(arr.shape, arr.itemsize) if arr.ndim > 1 else None
+            write_dataset(pg, name, arr, chunks=chunks)
+
+
+def read_simulate(path: str | os.PathLike) -> SimulateData:
+    """Read and verify ``/simulate`` of a securetrack file."""
+    path = Path(path)
+    with open_result(path) as (f, info):
+        if SIMULATE_GROUP not in f:
+            raise UserError(f"{path}: not a simulate file (no /simulate group)")
+        g = f[SIMULATE_GROUP]
+        missing = [k for k in SIMULATE_ATTRS if k not in g.attrs]
+        missing += [n for n in _SIM_DATASETS if not isinstance(g.get(n), h5py.Dataset)]
+        if missing:
+            raise UserError(f"{path}: /simulate is incomplete (missing {', '.join(missing)})")
+        runs, steps = int(g.attrs["runs"]), int(g.attrs["steps"])
+        time = read_checked(g["time"], path)
+        reference = read_checked(g["reference"], path)
+        if time.shape != (steps + 1,) or reference.shape != (steps + 1, 3):
+            raise UserError(f"{path}: /simulate/time {time.shape} or reference "
+                            f"{reference.shape} does not match steps = {steps}")
+        policies: dict[str, dict[str, np.ndarray | float]] = {}
+        for label, pg in g.items():
+            if not isinstance(pg, h5py.Group):
+                continue
+            gone = [k for k in POLICY_ATTRS if k not in pg.attrs]
+            gone += [n for n in POLICY_DATASETS if not isinstance(pg.get(n), h5py.Dataset)]
+            if gone:
+                raise UserError(f"{path}: /simulate/{label} is incomplete "
+                                f"(missing {', '.join(gone)})")
+            pol: dict[str, np.ndarray | float] = {k: float(pg.attrs[k]) for k in POLICY_ATTRS}
+            for name, (_dtype, shape) in POLICY_DATASETS.items():
+                arr = read_checked(pg[name], path)
+                if arr.shape != shape(runs, steps):
+                    raise UserError(f"{path}: /simulate/{label}/{name} has shape {arr.shape}, "
+                                    f"expected {shape(runs, steps)} (runs = {runs}, "
+                                    f"steps = {steps})")
+                pol[name] = arr
+            policies[label] = pol
+        if not policies:
+            raise UserError(f"{path}: /simulate holds no policy groups")
+        return SimulateData(info=info, alpha=float(g.attrs["alpha"]), wait=int(g.attrs["wait"]),
+                            runs=runs, steps=steps, seed=int(g.attrs["seed"]),
+                            plant=_text(g.attrs["plant"]),
+                            sample_time=float(g.attrs["sample_time"]),
+                            time=time, reference=reference, policies=policies)
