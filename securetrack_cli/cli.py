@@ -210,6 +210,72 @@ def _fmt(v) -> str:
     return str(v)
 
 
+@app.command()
+def plot(
+    file: Path = typer.Argument(..., help="A securetrack HDF5 file (sweep and/or simulate)."),
+    output: Optional[Path] = typer.Option(None, "-o", "--output", help="Output directory (default: <stem>-plots/ next to FILE)."),
+    fmt: str = typer.Option("png", "--format", metavar="png|pdf|svg", help="Image format: png, pdf or svg."),
+    dpi: int = typer.Option(150, "--dpi", help="Resolution [dots per inch] (raster parts)."),
+    alpha: Optional[List[float]] = typer.Option(None, "--alpha", help="Sweep: draw the J(p, q) heatmaps at this alpha (repeatable; default 3-4 values over the transition region)."),
+    paper_scale: bool = typer.Option(False, "--paper-scale", help="Sweep: draw J*/20 on the p*, q* axis as in the paper's Fig. 2."),
+) -> None:
+    """Draw the figures of a result file (read only, never recomputed): one image each."""
+    import contextlib
+    import tempfile
+
+    from . import plots
+    from .store import SIMULATE_GROUP, SWEEP_GROUP, open_result, read_simulate, read_sweep
+
+    # checked here, not by a typer choice: this typer's usage errors bypass main()'s exit 2
+    if fmt not in ("png", "pdf", "svg"):
+        raise UserError(f"--format {fmt!r}: must be one of png, pdf, svg")
+    if dpi <= 0:
+        raise UserError(f"--dpi {dpi}: must be a positive number of dots per inch")
+    with open_result(file) as (_f, info):
+        groups = info.groups
+    alphas = list(alpha) if alpha else None
+    if alphas is not None and SWEEP_GROUP not in groups:
+        raise UserError(f"{file}: --alpha selects sweep heatmaps, but the file has no /sweep group")
+    figures = {}
+    try:
+        if SWEEP_GROUP in groups:
+            s = read_sweep(file)
+            figures.update(plots.sweep_figures(s.alpha, s.wait, s.p, s.q, s.J, s.p_star,
+                                               s.q_star, s.J_star, alphas=alphas,
+                                               paper_scale=paper_scale))
+        if SIMULATE_GROUP in groups:
+            sim = read_simulate(file)
+            figures.update(plots.simulate_figures(sim.time, sim.reference, sim.policies,
+                                                  sim.alpha, sim.wait))
+    except ValueError as exc:  # e.g. an --alpha the sweep does not hold (names the nearest)
+        raise UserError(f"{file}: {exc}") from None
+    directory = output if output is not None else file.parent / f"{file.stem}-plots"
+    if directory.exists() and not directory.is_dir():
+        raise UserError(f"{directory}: exists and is not a directory")
+    try:
+        directory.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UserError(f"{directory}: cannot create output directory "
+                        f"({exc.strerror or exc})") from None
+    if not os.access(directory, os.W_OK | os.X_OK):
+        raise UserError(f"{directory}: output directory is not writable")
+    for name, fig in figures.items():
+        target = directory / f"{name}.{fmt}"
+        tmp = None
+        try:  # write beside the target, rename when complete: never a half-written image
+            fd, tmp = tempfile.mkstemp(prefix=f".{name}.", suffix=".tmp", dir=directory)
+            os.close(fd)
+            fig.savefig(tmp, format=fmt, dpi=dpi)
+            os.replace(tmp, target)
+        except OSError as exc:
+            raise UserError(f"{target}: cannot write ({exc.strerror or exc})") from None
+        finally:
+            if tmp is not None and os.path.exists(tmp):
+                with contextlib.suppress(OSError):
+                    os.unlink(tmp)
+        out.print(str(target), markup=False)
+
+
 # --------------------------------------------------------------------------- entry point
 
 
