@@ -12,9 +12,13 @@ import time
 from pathlib import Path
 from typing import List, Optional
 
-import click
 import numpy as np
 import typer
+
+try:  # recent typer vendors its own copy of click: its exceptions are the ones raised
+    from typer._click.exceptions import ClickException
+except ImportError:  # pragma: no cover - older typer uses the click package
+    from click import ClickException
 from rich.console import Console
 from rich.progress import (BarColumn, MofNCompleteColumn, Progress, ProgressColumn,
                            TextColumn, TimeElapsedColumn, TimeRemainingColumn)
@@ -26,7 +30,7 @@ from .errors import UserError
 app = typer.Typer(add_completion=False, no_args_is_help=True, rich_markup_mode=None,
                   help="Optimal GPS/camera sensor selection for a UAV under GPS denial of "
                        "service (Katewa et al., eqs. 1-24).")
-err = Console(stderr=True, highlight=False)
+err = Console(stderr=True, highlight=False, soft_wrap=True)
 out = Console(highlight=False, soft_wrap=True)
 _STATE = {"debug": False}
 
@@ -157,6 +161,124 @@ def sweep(
               f"{len(result.wait) * len(result.alpha)} slices: {source}; {elapsed:.1f} s)")
 
 
+NAMED_POLICIES = {"gps": (0.0, 1.0), "camera": (1.0, 0.0), "periodic": (1.0, 1.0)}
+
+
+def _parse_policy(text: str) -> tuple[str, tuple[float, float] | None]:
+    """'optimal' -> (label, None); 'gps' | 'camera' | 'periodic' | 'p=0.3,q=0.7' -> (label, (p, q))."""
+    t = text.strip().lower().replace(" ", "")
+    if t == "optimal":
+        return "optimal", None
+    if t in NAMED_POLICIES:
+        return t, NAMED_POLICIES[t]
+    parts = dict(kv.split("=", 1) for kv in t.split(",") if "=" in kv)
+    if set(parts) != {"p", "q"} or t.count(",") != 1:
+        raise UserError(f"--policy {text!r}: unknown policy; use optimal, gps, camera, "
+                        "periodic or p=<0..1>,q=<0..1>")
+    try:
+        p, q = float(parts["p"]), float(parts["q"])
+    except ValueError:
+        raise UserError(f"--policy {text!r}: p and q must be numbers") from None
+    if not (0 <= p <= 1 and 0 <= q <= 1):
+        raise UserError(f"--policy {text!r}: p and q must be in [0, 1]")
+    if p + q == 0:
+        raise UserError(f"--policy {text!r}: p = q = 0 has no unique stationary distribution")
+    return f"p={p:g},q={q:g}", (p, q)
+
+
+@app.command()
+def simulate(
+    config: Optional[Path] = typer.Argument(None, help="Scenario YAML (default: the paper's)."),
+    policy: Optional[List[str]] = typer.Option(None, "--policy", help="optimal | gps | camera | periodic | p=0.3,q=0.7 (repeatable; default: optimal, gps, camera)."),
+    alpha: float = typer.Option(..., "--alpha", help="Attack probability in [0, 1]."),
+    wait: int = typer.Option(..., "--wait", help="Camera wait D >= 0 [steps]."),
+    runs: Optional[int] = typer.Option(None, "--runs", help="Monte Carlo runs (default: simulation.runs)."),
+    seed: Optional[int] = typer.Option(None, "--seed", help="Seed (default: simulation.seed)."),
+    sweep_file: Optional[Path] = typer.Option(None, "--sweep", help="Sweep file to take (p*, q*) from."),
+    plant: Optional[str] = typer.Option(None, "--plant", help="linear | nonlinear (default: simulation.plant)."),
+    cache_dir: Optional[Path] = typer.Option(None, "--cache-dir", help="Sweep cache for 'optimal' without --sweep."),
+    output: Optional[Path] = typer.Option(None, "-o", "--output", help="Output HDF5 (default results/<name>-simulate.h5)."),
+    jobs: int = typer.Option(-1, "-j", "--jobs", help="Parallel workers (-1: all cores)."),
+    quiet: bool = typer.Option(False, "-q", "--quiet", help="No progress bar."),
+) -> None:
+    """Monte Carlo closed-loop LQG tracking of the circle under GPS denial of service."""
+    import dataclasses
+
+    from .simulate import SimulationInputs, run_policies, summarize
+    from .store import Provenance, atomic_h5, read_sweep, write_simulate
+    from .sweep import optimum_from_sweep, slice_optimum
+
+    if not 0.0 <= alpha <= 1.0:
+        raise UserError(f"--alpha {alpha:g}: must be in [0, 1]")
+    if wait < 0:
+        raise UserError(f"--wait {wait}: the camera wait D must be >= 0")
+    if runs is not None and runs <= 0:
+        raise UserError(f"--runs {runs}: must be positive")
+    if seed is not None and seed < 0:
+        raise UserError(f"--seed {seed}: must be a non-negative integer")
+    if plant is not None and plant not in ("linear", "nonlinear"):
+        raise UserError(f"--plant {plant!r}: must be linear or nonlinear")
+    n_jobs = _jobs(jobs)
+    scenario = _load(config)
+    sim = scenario.simulation
+    overrides = {k: v for k, v in (("runs", runs), ("seed", seed), ("plant", plant)) if v is not None}
+    if overrides:
+        scenario = scenario.with_updates(simulation=dataclasses.replace(sim, **overrides))
+        sim = scenario.simulation
+    path = _output_path(output, scenario.name, "-simulate")
+    specs = [_parse_policy(t) for t in (policy or ["optimal", "gps", "camera"])]
+    policies: dict[str, tuple[float, float]] = {}
+    for label, pq in specs:
+        if pq is None:
+            if sweep_file is not None:
+                ps, qs, js = optimum_from_sweep(read_sweep(sweep_file), scenario, wait, alpha)
+            else:
+                ps, qs, js = slice_optimum(scenario, wait, alpha, _cache(False, cache_dir))
+            if not np.isfinite(js) or np.isnan(ps):
+                raise UserError(f"alpha = {alpha:g}, D = {wait}: no optimal policy exists "
+                                "(the bound is infinite for every (p, q) of the grid)")
+            pq = (ps, qs)
+        policies[label] = pq
+    inputs = SimulationInputs.from_scenario(scenario)
+    bar, update = _progress(quiet, "simulate")
+    done = [0]
+
+    def step(k: int) -> None:
+        done[0] += k
+        update(done[0], sim.runs)
+
+    if bar is not None:
+        bar.start()
+    try:
+        result = run_policies(inputs, policies, alpha, wait, sim.runs, sim.seed, sim.plant,
+                              n_jobs=n_jobs, progress=step)
+    finally:
+        if bar is not None:
+            bar.stop()
+    attrs = dict(alpha=float(alpha), wait=int(wait), runs=int(sim.runs),
+                 steps=int(inputs.steps), seed=int(sim.seed), plant=sim.plant,
+                 sample_time=float(inputs.sample_time))
+    pols = {label: dict(p=r.p, q=r.q, J_bound=r.J_bound, position=r.position, error=r.error,
+                        trace_cov=r.trace_cov, sensor=r.sensor, attack=r.attack, cost=r.cost)
+            for label, r in result.policies.items()}
+    prov = Provenance(scenario.to_yaml(), scenario.config_sha256(), scenario.physics_sha256())
+    with atomic_h5(path, prov) as f:
+        write_simulate(f, result.time, result.reference, attrs, pols)
+    out.print(f"alpha = {alpha:g}, D = {wait}, {sim.runs} runs x {inputs.steps} steps, "
+              f"{sim.plant} plant, seed {sim.seed}", markup=False)
+    out.print(f"{'policy':<14} {'p':>5} {'q':>5} {'RMS [m]':>8} {'RMS>10s':>8} "
+              f"{'cost (95% CI)':>26} {'tr(Pi) ss':>16} {'J_bound':>9}", markup=False)
+    for row in summarize(result):
+        lo, hi = row["cost_ci95"]
+        out.print(f"{row['policy']:<14} {row['p']:>5.2f} {row['q']:>5.2f} "
+                  f"{row['rms_error']:>8.3f} {row['rms_error_settled']:>8.3f} "
+                  f"{row['cost_mean']:>9.2f} [{lo:>7.2f}, {hi:>7.2f}] "
+                  f"{row['trace_cov_ss']:>9.3f}+-{row['trace_cov_ss_se']:<5.3f} "
+                  f"{row['J_bound']:>9.3f}" + (f"  ({row['diverged_runs']} runs diverged)"
+                                                if row["diverged_runs"] else ""), markup=False)
+    out.print(f"wrote {path}", markup=False)
+
+
 @app.command()
 def validate(config: Path = typer.Argument(..., help="Scenario YAML to check.")) -> None:
     """Check a scenario file and print the resolved scenario."""
@@ -285,12 +407,12 @@ def main(argv: Optional[List[str]] = None) -> int:
     try:
         rv = app(args=args, prog_name="securetrack", standalone_mode=False)
         return int(rv) if isinstance(rv, int) else 0
-    except click.exceptions.Exit as exc:
+    except typer.Exit as exc:
         return exc.exit_code
-    except click.ClickException as exc:
+    except ClickException as exc:
         exc.show()
         return exc.exit_code
-    except (click.exceptions.Abort, KeyboardInterrupt):
+    except (typer.Abort, KeyboardInterrupt):
         err.print("interrupted: finished slices are kept in the cache; rerun to resume")
         return 130
     except UserError as exc:

@@ -18,7 +18,7 @@ from joblib import Parallel, delayed
 
 from .bound import EstimationProblem, j_est_grid, optimum
 from .config import Scenario
-from .store import SliceCache
+from .store import SliceCache, SweepData
 
 #: Bumped whenever the solver could give different numbers for the same inputs.
 SOLVER_VERSION = "1"
@@ -144,3 +144,22 @@ def slice_optimum(scenario: Scenario, wait: int, alpha: float,
         if cache is not None:
             cache.put(key, value)
     return optimum(value, np.asarray(scenario.p), np.asarray(scenario.q))
+
+
+def optimum_from_sweep(data: SweepData, scenario: Scenario, wait: int,
+                       alpha: float) -> tuple[float, float, float]:
+    """(p*, q*, J*) for (D, alpha) read from a sweep file made with the same physics."""
+    from .errors import UserError
+
+    path = data.info.path
+    if data.info.physics_sha256 and data.info.physics_sha256 != scenario.physics_sha256():
+        raise UserError(f"{path}: made with another model or noise than the config "
+                        "(physics hashes differ); rerun the sweep or pass the matching config")
+    di = np.flatnonzero(data.wait == int(wait))
+    ai = np.flatnonzero(np.abs(data.alpha - float(alpha)) <= 1e-9)
+    if not di.size or not ai.size:
+        raise UserError(f"{path}: holds no slice for alpha = {alpha:g}, D = {wait} "
+                        f"(it has D {list(map(int, data.wait))} and {len(data.alpha)} alphas in "
+                        f"[{data.alpha.min():g}, {data.alpha.max():g}])")
+    i, k = int(di[0]), int(ai[0])
+    return float(data.p_star[i, k]), float(data.q_star[i, k]), float(data.J_star[i, k])
