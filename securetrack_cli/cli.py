@@ -6,6 +6,7 @@ shows the traceback) and exits 1.
 """
 from __future__ import annotations
 
+import functools
 import os
 import sys
 import time
@@ -26,8 +27,11 @@ from .errors import UserError
 app = typer.Typer(add_completion=False, no_args_is_help=True, rich_markup_mode=None,
                   help="Optimal GPS/camera sensor selection for a UAV under GPS denial of "
                        "service (Katewa et al., eqs. 1-24).")
-err = Console(stderr=True, highlight=False)
-out = Console(highlight=False, soft_wrap=True)
+# soft_wrap: a long message stays ONE line (rich would otherwise wrap it at the terminal
+# width, 80 columns when not a terminal); markup=False: brackets in paths or messages are
+# printed, not eaten as rich markup.
+err = Console(stderr=True, highlight=False, soft_wrap=True, markup=False)
+out = Console(highlight=False, soft_wrap=True, markup=False)
 _STATE = {"debug": False}
 
 
@@ -45,6 +49,21 @@ def _root(debug: bool = typer.Option(False, "--debug", help="Show tracebacks of 
 
 
 # --------------------------------------------------------------------------- helpers
+
+
+class _Interrupted(Exception):
+    """Ctrl-C inside a command, re-raised as an ordinary exception so that typer/click do
+    not swallow it (newer typer turns KeyboardInterrupt into a silent exit 130)."""
+
+
+def _interruptible(func):
+    @functools.wraps(func)
+    def wrapper(*args, **kwargs):
+        try:
+            return func(*args, **kwargs)
+        except KeyboardInterrupt:
+            raise _Interrupted() from None
+    return wrapper
 
 
 class _RateColumn(ProgressColumn):
@@ -116,6 +135,7 @@ def _optima_table(wait, alpha, p_star, q_star, j_star) -> list[str]:
 
 
 @app.command()
+@_interruptible
 def sweep(
     config: Optional[Path] = typer.Argument(None, help="Scenario YAML (default: the paper's Fig. 2)."),
     output: Optional[Path] = typer.Option(None, "-o", "--output", help="Output HDF5 (default results/<name>.h5)."),
@@ -126,13 +146,14 @@ def sweep(
     quiet: bool = typer.Option(False, "-q", "--quiet", help="No progress bar."),
 ) -> None:
     """Evaluate the bound J_est(p, q) over the p-q grid for every (D, alpha); write HDF5."""
-    from .store import Provenance, atomic_h5, write_sweep
+    from .store import Provenance, atomic_h5, prepare_output, write_sweep
     from .sweep import run_sweep
 
     scenario = _load(config)
     path = _output_path(output, scenario.name)
     cache = _cache(no_cache, cache_dir)
     n_jobs = _jobs(jobs)
+    prepare_output(path)  # a bad -o fails now, not after the whole sweep
     start = time.perf_counter()
     bar, update = _progress(quiet, "sweep")
     if bar is not None:
@@ -158,6 +179,7 @@ def sweep(
 
 
 @app.command()
+@_interruptible
 def validate(config: Path = typer.Argument(..., help="Scenario YAML to check.")) -> None:
     """Check a scenario file and print the resolved scenario."""
     scenario = _load(config)
@@ -167,6 +189,7 @@ def validate(config: Path = typer.Argument(..., help="Scenario YAML to check."))
 
 
 @app.command()
+@_interruptible
 def show(file: Path = typer.Argument(..., help="A securetrack HDF5 file."),
          check: bool = typer.Option(False, "--check", help="Verify every checksum too.")) -> None:
     """Summarise a result file: scenario, grids, optima, provenance."""
@@ -213,28 +236,49 @@ def _fmt(v) -> str:
 # --------------------------------------------------------------------------- entry point
 
 
+def _exception_types(name: str) -> tuple[type, ...]:
+    """``click.exceptions.<name>`` and the same class of the click copy vendored in newer
+    typer (typer >= 0.2x raises its own classes, which are not click's)."""
+    types = [getattr(click.exceptions, name)]
+    try:
+        from typer._click import exceptions as vendored
+    except ImportError:  # typer uses click itself
+        vendored = None
+    if vendored is not None and hasattr(vendored, name):
+        types.append(getattr(vendored, name))
+    if name in ("Exit", "Abort") and hasattr(typer, name):
+        types.append(getattr(typer, name))
+    return tuple(dict.fromkeys(types))
+
+
+_EXIT = _exception_types("Exit")
+_CLICK_ERROR = _exception_types("ClickException")
+_ABORT = _exception_types("Abort")
+_INTERRUPTED = "interrupted: finished slices are kept in the cache; rerun to resume"
+
+
 def main(argv: Optional[List[str]] = None) -> int:
     """Console entry point; returns the exit code."""
     args = sys.argv[1:] if argv is None else argv
     try:
         rv = app(args=args, prog_name="securetrack", standalone_mode=False)
         return int(rv) if isinstance(rv, int) else 0
-    except click.exceptions.Exit as exc:
+    except _EXIT as exc:
         return exc.exit_code
-    except click.ClickException as exc:
+    except _CLICK_ERROR as exc:
         exc.show()
         return exc.exit_code
-    except (click.exceptions.Abort, KeyboardInterrupt):
-        err.print("interrupted: finished slices are kept in the cache; rerun to resume")
+    except (_Interrupted, KeyboardInterrupt, *_ABORT):
+        err.print(_INTERRUPTED)
         return 130
     except UserError as exc:
-        err.print(f"error: {exc}", markup=False)
+        err.print(f"error: {exc}")
         return exc.exit_code
     except Exception as exc:  # noqa: BLE001 - the one place unexpected errors are mapped
         if _STATE["debug"] or "--debug" in args:
             raise
         err.print(f"internal error: {type(exc).__name__}: {exc} (rerun with --debug for the "
-                  "traceback and please report it)", markup=False)
+                  "traceback and please report it)")
         return 1
 
 

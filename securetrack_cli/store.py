@@ -43,20 +43,29 @@ class Provenance:
     physics_sha256: str
 
 
+def prepare_output(path: str | os.PathLike) -> Path:
+    """Create the directory of an output file and check that the file can be written
+    there (raises UserError); returns the directory. Cheap: call it before long work."""
+    path = Path(path)
+    directory = path.parent if str(path.parent) else Path(".")
+    if path.is_dir():
+        raise UserError(f"{path}: is a directory, not an output file")
+    try:
+        directory.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UserError(f"{directory}: cannot create output directory "
+                        f"({exc.strerror or exc})") from None
+    if not os.access(directory, os.W_OK):
+        raise UserError(f"{directory}: output directory is not writable")
+    return directory
+
+
 @contextlib.contextmanager
 def atomic_h5(path: str | os.PathLike, provenance: Provenance) -> Iterator[h5py.File]:
     """Open a new HDF5 file at a temporary name beside ``path``; rename it into place on
     success, delete it on any error. Root provenance attributes are written first."""
     path = Path(path)
-    directory = path.parent if str(path.parent) else Path(".")
-    try:
-        directory.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise UserError(f"{directory}: cannot create output directory ({exc.strerror})") from None
-    if path.is_dir():
-        raise UserError(f"{path}: is a directory, not an output file")
-    if not os.access(directory, os.W_OK):
-        raise UserError(f"{directory}: output directory is not writable")
+    directory = prepare_output(path)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=directory)
     os.close(fd)
     try:
