@@ -201,7 +201,14 @@ def show(file: Path = typer.Argument(..., help="A securetrack HDF5 file."),
         sim_attrs = dict(f[SIMULATE_GROUP].attrs) if SIMULATE_GROUP in f else None
         policies = ({k: dict(v.attrs) for k, v in f[SIMULATE_GROUP].items()
                      if hasattr(v, "keys")} if sim_attrs is not None else {})
-    cfg = yaml.safe_load(info.config_yaml) or {}
+    try:
+        cfg = yaml.safe_load(info.config_yaml)
+    except yaml.YAMLError:
+        raise UserError(f"{file}: damaged securetrack file (the 'config' attribute is not "
+                        "valid YAML)") from None
+    if not isinstance(cfg, dict):
+        raise UserError(f"{file}: damaged securetrack file (the 'config' attribute is not a "
+                        "mapping)")
     out.print(f"file       {file}", markup=False)
     out.print(f"scenario   {cfg.get('name', '?')}", markup=False)
     out.print(f"version    securetrack {info.version}", markup=False)

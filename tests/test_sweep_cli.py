@@ -624,6 +624,16 @@ def test_show_check_detects_flipped_byte(capsys, dataset):
     assert "checksums  ok" not in out
 
 
+@pytest.mark.parametrize("config", ["name: [unclosed", "- a list"])
+def test_show_damaged_config_attribute(capsys, config):
+    rc, _, err = run(capsys, "sweep", write("tiny.yaml", TINY), "-q", "-j", "1")
+    assert rc == 0, err
+    with h5py.File("results/tiny.h5", "a") as f:
+        f.attrs["config"] = config
+    rc, out, err = run(capsys, "show", "results/tiny.h5")
+    assert_one_line_error(rc, out, err, "results/tiny.h5", "'config' attribute")
+
+
 def test_validate_good_config(capsys):
     cfg = write("tiny.yaml", TINY)
     rc, out, err = run(capsys, "validate", cfg)
