@@ -201,7 +201,7 @@ def open_result(path: str | os.PathLike) -> Iterator[tuple[h5py.File, ResultFile
                           _text(attrs["config"]), _text(attrs["config_sha256"]),
                           _text(attrs.get("physics_sha256", "")), groups)
         yield f, info
-    except (OSError, KeyError, ValueError, TypeError) as exc:
+    except (OSError, RuntimeError, KeyError, ValueError, TypeError) as exc:  # h5py: damaged
         raise UserError(f"{path}: damaged securetrack file ({exc})") from None
     finally:
         f.close()
@@ -215,7 +215,7 @@ def read_checked(ds: h5py.Dataset, path: Path) -> np.ndarray:
     """Read a dataset and verify its sha256 attribute (and fletcher32 via HDF5)."""
     try:
         data = ds[()]
-    except OSError as exc:
+    except (OSError, RuntimeError) as exc:
         raise UserError(f"{path}: {ds.name}: damaged data ({exc})") from None
     want = ds.attrs.get("sha256")
     if want is None:

@@ -204,3 +204,30 @@ def test_resolve_cache_dir_precedence(tmp_path, monkeypatch):
     assert resolve_cache_dir(tmp_path / "opt") == tmp_path / "opt"
     monkeypatch.setenv(store.CACHE_ENV, "")
     assert resolve_cache_dir(None) == Path("results") / ".cache"
+
+
+def test_h5py_runtime_errors_are_user_errors(tmp_path, monkeypatch):
+    """Damaged metadata can make h5py raise RuntimeError (e.g. 'bad heap free list')."""
+    path = tmp_path / "f.h5"
+    with atomic_h5(path, PROV) as f:
+        write_dataset(f.create_group("sweep"), "a", np.arange(3.0))
+
+    def broken(self, name):
+        raise RuntimeError("Unable to synchronously check link existence (bad heap free list)")
+
+    monkeypatch.setattr(h5py.Group, "__contains__", broken)
+    with pytest.raises(UserError, match="damaged securetrack file"):
+        with open_result(path):
+            pass
+
+
+def test_read_checked_maps_runtime_error(tmp_path):
+    class Broken:
+        name = "/sweep/J"
+        attrs = {"sha256": "0" * 64}
+
+        def __getitem__(self, key):
+            raise RuntimeError("Can't synchronously read data")
+
+    with pytest.raises(UserError, match="/sweep/J: damaged data"):
+        read_checked(Broken(), tmp_path / "f.h5")
