@@ -229,6 +229,15 @@ def show(file: Path = typer.Argument(..., help="A securetrack HDF5 file."),
                       markup=False)
     if check:
         names = verify_file(file)
+        from .config import parse_config
+
+        try:
+            recorded = parse_config(cfg, f"{file}: config attribute").config_sha256()
+        except UserError:
+            recorded = None
+        if recorded != info.config_sha256:
+            raise UserError(f"{file}: the 'config' attribute does not match config_sha256: "
+                            "the file is damaged")
         out.print(f"checksums  ok ({len(names)} datasets)", markup=False)
 
 

@@ -634,6 +634,19 @@ def test_show_damaged_config_attribute(capsys, config):
     assert_one_line_error(rc, out, err, "results/tiny.h5", "'config' attribute")
 
 
+def test_show_check_verifies_config_sha256(capsys):
+    rc, _, err = run(capsys, "sweep", write("tiny.yaml", TINY), "-q", "-j", "1")
+    assert rc == 0, err
+    with h5py.File("results/tiny.h5", "a") as f:
+        text = f.attrs["config"]
+        assert "mass: 0.468" in text
+        f.attrs["config"] = text.replace("mass: 0.468", "mass: 0.469")
+    rc, out, err = run(capsys, "show", "results/tiny.h5")
+    assert rc == 0, err  # still readable without --check
+    rc, out, err = run(capsys, "show", "results/tiny.h5", "--check")
+    assert_one_line_error(rc, out, err, "results/tiny.h5", "config_sha256")
+
+
 def test_validate_good_config(capsys):
     cfg = write("tiny.yaml", TINY)
     rc, out, err = run(capsys, "validate", cfg)
