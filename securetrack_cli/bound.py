@@ -38,7 +38,6 @@ from itertools import product
 
 import numpy as np
 
-from .chain import stationary_distribution
 
 #: Value-iteration bound beyond which (with no stabilising gains found) J is +inf.
 DIVERGENCE_RATIO = 1e12
