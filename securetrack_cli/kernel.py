@@ -267,20 +267,30 @@ def _evaluate(y, pis, p, q, alpha, wait, a, w, c, v1, v2, ad, sd, iu0, iu1, chec
 @njit(cache=True)
 def _newton(z, pis, p, q, alpha, wait, a, w, c, v1, v2, ad, sd, iu0, iu1, margin, lam_w,
             gram, s_total, tol):
-    """Policy iteration from a certified Z; (J, Z, converged)."""
+    """Policy iteration from a certified Z; (J, Z, converged).
+
+    J decreases monotonically and quadratically: with d_k = J_{k-1} - J_k, the next
+    decrease is about d_k^3 / d_{k-1}^2. Stop when that predicted remaining error is below
+    tol / 10 (relative), or when a step changes J by at most tol.
+    """
     j = _trace(z, p, q, wait, pis[2], gram, s_total)
+    d_prev = np.inf
     for _ in range(_MAX_NEWTON):
         znew, ok = _evaluate(z, pis, p, q, alpha, wait, a, w, c, v1, v2, ad, sd, iu0, iu1,
                              False, margin, lam_w)
         jnew = _trace(znew, p, q, wait, pis[2], gram, s_total)
         if not ok or not np.isfinite(jnew) or jnew > j * (1 + 1e-8):
             return np.nan, z, False
-        if abs(j - jnew) <= tol * abs(jnew):
+        d = abs(j - jnew)
+        done = d <= tol * abs(jnew)
+        if not done and d < 0.1 * d_prev and np.isfinite(d_prev):
+            done = d * d * d <= 0.1 * tol * abs(jnew) * d_prev * d_prev
+        if done:
             for m in range(3):
                 if pis[m] > 0.0 and not _posdef_above(znew[m], margin * pis[m] * lam_w):
                     return np.nan, z, False
             return jnew, znew, True
-        z, j = znew, jnew
+        z, j, d_prev = znew, jnew, d
     return np.nan, z, False
 
 

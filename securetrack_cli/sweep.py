@@ -92,6 +92,9 @@ def run_sweep(scenario: Scenario, cache: SliceCache | None = None, n_jobs: int =
     if progress:
         progress(done, total)
     if todo:
+        from . import kernel
+
+        kernel.warmup()  # compile/load once here, so workers only load the on-disk cache
         problem = scenario.problem()
         _ = problem.blocks  # decouple once here, not in every worker task
         for (i, k, key), value in _run_parallel(problem, scenario, todo, n_jobs, backend):
