@@ -269,28 +269,30 @@ def _newton(z, pis, p, q, alpha, wait, a, w, c, v1, v2, ad, sd, iu0, iu1, margin
             gram, s_total, tol):
     """Policy iteration from a certified Z; (J, Z, converged).
 
-    J decreases monotonically and quadratically: with d_k = J_{k-1} - J_k, the next
-    decrease is about d_k^3 / d_{k-1}^2. Stop when that predicted remaining error is below
-    tol / 10 (relative), or when a step changes J by at most tol.
+    J decreases monotonically. Stop when a step changes J by at most tol (relative), or
+    earlier when the quadratic regime is evident: with relative decrements r_k, the last
+    two steps satisfy r_{k-1} <= 1e-2 and r_k <= 100 r_{k-1}^2, so the next decrement,
+    about 100 r_k^2, is below tol / 10. (A step from far away can be small by luck; the
+    two-step test does not trust a single small step.)
     """
     j = _trace(z, p, q, wait, pis[2], gram, s_total)
-    d_prev = np.inf
+    r_prev = np.inf
     for _ in range(_MAX_NEWTON):
         znew, ok = _evaluate(z, pis, p, q, alpha, wait, a, w, c, v1, v2, ad, sd, iu0, iu1,
                              False, margin, lam_w)
         jnew = _trace(znew, p, q, wait, pis[2], gram, s_total)
         if not ok or not np.isfinite(jnew) or jnew > j * (1 + 1e-8):
             return np.nan, z, False
-        d = abs(j - jnew)
-        done = d <= tol * abs(jnew)
-        if not done and d < 0.1 * d_prev and np.isfinite(d_prev):
-            done = d * d * d <= 0.1 * tol * abs(jnew) * d_prev * d_prev
+        r = abs(j - jnew) / abs(jnew)
+        done = r <= tol
+        if not done and r_prev <= 1e-2 and r <= 100.0 * r_prev * r_prev:
+            done = 100.0 * r * r <= 0.1 * tol
         if done:
             for m in range(3):
                 if pis[m] > 0.0 and not _posdef_above(znew[m], margin * pis[m] * lam_w):
                     return np.nan, z, False
             return jnew, znew, True
-        z, j, d_prev = znew, jnew, d
+        z, j, r_prev = znew, jnew, r
     return np.nan, z, False
 
 

@@ -180,3 +180,26 @@ def test_paper_optima_regimes():
         assert (p0, q0) == (0.0, 1.0)   # no attack: always GPS
         p1, q1, _ = optimum(j_est_grid(PAPER, wait, 1.0, g, g), g, g)
         assert (p1, q1) == (1.0, 0.0)   # GPS always jammed: always camera
+
+
+def small_noise_problem():
+    # physically sized noises (configs/nonlinear-demo.yaml): Newton starts far from the
+    # fixed point (first certified gains are tiny), so its early steps are not quadratic
+    w = np.diag([1e-2, 1e-2, 1e-2, 1e-6, 1e-6, 1e-6] * 2)
+    return EstimationProblem(A, w, np.eye(12), 1e-2 * np.eye(12), 4e-2 * np.eye(12))
+
+
+def test_cold_start_far_from_fixed_point_is_not_stopped_early():
+    prob = small_noise_problem()
+    for v, (p, q) in ((prob.v_camera, (1.0, 0.0)), (prob.v_gps, (0.0, 1.0))):
+        dare = np.trace(scipy.linalg.solve_discrete_are(A.T, np.eye(12), prob.w, v))
+        # one point per call: no warm start
+        assert j_est(p, q, 0.0, 0, prob) == pytest.approx(dare, rel=1e-9)
+    for p, q, alpha, wait in [(0.3, 0.6, 0.4, 0), (0.7, 0.2, 0.9, 2), (0.05, 0.9, 0.2, 1)]:
+        ref = j_est_reference(prob, p, q, alpha, wait, tol=1e-12)
+        assert j_est(p, q, alpha, wait, prob) == pytest.approx(ref, rel=1e-7)
+    # the same points in one call (warm starts between unrelated points) agree too
+    pts = np.array([[1.0, 0.0], [0.0, 1.0], [0.3, 0.6], [1.0, 0.0]])
+    got = j_est_points(prob, 0, 0.4, pts[:, 0], pts[:, 1])
+    one = [j_est(p, q, 0.4, 0, prob) for p, q in pts]
+    np.testing.assert_allclose(got, one, rtol=1e-9)

@@ -70,8 +70,11 @@ def run(capsys, *args: str) -> tuple[int, str, str]:
 
 
 def env() -> dict[str, str]:
+    # subprocesses import the same copy of the package as this process (installed or the
+    # source tree), so they share its compiled-kernel cache (see conftest.py)
     e = dict(os.environ)
-    e["PYTHONPATH"] = str(ROOT) + os.pathsep + e.get("PYTHONPATH", "")
+    pkg_root = Path(cli.__file__).resolve().parents[1]
+    e["PYTHONPATH"] = str(pkg_root) + os.pathsep + e.get("PYTHONPATH", "")
     e.pop(CACHE_ENV, None)
     return e
 
