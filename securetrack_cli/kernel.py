@@ -147,22 +147,6 @@ def _h(y, pi, a, w, c, r):
 
 
 @njit(cache=True)
-def _vech_op(phi, iu0, iu1):
-    """Matrix of Y -> Phi Y Phi' acting on vech(Y), (s, s)."""
-    s = iu0.shape[0]
-    op = np.empty((s, s))
-    for a_ in range(s):
-        i, k = iu0[a_], iu1[a_]
-        for b_ in range(s):
-            j, l = iu0[b_], iu1[b_]
-            val = phi[i, j] * phi[k, l]
-            if j != l:
-                val += phi[i, l] * phi[k, j]
-            op[a_, b_] = val
-    return op
-
-
-@njit(cache=True)
 def _weights(p, q, alpha):
     w1 = np.array([(1 - p) * (1 - alpha), (1 - p) * (1 - alpha), q * (1 - alpha)])
     w2 = np.array([(1 - p) * alpha, (1 - p) * alpha, q * alpha])
@@ -205,58 +189,134 @@ def _trace(y, p, q, wait, pic, gram, s_total):
 
 
 @njit(cache=True)
+def _lu_solve_inplace(m, v):
+    """Solve m x = v for a vector v by partial pivoting, destroying m; x is left in v."""
+    k = m.shape[0]
+    for col in range(k):
+        piv = col
+        best = abs(m[col, col])
+        for r in range(col + 1, k):
+            if abs(m[r, col]) > best:
+                best = abs(m[r, col])
+                piv = r
+        if not (best > 0.0) or not np.isfinite(best):
+            return False
+        if piv != col:
+            for j in range(col, k):
+                tmp = m[col, j]
+                m[col, j] = m[piv, j]
+                m[piv, j] = tmp
+            tmp = v[col]
+            v[col] = v[piv]
+            v[piv] = tmp
+        inv = 1.0 / m[col, col]
+        for r in range(col + 1, k):
+            f = m[r, col] * inv
+            if f != 0.0:
+                for j in range(col + 1, k):
+                    m[r, j] -= f * m[col, j]
+                v[r] -= f * v[col]
+    for col in range(k - 1, -1, -1):
+        acc = v[col]
+        for j in range(col + 1, k):
+            acc -= m[col, j] * v[j]
+        v[col] = acc / m[col, col]
+    return True
+
+
+@njit(cache=True)
+def _gain_from(cyc, cya, pi, r):
+    """K = (C Y A')' (C Y C' + pi R)^-1 from the shared products (pi -> 1 where pi = 0)."""
+    pis = pi if pi > 0.0 else 1.0
+    x, ok = _solve(cyc + pis * r, cya)
+    return _transpose(x)
+
+
+@njit(cache=True)
+def _put_vech_op(t, row0, col0, phi, wt, iu0, iu1):
+    """t[row0 + a, col0 + b] -= wt * (matrix of Y -> Phi Y Phi' on vech), in place."""
+    s = iu0.shape[0]
+    for a_ in range(s):
+        i, k = iu0[a_], iu1[a_]
+        for b_ in range(s):
+            j, l = iu0[b_], iu1[b_]
+            val = phi[i, j] * phi[k, l]
+            if j != l:
+                val += phi[i, l] * phi[k, j]
+            t[row0 + a_, col0 + b_] -= wt * val
+
+
+@njit(cache=True)
+def _add_noise(const, wt, w, k, r):
+    """const += wt * (W + K R K'), in place."""
+    n, b = k.shape
+    kr = _mm(k, r)
+    for i in range(n):
+        for j in range(n):
+            acc = w[i, j]
+            for t in range(b):
+                acc += kr[i, t] * k[j, t]
+            const[i, j] += wt * acc
+
+
+@njit(cache=True)
 def _evaluate(y, pis, p, q, alpha, wait, a, w, c, v1, v2, ad, sd, iu0, iu1, check,
               margin, lam_w):
-    """Policy evaluation at the gains optimal for Y: the linear eq. (22). (Z, ok)."""
+    """Policy evaluation at the gains optimal for Y: the linear eq. (22). (Z, ok).
+
+    Builds (I - T) z = rhs on vech(Y_1), vech(Y_2), vech(Y_m) directly (few temporaries:
+    for 2 x 2 and 4 x 4 blocks allocation, not arithmetic, was the cost).
+    """
     n = a.shape[0]
     s = iu0.shape[0]
     w1, w2, wm = _weights(p, q, alpha)
-    t = np.zeros((3 * s, 3 * s))
+    lhs = np.zeros((3 * s, 3 * s))
     rhs = np.zeros(3 * s)
-    const = np.zeros((n, n))
-    a_op = _vech_op(a, iu0, iu1)
+    const1 = np.zeros((n, n))
+    constm = np.zeros((n, n))
     for i in range(3):
-        k = _gain(y[i], pis[i], a, c, v1)
-        phi = a - _mm(k, c)
-        t[0:s, i * s:(i + 1) * s] = w1[i] * _vech_op(phi, iu0, iu1)
-        const += w1[i] * pis[i] * (w + _mmt(k, v1, k))
-        t[s:2 * s, i * s:(i + 1) * s] = w2[i] * a_op
-    for e in range(s):
-        rhs[e] = const[iu0[e], iu1[e]]
-        rhs[s + e] = pis[1] * w[iu0[e], iu1[e]]
-    const = np.zeros((n, n))
-    if wait == 0:
-        for i in range(3):
-            k = _gain(y[i], pis[i], a, c, v2)
-            phi = a - _mm(k, c)
-            t[2 * s:, i * s:(i + 1) * s] = wm[i] * _vech_op(phi, iu0, iu1)
-            const += wm[i] * pis[i] * (w + _mmt(k, v2, k))
-    else:
+        cy = _mm(c, y[i])
+        cyc = _mm_t(cy, c)
+        cya = _mm_t(cy, a)
+        k = _gain_from(cyc, cya, pis[i], v1)
+        _put_vech_op(lhs, 0, i * s, a - _mm(k, c), w1[i], iu0, iu1)
+        _add_noise(const1, w1[i] * pis[i], w, k, v1)
+        _put_vech_op(lhs, s, i * s, a, w2[i], iu0, iu1)
+        if wait == 0:
+            k = _gain_from(cyc, cya, pis[i], v2)
+            _put_vech_op(lhs, 2 * s, i * s, a - _mm(k, c), wm[i], iu0, iu1)
+            _add_noise(constm, wm[i] * pis[i], w, k, v2)
+    if wait > 0:
         pre = _mmt(ad, _m_matrix(y, p, q), ad) + pis[2] * sd
-        k = _gain(pre, pis[2], a, c, v2)
+        cy = _mm(c, pre)
+        k = _gain_from(_mm_t(cy, c), _mm_t(cy, a), pis[2], v2)
         phi = a - _mm(k, c)
-        op = _vech_op(_mm(phi, ad), iu0, iu1)
+        psi = _mm(phi, ad)
         for i in range(3):
-            t[2 * s:, i * s:(i + 1) * s] = wm[i] * op
-        const = pis[2] * (_mmt(phi, sd, phi) + w + _mmt(k, v2, k))
+            _put_vech_op(lhs, 2 * s, i * s, psi, wm[i], iu0, iu1)
+        constm = _mmt(phi, sd, phi)
+        _add_noise(constm, 1.0, w, k, v2)
+        constm *= pis[2]
     for e in range(s):
-        rhs[2 * s + e] = const[iu0[e], iu1[e]]
-    for j in range(3):  # transient modes: Y_j = 0 exactly
-        if pis[j] == 0.0:
-            t[j * s:(j + 1) * s, :] = 0.0
+        rhs[e] = const1[iu0[e], iu1[e]]
+        rhs[s + e] = pis[1] * w[iu0[e], iu1[e]]
+        rhs[2 * s + e] = constm[iu0[e], iu1[e]]
+    for j in range(3):
+        if pis[j] == 0.0:  # transient mode: Y_j = 0 exactly
+            lhs[j * s:(j + 1) * s, :] = 0.0
             rhs[j * s:(j + 1) * s] = 0.0
-    lhs = np.eye(3 * s) - t
-    z2, ok = _solve(lhs, rhs.reshape(3 * s, 1))
-    z = z2[:, 0]
+    for e in range(3 * s):
+        lhs[e, e] += 1.0
     out = np.zeros((3, n, n))
-    if not ok:
+    if not _lu_solve_inplace(lhs, rhs):
         return out, False
     for j in range(3):
         for e in range(s):
-            out[j, iu0[e], iu1[e]] = z[j * s + e]
-            out[j, iu1[e], iu0[e]] = z[j * s + e]
-    if not np.all(np.isfinite(out)):
-        return out, False
+            val = rhs[j * s + e]
+            if not np.isfinite(val):
+                return out, False
+            out[j, iu0[e], iu1[e]] = val
+            out[j, iu1[e], iu0[e]] = val
     if check:
         for j in range(3):
             if pis[j] > 0.0 and not _posdef_above(out[j], margin * pis[j] * lam_w):
