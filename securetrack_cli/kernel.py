@@ -69,11 +69,8 @@ def _mmt(x, y, z):
 @njit(cache=True)
 def _gain(y, pi, a, c, r):
     """K = A Y C' (C Y C' + pi R)^-1 (pi -> 1 where pi = 0: then Y = 0 and K = 0)."""
-    pis = pi if pi > 0.0 else 1.0
-    s = _mmt(c, y, c) + pis * r
-    cya = _mmt(c, y, a)
-    x, ok = _solve(s, cya)
-    return _transpose(x)
+    cy = _mm(c, y)
+    return _gain_from(_mm_t(cy, c), _mm_t(cy, a), pi, r)
 
 
 @njit(cache=True)
@@ -226,7 +223,7 @@ def _lu_solve_inplace(m, v):
 
 @njit(cache=True)
 def _gain_from(cyc, cya, pi, r):
-    """K = (C Y A')' (C Y C' + pi R)^-1 from the shared products (pi -> 1 where pi = 0)."""
+    """K from the products C Y C' and C Y A' (shared by the GPS and camera gains)."""
     pis = pi if pi > 0.0 else 1.0
     x, ok = _solve(cyc + pis * r, cya)
     return _transpose(x)
