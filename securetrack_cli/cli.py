@@ -21,7 +21,7 @@ from rich.progress import (BarColumn, MofNCompleteColumn, Progress, ProgressColu
                            TextColumn, TimeElapsedColumn, TimeRemainingColumn)
 from rich.text import Text
 
-from . import __version__
+from . import __version__, parallel
 from .errors import UserError
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, rich_markup_mode=None,
@@ -111,6 +111,16 @@ def _cache(no_cache: bool, cache_dir: Optional[Path]):
                       on_damaged=lambda msg: err.print(f"warning: {msg}"))
 
 
+_BACKEND_HELP = ("Where the work runs: loky (local processes, the default), threading, or dask "
+                 "(a Dask cluster: --scheduler, else $SECURETRACK_SCHEDULER, else a local one "
+                 "with --jobs workers).")
+_SCHEDULER_HELP = "Dask scheduler address, e.g. tcp://host:8786 (implies --backend dask)."
+
+
+def _log(quiet: bool):
+    return None if quiet else (lambda msg: err.print(msg))
+
+
 def _jobs(jobs: int) -> int:
     if jobs == 0 or jobs < -1:
         raise UserError(f"--jobs {jobs}: must be a positive number of workers or -1 (all cores)")
@@ -144,6 +154,8 @@ def sweep(
     no_cache: bool = typer.Option(False, "--no-cache", help="Neither read nor write the cache."),
     cache_dir: Optional[Path] = typer.Option(None, "--cache-dir", help="Cache directory (else $SECURETRACK_CACHE_DIR, else results/.cache)."),
     quiet: bool = typer.Option(False, "-q", "--quiet", help="No progress bar."),
+    backend: Optional[str] = typer.Option(None, "--backend", metavar="loky|threading|dask", help=_BACKEND_HELP),
+    scheduler: Optional[str] = typer.Option(None, "--scheduler", metavar="ADDRESS", help=_SCHEDULER_HELP),
 ) -> None:
     """Evaluate the bound J_est(p, q) over the p-q grid for every (D, alpha); write HDF5."""
     from .store import Provenance, atomic_h5, prepare_output, write_sweep
@@ -153,16 +165,18 @@ def sweep(
     path = _output_path(output, scenario.name)
     cache = _cache(no_cache, cache_dir)
     n_jobs = _jobs(jobs)
+    parallel.resolve_backend(backend, scheduler)  # a bad option fails now
     prepare_output(path)  # a bad -o fails now, not after the whole sweep
     start = time.perf_counter()
     bar, update = _progress(quiet, "sweep")
-    if bar is not None:
-        bar.start()
-    try:
-        result = run_sweep(scenario, cache=cache, n_jobs=n_jobs, force=force, progress=update)
-    finally:
+    with parallel.session(backend, scheduler, n_jobs, log=_log(quiet)) as n_jobs:
         if bar is not None:
-            bar.stop()
+            bar.start()
+        try:
+            result = run_sweep(scenario, cache=cache, n_jobs=n_jobs, force=force, progress=update)
+        finally:
+            if bar is not None:
+                bar.stop()
     prov = Provenance(scenario.to_yaml(), scenario.config_sha256(), scenario.physics_sha256())
     with atomic_h5(path, prov) as f:
         write_sweep(f, result.alpha, result.wait, result.p, result.q, result.J,
@@ -217,6 +231,8 @@ def simulate(
     output: Optional[Path] = typer.Option(None, "-o", "--output", help="Output HDF5 (default results/<name>-simulate.h5)."),
     jobs: int = typer.Option(-1, "-j", "--jobs", help="Parallel workers (-1: all cores)."),
     quiet: bool = typer.Option(False, "-q", "--quiet", help="No progress bar."),
+    backend: Optional[str] = typer.Option(None, "--backend", metavar="loky|threading|dask", help=_BACKEND_HELP),
+    scheduler: Optional[str] = typer.Option(None, "--scheduler", metavar="ADDRESS", help=_SCHEDULER_HELP),
 ) -> None:
     """Monte Carlo closed-loop LQG tracking of the circle under GPS denial of service."""
     import dataclasses
@@ -236,6 +252,7 @@ def simulate(
     if plant is not None and plant not in ("linear", "nonlinear"):
         raise UserError(f"--plant {plant!r}: must be linear or nonlinear")
     n_jobs = _jobs(jobs)
+    parallel.resolve_backend(backend, scheduler)  # a bad option fails now
     scenario = _load(config)
     sim = scenario.simulation
     overrides = {k: v for k, v in (("runs", runs), ("seed", seed), ("plant", plant)) if v is not None}
@@ -264,14 +281,15 @@ def simulate(
         done[0] += k
         update(done[0], sim.runs)
 
-    if bar is not None:
-        bar.start()
-    try:
-        result = run_policies(inputs, policies, alpha, wait, sim.runs, sim.seed, sim.plant,
-                              n_jobs=n_jobs, progress=step)
-    finally:
+    with parallel.session(backend, scheduler, n_jobs, log=_log(quiet)) as n_jobs:
         if bar is not None:
-            bar.stop()
+            bar.start()
+        try:
+            result = run_policies(inputs, policies, alpha, wait, sim.runs, sim.seed, sim.plant,
+                                  n_jobs=n_jobs, progress=step)
+        finally:
+            if bar is not None:
+                bar.stop()
     attrs = dict(alpha=float(alpha), wait=int(wait), runs=int(sim.runs),
                  steps=int(inputs.steps), seed=int(sim.seed), plant=sim.plant,
                  sample_time=float(inputs.sample_time))

@@ -480,7 +480,9 @@ def run_policies(inputs: SimulationInputs, policies: dict[str, tuple[float, floa
            for name in policies}
     bounds = [(lo, min(lo + chunk_runs, runs)) for lo in range(0, runs, chunk_runs)]
     args = (inputs, tracker, policies, float(alpha), wait, int(seed), runs)
-    if n_jobs == 1 or len(bounds) == 1:
+    from .parallel import run_in_process
+
+    if run_in_process(n_jobs, len(bounds)):
         results = (_chunk_job(*args, lo, hi, plant) for lo, hi in bounds)
     else:
         from joblib import Parallel, delayed

@@ -122,7 +122,9 @@ def _run_parallel(problem: EstimationProblem, scenario: Scenario,
     q = np.asarray(scenario.q, dtype=float)
     calls = ((problem, task, int(scenario.wait[task[0]]), float(scenario.alpha[task[1]]), p, q,
               scenario.tol, scenario.max_iter) for task in todo)
-    if n_jobs == 1 or len(todo) == 1:
+    from .parallel import run_in_process
+
+    if run_in_process(n_jobs, len(todo)):
         for args in calls:
             yield _slice_task(*args)
         return

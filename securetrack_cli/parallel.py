@@ -1,0 +1,156 @@
+"""Where the parallel work runs: joblib's loky or threading backend, or a Dask cluster.
+
+``session(backend, scheduler, n_jobs)`` is a context manager around a sweep or a Monte
+Carlo run. Inside it, every ``joblib.Parallel`` without an explicit backend uses the chosen
+one (``joblib.parallel_config``). With ``dask`` it connects a ``distributed.Client`` to the
+scheduler at ``scheduler`` (else ``$SECURETRACK_SCHEDULER``), or, without an address, starts
+a ``LocalCluster`` (processes, one thread each, ``n_jobs`` workers or one per core), and
+refuses workers that run another securetrack version. The parent process still receives
+every result and does all I/O (files, cache); workers only compute and return arrays.
+"""
+from __future__ import annotations
+
+import contextlib
+import contextvars
+import os
+from typing import Iterator
+
+from .errors import UserError
+
+BACKENDS = ("loky", "threading", "dask")
+SCHEDULER_ENV = "SECURETRACK_SCHEDULER"
+#: Seconds to wait for a scheduler to answer (an unreachable one is an error after this).
+CONNECT_TIMEOUT = 5.0
+#: Seconds to wait for at least one worker on a scheduler that has none yet.
+WORKER_TIMEOUT = 30.0
+INSTALL_HINT = "pip install 'securetrack[dask]'"
+
+_REMOTE: contextvars.ContextVar[bool] = contextvars.ContextVar("securetrack_remote",
+                                                                default=False)
+
+
+def run_in_process(n_jobs: int, n_tasks: int) -> bool:
+    """Whether to skip joblib and run the tasks here, one after another.
+
+    True for ``n_jobs == 1`` or a single task, unless a cluster session is active: then even
+    one task goes to the workers (that is what the user asked for).
+    """
+    if _REMOTE.get():
+        return False
+    return n_jobs == 1 or n_tasks == 1
+
+
+def resolve_backend(backend: str | None, scheduler: str | None) -> tuple[str, str | None]:
+    """(backend, scheduler address or None) from the options and the environment.
+
+    ``--scheduler`` alone implies ``dask``; ``--scheduler`` with another backend is an error;
+    ``$SECURETRACK_SCHEDULER`` is used only by the dask backend.
+    """
+    if backend is not None:
+        backend = backend.strip().lower()
+        if backend not in BACKENDS:
+            raise UserError(f"--backend {backend!r}: must be one of {', '.join(BACKENDS)}")
+    if scheduler is not None and not scheduler.strip():
+        raise UserError("--scheduler: empty address (e.g. tcp://host:8786)")
+    if backend is None:
+        backend = "dask" if scheduler is not None else "loky"
+    if backend != "dask":
+        if scheduler is not None:
+            raise UserError(f"--scheduler is only used by --backend dask (not {backend})")
+        return backend, None
+    try:
+        import distributed  # noqa: F401
+    except ImportError:
+        raise UserError("--backend dask needs dask.distributed, which is not installed: "
+                        f"{INSTALL_HINT}") from None
+    if scheduler is None:
+        scheduler = os.environ.get(SCHEDULER_ENV, "").strip() or None
+    return backend, scheduler
+
+
+@contextlib.contextmanager
+def session(backend: str | None, scheduler: str | None, n_jobs: int,
+            log=None) -> Iterator[int]:
+    """Run the body on the chosen backend; yields the ``n_jobs`` to pass to joblib."""
+    from joblib import parallel_config
+
+    backend, scheduler = resolve_backend(backend, scheduler)
+    if backend != "dask":
+        with parallel_config(backend=backend):
+            yield n_jobs
+        return
+    with _dask_client(scheduler, n_jobs, log) as client:
+        token = _REMOTE.set(True)
+        try:
+            with parallel_config(backend="dask", client=client):
+                yield -1  # the cluster decides how many tasks run at once
+        finally:
+            _REMOTE.reset(token)
+
+
+@contextlib.contextmanager
+def _dask_client(scheduler: str | None, n_jobs: int, log):
+    import distributed
+
+    cluster = None
+    if scheduler is None:
+        n_workers = n_jobs if n_jobs > 0 else (os.cpu_count() or 1)
+        cluster = distributed.LocalCluster(n_workers=n_workers, threads_per_worker=1,
+                                           processes=True, host="127.0.0.1",
+                                           dashboard_address=None)
+        address = cluster.scheduler_address
+    else:
+        address = scheduler
+    try:
+        try:
+            client = distributed.Client(address, timeout=CONNECT_TIMEOUT,
+                                        set_as_default=False)
+        except (OSError, TimeoutError) as exc:
+            raise UserError(f"--scheduler {address}: cannot reach the Dask scheduler within "
+                            f"{CONNECT_TIMEOUT:g} s ({type(exc).__name__}: {exc}); start it with "
+                            "'dask scheduler' and check the address") from None
+        except ValueError as exc:  # e.g. an unknown protocol
+            raise UserError(f"--scheduler {address}: not a scheduler address ({exc}); "
+                            "expected e.g. tcp://host:8786") from None
+        try:
+            check_workers(client, address)
+            if log is not None:
+                n = len(client.scheduler_info(n_workers=-1)["workers"])
+                where = "local cluster " if cluster is not None else "scheduler "
+                log(f"dask: {where}{address}, {n} worker{'s' if n != 1 else ''}")
+            yield client
+        finally:
+            client.close()
+    finally:
+        if cluster is not None:
+            cluster.close()
+
+
+def worker_version() -> str:
+    """The securetrack version this process imports (run on every worker)."""
+    import securetrack_cli
+
+    return securetrack_cli.__version__
+
+
+def check_workers(client, address: str) -> None:
+    """Wait for a worker; refuse workers that cannot import securetrack or run another version."""
+    from . import __version__
+
+    try:
+        client.wait_for_workers(1, timeout=WORKER_TIMEOUT)
+    except (OSError, TimeoutError):
+        raise UserError(f"--scheduler {address}: no Dask worker connected within "
+                        f"{WORKER_TIMEOUT:g} s; start some with 'dask worker {address}'") from None
+    versions = client.run(worker_version, on_error="return")
+    bad = {}
+    for worker, version in sorted(versions.items()):
+        if isinstance(version, BaseException):
+            bad[worker] = f"cannot import securetrack ({type(version).__name__}: {version})"
+        elif version != __version__:
+            bad[worker] = f"securetrack {version}"
+    if bad:
+        listing = "; ".join(f"{w}: {v}" for w, v in bad.items())
+        raise UserError(f"--scheduler {address}: workers differ from this securetrack "
+                        f"{__version__}: {listing}; install the same version on every worker "
+                        f"({INSTALL_HINT})")
