@@ -101,6 +101,14 @@ def _dask_client(scheduler: str | None, n_jobs: int, log):
         address = cluster.scheduler_address
     else:
         address = scheduler
+        try:  # before Client(): a half-built Client hangs 10 s in __del__ on a bad scheme
+            from distributed.comm import parse_address
+            from distributed.comm.registry import get_backend
+
+            get_backend(parse_address(address)[0])
+        except (ValueError, TypeError) as exc:
+            raise UserError(f"--scheduler {address}: not a scheduler address ({exc}); "
+                            "expected e.g. tcp://host:8786") from None
     try:
         try:
             client = distributed.Client(address, timeout=CONNECT_TIMEOUT,
@@ -143,14 +151,16 @@ def check_workers(client, address: str) -> None:
         raise UserError(f"--scheduler {address}: no Dask worker connected within "
                         f"{WORKER_TIMEOUT:g} s; start some with 'dask worker {address}'") from None
     versions = client.run(worker_version, on_error="return")
-    bad = {}
+    info = client.scheduler_info(n_workers=-1).get("workers", {})
+    bad = []
     for worker, version in sorted(versions.items()):
+        name = info.get(worker, {}).get("name")
+        label = worker if name in (None, worker) else f"{worker} ({name})"
         if isinstance(version, BaseException):
-            bad[worker] = f"cannot import securetrack ({type(version).__name__}: {version})"
+            bad.append(f"{label}: cannot import securetrack ({version})")
         elif version != __version__:
-            bad[worker] = f"securetrack {version}"
+            bad.append(f"{label}: securetrack {version}")
     if bad:
-        listing = "; ".join(f"{w}: {v}" for w, v in bad.items())
-        raise UserError(f"--scheduler {address}: workers differ from this securetrack "
-                        f"{__version__}: {listing}; install the same version on every worker "
-                        f"({INSTALL_HINT})")
+        raise UserError(f"--scheduler {address}: {len(bad)} of {len(versions)} workers do not "
+                        f"run this securetrack {__version__}: {'; '.join(bad)}; install "
+                        f"securetrack {__version__} on every worker")

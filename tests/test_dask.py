@@ -1,0 +1,176 @@
+"""`--backend dask`: sweeps and Monte Carlo on a real (loopback) Dask cluster.
+
+One LocalCluster (2 worker processes, 1 thread each) serves the whole module. Results must
+equal a local run bit for bit; a worker killed mid-sweep costs only its slices; an
+unreachable scheduler, a version mismatch and a missing dask are exit 2 with one line.
+"""
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import sys
+import threading
+import time
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+
+distributed = pytest.importorskip("distributed")
+
+import securetrack_cli  # noqa: E402
+from securetrack_cli import cli, parallel  # noqa: E402
+from securetrack_cli.store import CACHE_ENV  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+QUICK = ROOT / "configs" / "quick.yaml"
+# quick.yaml's physics and p-q grid with alpha in steps of 0.05: 42 slices, enough for a
+# worker to die while most of them are still to do.
+MANY = QUICK.read_text(encoding="utf-8").replace(
+    "name: quick", "name: many").replace("step: 0.1}\ngrid", "step: 0.05}\ngrid")
+
+
+@pytest.fixture(scope="module")
+def cluster():
+    with distributed.LocalCluster(n_workers=2, processes=True, threads_per_worker=1,
+                                  host="127.0.0.1", dashboard_address=None) as c:
+        with distributed.Client(c, set_as_default=False) as client:
+            client.wait_for_workers(2, timeout=60)
+            where = set(client.run(lambda: __import__("securetrack_cli").__file__).values())
+            assert where == {securetrack_cli.__file__}  # workers import this tree
+        yield c
+
+
+@pytest.fixture(autouse=True)
+def _isolate(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.delenv(CACHE_ENV, raising=False)
+    monkeypatch.delenv(parallel.SCHEDULER_ENV, raising=False)
+    monkeypatch.setitem(cli._STATE, "debug", False)
+
+
+def datasets(path) -> dict[str, np.ndarray]:
+    out = {}
+    with h5py.File(path, "r") as f:
+        f.visititems(lambda n, o: out.__setitem__(n, o[()]) if isinstance(o, h5py.Dataset)
+                     else None)
+    return out
+
+
+def assert_same(a, b) -> None:
+    da, db = datasets(a), datasets(b)
+    assert da.keys() == db.keys()
+    for name in da:
+        assert np.array_equal(da[name], db[name], equal_nan=True), name
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_sweep_on_cluster_equals_local_run(cluster, capsys):
+    assert cli.main(["sweep", str(QUICK), "--no-cache", "-q", "-j", "2", "-o", "local.h5"]) == 0
+    assert cli.main(["sweep", str(QUICK), "--no-cache", "-q", "-o", "dask.h5",
+                     "--backend", "dask", "--scheduler", cluster.scheduler_address]) == 0
+    assert_same("local.h5", "dask.h5")
+    assert "22 computed" in capsys.readouterr().out
+
+
+def test_scheduler_from_environment(cluster, capsys, monkeypatch):
+    monkeypatch.setenv(parallel.SCHEDULER_ENV, cluster.scheduler_address)
+    assert cli.main(["sweep", str(QUICK), "--no-cache", "-o", "env.h5", "--backend", "dask"]) == 0
+    assert f"dask: scheduler {cluster.scheduler_address}, 2 workers" in capsys.readouterr().err
+
+
+def test_simulate_on_cluster_equals_local_run(cluster):
+    args = ["simulate", str(QUICK), "--alpha", "0.2", "--wait", "0", "--runs", "8",
+            "--policy", "gps", "--policy", "camera", "-q"]
+    assert cli.main(args + ["-o", "local.h5"]) == 0
+    assert cli.main(args + ["-o", "dask.h5", "--scheduler", cluster.scheduler_address]) == 0
+    assert_same("local.h5", "dask.h5")
+
+
+def test_worker_killed_mid_sweep_costs_only_its_slices(cluster, capsys, tmp_path):
+    Path("many.yaml").write_text(MANY, encoding="utf-8")
+    cache = tmp_path / "cache"
+    with distributed.Client(cluster, set_as_default=False) as client:
+        victim = sorted(client.run(os.getpid).values())[0]
+    killed = {}
+
+    def kill_after_first_slices():
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline:
+            n = sum(1 for f in cache.rglob("*.npy") if f.is_file()) if cache.exists() else 0
+            if n >= 3:
+                os.kill(victim, signal.SIGKILL)
+                killed["at"] = n
+                return
+            time.sleep(0.02)
+
+    watcher = threading.Thread(target=kill_after_first_slices, daemon=True)
+    watcher.start()
+    assert cli.main(["sweep", "many.yaml", "-q", "-o", "dask.h5", "--cache-dir", str(cache),
+                     "--scheduler", cluster.scheduler_address]) == 0
+    watcher.join(5)
+    assert "at" in killed and killed["at"] < 42, f"not killed during the sweep: {killed}"
+    assert "42 computed" in capsys.readouterr().out
+    assert cli.main(["sweep", "many.yaml", "--no-cache", "-q", "-j", "2", "-o", "local.h5"]) == 0
+    assert_same("local.h5", "dask.h5")
+    with distributed.Client(cluster, set_as_default=False) as client:
+        client.wait_for_workers(2, timeout=30)  # the nanny restarts it for later tests
+        assert victim not in client.run(os.getpid).values()
+
+
+def test_unreachable_scheduler_is_exit_2_within_10_s(capsys):
+    address = f"tcp://127.0.0.1:{free_port()}"
+    start = time.monotonic()
+    assert cli.main(["sweep", str(QUICK), "--no-cache", "-q", "-o", "x.h5",
+                     "--scheduler", address]) == 2
+    assert time.monotonic() - start < 10
+    err = capsys.readouterr().err
+    assert err.startswith(f"error: --scheduler {address}: cannot reach the Dask scheduler")
+    assert not Path("x.h5").exists()
+
+
+def test_bad_address_is_exit_2(capsys):
+    assert cli.main(["sweep", str(QUICK), "-q", "--scheduler", "foo://x"]) == 2
+    assert "not a scheduler address" in capsys.readouterr().err
+
+
+def test_version_mismatch_names_workers(cluster, capsys, monkeypatch):
+    monkeypatch.setattr(securetrack_cli, "__version__", "9.9.9")
+    assert cli.main(["sweep", str(QUICK), "--no-cache", "-q", "-o", "x.h5",
+                     "--scheduler", cluster.scheduler_address]) == 2
+    err = capsys.readouterr().err
+    assert "2 of 2 workers do not run this securetrack 9.9.9" in err
+    for worker in cluster.scheduler_info["workers"]:
+        assert worker in err
+
+
+@pytest.mark.parametrize("command", [["sweep", str(QUICK)],
+                                     ["simulate", str(QUICK), "--alpha", "0.2", "--wait", "0"]])
+def test_missing_dask_says_how_to_install(capsys, monkeypatch, command):
+    monkeypatch.setitem(sys.modules, "distributed", None)  # import distributed -> ImportError
+    assert cli.main(command + ["-q", "--backend", "dask"]) == 2
+    err = capsys.readouterr().err
+    assert "pip install 'securetrack[dask]'" in err and err.count("\n") == 1
+
+
+def test_option_errors(capsys):
+    assert cli.main(["sweep", str(QUICK), "--backend", "mpi"]) == 2
+    assert "must be one of loky, threading, dask" in capsys.readouterr().err
+    assert cli.main(["sweep", str(QUICK), "--backend", "loky", "--scheduler", "tcp://h:1"]) == 2
+    assert "only used by --backend dask" in capsys.readouterr().err
+
+
+def test_threading_backend_equals_loky(capsys):
+    tiny = "name: tiny\nwait: [0]\nalpha: [0.0, 0.5]\ngrid:\n  p: [0.0, 0.5, 1.0]\n  q: [0.0, 0.5, 1.0]\n"
+    Path("tiny.yaml").write_text(tiny, encoding="utf-8")
+    for backend in ("loky", "threading"):
+        assert cli.main(["sweep", "tiny.yaml", "--no-cache", "-q", "-j", "2", "-o",
+                         f"{backend}.h5", "--backend", backend]) == 0
+    assert_same("loky.h5", "threading.h5")
