@@ -313,12 +313,15 @@ def show(file: Path = typer.Argument(..., help="A securetrack HDF5 file."),
     """Summarise a result file: scenario, grids, optima, provenance."""
     import yaml
 
-    from .store import SIMULATE_GROUP, SWEEP_GROUP, open_result, read_sweep, verify_file
+    from .store import (SIMULATE_GROUP, SWEEP_GROUP, open_result, read_sweep, verify_file,
+                        verify_provenance)
 
     with open_result(file) as (f, info):
         sim_attrs = dict(f[SIMULATE_GROUP].attrs) if SIMULATE_GROUP in f else None
         policies = ({k: dict(v.attrs) for k, v in f[SIMULATE_GROUP].items()
                      if hasattr(v, "keys")} if sim_attrs is not None else {})
+    # read (and verify) the data before printing anything: nothing from a damaged file
+    s = read_sweep(file) if SWEEP_GROUP in info.groups else None
     try:
         cfg = yaml.safe_load(info.config_yaml)
     except yaml.YAMLError:
@@ -332,8 +335,7 @@ def show(file: Path = typer.Argument(..., help="A securetrack HDF5 file."),
     out.print(f"version    securetrack {info.version}", markup=False)
     out.print(f"created    {info.created}", markup=False)
     out.print(f"config     sha256 {info.config_sha256}", markup=False)
-    if SWEEP_GROUP in info.groups:
-        s = read_sweep(file)
+    if s is not None:
         out.print(f"sweep      D {list(map(int, s.wait))}, {len(s.alpha)} alpha "
                   f"[{s.alpha.min():g}, {s.alpha.max():g}], p {len(s.p)} x q {len(s.q)} "
                   f"({s.J.size} points, {int(np.isinf(s.J).sum())} divergent)", markup=False)
@@ -347,14 +349,18 @@ def show(file: Path = typer.Argument(..., help="A securetrack HDF5 file."),
                       markup=False)
     if check:
         names = verify_file(file)
+        verify_provenance(info)
         from .config import parse_config
 
         try:
-            recorded = parse_config(cfg, f"{file}: config attribute").config_sha256()
+            recorded = parse_config(cfg, f"{file}: config attribute")
         except UserError:
             recorded = None
-        if recorded != info.config_sha256:
+        if recorded is None or recorded.config_sha256() != info.config_sha256:
             raise UserError(f"{file}: the 'config' attribute does not match config_sha256: "
+                            "the file is damaged")
+        if recorded.physics_sha256() != info.physics_sha256:
+            raise UserError(f"{file}: the 'config' attribute does not match physics_sha256: "
                             "the file is damaged")
         out.print(f"checksums  ok ({len(names)} datasets)", markup=False)
 

@@ -244,6 +244,25 @@ def read_sweep(path: str | os.PathLike) -> SweepData:
                          max_iter=int(g.attrs.get("max_iter", 0)), **arrays)
 
 
+def verify_provenance(info: ResultFile) -> None:
+    """Check the root provenance attributes that need no config parsing: a version, an
+    ISO 8601 ``created``, sha256-shaped ``config_sha256`` and ``physics_sha256``."""
+    path = info.path
+    if not info.version.strip():
+        raise UserError(f"{path}: the 'securetrack_version' attribute is empty: the file is "
+                        "damaged")
+    try:
+        datetime.fromisoformat(info.created)
+    except ValueError:
+        raise UserError(f"{path}: the 'created' attribute {info.created[:40]!r} is not an "
+                        "ISO 8601 time: the file is damaged") from None
+    for name, value in (("config_sha256", info.config_sha256),
+                        ("physics_sha256", info.physics_sha256)):
+        if len(value) != 64 or any(c not in "0123456789abcdef" for c in value):
+            raise UserError(f"{path}: the '{name}' attribute is missing or not a sha256 "
+                            "digest: the file is damaged")
+
+
 def verify_file(path: str | os.PathLike) -> list[str]:
     """Check every dataset's checksum; returns the names checked (raises UserError)."""
     path = Path(path)
