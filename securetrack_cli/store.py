@@ -57,6 +57,13 @@ def prepare_output(path: str | os.PathLike) -> Path:
                         f"({exc.strerror or exc})") from None
     if not os.access(directory, os.W_OK):
         raise UserError(f"{directory}: output directory is not writable")
+    try:  # os.access says yes to root even where nothing can be created (/proc, ro mounts)
+        fd, probe = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=directory)
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        raise UserError(f"{directory}: output directory is not writable "
+                        f"({exc.strerror or exc})") from None
     return directory
 
 
@@ -282,9 +289,18 @@ def verify_file(path: str | os.PathLike) -> list[str]:
 def resolve_cache_dir(option: str | os.PathLike | None) -> Path:
     """--cache-dir, else $SECURETRACK_CACHE_DIR, else results/.cache."""
     if option:
-        return Path(option)
-    env = os.environ.get(CACHE_ENV)
-    return Path(env) if env else DEFAULT_CACHE_DIR
+        directory = Path(option)
+    else:
+        env = os.environ.get(CACHE_ENV)
+        directory = Path(env) if env else DEFAULT_CACHE_DIR
+    # refuse a cache that can never be created before any work (not after the first slice)
+    existing = directory
+    while not existing.exists() and existing != existing.parent:
+        existing = existing.parent
+    if existing.exists() and not existing.is_dir():
+        raise UserError(f"{directory}: cannot be the cache directory ({existing} is not a "
+                        "directory); use --cache-dir or --no-cache")
+    return directory
 
 
 class SliceCache:
