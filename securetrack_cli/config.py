@@ -739,7 +739,10 @@ def loads_config(text: str, source: str = "<string>") -> Scenario:
     # This is yaml.safe_load(text) split in its two halves (yaml.load with SafeLoader:
     # get_single_node, then construct_document) so that duplicate keys can be refused on
     # the node tree in between without parsing twice. Only SafeLoader constructors run.
-    loader = yaml.SafeLoader(text)
+    try:  # the reader checks characters already here (NUL, other control characters)
+        loader = yaml.SafeLoader(text)
+    except yaml.YAMLError as exc:
+        raise _yaml_error(source, exc) from None
     try:
         node = loader.get_single_node()  # nodes only, nothing constructed
         if node is None:
