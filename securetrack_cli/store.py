@@ -57,6 +57,13 @@ def prepare_output(path: str | os.PathLike) -> Path:
                         f"({exc.strerror or exc})") from None
     if not os.access(directory, os.W_OK):
         raise UserError(f"{directory}: output directory is not writable")
+    try:  # os.access says yes to root even where nothing can be created (/proc, ro mounts)
+        fd, probe = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=directory)
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        raise UserError(f"{directory}: output directory is not writable "
+                        f"({exc.strerror or exc})") from None
     return directory
 
 
@@ -244,6 +251,25 @@ def read_sweep(path: str | os.PathLike) -> SweepData:
                          max_iter=int(g.attrs.get("max_iter", 0)), **arrays)
 
 
+def verify_provenance(info: ResultFile) -> None:
+    """Check the root provenance attributes that need no config parsing: a version, an
+    ISO 8601 ``created``, sha256-shaped ``config_sha256`` and ``physics_sha256``."""
+    path = info.path
+    if not info.version.strip():
+        raise UserError(f"{path}: the 'securetrack_version' attribute is empty: the file is "
+                        "damaged")
+    try:
+        datetime.fromisoformat(info.created)
+    except ValueError:
+        raise UserError(f"{path}: the 'created' attribute {info.created[:40]!r} is not an "
+                        "ISO 8601 time: the file is damaged") from None
+    for name, value in (("config_sha256", info.config_sha256),
+                        ("physics_sha256", info.physics_sha256)):
+        if len(value) != 64 or any(c not in "0123456789abcdef" for c in value):
+            raise UserError(f"{path}: the '{name}' attribute is missing or not a sha256 "
+                            "digest: the file is damaged")
+
+
 def verify_file(path: str | os.PathLike) -> list[str]:
     """Check every dataset's checksum; returns the names checked (raises UserError)."""
     path = Path(path)
@@ -263,9 +289,18 @@ def verify_file(path: str | os.PathLike) -> list[str]:
 def resolve_cache_dir(option: str | os.PathLike | None) -> Path:
     """--cache-dir, else $SECURETRACK_CACHE_DIR, else results/.cache."""
     if option:
-        return Path(option)
-    env = os.environ.get(CACHE_ENV)
-    return Path(env) if env else DEFAULT_CACHE_DIR
+        directory = Path(option)
+    else:
+        env = os.environ.get(CACHE_ENV)
+        directory = Path(env) if env else DEFAULT_CACHE_DIR
+    # refuse a cache that can never be created before any work (not after the first slice)
+    existing = directory
+    while not existing.exists() and existing != existing.parent:
+        existing = existing.parent
+    if existing.exists() and not existing.is_dir():
+        raise UserError(f"{directory}: cannot be the cache directory ({existing} is not a "
+                        "directory); use --cache-dir or --no-cache")
+    return directory
 
 
 class SliceCache:
