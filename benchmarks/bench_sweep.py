@@ -22,9 +22,14 @@ from pathlib import Path
 
 import numpy as np
 
-from securetrack_cli import kernel
-from securetrack_cli.bound import EstimationProblem, j_est_grid, j_est_points
-from securetrack_cli.reference import j_est_reference
+try:
+    import securetrack_cli  # noqa: F401 - installed
+except ImportError:  # run from a source checkout
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from securetrack_cli import kernel  # noqa: E402
+from securetrack_cli.bound import EstimationProblem, j_est_grid, j_est_points  # noqa: E402
+from securetrack_cli.reference import j_est_reference  # noqa: E402
 
 
 def machine() -> str:
@@ -90,7 +95,8 @@ def main() -> None:
           f"+inf pattern mismatches: {inf_mismatch}")
 
     g = np.round(np.arange(101) * 0.01, 10)
-    combos = [(d, a) for d in (0, 1, 2) for a in (0.0, 0.3, 0.45, 0.6, 0.9, 1.0)][:args.slices]
+    combos = [(0, 0.0), (0, 0.45), (1, 0.3), (1, 0.56), (2, 0.63), (2, 1.0), (0, 0.9),
+              (1, 1.0), (2, 0.2)][:args.slices]
     slice_t = []
     for d, a in combos:
         t = time.perf_counter()
@@ -100,8 +106,8 @@ def main() -> None:
               f"us/point, {int(np.isinf(j).sum())} +inf)")
     per_point = np.mean(slice_t) / g.size ** 2
     ratio = np.mean(ref_t) / per_point
-    print(f"\n  production in slices: {1e6 * per_point:.1f} us/point -> "
-          f"{ratio:.0f}x faster than the plain reference per point")
+    print(f"\n  production in slices: {1e6 * per_point:.1f} us/point -> {ratio:.0f}x faster than "
+          f"the plain reference's mean, {np.median(ref_t) / per_point:.0f}x its median")
     n_slices = 3 * 101
     cores = min(2, os.cpu_count() or 1)
     print(f"  projected Fig. 2 sweep (3 x 101 slices of 101 x 101): "
