@@ -164,3 +164,16 @@ def check_workers(client, address: str) -> None:
         raise UserError(f"--scheduler {address}: {len(bad)} of {len(versions)} workers do not "
                         f"run this securetrack {__version__}: {'; '.join(bad)}; install "
                         f"securetrack {__version__} on every worker")
+
+
+def quiet_worker(parent_pid: int) -> None:
+    """In a worker process, ignore SIGINT: Ctrl-C is the parent's to handle (it stops the
+    workers), so a worker prints no KeyboardInterrupt traceback of its own."""
+    import signal
+
+    if os.getpid() == parent_pid:
+        return
+    try:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+    except ValueError:  # not the main thread (threading backend, Dask worker threads)
+        pass

@@ -41,6 +41,7 @@ depend on ``n_jobs`` (bit for bit) nor on the chunking.
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass, field
 from typing import Callable
 
@@ -437,7 +438,12 @@ def simulate_plain(inputs: SimulationInputs, p: float, q: float, alpha: float, w
 
 
 def _chunk_job(inputs: SimulationInputs, tracker: Tracker, policies: dict, alpha: float,
-               wait: int, seed: int, runs: int, lo: int, hi: int, plant: str):
+               wait: int, seed: int, runs: int, lo: int, hi: int, plant: str,
+               parent_pid: int | None = None):
+    if parent_pid is not None:  # in a worker: Ctrl-C is the parent's to handle
+        from .parallel import quiet_worker
+
+        quiet_worker(parent_pid)
     n, b = inputs.A.shape[0], inputs.C.shape[0]
     draws = draw_runs(seed, runs, range(lo, hi), n, b, inputs.steps)
     res = {name: simulate_batch(inputs, tracker, p, q, alpha, wait, draws, plant)
@@ -488,7 +494,7 @@ def run_policies(inputs: SimulationInputs, policies: dict[str, tuple[float, floa
         from joblib import Parallel, delayed
 
         results = Parallel(n_jobs=n_jobs, return_as="generator_unordered")(
-            delayed(_chunk_job)(*args, lo, hi, plant) for lo, hi in bounds)
+            delayed(_chunk_job)(*args, lo, hi, plant, os.getpid()) for lo, hi in bounds)
     for lo, hi, res in results:
         for name, arrays in res.items():
             for key, val in arrays.items():

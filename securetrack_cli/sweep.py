@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 from dataclasses import dataclass
 from typing import Callable, Iterable
 
@@ -130,10 +131,15 @@ def _run_parallel(problem: EstimationProblem, scenario: Scenario,
         return
     parallel = Parallel(n_jobs=n_jobs, backend=backend, return_as="generator_unordered",
                         batch_size=1, pre_dispatch="2*n_jobs")
-    yield from parallel(delayed(_slice_task)(*args) for args in calls)
+    parent = os.getpid()
+    yield from parallel(delayed(_slice_task)(*args, parent_pid=parent) for args in calls)
 
 
-def _slice_task(problem, task, wait, alpha, p, q, tol, max_iter):
+def _slice_task(problem, task, wait, alpha, p, q, tol, max_iter, parent_pid=None):
+    if parent_pid is not None:
+        from .parallel import quiet_worker
+
+        quiet_worker(parent_pid)
     return task, compute_slice(problem, wait, alpha, p, q, tol, max_iter)
 
 
