@@ -157,6 +157,5 @@ def test_ctrl_c_to_process_group_with_workers(capsys):
     done = len(entries(CACHE))
     rc, out, err = run(capsys, "sweep", cfg, "-q", "-j", "1")
     assert rc == 0 and f"{done} from cache" in out, (out, err)
-    if len(lines) > 1:  # known limitation, see the close note
-        pytest.xfail("loky workers print their own KeyboardInterrupt traceback on a "
-                     "process-group SIGINT (exit code and the parent's line are right)")
+    # workers ignore SIGINT once they run a task (parallel.quiet_worker): one line only
+    assert len(lines) == 1, err
