@@ -385,7 +385,7 @@ def test_sigkill_then_resume_matches_uninterrupted_run(capsys):
 
 def test_sigint_exits_130_and_keeps_finished_slices(capsys):
     cache = Path("results/.cache")
-    cfg = write("many.yaml", MANY)
+    cfg = write("many.yaml", MANY.replace("step: 0.1}", "step: 0.05}"))  # 21 slices: margin under load
     proc = spawn("sweep", cfg, "-q", "-j", "1", sleep=0.25)
     try:
         wait_for(lambda: len(entries(cache)) >= 2 or proc.poll() is not None,
@@ -402,12 +402,12 @@ def test_sigint_exits_130_and_keeps_finished_slices(capsys):
     assert len(lines) == 1 and lines[0].startswith("interrupted"), err
     assert "Traceback" not in err
     done = len(entries(cache))
-    assert kept <= done < 11
+    assert kept <= done < 21
     assert not Path("results/many.h5").exists()
     assert temps(Path("results")) == []
     rc, out, err = run(capsys, "sweep", cfg, "-q", "-j", "1")
     assert rc == 0, err
-    assert f"{11 - done} computed, {done} from cache" in out
+    assert f"{21 - done} computed, {done} from cache" in out
 
 
 def test_two_concurrent_sweeps_share_the_cache(capsys):
