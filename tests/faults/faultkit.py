@@ -20,7 +20,6 @@ import pytest
 from securetrack_cli import cli
 from securetrack_cli.store import CACHE_ENV
 
-ROOT = Path(__file__).resolve().parents[2]
 
 GRID = """\
 grid:
@@ -61,7 +60,10 @@ def run(capsys, *args) -> tuple[int, str, str]:
 
 def env() -> dict[str, str]:
     e = dict(os.environ)
-    e["PYTHONPATH"] = str(ROOT) + os.pathsep + e.get("PYTHONPATH", "")
+    # the same copy of the package as this process (installed or the source tree), so
+    # subprocesses share its compiled-kernel cache (see tests/conftest.py)
+    pkg_root = Path(cli.__file__).resolve().parents[1]
+    e["PYTHONPATH"] = str(pkg_root) + os.pathsep + e.get("PYTHONPATH", "")
     e.pop(CACHE_ENV, None)
     e.setdefault("MPLBACKEND", "Agg")
     return e
