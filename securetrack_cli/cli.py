@@ -405,7 +405,8 @@ def plot(
     import tempfile
 
     from . import plots
-    from .store import SIMULATE_GROUP, SWEEP_GROUP, open_result, read_simulate, read_sweep
+    from .store import (SIMULATE_GROUP, SWEEP_GROUP, open_result, prepare_directory,
+                        read_simulate, read_sweep)
 
     # checked here, not by a typer choice: this typer's usage errors bypass main()'s exit 2
     if fmt not in ("png", "pdf", "svg"):
@@ -431,15 +432,7 @@ def plot(
     except ValueError as exc:  # e.g. an --alpha the sweep does not hold (names the nearest)
         raise UserError(f"{file}: {exc}") from None
     directory = output if output is not None else file.parent / f"{file.stem}-plots"
-    if directory.exists() and not directory.is_dir():
-        raise UserError(f"{directory}: exists and is not a directory")
-    try:
-        directory.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise UserError(f"{directory}: cannot create output directory "
-                        f"({exc.strerror or exc})") from None
-    if not os.access(directory, os.W_OK | os.X_OK):
-        raise UserError(f"{directory}: output directory is not writable")
+    prepare_directory(directory)
     for name, fig in figures.items():
         target = directory / f"{name}.{fmt}"
         tmp = None

@@ -43,28 +43,35 @@ class Provenance:
     physics_sha256: str
 
 
-def prepare_output(path: str | os.PathLike) -> Path:
-    """Create the directory of an output file and check that the file can be written
-    there (raises UserError); returns the directory. Cheap: call it before long work."""
-    path = Path(path)
-    directory = path.parent if str(path.parent) else Path(".")
-    if path.is_dir():
-        raise UserError(f"{path}: is a directory, not an output file")
+def prepare_directory(directory: str | os.PathLike) -> Path:
+    """Create an output directory and prove it writable by creating a file in it (raises
+    UserError): os.access says yes to root even where nothing can be created (/proc,
+    read-only mounts, chattr +i). Cheap: call it before long work."""
+    directory = Path(directory)
+    if directory.exists() and not directory.is_dir():
+        raise UserError(f"{directory}: exists and is not a directory")
     try:
         directory.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise UserError(f"{directory}: cannot create output directory "
                         f"({exc.strerror or exc})") from None
-    if not os.access(directory, os.W_OK):
-        raise UserError(f"{directory}: output directory is not writable")
-    try:  # os.access says yes to root even where nothing can be created (/proc, ro mounts)
-        fd, probe = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=directory)
+    try:
+        fd, probe = tempfile.mkstemp(prefix=".securetrack-probe.", suffix=".tmp", dir=directory)
         os.close(fd)
         os.unlink(probe)
     except OSError as exc:
         raise UserError(f"{directory}: output directory is not writable "
                         f"({exc.strerror or exc})") from None
     return directory
+
+
+def prepare_output(path: str | os.PathLike) -> Path:
+    """Check that the output file ``path`` can be written (see :func:`prepare_directory`);
+    returns its directory."""
+    path = Path(path)
+    if path.is_dir():
+        raise UserError(f"{path}: is a directory, not an output file")
+    return prepare_directory(path.parent if str(path.parent) else Path("."))
 
 
 @contextlib.contextmanager
