@@ -6,13 +6,9 @@ down with a sleep (a wrapper script around the CLI) instead of relying on a big 
 """
 from __future__ import annotations
 
-import os
 import shutil
 import signal
 import subprocess
-import sys
-import textwrap
-import time
 from datetime import datetime
 from pathlib import Path
 
@@ -25,27 +21,10 @@ from securetrack_cli import cli
 from securetrack_cli.config import default_scenario, load_config, parse_config
 from securetrack_cli.store import CACHE_ENV, SliceCache
 
-ROOT = Path(__file__).resolve().parents[1]
+from clikit import (GRID, TINY, assert_one_line_error, clean_j, entries, finish, read_j, run,
+                    same, spawn, temps, wait_for, write)
 
-GRID = """\
-grid:
-  p: {start: 0.0, stop: 1.0, step: 0.5}
-  q: {start: 0.0, stop: 1.0, step: 0.5}
-"""
-TINY = "name: tiny\nwait: [0]\nalpha: [0.0, 0.5]\n" + GRID
 TINY3 = "name: tiny\nwait: [0]\nalpha: [0.0, 0.25, 0.5]\n" + GRID
-
-SLOW_DRIVER = """\
-import os, sys, time
-import securetrack_cli.sweep as sweep
-_compute = sweep.compute_slice
-def _slow(*args, **kwargs):
-    time.sleep(float(os.environ["ST_SLICE_SLEEP"]))
-    return _compute(*args, **kwargs)
-sweep.compute_slice = _slow
-from securetrack_cli.cli import main
-sys.exit(main(sys.argv[1:]))
-"""
 
 
 @pytest.fixture(autouse=True)
@@ -53,81 +32,6 @@ def _isolate(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     monkeypatch.delenv(CACHE_ENV, raising=False)
     monkeypatch.setitem(cli._STATE, "debug", False)
-
-
-def write(name: str, text: str) -> Path:
-    path = Path(name)
-    path.write_text(text, encoding="utf-8")
-    return path
-
-
-def run(capsys, *args: str) -> tuple[int, str, str]:
-    """Run the CLI in this process; (exit code, stdout, stderr)."""
-    capsys.readouterr()
-    rc = cli.main([str(a) for a in args])
-    cap = capsys.readouterr()
-    return rc, cap.out, cap.err
-
-
-def env() -> dict[str, str]:
-    # subprocesses import the same copy of the package as this process (installed or the
-    # source tree), so they share its compiled-kernel cache (see conftest.py)
-    e = dict(os.environ)
-    pkg_root = Path(cli.__file__).resolve().parents[1]
-    e["PYTHONPATH"] = str(pkg_root) + os.pathsep + e.get("PYTHONPATH", "")
-    e.pop(CACHE_ENV, None)
-    return e
-
-
-def spawn(*args: str, sleep: float | None = None, **kw) -> subprocess.Popen:
-    """Start the CLI as a subprocess (slowed down by ``sleep`` s per slice if given)."""
-    e = env()
-    if sleep is None:
-        cmd = [sys.executable, "-m", "securetrack_cli", *map(str, args)]
-    else:
-        Path("slow_driver.py").write_text(SLOW_DRIVER)
-        e["ST_SLICE_SLEEP"] = str(sleep)
-        cmd = [sys.executable, "slow_driver.py", *map(str, args)]
-    return subprocess.Popen(cmd, env=e, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True, **kw)
-
-
-def finish(proc: subprocess.Popen, timeout: float = 60) -> tuple[int, str, str]:
-    out, err = proc.communicate(timeout=timeout)
-    return proc.returncode, out, err
-
-
-def read_j(path) -> np.ndarray:
-    with h5py.File(path, "r") as f:
-        return f["sweep/J"][()]
-
-
-def same(a: np.ndarray, b: np.ndarray) -> bool:
-    return a.shape == b.shape and np.array_equal(a, b, equal_nan=True)
-
-
-def entries(cache_dir: Path) -> list[Path]:
-    return sorted(cache_dir.rglob("*.npy")) if cache_dir.exists() else []
-
-
-def temps(directory: Path) -> list[Path]:
-    return sorted(p for p in directory.rglob("*.tmp")) if directory.exists() else []
-
-
-def clean_j(capsys, config: Path) -> np.ndarray:
-    """J of an uncached, uninterrupted run of ``config``."""
-    rc, out, err = run(capsys, "sweep", config, "-o", "clean/ref.h5", "--no-cache", "-q",
-                       "-j", "1")
-    assert rc == 0, err
-    return read_j("clean/ref.h5")
-
-
-def wait_for(predicate, timeout: float = 30.0, what: str = "condition") -> None:
-    end = time.monotonic() + timeout
-    while not predicate():
-        if time.monotonic() > end:
-            pytest.fail(f"timed out waiting for {what}")
-        time.sleep(0.02)
 
 
 # --------------------------------------------------------------------------- output file
@@ -461,16 +365,6 @@ BAD_CONFIGS = {
     "too-large": (BIG, "too large for memory"),
     "python-tag": (PWN, "!!python/object/apply:os.system' is not allowed"),
 }
-
-
-def assert_one_line_error(rc: int, out: str, err: str, *fragments: str) -> str:
-    assert rc == 2, (rc, out, err)
-    lines = err.strip().splitlines()
-    assert len(lines) == 1, err
-    assert "Traceback" not in err and "internal error" not in err
-    for frag in fragments:
-        assert frag in lines[0], f"{frag!r} not in {lines[0]!r}"
-    return lines[0]
 
 
 def assert_nothing_written() -> None:

@@ -7,142 +7,17 @@ sleep in a wrapper script (``spawn(..., sleep=s)``), as in tests/test_sweep_cli.
 """
 from __future__ import annotations
 
-import os
-import subprocess
-import sys
-import time
 from pathlib import Path
 
 import h5py
-import numpy as np
-import pytest
 
-from securetrack_cli import cli
-from securetrack_cli.store import CACHE_ENV
+from clikit import (GRID, SLOW_DRIVER, TINY, assert_one_line_error, clean_j,  # noqa: F401
+                    command, entries, env, finish, read_j, run, run_process, same, spawn,
+                    temps, wait_for, write)
 
 
-GRID = """\
-grid:
-  p: {start: 0.0, stop: 1.0, step: 0.5}
-  q: {start: 0.0, stop: 1.0, step: 0.5}
-"""
-TINY = "name: tiny\nwait: [0]\nalpha: [0.0, 0.5]\n" + GRID
 #: the simulate settings used with TINY-like configs: 2 runs of 1 s
 SIM = "simulation: {runs: 2, duration: 1.0}\n"
-
-SLOW_DRIVER = """\
-import os, sys, time
-import securetrack_cli.sweep as sweep
-_compute = sweep.compute_slice
-def _slow(*args, **kwargs):
-    time.sleep(float(os.environ["ST_SLICE_SLEEP"]))
-    return _compute(*args, **kwargs)
-sweep.compute_slice = _slow
-from securetrack_cli.cli import main
-sys.exit(main(sys.argv[1:]))
-"""
-
-
-def write(name: str | Path, text: str) -> Path:
-    path = Path(name)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(text, encoding="utf-8")
-    return path
-
-
-def run(capsys, *args) -> tuple[int, str, str]:
-    """Run the CLI in this process; (exit code, stdout, stderr)."""
-    capsys.readouterr()
-    rc = cli.main([str(a) for a in args])
-    cap = capsys.readouterr()
-    return rc, cap.out, cap.err
-
-
-def env() -> dict[str, str]:
-    e = dict(os.environ)
-    # the same copy of the package as this process (installed or the source tree), so
-    # subprocesses share its compiled-kernel cache (see tests/conftest.py)
-    pkg_root = Path(cli.__file__).resolve().parents[1]
-    e["PYTHONPATH"] = str(pkg_root) + os.pathsep + e.get("PYTHONPATH", "")
-    e.pop(CACHE_ENV, None)
-    e.setdefault("MPLBACKEND", "Agg")
-    return e
-
-
-def command(*args, sleep: float | None = None, driver: str | None = None) -> tuple[list, dict]:
-    e = env()
-    if sleep is None and driver is None:
-        return [sys.executable, "-m", "securetrack_cli", *map(str, args)], e
-    script = Path("driver.py")
-    script.write_text(driver if driver is not None else SLOW_DRIVER)
-    if sleep is not None:
-        e["ST_SLICE_SLEEP"] = str(sleep)
-    return [sys.executable, str(script), *map(str, args)], e
-
-
-def spawn(*args, sleep: float | None = None, driver: str | None = None,
-          **kw) -> subprocess.Popen:
-    """Start the CLI as a real process (each slice slowed down by ``sleep`` s if given)."""
-    cmd, e = command(*args, sleep=sleep, driver=driver)
-    return subprocess.Popen(cmd, env=e, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True, **kw)
-
-
-def finish(proc: subprocess.Popen, timeout: float = 90) -> tuple[int, str, str]:
-    try:
-        out, err = proc.communicate(timeout=timeout)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
-    return proc.returncode, out, err
-
-
-def run_process(*args, timeout: float = 90, **kw) -> tuple[int, str, str]:
-    return finish(spawn(*args, **kw), timeout)
-
-
-def read_j(path) -> np.ndarray:
-    with h5py.File(path, "r") as f:
-        return f["sweep/J"][()]
-
-
-def same(a: np.ndarray, b: np.ndarray) -> bool:
-    return a.shape == b.shape and np.array_equal(a, b, equal_nan=True)
-
-
-def entries(cache_dir: Path) -> list[Path]:
-    return sorted(cache_dir.rglob("*.npy")) if cache_dir.exists() else []
-
-
-def temps(directory: Path) -> list[Path]:
-    return sorted(directory.rglob("*.tmp")) if directory.exists() else []
-
-
-def clean_j(capsys, config: Path) -> np.ndarray:
-    """J of an uncached, uninterrupted run of ``config``."""
-    rc, _out, err = run(capsys, "sweep", config, "-o", "clean/ref.h5", "--no-cache", "-q",
-                        "-j", "1")
-    assert rc == 0, err
-    return read_j("clean/ref.h5")
-
-
-def wait_for(predicate, timeout: float = 30.0, what: str = "condition") -> None:
-    end = time.monotonic() + timeout
-    while not predicate():
-        if time.monotonic() > end:
-            pytest.fail(f"timed out waiting for {what}")
-        time.sleep(0.01)
-
-
-def assert_one_line_error(rc: int, out: str, err: str, *fragments: str, code: int = 2) -> str:
-    assert rc == code, (rc, out, err)
-    lines = err.strip().splitlines()
-    assert len(lines) == 1, err
-    assert "Traceback" not in err
-    for frag in fragments:
-        assert frag in lines[0], f"{frag!r} not in {lines[0]!r}"
-    return lines[0]
 
 
 def data_region(path: Path, dataset: str, chunk: int = 0) -> tuple[int, int]:
