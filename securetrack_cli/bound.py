@@ -33,10 +33,13 @@ The per-point work runs in a compiled kernel (:mod:`securetrack_cli.kernel`).
 """
 from __future__ import annotations
 
+import weakref
 from dataclasses import dataclass, field
 from itertools import product
 
 import numpy as np
+
+from .scenario import System
 
 
 #: Value-iteration bound beyond which (with no stabilising gains found) J is +inf.
@@ -250,10 +253,70 @@ def _solve_block(prob: EstimationProblem, wait: int, alpha: float, p: np.ndarray
                         tol, max_iter, limit, PI_TRANSIENT, CERT_MARGIN)
 
 
-def j_est_points(problem: EstimationProblem, wait: int, alpha: float, p: np.ndarray,
+def _paper_problem(system: System) -> EstimationProblem | None:
+    """The EstimationProblem of a System with the paper's structure (cached), else None."""
+    if system not in _PAPER:
+        mats = system.paper_matrices()
+        _PAPER[system] = None if mats is None else EstimationProblem(*mats)
+    return _PAPER[system]
+
+
+def _system_blocks(system: System) -> list:
+    if system not in _BLOCKS:
+        from .mjls import decouple
+
+        _BLOCKS[system] = decouple(system)
+    return _BLOCKS[system]
+
+
+_PAPER: "weakref.WeakKeyDictionary[System, EstimationProblem | None]" = weakref.WeakKeyDictionary()
+_BLOCKS: "weakref.WeakKeyDictionary[System, list]" = weakref.WeakKeyDictionary()
+
+
+def j_est_policies(system: System | EstimationProblem, policies: np.ndarray, *, alpha: float,
+                   wait: int, tol: float = 1e-9, max_iter: int = 100_000) -> np.ndarray:
+    """J_est = tr(Pibar) of eq. (22) for switching matrices ``policies`` (..., N, N)
+    (row i: after selectable sensor i measures or is tried and jammed, the next sensor),
+    shape (...); +inf where the bound diverges, NaN where the chain has no unique
+    stationary distribution. For N = 2, policy [[1-p, p], [q, 1-q]] is eq. (5)'s (p, q).
+    """
+    from .mjls import solve_block
+
+    policies = np.asarray(policies, dtype=float)
+    if isinstance(system, EstimationProblem):
+        system = System.paper(system.a, system.w, system.c, system.v_gps, system.v_camera)
+    n_sel = system.n_selectable
+    if policies.shape[-2:] != (n_sel, n_sel):
+        raise ValueError(f"policies must be (..., {n_sel}, {n_sel}) for {n_sel} selectable "
+                         f"sensors, got {policies.shape}")
+    shape = policies.shape[:-2]
+    flat = policies.reshape((-1, n_sel, n_sel))
+    paper = _paper_problem(system)
+    if paper is not None:
+        return j_est_points(paper, wait, alpha, flat[:, 0, 1], flat[:, 1, 0], tol,
+                            max_iter).reshape(shape)
+    total = np.zeros(flat.shape[0])
+    if flat.shape[0]:
+        for blk in _system_blocks(system):
+            limit = DIVERGENCE_RATIO * max(float(np.trace(blk.system.w)), 1e-300)
+            total += blk.multiplicity * solve_block(blk.system, int(wait), float(alpha), flat,
+                                                    tol, max_iter, limit, CERT_MARGIN)
+    return total.reshape(shape)
+
+
+def j_est_points(problem: EstimationProblem | System, wait: int, alpha: float, p: np.ndarray,
                  q: np.ndarray, tol: float = 1e-9, max_iter: int = 100_000) -> np.ndarray:
     """J_est = tr(Pibar(p, q)) of eq. (22) at points p, q (same shape); +inf if divergent,
-    NaN at p = q = 0 (no unique stationary distribution)."""
+    NaN at p = q = 0 (no unique stationary distribution). ``problem`` is the paper's
+    EstimationProblem or any two-sensor :class:`~securetrack_cli.scenario.System`."""
+    if isinstance(problem, System):
+        paper = _paper_problem(problem)
+        if paper is None:
+            from .chain import policy_matrix
+
+            return j_est_policies(problem, policy_matrix(p, q), alpha=alpha, wait=wait,
+                                  tol=tol, max_iter=max_iter)
+        problem = paper
     p = np.asarray(p, dtype=float)
     q = np.asarray(q, dtype=float)
     shape = np.broadcast(p, q).shape
@@ -269,7 +332,7 @@ def j_est_points(problem: EstimationProblem, wait: int, alpha: float, p: np.ndar
     return total.reshape(shape)
 
 
-def j_est_grid(problem: EstimationProblem, wait: int, alpha: float, p: np.ndarray,
+def j_est_grid(problem: EstimationProblem | System, wait: int, alpha: float, p: np.ndarray,
                q: np.ndarray, tol: float = 1e-9, max_iter: int = 100_000) -> np.ndarray:
     """J_est over the grid p x q, shape (n_p, n_q) (one (D, alpha) slice of a sweep)."""
     pp, qq = np.meshgrid(np.asarray(p, float), np.asarray(q, float), indexing="ij")

@@ -6,6 +6,8 @@ state 3 measures). Arrays index them 0..m-1.
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 
@@ -111,3 +113,158 @@ def sample_modes(p: float, q: float, wait: int, attack: np.ndarray,
         r[:, k] = nxt
         cur = nxt
     return r.astype(np.int8) if m < 127 else r
+
+
+# --------------------------------------------------------------------------- general chains
+# Remark 2 (more sensors, any combination of attacks and waits) and Section VI (bursty
+# jamming): a mode is (selectable sensor k, phase l, jam state s). Sensor k in use goes
+# through phases 0..d_k and measures at phase d_k (the camera's D of eq. 3, d = 0 for a
+# sensor that measures at once); at phase d_k the policy picks the next sensor j with
+# probability policy[k, j] (staying restarts the cycle at phase 0). The jam state evolves
+# at every step by Attack.jam_matrix. Under Bernoulli jamming the jam state is i.i.d., so
+# it is kept only in modes whose measurement depends on it (the paper's modes 1 and 2);
+# under bursty jamming the jammer remembers and every mode carries it.
+
+
+@dataclass(frozen=True)
+class Mode:
+    """One state of the general chain: selectable sensor ``sensor`` (0-based, S1 = 0) at
+    ``phase``; ``jam`` 0 clear, 1 jammed, -1 not tracked (Bernoulli, no effect here)."""
+
+    sensor: int
+    phase: int
+    jam: int
+
+
+def _jam_matters(system, k: int, phase: int, waits: tuple[int, ...]) -> bool:
+    """Does the jam state change what mode (k, phase) measures?"""
+    sensors = system.sensors
+    if phase == waits[k] and sensors[system.selectable[k]].jam != "none":
+        return True
+    return any(sensors[i].jam != "none" for i in system.always_on)
+
+
+def chain_modes(system, wait: int) -> tuple[Mode, ...]:
+    """The modes of the general chain for S2's wait ``wait``, in the order (sensor, phase,
+    jam). For the paper's system this is eq. (5)'s order: (S1, clear), (S1, jammed), then
+    the camera's D + 1 phases."""
+    waits = system.waits(wait)
+    bursty = system.attack.model == "bursty"
+    out = []
+    for k, d in enumerate(waits):
+        for phase in range(d + 1):
+            if bursty or _jam_matters(system, k, phase, waits):
+                out.extend((Mode(k, phase, 0), Mode(k, phase, 1)))
+            else:
+                out.append(Mode(k, phase, -1))
+    return tuple(out)
+
+
+def policy_matrix(p, q) -> np.ndarray:
+    """The two-sensor switching matrix [[1-p, p], [q, 1-q]] of eq. (5), shape (..., 2, 2)."""
+    p = np.asarray(p, dtype=float)
+    q = np.asarray(q, dtype=float)
+    p, q = np.broadcast_arrays(p, q)
+    out = np.empty(p.shape + (2, 2))
+    out[..., 0, 0] = 1.0 - p
+    out[..., 0, 1] = p
+    out[..., 1, 0] = q
+    out[..., 1, 1] = 1.0 - q
+    return out
+
+
+def general_transition_matrix(system, policy: np.ndarray, alpha: float, wait: int,
+                              modes: tuple[Mode, ...] | None = None) -> np.ndarray:
+    """Transition matrix of the general chain, shape (..., m, m) for policy (..., N, N).
+
+    For the paper's system and policy_matrix(p, q) this is eq. (5) exactly.
+    """
+    policy = np.asarray(policy, dtype=float)
+    modes = chain_modes(system, wait) if modes is None else modes
+    waits = system.waits(wait)
+    jm = system.attack.jam_matrix(float(alpha))
+    marginal = np.array([1.0 - alpha, alpha])
+    index = {(md.sensor, md.phase, md.jam): i for i, md in enumerate(modes)}
+    out = np.zeros(policy.shape[:-2] + (len(modes), len(modes)))
+    for i, md in enumerate(modes):
+        if md.phase < waits[md.sensor]:
+            targets = [(md.sensor, md.phase + 1, 1.0)]
+        else:
+            targets = [(j, 0, None) for j in range(len(waits))]
+        for j, phase, _ in targets:
+            weight = 1.0 if md.phase < waits[md.sensor] else policy[..., md.sensor, j]
+            if (j, phase, -1) in index:
+                out[..., i, index[(j, phase, -1)]] += weight
+                continue
+            row = jm[md.jam] if md.jam >= 0 else marginal
+            for s in (0, 1):
+                out[..., i, index[(j, phase, s)]] += weight * row[s]
+    return out
+
+
+def unique_stationary(policy: np.ndarray) -> np.ndarray:
+    """True where the switching matrix (..., N, N) has exactly one closed class, i.e.
+    where the chain has a unique stationary distribution (p = q = 0 has two)."""
+    policy = np.asarray(policy, dtype=float)
+    n = policy.shape[-1]
+    reach = (policy > 0) | np.eye(n, dtype=bool)
+    for _ in range(max(1, int(np.ceil(np.log2(max(n, 2))))) + 1):
+        reach = reach | (np.einsum("...ij,...jk->...ik", reach.astype(np.int64),
+                                   reach.astype(np.int64)) > 0)
+    back = np.swapaxes(reach, -1, -2)
+    # i is recurrent iff everything it reaches reaches it back
+    recurrent = np.all(~reach | back, axis=-1)
+    both = recurrent[..., :, None] & recurrent[..., None, :]
+    return np.all(~both | reach, axis=(-1, -2))
+
+
+def stationary_from_matrix(P: np.ndarray, unique: np.ndarray | None = None) -> np.ndarray:
+    """Stationary distribution pi P = pi, sum pi = 1, of P (..., m, m); NaN where
+    ``unique`` is False. Tiny negative round-off is clipped to 0."""
+    P = np.asarray(P, dtype=float)
+    m = P.shape[-1]
+    lead = P.shape[:-2]
+    flat = P.reshape((-1, m, m))
+    ok = np.ones(flat.shape[0], dtype=bool) if unique is None else \
+        np.broadcast_to(unique, lead).reshape(-1)
+    mat = np.swapaxes(flat, -1, -2) - np.eye(m)
+    mat[:, -1, :] = 1.0
+    rhs = np.zeros(m)
+    rhs[-1] = 1.0
+    out = np.full((flat.shape[0], m), np.nan)
+    idx = np.flatnonzero(ok)
+    if idx.size:
+        out[idx] = np.linalg.solve(mat[idx], np.broadcast_to(rhs, (idx.size, m))[..., None])[..., 0]
+    out = np.where(out < 0, 0.0, out)
+    out /= out.sum(axis=-1, keepdims=True)
+    return out.reshape(lead + (m,))
+
+
+def mode_measurement(system, mode: Mode, wait: int) -> tuple[np.ndarray, np.ndarray]:
+    """(C_j, R_j) of eq. (6) for a general mode: the active sensor's rows at its measuring
+    phase (none if jammed with ``loss``; R times the inflation if jammed with ``noise``)
+    stacked with every always-on sensor's rows. Shapes (b_j, n), (b_j, b_j); b_j may be 0
+    (the mode measures nothing, C_j = 0 exactly)."""
+    waits = system.waits(wait)
+    active = []
+    if mode.phase == waits[mode.sensor]:
+        active.append(system.selectable[mode.sensor])
+    active.extend(system.always_on)
+    cs, rs = [], []
+    for i in active:
+        s = system.sensors[i]
+        jammed = mode.jam == 1 and s.jam != "none"
+        if jammed and s.jam == "loss":
+            continue
+        cs.append(s.c)
+        rs.append(s.noise * (system.attack.inflation if jammed else 1.0))
+    n = system.n_states
+    if not cs:
+        return np.zeros((0, n)), np.zeros((0, 0))
+    b = sum(c.shape[0] for c in cs)
+    r = np.zeros((b, b))
+    at = 0
+    for ri in rs:
+        r[at:at + ri.shape[0], at:at + ri.shape[0]] = ri
+        at += ri.shape[0]
+    return np.vstack(cs), r

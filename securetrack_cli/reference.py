@@ -57,3 +57,51 @@ def j_est_reference(problem: EstimationProblem, p: float, q: float, alpha: float
             return j_new
         j_old, inc_old = j_new, inc
     return float("inf")
+
+
+def j_est_reference_general(system, policy: np.ndarray, alpha: float, wait: int,
+                            tol: float = 1e-10, max_iter: int = 200_000) -> float:
+    """The same plain value iteration for a general scenario (:class:`scenario.System`):
+    every mode of the unfolded chain (policy phase x jam state, :func:`chain.chain_modes`),
+    full matrices, per-mode (C_j, R_j) of :func:`chain.mode_measurement`, no decoupling and
+    no folding. ``policy`` (N, N) is the switching matrix."""
+    from .chain import (chain_modes, general_transition_matrix, mode_measurement,
+                        stationary_from_matrix, unique_stationary)
+
+    policy = np.asarray(policy, dtype=float)
+    if not unique_stationary(policy):
+        return float("nan")
+    modes = chain_modes(system, wait)
+    P = general_transition_matrix(system, policy, alpha, wait, modes)
+    pi = stationary_from_matrix(P)
+    meas = [mode_measurement(system, md, wait) for md in modes]
+    a, w = system.a, system.w
+    m, n = P.shape[0], a.shape[0]
+    y = np.zeros((m, n, n))
+    limit = DIVERGENCE_RATIO * np.trace(w)
+    j_old, inc_old = 0.0, None
+    for _ in range(max_iter):
+        new = np.zeros_like(y)
+        for j in range(m):
+            c, r = meas[j]
+            for i in range(m):
+                if P[i, j] == 0.0 or pi[i] <= 0.0:
+                    continue
+                x = y[i] / pi[i]  # Pibar_i
+                g = a @ x @ a.T + w  # g_j of eq. (21)
+                if c.shape[0]:
+                    g = g - a @ x @ c.T @ np.linalg.solve(c @ x @ c.T + r, c @ x @ a.T)
+                new[j] += P[i, j] * pi[i] * g
+        y = 0.5 * (new + np.transpose(new, (0, 2, 1)))
+        j_new = float(np.trace(y.sum(axis=0)))
+        if not np.isfinite(j_new) or j_new > limit:
+            return float("inf")
+        inc = j_new - j_old
+        if inc_old is not None and inc_old > 0:
+            rate = inc / inc_old
+            if rate < 1 and inc * rate / (1 - rate) <= tol * j_new and inc <= tol * j_new:
+                return j_new
+        if inc == 0.0:
+            return j_new
+        j_old, inc_old = j_new, inc
+    return float("inf")

@@ -1,0 +1,366 @@
+"""Compiled solver of eq. (22) on a general folded Markov jump linear system (numba).
+
+The general counterpart of :mod:`securetrack_cli.kernel` (which is specialised to the
+paper's three folded unknowns). The unknowns are Y_u = pi_u Pibar_u of the modes kept by
+:mod:`securetrack_cli.mjls`; eq. (22) is a sum of *terms*, each the perspective Riccati map
+of one target mode applied to one input
+
+    X_t = A^d (sum_k coef_tk Y_src_tk) A^d' + pi_t S_d,   pi_t = sum_k coef_tk pi_src_tk,
+
+with d = 0 (a direct predecessor, X_t = p_ij Y_i) or d = the wait of a sensor whose
+non-measuring wait modes were folded (S_d = sum_{l<d} A^l W A^l'). So
+
+    Y_j = sum_{t: target j} h_j(X_t, pi_t),
+    h_j(X, pi) = A X A' + pi W - A X C_j' (C_j X C_j' + pi R_j)^-1 C_j X A'.
+
+Algorithm as in :mod:`securetrack_cli.kernel`: certified policy iteration (Newton) warm
+started from the previous point, else from value iteration at iterations 1, 2, 3, 4, 6, 9,
+...; +inf on divergence; one linear evaluation when no recurrent mode measures.
+"""
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+_MAX_NEWTON = 60
+
+
+@njit(cache=True)
+def _mm(x, y):
+    """x @ y by loops (tiny blocks: faster than a BLAS call)."""
+    n, k = x.shape
+    m = y.shape[1]
+    out = np.zeros((n, m))
+    for i in range(n):
+        for t in range(k):
+            xv = x[i, t]
+            if xv != 0.0:
+                for j in range(m):
+                    out[i, j] += xv * y[t, j]
+    return out
+
+
+@njit(cache=True)
+def _mm_t(x, z):
+    """x @ z'."""
+    n, k = x.shape
+    m = z.shape[0]
+    out = np.zeros((n, m))
+    for i in range(n):
+        for j in range(m):
+            acc = 0.0
+            for t in range(k):
+                acc += x[i, t] * z[j, t]
+            out[i, j] = acc
+    return out
+
+
+@njit(cache=True)
+def _sandwich(x, y):
+    """x @ y @ x'."""
+    return _mm_t(_mm(x, y), x)
+
+
+@njit(cache=True)
+def _lu_solve(m, v):
+    """Solve m x = v (v (k, r)) by partial pivoting, in place; x left in v. ok flag."""
+    k = m.shape[0]
+    nr = v.shape[1]
+    for col in range(k):
+        piv = col
+        best = abs(m[col, col])
+        for r in range(col + 1, k):
+            if abs(m[r, col]) > best:
+                best = abs(m[r, col])
+                piv = r
+        if not (best > 0.0) or not np.isfinite(best):
+            return False
+        if piv != col:
+            for j in range(k):
+                tmp = m[col, j]
+                m[col, j] = m[piv, j]
+                m[piv, j] = tmp
+            for j in range(nr):
+                tmp = v[col, j]
+                v[col, j] = v[piv, j]
+                v[piv, j] = tmp
+        inv = 1.0 / m[col, col]
+        for r in range(col + 1, k):
+            f = m[r, col] * inv
+            if f != 0.0:
+                for j in range(col + 1, k):
+                    m[r, j] -= f * m[col, j]
+                for j in range(nr):
+                    v[r, j] -= f * v[col, j]
+    for col in range(k - 1, -1, -1):
+        for t in range(nr):
+            acc = v[col, t]
+            for j in range(col + 1, k):
+                acc -= m[col, j] * v[j, t]
+            v[col, t] = acc / m[col, col]
+    return True
+
+
+@njit(cache=True)
+def _posdef_above(x, delta):
+    """True iff lambda_min(x) > delta (Cholesky of x - delta I)."""
+    n = x.shape[0]
+    l = np.zeros((n, n))
+    for i in range(n):
+        for j in range(i + 1):
+            s = x[i, j] - (delta if i == j else 0.0)
+            for t in range(j):
+                s -= l[i, t] * l[j, t]
+            if i == j:
+                if not (s > 0.0):
+                    return False
+                l[i, i] = np.sqrt(s)
+            else:
+                l[i, j] = s / l[j, j]
+    return True
+
+
+@njit(cache=True)
+def _gain(x, pi, a, c, r):
+    """K = A X C' (C X C' + pi R)^-1 (pi -> 1 where pi = 0: then X = 0 and K = 0); ok."""
+    cx = _mm(c, x)
+    s = _mm_t(cx, c) + (pi if pi > 0.0 else 1.0) * r
+    rhs = _mm_t(cx, a)  # C X A'
+    ok = _lu_solve(s, rhs)
+    return np.ascontiguousarray(rhs.T), ok
+
+
+@njit(cache=True)
+def _term_input(t, y, pis, coef, srcs, nsrc, dix, ads, sds):
+    """(X_t, pi_t) of the module docstring."""
+    n = y.shape[1]
+    x = np.zeros((n, n))
+    pit = 0.0
+    for k in range(nsrc[t]):
+        cf = coef[t, k]
+        if cf != 0.0:
+            u = srcs[t, k]
+            x += cf * y[u]
+            pit += cf * pis[u]
+    d = dix[t]
+    if d > 0:
+        x = _sandwich(ads[d], x) + pit * sds[d]
+    return x, pit
+
+
+@njit(cache=True)
+def _apply(y, pis, coef, a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, ads, sds):
+    """F(Y): eq. (22) as a sum of terms, y (u, n, n)."""
+    new = np.zeros_like(y)
+    for t in range(tgt.shape[0]):
+        x, pit = _term_input(t, y, pis, coef, srcs, nsrc, dix, ads, sds)
+        j = tgt[t]
+        mi = meas[j]
+        h = _sandwich(a, x) + pit * w
+        b = bs[mi]
+        if b > 0:
+            c = cs[mi, :b, :].copy()
+            k, ok = _gain(x, pit, a, c, rs[mi, :b, :b].copy())
+            h -= _mm(k, _mm_t(_mm(c, x), a))
+        new[j] += 0.5 * (h + h.T)
+    return new
+
+
+@njit(cache=True)
+def _trace(y, pis, ent, grams, stot):
+    """J = tr(sum of every mode's Y): the unknowns plus the folded wait modes."""
+    j = 0.0
+    for u in range(y.shape[0]):
+        j += np.trace(y[u])
+    for k in range(grams.shape[0]):
+        pk = 0.0
+        for u in range(y.shape[0]):
+            e = ent[k, u]
+            if e != 0.0:
+                j += e * np.sum(grams[k] * y[u])
+                pk += e * pis[u]
+        j += pk * stot[k]
+    return j
+
+
+@njit(cache=True)
+def _put_vech_op(t, row0, col0, phi, wt, iu0, iu1):
+    """t[row0 + a, col0 + b] -= wt * (matrix of Y -> Phi Y Phi' on vech), in place."""
+    s = iu0.shape[0]
+    for a_ in range(s):
+        i, k = iu0[a_], iu1[a_]
+        for b_ in range(s):
+            j, l = iu0[b_], iu1[b_]
+            val = phi[i, j] * phi[k, l]
+            if j != l:
+                val += phi[i, l] * phi[k, j]
+            t[row0 + a_, col0 + b_] -= wt * val
+
+
+@njit(cache=True)
+def _evaluate(y, pis, coef, a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, ads, sds, iu0,
+              iu1, check, margin, lam_w):
+    """Policy evaluation at the gains optimal for Y: eq. (22) is then linear. (Z, ok)."""
+    nu, n = y.shape[0], y.shape[1]
+    s = iu0.shape[0]
+    lhs = np.zeros((nu * s, nu * s))
+    const = np.zeros((nu, n, n))
+    for t in range(tgt.shape[0]):
+        x, pit = _term_input(t, y, pis, coef, srcs, nsrc, dix, ads, sds)
+        j = tgt[t]
+        mi = meas[j]
+        b = bs[mi]
+        phi = a.copy()
+        noise = pit * w
+        if b > 0:
+            c = cs[mi, :b, :].copy()
+            r = rs[mi, :b, :b].copy()
+            k, ok = _gain(x, pit, a, c, r)
+            if not ok:
+                return const, False
+            phi = a - _mm(k, c)
+            noise = noise + pit * _mm_t(_mm(k, r), k)
+        d = dix[t]
+        psi = phi
+        if d > 0:
+            psi = _mm(phi, ads[d])
+            noise = noise + pit * _sandwich(phi, sds[d])
+        for kk in range(nsrc[t]):
+            cf = coef[t, kk]
+            if cf != 0.0:
+                _put_vech_op(lhs, j * s, srcs[t, kk] * s, psi, cf, iu0, iu1)
+        const[j] += noise
+    rhs = np.zeros((nu * s, 1))
+    for j in range(nu):
+        if pis[j] == 0.0:  # transient mode: Y_j = 0 exactly
+            lhs[j * s:(j + 1) * s, :] = 0.0
+            continue
+        for e in range(s):
+            rhs[j * s + e, 0] = const[j, iu0[e], iu1[e]]
+    for e in range(nu * s):
+        lhs[e, e] += 1.0
+    out = np.zeros((nu, n, n))
+    if not _lu_solve(lhs, rhs):
+        return out, False
+    for j in range(nu):
+        for e in range(s):
+            val = rhs[j * s + e, 0]
+            if not np.isfinite(val):
+                return out, False
+            out[j, iu0[e], iu1[e]] = val
+            out[j, iu1[e], iu0[e]] = val
+    if check:
+        for j in range(nu):
+            if pis[j] > 0.0 and not _posdef_above(out[j], margin * pis[j] * lam_w):
+                return out, False
+    return out, True
+
+
+@njit(cache=True)
+def _newton(z, pis, coef, ent, a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, ads, sds,
+            grams, stot, iu0, iu1, margin, lam_w, tol):
+    """Policy iteration from a certified Z; (J, Z, converged). Stopping rule as in
+    :func:`securetrack_cli.kernel._newton` (two consistent quadratic steps)."""
+    j = _trace(z, pis, ent, grams, stot)
+    r_prev = np.inf
+    for _ in range(_MAX_NEWTON):
+        znew, ok = _evaluate(z, pis, coef, a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix,
+                             ads, sds, iu0, iu1, False, margin, lam_w)
+        jnew = _trace(znew, pis, ent, grams, stot)
+        if not ok or not np.isfinite(jnew) or jnew > j * (1 + 1e-8):
+            return np.nan, z, False
+        r = abs(j - jnew) / abs(jnew)
+        done = r <= tol
+        if not done and r_prev <= 1e-2 and r <= 100.0 * r_prev * r_prev:
+            done = 100.0 * r * r <= 0.1 * tol
+        if done:
+            for m in range(z.shape[0]):
+                if pis[m] > 0.0 and not _posdef_above(znew[m], margin * pis[m] * lam_w):
+                    return np.nan, z, False
+            return jnew, znew, True
+        z, j, r_prev = znew, jnew, r
+    return np.nan, z, False
+
+
+@njit(cache=True)
+def solve_points(a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, ads, sds, grams, stot,
+                 coef_all, pis_all, ent_all, valid, tol, max_iter, limit, margin, lam_w,
+                 iu0, iu1):
+    """J_est of one block at every point (visited in order, warm started), shape (K,).
+
+    Per point: coef_all[i] (T, S) term coefficients, pis_all[i] (u,) stationary
+    probabilities of the unknowns (transient ones exactly 0), ent_all[i] (nk, u) the flow
+    into each folded wait chain; valid[i] False gives NaN.
+    """
+    nu, n = meas.shape[0], a.shape[0]
+    npts = coef_all.shape[0]
+    out = np.empty(npts)
+    warm = np.zeros((nu, n, n))
+    have_warm = False
+    for idx in range(npts):
+        if not valid[idx]:
+            out[idx] = np.nan
+            have_warm = False
+            continue
+        coef, pis, ent = coef_all[idx], pis_all[idx], ent_all[idx]
+        measures = False
+        for u in range(nu):
+            if pis[u] > 0.0 and bs[meas[u]] > 0:
+                measures = True
+        if not measures:  # eq. (22) is linear: one evaluation decides it
+            z, ok = _evaluate(np.zeros((nu, n, n)), pis, coef, a, w, cs, rs, bs, meas, tgt,
+                              srcs, nsrc, dix, ads, sds, iu0, iu1, True, margin, lam_w)
+            out[idx] = _trace(z, pis, ent, grams, stot) if ok else np.inf
+            have_warm = False
+            continue
+        result = np.nan
+        if have_warm:
+            z, ok = _evaluate(warm, pis, coef, a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix,
+                              ads, sds, iu0, iu1, True, margin, lam_w)
+            if ok:
+                jn, zn, conv = _newton(z, pis, coef, ent, a, w, cs, rs, bs, meas, tgt, srcs,
+                                       nsrc, dix, ads, sds, grams, stot, iu0, iu1, margin,
+                                       lam_w, tol)
+                if conv:
+                    result = jn
+                    warm = zn
+        if np.isnan(result):
+            have_warm = False
+            y = np.zeros((nu, n, n))
+            j_prev = 0.0
+            inc_prev = np.nan
+            next_try = 1
+            result = np.inf
+            for k in range(1, max_iter + 1):
+                y = _apply(y, pis, coef, a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, ads,
+                           sds)
+                if k == next_try:
+                    next_try = max(next_try + 1, int(next_try * 1.5))
+                    z, ok = _evaluate(y, pis, coef, a, w, cs, rs, bs, meas, tgt, srcs, nsrc,
+                                      dix, ads, sds, iu0, iu1, True, margin, lam_w)
+                    if ok:
+                        jn, zn, conv = _newton(z, pis, coef, ent, a, w, cs, rs, bs, meas,
+                                               tgt, srcs, nsrc, dix, ads, sds, grams, stot,
+                                               iu0, iu1, margin, lam_w, tol)
+                        if conv:
+                            result = jn
+                            warm = zn
+                            have_warm = True
+                            break
+                jv = _trace(y, pis, ent, grams, stot)
+                if not np.isfinite(jv) or jv > limit:
+                    break
+                inc = jv - j_prev
+                if inc == 0.0:
+                    result = jv
+                    break
+                if inc_prev > 0.0:
+                    r = inc / inc_prev
+                    if r < 1.0 and inc * r / (1.0 - r) <= tol * jv and inc <= tol * jv:
+                        result = jv
+                        break
+                j_prev, inc_prev = jv, inc
+        else:
+            have_warm = True
+        out[idx] = result
+    return out
