@@ -149,7 +149,7 @@ def _term_input(t, y, pis, coef, srcs, nsrc, dix, ads, sds):
 
 
 @njit(cache=True)
-def _apply(y, pis, coef, a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, ads, sds):
+def _apply(y, pis, coef, a, w, cl, rl, bs, meas, tgt, srcs, nsrc, dix, ads, sds):
     """F(Y): eq. (22) as a sum of terms, y (u, n, n)."""
     new = np.zeros_like(y)
     for t in range(tgt.shape[0]):
@@ -157,10 +157,9 @@ def _apply(y, pis, coef, a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, ads, sds)
         j = tgt[t]
         mi = meas[j]
         h = _sandwich(a, x) + pit * w
-        b = bs[mi]
-        if b > 0:
-            c = cs[mi, :b, :].copy()
-            k, ok = _gain(x, pit, a, c, rs[mi, :b, :b].copy())
+        if bs[mi] > 0:
+            c = cl[mi]
+            k, ok = _gain(x, pit, a, c, rl[mi])
             h -= _mm(k, _mm_t(_mm(c, x), a))
         new[j] += 0.5 * (h + h.T)
     return new
@@ -198,7 +197,7 @@ def _put_vech_op(t, row0, col0, phi, wt, iu0, iu1):
 
 
 @njit(cache=True)
-def _evaluate(y, pis, coef, a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, ads, sds, iu0,
+def _evaluate(y, pis, coef, a, w, cl, rl, bs, meas, tgt, srcs, nsrc, dix, ads, sds, iu0,
               iu1, check, margin, lam_w):
     """Policy evaluation at the gains optimal for Y: eq. (22) is then linear. (Z, ok)."""
     nu, n = y.shape[0], y.shape[1]
@@ -209,12 +208,11 @@ def _evaluate(y, pis, coef, a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, ads, s
         x, pit = _term_input(t, y, pis, coef, srcs, nsrc, dix, ads, sds)
         j = tgt[t]
         mi = meas[j]
-        b = bs[mi]
-        phi = a.copy()
+        phi = a
         noise = pit * w
-        if b > 0:
-            c = cs[mi, :b, :].copy()
-            r = rs[mi, :b, :b].copy()
+        if bs[mi] > 0:
+            c = cl[mi]
+            r = rl[mi]
             k, ok = _gain(x, pit, a, c, r)
             if not ok:
                 return const, False
@@ -257,14 +255,14 @@ def _evaluate(y, pis, coef, a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, ads, s
 
 
 @njit(cache=True)
-def _newton(z, pis, coef, ent, a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, ads, sds,
+def _newton(z, pis, coef, ent, a, w, cl, rl, bs, meas, tgt, srcs, nsrc, dix, ads, sds,
             grams, stot, iu0, iu1, margin, lam_w, tol):
     """Policy iteration from a certified Z; (J, Z, converged). Stopping rule as in
     :func:`securetrack_cli.kernel._newton` (two consistent quadratic steps)."""
     j = _trace(z, pis, ent, grams, stot)
     r_prev = np.inf
     for _ in range(_MAX_NEWTON):
-        znew, ok = _evaluate(z, pis, coef, a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix,
+        znew, ok = _evaluate(z, pis, coef, a, w, cl, rl, bs, meas, tgt, srcs, nsrc, dix,
                              ads, sds, iu0, iu1, False, margin, lam_w)
         jnew = _trace(znew, pis, ent, grams, stot)
         if not ok or not np.isfinite(jnew) or jnew > j * (1 + 1e-8):
@@ -294,6 +292,8 @@ def solve_points(a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, ads, sds, grams, 
     """
     nu, n = meas.shape[0], a.shape[0]
     npts = coef_all.shape[0]
+    cl = [np.ascontiguousarray(cs[i, :bs[i], :]) for i in range(bs.shape[0])]
+    rl = [np.ascontiguousarray(rs[i, :bs[i], :bs[i]]) for i in range(bs.shape[0])]
     out = np.empty(npts)
     warm = np.zeros((nu, n, n))
     have_warm = False
@@ -308,17 +308,17 @@ def solve_points(a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, ads, sds, grams, 
             if pis[u] > 0.0 and bs[meas[u]] > 0:
                 measures = True
         if not measures:  # eq. (22) is linear: one evaluation decides it
-            z, ok = _evaluate(np.zeros((nu, n, n)), pis, coef, a, w, cs, rs, bs, meas, tgt,
+            z, ok = _evaluate(np.zeros((nu, n, n)), pis, coef, a, w, cl, rl, bs, meas, tgt,
                               srcs, nsrc, dix, ads, sds, iu0, iu1, True, margin, lam_w)
             out[idx] = _trace(z, pis, ent, grams, stot) if ok else np.inf
             have_warm = False
             continue
         result = np.nan
         if have_warm:
-            z, ok = _evaluate(warm, pis, coef, a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix,
+            z, ok = _evaluate(warm, pis, coef, a, w, cl, rl, bs, meas, tgt, srcs, nsrc, dix,
                               ads, sds, iu0, iu1, True, margin, lam_w)
             if ok:
-                jn, zn, conv = _newton(z, pis, coef, ent, a, w, cs, rs, bs, meas, tgt, srcs,
+                jn, zn, conv = _newton(z, pis, coef, ent, a, w, cl, rl, bs, meas, tgt, srcs,
                                        nsrc, dix, ads, sds, grams, stot, iu0, iu1, margin,
                                        lam_w, tol)
                 if conv:
@@ -332,14 +332,14 @@ def solve_points(a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, ads, sds, grams, 
             next_try = 1
             result = np.inf
             for k in range(1, max_iter + 1):
-                y = _apply(y, pis, coef, a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, ads,
+                y = _apply(y, pis, coef, a, w, cl, rl, bs, meas, tgt, srcs, nsrc, dix, ads,
                            sds)
                 if k == next_try:
                     next_try = max(next_try + 1, int(next_try * 1.5))
-                    z, ok = _evaluate(y, pis, coef, a, w, cs, rs, bs, meas, tgt, srcs, nsrc,
+                    z, ok = _evaluate(y, pis, coef, a, w, cl, rl, bs, meas, tgt, srcs, nsrc,
                                       dix, ads, sds, iu0, iu1, True, margin, lam_w)
                     if ok:
-                        jn, zn, conv = _newton(z, pis, coef, ent, a, w, cs, rs, bs, meas,
+                        jn, zn, conv = _newton(z, pis, coef, ent, a, w, cl, rl, bs, meas,
                                                tgt, srcs, nsrc, dix, ads, sds, grams, stot,
                                                iu0, iu1, margin, lam_w, tol)
                         if conv:

@@ -285,3 +285,14 @@ def solve_block(system: System, wait: int, alpha: float, policies: np.ndarray, t
         np.array(f.meas, dtype=np.int64), tgt, srcs, nsrc, dix, c_(ads), c_(sds), c_(grams),
         c_(stot), c_(coef), c_(pis), c_(ent), c_(unique.reshape(-1) & np.isfinite(pi).all(-1)),
         float(tol), int(max_iter), float(limit), float(margin), lam_w, iu0, iu1)
+
+
+def warmup() -> None:
+    """Compile (or load from the on-disk cache) the general kernel before workers start."""
+    from .scenario import Attack
+
+    eye = np.eye(2)
+    s = System.paper(eye, eye, eye, eye, 4 * eye)
+    s = System(s.a, s.w, s.sensors, Attack("bursty", 0.5))
+    solve_block(s, 1, 0.5, chain.policy_matrix(np.array([0.5]), np.array([0.5])), 1e-9, 100,
+                1e12, 0.5)
