@@ -32,6 +32,7 @@ import yaml
 from . import model as _model
 from .bound import EstimationProblem
 from .errors import UserError
+from .scenario import System
 from .model import N_INPUTS, N_STATES, STATE_NAMES, QuadrotorParams
 
 Matrix = tuple[tuple[float, ...], ...]
@@ -137,6 +138,11 @@ class Scenario:
     def problem(self) -> EstimationProblem:
         m = self.matrices()
         return EstimationProblem(m["A"], m["W"], m["C"], m["V1"], m["V2"])
+
+    def system(self) -> System:
+        """The estimation side of the MJLS (plant, sensors, attacker) for the bound."""
+        m = self.matrices()
+        return System.paper(m["A"], m["W"], m["C"], m["V1"], m["V2"])
 
     # ---- serialisation
     def to_dict(self) -> dict[str, Any]:

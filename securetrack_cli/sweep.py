@@ -19,6 +19,7 @@ from joblib import Parallel, delayed
 
 from .bound import EstimationProblem, j_est_grid, optimum
 from .config import Scenario
+from .scenario import System
 from .store import SliceCache, SweepData
 
 #: Bumped whenever the solver could give different numbers for the same inputs.
@@ -56,7 +57,7 @@ def slice_key(scenario: Scenario, wait: int, alpha: float) -> str:
     return hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()
 
 
-def compute_slice(problem: EstimationProblem, wait: int, alpha: float, p: np.ndarray,
+def compute_slice(problem: EstimationProblem | System, wait: int, alpha: float, p: np.ndarray,
                   q: np.ndarray, tol: float, max_iter: int) -> np.ndarray:
     """J over the p x q grid for one (D, alpha): the worker's job, (n_p, n_q)."""
     return j_est_grid(problem, wait, alpha, p, q, tol, max_iter)
@@ -93,11 +94,7 @@ def run_sweep(scenario: Scenario, cache: SliceCache | None = None, n_jobs: int =
     if progress:
         progress(done, total)
     if todo:
-        from . import kernel
-
-        kernel.warmup()  # compile/load once here, so workers only load the on-disk cache
-        problem = scenario.problem()
-        _ = problem.blocks  # decouple once here, not in every worker task
+        problem = prepare_problem(scenario.system())
         for (i, k, key), value in _run_parallel(problem, scenario, todo, n_jobs, backend):
             j[i, k] = value
             if cache is not None:
@@ -115,7 +112,26 @@ def run_sweep(scenario: Scenario, cache: SliceCache | None = None, n_jobs: int =
                        n_cached=total - len(todo), n_computed=len(todo))
 
 
-def _run_parallel(problem: EstimationProblem, scenario: Scenario,
+def prepare_problem(system: System) -> EstimationProblem | System:
+    """The problem the workers solve: the paper's structure goes to the specialised kernel.
+    Compiles (or loads) that kernel here, once, so workers only load the on-disk cache."""
+    from . import bound
+
+    paper = system.paper_matrices()
+    if paper is not None:
+        from . import kernel
+
+        kernel.warmup()
+        problem = bound.EstimationProblem(*paper)
+        _ = problem.blocks  # decouple once here, not in every worker task
+        return problem
+    from . import mjls
+
+    mjls.warmup()
+    return system
+
+
+def _run_parallel(problem: EstimationProblem | System, scenario: Scenario,
                   todo: list[tuple[int, int, str]], n_jobs: int,
                   backend: str | None) -> Iterable[tuple[tuple[int, int, str], np.ndarray]]:
     """Yield (task, J slice) as slices finish, in any order."""
@@ -149,7 +165,7 @@ def slice_optimum(scenario: Scenario, wait: int, alpha: float,
     key = slice_key(scenario, wait, alpha)
     value = cache.get(key) if cache is not None else None
     if value is None or value.shape != (len(scenario.p), len(scenario.q)):
-        value = compute_slice(scenario.problem(), int(wait), float(alpha),
+        value = compute_slice(prepare_problem(scenario.system()), int(wait), float(alpha),
                               np.asarray(scenario.p), np.asarray(scenario.q),
                               scenario.tol, scenario.max_iter)
         if cache is not None:
