@@ -152,17 +152,36 @@ def _term_input(t, y, pis, coef, srcs, nsrc, dix, ads, sds):
 def _apply(y, pis, coef, a, w, cl, rl, bs, meas, tgt, srcs, nsrc, dix, ads, sds):
     """F(Y): eq. (22) as a sum of terms, y (u, n, n)."""
     new = np.zeros_like(y)
+    nu, n = y.shape[0], y.shape[1]
+    nt = bs.shape[0]
+    done = np.zeros((nu, nt), dtype=np.bool_)
+    hs = np.empty((nu, nt, n, n))
     for t in range(tgt.shape[0]):
-        x, pit = _term_input(t, y, pis, coef, srcs, nsrc, dix, ads, sds)
         j = tgt[t]
         mi = meas[j]
-        h = _sandwich(a, x) + pit * w
-        if bs[mi] > 0:
-            c = cl[mi]
-            k, ok = _gain(x, pit, a, c, rl[mi])
-            h -= _mm(k, _mm_t(_mm(c, x), a))
-        new[j] += 0.5 * (h + h.T)
+        if _direct(t, dix, nsrc):
+            cf = coef[t, 0]
+            if cf == 0.0:
+                continue
+            u = srcs[t, 0]
+            if not done[u, mi]:
+                hs[u, mi] = _h(y[u], pis[u], a, w, cl[mi], rl[mi], bs[mi])
+                done[u, mi] = True
+            _axpy(new[j], cf, hs[u, mi])
+            continue
+        x, pit = _term_input(t, y, pis, coef, srcs, nsrc, dix, ads, sds)
+        _axpy(new[j], 1.0, _h(x, pit, a, w, cl[mi], rl[mi], bs[mi]))
     return new
+
+
+@njit(cache=True)
+def _h(x, pi, a, w, c, r, b):
+    """h(X, pi) = A X A' + pi W - A X C' (C X C' + pi R)^-1 C X A' (perspective of eq. 21)."""
+    h = _sandwich(a, x) + pi * w
+    if b > 0:
+        k, ok = _gain(x, pi, a, c, r)
+        h -= _mm(k, _mm_t(_mm(c, x), a))
+    return 0.5 * (h + h.T)
 
 
 @njit(cache=True)
@@ -183,9 +202,10 @@ def _trace(y, pis, ent, grams, stot):
 
 
 @njit(cache=True)
-def _put_vech_op(t, row0, col0, phi, wt, iu0, iu1):
-    """t[row0 + a, col0 + b] -= wt * (matrix of Y -> Phi Y Phi' on vech), in place."""
+def _vech_op(phi, iu0, iu1):
+    """The matrix (s, s) of Y -> Phi Y Phi' acting on vech(Y)."""
     s = iu0.shape[0]
+    out = np.empty((s, s))
     for a_ in range(s):
         i, k = iu0[a_], iu1[a_]
         for b_ in range(s):
@@ -193,41 +213,97 @@ def _put_vech_op(t, row0, col0, phi, wt, iu0, iu1):
             val = phi[i, j] * phi[k, l]
             if j != l:
                 val += phi[i, l] * phi[k, j]
-            t[row0 + a_, col0 + b_] -= wt * val
+            out[a_, b_] = val
+    return out
 
 
 @njit(cache=True)
-def _evaluate(y, pis, coef, a, w, cl, rl, bs, meas, tgt, srcs, nsrc, dix, ads, sds, iu0,
-              iu1, check, margin, lam_w):
+def _sub_block(t, row0, col0, op, wt):
+    """t[row0:, col0:] -= wt * op, in place."""
+    s = op.shape[0]
+    for a_ in range(s):
+        for b_ in range(s):
+            t[row0 + a_, col0 + b_] -= wt * op[a_, b_]
+
+
+@njit(cache=True)
+def _axpy(out, wt, x):
+    """out += wt * x, in place."""
+    n, m = x.shape
+    for i in range(n):
+        for j in range(m):
+            out[i, j] += wt * x[i, j]
+
+
+@njit(cache=True)
+def _direct(t, dix, nsrc):
+    """A term whose input is one unknown: X = coef Y_u (d = 0). By homogeneity of the
+    perspective map its gain, closed loop and h depend on (u, target measurement) only."""
+    return dix[t] == 0 and nsrc[t] == 1
+
+
+@njit(cache=True)
+def _evaluate(y, pis, coef, a, w, cl, rl, bs, meas, tgt, srcs, nsrc, dix, grp, ads, sds,
+              iu0, iu1, check, margin, lam_w):
     """Policy evaluation at the gains optimal for Y: eq. (22) is then linear. (Z, ok)."""
     nu, n = y.shape[0], y.shape[1]
     s = iu0.shape[0]
     lhs = np.zeros((nu * s, nu * s))
     const = np.zeros((nu, n, n))
+    nt = bs.shape[0]
+    done = np.zeros((nu, nt), dtype=np.bool_)
+    ops = np.empty((nu, nt, s, s))
+    noises = np.empty((nu, nt, n, n))
+    ng = np.max(grp) + 1 if grp.shape[0] > 0 else 0
+    gdone = np.zeros((max(ng, 1), nt), dtype=np.bool_)
+    gops = np.empty((max(ng, 1), nt, s, s))
+    gnoise = np.empty((max(ng, 1), nt, n, n))
     for t in range(tgt.shape[0]):
-        x, pit = _term_input(t, y, pis, coef, srcs, nsrc, dix, ads, sds)
         j = tgt[t]
         mi = meas[j]
-        phi = a
-        noise = pit * w
-        if bs[mi] > 0:
-            c = cl[mi]
-            r = rl[mi]
-            k, ok = _gain(x, pit, a, c, r)
-            if not ok:
-                return const, False
-            phi = a - _mm(k, c)
-            noise = noise + pit * _mm_t(_mm(k, r), k)
-        d = dix[t]
-        psi = phi
-        if d > 0:
-            psi = _mm(phi, ads[d])
-            noise = noise + pit * _sandwich(phi, sds[d])
+        if _direct(t, dix, nsrc):
+            cf = coef[t, 0]
+            if cf == 0.0:
+                continue
+            u = srcs[t, 0]
+            if not done[u, mi]:
+                phi = a
+                noise = w.copy()
+                if bs[mi] > 0:
+                    k, ok = _gain(y[u], pis[u], a, cl[mi], rl[mi])
+                    if not ok:
+                        return const, False
+                    phi = a - _mm(k, cl[mi])
+                    noise += _mm_t(_mm(k, rl[mi]), k)
+                ops[u, mi] = _vech_op(phi, iu0, iu1)
+                noises[u, mi] = noise
+                done[u, mi] = True
+            _sub_block(lhs, j * s, u * s, ops[u, mi], cf)
+            _axpy(const[j], cf * pis[u], noises[u, mi])
+            continue
+        x, pit = _term_input(t, y, pis, coef, srcs, nsrc, dix, ads, sds)
+        if pit == 0.0:
+            continue  # a transient input: X = 0 exactly
+        g = grp[t]
+        if not gdone[g, mi]:  # terms from one folded wait mode share the gain
+            phi = a
+            noise = w.copy()
+            if bs[mi] > 0:
+                k, ok = _gain(x, pit, a, cl[mi], rl[mi])
+                if not ok:
+                    return const, False
+                phi = a - _mm(k, cl[mi])
+                noise += _mm_t(_mm(k, rl[mi]), k)
+            d = dix[t]
+            noise += _sandwich(phi, sds[d])
+            gops[g, mi] = _vech_op(_mm(phi, ads[d]), iu0, iu1)
+            gnoise[g, mi] = noise
+            gdone[g, mi] = True
         for kk in range(nsrc[t]):
             cf = coef[t, kk]
             if cf != 0.0:
-                _put_vech_op(lhs, j * s, srcs[t, kk] * s, psi, cf, iu0, iu1)
-        const[j] += noise
+                _sub_block(lhs, j * s, srcs[t, kk] * s, gops[g, mi], cf)
+        _axpy(const[j], pit, gnoise[g, mi])
     rhs = np.zeros((nu * s, 1))
     for j in range(nu):
         if pis[j] == 0.0:  # transient mode: Y_j = 0 exactly
@@ -255,7 +331,7 @@ def _evaluate(y, pis, coef, a, w, cl, rl, bs, meas, tgt, srcs, nsrc, dix, ads, s
 
 
 @njit(cache=True)
-def _newton(z, pis, coef, ent, a, w, cl, rl, bs, meas, tgt, srcs, nsrc, dix, ads, sds,
+def _newton(z, pis, coef, ent, a, w, cl, rl, bs, meas, tgt, srcs, nsrc, dix, grp, ads, sds,
             grams, stot, iu0, iu1, margin, lam_w, tol):
     """Policy iteration from a certified Z; (J, Z, converged). Stopping rule as in
     :func:`securetrack_cli.kernel._newton` (two consistent quadratic steps)."""
@@ -263,7 +339,7 @@ def _newton(z, pis, coef, ent, a, w, cl, rl, bs, meas, tgt, srcs, nsrc, dix, ads
     r_prev = np.inf
     for _ in range(_MAX_NEWTON):
         znew, ok = _evaluate(z, pis, coef, a, w, cl, rl, bs, meas, tgt, srcs, nsrc, dix,
-                             ads, sds, iu0, iu1, False, margin, lam_w)
+                             grp, ads, sds, iu0, iu1, False, margin, lam_w)
         jnew = _trace(znew, pis, ent, grams, stot)
         if not ok or not np.isfinite(jnew) or jnew > j * (1 + 1e-8):
             return np.nan, z, False
@@ -281,7 +357,7 @@ def _newton(z, pis, coef, ent, a, w, cl, rl, bs, meas, tgt, srcs, nsrc, dix, ads
 
 
 @njit(cache=True)
-def solve_points(a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, ads, sds, grams, stot,
+def solve_points(a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, grp, ads, sds, grams, stot,
                  coef_all, pis_all, ent_all, valid, tol, max_iter, limit, margin, lam_w,
                  iu0, iu1):
     """J_est of one block at every point (visited in order, warm started), shape (K,).
@@ -309,17 +385,17 @@ def solve_points(a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, ads, sds, grams, 
                 measures = True
         if not measures:  # eq. (22) is linear: one evaluation decides it
             z, ok = _evaluate(np.zeros((nu, n, n)), pis, coef, a, w, cl, rl, bs, meas, tgt,
-                              srcs, nsrc, dix, ads, sds, iu0, iu1, True, margin, lam_w)
+                              srcs, nsrc, dix, grp, ads, sds, iu0, iu1, True, margin, lam_w)
             out[idx] = _trace(z, pis, ent, grams, stot) if ok else np.inf
             have_warm = False
             continue
         result = np.nan
         if have_warm:
             z, ok = _evaluate(warm, pis, coef, a, w, cl, rl, bs, meas, tgt, srcs, nsrc, dix,
-                              ads, sds, iu0, iu1, True, margin, lam_w)
+                              grp, ads, sds, iu0, iu1, True, margin, lam_w)
             if ok:
                 jn, zn, conv = _newton(z, pis, coef, ent, a, w, cl, rl, bs, meas, tgt, srcs,
-                                       nsrc, dix, ads, sds, grams, stot, iu0, iu1, margin,
+                                       nsrc, dix, grp, ads, sds, grams, stot, iu0, iu1, margin,
                                        lam_w, tol)
                 if conv:
                     result = jn
@@ -337,11 +413,11 @@ def solve_points(a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, ads, sds, grams, 
                 if k == next_try:
                     next_try = max(next_try + 1, int(next_try * 1.5))
                     z, ok = _evaluate(y, pis, coef, a, w, cl, rl, bs, meas, tgt, srcs, nsrc,
-                                      dix, ads, sds, iu0, iu1, True, margin, lam_w)
+                                      dix, grp, ads, sds, iu0, iu1, True, margin, lam_w)
                     if ok:
                         jn, zn, conv = _newton(z, pis, coef, ent, a, w, cl, rl, bs, meas,
-                                               tgt, srcs, nsrc, dix, ads, sds, grams, stot,
-                                               iu0, iu1, margin, lam_w, tol)
+                                               tgt, srcs, nsrc, dix, grp, ads, sds, grams,
+                                               stot, iu0, iu1, margin, lam_w, tol)
                         if conv:
                             result = jn
                             warm = zn

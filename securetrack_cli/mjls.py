@@ -273,6 +273,10 @@ def solve_block(system: System, wait: int, alpha: float, policies: np.ndarray, t
     tgt = np.array([t[0] for t in f.terms], dtype=np.int64)
     dix = np.array([t[1] for t in f.terms], dtype=np.int64)
     nsrc = np.array([len(t[2]) for t in f.terms], dtype=np.int64)
+    # terms fed by one folded wait mode share their gain (see kernel_mjls._evaluate)
+    waits_used = sorted({t[3][1] for t in f.terms if t[3][0] == "fold"})
+    grp = np.array([waits_used.index(t[3][1]) if t[3][0] == "fold" else -1
+                    for t in f.terms], dtype=np.int64)
     srcs = np.zeros((len(f.terms), coef.shape[2]), dtype=np.int64)
     for t, term in enumerate(f.terms):
         srcs[t, :len(term[2])] = term[2]
@@ -282,7 +286,7 @@ def solve_block(system: System, wait: int, alpha: float, policies: np.ndarray, t
     c_ = np.ascontiguousarray
     return kernel_mjls.solve_points(
         c_(system.a, dtype=float), c_(system.w, dtype=float), cs, rs, bs,
-        np.array(f.meas, dtype=np.int64), tgt, srcs, nsrc, dix, c_(ads), c_(sds), c_(grams),
+        np.array(f.meas, dtype=np.int64), tgt, srcs, nsrc, dix, grp, c_(ads), c_(sds), c_(grams),
         c_(stot), c_(coef), c_(pis), c_(ent), c_(unique.reshape(-1) & np.isfinite(pi).all(-1)),
         float(tol), int(max_iter), float(limit), float(margin), lam_w, iu0, iu1)
 
