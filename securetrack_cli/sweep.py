@@ -76,6 +76,13 @@ def run_sweep(scenario: Scenario, cache: SliceCache | None = None, n_jobs: int =
     ``cache``: read finished slices from it (unless ``force``) and write every computed one
     to it as soon as it arrives. ``progress(done, total)`` is called in this process.
     """
+    n_sel = scenario.system().n_selectable
+    if n_sel != 2:
+        from .errors import UserError
+
+        raise UserError(f"{scenario.name}: sensors: the p-q sweep needs exactly two selectable "
+                        f"sensors, this scenario has {n_sel}; use `securetrack optimize` for "
+                        "more (it optimises the whole switching matrix)")
     wait = np.asarray(scenario.wait, dtype=np.int64)
     alpha = np.asarray(scenario.alpha, dtype=float)
     p = np.asarray(scenario.p, dtype=float)
