@@ -241,3 +241,13 @@ def test_burstiness_hurts_at_the_same_average_rate():
     values = [j_point(paper_system(Attack("bursty", c)), 0.2, 0.8, 0.3, 0)
               for c in (0.0, 0.5, 0.9)]
     assert values[0] < values[1] < values[2]
+
+
+def test_sensor_usage_is_the_closed_form_for_two_sensors():
+    s = paper_system()
+    p, q = np.array([0.3, 0.0, 1.0]), np.array([0.6, 1.0, 0.0])
+    for wait in (0, 3):
+        got = chain.sensor_usage(s, chain.policy_matrix(p, q), 0.4, wait)
+        gps = q / (q + (wait + 1) * p)
+        np.testing.assert_allclose(got, np.stack([gps, 1 - gps], axis=-1), atol=1e-14)
+    assert np.isnan(chain.sensor_usage(s, chain.policy_matrix(0.0, 0.0), 0.4, 0)).all()
