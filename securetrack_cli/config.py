@@ -29,9 +29,12 @@ from typing import Any
 import numpy as np
 import yaml
 
+from . import keys as _keys
 from . import model as _model
+from . import scenario as _scenario
 from .bound import EstimationProblem
 from .errors import UserError
+from .keys import MAX_WAIT, PLANTS, TIMES
 from .model import N_INPUTS, N_STATES, STATE_NAMES, QuadrotorParams
 
 Matrix = tuple[tuple[float, ...], ...]
@@ -40,8 +43,13 @@ Matrix = tuple[tuple[float, ...], ...]
 MAX_GRID_BYTES = 4 * 2**30
 #: Most values one alpha/p/q axis may have (a range is refused before it is built).
 MAX_AXIS_VALUES = 1_000_000
-#: Largest camera wait D (the Markov chain has D + 3 modes).
-MAX_WAIT = 1000
+#: Most selectable sensors (not always_on) a scenario may have: S1, S2 (eq. 5). The chain
+#: and bound handle more; raising this one number is all the parser needs.
+MAX_SELECTABLE = 2
+#: Fewest selectable sensors (p and q need two).
+MIN_SELECTABLE = 2
+#: Largest number of states of a `plant` (the bound works with n x n matrices per mode).
+MAX_PLANT_STATES = 200
 #: Largest integer accepted for runs, seed, max_iter (numpy int64).
 MAX_INT = 2**63 - 1
 #: Config files larger than this are refused unread.
@@ -50,7 +58,8 @@ MAX_FILE_BYTES = 10 * 2**20
 SYMMETRY_RTOL = 1e-12
 #: A positive definite matrix must have lambda_min > PD_RCOND * lambda_max.
 PD_RCOND = 1e-12
-PLANTS = ("linear", "nonlinear")
+#: The quadrotor's circle is tracked on these states unless simulation.reference.states.
+QUADROTOR_REFERENCE_STATES = ("x", "y", "z")
 
 
 def _eye(n: int, scale: float = 1.0) -> Matrix:
@@ -80,6 +89,51 @@ class ModelConfig:
 
 
 @dataclass(frozen=True)
+class PlantConfig:
+    """A linear plant given by its matrices (key ``plant``): x+ = A x + B u + w, or
+    dx/dt = A x + B u with ``time: continuous`` (zero-order hold with ``sample_time``)."""
+
+    a: Matrix
+    b: Matrix
+    time: str = "discrete"
+    sample_time: float = 1.0
+    states: tuple[str, ...] = ()
+
+    def discrete(self) -> tuple[np.ndarray, np.ndarray]:
+        """(A (n, n), B (n, m)) of the discrete-time model (eq. 1)."""
+        a, b = np.array(self.a, dtype=float), np.array(self.b, dtype=float)
+        if self.time == "continuous":
+            return _model.zoh(a, b, self.sample_time)
+        return a, b
+
+
+@dataclass(frozen=True)
+class SensorConfig:
+    """One entry of ``sensors``: the state names it measures (its C selects them), its
+    noise covariance, what the jammer does to it, always_on, its fixed wait."""
+
+    name: str
+    measured: tuple[str, ...]
+    noise: Matrix
+    jam: str = "none"
+    always_on: bool = False
+    wait: int = 0
+
+
+@dataclass(frozen=True)
+class AttackConfig:
+    """Key ``attack``. ``correlation`` / ``inflation`` are None when not given."""
+
+    model: str = "bernoulli"
+    correlation: float | None = None
+    inflation: float | None = None
+
+    def resolved(self) -> _scenario.Attack:
+        return _scenario.Attack(model=self.model, correlation=self.correlation or 0.0,
+                                inflation=self.inflation if self.inflation is not None else 1.0)
+
+
+@dataclass(frozen=True)
 class SimulationConfig:
     """Closed-loop Monte Carlo settings: circular reference, LQR weights, runs."""
 
@@ -92,6 +146,7 @@ class SimulationConfig:
     runs: int = 100
     seed: int = 2017
     plant: str = "linear"
+    states: tuple[str, ...] = QUADROTOR_REFERENCE_STATES
 
     @property
     def Q(self) -> np.ndarray:  # noqa: N802 (the paper's name)
@@ -121,44 +176,116 @@ class Scenario:
     tol: float = 1e-9
     max_iter: int = 100_000
     simulation: SimulationConfig = field(default_factory=SimulationConfig)
+    #: The new scenario keys (issue 11); None when absent. With ``plant_config`` the
+    #: ``model`` field is unused; with ``sensors`` ``measured``, ``gps``, ``camera`` are empty.
+    plant_config: PlantConfig | None = None
+    sensors: tuple[SensorConfig, ...] | None = None
+    attack: AttackConfig | None = None
+
+    @property
+    def is_quadrotor(self) -> bool:
+        return self.plant_config is None
+
+    @property
+    def is_general(self) -> bool:
+        """True if any of the keys plant, sensors, attack is given."""
+        return not (self.plant_config is None and self.sensors is None and self.attack is None)
 
     # ---- numerical views
+    def plant(self) -> _scenario.Plant:
+        """The plant of eq. (1): the quadrotor of ``model`` or the ``plant`` matrices."""
+        if self.plant_config is None:
+            params = self.model.params()
+            a, b = _model.linear_model(params)
+            return _scenario.Plant(a, b, params.sample_time, STATE_NAMES, quadrotor=params)
+        pc = self.plant_config
+        a, b = pc.discrete()
+        return _scenario.Plant(a, b, pc.sample_time, pc.states)
+
+    def sensor_list(self) -> tuple[_scenario.Sensor, ...]:
+        """The sensors, in file order (gps, camera for a config without ``sensors``)."""
+        if self.sensors is None:
+            c = _selection(self.measured, self.plant().states)
+            return (_scenario.Sensor("gps", c, np.array(self.gps, dtype=float), jam="loss"),
+                    _scenario.Sensor("camera", c, np.array(self.camera, dtype=float)))
+        states = self.plant().states
+        return tuple(_scenario.Sensor(s.name, _selection(s.measured, states),
+                                      np.array(s.noise, dtype=float), jam=s.jam,
+                                      always_on=s.always_on, wait=s.wait)
+                     for s in self.sensors)
+
+    def system(self) -> _scenario.System:
+        """The estimation side of the MJLS (A, W, sensors, attacker). Without the new keys
+        this is ``System.paper(A, W, C, V1, V2)`` of :meth:`problem`."""
+        w = np.array(self.process, dtype=float)
+        if not self.is_general:
+            m = self.matrices()
+            return _scenario.System.paper(m["A"], m["W"], m["C"], m["V1"], m["V2"])
+        attack = (self.attack or AttackConfig()).resolved()
+        return _scenario.System(self.plant().a, w, self.sensor_list(), attack)
+
     def matrices(self) -> dict[str, np.ndarray]:
-        """A, B (eq. 1), C (eqs. 2-3), W, V1, V2, X0 as fresh float arrays."""
-        a, b = _model.linear_model(self.model.params())
-        return {
-            "A": a, "B": b, "C": _model.output_matrix(list(self.measured)),
-            "W": np.array(self.process, dtype=float),
-            "V1": np.array(self.gps, dtype=float),
-            "V2": np.array(self.camera, dtype=float),
-            "X0": np.array(self.initial, dtype=float),
-        }
+        """A, B (eq. 1), W, X0 and, for the paper's structure (gps and camera reading one
+        C, Bernoulli jamming), C (eqs. 2-3), V1, V2, as fresh float arrays."""
+        if not self.is_general:
+            a, b = _model.linear_model(self.model.params())
+            return {
+                "A": a, "B": b, "C": _model.output_matrix(list(self.measured)),
+                "W": np.array(self.process, dtype=float),
+                "V1": np.array(self.gps, dtype=float),
+                "V2": np.array(self.camera, dtype=float),
+                "X0": np.array(self.initial, dtype=float),
+            }
+        plant = self.plant()
+        out = {"A": np.array(plant.a), "B": np.array(plant.b),
+               "W": np.array(self.process, dtype=float),
+               "X0": np.array(self.initial, dtype=float)}
+        paper = self.system().paper_matrices()
+        if paper is not None:
+            out.update(C=np.array(paper[2]), V1=np.array(paper[3]), V2=np.array(paper[4]))
+        return out
 
     def problem(self) -> EstimationProblem:
+        """The paper's two-sensor problem (A, W, C, V1, V2); a UserError for a scenario
+        that is not of that structure (use :meth:`system`)."""
         m = self.matrices()
+        if "C" not in m:
+            raise UserError(f"scenario {self.name}: not the paper's structure (gps and camera "
+                            "reading one C, Bernoulli jamming): use Scenario.system()")
         return EstimationProblem(m["A"], m["W"], m["C"], m["V1"], m["V2"])
 
     # ---- serialisation
     def to_dict(self) -> dict[str, Any]:
-        """The full resolved config in the YAML schema, plain Python types only."""
+        """The full resolved config in the YAML schema, plain Python types only. A config
+        without the new keys gives exactly the dictionary it gave before they existed."""
         mc, sc = self.model, self.simulation
-        return {
-            "name": str(self.name),
-            "model": _model_dict(mc),
-            "measured": [str(s) for s in self.measured],
-            "noise": {
-                "process": _plain_matrix(self.process),
-                "gps": _plain_matrix(self.gps),
-                "camera": _plain_matrix(self.camera),
-                "initial": _plain_matrix(self.initial),
-            },
+        out: dict[str, Any] = {"name": str(self.name)}
+        if self.plant_config is None:
+            out["model"] = _model_dict(mc)
+        else:
+            out["plant"] = _plant_dict(self.plant_config)
+        if self.sensors is None:
+            out["measured"] = [str(s) for s in self.measured]
+        else:
+            out["sensors"] = _sensors_dict(self.sensors)
+        if self.attack is not None:
+            out["attack"] = _attack_dict(self.attack)
+        noise = {"process": _plain_matrix(self.process)}
+        if self.sensors is None:
+            noise.update(gps=_plain_matrix(self.gps), camera=_plain_matrix(self.camera))
+        noise["initial"] = _plain_matrix(self.initial)
+        reference: dict[str, Any] = {"center": [float(x) for x in sc.center],
+                                     "radius": float(sc.radius), "period": float(sc.period)}
+        if not self.is_quadrotor or tuple(sc.states) != QUADROTOR_REFERENCE_STATES:
+            reference["states"] = [str(x) for x in sc.states]
+        out.update({
+            "noise": noise,
             "wait": [int(d) for d in self.wait],
             "alpha": [float(x) for x in self.alpha],
             "grid": {"p": [float(x) for x in self.p], "q": [float(x) for x in self.q]},
             "solver": {"tol": float(self.tol), "max_iter": int(self.max_iter)},
             "simulation": {
-                "reference": {"center": [float(x) for x in sc.center],
-                              "radius": float(sc.radius), "period": float(sc.period)},
+                "reference": reference,
                 "duration": float(sc.duration),
                 "weights": {"state": _plain_matrix(sc.state_weight),
                             "input": _plain_matrix(sc.input_weight)},
@@ -166,19 +293,41 @@ class Scenario:
                 "seed": int(sc.seed),
                 "plant": str(sc.plant),
             },
-        }
+        })
+        return out
 
     def to_yaml(self) -> str:
         return yaml.safe_dump(self.to_dict(), sort_keys=False)
 
     def physics_dict(self) -> dict[str, Any]:
-        """What determines the bound apart from D, alpha, the grid and the solver."""
-        return {
-            "model": _model_dict(self.model),
-            "measured": [str(s) for s in self.measured],
-            "noise": {"process": _plain_matrix(self.process), "gps": _plain_matrix(self.gps),
-                      "camera": _plain_matrix(self.camera)},
+        """What determines the bound apart from D, alpha, the grid and the solver. With the
+        new keys it also holds the resolved plant (discrete A, B), every sensor (its C
+        rows, noise, jam, always_on, wait) and the attacker, so changing any misses the
+        cache; without them it is exactly what it was before they existed."""
+        if not self.is_general:
+            return {
+                "model": _model_dict(self.model),
+                "measured": [str(s) for s in self.measured],
+                "noise": {"process": _plain_matrix(self.process),
+                          "gps": _plain_matrix(self.gps),
+                          "camera": _plain_matrix(self.camera)},
+            }
+        plant = self.plant()
+        attack = (self.attack or AttackConfig()).resolved()
+        out: dict[str, Any] = {
+            "plant": {"A": _plain_matrix(plant.a), "B": _plain_matrix(plant.b),
+                      "sample_time": float(plant.sample_time),
+                      "states": [str(x) for x in plant.states]},
+            "sensors": [{"name": s.name, "C": _plain_matrix(s.c), "noise": _plain_matrix(s.noise),
+                         "jam": s.jam, "always_on": bool(s.always_on), "wait": int(s.wait)}
+                        for s in self.sensor_list()],
+            "attack": {"model": attack.model, "correlation": float(attack.correlation),
+                       "inflation": float(attack.inflation)},
+            "noise": {"process": _plain_matrix(self.process)},
         }
+        if self.is_quadrotor:
+            out["model"] = _model_dict(self.model)
+        return out
 
     def physics_sha256(self) -> str:
         return _sha256(self.physics_dict())
@@ -199,6 +348,43 @@ def _model_dict(mc: ModelConfig) -> dict[str, Any]:
     return {"mass": float(mc.mass), "gravity": float(mc.gravity),
             "drag": [float(x) for x in mc.drag], "inertia": [float(x) for x in mc.inertia],
             "sample_time": float(mc.sample_time)}
+
+
+def _plant_dict(pc: PlantConfig) -> dict[str, Any]:
+    return {"A": _plain_matrix(pc.a), "B": _plain_matrix(pc.b), "time": str(pc.time),
+            "sample_time": float(pc.sample_time), "states": [str(x) for x in pc.states]}
+
+
+def _sensors_dict(sensors: tuple[SensorConfig, ...]) -> list[dict[str, Any]]:
+    """The sensors as in the file; ``wait`` only where it applies (not on S2, whose wait
+    is the ``wait`` axis, nor on an always_on sensor)."""
+    selectable = [i for i, s in enumerate(sensors) if not s.always_on]
+    out = []
+    for i, sc in enumerate(sensors):
+        d = {"name": str(sc.name), "measured": [str(x) for x in sc.measured],
+             "noise": _plain_matrix(sc.noise), "jam": str(sc.jam),
+             "always_on": bool(sc.always_on)}
+        if not sc.always_on and selectable.index(i) != 1:
+            d["wait"] = int(sc.wait)
+        out.append(d)
+    return out
+
+
+def _attack_dict(ac: AttackConfig) -> dict[str, Any]:
+    out: dict[str, Any] = {"model": str(ac.model)}
+    if ac.correlation is not None:
+        out["correlation"] = float(ac.correlation)
+    if ac.inflation is not None:
+        out["inflation"] = float(ac.inflation)
+    return out
+
+
+def _selection(measured: tuple[str, ...], states: tuple[str, ...]) -> np.ndarray:
+    """C selecting the named states (one row per name, in order), shape (b, n)."""
+    c = np.zeros((len(measured), len(states)))
+    for row, name in enumerate(measured):
+        c[row, states.index(name)] = 1.0
+    return c
 
 
 def _plain_matrix(m: Any) -> list[list[float]]:
@@ -249,27 +435,42 @@ def _fmt(x: float) -> str:
     return f"{x:.6g}"
 
 
+def _quiet(func, *args):
+    with np.errstate(all="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return func(*args)
+
+
 @lru_cache(maxsize=64)
-def _model_checks(mc: ModelConfig, measured: tuple[str, ...]) -> tuple[str, Any]:
-    """("model" | "measured", message) on failure, else ("ok", unobservable state names).
+def _model_checks(source: "ModelConfig | PlantConfig",
+                  rows: tuple[tuple[str, ...], ...]) -> tuple[str, Any]:
+    """("model" | "plant" | "measured", message) on failure, else ("ok", the names of the
+    unobservable states of (A, every sensor's rows)). ``rows`` holds each sensor's
+    measured state names.
 
     Cached: repeated parses of the same physics (round trips, sweeps over one file) skip
     the matrix exponential and the SVD.
     """
+    where = "model" if isinstance(source, ModelConfig) else "plant"
     try:
-        with np.errstate(all="ignore"), warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            a, b = _model.linear_model(mc.params())
+        if isinstance(source, ModelConfig):
+            a, b = _quiet(_model.linear_model, source.params())
+            states = STATE_NAMES
+        else:
+            a, b = _quiet(source.discrete)
+            states = source.states
     except Exception as exc:  # noqa: BLE001 - extreme parameters inside scipy
-        return "model", f"cannot discretise the model ({_one_line(str(exc))})"
+        return where, f"cannot discretise the model ({_one_line(str(exc))})"
     if not (np.all(np.isfinite(a)) and np.all(np.isfinite(b))):
-        return "model", ("the discretised model (A, B) is not finite: check the magnitudes "
-                         "of mass, drag, inertia and sample_time")
-    c = _model.output_matrix(list(measured))
+        if where == "model":
+            return where, ("the discretised model (A, B) is not finite: check the magnitudes "
+                           "of mass, drag, inertia and sample_time")
+        return where, ("the discretised model (A, B) is not finite: check the magnitudes "
+                       "of A, B and sample_time")
+    names = tuple(dict.fromkeys(name for r in rows for name in r))
+    c = _selection(names, tuple(states))
     try:
-        with np.errstate(all="ignore"), warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            bad = _model.unobservable_states(a, c)
+        bad = _quiet(_model.unobservable_states, a, c, tuple(states))
     except Exception as exc:  # noqa: BLE001
         return "measured", (f"cannot check the observability of (A, C) "
                             f"({_one_line(str(exc))}): check the model parameters")
@@ -287,8 +488,14 @@ class _Parser:
         raise UserError(_one_line(prefix + message))
 
     # ---- containers
-    def mapping(self, value: Any, path: str, allowed: tuple[str, ...],
-                required: tuple[str, ...] = ()) -> dict[str, Any]:
+    def mapping(self, value: Any, path: str, allowed: tuple[str, ...] | None = None,
+                required: tuple[str, ...] | None = None) -> dict[str, Any]:
+        """A mapping whose keys are those of :data:`keys.SPEC` at ``path`` (or
+        ``allowed``), with the required ones present."""
+        if allowed is None or required is None:
+            spec = _keys.lookup(path)
+            allowed = spec.allowed if allowed is None else allowed
+            required = spec.required if required is None else required
         if not isinstance(value, dict):
             lead = "must be a mapping" if path else "the top level must be a mapping"
             self.fail(path, f"{lead} (key: value pairs), got {_describe(value)}")
@@ -505,13 +712,82 @@ class _Parser:
             out.append(d)
         return tuple(out)
 
+    # ---- small kinds
+    def enum(self, value: Any, path: str) -> str:
+        """One of the allowed values of the key at ``path`` in :data:`keys.SPEC`."""
+        allowed = _keys.lookup(path).enum
+        if isinstance(value, str) and value in allowed:
+            return value
+        close = difflib.get_close_matches(value, allowed, n=1, cutoff=0.6) \
+            if isinstance(value, str) else []
+        hint = f" (did you mean '{close[0]}'?)" if close else ""
+        quoted = [f"'{v}'" for v in allowed]
+        what = " or ".join(quoted) if len(quoted) == 2 else "one of " + ", ".join(quoted)
+        self.fail(path, f"must be {what}, got {_describe(value)}{hint}")
+
+    def boolean(self, value: Any, path: str) -> bool:
+        if not isinstance(value, (bool, np.bool_)):
+            self.fail(path, f"must be true or false, got {_describe(value)}")
+        return bool(value)
+
+    def name(self, value: Any, path: str, what: str) -> str:
+        """A sensor or state name: a letter, then letters, digits or _ (at most 40)."""
+        if not isinstance(value, str) or not re.match(_keys.NAME_PATTERN, value):
+            self.fail(path, f"must be a {what} name (a letter, then letters, digits or _, at "
+                            f"most 40 characters), got {_describe(value)}")
+        if value == "all":
+            self.fail(path, f"'all' is reserved (measured: all), not a {what} name")
+        return value
+
+    def state_list(self, value: Any, path: str, states: tuple[str, ...],
+                   what: str = "measured state") -> tuple[str, ...]:
+        """'all', one state name or a list of distinct state names, in the order given."""
+        if value == "all":
+            return tuple(states)
+        names = [value] if isinstance(value, str) else value
+        if not isinstance(names, list):
+            self.fail(path, f"must be 'all' or a list of state names, got {_describe(value)}")
+        if not names:
+            self.fail(path, "must name at least one state (or be 'all')")
+        seen: list[str] = []
+        for i, s in enumerate(names):
+            sub = path if isinstance(value, str) else f"{path}[{i}]"
+            if not isinstance(s, str):
+                self.fail(sub, f"must be a state name, got {_describe(s)}")
+            if s not in states:
+                close = difflib.get_close_matches(s, states, n=1, cutoff=0.6)
+                listed = ", ".join(states[:20]) + (", ..." if len(states) > 20 else "")
+                valid = f"all, {listed}" if what == "measured state" else listed
+                hint = f" (did you mean '{close[0]}'?)" if close else f" (valid: {valid})"
+                self.fail(sub, f"unknown state {_short(s)}{hint}")
+            if s in seen:
+                self.fail(sub, f"duplicate {what} '{s}'")
+            seen.append(s)
+        return tuple(seen)
+
+    def array(self, value: Any, path: str) -> np.ndarray:
+        """A full matrix as a list of rows of finite numbers, shape (r, c), r, c >= 1."""
+        if not isinstance(value, list) or not value or \
+                not all(isinstance(row, list) for row in value):
+            self.fail(path, f"must be a matrix: a list of rows (lists of numbers), e.g. "
+                            f"[[1.0, 0.1], [0.0, 1.0]], got {_describe(value)}")
+        if len(value) > MAX_PLANT_STATES:
+            self.fail(path, f"has {len(value)} rows, more than {MAX_PLANT_STATES}")
+        cols = len(value[0])
+        for i, row in enumerate(value):
+            if not row:
+                self.fail(f"{path}[{i}]", "must not be an empty row")
+            if len(row) != cols:
+                self.fail(f"{path}[{i}]", f"has {len(row)} entries, row 0 has {cols}")
+        return np.array([[self.number(v, f"{path}[{i}][{j}]") for j, v in enumerate(row)]
+                         for i, row in enumerate(value)], dtype=float)
+
     # ---- sections
     def model(self, value: Any) -> ModelConfig:
         d = ModelConfig()
         if value is None:
             return d
-        path = "model"
-        m = self.mapping(value, path, ("mass", "gravity", "drag", "inertia", "sample_time"))
+        m = self.mapping(value, "model")
         return ModelConfig(
             mass=self.positive(m["mass"], "model.mass") if "mass" in m else d.mass,
             gravity=self.positive(m["gravity"], "model.gravity") if "gravity" in m else d.gravity,
@@ -523,120 +799,251 @@ class _Parser:
             if "sample_time" in m else d.sample_time,
         )
 
-    def measured(self, value: Any) -> tuple[str, ...]:
-        path = "measured"
-        if value is None or value == "all":
-            return STATE_NAMES
-        names = [value] if isinstance(value, str) else value
-        if not isinstance(names, list):
-            self.fail(path, f"must be 'all' or a list of state names, got {_describe(value)}")
-        if not names:
-            self.fail(path, "must name at least one state (or be 'all')")
-        seen: list[str] = []
-        for i, s in enumerate(names):
-            sub = path if isinstance(value, str) else f"{path}[{i}]"
-            if not isinstance(s, str):
-                self.fail(sub, f"must be a state name, got {_describe(s)}")
-            if s not in STATE_NAMES:
-                close = difflib.get_close_matches(s, STATE_NAMES, n=1, cutoff=0.6)
-                hint = f" (did you mean '{close[0]}'?)" if close else \
-                    f" (valid: all, {', '.join(STATE_NAMES)})"
-                self.fail(sub, f"unknown state {_short(s)}{hint}")
-            if s in seen:
-                self.fail(sub, f"duplicate measured state '{s}'")
-            seen.append(s)
-        return tuple(seen)
+    def plant(self, value: Any) -> PlantConfig:
+        m = self.mapping(value, "plant")
+        a = self.array(m["A"], "plant.A")
+        n = a.shape[0]
+        if a.shape != (n, n):
+            self.fail("plant.A", f"must be square (n x n), got {a.shape[0]} x {a.shape[1]}")
+        b = self.array(m["B"], "plant.B")
+        if b.shape[0] != n:
+            self.fail("plant.B", f"must have {n} rows (one per state, A is {n} x {n}), got "
+                                 f"{b.shape[0]}")
+        time = self.enum(m["time"], "plant.time") if "time" in m else "discrete"
+        if "sample_time" in m:
+            ts = self.positive(m["sample_time"], "plant.sample_time")
+        elif time == "continuous":
+            self.fail("plant", "time: continuous needs 'sample_time' (the zero-order-hold "
+                               "step [s])")
+        else:
+            ts = float(_keys.lookup("plant.sample_time").default)
+        if "states" in m:
+            v = m["states"]
+            if not isinstance(v, list):
+                self.fail("plant.states", f"must be a list of {n} state names, got "
+                                          f"{_describe(v)}")
+            if len(v) != n:
+                self.fail("plant.states", f"must name all {n} states (A is {n} x {n}), got "
+                                          f"{len(v)}")
+            states: list[str] = []
+            for i, x in enumerate(v):
+                x = self.name(x, f"plant.states[{i}]", "state")
+                if x in states:
+                    self.fail(f"plant.states[{i}]", f"duplicate state name '{x}'")
+                states.append(x)
+        else:
+            states = [f"x{i + 1}" for i in range(n)]
+        return PlantConfig(a=_matrix_tuple(a), b=_matrix_tuple(b), time=time, sample_time=ts,
+                           states=tuple(states))
 
-    def physics(self, mc: ModelConfig, measured: tuple[str, ...]) -> None:
-        """The discretised model must be finite and (A, C) observable."""
-        status, detail = _model_checks(mc, measured)
-        if status == "model":
-            self.fail("model", detail)
-        if status == "measured":
-            self.fail("measured", detail)
-        if detail:  # the unobservable states
-            self.fail("measured", f"(A, C) is unobservable in {', '.join(detail)}: "
-                                  "J would be infinite for every policy")
-
-    def simulation(self, value: Any, sample_time: float) -> SimulationConfig:
-        d = SimulationConfig()
+    def measured(self, value: Any, states: tuple[str, ...] = STATE_NAMES) -> tuple[str, ...]:
         if value is None:
-            return d
-        path = "simulation"
-        s = self.mapping(value, path, ("reference", "duration", "weights", "runs", "seed",
-                                       "plant"))
-        center, radius, period = d.center, d.radius, d.period
+            return tuple(states)
+        return self.state_list(value, "measured", states)
+
+    def sensors(self, value: Any, states: tuple[str, ...]) -> tuple[SensorConfig, ...]:
+        path = "sensors"
+        if not isinstance(value, list):
+            self.fail(path, "must be a list of sensors (mappings with name, measured, noise), "
+                            f"got {_describe(value)}")
+        out: list[SensorConfig] = []
+        for i, item in enumerate(value):
+            sp = f"{path}[{i}]"
+            m = self.mapping(item, sp)
+            name = self.name(m["name"], f"{sp}.name", "sensor")
+            for k, other in enumerate(out):
+                if other.name == name:
+                    self.fail(f"{sp}.name", f"duplicate sensor name '{name}' (also "
+                                            f"sensors[{k}])")
+            measured = self.state_list(m["measured"], f"{sp}.measured", states)
+            b = len(measured)
+            noise = self.matrix(m["noise"], f"{sp}.noise", b, True,
+                                f" (one row per measured state, {b})")
+            jam = self.enum(m["jam"], f"{sp}.jam") if "jam" in m else "none"
+            always_on = self.boolean(m["always_on"], f"{sp}.always_on") \
+                if "always_on" in m else False
+            wait = 0
+            if "wait" in m:
+                if always_on:
+                    self.fail(f"{sp}.wait", "an always_on sensor measures at every step; "
+                                            "wait does not apply to it")
+                wait = self.integer(m["wait"], f"{sp}.wait", 0, MAX_WAIT)
+            out.append(SensorConfig(name=name, measured=measured, noise=noise, jam=jam,
+                                    always_on=always_on, wait=wait))
+        selectable = [i for i, s in enumerate(out) if not s.always_on]
+        if not MIN_SELECTABLE <= len(selectable) <= MAX_SELECTABLE:
+            want = (f"exactly {MIN_SELECTABLE}" if MIN_SELECTABLE == MAX_SELECTABLE
+                    else f"{MIN_SELECTABLE} to {MAX_SELECTABLE}")
+            self.fail(path, f"needs {want} selectable sensors (not always_on), the S1 and S2 "
+                            f"of p and q, got {len(selectable)}"
+                      + (f" ({', '.join(out[i].name for i in selectable)})" if selectable
+                         else ""))
+        s2 = selectable[1]
+        if isinstance(value[s2], dict) and "wait" in value[s2]:
+            self.fail(f"{path}[{s2}].wait", f"sensor '{out[s2].name}' is S2, whose wait is the "
+                                           "scenario's `wait` axis (the top-level key wait, "
+                                           "the paper's D): give it there, not here")
+        return tuple(out)
+
+    def attack(self, value: Any, jams: dict[str, str]) -> AttackConfig | None:
+        """``jams``: sensor name -> jam kind. None when the key is absent."""
+        m = {} if value is None else self.mapping(value, "attack")
+        model = self.enum(m["model"], "attack.model") if "model" in m else "bernoulli"
+        correlation = inflation = None
+        if "correlation" in m:
+            if model != "bursty":
+                self.fail("attack.correlation", "applies only to model: bursty (bernoulli "
+                                                "jamming has no memory)")
+            correlation = self.number(m["correlation"], "attack.correlation")
+            if not 0 <= correlation < 1:
+                self.fail("attack.correlation", f"must be in [0, 1), got {_fmt(correlation)}")
+        elif model == "bursty":
+            self.fail("attack", "model: bursty needs 'correlation' (c in [0, 1): "
+                                "P(jammed next | jammed) = alpha + c (1 - alpha))")
+        noisy = [name for name, jam in jams.items() if jam == "noise"]
+        if "inflation" in m:
+            inflation = self.number(m["inflation"], "attack.inflation")
+            if inflation <= 1:
+                self.fail("attack.inflation", f"must be > 1, got {_fmt(inflation)}")
+            if not noisy:
+                self.fail("attack.inflation", "applies only to a sensor with jam: noise, and "
+                                              "no sensor has it")
+        elif noisy:
+            where = "attack" if value is not None else "sensors"
+            self.fail(where, f"sensor '{noisy[0]}' has jam: noise, which needs "
+                             "attack.inflation (> 1, its covariance factor while jammed)")
+        if value is None:
+            return None
+        return AttackConfig(model=model, correlation=correlation, inflation=inflation)
+
+    def physics(self, source: "ModelConfig | PlantConfig",
+                rows: tuple[tuple[str, ...], ...], path: str) -> None:
+        """The discretised model must be finite and (A, every sensor's rows) observable."""
+        status, detail = _model_checks(source, rows)
+        if status in ("model", "plant"):
+            self.fail(status, detail)
+        if status == "measured":
+            self.fail(path, detail)
+        if detail:  # the unobservable states
+            what = "(A, C)" if path == "measured" else "(A, the rows of every sensor)"
+            self.fail(path, f"{what} is unobservable in {', '.join(detail)}: "
+                            "J would be infinite for every policy")
+
+    def exclusions(self, top: dict[str, Any]) -> None:
+        def present(dotted: str) -> bool:
+            node: Any = top
+            for part in dotted.split("."):
+                if not isinstance(node, dict) or part not in node:
+                    return False
+                node = node[part]
+            return True
+
+        for key, other, why in _keys.EXCLUSIVE:
+            if present(key) and present(other):
+                self.fail(other, f"cannot be used together with '{key}' ({why})")
+
+    def simulation(self, value: Any, plant: _scenario.Plant, quadrotor: bool) -> SimulationConfig:
+        d = SimulationConfig()
+        n, m_in, sample_time = plant.n_states, plant.b.shape[1], plant.sample_time
+        s = {} if value is None else self.mapping(value, "simulation")
+        r = {}
         if s.get("reference") is not None:
-            r = self.mapping(s["reference"], "simulation.reference",
-                             ("center", "radius", "period"))
-            if "center" in r:
-                center = self.vector(r["center"], "simulation.reference.center", 3, "any")
-            if "radius" in r:
-                radius = self.positive(r["radius"], "simulation.reference.radius")
-            if "period" in r:
-                period = self.positive(r["period"], "simulation.reference.period")
+            r = self.mapping(s["reference"], "simulation.reference")
+        states: tuple[str, ...] = d.states if quadrotor else ()
+        if "states" in r:
+            path = "simulation.reference.states"
+            v = r["states"]
+            if not isinstance(v, list) or not 2 <= len(v) <= 3:
+                self.fail(path, f"must be a list of 2 or 3 state names (the plane or space of "
+                                f"the circle), got {_describe(v)}")
+            states = self.state_list(v, path, plant.states, what="reference state")
+        if "center" in r:
+            v = r["center"]
+            k = len(states) if states else (len(v) if isinstance(v, list)
+                                            and len(v) in (2, 3) else 3)
+            center = self.vector(v, "simulation.reference.center", k, "any")
+        else:
+            k = len(states) if states else 3
+            center = d.center[:k] if quadrotor else (0.0,) * k
+        radius = self.positive(r["radius"], "simulation.reference.radius") \
+            if "radius" in r else d.radius
+        period = self.positive(r["period"], "simulation.reference.period") \
+            if "period" in r else d.period
         duration = d.duration
         if "duration" in s:
             duration = self.positive(s["duration"], "simulation.duration")
         if duration < sample_time:
-            self.fail("simulation.duration", f"must be at least model.sample_time "
+            key = "model.sample_time" if quadrotor else "plant.sample_time"
+            self.fail("simulation.duration", f"must be at least {key} "
                                              f"({_fmt(sample_time)} s), got {_fmt(duration)}")
-        qw, rw = d.state_weight, d.input_weight
+        qw, rw = (d.state_weight, d.input_weight) if quadrotor else (_eye(n), _eye(m_in))
         if s.get("weights") is not None:
-            w = self.mapping(s["weights"], "simulation.weights", ("state", "input"))
+            w = self.mapping(s["weights"], "simulation.weights")
             if "state" in w:
-                qw = self.matrix(w["state"], "simulation.weights.state", N_STATES, True,
-                                 " (Q, one row per state)")
+                qw = self.matrix(w["state"], "simulation.weights.state", n, True,
+                                 f" (Q, one row per state, {n})")
             if "input" in w:
-                rw = self.matrix(w["input"], "simulation.weights.input", N_INPUTS, True,
-                                 " (R, one row per input)")
+                rw = self.matrix(w["input"], "simulation.weights.input", m_in, True,
+                                 f" (R, one row per input, {m_in})")
         runs = self.integer(s["runs"], "simulation.runs", 1) if "runs" in s else d.runs
         seed = self.integer(s["seed"], "simulation.seed", 0) if "seed" in s else d.seed
-        plant = d.plant
-        if "plant" in s:
-            plant = s["plant"]
-            if not isinstance(plant, str) or plant not in PLANTS:
-                close = difflib.get_close_matches(str(plant), PLANTS, n=1, cutoff=0.6) \
-                    if isinstance(plant, str) else []
-                hint = f" (did you mean '{close[0]}'?)" if close else ""
-                self.fail("simulation.plant", f"must be 'linear' or 'nonlinear', got "
-                                              f"{_describe(plant)}{hint}")
+        sim_plant = self.enum(s["plant"], "simulation.plant") if "plant" in s else d.plant
+        if sim_plant == "nonlinear" and not quadrotor:
+            self.fail("simulation.plant", "nonlinear simulates the quadrotor's rigid body "
+                                          "(eqs. 25-26); this scenario has a `plant`: use linear")
         return SimulationConfig(center=center, radius=radius, period=period, duration=duration,
                                 state_weight=qw, input_weight=rw, runs=runs, seed=seed,
-                                plant=plant)
+                                plant=sim_plant, states=states)
 
     def scenario(self, data: Any) -> Scenario:
         if data is None:
             self.fail("", "the config is empty (expected a mapping with at least 'name')")
-        top = self.mapping(data, "", ("name", "model", "measured", "noise", "wait", "alpha",
-                                      "grid", "solver", "simulation"), required=("name",))
+        top = self.mapping(data, "")
         name = top["name"]
         if not isinstance(name, str) or not name.strip():
             self.fail("name", f"must be a non-empty string, got {_describe(name)}")
         if len(name) > 200 or any(ord(ch) < 32 or ord(ch) == 127 for ch in name):
             self.fail("name", "must be a single line of at most 200 characters")
+        self.exclusions(top)
 
-        mc = self.model(top.get("model"))
-        measured = self.measured(top.get("measured"))
-        self.physics(mc, measured)
+        mc, pc = ModelConfig(), None
+        if "plant" in top:
+            pc = self.plant(top["plant"])
+            states = pc.states
+        else:
+            mc = self.model(top.get("model"))
+            states = STATE_NAMES
+        n = len(states)
+        sensors = None
+        measured: tuple[str, ...] = ()
+        if "sensors" in top:
+            sensors = self.sensors(top["sensors"], states)
+            self.physics(pc or mc, tuple(s.measured for s in sensors), "sensors")
+            jams = {s.name: s.jam for s in sensors}
+        else:
+            measured = self.measured(top.get("measured"), states)
+            self.physics(pc or mc, (measured,), "measured")
+            jams = {"gps": "loss", "camera": "none"}
+        attack = self.attack(top.get("attack"), jams)
         b = len(measured)
 
         noise = {}
         if top.get("noise") is not None:
-            noise = self.mapping(top["noise"], "noise", ("process", "gps", "camera", "initial"))
-        note_n = f" (one row per state, {N_STATES})"
+            noise = self.mapping(top["noise"], "noise")
+        note_n = f" (one row per state, {n})"
         note_b = f" (one row per measured state, {b})"
-        process = self.matrix(noise.get("process", 1.0), "noise.process", N_STATES, True, note_n)
-        gps = self.matrix(noise.get("gps", 1.0), "noise.gps", b, True, note_b)
-        camera = self.matrix(noise.get("camera", 4.0), "noise.camera", b, True, note_b)
-        initial = self.matrix(noise.get("initial", 1.0), "noise.initial", N_STATES, False,
-                              note_n)
+        process = self.matrix(noise.get("process", 1.0), "noise.process", n, True, note_n)
+        gps = camera = ()
+        if sensors is None:
+            gps = self.matrix(noise.get("gps", 1.0), "noise.gps", b, True, note_b)
+            camera = self.matrix(noise.get("camera", 4.0), "noise.camera", b, True, note_b)
+        initial = self.matrix(noise.get("initial", 1.0), "noise.initial", n, False, note_n)
 
         wait = self.waits(top["wait"], "wait") if "wait" in top else (0, 1, 2)
         alpha = self.axis(top["alpha"], "alpha") if "alpha" in top else _paper_range()
         p = q = _paper_range()
         if top.get("grid") is not None:
-            g = self.mapping(top["grid"], "grid", ("p", "q"))
+            g = self.mapping(top["grid"], "grid")
             if "p" in g:
                 p = self.axis(g["p"], "grid.p")
             if "q" in g:
@@ -650,7 +1057,7 @@ class _Parser:
 
         tol, max_iter = 1e-9, 100_000
         if top.get("solver") is not None:
-            sv = self.mapping(top["solver"], "solver", ("tol", "max_iter"))
+            sv = self.mapping(top["solver"], "solver")
             if "tol" in sv:
                 tol = self.number(sv["tol"], "solver.tol")
                 if not 0 < tol <= 1e-3:
@@ -658,10 +1065,16 @@ class _Parser:
             if "max_iter" in sv:
                 max_iter = self.integer(sv["max_iter"], "solver.max_iter", 1)
 
-        sim = self.simulation(top.get("simulation"), mc.sample_time)
-        return Scenario(name=name, model=mc, measured=measured, process=process, gps=gps,
-                        camera=camera, initial=initial, wait=wait, alpha=alpha, p=p, q=q,
-                        tol=tol, max_iter=max_iter, simulation=sim)
+        scenario = Scenario(name=name, model=mc, measured=measured, process=process, gps=gps,
+                            camera=camera, initial=initial, wait=wait, alpha=alpha, p=p, q=q,
+                            tol=tol, max_iter=max_iter, plant_config=pc, sensors=sensors,
+                            attack=attack)
+        sim = self.simulation(top.get("simulation"), scenario.plant(), pc is None)
+        return dataclasses.replace(scenario, simulation=sim)
+
+
+def _matrix_tuple(m: np.ndarray) -> Matrix:
+    return tuple(tuple(float(x) + 0.0 for x in row) for row in m)
 
 
 # --------------------------------------------------------------------------- public API

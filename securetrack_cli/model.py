@@ -145,13 +145,23 @@ def output_matrix(measured: str | list[str] | tuple[str, ...] = "all") -> np.nda
     return c
 
 
-def _subspace_states(basis: np.ndarray, tol: float = 1e-9) -> list[str]:
+def _names(n: int, names: tuple[str, ...] | list[str] | None) -> list[str]:
+    """The n state names: ``names`` if given, the quadrotor's for n = 12, else indices."""
+    if names is not None:
+        if len(names) != n:
+            raise ValueError(f"{len(names)} state names for {n} states")
+        return [str(x) for x in names]
+    return list(STATE_NAMES) if n == N_STATES else [str(i) for i in range(n)]
+
+
+def _subspace_states(basis: np.ndarray, tol: float = 1e-9,
+                     names: tuple[str, ...] | list[str] | None = None) -> list[str]:
     """Names of the states with a non-zero component in the subspace spanned by ``basis``."""
     if basis.size == 0:
         return []
     weight = np.linalg.norm(basis, axis=1)
-    return [STATE_NAMES[i] for i in np.flatnonzero(weight > tol)] if len(weight) == N_STATES \
-        else [str(i) for i in np.flatnonzero(weight > tol)]
+    labels = _names(len(weight), names)
+    return [labels[i] for i in np.flatnonzero(weight > tol)]
 
 
 def _null_basis(mat: np.ndarray, rtol: float = 1e-10) -> np.ndarray:
@@ -168,16 +178,18 @@ def _scaled(a: np.ndarray) -> np.ndarray:
     return d
 
 
-def unobservable_states(a: np.ndarray, c: np.ndarray) -> list[str]:
-    """States with a component in the unobservable subspace of (A, C) (PBH-free rank test)."""
+def unobservable_states(a: np.ndarray, c: np.ndarray,
+                        names: tuple[str, ...] | list[str] | None = None) -> list[str]:
+    """States with a component in the unobservable subspace of (A, C) (PBH-free rank test).
+    ``names``: the n state names (default: the quadrotor's for n = 12, else indices)."""
     n = a.shape[0]
     if c.shape[0] == 0:
-        return list(STATE_NAMES[:n]) if n == N_STATES else [str(i) for i in range(n)]
+        return _names(n, names)
     d = _scaled(a)
     ab = a / d[:, None] * d[None, :]
     cb = c * d[None, :]
     obs = np.vstack([cb @ np.linalg.matrix_power(ab, k) for k in range(n)])
-    return _subspace_states(_null_basis(obs))
+    return _subspace_states(_null_basis(obs), names=names)
 
 
 def uncontrollable_states(a: np.ndarray, b: np.ndarray) -> list[str]:
