@@ -320,6 +320,8 @@ def validate(config: Path = typer.Argument(..., help="Scenario YAML to check."))
     """Check a scenario file and print the resolved scenario."""
     scenario = _load(config)
     out.print(scenario.to_yaml(), end="", markup=False)
+    for line in scenario.describe():
+        out.print(f"# {line}", markup=False)
     out.print(f"# {config}: ok ({len(scenario.wait)} D x {len(scenario.alpha)} alpha x "
               f"{len(scenario.p)} p x {len(scenario.q)} q)", markup=False)
 

@@ -296,6 +296,43 @@ class Scenario:
         })
         return out
 
+    def describe(self) -> list[str]:
+        """Lines summarising the resolved plant, sensors and attacker (for ``validate``)."""
+        plant = self.plant()
+        kind = "quadrotor (model)" if self.is_quadrotor else f"plant ({self.plant_config.time})"
+        lines = [f"plant: {kind}, {plant.n_states} states, {plant.b.shape[1]} inputs, "
+                 f"sample time {_fmt(plant.sample_time)} s"]
+        system = self.system()
+        waits = ", ".join(str(d) for d in self.wait)
+        order = {i: f"S{k + 1}" for k, i in enumerate(system.selectable)}
+        lines.append(f"sensors ({len(system.sensors)}):")
+        for i, sen in enumerate(system.sensors):
+            names = [plant.states[j] for j in np.argmax(sen.c, axis=1)]
+            role = order.get(i, "always on")
+            if role == "S2":
+                wait = f"wait: the wait axis D = {waits}"
+            elif role == "always on":
+                wait = "every step"
+            else:
+                wait = f"wait {int(sen.wait)}"
+            lines.append(f"  {sen.name} [{role}]: measures {', '.join(names)} ({sen.rows} rows);"
+                         f" noise {_matrix_summary(sen.noise)}; jam {sen.jam}; {wait}")
+        attack = system.attack
+        text = f"attack: {attack.model}"
+        if attack.model == "bursty":
+            c = attack.memory
+            text += (f", correlation c = {_fmt(c)} (P(jammed next | jammed) = alpha + {_fmt(c)}"
+                     f" (1 - alpha), mean burst at alpha = 0.5: "
+                     f"{_fmt(1.0 / (1.0 - (0.5 + 0.5 * c)))} steps)")
+        else:
+            text += " (jammed i.i.d. with probability alpha)"
+        if any(sen.jam == "noise" for sen in system.sensors):
+            text += f", inflation {_fmt(attack.inflation)}"
+        jammed = [sen.name for sen in system.sensors if sen.jam != "none"]
+        text += f"; jams {', '.join(jammed) if jammed else 'no sensor'}"
+        lines.append(text)
+        return lines
+
     def to_yaml(self) -> str:
         return yaml.safe_dump(self.to_dict(), sort_keys=False)
 
@@ -377,6 +414,17 @@ def _attack_dict(ac: AttackConfig) -> dict[str, Any]:
     if ac.inflation is not None:
         out["inflation"] = float(ac.inflation)
     return out
+
+
+def _matrix_summary(m: np.ndarray) -> str:
+    """'s I', 'diag [..]' or 'full b x b, eigenvalues lo .. hi'."""
+    d = np.diag(m)
+    if np.array_equal(m, np.diag(d)):
+        if np.all(d == d[0]):
+            return f"{_fmt(d[0])} I"
+        return "diag [" + ", ".join(_fmt(x) for x in d) + "]"
+    lam = np.linalg.eigvalsh(m)
+    return f"full {m.shape[0]} x {m.shape[0]}, eigenvalues {_fmt(lam[0])} .. {_fmt(lam[-1])}"
 
 
 def _selection(measured: tuple[str, ...], states: tuple[str, ...]) -> np.ndarray:
