@@ -328,6 +328,17 @@ def validate(config: Path = typer.Argument(..., help="Scenario YAML to check."))
 
 @app.command()
 @_interruptible
+def schema() -> None:
+    """Print the JSON Schema of scenario files (for editors: yaml-language-server)."""
+    import json
+
+    from .keys import json_schema
+
+    out.print(json.dumps(json_schema(), indent=2), markup=False, highlight=False)
+
+
+@app.command()
+@_interruptible
 def show(file: Path = typer.Argument(..., help="A securetrack HDF5 file."),
          check: bool = typer.Option(False, "--check", help="Verify every checksum too.")) -> None:
     """Summarise a result file: scenario, grids, optima, provenance."""

@@ -224,6 +224,17 @@ class Scenario:
         attack = (self.attack or AttackConfig()).resolved()
         return _scenario.System(self.plant().a, w, self.sensor_list(), attack)
 
+    def reference_states(self) -> tuple[int, ...]:
+        """Indices of the 2 or 3 states that track the circle (simulation.reference.states);
+        a UserError naming the key for a ``plant`` that does not give them (simulate needs
+        them; a sweep does not, so a scalar plant can be swept)."""
+        states = self.simulation.states
+        if not states:
+            raise UserError(f"scenario {self.name}: simulation.reference.states: required to "
+                            "simulate a `plant` (2 or 3 state names that track the circle)")
+        names = self.plant().states
+        return tuple(names.index(x) for x in states)
+
     def matrices(self) -> dict[str, np.ndarray]:
         """A, B (eq. 1), W, X0 and, for the paper's structure (gps and camera reading one
         C, Bernoulli jamming), C (eqs. 2-3), V1, V2, as fresh float arrays."""
@@ -276,7 +287,7 @@ class Scenario:
         noise["initial"] = _plain_matrix(self.initial)
         reference: dict[str, Any] = {"center": [float(x) for x in sc.center],
                                      "radius": float(sc.radius), "period": float(sc.period)}
-        if not self.is_quadrotor or tuple(sc.states) != QUADROTOR_REFERENCE_STATES:
+        if sc.states and (not self.is_quadrotor or tuple(sc.states) != QUADROTOR_REFERENCE_STATES):
             reference["states"] = [str(x) for x in sc.states]
         out.update({
             "noise": noise,

@@ -22,7 +22,6 @@ TIMES = ("discrete", "continuous")
 MAX_WAIT = 1000
 #: Regular expression for sensor and state names.
 NAME_PATTERN = r"^[A-Za-z][A-Za-z0-9_]{0,39}$"
-SCHEMA_ID = "https://securetrack.invalid/scenario.schema.json"
 
 
 @dataclass(frozen=True)
@@ -248,22 +247,22 @@ def _schema(key: Key) -> dict:
         out = {"type": "array", "minItems": 1,
                "items": {"type": "array", "minItems": 1, "items": _NUM}}
     elif k == "matrix":
-        out = {"oneOf": [_NUM, {"type": "array", "minItems": 1, "items": _NUM},
+        out = {"anyOf": [_NUM, {"type": "array", "minItems": 1, "items": _NUM},
                          {"type": "array", "minItems": 1,
                           "items": {"type": "array", "minItems": 1, "items": _NUM}}]}
     elif k == "axis":
         unit = {"type": "number", "minimum": 0, "maximum": 1}
-        out = {"oneOf": [unit, {"type": "array", "minItems": 1, "items": unit},
+        out = {"anyOf": [unit, {"type": "array", "minItems": 1, "items": unit},
                          {"type": "object", "additionalProperties": False,
                           "required": ["start", "stop", "step"],
                           "properties": {"start": unit, "stop": unit,
                                          "step": {"type": "number", "exclusiveMinimum": 0}}}]}
     elif k == "waits":
         d = {"type": "integer", "minimum": 0, "maximum": MAX_WAIT}
-        out = {"oneOf": [d, {"type": "array", "minItems": 1, "items": d, "uniqueItems": True}]}
+        out = {"anyOf": [d, {"type": "array", "minItems": 1, "items": d, "uniqueItems": True}]}
     elif k == "states":
         name = {"type": "string", "pattern": NAME_PATTERN}
-        out = {"oneOf": [{"const": "all"}, name,
+        out = {"anyOf": [{"const": "all"}, name,
                          {"type": "array", "minItems": 1, "uniqueItems": True, "items": name}]}
     else:  # pragma: no cover - a typo in SPEC
         raise ValueError(f"unknown key kind {k!r}")
@@ -288,7 +287,7 @@ def _present(path: str) -> dict:
 
 def json_schema() -> dict:
     """The JSON Schema (draft 2020-12) of a scenario file, from :data:`SPEC`."""
-    out = {"$schema": "https://json-schema.org/draft/2020-12/schema", "$id": SCHEMA_ID,
+    out = {"$schema": "https://json-schema.org/draft/2020-12/schema",
            "title": "securetrack scenario"}
     out.update(_schema(SPEC))
     out["allOf"] = [{"not": {"allOf": [_present(a), _present(b)]}} for a, b, _ in EXCLUSIVE]
