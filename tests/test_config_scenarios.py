@@ -545,3 +545,43 @@ def test_reference_states_indices():
         == (1, 0)
     with pytest.raises(UserError, match="simulation.reference.states: required to simulate"):
         parse(SCALAR).reference_states()
+
+
+# --------------------------------------------------------------------------- fuzzing
+
+from hypothesis import HealthCheck, given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+_JUNK = st.recursive(
+    st.none() | st.booleans() | st.integers(-10, 10) | st.floats(allow_nan=True)
+    | st.sampled_from(["all", "x", "p", "gps", "loss", "noise", "bursty", "continuous", ""]),
+    lambda inner: st.lists(inner, max_size=4) | st.dictionaries(
+        st.sampled_from(["name", "measured", "noise", "jam", "A", "B", "states", "model",
+                         "zz"]), inner, max_size=3),
+    max_leaves=8)
+
+
+def _paths(node, prefix=""):
+    yield prefix
+    if isinstance(node, dict):
+        for k, v in node.items():
+            yield from _paths(v, f"{prefix}.{k}" if prefix else k)
+    elif isinstance(node, list):
+        for i, v in enumerate(node):
+            yield from _paths(v, f"{prefix}.{i}")
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(base=st.sampled_from([GENERAL, TWO, SCALAR]), data=st.data())
+def test_mutated_new_keys_give_a_one_line_error_or_a_scenario(base, data):
+    paths = [p for p in _paths(base) if p and p != "name"]
+    path = data.draw(st.sampled_from(paths))
+    value = data.draw(_JUNK)
+    mutated = with_(base, path, value)
+    try:
+        s = parse_config(mutated, source="c.yaml")
+    except UserError as exc:
+        msg = str(exc)
+        assert "\n" not in msg and msg.startswith("c.yaml: ") and "internal error" not in msg
+    else:
+        assert parse_config(s.to_dict()) == s
