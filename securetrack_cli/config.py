@@ -8,8 +8,15 @@ and what is wrong, e.g.::
     config.yaml: noise.gps: must be symmetric positive definite (min eigenvalue -0.5)
 
 Every key is optional except ``name``; the defaults are the paper's scenario (Section V,
-Fig. 2). The numerical core never imports this module; this module imports the core.
-See ``docs/config-keys.md`` for the table of keys.
+Fig. 2). The keys ``plant``, ``sensors`` and ``attack`` go beyond it (issue 11); a config
+without them resolves exactly as before they existed (same ``to_dict``, same
+``physics_sha256``, hence the same sweep cache entries). :meth:`Scenario.plant` and
+:meth:`Scenario.system` give the core's :mod:`scenario` objects.
+
+Which keys a mapping may have, which are required, the allowed values of enumerations and
+the mutually exclusive keys come from the table :data:`keys.SPEC`, which also generates the
+JSON Schema (``securetrack schema``). The numerical core never imports this module; this
+module imports the core. See ``docs/config-keys.md`` for the table of keys.
 """
 from __future__ import annotations
 
@@ -196,10 +203,10 @@ class Scenario:
         """The plant of eq. (1): the quadrotor of ``model`` or the ``plant`` matrices."""
         if self.plant_config is None:
             params = self.model.params()
-            a, b = _model.linear_model(params)
+            a, b = _discretised(self.model)
             return _scenario.Plant(a, b, params.sample_time, STATE_NAMES, quadrotor=params)
         pc = self.plant_config
-        a, b = pc.discrete()
+        a, b = _discretised(pc)
         return _scenario.Plant(a, b, pc.sample_time, pc.states)
 
     def sensor_list(self) -> tuple[_scenario.Sensor, ...]:
@@ -436,6 +443,18 @@ def _matrix_summary(m: np.ndarray) -> str:
         return "diag [" + ", ".join(_fmt(x) for x in d) + "]"
     lam = np.linalg.eigvalsh(m)
     return f"full {m.shape[0]} x {m.shape[0]}, eigenvalues {_fmt(lam[0])} .. {_fmt(lam[-1])}"
+
+
+@lru_cache(maxsize=64)
+def _discretised(source: "ModelConfig | PlantConfig") -> tuple[np.ndarray, np.ndarray]:
+    """(A, B) of eq. (1), read-only (cached: the matrix exponential once per physics)."""
+    if isinstance(source, ModelConfig):
+        a, b = _model.linear_model(source.params())
+    else:
+        a, b = source.discrete()
+    a.setflags(write=False)
+    b.setflags(write=False)
+    return a, b
 
 
 def _selection(measured: tuple[str, ...], states: tuple[str, ...]) -> np.ndarray:
