@@ -41,7 +41,7 @@ from . import model as _model
 from . import scenario as _scenario
 from .bound import EstimationProblem
 from .errors import UserError
-from .keys import MAX_WAIT, PLANTS, TIMES
+from .keys import MAX_WAIT, PLANTS, TIMES  # noqa: F401 (config.PLANTS, config.TIMES: public names)
 from .model import N_INPUTS, N_STATES, STATE_NAMES, QuadrotorParams
 
 Matrix = tuple[tuple[float, ...], ...]
