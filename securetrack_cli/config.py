@@ -317,9 +317,10 @@ class Scenario:
     def describe(self) -> list[str]:
         """Lines summarising the resolved plant, sensors and attacker (for ``validate``)."""
         plant = self.plant()
-        kind = "quadrotor (model)" if self.is_quadrotor else f"plant ({self.plant_config.time})"
-        lines = [f"plant: {kind}, {plant.n_states} states, {plant.b.shape[1]} inputs, "
-                 f"sample time {_fmt(plant.sample_time)} s"]
+        kind = ("the quadrotor (model)" if self.is_quadrotor
+                else f"linear ({self.plant_config.time} time)")
+        lines = [f"plant: {kind}, {_count(plant.n_states, 'state')}, "
+                 f"{_count(plant.b.shape[1], 'input')}, sample time {_fmt(plant.sample_time)} s"]
         system = self.system()
         waits = ", ".join(str(d) for d in self.wait)
         order = {i: f"S{k + 1}" for k, i in enumerate(system.selectable)}
@@ -333,7 +334,8 @@ class Scenario:
                 wait = "every step"
             else:
                 wait = f"wait {int(sen.wait)}"
-            lines.append(f"  {sen.name} [{role}]: measures {', '.join(names)} ({sen.rows} rows);"
+            lines.append(f"  {sen.name} [{role}]: measures {', '.join(names)} "
+                         f"({_count(sen.rows, 'row')});"
                          f" noise {_matrix_summary(sen.noise)}; jam {sen.jam}; {wait}")
         attack = system.attack
         text = f"attack: {attack.model}"
@@ -349,6 +351,9 @@ class Scenario:
         jammed = [sen.name for sen in system.sensors if sen.jam != "none"]
         text += f"; jams {', '.join(jammed) if jammed else 'no sensor'}"
         lines.append(text)
+        states = self.simulation.states
+        lines.append(f"simulate: the circle on {', '.join(states)}" if states else
+                     "simulate: needs simulation.reference.states (2 or 3 state names)")
         return lines
 
     def to_yaml(self) -> str:
@@ -432,6 +437,10 @@ def _attack_dict(ac: AttackConfig) -> dict[str, Any]:
     if ac.inflation is not None:
         out["inflation"] = float(ac.inflation)
     return out
+
+
+def _count(k: int, what: str) -> str:
+    return f"{k} {what}{'' if k == 1 else 's'}"
 
 
 def _matrix_summary(m: np.ndarray) -> str:
