@@ -320,8 +320,21 @@ def validate(config: Path = typer.Argument(..., help="Scenario YAML to check."))
     """Check a scenario file and print the resolved scenario."""
     scenario = _load(config)
     out.print(scenario.to_yaml(), end="", markup=False)
+    for line in scenario.describe():
+        out.print(f"# {line}", markup=False)
     out.print(f"# {config}: ok ({len(scenario.wait)} D x {len(scenario.alpha)} alpha x "
               f"{len(scenario.p)} p x {len(scenario.q)} q)", markup=False)
+
+
+@app.command()
+@_interruptible
+def schema() -> None:
+    """Print the JSON Schema of scenario files (for editors: yaml-language-server)."""
+    import json
+
+    from .keys import json_schema
+
+    out.print(json.dumps(json_schema(), indent=2), markup=False, highlight=False)
 
 
 @app.command()
