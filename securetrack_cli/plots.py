@@ -653,3 +653,40 @@ def simulate_figures(time, reference, policies: Mapping[str, Mapping[str, np.nda
             time, {k: d["trace_cov"] for k, d in policies.items()},
             {k: float(d["J_bound"]) for k, d in policies.items()}, alpha, wait),
     }
+
+
+def fig_burstiness(alpha, wait, results: Mapping[float, Mapping[str, np.ndarray]]) -> Figure:
+    """What burstiness does at the same average jam rate (issue 11, Section VI).
+
+    ``results`` maps the jammer's correlation c to that sweep's ``J_star``, ``p_star``,
+    ``q_star`` (each (n_D, n_alpha)) on common ``alpha`` and ``wait`` axes. Top row: J*(α)
+    per D, one line per c; bottom row: the optimal policy's share of time on the camera,
+    (D+1) p* / (q* + (D+1) p*).
+    """
+    alpha = _vec("alpha", alpha)
+    wait = np.asarray(wait).astype(int).ravel()
+    colours = ("#0072b2", "#d55e00", "#009e73", "#cc79a7", "#e69f00")
+    styles = ("-", "--", "-.", ":", (0, (1, 1)))
+    fig = _new_figure(max(COLUMN_WIDTH, 2.4 * wait.size), 4.4)
+    axes = fig.subplots(2, wait.size, squeeze=False, sharex=True)
+    for col, d in enumerate(wait):
+        for i, (c, res) in enumerate(sorted(results.items())):
+            j_star = np.asarray(res["J_star"], dtype=float)
+            p_star = np.asarray(res["p_star"], dtype=float)
+            q_star = np.asarray(res["q_star"], dtype=float)
+            if j_star.shape != (wait.size, alpha.size):
+                raise ValueError(f"c = {c}: J_star has shape {j_star.shape}, expected "
+                                 f"{(wait.size, alpha.size)}")
+            style = dict(color=colours[i % len(colours)], linestyle=styles[i % len(styles)],
+                         linewidth=1.3, label=f"c = {c:g}")
+            axes[0, col].plot(alpha, _finite_or_nan(j_star[col]), **style)
+            with np.errstate(invalid="ignore", divide="ignore"):
+                share = (d + 1) * p_star[col] / (q_star[col] + (d + 1) * p_star[col])
+            axes[1, col].plot(alpha, share, drawstyle="steps-mid", **style)
+        _style(axes[0, col], None, r"$J^*$ [-]" if col == 0 else None, f"D = {d}")
+        _style(axes[1, col], "average jam rate α [-]",
+               "camera share of time [-]" if col == 0 else None)
+        axes[1, col].set_ylim(-0.04, 1.04)
+        axes[1, col].set_xlim(alpha.min(), alpha.max())
+    axes[0, 0].legend(fontsize=_FS_LEGEND, title="burst memory", title_fontsize=_FS_LEGEND)
+    return fig
