@@ -316,6 +316,105 @@ def simulate(
 
 @app.command()
 @_interruptible
+def optimize(
+    config: Optional[Path] = typer.Argument(None, help="Scenario YAML (default: the --sweep file's scenario, else the paper's Fig. 2)."),
+    sweep_file: Optional[Path] = typer.Option(None, "--sweep", help="Sweep file whose p-q slices are the start grids (same physics; it must hold every (D, alpha))."),
+    output: Optional[Path] = typer.Option(None, "-o", "--output", help="Output HDF5 (default results/<name>-optimize.h5)."),
+    jobs: int = typer.Option(-1, "-j", "--jobs", help="Parallel workers (-1: all cores)."),
+    backend: Optional[str] = typer.Option(None, "--backend", metavar="loky|threading|dask", help=_BACKEND_HELP),
+    scheduler: Optional[str] = typer.Option(None, "--scheduler", metavar="ADDRESS", help=_SCHEDULER_HELP),
+    cache_dir: Optional[Path] = typer.Option(None, "--cache-dir", help="Cache directory (else $SECURETRACK_CACHE_DIR, else results/.cache)."),
+    no_cache: bool = typer.Option(False, "--no-cache", help="Neither read nor write the cache."),
+    quiet: bool = typer.Option(False, "-q", "--quiet", help="No progress bar."),
+) -> None:
+    """The optimal policy at every (D, alpha) past the grid, its certificate and the regime boundaries."""
+    from .optimize import regime_names, result_arrays, result_attrs, run_optimize
+    from .store import Provenance, atomic_h5, prepare_output, read_sweep, write_optimize
+
+    sweep_data = read_sweep(sweep_file) if sweep_file is not None else None
+    if config is None and sweep_data is not None:
+        scenario = _recorded_scenario(sweep_data.info)
+    else:
+        scenario = _load(config)
+    path = _output_path(output, scenario.name, "-optimize")
+    cache = _cache(no_cache, cache_dir)
+    n_jobs = _jobs(jobs)
+    parallel.resolve_backend(backend, scheduler)  # a bad option fails now
+    prepare_output(path)
+    start = time.perf_counter()
+    bar, update = _progress(quiet, "optimize")
+    with parallel.session(backend, scheduler, n_jobs, log=_log(quiet)) as n_jobs:
+        if bar is not None:
+            bar.start()
+        try:
+            result = run_optimize(scenario, sweep=sweep_data, cache=cache, n_jobs=n_jobs,
+                                  progress=update)
+        finally:
+            if bar is not None:
+                bar.stop()
+    arrays, bounds = result_arrays(result)
+    names = regime_names(result.n_sensors)
+    prov = Provenance(scenario.to_yaml(), scenario.config_sha256(), scenario.physics_sha256())
+    with atomic_h5(path, prov) as f:
+        write_optimize(f, result.wait, result.alpha, arrays, bounds, names,
+                       result_attrs(result, scenario))
+    elapsed = time.perf_counter() - start
+    if not quiet:
+        for line in _optimize_lines(result.wait, result.alpha, arrays, bounds, names):
+            out.print(line)
+    n_tasks = result.n_cached + result.n_computed
+    source = ("all from cache" if result.n_computed == 0 else
+              f"{result.n_computed} computed, {result.n_cached} from cache")
+    out.print(f"wrote {path}  ({len(result.wait) * len(result.alpha)} slices and "
+              f"{len(result.boundaries)} boundaries, {n_tasks} tasks: {source}; {elapsed:.1f} s)")
+
+
+def _recorded_scenario(info):
+    """The scenario recorded in a result file's ``config`` attribute."""
+    import yaml
+
+    from .config import parse_config
+
+    try:
+        data = yaml.safe_load(info.config_yaml)
+    except yaml.YAMLError:
+        raise UserError(f"{info.path}: damaged securetrack file (the 'config' attribute is "
+                        "not valid YAML)") from None
+    return parse_config(data, f"{info.path}: config attribute")
+
+
+def _optimize_lines(wait, alpha, arrays, bounds, names) -> list[str]:
+    """The optimum where its regime changes along alpha, the boundaries, the grid's gap."""
+    from .optimize import grid_gap
+
+    x, j, reg = arrays["x"], arrays["J_star"], arrays["regime"]
+    n = arrays["policy"].shape[-1]
+    two = n == 2
+    head = f"{'D':>3} {'alpha':>6} " + (f"{'p*':>9} {'q*':>9}" if two else
+                                        " ".join(f"{'use S' + str(s + 1):>8}" for s in range(n)))
+    lines = [head + f" {'J*':>14}  regime"]
+    rel, dx = grid_gap(j, arrays["J_grid"], x, arrays["x_grid"])
+    for i, d in enumerate(wait):
+        for k, a in enumerate(alpha):
+            if k == 0 or reg[i, k] != reg[i, k - 1] or k == len(alpha) - 1:
+                vals = (f"{x[i, k, 0]:>9.6f} {x[i, k, 1]:>9.6f}" if two else
+                        " ".join(f"{u:>8.4f}" for u in arrays["usage"][i, k]))
+                lines.append(f"{int(d):>3} {a:>6.3f} {vals} {j[i, k]:>14.10g}  "
+                             f"{names.get(int(reg[i, k]), reg[i, k])}")
+        rows = np.flatnonzero(bounds["wait"] == d)
+        for r in rows:
+            lines.append(f"    boundary alpha = {bounds['alpha'][r]:.7f} "
+                         f"[{bounds['alpha_lo'][r]:.7f}, {bounds['alpha_hi'][r]:.7f}]: "
+                         f"{names.get(int(bounds['regime_below'][r]))} -> "
+                         f"{names.get(int(bounds['regime_above'][r]))}")
+        lines.append(f"    grid optimum vs refined: max J_grid/J* - 1 = {rel[i]:.3g}, "
+                     f"max |{'p, q' if two else 'u'}_grid - {'p*, q*' if two else 'u*'}| = "
+                     f"{dx[i]:.3g}")
+    return lines
+
+
+@app.command()
+@_interruptible
 def validate(config: Path = typer.Argument(..., help="Scenario YAML to check.")) -> None:
     """Check a scenario file and print the resolved scenario."""
     scenario = _load(config)
@@ -340,6 +439,7 @@ def show(file: Path = typer.Argument(..., help="A securetrack HDF5 file."),
                      if hasattr(v, "keys")} if sim_attrs is not None else {})
     # read (and verify) the data before printing anything: nothing from a damaged file
     s = read_sweep(file) if SWEEP_GROUP in info.groups else None
+    opt = _read_optimize_for_show(file, info)
     try:
         cfg = yaml.safe_load(info.config_yaml)
     except yaml.YAMLError:
@@ -358,6 +458,14 @@ def show(file: Path = typer.Argument(..., help="A securetrack HDF5 file."),
                   f"[{s.alpha.min():g}, {s.alpha.max():g}], p {len(s.p)} x q {len(s.q)} "
                   f"({s.J.size} points, {int(np.isinf(s.J).sum())} divergent)", markup=False)
         for line in _optima_table(s.wait, s.alpha, s.p_star, s.q_star, s.J_star):
+            out.print("  " + line, markup=False)
+    if opt is not None:
+        out.print(f"optimize   D {list(map(int, opt.wait))}, {len(opt.alpha)} alpha "
+                  f"[{opt.alpha.min():g}, {opt.alpha.max():g}], {opt.n_sensors} sensors, "
+                  f"{len(opt.boundaries['alpha'])} boundaries; start: "
+                  f"{opt.attrs.get('start_grid', '?')}", markup=False)
+        for line in _optimize_lines(opt.wait, opt.alpha, opt.arrays, opt.boundaries,
+                                    opt.regime_names):
             out.print("  " + line, markup=False)
     if sim_attrs is not None:
         out.print("simulate   " + ", ".join(f"{k}={_fmt(v)}" for k, v in sim_attrs.items()),
@@ -381,6 +489,12 @@ def show(file: Path = typer.Argument(..., help="A securetrack HDF5 file."),
             raise UserError(f"{file}: the 'config' attribute does not match physics_sha256: "
                             "the file is damaged")
         out.print(f"checksums  ok ({len(names)} datasets)", markup=False)
+
+
+def _read_optimize_for_show(file, info):
+    from .store import OPTIMIZE_GROUP, read_optimize
+
+    return read_optimize(file) if OPTIMIZE_GROUP in info.groups else None
 
 
 def _fmt(v) -> str:

@@ -44,7 +44,7 @@ from typing import Callable, Iterable, Sequence
 import numpy as np
 
 #: Bumped whenever the optimiser could give different numbers for the same inputs.
-OPTIMIZER_VERSION = "1"
+OPTIMIZER_VERSION = "2"
 #: Pattern search stops when its step falls below this (resolution in the probabilities).
 H_MIN = 1e-7
 #: Points of the stencil per side and coordinate (stencil (2m+1)^d for d <= 3).
@@ -680,7 +680,8 @@ def slice_key(scenario, wait: int, alpha: float, start: str) -> str:
 
 
 def boundary_key(scenario, wait: int, lo: float, hi: float, x_lo, x_hi) -> str:
-    """Cache key of one boundary bisection between two slice optima."""
+    """Cache key of the bisections between two slice optima (value: rows of
+    (alpha_lo, alpha_hi, class below, class above))."""
     return _digest({**_base_key(scenario, "coarse"), "what": "optimize-boundary",
                     "wait": int(wait), "lo": repr(float(lo)), "hi": repr(float(hi)),
                     "x_lo": [repr(float(v)) for v in x_lo],
@@ -704,21 +705,33 @@ def _slice_task(ev: PolicyEvaluator, task, wait, alpha, j_grid, p, q, parent_pid
 
 def bisect_boundary(ev: PolicyEvaluator, waits: np.ndarray, wait: int, lo: float, hi: float,
                     x_lo: np.ndarray, x_hi: np.ndarray, code_lo: int,
-                    code_hi: int) -> tuple[float, float, int, int]:
-    """Locate the class change between alpha = lo and hi (optima x_lo, x_hi) by bisection;
-    the optimum at each midpoint starts from the own coarse grid and both ends' optima."""
-    ends = {"lo": np.asarray(x_lo, float), "hi": np.asarray(x_hi, float)}
-    cur = {"lo": lo, "hi": hi}
+                    code_hi: int) -> list[tuple[float, float, int, int]]:
+    """Every class change between alpha = lo and hi (optima x_lo, x_hi; classes code_lo,
+    code_hi), each located by bisection: [(alpha_lo, alpha_hi, class below, class above)].
 
-    def at(a: float) -> int:
-        opt = optimise_slice(ev.at(wait, a), ev.n_sensors, extra=[ends["lo"], ends["hi"]])
-        code = classify(opt, waits)
-        side = "lo" if code == code_lo else "hi"
-        ends[side] = opt.x
-        cur[side] = a
-        return code
+    The first change above lo is located; if the class found just above it is not yet
+    code_hi, the search goes on from there to hi, and so on (a class that appears and
+    vanishes again between two bisection points is not seen). The optimum at each
+    midpoint starts from the own coarse grid and the optima at both current ends.
+    """
+    found: list[tuple[float, float, int, int]] = []
+    right_x = np.asarray(x_hi, float)
+    left_x = np.asarray(x_lo, float)
+    while len(found) < 8:
+        ends = {"lo": left_x, "hi": right_x}
 
-    return locate_boundary(at, lo, hi, code_lo, code_hi)
+        def at(a: float) -> int:
+            opt = optimise_slice(ev.at(wait, a), ev.n_sensors, extra=[ends["lo"], ends["hi"]])
+            code = classify(opt, waits)
+            ends["lo" if code == code_lo else "hi"] = opt.x
+            return code
+
+        a_lo, a_hi, c_lo, c_hi = locate_boundary(at, lo, hi, code_lo, code_hi)
+        found.append((a_lo, a_hi, c_lo, c_hi))
+        if c_hi == code_hi:
+            break
+        lo, code_lo, left_x = a_hi, c_hi, ends["hi"]
+    return found
 
 
 def _boundary_task(ev, task, waits, wait, lo, hi, x_lo, x_hi, code_lo, code_hi,
@@ -728,7 +741,7 @@ def _boundary_task(ev, task, waits, wait, lo, hi, x_lo, x_hi, code_lo, code_hi,
 
         quiet_worker(parent_pid)
     return task, np.array(bisect_boundary(ev, waits, wait, lo, hi, x_lo, x_hi, code_lo,
-                                          code_hi), dtype=float)
+                                          code_hi), dtype=float).reshape(-1, 4)
 
 
 def _run(func, calls: list[tuple], n_jobs: int, backend: str | None) -> Iterable:
@@ -834,7 +847,7 @@ def run_optimize(scenario, sweep=None, cache=None, n_jobs: int = -1,
             o_lo, o_hi = opts[i][k], opts[i][k + 1]
             key = boundary_key(scenario, wait[i], alpha[k], alpha[k + 1], o_lo.x, o_hi.x)
             hit = cache.get(key) if cache is not None else None
-            if hit is not None and hit.shape == (4,):
+            if hit is not None and hit.ndim == 2 and hit.shape[1] == 4 and len(hit):
                 b_found[i, k] = hit
             else:
                 b_todo.append((i, k, key))
@@ -860,7 +873,7 @@ def run_optimize(scenario, sweep=None, cache=None, n_jobs: int = -1,
             if progress:
                 progress(done, total)
     boundaries = [Boundary(int(wait[i]), float(v[0]), float(v[1]), int(v[2]), int(v[3]))
-                  for (i, k), v in sorted(b_found.items())]
+                  for (i, k), rows in sorted(b_found.items()) for v in rows]
 
     def stack(attr):
         return np.array([[getattr(o, attr) for o in row] for row in opts])
@@ -876,3 +889,56 @@ def run_optimize(scenario, sweep=None, cache=None, n_jobs: int = -1,
         J_grid=stack("J_grid").reshape(n_d, n_a), x_grid=stack("x_grid").reshape(n_d, n_a, d),
         boundaries=boundaries, start_grid=start_grid,
         n_cached=n_cached, n_computed=total - n_cached)
+
+
+def result_arrays(result: OptimizeResult) -> tuple[dict, dict]:
+    """(arrays, boundaries) of a result in the layout of ``store.write_optimize``."""
+    arrays = {name: getattr(result, name) for name in
+              ("policy", "J_star", "usage", "regime", "x", "active", "multiplier", "J_grid",
+               "x_grid")}
+    b = result.boundaries
+    boundaries = {
+        "wait": np.array([x.wait for x in b], dtype=np.int64),
+        "alpha": np.array([x.alpha for x in b], dtype=float),
+        "alpha_lo": np.array([x.alpha_lo for x in b], dtype=float),
+        "alpha_hi": np.array([x.alpha_hi for x in b], dtype=float),
+        "regime_below": np.array([x.code_lo for x in b], dtype=np.int64),
+        "regime_above": np.array([x.code_hi for x in b], dtype=np.int64),
+    }
+    return arrays, boundaries
+
+
+def result_attrs(result: OptimizeResult, scenario) -> dict:
+    """Attributes of ``/optimize``: how the optimum was found (settings, start grid)."""
+    n = result.n_sensors
+    return {
+        "description": ("optimal switching policy P* minimising J_est (eq. 22) at every "
+                        "(D, alpha): pattern search in the box of free probabilities from "
+                        "the start grid's optimum and other starts, KKT certificate of the "
+                        "active bounds, regime boundaries by bisection in alpha"),
+        "optimizer_version": OPTIMIZER_VERSION,
+        "start_grid": result.start_grid,
+        "start_seed": START_SEED,
+        "tol": min(float(scenario.tol), REFINE_TOL),
+        "max_iter": int(scenario.max_iter),
+        "h_min": H_MIN,
+        "alpha_xtol": ALPHA_XTOL,
+        "usage_atol": USAGE_ATOL,
+        "coordinates": coordinate_names(n),
+        "regime_rule": ("code = sum of 2**i over the sensors i used (share of time > "
+                        "usage_atol, sensors numbered from 0), + 2**N if P* is a deterministic "
+                        "cycle over >= 2 sensors; 0 = no finite J"),
+    }
+
+
+def grid_gap(j_star: np.ndarray, j_grid: np.ndarray, x: np.ndarray,
+             x_grid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """How far the grid optimum was from the refined one, per D: (max over alpha of
+    J_grid / J* - 1, max over alpha of max_k |x_grid - x*|), (n_D,) each (finite J* only)."""
+    fin = np.isfinite(j_star) & np.isfinite(j_grid)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        rel = np.where(fin, j_grid / np.where(fin, j_star, 1.0) - 1.0, np.nan)
+        dx = np.where(fin, np.max(np.abs(x_grid - x), axis=-1), np.nan)
+    allnan = ~fin.any(axis=1)
+    return (np.where(allnan, np.nan, np.nanmax(np.where(fin, rel, -np.inf), axis=1)),
+            np.where(allnan, np.nan, np.nanmax(np.where(fin, dx, -np.inf), axis=1)))
