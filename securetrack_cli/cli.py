@@ -497,6 +497,23 @@ def _read_optimize_for_show(file, info):
     return read_optimize(file) if OPTIMIZE_GROUP in info.groups else None
 
 
+def _optimize_plots(file, groups) -> dict:
+    """The optimize figures of a file (none if it has no /optimize group)."""
+    from . import plots
+    from .store import OPTIMIZE_GROUP, read_optimize
+
+    if OPTIMIZE_GROUP not in groups:
+        return {}
+    o = read_optimize(file)
+    return plots.optimize_figures(
+        o.alpha, o.wait, o.policy, o.J_star, o.usage, o.regime, o.x_grid, o.regime_names,
+        o.boundaries["wait"], o.boundaries["alpha"], o.boundaries["regime_above"],
+        grid_markers=str(o.attrs.get("start_grid", "")).startswith("sweep"),
+        boundary_brackets=np.stack([o.boundaries["alpha_lo"], o.boundaries["alpha_hi"]], -1),
+        boundary_points=tuple(o.boundaries[k] for k in ("x_below", "x_above", "J_below",
+                                                         "J_above")))
+
+
 def _fmt(v) -> str:
     if isinstance(v, bytes):
         return v.decode()
@@ -539,6 +556,7 @@ def plot(
             figures.update(plots.sweep_figures(s.alpha, s.wait, s.p, s.q, s.J, s.p_star,
                                                s.q_star, s.J_star, alphas=alphas,
                                                paper_scale=paper_scale))
+        figures.update(_optimize_plots(file, groups))
         if SIMULATE_GROUP in groups:
             sim = read_simulate(file)
             figures.update(plots.simulate_figures(sim.time, sim.reference, sim.policies,

@@ -44,7 +44,7 @@ from typing import Callable, Iterable, Sequence
 import numpy as np
 
 #: Bumped whenever the optimiser could give different numbers for the same inputs.
-OPTIMIZER_VERSION = "2"
+OPTIMIZER_VERSION = "3"
 #: Pattern search stops when its step falls below this (resolution in the probabilities).
 H_MIN = 1e-7
 #: Points of the stencil per side and coordinate (stencil (2m+1)^d for d <= 3).
@@ -589,17 +589,32 @@ def optimise_slice(evaluate: Evaluate, n: int, j_grid: np.ndarray | None = None,
 @dataclass(frozen=True)
 class Boundary:
     """A change of the optimal policy's class between alpha_lo and alpha_hi (width <=
-    ALPHA_XTOL): ``code_lo`` at alpha_lo, ``code_hi`` at alpha_hi."""
+    ALPHA_XTOL): ``code_lo`` at alpha_lo, ``code_hi`` at alpha_hi; x_lo, x_hi (d,) and
+    J_lo, J_hi: the optima there."""
 
     wait: int
     alpha_lo: float
     alpha_hi: float
     code_lo: int
     code_hi: int
+    x_lo: np.ndarray
+    x_hi: np.ndarray
+    J_lo: float
+    J_hi: float
 
     @property
     def alpha(self) -> float:
         return 0.5 * (self.alpha_lo + self.alpha_hi)
+
+    def pack(self) -> np.ndarray:
+        return np.concatenate([[self.wait, self.alpha_lo, self.alpha_hi, self.code_lo,
+                                self.code_hi, self.J_lo, self.J_hi], self.x_lo, self.x_hi])
+
+    @classmethod
+    def unpack(cls, v: np.ndarray, d: int) -> "Boundary":
+        v = np.asarray(v, float)
+        return cls(int(v[0]), float(v[1]), float(v[2]), int(v[3]), int(v[4]), v[7:7 + d],
+                   v[7 + d:7 + 2 * d], float(v[5]), float(v[6]))
 
 
 def locate_boundary(classify: Callable[[float], int], lo: float, hi: float, code_lo: int,
@@ -704,44 +719,46 @@ def _slice_task(ev: PolicyEvaluator, task, wait, alpha, j_grid, p, q, parent_pid
 
 
 def bisect_boundary(ev: PolicyEvaluator, waits: np.ndarray, wait: int, lo: float, hi: float,
-                    x_lo: np.ndarray, x_hi: np.ndarray, code_lo: int,
-                    code_hi: int) -> list[tuple[float, float, int, int]]:
+                    x_lo: np.ndarray, x_hi: np.ndarray, code_lo: int, code_hi: int,
+                    j_lo: float = np.nan, j_hi: float = np.nan) -> list[Boundary]:
     """Every class change between alpha = lo and hi (optima x_lo, x_hi; classes code_lo,
-    code_hi), each located by bisection: [(alpha_lo, alpha_hi, class below, class above)].
+    code_hi), each located by bisection (:class:`Boundary` rows, lowest first).
 
     The first change above lo is located; if the class found just above it is not yet
     code_hi, the search goes on from there to hi, and so on (a class that appears and
     vanishes again between two bisection points is not seen). The optimum at each
     midpoint starts from the own coarse grid and the optima at both current ends.
     """
-    found: list[tuple[float, float, int, int]] = []
-    right_x = np.asarray(x_hi, float)
-    left_x = np.asarray(x_lo, float)
+    found: list[Boundary] = []
+    left = (np.asarray(x_lo, float), float(j_lo))
+    right = (np.asarray(x_hi, float), float(j_hi))
     while len(found) < 8:
-        ends = {"lo": left_x, "hi": right_x}
+        ends = {"lo": left, "hi": right}
 
         def at(a: float) -> int:
-            opt = optimise_slice(ev.at(wait, a), ev.n_sensors, extra=[ends["lo"], ends["hi"]])
+            opt = optimise_slice(ev.at(wait, a), ev.n_sensors,
+                                 extra=[ends["lo"][0], ends["hi"][0]])
             code = classify(opt, waits)
-            ends["lo" if code == code_lo else "hi"] = opt.x
+            ends["lo" if code == code_lo else "hi"] = (opt.x, opt.J)
             return code
 
         a_lo, a_hi, c_lo, c_hi = locate_boundary(at, lo, hi, code_lo, code_hi)
-        found.append((a_lo, a_hi, c_lo, c_hi))
+        (xl, jl), (xh, jh) = ends["lo"], ends["hi"]
+        found.append(Boundary(int(wait), a_lo, a_hi, c_lo, c_hi, xl, xh, float(jl), float(jh)))
         if c_hi == code_hi:
             break
-        lo, code_lo, left_x = a_hi, c_hi, ends["hi"]
+        lo, code_lo, left = a_hi, c_hi, ends["hi"]
     return found
 
 
-def _boundary_task(ev, task, waits, wait, lo, hi, x_lo, x_hi, code_lo, code_hi,
+def _boundary_task(ev, task, waits, wait, lo, hi, x_lo, x_hi, code_lo, code_hi, j_lo, j_hi,
                    parent_pid=None):
     if parent_pid is not None:
         from .parallel import quiet_worker
 
         quiet_worker(parent_pid)
-    return task, np.array(bisect_boundary(ev, waits, wait, lo, hi, x_lo, x_hi, code_lo,
-                                          code_hi), dtype=float).reshape(-1, 4)
+    rows = bisect_boundary(ev, waits, wait, lo, hi, x_lo, x_hi, code_lo, code_hi, j_lo, j_hi)
+    return task, np.array([b.pack() for b in rows], dtype=float)
 
 
 def _run(func, calls: list[tuple], n_jobs: int, backend: str | None) -> Iterable:
@@ -847,7 +864,7 @@ def run_optimize(scenario, sweep=None, cache=None, n_jobs: int = -1,
             o_lo, o_hi = opts[i][k], opts[i][k + 1]
             key = boundary_key(scenario, wait[i], alpha[k], alpha[k + 1], o_lo.x, o_hi.x)
             hit = cache.get(key) if cache is not None else None
-            if hit is not None and hit.ndim == 2 and hit.shape[1] == 4 and len(hit):
+            if hit is not None and hit.ndim == 2 and hit.shape[1] == 7 + 2 * d and len(hit):
                 b_found[i, k] = hit
             else:
                 b_todo.append((i, k, key))
@@ -863,7 +880,8 @@ def run_optimize(scenario, sweep=None, cache=None, n_jobs: int = -1,
             kernel.warmup()
             ev = evaluator_for(scenario)
         calls = [(ev, (i, k, key), waits[i], int(wait[i]), float(alpha[k]), float(alpha[k + 1]),
-                  opts[i][k].x, opts[i][k + 1].x, int(regime[i, k]), int(regime[i, k + 1]))
+                  opts[i][k].x, opts[i][k + 1].x, int(regime[i, k]), int(regime[i, k + 1]),
+                  opts[i][k].J, opts[i][k + 1].J)
                  for i, k, key in b_todo]
         for (i, k, key), value in _run(_boundary_task, calls, n_jobs, backend):
             b_found[i, k] = value
@@ -872,8 +890,8 @@ def run_optimize(scenario, sweep=None, cache=None, n_jobs: int = -1,
             done += 1
             if progress:
                 progress(done, total)
-    boundaries = [Boundary(int(wait[i]), float(v[0]), float(v[1]), int(v[2]), int(v[3]))
-                  for (i, k), rows in sorted(b_found.items()) for v in rows]
+    boundaries = [Boundary.unpack(v, d) for (i, k), rows in sorted(b_found.items())
+                  for v in rows]
 
     def stack(attr):
         return np.array([[getattr(o, attr) for o in row] for row in opts])
@@ -904,6 +922,10 @@ def result_arrays(result: OptimizeResult) -> tuple[dict, dict]:
         "alpha_hi": np.array([x.alpha_hi for x in b], dtype=float),
         "regime_below": np.array([x.code_lo for x in b], dtype=np.int64),
         "regime_above": np.array([x.code_hi for x in b], dtype=np.int64),
+        "x_below": np.array([x.x_lo for x in b], dtype=float).reshape(len(b), -1),
+        "x_above": np.array([x.x_hi for x in b], dtype=float).reshape(len(b), -1),
+        "J_below": np.array([x.J_lo for x in b], dtype=float),
+        "J_above": np.array([x.J_hi for x in b], dtype=float),
     }
     return arrays, boundaries
 

@@ -534,7 +534,8 @@ OPTIMIZE_DATASETS = {
     "J_grid": (lambda n, d: (), np.float64, "optimum of the start grid (eq. 24 on the grid)"),
     "x_grid": (lambda n, d: (d,), np.float64, "box coordinates of the start grid's optimum"),
 }
-BOUNDARY_DATASETS = ("wait", "alpha", "alpha_lo", "alpha_hi", "regime_below", "regime_above")
+BOUNDARY_DATASETS = ("wait", "alpha", "alpha_lo", "alpha_hi", "regime_below", "regime_above",
+                     "x_below", "x_above", "J_below", "J_above")
 
 
 @dataclass(frozen=True)
@@ -582,8 +583,11 @@ def write_optimize(f: h5py.File, wait: np.ndarray, alpha: np.ndarray, arrays: di
                              f"{lead + tail(n, d)}")
         data[name] = arr
     rows = {name: np.asarray(boundaries[name]) for name in BOUNDARY_DATASETS}
-    if len({v.shape for v in rows.values()}) != 1 or rows["alpha"].ndim != 1:
-        raise ValueError("write_optimize: boundary arrays must be 1-D of one length")
+    if len({len(v) for v in rows.values()}) != 1 or rows["alpha"].ndim != 1 \
+            or rows["x_below"].shape != (len(rows["alpha"]), d) \
+            or rows["x_above"].shape != (len(rows["alpha"]), d):
+        raise ValueError("write_optimize: boundary arrays must have one row per boundary "
+                         f"(x_below, x_above: (n, {d}))")
     g = f.create_group(OPTIMIZE_GROUP)
     for key, val in attrs.items():
         g.attrs[key] = val
@@ -610,7 +614,9 @@ def write_optimize(f: h5py.File, wait: np.ndarray, alpha: np.ndarray, arrays: di
     b.attrs["description"] = ("one row per change of the optimal policy's regime along alpha: "
                               "alpha = (alpha_lo + alpha_hi) / 2, the regime is regime_below "
                               "at alpha_lo and regime_above at alpha_hi (codes: the "
-                              "/optimize attributes regime_codes, regime_labels)")
+                              "/optimize attributes regime_codes, regime_labels); x_below, "
+                              "J_below (x_above, J_above): the optimum's box coordinates "
+                              "and J* at alpha_lo (alpha_hi)")
     for name, arr in rows.items():
         write_dataset(b, name, arr.astype(np.int64 if name in ("wait", "regime_below",
                                                                "regime_above") else float))
@@ -648,7 +654,7 @@ def read_optimize(path: str | os.PathLike) -> OptimizeData:
             if name in g:
                 arrays[name] = read_checked(g[name], path)
         bounds = {k: read_checked(bg[k], path) for k in BOUNDARY_DATASETS}
-        if len({v.shape for v in bounds.values()}) != 1:
+        if len({len(v) for v in bounds.values()}) != 1:
             raise UserError(f"{path}: /optimize/boundaries datasets differ in length")
         codes = [int(c) for c in np.asarray(g.attrs["regime_codes"]).ravel()]
         labels = [_text(v) for v in np.asarray(g.attrs["regime_labels"]).ravel()]
