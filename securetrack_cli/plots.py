@@ -681,49 +681,73 @@ def _regime_colors(codes: Sequence[int], n_sensors: int) -> dict[int, str]:
     return out
 
 
+def _draw_policy(ax, alpha, p_star, q_star, j_plot, boundaries, ga, p_grid, q_grid,
+                 markers: bool):
+    ax.plot(alpha, p_star, color="tab:blue", linewidth=1.3, label="p*")
+    ax.plot(alpha, q_star, color="tab:orange", linewidth=1.3, linestyle="--", label="q*")
+    if markers:
+        ax.plot(ga, p_grid, linestyle="none", marker="o", markersize=3,
+                markerfacecolor="none", color="tab:blue", label="p* grid")
+        ax.plot(ga, q_grid, linestyle="none", marker="s", markersize=3,
+                markerfacecolor="none", color="tab:orange", label="q* grid")
+    for bnd in boundaries:
+        ax.axvline(bnd, color="0.4", linestyle=":", linewidth=0.8, zorder=0)
+    ax.set_ylim(-0.05, 1.05)
+    ax2 = ax.twinx()
+    (jl,) = ax2.plot(alpha, j_plot, color="tab:green", linewidth=1.2, linestyle="-.",
+                     label="J*")
+    ax2.tick_params(axis="y", colors="tab:green", labelsize=_FS_TICK)
+    return [h for h in ax.get_lines() if not h.get_label().startswith("_")] + [jl], ax2
+
+
 def fig_optimize_policy(alpha, p_star, q_star, j_star, wait: int, boundaries=(),
                         p_grid=None, q_grid=None, grid_alpha=None) -> Figure:
     """The refined Fig. 2 for one D: continuous p*(α), q*(α) (lines), J*(α) on a right
     axis, the regime boundaries as dotted vertical lines and, when given, the grid
     optimum (p_grid, q_grid) as markers at ``grid_alpha`` (default ``alpha``). ``alpha``
     need not be the axis: :func:`optimize_figures` adds both ends of every boundary
-    bracket, so a jump is drawn at its exact place. Lines are labelled ``'p*'``, ``'q*'``, ``'J*'``;
-    markers ``'p* grid'``, ``'q* grid'``; +inf values of J* are gaps."""
+    bracket, so a jump is drawn at its exact place. With boundaries, a second panel
+    zooms on them (from 0.01 below the first to 0.01 above the last). Lines are labelled
+    ``'p*'``, ``'q*'``, ``'J*'``; markers ``'p* grid'``, ``'q* grid'``; +inf values of
+    J* are gaps."""
     alpha = _vec("alpha", alpha)
     n = alpha.size
     p_star = _vec("p_star", p_star, n)
     q_star = _vec("q_star", q_star, n)
     j_plot = _finite_or_nan(_vec("j_star", j_star, n))
-    fig = _new_figure(COLUMN_WIDTH, 2.8)
-    ax = fig.add_subplot()
-    ax.plot(alpha, p_star, color="tab:blue", linewidth=1.3, label="p*")
-    ax.plot(alpha, q_star, color="tab:orange", linewidth=1.3, linestyle="--", label="q*")
-    if p_grid is not None and q_grid is not None:
-        ga = alpha if grid_alpha is None else _vec("grid_alpha", grid_alpha)
-        ax.plot(ga, _vec("p_grid", p_grid, ga.size), linestyle="none", marker="o", markersize=3,
-                markerfacecolor="none", color="tab:blue", label="p* grid")
-        ax.plot(ga, _vec("q_grid", q_grid, ga.size), linestyle="none", marker="s", markersize=3,
-                markerfacecolor="none", color="tab:orange", label="q* grid")
-    for b in np.asarray(boundaries, dtype=float).ravel():
-        ax.axvline(b, color="0.4", linestyle=":", linewidth=0.8, zorder=0)
-    handles = list(ax.get_lines())
-    handles = [h for h in handles if h.get_label() and not h.get_label().startswith("_")]
-    ax.set_ylim(-0.05, 1.05)
-    _style(ax, "attack probability α [-]", "p*, q* [-]",
+    bnds = np.asarray(boundaries, dtype=float).ravel()
+    markers = p_grid is not None and q_grid is not None
+    ga = alpha if grid_alpha is None else _vec("grid_alpha", grid_alpha)
+    pg = _vec("p_grid", p_grid, ga.size) if markers else None
+    qg = _vec("q_grid", q_grid, ga.size) if markers else None
+    zoom = bnds.size > 0 and n > 0
+    fig = _new_figure(DOUBLE_WIDTH if zoom else COLUMN_WIDTH, 2.8)
+    axes = fig.subplots(1, 2) if zoom else [fig.add_subplot()]
+    handles, ax2 = _draw_policy(axes[0], alpha, p_star, q_star, j_plot, bnds, ga, pg, qg,
+                                markers)
+    _style(axes[0], "attack probability α [-]", "p*, q* [-]",
            f"Optimal policy (refined), D = {int(wait)}")
-    ax2 = ax.twinx()
-    (jl,) = ax2.plot(alpha, j_plot, color="tab:green", linewidth=1.2, linestyle="-.",
-                     label="J*")
-    handles.append(jl)
-    _style(ax2, None, r"$J^* = \mathrm{tr}\,\bar{\Pi}(p^*, q^*)$ [-]")
-    ax2.yaxis.label.set_color("tab:green")
-    ax2.tick_params(axis="y", colors="tab:green")
     if n:
-        ax.set_xlim(alpha.min(), alpha.max())
-    if len(np.asarray(boundaries).ravel()):
+        axes[0].set_xlim(alpha.min(), alpha.max())
+    if zoom:
+        lo, hi = max(bnds.min() - 0.01, alpha.min()), min(bnds.max() + 0.01, alpha.max())
+        _h, ax2z = _draw_policy(axes[1], alpha, p_star, q_star, j_plot, bnds, ga, pg, qg,
+                                markers)
+        axes[1].set_xlim(lo, hi)
+        inside = (alpha >= lo) & (alpha <= hi) & np.isfinite(j_plot)
+        if inside.any():
+            jlo, jhi = np.min(j_plot[inside]), np.max(j_plot[inside])
+            pad = 0.05 * (jhi - jlo) or 0.05 * abs(jhi) or 1.0
+            ax2z.set_ylim(jlo - pad, jhi + pad)
+        _style(axes[1], "attack probability α [-]", None, "transition (zoom)")
+        _style(ax2z, None, r"$J^*$ [-]")
+        ax2z.yaxis.label.set_color("tab:green")
         handles.append(Line2D([], [], color="0.4", linestyle=":", linewidth=0.8,
                               label="boundary"))
-    fig.legend(handles=handles, loc="outside lower center", ncols=min(len(handles), 4),
+    else:
+        _style(ax2, None, r"$J^* = \mathrm{tr}\,\bar{\Pi}(p^*, q^*)$ [-]")
+        ax2.yaxis.label.set_color("tab:green")
+    fig.legend(handles=handles, loc="outside lower center", ncols=min(len(handles), 6),
                fontsize=_FS_LEGEND, frameon=False)
     return fig
 
