@@ -915,6 +915,7 @@ def result_arrays(result: OptimizeResult) -> tuple[dict, dict]:
               ("policy", "J_star", "usage", "regime", "x", "active", "multiplier", "J_grid",
                "x_grid")}
     b = result.boundaries
+    d = box_dim(result.n_sensors)
     boundaries = {
         "wait": np.array([x.wait for x in b], dtype=np.int64),
         "alpha": np.array([x.alpha for x in b], dtype=float),
@@ -922,8 +923,8 @@ def result_arrays(result: OptimizeResult) -> tuple[dict, dict]:
         "alpha_hi": np.array([x.alpha_hi for x in b], dtype=float),
         "regime_below": np.array([x.code_lo for x in b], dtype=np.int64),
         "regime_above": np.array([x.code_hi for x in b], dtype=np.int64),
-        "x_below": np.array([x.x_lo for x in b], dtype=float).reshape(len(b), -1),
-        "x_above": np.array([x.x_hi for x in b], dtype=float).reshape(len(b), -1),
+        "x_below": np.array([x.x_lo for x in b], dtype=float).reshape(len(b), d),
+        "x_above": np.array([x.x_hi for x in b], dtype=float).reshape(len(b), d),
         "J_below": np.array([x.J_lo for x in b], dtype=float),
         "J_above": np.array([x.J_hi for x in b], dtype=float),
     }
