@@ -18,7 +18,8 @@ distribution); :class:`PolicyEvaluator` is the one adapter from a scenario to it
   count as worse than any finite value, so divergent regions and regime kinks need no
   smoothness. Coordinates within a few H_MIN of a bound are snapped onto it (kept if J
   does not increase); on the tie lines of N = 2 (p = 0: J does not depend on q; q = 0:
-  not on p) the grid's tie rule picks q = 1, resp. p = 1. The answer is the best of all
+  not on p) the grid's tie rule picks q = 1, resp. p = 1; interior coordinates are
+  polished by a parabola through +-POLISH_STEP (:func:`polish`). The answer is the best of all
   refined points and the grid optimum itself: never worse than the best grid point.
 * Certificate (:func:`certify`): for every coordinate on a bound, the one-sided inward
   finite-difference derivative (the KKT multiplier of that constraint) at two steps;
@@ -44,7 +45,7 @@ from typing import Callable, Iterable, Sequence
 import numpy as np
 
 #: Bumped whenever the optimiser could give different numbers for the same inputs.
-OPTIMIZER_VERSION = "3"
+OPTIMIZER_VERSION = "4"
 #: Pattern search stops when its step falls below this (resolution in the probabilities).
 H_MIN = 1e-7
 #: Points of the stencil per side and coordinate (stencil (2m+1)^d for d <= 3).
@@ -58,6 +59,8 @@ NOISE_RTOL = 1e-14
 J_RTOL = 1e-11
 #: A sensor is "used" if its stationary share of time exceeds this.
 USAGE_ATOL = 1e-9
+#: Half-width of the final parabolic polish of interior coordinates (:func:`polish`).
+POLISH_STEP = 1e-4
 #: Steps of the one-sided finite differences of the certificate.
 CERT_STEPS = (1e-6, 1e-4)
 #: Own coarse start grid (per coordinate, N = 2) when no sweep is given.
@@ -469,6 +472,36 @@ def _snap(f: Callable, x: np.ndarray, fx: float, n: int) -> tuple[np.ndarray, fl
     return x, fx
 
 
+def polish(f: Callable[[np.ndarray], np.ndarray], x: np.ndarray, fx: float,
+           delta: float = POLISH_STEP, sweeps: int = 2) -> tuple[np.ndarray, float]:
+    """Parabolic polish of the interior coordinates: through f at x_k - delta, x_k,
+    x_k + delta (delta far above the solver's noise), move x_k to the parabola's vertex
+    when it lies within delta and f there is not worse (within the noise). Near a minimum
+    the pattern search's own resolution is set by the noise (J changes by c h^2 / 2);
+    the vertex is not: its error is about noise / (c delta)."""
+    x = x.copy()
+    for _ in range(sweeps):
+        for k in range(x.size):
+            if not (delta < x[k] < 1.0 - delta):
+                continue
+            pts = np.repeat(x[None, :], 2, axis=0)
+            pts[0, k] -= delta
+            pts[1, k] += delta
+            fm, fp = f(pts)
+            curv = fm - 2.0 * fx + fp
+            if not (np.isfinite(fm) and np.isfinite(fp)) or curv <= 0:
+                continue
+            step = 0.5 * delta * (fm - fp) / curv
+            if abs(step) > delta:
+                continue
+            y = x.copy()
+            y[k] += step
+            fy = float(f(y)[0])
+            if np.isfinite(fy) and fy <= fx * (1 + NOISE_RTOL):
+                x, fx = y, min(fx, fy)
+    return x, fx
+
+
 def certify(f: Callable[[np.ndarray], np.ndarray], x: np.ndarray,
             fx: float) -> tuple[np.ndarray, np.ndarray]:
     """KKT certificate of the box constraints at x: (active (d,) int8, multiplier (d,)).
@@ -525,6 +558,7 @@ def optimise(evaluate: Evaluate, n: int, starts: Sequence[tuple[np.ndarray, floa
         return SliceOptimum(nan, np.full((n, n), np.nan), np.inf, np.zeros(d, np.int8),
                             nan, jg, xg, f.points)
     best_x, best_f = _snap(f, best_x, best_f, n)
+    best_x, best_f = polish(f, best_x, best_f)
     active, mult = certify(f, best_x, best_f)
     for _ in range(3):  # a negative multiplier: J decreases into the box, search on from there
         bad = np.flatnonzero(active.astype(bool) & (mult < 0))

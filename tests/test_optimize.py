@@ -187,9 +187,10 @@ def test_transition_optimum_agrees_with_fine_grid_and_scipy(solved, scenario, d,
     assert res.J <= jf.min() * (1 + 1e-13)
     assert jf.min() - res.J <= 1e-7 * res.J  # within the grid's step^2 of the optimum
     line = minimize_scalar(
-        lambda p: j_est_points(problem, d, a, np.array([p]), np.array([1.0]), 1e-12)[0],
-        bounds=(0.0, 1.0), method="bounded", options={"xatol": 1e-9})
-    assert res.x[0] == pytest.approx(line.x, abs=1e-5)
+        lambda p: j_est_points(problem, d, a, np.array([p]), np.array([1.0]), 1e-13)[0],
+        bounds=(res.x[0] - 0.01, res.x[0] + 0.01), method="bounded",
+        options={"xatol": 1e-10})
+    assert res.x[0] == pytest.approx(line.x, abs=1e-6)
     assert res.J <= line.fun * (1 + 1e-12)
 
 
