@@ -352,12 +352,12 @@ def optimize(
         finally:
             if bar is not None:
                 bar.stop()
-    arrays, bounds = result_arrays(result)
+    arrays, bounds, samples = result_arrays(result)
     names = regime_names(result.n_sensors)
     prov = Provenance(scenario.to_yaml(), scenario.config_sha256(), scenario.physics_sha256())
     with atomic_h5(path, prov) as f:
         write_optimize(f, result.wait, result.alpha, arrays, bounds, names,
-                       result_attrs(result, scenario))
+                       result_attrs(result, scenario), samples)
     elapsed = time.perf_counter() - start
     if not quiet:
         for line in _optimize_lines(result.wait, result.alpha, arrays, bounds, names):
@@ -462,7 +462,8 @@ def show(file: Path = typer.Argument(..., help="A securetrack HDF5 file."),
     if opt is not None:
         out.print(f"optimize   D {list(map(int, opt.wait))}, {len(opt.alpha)} alpha "
                   f"[{opt.alpha.min():g}, {opt.alpha.max():g}], {opt.n_sensors} sensors, "
-                  f"{len(opt.boundaries['alpha'])} boundaries; start: "
+                  f"{len(opt.boundaries['alpha'])} boundaries "
+                  f"({len(opt.samples['alpha'])} optima between axis points); start: "
                   f"{opt.attrs.get('start_grid', '?')}", markup=False)
         for line in _optimize_lines(opt.wait, opt.alpha, opt.arrays, opt.boundaries,
                                     opt.regime_names):
@@ -511,7 +512,8 @@ def _optimize_plots(file, groups) -> dict:
         grid_markers=str(o.attrs.get("start_grid", "")).startswith("sweep"),
         boundary_brackets=np.stack([o.boundaries["alpha_lo"], o.boundaries["alpha_hi"]], -1),
         boundary_points=tuple(o.boundaries[k] for k in ("x_below", "x_above", "J_below",
-                                                         "J_above")))
+                                                         "J_above")),
+        samples=o.samples)
 
 
 def _fmt(v) -> str:

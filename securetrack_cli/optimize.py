@@ -45,7 +45,7 @@ from typing import Callable, Iterable, Sequence
 import numpy as np
 
 #: Bumped whenever the optimiser could give different numbers for the same inputs.
-OPTIMIZER_VERSION = "4"
+OPTIMIZER_VERSION = "5"
 #: Pattern search stops when its step falls below this (resolution in the probabilities).
 H_MIN = 1e-7
 #: Points of the stencil per side and coordinate (stencil (2m+1)^d for d <= 3).
@@ -699,6 +699,7 @@ class OptimizeResult:
     J_grid: np.ndarray        # (n_D, n_alpha)
     x_grid: np.ndarray        # (n_D, n_alpha, d)
     boundaries: list[Boundary]
+    samples: list             # [(wait, alpha, J*, class, x*)]: the bisection's optima
     start_grid: str
     n_cached: int
     n_computed: int
@@ -754,14 +755,16 @@ def _slice_task(ev: PolicyEvaluator, task, wait, alpha, j_grid, p, q, parent_pid
 
 def bisect_boundary(ev: PolicyEvaluator, waits: np.ndarray, wait: int, lo: float, hi: float,
                     x_lo: np.ndarray, x_hi: np.ndarray, code_lo: int, code_hi: int,
-                    j_lo: float = np.nan, j_hi: float = np.nan) -> list[Boundary]:
+                    j_lo: float = np.nan, j_hi: float = np.nan,
+                    samples: list | None = None) -> list[Boundary]:
     """Every class change between alpha = lo and hi (optima x_lo, x_hi; classes code_lo,
     code_hi), each located by bisection (:class:`Boundary` rows, lowest first).
 
     The first change above lo is located; if the class found just above it is not yet
     code_hi, the search goes on from there to hi, and so on (a class that appears and
     vanishes again between two bisection points is not seen). The optimum at each
-    midpoint starts from the own coarse grid and the optima at both current ends.
+    midpoint starts from the own coarse grid and the optima at both current ends; each is
+    appended to ``samples`` (if given) as (alpha, J*, class, x*).
     """
     found: list[Boundary] = []
     left = (np.asarray(x_lo, float), float(j_lo))
@@ -774,6 +777,8 @@ def bisect_boundary(ev: PolicyEvaluator, waits: np.ndarray, wait: int, lo: float
                                  extra=[ends["lo"][0], ends["hi"][0]])
             code = classify(opt, waits)
             ends["lo" if code == code_lo else "hi"] = (opt.x, opt.J)
+            if samples is not None:
+                samples.append((a, opt.J, code, opt.x))
             return code
 
         a_lo, a_hi, c_lo, c_hi = locate_boundary(at, lo, hi, code_lo, code_hi)
@@ -791,8 +796,36 @@ def _boundary_task(ev, task, waits, wait, lo, hi, x_lo, x_hi, code_lo, code_hi, 
         from .parallel import quiet_worker
 
         quiet_worker(parent_pid)
-    rows = bisect_boundary(ev, waits, wait, lo, hi, x_lo, x_hi, code_lo, code_hi, j_lo, j_hi)
-    return task, np.array([b.pack() for b in rows], dtype=float)
+    samples: list = []
+    rows = bisect_boundary(ev, waits, wait, lo, hi, x_lo, x_hi, code_lo, code_hi, j_lo, j_hi,
+                           samples)
+    return task, pack_boundaries(rows, samples, ev.n_sensors)
+
+
+def pack_boundaries(rows: list[Boundary], samples: list, n: int) -> np.ndarray:
+    """One 2-D float array (the cache entry of a bisection task): boundary rows
+    [0, *Boundary.pack()] and sample rows [1, alpha, J, class, *x, NaN padding]."""
+    d = box_dim(n)
+    width = 1 + 7 + 2 * d
+    out = np.full((len(rows) + len(samples), width), np.nan)
+    for r, b in enumerate(rows):
+        out[r, 0] = 0.0
+        out[r, 1:] = b.pack()
+    for r, (a, j, c, x) in enumerate(samples, start=len(rows)):
+        out[r, 0] = 1.0
+        out[r, 1:4] = (a, j, c)
+        out[r, 4:4 + d] = x
+    return out
+
+
+def unpack_boundaries(v: np.ndarray, n: int, wait: int) -> tuple[list[Boundary], list]:
+    """Inverse of :func:`pack_boundaries`: (boundaries, [(wait, alpha, J, class, x)])."""
+    d = box_dim(n)
+    v = np.asarray(v, float)
+    rows = [Boundary.unpack(r[1:], d) for r in v if r[0] == 0.0]
+    samples = [(int(wait), float(r[1]), float(r[2]), int(r[3]), r[4:4 + d]) for r in v
+               if r[0] == 1.0]
+    return rows, samples
 
 
 def _run(func, calls: list[tuple], n_jobs: int, backend: str | None) -> Iterable:
@@ -898,7 +931,8 @@ def run_optimize(scenario, sweep=None, cache=None, n_jobs: int = -1,
             o_lo, o_hi = opts[i][k], opts[i][k + 1]
             key = boundary_key(scenario, wait[i], alpha[k], alpha[k + 1], o_lo.x, o_hi.x)
             hit = cache.get(key) if cache is not None else None
-            if hit is not None and hit.ndim == 2 and hit.shape[1] == 7 + 2 * d and len(hit):
+            if hit is not None and hit.ndim == 2 and hit.shape[1] == 8 + 2 * d \
+                    and np.any(hit[:, 0] == 0.0):
                 b_found[i, k] = hit
             else:
                 b_todo.append((i, k, key))
@@ -924,8 +958,11 @@ def run_optimize(scenario, sweep=None, cache=None, n_jobs: int = -1,
             done += 1
             if progress:
                 progress(done, total)
-    boundaries = [Boundary.unpack(v, d) for (i, k), rows in sorted(b_found.items())
-                  for v in rows]
+    boundaries, samples = [], []
+    for (i, k), value in sorted(b_found.items()):
+        rows, smp = unpack_boundaries(value, n, int(wait[i]))
+        boundaries.extend(rows)
+        samples.extend(smp)
 
     def stack(attr):
         return np.array([[getattr(o, attr) for o in row] for row in opts])
@@ -939,12 +976,12 @@ def run_optimize(scenario, sweep=None, cache=None, n_jobs: int = -1,
         active=stack("active").astype(np.int8).reshape(n_d, n_a, d),
         multiplier=stack("multiplier").reshape(n_d, n_a, d),
         J_grid=stack("J_grid").reshape(n_d, n_a), x_grid=stack("x_grid").reshape(n_d, n_a, d),
-        boundaries=boundaries, start_grid=start_grid,
+        boundaries=boundaries, samples=samples, start_grid=start_grid,
         n_cached=n_cached, n_computed=total - n_cached)
 
 
-def result_arrays(result: OptimizeResult) -> tuple[dict, dict]:
-    """(arrays, boundaries) of a result in the layout of ``store.write_optimize``."""
+def result_arrays(result: OptimizeResult) -> tuple[dict, dict, dict]:
+    """(arrays, boundaries, samples) of a result in the layout of ``store.write_optimize``."""
     arrays = {name: getattr(result, name) for name in
               ("policy", "J_star", "usage", "regime", "x", "active", "multiplier", "J_grid",
                "x_grid")}
@@ -962,7 +999,15 @@ def result_arrays(result: OptimizeResult) -> tuple[dict, dict]:
         "J_below": np.array([x.J_lo for x in b], dtype=float),
         "J_above": np.array([x.J_hi for x in b], dtype=float),
     }
-    return arrays, boundaries
+    smp = sorted(result.samples, key=lambda t: (t[0], t[1]))
+    samples = {
+        "wait": np.array([t[0] for t in smp], dtype=np.int64),
+        "alpha": np.array([t[1] for t in smp], dtype=float),
+        "J_star": np.array([t[2] for t in smp], dtype=float),
+        "regime": np.array([t[3] for t in smp], dtype=np.int64),
+        "x": np.array([t[4] for t in smp], dtype=float).reshape(len(smp), d),
+    }
+    return arrays, boundaries, samples
 
 
 def result_attrs(result: OptimizeResult, scenario) -> dict:

@@ -854,7 +854,8 @@ def fig_sensor_usage(alpha, usage, wait: int, boundaries=()) -> Figure:
 def optimize_figures(alpha, wait, policy, J_star, usage, regime, x_grid,
                      names: Mapping[int, str], boundary_wait=(), boundary_alpha=(),
                      boundary_above=(), grid_markers: bool = False,
-                     boundary_brackets=None, boundary_points=None) -> dict[str, Figure]:
+                     boundary_brackets=None, boundary_points=None,
+                     samples: Mapping[str, np.ndarray] | None = None) -> dict[str, Figure]:
     """All figures of an optimize file.
 
     Keys: ``'optimize-fig2-D<d>'`` per D (N = 2: the refined Fig. 2; grid optimum as
@@ -863,7 +864,8 @@ def optimize_figures(alpha, wait, policy, J_star, usage, regime, x_grid,
     (n_D, n_alpha), ``usage`` (n_D, n_alpha, N), ``regime`` (n_D, n_alpha), ``x_grid``
     (n_D, n_alpha, d). ``boundary_brackets`` (n_b, 2): (alpha_lo, alpha_hi) of each
     boundary, ``boundary_points``: (x_below (n_b, d), x_above, J_below (n_b,), J_above),
-    the optima at both ends, drawn into the policy lines.
+    the optima at both ends, and ``samples`` (``wait``, ``alpha``, ``J_star``, ``x``: the
+    optima the bisection computed between axis points) are drawn into the policy lines.
     """
     alpha = _vec("alpha", alpha)
     wait = np.asarray(wait).astype(int).ravel()
@@ -890,8 +892,15 @@ def optimize_figures(alpha, wait, policy, J_star, usage, regime, x_grid,
                 p_ = np.concatenate([p_, xb[sel, 0], xa[sel, 0]])
                 q_ = np.concatenate([q_, xb[sel, 1], xa[sel, 1]])
                 j_ = np.concatenate([j_, jb[sel], ja[sel]])
-                order = np.argsort(a_, kind="stable")
-                a_, p_, q_, j_ = a_[order], p_[order], q_[order], j_[order]
+            if samples is not None and len(samples.get("alpha", ())):
+                sel = np.asarray(samples["wait"]).astype(int) == d
+                xs = np.asarray(samples["x"], float)
+                a_ = np.concatenate([a_, np.asarray(samples["alpha"], float)[sel]])
+                p_ = np.concatenate([p_, xs[sel, 0]])
+                q_ = np.concatenate([q_, xs[sel, 1]])
+                j_ = np.concatenate([j_, np.asarray(samples["J_star"], float)[sel]])
+            order = np.argsort(a_, kind="stable")
+            a_, p_, q_, j_ = a_[order], p_[order], q_[order], j_[order]
             figs[f"optimize-fig2-D{d}"] = fig_optimize_policy(
                 a_, p_, q_, j_, int(d), mine, pg, qg, grid_alpha=alpha)
         else:

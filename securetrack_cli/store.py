@@ -536,6 +536,7 @@ OPTIMIZE_DATASETS = {
 }
 BOUNDARY_DATASETS = ("wait", "alpha", "alpha_lo", "alpha_hi", "regime_below", "regime_above",
                      "x_below", "x_above", "J_below", "J_above")
+SAMPLE_DATASETS = ("wait", "alpha", "J_star", "regime", "x")
 
 
 @dataclass(frozen=True)
@@ -552,6 +553,7 @@ class OptimizeData:
     boundaries: dict[str, np.ndarray]
     regime_names: dict[int, str]
     attrs: dict
+    samples: dict[str, np.ndarray]
 
     def __getattr__(self, name: str):
         arrays = self.__dict__.get("arrays", {})
@@ -561,12 +563,15 @@ class OptimizeData:
 
 
 def write_optimize(f: h5py.File, wait: np.ndarray, alpha: np.ndarray, arrays: dict,
-                   boundaries: dict, regime_names: dict[int, str], attrs: dict) -> None:
+                   boundaries: dict, regime_names: dict[int, str], attrs: dict,
+                   samples: dict | None = None) -> None:
     """The ``/optimize`` layout (read back by :func:`read_optimize`).
 
     ``arrays``: every name of :data:`OPTIMIZE_DATASETS`, shape (n_D, n_alpha, ...);
     ``p_star``/``q_star`` are added for N = 2 (from ``x``). ``boundaries``: the 1-D arrays
-    of :data:`BOUNDARY_DATASETS` (one row per boundary). ``regime_names``: code -> name,
+    of :data:`BOUNDARY_DATASETS` (one row per boundary). ``samples``: the optima the
+    bisection computed between axis points, :data:`SAMPLE_DATASETS` (x: (n_s, d)), or
+    None (none). ``regime_names``: code -> name,
     stored as the attributes ``regime_codes``/``regime_labels``. Shapes are checked before
     anything is written (ValueError).
     """
@@ -588,6 +593,13 @@ def write_optimize(f: h5py.File, wait: np.ndarray, alpha: np.ndarray, arrays: di
             or rows["x_above"].shape != (len(rows["alpha"]), d):
         raise ValueError("write_optimize: boundary arrays must have one row per boundary "
                          f"(x_below, x_above: (n, {d}))")
+    if samples is None:
+        samples = {"wait": np.zeros(0, np.int64), "alpha": np.zeros(0), "J_star": np.zeros(0),
+                   "regime": np.zeros(0, np.int64), "x": np.zeros((0, d))}
+    smp = {name: np.asarray(samples[name]) for name in SAMPLE_DATASETS}
+    if len({len(v) for v in smp.values()}) != 1 or smp["x"].shape != (len(smp["alpha"]), d):
+        raise ValueError(f"write_optimize: sample arrays must have one row per sample "
+                         f"(x: (n, {d}))")
     g = f.create_group(OPTIMIZE_GROUP)
     for key, val in attrs.items():
         g.attrs[key] = val
@@ -620,6 +632,12 @@ def write_optimize(f: h5py.File, wait: np.ndarray, alpha: np.ndarray, arrays: di
     for name, arr in rows.items():
         write_dataset(b, name, arr.astype(np.int64 if name in ("wait", "regime_below",
                                                                "regime_above") else float))
+    sg = g.create_group("samples")
+    sg.attrs["description"] = ("optima computed by the boundary bisection between the alpha "
+                               "axis points (one row each): wait, alpha, J_star, regime, x "
+                               "(box coordinates, (p*, q*) for N = 2)")
+    for name, arr in smp.items():
+        write_dataset(sg, name, arr.astype(np.int64 if name in ("wait", "regime") else float))
 
 
 def read_optimize(path: str | os.PathLike) -> OptimizeData:
@@ -654,6 +672,11 @@ def read_optimize(path: str | os.PathLike) -> OptimizeData:
             if name in g:
                 arrays[name] = read_checked(g[name], path)
         bounds = {k: read_checked(bg[k], path) for k in BOUNDARY_DATASETS}
+        sg = g.get("samples")
+        samples = ({k: read_checked(sg[k], path) for k in SAMPLE_DATASETS if k in sg}
+                   if isinstance(sg, h5py.Group) else {})
+        if len(samples) != len(SAMPLE_DATASETS) or len({len(v) for v in samples.values()}) != 1:
+            raise UserError(f"{path}: /optimize/samples is missing or incomplete")
         if len({len(v) for v in bounds.values()}) != 1:
             raise UserError(f"{path}: /optimize/boundaries datasets differ in length")
         codes = [int(c) for c in np.asarray(g.attrs["regime_codes"]).ravel()]
@@ -664,4 +687,4 @@ def read_optimize(path: str | os.PathLike) -> OptimizeData:
                  if k not in ("regime_codes", "regime_labels")}
         return OptimizeData(info=info, wait=wait, alpha=alpha, n_sensors=n, arrays=arrays,
                             boundaries=bounds, regime_names=dict(zip(codes, labels)),
-                            attrs=attrs)
+                            attrs=attrs, samples=samples)
