@@ -120,6 +120,16 @@ def test_class_change_is_bisected_and_shown(capsys):
     assert np.all(b["alpha_hi"] - b["alpha_lo"] <= 1e-6)
     assert 0.37 < b["alpha"][0] < b["alpha"][1] < 0.39
     assert b["alpha_hi"][0] <= b["alpha_lo"][1]
+    # every optimum computed on the way agrees with the boundaries: its class is the one
+    # of the segment it lies in, and J* grows with alpha through all of them
+    smp = o.samples
+    assert len(smp["alpha"]) >= 20
+    segs = plots.regime_segments(o.alpha, o.regime[0], b["alpha"], b["regime_above"])
+    for a, c in zip(smp["alpha"], smp["regime"]):
+        inside = [code for lo, hi, code in segs if lo <= a <= hi]
+        assert inside == [c], (a, c, segs)
+    order = np.argsort(smp["alpha"])
+    assert np.all(np.diff(smp["J_star"][order]) >= -1e-9)
     assert "boundary alpha = " in out and "all-GPS (p* = 0) -> mixed" in out
     rc, out, err = run(capsys, "show", "results/change-optimize.h5", "--check")
     assert rc == 0, err
