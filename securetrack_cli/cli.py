@@ -385,22 +385,27 @@ def _recorded_scenario(info):
 
 def _optimize_lines(wait, alpha, arrays, bounds, names) -> list[str]:
     """The optimum where its regime changes along alpha, the boundaries, the grid's gap."""
-    from .optimize import grid_gap
+    from .optimize import constraint_name, grid_gap
 
     x, j, reg = arrays["x"], arrays["J_star"], arrays["regime"]
     n = arrays["policy"].shape[-1]
     two = n == 2
     head = f"{'D':>3} {'alpha':>6} " + (f"{'p*':>9} {'q*':>9}" if two else
                                         " ".join(f"{'use S' + str(s + 1):>8}" for s in range(n)))
-    lines = [head + f" {'J*':>14}  regime"]
+    lines = [head + f" {'J*':>14}  regime; active constraints (KKT multiplier)"]
     rel, dx = grid_gap(j, arrays["J_grid"], x, arrays["x_grid"])
     for i, d in enumerate(wait):
         for k, a in enumerate(alpha):
             if k == 0 or reg[i, k] != reg[i, k - 1] or k == len(alpha) - 1:
                 vals = (f"{x[i, k, 0]:>9.6f} {x[i, k, 1]:>9.6f}" if two else
                         " ".join(f"{u:>8.4f}" for u in arrays["usage"][i, k]))
+                act = [f"{constraint_name(n, c, arrays['active'][i, k, c] == 2)} "
+                       + (f"({arrays['multiplier'][i, k, c]:.3g})"
+                          if arrays["multiplier"][i, k, c] != 0 else "(J flat in it)")
+                       for c in np.flatnonzero(arrays["active"][i, k])]
                 lines.append(f"{int(d):>3} {a:>6.3f} {vals} {j[i, k]:>14.10g}  "
-                             f"{names.get(int(reg[i, k]), reg[i, k])}")
+                             f"{names.get(int(reg[i, k]), reg[i, k])}"
+                             + (f"; {', '.join(act)}" if act else ""))
         rows = np.flatnonzero(bounds["wait"] == d)
         for r in rows:
             lines.append(f"    boundary alpha = {bounds['alpha'][r]:.7f} "
