@@ -126,6 +126,11 @@ def sample_modes(p: float, q: float, wait: int, attack: np.ndarray,
 # under bursty jamming the jammer remembers and every mode carries it.
 
 
+#: Switching probabilities at or below this count as 0 for the uniqueness of the
+#: stationary distribution (:func:`unique_stationary`).
+LEAK_ZERO = 1e-12
+
+
 @dataclass(frozen=True)
 class Mode:
     """One state of the general chain: selectable sensor ``sensor`` (0-based, S1 = 0) at
@@ -207,7 +212,9 @@ def unique_stationary(policy: np.ndarray) -> np.ndarray:
     where the chain has a unique stationary distribution (p = q = 0 has two)."""
     policy = np.asarray(policy, dtype=float)
     n = policy.shape[-1]
-    reach = (policy > 0) | np.eye(n, dtype=bool)
+    # a switching probability below LEAK_ZERO cannot be told from 0 in the stationary
+    # equations (they become singular to working precision): it counts as 0 here
+    reach = (policy > LEAK_ZERO) | np.eye(n, dtype=bool)
     for _ in range(max(1, int(np.ceil(np.log2(max(n, 2))))) + 1):
         reach = reach | (np.einsum("...ij,...jk->...ik", reach.astype(np.int64),
                                    reach.astype(np.int64)) > 0)
@@ -234,7 +241,14 @@ def stationary_from_matrix(P: np.ndarray, unique: np.ndarray | None = None) -> n
     out = np.full((flat.shape[0], m), np.nan)
     idx = np.flatnonzero(ok)
     if idx.size:
-        out[idx] = np.linalg.solve(mat[idx], np.broadcast_to(rhs, (idx.size, m))[..., None])[..., 0]
+        try:
+            out[idx] = np.linalg.solve(mat[idx], np.broadcast_to(rhs, (idx.size, m))[..., None])[..., 0]
+        except np.linalg.LinAlgError:  # singular to working precision somewhere: one by one
+            for i in idx:
+                try:
+                    out[i] = np.linalg.solve(mat[i], rhs)
+                except np.linalg.LinAlgError:
+                    pass
     out = np.where(out < 0, 0.0, out)
     out /= out.sum(axis=-1, keepdims=True)
     return out.reshape(lead + (m,))

@@ -50,9 +50,9 @@ Matrix = tuple[tuple[float, ...], ...]
 MAX_GRID_BYTES = 4 * 2**30
 #: Most values one alpha/p/q axis may have (a range is refused before it is built).
 MAX_AXIS_VALUES = 1_000_000
-#: Most selectable sensors (not always_on) a scenario may have: S1, S2 (eq. 5). The chain
-#: and bound handle more; raising this one number is all the parser needs.
-MAX_SELECTABLE = 2
+#: Most selectable sensors (not always_on) a scenario may have: S1, S2, ... (Remark 2;
+#: `sweep` takes exactly two, `optimize` any number up to this).
+MAX_SELECTABLE = 4
 #: Fewest selectable sensors (p and q need two).
 MIN_SELECTABLE = 2
 #: Largest number of states of a `plant` (the bound works with n x n matrices per mode).

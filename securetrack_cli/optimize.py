@@ -101,7 +101,7 @@ class PolicyEvaluator:
             pol = np.asarray(policies, dtype=float).reshape(-1, self.n_sensors, self.n_sensors)
             if not len(pol):
                 return np.zeros(0)
-            if self.n_sensors == 2:
+            if self.n_sensors == 2:  # eq. (5)'s (p, q); any two-sensor system
                 from .bound import j_est_points
 
                 return j_est_points(self.system, wait, alpha, pol[:, 0, 1], pol[:, 1, 0],
@@ -115,32 +115,24 @@ class PolicyEvaluator:
 
 
 def n_sensors(scenario) -> int:
-    """Number of selectable sensors of a scenario (2 unless it lists ``sensors``)."""
-    sensors = getattr(scenario, "sensors", None)
-    return len(sensors) if sensors else 2
+    """Number of selectable sensors of a scenario (always-on sensors are not chosen)."""
+    return scenario.system().n_selectable
 
 
 def sensor_waits(scenario, wait: int) -> np.ndarray:
-    """Wait (samples without a measurement after each selection) of every sensor, (N,):
-    S2's is the ``wait`` axis, the others' their fixed wait (GPS: 0)."""
-    n = n_sensors(scenario)
-    if n == 2:
-        return np.array([0, int(wait)])
-    waits = np.array([int(getattr(s, "wait", 0) or 0) for s in scenario.sensors])
-    waits[1] = int(wait)
-    return waits
+    """Wait (samples without a measurement after each selection) of every selectable
+    sensor, (N,): S2's is the ``wait`` axis, the others' their fixed wait."""
+    return np.array(scenario.system().waits(int(wait)), dtype=np.int64)
 
 
 def evaluator_for(scenario, tol: float | None = None) -> PolicyEvaluator:
     """The :class:`PolicyEvaluator` of a scenario (refinement tolerance by default)."""
-    n = n_sensors(scenario)
+    from .sweep import prepare_problem
+
+    system = scenario.system()
+    n = system.n_selectable
     tol = min(float(scenario.tol), REFINE_TOL) if tol is None else float(tol)
-    if n == 2:
-        system = scenario.problem()
-        _ = system.blocks  # decouple once, not in every worker task
-    else:
-        system = scenario.system() if callable(getattr(scenario, "system", None)) \
-            else scenario.problem()
+    system = prepare_problem(system)  # the paper's structure -> the specialised kernel
     return PolicyEvaluator(system, n, tol, int(scenario.max_iter))
 
 
@@ -203,8 +195,8 @@ def constraint_name(n: int, k: int, upper: bool) -> str:
     j = cols[kk]
     if not upper:
         return f"P[{i + 1},{j + 1}] = 0"
-    rest = [c + 1 for c in cols[kk + 1:]] + [i + 1]
-    return f"P[{i + 1},{j + 1}] takes all that is left (P[{i + 1},{rest}] = 0)"
+    rest = " = ".join(f"P[{i + 1},{int(c) + 1}]" for c in list(cols[kk + 1:]) + [i])
+    return f"P[{i + 1},{j + 1}] takes all that is left ({rest} = 0)"
 
 
 def sensor_usage(policy: np.ndarray, waits: Sequence[int]) -> np.ndarray:
@@ -901,10 +893,7 @@ def run_optimize(scenario, sweep=None, cache=None, n_jobs: int = -1,
         progress(done, total)
     ev = None
     if todo:
-        from . import kernel
-
-        kernel.warmup()
-        ev = evaluator_for(scenario)
+        ev = evaluator_for(scenario)  # compiles (or loads) the kernel it needs, once
         calls = []
         for i, k, key in todo:
             if index is not None:
@@ -943,9 +932,6 @@ def run_optimize(scenario, sweep=None, cache=None, n_jobs: int = -1,
         progress(done, total)
     if b_todo:
         if ev is None:
-            from . import kernel
-
-            kernel.warmup()
             ev = evaluator_for(scenario)
         calls = [(ev, (i, k, key), waits[i], int(wait[i]), float(alpha[k]), float(alpha[k + 1]),
                   opts[i][k].x, opts[i][k + 1].x, int(regime[i, k]), int(regime[i, k + 1]),
