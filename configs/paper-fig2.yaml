@@ -46,3 +46,5 @@ simulation:                   # closed-loop Monte Carlo (Section V-B)
   runs: 100                   # Monte Carlo runs
   seed: 2017                  # random seed (non-negative integer)
   plant: linear               # linear | nonlinear
+  alpha: 0.2                  # attack probability simulated (Fig. 3a); --alpha overrides
+  wait: 0                     # camera wait D simulated [samples]; --wait overrides

@@ -221,8 +221,8 @@ def _parse_policy(text: str) -> tuple[str, tuple[float, float] | None]:
 def simulate(
     config: Optional[Path] = typer.Argument(None, help="Scenario YAML (default: the paper's)."),
     policy: Optional[List[str]] = typer.Option(None, "--policy", help="optimal | gps | camera | periodic | p=0.3,q=0.7 (repeatable; default: optimal, gps, camera)."),
-    alpha: float = typer.Option(..., "--alpha", help="Attack probability in [0, 1]."),
-    wait: int = typer.Option(..., "--wait", help="Camera wait D >= 0 [steps]."),
+    alpha: Optional[float] = typer.Option(None, "--alpha", help="Attack probability in [0, 1] (default: simulation.alpha, 0.2)."),
+    wait: Optional[int] = typer.Option(None, "--wait", help="Camera wait D >= 0 [steps] (default: simulation.wait, 0)."),
     runs: Optional[int] = typer.Option(None, "--runs", help="Monte Carlo runs (default: simulation.runs)."),
     seed: Optional[int] = typer.Option(None, "--seed", help="Seed (default: simulation.seed)."),
     sweep_file: Optional[Path] = typer.Option(None, "--sweep", help="Sweep file to take (p*, q*) from."),
@@ -241,9 +241,9 @@ def simulate(
     from .store import Provenance, atomic_h5, read_sweep, write_simulate
     from .sweep import optimum_from_sweep, slice_optimum
 
-    if not 0.0 <= alpha <= 1.0:
+    if alpha is not None and not 0.0 <= alpha <= 1.0:
         raise UserError(f"--alpha {alpha:g}: must be in [0, 1]")
-    if wait < 0:
+    if wait is not None and wait < 0:
         raise UserError(f"--wait {wait}: the camera wait D must be >= 0")
     if runs is not None and runs <= 0:
         raise UserError(f"--runs {runs}: must be positive")
@@ -255,10 +255,12 @@ def simulate(
     parallel.resolve_backend(backend, scheduler)  # a bad option fails now
     scenario = _load(config)
     sim = scenario.simulation
-    overrides = {k: v for k, v in (("runs", runs), ("seed", seed), ("plant", plant)) if v is not None}
-    if overrides:
+    overrides = {k: v for k, v in (("runs", runs), ("seed", seed), ("plant", plant),
+                                   ("alpha", alpha), ("wait", wait)) if v is not None}
+    if overrides:  # recorded in the file's config: it says what was simulated
         scenario = scenario.with_updates(simulation=dataclasses.replace(sim, **overrides))
         sim = scenario.simulation
+    alpha, wait = sim.alpha, sim.wait
     path = _output_path(output, scenario.name, "-simulate")
     specs = [_parse_policy(t) for t in (policy or ["optimal", "gps", "camera"])]
     policies: dict[str, tuple[float, float]] = {}

@@ -92,6 +92,8 @@ class SimulationConfig:
     runs: int = 100
     seed: int = 2017
     plant: str = "linear"
+    alpha: float = 0.2  # attack probability simulated (the paper's Fig. 3a)
+    wait: int = 0  # camera wait D simulated
 
     @property
     def Q(self) -> np.ndarray:  # noqa: N802 (the paper's name)
@@ -165,6 +167,8 @@ class Scenario:
                 "runs": int(sc.runs),
                 "seed": int(sc.seed),
                 "plant": str(sc.plant),
+                "alpha": float(sc.alpha),
+                "wait": int(sc.wait),
             },
         }
 
@@ -564,7 +568,7 @@ class _Parser:
             return d
         path = "simulation"
         s = self.mapping(value, path, ("reference", "duration", "weights", "runs", "seed",
-                                       "plant"))
+                                       "plant", "alpha", "wait"))
         center, radius, period = d.center, d.radius, d.period
         if s.get("reference") is not None:
             r = self.mapping(s["reference"], "simulation.reference",
@@ -601,9 +605,15 @@ class _Parser:
                 hint = f" (did you mean '{close[0]}'?)" if close else ""
                 self.fail("simulation.plant", f"must be 'linear' or 'nonlinear', got "
                                               f"{_describe(plant)}{hint}")
+        alpha = d.alpha
+        if "alpha" in s:
+            alpha = self.number(s["alpha"], "simulation.alpha")
+            if not 0 <= alpha <= 1:
+                self.fail("simulation.alpha", f"must be in [0, 1], got {_fmt(alpha)}")
+        wait = self.integer(s["wait"], "simulation.wait", 0, MAX_WAIT) if "wait" in s else d.wait
         return SimulationConfig(center=center, radius=radius, period=period, duration=duration,
                                 state_weight=qw, input_weight=rw, runs=runs, seed=seed,
-                                plant=plant)
+                                plant=plant, alpha=alpha, wait=wait)
 
     def scenario(self, data: Any) -> Scenario:
         if data is None:
