@@ -93,13 +93,31 @@ def _load(config: Optional[Path]):
     return load_config(config) if config is not None else default_scenario()
 
 
+#: Where sweep and simulate write without -o (results/<name>.h5).
+RESULTS_DIR = Path("results")
+
+
 def _output_path(option: Optional[Path], name: str, suffix: str = "") -> Path:
     if option is not None:
         return option
     if "/" in name or "\\" in name or name.startswith(".") or not name:
         raise UserError(f"name {name!r}: cannot be used as a file name (no path separators, "
                         "no leading dot); pass -o")
-    return Path("results") / f"{name}{suffix}.h5"
+    return RESULTS_DIR / f"{name}{suffix}.h5"
+
+
+def _input_path(file: Path) -> Path:
+    """A result file to read. A bare name that is not in the current directory but is in
+    results/ (where sweep and simulate write by default) means that file, so that
+    ``securetrack sweep config.yaml`` (name: results) then ``securetrack plot results.h5``
+    works as written; said on stderr. Anything else is taken as given."""
+    if file.exists() or file.parent != Path(".") or file.is_absolute():
+        return file
+    alt = RESULTS_DIR / file
+    if alt.is_file():
+        err.print(f"{file}: not in the current directory; reading {alt}")
+        return alt
+    return file
 
 
 def _cache(no_cache: bool, cache_dir: Optional[Path]):
@@ -267,7 +285,8 @@ def simulate(
     for label, pq in specs:
         if pq is None:
             if sweep_file is not None:
-                ps, qs, js = optimum_from_sweep(read_sweep(sweep_file), scenario, wait, alpha)
+                ps, qs, js = optimum_from_sweep(read_sweep(_input_path(sweep_file)), scenario,
+                                                wait, alpha)
             else:
                 ps, qs, js = slice_optimum(scenario, wait, alpha, _cache(False, cache_dir))
             if not np.isfinite(js) or np.isnan(ps):
@@ -332,6 +351,8 @@ def show(file: Path = typer.Argument(..., help="A securetrack HDF5 file."),
          check: bool = typer.Option(False, "--check", help="Verify every checksum too.")) -> None:
     """Summarise a result file: scenario, grids, optima, provenance."""
     import yaml
+
+    file = _input_path(file)
 
     from .store import (SIMULATE_GROUP, SWEEP_GROUP, open_result, read_sweep, verify_file,
                         verify_provenance)
@@ -405,6 +426,8 @@ def plot(
     """Draw the figures of a result file (read only, never recomputed): one image each."""
     import contextlib
     import tempfile
+
+    file = _input_path(file)
 
     from . import plots
     from .store import (SIMULATE_GROUP, SWEEP_GROUP, open_result, prepare_directory,

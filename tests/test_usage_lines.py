@@ -1,0 +1,144 @@
+"""The three commissioned usage lines, run exactly as written in a fresh directory, as real
+processes through the installed console script:
+
+    securetrack sweep config.yaml
+    securetrack simulate --policy optimal
+    securetrack plot results.h5
+
+config.yaml is a tiny scenario named ``results``, so the sweep writes results/results.h5
+(sweep's default output, results/<name>.h5) and ``plot results.h5`` finds it there.
+``simulate --policy optimal`` runs the built-in paper scenario at its defaults (alpha = 0.2,
+D = 0, 100 runs x 600 steps): a few seconds.
+"""
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import matplotlib.image
+import numpy as np
+import pytest
+
+from securetrack_cli.config import default_scenario, load_config
+from securetrack_cli.reference import j_est_reference
+from securetrack_cli.store import read_simulate, read_sweep
+
+from clikit import env
+
+CONFIG = """\
+name: results
+wait: [0, 1]
+alpha: [0.2, 0.8]
+grid:
+  p: {start: 0.0, stop: 1.0, step: 0.25}
+  q: {start: 0.0, stop: 1.0, step: 0.25}
+"""
+
+
+def _securetrack() -> list[str]:
+    """The console script of this environment (beside this Python), else the module."""
+    script = Path(sys.executable).parent / ("securetrack.exe" if os.name == "nt" else "securetrack")
+    return [str(script)] if script.exists() else [sys.executable, "-m", "securetrack_cli"]
+
+
+def _run(line: str, cwd: Path) -> subprocess.CompletedProcess:
+    args = line.split()
+    assert args[0] == "securetrack"
+    proc = subprocess.run(_securetrack() + args[1:], cwd=cwd, env=env(), capture_output=True,
+                          text=True, timeout=600, stdin=subprocess.DEVNULL)
+    assert proc.returncode == 0, (line, proc.stdout, proc.stderr)
+    assert "Traceback" not in proc.stderr
+    return proc
+
+
+@pytest.mark.slow
+def test_the_three_usage_lines_in_a_fresh_directory(tmp_path):
+    (tmp_path / "config.yaml").write_text(CONFIG, encoding="utf-8")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["config.yaml"]
+
+    # 1. the sweep: a valid file whose J agrees with the plain reference solver and whose
+    #    optima are the paper's (Fig. 2: all-GPS at alpha = 0.2, all-camera at 0.8, D = 0)
+    proc = _run("securetrack sweep config.yaml", tmp_path)
+    assert "wrote results/results.h5" in proc.stdout
+    s = read_sweep(tmp_path / "results" / "results.h5")  # verifies every checksum
+    problem = load_config(tmp_path / "config.yaml").problem()
+    for i, k, ip, iq in [(0, 0, 1, 2), (1, 1, 3, 1)]:
+        want = j_est_reference(problem, s.p[ip], s.q[iq], s.alpha[k], int(s.wait[i]))
+        assert s.J[i, k, ip, iq] == pytest.approx(want, rel=1e-6)
+    assert (s.p_star[0, 0], s.q_star[0, 0]) == (0.0, 1.0)
+    assert (s.p_star[0, 1], s.q_star[0, 1]) == (1.0, 0.0)
+
+    # 2. the simulation on the built-in scenario: alpha = 0.2, D = 0, optimal = all-GPS
+    proc = _run("securetrack simulate --policy optimal", tmp_path)
+    assert proc.stdout.startswith("alpha = 0.2, D = 0, 100 runs x 600 steps")
+    sim = read_simulate(tmp_path / "results" / "paper-fig2-simulate.h5")
+    assert (sim.alpha, sim.wait, sim.runs, sim.steps) == (0.2, 0, 100, 600)
+    opt = sim.policies["optimal"]
+    assert (opt["p"], opt["q"]) == (0.0, 1.0)
+    j_ref = j_est_reference(default_scenario().problem(), 0.0, 1.0, 0.2, 0)
+    assert opt["J_bound"] == pytest.approx(j_ref, rel=1e-6)
+    settled = opt["trace_cov"][:, sim.time >= 10.0].mean()
+    assert settled == pytest.approx(j_ref, rel=0.03)  # the bound holds within MC error
+    assert np.mean(opt["attack"]) == pytest.approx(0.2, abs=0.01)  # 60000 draws
+
+    # 3. the plot of "results.h5": found in results/, figures beside it
+    proc = _run("securetrack plot results.h5", tmp_path)
+    assert "reading results/results.h5" in proc.stderr
+    written = [Path(line) for line in proc.stdout.split()]
+    plots = tmp_path / "results" / "results-plots"
+    assert {tmp_path / p for p in written} == set(plots.iterdir())
+    names = {p.name for p in written}
+    assert {"fig2-D0.png", "fig2-D1.png", "optimal-cost.png", "regime-map.png"} <= names
+    assert any(n.startswith("heatmap-D0-alpha") for n in names)
+    for p in plots.iterdir():
+        assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+        img = matplotlib.image.imread(p)
+        assert img.ndim == 3 and min(img.shape[:2]) > 200
+        assert img[..., :3].std() > 0.05  # something is drawn, not a blank canvas
+
+
+# --------------------------------------------------------------------------- results/ lookup
+
+TINY = CONFIG.replace("wait: [0, 1]", "wait: [0]").replace("[0.2, 0.8]", "[0.2]")
+
+
+@pytest.fixture
+def _here(tmp_path, monkeypatch):
+    from securetrack_cli import cli
+
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.delenv("SECURETRACK_CACHE_DIR", raising=False)
+    monkeypatch.setitem(cli._STATE, "debug", False)
+    return tmp_path
+
+
+def _cli(capsys, *args):
+    from securetrack_cli import cli
+
+    capsys.readouterr()
+    rc = cli.main([str(a) for a in args])
+    cap = capsys.readouterr()
+    return rc, cap.out, cap.err
+
+
+def test_a_bare_name_is_looked_up_in_results(_here, capsys):
+    Path("config.yaml").write_text(TINY)
+    assert _cli(capsys, "sweep", "config.yaml", "-q", "-j", "1")[0] == 0
+    rc, out, err = _cli(capsys, "show", "results.h5")
+    assert rc == 0 and "file       results/results.h5" in out
+    assert err.strip() == "results.h5: not in the current directory; reading results/results.h5"
+
+
+def test_a_file_here_wins_and_paths_are_taken_as_given(_here, capsys):
+    Path("config.yaml").write_text(TINY)
+    assert _cli(capsys, "sweep", "config.yaml", "-q", "-j", "1")[0] == 0
+    Path("other.yaml").write_text(TINY.replace("name: results", "name: other"))
+    assert _cli(capsys, "sweep", "other.yaml", "-q", "-j", "1", "-o", "results.h5")[0] == 0
+    rc, out, err = _cli(capsys, "show", "results.h5")  # the one here, not results/results.h5
+    assert rc == 0 and "scenario   other" in out and err == ""
+    rc, out, err = _cli(capsys, "show", "sub/results.h5")  # a path is never redirected
+    assert rc == 2 and err.strip() == "error: sub/results.h5: no such file"
+    rc, out, err = _cli(capsys, "show", "missing.h5")
+    assert rc == 2 and err.strip() == "error: missing.h5: no such file"
