@@ -4,10 +4,22 @@ Optimal GPS/camera sensor selection under GPS denial of service, after Katewa,
 Anguluri, Ganlath and Pasqualetti, "Secure Reference-Tracking with
 Resource-Constrained UAVs" (the paper, ``shared/paper.md``).
 
+The Python API (see :mod:`securetrack_cli.api` and the README's "Python API")::
+
+    import securetrack_cli as st
+    scenario = st.load_scenario("configs/quick.yaml")      # or a dict, or None (the paper's)
+    st.j_est(0.0, 1.0, alpha=0.2, wait=0)                   # J at one policy (eq. 22)
+    J = st.j_est_grid(p, q, alpha=0.2, wait=0, scenario=scenario)
+    sweep = st.run_sweep(scenario)                          # what `securetrack sweep` writes
+    sim = st.run_simulation(scenario, policies=["optimal", "gps"], alpha=0.2, wait=0)
+    st.save(sweep, "out.h5"); st.read_sweep("out.h5")
+
 The numerical core (``model``, ``chain``, ``bound``, ``control``) is pure numpy/scipy
 and does no I/O; ``sweep``/``simulate`` orchestrate it, ``store`` owns HDF5 and the
-cache, ``plots`` draws, ``cli`` is the thin command-line edge.
+cache, ``plots`` draws, ``cli`` is the thin command-line edge, ``api`` the notebook one.
+Names are imported on first use, so ``import securetrack_cli`` (and the CLI) stays fast.
 """
+from importlib import import_module
 from importlib.metadata import PackageNotFoundError, version as _version
 
 try:
@@ -15,15 +27,27 @@ try:
 except PackageNotFoundError:  # running from a source tree that was not installed
     __version__ = "0.0.0+unknown"
 
-from .bound import EstimationProblem, j_est, j_est_grid, optimum  # noqa: E402
-from .model import QuadrotorParams, linear_model  # noqa: E402
+#: public name -> module that defines it (imported lazily, PEP 562)
+_EXPORTS = {
+    "load_scenario": "api", "j_est": "api", "j_est_grid": "api", "optimum": "api",
+    "run_sweep": "api", "run_simulation": "api", "save": "api", "read_sweep": "api",
+    "read_simulate": "api", "summarize": "api", "parse_policy": "api",
+    "Scenario": "config", "SweepData": "store", "SimulateData": "store",
+    "ResultFile": "store", "UserError": "errors",
+    "EstimationProblem": "bound", "QuadrotorParams": "model", "linear_model": "model",
+}
 
-__all__ = [
-    "__version__",
-    "EstimationProblem",
-    "QuadrotorParams",
-    "j_est",
-    "j_est_grid",
-    "linear_model",
-    "optimum",
-]
+__all__ = ["__version__", *_EXPORTS]
+
+
+def __getattr__(name: str):
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f"module 'securetrack_cli' has no attribute {name!r}")
+    value = getattr(import_module(f".{module}", __name__), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))

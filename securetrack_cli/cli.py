@@ -82,6 +82,7 @@ def _progress(quiet: bool, what: str):
     task = bar.add_task(what, total=None)
 
     def update(done: int, total: int) -> None:
+        bar.start()  # on the first call (a no-op after): nothing is drawn before the work
         bar.update(task, completed=done, total=total)
 
     return bar, update
@@ -210,31 +211,6 @@ def sweep(
               f"{len(result.wait) * len(result.alpha)} slices: {source}; {elapsed:.1f} s)")
 
 
-NAMED_POLICIES = {"gps": (0.0, 1.0), "camera": (1.0, 0.0), "periodic": (1.0, 1.0)}
-
-
-def _parse_policy(text: str) -> tuple[str, tuple[float, float] | None]:
-    """'optimal' -> (label, None); 'gps' | 'camera' | 'periodic' | 'p=0.3,q=0.7' -> (label, (p, q))."""
-    t = text.strip().lower().replace(" ", "")
-    if t == "optimal":
-        return "optimal", None
-    if t in NAMED_POLICIES:
-        return t, NAMED_POLICIES[t]
-    parts = dict(kv.split("=", 1) for kv in t.split(",") if "=" in kv)
-    if set(parts) != {"p", "q"} or t.count(",") != 1:
-        raise UserError(f"--policy {text!r}: unknown policy; use optimal, gps, camera, "
-                        "periodic or p=<0..1>,q=<0..1>")
-    try:
-        p, q = float(parts["p"]), float(parts["q"])
-    except ValueError:
-        raise UserError(f"--policy {text!r}: p and q must be numbers") from None
-    if not (0 <= p <= 1 and 0 <= q <= 1):
-        raise UserError(f"--policy {text!r}: p and q must be in [0, 1]")
-    if p + q == 0:
-        raise UserError(f"--policy {text!r}: p = q = 0 has no unique stationary distribution")
-    return f"p={p:g},q={q:g}", (p, q)
-
-
 @app.command()
 def simulate(
     config: Optional[Path] = typer.Argument(None, help="Scenario YAML (default: the paper's)."),
@@ -253,11 +229,8 @@ def simulate(
     scheduler: Optional[str] = typer.Option(None, "--scheduler", metavar="ADDRESS", help=_SCHEDULER_HELP),
 ) -> None:
     """Monte Carlo closed-loop LQG tracking of the circle under GPS denial of service."""
-    import dataclasses
-
-    from .simulate import SimulationInputs, run_policies, summarize
-    from .store import Provenance, atomic_h5, read_sweep, write_simulate
-    from .sweep import optimum_from_sweep, slice_optimum
+    from . import api
+    from .store import prepare_output
 
     if alpha is not None and not 0.0 <= alpha <= 1.0:
         raise UserError(f"--alpha {alpha:g}: must be in [0, 1]")
@@ -272,59 +245,27 @@ def simulate(
     n_jobs = _jobs(jobs)
     parallel.resolve_backend(backend, scheduler)  # a bad option fails now
     scenario = _load(config)
-    sim = scenario.simulation
-    overrides = {k: v for k, v in (("runs", runs), ("seed", seed), ("plant", plant),
-                                   ("alpha", alpha), ("wait", wait)) if v is not None}
-    if overrides:  # recorded in the file's config: it says what was simulated
-        scenario = scenario.with_updates(simulation=dataclasses.replace(sim, **overrides))
-        sim = scenario.simulation
-    alpha, wait = sim.alpha, sim.wait
     path = _output_path(output, scenario.name, "-simulate")
-    specs = [_parse_policy(t) for t in (policy or ["optimal", "gps", "camera"])]
-    policies: dict[str, tuple[float, float]] = {}
-    for label, pq in specs:
-        if pq is None:
-            if sweep_file is not None:
-                ps, qs, js = optimum_from_sweep(read_sweep(_input_path(sweep_file)), scenario,
-                                                wait, alpha)
-            else:
-                ps, qs, js = slice_optimum(scenario, wait, alpha, _cache(False, cache_dir))
-            if not np.isfinite(js) or np.isnan(ps):
-                raise UserError(f"alpha = {alpha:g}, D = {wait}: no optimal policy exists "
-                                "(the bound is infinite for every (p, q) of the grid)")
-            pq = (ps, qs)
-        policies[label] = pq
-    inputs = SimulationInputs.from_scenario(scenario)
+    prepare_output(path)  # a bad -o fails now, not after the Monte Carlo
     bar, update = _progress(quiet, "simulate")
-    done = [0]
-
-    def step(k: int) -> None:
-        done[0] += k
-        update(done[0], sim.runs)
-
     with parallel.session(backend, scheduler, n_jobs, log=_log(quiet)) as n_jobs:
-        if bar is not None:
-            bar.start()
-        try:
-            result = run_policies(inputs, policies, alpha, wait, sim.runs, sim.seed, sim.plant,
-                                  n_jobs=n_jobs, progress=step)
+        try:  # the bar starts with the Monte Carlo, after the policies are resolved
+            # alpha, wait, runs, seed, plant: None -> the scenario's simulation.* keys; the
+            # values used are recorded in the file's config
+            data = api.run_simulation(
+                scenario, policies=policy or api.DEFAULT_POLICIES, alpha=alpha, wait=wait,
+                runs=runs, seed=seed, plant=plant,
+                sweep=_input_path(sweep_file) if sweep_file is not None else None,
+                cache=_cache(False, cache_dir), n_jobs=n_jobs, progress=update)
         finally:
-            if bar is not None:
+            if bar is not None and bar.live.is_started:
                 bar.stop()
-    attrs = dict(alpha=float(alpha), wait=int(wait), runs=int(sim.runs),
-                 steps=int(inputs.steps), seed=int(sim.seed), plant=sim.plant,
-                 sample_time=float(inputs.sample_time))
-    pols = {label: dict(p=r.p, q=r.q, J_bound=r.J_bound, position=r.position, error=r.error,
-                        trace_cov=r.trace_cov, sensor=r.sensor, attack=r.attack, cost=r.cost)
-            for label, r in result.policies.items()}
-    prov = Provenance(scenario.to_yaml(), scenario.config_sha256(), scenario.physics_sha256())
-    with atomic_h5(path, prov) as f:
-        write_simulate(f, result.time, result.reference, attrs, pols)
-    out.print(f"alpha = {alpha:g}, D = {wait}, {sim.runs} runs x {inputs.steps} steps, "
-              f"{sim.plant} plant, seed {sim.seed}", markup=False)
+    api.save(data, path)
+    out.print(f"alpha = {data.alpha:g}, D = {data.wait}, {data.runs} runs x {data.steps} steps, "
+              f"{data.plant} plant, seed {data.seed}", markup=False)
     out.print(f"{'policy':<14} {'p':>5} {'q':>5} {'RMS [m]':>8} {'RMS>10s':>8} "
               f"{'cost (95% CI)':>26} {'tr(Pi) ss':>16} {'J_bound':>9}", markup=False)
-    for row in summarize(result):
+    for row in api.summarize(data):
         lo, hi = row["cost_ci95"]
         out.print(f"{row['policy']:<14} {row['p']:>5.2f} {row['q']:>5.2f} "
                   f"{row['rms_error']:>8.3f} {row['rms_error_settled']:>8.3f} "

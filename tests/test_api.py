@@ -1,0 +1,303 @@
+"""The Python API (securetrack_cli / securetrack_cli.api): one argument shape everywhere,
+results equal to what the CLI writes, the 0.1 call forms still working with a warning,
+and the README's example executed as written."""
+from __future__ import annotations
+
+import inspect
+import re
+import warnings
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+
+import securetrack_cli as st
+from securetrack_cli import cli
+from securetrack_cli.config import default_scenario, load_config, parse_config
+from securetrack_cli.errors import UserError
+from securetrack_cli.reference import j_est_reference
+from securetrack_cli.store import CACHE_ENV
+
+from clikit import GRID, run, write
+
+README = Path(__file__).resolve().parents[1] / "README.md"
+TINY = {"name": "tiny", "wait": [0, 1], "alpha": [0.2, 0.8],
+        "grid": {"p": {"start": 0.0, "stop": 1.0, "step": 0.5},
+                 "q": {"start": 0.0, "stop": 1.0, "step": 0.5}},
+        "simulation": {"runs": 6, "duration": 3.0}}
+TINY_YAML = ("name: tiny\nwait: [0, 1]\nalpha: [0.2, 0.8]\n" + GRID
+             + "simulation: {runs: 6, duration: 3.0}\n")
+
+
+@pytest.fixture(autouse=True)
+def _isolate(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.delenv(CACHE_ENV, raising=False)
+    monkeypatch.setitem(cli._STATE, "debug", False)
+
+
+def _same(a, b) -> bool:
+    a, b = np.asarray(a), np.asarray(b)
+    return a.shape == b.shape and np.array_equal(a, b, equal_nan=a.dtype.kind == "f")
+
+
+# --------------------------------------------------------------------------- shape
+
+
+def test_one_argument_shape_everywhere():
+    for fn in (st.j_est, st.j_est_grid):
+        params = inspect.signature(fn).parameters
+        positional = [n for n, p in params.items()
+                      if p.kind in (p.POSITIONAL_ONLY, p.POSITIONAL_OR_KEYWORD)]
+        keyword = [n for n, p in params.items() if p.kind == p.KEYWORD_ONLY]
+        assert positional == ["p", "q"], fn
+        assert keyword[:5] == ["alpha", "wait", "scenario", "tol", "max_iter"], fn
+    for fn in (st.run_sweep, st.run_simulation):
+        params = inspect.signature(fn).parameters
+        assert list(params)[0] == "scenario"
+        assert all(p.kind == p.KEYWORD_ONLY for n, p in params.items() if n != "scenario")
+    sim = [n for n, p in inspect.signature(st.run_simulation).parameters.items()
+           if p.kind == p.KEYWORD_ONLY]
+    assert sim.index("alpha") + 1 == sim.index("wait")
+    # exported names resolve, and dir() lists them
+    for name in st.__all__:
+        assert getattr(st, name) is not None
+    assert {"j_est", "run_sweep", "read_simulate", "load_scenario"} <= set(dir(st))
+    with pytest.raises(AttributeError):
+        st.no_such_name  # noqa: B018
+
+
+def test_alpha_and_wait_are_keyword_only_and_required():
+    with pytest.raises(TypeError, match="keyword-only"):
+        st.j_est_grid([0.0], [1.0], 0.2, 0)
+    with pytest.raises(TypeError, match="required"):
+        st.j_est_grid([0.0], [1.0], alpha=0.2)
+    with pytest.raises(TypeError, match="required"):
+        st.j_est(0.0, 1.0, wait=0)
+
+
+# --------------------------------------------------------------------------- scenarios
+
+
+def test_load_scenario_from_none_dict_path_and_scenario():
+    assert st.load_scenario() == default_scenario()
+    assert st.load_scenario(None) == default_scenario()
+    from_dict = st.load_scenario(TINY)
+    assert from_dict == parse_config(TINY)
+    path = write("tiny.yaml", TINY_YAML)
+    assert st.load_scenario(path) == load_config(path) == from_dict
+    assert st.load_scenario(str(path)) == from_dict
+    assert st.load_scenario(from_dict) is from_dict
+
+
+@pytest.mark.parametrize("bad, fragment", [
+    ({"name": "x", "noise": {"camera": -1.0}}, "noise.camera"),
+    ({"nmae": "x"}, "unknown key"),
+    ("missing.yaml", "missing.yaml: no such file"),
+    (3.5, "expected None, a Scenario, a mapping or a file path"),
+])
+def test_load_scenario_errors_are_user_errors(bad, fragment):
+    with pytest.raises(UserError, match=re.escape(fragment)):
+        st.load_scenario(bad)
+
+
+# --------------------------------------------------------------------------- the bound
+
+
+@pytest.mark.parametrize("p, q, alpha, wait", [(0.0, 1.0, 0.2, 0), (0.3, 0.6, 0.5, 1),
+                                               (1.0, 0.0, 0.4, 2)])
+def test_j_est_agrees_with_the_plain_reference(p, q, alpha, wait):
+    want = j_est_reference(default_scenario().problem(), p, q, alpha, wait)
+    assert st.j_est(p, q, alpha=alpha, wait=wait) == pytest.approx(want, rel=1e-7)
+
+
+def test_scenario_forms_change_the_physics():
+    """A dict, a file and bare matrices give the plain reference's J for *their* noise."""
+    noisy = {"name": "noisy", "noise": {"camera": 9.0}}
+    prob = parse_config(noisy).problem()
+    want = j_est_reference(prob, 1.0, 0.0, 0.3, 1)
+    assert st.j_est(1.0, 0.0, alpha=0.3, wait=1, scenario=noisy) == pytest.approx(want, rel=1e-7)
+    path = write("noisy.yaml", "name: noisy\nnoise: {camera: 9.0}\n")
+    assert st.j_est(1.0, 0.0, alpha=0.3, wait=1, scenario=path) == pytest.approx(want, rel=1e-7)
+    assert st.j_est(1.0, 0.0, alpha=0.3, wait=1, scenario=prob) == pytest.approx(want, rel=1e-7)
+    assert st.j_est(1.0, 0.0, alpha=0.3, wait=1) < want  # camera noise 4 < 9
+
+
+def test_j_est_grid_is_j_est_at_every_cell_and_p_major():
+    p, q = np.array([0.0, 0.25, 1.0]), np.array([0.1, 0.9])
+    grid = st.j_est_grid(p, q, alpha=0.4, wait=1)
+    assert grid.shape == (3, 2)
+    for i in range(3):
+        for k in range(2):
+            want = j_est_reference(default_scenario().problem(), p[i], q[k], 0.4, 1)
+            assert grid[i, k] == pytest.approx(want, rel=1e-7)
+    assert np.isnan(st.j_est_grid([0.0], [0.0], alpha=0.1, wait=0)[0, 0])
+    assert st.j_est(0.0, 1.0, alpha=1.0, wait=0) == np.inf  # GPS always jammed
+
+
+def test_tol_defaults_to_the_scenarios_solver_tol():
+    loose = {"name": "loose", "solver": {"tol": 1.0e-3}}
+    a = st.j_est(0.3, 0.6, alpha=0.5, wait=1, scenario=loose)
+    b = st.j_est(0.3, 0.6, alpha=0.5, wait=1, scenario=loose, tol=1e-12)
+    assert a == pytest.approx(b, rel=1e-2)
+    assert st.j_est(0.3, 0.6, alpha=0.5, wait=1, tol=1e-12) == pytest.approx(b, rel=1e-10)
+
+
+@pytest.mark.parametrize("kwargs, fragment", [
+    (dict(alpha=1.5, wait=0), "alpha = 1.5"),
+    (dict(alpha="high", wait=0), "alpha = 'high'"),
+    (dict(alpha=0.2, wait=-1), "wait = -1"),
+    (dict(alpha=0.2, wait=1.5), "wait = 1.5"),
+    (dict(alpha=0.2, wait=True), "wait = True"),
+])
+def test_bad_alpha_wait(kwargs, fragment):
+    with pytest.raises(UserError, match=re.escape(fragment)):
+        st.j_est(0.0, 1.0, **kwargs)
+
+
+def test_bad_p_q():
+    with pytest.raises(UserError, match="p: every value must be in"):
+        st.j_est_grid([1.5], [0.5], alpha=0.2, wait=0)
+    with pytest.raises(UserError, match="q: must be a 1-D"):
+        st.j_est_grid([0.5], [[0.5]], alpha=0.2, wait=0)
+
+
+def test_the_old_call_forms_still_work_with_a_deprecation_warning():
+    prob = parse_config({"name": "noisy", "noise": {"camera": 9.0}}).problem()
+    new = st.j_est(0.3, 0.6, alpha=0.5, wait=1, scenario=prob)
+    with pytest.warns(DeprecationWarning, match="alpha=, wait=, scenario="):
+        assert st.j_est(0.3, 0.6, 0.5, 1, prob) == new
+    with pytest.warns(DeprecationWarning):
+        assert st.j_est(0.3, 0.6, 0.5, 1, problem=prob) == new
+    with pytest.warns(DeprecationWarning):
+        assert st.j_est(0.3, 0.6, 0.5, 1) == st.j_est(0.3, 0.6, alpha=0.5, wait=1)
+    g = np.array([0.0, 0.5, 1.0])
+    with pytest.warns(DeprecationWarning, match="j_est_grid"):
+        old = st.j_est_grid(prob, 1, 0.5, g, g)
+    assert _same(old, st.j_est_grid(g, g, alpha=0.5, wait=1, scenario=prob))
+    with pytest.warns(DeprecationWarning), pytest.raises(TypeError, match="multiple values"):
+        st.j_est(0.3, 0.6, 0.5, 1, alpha=0.5)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # the new forms never warn
+        st.j_est(0.3, 0.6, alpha=0.5, wait=1)
+        st.j_est_grid(g, g, alpha=0.5, wait=1)
+
+
+# --------------------------------------------------------------------------- sweep / simulate
+
+
+def test_run_sweep_equals_the_cli_file_and_saves_the_same_file(capsys):
+    rc, _, err = run(capsys, "sweep", write("tiny.yaml", TINY_YAML), "-q", "-j", "1",
+                     "--no-cache", "-o", "cli.h5")
+    assert rc == 0, err
+    mine = st.run_sweep(TINY)
+    theirs = st.read_sweep("cli.h5")
+    for name in ("alpha", "wait", "p", "q", "J", "p_star", "q_star", "J_star"):
+        assert _same(getattr(mine, name), getattr(theirs, name)), name
+    assert (mine.tol, mine.max_iter) == (theirs.tol, theirs.max_iter)
+    assert mine.info.path is None
+    for attr in ("config_yaml", "config_sha256", "physics_sha256", "version"):
+        assert getattr(mine.info, attr) == getattr(theirs.info, attr), attr
+    # the optimum of each slice is the grid's argmin, by an independent reading of J
+    for i in range(2):
+        for k in range(2):
+            j = mine.J[i, k]
+            ip, iq = np.unravel_index(np.nanargmin(j), j.shape)
+            assert mine.J_star[i, k] == pytest.approx(j[ip, iq], rel=1e-7)
+    saved = st.save(mine, "api.h5")
+    assert saved == Path("api.h5")
+    rc, out, err = run(capsys, "show", "api.h5", "--check")
+    assert rc == 0, err
+    with h5py.File("api.h5", "r") as a, h5py.File("cli.h5", "r") as b:
+        names = []
+        a.visititems(lambda n, o: names.append(n) if isinstance(o, h5py.Dataset) else None)
+        assert names and all(_same(a[n][()], b[n][()]) for n in names)
+        assert set(a.attrs) == set(b.attrs)
+
+
+def test_run_sweep_uses_a_cache_directory_when_asked():
+    first = st.run_sweep(TINY, cache="cache")
+    assert len(list(Path("cache").rglob("*.npy"))) == 4
+    calls = []
+    again = st.run_sweep(TINY, cache="cache", progress=lambda d, t: calls.append((d, t)))
+    assert calls == [(4, 4)]  # all four slices came from the cache
+    assert _same(again.J, first.J)
+    st.run_sweep(TINY)
+    assert not Path("results").exists()  # no cache by default: nothing written
+
+
+def test_run_simulation_equals_the_cli_file(capsys):
+    rc, _, err = run(capsys, "simulate", write("tiny.yaml", TINY_YAML), "--policy", "gps",
+                     "--policy", "p=0.3,q=0.7", "--alpha", "0.8", "--wait", "1", "-q",
+                     "-j", "1", "-o", "cli.h5")
+    assert rc == 0, err
+    mine = st.run_simulation(TINY, policies=["gps", "p=0.3,q=0.7"], alpha=0.8, wait=1)
+    theirs = st.read_simulate("cli.h5")
+    assert (mine.alpha, mine.wait, mine.runs, mine.steps, mine.seed, mine.plant) == \
+        (theirs.alpha, theirs.wait, theirs.runs, theirs.steps, theirs.seed, theirs.plant)
+    assert list(mine.policies) == list(theirs.policies) == ["gps", "p=0.3,q=0.7"]
+    for label, pol in mine.policies.items():
+        for key, value in pol.items():
+            assert _same(value, theirs.policies[label][key]), (label, key)
+    assert mine.info.config_sha256 == theirs.info.config_sha256
+    assert repr(st.summarize(mine)) == repr(st.summarize(theirs))  # NaN-aware
+    st.save(mine, "api.h5")
+    back = st.read_simulate("api.h5")
+    assert all(_same(back.policies["gps"][k], mine.policies["gps"][k])
+               for k in mine.policies["gps"])
+
+
+def test_run_simulation_optimal_from_a_sweep_in_memory_and_policy_mappings():
+    sweep = st.run_sweep(TINY)
+    sim = st.run_simulation(TINY, policies={"best": "optimal", "mine": (0.5, 0.5)},
+                            alpha=0.8, wait=0, sweep=sweep, runs=3)
+    best = sim.policies["best"]
+    assert (best["p"], best["q"]) == (sweep.p_star[0, 1], sweep.q_star[0, 1])
+    assert best["J_bound"] == pytest.approx(sweep.J_star[0, 1], rel=1e-9)
+    assert (sim.policies["mine"]["p"], sim.policies["mine"]["q"]) == (0.5, 0.5)
+    assert sim.runs == 3 and sim.policies["mine"]["cost"].shape == (3,)
+    # defaults: the scenario's simulation.alpha / simulation.wait
+    default = st.run_simulation(TINY, policies=["camera"])
+    assert (default.alpha, default.wait) == (0.2, 0)
+    with pytest.raises(UserError, match="<run_sweep result>: holds no slice for alpha = 0.5"):
+        st.run_simulation(TINY, policies=["optimal"], alpha=0.5, sweep=sweep)
+
+
+@pytest.mark.parametrize("kwargs, fragment", [
+    (dict(policies=["bogus"]), "policy 'bogus': unknown policy"),
+    (dict(policies={"x": (0.0, 0.0)}), "p = q = 0"),
+    (dict(policies=[]), "none given"),
+    (dict(alpha=1.2), "alpha = 1.2"),
+    (dict(runs=0), "simulation.runs"),
+])
+def test_run_simulation_errors(kwargs, fragment):
+    with pytest.raises(UserError, match=re.escape(fragment)):
+        st.run_simulation(TINY, **kwargs)
+
+
+def test_save_refuses_other_objects():
+    with pytest.raises(TypeError, match="SweepData or SimulateData"):
+        st.save({"J": 1}, "x.h5")
+    assert not Path("x.h5").exists()
+
+
+# --------------------------------------------------------------------------- README
+
+
+def readme_block(heading: str) -> str:
+    """The first ```python block after the README heading ``heading``."""
+    text = README.read_text(encoding="utf-8")
+    start = text.index(f"\n## {heading}\n")
+    m = re.compile(r"```python\n(.*?)```", re.S).search(text, start)
+    nxt = text.find("\n## ", start + 1)
+    assert m and (nxt == -1 or m.start() < nxt), f"no python block under '## {heading}'"
+    return m.group(1)
+
+
+@pytest.mark.skipif(not README.exists(), reason="README.md not beside the tests")
+def test_the_readme_python_api_example_runs(tmp_path, capsys):
+    code = readme_block("Python API")
+    exec(compile(code, str(README) + ":Python API", "exec"), {"__name__": "readme"})
+    out = capsys.readouterr().out
+    assert out.strip(), "the example prints its results"
