@@ -385,6 +385,14 @@ POLICY_DATASETS = {
     "cost": (np.float64, lambda r, s: (r,)),
 }
 _SIM_DATASETS = ("time", "reference")
+#: Dimension scales of ``/simulate`` besides ``time`` (files before 0.1.1 lack them), so
+#: that netCDF readers (xarray + h5netcdf) see named dimensions, in ``/simulate/<label>``
+#: too (netCDF dimensions are visible in subgroups).
+_SIM_SCALES = ("run", "step", "axis")
+#: The dimensions of each policy dataset, in order.
+POLICY_DIMS = {"position": ("run", "time", "axis"), "error": ("run", "time"),
+               "trace_cov": ("run", "time"), "sensor": ("run", "step"),
+               "attack": ("run", "step"), "cost": ("run",)}
 
 
 @dataclass(frozen=True)
@@ -442,7 +450,7 @@ def write_simulate(f: h5py.File, time: np.ndarray, reference: np.ndarray, attrs:
     arrays: dict[str, dict[str, np.ndarray]] = {}
     for label, pol in policies.items():
         if (not isinstance(label, str) or not label or "/" in label or label in (".", "..")
-                or label in _SIM_DATASETS):
+                or label in _SIM_DATASETS or label in _SIM_SCALES):
             raise ValueError(f"write_simulate: {label!r} cannot be a policy group name")
         want = set(POLICY_ATTRS) | set(POLICY_DATASETS)
         if set(pol) != want:
@@ -458,15 +466,31 @@ def write_simulate(f: h5py.File, time: np.ndarray, reference: np.ndarray, attrs:
     g = f.create_group(SIMULATE_GROUP, track_order=True)
     for key, val in attrs.items():
         g.attrs[key] = val
-    write_dataset(g, "time", time, long_name="time [s]")
-    write_dataset(g, "reference", reference, long_name="reference position [m]")
+    scales = {
+        "time": write_dataset(g, "time", time, long_name="time [s]", units="s"),
+        "run": write_dataset(g, "run", np.arange(runs, dtype=np.int64),
+                             long_name="Monte Carlo run i (draws from SeedSequence(seed).spawn(runs)[i])"),
+        "step": write_dataset(g, "step", np.arange(steps, dtype=np.int64),
+                              long_name="time step k of the chain (r_k, a_k)"),
+        # fixed-length bytes (checksummed like any array); _Encoding: xarray decodes to str
+        "axis": write_dataset(g, "axis", np.array([b"x", b"y", b"z"], dtype="S1"),
+                              long_name="position axis", _Encoding="utf-8"),
+    }
+    for name, ds in scales.items():
+        ds.make_scale(name)
+    ref = write_dataset(g, "reference", reference, long_name="reference position [m]",
+                        units="m")
+    ref.dims[0].attach_scale(scales["time"])
+    ref.dims[1].attach_scale(scales["axis"])
     for label, pol in policies.items():
         pg = g.create_group(label)
         for key in POLICY_ATTRS:
             pg.attrs[key] = float(pol[key])
         for name, arr in arrays[label].items():
             chunks = _run_chunks(arr.shape, arr.itemsize) if arr.ndim > 1 else None
-            write_dataset(pg, name, arr, chunks=chunks)
+            ds = write_dataset(pg, name, arr, chunks=chunks)
+            for dim, scale in enumerate(POLICY_DIMS[name]):
+                ds.dims[dim].attach_scale(scales[scale])
 
 
 def read_simulate(path: str | os.PathLike) -> SimulateData:

@@ -65,7 +65,8 @@ def test_round_trip(tmp_path):
         assert got["attack"].dtype == np.bool_
     assert s.info.groups == ("simulate",)
     # every dataset carries a checksum, and the big ones are chunked + compressed
-    assert len(store.verify_file(path)) == 2 + len(LABELS) * len(store.POLICY_DATASETS)
+    # time, reference and the run, step, axis dimension scales, then the policies' arrays
+    assert len(store.verify_file(path)) == 5 + len(LABELS) * len(store.POLICY_DATASETS)
     with h5py.File(path) as f:
         ds = f["simulate/optimal/position"]
         assert ds.compression == "gzip" and ds.fletcher32 and ds.chunks[1:] == (STEPS + 1, 3)
@@ -140,4 +141,4 @@ def test_show_summarises_simulate(tmp_path, capsys):
     assert main(["show", str(path), "--check"]) == 0
     out = capsys.readouterr().out
     assert "simulate   alpha=0.2" in out and "p=0.3,q=0.7" in out
-    assert f"checksums  ok ({2 + len(LABELS) * 6} datasets)" in out
+    assert f"checksums  ok ({5 + len(LABELS) * 6} datasets)" in out  # 3 dimension scales
