@@ -7,6 +7,7 @@ shows the traceback) and exits 1.
 from __future__ import annotations
 
 import functools
+import json
 import os
 import sys
 import time
@@ -289,14 +290,14 @@ def validate(config: Path = typer.Argument(..., help="Scenario YAML to check."))
 @app.command()
 @_interruptible
 def show(file: Path = typer.Argument(..., help="A securetrack HDF5 file."),
-         check: bool = typer.Option(False, "--check", help="Verify every checksum too.")) -> None:
+         check: bool = typer.Option(False, "--check", help="Verify every checksum too."),
+         as_json: bool = typer.Option(False, "--json", help="Print one JSON document (for scripts): provenance, the optimum for every (D, alpha), simulate summaries.")) -> None:
     """Summarise a result file: scenario, grids, optima, provenance."""
     import yaml
 
     file = _input_path(file)
 
-    from .store import (SIMULATE_GROUP, SWEEP_GROUP, open_result, read_sweep, verify_file,
-                        verify_provenance)
+    from .store import SIMULATE_GROUP, SWEEP_GROUP, open_result, read_sweep
 
     with open_result(file) as (f, info):
         sim_attrs = dict(f[SIMULATE_GROUP].attrs) if SIMULATE_GROUP in f else None
@@ -312,6 +313,12 @@ def show(file: Path = typer.Argument(..., help="A securetrack HDF5 file."),
     if not isinstance(cfg, dict):
         raise UserError(f"{file}: damaged securetrack file (the 'config' attribute is not a "
                         "mapping)")
+    if as_json:  # everything verified and read first: one whole document or an error
+        names = _check_file(file, info, cfg) if check else None
+        # plain echo, not rich: nothing in the document is ever taken as markup or emoji
+        typer.echo(json.dumps(_show_document(file, info, cfg, s, names), indent=2,
+                              allow_nan=False))
+        return
     out.print(f"file       {file}", markup=False)
     out.print(f"scenario   {cfg.get('name', '?')}", markup=False)
     out.print(f"version    securetrack {info.version}", markup=False)
@@ -330,21 +337,82 @@ def show(file: Path = typer.Argument(..., help="A securetrack HDF5 file."),
             out.print(f"  {label:<14} " + ", ".join(f"{k}={_fmt(v)}" for k, v in attrs.items()),
                       markup=False)
     if check:
-        names = verify_file(file)
-        verify_provenance(info)
-        from .config import parse_config
-
-        try:
-            recorded = parse_config(cfg, f"{file}: config attribute")
-        except UserError:
-            recorded = None
-        if recorded is None or recorded.config_sha256() != info.config_sha256:
-            raise UserError(f"{file}: the 'config' attribute does not match config_sha256: "
-                            "the file is damaged")
-        if recorded.physics_sha256() != info.physics_sha256:
-            raise UserError(f"{file}: the 'config' attribute does not match physics_sha256: "
-                            "the file is damaged")
+        names = _check_file(file, info, cfg)
         out.print(f"checksums  ok ({len(names)} datasets)", markup=False)
+
+
+def _check_file(file: Path, info, cfg: dict) -> list[str]:
+    """show --check: every dataset's checksum, the provenance, the config hashes."""
+    from .config import parse_config
+    from .store import verify_file, verify_provenance
+
+    names = verify_file(file)
+    verify_provenance(info)
+    try:
+        recorded = parse_config(cfg, f"{file}: config attribute")
+    except UserError:
+        recorded = None
+    if recorded is None or recorded.config_sha256() != info.config_sha256:
+        raise UserError(f"{file}: the 'config' attribute does not match config_sha256: "
+                        "the file is damaged")
+    if recorded.physics_sha256() != info.physics_sha256:
+        raise UserError(f"{file}: the 'config' attribute does not match physics_sha256: "
+                        "the file is damaged")
+    return names
+
+
+def _plain(value):
+    """JSON-ready: numpy scalars and arrays to Python; NaN and +-inf to None (null)."""
+    if isinstance(value, dict):
+        return {str(k): _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple, np.ndarray)):
+        return [_plain(v) for v in value]
+    if isinstance(value, bytes):
+        return value.decode()
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    if isinstance(value, (int, np.integer)):
+        return int(value)
+    if isinstance(value, (float, np.floating)):
+        return float(value) if np.isfinite(value) else None
+    return value
+
+
+def _show_document(file: Path, info, cfg: dict, s, checked: list[str] | None) -> dict:
+    """What ``show --json`` prints (see the README, "show --json")."""
+    from . import api
+    from .store import SIMULATE_GROUP
+
+    doc: dict = {
+        "file": str(file),
+        "scenario": cfg.get("name"),
+        "provenance": {"securetrack_version": info.version, "created": info.created,
+                       "config_sha256": info.config_sha256,
+                       "physics_sha256": info.physics_sha256},
+        "groups": list(info.groups),
+    }
+    if s is not None:
+        doc["sweep"] = {
+            "wait": s.wait, "alpha": s.alpha, "n_p": len(s.p), "n_q": len(s.q),
+            "p_range": [s.p.min(), s.p.max()], "q_range": [s.q.min(), s.q.max()],
+            "points": int(s.J.size), "divergent": int(np.isinf(s.J).sum()),
+            "tol": s.tol, "max_iter": s.max_iter,
+            "optima": [{"wait": d, "alpha": a, "p_star": s.p_star[i, k],
+                        "q_star": s.q_star[i, k], "J_star": s.J_star[i, k]}
+                       for i, d in enumerate(s.wait) for k, a in enumerate(s.alpha)],
+        }
+    if SIMULATE_GROUP in info.groups:
+        sim = api.read_simulate(file)
+        doc["simulate"] = {
+            "alpha": sim.alpha, "wait": sim.wait, "runs": sim.runs, "steps": sim.steps,
+            "seed": sim.seed, "plant": sim.plant, "sample_time": sim.sample_time,
+            "policies": {row["policy"]: {k: v for k, v in row.items() if k != "policy"}
+                         for row in api.summarize(sim)},
+        }
+    doc["config"] = cfg
+    if checked is not None:
+        doc["checked"] = {"ok": True, "datasets": len(checked)}
+    return _plain(doc)
 
 
 def _fmt(v) -> str:
