@@ -25,7 +25,7 @@ from rich.text import Text
 from . import __version__, parallel
 from .errors import UserError
 
-app = typer.Typer(add_completion=False, no_args_is_help=True, rich_markup_mode=None,
+app = typer.Typer(add_completion=True, no_args_is_help=True, rich_markup_mode=None,
                   help="Optimal GPS/camera sensor selection for a UAV under GPS denial of "
                        "service (Katewa et al., eqs. 1-24).")
 # soft_wrap: a long message stays ONE line (rich would otherwise wrap it at the terminal
@@ -161,6 +161,13 @@ def _optima_table(wait, alpha, p_star, q_star, j_star) -> list[str]:
     return lines
 
 
+def _choices(*values: str):
+    """Shell completion (--install-completion) of an option's fixed values."""
+    def complete(incomplete: str) -> list[str]:
+        return [v for v in values if v.startswith(incomplete)]
+    return complete
+
+
 # --------------------------------------------------------------------------- commands
 
 
@@ -215,13 +222,13 @@ def sweep(
 @app.command()
 def simulate(
     config: Optional[Path] = typer.Argument(None, help="Scenario YAML (default: the paper's)."),
-    policy: Optional[List[str]] = typer.Option(None, "--policy", help="optimal | gps | camera | periodic | p=0.3,q=0.7 (repeatable; default: optimal, gps, camera)."),
+    policy: Optional[List[str]] = typer.Option(None, "--policy", autocompletion=_choices("optimal", "gps", "camera", "periodic"), help="optimal | gps | camera | periodic | p=0.3,q=0.7 (repeatable; default: optimal, gps, camera)."),
     alpha: Optional[float] = typer.Option(None, "--alpha", help="Attack probability in [0, 1] (default: simulation.alpha, 0.2)."),
     wait: Optional[int] = typer.Option(None, "--wait", help="Camera wait D >= 0 [steps] (default: simulation.wait, 0)."),
     runs: Optional[int] = typer.Option(None, "--runs", help="Monte Carlo runs (default: simulation.runs)."),
     seed: Optional[int] = typer.Option(None, "--seed", help="Seed (default: simulation.seed)."),
     sweep_file: Optional[Path] = typer.Option(None, "--sweep", help="Sweep file to take (p*, q*) from."),
-    plant: Optional[str] = typer.Option(None, "--plant", help="linear | nonlinear (default: simulation.plant)."),
+    plant: Optional[str] = typer.Option(None, "--plant", autocompletion=_choices("linear", "nonlinear"), help="linear | nonlinear (default: simulation.plant)."),
     cache_dir: Optional[Path] = typer.Option(None, "--cache-dir", help="Sweep cache for 'optimal' without --sweep."),
     output: Optional[Path] = typer.Option(None, "-o", "--output", help="Output HDF5 (default results/<name>-simulate.h5)."),
     jobs: int = typer.Option(-1, "-j", "--jobs", help="Parallel workers (-1: all cores)."),
@@ -427,7 +434,7 @@ def _fmt(v) -> str:
 def plot(
     file: Path = typer.Argument(..., help="A securetrack HDF5 file (sweep and/or simulate)."),
     output: Optional[Path] = typer.Option(None, "-o", "--output", help="Output directory (default: <stem>-plots/ next to FILE)."),
-    fmt: str = typer.Option("png", "--format", metavar="png|pdf|svg", help="Image format: png, pdf or svg."),
+    fmt: str = typer.Option("png", "--format", metavar="png|pdf|svg", autocompletion=_choices("png", "pdf", "svg"), help="Image format: png, pdf or svg."),
     dpi: int = typer.Option(150, "--dpi", help="Resolution [dots per inch] (raster parts)."),
     alpha: Optional[List[float]] = typer.Option(None, "--alpha", help="Sweep: draw the J(p, q) heatmaps at this alpha (repeatable; default 3-4 values over the transition region)."),
     paper_scale: bool = typer.Option(False, "--paper-scale", help="Sweep: draw J*/20 on the p*, q* axis as in the paper's Fig. 2."),
@@ -517,6 +524,8 @@ def main(argv: Optional[List[str]] = None) -> int:
         return int(rv) if isinstance(rv, int) else 0
     except _EXIT as exc:
         return exc.exit_code
+    except SystemExit as exc:  # typer's --show-completion / completion requests exit so
+        return exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
     except _CLICK_ERROR as exc:
         exc.show()
         return exc.exit_code

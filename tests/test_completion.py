@@ -1,0 +1,68 @@
+"""Shell completion (typer's --show-completion / --install-completion): the bash script it
+prints is valid bash, and sourced in a real bash it completes commands, options and the
+fixed values of --policy, --plant and --format."""
+from __future__ import annotations
+
+import shlex
+import shutil
+import subprocess
+
+import pytest
+
+from clikit import env
+from test_usage_lines import _securetrack
+
+BASH = shutil.which("bash")
+
+
+def test_show_completion_bash_in_process(capsys, monkeypatch):
+    from securetrack_cli import cli
+
+    monkeypatch.setenv("SHELL", "/bin/bash")
+    capsys.readouterr()
+    assert cli.main(["--show-completion", "bash"]) == 0
+    script = capsys.readouterr().out
+    assert "complete -o default -F _securetrack_completion securetrack" in script
+    assert "_SECURETRACK_COMPLETE=complete_bash" in script
+
+
+def test_help_lists_the_completion_options(capsys):
+    from securetrack_cli import cli
+
+    capsys.readouterr()
+    assert cli.main(["--help"]) == 0
+    out = capsys.readouterr().out
+    assert "--install-completion" in out and "--show-completion" in out
+
+
+def _complete(words: list[str]) -> list[str]:
+    """Source the printed bash script in bash and run its completion function on ``words``
+    (the last one being completed), as bash does on <Tab>."""
+    command = " ".join(shlex.quote(c) for c in _securetrack())
+    e = env()
+    e["SHELL"] = BASH
+    script = subprocess.run(_securetrack() + ["--show-completion", "bash"], env=e,
+                            capture_output=True, text=True, timeout=120, check=True).stdout
+    check = subprocess.run([BASH, "-n"], input=script, capture_output=True, text=True)
+    assert check.returncode == 0, check.stderr  # valid bash syntax
+    program = (script + "\nCOMP_WORDS=(" + " ".join(shlex.quote(w) for w in words) + ")\n"
+               f"COMP_CWORD={len(words) - 1}\n"
+               f"_securetrack_completion {command}\n"
+               'printf "%s\\n" "${COMPREPLY[@]}"\n')
+    proc = subprocess.run([BASH, "-c", program], env=e, capture_output=True, text=True,
+                          timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    return [line for line in proc.stdout.splitlines() if line]
+
+
+@pytest.mark.skipif(BASH is None, reason="needs bash")
+@pytest.mark.parametrize("words, want", [
+    (["securetrack", "sim"], ["simulate"]),
+    (["securetrack", "s"], ["sweep", "simulate", "show"]),
+    (["securetrack", "simulate", "--pol"], ["--policy"]),
+    (["securetrack", "simulate", "--policy", ""], ["optimal", "gps", "camera", "periodic"]),
+    (["securetrack", "simulate", "--plant", "n"], ["nonlinear"]),
+    (["securetrack", "plot", "x.h5", "--format", "p"], ["png", "pdf"]),
+])
+def test_bash_completes(words, want):
+    assert sorted(_complete(words)) == sorted(want)
