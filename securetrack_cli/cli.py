@@ -68,17 +68,23 @@ def _interruptible(func):
 
 
 class _RateColumn(ProgressColumn):
+    def __init__(self, unit: str):
+        super().__init__()
+        self.unit = unit
+
     def render(self, task) -> Text:
         speed = task.finished_speed or task.speed
-        return Text(f"{speed:.2f} slices/s" if speed else "-- slices/s", style="cyan")
+        return Text(f"{speed:.2f} {self.unit}/s" if speed else f"-- {self.unit}/s",
+                    style="cyan")
 
 
-def _progress(quiet: bool, what: str):
-    """A rich progress bar on stderr; a no-op when quiet or not a terminal-less caller."""
+def _progress(quiet: bool, what: str, unit: str = "slices"):
+    """A rich progress bar on stderr counting ``unit`` (sweep: slices, simulate: Monte Carlo
+    runs); a no-op when quiet."""
     if quiet:
         return None, (lambda done, total: None)
     bar = Progress(TextColumn(f"[bold]{what}"), BarColumn(), MofNCompleteColumn(),
-                   _RateColumn(), TimeElapsedColumn(), TextColumn("left"),
+                   TextColumn(unit), _RateColumn(unit), TimeElapsedColumn(), TextColumn("left"),
                    TimeRemainingColumn(), console=err, transient=False)
     task = bar.add_task(what, total=None)
 
@@ -255,7 +261,7 @@ def simulate(
     scenario = _load(config)
     path = _output_path(output, scenario.name, "-simulate")
     prepare_output(path)  # a bad -o fails now, not after the Monte Carlo
-    bar, update = _progress(quiet, "simulate")
+    bar, update = _progress(quiet, "simulate", unit="runs")
     with parallel.session(backend, scheduler, n_jobs, log=_log(quiet)) as n_jobs:
         try:  # the bar starts with the Monte Carlo, after the policies are resolved
             # alpha, wait, runs, seed, plant: None -> the scenario's simulation.* keys; the

@@ -138,3 +138,13 @@ def test_defaults_without_any_option(capsys):
 def test_bad_overrides(capsys, args, fragment):
     rc, out, err = run(capsys, "simulate", _config(""), "--policy", "gps", "-q", *args)
     assert_one_line_error(rc, out, err, fragment)
+
+
+def test_progress_counts_runs_and_sweep_counts_slices(capsys):
+    cfg = _config("")
+    rc, out, err = run(capsys, "simulate", cfg, "--policy", "gps", "-j", "1", "-o", "s.h5")
+    assert rc == 0, err
+    assert "8/8 runs" in err and "runs/s" in err and "slices" not in err
+    rc, out, err = run(capsys, "sweep", cfg, "-j", "1", "-o", "w.h5")
+    assert rc == 0, err
+    assert "1/1 slices" in err and "slices/s" in err and "runs" not in err
