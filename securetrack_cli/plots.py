@@ -231,14 +231,16 @@ def fig_optimal_policy(alpha, p_star, q_star, j_star, wait: int,
 
     fig = _new_figure(COLUMN_WIDTH, 2.6)
     ax = fig.add_subplot()
+    # clip_on=False: the markers at alpha = 0 and 1 (the x limits) are drawn whole; every
+    # value lies inside the limits, so nothing else leaves the axes
     ax.plot(alpha, p_star, color="tab:blue", marker="o", markersize=2.5, linewidth=1.2,
-            label="p*")
+            label="p*", clip_on=False)
     ax.plot(alpha, q_star, color="tab:orange", marker="s", markersize=2.5, linewidth=1.2,
-            linestyle="--", label="q*")
+            linestyle="--", label="q*", clip_on=False)
     handles = list(ax.get_lines())
     if paper_scale:
         (jl,) = ax.plot(alpha, j_plot / 20.0, color="tab:green", marker="^", markersize=2.5,
-                        linewidth=1.2, linestyle="-.", label="J*/20")
+                        linewidth=1.2, linestyle="-.", label="J*/20", clip_on=False)
         handles.append(jl)
         top = max(1.05, float(np.nanmax(j_plot / 20.0)) * 1.05) if np.isfinite(j_plot).any() else 1.05
         ax.set_ylim(-0.05, top)
@@ -248,7 +250,7 @@ def fig_optimal_policy(alpha, p_star, q_star, j_star, wait: int,
         _style(ax, "attack probability α [-]", "p*, q* [-]")
         ax2 = ax.twinx()
         (jl,) = ax2.plot(alpha, j_plot, color="tab:green", marker="^", markersize=2.5,
-                         linewidth=1.2, linestyle="-.", label="J*")
+                         linewidth=1.2, linestyle="-.", label="J*", clip_on=False)
         handles.append(jl)
         _style(ax2, None, r"$J^* = \mathrm{tr}\,\bar{\Pi}(p^*, q^*)$ [-]")
         ax2.yaxis.label.set_color("tab:green")
@@ -285,7 +287,8 @@ def fig_optimal_cost(alpha, wait, j_star) -> Figure:
     for i, d in enumerate(wait):
         ax.plot(alpha, _finite_or_nan(j_star[i]), color=cmap_colours[i % len(cmap_colours)],
                 marker=markers[i % len(markers)], markersize=2.5, linewidth=1.2,
-                linestyle=styles[i % len(styles)], label=f"D = {d}")
+                linestyle=styles[i % len(styles)], label=f"D = {d}",
+                clip_on=False)  # end markers at the x limits drawn whole
     _style(ax, "attack probability α [-]", r"$J^* = \mathrm{tr}\,\bar{\Pi}(p^*, q^*)$ [-]",
            "Optimal estimation cost")
     ax.legend(fontsize=_FS_LEGEND, title="wait time", title_fontsize=_FS_LEGEND)
@@ -374,9 +377,11 @@ def fig_cost_heatmap(p, q, J_slice, alpha: float, wait: int, p_star, q_star) -> 
                      label="undefined (p = q = 0)")]
     ps, qs = float(p_star), float(q_star)
     if np.isfinite(ps) and np.isfinite(qs):
+        # the optimum is often a corner of the grid: drawn whole over the spines, not clipped
         (opt,) = ax.plot([ps], [qs], linestyle="none", marker="*", markersize=11,
                          markerfacecolor="tab:red", markeredgecolor="white",
-                         markeredgewidth=0.8, label=f"optimum (p*, q*) = ({ps:.3g}, {qs:.3g})")
+                         markeredgewidth=0.8, clip_on=False, zorder=5,
+                         label=f"optimum (p*, q*) = ({ps:.3g}, {qs:.3g})")
         handles.insert(0, opt)
     else:
         handles.insert(0, Line2D([], [], linestyle="none", marker="", label="no optimum"))
@@ -434,7 +439,8 @@ def fig_trajectories(time, reference, positions: Mapping[str, np.ndarray], alpha
     ax2.set_aspect("equal", adjustable="datalim")
     _style(ax2, "x [m]", "y [m]", "top view (x-y)")
     fig.suptitle(f"UAV trajectories{_title_suffix(alpha, wait)}", fontsize=_FS_TITLE + 1)
-    fig.legend(handles=ax2.get_lines(), loc="outside lower center",
+    same = _coincident_groups({k: np.asarray(positions[k], float) for k in labels}, labels)
+    fig.legend(handles=_legend_lines(ax2.get_lines(), same), loc="outside lower center",
                ncols=min(len(labels) + 1, 6), fontsize=_FS_LEGEND, frameon=False)
     return fig
 
@@ -463,15 +469,17 @@ def fig_tracking_error(time, errors: Mapping[str, np.ndarray], alpha=None,
         lo, hi = np.percentile(e, [5, 95], axis=0)
         band = ax.fill_between(time, lo, hi, color=colours[label], alpha=0.2, linewidth=0)
         band.set_gid(f"band-{label}")
+        # optimal wider, under the others' dashes: it shows even where the means coincide
         ax.plot(time, e.mean(axis=0), color=colours[label], linestyle=_policy_linestyle(label),
-                linewidth=1.2, label=label)
+                linewidth=2.0 if label == "optimal" else 1.1, label=label)
     nruns = f" over {runs.pop()} runs" if len(runs) == 1 else ""
     _style(ax, "time [s]", "position error [m]",
            f"Tracking error{_title_suffix(alpha, wait)}\n(line: mean, band: 5–95 %{nruns})")
     ax.set_xlim(time[0], time[-1])
     ax.set_ylim(bottom=0)
-    fig.legend(handles=ax.get_lines(), loc="outside lower center", ncols=min(len(labels), 4),
-               fontsize=_FS_LEGEND, frameon=False)
+    same = _coincident_groups({k: np.asarray(errors[k], float) for k in labels}, labels)
+    fig.legend(handles=_legend_lines(ax.get_lines(), same), loc="outside lower center",
+               ncols=min(len(labels), 3), fontsize=_FS_LEGEND, frameon=False)
     return fig
 
 
@@ -510,45 +518,104 @@ def fig_cost_distribution(costs: Mapping[str, np.ndarray], alpha=None, wait=None
     return fig
 
 
+def _legend_lines(lines, groups: Mapping[str, tuple[int, int, str]]) -> list[Line2D]:
+    """Legend proxies of ``lines``; a line whose data equal an earlier one's is listed as
+    '<label> (= <first>)', so a reader knows why it lies on top of it."""
+    out = []
+    for ln in lines:
+        label = ln.get_label()
+        k, _n, first = groups.get(label, (0, 1, label))
+        out.append(Line2D([], [], color=ln.get_color(), linestyle=ln.get_linestyle(),
+                          linewidth=ln.get_linewidth(),
+                          label=label if k == 0 else f"{label} (= {first})"))
+    return out
+
+
+def _coincident_groups(values: Mapping[str, np.ndarray], labels: Sequence[str]) -> dict[str, tuple[int, int, str]]:
+    """For each label: (k, n, first): it is the k-th of n labels whose arrays are exactly
+    equal (e.g. 'optimal' and 'gps' when p* = 0, q* = 1: common random numbers make the
+    runs identical), ``first`` the first of them in ``labels``."""
+    out: dict[str, tuple[int, int, str]] = {}
+    groups: list[list[str]] = []
+    for label in labels:
+        for g in groups:
+            if np.array_equal(values[g[0]], values[label], equal_nan=True):
+                g.append(label)
+                break
+        else:
+            groups.append([label])
+    for g in groups:
+        for k, label in enumerate(g):
+            out[label] = (k, len(g), g[0])
+    return out
+
+
+#: z-orders of fig_covariance: the bounds are drawn over the means.
+_Z_MEAN, _Z_BOUND = 2.0, 3.0
+_BOUND_DASH = 5.0
+
+
+def _bound_style(k: int, n: int) -> dict:
+    """Dashed with a white halo, so a bound shows over a mean of its own colour; n equal
+    bounds alternate their dashes (k-th offset by k dashes), so every colour shows."""
+    from matplotlib import patheffects
+
+    dashes = (_BOUND_DASH, 3.0) if n == 1 else (_BOUND_DASH, _BOUND_DASH * (n - 1))
+    return dict(linestyle=(k * _BOUND_DASH, dashes), linewidth=1.2, zorder=_Z_BOUND,
+                path_effects=[patheffects.withStroke(linewidth=2.4, foreground="white")])
+
+
 def fig_covariance(time, trace_cov: Mapping[str, np.ndarray], j_bound: Mapping[str, float],
                    alpha=None, wait=None) -> Figure:
     """Mean tr(Π_k) over runs against the bound J = tr(Π̄) of eqs. (22)-(23).
 
-    Per policy: the mean is the Line2D labelled ``label``; its bound is a horizontal
-    dashed line of the same colour labelled ``'<label> bound'`` (omitted if +inf/NaN).
+    Per policy: the mean is the solid Line2D labelled ``label``; its bound is a
+    horizontal dashed line of the same colour labelled ``'<label> bound'`` (omitted if
+    +inf/NaN), drawn over the means with a white halo (a policy whose mean sits on its
+    bound, e.g. camera-only, still shows both). Policies with identical means (e.g.
+    'optimal' and 'gps' at p* = 0, q* = 1) are drawn widest first, so each shows as a
+    band around the next; equal bounds alternate their dashes.
     """
     time = _vec("time", time)
     labels = _policy_order(trace_cov)
     colours = policy_colors(labels)
     fig = _new_figure(COLUMN_WIDTH, 2.6)
     ax = fig.add_subplot()
+    means = {}
     for label in labels:
         t = np.asarray(trace_cov[label], dtype=float)
         if t.ndim == 1:
             t = t[None, :]
         if t.shape[1] != time.size:
             raise ValueError(f"trace_cov[{label!r}] has {t.shape[1]} steps, expected {time.size}")
-        ax.plot(time, t.mean(axis=0), color=colours[label], linewidth=1.2, label=label)
-    bounds = []
+        means[label] = t.mean(axis=0)
+    same_mean = _coincident_groups(means, labels)
+    legend = []
     for label in labels:
-        b = float(j_bound.get(label, np.nan))
-        if np.isfinite(b):
-            bounds.append(b)
-            ax.axhline(b, color=colours[label], linestyle="--", linewidth=1.0,
-                       label=f"{label} bound")
-    if bounds:  # axhline does not autoscale: keep every bound inside the axes
+        k, n, first = same_mean[label]
+        (line,) = ax.plot(time, means[label], color=colours[label], label=label,
+                          linewidth=1.2 + 1.6 * (n - 1 - k), zorder=_Z_MEAN + 0.01 * k,
+                          solid_capstyle="butt")
+        legend.append(Line2D([], [], color=colours[label], linewidth=line.get_linewidth(),
+                             label=label if k == 0 else f"{label} (= {first})"))
+    finite = {label: float(j_bound.get(label, np.nan)) for label in labels}
+    finite = {label: b for label, b in finite.items() if np.isfinite(b)}
+    same_bound = _coincident_groups({k: np.array(v) for k, v in finite.items()}, list(finite))
+    for label, b in finite.items():
+        k, n, _first = same_bound[label]
+        ax.axhline(b, color=colours[label], label=f"{label} bound", **_bound_style(k, n))
+    if finite:  # axhline does not autoscale: keep every bound inside the axes
         lo, hi = ax.get_ylim()
-        lo, hi = min(lo, min(bounds)), max(hi, max(bounds))
+        lo, hi = min(lo, min(finite.values())), max(hi, max(finite.values()))
         pad = 0.05 * (hi - lo if hi > lo else 1.0)
         ax.set_ylim(lo - pad, hi + pad)
     _style(ax, "time [s]", r"mean tr($\Pi_k$) [-]",
            f"Estimation error covariance{_title_suffix(alpha, wait)}\n"
            r"(solid: mean over runs, dashed: bound tr$\,\bar{\Pi}$)")
     ax.set_xlim(time[0], time[-1])
-    handles = [ln for ln in ax.get_lines() if not ln.get_label().endswith(" bound")]
-    handles.append(Line2D([], [], color="black", linestyle="--", linewidth=1.0,
-                          label="bound (same colour)"))
-    fig.legend(handles=handles, loc="outside lower center", ncols=3,
+    legend.append(Line2D([], [], color="black", label="bound (same colour)",
+                         **{k: v for k, v in _bound_style(0, 1).items() if k != "zorder"}))
+    fig.legend(handles=legend, loc="outside lower center", ncols=2,
                fontsize=_FS_LEGEND, frameon=False)
     return fig
 

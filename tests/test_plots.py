@@ -298,11 +298,101 @@ def test_fig_covariance_mean_and_bound(sim):
             assert "camera bound" not in [ln.get_label() for ln in ax.get_lines()]
             continue
         bound = _line(ax, f"{label} bound")
-        assert bound.get_linestyle() == "--"
+        assert bound.get_linestyle() not in ("-", "None")  # dashed
         np.testing.assert_allclose(bound.get_ydata(), [jb[label]] * 2)
         assert to_rgba(bound.get_color()) == to_rgba(mean.get_color())
         assert ax.get_ylim()[0] < jb[label] < ax.get_ylim()[1]
+        # drawn over every mean line, with a halo: visible where a mean sits on it
+        assert bound.get_zorder() > max(_line(ax, k).get_zorder() for k in tr)
+        assert bound.get_path_effects()
     assert "Π" in ax.get_ylabel() or "Pi" in ax.get_ylabel()
+
+
+def _pixels(fig, colour, tol=0.12):
+    """Boolean (rows, cols) mask of rendered pixels close to ``colour`` (row 0 = top)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    canvas = FigureCanvasAgg(fig)
+    canvas.draw()
+    img = np.asarray(canvas.buffer_rgba())[..., :3] / 255.0
+    return np.all(np.abs(img - np.asarray(to_rgba(colour)[:3])) < tol, axis=2)
+
+
+def test_fig_covariance_every_line_shows_when_curves_coincide(sim):
+    """optimal == gps (same p, q: identical runs) and a mean equal to its bound (camera):
+    each colour must still reach the rendered image."""
+    time, _, policies = sim
+    tr = {k: v["trace_cov"] for k, v in policies.items()}
+    tr["optimal"] = tr["gps"].copy()
+    flat = np.full_like(tr["camera"], 7.5)
+    tr["camera"] = flat
+    jb = {k: v["J_bound"] for k, v in policies.items()}
+    jb["optimal"] = jb["gps"]
+    jb["camera"] = 7.5
+    fig = plots.fig_covariance(time, tr, jb)
+    (ax,) = fig.axes
+    opt, gps = _line(ax, "optimal"), _line(ax, "gps")
+    assert opt.get_linewidth() > gps.get_linewidth()  # the first of equal means is wider
+    b_opt, b_gps = _line(ax, "optimal bound"), _line(ax, "gps bound")
+    assert b_opt.get_linestyle() != b_gps.get_linestyle() or \
+        b_opt._dash_pattern != b_gps._dash_pattern  # alternating dashes
+    assert any("(= optimal)" in t for t in _legend_texts(fig))
+    colours = plots.policy_colors(list(tr))
+    for label in tr:
+        assert _pixels(fig, colours[label]).sum() > 20, label
+
+
+def test_heatmap_star_at_a_corner_is_drawn_whole():
+    g = np.linspace(0.0, 1.0, 101)  # the paper's grid: a cell is far smaller than the star
+    P, Q = np.meshgrid(g, g, indexing="ij")
+    J = 10.0 + P + (1.0 - Q)
+    J[0, 0] = np.nan
+    fig = plots.fig_cost_heatmap(g, g, J, 0.2, 0, 0.0, 1.0)
+    ax = fig.axes[0]
+    (opt,) = [ln for ln in ax.get_lines() if ln.get_label().startswith("optimum")]
+    assert not opt.get_clip_on()
+    mask = _pixels(fig, "tab:red")
+    x0, y0, x1, y1 = ax.get_window_extent().extents  # display pixels, origin bottom left
+    h = mask.shape[0]
+    top, left = int(round(h - y1)), int(round(x0))
+    # red star pixels outside the axes, just beyond its top-left corner: the half that
+    # a clipped marker loses (the colormap has no red; the legend star is far below)
+    outside = mask[max(top - 12, 0):top, max(left - 12, 0):left + 12].sum() \
+        + mask[top:top + 12, max(left - 12, 0):left].sum()
+    assert outside > 3
+
+
+def test_end_markers_are_not_clipped_and_data_stay_inside(sweep):
+    s = sweep
+    fig = plots.fig_optimal_policy(s["alpha"], s["p_star"][0], s["q_star"][0],
+                                   s["j_star"][0], 0)
+    lines = [ln for a in fig.axes for ln in a.get_lines()]
+    assert {ln.get_label() for ln in lines} >= {"p*", "q*", "J*"}
+    for ln in lines:
+        assert not ln.get_clip_on()
+        a = ln.axes
+        x, y = np.asarray(ln.get_xdata(), float), np.asarray(ln.get_ydata(), float)
+        ok = np.isfinite(y)
+        lo, hi = sorted(a.get_ylim())
+        assert np.all((x >= a.get_xlim()[0]) & (x <= a.get_xlim()[1]))
+        assert np.all((y[ok] >= lo) & (y[ok] <= hi))  # so unclipped lines stay inside
+    fig = plots.fig_optimal_cost(s["alpha"], s["wait"], s["j_star"])
+    assert all(not ln.get_clip_on() for ln in fig.axes[0].get_lines())
+
+
+def test_coincident_policies_are_named_and_optimal_stays_visible(sim):
+    time, reference, policies = sim
+    policies["gps"] = dict(policies["optimal"])  # p* = 0, q* = 1: the same runs
+    figs = plots.simulate_figures(time, reference, policies, 0.2, 0)
+    for name in ("trajectories", "tracking-error", "covariance"):
+        texts = _legend_texts(figs[name])
+        assert "gps (= optimal)" in texts and "optimal" in texts, name
+        assert not any("(=" in t for t in texts if not t.startswith("gps")), name
+    ax = figs["tracking-error"].axes[0]
+    assert _line(ax, "optimal").get_linewidth() > _line(ax, "gps").get_linewidth()
+    colours = plots.policy_colors(list(policies))
+    for name in ("tracking-error", "covariance"):  # blue reaches the image
+        assert _pixels(figs[name], colours["optimal"]).sum() > 20, name
 
 
 def test_policy_colour_same_in_all_simulate_figures(sim):
