@@ -63,7 +63,8 @@ def assert_same(a, b) -> None:
     da, db = datasets(a), datasets(b)
     assert da.keys() == db.keys()
     for name in da:
-        assert np.array_equal(da[name], db[name], equal_nan=True), name
+        a, b = np.asarray(da[name]), np.asarray(db[name])  # NaN-equal for floats only
+        assert np.array_equal(a, b, equal_nan=a.dtype.kind in "fc"), name  # (axis is bytes)
 
 
 def free_port() -> int:
