@@ -154,6 +154,8 @@ class SimulationConfig:
     seed: int = 2017
     plant: str = "linear"
     states: tuple[str, ...] = QUADROTOR_REFERENCE_STATES
+    alpha: float = 0.2  # attack probability simulated (the paper's Fig. 3a)
+    wait: int = 0  # camera wait D simulated
 
     @property
     def Q(self) -> np.ndarray:  # noqa: N802 (the paper's name)
@@ -310,6 +312,8 @@ class Scenario:
                 "runs": int(sc.runs),
                 "seed": int(sc.seed),
                 "plant": str(sc.plant),
+                "alpha": float(sc.alpha),
+                "wait": int(sc.wait),
             },
         })
         return out
@@ -1078,9 +1082,15 @@ class _Parser:
         if sim_plant == "nonlinear" and not quadrotor:
             self.fail("simulation.plant", "nonlinear simulates the quadrotor's rigid body "
                                           "(eqs. 25-26); this scenario has a `plant`: use linear")
+        alpha = d.alpha
+        if "alpha" in s:
+            alpha = self.number(s["alpha"], "simulation.alpha")
+            if not 0 <= alpha <= 1:
+                self.fail("simulation.alpha", f"must be in [0, 1], got {_fmt(alpha)}")
+        wait = self.integer(s["wait"], "simulation.wait", 0, MAX_WAIT) if "wait" in s else d.wait
         return SimulationConfig(center=center, radius=radius, period=period, duration=duration,
                                 state_weight=qw, input_weight=rw, runs=runs, seed=seed,
-                                plant=sim_plant, states=states)
+                                plant=sim_plant, states=states, alpha=alpha, wait=wait)
 
     def scenario(self, data: Any) -> Scenario:
         if data is None:

@@ -173,6 +173,10 @@ SPEC: Key = _section(
         seed=Key("integer", "Random seed.", 2017, minimum=0),
         plant=Key("enum", "linear, or nonlinear (the quadrotor only, eqs. 25-26).", "linear",
                   enum=PLANTS),
+        alpha=Key("number", "Attack probability simulated (the paper's Fig. 3a); --alpha "
+                            "overrides it.", 0.2, minimum=0, maximum=1),
+        wait=Key("integer", "Camera wait D simulated; --wait overrides it.", 0, minimum=0,
+                 maximum=MAX_WAIT),
     ),
 )
 

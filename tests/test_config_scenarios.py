@@ -247,10 +247,9 @@ def test_reference_states():
 
 def test_selectable_limit_is_one_constant(monkeypatch):
     three = with_(GENERAL, "sensors.2.always_on", False)
+    assert parse(three).system().n_selectable == 3  # optimize takes N >= 3 sensors
+    monkeypatch.setattr(config, "MAX_SELECTABLE", 2)
     assert "needs exactly 2 selectable sensors" in error(three)
-    monkeypatch.setattr(config, "MAX_SELECTABLE", 3)
-    s = parse(three)
-    assert s.system().n_selectable == 3
 
 
 # --------------------------------------------------------------------------- round trips
@@ -372,9 +371,10 @@ BAD = [
     (with_(GENERAL, "noise", {"camera": 1.0}), "noise.camera", "together with 'sensors'"),
     (with_(TWO, "model", {"mass": 1.0}), "model", "together with 'plant'"),
     (with_(GENERAL, "sensors", "gps"), "sensors", "must be a list of sensors"),
-    (with_(GENERAL, "sensors", []), "sensors", "needs exactly 2 selectable sensors"),
+    (with_(GENERAL, "sensors", []), "sensors", "needs 2 to 4 selectable sensors"),
     (with_(GENERAL, "sensors.1.always_on", True), "sensors", "got 1 (gps)"),
-    (with_(GENERAL, "sensors.2.always_on", False), "sensors", "got 3 (gps, camera, imu)"),
+    (with_(GENERAL, "sensors", [{"name": f"s{i}", "measured": "all", "noise": 1.0}
+                                for i in range(5)]), "sensors", "got 5 (s0, s1, s2, s3, s4)"),
     (with_(GENERAL, "sensors.1", 3), "sensors[1]", "must be a mapping"),
     (with_(GENERAL, "sensors.1.name", DELETE), "sensors[1]", "missing required key 'name'"),
     (with_(GENERAL, "sensors.1.measured", DELETE), "sensors[1]", "'measured'"),
