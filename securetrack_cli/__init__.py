@@ -31,8 +31,10 @@ except PackageNotFoundError:  # running from a source tree that was not installe
 _EXPORTS = {
     "load_scenario": "api", "j_est": "api", "j_est_grid": "api", "optimum": "api",
     "run_sweep": "api", "run_simulation": "api", "save": "api", "read_sweep": "api",
-    "read_simulate": "api", "summarize": "api", "parse_policy": "api",
-    "Scenario": "config", "SweepData": "store", "SimulateData": "store",
+    "read_simulate": "api", "read_optimize": "api", "summarize": "api", "parse_policy": "api",
+    "Scenario": "config", "SweepData": "store", "SimulateData": "store", "OptimizeData": "store",
+    "System": "scenario", "Sensor": "scenario", "Attack": "scenario", "Plant": "scenario",
+    "j_est_policies": "bound",
     "ResultFile": "store", "UserError": "errors",
     "EstimationProblem": "bound", "QuadrotorParams": "model", "linear_model": "model",
 }

@@ -33,12 +33,14 @@ from . import __version__
 from .bound import EstimationProblem, j_est_points, optimum
 from .config import Scenario, default_scenario, load_config, parse_config
 from .errors import UserError
-from .store import ResultFile, SimulateData, SweepData, read_simulate, read_sweep
+from .scenario import System
+from .store import (OptimizeData, ResultFile, SimulateData, SweepData, read_optimize,
+                    read_simulate, read_sweep)
 
 ScenarioLike = Union[None, Scenario, Mapping, str, os.PathLike]
 
 __all__ = ["ScenarioLike", "load_scenario", "j_est", "j_est_grid", "optimum", "run_sweep",
-           "run_simulation", "save", "read_sweep", "read_simulate", "summarize",
+           "run_simulation", "save", "read_sweep", "read_simulate", "read_optimize", "summarize",
            "parse_policy", "NAMED_POLICIES"]
 
 #: Policies by name: (p, q) of eq. (5).
@@ -67,12 +69,13 @@ def load_scenario(scenario: ScenarioLike = None) -> Scenario:
                     f"{type(scenario).__name__}")
 
 
-def _problem(scenario) -> tuple[EstimationProblem, float, int]:
-    """(problem, default tol, default max_iter) of a scenario-like or bare problem."""
-    if isinstance(scenario, EstimationProblem):
+def _problem(scenario) -> tuple[EstimationProblem | System, float, int]:
+    """(problem, default tol, default max_iter) of a scenario-like or bare problem (the
+    paper's EstimationProblem or any two-sensor scenario.System)."""
+    if isinstance(scenario, (EstimationProblem, System)):
         return scenario, 1e-9, 100_000
     s = load_scenario(scenario)
-    return s.problem(), s.tol, s.max_iter
+    return s.system(), s.tol, s.max_iter
 
 
 # --------------------------------------------------------------------------- the bound

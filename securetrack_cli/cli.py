@@ -447,7 +447,7 @@ def show(file: Path = typer.Argument(..., help="A securetrack HDF5 file."),
     if as_json:  # everything verified and read first: one whole document or an error
         names = _check_file(file, info, cfg) if check else None
         # plain echo, not rich: nothing in the document is ever taken as markup or emoji
-        typer.echo(json.dumps(_show_document(file, info, cfg, s, names), indent=2,
+        typer.echo(json.dumps(_show_document(file, info, cfg, s, names, opt), indent=2,
                               allow_nan=False))
         return
     out.print(f"file       {file}", markup=False)
@@ -542,7 +542,8 @@ def _plain(value):
     return value
 
 
-def _show_document(file: Path, info, cfg: dict, s, checked: list[str] | None) -> dict:
+def _show_document(file: Path, info, cfg: dict, s, checked: list[str] | None,
+                   opt=None) -> dict:
     """What ``show --json`` prints (see the README, "show --json")."""
     from . import api
     from .store import SIMULATE_GROUP
@@ -564,6 +565,18 @@ def _show_document(file: Path, info, cfg: dict, s, checked: list[str] | None) ->
             "optima": [{"wait": d, "alpha": a, "p_star": s.p_star[i, k],
                         "q_star": s.q_star[i, k], "J_star": s.J_star[i, k]}
                        for i, d in enumerate(s.wait) for k, a in enumerate(s.alpha)],
+        }
+    if opt is not None:
+        n = opt.n_sensors
+        doc["optimize"] = {
+            "wait": opt.wait, "alpha": opt.alpha, "n_sensors": n,
+            "optima": [{"wait": d, "alpha": a, "policy": opt.policy[i, k],
+                        "usage": opt.usage[i, k], "J_star": opt.J_star[i, k],
+                        **({"p_star": opt.policy[i, k, 0, 1], "q_star": opt.policy[i, k, 1, 0]}
+                           if n == 2 else {})}
+                       for i, d in enumerate(opt.wait) for k, a in enumerate(opt.alpha)],
+            "boundaries": [{"wait": w, "alpha": a} for w, a in
+                           zip(opt.boundaries["wait"], opt.boundaries["alpha"])],
         }
     if SIMULATE_GROUP in info.groups:
         sim = api.read_simulate(file)

@@ -138,6 +138,15 @@ def test_class_change_is_bisected_and_shown(capsys):
     assert rc == 0, err
     made = sorted(p.name for p in Path("figs").iterdir())
     assert made == ["optimize-fig2-D0.png", "optimize-regime-map.png"]
+    # show --json: the same optima and boundaries as the file, machine-readable
+    import json
+
+    rc, out, err = run(capsys, "show", "results/change-optimize.h5", "--json")
+    assert rc == 0, err
+    doc = json.loads(out)["optimize"]
+    assert [r["alpha"] for r in doc["boundaries"]] == list(b["alpha"])
+    assert [r["J_star"] for r in doc["optima"]] == list(o.J_star.ravel())
+    assert [r["p_star"] for r in doc["optima"]] == list(o.policy[..., 0, 1].ravel())
 
 
 def test_sweep_start_grid_and_its_checks(capsys):
