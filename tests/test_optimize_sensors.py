@@ -1,0 +1,109 @@
+"""The optimiser with more than two selectable sensors, on the real bound (issue 12).
+
+Each check compares the N-sensor optimum with something computed another way: the
+two-sensor optimum (a twin camera adds nothing), a dominance argument (a strictly better
+sensor takes all the time), an exhaustive search over a grid of all N (N - 1) free
+probabilities (slow), and the three-sensor example config through the CLI.
+"""
+from __future__ import annotations
+
+import itertools
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from securetrack_cli import bound, cli, optimize
+from securetrack_cli.scenario import Attack, Sensor, System
+from securetrack_cli.store import CACHE_ENV, read_optimize
+
+from clikit import run
+
+PAPER = bound.EstimationProblem.paper()
+TWO = System.paper(PAPER.a, PAPER.w, PAPER.c, PAPER.v_gps, PAPER.v_camera)
+
+
+def evaluator(system, alpha, wait):
+    return lambda pols: bound.j_est_policies(system, pols, alpha=alpha, wait=wait)
+
+
+@pytest.mark.parametrize("alpha, wait", [(0.2, 0), (0.4, 0), (0.6, 0), (0.56, 1)])
+def test_a_twin_of_the_camera_leaves_j_star_unchanged(alpha, wait):
+    cam = TWO.sensors[1]
+    three = System(TWO.a, TWO.w, TWO.sensors + (Sensor("camera2", cam.c, cam.noise,
+                                                       wait=wait),), TWO.attack)
+    two = optimize.optimise_slice(evaluator(TWO, alpha, wait), 2)
+    opt = optimize.optimise_slice(evaluator(three, alpha, wait), 3)
+    assert opt.J == pytest.approx(two.J, rel=1e-7)
+    # and the two cameras together get the camera's share of the two-sensor optimum
+    u2 = optimize.sensor_usage(two.policy, [0, wait])
+    u3 = optimize.sensor_usage(opt.policy, [0, wait, wait])
+    assert u3[1] + u3[2] == pytest.approx(u2[1], abs=1e-6) or opt.J == pytest.approx(
+        two.J, rel=1e-12)  # ties between equally good policies may share differently
+
+
+@pytest.mark.parametrize("alpha", [0.0, 0.3, 0.9])
+def test_a_strictly_better_sensor_is_used_all_the_time(alpha):
+    """Less noise than the GPS, no wait, never jammed: every other choice is worse."""
+    rtk = Sensor("rtk", PAPER.c, 0.25 * PAPER.v_gps)
+    three = System(TWO.a, TWO.w, TWO.sensors + (rtk,), TWO.attack)
+    opt = optimize.optimise_slice(evaluator(three, alpha, 1), 3)
+    usage = optimize.sensor_usage(opt.policy, [0, 1, 0])
+    assert usage[2] == pytest.approx(1.0, abs=1e-6)
+    alone = bound.j_est_policies(three, np.array([[[0, 0, 1.0]] * 3]), alpha=alpha, wait=1)
+    assert opt.J == pytest.approx(float(alone[0]), rel=1e-9)
+
+
+def coarse_three_sensor_system() -> System:
+    """Scalar unstable plant, three sensors of different noise, wait and jamming."""
+    return System([[1.15]], [[1.0]], (
+        Sensor("gps", [[1.0]], [[1.0]], jam="loss"),
+        Sensor("camera", [[1.0]], [[4.0]]),
+        Sensor("uwb", [[1.0]], [[2.0]], wait=1, jam="noise")),
+        Attack("bernoulli", inflation=6.0))
+
+
+@pytest.mark.slow
+def test_never_worse_than_exhaustive_search_over_a_01_grid():
+    """All six free probabilities (the optimiser's box coordinates) on a 0.1 grid:
+    11^6 = 1.77 M policies, evaluated in batches."""
+    system = coarse_three_sensor_system()
+    alpha, wait = 0.5, 1
+    axis = np.linspace(0.0, 1.0, 11)
+    rest = np.stack(np.meshgrid(*[axis] * 4, indexing="ij"), -1).reshape(-1, 4)
+    best = np.inf
+    for a, b in itertools.product(axis, axis):
+        x = np.concatenate([np.broadcast_to([a, b], (len(rest), 2)), rest], axis=1)
+        j = bound.j_est_policies(system, optimize.policy_from_box(x, 3), alpha=alpha,
+                                 wait=wait)
+        best = min(best, float(np.min(np.where(np.isfinite(j), j, np.inf))))
+    assert np.isfinite(best)
+    opt = optimize.optimise_slice(evaluator(system, alpha, wait), 3)
+    assert opt.J <= best * (1 + 1e-9)
+
+
+def test_three_sensor_config_through_optimize_show_and_plot(capsys, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.delenv(CACHE_ENV, raising=False)
+    monkeypatch.setitem(cli._STATE, "debug", False)
+    text = Path(__file__).resolve().parents[1].joinpath("configs/three-sensors.yaml").read_text()
+    text = text.replace("alpha: {start: 0.0, stop: 1.0, step: 0.1}", "alpha: [0.2, 0.9]")
+    text = text.replace("wait: [0, 2]", "wait: [2]")
+    Path("three.yaml").write_text(text)
+    rc, out, err = run(capsys, "optimize", "three.yaml", "-q", "-j", "1")
+    assert rc == 0, err
+    o = read_optimize("results/three-sensors-optimize.h5")
+    assert o.policy.shape == (1, 2, 3, 3) and o.n_sensors == 3
+    np.testing.assert_allclose(o.policy.sum(axis=-1), 1.0, atol=1e-12)
+    # at alpha = 0.9 the jammed GPS is worth nothing: the UWB beats the slow camera (D = 2)
+    assert o.usage[0, 1, 2] == pytest.approx(1.0, abs=1e-6)
+    assert o.usage[0, 0, 0] == pytest.approx(1.0, abs=1e-6)  # alpha = 0.2: the GPS alone
+    from securetrack_cli.config import load_config
+
+    system = load_config("three.yaml").system()  # the stored J* is the bound at the policy
+    for k, alpha in enumerate(o.alpha):
+        j = bound.j_est_policies(system, o.policy[0, k][None], alpha=alpha, wait=2)
+        assert float(j[0]) == pytest.approx(o.J_star[0, k], rel=1e-9)
+    rc, out, err = run(capsys, "plot", "results/three-sensors-optimize.h5", "-o", "figs")
+    assert rc == 0, err
+    assert any("usage" in p.name for p in Path("figs").iterdir())
