@@ -6,6 +6,7 @@ shows the traceback) and exits 1.
 """
 from __future__ import annotations
 
+import errno
 import functools
 import os
 import sys
@@ -475,9 +476,26 @@ _ABORT = _exception_types("Abort")
 _INTERRUPTED = "interrupted: finished slices are kept in the cache; rerun to resume"
 
 
+_NO_SPACE = {errno.ENOSPC, errno.EFBIG, getattr(errno, "EDQUOT", errno.ENOSPC)}
+
+
+def _ignore_sigxfsz() -> None:
+    """A file-size limit (ulimit -f) then makes a write fail with EFBIG, reported as one
+    "no space" line, instead of killing the process with SIGXFSZ (CPython's own default,
+    made explicit here for embedders that restore the signal)."""
+    import signal
+
+    if hasattr(signal, "SIGXFSZ"):
+        try:
+            signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+        except ValueError:  # not the main thread
+            pass
+
+
 def main(argv: Optional[List[str]] = None) -> int:
     """Console entry point; returns the exit code."""
     args = sys.argv[1:] if argv is None else argv
+    _ignore_sigxfsz()
     try:
         rv = app(args=args, prog_name="securetrack", standalone_mode=False)
         return int(rv) if isinstance(rv, int) else 0
@@ -492,12 +510,24 @@ def main(argv: Optional[List[str]] = None) -> int:
     except UserError as exc:
         err.print(f"error: {exc}")
         return exc.exit_code
+    except OSError as exc:
+        if exc.errno not in _NO_SPACE:
+            return _internal(exc, args)
+        err.print(f"error: {exc.filename or 'a file'}: no space left to write it "
+                  f"({exc.strerror or exc}: disk full, quota or file-size limit reached)")
+        return 2
     except Exception as exc:  # noqa: BLE001 - the one place unexpected errors are mapped
-        if _STATE["debug"] or "--debug" in args:
-            raise
-        err.print(f"internal error: {type(exc).__name__}: {exc} (rerun with --debug for the "
-                  "traceback and please report it)")
-        return 1
+        return _internal(exc, args)
+
+
+def _internal(exc: Exception, args: List[str]) -> int:
+    """One line for an unexpected error (called inside the except block: ``--debug``
+    re-raises it with its traceback)."""
+    if _STATE["debug"] or "--debug" in args:
+        raise exc
+    err.print(f"internal error: {type(exc).__name__}: {exc} (rerun with --debug for the "
+              "traceback and please report it)")
+    return 1
 
 
 if __name__ == "__main__":

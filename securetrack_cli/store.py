@@ -10,6 +10,7 @@ complete: a good file is never replaced by a half-written one.
 from __future__ import annotations
 
 import contextlib
+import errno
 import hashlib
 import io
 import os
@@ -74,26 +75,67 @@ def prepare_output(path: str | os.PathLike) -> Path:
     return prepare_directory(path.parent if str(path.parent) else Path("."))
 
 
+#: errno values that mean "the disk (or this process's file-size limit or quota) is full".
+NO_SPACE_ERRNOS = frozenset({errno.ENOSPC, errno.EFBIG, getattr(errno, "EDQUOT", errno.ENOSPC)})
+
+
+def is_no_space(exc: BaseException) -> bool:
+    """Whether an OSError says the disk, the quota or the file-size limit is full."""
+    return isinstance(exc, OSError) and exc.errno in NO_SPACE_ERRNOS
+
+
+def no_space_message(path: str | os.PathLike, exc: OSError, kept: str = "") -> str:
+    """The one line for a full disk / quota / file-size limit while writing ``path``."""
+    return (f"{path}: no space left to write it ({exc.strerror or exc}: disk full, quota or "
+            f"file-size limit reached){kept}; free some space and rerun")
+
+
+def _write_all(fd: int, data: bytes) -> None:
+    view = memoryview(data)
+    while view:
+        n = os.write(fd, view)
+        view = view[n:]
+
+
 @contextlib.contextmanager
 def atomic_h5(path: str | os.PathLike, provenance: Provenance) -> Iterator[h5py.File]:
-    """Open a new HDF5 file at a temporary name beside ``path``; rename it into place on
-    success, delete it on any error. Root provenance attributes are written first."""
+    """Build a new HDF5 file in memory, write its bytes to a temporary name beside ``path``
+    and rename it into place on success; delete the temporary on any error. Root
+    provenance attributes are written first.
+
+    The file is built with h5py's in-memory ``core`` driver: libhdf5 itself never writes
+    to disk, so a full disk or a file-size limit is an ordinary OSError of our own write
+    (reported as one "no space" line, the old file untouched), never a libhdf5 write
+    failure, which leaves its file object unclosable and has crashed the process.
+    """
     path = Path(path)
     directory = prepare_output(path)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=directory)
-    os.close(fd)
     try:
-        with h5py.File(tmp, "w") as f:
+        with h5py.File(f"{tmp}.mem", "w", driver="core", backing_store=False) as f:
             f.attrs["securetrack_version"] = __version__
             f.attrs["created"] = datetime.now(timezone.utc).isoformat(timespec="seconds")
             f.attrs["config"] = provenance.config_yaml
             f.attrs["config_sha256"] = provenance.config_sha256
             f.attrs["physics_sha256"] = provenance.physics_sha256
             yield f
-        with open(tmp, "rb") as fh:
-            os.fsync(fh.fileno())
+            f.flush()
+            image = f.id.get_file_image()
+        try:
+            _write_all(fd, image)
+            os.fsync(fd)
+        except OSError as exc:
+            if is_no_space(exc):
+                raise UserError(no_space_message(path, exc)) from None
+            raise UserError(f"{path}: cannot write ({exc.strerror or exc})") from None
+        finally:
+            os.close(fd)
+            fd = -1
         os.replace(tmp, path)
     except BaseException:
+        if fd >= 0:
+            with contextlib.suppress(OSError):
+                os.close(fd)
         with contextlib.suppress(OSError):
             os.unlink(tmp)
         raise
@@ -345,7 +387,10 @@ class SliceCache:
             return None
 
     def put(self, key: str, value: np.ndarray) -> None:
+        """Store one slice atomically (temporary name + rename); a failed write leaves no
+        entry and no temporary file behind (raises UserError, "no space" for a full disk)."""
         path = self._path(key)
+        tmp = None
         try:
             path.parent.mkdir(parents=True, exist_ok=True)
             buf = io.BytesIO()
@@ -358,9 +403,17 @@ class SliceCache:
                 fh.flush()
                 os.fsync(fh.fileno())
             os.replace(tmp, path)
+            tmp = None
         except OSError as exc:
+            if is_no_space(exc):
+                raise UserError(no_space_message(path, exc, "; finished slices are kept in "
+                                                 "the cache")) from None
             raise UserError(f"{self.directory}: cannot write the cache ({exc.strerror}); "
                             "use --cache-dir or --no-cache") from None
+        finally:
+            if tmp is not None:
+                with contextlib.suppress(OSError):
+                    os.unlink(tmp)
 
     def _damaged(self, path: Path, why: str) -> None:
         with contextlib.suppress(OSError):

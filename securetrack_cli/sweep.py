@@ -11,6 +11,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import warnings
 from dataclasses import dataclass
 from typing import Callable, Iterable
 
@@ -98,13 +99,17 @@ def run_sweep(scenario: Scenario, cache: SliceCache | None = None, n_jobs: int =
         kernel.warmup()  # compile/load once here, so workers only load the on-disk cache
         problem = scenario.problem()
         _ = problem.blocks  # decouple once here, not in every worker task
-        for (i, k, key), value in _run_parallel(problem, scenario, todo, n_jobs, backend):
-            j[i, k] = value
-            if cache is not None:
-                cache.put(key, value)
-            done += 1
-            if progress:
-                progress(done, total)
+        results = _run_parallel(problem, scenario, todo, n_jobs, backend)
+        try:
+            for (i, k, key), value in results:
+                j[i, k] = value
+                if cache is not None:
+                    cache.put(key, value)
+                done += 1
+                if progress:
+                    progress(done, total)
+        finally:
+            _close_quietly(results)
     p_star = np.full((len(wait), len(alpha)), np.nan)
     q_star = np.full_like(p_star, np.nan)
     j_star = np.full_like(p_star, np.inf)
@@ -133,6 +138,14 @@ def _run_parallel(problem: EstimationProblem, scenario: Scenario,
                         batch_size=1, pre_dispatch="2*n_jobs")
     parent = os.getpid()
     yield from parallel(delayed(_slice_task)(*args, parent_pid=parent) for args in calls)
+
+
+def _close_quietly(results) -> None:
+    """Stop the parallel run (on error or Ctrl-C) without joblib's "N tasks ... have been
+    cancelled" UserWarning: the error itself is the one line the user sees."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        results.close()
 
 
 def _slice_task(problem, task, wait, alpha, p, q, tol, max_iter, parent_pid=None):
