@@ -189,6 +189,10 @@ def sweep(
             out.print(line)
     source = ("all from cache" if result.n_computed == 0 else
               f"{result.n_computed} computed, {result.n_cached} from cache")
+    if result.worker_deaths:
+        source += (f"; {result.worker_deaths} worker process"
+                   f"{'es' if result.worker_deaths > 1 else ''} died, "
+                   "their slices were computed again")
     out.print(f"wrote {path}  ({result.J.size} points in "
               f"{len(result.wait) * len(result.alpha)} slices: {source}; {elapsed:.1f} s)")
 
@@ -517,6 +521,11 @@ def main(argv: Optional[List[str]] = None) -> int:
                   f"({exc.strerror or exc}: disk full, quota or file-size limit reached)")
         return 2
     except Exception as exc:  # noqa: BLE001 - the one place unexpected errors are mapped
+        if parallel.is_worker_death(exc):  # simulate (a sweep resubmits first)
+            err.print(f"error: a worker process died ({parallel.death_detail(exc)}: killed, "
+                      "e.g. by the out-of-memory killer, or crashed); nothing was written: "
+                      "rerun")
+            return parallel.WorkerDied.exit_code
         return _internal(exc, args)
 
 

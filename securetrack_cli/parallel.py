@@ -13,6 +13,8 @@ from __future__ import annotations
 import contextlib
 import contextvars
 import os
+import re
+import warnings
 from typing import Iterator
 
 from .errors import UserError
@@ -75,6 +77,7 @@ def session(backend: str | None, scheduler: str | None, n_jobs: int,
     from joblib import parallel_config
 
     backend, scheduler = resolve_backend(backend, scheduler)
+    quiet_resource_tracker()
     if backend != "dask":
         with parallel_config(backend=backend):
             yield n_jobs
@@ -168,12 +171,77 @@ def check_workers(client, address: str) -> None:
 
 def quiet_worker(parent_pid: int) -> None:
     """In a worker process, ignore SIGINT: Ctrl-C is the parent's to handle (it stops the
-    workers), so a worker prints no KeyboardInterrupt traceback of its own."""
+    workers), so a worker prints no KeyboardInterrupt traceback of its own. A worker that
+    crashes prints no faulthandler dump either (loky enables it): the parent reports the
+    death in one line."""
+    import faulthandler
     import signal
 
     if os.getpid() == parent_pid:
         return
+    faulthandler.disable()
     try:
         signal.signal(signal.SIGINT, signal.SIG_IGN)
     except ValueError:  # not the main thread (threading backend, Dask worker threads)
         pass
+
+
+# --------------------------------------------------------------------------- dying helpers
+
+
+class WorkerDied(UserError):
+    """A worker process died (killed, e.g. by the out-of-memory killer, or crashed): one
+    line, exit 3; finished slices are in the cache, a rerun resumes."""
+
+    exit_code = 3
+
+
+def is_worker_death(exc: BaseException) -> bool:
+    """Whether ``exc`` says a worker process died under the running task: loky's
+    TerminatedWorkerError / BrokenProcessPool (any BrokenExecutor) or Dask's KilledWorker."""
+    from concurrent.futures import BrokenExecutor
+
+    if isinstance(exc, BrokenExecutor):
+        return True
+    return type(exc).__name__ == "KilledWorker"
+
+
+def death_detail(exc: BaseException) -> str:
+    """'SIGKILL(-9)'-style exit codes from loky's message, else the exception's name."""
+    match = re.search(r"exit codes of the workers are \{([^}]*)\}", str(exc))
+    if match:
+        return f"exit code {match.group(1)}"
+    return type(exc).__name__
+
+
+_QUIET = {"done": False}
+
+
+def quiet_resource_tracker() -> None:
+    """Keep the resource trackers of loky and multiprocessing off our stderr.
+
+    A resource tracker is a helper process the parent starts for the workers' semaphores
+    and shared-memory folders. When it dies (killed with the sweep's helpers, OOM), loky
+    starts a new one, which then prints a KeyError traceback for every resource it never
+    saw, and the parent warns "process died unexpectedly": 47 lines for one kill, none of
+    them the user's business (the sweep itself is unaffected). The tracker's command line
+    gets its stderr pointed at /dev/null, and the parent's warning is ignored.
+    """
+    if _QUIET["done"]:
+        return
+    _QUIET["done"] = True
+    import multiprocessing.util as mp_util
+
+    spawn = mp_util.spawnv_passfds
+
+    def spawnv_passfds(path, args, passfds):
+        args = list(args)
+        if args and "resource_tracker import main" in str(args[-1]):
+            args[-1] = ("import os; os.dup2(os.open(os.devnull, os.O_WRONLY), 2); "
+                        + str(args[-1]))
+        return spawn(path, args, passfds)
+
+    mp_util.spawnv_passfds = spawnv_passfds
+    warnings.filterwarnings("ignore", message="resource_tracker: process died unexpectedly")
+    # joblib, when a run stops on an error (a dead worker, a full disk): the error is the line
+    warnings.filterwarnings("ignore", message=r"\d+ tasks which were still being processed")

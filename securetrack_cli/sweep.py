@@ -20,8 +20,12 @@ from joblib import Parallel, delayed
 
 from .bound import EstimationProblem, j_est_grid, optimum
 from .config import Scenario
+from .parallel import WorkerDied, death_detail, is_worker_death
 from .store import SliceCache, SweepData
 
+#: A sweep stops (one line, exit 3) at this many worker deaths, or at two in a row with no
+#: slice finished between them; before that, the lost slices are resubmitted.
+MAX_WORKER_DEATHS = 3
 #: Bumped whenever the solver could give different numbers for the same inputs.
 SOLVER_VERSION = "1"
 
@@ -40,6 +44,8 @@ class SweepResult:
     J_star: np.ndarray
     n_cached: int
     n_computed: int
+    #: worker processes that died during the sweep (their slices were resubmitted)
+    worker_deaths: int = 0
 
 
 def slice_key(scenario: Scenario, wait: int, alpha: float) -> str:
@@ -91,6 +97,7 @@ def run_sweep(scenario: Scenario, cache: SliceCache | None = None, n_jobs: int =
             todo.append((i, k, key))
     total = len(wait) * len(alpha)
     done = total - len(todo)
+    deaths = 0
     if progress:
         progress(done, total)
     if todo:
@@ -99,17 +106,37 @@ def run_sweep(scenario: Scenario, cache: SliceCache | None = None, n_jobs: int =
         kernel.warmup()  # compile/load once here, so workers only load the on-disk cache
         problem = scenario.problem()
         _ = problem.blocks  # decouple once here, not in every worker task
-        results = _run_parallel(problem, scenario, todo, n_jobs, backend)
-        try:
-            for (i, k, key), value in results:
-                j[i, k] = value
-                if cache is not None:
-                    cache.put(key, value)
-                done += 1
-                if progress:
-                    progress(done, total)
-        finally:
-            _close_quietly(results)
+        remaining, stalled = todo, 0
+        while remaining:  # more than one round only when a worker process died
+            finished: set[str] = set()
+            results = _run_parallel(problem, scenario, remaining, n_jobs, backend)
+            try:
+                for (i, k, key), value in results:
+                    j[i, k] = value
+                    if cache is not None:
+                        cache.put(key, value)
+                    finished.add(key)
+                    done += 1
+                    if progress:
+                        progress(done, total)
+                remaining = []
+            except Exception as exc:
+                if not is_worker_death(exc):
+                    raise
+                # a worker was killed (OOM killer) or crashed: resubmit what was lost,
+                # unless it keeps happening (a slice that crashes its worker every time)
+                deaths += 1
+                stalled = 0 if finished else stalled + 1
+                remaining = [t for t in remaining if t[2] not in finished]
+                if deaths >= MAX_WORKER_DEATHS or stalled >= 2:
+                    kept = ("finished and kept in the cache: rerun to resume"
+                            if cache is not None else "finished, not kept (--no-cache)")
+                    raise WorkerDied(f"a worker process died {deaths} times "
+                                     f"({death_detail(exc)}: killed, e.g. by the "
+                                     f"out-of-memory killer, or crashed); {done} of "
+                                     f"{total} slices are {kept}") from None
+            finally:
+                _close_quietly(results)
     p_star = np.full((len(wait), len(alpha)), np.nan)
     q_star = np.full_like(p_star, np.nan)
     j_star = np.full_like(p_star, np.inf)
@@ -117,7 +144,8 @@ def run_sweep(scenario: Scenario, cache: SliceCache | None = None, n_jobs: int =
         for k in range(len(alpha)):
             p_star[i, k], q_star[i, k], j_star[i, k] = optimum(j[i, k], p, q)
     return SweepResult(wait, alpha, p, q, j, p_star, q_star, j_star,
-                       n_cached=total - len(todo), n_computed=len(todo))
+                       n_cached=total - len(todo), n_computed=len(todo),
+                       worker_deaths=deaths)
 
 
 def _run_parallel(problem: EstimationProblem, scenario: Scenario,

@@ -7,6 +7,7 @@ sleep in a wrapper script (``spawn(..., sleep=s)``), as in tests/test_sweep_cli.
 """
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import h5py
@@ -55,3 +56,89 @@ def truncate(path: Path, size: int) -> None:
 
 def files_under(root: Path) -> set[Path]:
     return {p.relative_to(root) for p in root.rglob("*")}
+
+
+# --------------------------------------------------------------------------- worker faults
+
+#: Imported at start-up by every Python process of a run (parent, loky workers, resource
+#: trackers) through PYTHONPATH: with ST_WORKER_SLEEP set, every slice (sweep) and every
+#: batch (simulate) first leaves a mark ``<ST_MARK_DIR>/start-<pid>-<n>`` and sleeps, in
+#: whichever process computes it, so a test knows a worker is mid-task and which one; a
+#: sweep slice at alpha = ST_CRASH_ALPHA then kills its process with SIGSEGV, as a crash in
+#: compiled code would.
+WORKER_SITE = '''\
+import os
+if os.environ.get("ST_WORKER_SLEEP"):
+    import itertools, signal, time
+    import securetrack_cli.simulate as _sim
+    import securetrack_cli.sweep as _sweep
+    _count = itertools.count()
+    def _mark():
+        path = os.path.join(os.environ["ST_MARK_DIR"], f"start-{os.getpid()}-{next(_count)}")
+        open(path, "w").close()
+        time.sleep(float(os.environ["ST_WORKER_SLEEP"]))
+    _slice = _sweep.compute_slice
+    def _slow_slice(problem, wait, alpha, *args, **kwargs):
+        _mark()
+        crash = os.environ.get("ST_CRASH_ALPHA")
+        if crash and abs(alpha - float(crash)) < 1e-9:
+            os.kill(os.getpid(), signal.SIGSEGV)
+        return _slice(problem, wait, alpha, *args, **kwargs)
+    _sweep.compute_slice = _slow_slice
+    _batch = _sim.simulate_batch
+    def _slow_batch(*args, **kwargs):
+        _mark()
+        return _batch(*args, **kwargs)
+    _sim.simulate_batch = _slow_batch
+'''
+
+
+def spawn_slow_workers(*args, sleep: float, crash_alpha: float | None = None,
+                       **kw):
+    """Start the CLI with every slice / simulate batch slowed by ``sleep`` s in the process
+    that computes it (workers included; see WORKER_SITE); marks go to ./marks."""
+    import subprocess
+
+    site = Path("site").resolve()
+    site.mkdir(exist_ok=True)
+    (site / "sitecustomize.py").write_text(WORKER_SITE)
+    marks = Path("marks").resolve()
+    marks.mkdir(exist_ok=True)
+    cmd, e = command(*args)
+    e["PYTHONPATH"] = str(site) + os.pathsep + e["PYTHONPATH"]
+    e["ST_WORKER_SLEEP"] = str(sleep)
+    e["ST_MARK_DIR"] = str(marks)
+    if crash_alpha is not None:
+        e["ST_CRASH_ALPHA"] = repr(float(crash_alpha))
+    return subprocess.Popen(cmd, env=e, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, **kw)
+
+
+def marked_pids() -> list[int]:
+    """Pids that started a slowed task (see spawn_slow_workers), oldest mark first."""
+    marks = sorted(Path("marks").glob("start-*"), key=lambda m: m.stat().st_mtime_ns)
+    return list(dict.fromkeys(int(m.name.split("-")[1]) for m in marks))
+
+
+def children(pid: int) -> list[tuple[int, str]]:
+    """(pid, command line) of the live child processes of ``pid`` (from /proc)."""
+    found = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+            if int(fields[1]) != pid or fields[0] == "Z":
+                continue
+            cmdline = (stat.parent / "cmdline").read_bytes().replace(b"\0", b" ").decode()
+        except (OSError, IndexError, ValueError):
+            continue
+        found.append((int(stat.parent.name), cmdline))
+    return found
+
+
+def alive(pid: int) -> bool:
+    """Whether ``pid`` is a live (not zombie) process."""
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except (OSError, IndexError):
+        return False
+    return state != "Z"
