@@ -173,13 +173,14 @@ def quiet_worker(parent_pid: int) -> None:
     """In a worker process, ignore SIGINT: Ctrl-C is the parent's to handle (it stops the
     workers), so a worker prints no KeyboardInterrupt traceback of its own. A worker that
     crashes prints no faulthandler dump either (loky enables it): the parent reports the
-    death in one line."""
+    death in one line. A worker whose parent dies exits (see :func:`_watch_parent`)."""
     import faulthandler
     import signal
 
     if os.getpid() == parent_pid:
         return
     faulthandler.disable()
+    _watch_parent(parent_pid)
     try:
         signal.signal(signal.SIGINT, signal.SIG_IGN)
     except ValueError:  # not the main thread (threading backend, Dask worker threads)
@@ -245,3 +246,29 @@ def quiet_resource_tracker() -> None:
     warnings.filterwarnings("ignore", message="resource_tracker: process died unexpectedly")
     # joblib, when a run stops on an error (a dead worker, a full disk): the error is the line
     warnings.filterwarnings("ignore", message=r"\d+ tasks which were still being processed")
+
+
+#: Seconds between two looks of a worker's watchdog at its parent.
+WATCHDOG_PERIOD = 0.5
+_WATCHDOG = {"pid": None}
+
+
+def _watch_parent(parent_pid: int) -> None:
+    """Start (once per process) a daemon thread that ends this worker as soon as its parent
+    is gone, whatever killed the parent (kill -9, OOM killer): loky's own workers would
+    otherwise finish their task, then wait for more work forever (seen: two workers of a
+    killed sweep alive 20 minutes later, 190 MB each). Only for a direct child of the
+    parent: a Dask worker (child of a nanny, or on another host) is left to Dask."""
+    import threading
+    import time
+
+    if _WATCHDOG["pid"] == os.getpid() or os.getppid() != parent_pid:
+        return
+    _WATCHDOG["pid"] = os.getpid()
+
+    def watch() -> None:
+        while os.getppid() == parent_pid:  # re-parented (to init or a subreaper) once it dies
+            time.sleep(WATCHDOG_PERIOD)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="securetrack-parent-watchdog", daemon=True).start()
