@@ -159,9 +159,10 @@ def sweep(
     scheduler: Optional[str] = typer.Option(None, "--scheduler", metavar="ADDRESS", help=_SCHEDULER_HELP),
 ) -> None:
     """Evaluate the bound J_est(p, q) over the p-q grid for every (D, alpha); write HDF5."""
-    from .store import Provenance, atomic_h5, prepare_output, write_sweep
+    from .store import Provenance, atomic_h5, begin_run, prepare_output, write_sweep
     from .sweep import run_sweep
 
+    begin_run()
     scenario = _load(config)
     path = _output_path(output, scenario.name)
     cache = _cache(no_cache, cache_dir)
@@ -243,9 +244,10 @@ def simulate(
     import dataclasses
 
     from .simulate import SimulationInputs, run_policies, summarize
-    from .store import Provenance, atomic_h5, read_sweep, write_simulate
+    from .store import Provenance, atomic_h5, begin_run, read_sweep, write_simulate
     from .sweep import optimum_from_sweep, slice_optimum
 
+    begin_run()
     if not 0.0 <= alpha <= 1.0:
         raise UserError(f"--alpha {alpha:g}: must be in [0, 1]")
     if wait < 0:

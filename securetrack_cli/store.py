@@ -11,10 +11,14 @@ from __future__ import annotations
 
 import contextlib
 import errno
+import fcntl
 import hashlib
 import io
 import os
+import re
+import stat
 import tempfile
+import time
 from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
@@ -97,11 +101,56 @@ def _write_all(fd: int, data: bytes) -> None:
         view = view[n:]
 
 
+#: When this run started (see :func:`begin_run`): temporary files of our own naming older
+#: than this, and not locked by a live writer, are leftovers of a killed run.
+RUN_STARTED = time.time()
+
+
+def begin_run() -> None:
+    """Mark the start of a run (a command that writes results) in this process."""
+    global RUN_STARTED
+    RUN_STARTED = time.time()
+_TMP_RANDOM = r"[a-z0-9_]{8}"  # tempfile.mkstemp's random part
+
+
+def remove_leftovers(directory: Path, prefix: str) -> list[Path]:
+    """Delete ``<prefix><8 random chars>.tmp`` files in ``directory`` (this tool's temporary
+    names) that are older than this run and not locked by a live writer (writers hold an
+    flock on theirs, released by the kernel when they die); returns what was removed."""
+    pattern = re.compile(re.escape(prefix) + _TMP_RANDOM + r"\.tmp")
+    removed = []
+    try:
+        names = [n for n in os.listdir(directory) if pattern.fullmatch(n)]
+    except OSError:
+        return removed
+    for name in names:
+        leftover = directory / name
+        try:
+            fd = os.open(leftover, os.O_RDONLY | os.O_NOFOLLOW)
+        except OSError:
+            continue
+        try:
+            st = os.fstat(fd)
+            if not stat.S_ISREG(st.st_mode) or st.st_mtime >= RUN_STARTED:
+                continue
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError:
+                continue  # a live writer holds it
+            with contextlib.suppress(OSError):
+                os.unlink(leftover)
+                removed.append(leftover)
+        finally:
+            os.close(fd)
+    return removed
+
+
 @contextlib.contextmanager
 def atomic_h5(path: str | os.PathLike, provenance: Provenance) -> Iterator[h5py.File]:
     """Build a new HDF5 file in memory, write its bytes to a temporary name beside ``path``
     and rename it into place on success; delete the temporary on any error. Root
-    provenance attributes are written first.
+    provenance attributes are written first. Temporary files of this path left by a
+    killed run are removed first (:func:`remove_leftovers`).
 
     The file is built with h5py's in-memory ``core`` driver: libhdf5 itself never writes
     to disk, so a full disk or a file-size limit is an ordinary OSError of our own write
@@ -110,8 +159,10 @@ def atomic_h5(path: str | os.PathLike, provenance: Provenance) -> Iterator[h5py.
     """
     path = Path(path)
     directory = prepare_output(path)
+    remove_leftovers(directory, f".{path.name}.")
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=directory)
     try:
+        fcntl.flock(fd, fcntl.LOCK_EX)  # ours until renamed: no other run removes it
         with h5py.File(f"{tmp}.mem", "w", driver="core", backing_store=False) as f:
             f.attrs["securetrack_version"] = __version__
             f.attrs["created"] = datetime.now(timezone.utc).isoformat(timespec="seconds")
@@ -393,6 +444,7 @@ class SliceCache:
         tmp = None
         try:
             path.parent.mkdir(parents=True, exist_ok=True)
+            remove_leftovers(path.parent, f".{key[:12]}.")  # of a run killed mid-put
             buf = io.BytesIO()
             np.save(buf, np.ascontiguousarray(value), allow_pickle=False)
             body = buf.getvalue()
