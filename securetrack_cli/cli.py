@@ -175,7 +175,8 @@ def sweep(
         if bar is not None:
             bar.start()
         try:
-            result = run_sweep(scenario, cache=cache, n_jobs=n_jobs, force=force, progress=update)
+            result = run_sweep(scenario, cache=cache, n_jobs=n_jobs, force=force, progress=update,
+                               log=_log(quiet))
         finally:
             if bar is not None:
                 bar.stop()

@@ -467,11 +467,71 @@ class SliceCache:
                 with contextlib.suppress(OSError):
                     os.unlink(tmp)
 
+    # ---- per-slice locks: one process computes a slice, others wait and read it
+
+    def _lock_path(self, key: str) -> Path:
+        return self.directory / key[:2] / f".{key}.lock"
+
+    def try_lock(self, key: str) -> "SliceLock | None":
+        """Take the advisory lock (fcntl.flock) of one slice without waiting: a SliceLock,
+        or None when another live process holds it. The kernel drops a lock when its
+        process dies, so a killed run never blocks another. Where no lock file can be made
+        (read-only cache), a no-op lock: the put then reports the cache error."""
+        return self._lock(key, blocking=False)
+
+    def wait_unlocked(self, key: str) -> None:
+        """Wait until no process holds the lock of this slice (then its entry is written,
+        or its holder died)."""
+        lock = self._lock(key, blocking=True)
+        if lock is not None:
+            lock.release()
+
+    def _lock(self, key: str, blocking: bool) -> "SliceLock | None":
+        path = self._lock_path(key)
+        while True:
+            try:
+                path.parent.mkdir(parents=True, exist_ok=True)
+                fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+            except OSError:
+                return SliceLock(None, -1)
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | (0 if blocking else fcntl.LOCK_NB))
+            except BlockingIOError:
+                os.close(fd)
+                return None
+            except BaseException:
+                os.close(fd)
+                raise
+            # the holder we waited for may have removed the file: lock the current one
+            try:
+                same = os.stat(path).st_ino == os.fstat(fd).st_ino
+            except FileNotFoundError:
+                same = False
+            if same:
+                return SliceLock(path, fd)
+            os.close(fd)
+
     def _damaged(self, path: Path, why: str) -> None:
         with contextlib.suppress(OSError):
             path.unlink()
         if self.on_damaged is not None:
             self.on_damaged(f"{path}: damaged cache entry ({why}); recomputing")
+
+
+class SliceLock:
+    """A held slice lock; :meth:`release` removes its file, then unlocks (in this order,
+    so a waiter that wakes on the removed file sees it is stale and locks afresh)."""
+
+    def __init__(self, path: Path | None, fd: int):
+        self.path, self.fd = path, fd
+
+    def release(self) -> None:
+        if self.fd < 0:
+            return
+        with contextlib.suppress(OSError):
+            os.unlink(self.path)
+        os.close(self.fd)  # closing the last descriptor drops the flock
+        self.fd = -1
 
 
 # --------------------------------------------------------------------------- simulate

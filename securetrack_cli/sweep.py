@@ -9,11 +9,13 @@ one entry per finished slice, so an interrupted sweep loses only the slices in f
 from __future__ import annotations
 
 import hashlib
+import itertools
 import json
 import os
+import threading
 import warnings
 from dataclasses import dataclass
-from typing import Callable, Iterable
+from typing import Callable, Iterable, Iterator
 
 import numpy as np
 from joblib import Parallel, delayed
@@ -76,28 +78,34 @@ def _tasks(scenario: Scenario) -> list[tuple[int, int]]:
 
 def run_sweep(scenario: Scenario, cache: SliceCache | None = None, n_jobs: int = -1,
               force: bool = False, progress: Callable[[int, int], None] | None = None,
-              backend: str | None = None) -> SweepResult:
+              backend: str | None = None, log: Callable[[str], None] | None = None
+              ) -> SweepResult:
     """Evaluate J over the whole grid for every (D, alpha) and the optimum of each slice.
 
     ``cache``: read finished slices from it (unless ``force``) and write every computed one
-    to it as soon as it arrives. ``progress(done, total)`` is called in this process.
+    to it as soon as it arrives. A slice is computed only under its cache lock
+    (:meth:`SliceCache.try_lock`): a slice another process is computing is waited for and
+    then read from the cache, so concurrent sweeps of one config share the work instead of
+    doing it twice. ``progress(done, total)`` is called in this process; ``log`` gets the
+    one "waiting for another run" line.
     """
     wait = np.asarray(scenario.wait, dtype=np.int64)
     alpha = np.asarray(scenario.alpha, dtype=float)
     p = np.asarray(scenario.p, dtype=float)
     q = np.asarray(scenario.q, dtype=float)
+    shape = (len(p), len(q))
     j = np.full((len(wait), len(alpha), len(p), len(q)), np.nan)
     todo: list[tuple[int, int, str]] = []
     for i, k in _tasks(scenario):
         key = slice_key(scenario, wait[i], alpha[k])
-        hit = None if (cache is None or force) else cache.get(key)
-        if hit is not None and hit.shape == (len(p), len(q)):
+        hit = None if (cache is None or force) else _cached(cache, key, shape)
+        if hit is not None:
             j[i, k] = hit
         else:
             todo.append((i, k, key))
     total = len(wait) * len(alpha)
     done = total - len(todo)
-    deaths = 0
+    deaths = computed = 0
     if progress:
         progress(done, total)
     if todo:
@@ -106,20 +114,29 @@ def run_sweep(scenario: Scenario, cache: SliceCache | None = None, n_jobs: int =
         kernel.warmup()  # compile/load once here, so workers only load the on-disk cache
         problem = scenario.problem()
         _ = problem.blocks  # decouple once here, not in every worker task
-        remaining, stalled = todo, 0
-        while remaining:  # more than one round only when a worker process died
+        remaining, stalled, waited = todo, 0, False
+        while remaining:  # more rounds only for slices of other runs or a dead worker
             finished: set[str] = set()
-            results = _run_parallel(problem, scenario, remaining, n_jobs, backend)
+            claim = _Claim(cache, remaining, shape, force)
+            results = _run_parallel(problem, scenario, claim, len(remaining), n_jobs, backend)
             try:
-                for (i, k, key), value in results:
-                    j[i, k] = value
-                    if cache is not None:
-                        cache.put(key, value)
-                    finished.add(key)
-                    done += 1
+                for item in itertools.chain(results, [None]):  # None: the last hits
+                    for (ti, tk, tkey), hit in claim.drain_hits():  # another run's slices
+                        j[ti, tk] = hit
+                        finished.add(tkey)
+                        done += 1
+                    if item is not None:
+                        (i, k, key), value = item
+                        j[i, k] = value
+                        if cache is not None:
+                            cache.put(key, value)
+                        claim.release(key)
+                        finished.add(key)
+                        done += 1
+                        computed += 1
                     if progress:
                         progress(done, total)
-                remaining = []
+                remaining = claim.busy
             except Exception as exc:
                 if not is_worker_death(exc):
                     raise
@@ -135,8 +152,17 @@ def run_sweep(scenario: Scenario, cache: SliceCache | None = None, n_jobs: int =
                                      f"({death_detail(exc)}: killed, e.g. by the "
                                      f"out-of-memory killer, or crashed); {done} of "
                                      f"{total} slices are {kept}") from None
+                continue
             finally:
                 _close_quietly(results)
+                claim.release_all()
+            if remaining:  # all left are being computed by another run: wait for one
+                if log is not None and not waited:
+                    log(f"waiting for another securetrack run that is computing "
+                        f"{len(remaining)} slices of this sweep (they will be read from "
+                        "the cache)")
+                waited = True
+                cache.wait_unlocked(remaining[0][2])
     p_star = np.full((len(wait), len(alpha)), np.nan)
     q_star = np.full_like(p_star, np.nan)
     j_star = np.full_like(p_star, np.inf)
@@ -144,21 +170,77 @@ def run_sweep(scenario: Scenario, cache: SliceCache | None = None, n_jobs: int =
         for k in range(len(alpha)):
             p_star[i, k], q_star[i, k], j_star[i, k] = optimum(j[i, k], p, q)
     return SweepResult(wait, alpha, p, q, j, p_star, q_star, j_star,
-                       n_cached=total - len(todo), n_computed=len(todo),
+                       n_cached=total - computed, n_computed=computed,
                        worker_deaths=deaths)
 
 
+def _cached(cache: SliceCache, key: str, shape: tuple[int, int]) -> np.ndarray | None:
+    hit = cache.get(key)
+    return hit if hit is not None and hit.shape == shape else None
+
+
+class _Claim:
+    """The tasks of one round, handed out lazily (as joblib pulls them, possibly from its
+    dispatch thread): each under its cache lock, taken without waiting. A slice whose lock
+    another process holds goes to ``busy``; one that the cache holds by the time its lock
+    is ours (another run finished it) goes to the hits, not to a worker."""
+
+    def __init__(self, cache: SliceCache | None, tasks, shape, force: bool):
+        self.cache, self.tasks, self.shape, self.force = cache, tasks, shape, force
+        self.busy: list[tuple[int, int, str]] = []
+        self._hits: list = []
+        self._locks: dict = {}
+        self._mutex = threading.Lock()
+
+    def __iter__(self):
+        for task in self.tasks:
+            if self.cache is None:
+                yield task
+                continue
+            key = task[2]
+            lock = self.cache.try_lock(key)
+            if lock is None:
+                self.busy.append(task)
+                continue
+            hit = None if self.force else _cached(self.cache, key, self.shape)
+            if hit is not None:
+                lock.release()
+                with self._mutex:
+                    self._hits.append((task, hit))
+                continue
+            with self._mutex:
+                self._locks[key] = lock
+            yield task
+
+    def drain_hits(self) -> list:
+        with self._mutex:
+            hits, self._hits = self._hits, []
+        return hits
+
+    def release(self, key: str) -> None:
+        with self._mutex:
+            lock = self._locks.pop(key, None)
+        if lock is not None:
+            lock.release()
+
+    def release_all(self) -> None:
+        with self._mutex:
+            locks, self._locks = list(self._locks.values()), {}
+        for lock in locks:
+            lock.release()
+
+
 def _run_parallel(problem: EstimationProblem, scenario: Scenario,
-                  todo: list[tuple[int, int, str]], n_jobs: int,
-                  backend: str | None) -> Iterable[tuple[tuple[int, int, str], np.ndarray]]:
-    """Yield (task, J slice) as slices finish, in any order."""
+                  todo: Iterable[tuple[int, int, str]], n_tasks: int, n_jobs: int,
+                  backend: str | None) -> Iterator[tuple[tuple[int, int, str], np.ndarray]]:
+    """Yield (task, J slice) as slices finish, in any order (``todo`` is read lazily)."""
     p = np.asarray(scenario.p, dtype=float)
     q = np.asarray(scenario.q, dtype=float)
     calls = ((problem, task, int(scenario.wait[task[0]]), float(scenario.alpha[task[1]]), p, q,
               scenario.tol, scenario.max_iter) for task in todo)
     from .parallel import run_in_process
 
-    if run_in_process(n_jobs, len(todo)):
+    if run_in_process(n_jobs, n_tasks):
         for args in calls:
             yield _slice_task(*args)
         return
@@ -188,13 +270,24 @@ def slice_optimum(scenario: Scenario, wait: int, alpha: float,
                   cache: SliceCache | None = None) -> tuple[float, float, float]:
     """(p*, q*, J*) for one (D, alpha) on the scenario's p-q grid, through the cache."""
     key = slice_key(scenario, wait, alpha)
-    value = cache.get(key) if cache is not None else None
-    if value is None or value.shape != (len(scenario.p), len(scenario.q)):
-        value = compute_slice(scenario.problem(), int(wait), float(alpha),
-                              np.asarray(scenario.p), np.asarray(scenario.q),
-                              scenario.tol, scenario.max_iter)
-        if cache is not None:
-            cache.put(key, value)
+    shape = (len(scenario.p), len(scenario.q))
+    value = _cached(cache, key, shape) if cache is not None else None
+    if value is None:
+        lock = None
+        if cache is not None:  # a sweep may be computing it right now: wait, then read it
+            cache.wait_unlocked(key)
+            lock = cache.try_lock(key)
+            value = _cached(cache, key, shape)
+        try:
+            if value is None:
+                value = compute_slice(scenario.problem(), int(wait), float(alpha),
+                                      np.asarray(scenario.p), np.asarray(scenario.q),
+                                      scenario.tol, scenario.max_iter)
+                if cache is not None:
+                    cache.put(key, value)
+        finally:
+            if lock is not None:
+                lock.release()
     return optimum(value, np.asarray(scenario.p), np.asarray(scenario.q))
 
 
