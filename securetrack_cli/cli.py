@@ -157,6 +157,7 @@ def sweep(
     quiet: bool = typer.Option(False, "-q", "--quiet", help="No progress bar."),
     backend: Optional[str] = typer.Option(None, "--backend", metavar="loky|threading|dask", help=_BACKEND_HELP),
     scheduler: Optional[str] = typer.Option(None, "--scheduler", metavar="ADDRESS", help=_SCHEDULER_HELP),
+    yes: bool = typer.Option(False, "--yes", help="Start a very large sweep (more than 1e8 points or an hour of work at the measured speed) without asking."),
 ) -> None:
     """Evaluate the bound J_est(p, q) over the p-q grid for every (D, alpha); write HDF5."""
     from .store import Provenance, atomic_h5, begin_run, prepare_output, write_sweep
@@ -169,6 +170,7 @@ def sweep(
     n_jobs = _jobs(jobs)
     parallel.resolve_backend(backend, scheduler)  # a bad option fails now
     prepare_output(path)  # a bad -o fails now, not after the whole sweep
+    _confirm_size(scenario, cache, force, n_jobs, yes, quiet)
     start = time.perf_counter()
     bar, update = _progress(quiet, "sweep")
     with parallel.session(backend, scheduler, n_jobs, log=_log(quiet)) as n_jobs:
@@ -197,6 +199,35 @@ def sweep(
                    "their slices were computed again")
     out.print(f"wrote {path}  ({result.J.size} points in "
               f"{len(result.wait) * len(result.alpha)} slices: {source}; {elapsed:.1f} s)")
+
+
+def _confirm_size(scenario, cache, force: bool, n_jobs: int, yes: bool, quiet: bool) -> None:
+    """Say up front how long a very large sweep, or one of slow points, would take (at the
+    measured speed); a large one starts only with --yes or a 'y' at the terminal."""
+    from . import sweep as sw
+
+    points = sw.points_to_compute(scenario, cache, force)
+    if not points or not sw.needs_estimate(scenario, points):
+        return
+    workers = n_jobs if n_jobs > 0 else (os.cpu_count() or 1)
+    est = sw.estimate_sweep(scenario, points, workers)
+    if est.slow_points:
+        err.print(f"note: one point of this scenario takes about {est.seconds_per_point:.2g} s "
+                  "(the cost grows with the state dimension of its largest independent block "
+                  "and the number of sensor modes)")
+    if not est.large:
+        return
+    what = f"this sweep is large: {est.describe()}"
+    if yes:
+        if not quiet:
+            err.print(what)
+        return
+    if not sys.stdin.isatty():
+        raise UserError(f"{what}; not started: pass --yes to run it (or shrink the grid)")
+    err.print(f"{what}. Start it? [y/N] ", end="")
+    answer = sys.stdin.readline().strip().lower()
+    if answer not in ("y", "yes"):
+        raise UserError("not started (answer was not 'y'); pass --yes to run it without asking")
 
 
 NAMED_POLICIES = {"gps": (0.0, 1.0), "camera": (1.0, 0.0), "periodic": (1.0, 1.0)}

@@ -418,6 +418,10 @@ class SliceCache:
     def _path(self, key: str) -> Path:
         return self.directory / key[:2] / f"{key}.npy"
 
+    def has(self, key: str) -> bool:
+        """Whether an entry exists (not read, not verified)."""
+        return self._path(key).is_file()
+
     def get(self, key: str) -> np.ndarray | None:
         path = self._path(key)
         try:

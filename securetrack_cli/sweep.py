@@ -65,6 +65,106 @@ def slice_key(scenario: Scenario, wait: int, alpha: float) -> str:
     return hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()
 
 
+#: A sweep with more points than this left to compute is not started silently (--yes).
+LARGE_SWEEP_POINTS = 10**8
+#: A point slower than this is said up front; a sweep estimated longer than
+#: LONG_SWEEP_SECONDS is not started silently either.
+SLOW_POINT_SECONDS = 1.0
+LONG_SWEEP_SECONDS = 3600.0
+#: Independent blocks of this many states or more are measured before a sweep (a point
+#: costs about states^6: 12 coupled states 40 ms, 16 about 0.2 s, 21 about 1 s).
+SLOW_BLOCK_STATES = 12
+
+
+@dataclass(frozen=True)
+class SweepEstimate:
+    """How long the slices left to compute would take at the measured speed."""
+
+    points: int  # points still to compute (not in the cache)
+    seconds_per_point: float  # measured on this machine, this scenario
+    workers: int
+
+    @property
+    def seconds(self) -> float:
+        return self.points * self.seconds_per_point / max(1, self.workers)
+
+    @property
+    def large(self) -> bool:
+        """Too big to start without asking: more than LARGE_SWEEP_POINTS points, or
+        hours of work."""
+        return self.points > LARGE_SWEEP_POINTS or self.seconds > LONG_SWEEP_SECONDS
+
+    @property
+    def slow_points(self) -> bool:
+        return self.seconds_per_point >= SLOW_POINT_SECONDS
+
+    def describe(self) -> str:
+        per = self.seconds_per_point
+        speed = f"{per:.2g} s" if per >= 0.1 else f"{per * 1e6:.3g} us"
+        return (f"{self.points:.3g} points to compute: about {duration(self.seconds)} at the "
+                f"measured {speed} per point on {self.workers} "
+                f"worker{'s' if self.workers != 1 else ''}")
+
+
+def duration(seconds: float) -> str:
+    """'42 s', '17 min', '3.2 h', '4.1 days'."""
+    if seconds < 90:
+        return f"{seconds:.0f} s"
+    if seconds < 5400:
+        return f"{seconds / 60:.0f} min"
+    if seconds < 2 * 86400:
+        return f"{seconds / 3600:.1f} h"
+    return f"{seconds / 86400:.1f} days"
+
+
+def points_to_compute(scenario: Scenario, cache: SliceCache | None, force: bool) -> int:
+    """Points of the slices that are not in the cache (an entry's presence, not read)."""
+    n_slice = len(scenario.p) * len(scenario.q)
+    if cache is None or force:
+        return n_slice * len(scenario.wait) * len(scenario.alpha)
+    missing = sum(not cache.has(slice_key(scenario, scenario.wait[i], scenario.alpha[k]))
+                  for i, k in _tasks(scenario))
+    return n_slice * missing
+
+
+def needs_estimate(scenario: Scenario, points: int) -> bool:
+    """Whether the sweep is big enough, or its blocks large enough (SLOW_BLOCK_STATES),
+    to measure its speed first (a few milliseconds for the paper's blocks)."""
+    largest = max((len(b.states) for b in scenario.problem().blocks), default=0)
+    return points > LARGE_SWEEP_POINTS // 100 or largest >= SLOW_BLOCK_STATES
+
+
+def estimate_sweep(scenario: Scenario, points: int, workers: int,
+                   calibration: int = 16) -> SweepEstimate:
+    """Measure the seconds per point of this scenario on this machine: one cold point,
+    and, when that is quick, a ``calibration`` x ``calibration`` window in the middle of the
+    p-q grid (neighbouring points: warm starts, as in a real slice) at the first (D, alpha)."""
+    import time
+
+    from . import kernel
+    from .bound import j_est_points
+
+    kernel.warmup()
+    problem = scenario.problem()
+    _ = problem.blocks
+    wait, alpha = int(scenario.wait[0]), float(scenario.alpha[0])
+    p, q = np.asarray(scenario.p, float), np.asarray(scenario.q, float)
+    start = time.perf_counter()
+    j_est_points(problem, wait, alpha, np.array([max(p[len(p) // 2], 0.5)]),
+                 np.array([max(q[len(q) // 2], 0.5)]), scenario.tol, scenario.max_iter)
+    per_point = time.perf_counter() - start
+    if per_point < 0.05:  # neighbouring points at the grid's own spacing (warm starts)
+        def window(axis: np.ndarray) -> np.ndarray:
+            lo = max(0, len(axis) // 2 - calibration // 2)
+            return axis[lo:lo + calibration]
+
+        sub_p, sub_q = window(p), window(q)
+        start = time.perf_counter()
+        compute_slice(problem, wait, alpha, sub_p, sub_q, scenario.tol, scenario.max_iter)
+        per_point = (time.perf_counter() - start) / (len(sub_p) * len(sub_q))
+    return SweepEstimate(int(points), per_point, int(workers))
+
+
 def compute_slice(problem: EstimationProblem, wait: int, alpha: float, p: np.ndarray,
                   q: np.ndarray, tol: float, max_iter: int) -> np.ndarray:
     """J over the p x q grid for one (D, alpha): the worker's job, (n_p, n_q)."""
