@@ -304,6 +304,9 @@ def simulate(
     for label, pq in specs:
         if pq is None:
             if sweep_file is not None:
+                from .store import probe_readable
+
+                probe_readable(sweep_file)
                 ps, qs, js = optimum_from_sweep(read_sweep(sweep_file), scenario, wait, alpha)
             else:
                 ps, qs, js = slice_optimum(scenario, wait, alpha, _cache(False, cache_dir))
@@ -370,9 +373,10 @@ def show(file: Path = typer.Argument(..., help="A securetrack HDF5 file."),
     """Summarise a result file: scenario, grids, optima, provenance."""
     import yaml
 
-    from .store import (SIMULATE_GROUP, SWEEP_GROUP, open_result, read_sweep, verify_file,
-                        verify_provenance)
+    from .store import (SIMULATE_GROUP, SWEEP_GROUP, open_result, probe_readable, read_sweep,
+                        verify_file, verify_provenance)
 
+    probe_readable(file)  # a file that crashes libhdf5 is one line, not a segfault
     with open_result(file) as (f, info):
         sim_attrs = dict(f[SIMULATE_GROUP].attrs) if SIMULATE_GROUP in f else None
         policies = ({k: dict(v.attrs) for k, v in f[SIMULATE_GROUP].items()
@@ -445,13 +449,14 @@ def plot(
 
     from . import plots
     from .store import (SIMULATE_GROUP, SWEEP_GROUP, open_result, prepare_directory,
-                        read_simulate, read_sweep)
+                        probe_readable, read_simulate, read_sweep)
 
     # checked here, not by a typer choice: this typer's usage errors bypass main()'s exit 2
     if fmt not in ("png", "pdf", "svg"):
         raise UserError(f"--format {fmt!r}: must be one of png, pdf, svg")
     if dpi <= 0:
         raise UserError(f"--dpi {dpi}: must be a positive number of dots per inch")
+    probe_readable(file)  # a file that crashes libhdf5 is one line, not a segfault
     with open_result(file) as (_f, info):
         groups = info.groups
     alphas = list(alpha) if alpha else None

@@ -314,6 +314,64 @@ def open_result(path: str | os.PathLike) -> Iterator[tuple[h5py.File, ResultFile
         f.close()
 
 
+#: Seconds a child that reads a file first may take before it is given up on (then the
+#: file is read in this process as before).
+PROBE_TIMEOUT = 120.0
+
+
+def probe_readable(path: str | os.PathLike) -> None:
+    """Read all of ``path`` (every attribute and dataset) in a forked child process first,
+    and raise UserError if that crashes: some damaged metadata bytes make libhdf5 itself
+    segfault, which no Python code can catch in the process it happens in. Python errors in
+    the child are ignored (this process then reports them as usual); only a child killed by
+    a signal counts. A no-op where os.fork is missing or the file does not exist.
+    """
+    path = Path(path)
+    if not hasattr(os, "fork") or not path.is_file():
+        return
+    pid = os.fork()
+    if pid == 0:  # the child: read everything, report nothing, never return
+        try:
+            import faulthandler
+
+            faulthandler.disable()  # its crash is reported by the parent, in one line
+            _read_everything(path)
+        finally:
+            os._exit(0)
+    deadline = time.monotonic() + PROBE_TIMEOUT
+    while True:
+        done, status = os.waitpid(pid, os.WNOHANG)
+        if done:
+            break
+        if time.monotonic() > deadline:
+            with contextlib.suppress(OSError):
+                os.kill(pid, 9)
+            os.waitpid(pid, 0)
+            return
+        time.sleep(0.002)
+    if os.WIFSIGNALED(status):
+        import signal
+
+        sig = signal.Signals(os.WTERMSIG(status)).name
+        raise UserError(f"{path}: damaged HDF5 file (reading it crashed the HDF5 library "
+                        f"with {sig}); it cannot be used: recreate it")
+
+
+def _read_everything(path: Path) -> None:
+    try:
+        with h5py.File(path, "r") as f:
+            dict(f.attrs)
+
+            def visit(_name, obj):
+                dict(obj.attrs)
+                if isinstance(obj, h5py.Dataset):
+                    obj[()]
+
+            f.visititems(visit)
+    except Exception:  # noqa: BLE001 - the parent reports Python-level damage itself
+        pass
+
+
 def _text(value) -> str:
     return value.decode() if isinstance(value, bytes) else str(value)
 
