@@ -144,7 +144,9 @@ def test_trace_below_bound_within_monte_carlo_error(p, q, alpha, wait):
     j = bound.j_est_points(inputs.problem, wait, alpha, np.array([p]), np.array([q]))[0]
     mean, se = _steady_trace(inputs, p, q, alpha, wait, 120, 2)
     assert mean <= j + 3 * se + 1e-9 * j
-    assert mean >= 0.95 * j   # and the bound is close (measured ratios 0.995-1.000)
+    # and the bound is close: measured mean / J 0.995-1.000 (Jensen gap of eq. 22 at most
+    # 0.5 %, z = (mean - J) / se between -2.1 and 0.2); allowed: 1 % gap and 5 se
+    assert mean >= (1 - 0.01) * j - 5 * se
 
 
 # ----------------------------------------------------------------------------- Monte Carlo
@@ -169,7 +171,9 @@ def test_result_shapes_and_crn(low_attack):
     # common random numbers: same attacks and same x0 under every policy
     assert np.array_equal(opt.attack, cam.attack)
     assert np.array_equal(opt.position[:, 0], cam.position[:, 0])
-    assert 0.15 < opt.attack.mean() < 0.25
+    # 60 x 600 Bernoulli(0.2) draws: standard error sqrt(0.2 * 0.8 / 36000) = 0.0021
+    n_draws = opt.attack.size
+    assert abs(opt.attack.mean() - 0.2) < 5 * np.sqrt(0.2 * 0.8 / n_draws)
     assert set(np.unique(opt.sensor)) == {1, 2} and set(np.unique(cam.sensor)) <= {1, 2, 3}
     assert np.all(cam.sensor[:, 1:] == 3)
     assert np.allclose(opt.error, np.linalg.norm(opt.position - res.reference, axis=2))
@@ -215,15 +219,18 @@ def test_nonlinear_plant_tracks_the_circle():
     position weights ~1 on the 42 m start-up) and a slower circle (period 120 s, about
     18 deg of tilt against the drag). Measured with this set-up (8 and 64 runs): RMS
     position error for t >= 10 s 4.7-4.8 m (linear plant 3.1 m), for t >= 30 s 2.0 m
-    (linear 1.6 m). Asserted: < 7 m for t >= 10 s, and every run finite."""
+    (linear 1.6 m). Asserted: every run finite, and for t >= 10 s (these 8 runs: per-run
+    RMS 4.11-5.19 m, mean 4.70 m, standard error 0.14 m; paired with the linear plant on the
+    same draws the excess is 1.64 m, s.e. 0.064 m) below 4.70 + 5 s.e. = 5.4 m, and
+    the excess over the linear plant in (0, 1.64 + 5 s.e.) = (0, 2.0) m."""
     inputs = paper_inputs(**GENTLE)
     res = sm.run_policies(inputs, {"gps": (0.0, 1.0)}, 0.2, 0, runs=8, seed=9,
                           plant="nonlinear")
     row = sm.summarize(res)[0]
     assert np.all(np.isfinite(res.policies["gps"].error))
-    assert row["rms_error_settled"] < 7.0
+    assert row["rms_error_settled"] < 5.4
     lin = sm.summarize(sm.run_policies(inputs, {"gps": (0.0, 1.0)}, 0.2, 0, runs=8, seed=9))[0]
-    assert lin["rms_error_settled"] < row["rms_error_settled"] + 1.0
+    assert 0.0 < row["rms_error_settled"] - lin["rms_error_settled"] < 2.0
 
 
 def test_from_scenario_and_validation():
