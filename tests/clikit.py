@@ -8,6 +8,7 @@ source tree), so they share its compiled-kernel cache (see tests/conftest.py).
 from __future__ import annotations
 
 import os
+import signal
 import subprocess
 import sys
 import time
@@ -77,10 +78,26 @@ def command(*args, sleep: float | None = None, driver: str | None = None) -> tup
     return [sys.executable, str(script), *map(str, args)], e
 
 
+def default_sigint(then=None):
+    """A ``preexec_fn``: SIGINT back to its default in the child (then ``then()``).
+
+    A shell without job control starts background commands with SIGINT ignored, and an
+    ignored signal stays ignored across exec: pytest run as ``pytest &`` from a script (or
+    a CI runner doing so) would start every CLI process deaf to SIGINT, and the SIGINT
+    tests would see the sweep finish (exit 0). Reproduced with
+    ``bash -c 'pytest tests/test_sweep_cli.py -k sigint & wait'``."""
+    def setup() -> None:
+        signal.signal(signal.SIGINT, signal.SIG_DFL)
+        if then is not None:
+            then()
+    return setup
+
+
 def spawn(*args, sleep: float | None = None, driver: str | None = None,
           **kw) -> subprocess.Popen:
     """Start the CLI as a real process (each slice slowed down by ``sleep`` s if given)."""
     cmd, e = command(*args, sleep=sleep, driver=driver)
+    kw["preexec_fn"] = default_sigint(kw.get("preexec_fn"))
     return subprocess.Popen(cmd, env=e, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True, **kw)
 

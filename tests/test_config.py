@@ -644,7 +644,9 @@ def test_alias_bomb_is_cheap(tmp_path):
     check(tmp_path, f"name: x\nsimulation: {{weights: {{input: {bomb}}}}}\n",
           "simulation.weights.input: must be 4 x 4")
     check(tmp_path, f"name: x\nbomb: {bomb}\n", "unknown key 'bomb'")
-    assert time.perf_counter() - t0 < 5.0
+    # a guard against expansion (12**9 = 5e9 items would take hours), not a benchmark: on
+    # a loaded machine these four checks take well under a second, never a minute
+    assert time.perf_counter() - t0 < 60.0
 
 
 def test_recursive_structure(tmp_path):

@@ -125,12 +125,21 @@ def test_worker_killed_mid_sweep_costs_only_its_slices(cluster, capsys, tmp_path
         assert victim not in client.run(os.getpid).values()
 
 
-def test_unreachable_scheduler_is_exit_2_within_10_s(capsys):
+def test_unreachable_scheduler_is_exit_2_after_the_connect_timeout(capsys, monkeypatch):
+    """The client is asked to give up after parallel.CONNECT_TIMEOUT (5 s, not distributed's
+    default 30 s): checked on the call itself, not by the wall clock of a loaded machine."""
     address = f"tcp://127.0.0.1:{free_port()}"
-    start = time.monotonic()
+    timeouts = []
+    real_client = distributed.Client
+
+    def client(*args, **kwargs):
+        timeouts.append(kwargs.get("timeout"))
+        return real_client(*args, **kwargs)
+
+    monkeypatch.setattr(distributed, "Client", client)
     assert cli.main(["sweep", str(QUICK), "--no-cache", "-q", "-o", "x.h5",
                      "--scheduler", address]) == 2
-    assert time.monotonic() - start < 10
+    assert timeouts == [parallel.CONNECT_TIMEOUT] and parallel.CONNECT_TIMEOUT <= 5
     err = capsys.readouterr().err
     assert err.startswith(f"error: --scheduler {address}: cannot reach the Dask scheduler")
     assert not Path("x.h5").exists()

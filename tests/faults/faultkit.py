@@ -13,8 +13,8 @@ from pathlib import Path
 import h5py
 
 from clikit import (GRID, SLOW_DRIVER, TINY, assert_one_line_error, clean_j,  # noqa: F401
-                    command, entries, env, finish, read_j, run, run_process, same, spawn,
-                    temps, wait_for, write)
+                    command, default_sigint, entries, env, finish, read_j, run, run_process,
+                    same, spawn, temps, wait_for, write)
 
 
 #: the simulate settings used with TINY-like configs: 2 runs of 1 s
@@ -110,6 +110,7 @@ def spawn_slow_workers(*args, sleep: float, crash_alpha: float | None = None,
     e["ST_MARK_DIR"] = str(marks)
     if crash_alpha is not None:
         e["ST_CRASH_ALPHA"] = repr(float(crash_alpha))
+    kw["preexec_fn"] = default_sigint(kw.get("preexec_fn"))
     return subprocess.Popen(cmd, env=e, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True, **kw)
 

@@ -15,16 +15,13 @@ from pathlib import Path
 
 import pytest
 
-from faultkit import (GRID, clean_j, entries, finish, read_j, run, same, spawn, temps,
-                      wait_for, write)
+from faultkit import (GRID, clean_j, entries, finish, read_j, run, same, spawn,
+                      spawn_slow_workers, temps, wait_for, write)
 
 CACHE = Path("results/.cache")
 MANY = "name: many\nwait: [0]\nalpha: {start: 0.0, stop: 1.0, step: 0.1}\n" + GRID
-#: slower slices without a sleep (used with -j 2: the sleep wrapper only slows the parent)
-WIDE = ("name: many\nwait: [0, 1]\nalpha: {start: 0.0, stop: 1.0, step: 0.1}\n"
-        "grid:\n  p: {start: 0.0, stop: 1.0, step: 0.1}\n"
-        "  q: {start: 0.0, stop: 1.0, step: 0.1}\n")
 OLD = "name: many\nwait: [0]\nalpha: [0.0]\n" + GRID
+MANY21 = "name: many\nwait: [0]\nalpha: {start: 0.0, stop: 1.0, step: 0.05}\n" + GRID
 
 
 def _good_file(capsys) -> bytes:
@@ -34,34 +31,45 @@ def _good_file(capsys) -> bytes:
     return Path("results/many.h5").read_bytes()
 
 
-@pytest.mark.parametrize("jobs,config,sleep,seed", [("1", MANY, 0.3, 11),
-                                                    ("2", WIDE, None, 12)],
-                         ids=["j1-slowed", "j2-wider-grid"])
-def test_sigkill_at_random_moments_then_resume(capsys, jobs, config, sleep, seed):
+@pytest.mark.parametrize("jobs,sleep,seed", [("1", 0.3, 11), ("2", 0.4, 12)],
+                         ids=["j1-slowed", "j2-workers-slowed"])
+def test_sigkill_at_random_moments_then_resume(capsys, jobs, sleep, seed):
+    """Four kills, each after a seeded random number (0-2) of newly cached slices plus a
+    seeded random pause (0-0.1 s) inside the next slice. Every slice sleeps ``sleep`` s in
+    the process computing it (the parent with -j 1, the workers with -j 2), and at least 7
+    of the 21 slices are left at every kill, so each kill lands mid-sweep on any machine
+    (before: random wall-clock delays, which a fast machine could outrun)."""
     good = _good_file(capsys)
-    cfg = write("many.yaml", config)
+    cfg = write("many.yaml", MANY21)
     n_slices = len(clean_j(capsys, cfg).reshape(-1, *read_j("clean/ref.h5").shape[2:]))
+    assert n_slices == 21
     rng = random.Random(seed)
     kills = 0
     current = good
     for attempt in range(4):
-        delay = rng.uniform(0.5, 3.0)
-        proc = spawn("sweep", cfg, "-q", "-j", jobs, sleep=sleep)
-        time.sleep(delay)
-        if proc.poll() is None:
-            proc.send_signal(signal.SIGKILL)
-            kills += 1
+        target = len(entries(CACHE)) + rng.randint(0, 2)
+        pause = rng.uniform(0.0, 0.1)
+        if jobs == "1":
+            proc = spawn("sweep", cfg, "-q", "-j", jobs, sleep=sleep)
+        else:
+            proc = spawn_slow_workers("sweep", cfg, "-q", "-j", jobs, sleep=sleep)
+        wait_for(lambda: len(entries(CACHE)) >= target or proc.poll() is not None, 60,
+                 f"{target} cached slices")
+        time.sleep(pause)
+        assert proc.poll() is None, ("the sweep finished before the kill", finish(proc))
+        proc.send_signal(signal.SIGKILL)
+        kills += 1
         proc.wait(timeout=60)
         now = Path("results/many.h5").read_bytes()
         if now != current:  # the run got as far as its rename: then it is complete
             assert same(read_j("results/many.h5"), read_j("clean/ref.h5")), \
-                f"attempt {attempt}, kill at {delay:.2f}s: a partial file replaced a good one"
+                f"attempt {attempt}: a partial file replaced a good one"
             current = now
         # whatever is at the path verifies, at every kill
         rc, out, err = run(capsys, "show", "results/many.h5", "--check")
         assert rc == 0 and "checksums  ok" in out, err
         assert len(entries(CACHE)) <= n_slices
-    assert kills >= 1, "no kill landed mid-run: slow the slices down"
+    assert kills == 4
     done = len(entries(CACHE))
     rc, out, err = run(capsys, "sweep", cfg, "-q", "-j", "1")
     assert rc == 0, err
@@ -137,9 +145,12 @@ def test_sigint_keeps_good_file_and_slices(capsys):
 
 
 def test_ctrl_c_to_process_group_with_workers(capsys):
-    """Ctrl-C at a terminal signals the whole process group, loky workers included."""
-    cfg = write("many.yaml", WIDE)
-    proc = spawn("sweep", cfg, "-q", "-j", "2", start_new_session=True)
+    """Ctrl-C at a terminal signals the whole process group, loky workers included. Each
+    slice sleeps 0.4 s in its worker: 9 of 11 slices are left at the signal on any
+    machine (before: unslowed 11 x 11 slices, which a fast machine could finish first)."""
+    cfg = write("many.yaml", MANY)
+    proc = spawn_slow_workers("sweep", cfg, "-q", "-j", "2", sleep=0.4,
+                              start_new_session=True)
     try:
         wait_for(lambda: len(entries(CACHE)) >= 2 or proc.poll() is not None, 60,
                  "two cached slices")
