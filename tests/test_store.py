@@ -231,3 +231,61 @@ def test_read_checked_maps_runtime_error(tmp_path):
 
     with pytest.raises(UserError, match="/sweep/J: damaged data"):
         read_checked(Broken(), tmp_path / "f.h5")
+
+
+# --------------------------------------------------------------------------- slice locks
+
+
+def test_slice_lock_excludes_other_holders_and_leaves_no_file(tmp_path):
+    """flock locks belong to an open file description: a second SliceCache in this same
+    process is a different holder, as another process would be."""
+    a, b = store.SliceCache(tmp_path), store.SliceCache(tmp_path)
+    key = "ab" + "0" * 62
+    held = a.try_lock(key)
+    assert held is not None
+    lock_file = tmp_path / "ab" / f".{key}.lock"
+    assert lock_file.exists()
+    assert b.try_lock(key) is None
+    assert b.try_lock("cd" + "0" * 62) is not None  # other slices are free
+    held.release()
+    assert not lock_file.exists()
+    again = b.try_lock(key)
+    assert again is not None
+    again.release()
+
+
+def test_a_waiter_on_a_removed_lock_file_locks_the_current_one(tmp_path):
+    """The holder removes the file before unlocking; a waiter that wakes up holding the old
+    inode must not believe it holds the lock (else two processes compute the slice)."""
+    import threading
+
+    a, b, c = (store.SliceCache(tmp_path) for _ in range(3))
+    key = "ef" + "0" * 62
+    first = a.try_lock(key)
+    got = []
+
+    def waiter():
+        lock = b._lock(key, blocking=True)
+        got.append(lock)
+
+    t = threading.Thread(target=waiter)
+    t.start()
+    t.join(0.2)
+    assert t.is_alive()  # waiting for the holder
+    first.release()
+    t.join(10)
+    assert not t.is_alive() and got and got[0] is not None
+    # the waiter holds the current file's lock: nobody else gets it
+    assert (tmp_path / "ef" / f".{key}.lock").exists()
+    assert c.try_lock(key) is None
+    got[0].release()
+
+
+def test_an_unwritable_cache_gives_a_no_op_lock(tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    lock = store.SliceCache(blocker / "cache").try_lock("ab" + "0" * 62)
+    assert lock is not None  # the cache write then reports the error in one line
+    lock.release()
+    with pytest.raises(UserError, match="cannot write the cache"):
+        store.SliceCache(blocker / "cache").put("ab" + "0" * 62, np.zeros((2, 2)))

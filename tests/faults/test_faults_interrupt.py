@@ -31,7 +31,7 @@ def _good_file(capsys) -> bytes:
     return Path("results/many.h5").read_bytes()
 
 
-@pytest.mark.parametrize("jobs,sleep,seed", [("1", 0.3, 11), ("2", 0.4, 12)],
+@pytest.mark.parametrize("jobs,sleep,seed", [("1", 0.3, 11), ("2", 0.25, 12)],
                          ids=["j1-slowed", "j2-workers-slowed"])
 def test_sigkill_at_random_moments_then_resume(capsys, jobs, sleep, seed):
     """Four kills, each after a seeded random number (0-2) of newly cached slices plus a
@@ -146,10 +146,10 @@ def test_sigint_keeps_good_file_and_slices(capsys):
 
 def test_ctrl_c_to_process_group_with_workers(capsys):
     """Ctrl-C at a terminal signals the whole process group, loky workers included. Each
-    slice sleeps 0.4 s in its worker: 9 of 11 slices are left at the signal on any
+    slice sleeps 0.25 s in its worker: 9 of 11 slices are left at the signal on any
     machine (before: unslowed 11 x 11 slices, which a fast machine could finish first)."""
     cfg = write("many.yaml", MANY)
-    proc = spawn_slow_workers("sweep", cfg, "-q", "-j", "2", sleep=0.4,
+    proc = spawn_slow_workers("sweep", cfg, "-q", "-j", "2", sleep=0.25,
                               start_new_session=True)
     try:
         wait_for(lambda: len(entries(CACHE)) >= 2 or proc.poll() is not None, 60,

@@ -115,10 +115,10 @@ def test_a_lock_held_by_a_killed_sweep_does_not_block(capsys):
 
 def test_two_concurrent_sweeps_compute_every_slice_once(capsys):
     cfg = write("six.yaml", SIX)
-    first = spawn("sweep", cfg, "-q", "-j", "1", "-o", "a.h5", sleep=1.0)
+    first = spawn("sweep", cfg, "-q", "-j", "1", "-o", "a.h5", sleep=0.5)
     try:
         wait_for(lambda: entries(CACHE) or first.poll() is not None, 60, "a first slice")
-        second = spawn("sweep", cfg, "-q", "-j", "1", "-o", "b.h5", sleep=1.0)
+        second = spawn("sweep", cfg, "-q", "-j", "1", "-o", "b.h5", sleep=0.5)
         (rc_a, out_a, err_a), (rc_b, out_b, err_b) = finish(first), finish(second)
     finally:
         for proc in (first, second):

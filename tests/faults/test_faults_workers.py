@@ -32,7 +32,7 @@ def _worker_of(proc) -> int:
 
 def test_sigkill_of_one_worker_the_sweep_carries_on(capsys):
     cfg = write("w.yaml", ELEVEN)
-    proc = spawn_slow_workers("sweep", cfg, "-q", "-j", "2", sleep=0.4)
+    proc = spawn_slow_workers("sweep", cfg, "-q", "-j", "2", sleep=0.25)
     os.kill(_worker_of(proc), signal.SIGKILL)
     rc, out, err = finish(proc)
     assert rc == 0, err
@@ -45,7 +45,7 @@ def test_sigkill_of_one_worker_the_sweep_carries_on(capsys):
 
 def test_sigkill_of_the_resource_tracker_is_silent(capsys):
     cfg = write("w.yaml", ELEVEN)
-    proc = spawn_slow_workers("sweep", cfg, "-q", "-j", "2", sleep=0.4)
+    proc = spawn_slow_workers("sweep", cfg, "-q", "-j", "2", sleep=0.25)
     _worker_of(proc)
     trackers = [pid for pid, cmd in children(proc.pid)
                 if "loky.backend.resource_tracker" in cmd]
