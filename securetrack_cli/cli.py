@@ -157,7 +157,7 @@ def sweep(
     quiet: bool = typer.Option(False, "-q", "--quiet", help="No progress bar."),
     backend: Optional[str] = typer.Option(None, "--backend", metavar="loky|threading|dask", help=_BACKEND_HELP),
     scheduler: Optional[str] = typer.Option(None, "--scheduler", metavar="ADDRESS", help=_SCHEDULER_HELP),
-    yes: bool = typer.Option(False, "--yes", help="Start a very large sweep (more than 1e8 points or an hour of work at the measured speed) without asking."),
+    yes: bool = typer.Option(False, "--yes", help="Start a very large sweep (more than 1e8 points or four hours of work at the measured speed) without asking."),
 ) -> None:
     """Evaluate the bound J_est(p, q) over the p-q grid for every (D, alpha); write HDF5."""
     from .store import Provenance, atomic_h5, begin_run, prepare_output, write_sweep

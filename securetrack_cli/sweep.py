@@ -70,7 +70,7 @@ LARGE_SWEEP_POINTS = 10**8
 #: A point slower than this is said up front; a sweep estimated longer than
 #: LONG_SWEEP_SECONDS is not started silently either.
 SLOW_POINT_SECONDS = 1.0
-LONG_SWEEP_SECONDS = 3600.0
+LONG_SWEEP_SECONDS = 4 * 3600.0
 #: Independent blocks of this many states or more are measured before a sweep (a point
 #: costs about states^6: 12 coupled states 40 ms, 16 about 0.2 s, 21 about 1 s).
 SLOW_BLOCK_STATES = 12
