@@ -6,6 +6,7 @@ shows the traceback) and exits 1.
 """
 from __future__ import annotations
 
+import errno
 import functools
 import json
 import os
@@ -189,24 +190,28 @@ def sweep(
     quiet: bool = typer.Option(False, "-q", "--quiet", help="No progress bar."),
     backend: Optional[str] = typer.Option(None, "--backend", metavar="loky|threading|dask", help=_BACKEND_HELP),
     scheduler: Optional[str] = typer.Option(None, "--scheduler", metavar="ADDRESS", help=_SCHEDULER_HELP),
+    yes: bool = typer.Option(False, "--yes", help="Start a very large sweep (more than 1e8 points or four hours of work at the measured speed) without asking."),
 ) -> None:
     """Evaluate the bound J_est(p, q) over the p-q grid for every (D, alpha); write HDF5."""
-    from .store import Provenance, atomic_h5, prepare_output, write_sweep
+    from .store import Provenance, atomic_h5, begin_run, prepare_output, write_sweep
     from .sweep import run_sweep
 
+    begin_run()
     scenario = _load(config)
     path = _output_path(output, scenario.name)
     cache = _cache(no_cache, cache_dir)
     n_jobs = _jobs(jobs)
     parallel.resolve_backend(backend, scheduler)  # a bad option fails now
     prepare_output(path)  # a bad -o fails now, not after the whole sweep
+    _confirm_size(scenario, cache, force, n_jobs, yes, quiet)
     start = time.perf_counter()
     bar, update = _progress(quiet, "sweep")
     with parallel.session(backend, scheduler, n_jobs, log=_log(quiet)) as n_jobs:
         if bar is not None:
             bar.start()
         try:
-            result = run_sweep(scenario, cache=cache, n_jobs=n_jobs, force=force, progress=update)
+            result = run_sweep(scenario, cache=cache, n_jobs=n_jobs, force=force, progress=update,
+                               log=_log(quiet))
         finally:
             if bar is not None:
                 bar.stop()
@@ -221,8 +226,41 @@ def sweep(
             out.print(line)
     source = ("all from cache" if result.n_computed == 0 else
               f"{result.n_computed} computed, {result.n_cached} from cache")
+    if result.worker_deaths:
+        source += (f"; {result.worker_deaths} worker process"
+                   f"{'es' if result.worker_deaths > 1 else ''} died, "
+                   "their slices were computed again")
     out.print(f"wrote {path}  ({result.J.size} points in "
               f"{len(result.wait) * len(result.alpha)} slices: {source}; {elapsed:.1f} s)")
+
+
+def _confirm_size(scenario, cache, force: bool, n_jobs: int, yes: bool, quiet: bool) -> None:
+    """Say up front how long a very large sweep, or one of slow points, would take (at the
+    measured speed); a large one starts only with --yes or a 'y' at the terminal."""
+    from . import sweep as sw
+
+    points = sw.points_to_compute(scenario, cache, force)
+    if not points or not sw.needs_estimate(scenario, points):
+        return
+    workers = n_jobs if n_jobs > 0 else (os.cpu_count() or 1)
+    est = sw.estimate_sweep(scenario, points, workers)
+    if est.slow_points:
+        err.print(f"note: one point of this scenario takes about {est.seconds_per_point:.2g} s "
+                  "(the cost grows with the state dimension of its largest independent block "
+                  "and the number of sensor modes)")
+    if not est.large:
+        return
+    what = f"this sweep is large: {est.describe()}"
+    if yes:
+        if not quiet:
+            err.print(what)
+        return
+    if not sys.stdin.isatty():
+        raise UserError(f"{what}; not started: pass --yes to run it (or shrink the grid)")
+    err.print(f"{what}. Start it? [y/N] ", end="")
+    answer = sys.stdin.readline().strip().lower()
+    if answer not in ("y", "yes"):
+        raise UserError("not started (answer was not 'y'); pass --yes to run it without asking")
 
 
 @app.command()
@@ -244,8 +282,9 @@ def simulate(
 ) -> None:
     """Monte Carlo closed-loop LQG tracking of the circle under GPS denial of service."""
     from . import api
-    from .store import prepare_output
+    from .store import begin_run, prepare_output, probe_readable
 
+    begin_run()
     if alpha is not None and not 0.0 <= alpha <= 1.0:
         raise UserError(f"--alpha {alpha:g}: must be in [0, 1]")
     if wait is not None and wait < 0:
@@ -261,6 +300,9 @@ def simulate(
     scenario = _load(config)
     path = _output_path(output, scenario.name, "-simulate")
     prepare_output(path)  # a bad -o fails now, not after the Monte Carlo
+    if sweep_file is not None:
+        sweep_file = _input_path(sweep_file)
+        probe_readable(sweep_file)  # a file that crashes libhdf5 is one line, not a segfault
     bar, update = _progress(quiet, "simulate", unit="runs")
     with parallel.session(backend, scheduler, n_jobs, log=_log(quiet)) as n_jobs:
         try:  # the bar starts with the Monte Carlo, after the policies are resolved
@@ -269,7 +311,7 @@ def simulate(
             data = api.run_simulation(
                 scenario, policies=policy or api.DEFAULT_POLICIES, alpha=alpha, wait=wait,
                 runs=runs, seed=seed, plant=plant,
-                sweep=_input_path(sweep_file) if sweep_file is not None else None,
+                sweep=sweep_file,
                 cache=_cache(False, cache_dir), n_jobs=n_jobs, progress=update)
         finally:
             if bar is not None and bar.live.is_started:
@@ -427,8 +469,10 @@ def show(file: Path = typer.Argument(..., help="A securetrack HDF5 file."),
 
     file = _input_path(file)
 
-    from .store import SIMULATE_GROUP, SWEEP_GROUP, open_result, read_sweep
+    from .store import (SIMULATE_GROUP, SWEEP_GROUP, open_result, probe_readable, read_sweep,
+                        verify_file, verify_provenance)
 
+    probe_readable(file)  # a file that crashes libhdf5 is one line, not a segfault
     with open_result(file) as (f, info):
         sim_attrs = dict(f[SIMULATE_GROUP].attrs) if SIMULATE_GROUP in f else None
         policies = ({k: dict(v.attrs) for k, v in f[SIMULATE_GROUP].items()
@@ -617,13 +661,14 @@ def plot(
 
     from . import plots
     from .store import (SIMULATE_GROUP, SWEEP_GROUP, open_result, prepare_directory,
-                        read_simulate, read_sweep)
+                        probe_readable, read_simulate, read_sweep)
 
     # checked here, not by a typer choice: this typer's usage errors bypass main()'s exit 2
     if fmt not in ("png", "pdf", "svg"):
         raise UserError(f"--format {fmt!r}: must be one of png, pdf, svg")
     if dpi <= 0:
         raise UserError(f"--dpi {dpi}: must be a positive number of dots per inch")
+    probe_readable(file)  # a file that crashes libhdf5 is one line, not a segfault
     with open_result(file) as (_f, info):
         groups = info.groups
     alphas = list(alpha) if alpha else None
@@ -687,9 +732,26 @@ _ABORT = _exception_types("Abort")
 _INTERRUPTED = "interrupted: finished slices are kept in the cache; rerun to resume"
 
 
+_NO_SPACE = {errno.ENOSPC, errno.EFBIG, getattr(errno, "EDQUOT", errno.ENOSPC)}
+
+
+def _ignore_sigxfsz() -> None:
+    """A file-size limit (ulimit -f) then makes a write fail with EFBIG, reported as one
+    "no space" line, instead of killing the process with SIGXFSZ (CPython's own default,
+    made explicit here for embedders that restore the signal)."""
+    import signal
+
+    if hasattr(signal, "SIGXFSZ"):
+        try:
+            signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+        except ValueError:  # not the main thread
+            pass
+
+
 def main(argv: Optional[List[str]] = None) -> int:
     """Console entry point; returns the exit code."""
     args = sys.argv[1:] if argv is None else argv
+    _ignore_sigxfsz()
     try:
         rv = app(args=args, prog_name="securetrack", standalone_mode=False)
         return int(rv) if isinstance(rv, int) else 0
@@ -706,12 +768,29 @@ def main(argv: Optional[List[str]] = None) -> int:
     except UserError as exc:
         err.print(f"error: {exc}")
         return exc.exit_code
+    except OSError as exc:
+        if exc.errno not in _NO_SPACE:
+            return _internal(exc, args)
+        err.print(f"error: {exc.filename or 'a file'}: no space left to write it "
+                  f"({exc.strerror or exc}: disk full, quota or file-size limit reached)")
+        return 2
     except Exception as exc:  # noqa: BLE001 - the one place unexpected errors are mapped
-        if _STATE["debug"] or "--debug" in args:
-            raise
-        err.print(f"internal error: {type(exc).__name__}: {exc} (rerun with --debug for the "
-                  "traceback and please report it)")
-        return 1
+        if parallel.is_worker_death(exc):  # simulate (a sweep resubmits first)
+            err.print(f"error: a worker process died ({parallel.death_detail(exc)}: killed, "
+                      "e.g. by the out-of-memory killer, or crashed); nothing was written: "
+                      "rerun")
+            return parallel.WorkerDied.exit_code
+        return _internal(exc, args)
+
+
+def _internal(exc: Exception, args: List[str]) -> int:
+    """One line for an unexpected error (called inside the except block: ``--debug``
+    re-raises it with its traceback)."""
+    if _STATE["debug"] or "--debug" in args:
+        raise exc
+    err.print(f"internal error: {type(exc).__name__}: {exc} (rerun with --debug for the "
+              "traceback and please report it)")
+    return 1
 
 
 if __name__ == "__main__":

@@ -10,10 +10,15 @@ complete: a good file is never replaced by a half-written one.
 from __future__ import annotations
 
 import contextlib
+import errno
+import fcntl
 import hashlib
 import io
 import os
+import re
+import stat
 import tempfile
+import time
 from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
@@ -75,26 +80,114 @@ def prepare_output(path: str | os.PathLike) -> Path:
     return prepare_directory(path.parent if str(path.parent) else Path("."))
 
 
+#: errno values that mean "the disk (or this process's file-size limit or quota) is full".
+NO_SPACE_ERRNOS = frozenset({errno.ENOSPC, errno.EFBIG, getattr(errno, "EDQUOT", errno.ENOSPC)})
+
+
+def is_no_space(exc: BaseException) -> bool:
+    """Whether an OSError says the disk, the quota or the file-size limit is full."""
+    return isinstance(exc, OSError) and exc.errno in NO_SPACE_ERRNOS
+
+
+def no_space_message(path: str | os.PathLike, exc: OSError, kept: str = "") -> str:
+    """The one line for a full disk / quota / file-size limit while writing ``path``."""
+    return (f"{path}: no space left to write it ({exc.strerror or exc}: disk full, quota or "
+            f"file-size limit reached){kept}; free some space and rerun")
+
+
+def _write_all(fd: int, data: bytes) -> None:
+    view = memoryview(data)
+    while view:
+        n = os.write(fd, view)
+        view = view[n:]
+
+
+#: When this run started (see :func:`begin_run`): temporary files of our own naming older
+#: than this, and not locked by a live writer, are leftovers of a killed run.
+RUN_STARTED = time.time()
+
+
+def begin_run() -> None:
+    """Mark the start of a run (a command that writes results) in this process."""
+    global RUN_STARTED
+    RUN_STARTED = time.time()
+_TMP_RANDOM = r"[a-z0-9_]{8}"  # tempfile.mkstemp's random part
+
+
+def remove_leftovers(directory: Path, prefix: str) -> list[Path]:
+    """Delete ``<prefix><8 random chars>.tmp`` files in ``directory`` (this tool's temporary
+    names) that are older than this run and not locked by a live writer (writers hold an
+    flock on theirs, released by the kernel when they die); returns what was removed."""
+    pattern = re.compile(re.escape(prefix) + _TMP_RANDOM + r"\.tmp")
+    removed = []
+    try:
+        names = [n for n in os.listdir(directory) if pattern.fullmatch(n)]
+    except OSError:
+        return removed
+    for name in names:
+        leftover = directory / name
+        try:
+            fd = os.open(leftover, os.O_RDONLY | os.O_NOFOLLOW)
+        except OSError:
+            continue
+        try:
+            st = os.fstat(fd)
+            if not stat.S_ISREG(st.st_mode) or st.st_mtime >= RUN_STARTED:
+                continue
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError:
+                continue  # a live writer holds it
+            with contextlib.suppress(OSError):
+                os.unlink(leftover)
+                removed.append(leftover)
+        finally:
+            os.close(fd)
+    return removed
+
+
 @contextlib.contextmanager
 def atomic_h5(path: str | os.PathLike, provenance: Provenance) -> Iterator[h5py.File]:
-    """Open a new HDF5 file at a temporary name beside ``path``; rename it into place on
-    success, delete it on any error. Root provenance attributes are written first."""
+    """Build a new HDF5 file in memory, write its bytes to a temporary name beside ``path``
+    and rename it into place on success; delete the temporary on any error. Root
+    provenance attributes are written first. Temporary files of this path left by a
+    killed run are removed first (:func:`remove_leftovers`).
+
+    The file is built with h5py's in-memory ``core`` driver: libhdf5 itself never writes
+    to disk, so a full disk or a file-size limit is an ordinary OSError of our own write
+    (reported as one "no space" line, the old file untouched), never a libhdf5 write
+    failure, which leaves its file object unclosable and has crashed the process.
+    """
     path = Path(path)
     directory = prepare_output(path)
+    remove_leftovers(directory, f".{path.name}.")
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=directory)
-    os.close(fd)
     try:
-        with h5py.File(tmp, "w") as f:
+        fcntl.flock(fd, fcntl.LOCK_EX)  # ours until renamed: no other run removes it
+        with h5py.File(f"{tmp}.mem", "w", driver="core", backing_store=False) as f:
             f.attrs["securetrack_version"] = __version__
             f.attrs["created"] = datetime.now(timezone.utc).isoformat(timespec="seconds")
             f.attrs["config"] = provenance.config_yaml
             f.attrs["config_sha256"] = provenance.config_sha256
             f.attrs["physics_sha256"] = provenance.physics_sha256
             yield f
-        with open(tmp, "rb") as fh:
-            os.fsync(fh.fileno())
+            f.flush()
+            image = f.id.get_file_image()
+        try:
+            _write_all(fd, image)
+            os.fsync(fd)
+        except OSError as exc:
+            if is_no_space(exc):
+                raise UserError(no_space_message(path, exc)) from None
+            raise UserError(f"{path}: cannot write ({exc.strerror or exc})") from None
+        finally:
+            os.close(fd)
+            fd = -1
         os.replace(tmp, path)
     except BaseException:
+        if fd >= 0:
+            with contextlib.suppress(OSError):
+                os.close(fd)
         with contextlib.suppress(OSError):
             os.unlink(tmp)
         raise
@@ -222,6 +315,64 @@ def open_result(path: str | os.PathLike) -> Iterator[tuple[h5py.File, ResultFile
         f.close()
 
 
+#: Seconds a child that reads a file first may take before it is given up on (then the
+#: file is read in this process as before).
+PROBE_TIMEOUT = 120.0
+
+
+def probe_readable(path: str | os.PathLike) -> None:
+    """Read all of ``path`` (every attribute and dataset) in a forked child process first,
+    and raise UserError if that crashes: some damaged metadata bytes make libhdf5 itself
+    segfault, which no Python code can catch in the process it happens in. Python errors in
+    the child are ignored (this process then reports them as usual); only a child killed by
+    a signal counts. A no-op where os.fork is missing or the file does not exist.
+    """
+    path = Path(path)
+    if not hasattr(os, "fork") or not path.is_file():
+        return
+    pid = os.fork()
+    if pid == 0:  # the child: read everything, report nothing, never return
+        try:
+            import faulthandler
+
+            faulthandler.disable()  # its crash is reported by the parent, in one line
+            _read_everything(path)
+        finally:
+            os._exit(0)
+    deadline = time.monotonic() + PROBE_TIMEOUT
+    while True:
+        done, status = os.waitpid(pid, os.WNOHANG)
+        if done:
+            break
+        if time.monotonic() > deadline:
+            with contextlib.suppress(OSError):
+                os.kill(pid, 9)
+            os.waitpid(pid, 0)
+            return
+        time.sleep(0.002)
+    if os.WIFSIGNALED(status):
+        import signal
+
+        sig = signal.Signals(os.WTERMSIG(status)).name
+        raise UserError(f"{path}: damaged HDF5 file (reading it crashed the HDF5 library "
+                        f"with {sig}); it cannot be used: recreate it")
+
+
+def _read_everything(path: Path) -> None:
+    try:
+        with h5py.File(path, "r") as f:
+            dict(f.attrs)
+
+            def visit(_name, obj):
+                dict(obj.attrs)
+                if isinstance(obj, h5py.Dataset):
+                    obj[()]
+
+            f.visititems(visit)
+    except Exception:  # noqa: BLE001 - the parent reports Python-level damage itself
+        pass
+
+
 def _text(value) -> str:
     return value.decode() if isinstance(value, bytes) else str(value)
 
@@ -326,6 +477,10 @@ class SliceCache:
     def _path(self, key: str) -> Path:
         return self.directory / key[:2] / f"{key}.npy"
 
+    def has(self, key: str) -> bool:
+        """Whether an entry exists (not read, not verified)."""
+        return self._path(key).is_file()
+
     def get(self, key: str) -> np.ndarray | None:
         path = self._path(key)
         try:
@@ -346,9 +501,13 @@ class SliceCache:
             return None
 
     def put(self, key: str, value: np.ndarray) -> None:
+        """Store one slice atomically (temporary name + rename); a failed write leaves no
+        entry and no temporary file behind (raises UserError, "no space" for a full disk)."""
         path = self._path(key)
+        tmp = None
         try:
             path.parent.mkdir(parents=True, exist_ok=True)
+            remove_leftovers(path.parent, f".{key[:12]}.")  # of a run killed mid-put
             buf = io.BytesIO()
             np.save(buf, np.ascontiguousarray(value), allow_pickle=False)
             body = buf.getvalue()
@@ -359,15 +518,83 @@ class SliceCache:
                 fh.flush()
                 os.fsync(fh.fileno())
             os.replace(tmp, path)
+            tmp = None
         except OSError as exc:
+            if is_no_space(exc):
+                raise UserError(no_space_message(path, exc, "; finished slices are kept in "
+                                                 "the cache")) from None
             raise UserError(f"{self.directory}: cannot write the cache ({exc.strerror}); "
                             "use --cache-dir or --no-cache") from None
+        finally:
+            if tmp is not None:
+                with contextlib.suppress(OSError):
+                    os.unlink(tmp)
+
+    # ---- per-slice locks: one process computes a slice, others wait and read it
+
+    def _lock_path(self, key: str) -> Path:
+        return self.directory / key[:2] / f".{key}.lock"
+
+    def try_lock(self, key: str) -> "SliceLock | None":
+        """Take the advisory lock (fcntl.flock) of one slice without waiting: a SliceLock,
+        or None when another live process holds it. The kernel drops a lock when its
+        process dies, so a killed run never blocks another. Where no lock file can be made
+        (read-only cache), a no-op lock: the put then reports the cache error."""
+        return self._lock(key, blocking=False)
+
+    def wait_unlocked(self, key: str) -> None:
+        """Wait until no process holds the lock of this slice (then its entry is written,
+        or its holder died)."""
+        lock = self._lock(key, blocking=True)
+        if lock is not None:
+            lock.release()
+
+    def _lock(self, key: str, blocking: bool) -> "SliceLock | None":
+        path = self._lock_path(key)
+        while True:
+            try:
+                path.parent.mkdir(parents=True, exist_ok=True)
+                fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+            except OSError:
+                return SliceLock(None, -1)
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | (0 if blocking else fcntl.LOCK_NB))
+            except BlockingIOError:
+                os.close(fd)
+                return None
+            except BaseException:
+                os.close(fd)
+                raise
+            # the holder we waited for may have removed the file: lock the current one
+            try:
+                same = os.stat(path).st_ino == os.fstat(fd).st_ino
+            except FileNotFoundError:
+                same = False
+            if same:
+                return SliceLock(path, fd)
+            os.close(fd)
 
     def _damaged(self, path: Path, why: str) -> None:
         with contextlib.suppress(OSError):
             path.unlink()
         if self.on_damaged is not None:
             self.on_damaged(f"{path}: damaged cache entry ({why}); recomputing")
+
+
+class SliceLock:
+    """A held slice lock; :meth:`release` removes its file, then unlocks (in this order,
+    so a waiter that wakes on the removed file sees it is stale and locks afresh)."""
+
+    def __init__(self, path: Path | None, fd: int):
+        self.path, self.fd = path, fd
+
+    def release(self) -> None:
+        if self.fd < 0:
+            return
+        with contextlib.suppress(OSError):
+            os.unlink(self.path)
+        os.close(self.fd)  # closing the last descriptor drops the flock
+        self.fd = -1
 
 
 # --------------------------------------------------------------------------- simulate
