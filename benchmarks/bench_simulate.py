@@ -47,7 +47,7 @@ def blas_info() -> str:
 def paper_inputs() -> simulate.SimulationInputs:
     a, b = model.linear_model()
     eye = np.eye(12)
-    return simulate.SimulationInputs(A=a, B=b, C=eye, W=eye, V1=eye, V2=4 * eye,
+    return simulate.SimulationInputs.from_matrices(A=a, B=b, C=eye, W=eye, V1=eye, V2=4 * eye,
                                      X0=0.01 * eye, Q=eye, R=np.eye(4),
                                      center=(0.0, 0.0, 30.0), radius=30.0, period=60.0,
                                      duration=60.0, sample_time=0.1)
@@ -65,10 +65,10 @@ def main() -> None:
     tracker = simulate.Tracker.build(inputs)
     p, q = POLICIES["mixed"]
     t0 = time.perf_counter()
-    fast = simulate.simulate_batch(inputs, tracker, p, q, ALPHA, WAIT, draws)
+    fast = simulate.simulate_batch(inputs, tracker, (p, q), ALPHA, WAIT, draws)
     t_fast = time.perf_counter() - t0
     t0 = time.perf_counter()
-    slow = simulate.simulate_plain(inputs, p, q, ALPHA, WAIT, draws)
+    slow = simulate.simulate_plain(inputs, (p, q), ALPHA, WAIT, draws)
     t_slow = time.perf_counter() - t0
     diff = max(float(np.max(np.abs(fast[k].astype(float) - slow[k].astype(float)))) for k in fast)
     print(f"[{SUBSET} runs x {steps} steps, policy (p, q) = ({p}, {q})]")
@@ -77,7 +77,7 @@ def main() -> None:
     print(f"  ratio plain/vectorised: {t_slow / t_fast:.1f}x; max abs difference {diff:.3e}")
     big = simulate.draw_runs(SEED, RUNS, range(simulate.CHUNK_RUNS), 12, 12, steps)
     t0 = time.perf_counter()
-    simulate.simulate_batch(inputs, tracker, p, q, ALPHA, WAIT, big)
+    simulate.simulate_batch(inputs, tracker, (p, q), ALPHA, WAIT, big)
     t_big = time.perf_counter() - t0
     print(f"  vectorised : {t_big / simulate.CHUNK_RUNS * 1e3:8.2f} ms/run (batch of "
           f"{simulate.CHUNK_RUNS} = CHUNK_RUNS); ratio plain/vectorised {t_slow / SUBSET / (t_big / simulate.CHUNK_RUNS):.1f}x")

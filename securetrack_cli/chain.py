@@ -111,3 +111,71 @@ def sample_modes(p: float, q: float, wait: int, attack: np.ndarray,
         r[:, k] = nxt
         cur = nxt
     return r.astype(np.int8) if m < 127 else r
+
+
+# ------------------------------------------------------------------ general sampling
+# (simulate's Monte Carlo on a general scenario: N selectable sensors, bursty jamming)
+
+
+def sample_jam(u_attack: np.ndarray, alpha: float, memory: float = 0.0) -> np.ndarray:
+    """Jam sequence a_k (runs, K) bool from uniforms ``u_attack`` (runs, K) in [0, 1).
+
+    memory c = 0 (Bernoulli, eq. 4): a_k = u_k < alpha, i.i.d. Otherwise the two-state
+    chain of :meth:`scenario.Attack.jam_matrix`: a_0 = u_0 < alpha (its stationary law),
+    a_k = u_k < P(jammed | a_{k-1}), i.e. alpha + c (1 - alpha) after a jammed step and
+    alpha (1 - c) after a clear one. Both thresholds equal alpha exactly at c = 0, so
+    c = 0 gives the Bernoulli draws bit for bit.
+    """
+    u = np.asarray(u_attack, dtype=float)
+    if memory == 0.0:
+        return u < alpha
+    stay = alpha + memory * (1.0 - alpha)   # P(jammed next | jammed)
+    enter = alpha * (1.0 - memory)          # P(jammed next | clear)
+    a = np.empty(u.shape, dtype=bool)
+    a[:, 0] = u[:, 0] < alpha
+    for k in range(1, u.shape[1]):
+        a[:, k] = u[:, k] < np.where(a[:, k - 1], stay, enter)
+    return a
+
+
+def switch_thresholds(policy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Targets (N, N-1) and cumulative thresholds (N, N-1) of a switching matrix P (N, N):
+    row i lists the sensors j != i in increasing order and the running sums of P[i, j]."""
+    policy = np.asarray(policy, dtype=float)
+    n = policy.shape[0]
+    targets = np.array([[j for j in range(n) if j != i] for i in range(n)], dtype=np.int64)
+    thresholds = np.cumsum(np.take_along_axis(policy, targets, axis=1), axis=1)
+    return targets.reshape(n, n - 1), thresholds.reshape(n, n - 1)
+
+
+def sample_phases(policy: np.ndarray, waits, switch: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Policy phase paths of N selectable sensors driven by common random numbers.
+
+    ``policy`` P (N, N): after sensor i measures (or tries to and is jammed) the next is
+    sensor j with probability P[i, j]; ``waits`` (N,) their waits w_i: sensor i spends
+    phases 0..w_i of each cycle, measuring at phase w_i only; choosing i again (P[i, i])
+    restarts its cycle at phase 0. ``switch`` (runs, K) uniforms: at the measuring phase at
+    step k-1 the sensor moves to target j if switch[k] falls in j's slot of the
+    cumulative thresholds of :func:`switch_thresholds` (j != i in increasing order), else
+    stays. Starts on S1 at phase 0. For N = 2 (P = [[1-p, p], [q, 1-q]]) this is exactly
+    :func:`sample_modes`' rule (S1 -> S2 if u < p, S2 -> S1 if u < q).
+    Returns (sensor (runs, K) int 0-based, phase (runs, K) int).
+    """
+    switch = np.asarray(switch, dtype=float)
+    runs, steps = switch.shape
+    waits = np.asarray(waits, dtype=np.int64)
+    targets, thresholds = switch_thresholds(policy)
+    sensor = np.zeros((runs, steps), dtype=np.int64)
+    phase = np.zeros((runs, steps), dtype=np.int64)
+    cur_s = np.zeros(runs, dtype=np.int64)
+    cur_p = np.zeros(runs, dtype=np.int64)
+    for k in range(1, steps):
+        measuring = cur_p == waits[cur_s]
+        slot = np.sum(switch[:, k, None] >= thresholds[cur_s], axis=1)
+        move = measuring & (slot < targets.shape[1])
+        nxt_s = np.where(move, targets[cur_s, np.minimum(slot, targets.shape[1] - 1)], cur_s)
+        cur_p = np.where(measuring, 0, cur_p + 1)
+        cur_s = nxt_s
+        sensor[:, k] = cur_s
+        phase[:, k] = cur_p
+    return sensor, phase

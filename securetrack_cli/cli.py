@@ -237,7 +237,7 @@ def simulate(
     """Monte Carlo closed-loop LQG tracking of the circle under GPS denial of service."""
     import dataclasses
 
-    from .simulate import SimulationInputs, run_policies, summarize
+    from .simulate import SimulationInputs, Tracker, run_policies, summarize
     from .store import Provenance, atomic_h5, read_sweep, write_simulate
     from .sweep import optimum_from_sweep, slice_optimum
 
@@ -260,6 +260,19 @@ def simulate(
         scenario = scenario.with_updates(simulation=dataclasses.replace(sim, **overrides))
         sim = scenario.simulation
     path = _output_path(output, scenario.name, "-simulate")
+    try:
+        inputs = SimulationInputs.from_scenario(scenario)
+        Tracker.build(inputs)   # the LQR of eq. (9) must exist: fail before any work
+    except ValueError as exc:   # (numpy's LinAlgError is a ValueError)
+        raise UserError(f"{scenario.name}: cannot simulate this scenario: {exc}") from None
+    if sim.plant == "nonlinear" and inputs.params is None:
+        raise UserError("--plant nonlinear: the nonlinear dynamics (eqs. 25-26) exist only for "
+                        "the quadrotor; this scenario's `plant` is a linear model "
+                        "(use --plant linear)")
+    n_sel = inputs.system.n_selectable
+    if n_sel != 2:
+        raise UserError(f"{scenario.name}: {n_sel} selectable sensors; --policy takes (p, q) "
+                        "policies of exactly two")
     specs = [_parse_policy(t) for t in (policy or ["optimal", "gps", "camera"])]
     policies: dict[str, tuple[float, float]] = {}
     for label, pq in specs:
@@ -273,7 +286,6 @@ def simulate(
                                 "(the bound is infinite for every (p, q) of the grid)")
             pq = (ps, qs)
         policies[label] = pq
-    inputs = SimulationInputs.from_scenario(scenario)
     bar, update = _progress(quiet, "simulate")
     done = [0]
 

@@ -83,31 +83,52 @@ def tracking_input(xhat: np.ndarray, d_next: np.ndarray, q_next: np.ndarray, b: 
 
 def circle_reference(center, radius: float, period: float, sample_time: float, steps: int,
                      phase: float | None = None) -> np.ndarray:
-    """Reference d_0..d_{steps+1} of Section V-C, shape (steps+2, 12) (state order of
-    :mod:`model`).
+    """Reference d_0..d_{steps+1} of Section V-C for the quadrotor, shape (steps+2, 12)
+    (state order of :mod:`model`): :func:`circle_on_states` on the positions x, y, z with
+    the velocities vx, vy, vz."""
+    return circle_on_states(center, radius, period, sample_time, steps, N_STATES,
+                            positions=(0, 1, 2), velocities=(6, 7, 8), phase=phase)
+
+
+def circle_on_states(center, radius: float, period: float, sample_time: float, steps: int,
+                     n_states: int, positions, velocities=None,
+                     phase: float | None = None) -> np.ndarray:
+    """Reference d_0..d_{steps+1} of Section V-C on chosen states, shape (steps+2, n_states).
 
     The horizontal circle of ``radius`` about ``center`` (paper: (0, 0, 30), radius 30),
-    flown counter-clockwise once per ``period`` seconds:
-    position c + radius (cos th_k, sin th_k, 0), velocity radius w (-sin th_k, cos th_k, 0),
-    th_k = phase + w k Ts, w = 2 pi / period; every other state (z velocity, angles,
-    rates) is 0. Starting point: the point of the circle closest to the UAV's start at
-    the origin, phase = atan2(-c_y, -c_x). When the centre is straight above the origin
-    (the paper's case) every point is equally close, and phase = 0 is taken: the circle
-    starts at c + (radius, 0, 0). ``phase`` (radians) overrides the choice.
+    flown counter-clockwise once per ``period`` seconds on the 2 or 3 states of
+    ``positions`` (their indices; a third one is held at center[2]): position
+    c + radius (cos th_k, sin th_k[, 0]), th_k = phase + w k Ts, w = 2 pi / period.
+    ``velocities`` (same length, an index or None each) are the states that get the
+    circle's derivative radius w (-sin th_k, cos th_k[, 0]); every other state is 0.
+    Starting point: the point of the circle closest to the start at the origin,
+    phase = atan2(-c_2, -c_1). When the centre is straight above the origin (the paper's
+    case) every point is equally close, and phase = 0 is taken: the circle starts at
+    c + (radius, 0[, 0]). ``phase`` (radians) overrides the choice.
     """
+    positions = tuple(int(i) for i in positions)
+    k = len(positions)
+    if k not in (2, 3):
+        raise ValueError(f"the circle needs 2 or 3 position states, got {k}")
+    velocities = (None,) * k if velocities is None else tuple(velocities)
+    if len(velocities) != k:
+        raise ValueError("velocities must match positions")
     center = np.asarray(center, dtype=float)
-    if center.shape != (3,):
-        raise ValueError(f"center must have 3 coordinates, got shape {center.shape}")
+    if center.shape != (k,):
+        raise ValueError(f"center must have {k} coordinates, got shape {center.shape}")
     if period <= 0 or sample_time <= 0:
         raise ValueError("period and sample_time must be positive")
     if phase is None:
         phase = float(np.arctan2(-center[1], -center[0])) if np.hypot(*center[:2]) > 0 else 0.0
     omega = 2.0 * np.pi / period
     th = phase + omega * sample_time * np.arange(steps + 2)
-    d = np.zeros((steps + 2, N_STATES))
-    d[:, 0] = center[0] + radius * np.cos(th)
-    d[:, 1] = center[1] + radius * np.sin(th)
-    d[:, 2] = center[2]
-    d[:, 6] = -radius * omega * np.sin(th)
-    d[:, 7] = radius * omega * np.cos(th)
+    d = np.zeros((steps + 2, int(n_states)))
+    d[:, positions[0]] = center[0] + radius * np.cos(th)
+    d[:, positions[1]] = center[1] + radius * np.sin(th)
+    if k == 3:
+        d[:, positions[2]] = center[2]
+    if velocities[0] is not None:
+        d[:, velocities[0]] = -radius * omega * np.sin(th)
+    if velocities[1] is not None:
+        d[:, velocities[1]] = radius * omega * np.cos(th)
     return d

@@ -1,13 +1,29 @@
-"""Closed-loop Monte Carlo of the LQG tracker under GPS denial of service (paper V-C).
+"""Closed-loop Monte Carlo of the LQG tracker under jamming (paper V-C; issue 11's general
+scenario).
 
 Pure numerics: arrays in, arrays out (no files, no configuration parsing).
 
-Per run: the plant (linear, eq. 1, or the nonlinear rigid body of eqs. 25-26), the
-sensor chain r_k of eq. (5) (:func:`chain.sample_modes`), measurements y = C x + R_r^{1/2} v
-in the measuring modes 1 (GPS, R_1 = V1) and m (camera, R_m = V2) only, the time-varying
-Kalman filter of eqs. (17)-(19) that knows r_k (a jammed GPS or a waiting camera is a
-missing measurement, C_r = 0 exactly), and the tracker of eq. (15) with the feed-forward
-of eq. (11) (:mod:`control`).
+Per run: the plant (linear, eq. 1, for any :class:`scenario.Plant`, or the nonlinear rigid
+body of eqs. 25-26 for the quadrotor), the sensor-selection chain and the jam sequence
+(:func:`chain.sample_phases`, :func:`chain.sample_jam`), the measurements of each step's
+*pattern* (below), the time-varying Kalman filter of eqs. (17)-(19) that knows the pattern
+(a missing measurement is C_r = 0 exactly), and the tracker of eq. (15) with the
+feed-forward of eq. (11) (:mod:`control`).
+
+Sensors and modes
+-----------------
+The selectable sensors S1..SN (:attr:`scenario.System.selectable`) have waits w_i (S2's is
+the ``wait`` argument, the paper's D): while S_i is in use it spends phases 0..w_i and
+measures at phase w_i only; then the switching matrix P (N, N) picks the next sensor
+(choosing S_i again restarts its cycle). The jam state a_k (Bernoulli i.i.d. or the
+bursty two-state chain) evolves at every step whichever sensor is in use. A step measures
+the active sensor's rows if it is at its measuring phase (none if jammed with ``loss``,
+covariance x ``inflation`` if jammed with ``noise``) stacked with every always-on sensor's
+rows (each also affected by the jam per its ``jam``). The step's *mode* r_k (1-based,
+``sensor`` in the results) numbers the phases in order S1 phases 0..w_1, S2 phases
+0..w_2, ...; a phase whose measurement depends on the jam state gets two numbers (clear,
+then jammed). For the paper (GPS: wait 0, jam loss; camera: wait D, unjammed) this is
+exactly eq. (5)'s numbering: 1 = GPS, 2 = GPS jammed, 3..D+3 = camera, D+3 measuring.
 
 Conventions
 -----------
@@ -15,10 +31,13 @@ Conventions
   x^(0) = 0, Pi_0 = X0; u(k) uses x^(k); then y(k) updates it and eq. (17) predicts
   x^(k+1) = A [x^(k) + K_k (y(k) - C_r x^(k))] + B u(k) with Pi_{k+1} of eq. (18).
   trace_cov[k] = tr(Pi_k), the quantity bounded by J_est = tr(Pibar) (eqs. 20-22).
-* The linear state is the deviation from hover at the origin, which is the full state
-  (hover is 0 except the thrust). The nonlinear plant gets T = m g + u_T and the torques
-  u_tau, held over a sample and integrated by fixed-step RK4 (``NONLINEAR_SUBSTEPS``
-  substeps); the process noise w(k) is added at the sample instants, as in eq. (1).
+* The circle is tracked on the reference states (default x, y, z); a state named
+  ``v<name>`` (vx for x) follows the circle's velocity; ``position`` holds the reference
+  states. The quadrotor's linear state is the deviation from hover at the origin, which is
+  the full state (hover is 0 except the thrust). The nonlinear plant gets T = m g + u_T
+  and the torques u_tau, held over a sample and integrated by fixed-step RK4
+  (``NONLINEAR_SUBSTEPS`` substeps); the process noise w(k) is added at the sample
+  instants, as in eq. (1).
 * Feed-forward: Lemma 4.2 is an infinite-horizon law and the reference is known, so
   q_k of eq. (11) is computed on the reference extended beyond the end of the run until
   the closed loop A Z has forgotten the truncation q_{N+1} = 0 (rho(AZ)^extra < 1e-13),
@@ -30,25 +49,29 @@ Common random numbers and reproducibility
 -----------------------------------------
 Run i uses only ``np.random.default_rng(SeedSequence(seed).spawn(runs)[i])`` and draws,
 in this order: z0 (n) standard normal (x0 = X0^{1/2} z0), attack uniforms (steps)
-(a_k = u < alpha), switch uniforms (steps) (for :func:`chain.sample_modes`), process noise
-(steps, n) standard normal (w = W^{1/2} z), measurement noise (steps, b) standard normal
-(v = R_r^{1/2} z, drawn for every step whether or not it is used). Every policy of a call
-sees the same draws. Runs are processed in fixed chunks of ``CHUNK_RUNS``; every array
-operation acts on each run separately (stacked matmul, einsum, batched solves; never a
-2-D BLAS product whose rounding depends on the number of rows), so the results do not
-depend on ``n_jobs`` (bit for bit) nor on the chunking.
+(driving a_k), switch uniforms (steps) (the sensor switches), process noise (steps, n)
+standard normal (w = W^{1/2} z), measurement noise (steps, b_max) standard normal, drawn
+for every step whether or not it is used. Measurement noise columns: 0..b_sel-1 serve the
+active selectable sensor (its first b_i rows; b_sel = the largest b_i), then each
+always-on sensor in list order at a fixed offset; a step's noise is R_r^{1/2} applied to
+the columns of its rows, so every policy sees the same draws. Runs are processed in fixed
+chunks of ``CHUNK_RUNS``; every array operation acts on each run separately (stacked
+matmul, einsum, batched solves; never a 2-D BLAS product whose rounding depends on the
+number of rows), so the results do not depend on ``n_jobs`` (bit for bit) nor on the
+chunking.
 """
 from __future__ import annotations
 
 import math
 import os
-from dataclasses import dataclass, field
-from typing import Callable
+from dataclasses import dataclass
+from typing import Callable, Mapping
 
 import numpy as np
 
 from . import bound, chain, control
 from .model import QuadrotorParams
+from .scenario import Plant, Sensor, System
 
 #: Runs per work unit (a joblib task); fixed so the partition never depends on n_jobs.
 CHUNK_RUNS = 125
@@ -57,6 +80,8 @@ NONLINEAR_SUBSTEPS = 4
 #: The position error statistics "after the transient" start at this time [s].
 SETTLE_TIME = 10.0
 PLANTS = ("linear", "nonlinear")
+#: The quadrotor's circle is tracked on these states by default.
+DEFAULT_REFERENCE_STATES = ("x", "y", "z")
 
 
 # --------------------------------------------------------------------------- inputs
@@ -66,50 +91,74 @@ PLANTS = ("linear", "nonlinear")
 class SimulationInputs:
     """Everything numeric a simulation needs.
 
-    A (n, n), B (n, l): discrete plant (eq. 1); C (b, n): output matrix; W (n, n) > 0:
-    process noise; V1, V2 (b, b) > 0: GPS and camera noise covariances (R_1, R_m);
-    X0 (n, n) >= 0: initial covariance; Q (n, n) > 0, R (l, l) > 0: the weights of eq. (7);
-    params: the quadrotor (for the nonlinear plant); center (3,), radius [m], period [s]:
-    the circular reference; duration [s], sample_time [s].
+    plant: x+ = A x + B u + w (eq. 1), A (n, n), B (n, l), its sample time and state
+    names (and the quadrotor's parameters for the nonlinear plant); system: A, W (n, n) > 0,
+    the sensors and the attacker (eqs. 2-6); X0 (n, n) >= 0: initial covariance;
+    Q (n, n) > 0, R (l, l) > 0: the weights of eq. (7); reference_states: the 2 or 3 states
+    the circle is flown on; center (as many coordinates), radius [m], period [s]: the
+    circular reference; duration [s].
     """
 
-    A: np.ndarray
-    B: np.ndarray
-    C: np.ndarray
-    W: np.ndarray
-    V1: np.ndarray
-    V2: np.ndarray
+    plant: Plant
+    system: System
     X0: np.ndarray
     Q: np.ndarray
     R: np.ndarray
-    params: QuadrotorParams = field(default_factory=QuadrotorParams)
-    center: tuple[float, float, float] = (0.0, 0.0, 30.0)
+    reference_states: tuple[str, ...] = DEFAULT_REFERENCE_STATES
+    center: tuple[float, ...] = (0.0, 0.0, 30.0)
     radius: float = 30.0
     period: float = 60.0
     duration: float = 60.0
-    sample_time: float = 0.1
 
     def __post_init__(self) -> None:
-        for name in ("A", "B", "C", "W", "V1", "V2", "X0", "Q", "R"):
+        for name in ("X0", "Q", "R"):
             arr = np.array(getattr(self, name), dtype=float)
             arr.setflags(write=False)
             object.__setattr__(self, name, arr)
-        object.__setattr__(self, "center", tuple(float(c) for c in self.center))
-        n, l, b = self.A.shape[0], self.B.shape[1], self.C.shape[0]
-        expect = {"A": (n, n), "B": (n, l), "C": (b, n), "W": (n, n), "V1": (b, b),
-                  "V2": (b, b), "X0": (n, n), "Q": (n, n), "R": (l, l)}
-        for name, shape in expect.items():
+        states = tuple(str(s) for s in self.reference_states)
+        object.__setattr__(self, "reference_states", states)
+        n, l = self.plant.a.shape[0], self.plant.b.shape[1]
+        if self.system.a.shape != (n, n) or not np.array_equal(self.system.a, self.plant.a):
+            raise ValueError("the system's A must be the plant's A")
+        for name, shape in {"X0": (n, n), "Q": (n, n), "R": (l, l)}.items():
             if getattr(self, name).shape != shape:
                 raise ValueError(f"{name} has shape {getattr(self, name).shape}, expected {shape}")
-        if len(self.center) != 3:
-            raise ValueError("center must have 3 coordinates")
-        if not (self.duration > 0 and self.sample_time > 0 and self.period > 0):
+        unknown = [s for s in states if s not in self.plant.states]
+        if unknown or len(set(states)) != len(states) or len(states) not in (2, 3):
+            raise ValueError(f"reference states {list(states)}: need 2 or 3 distinct names of "
+                             f"the plant's states {list(self.plant.states)}")
+        center = tuple(float(c) for c in self.center)
+        if len(center) < len(states):
+            raise ValueError(f"center needs {len(states)} coordinates, got {len(center)}")
+        object.__setattr__(self, "center", center[:len(states)])
+        if not (self.duration > 0 and self.plant.sample_time > 0 and self.period > 0):
             raise ValueError("duration, sample_time and period must be positive")
-        if n < 3:
-            raise ValueError("the state must start with the 3 positions")
-        if abs(self.sample_time - self.params.sample_time) > 1e-12 * self.sample_time:
+        params = self.plant.quadrotor
+        if params is not None and abs(self.sample_time - params.sample_time) > 1e-12 * self.sample_time:
             raise ValueError(f"sample_time {self.sample_time} differs from the model's "
-                             f"{self.params.sample_time} (A, B are discretised at the latter)")
+                             f"{params.sample_time} (A, B are discretised at the latter)")
+
+    # ---- views
+    @property
+    def A(self) -> np.ndarray:  # noqa: N802 (the paper's names)
+        return self.plant.a
+
+    @property
+    def B(self) -> np.ndarray:  # noqa: N802
+        return self.plant.b
+
+    @property
+    def W(self) -> np.ndarray:  # noqa: N802
+        return self.system.w
+
+    @property
+    def sample_time(self) -> float:
+        return float(self.plant.sample_time)
+
+    @property
+    def params(self) -> QuadrotorParams | None:
+        """The quadrotor (for the nonlinear plant), or None for a generic plant."""
+        return self.plant.quadrotor
 
     @property
     def steps(self) -> int:
@@ -117,44 +166,214 @@ class SimulationInputs:
         return int(round(self.duration / self.sample_time))
 
     @property
-    def problem(self) -> bound.EstimationProblem:
-        """The estimation side (A, W, C, V1, V2) for the bound of eq. (22)."""
-        return bound.EstimationProblem(self.A, self.W, self.C, self.V1, self.V2)
+    def position_index(self) -> tuple[int, ...]:
+        """Indices of the reference states (the circle's coordinates)."""
+        return tuple(self.plant.states.index(s) for s in self.reference_states)
+
+    @property
+    def velocity_index(self) -> tuple[int | None, ...]:
+        """Index of the state ``v<name>`` of each reference state, or None."""
+        names = self.plant.states
+        return tuple(names.index("v" + s) if "v" + s in names else None
+                     for s in self.reference_states)
+
+    @property
+    def problem(self) -> bound.EstimationProblem | None:
+        """The paper-structured estimation side (A, W, C, V1, V2) for the bound's fast
+        path, or None if the system is not of the paper's structure."""
+        mats = self.system.paper_matrices()
+        return None if mats is None else bound.EstimationProblem(*mats)
+
+    # ---- constructors
+    @classmethod
+    def from_matrices(cls, A, B, C, W, V1, V2, X0, Q, R,  # noqa: N803
+                      params: QuadrotorParams | None = None, sample_time: float = 0.1,
+                      states: tuple[str, ...] | None = None, **kw) -> "SimulationInputs":
+        """The paper's structure (GPS jammed with loss, camera, both reading C) on the
+        quadrotor (``params``, default :class:`QuadrotorParams`) if A is 12 x 12 and no
+        ``states`` are given, else on a generic plant with ``states`` (x1..xn)."""
+        a = np.asarray(A, dtype=float)
+        n = a.shape[0]
+        if states is None and n == 12:
+            from .model import STATE_NAMES
+
+            params = params or QuadrotorParams()
+            plant = Plant(a, B, sample_time, STATE_NAMES, quadrotor=params)
+        else:
+            names = tuple(states) if states is not None else tuple(f"x{i + 1}" for i in range(n))
+            plant = Plant(a, B, sample_time, names, quadrotor=params)
+        return cls(plant, System.paper(a, W, C, V1, V2), X0, Q, R, **kw)
 
     @classmethod
     def from_scenario(cls, scenario) -> "SimulationInputs":
-        """Build from a ``Scenario``: ``scenario.matrices()`` (keys A, B, C, W, V1, V2, X0),
-        ``scenario.model.params()`` and ``scenario.simulation`` (center, radius, period,
-        duration, Q, R). The sample time is the model's (the one A, B are discretised at)."""
+        """Build from a ``Scenario``: its plant and system (``scenario.plant()``,
+        ``scenario.system()``), X0 (``scenario.matrices()["X0"]``) and
+        ``scenario.simulation`` (center, radius, period, duration, Q, R, states)."""
         mats = scenario.matrices()
-        params = scenario.model.params()
         sim = scenario.simulation
-        return cls(A=mats["A"], B=mats["B"], C=mats["C"], W=mats["W"], V1=mats["V1"],
-                   V2=mats["V2"], X0=mats["X0"], Q=np.asarray(sim.Q), R=np.asarray(sim.R),
-                   params=params, center=tuple(sim.center), radius=float(sim.radius),
-                   period=float(sim.period), duration=float(sim.duration),
-                   sample_time=float(params.sample_time))
+        if callable(getattr(scenario, "plant", None)):
+            plant = scenario.plant()
+            system = scenario.system()
+        else:  # a scenario without the general keys (before issue 11's config)
+            from .model import STATE_NAMES
+
+            params = scenario.model.params()
+            plant = Plant(mats["A"], mats["B"], params.sample_time, STATE_NAMES, quadrotor=params)
+            system = System.paper(mats["A"], mats["W"], mats["C"], mats["V1"], mats["V2"])
+        states = tuple(getattr(sim, "states", DEFAULT_REFERENCE_STATES))
+        return cls(plant, system, mats["X0"], np.asarray(sim.Q), np.asarray(sim.R),
+                   reference_states=states, center=tuple(sim.center), radius=float(sim.radius),
+                   period=float(sim.period), duration=float(sim.duration))
+
+
+@dataclass(frozen=True, eq=False)
+class Pattern:
+    """One mode's measurement: stacked C_r (b_r, n), R_r (b_r, b_r), F_r with
+    F_r F_r' = R_r, and the columns of the noise draws its rows use (None: all)."""
+
+    c: np.ndarray
+    r: np.ndarray
+    f: np.ndarray
+    columns: np.ndarray | None
+
+
+@dataclass(frozen=True, eq=False)
+class SensorLayout:
+    """The modes of a system for one wait: ``code[s][phase, a]`` is the 1-based mode of
+    selectable sensor s at ``phase`` with jam state a; ``patterns[r]`` the measurement of
+    mode r (only modes that measure something); ``n_modes``; ``b_max`` noise columns."""
+
+    waits: tuple[int, ...]
+    code: tuple[np.ndarray, ...]
+    patterns: dict
+    n_modes: int
+    b_max: int
+
+    @classmethod
+    def build(cls, system: System, wait: int) -> "SensorLayout":
+        waits = system.waits(wait)
+        sel = [system.sensors[i] for i in system.selectable]
+        always = [system.sensors[i] for i in system.always_on]
+        b_sel = max(s.rows for s in sel)
+        offsets, off = [], b_sel
+        for s in always:
+            offsets.append(off)
+            off += s.rows
+        b_max = off
+        inflation = float(system.attack.inflation)
+
+        def rows(sensor: Sensor, jammed: bool, first: int):
+            if jammed and sensor.jam == "loss":
+                return None
+            r = sensor.noise * inflation if (jammed and sensor.jam == "noise") else sensor.noise
+            return sensor.c, r, np.arange(first, first + sensor.rows)
+
+        def pattern(s: int, measuring: bool, jammed: bool):
+            parts = []
+            if measuring:
+                parts.append(rows(sel[s], jammed, 0))
+            parts += [rows(a, jammed, o) for a, o in zip(always, offsets)]
+            parts = [p for p in parts if p is not None]
+            if not parts:
+                return None
+            c = np.vstack([p[0] for p in parts])
+            r = _block_diag([p[1] for p in parts])
+            cols = np.concatenate([p[2] for p in parts])
+            full = cols.size == b_max and np.array_equal(cols, np.arange(b_max))
+            return Pattern(c, r, _factor(r), None if full else cols)
+
+        codes, patterns, nxt = [], {}, 1
+        jam_always = any(a.jam != "none" for a in always)
+        for s, w in enumerate(waits):
+            table = np.empty((w + 1, 2), dtype=np.int64)
+            for ph in range(w + 1):
+                measuring = ph == w
+                jam_matters = jam_always or (measuring and sel[s].jam != "none")
+                for a in ((False, True) if jam_matters else (False,)):
+                    pat = pattern(s, measuring, a)
+                    if pat is not None:
+                        patterns[nxt] = pat
+                    table[ph, int(a)] = nxt
+                    nxt += 1
+                if not jam_matters:
+                    table[ph, 1] = table[ph, 0]
+            codes.append(table)
+        return cls(tuple(waits), tuple(codes), patterns, nxt - 1, b_max)
+
+    def modes(self, sensor: np.ndarray, phase: np.ndarray, jam: np.ndarray) -> np.ndarray:
+        """Mode paths r (runs, K), 1-based, from sensor (0-based), phase, jam paths."""
+        out = np.empty(sensor.shape, dtype=np.int64)
+        a = jam.astype(np.int64)
+        for s, table in enumerate(self.code):
+            on = sensor == s
+            out[on] = table[phase[on], a[on]]
+        return out
+
+
+def _block_diag(blocks) -> np.ndarray:
+    if len(blocks) == 1:
+        return np.array(blocks[0], dtype=float)
+    import scipy.linalg
+
+    return scipy.linalg.block_diag(*blocks)
+
+
+def as_policy(policy, n_sensors: int) -> np.ndarray:
+    """A switching matrix P (N, N) from a matrix or, for N = 2, a (p, q) pair
+    (P = [[1 - p, p], [q, 1 - q]], eq. 5). Checks entries in [0, 1], rows summing to 1
+    and a unique closed class (else the stationary law is not unique, e.g. p = q = 0)."""
+    arr = np.asarray(policy, dtype=float)
+    if arr.shape == (2,):
+        if n_sensors != 2:
+            raise ValueError(f"a (p, q) policy needs 2 selectable sensors, the system has {n_sensors}")
+        p, q = float(arr[0]), float(arr[1])
+        if not (0 <= p <= 1 and 0 <= q <= 1) or p + q == 0:
+            raise ValueError(f"need 0 <= p, q <= 1 and p + q > 0, got ({p}, {q})")
+        return np.array([[1.0 - p, p], [q, 1.0 - q]])
+    if arr.shape != (n_sensors, n_sensors):
+        raise ValueError(f"policy must be {n_sensors} x {n_sensors}, got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)) or arr.min() < 0 or arr.max() > 1:
+        raise ValueError("policy entries must be in [0, 1]")
+    if np.max(np.abs(arr.sum(axis=1) - 1.0)) > 1e-9:
+        raise ValueError(f"policy rows must sum to 1, got {arr.sum(axis=1)}")
+    if _closed_classes(arr > 0) != 1:
+        raise ValueError("policy has more than one closed class of sensors: no unique "
+                         "stationary distribution")
+    return arr.copy()
+
+
+def _closed_classes(edges: np.ndarray) -> int:
+    """Number of closed communicating classes of the graph ``edges`` (N, N) bool."""
+    n = edges.shape[0]
+    reach = edges | np.eye(n, dtype=bool)
+    for _ in range(n):
+        reach = reach | ((reach.astype(int) @ reach.astype(int)) > 0)
+    classes = {tuple(np.flatnonzero(reach[i] & reach[:, i])) for i in range(n)}
+    return sum(1 for c in classes if not np.any(reach[list(c)][:, [j for j in range(n) if j not in c]]))
 
 
 @dataclass(frozen=True, eq=False)
 class PolicyResult:
     """One policy's Monte Carlo. Arrays over runs; k = 0..steps for states, 0..steps-1
-    for the chain. ``J_bound`` = J_est(p, q) of eq. (22) (+inf if the bound diverges)."""
+    for the chain. ``J_bound`` = J_est of eq. (22) for this policy (+inf if the bound
+    diverges, NaN if it is not available for this system). ``policy`` the switching
+    matrix P (N, N); p = P[0, 1], q = P[1, 0] for N = 2 (else NaN)."""
 
     p: float
     q: float
     J_bound: float
-    position: np.ndarray   # (runs, steps+1, 3)
+    position: np.ndarray   # (runs, steps+1, n_ref) the reference states
     error: np.ndarray      # (runs, steps+1) ||position - reference position||
     trace_cov: np.ndarray  # (runs, steps+1) tr(Pi_k), eq. (18)
-    sensor: np.ndarray     # (runs, steps) int8, chain state r_k (1-based)
+    sensor: np.ndarray     # (runs, steps) int8, the mode r_k (1-based; see module doc)
     attack: np.ndarray     # (runs, steps) bool, a_k
     cost: np.ndarray       # (runs,) eq. (7) for one run
+    policy: np.ndarray | None = None
 
 
 @dataclass(frozen=True, eq=False)
 class SimulationResult:
-    """time (steps+1,) [s]; reference (steps+1, 3) positions d_k; policies by name."""
+    """time (steps+1,) [s]; reference (steps+1, n_ref) positions d_k; policies by name."""
 
     time: np.ndarray
     reference: np.ndarray
@@ -185,14 +404,16 @@ class Draws:
     u_attack: np.ndarray  # (runs, steps)
     u_switch: np.ndarray  # (runs, steps)
     zw: np.ndarray      # (runs, steps, n)
-    zv: np.ndarray      # (runs, steps, b)
+    zv: np.ndarray      # (runs, steps, b_max)
 
-    def attack(self, alpha: float) -> np.ndarray:
-        return self.u_attack < alpha
+    def attack(self, alpha: float, memory: float = 0.0) -> np.ndarray:
+        """The jam sequence a_k (runs, steps): :func:`chain.sample_jam`."""
+        return chain.sample_jam(self.u_attack, alpha, memory)
 
 
 def draw_runs(seed: int, runs: int, indices, n: int, b: int, steps: int) -> Draws:
-    """The draws of runs ``indices`` (of ``runs``) from their own spawned generators."""
+    """The draws of runs ``indices`` (of ``runs``) from their own spawned generators;
+    ``b`` is the number of measurement-noise columns (:attr:`SensorLayout.b_max`)."""
     children = np.random.SeedSequence(seed).spawn(runs)
     z0, ua, us, zw, zv = [], [], [], [], []
     for i in indices:
@@ -205,6 +426,20 @@ def draw_runs(seed: int, runs: int, indices, n: int, b: int, steps: int) -> Draw
     return Draws(np.array(z0).reshape(-1, n), np.array(ua).reshape(-1, steps),
                  np.array(us).reshape(-1, steps), np.array(zw).reshape(-1, steps, n),
                  np.array(zv).reshape(-1, steps, b))
+
+
+def sample_modes(inputs: SimulationInputs, layout: SensorLayout, policy: np.ndarray,
+                 alpha: float, draws: Draws) -> tuple[np.ndarray, np.ndarray]:
+    """(modes r (runs, steps) 1-based, jam a (runs, steps) bool) of one policy P (N, N)
+    on ``draws``: the jam chain from the attack uniforms, the phases from the switch
+    uniforms (common random numbers: the jam path is the same for every policy)."""
+    jam = draws.attack(alpha, inputs.system.attack.memory)
+    sensor, phase = chain.sample_phases(policy, layout.waits, draws.u_switch)
+    return layout.modes(sensor, phase, jam), jam
+
+
+def _mode_dtype(n_modes: int):
+    return np.int8 if n_modes < 127 else np.int16
 
 
 @dataclass(frozen=True, eq=False)
@@ -227,8 +462,9 @@ class Tracker:
         steps = inputs.steps
         rho = float(np.max(np.abs(np.linalg.eigvals(a @ z))))
         extra = 0 if rho == 0 else int(min(20_000, math.ceil(math.log(1e-13) / math.log(min(rho, 1 - 1e-12)))))
-        d_ext = control.circle_reference(inputs.center, inputs.radius, inputs.period,
-                                         inputs.sample_time, steps + extra)
+        d_ext = control.circle_on_states(inputs.center, inputs.radius, inputs.period,
+                                         inputs.sample_time, steps + extra, a.shape[0],
+                                         inputs.position_index, inputs.velocity_index)
         q_ext = control.feedforward(a, s, z, d_ext)
         d, qff = d_ext[:steps + 2], q_ext[:steps + 2]
         k_gain, g = control.tracking_gains(a, b, s, ell)
@@ -295,73 +531,94 @@ def _quad(x: np.ndarray, m: np.ndarray) -> np.ndarray:
     return np.einsum("ij,jk,ik->i", x, m, x)
 
 
+def paper_layout(c: np.ndarray, v1: np.ndarray, v2: np.ndarray, wait: int) -> SensorLayout:
+    """The layout of the paper's two sensors (GPS: jam loss, camera with wait D, one C)."""
+    a = np.zeros((c.shape[1], c.shape[1]))
+    return SensorLayout.build(System.paper(a, np.eye(c.shape[1]), c, v1, v2), wait)
+
+
 def kalman_covariances(a: np.ndarray, w: np.ndarray, c: np.ndarray, v1: np.ndarray,
                        v2: np.ndarray, x0: np.ndarray, modes: np.ndarray,
                        wait: int) -> np.ndarray:
-    """tr(Pi_k), k = 0..K, of eqs. (18)-(19) for mode paths ``modes`` (runs, K), 1-based.
+    """tr(Pi_k), k = 0..K, of eqs. (18)-(19) for paper mode paths ``modes`` (runs, K),
+    1-based (eq. 5's numbering). Returns (runs, K+1). See :func:`filter_covariances`."""
+    return filter_covariances(a, w, x0, modes, paper_layout(c, v1, v2, wait))
 
-    Vectorised over runs (the recursion depends on the modes only). Returns (runs, K+1).
-    """
+
+def filter_covariances(a: np.ndarray, w: np.ndarray, x0: np.ndarray, modes: np.ndarray,
+                       layout: SensorLayout) -> np.ndarray:
+    """tr(Pi_k), k = 0..K, of eqs. (18)-(19) for mode paths ``modes`` (runs, K) of
+    ``layout``. Vectorised over runs (the recursion depends on the modes only)."""
     runs, steps = modes.shape
     out = np.empty((runs, steps + 1))
     pi = np.broadcast_to(x0, (runs,) + x0.shape).copy()
     out[:, 0] = np.trace(pi, axis1=1, axis2=2)
-    m = chain.n_modes(wait)
     for k in range(steps):
-        pi, _ = _covariance_step(pi, modes[:, k], m, a, w, c, v1, v2)
+        pi, _ = _covariance_step(pi, modes[:, k], layout.patterns, a, w)
         out[:, k + 1] = np.trace(pi, axis1=1, axis2=2)
     return out
 
 
-def _covariance_step(pi, r, m, a, w, c, v1, v2):
-    """Pi_{k+1} of eq. (18) for all runs, and the Kalman gains G = Lt^-1 C Pi (so K_k = G')
-    of the measuring runs: returns (Pi_next, [(mode, idx, G), ...]) by measuring mode."""
+def _covariance_step(pi, r, patterns, a, w):
+    """Pi_{k+1} of eq. (18) for all runs, and the Kalman gains G = Lt^-1 C_r Pi (so
+    K_k = G') of the measuring runs: returns (Pi_next, [(pattern, idx, G), ...]) by mode."""
     filt = pi.copy()
     gains = []
-    for mode, rr in ((1, v1), (m, v2)):
+    for mode, pat in patterns.items():
         idx = np.flatnonzero(r == mode)
         if idx.size == 0:
             continue
         p_ = pi[idx]
-        cp = c @ p_                                   # C Pi       (k, b, n)
-        lt = cp @ c.T + rr                            # eq. (19)  C Pi C' + R_r
+        cp = pat.c @ p_                               # C Pi       (k, b, n)
+        lt = cp @ pat.c.T + pat.r                     # eq. (19)  C Pi C' + R_r
         g = np.linalg.solve(lt, cp)                   # Lt^-1 C Pi = K_k'
         filt[idx] = p_ - np.swapaxes(cp, 1, 2) @ g    # Pi - Pi C' Lt^-1 C Pi
-        gains.append((mode, idx, g))
+        gains.append((pat, idx, g))
     nxt = a @ filt @ a.T + w                          # eq. (18)
     return 0.5 * (nxt + np.swapaxes(nxt, 1, 2)), gains
 
 
-def simulate_batch(inputs: SimulationInputs, tracker: Tracker, p: float, q: float,
-                   alpha: float, wait: int, draws: Draws, plant: str = "linear") -> dict:
-    """One policy on the runs of ``draws``, vectorised over runs. Returns a dict of the
-    PolicyResult arrays (position, error, trace_cov, sensor, attack, cost)."""
-    a, b, c = inputs.A, inputs.B, inputs.C
+def _check_plant(inputs: SimulationInputs, plant: str) -> None:
+    if plant not in PLANTS:
+        raise ValueError(f"plant must be one of {PLANTS}, got {plant!r}")
+    if plant == "nonlinear" and inputs.params is None:
+        raise ValueError("the nonlinear plant exists only for the quadrotor (eqs. 25-26); "
+                         "this scenario's plant is a linear model: use plant 'linear'")
+
+
+def simulate_batch(inputs: SimulationInputs, tracker: Tracker, policy, alpha: float,
+                   wait: int, draws: Draws, plant: str = "linear",
+                   layout: SensorLayout | None = None) -> dict:
+    """One policy (P (N, N), or (p, q) for N = 2) on the runs of ``draws``, vectorised
+    over runs. Returns a dict of the PolicyResult arrays (position, error, trace_cov,
+    sensor, attack, cost)."""
+    _check_plant(inputs, plant)
+    layout = layout or SensorLayout.build(inputs.system, wait)
+    policy = as_policy(policy, inputs.system.n_selectable)
+    a, b = inputs.A, inputs.B
     steps = inputs.steps
     runs, n = draws.z0.shape
-    m = chain.n_modes(wait)
-    attack = draws.attack(alpha)
-    modes = chain.sample_modes(p, q, wait, attack, draws.u_switch)
-    fw, f1, f2 = _factor(inputs.W), _factor(inputs.V1), _factor(inputs.V2)
+    pos = list(inputs.position_index)
+    modes, attack = sample_modes(inputs, layout, policy, alpha, draws)
+    fw = _factor(inputs.W)
     x = _rowmul(draws.z0, _factor(inputs.X0))
     xhat = np.zeros((runs, n))
     pi = np.broadcast_to(inputs.X0, (runs, n, n)).copy()
-    position = np.empty((runs, steps + 1, 3))
+    position = np.empty((runs, steps + 1, len(pos)))
     trace_cov = np.empty((runs, steps + 1))
     cost = np.zeros(runs)
     d = tracker.d
     for k in range(steps):
-        position[:, k] = x[:, :3]
+        position[:, k] = x[:, pos]
         trace_cov[:, k] = np.trace(pi, axis1=1, axis2=2)
         u = tracker.ff[k] - _rowmul(xhat, tracker.K)              # eq. (15)
         cost += _quad(x - d[k], inputs.Q) + _quad(u, inputs.R)
-        pi_next, gains = _covariance_step(pi, modes[:, k], m, a, inputs.W, c,
-                                          inputs.V1, inputs.V2)
+        pi_next, gains = _covariance_step(pi, modes[:, k], layout.patterns, a, inputs.W)
         xf = xhat.copy()
-        for mode, idx, g in gains:
-            f = f1 if mode == 1 else f2
-            y = _rowmul(x[idx], c) + _rowmul(draws.zv[idx, k], f)
-            innov = y - _rowmul(xhat[idx], c)
+        for pat, idx, g in gains:
+            zv = draws.zv[idx, k] if pat.columns is None else draws.zv[idx, k][:, pat.columns]
+            y = _rowmul(x[idx], pat.c) + _rowmul(zv, pat.f)
+            innov = y - _rowmul(xhat[idx], pat.c)
             xf[idx] = xhat[idx] + np.einsum("bji,bj->bi", g, innov)  # x^ + K_k (y - C x^)
         xhat = _rowmul(xf, a) + _rowmul(u, b)                      # eq. (17)
         pi = pi_next
@@ -371,47 +628,91 @@ def simulate_batch(inputs: SimulationInputs, tracker: Tracker, p: float, q: floa
         else:  # a run that tumbles becomes NaN and is counted by summarize()
             with np.errstate(over="ignore", invalid="ignore"):
                 x = nonlinear_step(x, u, inputs.params, inputs.sample_time) + noise
-    position[:, steps] = x[:, :3]
+    position[:, steps] = x[:, pos]
     trace_cov[:, steps] = np.trace(pi, axis1=1, axis2=2)
-    error = np.linalg.norm(position - d[None, :steps + 1, :3], axis=2)
+    error = np.linalg.norm(position - d[None, :steps + 1, pos], axis=2)
     return dict(position=position, error=error, trace_cov=trace_cov,
-                sensor=modes.astype(np.int8), attack=attack, cost=cost / steps)
+                sensor=modes.astype(_mode_dtype(layout.n_modes)), attack=attack,
+                cost=cost / steps)
 
 
-def simulate_plain(inputs: SimulationInputs, p: float, q: float, alpha: float, wait: int,
+def simulate_plain(inputs: SimulationInputs, policy, alpha: float, wait: int,
                    draws: Draws, plant: str = "linear") -> dict:
     """The same closed loop one run and one step at a time with the textbook formulas
-    (eqs. 15, 17-19 via :func:`control.tracking_input`): the yardstick of
+    (eqs. 15, 17-19 via :func:`control.tracking_input`), its own sampling of the sensor
+    chain and the jam chain (plain loops over the rules of the module docstring) and each
+    mode's stacked C_r, R_r built here from the sensors: the yardstick of
     :func:`simulate_batch` for tests and benchmarks; never used by :func:`run_policies`."""
-    a, b, c = inputs.A, inputs.B, inputs.C
+    _check_plant(inputs, plant)
+    system = inputs.system
+    P = as_policy(policy, system.n_selectable)
+    waits = system.waits(wait)
+    sel = [system.sensors[i] for i in system.selectable]
+    always = [system.sensors[i] for i in system.always_on]
+    b_sel = max(s.rows for s in sel)
+    a, b = inputs.A, inputs.B
     steps = inputs.steps
     runs, n = draws.z0.shape
-    m = chain.n_modes(wait)
+    pos = list(inputs.position_index)
     s, ell, z = control.lqr_steady_state(a, b, inputs.Q, inputs.R)
     tracker = Tracker.build(inputs)  # for the (extended) reference and q only
     d, qff = tracker.d, tracker.qff
-    attack = draws.attack(alpha)
-    modes = chain.sample_modes(p, q, wait, attack, draws.u_switch)
     fw, fx0 = np.linalg.cholesky(inputs.W), _factor(inputs.X0)
-    fr = {1: np.linalg.cholesky(inputs.V1), m: np.linalg.cholesky(inputs.V2)}
-    rr = {1: inputs.V1, m: inputs.V2}
-    out = dict(position=np.empty((runs, steps + 1, 3)), trace_cov=np.empty((runs, steps + 1)),
-               cost=np.zeros(runs))
+    c_mem = system.attack.memory
+    infl = system.attack.inflation
+    layout = SensorLayout.build(system, wait)   # only to number the modes in the output
+    out = dict(position=np.empty((runs, steps + 1, len(pos))),
+               trace_cov=np.empty((runs, steps + 1)), cost=np.zeros(runs),
+               sensor=np.empty((runs, steps), dtype=_mode_dtype(layout.n_modes)),
+               attack=np.empty((runs, steps), dtype=bool))
     for i in range(runs):
         x = fx0 @ draws.z0[i]
         xhat = np.zeros(n)
         pi = inputs.X0.copy()
         total = 0.0
+        cur, ph, jam = 0, 0, False
         for k in range(steps):
-            out["position"][i, k] = x[:3]
+            # the chains: jam every step; the sensor moves after its measuring phase
+            u_a, u_s = draws.u_attack[i, k], draws.u_switch[i, k]
+            if k == 0:
+                jam = u_a < alpha
+            else:
+                jam = u_a < (alpha + c_mem * (1 - alpha) if jam else alpha * (1 - c_mem))
+                if ph == waits[cur]:
+                    acc, nxt = 0.0, cur
+                    for j in range(len(waits)):
+                        if j == cur:
+                            continue
+                        acc += P[cur, j]
+                        if u_s < acc:
+                            nxt = j
+                            break
+                    cur, ph = nxt, 0
+                else:
+                    ph += 1
+            out["attack"][i, k] = jam
+            out["sensor"][i, k] = layout.code[cur][ph, int(jam)]
+            out["position"][i, k] = x[pos]
             out["trace_cov"][i, k] = np.trace(pi)
             u = control.tracking_input(xhat, d[k + 1], qff[k + 1], b, s, ell, a)
             e = x - d[k]
             total += e @ inputs.Q @ e + u @ inputs.R @ u
-            r = int(modes[i, k])
-            if r in rr:
-                y = c @ x + fr[r] @ draws.zv[i, k]
-                lt = c @ pi @ c.T + rr[r]                         # eq. (19)
+            # this step's measurement: stacked rows of the active and always-on sensors
+            cs, rs, vs = [], [], []
+            active = [(sel[cur], 0)] if ph == waits[cur] else []
+            offs = np.cumsum([b_sel] + [t.rows for t in always])
+            for sensor, off in active + list(zip(always, offs)):
+                if jam and sensor.jam == "loss":
+                    continue
+                r_s = sensor.noise * (infl if jam and sensor.jam == "noise" else 1.0)
+                cs.append(sensor.c)
+                rs.append(r_s)
+                vs.append(np.linalg.cholesky(r_s) @ draws.zv[i, k, off:off + sensor.rows])
+            if cs:
+                c = np.vstack(cs)
+                rr = _block_diag(rs)
+                y = c @ x + np.concatenate(vs)
+                lt = c @ pi @ c.T + rr                            # eq. (19)
                 gain = pi @ c.T @ np.linalg.inv(lt)               # K_k
                 xhat_next = a @ (xhat + gain @ (y - c @ xhat)) + b @ u            # eq. (17)
                 pi = a @ pi @ a.T + inputs.W - a @ pi @ c.T @ np.linalg.inv(lt) @ c @ pi @ a.T  # eq. (18)
@@ -425,12 +726,10 @@ def simulate_plain(inputs: SimulationInputs, p: float, q: float, alpha: float, w
             else:
                 x = nonlinear_step(x[None], u[None], inputs.params,
                                    inputs.sample_time)[0] + fw @ draws.zw[i, k]
-        out["position"][i, steps] = x[:3]
+        out["position"][i, steps] = x[pos]
         out["trace_cov"][i, steps] = np.trace(pi)
         out["cost"][i] = total / steps
-    out["error"] = np.linalg.norm(out["position"] - d[None, :steps + 1, :3], axis=2)
-    out["sensor"] = modes.astype(np.int8)
-    out["attack"] = attack
+    out["error"] = np.linalg.norm(out["position"] - d[None, :steps + 1, pos], axis=2)
     return out
 
 
@@ -444,48 +743,70 @@ def _chunk_job(inputs: SimulationInputs, tracker: Tracker, policies: dict, alpha
         from .parallel import quiet_worker
 
         quiet_worker(parent_pid)
-    n, b = inputs.A.shape[0], inputs.C.shape[0]
-    draws = draw_runs(seed, runs, range(lo, hi), n, b, inputs.steps)
-    res = {name: simulate_batch(inputs, tracker, p, q, alpha, wait, draws, plant)
-           for name, (p, q) in policies.items()}
+    layout = SensorLayout.build(inputs.system, wait)
+    draws = draw_runs(seed, runs, range(lo, hi), inputs.A.shape[0], layout.b_max, inputs.steps)
+    res = {name: simulate_batch(inputs, tracker, pol, alpha, wait, draws, plant, layout)
+           for name, pol in policies.items()}
     return lo, hi, res
 
 
-def run_policies(inputs: SimulationInputs, policies: dict[str, tuple[float, float]],
+def policy_bounds(inputs: SimulationInputs, policies: np.ndarray, alpha: float,
+                  wait: int) -> np.ndarray:
+    """J_est (eq. 22) of each switching matrix of ``policies`` (K, N, N): the paper's fast
+    path for a paper-structured system, else the general bound if available."""
+    policies = np.asarray(policies, dtype=float)
+    problem = inputs.problem
+    if problem is not None:
+        return bound.j_est_points(problem, wait, alpha, policies[:, 0, 1], policies[:, 1, 0])
+    general = getattr(bound, "j_est_policies", None)
+    if general is not None:
+        return np.asarray(general(inputs.system, policies, alpha=alpha, wait=wait), dtype=float)
+    # TODO(issue 11): the general bound (bound.j_est_policies, the lead's work) is not in
+    # this tree yet; until it lands a non-paper system reports J_bound = NaN.
+    return np.full(policies.shape[0], np.nan)
+
+
+def run_policies(inputs: SimulationInputs, policies: Mapping[str, object],
                  alpha: float, wait: int, runs: int, seed: int, plant: str = "linear",
                  n_jobs: int = 1, progress: Callable[[int], None] | None = None,
                  chunk_runs: int = CHUNK_RUNS) -> SimulationResult:
-    """Monte Carlo of every policy {name: (p, q)} on the same ``runs`` runs.
+    """Monte Carlo of every policy {name: P (N, N) or (p, q)} on the same ``runs`` runs.
 
-    alpha: attack probability; wait: D; plant: "linear" (eq. 1) or "nonlinear"
-    (eqs. 25-26); n_jobs: joblib workers over chunks of ``chunk_runs`` runs (results do
-    not depend on it); progress: called in this process as progress(k) each time k more
-    runs (all policies) are done, k summing to ``runs``.
+    alpha: stationary jam probability; wait: S2's wait (the paper's D); plant: "linear"
+    (eq. 1) or "nonlinear" (eqs. 25-26, the quadrotor only); n_jobs: joblib workers over
+    chunks of ``chunk_runs`` runs (results do not depend on it); progress: called in this
+    process as progress(k) each time k more runs (all policies) are done, k summing to
+    ``runs``.
     """
-    if plant not in PLANTS:
-        raise ValueError(f"plant must be one of {PLANTS}, got {plant!r}")
+    _check_plant(inputs, plant)
     if runs < 1:
         raise ValueError("runs must be >= 1")
     if not policies:
         raise ValueError("no policies given")
-    for name, (p, q) in policies.items():
-        if not (0 <= p <= 1 and 0 <= q <= 1) or p + q == 0:
-            raise ValueError(f"policy {name!r}: need 0 <= p, q <= 1 and p + q > 0, got ({p}, {q})")
+    n_sel = inputs.system.n_selectable
+    mats = {}
+    for name, pol in policies.items():
+        try:
+            mats[str(name)] = as_policy(pol, n_sel)
+        except ValueError as exc:
+            raise ValueError(f"policy {name!r}: {exc}") from None
     if not 0 <= alpha <= 1:
         raise ValueError(f"alpha must be in [0, 1], got {alpha}")
     wait = int(wait)
     if wait < 0:
         raise ValueError("wait must be >= 0")
-    policies = {str(k): (float(v[0]), float(v[1])) for k, v in policies.items()}
     steps = inputs.steps
     tracker = Tracker.build(inputs)
-    out = {name: dict(position=np.empty((runs, steps + 1, 3)), error=np.empty((runs, steps + 1)),
+    layout = SensorLayout.build(inputs.system, wait)
+    n_ref = len(inputs.reference_states)
+    out = {name: dict(position=np.empty((runs, steps + 1, n_ref)),
+                      error=np.empty((runs, steps + 1)),
                       trace_cov=np.empty((runs, steps + 1)),
-                      sensor=np.empty((runs, steps), np.int8),
+                      sensor=np.empty((runs, steps), _mode_dtype(layout.n_modes)),
                       attack=np.empty((runs, steps), bool), cost=np.empty(runs))
-           for name in policies}
+           for name in mats}
     bounds = [(lo, min(lo + chunk_runs, runs)) for lo in range(0, runs, chunk_runs)]
-    args = (inputs, tracker, policies, float(alpha), wait, int(seed), runs)
+    args = (inputs, tracker, mats, float(alpha), wait, int(seed), runs)
     from .parallel import run_in_process
 
     if run_in_process(n_jobs, len(bounds)):
@@ -501,15 +822,18 @@ def run_policies(inputs: SimulationInputs, policies: dict[str, tuple[float, floa
                 out[name][key][lo:hi] = val
         if progress is not None:
             progress(hi - lo)
-    names = list(policies)
-    pp = np.array([policies[k][0] for k in names])
-    qq = np.array([policies[k][1] for k in names])
-    jb = bound.j_est_points(inputs.problem, wait, alpha, pp, qq)
-    pol = {name: PolicyResult(p=policies[name][0], q=policies[name][1], J_bound=float(jb[i]),
-                              **out[name]) for i, name in enumerate(names)}
+    names = list(mats)
+    jb = policy_bounds(inputs, np.stack([mats[k] for k in names]), float(alpha), wait)
+    pol = {}
+    for i, name in enumerate(names):
+        P = mats[name]
+        p, q = (float(P[0, 1]), float(P[1, 0])) if n_sel == 2 else (math.nan, math.nan)
+        pol[name] = PolicyResult(p=p, q=q, J_bound=float(jb[i]), policy=P, **out[name])
     time = np.arange(steps + 1) * inputs.sample_time
-    return SimulationResult(time=time, reference=tracker.d[:steps + 1, :3].copy(), policies=pol,
-                            alpha=float(alpha), wait=wait, plant=plant, seed=int(seed))
+    return SimulationResult(time=time,
+                            reference=tracker.d[:steps + 1, list(inputs.position_index)].copy(),
+                            policies=pol, alpha=float(alpha), wait=wait, plant=plant,
+                            seed=int(seed))
 
 
 # --------------------------------------------------------------------------- summary

@@ -17,7 +17,7 @@ def paper_inputs(**kw) -> sm.SimulationInputs:
                 R=np.eye(4), center=(0, 0, 30), radius=30, period=60, duration=60,
                 sample_time=0.1)
     args.update(kw)
-    return sm.SimulationInputs(**args)
+    return sm.SimulationInputs.from_matrices(**args)
 
 
 # ----------------------------------------------------------------------------- pieces
@@ -99,8 +99,8 @@ def test_vectorised_loop_equals_plain_loop(plant):
     inputs = paper_inputs(duration=20, **(GENTLE if plant == "nonlinear" else {}))
     draws = sm.draw_runs(5, 10, [0, 3, 7], 12, 12, inputs.steps)
     tracker = sm.Tracker.build(inputs)
-    fast = sm.simulate_batch(inputs, tracker, 0.3, 0.6, 0.3, 1, draws, plant)
-    slow = sm.simulate_plain(inputs, 0.3, 0.6, 0.3, 1, draws, plant)
+    fast = sm.simulate_batch(inputs, tracker, (0.3, 0.6), 0.3, 1, draws, plant)
+    slow = sm.simulate_plain(inputs, (0.3, 0.6), 0.3, 1, draws, plant)
     assert np.all(np.isfinite(fast["position"]))
     for key in fast:
         assert np.allclose(fast[key], slow[key], rtol=1e-9, atol=1e-9), key
@@ -121,8 +121,8 @@ def _steady_trace(inputs, p, q, alpha, wait, runs, seed):
     steps = inputs.steps
     d = sm.draw_runs(seed, runs, range(runs), 12, 12, steps)
     modes = chain.sample_modes(p, q, wait, d.attack(alpha), d.u_switch)
-    tr = sm.kalman_covariances(inputs.A, inputs.W, inputs.C, inputs.V1, inputs.V2, inputs.X0,
-                               modes, wait)[:, steps // 2 + 1:].mean(axis=1)
+    c, v1, v2 = inputs.problem.c, inputs.problem.v_gps, inputs.problem.v_camera
+    tr = sm.kalman_covariances(inputs.A, inputs.W, c, v1, v2, inputs.X0, modes, wait)[:, steps // 2 + 1:].mean(axis=1)
     return tr.mean(), tr.std(ddof=1) / np.sqrt(runs)
 
 
@@ -237,9 +237,9 @@ def test_from_scenario_and_validation():
                                    Q=EYE, R=np.eye(4)))
     inp = sm.SimulationInputs.from_scenario(scen)
     assert inp.steps == 300 and inp.sample_time == 0.1
-    assert np.array_equal(inp.A, a) and np.array_equal(inp.V2, 4 * EYE)
+    assert np.array_equal(inp.A, a) and np.array_equal(inp.problem.v_camera, 4 * EYE)
     with pytest.raises(ValueError):
-        sm.SimulationInputs(**{**mats, "Q": EYE, "R": np.eye(3)})
+        sm.SimulationInputs.from_matrices(**{**mats, "Q": EYE, "R": np.eye(3)})
     with pytest.raises(ValueError):
         sm.run_policies(inp, {"x": (0.0, 0.0)}, 0.2, 0, 2, 1)
     with pytest.raises(ValueError):
