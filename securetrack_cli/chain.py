@@ -127,8 +127,6 @@ def sample_jam(u_attack: np.ndarray, alpha: float, memory: float = 0.0) -> np.nd
     c = 0 gives the Bernoulli draws bit for bit.
     """
     u = np.asarray(u_attack, dtype=float)
-    if memory == 0.0:
-        return u < alpha
     stay = alpha + memory * (1.0 - alpha)   # P(jammed next | jammed)
     enter = alpha * (1.0 - memory)          # P(jammed next | clear)
     a = np.empty(u.shape, dtype=bool)
