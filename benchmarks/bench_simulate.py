@@ -1,10 +1,11 @@
 """Benchmark of the closed-loop Monte Carlo (securetrack_cli.simulate).
 
-1. The vectorised path (simulate_batch) against the plain per-run, per-step loop
-   (simulate_plain) on the same draws for a subset of runs: time per run, ratio, max
-   abs difference of every output array.
+1. The production path (simulate_batch: the compiled kernel of simkernel.py) against the
+   plain per-run, per-step numpy loop (simulate_plain) on the same draws for a subset of
+   runs: time per run, ratio, max abs difference of every output array.
 2. The production call: RUNS runs x STEPS steps x 3 policies on the linear plant with
-   n_jobs=2 (floor: < 30 s).
+   n_jobs=2 (floor of issue 14: at most 6 s), repeated REPEAT times (median reported).
+The machine is shared: timings vary with its load (printed).
 
 Scenario: the paper's (Section V): quadrotor of V-A, C = I, W = V1 = I, V2 = 4 I,
 X0 = 0.01 I, Q = I, R = I, circle of radius 30 m about (0, 0, 30), period 60 s, 60 s.
@@ -24,7 +25,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from securetrack_cli import model, simulate  # noqa: E402
 
-RUNS, SUBSET, ALPHA, WAIT, SEED = 1000, 10, 0.2, 1, 2024
+RUNS, SUBSET, ALPHA, WAIT, SEED, REPEAT = 1000, 10, 0.2, 1, 2024, 3
+FLOOR = 6.0
 POLICIES = {"gps": (0.0, 1.0), "camera": (1.0, 0.0), "mixed": (0.3, 0.6)}
 
 
@@ -58,6 +60,8 @@ def main() -> None:
     steps = inputs.steps
     print(f"machine: {platform.platform()}, python {platform.python_version()}, "
           f"os.cpu_count()={os.cpu_count()}, numpy {np.__version__}, BLAS: {blas_info()}")
+    print(f"load average: {os.getloadavg()}")
+    simulate.warmup()   # compile / load the kernel before timing
     print(f"scenario: paper V-C, alpha={ALPHA}, D={WAIT}, steps={steps}, policies={POLICIES}")
 
     # 1. vectorised vs plain loop on the same SUBSET runs, one policy
@@ -73,25 +77,31 @@ def main() -> None:
     diff = max(float(np.max(np.abs(fast[k].astype(float) - slow[k].astype(float)))) for k in fast)
     print(f"[{SUBSET} runs x {steps} steps, policy (p, q) = ({p}, {q})]")
     print(f"  plain loop : {t_slow / SUBSET * 1e3:8.2f} ms/run")
-    print(f"  vectorised : {t_fast / SUBSET * 1e3:8.2f} ms/run (batch of {SUBSET})")
-    print(f"  ratio plain/vectorised: {t_slow / t_fast:.1f}x; max abs difference {diff:.3e}")
+    print(f"  production : {t_fast / SUBSET * 1e3:8.2f} ms/run (batch of {SUBSET})")
+    print(f"  ratio plain/production: {t_slow / t_fast:.1f}x; max abs difference {diff:.3e}")
     big = simulate.draw_runs(SEED, RUNS, range(simulate.CHUNK_RUNS), 12, 12, steps)
     t0 = time.perf_counter()
     simulate.simulate_batch(inputs, tracker, (p, q), ALPHA, WAIT, big)
     t_big = time.perf_counter() - t0
-    print(f"  vectorised : {t_big / simulate.CHUNK_RUNS * 1e3:8.2f} ms/run (batch of "
-          f"{simulate.CHUNK_RUNS} = CHUNK_RUNS); ratio plain/vectorised {t_slow / SUBSET / (t_big / simulate.CHUNK_RUNS):.1f}x")
+    print(f"  production : {t_big / simulate.CHUNK_RUNS * 1e3:8.2f} ms/run (batch of "
+          f"{simulate.CHUNK_RUNS} = CHUNK_RUNS); ratio plain/production {t_slow / SUBSET / (t_big / simulate.CHUNK_RUNS):.1f}x")
 
     # 2. production call
-    done = []
-    t0 = time.perf_counter()
-    res = simulate.run_policies(inputs, POLICIES, ALPHA, WAIT, RUNS, SEED, plant="linear",
-                                n_jobs=2, progress=done.append)
-    elapsed = time.perf_counter() - t0
-    verdict = "OK" if elapsed < 30 else "TOO SLOW"
+    times = []
+    for _ in range(REPEAT):
+        done = []
+        t0 = time.perf_counter()
+        res = simulate.run_policies(inputs, POLICIES, ALPHA, WAIT, RUNS, SEED, plant="linear",
+                                    n_jobs=2, progress=done.append)
+        times.append(time.perf_counter() - t0)
+    elapsed = float(np.median(times))
+    verdict = "OK" if elapsed <= FLOOR else "TOO SLOW"
     print(f"[run_policies: {RUNS} runs x {steps} steps x {len(POLICIES)} policies, linear, "
-          f"n_jobs=2] {elapsed:.2f} s (floor 30 s: {verdict}); progress calls {len(done)} "
-          f"summing to {sum(done)}")
+          f"n_jobs=2] median {elapsed:.2f} s of {', '.join(f'{t:.2f}' for t in times)} "
+          f"(floor {FLOOR:g} s: {verdict}); progress calls {len(done)} summing to {sum(done)}")
+    print(f"  plain loop projected for the same work: {t_slow / SUBSET * RUNS * len(POLICIES) / 2:.0f} s "
+          f"on 2 cores -> {t_slow / SUBSET * RUNS * len(POLICIES) / 2 / elapsed:.0f}x")
+    print(f"load average: {os.getloadavg()}")
     for row in simulate.summarize(res):
         print(f"  {row['policy']:7s} rms={row['rms_error']:.3f} m, rms(t>=10s)={row['rms_error_settled']:.3f} m, "
               f"cost={row['cost_mean']:.1f} [{row['cost_ci95'][0]:.1f}, {row['cost_ci95'][1]:.1f}], "

@@ -55,10 +55,14 @@ for every step whether or not it is used. Measurement noise columns: 0..b_sel-1 
 active selectable sensor (its first b_i rows; b_sel = the largest b_i), then each
 always-on sensor in list order at a fixed offset; a step's noise is R_r^{1/2} applied to
 the columns of its rows, so every policy sees the same draws. Runs are processed in fixed
-chunks of ``CHUNK_RUNS``; every array operation acts on each run separately (stacked
-matmul, einsum, batched solves; never a 2-D BLAS product whose rounding depends on the
-number of rows), so the results do not depend on ``n_jobs`` (bit for bit) nor on the
-chunking.
+chunks of ``CHUNK_RUNS``; the closed loop runs in a compiled kernel
+(:mod:`simkernel`) that computes each run on its own, so the results do not depend on
+``n_jobs`` (bit for bit) nor on the chunking.
+
+Speed: the filter's covariance is block diagonal over the connected components of the
+states coupled by A, W, X0 and the sensors (the quadrotor: x-pitch, y-roll, z, yaw), and
+every sensor reads states by name; the kernel works block by block on sparse A and C_r.
+:func:`simulate_plain` is the textbook yardstick (benchmarks/bench_simulate.py).
 """
 from __future__ import annotations
 
@@ -586,51 +590,153 @@ def _check_plant(inputs: SimulationInputs, plant: str) -> None:
                          "this scenario's plant is a linear model: use plant 'linear'")
 
 
+@dataclass(frozen=True, eq=False)
+class _Compiled:
+    """A layout and inputs prepared for :func:`simkernel.run_steps`: states permuted into
+    the blocks of the covariance (``perm``; ``blo``, ``bhi``), every matrix permuted alike,
+    the patterns' rows grouped by block, sparse matrices as CSR."""
+
+    perm: np.ndarray
+    args: tuple          # the constant arguments after d, in run_steps' order
+    x0_factor: np.ndarray
+    fw: np.ndarray
+    pos: np.ndarray
+
+    @classmethod
+    def build(cls, inputs: SimulationInputs, tracker: Tracker, layout: SensorLayout) -> "_Compiled":
+        from .simkernel import csr
+
+        n = inputs.A.shape[0]
+        codes = sorted(layout.patterns)
+        pats = [layout.patterns[c] for c in codes]
+        blocks = _covariance_blocks(n, [inputs.A, inputs.W, inputs.X0], pats)
+        perm = np.concatenate(blocks)
+        iperm = np.argsort(perm)
+        blo = np.cumsum([0] + [len(b) for b in blocks[:-1]]).astype(np.int64)
+        bhi = (blo + [len(b) for b in blocks]).astype(np.int64)
+        block_of = np.empty(n, dtype=np.int64)
+        for j, blk in enumerate(blocks):
+            block_of[blk] = j
+        sq = lambda m: np.ascontiguousarray(np.asarray(m, dtype=float)[perm][:, perm])  # noqa: E731
+        n_pat = max(len(pats), 1)
+        bmax = max([1] + [p.c.shape[0] for p in pats])
+        mode_pat = np.full(layout.n_modes + 1, -1, dtype=np.int64)
+        rptr = np.zeros((n_pat, len(blocks) + 1), dtype=np.int64)
+        rpat = np.zeros((n_pat, bmax, bmax))
+        fpat = np.zeros((n_pat, bmax, layout.b_max))
+        cols = np.zeros((n_pat, layout.b_max), dtype=np.int64)
+        sparse = []
+        for k, (code, pat) in enumerate(zip(codes, pats)):
+            m = pat.c.shape[0]
+            mode_pat[code] = k
+            c = pat.c[:, perm]
+            row_block = np.array([block_of[np.flatnonzero(pat.c[r])].min()
+                                  if np.any(pat.c[r]) else 0 for r in range(m)])
+            order = np.argsort(row_block, kind="stable")
+            rptr[k] = np.searchsorted(row_block[order], np.arange(len(blocks) + 1))
+            sparse.append(csr(c[order]))
+            rpat[k, :m, :m] = pat.r[order][:, order]
+            cz = np.arange(m) if pat.columns is None else pat.columns
+            fpat[k, :m, :m] = pat.f[order]
+            cols[k, :m] = cz
+        nnz = max([1] + [s[1].size for s in sparse])
+        c_ptr = np.zeros((n_pat, bmax + 1), dtype=np.int64)
+        c_idx = np.zeros((n_pat, nnz), dtype=np.int64)
+        c_val = np.zeros((n_pat, nnz))
+        for k, (ptr, idx, val) in enumerate(sparse):
+            c_ptr[k, :ptr.size] = ptr
+            c_ptr[k, ptr.size:] = ptr[-1]
+            c_idx[k, :idx.size] = idx
+            c_val[k, :val.size] = val
+        fw = _factor(inputs.W)
+        args = (np.ascontiguousarray(tracker.K[:, perm]), *csr(sq(inputs.Q)),
+                np.ascontiguousarray(inputs.R, dtype=float),
+                *csr(np.asarray(inputs.B)[perm]), *csr(sq(inputs.A)), sq(inputs.W),
+                *csr(fw[perm]), blo, bhi, mode_pat, rptr, c_ptr, c_idx, c_val, rpat, fpat,
+                cols)
+        pos = iperm[list(inputs.position_index)].astype(np.int64)
+        return cls(perm, args, _factor(inputs.X0), fw, pos)
+
+
+def _covariance_blocks(n: int, matrices, patterns) -> list[np.ndarray]:
+    """The connected components of the states coupled by A, W, X0 (nonzero entries) and
+    by each pattern (the states one C_r row reads; rows correlated through R_r): the
+    filter's covariance stays block diagonal over them. Sorted lists of state indices."""
+    parent = list(range(n))
+
+    def find(i: int) -> int:
+        while parent[i] != i:
+            parent[i] = parent[parent[i]]
+            i = parent[i]
+        return i
+
+    def union(group) -> None:
+        group = [int(g) for g in group]
+        for g in group[1:]:
+            ri, rj = find(group[0]), find(g)
+            if ri != rj:
+                parent[rj] = ri
+
+    for m in matrices:
+        for i, j in zip(*np.nonzero(np.asarray(m))):
+            union((i, j))
+    for pat in patterns:
+        support = [np.flatnonzero(row) for row in pat.c]
+        for sup in support:
+            union(sup)
+        for r, s in zip(*np.nonzero(pat.r)):
+            union(np.concatenate([support[r][:1], support[s][:1]]))
+    groups: dict[int, list[int]] = {}
+    for i in range(n):
+        groups.setdefault(find(i), []).append(i)
+    return sorted((np.array(g, dtype=np.int64) for g in groups.values()), key=lambda g: g[0])
+
+
 def simulate_batch(inputs: SimulationInputs, tracker: Tracker, policy, alpha: float,
                    wait: int, draws: Draws, plant: str = "linear",
                    layout: SensorLayout | None = None) -> dict:
-    """One policy (P (N, N), or (p, q) for N = 2) on the runs of ``draws``, vectorised
-    over runs. Returns a dict of the PolicyResult arrays (position, error, trace_cov,
-    sensor, attack, cost)."""
+    """One policy (P (N, N), or (p, q) for N = 2) on the runs of ``draws``, in the compiled
+    kernel :func:`simkernel.run_steps` (each run on its own). Returns a dict of the
+    PolicyResult arrays (position, error, trace_cov, sensor, attack, cost)."""
+    from . import simkernel
+
     _check_plant(inputs, plant)
     layout = layout or SensorLayout.build(inputs.system, wait)
     policy = as_policy(policy, inputs.system.n_selectable)
-    a, b = inputs.A, inputs.B
+    comp = _Compiled.build(inputs, tracker, layout)
     steps = inputs.steps
     runs, n = draws.z0.shape
-    pos = list(inputs.position_index)
     modes, attack = sample_modes(inputs, layout, policy, alpha, draws)
-    fw = _factor(inputs.W)
-    x = _rowmul(draws.z0, _factor(inputs.X0))
+    perm = comp.perm
+    x = np.ascontiguousarray(_rowmul(draws.z0, comp.x0_factor)[:, perm])
     xhat = np.zeros((runs, n))
-    pi = np.broadcast_to(inputs.X0, (runs, n, n)).copy()
-    position = np.empty((runs, steps + 1, len(pos)))
+    pi = np.ascontiguousarray(np.broadcast_to(np.asarray(inputs.X0)[perm][:, perm], (runs, n, n)))
+    position = np.empty((runs, steps + 1, comp.pos.size))
     trace_cov = np.empty((runs, steps + 1))
     cost = np.zeros(runs)
-    d = tracker.d
-    for k in range(steps):
-        position[:, k] = x[:, pos]
-        trace_cov[:, k] = np.trace(pi, axis1=1, axis2=2)
-        u = tracker.ff[k] - _rowmul(xhat, tracker.K)              # eq. (15)
-        cost += _quad(x - d[k], inputs.Q) + _quad(u, inputs.R)
-        pi_next, gains = _covariance_step(pi, modes[:, k], layout.patterns, a, inputs.W)
-        xf = xhat.copy()
-        for pat, idx, g in gains:
-            zv = draws.zv[idx, k] if pat.columns is None else draws.zv[idx, k][:, pat.columns]
-            y = _rowmul(x[idx], pat.c) + _rowmul(zv, pat.f)
-            innov = y - _rowmul(xhat[idx], pat.c)
-            xf[idx] = xhat[idx] + np.einsum("bji,bj->bi", g, innov)  # x^ + K_k (y - C x^)
-        xhat = _rowmul(xf, a) + _rowmul(u, b)                      # eq. (17)
-        pi = pi_next
-        noise = _rowmul(draws.zw[:, k], fw)
-        if plant == "linear":
-            x = _rowmul(x, a) + _rowmul(u, b) + noise              # eq. (1)
-        else:  # a run that tumbles becomes NaN and is counted by summarize()
+    u = np.zeros((runs, inputs.B.shape[1]))
+    modes64 = np.ascontiguousarray(modes, dtype=np.int64)
+    ff = np.ascontiguousarray(tracker.ff, dtype=float)
+    d = np.ascontiguousarray(tracker.d[:, perm])
+    zv = np.ascontiguousarray(draws.zv, dtype=float)
+    zw = np.ascontiguousarray(draws.zw, dtype=float)
+    run = simkernel.run_steps
+    if plant == "linear":
+        run(0, steps, modes64, pi, xhat, x, zv, zw, ff, d, *comp.args, comp.pos, True,
+            trace_cov, position, cost, u)
+    else:  # the kernel filters, numpy flies the rigid body; NaN runs are counted later
+        iperm = np.argsort(perm)
+        for k in range(steps):
+            run(k, k + 1, modes64, pi, xhat, x, zv, zw, ff, d, *comp.args, comp.pos, False,
+                trace_cov, position, cost, u)
             with np.errstate(over="ignore", invalid="ignore"):
-                x = nonlinear_step(x, u, inputs.params, inputs.sample_time) + noise
-    position[:, steps] = x[:, pos]
+                xo = nonlinear_step(x[:, iperm], u, inputs.params, inputs.sample_time) \
+                    + _rowmul(zw[:, k], comp.fw)
+            x = np.ascontiguousarray(xo[:, perm])
+    position[:, steps] = x[:, comp.pos]
     trace_cov[:, steps] = np.trace(pi, axis1=1, axis2=2)
-    error = np.linalg.norm(position - d[None, :steps + 1, pos], axis=2)
+    error = np.linalg.norm(position - tracker.d[None, :steps + 1, list(inputs.position_index)],
+                           axis=2)
     return dict(position=position, error=error, trace_cov=trace_cov,
                 sensor=modes.astype(_mode_dtype(layout.n_modes)), attack=attack,
                 cost=cost / steps)
@@ -750,6 +856,19 @@ def _chunk_job(inputs: SimulationInputs, tracker: Tracker, policies: dict, alpha
     return lo, hi, res
 
 
+def warmup() -> None:
+    """Compile (or load from numba's on-disk cache) the closed-loop kernel before workers
+    start, with the argument types :func:`simulate_batch` passes (one compiled variant)."""
+    a = np.array([[1.0, 0.1], [0.0, 1.0]])
+    plant = Plant(a, np.array([[0.0], [0.1]]), 0.1, ("s1", "s2"))
+    eye = np.eye(2)
+    system = System(a, eye, (Sensor("one", eye, eye, jam="loss"), Sensor("two", eye[:1], eye[:1, :1])))
+    inputs = SimulationInputs(plant, system, eye, eye, np.eye(1), reference_states=("s1", "s2"),
+                              center=(0.0, 0.0), radius=1.0, period=1.0, duration=0.2)
+    draws = draw_runs(0, 1, [0], 2, 2, inputs.steps)
+    simulate_batch(inputs, Tracker.build(inputs), (0.5, 0.5), 0.5, 0, draws)
+
+
 def policy_bounds(inputs: SimulationInputs, policies: np.ndarray, alpha: float,
                   wait: int) -> np.ndarray:
     """J_est (eq. 22) of each switching matrix of ``policies`` (K, N, N): the paper's fast
@@ -798,6 +917,7 @@ def run_policies(inputs: SimulationInputs, policies: Mapping[str, object],
     steps = inputs.steps
     tracker = Tracker.build(inputs)
     layout = SensorLayout.build(inputs.system, wait)
+    warmup()  # compile/load once here, so workers only load the on-disk cache
     n_ref = len(inputs.reference_states)
     out = {name: dict(position=np.empty((runs, steps + 1, n_ref)),
                       error=np.empty((runs, steps + 1)),

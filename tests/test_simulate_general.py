@@ -44,10 +44,14 @@ def _case_inputs(mb, duration, overrides):
 
 
 @pytest.mark.parametrize("case", ["a", "b", "c"])
-def test_paper_scenario_is_bit_for_bit_todays(case):
-    """The default scenario through the generalised code gives exactly the arrays the code
+def test_paper_scenario_equals_todays(case):
+    """The default scenario through the generalised code against the arrays the code
     before issue 11 wrote (tests/data/simulate_baseline.npz, made at commit 98ca2dd):
-    linear (4 and 2 policies, D = 2 and 0, chunked and not) and nonlinear."""
+    linear (4 and 2 policies, D = 2 and 0, chunked and not) and nonlinear. Sensor and
+    attack paths, time, reference and J_bound are identical; the float trajectories were
+    identical bit for bit up to commit 5a3c935 and since the compiled kernel (another
+    summation order) agree to rounding: measured <= 4e-15 relative to each array's
+    largest value; asserted 1e-12."""
     mb = _baseline_cases()
     duration, overrides, policies, alpha, wait, runs, seed, plant, chunk = mb.CASES[case]
     base = np.load(DATA / "simulate_baseline.npz")
@@ -59,7 +63,12 @@ def test_paper_scenario_is_bit_for_bit_todays(case):
         for key in KEYS:
             want = base[f"{case}/{name}/{key}"]
             got = getattr(pr, key)
-            assert got.dtype == want.dtype and np.array_equal(got, want), (name, key)
+            assert got.dtype == want.dtype and got.shape == want.shape, (name, key)
+            if key in ("sensor", "attack"):
+                assert np.array_equal(got, want), (name, key)
+            else:
+                scale = np.max(np.abs(want))
+                assert np.max(np.abs(got - want)) <= 1e-12 * scale, (name, key)
         assert pr.J_bound == float(base[f"{case}/{name}/J_bound"])
 
 
@@ -315,3 +324,31 @@ def test_trace_below_the_general_bound_on_a_bursty_scenario(p, q, alpha, wait):
     assert np.isfinite(j)
     assert mean <= j + 3 * se + 1e-9 * j
     assert mean >= 0.8 * j   # and not vacuous
+
+
+def test_batched_equals_plain_on_a_dense_system_that_does_not_decouple():
+    """Random coupled 5-state plant, sensors with dense C rows and correlated R, bursty
+    jamming with noise inflation, an always-on sensor: the kernel's block handling has a
+    single block here; against the plain loop."""
+    rng = np.random.default_rng(12)
+    n = 5
+    a = rng.standard_normal((n, n)) * 0.35 + 0.6 * np.eye(n)
+    b = rng.standard_normal((n, 2))
+    names = tuple(f"s{i}" for i in range(n))
+    spd = lambda k: (lambda m: m @ m.T + 0.5 * np.eye(k))(rng.standard_normal((k, k)))  # noqa: E731
+    sensors = (Sensor("a", rng.standard_normal((3, n)), spd(3), jam="noise"),
+               Sensor("b", rng.standard_normal((2, n)), spd(2), wait=1),
+               Sensor("c", rng.standard_normal((1, n)), spd(1), jam="loss", always_on=True))
+    system = System(a, spd(n) * 0.1, sensors, Attack("bursty", correlation=0.6, inflation=9.0))
+    inputs = sm.SimulationInputs(Plant(a, b, 0.2, names), system, spd(n), np.eye(n), np.eye(2),
+                                 reference_states=("s0", "s2", "s4"), center=(1.0, 0.0, 2.0),
+                                 radius=2.0, period=8.0, duration=12.0)
+    lay = sm.SensorLayout.build(system, 1)
+    assert len(sm._covariance_blocks(n, [a, system.w, inputs.X0],
+                                     list(lay.patterns.values()))) == 1
+    draws = sm.draw_runs(7, 5, range(5), n, lay.b_max, inputs.steps)
+    fast = sm.simulate_batch(inputs, sm.Tracker.build(inputs), (0.4, 0.3), 0.5, 1, draws)
+    slow = sm.simulate_plain(inputs, (0.4, 0.3), 0.5, 1, draws)
+    assert len(np.unique(fast["sensor"])) == lay.n_modes
+    for key in KEYS:
+        assert np.allclose(fast[key], slow[key], rtol=1e-10, atol=1e-10), key
