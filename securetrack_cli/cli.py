@@ -269,6 +269,14 @@ def simulate(
         raise UserError("--plant nonlinear: the nonlinear dynamics (eqs. 25-26) exist only for "
                         "the quadrotor; this scenario's `plant` is a linear model "
                         "(use --plant linear)")
+    from . import store
+
+    n_ref = len(inputs.reference_states)
+    if n_ref != store.POLICY_DATASETS["position"][1](1, 1)[-1]:
+        # TODO(issue 11): /simulate stores 3 position coordinates; lift this once
+        # store.write_simulate takes (runs, steps+1, n_ref) positions.
+        raise UserError(f"simulation.reference.states: {n_ref} states; the /simulate file "
+                        "layout of this version holds 3 position coordinates")
     n_sel = inputs.system.n_selectable
     if n_sel != 2:
         raise UserError(f"{scenario.name}: {n_sel} selectable sensors; --policy takes (p, q) "

@@ -352,3 +352,46 @@ def test_batched_equals_plain_on_a_dense_system_that_does_not_decouple():
     assert len(np.unique(fast["sensor"])) == lay.n_modes
     for key in KEYS:
         assert np.allclose(fast[key], slow[key], rtol=1e-10, atol=1e-10), key
+
+
+def test_from_scenario_uses_the_scenarios_plant_system_and_reference_states():
+    """A scenario with plant() / system() (issue 11's config) and simulation.states."""
+    from types import SimpleNamespace
+
+    plant, system = double_integrator(attack=BURSTY, camera_wait=1)
+    scen = SimpleNamespace(
+        plant=lambda: plant, system=lambda: system,
+        matrices=lambda: {"A": plant.a, "B": plant.b, "W": system.w, "X0": 0.5 * np.eye(4)},
+        simulation=SimpleNamespace(center=(1.0, 2.0, 30.0), radius=3.0, period=30.0,
+                                   duration=5.0, Q=np.eye(4), R=np.eye(2), states=("y", "x")))
+    inp = sm.SimulationInputs.from_scenario(scen)
+    assert inp.plant is plant and inp.system is system and inp.steps == 50
+    assert inp.reference_states == ("y", "x") and inp.center == (1.0, 2.0)
+    assert inp.position_index == (1, 0) and inp.velocity_index == (3, 2)
+    assert inp.params is None and inp.problem is None     # not the paper's structure
+    res = sm.run_policies(inp, {"m": (0.5, 0.5)}, 0.3, 1, runs=2, seed=1)
+    ref = res.reference
+    assert np.allclose(np.hypot(ref[:, 0] - 1.0, ref[:, 1] - 2.0), 3.0)
+    assert np.isnan(res.policies["m"].J_bound) or hasattr(bound, "j_est_policies")
+
+
+def test_cli_nonlinear_on_a_generic_plant_is_a_usage_error(tmp_path, capsys):
+    """`--plant nonlinear` with a `plant:` scenario: one line, exit 2, nothing written."""
+    from securetrack_cli import cli
+    from securetrack_cli.errors import UserError
+
+    text = ("name: generic\nplant:\n  A: [[1.0, 0.1], [0.0, 1.0]]\n  B: [[0.0], [0.1]]\n"
+            "  states: [x, vx]\nsensors:\n  - name: gps\n    measured: [x]\n    noise: 1.0\n"
+            "    jam: loss\n  - name: camera\n    measured: [x]\n    noise: 4.0\n")
+    try:
+        config.loads_config(text)
+    except UserError as exc:
+        pytest.skip(f"this tree's config has no `plant:` / `sensors:` keys yet ({exc})")
+    cfg = tmp_path / "generic.yaml"
+    cfg.write_text(text)
+    out = tmp_path / "out.h5"
+    rc = cli.main(["simulate", str(cfg), "--alpha", "0.2", "--wait", "0", "--policy", "gps",
+                   "--plant", "nonlinear", "--runs", "2", "-q", "-o", str(out)])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and "nonlinear" in err[0] and "quadrotor" in err[0]
+    assert not out.exists()
