@@ -20,9 +20,9 @@ bursty two-state chain) evolves at every step whichever sensor is in use. A step
 the active sensor's rows if it is at its measuring phase (none if jammed with ``loss``,
 covariance x ``inflation`` if jammed with ``noise``) stacked with every always-on sensor's
 rows (each also affected by the jam per its ``jam``). The step's *mode* r_k (1-based,
-``sensor`` in the results) numbers the phases in order S1 phases 0..w_1, S2 phases
-0..w_2, ...; a phase whose measurement depends on the jam state gets two numbers (clear,
-then jammed). For the paper (GPS: wait 0, jam loss; camera: wait D, unjammed) this is
+``sensor`` in the results) is its index in :func:`chain.chain_modes`: the phases in order
+S1 phases 0..w_1, S2 phases 0..w_2, ...; a phase gets two numbers (clear, then jammed)
+if its measurement depends on the jam state or the jam is bursty. For the paper (GPS: wait 0, jam loss; camera: wait D, unjammed) this is
 exactly eq. (5)'s numbering: 1 = GPS, 2 = GPS jammed, 3..D+3 = camera, D+3 measuring.
 
 Conventions
@@ -288,11 +288,12 @@ class SensorLayout:
 
         codes, patterns, nxt = [], {}, 1
         jam_always = any(a.jam != "none" for a in always)
+        bursty = system.attack.model == "bursty"
         for s, w in enumerate(waits):
             table = np.empty((w + 1, 2), dtype=np.int64)
             for ph in range(w + 1):
                 measuring = ph == w
-                jam_matters = jam_always or (measuring and sel[s].jam != "none")
+                jam_matters = bursty or jam_always or (measuring and sel[s].jam != "none")
                 for a in ((False, True) if jam_matters else (False,)):
                     pat = pattern(s, measuring, a)
                     if pat is not None:
@@ -340,27 +341,17 @@ def as_policy(policy, n_sensors: int) -> np.ndarray:
         raise ValueError("policy entries must be in [0, 1]")
     if np.max(np.abs(arr.sum(axis=1) - 1.0)) > 1e-9:
         raise ValueError(f"policy rows must sum to 1, got {arr.sum(axis=1)}")
-    if _closed_classes(arr > 0) != 1:
+    if not chain.unique_stationary(arr):
         raise ValueError("policy has more than one closed class of sensors: no unique "
                          "stationary distribution")
     return arr.copy()
-
-
-def _closed_classes(edges: np.ndarray) -> int:
-    """Number of closed communicating classes of the graph ``edges`` (N, N) bool."""
-    n = edges.shape[0]
-    reach = edges | np.eye(n, dtype=bool)
-    for _ in range(n):
-        reach = reach | ((reach.astype(int) @ reach.astype(int)) > 0)
-    classes = {tuple(np.flatnonzero(reach[i] & reach[:, i])) for i in range(n)}
-    return sum(1 for c in classes if not np.any(reach[list(c)][:, [j for j in range(n) if j not in c]]))
 
 
 @dataclass(frozen=True, eq=False)
 class PolicyResult:
     """One policy's Monte Carlo. Arrays over runs; k = 0..steps for states, 0..steps-1
     for the chain. ``J_bound`` = J_est of eq. (22) for this policy (+inf if the bound
-    diverges, NaN if it is not available for this system). ``policy`` the switching
+    diverges). ``policy`` the switching
     matrix P (N, N); p = P[0, 1], q = P[1, 0] for N = 2 (else NaN)."""
 
     p: float
@@ -872,17 +863,13 @@ def warmup() -> None:
 def policy_bounds(inputs: SimulationInputs, policies: np.ndarray, alpha: float,
                   wait: int) -> np.ndarray:
     """J_est (eq. 22) of each switching matrix of ``policies`` (K, N, N): the paper's fast
-    path for a paper-structured system, else the general bound if available."""
+    path for a paper-structured system, else the general bound (:func:`bound.j_est_policies`)."""
     policies = np.asarray(policies, dtype=float)
     problem = inputs.problem
-    if problem is not None:
+    if problem is not None:   # the paper's fast path, exactly as before issue 11
         return bound.j_est_points(problem, wait, alpha, policies[:, 0, 1], policies[:, 1, 0])
-    general = getattr(bound, "j_est_policies", None)
-    if general is not None:
-        return np.asarray(general(inputs.system, policies, alpha=alpha, wait=wait), dtype=float)
-    # TODO(issue 11): the general bound (bound.j_est_policies, the lead's work) is not in
-    # this tree yet; until it lands a non-paper system reports J_bound = NaN.
-    return np.full(policies.shape[0], np.nan)
+    return np.asarray(bound.j_est_policies(inputs.system, policies, alpha=alpha, wait=wait),
+                      dtype=float)
 
 
 def run_policies(inputs: SimulationInputs, policies: Mapping[str, object],

@@ -280,7 +280,8 @@ def test_generic_plants_track_the_circle():
                                  period=10.0, duration=20.0)
     res = sm.run_policies(inputs, {"s1": (0.0, 1.0), "mix": (0.5, 0.5)}, 0.2, 0, runs=8, seed=3)
     assert all(np.all(np.isfinite(r.position)) for r in res.policies.values())
-    assert np.isnan(res.policies["s1"].J_bound) or res.policies["s1"].J_bound > 0
+    # J_bound: S1 alone sees both unstable states, jammed 20 %: finite (0.2 < 1/1.2^2)
+    assert 0 < res.policies["s1"].J_bound < np.inf
 
 
 def test_nonlinear_needs_the_quadrotor():
@@ -303,9 +304,6 @@ def test_policy_validation():
     assert np.isnan(res.policies["m"].p) and res.policies["m"].policy.shape == (3, 3)
 
 
-@pytest.mark.skipif(not hasattr(bound, "j_est_policies"),
-                    reason="the general bound (bound.j_est_policies / j_est_points on a "
-                           "scenario.System) is not in this tree yet")
 @pytest.mark.parametrize("p,q,alpha,wait", [(0.3, 0.5, 0.4, 2), (0.0, 1.0, 0.3, 0),
                                             (0.8, 0.2, 0.6, 1)])
 def test_trace_below_the_general_bound_on_a_bursty_scenario(p, q, alpha, wait):
@@ -372,7 +370,8 @@ def test_from_scenario_uses_the_scenarios_plant_system_and_reference_states():
     res = sm.run_policies(inp, {"m": (0.5, 0.5)}, 0.3, 1, runs=2, seed=1)
     ref = res.reference
     assert np.allclose(np.hypot(ref[:, 0] - 1.0, ref[:, 1] - 2.0), 3.0)
-    assert np.isnan(res.policies["m"].J_bound) or hasattr(bound, "j_est_policies")
+    j = bound.j_est_policies(system, sm.as_policy((0.5, 0.5), 2)[None], alpha=0.3, wait=1)[0]
+    assert np.isfinite(j) and res.policies["m"].J_bound == j
 
 
 def test_cli_nonlinear_on_a_generic_plant_is_a_usage_error(tmp_path, capsys):
@@ -395,3 +394,23 @@ def test_cli_nonlinear_on_a_generic_plant_is_a_usage_error(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 2 and len(err) == 1 and "nonlinear" in err[0] and "quadrotor" in err[0]
     assert not out.exists()
+
+
+@pytest.mark.parametrize("kw,wait", [(dict(attack=BURSTY, camera_wait=2), 2),
+                                     (dict(attack=Attack(), camera_wait=1, third=True), 1),
+                                     (dict(attack=Attack(), imu=False, gps_jam="noise"), 0)])
+def test_layout_numbering_and_measurements_equal_the_chain_modes(kw, wait):
+    """simulate's mode numbering is chain.chain_modes' order and each mode's stacked
+    (C_r, R_r) is chain.mode_measurement's (the bound's), built independently."""
+    _, system = double_integrator(**kw)
+    lay = sm.SensorLayout.build(system, wait)
+    modes = chain.chain_modes(system, wait)
+    assert lay.n_modes == len(modes)
+    for r, md in enumerate(modes, start=1):
+        jam = max(md.jam, 0)
+        assert lay.code[md.sensor][md.phase, jam] == r
+        c, rr = chain.mode_measurement(system, md, wait)
+        if c.shape[0] == 0:
+            assert r not in lay.patterns
+        else:
+            assert np.array_equal(lay.patterns[r].c, c) and np.array_equal(lay.patterns[r].r, rr)
