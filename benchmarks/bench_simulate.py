@@ -99,6 +99,13 @@ def main() -> None:
     print(f"[run_policies: {RUNS} runs x {steps} steps x {len(POLICIES)} policies, linear, "
           f"n_jobs=2] median {elapsed:.2f} s of {', '.join(f'{t:.2f}' for t in times)} "
           f"(floor {FLOOR:g} s: {verdict}); progress calls {len(done)} summing to {sum(done)}")
+    # the same work in this process: CPU time, which the machine's load barely changes
+    c0, w0 = time.process_time(), time.perf_counter()
+    simulate.run_policies(inputs, POLICIES, ALPHA, WAIT, RUNS, SEED, plant="linear", n_jobs=1)
+    cpu, wall1 = time.process_time() - c0, time.perf_counter() - w0
+    print(f"  the same work with n_jobs=1: {cpu:.2f} s CPU ({wall1:.2f} s wall; CPU/wall "
+          f"{cpu / wall1:.2f} shows the share of a core this process got) -> "
+          f"{cpu / 2:.2f} s on 2 free cores")
     print(f"  plain loop projected for the same work: {t_slow / SUBSET * RUNS * len(POLICIES) / 2:.0f} s "
           f"on 2 cores -> {t_slow / SUBSET * RUNS * len(POLICIES) / 2 / elapsed:.0f}x")
     print(f"load average: {os.getloadavg()}")

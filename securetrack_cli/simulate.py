@@ -521,11 +521,6 @@ def _rowmul(x: np.ndarray, m: np.ndarray) -> np.ndarray:
     return np.einsum("ij,kj->ik", x, m)
 
 
-def _quad(x: np.ndarray, m: np.ndarray) -> np.ndarray:
-    """||x_i||_M^2 per row."""
-    return np.einsum("ij,jk,ik->i", x, m, x)
-
-
 def paper_layout(c: np.ndarray, v1: np.ndarray, v2: np.ndarray, wait: int) -> SensorLayout:
     """The layout of the paper's two sensors (GPS: jam loss, camera with wait D, one C)."""
     a = np.zeros((c.shape[1], c.shape[1]))
