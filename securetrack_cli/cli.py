@@ -301,7 +301,10 @@ def simulate(
         done[0] += k
         update(done[0], sim.runs)
 
-    with parallel.session(backend, scheduler, n_jobs, log=_log(quiet)) as n_jobs:
+    # threads by default: the compiled Monte Carlo kernel releases the GIL, and threads
+    # need no worker start-up (processes: --backend loky)
+    sim_backend = backend if (backend is not None or scheduler is not None) else "threading"
+    with parallel.session(sim_backend, scheduler, n_jobs, log=_log(quiet)) as n_jobs:
         if bar is not None:
             bar.start()
         try:

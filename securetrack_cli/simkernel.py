@@ -7,7 +7,9 @@ Cholesky factorisation; numpy's batched calls on such tiny matrices spent most o
 time in per-matrix overhead (about 10 us per run and step). Here each run is a plain
 loop, and the sparsity of A and of every mode's C_r (the sensors read states by name:
 C_r is a selection) is used through CSR lists, so a step costs about a microsecond.
-Every run is computed on its own, so results never depend on the chunking or n_jobs.
+Every run is computed on its own, so results never depend on the chunking or n_jobs. The
+kernel releases the GIL (``nogil``): chunks run in parallel in threads, with no worker
+processes to start.
 
 Formulas (x^ the one-step predictor, Pi its error covariance, mode r with rows C_r, R_r):
     u = ff_k - K x^                                           (eq. 15)
@@ -37,7 +39,7 @@ def csr(m: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return ptr, np.array(idx, dtype=np.int64), np.array(val, dtype=float)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def run_steps(k0, k1, modes, pi, xhat, x, zv, zw, ff, d, kgain, q_ptr, q_idx, q_val, r_w,
               b_ptr, b_idx, b_val, a_ptr, a_idx, a_val, w, f_ptr, f_idx, f_val, blo, bhi,
               mode_pat, rptr, c_ptr, c_idx, c_val, rpat, fpat, cols, pos, linear,

@@ -916,7 +916,9 @@ def run_policies(inputs: SimulationInputs, policies: Mapping[str, object],
     else:
         from joblib import Parallel, delayed
 
-        results = Parallel(n_jobs=n_jobs, return_as="generator_unordered")(
+        # threads unless a backend is configured: the kernel releases the GIL, and
+        # threads start in no time (worker processes take seconds to import and load it)
+        results = Parallel(n_jobs=n_jobs, return_as="generator_unordered", prefer="threads")(
             delayed(_chunk_job)(*args, lo, hi, plant, os.getpid()) for lo, hi in bounds)
     for lo, hi, res in results:
         for name, arrays in res.items():

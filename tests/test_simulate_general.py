@@ -236,6 +236,10 @@ def test_common_random_numbers_and_chunking_on_a_bursty_scenario():
     pol = {"gps": (0.0, 1.0), "mixed": (0.3, 0.5), "camera": (1.0, 0.0)}
     one = sm.run_policies(inputs, pol, 0.4, 2, runs=20, seed=9, chunk_runs=20)
     two = sm.run_policies(inputs, pol, 0.4, 2, runs=20, seed=9, chunk_runs=6, n_jobs=2)
+    from joblib import parallel_config
+
+    with parallel_config(backend="loky"):   # worker processes instead of threads
+        three = sm.run_policies(inputs, pol, 0.4, 2, runs=20, seed=9, chunk_runs=7, n_jobs=2)
     att = one.policies["gps"].attack
     assert 0.2 < att.mean() < 0.6
     for name in pol:
@@ -244,6 +248,8 @@ def test_common_random_numbers_and_chunking_on_a_bursty_scenario():
         for key in KEYS:
             assert np.array_equal(getattr(one.policies[name], key),
                                   getattr(two.policies[name], key)), (name, key)
+            assert np.array_equal(getattr(one.policies[name], key),
+                                  getattr(three.policies[name], key)), (name, key)
     # the jam is bursty: runs of jammed steps are longer than Bernoulli's 1 / (1 - alpha)
     prev, nxt = att[:, :-1], att[:, 1:]
     assert nxt[prev].mean() > 0.7
