@@ -206,3 +206,38 @@ def run_steps(k0, k1, modes, pi, xhat, x, zv, zw, ff, d, kgain, q_ptr, q_idx, q_
                     xi[s] = e[s]
         for j in range(ell):
             u_out[i, j] = u[j]
+
+
+@njit(cache=True, nogil=True)
+def sample_paths(u_attack, u_switch, alpha, stay, enter, targets, thresholds, waits, code,
+                 modes_out, jam_out):
+    """The jam chain and the sensor phases of every run, the rules of
+    :func:`chain.sample_jam` and :func:`chain.sample_phases` one run at a time (same
+    comparisons, same results), and the mode numbers ``code[sensor, phase, jam]``.
+
+    u_attack, u_switch (runs, K) uniforms; stay = P(jammed | jammed), enter =
+    P(jammed | clear); targets, thresholds (N, N-1); waits (N,); code (N, w_max+1, 2).
+    Writes modes_out (runs, K) int64 and jam_out (runs, K) bool.
+    """
+    runs, steps = u_attack.shape
+    nt = targets.shape[1]
+    for i in range(runs):
+        s = 0
+        ph = 0
+        a = u_attack[i, 0] < alpha
+        for k in range(steps):
+            if k > 0:
+                a = u_attack[i, k] < (stay if a else enter)
+                if ph == waits[s]:
+                    u = u_switch[i, k]
+                    nxt = s
+                    for j in range(nt):
+                        if u < thresholds[s, j]:
+                            nxt = targets[s, j]
+                            break
+                    s = nxt
+                    ph = 0
+                else:
+                    ph += 1
+            jam_out[i, k] = a
+            modes_out[i, k] = code[s, ph, 1 if a else 0]

@@ -433,6 +433,29 @@ def sample_modes(inputs: SimulationInputs, layout: SensorLayout, policy: np.ndar
     return layout.modes(sensor, phase, jam), jam
 
 
+def sample_modes_compiled(inputs: SimulationInputs, layout: SensorLayout, policy: np.ndarray,
+                          alpha: float, draws: Draws) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`sample_modes` in the compiled kernel (:func:`simkernel.sample_paths`): the
+    same paths, one run at a time, without holding the GIL."""
+    from .simkernel import sample_paths
+
+    memory = float(inputs.system.attack.memory)
+    alpha = float(alpha)
+    targets, thresholds = chain.switch_thresholds(policy)
+    waits = np.asarray(layout.waits, dtype=np.int64)
+    code = np.zeros((len(layout.code), int(waits.max()) + 1, 2), dtype=np.int64)
+    for s, table in enumerate(layout.code):
+        code[s, :table.shape[0]] = table
+    runs, steps = draws.u_attack.shape
+    modes = np.empty((runs, steps), dtype=np.int64)
+    jam = np.empty((runs, steps), dtype=np.bool_)
+    sample_paths(np.ascontiguousarray(draws.u_attack), np.ascontiguousarray(draws.u_switch),
+                 alpha, alpha + memory * (1.0 - alpha), alpha * (1.0 - memory),
+                 np.ascontiguousarray(targets), np.ascontiguousarray(thresholds), waits, code,
+                 modes, jam)
+    return modes, jam
+
+
 def _mode_dtype(n_modes: int):
     return np.int8 if n_modes < 127 else np.int16
 
@@ -692,7 +715,7 @@ def simulate_batch(inputs: SimulationInputs, tracker: Tracker, policy, alpha: fl
     comp = _Compiled.build(inputs, tracker, layout)
     steps = inputs.steps
     runs, n = draws.z0.shape
-    modes, attack = sample_modes(inputs, layout, policy, alpha, draws)
+    modes, attack = sample_modes_compiled(inputs, layout, policy, alpha, draws)
     perm = comp.perm
     x = np.ascontiguousarray(_rowmul(draws.z0, comp.x0_factor)[:, perm])
     xhat = np.zeros((runs, n))
@@ -853,6 +876,8 @@ def warmup() -> None:
                               center=(0.0, 0.0), radius=1.0, period=1.0, duration=0.2)
     draws = draw_runs(0, 1, [0], 2, 2, inputs.steps)
     simulate_batch(inputs, Tracker.build(inputs), (0.5, 0.5), 0.5, 0, draws)
+    sample_modes_compiled(inputs, SensorLayout.build(system, 0),
+                          as_policy((0.5, 0.5), 2), 0.5, draws)
 
 
 def policy_bounds(inputs: SimulationInputs, policies: np.ndarray, alpha: float,

@@ -420,3 +420,22 @@ def test_layout_numbering_and_measurements_equal_the_chain_modes(kw, wait):
             assert r not in lay.patterns
         else:
             assert np.array_equal(lay.patterns[r].c, c) and np.array_equal(lay.patterns[r].r, rr)
+
+
+@pytest.mark.parametrize("kw,policy,wait", [
+    (dict(attack=BURSTY, camera_wait=2), (0.3, 0.5), 2),
+    (dict(attack=Attack(), camera_wait=1, third=True),
+     [[0.5, 0.3, 0.2], [0.4, 0.1, 0.5], [0.25, 0.25, 0.5]], 1),
+    (dict(attack=Attack(model="bursty", correlation=0.0)), (1.0, 1.0), 0),
+])
+def test_compiled_sampling_equals_the_numpy_sampling(kw, policy, wait):
+    """simkernel.sample_paths (used by simulate_batch) draws exactly chain.sample_jam +
+    chain.sample_phases + the layout's numbering from the same uniforms."""
+    inputs = di_inputs(duration=30, **kw)
+    lay = sm.SensorLayout.build(inputs.system, wait)
+    draws = sm.draw_runs(4, 30, range(30), 4, lay.b_max, inputs.steps)
+    P = sm.as_policy(policy, inputs.system.n_selectable)
+    m1, a1 = sm.sample_modes(inputs, lay, P, 0.35, draws)
+    m2, a2 = sm.sample_modes_compiled(inputs, lay, P, 0.35, draws)
+    assert np.array_equal(m1, m2) and np.array_equal(a1, a2)
+    assert len(np.unique(m1)) == lay.n_modes
