@@ -410,17 +410,18 @@ def draw_runs(seed: int, runs: int, indices, n: int, b: int, steps: int) -> Draw
     """The draws of runs ``indices`` (of ``runs``) from their own spawned generators;
     ``b`` is the number of measurement-noise columns (:attr:`SensorLayout.b_max`)."""
     children = np.random.SeedSequence(seed).spawn(runs)
-    z0, ua, us, zw, zv = [], [], [], [], []
-    for i in indices:
+    indices = list(indices)
+    m = len(indices)
+    z0, ua, us = np.empty((m, n)), np.empty((m, steps)), np.empty((m, steps))
+    zw, zv = np.empty((m, steps, n)), np.empty((m, steps, b))
+    for row, i in enumerate(indices):   # filled in place: the same numbers as fresh arrays
         rng = np.random.default_rng(children[i])
-        z0.append(rng.standard_normal(n))
-        ua.append(rng.random(steps))
-        us.append(rng.random(steps))
-        zw.append(rng.standard_normal((steps, n)))
-        zv.append(rng.standard_normal((steps, b)))
-    return Draws(np.array(z0).reshape(-1, n), np.array(ua).reshape(-1, steps),
-                 np.array(us).reshape(-1, steps), np.array(zw).reshape(-1, steps, n),
-                 np.array(zv).reshape(-1, steps, b))
+        rng.standard_normal(out=z0[row])
+        rng.random(out=ua[row])
+        rng.random(out=us[row])
+        rng.standard_normal(out=zw[row])
+        rng.standard_normal(out=zv[row])
+    return Draws(z0, ua, us, zw, zv)
 
 
 def sample_modes(inputs: SimulationInputs, layout: SensorLayout, policy: np.ndarray,
