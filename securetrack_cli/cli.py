@@ -7,6 +7,7 @@ shows the traceback) and exits 1.
 from __future__ import annotations
 
 import functools
+import json
 import os
 import sys
 import time
@@ -24,7 +25,7 @@ from rich.text import Text
 from . import __version__, parallel
 from .errors import UserError
 
-app = typer.Typer(add_completion=False, no_args_is_help=True, rich_markup_mode=None,
+app = typer.Typer(add_completion=True, no_args_is_help=True, rich_markup_mode=None,
                   help="Optimal GPS/camera sensor selection for a UAV under GPS denial of "
                        "service (Katewa et al., eqs. 1-24).")
 # soft_wrap: a long message stays ONE line (rich would otherwise wrap it at the terminal
@@ -67,21 +68,28 @@ def _interruptible(func):
 
 
 class _RateColumn(ProgressColumn):
+    def __init__(self, unit: str):
+        super().__init__()
+        self.unit = unit
+
     def render(self, task) -> Text:
         speed = task.finished_speed or task.speed
-        return Text(f"{speed:.2f} slices/s" if speed else "-- slices/s", style="cyan")
+        return Text(f"{speed:.2f} {self.unit}/s" if speed else f"-- {self.unit}/s",
+                    style="cyan")
 
 
-def _progress(quiet: bool, what: str):
-    """A rich progress bar on stderr; a no-op when quiet or not a terminal-less caller."""
+def _progress(quiet: bool, what: str, unit: str = "slices"):
+    """A rich progress bar on stderr counting ``unit`` (sweep: slices, simulate: Monte Carlo
+    runs); a no-op when quiet."""
     if quiet:
         return None, (lambda done, total: None)
     bar = Progress(TextColumn(f"[bold]{what}"), BarColumn(), MofNCompleteColumn(),
-                   _RateColumn(), TimeElapsedColumn(), TextColumn("left"),
+                   TextColumn(unit), _RateColumn(unit), TimeElapsedColumn(), TextColumn("left"),
                    TimeRemainingColumn(), console=err, transient=False)
     task = bar.add_task(what, total=None)
 
     def update(done: int, total: int) -> None:
+        bar.start()  # on the first call (a no-op after): nothing is drawn before the work
         bar.update(task, completed=done, total=total)
 
     return bar, update
@@ -93,13 +101,31 @@ def _load(config: Optional[Path]):
     return load_config(config) if config is not None else default_scenario()
 
 
+#: Where sweep and simulate write without -o (results/<name>.h5).
+RESULTS_DIR = Path("results")
+
+
 def _output_path(option: Optional[Path], name: str, suffix: str = "") -> Path:
     if option is not None:
         return option
     if "/" in name or "\\" in name or name.startswith(".") or not name:
         raise UserError(f"name {name!r}: cannot be used as a file name (no path separators, "
                         "no leading dot); pass -o")
-    return Path("results") / f"{name}{suffix}.h5"
+    return RESULTS_DIR / f"{name}{suffix}.h5"
+
+
+def _input_path(file: Path) -> Path:
+    """A result file to read. A bare name that is not in the current directory but is in
+    results/ (where sweep and simulate write by default) means that file, so that
+    ``securetrack sweep config.yaml`` (name: results) then ``securetrack plot results.h5``
+    works as written; said on stderr. Anything else is taken as given."""
+    if file.exists() or file.parent != Path(".") or file.is_absolute():
+        return file
+    alt = RESULTS_DIR / file
+    if alt.is_file():
+        err.print(f"{file}: not in the current directory; reading {alt}")
+        return alt
+    return file
 
 
 def _cache(no_cache: bool, cache_dir: Optional[Path]):
@@ -139,6 +165,13 @@ def _optima_table(wait, alpha, p_star, q_star, j_star) -> list[str]:
                              f"{j_star[i, k]:>12.6g}")
             prev = pol
     return lines
+
+
+def _choices(*values: str):
+    """Shell completion (--install-completion) of an option's fixed values."""
+    def complete(incomplete: str) -> list[str]:
+        return [v for v in values if v.startswith(incomplete)]
+    return complete
 
 
 # --------------------------------------------------------------------------- commands
@@ -192,85 +225,22 @@ def sweep(
               f"{len(result.wait) * len(result.alpha)} slices: {source}; {elapsed:.1f} s)")
 
 
-NAMED_POLICIES = {"gps": (0.0, 1.0), "camera": (1.0, 0.0), "periodic": (1.0, 1.0)}
+def _check_simulable(scenario, plant: Optional[str]) -> None:
+    """One-line usage errors a general scenario can meet in simulate, before any work:
+    no LQR for (A, B, Q, R), --plant nonlinear on a generic plant, a reference the file
+    layout cannot hold, a number of selectable sensors (p, q) policies do not fit."""
+    from . import store
+    from .simulate import SimulationInputs, Tracker
 
-
-def _parse_policy(text: str) -> tuple[str, tuple[float, float] | None]:
-    """'optimal' -> (label, None); 'gps' | 'camera' | 'periodic' | 'p=0.3,q=0.7' -> (label, (p, q))."""
-    t = text.strip().lower().replace(" ", "")
-    if t == "optimal":
-        return "optimal", None
-    if t in NAMED_POLICIES:
-        return t, NAMED_POLICIES[t]
-    parts = dict(kv.split("=", 1) for kv in t.split(",") if "=" in kv)
-    if set(parts) != {"p", "q"} or t.count(",") != 1:
-        raise UserError(f"--policy {text!r}: unknown policy; use optimal, gps, camera, "
-                        "periodic or p=<0..1>,q=<0..1>")
-    try:
-        p, q = float(parts["p"]), float(parts["q"])
-    except ValueError:
-        raise UserError(f"--policy {text!r}: p and q must be numbers") from None
-    if not (0 <= p <= 1 and 0 <= q <= 1):
-        raise UserError(f"--policy {text!r}: p and q must be in [0, 1]")
-    if p + q == 0:
-        raise UserError(f"--policy {text!r}: p = q = 0 has no unique stationary distribution")
-    return f"p={p:g},q={q:g}", (p, q)
-
-
-@app.command()
-def simulate(
-    config: Optional[Path] = typer.Argument(None, help="Scenario YAML (default: the paper's)."),
-    policy: Optional[List[str]] = typer.Option(None, "--policy", help="optimal | gps | camera | periodic | p=0.3,q=0.7 (repeatable; default: optimal, gps, camera)."),
-    alpha: float = typer.Option(..., "--alpha", help="Attack probability in [0, 1]."),
-    wait: int = typer.Option(..., "--wait", help="Camera wait D >= 0 [steps]."),
-    runs: Optional[int] = typer.Option(None, "--runs", help="Monte Carlo runs (default: simulation.runs)."),
-    seed: Optional[int] = typer.Option(None, "--seed", help="Seed (default: simulation.seed)."),
-    sweep_file: Optional[Path] = typer.Option(None, "--sweep", help="Sweep file to take (p*, q*) from."),
-    plant: Optional[str] = typer.Option(None, "--plant", help="linear | nonlinear (default: simulation.plant)."),
-    cache_dir: Optional[Path] = typer.Option(None, "--cache-dir", help="Sweep cache for 'optimal' without --sweep."),
-    output: Optional[Path] = typer.Option(None, "-o", "--output", help="Output HDF5 (default results/<name>-simulate.h5)."),
-    jobs: int = typer.Option(-1, "-j", "--jobs", help="Parallel workers (-1: all cores)."),
-    quiet: bool = typer.Option(False, "-q", "--quiet", help="No progress bar."),
-    backend: Optional[str] = typer.Option(None, "--backend", metavar="loky|threading|dask", help=_BACKEND_HELP),
-    scheduler: Optional[str] = typer.Option(None, "--scheduler", metavar="ADDRESS", help=_SCHEDULER_HELP),
-) -> None:
-    """Monte Carlo closed-loop LQG tracking of the circle under GPS denial of service."""
-    import dataclasses
-
-    from .simulate import SimulationInputs, Tracker, run_policies, summarize
-    from .store import Provenance, atomic_h5, read_sweep, write_simulate
-    from .sweep import optimum_from_sweep, slice_optimum
-
-    if not 0.0 <= alpha <= 1.0:
-        raise UserError(f"--alpha {alpha:g}: must be in [0, 1]")
-    if wait < 0:
-        raise UserError(f"--wait {wait}: the camera wait D must be >= 0")
-    if runs is not None and runs <= 0:
-        raise UserError(f"--runs {runs}: must be positive")
-    if seed is not None and seed < 0:
-        raise UserError(f"--seed {seed}: must be a non-negative integer")
-    if plant is not None and plant not in ("linear", "nonlinear"):
-        raise UserError(f"--plant {plant!r}: must be linear or nonlinear")
-    n_jobs = _jobs(jobs)
-    parallel.resolve_backend(backend, scheduler)  # a bad option fails now
-    scenario = _load(config)
-    sim = scenario.simulation
-    overrides = {k: v for k, v in (("runs", runs), ("seed", seed), ("plant", plant)) if v is not None}
-    if overrides:
-        scenario = scenario.with_updates(simulation=dataclasses.replace(sim, **overrides))
-        sim = scenario.simulation
-    path = _output_path(output, scenario.name, "-simulate")
     try:
         inputs = SimulationInputs.from_scenario(scenario)
-        Tracker.build(inputs)   # the LQR of eq. (9) must exist: fail before any work
+        Tracker.build(inputs)   # the LQR of eq. (9) must exist
     except ValueError as exc:   # (numpy's LinAlgError is a ValueError)
         raise UserError(f"{scenario.name}: cannot simulate this scenario: {exc}") from None
-    if sim.plant == "nonlinear" and inputs.params is None:
+    if (plant or scenario.simulation.plant) == "nonlinear" and inputs.params is None:
         raise UserError("--plant nonlinear: the nonlinear dynamics (eqs. 25-26) exist only for "
                         "the quadrotor; this scenario's `plant` is a linear model "
                         "(use --plant linear)")
-    from . import store
-
     n_ref = len(inputs.reference_states)
     if n_ref != store.POLICY_DATASETS["position"][1](1, 1)[-1]:
         # TODO(issue 11): /simulate stores 3 position coordinates; lift this once
@@ -281,52 +251,67 @@ def simulate(
     if n_sel != 2:
         raise UserError(f"{scenario.name}: {n_sel} selectable sensors; --policy takes (p, q) "
                         "policies of exactly two")
-    specs = [_parse_policy(t) for t in (policy or ["optimal", "gps", "camera"])]
-    policies: dict[str, tuple[float, float]] = {}
-    for label, pq in specs:
-        if pq is None:
-            if sweep_file is not None:
-                ps, qs, js = optimum_from_sweep(read_sweep(sweep_file), scenario, wait, alpha)
-            else:
-                ps, qs, js = slice_optimum(scenario, wait, alpha, _cache(False, cache_dir))
-            if not np.isfinite(js) or np.isnan(ps):
-                raise UserError(f"alpha = {alpha:g}, D = {wait}: no optimal policy exists "
-                                "(the bound is infinite for every (p, q) of the grid)")
-            pq = (ps, qs)
-        policies[label] = pq
-    bar, update = _progress(quiet, "simulate")
-    done = [0]
 
-    def step(k: int) -> None:
-        done[0] += k
-        update(done[0], sim.runs)
 
+@app.command()
+def simulate(
+    config: Optional[Path] = typer.Argument(None, help="Scenario YAML (default: the paper's)."),
+    policy: Optional[List[str]] = typer.Option(None, "--policy", autocompletion=_choices("optimal", "gps", "camera", "periodic"), help="optimal | gps | camera | periodic | p=0.3,q=0.7 (repeatable; default: optimal, gps, camera)."),
+    alpha: Optional[float] = typer.Option(None, "--alpha", help="Attack probability in [0, 1] (default: simulation.alpha, 0.2)."),
+    wait: Optional[int] = typer.Option(None, "--wait", help="Camera wait D >= 0 [steps] (default: simulation.wait, 0)."),
+    runs: Optional[int] = typer.Option(None, "--runs", help="Monte Carlo runs (default: simulation.runs)."),
+    seed: Optional[int] = typer.Option(None, "--seed", help="Seed (default: simulation.seed)."),
+    sweep_file: Optional[Path] = typer.Option(None, "--sweep", help="Sweep file to take (p*, q*) from."),
+    plant: Optional[str] = typer.Option(None, "--plant", autocompletion=_choices("linear", "nonlinear"), help="linear | nonlinear (default: simulation.plant)."),
+    cache_dir: Optional[Path] = typer.Option(None, "--cache-dir", help="Sweep cache for 'optimal' without --sweep."),
+    output: Optional[Path] = typer.Option(None, "-o", "--output", help="Output HDF5 (default results/<name>-simulate.h5)."),
+    jobs: int = typer.Option(-1, "-j", "--jobs", help="Parallel workers (-1: all cores)."),
+    quiet: bool = typer.Option(False, "-q", "--quiet", help="No progress bar."),
+    backend: Optional[str] = typer.Option(None, "--backend", metavar="loky|threading|dask", help=_BACKEND_HELP),
+    scheduler: Optional[str] = typer.Option(None, "--scheduler", metavar="ADDRESS", help=_SCHEDULER_HELP),
+) -> None:
+    """Monte Carlo closed-loop LQG tracking of the circle under GPS denial of service."""
+    from . import api
+    from .store import prepare_output
+
+    if alpha is not None and not 0.0 <= alpha <= 1.0:
+        raise UserError(f"--alpha {alpha:g}: must be in [0, 1]")
+    if wait is not None and wait < 0:
+        raise UserError(f"--wait {wait}: the camera wait D must be >= 0")
+    if runs is not None and runs <= 0:
+        raise UserError(f"--runs {runs}: must be positive")
+    if seed is not None and seed < 0:
+        raise UserError(f"--seed {seed}: must be a non-negative integer")
+    if plant is not None and plant not in ("linear", "nonlinear"):
+        raise UserError(f"--plant {plant!r}: must be linear or nonlinear")
+    n_jobs = _jobs(jobs)
+    parallel.resolve_backend(backend, scheduler)  # a bad option fails now
+    scenario = _load(config)
+    path = _output_path(output, scenario.name, "-simulate")
+    prepare_output(path)  # a bad -o fails now, not after the Monte Carlo
+    _check_simulable(scenario, plant)
+    bar, update = _progress(quiet, "simulate", unit="runs")
     # threads by default: the compiled Monte Carlo kernel releases the GIL, and threads
     # need no worker start-up (processes: --backend loky)
     sim_backend = backend if (backend is not None or scheduler is not None) else "threading"
     with parallel.session(sim_backend, scheduler, n_jobs, log=_log(quiet)) as n_jobs:
-        if bar is not None:
-            bar.start()
-        try:
-            result = run_policies(inputs, policies, alpha, wait, sim.runs, sim.seed, sim.plant,
-                                  n_jobs=n_jobs, progress=step)
+        try:  # the bar starts with the Monte Carlo, after the policies are resolved
+            # alpha, wait, runs, seed, plant: None -> the scenario's simulation.* keys; the
+            # values used are recorded in the file's config
+            data = api.run_simulation(
+                scenario, policies=policy or api.DEFAULT_POLICIES, alpha=alpha, wait=wait,
+                runs=runs, seed=seed, plant=plant,
+                sweep=_input_path(sweep_file) if sweep_file is not None else None,
+                cache=_cache(False, cache_dir), n_jobs=n_jobs, progress=update)
         finally:
-            if bar is not None:
+            if bar is not None and bar.live.is_started:
                 bar.stop()
-    attrs = dict(alpha=float(alpha), wait=int(wait), runs=int(sim.runs),
-                 steps=int(inputs.steps), seed=int(sim.seed), plant=sim.plant,
-                 sample_time=float(inputs.sample_time))
-    pols = {label: dict(p=r.p, q=r.q, J_bound=r.J_bound, position=r.position, error=r.error,
-                        trace_cov=r.trace_cov, sensor=r.sensor, attack=r.attack, cost=r.cost)
-            for label, r in result.policies.items()}
-    prov = Provenance(scenario.to_yaml(), scenario.config_sha256(), scenario.physics_sha256())
-    with atomic_h5(path, prov) as f:
-        write_simulate(f, result.time, result.reference, attrs, pols)
-    out.print(f"alpha = {alpha:g}, D = {wait}, {sim.runs} runs x {inputs.steps} steps, "
-              f"{sim.plant} plant, seed {sim.seed}", markup=False)
+    api.save(data, path)
+    out.print(f"alpha = {data.alpha:g}, D = {data.wait}, {data.runs} runs x {data.steps} steps, "
+              f"{data.plant} plant, seed {data.seed}", markup=False)
     out.print(f"{'policy':<14} {'p':>5} {'q':>5} {'RMS [m]':>8} {'RMS>10s':>8} "
               f"{'cost (95% CI)':>26} {'tr(Pi) ss':>16} {'J_bound':>9}", markup=False)
-    for row in summarize(result):
+    for row in api.summarize(data):
         lo, hi = row["cost_ci95"]
         out.print(f"{row['policy']:<14} {row['p']:>5.2f} {row['q']:>5.2f} "
                   f"{row['rms_error']:>8.3f} {row['rms_error_settled']:>8.3f} "
@@ -339,23 +324,142 @@ def simulate(
 
 @app.command()
 @_interruptible
+def optimize(
+    config: Optional[Path] = typer.Argument(None, help="Scenario YAML (default: the --sweep file's scenario, else the paper's Fig. 2)."),
+    sweep_file: Optional[Path] = typer.Option(None, "--sweep", help="Sweep file whose p-q slices are the start grids (same physics; it must hold every (D, alpha))."),
+    output: Optional[Path] = typer.Option(None, "-o", "--output", help="Output HDF5 (default results/<name>-optimize.h5)."),
+    jobs: int = typer.Option(-1, "-j", "--jobs", help="Parallel workers (-1: all cores)."),
+    backend: Optional[str] = typer.Option(None, "--backend", metavar="loky|threading|dask", help=_BACKEND_HELP),
+    scheduler: Optional[str] = typer.Option(None, "--scheduler", metavar="ADDRESS", help=_SCHEDULER_HELP),
+    cache_dir: Optional[Path] = typer.Option(None, "--cache-dir", help="Cache directory (else $SECURETRACK_CACHE_DIR, else results/.cache)."),
+    no_cache: bool = typer.Option(False, "--no-cache", help="Neither read nor write the cache."),
+    quiet: bool = typer.Option(False, "-q", "--quiet", help="No progress bar."),
+) -> None:
+    """The optimal policy at every (D, alpha) past the grid, its certificate and the regime boundaries."""
+    from .optimize import regime_names, result_arrays, result_attrs, run_optimize
+    from .store import Provenance, atomic_h5, prepare_output, read_sweep, write_optimize
+
+    sweep_data = read_sweep(sweep_file) if sweep_file is not None else None
+    if config is None and sweep_data is not None:
+        scenario = _recorded_scenario(sweep_data.info)
+    else:
+        scenario = _load(config)
+    path = _output_path(output, scenario.name, "-optimize")
+    cache = _cache(no_cache, cache_dir)
+    n_jobs = _jobs(jobs)
+    parallel.resolve_backend(backend, scheduler)  # a bad option fails now
+    prepare_output(path)
+    start = time.perf_counter()
+    bar, update = _progress(quiet, "optimize")
+    with parallel.session(backend, scheduler, n_jobs, log=_log(quiet)) as n_jobs:
+        if bar is not None:
+            bar.start()
+        try:
+            result = run_optimize(scenario, sweep=sweep_data, cache=cache, n_jobs=n_jobs,
+                                  progress=update)
+        finally:
+            if bar is not None:
+                bar.stop()
+    arrays, bounds, samples = result_arrays(result)
+    names = regime_names(result.n_sensors)
+    prov = Provenance(scenario.to_yaml(), scenario.config_sha256(), scenario.physics_sha256())
+    with atomic_h5(path, prov) as f:
+        write_optimize(f, result.wait, result.alpha, arrays, bounds, names,
+                       result_attrs(result, scenario), samples)
+    elapsed = time.perf_counter() - start
+    if not quiet:
+        for line in _optimize_lines(result.wait, result.alpha, arrays, bounds, names):
+            out.print(line)
+    n_tasks = result.n_cached + result.n_computed
+    source = ("all from cache" if result.n_computed == 0 else
+              f"{result.n_computed} computed, {result.n_cached} from cache")
+    out.print(f"wrote {path}  ({len(result.wait) * len(result.alpha)} slices and "
+              f"{len(result.boundaries)} boundaries, {n_tasks} tasks: {source}; {elapsed:.1f} s)")
+
+
+def _recorded_scenario(info):
+    """The scenario recorded in a result file's ``config`` attribute."""
+    import yaml
+
+    from .config import parse_config
+
+    try:
+        data = yaml.safe_load(info.config_yaml)
+    except yaml.YAMLError:
+        raise UserError(f"{info.path}: damaged securetrack file (the 'config' attribute is "
+                        "not valid YAML)") from None
+    return parse_config(data, f"{info.path}: config attribute")
+
+
+def _optimize_lines(wait, alpha, arrays, bounds, names) -> list[str]:
+    """The optimum where its regime changes along alpha, the boundaries, the grid's gap."""
+    from .optimize import constraint_name, grid_gap
+
+    x, j, reg = arrays["x"], arrays["J_star"], arrays["regime"]
+    n = arrays["policy"].shape[-1]
+    two = n == 2
+    head = f"{'D':>3} {'alpha':>6} " + (f"{'p*':>9} {'q*':>9}" if two else
+                                        " ".join(f"{'use S' + str(s + 1):>8}" for s in range(n)))
+    lines = [head + f" {'J*':>14}  regime; active constraints (KKT multiplier)"]
+    rel, dx = grid_gap(j, arrays["J_grid"], x, arrays["x_grid"])
+    for i, d in enumerate(wait):
+        for k, a in enumerate(alpha):
+            if k == 0 or reg[i, k] != reg[i, k - 1] or k == len(alpha) - 1:
+                vals = (f"{x[i, k, 0]:>9.6f} {x[i, k, 1]:>9.6f}" if two else
+                        " ".join(f"{u:>8.4f}" for u in arrays["usage"][i, k]))
+                act = [f"{constraint_name(n, c, arrays['active'][i, k, c] == 2)} "
+                       + (f"({arrays['multiplier'][i, k, c]:.3g})"
+                          if arrays["multiplier"][i, k, c] != 0 else "(J flat in it)")
+                       for c in np.flatnonzero(arrays["active"][i, k])]
+                lines.append(f"{int(d):>3} {a:>6.3f} {vals} {j[i, k]:>14.10g}  "
+                             f"{names.get(int(reg[i, k]), reg[i, k])}"
+                             + (f"; {', '.join(act)}" if act else ""))
+        rows = np.flatnonzero(bounds["wait"] == d)
+        for r in rows:
+            lines.append(f"    boundary alpha = {bounds['alpha'][r]:.7f} "
+                         f"[{bounds['alpha_lo'][r]:.7f}, {bounds['alpha_hi'][r]:.7f}]: "
+                         f"{names.get(int(bounds['regime_below'][r]))} -> "
+                         f"{names.get(int(bounds['regime_above'][r]))}")
+        lines.append(f"    grid optimum vs refined: max J_grid/J* - 1 = {rel[i]:.3g}, "
+                     f"max |{'p, q' if two else 'u'}_grid - {'p*, q*' if two else 'u*'}| = "
+                     f"{dx[i]:.3g}")
+    return lines
+
+
+@app.command()
+@_interruptible
 def validate(config: Path = typer.Argument(..., help="Scenario YAML to check.")) -> None:
     """Check a scenario file and print the resolved scenario."""
     scenario = _load(config)
     out.print(scenario.to_yaml(), end="", markup=False)
+    for line in scenario.describe():
+        out.print(f"# {line}", markup=False)
     out.print(f"# {config}: ok ({len(scenario.wait)} D x {len(scenario.alpha)} alpha x "
               f"{len(scenario.p)} p x {len(scenario.q)} q)", markup=False)
 
 
 @app.command()
 @_interruptible
+def schema() -> None:
+    """Print the JSON Schema of scenario files (for editors: yaml-language-server)."""
+    import json
+
+    from .keys import json_schema
+
+    out.print(json.dumps(json_schema(), indent=2), markup=False, highlight=False)
+
+
+@app.command()
+@_interruptible
 def show(file: Path = typer.Argument(..., help="A securetrack HDF5 file."),
-         check: bool = typer.Option(False, "--check", help="Verify every checksum too.")) -> None:
+         check: bool = typer.Option(False, "--check", help="Verify every checksum too."),
+         as_json: bool = typer.Option(False, "--json", help="Print one JSON document (for scripts): provenance, the optimum for every (D, alpha), simulate summaries.")) -> None:
     """Summarise a result file: scenario, grids, optima, provenance."""
     import yaml
 
-    from .store import (SIMULATE_GROUP, SWEEP_GROUP, open_result, read_sweep, verify_file,
-                        verify_provenance)
+    file = _input_path(file)
+
+    from .store import SIMULATE_GROUP, SWEEP_GROUP, open_result, read_sweep
 
     with open_result(file) as (f, info):
         sim_attrs = dict(f[SIMULATE_GROUP].attrs) if SIMULATE_GROUP in f else None
@@ -363,6 +467,7 @@ def show(file: Path = typer.Argument(..., help="A securetrack HDF5 file."),
                      if hasattr(v, "keys")} if sim_attrs is not None else {})
     # read (and verify) the data before printing anything: nothing from a damaged file
     s = read_sweep(file) if SWEEP_GROUP in info.groups else None
+    opt = _read_optimize_for_show(file, info)
     try:
         cfg = yaml.safe_load(info.config_yaml)
     except yaml.YAMLError:
@@ -371,6 +476,12 @@ def show(file: Path = typer.Argument(..., help="A securetrack HDF5 file."),
     if not isinstance(cfg, dict):
         raise UserError(f"{file}: damaged securetrack file (the 'config' attribute is not a "
                         "mapping)")
+    if as_json:  # everything verified and read first: one whole document or an error
+        names = _check_file(file, info, cfg) if check else None
+        # plain echo, not rich: nothing in the document is ever taken as markup or emoji
+        typer.echo(json.dumps(_show_document(file, info, cfg, s, names), indent=2,
+                              allow_nan=False))
+        return
     out.print(f"file       {file}", markup=False)
     out.print(f"scenario   {cfg.get('name', '?')}", markup=False)
     out.print(f"version    securetrack {info.version}", markup=False)
@@ -382,6 +493,15 @@ def show(file: Path = typer.Argument(..., help="A securetrack HDF5 file."),
                   f"({s.J.size} points, {int(np.isinf(s.J).sum())} divergent)", markup=False)
         for line in _optima_table(s.wait, s.alpha, s.p_star, s.q_star, s.J_star):
             out.print("  " + line, markup=False)
+    if opt is not None:
+        out.print(f"optimize   D {list(map(int, opt.wait))}, {len(opt.alpha)} alpha "
+                  f"[{opt.alpha.min():g}, {opt.alpha.max():g}], {opt.n_sensors} sensors, "
+                  f"{len(opt.boundaries['alpha'])} boundaries "
+                  f"({len(opt.samples['alpha'])} optima between axis points); start: "
+                  f"{opt.attrs.get('start_grid', '?')}", markup=False)
+        for line in _optimize_lines(opt.wait, opt.alpha, opt.arrays, opt.boundaries,
+                                    opt.regime_names):
+            out.print("  " + line, markup=False)
     if sim_attrs is not None:
         out.print("simulate   " + ", ".join(f"{k}={_fmt(v)}" for k, v in sim_attrs.items()),
                   markup=False)
@@ -389,21 +509,106 @@ def show(file: Path = typer.Argument(..., help="A securetrack HDF5 file."),
             out.print(f"  {label:<14} " + ", ".join(f"{k}={_fmt(v)}" for k, v in attrs.items()),
                       markup=False)
     if check:
-        names = verify_file(file)
-        verify_provenance(info)
-        from .config import parse_config
-
-        try:
-            recorded = parse_config(cfg, f"{file}: config attribute")
-        except UserError:
-            recorded = None
-        if recorded is None or recorded.config_sha256() != info.config_sha256:
-            raise UserError(f"{file}: the 'config' attribute does not match config_sha256: "
-                            "the file is damaged")
-        if recorded.physics_sha256() != info.physics_sha256:
-            raise UserError(f"{file}: the 'config' attribute does not match physics_sha256: "
-                            "the file is damaged")
+        names = _check_file(file, info, cfg)
         out.print(f"checksums  ok ({len(names)} datasets)", markup=False)
+
+
+def _read_optimize_for_show(file, info):
+    from .store import OPTIMIZE_GROUP, read_optimize
+
+    return read_optimize(file) if OPTIMIZE_GROUP in info.groups else None
+
+
+def _optimize_plots(file, groups) -> dict:
+    """The optimize figures of a file (none if it has no /optimize group)."""
+    from . import plots
+    from .store import OPTIMIZE_GROUP, read_optimize
+
+    if OPTIMIZE_GROUP not in groups:
+        return {}
+    o = read_optimize(file)
+    return plots.optimize_figures(
+        o.alpha, o.wait, o.policy, o.J_star, o.usage, o.regime, o.x_grid, o.regime_names,
+        o.boundaries["wait"], o.boundaries["alpha"], o.boundaries["regime_above"],
+        grid_markers=str(o.attrs.get("start_grid", "")).startswith("sweep"),
+        boundary_brackets=np.stack([o.boundaries["alpha_lo"], o.boundaries["alpha_hi"]], -1),
+        boundary_points=tuple(o.boundaries[k] for k in ("x_below", "x_above", "J_below",
+                                                         "J_above")),
+        samples=o.samples)
+
+
+def _check_file(file: Path, info, cfg: dict) -> list[str]:
+    """show --check: every dataset's checksum, the provenance, the config hashes."""
+    from .config import parse_config
+    from .store import verify_file, verify_provenance
+
+    names = verify_file(file)
+    verify_provenance(info)
+    try:
+        recorded = parse_config(cfg, f"{file}: config attribute")
+    except UserError:
+        recorded = None
+    if recorded is None or recorded.config_sha256() != info.config_sha256:
+        raise UserError(f"{file}: the 'config' attribute does not match config_sha256: "
+                        "the file is damaged")
+    if recorded.physics_sha256() != info.physics_sha256:
+        raise UserError(f"{file}: the 'config' attribute does not match physics_sha256: "
+                        "the file is damaged")
+    return names
+
+
+def _plain(value):
+    """JSON-ready: numpy scalars and arrays to Python; NaN and +-inf to None (null)."""
+    if isinstance(value, dict):
+        return {str(k): _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple, np.ndarray)):
+        return [_plain(v) for v in value]
+    if isinstance(value, bytes):
+        return value.decode()
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    if isinstance(value, (int, np.integer)):
+        return int(value)
+    if isinstance(value, (float, np.floating)):
+        return float(value) if np.isfinite(value) else None
+    return value
+
+
+def _show_document(file: Path, info, cfg: dict, s, checked: list[str] | None) -> dict:
+    """What ``show --json`` prints (see the README, "show --json")."""
+    from . import api
+    from .store import SIMULATE_GROUP
+
+    doc: dict = {
+        "file": str(file),
+        "scenario": cfg.get("name"),
+        "provenance": {"securetrack_version": info.version, "created": info.created,
+                       "config_sha256": info.config_sha256,
+                       "physics_sha256": info.physics_sha256},
+        "groups": list(info.groups),
+    }
+    if s is not None:
+        doc["sweep"] = {
+            "wait": s.wait, "alpha": s.alpha, "n_p": len(s.p), "n_q": len(s.q),
+            "p_range": [s.p.min(), s.p.max()], "q_range": [s.q.min(), s.q.max()],
+            "points": int(s.J.size), "divergent": int(np.isinf(s.J).sum()),
+            "tol": s.tol, "max_iter": s.max_iter,
+            "optima": [{"wait": d, "alpha": a, "p_star": s.p_star[i, k],
+                        "q_star": s.q_star[i, k], "J_star": s.J_star[i, k]}
+                       for i, d in enumerate(s.wait) for k, a in enumerate(s.alpha)],
+        }
+    if SIMULATE_GROUP in info.groups:
+        sim = api.read_simulate(file)
+        doc["simulate"] = {
+            "alpha": sim.alpha, "wait": sim.wait, "runs": sim.runs, "steps": sim.steps,
+            "seed": sim.seed, "plant": sim.plant, "sample_time": sim.sample_time,
+            "policies": {row["policy"]: {k: v for k, v in row.items() if k != "policy"}
+                         for row in api.summarize(sim)},
+        }
+    doc["config"] = cfg
+    if checked is not None:
+        doc["checked"] = {"ok": True, "datasets": len(checked)}
+    return _plain(doc)
 
 
 def _fmt(v) -> str:
@@ -418,7 +623,7 @@ def _fmt(v) -> str:
 def plot(
     file: Path = typer.Argument(..., help="A securetrack HDF5 file (sweep and/or simulate)."),
     output: Optional[Path] = typer.Option(None, "-o", "--output", help="Output directory (default: <stem>-plots/ next to FILE)."),
-    fmt: str = typer.Option("png", "--format", metavar="png|pdf|svg", help="Image format: png, pdf or svg."),
+    fmt: str = typer.Option("png", "--format", metavar="png|pdf|svg", autocompletion=_choices("png", "pdf", "svg"), help="Image format: png, pdf or svg."),
     dpi: int = typer.Option(150, "--dpi", help="Resolution [dots per inch] (raster parts)."),
     alpha: Optional[List[float]] = typer.Option(None, "--alpha", help="Sweep: draw the J(p, q) heatmaps at this alpha (repeatable; default 3-4 values over the transition region)."),
     paper_scale: bool = typer.Option(False, "--paper-scale", help="Sweep: draw J*/20 on the p*, q* axis as in the paper's Fig. 2."),
@@ -426,6 +631,8 @@ def plot(
     """Draw the figures of a result file (read only, never recomputed): one image each."""
     import contextlib
     import tempfile
+
+    file = _input_path(file)
 
     from . import plots
     from .store import (SIMULATE_GROUP, SWEEP_GROUP, open_result, prepare_directory,
@@ -448,6 +655,7 @@ def plot(
             figures.update(plots.sweep_figures(s.alpha, s.wait, s.p, s.q, s.J, s.p_star,
                                                s.q_star, s.J_star, alphas=alphas,
                                                paper_scale=paper_scale))
+        figures.update(_optimize_plots(file, groups))
         if SIMULATE_GROUP in groups:
             sim = read_simulate(file)
             figures.update(plots.simulate_figures(sim.time, sim.reference, sim.policies,
@@ -506,6 +714,8 @@ def main(argv: Optional[List[str]] = None) -> int:
         return int(rv) if isinstance(rv, int) else 0
     except _EXIT as exc:
         return exc.exit_code
+    except SystemExit as exc:  # typer's --show-completion / completion requests exit so
+        return exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
     except _CLICK_ERROR as exc:
         exc.show()
         return exc.exit_code

@@ -37,6 +37,11 @@ __all__ = [
     "fig_covariance",
     "fig_optimal_cost",
     "fig_optimal_policy",
+    "fig_optimize_policy",
+    "fig_optimize_regime_map",
+    "fig_sensor_usage",
+    "optimize_figures",
+    "regime_segments",
     "fig_regime_map",
     "fig_tracking_error",
     "fig_trajectories",
@@ -231,14 +236,16 @@ def fig_optimal_policy(alpha, p_star, q_star, j_star, wait: int,
 
     fig = _new_figure(COLUMN_WIDTH, 2.6)
     ax = fig.add_subplot()
+    # clip_on=False: the markers at alpha = 0 and 1 (the x limits) are drawn whole; every
+    # value lies inside the limits, so nothing else leaves the axes
     ax.plot(alpha, p_star, color="tab:blue", marker="o", markersize=2.5, linewidth=1.2,
-            label="p*")
+            label="p*", clip_on=False)
     ax.plot(alpha, q_star, color="tab:orange", marker="s", markersize=2.5, linewidth=1.2,
-            linestyle="--", label="q*")
+            linestyle="--", label="q*", clip_on=False)
     handles = list(ax.get_lines())
     if paper_scale:
         (jl,) = ax.plot(alpha, j_plot / 20.0, color="tab:green", marker="^", markersize=2.5,
-                        linewidth=1.2, linestyle="-.", label="J*/20")
+                        linewidth=1.2, linestyle="-.", label="J*/20", clip_on=False)
         handles.append(jl)
         top = max(1.05, float(np.nanmax(j_plot / 20.0)) * 1.05) if np.isfinite(j_plot).any() else 1.05
         ax.set_ylim(-0.05, top)
@@ -248,7 +255,7 @@ def fig_optimal_policy(alpha, p_star, q_star, j_star, wait: int,
         _style(ax, "attack probability α [-]", "p*, q* [-]")
         ax2 = ax.twinx()
         (jl,) = ax2.plot(alpha, j_plot, color="tab:green", marker="^", markersize=2.5,
-                         linewidth=1.2, linestyle="-.", label="J*")
+                         linewidth=1.2, linestyle="-.", label="J*", clip_on=False)
         handles.append(jl)
         _style(ax2, None, r"$J^* = \mathrm{tr}\,\bar{\Pi}(p^*, q^*)$ [-]")
         ax2.yaxis.label.set_color("tab:green")
@@ -285,7 +292,8 @@ def fig_optimal_cost(alpha, wait, j_star) -> Figure:
     for i, d in enumerate(wait):
         ax.plot(alpha, _finite_or_nan(j_star[i]), color=cmap_colours[i % len(cmap_colours)],
                 marker=markers[i % len(markers)], markersize=2.5, linewidth=1.2,
-                linestyle=styles[i % len(styles)], label=f"D = {d}")
+                linestyle=styles[i % len(styles)], label=f"D = {d}",
+                clip_on=False)  # end markers at the x limits drawn whole
     _style(ax, "attack probability α [-]", r"$J^* = \mathrm{tr}\,\bar{\Pi}(p^*, q^*)$ [-]",
            "Optimal estimation cost")
     ax.legend(fontsize=_FS_LEGEND, title="wait time", title_fontsize=_FS_LEGEND)
@@ -374,9 +382,11 @@ def fig_cost_heatmap(p, q, J_slice, alpha: float, wait: int, p_star, q_star) -> 
                      label="undefined (p = q = 0)")]
     ps, qs = float(p_star), float(q_star)
     if np.isfinite(ps) and np.isfinite(qs):
+        # the optimum is often a corner of the grid: drawn whole over the spines, not clipped
         (opt,) = ax.plot([ps], [qs], linestyle="none", marker="*", markersize=11,
                          markerfacecolor="tab:red", markeredgecolor="white",
-                         markeredgewidth=0.8, label=f"optimum (p*, q*) = ({ps:.3g}, {qs:.3g})")
+                         markeredgewidth=0.8, clip_on=False, zorder=5,
+                         label=f"optimum (p*, q*) = ({ps:.3g}, {qs:.3g})")
         handles.insert(0, opt)
     else:
         handles.insert(0, Line2D([], [], linestyle="none", marker="", label="no optimum"))
@@ -434,7 +444,8 @@ def fig_trajectories(time, reference, positions: Mapping[str, np.ndarray], alpha
     ax2.set_aspect("equal", adjustable="datalim")
     _style(ax2, "x [m]", "y [m]", "top view (x-y)")
     fig.suptitle(f"UAV trajectories{_title_suffix(alpha, wait)}", fontsize=_FS_TITLE + 1)
-    fig.legend(handles=ax2.get_lines(), loc="outside lower center",
+    same = _coincident_groups({k: np.asarray(positions[k], float) for k in labels}, labels)
+    fig.legend(handles=_legend_lines(ax2.get_lines(), same), loc="outside lower center",
                ncols=min(len(labels) + 1, 6), fontsize=_FS_LEGEND, frameon=False)
     return fig
 
@@ -463,15 +474,17 @@ def fig_tracking_error(time, errors: Mapping[str, np.ndarray], alpha=None,
         lo, hi = np.percentile(e, [5, 95], axis=0)
         band = ax.fill_between(time, lo, hi, color=colours[label], alpha=0.2, linewidth=0)
         band.set_gid(f"band-{label}")
+        # optimal wider, under the others' dashes: it shows even where the means coincide
         ax.plot(time, e.mean(axis=0), color=colours[label], linestyle=_policy_linestyle(label),
-                linewidth=1.2, label=label)
+                linewidth=2.0 if label == "optimal" else 1.1, label=label)
     nruns = f" over {runs.pop()} runs" if len(runs) == 1 else ""
     _style(ax, "time [s]", "position error [m]",
            f"Tracking error{_title_suffix(alpha, wait)}\n(line: mean, band: 5–95 %{nruns})")
     ax.set_xlim(time[0], time[-1])
     ax.set_ylim(bottom=0)
-    fig.legend(handles=ax.get_lines(), loc="outside lower center", ncols=min(len(labels), 4),
-               fontsize=_FS_LEGEND, frameon=False)
+    same = _coincident_groups({k: np.asarray(errors[k], float) for k in labels}, labels)
+    fig.legend(handles=_legend_lines(ax.get_lines(), same), loc="outside lower center",
+               ncols=min(len(labels), 3), fontsize=_FS_LEGEND, frameon=False)
     return fig
 
 
@@ -510,45 +523,104 @@ def fig_cost_distribution(costs: Mapping[str, np.ndarray], alpha=None, wait=None
     return fig
 
 
+def _legend_lines(lines, groups: Mapping[str, tuple[int, int, str]]) -> list[Line2D]:
+    """Legend proxies of ``lines``; a line whose data equal an earlier one's is listed as
+    '<label> (= <first>)', so a reader knows why it lies on top of it."""
+    out = []
+    for ln in lines:
+        label = ln.get_label()
+        k, _n, first = groups.get(label, (0, 1, label))
+        out.append(Line2D([], [], color=ln.get_color(), linestyle=ln.get_linestyle(),
+                          linewidth=ln.get_linewidth(),
+                          label=label if k == 0 else f"{label} (= {first})"))
+    return out
+
+
+def _coincident_groups(values: Mapping[str, np.ndarray], labels: Sequence[str]) -> dict[str, tuple[int, int, str]]:
+    """For each label: (k, n, first): it is the k-th of n labels whose arrays are exactly
+    equal (e.g. 'optimal' and 'gps' when p* = 0, q* = 1: common random numbers make the
+    runs identical), ``first`` the first of them in ``labels``."""
+    out: dict[str, tuple[int, int, str]] = {}
+    groups: list[list[str]] = []
+    for label in labels:
+        for g in groups:
+            if np.array_equal(values[g[0]], values[label], equal_nan=True):
+                g.append(label)
+                break
+        else:
+            groups.append([label])
+    for g in groups:
+        for k, label in enumerate(g):
+            out[label] = (k, len(g), g[0])
+    return out
+
+
+#: z-orders of fig_covariance: the bounds are drawn over the means.
+_Z_MEAN, _Z_BOUND = 2.0, 3.0
+_BOUND_DASH = 5.0
+
+
+def _bound_style(k: int, n: int) -> dict:
+    """Dashed with a white halo, so a bound shows over a mean of its own colour; n equal
+    bounds alternate their dashes (k-th offset by k dashes), so every colour shows."""
+    from matplotlib import patheffects
+
+    dashes = (_BOUND_DASH, 3.0) if n == 1 else (_BOUND_DASH, _BOUND_DASH * (n - 1))
+    return dict(linestyle=(k * _BOUND_DASH, dashes), linewidth=1.2, zorder=_Z_BOUND,
+                path_effects=[patheffects.withStroke(linewidth=2.4, foreground="white")])
+
+
 def fig_covariance(time, trace_cov: Mapping[str, np.ndarray], j_bound: Mapping[str, float],
                    alpha=None, wait=None) -> Figure:
     """Mean tr(Π_k) over runs against the bound J = tr(Π̄) of eqs. (22)-(23).
 
-    Per policy: the mean is the Line2D labelled ``label``; its bound is a horizontal
-    dashed line of the same colour labelled ``'<label> bound'`` (omitted if +inf/NaN).
+    Per policy: the mean is the solid Line2D labelled ``label``; its bound is a
+    horizontal dashed line of the same colour labelled ``'<label> bound'`` (omitted if
+    +inf/NaN), drawn over the means with a white halo (a policy whose mean sits on its
+    bound, e.g. camera-only, still shows both). Policies with identical means (e.g.
+    'optimal' and 'gps' at p* = 0, q* = 1) are drawn widest first, so each shows as a
+    band around the next; equal bounds alternate their dashes.
     """
     time = _vec("time", time)
     labels = _policy_order(trace_cov)
     colours = policy_colors(labels)
     fig = _new_figure(COLUMN_WIDTH, 2.6)
     ax = fig.add_subplot()
+    means = {}
     for label in labels:
         t = np.asarray(trace_cov[label], dtype=float)
         if t.ndim == 1:
             t = t[None, :]
         if t.shape[1] != time.size:
             raise ValueError(f"trace_cov[{label!r}] has {t.shape[1]} steps, expected {time.size}")
-        ax.plot(time, t.mean(axis=0), color=colours[label], linewidth=1.2, label=label)
-    bounds = []
+        means[label] = t.mean(axis=0)
+    same_mean = _coincident_groups(means, labels)
+    legend = []
     for label in labels:
-        b = float(j_bound.get(label, np.nan))
-        if np.isfinite(b):
-            bounds.append(b)
-            ax.axhline(b, color=colours[label], linestyle="--", linewidth=1.0,
-                       label=f"{label} bound")
-    if bounds:  # axhline does not autoscale: keep every bound inside the axes
+        k, n, first = same_mean[label]
+        (line,) = ax.plot(time, means[label], color=colours[label], label=label,
+                          linewidth=1.2 + 1.6 * (n - 1 - k), zorder=_Z_MEAN + 0.01 * k,
+                          solid_capstyle="butt")
+        legend.append(Line2D([], [], color=colours[label], linewidth=line.get_linewidth(),
+                             label=label if k == 0 else f"{label} (= {first})"))
+    finite = {label: float(j_bound.get(label, np.nan)) for label in labels}
+    finite = {label: b for label, b in finite.items() if np.isfinite(b)}
+    same_bound = _coincident_groups({k: np.array(v) for k, v in finite.items()}, list(finite))
+    for label, b in finite.items():
+        k, n, _first = same_bound[label]
+        ax.axhline(b, color=colours[label], label=f"{label} bound", **_bound_style(k, n))
+    if finite:  # axhline does not autoscale: keep every bound inside the axes
         lo, hi = ax.get_ylim()
-        lo, hi = min(lo, min(bounds)), max(hi, max(bounds))
+        lo, hi = min(lo, min(finite.values())), max(hi, max(finite.values()))
         pad = 0.05 * (hi - lo if hi > lo else 1.0)
         ax.set_ylim(lo - pad, hi + pad)
     _style(ax, "time [s]", r"mean tr($\Pi_k$) [-]",
            f"Estimation error covariance{_title_suffix(alpha, wait)}\n"
            r"(solid: mean over runs, dashed: bound tr$\,\bar{\Pi}$)")
     ax.set_xlim(time[0], time[-1])
-    handles = [ln for ln in ax.get_lines() if not ln.get_label().endswith(" bound")]
-    handles.append(Line2D([], [], color="black", linestyle="--", linewidth=1.0,
-                          label="bound (same colour)"))
-    fig.legend(handles=handles, loc="outside lower center", ncols=3,
+    legend.append(Line2D([], [], color="black", label="bound (same colour)",
+                         **{k: v for k, v in _bound_style(0, 1).items() if k != "zorder"}))
+    fig.legend(handles=legend, loc="outside lower center", ncols=2,
                fontsize=_FS_LEGEND, frameon=False)
     return fig
 
@@ -653,3 +725,290 @@ def simulate_figures(time, reference, policies: Mapping[str, Mapping[str, np.nda
             time, {k: d["trace_cov"] for k, d in policies.items()},
             {k: float(d["J_bound"]) for k, d in policies.items()}, alpha, wait),
     }
+
+
+def fig_burstiness(alpha, wait, results: Mapping[float, Mapping[str, np.ndarray]]) -> Figure:
+    """What burstiness does at the same average jam rate (issue 11, Section VI).
+
+    ``results`` maps the jammer's correlation c to that sweep's ``J_star``, ``p_star``,
+    ``q_star`` (each (n_D, n_alpha)) on common ``alpha`` and ``wait`` axes. Top row: J*(α)
+    per D, one line per c; bottom row: the optimal policy's share of time on the camera,
+    (D+1) p* / (q* + (D+1) p*).
+    """
+    alpha = _vec("alpha", alpha)
+    wait = np.asarray(wait).astype(int).ravel()
+    colours = ("#0072b2", "#d55e00", "#009e73", "#cc79a7", "#e69f00")
+    styles = ("-", "--", "-.", ":", (0, (1, 1)))
+    fig = _new_figure(max(COLUMN_WIDTH, 2.4 * wait.size), 4.4)
+    axes = fig.subplots(2, wait.size, squeeze=False, sharex=True)
+    for col, d in enumerate(wait):
+        for i, (c, res) in enumerate(sorted(results.items())):
+            j_star = np.asarray(res["J_star"], dtype=float)
+            p_star = np.asarray(res["p_star"], dtype=float)
+            q_star = np.asarray(res["q_star"], dtype=float)
+            if j_star.shape != (wait.size, alpha.size):
+                raise ValueError(f"c = {c}: J_star has shape {j_star.shape}, expected "
+                                 f"{(wait.size, alpha.size)}")
+            style = dict(color=colours[i % len(colours)], linestyle=styles[i % len(styles)],
+                         linewidth=1.3, label=f"c = {c:g}")
+            axes[0, col].plot(alpha, _finite_or_nan(j_star[col]), **style)
+            with np.errstate(invalid="ignore", divide="ignore"):
+                share = (d + 1) * p_star[col] / (q_star[col] + (d + 1) * p_star[col])
+            axes[1, col].plot(alpha, share, drawstyle="steps-mid", **style)
+        _style(axes[0, col], None, r"$J^*$ [-]" if col == 0 else None, f"D = {d}")
+        _style(axes[1, col], "average jam rate α [-]",
+               "camera share of time [-]" if col == 0 else None)
+        axes[1, col].set_ylim(-0.04, 1.04)
+        axes[1, col].set_xlim(alpha.min(), alpha.max())
+    axes[0, 0].legend(fontsize=_FS_LEGEND, title="burst memory", title_fontsize=_FS_LEGEND)
+    return fig
+
+
+# --------------------------------------------------------------------------- optimize figures
+#: Colours of the optimize regime codes for N = 2 (same colours as :data:`REGIMES`):
+#: 0 none, 1 all-GPS, 2 all-camera, 3 mixed, 7 periodic.
+_OPT_COLORS_2 = {0: "#d9d9d9", 1: "#e69f00", 2: "#56b4e9", 3: "#cc79a7", 7: "#009e73"}
+_SENSOR_COLORS = ("#0072b2", "#d55e00", "#009e73", "#cc79a7", "#e69f00", "#56b4e9", "#000000")
+
+
+def _regime_colors(codes: Sequence[int], n_sensors: int) -> dict[int, str]:
+    if n_sensors == 2 and set(codes) <= set(_OPT_COLORS_2):
+        return {c: _OPT_COLORS_2[c] for c in codes}
+    cmap = colormaps["tab20"]
+    out, k = {}, 0
+    for c in sorted(codes):
+        if c == 0:
+            out[c] = "#d9d9d9"
+        else:
+            out[c] = cmap(k % 20)
+            k += 1
+    return out
+
+
+def _draw_policy(ax, alpha, p_star, q_star, j_plot, boundaries, ga, p_grid, q_grid,
+                 markers: bool):
+    ax.plot(alpha, p_star, color="tab:blue", linewidth=1.3, label="p*")
+    ax.plot(alpha, q_star, color="tab:orange", linewidth=1.3, linestyle="--", label="q*")
+    if markers:
+        ax.plot(ga, p_grid, linestyle="none", marker="o", markersize=3,
+                markerfacecolor="none", color="tab:blue", label="p* grid")
+        ax.plot(ga, q_grid, linestyle="none", marker="s", markersize=3,
+                markerfacecolor="none", color="tab:orange", label="q* grid")
+    for bnd in boundaries:
+        ax.axvline(bnd, color="0.4", linestyle=":", linewidth=0.8, zorder=0)
+    ax.set_ylim(-0.05, 1.05)
+    ax2 = ax.twinx()
+    (jl,) = ax2.plot(alpha, j_plot, color="tab:green", linewidth=1.2, linestyle="-.",
+                     label="J*")
+    ax2.tick_params(axis="y", colors="tab:green", labelsize=_FS_TICK)
+    return [h for h in ax.get_lines() if not h.get_label().startswith("_")] + [jl], ax2
+
+
+def fig_optimize_policy(alpha, p_star, q_star, j_star, wait: int, boundaries=(),
+                        p_grid=None, q_grid=None, grid_alpha=None) -> Figure:
+    """The refined Fig. 2 for one D: continuous p*(α), q*(α) (lines), J*(α) on a right
+    axis, the regime boundaries as dotted vertical lines and, when given, the grid
+    optimum (p_grid, q_grid) as markers at ``grid_alpha`` (default ``alpha``). ``alpha``
+    need not be the axis: :func:`optimize_figures` adds both ends of every boundary
+    bracket, so a jump is drawn at its exact place. With boundaries, a second panel
+    zooms on them (from 0.01 below the first to 0.01 above the last). Lines are labelled
+    ``'p*'``, ``'q*'``, ``'J*'``; markers ``'p* grid'``, ``'q* grid'``; +inf values of
+    J* are gaps."""
+    alpha = _vec("alpha", alpha)
+    n = alpha.size
+    p_star = _vec("p_star", p_star, n)
+    q_star = _vec("q_star", q_star, n)
+    j_plot = _finite_or_nan(_vec("j_star", j_star, n))
+    bnds = np.asarray(boundaries, dtype=float).ravel()
+    markers = p_grid is not None and q_grid is not None
+    ga = alpha if grid_alpha is None else _vec("grid_alpha", grid_alpha)
+    pg = _vec("p_grid", p_grid, ga.size) if markers else None
+    qg = _vec("q_grid", q_grid, ga.size) if markers else None
+    zoom = bnds.size > 0 and n > 0
+    fig = _new_figure(DOUBLE_WIDTH if zoom else COLUMN_WIDTH, 2.8)
+    axes = fig.subplots(1, 2) if zoom else [fig.add_subplot()]
+    handles, ax2 = _draw_policy(axes[0], alpha, p_star, q_star, j_plot, bnds, ga, pg, qg,
+                                markers)
+    _style(axes[0], "attack probability α [-]", "p*, q* [-]",
+           f"Optimal policy (refined), D = {int(wait)}")
+    if n:
+        axes[0].set_xlim(alpha.min(), alpha.max())
+    if zoom:
+        lo, hi = max(bnds.min() - 0.01, alpha.min()), min(bnds.max() + 0.01, alpha.max())
+        _h, ax2z = _draw_policy(axes[1], alpha, p_star, q_star, j_plot, bnds, ga, pg, qg,
+                                markers)
+        axes[1].set_xlim(lo, hi)
+        inside = (alpha >= lo) & (alpha <= hi) & np.isfinite(j_plot)
+        if inside.any():
+            jlo, jhi = np.min(j_plot[inside]), np.max(j_plot[inside])
+            pad = 0.05 * (jhi - jlo) or 0.05 * abs(jhi) or 1.0
+            ax2z.set_ylim(jlo - pad, jhi + pad)
+        _style(axes[1], "attack probability α [-]", None, "transition (zoom)")
+        _style(ax2z, None, r"$J^*$ [-]")
+        ax2z.yaxis.label.set_color("tab:green")
+        handles.append(Line2D([], [], color="0.4", linestyle=":", linewidth=0.8,
+                              label="boundary"))
+    else:
+        _style(ax2, None, r"$J^* = \mathrm{tr}\,\bar{\Pi}(p^*, q^*)$ [-]")
+        ax2.yaxis.label.set_color("tab:green")
+    fig.legend(handles=handles, loc="outside lower center", ncols=min(len(handles), 6),
+               fontsize=_FS_LEGEND, frameon=False)
+    return fig
+
+
+def regime_segments(alpha, regime_row, boundary_alpha=(), boundary_above=()) -> list[tuple[float, float, int]]:
+    """The regime of one D along α as segments [(start, end, code)]: from the first α
+    (its regime) to the first boundary, then each boundary's regime above it up to the
+    next. Without boundaries, segments follow the α axis (cell edges half-way)."""
+    alpha = _vec("alpha", alpha)
+    row = np.asarray(regime_row).astype(int).ravel()
+    ba = np.asarray(boundary_alpha, dtype=float).ravel()
+    bc = np.asarray(boundary_above).astype(int).ravel()
+    order = np.argsort(ba, kind="stable")
+    ba, bc = ba[order], bc[order]
+    if not alpha.size:
+        return []
+    edges = _edges(alpha) if alpha.size > 1 else np.array([alpha[0] - 0.005, alpha[0] + 0.005])
+    lo, hi = float(min(alpha[0], edges[0])), float(max(alpha[-1], edges[-1]))
+    if not ba.size:  # cells between consecutive changes along the α axis
+        segs, start = [], lo
+        for k in range(1, row.size):
+            if row[k] != row[k - 1]:
+                segs.append((start, float(edges[k]), int(row[k - 1])))
+                start = float(edges[k])
+        segs.append((start, hi, int(row[-1])))
+        return segs
+    segs, start, code = [], lo, int(row[0])
+    for a, c in zip(ba, bc):
+        segs.append((start, float(a), code))
+        start, code = float(a), int(c)
+    segs.append((start, hi, code))
+    return segs
+
+
+def fig_optimize_regime_map(alpha, wait, regime, names: Mapping[int, str], n_sensors: int,
+                            boundary_wait=(), boundary_alpha=(), boundary_above=()) -> Figure:
+    """Regime of the refined optimum over (α, D): per D a band of :func:`regime_segments`
+    (the exact boundaries where they were located, each drawn as a black line; patches
+    carry gid ``'regime-<code>'``)."""
+    from matplotlib.patches import Rectangle
+
+    alpha = _vec("alpha", alpha)
+    _ascending("alpha", alpha)
+    wait = np.asarray(wait).astype(int).ravel()
+    regime = np.asarray(regime).astype(int)
+    if regime.shape != (wait.size, alpha.size):
+        raise ValueError(f"regime has shape {regime.shape}, expected {(wait.size, alpha.size)}")
+    bw = np.asarray(boundary_wait).astype(int).ravel()
+    ba = np.asarray(boundary_alpha, dtype=float).ravel()
+    bc = np.asarray(boundary_above).astype(int).ravel()
+    if not (bw.size == ba.size == bc.size):
+        raise ValueError("boundary_wait, boundary_alpha, boundary_above differ in length")
+    rows_segs = [regime_segments(alpha, regime[i], ba[bw == d], bc[bw == d])
+                 for i, d in enumerate(wait)]
+    present = sorted({c for segs in rows_segs for _, _, c in segs})
+    colors = _regime_colors(present, n_sensors)
+    fig = _new_figure(COLUMN_WIDTH, 1.7 + 0.25 * wait.size)
+    ax = fig.add_subplot()
+    for r, segs in enumerate(rows_segs):
+        for start, end, c in segs:
+            ax.add_patch(Rectangle((start, r - 0.5), end - start, 1.0, facecolor=colors[c],
+                                   edgecolor="none", gid=f"regime-{c}"))
+        for a in ba[bw == wait[r]]:
+            ax.plot([a, a], [r - 0.5, r + 0.5], color="black", linewidth=0.8, gid="boundary")
+    if rows_segs and rows_segs[0]:
+        ax.set_xlim(min(s[0][0] for s in rows_segs), max(s[-1][1] for s in rows_segs))
+    ax.set_ylim(-0.5, wait.size - 0.5)
+    ax.set_yticks(np.arange(wait.size), [str(d) for d in wait])
+    _style(ax, "attack probability α [-]", "wait time D [steps]",
+           "Optimal-policy regime (refined)")
+    handles = [Patch(facecolor=colors[c], edgecolor="0.3", linewidth=0.5,
+                     label=str(names.get(c, c))) for c in present]
+    if ba.size:
+        handles.append(Line2D([], [], color="black", linewidth=0.8, label="exact boundary"))
+    fig.legend(handles=handles, loc="outside lower center", ncols=2, fontsize=_FS_LEGEND,
+               frameon=False)
+    return fig
+
+
+def fig_sensor_usage(alpha, usage, wait: int, boundaries=()) -> Figure:
+    """Stationary share of time on each sensor (its waits included) under the optimal
+    policy against α, one line per sensor (labels ``'S1'``, ``'S2'``, ...), boundaries
+    dotted."""
+    alpha = _vec("alpha", alpha)
+    usage = np.asarray(usage, dtype=float)
+    if usage.ndim != 2 or usage.shape[0] != alpha.size:
+        raise ValueError(f"usage has shape {usage.shape}, expected ({alpha.size}, N)")
+    fig = _new_figure(COLUMN_WIDTH, 2.6)
+    ax = fig.add_subplot()
+    for s in range(usage.shape[1]):
+        ax.plot(alpha, usage[:, s], color=_SENSOR_COLORS[s % len(_SENSOR_COLORS)],
+                linewidth=1.3, linestyle=("-", "--", "-.", ":")[s % 4], label=f"S{s + 1}")
+    for b in np.asarray(boundaries, dtype=float).ravel():
+        ax.axvline(b, color="0.4", linestyle=":", linewidth=0.8, zorder=0)
+    ax.set_ylim(-0.05, 1.05)
+    if alpha.size:
+        ax.set_xlim(alpha.min(), alpha.max())
+    _style(ax, "attack probability α [-]", "share of time [-]",
+           f"Sensor usage of the optimal policy, D = {int(wait)}")
+    ax.legend(fontsize=_FS_LEGEND, ncols=min(usage.shape[1], 4))
+    return fig
+
+
+def optimize_figures(alpha, wait, policy, J_star, usage, regime, x_grid,
+                     names: Mapping[int, str], boundary_wait=(), boundary_alpha=(),
+                     boundary_above=(), grid_markers: bool = False,
+                     boundary_brackets=None, boundary_points=None,
+                     samples: Mapping[str, np.ndarray] | None = None) -> dict[str, Figure]:
+    """All figures of an optimize file.
+
+    Keys: ``'optimize-fig2-D<d>'`` per D (N = 2: the refined Fig. 2; grid optimum as
+    markers when ``grid_markers``), ``'optimize-regime-map'``, and for N >= 3
+    ``'optimize-usage-D<d>'`` per D. ``policy`` (n_D, n_alpha, N, N), ``J_star``
+    (n_D, n_alpha), ``usage`` (n_D, n_alpha, N), ``regime`` (n_D, n_alpha), ``x_grid``
+    (n_D, n_alpha, d). ``boundary_brackets`` (n_b, 2): (alpha_lo, alpha_hi) of each
+    boundary, ``boundary_points``: (x_below (n_b, d), x_above, J_below (n_b,), J_above),
+    the optima at both ends, and ``samples`` (``wait``, ``alpha``, ``J_star``, ``x``: the
+    optima the bisection computed between axis points) are drawn into the policy lines.
+    """
+    alpha = _vec("alpha", alpha)
+    wait = np.asarray(wait).astype(int).ravel()
+    policy = np.asarray(policy, dtype=float)
+    if policy.ndim != 4 or policy.shape[:2] != (wait.size, alpha.size):
+        raise ValueError(f"policy has shape {policy.shape}, expected (n_D, n_alpha, N, N)")
+    n = policy.shape[-1]
+    bw = np.asarray(boundary_wait).astype(int).ravel()
+    ba = np.asarray(boundary_alpha, dtype=float).ravel()
+    figs: dict[str, Figure] = {}
+    x_grid = np.asarray(x_grid, dtype=float)
+    for i, d in enumerate(wait):
+        mine = ba[bw == d]
+        if n == 2:
+            pg = x_grid[i, :, 0] if grid_markers else None
+            qg = x_grid[i, :, 1] if grid_markers else None
+            a_, p_, q_, j_ = (alpha, policy[i, :, 0, 1], policy[i, :, 1, 0],
+                              np.asarray(J_star, float)[i])
+            if boundary_points is not None:  # both ends of each bracket: exact jumps
+                sel = bw == d
+                xb, xa, jb, ja = (np.asarray(v) for v in boundary_points)
+                lo_hi = np.asarray(boundary_brackets, float)
+                a_ = np.concatenate([a_, lo_hi[sel, 0], lo_hi[sel, 1]])
+                p_ = np.concatenate([p_, xb[sel, 0], xa[sel, 0]])
+                q_ = np.concatenate([q_, xb[sel, 1], xa[sel, 1]])
+                j_ = np.concatenate([j_, jb[sel], ja[sel]])
+            if samples is not None and len(samples.get("alpha", ())):
+                sel = np.asarray(samples["wait"]).astype(int) == d
+                xs = np.asarray(samples["x"], float)
+                a_ = np.concatenate([a_, np.asarray(samples["alpha"], float)[sel]])
+                p_ = np.concatenate([p_, xs[sel, 0]])
+                q_ = np.concatenate([q_, xs[sel, 1]])
+                j_ = np.concatenate([j_, np.asarray(samples["J_star"], float)[sel]])
+            order = np.argsort(a_, kind="stable")
+            a_, p_, q_, j_ = a_[order], p_[order], q_[order], j_[order]
+            figs[f"optimize-fig2-D{d}"] = fig_optimize_policy(
+                a_, p_, q_, j_, int(d), mine, pg, qg, grid_alpha=alpha)
+        else:
+            figs[f"optimize-usage-D{d}"] = fig_sensor_usage(alpha, usage[i], int(d), mine)
+    figs["optimize-regime-map"] = fig_optimize_regime_map(alpha, wait, regime, names, n, bw, ba,
+                                                          boundary_above)
+    return figs

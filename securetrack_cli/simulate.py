@@ -224,7 +224,10 @@ class SimulationInputs:
             params = scenario.model.params()
             plant = Plant(mats["A"], mats["B"], params.sample_time, STATE_NAMES, quadrotor=params)
             system = System.paper(mats["A"], mats["W"], mats["C"], mats["V1"], mats["V2"])
-        states = tuple(getattr(sim, "states", DEFAULT_REFERENCE_STATES))
+        if callable(getattr(scenario, "reference_states", None)):   # indices; a UserError
+            states = tuple(plant.states[i] for i in scenario.reference_states())  # if missing
+        else:
+            states = tuple(getattr(sim, "states", None) or DEFAULT_REFERENCE_STATES)
         return cls(plant, system, mats["X0"], np.asarray(sim.Q), np.asarray(sim.R),
                    reference_states=states, center=tuple(sim.center), radius=float(sim.radius),
                    period=float(sim.period), duration=float(sim.duration))

@@ -387,7 +387,8 @@ def test_cli_nonlinear_on_a_generic_plant_is_a_usage_error(tmp_path, capsys):
 
     text = ("name: generic\nplant:\n  A: [[1.0, 0.1], [0.0, 1.0]]\n  B: [[0.0], [0.1]]\n"
             "  states: [x, vx]\nsensors:\n  - name: gps\n    measured: [x]\n    noise: 1.0\n"
-            "    jam: loss\n  - name: camera\n    measured: [x]\n    noise: 4.0\n")
+            "    jam: loss\n  - name: camera\n    measured: [x]\n    noise: 4.0\n"
+            "simulation:\n  reference:\n    states: [x, vx]\n")
     try:
         config.loads_config(text)
     except UserError as exc:
