@@ -1,9 +1,10 @@
 """Writes tests/data/simulate_baseline.npz: the Monte Carlo outputs of the paper scenario
 as computed by the code at commit 98ca2dd (before simulate was generalised, issue 11).
 
-Kept for provenance only: tests/test_simulate_general.py compares today's run_policies
-against the saved arrays bit for bit. Re-running this script with newer code would
-overwrite the yardstick with the code under test; do not.
+Kept for provenance only (it runs against the API of 98ca2dd, e.g. `git worktree add`
+that commit): tests/test_simulate_general.py compares today's run_policies against the
+saved arrays (CASES is read from here). Re-running it on newer code would overwrite the
+yardstick with the code under test; do not.
 """
 import dataclasses
 from pathlib import Path
