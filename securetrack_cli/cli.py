@@ -263,6 +263,34 @@ def _confirm_size(scenario, cache, force: bool, n_jobs: int, yes: bool, quiet: b
         raise UserError("not started (answer was not 'y'); pass --yes to run it without asking")
 
 
+def _check_simulable(scenario, plant: Optional[str]) -> None:
+    """One-line usage errors a general scenario can meet in simulate, before any work:
+    no LQR for (A, B, Q, R), --plant nonlinear on a generic plant, a reference the file
+    layout cannot hold, a number of selectable sensors (p, q) policies do not fit."""
+    from . import store
+    from .simulate import SimulationInputs, Tracker
+
+    try:
+        inputs = SimulationInputs.from_scenario(scenario)
+        Tracker.build(inputs)   # the LQR of eq. (9) must exist
+    except ValueError as exc:   # (numpy's LinAlgError is a ValueError)
+        raise UserError(f"{scenario.name}: cannot simulate this scenario: {exc}") from None
+    if (plant or scenario.simulation.plant) == "nonlinear" and inputs.params is None:
+        raise UserError("--plant nonlinear: the nonlinear dynamics (eqs. 25-26) exist only for "
+                        "the quadrotor; this scenario's `plant` is a linear model "
+                        "(use --plant linear)")
+    n_ref = len(inputs.reference_states)
+    if n_ref != store.POLICY_DATASETS["position"][1](1, 1)[-1]:
+        # TODO(issue 11): /simulate stores 3 position coordinates; lift this once
+        # store.write_simulate takes (runs, steps+1, n_ref) positions.
+        raise UserError(f"simulation.reference.states: {n_ref} states; the /simulate file "
+                        "layout of this version holds 3 position coordinates")
+    n_sel = inputs.system.n_selectable
+    if n_sel != 2:
+        raise UserError(f"{scenario.name}: {n_sel} selectable sensors; --policy takes (p, q) "
+                        "policies of exactly two")
+
+
 @app.command()
 def simulate(
     config: Optional[Path] = typer.Argument(None, help="Scenario YAML (default: the paper's)."),
@@ -300,11 +328,15 @@ def simulate(
     scenario = _load(config)
     path = _output_path(output, scenario.name, "-simulate")
     prepare_output(path)  # a bad -o fails now, not after the Monte Carlo
+    _check_simulable(scenario, plant)
     if sweep_file is not None:
         sweep_file = _input_path(sweep_file)
         probe_readable(sweep_file)  # a file that crashes libhdf5 is one line, not a segfault
     bar, update = _progress(quiet, "simulate", unit="runs")
-    with parallel.session(backend, scheduler, n_jobs, log=_log(quiet)) as n_jobs:
+    # threads by default: the compiled Monte Carlo kernel releases the GIL, and threads
+    # need no worker start-up (processes: --backend loky)
+    sim_backend = backend if (backend is not None or scheduler is not None) else "threading"
+    with parallel.session(sim_backend, scheduler, n_jobs, log=_log(quiet)) as n_jobs:
         try:  # the bar starts with the Monte Carlo, after the policies are resolved
             # alpha, wait, runs, seed, plant: None -> the scenario's simulation.* keys; the
             # values used are recorded in the file's config
