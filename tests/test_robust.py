@@ -1,0 +1,108 @@
+"""Robust policies (robust.py): monotonicity in alpha, worst case, minimax regret."""
+import numpy as np
+import pytest
+
+from securetrack_cli import bound, robust
+
+SCALAR = bound.EstimationProblem(np.array([[0.9]]), np.eye(1), np.eye(1), np.eye(1),
+                                 4.0 * np.eye(1))
+
+
+@pytest.fixture(scope="module")
+def scalar():
+    j = robust.two_sensor_j(SCALAR, 0)
+    return j, robust.OptimalCost(j)
+
+
+@pytest.mark.parametrize("wait", [0, 2])
+def test_j_is_non_decreasing_in_alpha_for_every_policy(wait):
+    """The property the worst case rests on, on the paper's scenario: a grid of policies x
+    alphas; J may only grow with alpha (to the solver's tolerance), +inf stays +inf."""
+    ax = np.linspace(0.0, 1.0, 6)
+    pp, qq = np.meshgrid(ax, ax, indexing="ij")
+    keep = (pp + qq) > 0
+    p, q = pp[keep], qq[keep]
+    alphas = np.linspace(0.0, 1.0, 21)
+    jj = np.stack([bound.j_est_points(bound.EstimationProblem.paper(), wait, a, p, q, 1e-10)
+                   for a in alphas], axis=1)
+    assert np.isfinite(jj[:, 0]).all()
+    with np.errstate(invalid="ignore"):
+        rel = (jj[:, 1:] - jj[:, :-1]) / np.abs(jj[:, :-1])
+    both = np.isfinite(jj[:, 1:]) & np.isfinite(jj[:, :-1])
+    assert np.all(rel[both] >= -1e-8)
+    assert not np.any(np.isinf(jj[:, :-1]) & np.isfinite(jj[:, 1:]))
+    assert np.any(rel[both] > 1e-3)  # and it does grow somewhere: the check has teeth
+
+
+def test_optimal_cost_is_no_worse_than_a_dense_grid(scalar):
+    j, oc = scalar
+    ax = np.linspace(0.0, 1.0, 101)
+    pp, qq = np.meshgrid(ax, ax, indexing="ij")
+    for a in (0.0, 0.35, 0.55, 1.0):
+        p, q, js = oc(a)
+        dense = np.nanmin(j(pp, qq, a))
+        assert js <= dense * (1 + 1e-12)
+        assert js == pytest.approx(float(j(np.array([p]), np.array([q]), a)[0]), rel=1e-12)
+
+
+def test_worst_case_is_the_optimum_at_high(scalar):
+    j, oc = scalar
+    wc = robust.worst_case(j, 0.2, 0.7, oc)
+    assert wc.monotone_violation <= 1e-9
+    p, q, jh = oc(0.7)
+    assert (wc.p, wc.q) == (p, q)
+    assert wc.J_worst == pytest.approx(jh, rel=1e-12)
+    # no policy of a dense grid has a smaller max over a dense alpha grid
+    ax = np.linspace(0.0, 1.0, 41)
+    pp, qq = np.meshgrid(ax, ax, indexing="ij")
+    worst = np.max(np.stack([j(pp, qq, a) for a in np.linspace(0.2, 0.7, 26)]), axis=0)
+    assert wc.J_worst <= np.nanmin(worst) * (1 + 1e-9)
+
+
+def test_minimax_regret_beats_a_dense_grid_search(scalar):
+    """The dense yardstick: 41 x 41 policies x 26 alphas, regret against the same J*;
+    its winner, evaluated over continuous alpha like ours, is not better than ours."""
+    j, oc = scalar
+    low, high = 0.1, 0.9
+    res = robust.minimax_regret(j, low, high, optimum=oc)
+    assert res.regret >= 0.0
+    alphas = np.linspace(low, high, 26)
+    jstar = np.array([oc(a)[2] for a in alphas])
+    ax = np.linspace(0.0, 1.0, 41)
+    pp, qq = np.meshgrid(ax, ax, indexing="ij")
+    with np.errstate(invalid="ignore"):
+        reg = np.max(np.stack([j(pp, qq, a) / js - 1 for a, js in zip(alphas, jstar)]), axis=0)
+    reg = np.where(np.isnan(reg), np.inf, reg)
+    i = np.unravel_index(np.argmin(reg), reg.shape)
+    grid_cont, _ = robust.max_regret(j, oc, pp[i], qq[i], low, high)
+    assert res.regret <= grid_cont + 1e-9
+    # the reported regret is the max over alpha: no dense alpha shows more
+    mine = np.array([float(j(np.array([res.p]), np.array([res.q]), a)[0]) for a in alphas])
+    assert res.regret >= np.max(mine / jstar - 1) - 1e-12
+    jw = float(j(np.array([res.p]), np.array([res.q]), res.alpha_worst)[0])
+    assert res.regret == pytest.approx(jw / oc(res.alpha_worst)[2] - 1, abs=1e-12)
+    assert low <= res.alpha_worst <= high
+
+
+def test_regret_is_zero_on_a_point_interval(scalar):
+    j, oc = scalar
+    for a in (0.3, 0.8):
+        res = robust.minimax_regret(j, a, a, optimum=oc)
+        assert 0.0 <= res.regret <= 1e-8
+        assert res.alpha_worst == a
+        jj = float(j(np.array([res.p]), np.array([res.q]), a)[0])
+        assert jj <= oc(a)[2] * (1 + 1e-8)
+
+
+def test_regret_grows_with_the_interval(scalar):
+    j, oc = scalar
+    small = robust.minimax_regret(j, 0.3, 0.5, optimum=oc)
+    large = robust.minimax_regret(j, 0.1, 0.9, optimum=oc)
+    assert 0 < small.regret < large.regret
+
+
+def test_bad_interval():
+    with pytest.raises(ValueError):
+        robust.worst_case(lambda p, q, a: np.ones_like(p), 0.6, 0.5)
+    with pytest.raises(ValueError):
+        robust.minimax_regret(lambda p, q, a: np.ones_like(p), -0.1, 0.5)
