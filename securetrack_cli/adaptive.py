@@ -142,6 +142,40 @@ def table_policy(alpha_hat: np.ndarray, table_alpha: np.ndarray, table_p: np.nda
 # --------------------------------------------------------------------------- the chain
 
 
+def _step(cur: np.ndarray, p: np.ndarray, q: np.ndarray, u: np.ndarray, a: np.ndarray,
+          m: int) -> np.ndarray:
+    """r_{k+1} from r_k = cur (1-based) with per-run (p, q), switch uniforms u and attacks
+    a at k+1: chain.sample_modes's rule."""
+    gps = cur <= 2
+    meas = cur == m
+    to_cam = gps & (u < p)
+    to_gps = (gps & ~to_cam) | (meas & (u < q))
+    nxt = np.where(to_gps, 1 + a.astype(np.int16), 0)
+    nxt = np.where(to_cam | (meas & ~to_gps), 3, nxt)
+    waiting = (cur >= 3) & (cur < m)
+    return np.where(waiting, cur + 1, nxt).astype(np.int16)
+
+
+def sample_scheduled_modes(attack: np.ndarray, switch: np.ndarray, wait: int,
+                           p: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """Mode paths under a known time-varying policy (p_k, q_k), k = 0..K-1 (shape (K,)
+    or (runs, K)); (p_k, q_k) decide r_{k+1} as in :func:`sample_adaptive_modes`. E.g. the
+    oracle that knows the attacker's schedule. Returns (runs, K) int8, 1-based."""
+    attack = np.asarray(attack, dtype=bool)
+    runs, steps = attack.shape
+    p = np.broadcast_to(np.asarray(p, dtype=float), (runs, steps))
+    q = np.broadcast_to(np.asarray(q, dtype=float), (runs, steps))
+    m = chain.n_modes(int(wait))
+    modes = np.empty((runs, steps), dtype=np.int16)
+    cur = 1 + attack[:, 0].astype(np.int16)
+    modes[:, 0] = cur
+    for k in range(1, steps):
+        cur = _step(cur, p[:, k - 1], q[:, k - 1], switch[:, k], attack[:, k], m)
+        modes[:, k] = cur
+    return modes.astype(np.int8) if m < 127 else modes
+
+
+
 def sample_adaptive_modes(attack: np.ndarray, switch: np.ndarray, wait: int,
                           table_alpha: np.ndarray, table_p: np.ndarray, table_q: np.ndarray,
                           window: int = DEFAULT_WINDOW, probe: float = DEFAULT_PROBE,
@@ -199,15 +233,8 @@ def sample_adaptive_modes(attack: np.ndarray, switch: np.ndarray, wait: int,
     cur = 1 + attack[:, 0].astype(np.int16)
     for k in range(steps):
         if k > 0:
-            p_k, q_k = policy[:, k - 1, 0], policy[:, k - 1, 1]
-            gps = cur <= 2
-            meas = cur == m
-            to_cam = gps & (switch[:, k] < p_k)
-            to_gps = (gps & ~to_cam) | (meas & (switch[:, k] < q_k))
-            nxt = np.where(to_gps, 1 + attack[:, k].astype(np.int16), 0)
-            nxt = np.where(to_cam | (meas & ~to_gps), 3, nxt)
-            waiting = (cur >= 3) & (cur < m)
-            cur = np.where(waiting, cur + 1, nxt).astype(np.int16)
+            cur = _step(cur, policy[:, k - 1, 0], policy[:, k - 1, 1], switch[:, k],
+                        attack[:, k], m)
         modes[:, k] = cur
         est = observe(cur)
         alpha_hat[:, k] = est

@@ -32,6 +32,20 @@ def test_constant_table_reproduces_chain_sample_modes(p, q, wait):
     np.testing.assert_array_equal(policy[..., 1], q)
 
 
+def test_scheduled_modes_with_a_constant_policy_are_chain_sample_modes():
+    ua, us = _uniforms(8, 20, 300)
+    attack = ua < 0.5
+    for p, q, wait in ((0.3, 0.7, 0), (1.0, 0.1, 2)):
+        np.testing.assert_array_equal(
+            adaptive.sample_scheduled_modes(attack, us, wait, np.full(300, p), np.full(300, q)),
+            chain.sample_modes(p, q, wait, attack, us))
+    # a policy switch at k = 150: the first half is chain(0, 1), paths differ after
+    p = np.where(np.arange(300) < 150, 0.0, 1.0)
+    modes = adaptive.sample_scheduled_modes(attack, us, 0, p, 1.0 - p)
+    np.testing.assert_array_equal(modes[:, :151], chain.sample_modes(0.0, 1.0, 0, attack, us)[:, :151])
+    assert np.all(modes[:, 152:] == 3)
+
+
 def test_constant_table_that_meets_the_probe_floor_is_unchanged_by_it():
     ua, us = _uniforms(2, 30, 300)
     attack = ua < 0.6
