@@ -653,3 +653,95 @@ def simulate_figures(time, reference, policies: Mapping[str, Mapping[str, np.nda
             time, {k: d["trace_cov"] for k, d in policies.items()},
             {k: float(d["J_bound"]) for k, d in policies.items()}, alpha, wait),
     }
+
+
+# --------------------------------------------------------------------------- defences (issue 13)
+
+
+def fig_robust(alpha, j_star, curves: Mapping[str, np.ndarray], low: float, high: float,
+               wait: int) -> Figure:
+    """J(alpha) of fixed policies (e.g. ``'minimax regret'``, ``'worst case'``) next to
+    J*(alpha) over [low, high] (shaded). ``alpha`` (n,), ``j_star`` (n,), each curve (n,);
+    the J* line has gid ``'J_star'``, each curve's line is labelled with its key."""
+    alpha = _vec("alpha", alpha)
+    j_star = _vec("j_star", j_star, alpha.size)
+    fig = _new_figure(COLUMN_WIDTH, 2.6)
+    ax = fig.add_subplot()
+    ax.axvspan(low, high, color="0.9", linewidth=0, zorder=0)
+    line, = ax.plot(alpha, _finite_or_nan(j_star), color="black", linewidth=1.4,
+                    label="J*(α) (α known)")
+    line.set_gid("J_star")
+    shades = ("#1f77b4", "#d62728", "#2ca02c", "#9467bd")
+    for i, (label, jj) in enumerate(curves.items()):
+        ax.plot(alpha, _finite_or_nan(_vec(label, jj, alpha.size)), color=shades[i % 4],
+                linestyle=("--", ":", "-.", "-")[i % 4], linewidth=1.2, label=label)
+    _style(ax, "attack probability α", "J_est",
+           f"Robust policies for α in [{low:g}, {high:g}], D = {int(wait)}")
+    ax.set_xlim(alpha[0], alpha[-1])
+    fig.legend(handles=ax.get_lines(), loc="outside lower center", ncols=2,
+               fontsize=_FS_LEGEND, frameon=False)
+    return fig
+
+
+def fig_adaptive_estimate(time, alpha_true, alpha_hat) -> Figure:
+    """The adaptive policy's estimate alpha_hat (mean and 5-95 % band over runs) against
+    the true alpha_k. ``time`` (steps,) [s]; ``alpha_true`` (steps,); ``alpha_hat``
+    (runs, steps). Band gid ``'band-alpha_hat'``; lines labelled."""
+    time = _vec("time", time)
+    alpha_true = _vec("alpha_true", alpha_true, time.size)
+    ah = np.asarray(alpha_hat, dtype=float)
+    if ah.ndim != 2 or ah.shape[1] != time.size:
+        raise ValueError(f"alpha_hat has shape {ah.shape}, expected (runs, {time.size})")
+    fig = _new_figure(COLUMN_WIDTH, 2.4)
+    ax = fig.add_subplot()
+    lo, hi = np.percentile(ah, [5, 95], axis=0)
+    band = ax.fill_between(time, lo, hi, color=OPTIMAL_COLOR, alpha=0.25, linewidth=0)
+    band.set_gid("band-alpha_hat")
+    ax.plot(time, ah.mean(axis=0), color=OPTIMAL_COLOR, linewidth=1.2, label="α̂ (mean)")
+    ax.plot(time, alpha_true, color="black", linestyle="--", linewidth=1.0, label="true α")
+    _style(ax, "time [s]", "attack probability",
+           f"In-flight estimate of α (band: 5–95 % over {ah.shape[0]} runs)")
+    ax.set_xlim(time[0], time[-1])
+    ax.set_ylim(-0.02, 1.02)
+    fig.legend(handles=ax.get_lines(), loc="outside lower center", ncols=2,
+               fontsize=_FS_LEGEND, frameon=False)
+    return fig
+
+
+def fig_adaptive_policy(time, policy) -> Figure:
+    """The adaptive policy over time: mean p_k and q_k over runs with 5-95 % bands.
+    ``policy`` (runs, steps, 2). Lines labelled ``'p'`` and ``'q'``."""
+    time = _vec("time", time)
+    pol = np.asarray(policy, dtype=float)
+    if pol.ndim != 3 or pol.shape[1:] != (time.size, 2):
+        raise ValueError(f"policy has shape {pol.shape}, expected (runs, {time.size}, 2)")
+    fig = _new_figure(COLUMN_WIDTH, 2.4)
+    ax = fig.add_subplot()
+    for k, (name, colour) in enumerate((("p", "#d62728"), ("q", OPTIMAL_COLOR))):
+        lo, hi = np.percentile(pol[..., k], [5, 95], axis=0)
+        band = ax.fill_between(time, lo, hi, color=colour, alpha=0.2, linewidth=0)
+        band.set_gid(f"band-{name}")
+        ax.plot(time, pol[..., k].mean(axis=0), color=colour, linewidth=1.2, label=name)
+    _style(ax, "time [s]", "switching probability",
+           "Adaptive policy (p: GPS → camera, q: camera → GPS)")
+    ax.set_xlim(time[0], time[-1])
+    ax.set_ylim(-0.02, 1.02)
+    fig.legend(handles=ax.get_lines(), loc="outside lower center", ncols=2,
+               fontsize=_FS_LEGEND, frameon=False)
+    return fig
+
+
+def defence_figures(time, alpha_true, adaptive: Mapping[str, Mapping[str, np.ndarray]]
+                    ) -> dict[str, Figure]:
+    """The simulate file's defence figures: per adaptive label ``'<label>-alpha-hat'`` and
+    ``'<label>-policy'``. ``time`` (steps+1,) as in /simulate (the chain uses the first
+    steps); ``alpha_true`` (steps,) or None (then the estimate is drawn against NaN)."""
+    time = _vec("time", time)
+    figs = {}
+    for label, d in adaptive.items():
+        ah = np.asarray(d["alpha_hat"], dtype=float)
+        t = time[:ah.shape[1]]
+        at = np.full(t.size, np.nan) if alpha_true is None else alpha_true
+        figs[f"{label}-alpha-hat"] = fig_adaptive_estimate(t, at, ah)
+        figs[f"{label}-policy"] = fig_adaptive_policy(t, d["policy"])
+    return figs

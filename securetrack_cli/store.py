@@ -27,6 +27,7 @@ from .errors import UserError
 
 SWEEP_GROUP = "sweep"
 SIMULATE_GROUP = "simulate"
+OPTIMIZE_GROUP = "optimize"
 DEFAULT_CACHE_DIR = Path("results") / ".cache"
 CACHE_ENV = "SECURETRACK_CACHE_DIR"
 
@@ -207,10 +208,10 @@ def open_result(path: str | os.PathLike) -> Iterator[tuple[h5py.File, ResultFile
         attrs = f.attrs
         needed = ("securetrack_version", "created", "config", "config_sha256")
         missing = [k for k in needed if k not in attrs]
-        groups = tuple(k for k in (SWEEP_GROUP, SIMULATE_GROUP) if k in f)
+        groups = tuple(k for k in (SWEEP_GROUP, SIMULATE_GROUP, OPTIMIZE_GROUP) if k in f)
         if missing or not groups:
             raise UserError(f"{path}: not a securetrack file (no securetrack provenance or "
-                            "/sweep or /simulate group)")
+                            "/sweep, /simulate or /optimize group)")
         info = ResultFile(path, _text(attrs["securetrack_version"]), _text(attrs["created"]),
                           _text(attrs["config"]), _text(attrs["config_sha256"]),
                           _text(attrs.get("physics_sha256", "")), groups)
@@ -511,3 +512,156 @@ def read_simulate(path: str | os.PathLike) -> SimulateData:
                             plant=_text(g.attrs["plant"]),
                             sample_time=float(g.attrs["sample_time"]),
                             time=time, reference=reference, policies=policies)
+
+
+# --------------------------------------------------------------------------- defences (issue 13)
+
+ROBUST_GROUP = "robust"
+#: Per-D datasets of ``/optimize/robust`` and of ``/optimize/robust/worst_case``.
+ROBUST_DATASETS = ("p", "q", "regret", "alpha_worst")
+WORST_CASE_DATASETS = ("p", "q", "J_worst")
+
+
+@dataclass(frozen=True)
+class RobustData:
+    """``/optimize/robust``: the minimax-regret policy per D (``p``, ``q``, ``regret``,
+    ``alpha_worst``, each (n_D,)) over [low, high], and the worst-case policy
+    (``worst_p``, ``worst_q``, ``J_worst``)."""
+
+    info: ResultFile
+    wait: np.ndarray
+    low: float
+    high: float
+    p: np.ndarray
+    q: np.ndarray
+    regret: np.ndarray
+    alpha_worst: np.ndarray
+    worst_p: np.ndarray
+    worst_q: np.ndarray
+    J_worst: np.ndarray
+
+
+def write_robust(f: h5py.File, wait: np.ndarray, low: float, high: float, robust: dict,
+                 worst_case: dict) -> None:
+    """``/optimize/robust/{wait, low, high, p, q, regret, alpha_worst}`` and
+    ``/optimize/robust/worst_case/{p, q, J_worst}``, every per-D dataset on the dimension
+    scale ``wait``. ``robust``/``worst_case``: name -> (n_D,) arrays. Adds to an existing
+    ``/optimize`` group (call after write_optimize) or creates it."""
+    wait = np.asarray(wait, dtype=np.int64)
+    if not 0.0 <= float(low) <= float(high) <= 1.0:
+        raise ValueError(f"write_robust: need 0 <= low <= high <= 1, got {low}, {high}")
+    for names, data in ((ROBUST_DATASETS, robust), (WORST_CASE_DATASETS, worst_case)):
+        if set(data) != set(names):
+            raise ValueError(f"write_robust: need exactly {names}, got {sorted(data)}")
+        for name in names:
+            if np.shape(data[name]) != wait.shape:
+                raise ValueError(f"write_robust: {name} has shape {np.shape(data[name])}, "
+                                 f"expected {wait.shape}")
+    g = f.require_group(OPTIMIZE_GROUP).create_group(ROBUST_GROUP)
+    g.attrs["description"] = ("minimax regret: the policy minimising max over alpha in "
+                              "[low, high] of J(p, q, alpha) / J*(alpha) - 1 (continuous "
+                              "alpha); worst_case: min over policies of max over alpha of J "
+                              "(the optimum at high, J being non-decreasing in alpha)")
+    scale = write_dataset(g, "wait", wait, long_name="camera wait D [steps]")
+    scale.make_scale("wait")
+    write_dataset(g, "low", np.float64(low), long_name="lowest alpha of the interval")
+    write_dataset(g, "high", np.float64(high), long_name="highest alpha of the interval")
+    longs = {"p": "P(GPS -> camera) p", "q": "P(camera -> GPS) q",
+             "regret": "max over alpha of J / J* - 1", "alpha_worst": "alpha of that max",
+             "J_worst": "max over alpha in [low, high] of J (= J*(high))"}
+    wg = g.create_group("worst_case")
+    for grp, names, data in ((g, ROBUST_DATASETS, robust), (wg, WORST_CASE_DATASETS, worst_case)):
+        for name in names:
+            ds = write_dataset(grp, name, np.asarray(data[name], dtype=float),
+                               long_name=longs[name])
+            ds.dims[0].attach_scale(scale)
+
+
+def read_robust(path: str | os.PathLike) -> RobustData:
+    """Read and verify ``/optimize/robust`` of a securetrack file."""
+    path = Path(path)
+    with open_result(path) as (f, info):
+        g = f.get(f"{OPTIMIZE_GROUP}/{ROBUST_GROUP}")
+        if not isinstance(g, h5py.Group):
+            raise UserError(f"{path}: holds no robust policies (no /optimize/robust group)")
+        need = ("wait", "low", "high") + ROBUST_DATASETS
+        gone = [n for n in need if not isinstance(g.get(n), h5py.Dataset)]
+        gone += [f"worst_case/{n}" for n in WORST_CASE_DATASETS
+                 if not isinstance(g.get(f"worst_case/{n}"), h5py.Dataset)]
+        if gone:
+            raise UserError(f"{path}: /optimize/robust is incomplete (missing {', '.join(gone)})")
+        a = {n: read_checked(g[n], path) for n in need}
+        w = {n: read_checked(g[f"worst_case/{n}"], path) for n in WORST_CASE_DATASETS}
+        n_d = a["wait"].shape
+        bad = [n for n in ROBUST_DATASETS if a[n].shape != n_d]
+        bad += [f"worst_case/{n}" for n in WORST_CASE_DATASETS if w[n].shape != n_d]
+        if bad or a["low"].shape != () or a["high"].shape != ():
+            raise UserError(f"{path}: /optimize/robust: {', '.join(bad) or 'low/high'} do not "
+                            f"match wait {n_d}")
+        return RobustData(info=info, wait=a["wait"], low=float(a["low"]), high=float(a["high"]),
+                          p=a["p"], q=a["q"], regret=a["regret"], alpha_worst=a["alpha_worst"],
+                          worst_p=w["p"], worst_q=w["q"], J_worst=w["J_worst"])
+
+
+@dataclass(frozen=True)
+class DefenceData:
+    """The defence datasets of ``/simulate``: ``alpha_true`` (steps,) or None, and per
+    adaptive policy label ``adaptive[label] = {"alpha_hat": (runs, steps),
+    "policy": (runs, steps, 2)}``."""
+
+    alpha_true: np.ndarray | None
+    adaptive: dict[str, dict[str, np.ndarray]]
+
+
+def write_simulate_defences(f: h5py.File, alpha_true: np.ndarray | None,
+                            adaptive: dict[str, dict[str, np.ndarray]]) -> None:
+    """After :func:`write_simulate`: ``/simulate/alpha_true`` (steps,) and, inside each
+    adaptive policy's group (``/simulate/adaptive``), ``alpha_hat`` (runs, steps) and
+    ``policy`` (runs, steps, 2) (p_k, q_k)."""
+    g = f[SIMULATE_GROUP]
+    runs, steps = int(g.attrs["runs"]), int(g.attrs["steps"])
+    if alpha_true is not None:
+        at = np.asarray(alpha_true, dtype=float)
+        if at.shape != (steps,):
+            raise ValueError(f"write_simulate_defences: alpha_true {at.shape}, expected ({steps},)")
+        write_dataset(g, "alpha_true", at, long_name="true attack rate alpha_k")
+    for label, data in adaptive.items():
+        if label not in g or set(data) != {"alpha_hat", "policy"}:
+            raise ValueError(f"write_simulate_defences: {label!r}: need an existing policy "
+                             "group and exactly alpha_hat, policy")
+        ah, pol = np.asarray(data["alpha_hat"], float), np.asarray(data["policy"], float)
+        if ah.shape != (runs, steps) or pol.shape != (runs, steps, 2):
+            raise ValueError(f"write_simulate_defences: {label}: alpha_hat {ah.shape}, policy "
+                             f"{pol.shape}, expected ({runs}, {steps}) and ({runs}, {steps}, 2)")
+        write_dataset(g[label], "alpha_hat", ah, chunks=_run_chunks(ah.shape, 8),
+                      long_name="estimated alpha after observing r_k")
+        write_dataset(g[label], "policy", pol, chunks=_run_chunks(pol.shape, 8),
+                      long_name="(p_k, q_k) flown at step k")
+
+
+def read_simulate_defences(path: str | os.PathLike) -> DefenceData:
+    """Read and verify the defence datasets of ``/simulate`` (None / {} if absent)."""
+    path = Path(path)
+    with open_result(path) as (f, info):
+        if SIMULATE_GROUP not in f:
+            raise UserError(f"{path}: not a simulate file (no /simulate group)")
+        g = f[SIMULATE_GROUP]
+        runs, steps = int(g.attrs["runs"]), int(g.attrs["steps"])
+        at = None
+        if isinstance(g.get("alpha_true"), h5py.Dataset):
+            at = read_checked(g["alpha_true"], path)
+            if at.shape != (steps,):
+                raise UserError(f"{path}: /simulate/alpha_true has shape {at.shape}, "
+                                f"expected ({steps},)")
+        out: dict[str, dict[str, np.ndarray]] = {}
+        for label, pg in g.items():
+            if not isinstance(pg, h5py.Group) or "alpha_hat" not in pg:
+                continue
+            if not isinstance(pg.get("policy"), h5py.Dataset):
+                raise UserError(f"{path}: /simulate/{label} has alpha_hat but no policy")
+            ah, pol = read_checked(pg["alpha_hat"], path), read_checked(pg["policy"], path)
+            if ah.shape != (runs, steps) or pol.shape != (runs, steps, 2):
+                raise UserError(f"{path}: /simulate/{label}: alpha_hat {ah.shape} or policy "
+                                f"{pol.shape} does not match runs = {runs}, steps = {steps}")
+            out[label] = {"alpha_hat": ah, "policy": pol}
+        return DefenceData(at, out)

@@ -258,3 +258,51 @@ def test_probe_floor():
         assert np.all((pn >= 0) & (pn <= 1) & (qn >= 0) & (qn <= 1))
     with pytest.raises(ValueError):
         adaptive.probe_floor(p, q, 0, 1.0)
+
+
+# --------------------------------------------------------------------------- file and figures
+
+
+def test_defence_datasets_round_trip(tmp_path):
+    from securetrack_cli.config import default_scenario
+    from securetrack_cli.store import (Provenance, atomic_h5, read_simulate,
+                                       read_simulate_defences, write_simulate,
+                                       write_simulate_defences)
+
+    runs, steps = 3, 5
+    rng = np.random.default_rng(0)
+    pol = dict(p=np.nan, q=np.nan, J_bound=np.nan, position=rng.random((runs, steps + 1, 3)),
+               error=rng.random((runs, steps + 1)), trace_cov=rng.random((runs, steps + 1)),
+               sensor=np.ones((runs, steps), np.int8), attack=np.zeros((runs, steps), bool),
+               cost=rng.random(runs))
+    attrs = dict(alpha=0.475, wait=0, runs=runs, steps=steps, seed=1, plant="linear",
+                 sample_time=0.1)
+    s = default_scenario()
+    path = tmp_path / "s.h5"
+    ah, pp = rng.random((runs, steps)), rng.random((runs, steps, 2))
+    at = np.array([0.1, 0.1, 0.85, 0.85, 0.85])
+    with atomic_h5(path, Provenance(s.to_yaml(), s.config_sha256(), s.physics_sha256())) as f:
+        write_simulate(f, np.arange(steps + 1) * 0.1, np.zeros((steps + 1, 3)), attrs,
+                       {"adaptive": pol, "gps": dict(pol, p=0.0, q=1.0, J_bound=1.0)})
+        write_simulate_defences(f, at, {"adaptive": {"alpha_hat": ah, "policy": pp}})
+    d = read_simulate_defences(path)
+    np.testing.assert_array_equal(d.alpha_true, at)
+    assert list(d.adaptive) == ["adaptive"]
+    np.testing.assert_array_equal(d.adaptive["adaptive"]["policy"], pp)
+    assert set(read_simulate(path).policies) == {"adaptive", "gps"}  # still a simulate file
+
+
+def test_adaptive_figures_draw_the_estimate_and_policy():
+    from securetrack_cli.plots import defence_figures
+
+    rng = np.random.default_rng(1)
+    ah = rng.random((20, 30))
+    pol = rng.random((20, 30, 2))
+    figs = defence_figures(np.arange(31) * 0.1, np.full(30, 0.3),
+                           {"adaptive": {"alpha_hat": ah, "policy": pol}})
+    assert set(figs) == {"adaptive-alpha-hat", "adaptive-policy"}
+    lines = {ln.get_label(): ln for ln in figs["adaptive-alpha-hat"].axes[0].get_lines()}
+    np.testing.assert_allclose(lines["α̂ (mean)"].get_ydata(), ah.mean(axis=0))
+    np.testing.assert_array_equal(lines["true α"].get_ydata(), 0.3)
+    lines = {ln.get_label(): ln for ln in figs["adaptive-policy"].axes[0].get_lines()}
+    np.testing.assert_allclose(lines["q"].get_ydata(), pol[..., 1].mean(axis=0))

@@ -106,3 +106,57 @@ def test_bad_interval():
         robust.worst_case(lambda p, q, a: np.ones_like(p), 0.6, 0.5)
     with pytest.raises(ValueError):
         robust.minimax_regret(lambda p, q, a: np.ones_like(p), -0.1, 0.5)
+
+
+# --------------------------------------------------------------------------- file and figure
+
+
+def _prov():
+    from securetrack_cli.config import default_scenario
+    from securetrack_cli.store import Provenance
+
+    s = default_scenario()
+    return Provenance(s.to_yaml(), s.config_sha256(), s.physics_sha256())
+
+
+def test_robust_file_round_trip_and_damage(tmp_path):
+    import h5py
+
+    from securetrack_cli.errors import UserError
+    from securetrack_cli.store import atomic_h5, read_robust, verify_file, write_robust
+
+    rob = dict(p=np.array([1.0, 0.5]), q=np.array([0.70, 0.9]), regret=np.array([0.24, 0.3]),
+               alpha_worst=np.array([0.1, 0.85]))
+    wc = dict(p=np.array([1.0, 1.0]), q=np.array([0.0, 0.0]), J_worst=np.array([32.8, 47.3]))
+    path = tmp_path / "r.h5"
+    with atomic_h5(path, _prov()) as f:
+        write_robust(f, np.array([0, 1]), 0.1, 0.85, rob, wc)
+    data = read_robust(path)
+    assert (data.low, data.high) == (0.1, 0.85)
+    np.testing.assert_array_equal(data.q, rob["q"])
+    np.testing.assert_array_equal(data.J_worst, wc["J_worst"])
+    assert verify_file(path)
+    with h5py.File(path, "r") as f:
+        assert f["optimize/robust/p"].dims[0][0].name == "/optimize/robust/wait"
+        assert f["optimize/robust/worst_case/J_worst"].dims[0][0].name == "/optimize/robust/wait"
+        assert "config" in f.attrs and "securetrack_version" in f.attrs
+    with h5py.File(path, "r+") as f:
+        f["optimize/robust/regret"][0] = 0.0
+    with pytest.raises(UserError, match="checksum"):
+        read_robust(path)
+    with pytest.raises(ValueError):
+        with atomic_h5(tmp_path / "bad.h5", _prov()) as f:
+            write_robust(f, np.array([0]), 0.1, 0.85, rob, wc)
+    assert not (tmp_path / "bad.h5").exists()
+
+
+def test_robust_figure_draws_the_curves():
+    from securetrack_cli.plots import fig_robust
+
+    a = np.linspace(0, 1, 11)
+    fig = fig_robust(a, 1 + a, {"minimax regret": 2 + a, "worst case": 3 + a}, 0.2, 0.7, 0)
+    ax = fig.axes[0]
+    js = [ln for ln in ax.get_lines() if ln.get_gid() == "J_star"][0]
+    np.testing.assert_array_equal(js.get_ydata(), 1 + a)
+    labels = {ln.get_label(): ln for ln in ax.get_lines()}
+    np.testing.assert_array_equal(labels["worst case"].get_ydata(), 3 + a)
