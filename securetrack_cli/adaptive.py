@@ -243,3 +243,30 @@ def sample_adaptive_modes(attack: np.ndarray, switch: np.ndarray, wait: int,
         policy[:, k, 0] = pp
         policy[:, k, 1] = qq
     return (modes.astype(np.int8) if m < 127 else modes), alpha_hat, policy
+
+
+@dataclass(frozen=True, eq=False)
+class AdaptivePolicy:
+    """The adaptive policy as a mode sampler for ``simulate.run_policies``: the table
+    alpha -> (p*, q*) (each (n,)), window, probe and prior of :func:`sample_adaptive_modes`.
+    ``sample(attack, u_switch, wait)`` returns (modes, {"alpha_hat", "policy"})."""
+
+    table_alpha: np.ndarray
+    table_p: np.ndarray
+    table_q: np.ndarray
+    window: int = DEFAULT_WINDOW
+    probe: float = DEFAULT_PROBE
+    prior: Prior = Prior(0.5)
+
+    def __post_init__(self) -> None:
+        table_policy(np.zeros(1), self.table_alpha, self.table_p, self.table_q)  # validates
+        probe_floor(np.zeros(1), np.ones(1), 0, self.probe)
+        if int(self.window) < 1 or self.prior.count > self.window:
+            raise ValueError(f"window {self.window} must be >= 1 and >= the prior count "
+                             f"{self.prior.count}")
+
+    def sample(self, attack: np.ndarray, u_switch: np.ndarray, wait: int):
+        modes, alpha_hat, policy = sample_adaptive_modes(
+            attack, u_switch, wait, self.table_alpha, self.table_p, self.table_q,
+            self.window, self.probe, self.prior)
+        return modes, {"alpha_hat": alpha_hat, "policy": policy}

@@ -93,6 +93,12 @@ class SimulationConfig:
     runs: int = 100
     seed: int = 2017
     plant: str = "linear"
+    #: Defences (issue 13): piecewise-constant true alpha ((from_seconds, alpha), ...), empty:
+    #: the true alpha is --alpha; the adaptive policy's window and probe; the robust interval.
+    attack_schedule: tuple[tuple[float, float], ...] = ()
+    adaptive_window: int = 50
+    adaptive_probe: float = 0.05
+    robust: tuple[float, float] | None = None
 
     @property
     def Q(self) -> np.ndarray:  # noqa: N802 (the paper's name)
@@ -171,6 +177,7 @@ class Scenario:
                 "runs": int(sc.runs),
                 "seed": int(sc.seed),
                 "plant": str(sc.plant),
+                **_defences_dict(sc),
             },
         }
 
@@ -199,6 +206,21 @@ class Scenario:
         except (TypeError, ValueError) as exc:
             raise UserError(f"with_updates: {_one_line(str(exc))}") from None
         return parse_config(data, source="with_updates")
+
+
+def _defences_dict(sc: SimulationConfig) -> dict[str, Any]:
+    """The defence keys of ``simulation`` (issue 13), only where they are set or differ
+    from the defaults (so configs without them keep their hashes)."""
+    out: dict[str, Any] = {}
+    if sc.attack_schedule:
+        out["attack_schedule"] = [{"from": float(t), "alpha": float(a)}
+                                  for t, a in sc.attack_schedule]
+    d = SimulationConfig()
+    if (sc.adaptive_window, sc.adaptive_probe) != (d.adaptive_window, d.adaptive_probe):
+        out["adaptive"] = {"window": int(sc.adaptive_window), "probe": float(sc.adaptive_probe)}
+    if sc.robust is not None:
+        out["robust"] = [float(sc.robust[0]), float(sc.robust[1])]
+    return out
 
 
 def _model_dict(mc: ModelConfig) -> dict[str, Any]:
@@ -570,7 +592,7 @@ class _Parser:
             return d
         path = "simulation"
         s = self.mapping(value, path, ("reference", "duration", "weights", "runs", "seed",
-                                       "plant"))
+                                       "plant", "attack_schedule", "adaptive", "robust"))
         center, radius, period = d.center, d.radius, d.period
         if s.get("reference") is not None:
             r = self.mapping(s["reference"], "simulation.reference",
@@ -609,7 +631,59 @@ class _Parser:
                                               f"{_describe(plant)}{hint}")
         return SimulationConfig(center=center, radius=radius, period=period, duration=duration,
                                 state_weight=qw, input_weight=rw, runs=runs, seed=seed,
-                                plant=plant)
+                                plant=plant, **self.defences(s, duration))
+
+    def defences(self, s: dict[str, Any], duration: float) -> dict[str, Any]:
+        """simulation.attack_schedule, simulation.adaptive.{window, probe} and
+        simulation.robust (issue 13) -> SimulationConfig fields."""
+        d = SimulationConfig()
+        out: dict[str, Any] = {}
+        if s.get("attack_schedule") is not None:
+            key = "simulation.attack_schedule"
+            value = s["attack_schedule"]
+            if not isinstance(value, list) or not value:
+                self.fail(key, "must be a non-empty list of {from: SECONDS, alpha: A}, got "
+                               f"{_describe(value)}")
+            segs = []
+            for i, seg in enumerate(value):
+                m = self.mapping(seg, f"{key}[{i}]", ("from", "alpha"))
+                for k in ("from", "alpha"):
+                    if k not in m:
+                        self.fail(f"{key}[{i}]", f"missing required key '{k}'")
+                t = self.nonnegative(m["from"], f"{key}[{i}].from")
+                a = self.number(m["alpha"], f"{key}[{i}].alpha")
+                if not 0.0 <= a <= 1.0:
+                    self.fail(f"{key}[{i}].alpha", f"must be in [0, 1], got {_fmt(a)}")
+                if i == 0 and t != 0.0:
+                    self.fail(f"{key}[0].from", f"the schedule must start at 0 s, got {_fmt(t)}")
+                if i > 0 and t <= segs[-1][0]:
+                    self.fail(f"{key}[{i}].from", f"must be after the previous segment's "
+                                                  f"{_fmt(segs[-1][0])} s, got {_fmt(t)}")
+                if t >= duration:
+                    self.fail(f"{key}[{i}].from", f"{_fmt(t)} s is not before the end of the "
+                                                  f"flight (simulation.duration = {_fmt(duration)} s)")
+                segs.append((t, a))
+            out["attack_schedule"] = tuple(segs)
+        if s.get("adaptive") is not None:
+            m = self.mapping(s["adaptive"], "simulation.adaptive", ("window", "probe"))
+            out["adaptive_window"] = (self.integer(m["window"], "simulation.adaptive.window", 1,
+                                                   1_000_000) if "window" in m
+                                      else d.adaptive_window)
+            if "probe" in m:
+                probe = self.number(m["probe"], "simulation.adaptive.probe")
+                if not 0.0 <= probe < 1.0:
+                    self.fail("simulation.adaptive.probe", f"must be in [0, 1), got {_fmt(probe)}")
+                out["adaptive_probe"] = probe
+        if s.get("robust") is not None:
+            key = "simulation.robust"
+            value = s["robust"]
+            if not isinstance(value, list) or len(value) != 2:
+                self.fail(key, f"must be a list [LOW, HIGH], got {_describe(value)}")
+            low, high = (self.number(v, f"{key}[{i}]") for i, v in enumerate(value))
+            if not 0.0 <= low <= high <= 1.0:
+                self.fail(key, f"need 0 <= LOW <= HIGH <= 1, got [{_fmt(low)}, {_fmt(high)}]")
+            out["robust"] = (low, high)
+        return out
 
     def scenario(self, data: Any) -> Scenario:
         if data is None:

@@ -150,6 +150,7 @@ class PolicyResult:
     sensor: np.ndarray     # (runs, steps) int8, chain state r_k (1-based)
     attack: np.ndarray     # (runs, steps) bool, a_k
     cost: np.ndarray       # (runs,) eq. (7) for one run
+    extra: dict = field(default_factory=dict)  # a mode sampler's own arrays (adaptive.py)
 
 
 @dataclass(frozen=True, eq=False)
@@ -163,6 +164,7 @@ class SimulationResult:
     wait: int
     plant: str
     seed: int
+    alpha_true: np.ndarray | None = None  # (steps,) true alpha_k of a time-varying attacker
 
 
 # --------------------------------------------------------------------------- pieces
@@ -333,15 +335,25 @@ def _covariance_step(pi, r, m, a, w, c, v1, v2):
 
 
 def simulate_batch(inputs: SimulationInputs, tracker: Tracker, p: float, q: float,
-                   alpha: float, wait: int, draws: Draws, plant: str = "linear") -> dict:
+                   alpha: float | np.ndarray, wait: int, draws: Draws, plant: str = "linear",
+                   sampler=None) -> dict:
     """One policy on the runs of ``draws``, vectorised over runs. Returns a dict of the
-    PolicyResult arrays (position, error, trace_cov, sensor, attack, cost)."""
+    PolicyResult arrays (position, error, trace_cov, sensor, attack, cost).
+
+    ``alpha``: a number or the true alpha_k per step (steps,) (a time-varying attacker,
+    a_k = u_k < alpha_k). ``sampler``: instead of (p, q), an object whose
+    ``sample(attack, u_switch, wait) -> (modes, extra)`` gives the mode path (e.g.
+    :class:`adaptive.AdaptivePolicy`); its ``extra`` arrays (runs, ...) are returned too."""
     a, b, c = inputs.A, inputs.B, inputs.C
     steps = inputs.steps
     runs, n = draws.z0.shape
     m = chain.n_modes(wait)
     attack = draws.attack(alpha)
-    modes = chain.sample_modes(p, q, wait, attack, draws.u_switch)
+    extra = {}
+    if sampler is None:
+        modes = chain.sample_modes(p, q, wait, attack, draws.u_switch)
+    else:
+        modes, extra = sampler.sample(attack, draws.u_switch, wait)
     fw, f1, f2 = _factor(inputs.W), _factor(inputs.V1), _factor(inputs.V2)
     x = _rowmul(draws.z0, _factor(inputs.X0))
     xhat = np.zeros((runs, n))
@@ -375,7 +387,7 @@ def simulate_batch(inputs: SimulationInputs, tracker: Tracker, p: float, q: floa
     trace_cov[:, steps] = np.trace(pi, axis1=1, axis2=2)
     error = np.linalg.norm(position - d[None, :steps + 1, :3], axis=2)
     return dict(position=position, error=error, trace_cov=trace_cov,
-                sensor=modes.astype(np.int8), attack=attack, cost=cost / steps)
+                sensor=modes.astype(np.int8), attack=attack, cost=cost / steps, **extra)
 
 
 def simulate_plain(inputs: SimulationInputs, p: float, q: float, alpha: float, wait: int,
@@ -446,21 +458,30 @@ def _chunk_job(inputs: SimulationInputs, tracker: Tracker, policies: dict, alpha
         quiet_worker(parent_pid)
     n, b = inputs.A.shape[0], inputs.C.shape[0]
     draws = draw_runs(seed, runs, range(lo, hi), n, b, inputs.steps)
-    res = {name: simulate_batch(inputs, tracker, p, q, alpha, wait, draws, plant)
-           for name, (p, q) in policies.items()}
+    res = {name: (simulate_batch(inputs, tracker, pol[0], pol[1], alpha, wait, draws, plant)
+                  if isinstance(pol, tuple) else
+                  simulate_batch(inputs, tracker, np.nan, np.nan, alpha, wait, draws, plant,
+                                 sampler=pol))
+           for name, pol in policies.items()}
     return lo, hi, res
 
 
 def run_policies(inputs: SimulationInputs, policies: dict[str, tuple[float, float]],
                  alpha: float, wait: int, runs: int, seed: int, plant: str = "linear",
                  n_jobs: int = 1, progress: Callable[[int], None] | None = None,
-                 chunk_runs: int = CHUNK_RUNS) -> SimulationResult:
+                 chunk_runs: int = CHUNK_RUNS,
+                 alpha_true: np.ndarray | None = None) -> SimulationResult:
     """Monte Carlo of every policy {name: (p, q)} on the same ``runs`` runs.
 
     alpha: attack probability; wait: D; plant: "linear" (eq. 1) or "nonlinear"
     (eqs. 25-26); n_jobs: joblib workers over chunks of ``chunk_runs`` runs (results do
     not depend on it); progress: called in this process as progress(k) each time k more
     runs (all policies) are done, k summing to ``runs``.
+    Defences (issue 13): a policy may be a mode sampler instead of (p, q) (see
+    :func:`simulate_batch`; reported p, q, J_bound are NaN, its extra arrays land in
+    PolicyResult.extra); ``alpha_true`` (steps,): the true alpha per step (a time-varying
+    attacker); ``alpha`` is then only the design alpha, and J_bound is NaN unless
+    alpha_true is constant.
     """
     if plant not in PLANTS:
         raise ValueError(f"plant must be one of {PLANTS}, got {plant!r}")
@@ -468,7 +489,11 @@ def run_policies(inputs: SimulationInputs, policies: dict[str, tuple[float, floa
         raise ValueError("runs must be >= 1")
     if not policies:
         raise ValueError("no policies given")
-    for name, (p, q) in policies.items():
+    samplers = {str(k): v for k, v in policies.items() if hasattr(v, "sample")}
+    for name, pol in policies.items():
+        if name in samplers:
+            continue
+        p, q = pol
         if not (0 <= p <= 1 and 0 <= q <= 1) or p + q == 0:
             raise ValueError(f"policy {name!r}: need 0 <= p, q <= 1 and p + q > 0, got ({p}, {q})")
     if not 0 <= alpha <= 1:
@@ -476,8 +501,15 @@ def run_policies(inputs: SimulationInputs, policies: dict[str, tuple[float, floa
     wait = int(wait)
     if wait < 0:
         raise ValueError("wait must be >= 0")
-    policies = {str(k): (float(v[0]), float(v[1])) for k, v in policies.items()}
+    policies = {str(k): (v if str(k) in samplers else (float(v[0]), float(v[1])))
+                for k, v in policies.items()}
     steps = inputs.steps
+    attack_alpha: float | np.ndarray = float(alpha)
+    if alpha_true is not None:
+        alpha_true = np.asarray(alpha_true, dtype=float)
+        if alpha_true.shape != (steps,) or np.any((alpha_true < 0) | (alpha_true > 1)):
+            raise ValueError(f"alpha_true must be ({steps},) values in [0, 1]")
+        attack_alpha = alpha_true
     tracker = Tracker.build(inputs)
     out = {name: dict(position=np.empty((runs, steps + 1, 3)), error=np.empty((runs, steps + 1)),
                       trace_cov=np.empty((runs, steps + 1)),
@@ -485,7 +517,7 @@ def run_policies(inputs: SimulationInputs, policies: dict[str, tuple[float, floa
                       attack=np.empty((runs, steps), bool), cost=np.empty(runs))
            for name in policies}
     bounds = [(lo, min(lo + chunk_runs, runs)) for lo in range(0, runs, chunk_runs)]
-    args = (inputs, tracker, policies, float(alpha), wait, int(seed), runs)
+    args = (inputs, tracker, policies, attack_alpha, wait, int(seed), runs)
     from .parallel import run_in_process
 
     if run_in_process(n_jobs, len(bounds)):
@@ -495,21 +527,34 @@ def run_policies(inputs: SimulationInputs, policies: dict[str, tuple[float, floa
 
         results = Parallel(n_jobs=n_jobs, return_as="generator_unordered")(
             delayed(_chunk_job)(*args, lo, hi, plant, os.getpid()) for lo, hi in bounds)
+    extra = {name: {} for name in policies}
     for lo, hi, res in results:
         for name, arrays in res.items():
             for key, val in arrays.items():
+                if key not in out[name]:  # a sampler's own arrays
+                    extra[name].setdefault(key, np.empty((runs,) + val.shape[1:], val.dtype))
+                    extra[name][key][lo:hi] = val
+                    continue
                 out[name][key][lo:hi] = val
         if progress is not None:
             progress(hi - lo)
     names = list(policies)
-    pp = np.array([policies[k][0] for k in names])
-    qq = np.array([policies[k][1] for k in names])
-    jb = bound.j_est_points(inputs.problem, wait, alpha, pp, qq)
-    pol = {name: PolicyResult(p=policies[name][0], q=policies[name][1], J_bound=float(jb[i]),
-                              **out[name]) for i, name in enumerate(names)}
+    fixed = [k for k in names if k not in samplers]
+    jb = dict.fromkeys(names, float("nan"))
+    constant = alpha_true is None or np.all(alpha_true == alpha_true[0])
+    if fixed and constant:
+        alpha_b = float(alpha) if alpha_true is None else float(alpha_true[0])
+        jf = bound.j_est_points(inputs.problem, wait, alpha_b, np.array([policies[k][0] for k in fixed]),
+                                np.array([policies[k][1] for k in fixed]))
+        jb.update({k: float(v) for k, v in zip(fixed, jf)})
+    pol = {name: PolicyResult(p=float("nan") if name in samplers else policies[name][0],
+                              q=float("nan") if name in samplers else policies[name][1],
+                              J_bound=jb[name], extra=extra[name], **out[name])
+           for name in names}
     time = np.arange(steps + 1) * inputs.sample_time
     return SimulationResult(time=time, reference=tracker.d[:steps + 1, :3].copy(), policies=pol,
-                            alpha=float(alpha), wait=wait, plant=plant, seed=int(seed))
+                            alpha=float(alpha), wait=wait, plant=plant, seed=int(seed),
+                            alpha_true=alpha_true)
 
 
 # --------------------------------------------------------------------------- summary

@@ -306,3 +306,92 @@ def test_adaptive_figures_draw_the_estimate_and_policy():
     np.testing.assert_array_equal(lines["true α"].get_ydata(), 0.3)
     lines = {ln.get_label(): ln for ln in figs["adaptive-policy"].axes[0].get_lines()}
     np.testing.assert_allclose(lines["q"].get_ydata(), pol[..., 1].mean(axis=0))
+
+
+# --------------------------------------------------------------------------- config keys
+
+_BASE = "name: t\nsimulation:\n  duration: 120.0\n"
+
+
+def test_defence_config_keys_parse_and_round_trip():
+    from securetrack_cli.config import default_scenario, loads_config
+
+    s = loads_config(_BASE + "  attack_schedule: [{from: 0, alpha: 0.1}, {from: 60, alpha: 0.85}]\n"
+                     "  adaptive: {window: 30, probe: 0.1}\n  robust: [0.1, 0.85]\n")
+    sc = s.simulation
+    assert sc.attack_schedule == ((0.0, 0.1), (60.0, 0.85))
+    assert (sc.adaptive_window, sc.adaptive_probe, sc.robust) == (30, 0.1, (0.1, 0.85))
+    assert s.with_updates() == s
+    # a config without the keys keeps its resolved form (and so its hash)
+    assert "attack_schedule" not in default_scenario().to_dict()["simulation"]
+    d = loads_config(_BASE + "  adaptive: {probe: 0.2}\n").simulation
+    assert (d.adaptive_window, d.adaptive_probe) == (50, 0.2)
+
+
+@pytest.mark.parametrize("text,where", [
+    ("  attack_schedule: []\n", "simulation.attack_schedule:"),
+    ("  attack_schedule: [{from: 1.0, alpha: 0.1}]\n", "simulation.attack_schedule[0].from:"),
+    ("  attack_schedule: [{from: 0, alpha: 1.5}]\n", "simulation.attack_schedule[0].alpha:"),
+    ("  attack_schedule: [{from: 0, alpha: 0.1}, {from: 0, alpha: 0.2}]\n",
+     "simulation.attack_schedule[1].from:"),
+    ("  attack_schedule: [{from: 0, alpha: 0.1}, {from: 130, alpha: 0.2}]\n",
+     "simulation.attack_schedule[1].from:"),
+    ("  attack_schedule: [{from: 0}]\n", "simulation.attack_schedule[0]: missing"),
+    ("  attack_schedule: [{from: 0, alpa: 0.1}]\n", "did you mean 'alpha'"),
+    ("  adaptive: {window: 0}\n", "simulation.adaptive.window:"),
+    ("  adaptive: {window: 2.5}\n", "simulation.adaptive.window:"),
+    ("  adaptive: {probe: 1.0}\n", "simulation.adaptive.probe:"),
+    ("  adaptive: {probe: -0.1}\n", "simulation.adaptive.probe:"),
+    ("  robust: [0.5, 0.2]\n", "simulation.robust:"),
+    ("  robust: [0.5]\n", "simulation.robust:"),
+    ("  robust: [0.1, yes]\n", "simulation.robust[1]:"),
+])
+def test_defence_config_errors_name_the_key(text, where):
+    from securetrack_cli.config import loads_config
+    from securetrack_cli.errors import UserError
+
+    with pytest.raises(UserError) as exc:
+        loads_config(_BASE + text, "c.yaml")
+    msg = str(exc.value)
+    assert "\n" not in msg and msg.startswith("c.yaml: ") and where in msg
+
+
+# --------------------------------------------------------------------------- closed loop hook
+
+
+def test_run_policies_flies_the_adaptive_sampler_on_the_common_draws():
+    """Through simulate.run_policies: the adaptive policy's mode path is the one
+    sample_adaptive_modes gives on the run's own draws, its attacks are the fixed policies'
+    attacks, and tr(Pi_k) equals the covariance recursion on that path; a constant table
+    (probe 0) gives exactly the fixed policy's results."""
+    from securetrack_cli import simulate
+    from securetrack_cli.config import loads_config
+
+    s = loads_config("name: t\nsimulation: {duration: 6.0}\n")
+    inputs = simulate.SimulationInputs.from_scenario(s)
+    steps = inputs.steps
+    at = adaptive.alpha_schedule([(0.0, 0.1), (3.0, 0.9)], steps, inputs.sample_time)
+    ta = np.array([0.0, 0.4, 0.45, 1.0])
+    ad = adaptive.AdaptivePolicy(ta, np.array([0.0, 0.0, 1.0, 1.0]), np.array([1.0, 1.0, 0.0, 0.0]),
+                                 window=5, probe=0.05, prior=Prior(0.5, 5))
+    const = adaptive.AdaptivePolicy(ta, np.full(4, 0.3), np.full(4, 0.6), probe=0.0)
+    res = simulate.run_policies(inputs, {"gps": (0.0, 1.0), "adaptive": ad, "const": const,
+                                         "p=0.3,q=0.6": (0.3, 0.6)},
+                                0.5, 0, 6, 11, alpha_true=at, chunk_runs=4)
+    draws = simulate.draw_runs(11, 6, range(6), 12, 12, steps)
+    attack = adaptive.attacks(draws.u_attack, at)
+    modes, ahat, pol = adaptive.sample_adaptive_modes(attack, draws.u_switch, 0, ta, ad.table_p,
+                                                      ad.table_q, 5, 0.05, Prior(0.5, 5))
+    r = res.policies["adaptive"]
+    np.testing.assert_array_equal(r.sensor, modes)
+    np.testing.assert_array_equal(r.extra["alpha_hat"], ahat)
+    np.testing.assert_array_equal(r.extra["policy"], pol)
+    for name in ("gps", "adaptive", "const"):
+        np.testing.assert_array_equal(res.policies[name].attack, attack)
+    np.testing.assert_allclose(r.trace_cov, simulate.kalman_covariances(
+        inputs.A, inputs.W, inputs.C, inputs.V1, inputs.V2, inputs.X0, modes, 0), rtol=1e-12)
+    for key in ("sensor", "trace_cov", "position", "cost"):
+        np.testing.assert_array_equal(getattr(res.policies["const"], key),
+                                      getattr(res.policies["p=0.3,q=0.6"], key))
+    assert np.isnan(r.p) and np.isnan(res.policies["gps"].J_bound)  # alpha varies: no bound
+    np.testing.assert_array_equal(res.alpha_true, at)
