@@ -198,14 +198,14 @@ NAMED_POLICIES = {"gps": (0.0, 1.0), "camera": (1.0, 0.0), "periodic": (1.0, 1.0
 def _parse_policy(text: str) -> tuple[str, tuple[float, float] | None]:
     """'optimal' -> (label, None); 'gps' | 'camera' | 'periodic' | 'p=0.3,q=0.7' -> (label, (p, q))."""
     t = text.strip().lower().replace(" ", "")
-    if t == "optimal":
-        return "optimal", None
+    if t in ("optimal", "adaptive", "robust"):  # computed from the scenario (issue 13: the last two)
+        return t, None
     if t in NAMED_POLICIES:
         return t, NAMED_POLICIES[t]
     parts = dict(kv.split("=", 1) for kv in t.split(",") if "=" in kv)
     if set(parts) != {"p", "q"} or t.count(",") != 1:
         raise UserError(f"--policy {text!r}: unknown policy; use optimal, gps, camera, "
-                        "periodic or p=<0..1>,q=<0..1>")
+                        "periodic, adaptive, robust or p=<0..1>,q=<0..1>")
     try:
         p, q = float(parts["p"]), float(parts["q"])
     except ValueError:
@@ -220,8 +220,8 @@ def _parse_policy(text: str) -> tuple[str, tuple[float, float] | None]:
 @app.command()
 def simulate(
     config: Optional[Path] = typer.Argument(None, help="Scenario YAML (default: the paper's)."),
-    policy: Optional[List[str]] = typer.Option(None, "--policy", help="optimal | gps | camera | periodic | p=0.3,q=0.7 (repeatable; default: optimal, gps, camera)."),
-    alpha: float = typer.Option(..., "--alpha", help="Attack probability in [0, 1]."),
+    policy: Optional[List[str]] = typer.Option(None, "--policy", help="optimal | gps | camera | periodic | adaptive | robust | p=0.3,q=0.7 (repeatable; default: optimal, gps, camera)."),
+    alpha: Optional[float] = typer.Option(None, "--alpha", help="Attack probability in [0, 1] (with simulation.attack_schedule: the design alpha of the fixed policies, default the schedule's time average)."),
     wait: int = typer.Option(..., "--wait", help="Camera wait D >= 0 [steps]."),
     runs: Optional[int] = typer.Option(None, "--runs", help="Monte Carlo runs (default: simulation.runs)."),
     seed: Optional[int] = typer.Option(None, "--seed", help="Seed (default: simulation.seed)."),
@@ -233,14 +233,20 @@ def simulate(
     quiet: bool = typer.Option(False, "-q", "--quiet", help="No progress bar."),
     backend: Optional[str] = typer.Option(None, "--backend", metavar="loky|threading|dask", help=_BACKEND_HELP),
     scheduler: Optional[str] = typer.Option(None, "--scheduler", metavar="ADDRESS", help=_SCHEDULER_HELP),
+    robust_interval: Optional[str] = typer.Option(None, "--robust", metavar="LOW:HIGH", help="Interval of alpha for --policy robust (default: simulation.robust)."),
 ) -> None:
     """Monte Carlo closed-loop LQG tracking of the circle under GPS denial of service."""
     import dataclasses
 
+    from . import defences
     from .simulate import SimulationInputs, run_policies, summarize
-    from .store import Provenance, atomic_h5, read_sweep, write_simulate
+    from .store import Provenance, atomic_h5, read_sweep, write_simulate, write_simulate_defences
     from .sweep import optimum_from_sweep, slice_optimum
 
+    if robust_interval is not None:
+        defences.parse_interval(robust_interval)  # a bad option fails now
+    if alpha is None:
+        alpha = _design_alpha(config)
     if not 0.0 <= alpha <= 1.0:
         raise UserError(f"--alpha {alpha:g}: must be in [0, 1]")
     if wait < 0:
@@ -262,10 +268,28 @@ def simulate(
     path = _output_path(output, scenario.name, "-simulate")
     specs = [_parse_policy(t) for t in (policy or ["optimal", "gps", "camera"])]
     policies: dict[str, tuple[float, float]] = {}
+    schedule = sim.attack_schedule
+    sweep_data = read_sweep(sweep_file) if sweep_file is not None else None
     for label, pq in specs:
+        if label == "adaptive":
+            table = defences.adaptive_table(
+                scenario, wait, sweep_data,
+                lambda a: slice_optimum(scenario, wait, a, _cache(False, cache_dir)))
+            policies[label] = defences.make_adaptive(scenario, table, alpha)
+            continue
+        if label == "robust":
+            interval = defences.scenario_interval(scenario, robust_interval)
+            if interval is None:
+                raise UserError("--policy robust: needs an interval of alpha: --robust LOW:HIGH "
+                                "or simulation.robust: [LOW, HIGH]")
+            res = defences.robust_policy(scenario, wait, *interval)
+            out.print(f"robust for alpha in [{interval[0]:g}, {interval[1]:g}], D = {wait}: "
+                      f"p = {res.p:.4f}, q = {res.q:.4f}, regret {res.regret:.2%} at alpha "
+                      f"{res.alpha_worst:.4f}", markup=False)
+            pq = (res.p, res.q)
         if pq is None:
-            if sweep_file is not None:
-                ps, qs, js = optimum_from_sweep(read_sweep(sweep_file), scenario, wait, alpha)
+            if sweep_data is not None:
+                ps, qs, js = optimum_from_sweep(sweep_data, scenario, wait, alpha)
             else:
                 ps, qs, js = slice_optimum(scenario, wait, alpha, _cache(False, cache_dir))
             if not np.isfinite(js) or np.isnan(ps):
@@ -274,6 +298,11 @@ def simulate(
             pq = (ps, qs)
         policies[label] = pq
     inputs = SimulationInputs.from_scenario(scenario)
+    alpha_true = None
+    if schedule:
+        from .adaptive import alpha_schedule
+
+        alpha_true = alpha_schedule(schedule, inputs.steps, inputs.sample_time)
     bar, update = _progress(quiet, "simulate")
     done = [0]
 
@@ -286,7 +315,7 @@ def simulate(
             bar.start()
         try:
             result = run_policies(inputs, policies, alpha, wait, sim.runs, sim.seed, sim.plant,
-                                  n_jobs=n_jobs, progress=step)
+                                  n_jobs=n_jobs, progress=step, alpha_true=alpha_true)
         finally:
             if bar is not None:
                 bar.stop()
@@ -297,10 +326,16 @@ def simulate(
                         trace_cov=r.trace_cov, sensor=r.sensor, attack=r.attack, cost=r.cost)
             for label, r in result.policies.items()}
     prov = Provenance(scenario.to_yaml(), scenario.config_sha256(), scenario.physics_sha256())
+    adaptive_arrays = {label: r.extra for label, r in result.policies.items() if r.extra}
     with atomic_h5(path, prov) as f:
         write_simulate(f, result.time, result.reference, attrs, pols)
+        if alpha_true is not None or adaptive_arrays:
+            write_simulate_defences(f, alpha_true, adaptive_arrays)
     out.print(f"alpha = {alpha:g}, D = {wait}, {sim.runs} runs x {inputs.steps} steps, "
               f"{sim.plant} plant, seed {sim.seed}", markup=False)
+    if schedule:
+        out.print("attack schedule: " + ", ".join(f"alpha {a:g} from {t:g} s" for t, a in schedule)
+                  + f" (alpha = {alpha:g} is the fixed policies' design alpha)", markup=False)
     out.print(f"{'policy':<14} {'p':>5} {'q':>5} {'RMS [m]':>8} {'RMS>10s':>8} "
               f"{'cost (95% CI)':>26} {'tr(Pi) ss':>16} {'J_bound':>9}", markup=False)
     for row in summarize(result):
@@ -311,7 +346,24 @@ def simulate(
                   f"{row['trace_cov_ss']:>9.3f}+-{row['trace_cov_ss_se']:<5.3f} "
                   f"{row['J_bound']:>9.3f}" + (f"  ({row['diverged_runs']} runs diverged)"
                                                 if row["diverged_runs"] else ""), markup=False)
+    if schedule:
+        out.print("mean tr(Pi) per schedule segment (from 10 s into it):", markup=False)
+        for label, r in result.policies.items():
+            segs = defences.segment_means(result.time, r.trace_cov, schedule)
+            out.print(f"  {label:<14} " + "  ".join(f"[{t0:g}, {t1:g}) s a={a:g}: {m:.3f}"
+                                                    for t0, t1, a, m in segs), markup=False)
     out.print(f"wrote {path}", markup=False)
+
+
+def _design_alpha(config: Optional[Path]) -> float:
+    """--alpha's default: the attack schedule's time average (issue 13), else required."""
+    from .adaptive import time_average
+
+    scenario = _load(config)
+    if not scenario.simulation.attack_schedule:
+        raise UserError("--alpha: required (the attack probability), unless the config "
+                        "gives simulation.attack_schedule")
+    return time_average(scenario.simulation.attack_schedule, scenario.simulation.duration)
 
 
 @app.command()

@@ -1,0 +1,186 @@
+"""Defences (issue 13) between the CLI and the core: robust and adaptive policies from a
+scenario, the robust result file, and the text blocks ``show`` prints.
+
+The numerics live in :mod:`robust` and :mod:`adaptive` (no I/O); this module reads
+scenarios and sweep files, calls them and writes results, like :mod:`sweep` does for the
+bound. :func:`robust_command` is the body of ``securetrack optimize --robust LOW:HIGH``
+(to be wired into the optimize command; see the README's "Defences").
+"""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from . import adaptive, robust
+from .errors import UserError
+
+
+def parse_interval(text: str, option: str = "--robust") -> tuple[float, float]:
+    """'LOW:HIGH' -> (LOW, HIGH) with 0 <= LOW <= HIGH <= 1 (UserError otherwise)."""
+    parts = str(text).split(":")
+    try:
+        if len(parts) != 2:
+            raise ValueError
+        low, high = float(parts[0]), float(parts[1])
+    except ValueError:
+        raise UserError(f"{option} {text!r}: expected LOW:HIGH, e.g. 0.1:0.85") from None
+    if not (math.isfinite(low) and math.isfinite(high) and 0.0 <= low <= high <= 1.0):
+        raise UserError(f"{option} {text!r}: need 0 <= LOW <= HIGH <= 1")
+    return low, high
+
+
+def scenario_interval(scenario, option: str | None) -> tuple[float, float] | None:
+    """The robust interval: ``--robust`` if given, else ``simulation.robust`` (or None)."""
+    if option is not None:
+        return parse_interval(option)
+    return scenario.simulation.robust
+
+
+def j_function(scenario, wait: int) -> robust.JFunction:
+    """J(p, q, alpha) of the scenario at D = wait (eq. 22, the scenario's solver settings,
+    tolerance at most 1e-10 for the refinements)."""
+    return robust.two_sensor_j(scenario.problem(), int(wait), min(float(scenario.tol), 1e-10),
+                               int(scenario.max_iter))
+
+
+def robust_policy(scenario, wait: int, low: float, high: float,
+                  optimum: robust.Optimum | None = None) -> robust.RobustPolicy:
+    """The minimax-regret policy of the scenario over [low, high] at D = wait."""
+    j = j_function(scenario, wait)
+    try:
+        return robust.minimax_regret(j, low, high, optimum=optimum or robust.OptimalCost(j))
+    except ValueError as exc:
+        raise UserError(f"robust policy for alpha in [{low:g}, {high:g}], D = {wait}: {exc}") from None
+
+
+def adaptive_table(scenario, wait: int, sweep=None,
+                   slice_optimum: Callable | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The adaptive policy's table alpha -> (p*, q*) at D = wait: from a sweep file's
+    optimum along its alpha axis (``sweep``: store.SweepData of the same physics), else
+    ``slice_optimum(alpha) -> (p*, q*, J*)`` on the scenario's alpha axis (the CLI passes
+    the cached sweep slice). Alphas without an optimum (J infinite everywhere) are left
+    out; none left is a UserError."""
+    if sweep is not None:
+        path = sweep.info.path
+        if sweep.info.physics_sha256 and sweep.info.physics_sha256 != scenario.physics_sha256():
+            raise UserError(f"{path}: made with another model or noise than the config "
+                            "(physics hashes differ); rerun the sweep or pass the matching config")
+        di = np.flatnonzero(sweep.wait == int(wait))
+        if not di.size:
+            raise UserError(f"{path}: holds no slice for D = {wait} (it has D "
+                            f"{list(map(int, sweep.wait))})")
+        alpha = np.asarray(sweep.alpha, float)
+        p, q = sweep.p_star[di[0]], sweep.q_star[di[0]]
+    else:
+        alpha = np.asarray(scenario.alpha, float)
+        rows = np.array([slice_optimum(float(a))[:2] for a in alpha], dtype=float).reshape(-1, 2)
+        p, q = rows[:, 0], rows[:, 1]
+    ok = np.isfinite(p) & np.isfinite(q)
+    if not ok.any():
+        raise UserError(f"D = {wait}: no alpha of the table has an optimal policy")
+    return alpha[ok], np.asarray(p, float)[ok], np.asarray(q, float)[ok]
+
+
+def make_adaptive(scenario, table: tuple[np.ndarray, np.ndarray, np.ndarray],
+                  design_alpha: float) -> adaptive.AdaptivePolicy:
+    """The adaptive mode sampler with the scenario's window and probe and a prior of
+    min(DEFAULT_PRIOR_COUNT, window) pseudo-attempts at the design alpha."""
+    sim = scenario.simulation
+    window = int(sim.adaptive_window)
+    prior = adaptive.Prior(float(design_alpha), min(adaptive.DEFAULT_PRIOR_COUNT, window))
+    return adaptive.AdaptivePolicy(*table, window=window, probe=float(sim.adaptive_probe),
+                                   prior=prior)
+
+
+# --------------------------------------------------------------------------- robust file
+
+
+def robust_from_sweep(sweep, wait_index: int, low: float, high: float):
+    """Minimax regret and worst case on a sweep's grid only (its policies and its alphas
+    in [low, high], J* = the sweep's J_star): (p, q, regret, alpha_worst), (p, q, J_worst)."""
+    alpha = np.asarray(sweep.alpha, float)
+    sel = np.flatnonzero((alpha >= low - 1e-12) & (alpha <= high + 1e-12))
+    if not sel.size:
+        raise UserError(f"{sweep.info.path}: no alpha of the sweep lies in [{low:g}, {high:g}]")
+    jj = np.asarray(sweep.J[wait_index][sel], float)          # (n_a, n_p, n_q)
+    js = np.asarray(sweep.J_star[wait_index][sel], float)
+    if not np.all(np.isfinite(js)):
+        raise UserError(f"{sweep.info.path}: some alpha in [{low:g}, {high:g}] has no finite "
+                        "optimum: no regret exists")
+    jj = np.where(np.isnan(jj), np.inf, jj)
+    ratio = jj / js[:, None, None] - 1.0
+    reg = ratio.max(axis=0)
+    ip, iq = np.unravel_index(int(np.argmin(reg)), reg.shape)
+    ka = int(np.argmax(ratio[:, ip, iq]))
+    worst = jj.max(axis=0)
+    wp, wq = np.unravel_index(int(np.argmin(worst)), worst.shape)
+    return ((float(sweep.p[ip]), float(sweep.q[iq]), float(reg[ip, iq]), float(alpha[sel][ka])),
+            (float(sweep.p[wp]), float(sweep.q[wq]), float(worst[wp, wq])))
+
+
+def robust_command(scenario, low: float, high: float, output: Path, sweep=None,
+                   log: Callable[[str], None] = print) -> dict:
+    """Body of ``securetrack optimize [CONFIG] --robust LOW:HIGH [--sweep SWEEP.h5]``: for
+    every D of the scenario (of the sweep with ``--sweep``), the minimax-regret and the
+    worst-case policy over [low, high]; writes ``/optimize/robust`` into ``output`` (a new
+    file, atomically) and returns the arrays written. With a sweep file the answer is the
+    grid's (its policies and alphas); without, continuous (robust.minimax_regret)."""
+    from .store import Provenance, atomic_h5, prepare_output, write_robust
+
+    prepare_output(output)
+    waits = np.asarray(sweep.wait if sweep is not None else scenario.wait, dtype=np.int64)
+    rob = {k: np.empty(len(waits)) for k in ("p", "q", "regret", "alpha_worst")}
+    wc = {k: np.empty(len(waits)) for k in ("p", "q", "J_worst")}
+    for i, d in enumerate(waits):
+        if sweep is not None:
+            (rp, rq, rr, ra), (wp, wq, wj) = robust_from_sweep(sweep, i, low, high)
+        else:
+            j = j_function(scenario, int(d))
+            opt = robust.OptimalCost(j)
+            res = robust_policy(scenario, int(d), low, high, optimum=opt)
+            w = robust.worst_case(j, low, high, optimum=opt)
+            if w.monotone_violation > 1e-8:
+                log(f"warning: D = {d}: J decreases in alpha by {w.monotone_violation:.1e} "
+                    "(relative) somewhere in the interval; J_worst is the largest J found")
+            rp, rq, rr, ra = res.p, res.q, res.regret, res.alpha_worst
+            wp, wq, wj = w.p, w.q, w.J_worst
+        for k, v in zip(("p", "q", "regret", "alpha_worst"), (rp, rq, rr, ra)):
+            rob[k][i] = v
+        for k, v in zip(("p", "q", "J_worst"), (wp, wq, wj)):
+            wc[k][i] = v
+    prov = Provenance(scenario.to_yaml(), scenario.config_sha256(), scenario.physics_sha256())
+    with atomic_h5(output, prov) as f:
+        write_robust(f, waits, low, high, rob, wc)
+    for line in robust_lines(waits, low, high, rob, wc):
+        log(line)
+    return dict(wait=waits, robust=rob, worst_case=wc)
+
+
+def robust_lines(wait, low, high, rob: dict, wc: dict) -> list[str]:
+    """The text block of ``show`` (and of the command) for /optimize/robust."""
+    lines = [f"robust     alpha in [{low:g}, {high:g}]",
+             f"  {'D':>3} {'minimax regret (p, q)':>22} {'regret':>8} {'alpha_worst':>11}   "
+             f"{'worst case (p, q)':>18} {'J_worst':>9}"]
+    for i, d in enumerate(np.asarray(wait)):
+        lines.append(f"  {int(d):>3} {rob['p'][i]:>10.4f} {rob['q'][i]:>10.4f}  "
+                     f"{rob['regret'][i]:>7.2%} {rob['alpha_worst'][i]:>11.4f}   "
+                     f"{wc['p'][i]:>8.4f} {wc['q'][i]:>8.4f}  {wc['J_worst'][i]:>9.4f}")
+    return lines
+
+
+def segment_means(time: np.ndarray, trace_cov: np.ndarray, schedule, settle: float = 10.0
+                  ) -> list[tuple[float, float, float, float]]:
+    """Mean tr(Pi_k) over runs and the steps of each schedule segment after ``settle``
+    seconds into it: [(from, to, alpha, mean), ...] (the table of README "Defences")."""
+    ends = [s for s, _ in schedule[1:]] + [float(time[-1]) + 1e-9]
+    out = []
+    for (start, a), end in zip(schedule, ends):
+        sel = (time >= start + settle - 1e-9) & (time < end - 1e-9)
+        if not sel.any():
+            sel = (time >= start - 1e-9) & (time < end - 1e-9)
+        out.append((float(start), float(min(end, time[-1])), float(a),
+                    float(np.mean(trace_cov[:, sel]))))
+    return out
