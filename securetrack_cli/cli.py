@@ -392,6 +392,7 @@ def show(file: Path = typer.Argument(..., help="A securetrack HDF5 file."),
                      if hasattr(v, "keys")} if sim_attrs is not None else {})
     # read (and verify) the data before printing anything: nothing from a damaged file
     s = read_sweep(file) if SWEEP_GROUP in info.groups else None
+    rob, dfc = _read_defences(file, info)
     try:
         cfg = yaml.safe_load(info.config_yaml)
     except yaml.YAMLError:
@@ -417,6 +418,7 @@ def show(file: Path = typer.Argument(..., help="A securetrack HDF5 file."),
         for label, attrs in policies.items():
             out.print(f"  {label:<14} " + ", ".join(f"{k}={_fmt(v)}" for k, v in attrs.items()),
                       markup=False)
+    _show_defences(rob, dfc)
     if check:
         names = verify_file(file)
         verify_provenance(info)
@@ -433,6 +435,42 @@ def show(file: Path = typer.Argument(..., help="A securetrack HDF5 file."),
             raise UserError(f"{file}: the 'config' attribute does not match physics_sha256: "
                             "the file is damaged")
         out.print(f"checksums  ok ({len(names)} datasets)", markup=False)
+
+
+def _read_defences(file: Path, info):
+    """/optimize/robust and the /simulate defence datasets (issue 13), read and verified."""
+    from .store import (OPTIMIZE_GROUP, SIMULATE_GROUP, open_result, read_robust,
+                        read_simulate_defences)
+
+    rob = dfc = None
+    if OPTIMIZE_GROUP in info.groups:
+        with open_result(file) as (f, _info):
+            has = "robust" in f[OPTIMIZE_GROUP]
+        rob = read_robust(file) if has else None
+    if SIMULATE_GROUP in info.groups:
+        dfc = read_simulate_defences(file)
+    return rob, dfc
+
+
+def _show_defences(rob, dfc) -> None:
+    from .defences import robust_lines
+
+    if rob is not None:
+        lines = robust_lines(rob.wait, rob.low, rob.high,
+                             dict(p=rob.p, q=rob.q, regret=rob.regret, alpha_worst=rob.alpha_worst),
+                             dict(p=rob.worst_p, q=rob.worst_q, J_worst=rob.J_worst))
+        for line in lines:
+            out.print(line, markup=False)
+    if dfc is not None and dfc.alpha_true is not None:
+        at = dfc.alpha_true
+        change = np.flatnonzero(np.diff(at)) + 1
+        segs = ", ".join(f"{at[k]:g} from step {k}" for k in np.concatenate([[0], change]))
+        out.print(f"  attacker   alpha {segs}", markup=False)
+    for label, d in (dfc.adaptive.items() if dfc is not None else ()):
+        ah = d["alpha_hat"]
+        out.print(f"  {label:<14} adaptive: alpha_hat mean {ah.mean():.4f} (last step "
+                  f"{ah[:, -1].mean():.4f}), mean p {d['policy'][..., 0].mean():.4f}, "
+                  f"mean q {d['policy'][..., 1].mean():.4f}", markup=False)
 
 
 def _fmt(v) -> str:
@@ -481,6 +519,13 @@ def plot(
             sim = read_simulate(file)
             figures.update(plots.simulate_figures(sim.time, sim.reference, sim.policies,
                                                   sim.alpha, sim.wait))
+        rob, dfc = _read_defences(file, info)  # issue 13
+        if dfc is not None:
+            figures.update(plots.defence_figures(sim.time, dfc.alpha_true, dfc.adaptive))
+        if rob is not None:
+            from .defences import robust_figures
+
+            figures.update(robust_figures(rob))
     except ValueError as exc:  # e.g. an --alpha the sweep does not hold (names the nearest)
         raise UserError(f"{file}: {exc}") from None
     directory = output if output is not None else file.parent / f"{file.stem}-plots"

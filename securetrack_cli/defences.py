@@ -134,9 +134,17 @@ def robust_command(scenario, low: float, high: float, output: Path, sweep=None,
     waits = np.asarray(sweep.wait if sweep is not None else scenario.wait, dtype=np.int64)
     rob = {k: np.empty(len(waits)) for k in ("p", "q", "regret", "alpha_worst")}
     wc = {k: np.empty(len(waits)) for k in ("p", "q", "J_worst")}
+    curves = []
     for i, d in enumerate(waits):
         if sweep is not None:
             (rp, rq, rr, ra), (wp, wq, wj) = robust_from_sweep(sweep, i, low, high)
+            alpha = np.asarray(sweep.alpha, float)
+            sel = (alpha >= low - 1e-12) & (alpha <= high + 1e-12)
+            ip, iq = np.argmin(np.abs(sweep.p - rp)), np.argmin(np.abs(sweep.q - rq))
+            jp, jq = np.argmin(np.abs(sweep.p - wp)), np.argmin(np.abs(sweep.q - wq))
+            curves.append((alpha[sel], np.asarray(sweep.J_star[i], float)[sel],
+                           np.asarray(sweep.J[i][:, ip, iq], float)[sel],
+                           np.asarray(sweep.J[i][:, jp, jq], float)[sel]))
         else:
             j = j_function(scenario, int(d))
             opt = robust.OptimalCost(j)
@@ -147,16 +155,26 @@ def robust_command(scenario, low: float, high: float, output: Path, sweep=None,
                     "(relative) somewhere in the interval; J_worst is the largest J found")
             rp, rq, rr, ra = res.p, res.q, res.regret, res.alpha_worst
             wp, wq, wj = w.p, w.q, w.J_worst
+            order = np.argsort(res.alphas)
+            al = res.alphas[order]
+            curves.append((al, res.J_star[order],
+                           np.array([float(j(np.array([rp]), np.array([rq]), a)[0]) for a in al]),
+                           np.array([float(j(np.array([wp]), np.array([wq]), a)[0]) for a in al])))
         for k, v in zip(("p", "q", "regret", "alpha_worst"), (rp, rq, rr, ra)):
             rob[k][i] = v
         for k, v in zip(("p", "q", "J_worst"), (wp, wq, wj)):
             wc[k][i] = v
     prov = Provenance(scenario.to_yaml(), scenario.config_sha256(), scenario.physics_sha256())
+    n = max(len(c[0]) for c in curves)
+    pad = [np.concatenate([np.asarray(x, float), np.full(n - len(x), np.nan)])
+           for c in curves for x in c]   # per D: alpha, J*, J_robust, J_worst (NaN-padded)
+    cv = {name: np.stack(pad[k::4]) for k, name in
+          enumerate(("alpha", "J_star", "J_robust", "J_worst_case"))}
     with atomic_h5(output, prov) as f:
-        write_robust(f, waits, low, high, rob, wc)
+        write_robust(f, waits, low, high, rob, wc, cv)
     for line in robust_lines(waits, low, high, rob, wc):
         log(line)
-    return dict(wait=waits, robust=rob, worst_case=wc)
+    return dict(wait=waits, robust=rob, worst_case=wc, curves=cv)
 
 
 def robust_lines(wait, low, high, rob: dict, wc: dict) -> list[str]:
@@ -184,3 +202,22 @@ def segment_means(time: np.ndarray, trace_cov: np.ndarray, schedule, settle: flo
         out.append((float(start), float(min(end, time[-1])), float(a),
                     float(np.mean(trace_cov[:, sel]))))
     return out
+
+
+def robust_figures(data) -> dict:
+    """``plot``'s figures of /optimize/robust: ``robust-D<d>`` (J(alpha) of both policies
+    next to J*(alpha)), from the stored curves (none if the file has no curves)."""
+    from .plots import fig_robust
+
+    figs = {}
+    if data.curves is None:
+        return figs
+    for i, d in enumerate(np.asarray(data.wait)):
+        c = {k: np.asarray(v[i], float) for k, v in data.curves.items()}
+        ok = np.isfinite(c["alpha"])
+        figs[f"robust-D{int(d)}"] = fig_robust(
+            c["alpha"][ok], c["J_star"][ok],
+            {f"minimax regret ({data.p[i]:.3g}, {data.q[i]:.3g})": c["J_robust"][ok],
+             f"worst case ({data.worst_p[i]:.3g}, {data.worst_q[i]:.3g})": c["J_worst_case"][ok]},
+            data.low, data.high, int(d))
+    return figs

@@ -539,10 +539,15 @@ class RobustData:
     worst_p: np.ndarray
     worst_q: np.ndarray
     J_worst: np.ndarray
+    curves: dict | None = None
+
+
+#: Optional ``/optimize/robust/curves`` datasets, each (n_D, n_points): J over alpha for plot.
+CURVE_DATASETS = ("alpha", "J_star", "J_robust", "J_worst_case")
 
 
 def write_robust(f: h5py.File, wait: np.ndarray, low: float, high: float, robust: dict,
-                 worst_case: dict) -> None:
+                 worst_case: dict, curves: dict | None = None) -> None:
     """``/optimize/robust/{wait, low, high, p, q, regret, alpha_worst}`` and
     ``/optimize/robust/worst_case/{p, q, J_worst}``, every per-D dataset on the dimension
     scale ``wait``. ``robust``/``worst_case``: name -> (n_D,) arrays. Adds to an existing
@@ -575,6 +580,19 @@ def write_robust(f: h5py.File, wait: np.ndarray, low: float, high: float, robust
             ds = write_dataset(grp, name, np.asarray(data[name], dtype=float),
                                long_name=longs[name])
             ds.dims[0].attach_scale(scale)
+    if curves is not None:
+        if set(curves) != set(CURVE_DATASETS):
+            raise ValueError(f"write_robust: curves need exactly {CURVE_DATASETS}")
+        shape = np.shape(curves["alpha"])
+        if len(shape) != 2 or shape[0] != wait.size or any(np.shape(curves[k]) != shape
+                                                           for k in CURVE_DATASETS):
+            raise ValueError(f"write_robust: curves must all be ({wait.size}, n)")
+        cg = g.create_group("curves")
+        cg.attrs["description"] = ("J over alpha in [low, high] for the plot: J*(alpha), the "
+                                   "minimax-regret and the worst-case policy's J")
+        for name in CURVE_DATASETS:
+            ds = write_dataset(cg, name, np.asarray(curves[name], dtype=float))
+            ds.dims[0].attach_scale(scale)
 
 
 def read_robust(path: str | os.PathLike) -> RobustData:
@@ -598,9 +616,22 @@ def read_robust(path: str | os.PathLike) -> RobustData:
         if bad or a["low"].shape != () or a["high"].shape != ():
             raise UserError(f"{path}: /optimize/robust: {', '.join(bad) or 'low/high'} do not "
                             f"match wait {n_d}")
+        curves = None
+        if isinstance(g.get("curves"), h5py.Group):
+            cg = g["curves"]
+            gone = [n for n in CURVE_DATASETS if not isinstance(cg.get(n), h5py.Dataset)]
+            if gone:
+                raise UserError(f"{path}: /optimize/robust/curves is incomplete (missing "
+                                f"{', '.join(gone)})")
+            curves = {n: read_checked(cg[n], path) for n in CURVE_DATASETS}
+            shapes = {c.shape for c in curves.values()}
+            if len(shapes) != 1 or len(next(iter(shapes))) != 2 or \
+                    next(iter(shapes))[0] != n_d[0]:
+                raise UserError(f"{path}: /optimize/robust/curves shapes {sorted(shapes)} do not "
+                                f"match wait {n_d}")
         return RobustData(info=info, wait=a["wait"], low=float(a["low"]), high=float(a["high"]),
                           p=a["p"], q=a["q"], regret=a["regret"], alpha_worst=a["alpha_worst"],
-                          worst_p=w["p"], worst_q=w["q"], J_worst=w["J_worst"])
+                          worst_p=w["p"], worst_q=w["q"], J_worst=w["J_worst"], curves=curves)
 
 
 @dataclass(frozen=True)

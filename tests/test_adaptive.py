@@ -395,3 +395,78 @@ def test_run_policies_flies_the_adaptive_sampler_on_the_common_draws():
                                       getattr(res.policies["p=0.3,q=0.6"], key))
     assert np.isnan(r.p) and np.isnan(res.policies["gps"].J_bound)  # alpha varies: no bound
     np.testing.assert_array_equal(res.alpha_true, at)
+
+
+# --------------------------------------------------------------------------- CLI
+
+_CLI_CFG = """\
+name: switching
+wait: [0]
+alpha: [0.0, 0.25, 0.5, 0.75, 1.0]
+grid:
+  p: {start: 0.0, stop: 1.0, step: 0.25}
+  q: {start: 0.0, stop: 1.0, step: 0.25}
+simulation:
+  duration: 8.0
+  runs: 4
+  attack_schedule: [{from: 0, alpha: 0.1}, {from: 4.0, alpha: 0.9}]
+  adaptive: {window: 10, probe: 0.1}
+"""
+
+
+def test_cli_simulate_adaptive_under_a_schedule(tmp_path, capsys):
+    import h5py
+
+    from clikit import run, write
+
+    cfg = write(tmp_path / "s.yaml", _CLI_CFG)
+    out = tmp_path / "sim.h5"
+    rc, so, se = run(capsys, "simulate", cfg, "--wait", "0", "--policy", "gps", "--policy",
+                     "adaptive", "--cache-dir", tmp_path / "cache", "-o", out, "-q", "-j", "1")
+    assert rc == 0, se
+    assert "design alpha" in so and "per schedule segment" in so
+    at = adaptive.alpha_schedule([(0.0, 0.1), (4.0, 0.9)], 80, 0.1)
+    with h5py.File(out, "r") as f:
+        g = f["simulate"]
+        assert g.attrs["alpha"] == pytest.approx(0.5)       # the schedule's time average
+        np.testing.assert_array_equal(g["alpha_true"][()], at)
+        assert g["adaptive/alpha_hat"].shape == (4, 80)
+        assert g["adaptive/policy"].shape == (4, 80, 2)
+        np.testing.assert_array_equal(g["adaptive/attack"][()], g["gps/attack"][()])
+        sensor, ah = g["adaptive/sensor"][()], g["adaptive/alpha_hat"][()]
+        pol = g["adaptive/policy"][()]
+    # the estimator's prior (min(10, window) = 10 virtual attempts at the design alpha 0.5
+    # fill the window of 10; the first real attempt pushes one out) and the GPS share floor
+    assert ah[0, 0] == pytest.approx((9 * 0.5 + (sensor[0, 0] == 2)) / 10)
+    share = pol[..., 1] / (pol[..., 1] + pol[..., 0])
+    assert np.all(share >= 0.1 - 1e-12)
+    rc, so, se = run(capsys, "show", out, "--check")
+    assert rc == 0, se
+    assert "attacker   alpha 0.1 from step 0, 0.9 from step 40" in so
+    assert "adaptive: alpha_hat mean" in so
+    rc, so, se = run(capsys, "plot", out, "-o", tmp_path / "plots")
+    assert rc == 0, se
+    assert (tmp_path / "plots" / "adaptive-alpha-hat.png").exists()
+    assert (tmp_path / "plots" / "adaptive-policy.png").exists()
+
+
+@pytest.mark.parametrize("args,msg", [
+    (["--policy", "robust"], "--policy robust: needs an interval"),
+    (["--policy", "robust", "--robust", "0.9:0.1"], "--robust '0.9:0.1': need 0 <= LOW"),
+    (["--policy", "robust", "--robust", "0.1-0.9"], "expected LOW:HIGH"),
+])
+def test_cli_simulate_defence_errors(tmp_path, capsys, args, msg):
+    from clikit import run, write
+
+    cfg = write(tmp_path / "s.yaml", _CLI_CFG)
+    rc, so, se = run(capsys, "simulate", cfg, "--wait", "0", *args, "-o", tmp_path / "x.h5", "-q")
+    assert rc == 2 and msg in se and len(se.strip().splitlines()) == 1
+    assert not (tmp_path / "x.h5").exists()
+
+
+def test_cli_simulate_without_alpha_or_schedule_is_a_usage_error(tmp_path, capsys):
+    from clikit import run, write
+
+    cfg = write(tmp_path / "s.yaml", "name: plain\n")
+    rc, so, se = run(capsys, "simulate", cfg, "--wait", "0", "-o", tmp_path / "x.h5", "-q")
+    assert rc == 2 and "--alpha: required" in se

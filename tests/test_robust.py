@@ -160,3 +160,51 @@ def test_robust_figure_draws_the_curves():
     np.testing.assert_array_equal(js.get_ydata(), 1 + a)
     labels = {ln.get_label(): ln for ln in ax.get_lines()}
     np.testing.assert_array_equal(labels["worst case"].get_ydata(), 3 + a)
+
+
+def test_robust_command_from_a_sweep_matches_brute_force(tmp_path, capsys):
+    """``optimize --robust`` on a sweep's J cube (the grid answer): the command's policies
+    equal a brute-force loop over the cube; the file reads back, shows and plots."""
+    from clikit import run, write
+
+    from securetrack_cli import defences
+    from securetrack_cli.config import load_config
+    from securetrack_cli.store import read_robust, read_sweep
+
+    cfg = write(tmp_path / "g.yaml", "name: g\nwait: [0, 1]\nalpha: [0.0, 0.2, 0.4, 0.6]\n"
+                "grid:\n  p: {start: 0.0, stop: 1.0, step: 0.25}\n"
+                "  q: {start: 0.0, stop: 1.0, step: 0.25}\n")
+    sweep_path = tmp_path / "g.h5"
+    rc, _, se = run(capsys, "sweep", cfg, "-o", sweep_path, "-q", "-j", "1", "--no-cache")
+    assert rc == 0, se
+    s = read_sweep(sweep_path)
+    out = tmp_path / "rob.h5"
+    lines = []
+    got = defences.robust_command(load_config(cfg), 0.2, 0.6, out, sweep=s, log=lines.append)
+    for i in range(len(s.wait)):
+        best = (np.inf, None)
+        worst = (np.inf, None)
+        for a in range(len(s.p)):
+            for b in range(len(s.q)):
+                if s.p[a] + s.q[b] == 0:
+                    continue
+                reg = max(s.J[i, k, a, b] / s.J_star[i, k] - 1 for k in (1, 2, 3))
+                wj = max(s.J[i, k, a, b] for k in (1, 2, 3))
+                if reg < best[0]:
+                    best = (reg, (s.p[a], s.q[b]))
+                if wj < worst[0]:
+                    worst = (wj, (s.p[a], s.q[b]))
+        assert got["robust"]["regret"][i] == pytest.approx(best[0], rel=1e-12)
+        assert (got["robust"]["p"][i], got["robust"]["q"][i]) == best[1]
+        assert got["worst_case"]["J_worst"][i] == pytest.approx(worst[0], rel=1e-12)
+        # worst case = the grid optimum at HIGH (J non-decreasing in alpha)
+        assert got["worst_case"]["J_worst"][i] == pytest.approx(s.J_star[i, 3], rel=1e-12)
+    r = read_robust(out)
+    np.testing.assert_array_equal(r.regret, got["robust"]["regret"])
+    assert r.curves is not None and r.curves["alpha"].shape == (2, 3)
+    assert any(line.startswith("robust     alpha in [0.2, 0.6]") for line in lines)
+    rc, so, se = run(capsys, "show", out, "--check")
+    assert rc == 0 and "robust     alpha in [0.2, 0.6]" in so, se
+    rc, so, se = run(capsys, "plot", out, "-o", tmp_path / "pl")
+    assert rc == 0, se
+    assert (tmp_path / "pl" / "robust-D0.png").exists() and (tmp_path / "pl" / "robust-D1.png").exists()
