@@ -470,3 +470,15 @@ def test_cli_simulate_without_alpha_or_schedule_is_a_usage_error(tmp_path, capsy
     cfg = write(tmp_path / "s.yaml", "name: plain\n")
     rc, so, se = run(capsys, "simulate", cfg, "--wait", "0", "-o", tmp_path / "x.h5", "-q")
     assert rc == 2 and "--alpha: required" in se
+
+
+def test_segment_means_average_each_schedule_segment_after_the_settle_time():
+    from securetrack_cli.defences import segment_means
+
+    time = np.arange(1201) * 0.1
+    tr = np.where(time < 60.0, 1.0, 2.0)[None, :] * np.array([[1.0], [3.0]])
+    tr[:, time < 10.0] = 100.0            # start-up transient, excluded
+    tr[:, (time >= 60.0) & (time < 70.0)] = 50.0   # switching transient, excluded
+    segs = segment_means(time, tr, [(0.0, 0.1), (60.0, 0.85)])
+    assert [(a, b, c) for a, b, c, _ in segs] == [(0.0, 60.0, 0.1), (60.0, 120.0, 0.85)]
+    assert segs[0][3] == pytest.approx(2.0) and segs[1][3] == pytest.approx(4.0)
