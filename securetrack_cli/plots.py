@@ -700,7 +700,7 @@ def fig_adaptive_estimate(time, alpha_true, alpha_hat) -> Figure:
     ax.plot(time, ah.mean(axis=0), color=OPTIMAL_COLOR, linewidth=1.2, label="α̂ (mean)")
     ax.plot(time, alpha_true, color="black", linestyle="--", linewidth=1.0, label="true α")
     _style(ax, "time [s]", "attack probability",
-           f"In-flight estimate of α (band: 5–95 % over {ah.shape[0]} runs)")
+           f"In-flight estimate of α\n(line: mean, band: 5–95 % over {ah.shape[0]} runs)")
     ax.set_xlim(time[0], time[-1])
     ax.set_ylim(-0.02, 1.02)
     fig.legend(handles=ax.get_lines(), loc="outside lower center", ncols=2,
@@ -710,20 +710,22 @@ def fig_adaptive_estimate(time, alpha_true, alpha_hat) -> Figure:
 
 def fig_adaptive_policy(time, policy) -> Figure:
     """The adaptive policy over time: mean p_k and q_k over runs with 5-95 % bands.
-    ``policy`` (runs, steps, 2). Lines labelled ``'p'`` and ``'q'``."""
+    ``policy`` (runs, steps, 2). Lines with gid ``'p'`` and ``'q'``."""
     time = _vec("time", time)
     pol = np.asarray(policy, dtype=float)
     if pol.ndim != 3 or pol.shape[1:] != (time.size, 2):
         raise ValueError(f"policy has shape {pol.shape}, expected (runs, {time.size}, 2)")
     fig = _new_figure(COLUMN_WIDTH, 2.4)
     ax = fig.add_subplot()
-    for k, (name, colour) in enumerate((("p", "#d62728"), ("q", OPTIMAL_COLOR))):
+    for k, (name, colour, text) in enumerate((("p", "#d62728", "p (GPS → camera)"),
+                                              ("q", OPTIMAL_COLOR, "q (camera → GPS)"))):
         lo, hi = np.percentile(pol[..., k], [5, 95], axis=0)
         band = ax.fill_between(time, lo, hi, color=colour, alpha=0.2, linewidth=0)
         band.set_gid(f"band-{name}")
-        ax.plot(time, pol[..., k].mean(axis=0), color=colour, linewidth=1.2, label=name)
+        line, = ax.plot(time, pol[..., k].mean(axis=0), color=colour, linewidth=1.2, label=text)
+        line.set_gid(name)
     _style(ax, "time [s]", "switching probability",
-           "Adaptive policy (p: GPS → camera, q: camera → GPS)")
+           f"Adaptive policy over time\n(line: mean, band: 5–95 % over {pol.shape[0]} runs)")
     ax.set_xlim(time[0], time[-1])
     ax.set_ylim(-0.02, 1.02)
     fig.legend(handles=ax.get_lines(), loc="outside lower center", ncols=2,

@@ -304,8 +304,9 @@ def test_adaptive_figures_draw_the_estimate_and_policy():
     lines = {ln.get_label(): ln for ln in figs["adaptive-alpha-hat"].axes[0].get_lines()}
     np.testing.assert_allclose(lines["α̂ (mean)"].get_ydata(), ah.mean(axis=0))
     np.testing.assert_array_equal(lines["true α"].get_ydata(), 0.3)
-    lines = {ln.get_label(): ln for ln in figs["adaptive-policy"].axes[0].get_lines()}
+    lines = {ln.get_gid(): ln for ln in figs["adaptive-policy"].axes[0].get_lines()}
     np.testing.assert_allclose(lines["q"].get_ydata(), pol[..., 1].mean(axis=0))
+    np.testing.assert_allclose(lines["p"].get_ydata(), pol[..., 0].mean(axis=0))
 
 
 # --------------------------------------------------------------------------- config keys
