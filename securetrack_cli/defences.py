@@ -121,16 +121,14 @@ def robust_from_sweep(sweep, wait_index: int, low: float, high: float):
             (float(sweep.p[wp]), float(sweep.q[wq]), float(worst[wp, wq])))
 
 
-def robust_command(scenario, low: float, high: float, output: Path, sweep=None,
-                   log: Callable[[str], None] = print) -> dict:
-    """Body of ``securetrack optimize [CONFIG] --robust LOW:HIGH [--sweep SWEEP.h5]``: for
-    every D of the scenario (of the sweep with ``--sweep``), the minimax-regret and the
-    worst-case policy over [low, high]; writes ``/optimize/robust`` into ``output`` (a new
-    file, atomically) and returns the arrays written. With a sweep file the answer is the
-    grid's (its policies and alphas); without, continuous (robust.minimax_regret)."""
-    from .store import Provenance, atomic_h5, prepare_output, write_robust
-
-    prepare_output(output)
+def compute_robust(scenario, low: float, high: float, sweep=None,
+                   log: Callable[[str], None] = print,
+                   optimum_for: Callable | None = None) -> dict:
+    """For every D of the scenario (of the sweep with ``sweep``), the minimax-regret and the
+    worst-case policy over [low, high]: dict(wait, robust, worst_case, curves), the
+    arguments of store.write_robust. With a sweep the answer is the grid's (its policies
+    and alphas); without, continuous (robust.minimax_regret). ``optimum_for(wait, j)``:
+    J*(alpha) provider per D (default robust.OptimalCost(j); optimize.py's can go here)."""
     waits = np.asarray(sweep.wait if sweep is not None else scenario.wait, dtype=np.int64)
     rob = {k: np.empty(len(waits)) for k in ("p", "q", "regret", "alpha_worst")}
     wc = {k: np.empty(len(waits)) for k in ("p", "q", "J_worst")}
@@ -147,7 +145,7 @@ def robust_command(scenario, low: float, high: float, output: Path, sweep=None,
                            np.asarray(sweep.J[i][:, jp, jq], float)[sel]))
         else:
             j = j_function(scenario, int(d))
-            opt = robust.OptimalCost(j)
+            opt = optimum_for(int(d), j) if optimum_for is not None else robust.OptimalCost(j)
             res = robust_policy(scenario, int(d), low, high, optimum=opt)
             w = robust.worst_case(j, low, high, optimum=opt)
             if w.monotone_violation > 1e-8:
@@ -164,17 +162,31 @@ def robust_command(scenario, low: float, high: float, output: Path, sweep=None,
             rob[k][i] = v
         for k, v in zip(("p", "q", "J_worst"), (wp, wq, wj)):
             wc[k][i] = v
-    prov = Provenance(scenario.to_yaml(), scenario.config_sha256(), scenario.physics_sha256())
     n = max(len(c[0]) for c in curves)
     pad = [np.concatenate([np.asarray(x, float), np.full(n - len(x), np.nan)])
            for c in curves for x in c]   # per D: alpha, J*, J_robust, J_worst (NaN-padded)
     cv = {name: np.stack(pad[k::4]) for k, name in
           enumerate(("alpha", "J_star", "J_robust", "J_worst_case"))}
-    with atomic_h5(output, prov) as f:
-        write_robust(f, waits, low, high, rob, wc, cv)
-    for line in robust_lines(waits, low, high, rob, wc):
-        log(line)
     return dict(wait=waits, robust=rob, worst_case=wc, curves=cv)
+
+
+def robust_command(scenario, low: float, high: float, output: Path, sweep=None,
+                   log: Callable[[str], None] = print) -> dict:
+    """Body of ``securetrack optimize [CONFIG] --robust LOW:HIGH [--sweep SWEEP.h5]``:
+    :func:`compute_robust`, then ``/optimize/robust`` into ``output`` (a new file, written
+    atomically, with the provenance of every result file) and the text block; returns the
+    arrays written. (When the optimize command also writes its own ``/optimize`` arrays,
+    call compute_robust and store.write_robust inside its atomic_h5 block instead.)"""
+    from .store import Provenance, atomic_h5, prepare_output, write_robust
+
+    prepare_output(output)
+    res = compute_robust(scenario, low, high, sweep, log)
+    prov = Provenance(scenario.to_yaml(), scenario.config_sha256(), scenario.physics_sha256())
+    with atomic_h5(output, prov) as f:
+        write_robust(f, res["wait"], low, high, res["robust"], res["worst_case"], res["curves"])
+    for line in robust_lines(res["wait"], low, high, res["robust"], res["worst_case"]):
+        log(line)
+    return res
 
 
 def robust_lines(wait, low, high, rob: dict, wc: dict) -> list[str]:
