@@ -59,6 +59,7 @@ def test_worst_case_is_the_optimum_at_high(scalar):
     assert wc.J_worst <= np.nanmin(worst) * (1 + 1e-9)
 
 
+@pytest.mark.slow
 def test_minimax_regret_beats_a_dense_grid_search(scalar):
     """The dense yardstick: 41 x 41 policies x 26 alphas, regret against the same J*;
     its winner, evaluated over continuous alpha like ours, is not better than ours."""
@@ -94,6 +95,7 @@ def test_regret_is_zero_on_a_point_interval(scalar):
         assert jj <= oc(a)[2] * (1 + 1e-8)
 
 
+@pytest.mark.slow
 def test_regret_grows_with_the_interval(scalar):
     j, oc = scalar
     small = robust.minimax_regret(j, 0.3, 0.5, optimum=oc)
