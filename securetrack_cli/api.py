@@ -219,14 +219,14 @@ def parse_policy(text: str) -> tuple[str, tuple[float, float] | None]:
     """'optimal' -> ('optimal', None); 'gps' | 'camera' | 'periodic' | 'p=0.3,q=0.7' ->
     (label, (p, q)). Raises UserError."""
     t = str(text).strip().lower().replace(" ", "")
-    if t == "optimal":
-        return "optimal", None
+    if t in ("optimal", "adaptive", "robust"):  # computed from the scenario (issue 13: the last two)
+        return t, None
     if t in NAMED_POLICIES:
         return t, NAMED_POLICIES[t]
     parts = dict(kv.split("=", 1) for kv in t.split(",") if "=" in kv)
     if set(parts) != {"p", "q"} or t.count(",") != 1:
         raise UserError(f"policy {text!r}: unknown policy; use optimal, gps, camera, "
-                        "periodic or p=<0..1>,q=<0..1>")
+                        "periodic, adaptive, robust or p=<0..1>,q=<0..1>")
     try:
         p, q = float(parts["p"]), float(parts["q"])
     except ValueError:
@@ -243,8 +243,11 @@ def _check_pq(label, p: float, q: float) -> tuple[float, float]:
 
 
 def _policies(policies, scenario: Scenario, alpha: float, wait: int, sweep,
-              cache) -> dict[str, tuple[float, float]]:
-    """{label: (p, q)} with 'optimal' resolved from ``sweep`` or the one slice."""
+              cache, robust=None, log=None) -> dict[str, object]:
+    """{label: (p, q)} with 'optimal' resolved from ``sweep`` or the one slice; the
+    defences (issue 13): 'robust' -> the minimax-regret (p, q) of the interval ``robust``
+    (or simulation.robust), 'adaptive' -> a mode sampler (adaptive.AdaptivePolicy)."""
+    from . import defences
     from .sweep import optimum_from_sweep, slice_optimum
 
     if isinstance(policies, str):
@@ -256,15 +259,34 @@ def _policies(policies, scenario: Scenario, alpha: float, wait: int, sweep,
         specs = [parse_policy(t) for t in policies]
     if not specs:
         raise UserError("policies: none given")
-    out: dict[str, tuple[float, float]] = {}
+    out: dict[str, object] = {}
+    sweep_data = None
+    if sweep is not None:
+        sweep_data = sweep if isinstance(sweep, SweepData) else read_sweep(sweep)
+        if sweep_data.info.path is None:  # a run_sweep result: name it in messages
+            sweep_data = dataclasses.replace(
+                sweep_data, info=dataclasses.replace(sweep_data.info, path="<run_sweep result>"))
     for label, pq in specs:
+        if label == "adaptive" and pq is None:
+            table = defences.adaptive_table(
+                scenario, wait, sweep_data,
+                lambda a: slice_optimum(scenario, wait, a, _cache(cache)))
+            out[label] = defences.make_adaptive(scenario, table, alpha)
+            continue
+        if label == "robust" and pq is None:
+            interval = defences.scenario_interval(scenario, robust)
+            if interval is None:
+                raise UserError("policy 'robust': needs an interval of alpha: --robust "
+                                "LOW:HIGH or simulation.robust: [LOW, HIGH]")
+            res = defences.robust_policy(scenario, wait, *interval)
+            if log is not None:
+                log(f"robust for alpha in [{interval[0]:g}, {interval[1]:g}], D = {wait}: "
+                    f"p = {res.p:.4f}, q = {res.q:.4f}, regret {res.regret:.2%} at alpha "
+                    f"{res.alpha_worst:.4f}")
+            pq = (res.p, res.q)
         if pq is None:
             if sweep is not None:
-                data = sweep if isinstance(sweep, SweepData) else read_sweep(sweep)
-                if data.info.path is None:  # a run_sweep result: name it in messages
-                    data = dataclasses.replace(
-                        data, info=dataclasses.replace(data.info, path="<run_sweep result>"))
-                ps, qs, js = optimum_from_sweep(data, scenario, wait, alpha)
+                ps, qs, js = optimum_from_sweep(sweep_data, scenario, wait, alpha)
             else:
                 ps, qs, js = slice_optimum(scenario, wait, alpha, _cache(cache))
             if not np.isfinite(js) or np.isnan(ps):
@@ -279,7 +301,9 @@ def run_simulation(scenario: ScenarioLike = None, *, policies=DEFAULT_POLICIES,
                    alpha: float | None = None, wait: int | None = None,
                    runs: int | None = None, seed: int | None = None, plant: str | None = None,
                    sweep=None, cache=None, n_jobs: int = 1,
-                   progress: Callable[[int, int], None] | None = None) -> SimulateData:
+                   progress: Callable[[int, int], None] | None = None,
+                   robust: str | None = None,
+                   log: Callable[[str], None] | None = None) -> SimulateData:
     """``securetrack simulate``: Monte Carlo closed-loop tracking of every policy on the
     same runs (common random numbers), as :class:`SimulateData` (``time``, ``reference``,
     ``policies[label]`` with ``p``, ``q``, ``J_bound`` and arrays ``position`` (runs,
@@ -292,10 +316,18 @@ def run_simulation(scenario: ScenarioLike = None, *, policies=DEFAULT_POLICIES,
     used). 'optimal' takes (p*, q*) from ``sweep`` (a SweepData or a file with the same
     physics), else computes the one slice (through ``cache``, as in :func:`run_sweep`).
     ``progress(done, total)`` counts runs.
+
+    Defences (issue 13): the policies 'adaptive' and 'robust' (``robust``: "LOW:HIGH",
+    else simulation.robust); with simulation.attack_schedule the true alpha varies over
+    time (``alpha_true`` of the result) and ``alpha`` defaults to its time average.
     """
     from .simulate import SimulationInputs, run_policies
 
     s = load_scenario(scenario)
+    if alpha is None and s.simulation.attack_schedule:
+        from .adaptive import time_average
+
+        alpha = time_average(s.simulation.attack_schedule, s.simulation.duration)
     if alpha is not None or wait is not None:
         alpha_c, wait_c = _check_alpha_wait(s.simulation.alpha if alpha is None else alpha,
                                             s.simulation.wait if wait is None else wait)
@@ -305,8 +337,13 @@ def run_simulation(scenario: ScenarioLike = None, *, policies=DEFAULT_POLICIES,
     if changes:
         s = s.with_updates(simulation=dataclasses.replace(s.simulation, **changes))
     sim = s.simulation
-    pq = _policies(policies, s, sim.alpha, sim.wait, sweep, cache)
+    pq = _policies(policies, s, sim.alpha, sim.wait, sweep, cache, robust, log)
     inputs = SimulationInputs.from_scenario(s)
+    alpha_true = None
+    if sim.attack_schedule:
+        from .adaptive import alpha_schedule
+
+        alpha_true = alpha_schedule(sim.attack_schedule, inputs.steps, inputs.sample_time)
     done = [0]
 
     def step(k: int) -> None:
@@ -317,7 +354,7 @@ def run_simulation(scenario: ScenarioLike = None, *, policies=DEFAULT_POLICIES,
     if progress is not None:
         progress(0, sim.runs)
     r = run_policies(inputs, pq, sim.alpha, sim.wait, sim.runs, sim.seed, sim.plant,
-                     n_jobs=n_jobs, progress=step)
+                     n_jobs=n_jobs, progress=step, alpha_true=alpha_true)
     pols = {label: dict(p=pr.p, q=pr.q, J_bound=pr.J_bound, position=pr.position,
                         error=pr.error, trace_cov=pr.trace_cov, sensor=pr.sensor,
                         attack=pr.attack, cost=pr.cost)
@@ -325,7 +362,9 @@ def run_simulation(scenario: ScenarioLike = None, *, policies=DEFAULT_POLICIES,
     return SimulateData(info=_info(s, "simulate"), alpha=float(sim.alpha), wait=int(sim.wait),
                         runs=int(sim.runs), steps=int(inputs.steps), seed=int(sim.seed),
                         plant=str(sim.plant), sample_time=float(inputs.sample_time),
-                        time=r.time, reference=r.reference, policies=pols)
+                        time=r.time, reference=r.reference, policies=pols,
+                        alpha_true=alpha_true,
+                        adaptive={k: pr.extra for k, pr in r.policies.items() if pr.extra})
 
 
 def summarize(data: SimulateData) -> list[dict]:
@@ -351,7 +390,7 @@ def save(data: SweepData | SimulateData, path: str | os.PathLike) -> Path:
     """Write a result as the CLI does (HDF5 with provenance and checksums, atomically:
     a good file at ``path`` is never replaced by a half-written one); returns the path.
     Read it back with :func:`read_sweep` / :func:`read_simulate`."""
-    from .store import Provenance, atomic_h5, write_simulate, write_sweep
+    from .store import Provenance, atomic_h5, write_simulate, write_simulate_defences, write_sweep
 
     if not isinstance(data, (SweepData, SimulateData)):
         raise TypeError(f"save: expected SweepData or SimulateData, got {type(data).__name__}")
@@ -368,5 +407,7 @@ def save(data: SweepData | SimulateData, path: str | os.PathLike) -> Path:
                      sample_time=float(data.sample_time))
         with atomic_h5(path, prov) as f:
             write_simulate(f, data.time, data.reference, attrs, data.policies)
+            if data.alpha_true is not None or data.adaptive:
+                write_simulate_defences(f, data.alpha_true, data.adaptive)
     return path
 

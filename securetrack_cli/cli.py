@@ -294,8 +294,8 @@ def _check_simulable(scenario, plant: Optional[str]) -> None:
 @app.command()
 def simulate(
     config: Optional[Path] = typer.Argument(None, help="Scenario YAML (default: the paper's)."),
-    policy: Optional[List[str]] = typer.Option(None, "--policy", autocompletion=_choices("optimal", "gps", "camera", "periodic"), help="optimal | gps | camera | periodic | p=0.3,q=0.7 (repeatable; default: optimal, gps, camera)."),
-    alpha: Optional[float] = typer.Option(None, "--alpha", help="Attack probability in [0, 1] (default: simulation.alpha, 0.2)."),
+    policy: Optional[List[str]] = typer.Option(None, "--policy", autocompletion=_choices("optimal", "gps", "camera", "periodic", "adaptive", "robust"), help="optimal | gps | camera | periodic | adaptive | robust | p=0.3,q=0.7 (repeatable; default: optimal, gps, camera)."),
+    alpha: Optional[float] = typer.Option(None, "--alpha", help="Attack probability in [0, 1] (default: simulation.alpha, 0.2; with simulation.attack_schedule: the design alpha of the fixed policies, default the schedule's time average)."),
     wait: Optional[int] = typer.Option(None, "--wait", help="Camera wait D >= 0 [steps] (default: simulation.wait, 0)."),
     runs: Optional[int] = typer.Option(None, "--runs", help="Monte Carlo runs (default: simulation.runs)."),
     seed: Optional[int] = typer.Option(None, "--seed", help="Seed (default: simulation.seed)."),
@@ -307,11 +307,16 @@ def simulate(
     quiet: bool = typer.Option(False, "-q", "--quiet", help="No progress bar."),
     backend: Optional[str] = typer.Option(None, "--backend", metavar="loky|threading|dask", help=_BACKEND_HELP),
     scheduler: Optional[str] = typer.Option(None, "--scheduler", metavar="ADDRESS", help=_SCHEDULER_HELP),
+    robust_interval: Optional[str] = typer.Option(None, "--robust", metavar="LOW:HIGH", help="Interval of alpha for --policy robust (default: simulation.robust)."),
 ) -> None:
     """Monte Carlo closed-loop LQG tracking of the circle under GPS denial of service."""
     from . import api
     from .store import begin_run, prepare_output, probe_readable
 
+    if robust_interval is not None:
+        from . import defences
+
+        defences.parse_interval(robust_interval)  # a bad option fails now
     begin_run()
     if alpha is not None and not 0.0 <= alpha <= 1.0:
         raise UserError(f"--alpha {alpha:g}: must be in [0, 1]")
@@ -344,13 +349,18 @@ def simulate(
                 scenario, policies=policy or api.DEFAULT_POLICIES, alpha=alpha, wait=wait,
                 runs=runs, seed=seed, plant=plant,
                 sweep=sweep_file,
-                cache=_cache(False, cache_dir), n_jobs=n_jobs, progress=update)
+                cache=_cache(False, cache_dir), n_jobs=n_jobs, progress=update,
+                robust=robust_interval, log=lambda line: out.print(line, markup=False))
         finally:
             if bar is not None and bar.live.is_started:
                 bar.stop()
     api.save(data, path)
     out.print(f"alpha = {data.alpha:g}, D = {data.wait}, {data.runs} runs x {data.steps} steps, "
               f"{data.plant} plant, seed {data.seed}", markup=False)
+    schedule = scenario.simulation.attack_schedule
+    if schedule:
+        out.print("attack schedule: " + ", ".join(f"alpha {a:g} from {t:g} s" for t, a in schedule)
+                  + f" (alpha = {data.alpha:g} is the fixed policies' design alpha)", markup=False)
     out.print(f"{'policy':<14} {'p':>5} {'q':>5} {'RMS [m]':>8} {'RMS>10s':>8} "
               f"{'cost (95% CI)':>26} {'tr(Pi) ss':>16} {'J_bound':>9}", markup=False)
     for row in api.summarize(data):
@@ -361,6 +371,14 @@ def simulate(
                   f"{row['trace_cov_ss']:>9.3f}+-{row['trace_cov_ss_se']:<5.3f} "
                   f"{row['J_bound']:>9.3f}" + (f"  ({row['diverged_runs']} runs diverged)"
                                                 if row["diverged_runs"] else ""), markup=False)
+    if schedule:
+        from . import defences
+
+        out.print("mean tr(Pi) per schedule segment (from 10 s into it):", markup=False)
+        for label, r in data.policies.items():
+            segs = defences.segment_means(data.time, r["trace_cov"], schedule)
+            out.print(f"  {label:<14} " + "  ".join(f"[{t0:g}, {t1:g}) s a={a:g}: {m:.3f}"
+                                                    for t0, t1, a, m in segs), markup=False)
     out.print(f"wrote {path}", markup=False)
 
 
@@ -376,6 +394,7 @@ def optimize(
     cache_dir: Optional[Path] = typer.Option(None, "--cache-dir", help="Cache directory (else $SECURETRACK_CACHE_DIR, else results/.cache)."),
     no_cache: bool = typer.Option(False, "--no-cache", help="Neither read nor write the cache."),
     quiet: bool = typer.Option(False, "-q", "--quiet", help="No progress bar."),
+    robust_interval: Optional[str] = typer.Option(None, "--robust", metavar="LOW:HIGH", help="Also the robust policies for alpha known only to lie in [LOW, HIGH] (minimax regret and worst case, per D; issue 13), written to /optimize/robust."),
 ) -> None:
     """The optimal policy at every (D, alpha) past the grid, its certificate and the regime boundaries."""
     from .optimize import regime_names, result_arrays, result_attrs, run_optimize
@@ -390,6 +409,14 @@ def optimize(
     cache = _cache(no_cache, cache_dir)
     n_jobs = _jobs(jobs)
     parallel.resolve_backend(backend, scheduler)  # a bad option fails now
+    interval = None
+    if robust_interval is not None:
+        from . import defences
+
+        interval = defences.parse_interval(robust_interval)  # a bad option fails now
+        if scenario.system().n_selectable != 2:
+            raise UserError("--robust: robust policies are computed for two selectable "
+                            "sensors (p, q) only")
     prepare_output(path)
     start = time.perf_counter()
     bar, update = _progress(quiet, "optimize")
@@ -404,10 +431,31 @@ def optimize(
                 bar.stop()
     arrays, bounds, samples = result_arrays(result)
     names = regime_names(result.n_sensors)
+    robust_result = None
+    if interval is not None:  # J*(alpha) from this optimiser, at any alpha of the interval
+        from .optimize import evaluator_for, optimise_slice
+
+        ev = evaluator_for(scenario)
+
+        def optimum_for(d, j):
+            def at(a):
+                o = optimise_slice(ev.at(d, a), 2)
+                return float(o.x[0]), float(o.x[1]), float(o.J)
+            return at
+
+        robust_result = defences.compute_robust(
+            scenario, *interval, sweep_data, log=lambda line: out.print(line, markup=False),
+            optimum_for=None if sweep_data is not None else optimum_for)
     prov = Provenance(scenario.to_yaml(), scenario.config_sha256(), scenario.physics_sha256())
     with atomic_h5(path, prov) as f:
         write_optimize(f, result.wait, result.alpha, arrays, bounds, names,
                        result_attrs(result, scenario), samples)
+        if robust_result is not None:
+            from .store import write_robust
+
+            write_robust(f, robust_result["wait"], interval[0], interval[1],
+                         robust_result["robust"], robust_result["worst_case"],
+                         robust_result["curves"])
     elapsed = time.perf_counter() - start
     if not quiet:
         for line in _optimize_lines(result.wait, result.alpha, arrays, bounds, names):
@@ -512,6 +560,7 @@ def show(file: Path = typer.Argument(..., help="A securetrack HDF5 file."),
     # read (and verify) the data before printing anything: nothing from a damaged file
     s = read_sweep(file) if SWEEP_GROUP in info.groups else None
     opt = _read_optimize_for_show(file, info)
+    rob, dfc = _read_defences(file, info)
     try:
         cfg = yaml.safe_load(info.config_yaml)
     except yaml.YAMLError:
@@ -552,15 +601,26 @@ def show(file: Path = typer.Argument(..., help="A securetrack HDF5 file."),
         for label, attrs in policies.items():
             out.print(f"  {label:<14} " + ", ".join(f"{k}={_fmt(v)}" for k, v in attrs.items()),
                       markup=False)
+    _show_defences(rob, dfc)
     if check:
         names = _check_file(file, info, cfg)
         out.print(f"checksums  ok ({len(names)} datasets)", markup=False)
 
 
-def _read_optimize_for_show(file, info):
-    from .store import OPTIMIZE_GROUP, read_optimize
+def _has_optimum(file, info) -> bool:
+    """Does the file hold /optimize's optima (not only /optimize/robust)?"""
+    from .store import OPTIMIZE_GROUP, open_result
 
-    return read_optimize(file) if OPTIMIZE_GROUP in info.groups else None
+    if OPTIMIZE_GROUP not in info.groups:
+        return False
+    with open_result(file) as (f, _info):
+        return "J_star" in f[OPTIMIZE_GROUP]
+
+
+def _read_optimize_for_show(file, info):
+    from .store import read_optimize
+
+    return read_optimize(file) if _has_optimum(file, info) else None
 
 
 def _optimize_plots(file, groups) -> dict:
@@ -668,6 +728,42 @@ def _show_document(file: Path, info, cfg: dict, s, checked: list[str] | None,
     return _plain(doc)
 
 
+def _read_defences(file: Path, info):
+    """/optimize/robust and the /simulate defence datasets (issue 13), read and verified."""
+    from .store import (OPTIMIZE_GROUP, SIMULATE_GROUP, open_result, read_robust,
+                        read_simulate_defences)
+
+    rob = dfc = None
+    if OPTIMIZE_GROUP in info.groups:
+        with open_result(file) as (f, _info):
+            has = "robust" in f[OPTIMIZE_GROUP]
+        rob = read_robust(file) if has else None
+    if SIMULATE_GROUP in info.groups:
+        dfc = read_simulate_defences(file)
+    return rob, dfc
+
+
+def _show_defences(rob, dfc) -> None:
+    from .defences import robust_lines
+
+    if rob is not None:
+        lines = robust_lines(rob.wait, rob.low, rob.high,
+                             dict(p=rob.p, q=rob.q, regret=rob.regret, alpha_worst=rob.alpha_worst),
+                             dict(p=rob.worst_p, q=rob.worst_q, J_worst=rob.J_worst))
+        for line in lines:
+            out.print(line, markup=False)
+    if dfc is not None and dfc.alpha_true is not None:
+        at = dfc.alpha_true
+        change = np.flatnonzero(np.diff(at)) + 1
+        segs = ", ".join(f"{at[k]:g} from step {k}" for k in np.concatenate([[0], change]))
+        out.print(f"  attacker   alpha {segs}", markup=False)
+    for label, d in (dfc.adaptive.items() if dfc is not None else ()):
+        ah = d["alpha_hat"]
+        out.print(f"  {label:<14} adaptive: alpha_hat mean {ah.mean():.4f} (last step "
+                  f"{ah[:, -1].mean():.4f}), mean p {d['policy'][..., 0].mean():.4f}, "
+                  f"mean q {d['policy'][..., 1].mean():.4f}", markup=False)
+
+
 def _fmt(v) -> str:
     if isinstance(v, bytes):
         return v.decode()
@@ -713,11 +809,19 @@ def plot(
             figures.update(plots.sweep_figures(s.alpha, s.wait, s.p, s.q, s.J, s.p_star,
                                                s.q_star, s.J_star, alphas=alphas,
                                                paper_scale=paper_scale))
-        figures.update(_optimize_plots(file, groups))
+        if _has_optimum(file, info):
+            figures.update(_optimize_plots(file, groups))
         if SIMULATE_GROUP in groups:
             sim = read_simulate(file)
             figures.update(plots.simulate_figures(sim.time, sim.reference, sim.policies,
                                                   sim.alpha, sim.wait))
+        rob, dfc = _read_defences(file, info)  # issue 13
+        if dfc is not None:
+            figures.update(plots.defence_figures(sim.time, dfc.alpha_true, dfc.adaptive))
+        if rob is not None:
+            from .defences import robust_figures
+
+            figures.update(robust_figures(rob))
     except ValueError as exc:  # e.g. an --alpha the sweep does not hold (names the nearest)
         raise UserError(f"{file}: {exc}") from None
     directory = output if output is not None else file.parent / f"{file.stem}-plots"

@@ -177,6 +177,24 @@ SPEC: Key = _section(
                             "overrides it.", 0.2, minimum=0, maximum=1),
         wait=Key("integer", "Camera wait D simulated; --wait overrides it.", 0, minimum=0,
                  maximum=MAX_WAIT),
+        attack_schedule=Key(
+            "list", "A time-varying attacker (issue 13): the true jam rate, piecewise constant "
+                    "from 0 s; without it the true alpha is simulation.alpha / --alpha.",
+            item=_section("One piece of the schedule.", required=("from", "alpha"),
+                          **{"from": Key("number", "Start of this piece [s] (the first: 0).",
+                                         minimum=0),
+                             "alpha": Key("number", "Jam rate from then on.", minimum=0,
+                                          maximum=1)}),
+            min_items=1),
+        adaptive=_section(
+            "The adaptive policy (--policy adaptive, issue 13).",
+            window=Key("integer", "GPS attempts the jam-rate estimate looks back on.", 50,
+                       minimum=1, maximum=1_000_000),
+            probe=Key("number", "Least share of steps spent trying the GPS.", 0.05,
+                      minimum=0, exclusive_maximum=1),
+        ),
+        robust=Key("vector", "[LOW, HIGH]: the alpha interval of --policy robust (the "
+                             "minimax-regret policy).", size=2),
     ),
 )
 

@@ -68,7 +68,7 @@ from __future__ import annotations
 
 import math
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Callable, Mapping
 
 import numpy as np
@@ -367,6 +367,7 @@ class PolicyResult:
     attack: np.ndarray     # (runs, steps) bool, a_k
     cost: np.ndarray       # (runs,) eq. (7) for one run
     policy: np.ndarray | None = None
+    extra: dict = field(default_factory=dict)  # a mode sampler's own arrays (adaptive.py)
 
 
 @dataclass(frozen=True, eq=False)
@@ -380,6 +381,7 @@ class SimulationResult:
     wait: int
     plant: str
     seed: int
+    alpha_true: np.ndarray | None = None  # (steps,) true alpha_k of a time-varying attacker
 
 
 # --------------------------------------------------------------------------- pieces
@@ -435,6 +437,24 @@ def sample_modes(inputs: SimulationInputs, layout: SensorLayout, policy: np.ndar
     jam = draws.attack(alpha, inputs.system.attack.memory)
     sensor, phase = chain.sample_phases(policy, layout.waits, draws.u_switch)
     return layout.modes(sensor, phase, jam), jam
+
+
+def scheduled_attack(u_attack: np.ndarray, alpha_true: np.ndarray,
+                     memory: float = 0.0) -> np.ndarray:
+    """The jam sequence a_k (runs, steps) of a time-varying attacker with true jam rate
+    alpha_true[k] (issue 13), from the same uniforms as :func:`chain.sample_jam`: Bernoulli
+    a_k = u_k < alpha_k; bursty a_k = u_k < alpha_k + c (1 - alpha_k) after a jammed step,
+    u_k < alpha_k (1 - c) after a clear one (a_0 = u_0 < alpha_0)."""
+    alpha_true = np.asarray(alpha_true, dtype=float)
+    if memory == 0.0:
+        return u_attack < alpha_true[None, :]
+    out = np.empty(u_attack.shape, dtype=bool)
+    out[:, 0] = u_attack[:, 0] < alpha_true[0]
+    for k in range(1, u_attack.shape[1]):
+        a = alpha_true[k]
+        out[:, k] = u_attack[:, k] < np.where(out[:, k - 1], a + memory * (1 - a),
+                                              a * (1 - memory))
+    return out
 
 
 def sample_modes_compiled(inputs: SimulationInputs, layout: SensorLayout, policy: np.ndarray,
@@ -707,19 +727,38 @@ def _covariance_blocks(n: int, matrices, patterns) -> list[np.ndarray]:
 
 def simulate_batch(inputs: SimulationInputs, tracker: Tracker, policy, alpha: float,
                    wait: int, draws: Draws, plant: str = "linear",
-                   layout: SensorLayout | None = None) -> dict:
+                   layout: SensorLayout | None = None,
+                   alpha_true: np.ndarray | None = None) -> dict:
     """One policy (P (N, N), or (p, q) for N = 2) on the runs of ``draws``, in the compiled
     kernel :func:`simkernel.run_steps` (each run on its own). Returns a dict of the
-    PolicyResult arrays (position, error, trace_cov, sensor, attack, cost)."""
+    PolicyResult arrays (position, error, trace_cov, sensor, attack, cost).
+
+    ``policy`` may also be a mode sampler (issue 13, e.g. :class:`adaptive.AdaptivePolicy`):
+    an object whose ``sample(attack, u_switch, wait) -> (modes, extra)`` gives the mode path
+    (eq. (5)'s numbering) from the same uniforms; its ``extra`` arrays (runs, ...) are
+    returned too. ``alpha_true`` (steps,): the true jam rate per step (a time-varying
+    attacker, :func:`scheduled_attack`); ``alpha`` is then not used for the draws."""
     from . import simkernel
 
     _check_plant(inputs, plant)
     layout = layout or SensorLayout.build(inputs.system, wait)
-    policy = as_policy(policy, inputs.system.n_selectable)
     comp = _Compiled.build(inputs, tracker, layout)
     steps = inputs.steps
     runs, n = draws.z0.shape
-    modes, attack = sample_modes_compiled(inputs, layout, policy, alpha, draws)
+    extra: dict = {}
+    if hasattr(policy, "sample") or alpha_true is not None:
+        memory = float(inputs.system.attack.memory)
+        attack = (draws.attack(alpha, memory) if alpha_true is None
+                  else scheduled_attack(draws.u_attack, alpha_true, memory))
+        if hasattr(policy, "sample"):
+            modes, extra = policy.sample(attack, draws.u_switch, wait)
+        else:
+            sensor, phase = chain.sample_phases(as_policy(policy, inputs.system.n_selectable),
+                                                layout.waits, draws.u_switch)
+            modes = layout.modes(sensor, phase, attack)
+    else:
+        policy = as_policy(policy, inputs.system.n_selectable)
+        modes, attack = sample_modes_compiled(inputs, layout, policy, alpha, draws)
     perm = comp.perm
     x = np.ascontiguousarray(_rowmul(draws.z0, comp.x0_factor)[:, perm])
     xhat = np.zeros((runs, n))
@@ -752,7 +791,7 @@ def simulate_batch(inputs: SimulationInputs, tracker: Tracker, policy, alpha: fl
                            axis=2)
     return dict(position=position, error=error, trace_cov=trace_cov,
                 sensor=modes.astype(_mode_dtype(layout.n_modes)), attack=attack,
-                cost=cost / steps)
+                cost=cost / steps, **extra)
 
 
 def simulate_plain(inputs: SimulationInputs, policy, alpha: float, wait: int,
@@ -856,7 +895,7 @@ def simulate_plain(inputs: SimulationInputs, policy, alpha: float, wait: int,
 
 
 def _chunk_job(inputs: SimulationInputs, tracker: Tracker, policies: dict, alpha: float,
-               wait: int, seed: int, runs: int, lo: int, hi: int, plant: str,
+               wait: int, seed: int, runs: int, alpha_true, lo: int, hi: int, plant: str,
                parent_pid: int | None = None):
     if parent_pid is not None:  # in a worker: Ctrl-C is the parent's to handle
         from .parallel import quiet_worker
@@ -864,7 +903,8 @@ def _chunk_job(inputs: SimulationInputs, tracker: Tracker, policies: dict, alpha
         quiet_worker(parent_pid)
     layout = SensorLayout.build(inputs.system, wait)
     draws = draw_runs(seed, runs, range(lo, hi), inputs.A.shape[0], layout.b_max, inputs.steps)
-    res = {name: simulate_batch(inputs, tracker, pol, alpha, wait, draws, plant, layout)
+    res = {name: simulate_batch(inputs, tracker, pol, alpha, wait, draws, plant, layout,
+                                alpha_true)
            for name, pol in policies.items()}
     return lo, hi, res
 
@@ -899,7 +939,8 @@ def policy_bounds(inputs: SimulationInputs, policies: np.ndarray, alpha: float,
 def run_policies(inputs: SimulationInputs, policies: Mapping[str, object],
                  alpha: float, wait: int, runs: int, seed: int, plant: str = "linear",
                  n_jobs: int = 1, progress: Callable[[int], None] | None = None,
-                 chunk_runs: int = CHUNK_RUNS) -> SimulationResult:
+                 chunk_runs: int = CHUNK_RUNS,
+                 alpha_true: np.ndarray | None = None) -> SimulationResult:
     """Monte Carlo of every policy {name: P (N, N) or (p, q)} on the same ``runs`` runs.
 
     alpha: stationary jam probability; wait: S2's wait (the paper's D); plant: "linear"
@@ -907,6 +948,10 @@ def run_policies(inputs: SimulationInputs, policies: Mapping[str, object],
     chunks of ``chunk_runs`` runs (results do not depend on it); progress: called in this
     process as progress(k) each time k more runs (all policies) are done, k summing to
     ``runs``.
+    Defences (issue 13): a policy may be a mode sampler (see :func:`simulate_batch`; its
+    p, q and J_bound are NaN, its extra arrays land in PolicyResult.extra); ``alpha_true``
+    (steps,): the true jam rate per step (a time-varying attacker); ``alpha`` is then the
+    design alpha, and J_bound is NaN unless alpha_true is constant.
     """
     _check_plant(inputs, plant)
     if runs < 1:
@@ -914,8 +959,14 @@ def run_policies(inputs: SimulationInputs, policies: Mapping[str, object],
     if not policies:
         raise ValueError("no policies given")
     n_sel = inputs.system.n_selectable
+    samplers = {str(k): v for k, v in policies.items() if hasattr(v, "sample")}
+    if samplers and inputs.problem is None:
+        raise ValueError(f"policy {next(iter(samplers))!r}: mode samplers (adaptive) fly the "
+                         "paper's two-sensor chain only")
     mats = {}
     for name, pol in policies.items():
+        if str(name) in samplers:
+            continue
         try:
             mats[str(name)] = as_policy(pol, n_sel)
         except ValueError as exc:
@@ -926,6 +977,10 @@ def run_policies(inputs: SimulationInputs, policies: Mapping[str, object],
     if wait < 0:
         raise ValueError("wait must be >= 0")
     steps = inputs.steps
+    if alpha_true is not None:
+        alpha_true = np.asarray(alpha_true, dtype=float)
+        if alpha_true.shape != (steps,) or np.any((alpha_true < 0) | (alpha_true > 1)):
+            raise ValueError(f"alpha_true must be ({steps},) values in [0, 1]")
     tracker = Tracker.build(inputs)
     layout = SensorLayout.build(inputs.system, wait)
     warmup()  # compile/load once here, so workers only load the on-disk cache
@@ -935,9 +990,10 @@ def run_policies(inputs: SimulationInputs, policies: Mapping[str, object],
                       trace_cov=np.empty((runs, steps + 1)),
                       sensor=np.empty((runs, steps), _mode_dtype(layout.n_modes)),
                       attack=np.empty((runs, steps), bool), cost=np.empty(runs))
-           for name in mats}
+           for name in list(mats) + list(samplers)}
     bounds = [(lo, min(lo + chunk_runs, runs)) for lo in range(0, runs, chunk_runs)]
-    args = (inputs, tracker, mats, float(alpha), wait, int(seed), runs)
+    args = (inputs, tracker, {**mats, **samplers}, float(alpha), wait, int(seed), runs,
+            alpha_true)
     from .parallel import run_in_process
 
     if run_in_process(n_jobs, len(bounds)):
@@ -949,24 +1005,36 @@ def run_policies(inputs: SimulationInputs, policies: Mapping[str, object],
         # threads start in no time (worker processes take seconds to import and load it)
         results = Parallel(n_jobs=n_jobs, return_as="generator_unordered", prefer="threads")(
             delayed(_chunk_job)(*args, lo, hi, plant, os.getpid()) for lo, hi in bounds)
+    extra: dict[str, dict] = {name: {} for name in out}
     for lo, hi, res in results:
         for name, arrays in res.items():
             for key, val in arrays.items():
-                out[name][key][lo:hi] = val
+                if key in out[name]:
+                    out[name][key][lo:hi] = val
+                else:  # a sampler's own arrays
+                    extra[name].setdefault(key, np.empty((runs,) + val.shape[1:], val.dtype))
+                    extra[name][key][lo:hi] = val
         if progress is not None:
             progress(hi - lo)
-    names = list(mats)
-    jb = policy_bounds(inputs, np.stack([mats[k] for k in names]), float(alpha), wait)
+    names = [str(k) for k in policies]
+    fixed = [k for k in names if k in mats]
+    jb = dict.fromkeys(names, math.nan)
+    if fixed and (alpha_true is None or np.all(alpha_true == alpha_true[0])):
+        alpha_b = float(alpha) if alpha_true is None else float(alpha_true[0])
+        jf = policy_bounds(inputs, np.stack([mats[k] for k in fixed]), alpha_b, wait)
+        jb.update({k: float(v) for k, v in zip(fixed, jf)})
     pol = {}
-    for i, name in enumerate(names):
-        P = mats[name]
-        p, q = (float(P[0, 1]), float(P[1, 0])) if n_sel == 2 else (math.nan, math.nan)
-        pol[name] = PolicyResult(p=p, q=q, J_bound=float(jb[i]), policy=P, **out[name])
+    for name in names:
+        P = mats.get(name)
+        p, q = (float(P[0, 1]), float(P[1, 0])) if P is not None and n_sel == 2 \
+            else (math.nan, math.nan)
+        pol[name] = PolicyResult(p=p, q=q, J_bound=jb[name], policy=P, extra=extra[name],
+                                 **out[name])
     time = np.arange(steps + 1) * inputs.sample_time
     return SimulationResult(time=time,
                             reference=tracker.d[:steps + 1, list(inputs.position_index)].copy(),
                             policies=pol, alpha=float(alpha), wait=wait, plant=plant,
-                            seed=int(seed))
+                            seed=int(seed), alpha_true=alpha_true)
 
 
 # --------------------------------------------------------------------------- summary

@@ -1,0 +1,240 @@
+"""Robust policies (robust.py): monotonicity in alpha, worst case, minimax regret."""
+import numpy as np
+import pytest
+
+from securetrack_cli import bound, robust
+
+SCALAR = bound.EstimationProblem(np.array([[0.9]]), np.eye(1), np.eye(1), np.eye(1),
+                                 4.0 * np.eye(1))
+
+
+@pytest.fixture(scope="module")
+def scalar():
+    j = robust.two_sensor_j(SCALAR, 0)
+    return j, robust.OptimalCost(j)
+
+
+@pytest.mark.parametrize("wait", [0, 2])
+def test_j_is_non_decreasing_in_alpha_for_every_policy(wait):
+    """The property the worst case rests on, on the paper's scenario: a grid of policies x
+    alphas; J may only grow with alpha (to the solver's tolerance), +inf stays +inf."""
+    ax = np.linspace(0.0, 1.0, 6)
+    pp, qq = np.meshgrid(ax, ax, indexing="ij")
+    keep = (pp + qq) > 0
+    p, q = pp[keep], qq[keep]
+    alphas = np.linspace(0.0, 1.0, 21)
+    jj = np.stack([bound.j_est_points(bound.EstimationProblem.paper(), wait, a, p, q, 1e-10)
+                   for a in alphas], axis=1)
+    assert np.isfinite(jj[:, 0]).all()
+    with np.errstate(invalid="ignore"):
+        rel = (jj[:, 1:] - jj[:, :-1]) / np.abs(jj[:, :-1])
+    both = np.isfinite(jj[:, 1:]) & np.isfinite(jj[:, :-1])
+    assert np.all(rel[both] >= -1e-8)
+    assert not np.any(np.isinf(jj[:, :-1]) & np.isfinite(jj[:, 1:]))
+    assert np.any(rel[both] > 1e-3)  # and it does grow somewhere: the check has teeth
+
+
+def test_optimal_cost_is_no_worse_than_a_dense_grid(scalar):
+    j, oc = scalar
+    ax = np.linspace(0.0, 1.0, 101)
+    pp, qq = np.meshgrid(ax, ax, indexing="ij")
+    for a in (0.0, 0.35, 0.55, 1.0):
+        p, q, js = oc(a)
+        dense = np.nanmin(j(pp, qq, a))
+        assert js <= dense * (1 + 1e-12)
+        assert js == pytest.approx(float(j(np.array([p]), np.array([q]), a)[0]), rel=1e-12)
+
+
+def test_worst_case_is_the_optimum_at_high(scalar):
+    j, oc = scalar
+    wc = robust.worst_case(j, 0.2, 0.7, oc)
+    assert wc.monotone_violation <= 1e-9
+    p, q, jh = oc(0.7)
+    assert (wc.p, wc.q) == (p, q)
+    assert wc.J_worst == pytest.approx(jh, rel=1e-12)
+    # no policy of a dense grid has a smaller max over a dense alpha grid
+    ax = np.linspace(0.0, 1.0, 41)
+    pp, qq = np.meshgrid(ax, ax, indexing="ij")
+    worst = np.max(np.stack([j(pp, qq, a) for a in np.linspace(0.2, 0.7, 26)]), axis=0)
+    assert wc.J_worst <= np.nanmin(worst) * (1 + 1e-9)
+
+
+@pytest.mark.slow
+def test_minimax_regret_beats_a_dense_grid_search(scalar):
+    """The dense yardstick: 41 x 41 policies x 26 alphas, regret against the same J*;
+    its winner, evaluated over continuous alpha like ours, is not better than ours."""
+    j, oc = scalar
+    low, high = 0.1, 0.9
+    res = robust.minimax_regret(j, low, high, optimum=oc)
+    assert res.regret >= 0.0
+    alphas = np.linspace(low, high, 26)
+    jstar = np.array([oc(a)[2] for a in alphas])
+    ax = np.linspace(0.0, 1.0, 41)
+    pp, qq = np.meshgrid(ax, ax, indexing="ij")
+    with np.errstate(invalid="ignore"):
+        reg = np.max(np.stack([j(pp, qq, a) / js - 1 for a, js in zip(alphas, jstar)]), axis=0)
+    reg = np.where(np.isnan(reg), np.inf, reg)
+    i = np.unravel_index(np.argmin(reg), reg.shape)
+    grid_cont, _ = robust.max_regret(j, oc, pp[i], qq[i], low, high)
+    assert res.regret <= grid_cont + 1e-9
+    # the reported regret is the max over alpha: no dense alpha shows more
+    mine = np.array([float(j(np.array([res.p]), np.array([res.q]), a)[0]) for a in alphas])
+    assert res.regret >= np.max(mine / jstar - 1) - 1e-12
+    jw = float(j(np.array([res.p]), np.array([res.q]), res.alpha_worst)[0])
+    assert res.regret == pytest.approx(jw / oc(res.alpha_worst)[2] - 1, abs=1e-12)
+    assert low <= res.alpha_worst <= high
+
+
+def test_regret_is_zero_on_a_point_interval(scalar):
+    j, oc = scalar
+    for a in (0.3, 0.8):
+        res = robust.minimax_regret(j, a, a, optimum=oc)
+        assert 0.0 <= res.regret <= 1e-8
+        assert res.alpha_worst == a
+        jj = float(j(np.array([res.p]), np.array([res.q]), a)[0])
+        assert jj <= oc(a)[2] * (1 + 1e-8)
+
+
+@pytest.mark.slow
+def test_regret_grows_with_the_interval(scalar):
+    j, oc = scalar
+    small = robust.minimax_regret(j, 0.3, 0.5, optimum=oc)
+    large = robust.minimax_regret(j, 0.1, 0.9, optimum=oc)
+    assert 0 < small.regret < large.regret
+
+
+def test_bad_interval():
+    with pytest.raises(ValueError):
+        robust.worst_case(lambda p, q, a: np.ones_like(p), 0.6, 0.5)
+    with pytest.raises(ValueError):
+        robust.minimax_regret(lambda p, q, a: np.ones_like(p), -0.1, 0.5)
+
+
+# --------------------------------------------------------------------------- file and figure
+
+
+def _prov():
+    from securetrack_cli.config import default_scenario
+    from securetrack_cli.store import Provenance
+
+    s = default_scenario()
+    return Provenance(s.to_yaml(), s.config_sha256(), s.physics_sha256())
+
+
+def test_robust_file_round_trip_and_damage(tmp_path):
+    import h5py
+
+    from securetrack_cli.errors import UserError
+    from securetrack_cli.store import atomic_h5, read_robust, verify_file, write_robust
+
+    rob = dict(p=np.array([1.0, 0.5]), q=np.array([0.70, 0.9]), regret=np.array([0.24, 0.3]),
+               alpha_worst=np.array([0.1, 0.85]))
+    wc = dict(p=np.array([1.0, 1.0]), q=np.array([0.0, 0.0]), J_worst=np.array([32.8, 47.3]))
+    path = tmp_path / "r.h5"
+    with atomic_h5(path, _prov()) as f:
+        write_robust(f, np.array([0, 1]), 0.1, 0.85, rob, wc)
+    data = read_robust(path)
+    assert (data.low, data.high) == (0.1, 0.85)
+    np.testing.assert_array_equal(data.q, rob["q"])
+    np.testing.assert_array_equal(data.J_worst, wc["J_worst"])
+    assert verify_file(path)
+    with h5py.File(path, "r") as f:
+        assert f["optimize/robust/p"].dims[0][0].name == "/optimize/robust/wait"
+        assert f["optimize/robust/worst_case/J_worst"].dims[0][0].name == "/optimize/robust/wait"
+        assert "config" in f.attrs and "securetrack_version" in f.attrs
+    with h5py.File(path, "r+") as f:
+        f["optimize/robust/regret"][0] = 0.0
+    with pytest.raises(UserError, match="checksum"):
+        read_robust(path)
+    with pytest.raises(ValueError):
+        with atomic_h5(tmp_path / "bad.h5", _prov()) as f:
+            write_robust(f, np.array([0]), 0.1, 0.85, rob, wc)
+    assert not (tmp_path / "bad.h5").exists()
+
+
+def test_robust_figure_draws_the_curves():
+    from securetrack_cli.plots import fig_robust
+
+    a = np.linspace(0, 1, 11)
+    fig = fig_robust(a, 1 + a, {"minimax regret": 2 + a, "worst case": 3 + a}, 0.2, 0.7, 0)
+    ax = fig.axes[0]
+    js = [ln for ln in ax.get_lines() if ln.get_gid() == "J_star"][0]
+    np.testing.assert_array_equal(js.get_ydata(), 1 + a)
+    labels = {ln.get_label(): ln for ln in ax.get_lines()}
+    np.testing.assert_array_equal(labels["worst case"].get_ydata(), 3 + a)
+
+
+def test_robust_command_from_a_sweep_matches_brute_force(tmp_path, capsys):
+    """``optimize --robust`` on a sweep's J cube (the grid answer): the command's policies
+    equal a brute-force loop over the cube; the file reads back, shows and plots."""
+    from clikit import run, write
+
+    from securetrack_cli import defences
+    from securetrack_cli.config import load_config
+    from securetrack_cli.store import read_robust, read_sweep
+
+    cfg = write(tmp_path / "g.yaml", "name: g\nwait: [0, 1]\nalpha: [0.0, 0.2, 0.4, 0.6]\n"
+                "grid:\n  p: {start: 0.0, stop: 1.0, step: 0.25}\n"
+                "  q: {start: 0.0, stop: 1.0, step: 0.25}\n")
+    sweep_path = tmp_path / "g.h5"
+    rc, _, se = run(capsys, "sweep", cfg, "-o", sweep_path, "-q", "-j", "1", "--no-cache")
+    assert rc == 0, se
+    s = read_sweep(sweep_path)
+    out = tmp_path / "rob.h5"
+    lines = []
+    got = defences.robust_command(load_config(cfg), 0.2, 0.6, out, sweep=s, log=lines.append)
+    for i in range(len(s.wait)):
+        best = (np.inf, None)
+        worst = (np.inf, None)
+        for a in range(len(s.p)):
+            for b in range(len(s.q)):
+                if s.p[a] + s.q[b] == 0:
+                    continue
+                reg = max(s.J[i, k, a, b] / s.J_star[i, k] - 1 for k in (1, 2, 3))
+                wj = max(s.J[i, k, a, b] for k in (1, 2, 3))
+                if reg < best[0]:
+                    best = (reg, (s.p[a], s.q[b]))
+                if wj < worst[0]:
+                    worst = (wj, (s.p[a], s.q[b]))
+        assert got["robust"]["regret"][i] == pytest.approx(best[0], rel=1e-12)
+        assert (got["robust"]["p"][i], got["robust"]["q"][i]) == best[1]
+        assert got["worst_case"]["J_worst"][i] == pytest.approx(worst[0], rel=1e-12)
+        # worst case = the grid optimum at HIGH (J non-decreasing in alpha)
+        assert got["worst_case"]["J_worst"][i] == pytest.approx(s.J_star[i, 3], rel=1e-12)
+    r = read_robust(out)
+    np.testing.assert_array_equal(r.regret, got["robust"]["regret"])
+    assert r.curves is not None and r.curves["alpha"].shape == (2, 3)
+    assert any(line.startswith("robust     alpha in [0.2, 0.6]") for line in lines)
+    rc, so, se = run(capsys, "show", out, "--check")
+    assert rc == 0 and "robust     alpha in [0.2, 0.6]" in so, se
+    rc, so, se = run(capsys, "plot", out, "-o", tmp_path / "pl")
+    assert rc == 0, se
+    assert (tmp_path / "pl" / "robust-D0.png").exists() and (tmp_path / "pl" / "robust-D1.png").exists()
+
+
+def test_optimize_robust_writes_both_groups_in_one_file(tmp_path, capsys, monkeypatch):
+    """`securetrack optimize --sweep S --robust LOW:HIGH`: /optimize and /optimize/robust in
+    the optimize file; the robust policy is the sweep grid's minimax-regret policy."""
+    from clikit import run, write
+
+    from securetrack_cli.store import read_optimize, read_robust, read_sweep
+
+    monkeypatch.chdir(tmp_path)
+    cfg = write("s.yaml", "name: rob\nwait: [0]\nalpha: [0.1, 0.3, 0.5]\n"
+                          "grid:\n  p: {start: 0.0, stop: 1.0, step: 0.25}\n"
+                          "  q: {start: 0.0, stop: 1.0, step: 0.25}\n")
+    rc, so, se = run(capsys, "sweep", cfg, "-q", "-j", "1", "--cache-dir", "cache")
+    assert rc == 0, se
+    rc, so, se = run(capsys, "optimize", cfg, "--sweep", "results/rob.h5", "--robust",
+                     "0.1:0.5", "-q", "-j", "1", "--cache-dir", "cache")
+    assert rc == 0, se
+    o = read_optimize("results/rob-optimize.h5")
+    r = read_robust("results/rob-optimize.h5")
+    assert o.J_star.shape == (1, 3) and (r.low, r.high) == (0.1, 0.5)
+    s = read_sweep("results/rob.h5")
+    best = min((max(s.J[0, k, a, b] / s.J_star[0, k] - 1 for k in range(3)), a, b)
+               for a in range(len(s.p)) for b in range(len(s.q)) if s.p[a] + s.q[b] > 0)
+    assert r.regret[0] == pytest.approx(best[0], rel=1e-12)
+    assert (r.p[0], r.q[0]) == (s.p[best[1]], s.q[best[2]])
+    rc, so, se = run(capsys, "show", "results/rob-optimize.h5", "--check")
+    assert rc == 0 and "robust     alpha in [0.1, 0.5]" in so and "optimize   D [0]" in so, se
