@@ -215,10 +215,32 @@ def run_sweep(scenario: ScenarioLike = None, *, cache=None, n_jobs: int = 1,
 # --------------------------------------------------------------------------- simulation
 
 
-def parse_policy(text: str) -> tuple[str, tuple[float, float] | None]:
+def parse_policy(text: str) -> tuple[str, object]:
     """'optimal' -> ('optimal', None); 'gps' | 'camera' | 'periodic' | 'p=0.3,q=0.7' ->
-    (label, (p, q)). Raises UserError."""
+    (label, (p, q)); 'P=[[...], ...]' -> (label, the N x N switching matrix). Raises
+    UserError."""
     t = str(text).strip().lower().replace(" ", "")
+    if t.startswith("p=[["):
+        import json
+
+        try:
+            mat = np.array(json.loads(t[2:]), dtype=float)
+        except (ValueError, TypeError):
+            raise UserError(f"policy {text!r}: P must be a matrix of numbers, e.g. "
+                            "P=[[0.5,0.5,0],[1,0,0],[0,0.5,0.5]]") from None
+        n = mat.shape[0] if mat.ndim == 2 else 0
+        if mat.ndim != 2 or mat.shape != (n, n) or n < 2 or not np.all(np.isfinite(mat)):
+            raise UserError(f"policy {text!r}: P must be a square N x N matrix (N >= 2)")
+        if np.any(mat < 0) or np.any(np.abs(mat.sum(axis=1) - 1) > 1e-9):
+            raise UserError(f"policy {text!r}: every row of P must be probabilities summing "
+                            "to 1")
+        from .chain import unique_stationary
+
+        if not unique_stationary(mat):
+            raise UserError(f"policy {text!r}: the chain has no unique stationary distribution "
+                            "(P has more than one closed class)")
+        label = "P=" + json.dumps(mat.tolist(), separators=(",", ":"))
+        return label, mat
     if t in ("optimal", "adaptive", "robust"):  # computed from the scenario (issue 13: the last two)
         return t, None
     if t in NAMED_POLICIES:
@@ -242,8 +264,35 @@ def _check_pq(label, p: float, q: float) -> tuple[float, float]:
     return float(p), float(q)
 
 
+def _optimal_matrix(scenario: Scenario, alpha: float, wait: int, optimize) -> np.ndarray:
+    """P* for (alpha, D): from an optimize file (same physics, this slice held), else the
+    optimiser on this one slice (optimize.optimise_slice)."""
+    if optimize is not None:
+        data = optimize if isinstance(optimize, OptimizeData) else read_optimize(optimize)
+        path = data.info.path
+        if data.info.physics_sha256 and data.info.physics_sha256 != scenario.physics_sha256():
+            raise UserError(f"{path}: made with another model or noise than the config "
+                            "(physics hashes differ); rerun optimize or pass the matching config")
+        di = np.flatnonzero(data.wait == int(wait))
+        ai = np.flatnonzero(np.abs(data.alpha - float(alpha)) <= 1e-9)
+        if not di.size or not ai.size:
+            raise UserError(f"{path}: holds no optimum for alpha = {alpha:g}, D = {wait}")
+        P = np.asarray(data.policy[di[0], ai[0]], float)
+        if not np.all(np.isfinite(P)):
+            raise UserError(f"alpha = {alpha:g}, D = {wait}: no optimal policy exists")
+        return P
+    from .optimize import evaluator_for, optimise_slice
+
+    ev = evaluator_for(scenario)
+    opt = optimise_slice(ev.at(int(wait), float(alpha)), ev.n_sensors)
+    if not np.isfinite(opt.J):
+        raise UserError(f"alpha = {alpha:g}, D = {wait}: no optimal policy exists (the bound "
+                        "is infinite for every policy)")
+    return np.asarray(opt.policy, float)
+
+
 def _policies(policies, scenario: Scenario, alpha: float, wait: int, sweep,
-              cache, robust=None, log=None) -> dict[str, object]:
+              cache, robust=None, log=None, optimize=None) -> dict[str, object]:
     """{label: (p, q)} with 'optimal' resolved from ``sweep`` or the one slice; the
     defences (issue 13): 'robust' -> the minimax-regret (p, q) of the interval ``robust``
     (or simulation.robust), 'adaptive' -> a mode sampler (adaptive.AdaptivePolicy)."""
@@ -254,7 +303,8 @@ def _policies(policies, scenario: Scenario, alpha: float, wait: int, sweep,
         policies = [policies]
     if isinstance(policies, Mapping):
         specs = [(str(k), None if (isinstance(v, str) and v == "optimal")
-                  else _check_pq(k, *map(float, v))) for k, v in policies.items()]
+                  else (np.asarray(v, float) if np.ndim(v) == 2 else _check_pq(k, *map(float, v))))
+                 for k, v in policies.items()]
     else:
         specs = [parse_policy(t) for t in policies]
     if not specs:
@@ -266,7 +316,26 @@ def _policies(policies, scenario: Scenario, alpha: float, wait: int, sweep,
         if sweep_data.info.path is None:  # a run_sweep result: name it in messages
             sweep_data = dataclasses.replace(
                 sweep_data, info=dataclasses.replace(sweep_data.info, path="<run_sweep result>"))
+    n_sel = scenario.system().n_selectable
     for label, pq in specs:
+        if pq is not None and np.ndim(pq) == 2:
+            if np.shape(pq) != (n_sel, n_sel):
+                raise UserError(f"policy {label!r}: a {np.shape(pq)[0]} x {np.shape(pq)[1]} "
+                                f"matrix for {n_sel} selectable sensors")
+            out[label] = np.asarray(pq, float)
+            continue
+        if label == "optimal" and (optimize is not None or n_sel != 2):
+            out[label] = _optimal_matrix(scenario, alpha, wait, optimize)
+            continue
+        if n_sel != 2 and label in ("gps", "camera"):  # always S1 / always S2
+            mat = np.zeros((n_sel, n_sel))
+            mat[:, 0 if label == "gps" else 1] = 1.0
+            out[label] = mat
+            continue
+        if n_sel != 2 and pq is not None:
+            raise UserError(f"policy {label!r}: (p, q) policies are for two selectable sensors; "
+                            f"this scenario has {n_sel}: use optimal, gps (S1 only), camera (S2 "
+                            "only) or P=[[...], ...]")
         if label == "adaptive" and pq is None:
             table = defences.adaptive_table(
                 scenario, wait, sweep_data,
@@ -303,7 +372,8 @@ def run_simulation(scenario: ScenarioLike = None, *, policies=DEFAULT_POLICIES,
                    sweep=None, cache=None, n_jobs: int = 1,
                    progress: Callable[[int, int], None] | None = None,
                    robust: str | None = None,
-                   log: Callable[[str], None] | None = None) -> SimulateData:
+                   log: Callable[[str], None] | None = None,
+                   optimize=None) -> SimulateData:
     """``securetrack simulate``: Monte Carlo closed-loop tracking of every policy on the
     same runs (common random numbers), as :class:`SimulateData` (``time``, ``reference``,
     ``policies[label]`` with ``p``, ``q``, ``J_bound`` and arrays ``position`` (runs,
@@ -337,7 +407,7 @@ def run_simulation(scenario: ScenarioLike = None, *, policies=DEFAULT_POLICIES,
     if changes:
         s = s.with_updates(simulation=dataclasses.replace(s.simulation, **changes))
     sim = s.simulation
-    pq = _policies(policies, s, sim.alpha, sim.wait, sweep, cache, robust, log)
+    pq = _policies(policies, s, sim.alpha, sim.wait, sweep, cache, robust, log, optimize)
     inputs = SimulationInputs.from_scenario(s)
     alpha_true = None
     if sim.attack_schedule:
@@ -357,7 +427,8 @@ def run_simulation(scenario: ScenarioLike = None, *, policies=DEFAULT_POLICIES,
                      n_jobs=n_jobs, progress=step, alpha_true=alpha_true)
     pols = {label: dict(p=pr.p, q=pr.q, J_bound=pr.J_bound, position=pr.position,
                         error=pr.error, trace_cov=pr.trace_cov, sensor=pr.sensor,
-                        attack=pr.attack, cost=pr.cost)
+                        attack=pr.attack, cost=pr.cost,
+                        **({"policy": pr.policy} if pr.policy is not None else {}))
             for label, pr in r.policies.items()}
     return SimulateData(info=_info(s, "simulate"), alpha=float(sim.alpha), wait=int(sim.wait),
                         runs=int(sim.runs), steps=int(inputs.steps), seed=int(sim.seed),

@@ -265,9 +265,7 @@ def _confirm_size(scenario, cache, force: bool, n_jobs: int, yes: bool, quiet: b
 
 def _check_simulable(scenario, plant: Optional[str]) -> None:
     """One-line usage errors a general scenario can meet in simulate, before any work:
-    no LQR for (A, B, Q, R), --plant nonlinear on a generic plant, a reference the file
-    layout cannot hold, a number of selectable sensors (p, q) policies do not fit."""
-    from . import store
+    no LQR for (A, B, Q, R), --plant nonlinear on a generic plant."""
     from .simulate import SimulationInputs, Tracker
 
     try:
@@ -279,22 +277,12 @@ def _check_simulable(scenario, plant: Optional[str]) -> None:
         raise UserError("--plant nonlinear: the nonlinear dynamics (eqs. 25-26) exist only for "
                         "the quadrotor; this scenario's `plant` is a linear model "
                         "(use --plant linear)")
-    n_ref = len(inputs.reference_states)
-    if n_ref != store.POLICY_DATASETS["position"][1](1, 1)[-1]:
-        # TODO(issue 11): /simulate stores 3 position coordinates; lift this once
-        # store.write_simulate takes (runs, steps+1, n_ref) positions.
-        raise UserError(f"simulation.reference.states: {n_ref} states; the /simulate file "
-                        "layout of this version holds 3 position coordinates")
-    n_sel = inputs.system.n_selectable
-    if n_sel != 2:
-        raise UserError(f"{scenario.name}: {n_sel} selectable sensors; --policy takes (p, q) "
-                        "policies of exactly two")
 
 
 @app.command()
 def simulate(
     config: Optional[Path] = typer.Argument(None, help="Scenario YAML (default: the paper's)."),
-    policy: Optional[List[str]] = typer.Option(None, "--policy", autocompletion=_choices("optimal", "gps", "camera", "periodic", "adaptive", "robust"), help="optimal | gps | camera | periodic | adaptive | robust | p=0.3,q=0.7 (repeatable; default: optimal, gps, camera)."),
+    policy: Optional[List[str]] = typer.Option(None, "--policy", autocompletion=_choices("optimal", "gps", "camera", "periodic", "adaptive", "robust"), help="optimal | gps | camera | periodic | adaptive | robust | p=0.3,q=0.7 | P=[[...],...] (an N x N switching matrix; repeatable; default: optimal, gps, camera, or optimal alone for more than two sensors)."),
     alpha: Optional[float] = typer.Option(None, "--alpha", help="Attack probability in [0, 1] (default: simulation.alpha, 0.2; with simulation.attack_schedule: the design alpha of the fixed policies, default the schedule's time average)."),
     wait: Optional[int] = typer.Option(None, "--wait", help="Camera wait D >= 0 [steps] (default: simulation.wait, 0)."),
     runs: Optional[int] = typer.Option(None, "--runs", help="Monte Carlo runs (default: simulation.runs)."),
@@ -308,6 +296,7 @@ def simulate(
     backend: Optional[str] = typer.Option(None, "--backend", metavar="loky|threading|dask", help=_BACKEND_HELP),
     scheduler: Optional[str] = typer.Option(None, "--scheduler", metavar="ADDRESS", help=_SCHEDULER_HELP),
     robust_interval: Optional[str] = typer.Option(None, "--robust", metavar="LOW:HIGH", help="Interval of alpha for --policy robust (default: simulation.robust)."),
+    optimize_file: Optional[Path] = typer.Option(None, "--optimize", help="Optimize file whose optimum P* (at this alpha and D) is --policy optimal (same physics); any number of sensors."),
 ) -> None:
     """Monte Carlo closed-loop LQG tracking of the circle under GPS denial of service."""
     from . import api
@@ -350,7 +339,8 @@ def simulate(
                 runs=runs, seed=seed, plant=plant,
                 sweep=sweep_file,
                 cache=_cache(False, cache_dir), n_jobs=n_jobs, progress=update,
-                robust=robust_interval, log=lambda line: out.print(line, markup=False))
+                robust=robust_interval, log=lambda line: out.print(line, markup=False),
+                optimize=_input_path(optimize_file) if optimize_file is not None else None)
         finally:
             if bar is not None and bar.live.is_started:
                 bar.stop()

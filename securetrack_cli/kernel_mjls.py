@@ -19,13 +19,19 @@ started from the previous point, else from value iteration at iterations 1, 2, 3
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit
 
 _MAX_NEWTON = 60
+#: cache the machine code on disk (see :func:`securetrack_cli.kernel.is_compiled`).
+_JIT = dict(cache=True)
+#: helpers called only from compiled code: no CPython wrapper to compile (compile time).
+_INNER = dict(cache=True, no_cpython_wrapper=True)
 
 
-@njit(cache=True)
+@njit(**_INNER)
 def _mm(x, y):
     """x @ y by loops (tiny blocks: faster than a BLAS call)."""
     n, k = x.shape
@@ -40,7 +46,7 @@ def _mm(x, y):
     return out
 
 
-@njit(cache=True)
+@njit(**_INNER)
 def _mm_t(x, z):
     """x @ z'."""
     n, k = x.shape
@@ -55,13 +61,13 @@ def _mm_t(x, z):
     return out
 
 
-@njit(cache=True)
+@njit(**_INNER)
 def _sandwich(x, y):
     """x @ y @ x'."""
     return _mm_t(_mm(x, y), x)
 
 
-@njit(cache=True)
+@njit(**_INNER)
 def _lu_solve(m, v):
     """Solve m x = v (v (k, r)) by partial pivoting, in place; x left in v. ok flag."""
     k = m.shape[0]
@@ -73,7 +79,7 @@ def _lu_solve(m, v):
             if abs(m[r, col]) > best:
                 best = abs(m[r, col])
                 piv = r
-        if not (best > 0.0) or not np.isfinite(best):
+        if not (best > 0.0) or not math.isfinite(best):
             return False
         if piv != col:
             for j in range(k):
@@ -101,7 +107,7 @@ def _lu_solve(m, v):
     return True
 
 
-@njit(cache=True)
+@njit(**_INNER)
 def _posdef_above(x, delta):
     """True iff lambda_min(x) > delta (Cholesky of x - delta I)."""
     n = x.shape[0]
@@ -114,13 +120,13 @@ def _posdef_above(x, delta):
             if i == j:
                 if not (s > 0.0):
                     return False
-                l[i, i] = np.sqrt(s)
+                l[i, i] = math.sqrt(s)
             else:
                 l[i, j] = s / l[j, j]
     return True
 
 
-@njit(cache=True)
+@njit(**_INNER)
 def _gain(x, pi, a, c, r):
     """K = A X C' (C X C' + pi R)^-1 (pi -> 1 where pi = 0: then X = 0 and K = 0); ok."""
     cx = _mm(c, x)
@@ -130,7 +136,7 @@ def _gain(x, pi, a, c, r):
     return np.ascontiguousarray(rhs.T), ok
 
 
-@njit(cache=True)
+@njit(**_INNER)
 def _term_input(t, y, pis, coef, srcs, nsrc, dix, ads, sds):
     """(X_t, pi_t) of the module docstring."""
     n = y.shape[1]
@@ -148,7 +154,7 @@ def _term_input(t, y, pis, coef, srcs, nsrc, dix, ads, sds):
     return x, pit
 
 
-@njit(cache=True)
+@njit(**_INNER)
 def _apply(y, pis, coef, a, w, cl, rl, bs, meas, tgt, srcs, nsrc, dix, ads, sds):
     """F(Y): eq. (22) as a sum of terms, y (u, n, n)."""
     new = np.zeros_like(y)
@@ -174,7 +180,7 @@ def _apply(y, pis, coef, a, w, cl, rl, bs, meas, tgt, srcs, nsrc, dix, ads, sds)
     return new
 
 
-@njit(cache=True)
+@njit(**_INNER)
 def _h(x, pi, a, w, c, r, b):
     """h(X, pi) = A X A' + pi W - A X C' (C X C' + pi R)^-1 C X A' (perspective of eq. 21)."""
     h = _sandwich(a, x) + pi * w
@@ -184,24 +190,29 @@ def _h(x, pi, a, w, c, r, b):
     return 0.5 * (h + h.T)
 
 
-@njit(cache=True)
+@njit(**_INNER)
 def _trace(y, pis, ent, grams, stot):
     """J = tr(sum of every mode's Y): the unknowns plus the folded wait modes."""
     j = 0.0
     for u in range(y.shape[0]):
-        j += np.trace(y[u])
+        for i in range(y.shape[1]):
+            j += y[u, i, i]
     for k in range(grams.shape[0]):
         pk = 0.0
         for u in range(y.shape[0]):
             e = ent[k, u]
             if e != 0.0:
-                j += e * np.sum(grams[k] * y[u])
+                acc = 0.0
+                for i in range(y.shape[1]):
+                    for l in range(y.shape[2]):
+                        acc += grams[k, i, l] * y[u, i, l]
+                j += e * acc
                 pk += e * pis[u]
         j += pk * stot[k]
     return j
 
 
-@njit(cache=True)
+@njit(**_INNER)
 def _vech_op(phi, iu0, iu1):
     """The matrix (s, s) of Y -> Phi Y Phi' acting on vech(Y)."""
     s = iu0.shape[0]
@@ -217,7 +228,7 @@ def _vech_op(phi, iu0, iu1):
     return out
 
 
-@njit(cache=True)
+@njit(**_INNER)
 def _sub_block(t, row0, col0, op, wt):
     """t[row0:, col0:] -= wt * op, in place."""
     s = op.shape[0]
@@ -226,7 +237,7 @@ def _sub_block(t, row0, col0, op, wt):
             t[row0 + a_, col0 + b_] -= wt * op[a_, b_]
 
 
-@njit(cache=True)
+@njit(**_INNER)
 def _axpy(out, wt, x):
     """out += wt * x, in place."""
     n, m = x.shape
@@ -235,14 +246,14 @@ def _axpy(out, wt, x):
             out[i, j] += wt * x[i, j]
 
 
-@njit(cache=True)
+@njit(**_INNER)
 def _direct(t, dix, nsrc):
     """A term whose input is one unknown: X = coef Y_u (d = 0). By homogeneity of the
     perspective map its gain, closed loop and h depend on (u, target measurement) only."""
     return dix[t] == 0 and nsrc[t] == 1
 
 
-@njit(cache=True)
+@njit(**_INNER)
 def _evaluate(y, pis, coef, a, w, cl, rl, bs, meas, tgt, srcs, nsrc, dix, grp, ads, sds,
               iu0, iu1, check, margin, lam_w):
     """Policy evaluation at the gains optimal for Y: eq. (22) is then linear. (Z, ok)."""
@@ -319,7 +330,7 @@ def _evaluate(y, pis, coef, a, w, cl, rl, bs, meas, tgt, srcs, nsrc, dix, grp, a
     for j in range(nu):
         for e in range(s):
             val = rhs[j * s + e, 0]
-            if not np.isfinite(val):
+            if not math.isfinite(val):
                 return out, False
             out[j, iu0[e], iu1[e]] = val
             out[j, iu1[e], iu0[e]] = val
@@ -330,7 +341,7 @@ def _evaluate(y, pis, coef, a, w, cl, rl, bs, meas, tgt, srcs, nsrc, dix, grp, a
     return out, True
 
 
-@njit(cache=True)
+@njit(**_INNER)
 def _newton(z, pis, coef, ent, a, w, cl, rl, bs, meas, tgt, srcs, nsrc, dix, grp, ads, sds,
             grams, stot, iu0, iu1, margin, lam_w, tol):
     """Policy iteration from a certified Z; (J, Z, converged). Stopping rule as in
@@ -341,7 +352,7 @@ def _newton(z, pis, coef, ent, a, w, cl, rl, bs, meas, tgt, srcs, nsrc, dix, grp
         znew, ok = _evaluate(z, pis, coef, a, w, cl, rl, bs, meas, tgt, srcs, nsrc, dix,
                              grp, ads, sds, iu0, iu1, False, margin, lam_w)
         jnew = _trace(znew, pis, ent, grams, stot)
-        if not ok or not np.isfinite(jnew) or jnew > j * (1 + 1e-8):
+        if not ok or not math.isfinite(jnew) or jnew > j * (1 + 1e-8):
             return np.nan, z, False
         r = abs(j - jnew) / abs(jnew)
         done = r <= tol
@@ -356,7 +367,7 @@ def _newton(z, pis, coef, ent, a, w, cl, rl, bs, meas, tgt, srcs, nsrc, dix, grp
     return np.nan, z, False
 
 
-@njit(cache=True)
+@njit(**_JIT)
 def solve_points(a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, grp, ads, sds, grams, stot,
                  coef_all, pis_all, ent_all, valid, tol, max_iter, limit, margin, lam_w,
                  iu0, iu1):
@@ -400,7 +411,7 @@ def solve_points(a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, grp, ads, sds, gr
                 if conv:
                     result = jn
                     warm = zn
-        if np.isnan(result):
+        if math.isnan(result):
             have_warm = False
             y = np.zeros((nu, n, n))
             j_prev = 0.0
@@ -424,7 +435,7 @@ def solve_points(a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, grp, ads, sds, gr
                             have_warm = True
                             break
                 jv = _trace(y, pis, ent, grams, stot)
-                if not np.isfinite(jv) or jv > limit:
+                if not math.isfinite(jv) or jv > limit:
                     break
                 inc = jv - j_prev
                 if inc == 0.0:

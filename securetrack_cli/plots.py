@@ -407,20 +407,26 @@ def fig_trajectories(time, reference, positions: Mapping[str, np.ndarray], alpha
 
     Left a 3-D view (mpl_toolkits.mplot3d), right the top (x-y) view; each policy's
     line is labelled with the policy name and coloured by :func:`policy_colors`.
-    ``positions[label]`` is ``(steps+1, 3)``.
+    ``positions[label]`` is ``(steps+1, 3)``, or ``(steps+1, 2)`` for a planar reference
+    (a generic plant's two reference states: the top view alone).
     """
     time = _vec("time", time)
     reference = np.asarray(reference, dtype=float)
-    if reference.shape != (time.size, 3):
+    k = reference.shape[1] if reference.ndim == 2 else 0
+    if reference.shape != (time.size, k) or k not in (2, 3):
         raise ValueError(f"reference has shape {reference.shape}, expected {(time.size, 3)}")
     labels = _policy_order(positions)
     colours = policy_colors(labels)
 
-    fig = _new_figure(DOUBLE_WIDTH, 3.4)
-    fig.get_layout_engine().set(wspace=0.12)
-    ax3 = fig.add_subplot(1, 2, 1, projection="3d")
-    ax2 = fig.add_subplot(1, 2, 2)
-    ax3.plot(reference[:, 0], reference[:, 1], reference[:, 2], **_REFERENCE_STYLE)
+    fig = _new_figure(DOUBLE_WIDTH if k == 3 else COLUMN_WIDTH, 3.4)
+    if k == 3:
+        fig.get_layout_engine().set(wspace=0.12)
+        ax3 = fig.add_subplot(1, 2, 1, projection="3d")
+        ax2 = fig.add_subplot(1, 2, 2)
+        ax3.plot(reference[:, 0], reference[:, 1], reference[:, 2], **_REFERENCE_STYLE)
+    else:
+        ax3 = None
+        ax2 = fig.add_subplot()
     ax2.plot(reference[:, 0], reference[:, 1], **_REFERENCE_STYLE)
     for label in labels:
         pos = np.asarray(positions[label], dtype=float)
@@ -429,8 +435,20 @@ def fig_trajectories(time, reference, positions: Mapping[str, np.ndarray], alpha
                              f"expected {reference.shape}")
         style = dict(color=colours[label], linestyle=_policy_linestyle(label),
                      linewidth=1.3 if label == "optimal" else 1.0, label=label)
-        ax3.plot(pos[:, 0], pos[:, 1], pos[:, 2], **style)
+        if ax3 is not None:
+            ax3.plot(pos[:, 0], pos[:, 1], pos[:, 2], **style)
         ax2.plot(pos[:, 0], pos[:, 1], **style)
+    if ax3 is None:
+        ax2.set_aspect("equal", adjustable="datalim")
+        _style(ax2, "first reference state", "second reference state", "trajectories")
+        fig.suptitle(f"Trajectories{_title_suffix(alpha, wait)}", fontsize=_FS_TITLE + 1)
+        same = _coincident_groups({k_: np.asarray(positions[k_], float) for k_ in labels},
+                                  labels)
+        long = max(len(x) for x in labels) > 16  # e.g. P=[[...]]: one entry per line
+        fig.legend(handles=_legend_lines(ax2.get_lines(), same), loc="outside lower center",
+                   ncols=1 if long else min(len(labels) + 1, 4), fontsize=_FS_LEGEND,
+                   frameon=False)
+        return fig
     ax3.set_xlabel("x [m]", fontsize=_FS_LABEL)
     ax3.set_ylabel("y [m]", fontsize=_FS_LABEL)
     ax3.set_zlabel("z [m]", fontsize=_FS_LABEL)

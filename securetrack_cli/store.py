@@ -605,12 +605,12 @@ SIMULATE_ATTRS = ("alpha", "wait", "runs", "steps", "seed", "plant", "sample_tim
 POLICY_ATTRS = ("p", "q", "J_bound")
 #: Datasets of each policy group: name -> (dtype, shape as a function of runs, steps).
 POLICY_DATASETS = {
-    "position": (np.float64, lambda r, s: (r, s + 1, 3)),
-    "error": (np.float64, lambda r, s: (r, s + 1)),
-    "trace_cov": (np.float64, lambda r, s: (r, s + 1)),
-    "sensor": (np.int8, lambda r, s: (r, s)),
-    "attack": (np.bool_, lambda r, s: (r, s)),
-    "cost": (np.float64, lambda r, s: (r,)),
+    "position": (np.float64, lambda r, s, k=3: (r, s + 1, k)),
+    "error": (np.float64, lambda r, s, k=3: (r, s + 1)),
+    "trace_cov": (np.float64, lambda r, s, k=3: (r, s + 1)),
+    "sensor": (np.int8, lambda r, s, k=3: (r, s)),
+    "attack": (np.bool_, lambda r, s, k=3: (r, s)),
+    "cost": (np.float64, lambda r, s, k=3: (r,)),
 }
 _SIM_DATASETS = ("time", "reference")
 #: Dimension scales of ``/simulate`` besides ``time`` (files before 0.1.1 lack them), so
@@ -674,9 +674,10 @@ def write_simulate(f: h5py.File, time: np.ndarray, reference: np.ndarray, attrs:
     runs, steps = int(attrs["runs"]), int(attrs["steps"])
     time = np.asarray(time, dtype=np.float64)
     reference = np.asarray(reference, dtype=np.float64)
-    if time.shape != (steps + 1,) or reference.shape != (steps + 1, 3):
+    k_ref = reference.shape[1] if reference.ndim == 2 else 0
+    if time.shape != (steps + 1,) or reference.shape != (steps + 1, k_ref) or k_ref not in (2, 3):
         raise ValueError(f"write_simulate: time {time.shape} / reference {reference.shape}, "
-                         f"expected ({steps + 1},) / ({steps + 1}, 3)")
+                         f"expected ({steps + 1},) / ({steps + 1}, 2 or 3)")
     if not policies:
         raise ValueError("write_simulate: no policies")
     arrays: dict[str, dict[str, np.ndarray]] = {}
@@ -685,15 +686,17 @@ def write_simulate(f: h5py.File, time: np.ndarray, reference: np.ndarray, attrs:
                 or label in _SIM_DATASETS or label in _SIM_SCALES):
             raise ValueError(f"write_simulate: {label!r} cannot be a policy group name")
         want = set(POLICY_ATTRS) | set(POLICY_DATASETS)
-        if set(pol) != want:
+        if set(pol) - {"policy"} != want:
             raise ValueError(f"write_simulate: policy {label!r}: missing "
                              f"{sorted(want - set(pol))}, unknown {sorted(set(pol) - want)}")
         arrays[label] = {}
         for name, (dtype, shape) in POLICY_DATASETS.items():
             arr = np.asarray(pol[name])
-            if arr.shape != shape(runs, steps):
+            if arr.shape != shape(runs, steps, k_ref):
                 raise ValueError(f"write_simulate: {label}/{name} has shape {arr.shape}, "
-                                 f"expected {shape(runs, steps)}")
+                                 f"expected {shape(runs, steps, k_ref)}")
+            if name == "sensor" and arr.size and int(arr.max()) > np.iinfo(np.int8).max:
+                dtype = np.int16  # more than 127 modes (long waits x jam states): no wrap
             arrays[label][name] = arr.astype(dtype, copy=False)
     g = f.create_group(SIMULATE_GROUP, track_order=True)
     for key, val in attrs.items():
@@ -705,8 +708,9 @@ def write_simulate(f: h5py.File, time: np.ndarray, reference: np.ndarray, attrs:
         "step": write_dataset(g, "step", np.arange(steps, dtype=np.int64),
                               long_name="time step k of the chain (r_k, a_k)"),
         # fixed-length bytes (checksummed like any array); _Encoding: xarray decodes to str
-        "axis": write_dataset(g, "axis", np.array([b"x", b"y", b"z"], dtype="S1"),
-                              long_name="position axis", _Encoding="utf-8"),
+        "axis": write_dataset(g, "axis", np.array([b"x", b"y", b"z"][:k_ref], dtype="S1"),
+                              long_name="position axis (the reference states, in order)",
+                              _Encoding="utf-8"),
     }
     for name, ds in scales.items():
         ds.make_scale(name)
@@ -718,6 +722,8 @@ def write_simulate(f: h5py.File, time: np.ndarray, reference: np.ndarray, attrs:
         pg = g.create_group(label)
         for key in POLICY_ATTRS:
             pg.attrs[key] = float(pol[key])
+        if pol.get("policy") is not None:  # the switching matrix (any number of sensors)
+            pg.attrs["policy"] = np.asarray(pol["policy"], dtype=np.float64)
         for name, arr in arrays[label].items():
             chunks = _run_chunks(arr.shape, arr.itemsize) if arr.ndim > 1 else None
             ds = write_dataset(pg, name, arr, chunks=chunks)
@@ -739,7 +745,9 @@ def read_simulate(path: str | os.PathLike) -> SimulateData:
         runs, steps = int(g.attrs["runs"]), int(g.attrs["steps"])
         time = read_checked(g["time"], path)
         reference = read_checked(g["reference"], path)
-        if time.shape != (steps + 1,) or reference.shape != (steps + 1, 3):
+        k_ref = reference.shape[1] if reference.ndim == 2 else 0
+        if time.shape != (steps + 1,) or reference.shape != (steps + 1, k_ref) \
+                or k_ref not in (2, 3):
             raise UserError(f"{path}: /simulate/time {time.shape} or reference "
                             f"{reference.shape} does not match steps = {steps}")
         policies: dict[str, dict[str, np.ndarray | float]] = {}
@@ -752,11 +760,13 @@ def read_simulate(path: str | os.PathLike) -> SimulateData:
                 raise UserError(f"{path}: /simulate/{label} is incomplete "
                                 f"(missing {', '.join(gone)})")
             pol: dict[str, np.ndarray | float] = {k: float(pg.attrs[k]) for k in POLICY_ATTRS}
+            if "policy" in pg.attrs:
+                pol["policy"] = np.asarray(pg.attrs["policy"], dtype=float)
             for name, (_dtype, shape) in POLICY_DATASETS.items():
                 arr = read_checked(pg[name], path)
-                if arr.shape != shape(runs, steps):
+                if arr.shape != shape(runs, steps, k_ref):
                     raise UserError(f"{path}: /simulate/{label}/{name} has shape {arr.shape}, "
-                                    f"expected {shape(runs, steps)} (runs = {runs}, "
+                                    f"expected {shape(runs, steps, k_ref)} (runs = {runs}, "
                                     f"steps = {steps})")
                 pol[name] = arr
             policies[label] = pol

@@ -107,3 +107,53 @@ def test_three_sensor_config_through_optimize_show_and_plot(capsys, tmp_path, mo
     rc, out, err = run(capsys, "plot", "results/three-sensors-optimize.h5", "-o", "figs")
     assert rc == 0, err
     assert any("usage" in p.name for p in Path("figs").iterdir())
+
+
+def test_simulate_three_sensors_with_a_matrix_policy_and_the_optimize_file(capsys, tmp_path,
+                                                                           monkeypatch):
+    """simulate on a planar three-sensor plant: --policy P=[[...]], --policy optimal from an
+    optimize file (its P* exactly) or computed for the slice, two reference states stored."""
+    from securetrack_cli.config import load_config
+    from securetrack_cli.store import read_simulate
+
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.delenv(CACHE_ENV, raising=False)
+    monkeypatch.setitem(cli._STATE, "debug", False)
+    text = Path(__file__).resolve().parents[1].joinpath("configs/three-sensors.yaml").read_text()
+    text = text.replace("alpha: {start: 0.0, stop: 1.0, step: 0.1}", "alpha: [0.9]")
+    text = text.replace("wait: [0, 2]", "wait: [2]").replace("runs: 100", "runs: 8")
+    Path("three.yaml").write_text(text)
+    rc, out, err = run(capsys, "optimize", "three.yaml", "-q", "-j", "1")
+    assert rc == 0, err
+    o = read_optimize("results/three-sensors-optimize.h5")
+    mat = "P=[[0.5,0.25,0.25],[0.5,0.5,0],[0.5,0,0.5]]"
+    rc, out, err = run(capsys, "simulate", "three.yaml", "--alpha", "0.9", "--wait", "2",
+                       "--policy", "optimal", "--policy", mat, "--optimize",
+                       "results/three-sensors-optimize.h5", "-o", "sim.h5", "-q", "-j", "1")
+    assert rc == 0, err
+    data = read_simulate("sim.h5")
+    np.testing.assert_array_equal(data.policies["optimal"]["policy"], o.policy[0, 0])
+    label = [k for k in data.policies if k != "optimal"][0]
+    np.testing.assert_allclose(data.policies[label]["policy"],
+                               [[0.5, 0.25, 0.25], [0.5, 0.5, 0], [0.5, 0, 0.5]])
+    assert data.reference.shape == (data.steps + 1, 2)
+    assert data.policies["optimal"]["position"].shape == (8, data.steps + 1, 2)
+    system = load_config("three.yaml").system()
+    j = bound.j_est_policies(system, o.policy[0, 0][None], alpha=0.9, wait=2)
+    assert data.policies["optimal"]["J_bound"] == pytest.approx(float(j[0]), rel=1e-12)
+    # without the file, optimal is computed for this slice: the same optimum
+    rc, out, err = run(capsys, "simulate", "three.yaml", "--alpha", "0.9", "--wait", "2",
+                       "--policy", "optimal", "-o", "sim2.h5", "-q", "-j", "1")
+    assert rc == 0, err
+    again = read_simulate("sim2.h5").policies["optimal"]
+    assert again["J_bound"] == pytest.approx(o.J_star[0, 0], rel=1e-9)
+    rc, out, err = run(capsys, "plot", "sim.h5", "-o", "figs")
+    assert rc == 0, err
+    for bad, fragment in (("P=[[0.5,0.5],[1,0]]", "a 2 x 2 matrix for 3"),
+                          ("P=[[1,0,0],[0,1,0],[0,0,1]]", "no unique stationary"),
+                          ("P=[[0.5,0.6,0],[1,0,0],[0,0,1]]", "summing to 1"),
+                          ("p=0.3,q=0.7", "for two selectable sensors")):
+        rc, out, err = run(capsys, "simulate", "three.yaml", "--alpha", "0.9", "--wait", "2",
+                           "--policy", bad, "-o", "bad.h5", "-q")
+        assert rc == 2 and fragment in err and len(err.strip().splitlines()) == 1, (bad, err)
+        assert not Path("bad.h5").exists()
