@@ -80,7 +80,9 @@ def test_sigkill_of_a_simulate_worker_is_one_line():
     cfg = write("s.yaml", "name: s\nwait: [0]\nalpha: [0.2]\n" + GRID
                 + "simulation: {runs: 250, duration: 1.0}\n")
     proc = spawn_slow_workers("simulate", cfg, "--alpha", "0.2", "--wait", "0",
-                              "--policy", "gps", "-q", "-j", "2", "-o", "sim.h5", sleep=1.0)
+                              "--policy", "gps", "-q", "-j", "2", "--backend", "loky",
+                              "-o", "sim.h5", sleep=1.0)  # processes: threads (the default)
+    #                                                        cannot die on their own
     os.kill(_worker_of(proc), signal.SIGKILL)
     rc, out, err = finish(proc)
     assert_one_line_error(rc, out, err, "a worker process died", "SIGKILL",
