@@ -60,7 +60,8 @@ def _complete(words: list[str]) -> list[str]:
     (["securetrack", "sim"], ["simulate"]),
     (["securetrack", "s"], ["sweep", "simulate", "show", "schema"]),
     (["securetrack", "simulate", "--pol"], ["--policy"]),
-    (["securetrack", "simulate", "--policy", ""], ["optimal", "gps", "camera", "periodic"]),
+    (["securetrack", "simulate", "--policy", ""], ["optimal", "gps", "camera", "periodic",
+                                                   "adaptive", "robust"]),
     (["securetrack", "simulate", "--plant", "n"], ["nonlinear"]),
     (["securetrack", "plot", "x.h5", "--format", "p"], ["png", "pdf"]),
 ])

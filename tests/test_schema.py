@@ -139,6 +139,8 @@ def _base_for(path: str) -> dict:
         return copy.deepcopy(TWO)
     if path.startswith("sensors") or path.startswith("attack"):
         return copy.deepcopy(GENERAL)
+    if path.startswith("simulation.attack_schedule"):
+        return {"name": "x", "simulation": {"attack_schedule": [{"from": 0.0, "alpha": 0.1}]}}
     return {"name": "x"}
 
 
