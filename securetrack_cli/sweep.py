@@ -15,7 +15,6 @@ from dataclasses import dataclass
 from typing import Callable, Iterable
 
 import numpy as np
-from joblib import Parallel, delayed
 
 from .bound import EstimationProblem, j_est_grid, optimum
 from .config import Scenario
@@ -129,6 +128,8 @@ def _run_parallel(problem: EstimationProblem, scenario: Scenario,
         for args in calls:
             yield _slice_task(*args)
         return
+    from joblib import Parallel, delayed  # not on the all-from-cache path (0.2 s import)
+
     parallel = Parallel(n_jobs=n_jobs, backend=backend, return_as="generator_unordered",
                         batch_size=1, pre_dispatch="2*n_jobs")
     parent = os.getpid()

@@ -95,3 +95,41 @@ def test_output_matrix_selects_by_name():
     np.testing.assert_array_equal(output_matrix("all"), np.eye(12))
     with pytest.raises(ValueError, match="unknown state"):
         output_matrix(["altitude"])
+
+
+def test_numpy_expm_matches_scipy_on_every_pade_degree():
+    """model.expm (numpy only, so that a cached sweep never imports scipy) against
+    scipy.linalg.expm; the norms cover each Pade degree (3, 5, 7, 9) and scaling-squaring."""
+    from securetrack_cli.model import expm
+
+    rng = np.random.default_rng(7)
+    for norm in (1e-3, 0.1, 0.5, 1.5, 4.0, 30.0):
+        for n in (1, 2, 5, 12, 16):
+            x = rng.standard_normal((n, n))
+            if n > 2:
+                x *= rng.random((n, n)) < 0.4  # sparse, like the ZOH block matrix
+            x *= norm / max(np.abs(x).sum(axis=0).max(), 1e-300)
+            ref = scipy.linalg.expm(x)
+            np.testing.assert_allclose(expm(x), ref, rtol=1e-9, atol=1e-12 * np.abs(ref).max())
+    ac, bc = continuous_linearisation(QuadrotorParams())
+    aug = np.zeros((16, 16))
+    aug[:12, :12], aug[:12, 12:] = ac, bc
+    np.testing.assert_allclose(np.hstack(zoh(ac, bc, 0.1)), scipy.linalg.expm(aug * 0.1)[:12],
+                               rtol=1e-13, atol=1e-15)
+
+
+def test_balance_scaling_matches_lapack_gebal():
+    """model.balance_scaling against scipy.linalg.matrix_balance (LAPACK dgebal, job 'S')."""
+    from securetrack_cli.model import balance_scaling
+
+    rng = np.random.default_rng(3)
+    for _ in range(50):
+        n = int(rng.integers(1, 13))
+        a = rng.standard_normal((n, n)) * np.exp(rng.uniform(-10, 10, (n, 1))) \
+            * np.exp(rng.uniform(-10, 10, (1, n)))
+        a *= rng.random((n, n)) < 0.7
+        ref = scipy.linalg.matrix_balance(a, permute=False, separate=True)[1][0]
+        np.testing.assert_array_equal(balance_scaling(a), ref)
+    a, _ = linear_model()
+    np.testing.assert_array_equal(
+        balance_scaling(a), scipy.linalg.matrix_balance(a, permute=False, separate=True)[1][0])
