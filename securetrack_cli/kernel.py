@@ -4,13 +4,27 @@ Why compiled: each point is a coupled fixed point on a handful of 4 x 4 or 2 x 2
 matrices; numpy's per-call overhead on such tiny arrays dominated the batched version
 (about 4 s per 101 x 101 slice) while the arithmetic is a few microseconds per point.
 ``cache=True`` stores the machine code beside this file, so only the first run on a
-machine pays the compile time (see :func:`warmup`).
+machine pays the compile time (see :func:`warmup` and :func:`is_compiled`).
 
 The algorithm is the one described in :mod:`securetrack_cli.bound`: folded unknowns
-(Y_1, Y_2, Y_m); certified policy iteration (Newton) started from the previous point's
-solution (points are visited in order, so along a grid line the neighbour's gains are
-almost optimal), else from value iteration at iterations 1, 2, 3, 4, 6, 9, ...; value
-iteration accepted when it converges on its own; +inf on divergence.
+(Y_1, Y_2, Y_m); certified policy iteration (Newton); value iteration from 0, tried for
+a certificate at iterations 1, 2, 3, 4, 6, 9, ..., where no warm start is certified; value
+iteration accepted when it converges on its own; +inf on divergence. What makes it fast:
+
+* warm starts extrapolated along the grid line: points are visited in order; when the last
+  two or three points lie on a line with equal steps, the start is the linear or quadratic
+  extrapolation of their solutions (error O(h^2) or O(h^3) instead of O(h)), so the first
+  policy evaluation is already within about 1e-12 and the second confirms it: two
+  evaluations per point instead of three. A start that is not certified falls back to the
+  previous point's solution, then to value iteration.
+* Y_2 eliminated: rows 1 and 2 of eq. (5) are equal, so mode 2 (GPS jammed: no
+  measurement) receives Y_2 = a (1-p) A (Y_1 + Y_2) A' + a q A Y_m A' + pi_2 W with no gain
+  at all. With B = (I - a (1-p) A (x) A)^-1 (A (x) A), computed once per p (on vech),
+  Y_2 = a (1-p) B Y_1 + a q B Y_m + pi_2 (I - a (1-p) A (x) A)^-1 W, and each policy
+  evaluation solves 2 s instead of 3 s unknowns (s = n (n + 1) / 2).
+* J(0, q) does not depend on q (the camera modes are transient) and J(p, 0) not on p (the
+  GPS modes are): within one call such points are solved once and copied.
+* no allocation in the per-point loop: every buffer is made once per call.
 """
 from __future__ import annotations
 
@@ -18,177 +32,20 @@ import numpy as np
 from numba import njit
 
 _MAX_NEWTON = 60
+#: Compiler options of every function: numpy's error model (no Python exception check on
+#: each division) and the fast-math flags that let LLVM reassociate and fuse the small
+#: reductions (no 'nnan'/'ninf': the non-finite checks stay exact). Results move at the
+#: 1e-15 level, far below the solver's tolerance.
+_JIT = dict(cache=True, error_model="numpy", fastmath={"reassoc", "contract", "nsz", "arcp"})
+#: Points (p, q) closer than this are treated as equally spaced / equal (grid rounding).
+_GRID_EPS = 1e-9
 
 
-@njit(cache=True)
-def _mm(x, y):
-    """x @ y by plain loops: for 2 x 2 to 12 x 12 blocks this beats a BLAS call."""
-    n, k = x.shape
-    m = y.shape[1]
-    out = np.zeros((n, m))
-    for i in range(n):
-        for t in range(k):
-            xv = x[i, t]
-            if xv != 0.0:
-                for j in range(m):
-                    out[i, j] += xv * y[t, j]
-    return out
-
-
-@njit(cache=True)
-def _mm_t(x, z):
-    """x @ z' by plain loops (no transposed views: one compiled layout only)."""
-    n, k = x.shape
-    m = z.shape[0]
-    out = np.zeros((n, m))
-    for i in range(n):
-        for j in range(m):
-            acc = 0.0
-            for t in range(k):
-                acc += x[i, t] * z[j, t]
-            out[i, j] = acc
-    return out
-
-
-@njit(cache=True)
-def _transpose(x):
-    n, m = x.shape
-    out = np.empty((m, n))
-    for i in range(n):
-        for j in range(m):
-            out[j, i] = x[i, j]
-    return out
-
-
-@njit(cache=True)
-def _mmt(x, y, z):
-    """x @ y @ z'."""
-    return _mm_t(_mm(x, y), z)
-
-
-@njit(cache=True)
-def _gain(y, pi, a, c, r):
-    """K = A Y C' (C Y C' + pi R)^-1 (pi -> 1 where pi = 0: then Y = 0 and K = 0)."""
-    cy = _mm(c, y)
-    return _gain_from(_mm_t(cy, c), _mm_t(cy, a), pi, r)
-
-
-@njit(cache=True)
-def _solve(m, v):
-    """Solve m x = v (v is (k, r)) by Gaussian elimination with partial pivoting: (x, ok)."""
-    m = m.copy()
-    v = v.copy()
+@njit(**_JIT)
+def _lu_solve(m, v):
+    """Solve m x = v by Gaussian elimination with partial pivoting, in place: m (k, k) is
+    destroyed, v (k, r) receives x. False if m is singular or not finite."""
     k, nr = v.shape
-    for col in range(k):
-        piv = col
-        best = abs(m[col, col])
-        for r in range(col + 1, k):
-            if abs(m[r, col]) > best:
-                best = abs(m[r, col])
-                piv = r
-        if not (best > 0.0) or not np.isfinite(best):
-            return v, False
-        if piv != col:
-            for j in range(k):
-                tmp = m[col, j]
-                m[col, j] = m[piv, j]
-                m[piv, j] = tmp
-            for j in range(nr):
-                tmp = v[col, j]
-                v[col, j] = v[piv, j]
-                v[piv, j] = tmp
-        inv = 1.0 / m[col, col]
-        for r in range(col + 1, k):
-            f = m[r, col] * inv
-            if f != 0.0:
-                for j in range(col, k):
-                    m[r, j] -= f * m[col, j]
-                for j in range(nr):
-                    v[r, j] -= f * v[col, j]
-    for col in range(k - 1, -1, -1):
-        for j in range(col + 1, k):
-            for t in range(nr):
-                v[col, t] -= m[col, j] * v[j, t]
-        for t in range(nr):
-            v[col, t] = v[col, t] / m[col, col]
-    return v, True
-
-
-@njit(cache=True)
-def _posdef_above(x, delta):
-    """True iff lambda_min(x) > delta (Cholesky of x - delta I succeeds)."""
-    n = x.shape[0]
-    l = np.zeros((n, n))
-    for i in range(n):
-        for j in range(i + 1):
-            s = x[i, j] - (delta if i == j else 0.0)
-            for t in range(j):
-                s -= l[i, t] * l[j, t]
-            if i == j:
-                if not (s > 0.0):
-                    return False
-                l[i, i] = np.sqrt(s)
-            else:
-                l[i, j] = s / l[j, j]
-    return True
-
-
-@njit(cache=True)
-def _h(y, pi, a, w, c, r):
-    """h(Y, pi) = A Y A' + pi W - A Y C' (C Y C' + pi R)^-1 C Y A' (perspective of eq. 21)."""
-    out = _mmt(a, y, a) + pi * w
-    if c.shape[0] > 0:
-        k = _gain(y, pi, a, c, r)
-        out = out - _mm(k, _mmt(c, y, a))
-    return 0.5 * (out + _transpose(out))
-
-
-@njit(cache=True)
-def _weights(p, q, alpha):
-    w1 = np.array([(1 - p) * (1 - alpha), (1 - p) * (1 - alpha), q * (1 - alpha)])
-    w2 = np.array([(1 - p) * alpha, (1 - p) * alpha, q * alpha])
-    wm = np.array([p, p, 1 - q])
-    return w1, w2, wm
-
-
-@njit(cache=True)
-def _m_matrix(y, p, q):
-    return p * (y[0] + y[1]) + (1 - q) * y[2]
-
-
-@njit(cache=True)
-def _apply(y, pis, p, q, alpha, wait, a, w, c, v1, v2, ad, sd):
-    """F(Y) of the folded eq. (22), y (3, n, n)."""
-    w1, w2, wm = _weights(p, q, alpha)
-    new = np.zeros_like(y)
-    for i in range(3):
-        new[0] += w1[i] * _h(y[i], pis[i], a, w, c, v1)
-        new[1] += w2[i] * _mmt(a, y[i], a)
-    new[1] += pis[1] * w
-    if wait == 0:
-        for i in range(3):
-            new[2] += wm[i] * _h(y[i], pis[i], a, w, c, v2)
-    else:
-        pre = _mmt(ad, _m_matrix(y, p, q), ad) + pis[2] * sd
-        new[2] = _h(pre, pis[2], a, w, c, v2)
-    return new
-
-
-@njit(cache=True)
-def _trace(y, p, q, wait, pic, gram, s_total):
-    """J = tr(sum over all m modes): the folded three plus the D wait modes."""
-    j = 0.0
-    for i in range(3):
-        j += np.trace(y[i])
-    if wait > 0:
-        j += np.sum(gram * _m_matrix(y, p, q)) + pic * s_total
-    return j
-
-
-@njit(cache=True)
-def _lu_solve_inplace(m, v):
-    """Solve m x = v for a vector v by partial pivoting, destroying m; x is left in v."""
-    k = m.shape[0]
     for col in range(k):
         piv = col
         best = abs(m[col, col])
@@ -203,128 +60,363 @@ def _lu_solve_inplace(m, v):
                 tmp = m[col, j]
                 m[col, j] = m[piv, j]
                 m[piv, j] = tmp
-            tmp = v[col]
-            v[col] = v[piv]
-            v[piv] = tmp
+            for j in range(nr):
+                tmp = v[col, j]
+                v[col, j] = v[piv, j]
+                v[piv, j] = tmp
         inv = 1.0 / m[col, col]
         for r in range(col + 1, k):
             f = m[r, col] * inv
             if f != 0.0:
                 for j in range(col + 1, k):
                     m[r, j] -= f * m[col, j]
-                v[r] -= f * v[col]
+                for j in range(nr):
+                    v[r, j] -= f * v[col, j]
     for col in range(k - 1, -1, -1):
-        acc = v[col]
-        for j in range(col + 1, k):
-            acc -= m[col, j] * v[j]
-        v[col] = acc / m[col, col]
+        inv = 1.0 / m[col, col]
+        for t in range(nr):
+            acc = v[col, t]
+            for j in range(col + 1, k):
+                acc -= m[col, j] * v[j, t]
+            v[col, t] = acc * inv
     return True
 
 
-@njit(cache=True)
-def _gain_from(cyc, cya, pi, r):
-    """K from the products C Y C' and C Y A' (shared by the GPS and camera gains)."""
+@njit(**_JIT)
+def _posdef_above(x, delta, l):
+    """True iff lambda_min(x) > delta (Cholesky of x - delta I into the buffer l)."""
+    n = x.shape[0]
+    for i in range(n):
+        for j in range(i + 1):
+            s = x[i, j] - (delta if i == j else 0.0)
+            for t in range(j):
+                s -= l[i, t] * l[j, t]
+            if i == j:
+                if not (s > 0.0):
+                    return False
+                l[i, i] = np.sqrt(s)
+            else:
+                l[i, j] = s / l[j, j]
+    return True
+
+
+@njit(**_JIT)
+def _vech_op(phi, out, row0, col0, wt, accumulate):
+    """The matrix of Y -> Phi Y Phi' acting on vech(Y) (upper triangle, row by row), times
+    wt: out[row0:, col0:] -= wt * op if accumulate, else out[:s, :s] = op (wt ignored)."""
+    n = phi.shape[0]
+    a_ = 0
+    for i in range(n):
+        for k in range(i, n):
+            b_ = 0
+            for j in range(n):
+                for l in range(j, n):
+                    val = phi[i, j] * phi[k, l]
+                    if l != j:
+                        val += phi[i, l] * phi[k, j]
+                    if accumulate:
+                        out[row0 + a_, col0 + b_] -= wt * val
+                    else:
+                        out[a_, b_] = val
+                    b_ += 1
+            a_ += 1
+
+
+@njit(**_JIT)
+def _gain(pi, r, cya, cyc, sm, kt):
+    """kt = K' with K = A Y C' (C Y C' + pi R)^-1, from cya = C Y A' and cyc = C Y C'
+    (:func:`_products`, shared by the GPS and the camera gain); pi -> 1 where pi = 0 (then
+    Y = 0 and K = 0). sm (b, b) is a buffer. False if C Y C' + pi R is singular."""
+    b, n = cya.shape
     pis = pi if pi > 0.0 else 1.0
-    x, ok = _solve(cyc + pis * r, cya)
-    return _transpose(x)
+    for i in range(b):
+        for j in range(b):
+            sm[i, j] = cyc[i, j] + pis * r[i, j]
+        for j in range(n):
+            kt[i, j] = cya[i, j]
+    return _lu_solve(sm, kt)
 
 
-@njit(cache=True)
-def _put_vech_op(t, row0, col0, phi, wt, iu0, iu1):
-    """t[row0 + a, col0 + b] -= wt * (matrix of Y -> Phi Y Phi' on vech), in place."""
-    s = iu0.shape[0]
-    for a_ in range(s):
-        i, k = iu0[a_], iu1[a_]
-        for b_ in range(s):
-            j, l = iu0[b_], iu1[b_]
-            val = phi[i, j] * phi[k, l]
-            if j != l:
-                val += phi[i, l] * phi[k, j]
-            t[row0 + a_, col0 + b_] -= wt * val
+@njit(**_JIT)
+def _products(y, a, c, cy, cya, cyc):
+    """cy = C Y, cya = C Y A', cyc[:b] = C Y C' (for the gains of one Y)."""
+    b, n = cy.shape
+    for i in range(b):
+        for j in range(n):
+            acc = 0.0
+            for t in range(n):
+                acc += c[i, t] * y[t, j]
+            cy[i, j] = acc
+    for i in range(b):
+        for j in range(n):
+            acc = 0.0
+            for t in range(n):
+                acc += cy[i, t] * a[j, t]
+            cya[i, j] = acc
+        for j in range(b):
+            acc = 0.0
+            for t in range(n):
+                acc += cy[i, t] * c[j, t]
+            cyc[i, j] = acc
 
 
-@njit(cache=True)
-def _add_noise(const, wt, w, k, r):
-    """const += wt * (W + K R K'), in place."""
-    n, b = k.shape
-    kr = _mm(k, r)
+@njit(**_JIT)
+def _closed_loop(a, c, kt, phi):
+    """phi = A - K C with K = kt'."""
+    b, n = kt.shape
+    for i in range(n):
+        for j in range(n):
+            acc = a[i, j]
+            for t in range(b):
+                acc -= kt[t, i] * c[t, j]
+            phi[i, j] = acc
+
+
+@njit(**_JIT)
+def _add_noise(out, wt, w, kt, r, rk):
+    """out += wt * (W + K R K'), K = kt'; rk (b, n) is a buffer (R K')."""
+    b, n = kt.shape
+    for j in range(n):
+        for s_ in range(b):
+            acc = 0.0
+            for t in range(b):
+                acc += r[s_, t] * kt[t, j]
+            rk[s_, j] = acc
     for i in range(n):
         for j in range(n):
             acc = w[i, j]
-            for t in range(b):
-                acc += kr[i, t] * k[j, t]
-            const[i, j] += wt * acc
+            for s_ in range(b):
+                acc += kt[s_, i] * rk[s_, j]
+            out[i, j] += wt * acc
 
 
-@njit(cache=True)
-def _evaluate(y, pis, p, q, alpha, wait, a, w, c, v1, v2, ad, sd, iu0, iu1, check,
-              margin, lam_w):
-    """Policy evaluation at the gains optimal for Y: the linear eq. (22). (Z, ok).
+@njit(**_JIT)
+def _sandwich(x, y, z, tmp, out, wt, accumulate):
+    """out (+)= wt * x y z' (all n x n; tmp is a buffer)."""
+    n = x.shape[0]
+    for i in range(n):
+        for j in range(n):
+            acc = 0.0
+            for t in range(n):
+                acc += x[i, t] * y[t, j]
+            tmp[i, j] = acc
+    for i in range(n):
+        for j in range(n):
+            acc = 0.0
+            for t in range(n):
+                acc += tmp[i, t] * z[j, t]
+            if accumulate:
+                out[i, j] += wt * acc
+            else:
+                out[i, j] = wt * acc
 
-    Builds (I - T) z = rhs on vech(Y_1), vech(Y_2), vech(Y_m) directly (few temporaries:
-    for 2 x 2 and 4 x 4 blocks allocation, not arithmetic, was the cost).
+
+@njit(**_JIT)
+def _trace(y, p, q, wait, pic, gram, s_total):
+    """J = tr(sum over all m modes): the folded three plus the D wait modes."""
+    n = y.shape[1]
+    j = 0.0
+    for m in range(3):
+        for i in range(n):
+            j += y[m, i, i]
+    if wait > 0:
+        acc = 0.0
+        for i in range(n):
+            for k in range(n):
+                acc += gram[i, k] * (p * (y[0, i, k] + y[1, i, k]) + (1 - q) * y[2, i, k])
+        j += acc + pic * s_total
+    return j
+
+
+@njit(**_JIT)
+def _wait_prior(y, p, q, pic, ad, sd, mtmp, tmp, pre):
+    """pre = A^D M A^D' + pi_c S_D, M = p (Y_1 + Y_2) + (1 - q) Y_m (the D wait modes)."""
+    n = ad.shape[0]
+    for i in range(n):
+        for k in range(n):
+            mtmp[i, k] = p * (y[0, i, k] + y[1, i, k]) + (1 - q) * y[2, i, k]
+    _sandwich(ad, mtmp, ad, tmp, pre, 1.0, False)
+    for i in range(n):
+        for k in range(n):
+            pre[i, k] += pic * sd[i, k]
+
+
+
+
+@njit(**_JIT)
+def _apply(y, new, pis, p, q, alpha, wait, mats, bufs, ws):
+    """new = F(y): one value iteration of the folded eq. (22), y and new (3, n, n).
+
+    h(Y, pi) = A Y A' + pi W - K C Y A' with the optimal K of :func:`_gain`. False if an
+    innovation covariance is singular."""
+    a, w, c, v1, v2, ad, sd = mats[0], mats[1], mats[2], mats[3], mats[4], mats[5], mats[6]
+    cy, cya, cyc, sm, kt = bufs[0], bufs[1], bufs[2], bufs[3], bufs[4]
+    n, b = a.shape[0], c.shape[0]
+    aya, pre, tmp, mtmp = ws[0], ws[1], ws[2], ws[3]
+    new[:] = 0.0
+    wsum = (1 - p, 1 - p, q)
+    wcam = (p, p, 1 - q)
+    for i in range(3 if wait == 0 else 4):
+        src = y[i] if i < 3 else pre
+        pi = pis[i] if i < 3 else pis[2]
+        if i == 3:
+            _wait_prior(y, p, q, pis[2], ad, sd, mtmp, tmp, pre)
+        _sandwich(a, src, a, tmp, aya, 1.0, False)
+        _products(src, a, c, cy, cya, cyc)
+        for slot in range(2):
+            if (i < 3 and slot == 1 and wait > 0) or (i == 3 and slot == 0):
+                continue
+            if not _gain(pi, v1 if slot == 0 else v2, cya, cyc, sm, kt):
+                return False
+            wt = ((1 - alpha) * wsum[i] if slot == 0 else wcam[i]) if i < 3 else 1.0
+            dest = 0 if slot == 0 else 2
+            for u in range(n):
+                for v in range(n):
+                    acc = aya[u, v] + pi * w[u, v]
+                    for t in range(b):
+                        acc -= kt[t, u] * cya[t, v]
+                    new[dest, u, v] += wt * acc
+        if i < 3:
+            for u in range(n):
+                for v in range(n):
+                    new[1, u, v] += alpha * wsum[i] * aya[u, v]
+    for u in range(n):
+        for v in range(n):
+            new[1, u, v] += pis[1] * w[u, v]
+    for m in range(3):
+        for u in range(n):
+            for v in range(u):
+                val = 0.5 * (new[m, u, v] + new[m, v, u])
+                new[m, u, v] = val
+                new[m, v, u] = val
+    return True
+
+
+@njit(**_JIT)
+def _y2_elimination(alpha, p, mats, bufs, iu0, iu1):
+    """bufs[9] = (I - a (1-p) A (x) A)^-1 [A (x) A | vech W] on vech, (s, s + 1): Y_2 as a
+    function of Y_1 and Y_m (see the module docstring). False if singular."""
+    w, a_op = mats[1], mats[8]
+    bl, m = bufs[9], bufs[10]
+    s = iu0.shape[0]
+    beta = alpha * (1 - p)
+    for i in range(s):
+        for j in range(s):
+            m[i, j] = (1.0 if i == j else 0.0) - beta * a_op[i, j]
+            bl[i, j] = a_op[i, j]
+        bl[i, s] = w[iu0[i], iu1[i]]
+    return _lu_solve(m, bl)
+
+
+@njit(**_JIT)
+def _evaluate(y, out, pis, p, q, alpha, wait, mats, bufs, ws, iu0, iu1, check, margin,
+              lam_w):
+    """Policy evaluation at the gains optimal for y: the linear eq. (22) solved for
+    vech(Y_1), vech(Y_m), with Y_2 eliminated through bufs[9] (:func:`_y2_elimination`);
+    out (3, n, n). False if singular, not finite, or (check) not certified: every recurrent
+    Y_j must exceed margin * pi_j * lambda_min(W) (positive definite iff the gains stabilise).
     """
+    a, w, c, v1, v2, ad, sd = mats[0], mats[1], mats[2], mats[3], mats[4], mats[5], mats[6]
+    cy, cya, cyc, sm, kt = bufs[0], bufs[1], bufs[2], bufs[3], bufs[4]
+    lhs, rhs, opb, pext, bl = bufs[5], bufs[6], bufs[7], bufs[8], bufs[9]
+    const1, constm, phi, psi, pre, tmp, mtmp = ws[0], ws[1], ws[2], ws[3], ws[4], ws[5], ws[6]
     n = a.shape[0]
     s = iu0.shape[0]
-    w1, w2, wm = _weights(p, q, alpha)
-    lhs = np.zeros((3 * s, 3 * s))
-    rhs = np.zeros(3 * s)
-    const1 = np.zeros((n, n))
-    constm = np.zeros((n, n))
+    lhs[:] = 0.0
+    rhs[:] = 0.0
+    const1[:] = 0.0
+    constm[:] = 0.0
+    beta = alpha * (1 - p)
+    wsum = (1 - p, 1 - p, q)
+    wcam = (p, p, 1 - q)
+    if wait > 0 and pis[2] > 0.0:  # one camera gain, from the prior after the wait modes
+        _wait_prior(y, p, q, pis[2], ad, sd, mtmp, tmp, pre)
+        _products(pre, a, c, cy, cya, cyc)
+        if not _gain(pis[2], v2, cya, cyc, sm, kt):
+            return False
+        _closed_loop(a, c, kt, phi)
+        for u in range(n):
+            for v in range(n):
+                acc = 0.0
+                for t in range(n):
+                    acc += phi[u, t] * ad[t, v]
+                psi[u, v] = acc
+        _sandwich(phi, sd, phi, tmp, constm, pis[2], False)
+        _add_noise(constm, pis[2], w, kt, v2, bufs[11])
     for i in range(3):
-        cy = _mm(c, y[i])
-        cyc = _mm_t(cy, c)
-        cya = _mm_t(cy, a)
-        k = _gain_from(cyc, cya, pis[i], v1)
-        _put_vech_op(lhs, 0, i * s, a - _mm(k, c), w1[i], iu0, iu1)
-        _add_noise(const1, w1[i] * pis[i], w, k, v1)
-        _put_vech_op(lhs, s, i * s, a, w2[i], iu0, iu1)
-        if wait == 0:
-            k = _gain_from(cyc, cya, pis[i], v2)
-            _put_vech_op(lhs, 2 * s, i * s, a - _mm(k, c), wm[i], iu0, iu1)
-            _add_noise(constm, wm[i] * pis[i], w, k, v2)
-    if wait > 0:
-        pre = _mmt(ad, _m_matrix(y, p, q), ad) + pis[2] * sd
-        cy = _mm(c, pre)
-        k = _gain_from(_mm_t(cy, c), _mm_t(cy, a), pis[2], v2)
-        phi = a - _mm(k, c)
-        psi = _mm(phi, ad)
-        for i in range(3):
-            _put_vech_op(lhs, 2 * s, i * s, psi, wm[i], iu0, iu1)
-        constm = _mmt(phi, sd, phi)
-        _add_noise(constm, 1.0, w, k, v2)
-        constm *= pis[2]
+        if pis[i] == 0.0:
+            continue  # a transient source: Y_i = 0 and its noise weight is 0
+        _products(y[i], a, c, cy, cya, cyc)
+        for slot in range(2):
+            row0 = 0 if slot == 0 else s
+            wt = (1 - alpha) * wsum[i] if slot == 0 else wcam[i]
+            if slot == 0 or wait == 0:
+                if not _gain(pis[i], v1 if slot == 0 else v2, cya, cyc, sm, kt):
+                    return False
+                _closed_loop(a, c, kt, phi)
+                _add_noise(const1 if slot == 0 else constm, wt * pis[i], w, kt,
+                           v1 if slot == 0 else v2, bufs[11])
+                op = phi
+            else:
+                op = psi
+                if pis[2] == 0.0:
+                    continue
+            if i != 1:
+                _vech_op(op, lhs, row0, 0 if i == 0 else s, wt, True)
+                continue
+            # source Y_2 = beta B Y_1 + alpha q B Y_m + pi_2 l_w, [B | l_w] = bl
+            _vech_op(op, opb, 0, 0, 1.0, False)
+            pext[:] = 0.0
+            for u in range(s):
+                for t in range(s):
+                    f = opb[u, t]
+                    for v in range(s + 1):
+                        pext[u, v] += f * bl[t, v]
+            for u in range(s):
+                for v in range(s):
+                    lhs[row0 + u, v] -= wt * beta * pext[u, v]
+                    lhs[row0 + u, s + v] -= wt * alpha * q * pext[u, v]
+                rhs[row0 + u, 0] += wt * pis[1] * pext[u, s]
     for e in range(s):
-        rhs[e] = const1[iu0[e], iu1[e]]
-        rhs[s + e] = pis[1] * w[iu0[e], iu1[e]]
-        rhs[2 * s + e] = constm[iu0[e], iu1[e]]
-    for j in range(3):
-        if pis[j] == 0.0:  # transient mode: Y_j = 0 exactly
-            lhs[j * s:(j + 1) * s, :] = 0.0
-            rhs[j * s:(j + 1) * s] = 0.0
-    for e in range(3 * s):
+        rhs[e, 0] += const1[iu0[e], iu1[e]]
+        rhs[s + e, 0] += constm[iu0[e], iu1[e]]
+    for blk in range(2):
+        if pis[0 if blk == 0 else 2] == 0.0:  # transient mode: Y_j = 0 exactly
+            for e in range(s):
+                rhs[blk * s + e, 0] = 0.0
+                for f in range(2 * s):
+                    lhs[blk * s + e, f] = 0.0
+    for e in range(2 * s):
         lhs[e, e] += 1.0
-    out = np.zeros((3, n, n))
-    if not _lu_solve_inplace(lhs, rhs):
-        return out, False
-    for j in range(3):
-        for e in range(s):
-            val = rhs[j * s + e]
-            if not np.isfinite(val):
-                return out, False
-            out[j, iu0[e], iu1[e]] = val
-            out[j, iu1[e], iu0[e]] = val
+    if not _lu_solve(lhs, rhs):
+        return False
+    for e in range(2 * s):
+        if not np.isfinite(rhs[e, 0]):
+            return False
+    for e in range(s):
+        y1v, ymv = rhs[e, 0], rhs[s + e, 0]
+        y2v = 0.0
+        if pis[1] > 0.0:
+            y2v = pis[1] * bl[e, s]
+            for t in range(s):
+                y2v += bl[e, t] * (beta * rhs[t, 0] + alpha * q * rhs[s + t, 0])
+        out[0, iu0[e], iu1[e]] = y1v
+        out[0, iu1[e], iu0[e]] = y1v
+        out[1, iu0[e], iu1[e]] = y2v
+        out[1, iu1[e], iu0[e]] = y2v
+        out[2, iu0[e], iu1[e]] = ymv
+        out[2, iu1[e], iu0[e]] = ymv
     if check:
         for j in range(3):
-            if pis[j] > 0.0 and not _posdef_above(out[j], margin * pis[j] * lam_w):
-                return out, False
-    return out, True
+            if pis[j] > 0.0 and not _posdef_above(out[j], margin * pis[j] * lam_w, tmp):
+                return False
+    return True
 
 
-@njit(cache=True)
-def _newton(z, pis, p, q, alpha, wait, a, w, c, v1, v2, ad, sd, iu0, iu1, margin, lam_w,
-            gram, s_total, tol):
-    """Policy iteration from a certified Z; (J, Z, converged).
+@njit(**_JIT)
+def _newton(z, znew, pis, p, q, alpha, wait, mats, bufs, ws, iu0, iu1, margin, lam_w,
+            s_total, tol):
+    """Policy iteration from a certified z (overwritten); (J, converged), solution in z.
 
     J decreases monotonically. Stop when a step changes J by at most tol (relative), or
     earlier when the quadratic regime is evident: with relative decrements r_k, the last
@@ -332,113 +424,204 @@ def _newton(z, pis, p, q, alpha, wait, a, w, c, v1, v2, ad, sd, iu0, iu1, margin
     about 100 r_k^2, is below tol / 10. (A step from far away can be small by luck; the
     two-step test does not trust a single small step.)
     """
+    gram = mats[7]
     j = _trace(z, p, q, wait, pis[2], gram, s_total)
     r_prev = np.inf
     for _ in range(_MAX_NEWTON):
-        znew, ok = _evaluate(z, pis, p, q, alpha, wait, a, w, c, v1, v2, ad, sd, iu0, iu1,
-                             False, margin, lam_w)
+        ok = _evaluate(z, znew, pis, p, q, alpha, wait, mats, bufs, ws, iu0, iu1, False,
+                       margin, lam_w)
+        if not ok:
+            return np.nan, False
         jnew = _trace(znew, p, q, wait, pis[2], gram, s_total)
-        if not ok or not np.isfinite(jnew) or jnew > j * (1 + 1e-8):
-            return np.nan, z, False
+        if not np.isfinite(jnew) or jnew > j * (1 + 1e-8):
+            return np.nan, False
         r = abs(j - jnew) / abs(jnew)
         done = r <= tol
         if not done and r_prev <= 1e-2 and r <= 100.0 * r_prev * r_prev:
             done = 100.0 * r * r <= 0.1 * tol
+        z[:] = znew
         if done:
             for m in range(3):
-                if pis[m] > 0.0 and not _posdef_above(znew[m], margin * pis[m] * lam_w):
-                    return np.nan, z, False
-            return jnew, znew, True
-        z, j, r_prev = znew, jnew, r
-    return np.nan, z, False
+                if pis[m] > 0.0 and not _posdef_above(z[m], margin * pis[m] * lam_w, ws[5]):
+                    return np.nan, False
+            return jnew, True
+        j, r_prev = jnew, r
+    return np.nan, False
 
 
-@njit(cache=True)
-def solve_points(a, w, c, v1, v2, wait, alpha, p_arr, q_arr, tol, max_iter, limit,
-                 pi_transient, margin, ad, sd, gram, s_total, lam_w, iu0, iu1):
+@njit(**_JIT)
+def _extrapolate(hist, hp, hq, n_hist, p, q, warm):
+    """warm = the quadratic (3 points) or linear (2 points) extrapolation of the last
+    solutions to (p, q) if they lie on one line with equal steps, else the last solution.
+    hist (3, 3, n, n), newest first; returns the order used (0, 1 or 2)."""
+    order = 0
+    if n_hist >= 2:
+        dp, dq = hp[0] - hp[1], hq[0] - hq[1]
+        if abs(p - hp[0] - dp) <= _GRID_EPS and abs(q - hq[0] - dq) <= _GRID_EPS:
+            order = 1
+            if n_hist >= 3 and abs(hp[1] - hp[2] - dp) <= _GRID_EPS \
+                    and abs(hq[1] - hq[2] - dq) <= _GRID_EPS:
+                order = 2
+    c0, c1, c2 = (1.0, 0.0, 0.0) if order == 0 else ((2.0, -1.0, 0.0) if order == 1
+                                                        else (3.0, -3.0, 1.0))
+    m, n = warm.shape[0], warm.shape[1]
+    for k in range(m):
+        for i in range(n):
+            for j in range(n):
+                warm[k, i, j] = c0 * hist[0, k, i, j] + c1 * hist[1, k, i, j] \
+                    + c2 * hist[2, k, i, j]
+    return order
+
+
+@njit(**_JIT)
+def solve_points(mats, wait, alpha, p_arr, q_arr, tol, max_iter, limit, pi_transient,
+                 margin, s_total, lam_w, iu0, iu1):
     """J_est of one block at the points (p_arr[i], q_arr[i]), visited in order, (N,).
 
-    ad = A^D, sd = S_D, gram = sum_{l=1..D} A^l' A^l, s_total = sum_{l=1..D} tr(S_l),
-    lam_w = lambda_min(W), (iu0, iu1) the upper-triangle indices: see :func:`prepare`.
+    mats = (A, W, C, V1, V2, A^D, S_D, gram, A (x) A on vech) with
+    gram = sum_{l=1..D} A^l' A^l, s_total = sum_{l=1..D} tr(S_l), lam_w = lambda_min(W),
+    (iu0, iu1) the upper-triangle indices: see :func:`prepare`.
     """
-    n = a.shape[0]
+    a, c = mats[0], mats[2]
+    gram = mats[7]
+    n, b = a.shape[0], c.shape[0]
+    s = iu0.shape[0]
     npts = p_arr.shape[0]
     out = np.empty(npts)
-    measures = c.shape[0] > 0
+    measures = b > 0
+    bufs = (np.zeros((b, n)), np.zeros((b, n)), np.zeros((b, b)), np.zeros((b, b)),
+            np.zeros((b, n)), np.zeros((2 * s, 2 * s)), np.zeros((2 * s, 1)),
+            np.zeros((s, s)), np.zeros((s, s + 1)), np.zeros((s, s + 1)), np.zeros((s, s)), np.zeros((b, n)))
+    ws = np.zeros((8, n, n))
+    pis = np.zeros(3)
+    hist = np.zeros((3, 3, n, n))
+    hp = np.zeros(3)
+    hq = np.zeros(3)
+    n_hist = 0
+    z = np.zeros((3, n, n))
+    znew = np.zeros((3, n, n))
     warm = np.zeros((3, n, n))
-    have_warm = False
+    y = np.zeros((3, n, n))
+    ynew = np.zeros((3, n, n))
+    beta_done = -1.0
+    elim_ok = False
+    # J(0, q) for q > 0 and J(p, 0) for p > 0 are constants: solved once, then copied
+    j_p0 = np.nan
+    j_q0 = np.nan
+    have_p0 = False
+    have_q0 = False
+    z_p0 = np.zeros((3, n, n))
+    z_q0 = np.zeros((3, n, n))
+    cert_edge = np.zeros(2, dtype=np.bool_)
     for idx in range(npts):
         p, q = p_arr[idx], q_arr[idx]
         denom = q + (wait + 1) * p
         if not (denom > 0.0):
             out[idx] = np.nan
-            have_warm = False
+            n_hist = 0
             continue
         g = q / denom
-        pis = np.array([(1 - alpha) * g, alpha * g, p / denom])
+        pis[0], pis[1], pis[2] = (1 - alpha) * g, alpha * g, p / denom
         for m in range(3):
             if pis[m] < pi_transient:
                 pis[m] = 0.0
-        if not measures or (pis[0] == 0.0 and pis[2] == 0.0):
+        edge = 1 if p == 0.0 else (2 if q == 0.0 else 0)
+        certified = False
+        if (edge == 1 and have_p0) or (edge == 2 and have_q0):
+            result = j_p0 if edge == 1 else j_q0
+            z[:] = z_p0 if edge == 1 else z_q0
+            certified = np.isfinite(result) and cert_edge[edge - 1]
+        elif not measures or (pis[0] == 0.0 and pis[2] == 0.0):
             # nothing recurrent measures: eq. (22) is linear, one evaluation decides it
-            z, ok = _evaluate(np.zeros((3, n, n)), pis, p, q, alpha, wait, a, w, c, v1, v2,
-                              ad, sd, iu0, iu1, True, margin, lam_w)
+            beta = alpha * (1 - p)
+            if beta != beta_done:
+                elim_ok = _y2_elimination(alpha, p, mats, bufs, iu0, iu1)
+                beta_done = beta
+            y[:] = 0.0
+            ok = elim_ok and _evaluate(y, z, pis, p, q, alpha, wait, mats, bufs, ws, iu0,
+                                       iu1, True, margin, lam_w)
             out[idx] = _trace(z, p, q, wait, pis[2], gram, s_total) if ok else np.inf
-            have_warm = False
+            n_hist = 0
             continue
-        result = np.nan
-        if have_warm:
-            z, ok = _evaluate(warm, pis, p, q, alpha, wait, a, w, c, v1, v2, ad, sd, iu0,
-                              iu1, True, margin, lam_w)
-            if ok:
-                jn, zn, conv = _newton(z, pis, p, q, alpha, wait, a, w, c, v1, v2, ad, sd,
-                                       iu0, iu1, margin, lam_w, gram, s_total, tol)
-                if conv:
-                    result = jn
-                    warm = zn
-        if np.isnan(result):
-            have_warm = False
-            y = np.zeros((3, n, n))
-            j_prev = 0.0
-            inc_prev = np.nan
-            next_try = 1
-            result = np.inf
-            for k in range(1, max_iter + 1):
-                y = _apply(y, pis, p, q, alpha, wait, a, w, c, v1, v2, ad, sd)
-                if k == next_try:
-                    next_try = max(next_try + 1, int(next_try * 1.5))
-                    z, ok = _evaluate(y, pis, p, q, alpha, wait, a, w, c, v1, v2, ad, sd,
-                                      iu0, iu1, True, margin, lam_w)
-                    if ok:
-                        jn, zn, conv = _newton(z, pis, p, q, alpha, wait, a, w, c, v1, v2,
-                                               ad, sd, iu0, iu1, margin, lam_w, gram,
-                                               s_total, tol)
+        else:
+            beta = alpha * (1 - p)
+            if beta != beta_done:
+                elim_ok = _y2_elimination(alpha, p, mats, bufs, iu0, iu1)
+                beta_done = beta
+            result = np.nan
+            if elim_ok and n_hist > 0:
+                order = _extrapolate(hist, hp, hq, n_hist, p, q, warm)
+                for attempt in range(2):
+                    if attempt == 1:
+                        if order == 0:
+                            break
+                        warm[:] = hist[0]  # the extrapolation was not certified
+                    if _evaluate(warm, z, pis, p, q, alpha, wait, mats, bufs, ws, iu0, iu1,
+                                 True, margin, lam_w):
+                        jn, conv = _newton(z, znew, pis, p, q, alpha, wait, mats, bufs, ws,
+                                           iu0, iu1, margin, lam_w, s_total, tol)
                         if conv:
                             result = jn
-                            warm = zn
-                            have_warm = True
+                            certified = True
                             break
-                jv = _trace(y, p, q, wait, pis[2], gram, s_total)
-                if not np.isfinite(jv) or jv > limit:
-                    break
-                inc = jv - j_prev
-                if inc == 0.0:
-                    result = jv
-                    break
-                if inc_prev > 0.0:
-                    r = inc / inc_prev
-                    if r < 1.0 and inc * r / (1.0 - r) <= tol * jv and inc <= tol * jv:
-                        result = jv
+            if np.isnan(result):
+                n_hist = 0
+                y[:] = 0.0
+                j_prev = 0.0
+                inc_prev = np.nan
+                next_try = 1
+                result = np.inf
+                for k in range(1, max_iter + 1):
+                    if not _apply(y, ynew, pis, p, q, alpha, wait, mats, bufs, ws):
                         break
-                j_prev, inc_prev = jv, inc
-        else:
-            have_warm = True
+                    y[:] = ynew
+                    if k == next_try and elim_ok:
+                        next_try = max(next_try + 1, int(next_try * 1.5))
+                        if _evaluate(y, z, pis, p, q, alpha, wait, mats, bufs, ws, iu0, iu1,
+                                     True, margin, lam_w):
+                            jn, conv = _newton(z, znew, pis, p, q, alpha, wait, mats, bufs,
+                                               ws, iu0, iu1, margin, lam_w, s_total, tol)
+                            if conv:
+                                result = jn
+                                certified = True
+                                break
+                    jv = _trace(y, p, q, wait, pis[2], gram, s_total)
+                    if not np.isfinite(jv) or jv > limit:
+                        break
+                    inc = jv - j_prev
+                    if inc == 0.0:
+                        result = jv
+                        z[:] = y
+                        break
+                    if inc_prev > 0.0:
+                        r = inc / inc_prev
+                        if r < 1.0 and inc * r / (1.0 - r) <= tol * jv and inc <= tol * jv:
+                            result = jv
+                            z[:] = y
+                            break
+                    j_prev, inc_prev = jv, inc
+            if edge == 1:
+                j_p0, have_p0, cert_edge[0] = result, True, certified
+                z_p0[:] = z
+            elif edge == 2:
+                j_q0, have_q0, cert_edge[1] = result, True, certified
+                z_q0[:] = z
         out[idx] = result
+        if certified:  # a certified solution: the warm-start history, newest first
+            hist[2] = hist[1]
+            hist[1] = hist[0]
+            hist[0] = z
+            hp[2], hp[1], hp[0] = hp[1], hp[0], p
+            hq[2], hq[1], hq[0] = hq[1], hq[0], q
+            n_hist = min(n_hist + 1, 3)
+        else:
+            n_hist = 0
     return out
 
 
 def prepare(a: np.ndarray, w: np.ndarray, wait: int) -> tuple:
-    """Per-(block, D) constants of the folded system, computed once in numpy."""
+    """Per-(block, D) constants of the folded system, computed once in numpy:
+    (A^D, S_D, gram, A (x) A on vech, s_total, lambda_min(W), iu0, iu1)."""
     n = a.shape[0]
     ad = np.eye(n)
     sd = np.zeros((n, n))
@@ -450,9 +633,13 @@ def prepare(a: np.ndarray, w: np.ndarray, wait: int) -> tuple:
         gram = gram + ad.T @ ad
         s_total += float(np.trace(sd))
     iu0, iu1 = (np.ascontiguousarray(i, dtype=np.int64) for i in np.triu_indices(n))
+    # (A (x) A) on vech: vech(A Y A') = a_op vech(Y), off-diagonal Y entries counted twice
+    a_op = a[iu0][:, iu0] * a[iu1][:, iu1]
+    off = iu0 != iu1
+    a_op[:, off] += (a[iu0][:, iu1] * a[iu1][:, iu0])[:, off]
     lam_w = float(np.linalg.eigvalsh(w)[0])
     return (np.ascontiguousarray(ad), np.ascontiguousarray(sd), np.ascontiguousarray(gram),
-            s_total, lam_w, iu0, iu1)
+            np.ascontiguousarray(a_op), s_total, lam_w, iu0, iu1)
 
 
 def solve(a, w, c, v1, v2, wait: int, alpha: float, p: np.ndarray, q: np.ndarray,
@@ -462,10 +649,11 @@ def solve(a, w, c, v1, v2, wait: int, alpha: float, p: np.ndarray, q: np.ndarray
     arr = [np.array(x, dtype=np.float64, order="C") for x in (a, w, c, v1, v2, p, q)]
     if arr[2].shape[0] == 0:  # no measurement rows: keep a (0, n) array 2-D
         arr[2] = np.zeros((0, arr[0].shape[0]))
-    consts = prepare(arr[0], arr[1], wait)
-    return solve_points(arr[0], arr[1], arr[2], arr[3], arr[4], int(wait), float(alpha),
-                        arr[5], arr[6], float(tol), int(max_iter), float(limit),
-                        float(pi_transient), float(margin), *consts)
+    ad, sd, gram, a_op, s_total, lam_w, iu0, iu1 = prepare(arr[0], arr[1], wait)
+    mats = (arr[0], arr[1], arr[2], arr[3], arr[4], ad, sd, gram, a_op)
+    return solve_points(mats, int(wait), float(alpha), arr[5], arr[6], float(tol),
+                        int(max_iter), float(limit), float(pi_transient), float(margin),
+                        s_total, lam_w, iu0, iu1)
 
 
 def warmup() -> None:

@@ -21,7 +21,7 @@ from .config import Scenario
 from .store import SliceCache, SweepData
 
 #: Bumped whenever the solver could give different numbers for the same inputs.
-SOLVER_VERSION = "1"
+SOLVER_VERSION = "2"
 
 
 @dataclass(frozen=True)

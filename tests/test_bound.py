@@ -129,11 +129,13 @@ def test_j_nondecreasing_in_alpha(wait):
 
 
 def test_j_of_p0_is_constant_in_q_and_j_of_q0_constant_in_p():
+    # one point per call: each is solved on its own (within one call the kernel solves
+    # such points once and copies them, so a single call could not show this)
     qs = np.linspace(0.05, 1.0, 7)
-    j = j_est_points(PAPER, 1, 0.4, np.zeros_like(qs), qs)
+    j = [j_est(0.0, q, 0.4, 1) for q in qs]
     np.testing.assert_allclose(j, j[0], rtol=1e-10)
     ps = np.linspace(0.05, 1.0, 7)
-    j = j_est_points(PAPER, 1, 0.4, ps, np.zeros_like(ps))
+    j = [j_est(p, 0.0, 0.4, 1) for p in ps]
     np.testing.assert_allclose(j, j[0], rtol=1e-10)
 
 
