@@ -72,9 +72,12 @@ def resolve_backend(backend: str | None, scheduler: str | None) -> tuple[str, st
 def session(backend: str | None, scheduler: str | None, n_jobs: int,
             log=None) -> Iterator[int]:
     """Run the body on the chosen backend; yields the ``n_jobs`` to pass to joblib."""
+    backend, scheduler = resolve_backend(backend, scheduler)
+    if backend == "loky":  # joblib's default: nothing to configure, and a run served from
+        yield n_jobs       # the cache never imports joblib (0.2 s)
+        return
     from joblib import parallel_config
 
-    backend, scheduler = resolve_backend(backend, scheduler)
     if backend != "dask":
         with parallel_config(backend=backend):
             yield n_jobs

@@ -108,13 +108,16 @@ def array_sha256(arr: np.ndarray) -> str:
 
 
 def write_dataset(group: h5py.Group, name: str, data: np.ndarray, *,
-                  chunks: tuple[int, ...] | bool | None = None, **attrs) -> h5py.Dataset:
-    """Create a dataset with a sha256 attribute; chunked ones compressed + fletcher32."""
+                  chunks: tuple[int, ...] | bool | None = None, compress: bool = True,
+                  **attrs) -> h5py.Dataset:
+    """Create a dataset with a sha256 attribute; chunked ones get fletcher32 and, unless
+    ``compress`` is False, gzip + shuffle."""
     data = np.asarray(data)
     kw = {}
     if chunks is not None and data.size > 0:
-        kw = dict(chunks=chunks, compression="gzip", compression_opts=4, shuffle=True,
-                  fletcher32=True)
+        kw = dict(chunks=chunks, fletcher32=True)
+        if compress:
+            kw.update(compression="gzip", compression_opts=4, shuffle=True)
     ds = group.create_dataset(name, data=data, **kw)
     ds.attrs["sha256"] = array_sha256(data)
     for key, val in attrs.items():
@@ -142,7 +145,10 @@ def write_sweep(f: h5py.File, alpha: np.ndarray, wait: np.ndarray, p: np.ndarray
     for ax in axes.values():
         ax.make_scale(ax.name.rsplit("/", 1)[-1])
     n_p, n_q = len(p), len(q)
-    jd = write_dataset(g, "J", np.asarray(j, float), chunks=(1, 1, n_p, n_q),
+    # J is not compressed: float64 mantissas of a smooth function gain only about 25 %
+    # from shuffle + gzip (25 -> 18 MB for Fig. 2), which cost 10x the write time (0.37 s
+    # of a 2 s cached re-run). Chunks of one slice and fletcher32 stay.
+    jd = write_dataset(g, "J", np.asarray(j, float), chunks=(1, 1, n_p, n_q), compress=False,
                        long_name="J_est = tr(Pibar(p, q))")
     for dim, name in enumerate(("wait", "alpha", "p", "q")):
         jd.dims[dim].attach_scale(axes[name])

@@ -42,17 +42,25 @@ class SweepResult:
 
 def slice_key(scenario: Scenario, wait: int, alpha: float) -> str:
     """sha256 of what determines one slice's numbers (not the name, the other D/alphas...)."""
-    payload = {
+    return _slice_keys(scenario, [(wait, alpha)])[0]
+
+
+def _slice_keys(scenario: Scenario, slices: list[tuple[int, float]]) -> list[str]:
+    """slice_key for many (D, alpha) of one scenario: the shared part (physics hash, grids)
+    is computed once (303 times over was 0.1 s of a cached Fig. 2 re-run)."""
+    base = {
         "physics": scenario.physics_sha256(),
-        "wait": int(wait),
-        "alpha": repr(float(alpha)),
         "p": [repr(float(v)) for v in scenario.p],
         "q": [repr(float(v)) for v in scenario.q],
         "tol": repr(float(scenario.tol)),
         "max_iter": int(scenario.max_iter),
         "solver": SOLVER_VERSION,
     }
-    return hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()
+    keys = []
+    for wait, alpha in slices:
+        payload = dict(base, wait=int(wait), alpha=repr(float(alpha)))
+        keys.append(hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest())
+    return keys
 
 
 def compute_slice(problem: EstimationProblem, wait: int, alpha: float, p: np.ndarray,
@@ -80,8 +88,9 @@ def run_sweep(scenario: Scenario, cache: SliceCache | None = None, n_jobs: int =
     q = np.asarray(scenario.q, dtype=float)
     j = np.full((len(wait), len(alpha), len(p), len(q)), np.nan)
     todo: list[tuple[int, int, str]] = []
-    for i, k in _tasks(scenario):
-        key = slice_key(scenario, wait[i], alpha[k])
+    tasks = _tasks(scenario)
+    keys = _slice_keys(scenario, [(wait[i], alpha[k]) for i, k in tasks])
+    for (i, k), key in zip(tasks, keys):
         hit = None if (cache is None or force) else cache.get(key)
         if hit is not None and hit.shape == (len(p), len(q)):
             j[i, k] = hit
