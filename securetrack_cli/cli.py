@@ -51,6 +51,11 @@ def _root(debug: bool = typer.Option(False, "--debug", help="Show tracebacks of 
 # --------------------------------------------------------------------------- helpers
 
 
+def _notice(message: str) -> None:
+    """One line on stderr about something slow that is about to happen (even with -q)."""
+    err.print(message)
+
+
 class _Interrupted(Exception):
     """Ctrl-C inside a command, re-raised as an ordinary exception so that typer/click do
     not swallow it (newer typer turns KeyboardInterrupt into a silent exit 130)."""
@@ -173,7 +178,8 @@ def sweep(
         if bar is not None:
             bar.start()
         try:
-            result = run_sweep(scenario, cache=cache, n_jobs=n_jobs, force=force, progress=update)
+            result = run_sweep(scenario, cache=cache, n_jobs=n_jobs, force=force, progress=update,
+                               notice=_notice)
         finally:
             if bar is not None:
                 bar.stop()
@@ -261,6 +267,9 @@ def simulate(
         sim = scenario.simulation
     path = _output_path(output, scenario.name, "-simulate")
     specs = [_parse_policy(t) for t in (policy or ["optimal", "gps", "camera"])]
+    from . import kernel
+
+    kernel.ensure_compiled(_notice)  # the bound (J_bound, optimal) needs the solver
     policies: dict[str, tuple[float, float]] = {}
     for label, pq in specs:
         if pq is None:

@@ -28,6 +28,8 @@ iteration accepted when it converges on its own; +inf on divergence. What makes 
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit
 
@@ -37,11 +39,40 @@ _MAX_NEWTON = 60
 #: reductions (no 'nnan'/'ninf': the non-finite checks stay exact). Results move at the
 #: 1e-15 level, far below the solver's tolerance.
 _JIT = dict(cache=True, error_model="numpy", fastmath={"reassoc", "contract", "nsz", "arcp"})
+#: Helpers called only from compiled code: no CPython wrapper to compile (boxing code for
+#: tuples of arrays is a good part of the compile time).
+_INNER = dict(_JIT, no_cpython_wrapper=True)
 #: Points (p, q) closer than this are treated as equally spaced / equal (grid rounding).
 _GRID_EPS = 1e-9
 
 
-@njit(**_JIT)
+@njit(**_INNER)
+def _zero2(x):
+    """x[:] = 0 for a 2-D array (a loop: numpy's slice assignment is one more compiled
+    overload per array type; the kernel keeps to plain loops to compile fast)."""
+    for i in range(x.shape[0]):
+        for j in range(x.shape[1]):
+            x[i, j] = 0.0
+
+
+@njit(**_INNER)
+def _copy3(dst, src):
+    """dst[:] = src for (k, n, n) arrays."""
+    for k in range(dst.shape[0]):
+        for i in range(dst.shape[1]):
+            for j in range(dst.shape[2]):
+                dst[k, i, j] = src[k, i, j]
+
+
+@njit(**_INNER)
+def _zero3(x):
+    for k in range(x.shape[0]):
+        for i in range(x.shape[1]):
+            for j in range(x.shape[2]):
+                x[k, i, j] = 0.0
+
+
+@njit(**_INNER)
 def _lu_solve(m, v):
     """Solve m x = v by Gaussian elimination with partial pivoting, in place: m (k, k) is
     destroyed, v (k, r) receives x. False if m is singular or not finite."""
@@ -53,7 +84,7 @@ def _lu_solve(m, v):
             if abs(m[r, col]) > best:
                 best = abs(m[r, col])
                 piv = r
-        if not (best > 0.0) or not np.isfinite(best):
+        if not (best > 0.0) or not math.isfinite(best):
             return False
         if piv != col:
             for j in range(col, k):
@@ -82,7 +113,7 @@ def _lu_solve(m, v):
     return True
 
 
-@njit(**_JIT)
+@njit(**_INNER)
 def _posdef_above(x, delta, l):
     """True iff lambda_min(x) > delta (Cholesky of x - delta I into the buffer l)."""
     n = x.shape[0]
@@ -94,16 +125,16 @@ def _posdef_above(x, delta, l):
             if i == j:
                 if not (s > 0.0):
                     return False
-                l[i, i] = np.sqrt(s)
+                l[i, i] = math.sqrt(s)
             else:
                 l[i, j] = s / l[j, j]
     return True
 
 
-@njit(**_JIT)
-def _vech_op(phi, out, row0, col0, wt, accumulate):
-    """The matrix of Y -> Phi Y Phi' acting on vech(Y) (upper triangle, row by row), times
-    wt: out[row0:, col0:] -= wt * op if accumulate, else out[:s, :s] = op (wt ignored)."""
+@njit(**_INNER)
+def _vech_op(phi, out, row0, col0, wt):
+    """out[row0:, col0:] -= wt * (the matrix of Y -> Phi Y Phi' acting on vech(Y), the
+    upper triangle row by row); wt = 0 writes the matrix itself into out[:s, :s]."""
     n = phi.shape[0]
     a_ = 0
     for i in range(n):
@@ -114,7 +145,7 @@ def _vech_op(phi, out, row0, col0, wt, accumulate):
                     val = phi[i, j] * phi[k, l]
                     if l != j:
                         val += phi[i, l] * phi[k, j]
-                    if accumulate:
+                    if wt != 0.0:
                         out[row0 + a_, col0 + b_] -= wt * val
                     else:
                         out[a_, b_] = val
@@ -122,7 +153,7 @@ def _vech_op(phi, out, row0, col0, wt, accumulate):
             a_ += 1
 
 
-@njit(**_JIT)
+@njit(**_INNER)
 def _gain(pi, r, cya, cyc, sm, kt):
     """kt = K' with K = A Y C' (C Y C' + pi R)^-1, from cya = C Y A' and cyc = C Y C'
     (:func:`_products`, shared by the GPS and the camera gain); pi -> 1 where pi = 0 (then
@@ -137,7 +168,7 @@ def _gain(pi, r, cya, cyc, sm, kt):
     return _lu_solve(sm, kt)
 
 
-@njit(**_JIT)
+@njit(**_INNER)
 def _products(y, a, c, cy, cya, cyc):
     """cy = C Y, cya = C Y A', cyc[:b] = C Y C' (for the gains of one Y)."""
     b, n = cy.shape
@@ -160,7 +191,7 @@ def _products(y, a, c, cy, cya, cyc):
             cyc[i, j] = acc
 
 
-@njit(**_JIT)
+@njit(**_INNER)
 def _closed_loop(a, c, kt, phi):
     """phi = A - K C with K = kt'."""
     b, n = kt.shape
@@ -172,7 +203,7 @@ def _closed_loop(a, c, kt, phi):
             phi[i, j] = acc
 
 
-@njit(**_JIT)
+@njit(**_INNER)
 def _add_noise(out, wt, w, kt, r, rk):
     """out += wt * (W + K R K'), K = kt'; rk (b, n) is a buffer (R K')."""
     b, n = kt.shape
@@ -190,9 +221,9 @@ def _add_noise(out, wt, w, kt, r, rk):
             out[i, j] += wt * acc
 
 
-@njit(**_JIT)
-def _sandwich(x, y, z, tmp, out, wt, accumulate):
-    """out (+)= wt * x y z' (all n x n; tmp is a buffer)."""
+@njit(**_INNER)
+def _sandwich(x, y, z, tmp, out, wt):
+    """out = wt * x y z' (all n x n; tmp is a buffer)."""
     n = x.shape[0]
     for i in range(n):
         for j in range(n):
@@ -205,13 +236,10 @@ def _sandwich(x, y, z, tmp, out, wt, accumulate):
             acc = 0.0
             for t in range(n):
                 acc += tmp[i, t] * z[j, t]
-            if accumulate:
-                out[i, j] += wt * acc
-            else:
-                out[i, j] = wt * acc
+            out[i, j] = wt * acc
 
 
-@njit(**_JIT)
+@njit(**_INNER)
 def _trace(y, p, q, wait, pic, gram, s_total):
     """J = tr(sum over all m modes): the folded three plus the D wait modes."""
     n = y.shape[1]
@@ -228,14 +256,14 @@ def _trace(y, p, q, wait, pic, gram, s_total):
     return j
 
 
-@njit(**_JIT)
+@njit(**_INNER)
 def _wait_prior(y, p, q, pic, ad, sd, mtmp, tmp, pre):
     """pre = A^D M A^D' + pi_c S_D, M = p (Y_1 + Y_2) + (1 - q) Y_m (the D wait modes)."""
     n = ad.shape[0]
     for i in range(n):
         for k in range(n):
             mtmp[i, k] = p * (y[0, i, k] + y[1, i, k]) + (1 - q) * y[2, i, k]
-    _sandwich(ad, mtmp, ad, tmp, pre, 1.0, False)
+    _sandwich(ad, mtmp, ad, tmp, pre, 1.0)
     for i in range(n):
         for k in range(n):
             pre[i, k] += pic * sd[i, k]
@@ -243,7 +271,7 @@ def _wait_prior(y, p, q, pic, ad, sd, mtmp, tmp, pre):
 
 
 
-@njit(**_JIT)
+@njit(**_INNER)
 def _apply(y, new, pis, p, q, alpha, wait, mats, bufs, ws):
     """new = F(y): one value iteration of the folded eq. (22), y and new (3, n, n).
 
@@ -253,7 +281,7 @@ def _apply(y, new, pis, p, q, alpha, wait, mats, bufs, ws):
     cy, cya, cyc, sm, kt = bufs[0], bufs[1], bufs[2], bufs[3], bufs[4]
     n, b = a.shape[0], c.shape[0]
     aya, pre, tmp, mtmp = ws[0], ws[1], ws[2], ws[3]
-    new[:] = 0.0
+    _zero3(new)
     wsum = (1 - p, 1 - p, q)
     wcam = (p, p, 1 - q)
     for i in range(3 if wait == 0 else 4):
@@ -261,7 +289,7 @@ def _apply(y, new, pis, p, q, alpha, wait, mats, bufs, ws):
         pi = pis[i] if i < 3 else pis[2]
         if i == 3:
             _wait_prior(y, p, q, pis[2], ad, sd, mtmp, tmp, pre)
-        _sandwich(a, src, a, tmp, aya, 1.0, False)
+        _sandwich(a, src, a, tmp, aya, 1.0)
         _products(src, a, c, cy, cya, cyc)
         for slot in range(2):
             if (i < 3 and slot == 1 and wait > 0) or (i == 3 and slot == 0):
@@ -292,7 +320,7 @@ def _apply(y, new, pis, p, q, alpha, wait, mats, bufs, ws):
     return True
 
 
-@njit(**_JIT)
+@njit(**_INNER)
 def _y2_elimination(alpha, p, mats, bufs, iu0, iu1):
     """bufs[9] = (I - a (1-p) A (x) A)^-1 [A (x) A | vech W] on vech, (s, s + 1): Y_2 as a
     function of Y_1 and Y_m (see the module docstring). False if singular."""
@@ -308,13 +336,11 @@ def _y2_elimination(alpha, p, mats, bufs, iu0, iu1):
     return _lu_solve(m, bl)
 
 
-@njit(**_JIT)
-def _evaluate(y, out, pis, p, q, alpha, wait, mats, bufs, ws, iu0, iu1, check, margin,
-              lam_w):
+@njit(**_INNER)
+def _evaluate(y, out, pis, p, q, alpha, wait, mats, bufs, ws, iu0, iu1):
     """Policy evaluation at the gains optimal for y: the linear eq. (22) solved for
     vech(Y_1), vech(Y_m), with Y_2 eliminated through bufs[9] (:func:`_y2_elimination`);
-    out (3, n, n). False if singular, not finite, or (check) not certified: every recurrent
-    Y_j must exceed margin * pi_j * lambda_min(W) (positive definite iff the gains stabilise).
+    out (3, n, n). False if singular or not finite (certify with :func:`_certified`).
     """
     a, w, c, v1, v2, ad, sd = mats[0], mats[1], mats[2], mats[3], mats[4], mats[5], mats[6]
     cy, cya, cyc, sm, kt = bufs[0], bufs[1], bufs[2], bufs[3], bufs[4]
@@ -322,10 +348,10 @@ def _evaluate(y, out, pis, p, q, alpha, wait, mats, bufs, ws, iu0, iu1, check, m
     const1, constm, phi, psi, pre, tmp, mtmp = ws[0], ws[1], ws[2], ws[3], ws[4], ws[5], ws[6]
     n = a.shape[0]
     s = iu0.shape[0]
-    lhs[:] = 0.0
-    rhs[:] = 0.0
-    const1[:] = 0.0
-    constm[:] = 0.0
+    _zero2(lhs)
+    _zero2(rhs)
+    _zero2(const1)
+    _zero2(constm)
     beta = alpha * (1 - p)
     wsum = (1 - p, 1 - p, q)
     wcam = (p, p, 1 - q)
@@ -341,7 +367,7 @@ def _evaluate(y, out, pis, p, q, alpha, wait, mats, bufs, ws, iu0, iu1, check, m
                 for t in range(n):
                     acc += phi[u, t] * ad[t, v]
                 psi[u, v] = acc
-        _sandwich(phi, sd, phi, tmp, constm, pis[2], False)
+        _sandwich(phi, sd, phi, tmp, constm, pis[2])
         _add_noise(constm, pis[2], w, kt, v2, bufs[11])
     for i in range(3):
         if pis[i] == 0.0:
@@ -361,12 +387,15 @@ def _evaluate(y, out, pis, p, q, alpha, wait, mats, bufs, ws, iu0, iu1, check, m
                 op = psi
                 if pis[2] == 0.0:
                     continue
+            col_i = 0 if i == 0 else s
             if i != 1:
-                _vech_op(op, lhs, row0, 0 if i == 0 else s, wt, True)
+                if wt == 0.0:
+                    continue  # (a zero weight would mean "write", see _vech_op)
+                _vech_op(op, lhs, row0, col_i, wt)
                 continue
             # source Y_2 = beta B Y_1 + alpha q B Y_m + pi_2 l_w, [B | l_w] = bl
-            _vech_op(op, opb, 0, 0, 1.0, False)
-            pext[:] = 0.0
+            _vech_op(op, opb, row0, col_i, 0.0)
+            _zero2(pext)
             for u in range(s):
                 for t in range(s):
                     f = opb[u, t]
@@ -391,7 +420,7 @@ def _evaluate(y, out, pis, p, q, alpha, wait, mats, bufs, ws, iu0, iu1, check, m
     if not _lu_solve(lhs, rhs):
         return False
     for e in range(2 * s):
-        if not np.isfinite(rhs[e, 0]):
+        if not math.isfinite(rhs[e, 0]):
             return False
     for e in range(s):
         y1v, ymv = rhs[e, 0], rhs[s + e, 0]
@@ -406,14 +435,20 @@ def _evaluate(y, out, pis, p, q, alpha, wait, mats, bufs, ws, iu0, iu1, check, m
         out[1, iu1[e], iu0[e]] = y2v
         out[2, iu0[e], iu1[e]] = ymv
         out[2, iu1[e], iu0[e]] = ymv
-    if check:
-        for j in range(3):
-            if pis[j] > 0.0 and not _posdef_above(out[j], margin * pis[j] * lam_w, tmp):
-                return False
     return True
 
 
-@njit(**_JIT)
+@njit(**_INNER)
+def _certified(z, pis, margin, lam_w, l):
+    """Every recurrent Y_j > margin * pi_j * lambda_min(W): the gains stabilise the jump
+    system (a policy evaluation is positive definite iff they do). l (n, n) is a buffer."""
+    for j in range(3):
+        if pis[j] > 0.0 and not _posdef_above(z[j], margin * pis[j] * lam_w, l):
+            return False
+    return True
+
+
+@njit(**_INNER)
 def _newton(z, znew, pis, p, q, alpha, wait, mats, bufs, ws, iu0, iu1, margin, lam_w,
             s_total, tol):
     """Policy iteration from a certified z (overwritten); (J, converged), solution in z.
@@ -428,32 +463,30 @@ def _newton(z, znew, pis, p, q, alpha, wait, mats, bufs, ws, iu0, iu1, margin, l
     j = _trace(z, p, q, wait, pis[2], gram, s_total)
     r_prev = np.inf
     for _ in range(_MAX_NEWTON):
-        ok = _evaluate(z, znew, pis, p, q, alpha, wait, mats, bufs, ws, iu0, iu1, False,
-                       margin, lam_w)
-        if not ok:
+        if not _evaluate(z, znew, pis, p, q, alpha, wait, mats, bufs, ws, iu0, iu1):
             return np.nan, False
         jnew = _trace(znew, p, q, wait, pis[2], gram, s_total)
-        if not np.isfinite(jnew) or jnew > j * (1 + 1e-8):
+        if not math.isfinite(jnew) or jnew > j * (1 + 1e-8):
             return np.nan, False
         r = abs(j - jnew) / abs(jnew)
         done = r <= tol
         if not done and r_prev <= 1e-2 and r <= 100.0 * r_prev * r_prev:
             done = 100.0 * r * r <= 0.1 * tol
-        z[:] = znew
+        _copy3(z, znew)
         if done:
-            for m in range(3):
-                if pis[m] > 0.0 and not _posdef_above(z[m], margin * pis[m] * lam_w, ws[5]):
-                    return np.nan, False
+            if not _certified(z, pis, margin, lam_w, ws[5]):
+                return np.nan, False
             return jnew, True
         j, r_prev = jnew, r
     return np.nan, False
 
 
-@njit(**_JIT)
-def _extrapolate(hist, hp, hq, n_hist, p, q, warm):
+@njit(**_INNER)
+def _extrapolate(hist, hp, hq, count, p, q, warm):
     """warm = the quadratic (3 points) or linear (2 points) extrapolation of the last
     solutions to (p, q) if they lie on one line with equal steps, else the last solution.
-    hist (3, 3, n, n), newest first; returns the order used (0, 1 or 2)."""
+    hist (3, 3, n, n), newest first, count[0] of them valid; returns the order used."""
+    n_hist = int(count[0])
     order = 0
     if n_hist >= 2:
         dp, dq = hp[0] - hp[1], hq[0] - hq[1]
@@ -475,34 +508,21 @@ def _extrapolate(hist, hp, hq, n_hist, p, q, warm):
 
 @njit(**_JIT)
 def solve_points(mats, wait, alpha, p_arr, q_arr, tol, max_iter, limit, pi_transient,
-                 margin, s_total, lam_w, iu0, iu1):
+                 margin, s_total, lam_w, iu0, iu1, bufs, ws, work, hist, vecs, out):
     """J_est of one block at the points (p_arr[i], q_arr[i]), visited in order, (N,).
 
     mats = (A, W, C, V1, V2, A^D, S_D, gram, A (x) A on vech) with
     gram = sum_{l=1..D} A^l' A^l, s_total = sum_{l=1..D} tr(S_l), lam_w = lambda_min(W),
-    (iu0, iu1) the upper-triangle indices: see :func:`prepare`.
+    (iu0, iu1) the upper-triangle indices: see :func:`prepare`; bufs, ws, work, hist,
+    vecs: zeroed buffers from :func:`_buffers`; out (N,) receives J. (Allocated by numpy:
+    every numpy function used in here is one more overload for numba to compile.)
     """
-    a, c = mats[0], mats[2]
     gram = mats[7]
-    n, b = a.shape[0], c.shape[0]
-    s = iu0.shape[0]
+    measures = mats[2].shape[0] > 0
     npts = p_arr.shape[0]
-    out = np.empty(npts)
-    measures = b > 0
-    bufs = (np.zeros((b, n)), np.zeros((b, n)), np.zeros((b, b)), np.zeros((b, b)),
-            np.zeros((b, n)), np.zeros((2 * s, 2 * s)), np.zeros((2 * s, 1)),
-            np.zeros((s, s)), np.zeros((s, s + 1)), np.zeros((s, s + 1)), np.zeros((s, s)), np.zeros((b, n)))
-    ws = np.zeros((8, n, n))
-    pis = np.zeros(3)
-    hist = np.zeros((3, 3, n, n))
-    hp = np.zeros(3)
-    hq = np.zeros(3)
+    z, znew, warm, y, ynew, z_p0, z_q0 = work
+    pis, hp, hq, count = vecs[0], vecs[1], vecs[2], vecs[3]
     n_hist = 0
-    z = np.zeros((3, n, n))
-    znew = np.zeros((3, n, n))
-    warm = np.zeros((3, n, n))
-    y = np.zeros((3, n, n))
-    ynew = np.zeros((3, n, n))
     beta_done = -1.0
     elim_ok = False
     # J(0, q) for q > 0 and J(p, 0) for p > 0 are constants: solved once, then copied
@@ -510,9 +530,8 @@ def solve_points(mats, wait, alpha, p_arr, q_arr, tol, max_iter, limit, pi_trans
     j_q0 = np.nan
     have_p0 = False
     have_q0 = False
-    z_p0 = np.zeros((3, n, n))
-    z_q0 = np.zeros((3, n, n))
-    cert_edge = np.zeros(2, dtype=np.bool_)
+    cert_p0 = False
+    cert_q0 = False
     for idx in range(npts):
         p, q = p_arr[idx], q_arr[idx]
         denom = q + (wait + 1) * p
@@ -529,17 +548,17 @@ def solve_points(mats, wait, alpha, p_arr, q_arr, tol, max_iter, limit, pi_trans
         certified = False
         if (edge == 1 and have_p0) or (edge == 2 and have_q0):
             result = j_p0 if edge == 1 else j_q0
-            z[:] = z_p0 if edge == 1 else z_q0
-            certified = np.isfinite(result) and cert_edge[edge - 1]
+            _copy3(z, z_p0 if edge == 1 else z_q0)
+            certified = math.isfinite(result) and (cert_p0 if edge == 1 else cert_q0)
         elif not measures or (pis[0] == 0.0 and pis[2] == 0.0):
             # nothing recurrent measures: eq. (22) is linear, one evaluation decides it
             beta = alpha * (1 - p)
             if beta != beta_done:
                 elim_ok = _y2_elimination(alpha, p, mats, bufs, iu0, iu1)
                 beta_done = beta
-            y[:] = 0.0
+            _zero3(y)
             ok = elim_ok and _evaluate(y, z, pis, p, q, alpha, wait, mats, bufs, ws, iu0,
-                                       iu1, True, margin, lam_w)
+                                       iu1) and _certified(z, pis, margin, lam_w, ws[5])
             out[idx] = _trace(z, p, q, wait, pis[2], gram, s_total) if ok else np.inf
             n_hist = 0
             continue
@@ -550,23 +569,24 @@ def solve_points(mats, wait, alpha, p_arr, q_arr, tol, max_iter, limit, pi_trans
                 beta_done = beta
             result = np.nan
             if elim_ok and n_hist > 0:
-                order = _extrapolate(hist, hp, hq, n_hist, p, q, warm)
+                count[0] = float(n_hist)
+                order = _extrapolate(hist, hp, hq, count, p, q, warm)
                 for attempt in range(2):
                     if attempt == 1:
                         if order == 0:
                             break
-                        warm[:] = hist[0]  # the extrapolation was not certified
-                    if _evaluate(warm, z, pis, p, q, alpha, wait, mats, bufs, ws, iu0, iu1,
-                                 True, margin, lam_w):
+                        _copy3(warm, hist[0])  # the extrapolation was not certified
+                    if _evaluate(warm, z, pis, p, q, alpha, wait, mats, bufs, ws, iu0, iu1) \
+                            and _certified(z, pis, margin, lam_w, ws[5]):
                         jn, conv = _newton(z, znew, pis, p, q, alpha, wait, mats, bufs, ws,
                                            iu0, iu1, margin, lam_w, s_total, tol)
                         if conv:
                             result = jn
                             certified = True
                             break
-            if np.isnan(result):
+            if math.isnan(result):
                 n_hist = 0
-                y[:] = 0.0
+                _zero3(y)
                 j_prev = 0.0
                 inc_prev = np.nan
                 next_try = 1
@@ -574,11 +594,11 @@ def solve_points(mats, wait, alpha, p_arr, q_arr, tol, max_iter, limit, pi_trans
                 for k in range(1, max_iter + 1):
                     if not _apply(y, ynew, pis, p, q, alpha, wait, mats, bufs, ws):
                         break
-                    y[:] = ynew
+                    _copy3(y, ynew)
                     if k == next_try and elim_ok:
                         next_try = max(next_try + 1, int(next_try * 1.5))
-                        if _evaluate(y, z, pis, p, q, alpha, wait, mats, bufs, ws, iu0, iu1,
-                                     True, margin, lam_w):
+                        if _evaluate(y, z, pis, p, q, alpha, wait, mats, bufs, ws, iu0, iu1) \
+                                and _certified(z, pis, margin, lam_w, ws[5]):
                             jn, conv = _newton(z, znew, pis, p, q, alpha, wait, mats, bufs,
                                                ws, iu0, iu1, margin, lam_w, s_total, tol)
                             if conv:
@@ -586,31 +606,31 @@ def solve_points(mats, wait, alpha, p_arr, q_arr, tol, max_iter, limit, pi_trans
                                 certified = True
                                 break
                     jv = _trace(y, p, q, wait, pis[2], gram, s_total)
-                    if not np.isfinite(jv) or jv > limit:
+                    if not math.isfinite(jv) or jv > limit:
                         break
                     inc = jv - j_prev
                     if inc == 0.0:
                         result = jv
-                        z[:] = y
+                        _copy3(z, y)
                         break
                     if inc_prev > 0.0:
                         r = inc / inc_prev
                         if r < 1.0 and inc * r / (1.0 - r) <= tol * jv and inc <= tol * jv:
                             result = jv
-                            z[:] = y
+                            _copy3(z, y)
                             break
                     j_prev, inc_prev = jv, inc
             if edge == 1:
-                j_p0, have_p0, cert_edge[0] = result, True, certified
-                z_p0[:] = z
+                j_p0, have_p0, cert_p0 = result, True, certified
+                _copy3(z_p0, z)
             elif edge == 2:
-                j_q0, have_q0, cert_edge[1] = result, True, certified
-                z_q0[:] = z
+                j_q0, have_q0, cert_q0 = result, True, certified
+                _copy3(z_q0, z)
         out[idx] = result
         if certified:  # a certified solution: the warm-start history, newest first
-            hist[2] = hist[1]
-            hist[1] = hist[0]
-            hist[0] = z
+            _copy3(hist[2], hist[1])
+            _copy3(hist[1], hist[0])
+            _copy3(hist[0], z)
             hp[2], hp[1], hp[0] = hp[1], hp[0], p
             hq[2], hq[1], hq[0] = hq[1], hq[0], q
             n_hist = min(n_hist + 1, 3)
@@ -653,7 +673,20 @@ def solve(a, w, c, v1, v2, wait: int, alpha: float, p: np.ndarray, q: np.ndarray
     mats = (arr[0], arr[1], arr[2], arr[3], arr[4], ad, sd, gram, a_op)
     return solve_points(mats, int(wait), float(alpha), arr[5], arr[6], float(tol),
                         int(max_iter), float(limit), float(pi_transient), float(margin),
-                        s_total, lam_w, iu0, iu1)
+                        s_total, lam_w, iu0, iu1, *_buffers(arr[0].shape[0], arr[2].shape[0]),
+                        np.empty(arr[5].shape[0]))
+
+
+def _buffers(n: int, b: int) -> tuple:
+    """Work arrays of :func:`solve_points` for n states and b measurement rows."""
+    s = n * (n + 1) // 2
+    bufs = tuple(np.zeros(shape) for shape in (
+        (b, n), (b, n), (b, b), (b, b), (b, n),             # C Y, C Y A', C Y C', S, K'
+        (2 * s, 2 * s), (2 * s, 1), (s, s), (s, s + 1),    # system, rhs, op, op [B | l_w]
+        (s, s + 1), (s, s), (b, n)))                       # [B | l_w], its LU, R K'
+    work = tuple(np.zeros((3, n, n)) for _ in range(7))    # z, znew, warm, y, ynew, edges
+    vecs = (np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(1))  # pi, history p, q, count
+    return bufs, np.zeros((8, n, n)), work, np.zeros((3, 3, n, n)), vecs
 
 
 def warmup() -> None:
@@ -662,3 +695,37 @@ def warmup() -> None:
     for wait in (0, 1):
         solve(eye, eye, eye, eye, 4 * eye, wait, 0.5, np.array([0.5]), np.array([0.5]),
               1e-9, 100, 1e12, 1e-13, 0.5)
+
+
+#: What the first computation after an install costs (numba compiling this module), as
+#: measured for the README; said on stderr before it happens (see :func:`is_compiled`).
+COMPILE_NOTICE = ("compiling the bound solver once for this installation "
+                  "(about {seconds} s; later runs load it from numba's cache)...")
+COMPILE_SECONDS = 15
+
+
+def is_compiled() -> bool:
+    """Whether numba's on-disk cache holds :func:`solve_points` for this source file, this
+    numba and this CPU, i.e. the next call loads it (under a second) instead of compiling.
+
+    Reads numba's cache index the way its dispatcher does (same stamp check: source file
+    mtime and size; same key: CPU name and features, bytecode hash) without loading the
+    machine code. Any surprise (another numba layout) answers True: no notice is better
+    than a wrong one.
+    """
+    try:
+        cache = solve_points._cache
+        codegen = solve_points.targetctx.codegen()
+        index = cache._cache_file._load_index()
+        _, magic, code_hash = cache._index_key(None, codegen)
+        return any(key[1] == magic and key[2] == code_hash for key in index)
+    except Exception:  # noqa: BLE001 - numba internals: never fail a computation over this
+        return True
+
+
+def ensure_compiled(notice=None) -> None:
+    """Compile (or load) the kernel now; if it must be compiled, call ``notice(message)``
+    first (the CLI prints it on stderr)."""
+    if notice is not None and not is_compiled():
+        notice(COMPILE_NOTICE.format(seconds=COMPILE_SECONDS))
+    warmup()

@@ -76,11 +76,13 @@ def _tasks(scenario: Scenario) -> list[tuple[int, int]]:
 
 def run_sweep(scenario: Scenario, cache: SliceCache | None = None, n_jobs: int = -1,
               force: bool = False, progress: Callable[[int, int], None] | None = None,
-              backend: str | None = None) -> SweepResult:
+              backend: str | None = None,
+              notice: Callable[[str], None] | None = None) -> SweepResult:
     """Evaluate J over the whole grid for every (D, alpha) and the optimum of each slice.
 
     ``cache``: read finished slices from it (unless ``force``) and write every computed one
-    to it as soon as it arrives. ``progress(done, total)`` is called in this process.
+    to it as soon as it arrives. ``progress(done, total)`` is called in this process;
+    ``notice(message)`` once before the solver is compiled, if it must be (first run).
     """
     wait = np.asarray(scenario.wait, dtype=np.int64)
     alpha = np.asarray(scenario.alpha, dtype=float)
@@ -103,7 +105,7 @@ def run_sweep(scenario: Scenario, cache: SliceCache | None = None, n_jobs: int =
     if todo:
         from . import kernel
 
-        kernel.warmup()  # compile/load once here, so workers only load the on-disk cache
+        kernel.ensure_compiled(notice)  # compile/load here once: workers load the cache
         problem = scenario.problem()
         _ = problem.blocks  # decouple once here, not in every worker task
         for (i, k, key), value in _run_parallel(problem, scenario, todo, n_jobs, backend):

@@ -96,3 +96,42 @@ def test_y2_elimination_near_the_mode2_stability_limit(seed):
             assert np.isinf(got)
         else:
             assert got == pytest.approx(ref, rel=1e-7)
+
+
+# --------------------------------------------------------------------------- first run
+
+
+def test_is_compiled_reads_numbas_cache_index(tmp_path):
+    """True here (the session compiled the kernel, tests/conftest.py); False in a process
+    whose numba cache directory is empty, i.e. after a fresh install (checked without
+    compiling: is_compiled only reads the index)."""
+    import subprocess
+    import sys
+
+    from securetrack_cli import kernel
+    from clikit import env
+
+    assert kernel.is_compiled()
+    e = env()
+    e["NUMBA_CACHE_DIR"] = str(tmp_path / "numba")
+    out = subprocess.run([sys.executable, "-c", "from securetrack_cli import kernel; "
+                          "print(kernel.is_compiled())"], env=e, capture_output=True,
+                         text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split() == ["False"]
+
+
+def test_compile_notice_only_when_the_cache_is_missing(monkeypatch, capsys, tmp_path):
+    """The CLI says once, on stderr, that it compiles, when (and only when) it must."""
+    from securetrack_cli import kernel
+    from clikit import TINY, run, write
+
+    cfg = write(tmp_path / "tiny.yaml", TINY)
+    for missing in (True, False):
+        monkeypatch.setattr(kernel, "is_compiled", lambda: not missing)
+        rc, out, err = run(capsys, "sweep", cfg, "-q", "--no-cache", "-o", tmp_path / "t.h5")
+        assert rc == 0
+        lines = [line for line in err.splitlines() if "compiling" in line]
+        assert len(lines) == (1 if missing else 0), err
+        if missing:
+            assert f"about {kernel.COMPILE_SECONDS} s" in lines[0]
