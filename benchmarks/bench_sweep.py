@@ -9,6 +9,9 @@ p or q at 0 or 1), then the production solver on whole 101 x 101 (D, alpha) slic
 prints per-point times, the ratio, the max relative difference, the +inf pattern, the
 machine, and the projected wall time of the paper's Fig. 2 sweep (3 x 101 slices).
 ``--full`` also runs ``securetrack sweep configs/paper-fig2.yaml --jobs 2 --no-cache``.
+Slices are timed in wall and CPU time: on a shared machine the wall time grows with the
+load. ``benchmarks/bench_cli.py`` times the first run after an install (compile), the
+real sweep and the cached re-run.
 """
 from __future__ import annotations
 
@@ -97,22 +100,28 @@ def main() -> None:
     g = np.round(np.arange(101) * 0.01, 10)
     combos = [(0, 0.0), (0, 0.45), (1, 0.3), (1, 0.56), (2, 0.63), (2, 1.0), (0, 0.9),
               (1, 1.0), (2, 0.2)][:args.slices]
-    slice_t = []
+    slice_t, slice_cpu = [], []
     for d, a in combos:
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         j = j_est_grid(prob, d, a, g, g)
         slice_t.append(time.perf_counter() - t)
-        print(f"  slice D={d} alpha={a:.2f}: {slice_t[-1]:.3f} s ({1e6 * slice_t[-1] / j.size:.1f} "
-              f"us/point, {int(np.isinf(j).sum())} +inf)")
+        slice_cpu.append(time.process_time() - c)
+        print(f"  slice D={d} alpha={a:.2f}: {slice_t[-1]:.3f} s wall, {slice_cpu[-1]:.3f} s CPU "
+              f"({1e6 * slice_cpu[-1] / j.size:.1f} us/point CPU, {int(np.isinf(j).sum())} +inf)")
+    print(f"  load average during the slices: {os.getloadavg()[0]:.1f} (2 cores shared: wall "
+          "times grow with it, CPU times much less)")
     per_point = np.mean(slice_t) / g.size ** 2
+    per_point_cpu = np.mean(slice_cpu) / g.size ** 2
     ratio = np.mean(ref_t) / per_point
-    print(f"\n  production in slices: {1e6 * per_point:.1f} us/point -> {ratio:.0f}x faster than "
-          f"the plain reference's mean, {np.median(ref_t) / per_point:.0f}x its median")
+    print(f"\n  production in slices: {1e6 * per_point:.1f} us/point wall, "
+          f"{1e6 * per_point_cpu:.1f} us/point CPU -> {ratio:.0f}x faster than "
+          f"the plain reference's mean, {np.median(ref_t) / per_point:.0f}x its median (wall)")
     n_slices = 3 * 101
     cores = min(2, os.cpu_count() or 1)
     print(f"  projected Fig. 2 sweep (3 x 101 slices of 101 x 101): "
           f"{n_slices * np.mean(slice_t):.0f} s on one core, "
-          f"{n_slices * np.mean(slice_t) / cores:.0f} s with --jobs {cores}; "
+          f"{n_slices * np.mean(slice_t) / cores:.0f} s with --jobs {cores} "
+          f"(from CPU time: {n_slices * np.mean(slice_cpu) / cores:.0f} s); "
           f"plain reference: {n_slices * g.size ** 2 * np.mean(ref_t) / 3600:.1f} h on one core")
     if args.full:
         root = Path(__file__).resolve().parents[1]
