@@ -111,7 +111,7 @@ def run_sweep(scenario: Scenario, cache: SliceCache | None = None, n_jobs: int =
         for (i, k, key), value in _run_parallel(problem, scenario, todo, n_jobs, backend):
             j[i, k] = value
             if cache is not None:
-                cache.put(key, value)
+                _put_uninterrupted(cache, key, value)
             done += 1
             if progress:
                 progress(done, total)
@@ -123,6 +123,25 @@ def run_sweep(scenario: Scenario, cache: SliceCache | None = None, n_jobs: int =
             p_star[i, k], q_star[i, k], j_star[i, k] = optimum(j[i, k], p, q)
     return SweepResult(wait, alpha, p, q, j, p_star, q_star, j_star,
                        n_cached=total - len(todo), n_computed=len(todo))
+
+
+def _put_uninterrupted(cache: SliceCache, key: str, value: np.ndarray) -> None:
+    """cache.put with SIGINT held back until the entry is complete: a Ctrl-C in the middle
+    of the write would leave its temporary file behind. The KeyboardInterrupt arrives as
+    soon as the entry is in place (slices now finish every ~0.1 s, so the parent spends
+    a good part of its time writing entries)."""
+    import signal
+    import threading
+
+    if not hasattr(signal, "pthread_sigmask") or \
+            threading.current_thread() is not threading.main_thread():
+        cache.put(key, value)
+        return
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        cache.put(key, value)
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
 
 
 def _run_parallel(problem: EstimationProblem, scenario: Scenario,
