@@ -205,7 +205,9 @@ def expm(x: np.ndarray) -> np.ndarray:
                 v_even = v_even + b[2 * k] * power
             return np.linalg.solve(v_even - x @ u_even, v_even + x @ u_even)
     s = max(0, int(np.ceil(np.log2(norm / _THETA13))))
-    y = x / 2.0 ** s
+    if s > 53:  # 2^s squarings amplify the rounding of the Pade step (1e-16) beyond 1:
+        return np.full((n, n), np.nan)  # no meaningful result (scipy returns NaN/garbage too)
+    y = np.ldexp(x, -s)  # exact; x / 2.0 ** s overflows to x / inf = 0 for s > 1023
     b = _PADE[13]
     y2 = y @ y
     y4 = y2 @ y2
