@@ -53,6 +53,11 @@ def _root(debug: bool = typer.Option(False, "--debug", help="Show tracebacks of 
 # --------------------------------------------------------------------------- helpers
 
 
+def _notice(message: str) -> None:
+    """One line on stderr about something slow that is about to happen (even with -q)."""
+    err.print(message)
+
+
 class _Interrupted(Exception):
     """Ctrl-C inside a command, re-raised as an ordinary exception so that typer/click do
     not swallow it (newer typer turns KeyboardInterrupt into a silent exit 130)."""
@@ -211,7 +216,7 @@ def sweep(
             bar.start()
         try:
             result = run_sweep(scenario, cache=cache, n_jobs=n_jobs, force=force, progress=update,
-                               log=_log(quiet))
+                               log=_log(quiet), notice=_notice)
         finally:
             if bar is not None:
                 bar.stop()
@@ -279,6 +284,14 @@ def _check_simulable(scenario, plant: Optional[str]) -> None:
                         "(use --plant linear)")
 
 
+def _ensure_solver(scenario) -> None:
+    """Compile (or load) the bound kernel the scenario needs, with one line on stderr
+    first if it must be compiled (the first run after an install)."""
+    from .sweep import prepare_problem
+
+    prepare_problem(scenario.system(), _notice)
+
+
 @app.command()
 def simulate(
     config: Optional[Path] = typer.Argument(None, help="Scenario YAML (default: the paper's)."),
@@ -326,6 +339,7 @@ def simulate(
     if sweep_file is not None:
         sweep_file = _input_path(sweep_file)
         probe_readable(sweep_file)  # a file that crashes libhdf5 is one line, not a segfault
+    _ensure_solver(scenario)  # the bound (J_bound, optimal) needs it: say so if it compiles
     bar, update = _progress(quiet, "simulate", unit="runs")
     # threads by default: the compiled Monte Carlo kernel releases the GIL, and threads
     # need no worker start-up (processes: --backend loky)

@@ -397,7 +397,10 @@ def solve_points(a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, grp, ads, sds, gr
         if not measures:  # eq. (22) is linear: one evaluation decides it
             z, ok = _evaluate(np.zeros((nu, n, n)), pis, coef, a, w, cl, rl, bs, meas, tgt,
                               srcs, nsrc, dix, grp, ads, sds, iu0, iu1, True, margin, lam_w)
-            out[idx] = _trace(z, pis, ent, grams, stot) if ok else np.inf
+            jz = _trace(z, pis, ent, grams, stot) if ok else np.inf
+            # A not stable and no measurement: the Stein system is singular, and a solve
+            # can still return a huge "certified" matrix (e.g. 4.6e73): that is divergence
+            out[idx] = jz if jz <= limit else np.inf
             have_warm = False
             continue
         result = np.nan
@@ -449,5 +452,5 @@ def solve_points(a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, grp, ads, sds, gr
                 j_prev, inc_prev = jv, inc
         else:
             have_warm = True
-        out[idx] = result
+        out[idx] = result if result <= limit else np.inf
     return out

@@ -291,6 +291,21 @@ def solve_block(system: System, wait: int, alpha: float, policies: np.ndarray, t
         float(tol), int(max_iter), float(limit), float(margin), lam_w, iu0, iu1)
 
 
+#: What the CLI says before the general kernel compiles (measured: about 40 s of CPU).
+COMPILE_NOTICE = ("compiling the general-scenario solver once for this installation (about "
+                  "40 s; later runs load it from numba's cache)...")
+
+
+def ensure_compiled(notice=None) -> None:
+    """Compile (or load) the general kernel now; ``notice(message)`` first if it must be
+    compiled (its on-disk cache is missing)."""
+    from . import kernel, kernel_mjls
+
+    if notice is not None and not kernel.is_cached(kernel_mjls.solve_points):
+        notice(COMPILE_NOTICE)
+    warmup()
+
+
 def warmup() -> None:
     """Compile (or load from the on-disk cache) the general kernel before workers start."""
     from .scenario import Attack

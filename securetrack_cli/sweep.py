@@ -18,7 +18,6 @@ from dataclasses import dataclass
 from typing import Callable, Iterable, Iterator
 
 import numpy as np
-from joblib import Parallel, delayed
 
 from .bound import EstimationProblem, j_est_grid, optimum
 from .config import Scenario
@@ -30,7 +29,7 @@ from .store import SliceCache, SweepData
 #: slice finished between them; before that, the lost slices are resubmitted.
 MAX_WORKER_DEATHS = 3
 #: Bumped whenever the solver could give different numbers for the same inputs.
-SOLVER_VERSION = "1"
+SOLVER_VERSION = "2"
 
 
 @dataclass(frozen=True)
@@ -53,17 +52,25 @@ class SweepResult:
 
 def slice_key(scenario: Scenario, wait: int, alpha: float) -> str:
     """sha256 of what determines one slice's numbers (not the name, the other D/alphas...)."""
-    payload = {
+    return _slice_keys(scenario, [(wait, alpha)])[0]
+
+
+def _slice_keys(scenario: Scenario, slices: list[tuple[int, float]]) -> list[str]:
+    """slice_key for many (D, alpha) of one scenario: the shared part (physics hash, grids)
+    is computed once (303 times over was 0.1 s of a cached Fig. 2 re-run)."""
+    base = {
         "physics": scenario.physics_sha256(),
-        "wait": int(wait),
-        "alpha": repr(float(alpha)),
         "p": [repr(float(v)) for v in scenario.p],
         "q": [repr(float(v)) for v in scenario.q],
         "tol": repr(float(scenario.tol)),
         "max_iter": int(scenario.max_iter),
         "solver": SOLVER_VERSION,
     }
-    return hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()
+    keys = []
+    for wait, alpha in slices:
+        payload = dict(base, wait=int(wait), alpha=repr(float(alpha)))
+        keys.append(hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest())
+    return keys
 
 
 #: A sweep with more points than this left to compute is not started silently (--yes).
@@ -178,8 +185,8 @@ def _tasks(scenario: Scenario) -> list[tuple[int, int]]:
 
 def run_sweep(scenario: Scenario, cache: SliceCache | None = None, n_jobs: int = -1,
               force: bool = False, progress: Callable[[int, int], None] | None = None,
-              backend: str | None = None, log: Callable[[str], None] | None = None
-              ) -> SweepResult:
+              backend: str | None = None, log: Callable[[str], None] | None = None,
+              notice: Callable[[str], None] | None = None) -> SweepResult:
     """Evaluate J over the whole grid for every (D, alpha) and the optimum of each slice.
 
     ``cache``: read finished slices from it (unless ``force``) and write every computed one
@@ -187,7 +194,8 @@ def run_sweep(scenario: Scenario, cache: SliceCache | None = None, n_jobs: int =
     (:meth:`SliceCache.try_lock`): a slice another process is computing is waited for and
     then read from the cache, so concurrent sweeps of one config share the work instead of
     doing it twice. ``progress(done, total)`` is called in this process; ``log`` gets the
-    one "waiting for another run" line.
+    one "waiting for another run" line; ``notice(message)`` is called once before the
+    solver is compiled, if it must be (the first run after an install).
     """
     n_sel = scenario.system().n_selectable
     if n_sel != 2:
@@ -203,8 +211,9 @@ def run_sweep(scenario: Scenario, cache: SliceCache | None = None, n_jobs: int =
     shape = (len(p), len(q))
     j = np.full((len(wait), len(alpha), len(p), len(q)), np.nan)
     todo: list[tuple[int, int, str]] = []
-    for i, k in _tasks(scenario):
-        key = slice_key(scenario, wait[i], alpha[k])
+    tasks = _tasks(scenario)
+    keys = _slice_keys(scenario, [(wait[i], alpha[k]) for i, k in tasks])
+    for (i, k), key in zip(tasks, keys):
         hit = None if (cache is None or force) else _cached(cache, key, shape)
         if hit is not None:
             j[i, k] = hit
@@ -216,7 +225,7 @@ def run_sweep(scenario: Scenario, cache: SliceCache | None = None, n_jobs: int =
     if progress:
         progress(done, total)
     if todo:
-        problem = prepare_problem(scenario.system())
+        problem = prepare_problem(scenario.system(), notice)
         remaining, stalled, waited = todo, 0, False
         while remaining:  # more rounds only for slices of other runs or a dead worker
             finished: set[str] = set()
@@ -232,7 +241,7 @@ def run_sweep(scenario: Scenario, cache: SliceCache | None = None, n_jobs: int =
                         (i, k, key), value = item
                         j[i, k] = value
                         if cache is not None:
-                            cache.put(key, value)
+                            _put_uninterrupted(cache, key, value)
                         claim.release(key)
                         finished.add(key)
                         done += 1
@@ -333,23 +342,44 @@ class _Claim:
             lock.release()
 
 
-def prepare_problem(system: System) -> EstimationProblem | System:
+def prepare_problem(system: System,
+                    notice: Callable[[str], None] | None = None) -> EstimationProblem | System:
     """The problem the workers solve: the paper's structure goes to the specialised kernel.
-    Compiles (or loads) that kernel here, once, so workers only load the on-disk cache."""
+    Compiles (or loads) that kernel here, once, so workers only load the on-disk cache;
+    ``notice(message)`` first if it must be compiled (the first run after an install)."""
     from . import bound
 
     paper = system.paper_matrices()
     if paper is not None:
         from . import kernel
 
-        kernel.warmup()
+        kernel.ensure_compiled(notice)
         problem = bound.EstimationProblem(*paper)
         _ = problem.blocks  # decouple once here, not in every worker task
         return problem
     from . import mjls
 
-    mjls.warmup()
+    mjls.ensure_compiled(notice)
     return system
+
+
+def _put_uninterrupted(cache: SliceCache, key: str, value: np.ndarray) -> None:
+    """cache.put with SIGINT held back until the entry is complete: a Ctrl-C in the middle
+    of the write would leave its temporary file behind. The KeyboardInterrupt arrives as
+    soon as the entry is in place (slices now finish every ~0.1 s, so the parent spends
+    a good part of its time writing entries)."""
+    import signal
+    import threading
+
+    if not hasattr(signal, "pthread_sigmask") or \
+            threading.current_thread() is not threading.main_thread():
+        cache.put(key, value)
+        return
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        cache.put(key, value)
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
 
 
 def _run_parallel(problem: EstimationProblem | System, scenario: Scenario,
@@ -366,6 +396,8 @@ def _run_parallel(problem: EstimationProblem | System, scenario: Scenario,
         for args in calls:
             yield _slice_task(*args)
         return
+    from joblib import Parallel, delayed  # not on the all-from-cache path (0.2 s import)
+
     parallel = Parallel(n_jobs=n_jobs, backend=backend, return_as="generator_unordered",
                         batch_size=1, pre_dispatch="2*n_jobs")
     parent = os.getpid()
