@@ -123,6 +123,7 @@ def main() -> None:
           f"{n_slices * np.mean(slice_t) / cores:.0f} s with --jobs {cores} "
           f"(from CPU time: {n_slices * np.mean(slice_cpu) / cores:.0f} s); "
           f"plain reference: {n_slices * g.size ** 2 * np.mean(ref_t) / 3600:.1f} h on one core")
+    bursty_vs_paper(prob, g, combos[:3])
     if args.full:
         root = Path(__file__).resolve().parents[1]
         cmd = [sys.executable, "-m", "securetrack_cli", "sweep", str(root / "configs/paper-fig2.yaml"),
@@ -130,6 +131,33 @@ def main() -> None:
         t = time.perf_counter()
         subprocess.run(cmd, check=True)
         print(f"  real sweep --jobs 2 --no-cache: {time.perf_counter() - t:.1f} s wall")
+
+
+def bursty_vs_paper(prob, g, combos) -> None:
+    """Issue 11's floor: a bursty general scenario (the paper's physics, a jammer of memory
+    c = 0.5, solved by the general kernel) against the paper's scenario on the same slices,
+    in this run; CPU time per point and the ratio."""
+    from securetrack_cli import mjls
+    from securetrack_cli.scenario import Attack, System
+
+    base = System.paper(prob.a, prob.w, prob.c, prob.v_gps, prob.v_camera)
+    bursty = System(base.a, base.w, base.sensors, Attack("bursty", 0.5))
+    t = time.perf_counter()
+    mjls.warmup()
+    print(f"\n[bursty jammer c = 0.5 on the paper's physics: general kernel "
+          f"(load/compile {time.perf_counter() - t:.2f} s)]")
+    ratios = []
+    for d, a in combos:
+        cpu = []
+        for system in (prob, bursty):
+            c = time.process_time()
+            j_est_grid(system, d, a, g, g)
+            cpu.append(time.process_time() - c)
+        ratios.append(cpu[1] / cpu[0])
+        print(f"  slice D={d} alpha={a:.2f}: paper {1e6 * cpu[0] / g.size ** 2:.1f} us/point, "
+              f"bursty {1e6 * cpu[1] / g.size ** 2:.1f} us/point CPU -> {ratios[-1]:.2f}x")
+    print(f"  bursty / paper per point: {np.mean(ratios):.2f}x (mean over {len(ratios)} "
+          "slices; issue 11's floor: at most 3x)")
 
 
 if __name__ == "__main__":

@@ -74,10 +74,11 @@ def resolve_backend(backend: str | None, scheduler: str | None) -> tuple[str, st
 def session(backend: str | None, scheduler: str | None, n_jobs: int,
             log=None) -> Iterator[int]:
     """Run the body on the chosen backend; yields the ``n_jobs`` to pass to joblib."""
+    default = backend is None and scheduler is None
     backend, scheduler = resolve_backend(backend, scheduler)
     quiet_resource_tracker()
-    if backend == "loky":  # joblib's default: nothing to configure, and a run served from
-        yield n_jobs       # the cache never imports joblib (0.2 s)
+    if backend == "loky" and default:  # joblib's default: nothing to configure, and a run
+        yield n_jobs                   # served from the cache never imports joblib (0.2 s)
         return
     from joblib import parallel_config
 

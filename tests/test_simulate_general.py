@@ -69,7 +69,8 @@ def test_paper_scenario_equals_todays(case):
             else:
                 scale = np.max(np.abs(want))
                 assert np.max(np.abs(got - want)) <= 1e-12 * scale, (name, key)
-        assert pr.J_bound == float(base[f"{case}/{name}/J_bound"])
+        # the bound's kernel was sped up after the baseline (issue 14): equal to 1e-10
+        assert pr.J_bound == pytest.approx(float(base[f"{case}/{name}/J_bound"]), rel=1e-10)
 
 
 # ------------------------------------------------------------------ general scenarios
