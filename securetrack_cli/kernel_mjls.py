@@ -367,15 +367,33 @@ def _newton(z, pis, coef, ent, a, w, cl, rl, bs, meas, tgt, srcs, nsrc, dix, grp
     return np.nan, z, False
 
 
+@njit(**_INNER)
+def _equal_steps(pos, idx, back):
+    """pos[idx] - pos[idx-1] == pos[idx-1-k] - pos[idx-2-k] for every k < back (equally
+    spaced points: the last solutions can be extrapolated)."""
+    if idx < back + 1:
+        return False
+    for k in range(back):
+        for c in range(pos.shape[1]):
+            d1 = pos[idx, c] - pos[idx - 1, c]
+            d2 = pos[idx - 1 - k, c] - pos[idx - 2 - k, c]
+            if abs(d1 - d2) > 1e-9:
+                return False
+    return True
+
+
 @njit(**_JIT)
 def solve_points(a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, grp, ads, sds, grams, stot,
-                 coef_all, pis_all, ent_all, valid, tol, max_iter, limit, margin, lam_w,
+                 coef_all, pis_all, ent_all, valid, pos, tol, max_iter, limit, margin, lam_w,
                  iu0, iu1):
     """J_est of one block at every point (visited in order, warm started), shape (K,).
 
     Per point: coef_all[i] (T, S) term coefficients, pis_all[i] (u,) stationary
     probabilities of the unknowns (transient ones exactly 0), ent_all[i] (nk, u) the flow
-    into each folded wait chain; valid[i] False gives NaN.
+    into each folded wait chain; valid[i] False gives NaN; pos[i] the point's coordinates
+    (its policy). Along equally spaced points Newton starts from the last two or three
+    solutions extrapolated (quadratic, else linear), else from the last solution; an
+    extrapolated start that does not certify falls back to the last solution.
     """
     nu, n = meas.shape[0], a.shape[0]
     npts = coef_all.shape[0]
@@ -384,8 +402,12 @@ def solve_points(a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, grp, ads, sds, gr
     out = np.empty(npts)
     warm = np.zeros((nu, n, n))
     have_warm = False
+    h2 = np.zeros((nu, n, n))
+    h3 = np.zeros((nu, n, n))
+    n_hist = 0  # converged solutions in a row: warm (latest), h2, h3
     for idx in range(npts):
         if not valid[idx]:
+            n_hist = 0
             out[idx] = np.nan
             have_warm = False
             continue
@@ -402,20 +424,32 @@ def solve_points(a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, grp, ads, sds, gr
             # can still return a huge "certified" matrix (e.g. 4.6e73): that is divergence
             out[idx] = jz if jz <= limit else np.inf
             have_warm = False
+            n_hist = 0
             continue
         result = np.nan
         if have_warm:
-            z, ok = _evaluate(warm, pis, coef, a, w, cl, rl, bs, meas, tgt, srcs, nsrc, dix,
-                              grp, ads, sds, iu0, iu1, True, margin, lam_w)
+            order = 0
+            if n_hist >= 2 and _equal_steps(pos, idx, 1):
+                order = 2 if (n_hist >= 3 and _equal_steps(pos, idx, 2)) else 1
+            ok = False
+            if order > 0:
+                start = 2.0 * warm - h2 if order == 1 else 3.0 * warm - 3.0 * h2 + h3
+                z, ok = _evaluate(start, pis, coef, a, w, cl, rl, bs, meas, tgt, srcs, nsrc,
+                                  dix, grp, ads, sds, iu0, iu1, True, margin, lam_w)
+            if not ok:
+                z, ok = _evaluate(warm, pis, coef, a, w, cl, rl, bs, meas, tgt, srcs, nsrc,
+                                  dix, grp, ads, sds, iu0, iu1, True, margin, lam_w)
             if ok:
                 jn, zn, conv = _newton(z, pis, coef, ent, a, w, cl, rl, bs, meas, tgt, srcs,
                                        nsrc, dix, grp, ads, sds, grams, stot, iu0, iu1, margin,
                                        lam_w, tol)
                 if conv:
                     result = jn
-                    warm = zn
+                    h3, h2, warm = h2, warm, zn
+                    n_hist += 1
         if math.isnan(result):
             have_warm = False
+            n_hist = 0
             y = np.zeros((nu, n, n))
             j_prev = 0.0
             inc_prev = np.nan
@@ -436,6 +470,7 @@ def solve_points(a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, grp, ads, sds, gr
                             result = jn
                             warm = zn
                             have_warm = True
+                            n_hist = 1
                             break
                 jv = _trace(y, pis, ent, grams, stot)
                 if not math.isfinite(jv) or jv > limit:

@@ -288,6 +288,7 @@ def solve_block(system: System, wait: int, alpha: float, policies: np.ndarray, t
         c_(system.a, dtype=float), c_(system.w, dtype=float), cs, rs, bs,
         np.array(f.meas, dtype=np.int64), tgt, srcs, nsrc, dix, grp, c_(ads), c_(sds), c_(grams),
         c_(stot), c_(coef), c_(pis), c_(ent), c_(unique.reshape(-1) & np.isfinite(pi).all(-1)),
+        c_(policies.reshape(policies.shape[0], -1), dtype=float),
         float(tol), int(max_iter), float(limit), float(margin), lam_w, iu0, iu1)
 
 
