@@ -1,4 +1,6 @@
 """Robust policies (robust.py): monotonicity in alpha, worst case, minimax regret."""
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -238,3 +240,7 @@ def test_optimize_robust_writes_both_groups_in_one_file(tmp_path, capsys, monkey
     assert (r.p[0], r.q[0]) == (s.p[best[1]], s.q[best[2]])
     rc, so, se = run(capsys, "show", "results/rob-optimize.h5", "--check")
     assert rc == 0 and "robust     alpha in [0.1, 0.5]" in so and "optimize   D [0]" in so, se
+    rc, so, se = run(capsys, "plot", "results/rob-optimize.h5", "-o", "figs")
+    assert rc == 0, se
+    made = {p.name for p in Path("figs").iterdir()}
+    assert {"robust-D0.png", "optimize-fig2-D0.png"} <= made, made
