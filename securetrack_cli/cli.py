@@ -24,7 +24,7 @@ from rich.progress import (BarColumn, MofNCompleteColumn, Progress, ProgressColu
 from rich.text import Text
 
 from . import __version__, parallel
-from .errors import UserError
+from .errors import UserError, missing_dependency
 
 app = typer.Typer(add_completion=True, no_args_is_help=True, rich_markup_mode=None,
                   help="Optimal GPS/camera sensor selection for a UAV under GPS denial of "
@@ -915,6 +915,10 @@ def main(argv: Optional[List[str]] = None) -> int:
                   f"({exc.strerror or exc}: disk full, quota or file-size limit reached)")
         return 2
     except Exception as exc:  # noqa: BLE001 - the one place unexpected errors are mapped
+        message = missing_dependency(exc)  # e.g. numba imported only when slices compute
+        if message is not None:
+            err.print(message, markup=False)
+            return 1
         if parallel.is_worker_death(exc):  # simulate (a sweep resubmits first)
             err.print(f"error: a worker process died ({parallel.death_detail(exc)}: killed, "
                       "e.g. by the out-of-memory killer, or crashed); nothing was written: "
