@@ -24,6 +24,8 @@ import math
 import numpy as np
 from numba import njit
 
+from .kernel import _lu_solve, _posdef_above  # the paper kernel's (same semantics)
+
 _MAX_NEWTON = 60
 #: cache the machine code on disk (see :func:`securetrack_cli.kernel.is_compiled`).
 _JIT = dict(cache=True)
@@ -65,65 +67,6 @@ def _mm_t(x, z):
 def _sandwich(x, y):
     """x @ y @ x'."""
     return _mm_t(_mm(x, y), x)
-
-
-@njit(**_INNER)
-def _lu_solve(m, v):
-    """Solve m x = v (v (k, r)) by partial pivoting, in place; x left in v. ok flag."""
-    k = m.shape[0]
-    nr = v.shape[1]
-    for col in range(k):
-        piv = col
-        best = abs(m[col, col])
-        for r in range(col + 1, k):
-            if abs(m[r, col]) > best:
-                best = abs(m[r, col])
-                piv = r
-        if not (best > 0.0) or not math.isfinite(best):
-            return False
-        if piv != col:
-            for j in range(k):
-                tmp = m[col, j]
-                m[col, j] = m[piv, j]
-                m[piv, j] = tmp
-            for j in range(nr):
-                tmp = v[col, j]
-                v[col, j] = v[piv, j]
-                v[piv, j] = tmp
-        inv = 1.0 / m[col, col]
-        for r in range(col + 1, k):
-            f = m[r, col] * inv
-            if f != 0.0:
-                for j in range(col + 1, k):
-                    m[r, j] -= f * m[col, j]
-                for j in range(nr):
-                    v[r, j] -= f * v[col, j]
-    for col in range(k - 1, -1, -1):
-        for t in range(nr):
-            acc = v[col, t]
-            for j in range(col + 1, k):
-                acc -= m[col, j] * v[j, t]
-            v[col, t] = acc / m[col, col]
-    return True
-
-
-@njit(**_INNER)
-def _posdef_above(x, delta):
-    """True iff lambda_min(x) > delta (Cholesky of x - delta I)."""
-    n = x.shape[0]
-    l = np.zeros((n, n))
-    for i in range(n):
-        for j in range(i + 1):
-            s = x[i, j] - (delta if i == j else 0.0)
-            for t in range(j):
-                s -= l[i, t] * l[j, t]
-            if i == j:
-                if not (s > 0.0):
-                    return False
-                l[i, i] = math.sqrt(s)
-            else:
-                l[i, j] = s / l[j, j]
-    return True
 
 
 @njit(**_INNER)
@@ -336,7 +279,7 @@ def _evaluate(y, pis, coef, a, w, cl, rl, bs, meas, tgt, srcs, nsrc, dix, grp, a
             out[j, iu1[e], iu0[e]] = val
     if check:
         for j in range(nu):
-            if pis[j] > 0.0 and not _posdef_above(out[j], margin * pis[j] * lam_w):
+            if pis[j] > 0.0 and not _posdef_above(out[j], margin * pis[j] * lam_w, np.empty((n, n))):
                 return out, False
     return out, True
 
@@ -360,7 +303,8 @@ def _newton(z, pis, coef, ent, a, w, cl, rl, bs, meas, tgt, srcs, nsrc, dix, grp
             done = 100.0 * r * r <= 0.1 * tol
         if done:
             for m in range(z.shape[0]):
-                if pis[m] > 0.0 and not _posdef_above(znew[m], margin * pis[m] * lam_w):
+                if pis[m] > 0.0 and not _posdef_above(znew[m], margin * pis[m] * lam_w,
+                                                     np.empty((z.shape[1], z.shape[1]))):
                     return np.nan, z, False
             return jnew, znew, True
         z, j, r_prev = znew, jnew, r
