@@ -21,42 +21,14 @@ from .chain import mode_matrices, stationary_distribution, transition_matrix
 
 def j_est_reference(problem: EstimationProblem, p: float, q: float, alpha: float, wait: int,
                     tol: float = 1e-10, max_iter: int = 200_000) -> float:
-    """tr(sum_j Y_j) at the fixed point of eq. (22), by plain value iteration."""
+    """tr(sum_j Y_j) at the fixed point of eq. (22), by plain value iteration over the
+    m = D + 3 modes of eq. (5)."""
     if p + q == 0:
         return float("nan")
-    a, w = problem.a, problem.w
     P = transition_matrix(p, q, alpha, wait)
     pi = stationary_distribution(p, q, alpha, wait)
     cs, rs = mode_matrices(problem.c, problem.v_gps, problem.v_camera, wait)
-    m, n = P.shape[0], a.shape[0]
-    y = np.zeros((m, n, n))
-    limit = DIVERGENCE_RATIO * np.trace(w)
-    j_old, inc_old = 0.0, None
-    for _ in range(max_iter):
-        new = np.zeros_like(y)
-        for j in range(m):
-            for i in range(m):
-                if P[i, j] == 0.0 or pi[i] == 0.0:
-                    continue
-                x = y[i] / pi[i]  # Pibar_i
-                g = a @ x @ a.T + w
-                if np.any(cs[j]):
-                    s = cs[j] @ x @ cs[j].T + rs[j]
-                    g = g - a @ x @ cs[j].T @ np.linalg.solve(s, cs[j] @ x @ a.T)
-                new[j] += P[i, j] * pi[i] * g
-        y = 0.5 * (new + np.transpose(new, (0, 2, 1)))
-        j_new = float(np.trace(y.sum(axis=0)))
-        if not np.isfinite(j_new) or j_new > limit:
-            return float("inf")
-        inc = j_new - j_old
-        if inc_old is not None and inc_old > 0:
-            r = inc / inc_old
-            if r < 1 and inc * r / (1 - r) <= tol * j_new and inc <= tol * j_new:
-                return j_new
-        if inc == 0.0:
-            return j_new
-        j_old, inc_old = j_new, inc
-    return float("inf")
+    return _value_iteration(P, pi, list(zip(cs, rs)), problem.a, problem.w, tol, max_iter)
 
 
 def j_est_reference_general(system, policy: np.ndarray, alpha: float, wait: int,
@@ -75,7 +47,14 @@ def j_est_reference_general(system, policy: np.ndarray, alpha: float, wait: int,
     P = general_transition_matrix(system, policy, alpha, wait, modes)
     pi = stationary_from_matrix(P)
     meas = [mode_measurement(system, md, wait) for md in modes]
-    a, w = system.a, system.w
+    return _value_iteration(P, pi, meas, system.a, system.w, tol, max_iter)
+
+
+def _value_iteration(P: np.ndarray, pi: np.ndarray, meas: list, a: np.ndarray, w: np.ndarray,
+                     tol: float, max_iter: int) -> float:
+    """Y_j <- sum_i p_ij pi_i g_j(Y_i / pi_i) from Y = 0 (eqs. 21-22) until the stopping rule
+    of the module docstring; meas[j] = (C_j, R_j), a mode with C_j = 0 (or no rows)
+    measures nothing."""
     m, n = P.shape[0], a.shape[0]
     y = np.zeros((m, n, n))
     limit = DIVERGENCE_RATIO * np.trace(w)
@@ -89,7 +68,7 @@ def j_est_reference_general(system, policy: np.ndarray, alpha: float, wait: int,
                     continue
                 x = y[i] / pi[i]  # Pibar_i
                 g = a @ x @ a.T + w  # g_j of eq. (21)
-                if c.shape[0]:
+                if c.shape[0] and np.any(c):
                     g = g - a @ x @ c.T @ np.linalg.solve(c @ x @ c.T + r, c @ x @ a.T)
                 new[j] += P[i, j] * pi[i] * g
         y = 0.5 * (new + np.transpose(new, (0, 2, 1)))
