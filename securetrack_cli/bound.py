@@ -147,6 +147,25 @@ class Block:
     multiplicity: int = 1
 
 
+def connected_components(size: int, links) -> list[list[int]]:
+    """The connected components of the graph on nodes 0..size-1 with edges ``links``
+    (pairs), each a sorted list, in the order of their smallest node (union-find)."""
+    parent = list(range(size))
+
+    def find(i: int) -> int:
+        while parent[i] != i:
+            parent[i] = parent[parent[i]]
+            i = parent[i]
+        return i
+
+    for i, j in links:
+        parent[find(int(i))] = find(int(j))
+    groups: dict[int, list[int]] = {}
+    for node in range(size):
+        groups.setdefault(find(node), []).append(node)
+    return sorted(groups.values())
+
+
 def decouple(problem: EstimationProblem) -> list[Block]:
     """Split the problem into independent blocks from the sparsity of its matrices.
 
@@ -156,30 +175,12 @@ def decouple(problem: EstimationProblem) -> list[Block]:
     (and of the matching measurement rows) are merged into one with a multiplicity.
     """
     n, b = problem.a.shape[0], problem.c.shape[0]
-    parent = list(range(n + b))
-
-    def find(i: int) -> int:
-        while parent[i] != i:
-            parent[i] = parent[parent[i]]
-            i = parent[i]
-        return i
-
-    def union(i: int, j: int) -> None:
-        parent[find(i)] = find(j)
-
-    for mat in (problem.a, problem.w):
-        for i, j in zip(*np.nonzero(mat)):
-            union(int(i), int(j))
-    for r, s in zip(*np.nonzero(problem.c)):
-        union(n + int(r), int(s))
-    for mat in (problem.v_gps, problem.v_camera):
-        for r1, r2 in zip(*np.nonzero(mat)):
-            union(n + int(r1), n + int(r2))
-    groups: dict[int, list[int]] = {}
-    for node in range(n + b):
-        groups.setdefault(find(node), []).append(node)
+    links = [(i, j) for mat in (problem.a, problem.w) for i, j in zip(*np.nonzero(mat))]
+    links += [(n + r, s) for r, s in zip(*np.nonzero(problem.c))]
+    links += [(n + r1, n + r2) for mat in (problem.v_gps, problem.v_camera)
+              for r1, r2 in zip(*np.nonzero(mat))]
     blocks: list[Block] = []
-    for nodes in sorted(groups.values()):
+    for nodes in connected_components(n + b, links):
         states = tuple(i for i in nodes if i < n)
         rows = tuple(i - n for i in nodes if i >= n)
         if not states:  # a measurement row reading nothing: carries no information

@@ -24,6 +24,7 @@ from itertools import product
 import numpy as np
 
 from . import chain
+from .bound import connected_components
 from .scenario import Sensor, System
 
 #: Stationary probabilities below this are treated as transient (as in :mod:`bound`).
@@ -49,30 +50,12 @@ def decouple(system: System) -> list[Block]:
     couples its rows. Sign-equivalent blocks are merged (multiplicity)."""
     n = system.n_states
     offsets = np.cumsum([0] + [s.rows for s in system.sensors])
-    parent = list(range(n + int(offsets[-1])))
-
-    def find(i: int) -> int:
-        while parent[i] != i:
-            parent[i] = parent[parent[i]]
-            i = parent[i]
-        return i
-
-    def union(i: int, j: int) -> None:
-        parent[find(i)] = find(j)
-
-    for mat in (system.a, system.w):
-        for i, j in zip(*np.nonzero(mat)):
-            union(int(i), int(j))
+    links = [(i, j) for mat in (system.a, system.w) for i, j in zip(*np.nonzero(mat))]
     for s, off in zip(system.sensors, offsets):
-        for r, c in zip(*np.nonzero(s.c)):
-            union(n + int(off) + int(r), int(c))
-        for r1, r2 in zip(*np.nonzero(s.noise)):
-            union(n + int(off) + int(r1), n + int(off) + int(r2))
-    groups: dict[int, list[int]] = {}
-    for node in range(len(parent)):
-        groups.setdefault(find(node), []).append(node)
+        links += [(n + off + r, c) for r, c in zip(*np.nonzero(s.c))]
+        links += [(n + off + r1, n + off + r2) for r1, r2 in zip(*np.nonzero(s.noise))]
     blocks: list[Block] = []
-    for nodes in sorted(groups.values()):
+    for nodes in connected_components(n + int(offsets[-1]), links):
         states = tuple(i for i in nodes if i < n)
         if not states:  # rows reading nothing carry no information
             continue
