@@ -231,13 +231,21 @@ class Scenario:
 
     def system(self) -> _scenario.System:
         """The estimation side of the MJLS (A, W, sensors, attacker). Without the new keys
-        this is ``System.paper(A, W, C, V1, V2)`` of :meth:`problem`."""
+        this is ``System.paper(A, W, C, V1, V2)`` of :meth:`problem`. Built once per
+        Scenario (it is immutable): callers along one command share it, and with it the
+        bound's per-System caches (decoupling)."""
+        cached = self.__dict__.get("_system")
+        if cached is not None:
+            return cached
         w = np.array(self.process, dtype=float)
         if not self.is_general:
             m = self.matrices()
-            return _scenario.System.paper(m["A"], m["W"], m["C"], m["V1"], m["V2"])
-        attack = (self.attack or AttackConfig()).resolved()
-        return _scenario.System(self.plant().a, w, self.sensor_list(), attack)
+            system = _scenario.System.paper(m["A"], m["W"], m["C"], m["V1"], m["V2"])
+        else:
+            attack = (self.attack or AttackConfig()).resolved()
+            system = _scenario.System(self.plant().a, w, self.sensor_list(), attack)
+        object.__setattr__(self, "_system", system)  # not a field: eq, hash, repr unchanged
+        return system
 
     def reference_states(self) -> tuple[int, ...]:
         """Indices of the 2 or 3 states that track the circle (simulation.reference.states);
