@@ -14,8 +14,22 @@ non-measuring wait modes were folded (S_d = sum_{l<d} A^l W A^l'). So
     h_j(X, pi) = A X A' + pi W - A X C_j' (C_j X C_j' + pi R_j)^-1 C_j X A'.
 
 Algorithm as in :mod:`securetrack_cli.kernel`: certified policy iteration (Newton) warm
-started from the previous point, else from value iteration at iterations 1, 2, 3, 4, 6, 9,
-...; +inf on divergence; one linear evaluation when no recurrent mode measures.
+started from the previous point (extrapolated along equally spaced points), else from
+value iteration at iterations 1, 2, 3, 4, 6, 9, ...; +inf on divergence; one linear
+evaluation when no recurrent mode measures.
+
+What makes it fast:
+
+* gains shared between terms whose inputs are proportional (the perspective map is
+  homogeneous): one per (source, measurement) for direct terms, one per (folded wait mode,
+  measurement) for folded ones; the vech operator of each closed loop is built once and
+  added, scaled, for every term that uses it (the open loop A's, for the modes that
+  measure nothing, once per call);
+* measurement types stacked in arrays (cs, rs) and every per-(source, type) result in
+  flat arrays indexed by source * n_types + type, so the hot helpers take few arrays and
+  make no views: each array argument of a compiled call costs two atomic reference-count
+  updates, which, not the arithmetic, dominated the 2 x 2 and 4 x 4 products;
+* no allocation per point: :func:`solve_points` makes every buffer once.
 """
 from __future__ import annotations
 
@@ -24,7 +38,7 @@ import math
 import numpy as np
 from numba import njit
 
-from .kernel import _lu_solve, _posdef_above  # the paper kernel's (same semantics)
+from .kernel import _copy3, _lu_solve, _posdef_above, _zero2, _zero3
 
 _MAX_NEWTON = 60
 #: cache the machine code on disk (see :func:`securetrack_cli.kernel.is_compiled`).
@@ -34,77 +48,164 @@ _INNER = dict(cache=True, no_cpython_wrapper=True)
 
 
 @njit(**_INNER)
-def _mm(x, y):
-    """x @ y by loops (tiny blocks: faster than a BLAS call)."""
-    n, k = x.shape
-    m = y.shape[1]
-    out = np.zeros((n, m))
-    for i in range(n):
-        for t in range(k):
-            xv = x[i, t]
-            if xv != 0.0:
-                for j in range(m):
-                    out[i, j] += xv * y[t, j]
-    return out
+def _direct(t, dix, nsrc):
+    """A term whose input is one unknown: X = coef Y_u (d = 0). By homogeneity of the
+    perspective map its gain, closed loop and h depend on (u, target measurement) only."""
+    return dix[t] == 0 and nsrc[t] == 1
 
 
 @njit(**_INNER)
-def _mm_t(x, z):
-    """x @ z'."""
-    n, k = x.shape
-    m = z.shape[0]
-    out = np.zeros((n, m))
-    for i in range(n):
-        for j in range(m):
-            acc = 0.0
-            for t in range(k):
-                acc += x[i, t] * z[j, t]
-            out[i, j] = acc
-    return out
-
-
-@njit(**_INNER)
-def _sandwich(x, y):
-    """x @ y @ x'."""
-    return _mm_t(_mm(x, y), x)
-
-
-@njit(**_INNER)
-def _gain(x, pi, a, c, r):
-    """K = A X C' (C X C' + pi R)^-1 (pi -> 1 where pi = 0: then X = 0 and K = 0); ok."""
-    cx = _mm(c, x)
-    s = _mm_t(cx, c) + (pi if pi > 0.0 else 1.0) * r
-    rhs = _mm_t(cx, a)  # C X A'
-    ok = _lu_solve(s, rhs)
-    return np.ascontiguousarray(rhs.T), ok
-
-
-@njit(**_INNER)
-def _term_input(t, y, pis, coef, srcs, nsrc, dix, ads, sds):
-    """(X_t, pi_t) of the module docstring."""
-    n = y.shape[1]
-    x = np.zeros((n, n))
+def _term_weight(t, pis, coef, srcs, nsrc):
+    """pi_t of the module docstring."""
     pit = 0.0
     for k in range(nsrc[t]):
         cf = coef[t, k]
         if cf != 0.0:
-            u = srcs[t, k]
-            x += cf * y[u]
-            pit += cf * pis[u]
-    d = dix[t]
-    if d > 0:
-        x = _sandwich(ads[d], x) + pit * sds[d]
-    return x, pit
+            pit += cf * pis[srcs[t, k]]
+    return pit
 
 
 @njit(**_INNER)
-def _apply(y, pis, coef, a, w, cl, rl, bs, meas, tgt, srcs, nsrc, dix, ads, sds):
-    """F(Y): eq. (22) as a sum of terms, y (u, n, n)."""
-    new = np.zeros_like(y)
-    nu, n = y.shape[0], y.shape[1]
+def _term_input(t, y, pit, coef, srcs, nsrc, dix, ads, sds, mb):
+    """mb[0] = X_t of the module docstring (mb[1] is a buffer)."""
+    n = y.shape[1]
+    for i in range(n):
+        for j in range(n):
+            acc = 0.0
+            for k in range(nsrc[t]):
+                acc += coef[t, k] * y[srcs[t, k], i, j]
+            mb[0, i, j] = acc
+    d = dix[t]
+    if d > 0:  # A^d X A^d' + pi_t S_d
+        for i in range(n):
+            for j in range(n):
+                acc = 0.0
+                for k in range(n):
+                    acc += ads[d, i, k] * mb[0, k, j]
+                mb[1, i, j] = acc
+        for i in range(n):
+            for j in range(n):
+                acc = pit * sds[d, i, j]
+                for k in range(n):
+                    acc += mb[1, i, k] * ads[d, j, k]
+                mb[0, i, j] = acc
+
+
+@njit(**_INNER)
+def _gain_solve(xs, xi, pi, a, cs, rs, b, mi, gb, sml, ktl):
+    """The gain of eq. (21) for X = xs[xi] and measurement type mi (b > 0 rows):
+    gb[0] = C X, gb[1] = C X A', ktl[mi] = K' = (C X C' + pi R)^-1 C X A' (pi -> 1 where
+    pi = 0: then X = 0 and K = 0). False if C X C' + pi R is singular.
+
+    Index-based, without array views or helper calls: every array argument of a compiled
+    call costs two atomic reference-count updates, which dominated these tiny products."""
+    n = a.shape[0]
+    sm, kt = sml[mi], ktl[mi]
+    pis = pi if pi > 0.0 else 1.0
+    for i in range(b):
+        for j in range(n):
+            acc = 0.0
+            for t in range(n):
+                acc += cs[mi, i, t] * xs[xi, t, j]
+            gb[0, i, j] = acc
+    for i in range(b):
+        for j in range(n):
+            acc = 0.0
+            for t in range(n):
+                acc += gb[0, i, t] * a[j, t]
+            gb[1, i, j] = acc
+            kt[i, j] = acc
+        for j in range(b):
+            acc = 0.0
+            for t in range(n):
+                acc += gb[0, i, t] * cs[mi, j, t]
+            sm[i, j] = acc + pis * rs[mi, i, j]
+    return _lu_solve(sm, kt)
+
+
+@njit(**_INNER)
+def _linearise(xs, xi, pi, a, w, cs, rs, b, mi, gb, sml, ktl, phis, noises, oi):
+    """At the gain optimal for (X = xs[xi], pi) and measurement type mi: phis[oi] = A - K C
+    and noises[oi] = W + K R K' (b = 0, no measurement: A and W). False if singular."""
+    n = a.shape[0]
+    if b == 0:
+        for i in range(n):
+            for j in range(n):
+                phis[oi, i, j] = a[i, j]
+                noises[oi, i, j] = w[i, j]
+        return True
+    if not _gain_solve(xs, xi, pi, a, cs, rs, b, mi, gb, sml, ktl):
+        return False
+    kt = ktl[mi]
+    for i in range(n):
+        for j in range(n):
+            acc = a[i, j]
+            for t in range(b):
+                acc -= kt[t, i] * cs[mi, t, j]
+            phis[oi, i, j] = acc
+    for s_ in range(b):  # R K' into gb[0]
+        for j in range(n):
+            acc = 0.0
+            for t in range(b):
+                acc += rs[mi, s_, t] * kt[t, j]
+            gb[0, s_, j] = acc
+    for i in range(n):
+        for j in range(n):
+            acc = w[i, j]
+            for s_ in range(b):
+                acc += kt[s_, i] * gb[0, s_, j]
+            noises[oi, i, j] = acc
+    return True
+
+
+@njit(**_INNER)
+def _h(xs, xi, pi, a, w, cs, rs, b, mi, gb, sml, ktl, out, oi):
+    """out[oi] = h(X, pi) for X = xs[xi]: A X A' + pi W - A X C' (C X C' + pi R)^-1 C X A'
+    (perspective of eq. 21), symmetrised; False if the innovation covariance is singular.
+    gb[2] is a buffer."""
+    n = a.shape[0]
+    for i in range(n):
+        for j in range(n):
+            acc = 0.0
+            for k in range(n):
+                acc += a[i, k] * xs[xi, k, j]
+            gb[2, i, j] = acc
+    for i in range(n):
+        for j in range(n):
+            acc = pi * w[i, j]
+            for k in range(n):
+                acc += gb[2, i, k] * a[j, k]
+            out[oi, i, j] = acc
+    if b > 0:
+        if not _gain_solve(xs, xi, pi, a, cs, rs, b, mi, gb, sml, ktl):
+            return False
+        kt = ktl[mi]
+        for u in range(n):
+            for v in range(n):
+                acc = 0.0
+                for t in range(b):
+                    acc += kt[t, u] * gb[1, t, v]
+                out[oi, u, v] -= acc
+    for u in range(n):
+        for v in range(u):
+            val = 0.5 * (out[oi, u, v] + out[oi, v, u])
+            out[oi, u, v] = val
+            out[oi, v, u] = val
+    return True
+
+
+@njit(**_INNER)
+def _apply(y, new, pis, coef, a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, ads, sds, gb,
+           sml, ktl, hs, done, mb):
+    """new = F(y): one value iteration of eq. (22) as a sum of terms, y and new (u, n, n).
+    hs (u * types + 1, n, n) caches h per (source, measurement), its last slot a buffer;
+    done (u * types,) flags. False if an innovation covariance is singular."""
+    _zero3(new)
+    n = y.shape[1]
     nt = bs.shape[0]
-    done = np.zeros((nu, nt), dtype=np.bool_)
-    hs = np.empty((nu, nt, n, n))
+    hb = hs.shape[0] - 1
+    for e in range(done.shape[0]):
+        done[e] = False
     for t in range(tgt.shape[0]):
         j = tgt[t]
         mi = meas[j]
@@ -113,24 +214,22 @@ def _apply(y, pis, coef, a, w, cl, rl, bs, meas, tgt, srcs, nsrc, dix, ads, sds)
             if cf == 0.0:
                 continue
             u = srcs[t, 0]
-            if not done[u, mi]:
-                hs[u, mi] = _h(y[u], pis[u], a, w, cl[mi], rl[mi], bs[mi])
-                done[u, mi] = True
-            _axpy(new[j], cf, hs[u, mi])
-            continue
-        x, pit = _term_input(t, y, pis, coef, srcs, nsrc, dix, ads, sds)
-        _axpy(new[j], 1.0, _h(x, pit, a, w, cl[mi], rl[mi], bs[mi]))
-    return new
-
-
-@njit(**_INNER)
-def _h(x, pi, a, w, c, r, b):
-    """h(X, pi) = A X A' + pi W - A X C' (C X C' + pi R)^-1 C X A' (perspective of eq. 21)."""
-    h = _sandwich(a, x) + pi * w
-    if b > 0:
-        k, ok = _gain(x, pi, a, c, r)
-        h -= _mm(k, _mm_t(_mm(c, x), a))
-    return 0.5 * (h + h.T)
+            oi = u * nt + mi
+            if not done[oi]:
+                if not _h(y, u, pis[u], a, w, cs, rs, bs[mi], mi, gb, sml, ktl, hs, oi):
+                    return False
+                done[oi] = True
+        else:
+            cf = 1.0
+            oi = hb
+            pit = _term_weight(t, pis, coef, srcs, nsrc)
+            _term_input(t, y, pit, coef, srcs, nsrc, dix, ads, sds, mb)
+            if not _h(mb, 0, pit, a, w, cs, rs, bs[mi], mi, gb, sml, ktl, hs, oi):
+                return False
+        for u_ in range(n):
+            for v in range(n):
+                new[j, u_, v] += cf * hs[oi, u_, v]
+    return True
 
 
 @njit(**_INNER)
@@ -156,159 +255,168 @@ def _trace(y, pis, ent, grams, stot):
 
 
 @njit(**_INNER)
-def _vech_op(phi, iu0, iu1):
-    """The matrix (s, s) of Y -> Phi Y Phi' acting on vech(Y)."""
+def _certified(z, pis, margin, lam_w, l):
+    """Every recurrent Y_u > margin * pi_u * lambda_min(W) (see kernel._certified)."""
+    for u in range(z.shape[0]):
+        if pis[u] > 0.0 and not _posdef_above(z[u], margin * pis[u] * lam_w, l):
+            return False
+    return True
+
+
+@njit(**_INNER)
+def _vech_op(phis, oi, ops, iu0, iu1):
+    """ops[oi] = the matrix (s, s) of Y -> Phi Y Phi' on vech(Y), Phi = phis[oi]."""
     s = iu0.shape[0]
-    out = np.empty((s, s))
     for a_ in range(s):
         i, k = iu0[a_], iu1[a_]
         for b_ in range(s):
             j, l = iu0[b_], iu1[b_]
-            val = phi[i, j] * phi[k, l]
+            val = phis[oi, i, j] * phis[oi, k, l]
             if j != l:
-                val += phi[i, l] * phi[k, j]
-            out[a_, b_] = val
-    return out
+                val += phis[oi, i, l] * phis[oi, k, j]
+            ops[oi, a_, b_] = val
 
 
 @njit(**_INNER)
-def _sub_block(t, row0, col0, op, wt):
-    """t[row0:, col0:] -= wt * op, in place."""
-    s = op.shape[0]
+def _sub_block(lhs, row0, col0, ops, oi, wt):
+    """lhs[row0:, col0:] -= wt * ops[oi], in place."""
+    s = ops.shape[1]
     for a_ in range(s):
         for b_ in range(s):
-            t[row0 + a_, col0 + b_] -= wt * op[a_, b_]
+            lhs[row0 + a_, col0 + b_] -= wt * ops[oi, a_, b_]
 
 
 @njit(**_INNER)
-def _axpy(out, wt, x):
-    """out += wt * x, in place."""
-    n, m = x.shape
-    for i in range(n):
-        for j in range(m):
-            out[i, j] += wt * x[i, j]
+def _add_const(const, j, wt, noises, oi):
+    """const[j] += wt * noises[oi]."""
+    n = const.shape[1]
+    for u in range(n):
+        for v in range(n):
+            const[j, u, v] += wt * noises[oi, u, v]
 
 
 @njit(**_INNER)
-def _direct(t, dix, nsrc):
-    """A term whose input is one unknown: X = coef Y_u (d = 0). By homogeneity of the
-    perspective map its gain, closed loop and h depend on (u, target measurement) only."""
-    return dix[t] == 0 and nsrc[t] == 1
-
-
-@njit(**_INNER)
-def _evaluate(y, pis, coef, a, w, cl, rl, bs, meas, tgt, srcs, nsrc, dix, grp, ads, sds,
-              iu0, iu1, check, margin, lam_w):
-    """Policy evaluation at the gains optimal for Y: eq. (22) is then linear. (Z, ok)."""
+def _evaluate(y, out, pis, coef, a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, grp, ads, sds,
+              iu0, iu1, gb, sml, ktl, ev, flags, mb):
+    """Policy evaluation at the gains optimal for y: eq. (22) is then linear in vech(Y_u);
+    solved into out (u, n, n). False if singular or not finite (certify with
+    :func:`_certified`). ev = (lhs, rhs, const, phis, noises, ops): the linear system and
+    per (source or folded wait mode, type) the closed loop, its noise and its vech
+    operator (folded wait modes after the u * types sources); ops[-1] holds the open
+    loop's operator (set by :func:`solve_points`). flags: done per slot."""
+    lhs, rhs, const, phis, noises, ops = ev
     nu, n = y.shape[0], y.shape[1]
-    s = iu0.shape[0]
-    lhs = np.zeros((nu * s, nu * s))
-    const = np.zeros((nu, n, n))
     nt = bs.shape[0]
-    done = np.zeros((nu, nt), dtype=np.bool_)
-    ops = np.empty((nu, nt, s, s))
-    noises = np.empty((nu, nt, n, n))
-    ng = np.max(grp) + 1 if grp.shape[0] > 0 else 0
-    gdone = np.zeros((max(ng, 1), nt), dtype=np.bool_)
-    gops = np.empty((max(ng, 1), nt, s, s))
-    gnoise = np.empty((max(ng, 1), nt, n, n))
+    s = iu0.shape[0]
+    a_slot = ops.shape[0] - 1
+    _zero2(lhs)
+    _zero3(const)
+    for e in range(flags.shape[0]):
+        flags[e] = False
     for t in range(tgt.shape[0]):
         j = tgt[t]
         mi = meas[j]
+        b = bs[mi]
         if _direct(t, dix, nsrc):
             cf = coef[t, 0]
             if cf == 0.0:
                 continue
             u = srcs[t, 0]
-            if not done[u, mi]:
-                phi = a
-                noise = w.copy()
-                if bs[mi] > 0:
-                    k, ok = _gain(y[u], pis[u], a, cl[mi], rl[mi])
-                    if not ok:
-                        return const, False
-                    phi = a - _mm(k, cl[mi])
-                    noise += _mm_t(_mm(k, rl[mi]), k)
-                ops[u, mi] = _vech_op(phi, iu0, iu1)
-                noises[u, mi] = noise
-                done[u, mi] = True
-            _sub_block(lhs, j * s, u * s, ops[u, mi], cf)
-            _axpy(const[j], cf * pis[u], noises[u, mi])
+            oi = u * nt + mi
+            if not flags[oi]:
+                if not _linearise(y, u, pis[u], a, w, cs, rs, b, mi, gb, sml, ktl, phis,
+                                  noises, oi):
+                    return False
+                if b > 0:
+                    _vech_op(phis, oi, ops, iu0, iu1)
+                flags[oi] = True
+            _sub_block(lhs, j * s, u * s, ops, oi if b > 0 else a_slot, cf)
+            _add_const(const, j, cf * pis[u], noises, oi)
             continue
-        x, pit = _term_input(t, y, pis, coef, srcs, nsrc, dix, ads, sds)
+        pit = _term_weight(t, pis, coef, srcs, nsrc)
         if pit == 0.0:
             continue  # a transient input: X = 0 exactly
-        g = grp[t]
-        if not gdone[g, mi]:  # terms from one folded wait mode share the gain
-            phi = a
-            noise = w.copy()
-            if bs[mi] > 0:
-                k, ok = _gain(x, pit, a, cl[mi], rl[mi])
-                if not ok:
-                    return const, False
-                phi = a - _mm(k, cl[mi])
-                noise += _mm_t(_mm(k, rl[mi]), k)
+        oi = (nu + grp[t]) * nt + mi
+        if not flags[oi]:  # terms from one folded wait mode share the gain
+            _term_input(t, y, pit, coef, srcs, nsrc, dix, ads, sds, mb)
+            if not _linearise(mb, 0, pit, a, w, cs, rs, b, mi, gb, sml, ktl, phis, noises, oi):
+                return False
             d = dix[t]
-            noise += _sandwich(phi, sds[d])
-            gops[g, mi] = _vech_op(_mm(phi, ads[d]), iu0, iu1)
-            gnoise[g, mi] = noise
-            gdone[g, mi] = True
+            # noise += Phi S_d Phi'; the operator acts through Phi A^d
+            for u in range(n):
+                for v in range(n):
+                    acc = 0.0
+                    acc2 = 0.0
+                    for k in range(n):
+                        acc += phis[oi, u, k] * sds[d, k, v]
+                        acc2 += phis[oi, u, k] * ads[d, k, v]
+                    mb[1, u, v] = acc
+                    mb[2, u, v] = acc2
+            for u in range(n):
+                for v in range(n):
+                    acc = 0.0
+                    for k in range(n):
+                        acc += mb[1, u, k] * phis[oi, v, k]
+                    noises[oi, u, v] += acc
+            for u in range(n):
+                for v in range(n):
+                    phis[oi, u, v] = mb[2, u, v]
+            _vech_op(phis, oi, ops, iu0, iu1)
+            flags[oi] = True
         for kk in range(nsrc[t]):
             cf = coef[t, kk]
             if cf != 0.0:
-                _sub_block(lhs, j * s, srcs[t, kk] * s, gops[g, mi], cf)
-        _axpy(const[j], pit, gnoise[g, mi])
-    rhs = np.zeros((nu * s, 1))
+                _sub_block(lhs, j * s, srcs[t, kk] * s, ops, oi, cf)
+        _add_const(const, j, pit, noises, oi)
     for j in range(nu):
-        if pis[j] == 0.0:  # transient mode: Y_j = 0 exactly
-            lhs[j * s:(j + 1) * s, :] = 0.0
-            continue
         for e in range(s):
-            rhs[j * s + e, 0] = const[j, iu0[e], iu1[e]]
+            if pis[j] == 0.0:  # transient mode: Y_j = 0 exactly
+                rhs[j * s + e, 0] = 0.0
+                for f in range(nu * s):
+                    lhs[j * s + e, f] = 0.0
+            else:
+                rhs[j * s + e, 0] = const[j, iu0[e], iu1[e]]
     for e in range(nu * s):
         lhs[e, e] += 1.0
-    out = np.zeros((nu, n, n))
     if not _lu_solve(lhs, rhs):
-        return out, False
+        return False
     for j in range(nu):
         for e in range(s):
             val = rhs[j * s + e, 0]
             if not math.isfinite(val):
-                return out, False
+                return False
             out[j, iu0[e], iu1[e]] = val
             out[j, iu1[e], iu0[e]] = val
-    if check:
-        for j in range(nu):
-            if pis[j] > 0.0 and not _posdef_above(out[j], margin * pis[j] * lam_w, np.empty((n, n))):
-                return out, False
-    return out, True
+    return True
 
 
 @njit(**_INNER)
-def _newton(z, pis, coef, ent, a, w, cl, rl, bs, meas, tgt, srcs, nsrc, dix, grp, ads, sds,
-            grams, stot, iu0, iu1, margin, lam_w, tol):
-    """Policy iteration from a certified Z; (J, Z, converged). Stopping rule as in
-    :func:`securetrack_cli.kernel._newton` (two consistent quadratic steps)."""
+def _newton(z, znew, pis, coef, ent, a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, grp, ads,
+            sds, grams, stot, iu0, iu1, margin, lam_w, tol, gb, sml, ktl, ev, flags, mb):
+    """Policy iteration from a certified z (overwritten, the solution on success);
+    (J, converged). Stopping rule as in :func:`securetrack_cli.kernel._newton` (two
+    consistent quadratic steps)."""
     j = _trace(z, pis, ent, grams, stot)
     r_prev = np.inf
     for _ in range(_MAX_NEWTON):
-        znew, ok = _evaluate(z, pis, coef, a, w, cl, rl, bs, meas, tgt, srcs, nsrc, dix,
-                             grp, ads, sds, iu0, iu1, False, margin, lam_w)
+        ok = _evaluate(z, znew, pis, coef, a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, grp,
+                       ads, sds, iu0, iu1, gb, sml, ktl, ev, flags, mb)
+        if not ok:
+            return np.nan, False
         jnew = _trace(znew, pis, ent, grams, stot)
-        if not ok or not math.isfinite(jnew) or jnew > j * (1 + 1e-8):
-            return np.nan, z, False
+        if not math.isfinite(jnew) or jnew > j * (1 + 1e-8):
+            return np.nan, False
         r = abs(j - jnew) / abs(jnew)
         done = r <= tol
         if not done and r_prev <= 1e-2 and r <= 100.0 * r_prev * r_prev:
             done = 100.0 * r * r <= 0.1 * tol
+        _copy3(z, znew)
         if done:
-            for m in range(z.shape[0]):
-                if pis[m] > 0.0 and not _posdef_above(znew[m], margin * pis[m] * lam_w,
-                                                     np.empty((z.shape[1], z.shape[1]))):
-                    return np.nan, z, False
-            return jnew, znew, True
-        z, j, r_prev = znew, jnew, r
-    return np.nan, z, False
+            if not _certified(z, pis, margin, lam_w, mb[3]):
+                return np.nan, False
+            return jnew, True
+        j, r_prev = jnew, r
+    return np.nan, False
 
 
 @njit(**_INNER)
@@ -340,14 +448,33 @@ def solve_points(a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, grp, ads, sds, gr
     extrapolated start that does not certify falls back to the last solution.
     """
     nu, n = meas.shape[0], a.shape[0]
+    nt = bs.shape[0]
+    s = iu0.shape[0]
     npts = coef_all.shape[0]
-    cl = [np.ascontiguousarray(cs[i, :bs[i], :]) for i in range(bs.shape[0])]
-    rl = [np.ascontiguousarray(rs[i, :bs[i], :bs[i]]) for i in range(bs.shape[0])]
+    bmax = cs.shape[1]
+    sml = [np.zeros((bs[i], bs[i])) for i in range(nt)]  # C X C' + pi R per type
+    ktl = [np.zeros((bs[i], n)) for i in range(nt)]  # K' per type
+    gb = np.zeros((3, max(bmax, n), n))
+    ng = 0
+    for t in range(grp.shape[0]):
+        ng = max(ng, grp[t] + 1)
+    slots = (nu + ng) * nt  # per (source, type), then per (folded wait mode, type)
+    ev = (np.zeros((nu * s, nu * s)), np.zeros((nu * s, 1)), np.zeros((nu, n, n)),
+          np.zeros((slots, n, n)), np.zeros((slots, n, n)), np.zeros((slots + 1, s, s)))
+    mb = np.zeros((4, n, n))
+    for i in range(n):
+        for k in range(n):
+            mb[0, i, k] = a[i, k]
+    _vech_op(mb, 0, ev[5], iu0, iu1)  # the open loop's operator, into the last slot
+    for i in range(s):
+        for k in range(s):
+            ev[5][slots, i, k] = ev[5][0, i, k]
+    flags = np.zeros(slots, dtype=np.bool_)
+    hs = np.zeros((nu * nt + 1, n, n))
+    vi = np.zeros((8, nu, n, n))
+    warm, h2, h3, start, z, znew, y, ynew = vi[0], vi[1], vi[2], vi[3], vi[4], vi[5], vi[6], vi[7]
     out = np.empty(npts)
-    warm = np.zeros((nu, n, n))
     have_warm = False
-    h2 = np.zeros((nu, n, n))
-    h3 = np.zeros((nu, n, n))
     n_hist = 0  # converged solutions in a row: warm (latest), h2, h3
     for idx in range(npts):
         if not valid[idx]:
@@ -361,8 +488,10 @@ def solve_points(a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, grp, ads, sds, gr
             if pis[u] > 0.0 and bs[meas[u]] > 0:
                 measures = True
         if not measures:  # eq. (22) is linear: one evaluation decides it
-            z, ok = _evaluate(np.zeros((nu, n, n)), pis, coef, a, w, cl, rl, bs, meas, tgt,
-                              srcs, nsrc, dix, grp, ads, sds, iu0, iu1, True, margin, lam_w)
+            _zero3(y)
+            ok = _evaluate(y, z, pis, coef, a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, grp,
+                           ads, sds, iu0, iu1, gb, sml, ktl, ev, flags, mb) \
+                and _certified(z, pis, margin, lam_w, mb[3])
             jz = _trace(z, pis, ent, grams, stot) if ok else np.inf
             # A not stable and no measurement: the Stein system is singular, and a solve
             # can still return a huge "certified" matrix (e.g. 4.6e73): that is divergence
@@ -377,42 +506,54 @@ def solve_points(a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, grp, ads, sds, gr
                 order = 2 if (n_hist >= 3 and _equal_steps(pos, idx, 2)) else 1
             ok = False
             if order > 0:
-                start = 2.0 * warm - h2 if order == 1 else 3.0 * warm - 3.0 * h2 + h3
-                z, ok = _evaluate(start, pis, coef, a, w, cl, rl, bs, meas, tgt, srcs, nsrc,
-                                  dix, grp, ads, sds, iu0, iu1, True, margin, lam_w)
+                c0, c1, c2 = (2.0, -1.0, 0.0) if order == 1 else (3.0, -3.0, 1.0)
+                for u in range(nu):
+                    for i in range(n):
+                        for k in range(n):
+                            start[u, i, k] = c0 * warm[u, i, k] + c1 * h2[u, i, k] \
+                                + c2 * h3[u, i, k]
+                ok = _evaluate(start, z, pis, coef, a, w, cs, rs, bs, meas, tgt, srcs, nsrc,
+                               dix, grp, ads, sds, iu0, iu1, gb, sml, ktl, ev, flags, mb) \
+                    and _certified(z, pis, margin, lam_w, mb[3])
             if not ok:
-                z, ok = _evaluate(warm, pis, coef, a, w, cl, rl, bs, meas, tgt, srcs, nsrc,
-                                  dix, grp, ads, sds, iu0, iu1, True, margin, lam_w)
+                ok = _evaluate(warm, z, pis, coef, a, w, cs, rs, bs, meas, tgt, srcs, nsrc,
+                               dix, grp, ads, sds, iu0, iu1, gb, sml, ktl, ev, flags, mb) \
+                    and _certified(z, pis, margin, lam_w, mb[3])
             if ok:
-                jn, zn, conv = _newton(z, pis, coef, ent, a, w, cl, rl, bs, meas, tgt, srcs,
-                                       nsrc, dix, grp, ads, sds, grams, stot, iu0, iu1, margin,
-                                       lam_w, tol)
+                jn, conv = _newton(z, znew, pis, coef, ent, a, w, cs, rs, bs, meas, tgt, srcs,
+                                   nsrc, dix, grp, ads, sds, grams, stot, iu0, iu1, margin,
+                                   lam_w, tol, gb, sml, ktl, ev, flags, mb)
                 if conv:
                     result = jn
-                    h3, h2, warm = h2, warm, zn
+                    _copy3(h3, h2)
+                    _copy3(h2, warm)
+                    _copy3(warm, z)
                     n_hist += 1
         if math.isnan(result):
             have_warm = False
             n_hist = 0
-            y = np.zeros((nu, n, n))
+            _zero3(y)
             j_prev = 0.0
             inc_prev = np.nan
             next_try = 1
             result = np.inf
             for k in range(1, max_iter + 1):
-                y = _apply(y, pis, coef, a, w, cl, rl, bs, meas, tgt, srcs, nsrc, dix, ads,
-                           sds)
+                if not _apply(y, ynew, pis, coef, a, w, cs, rs, bs, meas, tgt, srcs, nsrc,
+                              dix, ads, sds, gb, sml, ktl, hs, flags, mb):
+                    break
+                _copy3(y, ynew)
                 if k == next_try:
                     next_try = max(next_try + 1, int(next_try * 1.5))
-                    z, ok = _evaluate(y, pis, coef, a, w, cl, rl, bs, meas, tgt, srcs, nsrc,
-                                      dix, grp, ads, sds, iu0, iu1, True, margin, lam_w)
+                    ok = _evaluate(y, z, pis, coef, a, w, cs, rs, bs, meas, tgt, srcs, nsrc,
+                                   dix, grp, ads, sds, iu0, iu1, gb, sml, ktl, ev, flags, mb) \
+                        and _certified(z, pis, margin, lam_w, mb[3])
                     if ok:
-                        jn, zn, conv = _newton(z, pis, coef, ent, a, w, cl, rl, bs, meas,
-                                               tgt, srcs, nsrc, dix, grp, ads, sds, grams,
-                                               stot, iu0, iu1, margin, lam_w, tol)
+                        jn, conv = _newton(z, znew, pis, coef, ent, a, w, cs, rs, bs, meas,
+                                           tgt, srcs, nsrc, dix, grp, ads, sds, grams, stot,
+                                           iu0, iu1, margin, lam_w, tol, gb, sml, ktl, ev, flags, mb)
                         if conv:
                             result = jn
-                            warm = zn
+                            _copy3(warm, z)
                             have_warm = True
                             n_hist = 1
                             break
