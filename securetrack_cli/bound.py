@@ -281,7 +281,7 @@ def j_est_policies(system: System | EstimationProblem, policies: np.ndarray, *, 
     shape (...); +inf where the bound diverges, NaN where the chain has no unique
     stationary distribution. For N = 2, policy [[1-p, p], [q, 1-q]] is eq. (5)'s (p, q).
     """
-    from .mjls import solve_block
+    from .mjls import chain_state, solve_block
 
     policies = np.asarray(policies, dtype=float)
     if isinstance(system, EstimationProblem):
@@ -298,10 +298,11 @@ def j_est_policies(system: System | EstimationProblem, policies: np.ndarray, *, 
                             max_iter).reshape(shape)
     total = np.zeros(flat.shape[0])
     if flat.shape[0]:
+        state = chain_state(system, int(wait), float(alpha), flat)  # shared by the blocks
         for blk in _system_blocks(system):
             limit = DIVERGENCE_RATIO * max(float(np.trace(blk.system.w)), 1e-300)
             total += blk.multiplicity * solve_block(blk.system, int(wait), float(alpha), flat,
-                                                    tol, max_iter, limit, CERT_MARGIN)
+                                                    tol, max_iter, limit, CERT_MARGIN, state)
     return total.reshape(shape)
 
 

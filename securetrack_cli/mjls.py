@@ -235,15 +235,29 @@ def _wait_constants(a: np.ndarray, w: np.ndarray, d_values, chains):
     return ads, sds, grams, stot
 
 
+def chain_state(system: System, wait: int, alpha: float, policies: np.ndarray) -> tuple:
+    """(modes, P (K, m, m), unique (K,), pi (K, m)) of the chain at policies (K, N, N).
+
+    The same for every block of a system (a block's sensors keep their jam, always-on and
+    wait flags, which alone shape the chain), so it is computed once per call of
+    :func:`securetrack_cli.bound.j_est_policies`, not once per block."""
+    modes = chain.chain_modes(system, wait)
+    P = chain.general_transition_matrix(system, policies, alpha, wait, modes)
+    unique = chain.unique_stationary(policies)
+    return modes, P, unique, chain.stationary_from_matrix(P, unique)
+
+
 def solve_block(system: System, wait: int, alpha: float, policies: np.ndarray, tol: float,
-                max_iter: int, limit: float, margin: float) -> np.ndarray:
-    """J of one block at policies (K, N, N), shape (K,); +inf divergent, NaN not unique."""
+                max_iter: int, limit: float, margin: float, state: tuple | None = None
+                ) -> np.ndarray:
+    """J of one block at policies (K, N, N), shape (K,); +inf divergent, NaN not unique.
+    ``state``: :func:`chain_state` of the whole system at these policies, if known."""
     from . import kernel_mjls
 
     f = fold(system, wait)
-    P = chain.general_transition_matrix(system, policies, alpha, wait, f.modes)
-    unique = chain.unique_stationary(policies)
-    pi = chain.stationary_from_matrix(P, unique)
+    if state is None or state[0] != f.modes:
+        state = chain_state(system, wait, alpha, policies)
+    _, P, unique, pi = state
     coef, pis, ent = folded_weights(f, P, np.nan_to_num(pi))
     n = system.n_states
     bmax = max([1] + [c.shape[0] for c, _ in f.types])
