@@ -262,6 +262,12 @@ def _paper_problem(system: System) -> EstimationProblem | None:
     return _PAPER[system]
 
 
+def uses_paper_kernel(system: System) -> bool:
+    """Whether the bound of ``system`` is solved by the paper's specialised kernel (its
+    structure is the paper's) rather than the general one."""
+    return _paper_problem(system) is not None
+
+
 def _system_blocks(system: System) -> list:
     if system not in _BLOCKS:
         from .mjls import decouple

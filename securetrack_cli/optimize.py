@@ -706,13 +706,13 @@ def _base_key(scenario, start: str) -> dict:
             "n_sensors": n_sensors(scenario), "start": start,
             "tol": repr(min(float(scenario.tol), REFINE_TOL)),
             "max_iter": int(scenario.max_iter), "optimizer": OPTIMIZER_VERSION,
-            "solver": _solver_version()}
+            "solver": _solver_version(scenario)}
 
 
-def _solver_version() -> str:
-    from .sweep import SOLVER_VERSION
+def _solver_version(scenario) -> str:
+    from .sweep import solver_version
 
-    return SOLVER_VERSION
+    return solver_version(scenario)
 
 
 def slice_key(scenario, wait: int, alpha: float, start: str) -> str:

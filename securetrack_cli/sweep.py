@@ -30,6 +30,21 @@ from .store import SliceCache, SweepData
 MAX_WORKER_DEATHS = 3
 #: Bumped whenever the solver could give different numbers for the same inputs.
 SOLVER_VERSION = "2"
+#: The same for the general-scenario kernel (:mod:`securetrack_cli.kernel_mjls`), recorded in
+#: the keys of the scenarios it solves only: "3" moved its numbers at the 1e-15 level.
+GENERAL_SOLVER_VERSION = "3"
+
+
+def solver_version(scenario: Scenario) -> str:
+    """The solver version in a scenario's cache keys: the paper kernel's for the paper's
+    structure (unchanged keys), plus the general kernel's for every other scenario."""
+    from .bound import uses_paper_kernel
+
+    # (a config without the new keys is the paper's structure: no system built, no scipy
+    # imported, for a cached re-run)
+    if not scenario.is_general or uses_paper_kernel(scenario.system()):
+        return SOLVER_VERSION
+    return f"{SOLVER_VERSION}+general{GENERAL_SOLVER_VERSION}"
 
 
 @dataclass(frozen=True)
@@ -64,7 +79,7 @@ def _slice_keys(scenario: Scenario, slices: list[tuple[int, float]]) -> list[str
         "q": [repr(float(v)) for v in scenario.q],
         "tol": repr(float(scenario.tol)),
         "max_iter": int(scenario.max_iter),
-        "solver": SOLVER_VERSION,
+        "solver": solver_version(scenario),
     }
     keys = []
     for wait, alpha in slices:

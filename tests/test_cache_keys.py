@@ -109,3 +109,27 @@ def test_through_the_cli_a_renamed_config_hits_and_one_noise_entry_misses(capsys
     assert rc == 0 and "all from cache" in out, err
     rc, out, err = run(capsys, "sweep", noisier, *cache)
     assert rc == 0 and "4 computed, 0 from cache" in out, err
+
+
+def _key_with_solver(scenario, wait: int, alpha: float, solver: str) -> str:
+    """slice_key's payload rebuilt here, with a given solver version."""
+    import hashlib
+    import json
+
+    payload = {"physics": scenario.physics_sha256(),
+               "p": [repr(float(v)) for v in scenario.p],
+               "q": [repr(float(v)) for v in scenario.q],
+               "tol": repr(float(scenario.tol)), "max_iter": int(scenario.max_iter),
+               "solver": solver, "wait": int(wait), "alpha": repr(float(alpha))}
+    return hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()
+
+
+def test_a_general_kernel_change_misses_only_the_general_scenarios_cache():
+    """The general kernel's numbers moved (at 1e-15): its scenarios' keys carry its own
+    version, while the paper's scenario keeps the key it had (solver "2"), so Fig. 2's
+    cache stays valid."""
+    paper = loads_config(BASE)
+    assert slice_key(paper, 1, 0.5) == _key_with_solver(paper, 1, 0.5, "2")
+    bursty = loads_config(BASE + "attack: {model: bursty, correlation: 0.5}\n")
+    assert slice_key(bursty, 1, 0.5) != _key_with_solver(bursty, 1, 0.5, "2")
+    assert slice_key(bursty, 1, 0.5) == _key_with_solver(bursty, 1, 0.5, "2+general3")
