@@ -133,10 +133,12 @@ def main() -> None:
         print(f"  real sweep --jobs 2 --no-cache: {time.perf_counter() - t:.1f} s wall")
 
 
-def bursty_vs_paper(prob, g, combos) -> None:
+def bursty_vs_paper(prob, g, combos, repeats: int = 3) -> None:
     """Issue 11's floor: a bursty general scenario (the paper's physics, a jammer of memory
     c = 0.5, solved by the general kernel) against the paper's scenario on the same slices,
-    in this run; CPU time per point and the ratio."""
+    in this run; CPU time per point and the ratio. Each slice is timed ``repeats`` times,
+    paper and bursty alternating, and the fastest of each kept (on a shared machine the
+    slowest runs measure the neighbours)."""
     from securetrack_cli import mjls
     from securetrack_cli.scenario import Attack, System
 
@@ -148,16 +150,17 @@ def bursty_vs_paper(prob, g, combos) -> None:
           f"(load/compile {time.perf_counter() - t:.2f} s)]")
     ratios = []
     for d, a in combos:
-        cpu = []
-        for system in (prob, bursty):
-            c = time.process_time()
-            j_est_grid(system, d, a, g, g)
-            cpu.append(time.process_time() - c)
+        cpu = [np.inf, np.inf]
+        for _ in range(repeats):
+            for k, system in enumerate((prob, bursty)):
+                c = time.process_time()
+                j_est_grid(system, d, a, g, g)
+                cpu[k] = min(cpu[k], time.process_time() - c)
         ratios.append(cpu[1] / cpu[0])
         print(f"  slice D={d} alpha={a:.2f}: paper {1e6 * cpu[0] / g.size ** 2:.1f} us/point, "
               f"bursty {1e6 * cpu[1] / g.size ** 2:.1f} us/point CPU -> {ratios[-1]:.2f}x")
     print(f"  bursty / paper per point: {np.mean(ratios):.2f}x (mean over {len(ratios)} "
-          "slices; issue 11's floor: at most 3x)")
+          f"slices, fastest of {repeats} runs each; issue 11's floor: at most 3x)")
 
 
 if __name__ == "__main__":
