@@ -45,16 +45,19 @@ _MAX_NEWTON = 60
 _JIT = dict(cache=True)
 #: helpers called only from compiled code: no CPython wrapper to compile (compile time).
 _INNER = dict(cache=True, no_cpython_wrapper=True)
+#: the tiniest helpers, called per term: inlined by numba (no call, and the reference
+#: counting of their array arguments pruned with it).
+_INLINE = dict(_INNER, inline="always")
 
 
-@njit(**_INNER)
+@njit(**_INLINE)
 def _direct(t, dix, nsrc):
     """A term whose input is one unknown: X = coef Y_u (d = 0). By homogeneity of the
     perspective map its gain, closed loop and h depend on (u, target measurement) only."""
     return dix[t] == 0 and nsrc[t] == 1
 
 
-@njit(**_INNER)
+@njit(**_INLINE)
 def _term_weight(t, pis, coef, srcs, nsrc):
     """pi_t of the module docstring."""
     pit = 0.0
@@ -277,7 +280,7 @@ def _vech_op(phis, oi, ops, iu0, iu1):
             ops[oi, a_, b_] = val
 
 
-@njit(**_INNER)
+@njit(**_INLINE)
 def _sub_block(lhs, row0, col0, ops, oi, wt):
     """lhs[row0:, col0:] -= wt * ops[oi], in place."""
     s = ops.shape[1]
@@ -286,7 +289,7 @@ def _sub_block(lhs, row0, col0, ops, oi, wt):
             lhs[row0 + a_, col0 + b_] -= wt * ops[oi, a_, b_]
 
 
-@njit(**_INNER)
+@njit(**_INLINE)
 def _add_const(const, j, wt, noises, oi):
     """const[j] += wt * noises[oi]."""
     n = const.shape[1]
@@ -296,21 +299,130 @@ def _add_const(const, j, wt, noises, oi):
 
 
 @njit(**_INNER)
+def _solve_reduced(lhs, const, pis, zt, aop, iu0, iu1, out):
+    """Solve the evaluation's linear system (lhs without its identity, constants const)
+    with the unknowns that measure nothing eliminated first; the solution into out.
+
+    Such a mode z has no gain: its rows read y_z = sum_u c_uz Aop y_u + r_z (c_uz the
+    coefficients of its direct terms, cmat). With L_ZZ = I - [c_z'z Aop] and, cached while
+    C_ZZ is unchanged (along a grid line it often is), Inv = L_ZZ^-1 and
+    IA = Inv (I (x) Aop): y_Z = Inv r_Z + sum_k sum_z c_kz IA[:, z] y_k, and the kept
+    unknowns solve their Schur complement L_KK + sum_z c_kz (L_KZ IA)[:, z]: an LU of
+    (nk s)^2 instead of (nu s)^2 unknowns. False if singular or not finite."""
+    kidx, zidx, cmat, red, rred, lzz, izz, ccache, cvalid, uu, vz, ck, _ = zt
+    nk, nz = kidx.shape[0], zidx.shape[0]
+    s = iu0.shape[0]
+    nzs = nz * s
+    same = cvalid[0] == 1.0
+    for a_ in range(nz):  # row a_ of C_ZZ: the coefficients of y_{z_b} in y_{z_a}
+        for b_ in range(nz):
+            c = cmat[zidx[b_], zidx[a_]] if pis[zidx[a_]] > 0.0 else 0.0
+            if c != ccache[a_, b_]:
+                same = False
+            ccache[a_, b_] = c
+    if not same:
+        for r in range(nzs):
+            for c in range(nzs):
+                lzz[r, c] = (1.0 if r == c else 0.0) \
+                    - ccache[r // s, c // s] * aop[r % s, c % s]
+                izz[r, c] = 1.0 if r == c else 0.0
+                izz[r, nzs + c] = aop[r % s, c % s] if r // s == c // s else 0.0
+        cvalid[0] = 0.0
+        if not _lu_solve(lzz, izz):
+            return False
+        cvalid[0] = 1.0
+    for i in range(nk):  # c_kz, zero into a transient z (y_z = 0 exactly)
+        for a_ in range(nz):
+            ck[i, a_] = cmat[kidx[i], zidx[a_]] if pis[zidx[a_]] > 0.0 else 0.0
+    for a_ in range(nz):  # vz = Inv r_Z
+        for e in range(s):
+            acc = 0.0
+            for b_ in range(nz):
+                if pis[zidx[b_]] > 0.0:
+                    for f in range(s):
+                        acc += izz[a_ * s + e, b_ * s + f] * const[zidx[b_], iu0[f], iu1[f]]
+            vz[a_ * s + e, 0] = acc
+    for i in range(nk):
+        k = kidx[i]
+        for e in range(s):
+            ri = i * s + e
+            row = k * s + e
+            for col in range(nk * s):
+                red[ri, col] = 0.0
+            if pis[k] == 0.0:  # transient mode: Y_k = 0 exactly
+                red[ri, ri] = 1.0
+                rred[ri, 0] = 0.0
+                continue
+            # U row = L_KZ row @ IA; rhs = r_k - L_KZ row @ vz
+            acc = const[k, iu0[e], iu1[e]]
+            for col in range(nzs):
+                uu[ri, col] = 0.0
+            for a_ in range(nz):
+                zc = zidx[a_] * s
+                for f in range(s):
+                    v = lhs[row, zc + f]
+                    if v != 0.0:
+                        acc -= v * vz[a_ * s + f, 0]
+                        for col in range(nzs):
+                            uu[ri, col] += v * izz[a_ * s + f, nzs + col]
+            rred[ri, 0] = acc
+            for j2 in range(nk):
+                kc = kidx[j2] * s
+                for f in range(s):
+                    red[ri, j2 * s + f] = lhs[row, kc + f]
+                for a_ in range(nz):
+                    c = ck[j2, a_]
+                    if c != 0.0:
+                        for f in range(s):
+                            red[ri, j2 * s + f] += c * uu[ri, a_ * s + f]
+            red[ri, ri] += 1.0
+    if not _lu_solve(red, rred):
+        return False
+    for i in range(nk):
+        for e in range(s):
+            val = rred[i * s + e, 0]
+            if not math.isfinite(val):
+                return False
+            out[kidx[i], iu0[e], iu1[e]] = val
+            out[kidx[i], iu1[e], iu0[e]] = val
+    for a_ in range(nz):  # y_z = vz + sum_k sum_b c_{k z_b} IA[z_a, z_b] y_k
+        for e in range(s):
+            acc = vz[a_ * s + e, 0]
+            r = a_ * s + e
+            for i in range(nk):
+                for b_ in range(nz):
+                    c = ck[i, b_]
+                    if c != 0.0:
+                        for f in range(s):
+                            acc += c * izz[r, nzs + b_ * s + f] * rred[i * s + f, 0]
+            if not math.isfinite(acc):
+                return False
+            out[zidx[a_], iu0[e], iu1[e]] = acc
+            out[zidx[a_], iu1[e], iu0[e]] = acc
+    return True
+
+
+@njit(**_INNER)
 def _evaluate(y, out, pis, coef, a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, grp, ads, sds,
-              iu0, iu1, gb, sml, ktl, ev, flags, mb):
+              iu0, iu1, gb, sml, ktl, ev, flags, mb, zt):
     """Policy evaluation at the gains optimal for y: eq. (22) is then linear in vech(Y_u);
     solved into out (u, n, n). False if singular or not finite (certify with
     :func:`_certified`). ev = (lhs, rhs, const, phis, noises, ops): the linear system and
     per (source or folded wait mode, type) the closed loop, its noise and its vech
     operator (folded wait modes after the u * types sources); ops[-1] holds the open
-    loop's operator (set by :func:`solve_points`). flags: done per slot."""
+    loop's operator (set by :func:`solve_points`). flags: done per slot. zt: the
+    unknowns that measure nothing, eliminated first (:func:`_solve_reduced`), if any."""
     lhs, rhs, const, phis, noises, ops = ev
     nu, n = y.shape[0], y.shape[1]
     nt = bs.shape[0]
     s = iu0.shape[0]
     a_slot = ops.shape[0] - 1
+    cmat = zt[2]
+    reduced = zt[1].shape[0] > 0
     _zero2(lhs)
     _zero3(const)
+    if reduced:
+        _zero2(cmat)
     for e in range(flags.shape[0]):
         flags[e] = False
     for t in range(tgt.shape[0]):
@@ -330,7 +442,10 @@ def _evaluate(y, out, pis, coef, a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, g
                 if b > 0:
                     _vech_op(phis, oi, ops, iu0, iu1)
                 flags[oi] = True
-            _sub_block(lhs, j * s, u * s, ops, oi if b > 0 else a_slot, cf)
+            if reduced and b == 0 and zt[12][j]:  # a row of an eliminated unknown
+                cmat[u, j] += cf
+            else:
+                _sub_block(lhs, j * s, u * s, ops, oi if b > 0 else a_slot, cf)
             _add_const(const, j, cf * pis[u], noises, oi)
             continue
         pit = _term_weight(t, pis, coef, srcs, nsrc)
@@ -368,6 +483,8 @@ def _evaluate(y, out, pis, coef, a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, g
             if cf != 0.0:
                 _sub_block(lhs, j * s, srcs[t, kk] * s, ops, oi, cf)
         _add_const(const, j, pit, noises, oi)
+    if reduced:
+        return _solve_reduced(lhs, const, pis, zt, ops[a_slot], iu0, iu1, out)
     for j in range(nu):
         for e in range(s):
             if pis[j] == 0.0:  # transient mode: Y_j = 0 exactly
@@ -392,7 +509,7 @@ def _evaluate(y, out, pis, coef, a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, g
 
 @njit(**_INNER)
 def _newton(z, znew, pis, coef, ent, a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, grp, ads,
-            sds, grams, stot, iu0, iu1, margin, lam_w, tol, gb, sml, ktl, ev, flags, mb):
+            sds, grams, stot, iu0, iu1, margin, lam_w, tol, gb, sml, ktl, ev, flags, mb, zt):
     """Policy iteration from a certified z (overwritten, the solution on success);
     (J, converged). Stopping rule as in :func:`securetrack_cli.kernel._newton` (two
     consistent quadratic steps)."""
@@ -400,7 +517,7 @@ def _newton(z, znew, pis, coef, ent, a, w, cs, rs, bs, meas, tgt, srcs, nsrc, di
     r_prev = np.inf
     for _ in range(_MAX_NEWTON):
         ok = _evaluate(z, znew, pis, coef, a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, grp,
-                       ads, sds, iu0, iu1, gb, sml, ktl, ev, flags, mb)
+                       ads, sds, iu0, iu1, gb, sml, ktl, ev, flags, mb, zt)
         if not ok:
             return np.nan, False
         jnew = _trace(znew, pis, ent, grams, stot)
@@ -437,13 +554,14 @@ def _equal_steps(pos, idx, back):
 @njit(**_JIT)
 def solve_points(a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, grp, ads, sds, grams, stot,
                  coef_all, pis_all, ent_all, valid, pos, tol, max_iter, limit, margin, lam_w,
-                 iu0, iu1):
+                 iu0, iu1, elim):
     """J_est of one block at every point (visited in order, warm started), shape (K,).
 
     Per point: coef_all[i] (T, S) term coefficients, pis_all[i] (u,) stationary
     probabilities of the unknowns (transient ones exactly 0), ent_all[i] (nk, u) the flow
     into each folded wait chain; valid[i] False gives NaN; pos[i] the point's coordinates
-    (its policy). Along equally spaced points Newton starts from the last two or three
+    (its policy); elim[u] True for the unknowns solved by elimination (they measure
+    nothing and every term into them is direct: :func:`_solve_reduced`). Along equally spaced points Newton starts from the last two or three
     solutions extrapolated (quadratic, else linear), else from the last solution; an
     extrapolated start that does not certify falls back to the last solution.
     """
@@ -471,6 +589,26 @@ def solve_points(a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, grp, ads, sds, gr
             ev[5][slots, i, k] = ev[5][0, i, k]
     flags = np.zeros(slots, dtype=np.bool_)
     hs = np.zeros((nu * nt + 1, n, n))
+    nz = 0
+    for u in range(nu):
+        if elim[u]:
+            nz += 1
+    nk = nu - nz
+    kidx = np.zeros(nk, dtype=np.int64)
+    zidx = np.zeros(nz, dtype=np.int64)
+    ik = 0
+    iz = 0
+    for u in range(nu):
+        if elim[u]:
+            zidx[iz] = u
+            iz += 1
+        else:
+            kidx[ik] = u
+            ik += 1
+    zt = (kidx, zidx, np.zeros((nu, nu)), np.zeros((nk * s, nk * s)), np.zeros((nk * s, 1)),
+          np.zeros((nz * s, nz * s)), np.zeros((nz * s, 2 * nz * s)), np.zeros((nz, nz)),
+          np.zeros(1), np.zeros((nk * s, nz * s)), np.zeros((nz * s, 1)), np.zeros((nk, nz)),
+          elim)
     vi = np.zeros((8, nu, n, n))
     warm, h2, h3, start, z, znew, y, ynew = vi[0], vi[1], vi[2], vi[3], vi[4], vi[5], vi[6], vi[7]
     out = np.empty(npts)
@@ -490,7 +628,7 @@ def solve_points(a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, grp, ads, sds, gr
         if not measures:  # eq. (22) is linear: one evaluation decides it
             _zero3(y)
             ok = _evaluate(y, z, pis, coef, a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, grp,
-                           ads, sds, iu0, iu1, gb, sml, ktl, ev, flags, mb) \
+                           ads, sds, iu0, iu1, gb, sml, ktl, ev, flags, mb, zt) \
                 and _certified(z, pis, margin, lam_w, mb[3])
             jz = _trace(z, pis, ent, grams, stot) if ok else np.inf
             # A not stable and no measurement: the Stein system is singular, and a solve
@@ -513,16 +651,16 @@ def solve_points(a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, grp, ads, sds, gr
                             start[u, i, k] = c0 * warm[u, i, k] + c1 * h2[u, i, k] \
                                 + c2 * h3[u, i, k]
                 ok = _evaluate(start, z, pis, coef, a, w, cs, rs, bs, meas, tgt, srcs, nsrc,
-                               dix, grp, ads, sds, iu0, iu1, gb, sml, ktl, ev, flags, mb) \
+                               dix, grp, ads, sds, iu0, iu1, gb, sml, ktl, ev, flags, mb, zt) \
                     and _certified(z, pis, margin, lam_w, mb[3])
             if not ok:
                 ok = _evaluate(warm, z, pis, coef, a, w, cs, rs, bs, meas, tgt, srcs, nsrc,
-                               dix, grp, ads, sds, iu0, iu1, gb, sml, ktl, ev, flags, mb) \
+                               dix, grp, ads, sds, iu0, iu1, gb, sml, ktl, ev, flags, mb, zt) \
                     and _certified(z, pis, margin, lam_w, mb[3])
             if ok:
                 jn, conv = _newton(z, znew, pis, coef, ent, a, w, cs, rs, bs, meas, tgt, srcs,
                                    nsrc, dix, grp, ads, sds, grams, stot, iu0, iu1, margin,
-                                   lam_w, tol, gb, sml, ktl, ev, flags, mb)
+                                   lam_w, tol, gb, sml, ktl, ev, flags, mb, zt)
                 if conv:
                     result = jn
                     _copy3(h3, h2)
@@ -545,12 +683,12 @@ def solve_points(a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, grp, ads, sds, gr
                 if k == next_try:
                     next_try = max(next_try + 1, int(next_try * 1.5))
                     ok = _evaluate(y, z, pis, coef, a, w, cs, rs, bs, meas, tgt, srcs, nsrc,
-                                   dix, grp, ads, sds, iu0, iu1, gb, sml, ktl, ev, flags, mb) \
+                                   dix, grp, ads, sds, iu0, iu1, gb, sml, ktl, ev, flags, mb, zt) \
                         and _certified(z, pis, margin, lam_w, mb[3])
                     if ok:
                         jn, conv = _newton(z, znew, pis, coef, ent, a, w, cs, rs, bs, meas,
                                            tgt, srcs, nsrc, dix, grp, ads, sds, grams, stot,
-                                           iu0, iu1, margin, lam_w, tol, gb, sml, ktl, ev, flags, mb)
+                                           iu0, iu1, margin, lam_w, tol, gb, sml, ktl, ev, flags, mb, zt)
                         if conv:
                             result = jn
                             _copy3(warm, z)

@@ -185,6 +185,16 @@ def fold(system: System, wait: int) -> Folded:
                   tuple(d_values))
 
 
+def gainless(f: Folded) -> np.ndarray:
+    """(u,) True for the unknowns without a gain: they measure nothing and every term into
+    them is direct (the jammed GPS of a loss-jammed chain, unless an always-on sensor reads
+    the block). Their equations are linear in the others, so the kernel eliminates them
+    before its LU (:func:`securetrack_cli.kernel_mjls._solve_reduced`)."""
+    return np.array([f.types[f.meas[u]][0].shape[0] == 0
+                     and all(t[3][0] == "direct" for t in f.terms if t[0] == u)
+                     for u in range(len(f.unknown))], dtype=np.bool_)
+
+
 def folded_weights(f: Folded, P: np.ndarray, pi: np.ndarray) -> tuple:
     """Per-point coefficients for the kernel from the full transition matrices P (K, m, m)
     and stationary distributions pi (K, m): (coef (K, T, S), pis (K, u), ent (K, nk, u))."""
@@ -286,7 +296,7 @@ def solve_block(system: System, wait: int, alpha: float, policies: np.ndarray, t
         np.array(f.meas, dtype=np.int64), tgt, srcs, nsrc, dix, grp, c_(ads), c_(sds), c_(grams),
         c_(stot), c_(coef), c_(pis), c_(ent), c_(unique.reshape(-1) & np.isfinite(pi).all(-1)),
         c_(policies.reshape(policies.shape[0], -1), dtype=float),
-        float(tol), int(max_iter), float(limit), float(margin), lam_w, iu0, iu1)
+        float(tol), int(max_iter), float(limit), float(margin), lam_w, iu0, iu1, gainless(f))
 
 
 #: What the CLI says before the general kernel compiles (measured: about 40 s of CPU).

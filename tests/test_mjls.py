@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from securetrack_cli import bound, chain
+from securetrack_cli import bound, chain, mjls
 from securetrack_cli.reference import j_est_reference_general
 from securetrack_cli.scenario import Attack, Sensor, System
 
@@ -251,3 +251,32 @@ def test_sensor_usage_is_the_closed_form_for_two_sensors():
         gps = q / (q + (wait + 1) * p)
         np.testing.assert_allclose(got, np.stack([gps, 1 - gps], axis=-1), atol=1e-14)
     assert np.isnan(chain.sensor_usage(s, chain.policy_matrix(0.0, 0.0), 0.4, 0)).all()
+
+
+@pytest.mark.parametrize("attack", [Attack("bursty", 0.5), Attack("bernoulli")])
+def test_two_gainless_unknowns_eliminated_against_the_reference(attack):
+    """Two loss-jammed sensors without waits and no always-on sensor: both jammed modes
+    measure nothing and are eliminated before the LU (mjls.gainless); the result must
+    still be the plain unfolded value iteration's, also where modes are transient."""
+    base = coupled_system(attack, always_on=False)
+    uwb = Sensor("uwb", [[0, 1.0, 0]], [[2.0]], jam="loss")
+    s = System(base.a, base.w, base.sensors + (uwb,), attack)
+    for wait in (0, 2):
+        assert int(mjls.gainless(mjls.fold(s, wait)).sum()) == 2
+    rng = np.random.default_rng(5)
+    policies = list(rng.dirichlet(np.ones(3), size=(3, 3)))
+    edge = np.array([[1.0, 0.0, 0.0], [0.5, 0.0, 0.5], [0.5, 0.0, 0.5]])  # uwb transient
+    for k, pol in enumerate(policies + [edge]):
+        alpha, wait = (0.3, 2 * (k % 2)) if k < 3 else (0.2, 1)
+        ref = j_est_reference_general(s, pol, alpha, wait, tol=1e-12)
+        got = float(bound.j_est_policies(s, pol[None], alpha=alpha, wait=wait)[0])
+        assert got == pytest.approx(ref, rel=1e-7)
+
+
+def test_the_bursty_paper_system_eliminates_its_jammed_gps():
+    s = paper_system(Attack("bursty", 0.5))
+    blk = mjls.decouple(s)[0].system
+    for wait in (0, 1, 3):
+        f = mjls.fold(blk, wait)
+        assert [f.modes[u] for u in np.flatnonzero(mjls.gainless(f))] == \
+            [chain.Mode(0, 0, 1)]  # S1 (the GPS), jammed
