@@ -299,9 +299,10 @@ def solve_block(system: System, wait: int, alpha: float, policies: np.ndarray, t
         float(tol), int(max_iter), float(limit), float(margin), lam_w, iu0, iu1, gainless(f))
 
 
-#: What the CLI says before the general kernel compiles (measured: about 40 s of CPU).
+#: What the CLI says before the general kernel compiles (measured from an empty numba cache:
+#: 19 s of CPU after the paper kernel, whose small helpers it shares).
 COMPILE_NOTICE = ("compiling the general-scenario solver once for this installation (about "
-                  "40 s; later runs load it from numba's cache)...")
+                  "20 s; later runs load it from numba's cache)...")
 
 
 def ensure_compiled(notice=None) -> None:
