@@ -299,66 +299,80 @@ def _add_const(const, j, wt, noises, oi):
 
 
 @njit(**_INNER)
-def _solve_reduced(lhs, const, pis, zt, aop, iu0, iu1, out):
+def _solve_linear(lhs, const, pis, zt, aop, iu0, iu1, out):
     """Solve the evaluation's linear system (lhs without its identity, constants const)
-    with the unknowns that measure nothing eliminated first; the solution into out.
+    for the recurrent unknowns; the solution into out (transient ones: 0 exactly).
 
-    Such a mode z has no gain: its rows read y_z = sum_u c_uz Aop y_u + r_z (c_uz the
-    coefficients of its direct terms, cmat). With L_ZZ = I - [c_z'z Aop] and, cached while
-    C_ZZ is unchanged (along a grid line it often is), Inv = L_ZZ^-1 and
-    IA = Inv (I (x) Aop): y_Z = Inv r_Z + sum_k sum_z c_kz IA[:, z] y_k, and the kept
-    unknowns solve their Schur complement L_KK + sum_z c_kz (L_KZ IA)[:, z]: an LU of
-    (nk s)^2 instead of (nu s)^2 unknowns. False if singular or not finite."""
-    kidx, zidx, cmat, red, rred, lzz, izz, ccache, cvalid, uu, vz, ck, _ = zt
-    nk, nz = kidx.shape[0], zidx.shape[0]
+    Transient modes are left out of the system (Y = 0 there, so their columns vanish).
+    A recurrent mode z without a gain (:func:`securetrack_cli.mjls.gainless`) has rows
+    y_z = sum_u c_uz Aop y_u + r_z (c_uz: cmat, the coefficients of its direct terms), so
+    it is eliminated first: with L_ZZ = I - [c_z'z Aop] and, cached while C_ZZ is unchanged
+    (along a grid line it often is), Inv = L_ZZ^-1 and IA = Inv (I (x) Aop),
+    y_Z = Inv r_Z + sum_k sum_z c_kz IA[:, z] y_k, and the other unknowns solve their Schur
+    complement L_KK + sum_z c_kz (L_KZ IA)[:, z]: one LU of nk s unknowns instead of nu s.
+    False if singular or not finite."""
+    kidx, zidx, cmat, reds, rreds, lzzs, izzs, ccache, zprev, uu, vz, ck, kb, zb, _ = zt
     s = iu0.shape[0]
+    nk = 0
+    for i in range(kidx.shape[0]):
+        if pis[kidx[i]] > 0.0:
+            kb[nk] = kidx[i]
+            nk += 1
+    nz = 0
+    for i in range(zidx.shape[0]):
+        if pis[zidx[i]] > 0.0:
+            zb[nz] = zidx[i]
+            nz += 1
+    for u in range(out.shape[0]):
+        if not pis[u] > 0.0:
+            for i in range(out.shape[1]):
+                for j in range(out.shape[2]):
+                    out[u, i, j] = 0.0
     nzs = nz * s
-    same = cvalid[0] == 1.0
-    for a_ in range(nz):  # row a_ of C_ZZ: the coefficients of y_{z_b} in y_{z_a}
-        for b_ in range(nz):
-            c = cmat[zidx[b_], zidx[a_]] if pis[zidx[a_]] > 0.0 else 0.0
-            if c != ccache[a_, b_]:
-                same = False
-            ccache[a_, b_] = c
-    if not same:
-        for r in range(nzs):
-            for c in range(nzs):
-                lzz[r, c] = (1.0 if r == c else 0.0) \
-                    - ccache[r // s, c // s] * aop[r % s, c % s]
-                izz[r, c] = 1.0 if r == c else 0.0
-                izz[r, nzs + c] = aop[r % s, c % s] if r // s == c // s else 0.0
-        cvalid[0] = 0.0
-        if not _lu_solve(lzz, izz):
-            return False
-        cvalid[0] = 1.0
-    for i in range(nk):  # c_kz, zero into a transient z (y_z = 0 exactly)
+    lzz, izz = lzzs[nz], izzs[nz]
+    if nz > 0:
+        same = zprev[0] == nz
         for a_ in range(nz):
-            ck[i, a_] = cmat[kidx[i], zidx[a_]] if pis[zidx[a_]] > 0.0 else 0.0
-    for a_ in range(nz):  # vz = Inv r_Z
-        for e in range(s):
-            acc = 0.0
-            for b_ in range(nz):
-                if pis[zidx[b_]] > 0.0:
+            if zprev[1 + a_] != zb[a_]:
+                same = False
+            zprev[1 + a_] = zb[a_]
+            for b_ in range(nz):  # row a_ of C_ZZ: the coefficients of y_{z_b} in y_{z_a}
+                c = cmat[zb[b_], zb[a_]]
+                if c != ccache[a_, b_]:
+                    same = False
+                ccache[a_, b_] = c
+        if not same:
+            zprev[0] = -1
+            for r in range(nzs):
+                for c in range(nzs):
+                    lzz[r, c] = (1.0 if r == c else 0.0) \
+                        - ccache[r // s, c // s] * aop[r % s, c % s]
+                    izz[r, c] = 1.0 if r == c else 0.0
+                    izz[r, nzs + c] = aop[r % s, c % s] if r // s == c // s else 0.0
+            if not _lu_solve(lzz, izz):
+                return False
+            zprev[0] = nz
+        for i in range(nk):
+            for a_ in range(nz):
+                ck[i, a_] = cmat[kb[i], zb[a_]]
+        for a_ in range(nz):  # vz = Inv r_Z
+            for e in range(s):
+                acc = 0.0
+                for b_ in range(nz):
                     for f in range(s):
-                        acc += izz[a_ * s + e, b_ * s + f] * const[zidx[b_], iu0[f], iu1[f]]
-            vz[a_ * s + e, 0] = acc
+                        acc += izz[a_ * s + e, b_ * s + f] * const[zb[b_], iu0[f], iu1[f]]
+                vz[a_ * s + e, 0] = acc
+    red, rred = reds[nk], rreds[nk]
     for i in range(nk):
-        k = kidx[i]
+        k = kb[i]
         for e in range(s):
             ri = i * s + e
             row = k * s + e
-            for col in range(nk * s):
-                red[ri, col] = 0.0
-            if pis[k] == 0.0:  # transient mode: Y_k = 0 exactly
-                red[ri, ri] = 1.0
-                rred[ri, 0] = 0.0
-                continue
-            # U row = L_KZ row @ IA; rhs = r_k - L_KZ row @ vz
             acc = const[k, iu0[e], iu1[e]]
             for col in range(nzs):
                 uu[ri, col] = 0.0
-            for a_ in range(nz):
-                zc = zidx[a_] * s
+            for a_ in range(nz):  # U row = L_KZ row @ IA; rhs = r_k - L_KZ row @ vz
+                zc = zb[a_] * s
                 for f in range(s):
                     v = lhs[row, zc + f]
                     if v != 0.0:
@@ -367,7 +381,7 @@ def _solve_reduced(lhs, const, pis, zt, aop, iu0, iu1, out):
                             uu[ri, col] += v * izz[a_ * s + f, nzs + col]
             rred[ri, 0] = acc
             for j2 in range(nk):
-                kc = kidx[j2] * s
+                kc = kb[j2] * s
                 for f in range(s):
                     red[ri, j2 * s + f] = lhs[row, kc + f]
                 for a_ in range(nz):
@@ -383,8 +397,8 @@ def _solve_reduced(lhs, const, pis, zt, aop, iu0, iu1, out):
             val = rred[i * s + e, 0]
             if not math.isfinite(val):
                 return False
-            out[kidx[i], iu0[e], iu1[e]] = val
-            out[kidx[i], iu1[e], iu0[e]] = val
+            out[kb[i], iu0[e], iu1[e]] = val
+            out[kb[i], iu1[e], iu0[e]] = val
     for a_ in range(nz):  # y_z = vz + sum_k sum_b c_{k z_b} IA[z_a, z_b] y_k
         for e in range(s):
             acc = vz[a_ * s + e, 0]
@@ -397,8 +411,8 @@ def _solve_reduced(lhs, const, pis, zt, aop, iu0, iu1, out):
                             acc += c * izz[r, nzs + b_ * s + f] * rred[i * s + f, 0]
             if not math.isfinite(acc):
                 return False
-            out[zidx[a_], iu0[e], iu1[e]] = acc
-            out[zidx[a_], iu1[e], iu0[e]] = acc
+            out[zb[a_], iu0[e], iu1[e]] = acc
+            out[zb[a_], iu1[e], iu0[e]] = acc
     return True
 
 
@@ -407,33 +421,33 @@ def _evaluate(y, out, pis, coef, a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, g
               iu0, iu1, gb, sml, ktl, ev, flags, mb, zt):
     """Policy evaluation at the gains optimal for y: eq. (22) is then linear in vech(Y_u);
     solved into out (u, n, n). False if singular or not finite (certify with
-    :func:`_certified`). ev = (lhs, rhs, const, phis, noises, ops): the linear system and
+    :func:`_certified`). ev = (lhs, const, phis, noises, ops): the linear system and
     per (source or folded wait mode, type) the closed loop, its noise and its vech
     operator (folded wait modes after the u * types sources); ops[-1] holds the open
     loop's operator (set by :func:`solve_points`). flags: done per slot. zt: the
-    unknowns that measure nothing, eliminated first (:func:`_solve_reduced`), if any."""
-    lhs, rhs, const, phis, noises, ops = ev
+    unknowns that measure nothing, eliminated first (:func:`_solve_linear`)."""
+    lhs, const, phis, noises, ops = ev
     nu, n = y.shape[0], y.shape[1]
     nt = bs.shape[0]
     s = iu0.shape[0]
     a_slot = ops.shape[0] - 1
-    cmat = zt[2]
-    reduced = zt[1].shape[0] > 0
+    cmat, gainless = zt[2], zt[14]
     _zero2(lhs)
     _zero3(const)
-    if reduced:
-        _zero2(cmat)
+    _zero2(cmat)
     for e in range(flags.shape[0]):
         flags[e] = False
     for t in range(tgt.shape[0]):
         j = tgt[t]
         mi = meas[j]
         b = bs[mi]
+        if not pis[j] > 0.0:
+            continue  # a transient target: Y_j = 0, its rows are not solved for
         if _direct(t, dix, nsrc):
             cf = coef[t, 0]
-            if cf == 0.0:
-                continue
             u = srcs[t, 0]
+            if cf == 0.0 or not pis[u] > 0.0:
+                continue  # (a transient source: Y_u = 0, its columns vanish)
             oi = u * nt + mi
             if not flags[oi]:
                 if not _linearise(y, u, pis[u], a, w, cs, rs, b, mi, gb, sml, ktl, phis,
@@ -442,7 +456,7 @@ def _evaluate(y, out, pis, coef, a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, g
                 if b > 0:
                     _vech_op(phis, oi, ops, iu0, iu1)
                 flags[oi] = True
-            if reduced and b == 0 and zt[12][j]:  # a row of an eliminated unknown
+            if gainless[j]:  # a row of an eliminated unknown: its coefficients
                 cmat[u, j] += cf
             else:
                 _sub_block(lhs, j * s, u * s, ops, oi if b > 0 else a_slot, cf)
@@ -483,28 +497,7 @@ def _evaluate(y, out, pis, coef, a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, g
             if cf != 0.0:
                 _sub_block(lhs, j * s, srcs[t, kk] * s, ops, oi, cf)
         _add_const(const, j, pit, noises, oi)
-    if reduced:
-        return _solve_reduced(lhs, const, pis, zt, ops[a_slot], iu0, iu1, out)
-    for j in range(nu):
-        for e in range(s):
-            if pis[j] == 0.0:  # transient mode: Y_j = 0 exactly
-                rhs[j * s + e, 0] = 0.0
-                for f in range(nu * s):
-                    lhs[j * s + e, f] = 0.0
-            else:
-                rhs[j * s + e, 0] = const[j, iu0[e], iu1[e]]
-    for e in range(nu * s):
-        lhs[e, e] += 1.0
-    if not _lu_solve(lhs, rhs):
-        return False
-    for j in range(nu):
-        for e in range(s):
-            val = rhs[j * s + e, 0]
-            if not math.isfinite(val):
-                return False
-            out[j, iu0[e], iu1[e]] = val
-            out[j, iu1[e], iu0[e]] = val
-    return True
+    return _solve_linear(lhs, const, pis, zt, ops[a_slot], iu0, iu1, out)
 
 
 @njit(**_INNER)
@@ -561,7 +554,7 @@ def solve_points(a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, grp, ads, sds, gr
     probabilities of the unknowns (transient ones exactly 0), ent_all[i] (nk, u) the flow
     into each folded wait chain; valid[i] False gives NaN; pos[i] the point's coordinates
     (its policy); elim[u] True for the unknowns solved by elimination (they measure
-    nothing and every term into them is direct: :func:`_solve_reduced`). Along equally spaced points Newton starts from the last two or three
+    nothing and every term into them is direct: :func:`_solve_linear`). Along equally spaced points Newton starts from the last two or three
     solutions extrapolated (quadratic, else linear), else from the last solution; an
     extrapolated start that does not certify falls back to the last solution.
     """
@@ -577,16 +570,16 @@ def solve_points(a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, grp, ads, sds, gr
     for t in range(grp.shape[0]):
         ng = max(ng, grp[t] + 1)
     slots = (nu + ng) * nt  # per (source, type), then per (folded wait mode, type)
-    ev = (np.zeros((nu * s, nu * s)), np.zeros((nu * s, 1)), np.zeros((nu, n, n)),
+    ev = (np.zeros((nu * s, nu * s)), np.zeros((nu, n, n)),
           np.zeros((slots, n, n)), np.zeros((slots, n, n)), np.zeros((slots + 1, s, s)))
     mb = np.zeros((4, n, n))
     for i in range(n):
         for k in range(n):
             mb[0, i, k] = a[i, k]
-    _vech_op(mb, 0, ev[5], iu0, iu1)  # the open loop's operator, into the last slot
+    _vech_op(mb, 0, ev[4], iu0, iu1)  # the open loop's operator, into the last slot
     for i in range(s):
         for k in range(s):
-            ev[5][slots, i, k] = ev[5][0, i, k]
+            ev[4][slots, i, k] = ev[4][0, i, k]
     flags = np.zeros(slots, dtype=np.bool_)
     hs = np.zeros((nu * nt + 1, n, n))
     nz = 0
@@ -605,10 +598,13 @@ def solve_points(a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, grp, ads, sds, gr
         else:
             kidx[ik] = u
             ik += 1
-    zt = (kidx, zidx, np.zeros((nu, nu)), np.zeros((nk * s, nk * s)), np.zeros((nk * s, 1)),
-          np.zeros((nz * s, nz * s)), np.zeros((nz * s, 2 * nz * s)), np.zeros((nz, nz)),
-          np.zeros(1), np.zeros((nk * s, nz * s)), np.zeros((nz * s, 1)), np.zeros((nk, nz)),
-          elim)
+    zt = (kidx, zidx, np.zeros((nu, nu)), [np.zeros((m * s, m * s)) for m in range(nk + 1)],
+          [np.zeros((m * s, 1)) for m in range(nk + 1)],
+          [np.zeros((m * s, m * s)) for m in range(nz + 1)],
+          [np.zeros((m * s, 2 * m * s)) for m in range(nz + 1)], np.zeros((nz, nz)),
+          np.full(nz + 1, -1, dtype=np.int64), np.zeros((nk * s, nz * s)),
+          np.zeros((nz * s, 1)), np.zeros((nk, nz)), np.zeros(nk, dtype=np.int64),
+          np.zeros(nz, dtype=np.int64), elim)
     vi = np.zeros((8, nu, n, n))
     warm, h2, h3, start, z, znew, y, ynew = vi[0], vi[1], vi[2], vi[3], vi[4], vi[5], vi[6], vi[7]
     out = np.empty(npts)
