@@ -123,7 +123,7 @@ def main() -> None:
           f"{n_slices * np.mean(slice_t) / cores:.0f} s with --jobs {cores} "
           f"(from CPU time: {n_slices * np.mean(slice_cpu) / cores:.0f} s); "
           f"plain reference: {n_slices * g.size ** 2 * np.mean(ref_t) / 3600:.1f} h on one core")
-    bursty_vs_paper(prob, g, combos[:3])
+    bursty_vs_paper(prob, g, combos)
     if args.full:
         root = Path(__file__).resolve().parents[1]
         cmd = [sys.executable, "-m", "securetrack_cli", "sweep", str(root / "configs/paper-fig2.yaml"),
@@ -159,8 +159,9 @@ def bursty_vs_paper(prob, g, combos, repeats: int = 3) -> None:
         ratios.append(cpu[1] / cpu[0])
         print(f"  slice D={d} alpha={a:.2f}: paper {1e6 * cpu[0] / g.size ** 2:.1f} us/point, "
               f"bursty {1e6 * cpu[1] / g.size ** 2:.1f} us/point CPU -> {ratios[-1]:.2f}x")
-    print(f"  bursty / paper per point: {np.mean(ratios):.2f}x (mean over {len(ratios)} "
-          f"slices, fastest of {repeats} runs each; issue 11's floor: at most 3x)")
+    print(f"  bursty / paper per point: {np.mean(ratios):.2f}x mean, {np.min(ratios):.2f}-"
+          f"{np.max(ratios):.2f}x over {len(ratios)} slices (fastest of {repeats} runs each; "
+          "issue 11's floor: at most 3x)")
 
 
 if __name__ == "__main__":
