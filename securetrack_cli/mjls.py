@@ -11,7 +11,10 @@ eq. (22) over all those modes. Two exact reductions keep it small:
   change of states are solved once (for the quadrotor: x-pitch, y-roll, z, yaw);
 * folding (:func:`fold`): a sensor's wait modes measure nothing unless an always-on sensor
   reads the block, so their maps are linear; they are eliminated exactly (A^d, S_d), and
-  only the measuring and jammed modes stay unknown, whatever the waits.
+  only the measuring and jammed modes stay unknown, whatever the waits;
+* in each policy evaluation the kernel also eliminates the unknowns without a gain
+  (:func:`gainless`, e.g. a loss-jammed GPS) before its LU, and leaves the transient modes
+  out.
 
 For the paper's structure, :mod:`securetrack_cli.bound` uses the specialised kernel; this
 module gives the same numbers there (tested) and handles everything else.
