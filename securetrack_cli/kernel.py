@@ -449,15 +449,30 @@ def _certified(z, pis, margin, lam_w, l):
 
 
 @njit(**_INNER)
+def _newton_step(j, jnew, r_prev, tol):
+    """The stopping rule of policy iteration (both kernels): a step took J from j to jnew,
+    the previous step's relative decrement was r_prev. (state, r): state 0 = failed (not
+    finite, or J grew), 1 = go on, 2 = converged; r = this step's relative decrement.
+
+    Converged when r <= tol, or earlier when the quadratic regime is evident: the last two
+    steps satisfy r_prev <= 1e-2 and r <= 100 r_prev^2, so the next decrement, about
+    100 r^2, is below tol / 10. (A step from far away can be small by luck; the two-step
+    test does not trust a single small step.)"""
+    if not math.isfinite(jnew) or jnew > j * (1 + 1e-8):
+        return 0, np.inf
+    r = abs(j - jnew) / abs(jnew)
+    done = r <= tol
+    if not done and r_prev <= 1e-2 and r <= 100.0 * r_prev * r_prev:
+        done = 100.0 * r * r <= 0.1 * tol
+    return (2 if done else 1), r
+
+
+@njit(**_INNER)
 def _newton(z, znew, pis, p, q, alpha, wait, mats, bufs, ws, iu0, iu1, margin, lam_w,
             s_total, tol):
     """Policy iteration from a certified z (overwritten); (J, converged), solution in z.
 
-    J decreases monotonically. Stop when a step changes J by at most tol (relative), or
-    earlier when the quadratic regime is evident: with relative decrements r_k, the last
-    two steps satisfy r_{k-1} <= 1e-2 and r_k <= 100 r_{k-1}^2, so the next decrement,
-    about 100 r_k^2, is below tol / 10. (A step from far away can be small by luck; the
-    two-step test does not trust a single small step.)
+    J decreases monotonically; stopping rule: :func:`_newton_step`.
     """
     gram = mats[7]
     j = _trace(z, p, q, wait, pis[2], gram, s_total)
@@ -466,14 +481,11 @@ def _newton(z, znew, pis, p, q, alpha, wait, mats, bufs, ws, iu0, iu1, margin, l
         if not _evaluate(z, znew, pis, p, q, alpha, wait, mats, bufs, ws, iu0, iu1):
             return np.nan, False
         jnew = _trace(znew, p, q, wait, pis[2], gram, s_total)
-        if not math.isfinite(jnew) or jnew > j * (1 + 1e-8):
+        state, r = _newton_step(j, jnew, r_prev, tol)
+        if state == 0:
             return np.nan, False
-        r = abs(j - jnew) / abs(jnew)
-        done = r <= tol
-        if not done and r_prev <= 1e-2 and r <= 100.0 * r_prev * r_prev:
-            done = 100.0 * r * r <= 0.1 * tol
         _copy3(z, znew)
-        if done:
+        if state == 2:
             if not _certified(z, pis, margin, lam_w, ws[5]):
                 return np.nan, False
             return jnew, True

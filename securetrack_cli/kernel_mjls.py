@@ -38,7 +38,7 @@ import math
 import numpy as np
 from numba import njit
 
-from .kernel import _copy3, _lu_solve, _posdef_above, _zero2, _zero3
+from .kernel import _copy3, _lu_solve, _newton_step, _posdef_above, _zero2, _zero3
 
 _MAX_NEWTON = 60
 #: cache the machine code on disk (see :func:`securetrack_cli.kernel.is_compiled`).
@@ -504,8 +504,7 @@ def _evaluate(y, out, pis, coef, a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, g
 def _newton(z, znew, pis, coef, ent, a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, grp, ads,
             sds, grams, stot, iu0, iu1, margin, lam_w, tol, gb, sml, ktl, ev, flags, mb, zt):
     """Policy iteration from a certified z (overwritten, the solution on success);
-    (J, converged). Stopping rule as in :func:`securetrack_cli.kernel._newton` (two
-    consistent quadratic steps)."""
+    (J, converged); stopping rule: :func:`securetrack_cli.kernel._newton_step`."""
     j = _trace(z, pis, ent, grams, stot)
     r_prev = np.inf
     for _ in range(_MAX_NEWTON):
@@ -514,14 +513,11 @@ def _newton(z, znew, pis, coef, ent, a, w, cs, rs, bs, meas, tgt, srcs, nsrc, di
         if not ok:
             return np.nan, False
         jnew = _trace(znew, pis, ent, grams, stot)
-        if not math.isfinite(jnew) or jnew > j * (1 + 1e-8):
+        state, r = _newton_step(j, jnew, r_prev, tol)
+        if state == 0:
             return np.nan, False
-        r = abs(j - jnew) / abs(jnew)
-        done = r <= tol
-        if not done and r_prev <= 1e-2 and r <= 100.0 * r_prev * r_prev:
-            done = 100.0 * r * r <= 0.1 * tol
         _copy3(z, znew)
-        if done:
+        if state == 2:
             if not _certified(z, pis, margin, lam_w, mb[3]):
                 return np.nan, False
             return jnew, True
@@ -547,13 +543,13 @@ def _equal_steps(pos, idx, back):
 @njit(**_JIT)
 def solve_points(a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, grp, ads, sds, grams, stot,
                  coef_all, pis_all, ent_all, valid, pos, tol, max_iter, limit, margin, lam_w,
-                 iu0, iu1, elim):
+                 iu0, iu1, gainless):
     """J_est of one block at every point (visited in order, warm started), shape (K,).
 
     Per point: coef_all[i] (T, S) term coefficients, pis_all[i] (u,) stationary
     probabilities of the unknowns (transient ones exactly 0), ent_all[i] (nk, u) the flow
     into each folded wait chain; valid[i] False gives NaN; pos[i] the point's coordinates
-    (its policy); elim[u] True for the unknowns solved by elimination (they measure
+    (its policy); gainless[u] True for the unknowns solved by elimination (they measure
     nothing and every term into them is direct: :func:`_solve_linear`). Along equally spaced points Newton starts from the last two or three
     solutions extrapolated (quadratic, else linear), else from the last solution; an
     extrapolated start that does not certify falls back to the last solution.
@@ -584,7 +580,7 @@ def solve_points(a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, grp, ads, sds, gr
     hs = np.zeros((nu * nt + 1, n, n))
     nz = 0
     for u in range(nu):
-        if elim[u]:
+        if gainless[u]:
             nz += 1
     nk = nu - nz
     kidx = np.zeros(nk, dtype=np.int64)
@@ -592,7 +588,7 @@ def solve_points(a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, grp, ads, sds, gr
     ik = 0
     iz = 0
     for u in range(nu):
-        if elim[u]:
+        if gainless[u]:
             zidx[iz] = u
             iz += 1
         else:
@@ -604,7 +600,7 @@ def solve_points(a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, grp, ads, sds, gr
           [np.zeros((m * s, 2 * m * s)) for m in range(nz + 1)], np.zeros((nz, nz)),
           np.full(nz + 1, -1, dtype=np.int64), np.zeros((nk * s, nz * s)),
           np.zeros((nz * s, 1)), np.zeros((nk, nz)), np.zeros(nk, dtype=np.int64),
-          np.zeros(nz, dtype=np.int64), elim)
+          np.zeros(nz, dtype=np.int64), gainless)
     vi = np.zeros((8, nu, n, n))
     warm, h2, h3, start, z, znew, y, ynew = vi[0], vi[1], vi[2], vi[3], vi[4], vi[5], vi[6], vi[7]
     out = np.empty(npts)
