@@ -35,7 +35,7 @@ from .config import Scenario, default_scenario, load_config, parse_config
 from .errors import UserError
 from .scenario import System
 from .store import (OptimizeData, ResultFile, SimulateData, SweepData, read_optimize,
-                    read_simulate, read_sweep)
+                    read_simulate, read_sweep, require_physics)
 
 ScenarioLike = Union[None, Scenario, Mapping, str, os.PathLike]
 
@@ -270,9 +270,7 @@ def _optimal_matrix(scenario: Scenario, alpha: float, wait: int, optimize) -> np
     if optimize is not None:
         data = optimize if isinstance(optimize, OptimizeData) else read_optimize(optimize)
         path = data.info.path
-        if data.info.physics_sha256 and data.info.physics_sha256 != scenario.physics_sha256():
-            raise UserError(f"{path}: made with another model or noise than the config "
-                            "(physics hashes differ); rerun optimize or pass the matching config")
+        require_physics(data.info, scenario.physics_sha256(), "rerun optimize")
         di = np.flatnonzero(data.wait == int(wait))
         ai = np.flatnonzero(np.abs(data.alpha - float(alpha)) <= 1e-9)
         if not di.size or not ai.size:

@@ -64,10 +64,10 @@ def adaptive_table(scenario, wait: int, sweep=None,
     the cached sweep slice). Alphas without an optimum (J infinite everywhere) are left
     out; none left is a UserError."""
     if sweep is not None:
+        from .store import require_physics
+
         path = sweep.info.path
-        if sweep.info.physics_sha256 and sweep.info.physics_sha256 != scenario.physics_sha256():
-            raise UserError(f"{path}: made with another model or noise than the config "
-                            "(physics hashes differ); rerun the sweep or pass the matching config")
+        require_physics(sweep.info, scenario.physics_sha256(), "rerun the sweep")
         di = np.flatnonzero(sweep.wait == int(wait))
         if not di.size:
             raise UserError(f"{path}: holds no slice for D = {wait} (it has D "

@@ -38,7 +38,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 from dataclasses import dataclass
 from typing import Callable, Iterable, Sequence
 
@@ -822,18 +821,9 @@ def unpack_boundaries(v: np.ndarray, n: int, wait: int) -> tuple[list[Boundary],
 
 def _run(func, calls: list[tuple], n_jobs: int, backend: str | None) -> Iterable:
     """Yield func(*args) results as they finish (in this process for one job or task)."""
-    from joblib import Parallel, delayed
+    from .parallel import as_finished
 
-    from .parallel import run_in_process
-
-    if run_in_process(n_jobs, len(calls)):
-        for args in calls:
-            yield func(*args)
-        return
-    parallel = Parallel(n_jobs=n_jobs, backend=backend, return_as="generator_unordered",
-                        batch_size=1, pre_dispatch="2*n_jobs")
-    parent = os.getpid()
-    yield from parallel(delayed(func)(*args, parent_pid=parent) for args in calls)
+    return as_finished(func, calls, n_jobs, len(calls), backend)
 
 
 def run_optimize(scenario, sweep=None, cache=None, n_jobs: int = -1,

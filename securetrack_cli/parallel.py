@@ -42,6 +42,23 @@ def run_in_process(n_jobs: int, n_tasks: int) -> bool:
     return n_jobs == 1 or n_tasks == 1
 
 
+def as_finished(func, calls, n_jobs: int, n_tasks: int, backend: str | None) -> Iterator:
+    """func(*args) for every args in ``calls`` (read lazily), yielded as they finish: in
+    this process when :func:`run_in_process` says so, else on joblib workers, which get
+    ``parent_pid=`` (see :func:`quiet_worker`). joblib is imported only then (0.2 s: not
+    on an all-from-cache run)."""
+    if run_in_process(n_jobs, n_tasks):
+        for args in calls:
+            yield func(*args)
+        return
+    from joblib import Parallel, delayed
+
+    parallel = Parallel(n_jobs=n_jobs, backend=backend, return_as="generator_unordered",
+                        batch_size=1, pre_dispatch="2*n_jobs")
+    parent = os.getpid()
+    yield from parallel(delayed(func)(*args, parent_pid=parent) for args in calls)
+
+
 def resolve_backend(backend: str | None, scheduler: str | None) -> tuple[str, str | None]:
     """(backend, scheduler address or None) from the options and the environment.
 

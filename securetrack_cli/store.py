@@ -268,6 +268,14 @@ class ResultFile:
     groups: tuple[str, ...]
 
 
+def require_physics(info: ResultFile, physics_sha256: str, remedy: str) -> None:
+    """UserError unless the file was made with this physics (the config's hash); a file
+    without a recorded hash passes. ``remedy``: what to rerun ("rerun the sweep")."""
+    if info.physics_sha256 and info.physics_sha256 != physics_sha256:
+        raise UserError(f"{info.path}: made with another model or noise than the config "
+                        f"(physics hashes differ); {remedy} or pass the matching config")
+
+
 @dataclass(frozen=True)
 class SweepData:
     """The arrays of ``/sweep``."""

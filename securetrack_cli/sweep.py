@@ -11,7 +11,6 @@ from __future__ import annotations
 import hashlib
 import itertools
 import json
-import os
 import threading
 import warnings
 from dataclasses import dataclass
@@ -23,7 +22,7 @@ from .bound import EstimationProblem, j_est_grid, optimum
 from .config import Scenario
 from .scenario import System
 from .parallel import WorkerDied, death_detail, is_worker_death
-from .store import SliceCache, SweepData
+from .store import SliceCache, SweepData, require_physics
 
 #: A sweep stops (one line, exit 3) at this many worker deaths, or at two in a row with no
 #: slice finished between them; before that, the lost slices are resubmitted.
@@ -405,18 +404,9 @@ def _run_parallel(problem: EstimationProblem | System, scenario: Scenario,
     q = np.asarray(scenario.q, dtype=float)
     calls = ((problem, task, int(scenario.wait[task[0]]), float(scenario.alpha[task[1]]), p, q,
               scenario.tol, scenario.max_iter) for task in todo)
-    from .parallel import run_in_process
+    from .parallel import as_finished
 
-    if run_in_process(n_jobs, n_tasks):
-        for args in calls:
-            yield _slice_task(*args)
-        return
-    from joblib import Parallel, delayed  # not on the all-from-cache path (0.2 s import)
-
-    parallel = Parallel(n_jobs=n_jobs, backend=backend, return_as="generator_unordered",
-                        batch_size=1, pre_dispatch="2*n_jobs")
-    parent = os.getpid()
-    yield from parallel(delayed(_slice_task)(*args, parent_pid=parent) for args in calls)
+    yield from as_finished(_slice_task, calls, n_jobs, n_tasks, backend)
 
 
 def _close_quietly(results) -> None:
@@ -466,9 +456,7 @@ def optimum_from_sweep(data: SweepData, scenario: Scenario, wait: int,
     from .errors import UserError
 
     path = data.info.path
-    if data.info.physics_sha256 and data.info.physics_sha256 != scenario.physics_sha256():
-        raise UserError(f"{path}: made with another model or noise than the config "
-                        "(physics hashes differ); rerun the sweep or pass the matching config")
+    require_physics(data.info, scenario.physics_sha256(), "rerun the sweep")
     di = np.flatnonzero(data.wait == int(wait))
     ai = np.flatnonzero(np.abs(data.alpha - float(alpha)) <= 1e-9)
     if not di.size or not ai.size:
