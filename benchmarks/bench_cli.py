@@ -63,7 +63,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         env = {"NUMBA_CACHE_DIR": str(tmp / "numba")}
-        probe = ("from securetrack_cli import kernel; c = kernel.is_compiled(); "
+        probe = ("from securetrack_cli.bound.kernels import paper as kernel; c = kernel.is_compiled(); "
                  "kernel.warmup(); print(c, kernel.is_compiled())")
         wall, cpu, res = run([py, "-c", probe], env)
         before, after = res.stdout.split()

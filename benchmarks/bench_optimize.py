@@ -32,9 +32,10 @@ except ImportError:  # run from a source checkout
 
 from scipy.optimize import minimize  # noqa: E402
 
-from securetrack_cli import kernel, optimize  # noqa: E402
-from securetrack_cli.bound import j_est_grid, j_est_points, optimum  # noqa: E402
-from securetrack_cli.config import default_scenario  # noqa: E402
+from securetrack_cli.bound.kernels import paper as kernel
+from securetrack_cli.policy import search as optimize  # noqa: E402
+from securetrack_cli.bound.solve import j_est_grid, j_est_points, optimum  # noqa: E402
+from securetrack_cli.scenario.config import default_scenario  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_sweep import machine  # noqa: E402

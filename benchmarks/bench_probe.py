@@ -23,7 +23,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from securetrack_cli import store  # noqa: E402
+from securetrack_cli.store import common as store  # noqa: E402
 
 REPEAT = 7
 
@@ -38,7 +38,7 @@ def median_time(fn) -> float:
 
 
 def fig2_file(path: Path) -> None:
-    from securetrack_cli.config import default_scenario
+    from securetrack_cli.scenario.config import default_scenario
 
     scenario = default_scenario()
     rng = np.random.default_rng(0)

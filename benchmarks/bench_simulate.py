@@ -23,7 +23,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from securetrack_cli import model, simulate  # noqa: E402
+from securetrack_cli.model import quadrotor as model
+from securetrack_cli.simulation import montecarlo as simulate  # noqa: E402
 
 RUNS, SUBSET, ALPHA, WAIT, SEED, REPEAT = 1000, 10, 0.2, 1, 2024, 3
 FLOOR = 6.0

@@ -30,9 +30,9 @@ try:
 except ImportError:  # run from a source checkout
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from securetrack_cli import kernel  # noqa: E402
-from securetrack_cli.bound import EstimationProblem, j_est_grid, j_est_points  # noqa: E402
-from securetrack_cli.reference import j_est_reference  # noqa: E402
+from securetrack_cli.bound.kernels import paper as kernel  # noqa: E402
+from securetrack_cli.bound.solve import EstimationProblem, j_est_grid, j_est_points  # noqa: E402
+from securetrack_cli.bound.reference import j_est_reference  # noqa: E402
 
 
 def machine() -> str:
@@ -139,8 +139,8 @@ def bursty_vs_paper(prob, g, combos, repeats: int = 3) -> None:
     in this run; CPU time per point and the ratio. Each slice is timed ``repeats`` times,
     paper and bursty alternating, and the fastest of each kept (on a shared machine the
     slowest runs measure the neighbours)."""
-    from securetrack_cli import mjls
-    from securetrack_cli.scenario import Attack, System
+    from securetrack_cli.bound import general as mjls
+    from securetrack_cli.model.system import Attack, System
 
     base = System.paper(prob.a, prob.w, prob.c, prob.v_gps, prob.v_camera)
     bursty = System(base.a, base.w, base.sensors, Attack("bursty", 0.5))

@@ -16,8 +16,12 @@ import time
 
 import numpy as np
 
-from securetrack_cli import adaptive, bound, chain, robust, simulate
-from securetrack_cli.model import linear_model
+from securetrack_cli.policy import adaptive
+from securetrack_cli.bound import solve as bound
+from securetrack_cli.model import chain
+from securetrack_cli.policy import robust
+from securetrack_cli.simulation import montecarlo as simulate
+from securetrack_cli.model.quadrotor import linear_model
 
 RUNS, STEPS, TS, SEED, WAIT = 200, 1200, 0.1, 2017, 0
 SCHEDULE = [(0.0, 0.1), (60.0, 0.85)]

@@ -9,8 +9,8 @@ import sys
 
 import yaml
 
-from securetrack_cli.plots import fig_burstiness
-from securetrack_cli.store import read_sweep
+from securetrack_cli.plots.figures import fig_burstiness
+from securetrack_cli.store.common import read_sweep
 
 
 def main(out: str, files: list[str]) -> None:

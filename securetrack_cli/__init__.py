@@ -32,11 +32,13 @@ _EXPORTS = {
     "load_scenario": "api", "j_est": "api", "j_est_grid": "api", "optimum": "api",
     "run_sweep": "api", "run_simulation": "api", "save": "api", "read_sweep": "api",
     "read_simulate": "api", "read_optimize": "api", "summarize": "api", "parse_policy": "api",
-    "Scenario": "config", "SweepData": "store", "SimulateData": "store", "OptimizeData": "store",
-    "System": "scenario", "Sensor": "scenario", "Attack": "scenario", "Plant": "scenario",
-    "j_est_policies": "bound",
-    "ResultFile": "store", "UserError": "errors",
-    "EstimationProblem": "bound", "QuadrotorParams": "model", "linear_model": "model",
+    "Scenario": "scenario.config", "SweepData": "store.common", "SimulateData": "store.common",
+    "OptimizeData": "store.common",
+    "System": "model.system", "Sensor": "model.system", "Attack": "model.system",
+    "Plant": "model.system", "j_est_policies": "bound.solve",
+    "ResultFile": "store.common", "UserError": "errors",
+    "EstimationProblem": "bound.solve", "QuadrotorParams": "model.quadrotor",
+    "linear_model": "model.quadrotor",
 }
 
 __all__ = ["__version__", *_EXPORTS]

@@ -30,11 +30,11 @@ from typing import Callable, Union
 import numpy as np
 
 from . import __version__
-from .bound import EstimationProblem, j_est_points, optimum
-from .config import Scenario, default_scenario, load_config, parse_config
+from .bound.solve import EstimationProblem, j_est_points, optimum
+from .scenario.config import Scenario, default_scenario, load_config, parse_config
 from .errors import UserError
-from .scenario import System
-from .store import (OptimizeData, ResultFile, SimulateData, SweepData, read_optimize,
+from .model.system import System
+from .store.common import (OptimizeData, ResultFile, SimulateData, SweepData, read_optimize,
                     read_simulate, read_sweep, require_physics)
 
 ScenarioLike = Union[None, Scenario, Mapping, str, os.PathLike]
@@ -172,7 +172,7 @@ def _probabilities(x, name: str) -> np.ndarray:
 
 def _cache(cache):
     """None/False: no cache; True: the CLI's default location; else a directory."""
-    from .store import SliceCache, resolve_cache_dir
+    from .store.common import SliceCache, resolve_cache_dir
 
     if cache is None or cache is False:
         return None
@@ -203,7 +203,7 @@ def run_sweep(scenario: ScenarioLike = None, *, cache=None, n_jobs: int = 1,
     slices are read from and written to it. ``n_jobs``: joblib workers (results do not
     depend on it). ``progress(done, total)`` counts slices.
     """
-    from .sweep import run_sweep as _run
+    from .workflows.sweep import run_sweep as _run
 
     s = load_scenario(scenario)
     r = _run(s, cache=_cache(cache), n_jobs=n_jobs, force=force, progress=progress)
@@ -234,7 +234,7 @@ def parse_policy(text: str) -> tuple[str, object]:
         if np.any(mat < 0) or np.any(np.abs(mat.sum(axis=1) - 1) > 1e-9):
             raise UserError(f"policy {text!r}: every row of P must be probabilities summing "
                             "to 1")
-        from .chain import unique_stationary
+        from .model.chain import unique_stationary
 
         if not unique_stationary(mat):
             raise UserError(f"policy {text!r}: the chain has no unique stationary distribution "
@@ -279,7 +279,7 @@ def _optimal_matrix(scenario: Scenario, alpha: float, wait: int, optimize) -> np
         if not np.all(np.isfinite(P)):
             raise UserError(f"alpha = {alpha:g}, D = {wait}: no optimal policy exists")
         return P
-    from .optimize import evaluator_for, optimise_slice
+    from .policy.search import evaluator_for, optimise_slice
 
     ev = evaluator_for(scenario)
     opt = optimise_slice(ev.at(int(wait), float(alpha)), ev.n_sensors)
@@ -294,8 +294,8 @@ def _policies(policies, scenario: Scenario, alpha: float, wait: int, sweep,
     """{label: (p, q)} with 'optimal' resolved from ``sweep`` or the one slice; the
     defences (issue 13): 'robust' -> the minimax-regret (p, q) of the interval ``robust``
     (or simulation.robust), 'adaptive' -> a mode sampler (adaptive.AdaptivePolicy)."""
-    from . import defences
-    from .sweep import optimum_from_sweep, slice_optimum
+    from .workflows import defences
+    from .workflows.sweep import optimum_from_sweep, slice_optimum
 
     if isinstance(policies, str):
         policies = [policies]
@@ -389,11 +389,11 @@ def run_simulation(scenario: ScenarioLike = None, *, policies=DEFAULT_POLICIES,
     else simulation.robust); with simulation.attack_schedule the true alpha varies over
     time (``alpha_true`` of the result) and ``alpha`` defaults to its time average.
     """
-    from .simulate import SimulationInputs, run_policies
+    from .simulation.montecarlo import SimulationInputs, run_policies
 
     s = load_scenario(scenario)
     if alpha is None and s.simulation.attack_schedule:
-        from .adaptive import time_average
+        from .policy.adaptive import time_average
 
         alpha = time_average(s.simulation.attack_schedule, s.simulation.duration)
     if alpha is not None or wait is not None:
@@ -409,7 +409,7 @@ def run_simulation(scenario: ScenarioLike = None, *, policies=DEFAULT_POLICIES,
     inputs = SimulationInputs.from_scenario(s)
     alpha_true = None
     if sim.attack_schedule:
-        from .adaptive import alpha_schedule
+        from .policy.adaptive import alpha_schedule
 
         alpha_true = alpha_schedule(sim.attack_schedule, inputs.steps, inputs.sample_time)
     done = [0]
@@ -440,8 +440,8 @@ def summarize(data: SimulateData) -> list[dict]:
     """Per policy, what ``securetrack simulate`` prints: RMS position error (whole run and
     after 10 s), mean cost with a 95 % interval, steady-state mean tr(Pi_k) with its
     standard error, J_bound, diverged runs (see :func:`securetrack_cli.simulate.summarize`)."""
-    from .simulate import PolicyResult, SimulationResult
-    from .simulate import summarize as _summarize
+    from .simulation.montecarlo import PolicyResult, SimulationResult
+    from .simulation.montecarlo import summarize as _summarize
 
     pols = {label: PolicyResult(**{k: pol[k] for k in ("p", "q", "J_bound", "position",
                                                         "error", "trace_cov", "sensor",
@@ -459,7 +459,7 @@ def save(data: SweepData | SimulateData, path: str | os.PathLike) -> Path:
     """Write a result as the CLI does (HDF5 with provenance and checksums, atomically:
     a good file at ``path`` is never replaced by a half-written one); returns the path.
     Read it back with :func:`read_sweep` / :func:`read_simulate`."""
-    from .store import Provenance, atomic_h5, write_simulate, write_simulate_defences, write_sweep
+    from .store.common import Provenance, atomic_h5, write_simulate, write_simulate_defences, write_sweep
 
     if not isinstance(data, (SweepData, SimulateData)):
         raise TypeError(f"save: expected SweepData or SimulateData, got {type(data).__name__}")

@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 
 from securetrack_cli import cli
-from securetrack_cli.store import CACHE_ENV
+from securetrack_cli.store.common import CACHE_ENV
 
 GRID = """\
 grid:
@@ -30,7 +30,7 @@ TINY = "name: tiny\nwait: [0]\nalpha: [0.0, 0.5]\n" + GRID
 
 SLOW_DRIVER = """\
 import os, sys, time
-import securetrack_cli.sweep as sweep
+import securetrack_cli.workflows.sweep as sweep
 _compute = sweep.compute_slice
 def _slow(*args, **kwargs):
     time.sleep(float(os.environ["ST_SLICE_SLEEP"]))

@@ -19,7 +19,8 @@ settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
 
 @pytest.fixture(scope="session", autouse=True)
 def _compiled_kernel():
-    from securetrack_cli import kernel, mjls
+    from securetrack_cli.bound.kernels import paper as kernel
+    from securetrack_cli.bound import general as mjls
 
     kernel.warmup()
     mjls.warmup()

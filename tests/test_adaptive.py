@@ -5,8 +5,9 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from securetrack_cli import adaptive, chain
-from securetrack_cli.adaptive import Prior, sample_adaptive_modes
+from securetrack_cli.policy import adaptive
+from securetrack_cli.model import chain
+from securetrack_cli.policy.adaptive import Prior, sample_adaptive_modes
 
 
 def _uniforms(seed, runs, steps):
@@ -264,8 +265,8 @@ def test_probe_floor():
 
 
 def test_defence_datasets_round_trip(tmp_path):
-    from securetrack_cli.config import default_scenario
-    from securetrack_cli.store import (Provenance, atomic_h5, read_simulate,
+    from securetrack_cli.scenario.config import default_scenario
+    from securetrack_cli.store.common import (Provenance, atomic_h5, read_simulate,
                                        read_simulate_defences, write_simulate,
                                        write_simulate_defences)
 
@@ -293,7 +294,7 @@ def test_defence_datasets_round_trip(tmp_path):
 
 
 def test_adaptive_figures_draw_the_estimate_and_policy():
-    from securetrack_cli.plots import defence_figures
+    from securetrack_cli.plots.figures import defence_figures
 
     rng = np.random.default_rng(1)
     ah = rng.random((20, 30))
@@ -315,7 +316,7 @@ _BASE = "name: t\nsimulation:\n  duration: 120.0\n"
 
 
 def test_defence_config_keys_parse_and_round_trip():
-    from securetrack_cli.config import default_scenario, loads_config
+    from securetrack_cli.scenario.config import default_scenario, loads_config
 
     s = loads_config(_BASE + "  attack_schedule: [{from: 0, alpha: 0.1}, {from: 60, alpha: 0.85}]\n"
                      "  adaptive: {window: 30, probe: 0.1}\n  robust: [0.1, 0.85]\n")
@@ -348,7 +349,7 @@ def test_defence_config_keys_parse_and_round_trip():
     ("  robust: [0.1, yes]\n", "simulation.robust[1]:"),
 ])
 def test_defence_config_errors_name_the_key(text, where):
-    from securetrack_cli.config import loads_config
+    from securetrack_cli.scenario.config import loads_config
     from securetrack_cli.errors import UserError
 
     with pytest.raises(UserError) as exc:
@@ -365,8 +366,8 @@ def test_run_policies_flies_the_adaptive_sampler_on_the_common_draws():
     sample_adaptive_modes gives on the run's own draws, its attacks are the fixed policies'
     attacks, and tr(Pi_k) equals the covariance recursion on that path; a constant table
     (probe 0) gives exactly the fixed policy's results."""
-    from securetrack_cli import simulate
-    from securetrack_cli.config import loads_config
+    from securetrack_cli.simulation import montecarlo as simulate
+    from securetrack_cli.scenario.config import loads_config
 
     s = loads_config("name: t\nsimulation: {duration: 6.0}\n")
     inputs = simulate.SimulationInputs.from_scenario(s)
@@ -468,7 +469,7 @@ def test_cli_simulate_defence_errors(tmp_path, capsys, args, msg):
 
 
 def test_segment_means_average_each_schedule_segment_after_the_settle_time():
-    from securetrack_cli.defences import segment_means
+    from securetrack_cli.workflows.defences import segment_means
 
     time = np.arange(1201) * 0.1
     tr = np.where(time < 60.0, 1.0, 2.0)[None, :] * np.array([[1.0], [3.0]])

@@ -4,11 +4,11 @@ import pytest
 import scipy.linalg
 from hypothesis import given, settings, strategies as st
 
-from securetrack_cli.bound import (
+from securetrack_cli.bound.solve import (
     EstimationProblem, decouple, j_est, j_est_grid, j_est_points, optimum, riccati_map)
-from securetrack_cli.chain import mode_matrices, stationary_distribution, transition_matrix
-from securetrack_cli.model import linear_model, output_matrix
-from securetrack_cli.reference import j_est_reference
+from securetrack_cli.model.chain import mode_matrices, stationary_distribution, transition_matrix
+from securetrack_cli.model.quadrotor import linear_model, output_matrix
+from securetrack_cli.bound.reference import j_est_reference
 
 PAPER = EstimationProblem.paper()
 A, _ = linear_model()

@@ -7,8 +7,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from securetrack_cli.config import loads_config
-from securetrack_cli.sweep import slice_key
+from securetrack_cli.scenario.config import loads_config
+from securetrack_cli.workflows.sweep import slice_key
 
 from clikit import run, write
 

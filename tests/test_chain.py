@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from securetrack_cli.chain import (
+from securetrack_cli.model.chain import (
     mode_matrices, n_modes, sample_modes, stationary_distribution, transition_matrix)
 
 prob = st.floats(0.0, 1.0)

@@ -14,14 +14,14 @@ import yaml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from securetrack_cli import config
-from securetrack_cli.bound import EstimationProblem
-from securetrack_cli.config import (
+from securetrack_cli.scenario import config
+from securetrack_cli.bound.solve import EstimationProblem
+from securetrack_cli.scenario.config import (
     ModelConfig, Scenario, SimulationConfig, default_scenario, load_config, loads_config,
     parse_config,
 )
 from securetrack_cli.errors import UserError
-from securetrack_cli.model import STATE_NAMES, QuadrotorParams, linear_model, output_matrix
+from securetrack_cli.model.quadrotor import STATE_NAMES, QuadrotorParams, linear_model, output_matrix
 
 ROOT = Path(__file__).parents[1]
 PAPER = ROOT / "configs" / "paper-fig2.yaml"

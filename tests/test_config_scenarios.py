@@ -11,18 +11,19 @@ import pytest
 import scipy.linalg
 import yaml
 
-from securetrack_cli import cli, config
-from securetrack_cli.config import default_scenario, load_config, loads_config, parse_config
+from securetrack_cli import cli
+from securetrack_cli.scenario import config
+from securetrack_cli.scenario.config import default_scenario, load_config, loads_config, parse_config
 from securetrack_cli.errors import UserError
-from securetrack_cli.model import STATE_NAMES, QuadrotorParams, linear_model
-from securetrack_cli.scenario import System
+from securetrack_cli.model.quadrotor import STATE_NAMES, QuadrotorParams, linear_model
+from securetrack_cli.model.system import System
 
 ROOT = Path(__file__).parents[1]
 CONFIGS = ROOT / "configs"
 
 # physics_sha256 of the configs without the new keys, computed with the code of main at
 # commit 98ca2dd (before the keys plant / sensors / attack existed) by
-#   python -c "from securetrack_cli.config import *; print(default_scenario().physics_sha256())"
+#   python -c "from securetrack_cli.scenario.config import *; print(default_scenario().physics_sha256())"
 # and load_config(f).physics_sha256() for each file. Sweep cache keys are built on them:
 # if one changes, every cached slice of the paper's scenario is silently recomputed.
 OLD_PHYSICS_SHA256 = {

@@ -2,7 +2,8 @@
 import numpy as np
 import pytest
 
-from securetrack_cli import control, model
+from securetrack_cli.simulation import tracker as control
+from securetrack_cli.model import quadrotor as model
 
 
 @pytest.fixture(scope="module")

@@ -21,8 +21,9 @@ import pytest
 distributed = pytest.importorskip("distributed")
 
 import securetrack_cli  # noqa: E402
-from securetrack_cli import cli, parallel  # noqa: E402
-from securetrack_cli.store import CACHE_ENV  # noqa: E402
+from securetrack_cli import cli
+from securetrack_cli.workflows import parallel  # noqa: E402
+from securetrack_cli.store.common import CACHE_ENV  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 QUICK = ROOT / "configs" / "quick.yaml"

@@ -7,9 +7,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from securetrack_cli.bound import EstimationProblem, j_est
-from securetrack_cli.model import STATE_NAMES
-from securetrack_cli.reference import j_est_reference
+from securetrack_cli.bound.solve import EstimationProblem, j_est
+from securetrack_cli.model.quadrotor import STATE_NAMES
+from securetrack_cli.bound.reference import j_est_reference
 
 PAPER = EstimationProblem.paper()
 Y_STATES = [STATE_NAMES.index(s) for s in ("y", "vy", "roll", "roll_rate")]

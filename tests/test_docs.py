@@ -7,7 +7,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from securetrack_cli import keys
+from securetrack_cli.scenario import keys
 
 ROOT = Path(__file__).parents[1]
 

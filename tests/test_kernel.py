@@ -10,9 +10,9 @@ in one call with the same points one per call checks every shortcut; the referen
 import numpy as np
 import pytest
 
-from securetrack_cli.bound import EstimationProblem, j_est_grid, j_est_points
-from securetrack_cli.model import linear_model
-from securetrack_cli.reference import j_est_reference
+from securetrack_cli.bound.solve import EstimationProblem, j_est_grid, j_est_points
+from securetrack_cli.model.quadrotor import linear_model
+from securetrack_cli.bound.reference import j_est_reference
 
 PAPER = EstimationProblem.paper()
 A, _ = linear_model()
@@ -108,13 +108,13 @@ def test_is_compiled_reads_numbas_cache_index(tmp_path):
     import subprocess
     import sys
 
-    from securetrack_cli import kernel
+    from securetrack_cli.bound.kernels import paper as kernel
     from clikit import env
 
     assert kernel.is_compiled()
     e = env()
     e["NUMBA_CACHE_DIR"] = str(tmp_path / "numba")
-    out = subprocess.run([sys.executable, "-c", "from securetrack_cli import kernel; "
+    out = subprocess.run([sys.executable, "-c", "from securetrack_cli.bound.kernels import paper as kernel; "
                           "print(kernel.is_compiled())"], env=e, capture_output=True,
                          text=True, timeout=120)
     assert out.returncode == 0, out.stderr
@@ -123,7 +123,7 @@ def test_is_compiled_reads_numbas_cache_index(tmp_path):
 
 def test_compile_notice_only_when_the_cache_is_missing(monkeypatch, capsys, tmp_path):
     """The CLI says once, on stderr, that it compiles, when (and only when) it must."""
-    from securetrack_cli import kernel
+    from securetrack_cli.bound.kernels import paper as kernel
     from clikit import TINY, run, write
 
     cfg = write(tmp_path / "tiny.yaml", TINY)

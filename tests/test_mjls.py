@@ -10,9 +10,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from securetrack_cli import bound, chain, mjls
-from securetrack_cli.reference import j_est_reference_general
-from securetrack_cli.scenario import Attack, Sensor, System
+from securetrack_cli.bound import solve as bound
+from securetrack_cli.model import chain
+from securetrack_cli.bound import general as mjls
+from securetrack_cli.bound.reference import j_est_reference_general
+from securetrack_cli.model.system import Attack, Sensor, System
 
 PAPER = bound.EstimationProblem.paper()
 

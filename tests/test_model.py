@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from securetrack_cli.model import (
+from securetrack_cli.model.quadrotor import (
     N_STATES, STATE_NAMES, QuadrotorParams, continuous_dynamics, continuous_linearisation,
     hover_input, linear_model, output_matrix, rotation_matrix, uncontrollable_states,
     unobservable_states, zoh)
@@ -100,7 +100,7 @@ def test_output_matrix_selects_by_name():
 def test_numpy_expm_matches_scipy_on_every_pade_degree():
     """model.expm (numpy only, so that a cached sweep never imports scipy) against
     scipy.linalg.expm; the norms cover each Pade degree (3, 5, 7, 9) and scaling-squaring."""
-    from securetrack_cli.model import expm
+    from securetrack_cli.model.quadrotor import expm
 
     rng = np.random.default_rng(7)
     for norm in (1e-3, 0.1, 0.5, 1.5, 4.0, 30.0):
@@ -120,7 +120,7 @@ def test_numpy_expm_matches_scipy_on_every_pade_degree():
 
 def test_balance_scaling_matches_lapack_gebal():
     """model.balance_scaling against scipy.linalg.matrix_balance (LAPACK dgebal, job 'S')."""
-    from securetrack_cli.model import balance_scaling
+    from securetrack_cli.model.quadrotor import balance_scaling
 
     rng = np.random.default_rng(3)
     for _ in range(50):

@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 from scipy.optimize import minimize_scalar
 
-from securetrack_cli import optimize as opt
-from securetrack_cli.bound import j_est_grid, j_est_points, optimum
-from securetrack_cli.chain import stationary_distribution
-from securetrack_cli.config import default_scenario
+from securetrack_cli.policy import search as opt
+from securetrack_cli.bound.solve import j_est_grid, j_est_points, optimum
+from securetrack_cli.model.chain import stationary_distribution
+from securetrack_cli.scenario.config import default_scenario
 
 
 @pytest.fixture(scope="module")

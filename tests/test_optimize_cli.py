@@ -15,10 +15,12 @@ import numpy as np
 import pytest
 import yaml
 
-from securetrack_cli import cli, optimize, plots
-from securetrack_cli.bound import j_est_points
-from securetrack_cli.config import load_config, parse_config
-from securetrack_cli.store import (CACHE_ENV, Provenance, atomic_h5, read_optimize,
+from securetrack_cli import cli
+from securetrack_cli.policy import search as optimize
+from securetrack_cli.plots import figures as plots
+from securetrack_cli.bound.solve import j_est_points
+from securetrack_cli.scenario.config import load_config, parse_config
+from securetrack_cli.store.common import (CACHE_ENV, Provenance, atomic_h5, read_optimize,
                                    write_optimize)
 
 from clikit import assert_one_line_error, entries, finish, run, spawn, temps, wait_for, write
@@ -32,7 +34,7 @@ SWEEP = ("name: coarse\nwait: [0]\nalpha: [0.2, 0.38]\n"
 
 SLOW_DRIVER = """\
 import os, sys, time
-import securetrack_cli.optimize as optimize
+import securetrack_cli.policy.search as optimize
 _inner = optimize.optimise_slice
 def _slow(*args, **kwargs):
     time.sleep(float(os.environ["ST_SLICE_SLEEP"]))

@@ -13,9 +13,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from securetrack_cli import bound, cli, optimize
-from securetrack_cli.scenario import Attack, Sensor, System
-from securetrack_cli.store import CACHE_ENV, read_optimize
+from securetrack_cli.bound import solve as bound
+from securetrack_cli import cli
+from securetrack_cli.policy import search as optimize
+from securetrack_cli.model.system import Attack, Sensor, System
+from securetrack_cli.store.common import CACHE_ENV, read_optimize
 
 from clikit import run
 
@@ -107,7 +109,7 @@ def test_three_sensor_config_through_optimize_show_and_plot(capsys, tmp_path, mo
     # at alpha = 0.9 the jammed GPS is worth nothing: the UWB beats the slow camera (D = 2)
     assert o.usage[0, 1, 2] == pytest.approx(1.0, abs=1e-6)
     assert o.usage[0, 0, 0] == pytest.approx(1.0, abs=1e-6)  # alpha = 0.2: the GPS alone
-    from securetrack_cli.config import load_config
+    from securetrack_cli.scenario.config import load_config
 
     system = load_config("three.yaml").system()  # the stored J* is the bound at the policy
     for k, alpha in enumerate(o.alpha):
@@ -122,8 +124,8 @@ def test_simulate_three_sensors_with_a_matrix_policy_and_the_optimize_file(capsy
                                                                            monkeypatch):
     """simulate on a planar three-sensor plant: --policy P=[[...]], --policy optimal from an
     optimize file (its P* exactly) or computed for the slice, two reference states stored."""
-    from securetrack_cli.config import load_config
-    from securetrack_cli.store import read_simulate
+    from securetrack_cli.scenario.config import load_config
+    from securetrack_cli.store.common import read_simulate
 
     monkeypatch.chdir(tmp_path)
     monkeypatch.delenv(CACHE_ENV, raising=False)

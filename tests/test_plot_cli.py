@@ -8,10 +8,11 @@ import h5py
 import numpy as np
 import pytest
 
-from securetrack_cli import plots, store
-from securetrack_cli.bound import optimum
+from securetrack_cli.plots import figures as plots
+from securetrack_cli.store import common as store
+from securetrack_cli.bound.solve import optimum
 from securetrack_cli.cli import main
-from securetrack_cli.config import default_scenario
+from securetrack_cli.scenario.config import default_scenario
 
 MAGIC = {"png": b"\x89PNG\r\n\x1a\n", "pdf": b"%PDF-"}
 ALPHA = np.round(np.linspace(0.0, 0.5, 6), 10)
@@ -200,7 +201,7 @@ def test_existing_output_replaced(sweep_file, tmp_path, capsys):
 
 
 def test_never_recomputes(sweep_file, tmp_path, capsys, monkeypatch):
-    import securetrack_cli.sweep as sweep_mod
+    import securetrack_cli.workflows.sweep as sweep_mod
 
     def boom(*a, **k):
         raise AssertionError("plot must not recompute")

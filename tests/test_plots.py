@@ -13,7 +13,7 @@ from matplotlib.collections import PolyCollection, QuadMesh
 from matplotlib.colors import LogNorm, to_rgba
 from matplotlib.figure import Figure
 
-from securetrack_cli import plots
+from securetrack_cli.plots import figures as plots
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -504,7 +504,7 @@ def test_threads_build_figures_concurrently(sweep):
 
 
 def test_no_pyplot_import():
-    code = ("import sys, numpy as np; from securetrack_cli import plots; "
+    code = ("import sys, numpy as np; from securetrack_cli.plots import figures as plots; "
             "f = plots.fig_optimal_cost(np.r_[0., 1.], [0], np.array([[1., 2.]])); "
             "import io; f.savefig(io.BytesIO(), format='pdf'); "
             "assert 'matplotlib.pyplot' not in sys.modules, 'pyplot was imported'")

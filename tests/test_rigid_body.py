@@ -13,9 +13,9 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from securetrack_cli.model import (QuadrotorParams, continuous_dynamics, euler_rate_matrix,
+from securetrack_cli.model.quadrotor import (QuadrotorParams, continuous_dynamics, euler_rate_matrix,
                                    rotation_matrix)
-from securetrack_cli.simulate import dynamics_batch, nonlinear_step
+from securetrack_cli.simulation.montecarlo import dynamics_batch, nonlinear_step
 
 PARAMS = QuadrotorParams()
 #: (x, y, z, roll, pitch, yaw, vx, vy, vz, roll_rate, pitch_rate, yaw_rate): large angles,

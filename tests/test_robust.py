@@ -4,7 +4,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from securetrack_cli import bound, robust
+from securetrack_cli.bound import solve as bound
+from securetrack_cli.policy import robust
 
 SCALAR = bound.EstimationProblem(np.array([[0.9]]), np.eye(1), np.eye(1), np.eye(1),
                                  4.0 * np.eye(1))
@@ -116,8 +117,8 @@ def test_bad_interval():
 
 
 def _prov():
-    from securetrack_cli.config import default_scenario
-    from securetrack_cli.store import Provenance
+    from securetrack_cli.scenario.config import default_scenario
+    from securetrack_cli.store.common import Provenance
 
     s = default_scenario()
     return Provenance(s.to_yaml(), s.config_sha256(), s.physics_sha256())
@@ -127,7 +128,7 @@ def test_robust_file_round_trip_and_damage(tmp_path):
     import h5py
 
     from securetrack_cli.errors import UserError
-    from securetrack_cli.store import atomic_h5, read_robust, verify_file, write_robust
+    from securetrack_cli.store.common import atomic_h5, read_robust, verify_file, write_robust
 
     rob = dict(p=np.array([1.0, 0.5]), q=np.array([0.70, 0.9]), regret=np.array([0.24, 0.3]),
                alpha_worst=np.array([0.1, 0.85]))
@@ -155,7 +156,7 @@ def test_robust_file_round_trip_and_damage(tmp_path):
 
 
 def test_robust_figure_draws_the_curves():
-    from securetrack_cli.plots import fig_robust
+    from securetrack_cli.plots.figures import fig_robust
 
     a = np.linspace(0, 1, 11)
     fig = fig_robust(a, 1 + a, {"minimax regret": 2 + a, "worst case": 3 + a}, 0.2, 0.7, 0)
@@ -171,9 +172,9 @@ def test_robust_command_from_a_sweep_matches_brute_force(tmp_path, capsys):
     equal a brute-force loop over the cube; the file reads back, shows and plots."""
     from clikit import run, write
 
-    from securetrack_cli import defences
-    from securetrack_cli.config import load_config
-    from securetrack_cli.store import read_robust, read_sweep
+    from securetrack_cli.workflows import defences
+    from securetrack_cli.scenario.config import load_config
+    from securetrack_cli.store.common import read_robust, read_sweep
 
     cfg = write(tmp_path / "g.yaml", "name: g\nwait: [0, 1]\nalpha: [0.0, 0.2, 0.4, 0.6]\n"
                 "grid:\n  p: {start: 0.0, stop: 1.0, step: 0.25}\n"
@@ -219,7 +220,7 @@ def test_optimize_robust_writes_both_groups_in_one_file(tmp_path, capsys, monkey
     the optimize file; the robust policy is the sweep grid's minimax-regret policy."""
     from clikit import run, write
 
-    from securetrack_cli.store import read_optimize, read_robust, read_sweep
+    from securetrack_cli.store.common import read_optimize, read_robust, read_sweep
 
     monkeypatch.chdir(tmp_path)
     cfg = write("s.yaml", "name: rob\nwait: [0]\nalpha: [0.1, 0.3, 0.5]\n"

@@ -11,10 +11,11 @@ import jsonschema
 import pytest
 import yaml
 
-from securetrack_cli import cli, keys
-from securetrack_cli.config import load_config, parse_config
+from securetrack_cli import cli
+from securetrack_cli.scenario import keys
+from securetrack_cli.scenario.config import load_config, parse_config
 from securetrack_cli.errors import UserError
-from securetrack_cli.scenario import ATTACK_MODELS, JAM_KINDS
+from securetrack_cli.model.system import ATTACK_MODELS, JAM_KINDS
 
 from test_config_scenarios import DELETE, GENERAL, SCALAR, TWO, parse, with_
 

@@ -5,7 +5,10 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from securetrack_cli import bound, chain, model, simulate as sm
+from securetrack_cli.bound import solve as bound
+from securetrack_cli.model import chain
+from securetrack_cli.model import quadrotor as model
+from securetrack_cli.simulation import montecarlo as sm
 
 EYE = np.eye(12)
 

@@ -9,9 +9,9 @@ import pytest
 import yaml
 
 from securetrack_cli import cli
-from securetrack_cli.bound import j_est_points
-from securetrack_cli.config import default_scenario, load_config, parse_config
-from securetrack_cli.store import CACHE_ENV, read_simulate
+from securetrack_cli.bound.solve import j_est_points
+from securetrack_cli.scenario.config import default_scenario, load_config, parse_config
+from securetrack_cli.store.common import CACHE_ENV, read_simulate
 
 from clikit import GRID, assert_one_line_error, run, write
 

@@ -8,8 +8,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from securetrack_cli import bound, chain, config, model, simulate as sm
-from securetrack_cli.scenario import Attack, Plant, Sensor, System
+from securetrack_cli.bound import solve as bound
+from securetrack_cli.model import chain
+from securetrack_cli.scenario import config
+from securetrack_cli.model import quadrotor as model
+from securetrack_cli.simulation import montecarlo as sm
+from securetrack_cli.model.system import Attack, Plant, Sensor, System
 
 DATA = Path(__file__).with_name("data")
 KEYS = ("position", "error", "trace_cov", "sensor", "attack", "cost")

@@ -8,9 +8,9 @@ import h5py
 import numpy as np
 import pytest
 
-from securetrack_cli import store
+from securetrack_cli.store import common as store
 from securetrack_cli.errors import UserError
-from securetrack_cli.store import (
+from securetrack_cli.store.common import (
     Provenance, SliceCache, array_sha256, atomic_h5, open_result, read_checked,
     resolve_cache_dir, verify_file, write_dataset,
 )

@@ -5,8 +5,8 @@ import h5py
 import numpy as np
 import pytest
 
-from securetrack_cli import store
-from securetrack_cli.config import default_scenario
+from securetrack_cli.store import common as store
+from securetrack_cli.scenario.config import default_scenario
 from securetrack_cli.errors import UserError
 
 RUNS, STEPS = 3, 8

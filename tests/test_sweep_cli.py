@@ -18,8 +18,8 @@ import pytest
 import yaml
 
 from securetrack_cli import cli
-from securetrack_cli.config import default_scenario, load_config, parse_config
-from securetrack_cli.store import CACHE_ENV, SliceCache
+from securetrack_cli.scenario.config import default_scenario, load_config, parse_config
+from securetrack_cli.store.common import CACHE_ENV, SliceCache
 
 from clikit import (GRID, TINY, assert_one_line_error, clean_j, entries, finish, read_j, run,
                     same, spawn, temps, wait_for, write)
@@ -115,7 +115,7 @@ def test_sweep_prints_optima_table(capsys):
 
 def test_default_scenario_when_no_config(capsys, monkeypatch):
     """No CONFIG: the built-in paper scenario (its sweep is faked here: it is big)."""
-    import securetrack_cli.sweep as sweep_mod
+    import securetrack_cli.workflows.sweep as sweep_mod
 
     seen = []
     real = sweep_mod.run_sweep

@@ -21,9 +21,9 @@ import matplotlib.image
 import numpy as np
 import pytest
 
-from securetrack_cli.config import default_scenario, load_config
-from securetrack_cli.reference import j_est_reference
-from securetrack_cli.store import read_simulate, read_sweep
+from securetrack_cli.scenario.config import default_scenario, load_config
+from securetrack_cli.bound.reference import j_est_reference
+from securetrack_cli.store.common import read_simulate, read_sweep
 
 from clikit import env
 

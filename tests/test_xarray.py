@@ -10,8 +10,9 @@ import pytest
 xr = pytest.importorskip("xarray")
 pytest.importorskip("h5netcdf")
 
-from securetrack_cli import cli, store  # noqa: E402
-from securetrack_cli.store import CACHE_ENV  # noqa: E402
+from securetrack_cli import cli
+from securetrack_cli.store import common as store  # noqa: E402
+from securetrack_cli.store.common import CACHE_ENV  # noqa: E402
 
 from clikit import GRID, assert_one_line_error, run, write  # noqa: E402
 

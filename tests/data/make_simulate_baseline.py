@@ -11,7 +11,8 @@ from pathlib import Path
 
 import numpy as np
 
-from securetrack_cli import config, simulate as sm
+from securetrack_cli.scenario import config
+from securetrack_cli.simulation import montecarlo as sm
 
 GENTLE = dict(W=np.diag([1e-2] * 3 + [1e-6] * 3 + [1e-2] * 3 + [1e-6] * 3),
               V1=1e-2 * np.eye(12), V2=4e-2 * np.eye(12), X0=1e-4 * np.eye(12),

@@ -70,8 +70,8 @@ WORKER_SITE = '''\
 import os
 if os.environ.get("ST_WORKER_SLEEP"):
     import itertools, signal, time
-    import securetrack_cli.simulate as _sim
-    import securetrack_cli.sweep as _sweep
+    import securetrack_cli.simulation.montecarlo as _sim
+    import securetrack_cli.workflows.sweep as _sweep
     _count = itertools.count()
     def _mark():
         path = os.path.join(os.environ["ST_MARK_DIR"], f"start-{os.getpid()}-{next(_count)}")

@@ -8,7 +8,7 @@ from pathlib import Path
 import h5py
 import pytest
 
-import securetrack_cli.sweep as sweep_mod
+import securetrack_cli.workflows.sweep as sweep_mod
 from faultkit import SIM, TINY, assert_one_line_error, run, run_process, write
 
 
@@ -33,7 +33,7 @@ def test_debug_shows_the_traceback_in_process(capsys, monkeypatch):
 
 DRIVER = """\
 import sys
-import securetrack_cli.store as store
+import securetrack_cli.store.common as store
 def _boom(*a, **k):
     raise RuntimeError("injected failure")
 store.read_sweep = _boom

@@ -18,7 +18,7 @@ import h5py
 import pytest
 
 from faultkit import GRID, assert_one_line_error, run, run_process, write
-from securetrack_cli import store
+from securetrack_cli.store import common as store
 
 TINY = "name: tiny\nwait: [0]\nalpha: [0.0, 0.5]\n" + GRID
 #: where flips crashed h5py 3.16 / HDF5 2.0 in this file (object headers of the datasets)

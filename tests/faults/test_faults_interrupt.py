@@ -90,7 +90,7 @@ def test_sigkill_during_final_write_keeps_the_old_file(capsys):
     cfg = write("many.yaml", MANY)
     driver = """\
 import sys, time
-import securetrack_cli.store as store
+import securetrack_cli.store.common as store
 _write = store.write_sweep
 def _slow(*a, **k):
     _write(*a, **k)

@@ -22,7 +22,7 @@ HUGE = ("name: huge\nwait: [0]\nalpha: [0.0, 0.5]\n"
 TINY = "name: tiny\nwait: [0]\nalpha: [0.0, 0.5]\n" + GRID
 THRESHOLDS = """\
 import sys
-import securetrack_cli.sweep as sweep
+import securetrack_cli.workflows.sweep as sweep
 sweep.LARGE_SWEEP_POINTS = {large}
 sweep.SLOW_POINT_SECONDS = {slow}
 sweep.SLOW_BLOCK_STATES = {block}
@@ -92,9 +92,9 @@ def test_slow_points_are_said_up_front():
 
 def test_points_to_compute_counts_only_slices_missing_from_the_cache(capsys):
     from faultkit import run
-    from securetrack_cli.config import load_config
-    from securetrack_cli.store import SliceCache
-    from securetrack_cli.sweep import SweepEstimate, duration, points_to_compute
+    from securetrack_cli.scenario.config import load_config
+    from securetrack_cli.store.common import SliceCache
+    from securetrack_cli.workflows.sweep import SweepEstimate, duration, points_to_compute
 
     cfg = write("tiny.yaml", TINY)
     scenario = load_config(cfg)

@@ -16,7 +16,7 @@ CFG = "name: x\nwait: [0]\nalpha: [0.0, 0.5]\n" + GRID
 #: write_sweep done, then a 30 s pause: the kill lands while the temporary file exists
 SLOW_WRITE = """\
 import sys, time
-import securetrack_cli.store as store
+import securetrack_cli.store.common as store
 _write = store.write_sweep
 def _slow(*a, **k):
     _write(*a, **k)

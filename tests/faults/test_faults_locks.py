@@ -24,9 +24,9 @@ SIX = "name: six\nwait: [0]\nalpha: [0.0, 0.2, 0.4, 0.6, 0.8, 1.0]\n" + GRID
 HOLDER = """\
 import sys
 import numpy as np
-from securetrack_cli.config import load_config
-from securetrack_cli.store import SliceCache
-from securetrack_cli.sweep import compute_slice, slice_key
+from securetrack_cli.scenario.config import load_config
+from securetrack_cli.store.common import SliceCache
+from securetrack_cli.workflows.sweep import compute_slice, slice_key
 s = load_config(sys.argv[1])
 cache = SliceCache(sys.argv[2])
 key = slice_key(s, 0, 0.5)

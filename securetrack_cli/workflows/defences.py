@@ -14,8 +14,9 @@ from typing import Callable
 
 import numpy as np
 
-from . import adaptive, robust
-from .errors import UserError
+from ..policy import adaptive
+from ..policy import robust
+from ..errors import UserError
 
 
 def parse_interval(text: str, option: str = "--robust") -> tuple[float, float]:
@@ -64,7 +65,7 @@ def adaptive_table(scenario, wait: int, sweep=None,
     the cached sweep slice). Alphas without an optimum (J infinite everywhere) are left
     out; none left is a UserError."""
     if sweep is not None:
-        from .store import require_physics
+        from ..store.common import require_physics
 
         path = sweep.info.path
         require_physics(sweep.info, scenario.physics_sha256(), "rerun the sweep")
@@ -177,7 +178,7 @@ def robust_command(scenario, low: float, high: float, output: Path, sweep=None,
     atomically, with the provenance of every result file) and the text block; returns the
     arrays written. (When the optimize command also writes its own ``/optimize`` arrays,
     call compute_robust and store.write_robust inside its atomic_h5 block instead.)"""
-    from .store import Provenance, atomic_h5, prepare_output, write_robust
+    from ..store.common import Provenance, atomic_h5, prepare_output, write_robust
 
     prepare_output(output)
     res = compute_robust(scenario, low, high, sweep, log)
@@ -219,7 +220,7 @@ def segment_means(time: np.ndarray, trace_cov: np.ndarray, schedule, settle: flo
 def robust_figures(data) -> dict:
     """``plot``'s figures of /optimize/robust: ``robust-D<d>`` (J(alpha) of both policies
     next to J*(alpha)), from the stored curves (none if the file has no curves)."""
-    from .plots import fig_robust
+    from ..plots.figures import fig_robust
 
     figs = {}
     if data.curves is None:

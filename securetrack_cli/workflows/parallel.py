@@ -17,7 +17,7 @@ import re
 import warnings
 from typing import Iterator
 
-from .errors import UserError
+from ..errors import UserError
 
 BACKENDS = ("loky", "threading", "dask")
 SCHEDULER_ENV = "SECURETRACK_SCHEDULER"
@@ -167,7 +167,7 @@ def worker_version() -> str:
 
 def check_workers(client, address: str) -> None:
     """Wait for a worker; refuse workers that cannot import securetrack or run another version."""
-    from . import __version__
+    from .. import __version__
 
     try:
         client.wait_for_workers(1, timeout=WORKER_TIMEOUT)

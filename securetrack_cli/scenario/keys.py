@@ -13,8 +13,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
-from .model import STATE_NAMES
-from .scenario import ATTACK_MODELS, JAM_KINDS
+from ..model.quadrotor import STATE_NAMES
+from ..model.system import ATTACK_MODELS, JAM_KINDS
 
 PLANTS = ("linear", "nonlinear")
 TIMES = ("discrete", "continuous")

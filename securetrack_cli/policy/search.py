@@ -101,11 +101,11 @@ class PolicyEvaluator:
             if not len(pol):
                 return np.zeros(0)
             if self.n_sensors == 2:  # eq. (5)'s (p, q); any two-sensor system
-                from .bound import j_est_points
+                from ..bound.solve import j_est_points
 
                 return j_est_points(self.system, wait, alpha, pol[:, 0, 1], pol[:, 1, 0],
                                     self.tol, self.max_iter)
-            from .bound import j_est_policies  # the general kernel (N >= 3 sensors)
+            from ..bound.solve import j_est_policies  # the general kernel (N >= 3 sensors)
 
             return np.asarray(j_est_policies(self.system, pol, alpha=alpha, wait=wait,
                                              tol=self.tol, max_iter=self.max_iter), float)
@@ -126,7 +126,7 @@ def sensor_waits(scenario, wait: int) -> np.ndarray:
 
 def evaluator_for(scenario, tol: float | None = None) -> PolicyEvaluator:
     """The :class:`PolicyEvaluator` of a scenario (refinement tolerance by default)."""
-    from .sweep import prepare_problem
+    from ..workflows.sweep import prepare_problem
 
     system = scenario.system()
     n = system.n_selectable
@@ -357,7 +357,7 @@ def grid_starts(j_grid: np.ndarray, p: np.ndarray, q: np.ndarray,
     """Starts from a p x q grid of J (N = 2): the grid optimum (eq. 24 with the sweep's tie
     rule) first, then up to ``n_extra`` other local minima of the grid (J <= its 8
     neighbours), best first, at least 3 cells apart. Each as ((p, q), J)."""
-    from .bound import optimum
+    from ..bound.solve import optimum
 
     j = _key(j_grid)
     ps, qs, js = optimum(j_grid, p, q)
@@ -709,7 +709,7 @@ def _base_key(scenario, start: str) -> dict:
 
 
 def _solver_version(scenario) -> str:
-    from .sweep import solver_version
+    from ..workflows.sweep import solver_version
 
     return solver_version(scenario)
 
@@ -737,7 +737,7 @@ def classify(opt: SliceOptimum, waits: np.ndarray) -> int:
 
 def _slice_task(ev: PolicyEvaluator, task, wait, alpha, j_grid, p, q, parent_pid=None):
     if parent_pid is not None:
-        from .parallel import quiet_worker
+        from ..workflows.parallel import quiet_worker
 
         quiet_worker(parent_pid)
     opt = optimise_slice(ev.at(wait, alpha), ev.n_sensors, j_grid, p, q)
@@ -784,7 +784,7 @@ def bisect_boundary(ev: PolicyEvaluator, waits: np.ndarray, wait: int, lo: float
 def _boundary_task(ev, task, waits, wait, lo, hi, x_lo, x_hi, code_lo, code_hi, j_lo, j_hi,
                    parent_pid=None):
     if parent_pid is not None:
-        from .parallel import quiet_worker
+        from ..workflows.parallel import quiet_worker
 
         quiet_worker(parent_pid)
     samples: list = []
@@ -821,7 +821,7 @@ def unpack_boundaries(v: np.ndarray, n: int, wait: int) -> tuple[list[Boundary],
 
 def _run(func, calls: list[tuple], n_jobs: int, backend: str | None) -> Iterable:
     """Yield func(*args) results as they finish (in this process for one job or task)."""
-    from .parallel import as_finished
+    from ..workflows.parallel import as_finished
 
     return as_finished(func, calls, n_jobs, len(calls), backend)
 
@@ -844,10 +844,10 @@ def run_optimize(scenario, sweep=None, cache=None, n_jobs: int = -1,
     n_d, n_a = len(wait), len(alpha)
     index = None
     if sweep is not None:
-        from .sweep import optimum_from_sweep
+        from ..workflows.sweep import optimum_from_sweep
 
         if n != 2:
-            from .errors import UserError
+            from ..errors import UserError
 
             raise UserError(f"{sweep.info.path}: a p-q sweep cannot start a {n}-sensor "
                             "optimisation; run optimize without --sweep")

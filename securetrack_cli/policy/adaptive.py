@@ -36,7 +36,7 @@ from typing import Sequence
 
 import numpy as np
 
-from . import chain
+from ..model import chain
 
 #: Default window: GPS attempts the estimate looks back over.
 DEFAULT_WINDOW = 50

@@ -27,8 +27,8 @@ from typing import Iterator
 import h5py
 import numpy as np
 
-from . import __version__
-from .errors import UserError
+from .. import __version__
+from ..errors import UserError
 
 SWEEP_GROUP = "sweep"
 SIMULATE_GROUP = "simulate"

@@ -18,11 +18,11 @@ from typing import Callable, Iterable, Iterator
 
 import numpy as np
 
-from .bound import EstimationProblem, j_est_grid, optimum
-from .config import Scenario
-from .scenario import System
+from ..bound.solve import EstimationProblem, j_est_grid, optimum
+from ..scenario.config import Scenario
+from ..model.system import System
 from .parallel import WorkerDied, death_detail, is_worker_death
-from .store import SliceCache, SweepData, require_physics
+from ..store.common import SliceCache, SweepData, require_physics
 
 #: A sweep stops (one line, exit 3) at this many worker deaths, or at two in a row with no
 #: slice finished between them; before that, the lost slices are resubmitted.
@@ -37,7 +37,7 @@ GENERAL_SOLVER_VERSION = "3"
 def solver_version(scenario: Scenario) -> str:
     """The solver version in a scenario's cache keys: the paper kernel's for the paper's
     structure (unchanged keys), plus the general kernel's for every other scenario."""
-    from .bound import uses_paper_kernel
+    from ..bound.solve import uses_paper_kernel
 
     # (a config without the new keys is the paper's structure: no system built, no scipy
     # imported, for a cached re-run)
@@ -152,7 +152,7 @@ def points_to_compute(scenario: Scenario, cache: SliceCache | None, force: bool)
 def needs_estimate(scenario: Scenario, points: int) -> bool:
     """Whether the sweep is big enough, or its blocks large enough (SLOW_BLOCK_STATES),
     to measure its speed first (a few milliseconds for the paper's blocks)."""
-    from .bound import _system_blocks
+    from ..bound.solve import _system_blocks
 
     largest = max((len(b.states) for b in _system_blocks(scenario.system())), default=0)
     return points > LARGE_SWEEP_POINTS // 100 or largest >= SLOW_BLOCK_STATES
@@ -165,7 +165,7 @@ def estimate_sweep(scenario: Scenario, points: int, workers: int,
     p-q grid (neighbouring points: warm starts, as in a real slice) at the first (D, alpha)."""
     import time
 
-    from .bound import j_est_points
+    from ..bound.solve import j_est_points
 
     problem = prepare_problem(scenario.system())  # compiles/loads the kernel first
     wait, alpha = int(scenario.wait[0]), float(scenario.alpha[0])
@@ -213,7 +213,7 @@ def run_sweep(scenario: Scenario, cache: SliceCache | None = None, n_jobs: int =
     """
     n_sel = scenario.system().n_selectable
     if n_sel != 2:
-        from .errors import UserError
+        from ..errors import UserError
 
         raise UserError(f"{scenario.name}: sensors: the p-q sweep needs exactly two selectable "
                         f"sensors, this scenario has {n_sel}; use `securetrack optimize` for "
@@ -361,17 +361,17 @@ def prepare_problem(system: System,
     """The problem the workers solve: the paper's structure goes to the specialised kernel.
     Compiles (or loads) that kernel here, once, so workers only load the on-disk cache;
     ``notice(message)`` first if it must be compiled (the first run after an install)."""
-    from . import bound
+    from ..bound import solve as bound
 
     paper = system.paper_matrices()
     if paper is not None:
-        from . import kernel
+        from ..bound.kernels import paper as kernel
 
         kernel.ensure_compiled(notice)
         problem = bound.EstimationProblem(*paper)
         _ = problem.blocks  # decouple once here, not in every worker task
         return problem
-    from . import mjls
+    from ..bound import general as mjls
 
     mjls.ensure_compiled(notice)
     return system
@@ -453,7 +453,7 @@ def slice_optimum(scenario: Scenario, wait: int, alpha: float,
 def optimum_from_sweep(data: SweepData, scenario: Scenario, wait: int,
                        alpha: float) -> tuple[float, float, float]:
     """(p*, q*, J*) for (D, alpha) read from a sweep file made with the same physics."""
-    from .errors import UserError
+    from ..errors import UserError
 
     path = data.info.path
     require_physics(data.info, scenario.physics_sha256(), "rerun the sweep")

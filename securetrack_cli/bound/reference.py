@@ -15,8 +15,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .bound import DIVERGENCE_RATIO, EstimationProblem
-from .chain import mode_matrices, stationary_distribution, transition_matrix
+from .solve import DIVERGENCE_RATIO, EstimationProblem
+from ..model.chain import mode_matrices, stationary_distribution, transition_matrix
 
 
 def j_est_reference(problem: EstimationProblem, p: float, q: float, alpha: float, wait: int,
@@ -37,7 +37,7 @@ def j_est_reference_general(system, policy: np.ndarray, alpha: float, wait: int,
     every mode of the unfolded chain (policy phase x jam state, :func:`chain.chain_modes`),
     full matrices, per-mode (C_j, R_j) of :func:`chain.mode_measurement`, no decoupling and
     no folding. ``policy`` (N, N) is the switching matrix."""
-    from .chain import (chain_modes, general_transition_matrix, mode_measurement,
+    from ..model.chain import (chain_modes, general_transition_matrix, mode_measurement,
                         stationary_from_matrix, unique_stationary)
 
     policy = np.asarray(policy, dtype=float)

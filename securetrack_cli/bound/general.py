@@ -26,9 +26,9 @@ from itertools import product
 
 import numpy as np
 
-from . import chain
-from .bound import connected_components
-from .scenario import Sensor, System
+from ..model import chain
+from .solve import connected_components
+from ..model.system import Sensor, System
 
 #: Stationary probabilities below this are treated as transient (as in :mod:`bound`).
 PI_TRANSIENT = 1e-13
@@ -265,7 +265,7 @@ def solve_block(system: System, wait: int, alpha: float, policies: np.ndarray, t
                 ) -> np.ndarray:
     """J of one block at policies (K, N, N), shape (K,); +inf divergent, NaN not unique.
     ``state``: :func:`chain_state` of the whole system at these policies, if known."""
-    from . import kernel_mjls
+    from .kernels import general as kernel_mjls
 
     f = fold(system, wait)
     if state is None or state[0] != f.modes:
@@ -311,7 +311,8 @@ COMPILE_NOTICE = ("compiling the general-scenario solver once for this installat
 def ensure_compiled(notice=None) -> None:
     """Compile (or load) the general kernel now; ``notice(message)`` first if it must be
     compiled (its on-disk cache is missing)."""
-    from . import kernel, kernel_mjls
+    from .kernels import paper as kernel
+    from .kernels import general as kernel_mjls
 
     if notice is not None and not kernel.is_cached(kernel_mjls.solve_points):
         notice(COMPILE_NOTICE)
@@ -320,7 +321,7 @@ def ensure_compiled(notice=None) -> None:
 
 def warmup() -> None:
     """Compile (or load from the on-disk cache) the general kernel before workers start."""
-    from .scenario import Attack
+    from ..model.system import Attack
 
     eye = np.eye(2)
     s = System.paper(eye, eye, eye, eye, 4 * eye)

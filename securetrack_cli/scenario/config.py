@@ -37,12 +37,12 @@ import numpy as np
 import yaml
 
 from . import keys as _keys
-from . import model as _model
-from . import scenario as _scenario
-from .bound import EstimationProblem
-from .errors import UserError
+from ..model import quadrotor as _model
+from ..model import system as _scenario
+from ..bound.solve import EstimationProblem
+from ..errors import UserError
 from .keys import MAX_WAIT, PLANTS, TIMES  # noqa: F401 (config.PLANTS, config.TIMES: public names)
-from .model import N_INPUTS, N_STATES, STATE_NAMES, QuadrotorParams
+from ..model.quadrotor import N_INPUTS, N_STATES, STATE_NAMES, QuadrotorParams
 
 Matrix = tuple[tuple[float, ...], ...]
 

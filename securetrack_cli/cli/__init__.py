@@ -23,8 +23,9 @@ from rich.progress import (BarColumn, MofNCompleteColumn, Progress, ProgressColu
                            TextColumn, TimeElapsedColumn, TimeRemainingColumn)
 from rich.text import Text
 
-from . import __version__, parallel
-from .errors import UserError, missing_dependency
+from ..workflows import parallel
+from .. import __version__
+from ..errors import UserError, missing_dependency
 
 app = typer.Typer(add_completion=True, no_args_is_help=True, rich_markup_mode=None,
                   help="Optimal GPS/camera sensor selection for a UAV under GPS denial of "
@@ -102,7 +103,7 @@ def _progress(quiet: bool, what: str, unit: str = "slices"):
 
 
 def _load(config: Optional[Path]):
-    from .config import default_scenario, load_config
+    from ..scenario.config import default_scenario, load_config
 
     return load_config(config) if config is not None else default_scenario()
 
@@ -135,7 +136,7 @@ def _input_path(file: Path) -> Path:
 
 
 def _cache(no_cache: bool, cache_dir: Optional[Path]):
-    from .store import SliceCache, resolve_cache_dir
+    from ..store.common import SliceCache, resolve_cache_dir
 
     if no_cache:
         return None
@@ -198,8 +199,8 @@ def sweep(
     yes: bool = typer.Option(False, "--yes", help="Start a very large sweep (more than 1e8 points or four hours of work at the measured speed) without asking."),
 ) -> None:
     """Evaluate the bound J_est(p, q) over the p-q grid for every (D, alpha); write HDF5."""
-    from .store import Provenance, atomic_h5, begin_run, prepare_output, write_sweep
-    from .sweep import run_sweep
+    from ..store.common import Provenance, atomic_h5, begin_run, prepare_output, write_sweep
+    from ..workflows.sweep import run_sweep
 
     begin_run()
     scenario = _load(config)
@@ -242,7 +243,7 @@ def sweep(
 def _confirm_size(scenario, cache, force: bool, n_jobs: int, yes: bool, quiet: bool) -> None:
     """Say up front how long a very large sweep, or one of slow points, would take (at the
     measured speed); a large one starts only with --yes or a 'y' at the terminal."""
-    from . import sweep as sw
+    from ..workflows import sweep as sw
 
     points = sw.points_to_compute(scenario, cache, force)
     if not points or not sw.needs_estimate(scenario, points):
@@ -271,7 +272,7 @@ def _confirm_size(scenario, cache, force: bool, n_jobs: int, yes: bool, quiet: b
 def _check_simulable(scenario, plant: Optional[str]) -> None:
     """One-line usage errors a general scenario can meet in simulate, before any work:
     no LQR for (A, B, Q, R), --plant nonlinear on a generic plant."""
-    from .simulate import SimulationInputs, Tracker
+    from ..simulation.montecarlo import SimulationInputs, Tracker
 
     try:
         inputs = SimulationInputs.from_scenario(scenario)
@@ -287,7 +288,7 @@ def _check_simulable(scenario, plant: Optional[str]) -> None:
 def _ensure_solver(scenario) -> None:
     """Compile (or load) the bound kernel the scenario needs, with one line on stderr
     first if it must be compiled (the first run after an install)."""
-    from .sweep import prepare_problem
+    from ..workflows.sweep import prepare_problem
 
     prepare_problem(scenario.system(), _notice)
 
@@ -312,11 +313,11 @@ def simulate(
     optimize_file: Optional[Path] = typer.Option(None, "--optimize", help="Optimize file whose optimum P* (at this alpha and D) is --policy optimal (same physics); any number of sensors."),
 ) -> None:
     """Monte Carlo closed-loop LQG tracking of the circle under GPS denial of service."""
-    from . import api
-    from .store import begin_run, prepare_output, probe_readable
+    from .. import api
+    from ..store.common import begin_run, prepare_output, probe_readable
 
     if robust_interval is not None:
-        from . import defences
+        from ..workflows import defences
 
         defences.parse_interval(robust_interval)  # a bad option fails now
     begin_run()
@@ -376,7 +377,7 @@ def simulate(
                   f"{row['J_bound']:>9.3f}" + (f"  ({row['diverged_runs']} runs diverged)"
                                                 if row["diverged_runs"] else ""), markup=False)
     if schedule:
-        from . import defences
+        from ..workflows import defences
 
         out.print("mean tr(Pi) per schedule segment (from 10 s into it):", markup=False)
         for label, r in data.policies.items():
@@ -401,8 +402,8 @@ def optimize(
     robust_interval: Optional[str] = typer.Option(None, "--robust", metavar="LOW:HIGH", help="Also the robust policies for alpha known only to lie in [LOW, HIGH] (minimax regret and worst case, per D; issue 13), written to /optimize/robust."),
 ) -> None:
     """The optimal policy at every (D, alpha) past the grid, its certificate and the regime boundaries."""
-    from .optimize import regime_names, result_arrays, result_attrs, run_optimize
-    from .store import Provenance, atomic_h5, prepare_output, read_sweep, write_optimize
+    from ..policy.search import regime_names, result_arrays, result_attrs, run_optimize
+    from ..store.common import Provenance, atomic_h5, prepare_output, read_sweep, write_optimize
 
     sweep_data = read_sweep(sweep_file) if sweep_file is not None else None
     if config is None and sweep_data is not None:
@@ -415,7 +416,7 @@ def optimize(
     parallel.resolve_backend(backend, scheduler)  # a bad option fails now
     interval = None
     if robust_interval is not None:
-        from . import defences
+        from ..workflows import defences
 
         interval = defences.parse_interval(robust_interval)  # a bad option fails now
         if scenario.system().n_selectable != 2:
@@ -437,7 +438,7 @@ def optimize(
     names = regime_names(result.n_sensors)
     robust_result = None
     if interval is not None:  # J*(alpha) from this optimiser, at any alpha of the interval
-        from .optimize import evaluator_for, optimise_slice
+        from ..policy.search import evaluator_for, optimise_slice
 
         ev = evaluator_for(scenario)
 
@@ -455,7 +456,7 @@ def optimize(
         write_optimize(f, result.wait, result.alpha, arrays, bounds, names,
                        result_attrs(result, scenario), samples)
         if robust_result is not None:
-            from .store import write_robust
+            from ..store.common import write_robust
 
             write_robust(f, robust_result["wait"], interval[0], interval[1],
                          robust_result["robust"], robust_result["worst_case"],
@@ -475,7 +476,7 @@ def _recorded_scenario(info):
     """The scenario recorded in a result file's ``config`` attribute."""
     import yaml
 
-    from .config import parse_config
+    from ..scenario.config import parse_config
 
     try:
         data = yaml.safe_load(info.config_yaml)
@@ -487,7 +488,7 @@ def _recorded_scenario(info):
 
 def _optimize_lines(wait, alpha, arrays, bounds, names) -> list[str]:
     """The optimum where its regime changes along alpha, the boundaries, the grid's gap."""
-    from .optimize import constraint_name, grid_gap
+    from ..policy.search import constraint_name, grid_gap
 
     x, j, reg = arrays["x"], arrays["J_star"], arrays["regime"]
     n = arrays["policy"].shape[-1]
@@ -538,7 +539,7 @@ def schema() -> None:
     """Print the JSON Schema of scenario files (for editors: yaml-language-server)."""
     import json
 
-    from .keys import json_schema
+    from ..scenario.keys import json_schema
 
     out.print(json.dumps(json_schema(), indent=2), markup=False, highlight=False)
 
@@ -553,7 +554,7 @@ def show(file: Path = typer.Argument(..., help="A securetrack HDF5 file."),
 
     file = _input_path(file)
 
-    from .store import (SIMULATE_GROUP, SWEEP_GROUP, open_result, probe_readable, read_sweep,
+    from ..store.common import (SIMULATE_GROUP, SWEEP_GROUP, open_result, probe_readable, read_sweep,
                         verify_file, verify_provenance)
 
     probe_readable(file)  # a file that crashes libhdf5 is one line, not a segfault
@@ -613,7 +614,7 @@ def show(file: Path = typer.Argument(..., help="A securetrack HDF5 file."),
 
 def _has_optimum(file, info) -> bool:
     """Does the file hold /optimize's optima (not only /optimize/robust)?"""
-    from .store import OPTIMIZE_GROUP, open_result
+    from ..store.common import OPTIMIZE_GROUP, open_result
 
     if OPTIMIZE_GROUP not in info.groups:
         return False
@@ -622,15 +623,15 @@ def _has_optimum(file, info) -> bool:
 
 
 def _read_optimize_for_show(file, info):
-    from .store import read_optimize
+    from ..store.common import read_optimize
 
     return read_optimize(file) if _has_optimum(file, info) else None
 
 
 def _optimize_plots(file, groups) -> dict:
     """The optimize figures of a file (none if it has no /optimize group)."""
-    from . import plots
-    from .store import OPTIMIZE_GROUP, read_optimize
+    from ..plots import figures as plots
+    from ..store.common import OPTIMIZE_GROUP, read_optimize
 
     if OPTIMIZE_GROUP not in groups:
         return {}
@@ -647,8 +648,8 @@ def _optimize_plots(file, groups) -> dict:
 
 def _check_file(file: Path, info, cfg: dict) -> list[str]:
     """show --check: every dataset's checksum, the provenance, the config hashes."""
-    from .config import parse_config
-    from .store import verify_file, verify_provenance
+    from ..scenario.config import parse_config
+    from ..store.common import verify_file, verify_provenance
 
     names = verify_file(file)
     verify_provenance(info)
@@ -685,8 +686,8 @@ def _plain(value):
 def _show_document(file: Path, info, cfg: dict, s, checked: list[str] | None,
                    opt=None) -> dict:
     """What ``show --json`` prints (see the README, "show --json")."""
-    from . import api
-    from .store import SIMULATE_GROUP
+    from .. import api
+    from ..store.common import SIMULATE_GROUP
 
     doc: dict = {
         "file": str(file),
@@ -734,7 +735,7 @@ def _show_document(file: Path, info, cfg: dict, s, checked: list[str] | None,
 
 def _read_defences(file: Path, info):
     """/optimize/robust and the /simulate defence datasets (issue 13), read and verified."""
-    from .store import (OPTIMIZE_GROUP, SIMULATE_GROUP, open_result, read_robust,
+    from ..store.common import (OPTIMIZE_GROUP, SIMULATE_GROUP, open_result, read_robust,
                         read_simulate_defences)
 
     rob = dfc = None
@@ -748,7 +749,7 @@ def _read_defences(file: Path, info):
 
 
 def _show_defences(rob, dfc) -> None:
-    from .defences import robust_lines
+    from ..workflows.defences import robust_lines
 
     if rob is not None:
         lines = robust_lines(rob.wait, rob.low, rob.high,
@@ -791,8 +792,8 @@ def plot(
 
     file = _input_path(file)
 
-    from . import plots
-    from .store import (SIMULATE_GROUP, SWEEP_GROUP, open_result, prepare_directory,
+    from ..plots import figures as plots
+    from ..store.common import (SIMULATE_GROUP, SWEEP_GROUP, open_result, prepare_directory,
                         probe_readable, read_simulate, read_sweep)
 
     # checked here, not by a typer choice: this typer's usage errors bypass main()'s exit 2
@@ -823,7 +824,7 @@ def plot(
         if dfc is not None:
             figures.update(plots.defence_figures(sim.time, dfc.alpha_true, dfc.adaptive))
         if rob is not None:
-            from .defences import robust_figures
+            from ..workflows.defences import robust_figures
 
             figures.update(robust_figures(rob))
     except ValueError as exc:  # e.g. an --alpha the sweep does not hold (names the nearest)

@@ -38,7 +38,7 @@ import math
 import numpy as np
 from numba import njit
 
-from .kernel import _copy3, _lu_solve, _newton_step, _posdef_above, _zero2, _zero3
+from .paper import _copy3, _lu_solve, _newton_step, _posdef_above, _zero2, _zero3
 
 _MAX_NEWTON = 60
 #: cache the machine code on disk (see :func:`securetrack_cli.kernel.is_compiled`).

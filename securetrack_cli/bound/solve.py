@@ -39,7 +39,7 @@ from itertools import product
 
 import numpy as np
 
-from .scenario import System
+from ..model.system import System
 
 
 #: Value-iteration bound beyond which (with no stabilising gains found) J is +inf.
@@ -81,7 +81,7 @@ class EstimationProblem:
     @classmethod
     def paper(cls) -> "EstimationProblem":
         """The paper's scenario: quadrotor of Section V-A, C = I, W = V1 = I, V2 = 4 I."""
-        from .model import linear_model
+        from ..model.quadrotor import linear_model
 
         a, _ = linear_model()
         n = a.shape[0]
@@ -247,7 +247,7 @@ def _solve_block(prob: EstimationProblem, wait: int, alpha: float, p: np.ndarray
 
     Solved point by point by the compiled kernel (:mod:`securetrack_cli.kernel`).
     """
-    from . import kernel
+    from .kernels import paper as kernel
 
     limit = DIVERGENCE_RATIO * max(float(np.trace(prob.w)), 1e-300)
     return kernel.solve(prob.a, prob.w, prob.c, prob.v_gps, prob.v_camera, wait, alpha, p, q,
@@ -270,7 +270,7 @@ def uses_paper_kernel(system: System) -> bool:
 
 def _system_blocks(system: System) -> list:
     if system not in _BLOCKS:
-        from .mjls import decouple
+        from .general import decouple
 
         _BLOCKS[system] = decouple(system)
     return _BLOCKS[system]
@@ -287,7 +287,7 @@ def j_est_policies(system: System | EstimationProblem, policies: np.ndarray, *, 
     shape (...); +inf where the bound diverges, NaN where the chain has no unique
     stationary distribution. For N = 2, policy [[1-p, p], [q, 1-q]] is eq. (5)'s (p, q).
     """
-    from .mjls import chain_state, solve_block
+    from .general import chain_state, solve_block
 
     policies = np.asarray(policies, dtype=float)
     if isinstance(system, EstimationProblem):
@@ -320,7 +320,7 @@ def j_est_points(problem: EstimationProblem | System, wait: int, alpha: float, p
     if isinstance(problem, System):
         paper = _paper_problem(problem)
         if paper is None:
-            from .chain import policy_matrix
+            from ..model.chain import policy_matrix
 
             return j_est_policies(problem, policy_matrix(p, q), alpha=alpha, wait=wait,
                                   tol=tol, max_iter=max_iter)

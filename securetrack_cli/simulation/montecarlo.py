@@ -73,9 +73,11 @@ from typing import Callable, Mapping
 
 import numpy as np
 
-from . import bound, chain, control
-from .model import QuadrotorParams
-from .scenario import Plant, Sensor, System
+from ..bound import solve as bound
+from ..model import chain
+from . import tracker as control
+from ..model.quadrotor import QuadrotorParams
+from ..model.system import Plant, Sensor, System
 
 #: Runs per work unit (a joblib task); fixed so the partition never depends on n_jobs.
 CHUNK_RUNS = 125
@@ -199,7 +201,7 @@ class SimulationInputs:
         a = np.asarray(A, dtype=float)
         n = a.shape[0]
         if states is None and n == 12:
-            from .model import STATE_NAMES
+            from ..model.quadrotor import STATE_NAMES
 
             params = params or QuadrotorParams()
             plant = Plant(a, B, sample_time, STATE_NAMES, quadrotor=params)
@@ -219,7 +221,7 @@ class SimulationInputs:
             plant = scenario.plant()
             system = scenario.system()
         else:  # a scenario without the general keys (before issue 11's config)
-            from .model import STATE_NAMES
+            from ..model.quadrotor import STATE_NAMES
 
             params = scenario.model.params()
             plant = Plant(mats["A"], mats["B"], params.sample_time, STATE_NAMES, quadrotor=params)
@@ -461,7 +463,7 @@ def sample_modes_compiled(inputs: SimulationInputs, layout: SensorLayout, policy
                           alpha: float, draws: Draws) -> tuple[np.ndarray, np.ndarray]:
     """:func:`sample_modes` in the compiled kernel (:func:`simkernel.sample_paths`): the
     same paths, one run at a time, without holding the GIL."""
-    from .simkernel import sample_paths
+    from .kernel import sample_paths
 
     memory = float(inputs.system.attack.memory)
     alpha = float(alpha)
@@ -637,7 +639,7 @@ class _Compiled:
 
     @classmethod
     def build(cls, inputs: SimulationInputs, tracker: Tracker, layout: SensorLayout) -> "_Compiled":
-        from .simkernel import csr
+        from .kernel import csr
 
         n = inputs.A.shape[0]
         codes = sorted(layout.patterns)
@@ -738,7 +740,7 @@ def simulate_batch(inputs: SimulationInputs, tracker: Tracker, policy, alpha: fl
     (eq. (5)'s numbering) from the same uniforms; its ``extra`` arrays (runs, ...) are
     returned too. ``alpha_true`` (steps,): the true jam rate per step (a time-varying
     attacker, :func:`scheduled_attack`); ``alpha`` is then not used for the draws."""
-    from . import simkernel
+    from . import kernel as simkernel
 
     _check_plant(inputs, plant)
     layout = layout or SensorLayout.build(inputs.system, wait)
@@ -898,7 +900,7 @@ def _chunk_job(inputs: SimulationInputs, tracker: Tracker, policies: dict, alpha
                wait: int, seed: int, runs: int, alpha_true, lo: int, hi: int, plant: str,
                parent_pid: int | None = None):
     if parent_pid is not None:  # in a worker: Ctrl-C is the parent's to handle
-        from .parallel import quiet_worker
+        from ..workflows.parallel import quiet_worker
 
         quiet_worker(parent_pid)
     layout = SensorLayout.build(inputs.system, wait)
@@ -994,7 +996,7 @@ def run_policies(inputs: SimulationInputs, policies: Mapping[str, object],
     bounds = [(lo, min(lo + chunk_runs, runs)) for lo in range(0, runs, chunk_runs)]
     args = (inputs, tracker, {**mats, **samplers}, float(alpha), wait, int(seed), runs,
             alpha_true)
-    from .parallel import run_in_process
+    from ..workflows.parallel import run_in_process
 
     if run_in_process(n_jobs, len(bounds)):
         results = (_chunk_job(*args, lo, hi, plant) for lo, hi in bounds)

@@ -18,7 +18,7 @@ from __future__ import annotations
 import numpy as np
 import scipy.linalg
 
-from .model import N_STATES
+from ..model.quadrotor import N_STATES
 
 
 def lqr_steady_state(a: np.ndarray, b: np.ndarray, q: np.ndarray,
