@@ -5,7 +5,7 @@ Run:  python benchmarks/bench_cli.py [--repeat N] [--skip-sweep]
 * first run after an install: numba compiling the kernel, timed in a subprocess with an
   empty NUMBA_CACHE_DIR (exactly what a fresh install does: numba finds no cache), then
   the load from that cache; also whether the one-line notice is printed exactly when the
-  cache is missing (``kernel.is_compiled``);
+  cache is missing (``bound.kernels.compile.is_compiled``);
 * the paper's Fig. 2 sweep, ``securetrack sweep --jobs 2`` with an empty cache directory
   (every slice computed, the cache filled as a side effect);
 * the same command again, every slice from the cache: wall and CPU time (median of
@@ -63,8 +63,9 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         env = {"NUMBA_CACHE_DIR": str(tmp / "numba")}
-        probe = ("from securetrack_cli.bound.kernels import paper as kernel; c = kernel.is_compiled(); "
-                 "kernel.warmup(); print(c, kernel.is_compiled())")
+        probe = ("from securetrack_cli.bound.kernels import compile as jit; "
+                 "c = jit.is_compiled(jit.PAPER); jit.ensure_compiled(jit.PAPER); "
+                 "print(c, jit.is_compiled(jit.PAPER))")
         wall, cpu, res = run([py, "-c", probe], env)
         before, after = res.stdout.split()
         print(f"\nfirst run after an install (kernel compile, empty numba cache): {wall:.1f} s wall, "

@@ -5,7 +5,7 @@ Run:  python benchmarks/bench_optimize.py [--repeat R]
 For (D, alpha) slices of the paper's Fig. 2 across every regime (the transition region
 included), starting from the paper's 101 x 101 grid slice:
 
-* production: ``optimize.optimise_slice`` (pattern search from the grid's local minima,
+* production: ``search.optimise_slice`` (pattern search from the grid's local minima,
   snapping, parabolic polish, KKT certificate);
 * reference 1: scipy's Nelder-Mead from the grid optimum on the box (clipped to it, +inf
   for divergent points), xatol 1e-9, fatol 1e-13;
@@ -33,7 +33,8 @@ except ImportError:  # run from a source checkout
 from scipy.optimize import minimize  # noqa: E402
 
 from securetrack_cli.bound.kernels import paper as kernel
-from securetrack_cli.policy import search as optimize  # noqa: E402
+from securetrack_cli.workflows import optimize as optimize_flow  # noqa: E402
+from securetrack_cli.policy import search  # noqa: E402
 from securetrack_cli.bound.solve import j_est_grid, j_est_points, optimum  # noqa: E402
 from securetrack_cli.scenario.config import default_scenario  # noqa: E402
 
@@ -78,8 +79,8 @@ def main() -> None:
     args = ap.parse_args()
     kernel.warmup()
     scenario = default_scenario()
-    problem = scenario.problem()
-    ev = optimize.evaluator_for(scenario)
+    problem = scenario.system()
+    ev = optimize_flow.evaluator_for(scenario)
     print(f"machine: {machine()}")
     print(f"slices: {SLICES}; start grid 101 x 101; solver tol {TOL:g}; median of "
           f"{args.repeat} runs")
@@ -92,7 +93,7 @@ def main() -> None:
         times = {"opt": [], "nm": [], "grid": []}
         for _ in range(args.repeat):
             t = time.perf_counter()
-            res = optimize.optimise_slice(ev.at(d, a), 2, jg, GRID, GRID)
+            res = search.optimise_slice(ev.at(d, a), 2, jg, GRID, GRID)
             times["opt"].append(time.perf_counter() - t)
             t = time.perf_counter()
             nm = nelder_mead(problem, d, a, x0)

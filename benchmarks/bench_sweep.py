@@ -31,7 +31,8 @@ except ImportError:  # run from a source checkout
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from securetrack_cli.bound.kernels import paper as kernel  # noqa: E402
-from securetrack_cli.bound.solve import EstimationProblem, j_est_grid, j_est_points  # noqa: E402
+from securetrack_cli.bound.solve import j_est_grid, j_est_points  # noqa: E402
+from securetrack_cli.model.system import EstimationProblem  # noqa: E402
 from securetrack_cli.bound.reference import j_est_reference  # noqa: E402
 
 

@@ -18,6 +18,7 @@ import numpy as np
 
 from securetrack_cli.policy import adaptive
 from securetrack_cli.bound import solve as bound
+from securetrack_cli.model.system import EstimationProblem
 from securetrack_cli.model import chain
 from securetrack_cli.policy import robust
 from securetrack_cli.simulation import montecarlo as simulate
@@ -33,7 +34,7 @@ def main() -> None:
     a, _ = linear_model()
     n = a.shape[0]
     eye = np.eye(n)
-    problem = bound.EstimationProblem(a, eye, eye, eye, 4 * eye)
+    problem = EstimationProblem(a, eye, eye, eye, 4 * eye)
     j = robust.two_sensor_j(problem, WAIT)
     opt = robust.OptimalCost(j)
     alpha_true = adaptive.alpha_schedule(SCHEDULE, STEPS, TS)

@@ -37,7 +37,7 @@ _EXPORTS = {
     "System": "model.system", "Sensor": "model.system", "Attack": "model.system",
     "Plant": "model.system", "j_est_policies": "bound.solve",
     "ResultFile": "store.common", "UserError": "errors",
-    "EstimationProblem": "bound.solve", "QuadrotorParams": "model.quadrotor",
+    "EstimationProblem": "model.system", "QuadrotorParams": "model.quadrotor",
     "linear_model": "model.quadrotor",
 }
 

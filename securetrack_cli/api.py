@@ -30,10 +30,10 @@ from typing import Callable, Union
 import numpy as np
 
 from . import __version__
-from .bound.solve import EstimationProblem, j_est_points, optimum
+from .bound.solve import j_est_points, optimum
 from .scenario.config import Scenario, default_scenario, load_config, parse_config
 from .errors import UserError
-from .model.system import System
+from .model.system import EstimationProblem, System
 from .store.common import (OptimizeData, ResultFile, SimulateData, SweepData, read_optimize,
                     read_simulate, read_sweep, require_physics)
 
@@ -124,7 +124,7 @@ def j_est_grid(p, q, *args, alpha: float = _MISSING, wait: int = _MISSING,
     ``p``, ``q``: 1-D arrays of probabilities in [0, 1] (a scenario's grid is
     ``scenario.p``, ``scenario.q``).
     """
-    if isinstance(p, EstimationProblem):  # the 0.1 form j_est_grid(problem, wait, alpha, p, q)
+    if isinstance(p, System):  # the 0.1 form j_est_grid(problem, wait, alpha, p, q)
         warnings.warn("j_est_grid(problem, wait, alpha, p, q): use j_est_grid(p, q, alpha=, "
                       "wait=, scenario=); the old form will be removed", DeprecationWarning,
                       stacklevel=2)
@@ -279,7 +279,8 @@ def _optimal_matrix(scenario: Scenario, alpha: float, wait: int, optimize) -> np
         if not np.all(np.isfinite(P)):
             raise UserError(f"alpha = {alpha:g}, D = {wait}: no optimal policy exists")
         return P
-    from .policy.search import evaluator_for, optimise_slice
+    from .policy.search import optimise_slice
+    from .workflows.optimize import evaluator_for
 
     ev = evaluator_for(scenario)
     opt = optimise_slice(ev.at(int(wait), float(alpha)), ev.n_sensors)

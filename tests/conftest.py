@@ -19,8 +19,7 @@ settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
 
 @pytest.fixture(scope="session", autouse=True)
 def _compiled_kernel():
-    from securetrack_cli.bound.kernels import paper as kernel
-    from securetrack_cli.bound import general as mjls
+    from securetrack_cli.bound.kernels import compile as jit
 
-    kernel.warmup()
-    mjls.warmup()
+    jit.ensure_compiled(jit.PAPER)
+    jit.ensure_compiled(jit.GENERAL)

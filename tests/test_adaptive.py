@@ -390,9 +390,9 @@ def test_run_policies_flies_the_adaptive_sampler_on_the_common_draws():
     np.testing.assert_array_equal(r.extra["policy"], pol)
     for name in ("gps", "adaptive", "const"):
         np.testing.assert_array_equal(res.policies[name].attack, attack)
-    prob = inputs.problem  # the paper's (A, W, C, V1, V2)
+    _, _, c, v_gps, v_camera = inputs.system.paper_matrices()
     np.testing.assert_allclose(r.trace_cov, simulate.kalman_covariances(
-        inputs.A, inputs.W, prob.c, prob.v_gps, prob.v_camera, inputs.X0, modes, 0),
+        inputs.A, inputs.W, c, v_gps, v_camera, inputs.X0, modes, 0),
         rtol=1e-12)
     for key in ("sensor", "trace_cov", "position", "cost"):
         np.testing.assert_array_equal(getattr(res.policies["const"], key),

@@ -108,14 +108,14 @@ def test_load_scenario_errors_are_user_errors(bad, fragment):
 @pytest.mark.parametrize("p, q, alpha, wait", [(0.0, 1.0, 0.2, 0), (0.3, 0.6, 0.5, 1),
                                                (1.0, 0.0, 0.4, 2)])
 def test_j_est_agrees_with_the_plain_reference(p, q, alpha, wait):
-    want = j_est_reference(default_scenario().problem(), p, q, alpha, wait)
+    want = j_est_reference(default_scenario().system(), p, q, alpha, wait)
     assert st.j_est(p, q, alpha=alpha, wait=wait) == pytest.approx(want, rel=1e-7)
 
 
 def test_scenario_forms_change_the_physics():
     """A dict, a file and bare matrices give the plain reference's J for *their* noise."""
     noisy = {"name": "noisy", "noise": {"camera": 9.0}}
-    prob = parse_config(noisy).problem()
+    prob = parse_config(noisy).system()
     want = j_est_reference(prob, 1.0, 0.0, 0.3, 1)
     assert st.j_est(1.0, 0.0, alpha=0.3, wait=1, scenario=noisy) == pytest.approx(want, rel=1e-7)
     path = write("noisy.yaml", "name: noisy\nnoise: {camera: 9.0}\n")
@@ -130,7 +130,7 @@ def test_j_est_grid_is_j_est_at_every_cell_and_p_major():
     assert grid.shape == (3, 2)
     for i in range(3):
         for k in range(2):
-            want = j_est_reference(default_scenario().problem(), p[i], q[k], 0.4, 1)
+            want = j_est_reference(default_scenario().system(), p[i], q[k], 0.4, 1)
             assert grid[i, k] == pytest.approx(want, rel=1e-7)
     assert np.isnan(st.j_est_grid([0.0], [0.0], alpha=0.1, wait=0)[0, 0])
     assert st.j_est(0.0, 1.0, alpha=1.0, wait=0) == np.inf  # GPS always jammed
@@ -164,7 +164,7 @@ def test_bad_p_q():
 
 
 def test_the_old_call_forms_still_work_with_a_deprecation_warning():
-    prob = parse_config({"name": "noisy", "noise": {"camera": 9.0}}).problem()
+    prob = parse_config({"name": "noisy", "noise": {"camera": 9.0}}).system()
     new = st.j_est(0.3, 0.6, alpha=0.5, wait=1, scenario=prob)
     with pytest.warns(DeprecationWarning, match="alpha=, wait=, scenario="):
         assert st.j_est(0.3, 0.6, 0.5, 1, prob) == new

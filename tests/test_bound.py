@@ -4,13 +4,21 @@ import pytest
 import scipy.linalg
 from hypothesis import given, settings, strategies as st
 
-from securetrack_cli.bound.solve import (
-    EstimationProblem, decouple, j_est, j_est_grid, j_est_points, optimum, riccati_map)
+from securetrack_cli.bound.decouple import decouple
+from securetrack_cli.bound.maps import riccati_map
+from securetrack_cli.bound.solve import j_est_grid, j_est_points, optimum
+from securetrack_cli.model.system import EstimationProblem
 from securetrack_cli.model.chain import mode_matrices, stationary_distribution, transition_matrix
 from securetrack_cli.model.quadrotor import linear_model, output_matrix
 from securetrack_cli.bound.reference import j_est_reference
 
 PAPER = EstimationProblem.paper()
+
+
+def j_est(p, q, alpha, wait, system=None):
+    """J_est(p, q) at one point (the paper's system by default)."""
+    system = PAPER if system is None else system
+    return float(j_est_points(system, wait, alpha, np.array([p]), np.array([q]))[0])
 A, _ = linear_model()
 
 

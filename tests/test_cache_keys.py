@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from securetrack_cli.scenario.config import loads_config
-from securetrack_cli.workflows.sweep import slice_key
+from securetrack_cli.workflows.keys import sweep_slice_key as slice_key
 
 from clikit import run, write
 

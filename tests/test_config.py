@@ -15,7 +15,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from securetrack_cli.scenario import config
-from securetrack_cli.bound.solve import EstimationProblem
+from securetrack_cli.model.system import EstimationProblem
 from securetrack_cli.scenario.config import (
     ModelConfig, Scenario, SimulationConfig, default_scenario, load_config, loads_config,
     parse_config,
@@ -79,12 +79,12 @@ def test_default_is_the_papers_scenario():
     assert s.simulation.seed == 2017
 
 
-def test_problem_matches_paper_problem():
-    prob = default_scenario().problem()
+def test_default_system_is_the_paper_problem():
+    mats = default_scenario().system().paper_matrices()
     ref = EstimationProblem.paper()
-    assert isinstance(prob, EstimationProblem)
-    for name in ("a", "w", "c", "v_gps", "v_camera"):
-        np.testing.assert_array_equal(getattr(prob, name), getattr(ref, name))
+    assert mats is not None
+    for got, name in zip(mats, ("a", "w", "c", "v_gps", "v_camera")):
+        np.testing.assert_array_equal(got, getattr(ref, name))
 
 
 def test_quick_loads():
@@ -494,7 +494,7 @@ def test_unobservable_names_yaw(tmp_path):
 def test_observable_subset_accepted():
     s = loads_config("name: x\nmeasured: [x, y, z, roll, pitch, yaw]")
     assert s.matrices()["C"].shape == (6, 12)
-    assert s.problem().c.shape == (6, 12)
+    assert s.system().paper_matrices()[2].shape == (6, 12)
 
 
 def test_grid_too_large(tmp_path):

@@ -119,8 +119,7 @@ def test_old_config_system_is_the_papers():
     assert [x.name for x in sys_.sensors] == ["gps", "camera"]
     assert [x.jam for x in sys_.sensors] == ["loss", "none"]
     assert sys_.attack.model == "bernoulli"
-    p = s.problem()
-    np.testing.assert_array_equal(p.c, m["C"])
+    np.testing.assert_array_equal(s.system().sensors[0].c, m["C"])
 
 
 def test_old_config_plant_is_the_quadrotor():
@@ -161,8 +160,6 @@ def test_general_sensors_resolved():
     assert sys_.attack.model == "bursty" and sys_.attack.correlation == 0.8
     assert sys_.attack.inflation == 50.0
     assert sys_.paper_matrices() is None
-    with pytest.raises(UserError, match="not the paper's structure"):
-        s.problem()
     assert "C" not in s.matrices()
 
 
@@ -216,7 +213,7 @@ def test_general_plant_without_sensors_uses_measured_and_paper_noises():
     np.testing.assert_array_equal(sys_.sensors[0].c, [[1.0, 0.0]])
     m = s.matrices()  # the paper's structure on another plant: C, V1, V2 available
     np.testing.assert_array_equal(m["C"], [[1.0, 0.0]])
-    assert s.problem().c.shape == (1, 2)
+    assert s.system().paper_matrices()[2].shape == (1, 2)
 
 
 def test_sample_time_and_duration():

@@ -7,11 +7,19 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from securetrack_cli.bound.solve import EstimationProblem, j_est
+from securetrack_cli.bound.decouple import decouple
+from securetrack_cli.bound.solve import j_est_points
+from securetrack_cli.model.system import EstimationProblem
 from securetrack_cli.model.quadrotor import STATE_NAMES
 from securetrack_cli.bound.reference import j_est_reference
 
 PAPER = EstimationProblem.paper()
+
+
+def j_est(p, q, alpha, wait, system=None):
+    """J_est(p, q) at one point (the paper's system by default)."""
+    system = PAPER if system is None else system
+    return float(j_est_points(system, wait, alpha, np.array([p]), np.array([q]))[0])
 Y_STATES = [STATE_NAMES.index(s) for s in ("y", "vy", "roll", "roll_rate")]
 
 
@@ -36,15 +44,15 @@ POINTS = [(0.3, 0.6, 0.2, 0), (0.7, 0.4, 0.5, 1), (0.05, 0.9, 0.4, 2)]
 
 
 def test_the_paper_problem_merges_x_and_y():
-    mult = sorted(b.multiplicity for b in PAPER.blocks)
+    mult = sorted(b.multiplicity for b in decouple(PAPER))
     assert mult == [1, 1, 2], mult  # z, yaw, and x-pitch = y-roll (up to signs)
 
 
 @pytest.mark.parametrize("case", list(CASES))
 def test_blocks_that_differ_only_in_noise_are_not_merged(case):
     prob = CASES[case]
-    assert sorted(b.multiplicity for b in prob.blocks) == [1, 1, 1, 1], case
-    assert sorted(len(b.states) for b in prob.blocks) == [2, 2, 4, 4]
+    assert sorted(b.multiplicity for b in decouple(prob)) == [1, 1, 1, 1], case
+    assert sorted(len(b.states) for b in decouple(prob)) == [2, 2, 4, 4]
 
 
 @pytest.mark.parametrize("case", list(CASES))

@@ -10,7 +10,8 @@ in one call with the same points one per call checks every shortcut; the referen
 import numpy as np
 import pytest
 
-from securetrack_cli.bound.solve import EstimationProblem, j_est_grid, j_est_points
+from securetrack_cli.bound.solve import j_est_grid, j_est_points
+from securetrack_cli.model.system import EstimationProblem
 from securetrack_cli.model.quadrotor import linear_model
 from securetrack_cli.bound.reference import j_est_reference
 
@@ -108,14 +109,14 @@ def test_is_compiled_reads_numbas_cache_index(tmp_path):
     import subprocess
     import sys
 
-    from securetrack_cli.bound.kernels import paper as kernel
+    from securetrack_cli.bound.kernels import compile as jit
     from clikit import env
 
-    assert kernel.is_compiled()
+    assert jit.is_compiled(jit.PAPER)
     e = env()
     e["NUMBA_CACHE_DIR"] = str(tmp_path / "numba")
-    out = subprocess.run([sys.executable, "-c", "from securetrack_cli.bound.kernels import paper as kernel; "
-                          "print(kernel.is_compiled())"], env=e, capture_output=True,
+    out = subprocess.run([sys.executable, "-c", "from securetrack_cli.bound.kernels import compile as jit; "
+                          "print(jit.is_compiled(jit.PAPER))"], env=e, capture_output=True,
                          text=True, timeout=120)
     assert out.returncode == 0, out.stderr
     assert out.stdout.split() == ["False"]
@@ -123,15 +124,15 @@ def test_is_compiled_reads_numbas_cache_index(tmp_path):
 
 def test_compile_notice_only_when_the_cache_is_missing(monkeypatch, capsys, tmp_path):
     """The CLI says once, on stderr, that it compiles, when (and only when) it must."""
-    from securetrack_cli.bound.kernels import paper as kernel
+    from securetrack_cli.bound.kernels import compile as jit
     from clikit import TINY, run, write
 
     cfg = write(tmp_path / "tiny.yaml", TINY)
     for missing in (True, False):
-        monkeypatch.setattr(kernel, "is_compiled", lambda: not missing)
+        monkeypatch.setattr(jit, "is_compiled", lambda kernel: not missing)
         rc, out, err = run(capsys, "sweep", cfg, "-q", "--no-cache", "-o", tmp_path / "t.h5")
         assert rc == 0
         lines = [line for line in err.splitlines() if "compiling" in line]
         assert len(lines) == (1 if missing else 0), err
         if missing:
-            assert f"about {kernel.COMPILE_SECONDS} s" in lines[0]
+            assert f"about {jit.PAPER.seconds} s" in lines[0]

@@ -11,12 +11,14 @@ import numpy as np
 import pytest
 
 from securetrack_cli.bound import solve as bound
+from securetrack_cli.bound.decouple import decouple
+from securetrack_cli.model.system import EstimationProblem
 from securetrack_cli.model import chain
 from securetrack_cli.bound import general as mjls
 from securetrack_cli.bound.reference import j_est_reference_general
 from securetrack_cli.model.system import Attack, Sensor, System
 
-PAPER = bound.EstimationProblem.paper()
+PAPER = EstimationProblem.paper()
 
 
 def paper_system(attack: Attack = Attack()) -> System:
@@ -277,7 +279,7 @@ def test_two_gainless_unknowns_eliminated_against_the_reference(attack):
 
 def test_the_bursty_paper_system_eliminates_its_jammed_gps():
     s = paper_system(Attack("bursty", 0.5))
-    blk = mjls.decouple(s)[0].system
+    blk = decouple(s)[0].system
     for wait in (0, 1, 3):
         f = mjls.fold(blk, wait)
         assert [f.modes[u] for u in np.flatnonzero(mjls.gainless(f))] == \

@@ -3,10 +3,10 @@ import numpy as np
 import pytest
 import scipy.linalg
 
+from securetrack_cli.model.linalg import uncontrollable_states, unobservable_states, zoh
 from securetrack_cli.model.quadrotor import (
     N_STATES, STATE_NAMES, QuadrotorParams, continuous_dynamics, continuous_linearisation,
-    hover_input, linear_model, output_matrix, rotation_matrix, uncontrollable_states,
-    unobservable_states, zoh)
+    hover_input, linear_model, output_matrix, rotation_matrix)
 
 
 def numerical_jacobian(params, eps=1e-6):
@@ -68,24 +68,24 @@ def test_zoh_against_fine_euler_integration():
 
 def test_controllable_and_observable_with_full_state():
     a, b = linear_model()
-    assert uncontrollable_states(a, b) == []
-    assert unobservable_states(a, np.eye(12)) == []
+    assert uncontrollable_states(a, b, STATE_NAMES) == []
+    assert unobservable_states(a, np.eye(12), STATE_NAMES) == []
 
 
 def test_unobservable_states_named():
     a, _ = linear_model()
     # positions only: yaw is decoupled from position at hover
-    assert unobservable_states(a, output_matrix(["x", "y", "z"])) == ["yaw", "yaw_rate"]
+    assert unobservable_states(a, output_matrix(["x", "y", "z"]), STATE_NAMES) == ["yaw", "yaw_rate"]
     # velocities only: positions cannot be recovered
-    bad = unobservable_states(a, output_matrix(["vx", "vy", "vz", "yaw"]))
+    bad = unobservable_states(a, output_matrix(["vx", "vy", "vz", "yaw"]), STATE_NAMES)
     assert {"x", "y", "z"} <= set(bad)
-    assert unobservable_states(a, output_matrix(["x", "y", "z", "yaw"])) == []
+    assert unobservable_states(a, output_matrix(["x", "y", "z", "yaw"]), STATE_NAMES) == []
 
 
 def test_uncontrollable_detected():
     a, b = linear_model()
     b2 = b.copy(); b2[:, 3] = 0.0  # no yaw torque
-    assert set(uncontrollable_states(a, b2)) == {"yaw", "yaw_rate"}
+    assert set(uncontrollable_states(a, b2, STATE_NAMES)) == {"yaw", "yaw_rate"}
 
 
 def test_output_matrix_selects_by_name():
@@ -100,7 +100,7 @@ def test_output_matrix_selects_by_name():
 def test_numpy_expm_matches_scipy_on_every_pade_degree():
     """model.expm (numpy only, so that a cached sweep never imports scipy) against
     scipy.linalg.expm; the norms cover each Pade degree (3, 5, 7, 9) and scaling-squaring."""
-    from securetrack_cli.model.quadrotor import expm
+    from securetrack_cli.model.linalg import expm
 
     rng = np.random.default_rng(7)
     for norm in (1e-3, 0.1, 0.5, 1.5, 4.0, 30.0):
@@ -120,7 +120,7 @@ def test_numpy_expm_matches_scipy_on_every_pade_degree():
 
 def test_balance_scaling_matches_lapack_gebal():
     """model.balance_scaling against scipy.linalg.matrix_balance (LAPACK dgebal, job 'S')."""
-    from securetrack_cli.model.quadrotor import balance_scaling
+    from securetrack_cli.model.linalg import balance_scaling
 
     rng = np.random.default_rng(3)
     for _ in range(50):

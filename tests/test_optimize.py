@@ -8,7 +8,10 @@ import numpy as np
 import pytest
 from scipy.optimize import minimize_scalar
 
-from securetrack_cli.policy import search as opt
+from securetrack_cli.policy import box
+from securetrack_cli.workflows import optimize as optimize_flow
+from securetrack_cli.policy import regimes
+from securetrack_cli.policy import search
 from securetrack_cli.bound.solve import j_est_grid, j_est_points, optimum
 from securetrack_cli.model.chain import stationary_distribution
 from securetrack_cli.scenario.config import default_scenario
@@ -21,7 +24,7 @@ def scenario():
 
 @pytest.fixture(scope="module")
 def ev(scenario):
-    return opt.evaluator_for(scenario)
+    return optimize_flow.evaluator_for(scenario)
 
 
 # --------------------------------------------------------------------------- policies
@@ -29,20 +32,20 @@ def ev(scenario):
 
 def test_box_is_p_q_for_two_sensors():
     x = np.array([[0.3, 0.7], [0.0, 1.0], [1.0, 0.0]])
-    pol = opt.policy_from_box(x, 2)
+    pol = box.policy_from_box(x, 2)
     want = np.array([[[1 - p, p], [q, 1 - q]] for p, q in x])
     np.testing.assert_array_equal(pol, want)
-    np.testing.assert_allclose(opt.box_from_policy(pol), x)
+    np.testing.assert_allclose(box.box_from_policy(pol), x)
 
 
 @pytest.mark.parametrize("n", [3, 4])
 def test_stick_breaking_is_onto_row_stochastic_matrices(n):
     rng = np.random.default_rng(1)
     pol = rng.dirichlet(np.ones(n), size=(50, n))
-    x = opt.box_from_policy(pol)
+    x = box.box_from_policy(pol)
     assert x.shape == (50, n * (n - 1)) and x.min() >= 0 and x.max() <= 1
-    np.testing.assert_allclose(opt.policy_from_box(x, n), pol, atol=1e-12)
-    back = opt.policy_from_box(rng.random((50, n * (n - 1))), n)
+    np.testing.assert_allclose(box.policy_from_box(x, n), pol, atol=1e-12)
+    back = box.policy_from_box(rng.random((50, n * (n - 1))), n)
     np.testing.assert_allclose(back.sum(-1), 1.0)
     assert back.min() >= 0
 
@@ -51,22 +54,22 @@ def test_stick_breaking_is_onto_row_stochastic_matrices(n):
 def test_usage_is_the_stationary_share_of_eq5(wait):
     p = np.array([0.3, 1.0, 0.0, 0.05, 1.0])
     q = np.array([0.6, 1.0, 0.7, 0.0, 0.0])
-    pol = opt.policy_from_box(np.stack([p, q], -1), 2)
-    use = opt.sensor_usage(pol, [0, wait])
+    pol = box.policy_from_box(np.stack([p, q], -1), 2)
+    use = regimes.sensor_usage(pol, [0, wait])
     pi = stationary_distribution(p, q, 0.37, wait)  # modes of eq. (5): GPS = modes 1, 2
     np.testing.assert_allclose(use[:, 0], pi[:, 0] + pi[:, 1], atol=1e-12)
     np.testing.assert_allclose(use.sum(-1), 1.0)
-    assert np.all(np.isnan(opt.sensor_usage(np.eye(2), [0, wait])))  # p = q = 0
+    assert np.all(np.isnan(regimes.sensor_usage(np.eye(2), [0, wait])))  # p = q = 0
 
 
 def test_regime_codes_for_two_sensors():
     cases = {(0.0, 1.0): 1, (0.0, 0.3): 1, (1.0, 0.0): 2, (0.4, 0.0): 2, (1.0, 1.0): 7,
              (0.3, 1.0): 3, (1.0, 0.5): 3}
     for (p, q), code in cases.items():
-        pol = opt.policy_from_box(np.array([p, q]), 2)
-        assert opt.regime_code(pol, opt.sensor_usage(pol, [0, 1]), 1.0) == code, (p, q)
-    assert opt.regime_code(pol, opt.sensor_usage(pol, [0, 1]), np.inf) == opt.REGIME_NONE
-    names = opt.regime_names(2)
+        pol = box.policy_from_box(np.array([p, q]), 2)
+        assert regimes.regime_code(pol, regimes.sensor_usage(pol, [0, 1]), 1.0) == code, (p, q)
+    assert regimes.regime_code(pol, regimes.sensor_usage(pol, [0, 1]), np.inf) == regimes.REGIME_NONE
+    names = regimes.regime_names(2)
     assert set(names) == {0, 1, 2, 3, 7}
 
 
@@ -80,7 +83,7 @@ def _f(fun, n=2):
 def test_pattern_search_finds_a_kinked_interior_minimum():
     # not differentiable at the optimum (|.| kink), minimum off every stencil point
     f = _f(lambda x: abs(x[0] - 0.3141593) + 3 * (x[1] - 0.7182818) ** 2 + 2.0)
-    x, fx = opt.pattern_search(f, np.array([0.9, 0.1]), f(np.array([0.9, 0.1]))[0], 0.05)
+    x, fx = search.pattern_search(f, np.array([0.9, 0.1]), f(np.array([0.9, 0.1]))[0], 0.05)
     np.testing.assert_allclose(x, [0.3141593, 0.7182818], atol=1e-6)
 
 
@@ -93,7 +96,7 @@ def test_pattern_search_treats_inf_and_nan_as_worse():
         return (x[0] - 0.6) ** 2 + (x[1] - 0.05) ** 2 + 1.0
 
     f = _f(fun)
-    x, fx = opt.pattern_search(f, np.array([0.1, 0.9]), fun([0.1, 0.9]), 0.05)
+    x, fx = search.pattern_search(f, np.array([0.1, 0.9]), fun([0.1, 0.9]), 0.05)
     assert np.isfinite(fx)
     np.testing.assert_allclose(x, [0.6, 0.05], atol=1e-6)
 
@@ -108,7 +111,7 @@ def test_three_sensor_path_finds_an_interior_policy():
         j = 5.0 + np.sum((pol - p0) ** 2, axis=(1, 2))
         return np.where(pol[:, 0, 0] > 0.9, np.inf, j)
 
-    res = opt.optimise_slice(evaluate, 3)
+    res = search.optimise_slice(evaluate, 3)
     np.testing.assert_allclose(res.policy, p0, atol=2e-6)
     assert res.J <= 5.0 + 1e-10
     assert not res.active.any()
@@ -122,11 +125,11 @@ def test_three_sensor_boundary_optimum_is_certified():
         return (10.0 - pol[:, 0, 1] - 2 * pol[:, 1, 2] + (pol[:, 2, 0] - 0.4) ** 2
                 + (pol[:, 2, 1] - 0.3) ** 2)
 
-    res = opt.optimise_slice(evaluate, 3)
+    res = search.optimise_slice(evaluate, 3)
     assert res.policy[0, 1] == pytest.approx(1.0, abs=1e-9)
     assert res.policy[1, 2] == pytest.approx(1.0, abs=1e-9)
     np.testing.assert_allclose(res.policy[2], [0.4, 0.3, 0.3], atol=2e-6)
-    names = opt.coordinate_names(3)
+    names = box.coordinate_names(3)
     k01 = names.index("u[1,2]")
     k12 = names.index("u[2,3]")
     assert res.active[k01] == 2 and res.multiplier[k01] == pytest.approx(1.0, rel=1e-3)
@@ -143,11 +146,11 @@ GRID = np.round(np.linspace(0.0, 1.0, 21), 12)
 
 @pytest.fixture(scope="module")
 def solved(scenario, ev):
-    problem = scenario.problem()
+    problem = scenario.system()
     out = {}
     for d, a in SLICES:
         jg = j_est_grid(problem, d, a, GRID, GRID, scenario.tol, scenario.max_iter)
-        out[d, a] = (jg, opt.optimise_slice(ev.at(d, a), 2, jg, GRID, GRID))
+        out[d, a] = (jg, search.optimise_slice(ev.at(d, a), 2, jg, GRID, GRID))
     return out
 
 
@@ -157,7 +160,7 @@ def test_never_worse_than_the_grid(solved, scenario, d, a):
     ps, qs, js = optimum(jg, GRID, GRID)
     assert res.J <= js * (1 + 1e-12)
     # J* is the bound at the reported policy (not a stale value)
-    again = j_est_points(scenario.problem(), d, a, res.x[:1], res.x[1:], 1e-12)[0]
+    again = j_est_points(scenario.system(), d, a, res.x[:1], res.x[1:], 1e-12)[0]
     assert again == pytest.approx(res.J, rel=1e-12)
     if (ps, qs) in ((0.0, 1.0), (1.0, 0.0), (1.0, 1.0)) and \
             (tuple(res.x) in ((0.0, 1.0), (1.0, 0.0), (1.0, 1.0))):
@@ -180,7 +183,7 @@ def test_transition_optimum_agrees_with_fine_grid_and_scipy(solved, scenario, d,
     local grid (step 1e-4) around it and scipy's bounded Brent on the active face agree."""
     _jg, res = solved[d, a]
     assert res.active.tolist() == [0, 2] and res.multiplier[1] > 0
-    problem = scenario.problem()
+    problem = scenario.system()
     fine_p = np.clip(res.x[0] + 1e-4 * np.arange(-10, 11), 0, 1)
     fine_q = np.clip(1.0 - 1e-4 * np.arange(0, 11), 0, 1)
     jf = j_est_grid(problem, d, a, fine_p, fine_q, 1e-12, scenario.max_iter)
@@ -198,28 +201,28 @@ def test_transition_optimum_agrees_with_fine_grid_and_scipy(solved, scenario, d,
 
 
 def test_locate_boundary_brackets_a_step():
-    a_lo, a_hi, c_lo, c_hi = opt.locate_boundary(lambda a: 1 if a < 0.4123456 else 3,
+    a_lo, a_hi, c_lo, c_hi = regimes.locate_boundary(lambda a: 1 if a < 0.4123456 else 3,
                                                  0.4, 0.5, 1, 3)
     assert a_hi - a_lo <= 1e-6 and a_lo < 0.4123456 <= a_hi and (c_lo, c_hi) == (1, 3)
     # a third class on the way: the first change above lo is located
     cls = lambda a: 1 if a < 0.42 else (3 if a < 0.43 else 7)  # noqa: E731
-    a_lo, a_hi, c_lo, c_hi = opt.locate_boundary(cls, 0.4, 0.5, 1, 7)
+    a_lo, a_hi, c_lo, c_hi = regimes.locate_boundary(cls, 0.4, 0.5, 1, 7)
     assert a_lo < 0.42 <= a_hi and (c_lo, c_hi) == (1, 3)
 
 
 def test_real_boundary_bracket_holds_a_class_change(scenario, ev):
     """All-GPS -> mixed at D = 0: both ends of the bracket, re-solved independently from
     the own coarse grid, have the two classes; J* is continuous across it."""
-    waits = opt.sensor_waits(scenario, 0)
-    lo = opt.optimise_slice(ev.at(0, 0.375), 2)
-    hi = opt.optimise_slice(ev.at(0, 0.377), 2)
-    c_lo, c_hi = opt.classify(lo, waits), opt.classify(hi, waits)
+    waits = optimize_flow.sensor_waits(scenario, 0)
+    lo = search.optimise_slice(ev.at(0, 0.375), 2)
+    hi = search.optimise_slice(ev.at(0, 0.377), 2)
+    c_lo, c_hi = regimes.classify(lo, waits), regimes.classify(hi, waits)
     assert (c_lo, c_hi) == (1, 3)
-    (b,) = opt.bisect_boundary(ev, waits, 0, 0.375, 0.377, lo.x, hi.x, c_lo, c_hi, lo.J, hi.J)
+    (b,) = regimes.bisect_boundary(ev, waits, 0, 0.375, 0.377, lo.x, hi.x, c_lo, c_hi, lo.J, hi.J)
     assert b.alpha_hi - b.alpha_lo <= 1e-6 and 0.375 < b.alpha_lo < b.alpha_hi < 0.377
-    again_lo = opt.optimise_slice(ev.at(0, b.alpha_lo), 2)
-    again_hi = opt.optimise_slice(ev.at(0, b.alpha_hi), 2)
-    assert opt.classify(again_lo, waits) == 1 and opt.classify(again_hi, waits) == 3
+    again_lo = search.optimise_slice(ev.at(0, b.alpha_lo), 2)
+    again_hi = search.optimise_slice(ev.at(0, b.alpha_hi), 2)
+    assert regimes.classify(again_lo, waits) == 1 and regimes.classify(again_hi, waits) == 3
     # continuity: J* changes by about slope * width across the bracket (slope ~ 60 here)
     assert abs(again_hi.J - again_lo.J) <= 100 * (b.alpha_hi - b.alpha_lo)
     assert b.J_lo == pytest.approx(again_lo.J, rel=1e-12)
@@ -230,7 +233,7 @@ def test_real_boundary_bracket_holds_a_class_change(scenario, ev):
 def test_j_star_is_continuous_in_alpha(ev):
     """J* on a fine alpha grid across the D = 0 transitions: steps bounded by the slope."""
     alphas = np.linspace(0.370, 0.392, 12)
-    js = np.array([opt.optimise_slice(ev.at(0, a), 2).J for a in alphas])
+    js = np.array([search.optimise_slice(ev.at(0, a), 2).J for a in alphas])
     slopes = np.diff(js) / np.diff(alphas)
     assert np.all(slopes > 0)  # more jamming never helps
     assert slopes.max() < 3 * np.median(slopes)  # no jump anywhere

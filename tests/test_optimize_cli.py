@@ -16,7 +16,9 @@ import pytest
 import yaml
 
 from securetrack_cli import cli
-from securetrack_cli.policy import search as optimize
+from securetrack_cli.policy import box
+from securetrack_cli.policy import regimes
+from securetrack_cli.policy import search
 from securetrack_cli.plots import figures as plots
 from securetrack_cli.bound.solve import j_est_points
 from securetrack_cli.scenario.config import load_config, parse_config
@@ -34,12 +36,14 @@ SWEEP = ("name: coarse\nwait: [0]\nalpha: [0.2, 0.38]\n"
 
 SLOW_DRIVER = """\
 import os, sys, time
-import securetrack_cli.policy.search as optimize
-_inner = optimize.optimise_slice
+from securetrack_cli.policy import box
+from securetrack_cli.policy import regimes
+from securetrack_cli.policy import search
+_inner = search.optimise_slice
 def _slow(*args, **kwargs):
     time.sleep(float(os.environ["ST_SLICE_SLEEP"]))
     return _inner(*args, **kwargs)
-optimize.optimise_slice = _slow
+search.optimise_slice = _slow
 from securetrack_cli.cli import main
 sys.exit(main(sys.argv[1:]))
 """
@@ -90,7 +94,7 @@ def test_optimize_writes_documented_layout(capsys):
     # low jamming: all-GPS, as the grid says; J* is the bound at the stored policy
     np.testing.assert_array_equal(o.p_star, [[0.0, 0.0]])
     np.testing.assert_array_equal(o.usage[..., 0], [[1.0, 1.0]])
-    direct = j_est_points(scenario.problem(), 0, 0.2, np.array([0.0]), np.array([1.0]))[0]
+    direct = j_est_points(scenario.system(), 0, 0.2, np.array([0.0]), np.array([1.0]))[0]
     assert o.J_star[0, 1] == pytest.approx(direct, rel=1e-9)
     assert o.attrs["start_grid"].startswith("own")
 
@@ -224,12 +228,12 @@ def _synthetic_three_sensor_file(path: Path) -> None:
     wait = np.array([0, 2])
     alpha = np.linspace(0.0, 1.0, 5)
     pol = rng.dirichlet(np.ones(3), size=(2, 5, 3))
-    usage = optimize.sensor_usage(pol, [0, 1, 0])
+    usage = regimes.sensor_usage(pol, [0, 1, 0])
     regime = np.full((2, 5), 7)
     regime[:, 3:] = 6
     d = 6
     arrays = dict(policy=pol, J_star=rng.random((2, 5)) + 10, usage=usage, regime=regime,
-                  x=optimize.box_from_policy(pol), active=np.zeros((2, 5, d), np.int8),
+                  x=box.box_from_policy(pol), active=np.zeros((2, 5, d), np.int8),
                   multiplier=np.full((2, 5, d), np.nan), J_grid=np.full((2, 5), 11.0),
                   x_grid=np.zeros((2, 5, d)))
     bounds = dict(wait=np.array([0, 2]), alpha=np.array([0.6, 0.61]),
@@ -240,7 +244,7 @@ def _synthetic_three_sensor_file(path: Path) -> None:
     cfg = load_config(write("tiny3.yaml", "name: three\n"))
     prov = Provenance(cfg.to_yaml(), cfg.config_sha256(), cfg.physics_sha256())
     with atomic_h5(path, prov) as f:
-        write_optimize(f, wait, alpha, arrays, bounds, optimize.regime_names(3),
+        write_optimize(f, wait, alpha, arrays, bounds, regimes.regime_names(3),
                        {"start_grid": "27 starts (seed 12)"})
 
 
@@ -275,7 +279,7 @@ def test_regime_map_segments_follow_the_exact_boundaries():
     assert [c for *_, c in segs] == [1, 3, 7, 2]
     assert [s[1] for s in segs[:-1]] == [0.376, 0.386, 0.448]
     fig = plots.fig_optimize_regime_map(alpha, [0], np.array([[1, 7, 2]]),
-                                        optimize.regime_names(2), 2, [0, 0, 0],
+                                        regimes.regime_names(2), 2, [0, 0, 0],
                                         [0.376, 0.386, 0.448], [3, 7, 2])
     gids = [p.get_gid() for p in fig.axes[0].patches]
     assert gids == ["regime-1", "regime-3", "regime-7", "regime-2"]

@@ -14,14 +14,16 @@ import numpy as np
 import pytest
 
 from securetrack_cli.bound import solve as bound
+from securetrack_cli.model.system import EstimationProblem
 from securetrack_cli import cli
-from securetrack_cli.policy import search as optimize
+from securetrack_cli.policy import regimes
+from securetrack_cli.policy import search
 from securetrack_cli.model.system import Attack, Sensor, System
 from securetrack_cli.store.common import CACHE_ENV, read_optimize
 
 from clikit import run
 
-PAPER = bound.EstimationProblem.paper()
+PAPER = EstimationProblem.paper()
 TWO = System.paper(PAPER.a, PAPER.w, PAPER.c, PAPER.v_gps, PAPER.v_camera)
 
 
@@ -34,12 +36,12 @@ def test_a_twin_of_the_camera_leaves_j_star_unchanged(alpha, wait):
     cam = TWO.sensors[1]
     three = System(TWO.a, TWO.w, TWO.sensors + (Sensor("camera2", cam.c, cam.noise,
                                                        wait=wait),), TWO.attack)
-    two = optimize.optimise_slice(evaluator(TWO, alpha, wait), 2)
-    opt = optimize.optimise_slice(evaluator(three, alpha, wait), 3)
+    two = search.optimise_slice(evaluator(TWO, alpha, wait), 2)
+    opt = search.optimise_slice(evaluator(three, alpha, wait), 3)
     assert opt.J == pytest.approx(two.J, rel=1e-7)
     # and the two cameras together get the camera's share of the two-sensor optimum
-    u2 = optimize.sensor_usage(two.policy, [0, wait])
-    u3 = optimize.sensor_usage(opt.policy, [0, wait, wait])
+    u2 = regimes.sensor_usage(two.policy, [0, wait])
+    u3 = regimes.sensor_usage(opt.policy, [0, wait, wait])
     assert u3[1] + u3[2] == pytest.approx(u2[1], abs=1e-6) or opt.J == pytest.approx(
         two.J, rel=1e-12)  # ties between equally good policies may share differently
 
@@ -49,8 +51,8 @@ def test_a_strictly_better_sensor_is_used_all_the_time(alpha):
     """Less noise than the GPS, no wait, never jammed: every other choice is worse."""
     rtk = Sensor("rtk", PAPER.c, 0.25 * PAPER.v_gps)
     three = System(TWO.a, TWO.w, TWO.sensors + (rtk,), TWO.attack)
-    opt = optimize.optimise_slice(evaluator(three, alpha, 1), 3)
-    usage = optimize.sensor_usage(opt.policy, [0, 1, 0])
+    opt = search.optimise_slice(evaluator(three, alpha, 1), 3)
+    usage = regimes.sensor_usage(opt.policy, [0, 1, 0])
     assert usage[2] == pytest.approx(1.0, abs=1e-6)
     alone = bound.j_est_policies(three, np.array([[[0, 0, 1.0]] * 3]), alpha=alpha, wait=1)
     assert opt.J == pytest.approx(float(alone[0]), rel=1e-9)
@@ -89,7 +91,7 @@ def test_never_worse_than_exhaustive_search_over_a_01_grid():
         j = bound.j_est_policies(system, pols, alpha=alpha, wait=wait)
         best = min(best, float(np.min(np.where(np.isfinite(j), j, np.inf))))
     assert np.isfinite(best) and len(rows) == 66
-    opt = optimize.optimise_slice(evaluator(system, alpha, wait), 3)
+    opt = search.optimise_slice(evaluator(system, alpha, wait), 3)
     assert opt.J <= best * (1 + 1e-9)
 
 

@@ -5,9 +5,10 @@ import numpy as np
 import pytest
 
 from securetrack_cli.bound import solve as bound
+from securetrack_cli.model.system import EstimationProblem
 from securetrack_cli.policy import robust
 
-SCALAR = bound.EstimationProblem(np.array([[0.9]]), np.eye(1), np.eye(1), np.eye(1),
+SCALAR = EstimationProblem(np.array([[0.9]]), np.eye(1), np.eye(1), np.eye(1),
                                  4.0 * np.eye(1))
 
 
@@ -26,7 +27,7 @@ def test_j_is_non_decreasing_in_alpha_for_every_policy(wait):
     keep = (pp + qq) > 0
     p, q = pp[keep], qq[keep]
     alphas = np.linspace(0.0, 1.0, 21)
-    jj = np.stack([bound.j_est_points(bound.EstimationProblem.paper(), wait, a, p, q, 1e-10)
+    jj = np.stack([bound.j_est_points(EstimationProblem.paper(), wait, a, p, q, 1e-10)
                    for a in alphas], axis=1)
     assert np.isfinite(jj[:, 0]).all()
     with np.errstate(invalid="ignore"):

@@ -6,6 +6,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from securetrack_cli.bound import solve as bound
+from securetrack_cli.model.system import EstimationProblem
 from securetrack_cli.model import chain
 from securetrack_cli.model import quadrotor as model
 from securetrack_cli.simulation import montecarlo as sm
@@ -124,7 +125,7 @@ def _steady_trace(inputs, p, q, alpha, wait, runs, seed):
     steps = inputs.steps
     d = sm.draw_runs(seed, runs, range(runs), 12, 12, steps)
     modes = chain.sample_modes(p, q, wait, d.attack(alpha), d.u_switch)
-    c, v1, v2 = inputs.problem.c, inputs.problem.v_gps, inputs.problem.v_camera
+    c, v1, v2 = inputs.system.paper_matrices()[2:]
     tr = sm.kalman_covariances(inputs.A, inputs.W, c, v1, v2, inputs.X0, modes, wait)[:, steps // 2 + 1:].mean(axis=1)
     return tr.mean(), tr.std(ddof=1) / np.sqrt(runs)
 
@@ -133,7 +134,7 @@ def test_gps_only_trace_is_within_one_percent_of_the_bound():
     """p = 0, q = 1, alpha = 0.2, D = 0: the bound of eq. (22) is nearly tight
     (measured: mean tr(Pi_k) / J_est = 0.999 +- 0.002)."""
     inputs = paper_inputs()
-    j = bound.j_est_points(inputs.problem, 0, 0.2, np.array([0.0]), np.array([1.0]))[0]
+    j = bound.j_est_points(inputs.system, 0, 0.2, np.array([0.0]), np.array([1.0]))[0]
     mean, se = _steady_trace(inputs, 0.0, 1.0, 0.2, 0, 200, 1)
     assert abs(mean / j - 1) < 0.01
     assert se / j < 0.003
@@ -144,7 +145,7 @@ def test_gps_only_trace_is_within_one_percent_of_the_bound():
                                             (1.0, 0.0, 0.85, 3)])
 def test_trace_below_bound_within_monte_carlo_error(p, q, alpha, wait):
     inputs = paper_inputs()
-    j = bound.j_est_points(inputs.problem, wait, alpha, np.array([p]), np.array([q]))[0]
+    j = bound.j_est_points(inputs.system, wait, alpha, np.array([p]), np.array([q]))[0]
     mean, se = _steady_trace(inputs, p, q, alpha, wait, 120, 2)
     assert mean <= j + 3 * se + 1e-9 * j
     # and the bound is close: measured mean / J 0.995-1.000 (Jensen gap of eq. 22 at most
@@ -180,7 +181,7 @@ def test_result_shapes_and_crn(low_attack):
     assert set(np.unique(opt.sensor)) == {1, 2} and set(np.unique(cam.sensor)) <= {1, 2, 3}
     assert np.all(cam.sensor[:, 1:] == 3)
     assert np.allclose(opt.error, np.linalg.norm(opt.position - res.reference, axis=2))
-    assert opt.J_bound == pytest.approx(bound.j_est(0.0, 1.0, 0.2, 0), rel=1e-9)
+    assert opt.J_bound == pytest.approx(bound.j_est_points(EstimationProblem.paper(), 0, 0.2, np.array([0.0]), np.array([1.0]))[0], rel=1e-9)
 
 
 def test_low_attack_optimal_beats_camera(low_attack):
@@ -247,7 +248,7 @@ def test_from_scenario_and_validation():
                                    Q=EYE, R=np.eye(4)))
     inp = sm.SimulationInputs.from_scenario(scen)
     assert inp.steps == 300 and inp.sample_time == 0.1
-    assert np.array_equal(inp.A, a) and np.array_equal(inp.problem.v_camera, 4 * EYE)
+    assert np.array_equal(inp.A, a) and np.array_equal(inp.system.paper_matrices()[4], 4 * EYE)
     with pytest.raises(ValueError):
         sm.SimulationInputs.from_matrices(**{**mats, "Q": EYE, "R": np.eye(3)})
     with pytest.raises(ValueError):

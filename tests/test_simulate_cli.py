@@ -91,7 +91,7 @@ def test_alpha_and_wait_come_from_the_config(capsys):
     assert (s.alpha, s.wait) == (0.5, 2)
     assert abs(_attack_rate("sim.h5", "gps") - 0.5) < 0.1  # 320 draws: s.e. 0.028
     # the bound of the camera-only chain depends on D: it was computed with D = 2
-    problem = load_config(cfg).problem()
+    problem = load_config(cfg).system()
     want = j_est_points(problem, 2, 0.5, np.array([1.0]), np.array([0.0]))[0]
     assert s.policies["camera"]["J_bound"] == pytest.approx(want, rel=1e-9)
     assert _recorded("sim.h5")["alpha"] == 0.5 and _recorded("sim.h5")["wait"] == 2
@@ -105,7 +105,7 @@ def test_options_override_the_config_and_are_recorded(capsys):
     s = read_simulate("sim.h5")
     assert (s.alpha, s.wait) == (0.1, 0)
     assert abs(_attack_rate("sim.h5", "camera") - 0.1) < 0.08
-    problem = load_config(cfg).problem()
+    problem = load_config(cfg).system()
     want = j_est_points(problem, 0, 0.1, np.array([1.0]), np.array([0.0]))[0]
     assert s.policies["camera"]["J_bound"] == pytest.approx(want, rel=1e-9)
     rec = _recorded("sim.h5")

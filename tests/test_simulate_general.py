@@ -377,7 +377,7 @@ def test_from_scenario_uses_the_scenarios_plant_system_and_reference_states():
     assert inp.plant is plant and inp.system is system and inp.steps == 50
     assert inp.reference_states == ("y", "x") and inp.center == (1.0, 2.0)
     assert inp.position_index == (1, 0) and inp.velocity_index == (3, 2)
-    assert inp.params is None and inp.problem is None     # not the paper's structure
+    assert inp.params is None and inp.system.paper_matrices() is None     # not the paper's structure
     res = sm.run_policies(inp, {"m": (0.5, 0.5)}, 0.3, 1, runs=2, seed=1)
     ref = res.reference
     assert np.allclose(np.hypot(ref[:, 0] - 1.0, ref[:, 1] - 2.0), 3.0)

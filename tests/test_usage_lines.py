@@ -63,7 +63,7 @@ def test_the_three_usage_lines_in_a_fresh_directory(tmp_path):
     proc = _run("securetrack sweep config.yaml", tmp_path)
     assert "wrote results/results.h5" in proc.stdout
     s = read_sweep(tmp_path / "results" / "results.h5")  # verifies every checksum
-    problem = load_config(tmp_path / "config.yaml").problem()
+    problem = load_config(tmp_path / "config.yaml").system()
     for i, k, ip, iq in [(0, 0, 1, 2), (1, 1, 3, 1)]:
         want = j_est_reference(problem, s.p[ip], s.q[iq], s.alpha[k], int(s.wait[i]))
         assert s.J[i, k, ip, iq] == pytest.approx(want, rel=1e-6)
@@ -77,7 +77,7 @@ def test_the_three_usage_lines_in_a_fresh_directory(tmp_path):
     assert (sim.alpha, sim.wait, sim.runs, sim.steps) == (0.2, 0, 100, 600)
     opt = sim.policies["optimal"]
     assert (opt["p"], opt["q"]) == (0.0, 1.0)
-    j_ref = j_est_reference(default_scenario().problem(), 0.0, 1.0, 0.2, 0)
+    j_ref = j_est_reference(default_scenario().system(), 0.0, 1.0, 0.2, 0)
     assert opt["J_bound"] == pytest.approx(j_ref, rel=1e-6)
     settled = opt["trace_cov"][:, sim.time >= 10.0].mean()
     assert settled == pytest.approx(j_ref, rel=0.03)  # the bound holds within MC error

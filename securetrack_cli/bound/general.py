@@ -1,14 +1,12 @@
-"""Eq. (22) for a general scenario: decoupling, folding the wait chains, the compiled solve.
+"""Eq. (22) for a general system: folding the wait chains and the compiled solve of a block.
 
-A general scenario (:class:`securetrack_cli.scenario.System`: any linear plant, sensors
+A general system (:class:`securetrack_cli.model.system.System`: any linear plant, sensors
 that read different states, always-on sensors, loss or noise jamming, Bernoulli or bursty,
 N selectable sensors) gives the chain of :func:`chain.chain_modes` and, per mode, the
 measurement (C_j, R_j) of :func:`chain.mode_measurement`. The bound is the fixed point of
-eq. (22) over all those modes. Two exact reductions keep it small:
+eq. (22) over all those modes. Beside the decoupling (:mod:`securetrack_cli.bound.decouple`),
+two exact reductions keep it small:
 
-* decoupling (:func:`decouple`): the connected components of the coupling graph of A, W
-  and every sensor's (C, R) are solved separately, and components equal up to a sign
-  change of states are solved once (for the quadrotor: x-pitch, y-roll, z, yaw);
 * folding (:func:`fold`): a sensor's wait modes measure nothing unless an always-on sensor
   reads the block, so their maps are linear; they are eliminated exactly (A^d, S_d), and
   only the measuring and jammed modes stay unknown, whatever the waits;
@@ -16,102 +14,19 @@ eq. (22) over all those modes. Two exact reductions keep it small:
   (:func:`gainless`, e.g. a loss-jammed GPS) before its LU, and leaves the transient modes
   out.
 
-For the paper's structure, :mod:`securetrack_cli.bound` uses the specialised kernel; this
-module gives the same numbers there (tested) and handles everything else.
+For the paper's structure :mod:`securetrack_cli.bound.solve` uses the specialised kernel
+(:mod:`securetrack_cli.bound.paper`); this module gives the same numbers there (tested)
+and handles everything else.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
-from itertools import product
 
 import numpy as np
 
 from ..model import chain
-from .solve import connected_components
-from ..model.system import Sensor, System
-
-#: Stationary probabilities below this are treated as transient (as in :mod:`bound`).
-PI_TRANSIENT = 1e-13
-
-
-# --------------------------------------------------------------------------- decoupling
-
-
-@dataclass(frozen=True, eq=False)
-class Block:
-    """One decoupled component: ``states`` of the full system, its sub-system, and how many
-    equal components it stands for."""
-
-    states: tuple[int, ...]
-    system: System
-    multiplicity: int = 1
-
-
-def decouple(system: System) -> list[Block]:
-    """Split the system into independent blocks from the sparsity of its matrices: states
-    are coupled by A and W, a sensor row couples the states it reads, a sensor's noise
-    couples its rows. Sign-equivalent blocks are merged (multiplicity)."""
-    n = system.n_states
-    offsets = np.cumsum([0] + [s.rows for s in system.sensors])
-    links = [(i, j) for mat in (system.a, system.w) for i, j in zip(*np.nonzero(mat))]
-    for s, off in zip(system.sensors, offsets):
-        links += [(n + off + r, c) for r, c in zip(*np.nonzero(s.c))]
-        links += [(n + off + r1, n + off + r2) for r1, r2 in zip(*np.nonzero(s.noise))]
-    blocks: list[Block] = []
-    for nodes in connected_components(n + int(offsets[-1]), links):
-        states = tuple(i for i in nodes if i < n)
-        if not states:  # rows reading nothing carry no information
-            continue
-        node_set = set(nodes)
-        sensors = []
-        for s, off in zip(system.sensors, offsets):
-            rows = [r for r in range(s.rows) if n + int(off) + r in node_set]
-            sensors.append(Sensor(s.name, s.c[np.ix_(rows, states)], s.noise[np.ix_(rows, rows)],
-                                  jam=s.jam, always_on=s.always_on, wait=s.wait))
-        sub = System(system.a[np.ix_(states, states)], system.w[np.ix_(states, states)],
-                     tuple(sensors), system.attack)
-        for k, other in enumerate(blocks):
-            if _equivalent(sub, other.system):
-                blocks[k] = Block(other.states, other.system, other.multiplicity + 1)
-                break
-        else:
-            blocks.append(Block(states, sub))
-    return blocks
-
-
-def _same(u: np.ndarray, v: np.ndarray) -> bool:
-    if u.shape != v.shape:
-        return False
-    scale = max(float(np.max(np.abs(u), initial=0.0)), float(np.max(np.abs(v), initial=0.0)))
-    return bool(np.all(np.abs(u - v) <= 1e-13 * scale))
-
-
-def _equivalent(x: System, y: System) -> bool:
-    """True if y = x after flipping the signs of some states (and of sensor rows)."""
-    n = x.n_states
-    if y.n_states != n or n > 8 or any(s.rows != t.rows for s, t in zip(x.sensors, y.sensors)):
-        return False
-    for signs in product((1.0, -1.0), repeat=n):
-        t = np.array(signs)
-        tt = np.outer(t, t)
-        if not (_same(x.a * tt, y.a) and _same(x.w * tt, y.w)):
-            continue
-        if all(_sensor_equivalent(s, u, t) for s, u in zip(x.sensors, y.sensors)):
-            return True
-    return False
-
-
-def _sensor_equivalent(s: Sensor, u: Sensor, t: np.ndarray) -> bool:
-    ct = s.c * t[None, :]
-    rs = np.ones(s.rows)
-    for row in range(s.rows):
-        if _same(ct[row], u.c[row]):
-            continue
-        if _same(-ct[row], u.c[row]):
-            rs[row] = -1.0
-        else:
-            return False
-    return _same(s.noise * np.outer(rs, rs), u.noise)
+from ..model.system import System
+from .limits import PI_TRANSIENT
 
 
 # --------------------------------------------------------------------------- folding
@@ -119,7 +34,7 @@ def _sensor_equivalent(s: Sensor, u: Sensor, t: np.ndarray) -> bool:
 
 @dataclass(frozen=True, eq=False)
 class Folded:
-    """The folded eq. (22) of one block for one wait: see :mod:`kernel_mjls`.
+    """The folded eq. (22) of one block for one wait: see :mod:`securetrack_cli.bound.kernels.general`.
 
     modes: every chain mode; unknown: indices of the modes kept; types: the distinct
     measurements (C, R) with ``meas`` the type of each unknown; terms: (target unknown,
@@ -192,7 +107,7 @@ def gainless(f: Folded) -> np.ndarray:
     """(u,) True for the unknowns without a gain: they measure nothing and every term into
     them is direct (the jammed GPS of a loss-jammed chain, unless an always-on sensor reads
     the block). Their equations are linear in the others, so the kernel eliminates them
-    before its LU (:func:`securetrack_cli.kernel_mjls._solve_reduced`)."""
+    before its LU (:func:`securetrack_cli.bound.kernels.general._solve_linear`)."""
     return np.array([f.types[f.meas[u]][0].shape[0] == 0
                      and all(t[3][0] == "direct" for t in f.terms if t[0] == u)
                      for u in range(len(f.unknown))], dtype=np.bool_)
@@ -253,7 +168,7 @@ def chain_state(system: System, wait: int, alpha: float, policies: np.ndarray) -
 
     The same for every block of a system (a block's sensors keep their jam, always-on and
     wait flags, which alone shape the chain), so it is computed once per call of
-    :func:`securetrack_cli.bound.j_est_policies`, not once per block."""
+    :func:`securetrack_cli.bound.solve.j_est_policies`, not once per block."""
     modes = chain.chain_modes(system, wait)
     P = chain.general_transition_matrix(system, policies, alpha, wait, modes)
     unique = chain.unique_stationary(policies)
@@ -265,7 +180,7 @@ def solve_block(system: System, wait: int, alpha: float, policies: np.ndarray, t
                 ) -> np.ndarray:
     """J of one block at policies (K, N, N), shape (K,); +inf divergent, NaN not unique.
     ``state``: :func:`chain_state` of the whole system at these policies, if known."""
-    from .kernels import general as kernel_mjls
+    from .kernels import general as kernel
 
     f = fold(system, wait)
     if state is None or state[0] != f.modes:
@@ -283,7 +198,7 @@ def solve_block(system: System, wait: int, alpha: float, policies: np.ndarray, t
     tgt = np.array([t[0] for t in f.terms], dtype=np.int64)
     dix = np.array([t[1] for t in f.terms], dtype=np.int64)
     nsrc = np.array([len(t[2]) for t in f.terms], dtype=np.int64)
-    # terms fed by one folded wait mode share their gain (see kernel_mjls._evaluate)
+    # terms fed by one folded wait mode share their gain (see kernels.general._evaluate)
     waits_used = sorted({t[3][1] for t in f.terms if t[3][0] == "fold"})
     grp = np.array([waits_used.index(t[3][1]) if t[3][0] == "fold" else -1
                     for t in f.terms], dtype=np.int64)
@@ -294,7 +209,7 @@ def solve_block(system: System, wait: int, alpha: float, policies: np.ndarray, t
     iu0, iu1 = (np.ascontiguousarray(i, dtype=np.int64) for i in np.triu_indices(n))
     lam_w = float(np.linalg.eigvalsh(system.w)[0])
     c_ = np.ascontiguousarray
-    return kernel_mjls.solve_points(
+    return kernel.solve_points(
         c_(system.a, dtype=float), c_(system.w, dtype=float), cs, rs, bs,
         np.array(f.meas, dtype=np.int64), tgt, srcs, nsrc, dix, grp, c_(ads), c_(sds), c_(grams),
         c_(stot), c_(coef), c_(pis), c_(ent), c_(unique.reshape(-1) & np.isfinite(pi).all(-1)),
@@ -302,25 +217,9 @@ def solve_block(system: System, wait: int, alpha: float, policies: np.ndarray, t
         float(tol), int(max_iter), float(limit), float(margin), lam_w, iu0, iu1, gainless(f))
 
 
-#: What the CLI says before the general kernel compiles (measured from an empty numba cache:
-#: 19 s of CPU after the paper kernel, whose small helpers it shares).
-COMPILE_NOTICE = ("compiling the general-scenario solver once for this installation (about "
-                  "20 s; later runs load it from numba's cache)...")
-
-
-def ensure_compiled(notice=None) -> None:
-    """Compile (or load) the general kernel now; ``notice(message)`` first if it must be
-    compiled (its on-disk cache is missing)."""
-    from .kernels import paper as kernel
-    from .kernels import general as kernel_mjls
-
-    if notice is not None and not kernel.is_cached(kernel_mjls.solve_points):
-        notice(COMPILE_NOTICE)
-    warmup()
-
-
 def warmup() -> None:
-    """Compile (or load from the on-disk cache) the general kernel before workers start."""
+    """Compile (or load from the on-disk cache) the general kernel with the argument types
+    :func:`solve_block` passes (one compiled variant)."""
     from ..model.system import Attack
 
     eye = np.eye(2)

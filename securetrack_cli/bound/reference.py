@@ -15,20 +15,25 @@ from __future__ import annotations
 
 import numpy as np
 
-from .solve import DIVERGENCE_RATIO, EstimationProblem
 from ..model.chain import mode_matrices, stationary_distribution, transition_matrix
+from ..model.system import System
+from .limits import DIVERGENCE_RATIO
 
 
-def j_est_reference(problem: EstimationProblem, p: float, q: float, alpha: float, wait: int,
+def j_est_reference(system: System, p: float, q: float, alpha: float, wait: int,
                     tol: float = 1e-10, max_iter: int = 200_000) -> float:
     """tr(sum_j Y_j) at the fixed point of eq. (22), by plain value iteration over the
-    m = D + 3 modes of eq. (5)."""
+    m = D + 3 modes of eq. (5), for a system of the paper's structure."""
+    mats = system.paper_matrices()
+    if mats is None:
+        raise ValueError("j_est_reference: the system is not of the paper's structure")
+    a, w, c, v_gps, v_camera = mats
     if p + q == 0:
         return float("nan")
     P = transition_matrix(p, q, alpha, wait)
     pi = stationary_distribution(p, q, alpha, wait)
-    cs, rs = mode_matrices(problem.c, problem.v_gps, problem.v_camera, wait)
-    return _value_iteration(P, pi, list(zip(cs, rs)), problem.a, problem.w, tol, max_iter)
+    cs, rs = mode_matrices(c, v_gps, v_camera, wait)
+    return _value_iteration(P, pi, list(zip(cs, rs)), a, w, tol, max_iter)
 
 
 def j_est_reference_general(system, policy: np.ndarray, alpha: float, wait: int,

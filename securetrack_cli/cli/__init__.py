@@ -288,9 +288,9 @@ def _check_simulable(scenario, plant: Optional[str]) -> None:
 def _ensure_solver(scenario) -> None:
     """Compile (or load) the bound kernel the scenario needs, with one line on stderr
     first if it must be compiled (the first run after an install)."""
-    from ..workflows.sweep import prepare_problem
+    from ..bound.solve import prepare
 
-    prepare_problem(scenario.system(), _notice)
+    prepare(scenario.system(), _notice)
 
 
 @app.command()
@@ -402,7 +402,8 @@ def optimize(
     robust_interval: Optional[str] = typer.Option(None, "--robust", metavar="LOW:HIGH", help="Also the robust policies for alpha known only to lie in [LOW, HIGH] (minimax regret and worst case, per D; issue 13), written to /optimize/robust."),
 ) -> None:
     """The optimal policy at every (D, alpha) past the grid, its certificate and the regime boundaries."""
-    from ..policy.search import regime_names, result_arrays, result_attrs, run_optimize
+    from ..policy.regimes import regime_names
+    from ..workflows.optimize import result_arrays, result_attrs, run_optimize
     from ..store.common import Provenance, atomic_h5, prepare_output, read_sweep, write_optimize
 
     sweep_data = read_sweep(sweep_file) if sweep_file is not None else None
@@ -438,7 +439,8 @@ def optimize(
     names = regime_names(result.n_sensors)
     robust_result = None
     if interval is not None:  # J*(alpha) from this optimiser, at any alpha of the interval
-        from ..policy.search import evaluator_for, optimise_slice
+        from ..policy.search import optimise_slice
+        from ..workflows.optimize import evaluator_for
 
         ev = evaluator_for(scenario)
 
@@ -488,7 +490,8 @@ def _recorded_scenario(info):
 
 def _optimize_lines(wait, alpha, arrays, bounds, names) -> list[str]:
     """The optimum where its regime changes along alpha, the boundaries, the grid's gap."""
-    from ..policy.search import constraint_name, grid_gap
+    from ..policy.box import constraint_name
+    from ..workflows.optimize import grid_gap
 
     x, j, reg = arrays["x"], arrays["J_star"], arrays["regime"]
     n = arrays["policy"].shape[-1]
@@ -554,8 +557,7 @@ def show(file: Path = typer.Argument(..., help="A securetrack HDF5 file."),
 
     file = _input_path(file)
 
-    from ..store.common import (SIMULATE_GROUP, SWEEP_GROUP, open_result, probe_readable, read_sweep,
-                        verify_file, verify_provenance)
+    from ..store.common import SIMULATE_GROUP, SWEEP_GROUP, open_result, probe_readable, read_sweep
 
     probe_readable(file)  # a file that crashes libhdf5 is one line, not a segfault
     with open_result(file) as (f, info):

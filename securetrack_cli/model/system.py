@@ -184,4 +184,38 @@ class System:
             return None
         if s1.c.shape != s2.c.shape or not np.array_equal(s1.c, s2.c):
             return None
+        if not np.all(np.any(s1.c != 0, axis=1)):  # a row reading nothing: not decoupled alike
+            return None
         return self.a, self.w, s1.c, s1.noise, s2.noise
+
+
+class EstimationProblem(System):
+    """The paper's two-sensor system from bare matrices (eqs. 1-6): S1 the GPS (jammed with
+    ``loss``) and S2 the camera, both reading C; a :class:`System` like any other.
+
+    a (n, n): A; w (n, n): W > 0; c (b, n): C; v_gps (b, b): V1 > 0; v_camera (b, b): V2 > 0.
+    """
+
+    def __init__(self, a, w, c, v_gps, v_camera):
+        super().__init__(a, w, (Sensor("gps", c, v_gps, jam="loss"), Sensor("camera", c, v_camera)))
+
+    @property
+    def c(self) -> np.ndarray:
+        return self.sensors[0].c
+
+    @property
+    def v_gps(self) -> np.ndarray:
+        return self.sensors[0].noise
+
+    @property
+    def v_camera(self) -> np.ndarray:
+        return self.sensors[1].noise
+
+    @classmethod
+    def paper(cls) -> "EstimationProblem":  # type: ignore[override]
+        """The paper's scenario: the quadrotor of Section V-A, C = I, W = V1 = I, V2 = 4 I."""
+        from .quadrotor import linear_model
+
+        a, _ = linear_model()
+        n = a.shape[0]
+        return cls(a, np.eye(n), np.eye(n), np.eye(n), 4.0 * np.eye(n))

@@ -49,7 +49,7 @@ _BIG = 1e30
 
 def two_sensor_j(problem, wait: int, tol: float = 1e-10, max_iter: int = 100_000) -> JFunction:
     """J(p, q, alpha) = J_est of eq. (22) for the paper's two-sensor chain at wait D
-    (:func:`bound.j_est_points`; ``problem``: EstimationProblem or two-sensor System)."""
+    (:func:`securetrack_cli.bound.solve.j_est_points`; ``problem``: a two-sensor System)."""
     from ..bound import solve as bound
 
     def j(p, q, alpha):

@@ -1,17 +1,15 @@
-"""The optimal switching policy past the grid (eq. 24 refined), its certificate, regimes.
+"""The optimal switching policy past the grid (eq. 24 refined) and its certificate.
 
 The paper searches the p-q grid for the minimiser of J_est (eq. 24). Here the policy is
 the N x N row-stochastic switching matrix P (row i: after sensor i measures, or is tried
 and jammed, the next sensor is j with probability P[i, j]); for N = 2,
 P = [[1 - p, p], [q, 1 - q]] and J(P) = J_est(p, q) of eq. (22).
 
-Numerical core (no I/O), built around one callable ``evaluate(policies (K, N, N)) -> J (K,)``
-(+inf where the bound diverges, NaN where the chain has no unique stationary
-distribution); :class:`PolicyEvaluator` is the one adapter from a scenario to it.
+Built around one callable ``evaluate(policies (K, N, N)) -> J (K,)`` (+inf where the bound
+diverges, NaN where the chain has no unique stationary distribution);
+:class:`PolicyEvaluator` is the one adapter from a system to it. The search runs in the
+box coordinates of :mod:`securetrack_cli.policy.box` (for N = 2 exactly (p, q)).
 
-* Box coordinates: each row's off-diagonal entries come from a point of [0, 1]^(N-1) by
-  stick-breaking (:func:`policy_from_box`), so the search space is the box [0, 1]^(N(N-1));
-  for N = 2 the coordinates are exactly (p, q).
 * :func:`optimise` refines several starts (grid optimum, other grid local minima) by a
   batched pattern search in the box (a (2m+1)^d stencil of step h around the incumbent,
   h divided by 4 when the incumbent is the stencil's best, until h < H_MIN); +inf and NaN
@@ -25,23 +23,15 @@ distribution); :class:`PolicyEvaluator` is the one adapter from a scenario to it
   finite-difference derivative (the KKT multiplier of that constraint) at two steps;
   > 0 at both certifies the constraint is active, 0 (within the solver's noise) says J
   does not depend on it there.
-* Regime class (:func:`regime_code`): which sensors are used (stationary share of time,
-  :func:`sensor_usage`, above USAGE_ATOL) as a bit mask, plus 2^N for a deterministic
-  switching cycle (p = q = 1 for N = 2); boundaries in alpha between classes are located
-  by bisection (:func:`locate_boundary`).
-
-Orchestration (:func:`run_optimize`) works like the sweep: one task per (D, alpha) slice,
-joblib workers, every finished slice cached at once by the parent (interruptible,
-resumable), then one task per class change found on the alpha axis (bisection).
 """
 from __future__ import annotations
 
-import hashlib
-import json
 from dataclasses import dataclass
-from typing import Callable, Iterable, Sequence
+from typing import Callable, Sequence
 
 import numpy as np
+
+from .box import box_dim, box_from_policy, policy_from_box
 
 #: Bumped whenever the optimiser could give different numbers for the same inputs.
 OPTIMIZER_VERSION = "5"
@@ -56,8 +46,6 @@ REFINE_TOL = 1e-12
 NOISE_RTOL = 1e-14
 #: Snapping onto a bound or a tie-rule point is accepted if J grows by at most this.
 J_RTOL = 1e-11
-#: A sensor is "used" if its stationary share of time exceeds this.
-USAGE_ATOL = 1e-9
 #: Half-width of the final parabolic polish of interior coordinates (:func:`polish`).
 POLISH_STEP = 1e-4
 #: Steps of the one-sided finite differences of the certificate.
@@ -66,12 +54,8 @@ CERT_STEPS = (1e-6, 1e-4)
 COARSE_POINTS = 21
 #: Local minima of the start grid refined besides the grid optimum.
 EXTRA_STARTS = 3
-#: Alpha resolution of the regime boundaries.
-ALPHA_XTOL = 1e-6
 #: Seed of the random starts for N >= 3 (recorded in the output).
 START_SEED = 12
-#: Bisection (and the caller's ``bracket``) never goes on past this many steps.
-MAX_BISECTIONS = 60
 
 Evaluate = Callable[[np.ndarray], np.ndarray]
 
@@ -81,11 +65,11 @@ Evaluate = Callable[[np.ndarray], np.ndarray]
 
 @dataclass(frozen=True, eq=False)
 class PolicyEvaluator:
-    """J_est of switching matrices for one scenario: the one place the bound is called.
+    """J_est of switching matrices for one system: the one place the search calls the bound.
 
-    ``system``: the estimation problem (``EstimationProblem`` for N = 2; for N >= 3 the
-    general system that ``bound.j_est_policies`` takes). ``at(wait, alpha)`` returns
-    ``evaluate(policies (K, N, N)) -> J (K,)``.
+    ``system``: the estimation side of the MJLS (:class:`~securetrack_cli.model.system.System`;
+    the bound picks its kernel). ``at(wait, alpha)`` returns ``evaluate(policies (K, N, N))
+    -> J (K,)``.
     """
 
     system: object
@@ -97,172 +81,15 @@ class PolicyEvaluator:
         wait, alpha = int(wait), float(alpha)
 
         def evaluate(policies: np.ndarray) -> np.ndarray:
+            from ..bound.solve import j_est_policies
+
             pol = np.asarray(policies, dtype=float).reshape(-1, self.n_sensors, self.n_sensors)
             if not len(pol):
                 return np.zeros(0)
-            if self.n_sensors == 2:  # eq. (5)'s (p, q); any two-sensor system
-                from ..bound.solve import j_est_points
-
-                return j_est_points(self.system, wait, alpha, pol[:, 0, 1], pol[:, 1, 0],
-                                    self.tol, self.max_iter)
-            from ..bound.solve import j_est_policies  # the general kernel (N >= 3 sensors)
-
             return np.asarray(j_est_policies(self.system, pol, alpha=alpha, wait=wait,
                                              tol=self.tol, max_iter=self.max_iter), float)
 
         return evaluate
-
-
-def n_sensors(scenario) -> int:
-    """Number of selectable sensors of a scenario (always-on sensors are not chosen)."""
-    return scenario.system().n_selectable
-
-
-def sensor_waits(scenario, wait: int) -> np.ndarray:
-    """Wait (samples without a measurement after each selection) of every selectable
-    sensor, (N,): S2's is the ``wait`` axis, the others' their fixed wait."""
-    return np.array(scenario.system().waits(int(wait)), dtype=np.int64)
-
-
-def evaluator_for(scenario, tol: float | None = None) -> PolicyEvaluator:
-    """The :class:`PolicyEvaluator` of a scenario (refinement tolerance by default)."""
-    from ..workflows.sweep import prepare_problem
-
-    system = scenario.system()
-    n = system.n_selectable
-    tol = min(float(scenario.tol), REFINE_TOL) if tol is None else float(tol)
-    system = prepare_problem(system)  # the paper's structure -> the specialised kernel
-    return PolicyEvaluator(system, n, tol, int(scenario.max_iter))
-
-
-# --------------------------------------------------------------------------- policies
-
-
-def box_dim(n: int) -> int:
-    """Number of free probabilities of an N x N switching matrix: N (N - 1)."""
-    return n * (n - 1)
-
-
-def policy_from_box(x: np.ndarray, n: int) -> np.ndarray:
-    """Switching matrices from box points by stick-breaking, (..., d) -> (..., N, N).
-
-    Row i's off-diagonal entries j_1 < j_2 < ... (j != i) are u_1, (1 - u_1) u_2, ...
-    with u = x[..., i (N-1) : (i+1) (N-1)] in [0, 1]^(N-1); the diagonal takes the rest.
-    Onto {P >= 0, rows sum to 1}; for N = 2, x = (p, q) and P = [[1-p, p], [q, 1-q]].
-    """
-    x = np.clip(np.asarray(x, dtype=float), 0.0, 1.0)
-    out = np.zeros(x.shape[:-1] + (n, n))
-    for i in range(n):
-        left = np.ones(x.shape[:-1])
-        for k, j in enumerate(c for c in range(n) if c != i):
-            u = x[..., i * (n - 1) + k]
-            out[..., i, j] = left * u
-            left = left * (1.0 - u)
-        out[..., i, i] = left
-    return out
-
-
-def box_from_policy(policy: np.ndarray) -> np.ndarray:
-    """Inverse of :func:`policy_from_box` (where a stick is used up, u = 0), (..., N, N) -> (..., d)."""
-    policy = np.asarray(policy, dtype=float)
-    n = policy.shape[-1]
-    out = np.zeros(policy.shape[:-2] + (box_dim(n),))
-    for i in range(n):
-        left = np.ones(policy.shape[:-2])
-        for k, j in enumerate(c for c in range(n) if c != i):
-            with np.errstate(invalid="ignore", divide="ignore"):
-                u = np.where(left > 0, policy[..., i, j] / np.where(left > 0, left, 1.0), 0.0)
-            out[..., i * (n - 1) + k] = np.clip(u, 0.0, 1.0)
-            left = left - policy[..., i, j]
-    return out
-
-
-def coordinate_names(n: int) -> list[str]:
-    """Names of the box coordinates: ``p``, ``q`` for N = 2, else ``u[i,j]`` (the stick
-    share of P[i, j], sensors numbered from 1)."""
-    if n == 2:
-        return ["p", "q"]
-    return [f"u[{i + 1},{j + 1}]" for i in range(n) for j in range(n) if j != i]
-
-
-def constraint_name(n: int, k: int, upper: bool) -> str:
-    """The constraint of box coordinate k at its bound, in policy terms (e.g. ``p = 0``)."""
-    if n == 2:
-        return f"{'pq'[k]} = {1 if upper else 0}"
-    i, kk = divmod(k, n - 1)
-    cols = [c for c in range(n) if c != i]
-    j = cols[kk]
-    if not upper:
-        return f"P[{i + 1},{j + 1}] = 0"
-    rest = " = ".join(f"P[{i + 1},{int(c) + 1}]" for c in list(cols[kk + 1:]) + [i])
-    return f"P[{i + 1},{j + 1}] takes all that is left ({rest} = 0)"
-
-
-def sensor_usage(policy: np.ndarray, waits: Sequence[int]) -> np.ndarray:
-    """Stationary share of time on each sensor, its waits included, (..., N, N) -> (..., N).
-
-    nu = the stationary distribution of the switching chain P (the sequence of selected
-    sensors); a selection of sensor j occupies 1 + waits[j] samples, so the share is
-    nu_j (1 + w_j) / sum_k nu_k (1 + w_k). For N = 2: GPS q / (q + (D + 1) p). NaN where
-    P has no unique stationary distribution (e.g. p = q = 0).
-    """
-    policy = np.asarray(policy, dtype=float)
-    n = policy.shape[-1]
-    dwell = 1.0 + np.asarray(waits, dtype=float)
-    flat = policy.reshape(-1, n, n)
-    out = np.full((len(flat), n), np.nan)
-    for k, p in enumerate(flat):
-        if not np.all(np.isfinite(p)):
-            continue
-        a = p.T - np.eye(n)
-        if np.linalg.matrix_rank(a, tol=1e-12) != n - 1:
-            continue
-        lhs = np.vstack([a, np.ones((1, n))])
-        rhs = np.zeros(n + 1)
-        rhs[-1] = 1.0
-        nu = np.linalg.lstsq(lhs, rhs, rcond=None)[0]
-        nu = np.clip(nu, 0.0, None)
-        share = nu * dwell
-        out[k] = share / share.sum()
-    return out.reshape(policy.shape[:-1])
-
-
-#: Regime code of "no finite J" (no optimum).
-REGIME_NONE = 0
-
-
-def regime_code(policy: np.ndarray, usage: np.ndarray, j_star: float) -> int:
-    """Class of an optimal policy: the bit mask sum 2^i over the sensors i used (share of
-    time > USAGE_ATOL), plus 2^N when the policy is a deterministic cycle over >= 2 sensors
-    (every used sensor's row of P is a unit vector: p = q = 1 for N = 2); 0 if J* = +inf.
-    For N = 2: 1 all-GPS (p* = 0), 2 all-camera (q* = 0), 3 mixed, 7 periodic."""
-    if not np.isfinite(j_star):
-        return REGIME_NONE
-    policy = np.asarray(policy, float)
-    n = policy.shape[-1]
-    used = np.asarray(usage, float) > USAGE_ATOL
-    code = int(sum(1 << i for i in range(n) if used[i]))
-    if used.sum() >= 2:
-        rows = policy[used]
-        if np.all(np.isclose(rows, 0.0, atol=1e-12) | np.isclose(rows, 1.0, atol=1e-12)):
-            code += 1 << n
-    return code
-
-
-def regime_names(n: int) -> dict[int, str]:
-    """Human names of the regime codes that can occur for N sensors (see :func:`regime_code`)."""
-    names = {REGIME_NONE: "none (J = +inf everywhere)"}
-    for mask in range(1, 1 << n):
-        used = [i for i in range(n) if mask >> i & 1]
-        if n == 2:
-            names[mask] = {1: "all-GPS (p* = 0)", 2: "all-camera (q* = 0)", 3: "mixed"}[mask]
-        else:
-            names[mask] = ("only S" if len(used) == 1 else "S") + \
-                "+S".join(str(i + 1) for i in used)
-        if len(used) >= 2:
-            names[mask + (1 << n)] = ("periodic (p* = q* = 1)" if n == 2 else
-                                      names[mask] + ", deterministic cycle")
-    return names
 
 
 # --------------------------------------------------------------------------- refinement
@@ -606,417 +433,3 @@ def optimise_slice(evaluate: Evaluate, n: int, j_grid: np.ndarray | None = None,
         return SliceOptimum(nan, np.full((n, n), np.nan), np.inf, np.zeros(d, np.int8), nan,
                             np.inf, nan, 0)
     return optimise(evaluate, n, starts, h0, grid_best)
-
-
-# --------------------------------------------------------------------------- boundaries
-
-
-@dataclass(frozen=True)
-class Boundary:
-    """A change of the optimal policy's class between alpha_lo and alpha_hi (width <=
-    ALPHA_XTOL): ``code_lo`` at alpha_lo, ``code_hi`` at alpha_hi; x_lo, x_hi (d,) and
-    J_lo, J_hi: the optima there."""
-
-    wait: int
-    alpha_lo: float
-    alpha_hi: float
-    code_lo: int
-    code_hi: int
-    x_lo: np.ndarray
-    x_hi: np.ndarray
-    J_lo: float
-    J_hi: float
-
-    @property
-    def alpha(self) -> float:
-        return 0.5 * (self.alpha_lo + self.alpha_hi)
-
-    def pack(self) -> np.ndarray:
-        return np.concatenate([[self.wait, self.alpha_lo, self.alpha_hi, self.code_lo,
-                                self.code_hi, self.J_lo, self.J_hi], self.x_lo, self.x_hi])
-
-    @classmethod
-    def unpack(cls, v: np.ndarray, d: int) -> "Boundary":
-        v = np.asarray(v, float)
-        return cls(int(v[0]), float(v[1]), float(v[2]), int(v[3]), int(v[4]), v[7:7 + d],
-                   v[7 + d:7 + 2 * d], float(v[5]), float(v[6]))
-
-
-def locate_boundary(classify: Callable[[float], int], lo: float, hi: float, code_lo: int,
-                    code_hi: int, xtol: float = ALPHA_XTOL) -> tuple[float, float, int, int]:
-    """Bisection on the class: (lo, hi, class at lo, class at hi) with hi - lo <= xtol.
-
-    ``classify(alpha)`` is the class of the optimum at alpha; the classes at lo and hi
-    differ. A third class found in between becomes the new ``hi`` end (the first change
-    above lo is located).
-    """
-    if code_lo == code_hi:
-        raise ValueError("locate_boundary: the classes at both ends are equal")
-    for _ in range(MAX_BISECTIONS):
-        if hi - lo <= xtol:
-            break
-        mid = 0.5 * (lo + hi)
-        c = classify(mid)
-        if c == code_lo:
-            lo = mid
-        else:
-            hi, code_hi = mid, c
-    return lo, hi, code_lo, code_hi
-
-
-def class_changes(codes: np.ndarray) -> list[int]:
-    """Indices k with codes[k] != codes[k + 1] (1-D)."""
-    codes = np.asarray(codes)
-    return [int(k) for k in np.flatnonzero(codes[1:] != codes[:-1])]
-
-
-# --------------------------------------------------------------------------- orchestration
-
-
-@dataclass(frozen=True)
-class OptimizeResult:
-    """Everything ``/optimize`` holds; arrays indexed (D, alpha, ...)."""
-
-    wait: np.ndarray
-    alpha: np.ndarray
-    n_sensors: int
-    policy: np.ndarray        # (n_D, n_alpha, N, N)
-    x: np.ndarray             # (n_D, n_alpha, d)
-    J_star: np.ndarray        # (n_D, n_alpha)
-    usage: np.ndarray         # (n_D, n_alpha, N)
-    regime: np.ndarray        # (n_D, n_alpha) int
-    active: np.ndarray        # (n_D, n_alpha, d) int8
-    multiplier: np.ndarray    # (n_D, n_alpha, d)
-    J_grid: np.ndarray        # (n_D, n_alpha)
-    x_grid: np.ndarray        # (n_D, n_alpha, d)
-    boundaries: list[Boundary]
-    samples: list             # [(wait, alpha, J*, class, x*)]: the bisection's optima
-    start_grid: str
-    n_cached: int
-    n_computed: int
-
-
-def _digest(payload: dict) -> str:
-    return hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()
-
-
-def _base_key(scenario, start: str) -> dict:
-    return {"what": "optimize", "physics": scenario.physics_sha256(),
-            "n_sensors": n_sensors(scenario), "start": start,
-            "tol": repr(min(float(scenario.tol), REFINE_TOL)),
-            "max_iter": int(scenario.max_iter), "optimizer": OPTIMIZER_VERSION,
-            "solver": _solver_version(scenario)}
-
-
-def _solver_version(scenario) -> str:
-    from ..workflows.sweep import solver_version
-
-    return solver_version(scenario)
-
-
-def slice_key(scenario, wait: int, alpha: float, start: str) -> str:
-    """Cache key of one (D, alpha) optimum: physics, D, alpha, the start grid, solver and
-    optimiser versions."""
-    return _digest({**_base_key(scenario, start), "wait": int(wait), "alpha": repr(float(alpha))})
-
-
-def boundary_key(scenario, wait: int, lo: float, hi: float, x_lo, x_hi) -> str:
-    """Cache key of the bisections between two slice optima (value: rows of
-    (alpha_lo, alpha_hi, class below, class above))."""
-    return _digest({**_base_key(scenario, "coarse"), "what": "optimize-boundary",
-                    "wait": int(wait), "lo": repr(float(lo)), "hi": repr(float(hi)),
-                    "x_lo": [repr(float(v)) for v in x_lo],
-                    "x_hi": [repr(float(v)) for v in x_hi], "xtol": repr(ALPHA_XTOL)})
-
-
-def classify(opt: SliceOptimum, waits: np.ndarray) -> int:
-    """Regime code of an optimum."""
-    usage = sensor_usage(opt.policy, waits)
-    return regime_code(opt.policy, usage, opt.J)
-
-
-def _slice_task(ev: PolicyEvaluator, task, wait, alpha, j_grid, p, q, parent_pid=None):
-    if parent_pid is not None:
-        from ..workflows.parallel import quiet_worker
-
-        quiet_worker(parent_pid)
-    opt = optimise_slice(ev.at(wait, alpha), ev.n_sensors, j_grid, p, q)
-    return task, opt.pack()
-
-
-def bisect_boundary(ev: PolicyEvaluator, waits: np.ndarray, wait: int, lo: float, hi: float,
-                    x_lo: np.ndarray, x_hi: np.ndarray, code_lo: int, code_hi: int,
-                    j_lo: float = np.nan, j_hi: float = np.nan,
-                    samples: list | None = None) -> list[Boundary]:
-    """Every class change between alpha = lo and hi (optima x_lo, x_hi; classes code_lo,
-    code_hi), each located by bisection (:class:`Boundary` rows, lowest first).
-
-    The first change above lo is located; if the class found just above it is not yet
-    code_hi, the search goes on from there to hi, and so on (a class that appears and
-    vanishes again between two bisection points is not seen). The optimum at each
-    midpoint starts from the own coarse grid and the optima at both current ends; each is
-    appended to ``samples`` (if given) as (alpha, J*, class, x*).
-    """
-    found: list[Boundary] = []
-    left = (np.asarray(x_lo, float), float(j_lo))
-    right = (np.asarray(x_hi, float), float(j_hi))
-    while len(found) < 8:
-        ends = {"lo": left, "hi": right}
-
-        def at(a: float) -> int:
-            opt = optimise_slice(ev.at(wait, a), ev.n_sensors,
-                                 extra=[ends["lo"][0], ends["hi"][0]])
-            code = classify(opt, waits)
-            ends["lo" if code == code_lo else "hi"] = (opt.x, opt.J)
-            if samples is not None:
-                samples.append((a, opt.J, code, opt.x))
-            return code
-
-        a_lo, a_hi, c_lo, c_hi = locate_boundary(at, lo, hi, code_lo, code_hi)
-        (xl, jl), (xh, jh) = ends["lo"], ends["hi"]
-        found.append(Boundary(int(wait), a_lo, a_hi, c_lo, c_hi, xl, xh, float(jl), float(jh)))
-        if c_hi == code_hi:
-            break
-        lo, code_lo, left = a_hi, c_hi, ends["hi"]
-    return found
-
-
-def _boundary_task(ev, task, waits, wait, lo, hi, x_lo, x_hi, code_lo, code_hi, j_lo, j_hi,
-                   parent_pid=None):
-    if parent_pid is not None:
-        from ..workflows.parallel import quiet_worker
-
-        quiet_worker(parent_pid)
-    samples: list = []
-    rows = bisect_boundary(ev, waits, wait, lo, hi, x_lo, x_hi, code_lo, code_hi, j_lo, j_hi,
-                           samples)
-    return task, pack_boundaries(rows, samples, ev.n_sensors)
-
-
-def pack_boundaries(rows: list[Boundary], samples: list, n: int) -> np.ndarray:
-    """One 2-D float array (the cache entry of a bisection task): boundary rows
-    [0, *Boundary.pack()] and sample rows [1, alpha, J, class, *x, NaN padding]."""
-    d = box_dim(n)
-    width = 1 + 7 + 2 * d
-    out = np.full((len(rows) + len(samples), width), np.nan)
-    for r, b in enumerate(rows):
-        out[r, 0] = 0.0
-        out[r, 1:] = b.pack()
-    for r, (a, j, c, x) in enumerate(samples, start=len(rows)):
-        out[r, 0] = 1.0
-        out[r, 1:4] = (a, j, c)
-        out[r, 4:4 + d] = x
-    return out
-
-
-def unpack_boundaries(v: np.ndarray, n: int, wait: int) -> tuple[list[Boundary], list]:
-    """Inverse of :func:`pack_boundaries`: (boundaries, [(wait, alpha, J, class, x)])."""
-    d = box_dim(n)
-    v = np.asarray(v, float)
-    rows = [Boundary.unpack(r[1:], d) for r in v if r[0] == 0.0]
-    samples = [(int(wait), float(r[1]), float(r[2]), int(r[3]), r[4:4 + d]) for r in v
-               if r[0] == 1.0]
-    return rows, samples
-
-
-def _run(func, calls: list[tuple], n_jobs: int, backend: str | None) -> Iterable:
-    """Yield func(*args) results as they finish (in this process for one job or task)."""
-    from ..workflows.parallel import as_finished
-
-    return as_finished(func, calls, n_jobs, len(calls), backend)
-
-
-def run_optimize(scenario, sweep=None, cache=None, n_jobs: int = -1,
-                 progress: Callable[[int, int], None] | None = None,
-                 backend: str | None = None) -> OptimizeResult:
-    """The optimum at every (D, alpha) of the scenario and the regime boundaries per D.
-
-    ``sweep``: a ``store.SweepData`` made with the same physics (checked) holding every
-    (D, alpha) of the scenario; its p-q slices are the start grids. Without it, N = 2
-    starts from the own COARSE_POINTS^2 grid. ``cache``: a ``store.SliceCache``; every
-    finished slice and boundary is put there at once (so an interrupted run resumes).
-    ``progress(done, total)`` runs in this process.
-    """
-    n = n_sensors(scenario)
-    d = box_dim(n)
-    wait = np.asarray(scenario.wait, dtype=np.int64)
-    alpha = np.asarray(scenario.alpha, dtype=float)
-    n_d, n_a = len(wait), len(alpha)
-    index = None
-    if sweep is not None:
-        from ..workflows.sweep import optimum_from_sweep
-
-        if n != 2:
-            from ..errors import UserError
-
-            raise UserError(f"{sweep.info.path}: a p-q sweep cannot start a {n}-sensor "
-                            "optimisation; run optimize without --sweep")
-        index = {}
-        for i, dd in enumerate(wait):
-            for k, a in enumerate(alpha):
-                optimum_from_sweep(sweep, scenario, int(dd), float(a))  # physics, presence
-                index[i, k] = (int(np.flatnonzero(sweep.wait == dd)[0]),
-                               int(np.flatnonzero(np.abs(sweep.alpha - a) <= 1e-9)[0]))
-        start = _digest({"p": [repr(float(v)) for v in sweep.p],
-                         "q": [repr(float(v)) for v in sweep.q],
-                         "tol": repr(float(sweep.tol))})
-        start_grid = (f"sweep p-q grid {len(sweep.p)} x {len(sweep.q)} "
-                      f"({sweep.info.path.name})")
-    else:
-        start = f"coarse {COARSE_POINTS}" if n == 2 else f"random seed {START_SEED}"
-        start_grid = (f"own {COARSE_POINTS} x {COARSE_POINTS} p-q grid" if n == 2 else
-                      f"{len(random_starts(n))} starts (seed {START_SEED})")
-    packed = np.full((n_d, n_a), None, dtype=object)
-    todo = []
-    for i in range(n_d):
-        for k in range(n_a):
-            key = slice_key(scenario, wait[i], alpha[k], start)
-            hit = cache.get(key) if cache is not None else None
-            if hit is not None and hit.shape == (3 + 4 * d + n * n,):
-                packed[i, k] = hit
-            else:
-                todo.append((i, k, key))
-    total = n_d * n_a
-    done = total - len(todo)
-    n_cached = done
-    if progress:
-        progress(done, total)
-    ev = None
-    if todo:
-        ev = evaluator_for(scenario)  # compiles (or loads) the kernel it needs, once
-        calls = []
-        for i, k, key in todo:
-            if index is not None:
-                si, sk = index[i, k]
-                grid = (np.asarray(sweep.J[si, sk]), np.asarray(sweep.p), np.asarray(sweep.q))
-            else:
-                grid = (None, None, None)
-            calls.append((ev, (i, k, key), int(wait[i]), float(alpha[k])) + grid)
-        for (i, k, key), value in _run(_slice_task, calls, n_jobs, backend):
-            packed[i, k] = value
-            if cache is not None:
-                cache.put(key, value)
-            done += 1
-            if progress:
-                progress(done, total)
-    opts = [[SliceOptimum.unpack(packed[i, k], n) for k in range(n_a)] for i in range(n_d)]
-    waits = [sensor_waits(scenario, int(dd)) for dd in wait]
-    regime = np.array([[classify(o, waits[i]) for o in row] for i, row in enumerate(opts)],
-                      dtype=np.int64).reshape(n_d, n_a)
-    # boundaries: one bisection per class change on the alpha axis
-    b_todo, b_found = [], {}
-    for i in range(n_d):
-        for k in class_changes(regime[i]):
-            o_lo, o_hi = opts[i][k], opts[i][k + 1]
-            key = boundary_key(scenario, wait[i], alpha[k], alpha[k + 1], o_lo.x, o_hi.x)
-            hit = cache.get(key) if cache is not None else None
-            if hit is not None and hit.ndim == 2 and hit.shape[1] == 8 + 2 * d \
-                    and np.any(hit[:, 0] == 0.0):
-                b_found[i, k] = hit
-            else:
-                b_todo.append((i, k, key))
-    total += len(b_found) + len(b_todo)
-    done += len(b_found)
-    n_cached += len(b_found)
-    if progress:
-        progress(done, total)
-    if b_todo:
-        if ev is None:
-            ev = evaluator_for(scenario)
-        calls = [(ev, (i, k, key), waits[i], int(wait[i]), float(alpha[k]), float(alpha[k + 1]),
-                  opts[i][k].x, opts[i][k + 1].x, int(regime[i, k]), int(regime[i, k + 1]),
-                  opts[i][k].J, opts[i][k + 1].J)
-                 for i, k, key in b_todo]
-        for (i, k, key), value in _run(_boundary_task, calls, n_jobs, backend):
-            b_found[i, k] = value
-            if cache is not None:
-                cache.put(key, value)
-            done += 1
-            if progress:
-                progress(done, total)
-    boundaries, samples = [], []
-    for (i, k), value in sorted(b_found.items()):
-        rows, smp = unpack_boundaries(value, n, int(wait[i]))
-        boundaries.extend(rows)
-        samples.extend(smp)
-
-    def stack(attr):
-        return np.array([[getattr(o, attr) for o in row] for row in opts])
-
-    policy = stack("policy").reshape(n_d, n_a, n, n)
-    usage = np.stack([sensor_usage(policy[i], waits[i]) for i in range(n_d)])
-    return OptimizeResult(
-        wait=wait, alpha=alpha, n_sensors=n, policy=policy,
-        x=stack("x").reshape(n_d, n_a, d), J_star=stack("J").reshape(n_d, n_a),
-        usage=usage.reshape(n_d, n_a, n), regime=regime,
-        active=stack("active").astype(np.int8).reshape(n_d, n_a, d),
-        multiplier=stack("multiplier").reshape(n_d, n_a, d),
-        J_grid=stack("J_grid").reshape(n_d, n_a), x_grid=stack("x_grid").reshape(n_d, n_a, d),
-        boundaries=boundaries, samples=samples, start_grid=start_grid,
-        n_cached=n_cached, n_computed=total - n_cached)
-
-
-def result_arrays(result: OptimizeResult) -> tuple[dict, dict, dict]:
-    """(arrays, boundaries, samples) of a result in the layout of ``store.write_optimize``."""
-    arrays = {name: getattr(result, name) for name in
-              ("policy", "J_star", "usage", "regime", "x", "active", "multiplier", "J_grid",
-               "x_grid")}
-    b = result.boundaries
-    d = box_dim(result.n_sensors)
-    boundaries = {
-        "wait": np.array([x.wait for x in b], dtype=np.int64),
-        "alpha": np.array([x.alpha for x in b], dtype=float),
-        "alpha_lo": np.array([x.alpha_lo for x in b], dtype=float),
-        "alpha_hi": np.array([x.alpha_hi for x in b], dtype=float),
-        "regime_below": np.array([x.code_lo for x in b], dtype=np.int64),
-        "regime_above": np.array([x.code_hi for x in b], dtype=np.int64),
-        "x_below": np.array([x.x_lo for x in b], dtype=float).reshape(len(b), d),
-        "x_above": np.array([x.x_hi for x in b], dtype=float).reshape(len(b), d),
-        "J_below": np.array([x.J_lo for x in b], dtype=float),
-        "J_above": np.array([x.J_hi for x in b], dtype=float),
-    }
-    smp = sorted(result.samples, key=lambda t: (t[0], t[1]))
-    samples = {
-        "wait": np.array([t[0] for t in smp], dtype=np.int64),
-        "alpha": np.array([t[1] for t in smp], dtype=float),
-        "J_star": np.array([t[2] for t in smp], dtype=float),
-        "regime": np.array([t[3] for t in smp], dtype=np.int64),
-        "x": np.array([t[4] for t in smp], dtype=float).reshape(len(smp), d),
-    }
-    return arrays, boundaries, samples
-
-
-def result_attrs(result: OptimizeResult, scenario) -> dict:
-    """Attributes of ``/optimize``: how the optimum was found (settings, start grid)."""
-    n = result.n_sensors
-    return {
-        "description": ("optimal switching policy P* minimising J_est (eq. 22) at every "
-                        "(D, alpha): pattern search in the box of free probabilities from "
-                        "the start grid's optimum and other starts, KKT certificate of the "
-                        "active bounds, regime boundaries by bisection in alpha"),
-        "optimizer_version": OPTIMIZER_VERSION,
-        "start_grid": result.start_grid,
-        "start_seed": START_SEED,
-        "tol": min(float(scenario.tol), REFINE_TOL),
-        "max_iter": int(scenario.max_iter),
-        "h_min": H_MIN,
-        "alpha_xtol": ALPHA_XTOL,
-        "usage_atol": USAGE_ATOL,
-        "coordinates": coordinate_names(n),
-        "regime_rule": ("code = sum of 2**i over the sensors i used (share of time > "
-                        "usage_atol, sensors numbered from 0), + 2**N if P* is a deterministic "
-                        "cycle over >= 2 sensors; 0 = no finite J"),
-    }
-
-
-def grid_gap(j_star: np.ndarray, j_grid: np.ndarray, x: np.ndarray,
-             x_grid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """How far the grid optimum was from the refined one, per D: (max over alpha of
-    J_grid / J* - 1, max over alpha of max_k |x_grid - x*|), (n_D,) each (finite J* only)."""
-    fin = np.isfinite(j_star) & np.isfinite(j_grid)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        rel = np.where(fin, j_grid / np.where(fin, j_star, 1.0) - 1.0, np.nan)
-        dx = np.where(fin, np.max(np.abs(x_grid - x), axis=-1), np.nan)
-    allnan = ~fin.any(axis=1)
-    return (np.where(allnan, np.nan, np.nanmax(np.where(fin, rel, -np.inf), axis=1)),
-            np.where(allnan, np.nan, np.nanmax(np.where(fin, dx, -np.inf), axis=1)))

@@ -37,9 +37,9 @@ import numpy as np
 import yaml
 
 from . import keys as _keys
+from ..model import linalg as _linalg
 from ..model import quadrotor as _model
 from ..model import system as _scenario
-from ..bound.solve import EstimationProblem
 from ..errors import UserError
 from .keys import MAX_WAIT, PLANTS, TIMES  # noqa: F401 (config.PLANTS, config.TIMES: public names)
 from ..model.quadrotor import N_INPUTS, N_STATES, STATE_NAMES, QuadrotorParams
@@ -110,7 +110,7 @@ class PlantConfig:
         """(A (n, n), B (n, m)) of the discrete-time model (eq. 1)."""
         a, b = np.array(self.a, dtype=float), np.array(self.b, dtype=float)
         if self.time == "continuous":
-            return _model.zoh(a, b, self.sample_time)
+            return _linalg.zoh(a, b, self.sample_time)
         return a, b
 
 
@@ -278,15 +278,6 @@ class Scenario:
         if paper is not None:
             out.update(C=np.array(paper[2]), V1=np.array(paper[3]), V2=np.array(paper[4]))
         return out
-
-    def problem(self) -> EstimationProblem:
-        """The paper's two-sensor problem (A, W, C, V1, V2); a UserError for a scenario
-        that is not of that structure (use :meth:`system`)."""
-        m = self.matrices()
-        if "C" not in m:
-            raise UserError(f"scenario {self.name}: not the paper's structure (gps and camera "
-                            "reading one C, Bernoulli jamming): use Scenario.system()")
-        return EstimationProblem(m["A"], m["W"], m["C"], m["V1"], m["V2"])
 
     # ---- serialisation
     def to_dict(self) -> dict[str, Any]:
@@ -591,7 +582,7 @@ def _model_checks(source: "ModelConfig | PlantConfig",
     names = tuple(dict.fromkeys(name for r in rows for name in r))
     c = _selection(names, tuple(states))
     try:
-        bad = _quiet(_model.unobservable_states, a, c, tuple(states))
+        bad = _quiet(_linalg.unobservable_states, a, c, tuple(states))
     except Exception as exc:  # noqa: BLE001
         return "measured", (f"cannot check the observability of (A, C) "
                             f"({_one_line(str(exc))}): check the model parameters")

@@ -183,13 +183,6 @@ class SimulationInputs:
         return tuple(names.index("v" + s) if "v" + s in names else None
                      for s in self.reference_states)
 
-    @property
-    def problem(self) -> bound.EstimationProblem | None:
-        """The paper-structured estimation side (A, W, C, V1, V2) for the bound's fast
-        path, or None if the system is not of the paper's structure."""
-        mats = self.system.paper_matrices()
-        return None if mats is None else bound.EstimationProblem(*mats)
-
     # ---- constructors
     @classmethod
     def from_matrices(cls, A, B, C, W, V1, V2, X0, Q, R,  # noqa: N803
@@ -928,12 +921,8 @@ def warmup() -> None:
 
 def policy_bounds(inputs: SimulationInputs, policies: np.ndarray, alpha: float,
                   wait: int) -> np.ndarray:
-    """J_est (eq. 22) of each switching matrix of ``policies`` (K, N, N): the paper's fast
-    path for a paper-structured system, else the general bound (:func:`bound.j_est_policies`)."""
+    """J_est (eq. 22) of each switching matrix of ``policies`` (K, N, N), shape (K,)."""
     policies = np.asarray(policies, dtype=float)
-    problem = inputs.problem
-    if problem is not None:   # the paper's fast path, exactly as before issue 11
-        return bound.j_est_points(problem, wait, alpha, policies[:, 0, 1], policies[:, 1, 0])
     return np.asarray(bound.j_est_policies(inputs.system, policies, alpha=alpha, wait=wait),
                       dtype=float)
 
@@ -962,7 +951,7 @@ def run_policies(inputs: SimulationInputs, policies: Mapping[str, object],
         raise ValueError("no policies given")
     n_sel = inputs.system.n_selectable
     samplers = {str(k): v for k, v in policies.items() if hasattr(v, "sample")}
-    if samplers and inputs.problem is None:
+    if samplers and inputs.system.paper_matrices() is None:
         raise ValueError(f"policy {next(iter(samplers))!r}: mode samplers (adaptive) fly the "
                          "paper's two-sensor chain only")
     mats = {}

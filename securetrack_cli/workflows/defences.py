@@ -43,7 +43,7 @@ def scenario_interval(scenario, option: str | None) -> tuple[float, float] | Non
 def j_function(scenario, wait: int) -> robust.JFunction:
     """J(p, q, alpha) of the scenario at D = wait (eq. 22, the scenario's solver settings,
     tolerance at most 1e-10 for the refinements)."""
-    return robust.two_sensor_j(scenario.problem(), int(wait), min(float(scenario.tol), 1e-10),
+    return robust.two_sensor_j(scenario.system(), int(wait), min(float(scenario.tol), 1e-10),
                                int(scenario.max_iter))
 
 

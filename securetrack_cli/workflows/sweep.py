@@ -8,9 +8,7 @@ one entry per finished slice, so an interrupted sweep loses only the slices in f
 """
 from __future__ import annotations
 
-import hashlib
 import itertools
-import json
 import threading
 import warnings
 from dataclasses import dataclass
@@ -18,32 +16,16 @@ from typing import Callable, Iterable, Iterator
 
 import numpy as np
 
-from ..bound.solve import EstimationProblem, j_est_grid, optimum
+from ..bound.solve import j_est_grid, optimum, prepare
 from ..scenario.config import Scenario
 from ..model.system import System
 from .parallel import WorkerDied, death_detail, is_worker_death
 from ..store.common import SliceCache, SweepData, require_physics
+from .keys import sweep_slice_key, sweep_slice_keys
 
 #: A sweep stops (one line, exit 3) at this many worker deaths, or at two in a row with no
 #: slice finished between them; before that, the lost slices are resubmitted.
 MAX_WORKER_DEATHS = 3
-#: Bumped whenever the solver could give different numbers for the same inputs.
-SOLVER_VERSION = "2"
-#: The same for the general-scenario kernel (:mod:`securetrack_cli.kernel_mjls`), recorded in
-#: the keys of the scenarios it solves only: "3" moved its numbers at the 1e-15 level.
-GENERAL_SOLVER_VERSION = "3"
-
-
-def solver_version(scenario: Scenario) -> str:
-    """The solver version in a scenario's cache keys: the paper kernel's for the paper's
-    structure (unchanged keys), plus the general kernel's for every other scenario."""
-    from ..bound.solve import uses_paper_kernel
-
-    # (a config without the new keys is the paper's structure: no system built, no scipy
-    # imported, for a cached re-run)
-    if not scenario.is_general or uses_paper_kernel(scenario.system()):
-        return SOLVER_VERSION
-    return f"{SOLVER_VERSION}+general{GENERAL_SOLVER_VERSION}"
 
 
 @dataclass(frozen=True)
@@ -62,29 +44,6 @@ class SweepResult:
     n_computed: int
     #: worker processes that died during the sweep (their slices were resubmitted)
     worker_deaths: int = 0
-
-
-def slice_key(scenario: Scenario, wait: int, alpha: float) -> str:
-    """sha256 of what determines one slice's numbers (not the name, the other D/alphas...)."""
-    return _slice_keys(scenario, [(wait, alpha)])[0]
-
-
-def _slice_keys(scenario: Scenario, slices: list[tuple[int, float]]) -> list[str]:
-    """slice_key for many (D, alpha) of one scenario: the shared part (physics hash, grids)
-    is computed once (303 times over was 0.1 s of a cached Fig. 2 re-run)."""
-    base = {
-        "physics": scenario.physics_sha256(),
-        "p": [repr(float(v)) for v in scenario.p],
-        "q": [repr(float(v)) for v in scenario.q],
-        "tol": repr(float(scenario.tol)),
-        "max_iter": int(scenario.max_iter),
-        "solver": solver_version(scenario),
-    }
-    keys = []
-    for wait, alpha in slices:
-        payload = dict(base, wait=int(wait), alpha=repr(float(alpha)))
-        keys.append(hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest())
-    return keys
 
 
 #: A sweep with more points than this left to compute is not started silently (--yes).
@@ -144,7 +103,7 @@ def points_to_compute(scenario: Scenario, cache: SliceCache | None, force: bool)
     n_slice = len(scenario.p) * len(scenario.q)
     if cache is None or force:
         return n_slice * len(scenario.wait) * len(scenario.alpha)
-    missing = sum(not cache.has(slice_key(scenario, scenario.wait[i], scenario.alpha[k]))
+    missing = sum(not cache.has(sweep_slice_key(scenario, scenario.wait[i], scenario.alpha[k]))
                   for i, k in _tasks(scenario))
     return n_slice * missing
 
@@ -152,9 +111,9 @@ def points_to_compute(scenario: Scenario, cache: SliceCache | None, force: bool)
 def needs_estimate(scenario: Scenario, points: int) -> bool:
     """Whether the sweep is big enough, or its blocks large enough (SLOW_BLOCK_STATES),
     to measure its speed first (a few milliseconds for the paper's blocks)."""
-    from ..bound.solve import _system_blocks
+    from ..bound.decouple import decouple
 
-    largest = max((len(b.states) for b in _system_blocks(scenario.system())), default=0)
+    largest = max((len(b.states) for b in decouple(scenario.system())), default=0)
     return points > LARGE_SWEEP_POINTS // 100 or largest >= SLOW_BLOCK_STATES
 
 
@@ -167,11 +126,11 @@ def estimate_sweep(scenario: Scenario, points: int, workers: int,
 
     from ..bound.solve import j_est_points
 
-    problem = prepare_problem(scenario.system())  # compiles/loads the kernel first
+    system = prepare(scenario.system())  # compiles/loads the kernel first
     wait, alpha = int(scenario.wait[0]), float(scenario.alpha[0])
     p, q = np.asarray(scenario.p, float), np.asarray(scenario.q, float)
     start = time.perf_counter()
-    j_est_points(problem, wait, alpha, np.array([max(p[len(p) // 2], 0.5)]),
+    j_est_points(system, wait, alpha, np.array([max(p[len(p) // 2], 0.5)]),
                  np.array([max(q[len(q) // 2], 0.5)]), scenario.tol, scenario.max_iter)
     per_point = time.perf_counter() - start
     if per_point < 0.05:  # neighbouring points at the grid's own spacing (warm starts)
@@ -181,15 +140,15 @@ def estimate_sweep(scenario: Scenario, points: int, workers: int,
 
         sub_p, sub_q = window(p), window(q)
         start = time.perf_counter()
-        compute_slice(problem, wait, alpha, sub_p, sub_q, scenario.tol, scenario.max_iter)
+        compute_slice(system, wait, alpha, sub_p, sub_q, scenario.tol, scenario.max_iter)
         per_point = (time.perf_counter() - start) / (len(sub_p) * len(sub_q))
     return SweepEstimate(int(points), per_point, int(workers))
 
 
-def compute_slice(problem: EstimationProblem | System, wait: int, alpha: float, p: np.ndarray,
+def compute_slice(system: System, wait: int, alpha: float, p: np.ndarray,
                   q: np.ndarray, tol: float, max_iter: int) -> np.ndarray:
     """J over the p x q grid for one (D, alpha): the worker's job, (n_p, n_q)."""
-    return j_est_grid(problem, wait, alpha, p, q, tol, max_iter)
+    return j_est_grid(system, wait, alpha, p, q, tol, max_iter)
 
 
 def _tasks(scenario: Scenario) -> list[tuple[int, int]]:
@@ -226,7 +185,7 @@ def run_sweep(scenario: Scenario, cache: SliceCache | None = None, n_jobs: int =
     j = np.full((len(wait), len(alpha), len(p), len(q)), np.nan)
     todo: list[tuple[int, int, str]] = []
     tasks = _tasks(scenario)
-    keys = _slice_keys(scenario, [(wait[i], alpha[k]) for i, k in tasks])
+    keys = sweep_slice_keys(scenario, [(wait[i], alpha[k]) for i, k in tasks])
     for (i, k), key in zip(tasks, keys):
         hit = None if (cache is None or force) else _cached(cache, key, shape)
         if hit is not None:
@@ -239,12 +198,12 @@ def run_sweep(scenario: Scenario, cache: SliceCache | None = None, n_jobs: int =
     if progress:
         progress(done, total)
     if todo:
-        problem = prepare_problem(scenario.system(), notice)
+        system = prepare(scenario.system(), notice)
         remaining, stalled, waited = todo, 0, False
         while remaining:  # more rounds only for slices of other runs or a dead worker
             finished: set[str] = set()
             claim = _Claim(cache, remaining, shape, force)
-            results = _run_parallel(problem, scenario, claim, len(remaining), n_jobs, backend)
+            results = _run_parallel(system, scenario, claim, len(remaining), n_jobs, backend)
             try:
                 for item in itertools.chain(results, [None]):  # None: the last hits
                     for (ti, tk, tkey), hit in claim.drain_hits():  # another run's slices
@@ -356,27 +315,6 @@ class _Claim:
             lock.release()
 
 
-def prepare_problem(system: System,
-                    notice: Callable[[str], None] | None = None) -> EstimationProblem | System:
-    """The problem the workers solve: the paper's structure goes to the specialised kernel.
-    Compiles (or loads) that kernel here, once, so workers only load the on-disk cache;
-    ``notice(message)`` first if it must be compiled (the first run after an install)."""
-    from ..bound import solve as bound
-
-    paper = system.paper_matrices()
-    if paper is not None:
-        from ..bound.kernels import paper as kernel
-
-        kernel.ensure_compiled(notice)
-        problem = bound.EstimationProblem(*paper)
-        _ = problem.blocks  # decouple once here, not in every worker task
-        return problem
-    from ..bound import general as mjls
-
-    mjls.ensure_compiled(notice)
-    return system
-
-
 def _put_uninterrupted(cache: SliceCache, key: str, value: np.ndarray) -> None:
     """cache.put with SIGINT held back until the entry is complete: a Ctrl-C in the middle
     of the write would leave its temporary file behind. The KeyboardInterrupt arrives as
@@ -396,13 +334,13 @@ def _put_uninterrupted(cache: SliceCache, key: str, value: np.ndarray) -> None:
         signal.pthread_sigmask(signal.SIG_SETMASK, old)
 
 
-def _run_parallel(problem: EstimationProblem | System, scenario: Scenario,
+def _run_parallel(system: System, scenario: Scenario,
                   todo: Iterable[tuple[int, int, str]], n_tasks: int, n_jobs: int,
                   backend: str | None) -> Iterator[tuple[tuple[int, int, str], np.ndarray]]:
     """Yield (task, J slice) as slices finish, in any order (``todo`` is read lazily)."""
     p = np.asarray(scenario.p, dtype=float)
     q = np.asarray(scenario.q, dtype=float)
-    calls = ((problem, task, int(scenario.wait[task[0]]), float(scenario.alpha[task[1]]), p, q,
+    calls = ((system, task, int(scenario.wait[task[0]]), float(scenario.alpha[task[1]]), p, q,
               scenario.tol, scenario.max_iter) for task in todo)
     from .parallel import as_finished
 
@@ -417,18 +355,18 @@ def _close_quietly(results) -> None:
         results.close()
 
 
-def _slice_task(problem, task, wait, alpha, p, q, tol, max_iter, parent_pid=None):
+def _slice_task(system, task, wait, alpha, p, q, tol, max_iter, parent_pid=None):
     if parent_pid is not None:
         from .parallel import quiet_worker
 
         quiet_worker(parent_pid)
-    return task, compute_slice(problem, wait, alpha, p, q, tol, max_iter)
+    return task, compute_slice(system, wait, alpha, p, q, tol, max_iter)
 
 
 def slice_optimum(scenario: Scenario, wait: int, alpha: float,
                   cache: SliceCache | None = None) -> tuple[float, float, float]:
     """(p*, q*, J*) for one (D, alpha) on the scenario's p-q grid, through the cache."""
-    key = slice_key(scenario, wait, alpha)
+    key = sweep_slice_key(scenario, wait, alpha)
     shape = (len(scenario.p), len(scenario.q))
     value = _cached(cache, key, shape) if cache is not None else None
     if value is None:
@@ -439,7 +377,7 @@ def slice_optimum(scenario: Scenario, wait: int, alpha: float,
             value = _cached(cache, key, shape)
         try:
             if value is None:
-                value = compute_slice(prepare_problem(scenario.system()), int(wait),
+                value = compute_slice(prepare(scenario.system()), int(wait),
                                       float(alpha), np.asarray(scenario.p),
                                       np.asarray(scenario.q), scenario.tol, scenario.max_iter)
                 if cache is not None:

@@ -26,7 +26,8 @@ import sys
 import numpy as np
 from securetrack_cli.scenario.config import load_config
 from securetrack_cli.store.common import SliceCache
-from securetrack_cli.workflows.sweep import compute_slice, slice_key
+from securetrack_cli.workflows.keys import sweep_slice_key as slice_key
+from securetrack_cli.workflows.sweep import compute_slice
 s = load_config(sys.argv[1])
 cache = SliceCache(sys.argv[2])
 key = slice_key(s, 0, 0.5)
@@ -34,7 +35,7 @@ lock = cache.try_lock(key)
 assert lock is not None
 print("locked", flush=True)
 sys.stdin.readline()
-cache.put(key, compute_slice(s.problem(), 0, 0.5, np.asarray(s.p), np.asarray(s.q),
+cache.put(key, compute_slice(s.system(), 0, 0.5, np.asarray(s.p), np.asarray(s.q),
                              s.tol, s.max_iter))
 lock.release()
 print("done", flush=True)

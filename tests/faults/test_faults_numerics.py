@@ -43,7 +43,7 @@ def test_edge_case_matches_reference(capsys, case):
     rc, out, err = run(capsys, "sweep", cfg, "-q", "-j", "1", "--no-cache")
     assert rc == 0, err
     scenario = load_config(cfg)
-    problem = scenario.problem()
+    problem = scenario.system()
     with h5py.File("results/edge.h5", "r") as f:
         g = f["sweep"]
         J, p, q, alpha, wait = (g[n][()] for n in ("J", "p", "q", "alpha", "wait"))
@@ -59,8 +59,8 @@ def test_edge_case_matches_reference(capsys, case):
             assert got == pytest.approx(want, rel=rel), (case, pv, qv)
     if 0.0 in alpha and 0.0 in p and 1.0 in q:  # all GPS, no attack: the Kalman DARE
         k, iq = int(np.flatnonzero(alpha == 0.0)[0]), int(np.flatnonzero(q == 1.0)[0])
-        dare = np.trace(scipy.linalg.solve_discrete_are(problem.a.T, problem.c.T,
-                                                        problem.w, problem.v_gps))
+        a, w, c, v_gps, _ = problem.paper_matrices()
+        dare = np.trace(scipy.linalg.solve_discrete_are(a.T, c.T, w, v_gps))
         assert J[0, k, 0, iq] == pytest.approx(dare, rel=1e-9), case
     finite = np.isfinite(J)
     for i in range(len(wait)):

@@ -38,10 +38,10 @@ import math
 import numpy as np
 from numba import njit
 
-from .paper import _copy3, _lu_solve, _newton_step, _posdef_above, _zero2, _zero3
+from .common import _copy3, _lu_solve, _newton_step, _posdef_above, _zero2, _zero3
 
 _MAX_NEWTON = 60
-#: cache the machine code on disk (see :func:`securetrack_cli.kernel.is_compiled`).
+#: cache the machine code on disk (see :mod:`securetrack_cli.bound.kernels.compile`).
 _JIT = dict(cache=True)
 #: helpers called only from compiled code: no CPython wrapper to compile (compile time).
 _INNER = dict(cache=True, no_cpython_wrapper=True)

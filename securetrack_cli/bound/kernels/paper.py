@@ -4,9 +4,9 @@ Why compiled: each point is a coupled fixed point on a handful of 4 x 4 or 2 x 2
 matrices; numpy's per-call overhead on such tiny arrays dominated the batched version
 (about 4 s per 101 x 101 slice) while the arithmetic is a few microseconds per point.
 ``cache=True`` stores the machine code beside this file, so only the first run on a
-machine pays the compile time (see :func:`warmup` and :func:`is_compiled`).
+machine pays the compile time (see :mod:`securetrack_cli.bound.kernels.compile`).
 
-The algorithm is the one described in :mod:`securetrack_cli.bound`: folded unknowns
+The algorithm is the one described in :mod:`securetrack_cli.bound.paper`: folded unknowns
 (Y_1, Y_2, Y_m); certified policy iteration (Newton); value iteration from 0, tried for
 a certificate at iterations 1, 2, 3, 4, 6, 9, ..., where no warm start is certified; value
 iteration accepted when it converges on its own; +inf on divergence. What makes it fast:
@@ -33,6 +33,8 @@ import math
 import numpy as np
 from numba import njit
 
+from .common import _copy3, _lu_solve, _newton_step, _posdef_above, _zero2, _zero3
+
 _MAX_NEWTON = 60
 #: Compiler options of every function: numpy's error model (no Python exception check on
 #: each division) and the fast-math flags that let LLVM reassociate and fuse the small
@@ -44,91 +46,6 @@ _JIT = dict(cache=True, error_model="numpy", fastmath={"reassoc", "contract", "n
 _INNER = dict(_JIT, no_cpython_wrapper=True)
 #: Points (p, q) closer than this are treated as equally spaced / equal (grid rounding).
 _GRID_EPS = 1e-9
-
-
-@njit(**_INNER)
-def _zero2(x):
-    """x[:] = 0 for a 2-D array (a loop: numpy's slice assignment is one more compiled
-    overload per array type; the kernel keeps to plain loops to compile fast)."""
-    for i in range(x.shape[0]):
-        for j in range(x.shape[1]):
-            x[i, j] = 0.0
-
-
-@njit(**_INNER)
-def _copy3(dst, src):
-    """dst[:] = src for (k, n, n) arrays."""
-    for k in range(dst.shape[0]):
-        for i in range(dst.shape[1]):
-            for j in range(dst.shape[2]):
-                dst[k, i, j] = src[k, i, j]
-
-
-@njit(**_INNER)
-def _zero3(x):
-    for k in range(x.shape[0]):
-        for i in range(x.shape[1]):
-            for j in range(x.shape[2]):
-                x[k, i, j] = 0.0
-
-
-@njit(**_INNER)
-def _lu_solve(m, v):
-    """Solve m x = v by Gaussian elimination with partial pivoting, in place: m (k, k) is
-    destroyed, v (k, r) receives x. False if m is singular or not finite."""
-    k, nr = v.shape
-    for col in range(k):
-        piv = col
-        best = abs(m[col, col])
-        for r in range(col + 1, k):
-            if abs(m[r, col]) > best:
-                best = abs(m[r, col])
-                piv = r
-        if not (best > 0.0) or not math.isfinite(best):
-            return False
-        if piv != col:
-            for j in range(col, k):
-                tmp = m[col, j]
-                m[col, j] = m[piv, j]
-                m[piv, j] = tmp
-            for j in range(nr):
-                tmp = v[col, j]
-                v[col, j] = v[piv, j]
-                v[piv, j] = tmp
-        inv = 1.0 / m[col, col]
-        for r in range(col + 1, k):
-            f = m[r, col] * inv
-            if f != 0.0:
-                for j in range(col + 1, k):
-                    m[r, j] -= f * m[col, j]
-                for j in range(nr):
-                    v[r, j] -= f * v[col, j]
-    for col in range(k - 1, -1, -1):
-        inv = 1.0 / m[col, col]
-        for t in range(nr):
-            acc = v[col, t]
-            for j in range(col + 1, k):
-                acc -= m[col, j] * v[j, t]
-            v[col, t] = acc * inv
-    return True
-
-
-@njit(**_INNER)
-def _posdef_above(x, delta, l):
-    """True iff lambda_min(x) > delta (Cholesky of x - delta I into the buffer l)."""
-    n = x.shape[0]
-    for i in range(n):
-        for j in range(i + 1):
-            s = x[i, j] - (delta if i == j else 0.0)
-            for t in range(j):
-                s -= l[i, t] * l[j, t]
-            if i == j:
-                if not (s > 0.0):
-                    return False
-                l[i, i] = math.sqrt(s)
-            else:
-                l[i, j] = s / l[j, j]
-    return True
 
 
 @njit(**_INNER)
@@ -449,25 +366,6 @@ def _certified(z, pis, margin, lam_w, l):
 
 
 @njit(**_INNER)
-def _newton_step(j, jnew, r_prev, tol):
-    """The stopping rule of policy iteration (both kernels): a step took J from j to jnew,
-    the previous step's relative decrement was r_prev. (state, r): state 0 = failed (not
-    finite, or J grew), 1 = go on, 2 = converged; r = this step's relative decrement.
-
-    Converged when r <= tol, or earlier when the quadratic regime is evident: the last two
-    steps satisfy r_prev <= 1e-2 and r <= 100 r_prev^2, so the next decrement, about
-    100 r^2, is below tol / 10. (A step from far away can be small by luck; the two-step
-    test does not trust a single small step.)"""
-    if not math.isfinite(jnew) or jnew > j * (1 + 1e-8):
-        return 0, np.inf
-    r = abs(j - jnew) / abs(jnew)
-    done = r <= tol
-    if not done and r_prev <= 1e-2 and r <= 100.0 * r_prev * r_prev:
-        done = 100.0 * r * r <= 0.1 * tol
-    return (2 if done else 1), r
-
-
-@njit(**_INNER)
 def _newton(z, znew, pis, p, q, alpha, wait, mats, bufs, ws, iu0, iu1, margin, lam_w,
             s_total, tol):
     """Policy iteration from a certified z (overwritten); (J, converged), solution in z.
@@ -702,49 +600,9 @@ def _buffers(n: int, b: int) -> tuple:
 
 
 def warmup() -> None:
-    """Compile (or load from the on-disk cache) the kernel before workers start."""
+    """Compile (or load from the on-disk cache) the kernel with the argument types
+    :func:`solve` passes (one compiled variant)."""
     eye = np.eye(2)
     for wait in (0, 1):
         solve(eye, eye, eye, eye, 4 * eye, wait, 0.5, np.array([0.5]), np.array([0.5]),
               1e-9, 100, 1e12, 1e-13, 0.5)
-
-
-#: What the first computation after an install costs (numba compiling this module), as
-#: measured for the README; said on stderr before it happens (see :func:`is_compiled`).
-COMPILE_NOTICE = ("compiling the bound solver once for this installation "
-                  "(about {seconds} s; later runs load it from numba's cache)...")
-COMPILE_SECONDS = 15
-
-
-def is_compiled() -> bool:
-    """Whether the next call of :func:`solve_points` loads numba's on-disk cache (see
-    :func:`is_cached`) instead of compiling."""
-    return is_cached(solve_points)
-
-
-def is_cached(dispatcher) -> bool:
-    """Whether numba's on-disk cache holds the compiled ``dispatcher`` (an @njit function)
-    for its source file, this numba and this CPU, i.e. the next call loads it (under a
-    second) instead of compiling.
-
-    Reads numba's cache index the way its dispatcher does (same stamp check: source file
-    mtime and size; same key: CPU name and features, bytecode hash) without loading the
-    machine code. Any surprise (another numba layout) answers True: no notice is better
-    than a wrong one.
-    """
-    try:
-        cache = dispatcher._cache
-        codegen = dispatcher.targetctx.codegen()
-        index = cache._cache_file._load_index()
-        _, magic, code_hash = cache._index_key(None, codegen)
-        return any(key[1] == magic and key[2] == code_hash for key in index)
-    except Exception:  # noqa: BLE001 - numba internals: never fail a computation over this
-        return True
-
-
-def ensure_compiled(notice=None) -> None:
-    """Compile (or load) the kernel now; if it must be compiled, call ``notice(message)``
-    first (the CLI prints it on stderr)."""
-    if notice is not None and not is_compiled():
-        notice(COMPILE_NOTICE.format(seconds=COMPILE_SECONDS))
-    warmup()

@@ -1,0 +1,120 @@
+"""Compiled helpers shared by the bound's kernels: small in-place array loops, a dense LU
+solve, a Cholesky test of positive definiteness and the stopping rule of policy iteration.
+
+Compiled with the paper kernel's flags (numpy's error model; fast-math reassociation and
+contraction, never 'nnan'/'ninf', so the non-finite checks stay exact).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+#: See :mod:`securetrack_cli.bound.kernels.paper`: the same flags, for the same machine code.
+_JIT = dict(cache=True, error_model="numpy", fastmath={"reassoc", "contract", "nsz", "arcp"})
+_INNER = dict(_JIT, no_cpython_wrapper=True)
+
+
+@njit(**_INNER)
+def _zero2(x):
+    """x[:] = 0 for a 2-D array (a loop: numpy's slice assignment is one more compiled
+    overload per array type; the kernel keeps to plain loops to compile fast)."""
+    for i in range(x.shape[0]):
+        for j in range(x.shape[1]):
+            x[i, j] = 0.0
+
+
+@njit(**_INNER)
+def _copy3(dst, src):
+    """dst[:] = src for (k, n, n) arrays."""
+    for k in range(dst.shape[0]):
+        for i in range(dst.shape[1]):
+            for j in range(dst.shape[2]):
+                dst[k, i, j] = src[k, i, j]
+
+
+@njit(**_INNER)
+def _zero3(x):
+    for k in range(x.shape[0]):
+        for i in range(x.shape[1]):
+            for j in range(x.shape[2]):
+                x[k, i, j] = 0.0
+
+
+@njit(**_INNER)
+def _lu_solve(m, v):
+    """Solve m x = v by Gaussian elimination with partial pivoting, in place: m (k, k) is
+    destroyed, v (k, r) receives x. False if m is singular or not finite."""
+    k, nr = v.shape
+    for col in range(k):
+        piv = col
+        best = abs(m[col, col])
+        for r in range(col + 1, k):
+            if abs(m[r, col]) > best:
+                best = abs(m[r, col])
+                piv = r
+        if not (best > 0.0) or not math.isfinite(best):
+            return False
+        if piv != col:
+            for j in range(col, k):
+                tmp = m[col, j]
+                m[col, j] = m[piv, j]
+                m[piv, j] = tmp
+            for j in range(nr):
+                tmp = v[col, j]
+                v[col, j] = v[piv, j]
+                v[piv, j] = tmp
+        inv = 1.0 / m[col, col]
+        for r in range(col + 1, k):
+            f = m[r, col] * inv
+            if f != 0.0:
+                for j in range(col + 1, k):
+                    m[r, j] -= f * m[col, j]
+                for j in range(nr):
+                    v[r, j] -= f * v[col, j]
+    for col in range(k - 1, -1, -1):
+        inv = 1.0 / m[col, col]
+        for t in range(nr):
+            acc = v[col, t]
+            for j in range(col + 1, k):
+                acc -= m[col, j] * v[j, t]
+            v[col, t] = acc * inv
+    return True
+
+
+@njit(**_INNER)
+def _posdef_above(x, delta, l):
+    """True iff lambda_min(x) > delta (Cholesky of x - delta I into the buffer l)."""
+    n = x.shape[0]
+    for i in range(n):
+        for j in range(i + 1):
+            s = x[i, j] - (delta if i == j else 0.0)
+            for t in range(j):
+                s -= l[i, t] * l[j, t]
+            if i == j:
+                if not (s > 0.0):
+                    return False
+                l[i, i] = math.sqrt(s)
+            else:
+                l[i, j] = s / l[j, j]
+    return True
+
+
+@njit(**_INNER)
+def _newton_step(j, jnew, r_prev, tol):
+    """The stopping rule of policy iteration (both kernels): a step took J from j to jnew,
+    the previous step's relative decrement was r_prev. (state, r): state 0 = failed (not
+    finite, or J grew), 1 = go on, 2 = converged; r = this step's relative decrement.
+
+    Converged when r <= tol, or earlier when the quadratic regime is evident: the last two
+    steps satisfy r_prev <= 1e-2 and r <= 100 r_prev^2, so the next decrement, about
+    100 r^2, is below tol / 10. (A step from far away can be small by luck; the two-step
+    test does not trust a single small step.)"""
+    if not math.isfinite(jnew) or jnew > j * (1 + 1e-8):
+        return 0, np.inf
+    r = abs(j - jnew) / abs(jnew)
+    done = r <= tol
+    if not done and r_prev <= 1e-2 and r <= 100.0 * r_prev * r_prev:
+        done = 100.0 * r * r <= 0.1 * tol
+    return (2 if done else 1), r

@@ -1,0 +1,81 @@
+"""Cache keys: one recipe for every cached result.
+
+A key is the sha256 of a JSON payload (sorted keys) of exactly what determines the
+numbers: the physics hash of the scenario, the grids, the solver settings and the
+algorithms' versions, never names or file paths. The sweep caches one (D, alpha) slice of
+J per key, ``optimize`` one slice optimum and one boundary bisection per key.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+
+from ..policy.regimes import ALPHA_XTOL
+from ..policy.search import OPTIMIZER_VERSION, REFINE_TOL
+
+#: Bumped whenever the paper-structure solver could give different numbers for the same inputs.
+SOLVER_VERSION = "2"
+#: The same for the general-scenario kernel, recorded in the keys of the scenarios it solves
+#: only: "3" moved its numbers at the 1e-15 level.
+GENERAL_SOLVER_VERSION = "3"
+
+
+def digest(payload: dict) -> str:
+    """The key of a payload: sha256 of its JSON with sorted keys."""
+    return hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()
+
+
+def solver_version(scenario) -> str:
+    """The solver version in a scenario's keys: the paper kernel's for the paper's
+    structure, plus the general kernel's for every other scenario."""
+    from ..bound.solve import uses_paper_kernel
+
+    # a config with the paper's keys only is the paper's structure: no System is built (and
+    # no scipy imported) for a cached re-run
+    if not scenario.is_general or uses_paper_kernel(scenario.system()):
+        return SOLVER_VERSION
+    return f"{SOLVER_VERSION}+general{GENERAL_SOLVER_VERSION}"
+
+
+def sweep_slice_keys(scenario, slices: list[tuple[int, float]]) -> list[str]:
+    """The key of each (D, alpha) slice of J over the scenario's p-q grid; the part shared
+    by all slices (physics hash, grids) is computed once."""
+    base = {
+        "physics": scenario.physics_sha256(),
+        "p": [repr(float(v)) for v in scenario.p],
+        "q": [repr(float(v)) for v in scenario.q],
+        "tol": repr(float(scenario.tol)),
+        "max_iter": int(scenario.max_iter),
+        "solver": solver_version(scenario),
+    }
+    return [digest(dict(base, wait=int(wait), alpha=repr(float(alpha))))
+            for wait, alpha in slices]
+
+
+def sweep_slice_key(scenario, wait: int, alpha: float) -> str:
+    """The key of one (D, alpha) slice of J (see :func:`sweep_slice_keys`)."""
+    return sweep_slice_keys(scenario, [(wait, alpha)])[0]
+
+
+def _optimize_base(scenario, start: str) -> dict:
+    return {"what": "optimize", "physics": scenario.physics_sha256(),
+            "n_sensors": scenario.system().n_selectable, "start": start,
+            "tol": repr(min(float(scenario.tol), REFINE_TOL)),
+            "max_iter": int(scenario.max_iter), "optimizer": OPTIMIZER_VERSION,
+            "solver": solver_version(scenario)}
+
+
+def optimize_slice_key(scenario, wait: int, alpha: float, start: str) -> str:
+    """The key of one (D, alpha) optimum: physics, D, alpha, the start grid, solver and
+    optimiser versions."""
+    return digest({**_optimize_base(scenario, start), "wait": int(wait),
+                   "alpha": repr(float(alpha))})
+
+
+def optimize_boundary_key(scenario, wait: int, lo: float, hi: float, x_lo, x_hi) -> str:
+    """The key of the bisections between two slice optima (value: rows of (alpha_lo,
+    alpha_hi, class below, class above))."""
+    return digest({**_optimize_base(scenario, "coarse"), "what": "optimize-boundary",
+                   "wait": int(wait), "lo": repr(float(lo)), "hi": repr(float(hi)),
+                   "x_lo": [repr(float(v)) for v in x_lo],
+                   "x_hi": [repr(float(v)) for v in x_hi], "xtol": repr(ALPHA_XTOL)})

@@ -1,0 +1,312 @@
+"""``securetrack optimize``: the optimum at every (D, alpha) of a scenario and the regime
+boundaries per D, computed like the sweep: one task per (D, alpha) slice on joblib
+workers, every finished slice cached at once by this (parent) process (interruptible,
+resumable), then one task per class change found on the alpha axis (bisection).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable, Iterable
+
+import numpy as np
+
+from ..policy.box import box_dim, coordinate_names
+from ..policy.regimes import (ALPHA_XTOL, USAGE_ATOL, Boundary, bisect_boundary, class_changes,
+                              classify, sensor_usage)
+from ..policy.search import (COARSE_POINTS, H_MIN, OPTIMIZER_VERSION, REFINE_TOL, START_SEED,
+                             PolicyEvaluator, SliceOptimum, optimise_slice, random_starts)
+from .keys import digest, optimize_boundary_key, optimize_slice_key
+
+
+def n_sensors(scenario) -> int:
+    """Number of selectable sensors of a scenario (always-on sensors are not chosen)."""
+    return scenario.system().n_selectable
+
+
+def sensor_waits(scenario, wait: int) -> np.ndarray:
+    """Wait (samples without a measurement after each selection) of every selectable
+    sensor, (N,): S2's is the ``wait`` axis, the others' their fixed wait."""
+    return np.array(scenario.system().waits(int(wait)), dtype=np.int64)
+
+
+def evaluator_for(scenario, tol: float | None = None) -> PolicyEvaluator:
+    """The :class:`PolicyEvaluator` of a scenario (refinement tolerance by default); the
+    kernel its system needs is compiled (or loaded) here, once, before any worker starts."""
+    from ..bound.solve import prepare
+
+    system = prepare(scenario.system())
+    tol = min(float(scenario.tol), REFINE_TOL) if tol is None else float(tol)
+    return PolicyEvaluator(system, system.n_selectable, tol, int(scenario.max_iter))
+
+
+@dataclass(frozen=True)
+class OptimizeResult:
+    """Everything ``/optimize`` holds; arrays indexed (D, alpha, ...)."""
+
+    wait: np.ndarray
+    alpha: np.ndarray
+    n_sensors: int
+    policy: np.ndarray        # (n_D, n_alpha, N, N)
+    x: np.ndarray             # (n_D, n_alpha, d)
+    J_star: np.ndarray        # (n_D, n_alpha)
+    usage: np.ndarray         # (n_D, n_alpha, N)
+    regime: np.ndarray        # (n_D, n_alpha) int
+    active: np.ndarray        # (n_D, n_alpha, d) int8
+    multiplier: np.ndarray    # (n_D, n_alpha, d)
+    J_grid: np.ndarray        # (n_D, n_alpha)
+    x_grid: np.ndarray        # (n_D, n_alpha, d)
+    boundaries: list[Boundary]
+    samples: list             # [(wait, alpha, J*, class, x*)]: the bisection's optima
+    start_grid: str
+    n_cached: int
+    n_computed: int
+
+
+def _slice_task(ev: PolicyEvaluator, task, wait, alpha, j_grid, p, q, parent_pid=None):
+    if parent_pid is not None:
+        from .parallel import quiet_worker
+
+        quiet_worker(parent_pid)
+    opt = optimise_slice(ev.at(wait, alpha), ev.n_sensors, j_grid, p, q)
+    return task, opt.pack()
+
+
+def _boundary_task(ev, task, waits, wait, lo, hi, x_lo, x_hi, code_lo, code_hi, j_lo, j_hi,
+                   parent_pid=None):
+    if parent_pid is not None:
+        from .parallel import quiet_worker
+
+        quiet_worker(parent_pid)
+    samples: list = []
+    rows = bisect_boundary(ev, waits, wait, lo, hi, x_lo, x_hi, code_lo, code_hi, j_lo, j_hi,
+                           samples)
+    return task, pack_boundaries(rows, samples, ev.n_sensors)
+
+
+def pack_boundaries(rows: list[Boundary], samples: list, n: int) -> np.ndarray:
+    """One 2-D float array (the cache entry of a bisection task): boundary rows
+    [0, *Boundary.pack()] and sample rows [1, alpha, J, class, *x, NaN padding]."""
+    d = box_dim(n)
+    width = 1 + 7 + 2 * d
+    out = np.full((len(rows) + len(samples), width), np.nan)
+    for r, b in enumerate(rows):
+        out[r, 0] = 0.0
+        out[r, 1:] = b.pack()
+    for r, (a, j, c, x) in enumerate(samples, start=len(rows)):
+        out[r, 0] = 1.0
+        out[r, 1:4] = (a, j, c)
+        out[r, 4:4 + d] = x
+    return out
+
+
+def unpack_boundaries(v: np.ndarray, n: int, wait: int) -> tuple[list[Boundary], list]:
+    """Inverse of :func:`pack_boundaries`: (boundaries, [(wait, alpha, J, class, x)])."""
+    d = box_dim(n)
+    v = np.asarray(v, float)
+    rows = [Boundary.unpack(r[1:], d) for r in v if r[0] == 0.0]
+    samples = [(int(wait), float(r[1]), float(r[2]), int(r[3]), r[4:4 + d]) for r in v
+               if r[0] == 1.0]
+    return rows, samples
+
+
+def _run(func, calls: list[tuple], n_jobs: int, backend: str | None) -> Iterable:
+    """Yield func(*args) results as they finish (in this process for one job or task)."""
+    from .parallel import as_finished
+
+    return as_finished(func, calls, n_jobs, len(calls), backend)
+
+
+def run_optimize(scenario, sweep=None, cache=None, n_jobs: int = -1,
+                 progress: Callable[[int, int], None] | None = None,
+                 backend: str | None = None) -> OptimizeResult:
+    """The optimum at every (D, alpha) of the scenario and the regime boundaries per D.
+
+    ``sweep``: a ``store.SweepData`` made with the same physics (checked) holding every
+    (D, alpha) of the scenario; its p-q slices are the start grids. Without it, N = 2
+    starts from the own COARSE_POINTS^2 grid. ``cache``: a ``store.SliceCache``; every
+    finished slice and boundary is put there at once (so an interrupted run resumes).
+    ``progress(done, total)`` runs in this process.
+    """
+    n = n_sensors(scenario)
+    d = box_dim(n)
+    wait = np.asarray(scenario.wait, dtype=np.int64)
+    alpha = np.asarray(scenario.alpha, dtype=float)
+    n_d, n_a = len(wait), len(alpha)
+    index = None
+    if sweep is not None:
+        from .sweep import optimum_from_sweep
+
+        if n != 2:
+            from ..errors import UserError
+
+            raise UserError(f"{sweep.info.path}: a p-q sweep cannot start a {n}-sensor "
+                            "optimisation; run optimize without --sweep")
+        index = {}
+        for i, dd in enumerate(wait):
+            for k, a in enumerate(alpha):
+                optimum_from_sweep(sweep, scenario, int(dd), float(a))  # physics, presence
+                index[i, k] = (int(np.flatnonzero(sweep.wait == dd)[0]),
+                               int(np.flatnonzero(np.abs(sweep.alpha - a) <= 1e-9)[0]))
+        start = digest({"p": [repr(float(v)) for v in sweep.p],
+                         "q": [repr(float(v)) for v in sweep.q],
+                         "tol": repr(float(sweep.tol))})
+        start_grid = (f"sweep p-q grid {len(sweep.p)} x {len(sweep.q)} "
+                      f"({sweep.info.path.name})")
+    else:
+        start = f"coarse {COARSE_POINTS}" if n == 2 else f"random seed {START_SEED}"
+        start_grid = (f"own {COARSE_POINTS} x {COARSE_POINTS} p-q grid" if n == 2 else
+                      f"{len(random_starts(n))} starts (seed {START_SEED})")
+    packed = np.full((n_d, n_a), None, dtype=object)
+    todo = []
+    for i in range(n_d):
+        for k in range(n_a):
+            key = optimize_slice_key(scenario, wait[i], alpha[k], start)
+            hit = cache.get(key) if cache is not None else None
+            if hit is not None and hit.shape == (3 + 4 * d + n * n,):
+                packed[i, k] = hit
+            else:
+                todo.append((i, k, key))
+    total = n_d * n_a
+    done = total - len(todo)
+    n_cached = done
+    if progress:
+        progress(done, total)
+    ev = None
+    if todo:
+        ev = evaluator_for(scenario)  # compiles (or loads) the kernel it needs, once
+        calls = []
+        for i, k, key in todo:
+            if index is not None:
+                si, sk = index[i, k]
+                grid = (np.asarray(sweep.J[si, sk]), np.asarray(sweep.p), np.asarray(sweep.q))
+            else:
+                grid = (None, None, None)
+            calls.append((ev, (i, k, key), int(wait[i]), float(alpha[k])) + grid)
+        for (i, k, key), value in _run(_slice_task, calls, n_jobs, backend):
+            packed[i, k] = value
+            if cache is not None:
+                cache.put(key, value)
+            done += 1
+            if progress:
+                progress(done, total)
+    opts = [[SliceOptimum.unpack(packed[i, k], n) for k in range(n_a)] for i in range(n_d)]
+    waits = [sensor_waits(scenario, int(dd)) for dd in wait]
+    regime = np.array([[classify(o, waits[i]) for o in row] for i, row in enumerate(opts)],
+                      dtype=np.int64).reshape(n_d, n_a)
+    # boundaries: one bisection per class change on the alpha axis
+    b_todo, b_found = [], {}
+    for i in range(n_d):
+        for k in class_changes(regime[i]):
+            o_lo, o_hi = opts[i][k], opts[i][k + 1]
+            key = optimize_boundary_key(scenario, wait[i], alpha[k], alpha[k + 1], o_lo.x, o_hi.x)
+            hit = cache.get(key) if cache is not None else None
+            if hit is not None and hit.ndim == 2 and hit.shape[1] == 8 + 2 * d \
+                    and np.any(hit[:, 0] == 0.0):
+                b_found[i, k] = hit
+            else:
+                b_todo.append((i, k, key))
+    total += len(b_found) + len(b_todo)
+    done += len(b_found)
+    n_cached += len(b_found)
+    if progress:
+        progress(done, total)
+    if b_todo:
+        if ev is None:
+            ev = evaluator_for(scenario)
+        calls = [(ev, (i, k, key), waits[i], int(wait[i]), float(alpha[k]), float(alpha[k + 1]),
+                  opts[i][k].x, opts[i][k + 1].x, int(regime[i, k]), int(regime[i, k + 1]),
+                  opts[i][k].J, opts[i][k + 1].J)
+                 for i, k, key in b_todo]
+        for (i, k, key), value in _run(_boundary_task, calls, n_jobs, backend):
+            b_found[i, k] = value
+            if cache is not None:
+                cache.put(key, value)
+            done += 1
+            if progress:
+                progress(done, total)
+    boundaries, samples = [], []
+    for (i, k), value in sorted(b_found.items()):
+        rows, smp = unpack_boundaries(value, n, int(wait[i]))
+        boundaries.extend(rows)
+        samples.extend(smp)
+
+    def stack(attr):
+        return np.array([[getattr(o, attr) for o in row] for row in opts])
+
+    policy = stack("policy").reshape(n_d, n_a, n, n)
+    usage = np.stack([sensor_usage(policy[i], waits[i]) for i in range(n_d)])
+    return OptimizeResult(
+        wait=wait, alpha=alpha, n_sensors=n, policy=policy,
+        x=stack("x").reshape(n_d, n_a, d), J_star=stack("J").reshape(n_d, n_a),
+        usage=usage.reshape(n_d, n_a, n), regime=regime,
+        active=stack("active").astype(np.int8).reshape(n_d, n_a, d),
+        multiplier=stack("multiplier").reshape(n_d, n_a, d),
+        J_grid=stack("J_grid").reshape(n_d, n_a), x_grid=stack("x_grid").reshape(n_d, n_a, d),
+        boundaries=boundaries, samples=samples, start_grid=start_grid,
+        n_cached=n_cached, n_computed=total - n_cached)
+
+
+def result_arrays(result: OptimizeResult) -> tuple[dict, dict, dict]:
+    """(arrays, boundaries, samples) of a result in the layout of ``store.write_optimize``."""
+    arrays = {name: getattr(result, name) for name in
+              ("policy", "J_star", "usage", "regime", "x", "active", "multiplier", "J_grid",
+               "x_grid")}
+    b = result.boundaries
+    d = box_dim(result.n_sensors)
+    boundaries = {
+        "wait": np.array([x.wait for x in b], dtype=np.int64),
+        "alpha": np.array([x.alpha for x in b], dtype=float),
+        "alpha_lo": np.array([x.alpha_lo for x in b], dtype=float),
+        "alpha_hi": np.array([x.alpha_hi for x in b], dtype=float),
+        "regime_below": np.array([x.code_lo for x in b], dtype=np.int64),
+        "regime_above": np.array([x.code_hi for x in b], dtype=np.int64),
+        "x_below": np.array([x.x_lo for x in b], dtype=float).reshape(len(b), d),
+        "x_above": np.array([x.x_hi for x in b], dtype=float).reshape(len(b), d),
+        "J_below": np.array([x.J_lo for x in b], dtype=float),
+        "J_above": np.array([x.J_hi for x in b], dtype=float),
+    }
+    smp = sorted(result.samples, key=lambda t: (t[0], t[1]))
+    samples = {
+        "wait": np.array([t[0] for t in smp], dtype=np.int64),
+        "alpha": np.array([t[1] for t in smp], dtype=float),
+        "J_star": np.array([t[2] for t in smp], dtype=float),
+        "regime": np.array([t[3] for t in smp], dtype=np.int64),
+        "x": np.array([t[4] for t in smp], dtype=float).reshape(len(smp), d),
+    }
+    return arrays, boundaries, samples
+
+
+def result_attrs(result: OptimizeResult, scenario) -> dict:
+    """Attributes of ``/optimize``: how the optimum was found (settings, start grid)."""
+    n = result.n_sensors
+    return {
+        "description": ("optimal switching policy P* minimising J_est (eq. 22) at every "
+                        "(D, alpha): pattern search in the box of free probabilities from "
+                        "the start grid's optimum and other starts, KKT certificate of the "
+                        "active bounds, regime boundaries by bisection in alpha"),
+        "optimizer_version": OPTIMIZER_VERSION,
+        "start_grid": result.start_grid,
+        "start_seed": START_SEED,
+        "tol": min(float(scenario.tol), REFINE_TOL),
+        "max_iter": int(scenario.max_iter),
+        "h_min": H_MIN,
+        "alpha_xtol": ALPHA_XTOL,
+        "usage_atol": USAGE_ATOL,
+        "coordinates": coordinate_names(n),
+        "regime_rule": ("code = sum of 2**i over the sensors i used (share of time > "
+                        "usage_atol, sensors numbered from 0), + 2**N if P* is a deterministic "
+                        "cycle over >= 2 sensors; 0 = no finite J"),
+    }
+
+
+def grid_gap(j_star: np.ndarray, j_grid: np.ndarray, x: np.ndarray,
+             x_grid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """How far the grid optimum was from the refined one, per D: (max over alpha of
+    J_grid / J* - 1, max over alpha of max_k |x_grid - x*|), (n_D,) each (finite J* only)."""
+    fin = np.isfinite(j_star) & np.isfinite(j_grid)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        rel = np.where(fin, j_grid / np.where(fin, j_star, 1.0) - 1.0, np.nan)
+        dx = np.where(fin, np.max(np.abs(x_grid - x), axis=-1), np.nan)
+    allnan = ~fin.any(axis=1)
+    return (np.where(allnan, np.nan, np.nanmax(np.where(fin, rel, -np.inf), axis=1)),
+            np.where(allnan, np.nan, np.nanmax(np.where(fin, dx, -np.inf), axis=1)))
