@@ -24,6 +24,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from securetrack_cli.store import common as store  # noqa: E402
+from securetrack_cli.store.sweep import read_sweep, write_sweep  # noqa: E402
 
 REPEAT = 7
 
@@ -49,7 +50,7 @@ def fig2_file(path: Path) -> None:
     prov = store.Provenance(scenario.to_yaml(), scenario.config_sha256(),
                             scenario.physics_sha256())
     with store.atomic_h5(path, prov) as f:
-        store.write_sweep(f, alpha, wait, p, q, j, star, star, star + 20, scenario.tol,
+        write_sweep(f, alpha, wait, p, q, j, star, star, star + 20, scenario.tol,
                           scenario.max_iter)
 
 
@@ -61,14 +62,14 @@ def main() -> None:
         fig2_file(path)
         print(f"file: {path.stat().st_size / 1e6:.1f} MB (J 3 x 101 x 101 x 101)")
         probe = median_time(lambda: store.probe_readable(path))
-        read = median_time(lambda: store.read_sweep(path))
+        read = median_time(lambda: read_sweep(path))
         print(f"probe_readable (forked child reads all): {probe * 1e3:8.1f} ms (median of {REPEAT})")
         print(f"read_sweep (what show reads anyway):     {read * 1e3:8.1f} ms")
         print(f"ratio probe / read: {probe / read:.2f}")
         env = dict(os.environ, PYTHONPATH=str(Path(__file__).resolve().parents[1]))
         cmd = [sys.executable, "-m", "securetrack_cli", "show", str(path)]
         without = [sys.executable, "-c",
-                   "import sys, securetrack_cli.store as s; s.probe_readable = lambda p: None; "
+                   "import sys, securetrack_cli.store.common as s; s.probe_readable = lambda p: None; "
                    "from securetrack_cli.cli import main; sys.exit(main(sys.argv[1:]))",
                    "show", str(path)]
         run = lambda c: subprocess.run(c, env=env, check=True, capture_output=True)  # noqa: E731

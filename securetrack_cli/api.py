@@ -34,8 +34,10 @@ from .bound.solve import j_est_points, optimum
 from .scenario.config import Scenario, default_scenario, load_config, parse_config
 from .errors import UserError
 from .model.system import EstimationProblem, System
-from .store.common import (OptimizeData, ResultFile, SimulateData, SweepData, read_optimize,
-                    read_simulate, read_sweep, require_physics)
+from .store.common import ResultFile, require_physics
+from .store.optimize import OptimizeData, read_optimize
+from .store.simulate import SimulateData, read_simulate
+from .store.sweep import SweepData, read_sweep
 
 ScenarioLike = Union[None, Scenario, Mapping, str, os.PathLike]
 
@@ -172,7 +174,7 @@ def _probabilities(x, name: str) -> np.ndarray:
 
 def _cache(cache):
     """None/False: no cache; True: the CLI's default location; else a directory."""
-    from .store.common import SliceCache, resolve_cache_dir
+    from .store.cache import SliceCache, resolve_cache_dir
 
     if cache is None or cache is False:
         return None
@@ -460,7 +462,9 @@ def save(data: SweepData | SimulateData, path: str | os.PathLike) -> Path:
     """Write a result as the CLI does (HDF5 with provenance and checksums, atomically:
     a good file at ``path`` is never replaced by a half-written one); returns the path.
     Read it back with :func:`read_sweep` / :func:`read_simulate`."""
-    from .store.common import Provenance, atomic_h5, write_simulate, write_simulate_defences, write_sweep
+    from .store.common import Provenance, atomic_h5
+    from .store.simulate import write_simulate, write_simulate_defences
+    from .store.sweep import write_sweep
 
     if not isinstance(data, (SweepData, SimulateData)):
         raise TypeError(f"save: expected SweepData or SimulateData, got {type(data).__name__}")

@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 
 from securetrack_cli import cli
-from securetrack_cli.store.common import CACHE_ENV
+from securetrack_cli.store.cache import CACHE_ENV
 
 GRID = """\
 grid:

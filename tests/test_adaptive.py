@@ -266,9 +266,9 @@ def test_probe_floor():
 
 def test_defence_datasets_round_trip(tmp_path):
     from securetrack_cli.scenario.config import default_scenario
-    from securetrack_cli.store.common import (Provenance, atomic_h5, read_simulate,
-                                       read_simulate_defences, write_simulate,
-                                       write_simulate_defences)
+    from securetrack_cli.store.common import Provenance, atomic_h5
+    from securetrack_cli.store.simulate import (read_simulate, read_simulate_defences,
+                                                write_simulate, write_simulate_defences)
 
     runs, steps = 3, 5
     rng = np.random.default_rng(0)

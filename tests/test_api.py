@@ -17,7 +17,7 @@ from securetrack_cli import cli
 from securetrack_cli.scenario.config import default_scenario, load_config, parse_config
 from securetrack_cli.errors import UserError
 from securetrack_cli.bound.reference import j_est_reference
-from securetrack_cli.store.common import CACHE_ENV
+from securetrack_cli.store.cache import CACHE_ENV
 
 from clikit import GRID, run, write
 

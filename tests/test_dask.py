@@ -23,7 +23,7 @@ distributed = pytest.importorskip("distributed")
 import securetrack_cli  # noqa: E402
 from securetrack_cli import cli
 from securetrack_cli.workflows import parallel  # noqa: E402
-from securetrack_cli.store.common import CACHE_ENV  # noqa: E402
+from securetrack_cli.store.cache import CACHE_ENV  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 QUICK = ROOT / "configs" / "quick.yaml"

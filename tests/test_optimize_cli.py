@@ -22,8 +22,9 @@ from securetrack_cli.policy import search
 from securetrack_cli.plots import figures as plots
 from securetrack_cli.bound.solve import j_est_points
 from securetrack_cli.scenario.config import load_config, parse_config
-from securetrack_cli.store.common import (CACHE_ENV, Provenance, atomic_h5, read_optimize,
-                                   write_optimize)
+from securetrack_cli.store.cache import CACHE_ENV
+from securetrack_cli.store.common import Provenance, atomic_h5
+from securetrack_cli.store.optimize import read_optimize, write_optimize
 
 from clikit import assert_one_line_error, entries, finish, run, spawn, temps, wait_for, write
 

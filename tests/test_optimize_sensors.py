@@ -19,7 +19,8 @@ from securetrack_cli import cli
 from securetrack_cli.policy import regimes
 from securetrack_cli.policy import search
 from securetrack_cli.model.system import Attack, Sensor, System
-from securetrack_cli.store.common import CACHE_ENV, read_optimize
+from securetrack_cli.store.cache import CACHE_ENV
+from securetrack_cli.store.optimize import read_optimize
 
 from clikit import run
 
@@ -127,7 +128,7 @@ def test_simulate_three_sensors_with_a_matrix_policy_and_the_optimize_file(capsy
     """simulate on a planar three-sensor plant: --policy P=[[...]], --policy optimal from an
     optimize file (its P* exactly) or computed for the slice, two reference states stored."""
     from securetrack_cli.scenario.config import load_config
-    from securetrack_cli.store.common import read_simulate
+    from securetrack_cli.store.simulate import read_simulate
 
     monkeypatch.chdir(tmp_path)
     monkeypatch.delenv(CACHE_ENV, raising=False)

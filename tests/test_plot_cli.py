@@ -10,6 +10,8 @@ import pytest
 
 from securetrack_cli.plots import figures as plots
 from securetrack_cli.store import common as store
+from securetrack_cli.store.simulate import read_simulate, write_simulate
+from securetrack_cli.store.sweep import write_sweep
 from securetrack_cli.bound.solve import optimum
 from securetrack_cli.cli import main
 from securetrack_cli.scenario.config import default_scenario
@@ -45,7 +47,7 @@ def _sweep_arrays():
 
 def _write_sweep(f):
     J, ps, qs, js = _sweep_arrays()
-    store.write_sweep(f, ALPHA, WAIT, P, Q, J, ps, qs, js, 1e-9, 1000)
+    write_sweep(f, ALPHA, WAIT, P, Q, J, ps, qs, js, 1e-9, 1000)
 
 
 def _write_sim(f, runs=4, steps=10):
@@ -63,7 +65,7 @@ def _write_sim(f, runs=4, steps=10):
                                attack=np.zeros((runs, steps), bool), cost=err.mean(axis=1))
     attrs = dict(alpha=0.2, wait=0, runs=runs, steps=steps, seed=0, plant="linear",
                  sample_time=0.1)
-    store.write_simulate(f, time, ref, attrs, policies)
+    write_simulate(f, time, ref, attrs, policies)
 
 
 @pytest.fixture(autouse=True)
@@ -146,7 +148,7 @@ def test_simulate_formats(sim_file, tmp_path, capsys, fmt):
 
 def test_simulate_figures_match_file(sim_file):
     """What is drawn comes from the file: the trajectories figure holds every policy."""
-    s = store.read_simulate(sim_file)
+    s = read_simulate(sim_file)
     figs = plots.simulate_figures(s.time, s.reference, s.policies, s.alpha, s.wait)
     top = figs["trajectories"].axes[1]
     labels = [ln.get_label() for ln in top.get_lines()]

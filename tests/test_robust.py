@@ -129,7 +129,8 @@ def test_robust_file_round_trip_and_damage(tmp_path):
     import h5py
 
     from securetrack_cli.errors import UserError
-    from securetrack_cli.store.common import atomic_h5, read_robust, verify_file, write_robust
+    from securetrack_cli.store.common import atomic_h5, verify_file
+    from securetrack_cli.store.robust import read_robust, write_robust
 
     rob = dict(p=np.array([1.0, 0.5]), q=np.array([0.70, 0.9]), regret=np.array([0.24, 0.3]),
                alpha_worst=np.array([0.1, 0.85]))
@@ -175,7 +176,8 @@ def test_robust_command_from_a_sweep_matches_brute_force(tmp_path, capsys):
 
     from securetrack_cli.workflows import defences
     from securetrack_cli.scenario.config import load_config
-    from securetrack_cli.store.common import read_robust, read_sweep
+    from securetrack_cli.store.robust import read_robust
+    from securetrack_cli.store.sweep import read_sweep
 
     cfg = write(tmp_path / "g.yaml", "name: g\nwait: [0, 1]\nalpha: [0.0, 0.2, 0.4, 0.6]\n"
                 "grid:\n  p: {start: 0.0, stop: 1.0, step: 0.25}\n"
@@ -221,7 +223,9 @@ def test_optimize_robust_writes_both_groups_in_one_file(tmp_path, capsys, monkey
     the optimize file; the robust policy is the sweep grid's minimax-regret policy."""
     from clikit import run, write
 
-    from securetrack_cli.store.common import read_optimize, read_robust, read_sweep
+    from securetrack_cli.store.optimize import read_optimize
+    from securetrack_cli.store.robust import read_robust
+    from securetrack_cli.store.sweep import read_sweep
 
     monkeypatch.chdir(tmp_path)
     cfg = write("s.yaml", "name: rob\nwait: [0]\nalpha: [0.1, 0.3, 0.5]\n"

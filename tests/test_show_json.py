@@ -11,7 +11,7 @@ import pytest
 import yaml
 
 from securetrack_cli import cli
-from securetrack_cli.store.common import CACHE_ENV
+from securetrack_cli.store.cache import CACHE_ENV
 
 from clikit import GRID, assert_one_line_error, run, write
 

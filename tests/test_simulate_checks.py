@@ -8,6 +8,9 @@ import pytest
 
 from securetrack_cli import cli
 from securetrack_cli.store import common as store
+from securetrack_cli.store.cache import CACHE_ENV
+from securetrack_cli.store.simulate import read_simulate
+from securetrack_cli.store.sweep import read_sweep, write_sweep
 from securetrack_cli.scenario.config import load_config
 
 from clikit import GRID, assert_one_line_error, run, write
@@ -19,7 +22,7 @@ SIM = ["--alpha", "0.5", "--wait", "0", "-q", "-j", "1"]
 @pytest.fixture(autouse=True)
 def _here(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
-    monkeypatch.delenv(store.CACHE_ENV, raising=False)
+    monkeypatch.delenv(CACHE_ENV, raising=False)
     monkeypatch.setitem(cli._STATE, "debug", False)
     write("s.yaml", CFG)
 
@@ -49,7 +52,7 @@ def test_policy_text_is_normalised_and_each_given_policy_is_simulated(capsys):
     rc, out, err = run(capsys, "simulate", "s.yaml", *SIM, "--policy", " P = 0.30 , Q = 0.7 ",
                        "--policy", "gps", "--policy", "periodic", "-o", "sim.h5")
     assert rc == 0, err
-    data = store.read_simulate("sim.h5")
+    data = read_simulate("sim.h5")
     assert list(data.policies) == ["p=0.3,q=0.7", "gps", "periodic"]
     got = {k: (v["p"], v["q"]) for k, v in data.policies.items()}
     assert got == {"p=0.3,q=0.7": (0.3, 0.7), "gps": (0.0, 1.0), "periodic": (1.0, 1.0)}
@@ -60,7 +63,7 @@ def test_runs_seed_and_plant_override_the_config(capsys):
     rc, out, err = run(capsys, "simulate", "s.yaml", *SIM, "--policy", "gps", "--runs", "3",
                        "--seed", "11", "--plant", "nonlinear", "-o", "sim.h5")
     assert rc == 0, err
-    data = store.read_simulate("sim.h5")
+    data = read_simulate("sim.h5")
     assert (data.runs, data.seed, data.plant) == (3, 11, "nonlinear")
     assert data.policies["gps"]["cost"].shape == (3,)
 
@@ -95,7 +98,7 @@ def test_sweep_option_takes_p_star_q_star_from_the_file(capsys):
     scenario = load_config("s.yaml")
     rc, _, err = run(capsys, "sweep", "s.yaml", "-q", "-j", "1", "-o", "true.h5")
     assert rc == 0, err
-    true = store.read_sweep("true.h5")
+    true = read_sweep("true.h5")
     k = int(np.flatnonzero(true.alpha == 0.5)[0])
     assert (true.p_star[0, k], true.q_star[0, k]) != (0.5, 0.5)
     fake_p, fake_q = true.p_star.copy(), true.q_star.copy()
@@ -103,7 +106,7 @@ def test_sweep_option_takes_p_star_q_star_from_the_file(capsys):
     prov = store.Provenance(scenario.to_yaml(), scenario.config_sha256(),
                             scenario.physics_sha256())
     with store.atomic_h5("fake.h5", prov) as f:
-        store.write_sweep(f, true.alpha, true.wait, true.p, true.q, true.J, fake_p, fake_q,
+        write_sweep(f, true.alpha, true.wait, true.p, true.q, true.J, fake_p, fake_q,
                           true.J_star, true.tol, true.max_iter)
     rc, out, err = run(capsys, "simulate", "s.yaml", *SIM, "--policy", "optimal", "--sweep",
                        "fake.h5", "-o", "from-file.h5")
@@ -115,5 +118,5 @@ def test_sweep_option_takes_p_star_q_star_from_the_file(capsys):
     rc, out, err = run(capsys, "simulate", "s.yaml", *SIM, "--policy", "optimal",
                        "-o", "computed.h5")
     assert rc == 0, err
-    computed = store.read_simulate("computed.h5").policies["optimal"]
+    computed = read_simulate("computed.h5").policies["optimal"]
     assert (computed["p"], computed["q"]) == (true.p_star[0, k], true.q_star[0, k])

@@ -11,7 +11,8 @@ import yaml
 from securetrack_cli import cli
 from securetrack_cli.bound.solve import j_est_points
 from securetrack_cli.scenario.config import default_scenario, load_config, parse_config
-from securetrack_cli.store.common import CACHE_ENV, read_simulate
+from securetrack_cli.store.cache import CACHE_ENV
+from securetrack_cli.store.simulate import read_simulate
 
 from clikit import GRID, assert_one_line_error, run, write
 

@@ -8,12 +8,10 @@ import h5py
 import numpy as np
 import pytest
 
-from securetrack_cli.store import common as store
 from securetrack_cli.errors import UserError
-from securetrack_cli.store.common import (
-    Provenance, SliceCache, array_sha256, atomic_h5, open_result, read_checked,
-    resolve_cache_dir, verify_file, write_dataset,
-)
+from securetrack_cli.store.cache import CACHE_ENV, SliceCache, resolve_cache_dir
+from securetrack_cli.store.common import (Provenance, array_sha256, atomic_h5, open_result,
+                                          read_checked, verify_file, write_dataset)
 
 PROV = Provenance("name: t\n", "c" * 64, "p" * 64)
 KEY = "ab" + "0" * 62
@@ -197,12 +195,12 @@ def test_slice_cache_unwritable_is_user_error(tmp_path):
 
 
 def test_resolve_cache_dir_precedence(tmp_path, monkeypatch):
-    monkeypatch.delenv(store.CACHE_ENV, raising=False)
+    monkeypatch.delenv(CACHE_ENV, raising=False)
     assert resolve_cache_dir(None) == Path("results") / ".cache"
-    monkeypatch.setenv(store.CACHE_ENV, str(tmp_path / "env"))
+    monkeypatch.setenv(CACHE_ENV, str(tmp_path / "env"))
     assert resolve_cache_dir(None) == tmp_path / "env"
     assert resolve_cache_dir(tmp_path / "opt") == tmp_path / "opt"
-    monkeypatch.setenv(store.CACHE_ENV, "")
+    monkeypatch.setenv(CACHE_ENV, "")
     assert resolve_cache_dir(None) == Path("results") / ".cache"
 
 
@@ -239,7 +237,7 @@ def test_read_checked_maps_runtime_error(tmp_path):
 def test_slice_lock_excludes_other_holders_and_leaves_no_file(tmp_path):
     """flock locks belong to an open file description: a second SliceCache in this same
     process is a different holder, as another process would be."""
-    a, b = store.SliceCache(tmp_path), store.SliceCache(tmp_path)
+    a, b = SliceCache(tmp_path), SliceCache(tmp_path)
     key = "ab" + "0" * 62
     held = a.try_lock(key)
     assert held is not None
@@ -259,7 +257,7 @@ def test_a_waiter_on_a_removed_lock_file_locks_the_current_one(tmp_path):
     inode must not believe it holds the lock (else two processes compute the slice)."""
     import threading
 
-    a, b, c = (store.SliceCache(tmp_path) for _ in range(3))
+    a, b, c = (SliceCache(tmp_path) for _ in range(3))
     key = "ef" + "0" * 62
     first = a.try_lock(key)
     got = []
@@ -284,8 +282,8 @@ def test_a_waiter_on_a_removed_lock_file_locks_the_current_one(tmp_path):
 def test_an_unwritable_cache_gives_a_no_op_lock(tmp_path):
     blocker = tmp_path / "file"
     blocker.write_text("x")
-    lock = store.SliceCache(blocker / "cache").try_lock("ab" + "0" * 62)
+    lock = SliceCache(blocker / "cache").try_lock("ab" + "0" * 62)
     assert lock is not None  # the cache write then reports the error in one line
     lock.release()
     with pytest.raises(UserError, match="cannot write the cache"):
-        store.SliceCache(blocker / "cache").put("ab" + "0" * 62, np.zeros((2, 2)))
+        SliceCache(blocker / "cache").put("ab" + "0" * 62, np.zeros((2, 2)))

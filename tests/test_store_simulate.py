@@ -1,4 +1,4 @@
-"""store.write_simulate / read_simulate: the /simulate layout, checksums, clear errors."""
+"""write_simulate / read_simulate: the /simulate layout, checksums, clear errors."""
 from __future__ import annotations
 
 import h5py
@@ -6,6 +6,8 @@ import numpy as np
 import pytest
 
 from securetrack_cli.store import common as store
+from securetrack_cli.store.simulate import (POLICY_DATASETS, SimulateData, read_simulate,
+                                            write_simulate)
 from securetrack_cli.scenario.config import default_scenario
 from securetrack_cli.errors import UserError
 
@@ -40,15 +42,15 @@ def _sim(runs=RUNS, steps=STEPS, seed=1):
 def _write(path, *sim):
     sim = sim or _sim()
     with store.atomic_h5(path, _prov()) as f:
-        store.write_simulate(f, *sim)
+        write_simulate(f, *sim)
     return sim
 
 
 def test_round_trip(tmp_path):
     path = tmp_path / "sim.h5"
     time, reference, attrs, policies = _write(path)
-    s = store.read_simulate(path)
-    assert isinstance(s, store.SimulateData)
+    s = read_simulate(path)
+    assert isinstance(s, SimulateData)
     assert (s.alpha, s.wait, s.runs, s.steps, s.seed, s.plant, s.sample_time) == (
         0.2, 0, RUNS, STEPS, 1, "linear", 0.1)
     np.testing.assert_array_equal(s.time, time)
@@ -59,14 +61,14 @@ def test_round_trip(tmp_path):
         assert set(got) == set(pol)
         for key in ("p", "q", "J_bound"):
             assert got[key] == pol[key]
-        for name in store.POLICY_DATASETS:
+        for name in POLICY_DATASETS:
             np.testing.assert_array_equal(got[name], pol[name])
         assert got["sensor"].dtype == np.int8
         assert got["attack"].dtype == np.bool_
     assert s.info.groups == ("simulate",)
     # every dataset carries a checksum, and the big ones are chunked + compressed
     # time, reference and the run, step, axis dimension scales, then the policies' arrays
-    assert len(store.verify_file(path)) == 5 + len(LABELS) * len(store.POLICY_DATASETS)
+    assert len(store.verify_file(path)) == 5 + len(LABELS) * len(POLICY_DATASETS)
     with h5py.File(path) as f:
         ds = f["simulate/optimal/position"]
         assert ds.compression == "gzip" and ds.fletcher32 and ds.chunks[1:] == (STEPS + 1, 3)
@@ -78,7 +80,7 @@ def test_checksum_mismatch_detected(tmp_path):
     with h5py.File(path, "r+") as f:
         f["simulate/gps/cost"][0] += 1.0  # data changed, sha256 attribute not
     with pytest.raises(UserError, match=r"/simulate/gps/cost: checksum mismatch"):
-        store.read_simulate(path)
+        read_simulate(path)
 
 
 def test_missing_group(tmp_path):
@@ -86,7 +88,7 @@ def test_missing_group(tmp_path):
     with store.atomic_h5(path, _prov()) as f:
         f.create_group("sweep")
     with pytest.raises(UserError, match=r"not a simulate file \(no /simulate group\)"):
-        store.read_simulate(path)
+        read_simulate(path)
 
 
 def test_not_securetrack(tmp_path):
@@ -94,9 +96,9 @@ def test_not_securetrack(tmp_path):
     with h5py.File(path, "w") as f:
         f["x"] = 1
     with pytest.raises(UserError, match="not a securetrack file"):
-        store.read_simulate(path)
+        read_simulate(path)
     with pytest.raises(UserError, match="no such file"):
-        store.read_simulate(tmp_path / "missing.h5")
+        read_simulate(tmp_path / "missing.h5")
 
 
 def test_incomplete_policy(tmp_path):
@@ -105,7 +107,7 @@ def test_incomplete_policy(tmp_path):
     with h5py.File(path, "r+") as f:
         del f["simulate/optimal/trace_cov"]
     with pytest.raises(UserError, match=r"/simulate/optimal is incomplete \(missing trace_cov\)"):
-        store.read_simulate(path)
+        read_simulate(path)
 
 
 def test_shape_mismatch_on_read(tmp_path):
@@ -114,7 +116,7 @@ def test_shape_mismatch_on_read(tmp_path):
     with h5py.File(path, "r+") as f:
         f["simulate"].attrs["runs"] = RUNS + 1
     with pytest.raises(UserError, match=r"/simulate/\S+/position has shape"):
-        store.read_simulate(path)
+        read_simulate(path)
 
 
 def test_writer_rejects_bad_input(tmp_path):

@@ -23,7 +23,8 @@ import pytest
 
 from securetrack_cli.scenario.config import default_scenario, load_config
 from securetrack_cli.bound.reference import j_est_reference
-from securetrack_cli.store.common import read_simulate, read_sweep
+from securetrack_cli.store.simulate import read_simulate
+from securetrack_cli.store.sweep import read_sweep
 
 from clikit import env
 

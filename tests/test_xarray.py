@@ -12,7 +12,9 @@ pytest.importorskip("h5netcdf")
 
 from securetrack_cli import cli
 from securetrack_cli.store import common as store  # noqa: E402
-from securetrack_cli.store.common import CACHE_ENV  # noqa: E402
+from securetrack_cli.store.cache import CACHE_ENV  # noqa: E402
+from securetrack_cli.store.simulate import read_simulate, write_simulate  # noqa: E402
+from securetrack_cli.store.sweep import read_sweep  # noqa: E402
 
 from clikit import GRID, assert_one_line_error, run, write  # noqa: E402
 
@@ -39,7 +41,7 @@ def files(capsys):
 
 
 def test_sweep_group_has_named_dimensions_and_coordinates(files):
-    s = store.read_sweep(files[0])
+    s = read_sweep(files[0])
     with xr.open_dataset(files[0], group="sweep", engine="h5netcdf") as ds:
         assert ds["J"].dims == ("wait", "alpha", "p", "q")
         assert ds["p_star"].dims == ds["J_star"].dims == ("wait", "alpha")
@@ -52,7 +54,7 @@ def test_sweep_group_has_named_dimensions_and_coordinates(files):
 
 
 def test_simulate_groups_have_named_dimensions(files):
-    sim = store.read_simulate(files[1])
+    sim = read_simulate(files[1])
     runs, steps = sim.runs, sim.steps
     with xr.open_dataset(files[1], group="simulate/camera", engine="h5netcdf") as ds:
         assert not [d for d in ds.dims if str(d).startswith("phony_dim")]
@@ -74,7 +76,7 @@ def test_simulate_groups_have_named_dimensions(files):
 
 
 def test_datatree_gives_policy_groups_their_coordinates(files):
-    sim = store.read_simulate(files[1])
+    sim = read_simulate(files[1])
     tree = xr.open_datatree(files[1], engine="h5netcdf")
     try:
         gps = tree["simulate/gps"]
@@ -111,7 +113,7 @@ def test_scale_names_cannot_be_policy_labels(tmp_path, label):
     attrs = dict(alpha=0.1, wait=0, runs=runs, steps=steps, seed=0, plant="linear",
                  sample_time=0.1)
     with h5py.File(tmp_path / "x.h5", "w") as f, pytest.raises(ValueError, match="policy group"):
-        store.write_simulate(f, np.arange(steps + 1) * 0.1, np.zeros((steps + 1, 3)), attrs,
+        write_simulate(f, np.arange(steps + 1) * 0.1, np.zeros((steps + 1, 3)), attrs,
                              {label: pol})
 
 
@@ -131,5 +133,5 @@ def test_the_readme_xarray_example_runs(capsys):
     exec(compile(code, "README.md:Result files", "exec"), {"__name__": "readme"})
     out = capsys.readouterr().out.splitlines()
     assert out[1] == "('run', 'time', 'axis')"
-    s = store.read_sweep("results/quick.h5")
+    s = read_sweep("results/quick.h5")
     assert float(out[0]) == pytest.approx(np.nanmin(s.J[1, 1]))

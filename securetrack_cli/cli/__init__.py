@@ -136,7 +136,7 @@ def _input_path(file: Path) -> Path:
 
 
 def _cache(no_cache: bool, cache_dir: Optional[Path]):
-    from ..store.common import SliceCache, resolve_cache_dir
+    from ..store.cache import SliceCache, resolve_cache_dir
 
     if no_cache:
         return None
@@ -199,7 +199,8 @@ def sweep(
     yes: bool = typer.Option(False, "--yes", help="Start a very large sweep (more than 1e8 points or four hours of work at the measured speed) without asking."),
 ) -> None:
     """Evaluate the bound J_est(p, q) over the p-q grid for every (D, alpha); write HDF5."""
-    from ..store.common import Provenance, atomic_h5, begin_run, prepare_output, write_sweep
+    from ..store.common import Provenance, atomic_h5, begin_run, prepare_output
+    from ..store.sweep import write_sweep
     from ..workflows.sweep import run_sweep
 
     begin_run()
@@ -404,7 +405,9 @@ def optimize(
     """The optimal policy at every (D, alpha) past the grid, its certificate and the regime boundaries."""
     from ..policy.regimes import regime_names
     from ..workflows.optimize import result_arrays, result_attrs, run_optimize
-    from ..store.common import Provenance, atomic_h5, prepare_output, read_sweep, write_optimize
+    from ..store.common import Provenance, atomic_h5, prepare_output
+    from ..store.optimize import write_optimize
+    from ..store.sweep import read_sweep
 
     sweep_data = read_sweep(sweep_file) if sweep_file is not None else None
     if config is None and sweep_data is not None:
@@ -458,7 +461,7 @@ def optimize(
         write_optimize(f, result.wait, result.alpha, arrays, bounds, names,
                        result_attrs(result, scenario), samples)
         if robust_result is not None:
-            from ..store.common import write_robust
+            from ..store.robust import write_robust
 
             write_robust(f, robust_result["wait"], interval[0], interval[1],
                          robust_result["robust"], robust_result["worst_case"],
@@ -557,7 +560,8 @@ def show(file: Path = typer.Argument(..., help="A securetrack HDF5 file."),
 
     file = _input_path(file)
 
-    from ..store.common import SIMULATE_GROUP, SWEEP_GROUP, open_result, probe_readable, read_sweep
+    from ..store.common import SIMULATE_GROUP, SWEEP_GROUP, open_result, probe_readable
+    from ..store.sweep import read_sweep
 
     probe_readable(file)  # a file that crashes libhdf5 is one line, not a segfault
     with open_result(file) as (f, info):
@@ -625,7 +629,7 @@ def _has_optimum(file, info) -> bool:
 
 
 def _read_optimize_for_show(file, info):
-    from ..store.common import read_optimize
+    from ..store.optimize import read_optimize
 
     return read_optimize(file) if _has_optimum(file, info) else None
 
@@ -633,7 +637,8 @@ def _read_optimize_for_show(file, info):
 def _optimize_plots(file, groups) -> dict:
     """The optimize figures of a file (none if it has no /optimize group)."""
     from ..plots import figures as plots
-    from ..store.common import OPTIMIZE_GROUP, read_optimize
+    from ..store.common import OPTIMIZE_GROUP
+    from ..store.optimize import read_optimize
 
     if OPTIMIZE_GROUP not in groups:
         return {}
@@ -737,8 +742,9 @@ def _show_document(file: Path, info, cfg: dict, s, checked: list[str] | None,
 
 def _read_defences(file: Path, info):
     """/optimize/robust and the /simulate defence datasets (issue 13), read and verified."""
-    from ..store.common import (OPTIMIZE_GROUP, SIMULATE_GROUP, open_result, read_robust,
-                        read_simulate_defences)
+    from ..store.common import OPTIMIZE_GROUP, SIMULATE_GROUP, open_result
+    from ..store.robust import read_robust
+    from ..store.simulate import read_simulate_defences
 
     rob = dfc = None
     if OPTIMIZE_GROUP in info.groups:
@@ -796,7 +802,9 @@ def plot(
 
     from ..plots import figures as plots
     from ..store.common import (SIMULATE_GROUP, SWEEP_GROUP, open_result, prepare_directory,
-                        probe_readable, read_simulate, read_sweep)
+                                probe_readable)
+    from ..store.simulate import read_simulate
+    from ..store.sweep import read_sweep
 
     # checked here, not by a typer choice: this typer's usage errors bypass main()'s exit 2
     if fmt not in ("png", "pdf", "svg"):

@@ -178,7 +178,8 @@ def robust_command(scenario, low: float, high: float, output: Path, sweep=None,
     atomically, with the provenance of every result file) and the text block; returns the
     arrays written. (When the optimize command also writes its own ``/optimize`` arrays,
     call compute_robust and store.write_robust inside its atomic_h5 block instead.)"""
-    from ..store.common import Provenance, atomic_h5, prepare_output, write_robust
+    from ..store.common import Provenance, atomic_h5, prepare_output
+    from ..store.robust import write_robust
 
     prepare_output(output)
     res = compute_robust(scenario, low, high, sweep, log)

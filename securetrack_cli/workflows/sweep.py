@@ -20,7 +20,9 @@ from ..bound.solve import j_est_grid, optimum, prepare
 from ..scenario.config import Scenario
 from ..model.system import System
 from .parallel import WorkerDied, death_detail, is_worker_death
-from ..store.common import SliceCache, SweepData, require_physics
+from ..store.cache import SliceCache
+from ..store.common import require_physics
+from ..store.sweep import SweepData
 from .keys import sweep_slice_key, sweep_slice_keys
 
 #: A sweep stops (one line, exit 3) at this many worker deaths, or at two in a row with no

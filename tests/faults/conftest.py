@@ -2,7 +2,7 @@
 import pytest
 
 from securetrack_cli import cli
-from securetrack_cli.store.common import CACHE_ENV
+from securetrack_cli.store.cache import CACHE_ENV
 
 
 @pytest.fixture(autouse=True)

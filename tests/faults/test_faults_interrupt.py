@@ -90,13 +90,13 @@ def test_sigkill_during_final_write_keeps_the_old_file(capsys):
     cfg = write("many.yaml", MANY)
     driver = """\
 import sys, time
-import securetrack_cli.store.common as store
-_write = store.write_sweep
+import securetrack_cli.store.sweep as sweep_store
+_write = sweep_store.write_sweep
 def _slow(*a, **k):
     _write(*a, **k)
     open("writing", "w").close()
     time.sleep(30)
-store.write_sweep = _slow
+sweep_store.write_sweep = _slow
 from securetrack_cli.cli import main
 sys.exit(main(sys.argv[1:]))
 """

@@ -16,13 +16,13 @@ CFG = "name: x\nwait: [0]\nalpha: [0.0, 0.5]\n" + GRID
 #: write_sweep done, then a 30 s pause: the kill lands while the temporary file exists
 SLOW_WRITE = """\
 import sys, time
-import securetrack_cli.store.common as store
-_write = store.write_sweep
+import securetrack_cli.store.sweep as sweep_store
+_write = sweep_store.write_sweep
 def _slow(*a, **k):
     _write(*a, **k)
     open("writing", "w").close()
     time.sleep(30)
-store.write_sweep = _slow
+sweep_store.write_sweep = _slow
 from securetrack_cli.cli import main
 sys.exit(main(sys.argv[1:]))
 """

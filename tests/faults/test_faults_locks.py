@@ -25,7 +25,7 @@ HOLDER = """\
 import sys
 import numpy as np
 from securetrack_cli.scenario.config import load_config
-from securetrack_cli.store.common import SliceCache
+from securetrack_cli.store.cache import SliceCache
 from securetrack_cli.workflows.keys import sweep_slice_key as slice_key
 from securetrack_cli.workflows.sweep import compute_slice
 s = load_config(sys.argv[1])
