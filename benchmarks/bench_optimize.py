@@ -36,7 +36,7 @@ from securetrack_cli.bound.kernels import paper as kernel
 from securetrack_cli.workflows import optimize as optimize_flow  # noqa: E402
 from securetrack_cli.policy import search  # noqa: E402
 from securetrack_cli.bound.solve import j_est_grid, j_est_points, optimum  # noqa: E402
-from securetrack_cli.scenario.config import default_scenario  # noqa: E402
+from securetrack_cli.scenario.load import default_scenario  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_sweep import machine  # noqa: E402

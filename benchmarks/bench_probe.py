@@ -38,7 +38,7 @@ def median_time(fn) -> float:
 
 
 def fig2_file(path: Path) -> None:
-    from securetrack_cli.scenario.config import default_scenario
+    from securetrack_cli.scenario.load import default_scenario
 
     scenario = default_scenario()
     rng = np.random.default_rng(0)

@@ -32,7 +32,7 @@ _EXPORTS = {
     "load_scenario": "api", "j_est": "api", "j_est_grid": "api", "optimum": "api",
     "run_sweep": "api", "run_simulation": "api", "save": "api", "read_sweep": "api",
     "read_simulate": "api", "read_optimize": "api", "summarize": "api", "parse_policy": "api",
-    "Scenario": "scenario.config", "SweepData": "store.common", "SimulateData": "store.common",
+    "Scenario": "scenario.scenario", "SweepData": "store.common", "SimulateData": "store.common",
     "OptimizeData": "store.common",
     "System": "model.system", "Sensor": "model.system", "Attack": "model.system",
     "Plant": "model.system", "j_est_policies": "bound.solve",

@@ -31,7 +31,8 @@ import numpy as np
 
 from . import __version__
 from .bound.solve import j_est_points, optimum
-from .scenario.config import Scenario, default_scenario, load_config, parse_config
+from .scenario.load import default_scenario, load_config, parse_config
+from .scenario.scenario import Scenario
 from .errors import UserError
 from .model.system import EstimationProblem, System
 from .store.common import (OptimizeData, ResultFile, SimulateData, SweepData, read_optimize,

@@ -265,7 +265,7 @@ def test_probe_floor():
 
 
 def test_defence_datasets_round_trip(tmp_path):
-    from securetrack_cli.scenario.config import default_scenario
+    from securetrack_cli.scenario.load import default_scenario
     from securetrack_cli.store.common import (Provenance, atomic_h5, read_simulate,
                                        read_simulate_defences, write_simulate,
                                        write_simulate_defences)
@@ -316,7 +316,7 @@ _BASE = "name: t\nsimulation:\n  duration: 120.0\n"
 
 
 def test_defence_config_keys_parse_and_round_trip():
-    from securetrack_cli.scenario.config import default_scenario, loads_config
+    from securetrack_cli.scenario.load import default_scenario, loads_config
 
     s = loads_config(_BASE + "  attack_schedule: [{from: 0, alpha: 0.1}, {from: 60, alpha: 0.85}]\n"
                      "  adaptive: {window: 30, probe: 0.1}\n  robust: [0.1, 0.85]\n")
@@ -349,7 +349,7 @@ def test_defence_config_keys_parse_and_round_trip():
     ("  robust: [0.1, yes]\n", "simulation.robust[1]:"),
 ])
 def test_defence_config_errors_name_the_key(text, where):
-    from securetrack_cli.scenario.config import loads_config
+    from securetrack_cli.scenario.load import loads_config
     from securetrack_cli.errors import UserError
 
     with pytest.raises(UserError) as exc:
@@ -367,7 +367,7 @@ def test_run_policies_flies_the_adaptive_sampler_on_the_common_draws():
     attacks, and tr(Pi_k) equals the covariance recursion on that path; a constant table
     (probe 0) gives exactly the fixed policy's results."""
     from securetrack_cli.simulation import montecarlo as simulate
-    from securetrack_cli.scenario.config import loads_config
+    from securetrack_cli.scenario.load import loads_config
 
     s = loads_config("name: t\nsimulation: {duration: 6.0}\n")
     inputs = simulate.SimulationInputs.from_scenario(s)

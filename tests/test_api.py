@@ -14,7 +14,7 @@ import pytest
 
 import securetrack_cli as st
 from securetrack_cli import cli
-from securetrack_cli.scenario.config import default_scenario, load_config, parse_config
+from securetrack_cli.scenario.load import default_scenario, load_config, parse_config
 from securetrack_cli.errors import UserError
 from securetrack_cli.bound.reference import j_est_reference
 from securetrack_cli.store.common import CACHE_ENV

@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from securetrack_cli.scenario.config import loads_config
+from securetrack_cli.scenario.load import loads_config
 from securetrack_cli.workflows.keys import sweep_slice_key as slice_key
 
 from clikit import run, write

@@ -1,4 +1,4 @@
-"""Tests of securetrack_cli.config: YAML scenario files -> validated Scenario."""
+"""Tests of securetrack_cli.scenario: YAML scenario files -> validated Scenario."""
 from __future__ import annotations
 
 import copy
@@ -14,12 +14,10 @@ import yaml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from securetrack_cli.scenario import config
 from securetrack_cli.model.system import EstimationProblem
-from securetrack_cli.scenario.config import (
-    ModelConfig, Scenario, SimulationConfig, default_scenario, load_config, loads_config,
-    parse_config,
-)
+from securetrack_cli.scenario.load import (default_scenario, load_config, loads_config,
+                                           parse_config)
+from securetrack_cli.scenario.scenario import ModelConfig, Scenario, SimulationConfig
 from securetrack_cli.errors import UserError
 from securetrack_cli.model.quadrotor import STATE_NAMES, QuadrotorParams, linear_model, output_matrix
 

@@ -12,8 +12,9 @@ import scipy.linalg
 import yaml
 
 from securetrack_cli import cli
-from securetrack_cli.scenario import config
-from securetrack_cli.scenario.config import default_scenario, load_config, loads_config, parse_config
+from securetrack_cli.scenario import sections
+from securetrack_cli.scenario.load import default_scenario, load_config, loads_config, parse_config
+from securetrack_cli.scenario.scenario import Scenario
 from securetrack_cli.errors import UserError
 from securetrack_cli.model.quadrotor import STATE_NAMES, QuadrotorParams, linear_model
 from securetrack_cli.model.system import System
@@ -23,7 +24,7 @@ CONFIGS = ROOT / "configs"
 
 # physics_sha256 of the configs without the new keys, computed with the code of main at
 # commit 98ca2dd (before the keys plant / sensors / attack existed) by
-#   python -c "from securetrack_cli.scenario.config import *; print(default_scenario().physics_sha256())"
+#   python -c "from securetrack_cli.scenario.load import default_scenario; print(default_scenario().physics_sha256())"
 # and load_config(f).physics_sha256() for each file. Sweep cache keys are built on them:
 # if one changes, every cached slice of the paper's scenario is silently recomputed.
 OLD_PHYSICS_SHA256 = {
@@ -62,7 +63,7 @@ TWO = {
 }
 
 
-def parse(data: dict) -> config.Scenario:
+def parse(data: dict) -> Scenario:
     return parse_config(copy.deepcopy(data), source="c.yaml")
 
 
@@ -246,7 +247,7 @@ def test_reference_states():
 def test_selectable_limit_is_one_constant(monkeypatch):
     three = with_(GENERAL, "sensors.2.always_on", False)
     assert parse(three).system().n_selectable == 3  # optimize takes N >= 3 sensors
-    monkeypatch.setattr(config, "MAX_SELECTABLE", 2)
+    monkeypatch.setattr(sections, "MAX_SELECTABLE", 2)
     assert "needs exactly 2 selectable sensors" in error(three)
 
 
@@ -303,7 +304,7 @@ PHYSICS_CHANGES = [
 
 @pytest.mark.parametrize("path,value", PHYSICS_CHANGES, ids=[p for p, _ in PHYSICS_CHANGES])
 def test_physics_hash_changes_with_every_physics_field(monkeypatch, path, value):
-    monkeypatch.setattr(config, "MAX_SELECTABLE", 3)
+    monkeypatch.setattr(sections, "MAX_SELECTABLE", 3)
     data = with_(GENERAL, path, value)
     if path == "attack.model":
         data["attack"].pop("correlation")

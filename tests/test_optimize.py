@@ -14,7 +14,7 @@ from securetrack_cli.policy import regimes
 from securetrack_cli.policy import search
 from securetrack_cli.bound.solve import j_est_grid, j_est_points, optimum
 from securetrack_cli.model.chain import stationary_distribution
-from securetrack_cli.scenario.config import default_scenario
+from securetrack_cli.scenario.load import default_scenario
 
 
 @pytest.fixture(scope="module")

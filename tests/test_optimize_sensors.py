@@ -111,7 +111,7 @@ def test_three_sensor_config_through_optimize_show_and_plot(capsys, tmp_path, mo
     # at alpha = 0.9 the jammed GPS is worth nothing: the UWB beats the slow camera (D = 2)
     assert o.usage[0, 1, 2] == pytest.approx(1.0, abs=1e-6)
     assert o.usage[0, 0, 0] == pytest.approx(1.0, abs=1e-6)  # alpha = 0.2: the GPS alone
-    from securetrack_cli.scenario.config import load_config
+    from securetrack_cli.scenario.load import load_config
 
     system = load_config("three.yaml").system()  # the stored J* is the bound at the policy
     for k, alpha in enumerate(o.alpha):
@@ -126,7 +126,7 @@ def test_simulate_three_sensors_with_a_matrix_policy_and_the_optimize_file(capsy
                                                                            monkeypatch):
     """simulate on a planar three-sensor plant: --policy P=[[...]], --policy optimal from an
     optimize file (its P* exactly) or computed for the slice, two reference states stored."""
-    from securetrack_cli.scenario.config import load_config
+    from securetrack_cli.scenario.load import load_config
     from securetrack_cli.store.common import read_simulate
 
     monkeypatch.chdir(tmp_path)

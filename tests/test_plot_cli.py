@@ -12,7 +12,7 @@ from securetrack_cli.plots import figures as plots
 from securetrack_cli.store import common as store
 from securetrack_cli.bound.solve import optimum
 from securetrack_cli.cli import main
-from securetrack_cli.scenario.config import default_scenario
+from securetrack_cli.scenario.load import default_scenario
 
 MAGIC = {"png": b"\x89PNG\r\n\x1a\n", "pdf": b"%PDF-"}
 ALPHA = np.round(np.linspace(0.0, 0.5, 6), 10)

@@ -118,7 +118,7 @@ def test_bad_interval():
 
 
 def _prov():
-    from securetrack_cli.scenario.config import default_scenario
+    from securetrack_cli.scenario.load import default_scenario
     from securetrack_cli.store.common import Provenance
 
     s = default_scenario()
@@ -174,7 +174,7 @@ def test_robust_command_from_a_sweep_matches_brute_force(tmp_path, capsys):
     from clikit import run, write
 
     from securetrack_cli.workflows import defences
-    from securetrack_cli.scenario.config import load_config
+    from securetrack_cli.scenario.load import load_config
     from securetrack_cli.store.common import read_robust, read_sweep
 
     cfg = write(tmp_path / "g.yaml", "name: g\nwait: [0, 1]\nalpha: [0.0, 0.2, 0.4, 0.6]\n"

@@ -13,7 +13,7 @@ import yaml
 
 from securetrack_cli import cli
 from securetrack_cli.scenario import keys
-from securetrack_cli.scenario.config import load_config, parse_config
+from securetrack_cli.scenario.load import load_config, parse_config
 from securetrack_cli.errors import UserError
 from securetrack_cli.model.system import ATTACK_MODELS, JAM_KINDS
 

@@ -8,7 +8,7 @@ import pytest
 
 from securetrack_cli import cli
 from securetrack_cli.store import common as store
-from securetrack_cli.scenario.config import load_config
+from securetrack_cli.scenario.load import load_config
 
 from clikit import GRID, assert_one_line_error, run, write
 

@@ -10,7 +10,7 @@ import yaml
 
 from securetrack_cli import cli
 from securetrack_cli.bound.solve import j_est_points
-from securetrack_cli.scenario.config import default_scenario, load_config, parse_config
+from securetrack_cli.scenario.load import default_scenario, load_config, parse_config
 from securetrack_cli.store.common import CACHE_ENV, read_simulate
 
 from clikit import GRID, assert_one_line_error, run, write

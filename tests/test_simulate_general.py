@@ -10,7 +10,7 @@ import pytest
 
 from securetrack_cli.bound import solve as bound
 from securetrack_cli.model import chain
-from securetrack_cli.scenario import config
+from securetrack_cli.scenario import load
 from securetrack_cli.model import quadrotor as model
 from securetrack_cli.simulation import montecarlo as sm
 from securetrack_cli.model.system import Attack, Plant, Sensor, System
@@ -32,7 +32,7 @@ def _baseline_cases():
 
 
 def _case_inputs(mb, duration, overrides):
-    scen = config.default_scenario()
+    scen = load.default_scenario()
     scen = scen.with_updates(simulation=dataclasses.replace(scen.simulation, duration=duration))
     inputs = sm.SimulationInputs.from_scenario(scen)
     if not overrides:
@@ -395,7 +395,7 @@ def test_cli_nonlinear_on_a_generic_plant_is_a_usage_error(tmp_path, capsys):
             "    jam: loss\n  - name: camera\n    measured: [x]\n    noise: 4.0\n"
             "simulation:\n  reference:\n    states: [x, vx]\n")
     try:
-        config.loads_config(text)
+        load.loads_config(text)
     except UserError as exc:
         pytest.skip(f"this tree's config has no `plant:` / `sensors:` keys yet ({exc})")
     cfg = tmp_path / "generic.yaml"

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from securetrack_cli.store import common as store
-from securetrack_cli.scenario.config import default_scenario
+from securetrack_cli.scenario.load import default_scenario
 from securetrack_cli.errors import UserError
 
 RUNS, STEPS = 3, 8

@@ -18,7 +18,7 @@ import pytest
 import yaml
 
 from securetrack_cli import cli
-from securetrack_cli.scenario.config import default_scenario, load_config, parse_config
+from securetrack_cli.scenario.load import default_scenario, load_config, parse_config
 from securetrack_cli.store.common import CACHE_ENV, SliceCache
 
 from clikit import (GRID, TINY, assert_one_line_error, clean_j, entries, finish, read_j, run,

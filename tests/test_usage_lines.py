@@ -21,7 +21,7 @@ import matplotlib.image
 import numpy as np
 import pytest
 
-from securetrack_cli.scenario.config import default_scenario, load_config
+from securetrack_cli.scenario.load import default_scenario, load_config
 from securetrack_cli.bound.reference import j_est_reference
 from securetrack_cli.store.common import read_simulate, read_sweep
 

@@ -103,7 +103,7 @@ def _progress(quiet: bool, what: str, unit: str = "slices"):
 
 
 def _load(config: Optional[Path]):
-    from ..scenario.config import default_scenario, load_config
+    from ..scenario.load import default_scenario, load_config
 
     return load_config(config) if config is not None else default_scenario()
 
@@ -478,7 +478,7 @@ def _recorded_scenario(info):
     """The scenario recorded in a result file's ``config`` attribute."""
     import yaml
 
-    from ..scenario.config import parse_config
+    from ..scenario.load import parse_config
 
     try:
         data = yaml.safe_load(info.config_yaml)
@@ -650,7 +650,7 @@ def _optimize_plots(file, groups) -> dict:
 
 def _check_file(file: Path, info, cfg: dict) -> list[str]:
     """show --check: every dataset's checksum, the provenance, the config hashes."""
-    from ..scenario.config import parse_config
+    from ..scenario.load import parse_config
     from ..store.common import verify_file, verify_provenance
 
     names = verify_file(file)

@@ -17,7 +17,7 @@ from typing import Callable, Iterable, Iterator
 import numpy as np
 
 from ..bound.solve import j_est_grid, optimum, prepare
-from ..scenario.config import Scenario
+from ..scenario.scenario import Scenario
 from ..model.system import System
 from .parallel import WorkerDied, death_detail, is_worker_death
 from ..store.common import SliceCache, SweepData, require_physics

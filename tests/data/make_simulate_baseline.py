@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from securetrack_cli.scenario import config
+from securetrack_cli.scenario import load
 from securetrack_cli.simulation import montecarlo as sm
 
 GENTLE = dict(W=np.diag([1e-2] * 3 + [1e-6] * 3 + [1e-2] * 3 + [1e-6] * 3),
@@ -31,7 +31,7 @@ CASES = {
 
 
 def run_case(duration, overrides, policies, alpha, wait, runs, seed, plant, chunk):
-    scen = config.default_scenario()
+    scen = load.default_scenario()
     scen = scen.with_updates(simulation=dataclasses.replace(scen.simulation, duration=duration))
     inputs = sm.SimulationInputs.from_scenario(scen)
     if overrides:

@@ -92,7 +92,7 @@ def test_slow_points_are_said_up_front():
 
 def test_points_to_compute_counts_only_slices_missing_from_the_cache(capsys):
     from faultkit import run
-    from securetrack_cli.scenario.config import load_config
+    from securetrack_cli.scenario.load import load_config
     from securetrack_cli.store.common import SliceCache
     from securetrack_cli.workflows.sweep import SweepEstimate, duration, points_to_compute
 

@@ -24,7 +24,7 @@ SIX = "name: six\nwait: [0]\nalpha: [0.0, 0.2, 0.4, 0.6, 0.8, 1.0]\n" + GRID
 HOLDER = """\
 import sys
 import numpy as np
-from securetrack_cli.scenario.config import load_config
+from securetrack_cli.scenario.load import load_config
 from securetrack_cli.store.common import SliceCache
 from securetrack_cli.workflows.keys import sweep_slice_key as slice_key
 from securetrack_cli.workflows.sweep import compute_slice

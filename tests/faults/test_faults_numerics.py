@@ -10,7 +10,7 @@ import pytest
 import scipy.linalg
 
 from faultkit import assert_one_line_error, run, write
-from securetrack_cli.scenario.config import load_config
+from securetrack_cli.scenario.load import load_config
 from securetrack_cli.bound.reference import j_est_reference
 
 HALF = "grid:\n  p: [0.0, 0.5, 1.0]\n  q: [0.0, 0.5, 1.0]\n"

@@ -1,0 +1,163 @@
+"""Scenario files: YAML text or plain data -> a validated :class:`~.scenario.Scenario`.
+
+The YAML is read with ``yaml.safe_load`` only (tags that would construct Python objects
+are refused, never executed), and a mapping that repeats a key is refused (YAML would
+keep the last one silently). Every problem with the input raises
+:class:`~securetrack_cli.errors.UserError` with one line naming the file, the key path
+and what is wrong, e.g.::
+
+    config.yaml: noise.gps: must be symmetric positive definite (min eigenvalue -0.5)
+
+:func:`load_config` reads a file, :func:`loads_config` YAML text, :func:`parse_config`
+plain data (:mod:`sections` validates it); :func:`default_scenario` is the paper's.
+The numerical core never imports this package; this package imports the core's model.
+"""
+from __future__ import annotations
+
+import os
+import re
+from functools import lru_cache
+
+import yaml
+
+from . import sections
+from ..errors import UserError
+from .reader import Reader, _describe, _one_line, _short
+from .scenario import Scenario
+
+#: Config files larger than this are refused unread.
+MAX_FILE_BYTES = 10 * 2**20
+
+
+def parse_config(data: object, source: str = "<config>") -> Scenario:
+    """Validate plain data (as from ``yaml.safe_load``) into a Scenario; raises UserError."""
+    source = _one_line(str(source))
+    try:
+        return sections.scenario(Reader(source), data)
+    except UserError:
+        raise
+    except RecursionError:
+        raise UserError(f"{source}: the config is nested too deeply") from None
+    except Exception as exc:  # noqa: BLE001 - safety net: never a traceback for a config
+        raise UserError(f"{source}: internal error while validating the config "
+                        f"({type(exc).__name__}: {_one_line(str(exc))})") from None
+
+
+_SAFE_TAG_PREFIX = "tag:yaml.org,2002:"
+_TAG_RE = re.compile(r"tag '([^']*)'")
+
+
+def _yaml_error(source: str, exc: yaml.YAMLError) -> UserError:
+    mark = getattr(exc, "problem_mark", None) or getattr(exc, "context_mark", None)
+    where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark is not None else ""
+    problem = getattr(exc, "problem", None) or str(exc)
+    if isinstance(exc, yaml.constructor.ConstructorError):
+        m = _TAG_RE.search(problem or "")
+        if m:
+            tag = m.group(1)
+            if tag.startswith(_SAFE_TAG_PREFIX):
+                tag = "!!" + tag[len(_SAFE_TAG_PREFIX):]
+            return UserError(_one_line(f"{source}: {where}YAML tag '{tag}' is not allowed "
+                                       "(only plain data: mappings, lists, numbers, strings)"))
+        return UserError(_one_line(f"{source}: {where}invalid YAML value: {problem}"))
+    context = getattr(exc, "context", None)
+    extra = f" ({context})" if context else ""
+    return UserError(_one_line(f"{source}: {where}YAML syntax error: {problem}{extra}"))
+
+
+def _check_duplicate_keys(node: yaml.Node, source: str) -> None:
+    """Refuse a mapping that repeats a key (yaml would silently keep the last one)."""
+    stack: list[tuple[yaml.Node, str]] = [(node, "")]
+    seen_nodes: set[int] = set()
+    while stack:
+        cur, path = stack.pop()
+        if id(cur) in seen_nodes:
+            continue
+        seen_nodes.add(id(cur))
+        if isinstance(cur, yaml.MappingNode):
+            keys: set[tuple[str, str]] = set()
+            for k, v in cur.value:
+                if isinstance(k, yaml.ScalarNode):
+                    ident = (k.tag, k.value)
+                    if k.tag != _SAFE_TAG_PREFIX + "merge" and ident in keys:
+                        where = f"{path}: " if path else ""
+                        raise UserError(_one_line(
+                            f"{source}: {where}line {k.start_mark.line + 1}: duplicate key "
+                            f"{_short(k.value)}"))
+                    keys.add(ident)
+                    sub = f"{path}.{k.value}" if path else str(k.value)
+                else:
+                    sub = path
+                stack.append((k, path))
+                stack.append((v, sub))
+        elif isinstance(cur, yaml.SequenceNode):
+            for i, v in enumerate(cur.value):
+                stack.append((v, f"{path}[{i}]"))
+
+
+def loads_config(text: str, source: str = "<string>") -> Scenario:
+    """Parse YAML text (safe_load only) and validate it; raises UserError."""
+    source = _one_line(str(source))
+    # This is yaml.safe_load(text) split in its two halves (yaml.load with SafeLoader:
+    # get_single_node, then construct_document) so that duplicate keys can be refused on
+    # the node tree in between without parsing twice. Only SafeLoader constructors run.
+    try:  # the reader checks characters already here (NUL, other control characters)
+        loader = yaml.SafeLoader(text)
+    except yaml.YAMLError as exc:
+        raise _yaml_error(source, exc) from None
+    try:
+        node = loader.get_single_node()  # nodes only, nothing constructed
+        if node is None:
+            raise UserError(f"{source}: the file is empty (expected a YAML mapping with at "
+                            "least 'name')")
+        _check_duplicate_keys(node, source)
+        data = loader.construct_document(node)
+    except UserError:
+        raise
+    except yaml.YAMLError as exc:
+        raise _yaml_error(source, exc) from None
+    except RecursionError:
+        raise UserError(f"{source}: the YAML is nested too deeply") from None
+    except (ValueError, TypeError, OverflowError, MemoryError) as exc:
+        raise UserError(f"{source}: invalid YAML ({_one_line(str(exc))})") from None
+    finally:
+        loader.dispose()
+    return parse_config(data, source)
+
+
+def load_config(path: str | os.PathLike) -> Scenario:
+    """Read, parse and validate a YAML scenario file; raises UserError."""
+    try:
+        fspath = os.fspath(path)
+    except TypeError:
+        raise UserError(f"{_describe(path)}: not a file path") from None
+    source = _one_line(os.fsdecode(fspath))
+    if os.path.isdir(fspath):
+        raise UserError(f"{source}: is a directory, not a config file")
+    try:
+        with open(fspath, "rb") as fh:
+            raw = fh.read(MAX_FILE_BYTES + 1)
+    except FileNotFoundError:
+        raise UserError(f"{source}: no such file") from None
+    except PermissionError:
+        raise UserError(f"{source}: cannot read the file (permission denied)") from None
+    except (OSError, ValueError) as exc:
+        reason = getattr(exc, "strerror", None) or str(exc)
+        raise UserError(_one_line(f"{source}: cannot read the file ({reason})")) from None
+    if len(raw) > MAX_FILE_BYTES:
+        raise UserError(f"{source}: the file is larger than {MAX_FILE_BYTES // 2**20} MiB; "
+                        "not a scenario file?")
+    try:
+        text = raw.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        line = raw[: exc.start].count(b"\n") + 1
+        raise UserError(f"{source}: line {line}: not valid UTF-8 (byte 0x{raw[exc.start]:02x} "
+                        f"at offset {exc.start})") from None
+    return loads_config(text, source)
+
+
+@lru_cache(maxsize=1)
+def default_scenario() -> Scenario:
+    """The paper's Fig. 2 scenario: a config with only ``name``, every other key its
+    default."""
+    return parse_config({"name": "paper-fig2"}, source="<default>")

@@ -1,0 +1,487 @@
+"""The resolved scenario: frozen config dataclasses, their numerical views and hashes.
+
+A :class:`Scenario` is what a scenario file resolves to (:mod:`load` reads and validates
+the file, :mod:`sections` fills in the defaults). Every key is optional except ``name``;
+the defaults are the paper's scenario (Section V, Fig. 2): the quadrotor of ``model``
+(eq. 1), gps and camera reading one C (eqs. 2-3) and a Bernoulli jammer on the gps. The
+keys ``plant``, ``sensors`` and ``attack`` describe a general linear system instead;
+:meth:`Scenario.plant` and :meth:`Scenario.system` give the model's objects
+(:mod:`~securetrack_cli.model.system`) for either.
+
+:meth:`Scenario.to_dict` is the full resolved config in the file's schema (written into
+every result file as YAML); :meth:`Scenario.physics_dict` is the part that determines the
+bound, and its SHA-256 keys the sweep cache.
+"""
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+from dataclasses import dataclass, field
+from functools import lru_cache
+from typing import Any
+
+import numpy as np
+import yaml
+
+from ..errors import UserError
+from ..model import linalg as _linalg
+from ..model import quadrotor as _quadrotor
+from ..model.quadrotor import N_INPUTS, N_STATES, STATE_NAMES, QuadrotorParams
+from ..model.system import Attack, Plant, Sensor, System
+from .reader import Matrix, _fmt, _one_line
+
+#: The quadrotor's circle is tracked on these states unless simulation.reference.states.
+QUADROTOR_REFERENCE_STATES = ("x", "y", "z")
+
+
+def _eye(n: int, scale: float = 1.0) -> Matrix:
+    return tuple(tuple(scale if i == j else 0.0 for j in range(n)) for i in range(n))
+
+
+# --------------------------------------------------------------------------- dataclasses
+
+
+@dataclass(frozen=True)
+class ModelConfig:
+    """Physical parameters of the quadrotor (paper Section V-A)."""
+
+    mass: float = 0.468
+    gravity: float = 9.81
+    drag: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    inertia: tuple[float, float, float] = (4.85e-3, 4.85e-3, 8.801e-3)
+    sample_time: float = 0.1
+
+    def params(self) -> QuadrotorParams:
+        return QuadrotorParams(mass=self.mass, gravity=self.gravity, drag=tuple(self.drag),
+                               inertia=tuple(self.inertia), sample_time=self.sample_time)
+
+
+@dataclass(frozen=True)
+class PlantConfig:
+    """A linear plant given by its matrices (key ``plant``): x+ = A x + B u + w, or
+    dx/dt = A x + B u with ``time: continuous`` (zero-order hold with ``sample_time``)."""
+
+    a: Matrix
+    b: Matrix
+    time: str = "discrete"
+    sample_time: float = 1.0
+    states: tuple[str, ...] = ()
+
+    def discrete(self) -> tuple[np.ndarray, np.ndarray]:
+        """(A (n, n), B (n, m)) of the discrete-time model (eq. 1)."""
+        a, b = np.array(self.a, dtype=float), np.array(self.b, dtype=float)
+        if self.time == "continuous":
+            return _linalg.zoh(a, b, self.sample_time)
+        return a, b
+
+
+@dataclass(frozen=True)
+class SensorConfig:
+    """One entry of ``sensors``: the state names it measures (its C selects them), its
+    noise covariance, what the jammer does to it, always_on, its fixed wait."""
+
+    name: str
+    measured: tuple[str, ...]
+    noise: Matrix
+    jam: str = "none"
+    always_on: bool = False
+    wait: int = 0
+
+
+@dataclass(frozen=True)
+class AttackConfig:
+    """Key ``attack``. ``correlation`` / ``inflation`` are None when not given."""
+
+    model: str = "bernoulli"
+    correlation: float | None = None
+    inflation: float | None = None
+
+    def resolved(self) -> Attack:
+        return Attack(model=self.model, correlation=self.correlation or 0.0,
+                      inflation=self.inflation if self.inflation is not None else 1.0)
+
+
+@dataclass(frozen=True)
+class SimulationConfig:
+    """Closed-loop Monte Carlo settings: circular reference, LQR weights, runs."""
+
+    center: tuple[float, float, float] = (0.0, 0.0, 30.0)
+    radius: float = 30.0
+    period: float = 60.0
+    duration: float = 60.0
+    state_weight: Matrix = _eye(N_STATES)
+    input_weight: Matrix = _eye(N_INPUTS)
+    runs: int = 100
+    seed: int = 2017
+    plant: str = "linear"
+    states: tuple[str, ...] = QUADROTOR_REFERENCE_STATES
+    alpha: float = 0.2  # attack probability simulated (the paper's Fig. 3a)
+    wait: int = 0  # camera wait D simulated
+    #: Defences: piecewise-constant true alpha ((from_seconds, alpha), ...), empty:
+    #: the true alpha is --alpha; the adaptive policy's window and probe; the robust interval.
+    attack_schedule: tuple[tuple[float, float], ...] = ()
+    adaptive_window: int = 50
+    adaptive_probe: float = 0.05
+    robust: tuple[float, float] | None = None
+
+    @property
+    def Q(self) -> np.ndarray:  # noqa: N802 (the paper's name)
+        return np.array(self.state_weight, dtype=float)
+
+    @property
+    def R(self) -> np.ndarray:  # noqa: N802
+        return np.array(self.input_weight, dtype=float)
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A fully resolved, validated scenario. Build it with :func:`load.parse_config`,
+    :func:`load.load_config` or :func:`load.default_scenario`; :meth:`with_updates`
+    re-validates."""
+
+    name: str
+    model: ModelConfig
+    measured: tuple[str, ...]
+    process: Matrix
+    gps: Matrix
+    camera: Matrix
+    initial: Matrix
+    wait: tuple[int, ...]
+    alpha: tuple[float, ...]
+    p: tuple[float, ...]
+    q: tuple[float, ...]
+    tol: float = 1e-9
+    max_iter: int = 100_000
+    simulation: SimulationConfig = field(default_factory=SimulationConfig)
+    #: The keys plant, sensors, attack of a general scenario; None when absent. With
+    #: ``plant_config`` the ``model`` field is unused; with ``sensors`` ``measured``,
+    #: ``gps``, ``camera`` are empty.
+    plant_config: PlantConfig | None = None
+    sensors: tuple[SensorConfig, ...] | None = None
+    attack: AttackConfig | None = None
+
+    @property
+    def is_quadrotor(self) -> bool:
+        return self.plant_config is None
+
+    @property
+    def is_general(self) -> bool:
+        """True if any of the keys plant, sensors, attack is given."""
+        return not (self.plant_config is None and self.sensors is None and self.attack is None)
+
+    # ---- numerical views
+    def plant(self) -> Plant:
+        """The plant of eq. (1): the quadrotor of ``model`` or the ``plant`` matrices."""
+        if self.plant_config is None:
+            params = self.model.params()
+            a, b = _discretised(self.model)
+            return Plant(a, b, params.sample_time, STATE_NAMES, quadrotor=params)
+        pc = self.plant_config
+        a, b = _discretised(pc)
+        return Plant(a, b, pc.sample_time, pc.states)
+
+    def sensor_list(self) -> tuple[Sensor, ...]:
+        """The sensors, in file order (gps, camera for a config without ``sensors``)."""
+        if self.sensors is None:
+            c = _selection(self.measured, self.plant().states)
+            return (Sensor("gps", c, np.array(self.gps, dtype=float), jam="loss"),
+                    Sensor("camera", c, np.array(self.camera, dtype=float)))
+        states = self.plant().states
+        return tuple(Sensor(s.name, _selection(s.measured, states),
+                            np.array(s.noise, dtype=float), jam=s.jam,
+                            always_on=s.always_on, wait=s.wait)
+                     for s in self.sensors)
+
+    def system(self) -> System:
+        """The estimation side of the MJLS (A, W, sensors, attacker). For the paper's
+        scenario (none of plant, sensors, attack) this is ``System.paper(A, W, C, V1, V2)``
+        of :meth:`matrices`. Built once per Scenario (it is immutable): callers along one
+        command share it, and with it the bound's per-System caches (decoupling)."""
+        cached = self.__dict__.get("_system")
+        if cached is not None:
+            return cached
+        w = np.array(self.process, dtype=float)
+        if not self.is_general:
+            m = self.matrices()
+            system = System.paper(m["A"], m["W"], m["C"], m["V1"], m["V2"])
+        else:
+            attack = (self.attack or AttackConfig()).resolved()
+            system = System(self.plant().a, w, self.sensor_list(), attack)
+        object.__setattr__(self, "_system", system)  # not a field: eq, hash, repr unchanged
+        return system
+
+    def reference_states(self) -> tuple[int, ...]:
+        """Indices of the 2 or 3 states that track the circle (simulation.reference.states);
+        a UserError naming the key for a ``plant`` that does not give them (simulate needs
+        them; a sweep does not, so a scalar plant can be swept)."""
+        states = self.simulation.states
+        if not states:
+            raise UserError(f"scenario {self.name}: simulation.reference.states: required to "
+                            "simulate a `plant` (2 or 3 state names that track the circle)")
+        names = self.plant().states
+        return tuple(names.index(x) for x in states)
+
+    def matrices(self) -> dict[str, np.ndarray]:
+        """A, B (eq. 1), W, X0 and, for the paper's structure (gps and camera reading one
+        C, Bernoulli jamming), C (eqs. 2-3), V1, V2, as fresh float arrays."""
+        if not self.is_general:
+            a, b = _quadrotor.linear_model(self.model.params())
+            return {
+                "A": a, "B": b, "C": _quadrotor.output_matrix(list(self.measured)),
+                "W": np.array(self.process, dtype=float),
+                "V1": np.array(self.gps, dtype=float),
+                "V2": np.array(self.camera, dtype=float),
+                "X0": np.array(self.initial, dtype=float),
+            }
+        plant = self.plant()
+        out = {"A": np.array(plant.a), "B": np.array(plant.b),
+               "W": np.array(self.process, dtype=float),
+               "X0": np.array(self.initial, dtype=float)}
+        paper = self.system().paper_matrices()
+        if paper is not None:
+            out.update(C=np.array(paper[2]), V1=np.array(paper[3]), V2=np.array(paper[4]))
+        return out
+
+    # ---- serialisation
+    def to_dict(self) -> dict[str, Any]:
+        """The full resolved config in the YAML schema, plain Python types only. The keys
+        plant, sensors and attack appear only when given: the paper's scenario has model,
+        measured and the gps and camera noise instead."""
+        mc, sc = self.model, self.simulation
+        out: dict[str, Any] = {"name": str(self.name)}
+        if self.plant_config is None:
+            out["model"] = _model_dict(mc)
+        else:
+            out["plant"] = _plant_dict(self.plant_config)
+        if self.sensors is None:
+            out["measured"] = [str(s) for s in self.measured]
+        else:
+            out["sensors"] = _sensors_dict(self.sensors)
+        if self.attack is not None:
+            out["attack"] = _attack_dict(self.attack)
+        noise = {"process": _plain_matrix(self.process)}
+        if self.sensors is None:
+            noise.update(gps=_plain_matrix(self.gps), camera=_plain_matrix(self.camera))
+        noise["initial"] = _plain_matrix(self.initial)
+        reference: dict[str, Any] = {"center": [float(x) for x in sc.center],
+                                     "radius": float(sc.radius), "period": float(sc.period)}
+        if sc.states and (not self.is_quadrotor or tuple(sc.states) != QUADROTOR_REFERENCE_STATES):
+            reference["states"] = [str(x) for x in sc.states]
+        out.update({
+            "noise": noise,
+            "wait": [int(d) for d in self.wait],
+            "alpha": [float(x) for x in self.alpha],
+            "grid": {"p": [float(x) for x in self.p], "q": [float(x) for x in self.q]},
+            "solver": {"tol": float(self.tol), "max_iter": int(self.max_iter)},
+            "simulation": {
+                "reference": reference,
+                "duration": float(sc.duration),
+                "weights": {"state": _plain_matrix(sc.state_weight),
+                            "input": _plain_matrix(sc.input_weight)},
+                "runs": int(sc.runs),
+                "seed": int(sc.seed),
+                "plant": str(sc.plant),
+                "alpha": float(sc.alpha),
+                "wait": int(sc.wait),
+                **_defences_dict(sc),
+            },
+        })
+        return out
+
+    def describe(self) -> list[str]:
+        """Lines summarising the resolved plant, sensors and attacker (for ``validate``)."""
+        plant = self.plant()
+        kind = ("the quadrotor (model)" if self.is_quadrotor
+                else f"linear ({self.plant_config.time} time)")
+        lines = [f"plant: {kind}, {_count(plant.n_states, 'state')}, "
+                 f"{_count(plant.b.shape[1], 'input')}, sample time {_fmt(plant.sample_time)} s"]
+        system = self.system()
+        waits = ", ".join(str(d) for d in self.wait)
+        order = {i: f"S{k + 1}" for k, i in enumerate(system.selectable)}
+        lines.append(f"sensors ({len(system.sensors)}):")
+        for i, sen in enumerate(system.sensors):
+            names = [plant.states[j] for j in np.argmax(sen.c, axis=1)]
+            role = order.get(i, "always on")
+            if role == "S2":
+                wait = f"wait: the wait axis D = {waits}"
+            elif role == "always on":
+                wait = "every step"
+            else:
+                wait = f"wait {int(sen.wait)}"
+            lines.append(f"  {sen.name} [{role}]: measures {', '.join(names)} "
+                         f"({_count(sen.rows, 'row')});"
+                         f" noise {_matrix_summary(sen.noise)}; jam {sen.jam}; {wait}")
+        attack = system.attack
+        text = f"attack: {attack.model}"
+        if attack.model == "bursty":
+            c = attack.memory
+            text += (f", correlation c = {_fmt(c)} (P(jammed next | jammed) = alpha + {_fmt(c)}"
+                     f" (1 - alpha), mean burst at alpha = 0.5: "
+                     f"{_fmt(1.0 / (1.0 - (0.5 + 0.5 * c)))} steps)")
+        else:
+            text += " (jammed i.i.d. with probability alpha)"
+        if any(sen.jam == "noise" for sen in system.sensors):
+            text += f", inflation {_fmt(attack.inflation)}"
+        jammed = [sen.name for sen in system.sensors if sen.jam != "none"]
+        text += f"; jams {', '.join(jammed) if jammed else 'no sensor'}"
+        lines.append(text)
+        states = self.simulation.states
+        lines.append(f"simulate: the circle on {', '.join(states)}" if states else
+                     "simulate: needs simulation.reference.states (2 or 3 state names)")
+        return lines
+
+    def to_yaml(self) -> str:
+        return yaml.safe_dump(self.to_dict(), sort_keys=False)
+
+    def physics_dict(self) -> dict[str, Any]:
+        """What determines the bound apart from D, alpha, the grid and the solver. For the
+        paper's scenario: the model, the measured states and the noise covariances W, V1,
+        V2. With any of plant, sensors, attack: the resolved plant (discrete A, B), every
+        sensor (its C rows, noise, jam, always_on, wait), the attacker, W and, for the
+        quadrotor, the model, so changing any misses the cache."""
+        if not self.is_general:
+            return {
+                "model": _model_dict(self.model),
+                "measured": [str(s) for s in self.measured],
+                "noise": {"process": _plain_matrix(self.process),
+                          "gps": _plain_matrix(self.gps),
+                          "camera": _plain_matrix(self.camera)},
+            }
+        plant = self.plant()
+        attack = (self.attack or AttackConfig()).resolved()
+        out: dict[str, Any] = {
+            "plant": {"A": _plain_matrix(plant.a), "B": _plain_matrix(plant.b),
+                      "sample_time": float(plant.sample_time),
+                      "states": [str(x) for x in plant.states]},
+            "sensors": [{"name": s.name, "C": _plain_matrix(s.c), "noise": _plain_matrix(s.noise),
+                         "jam": s.jam, "always_on": bool(s.always_on), "wait": int(s.wait)}
+                        for s in self.sensor_list()],
+            "attack": {"model": attack.model, "correlation": float(attack.correlation),
+                       "inflation": float(attack.inflation)},
+            "noise": {"process": _plain_matrix(self.process)},
+        }
+        if self.is_quadrotor:
+            out["model"] = _model_dict(self.model)
+        return out
+
+    def physics_sha256(self) -> str:
+        return _sha256(self.physics_dict())
+
+    def config_sha256(self) -> str:
+        return _sha256(self.to_dict())
+
+    def with_updates(self, **changes: Any) -> "Scenario":
+        """``dataclasses.replace`` and re-validate (raises UserError on bad values)."""
+        from .load import parse_config  # load builds Scenarios: imported when called
+
+        try:
+            data = dataclasses.replace(self, **changes).to_dict()
+        except (TypeError, ValueError) as exc:
+            raise UserError(f"with_updates: {_one_line(str(exc))}") from None
+        return parse_config(data, source="with_updates")
+
+
+# ------------------------------------------------------------------ serialisation helpers
+
+
+def _defences_dict(sc: SimulationConfig) -> dict[str, Any]:
+    """The defence keys of ``simulation``, only where they are set or differ from the
+    defaults: a config without them has none of these keys in its dictionary (nor hash)."""
+    out: dict[str, Any] = {}
+    if sc.attack_schedule:
+        out["attack_schedule"] = [{"from": float(t), "alpha": float(a)}
+                                  for t, a in sc.attack_schedule]
+    d = SimulationConfig()
+    if (sc.adaptive_window, sc.adaptive_probe) != (d.adaptive_window, d.adaptive_probe):
+        out["adaptive"] = {"window": int(sc.adaptive_window), "probe": float(sc.adaptive_probe)}
+    if sc.robust is not None:
+        out["robust"] = [float(sc.robust[0]), float(sc.robust[1])]
+    return out
+
+
+def _model_dict(mc: ModelConfig) -> dict[str, Any]:
+    return {"mass": float(mc.mass), "gravity": float(mc.gravity),
+            "drag": [float(x) for x in mc.drag], "inertia": [float(x) for x in mc.inertia],
+            "sample_time": float(mc.sample_time)}
+
+
+def _plant_dict(pc: PlantConfig) -> dict[str, Any]:
+    return {"A": _plain_matrix(pc.a), "B": _plain_matrix(pc.b), "time": str(pc.time),
+            "sample_time": float(pc.sample_time), "states": [str(x) for x in pc.states]}
+
+
+def _sensors_dict(sensors: tuple[SensorConfig, ...]) -> list[dict[str, Any]]:
+    """The sensors as in the file; ``wait`` only where it applies (not on S2, whose wait
+    is the ``wait`` axis, nor on an always_on sensor)."""
+    selectable = [i for i, s in enumerate(sensors) if not s.always_on]
+    out = []
+    for i, sc in enumerate(sensors):
+        d = {"name": str(sc.name), "measured": [str(x) for x in sc.measured],
+             "noise": _plain_matrix(sc.noise), "jam": str(sc.jam),
+             "always_on": bool(sc.always_on)}
+        if not sc.always_on and selectable.index(i) != 1:
+            d["wait"] = int(sc.wait)
+        out.append(d)
+    return out
+
+
+def _attack_dict(ac: AttackConfig) -> dict[str, Any]:
+    out: dict[str, Any] = {"model": str(ac.model)}
+    if ac.correlation is not None:
+        out["correlation"] = float(ac.correlation)
+    if ac.inflation is not None:
+        out["inflation"] = float(ac.inflation)
+    return out
+
+
+def _plain_matrix(m: Any) -> list[list[float]]:
+    return [[float(x) for x in row] for row in m]
+
+
+def _sha256(obj: Any) -> str:
+    # json writes floats with float.__repr__ (shortest round-trip form); -0.0 never
+    # occurs (parsing normalises it to 0.0), NaN/inf are impossible after validation.
+    text = json.dumps(obj, sort_keys=True, separators=(",", ":"), allow_nan=False)
+    return hashlib.sha256(text.encode("utf-8")).hexdigest()
+
+
+# ----------------------------------------------------------------------- describe helpers
+
+
+def _count(k: int, what: str) -> str:
+    return f"{k} {what}{'' if k == 1 else 's'}"
+
+
+def _matrix_summary(m: np.ndarray) -> str:
+    """'s I', 'diag [..]' or 'full b x b, eigenvalues lo .. hi'."""
+    d = np.diag(m)
+    if np.array_equal(m, np.diag(d)):
+        if np.all(d == d[0]):
+            return f"{_fmt(d[0])} I"
+        return "diag [" + ", ".join(_fmt(x) for x in d) + "]"
+    lam = np.linalg.eigvalsh(m)
+    return f"full {m.shape[0]} x {m.shape[0]}, eigenvalues {_fmt(lam[0])} .. {_fmt(lam[-1])}"
+
+
+# ---------------------------------------------------------------------- numerical helpers
+
+
+@lru_cache(maxsize=64)
+def _discretised(source: "ModelConfig | PlantConfig") -> tuple[np.ndarray, np.ndarray]:
+    """(A, B) of eq. (1), read-only (cached: the matrix exponential once per physics)."""
+    if isinstance(source, ModelConfig):
+        a, b = _quadrotor.linear_model(source.params())
+    else:
+        a, b = source.discrete()
+    a.setflags(write=False)
+    b.setflags(write=False)
+    return a, b
+
+
+def _selection(measured: tuple[str, ...], states: tuple[str, ...]) -> np.ndarray:
+    """C selecting the named states (one row per name, in order), shape (b, n)."""
+    c = np.zeros((len(measured), len(states)))
+    for row, name in enumerate(measured):
+        c[row, states.index(name)] = 1.0
+    return c
