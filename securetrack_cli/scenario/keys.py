@@ -1,12 +1,13 @@
 """The scenario file's keys: one declarative table for the parser and the JSON Schema.
 
 :data:`SPEC` is the tree of every key of a scenario file: its kind (what values it takes),
-allowed values, default and a one-line description. :mod:`config` reads it for the keys a
-mapping may have, the required keys, the allowed values of the enumerations and the
-mutually exclusive keys (:data:`EXCLUSIVE`); :func:`json_schema` turns the same table
-into a JSON Schema (draft 2020-12) for editors (``securetrack schema``). The semantic
-checks that a schema cannot express (positive definiteness, observability, matrix sizes
-that depend on other keys) stay in :mod:`config`.
+allowed values, default and a one-line description. :mod:`reader` and :mod:`sections`
+read it for the keys a mapping may have, the required keys, the allowed values of the
+enumerations and the mutually exclusive keys (:data:`EXCLUSIVE`); :func:`json_schema`
+turns the same table into a JSON Schema (draft 2020-12) for editors (``securetrack
+schema``). The semantic checks that a schema cannot express (positive definiteness,
+observability, matrix sizes that depend on other keys) are in :mod:`reader` and
+:mod:`sections`.
 """
 from __future__ import annotations
 
