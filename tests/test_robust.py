@@ -118,7 +118,7 @@ def test_bad_interval():
 
 
 def _prov():
-    from securetrack_cli.scenario.config import default_scenario
+    from securetrack_cli.scenario.load import default_scenario
     from securetrack_cli.store.common import Provenance
 
     s = default_scenario()
@@ -175,7 +175,7 @@ def test_robust_command_from_a_sweep_matches_brute_force(tmp_path, capsys):
     from clikit import run, write
 
     from securetrack_cli.workflows import defences
-    from securetrack_cli.scenario.config import load_config
+    from securetrack_cli.scenario.load import load_config
     from securetrack_cli.store.robust import read_robust
     from securetrack_cli.store.sweep import read_sweep
 

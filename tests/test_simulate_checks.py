@@ -11,7 +11,7 @@ from securetrack_cli.store import common as store
 from securetrack_cli.store.cache import CACHE_ENV
 from securetrack_cli.store.simulate import read_simulate
 from securetrack_cli.store.sweep import read_sweep, write_sweep
-from securetrack_cli.scenario.config import load_config
+from securetrack_cli.scenario.load import load_config
 
 from clikit import GRID, assert_one_line_error, run, write
 

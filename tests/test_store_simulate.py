@@ -8,7 +8,7 @@ import pytest
 from securetrack_cli.store import common as store
 from securetrack_cli.store.simulate import (POLICY_DATASETS, SimulateData, read_simulate,
                                             write_simulate)
-from securetrack_cli.scenario.config import default_scenario
+from securetrack_cli.scenario.load import default_scenario
 from securetrack_cli.errors import UserError
 
 RUNS, STEPS = 3, 8
