@@ -25,6 +25,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from securetrack_cli.model import quadrotor as model
 from securetrack_cli.simulation import montecarlo as simulate  # noqa: E402
+from securetrack_cli.simulation.inputs import SimulationInputs, draw_runs  # noqa: E402
+from securetrack_cli.simulation.plain import simulate_plain  # noqa: E402
+from securetrack_cli.simulation.tracker import Tracker  # noqa: E402
 
 RUNS, SUBSET, ALPHA, WAIT, SEED, REPEAT = 1000, 10, 0.2, 1, 2024, 3
 FLOOR = 6.0
@@ -47,13 +50,13 @@ def blas_info() -> str:
         return f"unknown ({exc})"
 
 
-def paper_inputs() -> simulate.SimulationInputs:
+def paper_inputs() -> SimulationInputs:
     a, b = model.linear_model()
     eye = np.eye(12)
-    return simulate.SimulationInputs.from_matrices(A=a, B=b, C=eye, W=eye, V1=eye, V2=4 * eye,
-                                     X0=0.01 * eye, Q=eye, R=np.eye(4),
-                                     center=(0.0, 0.0, 30.0), radius=30.0, period=60.0,
-                                     duration=60.0, sample_time=0.1)
+    return SimulationInputs.from_matrices(A=a, B=b, C=eye, W=eye, V1=eye, V2=4 * eye,
+                                          X0=0.01 * eye, Q=eye, R=np.eye(4),
+                                          center=(0.0, 0.0, 30.0), radius=30.0, period=60.0,
+                                          duration=60.0, sample_time=0.1)
 
 
 def main() -> None:
@@ -66,21 +69,21 @@ def main() -> None:
     print(f"scenario: paper V-C, alpha={ALPHA}, D={WAIT}, steps={steps}, policies={POLICIES}")
 
     # 1. vectorised vs plain loop on the same SUBSET runs, one policy
-    draws = simulate.draw_runs(SEED, RUNS, range(SUBSET), 12, 12, steps)
-    tracker = simulate.Tracker.build(inputs)
+    draws = draw_runs(SEED, RUNS, range(SUBSET), 12, 12, steps)
+    tracker = Tracker.build(inputs)
     p, q = POLICIES["mixed"]
     t0 = time.perf_counter()
     fast = simulate.simulate_batch(inputs, tracker, (p, q), ALPHA, WAIT, draws)
     t_fast = time.perf_counter() - t0
     t0 = time.perf_counter()
-    slow = simulate.simulate_plain(inputs, (p, q), ALPHA, WAIT, draws)
+    slow = simulate_plain(inputs, (p, q), ALPHA, WAIT, draws)
     t_slow = time.perf_counter() - t0
     diff = max(float(np.max(np.abs(fast[k].astype(float) - slow[k].astype(float)))) for k in fast)
     print(f"[{SUBSET} runs x {steps} steps, policy (p, q) = ({p}, {q})]")
     print(f"  plain loop : {t_slow / SUBSET * 1e3:8.2f} ms/run")
     print(f"  production : {t_fast / SUBSET * 1e3:8.2f} ms/run (batch of {SUBSET})")
     print(f"  ratio plain/production: {t_slow / t_fast:.1f}x; max abs difference {diff:.3e}")
-    big = simulate.draw_runs(SEED, RUNS, range(simulate.CHUNK_RUNS), 12, 12, steps)
+    big = draw_runs(SEED, RUNS, range(simulate.CHUNK_RUNS), 12, 12, steps)
     t0 = time.perf_counter()
     simulate.simulate_batch(inputs, tracker, (p, q), ALPHA, WAIT, big)
     t_big = time.perf_counter() - t0
@@ -110,7 +113,7 @@ def main() -> None:
     print(f"  plain loop projected for the same work: {t_slow / SUBSET * RUNS * len(POLICIES) / 2:.0f} s "
           f"on 2 cores -> {t_slow / SUBSET * RUNS * len(POLICIES) / 2 / elapsed:.0f}x")
     print(f"load average: {os.getloadavg()}")
-    for row in simulate.summarize(res):
+    for row in simulate.policy_summaries(res.time, res.policies):
         print(f"  {row['policy']:7s} rms={row['rms_error']:.3f} m, rms(t>=10s)={row['rms_error_settled']:.3f} m, "
               f"cost={row['cost_mean']:.1f} [{row['cost_ci95'][0]:.1f}, {row['cost_ci95'][1]:.1f}], "
               f"tr(Pi) ss={row['trace_cov_ss']:.3f}+-{row['trace_cov_ss_se']:.3f} vs J_bound={row['J_bound']:.3f}")

@@ -3,8 +3,8 @@
 Paper scenario (W = V1 = I, V2 = 4 I, X0 = I), D = 0, 120 s flight (1200 steps of 0.1 s),
 alpha = 0.1 for t < 60 s and 0.85 after; 200 runs, seed 2017. tr(Pi_k) depends only on the
 mode path and the covariance recursion (eqs. 18-19), so the table is computed from mode
-paths (simulate.draw_runs's attack and switch uniforms, the same for every policy) and
-simulate.kalman_covariances, without the closed-loop plant.
+paths (simulation.inputs.draw_runs's attack and switch uniforms, the same for every
+policy) and simulation.plain.kalman_covariances, without the closed-loop plant.
 
     python docs/defences_table.py        # ~3-5 min on a loaded 2-core machine
 """
@@ -21,7 +21,8 @@ from securetrack_cli.bound import solve as bound
 from securetrack_cli.model.system import EstimationProblem
 from securetrack_cli.model import chain
 from securetrack_cli.policy import robust
-from securetrack_cli.simulation import montecarlo as simulate
+from securetrack_cli.simulation.inputs import draw_runs
+from securetrack_cli.simulation.plain import kalman_covariances
 from securetrack_cli.model.quadrotor import linear_model
 
 RUNS, STEPS, TS, SEED, WAIT = 200, 1200, 0.1, 2017, 0
@@ -53,7 +54,7 @@ def main() -> None:
     print(f"robust [{low}, {high}]: minimax regret ({rob.p:.4f}, {rob.q:.4f}), regret "
           f"{rob.regret:.4f} at alpha {rob.alpha_worst:.4f}; worst case ({wc.p:.4g}, {wc.q:.4g}) "
           f"J_worst {wc.J_worst:.4f} (monotone violation {wc.monotone_violation:.1e})")
-    draws = simulate.draw_runs(SEED, RUNS, range(RUNS), n, n, STEPS)
+    draws = draw_runs(SEED, RUNS, range(RUNS), n, n, STEPS)
     attack = adaptive.attacks(draws.u_attack, alpha_true)
     us = draws.u_switch
     half = STEPS // 2
@@ -76,7 +77,7 @@ def main() -> None:
     every = t >= 0
     rows = {}
     for name, md in modes.items():
-        tr = simulate.kalman_covariances(a, eye, eye, eye, 4 * eye, eye, md, WAIT)
+        tr = kalman_covariances(a, eye, eye, eye, 4 * eye, eye, md, WAIT)
         rows[name] = [(tr[:, sel].mean(axis=1).mean(),
                        tr[:, sel].mean(axis=1).std(ddof=1) / np.sqrt(RUNS))
                       for sel in (first, second, every)]

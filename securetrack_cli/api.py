@@ -390,7 +390,8 @@ def run_simulation(scenario: ScenarioLike = None, *, policies=DEFAULT_POLICIES,
     else simulation.robust); with simulation.attack_schedule the true alpha varies over
     time (``alpha_true`` of the result) and ``alpha`` defaults to its time average.
     """
-    from .simulation.montecarlo import SimulationInputs, run_policies
+    from .simulation.inputs import SimulationInputs
+    from .simulation.montecarlo import run_policies
 
     s = load_scenario(scenario)
     if alpha is None and s.simulation.attack_schedule:
@@ -440,17 +441,16 @@ def run_simulation(scenario: ScenarioLike = None, *, policies=DEFAULT_POLICIES,
 def summarize(data: SimulateData) -> list[dict]:
     """Per policy, what ``securetrack simulate`` prints: RMS position error (whole run and
     after 10 s), mean cost with a 95 % interval, steady-state mean tr(Pi_k) with its
-    standard error, J_bound, diverged runs (see :func:`securetrack_cli.simulate.summarize`)."""
-    from .simulation.montecarlo import PolicyResult, SimulationResult
-    from .simulation.montecarlo import summarize as _summarize
+    standard error, J_bound, diverged runs (see
+    :func:`securetrack_cli.simulation.montecarlo.policy_summaries`)."""
+    from types import SimpleNamespace
 
-    pols = {label: PolicyResult(**{k: pol[k] for k in ("p", "q", "J_bound", "position",
-                                                        "error", "trace_cov", "sensor",
-                                                        "attack", "cost")})
+    from .simulation.montecarlo import policy_summaries
+
+    pols = {label: SimpleNamespace(**{k: pol[k] for k in ("p", "q", "J_bound", "error",
+                                                           "trace_cov", "cost")})
             for label, pol in data.policies.items()}
-    return _summarize(SimulationResult(time=data.time, reference=data.reference,
-                                       policies=pols, alpha=data.alpha, wait=data.wait,
-                                       plant=data.plant, seed=data.seed))
+    return policy_summaries(data.time, pols)
 
 
 # --------------------------------------------------------------------------- files

@@ -367,10 +367,12 @@ def test_run_policies_flies_the_adaptive_sampler_on_the_common_draws():
     attacks, and tr(Pi_k) equals the covariance recursion on that path; a constant table
     (probe 0) gives exactly the fixed policy's results."""
     from securetrack_cli.simulation import montecarlo as simulate
+    from securetrack_cli.simulation.inputs import SimulationInputs, draw_runs
+    from securetrack_cli.simulation.plain import kalman_covariances
     from securetrack_cli.scenario.config import loads_config
 
     s = loads_config("name: t\nsimulation: {duration: 6.0}\n")
-    inputs = simulate.SimulationInputs.from_scenario(s)
+    inputs = SimulationInputs.from_scenario(s)
     steps = inputs.steps
     at = adaptive.alpha_schedule([(0.0, 0.1), (3.0, 0.9)], steps, inputs.sample_time)
     ta = np.array([0.0, 0.4, 0.45, 1.0])
@@ -380,7 +382,7 @@ def test_run_policies_flies_the_adaptive_sampler_on_the_common_draws():
     res = simulate.run_policies(inputs, {"gps": (0.0, 1.0), "adaptive": ad, "const": const,
                                          "p=0.3,q=0.6": (0.3, 0.6)},
                                 0.5, 0, 6, 11, alpha_true=at, chunk_runs=4)
-    draws = simulate.draw_runs(11, 6, range(6), 12, 12, steps)
+    draws = draw_runs(11, 6, range(6), 12, 12, steps)
     attack = adaptive.attacks(draws.u_attack, at)
     modes, ahat, pol = adaptive.sample_adaptive_modes(attack, draws.u_switch, 0, ta, ad.table_p,
                                                       ad.table_q, 5, 0.05, Prior(0.5, 5))
@@ -391,7 +393,7 @@ def test_run_policies_flies_the_adaptive_sampler_on_the_common_draws():
     for name in ("gps", "adaptive", "const"):
         np.testing.assert_array_equal(res.policies[name].attack, attack)
     _, _, c, v_gps, v_camera = inputs.system.paper_matrices()
-    np.testing.assert_allclose(r.trace_cov, simulate.kalman_covariances(
+    np.testing.assert_allclose(r.trace_cov, kalman_covariances(
         inputs.A, inputs.W, c, v_gps, v_camera, inputs.X0, modes, 0),
         rtol=1e-12)
     for key in ("sensor", "trace_cov", "position", "cost"):

@@ -1,7 +1,7 @@
-"""The nonlinear rigid body (model.continuous_dynamics, simulate.dynamics_batch and the RK4
-step simulate.nonlinear_step) far from hover, against an independent formulation: Newton-
-Euler with rotation-matrix kinematics, R' = R [omega]x and I omega' = tau_b - omega x I omega
-in the body frame, integrated separately (scipy, tight tolerances).
+"""The nonlinear rigid body (model.continuous_dynamics, simulation.plant.dynamics_batch and the
+RK4 step simulation.plant.nonlinear_step) far from hover, against an independent formulation:
+Newton-Euler with rotation-matrix kinematics, R' = R [omega]x and I omega' = tau_b - omega x
+I omega in the body frame, integrated separately (scipy, tight tolerances).
 
 The tool's inputs are generalised torques on the Euler angles (the Lagrangian form
 M(eta) eta'' + C eta' = tau); the body torque doing the same work is tau_b = W(eta)^-T tau
@@ -15,7 +15,7 @@ from scipy.integrate import solve_ivp
 
 from securetrack_cli.model.quadrotor import (QuadrotorParams, continuous_dynamics, euler_rate_matrix,
                                    rotation_matrix)
-from securetrack_cli.simulation.montecarlo import dynamics_batch, nonlinear_step
+from securetrack_cli.simulation.plant import dynamics_batch, nonlinear_step
 
 PARAMS = QuadrotorParams()
 #: (x, y, z, roll, pitch, yaw, vx, vy, vz, roll_rate, pitch_rate, yaw_rate): large angles,

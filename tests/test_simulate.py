@@ -10,18 +10,26 @@ from securetrack_cli.model.system import EstimationProblem
 from securetrack_cli.model import chain
 from securetrack_cli.model import quadrotor as model
 from securetrack_cli.simulation import montecarlo as sm
+from securetrack_cli.simulation.inputs import SimulationInputs, draw_runs
+from securetrack_cli.simulation.plain import kalman_covariances, simulate_plain
+from securetrack_cli.simulation.plant import dynamics_batch, nonlinear_step
+from securetrack_cli.simulation.tracker import Tracker
 
 EYE = np.eye(12)
 
 
-def paper_inputs(**kw) -> sm.SimulationInputs:
+def paper_inputs(**kw) -> SimulationInputs:
     """The paper's scenario: C = I, W = V1 = I, V2 = 4 I (Section V-B), Q = I, R = I."""
     a, b = model.linear_model()
     args = dict(A=a, B=b, C=EYE, W=EYE, V1=EYE, V2=4 * EYE, X0=0.01 * EYE, Q=EYE,
                 R=np.eye(4), center=(0, 0, 30), radius=30, period=60, duration=60,
                 sample_time=0.1)
     args.update(kw)
-    return sm.SimulationInputs.from_matrices(**args)
+    return SimulationInputs.from_matrices(**args)
+
+
+def _summaries(res: sm.SimulationResult) -> list[dict]:
+    return sm.policy_summaries(res.time, res.policies)
 
 
 # ----------------------------------------------------------------------------- pieces
@@ -33,7 +41,7 @@ def test_dynamics_batch_matches_model():
     x = rng.standard_normal((25, 12)) * 0.6
     u = rng.standard_normal((25, 4)) + model.hover_input(params)
     ref = np.array([model.continuous_dynamics(xi, ui, params) for xi, ui in zip(x, u)])
-    assert np.allclose(sm.dynamics_batch(x, u, params), ref, rtol=1e-12, atol=1e-12)
+    assert np.allclose(dynamics_batch(x, u, params), ref, rtol=1e-12, atol=1e-12)
 
 
 def test_nonlinear_step_matches_solve_ivp():
@@ -44,10 +52,10 @@ def test_nonlinear_step_matches_solve_ivp():
     u = du + model.hover_input(params)
     sol = solve_ivp(lambda t, x: model.continuous_dynamics(x, u, params), (0, 0.1), x0,
                     rtol=1e-11, atol=1e-12)
-    x1 = sm.nonlinear_step(x0[None], du[None], params, 0.1)[0]
+    x1 = nonlinear_step(x0[None], du[None], params, 0.1)[0]
     assert np.allclose(x1, sol.y[:, -1], rtol=0, atol=1e-6)
     # at hover with no input deviation nothing moves
-    assert np.allclose(sm.nonlinear_step(np.zeros((1, 12)), np.zeros((1, 4)), params, 0.1), 0)
+    assert np.allclose(nonlinear_step(np.zeros((1, 12)), np.zeros((1, 4)), params, 0.1), 0)
 
 
 def _plain_covariances(a, w, c, v1, v2, x0, modes, wait):
@@ -87,7 +95,7 @@ def test_covariance_recursion_vectorised_equals_loop(general_c):
     modes = chain.sample_modes(0.3, 0.5, wait, rng.random((runs, steps)) < 0.4,
                                rng.random((runs, steps)))
     assert {1, 2, 3, wait + 3} <= set(np.unique(modes))
-    fast = sm.kalman_covariances(a, w, c, v1, v2, x0, modes, wait)
+    fast = kalman_covariances(a, w, c, v1, v2, x0, modes, wait)
     slow = _plain_covariances(a, w, c, v1, v2, x0, modes, wait)
     assert np.allclose(fast, slow, rtol=1e-10, atol=0)
 
@@ -101,18 +109,18 @@ GENTLE = dict(W=np.diag([1e-2] * 3 + [1e-6] * 3 + [1e-2] * 3 + [1e-6] * 3),
 @pytest.mark.parametrize("plant", ["linear", "nonlinear"])
 def test_vectorised_loop_equals_plain_loop(plant):
     inputs = paper_inputs(duration=20, **(GENTLE if plant == "nonlinear" else {}))
-    draws = sm.draw_runs(5, 10, [0, 3, 7], 12, 12, inputs.steps)
-    tracker = sm.Tracker.build(inputs)
+    draws = draw_runs(5, 10, [0, 3, 7], 12, 12, inputs.steps)
+    tracker = Tracker.build(inputs)
     fast = sm.simulate_batch(inputs, tracker, (0.3, 0.6), 0.3, 1, draws, plant)
-    slow = sm.simulate_plain(inputs, (0.3, 0.6), 0.3, 1, draws, plant)
+    slow = simulate_plain(inputs, (0.3, 0.6), 0.3, 1, draws, plant)
     assert np.all(np.isfinite(fast["position"]))
     for key in fast:
         assert np.allclose(fast[key], slow[key], rtol=1e-9, atol=1e-9), key
 
 
 def test_draws_depend_only_on_the_run_index():
-    full = sm.draw_runs(11, 6, range(6), 12, 12, 50)
-    part = sm.draw_runs(11, 6, [4, 1], 12, 12, 50)
+    full = draw_runs(11, 6, range(6), 12, 12, 50)
+    part = draw_runs(11, 6, [4, 1], 12, 12, 50)
     for name in ("z0", "u_attack", "u_switch", "zw", "zv"):
         assert np.array_equal(getattr(part, name), getattr(full, name)[[4, 1]])
 
@@ -123,10 +131,10 @@ def test_draws_depend_only_on_the_run_index():
 def _steady_trace(inputs, p, q, alpha, wait, runs, seed):
     """Steady-state mean of tr(Pi_k) (second half of the steps) and its MC standard error."""
     steps = inputs.steps
-    d = sm.draw_runs(seed, runs, range(runs), 12, 12, steps)
+    d = draw_runs(seed, runs, range(runs), 12, 12, steps)
     modes = chain.sample_modes(p, q, wait, d.attack(alpha), d.u_switch)
     c, v1, v2 = inputs.system.paper_matrices()[2:]
-    tr = sm.kalman_covariances(inputs.A, inputs.W, c, v1, v2, inputs.X0, modes, wait)[:, steps // 2 + 1:].mean(axis=1)
+    tr = kalman_covariances(inputs.A, inputs.W, c, v1, v2, inputs.X0, modes, wait)[:, steps // 2 + 1:].mean(axis=1)
     return tr.mean(), tr.std(ddof=1) / np.sqrt(runs)
 
 
@@ -185,7 +193,7 @@ def test_result_shapes_and_crn(low_attack):
 
 
 def test_low_attack_optimal_beats_camera(low_attack):
-    rows = {r["policy"]: r for r in sm.summarize(low_attack)}
+    rows = {r["policy"]: r for r in _summaries(low_attack)}
     assert rows["optimal"]["rms_error_settled"] < rows["camera"]["rms_error_settled"]
     assert rows["optimal"]["cost_ci95"][1] < rows["camera"]["cost_ci95"][0]
     for r in rows.values():
@@ -197,7 +205,7 @@ def test_low_attack_optimal_beats_camera(low_attack):
 def test_high_attack_camera_beats_gps():
     res = sm.run_policies(paper_inputs(), {"gps": (0.0, 1.0), "camera": (1.0, 0.0)},
                           alpha=0.85, wait=0, runs=40, seed=8)
-    rows = {r["policy"]: r for r in sm.summarize(res)}
+    rows = {r["policy"]: r for r in _summaries(res)}
     assert rows["camera"]["rms_error_settled"] < rows["gps"]["rms_error_settled"]
 
 
@@ -230,10 +238,10 @@ def test_nonlinear_plant_tracks_the_circle():
     inputs = paper_inputs(**GENTLE)
     res = sm.run_policies(inputs, {"gps": (0.0, 1.0)}, 0.2, 0, runs=8, seed=9,
                           plant="nonlinear")
-    row = sm.summarize(res)[0]
+    row = _summaries(res)[0]
     assert np.all(np.isfinite(res.policies["gps"].error))
     assert row["rms_error_settled"] < 5.4
-    lin = sm.summarize(sm.run_policies(inputs, {"gps": (0.0, 1.0)}, 0.2, 0, runs=8, seed=9))[0]
+    lin = _summaries(sm.run_policies(inputs, {"gps": (0.0, 1.0)}, 0.2, 0, runs=8, seed=9))[0]
     assert 0.0 < row["rms_error_settled"] - lin["rms_error_settled"] < 2.0
 
 
@@ -246,11 +254,11 @@ def test_from_scenario_and_validation():
         simulation=SimpleNamespace(center=(0.0, 0.0, 30.0), radius=30.0, period=60.0,
                                    duration=30.0, runs=10, seed=1, plant="linear",
                                    Q=EYE, R=np.eye(4)))
-    inp = sm.SimulationInputs.from_scenario(scen)
+    inp = SimulationInputs.from_scenario(scen)
     assert inp.steps == 300 and inp.sample_time == 0.1
     assert np.array_equal(inp.A, a) and np.array_equal(inp.system.paper_matrices()[4], 4 * EYE)
     with pytest.raises(ValueError):
-        sm.SimulationInputs.from_matrices(**{**mats, "Q": EYE, "R": np.eye(3)})
+        SimulationInputs.from_matrices(**{**mats, "Q": EYE, "R": np.eye(3)})
     with pytest.raises(ValueError):
         sm.run_policies(inp, {"x": (0.0, 0.0)}, 0.2, 0, 2, 1)
     with pytest.raises(ValueError):
@@ -262,10 +270,10 @@ def test_nonlinear_divergence_is_reported_not_raised():
     beyond 90 deg: the rigid body tumbles. Such runs become NaN and are counted."""
     res = sm.run_policies(paper_inputs(duration=20), {"gps": (0.0, 1.0)}, 0.2, 0, runs=2,
                           seed=1, plant="nonlinear")
-    row = sm.summarize(res)[0]
+    row = _summaries(res)[0]
     assert row["diverged_runs"] == 2 and np.isnan(row["rms_error"])
-    lin = sm.summarize(sm.run_policies(paper_inputs(duration=20), {"gps": (0.0, 1.0)}, 0.2, 0,
-                                       runs=2, seed=1))[0]
+    lin = _summaries(sm.run_policies(paper_inputs(duration=20), {"gps": (0.0, 1.0)}, 0.2, 0,
+                                     runs=2, seed=1))[0]
     assert lin["diverged_runs"] == 0
 
 

@@ -13,6 +13,10 @@ from securetrack_cli.model import chain
 from securetrack_cli.scenario import config
 from securetrack_cli.model import quadrotor as model
 from securetrack_cli.simulation import montecarlo as sm
+from securetrack_cli.simulation.inputs import (SensorLayout, SimulationInputs, as_policy, draw_runs,
+                                              mode_paths, mode_paths_compiled)
+from securetrack_cli.simulation.plain import filter_covariances, paper_layout, simulate_plain
+from securetrack_cli.simulation.tracker import Tracker
 from securetrack_cli.model.system import Attack, Plant, Sensor, System
 
 DATA = Path(__file__).with_name("data")
@@ -34,12 +38,12 @@ def _baseline_cases():
 def _case_inputs(mb, duration, overrides):
     scen = config.default_scenario()
     scen = scen.with_updates(simulation=dataclasses.replace(scen.simulation, duration=duration))
-    inputs = sm.SimulationInputs.from_scenario(scen)
+    inputs = SimulationInputs.from_scenario(scen)
     if not overrides:
         return inputs
     mats = scen.matrices()
     kw = {k: v for k, v in overrides.items() if k in ("W", "V1", "V2", "X0", "Q", "R")}
-    return sm.SimulationInputs.from_matrices(
+    return SimulationInputs.from_matrices(
         A=mats["A"], B=mats["B"], C=mats["C"], **{"W": mats["W"], "V1": mats["V1"],
                                                  "V2": mats["V2"], "X0": mats["X0"],
                                                  "Q": inputs.Q, "R": inputs.R, **kw},
@@ -106,9 +110,9 @@ def double_integrator(attack=None, camera_wait=0, imu=True, third=False, gps_jam
 
 def di_inputs(duration=20.0, **kw):
     plant, system = double_integrator(**kw)
-    return sm.SimulationInputs(plant, system, X0=np.eye(4), Q=np.diag([1.0, 1.0, 0.1, 0.1]),
-                               R=0.1 * np.eye(2), reference_states=("x", "y"),
-                               center=(0.0, 0.0), radius=5.0, period=20.0, duration=duration)
+    return SimulationInputs(plant, system, X0=np.eye(4), Q=np.diag([1.0, 1.0, 0.1, 0.1]),
+                            R=0.1 * np.eye(2), reference_states=("x", "y"),
+                            center=(0.0, 0.0), radius=5.0, period=20.0, duration=duration)
 
 
 BURSTY = Attack(model="bursty", correlation=0.7, inflation=25.0)
@@ -125,11 +129,11 @@ def test_batched_equals_plain_loop_on_general_scenarios(kw, policy):
     2 and 3 selectable sensors: the batched loop against the plain per-run loop (its own
     chain sampling, its own stacking of C_r, R_r per step)."""
     inputs = di_inputs(**kw)
-    layout = sm.SensorLayout.build(inputs.system, wait=kw["camera_wait"])
-    draws = sm.draw_runs(3, 12, [0, 5, 6, 11], 4, layout.b_max, inputs.steps)
-    tracker = sm.Tracker.build(inputs)
+    layout = SensorLayout.build(inputs.system, wait=kw["camera_wait"])
+    draws = draw_runs(3, 12, [0, 5, 6, 11], 4, layout.b_max, inputs.steps)
+    tracker = Tracker.build(inputs)
     fast = sm.simulate_batch(inputs, tracker, policy, 0.4, kw["camera_wait"], draws)
-    slow = sm.simulate_plain(inputs, policy, 0.4, kw["camera_wait"], draws)
+    slow = simulate_plain(inputs, policy, 0.4, kw["camera_wait"], draws)
     assert np.array_equal(fast["attack"], slow["attack"])
     assert np.array_equal(fast["sensor"], slow["sensor"])
     # every kind of mode occurs: both jam states, waiting and measuring phases
@@ -146,7 +150,7 @@ def test_layout_of_the_paper_is_eq5():
     rng = np.random.default_rng(8)
     c = np.eye(12)[:6]
     for wait in (0, 1, 3):
-        lay = sm.paper_layout(c, np.eye(6), 4 * np.eye(6), wait)
+        lay = paper_layout(c, np.eye(6), 4 * np.eye(6), wait)
         assert lay.n_modes == wait + 3 and set(lay.patterns) == {1, wait + 3}
         assert np.array_equal(lay.patterns[1].r, np.eye(6))
         assert np.array_equal(lay.patterns[wait + 3].r, 4 * np.eye(6))
@@ -277,7 +281,7 @@ def test_generic_plants_track_the_circle():
     radius) on x, y; the scalar plant x+ = 1.2 x + u with two sensors runs too."""
     res = sm.run_policies(di_inputs(duration=30, attack=BURSTY, camera_wait=1),
                           {"m": (0.3, 0.5)}, 0.3, 1, runs=10, seed=1)
-    row = sm.summarize(res)[0]
+    row = sm.policy_summaries(res.time, res.policies)[0]
     assert res.policies["m"].position.shape == (10, 301, 2) and res.reference.shape == (301, 2)
     assert np.allclose(np.hypot(*res.reference.T), 5.0)
     assert row["rms_error_settled"] < 1.5 and row["diverged_runs"] == 0
@@ -286,9 +290,9 @@ def test_generic_plants_track_the_circle():
     plant = Plant(a, np.eye(2), 0.5, ("p1", "p2"))
     system = System(a, 0.1 * np.eye(2), (Sensor("s1", np.eye(2), 0.2 * np.eye(2), jam="loss"),
                                          Sensor("s2", np.eye(2)[:1], np.eye(1))))
-    inputs = sm.SimulationInputs(plant, system, np.eye(2), np.eye(2), np.eye(2),
-                                 reference_states=("p1", "p2"), center=(1.0, 2.0), radius=1.0,
-                                 period=10.0, duration=20.0)
+    inputs = SimulationInputs(plant, system, np.eye(2), np.eye(2), np.eye(2),
+                              reference_states=("p1", "p2"), center=(1.0, 2.0), radius=1.0,
+                              period=10.0, duration=20.0)
     res = sm.run_policies(inputs, {"s1": (0.0, 1.0), "mix": (0.5, 0.5)}, 0.2, 0, runs=8, seed=3)
     assert all(np.all(np.isfinite(r.position)) for r in res.policies.values())
     # J_bound: S1 alone sees both unstable states, jammed 20 %: finite (0.2 < 1/1.2^2)
@@ -323,11 +327,11 @@ def test_trace_below_the_general_bound_on_a_bursty_scenario(p, q, alpha, wait):
     inputs = di_inputs(duration=60, attack=BURSTY, camera_wait=wait)
     j = bound.j_est_points(inputs.system, wait, alpha, np.array([p]), np.array([q]),
                            1e-9, 100_000)[0]
-    lay = sm.SensorLayout.build(inputs.system, wait)
+    lay = SensorLayout.build(inputs.system, wait)
     runs, steps = 200, inputs.steps
-    d = sm.draw_runs(1, runs, range(runs), 4, lay.b_max, steps)
-    modes, _ = sm.sample_modes(inputs, lay, sm.as_policy((p, q), 2), alpha, d)
-    tr = sm.filter_covariances(inputs.A, inputs.W, inputs.X0, modes, lay)
+    d = draw_runs(1, runs, range(runs), 4, lay.b_max, steps)
+    modes, _ = mode_paths(inputs, lay, as_policy((p, q), 2), alpha, d)
+    tr = filter_covariances(inputs.A, inputs.W, inputs.X0, modes, lay)
     per_run = tr[:, steps // 2 + 1:].mean(axis=1)
     mean, se = per_run.mean(), per_run.std(ddof=1) / np.sqrt(runs)
     assert np.isfinite(j)
@@ -349,15 +353,15 @@ def test_batched_equals_plain_on_a_dense_system_that_does_not_decouple():
                Sensor("b", rng.standard_normal((2, n)), spd(2), wait=1),
                Sensor("c", rng.standard_normal((1, n)), spd(1), jam="loss", always_on=True))
     system = System(a, spd(n) * 0.1, sensors, Attack("bursty", correlation=0.6, inflation=9.0))
-    inputs = sm.SimulationInputs(Plant(a, b, 0.2, names), system, spd(n), np.eye(n), np.eye(2),
-                                 reference_states=("s0", "s2", "s4"), center=(1.0, 0.0, 2.0),
-                                 radius=2.0, period=8.0, duration=12.0)
-    lay = sm.SensorLayout.build(system, 1)
+    inputs = SimulationInputs(Plant(a, b, 0.2, names), system, spd(n), np.eye(n), np.eye(2),
+                              reference_states=("s0", "s2", "s4"), center=(1.0, 0.0, 2.0),
+                              radius=2.0, period=8.0, duration=12.0)
+    lay = SensorLayout.build(system, 1)
     assert len(sm._covariance_blocks(n, [a, system.w, inputs.X0],
                                      list(lay.patterns.values()))) == 1
-    draws = sm.draw_runs(7, 5, range(5), n, lay.b_max, inputs.steps)
-    fast = sm.simulate_batch(inputs, sm.Tracker.build(inputs), (0.4, 0.3), 0.5, 1, draws)
-    slow = sm.simulate_plain(inputs, (0.4, 0.3), 0.5, 1, draws)
+    draws = draw_runs(7, 5, range(5), n, lay.b_max, inputs.steps)
+    fast = sm.simulate_batch(inputs, Tracker.build(inputs), (0.4, 0.3), 0.5, 1, draws)
+    slow = simulate_plain(inputs, (0.4, 0.3), 0.5, 1, draws)
     assert len(np.unique(fast["sensor"])) == lay.n_modes
     for key in KEYS:
         assert np.allclose(fast[key], slow[key], rtol=1e-10, atol=1e-10), key
@@ -373,7 +377,7 @@ def test_from_scenario_uses_the_scenarios_plant_system_and_reference_states():
         matrices=lambda: {"A": plant.a, "B": plant.b, "W": system.w, "X0": 0.5 * np.eye(4)},
         simulation=SimpleNamespace(center=(1.0, 2.0, 30.0), radius=3.0, period=30.0,
                                    duration=5.0, Q=np.eye(4), R=np.eye(2), states=("y", "x")))
-    inp = sm.SimulationInputs.from_scenario(scen)
+    inp = SimulationInputs.from_scenario(scen)
     assert inp.plant is plant and inp.system is system and inp.steps == 50
     assert inp.reference_states == ("y", "x") and inp.center == (1.0, 2.0)
     assert inp.position_index == (1, 0) and inp.velocity_index == (3, 2)
@@ -381,7 +385,7 @@ def test_from_scenario_uses_the_scenarios_plant_system_and_reference_states():
     res = sm.run_policies(inp, {"m": (0.5, 0.5)}, 0.3, 1, runs=2, seed=1)
     ref = res.reference
     assert np.allclose(np.hypot(ref[:, 0] - 1.0, ref[:, 1] - 2.0), 3.0)
-    j = bound.j_est_policies(system, sm.as_policy((0.5, 0.5), 2)[None], alpha=0.3, wait=1)[0]
+    j = bound.j_est_policies(system, as_policy((0.5, 0.5), 2)[None], alpha=0.3, wait=1)[0]
     assert np.isfinite(j) and res.policies["m"].J_bound == j
 
 
@@ -415,7 +419,7 @@ def test_layout_numbering_and_measurements_equal_the_chain_modes(kw, wait):
     """simulate's mode numbering is chain.chain_modes' order and each mode's stacked
     (C_r, R_r) is chain.mode_measurement's (the bound's), built independently."""
     _, system = double_integrator(**kw)
-    lay = sm.SensorLayout.build(system, wait)
+    lay = SensorLayout.build(system, wait)
     modes = chain.chain_modes(system, wait)
     assert lay.n_modes == len(modes)
     for r, md in enumerate(modes, start=1):
@@ -438,10 +442,10 @@ def test_compiled_sampling_equals_the_numpy_sampling(kw, policy, wait):
     """simkernel.sample_paths (used by simulate_batch) draws exactly chain.sample_jam +
     chain.sample_phases + the layout's numbering from the same uniforms."""
     inputs = di_inputs(duration=30, **kw)
-    lay = sm.SensorLayout.build(inputs.system, wait)
-    draws = sm.draw_runs(4, 30, range(30), 4, lay.b_max, inputs.steps)
-    P = sm.as_policy(policy, inputs.system.n_selectable)
-    m1, a1 = sm.sample_modes(inputs, lay, P, 0.35, draws)
-    m2, a2 = sm.sample_modes_compiled(inputs, lay, P, 0.35, draws)
+    lay = SensorLayout.build(inputs.system, wait)
+    draws = draw_runs(4, 30, range(30), 4, lay.b_max, inputs.steps)
+    P = as_policy(policy, inputs.system.n_selectable)
+    m1, a1 = mode_paths(inputs, lay, P, 0.35, draws)
+    m2, a2 = mode_paths_compiled(inputs, lay, P, 0.35, draws)
     assert np.array_equal(m1, m2) and np.array_equal(a1, a2)
     assert len(np.unique(m1)) == lay.n_modes

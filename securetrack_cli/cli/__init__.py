@@ -272,7 +272,8 @@ def _confirm_size(scenario, cache, force: bool, n_jobs: int, yes: bool, quiet: b
 def _check_simulable(scenario, plant: Optional[str]) -> None:
     """One-line usage errors a general scenario can meet in simulate, before any work:
     no LQR for (A, B, Q, R), --plant nonlinear on a generic plant."""
-    from ..simulation.montecarlo import SimulationInputs, Tracker
+    from ..simulation.inputs import SimulationInputs
+    from ..simulation.tracker import Tracker
 
     try:
         inputs = SimulationInputs.from_scenario(scenario)

@@ -96,7 +96,7 @@ def time_average(schedule: Sequence[tuple[float, float]], duration: float) -> fl
 
 def attacks(u_attack: np.ndarray, alpha_true: np.ndarray | float) -> np.ndarray:
     """a_k = u_k < alpha_k for uniforms (runs, steps) and alpha (steps,) or a scalar: the
-    same draw as ``simulate.Draws.attack`` for a constant alpha."""
+    same draw as ``simulation.inputs.Draws.attack`` for a constant alpha."""
     return np.asarray(u_attack) < np.asarray(alpha_true, dtype=float)
 
 
@@ -247,8 +247,9 @@ def sample_adaptive_modes(attack: np.ndarray, switch: np.ndarray, wait: int,
 
 @dataclass(frozen=True, eq=False)
 class AdaptivePolicy:
-    """The adaptive policy as a mode sampler for ``simulate.run_policies``: the table
-    alpha -> (p*, q*) (each (n,)), window, probe and prior of :func:`sample_adaptive_modes`.
+    """The adaptive policy as a mode sampler for ``simulation.montecarlo.run_policies``:
+    the table alpha -> (p*, q*) (each (n,)), window, probe and prior of
+    :func:`sample_adaptive_modes`.
     ``sample(attack, u_switch, wait)`` returns (modes, {"alpha_hat", "policy"})."""
 
     table_alpha: np.ndarray

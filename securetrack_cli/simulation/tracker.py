@@ -11,14 +11,27 @@ this is eq. (15), u(k) = -L^-1 B' (S (A xhat(k) - d_{k+1}) + q_{k+1}): A multipl
 state estimate only, and the reference enters un-propagated at time k+1. The tests check
 it on a noise-free plant with exact state, which must follow the reference.
 
+:class:`Tracker` is that controller for one simulation's reference. Lemma 4.2 is an
+infinite-horizon law and the reference is known, so q_k of eq. (11) is computed on the
+reference extended beyond the end of the run until the closed loop A Z has forgotten the
+truncation q_{N+1} = 0 (rho(AZ)^extra < 1e-13), which removes a spurious end-of-run
+transient.
+
 Everything here is pure numpy/scipy, with no I/O.
 """
 from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 import scipy.linalg
 
 from ..model.quadrotor import N_STATES
+
+if TYPE_CHECKING:
+    from .inputs import SimulationInputs
 
 
 def lqr_steady_state(a: np.ndarray, b: np.ndarray, q: np.ndarray,
@@ -132,3 +145,33 @@ def circle_on_states(center, radius: float, period: float, sample_time: float, s
     if velocities[1] is not None:
         d[:, velocities[1]] = radius * omega * np.cos(th)
     return d
+
+
+@dataclass(frozen=True, eq=False)
+class Tracker:
+    """The controller of Lemma 4.2 for one reference: S, L, Z (eqs. 9-10), q (eq. 11) and
+    eq. (15) split as u(k) = -K x^(k) + ff[k], K = L^-1 B' S A, ff[k] = L^-1 B' (S d_{k+1} - q_{k+1})."""
+
+    S: np.ndarray
+    L: np.ndarray
+    Z: np.ndarray
+    K: np.ndarray
+    d: np.ndarray    # (steps+2, n)
+    qff: np.ndarray  # (steps+2, n)
+    ff: np.ndarray   # (steps, l)
+
+    @classmethod
+    def build(cls, inputs: SimulationInputs) -> "Tracker":
+        a, b = inputs.A, inputs.B
+        s, ell, z = lqr_steady_state(a, b, inputs.Q, inputs.R)
+        steps = inputs.steps
+        rho = float(np.max(np.abs(np.linalg.eigvals(a @ z))))
+        extra = 0 if rho == 0 else int(min(20_000, math.ceil(math.log(1e-13) / math.log(min(rho, 1 - 1e-12)))))
+        d_ext = circle_on_states(inputs.center, inputs.radius, inputs.period,
+                                 inputs.sample_time, steps + extra, a.shape[0],
+                                 inputs.position_index, inputs.velocity_index)
+        q_ext = feedforward(a, s, z, d_ext)
+        d, qff = d_ext[:steps + 2], q_ext[:steps + 2]
+        k_gain, g = tracking_gains(a, b, s, ell)
+        ff = (d[1:steps + 1] @ s.T - qff[1:steps + 1]) @ g.T
+        return cls(s, ell, z, k_gain, d, qff, ff)

@@ -13,6 +13,7 @@ import numpy as np
 
 from securetrack_cli.scenario import config
 from securetrack_cli.simulation import montecarlo as sm
+from securetrack_cli.simulation.inputs import SimulationInputs
 
 GENTLE = dict(W=np.diag([1e-2] * 3 + [1e-6] * 3 + [1e-2] * 3 + [1e-6] * 3),
               V1=1e-2 * np.eye(12), V2=4e-2 * np.eye(12), X0=1e-4 * np.eye(12),
@@ -33,7 +34,7 @@ CASES = {
 def run_case(duration, overrides, policies, alpha, wait, runs, seed, plant, chunk):
     scen = config.default_scenario()
     scen = scen.with_updates(simulation=dataclasses.replace(scen.simulation, duration=duration))
-    inputs = sm.SimulationInputs.from_scenario(scen)
+    inputs = SimulationInputs.from_scenario(scen)
     if overrides:
         inputs = dataclasses.replace(inputs, **overrides)
     return sm.run_policies(inputs, policies, alpha, wait, runs, seed, plant=plant,

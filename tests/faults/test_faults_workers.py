@@ -76,7 +76,7 @@ def test_a_worker_that_segfaults_every_time_stops_the_sweep_in_one_line(capsys):
 
 
 def test_sigkill_of_a_simulate_worker_is_one_line():
-    # 250 runs: two chunks of simulate.CHUNK_RUNS = 125, one per worker
+    # 250 runs: two chunks of montecarlo.CHUNK_RUNS = 125, one per worker
     cfg = write("s.yaml", "name: s\nwait: [0]\nalpha: [0.2]\n" + GRID
                 + "simulation: {runs: 250, duration: 1.0}\n")
     proc = spawn_slow_workers("simulate", cfg, "--alpha", "0.2", "--wait", "0",
