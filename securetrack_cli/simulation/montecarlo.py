@@ -41,6 +41,7 @@ from typing import Callable, Mapping
 import numpy as np
 
 from ..bound import solve as bound
+from ..bound.kernels.compile import SIMULATION, ensure_compiled
 from ..model import chain
 from ..model.system import Plant, Sensor, System
 from .inputs import (Draws, SensorLayout, SimulationInputs, _factor, _mode_dtype, as_policy,
@@ -355,7 +356,7 @@ def run_policies(inputs: SimulationInputs, policies: Mapping[str, object],
             raise ValueError(f"alpha_true must be ({steps},) values in [0, 1]")
     tracker = Tracker.build(inputs)
     layout = SensorLayout.build(inputs.system, wait)
-    warmup()  # compile/load once here, so workers only load the on-disk cache
+    ensure_compiled(SIMULATION)  # compile/load once here, so workers only load the on-disk cache
     n_ref = len(inputs.reference_states)
     out = {name: dict(position=np.empty((runs, steps + 1, n_ref)),
                       error=np.empty((runs, steps + 1)),

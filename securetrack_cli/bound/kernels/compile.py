@@ -30,7 +30,7 @@ PAPER = Kernel("the bound solver", "securetrack_cli.bound.kernels.paper", "solve
 GENERAL = Kernel("the general-scenario solver", "securetrack_cli.bound.kernels.general",
                  "solve_points", "securetrack_cli.bound.general:warmup", 20)
 SIMULATION = Kernel("the Monte Carlo kernel", "securetrack_cli.simulation.kernel", "run_steps",
-                    "securetrack_cli.simulation.montecarlo:warmup", 10)
+                    "securetrack_cli.simulation.montecarlo:warmup", 15)
 
 NOTICE = "compiling {what} once for this installation (about {seconds} s; later runs load it from numba's cache)..."
 
