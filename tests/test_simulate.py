@@ -6,7 +6,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from securetrack_cli.bound import solve as bound
-from securetrack_cli.model.system import EstimationProblem
+from securetrack_cli.model.system import EstimationProblem, Plant, System
 from securetrack_cli.model import chain
 from securetrack_cli.model import quadrotor as model
 from securetrack_cli.simulation import montecarlo as sm
@@ -250,7 +250,8 @@ def test_from_scenario_and_validation():
     mats = dict(A=a, B=b, C=EYE, W=EYE, V1=EYE, V2=4 * EYE, X0=0.01 * EYE)
     scen = SimpleNamespace(
         matrices=lambda: mats,
-        model=SimpleNamespace(params=lambda: model.QuadrotorParams()),
+        plant=lambda: Plant(a, b, 0.1, model.STATE_NAMES, quadrotor=model.QuadrotorParams()),
+        system=lambda: System.paper(a, EYE, EYE, EYE, 4 * EYE),
         simulation=SimpleNamespace(center=(0.0, 0.0, 30.0), radius=30.0, period=60.0,
                                    duration=30.0, runs=10, seed=1, plant="linear",
                                    Q=EYE, R=np.eye(4)))

@@ -161,15 +161,8 @@ class SimulationInputs:
         ``scenario.simulation`` (center, radius, period, duration, Q, R, states)."""
         mats = scenario.matrices()
         sim = scenario.simulation
-        if callable(getattr(scenario, "plant", None)):
-            plant = scenario.plant()
-            system = scenario.system()
-        else:  # a scenario without the general keys
-            from ..model.quadrotor import STATE_NAMES
-
-            params = scenario.model.params()
-            plant = Plant(mats["A"], mats["B"], params.sample_time, STATE_NAMES, quadrotor=params)
-            system = System.paper(mats["A"], mats["W"], mats["C"], mats["V1"], mats["V2"])
+        plant = scenario.plant()
+        system = scenario.system()
         if callable(getattr(scenario, "reference_states", None)):   # indices; a UserError
             states = tuple(plant.states[i] for i in scenario.reference_states())  # if missing
         else:
