@@ -18,6 +18,7 @@ import h5py
 import numpy as np
 import pytest
 
+import securetrack_cli
 from securetrack_cli import cli
 from securetrack_cli.store.common import CACHE_ENV
 
@@ -60,7 +61,7 @@ def env() -> dict[str, str]:
     e = dict(os.environ)
     # the same copy of the package as this process (installed or the source tree), so
     # subprocesses share its compiled-kernel cache (see tests/conftest.py)
-    pkg_root = Path(cli.__file__).resolve().parents[1]
+    pkg_root = Path(securetrack_cli.__file__).resolve().parents[1]
     e["PYTHONPATH"] = str(pkg_root) + os.pathsep + e.get("PYTHONPATH", "")
     e.pop(CACHE_ENV, None)
     e.setdefault("MPLBACKEND", "Agg")

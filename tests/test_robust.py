@@ -168,14 +168,15 @@ def test_robust_figure_draws_the_curves():
     np.testing.assert_array_equal(labels["worst case"].get_ydata(), 3 + a)
 
 
-def test_robust_command_from_a_sweep_matches_brute_force(tmp_path, capsys):
-    """``optimize --robust`` on a sweep's J cube (the grid answer): the command's policies
-    equal a brute-force loop over the cube; the file reads back, shows and plots."""
+def test_robust_from_a_sweep_matches_brute_force(tmp_path, capsys):
+    """The robust policies on a sweep's J cube (the grid answer of ``optimize --sweep S
+    --robust``) equal a brute-force loop over the cube; the file reads back, shows and plots."""
     from clikit import run, write
 
     from securetrack_cli.workflows import defences
     from securetrack_cli.scenario.config import load_config
-    from securetrack_cli.store.common import read_robust, read_sweep
+    from securetrack_cli.store.common import (Provenance, atomic_h5, read_robust, read_sweep,
+                                              write_robust)
 
     cfg = write(tmp_path / "g.yaml", "name: g\nwait: [0, 1]\nalpha: [0.0, 0.2, 0.4, 0.6]\n"
                 "grid:\n  p: {start: 0.0, stop: 1.0, step: 0.25}\n"
@@ -185,8 +186,11 @@ def test_robust_command_from_a_sweep_matches_brute_force(tmp_path, capsys):
     assert rc == 0, se
     s = read_sweep(sweep_path)
     out = tmp_path / "rob.h5"
-    lines = []
-    got = defences.robust_command(load_config(cfg), 0.2, 0.6, out, sweep=s, log=lines.append)
+    scenario = load_config(cfg)
+    got = defences.compute_robust(scenario, 0.2, 0.6, s)
+    prov = Provenance(scenario.to_yaml(), scenario.config_sha256(), scenario.physics_sha256())
+    with atomic_h5(out, prov) as f:
+        write_robust(f, got["wait"], 0.2, 0.6, got["robust"], got["worst_case"], got["curves"])
     for i in range(len(s.wait)):
         best = (np.inf, None)
         worst = (np.inf, None)
@@ -208,7 +212,6 @@ def test_robust_command_from_a_sweep_matches_brute_force(tmp_path, capsys):
     r = read_robust(out)
     np.testing.assert_array_equal(r.regret, got["robust"]["regret"])
     assert r.curves is not None and r.curves["alpha"].shape == (2, 3)
-    assert any(line.startswith("robust     alpha in [0.2, 0.6]") for line in lines)
     rc, so, se = run(capsys, "show", out, "--check")
     assert rc == 0 and "robust     alpha in [0.2, 0.6]" in so, se
     rc, so, se = run(capsys, "plot", out, "-o", tmp_path / "pl")

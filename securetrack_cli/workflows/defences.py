@@ -1,22 +1,19 @@
-"""Defences (issue 13) between the CLI and the core: robust and adaptive policies from a
-scenario, the robust result file, and the text blocks ``show`` prints.
+"""Defences for an unknown or changing alpha, from a scenario: the robust policies (worst
+case, minimax regret) and the adaptive policy's table and sampler.
 
-The numerics live in :mod:`robust` and :mod:`adaptive` (no I/O); this module reads
-scenarios and sweep files, calls them and writes results, like :mod:`sweep` does for the
-bound. :func:`robust_command` is the body of ``securetrack optimize --robust LOW:HIGH``
-(to be wired into the optimize command; see the README's "Defences").
+The numerics live in :mod:`securetrack_cli.policy.robust` and
+:mod:`securetrack_cli.policy.adaptive` (no I/O); this module reads scenarios and sweep
+files and calls them, like :mod:`securetrack_cli.workflows.sweep` does for the bound.
 """
 from __future__ import annotations
 
 import math
-from pathlib import Path
 from typing import Callable
 
 import numpy as np
 
-from ..policy import adaptive
-from ..policy import robust
 from ..errors import UserError
+from ..policy import adaptive, robust
 
 
 def parse_interval(text: str, option: str = "--robust") -> tuple[float, float]:
@@ -169,37 +166,6 @@ def compute_robust(scenario, low: float, high: float, sweep=None,
     cv = {name: np.stack(pad[k::4]) for k, name in
           enumerate(("alpha", "J_star", "J_robust", "J_worst_case"))}
     return dict(wait=waits, robust=rob, worst_case=wc, curves=cv)
-
-
-def robust_command(scenario, low: float, high: float, output: Path, sweep=None,
-                   log: Callable[[str], None] = print) -> dict:
-    """Body of ``securetrack optimize [CONFIG] --robust LOW:HIGH [--sweep SWEEP.h5]``:
-    :func:`compute_robust`, then ``/optimize/robust`` into ``output`` (a new file, written
-    atomically, with the provenance of every result file) and the text block; returns the
-    arrays written. (When the optimize command also writes its own ``/optimize`` arrays,
-    call compute_robust and store.write_robust inside its atomic_h5 block instead.)"""
-    from ..store.common import Provenance, atomic_h5, prepare_output, write_robust
-
-    prepare_output(output)
-    res = compute_robust(scenario, low, high, sweep, log)
-    prov = Provenance(scenario.to_yaml(), scenario.config_sha256(), scenario.physics_sha256())
-    with atomic_h5(output, prov) as f:
-        write_robust(f, res["wait"], low, high, res["robust"], res["worst_case"], res["curves"])
-    for line in robust_lines(res["wait"], low, high, res["robust"], res["worst_case"]):
-        log(line)
-    return res
-
-
-def robust_lines(wait, low, high, rob: dict, wc: dict) -> list[str]:
-    """The text block of ``show`` (and of the command) for /optimize/robust."""
-    lines = [f"robust     alpha in [{low:g}, {high:g}]",
-             f"  {'D':>3} {'minimax regret (p, q)':>22} {'regret':>8} {'alpha_worst':>11}   "
-             f"{'worst case (p, q)':>18} {'J_worst':>9}"]
-    for i, d in enumerate(np.asarray(wait)):
-        lines.append(f"  {int(d):>3} {rob['p'][i]:>10.4f} {rob['q'][i]:>10.4f}  "
-                     f"{rob['regret'][i]:>7.2%} {rob['alpha_worst'][i]:>11.4f}   "
-                     f"{wc['p'][i]:>8.4f} {wc['q'][i]:>8.4f}  {wc['J_worst'][i]:>9.4f}")
-    return lines
 
 
 def segment_means(time: np.ndarray, trace_cov: np.ndarray, schedule, settle: float = 10.0

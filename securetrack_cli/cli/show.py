@@ -1,0 +1,234 @@
+"""``securetrack show``: what a result file holds, as text or one JSON document."""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import typer
+
+from ..errors import UserError
+from .console import input_path, interruptible, out
+from .text import optima_table, optimize_lines, robust_lines
+
+
+@interruptible
+def show(file: Path = typer.Argument(..., help="A securetrack HDF5 file."),
+         check: bool = typer.Option(False, "--check", help="Verify every checksum too."),
+         as_json: bool = typer.Option(False, "--json", help="Print one JSON document (for scripts): provenance, the optimum for every (D, alpha), simulate summaries.")) -> None:
+    """Summarise a result file: scenario, grids, optima, provenance."""
+    import yaml
+
+    file = input_path(file)
+
+    from ..store.common import (
+        SIMULATE_GROUP,
+        SWEEP_GROUP,
+        open_result,
+        probe_readable,
+        read_sweep,
+    )
+
+    probe_readable(file)  # a file that crashes libhdf5 is one line, not a segfault
+    with open_result(file) as (f, info):
+        sim_attrs = dict(f[SIMULATE_GROUP].attrs) if SIMULATE_GROUP in f else None
+        policies = ({k: dict(v.attrs) for k, v in f[SIMULATE_GROUP].items()
+                     if hasattr(v, "keys")} if sim_attrs is not None else {})
+    # read (and verify) the data before printing anything: nothing from a damaged file
+    s = read_sweep(file) if SWEEP_GROUP in info.groups else None
+    opt = _read_optimize_for_show(file, info)
+    rob, dfc = read_defences(file, info)
+    try:
+        cfg = yaml.safe_load(info.config_yaml)
+    except yaml.YAMLError:
+        raise UserError(f"{file}: damaged securetrack file (the 'config' attribute is not "
+                        "valid YAML)") from None
+    if not isinstance(cfg, dict):
+        raise UserError(f"{file}: damaged securetrack file (the 'config' attribute is not a "
+                        "mapping)")
+    if as_json:  # everything verified and read first: one whole document or an error
+        names = _check_file(file, info, cfg) if check else None
+        # plain echo, not rich: nothing in the document is ever taken as markup or emoji
+        typer.echo(json.dumps(_show_document(file, info, cfg, s, names, opt), indent=2,
+                              allow_nan=False))
+        return
+    out.print(f"file       {file}", markup=False)
+    out.print(f"scenario   {cfg.get('name', '?')}", markup=False)
+    out.print(f"version    securetrack {info.version}", markup=False)
+    out.print(f"created    {info.created}", markup=False)
+    out.print(f"config     sha256 {info.config_sha256}", markup=False)
+    if s is not None:
+        out.print(f"sweep      D {list(map(int, s.wait))}, {len(s.alpha)} alpha "
+                  f"[{s.alpha.min():g}, {s.alpha.max():g}], p {len(s.p)} x q {len(s.q)} "
+                  f"({s.J.size} points, {int(np.isinf(s.J).sum())} divergent)", markup=False)
+        for line in optima_table(s.wait, s.alpha, s.p_star, s.q_star, s.J_star):
+            out.print("  " + line, markup=False)
+    if opt is not None:
+        out.print(f"optimize   D {list(map(int, opt.wait))}, {len(opt.alpha)} alpha "
+                  f"[{opt.alpha.min():g}, {opt.alpha.max():g}], {opt.n_sensors} sensors, "
+                  f"{len(opt.boundaries['alpha'])} boundaries "
+                  f"({len(opt.samples['alpha'])} optima between axis points); start: "
+                  f"{opt.attrs.get('start_grid', '?')}", markup=False)
+        for line in optimize_lines(opt.wait, opt.alpha, opt.arrays, opt.boundaries,
+                                    opt.regime_names):
+            out.print("  " + line, markup=False)
+    if sim_attrs is not None:
+        out.print("simulate   " + ", ".join(f"{k}={_fmt(v)}" for k, v in sim_attrs.items()),
+                  markup=False)
+        for label, attrs in policies.items():
+            out.print(f"  {label:<14} " + ", ".join(f"{k}={_fmt(v)}" for k, v in attrs.items()),
+                      markup=False)
+    _show_defences(rob, dfc)
+    if check:
+        names = _check_file(file, info, cfg)
+        out.print(f"checksums  ok ({len(names)} datasets)", markup=False)
+
+
+def has_optimum(file, info) -> bool:
+    """Does the file hold /optimize's optima (not only /optimize/robust)?"""
+    from ..store.common import OPTIMIZE_GROUP, open_result
+
+    if OPTIMIZE_GROUP not in info.groups:
+        return False
+    with open_result(file) as (f, _info):
+        return "J_star" in f[OPTIMIZE_GROUP]
+
+
+def _read_optimize_for_show(file, info):
+    from ..store.common import read_optimize
+
+    return read_optimize(file) if has_optimum(file, info) else None
+
+
+def _check_file(file: Path, info, cfg: dict) -> list[str]:
+    """show --check: every dataset's checksum, the provenance, the config hashes."""
+    from ..scenario.config import parse_config
+    from ..store.common import verify_file, verify_provenance
+
+    names = verify_file(file)
+    verify_provenance(info)
+    try:
+        recorded = parse_config(cfg, f"{file}: config attribute")
+    except UserError:
+        recorded = None
+    if recorded is None or recorded.config_sha256() != info.config_sha256:
+        raise UserError(f"{file}: the 'config' attribute does not match config_sha256: "
+                        "the file is damaged")
+    if recorded.physics_sha256() != info.physics_sha256:
+        raise UserError(f"{file}: the 'config' attribute does not match physics_sha256: "
+                        "the file is damaged")
+    return names
+
+
+def _plain(value):
+    """JSON-ready: numpy scalars and arrays to Python; NaN and +-inf to None (null)."""
+    if isinstance(value, dict):
+        return {str(k): _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple, np.ndarray)):
+        return [_plain(v) for v in value]
+    if isinstance(value, bytes):
+        return value.decode()
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    if isinstance(value, (int, np.integer)):
+        return int(value)
+    if isinstance(value, (float, np.floating)):
+        return float(value) if np.isfinite(value) else None
+    return value
+
+
+def _show_document(file: Path, info, cfg: dict, s, checked: list[str] | None,
+                   opt=None) -> dict:
+    """What ``show --json`` prints (see the README, "show --json")."""
+    from .. import api
+    from ..store.common import SIMULATE_GROUP
+
+    doc: dict = {
+        "file": str(file),
+        "scenario": cfg.get("name"),
+        "provenance": {"securetrack_version": info.version, "created": info.created,
+                       "config_sha256": info.config_sha256,
+                       "physics_sha256": info.physics_sha256},
+        "groups": list(info.groups),
+    }
+    if s is not None:
+        doc["sweep"] = {
+            "wait": s.wait, "alpha": s.alpha, "n_p": len(s.p), "n_q": len(s.q),
+            "p_range": [s.p.min(), s.p.max()], "q_range": [s.q.min(), s.q.max()],
+            "points": int(s.J.size), "divergent": int(np.isinf(s.J).sum()),
+            "tol": s.tol, "max_iter": s.max_iter,
+            "optima": [{"wait": d, "alpha": a, "p_star": s.p_star[i, k],
+                        "q_star": s.q_star[i, k], "J_star": s.J_star[i, k]}
+                       for i, d in enumerate(s.wait) for k, a in enumerate(s.alpha)],
+        }
+    if opt is not None:
+        n = opt.n_sensors
+        doc["optimize"] = {
+            "wait": opt.wait, "alpha": opt.alpha, "n_sensors": n,
+            "optima": [{"wait": d, "alpha": a, "policy": opt.policy[i, k],
+                        "usage": opt.usage[i, k], "J_star": opt.J_star[i, k],
+                        **({"p_star": opt.policy[i, k, 0, 1], "q_star": opt.policy[i, k, 1, 0]}
+                           if n == 2 else {})}
+                       for i, d in enumerate(opt.wait) for k, a in enumerate(opt.alpha)],
+            "boundaries": [{"wait": w, "alpha": a} for w, a in
+                           zip(opt.boundaries["wait"], opt.boundaries["alpha"])],
+        }
+    if SIMULATE_GROUP in info.groups:
+        sim = api.read_simulate(file)
+        doc["simulate"] = {
+            "alpha": sim.alpha, "wait": sim.wait, "runs": sim.runs, "steps": sim.steps,
+            "seed": sim.seed, "plant": sim.plant, "sample_time": sim.sample_time,
+            "policies": {row["policy"]: {k: v for k, v in row.items() if k != "policy"}
+                         for row in api.summarize(sim)},
+        }
+    doc["config"] = cfg
+    if checked is not None:
+        doc["checked"] = {"ok": True, "datasets": len(checked)}
+    return _plain(doc)
+
+
+def read_defences(file: Path, info):
+    """/optimize/robust and the /simulate defence datasets (issue 13), read and verified."""
+    from ..store.common import (
+        OPTIMIZE_GROUP,
+        SIMULATE_GROUP,
+        open_result,
+        read_robust,
+        read_simulate_defences,
+    )
+
+    rob = dfc = None
+    if OPTIMIZE_GROUP in info.groups:
+        with open_result(file) as (f, _info):
+            has = "robust" in f[OPTIMIZE_GROUP]
+        rob = read_robust(file) if has else None
+    if SIMULATE_GROUP in info.groups:
+        dfc = read_simulate_defences(file)
+    return rob, dfc
+
+
+def _show_defences(rob, dfc) -> None:
+    if rob is not None:
+        lines = robust_lines(rob.wait, rob.low, rob.high,
+                             dict(p=rob.p, q=rob.q, regret=rob.regret, alpha_worst=rob.alpha_worst),
+                             dict(p=rob.worst_p, q=rob.worst_q, J_worst=rob.J_worst))
+        for line in lines:
+            out.print(line, markup=False)
+    if dfc is not None and dfc.alpha_true is not None:
+        at = dfc.alpha_true
+        change = np.flatnonzero(np.diff(at)) + 1
+        segs = ", ".join(f"{at[k]:g} from step {k}" for k in np.concatenate([[0], change]))
+        out.print(f"  attacker   alpha {segs}", markup=False)
+    for label, d in (dfc.adaptive.items() if dfc is not None else ()):
+        ah = d["alpha_hat"]
+        out.print(f"  {label:<14} adaptive: alpha_hat mean {ah.mean():.4f} (last step "
+                  f"{ah[:, -1].mean():.4f}), mean p {d['policy'][..., 0].mean():.4f}, "
+                  f"mean q {d['policy'][..., 1].mean():.4f}", markup=False)
+
+
+def _fmt(v) -> str:
+    if isinstance(v, bytes):
+        return v.decode()
+    if isinstance(v, (float, np.floating)):
+        return f"{v:.6g}"
+    return str(v)

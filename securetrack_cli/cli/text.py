@@ -1,0 +1,66 @@
+"""The tables the commands print (and ``show`` prints again from a file)."""
+from __future__ import annotations
+
+import numpy as np
+
+
+def optima_table(wait, alpha, p_star, q_star, j_star) -> list[str]:
+    """Rows where the optimal policy changes along alpha (and the last), per D."""
+    lines = [f"{'D':>3} {'alpha':>6} {'p*':>5} {'q*':>5} {'J*':>12}"]
+    for i, d in enumerate(wait):
+        prev = None
+        for k, a in enumerate(alpha):
+            pol = (p_star[i, k], q_star[i, k])
+            if pol != prev or k == len(alpha) - 1:
+                lines.append(f"{int(d):>3} {a:>6.3f} {p_star[i, k]:>5.2f} {q_star[i, k]:>5.2f} "
+                             f"{j_star[i, k]:>12.6g}")
+            prev = pol
+    return lines
+
+
+def optimize_lines(wait, alpha, arrays, bounds, names) -> list[str]:
+    """The optimum where its regime changes along alpha, the boundaries, the grid's gap."""
+    from ..policy.box import constraint_name
+    from ..workflows.optimize import grid_gap
+
+    x, j, reg = arrays["x"], arrays["J_star"], arrays["regime"]
+    n = arrays["policy"].shape[-1]
+    two = n == 2
+    head = f"{'D':>3} {'alpha':>6} " + (f"{'p*':>9} {'q*':>9}" if two else
+                                        " ".join(f"{'use S' + str(s + 1):>8}" for s in range(n)))
+    lines = [head + f" {'J*':>14}  regime; active constraints (KKT multiplier)"]
+    rel, dx = grid_gap(j, arrays["J_grid"], x, arrays["x_grid"])
+    for i, d in enumerate(wait):
+        for k, a in enumerate(alpha):
+            if k == 0 or reg[i, k] != reg[i, k - 1] or k == len(alpha) - 1:
+                vals = (f"{x[i, k, 0]:>9.6f} {x[i, k, 1]:>9.6f}" if two else
+                        " ".join(f"{u:>8.4f}" for u in arrays["usage"][i, k]))
+                act = [f"{constraint_name(n, c, arrays['active'][i, k, c] == 2)} "
+                       + (f"({arrays['multiplier'][i, k, c]:.3g})"
+                          if arrays["multiplier"][i, k, c] != 0 else "(J flat in it)")
+                       for c in np.flatnonzero(arrays["active"][i, k])]
+                lines.append(f"{int(d):>3} {a:>6.3f} {vals} {j[i, k]:>14.10g}  "
+                             f"{names.get(int(reg[i, k]), reg[i, k])}"
+                             + (f"; {', '.join(act)}" if act else ""))
+        rows = np.flatnonzero(bounds["wait"] == d)
+        for r in rows:
+            lines.append(f"    boundary alpha = {bounds['alpha'][r]:.7f} "
+                         f"[{bounds['alpha_lo'][r]:.7f}, {bounds['alpha_hi'][r]:.7f}]: "
+                         f"{names.get(int(bounds['regime_below'][r]))} -> "
+                         f"{names.get(int(bounds['regime_above'][r]))}")
+        lines.append(f"    grid optimum vs refined: max J_grid/J* - 1 = {rel[i]:.3g}, "
+                     f"max |{'p, q' if two else 'u'}_grid - {'p*, q*' if two else 'u*'}| = "
+                     f"{dx[i]:.3g}")
+    return lines
+
+
+def robust_lines(wait, low, high, rob: dict, wc: dict) -> list[str]:
+    """The text block of ``show`` (and of the command) for /optimize/robust."""
+    lines = [f"robust     alpha in [{low:g}, {high:g}]",
+             f"  {'D':>3} {'minimax regret (p, q)':>22} {'regret':>8} {'alpha_worst':>11}   "
+             f"{'worst case (p, q)':>18} {'J_worst':>9}"]
+    for i, d in enumerate(np.asarray(wait)):
+        lines.append(f"  {int(d):>3} {rob['p'][i]:>10.4f} {rob['q'][i]:>10.4f}  "
+                     f"{rob['regret'][i]:>7.2%} {rob['alpha_worst'][i]:>11.4f}   "
+                     f"{wc['p'][i]:>8.4f} {wc['q'][i]:>8.4f}  {wc['J_worst'][i]:>9.4f}")
+    return lines
