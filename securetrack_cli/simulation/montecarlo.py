@@ -729,7 +729,7 @@ def simulate_batch(inputs: SimulationInputs, tracker: Tracker, policy, alpha: fl
     PolicyResult arrays (position, error, trace_cov, sensor, attack, cost).
 
     ``policy`` may also be a mode sampler (issue 13, e.g. :class:`adaptive.AdaptivePolicy`):
-    an object whose ``sample(attack, u_switch, wait) -> (modes, extra)`` gives the mode path
+    an object whose ``sample(attack, u_switch, layout) -> (modes, extra)`` gives the mode path
     (eq. (5)'s numbering) from the same uniforms; its ``extra`` arrays (runs, ...) are
     returned too. ``alpha_true`` (steps,): the true jam rate per step (a time-varying
     attacker, :func:`scheduled_attack`); ``alpha`` is then not used for the draws."""
@@ -746,7 +746,7 @@ def simulate_batch(inputs: SimulationInputs, tracker: Tracker, policy, alpha: fl
         attack = (draws.attack(alpha, memory) if alpha_true is None
                   else scheduled_attack(draws.u_attack, alpha_true, memory))
         if hasattr(policy, "sample"):
-            modes, extra = policy.sample(attack, draws.u_switch, wait)
+            modes, extra = policy.sample(attack, draws.u_switch, layout)
         else:
             sensor, phase = chain.sample_phases(as_policy(policy, inputs.system.n_selectable),
                                                 layout.waits, draws.u_switch)
@@ -951,9 +951,9 @@ def run_policies(inputs: SimulationInputs, policies: Mapping[str, object],
         raise ValueError("no policies given")
     n_sel = inputs.system.n_selectable
     samplers = {str(k): v for k, v in policies.items() if hasattr(v, "sample")}
-    if samplers and inputs.system.paper_matrices() is None:
-        raise ValueError(f"policy {next(iter(samplers))!r}: mode samplers (adaptive) fly the "
-                         "paper's two-sensor chain only")
+    if samplers and n_sel != 2:
+        raise ValueError(f"policy {next(iter(samplers))!r}: mode samplers (adaptive) fly a "
+                         "chain of two selectable sensors")
     mats = {}
     for name, pol in policies.items():
         if str(name) in samplers:
