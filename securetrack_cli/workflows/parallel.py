@@ -42,11 +42,13 @@ def run_in_process(n_jobs: int, n_tasks: int) -> bool:
     return n_jobs == 1 or n_tasks == 1
 
 
-def as_finished(func, calls, n_jobs: int, n_tasks: int, backend: str | None) -> Iterator:
+def as_finished(func, calls, n_jobs: int, n_tasks: int, backend: str | None,
+                prefer: str | None = None) -> Iterator:
     """func(*args) for every args in ``calls`` (read lazily), yielded as they finish: in
     this process when :func:`run_in_process` says so, else on joblib workers, which get
-    ``parent_pid=`` (see :func:`quiet_worker`). joblib is imported only then (0.2 s: not
-    on an all-from-cache run)."""
+    ``parent_pid=`` (see :func:`quiet_worker`). ``prefer`` ("threads") is joblib's hint
+    where no backend is configured. joblib is imported only then (0.2 s: not on an
+    all-from-cache run)."""
     if run_in_process(n_jobs, n_tasks):
         for args in calls:
             yield func(*args)
@@ -54,9 +56,19 @@ def as_finished(func, calls, n_jobs: int, n_tasks: int, backend: str | None) -> 
     from joblib import Parallel, delayed
 
     parallel = Parallel(n_jobs=n_jobs, backend=backend, return_as="generator_unordered",
-                        batch_size=1, pre_dispatch="2*n_jobs")
+                        batch_size=1, pre_dispatch="2*n_jobs", prefer=prefer)
     parent = os.getpid()
     yield from parallel(delayed(func)(*args, parent_pid=parent) for args in calls)
+
+
+def chunk_mapper(n_jobs: int):
+    """``map_chunks(func, calls)`` for the Monte Carlo: its chunks on ``n_jobs`` workers,
+    threads unless a backend is configured (the compiled kernel releases the GIL, and
+    threads start in no time; worker processes take seconds to import and load it)."""
+    def map_chunks(func, calls):
+        calls = list(calls)
+        return as_finished(func, calls, n_jobs, len(calls), None, prefer="threads")
+    return map_chunks
 
 
 def resolve_backend(backend: str | None, scheduler: str | None) -> tuple[str, str | None]:
