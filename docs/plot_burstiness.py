@@ -9,7 +9,7 @@ import sys
 
 import yaml
 
-from securetrack_cli.plots.figures import fig_burstiness
+from securetrack_cli.plots.sweep import fig_burstiness
 from securetrack_cli.store.common import read_sweep
 
 

@@ -294,7 +294,7 @@ def test_defence_datasets_round_trip(tmp_path):
 
 
 def test_adaptive_figures_draw_the_estimate_and_policy():
-    from securetrack_cli.plots.figures import defence_figures
+    from securetrack_cli.plots.simulate import defence_figures
 
     rng = np.random.default_rng(1)
     ah = rng.random((20, 30))

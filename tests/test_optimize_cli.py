@@ -19,7 +19,7 @@ from securetrack_cli import cli
 from securetrack_cli.policy import box
 from securetrack_cli.policy import regimes
 from securetrack_cli.policy import search
-from securetrack_cli.plots import figures as plots
+from securetrack_cli.plots import optimize as plots
 from securetrack_cli.bound.solve import j_est_points
 from securetrack_cli.scenario.config import load_config, parse_config
 from securetrack_cli.store.common import (CACHE_ENV, Provenance, atomic_h5, read_optimize,

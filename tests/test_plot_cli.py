@@ -8,7 +8,8 @@ import h5py
 import numpy as np
 import pytest
 
-from securetrack_cli.plots import figures as plots
+from securetrack_cli.plots.simulate import simulate_figures
+from securetrack_cli.plots.sweep import sweep_figures
 from securetrack_cli.store import common as store
 from securetrack_cli.bound.solve import optimum
 from securetrack_cli.cli import main
@@ -93,8 +94,8 @@ def sim_file(tmp_path):
 
 def _expected_sweep_names(alphas=None, paper_scale=False):
     s_J, ps, qs, js = _sweep_arrays()
-    return plots.sweep_figures(ALPHA, WAIT, P, Q, s_J, ps, qs, js, alphas=alphas,
-                               paper_scale=paper_scale)
+    return sweep_figures(ALPHA, WAIT, P, Q, s_J, ps, qs, js, alphas=alphas,
+                         paper_scale=paper_scale)
 
 
 def _run(capsys, *args):
@@ -147,7 +148,7 @@ def test_simulate_formats(sim_file, tmp_path, capsys, fmt):
 def test_simulate_figures_match_file(sim_file):
     """What is drawn comes from the file: the trajectories figure holds every policy."""
     s = store.read_simulate(sim_file)
-    figs = plots.simulate_figures(s.time, s.reference, s.policies, s.alpha, s.wait)
+    figs = simulate_figures(s.time, s.reference, s.policies, s.alpha, s.wait)
     top = figs["trajectories"].axes[1]
     labels = [ln.get_label() for ln in top.get_lines()]
     assert labels == ["reference", *LABELS]

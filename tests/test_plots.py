@@ -13,7 +13,13 @@ from matplotlib.collections import PolyCollection, QuadMesh
 from matplotlib.colors import LogNorm, to_rgba
 from matplotlib.figure import Figure
 
-from securetrack_cli.plots import figures as plots
+from securetrack_cli.plots.simulate import (fig_cost_distribution, fig_covariance,
+                                            fig_tracking_error, fig_trajectories,
+                                            simulate_figures)
+from securetrack_cli.plots.style import OPTIMAL_COLOR, policy_colors
+from securetrack_cli.plots.sweep import (REGIMES, fig_cost_heatmap, fig_optimal_cost,
+                                         fig_optimal_policy, fig_regime_map, regime_codes,
+                                         sweep_figures)
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -83,8 +89,8 @@ def sim():
 
 # --------------------------------------------------------------------------- colours
 def test_policy_colors_optimal_blue_others_red_and_stable():
-    a = plots.policy_colors(["optimal", "gps", "camera", "periodic", "p=0.3,q=0.7"])
-    assert a["optimal"] == plots.OPTIMAL_COLOR
+    a = policy_colors(["optimal", "gps", "camera", "periodic", "p=0.3,q=0.7"])
+    assert a["optimal"] == OPTIMAL_COLOR
     r, g, b, _ = to_rgba(a["optimal"])
     assert b > r and b > g
     for label in ["gps", "camera", "periodic", "p=0.3,q=0.7"]:
@@ -92,7 +98,7 @@ def test_policy_colors_optimal_blue_others_red_and_stable():
         assert r > g and r > b, f"{label} is not a red shade: {a[label]}"
     assert len(set(a.values())) == len(a), "colours must be distinct within a figure"
     # stable: the same label keeps its colour whatever the other labels are
-    b2 = plots.policy_colors(["p=0.3,q=0.7", "camera"])
+    b2 = policy_colors(["p=0.3,q=0.7", "camera"])
     assert b2["p=0.3,q=0.7"] == a["p=0.3,q=0.7"] and b2["camera"] == a["camera"]
     assert list(b2) == ["p=0.3,q=0.7", "camera"]
 
@@ -100,7 +106,7 @@ def test_policy_colors_optimal_blue_others_red_and_stable():
 # --------------------------------------------------------------------------- Fig. 2
 def test_fig_optimal_policy_lines_and_right_axis(sweep):
     s = sweep
-    fig = plots.fig_optimal_policy(s["alpha"], s["p_star"][1], s["q_star"][1],
+    fig = fig_optimal_policy(s["alpha"], s["p_star"][1], s["q_star"][1],
                                    s["j_star"][1], wait=1)
     assert isinstance(fig, Figure)
     left, right = fig.axes
@@ -122,7 +128,7 @@ def test_fig_optimal_policy_lines_and_right_axis(sweep):
 
 def test_fig_optimal_policy_paper_scale(sweep):
     s = sweep
-    fig = plots.fig_optimal_policy(s["alpha"], s["p_star"][0], s["q_star"][0],
+    fig = fig_optimal_policy(s["alpha"], s["p_star"][0], s["q_star"][0],
                                    s["j_star"][0], wait=0, paper_scale=True)
     assert len(fig.axes) == 1
     (ax,) = fig.axes
@@ -133,7 +139,7 @@ def test_fig_optimal_policy_paper_scale(sweep):
 
 def test_fig_optimal_cost_one_line_per_wait(sweep):
     s = sweep
-    fig = plots.fig_optimal_cost(s["alpha"], s["wait"], s["j_star"])
+    fig = fig_optimal_cost(s["alpha"], s["wait"], s["j_star"])
     (ax,) = fig.axes
     for i, d in enumerate(s["wait"]):
         y = np.asarray(_line(ax, f"D = {d}").get_ydata(), float)
@@ -144,25 +150,25 @@ def test_fig_optimal_cost_one_line_per_wait(sweep):
 # --------------------------------------------------------------------------- regimes
 def test_regime_codes_and_map_cells(sweep):
     s = sweep
-    codes = plots.regime_codes(s["p_star"], s["q_star"])
+    codes = regime_codes(s["p_star"], s["q_star"])
     G, C, P, M, N = 1, 2, 3, 4, 0
     expect = np.array([[G, G, M, P, C, C], [G, G, G, M, C, N]])
     np.testing.assert_array_equal(codes, expect)
-    names = {code: name for code, name, _ in plots.REGIMES}
+    names = {code: name for code, name, _ in REGIMES}
     assert names[G].startswith("all-GPS") and names[C].startswith("all-camera")
     assert names[P].startswith("periodic") and names[M] == "mixed" and names[N] == "none"
 
-    fig = plots.fig_regime_map(s["alpha"], s["wait"], s["p_star"], s["q_star"])
+    fig = fig_regime_map(s["alpha"], s["wait"], s["p_star"], s["q_star"])
     mesh = _mesh(fig, "regime-mesh")
     cells = np.asarray(mesh.get_array()).reshape(2, 6)
     np.testing.assert_array_equal(cells, expect)
     # discrete colours: each code maps to the colour listed in REGIMES
     rgba = mesh.cmap(mesh.norm(cells))
-    for code, _, colour in plots.REGIMES:
+    for code, _, colour in REGIMES:
         if (cells == code).any():
             np.testing.assert_allclose(rgba[cells == code], [to_rgba(colour)] * (cells == code).sum())
     # an all-GPS row: every cell all-GPS
-    row = plots.regime_codes(np.zeros(4), np.ones(4))
+    row = regime_codes(np.zeros(4), np.ones(4))
     assert (row == G).all()
     assert set(names.values()) <= set(_legend_texts(fig))
     ax = fig.axes[0]
@@ -173,7 +179,7 @@ def test_regime_codes_and_map_cells(sweep):
 def test_fig_cost_heatmap_marker_inf_nan(sweep):
     s = sweep
     J = s["J"][0, 2]
-    fig = plots.fig_cost_heatmap(s["p"], s["q"], J, 0.4, 0, 0.5, 0.25)
+    fig = fig_cost_heatmap(s["p"], s["q"], J, 0.4, 0, 0.5, 0.25)
     ax = fig.axes[0]
     opt = [ln for ln in ax.get_lines() if ln.get_label().startswith("optimum")]
     assert len(opt) == 1
@@ -210,7 +216,7 @@ def test_fig_cost_heatmap_without_optimum(sweep):
     s = sweep
     J = np.full((5, 5), np.inf)
     J[0, 0] = np.nan
-    fig = plots.fig_cost_heatmap(s["p"], s["q"], J, 1.0, 1, np.nan, np.nan)
+    fig = fig_cost_heatmap(s["p"], s["q"], J, 1.0, 1, np.nan, np.nan)
     ax = fig.axes[0]
     assert not [ln for ln in ax.get_lines() if ln.get_label().startswith("optimum")]
     assert "no optimum" in _legend_texts(fig)
@@ -220,10 +226,10 @@ def test_fig_cost_heatmap_without_optimum(sweep):
 def test_fig_trajectories_data_and_colours(sim):
     time, reference, policies = sim
     positions = {k: v["position"][0] for k, v in policies.items()}
-    fig = plots.fig_trajectories(time, reference, positions, 0.2, 3)
+    fig = fig_trajectories(time, reference, positions, 0.2, 3)
     ax3, ax2 = fig.axes
     assert ax3.name == "3d" and ax2.name == "rectilinear"
-    colours = plots.policy_colors(list(policies))
+    colours = policy_colors(list(policies))
     for label, pos in positions.items():
         ln3 = _line(ax3, label)
         xs, ys, zs = ln3.get_data_3d()
@@ -235,7 +241,7 @@ def test_fig_trajectories_data_and_colours(sim):
     ref = _line(ax3, "reference")
     assert ref.get_linestyle() == "--" and to_rgba(ref.get_color()) == to_rgba("black")
     np.testing.assert_array_equal(np.column_stack(ref.get_data_3d()), reference)
-    assert to_rgba(_line(ax3, "optimal").get_color()) == to_rgba(plots.OPTIMAL_COLOR)
+    assert to_rgba(_line(ax3, "optimal").get_color()) == to_rgba(OPTIMAL_COLOR)
     assert ax2.get_xlabel() == "x [m]" and ax2.get_ylabel() == "y [m]"
     assert ax3.get_zlabel() == "z [m]"
     assert "α = 0.20" in fig.get_suptitle() and "D = 3" in fig.get_suptitle()
@@ -245,7 +251,7 @@ def test_fig_trajectories_data_and_colours(sim):
 def test_fig_tracking_error_mean_and_band(sim):
     time, _, policies = sim
     errors = {k: v["error"] for k, v in policies.items()}
-    fig = plots.fig_tracking_error(time, errors)
+    fig = fig_tracking_error(time, errors)
     (ax,) = fig.axes
     for label, e in errors.items():
         ln = _line(ax, label)
@@ -267,9 +273,9 @@ def test_fig_cost_distribution_boxes(sim):
     _, _, policies = sim
     costs = {k: v["cost"] for k, v in policies.items()}
     costs["camera"] = np.r_[costs["camera"], np.inf]
-    fig = plots.fig_cost_distribution(costs, alpha=0.2, wait=0)
+    fig = fig_cost_distribution(costs, alpha=0.2, wait=0)
     (ax,) = fig.axes
-    colours = plots.policy_colors(list(costs))
+    colours = policy_colors(list(costs))
     order = ["optimal", "gps", "camera", "p=0.3,q=0.7"]
     ticks = [t.get_text() for t in ax.get_xticklabels()]
     assert ticks[0] == "optimal" and ticks[2] == "camera\n(1 diverged)"
@@ -289,7 +295,7 @@ def test_fig_covariance_mean_and_bound(sim):
     tr = {k: v["trace_cov"] for k, v in policies.items()}
     jb = {k: v["J_bound"] for k, v in policies.items()}
     jb["camera"] = np.inf  # a divergent bound is not drawn
-    fig = plots.fig_covariance(time, tr, jb)
+    fig = fig_covariance(time, tr, jb)
     (ax,) = fig.axes
     for label in tr:
         mean = _line(ax, label)
@@ -329,7 +335,7 @@ def test_fig_covariance_every_line_shows_when_curves_coincide(sim):
     jb = {k: v["J_bound"] for k, v in policies.items()}
     jb["optimal"] = jb["gps"]
     jb["camera"] = 7.5
-    fig = plots.fig_covariance(time, tr, jb)
+    fig = fig_covariance(time, tr, jb)
     (ax,) = fig.axes
     opt, gps = _line(ax, "optimal"), _line(ax, "gps")
     assert opt.get_linewidth() > gps.get_linewidth()  # the first of equal means is wider
@@ -337,7 +343,7 @@ def test_fig_covariance_every_line_shows_when_curves_coincide(sim):
     assert b_opt.get_linestyle() != b_gps.get_linestyle() or \
         b_opt._dash_pattern != b_gps._dash_pattern  # alternating dashes
     assert any("(= optimal)" in t for t in _legend_texts(fig))
-    colours = plots.policy_colors(list(tr))
+    colours = policy_colors(list(tr))
     for label in tr:
         assert _pixels(fig, colours[label]).sum() > 20, label
 
@@ -347,7 +353,7 @@ def test_heatmap_star_at_a_corner_is_drawn_whole():
     P, Q = np.meshgrid(g, g, indexing="ij")
     J = 10.0 + P + (1.0 - Q)
     J[0, 0] = np.nan
-    fig = plots.fig_cost_heatmap(g, g, J, 0.2, 0, 0.0, 1.0)
+    fig = fig_cost_heatmap(g, g, J, 0.2, 0, 0.0, 1.0)
     ax = fig.axes[0]
     (opt,) = [ln for ln in ax.get_lines() if ln.get_label().startswith("optimum")]
     assert not opt.get_clip_on()
@@ -364,7 +370,7 @@ def test_heatmap_star_at_a_corner_is_drawn_whole():
 
 def test_end_markers_are_not_clipped_and_data_stay_inside(sweep):
     s = sweep
-    fig = plots.fig_optimal_policy(s["alpha"], s["p_star"][0], s["q_star"][0],
+    fig = fig_optimal_policy(s["alpha"], s["p_star"][0], s["q_star"][0],
                                    s["j_star"][0], 0)
     lines = [ln for a in fig.axes for ln in a.get_lines()]
     assert {ln.get_label() for ln in lines} >= {"p*", "q*", "J*"}
@@ -376,28 +382,28 @@ def test_end_markers_are_not_clipped_and_data_stay_inside(sweep):
         lo, hi = sorted(a.get_ylim())
         assert np.all((x >= a.get_xlim()[0]) & (x <= a.get_xlim()[1]))
         assert np.all((y[ok] >= lo) & (y[ok] <= hi))  # so unclipped lines stay inside
-    fig = plots.fig_optimal_cost(s["alpha"], s["wait"], s["j_star"])
+    fig = fig_optimal_cost(s["alpha"], s["wait"], s["j_star"])
     assert all(not ln.get_clip_on() for ln in fig.axes[0].get_lines())
 
 
 def test_coincident_policies_are_named_and_optimal_stays_visible(sim):
     time, reference, policies = sim
     policies["gps"] = dict(policies["optimal"])  # p* = 0, q* = 1: the same runs
-    figs = plots.simulate_figures(time, reference, policies, 0.2, 0)
+    figs = simulate_figures(time, reference, policies, 0.2, 0)
     for name in ("trajectories", "tracking-error", "covariance"):
         texts = _legend_texts(figs[name])
         assert "gps (= optimal)" in texts and "optimal" in texts, name
         assert not any("(=" in t for t in texts if not t.startswith("gps")), name
     ax = figs["tracking-error"].axes[0]
     assert _line(ax, "optimal").get_linewidth() > _line(ax, "gps").get_linewidth()
-    colours = plots.policy_colors(list(policies))
+    colours = policy_colors(list(policies))
     for name in ("tracking-error", "covariance"):  # blue reaches the image
         assert _pixels(figs[name], colours["optimal"]).sum() > 20, name
 
 
 def test_policy_colour_same_in_all_simulate_figures(sim):
     time, reference, policies = sim
-    figs = plots.simulate_figures(time, reference, policies, 0.85, 2)
+    figs = simulate_figures(time, reference, policies, 0.85, 2)
     assert set(figs) == {"trajectories", "tracking-error", "cost", "covariance"}
     for label in policies:
         c_traj = _line(figs["trajectories"].axes[1], label).get_color()
@@ -418,13 +424,13 @@ def test_simulate_figures_missing_key(sim):
     time, reference, policies = sim
     del policies["gps"]["trace_cov"]
     with pytest.raises(ValueError, match="trace_cov"):
-        plots.simulate_figures(time, reference, policies, 0.2, 0)
+        simulate_figures(time, reference, policies, 0.2, 0)
 
 
 # --------------------------------------------------------------------------- bundles
 def test_sweep_figures_names_and_default_alphas(sweep):
     s = sweep
-    figs = plots.sweep_figures(**s)
+    figs = sweep_figures(**s)
     heat = sorted(k for k in figs if k.startswith("heatmap-"))
     assert {"fig2-D0", "fig2-D1", "optimal-cost", "regime-map"} <= set(figs)
     alphas0 = sorted(float(k.split("alpha")[1]) for k in heat if k.startswith("heatmap-D0-"))
@@ -447,7 +453,7 @@ def test_sweep_figures_names_and_default_alphas(sweep):
 
 def test_sweep_figures_requested_alphas_and_paper_scale(sweep):
     s = sweep
-    figs = plots.sweep_figures(**s, alphas=[0.6 + 1e-12], paper_scale=True)
+    figs = sweep_figures(**s, alphas=[0.6 + 1e-12], paper_scale=True)
     assert sorted(k for k in figs if k.startswith("heatmap")) == \
         ["heatmap-D0-alpha0.60", "heatmap-D1-alpha0.60"]
     assert len(figs["fig2-D0"].axes) == 1
@@ -456,22 +462,22 @@ def test_sweep_figures_requested_alphas_and_paper_scale(sweep):
 
 def test_sweep_figures_unknown_alpha_names_nearest(sweep):
     with pytest.raises(ValueError, match=r"nearest held value is 0\.6\b"):
-        plots.sweep_figures(**sweep, alphas=[0.55 + 1e-3])
+        sweep_figures(**sweep, alphas=[0.55 + 1e-3])
     with pytest.raises(ValueError, match="0.2"):
-        plots.sweep_figures(**sweep, alphas=[0.2 + 1e-6])
+        sweep_figures(**sweep, alphas=[0.2 + 1e-6])
 
 
 def test_sweep_figures_shape_errors(sweep):
     bad = dict(sweep, J=sweep["J"][:, :, :, :4])
     with pytest.raises(ValueError, match="J has shape"):
-        plots.sweep_figures(**bad)
+        sweep_figures(**bad)
 
 
 # --------------------------------------------------------------------------- output
 def test_all_figures_save_png_pdf_svg(tmp_path, sweep, sim):
     time, reference, policies = sim
-    figs = {**plots.sweep_figures(**sweep),
-            **plots.simulate_figures(time, reference, policies, 0.2, 0)}
+    figs = {**sweep_figures(**sweep),
+            **simulate_figures(time, reference, policies, 0.2, 0)}
     for name, fig in figs.items():
         for ext in ("png", "pdf", "svg"):
             path = tmp_path / f"{name}.{ext}"
@@ -492,7 +498,7 @@ def test_threads_build_figures_concurrently(sweep):
     s = sweep
 
     def build(d):
-        fig = plots.fig_optimal_policy(s["alpha"], s["p_star"][d], s["q_star"][d],
+        fig = fig_optimal_policy(s["alpha"], s["p_star"][d], s["q_star"][d],
                                        s["j_star"][d], int(s["wait"][d]))
         fig.savefig(io.BytesIO(), format="png")  # render in the worker thread
         return _line(fig.axes[0], "p*").get_ydata()
@@ -504,7 +510,7 @@ def test_threads_build_figures_concurrently(sweep):
 
 
 def test_no_pyplot_import():
-    code = ("import sys, numpy as np; from securetrack_cli.plots import figures as plots; "
+    code = ("import sys, numpy as np; from securetrack_cli.plots import sweep as plots; "
             "f = plots.fig_optimal_cost(np.r_[0., 1.], [0], np.array([[1., 2.]])); "
             "import io; f.savefig(io.BytesIO(), format='pdf'); "
             "assert 'matplotlib.pyplot' not in sys.modules, 'pyplot was imported'")

@@ -157,7 +157,7 @@ def test_robust_file_round_trip_and_damage(tmp_path):
 
 
 def test_robust_figure_draws_the_curves():
-    from securetrack_cli.plots.figures import fig_robust
+    from securetrack_cli.plots.optimize import fig_robust
 
     a = np.linspace(0, 1, 11)
     fig = fig_robust(a, 1 + a, {"minimax regret": 2 + a, "worst case": 3 + a}, 0.2, 0.7, 0)

@@ -632,13 +632,13 @@ def _read_optimize_for_show(file, info):
 
 def _optimize_plots(file, groups) -> dict:
     """The optimize figures of a file (none if it has no /optimize group)."""
-    from ..plots import figures as plots
+    from ..plots.optimize import optimize_figures
     from ..store.common import OPTIMIZE_GROUP, read_optimize
 
     if OPTIMIZE_GROUP not in groups:
         return {}
     o = read_optimize(file)
-    return plots.optimize_figures(
+    return optimize_figures(
         o.alpha, o.wait, o.policy, o.J_star, o.usage, o.regime, o.x_grid, o.regime_names,
         o.boundaries["wait"], o.boundaries["alpha"], o.boundaries["regime_above"],
         grid_markers=str(o.attrs.get("start_grid", "")).startswith("sweep"),
@@ -794,7 +794,9 @@ def plot(
 
     file = _input_path(file)
 
-    from ..plots import figures as plots
+    from ..plots.optimize import robust_figures
+    from ..plots.simulate import defence_figures, simulate_figures
+    from ..plots.sweep import sweep_figures
     from ..store.common import (SIMULATE_GROUP, SWEEP_GROUP, open_result, prepare_directory,
                         probe_readable, read_simulate, read_sweep)
 
@@ -813,21 +815,19 @@ def plot(
     try:
         if SWEEP_GROUP in groups:
             s = read_sweep(file)
-            figures.update(plots.sweep_figures(s.alpha, s.wait, s.p, s.q, s.J, s.p_star,
-                                               s.q_star, s.J_star, alphas=alphas,
-                                               paper_scale=paper_scale))
+            figures.update(sweep_figures(s.alpha, s.wait, s.p, s.q, s.J, s.p_star,
+                                         s.q_star, s.J_star, alphas=alphas,
+                                         paper_scale=paper_scale))
         if _has_optimum(file, info):
             figures.update(_optimize_plots(file, groups))
         if SIMULATE_GROUP in groups:
             sim = read_simulate(file)
-            figures.update(plots.simulate_figures(sim.time, sim.reference, sim.policies,
-                                                  sim.alpha, sim.wait))
+            figures.update(simulate_figures(sim.time, sim.reference, sim.policies,
+                                            sim.alpha, sim.wait))
         rob, dfc = _read_defences(file, info)  # issue 13
         if dfc is not None:
-            figures.update(plots.defence_figures(sim.time, dfc.alpha_true, dfc.adaptive))
+            figures.update(defence_figures(sim.time, dfc.alpha_true, dfc.adaptive))
         if rob is not None:
-            from ..workflows.defences import robust_figures
-
             figures.update(robust_figures(rob))
     except ValueError as exc:  # e.g. an --alpha the sweep does not hold (names the nearest)
         raise UserError(f"{file}: {exc}") from None

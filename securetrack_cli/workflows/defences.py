@@ -215,22 +215,3 @@ def segment_means(time: np.ndarray, trace_cov: np.ndarray, schedule, settle: flo
         out.append((float(start), float(min(end, time[-1])), float(a),
                     float(np.mean(trace_cov[:, sel]))))
     return out
-
-
-def robust_figures(data) -> dict:
-    """``plot``'s figures of /optimize/robust: ``robust-D<d>`` (J(alpha) of both policies
-    next to J*(alpha)), from the stored curves (none if the file has no curves)."""
-    from ..plots.figures import fig_robust
-
-    figs = {}
-    if data.curves is None:
-        return figs
-    for i, d in enumerate(np.asarray(data.wait)):
-        c = {k: np.asarray(v[i], float) for k, v in data.curves.items()}
-        ok = np.isfinite(c["alpha"])
-        figs[f"robust-D{int(d)}"] = fig_robust(
-            c["alpha"][ok], c["J_star"][ok],
-            {f"minimax regret ({data.p[i]:.3g}, {data.q[i]:.3g})": c["J_robust"][ok],
-             f"worst case ({data.worst_p[i]:.3g}, {data.worst_q[i]:.3g})": c["J_worst_case"][ok]},
-            data.low, data.high, int(d))
-    return figs

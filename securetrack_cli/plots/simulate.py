@@ -1,0 +1,368 @@
+"""The figures of a simulate file: paper Figs. 3-4 (trajectories), tracking error, realised
+cost and the error covariance against the bound tr(Π̄) of eqs. (22)-(23)
+(:func:`simulate_figures`), and the adaptive defence's figures (:func:`defence_figures`).
+
+A policy is drawn in its colour of :func:`securetrack_cli.plots.style.policy_colors`, the
+same in every figure.
+"""
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+
+import numpy as np
+from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
+
+import mpl_toolkits.mplot3d  # noqa: F401  (registers the '3d' projection)
+
+from .style import (COLUMN_WIDTH, DOUBLE_WIDTH, OPTIMAL_COLOR, _FS_LABEL, _FS_LEGEND,
+                    _FS_TICK, _FS_TITLE, _REFERENCE_STYLE, _new_figure, _policy_linestyle,
+                    _policy_order, _style, _title_suffix, _vec, policy_colors)
+
+__all__ = [
+    "defence_figures",
+    "fig_adaptive_estimate",
+    "fig_adaptive_policy",
+    "fig_cost_distribution",
+    "fig_covariance",
+    "fig_tracking_error",
+    "fig_trajectories",
+    "simulate_figures",
+]
+
+
+# --------------------------------------------------------------------------- figures
+def fig_trajectories(time, reference, positions: Mapping[str, np.ndarray], alpha,
+                     wait) -> Figure:
+    """Paper Figs. 3-4: reference circle (dashed black) and one run per policy.
+
+    Left a 3-D view (mpl_toolkits.mplot3d), right the top (x-y) view; each policy's
+    line is labelled with the policy name and coloured by :func:`policy_colors`.
+    ``positions[label]`` is ``(steps+1, 3)``, or ``(steps+1, 2)`` for a planar reference
+    (a generic plant's two reference states: the top view alone).
+    """
+    time = _vec("time", time)
+    reference = np.asarray(reference, dtype=float)
+    k = reference.shape[1] if reference.ndim == 2 else 0
+    if reference.shape != (time.size, k) or k not in (2, 3):
+        raise ValueError(f"reference has shape {reference.shape}, expected {(time.size, 3)}")
+    labels = _policy_order(positions)
+    colours = policy_colors(labels)
+
+    fig = _new_figure(DOUBLE_WIDTH if k == 3 else COLUMN_WIDTH, 3.4)
+    if k == 3:
+        fig.get_layout_engine().set(wspace=0.12)
+        ax3 = fig.add_subplot(1, 2, 1, projection="3d")
+        ax2 = fig.add_subplot(1, 2, 2)
+        ax3.plot(reference[:, 0], reference[:, 1], reference[:, 2], **_REFERENCE_STYLE)
+    else:
+        ax3 = None
+        ax2 = fig.add_subplot()
+    ax2.plot(reference[:, 0], reference[:, 1], **_REFERENCE_STYLE)
+    for label in labels:
+        pos = np.asarray(positions[label], dtype=float)
+        if pos.shape != reference.shape:
+            raise ValueError(f"positions[{label!r}] has shape {pos.shape}, "
+                             f"expected {reference.shape}")
+        style = dict(color=colours[label], linestyle=_policy_linestyle(label),
+                     linewidth=1.3 if label == "optimal" else 1.0, label=label)
+        if ax3 is not None:
+            ax3.plot(pos[:, 0], pos[:, 1], pos[:, 2], **style)
+        ax2.plot(pos[:, 0], pos[:, 1], **style)
+    if ax3 is None:
+        ax2.set_aspect("equal", adjustable="datalim")
+        _style(ax2, "first reference state", "second reference state", "trajectories")
+        fig.suptitle(f"Trajectories{_title_suffix(alpha, wait)}", fontsize=_FS_TITLE + 1)
+        same = _coincident_groups({k_: np.asarray(positions[k_], float) for k_ in labels},
+                                  labels)
+        long = max(len(x) for x in labels) > 16  # e.g. P=[[...]]: one entry per line
+        fig.legend(handles=_legend_lines(ax2.get_lines(), same), loc="outside lower center",
+                   ncols=1 if long else min(len(labels) + 1, 4), fontsize=_FS_LEGEND,
+                   frameon=False)
+        return fig
+    ax3.set_xlabel("x [m]", fontsize=_FS_LABEL)
+    ax3.set_ylabel("y [m]", fontsize=_FS_LABEL)
+    ax3.set_zlabel("z [m]", fontsize=_FS_LABEL)
+    ax3.tick_params(labelsize=_FS_TICK)
+    ax3.set_title("3-D view", fontsize=_FS_TITLE)
+    try:
+        ax3.set_aspect("equalxy")
+    except (NotImplementedError, ValueError):  # pragma: no cover - matplotlib < 3.6
+        pass
+    ax3.set_box_aspect(None, zoom=0.85)
+    ax2.set_aspect("equal", adjustable="datalim")
+    _style(ax2, "x [m]", "y [m]", "top view (x-y)")
+    fig.suptitle(f"UAV trajectories{_title_suffix(alpha, wait)}", fontsize=_FS_TITLE + 1)
+    same = _coincident_groups({k: np.asarray(positions[k], float) for k in labels}, labels)
+    fig.legend(handles=_legend_lines(ax2.get_lines(), same), loc="outside lower center",
+               ncols=min(len(labels) + 1, 6), fontsize=_FS_LEGEND, frameon=False)
+    return fig
+
+
+def fig_tracking_error(time, errors: Mapping[str, np.ndarray], alpha=None,
+                       wait=None) -> Figure:
+    """Tracking error over time (complements Figs. 3-4): mean and 5-95 % band per policy.
+
+    ``errors[label]`` is ``(runs, steps+1)`` Euclidean position error [m]. The mean
+    is the Line2D labelled with the policy; the band is a fill (PolyCollection) with
+    gid ``'band-<label>'``.
+    """
+    time = _vec("time", time)
+    labels = _policy_order(errors)
+    colours = policy_colors(labels)
+    fig = _new_figure(COLUMN_WIDTH, 2.6)
+    ax = fig.add_subplot()
+    runs = set()
+    for label in labels:
+        e = np.asarray(errors[label], dtype=float)
+        if e.ndim == 1:
+            e = e[None, :]
+        if e.shape[1] != time.size:
+            raise ValueError(f"errors[{label!r}] has {e.shape[1]} steps, expected {time.size}")
+        runs.add(e.shape[0])
+        lo, hi = np.percentile(e, [5, 95], axis=0)
+        band = ax.fill_between(time, lo, hi, color=colours[label], alpha=0.2, linewidth=0)
+        band.set_gid(f"band-{label}")
+        # optimal wider, under the others' dashes: it shows even where the means coincide
+        ax.plot(time, e.mean(axis=0), color=colours[label], linestyle=_policy_linestyle(label),
+                linewidth=2.0 if label == "optimal" else 1.1, label=label)
+    nruns = f" over {runs.pop()} runs" if len(runs) == 1 else ""
+    _style(ax, "time [s]", "position error [m]",
+           f"Tracking error{_title_suffix(alpha, wait)}\n(line: mean, band: 5–95 %{nruns})")
+    ax.set_xlim(time[0], time[-1])
+    ax.set_ylim(bottom=0)
+    same = _coincident_groups({k: np.asarray(errors[k], float) for k in labels}, labels)
+    fig.legend(handles=_legend_lines(ax.get_lines(), same), loc="outside lower center",
+               ncols=min(len(labels), 3), fontsize=_FS_LEGEND, frameon=False)
+    return fig
+
+
+def fig_cost_distribution(costs: Mapping[str, np.ndarray], alpha=None, wait=None) -> Figure:
+    """Distribution of the realised cost over runs: one box per policy.
+
+    Box = quartiles, line = median, whiskers = 5-95 %; non-finite costs are left out
+    and counted in the tick label.
+    """
+    labels = _policy_order(costs)
+    colours = policy_colors(labels)
+    data, ticks = [], []
+    for label in labels:
+        c = np.asarray(costs[label], dtype=float).ravel()
+        bad = int((~np.isfinite(c)).sum())
+        data.append(c[np.isfinite(c)])
+        ticks.append(label + (f"\n({bad} diverged)" if bad else ""))
+    fig = _new_figure(COLUMN_WIDTH, 2.6)
+    ax = fig.add_subplot()
+    positions = np.arange(1, len(labels) + 1)
+    bp = ax.boxplot(data, positions=positions, whis=(5, 95), patch_artist=True,
+                    widths=0.6, showfliers=True)
+    for label, box, med in zip(labels, bp["boxes"], bp["medians"]):
+        box.set_facecolor(colours[label])
+        box.set_alpha(0.8)
+        box.set_edgecolor("black")
+        box.set_label(label)
+        med.set_color("white" if label == "optimal" else "black")
+        med.set_gid(f"median-{label}")
+    for flier, label in zip(bp["fliers"], labels):
+        flier.set_markeredgecolor(colours[label])
+        flier.set_markersize(3)
+    ax.set_xticks(positions, ticks)
+    _style(ax, "policy", "cost [-]",
+           f"Realised cost{_title_suffix(alpha, wait)}\n(box: quartiles, whiskers: 5–95 %)")
+    return fig
+
+
+def _legend_lines(lines, groups: Mapping[str, tuple[int, int, str]]) -> list[Line2D]:
+    """Legend proxies of ``lines``; a line whose data equal an earlier one's is listed as
+    '<label> (= <first>)', so a reader knows why it lies on top of it."""
+    out = []
+    for ln in lines:
+        label = ln.get_label()
+        k, _n, first = groups.get(label, (0, 1, label))
+        out.append(Line2D([], [], color=ln.get_color(), linestyle=ln.get_linestyle(),
+                          linewidth=ln.get_linewidth(),
+                          label=label if k == 0 else f"{label} (= {first})"))
+    return out
+
+
+def _coincident_groups(values: Mapping[str, np.ndarray], labels: Sequence[str]) -> dict[str, tuple[int, int, str]]:
+    """For each label: (k, n, first): it is the k-th of n labels whose arrays are exactly
+    equal (e.g. 'optimal' and 'gps' when p* = 0, q* = 1: common random numbers make the
+    runs identical), ``first`` the first of them in ``labels``."""
+    out: dict[str, tuple[int, int, str]] = {}
+    groups: list[list[str]] = []
+    for label in labels:
+        for g in groups:
+            if np.array_equal(values[g[0]], values[label], equal_nan=True):
+                g.append(label)
+                break
+        else:
+            groups.append([label])
+    for g in groups:
+        for k, label in enumerate(g):
+            out[label] = (k, len(g), g[0])
+    return out
+
+
+#: z-orders of fig_covariance: the bounds are drawn over the means.
+_Z_MEAN, _Z_BOUND = 2.0, 3.0
+_BOUND_DASH = 5.0
+
+
+def _bound_style(k: int, n: int) -> dict:
+    """Dashed with a white halo, so a bound shows over a mean of its own colour; n equal
+    bounds alternate their dashes (k-th offset by k dashes), so every colour shows."""
+    from matplotlib import patheffects
+
+    dashes = (_BOUND_DASH, 3.0) if n == 1 else (_BOUND_DASH, _BOUND_DASH * (n - 1))
+    return dict(linestyle=(k * _BOUND_DASH, dashes), linewidth=1.2, zorder=_Z_BOUND,
+                path_effects=[patheffects.withStroke(linewidth=2.4, foreground="white")])
+
+
+def fig_covariance(time, trace_cov: Mapping[str, np.ndarray], j_bound: Mapping[str, float],
+                   alpha=None, wait=None) -> Figure:
+    """Mean tr(Π_k) over runs against the bound J = tr(Π̄) of eqs. (22)-(23).
+
+    Per policy: the mean is the solid Line2D labelled ``label``; its bound is a
+    horizontal dashed line of the same colour labelled ``'<label> bound'`` (omitted if
+    +inf/NaN), drawn over the means with a white halo (a policy whose mean sits on its
+    bound, e.g. camera-only, still shows both). Policies with identical means (e.g.
+    'optimal' and 'gps' at p* = 0, q* = 1) are drawn widest first, so each shows as a
+    band around the next; equal bounds alternate their dashes.
+    """
+    time = _vec("time", time)
+    labels = _policy_order(trace_cov)
+    colours = policy_colors(labels)
+    fig = _new_figure(COLUMN_WIDTH, 2.6)
+    ax = fig.add_subplot()
+    means = {}
+    for label in labels:
+        t = np.asarray(trace_cov[label], dtype=float)
+        if t.ndim == 1:
+            t = t[None, :]
+        if t.shape[1] != time.size:
+            raise ValueError(f"trace_cov[{label!r}] has {t.shape[1]} steps, expected {time.size}")
+        means[label] = t.mean(axis=0)
+    same_mean = _coincident_groups(means, labels)
+    legend = []
+    for label in labels:
+        k, n, first = same_mean[label]
+        (line,) = ax.plot(time, means[label], color=colours[label], label=label,
+                          linewidth=1.2 + 1.6 * (n - 1 - k), zorder=_Z_MEAN + 0.01 * k,
+                          solid_capstyle="butt")
+        legend.append(Line2D([], [], color=colours[label], linewidth=line.get_linewidth(),
+                             label=label if k == 0 else f"{label} (= {first})"))
+    finite = {label: float(j_bound.get(label, np.nan)) for label in labels}
+    finite = {label: b for label, b in finite.items() if np.isfinite(b)}
+    same_bound = _coincident_groups({k: np.array(v) for k, v in finite.items()}, list(finite))
+    for label, b in finite.items():
+        k, n, _first = same_bound[label]
+        ax.axhline(b, color=colours[label], label=f"{label} bound", **_bound_style(k, n))
+    if finite:  # axhline does not autoscale: keep every bound inside the axes
+        lo, hi = ax.get_ylim()
+        lo, hi = min(lo, min(finite.values())), max(hi, max(finite.values()))
+        pad = 0.05 * (hi - lo if hi > lo else 1.0)
+        ax.set_ylim(lo - pad, hi + pad)
+    _style(ax, "time [s]", r"mean tr($\Pi_k$) [-]",
+           f"Estimation error covariance{_title_suffix(alpha, wait)}\n"
+           r"(solid: mean over runs, dashed: bound tr$\,\bar{\Pi}$)")
+    ax.set_xlim(time[0], time[-1])
+    legend.append(Line2D([], [], color="black", label="bound (same colour)",
+                         **{k: v for k, v in _bound_style(0, 1).items() if k != "zorder"}))
+    fig.legend(handles=legend, loc="outside lower center", ncols=2,
+               fontsize=_FS_LEGEND, frameon=False)
+    return fig
+
+# --------------------------------------------------------------------------- bundle
+def simulate_figures(time, reference, policies: Mapping[str, Mapping[str, np.ndarray | float]],
+                     alpha, wait) -> dict[str, Figure]:
+    """All figures of a simulation: ``'trajectories'`` (Figs. 3-4, first run of each
+    policy), ``'tracking-error'``, ``'cost'`` and ``'covariance'``.
+
+    ``policies[label]`` holds ``position`` (runs, steps+1, 3), ``error`` and
+    ``trace_cov`` (runs, steps+1), ``cost`` (runs,), ``J_bound``, ``p``, ``q``.
+    """
+    missing = {label: sorted({"position", "error", "trace_cov", "cost", "J_bound"} - set(d))
+               for label, d in policies.items()}
+    missing = {k: v for k, v in missing.items() if v}
+    if missing:
+        raise ValueError(f"policies missing keys: {missing}")
+    positions = {}
+    for label, d in policies.items():
+        pos = np.asarray(d["position"], dtype=float)
+        positions[label] = pos[0] if pos.ndim == 3 else pos
+    return {
+        "trajectories": fig_trajectories(time, reference, positions, alpha, wait),
+        "tracking-error": fig_tracking_error(
+            time, {k: d["error"] for k, d in policies.items()}, alpha, wait),
+        "cost": fig_cost_distribution({k: d["cost"] for k, d in policies.items()}, alpha, wait),
+        "covariance": fig_covariance(
+            time, {k: d["trace_cov"] for k, d in policies.items()},
+            {k: float(d["J_bound"]) for k, d in policies.items()}, alpha, wait),
+    }
+
+# --------------------------------------------------------------------------- adaptive defence
+def fig_adaptive_estimate(time, alpha_true, alpha_hat) -> Figure:
+    """The adaptive policy's estimate alpha_hat (mean and 5-95 % band over runs) against
+    the true alpha_k. ``time`` (steps,) [s]; ``alpha_true`` (steps,); ``alpha_hat``
+    (runs, steps). Band gid ``'band-alpha_hat'``; lines labelled."""
+    time = _vec("time", time)
+    alpha_true = _vec("alpha_true", alpha_true, time.size)
+    ah = np.asarray(alpha_hat, dtype=float)
+    if ah.ndim != 2 or ah.shape[1] != time.size:
+        raise ValueError(f"alpha_hat has shape {ah.shape}, expected (runs, {time.size})")
+    fig = _new_figure(COLUMN_WIDTH, 2.4)
+    ax = fig.add_subplot()
+    lo, hi = np.percentile(ah, [5, 95], axis=0)
+    band = ax.fill_between(time, lo, hi, color=OPTIMAL_COLOR, alpha=0.25, linewidth=0)
+    band.set_gid("band-alpha_hat")
+    ax.plot(time, ah.mean(axis=0), color=OPTIMAL_COLOR, linewidth=1.2, label="α̂ (mean)")
+    ax.plot(time, alpha_true, color="black", linestyle="--", linewidth=1.0, label="true α")
+    _style(ax, "time [s]", "attack probability",
+           f"In-flight estimate of α\n(line: mean, band: 5–95 % over {ah.shape[0]} runs)")
+    ax.set_xlim(time[0], time[-1])
+    ax.set_ylim(-0.02, 1.02)
+    fig.legend(handles=ax.get_lines(), loc="outside lower center", ncols=2,
+               fontsize=_FS_LEGEND, frameon=False)
+    return fig
+
+
+def fig_adaptive_policy(time, policy) -> Figure:
+    """The adaptive policy over time: mean p_k and q_k over runs with 5-95 % bands.
+    ``policy`` (runs, steps, 2). Lines with gid ``'p'`` and ``'q'``."""
+    time = _vec("time", time)
+    pol = np.asarray(policy, dtype=float)
+    if pol.ndim != 3 or pol.shape[1:] != (time.size, 2):
+        raise ValueError(f"policy has shape {pol.shape}, expected (runs, {time.size}, 2)")
+    fig = _new_figure(COLUMN_WIDTH, 2.4)
+    ax = fig.add_subplot()
+    for k, (name, colour, text) in enumerate((("p", "#d62728", "p (GPS → camera)"),
+                                              ("q", OPTIMAL_COLOR, "q (camera → GPS)"))):
+        lo, hi = np.percentile(pol[..., k], [5, 95], axis=0)
+        band = ax.fill_between(time, lo, hi, color=colour, alpha=0.2, linewidth=0)
+        band.set_gid(f"band-{name}")
+        line, = ax.plot(time, pol[..., k].mean(axis=0), color=colour, linewidth=1.2, label=text)
+        line.set_gid(name)
+    _style(ax, "time [s]", "switching probability",
+           f"Adaptive policy over time\n(line: mean, band: 5–95 % over {pol.shape[0]} runs)")
+    ax.set_xlim(time[0], time[-1])
+    ax.set_ylim(-0.02, 1.02)
+    fig.legend(handles=ax.get_lines(), loc="outside lower center", ncols=2,
+               fontsize=_FS_LEGEND, frameon=False)
+    return fig
+
+
+def defence_figures(time, alpha_true, adaptive: Mapping[str, Mapping[str, np.ndarray]]
+                    ) -> dict[str, Figure]:
+    """The simulate file's defence figures: per adaptive label ``'<label>-alpha-hat'`` and
+    ``'<label>-policy'``. ``time`` (steps+1,) as in /simulate (the chain uses the first
+    steps); ``alpha_true`` (steps,) or None (then the estimate is drawn against NaN)."""
+    time = _vec("time", time)
+    figs = {}
+    for label, d in adaptive.items():
+        ah = np.asarray(d["alpha_hat"], dtype=float)
+        t = time[:ah.shape[1]]
+        at = np.full(t.size, np.nan) if alpha_true is None else alpha_true
+        figs[f"{label}-alpha-hat"] = fig_adaptive_estimate(t, at, ah)
+        figs[f"{label}-policy"] = fig_adaptive_policy(t, d["policy"])
+    return figs
