@@ -10,6 +10,7 @@ import pytest
 
 from securetrack_cli.plots.simulate import simulate_figures
 from securetrack_cli.plots.sweep import sweep_figures
+from securetrack_cli.policy.regimes import sweep_regimes
 from securetrack_cli.store import common as store
 from securetrack_cli.bound.solve import optimum
 from securetrack_cli.cli import main
@@ -94,8 +95,8 @@ def sim_file(tmp_path):
 
 def _expected_sweep_names(alphas=None, paper_scale=False):
     s_J, ps, qs, js = _sweep_arrays()
-    return sweep_figures(ALPHA, WAIT, P, Q, s_J, ps, qs, js, alphas=alphas,
-                         paper_scale=paper_scale)
+    return sweep_figures(ALPHA, WAIT, P, Q, s_J, ps, qs, js, regime=sweep_regimes(ps, qs),
+                         alphas=alphas, paper_scale=paper_scale)
 
 
 def _run(capsys, *args):

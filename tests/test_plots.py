@@ -16,10 +16,11 @@ from matplotlib.figure import Figure
 from securetrack_cli.plots.simulate import (fig_cost_distribution, fig_covariance,
                                             fig_tracking_error, fig_trajectories,
                                             simulate_figures)
-from securetrack_cli.plots.style import OPTIMAL_COLOR, policy_colors
-from securetrack_cli.plots.sweep import (REGIMES, fig_cost_heatmap, fig_optimal_cost,
-                                         fig_optimal_policy, fig_regime_map, regime_codes,
-                                         sweep_figures)
+from securetrack_cli.plots.style import _REGIME_COLORS_2, OPTIMAL_COLOR, policy_colors
+from securetrack_cli.plots.sweep import (SWEEP_REGIME_NAMES, fig_cost_heatmap,
+                                         fig_optimal_cost, fig_optimal_policy,
+                                         fig_regime_map, sweep_figures)
+from securetrack_cli.policy.regimes import sweep_regimes
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -66,7 +67,7 @@ def sweep():
     q_star = np.array([[1, 1, 0.5, 1, 0, 0], [1, 1, 1, 0.75, 0, np.nan]])
     j_star = np.array([[10, 12, 14, 14.5, 15, 15], [11, 13, 15, 16, 16, np.inf]], float)
     return dict(alpha=alpha, wait=wait, p=p, q=q, J=J, p_star=p_star, q_star=q_star,
-                j_star=j_star)
+                j_star=j_star, regime=sweep_regimes(p_star, q_star))
 
 
 @pytest.fixture
@@ -150,27 +151,31 @@ def test_fig_optimal_cost_one_line_per_wait(sweep):
 # --------------------------------------------------------------------------- regimes
 def test_regime_codes_and_map_cells(sweep):
     s = sweep
-    codes = regime_codes(s["p_star"], s["q_star"])
-    G, C, P, M, N = 1, 2, 3, 4, 0
+    codes = s["regime"]  # the stored regime codes (policy.regimes)
+    G, C, P, M, N = 1, 2, 7, 3, 0
     expect = np.array([[G, G, M, P, C, C], [G, G, G, M, C, N]])
     np.testing.assert_array_equal(codes, expect)
-    names = {code: name for code, name, _ in REGIMES}
+    names = SWEEP_REGIME_NAMES
     assert names[G].startswith("all-GPS") and names[C].startswith("all-camera")
     assert names[P].startswith("periodic") and names[M] == "mixed" and names[N] == "none"
 
-    fig = fig_regime_map(s["alpha"], s["wait"], s["p_star"], s["q_star"])
+    fig = fig_regime_map(s["alpha"], s["wait"], codes, names)
     mesh = _mesh(fig, "regime-mesh")
     cells = np.asarray(mesh.get_array()).reshape(2, 6)
     np.testing.assert_array_equal(cells, expect)
-    # discrete colours: each code maps to the colour listed in REGIMES
+    # discrete colours: each code maps to its regime colour
+    colours = {N: "#d9d9d9", G: "#e69f00", C: "#56b4e9", P: "#009e73", M: "#cc79a7"}
+    assert colours == _REGIME_COLORS_2
     rgba = mesh.cmap(mesh.norm(cells))
-    for code, _, colour in REGIMES:
-        if (cells == code).any():
-            np.testing.assert_allclose(rgba[cells == code], [to_rgba(colour)] * (cells == code).sum())
+    for code, colour in colours.items():
+        assert (cells == code).any()
+        np.testing.assert_allclose(rgba[cells == code], [to_rgba(colour)] * (cells == code).sum())
     # an all-GPS row: every cell all-GPS
-    row = regime_codes(np.zeros(4), np.ones(4))
+    row = sweep_regimes(np.zeros(4), np.ones(4))
     assert (row == G).all()
-    assert set(names.values()) <= set(_legend_texts(fig))
+    # the legend: every class, in this order
+    assert _legend_texts(fig) == ["none", "all-GPS (p*=0)", "all-camera (q*=0)",
+                                  "periodic (p*=q*=1)", "mixed"]
     ax = fig.axes[0]
     assert [t.get_text() for t in ax.get_yticklabels()] == ["0", "1"]
 

@@ -797,6 +797,7 @@ def plot(
     from ..plots.optimize import robust_figures
     from ..plots.simulate import defence_figures, simulate_figures
     from ..plots.sweep import sweep_figures
+    from ..policy.regimes import sweep_regimes
     from ..store.common import (SIMULATE_GROUP, SWEEP_GROUP, open_result, prepare_directory,
                         probe_readable, read_simulate, read_sweep)
 
@@ -815,9 +816,9 @@ def plot(
     try:
         if SWEEP_GROUP in groups:
             s = read_sweep(file)
-            figures.update(sweep_figures(s.alpha, s.wait, s.p, s.q, s.J, s.p_star,
-                                         s.q_star, s.J_star, alphas=alphas,
-                                         paper_scale=paper_scale))
+            figures.update(sweep_figures(s.alpha, s.wait, s.p, s.q, s.J, s.p_star, s.q_star,
+                                         s.J_star, regime=sweep_regimes(s.p_star, s.q_star),
+                                         alphas=alphas, paper_scale=paper_scale))
         if _has_optimum(file, info):
             figures.update(_optimize_plots(file, groups))
         if SIMULATE_GROUP in groups:

@@ -3,7 +3,8 @@
 
 Sweep arrays: ``J`` is ``(n_D, n_alpha, n_p, n_q)`` (+inf where the bound of eq. (22)
 diverges, NaN at p = q = 0); ``p_star``, ``q_star``, ``j_star`` are ``(n_D, n_alpha)``
-with NaN/NaN/+inf where no optimum exists (eq. (24)).
+with NaN/NaN/+inf where no optimum exists (eq. (24)); ``regime`` ``(n_D, n_alpha)`` holds
+the regime code of each optimum (:mod:`securetrack_cli.policy.regimes`).
 """
 from __future__ import annotations
 
@@ -18,50 +19,29 @@ from matplotlib.patches import Patch
 from matplotlib.ticker import FuncFormatter
 
 from .style import (COLUMN_WIDTH, _FS_LABEL, _FS_LEGEND, _FS_TICK, _FS_TITLE, _ascending,
-                    _edges, _finite_or_nan, _fmt_alpha, _new_figure, _style,
+                    _edges, _finite_or_nan, _fmt_alpha, _new_figure, _regime_colors, _style,
                     _title_suffix, _vec)
 
 __all__ = [
-    "REGIMES",
+    "SWEEP_REGIME_NAMES",
     "fig_burstiness",
     "fig_cost_heatmap",
     "fig_optimal_cost",
     "fig_optimal_policy",
     "fig_regime_map",
-    "regime_codes",
     "sweep_figures",
 ]
 
-#: Categories of :func:`fig_regime_map`: (code, name, colour). Okabe-Ito colours.
-REGIMES: tuple[tuple[int, str, str], ...] = (
-    (0, "none", "#d9d9d9"),
-    (1, "all-GPS (p*=0)", "#e69f00"),
-    (2, "all-camera (q*=0)", "#56b4e9"),
-    (3, "periodic (p*=q*=1)", "#009e73"),
-    (4, "mixed", "#cc79a7"),
-)
-_REGIME_NONE, _REGIME_GPS, _REGIME_CAMERA, _REGIME_PERIODIC, _REGIME_MIXED = range(5)
-
-
-def regime_codes(p_star: np.ndarray, q_star: np.ndarray, atol: float = 1e-12) -> np.ndarray:
-    """Integer regime code of each optimum, see :data:`REGIMES`.
-
-    NaN -> 0 none; p* = 0 -> 1 all-GPS (S1 absorbing); q* = 0 -> 2 all-camera;
-    p* = q* = 1 -> 3 periodic switching; anything else -> 4 mixed.
-    """
-    p_star = np.asarray(p_star, dtype=float)
-    q_star = np.asarray(q_star, dtype=float)
-    if p_star.shape != q_star.shape:
-        raise ValueError(f"p_star {p_star.shape} and q_star {q_star.shape} differ in shape")
-    codes = np.full(p_star.shape, _REGIME_MIXED, dtype=int)
-    zero_p = np.isclose(p_star, 0.0, rtol=0, atol=atol)
-    zero_q = np.isclose(q_star, 0.0, rtol=0, atol=atol)
-    ones = np.isclose(p_star, 1.0, rtol=0, atol=atol) & np.isclose(q_star, 1.0, rtol=0, atol=atol)
-    codes[ones] = _REGIME_PERIODIC
-    codes[zero_q] = _REGIME_CAMERA
-    codes[zero_p] = _REGIME_GPS
-    codes[np.isnan(p_star) | np.isnan(q_star)] = _REGIME_NONE
-    return codes
+#: Regime code of "no optimum" (securetrack_cli.policy.regimes.REGIME_NONE).
+_REGIME_NONE = 0
+#: Legend of the sweep's regime map, code -> text, in legend order.
+SWEEP_REGIME_NAMES: Mapping[int, str] = {
+    0: "none",
+    1: "all-GPS (p*=0)",
+    2: "all-camera (q*=0)",
+    7: "periodic (p*=q*=1)",
+    3: "mixed",
+}
 
 
 # --------------------------------------------------------------------------- figures
@@ -149,32 +129,38 @@ def fig_optimal_cost(alpha, wait, j_star) -> Figure:
     return fig
 
 
-def fig_regime_map(alpha, wait, p_star, q_star) -> Figure:
+def fig_regime_map(alpha, wait, regime, names: Mapping[int, str]) -> Figure:
     """Categorical map of the optimal policy over (α, D), summarising paper Fig. 2.
 
-    Cells are coloured by :func:`regime_codes` (none / all-GPS / all-camera /
-    periodic / mixed, see :data:`REGIMES`); the mesh's array holds the codes, row
-    by D, column by α.
+    ``regime`` (n_D, n_alpha) holds the regime codes of :mod:`securetrack_cli.policy.regimes`
+    (0 none, 1 all-GPS, 2 all-camera, 3 mixed, 7 periodic: ``sweep_regimes(p_star,
+    q_star)``); cells are coloured by code and the mesh's array holds the codes, row by
+    D, column by α. The legend lists ``names`` (code -> text, e.g.
+    :data:`SWEEP_REGIME_NAMES`) in its order.
     """
     alpha = _vec("alpha", alpha)
     _ascending("alpha", alpha)
     wait = np.asarray(wait).astype(int).ravel()
-    codes = regime_codes(p_star, q_star)
+    codes = np.asarray(regime).astype(int)
     if codes.shape != (wait.size, alpha.size):
-        raise ValueError(f"p_star has shape {codes.shape}, expected {(wait.size, alpha.size)}")
+        raise ValueError(f"regime has shape {codes.shape}, expected {(wait.size, alpha.size)}")
+    classes = sorted(set(names) | set(np.unique(codes).tolist()))
+    colors = _regime_colors(classes, 2)
 
     fig = _new_figure(COLUMN_WIDTH, 1.6 + 0.25 * wait.size)
     ax = fig.add_subplot()
-    cmap = ListedColormap([c for _, _, c in REGIMES])
-    norm = BoundaryNorm(np.arange(len(REGIMES) + 1) - 0.5, cmap.N)
+    cmap = ListedColormap([colors[c] for c in classes])
+    cuts = np.asarray(classes, dtype=float)  # one bin per code, split half-way between codes
+    norm = BoundaryNorm(np.r_[cuts[0] - 0.5, 0.5 * (cuts[1:] + cuts[:-1]), cuts[-1] + 0.5],
+                        cmap.N)
     rows = np.arange(wait.size)
     mesh = ax.pcolormesh(_edges(alpha), _edges(rows), codes, cmap=cmap, norm=norm,
                          edgecolors="face", linewidth=0)
     mesh.set_gid("regime-mesh")
     ax.set_yticks(rows, [str(d) for d in wait])
     _style(ax, "attack probability α [-]", "wait time D [steps]", "Optimal-policy regime")
-    handles = [Patch(facecolor=c, edgecolor="0.3", linewidth=0.5, label=name)
-               for _, name, c in REGIMES]
+    handles = [Patch(facecolor=colors[c], edgecolor="0.3", linewidth=0.5, label=name)
+               for c, name in names.items()]
     fig.legend(handles=handles, loc="outside lower center", ncols=3, fontsize=_FS_LEGEND,
                frameon=False)
     return fig
@@ -276,11 +262,15 @@ def _default_alpha_indices(codes: np.ndarray, n_pick: int = 4) -> list[int]:
     return sorted(set(int(round(x)) for x in np.linspace(lo, hi, k)))
 
 
-def sweep_figures(alpha, wait, p, q, J, p_star, q_star, j_star,
+def sweep_figures(alpha, wait, p, q, J, p_star, q_star, j_star, regime,
                   alphas: Sequence[float] | None = None,
-                  paper_scale: bool = False) -> dict[str, Figure]:
+                  paper_scale: bool = False,
+                  names: Mapping[int, str] = SWEEP_REGIME_NAMES) -> dict[str, Figure]:
     """All figures of a sweep: paper Fig. 2 per D, J*(α), regime map, J(p, q) heatmaps.
 
+    ``regime`` (n_D, n_alpha) is the regime code of each optimum
+    (``securetrack_cli.policy.regimes.sweep_regimes(p_star, q_star)``), ``names`` the
+    regime map's legend (:func:`fig_regime_map`).
     Keys: ``'fig2-D<d>'`` per wait time, ``'optimal-cost'``, ``'regime-map'``, and
     ``'heatmap-D<d>-alpha<a>'`` (``a`` with at least two decimals, e.g. ``0.40``) per
     wait time and per α in ``alphas``. ``alphas`` defaults to 3-4 of the sweep's own
@@ -299,12 +289,14 @@ def sweep_figures(alpha, wait, p, q, J, p_star, q_star, j_star,
     p_star = np.asarray(p_star, dtype=float)
     q_star = np.asarray(q_star, dtype=float)
     j_star = np.asarray(j_star, dtype=float)
-    for name, arr in (("p_star", p_star), ("q_star", q_star), ("j_star", j_star)):
+    regime = np.asarray(regime).astype(int)
+    for name, arr in (("p_star", p_star), ("q_star", q_star), ("j_star", j_star),
+                      ("regime", regime)):
         if arr.shape != shape[:2]:
             raise ValueError(f"{name} has shape {arr.shape}, expected (n_D, n_alpha) = {shape[:2]}")
 
     if alphas is None:
-        idx = _default_alpha_indices(regime_codes(p_star, q_star))
+        idx = _default_alpha_indices(regime)
     else:
         idx = [_nearest_index(alpha, float(a)) for a in alphas]
 
@@ -313,7 +305,7 @@ def sweep_figures(alpha, wait, p, q, J, p_star, q_star, j_star,
         figs[f"fig2-D{d}"] = fig_optimal_policy(alpha, p_star[i], q_star[i], j_star[i], int(d),
                                                 paper_scale=paper_scale)
     figs["optimal-cost"] = fig_optimal_cost(alpha, wait, j_star)
-    figs["regime-map"] = fig_regime_map(alpha, wait, p_star, q_star)
+    figs["regime-map"] = fig_regime_map(alpha, wait, regime, names)
     for i, d in enumerate(wait):
         for k in idx:
             figs[f"heatmap-D{d}-alpha{_fmt_alpha(alpha[k])}"] = fig_cost_heatmap(
