@@ -27,7 +27,10 @@ def plot(
 
     file = input_path(file)
 
-    from ..plots import figures as plots
+    from ..plots.optimize import robust_figures
+    from ..plots.simulate import defence_figures, simulate_figures
+    from ..plots.sweep import sweep_figures
+    from ..policy.regimes import sweep_regimes
     from ..store.common import (SIMULATE_GROUP, SWEEP_GROUP, open_result, prepare_directory, probe_readable)
     from ..store.simulate import read_simulate
     from ..store.sweep import read_sweep
@@ -47,21 +50,19 @@ def plot(
     try:
         if SWEEP_GROUP in groups:
             s = read_sweep(file)
-            figures.update(plots.sweep_figures(s.alpha, s.wait, s.p, s.q, s.J, s.p_star,
-                                               s.q_star, s.J_star, alphas=alphas,
-                                               paper_scale=paper_scale))
+            figures.update(sweep_figures(s.alpha, s.wait, s.p, s.q, s.J, s.p_star, s.q_star,
+                                         s.J_star, regime=sweep_regimes(s.p_star, s.q_star),
+                                         alphas=alphas, paper_scale=paper_scale))
         if has_optimum(file, info):
             figures.update(_optimize_plots(file, groups))
         if SIMULATE_GROUP in groups:
             sim = read_simulate(file)
-            figures.update(plots.simulate_figures(sim.time, sim.reference, sim.policies,
-                                                  sim.alpha, sim.wait))
-        rob, dfc = read_defences(file, info)  # issue 13
+            figures.update(simulate_figures(sim.time, sim.reference, sim.policies,
+                                            sim.alpha, sim.wait))
+        rob, dfc = read_defences(file, info)
         if dfc is not None:
-            figures.update(plots.defence_figures(sim.time, dfc.alpha_true, dfc.adaptive))
+            figures.update(defence_figures(sim.time, dfc.alpha_true, dfc.adaptive))
         if rob is not None:
-            from ..workflows.defences import robust_figures
-
             figures.update(robust_figures(rob))
     except ValueError as exc:  # e.g. an --alpha the sweep does not hold (names the nearest)
         raise UserError(f"{file}: {exc}") from None
@@ -86,14 +87,14 @@ def plot(
 
 def _optimize_plots(file, groups) -> dict:
     """The optimize figures of a file (none if it has no /optimize group)."""
-    from ..plots import figures as plots
+    from ..plots.optimize import optimize_figures
     from ..store.common import OPTIMIZE_GROUP
     from ..store.optimize import read_optimize
 
     if OPTIMIZE_GROUP not in groups:
         return {}
     o = read_optimize(file)
-    return plots.optimize_figures(
+    return optimize_figures(
         o.alpha, o.wait, o.policy, o.J_star, o.usage, o.regime, o.x_grid, o.regime_names,
         o.boundaries["wait"], o.boundaries["alpha"], o.boundaries["regime_above"],
         grid_markers=str(o.attrs.get("start_grid", "")).startswith("sweep"),

@@ -45,7 +45,7 @@ class SimulateData:
     ``policies[label]`` is a dict with floats ``p``, ``q``, ``J_bound`` and arrays
     ``position`` (runs, steps+1, 3), ``error`` and ``trace_cov`` (runs, steps+1),
     ``sensor`` (runs, steps; int8, 1-based chain state), ``attack`` (runs, steps; bool)
-    and ``cost`` (runs,): the mapping :func:`securetrack_cli.plots.figures.simulate_figures`
+    and ``cost`` (runs,): the mapping :func:`securetrack_cli.plots.simulate.simulate_figures`
     takes. Policies are in the order they were written.
     """
 
