@@ -1,10 +1,10 @@
-"""Benchmark of the closed-loop Monte Carlo (securetrack_cli.simulate).
+"""Benchmark of the closed-loop Monte Carlo (securetrack_cli.simulation).
 
-1. The production path (simulate_batch: the compiled kernel of simkernel.py) against the
+1. The production path (simulate_batch: the compiled kernel of simulation/kernel.py) against the
    plain per-run, per-step numpy loop (simulate_plain) on the same draws for a subset of
    runs: time per run, ratio, max abs difference of every output array.
 2. The production call: RUNS runs x STEPS steps x 3 policies on the linear plant with
-   n_jobs=2 (floor of issue 14: at most 6 s), repeated REPEAT times (median reported).
+   its chunks on 2 worker threads (at most 6 s), repeated REPEAT times (median reported).
 The machine is shared: timings vary with its load (printed).
 
 Scenario: the paper's (Section V): quadrotor of V-A, C = I, W = V1 = I, V2 = 4 I,
@@ -28,6 +28,7 @@ from securetrack_cli.simulation import montecarlo as simulate  # noqa: E402
 from securetrack_cli.simulation.inputs import SimulationInputs, draw_runs  # noqa: E402
 from securetrack_cli.simulation.plain import simulate_plain  # noqa: E402
 from securetrack_cli.simulation.tracker import Tracker  # noqa: E402
+from securetrack_cli.workflows.parallel import chunk_mapper  # noqa: E402
 
 RUNS, SUBSET, ALPHA, WAIT, SEED, REPEAT = 1000, 10, 0.2, 1, 2024, 3
 FLOOR = 6.0
@@ -96,18 +97,18 @@ def main() -> None:
         done = []
         t0 = time.perf_counter()
         res = simulate.run_policies(inputs, POLICIES, ALPHA, WAIT, RUNS, SEED, plant="linear",
-                                    n_jobs=2, progress=done.append)
+                                    map_chunks=chunk_mapper(2), progress=done.append)
         times.append(time.perf_counter() - t0)
     elapsed = float(np.median(times))
     verdict = "OK" if elapsed <= FLOOR else "TOO SLOW"
     print(f"[run_policies: {RUNS} runs x {steps} steps x {len(POLICIES)} policies, linear, "
-          f"n_jobs=2] median {elapsed:.2f} s of {', '.join(f'{t:.2f}' for t in times)} "
+          f"2 worker threads] median {elapsed:.2f} s of {', '.join(f'{t:.2f}' for t in times)} "
           f"(floor {FLOOR:g} s: {verdict}); progress calls {len(done)} summing to {sum(done)}")
     # the same work in this process: CPU time, which the machine's load barely changes
     c0, w0 = time.process_time(), time.perf_counter()
-    simulate.run_policies(inputs, POLICIES, ALPHA, WAIT, RUNS, SEED, plant="linear", n_jobs=1)
+    simulate.run_policies(inputs, POLICIES, ALPHA, WAIT, RUNS, SEED, plant="linear")
     cpu, wall1 = time.process_time() - c0, time.perf_counter() - w0
-    print(f"  the same work with n_jobs=1: {cpu:.2f} s CPU ({wall1:.2f} s wall; CPU/wall "
+    print(f"  the same work in one thread: {cpu:.2f} s CPU ({wall1:.2f} s wall; CPU/wall "
           f"{cpu / wall1:.2f} shows the share of a core this process got) -> "
           f"{cpu / 2:.2f} s on 2 free cores")
     print(f"  plain loop projected for the same work: {t_slow / SUBSET * RUNS * len(POLICIES) / 2:.0f} s "

@@ -20,12 +20,8 @@ cache, ``plots`` draws, ``cli`` is the thin command-line edge, ``api`` the noteb
 Names are imported on first use, so ``import securetrack_cli`` (and the CLI) stays fast.
 """
 from importlib import import_module
-from importlib.metadata import PackageNotFoundError, version as _version
 
-try:
-    __version__ = _version("securetrack")
-except PackageNotFoundError:  # running from a source tree that was not installed
-    __version__ = "0.0.0+unknown"
+from .version import __version__
 
 #: public name -> module that defines it (imported lazily, PEP 562)
 _EXPORTS = {
@@ -35,7 +31,7 @@ _EXPORTS = {
     "Scenario": "scenario.scenario", "SweepData": "store.sweep", "SimulateData": "store.simulate",
     "OptimizeData": "store.optimize",
     "System": "model.system", "Sensor": "model.system", "Attack": "model.system",
-    "Plant": "model.system", "j_est_policies": "bound.solve",
+    "Plant": "model.system", "j_est_policies": "api", "run_optimize": "api",
     "ResultFile": "store.common", "UserError": "errors",
     "EstimationProblem": "model.system", "QuadrotorParams": "model.quadrotor",
     "linear_model": "model.quadrotor",

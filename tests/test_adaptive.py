@@ -2,6 +2,7 @@
 from collections import deque
 
 import numpy as np
+from securetrack_cli.scenario.load import with_updates
 import pytest
 from scipy import stats
 
@@ -322,7 +323,7 @@ def test_defence_config_keys_parse_and_round_trip():
     sc = s.simulation
     assert sc.attack_schedule == ((0.0, 0.1), (60.0, 0.85))
     assert (sc.adaptive_window, sc.adaptive_probe, sc.robust) == (30, 0.1, (0.1, 0.85))
-    assert s.with_updates() == s
+    assert with_updates(s) == s
     # a config without the keys keeps its resolved form (and so its hash)
     assert "attack_schedule" not in default_scenario().to_dict()["simulation"]
     d = loads_config(_BASE + "  adaptive: {probe: 0.2}\n").simulation
@@ -456,7 +457,7 @@ def test_cli_simulate_adaptive_under_a_schedule(tmp_path, capsys):
 
 
 @pytest.mark.parametrize("args,msg", [
-    (["--policy", "robust"], "policy 'robust': needs an interval"),
+    (["--policy", "robust"], "--policy robust: needs an interval"),
     (["--policy", "robust", "--robust", "0.9:0.1"], "--robust '0.9:0.1': need 0 <= LOW"),
     (["--policy", "robust", "--robust", "0.1-0.9"], "expected LOW:HIGH"),
 ])

@@ -277,7 +277,7 @@ def test_run_simulation_errors(kwargs, fragment):
 
 
 def test_save_refuses_other_objects():
-    with pytest.raises(TypeError, match="SweepData or SimulateData"):
+    with pytest.raises(TypeError, match="SweepData, SimulateData, OptimizeData or RobustData"):
         st.save({"J": 1}, "x.h5")
     assert not Path("x.h5").exists()
 

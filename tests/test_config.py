@@ -9,6 +9,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from securetrack_cli.scenario.load import with_updates
 import pytest
 import yaml
 from hypothesis import HealthCheck, given, settings
@@ -236,12 +237,12 @@ def test_physics_sha256():
 
 def test_with_updates_validates():
     s = default_scenario()
-    t = s.with_updates(alpha=(0.5,), name="half")
+    t = with_updates(s, alpha=(0.5,), name="half")
     assert t.alpha == (0.5,) and t.name == "half" and t.p == s.p
     with pytest.raises(UserError, match=r"alpha\[0\]: must be in \[0, 1\]"):
-        s.with_updates(alpha=(1.5,))
+        with_updates(s, alpha=(1.5,))
     with pytest.raises(UserError, match="model.mass: must be > 0"):
-        s.with_updates(model=ModelConfig(mass=-1.0))
+        with_updates(s, model=ModelConfig(mass=-1.0))
 
 
 def test_bool_and_yaml_cast_strings_not_numbers(tmp_path):

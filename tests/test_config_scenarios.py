@@ -7,6 +7,7 @@ import copy
 from pathlib import Path
 
 import numpy as np
+from securetrack_cli.scenario.load import with_updates
 import pytest
 import scipy.linalg
 import yaml
@@ -277,9 +278,9 @@ def test_round_trip_realistic():
     assert sys_.sensors[2].always_on and sys_.sensors[0].jam == "loss"
 
 
-def test_with_updates_keeps_new_keys():
+def test_with_updates_keeps_the_general_keys():
     s = parse(GENERAL)
-    t = s.with_updates(name="other")
+    t = with_updates(s, name="other")
     assert t.sensors == s.sensors and t.attack == s.attack
     assert t.physics_sha256() == s.physics_sha256()
 

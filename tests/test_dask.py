@@ -153,7 +153,7 @@ def test_bad_address_is_exit_2(capsys):
 
 
 def test_version_mismatch_names_workers(cluster, capsys, monkeypatch):
-    monkeypatch.setattr(securetrack_cli, "__version__", "9.9.9")
+    monkeypatch.setattr(securetrack_cli.version, "__version__", "9.9.9")
     assert cli.main(["sweep", str(QUICK), "--no-cache", "-q", "-o", "x.h5",
                      "--scheduler", cluster.scheduler_address]) == 2
     err = capsys.readouterr().err

@@ -14,6 +14,7 @@ from securetrack_cli.simulation.inputs import SimulationInputs, draw_runs
 from securetrack_cli.simulation.plain import kalman_covariances, simulate_plain
 from securetrack_cli.simulation.plant import dynamics_batch, nonlinear_step
 from securetrack_cli.simulation.tracker import Tracker
+from securetrack_cli.workflows.parallel import chunk_mapper
 
 EYE = np.eye(12)
 
@@ -209,12 +210,12 @@ def test_high_attack_camera_beats_gps():
     assert rows["camera"]["rms_error_settled"] < rows["gps"]["rms_error_settled"]
 
 
-def test_n_jobs_and_chunking_do_not_change_results():
+def test_workers_and_chunking_do_not_change_results():
     inputs = paper_inputs(duration=10)
     pol = {"a": (0.0, 1.0), "b": (0.4, 0.7)}
     done = []
-    one = sm.run_policies(inputs, pol, 0.5, 2, runs=30, seed=3, n_jobs=1, chunk_runs=30)
-    two = sm.run_policies(inputs, pol, 0.5, 2, runs=30, seed=3, n_jobs=2, chunk_runs=8,
+    one = sm.run_policies(inputs, pol, 0.5, 2, runs=30, seed=3, chunk_runs=30)
+    two = sm.run_policies(inputs, pol, 0.5, 2, runs=30, seed=3, map_chunks=chunk_mapper(2), chunk_runs=8,
                           progress=done.append)
     assert sorted(done) == [6, 8, 8, 8]
     for name in pol:

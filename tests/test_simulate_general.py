@@ -6,6 +6,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+from securetrack_cli.scenario.load import with_updates
 import pytest
 
 from securetrack_cli.bound import solve as bound
@@ -18,6 +19,7 @@ from securetrack_cli.simulation.inputs import (SensorLayout, SimulationInputs, a
 from securetrack_cli.simulation.plain import filter_covariances, paper_layout, simulate_plain
 from securetrack_cli.simulation.tracker import Tracker
 from securetrack_cli.model.system import Attack, Plant, Sensor, System
+from securetrack_cli.workflows.parallel import chunk_mapper
 
 DATA = Path(__file__).with_name("data")
 KEYS = ("position", "error", "trace_cov", "sensor", "attack", "cost")
@@ -37,7 +39,7 @@ def _baseline_cases():
 
 def _case_inputs(mb, duration, overrides):
     scen = load.default_scenario()
-    scen = scen.with_updates(simulation=dataclasses.replace(scen.simulation, duration=duration))
+    scen = with_updates(scen, simulation=dataclasses.replace(scen.simulation, duration=duration))
     inputs = SimulationInputs.from_scenario(scen)
     if not overrides:
         return inputs
@@ -244,11 +246,11 @@ def test_common_random_numbers_and_chunking_on_a_bursty_scenario():
     inputs = di_inputs(duration=10, attack=BURSTY, camera_wait=2)
     pol = {"gps": (0.0, 1.0), "mixed": (0.3, 0.5), "camera": (1.0, 0.0)}
     one = sm.run_policies(inputs, pol, 0.4, 2, runs=20, seed=9, chunk_runs=20)
-    two = sm.run_policies(inputs, pol, 0.4, 2, runs=20, seed=9, chunk_runs=6, n_jobs=2)
+    two = sm.run_policies(inputs, pol, 0.4, 2, runs=20, seed=9, chunk_runs=6, map_chunks=chunk_mapper(2))
     from joblib import parallel_config
 
     with parallel_config(backend="loky"):   # worker processes instead of threads
-        three = sm.run_policies(inputs, pol, 0.4, 2, runs=20, seed=9, chunk_runs=7, n_jobs=2)
+        three = sm.run_policies(inputs, pol, 0.4, 2, runs=20, seed=9, chunk_runs=7, map_chunks=chunk_mapper(2))
     att = one.policies["gps"].attack
     assert 0.2 < att.mean() < 0.6
     for name in pol:

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import h5py
 import numpy as np
+from securetrack_cli.scenario.load import with_updates
 import pytest
 import yaml
 
@@ -122,7 +123,7 @@ def test_default_scenario_when_no_config(capsys, monkeypatch):
 
     def fake(scenario, **kw):
         seen.append(scenario)
-        small = scenario.with_updates(wait=(0,), alpha=(0.5,), p=(0.0, 1.0), q=(0.0, 1.0))
+        small = with_updates(scenario, wait=(0,), alpha=(0.5,), p=(0.0, 1.0), q=(0.0, 1.0))
         return real(small, **kw)
 
     monkeypatch.setattr(sweep_mod, "run_sweep", fake)

@@ -14,7 +14,7 @@ from typing import List, Optional
 
 import typer
 
-from .. import __version__
+from ..version import __version__
 from ..errors import UserError, missing_dependency
 from ..workflows import parallel
 from . import optimize, plot, show, simulate, sweep, validate

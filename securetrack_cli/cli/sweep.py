@@ -11,20 +11,8 @@ import typer
 
 from ..errors import UserError
 from ..workflows import parallel
-from .console import (
-    BACKEND_HELP,
-    SCHEDULER_HELP,
-    check_jobs,
-    err,
-    interruptible,
-    load,
-    log,
-    notice,
-    out,
-    output_path,
-    progress_bar,
-    slice_cache,
-)
+from .console import (BACKEND_HELP, SCHEDULER_HELP, check_jobs, err, interruptible, load, log,
+                      notice, out, output_path, progress_bar, slice_cache)
 from .text import optima_table
 
 
@@ -42,12 +30,13 @@ def sweep(
     yes: bool = typer.Option(False, "--yes", help="Start a very large sweep (more than 1e8 points or four hours of work at the measured speed) without asking."),
 ) -> None:
     """Evaluate the bound J_est(p, q) over the p-q grid for every (D, alpha); write HDF5."""
-    from ..store.common import Provenance, atomic_h5, begin_run, prepare_output
-    from ..store.sweep import write_sweep
-    from ..workflows.sweep import run_sweep
+    from ..store.common import begin_run, prepare_output
+    from ..store.save import save
+    from ..workflows.sweep import check_sweep, run_sweep, sweep_data
 
     begin_run()
     scenario = load(config)
+    check_sweep(scenario)  # a scenario the p-q sweep has no meaning for: refused now
     path = output_path(output, scenario.name)
     cache = slice_cache(no_cache, cache_dir)
     n_jobs = check_jobs(jobs)
@@ -65,10 +54,7 @@ def sweep(
         finally:
             if bar is not None:
                 bar.stop()
-    prov = Provenance(scenario.to_yaml(), scenario.config_sha256(), scenario.physics_sha256())
-    with atomic_h5(path, prov) as f:
-        write_sweep(f, result.alpha, result.wait, result.p, result.q, result.J,
-                    result.p_star, result.q_star, result.J_star, scenario.tol, scenario.max_iter)
+    save(sweep_data(scenario, result), path)
     elapsed = time.perf_counter() - start
     if not quiet:
         for line in optima_table(result.wait, result.alpha, result.p_star, result.q_star,

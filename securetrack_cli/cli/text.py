@@ -64,3 +64,35 @@ def robust_lines(wait, low, high, rob: dict, wc: dict) -> list[str]:
                      f"{rob['regret'][i]:>7.2%} {rob['alpha_worst'][i]:>11.4f}   "
                      f"{wc['p'][i]:>8.4f} {wc['q'][i]:>8.4f}  {wc['J_worst'][i]:>9.4f}")
     return lines
+
+
+def simulate_lines(data, schedule=()) -> list[str]:
+    """What ``simulate`` prints after the Monte Carlo: the run, the attacker's schedule, per
+    policy the RMS position error, the cost with its 95 % interval, the steady-state mean
+    tr(Pi_k) next to the bound J_bound, and with a schedule the mean tr(Pi_k) per segment."""
+    from ..api import summarize
+    from ..workflows.defences import segment_means
+
+    lines = [f"alpha = {data.alpha:g}, D = {data.wait}, {data.runs} runs x {data.steps} steps, "
+             f"{data.plant} plant, seed {data.seed}"]
+    if schedule:
+        lines.append("attack schedule: " + ", ".join(f"alpha {a:g} from {t:g} s"
+                                                     for t, a in schedule)
+                     + f" (alpha = {data.alpha:g} is the fixed policies' design alpha)")
+    lines.append(f"{'policy':<14} {'p':>5} {'q':>5} {'RMS [m]':>8} {'RMS>10s':>8} "
+                 f"{'cost (95% CI)':>26} {'tr(Pi) ss':>16} {'J_bound':>9}")
+    for row in summarize(data):
+        lo, hi = row["cost_ci95"]
+        lines.append(f"{row['policy']:<14} {row['p']:>5.2f} {row['q']:>5.2f} "
+                     f"{row['rms_error']:>8.3f} {row['rms_error_settled']:>8.3f} "
+                     f"{row['cost_mean']:>9.2f} [{lo:>7.2f}, {hi:>7.2f}] "
+                     f"{row['trace_cov_ss']:>9.3f}+-{row['trace_cov_ss_se']:<5.3f} "
+                     f"{row['J_bound']:>9.3f}" + (f"  ({row['diverged_runs']} runs diverged)"
+                                                   if row["diverged_runs"] else ""))
+    if schedule:
+        lines.append("mean tr(Pi) per schedule segment (from 10 s into it):")
+        for label, r in data.policies.items():
+            segs = segment_means(data.time, r["trace_cov"], schedule)
+            lines.append(f"  {label:<14} " + "  ".join(f"[{t0:g}, {t1:g}) s a={a:g}: {m:.3f}"
+                                                       for t0, t1, a, m in segs))
+    return lines

@@ -14,6 +14,7 @@ The numerical core never imports this package; this package imports the core's m
 """
 from __future__ import annotations
 
+import dataclasses
 import os
 import re
 from functools import lru_cache
@@ -161,3 +162,13 @@ def default_scenario() -> Scenario:
     """The paper's Fig. 2 scenario: a config with only ``name``, every other key its
     default."""
     return parse_config({"name": "paper-fig2"}, source="<default>")
+
+
+def with_updates(scenario: Scenario, **changes) -> Scenario:
+    """``dataclasses.replace(scenario, **changes)`` validated again like a file (raises
+    UserError on bad values)."""
+    try:
+        data = dataclasses.replace(scenario, **changes).to_dict()
+    except (TypeError, ValueError) as exc:
+        raise UserError(f"with_updates: {_one_line(str(exc))}") from None
+    return parse_config(data, source="with_updates")

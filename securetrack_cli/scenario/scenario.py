@@ -14,7 +14,6 @@ bound, and its SHA-256 keys the sweep cache.
 """
 from __future__ import annotations
 
-import dataclasses
 import hashlib
 import json
 from dataclasses import dataclass, field
@@ -29,7 +28,7 @@ from ..model import linalg as _linalg
 from ..model import quadrotor as _quadrotor
 from ..model.quadrotor import N_INPUTS, N_STATES, STATE_NAMES, QuadrotorParams
 from ..model.system import Attack, Plant, Sensor, System
-from .reader import Matrix, _fmt, _one_line
+from .reader import Matrix, _fmt
 
 #: The quadrotor's circle is tracked on these states unless simulation.reference.states.
 QUADROTOR_REFERENCE_STATES = ("x", "y", "z")
@@ -137,7 +136,7 @@ class SimulationConfig:
 @dataclass(frozen=True)
 class Scenario:
     """A fully resolved, validated scenario. Build it with :func:`load.parse_config`,
-    :func:`load.load_config` or :func:`load.default_scenario`; :meth:`with_updates`
+    :func:`load.load_config` or :func:`load.default_scenario`; :func:`load.with_updates`
     re-validates."""
 
     name: str
@@ -370,16 +369,6 @@ class Scenario:
 
     def config_sha256(self) -> str:
         return _sha256(self.to_dict())
-
-    def with_updates(self, **changes: Any) -> "Scenario":
-        """``dataclasses.replace`` and re-validate (raises UserError on bad values)."""
-        from .load import parse_config  # load builds Scenarios: imported when called
-
-        try:
-            data = dataclasses.replace(self, **changes).to_dict()
-        except (TypeError, ValueError) as exc:
-            raise UserError(f"with_updates: {_one_line(str(exc))}") from None
-        return parse_config(data, source="with_updates")
 
 
 # ------------------------------------------------------------------ serialisation helpers

@@ -34,14 +34,13 @@ every sensor reads states by name; the kernel works block by block on sparse A a
 from __future__ import annotations
 
 import math
-import os
 from dataclasses import dataclass, field
 from typing import Callable, Mapping
 
 import numpy as np
 
 from ..bound import solve as bound
-from ..bound.kernels.compile import SIMULATION, ensure_compiled
+from ..bound.kernels.compile import Kernel, ensure_compiled
 from ..model import chain
 from ..model.system import Plant, Sensor, System
 from .inputs import (Draws, SensorLayout, SimulationInputs, _factor, _mode_dtype, as_policy,
@@ -49,10 +48,15 @@ from .inputs import (Draws, SensorLayout, SimulationInputs, _factor, _mode_dtype
 from .plant import _check_plant, nonlinear_step
 from .tracker import Tracker
 
-#: Runs per work unit (a joblib task); fixed so the partition never depends on n_jobs.
+#: Runs per work unit (one chunk); fixed so the partition never depends on the workers.
 CHUNK_RUNS = 125
 #: The position error statistics "after the transient" start at this time [s].
 SETTLE_TIME = 10.0
+
+#: The compiled closed loop (:mod:`securetrack_cli.simulation.kernel`), for
+#: :func:`~securetrack_cli.bound.kernels.compile.ensure_compiled`.
+SIMULATION = Kernel("the Monte Carlo kernel", "securetrack_cli.simulation.kernel", "run_steps",
+                    "securetrack_cli.simulation.montecarlo:warmup", 15)
 
 
 def _rowmul(x: np.ndarray, m: np.ndarray) -> np.ndarray:
@@ -272,12 +276,8 @@ class SimulationResult:
 
 
 def _chunk_job(inputs: SimulationInputs, tracker: Tracker, policies: dict, alpha: float,
-               wait: int, seed: int, runs: int, alpha_true, lo: int, hi: int, plant: str,
-               parent_pid: int | None = None):
-    if parent_pid is not None:  # in a worker: Ctrl-C is the parent's to handle
-        from ..workflows.parallel import quiet_worker
-
-        quiet_worker(parent_pid)
+               wait: int, seed: int, runs: int, alpha_true, lo: int, hi: int, plant: str):
+    """Runs lo..hi-1 of every policy (one work unit: the same draws for every policy)."""
     layout = SensorLayout.build(inputs.system, wait)
     draws = draw_runs(seed, runs, range(lo, hi), inputs.A.shape[0], layout.b_max, inputs.steps)
     res = {name: simulate_batch(inputs, tracker, pol, alpha, wait, draws, plant, layout,
@@ -311,16 +311,17 @@ def policy_bounds(inputs: SimulationInputs, policies: np.ndarray, alpha: float,
 
 def run_policies(inputs: SimulationInputs, policies: Mapping[str, object],
                  alpha: float, wait: int, runs: int, seed: int, plant: str = "linear",
-                 n_jobs: int = 1, progress: Callable[[int], None] | None = None,
-                 chunk_runs: int = CHUNK_RUNS,
-                 alpha_true: np.ndarray | None = None) -> SimulationResult:
+                 progress: Callable[[int], None] | None = None,
+                 chunk_runs: int = CHUNK_RUNS, alpha_true: np.ndarray | None = None,
+                 map_chunks: Callable | None = None) -> SimulationResult:
     """Monte Carlo of every policy {name: P (N, N) or (p, q)} on the same ``runs`` runs.
 
     alpha: stationary jam probability; wait: S2's wait (the paper's D); plant: "linear"
-    (eq. 1) or "nonlinear" (eqs. 25-26, the quadrotor only); n_jobs: joblib workers over
-    chunks of ``chunk_runs`` runs (results do not depend on it); progress: called in this
-    process as progress(k) each time k more runs (all policies) are done, k summing to
-    ``runs``.
+    (eq. 1) or "nonlinear" (eqs. 25-26, the quadrotor only); the runs are computed in
+    chunks of ``chunk_runs``, by ``map_chunks(func, calls)`` (an iterator of func(*args)
+    for every args of calls, in any order: e.g. on worker threads; default here, one after
+    another); results do not depend on it. progress: called in this process as progress(k)
+    each time k more runs (all policies) are done, k summing to ``runs``.
     Defences: a policy may be a mode sampler (see :func:`simulate_batch`; its
     p, q and J_bound are NaN, its extra arrays land in PolicyResult.extra); ``alpha_true``
     (steps,): the true jam rate per step (a time-varying attacker); ``alpha`` is then the
@@ -367,17 +368,11 @@ def run_policies(inputs: SimulationInputs, policies: Mapping[str, object],
     bounds = [(lo, min(lo + chunk_runs, runs)) for lo in range(0, runs, chunk_runs)]
     args = (inputs, tracker, {**mats, **samplers}, float(alpha), wait, int(seed), runs,
             alpha_true)
-    from ..workflows.parallel import run_in_process
-
-    if run_in_process(n_jobs, len(bounds)):
-        results = (_chunk_job(*args, lo, hi, plant) for lo, hi in bounds)
+    calls = [args + (lo, hi, plant) for lo, hi in bounds]
+    if map_chunks is None:
+        results = (_chunk_job(*c) for c in calls)
     else:
-        from joblib import Parallel, delayed
-
-        # threads unless a backend is configured: the kernel releases the GIL, and
-        # threads start in no time (worker processes take seconds to import and load it)
-        results = Parallel(n_jobs=n_jobs, return_as="generator_unordered", prefer="threads")(
-            delayed(_chunk_job)(*args, lo, hi, plant, os.getpid()) for lo, hi in bounds)
+        results = map_chunks(_chunk_job, calls)
     extra: dict[str, dict] = {name: {} for name in out}
     for lo, hi, res in results:
         for name, arrays in res.items():

@@ -32,7 +32,7 @@ from typing import Iterator
 import h5py
 import numpy as np
 
-from .. import __version__
+from ..version import __version__
 from ..errors import UserError
 
 SWEEP_GROUP = "sweep"
@@ -237,6 +237,15 @@ class ResultFile:
     config_sha256: str
     physics_sha256: str
     groups: tuple[str, ...]
+
+
+def result_info(scenario, group: str) -> ResultFile:
+    """The provenance a file of ``scenario``'s result records, for a result still in memory
+    (``path`` None): this version, the time now, the config and its hashes."""
+    return ResultFile(path=None, version=__version__,
+                      created=datetime.now(timezone.utc).isoformat(timespec="seconds"),
+                      config_yaml=scenario.to_yaml(), config_sha256=scenario.config_sha256(),
+                      physics_sha256=scenario.physics_sha256(), groups=(group,))
 
 
 def require_physics(info: ResultFile, physics_sha256: str, remedy: str) -> None:

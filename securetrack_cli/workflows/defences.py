@@ -181,3 +181,33 @@ def segment_means(time: np.ndarray, trace_cov: np.ndarray, schedule, settle: flo
         out.append((float(start), float(min(end, time[-1])), float(a),
                     float(np.mean(trace_cov[:, sel]))))
     return out
+
+
+def robust_data(scenario, low: float, high: float, sweep=None,
+                log: Callable[[str], None] | None = None):
+    """``optimize --robust LOW:HIGH``: :func:`compute_robust` as a
+    :class:`~securetrack_cli.store.robust.RobustData`. Without a sweep, J*(alpha) at any
+    alpha of the interval comes from the optimiser (eq. 24 past the grid); with one, the
+    answer is the sweep grid's."""
+    from ..policy.search import optimise_slice
+    from ..store.common import result_info
+    from ..store.robust import RobustData
+    from .optimize import evaluator_for
+
+    optimum_for = None
+    if sweep is None:
+        ev = evaluator_for(scenario)
+
+        def optimum_for(d, j):
+            def at(a):
+                o = optimise_slice(ev.at(d, a), 2)
+                return float(o.x[0]), float(o.x[1]), float(o.J)
+            return at
+
+    res = compute_robust(scenario, low, high, sweep, log=log or (lambda line: None),
+                         optimum_for=optimum_for)
+    rob, wc = res["robust"], res["worst_case"]
+    return RobustData(info=result_info(scenario, "optimize"), wait=res["wait"], low=float(low),
+                      high=float(high), p=rob["p"], q=rob["q"], regret=rob["regret"],
+                      alpha_worst=rob["alpha_worst"], worst_p=wc["p"], worst_q=wc["q"],
+                      J_worst=wc["J_worst"], curves=res["curves"])

@@ -62,21 +62,12 @@ class OptimizeResult:
     n_computed: int
 
 
-def _slice_task(ev: PolicyEvaluator, task, wait, alpha, j_grid, p, q, parent_pid=None):
-    if parent_pid is not None:
-        from .parallel import quiet_worker
-
-        quiet_worker(parent_pid)
+def _slice_task(ev: PolicyEvaluator, task, wait, alpha, j_grid, p, q):
     opt = optimise_slice(ev.at(wait, alpha), ev.n_sensors, j_grid, p, q)
     return task, opt.pack()
 
 
-def _boundary_task(ev, task, waits, wait, lo, hi, x_lo, x_hi, code_lo, code_hi, j_lo, j_hi,
-                   parent_pid=None):
-    if parent_pid is not None:
-        from .parallel import quiet_worker
-
-        quiet_worker(parent_pid)
+def _boundary_task(ev, task, waits, wait, lo, hi, x_lo, x_hi, code_lo, code_hi, j_lo, j_hi):
     samples: list = []
     rows = bisect_boundary(ev, waits, wait, lo, hi, x_lo, x_hi, code_lo, code_hi, j_lo, j_hi,
                            samples)
@@ -116,6 +107,42 @@ def _run(func, calls: list[tuple], n_jobs: int, backend: str | None) -> Iterable
     return as_finished(func, calls, n_jobs, len(calls), backend)
 
 
+def check_optimize(scenario, sweep=None, robust: tuple[float, float] | None = None) -> None:
+    """Refuse, before any computing, what ``optimize`` cannot mean for this scenario: a p-q
+    sweep as the start of more than two sensors, robust policies of more than two, a sweep
+    of other physics or without every (D, alpha) of the scenario (UserError)."""
+    from ..errors import UserError
+    from .sweep import optimum_from_sweep
+
+    system = scenario.system()
+    n = system.n_selectable
+    names = ", ".join(system.sensors[i].name for i in system.selectable)
+    if sweep is not None and n != 2:
+        raise UserError(f"--sweep {sweep.info.path}: a p-q sweep cannot start the optimisation "
+                        f"of {n} selectable sensors ({names}); run optimize without --sweep")
+    if robust is not None and n != 2:
+        raise UserError(f"--robust: robust policies are (p, q) policies of two selectable "
+                        f"sensors; this scenario has {n} ({names})")
+    if sweep is not None:
+        for dd in scenario.wait:
+            for a in scenario.alpha:
+                optimum_from_sweep(sweep, scenario, int(dd), float(a))  # physics, presence
+
+
+def optimize_data(scenario, result: OptimizeResult):
+    """The :class:`~securetrack_cli.store.optimize.OptimizeData` of a result (what
+    ``/optimize`` holds), with the provenance of a file not yet written."""
+    from ..policy.regimes import regime_names
+    from ..store.common import result_info
+    from ..store.optimize import OptimizeData
+
+    arrays, boundaries, samples = result_arrays(result)
+    return OptimizeData(info=result_info(scenario, "optimize"), wait=result.wait,
+                        alpha=result.alpha, n_sensors=result.n_sensors, arrays=arrays,
+                        boundaries=boundaries, regime_names=regime_names(result.n_sensors),
+                        attrs=result_attrs(result, scenario), samples=samples)
+
+
 def run_optimize(scenario, sweep=None, cache=None, n_jobs: int = -1,
                  progress: Callable[[int, int], None] | None = None,
                  backend: str | None = None) -> OptimizeResult:
@@ -127,6 +154,7 @@ def run_optimize(scenario, sweep=None, cache=None, n_jobs: int = -1,
     finished slice and boundary is put there at once (so an interrupted run resumes).
     ``progress(done, total)`` runs in this process.
     """
+    check_optimize(scenario, sweep)
     n = n_sensors(scenario)
     d = box_dim(n)
     wait = np.asarray(scenario.wait, dtype=np.int64)
@@ -136,11 +164,6 @@ def run_optimize(scenario, sweep=None, cache=None, n_jobs: int = -1,
     if sweep is not None:
         from .sweep import optimum_from_sweep
 
-        if n != 2:
-            from ..errors import UserError
-
-            raise UserError(f"{sweep.info.path}: a p-q sweep cannot start a {n}-sensor "
-                            "optimisation; run optimize without --sweep")
         index = {}
         for i, dd in enumerate(wait):
             for k, a in enumerate(alpha):

@@ -45,10 +45,10 @@ def run_in_process(n_jobs: int, n_tasks: int) -> bool:
 def as_finished(func, calls, n_jobs: int, n_tasks: int, backend: str | None,
                 prefer: str | None = None) -> Iterator:
     """func(*args) for every args in ``calls`` (read lazily), yielded as they finish: in
-    this process when :func:`run_in_process` says so, else on joblib workers, which get
-    ``parent_pid=`` (see :func:`quiet_worker`). ``prefer`` ("threads") is joblib's hint
-    where no backend is configured. joblib is imported only then (0.2 s: not on an
-    all-from-cache run)."""
+    this process when :func:`run_in_process` says so, else on joblib workers, each made
+    quiet first (:func:`quiet_worker`). ``prefer`` ("threads") is joblib's hint where no
+    backend is configured. joblib is imported only then (0.2 s: not on an all-from-cache
+    run)."""
     if run_in_process(n_jobs, n_tasks):
         for args in calls:
             yield func(*args)
@@ -58,7 +58,13 @@ def as_finished(func, calls, n_jobs: int, n_tasks: int, backend: str | None,
     parallel = Parallel(n_jobs=n_jobs, backend=backend, return_as="generator_unordered",
                         batch_size=1, pre_dispatch="2*n_jobs", prefer=prefer)
     parent = os.getpid()
-    yield from parallel(delayed(func)(*args, parent_pid=parent) for args in calls)
+    yield from parallel(delayed(_in_worker)(parent, func, *args) for args in calls)
+
+
+def _in_worker(parent_pid: int, func, *args):
+    """func(*args) on a worker, after :func:`quiet_worker` (a no-op in the parent)."""
+    quiet_worker(parent_pid)
+    return func(*args)
 
 
 def chunk_mapper(n_jobs: int):
@@ -172,14 +178,14 @@ def _dask_client(scheduler: str | None, n_jobs: int, log):
 
 def worker_version() -> str:
     """The securetrack version this process imports (run on every worker)."""
-    import securetrack_cli
+    from ..version import __version__
 
-    return securetrack_cli.__version__
+    return __version__
 
 
 def check_workers(client, address: str) -> None:
     """Wait for a worker; refuse workers that cannot import securetrack or run another version."""
-    from .. import __version__
+    from .. import version
 
     try:
         client.wait_for_workers(1, timeout=WORKER_TIMEOUT)
@@ -189,17 +195,17 @@ def check_workers(client, address: str) -> None:
     versions = client.run(worker_version, on_error="return")
     info = client.scheduler_info(n_workers=-1).get("workers", {})
     bad = []
-    for worker, version in sorted(versions.items()):
+    for worker, theirs in sorted(versions.items()):
         name = info.get(worker, {}).get("name")
         label = worker if name in (None, worker) else f"{worker} ({name})"
-        if isinstance(version, BaseException):
-            bad.append(f"{label}: cannot import securetrack ({version})")
-        elif version != __version__:
-            bad.append(f"{label}: securetrack {version}")
+        if isinstance(theirs, BaseException):
+            bad.append(f"{label}: cannot import securetrack ({theirs})")
+        elif theirs != version.__version__:
+            bad.append(f"{label}: securetrack {theirs}")
     if bad:
         raise UserError(f"--scheduler {address}: {len(bad)} of {len(versions)} workers do not "
-                        f"run this securetrack {__version__}: {'; '.join(bad)}; install "
-                        f"securetrack {__version__} on every worker")
+                        f"run this securetrack {version.__version__}: {'; '.join(bad)}; "
+                        f"install securetrack {version.__version__} on every worker")
 
 
 def quiet_worker(parent_pid: int) -> None:

@@ -21,6 +21,7 @@ from typing import Callable
 import numpy as np
 
 from ..errors import UserError
+from ..scenario.load import with_updates
 from ..store.common import ResultFile, require_physics
 from ..store.optimize import OptimizeData, read_optimize
 from ..store.simulate import SimulateData
@@ -284,7 +285,7 @@ def info(scenario, group: str) -> ResultFile:
     """Provenance of an in-memory result, as a file of it records it (path None)."""
     from datetime import datetime, timezone
 
-    from .. import __version__
+    from ..version import __version__
 
     return ResultFile(path=None, version=__version__,
                       created=datetime.now(timezone.utc).isoformat(timespec="seconds"),
@@ -319,7 +320,7 @@ def settings(scenario, *, alpha=None, wait=None, runs=None, seed=None, plant=Non
                                  ("seed", seed), ("plant", plant)) if v is not None}
     if not changes:
         return scenario
-    return scenario.with_updates(simulation=dataclasses.replace(sim, **changes))
+    return with_updates(scenario, simulation=dataclasses.replace(sim, **changes))
 
 
 def _check_alpha(alpha) -> None:

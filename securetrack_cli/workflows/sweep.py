@@ -158,6 +158,32 @@ def _tasks(scenario: Scenario) -> list[tuple[int, int]]:
     return [(i, k) for i in range(len(scenario.wait)) for k in range(len(scenario.alpha))]
 
 
+def check_sweep(scenario: Scenario) -> None:
+    """Refuse, before any computing, a scenario the p-q sweep has no meaning for: it needs
+    exactly two selectable sensors (UserError)."""
+    system = scenario.system()
+    n = system.n_selectable
+    if n != 2:
+        from ..errors import UserError
+
+        names = ", ".join(system.sensors[i].name for i in system.selectable)
+        raise UserError(f"{scenario.name}: sensors: the p-q sweep needs exactly two selectable "
+                        f"sensors (p = P(S1 -> S2), q = P(S2 -> S1)); this scenario has {n} "
+                        f"({names}): use `securetrack optimize`, which optimises the whole "
+                        "switching matrix")
+
+
+def sweep_data(scenario: Scenario, result: "SweepResult") -> SweepData:
+    """The :class:`~securetrack_cli.store.sweep.SweepData` of a result (what ``/sweep``
+    holds), with the provenance of a file not yet written."""
+    from ..store.common import result_info
+
+    return SweepData(info=result_info(scenario, "sweep"), alpha=result.alpha, wait=result.wait,
+                     p=result.p, q=result.q, J=result.J, p_star=result.p_star,
+                     q_star=result.q_star, J_star=result.J_star, tol=float(scenario.tol),
+                     max_iter=int(scenario.max_iter))
+
+
 def run_sweep(scenario: Scenario, cache: SliceCache | None = None, n_jobs: int = -1,
               force: bool = False, progress: Callable[[int, int], None] | None = None,
               backend: str | None = None, log: Callable[[str], None] | None = None,
@@ -172,13 +198,7 @@ def run_sweep(scenario: Scenario, cache: SliceCache | None = None, n_jobs: int =
     one "waiting for another run" line; ``notice(message)`` is called once before the
     solver is compiled, if it must be (the first run after an install).
     """
-    n_sel = scenario.system().n_selectable
-    if n_sel != 2:
-        from ..errors import UserError
-
-        raise UserError(f"{scenario.name}: sensors: the p-q sweep needs exactly two selectable "
-                        f"sensors, this scenario has {n_sel}; use `securetrack optimize` for "
-                        "more (it optimises the whole switching matrix)")
+    check_sweep(scenario)
     wait = np.asarray(scenario.wait, dtype=np.int64)
     alpha = np.asarray(scenario.alpha, dtype=float)
     p = np.asarray(scenario.p, dtype=float)
@@ -357,11 +377,7 @@ def _close_quietly(results) -> None:
         results.close()
 
 
-def _slice_task(system, task, wait, alpha, p, q, tol, max_iter, parent_pid=None):
-    if parent_pid is not None:
-        from .parallel import quiet_worker
-
-        quiet_worker(parent_pid)
+def _slice_task(system, task, wait, alpha, p, q, tol, max_iter):
     return task, compute_slice(system, wait, alpha, p, q, tol, max_iter)
 
 

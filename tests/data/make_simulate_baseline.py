@@ -10,6 +10,7 @@ import dataclasses
 from pathlib import Path
 
 import numpy as np
+from securetrack_cli.scenario.load import with_updates
 
 from securetrack_cli.scenario import load
 from securetrack_cli.simulation import montecarlo as sm
@@ -33,7 +34,7 @@ CASES = {
 
 def run_case(duration, overrides, policies, alpha, wait, runs, seed, plant, chunk):
     scen = load.default_scenario()
-    scen = scen.with_updates(simulation=dataclasses.replace(scen.simulation, duration=duration))
+    scen = with_updates(scen, simulation=dataclasses.replace(scen.simulation, duration=duration))
     inputs = SimulationInputs.from_scenario(scen)
     if overrides:
         inputs = dataclasses.replace(inputs, **overrides)

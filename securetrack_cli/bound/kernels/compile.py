@@ -2,7 +2,8 @@
 it before the work starts, with one line for the user first when it must compile.
 
 Every kernel is compiled in the parent process before any worker starts, so workers only
-load numba's cache. The first run after an install pays the compile time; the command
+load numba's cache. Each kernel is described where it lives: :data:`PAPER` and
+:data:`GENERAL` here, the Monte Carlo's in :mod:`securetrack_cli.simulation.montecarlo`. The first run after an install pays the compile time; the command
 says so on stderr first (the seconds are measured on the project's machine).
 """
 from __future__ import annotations
@@ -29,9 +30,6 @@ PAPER = Kernel("the bound solver", "securetrack_cli.bound.kernels.paper", "solve
                "securetrack_cli.bound.kernels.paper:warmup", 15)
 GENERAL = Kernel("the general-scenario solver", "securetrack_cli.bound.kernels.general",
                  "solve_points", "securetrack_cli.bound.general:warmup", 20)
-SIMULATION = Kernel("the Monte Carlo kernel", "securetrack_cli.simulation.kernel", "run_steps",
-                    "securetrack_cli.simulation.montecarlo:warmup", 15)
-
 NOTICE = "compiling {what} once for this installation (about {seconds} s; later runs load it from numba's cache)..."
 
 
