@@ -35,7 +35,7 @@ from scipy.optimize import minimize  # noqa: E402
 from securetrack_cli.bound.kernels import paper as kernel
 from securetrack_cli.workflows import optimize as optimize_flow  # noqa: E402
 from securetrack_cli.policy import search  # noqa: E402
-from securetrack_cli.bound.solve import j_est_grid, j_est_points, optimum  # noqa: E402
+from securetrack_cli.bound.solve import j_est_slice, j_est_points, optimum  # noqa: E402
 from securetrack_cli.scenario.load import default_scenario  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -68,7 +68,7 @@ def nelder_mead(problem, d, a, x0):
 def local_grid(problem, d, a, x0):
     p = np.clip(x0[0] + 1e-4 * np.arange(-100, 101), 0, 1)
     q = np.clip(x0[1] + 1e-4 * np.arange(-100, 101), 0, 1)
-    j = j_est_grid(problem, d, a, np.unique(p), np.unique(q), TOL)
+    j = j_est_slice(problem, d, a, np.unique(p), np.unique(q), TOL)
     ps, qs, js = optimum(j, np.unique(p), np.unique(q), rtol=1e-14)
     return np.array([ps, qs]), js, j.size
 
@@ -84,7 +84,7 @@ def main() -> None:
     print(f"machine: {machine()}")
     print(f"slices: {SLICES}; start grid 101 x 101; solver tol {TOL:g}; median of "
           f"{args.repeat} runs")
-    grids = {s: j_est_grid(problem, s[0], s[1], GRID, GRID, scenario.tol) for s in SLICES}
+    grids = {s: j_est_slice(problem, s[0], s[1], GRID, GRID, scenario.tol) for s in SLICES}
     rows = []
     for d, a in SLICES:
         jg = grids[d, a]

@@ -31,7 +31,7 @@ except ImportError:  # run from a source checkout
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from securetrack_cli.bound.kernels import paper as kernel  # noqa: E402
-from securetrack_cli.bound.solve import j_est_grid, j_est_points  # noqa: E402
+from securetrack_cli.bound.solve import j_est_slice, j_est_points  # noqa: E402
 from securetrack_cli.model.system import EstimationProblem  # noqa: E402
 from securetrack_cli.bound.reference import j_est_reference  # noqa: E402
 
@@ -104,7 +104,7 @@ def main() -> None:
     slice_t, slice_cpu = [], []
     for d, a in combos:
         t, c = time.perf_counter(), time.process_time()
-        j = j_est_grid(prob, d, a, g, g)
+        j = j_est_slice(prob, d, a, g, g)
         slice_t.append(time.perf_counter() - t)
         slice_cpu.append(time.process_time() - c)
         print(f"  slice D={d} alpha={a:.2f}: {slice_t[-1]:.3f} s wall, {slice_cpu[-1]:.3f} s CPU "
@@ -155,7 +155,7 @@ def bursty_vs_paper(prob, g, combos, repeats: int = 3) -> None:
         for _ in range(repeats):
             for k, system in enumerate((prob, bursty)):
                 c = time.process_time()
-                j_est_grid(system, d, a, g, g)
+                j_est_slice(system, d, a, g, g)
                 cpu[k] = min(cpu[k], time.process_time() - c)
         ratios.append(cpu[1] / cpu[0])
         print(f"  slice D={d} alpha={a:.2f}: paper {1e6 * cpu[0] / g.size ** 2:.1f} us/point, "

@@ -1,5 +1,5 @@
 # yaml-language-server: $schema=../docs/scenario.schema.json
-# A realistic version of the paper's question (issue 11): the same quadrotor (Section V-A),
+# A realistic version of the paper's question: the same quadrotor (Section V-A),
 # but each sensor measures what it really measures, an IMU is always on, and the jammer
 # jams in bursts. Noises are 1-sigma figures of consumer-grade hardware, squared to
 # variances (the covariances below are in m^2, (m/s)^2, rad^2, (rad/s)^2).

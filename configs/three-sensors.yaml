@@ -1,5 +1,5 @@
 # yaml-language-server: $schema=../docs/scenario.schema.json
-# More than two selectable sensors (issue 12; the paper's Remark 2): a planar vehicle
+# More than two selectable sensors (the paper's Remark 2): a planar vehicle
 # (double integrator in x and y, Ts = 0.1 s) that can fix its position with a GPS
 # (accurate, jammed), a camera (secure, noisy, D steps of computing: the `wait` axis) or
 # ultra-wideband ranging to beacons (UWB: in between, one step of computing, and out of

@@ -159,7 +159,7 @@ def j_est_policies(policies, *args, alpha: float = _MISSING, wait: int = _MISSIN
     The form ``j_est_policies(system, policies, alpha=, wait=)`` with a System first still
     works, with a DeprecationWarning.
     """
-    from .bound.solve import j_est_policies as _j_est_policies
+    from .bound.solve import j_est_matrices
 
     if isinstance(policies, System):
         warnings.warn("j_est_policies(system, policies, ...): use j_est_policies(policies, "
@@ -183,9 +183,9 @@ def j_est_policies(policies, *args, alpha: float = _MISSING, wait: int = _MISSIN
     if not np.all(np.isfinite(pol)) or np.any(pol < 0) \
             or np.any(np.abs(pol.sum(axis=-1) - 1.0) > 1e-9):
         raise UserError("policies: every row must be probabilities summing to 1")
-    return _j_est_policies(system, pol, alpha=alpha, wait=wait,
-                           tol=tol0 if tol is None else float(tol),
-                           max_iter=iter0 if max_iter is None else int(max_iter))
+    return j_est_matrices(system, pol, alpha=alpha, wait=wait,
+                          tol=tol0 if tol is None else float(tol),
+                          max_iter=iter0 if max_iter is None else int(max_iter))
 
 
 def _names(system) -> str:

@@ -18,7 +18,7 @@ PKG = ROOT / "securetrack_cli"
 
 #: Each room's floor: a module may import from its own room and from rooms on lower floors.
 FLOORS = {
-    "errors": 0,
+    "errors": 0, "version": 0,
     "model": 1,
     "scenario": 2, "store": 2,
     "bound": 3, "plots": 3,

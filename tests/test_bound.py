@@ -6,7 +6,7 @@ from hypothesis import given, settings, strategies as st
 
 from securetrack_cli.bound.decouple import decouple
 from securetrack_cli.bound.maps import riccati_map
-from securetrack_cli.bound.solve import j_est_grid, j_est_points, optimum
+from securetrack_cli.bound.solve import j_est_slice, j_est_points, optimum
 from securetrack_cli.model.system import EstimationProblem
 from securetrack_cli.model.chain import mode_matrices, stationary_distribution, transition_matrix
 from securetrack_cli.model.quadrotor import linear_model, output_matrix
@@ -168,7 +168,7 @@ def test_bound_at_fixed_point_satisfies_eq22_with_all_modes():
 
 def test_grid_shape_and_nan_corner():
     g = np.linspace(0, 1, 5)
-    j = j_est_grid(PAPER, 0, 0.3, g, g)
+    j = j_est_slice(PAPER, 0, 0.3, g, g)
     assert j.shape == (5, 5)
     assert np.isnan(j[0, 0]) and np.isfinite(j[1:, :]).all() and np.isfinite(j[:, 1:]).all()
 
@@ -186,9 +186,9 @@ def test_optimum_ties_and_inf():
 def test_paper_optima_regimes():
     g = np.linspace(0, 1, 21)
     for wait in (0, 2):
-        p0, q0, _ = optimum(j_est_grid(PAPER, wait, 0.0, g, g), g, g)
+        p0, q0, _ = optimum(j_est_slice(PAPER, wait, 0.0, g, g), g, g)
         assert (p0, q0) == (0.0, 1.0)   # no attack: always GPS
-        p1, q1, _ = optimum(j_est_grid(PAPER, wait, 1.0, g, g), g, g)
+        p1, q1, _ = optimum(j_est_slice(PAPER, wait, 1.0, g, g), g, g)
         assert (p1, q1) == (1.0, 0.0)   # GPS always jammed: always camera
 
 

@@ -10,7 +10,7 @@ in one call with the same points one per call checks every shortcut; the referen
 import numpy as np
 import pytest
 
-from securetrack_cli.bound.solve import j_est_grid, j_est_points
+from securetrack_cli.bound.solve import j_est_slice, j_est_points
 from securetrack_cli.model.system import EstimationProblem
 from securetrack_cli.model.quadrotor import linear_model
 from securetrack_cli.bound.reference import j_est_reference
@@ -58,7 +58,7 @@ def test_copied_edges_equal_one_point_per_call():
     """J(0, q) and J(p, 0) are solved once per call and copied: the copies equal solves."""
     g = np.linspace(0, 1, 6)
     for wait, alpha in ((0, 0.4), (2, 0.97), (1, 1.0)):
-        grid = j_est_grid(PAPER, wait, alpha, g, g)
+        grid = j_est_slice(PAPER, wait, alpha, g, g)
         pp, qq = np.meshgrid(g, g, indexing="ij")
         edge = (pp == 0) | (qq == 0)
         want = one_per_call(PAPER, wait, alpha, pp[edge], qq[edge])

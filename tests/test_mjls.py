@@ -105,8 +105,8 @@ def test_general_kernel_grid_matches_paper_kernel_including_inf_and_nan():
     grid = np.linspace(0.0, 1.0, 11)
     general = paper_system(Attack("bursty", 0.0))
     for wait, alpha in [(0, 0.4), (2, 1.0)]:
-        ref = bound.j_est_grid(PAPER, wait, alpha, grid, grid)
-        got = bound.j_est_grid(general, wait, alpha, grid, grid)
+        ref = bound.j_est_slice(PAPER, wait, alpha, grid, grid)
+        got = bound.j_est_slice(general, wait, alpha, grid, grid)
         np.testing.assert_array_equal(np.isnan(got), np.isnan(ref))
         np.testing.assert_array_equal(np.isinf(got), np.isinf(ref))
         ok = np.isfinite(ref)
@@ -138,7 +138,7 @@ def test_three_sensors_against_the_reference():
         pol = rng.dirichlet(np.ones(3), size=3)
         alpha, wait = rng.uniform(0.1, 0.8), int(rng.integers(0, 3))
         ref = j_est_reference_general(s, pol, alpha, wait, tol=1e-12)
-        got = float(bound.j_est_policies(s, pol[None], alpha=alpha, wait=wait)[0])
+        got = float(bound.j_est_matrices(s, pol[None], alpha=alpha, wait=wait)[0])
         assert got == pytest.approx(ref, rel=1e-7)
 
 
@@ -151,7 +151,7 @@ def test_splitting_the_camera_into_two_identical_cameras_changes_nothing():
         three = System(two.a, two.w, two.sensors + (twin,), two.attack)
         pol = np.array([[1 - p, p / 2, p / 2], [q, (1 - q) / 2, (1 - q) / 2],
                         [q, (1 - q) / 2, (1 - q) / 2]])
-        j3 = float(bound.j_est_policies(three, pol[None], alpha=alpha, wait=wait)[0])
+        j3 = float(bound.j_est_matrices(three, pol[None], alpha=alpha, wait=wait)[0])
         assert j3 == pytest.approx(j_point(two, p, q, alpha, wait), rel=1e-9)
 
 
@@ -247,14 +247,24 @@ def test_burstiness_hurts_at_the_same_average_rate():
     assert values[0] < values[1] < values[2]
 
 
-def test_sensor_usage_is_the_closed_form_for_two_sensors():
+def _share_of_time(system, policy, alpha, wait):
+    """Stationary share of time on each selectable sensor from the general chain's modes."""
+    modes = chain.chain_modes(system, wait)
+    pi = chain.stationary_from_matrix(
+        chain.general_transition_matrix(system, policy, alpha, wait, modes),
+        chain.unique_stationary(policy))
+    owner = np.array([md.sensor for md in modes])
+    return np.stack([pi[..., owner == k].sum(axis=-1) for k in range(policy.shape[-1])], -1)
+
+
+def test_the_general_chains_share_of_time_is_the_closed_form_for_two_sensors():
     s = paper_system()
     p, q = np.array([0.3, 0.0, 1.0]), np.array([0.6, 1.0, 0.0])
     for wait in (0, 3):
-        got = chain.sensor_usage(s, chain.policy_matrix(p, q), 0.4, wait)
+        got = _share_of_time(s, chain.policy_matrix(p, q), 0.4, wait)
         gps = q / (q + (wait + 1) * p)
         np.testing.assert_allclose(got, np.stack([gps, 1 - gps], axis=-1), atol=1e-14)
-    assert np.isnan(chain.sensor_usage(s, chain.policy_matrix(0.0, 0.0), 0.4, 0)).all()
+    assert np.isnan(_share_of_time(s, chain.policy_matrix(0.0, 0.0), 0.4, 0)).all()
 
 
 @pytest.mark.parametrize("attack", [Attack("bursty", 0.5), Attack("bernoulli")])
@@ -273,7 +283,7 @@ def test_two_gainless_unknowns_eliminated_against_the_reference(attack):
     for k, pol in enumerate(policies + [edge]):
         alpha, wait = (0.3, 2 * (k % 2)) if k < 3 else (0.2, 1)
         ref = j_est_reference_general(s, pol, alpha, wait, tol=1e-12)
-        got = float(bound.j_est_policies(s, pol[None], alpha=alpha, wait=wait)[0])
+        got = float(bound.j_est_matrices(s, pol[None], alpha=alpha, wait=wait)[0])
         assert got == pytest.approx(ref, rel=1e-7)
 
 

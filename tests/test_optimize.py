@@ -12,7 +12,7 @@ from securetrack_cli.policy import box
 from securetrack_cli.workflows import optimize as optimize_flow
 from securetrack_cli.policy import regimes
 from securetrack_cli.policy import search
-from securetrack_cli.bound.solve import j_est_grid, j_est_points, optimum
+from securetrack_cli.bound.solve import j_est_slice, j_est_points, optimum
 from securetrack_cli.model.chain import stationary_distribution
 from securetrack_cli.scenario.load import default_scenario
 
@@ -149,7 +149,7 @@ def solved(scenario, ev):
     problem = scenario.system()
     out = {}
     for d, a in SLICES:
-        jg = j_est_grid(problem, d, a, GRID, GRID, scenario.tol, scenario.max_iter)
+        jg = j_est_slice(problem, d, a, GRID, GRID, scenario.tol, scenario.max_iter)
         out[d, a] = (jg, search.optimise_slice(ev.at(d, a), 2, jg, GRID, GRID))
     return out
 
@@ -186,7 +186,7 @@ def test_transition_optimum_agrees_with_fine_grid_and_scipy(solved, scenario, d,
     problem = scenario.system()
     fine_p = np.clip(res.x[0] + 1e-4 * np.arange(-10, 11), 0, 1)
     fine_q = np.clip(1.0 - 1e-4 * np.arange(0, 11), 0, 1)
-    jf = j_est_grid(problem, d, a, fine_p, fine_q, 1e-12, scenario.max_iter)
+    jf = j_est_slice(problem, d, a, fine_p, fine_q, 1e-12, scenario.max_iter)
     assert res.J <= jf.min() * (1 + 1e-13)
     assert jf.min() - res.J <= 1e-7 * res.J  # within the grid's step^2 of the optimum
     line = minimize_scalar(

@@ -29,7 +29,7 @@ TWO = System.paper(PAPER.a, PAPER.w, PAPER.c, PAPER.v_gps, PAPER.v_camera)
 
 
 def evaluator(system, alpha, wait):
-    return lambda pols: bound.j_est_policies(system, pols, alpha=alpha, wait=wait)
+    return lambda pols: bound.j_est_matrices(system, pols, alpha=alpha, wait=wait)
 
 
 @pytest.mark.parametrize("alpha, wait", [(0.2, 0), (0.4, 0), (0.6, 0), (0.56, 1)])
@@ -55,7 +55,7 @@ def test_a_strictly_better_sensor_is_used_all_the_time(alpha):
     opt = search.optimise_slice(evaluator(three, alpha, 1), 3)
     usage = regimes.sensor_usage(opt.policy, [0, 1, 0])
     assert usage[2] == pytest.approx(1.0, abs=1e-6)
-    alone = bound.j_est_policies(three, np.array([[[0, 0, 1.0]] * 3]), alpha=alpha, wait=1)
+    alone = bound.j_est_matrices(three, np.array([[[0, 0, 1.0]] * 3]), alpha=alpha, wait=1)
     assert opt.J == pytest.approx(float(alone[0]), rel=1e-9)
 
 
@@ -89,7 +89,7 @@ def test_never_worse_than_exhaustive_search_over_a_01_grid():
         pols[:, 2, 1] = np.tile(rows[:, 1], len(rows))
         for i in range(3):
             pols[:, i, i] = 1.0 - pols[:, i].sum(axis=-1)
-        j = bound.j_est_policies(system, pols, alpha=alpha, wait=wait)
+        j = bound.j_est_matrices(system, pols, alpha=alpha, wait=wait)
         best = min(best, float(np.min(np.where(np.isfinite(j), j, np.inf))))
     assert np.isfinite(best) and len(rows) == 66
     opt = search.optimise_slice(evaluator(system, alpha, wait), 3)
@@ -116,7 +116,7 @@ def test_three_sensor_config_through_optimize_show_and_plot(capsys, tmp_path, mo
 
     system = load_config("three.yaml").system()  # the stored J* is the bound at the policy
     for k, alpha in enumerate(o.alpha):
-        j = bound.j_est_policies(system, o.policy[0, k][None], alpha=alpha, wait=2)
+        j = bound.j_est_matrices(system, o.policy[0, k][None], alpha=alpha, wait=2)
         assert float(j[0]) == pytest.approx(o.J_star[0, k], rel=1e-9)
     rc, out, err = run(capsys, "plot", "results/three-sensors-optimize.h5", "-o", "figs")
     assert rc == 0, err
@@ -153,7 +153,7 @@ def test_simulate_three_sensors_with_a_matrix_policy_and_the_optimize_file(capsy
     assert data.reference.shape == (data.steps + 1, 2)
     assert data.policies["optimal"]["position"].shape == (8, data.steps + 1, 2)
     system = load_config("three.yaml").system()
-    j = bound.j_est_policies(system, o.policy[0, 0][None], alpha=0.9, wait=2)
+    j = bound.j_est_matrices(system, o.policy[0, 0][None], alpha=0.9, wait=2)
     assert data.policies["optimal"]["J_bound"] == pytest.approx(float(j[0]), rel=1e-12)
     # without the file, optimal is computed for this slice: the same optimum
     rc, out, err = run(capsys, "simulate", "three.yaml", "--alpha", "0.9", "--wait", "2",

@@ -387,7 +387,7 @@ def test_from_scenario_uses_the_scenarios_plant_system_and_reference_states():
     res = sm.run_policies(inp, {"m": (0.5, 0.5)}, 0.3, 1, runs=2, seed=1)
     ref = res.reference
     assert np.allclose(np.hypot(ref[:, 0] - 1.0, ref[:, 1] - 2.0), 3.0)
-    j = bound.j_est_policies(system, as_policy((0.5, 0.5), 2)[None], alpha=0.3, wait=1)[0]
+    j = bound.j_est_matrices(system, as_policy((0.5, 0.5), 2)[None], alpha=0.3, wait=1)[0]
     assert np.isfinite(j) and res.policies["m"].J_bound == j
 
 

@@ -168,7 +168,7 @@ def chain_state(system: System, wait: int, alpha: float, policies: np.ndarray) -
 
     The same for every block of a system (a block's sensors keep their jam, always-on and
     wait flags, which alone shape the chain), so it is computed once per call of
-    :func:`securetrack_cli.bound.solve.j_est_policies`, not once per block."""
+    :func:`securetrack_cli.bound.solve.j_est_matrices`, not once per block."""
     modes = chain.chain_modes(system, wait)
     P = chain.general_transition_matrix(system, policies, alpha, wait, modes)
     unique = chain.unique_stationary(policies)

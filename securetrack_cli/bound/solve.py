@@ -59,7 +59,7 @@ def prepare(system: System, notice: Callable[[str], None] | None = None) -> Syst
     return system
 
 
-def j_est_policies(system: System, policies: np.ndarray, *, alpha: float, wait: int,
+def j_est_matrices(system: System, policies: np.ndarray, *, alpha: float, wait: int,
                    tol: float = 1e-9, max_iter: int = 100_000) -> np.ndarray:
     """J_est = tr(Pibar) of eq. (22) for switching matrices ``policies`` (..., N, N)
     (row i: after selectable sensor i measures or is tried and jammed, the next sensor),
@@ -96,7 +96,7 @@ def j_est_points(system: System, wait: int, alpha: float, p: np.ndarray, q: np.n
     if not uses_paper_kernel(system):
         from ..model.chain import policy_matrix
 
-        return j_est_policies(system, policy_matrix(p, q), alpha=alpha, wait=wait, tol=tol,
+        return j_est_matrices(system, policy_matrix(p, q), alpha=alpha, wait=wait, tol=tol,
                               max_iter=max_iter)
     return _paper_points(system, wait, alpha, p, q, tol, max_iter)
 
@@ -120,7 +120,7 @@ def _paper_points(system: System, wait: int, alpha: float, p, q, tol: float,
     return total.reshape(shape)
 
 
-def j_est_grid(system: System, wait: int, alpha: float, p: np.ndarray, q: np.ndarray,
+def j_est_slice(system: System, wait: int, alpha: float, p: np.ndarray, q: np.ndarray,
                tol: float = 1e-9, max_iter: int = 100_000) -> np.ndarray:
     """J_est over the grid p x q of a two-sensor system, shape (n_p, n_q) (one (D, alpha)
     slice of a sweep)."""

@@ -183,7 +183,7 @@ def _show_document(file: Path, info, cfg: dict, s, checked: list[str] | None,
 
 
 def read_defences(file: Path, info):
-    """/optimize/robust and the /simulate defence datasets (issue 13), read and verified."""
+    """/optimize/robust and the /simulate defence datasets, read and verified."""
     from ..store.common import OPTIMIZE_GROUP, SIMULATE_GROUP, open_result
     from ..store.robust import read_robust
     from ..store.simulate import read_simulate_defences

@@ -7,6 +7,7 @@ from pathlib import Path
 import typer
 
 from .console import interruptible, load, out
+from .text import describe_scenario
 
 
 @interruptible
@@ -14,7 +15,7 @@ def validate(config: Path = typer.Argument(..., help="Scenario YAML to check."))
     """Check a scenario file and print the resolved scenario."""
     scenario = load(config)
     out.print(scenario.to_yaml(), end="", markup=False)
-    for line in scenario.describe():
+    for line in describe_scenario(scenario):
         out.print(f"# {line}", markup=False)
     out.print(f"# {config}: ok ({len(scenario.wait)} D x {len(scenario.alpha)} alpha x "
               f"{len(scenario.p)} p x {len(scenario.q)} q)", markup=False)

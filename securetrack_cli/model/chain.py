@@ -284,19 +284,6 @@ def mode_measurement(system, mode: Mode, wait: int) -> tuple[np.ndarray, np.ndar
     return np.vstack(cs), r
 
 
-def sensor_usage(system, policy: np.ndarray, alpha: float, wait: int) -> np.ndarray:
-    """Stationary fraction of time on each selectable sensor, its waits included, shape
-    (..., N) for policy (..., N, N); NaN where the stationary distribution is not unique.
-    For the paper's chain: (q, (D+1) p) / (q + (D+1) p)."""
-    policy = np.asarray(policy, dtype=float)
-    modes = chain_modes(system, wait)
-    pi = stationary_from_matrix(general_transition_matrix(system, policy, alpha, wait, modes),
-                                unique_stationary(policy))
-    owner = np.array([md.sensor for md in modes])
-    return np.stack([pi[..., owner == k].sum(axis=-1) for k in range(policy.shape[-1])],
-                    axis=-1)
-
-
 # ------------------------------------------------------------------ general sampling
 # (simulate's Monte Carlo on a general scenario: N selectable sensors, bursty jamming)
 

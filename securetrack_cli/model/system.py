@@ -27,6 +27,9 @@ import numpy as np
 
 JAM_KINDS = ("none", "loss", "noise")
 ATTACK_MODELS = ("bernoulli", "bursty")
+#: The plants a simulation flies: the linear model (eq. 1) or, for the quadrotor, the
+#: rigid body of eqs. (25)-(26).
+PLANTS = ("linear", "nonlinear")
 
 
 def _frozen(x, ndim: int) -> np.ndarray:

@@ -34,7 +34,7 @@ JFunction = Callable[[np.ndarray, np.ndarray, float], np.ndarray]
 Optimum = Callable[[float], tuple[float, float, float]]
 
 #: Points per coordinate of the coarse policy grids.
-COARSE_POINTS = 21
+POLICY_GRID_POINTS = 21
 #: Alphas of the starting set S over [LOW, HIGH].
 ALPHA_POINTS = 21
 #: Relative accuracy asked of J* (and of the regret's local refinements).
@@ -65,7 +65,7 @@ def _finite(x) -> np.ndarray:
     return np.where(np.isfinite(x), x, _BIG)
 
 
-def policy_grid(n: int = COARSE_POINTS) -> tuple[np.ndarray, np.ndarray]:
+def policy_grid(n: int = POLICY_GRID_POINTS) -> tuple[np.ndarray, np.ndarray]:
     """The n x n policy grid on [0, 1]^2 without p = q = 0, flattened: (p, q) each (n^2 - 1,)."""
     ax = np.linspace(0.0, 1.0, n)
     pp, qq = np.meshgrid(ax, ax, indexing="ij")
@@ -87,7 +87,7 @@ class OptimalCost:
     """
 
     j: JFunction
-    points: int = COARSE_POINTS
+    points: int = POLICY_GRID_POINTS
     starts: int = 3
     rtol: float = RTOL
     memo: dict = field(default_factory=dict)
@@ -288,7 +288,7 @@ def _minimise_over_set(j: JFunction, alphas: np.ndarray, jstar: np.ndarray,
 
 
 def minimax_regret(j: JFunction, low: float, high: float, optimum: OptimalCost | Optimum | None = None,
-                   n_alpha: int = ALPHA_POINTS, points: int = COARSE_POINTS,
+                   n_alpha: int = ALPHA_POINTS, points: int = POLICY_GRID_POINTS,
                    starts: int = 4, gap_rtol: float = GAP_RTOL,
                    max_exchanges: int = MAX_EXCHANGES) -> RobustPolicy:
     """The minimax-regret policy over [low, high] (see the module docstring)."""

@@ -81,12 +81,12 @@ class PolicyEvaluator:
         wait, alpha = int(wait), float(alpha)
 
         def evaluate(policies: np.ndarray) -> np.ndarray:
-            from ..bound.solve import j_est_policies
+            from ..bound.solve import j_est_matrices
 
             pol = np.asarray(policies, dtype=float).reshape(-1, self.n_sensors, self.n_sensors)
             if not len(pol):
                 return np.zeros(0)
-            return np.asarray(j_est_policies(self.system, pol, alpha=alpha, wait=wait,
+            return np.asarray(j_est_matrices(self.system, pol, alpha=alpha, wait=wait,
                                              tol=self.tol, max_iter=self.max_iter), float)
 
         return evaluate

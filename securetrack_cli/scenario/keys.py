@@ -15,9 +15,8 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from ..model.quadrotor import STATE_NAMES
-from ..model.system import ATTACK_MODELS, JAM_KINDS
+from ..model.system import ATTACK_MODELS, JAM_KINDS, PLANTS
 
-PLANTS = ("linear", "nonlinear")
 TIMES = ("discrete", "continuous")
 #: Largest camera wait D (the Markov chain has D + 3 modes).
 MAX_WAIT = 1000
@@ -179,7 +178,7 @@ SPEC: Key = _section(
         wait=Key("integer", "Camera wait D simulated; --wait overrides it.", 0, minimum=0,
                  maximum=MAX_WAIT),
         attack_schedule=Key(
-            "list", "A time-varying attacker (issue 13): the true jam rate, piecewise constant "
+            "list", "A time-varying attacker: the true jam rate, piecewise constant "
                     "from 0 s; without it the true alpha is simulation.alpha / --alpha.",
             item=_section("One piece of the schedule.", required=("from", "alpha"),
                           **{"from": Key("number", "Start of this piece [s] (the first: 0).",
@@ -188,7 +187,7 @@ SPEC: Key = _section(
                                           maximum=1)}),
             min_items=1),
         adaptive=_section(
-            "The adaptive policy (--policy adaptive, issue 13).",
+            "The adaptive policy (--policy adaptive).",
             window=Key("integer", "GPS attempts the jam-rate estimate looks back on.", 50,
                        minimum=1, maximum=1_000_000),
             probe=Key("number", "Least share of steps spent trying the GPS.", 0.05,

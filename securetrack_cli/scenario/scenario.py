@@ -28,7 +28,7 @@ from ..model import linalg as _linalg
 from ..model import quadrotor as _quadrotor
 from ..model.quadrotor import N_INPUTS, N_STATES, STATE_NAMES, QuadrotorParams
 from ..model.system import Attack, Plant, Sensor, System
-from .reader import Matrix, _fmt
+from .reader import Matrix
 
 #: The quadrotor's circle is tracked on these states unless simulation.reference.states.
 QUADROTOR_REFERENCE_STATES = ("x", "y", "z")
@@ -288,48 +288,6 @@ class Scenario:
         })
         return out
 
-    def describe(self) -> list[str]:
-        """Lines summarising the resolved plant, sensors and attacker (for ``validate``)."""
-        plant = self.plant()
-        kind = ("the quadrotor (model)" if self.is_quadrotor
-                else f"linear ({self.plant_config.time} time)")
-        lines = [f"plant: {kind}, {_count(plant.n_states, 'state')}, "
-                 f"{_count(plant.b.shape[1], 'input')}, sample time {_fmt(plant.sample_time)} s"]
-        system = self.system()
-        waits = ", ".join(str(d) for d in self.wait)
-        order = {i: f"S{k + 1}" for k, i in enumerate(system.selectable)}
-        lines.append(f"sensors ({len(system.sensors)}):")
-        for i, sen in enumerate(system.sensors):
-            names = [plant.states[j] for j in np.argmax(sen.c, axis=1)]
-            role = order.get(i, "always on")
-            if role == "S2":
-                wait = f"wait: the wait axis D = {waits}"
-            elif role == "always on":
-                wait = "every step"
-            else:
-                wait = f"wait {int(sen.wait)}"
-            lines.append(f"  {sen.name} [{role}]: measures {', '.join(names)} "
-                         f"({_count(sen.rows, 'row')});"
-                         f" noise {_matrix_summary(sen.noise)}; jam {sen.jam}; {wait}")
-        attack = system.attack
-        text = f"attack: {attack.model}"
-        if attack.model == "bursty":
-            c = attack.memory
-            text += (f", correlation c = {_fmt(c)} (P(jammed next | jammed) = alpha + {_fmt(c)}"
-                     f" (1 - alpha), mean burst at alpha = 0.5: "
-                     f"{_fmt(1.0 / (1.0 - (0.5 + 0.5 * c)))} steps)")
-        else:
-            text += " (jammed i.i.d. with probability alpha)"
-        if any(sen.jam == "noise" for sen in system.sensors):
-            text += f", inflation {_fmt(attack.inflation)}"
-        jammed = [sen.name for sen in system.sensors if sen.jam != "none"]
-        text += f"; jams {', '.join(jammed) if jammed else 'no sensor'}"
-        lines.append(text)
-        states = self.simulation.states
-        lines.append(f"simulate: the circle on {', '.join(states)}" if states else
-                     "simulate: needs simulation.reference.states (2 or 3 state names)")
-        return lines
-
     def to_yaml(self) -> str:
         return yaml.safe_dump(self.to_dict(), sort_keys=False)
 
@@ -436,21 +394,6 @@ def _sha256(obj: Any) -> str:
 
 
 # ----------------------------------------------------------------------- describe helpers
-
-
-def _count(k: int, what: str) -> str:
-    return f"{k} {what}{'' if k == 1 else 's'}"
-
-
-def _matrix_summary(m: np.ndarray) -> str:
-    """'s I', 'diag [..]' or 'full b x b, eigenvalues lo .. hi'."""
-    d = np.diag(m)
-    if np.array_equal(m, np.diag(d)):
-        if np.all(d == d[0]):
-            return f"{_fmt(d[0])} I"
-        return "diag [" + ", ".join(_fmt(x) for x in d) + "]"
-    lam = np.linalg.eigvalsh(m)
-    return f"full {m.shape[0]} x {m.shape[0]}, eigenvalues {_fmt(lam[0])} .. {_fmt(lam[-1])}"
 
 
 # ---------------------------------------------------------------------- numerical helpers

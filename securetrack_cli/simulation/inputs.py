@@ -157,9 +157,8 @@ class SimulationInputs:
     @classmethod
     def from_scenario(cls, scenario) -> "SimulationInputs":
         """Build from a ``Scenario``: its plant and system (``scenario.plant()``,
-        ``scenario.system()``), X0 (``scenario.matrices()["X0"]``) and
-        ``scenario.simulation`` (center, radius, period, duration, Q, R, states)."""
-        mats = scenario.matrices()
+        ``scenario.system()``), X0 (``scenario.initial``) and ``scenario.simulation``
+        (center, radius, period, duration, Q, R, states)."""
         sim = scenario.simulation
         plant = scenario.plant()
         system = scenario.system()
@@ -167,7 +166,8 @@ class SimulationInputs:
             states = tuple(plant.states[i] for i in scenario.reference_states())  # if missing
         else:
             states = tuple(getattr(sim, "states", None) or DEFAULT_REFERENCE_STATES)
-        return cls(plant, system, mats["X0"], np.asarray(sim.Q), np.asarray(sim.R),
+        return cls(plant, system, np.array(scenario.initial, dtype=float), np.asarray(sim.Q),
+                   np.asarray(sim.R),
                    reference_states=states, center=tuple(sim.center), radius=float(sim.radius),
                    period=float(sim.period), duration=float(sim.duration))
 

@@ -305,7 +305,7 @@ def policy_bounds(inputs: SimulationInputs, policies: np.ndarray, alpha: float,
                   wait: int) -> np.ndarray:
     """J_est (eq. 22) of each switching matrix of ``policies`` (K, N, N), shape (K,)."""
     policies = np.asarray(policies, dtype=float)
-    return np.asarray(bound.j_est_policies(inputs.system, policies, alpha=alpha, wait=wait),
+    return np.asarray(bound.j_est_matrices(inputs.system, policies, alpha=alpha, wait=wait),
                       dtype=float)
 
 

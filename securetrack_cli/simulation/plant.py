@@ -15,13 +15,13 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..model.quadrotor import QuadrotorParams
+from ..model.system import PLANTS
 
 if TYPE_CHECKING:
     from .inputs import SimulationInputs
 
 #: RK4 substeps per sample of the nonlinear plant.
 NONLINEAR_SUBSTEPS = 4
-PLANTS = ("linear", "nonlinear")
 
 
 def _check_plant(inputs: SimulationInputs, plant: str) -> None:

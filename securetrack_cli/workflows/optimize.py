@@ -62,7 +62,7 @@ class OptimizeResult:
     n_computed: int
 
 
-def _slice_task(ev: PolicyEvaluator, task, wait, alpha, j_grid, p, q):
+def _optimum_task(ev: PolicyEvaluator, task, wait, alpha, j_grid, p, q):
     opt = optimise_slice(ev.at(wait, alpha), ev.n_sensors, j_grid, p, q)
     return task, opt.pack()
 
@@ -205,7 +205,7 @@ def run_optimize(scenario, sweep=None, cache=None, n_jobs: int = -1,
             else:
                 grid = (None, None, None)
             calls.append((ev, (i, k, key), int(wait[i]), float(alpha[k])) + grid)
-        for (i, k, key), value in _run(_slice_task, calls, n_jobs, backend):
+        for (i, k, key), value in _run(_optimum_task, calls, n_jobs, backend):
             packed[i, k] = value
             if cache is not None:
                 cache.put(key, value)

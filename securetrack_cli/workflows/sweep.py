@@ -16,7 +16,7 @@ from typing import Callable, Iterable, Iterator
 
 import numpy as np
 
-from ..bound.solve import j_est_grid, optimum, prepare
+from ..bound.solve import j_est_slice, optimum, prepare
 from ..scenario.scenario import Scenario
 from ..model.system import System
 from .parallel import WorkerDied, death_detail, is_worker_death
@@ -150,7 +150,7 @@ def estimate_sweep(scenario: Scenario, points: int, workers: int,
 def compute_slice(system: System, wait: int, alpha: float, p: np.ndarray,
                   q: np.ndarray, tol: float, max_iter: int) -> np.ndarray:
     """J over the p x q grid for one (D, alpha): the worker's job, (n_p, n_q)."""
-    return j_est_grid(system, wait, alpha, p, q, tol, max_iter)
+    return j_est_slice(system, wait, alpha, p, q, tol, max_iter)
 
 
 def _tasks(scenario: Scenario) -> list[tuple[int, int]]:

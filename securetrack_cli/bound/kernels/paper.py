@@ -549,7 +549,7 @@ def solve_points(mats, wait, alpha, p_arr, q_arr, tol, max_iter, limit, pi_trans
     return out
 
 
-def prepare(a: np.ndarray, w: np.ndarray, wait: int) -> tuple:
+def block_constants(a: np.ndarray, w: np.ndarray, wait: int) -> tuple:
     """Per-(block, D) constants of the folded system, computed once in numpy:
     (A^D, S_D, gram, A (x) A on vech, s_total, lambda_min(W), iu0, iu1)."""
     n = a.shape[0]
@@ -579,7 +579,7 @@ def solve(a, w, c, v1, v2, wait: int, alpha: float, p: np.ndarray, q: np.ndarray
     arr = [np.array(x, dtype=np.float64, order="C") for x in (a, w, c, v1, v2, p, q)]
     if arr[2].shape[0] == 0:  # no measurement rows: keep a (0, n) array 2-D
         arr[2] = np.zeros((0, arr[0].shape[0]))
-    ad, sd, gram, a_op, s_total, lam_w, iu0, iu1 = prepare(arr[0], arr[1], wait)
+    ad, sd, gram, a_op, s_total, lam_w, iu0, iu1 = block_constants(arr[0], arr[1], wait)
     mats = (arr[0], arr[1], arr[2], arr[3], arr[4], ad, sd, gram, a_op)
     return solve_points(mats, int(wait), float(alpha), arr[5], arr[6], float(tol),
                         int(max_iter), float(limit), float(pi_transient), float(margin),
