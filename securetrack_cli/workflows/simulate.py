@@ -22,7 +22,7 @@ import numpy as np
 
 from ..errors import UserError
 from ..scenario.load import with_updates
-from ..store.common import ResultFile, require_physics
+from ..store.common import require_physics, result_info
 from ..store.optimize import OptimizeData, read_optimize
 from ..store.simulate import SimulateData
 from ..store.sweep import SweepData, read_sweep
@@ -281,18 +281,6 @@ def resolve_policies(scenario, requests: list[PolicyRequest], alpha: float, wait
 # --------------------------------------------------------------------------- the run
 
 
-def info(scenario, group: str) -> ResultFile:
-    """Provenance of an in-memory result, as a file of it records it (path None)."""
-    from datetime import datetime, timezone
-
-    from ..version import __version__
-
-    return ResultFile(path=None, version=__version__,
-                      created=datetime.now(timezone.utc).isoformat(timespec="seconds"),
-                      config_yaml=scenario.to_yaml(), config_sha256=scenario.config_sha256(),
-                      physics_sha256=scenario.physics_sha256(), groups=(group,))
-
-
 def _as_sweep(sweep) -> SweepData | None:
     if sweep is None:
         return None
@@ -392,7 +380,7 @@ def run_simulation(scenario, policies=DEFAULT_POLICIES, *, cache=None, n_jobs: i
                         attack=pr.attack, cost=pr.cost,
                         **({"policy": pr.policy} if pr.policy is not None else {}))
             for label, pr in r.policies.items()}
-    return SimulateData(info=info(scenario, "simulate"), alpha=float(sim.alpha),
+    return SimulateData(info=result_info(scenario, "simulate"), alpha=float(sim.alpha),
                         wait=int(sim.wait), runs=int(sim.runs), steps=int(inputs.steps),
                         seed=int(sim.seed), plant=str(sim.plant),
                         sample_time=float(inputs.sample_time), time=r.time,
