@@ -250,7 +250,7 @@ def test_from_scenario_and_validation():
     a, b = model.linear_model()
     mats = dict(A=a, B=b, C=EYE, W=EYE, V1=EYE, V2=4 * EYE, X0=0.01 * EYE)
     scen = SimpleNamespace(
-        matrices=lambda: mats,
+        matrices=lambda: mats, initial=mats["X0"],
         plant=lambda: Plant(a, b, 0.1, model.STATE_NAMES, quadrotor=model.QuadrotorParams()),
         system=lambda: System.paper(a, EYE, EYE, EYE, 4 * EYE),
         simulation=SimpleNamespace(center=(0.0, 0.0, 30.0), radius=30.0, period=60.0,
@@ -259,6 +259,7 @@ def test_from_scenario_and_validation():
     inp = SimulationInputs.from_scenario(scen)
     assert inp.steps == 300 and inp.sample_time == 0.1
     assert np.array_equal(inp.A, a) and np.array_equal(inp.system.paper_matrices()[4], 4 * EYE)
+    assert np.array_equal(inp.X0, 0.01 * EYE)  # the scenario's initial covariance
     with pytest.raises(ValueError):
         SimulationInputs.from_matrices(**{**mats, "Q": EYE, "R": np.eye(3)})
     with pytest.raises(ValueError):

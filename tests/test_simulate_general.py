@@ -375,12 +375,13 @@ def test_from_scenario_uses_the_scenarios_plant_system_and_reference_states():
 
     plant, system = double_integrator(attack=BURSTY, camera_wait=1)
     scen = SimpleNamespace(
-        plant=lambda: plant, system=lambda: system,
+        plant=lambda: plant, system=lambda: system, initial=0.5 * np.eye(4),
         matrices=lambda: {"A": plant.a, "B": plant.b, "W": system.w, "X0": 0.5 * np.eye(4)},
         simulation=SimpleNamespace(center=(1.0, 2.0, 30.0), radius=3.0, period=30.0,
                                    duration=5.0, Q=np.eye(4), R=np.eye(2), states=("y", "x")))
     inp = SimulationInputs.from_scenario(scen)
     assert inp.plant is plant and inp.system is system and inp.steps == 50
+    assert np.array_equal(inp.X0, 0.5 * np.eye(4))  # the scenario's initial covariance
     assert inp.reference_states == ("y", "x") and inp.center == (1.0, 2.0)
     assert inp.position_index == (1, 0) and inp.velocity_index == (3, 2)
     assert inp.params is None and inp.system.paper_matrices() is None     # not the paper's structure
