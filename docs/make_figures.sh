@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Regenerate the README figures in docs/figures/ from scratch.
+# Regenerate the figures in docs/figures/ (README and docs pages) from scratch.
 #
 #   docs/make_figures.sh                                  # with securetrack installed
 #   SECURETRACK="python -m securetrack_cli" docs/make_figures.sh   # from a source checkout
