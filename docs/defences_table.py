@@ -1,4 +1,4 @@
-"""The table of README "Defences": adaptive vs fixed policies against a switching attacker.
+"""The table of docs/defences.md: adaptive vs fixed policies against a switching attacker.
 
 Paper scenario (W = V1 = I, V2 = 4 I, X0 = I), D = 0, 120 s flight (1200 steps of 0.1 s),
 alpha = 0.1 for t < 60 s and 0.85 after; 200 runs, seed 2017. tr(Pi_k) depends only on the

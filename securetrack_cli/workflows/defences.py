@@ -171,7 +171,7 @@ def compute_robust(scenario, low: float, high: float, sweep=None,
 def segment_means(time: np.ndarray, trace_cov: np.ndarray, schedule, settle: float = 10.0
                   ) -> list[tuple[float, float, float, float]]:
     """Mean tr(Pi_k) over runs and the steps of each schedule segment after ``settle``
-    seconds into it: [(from, to, alpha, mean), ...] (the table of README "Defences")."""
+    seconds into it: [(from, to, alpha, mean), ...] (the table of docs/defences.md)."""
     ends = [s for s, _ in schedule[1:]] + [float(time[-1]) + 1e-9]
     out = []
     for (start, a), end in zip(schedule, ends):
