@@ -134,7 +134,7 @@ def _plain(value):
 
 def _show_document(file: Path, info, cfg: dict, s, checked: list[str] | None,
                    opt=None) -> dict:
-    """What ``show --json`` prints (see the README, "show --json")."""
+    """What ``show --json`` prints (see docs/files.md, "show --json")."""
     from .. import api
     from ..store.common import SIMULATE_GROUP
 
