@@ -1,7 +1,12 @@
-"""Session set-up: compile the bound kernels once, before any test (or subprocess) needs it.
+"""Session set-up and the shared fixtures.
 
-numba caches the machine code on disk beside the module; compiling it here first means
-subprocess tests with time limits load it from the cache instead of compiling it.
+The bound kernels are compiled once, before any test (or subprocess) needs them: numba
+caches the machine code on disk beside the module, so subprocess tests with time limits
+load it from the cache instead of compiling it.
+
+``isolated`` runs a test in its own empty directory with none of securetrack's
+environment variables; a module that runs the CLI opts in with
+``pytestmark = pytest.mark.usefixtures("isolated")``.
 """
 import os
 
@@ -23,3 +28,20 @@ def _compiled_kernel():
 
     jit.ensure_compiled(jit.PAPER)
     jit.ensure_compiled(jit.GENERAL)
+
+
+@pytest.fixture
+def isolated(tmp_path, monkeypatch):
+    """The test runs in ``tmp_path`` (returned), as a user in a fresh directory would: no
+    $SECURETRACK_CACHE_DIR (the cache is ./results/.cache unless a test says otherwise),
+    no $SECURETRACK_SCHEDULER (local workers), and --debug off (a test that passes it
+    does not leave it on for the next)."""
+    from securetrack_cli import cli
+    from securetrack_cli.store.cache import CACHE_ENV
+    from securetrack_cli.workflows.parallel import SCHEDULER_ENV
+
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.delenv(CACHE_ENV, raising=False)
+    monkeypatch.delenv(SCHEDULER_ENV, raising=False)
+    monkeypatch.setitem(cli._STATE, "debug", False)
+    return tmp_path

@@ -13,11 +13,9 @@ import numpy as np
 import pytest
 
 import securetrack_cli as st
-from securetrack_cli import cli
 from securetrack_cli.scenario.load import default_scenario, load_config, parse_config
 from securetrack_cli.errors import UserError
 from securetrack_cli.bound.reference import j_est_reference
-from securetrack_cli.store.cache import CACHE_ENV
 
 from clikit import GRID, run, write
 
@@ -30,11 +28,7 @@ TINY_YAML = ("name: tiny\nwait: [0, 1]\nalpha: [0.2, 0.8]\n" + GRID
              + "simulation: {runs: 6, duration: 3.0}\n")
 
 
-@pytest.fixture(autouse=True)
-def _isolate(tmp_path, monkeypatch):
-    monkeypatch.chdir(tmp_path)
-    monkeypatch.delenv(CACHE_ENV, raising=False)
-    monkeypatch.setitem(cli._STATE, "debug", False)
+pytestmark = pytest.mark.usefixtures("isolated")
 
 
 def _same(a, b) -> bool:

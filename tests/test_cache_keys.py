@@ -96,9 +96,7 @@ def test_a_change_that_keeps_the_numbers_hits_the_cache(what, old, new):
         assert changed[slice_] == key, f"{what}: slice {slice_} needlessly recomputed"
 
 
-def test_through_the_cli_a_renamed_config_hits_and_one_noise_entry_misses(capsys, tmp_path,
-                                                                          monkeypatch):
-    monkeypatch.chdir(tmp_path)
+def test_through_the_cli_a_renamed_config_hits_and_one_noise_entry_misses(capsys, isolated):
     base = write("base.yaml", BASE)
     renamed = write("renamed.yaml", BASE.replace("name: base", "name: renamed"))
     noisier = write("noisier.yaml", BASE.replace("gps: 1.0", "gps: " + _diag([1.0] * 11 + [1.01])))

@@ -498,13 +498,12 @@ SWEEP_BAD = {0, 4, 13, 24, 29, 32, 39, 50, 58, 64, 67}
 
 @pytest.mark.parametrize("i", range(len(BAD)), ids=[f"{i}-{p}" for i, (_, p, _f) in
                                                      enumerate(BAD)])
-def test_bad_new_keys_through_cli(tmp_path, capsys, monkeypatch, i):
+def test_bad_new_keys_through_cli(isolated, capsys, i):
     """validate for every case, sweep (which must not write) for a few."""
     data, path, fragment = BAD[i]
-    monkeypatch.chdir(tmp_path)
-    cfg = tmp_path / "c.yaml"
+    cfg = isolated / "c.yaml"
     cfg.write_text(yaml.safe_dump(data), encoding="utf-8")
-    out = tmp_path / "out.h5"
+    out = isolated / "out.h5"
     commands = [["validate", "c.yaml"]]
     if i in SWEEP_BAD:
         commands.append(["sweep", "c.yaml", "-o", str(out), "-q"])
@@ -517,7 +516,7 @@ def test_bad_new_keys_through_cli(tmp_path, capsys, monkeypatch, i):
         assert len(lines) == 1, cap.err
         assert f"c.yaml: {path}: " in lines[0] and fragment in lines[0], lines[0]
         assert "Traceback" not in cap.err
-    assert list(tmp_path.iterdir()) == [cfg]  # nothing written
+    assert list(isolated.iterdir()) == [cfg]  # nothing written
 
 
 def test_validate_prints_sensors_and_attack(capsys):

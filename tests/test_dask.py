@@ -23,7 +23,6 @@ distributed = pytest.importorskip("distributed")
 import securetrack_cli  # noqa: E402
 from securetrack_cli import cli
 from securetrack_cli.workflows import parallel  # noqa: E402
-from securetrack_cli.store.cache import CACHE_ENV  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 QUICK = ROOT / "configs" / "quick.yaml"
@@ -44,12 +43,7 @@ def cluster():
         yield c
 
 
-@pytest.fixture(autouse=True)
-def _isolate(tmp_path, monkeypatch):
-    monkeypatch.chdir(tmp_path)
-    monkeypatch.delenv(CACHE_ENV, raising=False)
-    monkeypatch.delenv(parallel.SCHEDULER_ENV, raising=False)
-    monkeypatch.setitem(cli._STATE, "debug", False)
+pytestmark = pytest.mark.usefixtures("isolated")
 
 
 def datasets(path) -> dict[str, np.ndarray]:

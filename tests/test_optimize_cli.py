@@ -15,14 +15,12 @@ import numpy as np
 import pytest
 import yaml
 
-from securetrack_cli import cli
 from securetrack_cli.policy import box
 from securetrack_cli.policy import regimes
 from securetrack_cli.policy import search
 from securetrack_cli.plots import optimize as plots
 from securetrack_cli.bound.solve import j_est_points
 from securetrack_cli.scenario.load import load_config, parse_config
-from securetrack_cli.store.cache import CACHE_ENV
 from securetrack_cli.store.common import Provenance, atomic_h5
 from securetrack_cli.store.optimize import read_optimize, write_optimize
 
@@ -50,11 +48,7 @@ sys.exit(main(sys.argv[1:]))
 """
 
 
-@pytest.fixture(autouse=True)
-def _isolate(tmp_path, monkeypatch):
-    monkeypatch.chdir(tmp_path)
-    monkeypatch.delenv(CACHE_ENV, raising=False)
-    monkeypatch.setitem(cli._STATE, "debug", False)
+pytestmark = pytest.mark.usefixtures("isolated")
 
 
 def test_optimize_writes_documented_layout(capsys):

@@ -15,11 +15,9 @@ import pytest
 
 from securetrack_cli.bound import solve as bound
 from securetrack_cli.model.system import EstimationProblem
-from securetrack_cli import cli
 from securetrack_cli.policy import regimes
 from securetrack_cli.policy import search
 from securetrack_cli.model.system import Attack, Sensor, System
-from securetrack_cli.store.cache import CACHE_ENV
 from securetrack_cli.store.optimize import read_optimize
 
 from clikit import run
@@ -96,10 +94,7 @@ def test_never_worse_than_exhaustive_search_over_a_01_grid():
     assert opt.J <= best * (1 + 1e-9)
 
 
-def test_three_sensor_config_through_optimize_show_and_plot(capsys, tmp_path, monkeypatch):
-    monkeypatch.chdir(tmp_path)
-    monkeypatch.delenv(CACHE_ENV, raising=False)
-    monkeypatch.setitem(cli._STATE, "debug", False)
+def test_three_sensor_config_through_optimize_show_and_plot(capsys, isolated):
     text = Path(__file__).resolve().parents[1].joinpath("configs/three-sensors.yaml").read_text()
     text = text.replace("alpha: {start: 0.0, stop: 1.0, step: 0.1}", "alpha: [0.2, 0.9]")
     text = text.replace("wait: [0, 2]", "wait: [2]")
@@ -123,16 +118,12 @@ def test_three_sensor_config_through_optimize_show_and_plot(capsys, tmp_path, mo
     assert any("usage" in p.name for p in Path("figs").iterdir())
 
 
-def test_simulate_three_sensors_with_a_matrix_policy_and_the_optimize_file(capsys, tmp_path,
-                                                                           monkeypatch):
+def test_simulate_three_sensors_with_a_matrix_policy_and_the_optimize_file(capsys, isolated):
     """simulate on a planar three-sensor plant: --policy P=[[...]], --policy optimal from an
     optimize file (its P* exactly) or computed for the slice, two reference states stored."""
     from securetrack_cli.scenario.load import load_config
     from securetrack_cli.store.simulate import read_simulate
 
-    monkeypatch.chdir(tmp_path)
-    monkeypatch.delenv(CACHE_ENV, raising=False)
-    monkeypatch.setitem(cli._STATE, "debug", False)
     text = Path(__file__).resolve().parents[1].joinpath("configs/three-sensors.yaml").read_text()
     text = text.replace("alpha: {start: 0.0, stop: 1.0, step: 0.1}", "alpha: [0.9]")
     text = text.replace("wait: [0, 2]", "wait: [2]").replace("runs: 100", "runs: 8")

@@ -221,7 +221,7 @@ def test_robust_from_a_sweep_matches_brute_force(tmp_path, capsys):
     assert (tmp_path / "pl" / "robust-D0.png").exists() and (tmp_path / "pl" / "robust-D1.png").exists()
 
 
-def test_optimize_robust_writes_both_groups_in_one_file(tmp_path, capsys, monkeypatch):
+def test_optimize_robust_writes_both_groups_in_one_file(isolated, capsys):
     """`securetrack optimize --sweep S --robust LOW:HIGH`: /optimize and /optimize/robust in
     the optimize file; the robust policy is the sweep grid's minimax-regret policy."""
     from clikit import run, write
@@ -230,7 +230,6 @@ def test_optimize_robust_writes_both_groups_in_one_file(tmp_path, capsys, monkey
     from securetrack_cli.store.robust import read_robust
     from securetrack_cli.store.sweep import read_sweep
 
-    monkeypatch.chdir(tmp_path)
     cfg = write("s.yaml", "name: rob\nwait: [0]\nalpha: [0.1, 0.3, 0.5]\n"
                           "grid:\n  p: {start: 0.0, stop: 1.0, step: 0.25}\n"
                           "  q: {start: 0.0, stop: 1.0, step: 0.25}\n")

@@ -10,8 +10,6 @@ import numpy as np
 import pytest
 import yaml
 
-from securetrack_cli import cli
-from securetrack_cli.store.cache import CACHE_ENV
 
 from clikit import GRID, assert_one_line_error, run, write
 
@@ -19,11 +17,7 @@ CONFIG = ("name: tiny\nwait: [0, 1]\nalpha: [0.0, 0.5, 1.0]\n" + GRID
           + "simulation: {runs: 4, duration: 12.0}\n")
 
 
-@pytest.fixture(autouse=True)
-def _isolate(tmp_path, monkeypatch):
-    monkeypatch.chdir(tmp_path)
-    monkeypatch.delenv(CACHE_ENV, raising=False)
-    monkeypatch.setitem(cli._STATE, "debug", False)
+pytestmark = pytest.mark.usefixtures("isolated")
 
 
 def _strict(text: str):

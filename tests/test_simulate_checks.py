@@ -6,9 +6,7 @@ import h5py
 import numpy as np
 import pytest
 
-from securetrack_cli import cli
 from securetrack_cli.store import common as store
-from securetrack_cli.store.cache import CACHE_ENV
 from securetrack_cli.store.simulate import read_simulate
 from securetrack_cli.store.sweep import read_sweep, write_sweep
 from securetrack_cli.scenario.load import load_config
@@ -20,10 +18,8 @@ SIM = ["--alpha", "0.5", "--wait", "0", "-q", "-j", "1"]
 
 
 @pytest.fixture(autouse=True)
-def _here(tmp_path, monkeypatch):
-    monkeypatch.chdir(tmp_path)
-    monkeypatch.delenv(CACHE_ENV, raising=False)
-    monkeypatch.setitem(cli._STATE, "debug", False)
+def _config(isolated):
+    """Every test starts in an empty directory holding s.yaml (CFG)."""
     write("s.yaml", CFG)
 
 

@@ -8,10 +8,8 @@ import numpy as np
 import pytest
 import yaml
 
-from securetrack_cli import cli
 from securetrack_cli.bound.solve import j_est_points
 from securetrack_cli.scenario.load import default_scenario, load_config, parse_config
-from securetrack_cli.store.cache import CACHE_ENV
 from securetrack_cli.store.simulate import read_simulate
 
 from clikit import GRID, assert_one_line_error, run, write
@@ -20,11 +18,7 @@ from clikit import GRID, assert_one_line_error, run, write
 BASE = "name: tiny\nwait: [0]\nalpha: [0.5]\n" + GRID
 
 
-@pytest.fixture(autouse=True)
-def _isolate(tmp_path, monkeypatch):
-    monkeypatch.chdir(tmp_path)
-    monkeypatch.delenv(CACHE_ENV, raising=False)
-    monkeypatch.setitem(cli._STATE, "debug", False)
+pytestmark = pytest.mark.usefixtures("isolated")
 
 
 def _config(sim: str) -> str:

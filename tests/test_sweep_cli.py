@@ -18,7 +18,6 @@ from securetrack_cli.scenario.load import with_updates
 import pytest
 import yaml
 
-from securetrack_cli import cli
 from securetrack_cli.scenario.load import default_scenario, load_config, parse_config
 from securetrack_cli.store.cache import CACHE_ENV, SliceCache
 
@@ -28,11 +27,7 @@ from clikit import (GRID, TINY, assert_one_line_error, clean_j, entries, finish,
 TINY3 = "name: tiny\nwait: [0]\nalpha: [0.0, 0.25, 0.5]\n" + GRID
 
 
-@pytest.fixture(autouse=True)
-def _isolate(tmp_path, monkeypatch):
-    monkeypatch.chdir(tmp_path)
-    monkeypatch.delenv(CACHE_ENV, raising=False)
-    monkeypatch.setitem(cli._STATE, "debug", False)
+pytestmark = pytest.mark.usefixtures("isolated")
 
 
 # --------------------------------------------------------------------------- output file

@@ -105,16 +105,6 @@ def test_the_three_usage_lines_in_a_fresh_directory(tmp_path):
 TINY = CONFIG.replace("wait: [0, 1]", "wait: [0]").replace("[0.2, 0.8]", "[0.2]")
 
 
-@pytest.fixture
-def _here(tmp_path, monkeypatch):
-    from securetrack_cli import cli
-
-    monkeypatch.chdir(tmp_path)
-    monkeypatch.delenv("SECURETRACK_CACHE_DIR", raising=False)
-    monkeypatch.setitem(cli._STATE, "debug", False)
-    return tmp_path
-
-
 def _cli(capsys, *args):
     from securetrack_cli import cli
 
@@ -124,7 +114,7 @@ def _cli(capsys, *args):
     return rc, cap.out, cap.err
 
 
-def test_a_bare_name_is_looked_up_in_results(_here, capsys):
+def test_a_bare_name_is_looked_up_in_results(isolated, capsys):
     Path("config.yaml").write_text(TINY)
     assert _cli(capsys, "sweep", "config.yaml", "-q", "-j", "1")[0] == 0
     rc, out, err = _cli(capsys, "show", "results.h5")
@@ -132,7 +122,7 @@ def test_a_bare_name_is_looked_up_in_results(_here, capsys):
     assert err.strip() == "results.h5: not in the current directory; reading results/results.h5"
 
 
-def test_a_file_here_wins_and_paths_are_taken_as_given(_here, capsys):
+def test_a_file_here_wins_and_paths_are_taken_as_given(isolated, capsys):
     Path("config.yaml").write_text(TINY)
     assert _cli(capsys, "sweep", "config.yaml", "-q", "-j", "1")[0] == 0
     Path("other.yaml").write_text(TINY.replace("name: results", "name: other"))

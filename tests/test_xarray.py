@@ -10,9 +10,7 @@ import pytest
 xr = pytest.importorskip("xarray")
 pytest.importorskip("h5netcdf")
 
-from securetrack_cli import cli
 from securetrack_cli.store import common as store  # noqa: E402
-from securetrack_cli.store.cache import CACHE_ENV  # noqa: E402
 from securetrack_cli.store.simulate import read_simulate, write_simulate  # noqa: E402
 from securetrack_cli.store.sweep import read_sweep  # noqa: E402
 
@@ -22,11 +20,7 @@ CONFIG = ("name: tiny\nwait: [0, 2]\nalpha: [0.2, 0.6, 0.8]\n" + GRID
           + "simulation: {runs: 5, duration: 2.0}\n")
 
 
-@pytest.fixture(autouse=True)
-def _isolate(tmp_path, monkeypatch):
-    monkeypatch.chdir(tmp_path)
-    monkeypatch.delenv(CACHE_ENV, raising=False)
-    monkeypatch.setitem(cli._STATE, "debug", False)
+pytestmark = pytest.mark.usefixtures("isolated")
 
 
 @pytest.fixture
