@@ -280,8 +280,11 @@ def test_save_refuses_other_objects():
 
 
 def readme_block(heading: str) -> str:
-    """The first ```python block after the README heading ``heading``."""
-    text = README.read_text(encoding="utf-8")
+    """The first ```python block after the heading ``## heading`` of the README or, for a
+    section the README links to, of a page in docs/."""
+    pages = [README, *sorted((README.parent / "docs").glob("*.md"))]
+    text = next((t for t in (p.read_text(encoding="utf-8") for p in pages if p.exists())
+                 if f"\n## {heading}\n" in t), "")
     start = text.index(f"\n## {heading}\n")
     m = re.compile(r"```python\n(.*?)```", re.S).search(text, start)
     nxt = text.find("\n## ", start + 1)
