@@ -1,6 +1,10 @@
-"""CLI test helpers shared by tests/test_sweep_cli.py and the fault suite (tests/faults):
-run the CLI in-process or as a real process (optionally slowed down per slice by a
-wrapper script), wait for conditions, compare sweep results.
+"""The one way the tests run the CLI, and helpers around it.
+
+* ``run(capsys, *args)``: the CLI in this process; (exit code, stdout, stderr).
+* ``spawn(*args)`` / ``run_process(*args)``: the CLI as a real process (``python -m
+  securetrack_cli``, or the console script with ``console=True``); with ``sleep=s`` each
+  sweep slice is slowed down by a wrapper script (SLOW_DRIVER).
+* waiting for conditions, comparing sweep results, one-line errors.
 
 Subprocesses import the same copy of the package as the test process (installed or the
 source tree), so they share its compiled-kernel cache (see tests/conftest.py).
@@ -68,8 +72,22 @@ def env() -> dict[str, str]:
     return e
 
 
-def command(*args, sleep: float | None = None, driver: str | None = None) -> tuple[list, dict]:
+def console_script() -> list[str]:
+    """The console script of this environment (beside this Python), else the module."""
+    script = Path(sys.executable).parent / ("securetrack.exe" if os.name == "nt" else "securetrack")
+    return [str(script)] if script.exists() else [sys.executable, "-m", "securetrack_cli"]
+
+
+def command(*args, sleep: float | None = None, driver: str | None = None,
+            console: bool = False, extra_env: dict[str, str] | None = None) -> tuple[list, dict]:
+    """(command line, environment) of the CLI with ``args``: ``python -m securetrack_cli``,
+    the console script (``console``), or a wrapper script in the current directory
+    (``driver``, or SLOW_DRIVER with ``sleep``)."""
     e = env()
+    e.update(extra_env or {})
+    if console:
+        assert sleep is None and driver is None, "the console script runs unwrapped"
+        return [*console_script(), *map(str, args)], e
     if sleep is None and driver is None:
         return [sys.executable, "-m", "securetrack_cli", *map(str, args)], e
     script = Path("driver.py")
@@ -95,9 +113,11 @@ def default_sigint(then=None):
 
 
 def spawn(*args, sleep: float | None = None, driver: str | None = None,
+          console: bool = False, extra_env: dict[str, str] | None = None,
           **kw) -> subprocess.Popen:
-    """Start the CLI as a real process (each slice slowed down by ``sleep`` s if given)."""
-    cmd, e = command(*args, sleep=sleep, driver=driver)
+    """Start the CLI as a real process (see :func:`command`; each slice slowed down by
+    ``sleep`` s if given); ``kw`` go to Popen (stdin, cwd)."""
+    cmd, e = command(*args, sleep=sleep, driver=driver, console=console, extra_env=extra_env)
     kw["preexec_fn"] = default_sigint(kw.get("preexec_fn"))
     return subprocess.Popen(cmd, env=e, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True, **kw)

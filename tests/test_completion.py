@@ -9,40 +9,34 @@ import subprocess
 
 import pytest
 
-from clikit import env
-from test_usage_lines import _securetrack
+from clikit import console_script, env, run, run_process
 
 BASH = shutil.which("bash")
 
 
 def test_show_completion_bash_in_process(capsys, monkeypatch):
-    from securetrack_cli import cli
-
     monkeypatch.setenv("SHELL", "/bin/bash")
-    capsys.readouterr()
-    assert cli.main(["--show-completion", "bash"]) == 0
-    script = capsys.readouterr().out
+    rc, script, err = run(capsys, "--show-completion", "bash")
+    assert rc == 0, err
     assert "complete -o default -F _securetrack_completion securetrack" in script
     assert "_SECURETRACK_COMPLETE=complete_bash" in script
 
 
 def test_help_lists_the_completion_options(capsys):
-    from securetrack_cli import cli
-
-    capsys.readouterr()
-    assert cli.main(["--help"]) == 0
-    out = capsys.readouterr().out
+    rc, out, err = run(capsys, "--help")
+    assert rc == 0, err
     assert "--install-completion" in out and "--show-completion" in out
 
 
 def _complete(words: list[str]) -> list[str]:
     """Source the printed bash script in bash and run its completion function on ``words``
     (the last one being completed), as bash does on <Tab>."""
-    command = " ".join(shlex.quote(c) for c in _securetrack())
+    command = " ".join(shlex.quote(c) for c in console_script())
     e = env()
     e["SHELL"] = BASH
-    script = subprocess.run(_securetrack() + ["--show-completion", "bash"], env=e,
-                            capture_output=True, text=True, timeout=120, check=True).stdout
+    rc, script, err = run_process("--show-completion", "bash", console=True,
+                                  extra_env={"SHELL": BASH}, timeout=120)
+    assert rc == 0, err
     check = subprocess.run([BASH, "-n"], input=script, capture_output=True, text=True)
     assert check.returncode == 0, check.stderr  # valid bash syntax
     program = (script + "\nCOMP_WORDS=(" + " ".join(shlex.quote(w) for w in words) + ")\n"

@@ -12,13 +12,14 @@ import pytest
 import scipy.linalg
 import yaml
 
-from securetrack_cli import cli
 from securetrack_cli.scenario import sections
 from securetrack_cli.scenario.load import default_scenario, load_config, loads_config, parse_config
 from securetrack_cli.scenario.scenario import Scenario
 from securetrack_cli.errors import UserError
 from securetrack_cli.model.quadrotor import STATE_NAMES, QuadrotorParams, linear_model
 from securetrack_cli.model.system import System
+
+from clikit import run
 
 ROOT = Path(__file__).parents[1]
 CONFIGS = ROOT / "configs"
@@ -508,20 +509,17 @@ def test_bad_new_keys_through_cli(isolated, capsys, i):
     if i in SWEEP_BAD:
         commands.append(["sweep", "c.yaml", "-o", str(out), "-q"])
     for args in commands:
-        capsys.readouterr()
-        rc = cli.main(args)
-        cap = capsys.readouterr()
-        assert rc == 2, (args, cap)
-        lines = cap.err.strip().splitlines()
-        assert len(lines) == 1, cap.err
+        rc, stdout, err = run(capsys, *args)
+        assert rc == 2, (args, stdout, err)
+        lines = err.strip().splitlines()
+        assert len(lines) == 1, err
         assert f"c.yaml: {path}: " in lines[0] and fragment in lines[0], lines[0]
-        assert "Traceback" not in cap.err
+        assert "Traceback" not in err
     assert list(isolated.iterdir()) == [cfg]  # nothing written
 
 
 def test_validate_prints_sensors_and_attack(capsys):
-    rc = cli.main(["validate", str(CONFIGS / "realistic.yaml")])
-    text = capsys.readouterr().out
+    rc, text, _err = run(capsys, "validate", CONFIGS / "realistic.yaml")
     assert rc == 0
     lines = [x for x in text.splitlines() if x.startswith("# ")]
     gps = next(x for x in lines if x.startswith("#   gps [S1]"))

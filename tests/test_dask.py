@@ -24,6 +24,8 @@ import securetrack_cli  # noqa: E402
 from securetrack_cli import cli
 from securetrack_cli.workflows import parallel  # noqa: E402
 
+from clikit import run  # noqa: E402
+
 ROOT = Path(__file__).resolve().parents[1]
 QUICK = ROOT / "configs" / "quick.yaml"
 # quick.yaml's physics and p-q grid with alpha in steps of 0.05: 42 slices, enough for a
@@ -69,24 +71,29 @@ def free_port() -> int:
 
 
 def test_sweep_on_cluster_equals_local_run(cluster, capsys):
-    assert cli.main(["sweep", str(QUICK), "--no-cache", "-q", "-j", "2", "-o", "local.h5"]) == 0
-    assert cli.main(["sweep", str(QUICK), "--no-cache", "-q", "-o", "dask.h5",
-                     "--backend", "dask", "--scheduler", cluster.scheduler_address]) == 0
+    rc, _out, err = run(capsys, "sweep", QUICK, "--no-cache", "-q", "-j", "2", "-o", "local.h5")
+    assert rc == 0, err
+    rc, out, err = run(capsys, "sweep", QUICK, "--no-cache", "-q", "-o", "dask.h5",
+                       "--backend", "dask", "--scheduler", cluster.scheduler_address)
+    assert rc == 0, err
     assert_same("local.h5", "dask.h5")
-    assert "22 computed" in capsys.readouterr().out
+    assert "22 computed" in out
 
 
 def test_scheduler_from_environment(cluster, capsys, monkeypatch):
     monkeypatch.setenv(parallel.SCHEDULER_ENV, cluster.scheduler_address)
-    assert cli.main(["sweep", str(QUICK), "--no-cache", "-o", "env.h5", "--backend", "dask"]) == 0
-    assert f"dask: scheduler {cluster.scheduler_address}, 2 workers" in capsys.readouterr().err
+    rc, _out, err = run(capsys, "sweep", QUICK, "--no-cache", "-o", "env.h5", "--backend", "dask")
+    assert rc == 0, err
+    assert f"dask: scheduler {cluster.scheduler_address}, 2 workers" in err
 
 
-def test_simulate_on_cluster_equals_local_run(cluster):
-    args = ["simulate", str(QUICK), "--alpha", "0.2", "--wait", "0", "--runs", "8",
+def test_simulate_on_cluster_equals_local_run(cluster, capsys):
+    args = ["simulate", QUICK, "--alpha", "0.2", "--wait", "0", "--runs", "8",
             "--policy", "gps", "--policy", "camera", "-q"]
-    assert cli.main(args + ["-o", "local.h5"]) == 0
-    assert cli.main(args + ["-o", "dask.h5", "--scheduler", cluster.scheduler_address]) == 0
+    rc, _out, err = run(capsys, *args, "-o", "local.h5")
+    assert rc == 0, err
+    rc, _out, err = run(capsys, *args, "-o", "dask.h5", "--scheduler", cluster.scheduler_address)
+    assert rc == 0, err
     assert_same("local.h5", "dask.h5")
 
 
@@ -133,24 +140,24 @@ def test_unreachable_scheduler_is_exit_2_after_the_connect_timeout(capsys, monke
         return real_client(*args, **kwargs)
 
     monkeypatch.setattr(distributed, "Client", client)
-    assert cli.main(["sweep", str(QUICK), "--no-cache", "-q", "-o", "x.h5",
-                     "--scheduler", address]) == 2
+    rc, _out, err = run(capsys, "sweep", QUICK, "--no-cache", "-q", "-o", "x.h5",
+                        "--scheduler", address)
+    assert rc == 2, err
     assert timeouts == [parallel.CONNECT_TIMEOUT] and parallel.CONNECT_TIMEOUT <= 5
-    err = capsys.readouterr().err
     assert err.startswith(f"error: --scheduler {address}: cannot reach the Dask scheduler")
     assert not Path("x.h5").exists()
 
 
 def test_bad_address_is_exit_2(capsys):
-    assert cli.main(["sweep", str(QUICK), "-q", "--scheduler", "foo://x"]) == 2
-    assert "not a scheduler address" in capsys.readouterr().err
+    rc, _out, err = run(capsys, "sweep", QUICK, "-q", "--scheduler", "foo://x")
+    assert rc == 2 and "not a scheduler address" in err, err
 
 
 def test_version_mismatch_names_workers(cluster, capsys, monkeypatch):
     monkeypatch.setattr(securetrack_cli.version, "__version__", "9.9.9")
-    assert cli.main(["sweep", str(QUICK), "--no-cache", "-q", "-o", "x.h5",
-                     "--scheduler", cluster.scheduler_address]) == 2
-    err = capsys.readouterr().err
+    rc, _out, err = run(capsys, "sweep", QUICK, "--no-cache", "-q", "-o", "x.h5",
+                        "--scheduler", cluster.scheduler_address)
+    assert rc == 2, err
     assert "2 of 2 workers do not run this securetrack 9.9.9" in err
     for worker in cluster.scheduler_info["workers"]:
         assert worker in err
@@ -160,22 +167,23 @@ def test_version_mismatch_names_workers(cluster, capsys, monkeypatch):
                                      ["simulate", str(QUICK), "--alpha", "0.2", "--wait", "0"]])
 def test_missing_dask_says_how_to_install(capsys, monkeypatch, command):
     monkeypatch.setitem(sys.modules, "distributed", None)  # import distributed -> ImportError
-    assert cli.main(command + ["-q", "--backend", "dask"]) == 2
-    err = capsys.readouterr().err
+    rc, _out, err = run(capsys, *command, "-q", "--backend", "dask")
+    assert rc == 2, err
     assert "pip install 'securetrack[dask]'" in err and err.count("\n") == 1
 
 
 def test_option_errors(capsys):
-    assert cli.main(["sweep", str(QUICK), "--backend", "mpi"]) == 2
-    assert "must be one of loky, threading, dask" in capsys.readouterr().err
-    assert cli.main(["sweep", str(QUICK), "--backend", "loky", "--scheduler", "tcp://h:1"]) == 2
-    assert "only used by --backend dask" in capsys.readouterr().err
+    rc, _out, err = run(capsys, "sweep", QUICK, "--backend", "mpi")
+    assert rc == 2 and "must be one of loky, threading, dask" in err, err
+    rc, _out, err = run(capsys, "sweep", QUICK, "--backend", "loky", "--scheduler", "tcp://h:1")
+    assert rc == 2 and "only used by --backend dask" in err, err
 
 
 def test_threading_backend_equals_loky(capsys):
     tiny = "name: tiny\nwait: [0]\nalpha: [0.0, 0.5]\ngrid:\n  p: [0.0, 0.5, 1.0]\n  q: [0.0, 0.5, 1.0]\n"
     Path("tiny.yaml").write_text(tiny, encoding="utf-8")
     for backend in ("loky", "threading"):
-        assert cli.main(["sweep", "tiny.yaml", "--no-cache", "-q", "-j", "2", "-o",
-                         f"{backend}.h5", "--backend", backend]) == 0
+        rc, _out, err = run(capsys, "sweep", "tiny.yaml", "--no-cache", "-q", "-j", "2", "-o",
+                            f"{backend}.h5", "--backend", backend)
+        assert rc == 0, err
     assert_same("loky.h5", "threading.h5")

@@ -15,8 +15,9 @@ from securetrack_cli.store import common as store
 from securetrack_cli.store.simulate import read_simulate, write_simulate
 from securetrack_cli.store.sweep import write_sweep
 from securetrack_cli.bound.solve import optimum
-from securetrack_cli.cli import main
 from securetrack_cli.scenario.load import default_scenario
+
+from clikit import run
 
 MAGIC = {"png": b"\x89PNG\r\n\x1a\n", "pdf": b"%PDF-"}
 ALPHA = np.round(np.linspace(0.0, 0.5, 6), 10)
@@ -102,9 +103,7 @@ def _expected_sweep_names(alphas=None, paper_scale=False):
 
 
 def _run(capsys, *args):
-    rc = main(["plot", *map(str, args)])
-    cap = capsys.readouterr()
-    return rc, cap.out, cap.err
+    return run(capsys, "plot", *args)
 
 
 def _check_image(path: Path, fmt: str):

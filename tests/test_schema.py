@@ -11,12 +11,12 @@ import jsonschema
 import pytest
 import yaml
 
-from securetrack_cli import cli
 from securetrack_cli.scenario import keys
 from securetrack_cli.scenario.load import load_config, parse_config
 from securetrack_cli.errors import UserError
 from securetrack_cli.model.system import ATTACK_MODELS, JAM_KINDS
 
+from clikit import run
 from test_config_scenarios import DELETE, GENERAL, SCALAR, TWO, parse, with_
 
 ROOT = Path(__file__).parents[1]
@@ -31,9 +31,9 @@ def validator():
 
 
 def test_cli_prints_the_schema(capsys):
-    capsys.readouterr()
-    assert cli.main(["schema"]) == 0
-    assert json.loads(capsys.readouterr().out) == keys.json_schema()
+    rc, out, err = run(capsys, "schema")
+    assert rc == 0, err
+    assert json.loads(out) == keys.json_schema()
 
 
 def test_checked_in_schema_is_generated():

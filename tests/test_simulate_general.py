@@ -394,7 +394,7 @@ def test_from_scenario_uses_the_scenarios_plant_system_and_reference_states():
 
 def test_cli_nonlinear_on_a_generic_plant_is_a_usage_error(tmp_path, capsys):
     """`--plant nonlinear` with a `plant:` scenario: one line, exit 2, nothing written."""
-    from securetrack_cli import cli
+    from clikit import run
     from securetrack_cli.errors import UserError
 
     text = ("name: generic\nplant:\n  A: [[1.0, 0.1], [0.0, 1.0]]\n  B: [[0.0], [0.1]]\n"
@@ -408,9 +408,9 @@ def test_cli_nonlinear_on_a_generic_plant_is_a_usage_error(tmp_path, capsys):
     cfg = tmp_path / "generic.yaml"
     cfg.write_text(text)
     out = tmp_path / "out.h5"
-    rc = cli.main(["simulate", str(cfg), "--alpha", "0.2", "--wait", "0", "--policy", "gps",
-                   "--plant", "nonlinear", "--runs", "2", "-q", "-o", str(out)])
-    err = capsys.readouterr().err.strip().splitlines()
+    rc, _out, err = run(capsys, "simulate", cfg, "--alpha", "0.2", "--wait", "0", "--policy",
+                        "gps", "--plant", "nonlinear", "--runs", "2", "-q", "-o", out)
+    err = err.strip().splitlines()
     assert rc == 2 and len(err) == 1 and "nonlinear" in err[0] and "quadrotor" in err[0]
     assert not out.exists()
 

@@ -136,11 +136,11 @@ def test_writer_rejects_bad_input(tmp_path):
 
 
 def test_show_summarises_simulate(tmp_path, capsys):
-    from securetrack_cli.cli import main
+    from clikit import run
 
     path = tmp_path / "sim.h5"
     _write(path)
-    assert main(["show", str(path), "--check"]) == 0
-    out = capsys.readouterr().out
+    rc, out, err = run(capsys, "show", path, "--check")
+    assert rc == 0, err
     assert "simulate   alpha=0.2" in out and "p=0.3,q=0.7" in out
     assert f"checksums  ok ({5 + len(LABELS) * 6} datasets)" in out  # 3 dimension scales

@@ -12,9 +12,7 @@ D = 0, 100 runs x 600 steps): a few seconds.
 """
 from __future__ import annotations
 
-import os
 import subprocess
-import sys
 from pathlib import Path
 
 import matplotlib.image
@@ -26,7 +24,7 @@ from securetrack_cli.bound.reference import j_est_reference
 from securetrack_cli.store.simulate import read_simulate
 from securetrack_cli.store.sweep import read_sweep
 
-from clikit import env
+from clikit import run, run_process
 
 CONFIG = """\
 name: results
@@ -38,20 +36,16 @@ grid:
 """
 
 
-def _securetrack() -> list[str]:
-    """The console script of this environment (beside this Python), else the module."""
-    script = Path(sys.executable).parent / ("securetrack.exe" if os.name == "nt" else "securetrack")
-    return [str(script)] if script.exists() else [sys.executable, "-m", "securetrack_cli"]
-
-
-def _run(line: str, cwd: Path) -> subprocess.CompletedProcess:
+def _run(line: str, cwd: Path) -> tuple[str, str]:
+    """``line`` run through the console script (clikit.console_script) in ``cwd``: its
+    (stdout, stderr), after checking that it succeeded."""
     args = line.split()
     assert args[0] == "securetrack"
-    proc = subprocess.run(_securetrack() + args[1:], cwd=cwd, env=env(), capture_output=True,
-                          text=True, timeout=600, stdin=subprocess.DEVNULL)
-    assert proc.returncode == 0, (line, proc.stdout, proc.stderr)
-    assert "Traceback" not in proc.stderr
-    return proc
+    rc, out, err = run_process(*args[1:], console=True, cwd=cwd, timeout=600,
+                               stdin=subprocess.DEVNULL)
+    assert rc == 0, (line, out, err)
+    assert "Traceback" not in err
+    return out, err
 
 
 @pytest.mark.slow
@@ -61,8 +55,8 @@ def test_the_three_usage_lines_in_a_fresh_directory(tmp_path):
 
     # 1. the sweep: a valid file whose J agrees with the plain reference solver and whose
     #    optima are the paper's (Fig. 2: all-GPS at alpha = 0.2, all-camera at 0.8, D = 0)
-    proc = _run("securetrack sweep config.yaml", tmp_path)
-    assert "wrote results/results.h5" in proc.stdout
+    out, _err = _run("securetrack sweep config.yaml", tmp_path)
+    assert "wrote results/results.h5" in out
     s = read_sweep(tmp_path / "results" / "results.h5")  # verifies every checksum
     problem = load_config(tmp_path / "config.yaml").system()
     for i, k, ip, iq in [(0, 0, 1, 2), (1, 1, 3, 1)]:
@@ -72,8 +66,8 @@ def test_the_three_usage_lines_in_a_fresh_directory(tmp_path):
     assert (s.p_star[0, 1], s.q_star[0, 1]) == (1.0, 0.0)
 
     # 2. the simulation on the built-in scenario: alpha = 0.2, D = 0, optimal = all-GPS
-    proc = _run("securetrack simulate --policy optimal", tmp_path)
-    assert proc.stdout.startswith("alpha = 0.2, D = 0, 100 runs x 600 steps")
+    out, _err = _run("securetrack simulate --policy optimal", tmp_path)
+    assert out.startswith("alpha = 0.2, D = 0, 100 runs x 600 steps")
     sim = read_simulate(tmp_path / "results" / "paper-fig2-simulate.h5")
     assert (sim.alpha, sim.wait, sim.runs, sim.steps) == (0.2, 0, 100, 600)
     opt = sim.policies["optimal"]
@@ -85,9 +79,9 @@ def test_the_three_usage_lines_in_a_fresh_directory(tmp_path):
     assert np.mean(opt["attack"]) == pytest.approx(0.2, abs=0.01)  # 60000 draws
 
     # 3. the plot of "results.h5": found in results/, figures beside it
-    proc = _run("securetrack plot results.h5", tmp_path)
-    assert "reading results/results.h5" in proc.stderr
-    written = [Path(line) for line in proc.stdout.split()]
+    out, err = _run("securetrack plot results.h5", tmp_path)
+    assert "reading results/results.h5" in err
+    written = [Path(line) for line in out.split()]
     plots = tmp_path / "results" / "results-plots"
     assert {tmp_path / p for p in written} == set(plots.iterdir())
     names = {p.name for p in written}
@@ -105,31 +99,22 @@ def test_the_three_usage_lines_in_a_fresh_directory(tmp_path):
 TINY = CONFIG.replace("wait: [0, 1]", "wait: [0]").replace("[0.2, 0.8]", "[0.2]")
 
 
-def _cli(capsys, *args):
-    from securetrack_cli import cli
-
-    capsys.readouterr()
-    rc = cli.main([str(a) for a in args])
-    cap = capsys.readouterr()
-    return rc, cap.out, cap.err
-
-
 def test_a_bare_name_is_looked_up_in_results(isolated, capsys):
     Path("config.yaml").write_text(TINY)
-    assert _cli(capsys, "sweep", "config.yaml", "-q", "-j", "1")[0] == 0
-    rc, out, err = _cli(capsys, "show", "results.h5")
+    assert run(capsys, "sweep", "config.yaml", "-q", "-j", "1")[0] == 0
+    rc, out, err = run(capsys, "show", "results.h5")
     assert rc == 0 and "file       results/results.h5" in out
     assert err.strip() == "results.h5: not in the current directory; reading results/results.h5"
 
 
 def test_a_file_here_wins_and_paths_are_taken_as_given(isolated, capsys):
     Path("config.yaml").write_text(TINY)
-    assert _cli(capsys, "sweep", "config.yaml", "-q", "-j", "1")[0] == 0
+    assert run(capsys, "sweep", "config.yaml", "-q", "-j", "1")[0] == 0
     Path("other.yaml").write_text(TINY.replace("name: results", "name: other"))
-    assert _cli(capsys, "sweep", "other.yaml", "-q", "-j", "1", "-o", "results.h5")[0] == 0
-    rc, out, err = _cli(capsys, "show", "results.h5")  # the one here, not results/results.h5
+    assert run(capsys, "sweep", "other.yaml", "-q", "-j", "1", "-o", "results.h5")[0] == 0
+    rc, out, err = run(capsys, "show", "results.h5")  # the one here, not results/results.h5
     assert rc == 0 and "scenario   other" in out and err == ""
-    rc, out, err = _cli(capsys, "show", "sub/results.h5")  # a path is never redirected
+    rc, out, err = run(capsys, "show", "sub/results.h5")  # a path is never redirected
     assert rc == 2 and err.strip() == "error: sub/results.h5: no such file"
-    rc, out, err = _cli(capsys, "show", "missing.h5")
+    rc, out, err = run(capsys, "show", "missing.h5")
     assert rc == 2 and err.strip() == "error: missing.h5: no such file"

@@ -1,5 +1,6 @@
-"""Helpers of the fault-injection suite (tests/faults): run the CLI in-process or as a real
-process, damage files at chosen byte offsets, compare results.
+"""Helpers of the fault-injection suite (tests/faults): the CLI runners of tests/clikit.py
+(re-exported here), files damaged at chosen byte offsets, helper processes slowed down and
+watched.
 
 Grids are tiny (wait [0], a few alphas, p/q step 0.5) so every sweep takes well under a
 second; where a run must be slow enough to be hit mid-way, each slice is slowed down by a
@@ -97,22 +98,16 @@ def spawn_slow_workers(*args, sleep: float, crash_alpha: float | None = None,
                        **kw):
     """Start the CLI with every slice / simulate batch slowed by ``sleep`` s in the process
     that computes it (workers included; see WORKER_SITE); marks go to ./marks."""
-    import subprocess
-
     site = Path("site").resolve()
     site.mkdir(exist_ok=True)
     (site / "sitecustomize.py").write_text(WORKER_SITE)
     marks = Path("marks").resolve()
     marks.mkdir(exist_ok=True)
-    cmd, e = command(*args)
-    e["PYTHONPATH"] = str(site) + os.pathsep + e["PYTHONPATH"]
-    e["ST_WORKER_SLEEP"] = str(sleep)
-    e["ST_MARK_DIR"] = str(marks)
+    extra = {"PYTHONPATH": str(site) + os.pathsep + env()["PYTHONPATH"],
+             "ST_WORKER_SLEEP": str(sleep), "ST_MARK_DIR": str(marks)}
     if crash_alpha is not None:
-        e["ST_CRASH_ALPHA"] = repr(float(crash_alpha))
-    kw["preexec_fn"] = default_sigint(kw.get("preexec_fn"))
-    return subprocess.Popen(cmd, env=e, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True, **kw)
+        extra["ST_CRASH_ALPHA"] = repr(float(crash_alpha))
+    return spawn(*args, extra_env=extra, **kw)
 
 
 def marked_pids() -> list[int]:

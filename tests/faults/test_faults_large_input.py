@@ -12,7 +12,7 @@ import os
 import subprocess
 from pathlib import Path
 
-from faultkit import (GRID, assert_one_line_error, command, entries, finish, run_process,
+from faultkit import (GRID, assert_one_line_error, entries, finish, run_process, spawn,
                       write)
 
 CACHE = Path("results/.cache")
@@ -60,11 +60,9 @@ def test_yes_starts_it_and_a_cached_rerun_does_not_ask():
 
 def _at_terminal(answer: str) -> tuple[int, str, str]:
     """Run the sweep with stdin on a pseudo-terminal, answering ``answer``."""
-    cmd, env = command("sweep", "tiny.yaml", "-j", "1", "-q", driver=_driver())
     master, slave = os.openpty()
     try:
-        proc = subprocess.Popen(cmd, env=env, stdin=slave, stdout=subprocess.PIPE,
-                                stderr=subprocess.PIPE, text=True)
+        proc = spawn("sweep", "tiny.yaml", "-j", "1", "-q", driver=_driver(), stdin=slave)
         os.write(master, answer.encode() + b"\n")
         return finish(proc)
     finally:
