@@ -1,4 +1,4 @@
-"""Benchmark: the optimiser (securetrack_cli.optimize) vs plain references on the same slices.
+"""Benchmark: the optimiser (securetrack_cli.policy.search) vs plain references on the same slices.
 
 Run:  python benchmarks/bench_optimize.py [--repeat R]
 

@@ -2,7 +2,7 @@
 
 Run:  python benchmarks/bench_sweep.py [--points N] [--slices K] [--full]
 
-Times the plain reference (``securetrack_cli.reference``: value iteration over all m modes
+Times the plain reference (``securetrack_cli.bound.reference``: value iteration over all m modes
 on the full 12 x 12 model, one point at a time) and the production solver on the same
 points (random ones plus hard ones: alpha near 1 with small p, the transition region,
 p or q at 0 or 1), then the production solver on whole 101 x 101 (D, alpha) slices, and

@@ -12,12 +12,15 @@ The Python API (see :mod:`securetrack_cli.api` and the README's "Python API")::
     J = st.j_est_grid(p, q, alpha=0.2, wait=0, scenario=scenario)
     sweep = st.run_sweep(scenario)                          # what `securetrack sweep` writes
     sim = st.run_simulation(scenario, policies=["optimal", "gps"], alpha=0.2, wait=0)
+    opt = st.run_optimize(scenario)                         # what `securetrack optimize` writes
     st.save(sweep, "out.h5"); st.read_sweep("out.h5")
 
-The numerical core (``model``, ``chain``, ``bound``, ``control``) is pure numpy/scipy
-and does no I/O; ``sweep``/``simulate`` orchestrate it, ``store`` owns HDF5 and the
-cache, ``plots`` draws, ``cli`` is the thin command-line edge, ``api`` the notebook one.
-Names are imported on first use, so ``import securetrack_cli`` (and the CLI) stays fast.
+The package is a house of rooms (``docs/architecture.md``): the numerical core
+(``model``, ``bound``, ``policy``, ``simulation``) takes arrays and does no I/O;
+``scenario`` reads scenario files; ``workflows`` check, compute and cache; ``store`` owns
+HDF5 and the cache; ``plots`` draws; ``api`` is the notebook edge and ``cli`` the
+command-line one. Names are imported on first use, so ``import securetrack_cli`` (and the
+CLI) stays fast.
 """
 from importlib import import_module
 

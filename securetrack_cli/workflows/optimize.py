@@ -174,7 +174,7 @@ def run_optimize(scenario, sweep=None, cache=None, n_jobs: int = -1,
                          "q": [repr(float(v)) for v in sweep.q],
                          "tol": repr(float(sweep.tol))})
         start_grid = (f"sweep p-q grid {len(sweep.p)} x {len(sweep.q)} "
-                      f"({sweep.info.path.name})")
+                      f"({sweep.info.path.name if sweep.info.path else 'in memory'})")
     else:
         start = f"coarse {COARSE_POINTS}" if n == 2 else f"random seed {START_SEED}"
         start_grid = (f"own {COARSE_POINTS} x {COARSE_POINTS} p-q grid" if n == 2 else

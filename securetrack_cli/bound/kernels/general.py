@@ -1,8 +1,8 @@
 """Compiled solver of eq. (22) on a general folded Markov jump linear system (numba).
 
-The general counterpart of :mod:`securetrack_cli.kernel` (which is specialised to the
+The general counterpart of :mod:`securetrack_cli.bound.kernels.paper` (which is specialised to the
 paper's three folded unknowns). The unknowns are Y_u = pi_u Pibar_u of the modes kept by
-:mod:`securetrack_cli.mjls`; eq. (22) is a sum of *terms*, each the perspective Riccati map
+:mod:`securetrack_cli.bound.general`; eq. (22) is a sum of *terms*, each the perspective Riccati map
 of one target mode applied to one input
 
     X_t = A^d (sum_k coef_tk Y_src_tk) A^d' + pi_t S_d,   pi_t = sum_k coef_tk pi_src_tk,
@@ -13,7 +13,7 @@ non-measuring wait modes were folded (S_d = sum_{l<d} A^l W A^l'). So
     Y_j = sum_{t: target j} h_j(X_t, pi_t),
     h_j(X, pi) = A X A' + pi W - A X C_j' (C_j X C_j' + pi R_j)^-1 C_j X A'.
 
-Algorithm as in :mod:`securetrack_cli.kernel`: certified policy iteration (Newton) warm
+Algorithm as in :mod:`securetrack_cli.bound.kernels.paper`: certified policy iteration (Newton) warm
 started from the previous point (extrapolated along equally spaced points), else from
 value iteration at iterations 1, 2, 3, 4, 6, 9, ...; +inf on divergence; one linear
 evaluation when no recurrent mode measures.
@@ -304,7 +304,7 @@ def _solve_linear(lhs, const, pis, zt, aop, iu0, iu1, out):
     for the recurrent unknowns; the solution into out (transient ones: 0 exactly).
 
     Transient modes are left out of the system (Y = 0 there, so their columns vanish).
-    A recurrent mode z without a gain (:func:`securetrack_cli.mjls.gainless`) has rows
+    A recurrent mode z without a gain (:func:`securetrack_cli.bound.general.gainless`) has rows
     y_z = sum_u c_uz Aop y_u + r_z (c_uz: cmat, the coefficients of its direct terms), so
     it is eliminated first: with L_ZZ = I - [c_z'z Aop] and, cached while C_ZZ is unchanged
     (along a grid line it often is), Inv = L_ZZ^-1 and IA = Inv (I (x) Aop),
@@ -504,7 +504,7 @@ def _evaluate(y, out, pis, coef, a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, g
 def _newton(z, znew, pis, coef, ent, a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, grp, ads,
             sds, grams, stot, iu0, iu1, margin, lam_w, tol, gb, sml, ktl, ev, flags, mb, zt):
     """Policy iteration from a certified z (overwritten, the solution on success);
-    (J, converged); stopping rule: :func:`securetrack_cli.kernel._newton_step`."""
+    (J, converged); stopping rule: :func:`securetrack_cli.bound.kernels.common._newton_step`."""
     j = _trace(z, pis, ent, grams, stot)
     r_prev = np.inf
     for _ in range(_MAX_NEWTON):
