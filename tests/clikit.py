@@ -4,6 +4,10 @@
 * ``spawn(*args)`` / ``run_process(*args)``: the CLI as a real process (``python -m
   securetrack_cli``, or the console script with ``console=True``); with ``sleep=s`` each
   sweep slice is slowed down by a wrapper script (SLOW_DRIVER).
+* ``spawn_slow_workers(*args, sleep=s)``: every task slowed down in whichever process
+  computes it, workers included (WORKER_SITE), each leaving a mark first, so a test knows
+  which worker is mid-task; ``slow_worker_env`` gives the variables for processes started
+  otherwise (a Dask cluster's workers).
 * waiting for conditions, comparing sweep results, one-line errors.
 
 Subprocesses import the same copy of the package as the test process (installed or the
@@ -135,6 +139,77 @@ def finish(proc: subprocess.Popen, timeout: float = 90) -> tuple[int, str, str]:
 
 def run_process(*args, timeout: float = 90, **kw) -> tuple[int, str, str]:
     return finish(spawn(*args, **kw), timeout)
+
+
+# --------------------------------------------------------------------------- slowed workers
+
+#: Imported at start-up by every Python process of a run (parent, loky or Dask workers,
+#: resource trackers) through PYTHONPATH: with ST_WORKER_SLEEP set, every slice (sweep) and
+#: every batch (simulate) first leaves a mark ``<ST_MARK_DIR>/start-<pid>-<n>`` and sleeps,
+#: in whichever process computes it, so a test knows a worker is mid-task and which one; a
+#: sweep slice at alpha = ST_CRASH_ALPHA then kills its process with SIGSEGV, as a crash in
+#: compiled code would.
+WORKER_SITE = '''\
+import os
+if os.environ.get("ST_WORKER_SLEEP"):
+    import itertools, signal, time
+    import securetrack_cli.simulation.montecarlo as _sim
+    import securetrack_cli.workflows.sweep as _sweep
+    _count = itertools.count()
+    def _mark():
+        path = os.path.join(os.environ["ST_MARK_DIR"], f"start-{os.getpid()}-{next(_count)}")
+        open(path, "w").close()
+        time.sleep(float(os.environ["ST_WORKER_SLEEP"]))
+    _slice = _sweep.compute_slice
+    def _slow_slice(problem, wait, alpha, *args, **kwargs):
+        _mark()
+        crash = os.environ.get("ST_CRASH_ALPHA")
+        if crash and abs(alpha - float(crash)) < 1e-9:
+            os.kill(os.getpid(), signal.SIGSEGV)
+        return _slice(problem, wait, alpha, *args, **kwargs)
+    _sweep.compute_slice = _slow_slice
+    _batch = _sim.simulate_batch
+    def _slow_batch(*args, **kwargs):
+        _mark()
+        return _batch(*args, **kwargs)
+    _sim.simulate_batch = _slow_batch
+'''
+
+
+def slow_worker_env(sleep: float, crash_alpha: float | None = None) -> dict[str, str]:
+    """The variables under which every Python process started with them slows down each
+    slice / simulate batch it computes by ``sleep`` s (WORKER_SITE, written to
+    ./site/sitecustomize.py); marks go to ./marks."""
+    site = Path("site").resolve()
+    site.mkdir(exist_ok=True)
+    (site / "sitecustomize.py").write_text(WORKER_SITE)
+    marks = Path("marks").resolve()
+    marks.mkdir(exist_ok=True)
+    extra = {"PYTHONPATH": str(site) + os.pathsep + env()["PYTHONPATH"],
+             "ST_WORKER_SLEEP": str(sleep), "ST_MARK_DIR": str(marks)}
+    if crash_alpha is not None:
+        extra["ST_CRASH_ALPHA"] = repr(float(crash_alpha))
+    return extra
+
+
+def spawn_slow_workers(*args, sleep: float, crash_alpha: float | None = None,
+                       **kw) -> subprocess.Popen:
+    """Start the CLI with every slice / simulate batch slowed by ``sleep`` s in the process
+    that computes it (workers included; see WORKER_SITE); marks go to ./marks."""
+    return spawn(*args, extra_env=slow_worker_env(sleep, crash_alpha), **kw)
+
+
+def marks() -> list[Path]:
+    """The marks of the slowed tasks started so far (see WORKER_SITE), oldest first."""
+    return sorted(Path("marks").glob("start-*"), key=lambda m: m.stat().st_mtime_ns)
+
+
+def marked_pids() -> list[int]:
+    """Pids that started a slowed task (see spawn_slow_workers), oldest mark first."""
+    return list(dict.fromkeys(int(m.name.split("-")[1]) for m in marks()))
+
+
+# --------------------------------------------------------------------------- results
 
 
 def read_j(path) -> np.ndarray:

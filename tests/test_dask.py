@@ -1,8 +1,9 @@
 """`--backend dask`: sweeps and Monte Carlo on a real (loopback) Dask cluster.
 
-One LocalCluster (2 worker processes, 1 thread each) serves the whole module. Results must
-equal a local run bit for bit; a worker killed mid-sweep costs only its slices; an
-unreachable scheduler, a version mismatch and a missing dask are exit 2 with one line.
+One LocalCluster (2 worker processes, 1 thread each) serves the module; the worker-kill
+test starts one of its own whose workers slow every slice down. Results must equal a local
+run bit for bit; a worker killed mid-sweep costs only its slices; an unreachable
+scheduler, a version mismatch and a missing dask are exit 2 with one line.
 """
 from __future__ import annotations
 
@@ -10,8 +11,6 @@ import os
 import signal
 import socket
 import sys
-import threading
-import time
 from pathlib import Path
 
 import h5py
@@ -21,23 +20,30 @@ import pytest
 distributed = pytest.importorskip("distributed")
 
 import securetrack_cli  # noqa: E402
-from securetrack_cli import cli
 from securetrack_cli.workflows import parallel  # noqa: E402
 
-from clikit import run  # noqa: E402
+from clikit import (GRID, entries, finish, marks, run, slow_worker_env, spawn,  # noqa: E402
+                    wait_for, write)
+
+pytestmark = pytest.mark.usefixtures("isolated")
 
 ROOT = Path(__file__).resolve().parents[1]
 QUICK = ROOT / "configs" / "quick.yaml"
-# quick.yaml's physics and p-q grid with alpha in steps of 0.05: 42 slices, enough for a
-# worker to die while most of them are still to do.
-MANY = QUICK.read_text(encoding="utf-8").replace(
-    "name: quick", "name: many").replace("step: 0.1}\ngrid", "step: 0.05}\ngrid")
+#: 11 slices (D = 0, alpha in steps of 0.1) on a 3 x 3 p-q grid, for the worker-kill test
+ELEVEN = "name: eleven\nwait: [0]\nalpha: {start: 0.0, stop: 1.0, step: 0.1}\n" + GRID
+#: seconds every slice sleeps on its worker in that test: the sweep takes at least 1.8 s
+#: (11 slices on 2 workers) however fast the machine, most of it after the first slice
+KILL_SLEEP = 0.3
+
+
+def _local_cluster():
+    return distributed.LocalCluster(n_workers=2, processes=True, threads_per_worker=1,
+                                    host="127.0.0.1", dashboard_address=":0")
 
 
 @pytest.fixture(scope="module")
 def cluster():
-    with distributed.LocalCluster(n_workers=2, processes=True, threads_per_worker=1,
-                                  host="127.0.0.1", dashboard_address=None) as c:
+    with _local_cluster() as c:
         with distributed.Client(c, set_as_default=False) as client:
             client.wait_for_workers(2, timeout=60)
             where = set(client.run(lambda: __import__("securetrack_cli").__file__).values())
@@ -45,7 +51,17 @@ def cluster():
         yield c
 
 
-pytestmark = pytest.mark.usefixtures("isolated")
+@pytest.fixture
+def slow_cluster(isolated, monkeypatch):
+    """A cluster of the test's own whose workers sleep KILL_SLEEP s before every slice and
+    leave a start mark (clikit.WORKER_SITE): started under slow_worker_env, as is any worker
+    a nanny starts in place of a dead one."""
+    for name, value in slow_worker_env(KILL_SLEEP).items():
+        monkeypatch.setenv(name, value)
+    with _local_cluster() as c:
+        with distributed.Client(c, set_as_default=False) as client:
+            client.wait_for_workers(2, timeout=60)
+        yield c
 
 
 def datasets(path) -> dict[str, np.ndarray]:
@@ -97,34 +113,39 @@ def test_simulate_on_cluster_equals_local_run(cluster, capsys):
     assert_same("local.h5", "dask.h5")
 
 
-def test_worker_killed_mid_sweep_costs_only_its_slices(cluster, capsys, tmp_path):
-    Path("many.yaml").write_text(MANY, encoding="utf-8")
-    cache = tmp_path / "cache"
-    with distributed.Client(cluster, set_as_default=False) as client:
-        victim = sorted(client.run(os.getpid).values())[0]
-    killed = {}
-
-    def kill_after_first_slices():
-        deadline = time.monotonic() + 60
-        while time.monotonic() < deadline:
-            n = sum(1 for f in cache.rglob("*.npy") if f.is_file()) if cache.exists() else 0
-            if n >= 3:
-                os.kill(victim, signal.SIGKILL)
-                killed["at"] = n
-                return
-            time.sleep(0.02)
-
-    watcher = threading.Thread(target=kill_after_first_slices, daemon=True)
-    watcher.start()
-    assert cli.main(["sweep", "many.yaml", "-q", "-o", "dask.h5", "--cache-dir", str(cache),
-                     "--scheduler", cluster.scheduler_address]) == 0
-    watcher.join(5)
-    assert "at" in killed and killed["at"] < 42, f"not killed during the sweep: {killed}"
-    assert "42 computed" in capsys.readouterr().out
-    assert cli.main(["sweep", "many.yaml", "--no-cache", "-q", "-j", "2", "-o", "local.h5"]) == 0
+def test_worker_killed_mid_sweep_costs_only_its_slices(slow_cluster, capsys):
+    """A worker is killed in the middle of a slice (just after its start mark) once the
+    first slice is in the cache: every slice sleeps KILL_SLEEP s on its worker first, so
+    the kill lands mid-sweep on any machine. Dask computes the lost slice again (more slice
+    starts than slices), and the file equals a clean local run."""
+    cfg = write("eleven.yaml", ELEVEN)
+    cache = Path("cache")
+    proc = spawn("sweep", cfg, "-q", "-o", "dask.h5", "--cache-dir", cache,
+                 "--scheduler", slow_cluster.scheduler_address)
+    try:
+        wait_for(lambda: entries(cache) or proc.poll() is not None, 120,
+                 "a first slice in the cache")
+        seen = len(marks())
+        wait_for(lambda: len(marks()) > seen or proc.poll() is not None, 60,
+                 "a worker to start a slice")
+        assert proc.poll() is None, ("the sweep finished before the kill", finish(proc))
+        victim = int(marks()[-1].name.split("-")[1])  # the worker that has just started
+        os.kill(victim, signal.SIGKILL)
+        finished_at_kill = len(entries(cache))
+        rc, out, err = finish(proc, timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert rc == 0, err
+    assert 1 <= finished_at_kill < 11, finished_at_kill
+    assert "11 computed, 0 from cache" in out, out
+    assert len(marks()) > 11, "the killed worker's slice was not computed again"
+    rc, _out, err = run(capsys, "sweep", cfg, "--no-cache", "-q", "-j", "1", "-o", "local.h5")
+    assert rc == 0, err
     assert_same("local.h5", "dask.h5")
-    with distributed.Client(cluster, set_as_default=False) as client:
-        client.wait_for_workers(2, timeout=30)  # the nanny restarts it for later tests
+    with distributed.Client(slow_cluster, set_as_default=False) as client:
+        client.wait_for_workers(2, timeout=30)  # the nanny started a new one
         assert victim not in client.run(os.getpid).values()
 
 

@@ -4,18 +4,19 @@ watched.
 
 Grids are tiny (wait [0], a few alphas, p/q step 0.5) so every sweep takes well under a
 second; where a run must be slow enough to be hit mid-way, each slice is slowed down by a
-sleep in a wrapper script (``spawn(..., sleep=s)``), as in tests/test_sweep_cli.py.
+sleep in a wrapper script (``spawn(..., sleep=s)``), or in whichever process computes it
+(``spawn_slow_workers``), as in tests/test_sweep_cli.py and tests/test_dask.py.
 """
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import h5py
 
-from clikit import (GRID, SLOW_DRIVER, TINY, assert_one_line_error, clean_j,  # noqa: F401
-                    command, default_sigint, entries, env, finish, read_j, run, run_process,
-                    same, spawn, temps, wait_for, write)
+from clikit import (GRID, SLOW_DRIVER, TINY, WORKER_SITE,  # noqa: F401
+                    assert_one_line_error, clean_j, command, default_sigint, entries, env,
+                    finish, marked_pids, read_j, run, run_process, same, slow_worker_env,
+                    spawn, spawn_slow_workers, temps, wait_for, write)
 
 
 #: the simulate settings used with TINY-like configs: 2 runs of 1 s
@@ -59,62 +60,7 @@ def files_under(root: Path) -> set[Path]:
     return {p.relative_to(root) for p in root.rglob("*")}
 
 
-# --------------------------------------------------------------------------- worker faults
-
-#: Imported at start-up by every Python process of a run (parent, loky workers, resource
-#: trackers) through PYTHONPATH: with ST_WORKER_SLEEP set, every slice (sweep) and every
-#: batch (simulate) first leaves a mark ``<ST_MARK_DIR>/start-<pid>-<n>`` and sleeps, in
-#: whichever process computes it, so a test knows a worker is mid-task and which one; a
-#: sweep slice at alpha = ST_CRASH_ALPHA then kills its process with SIGSEGV, as a crash in
-#: compiled code would.
-WORKER_SITE = '''\
-import os
-if os.environ.get("ST_WORKER_SLEEP"):
-    import itertools, signal, time
-    import securetrack_cli.simulation.montecarlo as _sim
-    import securetrack_cli.workflows.sweep as _sweep
-    _count = itertools.count()
-    def _mark():
-        path = os.path.join(os.environ["ST_MARK_DIR"], f"start-{os.getpid()}-{next(_count)}")
-        open(path, "w").close()
-        time.sleep(float(os.environ["ST_WORKER_SLEEP"]))
-    _slice = _sweep.compute_slice
-    def _slow_slice(problem, wait, alpha, *args, **kwargs):
-        _mark()
-        crash = os.environ.get("ST_CRASH_ALPHA")
-        if crash and abs(alpha - float(crash)) < 1e-9:
-            os.kill(os.getpid(), signal.SIGSEGV)
-        return _slice(problem, wait, alpha, *args, **kwargs)
-    _sweep.compute_slice = _slow_slice
-    _batch = _sim.simulate_batch
-    def _slow_batch(*args, **kwargs):
-        _mark()
-        return _batch(*args, **kwargs)
-    _sim.simulate_batch = _slow_batch
-'''
-
-
-def spawn_slow_workers(*args, sleep: float, crash_alpha: float | None = None,
-                       **kw):
-    """Start the CLI with every slice / simulate batch slowed by ``sleep`` s in the process
-    that computes it (workers included; see WORKER_SITE); marks go to ./marks."""
-    site = Path("site").resolve()
-    site.mkdir(exist_ok=True)
-    (site / "sitecustomize.py").write_text(WORKER_SITE)
-    marks = Path("marks").resolve()
-    marks.mkdir(exist_ok=True)
-    extra = {"PYTHONPATH": str(site) + os.pathsep + env()["PYTHONPATH"],
-             "ST_WORKER_SLEEP": str(sleep), "ST_MARK_DIR": str(marks)}
-    if crash_alpha is not None:
-        extra["ST_CRASH_ALPHA"] = repr(float(crash_alpha))
-    return spawn(*args, extra_env=extra, **kw)
-
-
-def marked_pids() -> list[int]:
-    """Pids that started a slowed task (see spawn_slow_workers), oldest mark first."""
-    marks = sorted(Path("marks").glob("start-*"), key=lambda m: m.stat().st_mtime_ns)
-    return list(dict.fromkeys(int(m.name.split("-")[1]) for m in marks))
-
+# --------------------------------------------------------------------------- helper processes
 
 def children(pid: int) -> list[tuple[int, str]]:
     """(pid, command line) of the live child processes of ``pid`` (from /proc)."""
