@@ -3,7 +3,9 @@
 * ``run(capsys, *args)``: the CLI in this process; (exit code, stdout, stderr).
 * ``spawn(*args)`` / ``run_process(*args)``: the CLI as a real process (``python -m
   securetrack_cli``, or the console script with ``console=True``); with ``sleep=s`` each
-  sweep slice is slowed down by a wrapper script (SLOW_DRIVER).
+  sweep slice is slowed down by a wrapper script (SLOW_DRIVER), which can also record when
+  the run and each slice started and ended (``events=``) and hold slices back until the
+  test opens a gate (``gate=``): how the concurrency tests know two runs overlapped.
 * ``spawn_slow_workers(*args, sleep=s)``: every task slowed down in whichever process
   computes it, workers included (WORKER_SITE), each leaving a mark first, so a test knows
   which worker is mid-task; ``slow_worker_env`` gives the variables for processes started
@@ -16,6 +18,7 @@ source tree), so they share its compiled-kernel cache (see tests/conftest.py).
 from __future__ import annotations
 
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -37,16 +40,39 @@ grid:
 """
 TINY = "name: tiny\nwait: [0]\nalpha: [0.0, 0.5]\n" + GRID
 
+#: The CLI with every sweep slice computed in this process slowed down by $ST_SLICE_SLEEP
+#: seconds (``-j 1``: loky workers import the module unpatched). With $ST_EVENTS, one line
+#: "<event> <time.monotonic()>" per event is appended to that file: "start" and "end" of the
+#: run, "slice-start" and "slice-end" of each slice. With $ST_GATE, every slice after the
+#: first $ST_GATE_FREE waits (its lock held) until the file $ST_GATE exists.
 SLOW_DRIVER = """\
-import os, sys, time
+import itertools, os, sys, time
 import securetrack_cli.workflows.sweep as sweep
 _compute = sweep.compute_slice
+_count = itertools.count()
+def _event(what):
+    if os.environ.get("ST_EVENTS"):
+        with open(os.environ["ST_EVENTS"], "a") as fh:
+            fh.write(f"{what} {time.monotonic()!r}\\n")
 def _slow(*args, **kwargs):
+    _event("slice-start")
+    gate = os.environ.get("ST_GATE")
+    if gate and next(_count) >= int(os.environ.get("ST_GATE_FREE", "0")):
+        end = time.monotonic() + 120
+        while not os.path.exists(gate) and time.monotonic() < end:
+            time.sleep(0.01)
     time.sleep(float(os.environ["ST_SLICE_SLEEP"]))
-    return _compute(*args, **kwargs)
+    value = _compute(*args, **kwargs)
+    _event("slice-end")
+    return value
 sweep.compute_slice = _slow
 from securetrack_cli.cli import main
-sys.exit(main(sys.argv[1:]))
+_event("start")
+try:
+    rc = main(sys.argv[1:])
+finally:
+    _event("end")
+sys.exit(rc)
 """
 
 
@@ -83,21 +109,28 @@ def console_script() -> list[str]:
 
 
 def command(*args, sleep: float | None = None, driver: str | None = None,
-            console: bool = False, extra_env: dict[str, str] | None = None) -> tuple[list, dict]:
+            console: bool = False, events: str | Path | None = None,
+            gate: str | Path | None = None, gate_free: int = 0,
+            extra_env: dict[str, str] | None = None) -> tuple[list, dict]:
     """(command line, environment) of the CLI with ``args``: ``python -m securetrack_cli``,
     the console script (``console``), or a wrapper script in the current directory
-    (``driver``, or SLOW_DRIVER with ``sleep``)."""
+    (``driver``, or SLOW_DRIVER with ``sleep``/``events``/``gate``)."""
     e = env()
     e.update(extra_env or {})
+    slow = sleep is not None or events is not None or gate is not None
     if console:
-        assert sleep is None and driver is None, "the console script runs unwrapped"
+        assert not slow and driver is None, "the console script runs unwrapped"
         return [*console_script(), *map(str, args)], e
-    if sleep is None and driver is None:
+    if not slow and driver is None:
         return [sys.executable, "-m", "securetrack_cli", *map(str, args)], e
     script = Path("driver.py")
     script.write_text(driver if driver is not None else SLOW_DRIVER)
-    if sleep is not None:
-        e["ST_SLICE_SLEEP"] = str(sleep)
+    e["ST_SLICE_SLEEP"] = str(sleep or 0.0)
+    if events is not None:
+        e["ST_EVENTS"] = str(Path(events).resolve())
+    if gate is not None:
+        e["ST_GATE"] = str(Path(gate).resolve())
+        e["ST_GATE_FREE"] = str(gate_free)
     return [sys.executable, str(script), *map(str, args)], e
 
 
@@ -117,11 +150,13 @@ def default_sigint(then=None):
 
 
 def spawn(*args, sleep: float | None = None, driver: str | None = None,
-          console: bool = False, extra_env: dict[str, str] | None = None,
-          **kw) -> subprocess.Popen:
+          console: bool = False, events: str | Path | None = None,
+          gate: str | Path | None = None, gate_free: int = 0,
+          extra_env: dict[str, str] | None = None, **kw) -> subprocess.Popen:
     """Start the CLI as a real process (see :func:`command`; each slice slowed down by
     ``sleep`` s if given); ``kw`` go to Popen (stdin, cwd)."""
-    cmd, e = command(*args, sleep=sleep, driver=driver, console=console, extra_env=extra_env)
+    cmd, e = command(*args, sleep=sleep, driver=driver, console=console, events=events,
+                     gate=gate, gate_free=gate_free, extra_env=extra_env)
     kw["preexec_fn"] = default_sigint(kw.get("preexec_fn"))
     return subprocess.Popen(cmd, env=e, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True, **kw)
@@ -139,6 +174,40 @@ def finish(proc: subprocess.Popen, timeout: float = 90) -> tuple[int, str, str]:
 
 def run_process(*args, timeout: float = 90, **kw) -> tuple[int, str, str]:
     return finish(spawn(*args, **kw), timeout)
+
+
+def events(path: str | Path) -> list[tuple[str, float]]:
+    """The (event, time) lines a SLOW_DRIVER run wrote with ``events=path``, in order."""
+    lines = Path(path).read_text().splitlines() if Path(path).exists() else []
+    return [(what, float(t)) for what, t in (line.split() for line in lines)]
+
+
+def span(path: str | Path) -> tuple[float, float]:
+    """(start, end) of a finished SLOW_DRIVER run that recorded its events to ``path``."""
+    got = events(path)
+    starts = [t for what, t in got if what == "start"]
+    ends = [t for what, t in got if what == "end"]
+    assert len(starts) == 1 and len(ends) == 1, got
+    return starts[0], ends[0]
+
+
+def slices_started(path: str | Path) -> int:
+    return sum(1 for what, _t in events(path) if what == "slice-start")
+
+
+def assert_overlapped(*paths: str | Path) -> None:
+    """The runs that recorded events to ``paths`` were all running at one moment: the
+    latest start comes before the earliest end (so they did not run one after another)."""
+    spans = [span(p) for p in paths]
+    assert max(s for s, _e in spans) < min(e for _s, e in spans), spans
+
+
+def computed(out: str) -> int:
+    """How many slices a sweep says it computed (its last line: "N computed" or "all from
+    cache")."""
+    if "all from cache" in out:
+        return 0
+    return int(re.search(r"(\d+) computed", out).group(1))
 
 
 # --------------------------------------------------------------------------- slowed workers

@@ -21,8 +21,9 @@ import yaml
 from securetrack_cli.scenario.load import default_scenario, load_config, parse_config
 from securetrack_cli.store.cache import CACHE_ENV, SliceCache
 
-from clikit import (GRID, TINY, assert_one_line_error, clean_j, entries, finish, read_j, run,
-                    same, spawn, temps, wait_for, write)
+from clikit import (GRID, TINY, assert_one_line_error, assert_overlapped, clean_j, computed,
+                    entries, finish, read_j, run, same, slices_started, spawn, temps, wait_for,
+                    write)
 
 TINY3 = "name: tiny\nwait: [0]\nalpha: [0.0, 0.25, 0.5]\n" + GRID
 
@@ -311,19 +312,30 @@ def test_sigint_exits_130_and_keeps_finished_slices(capsys):
 
 
 def test_two_concurrent_sweeps_share_the_cache(capsys):
+    """Two sweeps of one config started together; each slice waits for a gate that opens
+    only once both are inside a slice, so they overlap by construction and share the grid."""
     cfg = write("six.yaml", "name: six\nwait: [0]\nalpha: [0.0, 0.2, 0.4, 0.6, 0.8, 1.0]\n"
                 + GRID)
-    procs = [spawn("sweep", cfg, "-q", "-j", "1", "-o", f"{n}.h5", sleep=0.1)
+    procs = [spawn("sweep", cfg, "-q", "-j", "1", "-o", f"{n}.h5", sleep=0.1,
+                   events=f"{n}.events", gate="go")
              for n in ("a", "b")]
     try:
+        wait_for(lambda: all(slices_started(f"{n}.events") for n in "ab")
+                 or any(p.poll() is not None for p in procs), 60, "both sweeps in a slice")
+        assert all(p.poll() is None for p in procs), [finish(p) for p in procs]
+        write("go", "")
         results = [finish(p) for p in procs]
     finally:
         for p in procs:
             if p.poll() is None:
                 p.kill()
+    assert_overlapped("a.events", "b.events")
     for rc, out, err in results:
         assert rc == 0, err
         assert "warning" not in err
+    (_, out_a, _), (_, out_b, _) = results
+    assert computed(out_a) >= 1 and computed(out_b) >= 1, (out_a, out_b)
+    assert computed(out_a) + computed(out_b) == 6, (out_a, out_b)
     ja, jb = read_j("a.h5"), read_j("b.h5")
     assert same(ja, jb)
     assert same(ja, clean_j(capsys, cfg))

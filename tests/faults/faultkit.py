@@ -14,9 +14,10 @@ from pathlib import Path
 import h5py
 
 from clikit import (GRID, SLOW_DRIVER, TINY, WORKER_SITE,  # noqa: F401
-                    assert_one_line_error, clean_j, command, default_sigint, entries, env,
-                    finish, marked_pids, read_j, run, run_process, same, slow_worker_env,
-                    spawn, spawn_slow_workers, temps, wait_for, write)
+                    assert_one_line_error, assert_overlapped, clean_j, command, computed,
+                    default_sigint, entries, env, events, finish, marked_pids, read_j, run,
+                    run_process, same, slices_started, slow_worker_env, span, spawn,
+                    spawn_slow_workers, temps, wait_for, write)
 
 
 #: the simulate settings used with TINY-like configs: 2 runs of 1 s

@@ -6,16 +6,31 @@ from pathlib import Path
 
 import numpy as np
 
-from faultkit import (GRID, clean_j, entries, finish, read_j, run, same, spawn, temps, write)
+from faultkit import (GRID, assert_overlapped, clean_j, entries, finish, read_j, run, same,
+                      slices_started, spawn, temps, wait_for, write)
 
 SIX = "name: six\nwait: [0]\nalpha: [0.0, 0.2, 0.4, 0.6, 0.8, 1.0]\n" + GRID
 
 
 def test_three_concurrent_sweeps_one_forced(capsys):
+    """Three sweeps of one config, the second with --force: each slice waits for a gate
+    that opens only once all three are inside a slice (each holding its lock), so the three
+    runs overlap by construction."""
     cfg = write("six.yaml", SIX)
-    procs = [spawn("sweep", cfg, "-q", "-j", "1", "-o", f"{n}.h5", *extra, sleep=0.1)
+    procs = [spawn("sweep", cfg, "-q", "-j", "1", "-o", f"{n}.h5", *extra, sleep=0.1,
+                   events=f"{n}.events", gate="go")
              for n, extra in (("a", []), ("b", ["--force"]), ("c", []))]
-    results = [finish(p) for p in procs]
+    try:
+        wait_for(lambda: all(slices_started(f"{n}.events") for n in "abc")
+                 or any(p.poll() is not None for p in procs), 60, "three sweeps in a slice")
+        assert all(p.poll() is None for p in procs), [finish(p) for p in procs]
+        write("go", "")
+        results = [finish(p) for p in procs]
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                p.kill()
+    assert_overlapped("a.events", "b.events", "c.events")
     for rc, out, err in results:
         assert rc == 0, err
         assert "warning" not in err and "Traceback" not in err

@@ -12,8 +12,8 @@ import subprocess
 import sys
 from pathlib import Path
 
-from faultkit import (GRID, clean_j, entries, env, finish, read_j, run, same, spawn, temps,
-                      wait_for, write)
+from faultkit import (GRID, assert_overlapped, clean_j, computed, entries, env, finish, read_j,
+                      run, same, slices_started, spawn, temps, wait_for, write)
 
 CACHE = Path("results/.cache")
 ONE = "name: one\nwait: [0]\nalpha: [0.5]\n" + GRID
@@ -54,12 +54,6 @@ def _blocked_on_flock(pid: int) -> bool:
     """Whether ``pid`` waits for an flock (a '->' line of /proc/locks)."""
     return any(re.search(rf"->\s+FLOCK\s+\S+\s+\S+\s+{pid}\s", line)
                for line in Path("/proc/locks").read_text().splitlines())
-
-
-def _computed(out: str) -> int:
-    if "all from cache" in out:
-        return 0
-    return int(re.search(r"(\d+) computed", out).group(1))
 
 
 def test_a_second_sweep_waits_for_the_slice_another_computes_and_reuses_it(capsys):
@@ -115,20 +109,36 @@ def test_a_lock_held_by_a_killed_sweep_does_not_block(capsys):
 
 
 def test_two_concurrent_sweeps_compute_every_slice_once(capsys):
+    """The first sweep finishes one slice and is then held in its second (a gate, its lock
+    held); the second sweep starts, reads the finished slice and computes one nobody holds;
+    only then is the first let go. The runs overlap by construction, and between them they
+    compute every slice exactly once."""
     cfg = write("six.yaml", SIX)
-    first = spawn("sweep", cfg, "-q", "-j", "1", "-o", "a.h5", sleep=0.5)
+    first = spawn("sweep", cfg, "-q", "-j", "1", "-o", "a.h5", sleep=0.2, events="a.events",
+                  gate="go", gate_free=1)
+    second = None
     try:
-        wait_for(lambda: entries(CACHE) or first.poll() is not None, 60, "a first slice")
-        second = spawn("sweep", cfg, "-q", "-j", "1", "-o", "b.h5", sleep=0.5)
+        wait_for(lambda: slices_started("a.events") == 2 or first.poll() is not None, 60,
+                 "the first sweep to finish a slice and start the next")
+        assert first.poll() is None, finish(first)
+        assert len(entries(CACHE)) == 1
+        second = spawn("sweep", cfg, "-q", "-j", "1", "-o", "b.h5", sleep=0.2,
+                       events="b.events")
+        wait_for(lambda: slices_started("b.events") or second.poll() is not None, 60,
+                 "the second sweep to start a slice")
+        assert first.poll() is None, finish(first)
+        write("go", "")
         (rc_a, out_a, err_a), (rc_b, out_b, err_b) = finish(first), finish(second)
     finally:
         for proc in (first, second):
-            if proc.poll() is None:
+            if proc is not None and proc.poll() is None:
                 proc.kill()
     assert rc_a == 0 and rc_b == 0, (err_a, err_b)
     assert err_a == "" and err_b == "", (err_a, err_b)
-    # each slice computed by exactly one of them (before: 6 + 6)
-    assert _computed(out_a) + _computed(out_b) == 6, (out_a, out_b)
+    assert_overlapped("a.events", "b.events")
+    # each slice computed by exactly one of them, and each computed some
+    assert computed(out_a) + computed(out_b) == 6, (out_a, out_b)
+    assert computed(out_a) >= 2 and computed(out_b) >= 1, (out_a, out_b)
     ref = clean_j(capsys, cfg)
     assert same(read_j("a.h5"), ref) and same(read_j("b.h5"), ref)
     assert len(entries(CACHE)) == 6
