@@ -173,7 +173,7 @@ def test_the_old_call_forms_still_work_with_a_deprecation_warning():
     with pytest.warns(DeprecationWarning), pytest.raises(TypeError, match="multiple values"):
         st.j_est(0.3, 0.6, 0.5, 1, alpha=0.5)
     with warnings.catch_warnings():
-        warnings.simplefilter("error")  # the new forms never warn
+        warnings.simplefilter("error")  # the keyword forms never warn
         st.j_est(0.3, 0.6, alpha=0.5, wait=1)
         st.j_est_grid(g, g, alpha=0.5, wait=1)
 

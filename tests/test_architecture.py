@@ -165,10 +165,22 @@ def _reader_texts():
     yield ROOT / "README.md"
 
 
-def test_code_and_docs_speak_to_readers_not_history():
+def _history_lines(paths) -> list[str]:
     hits = []
-    for path in _reader_texts():
+    for path in paths:
         for k, line in enumerate(path.read_text(encoding="utf-8").splitlines(), 1):
             if HISTORY.search(line):
                 hits.append(f"{path.relative_to(ROOT)}:{k}: {line.strip()[:100]}")
+    return hits
+
+
+def test_code_and_docs_speak_to_readers_not_history():
+    hits = _history_lines(_reader_texts())
+    assert not hits, "\n".join(hits)
+
+
+def test_tests_say_what_they_check_not_history():
+    """Test docstrings and comments too (this file aside: it spells the words out)."""
+    here = Path(__file__).resolve()
+    hits = _history_lines(p for p in sorted((ROOT / "tests").rglob("*.py")) if p != here)
     assert not hits, "\n".join(hits)

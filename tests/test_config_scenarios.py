@@ -1,6 +1,6 @@
-"""Tests of the scenario keys beyond the paper (issue 11): plant, sensors, attack,
-simulation.reference.states; Scenario.plant() / system(); the unchanged cache keys of
-configs without them."""
+"""Tests of the scenario keys beyond the paper: plant, sensors, attack,
+simulation.reference.states; Scenario.plant() / system(); the pinned physics hashes (on
+which the cache keys are built) of paper-style configs, which use none of them."""
 from __future__ import annotations
 
 import copy
@@ -24,19 +24,19 @@ from clikit import run
 ROOT = Path(__file__).parents[1]
 CONFIGS = ROOT / "configs"
 
-# physics_sha256 of the configs without the new keys, computed with the code of main at
-# commit 98ca2dd (before the keys plant / sensors / attack existed) by
+# physics_sha256 of the paper-style configs (none of the keys plant / sensors / attack), as
+# printed by
 #   python -c "from securetrack_cli.scenario.load import default_scenario; print(default_scenario().physics_sha256())"
 # and load_config(f).physics_sha256() for each file. Sweep cache keys are built on them:
 # if one changes, every cached slice of the paper's scenario is silently recomputed.
-OLD_PHYSICS_SHA256 = {
+PAPER_STYLE_PHYSICS_SHA256 = {
     "<default>": "6328710e80b6d5172bd16d90163de63f217b2b7192a66effeec94d9df6312453",
     "paper-fig2.yaml": "6328710e80b6d5172bd16d90163de63f217b2b7192a66effeec94d9df6312453",
     "quick.yaml": "6328710e80b6d5172bd16d90163de63f217b2b7192a66effeec94d9df6312453",
     "nonlinear-demo.yaml": "875da0e902e0a89186a72d5156bd5aff0965443abdfede6fdde6d57a3c6e3bc6",
 }
-OLD_TOP_KEYS = ["name", "model", "measured", "noise", "wait", "alpha", "grid", "solver",
-                "simulation"]
+PAPER_STYLE_TOP_KEYS = ["name", "model", "measured", "noise", "wait", "alpha", "grid",
+                        "solver", "simulation"]
 
 GENERAL = {
     "name": "general",
@@ -98,19 +98,19 @@ def with_(data: dict, path: str, value) -> dict:
 DELETE = object()
 
 
-# --------------------------------------------------------------------------- old configs
+# --------------------------------------------------------------------------- paper-style configs
 
 
-@pytest.mark.parametrize("name", sorted(OLD_PHYSICS_SHA256))
-def test_physics_hash_of_old_configs_unchanged(name):
+@pytest.mark.parametrize("name", sorted(PAPER_STYLE_PHYSICS_SHA256))
+def test_physics_hash_of_paper_style_configs_is_pinned(name):
     s = default_scenario() if name == "<default>" else load_config(CONFIGS / name)
-    assert s.physics_sha256() == OLD_PHYSICS_SHA256[name]
-    assert list(s.to_dict()) == OLD_TOP_KEYS
+    assert s.physics_sha256() == PAPER_STYLE_PHYSICS_SHA256[name]
+    assert list(s.to_dict()) == PAPER_STYLE_TOP_KEYS
     assert "states" not in s.to_dict()["simulation"]["reference"]
     assert not s.is_general
 
 
-def test_old_config_system_is_the_papers():
+def test_paper_style_config_system_is_the_papers():
     s = default_scenario()
     m = s.matrices()
     sys_ = s.system()
@@ -125,7 +125,7 @@ def test_old_config_system_is_the_papers():
     np.testing.assert_array_equal(s.system().sensors[0].c, m["C"])
 
 
-def test_old_config_plant_is_the_quadrotor():
+def test_paper_style_config_plant_is_the_quadrotor():
     s = loads_config("name: x\nmodel: {mass: 0.5, sample_time: 0.05}\nmeasured: [x, y, z, "
                      "roll, pitch, yaw]\n")
     plant = s.plant()
@@ -166,7 +166,7 @@ def test_general_sensors_resolved():
     assert "C" not in s.matrices()
 
 
-def test_defaults_of_new_keys():
+def test_defaults_of_plant_sensors_and_attack():
     s = parse(SCALAR)
     assert s.plant().states == ("x1",)
     assert s.plant_config.time == "discrete" and s.plant().sample_time == 1.0
@@ -359,7 +359,7 @@ def test_general_physics_differs_from_paper():
     # the same numbers as the paper's scenario (the fast solver applies) ...
     for x, y in zip(s.system().paper_matrices(), default_scenario().system().paper_matrices()):
         np.testing.assert_array_equal(x, y)
-    # ... but a new-style file is its own cache entry
+    # ... but a file with sensors: is its own cache entry
     assert s.physics_sha256() != default_scenario().physics_sha256()
 
 
@@ -464,7 +464,7 @@ BAD = [
 
 @pytest.mark.parametrize("data,path,fragment", BAD,
                          ids=[f"{i}-{p}" for i, (_, p, _f) in enumerate(BAD)])
-def test_bad_new_keys(data, path, fragment):
+def test_bad_key_is_one_line_naming_its_path(data, path, fragment):
     msg = error(data)
     assert msg.startswith(f"c.yaml: {path}: "), msg
     assert fragment in msg, msg
@@ -499,7 +499,7 @@ SWEEP_BAD = {0, 4, 13, 24, 29, 32, 39, 50, 58, 64, 67}
 
 @pytest.mark.parametrize("i", range(len(BAD)), ids=[f"{i}-{p}" for i, (_, p, _f) in
                                                      enumerate(BAD)])
-def test_bad_new_keys_through_cli(isolated, capsys, i):
+def test_bad_key_through_cli_is_one_line_and_writes_nothing(isolated, capsys, i):
     """validate for every case, sweep (which must not write) for a few."""
     data, path, fragment = BAD[i]
     cfg = isolated / "c.yaml"
@@ -570,7 +570,7 @@ def _paths(node, prefix=""):
 
 @settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(base=st.sampled_from([GENERAL, TWO, SCALAR]), data=st.data())
-def test_mutated_new_keys_give_a_one_line_error_or_a_scenario(base, data):
+def test_mutated_general_scenario_gives_a_one_line_error_or_a_scenario(base, data):
     paths = [p for p in _paths(base) if p and p != "name"]
     path = data.draw(st.sampled_from(paths))
     value = data.draw(_JUNK)

@@ -1,4 +1,4 @@
-"""The general-scenario bound (issue 11): chain modes, folded eq. (22), general kernel.
+"""The general-scenario bound: chain modes, folded eq. (22), general kernel.
 
 Each test checks the production solver against something it does not share code with:
 the paper's specialised kernel, the plain unfolded value iteration of

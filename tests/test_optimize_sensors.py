@@ -1,4 +1,4 @@
-"""The optimiser with more than two selectable sensors, on the real bound (issue 12).
+"""The optimiser with more than two selectable sensors, on the real bound.
 
 Each check compares the N-sensor optimum with something computed another way: the
 two-sensor optimum (a twin camera adds nothing), a dominance argument (a strictly better

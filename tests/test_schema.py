@@ -1,4 +1,4 @@
-"""The JSON Schema of scenario files (`securetrack schema`, issue 15): generated from the
+"""The JSON Schema of scenario files (`securetrack schema`): generated from the
 key table the parser reads (securetrack_cli.keys.SPEC), valid, satisfied by every shipped
 config, violated by bad ones, and in agreement with the parser."""
 from __future__ import annotations

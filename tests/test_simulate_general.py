@@ -1,6 +1,6 @@
-"""simulate on issue 11's general scenario: per-sensor C, always-on sensors, bursty and
-noise jamming, N selectable sensors, generic linear plants; and the paper scenario
-unchanged bit for bit."""
+"""simulate on general scenarios: per-sensor C, always-on sensors, bursty and noise
+jamming, N selectable sensors, generic linear plants; and the paper scenario as the
+paper-only simulator ran it (a stored baseline)."""
 import dataclasses
 import sys
 from pathlib import Path
@@ -54,14 +54,13 @@ def _case_inputs(mb, duration, overrides):
 
 
 @pytest.mark.parametrize("case", ["a", "b", "c"])
-def test_paper_scenario_equals_todays(case):
-    """The default scenario through the generalised code against the arrays the code
-    before issue 11 wrote (tests/data/simulate_baseline.npz, made at commit 98ca2dd):
-    linear (4 and 2 policies, D = 2 and 0, chunked and not) and nonlinear. Sensor and
-    attack paths, time, reference and J_bound are identical; the float trajectories were
-    identical bit for bit up to commit 5a3c935 and since the compiled kernel (another
-    summation order) agree to rounding: measured <= 4e-15 relative to each array's
-    largest value; asserted 1e-12."""
+def test_paper_scenario_equals_the_paper_only_baseline(case):
+    """The default scenario through the general code against the arrays the paper-only
+    simulator wrote (tests/data/simulate_baseline.npz, by tests/data/make_simulate_baseline.py
+    at commit 98ca2dd): linear (4 and 2 policies, D = 2 and 0, chunked and not) and
+    nonlinear. Sensor and attack paths, time and reference are identical; the float
+    trajectories agree to rounding (the compiled kernel sums in another order): measured
+    <= 4e-15 relative to each array's largest value; asserted 1e-12."""
     mb = _baseline_cases()
     duration, overrides, policies, alpha, wait, runs, seed, plant, chunk = mb.CASES[case]
     base = np.load(DATA / "simulate_baseline.npz")
@@ -79,7 +78,7 @@ def test_paper_scenario_equals_todays(case):
             else:
                 scale = np.max(np.abs(want))
                 assert np.max(np.abs(got - want)) <= 1e-12 * scale, (name, key)
-        # the bound's kernel was sped up after the baseline (issue 14): equal to 1e-10
+        # J_bound: today's compiled bound is not the baseline's solver: equal to 1e-10
         assert pr.J_bound == pytest.approx(float(base[f"{case}/{name}/J_bound"]), rel=1e-10)
 
 
@@ -370,7 +369,7 @@ def test_batched_equals_plain_on_a_dense_system_that_does_not_decouple():
 
 
 def test_from_scenario_uses_the_scenarios_plant_system_and_reference_states():
-    """A scenario with plant() / system() (issue 11's config) and simulation.states."""
+    """A general scenario (plant() / system() not the paper's) with simulation.states."""
     from types import SimpleNamespace
 
     plant, system = double_integrator(attack=BURSTY, camera_wait=1)

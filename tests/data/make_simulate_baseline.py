@@ -1,5 +1,5 @@
 """Writes tests/data/simulate_baseline.npz: the Monte Carlo outputs of the paper scenario
-as computed by the code at commit 98ca2dd (before simulate was generalised, issue 11).
+as computed by the paper-only simulator (the code at commit 98ca2dd).
 
 Kept for provenance only (it runs against the API of 98ca2dd, e.g. `git worktree add`
 that commit): tests/test_simulate_general.py compares today's run_policies against the

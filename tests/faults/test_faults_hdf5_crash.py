@@ -1,6 +1,6 @@
 """Damaged metadata that makes libhdf5 itself segfault: `show`, `show --check`, `plot` and
 `simulate --sweep` give one line (exit 2), because the file is first read in a forked child
-(store.probe_readable); before, each died of a bare segmentation fault (exit 139).
+(store.probe_readable), not a bare segmentation fault (exit 139).
 
 The crashing byte is found by the test itself (a forked reader per flipped byte over a
 window of the metadata of a fresh file): it depends on the HDF5 library's layout, so where

@@ -38,7 +38,7 @@ def test_sigkill_at_random_moments_then_resume(capsys, jobs, sleep, seed):
     seeded random pause (0-0.1 s) inside the next slice. Every slice sleeps ``sleep`` s in
     the process computing it (the parent with -j 1, the workers with -j 2), and at least 7
     of the 21 slices are left at every kill, so each kill lands mid-sweep on any machine
-    (before: random wall-clock delays, which a fast machine could outrun)."""
+    (no wall-clock delay that a fast machine could outrun)."""
     good = _good_file(capsys)
     cfg = write("many.yaml", MANY21)
     n_slices = len(clean_j(capsys, cfg).reshape(-1, *read_j("clean/ref.h5").shape[2:]))
@@ -146,8 +146,8 @@ def test_sigint_keeps_good_file_and_slices(capsys):
 
 def test_ctrl_c_to_process_group_with_workers(capsys):
     """Ctrl-C at a terminal signals the whole process group, loky workers included. Each
-    slice sleeps 0.25 s in its worker: 9 of 11 slices are left at the signal on any
-    machine (before: unslowed 11 x 11 slices, which a fast machine could finish first)."""
+    slice sleeps 0.25 s in its worker: 9 of 11 slices are left at the signal however fast
+    the machine."""
     cfg = write("many.yaml", MANY)
     proc = spawn_slow_workers("sweep", cfg, "-q", "-j", "2", sleep=0.25,
                               start_new_session=True)

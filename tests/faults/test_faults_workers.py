@@ -53,7 +53,7 @@ def test_sigkill_of_the_resource_tracker_is_silent(capsys):
     os.kill(trackers[0], signal.SIGKILL)
     rc, out, err = finish(proc)
     assert rc == 0, err
-    assert err == "", err  # before: 47 lines of loky tracebacks and warnings
+    assert err == "", err  # none of loky's tracebacks and warnings (47 lines for one kill)
     assert same(read_j("results/w.h5"), clean_j(capsys, cfg))
 
 
