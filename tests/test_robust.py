@@ -18,6 +18,13 @@ def scalar():
     return j, robust.OptimalCost(j)
 
 
+@pytest.fixture(scope="module")
+def wide(scalar):
+    """The minimax-regret policy over [0.1, 0.9] (seconds to find: computed once)."""
+    j, oc = scalar
+    return robust.minimax_regret(j, 0.1, 0.9, optimum=oc)
+
+
 @pytest.mark.parametrize("wait", [0, 2])
 def test_j_is_non_decreasing_in_alpha_for_every_policy(wait):
     """The property the worst case rests on, on the paper's scenario: a grid of policies x
@@ -64,12 +71,12 @@ def test_worst_case_is_the_optimum_at_high(scalar):
 
 
 @pytest.mark.slow
-def test_minimax_regret_beats_a_dense_grid_search(scalar):
+def test_minimax_regret_beats_a_dense_grid_search(scalar, wide):
     """The dense yardstick: 41 x 41 policies x 26 alphas, regret against the same J*;
     its winner, evaluated over continuous alpha like ours, is not better than ours."""
     j, oc = scalar
     low, high = 0.1, 0.9
-    res = robust.minimax_regret(j, low, high, optimum=oc)
+    res = wide
     assert res.regret >= 0.0
     alphas = np.linspace(low, high, 26)
     jstar = np.array([oc(a)[2] for a in alphas])
@@ -100,11 +107,10 @@ def test_regret_is_zero_on_a_point_interval(scalar):
 
 
 @pytest.mark.slow
-def test_regret_grows_with_the_interval(scalar):
+def test_regret_grows_with_the_interval(scalar, wide):
     j, oc = scalar
     small = robust.minimax_regret(j, 0.3, 0.5, optimum=oc)
-    large = robust.minimax_regret(j, 0.1, 0.9, optimum=oc)
-    assert 0 < small.regret < large.regret
+    assert 0 < small.regret < wide.regret
 
 
 def test_bad_interval():
