@@ -84,29 +84,28 @@ def _python_blocks(text: str) -> list[str]:
     return re.findall(r"```python\n(.*?)```", text, flags=re.S)
 
 
-def _run_blocks(blocks, tmp_path, monkeypatch):
-    monkeypatch.chdir(tmp_path)
-    monkeypatch.delenv("SECURETRACK_CACHE_DIR", raising=False)
-    (tmp_path / "configs").symlink_to(ROOT / "configs")  # the examples run from the root
+def _run_blocks(blocks, here: Path):
+    """Run the examples one after the other in ``here`` (the ``isolated`` directory)."""
+    (here / "configs").symlink_to(ROOT / "configs")  # the examples run from the root
     namespace = {"__name__": "docs"}
     for code in blocks:
         exec(compile(code, "example", "exec"), namespace)
 
 
-def test_the_api_page_examples_run(tmp_path, monkeypatch, capsys):
+def test_the_api_page_examples_run(isolated, capsys):
     blocks = _python_blocks((ROOT / "docs" / "api.md").read_text(encoding="utf-8"))
     assert blocks
-    _run_blocks(blocks, tmp_path, monkeypatch)
+    _run_blocks(blocks, isolated)
     assert "24.2225" in capsys.readouterr().out  # the all-GPS J of the paper, 24.2226
 
 
 @pytest.mark.slow
-def test_the_readme_api_examples_run_one_after_the_other(tmp_path, monkeypatch, capsys):
+def test_the_readme_api_examples_run_one_after_the_other(isolated, capsys):
     """The README's second Python API block continues the first (tests/test_api.py runs the
     first alone)."""
     readme = (ROOT / "README.md").read_text(encoding="utf-8")
     section = readme.split("\n## Python API\n", 1)[1].split("\n## ", 1)[0]
     blocks = _python_blocks(section)
     assert len(blocks) >= 2
-    _run_blocks(blocks, tmp_path, monkeypatch)
+    _run_blocks(blocks, isolated)
     assert capsys.readouterr().out.strip()
