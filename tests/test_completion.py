@@ -12,10 +12,16 @@ import pytest
 from clikit import console_script, env, run, run_process
 
 BASH = shutil.which("bash")
+#: typer finds the user's shell among the process's ancestors (shellingham) and then takes
+#: --show-completion as a flag; a test run has no shell ancestor when started detached, so
+#: the shell is named on the command line instead (typer's own switch for its tests)
+NAMED_SHELL = {"_TYPER_COMPLETE_TEST_DISABLE_SHELL_DETECTION": "1"}
 
 
 def test_show_completion_bash_in_process(capsys, monkeypatch):
     monkeypatch.setenv("SHELL", "/bin/bash")
+    for name, value in NAMED_SHELL.items():
+        monkeypatch.setenv(name, value)
     rc, script, err = run(capsys, "--show-completion", "bash")
     assert rc == 0, err
     assert "complete -o default -F _securetrack_completion securetrack" in script
@@ -35,7 +41,7 @@ def _complete(words: list[str]) -> list[str]:
     e = env()
     e["SHELL"] = BASH
     rc, script, err = run_process("--show-completion", "bash", console=True,
-                                  extra_env={"SHELL": BASH}, timeout=120)
+                                  extra_env={"SHELL": BASH, **NAMED_SHELL}, timeout=120)
     assert rc == 0, err
     check = subprocess.run([BASH, "-n"], input=script, capture_output=True, text=True)
     assert check.returncode == 0, check.stderr  # valid bash syntax
