@@ -3,8 +3,9 @@
 no cell ends in an internal error. The README's table of what runs on which scenario is
 this test's expectation table, rendered (so the two cannot drift apart).
 
-The scenarios are the repository's configs on coarse grids (two values of alpha and D, p
-and q in steps of 0.25, three short Monte Carlo runs) and a bursty variant of the paper's.
+The scenarios are the repository's configs on coarse grids (two values of alpha, one or
+two of D, p and q in steps of 0.25, three short Monte Carlo runs) and a bursty variant of
+the paper's.
 Where a sweep exists, optimize starts from it and robust policies are its grid's (the
 continuous forms and the optimiser's own start grid have their own tests).
 """
@@ -28,14 +29,17 @@ COARSE = {"alpha": [0.2, 0.3], "grid": {"p": {"start": 0.0, "stop": 1.0, "step":
 SHORT = {"runs": 3, "duration": 6.0}
 
 #: scenario -> (file in configs/, changes, wait values)
+#: (two values of D where a second one reaches other code: the paper's D = 0 and 1 kernels,
+#: gaps in the D axis, a camera slower than the rest; one elsewhere, since every D costs
+#: an optimisation and a row of figures)
 SCENARIOS = {
     "paper-fig2": ("paper-fig2.yaml", {}, [0, 1]),
-    "quick": ("quick.yaml", {}, [0, 1]),
+    "quick": ("quick.yaml", {}, [0]),
     "realistic": ("realistic.yaml", {}, [0, 2]),
     "three-sensors": ("three-sensors.yaml", {}, [0, 2]),
     "paper bursty": ("paper-fig2.yaml", {"attack": {"model": "bursty", "correlation": 0.5}},
-                     [0, 1]),
-    "nonlinear-demo": ("nonlinear-demo.yaml", {}, [0, 1]),
+                     [0]),
+    "nonlinear-demo": ("nonlinear-demo.yaml", {}, [0]),
 }
 POLICIES = ("optimal", "gps", "camera", "periodic", "p=0.3,q=0.6", "adaptive", "robust")
 CELLS = ("sweep", "optimize", "optimize --robust",

@@ -31,7 +31,19 @@ def solve_block(block: System, wait: int, alpha: float, p: np.ndarray, q: np.nda
     bound diverges."""
     from .kernels import paper as kernel
 
-    a, w, c, v_gps, v_camera = block.paper_matrices()
-    limit = DIVERGENCE_RATIO * max(float(np.trace(w)), 1e-300)
-    return kernel.solve(a, w, c, v_gps, v_camera, wait, alpha, p, q, tol, max_iter, limit,
-                        PI_TRANSIENT, CERT_MARGIN)
+    prepared, limit = _prepared(block, int(wait))
+    return kernel.solve_prepared(prepared, alpha, p, q, tol, max_iter, limit, PI_TRANSIENT,
+                                 CERT_MARGIN)
+
+
+def _prepared(block: System, wait: int) -> tuple:
+    """The kernel's per-(block, D) arrays and the divergence limit, made once per block and
+    D and kept on the block (searches evaluate one point at a time)."""
+    from .kernels import paper as kernel
+
+    memo = block.__dict__.setdefault("_paper_prepared", {})  # not a field: eq, repr unchanged
+    if wait not in memo:
+        a, w, c, v_gps, v_camera = block.paper_matrices()
+        limit = DIVERGENCE_RATIO * max(float(np.trace(w)), 1e-300)
+        memo[wait] = kernel.prepare(a, w, c, v_gps, v_camera, wait), limit
+    return memo[wait]

@@ -180,6 +180,11 @@ class System:
         """(A, W, C, V1, V2) if this is exactly the paper's structure (Bernoulli; S1 a
         loss-jammed sensor without wait; S2 unjammed; both reading the same C; no
         always-on sensor), else None. Such systems use the specialised fast solver."""
+        if "_paper" not in self.__dict__:  # asked once per point by searches: kept
+            self.__dict__["_paper"] = self._paper_matrices()
+        return self.__dict__["_paper"]
+
+    def _paper_matrices(self):
         if self.always_on or self.n_selectable != 2 or self.attack.model != "bernoulli":
             return None
         s1, s2 = (self.sensors[i] for i in self.selectable)

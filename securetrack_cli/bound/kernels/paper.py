@@ -572,19 +572,37 @@ def block_constants(a: np.ndarray, w: np.ndarray, wait: int) -> tuple:
             np.ascontiguousarray(a_op), s_total, lam_w, iu0, iu1)
 
 
-def solve(a, w, c, v1, v2, wait: int, alpha: float, p: np.ndarray, q: np.ndarray,
-          tol: float, max_iter: int, limit: float, pi_transient: float,
-          margin: float) -> np.ndarray:
-    """Typed entry point: every array C-contiguous, writable float64 (one compiled variant)."""
-    arr = [np.array(x, dtype=np.float64, order="C") for x in (a, w, c, v1, v2, p, q)]
+def prepare(a, w, c, v1, v2, wait: int) -> tuple:
+    """What :func:`solve_points` takes of one block at one D, computed once in numpy: the
+    matrices C-contiguous, writable float64 (one compiled variant) with the constants of
+    :func:`block_constants`, as (mats, wait, s_total, lam_w, iu0, iu1)."""
+    arr = [np.array(x, dtype=np.float64, order="C") for x in (a, w, c, v1, v2)]
     if arr[2].shape[0] == 0:  # no measurement rows: keep a (0, n) array 2-D
         arr[2] = np.zeros((0, arr[0].shape[0]))
     ad, sd, gram, a_op, s_total, lam_w, iu0, iu1 = block_constants(arr[0], arr[1], wait)
-    mats = (arr[0], arr[1], arr[2], arr[3], arr[4], ad, sd, gram, a_op)
-    return solve_points(mats, int(wait), float(alpha), arr[5], arr[6], float(tol),
-                        int(max_iter), float(limit), float(pi_transient), float(margin),
-                        s_total, lam_w, iu0, iu1, *_buffers(arr[0].shape[0], arr[2].shape[0]),
-                        np.empty(arr[5].shape[0]))
+    return (*arr, ad, sd, gram, a_op), int(wait), s_total, lam_w, iu0, iu1
+
+
+def solve_prepared(prepared: tuple, alpha: float, p: np.ndarray, q: np.ndarray, tol: float,
+                   max_iter: int, limit: float, pi_transient: float,
+                   margin: float) -> np.ndarray:
+    """J at the points (p, q) (K,) of a block made ready by :func:`prepare`; fresh work
+    buffers on every call, so threads may share ``prepared``."""
+    mats, wait, s_total, lam_w, iu0, iu1 = prepared
+    p = np.array(p, dtype=np.float64, order="C")
+    q = np.array(q, dtype=np.float64, order="C")
+    return solve_points(mats, wait, float(alpha), p, q, float(tol), int(max_iter),
+                        float(limit), float(pi_transient), float(margin), s_total, lam_w,
+                        iu0, iu1, *_buffers(mats[0].shape[0], mats[2].shape[0]),
+                        np.empty(p.shape[0]))
+
+
+def solve(a, w, c, v1, v2, wait: int, alpha: float, p: np.ndarray, q: np.ndarray,
+          tol: float, max_iter: int, limit: float, pi_transient: float,
+          margin: float) -> np.ndarray:
+    """J at the points (p, q) (K,) of the block (a, w, c, v1, v2) at D = ``wait``."""
+    return solve_prepared(prepare(a, w, c, v1, v2, wait), alpha, p, q, tol, max_iter, limit,
+                          pi_transient, margin)
 
 
 def _buffers(n: int, b: int) -> tuple:
