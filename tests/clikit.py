@@ -202,6 +202,26 @@ def assert_overlapped(*paths: str | Path) -> None:
     assert max(s for s, _e in spans) < min(e for _s, e in spans), spans
 
 
+def run_gated_sweeps(cfg: str | Path, runs: dict[str, list]) -> list[tuple[int, str, str]]:
+    """One sweep of ``cfg`` per name in ``runs`` (with those extra options), slices slowed and
+    held at a gate: once every run is inside a slice the gate opens; their (exit code,
+    stdout, stderr) after checking that they all ran at one moment."""
+    procs = [spawn("sweep", cfg, "-q", "-j", "1", "-o", f"{n}.h5", *extra, sleep=0.1,
+                   events=f"{n}.events", gate="go") for n, extra in runs.items()]
+    try:
+        wait_for(lambda: all(slices_started(f"{n}.events") for n in runs)
+                 or any(p.poll() is not None for p in procs), 60, "every sweep in a slice")
+        assert all(p.poll() is None for p in procs), [finish(p) for p in procs]
+        write("go", "")
+        results = [finish(p) for p in procs]
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                p.kill()
+    assert_overlapped(*(f"{n}.events" for n in runs))
+    return results
+
+
 def computed(out: str) -> int:
     """How many slices a sweep says it computed (its last line: "N computed" or "all from
     cache")."""

@@ -21,9 +21,8 @@ import yaml
 from securetrack_cli.scenario.load import default_scenario, load_config, parse_config
 from securetrack_cli.store.cache import CACHE_ENV, SliceCache
 
-from clikit import (GRID, TINY, assert_one_line_error, assert_overlapped, clean_j, computed,
-                    entries, finish, read_j, run, same, slices_started, spawn, temps, wait_for,
-                    write)
+from clikit import (GRID, TINY, assert_one_line_error, clean_j, computed, entries, finish,
+                    read_j, run, run_gated_sweeps, same, spawn, temps, wait_for, write)
 
 TINY3 = "name: tiny\nwait: [0]\nalpha: [0.0, 0.25, 0.5]\n" + GRID
 
@@ -316,20 +315,7 @@ def test_two_concurrent_sweeps_share_the_cache(capsys):
     only once both are inside a slice, so they overlap by construction and share the grid."""
     cfg = write("six.yaml", "name: six\nwait: [0]\nalpha: [0.0, 0.2, 0.4, 0.6, 0.8, 1.0]\n"
                 + GRID)
-    procs = [spawn("sweep", cfg, "-q", "-j", "1", "-o", f"{n}.h5", sleep=0.1,
-                   events=f"{n}.events", gate="go")
-             for n in ("a", "b")]
-    try:
-        wait_for(lambda: all(slices_started(f"{n}.events") for n in "ab")
-                 or any(p.poll() is not None for p in procs), 60, "both sweeps in a slice")
-        assert all(p.poll() is None for p in procs), [finish(p) for p in procs]
-        write("go", "")
-        results = [finish(p) for p in procs]
-    finally:
-        for p in procs:
-            if p.poll() is None:
-                p.kill()
-    assert_overlapped("a.events", "b.events")
+    results = run_gated_sweeps(cfg, {"a": [], "b": []})
     for rc, out, err in results:
         assert rc == 0, err
         assert "warning" not in err

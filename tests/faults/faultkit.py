@@ -16,6 +16,7 @@ import h5py
 from clikit import (GRID, SLOW_DRIVER, TINY, WORKER_SITE,  # noqa: F401
                     assert_one_line_error, assert_overlapped, clean_j, command, computed,
                     default_sigint, entries, env, events, finish, marked_pids, read_j, run,
+                    run_gated_sweeps,
                     run_process, same, slices_started, slow_worker_env, span, spawn,
                     spawn_slow_workers, temps, wait_for, write)
 

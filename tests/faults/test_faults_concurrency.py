@@ -6,8 +6,8 @@ from pathlib import Path
 
 import numpy as np
 
-from faultkit import (GRID, assert_overlapped, clean_j, entries, finish, read_j, run, same,
-                      slices_started, spawn, temps, wait_for, write)
+from faultkit import (GRID, clean_j, entries, finish, read_j, run, run_gated_sweeps, same,
+                      spawn, temps, write)
 
 SIX = "name: six\nwait: [0]\nalpha: [0.0, 0.2, 0.4, 0.6, 0.8, 1.0]\n" + GRID
 
@@ -17,20 +17,7 @@ def test_three_concurrent_sweeps_one_forced(capsys):
     that opens only once all three are inside a slice (each holding its lock), so the three
     runs overlap by construction."""
     cfg = write("six.yaml", SIX)
-    procs = [spawn("sweep", cfg, "-q", "-j", "1", "-o", f"{n}.h5", *extra, sleep=0.1,
-                   events=f"{n}.events", gate="go")
-             for n, extra in (("a", []), ("b", ["--force"]), ("c", []))]
-    try:
-        wait_for(lambda: all(slices_started(f"{n}.events") for n in "abc")
-                 or any(p.poll() is not None for p in procs), 60, "three sweeps in a slice")
-        assert all(p.poll() is None for p in procs), [finish(p) for p in procs]
-        write("go", "")
-        results = [finish(p) for p in procs]
-    finally:
-        for p in procs:
-            if p.poll() is None:
-                p.kill()
-    assert_overlapped("a.events", "b.events", "c.events")
+    results = run_gated_sweeps(cfg, {"a": [], "b": ["--force"], "c": []})
     for rc, out, err in results:
         assert rc == 0, err
         assert "warning" not in err and "Traceback" not in err
