@@ -40,6 +40,7 @@ SCENARIOS = {
     "paper bursty": ("paper-fig2.yaml", {"attack": {"model": "bursty", "correlation": 0.5}},
                      [0]),
     "nonlinear-demo": ("nonlinear-demo.yaml", {}, [0]),
+    "fixed-wing": ("fixed-wing.yaml", {}, [0]),
 }
 POLICIES = ("optimal", "gps", "camera", "periodic", "p=0.3,q=0.6", "adaptive", "robust")
 CELLS = ("sweep", "optimize", "optimize --robust",

@@ -142,5 +142,9 @@ def test_show_summarises_simulate(tmp_path, capsys):
     _write(path)
     rc, out, err = run(capsys, "show", path, "--check")
     assert rc == 0, err
-    assert "simulate   alpha=0.2" in out and "p=0.3,q=0.7" in out
+    # the summary table simulate prints (one row per policy), not the raw attributes
+    assert "  alpha = 0.2, D = " in out and "mean tr P (steady)" in out
+    rows = [line.split()[0] for line in out.splitlines() if line.startswith("  ")
+            and line.split()[0] in LABELS]
+    assert rows == list(LABELS) and "[[" not in out
     assert f"checksums  ok ({5 + len(LABELS) * 6} datasets)" in out  # 3 dimension scales

@@ -12,7 +12,7 @@ from ..workflows import parallel
 from .console import (BACKEND_HELP, SCHEDULER_HELP, check_jobs, input_path, interruptible,
                       load, log, out, output_path, progress_bar, recorded_scenario,
                       slice_cache)
-from .text import optimize_lines
+from .text import optimize_lines, robust_block
 
 
 @interruptible
@@ -52,7 +52,7 @@ def optimize(
     check_optimize(scenario, sweep_data, interval)  # what has no meaning: refused now
     prepare_output(path)
     start = time.perf_counter()
-    bar, update = progress_bar(quiet, "optimize")
+    bar, update = progress_bar(quiet, "optimize", unit="tasks")
     with parallel.session(backend, scheduler, n_jobs, log=log(quiet)) as n_jobs:
         if bar is not None:
             bar.start()
@@ -73,6 +73,9 @@ def optimize(
         for line in optimize_lines(data.wait, data.alpha, data.arrays, data.boundaries,
                                    data.regime_names):
             out.print(line)
+        if robust is not None:  # the table show prints of /optimize/robust
+            for line in robust_block(robust):
+                out.print(line, markup=False)
     n_tasks = result.n_cached + result.n_computed
     source = ("all from cache" if result.n_computed == 0 else
               f"{result.n_computed} computed, {result.n_cached} from cache")

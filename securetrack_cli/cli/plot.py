@@ -43,6 +43,9 @@ def plot(
     probe_readable(file)  # a file that crashes libhdf5 is one line, not a segfault
     with open_result(file) as (_f, info):
         groups = info.groups
+    from .text import names_of_file
+
+    words = names_of_file(info)  # the scenario's own names on every axis and legend
     alphas = list(alpha) if alpha else None
     if alphas is not None and SWEEP_GROUP not in groups:
         raise UserError(f"{file}: --alpha selects sweep heatmaps, but the file has no /sweep group")
@@ -52,18 +55,18 @@ def plot(
             s = read_sweep(file)
             figures.update(sweep_figures(s.alpha, s.wait, s.p, s.q, s.J, s.p_star, s.q_star,
                                          s.J_star, regime=sweep_regimes(s.p_star, s.q_star),
-                                         alphas=alphas, paper_scale=paper_scale))
+                                         alphas=alphas, paper_scale=paper_scale, words=words))
         if has_optimum(file, info):
-            figures.update(_optimize_plots(file, groups))
+            figures.update(_optimize_plots(file, groups, words))
         if SIMULATE_GROUP in groups:
             sim = read_simulate(file)
             figures.update(simulate_figures(sim.time, sim.reference, sim.policies,
-                                            sim.alpha, sim.wait))
+                                            sim.alpha, sim.wait, words))
         rob, dfc = read_defences(file, info)
         if dfc is not None:
-            figures.update(defence_figures(sim.time, dfc.alpha_true, dfc.adaptive))
+            figures.update(defence_figures(sim.time, dfc.alpha_true, dfc.adaptive, words))
         if rob is not None:
-            figures.update(robust_figures(rob))
+            figures.update(robust_figures(rob, words))
     except ValueError as exc:  # e.g. an --alpha the sweep does not hold (names the nearest)
         raise UserError(f"{file}: {exc}") from None
     directory = output if output is not None else file.parent / f"{file.stem}-plots"
@@ -85,7 +88,7 @@ def plot(
         out.print(str(target), markup=False)
 
 
-def _optimize_plots(file, groups) -> dict:
+def _optimize_plots(file, groups, words) -> dict:
     """The optimize figures of a file (none if it has no /optimize group)."""
     from ..plots.optimize import optimize_figures
     from ..store.common import OPTIMIZE_GROUP
@@ -101,4 +104,4 @@ def _optimize_plots(file, groups) -> dict:
         boundary_brackets=np.stack([o.boundaries["alpha_lo"], o.boundaries["alpha_hi"]], -1),
         boundary_points=tuple(o.boundaries[k] for k in ("x_below", "x_above", "J_below",
                                                          "J_above")),
-        samples=o.samples)
+        samples=o.samples, words=words)

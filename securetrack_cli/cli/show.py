@@ -9,7 +9,7 @@ import typer
 
 from ..errors import UserError
 from .console import input_path, interruptible, out
-from .text import optima_table, optimize_lines, robust_lines
+from .text import optima_table, optimize_lines, robust_block, simulate_lines
 
 
 @interruptible
@@ -27,8 +27,6 @@ def show(file: Path = typer.Argument(..., help="A securetrack HDF5 file."),
     probe_readable(file)  # a file that crashes libhdf5 is one line, not a segfault
     with open_result(file) as (f, info):
         sim_attrs = dict(f[SIMULATE_GROUP].attrs) if SIMULATE_GROUP in f else None
-        policies = ({k: dict(v.attrs) for k, v in f[SIMULATE_GROUP].items()
-                     if hasattr(v, "keys")} if sim_attrs is not None else {})
     # read (and verify) the data before printing anything: nothing from a damaged file
     s = read_sweep(file) if SWEEP_GROUP in info.groups else None
     opt = _read_optimize_for_show(file, info)
@@ -67,12 +65,18 @@ def show(file: Path = typer.Argument(..., help="A securetrack HDF5 file."),
         for line in optimize_lines(opt.wait, opt.alpha, opt.arrays, opt.boundaries,
                                     opt.regime_names):
             out.print("  " + line, markup=False)
-    if sim_attrs is not None:
-        out.print("simulate   " + ", ".join(f"{k}={_fmt(v)}" for k, v in sim_attrs.items()),
-                  markup=False)
-        for label, attrs in policies.items():
-            out.print(f"  {label:<14} " + ", ".join(f"{k}={_fmt(v)}" for k, v in attrs.items()),
-                      markup=False)
+    if sim_attrs is not None:  # the table simulate printed when it wrote the file
+        from .. import api
+        from ..scenario.load import parse_config
+
+        sim = api.read_simulate(file)
+        try:
+            schedule = parse_config(cfg, "config").simulation.attack_schedule
+        except UserError:
+            schedule = ()
+        out.print("simulate", markup=False)
+        for line in simulate_lines(sim, schedule):
+            out.print("  " + line, markup=False)
     _show_defences(rob, dfc)
     if check:
         names = _check_file(file, info, cfg)
@@ -200,10 +204,7 @@ def read_defences(file: Path, info):
 
 def _show_defences(rob, dfc) -> None:
     if rob is not None:
-        lines = robust_lines(rob.wait, rob.low, rob.high,
-                             dict(p=rob.p, q=rob.q, regret=rob.regret, alpha_worst=rob.alpha_worst),
-                             dict(p=rob.worst_p, q=rob.worst_q, J_worst=rob.J_worst))
-        for line in lines:
+        for line in robust_block(rob):
             out.print(line, markup=False)
     if dfc is not None and dfc.alpha_true is not None:
         at = dfc.alpha_true
@@ -216,10 +217,3 @@ def _show_defences(rob, dfc) -> None:
                   f"{ah[:, -1].mean():.4f}), mean p {d['policy'][..., 0].mean():.4f}, "
                   f"mean q {d['policy'][..., 1].mean():.4f}", markup=False)
 
-
-def _fmt(v) -> str:
-    if isinstance(v, bytes):
-        return v.decode()
-    if isinstance(v, (float, np.floating)):
-        return f"{v:.6g}"
-    return str(v)

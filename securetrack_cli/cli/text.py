@@ -66,12 +66,38 @@ def robust_lines(wait, low, high, rob: dict, wc: dict) -> list[str]:
     return lines
 
 
-def simulate_lines(data, schedule=()) -> list[str]:
+def names_of_file(info):
+    """The :class:`~securetrack_cli.model.naming.Names` of the scenario a result records
+    (its ``config`` attribute); neutral names if it cannot be read."""
+    from ..model.naming import Names
+    from ..scenario.load import parse_config
+
+    try:
+        import yaml
+
+        return parse_config(yaml.safe_load(info.config_yaml), "config attribute").names()
+    except Exception:  # a damaged config: the tables still print, in neutral words
+        return Names(sensors=("S1", "S2"), states=(), units=(), vehicle="", paper=False)
+
+
+def robust_block(rob) -> list[str]:
+    """:func:`robust_lines` of a :class:`~securetrack_cli.store.robust.RobustData`."""
+    return robust_lines(rob.wait, rob.low, rob.high,
+                        dict(p=rob.p, q=rob.q, regret=rob.regret, alpha_worst=rob.alpha_worst),
+                        dict(p=rob.worst_p, q=rob.worst_q, J_worst=rob.J_worst))
+
+
+def simulate_lines(data, schedule=(), names=None) -> list[str]:
     """What ``simulate`` prints after the Monte Carlo: the run, the attacker's schedule, per
     policy the RMS position error, the cost with its 95 % interval, the steady-state mean
-    tr(Pi_k) next to the bound J_bound, and with a schedule the mean tr(Pi_k) per segment."""
+    tr(Pi_k) next to the bound J_est(p, q) of eq. (22), and with a schedule the mean
+    tr(Pi_k) per segment. ``names``: the scenario's words (default: from ``data.info``)."""
     from ..api import summarize
+    from ..model.naming import BOUND, TRACE_STEADY
     from ..workflows.defences import segment_means
+
+    names = names_of_file(data.info) if names is None else names
+    rms = names.with_unit("RMS", names.position_unit())
 
     lines = [f"alpha = {data.alpha:g}, D = {data.wait}, {data.runs} runs x {data.steps} steps, "
              f"{data.plant} plant, seed {data.seed}"]
@@ -79,18 +105,18 @@ def simulate_lines(data, schedule=()) -> list[str]:
         lines.append("attack schedule: " + ", ".join(f"alpha {a:g} from {t:g} s"
                                                      for t, a in schedule)
                      + f" (alpha = {data.alpha:g} is the fixed policies' design alpha)")
-    lines.append(f"{'policy':<14} {'p':>5} {'q':>5} {'RMS [m]':>8} {'RMS>10s':>8} "
-                 f"{'cost (95% CI)':>26} {'tr(Pi) ss':>16} {'J_bound':>9}")
+    lines.append(f"{'policy':<14} {'p':>5} {'q':>5} {rms:>8} {'RMS>10s':>8} "
+                 f"{'cost (95% CI)':>26} {TRACE_STEADY:>18} {BOUND:>9}")
     for row in summarize(data):
         lo, hi = row["cost_ci95"]
         lines.append(f"{row['policy']:<14} {row['p']:>5.2f} {row['q']:>5.2f} "
                      f"{row['rms_error']:>8.3f} {row['rms_error_settled']:>8.3f} "
                      f"{row['cost_mean']:>9.2f} [{lo:>7.2f}, {hi:>7.2f}] "
-                     f"{row['trace_cov_ss']:>9.3f}+-{row['trace_cov_ss_se']:<5.3f} "
+                     f"{row['trace_cov_ss']:>11.3f}+-{row['trace_cov_ss_se']:<5.3f} "
                      f"{row['J_bound']:>9.3f}" + (f"  ({row['diverged_runs']} runs diverged)"
                                                    if row["diverged_runs"] else ""))
     if schedule:
-        lines.append("mean tr(Pi) per schedule segment (from 10 s into it):")
+        lines.append("mean tr P per schedule segment (from 10 s into it):")
         for label, r in data.policies.items():
             segs = segment_means(data.time, r["trace_cov"], schedule)
             lines.append(f"  {label:<14} " + "  ".join(f"[{t0:g}, {t1:g}) s a={a:g}: {m:.3f}"

@@ -17,6 +17,9 @@ STATE_NAMES: tuple[str, ...] = (
     "x", "y", "z", "roll", "pitch", "yaw",
     "vx", "vy", "vz", "roll_rate", "pitch_rate", "yaw_rate",
 )
+#: The unit of each state of STATE_NAMES.
+STATE_UNITS: tuple[str, ...] = ("m", "m", "m", "rad", "rad", "rad",
+                                "m/s", "m/s", "m/s", "rad/s", "rad/s", "rad/s")
 INPUT_NAMES: tuple[str, ...] = ("T", "tau_roll", "tau_pitch", "tau_yaw")
 N_STATES = len(STATE_NAMES)
 N_INPUTS = len(INPUT_NAMES)

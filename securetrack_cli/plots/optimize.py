@@ -15,6 +15,7 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 
+from ..model.naming import PAPER_NAMES, Names
 from .style import (COLUMN_WIDTH, DOUBLE_WIDTH, _FS_LEGEND, _FS_TICK, _SENSOR_COLORS,
                     _ascending, _edges, _finite_or_nan, _new_figure, _regime_colors, _style,
                     _vec)
@@ -51,7 +52,8 @@ def _draw_policy(ax, alpha, p_star, q_star, j_plot, boundaries, ga, p_grid, q_gr
 
 
 def fig_optimize_policy(alpha, p_star, q_star, j_star, wait: int, boundaries=(),
-                        p_grid=None, q_grid=None, grid_alpha=None) -> Figure:
+                        p_grid=None, q_grid=None, grid_alpha=None,
+                        words: Names = PAPER_NAMES) -> Figure:
     """The refined Fig. 2 for one D: continuous p*(α), q*(α) (lines), J*(α) on a right
     axis, the regime boundaries as dotted vertical lines and, when given, the grid
     optimum (p_grid, q_grid) as markers at ``grid_alpha`` (default ``alpha``). ``alpha``
@@ -90,12 +92,15 @@ def fig_optimize_policy(alpha, p_star, q_star, j_star, wait: int, boundaries=(),
             pad = 0.05 * (jhi - jlo) or 0.05 * abs(jhi) or 1.0
             ax2z.set_ylim(jlo - pad, jhi + pad)
         _style(axes[1], "attack probability α [-]", None, "transition (zoom)")
-        _style(ax2z, None, r"$J^*$ [-]")
+        _style(ax2z, None, words.with_unit(r"$J^*$", words.j_unit()))
         ax2z.yaxis.label.set_color("tab:green")
+        _style(ax2, None, words.with_unit(r"$J^*$", words.j_unit()))
+        ax2.yaxis.label.set_color("tab:green")
         handles.append(Line2D([], [], color="0.4", linestyle=":", linewidth=0.8,
                               label="boundary"))
     else:
-        _style(ax2, None, r"$J^* = \mathrm{tr}\,\bar{\Pi}(p^*, q^*)$ [-]")
+        _style(ax2, None, words.with_unit(r"$J^* = \mathrm{tr}\,\bar{\Pi}(p^*, q^*)$",
+                                          words.j_unit()))
         ax2.yaxis.label.set_color("tab:green")
     fig.legend(handles=handles, loc="outside lower center", ncols=min(len(handles), 6),
                fontsize=_FS_LEGEND, frameon=False)
@@ -177,10 +182,11 @@ def fig_optimize_regime_map(alpha, wait, regime, names: Mapping[int, str], n_sen
     return fig
 
 
-def fig_sensor_usage(alpha, usage, wait: int, boundaries=()) -> Figure:
+def fig_sensor_usage(alpha, usage, wait: int, boundaries=(),
+                     sensors: tuple[str, ...] = ()) -> Figure:
     """Stationary share of time on each sensor (its waits included) under the optimal
-    policy against α, one line per sensor (labels ``'S1'``, ``'S2'``, ...), boundaries
-    dotted."""
+    policy against α, one line per sensor (labelled with its name in ``sensors``, else
+    ``'S1'``, ``'S2'``, ...), boundaries dotted."""
     alpha = _vec("alpha", alpha)
     usage = np.asarray(usage, dtype=float)
     if usage.ndim != 2 or usage.shape[0] != alpha.size:
@@ -189,7 +195,8 @@ def fig_sensor_usage(alpha, usage, wait: int, boundaries=()) -> Figure:
     ax = fig.add_subplot()
     for s in range(usage.shape[1]):
         ax.plot(alpha, usage[:, s], color=_SENSOR_COLORS[s % len(_SENSOR_COLORS)],
-                linewidth=1.3, linestyle=("-", "--", "-.", ":")[s % 4], label=f"S{s + 1}")
+                linewidth=1.3, linestyle=("-", "--", "-.", ":")[s % 4],
+                label=sensors[s] if s < len(sensors) else f"S{s + 1}")
     for b in np.asarray(boundaries, dtype=float).ravel():
         ax.axvline(b, color="0.4", linestyle=":", linewidth=0.8, zorder=0)
     ax.set_ylim(-0.05, 1.05)
@@ -205,7 +212,8 @@ def optimize_figures(alpha, wait, policy, J_star, usage, regime, x_grid,
                      names: Mapping[int, str], boundary_wait=(), boundary_alpha=(),
                      boundary_above=(), grid_markers: bool = False,
                      boundary_brackets=None, boundary_points=None,
-                     samples: Mapping[str, np.ndarray] | None = None) -> dict[str, Figure]:
+                     samples: Mapping[str, np.ndarray] | None = None,
+                     words: Names = PAPER_NAMES) -> dict[str, Figure]:
     """All figures of an optimize file.
 
     Keys: ``'optimize-fig2-D<d>'`` per D (N = 2: the refined Fig. 2; grid optimum as
@@ -252,16 +260,17 @@ def optimize_figures(alpha, wait, policy, J_star, usage, regime, x_grid,
             order = np.argsort(a_, kind="stable")
             a_, p_, q_, j_ = a_[order], p_[order], q_[order], j_[order]
             figs[f"optimize-fig2-D{d}"] = fig_optimize_policy(
-                a_, p_, q_, j_, int(d), mine, pg, qg, grid_alpha=alpha)
+                a_, p_, q_, j_, int(d), mine, pg, qg, grid_alpha=alpha, words=words)
         else:
-            figs[f"optimize-usage-D{d}"] = fig_sensor_usage(alpha, usage[i], int(d), mine)
+            figs[f"optimize-usage-D{d}"] = fig_sensor_usage(
+                alpha, usage[i], int(d), mine, () if words.paper else words.sensors)
     figs["optimize-regime-map"] = fig_optimize_regime_map(alpha, wait, regime, names, n, bw, ba,
                                                           boundary_above)
     return figs
 
 # --------------------------------------------------------------------------- robust defence
 def fig_robust(alpha, j_star, curves: Mapping[str, np.ndarray], low: float, high: float,
-               wait: int) -> Figure:
+               wait: int, words: Names = PAPER_NAMES) -> Figure:
     """J(alpha) of fixed policies (e.g. ``'minimax regret'``, ``'worst case'``) next to
     J*(alpha) over [low, high] (shaded). ``alpha`` (n,), ``j_star`` (n,), each curve (n,);
     the J* line has gid ``'J_star'``, each curve's line is labelled with its key."""
@@ -277,7 +286,8 @@ def fig_robust(alpha, j_star, curves: Mapping[str, np.ndarray], low: float, high
     for i, (label, jj) in enumerate(curves.items()):
         ax.plot(alpha, _finite_or_nan(_vec(label, jj, alpha.size)), color=shades[i % 4],
                 linestyle=("--", ":", "-.", "-")[i % 4], linewidth=1.2, label=label)
-    _style(ax, "attack probability α", "J_est",
+    _style(ax, "attack probability α [-]",
+           words.with_unit(r"bound $J = \mathrm{tr}\,\bar{\Pi}$", words.j_unit()),
            f"Robust policies for α in [{low:g}, {high:g}], D = {int(wait)}")
     ax.set_xlim(alpha[0], alpha[-1])
     fig.legend(handles=ax.get_lines(), loc="outside lower center", ncols=2,
@@ -285,7 +295,7 @@ def fig_robust(alpha, j_star, curves: Mapping[str, np.ndarray], low: float, high
     return fig
 
 
-def robust_figures(data) -> dict:
+def robust_figures(data, words: Names = PAPER_NAMES) -> dict:
     """``plot``'s figures of /optimize/robust: ``robust-D<d>`` (J(alpha) of both policies
     next to J*(alpha)), from the stored curves (none if the file has no curves)."""
     figs = {}
@@ -298,5 +308,5 @@ def robust_figures(data) -> dict:
             c["alpha"][ok], c["J_star"][ok],
             {f"minimax regret ({data.p[i]:.3g}, {data.q[i]:.3g})": c["J_robust"][ok],
              f"worst case ({data.worst_p[i]:.3g}, {data.worst_q[i]:.3g})": c["J_worst_case"][ok]},
-            data.low, data.high, int(d))
+            data.low, data.high, int(d), words)
     return figs

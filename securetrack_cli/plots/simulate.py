@@ -15,6 +15,8 @@ from matplotlib.lines import Line2D
 
 import mpl_toolkits.mplot3d  # noqa: F401  (registers the '3d' projection)
 
+from ..model.naming import PAPER_NAMES, Names
+
 from .style import (COLUMN_WIDTH, DOUBLE_WIDTH, OPTIMAL_COLOR, _FS_LABEL, _FS_LEGEND,
                     _FS_TICK, _FS_TITLE, _REFERENCE_STYLE, _new_figure, _policy_linestyle,
                     _policy_order, _style, _title_suffix, _vec, policy_colors)
@@ -33,11 +35,12 @@ __all__ = [
 
 # --------------------------------------------------------------------------- figures
 def fig_trajectories(time, reference, positions: Mapping[str, np.ndarray], alpha,
-                     wait) -> Figure:
+                     wait, names: Names = PAPER_NAMES) -> Figure:
     """Paper Figs. 3-4: reference circle (dashed black) and one run per policy.
 
-    Left a 3-D view (mpl_toolkits.mplot3d), right the top (x-y) view; each policy's
-    line is labelled with the policy name and coloured by :func:`policy_colors`.
+    Left a 3-D view (mpl_toolkits.mplot3d), right the top view of the first two
+    reference states; each policy's line is labelled with the policy name and coloured by
+    :func:`policy_colors`; axes named by ``names`` (the reference states and units).
     ``positions[label]`` is ``(steps+1, 3)``, or ``(steps+1, 2)`` for a planar reference
     (a generic plant's two reference states: the top view alone).
     """
@@ -71,7 +74,7 @@ def fig_trajectories(time, reference, positions: Mapping[str, np.ndarray], alpha
         ax2.plot(pos[:, 0], pos[:, 1], **style)
     if ax3 is None:
         ax2.set_aspect("equal", adjustable="datalim")
-        _style(ax2, "first reference state", "second reference state", "trajectories")
+        _style(ax2, names.state_label(0), names.state_label(1), "trajectories")
         fig.suptitle(f"Trajectories{_title_suffix(alpha, wait)}", fontsize=_FS_TITLE + 1)
         same = _coincident_groups({k_: np.asarray(positions[k_], float) for k_ in labels},
                                   labels)
@@ -80,9 +83,9 @@ def fig_trajectories(time, reference, positions: Mapping[str, np.ndarray], alpha
                    ncols=1 if long else min(len(labels) + 1, 4), fontsize=_FS_LEGEND,
                    frameon=False)
         return fig
-    ax3.set_xlabel("x [m]", fontsize=_FS_LABEL)
-    ax3.set_ylabel("y [m]", fontsize=_FS_LABEL)
-    ax3.set_zlabel("z [m]", fontsize=_FS_LABEL)
+    ax3.set_xlabel(names.state_label(0), fontsize=_FS_LABEL)
+    ax3.set_ylabel(names.state_label(1), fontsize=_FS_LABEL)
+    ax3.set_zlabel(names.state_label(2), fontsize=_FS_LABEL)
     ax3.tick_params(labelsize=_FS_TICK)
     ax3.set_title("3-D view", fontsize=_FS_TITLE)
     try:
@@ -91,21 +94,30 @@ def fig_trajectories(time, reference, positions: Mapping[str, np.ndarray], alpha
         pass
     ax3.set_box_aspect(None, zoom=0.85)
     ax2.set_aspect("equal", adjustable="datalim")
-    _style(ax2, "x [m]", "y [m]", "top view (x-y)")
-    fig.suptitle(f"UAV trajectories{_title_suffix(alpha, wait)}", fontsize=_FS_TITLE + 1)
+    _style(ax2, names.state_label(0), names.state_label(1), names.view_title())
+    fig.suptitle(f"{names.title('trajectories')}{_title_suffix(alpha, wait)}",
+                 fontsize=_FS_TITLE + 1)
     same = _coincident_groups({k: np.asarray(positions[k], float) for k in labels}, labels)
     fig.legend(handles=_legend_lines(ax2.get_lines(), same), loc="outside lower center",
                ncols=min(len(labels) + 1, 6), fontsize=_FS_LEGEND, frameon=False)
     return fig
 
 
+#: The tracking error is drawn in full from this time on [s] (the table's RMS>10s).
+SETTLING_TIME = 10.0
+
+
 def fig_tracking_error(time, errors: Mapping[str, np.ndarray], alpha=None,
-                       wait=None) -> Figure:
+                       wait=None, names: Names = PAPER_NAMES,
+                       settle: float = SETTLING_TIME) -> Figure:
     """Tracking error over time (complements Figs. 3-4): mean and 5-95 % band per policy.
 
-    ``errors[label]`` is ``(runs, steps+1)`` Euclidean position error [m]. The mean
-    is the Line2D labelled with the policy; the band is a fill (PolyCollection) with
-    gid ``'band-<label>'``.
+    ``errors[label]`` is ``(runs, steps+1)`` Euclidean position error (in the reference
+    states' unit of ``names``). The mean from ``settle`` seconds on is the Line2D
+    labelled with the policy, the band a fill (PolyCollection) with gid
+    ``'band-<label>'``; before ``settle`` (the start from the initial state) the mean is
+    drawn faintly (gid ``'start-<label>'``, no label) and the y axis is scaled to the
+    settled part, so the steady difference between policies shows.
     """
     time = _vec("time", time)
     labels = _policy_order(errors)
@@ -113,6 +125,7 @@ def fig_tracking_error(time, errors: Mapping[str, np.ndarray], alpha=None,
     fig = _new_figure(COLUMN_WIDTH, 2.6)
     ax = fig.add_subplot()
     runs = set()
+    top = 0.0
     for label in labels:
         e = np.asarray(errors[label], dtype=float)
         if e.ndim == 1:
@@ -121,23 +134,39 @@ def fig_tracking_error(time, errors: Mapping[str, np.ndarray], alpha=None,
             raise ValueError(f"errors[{label!r}] has {e.shape[1]} steps, expected {time.size}")
         runs.add(e.shape[0])
         lo, hi = np.percentile(e, [5, 95], axis=0)
-        band = ax.fill_between(time, lo, hi, color=colours[label], alpha=0.2, linewidth=0)
+        mean = e.mean(axis=0)
+        on = time >= (settle if time[-1] > settle else time[0])
+        start = ~on
+        start[np.argmax(on)] = True  # the faint start meets the settled line
+        band = ax.fill_between(time[on], lo[on], hi[on], color=colours[label], alpha=0.2,
+                               linewidth=0)
         band.set_gid(f"band-{label}")
+        top = max(top, float(np.nanmax(hi[on])) if np.any(np.isfinite(hi[on])) else 0.0)
+        if np.count_nonzero(start) > 1:
+            faint, = ax.plot(time[start], mean[start], color=colours[label], alpha=0.3,
+                             linewidth=0.8, label="_start")
+            faint.set_gid(f"start-{label}")
         # optimal wider, under the others' dashes: it shows even where the means coincide
-        ax.plot(time, e.mean(axis=0), color=colours[label], linestyle=_policy_linestyle(label),
+        ax.plot(time[on], mean[on], color=colours[label], linestyle=_policy_linestyle(label),
                 linewidth=2.0 if label == "optimal" else 1.1, label=label)
     nruns = f" over {runs.pop()} runs" if len(runs) == 1 else ""
-    _style(ax, "time [s]", "position error [m]",
-           f"Tracking error{_title_suffix(alpha, wait)}\n(line: mean, band: 5–95 %{nruns})")
+    if time[-1] > settle:
+        legend = f"(mean, 5–95 % band{nruns}; faint: t < {settle:g} s)"
+    else:
+        legend = f"(line: mean, band: 5–95 %{nruns})"
+    _style(ax, "time [s]", names.with_unit("position error", names.position_unit()),
+           f"Tracking error{_title_suffix(alpha, wait)}\n{legend}")
     ax.set_xlim(time[0], time[-1])
-    ax.set_ylim(bottom=0)
+    ax.set_ylim(0, 1.1 * top if top > 0 else None)
     same = _coincident_groups({k: np.asarray(errors[k], float) for k in labels}, labels)
-    fig.legend(handles=_legend_lines(ax.get_lines(), same), loc="outside lower center",
+    drawn = [ln for ln in ax.get_lines() if not ln.get_label().startswith("_")]
+    fig.legend(handles=_legend_lines(drawn, same), loc="outside lower center",
                ncols=min(len(labels), 3), fontsize=_FS_LEGEND, frameon=False)
     return fig
 
 
-def fig_cost_distribution(costs: Mapping[str, np.ndarray], alpha=None, wait=None) -> Figure:
+def fig_cost_distribution(costs: Mapping[str, np.ndarray], alpha=None, wait=None,
+                          names: Names = PAPER_NAMES) -> Figure:
     """Distribution of the realised cost over runs: one box per policy.
 
     Box = quartiles, line = median, whiskers = 5-95 %; non-finite costs are left out
@@ -167,7 +196,7 @@ def fig_cost_distribution(costs: Mapping[str, np.ndarray], alpha=None, wait=None
         flier.set_markeredgecolor(colours[label])
         flier.set_markersize(3)
     ax.set_xticks(positions, ticks)
-    _style(ax, "policy", "cost [-]",
+    _style(ax, "policy", "cost [-]" if names.paper else "cost (Q- and R-weighted sum)",
            f"Realised cost{_title_suffix(alpha, wait)}\n(box: quartiles, whiskers: 5–95 %)")
     return fig
 
@@ -220,7 +249,7 @@ def _bound_style(k: int, n: int) -> dict:
 
 
 def fig_covariance(time, trace_cov: Mapping[str, np.ndarray], j_bound: Mapping[str, float],
-                   alpha=None, wait=None) -> Figure:
+                   alpha=None, wait=None, names: Names = PAPER_NAMES) -> Figure:
     """Mean tr(Π_k) over runs against the bound J = tr(Π̄) of eqs. (22)-(23).
 
     Per policy: the mean is the solid Line2D labelled ``label``; its bound is a
@@ -263,7 +292,7 @@ def fig_covariance(time, trace_cov: Mapping[str, np.ndarray], j_bound: Mapping[s
         lo, hi = min(lo, min(finite.values())), max(hi, max(finite.values()))
         pad = 0.05 * (hi - lo if hi > lo else 1.0)
         ax.set_ylim(lo - pad, hi + pad)
-    _style(ax, "time [s]", r"mean tr($\Pi_k$) [-]",
+    _style(ax, "time [s]", names.with_unit(r"mean tr($\Pi_k$)", names.j_unit()),
            f"Estimation error covariance{_title_suffix(alpha, wait)}\n"
            r"(solid: mean over runs, dashed: bound tr$\,\bar{\Pi}$)")
     ax.set_xlim(time[0], time[-1])
@@ -275,7 +304,7 @@ def fig_covariance(time, trace_cov: Mapping[str, np.ndarray], j_bound: Mapping[s
 
 # --------------------------------------------------------------------------- bundle
 def simulate_figures(time, reference, policies: Mapping[str, Mapping[str, np.ndarray | float]],
-                     alpha, wait) -> dict[str, Figure]:
+                     alpha, wait, names: Names = PAPER_NAMES) -> dict[str, Figure]:
     """All figures of a simulation: ``'trajectories'`` (Figs. 3-4, first run of each
     policy), ``'tracking-error'``, ``'cost'`` and ``'covariance'``.
 
@@ -292,13 +321,14 @@ def simulate_figures(time, reference, policies: Mapping[str, Mapping[str, np.nda
         pos = np.asarray(d["position"], dtype=float)
         positions[label] = pos[0] if pos.ndim == 3 else pos
     return {
-        "trajectories": fig_trajectories(time, reference, positions, alpha, wait),
+        "trajectories": fig_trajectories(time, reference, positions, alpha, wait, names),
         "tracking-error": fig_tracking_error(
-            time, {k: d["error"] for k, d in policies.items()}, alpha, wait),
-        "cost": fig_cost_distribution({k: d["cost"] for k, d in policies.items()}, alpha, wait),
+            time, {k: d["error"] for k, d in policies.items()}, alpha, wait, names),
+        "cost": fig_cost_distribution({k: d["cost"] for k, d in policies.items()}, alpha, wait,
+                                      names),
         "covariance": fig_covariance(
             time, {k: d["trace_cov"] for k, d in policies.items()},
-            {k: float(d["J_bound"]) for k, d in policies.items()}, alpha, wait),
+            {k: float(d["J_bound"]) for k, d in policies.items()}, alpha, wait, names),
     }
 
 # --------------------------------------------------------------------------- adaptive defence
@@ -327,7 +357,7 @@ def fig_adaptive_estimate(time, alpha_true, alpha_hat) -> Figure:
     return fig
 
 
-def fig_adaptive_policy(time, policy) -> Figure:
+def fig_adaptive_policy(time, policy, names: Names = PAPER_NAMES) -> Figure:
     """The adaptive policy over time: mean p_k and q_k over runs with 5-95 % bands.
     ``policy`` (runs, steps, 2). Lines with gid ``'p'`` and ``'q'``."""
     time = _vec("time", time)
@@ -336,8 +366,8 @@ def fig_adaptive_policy(time, policy) -> Figure:
         raise ValueError(f"policy has shape {pol.shape}, expected (runs, {time.size}, 2)")
     fig = _new_figure(COLUMN_WIDTH, 2.4)
     ax = fig.add_subplot()
-    for k, (name, colour, text) in enumerate((("p", "#d62728", "p (GPS → camera)"),
-                                              ("q", OPTIMAL_COLOR, "q (camera → GPS)"))):
+    for k, (name, colour, text) in enumerate((("p", "#d62728", names.p_label()),
+                                              ("q", OPTIMAL_COLOR, names.q_label()))):
         lo, hi = np.percentile(pol[..., k], [5, 95], axis=0)
         band = ax.fill_between(time, lo, hi, color=colour, alpha=0.2, linewidth=0)
         band.set_gid(f"band-{name}")
@@ -352,8 +382,8 @@ def fig_adaptive_policy(time, policy) -> Figure:
     return fig
 
 
-def defence_figures(time, alpha_true, adaptive: Mapping[str, Mapping[str, np.ndarray]]
-                    ) -> dict[str, Figure]:
+def defence_figures(time, alpha_true, adaptive: Mapping[str, Mapping[str, np.ndarray]],
+                    names: Names = PAPER_NAMES) -> dict[str, Figure]:
     """The simulate file's defence figures: per adaptive label ``'<label>-alpha-hat'`` and
     ``'<label>-policy'``. ``time`` (steps+1,) as in /simulate (the chain uses the first
     steps); ``alpha_true`` (steps,) or None (then the estimate is drawn against NaN)."""
@@ -364,5 +394,5 @@ def defence_figures(time, alpha_true, adaptive: Mapping[str, Mapping[str, np.nda
         t = time[:ah.shape[1]]
         at = np.full(t.size, np.nan) if alpha_true is None else alpha_true
         figs[f"{label}-alpha-hat"] = fig_adaptive_estimate(t, at, ah)
-        figs[f"{label}-policy"] = fig_adaptive_policy(t, d["policy"])
+        figs[f"{label}-policy"] = fig_adaptive_policy(t, d["policy"], names)
     return figs

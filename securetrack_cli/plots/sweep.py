@@ -18,6 +18,7 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 from matplotlib.ticker import FuncFormatter
 
+from ..model.naming import PAPER_NAMES, Names
 from .style import (COLUMN_WIDTH, _FS_LABEL, _FS_LEGEND, _FS_TICK, _FS_TITLE, _ascending,
                     _edges, _finite_or_nan, _fmt_alpha, _new_figure, _regime_colors, _style,
                     _title_suffix, _vec)
@@ -42,11 +43,22 @@ SWEEP_REGIME_NAMES: Mapping[int, str] = {
     7: "periodic (p*=q*=1)",
     3: "mixed",
 }
+#: The optimal cost's axis label (its unit appended: Names.j_unit).
+_J_STAR = r"$J^* = \mathrm{tr}\,\bar{\Pi}(p^*, q^*)$"
+
+
+def sweep_regime_names(words: Names = PAPER_NAMES) -> dict[int, str]:
+    """The regime map's legend in the scenario's sensor names (:data:`SWEEP_REGIME_NAMES`
+    for the paper's)."""
+    if words.paper:
+        return dict(SWEEP_REGIME_NAMES)
+    return {0: "none", 1: f"all-{words.s1} (p*=0)", 2: f"all-{words.s2} (q*=0)",
+            7: "periodic (p*=q*=1)", 3: "mixed"}
 
 
 # --------------------------------------------------------------------------- figures
 def fig_optimal_policy(alpha, p_star, q_star, j_star, wait: int,
-                       paper_scale: bool = False) -> Figure:
+                       paper_scale: bool = False, words: Names = PAPER_NAMES) -> Figure:
     """Paper Fig. 2 for one wait time D: p*(α), q*(α) and the optimal cost J*(α).
 
     p* and q* are on the left axis ([0, 1]); J* is on a right-hand axis (twinx), or,
@@ -84,7 +96,7 @@ def fig_optimal_policy(alpha, p_star, q_star, j_star, wait: int,
         (jl,) = ax2.plot(alpha, j_plot, color="tab:green", marker="^", markersize=2.5,
                          linewidth=1.2, linestyle="-.", label="J*", clip_on=False)
         handles.append(jl)
-        _style(ax2, None, r"$J^* = \mathrm{tr}\,\bar{\Pi}(p^*, q^*)$ [-]")
+        _style(ax2, None, words.with_unit(_J_STAR, words.j_unit()))
         ax2.yaxis.label.set_color("tab:green")
         ax2.tick_params(axis="y", colors="tab:green")
     ax.set_xlim(alpha.min() if n else 0, alpha.max() if n else 1)
@@ -100,7 +112,7 @@ def fig_optimal_policy(alpha, p_star, q_star, j_star, wait: int,
     return fig
 
 
-def fig_optimal_cost(alpha, wait, j_star) -> Figure:
+def fig_optimal_cost(alpha, wait, j_star, words: Names = PAPER_NAMES) -> Figure:
     """Optimal cost J*(α) for every wait time D on one axes (paper Fig. 2, cost curves).
 
     One line per D, labelled ``'D = <d>'``; +inf (no optimum) values are gaps.
@@ -121,7 +133,7 @@ def fig_optimal_cost(alpha, wait, j_star) -> Figure:
                 marker=markers[i % len(markers)], markersize=2.5, linewidth=1.2,
                 linestyle=styles[i % len(styles)], label=f"D = {d}",
                 clip_on=False)  # end markers at the x limits drawn whole
-    _style(ax, "attack probability α [-]", r"$J^* = \mathrm{tr}\,\bar{\Pi}(p^*, q^*)$ [-]",
+    _style(ax, "attack probability α [-]", words.with_unit(_J_STAR, words.j_unit()),
            "Optimal estimation cost")
     ax.legend(fontsize=_FS_LEGEND, title="wait time", title_fontsize=_FS_LEGEND)
     if alpha.size:
@@ -135,8 +147,9 @@ def fig_regime_map(alpha, wait, regime, names: Mapping[int, str]) -> Figure:
     ``regime`` (n_D, n_alpha) holds the regime codes of :mod:`securetrack_cli.policy.regimes`
     (0 none, 1 all-GPS, 2 all-camera, 3 mixed, 7 periodic: ``sweep_regimes(p_star,
     q_star)``); cells are coloured by code and the mesh's array holds the codes, row by
-    D, column by α. The legend lists ``names`` (code -> text, e.g.
-    :data:`SWEEP_REGIME_NAMES`) in its order.
+    D, column by α; the D axis is categorical (one row per computed D). The legend
+    lists the ``names`` (code -> text, e.g. :data:`SWEEP_REGIME_NAMES`) of the codes
+    drawn, in its order.
     """
     alpha = _vec("alpha", alpha)
     _ascending("alpha", alpha)
@@ -159,14 +172,16 @@ def fig_regime_map(alpha, wait, regime, names: Mapping[int, str]) -> Figure:
     mesh.set_gid("regime-mesh")
     ax.set_yticks(rows, [str(d) for d in wait])
     _style(ax, "attack probability α [-]", "wait time D [steps]", "Optimal-policy regime")
+    drawn = set(np.unique(codes).tolist())
     handles = [Patch(facecolor=colors[c], edgecolor="0.3", linewidth=0.5, label=name)
-               for c, name in names.items()]
+               for c, name in names.items() if c in drawn]
     fig.legend(handles=handles, loc="outside lower center", ncols=3, fontsize=_FS_LEGEND,
                frameon=False)
     return fig
 
 
-def fig_cost_heatmap(p, q, J_slice, alpha: float, wait: int, p_star, q_star) -> Figure:
+def fig_cost_heatmap(p, q, J_slice, alpha: float, wait: int, p_star, q_star,
+                     words: Names = PAPER_NAMES) -> Figure:
     """J(p, q) for one (D, α) on a log colour scale, with the optimum (p*, q*) marked.
 
     ``J_slice`` is ``(n_p, n_q)``. Cells where the bound diverges (+inf) get the
@@ -203,7 +218,8 @@ def fig_cost_heatmap(p, q, J_slice, alpha: float, wait: int, p_star, q_star) -> 
                          rasterized=p.size * q.size > 40000)
     mesh.set_gid("cost-mesh")
     cbar = fig.colorbar(mesh, ax=ax, extend="max", pad=0.02, shrink=0.9)
-    cbar.set_label("J(p, q) [-]   (grey ▲: +∞, diverges)", fontsize=_FS_LABEL)
+    cbar.set_label(words.with_unit("J(p, q)", words.j_unit()) + "   (grey ▲: +∞, diverges)",
+                   fontsize=_FS_LABEL)
     cbar.ax.tick_params(which="both", labelsize=_FS_TICK)
     if vmax / vmin < 10.0:  # under a decade: plain numbers instead of 2×10^1 labels
         fmt = FuncFormatter(lambda v, _pos: f"{v:.3g}")
@@ -226,7 +242,7 @@ def fig_cost_heatmap(p, q, J_slice, alpha: float, wait: int, p_star, q_star) -> 
     ax.set_xlim(_edges(p)[0], _edges(p)[-1])
     ax.set_ylim(_edges(q)[0], _edges(q)[-1])
     ax.set_aspect("equal" if np.ptp(_edges(p)) == np.ptp(_edges(q)) else "auto")
-    _style(ax, "p (S1 → S2) [-]", "q (S2 → S1) [-]",
+    _style(ax, f"{words.p_label()} [-]", f"{words.q_label()} [-]",
            f"J(p, q){_title_suffix(alpha, wait)}")
     fig.legend(handles=handles, loc="outside lower center", ncols=2, fontsize=_FS_LEGEND,
                frameon=False)
@@ -265,12 +281,14 @@ def _default_alpha_indices(codes: np.ndarray, n_pick: int = 4) -> list[int]:
 def sweep_figures(alpha, wait, p, q, J, p_star, q_star, j_star, regime,
                   alphas: Sequence[float] | None = None,
                   paper_scale: bool = False,
-                  names: Mapping[int, str] = SWEEP_REGIME_NAMES) -> dict[str, Figure]:
+                  names: Mapping[int, str] | None = None,
+                  words: Names = PAPER_NAMES) -> dict[str, Figure]:
     """All figures of a sweep: paper Fig. 2 per D, J*(α), regime map, J(p, q) heatmaps.
 
     ``regime`` (n_D, n_alpha) is the regime code of each optimum
     (``securetrack_cli.policy.regimes.sweep_regimes(p_star, q_star)``), ``names`` the
-    regime map's legend (:func:`fig_regime_map`).
+    regime map's legend (:func:`fig_regime_map`; default :func:`sweep_regime_names` of
+    ``words``), ``words`` the scenario's names (sensors, units).
     Keys: ``'fig2-D<d>'`` per wait time, ``'optimal-cost'``, ``'regime-map'``, and
     ``'heatmap-D<d>-alpha<a>'`` (``a`` with at least two decimals, e.g. ``0.40``) per
     wait time and per α in ``alphas``. ``alphas`` defaults to 3-4 of the sweep's own
@@ -300,16 +318,17 @@ def sweep_figures(alpha, wait, p, q, J, p_star, q_star, j_star, regime,
     else:
         idx = [_nearest_index(alpha, float(a)) for a in alphas]
 
+    names = sweep_regime_names(words) if names is None else names
     figs: dict[str, Figure] = {}
     for i, d in enumerate(wait):
         figs[f"fig2-D{d}"] = fig_optimal_policy(alpha, p_star[i], q_star[i], j_star[i], int(d),
-                                                paper_scale=paper_scale)
-    figs["optimal-cost"] = fig_optimal_cost(alpha, wait, j_star)
+                                                paper_scale=paper_scale, words=words)
+    figs["optimal-cost"] = fig_optimal_cost(alpha, wait, j_star, words)
     figs["regime-map"] = fig_regime_map(alpha, wait, regime, names)
     for i, d in enumerate(wait):
         for k in idx:
             figs[f"heatmap-D{d}-alpha{_fmt_alpha(alpha[k])}"] = fig_cost_heatmap(
-                p, q, J[i, k], float(alpha[k]), int(d), p_star[i, k], q_star[i, k])
+                p, q, J[i, k], float(alpha[k]), int(d), p_star[i, k], q_star[i, k], words)
     return figs
 
 

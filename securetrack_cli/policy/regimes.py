@@ -16,6 +16,8 @@ from typing import Callable, Sequence
 
 import numpy as np
 
+from ..model.naming import PAPER_NAMES, Names
+
 from .search import PolicyEvaluator, SliceOptimum, optimise_slice
 
 #: A sensor is "used" if its stationary share of time exceeds this.
@@ -77,13 +79,14 @@ def regime_code(policy: np.ndarray, usage: np.ndarray, j_star: float) -> int:
     return code
 
 
-def regime_names(n: int) -> dict[int, str]:
-    """Human names of the regime codes that can occur for N sensors (see :func:`regime_code`)."""
+def regime_names(n: int, words: Names = PAPER_NAMES) -> dict[int, str]:
+    """Human names of the regime codes that can occur for N sensors (see :func:`regime_code`),
+    for two in the sensors' ``words`` (the paper's: all-GPS, all-camera)."""
     names = {REGIME_NONE: "none (J = +inf everywhere)"}
     for mask in range(1, 1 << n):
         used = [i for i in range(n) if mask >> i & 1]
         if n == 2:
-            names[mask] = {1: "all-GPS (p* = 0)", 2: "all-camera (q* = 0)", 3: "mixed"}[mask]
+            names[mask] = words.regime_names()[mask]
         else:
             names[mask] = ("only S" if len(used) == 1 else "S") + \
                 "+S".join(str(i + 1) for i in used)

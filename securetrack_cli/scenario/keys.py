@@ -18,6 +18,8 @@ from ..model.quadrotor import STATE_NAMES
 from ..model.system import ATTACK_MODELS, JAM_KINDS, PLANTS
 
 TIMES = ("discrete", "continuous")
+#: Where simulate starts the vehicle (``simulation.initial``), besides a list of numbers.
+INITIAL_STARTS = ("origin", "reference")
 #: Largest camera wait D (the Markov chain has D + 3 modes).
 MAX_WAIT = 1000
 #: Regular expression for sensor and state names.
@@ -32,7 +34,7 @@ class Key:
     integer, string, boolean, enum (one of ``enum``), name (a sensor or state name),
     matrix (s, a diagonal list or the full matrix), array (a full matrix, list of rows),
     vector (``size`` numbers), axis (alpha/p/q), waits, states (``all``, a name or a list
-    of names). ``minimum``/``exclusive_minimum``/``maximum``/``exclusive_maximum`` bound
+    of names), initial (one of ``enum`` or a list of numbers). ``minimum``/``exclusive_minimum``/``maximum``/``exclusive_maximum`` bound
     numbers; ``default`` is the value used when the key is absent (None: no default or one
     that depends on other keys, described in ``default_doc``).
     """
@@ -92,6 +94,9 @@ SPEC: Key = _section(
                                   "required for time: continuous.", 1.0, exclusive_minimum=0),
         states=Key("list", "State names for `measured` (default x1 .. xn).",
                    item=Key("name", "A state name."), min_items=1),
+        units=Key("list", "The unit of each state, in the order of `states` (e.g. m, m/s), "
+                          "shown on the figures' axes (default none shown).",
+                  item=Key("string", "A unit."), min_items=1),
     ),
     measured=Key("states", "States seen by both paper sensors (gps, camera): the rows of C "
                            "(eqs. 2-3); excludes `sensors`.", "all"),
@@ -164,6 +169,11 @@ SPEC: Key = _section(
                        item=Key("name", "A state name."), min_items=2, max_items=3),
         ),
         duration=Key("number", "Simulated time per run [s].", 60.0, exclusive_minimum=0),
+        initial=Key("initial", "The mean initial state of every run (its spread is "
+                               "noise.initial; the filter starts from it): origin (all "
+                               "states 0), reference (on the circle's first point, with its "
+                               "velocity) or a list of n numbers.", "origin",
+                    enum=INITIAL_STARTS),
         weights=_section(
             "LQR weights: " + _MATRIX + ".",
             state=Key("matrix", "State weight Q (n x n, SPD).", 1.0),
@@ -282,6 +292,9 @@ def _schema(key: Key) -> dict:
     elif k == "waits":
         d = {"type": "integer", "minimum": 0, "maximum": MAX_WAIT}
         out = {"anyOf": [d, {"type": "array", "minItems": 1, "items": d, "uniqueItems": True}]}
+    elif k == "initial":
+        out = {"anyOf": [{"enum": list(key.enum)},
+                         {"type": "array", "minItems": 1, "items": _NUM}]}
     elif k == "states":
         name = {"type": "string", "pattern": NAME_PATTERN}
         out = {"anyOf": [{"const": "all"}, name,

@@ -27,6 +27,7 @@ from ..errors import UserError
 from ..model import linalg as _linalg
 from ..model import quadrotor as _quadrotor
 from ..model.quadrotor import N_INPUTS, N_STATES, STATE_NAMES, QuadrotorParams
+from ..model.naming import PAPER_NAMES, Names, names_of
 from ..model.system import Attack, Plant, Sensor, System
 from .reader import Matrix
 
@@ -66,6 +67,7 @@ class PlantConfig:
     time: str = "discrete"
     sample_time: float = 1.0
     states: tuple[str, ...] = ()
+    units: tuple[str, ...] = ()
 
     def discrete(self) -> tuple[np.ndarray, np.ndarray]:
         """(A (n, n), B (n, m)) of the discrete-time model (eq. 1)."""
@@ -123,6 +125,8 @@ class SimulationConfig:
     adaptive_window: int = 50
     adaptive_probe: float = 0.05
     robust: tuple[float, float] | None = None
+    #: The mean initial state: "origin", "reference" or n numbers (simulation.initial).
+    initial: "str | tuple[float, ...]" = "origin"
 
     @property
     def Q(self) -> np.ndarray:  # noqa: N802 (the paper's name)
@@ -210,6 +214,25 @@ class Scenario:
         object.__setattr__(self, "_system", system)  # not a field: eq, hash, repr unchanged
         return system
 
+    def names(self) -> Names:
+        """The words of this scenario's tables and figures (:mod:`~securetrack_cli.model.
+        naming`): the paper's for the quadrotor with a gps and a camera, else the sensors',
+        reference states' and units' own names."""
+        system = self.system()
+        sensors = tuple(system.sensors[i].name for i in system.selectable)
+        states = tuple(self.simulation.states)
+        if self.is_quadrotor:
+            if sensors == ("gps", "camera") and states == QUADROTOR_REFERENCE_STATES:
+                return PAPER_NAMES
+            units = dict(zip(STATE_NAMES, _quadrotor.STATE_UNITS))
+            all_units = _quadrotor.STATE_UNITS
+        else:
+            pc = self.plant_config
+            units = dict(zip(pc.states, pc.units))
+            all_units = pc.units
+        return names_of(sensors, states, tuple(units.get(x, "") for x in states), all_units,
+                        quadrotor=self.is_quadrotor)
+
     def reference_states(self) -> tuple[int, ...]:
         """Indices of the 2 or 3 states that track the circle (simulation.reference.states);
         a UserError naming the key for a ``plant`` that does not give them (simulate needs
@@ -283,6 +306,7 @@ class Scenario:
                 "plant": str(sc.plant),
                 "alpha": float(sc.alpha),
                 "wait": int(sc.wait),
+                **_initial_dict(sc),
                 **_defences_dict(sc),
             },
         })
@@ -332,6 +356,15 @@ class Scenario:
 # ------------------------------------------------------------------ serialisation helpers
 
 
+def _initial_dict(sc: SimulationConfig) -> dict[str, Any]:
+    """simulation.initial where it is not the default (origin): a config without it keeps
+    its dictionary and hash."""
+    if sc.initial == "origin":
+        return {}
+    return {"initial": sc.initial if isinstance(sc.initial, str)
+            else [float(x) for x in sc.initial]}
+
+
 def _defences_dict(sc: SimulationConfig) -> dict[str, Any]:
     """The defence keys of ``simulation``, only where they are set or differ from the
     defaults: a config without them has none of these keys in its dictionary (nor hash)."""
@@ -354,8 +387,11 @@ def _model_dict(mc: ModelConfig) -> dict[str, Any]:
 
 
 def _plant_dict(pc: PlantConfig) -> dict[str, Any]:
-    return {"A": _plain_matrix(pc.a), "B": _plain_matrix(pc.b), "time": str(pc.time),
-            "sample_time": float(pc.sample_time), "states": [str(x) for x in pc.states]}
+    out = {"A": _plain_matrix(pc.a), "B": _plain_matrix(pc.b), "time": str(pc.time),
+           "sample_time": float(pc.sample_time), "states": [str(x) for x in pc.states]}
+    if pc.units:  # only when given: a plant without units keeps its config hash
+        out["units"] = [str(u) for u in pc.units]
+    return out
 
 
 def _sensors_dict(sensors: tuple[SensorConfig, ...]) -> list[dict[str, Any]]:

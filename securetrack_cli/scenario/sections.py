@@ -146,8 +146,19 @@ def plant(r: Reader, value: Any) -> PlantConfig:
             states.append(x)
     else:
         states = [f"x{i + 1}" for i in range(n)]
+    units: list[str] = []
+    if "units" in m:
+        v = m["units"]
+        if not isinstance(v, list) or len(v) != n:
+            r.fail("plant.units", f"must be a list of {n} units (one per state), got "
+                                  f"{_describe(v)}")
+        for i, u in enumerate(v):
+            if not isinstance(u, str) or not u.strip() or "\n" in u or len(u) > 20:
+                r.fail(f"plant.units[{i}]", f"must be a unit such as m or m/s (a short "
+                                            f"string), got {_describe(u)}")
+            units.append(u.strip())
     return PlantConfig(a=_matrix_tuple(a), b=_matrix_tuple(b), time=time, sample_time=ts,
-                       states=tuple(states))
+                       states=tuple(states), units=tuple(units))
 
 
 def measured(r: Reader, value: Any, states: tuple[str, ...] = STATE_NAMES) -> tuple[str, ...]:
@@ -322,10 +333,22 @@ def simulation(r: Reader, value: Any, plant: Plant, quadrotor: bool) -> Simulati
         if not 0 <= alpha <= 1:
             r.fail("simulation.alpha", f"must be in [0, 1], got {_fmt(alpha)}")
     wait = r.integer(s["wait"], "simulation.wait", 0, MAX_WAIT) if "wait" in s else d.wait
+    initial = _initial(r, s["initial"], n) if "initial" in s else d.initial
     return SimulationConfig(center=center, radius=radius, period=period, duration=duration,
                             state_weight=qw, input_weight=rw, runs=runs, seed=seed,
                             plant=sim_plant, states=states, alpha=alpha, wait=wait,
-                            **defences(r, s, duration))
+                            initial=initial, **defences(r, s, duration))
+
+
+def _initial(r: Reader, value: Any, n: int) -> "str | tuple[float, ...]":
+    """Key ``simulation.initial``: origin, reference or the n numbers of the mean start."""
+    key = "simulation.initial"
+    if isinstance(value, str) and value in _keys.INITIAL_STARTS:
+        return value
+    if isinstance(value, list):
+        return tuple(r.vector(value, key, n, "any"))
+    r.fail(key, f"must be {' or '.join(_keys.INITIAL_STARTS)} or a list of {n} numbers "
+                f"(the mean initial state), got {_describe(value)}")
 
 
 def defences(r: Reader, s: dict[str, Any], duration: float) -> dict[str, Any]:

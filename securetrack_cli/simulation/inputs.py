@@ -66,6 +66,9 @@ class SimulationInputs:
     radius: float = 30.0
     period: float = 60.0
     duration: float = 60.0
+    #: The mean initial state: "origin" (0), "reference" (the reference's first state)
+    #: or n numbers; the filter's x^(0) is this mean.
+    initial: "str | tuple[float, ...]" = "origin"
 
     def __post_init__(self) -> None:
         for name in ("X0", "Q", "R"):
@@ -94,6 +97,16 @@ class SimulationInputs:
         if params is not None and abs(self.sample_time - params.sample_time) > 1e-12 * self.sample_time:
             raise ValueError(f"sample_time {self.sample_time} differs from the model's "
                              f"{params.sample_time} (A, B are discretised at the latter)")
+
+    def initial_mean(self, d0: np.ndarray) -> np.ndarray | None:
+        """The mean initial state (n,) given the reference's first state ``d0`` (n,);
+        None for the origin (the runs start from X0^{1/2} z0 alone)."""
+        if isinstance(self.initial, str):
+            return None if self.initial == "origin" else np.array(d0, dtype=float)
+        mean = np.array(self.initial, dtype=float)
+        if mean.shape != (self.plant.n_states,):
+            raise ValueError(f"initial has {mean.size} numbers, expected {self.plant.n_states}")
+        return mean
 
     # ---- views
     @property
@@ -169,7 +182,8 @@ class SimulationInputs:
         return cls(plant, system, np.array(scenario.initial, dtype=float), np.asarray(sim.Q),
                    np.asarray(sim.R),
                    reference_states=states, center=tuple(sim.center), radius=float(sim.radius),
-                   period=float(sim.period), duration=float(sim.duration))
+                   period=float(sim.period), duration=float(sim.duration),
+                   initial=getattr(sim, "initial", "origin"))
 
 
 @dataclass(frozen=True, eq=False)

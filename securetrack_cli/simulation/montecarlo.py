@@ -12,7 +12,8 @@ the tracker of eq. (15) with the feed-forward of eq. (11) (:mod:`tracker`).
 Conventions
 -----------
 * x^(k) is the one-step predictor based on I_k = {y_0^{k-1}, r_0^{k-1}, ...} (Section IV):
-  x^(0) = 0, Pi_0 = X0; u(k) uses x^(k); then y(k) updates it and eq. (17) predicts
+  x^(0) = the mean initial state (0 unless simulation.initial), Pi_0 = X0; u(k) uses
+  x^(k); then y(k) updates it and eq. (17) predicts
   x^(k+1) = A [x^(k) + K_k (y(k) - C_r x^(k))] + B u(k) with Pi_{k+1} of eq. (18).
   trace_cov[k] = tr(Pi_k), the quantity bounded by J_est = tr(Pibar) (eqs. 20-22).
 * The circle is tracked on the reference states (default x, y, z); a state named
@@ -203,6 +204,10 @@ def simulate_batch(inputs: SimulationInputs, tracker: Tracker, policy, alpha: fl
     perm = comp.perm
     x = np.ascontiguousarray(_rowmul(draws.z0, comp.x0_factor)[:, perm])
     xhat = np.zeros((runs, n))
+    mean = inputs.initial_mean(tracker.d[0])
+    if mean is not None:  # simulation.initial: the runs and the filter start from the mean
+        x = np.ascontiguousarray(x + mean[perm])
+        xhat += mean[perm]
     pi = np.ascontiguousarray(np.broadcast_to(np.asarray(inputs.X0)[perm][:, perm], (runs, n, n)))
     position = np.empty((runs, steps + 1, comp.pos.size))
     trace_cov = np.empty((runs, steps + 1))

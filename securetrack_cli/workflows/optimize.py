@@ -139,7 +139,7 @@ def optimize_data(scenario, result: OptimizeResult):
     arrays, boundaries, samples = result_arrays(result)
     return OptimizeData(info=result_info(scenario, "optimize"), wait=result.wait,
                         alpha=result.alpha, n_sensors=result.n_sensors, arrays=arrays,
-                        boundaries=boundaries, regime_names=regime_names(result.n_sensors),
+                        boundaries=boundaries, regime_names=regime_names(result.n_sensors, scenario.names()),
                         attrs=result_attrs(result, scenario), samples=samples)
 
 

@@ -28,8 +28,9 @@ from ..store.simulate import SimulateData
 from ..store.sweep import SweepData, read_sweep
 from . import defences
 
-#: Policies by name: (p, q) of eq. (5); for more than two sensors ``gps`` / ``camera`` mean
-#: S1 / S2 alone.
+#: Policies by name: (p, q) of eq. (5); ``gps`` / ``camera`` are S1 / S2 alone in any
+#: scenario (the paper's spellings), as are the names of the scenario's S1 and S2
+#: (:func:`sensor_policy`), which then label them.
 NAMED_POLICIES = {"gps": (0.0, 1.0), "camera": (1.0, 0.0), "periodic": (1.0, 1.0)}
 #: The policies computed from the scenario (and their options), not given by numbers.
 COMPUTED_POLICIES = ("optimal", "adaptive", "robust")
@@ -97,9 +98,35 @@ def check_pair(label, p: float, q: float) -> tuple[float, float]:
     return float(p), float(q)
 
 
-def policy_requests(policies) -> list[PolicyRequest]:
-    """The requests of ``policies``: names (``parse_policy``'s forms), one name, or a
-    mapping {label: (p, q), an N x N matrix, or 'optimal'}."""
+def sensor_policy(text: str, sensors: tuple[str, ...]) -> PolicyRequest | None:
+    """The request 'S1 alone' or 'S2 alone' that ``text`` names, labelled with the sensor's
+    own name: the name of the scenario's S1 or S2 (any case), or the paper's spelling
+    ``gps`` (S1) / ``camera`` (S2) where no other sensor of the scenario has that name;
+    None for any other text."""
+    t = str(text).strip().lower()
+    lower = [s.lower() for s in sensors]
+    for i, value in ((0, NAMED_POLICIES["gps"]), (1, NAMED_POLICIES["camera"])):
+        if i < len(sensors) and t == lower[i]:
+            return PolicyRequest(sensors[i], value)
+    for i, spelling in ((0, "gps"), (1, "camera")):
+        if t == spelling and spelling not in lower and i < len(sensors):
+            return PolicyRequest(sensors[i], NAMED_POLICIES[spelling])
+    return None
+
+
+def alone_index(req: PolicyRequest, sensors: tuple[str, ...]) -> int | None:
+    """0 or 1 if ``req`` is S1 or S2 alone by name (:func:`sensor_policy`), else None."""
+    if _kind(req) != "pair" or req.label not in sensors[:2]:
+        return None
+    i = sensors.index(req.label)
+    return i if tuple(req.value) == NAMED_POLICIES[("gps", "camera")[i]] else None
+
+
+def policy_requests(policies, sensors: tuple[str, ...] = ("gps", "camera")
+                    ) -> list[PolicyRequest]:
+    """The requests of ``policies``: names (``parse_policy``'s forms, or the names of the
+    selectable ``sensors`` S1, S2: :func:`sensor_policy`), one name, or a mapping
+    {label: (p, q), an N x N matrix, or 'optimal'}."""
     if isinstance(policies, str):
         policies = [policies]
     if isinstance(policies, Mapping):
@@ -117,7 +144,8 @@ def policy_requests(policies) -> list[PolicyRequest]:
                 out.append(PolicyRequest(str(k), check_pair(k, *map(float, v))))
         requests = out
     else:
-        requests = [PolicyRequest(*parse_policy(t)) for t in policies]
+        requests = [sensor_policy(t, sensors) or PolicyRequest(*parse_policy(t))
+                    for t in policies]
     if not requests:
         raise UserError("policies: none given")
     return requests
@@ -136,7 +164,12 @@ def _kind(req: PolicyRequest) -> str:
 
 
 def _sensor_names(system) -> str:
-    return ", ".join(system.sensors[i].name for i in system.selectable)
+    return ", ".join(selectable_names(system))
+
+
+def selectable_names(system) -> tuple[str, ...]:
+    """The names of the selectable sensors S1, S2, ..., in order."""
+    return tuple(system.sensors[i].name for i in system.selectable)
 
 
 def check_simulable(scenario, plant: str | None = None) -> None:
@@ -165,6 +198,7 @@ def check_policies(scenario, requests: list[PolicyRequest], *, wait: int,
     system = scenario.system()
     n = system.n_selectable
     names = _sensor_names(system)
+    sensors = selectable_names(system)
     s1 = system.sensors[system.selectable[0]]
     for req in requests:
         kind = _kind(req)
@@ -172,10 +206,10 @@ def check_policies(scenario, requests: list[PolicyRequest], *, wait: int,
         if kind == "matrix" and np.shape(req.value) != (n, n):
             raise UserError(f"{what}: a {np.shape(req.value)[0]} x {np.shape(req.value)[1]} "
                             f"matrix for {n} selectable sensors ({names})")
-        if kind == "pair" and n != 2 and req.label not in ("gps", "camera"):
+        if kind == "pair" and n != 2 and alone_index(req, sensors) is None:
             raise UserError(f"{what}: (p, q) policies are for two selectable sensors; this "
-                            f"scenario has {n} ({names}): use optimal, gps (S1 only), camera "
-                            "(S2 only) or P=[[...], ...]")
+                            f"scenario has {n} ({names}): use optimal, {sensors[0]} (S1 "
+                            f"only), {sensors[1]} (S2 only) or P=[[...], ...]")
         if kind in ("adaptive", "robust") and n != 2:
             raise UserError(f"{what}: the {kind} policy flies (p, q) of two selectable "
                             f"sensors; this scenario has {n} ({names}): use optimal or "
@@ -237,14 +271,15 @@ def resolve_policies(scenario, requests: list[PolicyRequest], alpha: float, wait
     from .sweep import optimum_from_sweep, slice_optimum
 
     n = scenario.system().n_selectable
+    sensors = selectable_names(scenario.system())
     out: dict[str, object] = {}
     for req in requests:
         kind = _kind(req)
         if kind == "matrix":
             out[req.label] = np.asarray(req.value, float)
-        elif kind == "pair" and n != 2:  # gps / camera: always S1 / always S2
+        elif kind == "pair" and n != 2:  # S1 / S2 by name: always S1 / always S2
             mat = np.zeros((n, n))
-            mat[:, 0 if req.label == "gps" else 1] = 1.0
+            mat[:, alone_index(req, sensors)] = 1.0
             out[req.label] = mat
         elif kind == "pair":
             out[req.label] = req.value
@@ -332,7 +367,7 @@ def prepare_simulation(scenario, policies=DEFAULT_POLICIES, *, robust: str | Non
     """Everything ``run_simulation`` checks before computing, for a scenario whose
     simulate options are applied (:func:`settings`): (requests, interval, sweep data)."""
     check_simulable(scenario, plant)
-    requests = policy_requests(policies)
+    requests = policy_requests(policies, selectable_names(scenario.system()))
     interval = defences.scenario_interval(scenario, robust)
     sweep_data = _as_sweep(sweep)
     check_policies(scenario, requests, wait=scenario.simulation.wait, robust=interval,

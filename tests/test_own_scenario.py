@@ -1,0 +1,224 @@
+"""A scenario of the user's own (configs/fixed-wing.yaml: states north .. v_climb, sensors
+gps, vo_camera and an always-on baro) reads in its own words: every command's printed
+text and every figure's words (titles, axis labels, legend and tick texts) name its
+sensors and states, and none of the paper's quadrotor words (UAV, x [m], camera, GPS,
+J_bound, ...) appears. The paper's scenario keeps its words (tests/test_plots.py and the
+figures of docs/figures).
+
+The scenario runs on a coarse grid (alpha = 0.2 and 0.3, D = 0 and 2, p and q in steps
+of 0.5, three 12-second Monte Carlo runs), so the whole chain takes seconds.
+"""
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+
+import matplotlib.figure
+import numpy as np
+import pytest
+import yaml
+
+from clikit import run
+
+ROOT = Path(__file__).resolve().parents[1]
+
+#: Words of the paper's quadrotor that must not appear for the fixed-wing (whole words:
+#: `vo_camera` is its own sensor, `camera` alone is the paper's).
+FORBIDDEN = [r"\bUAV\b", r"\bquadrotor\b", r"(?<![\w])camera(?![\w])", r"GPS",
+             r"\b[xyz] \[m\]", r"top view \(x-y\)", r"J_bound", r"tr\(Pi\) ss", r"J_est",
+             r"S1 → S2", r"S2 → S1", r"\[-\]   \(grey"]
+POLICIES = ("optimal", "gps", "vo_camera", "camera", "periodic", "p=0.3,q=0.6", "adaptive",
+            "robust")
+
+
+def _forbidden(text: str) -> list[str]:
+    return [p for p in FORBIDDEN if re.search(p, text)]
+
+
+def _strings(value) -> list[str]:
+    """The string values (not the keys) of a JSON document."""
+    if isinstance(value, dict):
+        return [s for v in value.values() for s in _strings(v)]
+    if isinstance(value, list):
+        return [s for v in value for s in _strings(v)]
+    return [value] if isinstance(value, str) else []
+
+
+def _config(tmp: Path) -> Path:
+    data = yaml.safe_load((ROOT / "configs" / "fixed-wing.yaml").read_text(encoding="utf-8"))
+    data.update(wait=[0, 2], alpha=[0.2, 0.3],
+                grid={"p": {"start": 0.0, "stop": 1.0, "step": 0.5},
+                      "q": {"start": 0.0, "stop": 1.0, "step": 0.5}})
+    data["simulation"].update(runs=3, duration=12.0)
+    path = tmp / "fixed-wing.yaml"
+    path.write_text(yaml.safe_dump(data, sort_keys=False), encoding="utf-8")
+    return path
+
+
+def _words(fig) -> list[str]:
+    """Every text a reader sees on a figure: the title, each axes' title, axis labels
+    (z too) and tick labels, every legend's texts."""
+    out = [fig._suptitle.get_text()] if fig._suptitle is not None else []
+    for leg in fig.legends:
+        out += [t.get_text() for t in leg.get_texts()]
+    for ax in fig.axes:
+        out += [ax.get_title(), ax.get_xlabel(), ax.get_ylabel()]
+        if hasattr(ax, "get_zlabel"):
+            out.append(ax.get_zlabel())
+        out += [t.get_text() for t in ax.get_xticklabels() + ax.get_yticklabels()]
+        if ax.get_legend() is not None:
+            out += [t.get_text() for t in ax.get_legend().get_texts()]
+    return [w for w in out if w]
+
+
+@pytest.fixture(scope="module")
+def fixed_wing(tmp_path_factory):
+    """Every command on the fixed-wing: (printed text per command, figures by file name)."""
+    tmp = tmp_path_factory.mktemp("fixed-wing")
+    mp = pytest.MonkeyPatch()
+    mp.chdir(tmp)
+    mp.setenv("SECURETRACK_CACHE_DIR", str(tmp / "cache"))
+    figures: dict[str, matplotlib.figure.Figure] = {}
+    save = matplotlib.figure.Figure.savefig
+
+    def keep(fig, fname, *args, **kwargs):  # plot writes each figure once, under its name
+        figures[Path(str(fname)).name.split(".")[1]] = fig
+        return save(fig, fname, *args, **kwargs)
+
+    mp.setattr(matplotlib.figure.Figure, "savefig", keep)
+    cfg = _config(tmp)
+    capsys = _Capture()
+    printed = {}
+    commands = {
+        "validate": ["validate", cfg],
+        "sweep": ["sweep", cfg, "-o", "sweep.h5"],
+        "optimize": ["optimize", cfg, "--sweep", "sweep.h5", "--robust", "0.2:0.3", "-o",
+                     "optimize.h5"],
+        "simulate": ["simulate", cfg, *[a for p in POLICIES for a in ("--policy", p)],
+                     "--sweep", "sweep.h5", "-o", "simulate.h5"],
+    }
+    for name, args in commands.items():
+        rc, out, err = run(capsys, *args, "-j", "1") if name != "validate" else \
+            run(capsys, *args)
+        assert rc == 0, f"{name}: {err}"
+        printed[name] = out
+    for file in ("sweep.h5", "optimize.h5", "simulate.h5"):
+        rc, out, err = run(capsys, "show", file)
+        assert rc == 0, err
+        printed[f"show {file}"] = out
+        rc, out, err = run(capsys, "show", file, "--json")
+        assert rc == 0, err
+        printed[f"show --json {file}"] = out
+        rc, out, err = run(capsys, "plot", file, "-o", f"plots-{Path(file).stem}")
+        assert rc == 0, err
+    yield printed, figures
+    mp.undo()
+
+
+class _Capture:
+    """A capsys for a module-scoped fixture: run() reads what the CLI printed from it."""
+
+    def __init__(self):
+        import io
+        import sys
+
+        self._sys, self._io = sys, io
+
+    def readouterr(self):
+        out, err = self._sys.stdout.getvalue(), self._sys.stderr.getvalue()
+        self._sys.stdout.seek(0), self._sys.stdout.truncate()
+        self._sys.stderr.seek(0), self._sys.stderr.truncate()
+        from collections import namedtuple
+
+        return namedtuple("Captured", "out err")(out, err)
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _capture_streams():
+    import io
+    import sys
+
+    saved = sys.stdout, sys.stderr
+    sys.stdout, sys.stderr = io.StringIO(), io.StringIO()
+    yield
+    sys.stdout, sys.stderr = saved
+
+
+def test_printed_text_speaks_the_scenarios_words(fixed_wing):
+    printed, _ = fixed_wing
+    for name, text in printed.items():
+        if name.startswith("show --json"):  # field names are for scripts (docs/files.md):
+            doc = json.loads(text)          # its words are the values (not the config's)
+            text = " | ".join(_strings({k: v for k, v in doc.items() if k != "config"}))
+        assert not _forbidden(text), f"{name}: {_forbidden(text)}\n{text}"
+    table = printed["simulate"]
+    labels = [line.split()[0] for line in table.splitlines()[2:] if line.strip()
+              and not line.startswith("wrote")]
+    # the sensors' own names label S1 / S2 alone; `camera` is accepted as S2 and named so
+    assert labels[:4] == ["optimal", "gps", "vo_camera", "vo_camera"] or \
+        {"gps", "vo_camera"} <= set(labels), table
+    assert "mean tr P (steady)" in table and "bound" in table and "RMS [m]" in table
+    # show prints the table simulate printed when it wrote the file (not raw attributes)
+    rows = [line for line in table.splitlines() if line.startswith(("optimal ", "gps "))]
+    shown = printed["show simulate.h5"]
+    assert all(row in shown for row in rows) and "[[" not in shown
+    assert "all-gps (p* = 0)" in printed["optimize"]
+    # optimize prints the robust table that show prints of its file
+    robust = [line for line in printed["optimize"].splitlines() if "alpha in [" in line]
+    assert robust and robust[0] in printed["show optimize.h5"]
+
+
+def test_figures_speak_the_scenarios_words(fixed_wing):
+    _, figures = fixed_wing
+    assert {"trajectories", "tracking-error", "covariance", "regime-map",
+            "optimize-regime-map", "robust-D0", "adaptive-policy"} <= set(figures), \
+        sorted(figures)
+    for name, fig in figures.items():
+        words = " | ".join(_words(fig))
+        assert not _forbidden(words), f"{name}: {_forbidden(words)}: {words}"
+    traj = figures["trajectories"]
+    ax3, ax2 = traj.axes[:2]
+    assert (ax3.get_xlabel(), ax3.get_ylabel(), ax3.get_zlabel()) == \
+        ("north [m]", "east [m]", "alt [m]")
+    assert ax2.get_title() == "top view (north-east)"
+    heat = next(f for n, f in figures.items() if n.startswith("heatmap"))
+    assert heat.axes[0].get_xlabel() == "p (gps → vo_camera) [-]"
+    # J adds the error variances of metres and metres per second: its unit says so
+    cov = figures["covariance"].axes[0].get_ylabel()
+    assert cov.endswith("[m² + (m/s)²]"), cov
+    pol = figures["adaptive-policy"]
+    assert "p (gps → vo_camera)" in _words(pol)
+    # every axis is labelled (a twin axis carries J*)
+    for name in ("fig2-D0", "optimize-fig2-D0"):
+        for ax in figures[name].axes:
+            assert ax.get_xlabel() or ax.get_ylabel(), name
+
+
+def test_regime_maps_show_only_what_is_computed(fixed_wing):
+    """The D axis is categorical (the computed D = 0, 2, never a D = 1 between), and the
+    legends list only the regimes drawn."""
+    _, figures = fixed_wing
+    for name in ("regime-map", "optimize-regime-map"):
+        fig = figures[name]
+        ax = fig.axes[0]
+        assert [t.get_text() for t in ax.get_yticklabels()] == ["0", "2"], name
+        assert ax.get_ylim()[1] - ax.get_ylim()[0] == pytest.approx(2.0), name
+        legend = [t.get_text() for leg in fig.legends for t in leg.get_texts()]
+        if name == "regime-map":
+            (mesh,) = [c for c in ax.collections if c.get_gid() == "regime-mesh"]
+            drawn = np.unique(np.asarray(mesh.get_array()))
+        else:
+            drawn = {p.get_gid() for p in ax.patches}
+        regimes = [t for t in legend if t != "exact boundary"]
+        assert len(regimes) == len(drawn), (name, legend, drawn)
+
+
+def test_tracking_error_is_drawn_from_the_settling_time(fixed_wing):
+    _, figures = fixed_wing
+    ax = figures["tracking-error"].axes[0]
+    lines = {ln.get_label(): ln for ln in ax.get_lines()}
+    assert np.min(lines["optimal"].get_xdata()) == pytest.approx(10.0)
+    faint = [ln for ln in ax.get_lines() if str(ln.get_gid()).startswith("start-")]
+    assert faint and all(ln.get_alpha() < 1 for ln in faint)
+    assert max(np.max(ln.get_xdata()) for ln in faint) == pytest.approx(10.0)
