@@ -519,7 +519,7 @@ def test_bad_key_through_cli_is_one_line_and_writes_nothing(isolated, capsys, i)
 
 
 def test_validate_prints_sensors_and_attack(capsys):
-    rc, text, _err = run(capsys, "validate", CONFIGS / "realistic.yaml")
+    rc, text, _err = run(capsys, "validate", CONFIGS / "realistic.yaml", "--full")
     assert rc == 0
     lines = [x for x in text.splitlines() if x.startswith("# ")]
     gps = next(x for x in lines if x.startswith("#   gps [S1]"))

@@ -109,3 +109,25 @@ def test_the_readme_api_examples_run_one_after_the_other(isolated, capsys):
     assert len(blocks) >= 2
     _run_blocks(blocks, isolated)
     assert capsys.readouterr().out.strip()
+
+
+def _bash_blocks(text: str) -> list[str]:
+    return re.findall(r"```bash\n(.*?)```", text, flags=re.S)
+
+
+@pytest.mark.slow
+def test_the_own_scenario_page_runs_as_written(isolated):
+    """docs/own-scenario.md from an empty directory: its shell blocks one after the other
+    (the `securetrack` beside this Python), ending in figures named in the user's words."""
+    import os
+
+    blocks = _bash_blocks((ROOT / "docs" / "own-scenario.md").read_text(encoding="utf-8"))
+    assert len(blocks) >= 6
+    env = dict(os.environ, PATH=str(Path(sys.executable).parent) + os.pathsep
+               + os.environ.get("PATH", ""), MPLBACKEND="Agg",
+               SECURETRACK_CACHE_DIR=str(isolated / ".cache"))
+    proc = subprocess.run(["bash", "-e", "-c", "\n".join(blocks)], cwd=isolated, env=env,
+                          capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    assert "vo_camera " in proc.stdout and "RMS [m]" in proc.stdout
+    assert (isolated / "rover-plots" / "trajectories.png").is_file()

@@ -167,6 +167,12 @@ def test_printed_text_speaks_the_scenarios_words(fixed_wing):
     # optimize prints the robust table that show prints of its file
     robust = [line for line in printed["optimize"].splitlines() if "alpha in [" in line]
     assert robust and robust[0] in printed["show optimize.h5"]
+    # show --json carries the blocks the text shows: the robust policies too
+    doc = json.loads(printed["show --json optimize.h5"])
+    assert [r["wait"] for r in doc["robust"]["policies"]] == [0, 2]
+    assert doc["robust"]["low"] == 0.2 and doc["robust"]["high"] == 0.3
+    sim = json.loads(printed["show --json simulate.h5"])
+    assert set(sim["simulate"]["policies"]) >= {"gps", "vo_camera"} and "adaptive" in sim
 
 
 def test_figures_speak_the_scenarios_words(fixed_wing):
@@ -222,3 +228,25 @@ def test_tracking_error_is_drawn_from_the_settling_time(fixed_wing):
     faint = [ln for ln in ax.get_lines() if str(ln.get_gid()).startswith("start-")]
     assert faint and all(ln.get_alpha() < 1 for ln in faint)
     assert max(np.max(ln.get_xdata()) for ln in faint) == pytest.approx(10.0)
+
+
+def test_the_robust_worst_case_follows_the_documented_tie_rule():
+    """On q = 0 the bound does not depend on p (the chain stays on S2): a grid's rounding
+    noise must not choose among them; the README's rule takes the largest p + q, (1, 0),
+    the sweep's optimum at HIGH."""
+    from types import SimpleNamespace
+
+    from securetrack_cli.workflows.defences import robust_from_sweep
+
+    p = q = np.linspace(0.0, 1.0, 6)
+    alpha = np.array([0.1, 0.9])
+    J = np.full((1, 2, 6, 6), 5.0)
+    J[0, :, :, 1:] = 4.0 + np.linspace(0, 1, 5)  # q > 0 costs more at HIGH
+    J[0, 1, 1:, 0] = 2.0 * (1.0 + 1e-13 * np.array([3, 1, 4, 1, 5]))  # q = 0: flat, noisy
+    J[0, 0, 1:, 0] = 1.5 * (1.0 + 1e-13 * np.array([2, 7, 1, 8, 2]))
+    J[0, :, 0, 0] = np.nan
+    J_star = np.nanmin(J[0].reshape(2, -1), axis=1)[None]
+    sweep = SimpleNamespace(alpha=alpha, p=p, q=q, J=J, J_star=J_star, wait=np.array([2]),
+                            info=SimpleNamespace(path="s.h5"))
+    _robust, (wp, wq, wj) = robust_from_sweep(sweep, 0, 0.1, 0.9)
+    assert (wp, wq) == (1.0, 0.0) and wj == pytest.approx(2.0)

@@ -540,7 +540,7 @@ def test_show_check_verifies_config_sha256(capsys):
 
 def test_validate_good_config(capsys):
     cfg = write("tiny.yaml", TINY)
-    rc, out, err = run(capsys, "validate", cfg)
+    rc, out, err = run(capsys, "validate", cfg, "--full")
     assert rc == 0, err
     assert out.rstrip().splitlines()[-1] == "# tiny.yaml: ok (1 D x 2 alpha x 3 p x 3 q)"
     resolved = yaml.safe_load(out)  # the printed YAML is the resolved scenario

@@ -41,9 +41,10 @@ def show(file: Path = typer.Argument(..., help="A securetrack HDF5 file."),
                         "mapping)")
     if as_json:  # everything verified and read first: one whole document or an error
         names = _check_file(file, info, cfg) if check else None
+        doc = _show_document(file, info, cfg, s, names, opt)
+        doc.update(_plain(_defences_document(rob, dfc)))
         # plain echo, not rich: nothing in the document is ever taken as markup or emoji
-        typer.echo(json.dumps(_show_document(file, info, cfg, s, names, opt), indent=2,
-                              allow_nan=False))
+        typer.echo(json.dumps(doc, indent=2, allow_nan=False))
         return
     out.print(f"file       {file}", markup=False)
     out.print(f"scenario   {cfg.get('name', '?')}", markup=False)
@@ -200,6 +201,33 @@ def read_defences(file: Path, info):
     if SIMULATE_GROUP in info.groups:
         dfc = read_simulate_defences(file)
     return rob, dfc
+
+
+def _defences_document(rob, dfc) -> dict:
+    """show --json's blocks of what ``_show_defences`` prints: ``robust`` (the interval and,
+    per D, the minimax-regret and the worst-case policy), ``attacker`` (the true alpha's
+    pieces) and ``adaptive`` (per label, the estimate's and the policy's means)."""
+    doc: dict = {}
+    if rob is not None:
+        doc["robust"] = {
+            "low": rob.low, "high": rob.high,
+            "policies": [{"wait": d, "minimax_regret": {"p": rob.p[i], "q": rob.q[i],
+                                                        "regret": rob.regret[i],
+                                                        "alpha_worst": rob.alpha_worst[i]},
+                          "worst_case": {"p": rob.worst_p[i], "q": rob.worst_q[i],
+                                         "J_worst": rob.J_worst[i]}}
+                         for i, d in enumerate(np.asarray(rob.wait))]}
+    if dfc is not None and dfc.alpha_true is not None:
+        at = dfc.alpha_true
+        starts = np.concatenate([[0], np.flatnonzero(np.diff(at)) + 1])
+        doc["attacker"] = [{"from_step": k, "alpha": at[k]} for k in starts]
+    if dfc is not None and dfc.adaptive:
+        doc["adaptive"] = {label: {"alpha_hat_mean": d["alpha_hat"].mean(),
+                                   "alpha_hat_last": d["alpha_hat"][:, -1].mean(),
+                                   "p_mean": d["policy"][..., 0].mean(),
+                                   "q_mean": d["policy"][..., 1].mean()}
+                           for label, d in dfc.adaptive.items()}
+    return doc
 
 
 def _show_defences(rob, dfc) -> None:

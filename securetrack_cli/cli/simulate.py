@@ -14,23 +14,23 @@ from .console import (BACKEND_HELP, SCHEDULER_HELP, check_jobs, choices, input_p
 
 def simulate(
     config: Optional[Path] = typer.Argument(None, help="Scenario YAML (default: the paper's)."),
-    policy: Optional[List[str]] = typer.Option(None, "--policy", autocompletion=choices("optimal", "gps", "camera", "periodic", "adaptive", "robust"), help="optimal | gps | camera | periodic | adaptive | robust | p=0.3,q=0.7 | P=[[...],...] (an N x N switching matrix; repeatable; default: optimal, gps, camera)."),
-    alpha: Optional[float] = typer.Option(None, "--alpha", help="Attack probability in [0, 1] (default: simulation.alpha, 0.2; with simulation.attack_schedule: the design alpha of the fixed policies, default the schedule's time average)."),
-    wait: Optional[int] = typer.Option(None, "--wait", help="Camera wait D >= 0 [steps] (default: simulation.wait, 0)."),
-    runs: Optional[int] = typer.Option(None, "--runs", help="Monte Carlo runs (default: simulation.runs)."),
-    seed: Optional[int] = typer.Option(None, "--seed", help="Seed (default: simulation.seed)."),
+    policy: Optional[List[str]] = typer.Option(None, "--policy", autocompletion=choices("optimal", "gps", "camera", "periodic", "adaptive", "robust"), help="optimal | the name of S1 or S2 (that sensor alone; gps and camera also mean S1 and S2) | periodic | adaptive | robust | p=0.3,q=0.7 | P=[[...],...] (an N x N switching matrix; repeatable; default: optimal, S1 alone, S2 alone)."),
+    alpha: Optional[float] = typer.Option(None, "--alpha", help="Attack probability in [0, 1] (default: the scenario's `simulation.alpha`; with simulation.attack_schedule: the design alpha of the fixed policies, default the schedule's time average)."),
+    wait: Optional[int] = typer.Option(None, "--wait", help="Wait D >= 0 [steps] of S2 (the camera) (default: the scenario's `simulation.wait`)."),
+    runs: Optional[int] = typer.Option(None, "--runs", help="Monte Carlo runs (default: the scenario's `simulation.runs`)."),
+    seed: Optional[int] = typer.Option(None, "--seed", help="Seed (default: the scenario's `simulation.seed`)."),
     sweep_file: Optional[Path] = typer.Option(None, "--sweep", help="Sweep file to take (p*, q*) from."),
-    plant: Optional[str] = typer.Option(None, "--plant", autocompletion=choices("linear", "nonlinear"), help="linear | nonlinear (default: simulation.plant)."),
+    plant: Optional[str] = typer.Option(None, "--plant", autocompletion=choices("linear", "nonlinear"), help="linear | nonlinear (default: the scenario's `simulation.plant`)."),
     cache_dir: Optional[Path] = typer.Option(None, "--cache-dir", help="Sweep cache for 'optimal' without --sweep."),
     output: Optional[Path] = typer.Option(None, "-o", "--output", help="Output HDF5 (default results/<name>-simulate.h5)."),
     jobs: int = typer.Option(-1, "-j", "--jobs", help="Parallel workers (-1: all cores)."),
     quiet: bool = typer.Option(False, "-q", "--quiet", help="No progress bar."),
     backend: Optional[str] = typer.Option(None, "--backend", metavar="loky|threading|dask", help=BACKEND_HELP),
     scheduler: Optional[str] = typer.Option(None, "--scheduler", metavar="ADDRESS", help=SCHEDULER_HELP),
-    robust_interval: Optional[str] = typer.Option(None, "--robust", metavar="LOW:HIGH", help="Interval of alpha for --policy robust (default: simulation.robust)."),
+    robust_interval: Optional[str] = typer.Option(None, "--robust", metavar="LOW:HIGH", help="Interval of alpha for --policy robust (default: the scenario's `simulation.robust`)."),
     optimize_file: Optional[Path] = typer.Option(None, "--optimize", help="Optimize file whose optimum P* (at this alpha and D) is --policy optimal (same physics); any number of sensors."),
 ) -> None:
-    """Monte Carlo closed-loop LQG tracking of the circle under GPS denial of service."""
+    """Monte Carlo closed-loop LQG tracking of the circle while the jammer attacks."""
     from ..bound.kernels.compile import ensure_compiled
     from ..bound.solve import prepare
     from ..simulation.montecarlo import SIMULATION

@@ -4,21 +4,99 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 import typer
 
 from .console import interruptible, load, out
-from .text import describe_scenario
+from .text import _matrix_summary, describe_scenario
+
+#: The discretised A and B are printed in full up to this many states.
+SMALL_PLANT = 6
 
 
 @interruptible
-def validate(config: Path = typer.Argument(..., help="Scenario YAML to check.")) -> None:
-    """Check a scenario file and print the resolved scenario."""
+def validate(config: Path = typer.Argument(..., help="Scenario YAML to check."),
+             full: bool = typer.Option(False, "--full", help="Print the whole resolved scenario (every key, as YAML) and the summary as comments.")) -> None:
+    """Check a scenario file and print what it resolves to and what each command will do."""
+    from ..workflows.simulate import check_stabilisable
+
     scenario = load(config)
-    out.print(scenario.to_yaml(), end="", markup=False)
-    for line in describe_scenario(scenario):
-        out.print(f"# {line}", markup=False)
-    out.print(f"# {config}: ok ({len(scenario.wait)} D x {len(scenario.alpha)} alpha x "
-              f"{len(scenario.p)} p x {len(scenario.q)} q)", markup=False)
+    check_stabilisable(scenario)  # simulate's tracker must exist: refused now, in words
+    if full:
+        out.print(scenario.to_yaml(), end="", markup=False)
+        for line in describe_scenario(scenario):
+            out.print(f"# {line}", markup=False)
+        out.print(f"# {config}: ok ({len(scenario.wait)} D x {len(scenario.alpha)} alpha x "
+                  f"{len(scenario.p)} p x {len(scenario.q)} q)", markup=False)
+        return
+    for line in summary(scenario):
+        out.print(line, markup=False)
+    out.print(f"{config}: ok (the whole resolved scenario: --full)", markup=False)
+
+
+def summary(scenario) -> list[str]:
+    """The resolved scenario in about 30 lines: the plant (its discretised A and B when
+    small), the sensors, the attacker, the grid, and what each command will do."""
+    from ..workflows.simulate import DEFAULT_POLICIES, policy_requests, selectable_names
+
+    plant = scenario.plant()
+    system = scenario.system()
+    names = scenario.names()
+    lines = [f"scenario {scenario.name}"]
+    described = describe_scenario(scenario)
+    lines.append(described[0])  # plant: kind, states, inputs, sample time
+    units = names.state_units
+    lines.append("  states: " + ", ".join(
+        f"{x} [{units[i]}]" if i < len(units) and units[i] else x
+        for i, x in enumerate(plant.states)))
+    if plant.n_states <= SMALL_PLANT:
+        lines += _matrix("A", plant.a) + _matrix("B", plant.b)
+    lines += [x for x in described[1:] if not x.startswith("simulate:")]
+    sim = scenario.simulation
+    lines.append(f"noise: process W {_matrix_summary(system.w)}, initial X0 "
+                 f"{_matrix_summary(np.asarray(scenario.initial, float))}; LQR weights Q "
+                 f"{_matrix_summary(sim.Q)}, R {_matrix_summary(sim.R)}")
+    n_points = len(scenario.wait) * len(scenario.alpha) * len(scenario.p) * len(scenario.q)
+    lines.append(f"grid: D {_list(scenario.wait)}; alpha {_axis(scenario.alpha)}; "
+                 f"p {_axis(scenario.p)}; q {_axis(scenario.q)}")
+    lines.append("what each command does with it:")
+    n = system.n_selectable
+    if n == 2:
+        lines.append(f"  sweep: the bound J(p, q) at {n_points} points (every D, alpha, p, "
+                     f"q), p = P({names.transition(0, 1)}), q = P({names.transition(1, 0)})")
+    else:
+        lines.append(f"  sweep: refused (the p-q sweep is for two selectable sensors; this "
+                     f"scenario has {n}: {', '.join(selectable_names(system))})")
+    lines.append(f"  optimize: the optimal policy at {len(scenario.wait) * len(scenario.alpha)}"
+                 " (D, alpha) past the grid, and where its regime changes")
+    if sim.states:
+        labels = ", ".join(r.label for r in policy_requests(DEFAULT_POLICIES,
+                                                            selectable_names(system)))
+        start = sim.initial if isinstance(sim.initial, str) else _list(sim.initial)
+        lines.append(f"  simulate: {sim.runs} runs of {sim.duration:g} s at alpha = "
+                     f"{sim.alpha:g}, D = {sim.wait} ({labels} by default), the circle on "
+                     f"{', '.join(sim.states)} (centre {_list(sim.center)}, radius "
+                     f"{sim.radius:g}, {sim.period:g} s per lap), from {start}")
+    else:
+        lines.append("  simulate: needs simulation.reference.states (2 or 3 state names)")
+    return lines
+
+
+def _matrix(name: str, m: np.ndarray) -> list[str]:
+    rows = [" ".join(f"{x:>9.4g}" for x in row) for row in np.asarray(m)]
+    head = f"  {name} (discretised) = "
+    return [(head if i == 0 else " " * len(head)) + "[" + r + "]" for i, r in enumerate(rows)]
+
+
+def _list(values) -> str:
+    return "[" + ", ".join(f"{float(v):g}" for v in values) + "]"
+
+
+def _axis(values) -> str:
+    v = np.asarray(values, dtype=float)
+    if v.size <= 4:
+        return _list(v)
+    return f"{v.size} values in [{v.min():g}, {v.max():g}]"
 
 
 @interruptible

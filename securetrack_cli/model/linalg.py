@@ -1,6 +1,6 @@
 """Small dense linear algebra in plain numpy: the zero-order hold (eq. 1), the matrix
-exponential behind it, LAPACK's balancing, and the observability and controllability
-rank tests that name the states they fail on.
+exponential behind it, LAPACK's balancing, and the observability, controllability and
+stabilisability tests that name the states they fail on.
 
 No scipy: a sweep served from the cache validates its config, hence discretises the model,
 and must start fast.
@@ -173,3 +173,31 @@ def uncontrollable_states(a: np.ndarray, b: np.ndarray,
     bb = b / d[:, None]
     ctrb = np.hstack([np.linalg.matrix_power(ab, k) @ bb for k in range(n)])
     return _subspace_states(_null_basis(ctrb.T), names=names)
+
+
+def unstabilisable_states(a: np.ndarray, b: np.ndarray,
+                          names: tuple[str, ...] | list[str] | None = None,
+                          margin: float = 1e-9) -> list[str]:
+    """States of the modes of (A, B) that no input reaches and that do not decay by
+    themselves (|lambda| >= 1 - margin): empty iff (A, B) is stabilisable (discrete time).
+
+    Kalman decomposition: with Vu an orthonormal basis of the complement of the
+    controllable subspace, A is block triangular and its uncontrollable part is
+    A_uu = Vu' A Vu; the states named are the support of Vu w for the left eigenvectors w
+    of A_uu with |lambda| >= 1 - margin (A balanced first, as the rank tests above)."""
+    n = a.shape[0]
+    d = _scaled(a)
+    ab = a / d[:, None] * d[None, :]
+    bb = b / d[:, None]
+    ctrb = np.hstack([np.linalg.matrix_power(ab, k) @ bb for k in range(n)])
+    vu = _null_basis(ctrb.T)
+    if vu.size == 0:
+        return []
+    lam, left = np.linalg.eig((vu.T @ ab @ vu).T)
+    bad = np.abs(lam) >= 1.0 - margin
+    if not bad.any():
+        return []
+    w = np.abs(vu @ left[:, bad])
+    w /= np.max(w, axis=0, keepdims=True)
+    return _subspace_states(w, tol=1e-8, names=names)
+

@@ -98,7 +98,9 @@ def make_adaptive(scenario, table: tuple[np.ndarray, np.ndarray, np.ndarray],
 
 def robust_from_sweep(sweep, wait_index: int, low: float, high: float):
     """Minimax regret and worst case on a sweep's grid only (its policies and its alphas
-    in [low, high], J* = the sweep's J_star): (p, q, regret, alpha_worst), (p, q, J_worst)."""
+    in [low, high], J* = the sweep's J_star): (p, q, regret, alpha_worst), (p, q, J_worst);
+    the worst case's ties go to the largest p + q, then q, as the sweep's optima."""
+    from ..bound.solve import optimum
     alpha = np.asarray(sweep.alpha, float)
     sel = np.flatnonzero((alpha >= low - 1e-12) & (alpha <= high + 1e-12))
     if not sel.size:
@@ -114,9 +116,11 @@ def robust_from_sweep(sweep, wait_index: int, low: float, high: float):
     ip, iq = np.unravel_index(int(np.argmin(reg)), reg.shape)
     ka = int(np.argmax(ratio[:, ip, iq]))
     worst = jj.max(axis=0)
-    wp, wq = np.unravel_index(int(np.argmin(worst)), worst.shape)
+    # the sweep's tie rule (bound.solve.optimum): J(p, 0) does not depend on p, nor
+    # J(0, q) on q, so a grid's rounding must not pick the policy among them
+    wp, wq, wj = optimum(np.where(np.isinf(worst), np.inf, worst), sweep.p, sweep.q)
     return ((float(sweep.p[ip]), float(sweep.q[iq]), float(reg[ip, iq]), float(alpha[sel][ka])),
-            (float(sweep.p[wp]), float(sweep.q[wq]), float(worst[wp, wq])))
+            (float(wp), float(wq), float(wj)))
 
 
 def compute_robust(scenario, low: float, high: float, sweep=None,

@@ -172,13 +172,31 @@ def selectable_names(system) -> tuple[str, ...]:
     return tuple(system.sensors[i].name for i in system.selectable)
 
 
+def check_stabilisable(scenario) -> None:
+    """UserError naming the states of a mode of (A, B) that no input reaches and that does
+    not decay by itself: the LQR of eq. (9) would not exist."""
+    from ..model.linalg import unstabilisable_states
+
+    plant = scenario.plant()
+    stuck = unstabilisable_states(plant.a, plant.b, plant.states)
+    if stuck:
+        key = "model" if scenario.is_quadrotor else "plant.B"
+        raise UserError(f"{scenario.name}: {key}: (A, B) is not stabilisable: no input "
+                        f"reaches the mode in {', '.join(stuck)}, which does not decay by "
+                        "itself, so the tracker (the LQR of eq. 9) does not exist; give B "
+                        "a column that drives it")
+
+
 def check_simulable(scenario, plant: str | None = None) -> None:
-    """One-line errors a scenario can meet in simulate before any work: no reference states
-    for a `plant`, no LQR for (A, B, Q, R), --plant nonlinear on a plant that is not the
-    quadrotor."""
+    """One-line errors a scenario can meet in simulate before any work: (A, B) not
+    stabilisable (naming the states), no reference states for a `plant`, no LQR for
+    (A, B, Q, R), --plant nonlinear on a plant that is not the quadrotor. (The filter's
+    side, (A, every sensor's rows) observable, and Q, R positive definite, hence (A, Q^1/2)
+    observable, are checked when the scenario is read.)"""
     from ..simulation.inputs import SimulationInputs
     from ..simulation.tracker import Tracker
 
+    check_stabilisable(scenario)
     try:
         inputs = SimulationInputs.from_scenario(scenario)
         Tracker.build(inputs)   # the LQR of eq. (9) must exist
