@@ -96,3 +96,49 @@ def test_simulation_initial_shifts_every_run_by_the_mean_start():
         _plane(initial="somewhere")
     with pytest.raises(UserError, match="simulation.initial"):
         _plane(initial=[1.0, 2.0])
+
+
+def test_the_papers_figures_keep_the_papers_words():
+    """A file of the paper's scenario is drawn in the paper's words (plot reads the names
+    from the file's recorded config)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from securetrack_cli.cli.text import names_of_file
+    from securetrack_cli.plots.simulate import fig_trajectories
+    from securetrack_cli.plots.sweep import fig_optimal_policy, sweep_regime_names
+    from securetrack_cli.store.common import result_info
+
+    words = names_of_file(result_info(default_scenario(), "sweep"))
+    assert words is PAPER_NAMES
+    t = np.linspace(0.0, 1.0, 5)
+    ref = np.stack([np.cos(t), np.sin(t), np.full(5, 30.0)], axis=1)
+    fig = fig_trajectories(t, ref, {"optimal": ref, "gps": ref}, 0.2, 0, words)
+    ax3, ax2 = fig.axes[:2]
+    assert fig._suptitle.get_text().startswith("UAV trajectories")
+    assert (ax3.get_xlabel(), ax3.get_ylabel(), ax3.get_zlabel()) == ("x [m]", "y [m]", "z [m]")
+    assert ax2.get_title() == "top view (x-y)"
+    fig = fig_optimal_policy(np.array([0.0, 1.0]), [0, 1], [1, 0], [1.0, 2.0], 0, words=words)
+    assert fig.axes[1].get_ylabel().endswith("[-]")
+    assert sweep_regime_names(words)[1] == "all-GPS (p*=0)"
+
+
+def test_regime_maps_end_at_alpha_0_and_1_and_keep_the_d_rows_apart():
+    """alpha = 0.1, 0.3, 0.9: the last cell must not run past alpha = 1 (nor the first
+    below 0); D = 0 and 2 are two bands with a gap, their ticks the computed D."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from securetrack_cli.plots.optimize import fig_optimize_regime_map
+    from securetrack_cli.plots.sweep import SWEEP_REGIME_NAMES, fig_regime_map
+
+    alpha, wait = np.array([0.1, 0.3, 0.9]), np.array([0, 2])
+    regime = np.array([[1, 3, 2], [1, 1, 2]])
+    for fig in (fig_regime_map(alpha, wait, regime, SWEEP_REGIME_NAMES),
+                fig_optimize_regime_map(alpha, wait, regime, {1: "a", 2: "b", 3: "c"}, 2)):
+        ax = fig.axes[0]
+        lo, hi = ax.get_xlim()
+        assert 0.0 <= lo and hi <= 1.0, (lo, hi)
+        assert [t.get_text() for t in ax.get_yticklabels()] == ["0", "2"]
+        gaps = [ln for ln in ax.get_lines() if ln.get_gid() == "row-gap"]
+        assert len(gaps) == 1 and gaps[0].get_ydata()[0] == 0.5

@@ -69,14 +69,16 @@ def robust_lines(wait, low, high, rob: dict, wc: dict) -> list[str]:
 def names_of_file(info):
     """The :class:`~securetrack_cli.model.naming.Names` of the scenario a result records
     (its ``config`` attribute); neutral names if it cannot be read."""
+    import yaml
+
+    from ..errors import UserError
     from ..model.naming import Names
     from ..scenario.load import parse_config
 
     try:
-        import yaml
-
         return parse_config(yaml.safe_load(info.config_yaml), "config attribute").names()
-    except Exception:  # a damaged config: the tables still print, in neutral words
+    except (UserError, yaml.YAMLError, TypeError, ValueError):
+        # a damaged config: the tables and figures still come, in neutral words
         return Names(sensors=("S1", "S2"), states=(), units=(), vehicle="", paper=False)
 
 

@@ -120,7 +120,9 @@ def regime_segments(alpha, regime_row, boundary_alpha=(), boundary_above=()) -> 
     if not alpha.size:
         return []
     edges = _edges(alpha) if alpha.size > 1 else np.array([alpha[0] - 0.005, alpha[0] + 0.005])
-    lo, hi = float(min(alpha[0], edges[0])), float(max(alpha[-1], edges[-1]))
+    # alpha is a probability: the first and last cells end at 0 and 1, not beyond
+    lo = float(min(alpha[0], max(edges[0], 0.0)))
+    hi = float(max(alpha[-1], min(edges[-1], 1.0)))
     if not ba.size:  # cells between consecutive changes along the α axis
         segs, start = [], lo
         for k in range(1, row.size):
@@ -171,6 +173,8 @@ def fig_optimize_regime_map(alpha, wait, regime, names: Mapping[int, str], n_sen
         ax.set_xlim(min(s[0][0] for s in rows_segs), max(s[-1][1] for s in rows_segs))
     ax.set_ylim(-0.5, wait.size - 0.5)
     ax.set_yticks(np.arange(wait.size), [str(d) for d in wait])
+    for r in range(1, wait.size):  # one band per computed D, apart: no D lies between
+        ax.axhline(r - 0.5, color="white", linewidth=2.5, gid="row-gap")
     _style(ax, "attack probability α [-]", "wait time D [steps]",
            "Optimal-policy regime (refined)")
     handles = [Patch(facecolor=colors[c], edgecolor="0.3", linewidth=0.5,

@@ -167,10 +167,14 @@ def fig_regime_map(alpha, wait, regime, names: Mapping[int, str]) -> Figure:
     norm = BoundaryNorm(np.r_[cuts[0] - 0.5, 0.5 * (cuts[1:] + cuts[:-1]), cuts[-1] + 0.5],
                         cmap.N)
     rows = np.arange(wait.size)
-    mesh = ax.pcolormesh(_edges(alpha), _edges(rows), codes, cmap=cmap, norm=norm,
+    # alpha is a probability: the first and last cells end at 0 and 1, not beyond
+    edges = np.clip(_edges(alpha), min(0.0, alpha[0]), max(1.0, alpha[-1]))
+    mesh = ax.pcolormesh(edges, _edges(rows), codes, cmap=cmap, norm=norm,
                          edgecolors="face", linewidth=0)
     mesh.set_gid("regime-mesh")
     ax.set_yticks(rows, [str(d) for d in wait])
+    for r in rows[1:]:  # one band per computed D, apart: no D lies between
+        ax.axhline(r - 0.5, color="white", linewidth=2.5, gid="row-gap")
     _style(ax, "attack probability α [-]", "wait time D [steps]", "Optimal-policy regime")
     drawn = set(np.unique(codes).tolist())
     handles = [Patch(facecolor=colors[c], edgecolor="0.3", linewidth=0.5, label=name)
