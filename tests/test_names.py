@@ -142,3 +142,11 @@ def test_regime_maps_end_at_alpha_0_and_1_and_keep_the_d_rows_apart():
         assert [t.get_text() for t in ax.get_yticklabels()] == ["0", "2"]
         gaps = [ln for ln in ax.get_lines() if ln.get_gid() == "row-gap"]
         assert len(gaps) == 1 and gaps[0].get_ydata()[0] == 0.5
+
+
+def test_a_scenarios_sensor_policies_take_the_papers_colours():
+    from securetrack_cli.plots.style import policy_colors
+
+    paper = policy_colors(["optimal", "gps", "camera"])
+    own = policy_colors(["optimal", "gps", "VO_cam"], ("gps", "VO_cam"))
+    assert list(own.values()) == list(paper.values())

@@ -50,7 +50,7 @@ def fig_trajectories(time, reference, positions: Mapping[str, np.ndarray], alpha
     if reference.shape != (time.size, k) or k not in (2, 3):
         raise ValueError(f"reference has shape {reference.shape}, expected {(time.size, 3)}")
     labels = _policy_order(positions)
-    colours = policy_colors(labels)
+    colours = policy_colors(labels, names.sensors)
 
     fig = _new_figure(DOUBLE_WIDTH if k == 3 else COLUMN_WIDTH, 3.4)
     if k == 3:
@@ -121,7 +121,7 @@ def fig_tracking_error(time, errors: Mapping[str, np.ndarray], alpha=None,
     """
     time = _vec("time", time)
     labels = _policy_order(errors)
-    colours = policy_colors(labels)
+    colours = policy_colors(labels, names.sensors)
     fig = _new_figure(COLUMN_WIDTH, 2.6)
     ax = fig.add_subplot()
     runs = set()
@@ -173,7 +173,7 @@ def fig_cost_distribution(costs: Mapping[str, np.ndarray], alpha=None, wait=None
     and counted in the tick label.
     """
     labels = _policy_order(costs)
-    colours = policy_colors(labels)
+    colours = policy_colors(labels, names.sensors)
     data, ticks = [], []
     for label in labels:
         c = np.asarray(costs[label], dtype=float).ravel()
@@ -261,7 +261,7 @@ def fig_covariance(time, trace_cov: Mapping[str, np.ndarray], j_bound: Mapping[s
     """
     time = _vec("time", time)
     labels = _policy_order(trace_cov)
-    colours = policy_colors(labels)
+    colours = policy_colors(labels, names.sensors)
     fig = _new_figure(COLUMN_WIDTH, 2.6)
     ax = fig.add_subplot()
     means = {}

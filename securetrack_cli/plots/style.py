@@ -41,11 +41,13 @@ _RED_SHADES = ("#e6550d", "#c51b7d", "#7f2704", "#fb6a4a", "#f4a582", "#a50026")
 _REFERENCE_STYLE = dict(color="black", linestyle="--", linewidth=1.0, label="reference")
 
 
-def policy_colors(labels: Sequence[str]) -> dict[str, str]:
+def policy_colors(labels: Sequence[str],
+                  sensors: Sequence[str] = ("gps", "camera")) -> dict[str, str]:
     """Colour (hex string) of each policy label, as in the paper's Figs. 3-4.
 
     ``'optimal'`` is always blue; ``'gps'``, ``'camera'``, ``'periodic'`` have fixed
-    red shades; any other label gets a red shade chosen from a hash (CRC-32) of the
+    red shades, and the names of a scenario's S1 and S2 (``sensors``) those of gps and
+    camera; any other label gets a red shade chosen from a hash (CRC-32) of the
     label, so the same label has the same colour in every figure. Only if two such
     labels collide within one call is the later one (in sorted order) moved to the
     next free shade.
@@ -55,6 +57,8 @@ def policy_colors(labels: Sequence[str]) -> dict[str, str]:
     for label in labels:
         if label == "optimal":
             out[label] = OPTIMAL_COLOR
+        elif label in tuple(sensors)[:2]:  # S1 / S2 alone by name: gps's, camera's red
+            out[label] = _KNOWN_POLICY_COLORS[("gps", "camera")[tuple(sensors).index(label)]]
         elif label in _KNOWN_POLICY_COLORS:
             out[label] = _KNOWN_POLICY_COLORS[label]
         else:
