@@ -5,8 +5,9 @@ sensors and states, and none of the paper's quadrotor words (UAV, x [m], camera,
 J_bound, ...) appears. The paper's scenario keeps its words (tests/test_plots.py and the
 figures of docs/figures).
 
-The scenario runs on a coarse grid (alpha = 0.2 and 0.3, D = 0 and 2, p and q in steps
-of 0.5, three 12-second Monte Carlo runs), so the whole chain takes seconds.
+The scenario runs on a coarse grid (alpha = 0.2 and 0.3, D = 0, p and q in steps of 0.5,
+three 12-second Monte Carlo runs), so the whole chain takes seconds; the regime maps of
+two computed D (0 and 2) are drawn from synthetic data in tests/test_names.py.
 """
 from __future__ import annotations
 
@@ -47,7 +48,7 @@ def _strings(value) -> list[str]:
 
 def _config(tmp: Path) -> Path:
     data = yaml.safe_load((ROOT / "configs" / "fixed-wing.yaml").read_text(encoding="utf-8"))
-    data.update(wait=[0, 2], alpha=[0.2, 0.3],
+    data.update(wait=[0], alpha=[0.2, 0.3],
                 grid={"p": {"start": 0.0, "stop": 1.0, "step": 0.5},
                       "q": {"start": 0.0, "stop": 1.0, "step": 0.5}})
     data["simulation"].update(runs=3, duration=12.0)
@@ -169,7 +170,7 @@ def test_printed_text_speaks_the_scenarios_words(fixed_wing):
     assert robust and robust[0] in printed["show optimize.h5"]
     # show --json carries the blocks the text shows: the robust policies too
     doc = json.loads(printed["show --json optimize.h5"])
-    assert [r["wait"] for r in doc["robust"]["policies"]] == [0, 2]
+    assert [r["wait"] for r in doc["robust"]["policies"]] == [0]
     assert doc["robust"]["low"] == 0.2 and doc["robust"]["high"] == 0.3
     sim = json.loads(printed["show --json simulate.h5"])
     assert set(sim["simulate"]["policies"]) >= {"gps", "vo_camera"} and "adaptive" in sim
@@ -202,14 +203,14 @@ def test_figures_speak_the_scenarios_words(fixed_wing):
 
 
 def test_regime_maps_show_only_what_is_computed(fixed_wing):
-    """The D axis is categorical (the computed D = 0, 2, never a D = 1 between), and the
-    legends list only the regimes drawn."""
+    """The D axis is categorical (one row per computed D), and the legends list only the
+    regimes drawn."""
     _, figures = fixed_wing
     for name in ("regime-map", "optimize-regime-map"):
         fig = figures[name]
         ax = fig.axes[0]
-        assert [t.get_text() for t in ax.get_yticklabels()] == ["0", "2"], name
-        assert ax.get_ylim()[1] - ax.get_ylim()[0] == pytest.approx(2.0), name
+        assert [t.get_text() for t in ax.get_yticklabels()] == ["0"], name
+        assert ax.get_ylim()[1] - ax.get_ylim()[0] == pytest.approx(1.0), name
         legend = [t.get_text() for leg in fig.legends for t in leg.get_texts()]
         if name == "regime-map":
             (mesh,) = [c for c in ax.collections if c.get_gid() == "regime-mesh"]
