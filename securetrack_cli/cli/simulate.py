@@ -39,7 +39,7 @@ def simulate(
     from ..workflows import defences
     from ..workflows.simulate import (DEFAULT_POLICIES, prepare_simulation, run_simulation,
                                       settings)
-    from .text import simulate_lines
+    from .text import integrity_lines, simulate_lines
 
     if robust_interval is not None:
         defences.parse_interval(robust_interval)  # a bad option fails now
@@ -89,5 +89,7 @@ def simulate(
                 bar.stop()
     save(data, path)
     for line in simulate_lines(data, scenario.simulation.attack_schedule):
+        out.print(line, markup=False)
+    for line in integrity_lines(data, scenario):
         out.print(line, markup=False)
     out.print(f"wrote {path}", markup=False)

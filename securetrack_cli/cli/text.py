@@ -98,6 +98,31 @@ def simulate_lines(data, schedule=()) -> list[str]:
     return lines
 
 
+def integrity_lines(data, scenario) -> list[str]:
+    """Per policy under an integrity attack (``simulate``): the detector's false-alarm
+    rate before the spoof, the share of runs with a detection, the median detection time
+    and the median max_deviation (the spoofer's largest drag despite the reaction)."""
+    from ..workflows.integrity import summary
+
+    if not data.detection:
+        return []
+    sim = scenario.simulation
+    sp, dc = sim.spoof, sim.detector
+    what = "no spoof" if sp is None else (
+        f"spoof: {sp.kind} on {sp.sensor} {', '.join(sp.states)} from {sp.start:g} s")
+    how = "detector: none" if dc is None or dc.type == "none" else (
+        f"detector: {dc.type} on {', '.join(dc.sensors)}, on alarm {dc.on_alarm}")
+    lines = [f"{what}; {how}",
+             f"{'policy':<14} {'false alarms':>12} {'detected':>9} {'median t_det [s]':>17} "
+             f"{'median max dev [m]':>19}"]
+    for label, figs in data.detection.items():
+        row = summary(figs)
+        lines.append(f"{label:<14} {row['false_alarm_rate']:>12.4f} {row['detected']:>9.1%} "
+                     f"{row['median_detection_time']:>17.2f} "
+                     f"{row['median_max_deviation']:>19.2f}")
+    return lines
+
+
 def describe_scenario(scenario) -> list[str]:
     """Lines summarising a scenario's resolved plant, sensors and attacker (``validate``)."""
     plant = scenario.plant()

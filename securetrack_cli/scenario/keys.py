@@ -18,6 +18,10 @@ from ..model.quadrotor import STATE_NAMES
 from ..model.system import ATTACK_MODELS, JAM_KINDS, PLANTS
 
 TIMES = ("discrete", "continuous")
+#: The spoofer's kinds (simulation.spoof.kind), the detectors and their reactions.
+SPOOF_KINDS = ("bias", "ramp", "replay", "flip")
+DETECTOR_TYPES = ("none", "chi2", "cusum")
+ON_ALARM = ("none", "reject", "switch")
 #: Largest camera wait D (the Markov chain has D + 3 modes).
 MAX_WAIT = 1000
 #: Regular expression for sensor and state names.
@@ -51,6 +55,7 @@ class Key:
     exclusive_maximum: float | None = None
     min_items: int | None = None
     max_items: int | None = None
+    nullable: bool = False
 
     @property
     def allowed(self) -> tuple[str, ...]:
@@ -195,6 +200,48 @@ SPEC: Key = _section(
         ),
         robust=Key("vector", "[LOW, HIGH]: the alpha interval of --policy robust (the "
                              "minimax-regret policy).", size=2),
+        spoof=_section(
+            "An integrity attack on one sensor's readings (simulate and detect only; it "
+            "does not change the bound).",
+            required=("sensor", "kind"),
+            sensor=Key("name", "The spoofed sensor (any sensor of the scenario)."),
+            kind=Key("enum", "bias: a fixed offset; ramp: an offset growing at `rate`; "
+                             "replay: readings recorded from `replay_from` played back; flip: "
+                             "the innovation's sign reversed on the corrupted rows.",
+                     enum=SPOOF_KINDS),
+            states=Key("list", "The sensor's measured states whose readings are corrupted "
+                               "(default: all it measures).",
+                       item=Key("name", "A state name."), min_items=1),
+            start=Key("number", "Time the spoof starts [s].", 0.0, minimum=0),
+            stop=Key("number", "Time the spoof ends [s] (null: the end of the run).",
+                     exclusive_minimum=0, nullable=True),
+            bias=Key("vector", "bias: the offset added to each corrupted state's reading."),
+            rate=Key("vector", "ramp: the offset's growth per second on each corrupted "
+                               "state's reading (0 at `start`)."),
+            replay_from=Key("number", "replay: the readings recorded from this time [s] "
+                                      "(before `start`) are played back from `start` on.",
+                            minimum=0),
+        ),
+        detector=_section(
+            "A residual detector on the Kalman filter's innovations, and what an alarm does.",
+            type=Key("enum", "none, chi2 (the innovation's normalised square per step) or "
+                             "cusum (two-sided CUSUM on each whitened innovation row).",
+                     "none", enum=DETECTOR_TYPES),
+            sensors=Key("list", "The sensors whose innovations are tested (default: every "
+                                "selectable sensor).",
+                        item=Key("name", "A sensor name."), min_items=1),
+            false_alarm=Key("number", "chi2: the per-test level; threshold "
+                                      "chi2.ppf(1 - level, rows measured).", 0.01,
+                            exclusive_minimum=0, exclusive_maximum=1),
+            drift=Key("number", "cusum: the drift k (in standard deviations of a whitened "
+                                "row).", 0.5, minimum=0),
+            threshold=Key("number", "cusum: the alarm threshold h.", 5.0, exclusive_minimum=0),
+            on_alarm=Key("enum", "none; reject (skip the alarmed rows' update); switch (fly "
+                                 "another selectable sensor for `hold` seconds).", "none",
+                         enum=ON_ALARM),
+            hold=Key("number", "switch: seconds flown on the other selectable sensor after an "
+                               "alarm.", 5.0, exclusive_minimum=0),
+        ),
     ),
 )
 
@@ -292,6 +339,8 @@ def _schema(key: Key) -> dict:
         out["minItems"] = key.min_items
     if key.max_items is not None:
         out["maxItems"] = key.max_items
+    if key.nullable:
+        out = {"anyOf": [out, {"type": "null"}]}
     out["description"] = key.doc
     if key.default is not None:
         out["default"] = key.default

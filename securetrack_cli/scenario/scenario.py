@@ -28,6 +28,7 @@ from ..model import linalg as _linalg
 from ..model import quadrotor as _quadrotor
 from ..model.quadrotor import N_INPUTS, N_STATES, STATE_NAMES, QuadrotorParams
 from ..model.system import Attack, Plant, Sensor, System
+from .integrity import DetectorConfig, SpoofConfig, integrity_dict
 from .reader import Matrix
 
 #: The quadrotor's circle is tracked on these states unless simulation.reference.states.
@@ -123,6 +124,10 @@ class SimulationConfig:
     adaptive_window: int = 50
     adaptive_probe: float = 0.05
     robust: tuple[float, float] | None = None
+    #: Integrity attacks (:mod:`integrity`): the spoofer and the residual detector, None
+    #: when absent (then simulate is the jammer's alone).
+    spoof: SpoofConfig | None = None
+    detector: DetectorConfig | None = None
 
     @property
     def Q(self) -> np.ndarray:  # noqa: N802 (the paper's name)
@@ -284,6 +289,7 @@ class Scenario:
                 "alpha": float(sc.alpha),
                 "wait": int(sc.wait),
                 **_defences_dict(sc),
+                **integrity_dict(sc.spoof, sc.detector),
             },
         })
         return out

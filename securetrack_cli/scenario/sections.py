@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from . import integrity as _integrity
 from . import keys as _keys
 from ..model import linalg as _linalg
 from ..model import quadrotor as _quadrotor
@@ -457,4 +458,11 @@ def scenario(r: Reader, data: Any) -> Scenario:
                         p=p, q=q, tol=tol, max_iter=max_iter, plant_config=pc,
                         sensors=sensor_configs, attack=ac)
     sim = simulation(r, top.get("simulation"), scenario.plant(), pc is None)
+    raw = top.get("simulation") or {}
+    if raw.get("spoof") is not None or raw.get("detector") is not None:
+        listed = scenario.sensor_list()
+        sim = dataclasses.replace(
+            sim, spoof=_integrity.spoof(r, raw.get("spoof"), listed, scenario.plant().states,
+                                        sim.duration),
+            detector=_integrity.detector(r, raw.get("detector"), listed))
     return dataclasses.replace(scenario, simulation=sim)

@@ -169,7 +169,7 @@ def _covariance_blocks(n: int, matrices, patterns) -> list[np.ndarray]:
 def simulate_batch(inputs: SimulationInputs, tracker: Tracker, policy, alpha: float,
                    wait: int, draws: Draws, plant: str = "linear",
                    layout: SensorLayout | None = None,
-                   alpha_true: np.ndarray | None = None) -> dict:
+                   alpha_true: np.ndarray | None = None, integrity=None) -> dict:
     """One policy (P (N, N), or (p, q) for N = 2) on the runs of ``draws``, in the compiled
     kernel :func:`kernel.run_steps` (each run on its own). Returns a dict of the
     PolicyResult arrays (position, error, trace_cov, sensor, attack, cost).
@@ -178,7 +178,9 @@ def simulate_batch(inputs: SimulationInputs, tracker: Tracker, policy, alpha: fl
     an object whose ``sample(attack, u_switch, layout) -> (modes, extra)`` gives the mode path
     (numbered by ``layout``) from the same uniforms; its ``extra`` arrays (runs, ...) are
     returned too. ``alpha_true`` (steps,): the true jam rate per step (a time-varying
-    attacker, :func:`scheduled_attack`); ``alpha`` is then not used for the draws."""
+    attacker, :func:`scheduled_attack`); ``alpha`` is then not used for the draws.
+    ``integrity``: a :class:`spoof.Integrity` (spoofer, detector): the runs go through
+    :func:`integrity.simulate_integrity` on the same mode path (adds statistic, alarm)."""
     from . import kernel as simkernel
 
     _check_plant(inputs, plant)
@@ -200,6 +202,11 @@ def simulate_batch(inputs: SimulationInputs, tracker: Tracker, policy, alpha: fl
     else:
         policy = as_policy(policy, inputs.system.n_selectable)
         modes, attack = mode_paths_compiled(inputs, layout, policy, alpha, draws)
+    if integrity is not None:
+        from .integrity import simulate_integrity
+
+        return dict(simulate_integrity(inputs, tracker, modes, attack, draws, layout,
+                                       integrity, plant), **extra)
     perm = comp.perm
     x = np.ascontiguousarray(_rowmul(draws.z0, comp.x0_factor)[:, perm])
     xhat = np.zeros((runs, n))
@@ -276,12 +283,13 @@ class SimulationResult:
 
 
 def _chunk_job(inputs: SimulationInputs, tracker: Tracker, policies: dict, alpha: float,
-               wait: int, seed: int, runs: int, alpha_true, lo: int, hi: int, plant: str):
+               wait: int, seed: int, runs: int, alpha_true, lo: int, hi: int, plant: str,
+               integrity=None):
     """Runs lo..hi-1 of every policy (one work unit: the same draws for every policy)."""
     layout = SensorLayout.build(inputs.system, wait)
     draws = draw_runs(seed, runs, range(lo, hi), inputs.A.shape[0], layout.b_max, inputs.steps)
     res = {name: simulate_batch(inputs, tracker, pol, alpha, wait, draws, plant, layout,
-                                alpha_true)
+                                alpha_true, integrity)
            for name, pol in policies.items()}
     return lo, hi, res
 
@@ -313,7 +321,7 @@ def run_policies(inputs: SimulationInputs, policies: Mapping[str, object],
                  alpha: float, wait: int, runs: int, seed: int, plant: str = "linear",
                  progress: Callable[[int], None] | None = None,
                  chunk_runs: int = CHUNK_RUNS, alpha_true: np.ndarray | None = None,
-                 map_chunks: Callable | None = None) -> SimulationResult:
+                 map_chunks: Callable | None = None, integrity=None) -> SimulationResult:
     """Monte Carlo of every policy {name: P (N, N) or (p, q)} on the same ``runs`` runs.
 
     alpha: stationary jam probability; wait: S2's wait (the paper's D); plant: "linear"
@@ -325,7 +333,9 @@ def run_policies(inputs: SimulationInputs, policies: Mapping[str, object],
     Defences: a policy may be a mode sampler (see :func:`simulate_batch`; its
     p, q and J_bound are NaN, its extra arrays land in PolicyResult.extra); ``alpha_true``
     (steps,): the true jam rate per step (a time-varying attacker); ``alpha`` is then the
-    design alpha, and J_bound is NaN unless alpha_true is constant.
+    design alpha, and J_bound is NaN unless alpha_true is constant. ``integrity``: a
+    :class:`spoof.Integrity` (see :func:`simulate_batch`; its statistic and alarm arrays
+    land in PolicyResult.extra).
     """
     _check_plant(inputs, plant)
     if runs < 1:
@@ -368,7 +378,8 @@ def run_policies(inputs: SimulationInputs, policies: Mapping[str, object],
     bounds = [(lo, min(lo + chunk_runs, runs)) for lo in range(0, runs, chunk_runs)]
     args = (inputs, tracker, {**mats, **samplers}, float(alpha), wait, int(seed), runs,
             alpha_true)
-    calls = [args + (lo, hi, plant) for lo, hi in bounds]
+    calls = [args + (lo, hi, plant) + (() if integrity is None else (integrity,))
+             for lo, hi in bounds]
     if map_chunks is None:
         results = (_chunk_job(*c) for c in calls)
     else:

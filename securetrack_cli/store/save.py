@@ -6,6 +6,7 @@ import os
 from pathlib import Path
 
 from .common import Provenance, atomic_h5
+from .integrity import write_simulate_integrity
 from .optimize import OptimizeData, write_optimize
 from .robust import RobustData, write_robust
 from .simulate import SimulateData, write_simulate, write_simulate_defences
@@ -34,6 +35,8 @@ def save(data, path: str | os.PathLike, robust: RobustData | None = None) -> Pat
             write_simulate(f, data.time, data.reference, attrs, data.policies)
             if data.alpha_true is not None or data.adaptive:
                 write_simulate_defences(f, data.alpha_true, data.adaptive)
+            if data.detection or data.spoof_offset is not None:
+                write_simulate_integrity(f, data.spoof_offset, data.detection)
         elif isinstance(data, OptimizeData):
             write_optimize(f, data.wait, data.alpha, data.arrays, data.boundaries,
                            data.regime_names, data.attrs, data.samples)

@@ -64,6 +64,11 @@ class SimulateData:
     #: adaptive policies' own arrays {label: {alpha_hat, policy}} (see read_simulate_defences)
     alpha_true: np.ndarray | None = None
     adaptive: dict = field(default_factory=dict)
+    #: integrity attacks: per policy label {statistic, alarm, detection_time,
+    #: deviation_at_detection, max_deviation, false_alarm_rate}, and the spoof's offset
+    #: (steps, corrupted rows) (see store.integrity)
+    detection: dict = field(default_factory=dict)
+    spoof_offset: np.ndarray | None = None
 
 
 def _run_chunks(shape: tuple[int, ...], itemsize: int, target: int = 1 << 18) -> tuple[int, ...]:

@@ -27,6 +27,7 @@ from ..store.optimize import OptimizeData, read_optimize
 from ..store.simulate import SimulateData
 from ..store.sweep import SweepData, read_sweep
 from . import defences
+from .integrity import integrity_for, policy_figures
 
 #: Policies by name: (p, q) of eq. (5); for more than two sensors ``gps`` / ``camera`` mean
 #: S1 / S2 alone.
@@ -373,8 +374,16 @@ def run_simulation(scenario, policies=DEFAULT_POLICIES, *, cache=None, n_jobs: i
 
     if progress is not None:
         progress(0, sim.runs)
+    integrity = integrity_for(scenario, inputs)
     r = run_policies(inputs, pq, sim.alpha, sim.wait, sim.runs, sim.seed, sim.plant,
-                     progress=step, alpha_true=alpha_true, map_chunks=chunk_mapper(n_jobs))
+                     progress=step, alpha_true=alpha_true, map_chunks=chunk_mapper(n_jobs),
+                     integrity=integrity)
+    detection, offset = {}, None
+    if integrity is not None:
+        detection = {label: policy_figures(r.time, pr.error, pr.extra, integrity)
+                     for label, pr in r.policies.items()}
+        if integrity.spoof is not None:
+            offset = integrity.spoof.offset(inputs.steps, inputs.sample_time)
     pols = {label: dict(p=pr.p, q=pr.q, J_bound=pr.J_bound, position=pr.position,
                         error=pr.error, trace_cov=pr.trace_cov, sensor=pr.sensor,
                         attack=pr.attack, cost=pr.cost,
@@ -385,6 +394,9 @@ def run_simulation(scenario, policies=DEFAULT_POLICIES, *, cache=None, n_jobs: i
                         seed=int(sim.seed), plant=str(sim.plant),
                         sample_time=float(inputs.sample_time), time=r.time,
                         reference=r.reference, policies=pols, alpha_true=alpha_true,
-                        adaptive={k: pr.extra for k, pr in r.policies.items() if pr.extra})
+                        adaptive={k: own for k, pr in r.policies.items()
+                                  if (own := {n: v for n, v in pr.extra.items()
+                                              if n not in ("statistic", "alarm")})},
+                        detection=detection, spoof_offset=offset)
 
 

@@ -1,0 +1,251 @@
+"""The closed loop under an integrity attack (:mod:`spoof`): the tracker of eq. (15), the
+Kalman filter of eqs. (17)-(19) and the plant (linear, eq. 1, or the quadrotor's rigid
+body, eqs. 25-26), with the spoofed readings, the residual detector and its reaction, all
+runs of a chunk at once (numpy, grouped by each step's mode).
+
+It runs only when a scenario has ``simulation.spoof`` or ``simulation.detector``; the
+jammer alone keeps the compiled kernel (:mod:`kernel`). The draws, the mode path of the
+policy and the formulas are those of :mod:`montecarlo`: with no spoof and no alarm the
+runs equal the kernel's to rounding (the tests check it).
+
+Per step k and mode r (rows C_r, R_r; innovation r = C_r (x - x^) + F_r z_v, eq. 19):
+    S = C_r Pi C_r' + R_r;  spoofed rows: r + offset_k (bias, ramp), the recorded reading
+    minus C x^ (replay), -r (flip);
+    g_k = r_T' S_TT^-1 r_T on the tested rows T; the alarm (chi2 or cusum, :mod:`spoof`);
+    update on the kept rows K (all; without T at a rejected step):
+    x^_f = x^ + Pi C_K' S_KK^-1 r_K,  Pi_f = Pi - Pi C_K' S_KK^-1 C_K Pi,
+    Pi+ = A Pi_f A' + W,  x^+ = A x^_f + B u.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .inputs import Draws, SensorLayout, SimulationInputs, _factor, _mode_dtype
+from .plant import nonlinear_step
+from .spoof import Integrity
+from .tracker import Tracker
+
+
+@dataclass(frozen=True, eq=False)
+class _Rows:
+    """One mode's measurement, labelled: C (b, n), R (b, b), F (b, b), the noise columns,
+    the sensor (index in system.sensors) and its row of each of the b rows."""
+
+    c: np.ndarray
+    r: np.ndarray
+    f: np.ndarray
+    cols: np.ndarray
+    sensor: np.ndarray
+    row: np.ndarray
+
+
+def mode_table(layout: SensorLayout) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(sensor, phase, jam) of each mode 1..n_modes (index 0 unused), from the layout's
+    code tables (a mode that does not depend on the jam gets jam 0)."""
+    sensor = np.zeros(layout.n_modes + 1, np.int64)
+    phase = np.zeros(layout.n_modes + 1, np.int64)
+    jam = np.zeros(layout.n_modes + 1, np.int64)
+    for s, table in enumerate(layout.code):
+        for ph in range(table.shape[0]):
+            for a in (1, 0):
+                m = table[ph, a]
+                sensor[m], phase[m], jam[m] = s, ph, a
+    return sensor, phase, jam
+
+
+def labelled_rows(system, layout: SensorLayout) -> dict[int, _Rows]:
+    """Every measuring mode's rows with their sensor and sensor row, in the order of
+    :meth:`SensorLayout.build` (the active selectable sensor's rows at its measuring
+    phase, then each always-on sensor's, each unless jammed with loss)."""
+    sel, always = list(system.selectable), list(system.always_on)
+    b_sel = max(system.sensors[i].rows for i in sel)
+    offsets, off = {}, b_sel
+    for i in always:
+        offsets[i] = off
+        off += system.sensors[i].rows
+    ms, mph, mjam = mode_table(layout)
+    out = {}
+    for m, pat in layout.patterns.items():
+        s, ph, a = int(ms[m]), int(mph[m]), bool(mjam[m])
+        ids, rows = [], []
+        parts = ([sel[s]] if ph == layout.waits[s] else []) + always
+        for i in parts:
+            sen = system.sensors[i]
+            if a and sen.jam == "loss":
+                continue
+            ids += [i] * sen.rows
+            rows += list(range(sen.rows))
+        cols = np.arange(layout.b_max) if pat.columns is None else np.asarray(pat.columns)
+        if len(ids) != pat.c.shape[0]:  # pragma: no cover - the layout's rule changed
+            raise ValueError(f"mode {m}: {len(ids)} labelled rows for {pat.c.shape[0]}")
+        out[m] = _Rows(pat.c, pat.r, pat.f, cols[:len(ids)], np.array(ids, np.int64),
+                       np.array(rows, np.int64))
+    return out
+
+
+def _sensor_columns(system, sensor: int) -> np.ndarray:
+    """The noise-draw columns of one sensor's rows (inputs' module docstring)."""
+    if sensor in system.selectable:
+        return np.arange(system.sensors[sensor].rows)
+    off = max(system.sensors[i].rows for i in system.selectable)
+    for i in system.always_on:
+        if i == sensor:
+            return np.arange(off, off + system.sensors[i].rows)
+        off += system.sensors[i].rows
+    raise ValueError(f"sensor {sensor} is not a sensor of the system")
+
+
+def simulate_integrity(inputs: SimulationInputs, tracker: Tracker, modes: np.ndarray,
+                       attack: np.ndarray, draws: Draws, layout: SensorLayout,
+                       integrity: Integrity, plant: str = "linear") -> dict:
+    """The runs of ``draws`` on the base mode path ``modes`` (runs, steps) of a policy
+    (jam path ``attack``) under ``integrity``. Returns the PolicyResult arrays (position,
+    error, trace_cov, sensor: the modes flown, attack, cost) and ``statistic`` (runs,
+    steps; g_k, NaN where no tested row measured), ``alarm`` (runs, steps) bool."""
+    system = inputs.system
+    spoof, det = integrity.spoof, integrity.detector
+    a, b, w = inputs.A, inputs.B, inputs.W
+    steps, dt = inputs.steps, inputs.sample_time
+    runs, n = draws.z0.shape
+    rows = labelled_rows(system, layout)
+    tested = set(det.sensors)
+    # cusum sums, one pair per tested (sensor, row)
+    slot = {}
+    for i in sorted(tested):
+        for j in range(system.sensors[i].rows):
+            slot[(i, j)] = len(slot)
+    c_plus = np.zeros((runs, max(len(slot), 1)))
+    c_minus = np.zeros_like(c_plus)
+    tau = det.chi2_thresholds(max(1, len(slot)))
+    code = layout.code
+    waits = np.asarray(layout.waits)
+    # the spoof: per mode, the positions of the corrupted rows and their index in spoof.rows
+    window = np.zeros(steps, bool) if spoof is None else spoof.active(steps)
+    offset = None if spoof is None else spoof.offset(steps, dt)
+    spoofed, recorded = {}, None
+    if spoof is not None:
+        for m, lr in rows.items():
+            hit = (lr.sensor == spoof.sensor) & np.isin(lr.row, spoof.rows)
+            if hit.any():
+                spoofed[m] = (np.flatnonzero(hit), np.searchsorted(spoof.rows, lr.row[hit]))
+        sen = system.sensors[spoof.sensor]
+        rec_c = np.asarray(sen.c)[spoof.rows]
+        rec_f = _factor(np.asarray(sen.noise))[spoof.rows]
+        rec_cols = _sensor_columns(system, spoof.sensor)
+        recorded = np.empty((runs, steps, spoof.rows.size)) if spoof.kind == "replay" else None
+
+    x = np.einsum("ij,kj->ik", draws.z0, _factor(inputs.X0))
+    xhat = np.zeros((runs, n))
+    pi = np.broadcast_to(np.asarray(inputs.X0, float), (runs, n, n)).copy()
+    fw = _factor(w)
+    ff, kgain, d = tracker.ff, tracker.K, tracker.d
+    pos = list(inputs.position_index)
+    position = np.empty((runs, steps + 1, len(pos)))
+    trace_cov = np.empty((runs, steps + 1))
+    cost = np.zeros(runs)
+    statistic = np.full((runs, steps), np.nan)
+    alarm = np.zeros((runs, steps), bool)
+    flown = np.empty((runs, steps), np.int64)
+    # switch's override of the policy's chain
+    held = np.zeros(runs, bool)
+    held_s = np.zeros(runs, np.int64)
+    held_ph = np.zeros(runs, np.int64)
+    hold_left = np.zeros(runs, np.int64)
+    q, rw = np.asarray(inputs.Q), np.asarray(inputs.R)
+    for k in range(steps):
+        position[:, k] = x[:, pos]
+        trace_cov[:, k] = np.trace(pi, axis1=1, axis2=2)
+        u = ff[k] - xhat @ kgain.T                                  # eq. (15)
+        e = x - d[k]
+        cost += np.einsum("ij,jk,ik->i", e, q, e) + np.einsum("ij,jk,ik->i", u, rw, u)
+        mode = modes[:, k].astype(np.int64)
+        if held.any():
+            idx = np.flatnonzero(held)
+            mode[idx] = [code[s][ph, int(j)] for s, ph, j in
+                         zip(held_s[idx], held_ph[idx], attack[idx, k])]
+        flown[:, k] = mode
+        if recorded is not None:
+            recorded[:, k] = x @ rec_c.T + draws.zv[:, k][:, rec_cols] @ rec_f.T
+        xf = xhat.copy()
+        pf = pi.copy()
+        alarmed = np.zeros(runs, bool)
+        for m in np.unique(mode):
+            lr = rows.get(int(m))
+            if lr is None:
+                continue
+            idx = np.flatnonzero(mode == m)
+            c = lr.c
+            innov = (x[idx] - xhat[idx]) @ c.T + draws.zv[idx, k][:, lr.cols] @ lr.f.T
+            if window[k] and int(m) in spoofed:
+                at, which = spoofed[int(m)]
+                if spoof.kind in ("bias", "ramp"):
+                    innov[:, at] += offset[k, which]
+                elif spoof.kind == "flip":
+                    innov[:, at] = -innov[:, at]
+                else:  # replay: the recorded reading minus the prediction C x^
+                    innov[:, at] = recorded[idx, k - spoof.lag][:, which] \
+                        - xhat[idx] @ c[at].T
+            cp = np.einsum("ij,rjk->rik", c, pi[idx])               # C Pi
+            s_full = np.einsum("rik,jk->rij", cp, c) + lr.r          # eq. (19)
+            t_rows = np.flatnonzero(np.isin(lr.sensor, list(tested)))
+            bad = np.zeros(idx.size, bool)
+            if t_rows.size:
+                chol = np.linalg.cholesky(s_full[:, t_rows][:, :, t_rows])
+                z = np.linalg.solve(chol, innov[:, t_rows, None])[..., 0]
+                g = np.sum(z * z, axis=1)
+                statistic[idx, k] = g
+                if det.kind == "chi2":
+                    bad = g > tau[t_rows.size]
+                elif det.kind == "cusum":
+                    sl = [slot[(int(lr.sensor[t]), int(lr.row[t]))] for t in t_rows]
+                    cpl = np.maximum(0.0, c_plus[idx][:, sl] + z - det.drift)
+                    cmi = np.maximum(0.0, c_minus[idx][:, sl] - z - det.drift)
+                    bad = np.any((cpl > det.threshold) | (cmi > det.threshold), axis=1)
+                    cpl[bad] = 0.0
+                    cmi[bad] = 0.0
+                    c_plus[np.ix_(idx, sl)] = cpl
+                    c_minus[np.ix_(idx, sl)] = cmi
+                    c_plus[idx[bad]] = 0.0
+                    c_minus[idx[bad]] = 0.0
+                alarm[idx, k] = bad
+                alarmed[idx] = bad
+            groups = [(np.ones(idx.size, bool), np.arange(c.shape[0]))]
+            if det.on_alarm == "reject" and bad.any():
+                keep = np.setdiff1d(np.arange(c.shape[0]), t_rows)
+                groups = [(~bad, np.arange(c.shape[0])), (bad, keep)]
+            for sel, kept in groups:
+                if not sel.any() or kept.size == 0:
+                    continue
+                ii = idx[sel]
+                cpk = cp[sel][:, kept]
+                sk = s_full[sel][:, kept][:, :, kept]
+                gain_t = np.linalg.solve(sk, cpk)                    # S^-1 C Pi
+                xf[ii] += np.einsum("rkj,rk->rj", gain_t, innov[sel][:, kept])
+                pf[ii] -= np.einsum("rki,rkj->rij", cpk, gain_t)
+        pi = np.einsum("ij,rjk,lk->ril", a, pf, a) + w               # eq. (18)
+        pi = 0.5 * (pi + np.swapaxes(pi, 1, 2))
+        xhat = xf @ a.T + u @ b.T                                    # eq. (17)
+        if plant == "linear":
+            x = x @ a.T + u @ b.T + draws.zw[:, k] @ fw.T            # eq. (1)
+        else:
+            with np.errstate(over="ignore", invalid="ignore"):
+                x = nonlinear_step(x, u, inputs.params, dt) + draws.zw[:, k] @ fw.T
+        if det.on_alarm == "switch":
+            # a held cycle ends: restart it while the hold lasts, else back to the policy
+            idx = np.flatnonzero(held)
+            end = held_ph[idx] == waits[held_s[idx]]
+            held_ph[idx] = np.where(end, 0, held_ph[idx] + 1)
+            hold_left[idx] -= 1
+            held[idx[end & (hold_left[idx] <= 0)]] = False
+            new = alarmed & ~held
+            held_s[new], held_ph[new] = det.switch_to, 0
+            held[new] = True
+            hold_left[alarmed] = det.hold
+    position[:, steps] = x[:, pos]
+    trace_cov[:, steps] = np.trace(pi, axis1=1, axis2=2)
+    error = np.linalg.norm(position - d[None, :steps + 1, pos], axis=2)
+    return dict(position=position, error=error, trace_cov=trace_cov,
+                sensor=flown.astype(_mode_dtype(layout.n_modes)), attack=attack,
+                cost=cost / steps, statistic=statistic, alarm=alarm)
