@@ -17,7 +17,7 @@ import typer
 from ..version import __version__
 from ..errors import UserError, missing_dependency
 from ..workflows import parallel
-from . import optimize, plot, show, simulate, sweep, validate
+from . import detect, optimize, plot, show, simulate, sweep, validate
 from .console import Interrupted, err
 
 app = typer.Typer(add_completion=True, no_args_is_help=True, rich_markup_mode=None,
@@ -41,6 +41,7 @@ def _root(debug: bool = typer.Option(False, "--debug", help="Show tracebacks of 
 
 app.command()(sweep.sweep)
 app.command()(simulate.simulate)
+app.command()(detect.detect)
 app.command()(optimize.optimize)
 app.command()(validate.validate)
 app.command()(validate.schema)

@@ -123,6 +123,24 @@ def integrity_lines(data, scenario) -> list[str]:
     return lines
 
 
+def detect_lines(data) -> list[str]:
+    """What ``detect`` prints: the ARL0 and per policy P(detect) by 1, 5, 10 s after the
+    start and the deviation then."""
+    start = float(data.attrs.get("start", 0.0))
+    marks = [1.0, 5.0, 10.0]
+    lines = [f"detector {data.attrs.get('detector')}: ARL0 = {data.arl0:.1f} tested steps; "
+             f"spoof from {start:g} s; {data.attrs.get('paths')} mode paths",
+             f"{'policy':<14} " + " ".join(f"{'P(det by +' + format(m, 'g') + ' s)':>16}"
+                                           for m in marks)
+             + " " + " ".join(f"{'dev +' + format(m, 'g') + ' s [m]':>14}" for m in marks)]
+    for i, label in enumerate(data.policy):
+        idx = [min(int(np.searchsorted(data.time, start + m - 1e-9)), data.time.size - 1)
+               for m in marks]
+        lines.append(f"{label:<14} " + " ".join(f"{data.p_detect[i, k]:>16.4f}" for k in idx)
+                     + " " + " ".join(f"{data.deviation[i, k]:>14.2f}" for k in idx))
+    return lines
+
+
 def describe_scenario(scenario) -> list[str]:
     """Lines summarising a scenario's resolved plant, sensors and attacker (``validate``)."""
     plant = scenario.plant()

@@ -38,6 +38,7 @@ from ..errors import UserError
 SWEEP_GROUP = "sweep"
 SIMULATE_GROUP = "simulate"
 OPTIMIZE_GROUP = "optimize"
+DETECT_GROUP = "detect"
 
 
 # --------------------------------------------------------------------------- writing
@@ -278,10 +279,11 @@ def open_result(path: str | os.PathLike) -> Iterator[tuple[h5py.File, ResultFile
         attrs = f.attrs
         needed = ("securetrack_version", "created", "config", "config_sha256")
         missing = [k for k in needed if k not in attrs]
-        groups = tuple(k for k in (SWEEP_GROUP, SIMULATE_GROUP, OPTIMIZE_GROUP) if k in f)
+        groups = tuple(k for k in (SWEEP_GROUP, SIMULATE_GROUP, OPTIMIZE_GROUP, DETECT_GROUP)
+                       if k in f)
         if missing or not groups:
             raise UserError(f"{path}: not a securetrack file (no securetrack provenance or "
-                            "/sweep, /simulate or /optimize group)")
+                            "/sweep, /simulate, /optimize or /detect group)")
         info = ResultFile(path, _text(attrs["securetrack_version"]), _text(attrs["created"]),
                           _text(attrs["config"]), _text(attrs["config_sha256"]),
                           _text(attrs.get("physics_sha256", "")), groups)

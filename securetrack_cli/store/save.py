@@ -6,6 +6,7 @@ import os
 from pathlib import Path
 
 from .common import Provenance, atomic_h5
+from .detect import DetectData, write_detect
 from .integrity import write_simulate_integrity
 from .optimize import OptimizeData, write_optimize
 from .robust import RobustData, write_robust
@@ -18,6 +19,12 @@ def save(data, path: str | os.PathLike, robust: RobustData | None = None) -> Pat
     atomically (a good file at ``path`` is never replaced by a half-written one), with the
     provenance of ``data.info``; ``robust`` adds ``/optimize/robust`` to an optimize file.
     Returns the path."""
+    if isinstance(data, DetectData):
+        info = data.info
+        with atomic_h5(Path(path), Provenance(info.config_yaml, info.config_sha256,
+                                              info.physics_sha256)) as f:
+            write_detect(f, data)
+        return Path(path)
     if not isinstance(data, (SweepData, SimulateData, OptimizeData, RobustData)):
         raise TypeError(f"save: expected SweepData, SimulateData, OptimizeData or RobustData, "
                         f"got {type(data).__name__}")

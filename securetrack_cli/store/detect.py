@@ -1,0 +1,75 @@
+"""The ``/detect`` layout: the exact detection figures of ``securetrack detect`` on the
+linear plant: ``time`` (steps,) [s], ``policy`` (labels), ``p_detect`` (policies, steps)
+the probability that an alarm at or after the spoof's start has come by time t,
+``arl0`` the in-control mean tested steps to a false alarm, ``deviation`` (policies,
+steps) the noise-free position deviation the spoof causes (mean over the mode paths)."""
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+from ..errors import UserError
+from .common import DETECT_GROUP, ResultFile, _text, open_result, read_checked, write_dataset
+
+
+@dataclass(frozen=True)
+class DetectData:
+    """The arrays of ``/detect``; ``attrs``: detector, level or (drift, threshold), start
+    [s], paths (mode paths averaged over), seed."""
+
+    info: ResultFile
+    time: np.ndarray
+    policy: tuple[str, ...]
+    p_detect: np.ndarray
+    arl0: float
+    deviation: np.ndarray
+    attrs: dict
+
+
+def write_detect(f: h5py.File, data: DetectData) -> None:
+    """Write ``/detect`` (shapes checked: a mismatch is a ValueError)."""
+    steps = np.asarray(data.time).shape[0]
+    shape = (len(data.policy), steps)
+    if np.shape(data.p_detect) != shape or np.shape(data.deviation) != shape:
+        raise ValueError(f"write_detect: p_detect {np.shape(data.p_detect)}, deviation "
+                         f"{np.shape(data.deviation)}, expected {shape}")
+    g = f.create_group(DETECT_GROUP, track_order=True)
+    for key, val in data.attrs.items():
+        g.attrs[key] = val
+    write_dataset(g, "time", np.asarray(data.time, float), long_name="time [s]", units="s")
+    write_dataset(g, "policy", np.array([s.encode() for s in data.policy], dtype="S"),
+                  long_name="policy label", _Encoding="utf-8")
+    write_dataset(g, "p_detect", np.asarray(data.p_detect, float),
+                  long_name="P(an alarm at or after the spoof's start by time t)")
+    write_dataset(g, "arl0", np.asarray(float(data.arl0)),
+                  long_name="in-control mean tested steps to a false alarm")
+    write_dataset(g, "deviation", np.asarray(data.deviation, float), units="m",
+                  long_name="noise-free position deviation caused by the spoof")
+
+
+def read_detect(path: str | os.PathLike) -> DetectData:
+    """Read and verify ``/detect`` of a securetrack file."""
+    path = Path(path)
+    with open_result(path) as (f, info):
+        if DETECT_GROUP not in f:
+            raise UserError(f"{path}: not a detect file (no /detect group)")
+        g = f[DETECT_GROUP]
+        missing = [n for n in ("time", "policy", "p_detect", "arl0", "deviation")
+                   if not isinstance(g.get(n), h5py.Dataset)]
+        if missing:
+            raise UserError(f"{path}: /detect is incomplete (missing {', '.join(missing)})")
+        time = read_checked(g["time"], path)
+        labels = tuple(_text(s) for s in read_checked(g["policy"], path))
+        p = read_checked(g["p_detect"], path)
+        dev = read_checked(g["deviation"], path)
+        shape = (len(labels), time.shape[0])
+        if p.shape != shape or dev.shape != shape:
+            raise UserError(f"{path}: /detect/p_detect {p.shape} or deviation {dev.shape} "
+                            f"does not match {len(labels)} policies x {time.shape[0]} steps")
+        attrs = {k: (_text(v) if isinstance(v, (bytes, str)) else v) for k, v in g.attrs.items()}
+        return DetectData(info, time, labels, p, float(read_checked(g["arl0"], path)), dev,
+                          attrs)

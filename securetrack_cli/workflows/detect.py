@@ -1,0 +1,104 @@
+"""``securetrack detect``: the exact detection figures of the residual detector under the
+scenario's spoof on the linear plant, no Monte Carlo of the noise: per policy the mode
+paths of simulate's runs (common random numbers: run i's draws), the spoof's
+deterministic effect on the innovations along each (superposition,
+:func:`simulation.detection.spoof_response`), the first-alarm probability along each path
+(noncentral chi2 products, or Brook and Evans' chain for the cusum) averaged over the
+paths, and the detector's in-control ARL0. Reactions (on_alarm) are not modelled: the
+first alarm after the start does not depend on them, except through false alarms before
+it."""
+from __future__ import annotations
+
+import numpy as np
+
+from ..errors import UserError
+from ..store.common import result_info
+from ..store.detect import DetectData
+
+
+def check_detect(scenario) -> None:
+    """Refuse, before any work, what detect cannot compute (one line, UserError)."""
+    sim = scenario.simulation
+    dc = sim.detector
+    if dc is None or dc.type == "none":
+        raise UserError(f"{scenario.name}: detect needs simulation.detector with type chi2 "
+                        "or cusum")
+    if sim.spoof is not None and sim.spoof.kind in ("replay", "flip"):
+        raise UserError(f"{scenario.name}: simulation.spoof.kind {sim.spoof.kind}: its effect "
+                        "on the innovations depends on the noise (no exact figure); use "
+                        "simulate")
+
+
+def policy_modes(inputs, layout, policy, alpha: float, draws, alpha_true=None) -> np.ndarray:
+    """The mode path (runs, steps) simulate flies for ``policy`` on ``draws``."""
+    from ..model import chain
+    from ..simulation.inputs import as_policy, mode_paths_compiled, scheduled_attack
+
+    if hasattr(policy, "sample") or alpha_true is not None:
+        memory = float(inputs.system.attack.memory)
+        attack = (draws.attack(alpha, memory) if alpha_true is None
+                  else scheduled_attack(draws.u_attack, alpha_true, memory))
+        if hasattr(policy, "sample"):
+            return policy.sample(attack, draws.u_switch, layout)[0]
+        sensor, phase = chain.sample_phases(as_policy(policy, inputs.system.n_selectable),
+                                            layout.waits, draws.u_switch)
+        return layout.modes(sensor, phase, attack)
+    return mode_paths_compiled(inputs, layout, as_policy(policy, inputs.system.n_selectable),
+                               alpha, draws)[0]
+
+
+def run_detect(scenario, policies, *, cache=None, log=None, sweep=None,
+               optimize=None) -> DetectData:
+    """The figures of ``/detect`` for every policy (checked and resolved as simulate's)
+    at the scenario's simulation.alpha and .wait, over simulation.runs mode paths."""
+    from ..policy.adaptive import alpha_schedule
+    from ..simulation import detection
+    from ..simulation.inputs import SensorLayout, SimulationInputs, draw_runs
+    from ..simulation.tracker import Tracker
+    from .integrity import integrity_for
+    from .simulate import prepare_simulation, resolve_policies
+
+    check_detect(scenario)
+    sim = scenario.simulation
+    requests, interval, sweep_data = prepare_simulation(scenario, policies, sweep=sweep,
+                                                        optimize=optimize, plant="linear")
+    pq = resolve_policies(scenario, requests, sim.alpha, sim.wait, sweep=sweep_data,
+                          cache=cache, robust=interval, log=log, optimize=optimize)
+    inputs = SimulationInputs.from_scenario(scenario)
+    tracker = Tracker.build(inputs)
+    layout = SensorLayout.build(inputs.system, sim.wait)
+    integ = integrity_for(scenario, inputs)
+    det = integ.detector
+    steps = inputs.steps
+    start = 0 if integ.spoof is None else integ.spoof.start
+    alpha_true = None
+    if sim.attack_schedule:
+        alpha_true = alpha_schedule(sim.attack_schedule, steps, inputs.sample_time)
+    draws = draw_runs(sim.seed, sim.runs, range(sim.runs), inputs.A.shape[0], layout.b_max,
+                      steps)
+    p_detect, deviation = [], []
+    for label, pol in pq.items():
+        modes = policy_modes(inputs, layout, pol, sim.alpha, draws, alpha_true)
+        resp = detection.spoof_response(inputs, tracker, modes, layout, integ)
+        if det.kind == "chi2":
+            first = detection.chi2_first_alarm(resp["lam"], resp["rows"], det.level, start)
+        else:
+            first = detection.cusum_first_alarm(resp["shift"], det.drift, det.threshold,
+                                                start)
+        p_detect.append(first.mean(axis=0))
+        deviation.append(resp["deviation"][:, :steps].mean(axis=0))
+    rows = sum(inputs.system.sensors[i].rows for i in det.sensors)
+    arl0 = (detection.chi2_arl0(det.level) if det.kind == "chi2"
+            else detection.cusum_arl0(det.drift, det.threshold, rows))
+    attrs = dict(detector=det.kind, start=float(start * inputs.sample_time),
+                 paths=int(sim.runs), seed=int(sim.seed), alpha=float(sim.alpha),
+                 wait=int(sim.wait))
+    if det.kind == "chi2":
+        attrs["false_alarm"] = float(det.level)
+    else:
+        attrs.update(drift=float(det.drift), threshold=float(det.threshold))
+    return DetectData(info=result_info(scenario, "detect"),
+                      time=np.arange(steps) * inputs.sample_time, policy=tuple(pq),
+                      p_detect=np.array(p_detect), arl0=float(arl0),
+                      deviation=np.array(deviation), attrs=attrs)
+
