@@ -10,7 +10,8 @@ runs equal the kernel's to rounding (the tests check it).
 
 Per step k and mode r (rows C_r, R_r; innovation r = C_r (x - x^) + F_r z_v, eq. 19):
     S = C_r Pi C_r' + R_r;  spoofed rows: r + offset_k (bias, ramp), the recorded reading
-    minus C x^ (replay), -r (flip);
+    minus C x^ (replay), -r_s (flip: r_s the innovation of a filter fed the true readings
+    with the same updates, the spoofer's own);
     g_k = r_T' S_TT^-1 r_T on the tested rows T; the alarm (chi2 or cusum, :mod:`spoof`);
     update on the kept rows K (all; without T at a rejected step):
     x^_f = x^ + Pi C_K' S_KK^-1 r_K,  Pi_f = Pi - Pi C_K' S_KK^-1 C_K Pi,
@@ -138,6 +139,9 @@ def simulate_integrity(inputs: SimulationInputs, tracker: Tracker, modes: np.nda
 
     x = np.einsum("ij,kj->ik", draws.z0, _factor(inputs.X0))
     xhat = np.zeros((runs, n))
+    # flip: the spoofer's own filter on the true readings (same updates), whose innovation
+    # it reverses (Guo et al.: the reversed innovation keeps the law N(0, S))
+    shadow = np.zeros((runs, n)) if spoof is not None and spoof.kind == "flip" else None
     pi = np.broadcast_to(np.asarray(inputs.X0, float), (runs, n, n)).copy()
     fw = _factor(w)
     ff, kgain, d = tracker.ff, tracker.K, tracker.d
@@ -170,6 +174,7 @@ def simulate_integrity(inputs: SimulationInputs, tracker: Tracker, modes: np.nda
             recorded[:, k] = x @ rec_c.T + draws.zv[:, k][:, rec_cols] @ rec_f.T
         xf = xhat.copy()
         pf = pi.copy()
+        sf = None if shadow is None else shadow.copy()
         alarmed = np.zeros(runs, bool)
         for m in np.unique(mode):
             lr = rows.get(int(m))
@@ -177,13 +182,16 @@ def simulate_integrity(inputs: SimulationInputs, tracker: Tracker, modes: np.nda
                 continue
             idx = np.flatnonzero(mode == m)
             c = lr.c
-            innov = (x[idx] - xhat[idx]) @ c.T + draws.zv[idx, k][:, lr.cols] @ lr.f.T
+            noise = draws.zv[idx, k][:, lr.cols] @ lr.f.T
+            innov = (x[idx] - xhat[idx]) @ c.T + noise
+            if shadow is not None:
+                innov_s = (x[idx] - shadow[idx]) @ c.T + noise
             if window[k] and int(m) in spoofed:
                 at, which = spoofed[int(m)]
                 if spoof.kind in ("bias", "ramp"):
                     innov[:, at] += offset[k, which]
-                elif spoof.kind == "flip":
-                    innov[:, at] = -innov[:, at]
+                elif spoof.kind == "flip":   # minus the innovation of the true readings
+                    innov[:, at] = -innov_s[:, at]
                 else:  # replay: the recorded reading minus the prediction C x^
                     innov[:, at] = recorded[idx, k - spoof.lag][:, which] \
                         - xhat[idx] @ c[at].T
@@ -223,10 +231,14 @@ def simulate_integrity(inputs: SimulationInputs, tracker: Tracker, modes: np.nda
                 sk = s_full[sel][:, kept][:, :, kept]
                 gain_t = np.linalg.solve(sk, cpk)                    # S^-1 C Pi
                 xf[ii] += np.einsum("rkj,rk->rj", gain_t, innov[sel][:, kept])
+                if shadow is not None:
+                    sf[ii] += np.einsum("rkj,rk->rj", gain_t, innov_s[sel][:, kept])
                 pf[ii] -= np.einsum("rki,rkj->rij", cpk, gain_t)
         pi = np.einsum("ij,rjk,lk->ril", a, pf, a) + w               # eq. (18)
         pi = 0.5 * (pi + np.swapaxes(pi, 1, 2))
         xhat = xf @ a.T + u @ b.T                                    # eq. (17)
+        if shadow is not None:
+            shadow = sf @ a.T + u @ b.T
         if plant == "linear":
             x = x @ a.T + u @ b.T + draws.zw[:, k] @ fw.T            # eq. (1)
         else:

@@ -8,8 +8,9 @@ A spoofer corrupts some rows of one sensor's readings from step ``start`` to ``s
   by a slowly growing offset);
 * ``replay``: the readings of those rows recorded ``lag`` steps earlier are played back;
 * ``flip``: the innovation r = y - C x^ is replaced by -r on those rows (the optimal linear
-  deception attack of Guo, Shi, Johansson and Shi, IEEE TCNS 2017); a detector whose
-  statistic is symmetric in r does not see it.
+  deception attack of Guo, Shi, Johansson and Shi, IEEE TCNS 2017), r being the innovation
+  of a filter fed the true readings (the spoofer's own copy): -r keeps r's law, so a
+  detector whose statistic is symmetric in r does not see a flip of all tested rows.
 
 The detector tests the Kalman filter's innovations of some sensors (their rows of each
 step's pattern, eq. 19's innovation covariance restricted to them): ``chi2`` alarms when
