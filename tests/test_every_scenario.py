@@ -43,7 +43,7 @@ SCENARIOS = {
 }
 POLICIES = ("optimal", "gps", "camera", "periodic", "p=0.3,q=0.6", "adaptive", "robust")
 CELLS = ("sweep", "optimize", "optimize --robust",
-         *(f"simulate --policy {p}" for p in POLICIES))
+         *(f"simulate --policy {p}" for p in POLICIES), "detect")
 
 TWO_ONLY = "(p, q) policies are for two selectable sensors"
 #: What each cell does on a scenario with three selectable sensors (all others run).
@@ -100,8 +100,30 @@ class _Counter:
             monkeypatch.setattr(mod, name, counted)
 
 
+def _with_spoof(cfg: Path) -> Path:
+    """The scenario with a bias on S1's first measured state and a chi2 detector (detect
+    needs a detector; the other cells fly the scenario as shipped)."""
+    from securetrack_cli.scenario.integrity import measured_names
+    from securetrack_cli.scenario.load import load_config
+
+    sc = load_config(cfg)
+    system = sc.system()
+    s1 = system.sensors[system.selectable[0]]
+    data = yaml.safe_load(cfg.read_text(encoding="utf-8"))
+    data["simulation"].update(
+        spoof={"sensor": s1.name, "kind": "bias",
+               "states": [measured_names(s1, sc.plant().states)[0]], "start": 2.0,
+               "bias": [3.0]},
+        detector={"type": "chi2"})
+    path = cfg.with_name(cfg.stem + "-spoofed.yaml")
+    path.write_text(yaml.safe_dump(data, sort_keys=False), encoding="utf-8")
+    return path
+
+
 def _cell_args(cell: str, cfg: Path, have_sweep: bool) -> list:
     out = f"{cell.replace(' ', '_').replace('--', '').replace('=', '').replace(',', '')}.h5"
+    if cell == "detect":
+        return ["detect", _with_spoof(cfg), "--policy", "gps", "-o", "detect.h5"]
     if cell == "sweep":
         return ["sweep", cfg, "-o", "sweep.h5"]
     start = ["--sweep", "sweep.h5"] if have_sweep else []
@@ -126,7 +148,7 @@ def test_every_command_on_every_scenario(scenario, tmp_path, monkeypatch, capsys
     for cell in CELLS:
         args = _cell_args(cell, cfg, Path("sweep.h5").exists())
         before = counter.calls
-        rc, out, err = run(capsys, *args, "-q", "-j", "1")
+        rc, out, err = run(capsys, *args, *([] if cell == "detect" else ["-q", "-j", "1"]))
         want = expected(scenario, cell)
         where = f"{scenario} / {cell}"
         assert rc in (0, 2), f"{where}: exit {rc}: {err}"

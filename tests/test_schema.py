@@ -142,7 +142,14 @@ def _base_for(path: str) -> dict:
         return copy.deepcopy(GENERAL)
     if path.startswith("simulation.attack_schedule"):
         return {"name": "x", "simulation": {"attack_schedule": [{"from": 0.0, "alpha": 0.1}]}}
+    if path.startswith(("simulation.spoof", "simulation.detector")):
+        return _integrity_base()
     return {"name": "x"}
+
+
+def _integrity_base() -> dict:
+    return {"name": "x", "simulation": {"spoof": {"sensor": "gps", "kind": "flip"},
+                                        "detector": {}}}
 
 
 @pytest.mark.parametrize("path,key", LEAVES, ids=[p for p, _ in LEAVES])
@@ -179,6 +186,8 @@ def test_table_defaults_are_the_parsers(path, key):
         data = copy.deepcopy(SCALAR)
     elif path.startswith("attack"):
         data = {"name": "x", "attack": {}}
+    elif path.startswith(("simulation.spoof", "simulation.detector")):
+        data = _integrity_base()
     else:  # the quadrotor's defaults
         data = {"name": "x"}
     data = _without(data, dotted)
