@@ -20,6 +20,7 @@ def plot(
     dpi: int = typer.Option(150, "--dpi", help="Resolution [dots per inch] (raster parts)."),
     alpha: Optional[List[float]] = typer.Option(None, "--alpha", help="Sweep: draw the J(p, q) heatmaps at this alpha (repeatable; default 3-4 values over the transition region)."),
     paper_scale: bool = typer.Option(False, "--paper-scale", help="Sweep: draw J*/20 on the p*, q* axis as in the paper's Fig. 2."),
+    simulate_file: Optional[Path] = typer.Option(None, "--simulate", help="Detect: a simulate file of the same scenario (and seed) whose Monte Carlo share of runs with an alarm is drawn on the exact curves."),
 ) -> None:
     """Draw the figures of a result file (read only, never recomputed): one image each."""
     import contextlib
@@ -31,7 +32,8 @@ def plot(
     from ..plots.simulate import defence_figures, simulate_figures
     from ..plots.sweep import sweep_figures
     from ..policy.regimes import sweep_regimes
-    from ..store.common import (SIMULATE_GROUP, SWEEP_GROUP, open_result, prepare_directory, probe_readable)
+    from ..store.common import (DETECT_GROUP, SIMULATE_GROUP, SWEEP_GROUP, open_result,
+                                prepare_directory, probe_readable)
     from ..store.simulate import read_simulate
     from ..store.sweep import read_sweep
 
@@ -44,6 +46,9 @@ def plot(
     with open_result(file) as (_f, info):
         groups = info.groups
     alphas = list(alpha) if alpha else None
+    if simulate_file is not None and DETECT_GROUP not in groups:
+        raise UserError(f"{file}: --simulate draws the Monte Carlo share on a detect file's "
+                        "curves, but the file has no /detect group")
     if alphas is not None and SWEEP_GROUP not in groups:
         raise UserError(f"{file}: --alpha selects sweep heatmaps, but the file has no /sweep group")
     figures = {}
@@ -64,6 +69,8 @@ def plot(
             figures.update(defence_figures(sim.time, dfc.alpha_true, dfc.adaptive))
         if rob is not None:
             figures.update(robust_figures(rob))
+        if DETECT_GROUP in groups:
+            figures.update(_detect_plots(file, simulate_file))
     except ValueError as exc:  # e.g. an --alpha the sweep does not hold (names the nearest)
         raise UserError(f"{file}: {exc}") from None
     directory = output if output is not None else file.parent / f"{file.stem}-plots"
@@ -102,3 +109,19 @@ def _optimize_plots(file, groups) -> dict:
         boundary_points=tuple(o.boundaries[k] for k in ("x_below", "x_above", "J_below",
                                                          "J_above")),
         samples=o.samples)
+
+
+def _detect_plots(file, simulate_file) -> dict:
+    """The detect figures of a file, with a simulate file's Monte Carlo on top."""
+    from ..plots.detect import detect_figures
+    from ..store.detect import read_detect
+    from ..store.integrity import read_simulate_integrity
+
+    data = read_detect(file)
+    mc = None
+    if simulate_file is not None:
+        mc = read_simulate_integrity(input_path(simulate_file))
+        if not mc.detection:
+            raise UserError(f"{simulate_file}: holds no detection figures (simulate a scenario "
+                            "with simulation.detector)")
+    return detect_figures(data, mc)

@@ -2,7 +2,10 @@
 linear plant: ``time`` (steps,) [s], ``policy`` (labels), ``p_detect`` (policies, steps)
 the probability that an alarm at or after the spoof's start has come by time t,
 ``arl0`` the in-control mean tested steps to a false alarm, ``deviation`` (policies,
-steps) the noise-free position deviation the spoof causes (mean over the mode paths)."""
+steps) the noise-free position deviation the spoof causes (mean over the mode paths);
+the ROC over a range of detector thresholds: ``roc_threshold`` (the chi2 level or the
+cusum's h), ``roc_false_alarm`` (alarms per tested step in control) and ``roc_p_detect``
+(policies, thresholds) the detection probability by the attribute ``roc_time`` [s]."""
 from __future__ import annotations
 
 import os
@@ -14,6 +17,11 @@ import numpy as np
 
 from ..errors import UserError
 from .common import DETECT_GROUP, ResultFile, _text, open_result, read_checked, write_dataset
+
+
+_ROC = {"threshold": "detector threshold (chi2: the level; cusum: h)",
+        "false_alarm": "in-control alarms per tested step",
+        "p_detect": "P(detect by roc_time) per policy and threshold"}
 
 
 @dataclass(frozen=True)
@@ -28,6 +36,7 @@ class DetectData:
     arl0: float
     deviation: np.ndarray
     attrs: dict
+    roc: dict     # threshold (m,), false_alarm (m,), p_detect (policies, m)
 
 
 def write_detect(f: h5py.File, data: DetectData) -> None:
@@ -49,6 +58,11 @@ def write_detect(f: h5py.File, data: DetectData) -> None:
                   long_name="in-control mean tested steps to a false alarm")
     write_dataset(g, "deviation", np.asarray(data.deviation, float), units="m",
                   long_name="noise-free position deviation caused by the spoof")
+    m = np.size(data.roc["threshold"])
+    if np.shape(data.roc["p_detect"]) != (len(data.policy), m):
+        raise ValueError(f"write_detect: roc p_detect {np.shape(data.roc['p_detect'])}")
+    for name, long_name in _ROC.items():
+        write_dataset(g, f"roc_{name}", np.asarray(data.roc[name], float), long_name=long_name)
 
 
 def read_detect(path: str | os.PathLike) -> DetectData:
@@ -71,5 +85,12 @@ def read_detect(path: str | os.PathLike) -> DetectData:
             raise UserError(f"{path}: /detect/p_detect {p.shape} or deviation {dev.shape} "
                             f"does not match {len(labels)} policies x {time.shape[0]} steps")
         attrs = {k: (_text(v) if isinstance(v, (bytes, str)) else v) for k, v in g.attrs.items()}
+        roc = {}
+        for name in _ROC:
+            if not isinstance(g.get(f"roc_{name}"), h5py.Dataset):
+                raise UserError(f"{path}: /detect is incomplete (missing roc_{name})")
+            roc[name] = read_checked(g[f"roc_{name}"], path)
+        if roc["p_detect"].shape != (len(labels), roc["threshold"].size):
+            raise UserError(f"{path}: /detect/roc_p_detect has shape {roc['p_detect'].shape}")
         return DetectData(info, time, labels, p, float(read_checked(g["arl0"], path)), dev,
-                          attrs)
+                          attrs, roc)

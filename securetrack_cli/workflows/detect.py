@@ -15,6 +15,9 @@ from ..errors import UserError
 from ..store.common import result_info
 from ..store.detect import DetectData
 
+#: The ROC's detection probability is taken this long after the spoof's start [s].
+ROC_AFTER = 10.0
+
 
 def check_detect(scenario) -> None:
     """Refuse, before any work, what detect cannot compute (one line, UserError)."""
@@ -76,7 +79,15 @@ def run_detect(scenario, policies, *, cache=None, log=None, sweep=None,
         alpha_true = alpha_schedule(sim.attack_schedule, steps, inputs.sample_time)
     draws = draw_runs(sim.seed, sim.runs, range(sim.runs), inputs.A.shape[0], layout.b_max,
                       steps)
-    p_detect, deviation = [], []
+    k_roc = min(steps - 1, start + int(round(ROC_AFTER / inputs.sample_time)))
+    rows = sum(inputs.system.sensors[i].rows for i in det.sensors)
+    if det.kind == "chi2":
+        roc_x = np.logspace(-4, np.log10(0.3), 12)          # levels
+        roc_rate = roc_x.copy()
+    else:
+        roc_x = np.linspace(1.0, 8.0, 8)                     # thresholds h
+        roc_rate = np.array([1.0 / detection.cusum_arl0(det.drift, h, rows) for h in roc_x])
+    p_detect, deviation, roc = [], [], []
     for label, pol in pq.items():
         modes = policy_modes(inputs, layout, pol, sim.alpha, draws, alpha_true)
         resp = detection.spoof_response(inputs, tracker, modes, layout, integ)
@@ -86,13 +97,19 @@ def run_detect(scenario, policies, *, cache=None, log=None, sweep=None,
             first = detection.cusum_first_alarm(resp["shift"], det.drift, det.threshold,
                                                 start)
         p_detect.append(first.mean(axis=0))
+        if det.kind == "chi2":
+            roc.append([detection.chi2_first_alarm(resp["lam"][:, :k_roc + 1],
+                                                   resp["rows"][:, :k_roc + 1], a,
+                                                   start)[:, -1].mean() for a in roc_x])
+        else:
+            roc.append([detection.cusum_first_alarm(resp["shift"][:, :k_roc + 1], det.drift,
+                                                    h, start)[:, -1].mean() for h in roc_x])
         deviation.append(resp["deviation"][:, :steps].mean(axis=0))
-    rows = sum(inputs.system.sensors[i].rows for i in det.sensors)
     arl0 = (detection.chi2_arl0(det.level) if det.kind == "chi2"
             else detection.cusum_arl0(det.drift, det.threshold, rows))
     attrs = dict(detector=det.kind, start=float(start * inputs.sample_time),
                  paths=int(sim.runs), seed=int(sim.seed), alpha=float(sim.alpha),
-                 wait=int(sim.wait))
+                 wait=int(sim.wait), roc_time=float(k_roc * inputs.sample_time))
     if det.kind == "chi2":
         attrs["false_alarm"] = float(det.level)
     else:
@@ -100,5 +117,6 @@ def run_detect(scenario, policies, *, cache=None, log=None, sweep=None,
     return DetectData(info=result_info(scenario, "detect"),
                       time=np.arange(steps) * inputs.sample_time, policy=tuple(pq),
                       p_detect=np.array(p_detect), arl0=float(arl0),
-                      deviation=np.array(deviation), attrs=attrs)
+                      deviation=np.array(deviation), attrs=attrs,
+                      roc=dict(threshold=roc_x, false_alarm=roc_rate, p_detect=np.array(roc)))
 
