@@ -37,7 +37,7 @@ _EXPORTS = {
     "Plant": "model.system", "j_est_policies": "api", "run_optimize": "api",
     "ResultFile": "store.common", "UserError": "errors",
     "EstimationProblem": "model.system", "QuadrotorParams": "model.quadrotor",
-    "linear_model": "model.quadrotor",
+    "linear_model": "model.quadrotor", "run_detect": "api",
 }
 
 __all__ = ["__version__", *_EXPORTS]

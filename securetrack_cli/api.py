@@ -311,6 +311,20 @@ def run_simulation(scenario: ScenarioLike = None, *, policies=DEFAULT_POLICIES,
                 robust=robust, sweep=sweep, optimize=optimize, log=log)
 
 
+def run_detect(scenario: ScenarioLike = None, *, policies=DEFAULT_POLICIES,
+               alpha: float | None = None, wait: int | None = None, sweep=None, cache=None,
+               log: Callable[[str], None] | None = None, optimize=None):
+    """``securetrack detect``: the exact detection figures of the scenario's spoof and
+    detector on the linear plant (:class:`~securetrack_cli.store.detect.DetectData`:
+    ``time``, ``policy``, ``p_detect``, ``arl0``, ``deviation``, ``roc``); ``policies``
+    and the rest as :func:`run_simulation`."""
+    from .workflows.detect import run_detect as _run
+    from .workflows.simulate import settings
+
+    s = settings(load_scenario(scenario), alpha=alpha, wait=wait, plant="linear")
+    return _run(s, policies, cache=_cache(cache), log=log, sweep=sweep, optimize=optimize)
+
+
 def summarize(data: SimulateData) -> list[dict]:
     """Per policy, what ``securetrack simulate`` prints: RMS position error (whole run and
     after 10 s), mean cost with a 95 % interval, steady-state mean tr(Pi_k) with its
@@ -332,8 +346,8 @@ def summarize(data: SimulateData) -> list[dict]:
 def save(data, path: str | os.PathLike, robust: RobustData | None = None) -> Path:
     """Write a result as the CLI does (HDF5 with provenance and checksums, atomically:
     a good file at ``path`` is never replaced by a half-written one); returns the path.
-    ``data``: a SweepData, SimulateData or OptimizeData (``robust`` adds its RobustData to
-    an optimize file). Read it back with :func:`read_sweep` / :func:`read_simulate` /
+    ``data``: a SweepData, SimulateData, OptimizeData or DetectData (``robust`` adds its
+    RobustData to an optimize file). Read it back with :func:`read_sweep` / :func:`read_simulate` /
     :func:`read_optimize`."""
     from .store.save import save as _save
 

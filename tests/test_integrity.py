@@ -282,5 +282,5 @@ def test_detect_equals_the_monte_carlo_share(kind, det):
     exact = exact.mean(axis=0)[start:]
     for k in (4, 14, 29):
         lo, hi = stats.binom.interval(0.999, runs, exact[k])
-        assert lo / runs - 0.02 <= share[k] <= hi / runs + 0.02, (k, share[k], exact[k])
+        assert lo / runs <= share[k] <= hi / runs, (k, share[k], exact[k])
     assert exact[29] > 0.3
