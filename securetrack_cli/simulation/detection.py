@@ -134,8 +134,8 @@ def spoof_response(inputs, tracker, modes: np.ndarray, layout, integrity) -> dic
             if window[k]:
                 hit = np.flatnonzero((lr.sensor == spoof.sensor) & np.isin(lr.row, spoof.rows))
                 dr[:, hit] += offset[k, np.searchsorted(spoof.rows, lr.row[hit])]
-            cp = np.einsum("ij,rjk->rik", c, pi[idx])
-            s_full = np.einsum("rik,jk->rij", cp, c) + lr.r
+            cp = c @ pi[idx]
+            s_full = cp @ c.T + lr.r
             t_rows = np.flatnonzero(np.isin(lr.sensor, list(tested)))
             if t_rows.size:
                 chol = np.linalg.cholesky(s_full[:, t_rows][:, :, t_rows])
@@ -146,8 +146,8 @@ def spoof_response(inputs, tracker, modes: np.ndarray, layout, integrity) -> dic
                 shift[np.ix_(idx, [k], sl)] = z[:, None, :]
             gain_t = np.linalg.solve(s_full, cp)
             dxf[idx] += np.einsum("rkj,rk->rj", gain_t, dr)
-            pf[idx] -= np.einsum("rki,rkj->rij", cp, gain_t)
-        pi = np.einsum("ij,rjk,lk->ril", a, pf, a) + w
+            pf[idx] -= np.swapaxes(cp, 1, 2) @ gain_t
+        pi = a @ pf @ a.T + w
         pi = 0.5 * (pi + np.swapaxes(pi, 1, 2))
         dxh = dxf @ a.T + du @ b.T
         dx = dx @ a.T + du @ b.T

@@ -195,8 +195,8 @@ def simulate_integrity(inputs: SimulationInputs, tracker: Tracker, modes: np.nda
                 else:  # replay: the recorded reading minus the prediction C x^
                     innov[:, at] = recorded[idx, k - spoof.lag][:, which] \
                         - xhat[idx] @ c[at].T
-            cp = np.einsum("ij,rjk->rik", c, pi[idx])               # C Pi
-            s_full = np.einsum("rik,jk->rij", cp, c) + lr.r          # eq. (19)
+            cp = c @ pi[idx]               # C Pi
+            s_full = cp @ c.T + lr.r          # eq. (19)
             t_rows = np.flatnonzero(np.isin(lr.sensor, list(tested)))
             bad = np.zeros(idx.size, bool)
             if t_rows.size:
@@ -233,8 +233,8 @@ def simulate_integrity(inputs: SimulationInputs, tracker: Tracker, modes: np.nda
                 xf[ii] += np.einsum("rkj,rk->rj", gain_t, innov[sel][:, kept])
                 if shadow is not None:
                     sf[ii] += np.einsum("rkj,rk->rj", gain_t, innov_s[sel][:, kept])
-                pf[ii] -= np.einsum("rki,rkj->rij", cpk, gain_t)
-        pi = np.einsum("ij,rjk,lk->ril", a, pf, a) + w               # eq. (18)
+                pf[ii] -= np.swapaxes(cpk, 1, 2) @ gain_t
+        pi = a @ pf @ a.T + w               # eq. (18)
         pi = 0.5 * (pi + np.swapaxes(pi, 1, 2))
         xhat = xf @ a.T + u @ b.T                                    # eq. (17)
         if shadow is not None:
