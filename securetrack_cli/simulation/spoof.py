@@ -19,7 +19,9 @@ g_k = r_T' S_T^-1 r_T > chi2.ppf(1 - level, b_k) (b_k the tested rows measured a
 on each whitened row z of L_T^-1 r_T (S_T = L_T L_T') and alarms when one exceeds h (all
 sums restart at 0 after an alarm). A reaction: ``reject`` skips the tested rows' update at
 an alarmed step; ``switch`` flies selectable sensor ``switch_to`` for at least ``hold``
-steps (to the end of its cycle) from the next step on.
+steps (to the end of its cycle) from the next step on, then the policy's own mode path
+resumes where it is (a mode sampler, such as the adaptive policy, keeps the path it drew
+from the jam observations it would have made).
 """
 from __future__ import annotations
 
