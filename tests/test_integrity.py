@@ -55,6 +55,8 @@ GPS_ONLY = (0.0, 1.0)
 @pytest.mark.parametrize("sim, words", [
     ({"spoof": {"sensor": "lidar", "kind": "bias", "bias": [1.0]}}, "unknown sensor 'lidar'"),
     ({"spoof": {"sensor": "gps", "kind": "bias"}}, "needs 'bias'"),
+    ({"spoof": {"sensor": "gps", "kind": "ramp"}}, "needs 'rate'"),
+    ({"spoof": {"sensor": "gps", "kind": "replay", "start": 2.0}}, "needs 'replay_from'"),
     ({"spoof": {"sensor": "gps", "kind": "ramp", "states": ["vx"], "rate": [1.0]}},
      "not measured by 'gps'"),
     ({"spoof": {"sensor": "gps", "kind": "bias", "states": ["x"], "bias": [1.0, 2.0]}},

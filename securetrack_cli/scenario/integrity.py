@@ -87,11 +87,11 @@ def spoof(r: Reader, value: Any, sensors, states: tuple[str, ...],
         if stop <= start:
             r.fail(f"{key}.stop", f"must be after start ({_fmt(start)} s), got {_fmt(stop)}")
     vectors = {}
-    for name in ("bias", "rate"):
+    for name, needed_by in (("bias", "bias"), ("rate", "ramp")):
         vectors[name] = ()
         if m.get(name) is not None:
             vectors[name] = r.vector(m[name], f"{key}.{name}", len(chosen), "any")
-        elif kind == name:
+        elif kind == needed_by:
             r.fail(key, f"kind {kind} needs '{name}' (one number per corrupted state: "
                         f"{', '.join(chosen)})")
     replay_from = None
