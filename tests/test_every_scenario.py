@@ -7,7 +7,9 @@ The scenarios are the repository's configs on coarse grids (two values of alpha,
 two of D, p and q in steps of 0.25, three short Monte Carlo runs) and a bursty variant of
 the paper's.
 Where a sweep exists, optimize starts from it and robust policies are its grid's (the
-continuous forms and the optimiser's own start grid have their own tests).
+continuous forms and the optimiser's own start grid have their own tests). ``detect`` runs
+on each scenario with a bias on S1's first measured state and a chi2 detector added (the
+shipped configs have no detector, which detect refuses).
 """
 from __future__ import annotations
 
