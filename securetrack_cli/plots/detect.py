@@ -42,7 +42,7 @@ def fig_detect_probability(time, labels: Sequence[str], p_detect: np.ndarray, st
             ax.plot(time[::every], share[lab][::every], "o", color=colours[lab], markersize=3,
                     label=f"{lab} (Monte Carlo)")
     ax.axvline(start, color="grey", linewidth=0.8, linestyle=":")
-    _style(ax, "time [s]", "P(alarm by t)", "Detection of the spoof (alarm at or after its start)")
+    _style(ax, "time [s]", "P(alarm by t)", "Detection of the spoof\n(an alarm at or after its start)")
     ax.set_ylim(-0.02, 1.02)
     ax.legend(fontsize=_FS_LEGEND, frameon=False)
     return fig
@@ -73,8 +73,7 @@ def fig_deviation(time, labels: Sequence[str], deviation: np.ndarray, start: flo
                     markersize=6)
     ax.axvline(start, color="grey", linewidth=0.8, linestyle=":")
     _style(ax, "time [s]", "deviation [m]",
-           "Position deviation caused by the spoof\n(dashed: median alarm time; ticks: "
-           "Monte Carlo alarms)")
+           "Deviation caused by the spoof\n(dashed: median alarm; ticks: MC alarms)")
     ax.legend(fontsize=_FS_LEGEND, frameon=False)
     return fig
 

@@ -49,20 +49,32 @@ def write_detect(f: h5py.File, data: DetectData) -> None:
     g = f.create_group(DETECT_GROUP, track_order=True)
     for key, val in data.attrs.items():
         g.attrs[key] = val
-    write_dataset(g, "time", np.asarray(data.time, float), long_name="time [s]", units="s")
-    write_dataset(g, "policy", np.array([s.encode() for s in data.policy], dtype="S"),
-                  long_name="policy label", _Encoding="utf-8")
-    write_dataset(g, "p_detect", np.asarray(data.p_detect, float),
-                  long_name="P(an alarm at or after the spoof's start by time t)")
+    scales = {
+        "time": write_dataset(g, "time", np.asarray(data.time, float), long_name="time [s]",
+                              units="s"),
+        "policy": write_dataset(g, "policy", np.array([s.encode() for s in data.policy],
+                                                      dtype="S"),
+                                long_name="policy label", _Encoding="utf-8"),
+    }
+    for name, ds in scales.items():   # named dimensions for netCDF readers
+        ds.make_scale(name)
+    two = {"p_detect": "P(an alarm at or after the spoof's start by time t)",
+           "deviation": "noise-free position deviation caused by the spoof [m]"}
+    for name, long_name in two.items():
+        ds = write_dataset(g, name, np.asarray(getattr(data, name), float), long_name=long_name)
+        ds.dims[0].attach_scale(scales["policy"])
+        ds.dims[1].attach_scale(scales["time"])
     write_dataset(g, "arl0", np.asarray(float(data.arl0)),
                   long_name="in-control mean tested steps to a false alarm")
-    write_dataset(g, "deviation", np.asarray(data.deviation, float), units="m",
-                  long_name="noise-free position deviation caused by the spoof")
     m = np.size(data.roc["threshold"])
     if np.shape(data.roc["p_detect"]) != (len(data.policy), m):
         raise ValueError(f"write_detect: roc p_detect {np.shape(data.roc['p_detect'])}")
-    for name, long_name in _ROC.items():
-        write_dataset(g, f"roc_{name}", np.asarray(data.roc[name], float), long_name=long_name)
+    roc = {name: write_dataset(g, f"roc_{name}", np.asarray(data.roc[name], float),
+                               long_name=long_name) for name, long_name in _ROC.items()}
+    roc["threshold"].make_scale("roc_threshold")
+    roc["false_alarm"].dims[0].attach_scale(roc["threshold"])
+    roc["p_detect"].dims[0].attach_scale(scales["policy"])
+    roc["p_detect"].dims[1].attach_scale(roc["threshold"])
 
 
 def read_detect(path: str | os.PathLike) -> DetectData:

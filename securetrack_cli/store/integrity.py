@@ -60,13 +60,16 @@ def write_simulate_integrity(f: h5py.File, spoof_offset: np.ndarray | None,
             arr = np.asarray(data[name], dtype=bool if name == "alarm" else float)
             if arr.shape != (runs, steps):
                 raise ValueError(f"{label}/{name} {arr.shape}, expected ({runs}, {steps})")
-            write_dataset(pg, name, arr, chunks=_run_chunks(arr.shape, arr.itemsize),
-                          long_name=long_name)
+            ds = write_dataset(pg, name, arr, chunks=_run_chunks(arr.shape, arr.itemsize),
+                               long_name=long_name)
+            ds.dims[0].attach_scale(g["run"])   # the dimensions netCDF readers see
+            ds.dims[1].attach_scale(g["step"])
         for name, (long_name, units) in RUN_FIGURES.items():
             arr = np.asarray(data[name], dtype=float)
             if arr.shape != (runs,):
                 raise ValueError(f"{label}/{name} {arr.shape}, expected ({runs},)")
-            write_dataset(pg, name, arr, long_name=long_name, units=units)
+            write_dataset(pg, name, arr, long_name=long_name, units=units).dims[0].attach_scale(
+                g["run"])
         pg.attrs["false_alarm_rate"] = float(data["false_alarm_rate"])
 
 
