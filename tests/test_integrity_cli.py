@@ -59,6 +59,13 @@ def test_simulate_writes_and_prints_the_detection_figures(capsys):
     again = run_figures(time, error, data["statistic"], data["alarm"], 10)
     np.testing.assert_array_equal(again["max_deviation"], data["max_deviation"])
     assert np.all(data["max_deviation"] == error[:, 10:].max(axis=1))
+    try:  # netCDF readers see named dimensions (the optional xarray extra)
+        import xarray as xr
+    except ImportError:
+        return
+    tree = xr.open_datatree("s.h5", engine="h5netcdf", phony_dims="sort")
+    assert tree["simulate/gps"].statistic.dims == ("run", "step")
+    assert tree["simulate/gps"].max_deviation.dims == ("run",)
 
 
 def test_detect_writes_its_group_and_plot_draws_it(capsys):
