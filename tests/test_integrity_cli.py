@@ -76,6 +76,8 @@ def test_detect_writes_its_group_and_plot_draws_it(capsys):
     d = read_detect("d.h5")
     assert d.policy == ("gps",) and d.p_detect.shape == d.deviation.shape == (1, 30)
     assert np.all(d.p_detect[:, :10] == 0) and np.all(np.diff(d.p_detect[0]) >= -1e-12)
+    rc, out, err = run(capsys, "show", "d.h5", "--check")
+    assert rc == 0 and "detect     detector chi2: ARL0 = 20.0" in out, err
     rc, out, err = run(capsys, "simulate", cfg, "--policy", "gps", "-o", "s.h5", "-q")
     assert rc == 0, err
     rc, out, err = run(capsys, "plot", "d.h5", "--simulate", "s.h5", "-o", "plots")

@@ -21,7 +21,8 @@ def show(file: Path = typer.Argument(..., help="A securetrack HDF5 file."),
 
     file = input_path(file)
 
-    from ..store.common import SIMULATE_GROUP, SWEEP_GROUP, open_result, probe_readable
+    from ..store.common import (DETECT_GROUP, SIMULATE_GROUP, SWEEP_GROUP, open_result,
+                                probe_readable)
     from ..store.sweep import read_sweep
 
     probe_readable(file)  # a file that crashes libhdf5 is one line, not a segfault
@@ -33,6 +34,11 @@ def show(file: Path = typer.Argument(..., help="A securetrack HDF5 file."),
     s = read_sweep(file) if SWEEP_GROUP in info.groups else None
     opt = _read_optimize_for_show(file, info)
     rob, dfc = read_defences(file, info)
+    det = None
+    if DETECT_GROUP in info.groups:
+        from ..store.detect import read_detect
+
+        det = read_detect(file)
     try:
         cfg = yaml.safe_load(info.config_yaml)
     except yaml.YAMLError:
@@ -74,6 +80,11 @@ def show(file: Path = typer.Argument(..., help="A securetrack HDF5 file."),
             out.print(f"  {label:<14} " + ", ".join(f"{k}={_fmt(v)}" for k, v in attrs.items()),
                       markup=False)
     _show_defences(rob, dfc)
+    if det is not None:
+        from .text import detect_lines
+
+        for i, line in enumerate(detect_lines(det)):
+            out.print(("detect     " if i == 0 else "  ") + line, markup=False)
     if check:
         names = _check_file(file, info, cfg)
         out.print(f"checksums  ok ({len(names)} datasets)", markup=False)
