@@ -29,6 +29,7 @@ from ..model import quadrotor as _quadrotor
 from ..model.quadrotor import N_INPUTS, N_STATES, STATE_NAMES, QuadrotorParams
 from ..model.naming import PAPER_NAMES, Names, names_of
 from ..model.system import Attack, Plant, Sensor, System
+from .integrity import DetectorConfig, SpoofConfig, integrity_dict
 from .reader import Matrix
 
 #: The quadrotor's circle is tracked on these states unless simulation.reference.states.
@@ -127,6 +128,10 @@ class SimulationConfig:
     robust: tuple[float, float] | None = None
     #: The mean initial state: "origin", "reference" or n numbers (simulation.initial).
     initial: "str | tuple[float, ...]" = "origin"
+    #: Integrity attacks (:mod:`integrity`): the spoofer and the residual detector, None
+    #: when absent (then simulate is the jammer's alone).
+    spoof: SpoofConfig | None = None
+    detector: DetectorConfig | None = None
 
     @property
     def Q(self) -> np.ndarray:  # noqa: N802 (the paper's name)
@@ -308,6 +313,7 @@ class Scenario:
                 "wait": int(sc.wait),
                 **_initial_dict(sc),
                 **_defences_dict(sc),
+                **integrity_dict(sc.spoof, sc.detector),
             },
         })
         return out

@@ -6,6 +6,8 @@ import os
 from pathlib import Path
 
 from .common import Provenance, atomic_h5
+from .detect import DetectData, write_detect
+from .integrity import write_simulate_integrity
 from .optimize import OptimizeData, write_optimize
 from .robust import RobustData, write_robust
 from .simulate import SimulateData, write_simulate, write_simulate_defences
@@ -17,6 +19,12 @@ def save(data, path: str | os.PathLike, robust: RobustData | None = None) -> Pat
     atomically (a good file at ``path`` is never replaced by a half-written one), with the
     provenance of ``data.info``; ``robust`` adds ``/optimize/robust`` to an optimize file.
     Returns the path."""
+    if isinstance(data, DetectData):
+        info = data.info
+        with atomic_h5(Path(path), Provenance(info.config_yaml, info.config_sha256,
+                                              info.physics_sha256)) as f:
+            write_detect(f, data)
+        return Path(path)
     if not isinstance(data, (SweepData, SimulateData, OptimizeData, RobustData)):
         raise TypeError(f"save: expected SweepData, SimulateData, OptimizeData or RobustData, "
                         f"got {type(data).__name__}")
@@ -34,6 +42,8 @@ def save(data, path: str | os.PathLike, robust: RobustData | None = None) -> Pat
             write_simulate(f, data.time, data.reference, attrs, data.policies)
             if data.alpha_true is not None or data.adaptive:
                 write_simulate_defences(f, data.alpha_true, data.adaptive)
+            if data.detection or data.spoof_offset is not None:
+                write_simulate_integrity(f, data.spoof_offset, data.detection)
         elif isinstance(data, OptimizeData):
             write_optimize(f, data.wait, data.alpha, data.arrays, data.boundaries,
                            data.regime_names, data.attrs, data.samples)
