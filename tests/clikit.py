@@ -233,11 +233,11 @@ def computed(out: str) -> int:
 # --------------------------------------------------------------------------- slowed workers
 
 #: Imported at start-up by every Python process of a run (parent, loky or Dask workers,
-#: resource trackers) through PYTHONPATH: with ST_WORKER_SLEEP set, every slice (sweep) and
-#: every batch (simulate) first leaves a mark ``<ST_MARK_DIR>/start-<pid>-<n>`` and sleeps,
-#: in whichever process computes it, so a test knows a worker is mid-task and which one; a
-#: sweep slice at alpha = ST_CRASH_ALPHA then kills its process with SIGSEGV, as a crash in
-#: compiled code would.
+#: resource trackers) through PYTHONPATH: with ST_WORKER_SLEEP set, every slice (sweep),
+#: every batch (simulate) and every slice or bisection task (optimize) first leaves a mark
+#: ``<ST_MARK_DIR>/start-<pid>-<n>`` and sleeps, in whichever process computes it, so a
+#: test knows a worker is mid-task and which one; a sweep or optimize slice at alpha =
+#: ST_CRASH_ALPHA then kills its process with SIGSEGV, as a crash in compiled code would.
 WORKER_SITE = '''\
 import os
 if os.environ.get("ST_WORKER_SLEEP"):
@@ -262,6 +262,20 @@ if os.environ.get("ST_WORKER_SLEEP"):
         _mark()
         return _batch(*args, **kwargs)
     _sim.simulate_batch = _slow_batch
+    import securetrack_cli.workflows.optimize as _opt
+    _optimum = _opt._optimum_task
+    def _slow_optimum(ev, task, wait, alpha, *args):
+        _mark()
+        crash = os.environ.get("ST_CRASH_ALPHA")
+        if crash and abs(alpha - float(crash)) < 1e-9:
+            os.kill(os.getpid(), signal.SIGSEGV)
+        return _optimum(ev, task, wait, alpha, *args)
+    _opt._optimum_task = _slow_optimum
+    _boundary = _opt._boundary_task
+    def _slow_boundary(*args):
+        _mark()
+        return _boundary(*args)
+    _opt._boundary_task = _slow_boundary
 '''
 
 

@@ -55,10 +55,47 @@ def as_finished(func, calls, n_jobs: int, n_tasks: int, backend: str | None,
         return
     from joblib import Parallel, delayed
 
-    parallel = Parallel(n_jobs=n_jobs, backend=backend, return_as="generator_unordered",
-                        batch_size=1, pre_dispatch="2*n_jobs", prefer=prefer)
     parent = os.getpid()
+    parallel = Parallel(n_jobs=n_jobs, backend=watched_backend(backend, prefer, parent),
+                        return_as="generator_unordered", batch_size=1,
+                        pre_dispatch="2*n_jobs", prefer=prefer)
     yield from parallel(delayed(_in_worker)(parent, func, *args) for args in calls)
+
+
+def watched_backend(backend: str | None, prefer: str | None, parent_pid: int):
+    """The backend to hand to joblib: where the work would go to loky's worker processes,
+    a loky backend whose workers run :func:`start_worker` as loky's initializer, so each
+    watches the parent from the moment it exists, before (and whether or not) it gets a
+    task; any other backend (threads, Dask) unchanged."""
+    from joblib.parallel import get_active_backend
+    from joblib._parallel_backends import LokyBackend
+
+    if backend is None:
+        active, _n_jobs = get_active_backend(prefer=prefer)
+    elif backend == "loky":
+        active = LokyBackend()
+    else:
+        return backend
+    if type(active) is not LokyBackend:
+        return backend
+
+    class WatchedLoky(LokyBackend):
+        def configure(self, n_jobs=1, parallel=None, **kwargs):
+            kwargs.update(initializer=start_worker, initargs=(parent_pid,))
+            return super().configure(n_jobs=n_jobs, parallel=parallel, **kwargs)
+
+    return WatchedLoky(nesting_level=active.nesting_level,
+                       inner_max_num_threads=active.inner_max_num_threads,
+                       **getattr(active, "backend_kwargs", {}))
+
+
+def start_worker(parent_pid: int) -> None:
+    """loky's initializer, run first in every worker process it starts: the worker exits at
+    once if its parent is already gone (killed while the worker was starting), else it
+    watches the parent from here on (:func:`quiet_worker`)."""
+    if os.getppid() != parent_pid:
+        os._exit(1)
+    quiet_worker(parent_pid)
 
 
 def _in_worker(parent_pid: int, func, *args):
@@ -295,9 +332,11 @@ _WATCHDOG = {"pid": None}
 def _watch_parent(parent_pid: int) -> None:
     """Start (once per process) a daemon thread that ends this worker as soon as its parent
     is gone, whatever killed the parent (kill -9, OOM killer): loky's own workers would
-    otherwise finish their task, then wait for more work forever (seen: two workers of a
-    killed sweep alive 20 minutes later, 190 MB each). Only for a direct child of the
-    parent: a Dask worker (child of a nanny, or on another host) is left to Dask."""
+    otherwise finish their task, then wait for more work until loky's idle timeout (seen:
+    two workers of a killed sweep alive 20 minutes later, 190 MB each). Started by loky's
+    initializer (:func:`start_worker`) in each loky worker it starts, and again by the first task
+    (a no-op then). Only for a direct child of the parent: a Dask worker (child of a
+    nanny, or on another host) is left to Dask."""
     import threading
     import time
 

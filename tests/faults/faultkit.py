@@ -86,3 +86,41 @@ def alive(pid: int) -> bool:
     except (OSError, IndexError):
         return False
     return state != "Z"
+
+
+#: The variable that tags every process of one run started by :func:`spawn_tagged` (its
+#: workers and helpers inherit it), so a test finds them all, even one its parent had not
+#: finished starting when it was killed.
+TAG_ENV = "ST_FAULT_TAG"
+
+
+def tagged(tag: str) -> list[int]:
+    """Pids of the live processes whose environment holds ``ST_FAULT_TAG=tag``."""
+    needle = f"{TAG_ENV}={tag}".encode()
+    found = []
+    for environ in Path("/proc").glob("[0-9]*/environ"):
+        try:
+            if needle in environ.read_bytes().split(b"\0"):
+                pid = int(environ.parent.name)
+                if alive(pid):
+                    found.append(pid)
+        except (OSError, ValueError):
+            continue
+    return found
+
+
+def loky_workers(pid: int) -> list[int]:
+    """The loky worker processes among the children of ``pid`` (not its resource tracker)."""
+    return [p for p, cmd in children(pid) if "loky" in cmd and "resource_tracker" not in cmd]
+
+
+def kill_tagged(tag: str) -> None:
+    """SIGKILL every live process tagged ``tag`` (the clean-up of a test that failed)."""
+    import os
+    import signal
+
+    for pid in tagged(tag):
+        try:
+            os.kill(pid, signal.SIGKILL)
+        except OSError:
+            pass
