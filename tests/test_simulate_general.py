@@ -394,16 +394,12 @@ def test_from_scenario_uses_the_scenarios_plant_system_and_reference_states():
 def test_cli_nonlinear_on_a_generic_plant_is_a_usage_error(tmp_path, capsys):
     """`--plant nonlinear` with a `plant:` scenario: one line, exit 2, nothing written."""
     from clikit import run
-    from securetrack_cli.errors import UserError
 
     text = ("name: generic\nplant:\n  A: [[1.0, 0.1], [0.0, 1.0]]\n  B: [[0.0], [0.1]]\n"
             "  states: [x, vx]\nsensors:\n  - name: gps\n    measured: [x]\n    noise: 1.0\n"
             "    jam: loss\n  - name: camera\n    measured: [x]\n    noise: 4.0\n"
             "simulation:\n  reference:\n    states: [x, vx]\n")
-    try:
-        load.loads_config(text)
-    except UserError as exc:
-        pytest.skip(f"this tree's config has no `plant:` / `sensors:` keys yet ({exc})")
+    load.loads_config(text)  # a valid general scenario: a parse error fails the test
     cfg = tmp_path / "generic.yaml"
     cfg.write_text(text)
     out = tmp_path / "out.h5"

@@ -1,0 +1,189 @@
+"""`optimize` under faults, on the general kernel (a scalar plant given by `plant:` and
+`sensors:`, so no fault test of optimize runs only the paper's specialised kernel).
+
+The guarantees are the sweep's (README "Cache and resume"): a kill at any moment loses only
+the tasks in flight (slices and bisections alike) and the rerun's file equals a clean run's;
+SIGINT is one line, exit 130, finished tasks kept; a dead worker is one line, exit 3, or its
+tasks are resubmitted; a damaged cache entry is named and recomputed; a full disk is one
+line with the old file intact.
+
+G has three slices and two class changes on its alpha axis (two bisection tasks): five
+tasks, a few seconds in all. Tasks are slowed down in whichever process computes them
+(faultkit.WORKER_SITE) where a kill must land mid-run.
+"""
+from __future__ import annotations
+
+import os
+import random
+import resource
+import signal
+import time
+from pathlib import Path
+
+import numpy as np
+
+from faultkit import (assert_one_line_error, entries, finish, marked_pids, run, run_process,
+                      spawn_slow_workers, temps, wait_for, write)
+from securetrack_cli.store.optimize import read_optimize
+
+CACHE = Path("results/.cache")
+G = """\
+name: g
+plant:
+  A: [[1.2]]
+  B: [[1.0]]
+  states: [x]
+sensors:
+  - {name: gps, measured: [x], noise: 1.0, jam: loss}
+  - {name: camera, measured: [x], noise: 6.0}
+noise: {process: [1.0], initial: [1.0]}
+wait: [0]
+alpha: [0.1, 0.5, 0.9]
+"""
+N_TASKS = 5
+OUT = Path("results/g-optimize.h5")
+FIELDS = ("J_star", "x", "policy", "regime", "J_grid")
+
+
+def _clean(capsys) -> dict:
+    """The arrays and boundaries of an uncached, uninterrupted run of G."""
+    rc, out, err = run(capsys, "optimize", write("g.yaml", G), "-q", "-j", "1", "--no-cache",
+                       "-o", "clean/g.h5")
+    assert rc == 0 and f"{N_TASKS} tasks: {N_TASKS} computed" in out, (out, err)
+    return _numbers("clean/g.h5")
+
+
+def _numbers(path) -> dict:
+    data = read_optimize(path)
+    got = {name: np.asarray(data.arrays[name]) for name in FIELDS}
+    got.update({f"boundary/{k}": np.asarray(v) for k, v in data.boundaries.items()})
+    assert len(got["boundary/alpha"]) >= 2  # G has class changes: bisections ran
+    return got
+
+
+def _same(a: dict, b: dict) -> bool:
+    return a.keys() == b.keys() and all(
+        a[k].shape == b[k].shape and np.array_equal(a[k], b[k], equal_nan=True) for k in a)
+
+
+def test_sigkill_at_seeded_moments_then_resume_equals_a_clean_run(capsys):
+    """Three kills, each after a seeded number (0-1) of newly cached tasks plus a seeded
+    pause (0-0.1 s) inside the next one (every task sleeps 0.4 s, -j 1): the kills land in
+    slices and in bisections; the resumed run computes only what is missing."""
+    clean = _clean(capsys)
+    rng = random.Random(21)
+    for attempt in range(3):
+        target = min(len(entries(CACHE)) + rng.randint(0, 1), N_TASKS - 1)
+        pause = rng.uniform(0.0, 0.1)
+        proc = spawn_slow_workers("optimize", "g.yaml", "-q", "-j", "1", sleep=0.4)
+        try:
+            wait_for(lambda: len(entries(CACHE)) >= target or proc.poll() is not None, 90,
+                     f"{target} cached tasks")
+            time.sleep(pause)
+            assert proc.poll() is None, ("finished before the kill", finish(proc))
+            proc.send_signal(signal.SIGKILL)
+            proc.wait(timeout=30)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+        assert not OUT.exists(), f"attempt {attempt}: a partial file was written"
+        assert len(entries(CACHE)) < N_TASKS
+    done = len(entries(CACHE))
+    assert done >= 1
+    rc, out, err = run(capsys, "optimize", "g.yaml", "-q", "-j", "1")
+    assert rc == 0 and "warning" not in err, err
+    assert f"{N_TASKS - done} computed, {done} from cache" in out, out
+    assert _same(_numbers(OUT), clean)
+
+
+def test_sigint_is_130_and_keeps_the_finished_tasks(capsys):
+    write("g.yaml", G)
+    proc = spawn_slow_workers("optimize", "g.yaml", "-q", "-j", "1", sleep=0.4)
+    try:
+        wait_for(lambda: len(entries(CACHE)) >= 2 or proc.poll() is not None, 90,
+                 "two cached tasks")
+        assert proc.poll() is None, finish(proc)
+        proc.send_signal(signal.SIGINT)
+        rc, out, err = finish(proc, 30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert rc == 130, err
+    assert err.strip().splitlines() == [
+        "interrupted: finished slices are kept in the cache; rerun to resume"], err
+    assert not OUT.exists() and temps(Path("results")) == []
+    done = len(entries(CACHE))
+    assert 2 <= done < N_TASKS
+    rc, out, err = run(capsys, "optimize", "g.yaml", "-q", "-j", "1")
+    assert rc == 0 and f"{N_TASKS - done} computed, {done} from cache" in out, (out, err)
+
+
+def test_sigkill_of_a_worker_is_resubmitted_or_one_line(capsys):
+    """-j 2 on loky: one worker killed inside its task."""
+    clean = _clean(capsys)
+    proc = spawn_slow_workers("optimize", "g.yaml", "-q", "-j", "2", "--backend", "loky",
+                              sleep=1.0)
+    try:
+        wait_for(lambda: any(p != proc.pid for p in marked_pids()) or proc.poll() is not None,
+                 90, "a worker to start a task")
+        assert proc.poll() is None, finish(proc)
+        victim = next(p for p in marked_pids() if p != proc.pid)
+        os.kill(victim, signal.SIGKILL)
+        rc, out, err = finish(proc)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    print(f"worker killed: exit {rc}")
+    if rc == 0:
+        assert err == "", err
+        assert _same(_numbers(OUT), clean)
+    else:
+        assert_one_line_error(rc, out, err, "a worker process died", "SIGKILL", code=3)
+        assert not OUT.exists()
+        done = len(entries(CACHE))
+        rc, out, err = run(capsys, "optimize", "g.yaml", "-q", "-j", "1")
+        assert rc == 0 and f"{done} from cache" in out, (out, err)
+        assert _same(_numbers(OUT), clean)
+
+
+#: one damage per cache entry (three slices, two bisections)
+DAMAGES = [lambda b: bytes(len(b)), lambda b: b[: len(b) // 2],
+           lambda b: b[:-1] + bytes([b[-1] ^ 0x80]), lambda b: b[:10], lambda b: b + b"junk"]
+
+
+def test_damaged_slice_and_boundary_entries_are_named_and_recomputed(capsys):
+    clean = _clean(capsys)
+    rc, _, err = run(capsys, "optimize", "g.yaml", "-q", "-j", "1")
+    assert rc == 0, err
+    victims = entries(CACHE)
+    assert len(victims) == N_TASKS
+    for victim, hurt in zip(victims, DAMAGES):
+        victim.write_bytes(hurt(victim.read_bytes()))
+    rc, out, err = run(capsys, "optimize", "g.yaml", "-q", "-j", "1")
+    assert rc == 0, err
+    warnings = [line for line in err.splitlines() if line.startswith("warning:")]
+    assert len(warnings) == N_TASKS, err
+    assert all("damaged cache entry" in w and "recomputing" in w for w in warnings), err
+    assert all(any(str(v) in w for w in warnings) for v in victims), err
+    assert f"{N_TASKS} computed, 0 from cache" in out, out
+    assert _same(_numbers(OUT), clean)
+    rc, out, err = run(capsys, "optimize", "g.yaml", "-q", "-j", "1")  # repaired
+    assert rc == 0 and "all from cache" in out and "warning" not in err, (out, err)
+
+
+def test_full_disk_during_the_write_keeps_the_old_file(capsys):
+    rc, _, err = run(capsys, "optimize", write("g.yaml", G), "-q", "-j", "1")
+    assert rc == 0, err
+    good = OUT.read_bytes()
+    assert len(good) > 8192
+    n_entries = len(entries(CACHE))
+
+    def limit():
+        resource.setrlimit(resource.RLIMIT_FSIZE, (8192, 8192))
+    # every task from the cache, then the final HDF5 write meets the limit
+    rc, out, err = run_process("optimize", "g.yaml", "-q", "-j", "1", preexec_fn=limit)
+    assert_one_line_error(rc, out, err, str(OUT), "no space")
+    assert OUT.read_bytes() == good
+    assert temps(Path("results")) == [] and len(entries(CACHE)) == n_entries
+    rc, out, err = run(capsys, "show", OUT, "--check")
+    assert rc == 0 and "checksums  ok" in out, err
