@@ -3,7 +3,8 @@
 Cache entries (sha256 digest + .npy): any damage is reported naming the entry, the slice is
 recomputed and the entry repaired. Result files: damage in a data region (the /sweep/J
 chunks are gzip + fletcher32 + sha256; contiguous datasets sha256) makes show, show --check,
-plot and simulate --sweep exit 2 with one line naming the file, and print nothing from it.
+plot, simulate --sweep, optimize --sweep (and, for optimize files, simulate --optimize) exit 2
+with one line naming the file, and print nothing from it.
 Random flips anywhere (HDF5 metadata included) run in a subprocess: libhdf5 may crash on
 damaged metadata; what is required there is no Python traceback, and never a wrong number.
 """
@@ -144,6 +145,7 @@ READERS = {
     "plot": ["plot", "{f}", "-o", "plots"],
     "simulate": ["simulate", "tiny.yaml", "--sweep", "{f}", "--alpha", "0.5", "--wait", "0",
                  "--policy", "optimal", "-q", "-j", "1", "-o", "sim.h5"],
+    "optimize": ["optimize", "tiny.yaml", "--sweep", "{f}", "-q", "-j", "1", "-o", "opt.h5"],
 }
 
 
@@ -161,6 +163,7 @@ def test_damaged_result_file_is_refused_by_every_reader(capsys, damage):
         assert_one_line_error(rc, out, err, str(damaged))
         assert out == "", f"{reader} printed from a damaged file: {out!r}"
     assert not Path("plots").exists() and not Path("sim.h5").exists()
+    assert not Path("opt.h5").exists()
 
 
 def test_undamaged_copy_reads_fine(capsys):
@@ -205,3 +208,37 @@ def test_random_flips_anywhere_no_traceback_no_wrong_numbers(capsys):
             assert rc < 0, (offset, bit, rc, err)
             outcomes["crashed"] += 1
     print(f"random flips: {outcomes}")
+
+
+# --------------------------------------------------------------------------- optimize files
+
+OPT = "name: opt\nwait: [0]\nalpha: [0.1, 0.2]\n" + SIM  # no class change: no bisection
+
+
+@pytest.mark.parametrize("damage", ["J_star-zeroed", "policy-middle", "truncated-to-100",
+                                    "truncated-last-byte"])
+def test_damaged_optimize_file_is_refused_by_simulate_optimize(capsys, damage):
+    rc, _, err = run(capsys, "optimize", write("opt.yaml", OPT), "-q", "-j", "1",
+                     "--no-cache", "-o", "good-opt.h5")
+    assert rc == 0, err
+    good = Path("good-opt.h5")
+    js, jsn = data_region(good, "optimize/J_star")
+    po, pon = data_region(good, "optimize/policy")
+    size = good.stat().st_size
+    damaged = Path("bad[1]-opt.h5")
+    shutil.copy(good, damaged)
+    {"J_star-zeroed": lambda f: zero(f, js, jsn),
+     "policy-middle": lambda f: flip(f, po + pon // 2),
+     "truncated-to-100": lambda f: truncate(f, 100),
+     "truncated-last-byte": lambda f: truncate(f, size - 1)}[damage](damaged)
+    assert damaged.read_bytes() != good.read_bytes()
+    for argv in (["simulate", "opt.yaml", "--optimize", damaged, "--alpha", "0.2", "--wait",
+                  "0", "--policy", "optimal", "-q", "-j", "1", "-o", "sim.h5"],
+                 ["show", damaged]):
+        rc, out, err = run(capsys, *argv)
+        assert_one_line_error(rc, out, err, str(damaged))
+        assert out == ""
+    assert not Path("sim.h5").exists()
+    rc, out, err = run(capsys, "simulate", "opt.yaml", "--optimize", good, "--alpha", "0.2",
+                       "--wait", "0", "--policy", "optimal", "-q", "-j", "1", "-o", "sim.h5")
+    assert rc == 0, err  # the control: the undamaged file is read

@@ -1,5 +1,5 @@
-"""Damaged metadata that makes libhdf5 itself segfault: `show`, `show --check`, `plot` and
-`simulate --sweep` give one line (exit 2), because the file is first read in a forked child
+"""Damaged metadata that makes libhdf5 itself segfault: `show`, `show --check`, `plot`,
+`simulate --sweep`, `simulate --optimize` and `optimize --sweep` give one line (exit 2), because the file is first read in a forked child
 (store.probe_readable), not a bare segmentation fault (exit 139).
 
 The crashing byte is found by the test itself (a forked reader per flipped byte over a
@@ -64,12 +64,13 @@ def test_a_file_that_crashes_libhdf5_is_one_line_for_show_plot_and_simulate(caps
     bad = _crashing_copy(Path("good.h5"))
     for args in (("show", bad), ("show", bad, "--check"), ("plot", bad, "-o", "plots"),
                  ("simulate", cfg, "--alpha", "0", "--wait", "0", "--policy", "optimal",
-                  "--sweep", bad, "-o", "sim.h5", "-q", "-j", "1")):
+                  "--sweep", bad, "-o", "sim.h5", "-q", "-j", "1"),
+                 ("optimize", cfg, "--sweep", bad, "-o", "opt.h5", "-q", "-j", "1")):
         rc, out, err = run_process(*args)
         assert_one_line_error(rc, out, err, str(bad), "crashed the HDF5 library", "SIGSEGV")
         assert out == ""
     assert not Path("plots").exists() or not any(Path("plots").iterdir())
-    assert not Path("sim.h5").exists()
+    assert not Path("sim.h5").exists() and not Path("opt.h5").exists()
 
 
 def test_the_guard_turns_a_crash_of_the_reading_child_into_one_line(capsys, monkeypatch):
@@ -80,9 +81,13 @@ def test_the_guard_turns_a_crash_of_the_reading_child_into_one_line(capsys, monk
     shutil.copy("good.h5", "copy.h5")
     with monkeypatch.context() as m:
         m.setattr(store, "_read_everything", lambda path: os.kill(os.getpid(), signal.SIGSEGV))
-        for args in (("show", "copy.h5"), ("plot", "copy.h5", "-o", "plots")):
+        for args in (("show", "copy.h5"), ("plot", "copy.h5", "-o", "plots"),
+                     ("optimize", "tiny.yaml", "--sweep", "copy.h5", "-o", "opt.h5", "-q"),
+                     ("simulate", "tiny.yaml", "--alpha", "0", "--wait", "0", "--policy",
+                      "optimal", "--optimize", "copy.h5", "-o", "sim.h5", "-q")):
             rc, out, err = run(capsys, *args)
             assert_one_line_error(rc, out, err, "copy.h5", "crashed the HDF5 library")
             assert out == ""
+    assert not Path("opt.h5").exists() and not Path("sim.h5").exists()
     rc, out, err = run(capsys, "show", "copy.h5", "--check")  # an undamaged file passes
     assert rc == 0 and "checksums  ok" in out, err
