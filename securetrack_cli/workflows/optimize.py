@@ -107,6 +107,55 @@ def _run(func, calls: list[tuple], n_jobs: int, backend: str | None) -> Iterable
     return as_finished(func, calls, n_jobs, len(calls), backend)
 
 
+def _boundary_entry(v: np.ndarray, d: int) -> bool:
+    """Whether a cache entry is a bisection task's (:func:`pack_boundaries`, one row at least)."""
+    return v.ndim == 2 and v.shape[1] == 8 + 2 * d and bool(np.any(v[:, 0] == 0.0))
+
+
+def _compute_once(func, make_call, todo: list[tuple], cache, valid, done, n_jobs: int,
+                  backend: str | None) -> None:
+    """func(*make_call(task)) for every (i, k, key) task, each computed only under its cache
+    lock (:meth:`SliceCache.try_lock`), so concurrent runs of one config compute each task
+    once: a task whose lock another run holds is waited for and read from the cache (or
+    computed here, if that run died first). ``done(task, value, from_cache)`` gets every
+    result in this process, after a computed one is in the cache; ``valid(value)`` tells
+    a usable entry."""
+    pending = list(todo)
+    while pending:
+        mine, theirs, locks = [], [], {}
+        try:
+            for task in pending:
+                key = task[2]
+                if cache is None:
+                    mine.append(task)
+                    continue
+                lock = cache.try_lock(key)
+                if lock is None:
+                    theirs.append(task)
+                    continue
+                hit = cache.get(key)  # written by another run since it was looked up
+                if hit is not None and valid(hit):
+                    lock.release()
+                    done(task, hit, True)
+                    continue
+                locks[key] = lock
+                mine.append(task)
+            if mine:
+                for task, value in _run(func, [make_call(t) for t in mine], n_jobs, backend):
+                    if cache is not None:
+                        cache.put(task[2], value)
+                    lock = locks.pop(task[2], None)
+                    if lock is not None:
+                        lock.release()
+                    done(task, value, False)
+        finally:
+            for lock in locks.values():
+                lock.release()
+        for task in theirs:
+            cache.wait_unlocked(task[2])
+        pending = theirs
+
+
 def check_optimize(scenario, sweep=None, robust: tuple[float, float] | None = None) -> None:
     """Refuse, before any computing, what ``optimize`` cannot mean for this scenario: a p-q
     sweep as the start of more than two sensors, robust policies of more than two, a sweep
@@ -197,21 +246,26 @@ def run_optimize(scenario, sweep=None, cache=None, n_jobs: int = -1,
     ev = None
     if todo:
         ev = evaluator_for(scenario)  # compiles (or loads) the kernel it needs, once
-        calls = []
-        for i, k, key in todo:
+
+        def slice_call(task):
+            i, k, _key = task
             if index is not None:
                 si, sk = index[i, k]
                 grid = (np.asarray(sweep.J[si, sk]), np.asarray(sweep.p), np.asarray(sweep.q))
             else:
                 grid = (None, None, None)
-            calls.append((ev, (i, k, key), int(wait[i]), float(alpha[k])) + grid)
-        for (i, k, key), value in _run(_optimum_task, calls, n_jobs, backend):
-            packed[i, k] = value
-            if cache is not None:
-                cache.put(key, value)
+            return (ev, task, int(wait[i]), float(alpha[k])) + grid
+
+        def slice_done(task, value, from_cache):
+            nonlocal done, n_cached
+            packed[task[0], task[1]] = value
             done += 1
+            n_cached += from_cache
             if progress:
                 progress(done, total)
+
+        _compute_once(_optimum_task, slice_call, todo, cache,
+                      lambda v: v.shape == (3 + 4 * d + n * n,), slice_done, n_jobs, backend)
     opts = [[SliceOptimum.unpack(packed[i, k], n) for k in range(n_a)] for i in range(n_d)]
     waits = [sensor_waits(scenario, int(dd)) for dd in wait]
     regime = np.array([[classify(o, waits[i]) for o in row] for i, row in enumerate(opts)],
@@ -223,8 +277,7 @@ def run_optimize(scenario, sweep=None, cache=None, n_jobs: int = -1,
             o_lo, o_hi = opts[i][k], opts[i][k + 1]
             key = optimize_boundary_key(scenario, wait[i], alpha[k], alpha[k + 1], o_lo.x, o_hi.x)
             hit = cache.get(key) if cache is not None else None
-            if hit is not None and hit.ndim == 2 and hit.shape[1] == 8 + 2 * d \
-                    and np.any(hit[:, 0] == 0.0):
+            if hit is not None and _boundary_entry(hit, d):
                 b_found[i, k] = hit
             else:
                 b_todo.append((i, k, key))
@@ -236,17 +289,24 @@ def run_optimize(scenario, sweep=None, cache=None, n_jobs: int = -1,
     if b_todo:
         if ev is None:
             ev = evaluator_for(scenario)
-        calls = [(ev, (i, k, key), waits[i], int(wait[i]), float(alpha[k]), float(alpha[k + 1]),
-                  opts[i][k].x, opts[i][k + 1].x, int(regime[i, k]), int(regime[i, k + 1]),
-                  opts[i][k].J, opts[i][k + 1].J)
-                 for i, k, key in b_todo]
-        for (i, k, key), value in _run(_boundary_task, calls, n_jobs, backend):
-            b_found[i, k] = value
-            if cache is not None:
-                cache.put(key, value)
+
+        def boundary_call(task):
+            i, k, _key = task
+            return (ev, task, waits[i], int(wait[i]), float(alpha[k]), float(alpha[k + 1]),
+                    opts[i][k].x, opts[i][k + 1].x, int(regime[i, k]), int(regime[i, k + 1]),
+                    opts[i][k].J, opts[i][k + 1].J)
+
+        def boundary_done(task, value, from_cache):
+            nonlocal done, n_cached
+            b_found[task[0], task[1]] = value
             done += 1
+            n_cached += from_cache
             if progress:
                 progress(done, total)
+
+        _compute_once(_boundary_task, boundary_call, b_todo, cache,
+                      lambda v: _boundary_entry(v, d),
+                      boundary_done, n_jobs, backend)
     boundaries, samples = [], []
     for (i, k), value in sorted(b_found.items()):
         rows, smp = unpack_boundaries(value, n, int(wait[i]))

@@ -187,3 +187,28 @@ def test_full_disk_during_the_write_keeps_the_old_file(capsys):
     assert temps(Path("results")) == [] and len(entries(CACHE)) == n_entries
     rc, out, err = run(capsys, "show", OUT, "--check")
     assert rc == 0 and "checksums  ok" in out, err
+
+
+def test_two_concurrent_runs_compute_each_task_once(capsys):
+    """Two runs of G started together, every task slowed down by 1 s (-j 1, so a run takes
+    5 s at least and the other looks its tasks up while the first is computing them): each
+    task is computed once in all (one mark per computed task, faultkit.WORKER_SITE), the
+    other run waits for it and reads it, and both files equal a clean run."""
+    clean = _clean(capsys)
+    procs = [spawn_slow_workers("optimize", "g.yaml", "-q", "-j", "1", "-o", f"{n}.h5",
+                                sleep=1.0) for n in "ab"]
+    try:
+        results = [finish(p, 180) for p in procs]
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                p.kill()
+    computed = 0
+    for rc, out, err in results:
+        assert rc == 0 and "warning" not in err, err
+        computed += int(out.split(" computed")[0].rsplit(" ", 1)[1]) \
+            if " computed" in out else 0
+    assert computed == N_TASKS, [r[1] for r in results]
+    assert len(list(Path("marks").glob("start-*"))) == N_TASKS
+    for n in "ab":
+        assert _same(_numbers(f"{n}.h5"), clean), n
