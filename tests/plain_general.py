@@ -78,7 +78,7 @@ def measurement(mode, sensors, waits, inflation: float):
 
 
 def j_bound(a, w, sensors, waits, policy, alpha: float, c: float = 0.0,
-            inflation: float = 1.0, tol: float = 1e-13, max_iter: int = 200_000) -> float:
+            inflation: float = 1.0, tol: float = 1e-12, max_iter: int = 200_000) -> float:
     """tr sum_j Y_j at the fixed point of eq. (22) for ``sensors`` [(C_k, R_k, jam_k)] with
     waits ``waits``, switching matrix ``policy`` (N, N), jam rate ``alpha``, jam memory
     ``c``, noise inflation ``inflation``; +inf if the iterates blow up."""

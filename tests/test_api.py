@@ -134,7 +134,10 @@ def test_tol_defaults_to_the_scenarios_solver_tol():
     loose = {"name": "loose", "solver": {"tol": 1.0e-3}}
     a = st.j_est(0.3, 0.6, alpha=0.5, wait=1, scenario=loose)
     b = st.j_est(0.3, 0.6, alpha=0.5, wait=1, scenario=loose, tol=1e-12)
-    assert a == pytest.approx(b, rel=1e-2)
+    # the solver converges quadratically: tol 1e-3 stops 2e-8 (relative) short of the
+    # fixed point, the default tol 1e-9 within 1e-13; so a run that ignored solver.tol
+    # would land within 1e-11 of b
+    assert 1e-11 < abs(a / b - 1) < 1e-3
     assert st.j_est(0.3, 0.6, alpha=0.5, wait=1, tol=1e-12) == pytest.approx(b, rel=1e-10)
 
 
@@ -298,3 +301,42 @@ def test_the_readme_python_api_example_runs(tmp_path, capsys):
     exec(compile(code, str(README) + ":Python API", "exec"), {"__name__": "readme"})
     out = capsys.readouterr().out
     assert out.strip(), "the example prints its results"
+
+
+@pytest.mark.skipif(not README.exists(), reason="README.md not beside the tests")
+def test_the_readme_python_api_example_prints_independent_numbers(tmp_path, capsys,
+                                                                  monkeypatch):
+    """What the example prints, against numbers computed another way: the plain reference
+    of tests/plain_general.py (no code of the package) at its policies, and
+    scipy.linalg.solve_discrete_are where the camera measures at every step (D = 0, p = 1,
+    q = 0: eq. (22) is then the Riccati equation of one Kalman filter)."""
+    import scipy.linalg
+
+    import plain_general as plain
+    from securetrack_cli.model.system import EstimationProblem
+
+    monkeypatch.chdir(tmp_path)
+    ns = {"__name__": "readme"}
+    capsys.readouterr()
+    exec(compile(readme_block("Python API"), str(README) + ":Python API", "exec"), ns)
+    lines = capsys.readouterr().out.strip().splitlines()
+    paper = EstimationProblem.paper()
+    sensors = [(paper.c, paper.v_gps, "loss"), (paper.c, paper.v_camera, "none")]
+
+    def ref(p, q, alpha, wait):
+        return plain.j_bound(paper.a, paper.w, sensors, [0, wait],
+                             np.array([[1 - p, p], [q, 1 - q]]), alpha)
+
+    all_gps = ref(0.0, 1.0, 0.2, 0)
+    assert float(lines[0]) == pytest.approx(all_gps, rel=1e-8)
+    assert round(all_gps, 4) == 24.2226  # the value the README's comment gives
+    p_star, q_star, j_star = (float(v) for v in re.findall(r"[-+\d.eE]+", lines[1])[:3])
+    assert j_star == pytest.approx(ref(p_star, q_star, 0.4, 1), rel=1e-8)
+    rows = {row["policy"]: row for row in st.summarize(ns["sim"])}
+    dare = scipy.linalg.solve_discrete_are(paper.a.T, paper.c.T, paper.w, paper.v_camera)
+    assert rows["camera"]["J_bound"] == pytest.approx(np.trace(dare), rel=1e-8)
+    opt = rows["optimal"]
+    assert opt["J_bound"] == pytest.approx(ref(opt["p"], opt["q"], 0.25, 0), rel=1e-8)
+    printed = {line.split()[0]: line.split() for line in lines if line.split()[0] in rows}
+    for name, row in rows.items():
+        assert float(printed[name][-1]) == round(row["J_bound"], 2), name

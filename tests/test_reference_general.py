@@ -24,7 +24,7 @@ D = 2                      # S2's wait (the axis); S1 waits 0, S3 waits 1
 WAITS = [0, D, 1]
 JAMS = ["loss", "none", "noise"]
 INFLATION = 4.0
-#: the production kernel converges to solver tol 1e-9 (relative), the reference to 1e-13
+#: the production kernel converges to solver tol 1e-9 (relative), the reference to 1e-12
 REL = 1e-8
 
 
