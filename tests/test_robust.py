@@ -96,6 +96,28 @@ def test_minimax_regret_beats_a_dense_grid_search(scalar, wide):
     assert low <= res.alpha_worst <= high
 
 
+def test_minimax_regret_on_a_short_interval_beats_a_dense_search(scalar):
+    """[0.3, 0.5] (regret 0.8 %, p* inside (0, 1)), with a coarse start of the search so
+    the test is not slow: against 26 x 26 policies x 11 alphas, regret against the same J*."""
+    j, oc = scalar
+    low, high = 0.3, 0.5
+    res = robust.minimax_regret(j, low, high, optimum=oc, n_alpha=9, points=21, starts=2)
+    assert 0.0 < res.p < 1.0
+    alphas = np.linspace(low, high, 11)
+    jstar = np.array([oc(a)[2] for a in alphas])
+    ax = np.linspace(0.0, 1.0, 26)
+    pp, qq = np.meshgrid(ax, ax, indexing="ij")
+    with np.errstate(invalid="ignore"):
+        reg = np.max(np.stack([j(pp, qq, a) / js - 1 for a, js in zip(alphas, jstar)]), axis=0)
+    reg = np.where(np.isnan(reg), np.inf, reg)
+    # ours, its max over continuous alpha, against the grid winner's max over 11 alphas
+    # only (a lower bound of its continuous max): ours is better all the same
+    assert 0.0 < res.regret <= np.min(reg)
+    mine = np.array([float(j(np.array([res.p]), np.array([res.q]), a)[0]) for a in alphas])
+    assert res.regret >= np.max(mine / jstar - 1) - 1e-12
+    assert low <= res.alpha_worst <= high
+
+
 def test_regret_is_zero_on_a_point_interval(scalar):
     j, oc = scalar
     for a in (0.3, 0.8):

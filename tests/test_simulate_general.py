@@ -324,7 +324,11 @@ def test_policy_validation():
                                             (0.8, 0.2, 0.6, 1)])
 def test_trace_below_the_general_bound_on_a_bursty_scenario(p, q, alpha, wait):
     """Steady mean tr(Pi_k) <= J_est (eq. 22) within Monte Carlo error with bursty jamming,
-    per-sensor C and an always-on sensor: the bound must hold there too."""
+    per-sensor C and an always-on sensor: the bound must hold there too, and be as close
+    as the paper's test asks (mean >= 0.99 J - 5 s.e.). Measured at these three points:
+    mean / J = 0.972-0.973, s.e. / J = 0.004-0.006 (the Jensen gap of eq. 22 is wider
+    here than on the paper's scenario: about 1 % with bursts alone or with the 25-fold
+    noise inflation alone, 2.7 % with both)."""
     inputs = di_inputs(duration=60, attack=BURSTY, camera_wait=wait)
     j = bound.j_est_points(inputs.system, wait, alpha, np.array([p]), np.array([q]),
                            1e-9, 100_000)[0]
@@ -337,7 +341,7 @@ def test_trace_below_the_general_bound_on_a_bursty_scenario(p, q, alpha, wait):
     mean, se = per_run.mean(), per_run.std(ddof=1) / np.sqrt(runs)
     assert np.isfinite(j)
     assert mean <= j + 3 * se + 1e-9 * j
-    assert mean >= 0.8 * j   # and not vacuous
+    assert mean >= 0.99 * j - 5 * se   # and not vacuous
 
 
 def test_batched_equals_plain_on_a_dense_system_that_does_not_decouple():
