@@ -282,6 +282,7 @@ def run_optimize(scenario: ScenarioLike = None, *, sweep=None, robust: str | Non
 def run_simulation(scenario: ScenarioLike = None, *, policies=DEFAULT_POLICIES,
                    alpha: float | None = None, wait: int | None = None,
                    runs: int | None = None, seed: int | None = None, plant: str | None = None,
+                   controller: str | None = None, estimator: str | None = None,
                    sweep=None, cache=None, n_jobs: int = 1,
                    progress: Callable[[int, int], None] | None = None,
                    robust: str | None = None,
@@ -295,7 +296,8 @@ def run_simulation(scenario: ScenarioLike = None, *, policies=DEFAULT_POLICIES,
 
     ``policies``: names ('optimal', 'gps', 'camera', 'periodic', 'p=0.3,q=0.7',
     'P=[[...]]', 'adaptive', 'robust') or a mapping {label: (p, q), a matrix, or 'optimal'}.
-    ``alpha``, ``wait``, ``runs``, ``seed``, ``plant`` default to the scenario's
+    ``alpha``, ``wait``, ``runs``, ``seed``, ``plant``, ``controller`` ('hover' |
+    'trajectory'), ``estimator`` ('kf' | 'ekf') default to the scenario's
     ``simulation.*`` keys (the recorded config holds the values used); with
     ``simulation.attack_schedule`` the true alpha varies over time and ``alpha`` defaults
     to its time average. 'optimal' takes its policy from ``sweep`` (a SweepData or a file
@@ -306,7 +308,7 @@ def run_simulation(scenario: ScenarioLike = None, *, policies=DEFAULT_POLICIES,
     from .workflows.simulate import run_simulation as _run, settings
 
     s = settings(load_scenario(scenario), alpha=alpha, wait=wait, runs=runs, seed=seed,
-                 plant=plant)
+                 plant=plant, controller=controller, estimator=estimator)
     return _run(s, policies, cache=_cache(cache), n_jobs=n_jobs, progress=progress,
                 robust=robust, sweep=sweep, optimize=optimize, log=log)
 

@@ -21,6 +21,8 @@ def simulate(
     seed: Optional[int] = typer.Option(None, "--seed", help="Seed (default: simulation.seed)."),
     sweep_file: Optional[Path] = typer.Option(None, "--sweep", help="Sweep file to take (p*, q*) from."),
     plant: Optional[str] = typer.Option(None, "--plant", autocompletion=choices("linear", "nonlinear"), help="linear | nonlinear (default: simulation.plant)."),
+    controller: Optional[str] = typer.Option(None, "--controller", autocompletion=choices("hover", "trajectory"), help="hover | trajectory (the time-varying LQR along the flatness nominal; --plant nonlinear only) (default: simulation.controller, hover)."),
+    estimator: Optional[str] = typer.Option(None, "--estimator", autocompletion=choices("kf", "ekf"), help="kf | ekf (the extended Kalman filter; --plant nonlinear only) (default: simulation.estimator, kf)."),
     cache_dir: Optional[Path] = typer.Option(None, "--cache-dir", help="Sweep cache for 'optimal' without --sweep."),
     output: Optional[Path] = typer.Option(None, "-o", "--output", help="Output HDF5 (default results/<name>-simulate.h5)."),
     jobs: int = typer.Option(-1, "-j", "--jobs", help="Parallel workers (-1: all cores)."),
@@ -56,9 +58,10 @@ def simulate(
         raise UserError(f"--plant {plant!r}: must be linear or nonlinear")
     n_jobs = check_jobs(jobs)
     parallel.resolve_backend(backend, scheduler)  # a bad option fails now
-    # alpha, wait, runs, seed, plant: None -> the scenario's simulation.* keys; the values
-    # used are recorded in the file's config
-    scenario = settings(load(config), alpha=alpha, wait=wait, runs=runs, seed=seed, plant=plant)
+    # alpha, wait, runs, seed, plant, controller, estimator: None -> the scenario's
+    # simulation.* keys; the values used are recorded in the file's config
+    scenario = settings(load(config), alpha=alpha, wait=wait, runs=runs, seed=seed, plant=plant,
+                        controller=controller, estimator=estimator)
     path = output_path(output, scenario.name, "-simulate")
     prepare_output(path)  # a bad -o fails now, not after the Monte Carlo
     files = []

@@ -30,6 +30,12 @@ ATTACK_MODELS = ("bernoulli", "bursty")
 #: The plants a simulation flies: the linear model (eq. 1) or, for the quadrotor, the
 #: rigid body of eqs. (25)-(26).
 PLANTS = ("linear", "nonlinear")
+#: The controllers a simulation flies: the hover-linearised LQR of Lemma 4.2 or the
+#: time-varying LQR along the quadrotor's flatness nominal (the nonlinear plant only).
+CONTROLLERS = ("hover", "trajectory")
+#: The estimators: the Kalman filter of eqs. (17)-(19) on the hover model, or the extended
+#: Kalman filter through the rigid body's step (the nonlinear plant only).
+ESTIMATORS = ("kf", "ekf")
 
 
 def _frozen(x, ndim: int) -> np.ndarray:

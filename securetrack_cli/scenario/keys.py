@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from ..model.quadrotor import STATE_NAMES
-from ..model.system import ATTACK_MODELS, JAM_KINDS, PLANTS
+from ..model.system import ATTACK_MODELS, CONTROLLERS, ESTIMATORS, JAM_KINDS, PLANTS
 
 TIMES = ("discrete", "continuous")
 #: Largest camera wait D (the Markov chain has D + 3 modes).
@@ -173,6 +173,13 @@ SPEC: Key = _section(
         seed=Key("integer", "Random seed.", 2017, minimum=0),
         plant=Key("enum", "linear, or nonlinear (the quadrotor only, eqs. 25-26).", "linear",
                   enum=PLANTS),
+        controller=Key("enum", "hover (the hover LQR of Lemma 4.2), or trajectory (the "
+                               "time-varying LQR along the flatness nominal; plant nonlinear "
+                               "only); --controller overrides it.", "hover", enum=CONTROLLERS),
+        estimator=Key("enum", "kf (the Kalman filter of eqs. 17-19 on the hover model), or ekf "
+                              "(the extended Kalman filter through the rigid body; plant "
+                              "nonlinear only); --estimator overrides it.", "kf",
+                      enum=ESTIMATORS),
         alpha=Key("number", "Attack probability simulated (the paper's Fig. 3a); --alpha "
                             "overrides it.", 0.2, minimum=0, maximum=1),
         wait=Key("integer", "Camera wait D simulated; --wait overrides it.", 0, minimum=0,

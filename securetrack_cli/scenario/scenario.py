@@ -114,6 +114,8 @@ class SimulationConfig:
     runs: int = 100
     seed: int = 2017
     plant: str = "linear"
+    controller: str = "hover"  # hover (Lemma 4.2) | trajectory (TV-LQR, nonlinear plant)
+    estimator: str = "kf"  # kf (eqs. 17-19) | ekf (nonlinear plant)
     states: tuple[str, ...] = QUADROTOR_REFERENCE_STATES
     alpha: float = 0.2  # attack probability simulated (the paper's Fig. 3a)
     wait: int = 0  # camera wait D simulated
@@ -333,9 +335,14 @@ class Scenario:
 
 
 def _defences_dict(sc: SimulationConfig) -> dict[str, Any]:
-    """The defence keys of ``simulation``, only where they are set or differ from the
-    defaults: a config without them has none of these keys in its dictionary (nor hash)."""
+    """The controller, estimator and defence keys of ``simulation``, only where they are
+    set or differ from the defaults: a config without them has none of these keys in its
+    dictionary (nor hash)."""
     out: dict[str, Any] = {}
+    if sc.controller != "hover":
+        out["controller"] = str(sc.controller)
+    if sc.estimator != "kf":
+        out["estimator"] = str(sc.estimator)
     if sc.attack_schedule:
         out["attack_schedule"] = [{"from": float(t), "alpha": float(a)}
                                   for t, a in sc.attack_schedule]

@@ -316,6 +316,20 @@ def simulation(r: Reader, value: Any, plant: Plant, quadrotor: bool) -> Simulati
     if sim_plant == "nonlinear" and not quadrotor:
         r.fail("simulation.plant", "nonlinear simulates the quadrotor's rigid body "
                                    "(eqs. 25-26); this scenario has a `plant`: use linear")
+    controller = r.enum(s["controller"], "simulation.controller") if "controller" in s \
+        else d.controller
+    estimator = r.enum(s["estimator"], "simulation.estimator") if "estimator" in s \
+        else d.estimator
+    for key, value, default in (("controller", controller, d.controller),
+                                ("estimator", estimator, d.estimator)):
+        if value != default and sim_plant != "nonlinear":
+            r.fail(f"simulation.{key}", f"{value} linearises the quadrotor's rigid body "
+                                        "(eqs. 25-26) and needs simulation.plant: nonlinear "
+                                        "(a linear plant gains nothing from it)")
+    if controller == "trajectory" and not set(states) <= {"x", "y", "z"}:
+        r.fail("simulation.controller", "trajectory flies the flatness nominal of a circle "
+                                        f"of positions x, y, z; the reference states are "
+                                        f"{', '.join(states)}")
     alpha = d.alpha
     if "alpha" in s:
         alpha = r.number(s["alpha"], "simulation.alpha")
@@ -324,7 +338,8 @@ def simulation(r: Reader, value: Any, plant: Plant, quadrotor: bool) -> Simulati
     wait = r.integer(s["wait"], "simulation.wait", 0, MAX_WAIT) if "wait" in s else d.wait
     return SimulationConfig(center=center, radius=radius, period=period, duration=duration,
                             state_weight=qw, input_weight=rw, runs=runs, seed=seed,
-                            plant=sim_plant, states=states, alpha=alpha, wait=wait,
+                            plant=sim_plant, controller=controller, estimator=estimator,
+                            states=states, alpha=alpha, wait=wait,
                             **defences(r, s, duration))
 
 

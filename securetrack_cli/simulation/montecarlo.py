@@ -42,7 +42,7 @@ import numpy as np
 from ..bound import solve as bound
 from ..bound.kernels.compile import Kernel, ensure_compiled
 from ..model import chain
-from ..model.system import Plant, Sensor, System
+from ..model.system import CONTROLLERS, ESTIMATORS, Plant, Sensor, System
 from .inputs import (Draws, SensorLayout, SimulationInputs, _factor, _mode_dtype, as_policy,
                      draw_runs, mode_paths_compiled, scheduled_attack)
 from .plant import _check_plant, nonlinear_step
@@ -169,7 +169,7 @@ def _covariance_blocks(n: int, matrices, patterns) -> list[np.ndarray]:
 def simulate_batch(inputs: SimulationInputs, tracker: Tracker, policy, alpha: float,
                    wait: int, draws: Draws, plant: str = "linear",
                    layout: SensorLayout | None = None,
-                   alpha_true: np.ndarray | None = None) -> dict:
+                   alpha_true: np.ndarray | None = None, estimator: str = "kf") -> dict:
     """One policy (P (N, N), or (p, q) for N = 2) on the runs of ``draws``, in the compiled
     kernel :func:`kernel.run_steps` (each run on its own). Returns a dict of the
     PolicyResult arrays (position, error, trace_cov, sensor, attack, cost).
@@ -178,12 +178,13 @@ def simulate_batch(inputs: SimulationInputs, tracker: Tracker, policy, alpha: fl
     an object whose ``sample(attack, u_switch, layout) -> (modes, extra)`` gives the mode path
     (numbered by ``layout``) from the same uniforms; its ``extra`` arrays (runs, ...) are
     returned too. ``alpha_true`` (steps,): the true jam rate per step (a time-varying
-    attacker, :func:`scheduled_attack`); ``alpha`` is then not used for the draws."""
+    attacker, :func:`scheduled_attack`); ``alpha`` is then not used for the draws.
+    ``estimator`` "ekf" or a time-varying ``tracker`` (:class:`ltv.TrajectoryTracker`):
+    the numpy loop of :func:`ekf.simulate_loop` on the same modes and draws."""
     from . import kernel as simkernel
 
     _check_plant(inputs, plant)
     layout = layout or SensorLayout.build(inputs.system, wait)
-    comp = _Compiled.build(inputs, tracker, layout)
     steps = inputs.steps
     runs, n = draws.z0.shape
     extra: dict = {}
@@ -200,6 +201,13 @@ def simulate_batch(inputs: SimulationInputs, tracker: Tracker, policy, alpha: fl
     else:
         policy = as_policy(policy, inputs.system.n_selectable)
         modes, attack = mode_paths_compiled(inputs, layout, policy, alpha, draws)
+    sensor = modes.astype(_mode_dtype(layout.n_modes))
+    if estimator != "kf" or not isinstance(tracker, Tracker):
+        from .ekf import simulate_loop
+
+        return dict(simulate_loop(inputs, tracker, modes, draws, layout, plant, estimator),
+                    sensor=sensor, attack=attack, **extra)
+    comp = _Compiled.build(inputs, tracker, layout)
     perm = comp.perm
     x = np.ascontiguousarray(_rowmul(draws.z0, comp.x0_factor)[:, perm])
     xhat = np.zeros((runs, n))
@@ -231,8 +239,7 @@ def simulate_batch(inputs: SimulationInputs, tracker: Tracker, policy, alpha: fl
     error = np.linalg.norm(position - tracker.d[None, :steps + 1, list(inputs.position_index)],
                            axis=2)
     return dict(position=position, error=error, trace_cov=trace_cov,
-                sensor=modes.astype(_mode_dtype(layout.n_modes)), attack=attack,
-                cost=cost / steps, **extra)
+                sensor=sensor, attack=attack, cost=cost / steps, **extra)
 
 
 # --------------------------------------------------------------------------- results
@@ -276,12 +283,13 @@ class SimulationResult:
 
 
 def _chunk_job(inputs: SimulationInputs, tracker: Tracker, policies: dict, alpha: float,
-               wait: int, seed: int, runs: int, alpha_true, lo: int, hi: int, plant: str):
+               wait: int, seed: int, runs: int, alpha_true, lo: int, hi: int, plant: str,
+               estimator: str = "kf"):
     """Runs lo..hi-1 of every policy (one work unit: the same draws for every policy)."""
     layout = SensorLayout.build(inputs.system, wait)
     draws = draw_runs(seed, runs, range(lo, hi), inputs.A.shape[0], layout.b_max, inputs.steps)
     res = {name: simulate_batch(inputs, tracker, pol, alpha, wait, draws, plant, layout,
-                                alpha_true)
+                                alpha_true, estimator)
            for name, pol in policies.items()}
     return lo, hi, res
 
@@ -313,7 +321,8 @@ def run_policies(inputs: SimulationInputs, policies: Mapping[str, object],
                  alpha: float, wait: int, runs: int, seed: int, plant: str = "linear",
                  progress: Callable[[int], None] | None = None,
                  chunk_runs: int = CHUNK_RUNS, alpha_true: np.ndarray | None = None,
-                 map_chunks: Callable | None = None) -> SimulationResult:
+                 map_chunks: Callable | None = None, controller: str = "hover",
+                 estimator: str = "kf") -> SimulationResult:
     """Monte Carlo of every policy {name: P (N, N) or (p, q)} on the same ``runs`` runs.
 
     alpha: stationary jam probability; wait: S2's wait (the paper's D); plant: "linear"
@@ -326,8 +335,13 @@ def run_policies(inputs: SimulationInputs, policies: Mapping[str, object],
     p, q and J_bound are NaN, its extra arrays land in PolicyResult.extra); ``alpha_true``
     (steps,): the true jam rate per step (a time-varying attacker); ``alpha`` is then the
     design alpha, and J_bound is NaN unless alpha_true is constant.
+    ``controller``: "hover" (:class:`tracker.Tracker`, Lemma 4.2) or "trajectory"
+    (:class:`ltv.TrajectoryTracker`); ``estimator``: "kf" or "ekf" (:mod:`ekf`).
     """
     _check_plant(inputs, plant)
+    if controller not in CONTROLLERS or estimator not in ESTIMATORS:
+        raise ValueError(f"controller must be one of {CONTROLLERS} and estimator one of "
+                         f"{ESTIMATORS}, got {controller!r}, {estimator!r}")
     if runs < 1:
         raise ValueError("runs must be >= 1")
     if not policies:
@@ -355,7 +369,12 @@ def run_policies(inputs: SimulationInputs, policies: Mapping[str, object],
         alpha_true = np.asarray(alpha_true, dtype=float)
         if alpha_true.shape != (steps,) or np.any((alpha_true < 0) | (alpha_true > 1)):
             raise ValueError(f"alpha_true must be ({steps},) values in [0, 1]")
-    tracker = Tracker.build(inputs)
+    if controller == "hover":
+        tracker = Tracker.build(inputs)
+    else:
+        from .ltv import TrajectoryTracker
+
+        tracker = TrajectoryTracker.build(inputs)
     layout = SensorLayout.build(inputs.system, wait)
     ensure_compiled(SIMULATION)  # compile/load once here, so workers only load the on-disk cache
     n_ref = len(inputs.reference_states)
@@ -368,7 +387,7 @@ def run_policies(inputs: SimulationInputs, policies: Mapping[str, object],
     bounds = [(lo, min(lo + chunk_runs, runs)) for lo in range(0, runs, chunk_runs)]
     args = (inputs, tracker, {**mats, **samplers}, float(alpha), wait, int(seed), runs,
             alpha_true)
-    calls = [args + (lo, hi, plant) for lo, hi in bounds]
+    calls = [args + (lo, hi, plant, estimator) for lo, hi in bounds]
     if map_chunks is None:
         results = (_chunk_job(*c) for c in calls)
     else:

@@ -291,12 +291,14 @@ def _as_sweep(sweep) -> SweepData | None:
     return data
 
 
-def settings(scenario, *, alpha=None, wait=None, runs=None, seed=None, plant=None):
+def settings(scenario, *, alpha=None, wait=None, runs=None, seed=None, plant=None,
+             controller=None, estimator=None):
     """The scenario with simulate's options applied to its ``simulation`` keys (None: the
     key's value; with an attack schedule, alpha defaults to its time average)."""
     from ..policy.adaptive import time_average
 
     sim = scenario.simulation
+    check_flight(scenario, plant=plant, controller=controller, estimator=estimator)
     if alpha is None and sim.attack_schedule:
         alpha = time_average(sim.attack_schedule, sim.duration)
     if alpha is not None:
@@ -305,10 +307,42 @@ def settings(scenario, *, alpha=None, wait=None, runs=None, seed=None, plant=Non
         _check_wait(wait)
     changes = {k: v for k, v in (("alpha", None if alpha is None else float(alpha)),
                                  ("wait", None if wait is None else int(wait)), ("runs", runs),
-                                 ("seed", seed), ("plant", plant)) if v is not None}
+                                 ("seed", seed), ("plant", plant),
+                                 ("controller", controller), ("estimator", estimator))
+               if v is not None}
     if not changes:
         return scenario
     return with_updates(scenario, simulation=dataclasses.replace(sim, **changes))
+
+
+def check_flight(scenario, *, plant=None, controller=None, estimator=None) -> None:
+    """Refuse in one line, naming the option (or the key), a controller or estimator that
+    has no meaning for the plant flown: ``trajectory`` and ``ekf`` linearise the
+    quadrotor's rigid body and need the nonlinear plant (None: the scenario's key)."""
+    from ..model.system import CONTROLLERS, ESTIMATORS, PLANTS
+
+    sim = scenario.simulation
+    for option, value, allowed in (("--plant", plant, PLANTS),
+                                   ("--controller", controller, CONTROLLERS),
+                                   ("--estimator", estimator, ESTIMATORS)):
+        if value is not None and value not in allowed:
+            raise UserError(f"{option} {value!r}: must be {' or '.join(allowed)}")
+    flown = plant or sim.plant
+    for option, value, default in (("controller", controller, "hover"),
+                                   ("estimator", estimator, "kf")):
+        given = value is not None
+        value = value if given else getattr(sim, option)
+        if value == default or flown == "nonlinear":
+            continue
+        where = f"--{option} {value}" if given else f"simulation.{option}: {value}"
+        how = "--plant linear" if plant is not None else "simulation.plant: linear"
+        raise UserError(f"{where}: linearises the quadrotor's rigid body (eqs. 25-26) and "
+                        f"needs the nonlinear plant ({how} here; a linear plant gains "
+                        "nothing from it): use --plant nonlinear")
+    if (controller or sim.controller) == "trajectory" and scenario.is_quadrotor \
+            and not set(sim.states) <= {"x", "y", "z"}:
+        raise UserError("--controller trajectory: flies the flatness nominal of a circle of "
+                        f"positions x, y, z; the reference states are {', '.join(sim.states)}")
 
 
 def _check_alpha(alpha) -> None:
@@ -374,7 +408,8 @@ def run_simulation(scenario, policies=DEFAULT_POLICIES, *, cache=None, n_jobs: i
     if progress is not None:
         progress(0, sim.runs)
     r = run_policies(inputs, pq, sim.alpha, sim.wait, sim.runs, sim.seed, sim.plant,
-                     progress=step, alpha_true=alpha_true, map_chunks=chunk_mapper(n_jobs))
+                     progress=step, alpha_true=alpha_true, map_chunks=chunk_mapper(n_jobs),
+                     controller=sim.controller, estimator=sim.estimator)
     pols = {label: dict(p=pr.p, q=pr.q, J_bound=pr.J_bound, position=pr.position,
                         error=pr.error, trace_cov=pr.trace_cov, sensor=pr.sensor,
                         attack=pr.attack, cost=pr.cost,
