@@ -105,17 +105,23 @@ class TrajectoryTracker:
 
     @classmethod
     def from_nominal(cls, x_nom: np.ndarray, u_nom: np.ndarray, d: np.ndarray, steps: int,
-                     q_w: np.ndarray, r_w: np.ndarray, params, dt: float) -> "TrajectoryTracker":
+                     q_w: np.ndarray, r_w: np.ndarray, params, dt: float,
+                     period_steps: int | None = None) -> "TrajectoryTracker":
         """The TV-LQR along x_nom (H+1, 12), u_nom (H, 4) (deviation from hover), H >= steps:
         A_k, B_k and c_k of :func:`plant.nonlinear_step` along it, S_H = Q, q_H = 0; the
-        first ``steps`` gains are kept."""
+        first ``steps`` gains are kept. ``period_steps``: the nominal repeats after that
+        many steps, so A_k, B_k, c_k are computed on one period and repeated."""
         x_nom = np.asarray(x_nom, dtype=float)
         u_nom = np.asarray(u_nom, dtype=float)
         horizon = u_nom.shape[0]
         if x_nom.shape[0] != horizon + 1 or horizon < steps:
             raise ValueError("x_nom needs one row more than u_nom, and u_nom at least steps rows")
-        a, b = flatness.step_jacobians(x_nom[:-1], u_nom, params, dt)
-        c = nonlinear_step(x_nom[:-1], u_nom, params, dt) - x_nom[1:]
+        m = horizon if period_steps is None else min(int(period_steps), horizon)
+        a, b = flatness.step_jacobians(x_nom[:m], u_nom[:m], params, dt)
+        c = nonlinear_step(x_nom[:m], u_nom[:m], params, dt) - x_nom[1:m + 1]
+        if m < horizon:
+            reps = -(-horizon // m)
+            a, b, c = (np.concatenate([v] * reps)[:horizon] for v in (a, b, c))
         lqr = tv_lqr(a, b, c, q_w, r_w, np.asarray(q_w, dtype=float))
         k_gain = lqr.K[:steps]
         ff = u_nom[:steps] + np.einsum("kij,kj->ki", k_gain, x_nom[:steps]) - lqr.h[:steps]
@@ -140,5 +146,7 @@ class TrajectoryTracker:
                                             inputs.radius, inputs.period, inputs.sample_time)
         x_nom, _, u = flatness.flat_nominal(flat[:, :horizon + 1], params)
         u_nom = flatness.hover_deviation(u[:horizon], params)
+        lap = inputs.period / inputs.sample_time
+        period_steps = int(round(lap)) if abs(lap - round(lap)) < 1e-9 * lap else None
         return cls.from_nominal(x_nom, u_nom, d, steps, inputs.Q, inputs.R, params,
-                                inputs.sample_time)
+                                inputs.sample_time, period_steps)
