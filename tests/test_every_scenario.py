@@ -42,8 +42,13 @@ SCENARIOS = {
     "nonlinear-demo": ("nonlinear-demo.yaml", {}, [0]),
 }
 POLICIES = ("optimal", "gps", "camera", "periodic", "p=0.3,q=0.6", "adaptive", "robust")
+#: The trajectory controller and the EKF (with --policy gps): the nonlinear plant only.
+FLIGHT = "simulate --controller trajectory --estimator ekf"
 CELLS = ("sweep", "optimize", "optimize --robust",
-         *(f"simulate --policy {p}" for p in POLICIES))
+         *(f"simulate --policy {p}" for p in POLICIES), FLIGHT)
+#: The scenarios whose simulation.plant is nonlinear (the others refuse FLIGHT).
+NONLINEAR = ("nonlinear-demo",)
+LINEAR_PLANT = "needs the nonlinear plant"
 
 TWO_ONLY = "(p, q) policies are for two selectable sensors"
 #: What each cell does on a scenario with three selectable sensors (all others run).
@@ -59,6 +64,8 @@ REFUSED_FOR_THREE = {
 
 def expected(scenario: str, cell: str) -> str | None:
     """None: the cell runs; else a fragment of its one-line refusal."""
+    if cell == FLIGHT:
+        return None if scenario in NONLINEAR else LINEAR_PLANT
     return REFUSED_FOR_THREE.get(cell) if scenario == "three-sensors" else None
 
 
@@ -109,6 +116,8 @@ def _cell_args(cell: str, cfg: Path, have_sweep: bool) -> list:
         return ["optimize", cfg, "-o", "optimize.h5", *start]
     if cell == "optimize --robust":  # the sweep grid's answer where a sweep exists (fast)
         return ["optimize", cfg, "--robust", "0.2:0.3", "-o", out, *start]
+    if cell == FLIGHT:
+        return ["simulate", cfg, "--policy", "gps", *cell.split()[1:], "-o", out]
     policy = cell.split()[-1]
     args = ["simulate", cfg, "--policy", policy, "-o", out]
     if policy == "robust":

@@ -4,6 +4,10 @@ linearisation, the time-varying LQR against scipy's steady solution and against 
 tracker of Lemma 4.2 it reduces to."""
 from __future__ import annotations
 
+import dataclasses
+
+from pathlib import Path
+
 import numpy as np
 import pytest
 import scipy.linalg
@@ -89,8 +93,6 @@ def test_jacobians_at_hover_are_the_zoh_matrices_to_the_discretisation():
 
 
 def _paper_inputs(**kw) -> SimulationInputs:
-    import dataclasses
-
     return dataclasses.replace(SimulationInputs.from_scenario(default_scenario()), **kw)
 
 
@@ -138,8 +140,9 @@ def test_time_invariant_model_reproduces_the_tracker_of_lemma_4_2():
 
 
 def test_one_lap_of_jacobians_repeated_is_the_whole_horizon():
-    inputs = _paper_inputs(duration=3.0, period=2.0)
-    tr = TrajectoryTracker.build(inputs)        # 20 steps per lap: one lap computed
+    inputs = _paper_inputs(duration=3.0, period=20.0)
+    tr = TrajectoryTracker.build(inputs)        # 200 steps per lap: one lap computed
+    assert np.all(np.isfinite(tr.K)) and np.all(np.isfinite(tr.ff))
     horizon = tr.x_nom.shape[0] - 1 + forgetting_steps(inputs.A, inputs.B, inputs.Q, inputs.R)
     d = circle_reference(inputs.center, inputs.radius, inputs.period, 0.1, horizon)
     flat = flatness.circle_flat_outputs(d, (0, 1, 2), inputs.center, inputs.radius,
@@ -149,3 +152,38 @@ def test_one_lap_of_jacobians_repeated_is_the_whole_horizon():
                                           d, inputs.steps, inputs.Q, inputs.R, PARAMS, 0.1)
     np.testing.assert_allclose(tr.K, full.K, rtol=0, atol=1e-10 * np.abs(full.K).max())
     np.testing.assert_allclose(tr.ff, full.ff, rtol=0, atol=1e-10 * np.abs(full.ff).max())
+
+
+@pytest.mark.parametrize("wait", [0, 1])
+def test_periodic_bound_with_a_constant_lap_is_j_est(wait):
+    """J_traj with A_k = A for every k is the fixed point of eq. (22): the plain
+    reference's J_est."""
+    from securetrack_cli.bound.periodic import j_est_periodic
+    from securetrack_cli.bound.reference import j_est_reference_general
+    from securetrack_cli.simulation.inputs import as_policy
+
+    system = default_scenario().system()
+    P = as_policy((0.3, 0.6), 2)
+    lap = np.broadcast_to(system.a, (3, 12, 12))
+    np.testing.assert_allclose(j_est_periodic(system, P, 0.2, wait, lap, tol=1e-12),
+                               j_est_reference_general(system, P, 0.2, wait, tol=1e-12),
+                               rtol=1e-9)
+
+
+def test_periodic_bound_along_a_fast_lap_exceeds_the_hover_bound():
+    """Along a 30 s lap the tilted A_k couple the axes the hover model keeps apart: the
+    estimate is harder, the lap's average bound above J_est (and finite)."""
+    from securetrack_cli.bound.periodic import j_est_periodic
+    from securetrack_cli.bound.solve import j_est_matrices
+    from securetrack_cli.scenario.load import load_config
+    from securetrack_cli.simulation.inputs import as_policy
+    from securetrack_cli.simulation.ltv import lap_jacobians
+
+    sc = load_config(Path(__file__).resolve().parents[1] / "configs" / "nonlinear-demo.yaml")
+    inputs = dataclasses.replace(SimulationInputs.from_scenario(sc), period=10.0)
+    lap = lap_jacobians(inputs)
+    assert lap.shape == (100, 12, 12)
+    P = as_policy((0.3, 0.6), 2)
+    j_hover = float(j_est_matrices(sc.system(), P[None], alpha=0.2, wait=0)[0])
+    j_lap = j_est_periodic(sc.system(), P, 0.2, 0, lap)
+    assert j_hover < j_lap < 2 * j_hover

@@ -150,3 +150,20 @@ class TrajectoryTracker:
         period_steps = int(round(lap)) if abs(lap - round(lap)) < 1e-9 * lap else None
         return cls.from_nominal(x_nom, u_nom, d, steps, inputs.Q, inputs.R, params,
                                 inputs.sample_time, period_steps)
+
+
+def lap_jacobians(inputs: SimulationInputs) -> np.ndarray:
+    """A_k (K, 12, 12) of the step along one lap of the scenario's circle (K = period /
+    sample time, rounded): the time-varying model of :func:`bound.periodic.j_est_periodic`."""
+    params = inputs.params
+    if params is None:
+        raise ValueError("the lap's Jacobians exist only for the quadrotor")
+    lap = max(1, int(round(inputs.period / inputs.sample_time)))
+    d = circle_on_states(inputs.center, inputs.radius, inputs.period, inputs.sample_time,
+                         lap, inputs.A.shape[0], inputs.position_index, inputs.velocity_index)
+    flat = flatness.circle_flat_outputs(d, inputs.position_index, inputs.center,
+                                        inputs.radius, inputs.period, inputs.sample_time)
+    x_nom, _, u = flatness.flat_nominal(flat[:, :lap], params)
+    a, _ = flatness.step_jacobians(x_nom, flatness.hover_deviation(u, params), params,
+                                   inputs.sample_time, inputs=False)
+    return a
