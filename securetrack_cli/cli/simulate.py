@@ -91,6 +91,7 @@ def simulate(
             if bar is not None and bar.live.is_started:
                 bar.stop()
     save(data, path)
-    for line in simulate_lines(data, scenario.simulation.attack_schedule):
+    sim = scenario.simulation
+    for line in simulate_lines(data, sim.attack_schedule, (sim.controller, sim.estimator)):
         out.print(line, markup=False)
     out.print(f"wrote {path}", markup=False)

@@ -66,15 +66,17 @@ def robust_lines(wait, low, high, rob: dict, wc: dict) -> list[str]:
     return lines
 
 
-def simulate_lines(data, schedule=()) -> list[str]:
-    """What ``simulate`` prints after the Monte Carlo: the run, the attacker's schedule, per
+def simulate_lines(data, schedule=(), flight=("hover", "kf")) -> list[str]:
+    """What ``simulate`` prints after the Monte Carlo: the run (with the controller and
+    estimator ``flight`` when they are not hover + kf), the attacker's schedule, per
     policy the RMS position error, the cost with its 95 % interval, the steady-state mean
     tr(Pi_k) next to the bound J_bound, and with a schedule the mean tr(Pi_k) per segment."""
     from ..api import summarize
     from ..workflows.defences import segment_means
 
+    how = "" if tuple(flight) == ("hover", "kf") else f", {flight[0]} + {flight[1]}"
     lines = [f"alpha = {data.alpha:g}, D = {data.wait}, {data.runs} runs x {data.steps} steps, "
-             f"{data.plant} plant, seed {data.seed}"]
+             f"{data.plant} plant{how}, seed {data.seed}"]
     if schedule:
         lines.append("attack schedule: " + ", ".join(f"alpha {a:g} from {t:g} s"
                                                      for t, a in schedule)
