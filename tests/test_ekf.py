@@ -64,6 +64,18 @@ def test_noise_free_run_on_an_exact_trajectory_stays_on_it():
         assert out["error"].max() < 1e-9, policy
 
 
+def test_trajectory_ekf_runs_do_not_depend_on_the_chunking():
+    base = load_config(ROOT / "configs" / "nonlinear-demo.yaml")
+    inputs = dataclasses.replace(SimulationInputs.from_scenario(base), period=30.0,
+                                 duration=2.0)
+    res = [run_policies(inputs, {"pq": (0.3, 0.6)}, 0.2, 0, 5, 7, "nonlinear",
+                        chunk_runs=chunk, controller="trajectory", estimator="ekf")
+           for chunk in (5, 2)]
+    for key in ("position", "trace_cov", "cost", "sensor"):
+        np.testing.assert_array_equal(getattr(res[0].policies["pq"], key),
+                                      getattr(res[1].policies["pq"], key))
+
+
 @pytest.mark.slow
 def test_fast_lap_trajectory_ekf_beats_hover_kf():
     """The worked example at a 30 s lap (a short version: 5 runs, one lap): for every
