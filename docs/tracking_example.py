@@ -111,8 +111,9 @@ def draw(results, out: str) -> None:
             pos = pol["position"][0]
             ax.plot(pos[:, 0], pos[:, 1], color=style, lw=1.0, label=f"{label} (run 0)")
             err = np.sqrt(np.nanmean(pol["error"] ** 2, axis=0))
+            lost = rows["optimal"]["diverged_runs"]
             ax2.plot(data.time, err, color=style, lw=1.2,
-                     label=f"{label}: {rows['optimal']['diverged_runs']} diverged")
+                     label=f"{label}: {lost} diverged (not in the RMS)")
         ax.plot(ref[:, 0], ref[:, 1], "k--", lw=0.8, label="reference")
         ax.set_aspect("equal", "datalim")
         ax.set_title(f"lap {period:g} s, policy optimal")
@@ -120,7 +121,7 @@ def draw(results, out: str) -> None:
         ax.set_ylabel("y [m]")
         ax2.set_yscale("log")
         ax2.set_xlabel("time [s]")
-        ax2.set_ylabel("RMS position error over runs [m]")
+        ax2.set_ylabel("RMS position error over the runs kept [m]")
         ax.legend(fontsize=7, loc="lower left")
         ax2.legend(fontsize=7)
     fig.suptitle("Nonlinear quadrotor, alpha = 0.2, D = 0: hover LQR + KF against "
