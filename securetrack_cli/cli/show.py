@@ -9,7 +9,8 @@ import typer
 
 from ..errors import UserError
 from .console import input_path, interruptible, out
-from .text import optima_table, optimize_lines, robust_block, simulate_lines
+from .text import (integrity_lines, optima_table, optimize_lines, robust_block,
+                   simulate_lines)
 
 
 @interruptible
@@ -78,11 +79,18 @@ def show(file: Path = typer.Argument(..., help="A securetrack HDF5 file."),
 
         sim = api.read_simulate(file)
         try:
-            schedule = parse_config(cfg, "config").simulation.attack_schedule
+            scenario = parse_config(cfg, "config")
         except UserError:
-            schedule = ()
+            scenario = None
+        settings = None if scenario is None else scenario.simulation
+        schedule = () if settings is None else settings.attack_schedule
+        flight = ("hover", "kf") if settings is None else (settings.controller,
+                                                            settings.estimator)
         out.print("simulate", markup=False)
-        for line in simulate_lines(sim, schedule):
+        lines = simulate_lines(sim, schedule, flight=flight)
+        if scenario is not None:
+            lines += integrity_lines(sim, scenario)
+        for line in lines:
             out.print("  " + line, markup=False)
     _show_defences(rob, dfc)
     if det is not None:

@@ -89,8 +89,9 @@ def robust_block(rob) -> list[str]:
                         dict(p=rob.worst_p, q=rob.worst_q, J_worst=rob.J_worst))
 
 
-def simulate_lines(data, schedule=(), names=None) -> list[str]:
-    """What ``simulate`` prints after the Monte Carlo: the run, the attacker's schedule, per
+def simulate_lines(data, schedule=(), names=None, flight=("hover", "kf")) -> list[str]:
+    """What ``simulate`` prints after the Monte Carlo: the run (with the controller and
+    estimator ``flight`` when they are not hover + kf), the attacker's schedule, per
     policy the RMS position error, the cost with its 95 % interval, the steady-state mean
     tr(Pi_k) next to the bound J_est(p, q) of eq. (22), and with a schedule the mean
     tr(Pi_k) per segment. ``names``: the scenario's words (default: from ``data.info``)."""
@@ -101,8 +102,9 @@ def simulate_lines(data, schedule=(), names=None) -> list[str]:
     names = names_of_file(data.info) if names is None else names
     rms = names.with_unit("RMS", names.position_unit())
 
+    how = "" if tuple(flight) == ("hover", "kf") else f", {flight[0]} + {flight[1]}"
     lines = [f"alpha = {data.alpha:g}, D = {data.wait}, {data.runs} runs x {data.steps} steps, "
-             f"{data.plant} plant, seed {data.seed}"]
+             f"{data.plant} plant{how}, seed {data.seed}"]
     if schedule:
         lines.append("attack schedule: " + ", ".join(f"alpha {a:g} from {t:g} s"
                                                      for t, a in schedule)

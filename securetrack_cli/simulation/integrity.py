@@ -142,6 +142,10 @@ def simulate_integrity(inputs: SimulationInputs, tracker: Tracker, modes: np.nda
     # flip: the spoofer's own filter on the true readings (same updates), whose innovation
     # it reverses (Guo et al.: the reversed innovation keeps the law N(0, S))
     shadow = np.zeros((runs, n)) if spoof is not None and spoof.kind == "flip" else None
+    mean = inputs.initial_mean(tracker.d[0])
+    if mean is not None:  # simulation.initial: the runs and the filters start from the mean
+        x, xhat = x + mean, xhat + mean
+        shadow = None if shadow is None else shadow + mean
     pi = np.broadcast_to(np.asarray(inputs.X0, float), (runs, n, n)).copy()
     fw = _factor(w)
     ff, kgain, d = tracker.ff, tracker.K, tracker.d

@@ -43,7 +43,7 @@ import numpy as np
 from ..bound import solve as bound
 from ..bound.kernels.compile import Kernel, ensure_compiled
 from ..model import chain
-from ..model.system import Plant, Sensor, System
+from ..model.system import CONTROLLERS, ESTIMATORS, Plant, Sensor, System
 from .inputs import (Draws, SensorLayout, SimulationInputs, _factor, _mode_dtype, as_policy,
                      draw_runs, mode_paths_compiled, scheduled_attack)
 from .plant import _check_plant, nonlinear_step
@@ -170,7 +170,8 @@ def _covariance_blocks(n: int, matrices, patterns) -> list[np.ndarray]:
 def simulate_batch(inputs: SimulationInputs, tracker: Tracker, policy, alpha: float,
                    wait: int, draws: Draws, plant: str = "linear",
                    layout: SensorLayout | None = None,
-                   alpha_true: np.ndarray | None = None, integrity=None) -> dict:
+                   alpha_true: np.ndarray | None = None, estimator: str = "kf",
+                   integrity=None) -> dict:
     """One policy (P (N, N), or (p, q) for N = 2) on the runs of ``draws``, in the compiled
     kernel :func:`kernel.run_steps` (each run on its own). Returns a dict of the
     PolicyResult arrays (position, error, trace_cov, sensor, attack, cost).
@@ -180,13 +181,14 @@ def simulate_batch(inputs: SimulationInputs, tracker: Tracker, policy, alpha: fl
     (numbered by ``layout``) from the same uniforms; its ``extra`` arrays (runs, ...) are
     returned too. ``alpha_true`` (steps,): the true jam rate per step (a time-varying
     attacker, :func:`scheduled_attack`); ``alpha`` is then not used for the draws.
+    ``estimator`` "ekf" or a time-varying ``tracker`` (:class:`ltv.TrajectoryTracker`):
+    the numpy loop of :func:`ekf.simulate_loop` on the same modes and draws.
     ``integrity``: a :class:`spoof.Integrity` (spoofer, detector): the runs go through
     :func:`integrity.simulate_integrity` on the same mode path (adds statistic, alarm)."""
     from . import kernel as simkernel
 
     _check_plant(inputs, plant)
     layout = layout or SensorLayout.build(inputs.system, wait)
-    comp = _Compiled.build(inputs, tracker, layout)
     steps = inputs.steps
     runs, n = draws.z0.shape
     extra: dict = {}
@@ -203,11 +205,18 @@ def simulate_batch(inputs: SimulationInputs, tracker: Tracker, policy, alpha: fl
     else:
         policy = as_policy(policy, inputs.system.n_selectable)
         modes, attack = mode_paths_compiled(inputs, layout, policy, alpha, draws)
+    sensor = modes.astype(_mode_dtype(layout.n_modes))
     if integrity is not None:
         from .integrity import simulate_integrity
 
         return dict(simulate_integrity(inputs, tracker, modes, attack, draws, layout,
                                        integrity, plant), **extra)
+    if estimator != "kf" or not isinstance(tracker, Tracker):
+        from .ekf import simulate_loop
+
+        return dict(simulate_loop(inputs, tracker, modes, draws, layout, plant, estimator),
+                    sensor=sensor, attack=attack, **extra)
+    comp = _Compiled.build(inputs, tracker, layout)
     perm = comp.perm
     x = np.ascontiguousarray(_rowmul(draws.z0, comp.x0_factor)[:, perm])
     xhat = np.zeros((runs, n))
@@ -243,8 +252,7 @@ def simulate_batch(inputs: SimulationInputs, tracker: Tracker, policy, alpha: fl
     error = np.linalg.norm(position - tracker.d[None, :steps + 1, list(inputs.position_index)],
                            axis=2)
     return dict(position=position, error=error, trace_cov=trace_cov,
-                sensor=modes.astype(_mode_dtype(layout.n_modes)), attack=attack,
-                cost=cost / steps, **extra)
+                sensor=sensor, attack=attack, cost=cost / steps, **extra)
 
 
 # --------------------------------------------------------------------------- results
@@ -289,12 +297,12 @@ class SimulationResult:
 
 def _chunk_job(inputs: SimulationInputs, tracker: Tracker, policies: dict, alpha: float,
                wait: int, seed: int, runs: int, alpha_true, lo: int, hi: int, plant: str,
-               integrity=None):
+               estimator: str = "kf", integrity=None):
     """Runs lo..hi-1 of every policy (one work unit: the same draws for every policy)."""
     layout = SensorLayout.build(inputs.system, wait)
     draws = draw_runs(seed, runs, range(lo, hi), inputs.A.shape[0], layout.b_max, inputs.steps)
     res = {name: simulate_batch(inputs, tracker, pol, alpha, wait, draws, plant, layout,
-                                alpha_true, integrity)
+                                alpha_true, estimator, integrity)
            for name, pol in policies.items()}
     return lo, hi, res
 
@@ -326,7 +334,8 @@ def run_policies(inputs: SimulationInputs, policies: Mapping[str, object],
                  alpha: float, wait: int, runs: int, seed: int, plant: str = "linear",
                  progress: Callable[[int], None] | None = None,
                  chunk_runs: int = CHUNK_RUNS, alpha_true: np.ndarray | None = None,
-                 map_chunks: Callable | None = None, integrity=None) -> SimulationResult:
+                 map_chunks: Callable | None = None, controller: str = "hover",
+                 estimator: str = "kf", integrity=None) -> SimulationResult:
     """Monte Carlo of every policy {name: P (N, N) or (p, q)} on the same ``runs`` runs.
 
     alpha: stationary jam probability; wait: S2's wait (the paper's D); plant: "linear"
@@ -338,11 +347,17 @@ def run_policies(inputs: SimulationInputs, policies: Mapping[str, object],
     Defences: a policy may be a mode sampler (see :func:`simulate_batch`; its
     p, q and J_bound are NaN, its extra arrays land in PolicyResult.extra); ``alpha_true``
     (steps,): the true jam rate per step (a time-varying attacker); ``alpha`` is then the
-    design alpha, and J_bound is NaN unless alpha_true is constant. ``integrity``: a
+    design alpha, and J_bound is NaN unless alpha_true is constant.
+    ``controller``: "hover" (:class:`tracker.Tracker`, Lemma 4.2) or "trajectory"
+    (:class:`ltv.TrajectoryTracker`); ``estimator``: "kf" or "ekf" (:mod:`ekf`).
+    ``integrity``: a
     :class:`spoof.Integrity` (see :func:`simulate_batch`; its statistic and alarm arrays
     land in PolicyResult.extra).
     """
     _check_plant(inputs, plant)
+    if controller not in CONTROLLERS or estimator not in ESTIMATORS:
+        raise ValueError(f"controller must be one of {CONTROLLERS} and estimator one of "
+                         f"{ESTIMATORS}, got {controller!r}, {estimator!r}")
     if runs < 1:
         raise ValueError("runs must be >= 1")
     if not policies:
@@ -370,7 +385,12 @@ def run_policies(inputs: SimulationInputs, policies: Mapping[str, object],
         alpha_true = np.asarray(alpha_true, dtype=float)
         if alpha_true.shape != (steps,) or np.any((alpha_true < 0) | (alpha_true > 1)):
             raise ValueError(f"alpha_true must be ({steps},) values in [0, 1]")
-    tracker = Tracker.build(inputs)
+    if controller == "hover":
+        tracker = Tracker.build(inputs)
+    else:
+        from .ltv import TrajectoryTracker
+
+        tracker = TrajectoryTracker.build(inputs)
     layout = SensorLayout.build(inputs.system, wait)
     ensure_compiled(SIMULATION)  # compile/load once here, so workers only load the on-disk cache
     n_ref = len(inputs.reference_states)
@@ -383,7 +403,7 @@ def run_policies(inputs: SimulationInputs, policies: Mapping[str, object],
     bounds = [(lo, min(lo + chunk_runs, runs)) for lo in range(0, runs, chunk_runs)]
     args = (inputs, tracker, {**mats, **samplers}, float(alpha), wait, int(seed), runs,
             alpha_true)
-    calls = [args + (lo, hi, plant) + (() if integrity is None else (integrity,))
+    calls = [args + (lo, hi, plant, estimator) + (() if integrity is None else (integrity,))
              for lo, hi in bounds]
     if map_chunks is None:
         results = (_chunk_job(*c) for c in calls)
