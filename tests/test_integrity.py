@@ -92,15 +92,39 @@ def test_keys_enter_the_config_not_the_physics():
 
 # --------------------------------------------------------------------------- clean runs
 
-def test_detector_without_spoof_equals_the_kernel():
+def test_the_integrity_loop_without_spoof_equals_the_kernel():
+    """The numpy loop itself (no spoof, a chi2 detector that only watches) against the
+    compiled kernel on the same mode paths."""
+    from securetrack_cli.simulation.integrity import simulate_integrity
+
     sc = planar()
     inputs, tracker, layout, draws = _setup(sc, 30)
     ref = simulate_batch(inputs, tracker, (0.3, 0.6), 0.2, 0, draws, layout=layout)
-    got = simulate_batch(inputs, tracker, (0.3, 0.6), 0.2, 0, draws, layout=layout,
-                         integrity=Integrity(None, Detector("chi2", (0,))))
+    modes = ref["sensor"].astype(np.int64)
+    got = simulate_integrity(inputs, tracker, modes, ref["attack"], draws, layout,
+                             Integrity(None, Detector("chi2", (0,))), "linear")
     for key in ("position", "error", "trace_cov", "cost"):
         np.testing.assert_allclose(got[key], ref[key], rtol=0, atol=1e-9)
     np.testing.assert_array_equal(got["sensor"], ref["sensor"])
+
+
+@pytest.mark.parametrize("on_alarm", ["none", "switch"])
+def test_a_run_no_reaction_touched_is_the_jammers_run_bit_for_bit(on_alarm):
+    """No spoof: with on_alarm none every run, with switch every run without an alarm,
+    equals the run without a detector exactly; a switched run differs."""
+    sc = planar()
+    inputs, tracker, layout, draws = _setup(sc, 40)
+    ref = simulate_batch(inputs, tracker, (0.3, 0.6), 0.2, 0, draws, layout=layout)
+    det = Detector("chi2", (0,), level=0.002, on_alarm=on_alarm, hold=10, switch_to=1)
+    got = simulate_batch(inputs, tracker, (0.3, 0.6), 0.2, 0, draws, layout=layout,
+                         integrity=Integrity(None, det))
+    alarmed = got["alarm"].any(axis=1)
+    assert 0 < alarmed.sum() < 40      # some runs alarm, some do not
+    same = np.ones(40, bool) if on_alarm == "none" else ~alarmed
+    for key in ("position", "error", "trace_cov", "cost"):
+        np.testing.assert_array_equal(got[key][same], ref[key][same])
+    if on_alarm == "switch":
+        assert not np.array_equal(got["sensor"][alarmed], ref["sensor"][alarmed])
 
 
 def test_chi2_statistic_is_chi2_and_alarms_at_its_level():

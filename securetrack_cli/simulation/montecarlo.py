@@ -209,8 +209,18 @@ def simulate_batch(inputs: SimulationInputs, tracker: Tracker, policy, alpha: fl
     if integrity is not None:
         from .integrity import simulate_integrity
 
-        return dict(simulate_integrity(inputs, tracker, modes, attack, draws, layout,
-                                       integrity, plant), **extra)
+        res = simulate_integrity(inputs, tracker, modes, attack, draws, layout, integrity,
+                                 plant)
+        if integrity.spoof is None:
+            # without a spoof, a run the reaction never touched (no alarm, or on_alarm none)
+            # is the jammer's run: its numbers are the compiled kernel's, bit for bit
+            clean = simulate_batch(inputs, tracker, policy, alpha, wait, draws, plant, layout,
+                                   alpha_true, estimator)
+            same = (np.ones(runs, bool) if integrity.detector.on_alarm == "none"
+                    else ~res["alarm"].any(axis=1))
+            for key in ("position", "error", "trace_cov", "cost"):
+                res[key][same] = clean[key][same]
+        return dict(res, **extra)
     if estimator != "kf" or not isinstance(tracker, Tracker):
         from .ekf import simulate_loop
 
