@@ -9,6 +9,7 @@ The Python API (see :mod:`securetrack_cli.api` and the README's "Python API")::
     import securetrack_cli as st
     scenario = st.load_scenario("configs/quick.yaml")      # or a dict, or None (the paper's)
     st.j_est(0.0, 1.0, alpha=0.2, wait=0)                   # J at one policy (eq. 22)
+    st.gradient(0.3, 0.6, alpha=0.4, wait=0)                # Gradient(J, dp, dq, dalpha)
     J = st.j_est_grid(p, q, alpha=0.2, wait=0, scenario=scenario)
     sweep = st.run_sweep(scenario)                          # what `securetrack sweep` writes
     sim = st.run_simulation(scenario, policies=["optimal", "gps"], alpha=0.2, wait=0)
@@ -38,6 +39,8 @@ _EXPORTS = {
     "ResultFile": "store.common", "UserError": "errors",
     "EstimationProblem": "model.system", "QuadrotorParams": "model.quadrotor",
     "linear_model": "model.quadrotor",
+    "gradient": "api", "gradient_policy": "api", "Gradient": "bound.gradient",
+    "PolicyGradient": "bound.gradient",
 }
 
 __all__ = ["__version__", *_EXPORTS]

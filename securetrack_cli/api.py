@@ -29,6 +29,7 @@ from typing import Callable, Union
 
 import numpy as np
 
+from .bound.gradient import Gradient, PolicyGradient
 from .bound.solve import j_est_points, optimum
 from .errors import UserError
 from .model.system import EstimationProblem, System
@@ -43,6 +44,7 @@ from .workflows.simulate import DEFAULT_POLICIES, NAMED_POLICIES, parse_policy
 ScenarioLike = Union[None, Scenario, Mapping, str, os.PathLike]
 
 __all__ = ["ScenarioLike", "load_scenario", "j_est", "j_est_grid", "j_est_policies", "optimum",
+           "gradient", "gradient_policy", "Gradient", "PolicyGradient",
            "run_sweep", "run_optimize", "run_simulation", "save", "read_sweep", "read_simulate",
            "read_optimize", "summarize", "parse_policy", "NAMED_POLICIES", "DEFAULT_POLICIES",
            "EstimationProblem"]
@@ -186,6 +188,44 @@ def j_est_policies(policies, *args, alpha: float = _MISSING, wait: int = _MISSIN
     return j_est_matrices(system, pol, alpha=alpha, wait=wait,
                           tol=tol0 if tol is None else float(tol),
                           max_iter=iter0 if max_iter is None else int(max_iter))
+
+
+def gradient(p: float, q: float, *, alpha: float, wait: int,
+             scenario: ScenarioLike | System = None) -> Gradient:
+    """J_est(p, q) of eq. (22) and its exact derivatives: ``Gradient(J, dp, dq, dalpha)``
+    (a named tuple of floats), from the envelope theorem and one adjoint solve of the
+    coupled Stein system at the fixed point (:mod:`securetrack_cli.bound.gradient`).
+    One-sided (into the box) where p, q or alpha is 0 or 1; J = +inf with NaN derivatives
+    where the bound diverges, all NaN at p = q = 0. Solver tolerance 1e-12."""
+    from .bound.gradient import gradient_points
+
+    alpha, wait = _check_alpha_wait(alpha, wait)
+    p0 = float(_probabilities(p, "p")[0])
+    q0 = float(_probabilities(q, "q")[0])
+    system, _, iter0 = _system(scenario)
+    _require_two_sensors(system, "gradient(p, q)")
+    return gradient_points(system, p0, q0, alpha=alpha, wait=wait, max_iter=iter0)
+
+
+def gradient_policy(policy, *, alpha: float, wait: int,
+                    scenario: ScenarioLike | System = None) -> PolicyGradient:
+    """J_est of a switching matrix ``policy`` (N, N) and its exact derivatives:
+    ``PolicyGradient(J, dP, dalpha)``; ``dP`` (N, N) has zero row sums (each row's
+    simplex), so ``sum(dP * E)`` is the derivative along a change E of the policy whose
+    rows sum to 0."""
+    from .bound.gradient import gradient_policy as _gradient_policy
+
+    alpha, wait = _check_alpha_wait(alpha, wait)
+    system, _, iter0 = _system(scenario)
+    pol = np.asarray(policy, dtype=float)
+    n = system.n_selectable
+    if pol.shape != (n, n):
+        raise UserError(f"policy: must be a switching matrix ({n}, {n}) for the {n} "
+                        f"selectable sensors ({_names(system)}), got shape {pol.shape}")
+    if not np.all(np.isfinite(pol)) or np.any(pol < 0) \
+            or np.any(np.abs(pol.sum(axis=-1) - 1.0) > 1e-9):
+        raise UserError("policy: every row must be probabilities summing to 1")
+    return _gradient_policy(system, pol, alpha=alpha, wait=wait, max_iter=iter0)
 
 
 def _names(system) -> str:
