@@ -122,7 +122,9 @@ def classify(opt: SliceOptimum, waits: np.ndarray) -> int:
 class Boundary:
     """A change of the optimal policy's class between alpha_lo and alpha_hi (width <=
     ALPHA_XTOL): ``code_lo`` at alpha_lo, ``code_hi`` at alpha_hi; x_lo, x_hi (d,) and
-    J_lo, J_hi: the optima there."""
+    J_lo, J_hi: the optima there. ``method``: 'bisection' (alpha is the bracket's middle),
+    or 'derivative' / 'crossing' (:mod:`securetrack_cli.policy.exact`: alpha is ``root``,
+    certified by the classes at alpha_lo, alpha_hi)."""
 
     wait: int
     alpha_lo: float
@@ -133,9 +135,13 @@ class Boundary:
     x_hi: np.ndarray
     J_lo: float
     J_hi: float
+    root: float = float("nan")
+    method: str = "bisection"
 
     @property
     def alpha(self) -> float:
+        if np.isfinite(self.root):
+            return self.root
         return 0.5 * (self.alpha_lo + self.alpha_hi)
 
     def pack(self) -> np.ndarray:
@@ -180,9 +186,10 @@ def class_changes(codes: np.ndarray) -> list[int]:
 def bisect_boundary(ev: PolicyEvaluator, waits: np.ndarray, wait: int, lo: float, hi: float,
                     x_lo: np.ndarray, x_hi: np.ndarray, code_lo: int, code_hi: int,
                     j_lo: float = np.nan, j_hi: float = np.nan,
-                    samples: list | None = None) -> list[Boundary]:
+                    samples: list | None = None, xtol: float = ALPHA_XTOL) -> list[Boundary]:
     """Every class change between alpha = lo and hi (optima x_lo, x_hi; classes code_lo,
-    code_hi), each located by bisection (:class:`Boundary` rows, lowest first).
+    code_hi), each located by bisection to ``xtol`` (:class:`Boundary` rows, lowest
+    first).
 
     The first change above lo is located; if the class found just above it is not yet
     code_hi, the search goes on from there to hi, and so on (a class that appears and
@@ -205,7 +212,7 @@ def bisect_boundary(ev: PolicyEvaluator, waits: np.ndarray, wait: int, lo: float
                 samples.append((a, opt.J, code, opt.x))
             return code
 
-        a_lo, a_hi, c_lo, c_hi = locate_boundary(at, lo, hi, code_lo, code_hi)
+        a_lo, a_hi, c_lo, c_hi = locate_boundary(at, lo, hi, code_lo, code_hi, xtol)
         (xl, jl), (xh, jh) = ends["lo"], ends["hi"]
         found.append(Boundary(int(wait), a_lo, a_hi, c_lo, c_hi, xl, xh, float(jl), float(jh)))
         if c_hi == code_hi:

@@ -1,0 +1,208 @@
+"""Regime boundaries of two-sensor policies from the exact derivatives of the bound.
+
+A change of the optimal policy's class along alpha is either continuous (the optimum
+leaves a face of the box: a KKT multiplier of the constrained class crosses zero) or a
+jump between two local minima (their J cross). With the exact sensitivities of
+:mod:`securetrack_cli.bound.gradient` both are roots of smooth scalar functions:
+
+* all-GPS (1) <-> mixed (3): phi(alpha) = min_q dJ/dp(0+, q), the multiplier of p >= 0
+  on the tie line p = 0 (J(0, q) does not depend on q); all-GPS is locally optimal iff
+  phi >= 0;
+* mixed (3) <-> periodic (7): phi(alpha) = -max(dJ/dp(1-, 1), dJ/dq(1, 1-)), the smaller
+  multiplier of p <= 1, q <= 1;
+* mixed (3) <-> all-camera (2): phi(alpha) = min_p dJ/dq(p, 0+);
+* anything else, and a condition whose root is not certified (the paper's D = 2, where
+  p* jumps from 0 to 0.148): the crossing psi(alpha) = J_a(alpha) - J_b(alpha) of the two
+  local minima tracked from the optima at both ends, found by Newton's method with
+  dpsi/dalpha = dJ/dalpha(x_a) - dJ/dalpha(x_b) (envelope theorem at a KKT point),
+  safeguarded by bisection.
+
+Each root is certified by the class of the global optimum (:func:`optimise_slice`, as the
+bisection uses) at root -+ CERT_EPS; a root that is not is not reported (the caller then
+bisects).
+"""
+from __future__ import annotations
+
+from typing import Callable
+
+import numpy as np
+
+from ..bound.gradient import gradient_points
+from .regimes import ALPHA_XTOL, Boundary, bisect_boundary, classify
+from .search import PolicyEvaluator, optimise_slice
+
+#: The class changes are first separated by bisection to this.
+COARSE_XTOL = 1e-3
+#: Classes are certified at the root -+ this.
+CERT_EPS = 1e-7
+#: Alpha resolution of the roots.
+ROOT_XTOL = 1e-12
+#: Smallest p (q) of the inner minimisation along the tie lines (p + q = 0 has no J).
+_TIE_MIN = 1e-3
+_MAX_NEWTON = 40
+
+
+def _tie_min(f: Callable[[float], float], hint: float | None = None) -> tuple[float, float]:
+    """(min, argmin) of f over [_TIE_MIN, 1] (bounded Brent plus the end 1)."""
+    from scipy.optimize import minimize_scalar
+
+    if hint is not None:
+        return f(hint), hint
+    res = minimize_scalar(f, bounds=(_TIE_MIN, 1.0), method="bounded",
+                          options={"xatol": 1e-5})
+    end = f(1.0)
+    return (float(end), 1.0) if end <= res.fun else (float(res.fun), float(res.x))
+
+
+def condition(system, wait: int, pair: frozenset) -> Callable | None:
+    """phi(alpha, hint) of the continuous change between the classes of ``pair`` (see the
+    module docstring; the constrained class is locally optimal iff phi >= 0), returning
+    (phi, argmin on the tie line); None for a pair that has no such condition."""
+    def g(p, q, a):
+        return gradient_points(system, p, q, alpha=a, wait=wait)
+
+    if pair == frozenset({1, 3}):
+        return lambda a, hint=None: _tie_min(lambda q: g(0.0, q, a).dp, hint)
+    if pair == frozenset({2, 3}):
+        return lambda a, hint=None: _tie_min(lambda p: g(p, 0.0, a).dq, hint)
+    if pair == frozenset({3, 7}):
+        def phi(a, hint=None):
+            d = g(1.0, 1.0, a)
+            return -max(d.dp, d.dq), None
+        return phi
+    return None
+
+
+def _root(phi: Callable, lo: float, hi: float) -> float | None:
+    """Root of phi(alpha) -> (value, argmin) in [lo, hi] by Brent's method, or None if
+    phi has no sign change there. The tie-line argmin found at both ends is kept inside
+    when it is the same end point (checked again at the root)."""
+    from scipy.optimize import brentq
+
+    (f_lo, h_lo), (f_hi, h_hi) = phi(lo), phi(hi)
+    if not (np.isfinite(f_lo) and np.isfinite(f_hi)) or f_lo * f_hi > 0:
+        return None
+    hint = h_lo if h_lo is not None and h_lo == h_hi == 1.0 else None
+    root = brentq(lambda a: phi(a, hint)[0], lo, hi, xtol=ROOT_XTOL, rtol=1e-15)
+    if hint is not None and phi(root)[1] != hint:  # the tie-line minimum moved inside
+        root = brentq(lambda a: phi(a)[0], lo, hi, xtol=ROOT_XTOL, rtol=1e-15)
+    return float(root)
+
+
+def _local_min(system, wait: int, alpha: float, x0: np.ndarray) -> tuple[np.ndarray, float, float]:
+    """The local minimum of J in the (p, q) box from x0 (L-BFGS-B on the exact gradient):
+    (x, J, dJ/dalpha there)."""
+    from scipy.optimize import minimize
+
+    def fun(x):
+        g = gradient_points(system, x[0], x[1], alpha=alpha, wait=wait)
+        if not np.isfinite(g.J):
+            return np.inf, np.zeros(2)
+        return g.J, np.array([g.dp, g.dq])
+
+    res = minimize(fun, np.clip(np.asarray(x0, float), 0.0, 1.0), jac=True,
+                   method="L-BFGS-B", bounds=[(0.0, 1.0), (0.0, 1.0)],
+                   options={"ftol": 1e-16, "gtol": 1e-11, "maxiter": 100})
+    x = np.clip(res.x, 0.0, 1.0)
+    g = gradient_points(system, x[0], x[1], alpha=alpha, wait=wait)
+    return x, float(g.J), float(g.dalpha)
+
+
+def crossing(system, wait: int, lo: float, hi: float, x_a: np.ndarray,
+             x_b: np.ndarray) -> float | None:
+    """The alpha in [lo, hi] where the local minima tracked from x_a (better at lo) and x_b
+    (better at hi) have equal J, by Newton's method safeguarded by bisection; None if
+    there is none. Where only one of the two minima exists (the other's descent falls into
+    it), alpha is on that minimum's side of the crossing."""
+    x_a, x_b = np.asarray(x_a, float), np.asarray(x_b, float)
+
+    def psi(alpha):
+        xa, ja, da = _local_min(system, wait, alpha, x_a)
+        xb, jb, db = _local_min(system, wait, alpha, x_b)
+        if not (np.isfinite(ja) and np.isfinite(jb)):
+            return np.nan, None
+        if np.max(np.abs(xa - xb)) < 1e-3:  # one minimum: whose?
+            near_a = np.max(np.abs(xa - x_a)) <= np.max(np.abs(xa - x_b))
+            return (-1.0 if near_a else 1.0), None
+        return ja - jb, da - db
+
+    a, b = lo, hi
+    f_a, s_a = psi(a)
+    f_b, s_b = psi(b)
+    if not (f_a < 0 < f_b):
+        return None
+    alpha, f, slope = (a, f_a, s_a) if s_a is not None else (b, f_b, s_b)
+    for _ in range(_MAX_NEWTON):
+        new = alpha - f / slope if slope else np.nan
+        if not (a < new < b):
+            new = 0.5 * (a + b)
+        if b - a <= ROOT_XTOL or (slope is not None and abs(new - alpha) <= ROOT_XTOL):
+            return float(new)
+        alpha = new
+        f, s = psi(alpha)
+        if not np.isfinite(f):
+            return None
+        if f < 0:
+            a = alpha
+        else:
+            b = alpha
+        slope = s
+    return None
+
+
+def exact_boundaries(ev: PolicyEvaluator, waits: np.ndarray, wait: int, lo: float, hi: float,
+                     x_lo: np.ndarray, x_hi: np.ndarray, code_lo: int, code_hi: int,
+                     j_lo: float = np.nan, j_hi: float = np.nan,
+                     samples: list | None = None) -> list[Boundary]:
+    """Every class change between alpha = lo and hi (optima x_lo, x_hi; classes code_lo,
+    code_hi), lowest first: the changes are first separated by bisection to COARSE_XTOL
+    (:func:`bisect_boundary`, its optima appended to ``samples``), then each is the
+    certified root of its derivative condition or crossing (:class:`Boundary` with
+    ``root`` and ``method``, the classes checked at root -+ CERT_EPS); one that is neither
+    is bisected on to ALPHA_XTOL (method 'bisection'). Two-sensor scenarios; for more
+    every change is bisected."""
+    coarse = bisect_boundary(ev, waits, wait, lo, hi, x_lo, x_hi, code_lo, code_hi, j_lo,
+                             j_hi, samples, xtol=COARSE_XTOL if ev.n_sensors == 2
+                             else ALPHA_XTOL)
+    if ev.n_sensors != 2:
+        return coarse
+    out = []
+    for row in coarse:
+        exact = _one(ev, ev.system, waits, wait, row.alpha_lo, row.alpha_hi, row.x_lo,
+                     row.x_hi, row.code_lo, row.code_hi)
+        if exact is None:
+            exact = bisect_boundary(ev, waits, wait, row.alpha_lo, row.alpha_hi, row.x_lo,
+                                    row.x_hi, row.code_lo, row.code_hi, row.J_lo, row.J_hi,
+                                    samples)
+        else:
+            exact = [exact]
+        out.extend(exact)
+    return out
+
+
+def _certify(ev, waits, wait, root, method, x_hint, code_lo, code_hi) -> Boundary | None:
+    """The boundary at ``root`` if the optimum's class is code_lo at root - CERT_EPS and
+    code_hi at root + CERT_EPS, else None."""
+    below = optimise_slice(ev.at(wait, root - CERT_EPS), 2, extra=x_hint)
+    above = optimise_slice(ev.at(wait, root + CERT_EPS), 2, extra=x_hint)
+    if classify(below, waits) != code_lo or classify(above, waits) != code_hi:
+        return None
+    return Boundary(int(wait), root - CERT_EPS, root + CERT_EPS, code_lo, code_hi, below.x,
+                    above.x, float(below.J), float(above.J), root=root, method=method)
+
+
+def _one(ev, system, waits, wait, lo, hi, x_lo, x_hi, code_lo, code_hi) -> Boundary | None:
+    """The one class change in [lo, hi]: a certified root of its derivative condition,
+    else a certified crossing, else None."""
+    hint = [x_lo, x_hi]
+    phi = condition(system, wait, frozenset({code_lo, code_hi}))
+    if phi is not None:
+        root = _root(phi, lo, hi)
+        if root is not None:
+            row = _certify(ev, waits, wait, root, "derivative", hint, code_lo, code_hi)
+            if row is not None:
+                return row
+    root = crossing(system, wait, lo, hi, x_lo, x_hi)
+    if root is not None:
+        return _certify(ev, waits, wait, root, "crossing", hint, code_lo, code_hi)
+    return None
