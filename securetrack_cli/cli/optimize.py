@@ -26,6 +26,7 @@ def optimize(
     cache_dir: Optional[Path] = typer.Option(None, "--cache-dir", help="Cache directory (else $SECURETRACK_CACHE_DIR, else results/.cache)."),
     no_cache: bool = typer.Option(False, "--no-cache", help="Neither read nor write the cache."),
     quiet: bool = typer.Option(False, "-q", "--quiet", help="No progress bar and no table of optima."),
+    boundary_method: str = typer.Option("bisection", "--boundaries", metavar="bisection|exact", help="How the regime boundaries are located: bisection on the class (to 1e-6), or exact: roots of the derivative conditions or crossings of two local minima (two sensors; to 1e-12, each certified by the class on both sides)."),
     robust_interval: Optional[str] = typer.Option(None, "--robust", metavar="LOW:HIGH", help="Also the robust policies for alpha known only to lie in [LOW, HIGH] (minimax regret and worst case, per D), written to /optimize/robust."),
 ) -> None:
     """The optimal policy at every (D, alpha) past the grid, its certificate and the regime boundaries."""
@@ -33,7 +34,8 @@ def optimize(
     from ..store.save import save
     from ..store.sweep import read_sweep
     from ..workflows import defences
-    from ..workflows.optimize import check_optimize, optimize_data, run_optimize
+    from ..workflows.optimize import (check_boundaries, check_optimize, optimize_data,
+                                      run_optimize)
 
     sweep_data = None
     if sweep_file is not None:
@@ -50,6 +52,7 @@ def optimize(
     parallel.resolve_backend(backend, scheduler)  # a bad option fails now
     interval = None if robust_interval is None else defences.parse_interval(robust_interval)
     check_optimize(scenario, sweep_data, interval)  # what has no meaning: refused now
+    check_boundaries(boundary_method)
     prepare_output(path)
     start = time.perf_counter()
     bar, update = progress_bar(quiet, "optimize")
@@ -58,7 +61,7 @@ def optimize(
             bar.start()
         try:
             result = run_optimize(scenario, sweep=sweep_data, cache=cache, n_jobs=n_jobs,
-                                  progress=update)
+                                  progress=update, boundaries=boundary_method)
         finally:
             if bar is not None:
                 bar.stop()

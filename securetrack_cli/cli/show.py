@@ -162,11 +162,13 @@ def _show_document(file: Path, info, cfg: dict, s, checked: list[str] | None,
             "wait": opt.wait, "alpha": opt.alpha, "n_sensors": n,
             "optima": [{"wait": d, "alpha": a, "policy": opt.policy[i, k],
                         "usage": opt.usage[i, k], "J_star": opt.J_star[i, k],
+                        "gradient": opt.gradient[i, k],
                         **({"p_star": opt.policy[i, k, 0, 1], "q_star": opt.policy[i, k, 1, 0]}
                            if n == 2 else {})}
                        for i, d in enumerate(opt.wait) for k, a in enumerate(opt.alpha)],
-            "boundaries": [{"wait": w, "alpha": a} for w, a in
-                           zip(opt.boundaries["wait"], opt.boundaries["alpha"])],
+            "boundaries": [{"wait": w, "alpha": a, "method": m} for w, a, m in
+                           zip(opt.boundaries["wait"], opt.boundaries["alpha"],
+                               opt.boundaries["method"])],
         }
     if SIMULATE_GROUP in info.groups:
         sim = api.read_simulate(file)

@@ -20,7 +20,7 @@ def optima_table(wait, alpha, p_star, q_star, j_star) -> list[str]:
 
 def optimize_lines(wait, alpha, arrays, bounds, names) -> list[str]:
     """The optimum where its regime changes along alpha, the boundaries, the grid's gap."""
-    from ..policy.box import constraint_name
+    from ..policy.box import constraint_name, coordinate_names
     from ..workflows.optimize import grid_gap
 
     x, j, reg = arrays["x"], arrays["J_star"], arrays["regime"]
@@ -42,12 +42,25 @@ def optimize_lines(wait, alpha, arrays, bounds, names) -> list[str]:
                 lines.append(f"{int(d):>3} {a:>6.3f} {vals} {j[i, k]:>14.10g}  "
                              f"{names.get(int(reg[i, k]), reg[i, k])}"
                              + (f"; {', '.join(act)}" if act else ""))
+                grad = arrays.get("gradient")
+                if grad is not None and np.all(np.isfinite(grad[i, k])):
+                    lines.append(f"{'':>11}gradient: " + ", ".join(
+                        f"dJ/d{c} = {v:.6g}" for c, v in
+                        zip(coordinate_names(n) + ["alpha"], grad[i, k])))
         rows = np.flatnonzero(bounds["wait"] == d)
         for r in rows:
-            lines.append(f"    boundary alpha = {bounds['alpha'][r]:.7f} "
-                         f"[{bounds['alpha_lo'][r]:.7f}, {bounds['alpha_hi'][r]:.7f}]: "
-                         f"{names.get(int(bounds['regime_below'][r]))} -> "
-                         f"{names.get(int(bounds['regime_above'][r]))}")
+            method = str(bounds["method"][r]) if "method" in bounds else "bisection"
+            if method == "bisection":
+                lines.append(f"    boundary alpha = {bounds['alpha'][r]:.7f} "
+                             f"[{bounds['alpha_lo'][r]:.7f}, {bounds['alpha_hi'][r]:.7f}]: "
+                             f"{names.get(int(bounds['regime_below'][r]))} -> "
+                             f"{names.get(int(bounds['regime_above'][r]))}")
+            else:
+                lines.append(f"    boundary alpha = {bounds['alpha'][r]:.10f} ({method}; "
+                             f"classes certified at {bounds['alpha_lo'][r]:.10f}, "
+                             f"{bounds['alpha_hi'][r]:.10f}): "
+                             f"{names.get(int(bounds['regime_below'][r]))} -> "
+                             f"{names.get(int(bounds['regime_above'][r]))}")
         lines.append(f"    grid optimum vs refined: max J_grid/J* - 1 = {rel[i]:.3g}, "
                      f"max |{'p, q' if two else 'u'}_grid - {'p*, q*' if two else 'u*'}| = "
                      f"{dx[i]:.3g}")

@@ -32,6 +32,25 @@ def policy_from_box(x: np.ndarray, n: int) -> np.ndarray:
     return out
 
 
+def policy_jacobian(x: np.ndarray, n: int) -> np.ndarray:
+    """dP/dx of :func:`policy_from_box` at one box point x (d,): (d, N, N); each slice has
+    rows summing to 0."""
+    x = np.clip(np.asarray(x, dtype=float), 0.0, 1.0)
+    out = np.zeros((box_dim(n), n, n))
+    for i in range(n):
+        cols = [c for c in range(n) if c != i]
+        u = x[i * (n - 1):(i + 1) * (n - 1)]
+        for m in range(n - 1):
+            k = i * (n - 1) + m
+            for kk, j in enumerate(cols):  # P[i, j_kk] = prod_{l < kk} (1 - u_l) u_kk
+                if kk < m:
+                    continue
+                rest = np.prod([1.0 - u[l] for l in range(kk) if l != m])
+                out[k, i, j] = rest if kk == m else -rest * u[kk]
+            out[k, i, i] = -np.prod([1.0 - u[l] for l in range(n - 1) if l != m])
+    return out
+
+
 def box_from_policy(policy: np.ndarray) -> np.ndarray:
     """Inverse of :func:`policy_from_box` (where a stick is used up, u = 0), (..., N, N) -> (..., d)."""
     policy = np.asarray(policy, dtype=float)

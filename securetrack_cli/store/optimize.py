@@ -30,9 +30,14 @@ OPTIMIZE_DATASETS = {
                    "(> 0 certifies the constraint; 0: J does not depend on it; NaN interior)"),
     "J_grid": (lambda n, d: (), np.float64, "optimum of the start grid (eq. 24 on the grid)"),
     "x_grid": (lambda n, d: (d,), np.float64, "box coordinates of the start grid's optimum"),
+    "gradient": (lambda n, d: (d + 1,), np.float64,
+                 "exact derivatives of J at the optimum: dJ/dx for each box coordinate "
+                 "(one-sided into the box on a bound), then dJ/dalpha; NaN if J* = +inf"),
 }
+#: Datasets a file written without them is read with: filled with NaN / 'bisection'.
+OPTIONAL_DATASETS = ("gradient",)
 BOUNDARY_DATASETS = ("wait", "alpha", "alpha_lo", "alpha_hi", "regime_below", "regime_above",
-                     "x_below", "x_above", "J_below", "J_above")
+                     "x_below", "x_above", "J_below", "J_above", "method")
 SAMPLE_DATASETS = ("wait", "alpha", "J_star", "regime", "x")
 
 
@@ -79,12 +84,17 @@ def write_optimize(f: h5py.File, wait: np.ndarray, alpha: np.ndarray, arrays: di
     lead = (len(wait), len(alpha))
     data = {}
     for name, (tail, dtype, _doc) in OPTIMIZE_DATASETS.items():
+        if name in OPTIONAL_DATASETS and name not in arrays:
+            arrays = {**arrays, name: np.full(lead + tail(n, d), np.nan)}
         arr = np.asarray(arrays[name]).astype(dtype, copy=False)
         if arr.shape != lead + tail(n, d):
             raise ValueError(f"write_optimize: {name} has shape {arr.shape}, expected "
                              f"{lead + tail(n, d)}")
         data[name] = arr
+    if "method" not in boundaries:
+        boundaries = {**boundaries, "method": ["bisection"] * len(boundaries["alpha"])}
     rows = {name: np.asarray(boundaries[name]) for name in BOUNDARY_DATASETS}
+    rows["method"] = np.array([str(m).encode("ascii") for m in rows["method"]], dtype="S12")
     if len({len(v) for v in rows.values()}) != 1 or rows["alpha"].ndim != 1 \
             or rows["x_below"].shape != (len(rows["alpha"]), d) \
             or rows["x_above"].shape != (len(rows["alpha"]), d):
@@ -121,12 +131,17 @@ def write_optimize(f: h5py.File, wait: np.ndarray, alpha: np.ndarray, arrays: di
         ds.dims[1].attach_scale(axes["alpha"])
     b = g.create_group("boundaries")
     b.attrs["description"] = ("one row per change of the optimal policy's regime along alpha: "
-                              "alpha = (alpha_lo + alpha_hi) / 2, the regime is regime_below "
-                              "at alpha_lo and regime_above at alpha_hi (codes: the "
-                              "/optimize attributes regime_codes, regime_labels); x_below, "
-                              "J_below (x_above, J_above): the optimum's box coordinates "
-                              "and J* at alpha_lo (alpha_hi)")
+                              "the regime is regime_below at alpha_lo and regime_above at "
+                              "alpha_hi (codes: the /optimize attributes regime_codes, "
+                              "regime_labels); x_below, J_below (x_above, J_above): the "
+                              "optimum's box coordinates and J* at alpha_lo (alpha_hi); "
+                              "method: 'bisection' (alpha = (alpha_lo + alpha_hi) / 2), "
+                              "'derivative' (alpha is the root of the derivative condition) "
+                              "or 'crossing' (alpha is where two local minima's J cross)")
     for name, arr in rows.items():
+        if name == "method":
+            write_dataset(b, name, arr)
+            continue
         write_dataset(b, name, arr.astype(np.int64 if name in ("wait", "regime_below",
                                                                "regime_above") else float))
     sg = g.create_group("samples")
@@ -144,23 +159,26 @@ def read_optimize(path: str | os.PathLike) -> OptimizeData:
         if OPTIMIZE_GROUP not in f:
             raise UserError(f"{path}: not an optimize file (no /optimize group)")
         g = f[OPTIMIZE_GROUP]
-        names = ("wait", "alpha") + tuple(OPTIMIZE_DATASETS)
+        names = ("wait", "alpha") + tuple(k for k in OPTIMIZE_DATASETS
+                                          if k not in OPTIONAL_DATASETS)
         missing = [k for k in names if not isinstance(g.get(k), h5py.Dataset)]
         bg = g.get("boundaries")
         if not isinstance(bg, h5py.Group):
             missing.append("boundaries")
         else:
             missing += [f"boundaries/{k}" for k in BOUNDARY_DATASETS
-                        if not isinstance(bg.get(k), h5py.Dataset)]
+                        if k != "method" and not isinstance(bg.get(k), h5py.Dataset)]
         if missing or "regime_codes" not in g.attrs or "regime_labels" not in g.attrs:
             raise UserError(f"{path}: /optimize is incomplete (missing "
                             f"{', '.join(missing) or 'regime attributes'})")
         wait = read_checked(g["wait"], path)
         alpha = read_checked(g["alpha"], path)
-        arrays = {k: read_checked(g[k], path) for k in OPTIMIZE_DATASETS}
+        arrays = {k: read_checked(g[k], path) for k in OPTIMIZE_DATASETS if k in g}
         n = int(arrays["policy"].shape[-1]) if arrays["policy"].ndim == 4 else -1
         d = n * (n - 1)
         lead = (len(wait), len(alpha))
+        if "gradient" not in arrays and n >= 2:
+            arrays["gradient"] = np.full(lead + (d + 1,), np.nan)
         for name, (tail, _dtype, _doc) in OPTIMIZE_DATASETS.items():
             if n < 2 or arrays[name].shape != lead + tail(n, d):
                 raise UserError(f"{path}: /optimize/{name} has shape {arrays[name].shape}, "
@@ -168,7 +186,10 @@ def read_optimize(path: str | os.PathLike) -> OptimizeData:
         for name in ("p_star", "q_star"):
             if name in g:
                 arrays[name] = read_checked(g[name], path)
-        bounds = {k: read_checked(bg[k], path) for k in BOUNDARY_DATASETS}
+        bounds = {k: read_checked(bg[k], path) for k in BOUNDARY_DATASETS if k in bg}
+        bounds["method"] = (np.array([_text(m) for m in bounds["method"]], dtype=str)
+                            if "method" in bounds else
+                            np.array(["bisection"] * len(bounds["alpha"]), dtype=str))
         sg = g.get("samples")
         samples = ({k: read_checked(sg[k], path) for k in SAMPLE_DATASETS if k in sg}
                    if isinstance(sg, h5py.Group) else {})

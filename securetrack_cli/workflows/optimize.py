@@ -17,6 +17,10 @@ from ..policy.search import (COARSE_POINTS, H_MIN, OPTIMIZER_VERSION, REFINE_TOL
                              PolicyEvaluator, SliceOptimum, optimise_slice, random_starts)
 from .keys import digest, optimize_boundary_key, optimize_slice_key
 
+#: Bumped whenever the exact boundaries or the stored derivatives could change.
+EXACT_VERSION = "1"
+GRADIENT_VERSION = "1"
+
 
 def n_sensors(scenario) -> int:
     """Number of selectable sensors of a scenario (always-on sensors are not chosen)."""
@@ -60,6 +64,8 @@ class OptimizeResult:
     start_grid: str
     n_cached: int
     n_computed: int
+    gradient: np.ndarray      # (n_D, n_alpha, d + 1): dJ/dx at x*, then dJ/dalpha
+    boundary_method: str = "bisection"
 
 
 def _optimum_task(ev: PolicyEvaluator, task, wait, alpha, j_grid, p, q):
@@ -74,15 +80,57 @@ def _boundary_task(ev, task, waits, wait, lo, hi, x_lo, x_hi, code_lo, code_hi, 
     return task, pack_boundaries(rows, samples, ev.n_sensors)
 
 
-def pack_boundaries(rows: list[Boundary], samples: list, n: int) -> np.ndarray:
+def _exact_task(ev, task, waits, wait, lo, hi, x_lo, x_hi, code_lo, code_hi, j_lo, j_hi):
+    from ..policy.exact import exact_boundaries
+
+    samples: list = []
+    rows = exact_boundaries(ev, waits, wait, lo, hi, x_lo, x_hi, code_lo, code_hi, j_lo, j_hi,
+                            samples)
+    return task, pack_boundaries(rows, samples, ev.n_sensors, exact=True)
+
+
+def _gradient_task(ev, task, wait, alpha, x):
+    return task, slice_gradient(ev, wait, alpha, x)
+
+
+def slice_gradient(ev: PolicyEvaluator, wait: int, alpha: float, x: np.ndarray) -> np.ndarray:
+    """The exact derivatives of J at the optimum x (box coordinates) of one (D, alpha):
+    (dJ/dx_1, ..., dJ/dx_d, dJ/dalpha), one-sided into the box on its bounds (for N = 2
+    (dJ/dp, dJ/dq, dJ/dalpha)); NaN where J* is not finite."""
+    from ..bound.gradient import gradient_points, gradient_policy
+    from ..policy.box import policy_from_box, policy_jacobian
+
+    n, d = ev.n_sensors, box_dim(ev.n_sensors)
+    x = np.asarray(x, float)
+    if not np.all(np.isfinite(x)):
+        return np.full(d + 1, np.nan)
+    if n == 2:
+        g = gradient_points(ev.system, x[0], x[1], alpha=alpha, wait=wait,
+                            max_iter=ev.max_iter)
+        return np.array([g.dp, g.dq, g.dalpha])
+    g = gradient_policy(ev.system, policy_from_box(x, n), alpha=alpha, wait=wait,
+                        max_iter=ev.max_iter)
+    dx = np.einsum("kij,ij->k", policy_jacobian(x, n), g.dP)
+    return np.concatenate([dx, [g.dalpha]])
+
+
+#: Boundary methods as stored in the cache entries of ``--boundaries exact``.
+METHODS = ("bisection", "derivative", "crossing")
+
+
+def pack_boundaries(rows: list[Boundary], samples: list, n: int,
+                    exact: bool = False) -> np.ndarray:
     """One 2-D float array (the cache entry of a bisection task): boundary rows
-    [0, *Boundary.pack()] and sample rows [1, alpha, J, class, *x, NaN padding]."""
+    [0, *Boundary.pack()] and sample rows [1, alpha, J, class, *x, NaN padding]; with
+    ``exact``, two more columns: each boundary's root and method (index in METHODS)."""
     d = box_dim(n)
-    width = 1 + 7 + 2 * d
+    width = 1 + 7 + 2 * d + (2 if exact else 0)
     out = np.full((len(rows) + len(samples), width), np.nan)
     for r, b in enumerate(rows):
         out[r, 0] = 0.0
-        out[r, 1:] = b.pack()
+        out[r, 1:8 + 2 * d] = b.pack()
+        if exact:
+            out[r, 8 + 2 * d:] = (b.root, METHODS.index(b.method))
     for r, (a, j, c, x) in enumerate(samples, start=len(rows)):
         out[r, 0] = 1.0
         out[r, 1:4] = (a, j, c)
@@ -92,9 +140,15 @@ def pack_boundaries(rows: list[Boundary], samples: list, n: int) -> np.ndarray:
 
 def unpack_boundaries(v: np.ndarray, n: int, wait: int) -> tuple[list[Boundary], list]:
     """Inverse of :func:`pack_boundaries`: (boundaries, [(wait, alpha, J, class, x)])."""
+    from dataclasses import replace
+
     d = box_dim(n)
     v = np.asarray(v, float)
-    rows = [Boundary.unpack(r[1:], d) for r in v if r[0] == 0.0]
+    rows = [Boundary.unpack(r[1:8 + 2 * d], d) for r in v if r[0] == 0.0]
+    if v.ndim == 2 and v.shape[1] == 10 + 2 * d:  # exact: root and method
+        extra = [r[8 + 2 * d:] for r in v if r[0] == 0.0]
+        rows = [replace(b, root=float(e[0]), method=METHODS[int(e[1])])
+                for b, e in zip(rows, extra)]
     samples = [(int(wait), float(r[1]), float(r[2]), int(r[3]), r[4:4 + d]) for r in v
                if r[0] == 1.0]
     return rows, samples
@@ -143,17 +197,34 @@ def optimize_data(scenario, result: OptimizeResult):
                         attrs=result_attrs(result, scenario), samples=samples)
 
 
+#: How ``optimize`` locates the regime boundaries (``--boundaries``), the default first.
+BOUNDARY_METHODS = ("bisection", "exact")
+
+
+def check_boundaries(method: str) -> None:
+    """Refuse a ``--boundaries`` that is not one of BOUNDARY_METHODS (UserError)."""
+    from ..errors import UserError
+
+    if method not in BOUNDARY_METHODS:
+        raise UserError(f"--boundaries {method}: must be one of {', '.join(BOUNDARY_METHODS)}")
+
+
 def run_optimize(scenario, sweep=None, cache=None, n_jobs: int = -1,
                  progress: Callable[[int, int], None] | None = None,
-                 backend: str | None = None) -> OptimizeResult:
+                 backend: str | None = None, boundaries: str = "bisection") -> OptimizeResult:
     """The optimum at every (D, alpha) of the scenario and the regime boundaries per D.
 
     ``sweep``: a ``store.SweepData`` made with the same physics (checked) holding every
     (D, alpha) of the scenario; its p-q slices are the start grids. Without it, N = 2
     starts from the own COARSE_POINTS^2 grid. ``cache``: a ``store.SliceCache``; every
     finished slice and boundary is put there at once (so an interrupted run resumes).
-    ``progress(done, total)`` runs in this process.
+    ``progress(done, total)`` runs in this process. ``boundaries``: 'bisection' (to
+    ALPHA_XTOL) or 'exact' (roots of the derivative conditions or crossings,
+    :mod:`securetrack_cli.policy.exact`). The exact derivatives at every optimum are
+    computed either way (``gradient``).
     """
+    if boundaries not in BOUNDARY_METHODS:
+        raise ValueError(f"boundaries must be one of {BOUNDARY_METHODS}, got {boundaries!r}")
     check_optimize(scenario, sweep)
     n = n_sensors(scenario)
     d = box_dim(n)
@@ -222,8 +293,13 @@ def run_optimize(scenario, sweep=None, cache=None, n_jobs: int = -1,
         for k in class_changes(regime[i]):
             o_lo, o_hi = opts[i][k], opts[i][k + 1]
             key = optimize_boundary_key(scenario, wait[i], alpha[k], alpha[k + 1], o_lo.x, o_hi.x)
+            width = 8 + 2 * d
+            if boundaries == "exact":
+                key = digest({"what": "optimize-boundary-exact", "bisection": key,
+                              "version": EXACT_VERSION})
+                width += 2
             hit = cache.get(key) if cache is not None else None
-            if hit is not None and hit.ndim == 2 and hit.shape[1] == 8 + 2 * d \
+            if hit is not None and hit.ndim == 2 and hit.shape[1] == width \
                     and np.any(hit[:, 0] == 0.0):
                 b_found[i, k] = hit
             else:
@@ -240,18 +316,40 @@ def run_optimize(scenario, sweep=None, cache=None, n_jobs: int = -1,
                   opts[i][k].x, opts[i][k + 1].x, int(regime[i, k]), int(regime[i, k + 1]),
                   opts[i][k].J, opts[i][k + 1].J)
                  for i, k, key in b_todo]
-        for (i, k, key), value in _run(_boundary_task, calls, n_jobs, backend):
+        task = _exact_task if boundaries == "exact" else _boundary_task
+        for (i, k, key), value in _run(task, calls, n_jobs, backend):
             b_found[i, k] = value
             if cache is not None:
                 cache.put(key, value)
             done += 1
             if progress:
                 progress(done, total)
-    boundaries, samples = [], []
+    rows_found, samples = [], []
     for (i, k), value in sorted(b_found.items()):
         rows, smp = unpack_boundaries(value, n, int(wait[i]))
-        boundaries.extend(rows)
+        rows_found.extend(rows)
         samples.extend(smp)
+    # the exact derivatives at every optimum
+    gradient = np.full((n_d, n_a, d + 1), np.nan)
+    g_todo = []
+    for i in range(n_d):
+        for k in range(n_a):
+            key = digest({"what": "optimize-gradient", "slice": optimize_slice_key(
+                scenario, wait[i], alpha[k], start), "version": GRADIENT_VERSION})
+            hit = cache.get(key) if cache is not None else None
+            if hit is not None and hit.shape == (d + 1,):
+                gradient[i, k] = hit
+            elif np.all(np.isfinite(opts[i][k].x)):
+                g_todo.append((i, k, key))
+    if g_todo:
+        if ev is None:
+            ev = evaluator_for(scenario)
+        calls = [(ev, (i, k, key), int(wait[i]), float(alpha[k]), opts[i][k].x)
+                 for i, k, key in g_todo]
+        for (i, k, key), value in _run(_gradient_task, calls, n_jobs, backend):
+            gradient[i, k] = value
+            if cache is not None:
+                cache.put(key, value)
 
     def stack(attr):
         return np.array([[getattr(o, attr) for o in row] for row in opts])
@@ -265,15 +363,16 @@ def run_optimize(scenario, sweep=None, cache=None, n_jobs: int = -1,
         active=stack("active").astype(np.int8).reshape(n_d, n_a, d),
         multiplier=stack("multiplier").reshape(n_d, n_a, d),
         J_grid=stack("J_grid").reshape(n_d, n_a), x_grid=stack("x_grid").reshape(n_d, n_a, d),
-        boundaries=boundaries, samples=samples, start_grid=start_grid,
-        n_cached=n_cached, n_computed=total - n_cached)
+        boundaries=rows_found, samples=samples, start_grid=start_grid,
+        n_cached=n_cached, n_computed=total - n_cached, gradient=gradient,
+        boundary_method=boundaries)
 
 
 def result_arrays(result: OptimizeResult) -> tuple[dict, dict, dict]:
     """(arrays, boundaries, samples) of a result in the layout of ``store.write_optimize``."""
     arrays = {name: getattr(result, name) for name in
               ("policy", "J_star", "usage", "regime", "x", "active", "multiplier", "J_grid",
-               "x_grid")}
+               "x_grid", "gradient")}
     b = result.boundaries
     d = box_dim(result.n_sensors)
     boundaries = {
@@ -287,6 +386,7 @@ def result_arrays(result: OptimizeResult) -> tuple[dict, dict, dict]:
         "x_above": np.array([x.x_hi for x in b], dtype=float).reshape(len(b), d),
         "J_below": np.array([x.J_lo for x in b], dtype=float),
         "J_above": np.array([x.J_hi for x in b], dtype=float),
+        "method": np.array([x.method for x in b], dtype=str),
     }
     smp = sorted(result.samples, key=lambda t: (t[0], t[1]))
     samples = {
@@ -314,6 +414,7 @@ def result_attrs(result: OptimizeResult, scenario) -> dict:
         "max_iter": int(scenario.max_iter),
         "h_min": H_MIN,
         "alpha_xtol": ALPHA_XTOL,
+        "boundaries": result.boundary_method,
         "usage_atol": USAGE_ATOL,
         "coordinates": coordinate_names(n),
         "regime_rule": ("code = sum of 2**i over the sensors i used (share of time > "
