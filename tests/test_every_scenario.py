@@ -42,7 +42,7 @@ SCENARIOS = {
     "nonlinear-demo": ("nonlinear-demo.yaml", {}, [0]),
 }
 POLICIES = ("optimal", "gps", "camera", "periodic", "p=0.3,q=0.6", "adaptive", "robust")
-CELLS = ("sweep", "optimize", "optimize --robust",
+CELLS = ("sweep", "optimize", "optimize --boundaries exact", "optimize --robust",
          *(f"simulate --policy {p}" for p in POLICIES))
 
 TWO_ONLY = "(p, q) policies are for two selectable sensors"
@@ -107,6 +107,8 @@ def _cell_args(cell: str, cfg: Path, have_sweep: bool) -> list:
     start = ["--sweep", "sweep.h5"] if have_sweep else []
     if cell == "optimize":
         return ["optimize", cfg, "-o", "optimize.h5", *start]
+    if cell == "optimize --boundaries exact":  # the slices from the cache, new boundaries
+        return ["optimize", cfg, "--boundaries", "exact", "-o", out, *start]
     if cell == "optimize --robust":  # the sweep grid's answer where a sweep exists (fast)
         return ["optimize", cfg, "--robust", "0.2:0.3", "-o", out, *start]
     policy = cell.split()[-1]
