@@ -102,7 +102,9 @@ def _stein(P, wts, gains, src, n):
     M = np.eye(k * nn)
     b = src.reshape(k, nn).copy()
     for (i, j), (phi, qn) in gains.items():
-        M[j * nn:(j + 1) * nn, i * nn:(i + 1) * nn] -= P[i, j] * np.kron(phi, phi)
+        # Phi (x) Phi: vec(Phi Y Phi') on row-major vec
+        M[j * nn:(j + 1) * nn, i * nn:(i + 1) * nn] -= \
+            P[i, j] * (phi[:, None, :, None] * phi[None, :, None, :]).reshape(nn, nn)
         b[j] += P[i, j] * wts[i] * qn.ravel()
     return M, b.ravel()
 
@@ -209,13 +211,18 @@ class _Point:
     def derivative(self, dpolicy: np.ndarray, dalpha: float) -> float:
         """One-sided derivative of this block's J along (dpolicy (N, N), dalpha)."""
         sys_, m, n = self.system, len(self.modes), self.a.shape[0]
-        zero = np.zeros_like(self.policy)
-        dP = general_transition_matrix(sys_, dpolicy, self.alpha, self.wait, self.modes) \
-            - general_transition_matrix(sys_, zero, self.alpha, self.wait, self.modes)
-        if dalpha:  # eq. (5) and the jam chain are affine in alpha
-            dP = dP + dalpha * (
+        if not hasattr(self, "_p_fixed"):  # the policy-free part; the alpha slope
+            zero = np.zeros_like(self.policy)
+            self._p_fixed = general_transition_matrix(sys_, zero, self.alpha, self.wait,
+                                                      self.modes)
+            # eq. (5) and the jam chain are affine in alpha
+            self._p_alpha = (
                 general_transition_matrix(sys_, self.policy, 1.0, self.wait, self.modes)
                 - general_transition_matrix(sys_, self.policy, 0.0, self.wait, self.modes))
+        dP = dalpha * self._p_alpha
+        if np.any(dpolicy):
+            dP = dP + general_transition_matrix(sys_, dpolicy, self.alpha, self.wait,
+                                                self.modes) - self._p_fixed
         dpi = self.pi @ dP @ self.Zf
         rhs = np.zeros((m, n, n))
         for (i, j), g in self.gains.items():
