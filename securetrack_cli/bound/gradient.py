@@ -199,8 +199,13 @@ class _Point:
         self.y[rec] = yr
         self.J = float(np.trace(yr.sum(axis=0)))
         # gains of every pair out of a recurrent mode, in full mode numbering
+        # every transition a policy or alpha could open: affine in both, so nonzero at a
+        # policy of positive entries and an interior alpha wherever it can be nonzero
+        n_sel = policy.shape[0]
+        reach = general_transition_matrix(system, np.full((n_sel, n_sel), 1.0 / n_sel), 0.5,
+                                          wait, self.modes) != 0
         full = _gains(self.y, np.where(self.pi > 0, self.pi, 1.0), self.meas, self.a, self.w,
-                      [(int(i), j) for i in rec for j in range(m)])
+                      [(int(i), j) for i in rec for j in range(m) if reach[i, j]])
         self.gains = full
         M, _ = _stein(self.P[np.ix_(rec, rec)], self.pi[rec],
                       {(int(np.searchsorted(rec, i)), int(np.searchsorted(rec, j))): g
