@@ -4,12 +4,12 @@ At the fixed point of eq. (22), Y_j = sum_i p_ij h_j(Y_i, pi_i) with h_j(Y, pi) 
 min_K (A - K C_j) Y (A - K C_j)' + pi (W + K R_j K') (eq. 21 in perspective form,
 Y_j = pi_j Pibar_j). Each h_j is a minimum over the gains, so by Danskin's (envelope)
 theorem its derivative is the partial derivative at the optimal gains K_ij. With the gains
-fixed, eq. (22) is the linear coupled Stein system
+fixed, eq. (22) is the linear coupled Stein system (on vech of the symmetric Y_j)
 
     y = T y + b,   T[j, i] = p_ij (Phi_ij (x) Phi_ij),   b_j = sum_i p_ij pi_i vec(Q_ij),
 
 Phi_ij = A - K_ij C_j, Q_ij = W + K_ij R_j K_ij', i.e. M y = b with M = I - T, and
-J = c'y with c = vec(I) for every mode. One transposed solve M' lambda = c gives, for any
+J = c'y with c = vech(I) for every mode. One transposed solve M' lambda = c gives, for any
 direction theta of the transition matrix P (modes) and so of pi,
 
     dJ/dtheta = lambda' (db/dtheta - dM/dtheta y)
@@ -34,6 +34,7 @@ policy iteration (Newton) from certified value iteration, in numpy.
 """
 from __future__ import annotations
 
+from functools import lru_cache
 from typing import NamedTuple
 
 import numpy as np
@@ -94,18 +95,43 @@ def _h(gain, y_i, wt_i):
     return phi @ y_i @ phi.T + wt_i * qn
 
 
+@lru_cache(maxsize=None)
+def _triu(n: int):
+    return np.triu_indices(n)
+
+
+def _vech(x):
+    """The upper triangles, row by row, of symmetric matrices (..., n, n) -> (..., s)."""
+    iu0, iu1 = _triu(x.shape[-1])
+    return x[..., iu0, iu1]
+
+
+def _unvech(v, n):
+    """Inverse of :func:`_vech`: (..., s) -> symmetric (..., n, n)."""
+    iu0, iu1 = _triu(n)
+    out = np.zeros(v.shape[:-1] + (n, n))
+    out[..., iu0, iu1] = v
+    out[..., iu1, iu0] = v
+    return out
+
+
 def _stein(P, wts, gains, src, n):
-    """M = I - T and the right side b of the linear eq. (22) at fixed gains (over the
-    modes of P, (k, k)); src (k, n, n) is an extra constant source."""
+    """M = I - T and the right side b of the linear eq. (22) at fixed gains, on vech of
+    the symmetric unknowns (over the modes of P, (k, k)); src (k, n, n) is an extra
+    constant source."""
     k = P.shape[0]
-    nn = n * n
-    M = np.eye(k * nn)
-    b = src.reshape(k, nn).copy()
+    iu0, iu1 = _triu(n)
+    s = iu0.size
+    off = iu0 != iu1
+    M = np.eye(k * s)
+    b = _vech(src).copy()
     for (i, j), (phi, qn) in gains.items():
-        # Phi (x) Phi: vec(Phi Y Phi') on row-major vec
-        M[j * nn:(j + 1) * nn, i * nn:(i + 1) * nn] -= \
-            P[i, j] * (phi[:, None, :, None] * phi[None, :, None, :]).reshape(nn, nn)
-        b[j] += P[i, j] * wts[i] * qn.ravel()
+        # vech(Phi Y Phi') = op vech(Y): op[(a, c), (e, f)] = Phi_ae Phi_cf + Phi_af Phi_ce
+        g = phi[iu0][:, None, :, None] * phi[iu1][:, None, None, :]  # (s, 1, n, n)
+        g = g[:, 0]
+        op = g[:, iu0, iu1] + np.where(off, g[:, iu1, iu0], 0.0)
+        M[j * s:(j + 1) * s, i * s:(i + 1) * s] -= P[i, j] * op
+        b[j] += P[i, j] * wts[i] * _vech(qn)
     return M, b.ravel()
 
 
@@ -155,7 +181,7 @@ def _newton(y, P, wts, meas, a, w, src, pairs, tol, lam_w):
         gains = _gains(y, wts, meas, a, w, pairs)
         M, b = _stein(P, wts, gains, src, n)
         try:
-            sol = np.linalg.solve(M, b).reshape(k, n, n)
+            sol = _unvech(np.linalg.solve(M, b).reshape(k, -1), n)
         except np.linalg.LinAlgError:
             return None
         sol = 0.5 * (sol + np.swapaxes(sol, 1, 2))
@@ -211,7 +237,7 @@ class _Point:
                       {(int(np.searchsorted(rec, i)), int(np.searchsorted(rec, j))): g
                                       for (i, j), g in full.items() if self.P[i, j] != 0.0},
                       np.zeros((rec.size, n, n)), n)
-        self.lam = np.linalg.solve(M.T, np.tile(np.eye(n).ravel(), rec.size))
+        self.lam = np.linalg.solve(M.T, np.tile(_vech(np.eye(n)), rec.size))
 
     def derivative(self, dpolicy: np.ndarray, dalpha: float) -> float:
         """One-sided derivative of this block's J along (dpolicy (N, N), dalpha)."""
@@ -260,7 +286,7 @@ class _Point:
                         if self.P[i, j] != 0.0:
                             g = _gain(zt[ii], wt[ii], self.meas[j], self.a, self.w)
                             rhs[j] += self.P[i, j] * _h(g, zt[ii], wt[ii])
-        total += float(self.lam @ rhs[self.rec].reshape(-1))
+        total += float(self.lam @ _vech(rhs[self.rec]).reshape(-1))
         return total
 
 
