@@ -20,6 +20,8 @@ from .keys import digest, optimize_boundary_key, optimize_slice_key
 #: Bumped whenever the exact boundaries or the stored derivatives could change.
 EXACT_VERSION = "1"
 GRADIENT_VERSION = "1"
+#: Slices per derivative task (a task per slice would cost more in overhead than work).
+GRADIENT_CHUNK = 16
 
 
 def n_sensors(scenario) -> int:
@@ -89,8 +91,9 @@ def _exact_task(ev, task, waits, wait, lo, hi, x_lo, x_hi, code_lo, code_hi, j_l
     return task, pack_boundaries(rows, samples, ev.n_sensors, exact=True)
 
 
-def _gradient_task(ev, task, wait, alpha, x):
-    return task, slice_gradient(ev, wait, alpha, x)
+def _gradient_task(ev, task, wait, alphas, xs):
+    """The derivatives at the optima of some slices of one D (GRADIENT_CHUNK per task)."""
+    return task, np.array([slice_gradient(ev, wait, a, x) for a, x in zip(alphas, xs)])
 
 
 def slice_gradient(ev: PolicyEvaluator, wait: int, alpha: float, x: np.ndarray) -> np.ndarray:
@@ -344,12 +347,18 @@ def run_optimize(scenario, sweep=None, cache=None, n_jobs: int = -1,
     if g_todo:
         if ev is None:
             ev = evaluator_for(scenario)
-        calls = [(ev, (i, k, key), int(wait[i]), float(alpha[k]), opts[i][k].x)
-                 for i, k, key in g_todo]
-        for (i, k, key), value in _run(_gradient_task, calls, n_jobs, backend):
-            gradient[i, k] = value
-            if cache is not None:
-                cache.put(key, value)
+        by_wait: dict[int, list] = {}
+        for i, k, key in g_todo:
+            by_wait.setdefault(i, []).append((k, key))
+        chunks = [(i, rows[c:c + GRADIENT_CHUNK]) for i, rows in by_wait.items()
+                  for c in range(0, len(rows), GRADIENT_CHUNK)]
+        calls = [(ev, (i, rows), int(wait[i]), [float(alpha[k]) for k, _ in rows],
+                  [opts[i][k].x for k, _ in rows]) for i, rows in chunks]
+        for (i, rows), values in _run(_gradient_task, calls, n_jobs, backend):
+            for (k, key), value in zip(rows, values):
+                gradient[i, k] = value
+                if cache is not None:
+                    cache.put(key, value)
 
     def stack(attr):
         return np.array([[getattr(o, attr) for o in row] for row in opts])
