@@ -92,3 +92,13 @@ def test_optimize_exact_writes_gradient_and_method(tmp_path, capsys):
     rc, out, err = run(capsys, "optimize", "--boundaries", "newton", "-o", tmp_path / "x.h5")
     assert rc == 2 and len(err.strip().splitlines()) == 1 and "--boundaries" in err
     assert not (tmp_path / "x.h5").exists()
+
+
+def test_a_change_not_found_exactly_is_bisected(paper, monkeypatch):
+    import securetrack_cli.policy.exact as exact
+
+    monkeypatch.setattr(exact, "MAX_GRADIENTS", 0)  # no derivative evaluation allowed
+    (row,) = _boundaries(paper, 0, 0.44, 0.45)
+    assert row.method == "bisection" and (row.code_lo, row.code_hi) == (7, 2)
+    assert row.alpha_hi - row.alpha_lo <= 1e-6
+    assert row.alpha_lo - 1e-9 <= BISECTION[0][2] <= row.alpha_hi + 1e-7

@@ -40,6 +40,9 @@ ROOT_XTOL = 1e-12
 #: Smallest p (q) of the inner minimisation along the tie lines (p + q = 0 has no J).
 _TIE_MIN = 1e-3
 _MAX_NEWTON = 40
+#: Derivative evaluations one boundary may take before it is bisected instead (the
+#: paper's Fig. 2 takes 8-126).
+MAX_GRADIENTS = 400
 
 
 def _tie_min(f: Callable[[float], float], hint: float | None = None) -> tuple[float, float]:
@@ -54,12 +57,28 @@ def _tie_min(f: Callable[[float], float], hint: float | None = None) -> tuple[fl
     return (float(end), 1.0) if end <= res.fun else (float(res.fun), float(res.x))
 
 
-def condition(system, wait: int, pair: frozenset) -> Callable | None:
+class _OverBudget(Exception):
+    """More than MAX_GRADIENTS derivative evaluations for one boundary."""
+
+
+def _budgeted(system, wait: int, limit: int) -> Callable:
+    """g(p, q, alpha) -> Gradient, raising _OverBudget after ``limit`` calls."""
+    calls = [0]
+
+    def g(p, q, a):
+        calls[0] += 1
+        if calls[0] > limit:
+            raise _OverBudget
+        return gradient_points(system, p, q, alpha=a, wait=wait)
+
+    return g
+
+
+def condition(g: Callable, pair: frozenset) -> Callable | None:
     """phi(alpha, hint) of the continuous change between the classes of ``pair`` (see the
     module docstring; the constrained class is locally optimal iff phi >= 0), returning
-    (phi, argmin on the tie line); None for a pair that has no such condition."""
-    def g(p, q, a):
-        return gradient_points(system, p, q, alpha=a, wait=wait)
+    (phi, argmin on the tie line); None for a pair that has no such condition.
+    ``g(p, q, alpha)`` is the :class:`~securetrack_cli.bound.gradient.Gradient`."""
 
     if pair == frozenset({1, 3}):
         return lambda a, hint=None: _tie_min(lambda q: g(0.0, q, a).dp, hint)
@@ -89,13 +108,13 @@ def _root(phi: Callable, lo: float, hi: float) -> float | None:
     return float(root)
 
 
-def _local_min(system, wait: int, alpha: float, x0: np.ndarray) -> tuple[np.ndarray, float, float]:
-    """The local minimum of J in the (p, q) box from x0 (L-BFGS-B on the exact gradient):
-    (x, J, dJ/dalpha there)."""
+def _local_min(grad: Callable, alpha: float, x0: np.ndarray) -> tuple[np.ndarray, float, float]:
+    """The local minimum of J in the (p, q) box from x0 (L-BFGS-B on the exact gradient
+    ``grad(p, q, alpha)``): (x, J, dJ/dalpha there)."""
     from scipy.optimize import minimize
 
     def fun(x):
-        g = gradient_points(system, x[0], x[1], alpha=alpha, wait=wait)
+        g = grad(x[0], x[1], alpha)
         if not np.isfinite(g.J):
             return np.inf, np.zeros(2)
         return g.J, np.array([g.dp, g.dq])
@@ -104,11 +123,11 @@ def _local_min(system, wait: int, alpha: float, x0: np.ndarray) -> tuple[np.ndar
                    method="L-BFGS-B", bounds=[(0.0, 1.0), (0.0, 1.0)],
                    options={"ftol": 1e-16, "gtol": 1e-11, "maxiter": 100})
     x = np.clip(res.x, 0.0, 1.0)
-    g = gradient_points(system, x[0], x[1], alpha=alpha, wait=wait)
+    g = grad(x[0], x[1], alpha)
     return x, float(g.J), float(g.dalpha)
 
 
-def crossing(system, wait: int, lo: float, hi: float, x_a: np.ndarray,
+def crossing(grad: Callable, lo: float, hi: float, x_a: np.ndarray,
              x_b: np.ndarray) -> float | None:
     """The alpha in [lo, hi] where the local minima tracked from x_a (better at lo) and x_b
     (better at hi) have equal J, by Newton's method safeguarded by bisection; None if
@@ -117,8 +136,8 @@ def crossing(system, wait: int, lo: float, hi: float, x_a: np.ndarray,
     x_a, x_b = np.asarray(x_a, float), np.asarray(x_b, float)
 
     def psi(alpha):
-        xa, ja, da = _local_min(system, wait, alpha, x_a)
-        xb, jb, db = _local_min(system, wait, alpha, x_b)
+        xa, ja, da = _local_min(grad, alpha, x_a)
+        xb, jb, db = _local_min(grad, alpha, x_b)
         if not (np.isfinite(ja) and np.isfinite(jb)):
             return np.nan, None
         if np.max(np.abs(xa - xb)) < 1e-3:  # one minimum: whose?
@@ -193,16 +212,20 @@ def _certify(ev, waits, wait, root, method, x_hint, code_lo, code_hi) -> Boundar
 
 def _one(ev, system, waits, wait, lo, hi, x_lo, x_hi, code_lo, code_hi) -> Boundary | None:
     """The one class change in [lo, hi]: a certified root of its derivative condition,
-    else a certified crossing, else None."""
+    else a certified crossing, else None (also past MAX_GRADIENTS evaluations)."""
     hint = [x_lo, x_hi]
-    phi = condition(system, wait, frozenset({code_lo, code_hi}))
-    if phi is not None:
-        root = _root(phi, lo, hi)
-        if root is not None:
-            row = _certify(ev, waits, wait, root, "derivative", hint, code_lo, code_hi)
-            if row is not None:
-                return row
-    root = crossing(system, wait, lo, hi, x_lo, x_hi)
+    grad = _budgeted(system, wait, MAX_GRADIENTS)
+    try:
+        phi = condition(grad, frozenset({code_lo, code_hi}))
+        if phi is not None:
+            root = _root(phi, lo, hi)
+            if root is not None:
+                row = _certify(ev, waits, wait, root, "derivative", hint, code_lo, code_hi)
+                if row is not None:
+                    return row
+        root = crossing(grad, lo, hi, x_lo, x_hi)
+    except _OverBudget:
+        return None
     if root is not None:
         return _certify(ev, waits, wait, root, "crossing", hint, code_lo, code_hi)
     return None
