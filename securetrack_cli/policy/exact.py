@@ -42,7 +42,7 @@ _TIE_MIN = 1e-3
 _MAX_NEWTON = 40
 #: Derivative evaluations one boundary may take before it is bisected instead (the
 #: paper's Fig. 2 takes 8-126).
-MAX_GRADIENTS = 400
+MAX_GRADIENTS = 200
 
 
 def _tie_min(f: Callable[[float], float], hint: float | None = None) -> tuple[float, float]:
