@@ -18,8 +18,8 @@ jump between two local minima (their J cross). With the exact sensitivities of
   safeguarded by bisection.
 
 Each root is certified by the class of the global optimum (:func:`optimise_slice`, as the
-bisection uses) at root -+ CERT_EPS; a root that is not is not reported (the caller then
-bisects).
+bisection uses) at root -+ 1e-7, else -+ 1e-6 (CERT_EPS); a root that is not is not
+reported (the caller then bisects).
 """
 from __future__ import annotations
 
@@ -33,8 +33,9 @@ from .search import PolicyEvaluator, optimise_slice
 
 #: The class changes are first separated by bisection to this.
 COARSE_XTOL = 1e-3
-#: Classes are certified at the root -+ this.
-CERT_EPS = 1e-7
+#: Classes are certified at the root -+ the first of these that shows them (the second
+#: is the bisection's own resolution, ALPHA_XTOL).
+CERT_EPS = (1e-7, 1e-6)
 #: Alpha resolution of the roots.
 ROOT_XTOL = 1e-12
 #: Smallest p (q) of the inner minimisation along the tie lines (p + q = 0 has no J).
@@ -200,14 +201,18 @@ def exact_boundaries(ev: PolicyEvaluator, waits: np.ndarray, wait: int, lo: floa
 
 
 def _certify(ev, waits, wait, root, method, x_hint, code_lo, code_hi) -> Boundary | None:
-    """The boundary at ``root`` if the optimum's class is code_lo at root - CERT_EPS and
-    code_hi at root + CERT_EPS, else None."""
-    below = optimise_slice(ev.at(wait, root - CERT_EPS), 2, extra=x_hint)
-    above = optimise_slice(ev.at(wait, root + CERT_EPS), 2, extra=x_hint)
-    if classify(below, waits) != code_lo or classify(above, waits) != code_hi:
-        return None
-    return Boundary(int(wait), root - CERT_EPS, root + CERT_EPS, code_lo, code_hi, below.x,
-                    above.x, float(below.J), float(above.J), root=root, method=method)
+    """The boundary at ``root`` if the optimum's class is code_lo at root - eps and code_hi
+    at root + eps for the first eps of CERT_EPS that shows it, else None. (Near a
+    continuous change the optimum leaves the face linearly in alpha - root and J by its
+    square, which a flat bound hides in the search's noise within 1e-7.)"""
+    for eps in CERT_EPS:
+        below = optimise_slice(ev.at(wait, root - eps), 2, extra=x_hint)
+        above = optimise_slice(ev.at(wait, root + eps), 2, extra=x_hint)
+        if classify(below, waits) == code_lo and classify(above, waits) == code_hi:
+            return Boundary(int(wait), root - eps, root + eps, code_lo, code_hi, below.x,
+                            above.x, float(below.J), float(above.J), root=root,
+                            method=method)
+    return None
 
 
 def _one(ev, system, waits, wait, lo, hi, x_lo, x_hi, code_lo, code_hi) -> Boundary | None:
