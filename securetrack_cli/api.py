@@ -298,7 +298,7 @@ def run_sweep(scenario: ScenarioLike = None, *, cache=None, n_jobs: int = 1,
 def run_optimize(scenario: ScenarioLike = None, *, sweep=None, robust: str | None = None,
                  cache=None, n_jobs: int = 1,
                  progress: Callable[[int, int], None] | None = None,
-                 boundaries: str = "bisection"
+                 boundaries: str = "bisection", gradient: bool | None = None
                  ) -> OptimizeData | tuple[OptimizeData, RobustData]:
     """``securetrack optimize``: the optimal switching policy at every (D, alpha) past the
     grid (any number of selectable sensors), its KKT certificate and the regime boundaries,
@@ -306,7 +306,9 @@ def run_optimize(scenario: ScenarioLike = None, *, sweep=None, robust: str | Non
     ``boundaries``). ``sweep``: a SweepData or sweep file of the same physics whose slices
     start the search. ``robust``: "LOW:HIGH" also computes the robust policies over that
     interval of alpha (two sensors): then (OptimizeData, RobustData) is returned.
-    ``boundaries``: "bisection" or "exact" (``optimize --boundaries``)."""
+    ``boundaries``: "bisection" or "exact" (``optimize --boundaries``); ``gradient``:
+    also the exact derivatives at every optimum (``optimize --gradient``; default: with
+    exact boundaries)."""
     from .workflows import defences
     from .workflows.optimize import (check_boundaries, check_optimize, optimize_data,
                                      run_optimize as _run)
@@ -317,7 +319,8 @@ def run_optimize(scenario: ScenarioLike = None, *, sweep=None, robust: str | Non
     check_optimize(s, sweep_data, interval)
     check_boundaries(boundaries)
     data = optimize_data(s, _run(s, sweep=sweep_data, cache=_cache(cache), n_jobs=n_jobs,
-                                 progress=progress, boundaries=boundaries))
+                                 progress=progress, boundaries=boundaries,
+                                 gradient=gradient))
     if interval is None:
         return data
     return data, defences.robust_data(s, *interval, sweep_data)

@@ -27,6 +27,7 @@ def optimize(
     no_cache: bool = typer.Option(False, "--no-cache", help="Neither read nor write the cache."),
     quiet: bool = typer.Option(False, "-q", "--quiet", help="No progress bar and no table of optima."),
     boundary_method: str = typer.Option("bisection", "--boundaries", metavar="bisection|exact", help="How the regime boundaries are located: bisection on the class (to 1e-6), or exact: roots of the derivative conditions or crossings of two local minima (two sensors; to 1e-12, each certified by the class on both sides)."),
+    with_gradient: bool = typer.Option(False, "--gradient", help="Also write the exact derivatives of J at every optimum (/optimize/gradient; always with --boundaries exact)."),
     robust_interval: Optional[str] = typer.Option(None, "--robust", metavar="LOW:HIGH", help="Also the robust policies for alpha known only to lie in [LOW, HIGH] (minimax regret and worst case, per D), written to /optimize/robust."),
 ) -> None:
     """The optimal policy at every (D, alpha) past the grid, its certificate and the regime boundaries."""
@@ -61,7 +62,8 @@ def optimize(
             bar.start()
         try:
             result = run_optimize(scenario, sweep=sweep_data, cache=cache, n_jobs=n_jobs,
-                                  progress=update, boundaries=boundary_method)
+                                  progress=update, boundaries=boundary_method,
+                                  gradient=True if with_gradient else None)
         finally:
             if bar is not None:
                 bar.stop()

@@ -32,9 +32,10 @@ OPTIMIZE_DATASETS = {
     "x_grid": (lambda n, d: (d,), np.float64, "box coordinates of the start grid's optimum"),
     "gradient": (lambda n, d: (d + 1,), np.float64,
                  "exact derivatives of J at the optimum: dJ/dx for each box coordinate "
-                 "(one-sided into the box on a bound), then dJ/dalpha; NaN if J* = +inf"),
+                 "(one-sided into the box on a bound), then dJ/dalpha; NaN if J* = +inf "
+                 "(written with --boundaries exact or --gradient)"),
 }
-#: Datasets a file written without them is read with: filled with NaN / 'bisection'.
+#: Datasets written only when computed (not all NaN); a file without them reads as NaN.
 OPTIONAL_DATASETS = ("gradient",)
 BOUNDARY_DATASETS = ("wait", "alpha", "alpha_lo", "alpha_hi", "regime_below", "regime_above",
                      "x_below", "x_above", "J_below", "J_above", "method")
@@ -84,8 +85,9 @@ def write_optimize(f: h5py.File, wait: np.ndarray, alpha: np.ndarray, arrays: di
     lead = (len(wait), len(alpha))
     data = {}
     for name, (tail, dtype, _doc) in OPTIMIZE_DATASETS.items():
-        if name in OPTIONAL_DATASETS and name not in arrays:
-            arrays = {**arrays, name: np.full(lead + tail(n, d), np.nan)}
+        if name in OPTIONAL_DATASETS and (name not in arrays
+                                          or np.all(np.isnan(np.asarray(arrays[name])))):
+            continue  # not computed: not written (read back as NaN)
         arr = np.asarray(arrays[name]).astype(dtype, copy=False)
         if arr.shape != lead + tail(n, d):
             raise ValueError(f"write_optimize: {name} has shape {arr.shape}, expected "

@@ -66,7 +66,7 @@ class OptimizeResult:
     start_grid: str
     n_cached: int
     n_computed: int
-    gradient: np.ndarray      # (n_D, n_alpha, d + 1): dJ/dx at x*, then dJ/dalpha
+    gradient: np.ndarray | None  # (n_D, n_alpha, d + 1): dJ/dx at x*, then dJ/dalpha
     boundary_method: str = "bisection"
 
 
@@ -214,7 +214,8 @@ def check_boundaries(method: str) -> None:
 
 def run_optimize(scenario, sweep=None, cache=None, n_jobs: int = -1,
                  progress: Callable[[int, int], None] | None = None,
-                 backend: str | None = None, boundaries: str = "bisection") -> OptimizeResult:
+                 backend: str | None = None, boundaries: str = "bisection",
+                 gradient: bool | None = None) -> OptimizeResult:
     """The optimum at every (D, alpha) of the scenario and the regime boundaries per D.
 
     ``sweep``: a ``store.SweepData`` made with the same physics (checked) holding every
@@ -223,8 +224,9 @@ def run_optimize(scenario, sweep=None, cache=None, n_jobs: int = -1,
     finished slice and boundary is put there at once (so an interrupted run resumes).
     ``progress(done, total)`` runs in this process. ``boundaries``: 'bisection' (to
     ALPHA_XTOL) or 'exact' (roots of the derivative conditions or crossings,
-    :mod:`securetrack_cli.policy.exact`). The exact derivatives at every optimum are
-    computed either way (``gradient``).
+    :mod:`securetrack_cli.policy.exact`). ``gradient``: also the exact derivatives at
+    every optimum (default: with exact boundaries; they cost about a third of the
+    optimisation of a slice, so the default command is not slowed down by them).
     """
     if boundaries not in BOUNDARY_METHODS:
         raise ValueError(f"boundaries must be one of {BOUNDARY_METHODS}, got {boundaries!r}")
@@ -333,9 +335,10 @@ def run_optimize(scenario, sweep=None, cache=None, n_jobs: int = -1,
         rows_found.extend(rows)
         samples.extend(smp)
     # the exact derivatives at every optimum
-    gradient = np.full((n_d, n_a, d + 1), np.nan)
+    want_gradient = (boundaries == "exact") if gradient is None else bool(gradient)
+    gradient = np.full((n_d, n_a, d + 1), np.nan) if want_gradient else None
     g_todo = []
-    for i in range(n_d):
+    for i in range(n_d if want_gradient else 0):
         for k in range(n_a):
             key = digest({"what": "optimize-gradient", "slice": optimize_slice_key(
                 scenario, wait[i], alpha[k], start), "version": GRADIENT_VERSION})
@@ -381,7 +384,10 @@ def result_arrays(result: OptimizeResult) -> tuple[dict, dict, dict]:
     """(arrays, boundaries, samples) of a result in the layout of ``store.write_optimize``."""
     arrays = {name: getattr(result, name) for name in
               ("policy", "J_star", "usage", "regime", "x", "active", "multiplier", "J_grid",
-               "x_grid", "gradient")}
+               "x_grid")}
+    d = box_dim(result.n_sensors)
+    arrays["gradient"] = (result.gradient if result.gradient is not None else
+                          np.full(result.J_star.shape + (d + 1,), np.nan))
     b = result.boundaries
     d = box_dim(result.n_sensors)
     boundaries = {
