@@ -8,9 +8,10 @@ Run:  python benchmarks/bench_gradient.py [--repeat N] [--skip-command]
   that the same three derivatives would take (6 evaluations), median of ``--repeat``;
 * the whole command ``securetrack optimize configs/paper-fig2.yaml -j 2 --no-cache``, with
   ``--boundaries bisection`` (the default: pattern search per slice, bisection of the
-  boundaries) and ``--boundaries exact`` (the same slices, boundaries from the derivative
-  conditions), in the same run, wall and CPU time, and the largest |J*| difference and
-  boundary differences between the two files.
+  boundaries), ``--boundaries bisection --gradient`` (plus the exact derivatives at every
+  optimum) and ``--boundaries exact`` (the same slices, boundaries from the derivative
+  conditions, derivatives at every optimum), in the same run, wall and CPU time, and the
+  largest |J*| difference and boundary differences between the bisection and exact files.
 
 Wall times on a shared machine depend on the load; CPU times (user + system) much less,
 so both are printed, with the load average.
@@ -71,12 +72,12 @@ def per_point(repeat: int) -> None:
               f"{times[2] * 1e3:>12.2f}ms")
 
 
-def command(method: str, out: Path) -> tuple[float, float]:
+def command(method: str, out: Path, extra: tuple = ()) -> tuple[float, float]:
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t = time.perf_counter()
     res = subprocess.run([sys.executable, "-m", "securetrack_cli", "optimize",
                           "configs/paper-fig2.yaml", "-j", "2", "--no-cache", "-q",
-                          "--boundaries", method, "-o", str(out)],
+                          "--boundaries", method, *extra, "-o", str(out)],
                          capture_output=True, text=True, cwd=ROOT)
     wall = time.perf_counter() - t
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
@@ -100,10 +101,12 @@ def main() -> None:
 
     with tempfile.TemporaryDirectory() as tmp:
         files = {}
-        for method in ("bisection", "exact"):
-            files[method] = Path(tmp) / f"{method}.h5"
-            wall, cpu = command(method, files[method])
-            print(f"optimize --boundaries {method:<9}: wall {wall:7.1f} s, CPU {cpu:7.1f} s "
+        for label, method, extra in (("bisection", "bisection", ()),
+                                     ("bisection --gradient", "bisection", ("--gradient",)),
+                                     ("exact", "exact", ())):
+            files[label] = Path(tmp) / f"{label.replace(' ', '')}.h5"
+            wall, cpu = command(method, files[label], extra)
+            print(f"optimize --boundaries {label:<20}: wall {wall:7.1f} s, CPU {cpu:7.1f} s "
                   f"({load()})")
         a, b = (st.read_optimize(files[m]) for m in ("bisection", "exact"))
         print(f"max |J*_bisection - J*_exact| = {np.nanmax(np.abs(a.J_star - b.J_star)):.3g}")
