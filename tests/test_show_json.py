@@ -121,3 +121,39 @@ def test_damaged_file_is_one_line_and_no_json(capsys):
     rc, out, err = run(capsys, "show", "missing.h5", "--json")
     assert_one_line_error(rc, out, err, "missing.h5: no such file")
     assert out == ""
+
+
+SPOOFED = ("name: tiny-spoof\nwait: [0]\nalpha: [0.2]\n" + GRID
+           + "simulation:\n  runs: 6\n  duration: 20.0\n"
+           + "  spoof: {sensor: gps, kind: ramp, states: [x], start: 8.0, rate: [1.0]}\n"
+           + "  detector: {type: chi2, sensors: [gps], false_alarm: 0.01}\n")
+
+
+def test_integrity_blocks_carry_what_show_prints(capsys):
+    """show --json of a simulate file under a spoof carries the detection figures simulate
+    printed, and of a detect file the detect table, both read back from the datasets."""
+    cfg = write("spoof.yaml", SPOOFED)
+    assert run(capsys, "simulate", cfg, "--policy", "gps", "-q", "-j", "1", "-o", "s.h5")[0] == 0
+    assert run(capsys, "detect", cfg, "--policy", "gps", "-o", "d.h5")[0] == 0
+    rc, text, _err = run(capsys, "show", "s.h5")
+    assert rc == 0 and "false alarms" in text and "median max dev" in text
+    det = _show(capsys, "s.h5")["simulate"]["detection"]["gps"]
+    with h5py.File("s.h5", "r") as f:
+        pg = f["simulate/gps"]
+        t_det = pg["detection_time"][()]
+        assert det["detected"] == pytest.approx(np.isfinite(t_det).mean(), rel=1e-12)
+        assert det["median_detection_time"] == pytest.approx(
+            np.median(t_det[np.isfinite(t_det)]), rel=1e-12)
+        assert det["median_max_deviation"] == pytest.approx(
+            np.median(pg["max_deviation"][()]), rel=1e-12)
+        assert det["false_alarm_rate"] == pytest.approx(pg.attrs["false_alarm_rate"], rel=1e-12)
+    doc = _show(capsys, "d.h5")["detect"]
+    with h5py.File("d.h5", "r") as f:
+        g = f["detect"]
+        time, p_detect, dev = g["time"][()], g["p_detect"][()], g["deviation"][()]
+        assert doc["arl0"] == pytest.approx(float(g["arl0"][()]), rel=1e-12)
+    row = doc["policies"]["gps"]
+    for m, p, d in zip(row["after_start"], row["p_detect"], row["deviation"]):
+        k = int(np.argmin(np.abs(time - (8.0 + m))))     # the first step at start + m
+        assert p == pytest.approx(p_detect[0, k], rel=1e-12)
+        assert d == pytest.approx(dev[0, k], rel=1e-12)

@@ -50,6 +50,8 @@ def show(file: Path = typer.Argument(..., help="A securetrack HDF5 file."),
         names = _check_file(file, info, cfg) if check else None
         doc = _show_document(file, info, cfg, s, names, opt)
         doc.update(_plain(_defences_document(rob, dfc)))
+        if det is not None:
+            doc["detect"] = _plain(_detect_document(det))
         # plain echo, not rich: nothing in the document is ever taken as markup or emoji
         typer.echo(json.dumps(doc, indent=2, allow_nan=False))
         return
@@ -77,7 +79,7 @@ def show(file: Path = typer.Argument(..., help="A securetrack HDF5 file."),
         from .. import api
         from ..scenario.load import parse_config
 
-        sim = api.read_simulate(file)
+        sim = _read_simulate_for_show(file)
         try:
             scenario = parse_config(cfg, "config")
         except UserError:
@@ -195,13 +197,18 @@ def _show_document(file: Path, info, cfg: dict, s, checked: list[str] | None,
                                opt.boundaries["method"])],
         }
     if SIMULATE_GROUP in info.groups:
-        sim = api.read_simulate(file)
+        sim = _read_simulate_for_show(file)
         doc["simulate"] = {
             "alpha": sim.alpha, "wait": sim.wait, "runs": sim.runs, "steps": sim.steps,
             "seed": sim.seed, "plant": sim.plant, "sample_time": sim.sample_time,
             "policies": {row["policy"]: {k: v for k, v in row.items() if k != "policy"}
                          for row in api.summarize(sim)},
         }
+        if sim.detection:  # the integrity figures simulate printed
+            from ..workflows.integrity import summary
+
+            doc["simulate"]["detection"] = {label: summary(figs)
+                                            for label, figs in sim.detection.items()}
     doc["config"] = cfg
     if checked is not None:
         doc["checked"] = {"ok": True, "datasets": len(checked)}
@@ -222,6 +229,27 @@ def read_defences(file: Path, info):
     if SIMULATE_GROUP in info.groups:
         dfc = read_simulate_defences(file)
     return rob, dfc
+
+
+def _read_simulate_for_show(file: Path):
+    """/simulate with its integrity figures (:func:`store.integrity.read_simulate_integrity`)."""
+    import dataclasses
+
+    from .. import api
+    from ..store.integrity import read_simulate_integrity
+
+    sim = api.read_simulate(file)
+    detection = read_simulate_integrity(file).detection
+    return dataclasses.replace(sim, detection=detection) if detection else sim
+
+
+def _detect_document(det) -> dict:
+    """show --json's ``detect`` block: what ``show`` prints of a detect file."""
+    from .text import detect_rows
+
+    return {"detector": det.attrs.get("detector"), "arl0": float(det.arl0),
+            "start": float(det.attrs.get("start", 0.0)), "paths": det.attrs.get("paths"),
+            "policies": detect_rows(det)}
 
 
 def _defences_document(rob, dfc) -> dict:

@@ -166,21 +166,35 @@ def integrity_lines(data, scenario) -> list[str]:
     return lines
 
 
+#: The times after the spoof's start at which ``detect`` reports its figures [s].
+DETECT_MARKS = (1.0, 5.0, 10.0)
+
+
+def detect_rows(data) -> dict:
+    """Per policy of a detect file: P(detect by start + m) and the deviation then, for m in
+    :data:`DETECT_MARKS` (what ``detect`` prints and ``show --json`` carries)."""
+    start = float(data.attrs.get("start", 0.0))
+    idx = [min(int(np.searchsorted(data.time, start + m - 1e-9)), data.time.size - 1)
+           for m in DETECT_MARKS]
+    return {str(label): {"after_start": list(DETECT_MARKS),
+                         "p_detect": [float(data.p_detect[i, k]) for k in idx],
+                         "deviation": [float(data.deviation[i, k]) for k in idx]}
+            for i, label in enumerate(data.policy)}
+
+
 def detect_lines(data) -> list[str]:
     """What ``detect`` prints: the ARL0 and per policy P(detect) by 1, 5, 10 s after the
     start and the deviation then."""
     start = float(data.attrs.get("start", 0.0))
-    marks = [1.0, 5.0, 10.0]
     lines = [f"detector {data.attrs.get('detector')}: ARL0 = {data.arl0:.1f} tested steps; "
              f"spoof from {start:g} s; {data.attrs.get('paths')} mode paths",
              f"{'policy':<14} " + " ".join(f"{'P(det by +' + format(m, 'g') + ' s)':>16}"
-                                           for m in marks)
-             + " " + " ".join(f"{'dev +' + format(m, 'g') + ' s [m]':>14}" for m in marks)]
-    for i, label in enumerate(data.policy):
-        idx = [min(int(np.searchsorted(data.time, start + m - 1e-9)), data.time.size - 1)
-               for m in marks]
-        lines.append(f"{label:<14} " + " ".join(f"{data.p_detect[i, k]:>16.4f}" for k in idx)
-                     + " " + " ".join(f"{data.deviation[i, k]:>14.2f}" for k in idx))
+                                           for m in DETECT_MARKS)
+             + " " + " ".join(f"{'dev +' + format(m, 'g') + ' s [m]':>14}"
+                              for m in DETECT_MARKS)]
+    for label, row in detect_rows(data).items():
+        lines.append(f"{label:<14} " + " ".join(f"{v:>16.4f}" for v in row["p_detect"])
+                     + " " + " ".join(f"{v:>14.2f}" for v in row["deviation"]))
     return lines
 
 
