@@ -55,7 +55,7 @@ def _validate(capsys, text: str | bytes) -> None:
         assert len(err.strip().splitlines()) == 1, err
         assert err.startswith("error: fuzz.yaml"), err
     else:
-        assert out.rstrip().splitlines()[-1].startswith("# fuzz.yaml: ok ("), out[-300:]
+        assert out.rstrip().splitlines()[-1].startswith("fuzz.yaml: ok ("), out[-300:]
     assert not Path(MARKER).exists()
 
 
