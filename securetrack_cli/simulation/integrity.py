@@ -1,12 +1,14 @@
-"""The closed loop under an integrity attack (:mod:`spoof`): the tracker of eq. (15), the
-Kalman filter of eqs. (17)-(19) and the plant (linear, eq. 1, or the quadrotor's rigid
-body, eqs. 25-26), with the spoofed readings, the residual detector and its reaction, all
-runs of a chunk at once (numpy, grouped by each step's mode).
+"""The numpy closed loop: the tracker (eq. 15, or the time-varying gain and feed-forward
+of :mod:`ltv`), the Kalman filter of eqs. (17)-(19) or the extended one (its time update
+in :mod:`ekf`) and the plant (linear, eq. 1, or the quadrotor's rigid body, eqs. 25-26),
+with the integrity attack (:mod:`spoof`): the spoofed readings, the residual detector and
+its reaction, all runs of a chunk at once (numpy, grouped by each step's mode).
 
-It runs only when a scenario has ``simulation.spoof`` or ``simulation.detector``; the
-jammer alone keeps the compiled kernel (:mod:`kernel`). The draws, the mode path of the
-policy and the formulas are those of :mod:`montecarlo`: with no spoof and no alarm the
-runs equal the kernel's to rounding (the tests check it).
+It flies every combination but the default (hover + kf without ``simulation.spoof`` or
+``simulation.detector``), which the compiled kernel (:mod:`kernel`) flies. The draws, the
+mode path of the policy and the formulas are those of :mod:`montecarlo`: with no spoof
+and no alarm the runs equal the kernel's to rounding (the tests check it). A run whose
+state stops being finite is frozen as NaN; under the EKF it is no longer updated.
 
 Per step k and mode r (rows C_r, R_r; innovation r = C_r (x - x^) + F_r z_v, eq. 19):
     S = C_r Pi C_r' + R_r;  spoofed rows: r + offset_k (bias, ramp), the recorded reading
@@ -15,7 +17,10 @@ Per step k and mode r (rows C_r, R_r; innovation r = C_r (x - x^) + F_r z_v, eq.
     g_k = r_T' S_TT^-1 r_T on the tested rows T; the alarm (chi2 or cusum, :mod:`spoof`);
     update on the kept rows K (all; without T at a rejected step):
     x^_f = x^ + Pi C_K' S_KK^-1 r_K,  Pi_f = Pi - Pi C_K' S_KK^-1 C_K Pi,
-    Pi+ = A Pi_f A' + W,  x^+ = A x^_f + B u.
+    then the time update of :func:`ekf.time_update` (kf: Pi+ = A Pi_f A' + W,
+    x^+ = A x^_f + B u; ekf: through the nonlinear step and its Jacobian).
+Under the EKF the innovation covariance S is the EKF's (its Pi): the detector's law is
+then chi2 only as far as the linearisation holds.
 """
 from __future__ import annotations
 
@@ -23,10 +28,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .ekf import check_estimator, predict, rows_times, time_update
 from .inputs import Draws, SensorLayout, SimulationInputs, _factor, _mode_dtype
-from .plant import nonlinear_step
-from .spoof import Integrity
-from .tracker import Tracker
+from .spoof import Detector, Integrity
 
 
 @dataclass(frozen=True, eq=False)
@@ -98,16 +102,22 @@ def _sensor_columns(system, sensor: int) -> np.ndarray:
     raise ValueError(f"sensor {sensor} is not a sensor of the system")
 
 
-def simulate_integrity(inputs: SimulationInputs, tracker: Tracker, modes: np.ndarray,
+def simulate_integrity(inputs: SimulationInputs, tracker, modes: np.ndarray,
                        attack: np.ndarray, draws: Draws, layout: SensorLayout,
-                       integrity: Integrity, plant: str = "linear") -> dict:
+                       integrity: Integrity | None, plant: str = "linear",
+                       estimator: str = "kf") -> dict:
     """The runs of ``draws`` on the base mode path ``modes`` (runs, steps) of a policy
-    (jam path ``attack``) under ``integrity``. Returns the PolicyResult arrays (position,
-    error, trace_cov, sensor: the modes flown, attack, cost) and ``statistic`` (runs,
-    steps; g_k, NaN where no tested row measured), ``alarm`` (runs, steps) bool."""
+    (jam path ``attack``) under ``integrity`` (None: no spoof, no detector). ``tracker``:
+    anything with K ((l, n) or (steps, l, n)), ff (steps, l) and d (steps+2, n);
+    ``estimator`` kf or ekf. Returns the PolicyResult arrays (position, error, trace_cov,
+    sensor: the modes flown, attack, cost) and ``statistic`` (runs, steps; g_k, NaN where
+    no tested row measured), ``alarm`` (runs, steps) bool."""
+    check_estimator(estimator)
     system = inputs.system
+    if integrity is None:
+        integrity = Integrity(None, Detector("none", ()))
     spoof, det = integrity.spoof, integrity.detector
-    a, b, w = inputs.A, inputs.B, inputs.W
+    w = inputs.W
     steps, dt = inputs.steps, inputs.sample_time
     runs, n = draws.z0.shape
     rows = labelled_rows(system, layout)
@@ -148,7 +158,11 @@ def simulate_integrity(inputs: SimulationInputs, tracker: Tracker, modes: np.nda
         shadow = None if shadow is None else shadow + mean
     pi = np.broadcast_to(np.asarray(inputs.X0, float), (runs, n, n)).copy()
     fw = _factor(w)
-    ff, kgain, d = tracker.ff, tracker.K, tracker.d
+    ff, d = np.asarray(tracker.ff, float), np.asarray(tracker.d, float)
+    kgain = np.asarray(tracker.K, float)
+    alive = np.ones(runs, bool)
+    # the EKF's covariance depends on the state: a dead run's is NaN, it is not updated
+    live = estimator == "ekf" and plant != "linear"
     pos = list(inputs.position_index)
     position = np.empty((runs, steps + 1, len(pos)))
     trace_cov = np.empty((runs, steps + 1))
@@ -165,7 +179,7 @@ def simulate_integrity(inputs: SimulationInputs, tracker: Tracker, modes: np.nda
     for k in range(steps):
         position[:, k] = x[:, pos]
         trace_cov[:, k] = np.trace(pi, axis1=1, axis2=2)
-        u = ff[k] - xhat @ kgain.T                                  # eq. (15)
+        u = ff[k] - rows_times(xhat, kgain[k] if kgain.ndim == 3 else kgain)  # eq. (15)
         e = x - d[k]
         cost += np.einsum("ij,jk,ik->i", e, q, e) + np.einsum("ij,jk,ik->i", u, rw, u)
         mode = modes[:, k].astype(np.int64)
@@ -175,7 +189,7 @@ def simulate_integrity(inputs: SimulationInputs, tracker: Tracker, modes: np.nda
                          zip(held_s[idx], held_ph[idx], attack[idx, k])]
         flown[:, k] = mode
         if recorded is not None:
-            recorded[:, k] = x @ rec_c.T + draws.zv[:, k][:, rec_cols] @ rec_f.T
+            recorded[:, k] = rows_times(x, rec_c) + rows_times(draws.zv[:, k][:, rec_cols], rec_f)
         xf = xhat.copy()
         pf = pi.copy()
         sf = None if shadow is None else shadow.copy()
@@ -184,12 +198,14 @@ def simulate_integrity(inputs: SimulationInputs, tracker: Tracker, modes: np.nda
             lr = rows.get(int(m))
             if lr is None:
                 continue
-            idx = np.flatnonzero(mode == m)
+            idx = np.flatnonzero((mode == m) & alive) if live else np.flatnonzero(mode == m)
+            if idx.size == 0:
+                continue
             c = lr.c
-            noise = draws.zv[idx, k][:, lr.cols] @ lr.f.T
-            innov = (x[idx] - xhat[idx]) @ c.T + noise
+            noise = rows_times(draws.zv[idx, k][:, lr.cols], lr.f)
+            innov = rows_times(x[idx] - xhat[idx], c) + noise
             if shadow is not None:
-                innov_s = (x[idx] - shadow[idx]) @ c.T + noise
+                innov_s = rows_times(x[idx] - shadow[idx], c) + noise
             if window[k] and int(m) in spoofed:
                 at, which = spoofed[int(m)]
                 if spoof.kind in ("bias", "ramp"):
@@ -198,7 +214,7 @@ def simulate_integrity(inputs: SimulationInputs, tracker: Tracker, modes: np.nda
                     innov[:, at] = -innov_s[:, at]
                 else:  # replay: the recorded reading minus the prediction C x^
                     innov[:, at] = recorded[idx, k - spoof.lag][:, which] \
-                        - xhat[idx] @ c[at].T
+                        - rows_times(xhat[idx], c[at])
             cp = c @ pi[idx]               # C Pi
             s_full = cp @ c.T + lr.r          # eq. (19)
             t_rows = np.flatnonzero(np.isin(lr.sensor, list(tested)))
@@ -238,16 +254,14 @@ def simulate_integrity(inputs: SimulationInputs, tracker: Tracker, modes: np.nda
                 if shadow is not None:
                     sf[ii] += np.einsum("rkj,rk->rj", gain_t, innov_s[sel][:, kept])
                 pf[ii] -= np.swapaxes(cpk, 1, 2) @ gain_t
-        pi = a @ pf @ a.T + w               # eq. (18)
-        pi = 0.5 * (pi + np.swapaxes(pi, 1, 2))
-        xhat = xf @ a.T + u @ b.T                                    # eq. (17)
+        xhat, pi, x = time_update(inputs, xf, pf, u, x, alive, plant, estimator)
         if shadow is not None:
-            shadow = sf @ a.T + u @ b.T
-        if plant == "linear":
-            x = x @ a.T + u @ b.T + draws.zw[:, k] @ fw.T            # eq. (1)
-        else:
-            with np.errstate(over="ignore", invalid="ignore"):
-                x = nonlinear_step(x, u, inputs.params, dt) + draws.zw[:, k] @ fw.T
+            shadow = predict(inputs, sf, u, plant, estimator)
+        x = x + rows_times(draws.zw[:, k], fw)                       # eq. (1)
+        alive &= np.all(np.isfinite(x), axis=1)
+        if live:
+            alive &= np.all(np.isfinite(xhat), axis=1) & np.all(np.isfinite(pi), axis=(1, 2))
+        x[~alive] = np.nan
         if det.on_alarm == "switch":
             # a held cycle ends: restart it while the hold lasts, else back to the policy
             idx = np.flatnonzero(held)

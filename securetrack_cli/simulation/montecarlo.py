@@ -181,10 +181,10 @@ def simulate_batch(inputs: SimulationInputs, tracker: Tracker, policy, alpha: fl
     (numbered by ``layout``) from the same uniforms; its ``extra`` arrays (runs, ...) are
     returned too. ``alpha_true`` (steps,): the true jam rate per step (a time-varying
     attacker, :func:`scheduled_attack`); ``alpha`` is then not used for the draws.
-    ``estimator`` "ekf" or a time-varying ``tracker`` (:class:`ltv.TrajectoryTracker`):
-    the numpy loop of :func:`ekf.simulate_loop` on the same modes and draws.
-    ``integrity``: a :class:`spoof.Integrity` (spoofer, detector): the runs go through
-    :func:`integrity.simulate_integrity` on the same mode path (adds statistic, alarm)."""
+    ``estimator`` "ekf", a time-varying ``tracker`` (:class:`ltv.TrajectoryTracker`) or
+    ``integrity`` (a :class:`spoof.Integrity`: spoofer, detector; adds statistic, alarm):
+    the numpy loop of :func:`integrity.simulate_integrity` on the same modes and draws,
+    with any of them together."""
     from . import kernel as simkernel
 
     _check_plant(inputs, plant)
@@ -206,16 +206,14 @@ def simulate_batch(inputs: SimulationInputs, tracker: Tracker, policy, alpha: fl
         policy = as_policy(policy, inputs.system.n_selectable)
         modes, attack = mode_paths_compiled(inputs, layout, policy, alpha, draws)
     sensor = modes.astype(_mode_dtype(layout.n_modes))
-    if integrity is not None:
+    if integrity is not None or estimator != "kf" or not isinstance(tracker, Tracker):
         from .integrity import simulate_integrity
 
-        return dict(simulate_integrity(inputs, tracker, modes, attack, draws, layout,
-                                       integrity, plant), **extra)
-    if estimator != "kf" or not isinstance(tracker, Tracker):
-        from .ekf import simulate_loop
-
-        return dict(simulate_loop(inputs, tracker, modes, draws, layout, plant, estimator),
-                    sensor=sensor, attack=attack, **extra)
+        res = simulate_integrity(inputs, tracker, modes, attack, draws, layout, integrity,
+                                 plant, estimator)
+        if integrity is None:   # no detector: the kernel's arrays, nothing more
+            del res["statistic"], res["alarm"]
+        return dict(res, **extra)
     comp = _Compiled.build(inputs, tracker, layout)
     perm = comp.perm
     x = np.ascontiguousarray(_rowmul(draws.z0, comp.x0_factor)[:, perm])

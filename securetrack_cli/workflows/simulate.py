@@ -393,12 +393,6 @@ def check_flight(scenario, *, plant=None, controller=None, estimator=None) -> No
         raise UserError(f"{where}: linearises the quadrotor's rigid body (eqs. 25-26) and "
                         f"needs the nonlinear plant ({how} here; a linear plant gains "
                         "nothing from it): use --plant nonlinear")
-    flight = (controller or sim.controller, estimator or sim.estimator)
-    detector = getattr(sim, "detector", None)
-    if flight != ("hover", "kf") and (getattr(sim, "spoof", None) is not None or (
-            detector is not None and detector.type != "none")):
-        raise UserError(f"simulation.spoof / simulation.detector: flown with the hover "
-                        f"controller and the Kalman filter only, not {flight[0]} + {flight[1]}")
     if (controller or sim.controller) == "trajectory" and scenario.is_quadrotor \
             and not set(sim.states) <= {"x", "y", "z"}:
         raise UserError("--controller trajectory: flies the flatness nominal of a circle of "
