@@ -90,6 +90,22 @@ def labelled_rows(system, layout: SensorLayout) -> dict[int, _Rows]:
     return out
 
 
+def whitened(s: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """z = L^-1 r with S = L L' (Cholesky), per run: s (K, b, b), r (K, b) -> (K, b).
+    A run whose S is not positive definite (an EKF's covariance blown up by a run going
+    astray) gets NaN: it is not tested."""
+    try:
+        return np.linalg.solve(np.linalg.cholesky(s), r[..., None])[..., 0]
+    except np.linalg.LinAlgError:
+        z = np.full(r.shape, np.nan)
+        for i in range(s.shape[0]):
+            try:
+                z[i] = np.linalg.solve(np.linalg.cholesky(s[i]), r[i])
+            except np.linalg.LinAlgError:
+                pass
+        return z
+
+
 def _sensor_columns(system, sensor: int) -> np.ndarray:
     """The noise-draw columns of one sensor's rows (inputs' module docstring)."""
     if sensor in system.selectable:
@@ -220,16 +236,18 @@ def simulate_integrity(inputs: SimulationInputs, tracker, modes: np.ndarray,
             t_rows = np.flatnonzero(np.isin(lr.sensor, list(tested)))
             bad = np.zeros(idx.size, bool)
             if t_rows.size:
-                chol = np.linalg.cholesky(s_full[:, t_rows][:, :, t_rows])
-                z = np.linalg.solve(chol, innov[:, t_rows, None])[..., 0]
+                z = whitened(s_full[:, t_rows][:, :, t_rows], innov[:, t_rows])
                 g = np.sum(z * z, axis=1)
                 statistic[idx, k] = g
                 if det.kind == "chi2":
                     bad = g > tau[t_rows.size]
                 elif det.kind == "cusum":
                     sl = [slot[(int(lr.sensor[t]), int(lr.row[t]))] for t in t_rows]
-                    cpl = np.maximum(0.0, c_plus[idx][:, sl] + z - det.drift)
-                    cmi = np.maximum(0.0, c_minus[idx][:, sl] - z - det.drift)
+                    held_z = np.isnan(z)   # no test (S not positive definite): sums kept
+                    cpl = np.where(held_z, c_plus[idx][:, sl],
+                                   np.maximum(0.0, c_plus[idx][:, sl] + z - det.drift))
+                    cmi = np.where(held_z, c_minus[idx][:, sl],
+                                   np.maximum(0.0, c_minus[idx][:, sl] - z - det.drift))
                     bad = np.any((cpl > det.threshold) | (cmi > det.threshold), axis=1)
                     cpl[bad] = 0.0
                     cmi[bad] = 0.0
