@@ -133,3 +133,23 @@ def test_reject_under_a_huge_bias_is_the_gps_lost_over_the_window_under_the_ekf(
     # and the loss shows: the covariance grows over the window, as a jammed GPS's does
     tc = rej["trace_cov"]
     assert np.all(tc[:, stop] > 2 * tc[:, start])
+
+
+def test_a_covariance_that_is_not_positive_definite_is_not_tested():
+    """The whitening z = L^-1 r (S = L L'): per run as scipy's Cholesky gives it, and NaN
+    (no test, no crash) for a run whose S lost positive definiteness."""
+    from scipy.linalg import cholesky, solve_triangular
+
+    from securetrack_cli.simulation.integrity import whitened
+
+    rng = np.random.default_rng(0)
+    m = rng.normal(size=(3, 4, 4))
+    s = m @ np.swapaxes(m, 1, 2) + 0.1 * np.eye(4)
+    s[1] = np.diag([1.0, -1e-3, 2.0, 3.0])
+    r = rng.normal(size=(3, 4))
+    z = whitened(s, r)
+    assert np.isnan(z[1]).all()
+    for i in (0, 2):
+        want = solve_triangular(cholesky(s[i], lower=True), r[i], lower=True)
+        np.testing.assert_allclose(z[i], want, rtol=1e-12)
+    np.testing.assert_allclose(whitened(s[[0, 2]], r[[0, 2]]), z[[0, 2]], rtol=1e-12)
