@@ -153,3 +153,25 @@ def test_a_covariance_that_is_not_positive_definite_is_not_tested():
         want = solve_triangular(cholesky(s[i], lower=True), r[i], lower=True)
         np.testing.assert_allclose(z[i], want, rtol=1e-12)
     np.testing.assert_allclose(whitened(s[[0, 2]], r[[0, 2]]), z[[0, 2]], rtol=1e-12)
+
+
+def test_switch_under_the_ekf_flies_the_camera_for_the_hold_after_an_alarm(flight):
+    """GPS only, a 5 m bias on x and y from step 10 (50 noise deviations): the alarm at
+    step 10 switches to the camera (D = 0: a one-step cycle) for steps 11..15 (hold 5),
+    then the GPS is back and alarms again at once; the camera's steps are not tested."""
+    inputs, tracker, layout = flight
+    draws = _draws(inputs, layout, 3, seed=4)
+    spoof = Spoof(0, np.array([0, 1]), "bias", 10, inputs.steps, 1.0, np.array([5.0, 5.0]),
+                  None)
+    det = Detector("chi2", (0,), level=1e-12, on_alarm="switch", hold=5, switch_to=1)
+    res = simulate_batch(inputs, tracker, GPS_ONLY, 0.0, 0, draws, "nonlinear", layout,
+                         estimator="ekf", integrity=Integrity(spoof, det))
+    camera = set(np.asarray(layout.code[1]).ravel().tolist())
+    gps = set(np.asarray(layout.code[0]).ravel().tolist())
+    flown = res["sensor"].astype(int)
+    assert np.isin(flown[:, :11], list(gps)).all()
+    assert np.isin(flown[:, 11:16], list(camera)).all()
+    assert np.isin(flown[:, 16], list(gps)).all() and res["alarm"][:, 16].all()
+    assert not res["alarm"][:, :10].any() and res["alarm"][:, 10].all()
+    assert np.isnan(res["statistic"][:, 11:16]).all()
+    assert np.all(np.isfinite(res["position"]))
