@@ -95,3 +95,24 @@ def test_stabilisability_agrees_with_the_pbh_test(seed):
     a, b = t @ a @ t.T, t @ b
     named = unstabilisable_states(a, b)
     assert bool(named) == _pbh_unstabilisable(a, b)
+
+
+def test_the_summary_names_the_spoof_the_detector_and_the_flight(capsys, tmp_path):
+    """What simulate and detect will fly is in the short summary: the spoof's kind, sensor,
+    states and window, the detector's test and reaction, a non-default controller and
+    estimator."""
+    data = yaml.safe_load((ROOT / "configs" / "nonlinear-demo.yaml").read_text(encoding="utf-8"))
+    data["simulation"].update(
+        controller="trajectory", estimator="ekf",
+        spoof={"sensor": "gps", "kind": "ramp", "states": ["x"], "start": 20.0, "stop": 40.0,
+               "rate": [0.5]},
+        detector={"type": "cusum", "sensors": ["gps"], "drift": 0.5, "threshold": 4.0,
+                  "on_alarm": "switch", "hold": 3.0})
+    path = tmp_path / "spoofed.yaml"
+    path.write_text(yaml.safe_dump(data, sort_keys=False), encoding="utf-8")
+    rc, out, err = run(capsys, "validate", path)
+    assert rc == 0, err
+    assert len(out.splitlines()) <= 34
+    assert "spoof: ramp on gps x from 20 s to 40 s" in out
+    assert "detector: cusum on gps (drift 0.5, threshold 4), on alarm switch (hold 3 s)" in out
+    assert "flown by trajectory + ekf on the nonlinear plant" in out

@@ -77,8 +77,31 @@ def summary(scenario) -> list[str]:
                      f"{sim.alpha:g}, D = {sim.wait} ({labels} by default), the circle on "
                      f"{', '.join(sim.states)} (centre {_list(sim.center)}, radius "
                      f"{sim.radius:g}, {sim.period:g} s per lap), from {start}")
+        if (sim.controller, sim.estimator) != ("hover", "kf"):
+            lines.append(f"    flown by {sim.controller} + {sim.estimator} on the "
+                         f"{sim.plant} plant")
+        lines += _integrity(sim)
     else:
         lines.append("  simulate: needs simulation.reference.states (2 or 3 state names)")
+    return lines
+
+
+def _integrity(sim) -> list[str]:
+    """The spoof and the detector, as simulate and detect will fly them."""
+    sp, dc = sim.spoof, sim.detector
+    if sp is None and (dc is None or dc.type == "none"):
+        return []
+    lines = []
+    if sp is not None:
+        stop = "the end" if sp.stop is None else f"{sp.stop:g} s"
+        lines.append(f"    spoof: {sp.kind} on {sp.sensor} {', '.join(sp.states)} from "
+                     f"{sp.start:g} s to {stop}")
+    if dc is not None and dc.type != "none":
+        test = (f"level {dc.false_alarm:g}" if dc.type == "chi2"
+                else f"drift {dc.drift:g}, threshold {dc.threshold:g}")
+        react = dc.on_alarm + (f" (hold {dc.hold:g} s)" if dc.on_alarm == "switch" else "")
+        lines.append(f"    detector: {dc.type} on {', '.join(dc.sensors)} ({test}), on alarm "
+                     f"{react}; detect: its exact detection figures")
     return lines
 
 
