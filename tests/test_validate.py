@@ -116,3 +116,32 @@ def test_the_summary_names_the_spoof_the_detector_and_the_flight(capsys, tmp_pat
     assert "spoof: ramp on gps x from 20 s to 40 s" in out
     assert "detector: cusum on gps (drift 0.5, threshold 4), on alarm switch (hold 3 s)" in out
     assert "flown by trajectory + ekf on the nonlinear plant" in out
+
+
+def _pbh_undetectable(a, c) -> bool:
+    """Independent test: some eigenvalue |lambda| >= 1 with rank [A - lambda I; C] < n."""
+    n = a.shape[0]
+    for lam in np.linalg.eigvals(a):
+        if abs(lam) >= 1 - 1e-9:
+            if np.linalg.matrix_rank(np.vstack([a - lam * np.eye(n), c]), tol=1e-8) < n:
+                return True
+    return False
+
+
+def test_the_summary_names_what_a_sensor_alone_cannot_see(capsys, tmp_path):
+    """A camera reading the altitude only (beside the always-on baro) leaves the horizontal
+    double integrators unseen: named, and agreeing with a PBH test of (A, C_camera; C_baro)."""
+    data = yaml.safe_load(FIXED_WING.read_text(encoding="utf-8"))
+    data["sensors"][1]["measured"] = ["alt"]
+    path = tmp_path / "alt-camera.yaml"
+    path.write_text(yaml.safe_dump(data, sort_keys=False), encoding="utf-8")
+    rc, out, err = run(capsys, "validate", path)
+    assert rc == 0, err
+    line = next(x for x in out.splitlines() if x.startswith("detectable alone:"))
+    assert "gps (with baro) sees every unstable mode" in line
+    assert line.endswith("vo_camera (with baro) misses north, east")  # the eigenvectors of lambda = 1
+    system = parse_config(data).system()
+    a = parse_config(data).plant().a
+    c = {s.name: np.asarray(s.c, float) for s in system.sensors}
+    assert _pbh_undetectable(a, np.vstack([c["vo_camera"], c["baro"]]))
+    assert not _pbh_undetectable(a, np.vstack([c["gps"], c["baro"]]))

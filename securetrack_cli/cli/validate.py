@@ -59,6 +59,7 @@ def summary(scenario) -> list[str]:
     n_points = len(scenario.wait) * len(scenario.alpha) * len(scenario.p) * len(scenario.q)
     lines.append(f"grid: D {_list(scenario.wait)}; alpha {_axis(scenario.alpha)}; "
                  f"p {_axis(scenario.p)}; q {_axis(scenario.q)}")
+    lines.append(_detectability(scenario, plant, system))
     lines.append("what each command does with it:")
     n = system.n_selectable
     if n == 2:
@@ -84,6 +85,24 @@ def summary(scenario) -> list[str]:
     else:
         lines.append("  simulate: needs simulation.reference.states (2 or 3 state names)")
     return lines
+
+
+def _detectability(scenario, plant, system) -> str:
+    """Whether the filter flying each selectable sensor alone (with the always-on ones)
+    sees every mode of the plant that does not decay by itself, naming the states it
+    misses: a policy flying such a sensor alone has an unbounded error covariance."""
+    from ..model.linalg import unstabilisable_states
+
+    names = [s.name for s in system.sensors]
+    always = [i for i in range(len(system.sensors)) if i not in system.selectable]
+    parts = []
+    for i in system.selectable:
+        rows = np.vstack([np.asarray(system.sensors[j].c, float) for j in [i, *always]])
+        missed = unstabilisable_states(plant.a.T, rows.T, plant.states)
+        who = names[i] + (f" (with {', '.join(names[j] for j in always)})" if always else "")
+        parts.append(f"{who} sees every unstable mode" if not missed
+                     else f"{who} misses {', '.join(missed)}")
+    return "detectable alone: " + "; ".join(parts)
 
 
 def _integrity(sim) -> list[str]:
