@@ -28,7 +28,7 @@ def optimize_lines(wait, alpha, arrays, bounds, names) -> list[str]:
     two = n == 2
     head = f"{'D':>3} {'alpha':>6} " + (f"{'p*':>9} {'q*':>9}" if two else
                                         " ".join(f"{'use S' + str(s + 1):>8}" for s in range(n)))
-    lines = [head + f" {'J*':>14}  regime; active constraints (KKT multiplier)"]
+    lines = [head + f" {'J*':>14}  regime; bounds it sits on (J's inward slope there)"]
     rel, dx = grid_gap(j, arrays["J_grid"], x, arrays["x_grid"])
     for i, d in enumerate(wait):
         for k, a in enumerate(alpha):
