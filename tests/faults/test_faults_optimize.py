@@ -63,7 +63,9 @@ def _numbers(path) -> dict:
 
 def _same(a: dict, b: dict) -> bool:
     return a.keys() == b.keys() and all(
-        a[k].shape == b[k].shape and np.array_equal(a[k], b[k], equal_nan=True) for k in a)
+        a[k].shape == b[k].shape
+        and np.array_equal(a[k], b[k], equal_nan=a[k].dtype.kind == "f")  # method: text
+        for k in a)
 
 
 def test_sigkill_at_seeded_moments_then_resume_equals_a_clean_run(capsys):
