@@ -133,3 +133,20 @@ def test_switch_lowers_the_median_max_deviation_of_the_worked_example():
         figs = run_figures(time, res["error"], res["statistic"], res["alarm"], 200)
         medians[reaction] = np.median(figs["max_deviation"])
     assert medians["switch"] < 0.9 * medians["none"], medians
+
+
+def test_the_adaptive_and_robust_policies_fly_under_a_spoof(capsys):
+    """The defences draw their mode paths themselves; under a spoof and a detector with
+    switch they are flown by the integrity loop like the fixed policies: the same datasets,
+    alarms only where a tested sensor measured, and a switch flies the camera."""
+    rc, out, err = run(capsys, "simulate", _config(), "--policy", "adaptive", "--policy",
+                       "robust", "--robust", "0.3:0.7", "-o", "d.h5", "-q", "-j", "1")
+    assert rc == 0, err
+    assert "false alarms" in out
+    det = read_simulate_integrity("d.h5").detection
+    assert set(det) == {"adaptive", "robust"}
+    for label, data in det.items():
+        stat, alarm = data["statistic"], data["alarm"]
+        assert stat.shape == alarm.shape == (6, 30)
+        assert not alarm[np.isnan(stat)].any()       # no test, no alarm
+        assert np.isfinite(data["false_alarm_rate"])
