@@ -19,8 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..model.chain import (chain_modes, general_transition_matrix, mode_measurement,
-                           stationary_from_matrix, unique_stationary)
+from ..model.chain import unfolded_chain
 from ..model.system import System
 from .limits import DIVERGENCE_RATIO
 
@@ -32,12 +31,10 @@ def j_est_periodic(system: System, policy: np.ndarray, alpha: float, wait: int,
     (K, n, n). Returns +inf if the orbit diverges, NaN without a unique stationary law."""
     policy = np.asarray(policy, dtype=float)
     a_lap = np.asarray(a_lap, dtype=float)
-    if not unique_stationary(policy):
+    chain = unfolded_chain(system, policy, alpha, wait)
+    if chain is None:
         return float("nan")
-    modes = chain_modes(system, wait)
-    P = general_transition_matrix(system, policy, alpha, wait, modes)
-    pi = stationary_from_matrix(P)
-    meas = [mode_measurement(system, md, wait) for md in modes]
+    P, pi, meas = chain
     w = np.asarray(system.w, dtype=float)
     m, n = P.shape[0], w.shape[0]
     live = pi > 0

@@ -42,16 +42,12 @@ def j_est_reference_general(system, policy: np.ndarray, alpha: float, wait: int,
     every mode of the unfolded chain (policy phase x jam state, :func:`chain.chain_modes`),
     full matrices, per-mode (C_j, R_j) of :func:`chain.mode_measurement`, no decoupling and
     no folding. ``policy`` (N, N) is the switching matrix."""
-    from ..model.chain import (chain_modes, general_transition_matrix, mode_measurement,
-                        stationary_from_matrix, unique_stationary)
+    from ..model.chain import unfolded_chain
 
-    policy = np.asarray(policy, dtype=float)
-    if not unique_stationary(policy):
+    chain = unfolded_chain(system, np.asarray(policy, dtype=float), alpha, wait)
+    if chain is None:
         return float("nan")
-    modes = chain_modes(system, wait)
-    P = general_transition_matrix(system, policy, alpha, wait, modes)
-    pi = stationary_from_matrix(P)
-    meas = [mode_measurement(system, md, wait) for md in modes]
+    P, pi, meas = chain
     return _value_iteration(P, pi, meas, system.a, system.w, tol, max_iter)
 
 

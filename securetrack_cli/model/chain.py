@@ -348,3 +348,15 @@ def sample_phases(policy: np.ndarray, waits, switch: np.ndarray) -> tuple[np.nda
         sensor[:, k] = cur_s
         phase[:, k] = cur_p
     return sensor, phase
+
+
+def unfolded_chain(system, policy: np.ndarray, alpha: float, wait: int):
+    """The general chain of the switching matrix ``policy`` (N, N) at (alpha, wait), unfolded
+    (no lumping): (P (m, m), its stationary law pi (m,), each mode's (C, R) measurement),
+    or None without a unique stationary law."""
+    if not unique_stationary(policy):
+        return None
+    modes = chain_modes(system, wait)
+    P = general_transition_matrix(system, policy, alpha, wait, modes)
+    return P, stationary_from_matrix(P), [mode_measurement(system, md, wait) for md in modes]
+

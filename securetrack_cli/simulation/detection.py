@@ -92,7 +92,7 @@ def spoof_response(inputs, tracker, modes: np.ndarray, layout, integrity) -> dic
     ``shift`` (paths, steps, tested slots) the whitened mean L_TT^-1 dr_T per tested
     (sensor, row) slot (NaN where not measured), and ``deviation`` (paths, steps+1)
     ||dx|| on the reference states."""
-    from .integrity import labelled_rows
+    from .integrity import labelled_rows, tested_slots
 
     system = inputs.system
     spoof, det = integrity.spoof, integrity.detector
@@ -102,10 +102,7 @@ def spoof_response(inputs, tracker, modes: np.ndarray, layout, integrity) -> dic
     n = a.shape[0]
     rows = labelled_rows(system, layout)
     tested = set(det.sensors)
-    slot = {}
-    for i in sorted(tested):
-        for j in range(system.sensors[i].rows):
-            slot[(i, j)] = len(slot)
+    slot = tested_slots(system, tested)
     window = np.zeros(steps, bool) if spoof is None else spoof.active(steps)
     offset = None if spoof is None else spoof.offset(steps, inputs.sample_time)
     if spoof is not None and spoof.kind in ("replay", "flip"):

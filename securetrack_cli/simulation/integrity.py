@@ -60,6 +60,12 @@ def mode_table(layout: SensorLayout) -> tuple[np.ndarray, np.ndarray, np.ndarray
     return sensor, phase, jam
 
 
+def tested_slots(system, tested) -> dict[tuple[int, int], int]:
+    """The cusum's slot of each tested (sensor, row): 0, 1, ... in sensor then row order."""
+    return {(i, j): k for k, (i, j) in enumerate(
+        (i, j) for i in sorted(tested) for j in range(system.sensors[i].rows))}
+
+
 def labelled_rows(system, layout: SensorLayout) -> dict[int, _Rows]:
     """Every measuring mode's rows with their sensor and sensor row, in the order of
     :meth:`SensorLayout.build` (the active selectable sensor's rows at its measuring
@@ -139,10 +145,7 @@ def simulate_integrity(inputs: SimulationInputs, tracker, modes: np.ndarray,
     rows = labelled_rows(system, layout)
     tested = set(det.sensors)
     # cusum sums, one pair per tested (sensor, row)
-    slot = {}
-    for i in sorted(tested):
-        for j in range(system.sensors[i].rows):
-            slot[(i, j)] = len(slot)
+    slot = tested_slots(system, tested)
     c_plus = np.zeros((runs, max(len(slot), 1)))
     c_minus = np.zeros_like(c_plus)
     tau = det.chi2_thresholds(max(1, len(slot)))
