@@ -298,29 +298,30 @@ def run_sweep(scenario: ScenarioLike = None, *, cache=None, n_jobs: int = 1,
 def run_optimize(scenario: ScenarioLike = None, *, sweep=None, robust: str | None = None,
                  cache=None, n_jobs: int = 1,
                  progress: Callable[[int, int], None] | None = None,
-                 boundaries: str = "bisection", gradient: bool | None = None
-                 ) -> OptimizeData | tuple[OptimizeData, RobustData]:
+                 boundaries: str = "auto", gradient: bool | None = None,
+                 search: str = "auto") -> OptimizeData | tuple[OptimizeData, RobustData]:
     """``securetrack optimize``: the optimal switching policy at every (D, alpha) past the
     grid (any number of selectable sensors), its KKT certificate and the regime boundaries,
     as :class:`OptimizeData` (``policy`` (n_D, n_alpha, N, N), ``J_star``, ``regime``, ...,
     ``boundaries``). ``sweep``: a SweepData or sweep file of the same physics whose slices
     start the search. ``robust``: "LOW:HIGH" also computes the robust policies over that
     interval of alpha (two sensors): then (OptimizeData, RobustData) is returned.
-    ``boundaries``: "bisection" or "exact" (``optimize --boundaries``); ``gradient``:
-    also the exact derivatives at every optimum (``optimize --gradient``; default: with
-    exact boundaries)."""
+    ``search``: "auto", "gradient" or "pattern" (``optimize --search``); ``boundaries``:
+    "auto", "exact" or "bisection" (``optimize --boundaries``); ``gradient``: also the
+    exact derivatives at every optimum (``optimize --gradient``; default: with the
+    gradient search or exact boundaries)."""
     from .workflows import defences
-    from .workflows.optimize import (check_boundaries, check_optimize, optimize_data,
+    from .workflows.optimize import (check_methods, check_optimize, optimize_data,
                                      run_optimize as _run)
 
     s = load_scenario(scenario)
     sweep_data = sweep if (sweep is None or isinstance(sweep, SweepData)) else read_sweep(sweep)
     interval = defences.parse_interval(robust) if robust is not None else None
     check_optimize(s, sweep_data, interval)
-    check_boundaries(boundaries)
+    check_methods(s, search, boundaries)
     data = optimize_data(s, _run(s, sweep=sweep_data, cache=_cache(cache), n_jobs=n_jobs,
                                  progress=progress, boundaries=boundaries,
-                                 gradient=gradient))
+                                 gradient=gradient, search=search))
     if interval is None:
         return data
     return data, defences.robust_data(s, *interval, sweep_data)

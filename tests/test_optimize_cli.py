@@ -112,7 +112,7 @@ def test_rerun_is_served_from_the_cache_with_identical_numbers(capsys):
 
 def test_class_change_is_bisected_and_shown(capsys):
     cfg = write("change.yaml", CHANGE)
-    rc, out, err = run(capsys, "optimize", cfg, "-j", "1")
+    rc, out, err = run(capsys, "optimize", cfg, "-j", "1", "--boundaries", "bisection")
     assert rc == 0, err
     o = read_optimize("results/change-optimize.h5")
     b = o.boundaries
@@ -148,6 +148,13 @@ def test_class_change_is_bisected_and_shown(capsys):
     assert [r["alpha"] for r in doc["boundaries"]] == list(b["alpha"])
     assert [r["J_star"] for r in doc["optima"]] == list(o.J_star.ravel())
     assert [r["p_star"] for r in doc["optima"]] == list(o.policy[..., 0, 1].ravel())
+    # the default (exact roots) finds the same two changes inside the bisection's brackets
+    rc, out, err = run(capsys, "optimize", cfg, "-q", "-j", "1", "-o", "exact.h5")
+    assert rc == 0, err
+    e = read_optimize("exact.h5").boundaries
+    assert list(e["regime_below"]) == [1, 3] and list(e["regime_above"]) == [3, 7]
+    assert list(e["method"]) == ["derivative", "derivative"]
+    assert np.all((b["alpha_lo"] - 1e-8 <= e["alpha"]) & (e["alpha"] <= b["alpha_hi"] + 1e-8))
 
 
 def test_sweep_start_grid_and_its_checks(capsys):

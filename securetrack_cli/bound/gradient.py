@@ -341,10 +341,49 @@ def gradient_policy(system: System, policy: np.ndarray, *, alpha: float, wait: i
 
 
 def gradient_points(system: System, p: float, q: float, *, alpha: float, wait: int,
-                    tol: float = 1e-12, max_iter: int = 100_000) -> Gradient:
+                    tol: float = 1e-12, max_iter: int = 100_000,
+                    compiled: bool = True) -> Gradient:
     """J_est(p, q) and dJ/dp, dJ/dq, dJ/dalpha of a two-sensor system (one-sided into the
     box on its edges); J = +inf and NaN derivatives where J diverges, all NaN at
-    p = q = 0."""
+    p = q = 0. A system of the paper's structure takes the compiled adjoint
+    (:func:`gradient_arrays`) unless ``compiled`` is False."""
+    if compiled:
+        j, g = gradient_arrays(system, np.array([p], float), np.array([q], float),
+                               alpha=alpha, wait=wait, tol=tol, max_iter=max_iter)
+        return Gradient(float(j[0]), *(float(v) for v in g[0]))
+    return _numpy_gradient_points(system, p, q, alpha=alpha, wait=wait, tol=tol,
+                                  max_iter=max_iter)
+
+
+def gradient_arrays(system: System, p: np.ndarray, q: np.ndarray, *, alpha: float,
+                    wait: int, tol: float = 1e-12,
+                    max_iter: int = 100_000) -> tuple[np.ndarray, np.ndarray]:
+    """J_est (K,) and (K, 3) dJ/dp, dJ/dq, dJ/dalpha at points (p, q) (K,) of a two-sensor
+    system, as :func:`gradient_points` gives them: the compiled adjoint for the paper's
+    structure (:func:`securetrack_cli.bound.solve.gradient_paper_points`), the adjoint in
+    numpy here for every other system and every point the compiled one leaves out."""
+    from .solve import gradient_paper_points, uses_paper_kernel
+
+    p = np.atleast_1d(np.asarray(p, dtype=float))
+    q = np.atleast_1d(np.asarray(q, dtype=float))
+    if system.n_selectable != 2:
+        raise ValueError("gradient_points: (p, q) needs two selectable sensors")
+    if uses_paper_kernel(system):
+        j, g = gradient_paper_points(system, int(wait), float(alpha), p, q, tol, max_iter)
+        todo = np.flatnonzero(np.isfinite(j) & ~np.all(np.isfinite(g), axis=1))
+    else:
+        j, g = np.full(p.size, np.nan), np.full((p.size, 3), np.nan)
+        todo = range(p.size)
+    for k in todo:
+        r = _numpy_gradient_points(system, p[k], q[k], alpha=alpha, wait=wait, tol=tol,
+                                   max_iter=max_iter)
+        j[k], g[k] = r.J, (r.dp, r.dq, r.dalpha)
+    return j, g
+
+
+def _numpy_gradient_points(system: System, p: float, q: float, *, alpha: float, wait: int,
+                           tol: float = 1e-12, max_iter: int = 100_000) -> Gradient:
+    """:func:`gradient_points` by the adjoint in numpy on the unfolded chain."""
     from ..model.chain import policy_matrix
 
     if system.n_selectable != 2:

@@ -47,3 +47,49 @@ def _prepared(block: System, wait: int) -> tuple:
         limit = DIVERGENCE_RATIO * max(float(np.trace(w)), 1e-300)
         memo[wait] = kernel.prepare(a, w, c, v_gps, v_camera, wait), limit
     return memo[wait]
+
+
+#: Step of the limit from inside along a direction that makes a transient mode recurrent.
+FACE_STEP = 1e-8
+
+
+def gradient_block(block: System, wait: int, alpha: float, p: np.ndarray, q: np.ndarray,
+                   tol: float, max_iter: int) -> tuple[np.ndarray, np.ndarray]:
+    """J (K,) and (K, 3) dJ/dp, dJ/dq, dJ/dalpha of one block of the paper's structure at
+    points (p, q) (the compiled adjoint, :mod:`securetrack_cli.bound.kernels.paper_adjoint`),
+    one-sided into the box on its faces; NaN where not computed.
+
+    On a face where a direction makes a transient mode recurrent (dJ/dp at p = 0, dJ/dq at
+    q = 0, dJ/dalpha at alpha = 0 or 1) the derivative is the limit of the interior one,
+    extrapolated (Richardson) from FACE_STEP and 2 FACE_STEP inside: J is smooth up to
+    the face, so the error is O(FACE_STEP^2). Along the faces p = 0 and q = 0 J is
+    constant in the other coordinate: that derivative is 0."""
+    from .kernels import paper as kernel
+
+    prepared, limit = _prepared(block, int(wait))
+
+    def run(a, pp, qq):
+        return kernel.solve_prepared(prepared, a, pp, qq, tol, max_iter, limit, PI_TRANSIENT,
+                                     CERT_MARGIN, gradient=True)
+
+    p = np.asarray(p, dtype=float)
+    q = np.asarray(q, dtype=float)
+    j, grads = run(alpha, p, q)
+    h = FACE_STEP
+    for k, face in ((0, p == 0.0), (1, q == 0.0)):
+        idx = np.flatnonzero(face & np.isfinite(j))
+        if idx.size:
+            pp = np.repeat(p[idx], 2)
+            qq = np.repeat(q[idx], 2)
+            steps = np.tile([h, 2 * h], idx.size)
+            (pp if k == 0 else qq)[:] += steps
+            _, inside = run(alpha, pp, qq)
+            grads[idx, k] = 2 * inside[0::2, k] - inside[1::2, k]
+            grads[idx, 1 - k] = 0.0
+    if alpha in (0.0, 1.0):
+        side = 1.0 if alpha == 0.0 else -1.0
+        idx = np.flatnonzero(np.isfinite(j))
+        _, g1 = run(alpha + side * h, p[idx], q[idx])
+        _, g2 = run(alpha + 2 * side * h, p[idx], q[idx])
+        grads[idx, 2] = 2 * g1[:, 2] - g2[:, 2]
+    return j, grads

@@ -120,6 +120,29 @@ def _paper_points(system: System, wait: int, alpha: float, p, q, tol: float,
     return total.reshape(shape)
 
 
+def gradient_paper_points(system: System, wait: int, alpha: float, p, q, tol: float = 1e-12,
+                          max_iter: int = 100_000) -> tuple[np.ndarray, np.ndarray]:
+    """J_est (K,) and (K, 3) dJ/dp, dJ/dq, dJ/dalpha at points (p, q) (K,) of a system of
+    the paper's structure, from the compiled adjoint of each block
+    (:func:`securetrack_cli.bound.paper.gradient_block`); NaN where not computed."""
+    from . import paper
+
+    p = np.atleast_1d(np.asarray(p, dtype=float))
+    q = np.atleast_1d(np.asarray(q, dtype=float))
+    valid = (p + q) > 0
+    idx = np.flatnonzero(valid)
+    total = np.zeros(p.size)
+    grads = np.zeros((p.size, 3))
+    for blk in decouple(system):
+        j, g = paper.gradient_block(blk.system, wait, alpha, p[idx], q[idx], tol, max_iter)
+        total[idx] += blk.multiplicity * j
+        grads[idx] += blk.multiplicity * g
+    total[~valid] = np.nan
+    grads[~valid] = np.nan
+    grads[~np.isfinite(total)] = np.nan
+    return total, grads
+
+
 def j_est_slice(system: System, wait: int, alpha: float, p: np.ndarray, q: np.ndarray,
                tol: float = 1e-9, max_iter: int = 100_000) -> np.ndarray:
     """J_est over the grid p x q of a two-sensor system, shape (n_p, n_q) (one (D, alpha)

@@ -26,8 +26,9 @@ def optimize(
     cache_dir: Optional[Path] = typer.Option(None, "--cache-dir", help="Cache directory (else $SECURETRACK_CACHE_DIR, else results/.cache)."),
     no_cache: bool = typer.Option(False, "--no-cache", help="Neither read nor write the cache."),
     quiet: bool = typer.Option(False, "-q", "--quiet", help="No progress bar and no table of optima."),
-    boundary_method: str = typer.Option("bisection", "--boundaries", metavar="bisection|exact", help="How the regime boundaries are located: bisection on the class (to 1e-6), or exact: roots of the derivative conditions or crossings of two local minima (two sensors; to 1e-12, each certified by the class on both sides)."),
-    with_gradient: bool = typer.Option(False, "--gradient", help="Also write the exact derivatives of J at every optimum (/optimize/gradient; always with --boundaries exact)."),
+    search: str = typer.Option("auto", "--search", metavar="auto|gradient|pattern", help="How each optimum is refined from its starts: gradient: projected quasi-Newton descent on the exact gradient of the bound (two sensors); pattern: pattern search (any number of sensors); auto: gradient where the derivatives are compiled (two sensors of the paper's structure), else pattern."),
+    boundary_method: str = typer.Option("auto", "--boundaries", metavar="auto|exact|bisection", help="How the regime boundaries are located: exact: roots of the derivative conditions or crossings of two local minima (two sensors; to 1e-12, each certified by the class on both sides); bisection: on the class (to 1e-6); auto: exact where the derivatives are compiled, else bisection."),
+    with_gradient: bool = typer.Option(False, "--gradient", help="Also write the exact derivatives of J at every optimum (/optimize/gradient; always with the gradient search or exact boundaries)."),
     robust_interval: Optional[str] = typer.Option(None, "--robust", metavar="LOW:HIGH", help="Also the robust policies for alpha known only to lie in [LOW, HIGH] (minimax regret and worst case, per D), written to /optimize/robust."),
 ) -> None:
     """The optimal policy at every (D, alpha) past the grid, its certificate and the regime boundaries."""
@@ -35,7 +36,7 @@ def optimize(
     from ..store.save import save
     from ..store.sweep import read_sweep
     from ..workflows import defences
-    from ..workflows.optimize import (check_boundaries, check_optimize, optimize_data,
+    from ..workflows.optimize import (check_methods, check_optimize, optimize_data,
                                       run_optimize)
 
     sweep_data = None
@@ -53,7 +54,7 @@ def optimize(
     parallel.resolve_backend(backend, scheduler)  # a bad option fails now
     interval = None if robust_interval is None else defences.parse_interval(robust_interval)
     check_optimize(scenario, sweep_data, interval)  # what has no meaning: refused now
-    check_boundaries(boundary_method)
+    check_methods(scenario, search, boundary_method)
     prepare_output(path)
     start = time.perf_counter()
     bar, update = progress_bar(quiet, "optimize", unit="tasks")
@@ -63,7 +64,7 @@ def optimize(
         try:
             result = run_optimize(scenario, sweep=sweep_data, cache=cache, n_jobs=n_jobs,
                                   progress=update, boundaries=boundary_method,
-                                  gradient=True if with_gradient else None)
+                                  gradient=True if with_gradient else None, search=search)
         finally:
             if bar is not None:
                 bar.stop()

@@ -17,8 +17,8 @@ jump between two local minima (their J cross). With the exact sensitivities of
   dpsi/dalpha = dJ/dalpha(x_a) - dJ/dalpha(x_b) (envelope theorem at a KKT point),
   safeguarded by bisection.
 
-Each root is certified by the class of the global optimum (:func:`optimise_slice`, as the
-bisection uses) at root -+ 1e-7, else -+ 1e-6 (CERT_EPS); a root that is not is not
+Each root is certified by the class of the global optimum (:meth:`PolicyEvaluator.optimum`,
+as the bisection uses) at root -+ 1e-7, else -+ 1e-6 (CERT_EPS); a root that is not is not
 reported (the caller then bisects).
 """
 from __future__ import annotations
@@ -29,7 +29,7 @@ import numpy as np
 
 from ..bound.gradient import gradient_points
 from .regimes import ALPHA_XTOL, Boundary, bisect_boundary, classify
-from .search import PolicyEvaluator, optimise_slice
+from .evaluator import PolicyEvaluator
 
 #: The class changes are first separated by bisection to this.
 COARSE_XTOL = 1e-3
@@ -206,8 +206,8 @@ def _certify(ev, waits, wait, root, method, x_hint, code_lo, code_hi) -> Boundar
     continuous change the optimum leaves the face linearly in alpha - root and J by its
     square, which a flat bound hides in the search's noise within 1e-7.)"""
     for eps in CERT_EPS:
-        below = optimise_slice(ev.at(wait, root - eps), 2, extra=x_hint)
-        above = optimise_slice(ev.at(wait, root + eps), 2, extra=x_hint)
+        below = ev.optimum(wait, root - eps, extra=x_hint)
+        above = ev.optimum(wait, root + eps, extra=x_hint)
         if classify(below, waits) == code_lo and classify(above, waits) == code_hi:
             return Boundary(int(wait), root - eps, root + eps, code_lo, code_hi, below.x,
                             above.x, float(below.J), float(above.J), root=root,

@@ -18,7 +18,8 @@ import numpy as np
 
 from ..model.naming import PAPER_NAMES, Names
 
-from .search import PolicyEvaluator, SliceOptimum, optimise_slice
+from .evaluator import PolicyEvaluator
+from .search import SliceOptimum
 
 #: A sensor is "used" if its stationary share of time exceeds this.
 USAGE_ATOL = 1e-9
@@ -207,8 +208,7 @@ def bisect_boundary(ev: PolicyEvaluator, waits: np.ndarray, wait: int, lo: float
         ends = {"lo": left, "hi": right}
 
         def at(a: float) -> int:
-            opt = optimise_slice(ev.at(wait, a), ev.n_sensors,
-                                 extra=[ends["lo"][0], ends["hi"][0]])
+            opt = ev.optimum(wait, a, extra=[ends["lo"][0], ends["hi"][0]])
             code = classify(opt, waits)
             ends["lo" if code == code_lo else "hi"] = (opt.x, opt.J)
             if samples is not None:

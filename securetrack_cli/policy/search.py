@@ -7,7 +7,8 @@ P = [[1 - p, p], [q, 1 - q]] and J(P) = J_est(p, q) of eq. (22).
 
 Built around one callable ``evaluate(policies (K, N, N)) -> J (K,)`` (+inf where the bound
 diverges, NaN where the chain has no unique stationary distribution);
-:class:`PolicyEvaluator` is the one adapter from a system to it. The search runs in the
+:class:`~securetrack_cli.policy.evaluator.PolicyEvaluator` is the one adapter from a system
+to it. The search runs in the
 box coordinates of :mod:`securetrack_cli.policy.box` (for N = 2 exactly (p, q)).
 
 * :func:`optimise` refines several starts (grid optimum, other grid local minima) by a
@@ -58,38 +59,6 @@ EXTRA_STARTS = 3
 START_SEED = 12
 
 Evaluate = Callable[[np.ndarray], np.ndarray]
-
-
-# --------------------------------------------------------------------------- the adapter
-
-
-@dataclass(frozen=True, eq=False)
-class PolicyEvaluator:
-    """J_est of switching matrices for one system: the one place the search calls the bound.
-
-    ``system``: the estimation side of the MJLS (:class:`~securetrack_cli.model.system.System`;
-    the bound picks its kernel). ``at(wait, alpha)`` returns ``evaluate(policies (K, N, N))
-    -> J (K,)``.
-    """
-
-    system: object
-    n_sensors: int
-    tol: float
-    max_iter: int
-
-    def at(self, wait: int, alpha: float) -> Evaluate:
-        wait, alpha = int(wait), float(alpha)
-
-        def evaluate(policies: np.ndarray) -> np.ndarray:
-            from ..bound.solve import j_est_matrices
-
-            pol = np.asarray(policies, dtype=float).reshape(-1, self.n_sensors, self.n_sensors)
-            if not len(pol):
-                return np.zeros(0)
-            return np.asarray(j_est_matrices(self.system, pol, alpha=alpha, wait=wait,
-                                             tol=self.tol, max_iter=self.max_iter), float)
-
-        return evaluate
 
 
 # --------------------------------------------------------------------------- refinement
@@ -266,7 +235,7 @@ class SliceOptimum:
                    n_points=int(v[o[6]]))
 
 
-def _snap(f: Callable, x: np.ndarray, fx: float, n: int) -> tuple[np.ndarray, float]:
+def snap(f: Callable, x: np.ndarray, fx: float, n: int) -> tuple[np.ndarray, float]:
     """Put coordinates within a few H_MIN of a bound onto it if J does not increase, then
     the N = 2 tie rule: p = 0 -> q = 1, q = 0 -> p = 1 (J does not depend on the other)."""
     x = x.copy()
@@ -375,7 +344,7 @@ def optimise(evaluate: Evaluate, n: int, starts: Sequence[tuple[np.ndarray, floa
         nan = np.full(d, np.nan)
         return SliceOptimum(nan, np.full((n, n), np.nan), np.inf, np.zeros(d, np.int8),
                             nan, jg, xg, f.points)
-    best_x, best_f = _snap(f, best_x, best_f, n)
+    best_x, best_f = snap(f, best_x, best_f, n)
     best_x, best_f = polish(f, best_x, best_f)
     active, mult = certify(f, best_x, best_f)
     for _ in range(3):  # a negative multiplier: J decreases into the box, search on from there
@@ -388,7 +357,7 @@ def optimise(evaluate: Evaluate, n: int, starts: Sequence[tuple[np.ndarray, floa
         x, fx = pattern_search(f, x0, float(f(x0)[0]), 16 * CERT_STEPS[0])
         if not _less(fx, best_f):
             break
-        best_x, best_f = _snap(f, x, fx, n)
+        best_x, best_f = snap(f, x, fx, n)
         active, mult = certify(f, best_x, best_f)
     return SliceOptimum(best_x, policy_from_box(best_x, n), best_f, active, mult, jg, xg,
                         f.points)
@@ -401,14 +370,17 @@ def coarse_grid(n_points: int = COARSE_POINTS) -> np.ndarray:
 
 def optimise_slice(evaluate: Evaluate, n: int, j_grid: np.ndarray | None = None,
                    p: np.ndarray | None = None, q: np.ndarray | None = None,
-                   extra: Sequence[np.ndarray] = ()) -> SliceOptimum:
+                   extra: Sequence[np.ndarray] = (), refine: Callable | None = None,
+                   grid_points: int = COARSE_POINTS) -> SliceOptimum:
     """The optimum at one (D, alpha) from a start grid: for N = 2 the p x q grid J
     ``j_grid`` on axes ``p``, ``q`` (a sweep slice), else the own coarse grid evaluated
-    here; for N >= 3 the :func:`random_starts`. ``extra``: more box starts (e.g. the
-    optima of neighbouring alphas)."""
+    here (``grid_points`` per coordinate); for N >= 3 the :func:`random_starts`.
+    ``extra``: more box starts (e.g. the optima of neighbouring alphas). The starts are
+    refined by ``refine(starts, grid_best) -> SliceOptimum`` (e.g. the descent of
+    :mod:`securetrack_cli.policy.descent`), by default by :func:`optimise`."""
     if n == 2:
         if j_grid is None:
-            p = q = coarse_grid()
+            p = q = coarse_grid(grid_points)
             pp, qq = np.meshgrid(p, q, indexing="ij")
             x = np.stack([pp.ravel(), qq.ravel()], -1)
             j_grid = evaluate(policy_from_box(x, 2)).reshape(pp.shape)
@@ -432,4 +404,6 @@ def optimise_slice(evaluate: Evaluate, n: int, j_grid: np.ndarray | None = None,
         nan = np.full(d, np.nan)
         return SliceOptimum(nan, np.full((n, n), np.nan), np.inf, np.zeros(d, np.int8), nan,
                             np.inf, nan, 0)
+    if refine is not None:
+        return refine(starts, grid_best)
     return optimise(evaluate, n, starts, h0, grid_best)

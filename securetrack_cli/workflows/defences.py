@@ -193,7 +193,6 @@ def robust_data(scenario, low: float, high: float, sweep=None,
     :class:`~securetrack_cli.store.robust.RobustData`. Without a sweep, J*(alpha) at any
     alpha of the interval comes from the optimiser (eq. 24 past the grid); with one, the
     answer is the sweep grid's."""
-    from ..policy.search import optimise_slice
     from ..store.common import result_info
     from ..store.robust import RobustData
     from .optimize import evaluator_for
@@ -204,7 +203,7 @@ def robust_data(scenario, low: float, high: float, sweep=None,
 
         def optimum_for(d, j):
             def at(a):
-                o = optimise_slice(ev.at(d, a), 2)
+                o = ev.optimum(d, a)
                 return float(o.x[0]), float(o.x[1]), float(o.J)
             return at
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 import hashlib
 import json
 
+from ..policy.descent import DESCENT_VERSION
 from ..policy.regimes import ALPHA_XTOL
 from ..policy.search import OPTIMIZER_VERSION, REFINE_TOL
 
@@ -57,25 +58,30 @@ def sweep_slice_key(scenario, wait: int, alpha: float) -> str:
     return sweep_slice_keys(scenario, [(wait, alpha)])[0]
 
 
-def _optimize_base(scenario, start: str) -> dict:
-    return {"what": "optimize", "physics": scenario.physics_sha256(),
+def _optimize_base(scenario, start: str, search: str = "pattern") -> dict:
+    base = {"what": "optimize", "physics": scenario.physics_sha256(),
             "n_sensors": scenario.system().n_selectable, "start": start,
             "tol": repr(min(float(scenario.tol), REFINE_TOL)),
             "max_iter": int(scenario.max_iter), "optimizer": OPTIMIZER_VERSION,
             "solver": solver_version(scenario)}
+    if search != "pattern":  # the pattern search's keys are what they always were
+        base["search"] = f"{search} {DESCENT_VERSION}"
+    return base
 
 
-def optimize_slice_key(scenario, wait: int, alpha: float, start: str) -> str:
-    """The key of one (D, alpha) optimum: physics, D, alpha, the start grid, solver and
-    optimiser versions."""
-    return digest({**_optimize_base(scenario, start), "wait": int(wait),
+def optimize_slice_key(scenario, wait: int, alpha: float, start: str,
+                       search: str = "pattern") -> str:
+    """The key of one (D, alpha) optimum: physics, D, alpha, the start grid, the search
+    ('pattern' or 'gradient'), solver and optimiser versions."""
+    return digest({**_optimize_base(scenario, start, search), "wait": int(wait),
                    "alpha": repr(float(alpha))})
 
 
-def optimize_boundary_key(scenario, wait: int, lo: float, hi: float, x_lo, x_hi) -> str:
+def optimize_boundary_key(scenario, wait: int, lo: float, hi: float, x_lo, x_hi,
+                          search: str = "pattern") -> str:
     """The key of the bisections between two slice optima (value: rows of (alpha_lo,
     alpha_hi, class below, class above))."""
-    return digest({**_optimize_base(scenario, "coarse"), "what": "optimize-boundary",
+    return digest({**_optimize_base(scenario, "coarse", search), "what": "optimize-boundary",
                    "wait": int(wait), "lo": repr(float(lo)), "hi": repr(float(hi)),
                    "x_lo": [repr(float(v)) for v in x_lo],
                    "x_hi": [repr(float(v)) for v in x_hi], "xtol": repr(ALPHA_XTOL)})

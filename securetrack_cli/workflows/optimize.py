@@ -13,8 +13,10 @@ import numpy as np
 from ..policy.box import box_dim, coordinate_names
 from ..policy.regimes import (ALPHA_XTOL, USAGE_ATOL, Boundary, bisect_boundary, class_changes,
                               classify, sensor_usage)
+from ..policy.descent import DESCENT_POINTS
+from ..policy.evaluator import PolicyEvaluator
 from ..policy.search import (COARSE_POINTS, H_MIN, OPTIMIZER_VERSION, REFINE_TOL, START_SEED,
-                             PolicyEvaluator, SliceOptimum, optimise_slice, random_starts)
+                             SliceOptimum, random_starts)
 from .keys import digest, optimize_boundary_key, optimize_slice_key
 
 #: Bumped whenever the exact boundaries or the stored derivatives could change.
@@ -35,14 +37,58 @@ def sensor_waits(scenario, wait: int) -> np.ndarray:
     return np.array(scenario.system().waits(int(wait)), dtype=np.int64)
 
 
-def evaluator_for(scenario, tol: float | None = None) -> PolicyEvaluator:
-    """The :class:`PolicyEvaluator` of a scenario (refinement tolerance by default); the
-    kernel its system needs is compiled (or loaded) here, once, before any worker starts."""
+def evaluator_for(scenario, tol: float | None = None, search: str = "auto") -> PolicyEvaluator:
+    """The :class:`PolicyEvaluator` of a scenario (refinement tolerance by default) searching
+    by ``search`` (:func:`resolve_search`); the kernel its system needs is compiled (or
+    loaded) here, once, before any worker starts."""
     from ..bound.solve import prepare
 
     system = prepare(scenario.system())
     tol = min(float(scenario.tol), REFINE_TOL) if tol is None else float(tol)
-    return PolicyEvaluator(system, system.n_selectable, tol, int(scenario.max_iter))
+    return PolicyEvaluator(system, system.n_selectable, tol, int(scenario.max_iter),
+                           resolve_search(scenario, search))
+
+
+#: How ``optimize`` refines each optimum (``--search``) and locates the regime boundaries
+#: (``--boundaries``); 'auto' first, the default.
+SEARCH_METHODS = ("auto", "gradient", "pattern")
+BOUNDARY_METHODS = ("auto", "bisection", "exact")
+
+
+def compiled_derivatives(scenario) -> bool:
+    """Whether the bound's exact derivatives are compiled for this scenario: two selectable
+    sensors and the paper's structure (:func:`securetrack_cli.bound.solve.uses_paper_kernel`)."""
+    from ..bound.solve import uses_paper_kernel
+
+    system = scenario.system()
+    return system.n_selectable == 2 and uses_paper_kernel(system)
+
+
+def resolve_search(scenario, search: str) -> str:
+    """'gradient' (descent on the exact gradient, two sensors) or 'pattern' (the pattern
+    search, any number); 'auto' is 'gradient' where the derivatives are compiled."""
+    from ..errors import UserError
+
+    if search not in SEARCH_METHODS:
+        raise UserError(f"--search {search}: must be one of {', '.join(SEARCH_METHODS)}")
+    if search == "auto":
+        return "gradient" if compiled_derivatives(scenario) else "pattern"
+    n = scenario.system().n_selectable
+    if search == "gradient" and n != 2:
+        raise UserError(f"--search gradient: the descent is over (p, q) of two selectable "
+                        f"sensors; this scenario has {n}; use --search pattern")
+    return search
+
+
+def resolve_boundaries(scenario, method: str) -> str:
+    """'exact' or 'bisection'; 'auto' is 'exact' where the derivatives are compiled."""
+    from ..errors import UserError
+
+    if method not in BOUNDARY_METHODS:
+        raise UserError(f"--boundaries {method}: must be one of {', '.join(BOUNDARY_METHODS)}")
+    if method == "auto":
+        return "exact" if compiled_derivatives(scenario) else "bisection"
+    return method
 
 
 @dataclass(frozen=True)
@@ -68,10 +114,11 @@ class OptimizeResult:
     n_computed: int
     gradient: np.ndarray | None  # (n_D, n_alpha, d + 1): dJ/dx at x*, then dJ/dalpha
     boundary_method: str = "bisection"
+    search: str = "pattern"
 
 
 def _optimum_task(ev: PolicyEvaluator, task, wait, alpha, j_grid, p, q):
-    opt = optimise_slice(ev.at(wait, alpha), ev.n_sensors, j_grid, p, q)
+    opt = ev.optimum(wait, alpha, j_grid, p, q)
     return task, opt.pack()
 
 
@@ -250,36 +297,33 @@ def optimize_data(scenario, result: OptimizeResult):
                         attrs=result_attrs(result, scenario), samples=samples)
 
 
-#: How ``optimize`` locates the regime boundaries (``--boundaries``), the default first.
-BOUNDARY_METHODS = ("bisection", "exact")
-
-
-def check_boundaries(method: str) -> None:
-    """Refuse a ``--boundaries`` that is not one of BOUNDARY_METHODS (UserError)."""
-    from ..errors import UserError
-
-    if method not in BOUNDARY_METHODS:
-        raise UserError(f"--boundaries {method}: must be one of {', '.join(BOUNDARY_METHODS)}")
+def check_methods(scenario, search: str, boundaries: str) -> tuple[str, str]:
+    """(search, boundaries) resolved (:func:`resolve_search`, :func:`resolve_boundaries`);
+    refuses an unknown or impossible one (UserError)."""
+    return resolve_search(scenario, search), resolve_boundaries(scenario, boundaries)
 
 
 def run_optimize(scenario, sweep=None, cache=None, n_jobs: int = -1,
                  progress: Callable[[int, int], None] | None = None,
-                 backend: str | None = None, boundaries: str = "bisection",
-                 gradient: bool | None = None) -> OptimizeResult:
+                 backend: str | None = None, boundaries: str = "auto",
+                 gradient: bool | None = None, search: str = "auto") -> OptimizeResult:
     """The optimum at every (D, alpha) of the scenario and the regime boundaries per D.
 
     ``sweep``: a ``store.SweepData`` made with the same physics (checked) holding every
     (D, alpha) of the scenario; its p-q slices are the start grids. Without it, N = 2
-    starts from the own COARSE_POINTS^2 grid. ``cache``: a ``store.SliceCache``; every
+    starts from the own COARSE_POINTS^2 grid (DESCENT_POINTS^2 for the gradient
+    search). ``cache``: a ``store.SliceCache``; every
     finished slice and boundary is put there at once (so an interrupted run resumes).
-    ``progress(done, total)`` runs in this process. ``boundaries``: 'bisection' (to
-    ALPHA_XTOL) or 'exact' (roots of the derivative conditions or crossings,
-    :mod:`securetrack_cli.policy.exact`). ``gradient``: also the exact derivatives at
-    every optimum (default: with exact boundaries; they cost about a third of the
-    optimisation of a slice, so the default command is not slowed down by them).
+    ``progress(done, total)`` runs in this process. ``search``: 'gradient' (descent on
+    the exact gradient, :mod:`securetrack_cli.policy.descent`), 'pattern'
+    (:mod:`securetrack_cli.policy.search`) or 'auto' (:func:`resolve_search`).
+    ``boundaries``: 'bisection' (to ALPHA_XTOL), 'exact' (roots of the derivative
+    conditions or crossings, :mod:`securetrack_cli.policy.exact`) or 'auto'
+    (:func:`resolve_boundaries`). ``gradient``: also the exact derivatives at every
+    optimum (default: with the gradient search or exact boundaries; elsewhere they are
+    not compiled and would cost more than the search).
     """
-    if boundaries not in BOUNDARY_METHODS:
-        raise ValueError(f"boundaries must be one of {BOUNDARY_METHODS}, got {boundaries!r}")
+    search, boundaries = check_methods(scenario, search, boundaries)
     check_optimize(scenario, sweep)
     n = n_sensors(scenario)
     d = box_dim(n)
@@ -302,14 +346,15 @@ def run_optimize(scenario, sweep=None, cache=None, n_jobs: int = -1,
         start_grid = (f"sweep p-q grid {len(sweep.p)} x {len(sweep.q)} "
                       f"({sweep.info.path.name if sweep.info.path else 'in memory'})")
     else:
-        start = f"coarse {COARSE_POINTS}" if n == 2 else f"random seed {START_SEED}"
-        start_grid = (f"own {COARSE_POINTS} x {COARSE_POINTS} p-q grid" if n == 2 else
+        points = DESCENT_POINTS if search == "gradient" else COARSE_POINTS
+        start = f"coarse {points}" if n == 2 else f"random seed {START_SEED}"
+        start_grid = (f"own {points} x {points} p-q grid" if n == 2 else
                       f"{len(random_starts(n))} starts (seed {START_SEED})")
     packed = np.full((n_d, n_a), None, dtype=object)
     todo = []
     for i in range(n_d):
         for k in range(n_a):
-            key = optimize_slice_key(scenario, wait[i], alpha[k], start)
+            key = optimize_slice_key(scenario, wait[i], alpha[k], start, search)
             hit = cache.get(key) if cache is not None else None
             if hit is not None and hit.shape == (3 + 4 * d + n * n,):
                 packed[i, k] = hit
@@ -322,7 +367,7 @@ def run_optimize(scenario, sweep=None, cache=None, n_jobs: int = -1,
         progress(done, total)
     ev = None
     if todo:
-        ev = evaluator_for(scenario)  # compiles (or loads) the kernel it needs, once
+        ev = evaluator_for(scenario, search=search)  # compiles (or loads) the kernel, once
 
         def slice_call(task):
             i, k, _key = task
@@ -353,7 +398,8 @@ def run_optimize(scenario, sweep=None, cache=None, n_jobs: int = -1,
     for i in range(n_d):
         for k in class_changes(regime[i]):
             o_lo, o_hi = opts[i][k], opts[i][k + 1]
-            key = optimize_boundary_key(scenario, wait[i], alpha[k], alpha[k + 1], o_lo.x, o_hi.x)
+            key = optimize_boundary_key(scenario, wait[i], alpha[k], alpha[k + 1], o_lo.x,
+                                        o_hi.x, search)
             if boundaries == "exact":
                 key = digest({"what": "optimize-boundary-exact", "bisection": key,
                               "version": EXACT_VERSION})
@@ -369,7 +415,7 @@ def run_optimize(scenario, sweep=None, cache=None, n_jobs: int = -1,
         progress(done, total)
     if b_todo:
         if ev is None:
-            ev = evaluator_for(scenario)
+            ev = evaluator_for(scenario, search=search)
 
         def boundary_call(task):
             i, k, _key = task
@@ -394,13 +440,14 @@ def run_optimize(scenario, sweep=None, cache=None, n_jobs: int = -1,
         rows_found.extend(rows)
         samples.extend(smp)
     # the exact derivatives at every optimum
-    want_gradient = (boundaries == "exact") if gradient is None else bool(gradient)
+    want_gradient = ((boundaries == "exact" or search == "gradient") if gradient is None
+                     else bool(gradient))
     gradient = np.full((n_d, n_a, d + 1), np.nan) if want_gradient else None
     g_todo = []
     for i in range(n_d if want_gradient else 0):
         for k in range(n_a):
             key = digest({"what": "optimize-gradient", "slice": optimize_slice_key(
-                scenario, wait[i], alpha[k], start), "version": GRADIENT_VERSION})
+                scenario, wait[i], alpha[k], start, search), "version": GRADIENT_VERSION})
             hit = cache.get(key) if cache is not None else None
             if hit is not None and hit.shape == (d + 1,):
                 gradient[i, k] = hit
@@ -408,7 +455,7 @@ def run_optimize(scenario, sweep=None, cache=None, n_jobs: int = -1,
                 g_todo.append((i, k, key))
     if g_todo:
         if ev is None:
-            ev = evaluator_for(scenario)
+            ev = evaluator_for(scenario, search=search)
         by_wait: dict[int, list] = {}
         for i, k, key in g_todo:
             by_wait.setdefault(i, []).append((k, key))
@@ -436,7 +483,7 @@ def run_optimize(scenario, sweep=None, cache=None, n_jobs: int = -1,
         J_grid=stack("J_grid").reshape(n_d, n_a), x_grid=stack("x_grid").reshape(n_d, n_a, d),
         boundaries=rows_found, samples=samples, start_grid=start_grid,
         n_cached=n_cached, n_computed=total - n_cached, gradient=gradient,
-        boundary_method=boundaries)
+        boundary_method=boundaries, search=search)
 
 
 def result_arrays(result: OptimizeResult) -> tuple[dict, dict, dict]:
@@ -478,9 +525,10 @@ def result_attrs(result: OptimizeResult, scenario) -> dict:
     n = result.n_sensors
     return {
         "description": ("optimal switching policy P* minimising J_est (eq. 22) at every "
-                        "(D, alpha): pattern search in the box of free probabilities from "
-                        "the start grid's optimum and other starts, KKT certificate of the "
-                        "active bounds, regime boundaries by bisection in alpha"),
+                        "(D, alpha): the start grid's optimum and other starts refined in "
+                        "the box of free probabilities (search: descent on the exact "
+                        "gradient or pattern search), KKT certificate of the active bounds, "
+                        "regime boundaries (boundaries: exact roots or bisection in alpha)"),
         "optimizer_version": OPTIMIZER_VERSION,
         "start_grid": result.start_grid,
         "start_seed": START_SEED,
@@ -489,6 +537,7 @@ def result_attrs(result: OptimizeResult, scenario) -> dict:
         "h_min": H_MIN,
         "alpha_xtol": ALPHA_XTOL,
         "boundaries": result.boundary_method,
+        "search": result.search,
         "usage_atol": USAGE_ATOL,
         "coordinates": coordinate_names(n),
         "regime_rule": ("code = sum of 2**i over the sensors i used (share of time > "

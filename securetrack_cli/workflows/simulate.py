@@ -267,11 +267,10 @@ def _optimal_matrix(scenario, alpha: float, wait: int, optimize) -> np.ndarray:
         if not np.all(np.isfinite(P)):
             raise UserError(f"alpha = {alpha:g}, D = {wait}: no optimal policy exists")
         return P
-    from ..policy.search import optimise_slice
     from .optimize import evaluator_for
 
     ev = evaluator_for(scenario)
-    opt = optimise_slice(ev.at(int(wait), float(alpha)), ev.n_sensors)
+    opt = ev.optimum(int(wait), float(alpha))
     if not np.isfinite(opt.J):
         raise UserError(f"alpha = {alpha:g}, D = {wait}: no optimal policy exists (the bound "
                         "is infinite for every policy)")

@@ -34,6 +34,9 @@ import numpy as np
 from numba import njit
 
 from .common import _copy3, _lu_solve, _newton_step, _posdef_above, _zero2, _zero3
+from .paper_adjoint import MM_SLOTS, adjoint
+from .paper_maps import (_add_noise, _closed_loop, _gain, _products, _sandwich, _trace,
+                         _vech_op, _wait_prior)
 
 _MAX_NEWTON = 60
 #: Compiler options of every function: numpy's error model (no Python exception check on
@@ -46,146 +49,6 @@ _JIT = dict(cache=True, error_model="numpy", fastmath={"reassoc", "contract", "n
 _INNER = dict(_JIT, no_cpython_wrapper=True)
 #: Points (p, q) closer than this are treated as equally spaced / equal (grid rounding).
 _GRID_EPS = 1e-9
-
-
-@njit(**_INNER)
-def _vech_op(phi, out, row0, col0, wt):
-    """out[row0:, col0:] -= wt * (the matrix of Y -> Phi Y Phi' acting on vech(Y), the
-    upper triangle row by row); wt = 0 writes the matrix itself into out[:s, :s]."""
-    n = phi.shape[0]
-    a_ = 0
-    for i in range(n):
-        for k in range(i, n):
-            b_ = 0
-            for j in range(n):
-                for l in range(j, n):
-                    val = phi[i, j] * phi[k, l]
-                    if l != j:
-                        val += phi[i, l] * phi[k, j]
-                    if wt != 0.0:
-                        out[row0 + a_, col0 + b_] -= wt * val
-                    else:
-                        out[a_, b_] = val
-                    b_ += 1
-            a_ += 1
-
-
-@njit(**_INNER)
-def _gain(pi, r, cya, cyc, sm, kt):
-    """kt = K' with K = A Y C' (C Y C' + pi R)^-1, from cya = C Y A' and cyc = C Y C'
-    (:func:`_products`, shared by the GPS and the camera gain); pi -> 1 where pi = 0 (then
-    Y = 0 and K = 0). sm (b, b) is a buffer. False if C Y C' + pi R is singular."""
-    b, n = cya.shape
-    pis = pi if pi > 0.0 else 1.0
-    for i in range(b):
-        for j in range(b):
-            sm[i, j] = cyc[i, j] + pis * r[i, j]
-        for j in range(n):
-            kt[i, j] = cya[i, j]
-    return _lu_solve(sm, kt)
-
-
-@njit(**_INNER)
-def _products(y, a, c, cy, cya, cyc):
-    """cy = C Y, cya = C Y A', cyc[:b] = C Y C' (for the gains of one Y)."""
-    b, n = cy.shape
-    for i in range(b):
-        for j in range(n):
-            acc = 0.0
-            for t in range(n):
-                acc += c[i, t] * y[t, j]
-            cy[i, j] = acc
-    for i in range(b):
-        for j in range(n):
-            acc = 0.0
-            for t in range(n):
-                acc += cy[i, t] * a[j, t]
-            cya[i, j] = acc
-        for j in range(b):
-            acc = 0.0
-            for t in range(n):
-                acc += cy[i, t] * c[j, t]
-            cyc[i, j] = acc
-
-
-@njit(**_INNER)
-def _closed_loop(a, c, kt, phi):
-    """phi = A - K C with K = kt'."""
-    b, n = kt.shape
-    for i in range(n):
-        for j in range(n):
-            acc = a[i, j]
-            for t in range(b):
-                acc -= kt[t, i] * c[t, j]
-            phi[i, j] = acc
-
-
-@njit(**_INNER)
-def _add_noise(out, wt, w, kt, r, rk):
-    """out += wt * (W + K R K'), K = kt'; rk (b, n) is a buffer (R K')."""
-    b, n = kt.shape
-    for j in range(n):
-        for s_ in range(b):
-            acc = 0.0
-            for t in range(b):
-                acc += r[s_, t] * kt[t, j]
-            rk[s_, j] = acc
-    for i in range(n):
-        for j in range(n):
-            acc = w[i, j]
-            for s_ in range(b):
-                acc += kt[s_, i] * rk[s_, j]
-            out[i, j] += wt * acc
-
-
-@njit(**_INNER)
-def _sandwich(x, y, z, tmp, out, wt):
-    """out = wt * x y z' (all n x n; tmp is a buffer)."""
-    n = x.shape[0]
-    for i in range(n):
-        for j in range(n):
-            acc = 0.0
-            for t in range(n):
-                acc += x[i, t] * y[t, j]
-            tmp[i, j] = acc
-    for i in range(n):
-        for j in range(n):
-            acc = 0.0
-            for t in range(n):
-                acc += tmp[i, t] * z[j, t]
-            out[i, j] = wt * acc
-
-
-@njit(**_INNER)
-def _trace(y, p, q, wait, pic, gram, s_total):
-    """J = tr(sum over all m modes): the folded three plus the D wait modes."""
-    n = y.shape[1]
-    j = 0.0
-    for m in range(3):
-        for i in range(n):
-            j += y[m, i, i]
-    if wait > 0:
-        acc = 0.0
-        for i in range(n):
-            for k in range(n):
-                acc += gram[i, k] * (p * (y[0, i, k] + y[1, i, k]) + (1 - q) * y[2, i, k])
-        j += acc + pic * s_total
-    return j
-
-
-@njit(**_INNER)
-def _wait_prior(y, p, q, pic, ad, sd, mtmp, tmp, pre):
-    """pre = A^D M A^D' + pi_c S_D, M = p (Y_1 + Y_2) + (1 - q) Y_m (the D wait modes)."""
-    n = ad.shape[0]
-    for i in range(n):
-        for k in range(n):
-            mtmp[i, k] = p * (y[0, i, k] + y[1, i, k]) + (1 - q) * y[2, i, k]
-    _sandwich(ad, mtmp, ad, tmp, pre, 1.0)
-    for i in range(n):
-        for k in range(n):
-            pre[i, k] += pic * sd[i, k]
-
-
 
 
 @njit(**_INNER)
@@ -418,13 +281,17 @@ def _extrapolate(hist, hp, hq, count, p, q, warm):
 
 @njit(**_JIT)
 def solve_points(mats, wait, alpha, p_arr, q_arr, tol, max_iter, limit, pi_transient,
-                 margin, s_total, lam_w, iu0, iu1, bufs, ws, work, hist, vecs, out):
+                 margin, s_total, lam_w, iu0, iu1, bufs, ws, work, hist, vecs, out, gwork,
+                 grads):
     """J_est of one block at the points (p_arr[i], q_arr[i]), visited in order, (N,).
 
     mats = (A, W, C, V1, V2, A^D, S_D, gram, A (x) A on vech) with
     gram = sum_{l=1..D} A^l' A^l, s_total = sum_{l=1..D} tr(S_l), lam_w = lambda_min(W),
     (iu0, iu1) the upper-triangle indices: see :func:`prepare`; bufs, ws, work, hist,
-    vecs: zeroed buffers from :func:`_buffers`; out (N,) receives J. (Allocated by numpy:
+    vecs: zeroed buffers from :func:`_buffers`; out (N,) receives J. grads (N, 3) receives
+    dJ/dp, dJ/dq, dJ/dalpha (:func:`~securetrack_cli.bound.kernels.paper_adjoint.adjoint`,
+    NaN where not computed) unless it has no rows; gwork: its work arrays
+    (:func:`_gradient_buffers`). (Allocated by numpy:
     every numpy function used in here is one more overload for numba to compile.)
     """
     gram = mats[7]
@@ -442,8 +309,12 @@ def solve_points(mats, wait, alpha, p_arr, q_arr, tol, max_iter, limit, pi_trans
     have_q0 = False
     cert_p0 = False
     cert_q0 = False
+    want = grads.shape[0] > 0
     for idx in range(npts):
         p, q = p_arr[idx], q_arr[idx]
+        if want:
+            for th in range(3):
+                grads[idx, th] = np.nan
         denom = q + (wait + 1) * p
         if not (denom > 0.0):
             out[idx] = np.nan
@@ -537,6 +408,11 @@ def solve_points(mats, wait, alpha, p_arr, q_arr, tol, max_iter, limit, pi_trans
                 j_q0, have_q0, cert_q0 = result, True, certified
                 _copy3(z_q0, z)
         out[idx] = result
+        if want and math.isfinite(result):
+            if not adjoint(z, pis, p, q, alpha, wait, mats, s_total, bufs, ws, iu0, iu1,
+                           gwork[0], gwork[1], gwork[2], gwork[3], grads[idx]):
+                for th in range(3):
+                    grads[idx, th] = np.nan
         if certified:  # a certified solution: the warm-start history, newest first
             _copy3(hist[2], hist[1])
             _copy3(hist[1], hist[0])
@@ -584,17 +460,22 @@ def prepare(a, w, c, v1, v2, wait: int) -> tuple:
 
 
 def solve_prepared(prepared: tuple, alpha: float, p: np.ndarray, q: np.ndarray, tol: float,
-                   max_iter: int, limit: float, pi_transient: float,
-                   margin: float) -> np.ndarray:
-    """J at the points (p, q) (K,) of a block made ready by :func:`prepare`; fresh work
+                   max_iter: int, limit: float, pi_transient: float, margin: float,
+                   gradient: bool = False):
+    """J at the points (p, q) (K,) of a block made ready by :func:`prepare`; with
+    ``gradient`` also (K, 3): dJ/dp, dJ/dq, dJ/dalpha there (exact along directions that
+    keep transient modes transient, NaN where not computed), as (J, grads). Fresh work
     buffers on every call, so threads may share ``prepared``."""
     mats, wait, s_total, lam_w, iu0, iu1 = prepared
     p = np.array(p, dtype=np.float64, order="C")
     q = np.array(q, dtype=np.float64, order="C")
-    return solve_points(mats, wait, float(alpha), p, q, float(tol), int(max_iter),
-                        float(limit), float(pi_transient), float(margin), s_total, lam_w,
-                        iu0, iu1, *_buffers(mats[0].shape[0], mats[2].shape[0]),
-                        np.empty(p.shape[0]))
+    n = mats[0].shape[0]
+    grads = np.empty((p.shape[0] if gradient else 0, 3))
+    out = solve_points(mats, wait, float(alpha), p, q, float(tol), int(max_iter),
+                       float(limit), float(pi_transient), float(margin), s_total, lam_w,
+                       iu0, iu1, *_buffers(n, mats[2].shape[0]), np.empty(p.shape[0]),
+                       _gradient_buffers(n if gradient else 1), grads)
+    return (out, grads) if gradient else out
 
 
 def solve(a, w, c, v1, v2, wait: int, alpha: float, p: np.ndarray, q: np.ndarray,
@@ -615,6 +496,13 @@ def _buffers(n: int, b: int) -> tuple:
     work = tuple(np.zeros((3, n, n)) for _ in range(7))    # z, znew, warm, y, ynew, edges
     vecs = (np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(1))  # pi, history p, q, count
     return bufs, np.zeros((8, n, n)), work, np.zeros((3, 3, n, n)), vecs
+
+
+def _gradient_buffers(n: int) -> tuple:
+    """Work arrays of the adjoint for n states (n = 1 when no derivative is asked)."""
+    big = 3 * (n * (n + 1) // 2)
+    return (np.zeros((MM_SLOTS, n, n)), np.zeros((big, big)), np.zeros((big, big)),
+            np.zeros((big, 1)))
 
 
 def warmup() -> None:

@@ -1,0 +1,165 @@
+"""The optimum of a two-sensor policy by descent on the exact gradient of the bound, and its
+exact KKT certificate.
+
+The alternative to the pattern search of :mod:`securetrack_cli.policy.search` where the
+bound's derivatives are exact and cheap (:func:`securetrack_cli.bound.gradient.gradient_points`,
+compiled for the paper's structure): each start is refined by a projected quasi-Newton
+method in the box [0, 1]^2 (L-BFGS-B on J and dJ/dp, dJ/dq, one-sided into the box on its
+faces); the best point is snapped onto nearby bounds and the tie rule as the pattern
+search does (:func:`~securetrack_cli.policy.search.snap`); the KKT multiplier of each
+active bound is the exact inward derivative there (0 exactly where J does not depend on the
+coordinate: p = 0 for q, q = 0 for p).
+"""
+from __future__ import annotations
+
+from typing import Callable, Sequence
+
+import numpy as np
+
+from .search import (NOISE_RTOL, SliceOptimum, _less, policy_from_box, snap)
+
+#: Bumped whenever the descent could give different numbers for the same inputs.
+DESCENT_VERSION = "1"
+#: Own start grid per coordinate: the grid only has to put a start in each basin of J,
+#: the descent does the rest (the pattern search's is COARSE_POINTS).
+DESCENT_POINTS = 11
+#: (x (K, 2)) -> (J (K,), dJ/dx (K, 2)); J = +inf (NaN derivatives) where it diverges.
+Gradient = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
+#: L-BFGS-B's settings: stop on the projected gradient or a relative decrease of J below
+#: the solver's own noise; iterations per start.
+PGTOL = 1e-10
+FTOL = 1e-15
+MAX_ITER = 200
+#: Step of the curvature estimate of :func:`polish` (a difference of exact gradients).
+POLISH_STEP = 1e-6
+#: A multiplier of an active bound below -MULT_RTOL * J is a descent direction into the
+#: box (the search goes on from there); above it the bound is active or J flat in it.
+MULT_RTOL = 1e-12
+
+
+class _Oracle:
+    """J and its gradient at single points, counting them; +inf where J diverges."""
+
+    def __init__(self, grad: Gradient):
+        self.grad = grad
+        self.points = 0
+
+    def __call__(self, x: np.ndarray) -> tuple[float, np.ndarray]:
+        self.points += 1
+        j, g = self.grad(np.clip(np.asarray(x, float), 0.0, 1.0)[None, :])
+        j, g = float(j[0]), np.asarray(g[0], float)
+        if not np.isfinite(j) or not np.all(np.isfinite(g)):
+            return np.inf, np.zeros(2)
+        return j, g
+
+    def values(self, x: np.ndarray) -> np.ndarray:
+        """J at points (K, 2), NaN as +inf (the pattern search's convention)."""
+        x = np.atleast_2d(x)
+        self.points += len(x)
+        j = np.asarray(self.grad(x)[0], float)
+        return np.where(np.isnan(j), np.inf, j)
+
+
+def descend(oracle: _Oracle, x0: np.ndarray) -> tuple[np.ndarray, float]:
+    """The local minimum of J in [0, 1]^2 reached from x0 by L-BFGS-B: (x, J(x))."""
+    from scipy.optimize import minimize
+
+    best = [np.clip(np.asarray(x0, float), 0.0, 1.0), np.inf]
+
+    def fun(x):
+        j, g = oracle(x)
+        if j < best[1]:
+            best[0], best[1] = np.clip(x, 0.0, 1.0), j
+        return j, g
+
+    fun(best[0])
+    if not np.isfinite(best[1]):
+        return best[0], np.inf
+    minimize(fun, best[0], jac=True, method="L-BFGS-B", bounds=[(0.0, 1.0)] * 2,
+             options={"ftol": FTOL, "gtol": PGTOL, "maxiter": MAX_ITER})
+    return best[0], best[1]
+
+
+def polish(oracle: _Oracle, x: np.ndarray, fx: float,
+           sweeps: int = 3) -> tuple[np.ndarray, float]:
+    """Newton steps on dJ/dx_k = 0 for each interior coordinate (curvature from the exact
+    gradient at x and at x + POLISH_STEP e_k), each kept if J is not worse (within the
+    solver's noise) and |dJ/dx_k| falls: L-BFGS-B stops once J's decrease is within
+    FTOL, which leaves dJ/dx_k about sqrt(2 J'' FTOL J), a Newton step takes it to the
+    solver's noise."""
+    x = x.copy()
+    _, g = oracle(x)
+    for _ in range(sweeps):
+        moved = False
+        for k in range(2):
+            if not (0.0 < x[k] < 1.0) or g[k] == 0.0:
+                continue
+            h = POLISH_STEP if x[k] + POLISH_STEP <= 1.0 else -POLISH_STEP
+            y = x.copy()
+            y[k] += h
+            curv = (oracle(y)[1][k] - g[k]) / h
+            if not curv > 0:
+                continue
+            y = x.copy()
+            y[k] = min(max(x[k] - g[k] / curv, 0.0), 1.0)
+            if abs(y[k] - x[k]) > 1e3 * POLISH_STEP:
+                continue
+            fy, gy = oracle(y)
+            if np.isfinite(fy) and fy <= fx * (1 + NOISE_RTOL) and abs(gy[k]) < abs(g[k]):
+                x, fx, g, moved = y, min(fx, fy), gy, True
+        if not moved:
+            break
+    return x, fx
+
+
+def certify_exact(oracle: _Oracle, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Exact KKT certificate of the box at x: (active (2,) int8, multiplier (2,), gradient
+    (2,)). Active 1 on the lower bound (multiplier dJ/dx_k, one-sided), 2 on the upper
+    (multiplier -dJ/dx_k: J's inward slope); interior coordinates 0 and NaN."""
+    _, g = oracle(x)
+    active = np.zeros(2, dtype=np.int8)
+    mult = np.full(2, np.nan)
+    for k in range(2):
+        if x[k] == 0.0:
+            active[k], mult[k] = 1, g[k]
+        elif x[k] == 1.0:
+            active[k], mult[k] = 2, -g[k]
+    return active, mult, g
+
+
+def optimise_descent(grad: Gradient, starts: Sequence[tuple[np.ndarray, float]],
+                     grid_best: tuple[np.ndarray, float] | None = None) -> SliceOptimum:
+    """Minimise J over (p, q) from box starts [(x, J(x)), ...] (see the module docstring);
+    the grid optimum ``grid_best`` (default the first start) is returned itself if nothing
+    better was found."""
+    oracle = _Oracle(grad)
+    if grid_best is None:
+        grid_best = starts[0] if starts else (np.full(2, np.nan), np.inf)
+    xg, jg = np.asarray(grid_best[0], float), float(grid_best[1])
+    best_x, best_f = xg, np.inf
+    for x0, _ in starts:
+        x, fx = descend(oracle, np.asarray(x0, float))
+        if _less(fx, best_f):
+            best_x, best_f = x, fx
+    if not np.isfinite(best_f):
+        nan = np.full(2, np.nan)
+        return SliceOptimum(nan, np.full((2, 2), np.nan), np.inf, np.zeros(2, np.int8), nan,
+                            jg, xg, oracle.points)
+    best_x, best_f = snap(oracle.values, best_x, best_f, 2)
+    best_x, best_f = polish(oracle, best_x, best_f)
+    active, mult, _ = certify_exact(oracle, best_x)
+    for _ in range(3):  # a negative multiplier: J decreases into the box, descend from there
+        bad = active.astype(bool) & (mult < -MULT_RTOL * abs(best_f))
+        if not bad.any():
+            break
+        x0 = best_x.copy()
+        x0[bad] += np.where(active[bad] == 1, 1.0, -1.0) * 1e-6
+        x, fx = descend(oracle, x0)
+        if not _less(fx, best_f):
+            break
+        best_x, best_f = snap(oracle.values, x, fx, 2)
+        active, mult, _ = certify_exact(oracle, best_x)
+    mult = np.where(active.astype(bool) & (np.abs(mult) <= NOISE_RTOL * abs(best_f)), 0.0,
+                    mult)
+    return SliceOptimum(best_x, policy_from_box(best_x, 2), best_f, active, mult, jg, xg,
+                        oracle.points)
