@@ -298,7 +298,7 @@ def run_sweep(scenario: ScenarioLike = None, *, cache=None, n_jobs: int = 1,
 def run_optimize(scenario: ScenarioLike = None, *, sweep=None, robust: str | None = None,
                  cache=None, n_jobs: int = 1,
                  progress: Callable[[int, int], None] | None = None,
-                 boundaries: str = "auto", gradient: bool | None = None,
+                 boundaries: str = "exact", gradient: bool | None = None,
                  search: str = "auto") -> OptimizeData | tuple[OptimizeData, RobustData]:
     """``securetrack optimize``: the optimal switching policy at every (D, alpha) past the
     grid (any number of selectable sensors), its KKT certificate and the regime boundaries,
@@ -307,7 +307,7 @@ def run_optimize(scenario: ScenarioLike = None, *, sweep=None, robust: str | Non
     start the search. ``robust``: "LOW:HIGH" also computes the robust policies over that
     interval of alpha (two sensors): then (OptimizeData, RobustData) is returned.
     ``search``: "auto", "gradient" or "pattern" (``optimize --search``); ``boundaries``:
-    "auto", "exact" or "bisection" (``optimize --boundaries``); ``gradient``: also the
+    "exact" or "bisection" (``optimize --boundaries``); ``gradient``: also the
     exact derivatives at every optimum (``optimize --gradient``; default: with the
     gradient search or exact boundaries)."""
     from .workflows import defences

@@ -271,11 +271,14 @@ if os.environ.get("ST_WORKER_SLEEP"):
             os.kill(os.getpid(), signal.SIGSEGV)
         return _optimum(ev, task, wait, alpha, *args)
     _opt._optimum_task = _slow_optimum
-    _boundary = _opt._boundary_task
+    _boundary, _exact = _opt._boundary_task, _opt._exact_task
     def _slow_boundary(*args):
         _mark()
         return _boundary(*args)
-    _opt._boundary_task = _slow_boundary
+    def _slow_exact(*args):
+        _mark()
+        return _exact(*args)
+    _opt._boundary_task, _opt._exact_task = _slow_boundary, _slow_exact
 '''
 
 

@@ -160,3 +160,37 @@ def test_divergence_and_no_stationary_distribution(paper):
     assert all(np.isnan(v) for v in st.gradient(0.0, 0.0, alpha=0.3, wait=0))
     with pytest.raises(st.UserError):
         st.gradient(0.5, 0.5, alpha=0.2, wait=0, scenario="configs/three-sensors.yaml")
+
+
+# one point per regime and kind of face: interior, each face of the box (p = 0, q = 0 where
+# a direction makes a transient mode recurrent; p = 1, q = 1), alpha = 0 and 1
+FACE_POINTS = [(p, q, a, d) for d in (0, 1, 2) for (p, q, a) in [
+    (0.37, 0.81, 0.45), (0.0, 0.7, 0.3), (0.6, 0.0, 0.7), (1.0, 1.0, 0.6), (1.0, 0.4, 0.2),
+    (0.3, 1.0, 0.0), (0.3, 0.6, 1.0), (0.0, 1.0, 0.0), (1.0, 0.0, 1.0)]]
+
+
+@pytest.mark.parametrize("p, q, alpha, wait", FACE_POINTS)
+def test_compiled_adjoint_equals_the_numpy_one(paper, p, q, alpha, wait):
+    """The compiled adjoint of the folded system (kernels/paper_adjoint.py, with the limit
+    from inside on the faces) against the adjoint on the unfolded chain in numpy, whose
+    face derivatives are exact conditional covariances: two independent derivations."""
+    fast = gradient_points(paper, p, q, alpha=alpha, wait=wait)
+    plain = gradient_points(paper, p, q, alpha=alpha, wait=wait, compiled=False)
+    assert fast.J == pytest.approx(plain.J, rel=1e-12)
+    for a, b in zip(fast[1:], plain[1:]):
+        assert a == pytest.approx(b, rel=1e-9, abs=1e-10)
+
+
+def test_batched_compiled_gradient_is_the_pointwise_one(paper):
+    """gradient_arrays over many points of one call (warm starts along the batch) equals
+    the gradient of each point alone; its faces and corners too."""
+    from securetrack_cli.bound.gradient import gradient_arrays
+
+    rng = np.random.default_rng(5)
+    p = np.concatenate([rng.uniform(0, 1, 12), [0.0, 0.0, 1.0, 1.0, 0.5]])
+    q = np.concatenate([rng.uniform(0, 1, 12), [1.0, 0.3, 0.0, 1.0, 0.0]])
+    j, g = gradient_arrays(paper, p, q, alpha=0.41, wait=1)
+    for k in range(p.size):
+        one = gradient_points(paper, p[k], q[k], alpha=0.41, wait=1)
+        assert j[k] == pytest.approx(one.J, rel=1e-11)
+        np.testing.assert_allclose(g[k], one[1:], rtol=1e-8, atol=1e-9)

@@ -144,19 +144,26 @@ SLICES = [(0, 0.2), (0, 0.38), (0, 0.385), (0, 0.8), (1, 0.55), (2, 0.63)]
 GRID = np.round(np.linspace(0.0, 1.0, 21), 12)
 
 
+SEARCHES = ["pattern", "gradient"]
+
+
 @pytest.fixture(scope="module")
-def solved(scenario, ev):
+def solved(scenario):
+    """Every slice of SLICES from the same start grid, by both searches."""
     problem = scenario.system()
     out = {}
-    for d, a in SLICES:
-        jg = j_est_slice(problem, d, a, GRID, GRID, scenario.tol, scenario.max_iter)
-        out[d, a] = (jg, search.optimise_slice(ev.at(d, a), 2, jg, GRID, GRID))
+    for name in SEARCHES:
+        ev = optimize_flow.evaluator_for(scenario, search=name)
+        for d, a in SLICES:
+            jg = j_est_slice(problem, d, a, GRID, GRID, scenario.tol, scenario.max_iter)
+            out[name, d, a] = (jg, ev.optimum(d, a, jg, GRID, GRID))
     return out
 
 
+@pytest.mark.parametrize("how", SEARCHES)
 @pytest.mark.parametrize("d, a", SLICES)
-def test_never_worse_than_the_grid(solved, scenario, d, a):
-    jg, res = solved[d, a]
+def test_never_worse_than_the_grid(solved, scenario, how, d, a):
+    jg, res = solved[how, d, a]
     ps, qs, js = optimum(jg, GRID, GRID)
     assert res.J <= js * (1 + 1e-12)
     # J* is the bound at the reported policy (not a stale value)
@@ -167,21 +174,23 @@ def test_never_worse_than_the_grid(solved, scenario, d, a):
         assert res.J == pytest.approx(js, rel=1e-9)  # a grid corner: the grid was right
 
 
-def test_grid_corners_are_kept_with_their_certificate(solved):
-    _jg, res = solved[0, 0.2]  # all-GPS
+@pytest.mark.parametrize("how", SEARCHES)
+def test_grid_corners_are_kept_with_their_certificate(solved, how):
+    _jg, res = solved[how, 0, 0.2]  # all-GPS
     assert tuple(res.x) == (0.0, 1.0)
     assert res.active.tolist() == [1, 2]
     assert res.multiplier[0] > 0 and res.multiplier[1] == 0.0  # q: J(0, q) flat in q
-    _jg, res = solved[0, 0.8]  # all-camera
+    _jg, res = solved[how, 0, 0.8]  # all-camera
     assert tuple(res.x) == (1.0, 0.0)
     assert res.multiplier[1] > 0 and res.multiplier[0] == 0.0
 
 
+@pytest.mark.parametrize("how", SEARCHES)
 @pytest.mark.parametrize("d, a", [(0, 0.38), (1, 0.55)])
-def test_transition_optimum_agrees_with_fine_grid_and_scipy(solved, scenario, d, a):
+def test_transition_optimum_agrees_with_fine_grid_and_scipy(solved, scenario, how, d, a):
     """In the transition region the optimum is p* inside (0, 1) with q* = 1 active: a fine
     local grid (step 1e-4) around it and scipy's bounded Brent on the active face agree."""
-    _jg, res = solved[d, a]
+    _jg, res = solved[how, d, a]
     assert res.active.tolist() == [0, 2] and res.multiplier[1] > 0
     problem = scenario.system()
     fine_p = np.clip(res.x[0] + 1e-4 * np.arange(-10, 11), 0, 1)
@@ -193,8 +202,38 @@ def test_transition_optimum_agrees_with_fine_grid_and_scipy(solved, scenario, d,
         lambda p: j_est_points(problem, d, a, np.array([p]), np.array([1.0]), 1e-13)[0],
         bounds=(res.x[0] - 0.01, res.x[0] + 0.01), method="bounded",
         options={"xatol": 1e-10})
-    assert res.x[0] == pytest.approx(line.x, abs=1e-6)
+    assert res.x[0] == pytest.approx(line.x, abs=1e-6)  # Brent on J: J's noise limits it
     assert res.J <= line.fun * (1 + 1e-12)
+
+
+@pytest.mark.parametrize("d, a", SLICES)
+def test_the_two_searches_agree(solved, scenario, d, a):
+    """Descent on the exact gradient and the pattern search: the same J* (1e-9), the same
+    class, and the descent's KKT multipliers (exact one-sided derivatives) equal
+    second-order one-sided differences of J at every active bound."""
+    waits = optimize_flow.sensor_waits(scenario, d)
+    (_, pat), (_, grad) = solved["pattern", d, a], solved["gradient", d, a]
+    assert grad.J == pytest.approx(pat.J, rel=1e-9)
+    assert regimes.classify(grad, waits) == regimes.classify(pat, waits)
+    np.testing.assert_array_equal(grad.active, pat.active)
+    problem = scenario.system()
+    h = 1e-5
+    for k in np.flatnonzero(grad.active):
+        inward = 1.0 if grad.active[k] == 1 else -1.0
+        pts = np.repeat(grad.x[None, :], 3, axis=0)
+        pts[:, k] += inward * h * np.arange(3)
+        j0, j1, j2 = j_est_points(problem, d, a, pts[:, 0], pts[:, 1], 1e-13)
+        slope = (-3 * j0 + 4 * j1 - j2) / (2 * h)
+        assert grad.multiplier[k] == pytest.approx(slope, rel=1e-5, abs=1e-9 * grad.J)
+    for k in np.flatnonzero(grad.active == 0):  # interior: stationary
+        assert np.isnan(grad.multiplier[k])
+        g = ev_gradient(scenario, d, a, grad.x)
+        assert abs(g[k]) <= 1e-9 * grad.J
+
+
+def ev_gradient(scenario, d, a, x):
+    ev = optimize_flow.evaluator_for(scenario, search="gradient")
+    return ev.gradient_at(d, a)(x[None, :])[1][0]
 
 
 # --------------------------------------------------------------------------- boundaries

@@ -35,14 +35,12 @@ SWEEP = ("name: coarse\nwait: [0]\nalpha: [0.2, 0.38]\n"
 
 SLOW_DRIVER = """\
 import os, sys, time
-from securetrack_cli.policy import box
-from securetrack_cli.policy import regimes
-from securetrack_cli.policy import search
-_inner = search.optimise_slice
+from securetrack_cli.policy.evaluator import PolicyEvaluator
+_inner = PolicyEvaluator.optimum
 def _slow(*args, **kwargs):
     time.sleep(float(os.environ["ST_SLICE_SLEEP"]))
     return _inner(*args, **kwargs)
-search.optimise_slice = _slow
+PolicyEvaluator.optimum = _slow
 from securetrack_cli.cli import main
 sys.exit(main(sys.argv[1:]))
 """
@@ -285,3 +283,29 @@ def test_regime_map_segments_follow_the_exact_boundaries():
                                         [0.376, 0.386, 0.448], [3, 7, 2])
     gids = [p.get_gid() for p in fig.axes[0].patches]
     assert gids == ["regime-1", "regime-3", "regime-7", "regime-2"]
+
+
+def test_search_methods_are_recorded_keyed_apart_and_checked(capsys):
+    """The default refines by descent on the exact gradient with exact boundaries and the
+    derivatives at every optimum; --search pattern --boundaries bisection is the pattern
+    search; the two never share cache entries; the options are checked before any work."""
+    cfg = write("flat.yaml", FLAT)
+    rc, out, err = run(capsys, "optimize", cfg, "-q", "-j", "1", "-o", "g.h5")
+    assert rc == 0, err
+    assert "2 computed" in out
+    rc, out, err = run(capsys, "optimize", cfg, "-q", "-j", "1", "-o", "p.h5", "--search",
+                       "pattern", "--boundaries", "bisection")
+    assert rc == 0, err
+    assert "2 computed, 0 from cache" in out  # other keys than the descent's
+    g, p = read_optimize("g.h5"), read_optimize("p.h5")
+    assert (g.attrs["search"], g.attrs["boundaries"]) == ("gradient", "exact")
+    assert (p.attrs["search"], p.attrs["boundaries"]) == ("pattern", "bisection")
+    np.testing.assert_allclose(g.J_star, p.J_star, rtol=1e-9)
+    assert np.all(np.isfinite(g.arrays["gradient"]))
+    assert np.all(np.isnan(p.arrays["gradient"]))  # not asked for: not computed
+    rc, out, err = run(capsys, "optimize", cfg, "--search", "newton", "-o", "x.h5")
+    assert_one_line_error(rc, out, err, "--search newton", "auto, gradient, pattern")
+    three = Path(__file__).resolve().parents[1].joinpath("configs/three-sensors.yaml")
+    rc, out, err = run(capsys, "optimize", str(three), "--search", "gradient", "-o", "y.h5")
+    assert_one_line_error(rc, out, err, "--search gradient", "has 3")
+    assert not Path("x.h5").exists() and not Path("y.h5").exists()

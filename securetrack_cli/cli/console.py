@@ -37,6 +37,17 @@ class Interrupted(Exception):
     not swallow it (newer typer turns KeyboardInterrupt into a silent exit 130)."""
 
 
+def _is_interrupt(exc: BaseException) -> bool:
+    """Ctrl-C, also when it arrived inside a compiled function: CPython then raises
+    SystemError ("returned a result with an exception set") caused by the interrupt."""
+    seen = 0
+    while exc is not None and seen < 8:
+        if isinstance(exc, KeyboardInterrupt):
+            return True
+        exc, seen = exc.__cause__ or exc.__context__, seen + 1
+    return False
+
+
 def interruptible(func):
     @functools.wraps(func)
     def wrapper(*args, **kwargs):
@@ -44,6 +55,10 @@ def interruptible(func):
             return func(*args, **kwargs)
         except KeyboardInterrupt:
             raise Interrupted() from None
+        except SystemError as exc:
+            if _is_interrupt(exc):
+                raise Interrupted() from None
+            raise
     return wrapper
 
 

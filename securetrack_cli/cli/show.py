@@ -71,7 +71,9 @@ def show(file: Path = typer.Argument(..., help="A securetrack HDF5 file."),
                   f"[{opt.alpha.min():g}, {opt.alpha.max():g}], {opt.n_sensors} sensors, "
                   f"{len(opt.boundaries['alpha'])} boundaries "
                   f"({len(opt.samples['alpha'])} optima between axis points); start: "
-                  f"{opt.attrs.get('start_grid', '?')}", markup=False)
+                  f"{opt.attrs.get('start_grid', '?')}; search: "
+                  f"{opt.attrs.get('search', 'pattern')}; boundaries: "
+                  f"{opt.attrs.get('boundaries', 'bisection')}", markup=False)
         for line in optimize_lines(opt.wait, opt.alpha, opt.arrays, opt.boundaries,
                                     opt.regime_names):
             out.print("  " + line, markup=False)
@@ -186,6 +188,8 @@ def _show_document(file: Path, info, cfg: dict, s, checked: list[str] | None,
         n = opt.n_sensors
         doc["optimize"] = {
             "wait": opt.wait, "alpha": opt.alpha, "n_sensors": n,
+            "search": str(opt.attrs.get("search", "pattern")),
+            "boundary_method": str(opt.attrs.get("boundaries", "bisection")),
             "optima": [{"wait": d, "alpha": a, "policy": opt.policy[i, k],
                         "usage": opt.usage[i, k], "J_star": opt.J_star[i, k],
                         "gradient": opt.gradient[i, k],

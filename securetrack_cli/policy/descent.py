@@ -23,7 +23,8 @@ DESCENT_VERSION = "1"
 #: Own start grid per coordinate: the grid only has to put a start in each basin of J,
 #: the descent does the rest (the pattern search's is COARSE_POINTS).
 DESCENT_POINTS = 11
-#: (x (K, 2)) -> (J (K,), dJ/dx (K, 2)); J = +inf (NaN derivatives) where it diverges.
+#: (x (K, 2)) -> (J (K,), dJ/dp, dJ/dq, dJ/dalpha (K, 3)); J = +inf (NaN derivatives) where
+#: it diverges.
 Gradient = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
 #: L-BFGS-B's settings: stop on the projected gradient or a relative decrease of J below
 #: the solver's own noise; iterations per start.
@@ -44,13 +45,14 @@ class _Oracle:
         self.grad = grad
         self.points = 0
 
-    def __call__(self, x: np.ndarray) -> tuple[float, np.ndarray]:
+    def __call__(self, x: np.ndarray, full: bool = False) -> tuple[float, np.ndarray]:
+        """(J, (dJ/dp, dJ/dq)) at x, with dJ/dalpha too if ``full``."""
         self.points += 1
         j, g = self.grad(np.clip(np.asarray(x, float), 0.0, 1.0)[None, :])
         j, g = float(j[0]), np.asarray(g[0], float)
-        if not np.isfinite(j) or not np.all(np.isfinite(g)):
-            return np.inf, np.zeros(2)
-        return j, g
+        if not np.isfinite(j) or not np.all(np.isfinite(g[:2])):
+            return np.inf, np.zeros(3 if full else 2)
+        return j, (g if full else g[:2])
 
     def values(self, x: np.ndarray) -> np.ndarray:
         """J at points (K, 2), NaN as +inf (the pattern search's convention)."""
@@ -114,9 +116,10 @@ def polish(oracle: _Oracle, x: np.ndarray, fx: float,
 
 def certify_exact(oracle: _Oracle, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Exact KKT certificate of the box at x: (active (2,) int8, multiplier (2,), gradient
-    (2,)). Active 1 on the lower bound (multiplier dJ/dx_k, one-sided), 2 on the upper
-    (multiplier -dJ/dx_k: J's inward slope); interior coordinates 0 and NaN."""
-    _, g = oracle(x)
+    (3,): dJ/dp, dJ/dq, dJ/dalpha). Active 1 on the lower bound (multiplier dJ/dx_k,
+    one-sided), 2 on the upper (multiplier -dJ/dx_k: J's inward slope); interior
+    coordinates 0 and NaN."""
+    _, g = oracle(x, full=True)
     active = np.zeros(2, dtype=np.int8)
     mult = np.full(2, np.nan)
     for k in range(2):
@@ -144,10 +147,10 @@ def optimise_descent(grad: Gradient, starts: Sequence[tuple[np.ndarray, float]],
     if not np.isfinite(best_f):
         nan = np.full(2, np.nan)
         return SliceOptimum(nan, np.full((2, 2), np.nan), np.inf, np.zeros(2, np.int8), nan,
-                            jg, xg, oracle.points)
+                            jg, xg, oracle.points, np.full(3, np.nan))
     best_x, best_f = snap(oracle.values, best_x, best_f, 2)
     best_x, best_f = polish(oracle, best_x, best_f)
-    active, mult, _ = certify_exact(oracle, best_x)
+    active, mult, grad_x = certify_exact(oracle, best_x)
     for _ in range(3):  # a negative multiplier: J decreases into the box, descend from there
         bad = active.astype(bool) & (mult < -MULT_RTOL * abs(best_f))
         if not bad.any():
@@ -158,8 +161,8 @@ def optimise_descent(grad: Gradient, starts: Sequence[tuple[np.ndarray, float]],
         if not _less(fx, best_f):
             break
         best_x, best_f = snap(oracle.values, x, fx, 2)
-        active, mult, _ = certify_exact(oracle, best_x)
+        active, mult, grad_x = certify_exact(oracle, best_x)
     mult = np.where(active.astype(bool) & (np.abs(mult) <= NOISE_RTOL * abs(best_f)), 0.0,
                     mult)
     return SliceOptimum(best_x, policy_from_box(best_x, 2), best_f, active, mult, jg, xg,
-                        oracle.points)
+                        oracle.points, grad_x)

@@ -42,8 +42,8 @@ class PolicyEvaluator:
         return evaluate
 
     def gradient_at(self, wait: int, alpha: float):
-        """``grad(x (K, 2)) -> (J (K,), dJ/dp, dJ/dq (K, 2))`` of a two-sensor system
-        (:func:`securetrack_cli.bound.gradient.gradient_arrays`)."""
+        """``grad(x (K, 2)) -> (J (K,), dJ/dp, dJ/dq, dJ/dalpha (K, 3))`` of a two-sensor
+        system (:func:`securetrack_cli.bound.gradient.gradient_arrays`)."""
         if self.n_sensors != 2:
             raise ValueError("gradient_at: the gradient in (p, q) needs two sensors")
         wait, alpha = int(wait), float(alpha)
@@ -54,7 +54,7 @@ class PolicyEvaluator:
             x = np.atleast_2d(np.asarray(x, dtype=float))
             j, g = gradient_arrays(self.system, x[:, 0], x[:, 1], alpha=alpha, wait=wait,
                                    tol=self.tol, max_iter=self.max_iter)
-            return j, g[:, :2]
+            return j, g
 
         return grad
 

@@ -202,7 +202,8 @@ class SliceOptimum:
     0 interior, 1 on the lower bound, 2 on the upper bound; multiplier (d,): the one-sided
     inward derivative there (the KKT multiplier; NaN for interior coordinates, 0 where J
     does not depend on the coordinate); J_grid, x_grid: the start grid's optimum;
-    n_points: bound evaluations used.
+    n_points: bound evaluations used; gradient (d + 1,) or None: the exact dJ/dx there
+    (one-sided on the bounds), then dJ/dalpha, where the search computed them.
     """
 
     x: np.ndarray
@@ -213,26 +214,34 @@ class SliceOptimum:
     J_grid: float
     x_grid: np.ndarray
     n_points: int
+    gradient: np.ndarray | None = None
 
     def pack(self) -> np.ndarray:
         """One float vector (the cache entry): J, x, policy, active, multiplier, J_grid,
-        x_grid, n_points."""
+        x_grid, n_points, and the gradient if there is one."""
+        extra = [] if self.gradient is None else [self.gradient]
         return np.concatenate([[self.J], self.x, self.policy.ravel(), self.active,
                                self.multiplier, [self.J_grid], self.x_grid,
-                               [self.n_points]]).astype(float)
+                               [self.n_points], *extra]).astype(float)
+
+    @staticmethod
+    def packed_sizes(n: int) -> tuple[int, int]:
+        """Lengths of :meth:`pack` for N sensors: without and with the gradient."""
+        d = box_dim(n)
+        return 3 + 4 * d + n * n, 4 + 5 * d + n * n
 
     @classmethod
     def unpack(cls, v: np.ndarray, n: int) -> "SliceOptimum":
         d = box_dim(n)
         v = np.asarray(v, dtype=float)
-        if v.shape != (3 + 4 * d + n * n,):
-            raise ValueError(f"packed optimum has {v.shape} values, expected "
-                             f"{3 + 4 * d + n * n}")
+        if v.ndim != 1 or v.size not in cls.packed_sizes(n):
+            raise ValueError(f"packed optimum has {v.shape} values, expected one of "
+                             f"{cls.packed_sizes(n)}")
         o = np.cumsum([1, d, n * n, d, d, 1, d, 1])
         return cls(x=v[1:o[1]], policy=v[o[1]:o[2]].reshape(n, n),
                    active=v[o[2]:o[3]].astype(np.int8), multiplier=v[o[3]:o[4]],
                    J=float(v[0]), J_grid=float(v[o[4]]), x_grid=v[o[5]:o[6]],
-                   n_points=int(v[o[6]]))
+                   n_points=int(v[o[6]]), gradient=v[o[7]:] if v.size > o[7] else None)
 
 
 def snap(f: Callable, x: np.ndarray, fx: float, n: int) -> tuple[np.ndarray, float]:

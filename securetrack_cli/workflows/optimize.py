@@ -50,9 +50,9 @@ def evaluator_for(scenario, tol: float | None = None, search: str = "auto") -> P
 
 
 #: How ``optimize`` refines each optimum (``--search``) and locates the regime boundaries
-#: (``--boundaries``); 'auto' first, the default.
+#: (``--boundaries``); the default first.
 SEARCH_METHODS = ("auto", "gradient", "pattern")
-BOUNDARY_METHODS = ("auto", "bisection", "exact")
+BOUNDARY_METHODS = ("exact", "bisection")
 
 
 def compiled_derivatives(scenario) -> bool:
@@ -80,14 +80,13 @@ def resolve_search(scenario, search: str) -> str:
     return search
 
 
-def resolve_boundaries(scenario, method: str) -> str:
-    """'exact' or 'bisection'; 'auto' is 'exact' where the derivatives are compiled."""
+def resolve_boundaries(method: str) -> str:
+    """'exact' (roots of the derivative conditions, :mod:`securetrack_cli.policy.exact`; for
+    N >= 3 it bisects) or 'bisection'."""
     from ..errors import UserError
 
     if method not in BOUNDARY_METHODS:
         raise UserError(f"--boundaries {method}: must be one of {', '.join(BOUNDARY_METHODS)}")
-    if method == "auto":
-        return "exact" if compiled_derivatives(scenario) else "bisection"
     return method
 
 
@@ -300,12 +299,12 @@ def optimize_data(scenario, result: OptimizeResult):
 def check_methods(scenario, search: str, boundaries: str) -> tuple[str, str]:
     """(search, boundaries) resolved (:func:`resolve_search`, :func:`resolve_boundaries`);
     refuses an unknown or impossible one (UserError)."""
-    return resolve_search(scenario, search), resolve_boundaries(scenario, boundaries)
+    return resolve_search(scenario, search), resolve_boundaries(boundaries)
 
 
 def run_optimize(scenario, sweep=None, cache=None, n_jobs: int = -1,
                  progress: Callable[[int, int], None] | None = None,
-                 backend: str | None = None, boundaries: str = "auto",
+                 backend: str | None = None, boundaries: str = "exact",
                  gradient: bool | None = None, search: str = "auto") -> OptimizeResult:
     """The optimum at every (D, alpha) of the scenario and the regime boundaries per D.
 
@@ -317,11 +316,10 @@ def run_optimize(scenario, sweep=None, cache=None, n_jobs: int = -1,
     ``progress(done, total)`` runs in this process. ``search``: 'gradient' (descent on
     the exact gradient, :mod:`securetrack_cli.policy.descent`), 'pattern'
     (:mod:`securetrack_cli.policy.search`) or 'auto' (:func:`resolve_search`).
-    ``boundaries``: 'bisection' (to ALPHA_XTOL), 'exact' (roots of the derivative
-    conditions or crossings, :mod:`securetrack_cli.policy.exact`) or 'auto'
-    (:func:`resolve_boundaries`). ``gradient``: also the exact derivatives at every
-    optimum (default: with the gradient search or exact boundaries; elsewhere they are
-    not compiled and would cost more than the search).
+    ``boundaries``: 'exact' (roots of the derivative conditions or crossings, each
+    certified, :mod:`securetrack_cli.policy.exact`) or 'bisection' (to ALPHA_XTOL).
+    ``gradient``: also the exact derivatives at every optimum (default: with the gradient
+    search, which has them, or exact boundaries of two sensors, which use them).
     """
     search, boundaries = check_methods(scenario, search, boundaries)
     check_optimize(scenario, sweep)
@@ -350,13 +348,15 @@ def run_optimize(scenario, sweep=None, cache=None, n_jobs: int = -1,
         start = f"coarse {points}" if n == 2 else f"random seed {START_SEED}"
         start_grid = (f"own {points} x {points} p-q grid" if n == 2 else
                       f"{len(random_starts(n))} starts (seed {START_SEED})")
+    # the descent's optimum carries its exact gradient (SliceOptimum.gradient)
+    packed_size = SliceOptimum.packed_sizes(n)[1 if search == "gradient" else 0]
     packed = np.full((n_d, n_a), None, dtype=object)
     todo = []
     for i in range(n_d):
         for k in range(n_a):
             key = optimize_slice_key(scenario, wait[i], alpha[k], start, search)
             hit = cache.get(key) if cache is not None else None
-            if hit is not None and hit.shape == (3 + 4 * d + n * n,):
+            if hit is not None and hit.shape == (packed_size,):
                 packed[i, k] = hit
             else:
                 todo.append((i, k, key))
@@ -387,7 +387,7 @@ def run_optimize(scenario, sweep=None, cache=None, n_jobs: int = -1,
                 progress(done, total)
 
         _compute_once(_optimum_task, slice_call, todo, cache,
-                      lambda v: v.shape == (3 + 4 * d + n * n,), slice_done, n_jobs, backend)
+                      lambda v: v.shape == (packed_size,), slice_done, n_jobs, backend)
     opts = [[SliceOptimum.unpack(packed[i, k], n) for k in range(n_a)] for i in range(n_d)]
     waits = [sensor_waits(scenario, int(dd)) for dd in wait]
     regime = np.array([[classify(o, waits[i]) for o in row] for i, row in enumerate(opts)],
@@ -439,13 +439,16 @@ def run_optimize(scenario, sweep=None, cache=None, n_jobs: int = -1,
         rows, smp = unpack_boundaries(value, n, int(wait[i]))
         rows_found.extend(rows)
         samples.extend(smp)
-    # the exact derivatives at every optimum
-    want_gradient = ((boundaries == "exact" or search == "gradient") if gradient is None
-                     else bool(gradient))
+    # the exact derivatives at every optimum: the descent's own, else one task per chunk
+    want_gradient = ((search == "gradient" or (boundaries == "exact" and n == 2))
+                     if gradient is None else bool(gradient))
     gradient = np.full((n_d, n_a, d + 1), np.nan) if want_gradient else None
     g_todo = []
     for i in range(n_d if want_gradient else 0):
         for k in range(n_a):
+            if opts[i][k].gradient is not None:
+                gradient[i, k] = opts[i][k].gradient
+                continue
             key = digest({"what": "optimize-gradient", "slice": optimize_slice_key(
                 scenario, wait[i], alpha[k], start, search), "version": GRADIENT_VERSION})
             hit = cache.get(key) if cache is not None else None

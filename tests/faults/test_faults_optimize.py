@@ -1,13 +1,14 @@
-"""`optimize` under faults, on the general kernel (a scalar plant given by `plant:` and
-`sensors:`, so no fault test of optimize runs only the paper's specialised kernel).
+"""`optimize` under faults, on a scalar plant given by `plant:` and `sensors:` (with the
+paper's structure: its default search is the descent on the exact gradient and its
+boundaries are exact roots, each slice task carrying its derivatives).
 
 The guarantees are the sweep's (README "Cache and resume"): a kill at any moment loses only
-the tasks in flight (slices and bisections alike) and the rerun's file equals a clean run's;
+the tasks in flight (slices and boundary tasks alike) and the rerun's file equals a clean run's;
 SIGINT is one line, exit 130, finished tasks kept; a dead worker is one line, exit 3, or its
 tasks are resubmitted; a damaged cache entry is named and recomputed; a full disk is one
 line with the old file intact.
 
-G has three slices and two class changes on its alpha axis (two bisection tasks): five
+G has three slices and two class changes on its alpha axis (two boundary tasks): five
 tasks, a few seconds in all. Tasks are slowed down in whichever process computes them
 (faultkit.WORKER_SITE) where a kill must land mid-run.
 """
@@ -57,7 +58,7 @@ def _numbers(path) -> dict:
     data = read_optimize(path)
     got = {name: np.asarray(data.arrays[name]) for name in FIELDS}
     got.update({f"boundary/{k}": np.asarray(v) for k, v in data.boundaries.items()})
-    assert len(got["boundary/alpha"]) >= 2  # G has class changes: bisections ran
+    assert len(got["boundary/alpha"]) >= 2  # G has class changes: boundary tasks ran
     return got
 
 
@@ -71,7 +72,7 @@ def _same(a: dict, b: dict) -> bool:
 def test_sigkill_at_seeded_moments_then_resume_equals_a_clean_run(capsys):
     """Three kills, each after a seeded number (0-1) of newly cached tasks plus a seeded
     pause (0-0.1 s) inside the next one (every task sleeps 0.4 s, -j 1): the kills land in
-    slices and in bisections; the resumed run computes only what is missing."""
+    slices and in boundary tasks; the resumed run computes only what is missing."""
     clean = _clean(capsys)
     rng = random.Random(21)
     for attempt in range(3):
@@ -148,7 +149,7 @@ def test_sigkill_of_a_worker_is_resubmitted_or_one_line(capsys):
         assert _same(_numbers(OUT), clean)
 
 
-#: one damage per cache entry (three slices, two bisections)
+#: one damage per cache entry (three slices, two boundary tasks)
 DAMAGES = [lambda b: bytes(len(b)), lambda b: b[: len(b) // 2],
            lambda b: b[:-1] + bytes([b[-1] ^ 0x80]), lambda b: b[:10], lambda b: b + b"junk"]
 
