@@ -276,3 +276,22 @@ def test_j_star_is_continuous_in_alpha(ev):
     slopes = np.diff(js) / np.diff(alphas)
     assert np.all(slopes > 0)  # more jamming never helps
     assert slopes.max() < 3 * np.median(slopes)  # no jump anywhere
+
+
+def test_descent_leaves_a_corner_on_a_flat_bound():
+    """nonlinear-demo, D = 2, just below its mixed -> all-camera change: J moves by 5e-13
+    relative between the corner (1, 0) and the optimum q* = 2.1e-5, and the one-sided
+    dJ/dq at the corner is only -1e-8. The descent must not stop at the corner (a
+    decrease test at the solver's noise did): the pattern search's J or better, mixed."""
+    from pathlib import Path
+
+    from securetrack_cli.scenario.load import load_config
+
+    scenario = load_config(Path(__file__).resolve().parents[1] / "configs/nonlinear-demo.yaml")
+    waits = optimize_flow.sensor_waits(scenario, 2)
+    grad = optimize_flow.evaluator_for(scenario, search="gradient").optimum(2, 0.7325492)
+    pat = optimize_flow.evaluator_for(scenario, search="pattern").optimum(2, 0.7325492)
+    assert regimes.classify(grad, waits) == regimes.classify(pat, waits) == 3
+    assert grad.J <= pat.J * (1 + 1e-15)
+    assert grad.x[1] == pytest.approx(pat.x[1], rel=0.1)  # pattern's q* is within 1e-6
+    assert abs(grad.gradient[1]) <= 1e-12 * grad.J        # stationary in q

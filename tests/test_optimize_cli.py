@@ -17,7 +17,6 @@ import yaml
 
 from securetrack_cli.policy import box
 from securetrack_cli.policy import regimes
-from securetrack_cli.policy import search
 from securetrack_cli.plots import optimize as plots
 from securetrack_cli.bound.solve import j_est_points
 from securetrack_cli.scenario.load import load_config, parse_config

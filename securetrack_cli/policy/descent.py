@@ -26,10 +26,12 @@ DESCENT_POINTS = 11
 #: (x (K, 2)) -> (J (K,), dJ/dp, dJ/dq, dJ/dalpha (K, 3)); J = +inf (NaN derivatives) where
 #: it diverges.
 Gradient = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
-#: L-BFGS-B's settings: stop on the projected gradient or a relative decrease of J below
-#: the solver's own noise; iterations per start.
-PGTOL = 1e-10
-FTOL = 1e-15
+#: L-BFGS-B's settings: stop on the projected gradient (below PGTOL_REL * J), on a line
+#: search that finds no decrease, or after MAX_ITER iterations. FTOL is set far below the
+#: solver's noise: on a flat bound (J moving by 1e-13 relative over 1e-4 in q) a decrease
+#: test stopped the descent at a corner whose one-sided derivative was still negative.
+PGTOL_REL = 1e-14
+FTOL = 1e-20
 MAX_ITER = 200
 #: Step of the curvature estimate of :func:`polish` (a difference of exact gradients).
 POLISH_STEP = 1e-6
@@ -78,7 +80,7 @@ def descend(oracle: _Oracle, x0: np.ndarray) -> tuple[np.ndarray, float]:
     if not np.isfinite(best[1]):
         return best[0], np.inf
     minimize(fun, best[0], jac=True, method="L-BFGS-B", bounds=[(0.0, 1.0)] * 2,
-             options={"ftol": FTOL, "gtol": PGTOL, "maxiter": MAX_ITER})
+             options={"ftol": FTOL, "gtol": PGTOL_REL * abs(best[1]), "maxiter": MAX_ITER})
     return best[0], best[1]
 
 
