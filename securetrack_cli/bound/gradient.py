@@ -356,12 +356,14 @@ def gradient_points(system: System, p: float, q: float, *, alpha: float, wait: i
 
 
 def gradient_arrays(system: System, p: np.ndarray, q: np.ndarray, *, alpha: float,
-                    wait: int, tol: float = 1e-12,
-                    max_iter: int = 100_000) -> tuple[np.ndarray, np.ndarray]:
+                    wait: int, tol: float = 1e-12, max_iter: int = 100_000,
+                    work: dict | None = None) -> tuple[np.ndarray, np.ndarray]:
     """J_est (K,) and (K, 3) dJ/dp, dJ/dq, dJ/dalpha at points (p, q) (K,) of a two-sensor
     system, as :func:`gradient_points` gives them: the compiled adjoint for the paper's
     structure (:func:`securetrack_cli.bound.solve.gradient_paper_points`), the adjoint in
-    numpy here for every other system and every point the compiled one leaves out."""
+    numpy here for every other system and every point the compiled one leaves out.
+    ``work``: a dict one caller keeps across calls at one (D, alpha): the compiled
+    kernel's buffers, whose solutions warm-start the next call."""
     from .solve import gradient_paper_points, uses_paper_kernel
 
     p = np.atleast_1d(np.asarray(p, dtype=float))
@@ -369,7 +371,8 @@ def gradient_arrays(system: System, p: np.ndarray, q: np.ndarray, *, alpha: floa
     if system.n_selectable != 2:
         raise ValueError("gradient_points: (p, q) needs two selectable sensors")
     if uses_paper_kernel(system):
-        j, g = gradient_paper_points(system, int(wait), float(alpha), p, q, tol, max_iter)
+        j, g = gradient_paper_points(system, int(wait), float(alpha), p, q, tol, max_iter,
+                                     work)
         todo = np.flatnonzero(np.isfinite(j) & ~np.all(np.isfinite(g), axis=1))
     else:
         j, g = np.full(p.size, np.nan), np.full((p.size, 3), np.nan)

@@ -54,7 +54,8 @@ FACE_STEP = 1e-8
 
 
 def gradient_block(block: System, wait: int, alpha: float, p: np.ndarray, q: np.ndarray,
-                   tol: float, max_iter: int) -> tuple[np.ndarray, np.ndarray]:
+                   tol: float, max_iter: int,
+                   work: dict | None = None) -> tuple[np.ndarray, np.ndarray]:
     """J (K,) and (K, 3) dJ/dp, dJ/dq, dJ/dalpha of one block of the paper's structure at
     points (p, q) (the compiled adjoint, :mod:`securetrack_cli.bound.kernels.paper_adjoint`),
     one-sided into the box on its faces; NaN where not computed.
@@ -63,14 +64,21 @@ def gradient_block(block: System, wait: int, alpha: float, p: np.ndarray, q: np.
     q = 0, dJ/dalpha at alpha = 0 or 1) the derivative is the limit of the interior one,
     extrapolated (Richardson) from FACE_STEP and 2 FACE_STEP inside: J is smooth up to
     the face, so the error is O(FACE_STEP^2). Along the faces p = 0 and q = 0 J is
-    constant in the other coordinate: that derivative is 0."""
+    constant in the other coordinate: that derivative is 0. ``work``: a dict kept by one
+    caller across calls at this alpha: its kernel buffers, whose last solutions
+    warm-start the next call (a search's points are close to each other)."""
     from .kernels import paper as kernel
 
     prepared, limit = _prepared(block, int(wait))
 
     def run(a, pp, qq):
+        buffers = None
+        if work is not None and a == alpha:
+            buffers = work.get("buffers")
+            if buffers is None:
+                buffers = work["buffers"] = kernel.new_work(prepared, gradient=True)
         return kernel.solve_prepared(prepared, a, pp, qq, tol, max_iter, limit, PI_TRANSIENT,
-                                     CERT_MARGIN, gradient=True)
+                                     CERT_MARGIN, gradient=True, work=buffers)
 
     p = np.asarray(p, dtype=float)
     q = np.asarray(q, dtype=float)

@@ -121,10 +121,12 @@ def _paper_points(system: System, wait: int, alpha: float, p, q, tol: float,
 
 
 def gradient_paper_points(system: System, wait: int, alpha: float, p, q, tol: float = 1e-12,
-                          max_iter: int = 100_000) -> tuple[np.ndarray, np.ndarray]:
+                          max_iter: int = 100_000,
+                          work: dict | None = None) -> tuple[np.ndarray, np.ndarray]:
     """J_est (K,) and (K, 3) dJ/dp, dJ/dq, dJ/dalpha at points (p, q) (K,) of a system of
     the paper's structure, from the compiled adjoint of each block
-    (:func:`securetrack_cli.bound.paper.gradient_block`); NaN where not computed."""
+    (:func:`securetrack_cli.bound.paper.gradient_block`); NaN where not computed.
+    ``work``: a dict one caller keeps across calls at one (D, alpha) (warm starts)."""
     from . import paper
 
     p = np.atleast_1d(np.asarray(p, dtype=float))
@@ -133,8 +135,9 @@ def gradient_paper_points(system: System, wait: int, alpha: float, p, q, tol: fl
     idx = np.flatnonzero(valid)
     total = np.zeros(p.size)
     grads = np.zeros((p.size, 3))
-    for blk in decouple(system):
-        j, g = paper.gradient_block(blk.system, wait, alpha, p[idx], q[idx], tol, max_iter)
+    for k, blk in enumerate(decouple(system)):
+        j, g = paper.gradient_block(blk.system, wait, alpha, p[idx], q[idx], tol, max_iter,
+                                    None if work is None else work.setdefault((wait, k), {}))
         total[idx] += blk.multiplicity * j
         grads[idx] += blk.multiplicity * g
     total[~valid] = np.nan

@@ -4,8 +4,9 @@ exact KKT certificate.
 The alternative to the pattern search of :mod:`securetrack_cli.policy.search` where the
 bound's derivatives are exact and cheap (:func:`securetrack_cli.bound.gradient.gradient_points`,
 compiled for the paper's structure): each start is refined by a projected quasi-Newton
-method in the box [0, 1]^2 (L-BFGS-B on J and dJ/dp, dJ/dq, one-sided into the box on its
-faces); the best point is snapped onto nearby bounds and the tie rule as the pattern
+method in the box [0, 1]^2 (BFGS on the free coordinates, J and dJ/dp, dJ/dq one-sided into
+the box on its faces; :func:`descend`), interior coordinates are finished by Newton steps
+(:func:`polish`); the best point is snapped onto nearby bounds and the tie rule as the pattern
 search does (:func:`~securetrack_cli.policy.search.snap`); the KKT multiplier of each
 active bound is the exact inward derivative there (0 exactly where J does not depend on the
 coordinate: p = 0 for q, q = 0 for p).
@@ -26,12 +27,17 @@ DESCENT_POINTS = 11
 #: (x (K, 2)) -> (J (K,), dJ/dp, dJ/dq, dJ/dalpha (K, 3)); J = +inf (NaN derivatives) where
 #: it diverges.
 Gradient = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
-#: L-BFGS-B's settings: stop on the projected gradient (below PGTOL_REL * J), on a line
-#: search that finds no decrease, or after MAX_ITER iterations. FTOL is set far below the
-#: solver's noise: on a flat bound (J moving by 1e-13 relative over 1e-4 in q) a decrease
-#: test stopped the descent at a corner whose one-sided derivative was still negative.
+#: The descent's settings (:func:`descend`): the free derivatives' stopping level
+#: relative to J; the predicted decrease below which nothing is left to gain (relative
+#: to J, far below the solver's noise: on a flat bound J moves by 1e-13 relative over
+#: 1e-4 in q, and a test at the noise stopped the descent at a corner whose one-sided
+#: derivative was still negative); the first step (a tenth of the box); Armijo's
+#: constant, backtracking halvings and steps per start.
 PGTOL_REL = 1e-14
-FTOL = 1e-20
+NOISE_DECREASE = 1e-17
+FIRST_STEP = 0.1
+ARMIJO = 1e-4
+MAX_HALVINGS = 30
 MAX_ITER = 200
 #: Step of the curvature estimate of :func:`polish` (a difference of exact gradients).
 POLISH_STEP = 1e-6
@@ -46,12 +52,18 @@ class _Oracle:
     def __init__(self, grad: Gradient):
         self.grad = grad
         self.points = 0
+        self.seen: dict = {}
 
     def __call__(self, x: np.ndarray, full: bool = False) -> tuple[float, np.ndarray]:
-        """(J, (dJ/dp, dJ/dq)) at x, with dJ/dalpha too if ``full``."""
-        self.points += 1
-        j, g = self.grad(np.clip(np.asarray(x, float), 0.0, 1.0)[None, :])
-        j, g = float(j[0]), np.asarray(g[0], float)
+        """(J, (dJ/dp, dJ/dq)) at x, with dJ/dalpha too if ``full``; a point asked for
+        again (a projected step clipped onto the same corner) is not solved again."""
+        x = np.clip(np.asarray(x, float), 0.0, 1.0)
+        key = (float(x[0]), float(x[1]))
+        if key not in self.seen:
+            self.points += 1
+            j, g = self.grad(x[None, :])
+            self.seen = {key: (float(j[0]), np.asarray(g[0], float))}  # the last point only
+        j, g = self.seen[key]
         if not np.isfinite(j) or not np.all(np.isfinite(g[:2])):
             return np.inf, np.zeros(3 if full else 2)
         return j, (g if full else g[:2])
@@ -65,32 +77,67 @@ class _Oracle:
 
 
 def descend(oracle: _Oracle, x0: np.ndarray) -> tuple[np.ndarray, float]:
-    """The local minimum of J in [0, 1]^2 reached from x0 by L-BFGS-B: (x, J(x))."""
-    from scipy.optimize import minimize
+    """The local minimum of J in [0, 1]^2 reached from x0: (x, J(x)).
 
-    best = [np.clip(np.asarray(x0, float), 0.0, 1.0), np.inf]
-
-    def fun(x):
-        j, g = oracle(x)
-        if j < best[1]:
-            best[0], best[1] = np.clip(x, 0.0, 1.0), j
-        return j, g
-
-    fun(best[0])
-    if not np.isfinite(best[1]):
-        return best[0], np.inf
-    minimize(fun, best[0], jac=True, method="L-BFGS-B", bounds=[(0.0, 1.0)] * 2,
-             options={"ftol": FTOL, "gtol": PGTOL_REL * abs(best[1]), "maxiter": MAX_ITER})
-    return best[0], best[1]
+    Projected quasi-Newton: the coordinates on a bound whose derivative points out of the
+    box are held (the binding set), the others move along -H g (H the BFGS inverse
+    Hessian of the free coordinates, learnt afresh, from a step of at most FIRST_STEP,
+    whenever the binding set changes or -H g is not a descent direction), projected onto
+    the box, with Armijo backtracking (parabolic steps). Stops when
+    the free derivatives are below PGTOL_REL * J, when the predicted decrease is below
+    the solver's noise, when no step decreases J, or after MAX_ITER steps."""
+    x = np.clip(np.asarray(x0, float), 0.0, 1.0)
+    f, g = oracle(x)
+    if not np.isfinite(f):
+        return x, np.inf
+    h, held = None, None
+    for _ in range(MAX_ITER):
+        free = ~(((x <= 0.0) & (g > 0)) | ((x >= 1.0) & (g < 0)))
+        gf = np.where(free, g, 0.0)
+        if np.max(np.abs(gf)) <= PGTOL_REL * abs(f):
+            break
+        if held is None or not np.array_equal(free, held):
+            h, held = None, free  # another binding set: its curvature is learnt afresh
+        if h is None:
+            h = np.eye(2) * (FIRST_STEP / np.max(np.abs(gf)))
+        d = -(h @ gf) * free
+        if not gf @ d < 0:  # not a descent direction: steepest descent again
+            h = np.eye(2) * (FIRST_STEP / np.max(np.abs(gf)))
+            d = -(h @ gf) * free
+        if -(gf @ d) <= NOISE_DECREASE * abs(f):
+            break  # what is left to gain is below the solver's noise
+        t, accepted = 1.0, False
+        for _ in range(MAX_HALVINGS):
+            xn = np.clip(x + t * d, 0.0, 1.0)
+            if np.array_equal(xn, x) or -t * (gf @ d) <= NOISE_DECREASE * abs(f):
+                break  # no move left, or one whose gain would be below the noise
+            fn, gn = oracle(xn)
+            slope = g @ (xn - x)
+            if np.isfinite(fn) and fn <= f + ARMIJO * slope:
+                accepted = True
+                break
+            # the minimum of the parabola through f, its slope and fn, within [t/10, t/2]
+            curv = fn - f - slope
+            t *= (min(0.5, max(0.1, -slope / (2 * curv))) if np.isfinite(fn) and curv > 0
+                  else 0.1)
+        if not accepted:
+            break
+        sk, yk = (xn - x) * free, (gn - g) * free  # the free coordinates' curvature only
+        sy = sk @ yk
+        if sy > 0:  # BFGS update of the inverse Hessian
+            rho = 1.0 / sy
+            v = np.eye(2) - rho * np.outer(sk, yk)
+            h = v @ h @ v.T + rho * np.outer(sk, sk)
+        x, f, g = xn, fn, gn
+    return x, f
 
 
 def polish(oracle: _Oracle, x: np.ndarray, fx: float,
            sweeps: int = 3) -> tuple[np.ndarray, float]:
     """Newton steps on dJ/dx_k = 0 for each interior coordinate (curvature from the exact
     gradient at x and at x + POLISH_STEP e_k), each kept if J is not worse (within the
-    solver's noise) and |dJ/dx_k| falls: L-BFGS-B stops once J's decrease is within
-    FTOL, which leaves dJ/dx_k about sqrt(2 J'' FTOL J), a Newton step takes it to the
-    solver's noise."""
+    solver's noise) and |dJ/dx_k| falls: where J is flat the descent's last steps are
+    decided by J's noise, a Newton step on the exact derivative is not."""
     x = x.copy()
     _, g = oracle(x)
     for _ in range(sweeps):

@@ -47,13 +47,14 @@ class PolicyEvaluator:
         if self.n_sensors != 2:
             raise ValueError("gradient_at: the gradient in (p, q) needs two sensors")
         wait, alpha = int(wait), float(alpha)
+        work: dict = {}  # the kernel's buffers: each call warm-starts from the last
 
         def grad(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
             from ..bound.gradient import gradient_arrays
 
             x = np.atleast_2d(np.asarray(x, dtype=float))
             j, g = gradient_arrays(self.system, x[:, 0], x[:, 1], alpha=alpha, wait=wait,
-                                   tol=self.tol, max_iter=self.max_iter)
+                                   tol=self.tol, max_iter=self.max_iter, work=work)
             return j, g
 
         return grad

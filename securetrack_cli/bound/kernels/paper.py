@@ -288,7 +288,9 @@ def solve_points(mats, wait, alpha, p_arr, q_arr, tol, max_iter, limit, pi_trans
     mats = (A, W, C, V1, V2, A^D, S_D, gram, A (x) A on vech) with
     gram = sum_{l=1..D} A^l' A^l, s_total = sum_{l=1..D} tr(S_l), lam_w = lambda_min(W),
     (iu0, iu1) the upper-triangle indices: see :func:`prepare`; bufs, ws, work, hist,
-    vecs: zeroed buffers from :func:`_buffers`; out (N,) receives J. grads (N, 3) receives
+    vecs: buffers from :func:`_buffers` (zeroed, or of an earlier call at the same
+    alpha: its last certified solutions then warm-start the first point); out (N,)
+    receives J. grads (N, 3) receives
     dJ/dp, dJ/dq, dJ/dalpha (:func:`~securetrack_cli.bound.kernels.paper_adjoint.adjoint`,
     NaN where not computed) unless it has no rows; gwork: its work arrays
     (:func:`_gradient_buffers`). (Allocated by numpy:
@@ -299,7 +301,7 @@ def solve_points(mats, wait, alpha, p_arr, q_arr, tol, max_iter, limit, pi_trans
     npts = p_arr.shape[0]
     z, znew, warm, y, ynew, z_p0, z_q0 = work
     pis, hp, hq, count = vecs[0], vecs[1], vecs[2], vecs[3]
-    n_hist = 0
+    n_hist = int(count[0])  # solutions of an earlier call on these buffers (0 when fresh)
     beta_done = -1.0
     elim_ok = False
     # J(0, q) for q > 0 and J(p, 0) for p > 0 are constants: solved once, then copied
@@ -422,6 +424,7 @@ def solve_points(mats, wait, alpha, p_arr, q_arr, tol, max_iter, limit, pi_trans
             n_hist = min(n_hist + 1, 3)
         else:
             n_hist = 0
+    count[0] = float(n_hist)  # the history stays valid for a next call at the same alpha
     return out
 
 
@@ -461,21 +464,31 @@ def prepare(a, w, c, v1, v2, wait: int) -> tuple:
 
 def solve_prepared(prepared: tuple, alpha: float, p: np.ndarray, q: np.ndarray, tol: float,
                    max_iter: int, limit: float, pi_transient: float, margin: float,
-                   gradient: bool = False):
+                   gradient: bool = False, work: tuple | None = None):
     """J at the points (p, q) (K,) of a block made ready by :func:`prepare`; with
     ``gradient`` also (K, 3): dJ/dp, dJ/dq, dJ/dalpha there (exact along directions that
     keep transient modes transient, NaN where not computed), as (J, grads). Fresh work
-    buffers on every call, so threads may share ``prepared``."""
+    buffers on every call (threads may share ``prepared``), unless ``work``
+    (:func:`new_work`, one caller, one alpha): its solutions warm-start the next call."""
     mats, wait, s_total, lam_w, iu0, iu1 = prepared
     p = np.array(p, dtype=np.float64, order="C")
     q = np.array(q, dtype=np.float64, order="C")
     n = mats[0].shape[0]
     grads = np.empty((p.shape[0] if gradient else 0, 3))
+    if work is None:
+        work = new_work(prepared, gradient)
     out = solve_points(mats, wait, float(alpha), p, q, float(tol), int(max_iter),
                        float(limit), float(pi_transient), float(margin), s_total, lam_w,
-                       iu0, iu1, *_buffers(n, mats[2].shape[0]), np.empty(p.shape[0]),
-                       _gradient_buffers(n if gradient else 1), grads)
+                       iu0, iu1, *work[0], np.empty(p.shape[0]), work[1], grads)
     return (out, grads) if gradient else out
+
+
+def new_work(prepared: tuple, gradient: bool = False) -> tuple:
+    """Zeroed work buffers of :func:`solve_points` for a block made ready by
+    :func:`prepare` (and of the adjoint with ``gradient``)."""
+    mats = prepared[0]
+    n = mats[0].shape[0]
+    return _buffers(n, mats[2].shape[0]), _gradient_buffers(n if gradient else 1)
 
 
 def solve(a, w, c, v1, v2, wait: int, alpha: float, p: np.ndarray, q: np.ndarray,
