@@ -48,13 +48,17 @@ def uses_paper_kernel(system: System) -> bool:
 
 
 def prepare(system: System, notice: Callable[[str], None] | None = None) -> System:
-    """Get ``system`` ready for many evaluations, possibly on worker processes: compile
-    (or load) the kernel it needs, once, here (``notice(line)`` first if it must be
-    compiled: the first run after an install) and decouple it (the blocks travel with the
-    system when it is pickled). Returns the system."""
-    from .kernels.compile import GENERAL, PAPER, ensure_compiled
+    """Get ``system`` ready for many evaluations, possibly on worker processes: compile the
+    kernel it needs, once, here, if numba's cache does not hold it yet (``notice(line)``
+    first: the first run after an install), so that workers only load it; a cached kernel
+    is loaded by whichever process calls it first (on parallel runs only the workers:
+    loading costs a second or more). Decouples the system (the blocks travel with it
+    when it is pickled). Returns the system."""
+    from .kernels.compile import GENERAL, PAPER, ensure_compiled, is_compiled
 
-    ensure_compiled(PAPER if uses_paper_kernel(system) else GENERAL, notice)
+    kernel = PAPER if uses_paper_kernel(system) else GENERAL
+    if not is_compiled(kernel):
+        ensure_compiled(kernel, notice)
     decouple(system)
     return system
 

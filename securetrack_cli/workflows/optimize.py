@@ -24,6 +24,8 @@ EXACT_VERSION = "1"
 GRADIENT_VERSION = "1"
 #: Slices per derivative task (a task per slice would cost more in overhead than work).
 GRADIENT_CHUNK = 16
+#: Most slice optima per worker call (one takes 5-15 ms on Fig. 2 with the descent).
+SLICE_CHUNK = 16
 
 
 def n_sensors(scenario) -> int:
@@ -216,14 +218,29 @@ def _boundary_entry(v: np.ndarray, width: int) -> bool:
     return v.ndim == 2 and v.shape[1] == width and bool(np.any(v[:, 0] == 0.0))
 
 
+def _chunked(func, calls: list) -> list:
+    """func(*call) for every call of one chunk, in one worker task."""
+    return [func(*call) for call in calls]
+
+
+def chunk_size(n_tasks: int, n_jobs: int, most: int) -> int:
+    """Tasks per worker call: about four calls per worker, at most ``most`` tasks each (a
+    task of a few milliseconds costs less than its own dispatch to a worker)."""
+    import os
+
+    workers = os.cpu_count() or 1 if n_jobs < 0 else max(1, n_jobs)
+    return max(1, min(most, -(-n_tasks // (4 * workers))))
+
+
 def _compute_once(func, make_call, todo: list[tuple], cache, valid, done, n_jobs: int,
-                  backend: str | None) -> None:
+                  backend: str | None, chunk: int = 1) -> None:
     """func(*make_call(task)) for every (i, k, key) task, each computed only under its cache
     lock (:meth:`SliceCache.try_lock`), so concurrent runs of one config compute each task
     once: a task whose lock another run holds is waited for and read from the cache (or
     computed here, if that run died first). ``done(task, value, from_cache)`` gets every
     result in this process, after a computed one is in the cache; ``valid(value)`` tells
-    a usable entry."""
+    a usable entry. ``chunk`` > 1: up to that many tasks go to a worker in one call
+    (:func:`chunk_size`); each is still cached as soon as its call returns."""
     pending = list(todo)
     while pending:
         mine, theirs, locks = [], [], {}
@@ -245,7 +262,15 @@ def _compute_once(func, make_call, todo: list[tuple], cache, valid, done, n_jobs
                 locks[key] = lock
                 mine.append(task)
             if mine:
-                for task, value in _run(func, [make_call(t) for t in mine], n_jobs, backend):
+                calls = [make_call(t) for t in mine]
+                size = chunk_size(len(calls), n_jobs, chunk) if n_jobs != 1 else 1
+                if size > 1:
+                    groups = [(func, calls[c:c + size]) for c in range(0, len(calls), size)]
+                    results = (r for batch in _run(_chunked, groups, n_jobs, backend)
+                               for r in batch)
+                else:
+                    results = _run(func, calls, n_jobs, backend)
+                for task, value in results:
                     if cache is not None:
                         cache.put(task[2], value)
                     lock = locks.pop(task[2], None)
@@ -387,7 +412,8 @@ def run_optimize(scenario, sweep=None, cache=None, n_jobs: int = -1,
                 progress(done, total)
 
         _compute_once(_optimum_task, slice_call, todo, cache,
-                      lambda v: v.shape == (packed_size,), slice_done, n_jobs, backend)
+                      lambda v: v.shape == (packed_size,), slice_done, n_jobs, backend,
+                      chunk=SLICE_CHUNK)
     opts = [[SliceOptimum.unpack(packed[i, k], n) for k in range(n_a)] for i in range(n_d)]
     waits = [sensor_waits(scenario, int(dd)) for dd in wait]
     regime = np.array([[classify(o, waits[i]) for o in row] for i, row in enumerate(opts)],
