@@ -46,7 +46,7 @@ POLISH_STEP = 1e-6
 MULT_RTOL = 1e-12
 
 
-class _Oracle:
+class Oracle:
     """J and its gradient at single points, counting them; +inf where J diverges."""
 
     def __init__(self, grad: Gradient):
@@ -76,7 +76,7 @@ class _Oracle:
         return np.where(np.isnan(j), np.inf, j)
 
 
-def descend(oracle: _Oracle, x0: np.ndarray) -> tuple[np.ndarray, float]:
+def descend(oracle: Oracle, x0: np.ndarray) -> tuple[np.ndarray, float]:
     """The local minimum of J in [0, 1]^2 reached from x0: (x, J(x)).
 
     Projected quasi-Newton: the coordinates on a bound whose derivative points out of the
@@ -132,7 +132,7 @@ def descend(oracle: _Oracle, x0: np.ndarray) -> tuple[np.ndarray, float]:
     return x, f
 
 
-def polish(oracle: _Oracle, x: np.ndarray, fx: float,
+def polish(oracle: Oracle, x: np.ndarray, fx: float,
            sweeps: int = 3) -> tuple[np.ndarray, float]:
     """Newton steps on dJ/dx_k = 0 for each interior coordinate (curvature from the exact
     gradient at x and at x + POLISH_STEP e_k), each kept if J is not worse (within the
@@ -163,7 +163,7 @@ def polish(oracle: _Oracle, x: np.ndarray, fx: float,
     return x, fx
 
 
-def certify_exact(oracle: _Oracle, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def certify_exact(oracle: Oracle, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Exact KKT certificate of the box at x: (active (2,) int8, multiplier (2,), gradient
     (3,): dJ/dp, dJ/dq, dJ/dalpha). Active 1 on the lower bound (multiplier dJ/dx_k,
     one-sided), 2 on the upper (multiplier -dJ/dx_k: J's inward slope); interior
@@ -184,7 +184,7 @@ def optimise_descent(grad: Gradient, starts: Sequence[tuple[np.ndarray, float]],
     """Minimise J over (p, q) from box starts [(x, J(x)), ...] (see the module docstring);
     the grid optimum ``grid_best`` (default the first start) is returned itself if nothing
     better was found."""
-    oracle = _Oracle(grad)
+    oracle = Oracle(grad)
     if grid_best is None:
         grid_best = starts[0] if starts else (np.full(2, np.nan), np.inf)
     xg, jg = np.asarray(grid_best[0], float), float(grid_best[1])

@@ -110,22 +110,21 @@ def _root(phi: Callable, lo: float, hi: float) -> float | None:
 
 
 def _local_min(grad: Callable, alpha: float, x0: np.ndarray) -> tuple[np.ndarray, float, float]:
-    """The local minimum of J in the (p, q) box from x0 (L-BFGS-B on the exact gradient
-    ``grad(p, q, alpha)``): (x, J, dJ/dalpha there)."""
-    from scipy.optimize import minimize
+    """The local minimum of J in the (p, q) box from x0 (the descent of
+    :mod:`securetrack_cli.policy.descent` on the exact gradient ``grad(p, q, alpha)``):
+    (x, J, dJ/dalpha there)."""
+    from .descent import Oracle, descend, polish
 
-    def fun(x):
-        g = grad(x[0], x[1], alpha)
-        if not np.isfinite(g.J):
-            return np.inf, np.zeros(2)
-        return g.J, np.array([g.dp, g.dq])
+    def gradients(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        g = grad(x[0, 0], x[0, 1], alpha)
+        return np.array([g.J]), np.array([[g.dp, g.dq, g.dalpha]])
 
-    res = minimize(fun, np.clip(np.asarray(x0, float), 0.0, 1.0), jac=True,
-                   method="L-BFGS-B", bounds=[(0.0, 1.0), (0.0, 1.0)],
-                   options={"ftol": 1e-16, "gtol": 1e-11, "maxiter": 100})
-    x = np.clip(res.x, 0.0, 1.0)
-    g = grad(x[0], x[1], alpha)
-    return x, float(g.J), float(g.dalpha)
+    oracle = Oracle(gradients)
+    x, f = descend(oracle, np.asarray(x0, float))
+    if np.isfinite(f):
+        x, f = polish(oracle, x, f)
+    j, g = oracle(x, full=True)
+    return x, float(j), float(g[2])
 
 
 def crossing(grad: Callable, lo: float, hi: float, x_a: np.ndarray,
