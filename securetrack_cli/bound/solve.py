@@ -47,18 +47,22 @@ def uses_paper_kernel(system: System) -> bool:
     return system.paper_matrices() is not None
 
 
-def prepare(system: System, notice: Callable[[str], None] | None = None) -> System:
+def prepare(system: System, notice: Callable[[str], None] | None = None,
+            derivatives: bool = False) -> System:
     """Get ``system`` ready for many evaluations, possibly on worker processes: compile the
     kernel it needs, once, here, if numba's cache does not hold it yet (``notice(line)``
     first: the first run after an install), so that workers only load it; a cached kernel
     is loaded by whichever process calls it first (on parallel runs only the workers:
     loading costs a second or more). Decouples the system (the blocks travel with it
-    when it is pickled). Returns the system."""
-    from .kernels.compile import GENERAL, PAPER, ensure_compiled, is_compiled
+    when it is pickled). With ``derivatives``, the compiled derivatives of the paper's
+    structure too (where the system has it). Returns the system."""
+    from .kernels.compile import ADJOINT, GENERAL, PAPER, ensure_compiled, is_compiled
 
-    kernel = PAPER if uses_paper_kernel(system) else GENERAL
-    if not is_compiled(kernel):
-        ensure_compiled(kernel, notice)
+    paper = uses_paper_kernel(system)
+    for kernel in (PAPER if paper else GENERAL,) + ((ADJOINT,) if paper and derivatives
+                                                    else ()):
+        if not is_compiled(kernel):
+            ensure_compiled(kernel, notice)
     decouple(system)
     return system
 

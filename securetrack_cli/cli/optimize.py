@@ -10,7 +10,7 @@ import typer
 
 from ..workflows import parallel
 from .console import (BACKEND_HELP, SCHEDULER_HELP, check_jobs, input_path, interruptible,
-                      load, log, out, output_path, progress_bar, recorded_scenario,
+                      load, log, notice, out, output_path, progress_bar, recorded_scenario,
                       slice_cache)
 from .text import optimize_lines, robust_block
 
@@ -64,7 +64,8 @@ def optimize(
         try:
             result = run_optimize(scenario, sweep=sweep_data, cache=cache, n_jobs=n_jobs,
                                   progress=update, boundaries=boundary_method,
-                                  gradient=True if with_gradient else None, search=search)
+                                  gradient=True if with_gradient else None, search=search,
+                                  notice=notice)
         finally:
             if bar is not None:
                 bar.stop()

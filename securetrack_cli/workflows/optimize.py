@@ -39,13 +39,15 @@ def sensor_waits(scenario, wait: int) -> np.ndarray:
     return np.array(scenario.system().waits(int(wait)), dtype=np.int64)
 
 
-def evaluator_for(scenario, tol: float | None = None, search: str = "auto") -> PolicyEvaluator:
+def evaluator_for(scenario, tol: float | None = None, search: str = "auto",
+                  notice: Callable[[str], None] | None = None) -> PolicyEvaluator:
     """The :class:`PolicyEvaluator` of a scenario (refinement tolerance by default) searching
-    by ``search`` (:func:`resolve_search`); the kernel its system needs is compiled (or
-    loaded) here, once, before any worker starts."""
+    by ``search`` (:func:`resolve_search`); the kernels its system needs (the derivatives'
+    too, for two sensors) are compiled here, once, before any worker starts, if numba's
+    cache does not hold them (``notice(line)`` first)."""
     from ..bound.solve import prepare
 
-    system = prepare(scenario.system())
+    system = prepare(scenario.system(), notice, derivatives=n_sensors(scenario) == 2)
     tol = min(float(scenario.tol), REFINE_TOL) if tol is None else float(tol)
     return PolicyEvaluator(system, system.n_selectable, tol, int(scenario.max_iter),
                            resolve_search(scenario, search))
@@ -330,7 +332,8 @@ def check_methods(scenario, search: str, boundaries: str) -> tuple[str, str]:
 def run_optimize(scenario, sweep=None, cache=None, n_jobs: int = -1,
                  progress: Callable[[int, int], None] | None = None,
                  backend: str | None = None, boundaries: str = "exact",
-                 gradient: bool | None = None, search: str = "auto") -> OptimizeResult:
+                 gradient: bool | None = None, search: str = "auto",
+                 notice: Callable[[str], None] | None = None) -> OptimizeResult:
     """The optimum at every (D, alpha) of the scenario and the regime boundaries per D.
 
     ``sweep``: a ``store.SweepData`` made with the same physics (checked) holding every
@@ -345,6 +348,7 @@ def run_optimize(scenario, sweep=None, cache=None, n_jobs: int = -1,
     certified, :mod:`securetrack_cli.policy.exact`) or 'bisection' (to ALPHA_XTOL).
     ``gradient``: also the exact derivatives at every optimum (default: with the gradient
     search, which has them, or exact boundaries of two sensors, which use them).
+    ``notice(line)``: told before a kernel is compiled (the first run after an install).
     """
     search, boundaries = check_methods(scenario, search, boundaries)
     check_optimize(scenario, sweep)
@@ -392,7 +396,7 @@ def run_optimize(scenario, sweep=None, cache=None, n_jobs: int = -1,
         progress(done, total)
     ev = None
     if todo:
-        ev = evaluator_for(scenario, search=search)  # compiles (or loads) the kernel, once
+        ev = evaluator_for(scenario, search=search, notice=notice)  # compiles, once
 
         def slice_call(task):
             i, k, _key = task
@@ -441,7 +445,7 @@ def run_optimize(scenario, sweep=None, cache=None, n_jobs: int = -1,
         progress(done, total)
     if b_todo:
         if ev is None:
-            ev = evaluator_for(scenario, search=search)
+            ev = evaluator_for(scenario, search=search, notice=notice)
 
         def boundary_call(task):
             i, k, _key = task
@@ -484,7 +488,7 @@ def run_optimize(scenario, sweep=None, cache=None, n_jobs: int = -1,
                 g_todo.append((i, k, key))
     if g_todo:
         if ev is None:
-            ev = evaluator_for(scenario, search=search)
+            ev = evaluator_for(scenario, search=search, notice=notice)
         by_wait: dict[int, list] = {}
         for i, k, key in g_todo:
             by_wait.setdefault(i, []).append((k, key))

@@ -28,6 +28,8 @@ class Kernel:
 
 PAPER = Kernel("the bound solver", "securetrack_cli.bound.kernels.paper", "solve_points",
                "securetrack_cli.bound.kernels.paper:warmup", 15)
+ADJOINT = Kernel("the bound's derivatives", "securetrack_cli.bound.kernels.paper_adjoint",
+                 "adjoint_points", "securetrack_cli.bound.kernels.paper:warmup_adjoint", 10)
 GENERAL = Kernel("the general-scenario solver", "securetrack_cli.bound.kernels.general",
                  "solve_points", "securetrack_cli.bound.general:warmup", 20)
 NOTICE = "compiling {what} once for this installation (about {seconds} s; later runs load it from numba's cache)..."

@@ -34,7 +34,7 @@ import numpy as np
 from numba import njit
 
 from .common import _copy3, _lu_solve, _newton_step, _posdef_above, _zero2, _zero3
-from .paper_adjoint import MM_SLOTS, adjoint
+from .paper_adjoint import MM_SLOTS, adjoint_points
 from .paper_maps import (_add_noise, _closed_loop, _gain, _products, _sandwich, _trace,
                          _vech_op, _wait_prior)
 
@@ -281,8 +281,8 @@ def _extrapolate(hist, hp, hq, count, p, q, warm):
 
 @njit(**_JIT)
 def solve_points(mats, wait, alpha, p_arr, q_arr, tol, max_iter, limit, pi_transient,
-                 margin, s_total, lam_w, iu0, iu1, bufs, ws, work, hist, vecs, out, gwork,
-                 grads):
+                 margin, s_total, lam_w, iu0, iu1, bufs, ws, work, hist, vecs, out, zs,
+                 stored):
     """J_est of one block at the points (p_arr[i], q_arr[i]), visited in order, (N,).
 
     mats = (A, W, C, V1, V2, A^D, S_D, gram, A (x) A on vech) with
@@ -290,10 +290,10 @@ def solve_points(mats, wait, alpha, p_arr, q_arr, tol, max_iter, limit, pi_trans
     (iu0, iu1) the upper-triangle indices: see :func:`prepare`; bufs, ws, work, hist,
     vecs: buffers from :func:`_buffers` (zeroed, or of an earlier call at the same
     alpha: its last certified solutions then warm-start the first point); out (N,)
-    receives J. grads (N, 3) receives
-    dJ/dp, dJ/dq, dJ/dalpha (:func:`~securetrack_cli.bound.kernels.paper_adjoint.adjoint`,
-    NaN where not computed) unless it has no rows; gwork: its work arrays
-    (:func:`_gradient_buffers`). (Allocated by numpy:
+    receives J. Unless zs (N, 3, n, n) has no rows, it receives each point's converged
+    solution and stored (N,) whether it did (for the derivatives of
+    :func:`~securetrack_cli.bound.kernels.paper_adjoint.adjoint_points`, compiled apart so
+    that a run that needs none never compiles them). (Allocated by numpy:
     every numpy function used in here is one more overload for numba to compile.)
     """
     gram = mats[7]
@@ -311,12 +311,11 @@ def solve_points(mats, wait, alpha, p_arr, q_arr, tol, max_iter, limit, pi_trans
     have_q0 = False
     cert_p0 = False
     cert_q0 = False
-    want = grads.shape[0] > 0
+    want = zs.shape[0] > 0
     for idx in range(npts):
         p, q = p_arr[idx], q_arr[idx]
         if want:
-            for th in range(3):
-                grads[idx, th] = np.nan
+            stored[idx] = False
         denom = q + (wait + 1) * p
         if not (denom > 0.0):
             out[idx] = np.nan
@@ -411,10 +410,8 @@ def solve_points(mats, wait, alpha, p_arr, q_arr, tol, max_iter, limit, pi_trans
                 _copy3(z_q0, z)
         out[idx] = result
         if want and math.isfinite(result):
-            if not adjoint(z, pis, p, q, alpha, wait, mats, s_total, bufs, ws, iu0, iu1,
-                           gwork[0], gwork[1], gwork[2], gwork[3], grads[idx]):
-                for th in range(3):
-                    grads[idx, th] = np.nan
+            _copy3(zs[idx], z)
+            stored[idx] = True
         if certified:  # a certified solution: the warm-start history, newest first
             _copy3(hist[2], hist[1])
             _copy3(hist[1], hist[0])
@@ -474,13 +471,20 @@ def solve_prepared(prepared: tuple, alpha: float, p: np.ndarray, q: np.ndarray, 
     p = np.array(p, dtype=np.float64, order="C")
     q = np.array(q, dtype=np.float64, order="C")
     n = mats[0].shape[0]
-    grads = np.empty((p.shape[0] if gradient else 0, 3))
+    k = p.shape[0] if gradient else 0
+    zs, stored = np.empty((k, 3, n, n)), np.zeros(k, dtype=np.bool_)
     if work is None:
         work = new_work(prepared, gradient)
     out = solve_points(mats, wait, float(alpha), p, q, float(tol), int(max_iter),
                        float(limit), float(pi_transient), float(margin), s_total, lam_w,
-                       iu0, iu1, *work[0], np.empty(p.shape[0]), work[1], grads)
-    return (out, grads) if gradient else out
+                       iu0, iu1, *work[0], np.empty(p.shape[0]), zs, stored)
+    if not gradient:
+        return out
+    grads = np.empty((k, 3))
+    bufs, ws = work[0][0], work[0][1]
+    adjoint_points(zs, stored, p, q, float(alpha), wait, mats, s_total, float(pi_transient),
+                   bufs, ws, iu0, iu1, *work[1], grads)
+    return out, grads
 
 
 def new_work(prepared: tuple, gradient: bool = False) -> tuple:
@@ -512,10 +516,11 @@ def _buffers(n: int, b: int) -> tuple:
 
 
 def _gradient_buffers(n: int) -> tuple:
-    """Work arrays of the adjoint for n states (n = 1 when no derivative is asked)."""
+    """Work arrays of the adjoint for n states (n = 1 when no derivative is asked):
+    mm, mt, mtt, lam and the stationary probabilities."""
     big = 3 * (n * (n + 1) // 2)
     return (np.zeros((MM_SLOTS, n, n)), np.zeros((big, big)), np.zeros((big, big)),
-            np.zeros((big, 1)))
+            np.zeros((big, 1)), np.zeros(3))
 
 
 def warmup() -> None:
@@ -525,3 +530,13 @@ def warmup() -> None:
     for wait in (0, 1):
         solve(eye, eye, eye, eye, 4 * eye, wait, 0.5, np.array([0.5]), np.array([0.5]),
               1e-9, 100, 1e12, 1e-13, 0.5)
+
+
+def warmup_adjoint() -> None:
+    """Compile (or load) the derivatives' entry point
+    (:func:`~securetrack_cli.bound.kernels.paper_adjoint.adjoint_points`) as
+    :func:`solve_prepared` calls it."""
+    eye = np.eye(2)
+    prepared = prepare(eye, eye, eye, eye, 4 * eye, 1)
+    solve_prepared(prepared, 0.5, np.array([0.5]), np.array([0.5]), 1e-9, 100, 1e12, 1e-13,
+                   0.5, gradient=True)

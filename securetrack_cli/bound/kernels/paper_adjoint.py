@@ -23,7 +23,11 @@ from __future__ import annotations
 
 from numba import njit
 
-from .common import _INNER, _lu_solve
+import math
+
+import numpy as np
+
+from .common import _INNER, _JIT, _lu_solve
 from .paper_maps import (_add_noise, _closed_loop, _gain, _products, _sandwich, _vech_op,
                          _wait_prior)
 
@@ -186,3 +190,33 @@ def adjoint(z, pis, p, q, alpha, wait, mats, s_total, bufs, ws, iu0, iu1, mm, mt
                 + lam[2 * s + e, 0] * dm[u, v]
         grad[th] = total
     return True
+
+
+@njit(**_JIT)
+def adjoint_points(zs, stored, p_arr, q_arr, alpha, wait, mats, s_total, pi_transient, bufs,
+                   ws, iu0, iu1, mm, mt, mtt, lam, pis, grads):
+    """grads (N, 3) = dJ/dp, dJ/dq, dJ/dalpha at each point whose converged solution
+    zs[i] (3, n, n) :func:`~securetrack_cli.bound.kernels.paper.solve_points` stored
+    (stored[i]); NaN elsewhere and where the adjoint system is singular. The stationary
+    probabilities are those of solve_points (eq. 6, below pi_transient transient); bufs,
+    ws: its work arrays, reused; mm, mt, mtt, lam, pis (3,): work arrays of
+    :func:`adjoint`."""
+    for idx in range(p_arr.shape[0]):
+        for th in range(3):
+            grads[idx, th] = np.nan
+        if not stored[idx]:
+            continue
+        p, q = p_arr[idx], q_arr[idx]
+        denom = q + (wait + 1) * p
+        g = q / denom
+        pis[0], pis[1], pis[2] = (1 - alpha) * g, alpha * g, p / denom
+        for m in range(3):
+            if pis[m] < pi_transient:
+                pis[m] = 0.0
+        if not adjoint(zs[idx], pis, p, q, alpha, wait, mats, s_total, bufs, ws, iu0, iu1,
+                       mm, mt, mtt, lam, grads[idx]):
+            for th in range(3):
+                grads[idx, th] = np.nan
+        elif not (math.isfinite(grads[idx, 0]) and math.isfinite(grads[idx, 1])):
+            for th in range(3):
+                grads[idx, th] = np.nan
