@@ -136,3 +136,20 @@ def test_compile_notice_only_when_the_cache_is_missing(monkeypatch, capsys, tmp_
         assert len(lines) == (1 if missing else 0), err
         if missing:
             assert f"about {jit.PAPER.seconds} s" in lines[0]
+
+
+def test_the_sweep_estimate_times_the_kernel_not_its_loading():
+    """In a fresh process (kernel not yet loaded) the sweep's size estimate of the paper's
+    Fig. 2 measures a point in milliseconds, not the second or more numba takes to load the
+    cached kernel: were the loading timed, `securetrack sweep` would refuse Fig. 2 as
+    'about 8.6 days' of work."""
+    import subprocess
+    import sys
+
+    code = ("from securetrack_cli.scenario.load import default_scenario\n"
+            "from securetrack_cli.workflows.sweep import estimate_sweep\n"
+            "print(estimate_sweep(default_scenario(), 3090903, 2).seconds_per_point)\n")
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=300)
+    assert res.returncode == 0, res.stderr
+    assert float(res.stdout.strip().splitlines()[-1]) < 0.01

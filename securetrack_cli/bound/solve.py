@@ -48,20 +48,21 @@ def uses_paper_kernel(system: System) -> bool:
 
 
 def prepare(system: System, notice: Callable[[str], None] | None = None,
-            derivatives: bool = False) -> System:
-    """Get ``system`` ready for many evaluations, possibly on worker processes: compile the
-    kernel it needs, once, here, if numba's cache does not hold it yet (``notice(line)``
-    first: the first run after an install), so that workers only load it; a cached kernel
-    is loaded by whichever process calls it first (on parallel runs only the workers:
-    loading costs a second or more). Decouples the system (the blocks travel with it
-    when it is pickled). With ``derivatives``, the compiled derivatives of the paper's
-    structure too (where the system has it). Returns the system."""
+            derivatives: bool = False, load: bool = True) -> System:
+    """Get ``system`` ready for many evaluations, possibly on worker processes: compile
+    (or, with ``load``, load) the kernel it needs, once, here (``notice(line)`` first if it
+    must be compiled: the first run after an install), so workers only load it; with
+    ``derivatives``, the compiled derivatives of the paper's structure too (where the
+    system has it). Without ``load`` a kernel numba's cache holds is left to whichever
+    process calls it first (a parallel run whose parent never calls it saves the second
+    or more of loading; a run that times its first points must load first). Decouples the
+    system (the blocks travel with it when it is pickled). Returns the system."""
     from .kernels.compile import ADJOINT, GENERAL, PAPER, ensure_compiled, is_compiled
 
     paper = uses_paper_kernel(system)
     for kernel in (PAPER if paper else GENERAL,) + ((ADJOINT,) if paper and derivatives
                                                     else ()):
-        if not is_compiled(kernel):
+        if load or not is_compiled(kernel):
             ensure_compiled(kernel, notice)
     decouple(system)
     return system

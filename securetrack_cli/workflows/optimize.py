@@ -44,10 +44,12 @@ def evaluator_for(scenario, tol: float | None = None, search: str = "auto",
     """The :class:`PolicyEvaluator` of a scenario (refinement tolerance by default) searching
     by ``search`` (:func:`resolve_search`); the kernels its system needs (the derivatives'
     too, for two sensors) are compiled here, once, before any worker starts, if numba's
-    cache does not hold them (``notice(line)`` first)."""
+    cache does not hold them (``notice(line)`` first); a cached one is loaded where it is
+    first called."""
     from ..bound.solve import prepare
 
-    system = prepare(scenario.system(), notice, derivatives=n_sensors(scenario) == 2)
+    system = prepare(scenario.system(), notice, derivatives=n_sensors(scenario) == 2,
+                     load=False)
     tol = min(float(scenario.tol), REFINE_TOL) if tol is None else float(tol)
     return PolicyEvaluator(system, system.n_selectable, tol, int(scenario.max_iter),
                            resolve_search(scenario, search))
