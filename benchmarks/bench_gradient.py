@@ -8,6 +8,7 @@ Run:  python benchmarks/bench_gradient.py [--repeat N] [--runs R] [--skip-comman
   central differences of the kernel the same three derivatives would take (6
   evaluations); median of ``--repeat``;
 * the whole command ``securetrack optimize configs/paper-fig2.yaml -j 2 --no-cache``
+  (``--jobs`` sets -j)
   (imports, kernel loading, writing the file), ``--runs`` times each, alternating:
   ``--search pattern --boundaries bisection`` (the pattern search from a 21 x 21 grid and
   bisection of the boundaries: the reference), and the default (``--search gradient
@@ -79,11 +80,11 @@ def per_point(repeat: int) -> None:
               f"{times[2] * 1e3:>12.2f}ms {times[3] * 1e3:>12.2f}ms")
 
 
-def command(out: Path, extra: tuple = ()) -> tuple[float, float]:
+def command(out: Path, extra: tuple = (), jobs: int = 2) -> tuple[float, float]:
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t = time.perf_counter()
     res = subprocess.run([sys.executable, "-m", "securetrack_cli", "optimize",
-                          "configs/paper-fig2.yaml", "-j", "2", "--no-cache", "-q",
+                          "configs/paper-fig2.yaml", "-j", str(jobs), "--no-cache", "-q",
                           *extra, "-o", str(out)],
                          capture_output=True, text=True, cwd=ROOT)
     wall = time.perf_counter() - t
@@ -101,6 +102,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--runs", type=int, default=3, help="runs of each command")
+    ap.add_argument("--jobs", type=int, default=2, help="optimize -j")
     ap.add_argument("--skip-command", action="store_true",
                     help="only the per-point costs")
     args = ap.parse_args()
@@ -116,12 +118,12 @@ def main() -> None:
         files = {label: Path(tmp) / f"{k}.h5" for k, (label, _) in enumerate(VARIANTS)}
         for _ in range(args.runs):
             for label, extra in VARIANTS:
-                times[label].append(command(files[label], extra))
+                times[label].append(command(files[label], extra, args.jobs))
         for label, _ in VARIANTS:
             wall = statistics.median(t[0] for t in times[label])
             cpu = statistics.median(t[1] for t in times[label])
-            print(f"optimize {label:<28}: median wall {wall:6.1f} s, CPU {cpu:6.1f} s "
-                  f"({args.runs} runs)")
+            print(f"optimize -j {args.jobs} {label:<28}: median wall {wall:6.1f} s, CPU "
+                  f"{cpu:6.1f} s ({args.runs} runs)")
         (ref, _), (new, _) = VARIANTS
         ratio_wall = statistics.median(t[0] for t in times[ref]) / \
             statistics.median(t[0] for t in times[new])
