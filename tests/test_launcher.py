@@ -32,3 +32,26 @@ def test_a_missing_dependency_is_one_line_naming_it(module, tmp_path):
 def test_the_console_script_is_the_launcher():
     text = (ROOT / "pyproject.toml").read_text()
     assert 'securetrack = "securetrack_cli.__main__:main"' in text
+
+
+def test_ctrl_c_inside_compiled_code_is_an_interrupt():
+    """A KeyboardInterrupt that arrives inside a compiled call surfaces as CPython's
+    SystemError ('returned a result with an exception set') caused by it: the command
+    wrapper treats it as Ctrl-C (exit 130), any other SystemError as what it is."""
+    import pytest
+
+    from securetrack_cli.cli.console import Interrupted, interruptible
+
+    def compiled_call_interrupted():
+        try:
+            raise KeyboardInterrupt
+        except KeyboardInterrupt as exc:
+            raise SystemError("returned a result with an exception set") from exc
+
+    def other():
+        raise SystemError("something else")
+
+    with pytest.raises(Interrupted):
+        interruptible(compiled_call_interrupted)()
+    with pytest.raises(SystemError):
+        interruptible(other)()

@@ -232,7 +232,7 @@ def chunk_size(n_tasks: int, n_jobs: int, most: int) -> int:
     task of a few milliseconds costs less than its own dispatch to a worker)."""
     import os
 
-    workers = os.cpu_count() or 1 if n_jobs < 0 else max(1, n_jobs)
+    workers = (os.cpu_count() or 1) if n_jobs < 0 else max(1, n_jobs)
     return max(1, min(most, -(-n_tasks // (4 * workers))))
 
 
