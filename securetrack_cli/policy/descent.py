@@ -40,7 +40,7 @@ ARMIJO = 1e-4
 MAX_HALVINGS = 30
 MAX_ITER = 200
 #: Step of the curvature estimate of :func:`polish` (a difference of exact gradients).
-POLISH_STEP = 1e-6
+CURVATURE_STEP = 1e-6
 #: A multiplier of an active bound below -MULT_RTOL * J is a descent direction into the
 #: box (the search goes on from there); above it the bound is active or J flat in it.
 MULT_RTOL = 1e-12
@@ -135,7 +135,7 @@ def descend(oracle: Oracle, x0: np.ndarray) -> tuple[np.ndarray, float]:
 def polish(oracle: Oracle, x: np.ndarray, fx: float,
            sweeps: int = 3) -> tuple[np.ndarray, float]:
     """Newton steps on dJ/dx_k = 0 for each interior coordinate (curvature from the exact
-    gradient at x and at x + POLISH_STEP e_k), each kept if J is not worse (within the
+    gradient at x and at x + CURVATURE_STEP e_k), each kept if J is not worse (within the
     solver's noise) and |dJ/dx_k| falls: where J is flat the descent's last steps are
     decided by J's noise, a Newton step on the exact derivative is not."""
     x = x.copy()
@@ -145,7 +145,7 @@ def polish(oracle: Oracle, x: np.ndarray, fx: float,
         for k in range(2):
             if not (0.0 < x[k] < 1.0) or g[k] == 0.0:
                 continue
-            h = POLISH_STEP if x[k] + POLISH_STEP <= 1.0 else -POLISH_STEP
+            h = CURVATURE_STEP if x[k] + CURVATURE_STEP <= 1.0 else -CURVATURE_STEP
             y = x.copy()
             y[k] += h
             curv = (oracle(y)[1][k] - g[k]) / h
@@ -153,7 +153,7 @@ def polish(oracle: Oracle, x: np.ndarray, fx: float,
                 continue
             y = x.copy()
             y[k] = min(max(x[k] - g[k] / curv, 0.0), 1.0)
-            if abs(y[k] - x[k]) > 1e3 * POLISH_STEP:
+            if abs(y[k] - x[k]) > 1e3 * CURVATURE_STEP:
                 continue
             fy, gy = oracle(y)
             if np.isfinite(fy) and fy <= fx * (1 + NOISE_RTOL) and abs(gy[k]) < abs(g[k]):

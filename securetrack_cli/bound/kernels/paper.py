@@ -35,8 +35,8 @@ from numba import njit
 
 from .common import _copy3, _lu_solve, _newton_step, _posdef_above, _zero2, _zero3
 from .paper_adjoint import MM_SLOTS, adjoint_points
-from .paper_maps import (_add_noise, _closed_loop, _gain, _products, _sandwich, _trace,
-                         _vech_op, _wait_prior)
+from .paper_maps import (_add_noise, _closed_loop, _gain, _products, _sandwich, _stationary,
+                         _trace, _vech_op, _wait_prior)
 
 _MAX_NEWTON = 60
 #: Compiler options of every function: numpy's error model (no Python exception check on
@@ -321,11 +321,7 @@ def solve_points(mats, wait, alpha, p_arr, q_arr, tol, max_iter, limit, pi_trans
             out[idx] = np.nan
             n_hist = 0
             continue
-        g = q / denom
-        pis[0], pis[1], pis[2] = (1 - alpha) * g, alpha * g, p / denom
-        for m in range(3):
-            if pis[m] < pi_transient:
-                pis[m] = 0.0
+        _stationary(p, q, alpha, wait, pi_transient, pis)
         edge = 1 if p == 0.0 else (2 if q == 0.0 else 0)
         certified = False
         if (edge == 1 and have_p0) or (edge == 2 and have_q0):

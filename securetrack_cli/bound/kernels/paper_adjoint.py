@@ -28,8 +28,8 @@ import math
 import numpy as np
 
 from .common import _INNER, _JIT, _lu_solve
-from .paper_maps import (_add_noise, _closed_loop, _gain, _products, _sandwich, _vech_op,
-                         _wait_prior)
+from .paper_maps import (_add_noise, _closed_loop, _gain, _products, _sandwich,
+                         _stationary, _vech_op, _wait_prior)
 
 #: Slots of the (MM_SLOTS, n, n) work array: per source i the GPS update h_1 (0-2) and its
 #: noise W + K V1 K' (3-5), the camera update h_c (6-8) and noise (9-11), A Y_i A'
@@ -198,7 +198,7 @@ def adjoint_points(zs, stored, p_arr, q_arr, alpha, wait, mats, s_total, pi_tran
     """grads (N, 3) = dJ/dp, dJ/dq, dJ/dalpha at each point whose converged solution
     zs[i] (3, n, n) :func:`~securetrack_cli.bound.kernels.paper.solve_points` stored
     (stored[i]); NaN elsewhere and where the adjoint system is singular. The stationary
-    probabilities are those of solve_points (eq. 6, below pi_transient transient); bufs,
+    probabilities are solve_points' (:func:`~.paper_maps._stationary`); bufs,
     ws: its work arrays, reused; mm, mt, mtt, lam, pis (3,): work arrays of
     :func:`adjoint`."""
     for idx in range(p_arr.shape[0]):
@@ -207,12 +207,7 @@ def adjoint_points(zs, stored, p_arr, q_arr, alpha, wait, mats, s_total, pi_tran
         if not stored[idx]:
             continue
         p, q = p_arr[idx], q_arr[idx]
-        denom = q + (wait + 1) * p
-        g = q / denom
-        pis[0], pis[1], pis[2] = (1 - alpha) * g, alpha * g, p / denom
-        for m in range(3):
-            if pis[m] < pi_transient:
-                pis[m] = 0.0
+        _stationary(p, q, alpha, wait, pi_transient, pis)
         if not adjoint(zs[idx], pis, p, q, alpha, wait, mats, s_total, bufs, ws, iu0, iu1,
                        mm, mt, mtt, lam, grads[idx]):
             for th in range(3):

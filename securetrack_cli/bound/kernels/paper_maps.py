@@ -146,3 +146,16 @@ def _wait_prior(y, p, q, pic, ad, sd, mtmp, tmp, pre):
     for i in range(n):
         for k in range(n):
             pre[i, k] += pic * sd[i, k]
+
+
+@njit(**_INNER)
+def _stationary(p, q, alpha, wait, pi_transient, pis):
+    """pis = (pi_1, pi_2, pi_c): the stationary probabilities of the folded modes (eq. 6:
+    GPS clear, GPS jammed, the camera's D + 1 modes together), each below pi_transient
+    set to 0 (transient). Needs q + (D + 1) p > 0."""
+    denom = q + (wait + 1) * p
+    g = q / denom
+    pis[0], pis[1], pis[2] = (1 - alpha) * g, alpha * g, p / denom
+    for m in range(3):
+        if pis[m] < pi_transient:
+            pis[m] = 0.0
