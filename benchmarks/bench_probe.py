@@ -23,8 +23,10 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from securetrack_cli.data.provenance import result_info  # noqa: E402
+from securetrack_cli.data.sweep import SweepData  # noqa: E402
 from securetrack_cli.store import common as store  # noqa: E402
-from securetrack_cli.store.sweep import read_sweep, write_sweep  # noqa: E402
+from securetrack_cli.store.files import read_sweep, save  # noqa: E402
 
 REPEAT = 7
 
@@ -47,11 +49,8 @@ def fig2_file(path: Path) -> None:
     p, q = np.asarray(scenario.p), np.asarray(scenario.q)
     j = 20 + 40 * rng.random((len(wait), len(alpha), len(p), len(q)))
     star = np.zeros((len(wait), len(alpha)))
-    prov = store.Provenance(scenario.to_yaml(), scenario.config_sha256(),
-                            scenario.physics_sha256())
-    with store.atomic_h5(path, prov) as f:
-        write_sweep(f, alpha, wait, p, q, j, star, star, star + 20, scenario.tol,
-                          scenario.max_iter)
+    save(SweepData(result_info(scenario, "sweep"), alpha, wait, p, q, j, star, star,
+                   star + 20, scenario.tol, scenario.max_iter), path)
 
 
 def main() -> None:

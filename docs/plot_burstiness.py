@@ -10,7 +10,7 @@ import sys
 import yaml
 
 from securetrack_cli.plots.sweep import fig_burstiness
-from securetrack_cli.store.sweep import read_sweep
+from securetrack_cli.store.files import read_sweep
 
 
 def main(out: str, files: list[str]) -> None:

@@ -9,9 +9,11 @@ Conventions, the same in every function:
   in the scenario-file schema, a path to a scenario YAML file, or (for the bound) a
   :class:`~securetrack_cli.model.system.System` of bare matrices such as
   :class:`EstimationProblem`; see :func:`load_scenario`;
-* :func:`run_sweep`, :func:`run_optimize` and :func:`run_simulation` return the objects
-  :func:`read_sweep`, :func:`read_optimize` and :func:`read_simulate` return for the files
-  the CLI writes; :func:`save` writes them exactly as the commands do.
+* :func:`run_sweep`, :func:`run_optimize`, :func:`run_simulation` and :func:`run_detect`
+  return the very objects :func:`read_sweep`, :func:`read_optimize`, :func:`read_simulate`
+  and :func:`read_detect` return for the files the CLI writes (``securetrack_cli.data``);
+  :func:`save` writes them exactly as the commands do, and reading back gives them again,
+  field by field.
 
 Every function takes every scenario it has a meaning for; anything else (a (p, q) policy
 for three selectable sensors, the adaptive policy without a jammable S1, ...) raises
@@ -20,7 +22,6 @@ anything is computed.
 """
 from __future__ import annotations
 
-import numbers
 import os
 import warnings
 from collections.abc import Mapping
@@ -31,23 +32,25 @@ import numpy as np
 
 from .bound.gradient import Gradient, PolicyGradient
 from .bound.solve import j_est_points, optimum
+from .data.detect import DetectData
+from .data.optimize import OptimizeData
+from .data.simulate import SimulateData
+from .data.sweep import SweepData
 from .errors import UserError
 from .model.system import EstimationProblem, System
 from .scenario.load import default_scenario, load_config, parse_config
 from .scenario.scenario import Scenario
-from .store.optimize import OptimizeData, read_optimize
-from .store.robust import RobustData
-from .store.simulate import SimulateData, read_simulate
-from .store.sweep import SweepData, read_sweep
+from .store.files import read_detect, read_optimize, read_simulate, read_sweep
+from .workflows.options import check_alpha, check_jobs, check_wait, parse_interval
 from .workflows.simulate import DEFAULT_POLICIES, NAMED_POLICIES, parse_policy
 
 ScenarioLike = Union[None, Scenario, Mapping, str, os.PathLike]
 
 __all__ = ["ScenarioLike", "load_scenario", "j_est", "j_est_grid", "j_est_policies", "optimum",
            "gradient", "gradient_policy", "Gradient", "PolicyGradient",
-           "run_sweep", "run_optimize", "run_simulation", "save", "read_sweep", "read_simulate",
-           "read_optimize", "summarize", "parse_policy", "NAMED_POLICIES", "DEFAULT_POLICIES",
-           "EstimationProblem"]
+           "run_sweep", "run_optimize", "run_simulation", "run_detect", "save", "read_sweep",
+           "read_simulate", "read_optimize", "read_detect", "summarize", "parse_policy",
+           "NAMED_POLICIES", "DEFAULT_POLICIES", "EstimationProblem"]
 
 
 # --------------------------------------------------------------------------- scenarios
@@ -241,13 +244,7 @@ def _require_two_sensors(system, what: str) -> None:
 
 
 def _check_alpha_wait(alpha, wait) -> tuple[float, int]:
-    if isinstance(alpha, bool) or not isinstance(alpha, numbers.Real) \
-            or not 0.0 <= float(alpha) <= 1.0:
-        raise UserError(f"alpha = {alpha!r}: must be a number in [0, 1]")
-    if isinstance(wait, bool) or not isinstance(wait, numbers.Real) \
-            or not float(wait).is_integer() or wait < 0:
-        raise UserError(f"wait = {wait!r}: the camera wait D must be an integer >= 0")
-    return float(alpha), int(wait)
+    return check_alpha(alpha), check_wait(wait)
 
 
 def _probabilities(x, name: str) -> np.ndarray:
@@ -288,43 +285,34 @@ def run_sweep(scenario: ScenarioLike = None, *, cache=None, n_jobs: int = 1,
     slices are read from and written to it. ``n_jobs``: joblib workers (results do not
     depend on it). ``progress(done, total)`` counts slices.
     """
-    from .workflows.sweep import run_sweep as _run, sweep_data
+    from .workflows.sweep import run_sweep as _run
 
-    s = load_scenario(scenario)
-    return sweep_data(s, _run(s, cache=_cache(cache), n_jobs=n_jobs, force=force,
-                              progress=progress))
+    return _run(load_scenario(scenario), cache=_cache(cache), n_jobs=check_jobs(n_jobs),
+                force=force, progress=progress)
 
 
 def run_optimize(scenario: ScenarioLike = None, *, sweep=None, robust: str | None = None,
                  cache=None, n_jobs: int = 1,
                  progress: Callable[[int, int], None] | None = None,
                  boundaries: str = "exact", gradient: bool | None = None,
-                 search: str = "auto") -> OptimizeData | tuple[OptimizeData, RobustData]:
+                 search: str = "auto") -> OptimizeData:
     """``securetrack optimize``: the optimal switching policy at every (D, alpha) past the
     grid (any number of selectable sensors), its KKT certificate and the regime boundaries,
-    as :class:`OptimizeData` (``policy`` (n_D, n_alpha, N, N), ``J_star``, ``regime``, ...,
-    ``boundaries``). ``sweep``: a SweepData or sweep file of the same physics whose slices
-    start the search. ``robust``: "LOW:HIGH" also computes the robust policies over that
-    interval of alpha (two sensors): then (OptimizeData, RobustData) is returned.
-    ``search``: "auto", "gradient" or "pattern" (``optimize --search``); ``boundaries``:
-    "exact" or "bisection" (``optimize --boundaries``); ``gradient``: also the
-    exact derivatives at every optimum (``optimize --gradient``; default: with the
-    gradient search or exact boundaries)."""
-    from .workflows import defences
-    from .workflows.optimize import (check_methods, check_optimize, optimize_data,
-                                     run_optimize as _run)
+    as :class:`OptimizeData` (``policy`` (n_D, n_alpha, N, N), ``J_star``, ``regime``,
+    ``p_star``/``q_star`` for two sensors, ..., ``boundaries``). ``sweep``: a SweepData or
+    sweep file of the same physics whose slices start the search. ``robust``: "LOW:HIGH"
+    also computes the robust policies over that interval of alpha (two sensors), as the
+    result's ``robust``. ``search``: "auto", "gradient" or "pattern" (``optimize
+    --search``); ``boundaries``: "exact" or "bisection" (``optimize --boundaries``);
+    ``gradient``: also the exact derivatives at every optimum (``optimize --gradient``;
+    default: with the gradient search or exact boundaries)."""
+    from .workflows.optimize import plan_optimize, run_optimize as _run
 
     s = load_scenario(scenario)
     sweep_data = sweep if (sweep is None or isinstance(sweep, SweepData)) else read_sweep(sweep)
-    interval = defences.parse_interval(robust) if robust is not None else None
-    check_optimize(s, sweep_data, interval)
-    check_methods(s, search, boundaries)
-    data = optimize_data(s, _run(s, sweep=sweep_data, cache=_cache(cache), n_jobs=n_jobs,
-                                 progress=progress, boundaries=boundaries,
-                                 gradient=gradient, search=search))
-    if interval is None:
-        return data
-    return data, defences.robust_data(s, *interval, sweep_data)
+    interval = parse_interval(robust, flags=False) if robust is not None else None
+    plan = plan_optimize(s, sweep_data, interval, search, boundaries, gradient)
+    return _run(plan, cache=_cache(cache), n_jobs=check_jobs(n_jobs), progress=progress)
 
 
 def run_simulation(scenario: ScenarioLike = None, *, policies=DEFAULT_POLICIES,
@@ -338,9 +326,10 @@ def run_simulation(scenario: ScenarioLike = None, *, policies=DEFAULT_POLICIES,
                    optimize=None) -> SimulateData:
     """``securetrack simulate``: Monte Carlo closed-loop tracking of every policy on the
     same runs (common random numbers), as :class:`SimulateData` (``time``, ``reference``,
-    ``policies[label]`` with ``p``, ``q``, ``J_bound`` and arrays ``position`` (runs,
-    steps+1, n_ref), ``error``, ``trace_cov`` (runs, steps+1), ``sensor``, ``attack``
-    (runs, steps), ``cost`` (runs,)).
+    ``policies[label]``: a :class:`~securetrack_cli.data.simulate.PolicyRun` with ``p``,
+    ``q``, ``J_bound`` and arrays ``position`` (runs, steps+1, n_ref), ``error``,
+    ``trace_cov`` (runs, steps+1), ``sensor``, ``attack`` (runs, steps), ``cost``
+    (runs,), and an adaptive policy's ``adaptive``, a detector's ``detection``).
 
     ``policies``: names ('optimal', 'gps', 'camera', 'periodic', 'p=0.3,q=0.7',
     'P=[[...]]', 'adaptive', 'robust') or a mapping {label: (p, q), a matrix, or 'optimal'}.
@@ -349,30 +338,32 @@ def run_simulation(scenario: ScenarioLike = None, *, policies=DEFAULT_POLICIES,
     ``simulation.*`` keys (the recorded config holds the values used); with
     ``simulation.attack_schedule`` the true alpha varies over time and ``alpha`` defaults
     to its time average. 'optimal' takes its policy from ``sweep`` (a SweepData or a file
-    with the same physics) or ``optimize`` (an optimize file), else computes the one slice
-    (through ``cache``, as in :func:`run_sweep`); 'robust' needs ``robust`` ("LOW:HIGH")
-    or simulation.robust. ``progress(done, total)`` counts runs.
+    with the same physics) or ``optimize`` (an OptimizeData or file), else computes the one
+    slice (through ``cache``, as in :func:`run_sweep`); 'robust' needs ``robust``
+    ("LOW:HIGH") or simulation.robust. ``progress(done, total)`` counts runs.
     """
-    from .workflows.simulate import run_simulation as _run, settings
+    from .workflows.simulate import plan_simulation, run_simulation as _run, settings
 
     s = settings(load_scenario(scenario), alpha=alpha, wait=wait, runs=runs, seed=seed,
                  plant=plant, controller=controller, estimator=estimator)
-    return _run(s, policies, cache=_cache(cache), n_jobs=n_jobs, progress=progress,
-                robust=robust, sweep=sweep, optimize=optimize, log=log)
+    plan = plan_simulation(s, policies, robust=robust, sweep=sweep, optimize=optimize)
+    return _run(plan, cache=_cache(cache), n_jobs=check_jobs(n_jobs), progress=progress,
+                log=log)
 
 
 def run_detect(scenario: ScenarioLike = None, *, policies=DEFAULT_POLICIES,
                alpha: float | None = None, wait: int | None = None, sweep=None, cache=None,
-               log: Callable[[str], None] | None = None, optimize=None):
+               log: Callable[[str], None] | None = None, optimize=None) -> DetectData:
     """``securetrack detect``: the exact detection figures of the scenario's spoof and
-    detector on the linear plant (:class:`~securetrack_cli.store.detect.DetectData`:
-    ``time``, ``policy``, ``p_detect``, ``arl0``, ``deviation``, ``roc``); ``policies``
+    detector on the linear plant, as :class:`~securetrack_cli.data.detect.DetectData`
+    (``time``, ``policy``, ``p_detect``, ``arl0``, ``deviation``, ``roc``); ``policies``
     and the rest as :func:`run_simulation`."""
-    from .workflows.detect import run_detect as _run
+    from .workflows.detect import plan_detect, run_detect as _run
     from .workflows.simulate import settings
 
     s = settings(load_scenario(scenario), alpha=alpha, wait=wait, plant="linear")
-    return _run(s, policies, cache=_cache(cache), log=log, sweep=sweep, optimize=optimize)
+    return _run(plan_detect(s, policies, sweep=sweep, optimize=optimize),
+                cache=_cache(cache), log=log)
 
 
 def summarize(data: SimulateData) -> list[dict]:
@@ -380,26 +371,20 @@ def summarize(data: SimulateData) -> list[dict]:
     after 10 s), mean cost with a 95 % interval, steady-state mean tr(Pi_k) with its
     standard error, J_bound, diverged runs (see
     :func:`securetrack_cli.simulation.montecarlo.policy_summaries`)."""
-    from types import SimpleNamespace
-
     from .simulation.montecarlo import policy_summaries
 
-    pols = {label: SimpleNamespace(**{k: pol[k] for k in ("p", "q", "J_bound", "error",
-                                                          "trace_cov", "cost")})
-            for label, pol in data.policies.items()}
-    return policy_summaries(data.time, pols)
+    return policy_summaries(data.time, data.policies)
 
 
 # --------------------------------------------------------------------------- files
 
 
-def save(data, path: str | os.PathLike, robust: RobustData | None = None) -> Path:
+def save(data, path: str | os.PathLike) -> Path:
     """Write a result as the CLI does (HDF5 with provenance and checksums, atomically:
     a good file at ``path`` is never replaced by a half-written one); returns the path.
-    ``data``: a SweepData, SimulateData, OptimizeData or DetectData (``robust`` adds its
-    RobustData to an optimize file). Read it back with :func:`read_sweep` / :func:`read_simulate` /
-    :func:`read_optimize`."""
-    from .store.save import save as _save
+    ``data``: a SweepData, OptimizeData (with its robust policies, if any), SimulateData or
+    DetectData. Read it back with :func:`read_sweep`, :func:`read_optimize`,
+    :func:`read_simulate` or :func:`read_detect`."""
+    from .store.files import save as _save
 
-    return _save(data, path, robust)
-
+    return _save(data, path)

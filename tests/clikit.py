@@ -263,22 +263,19 @@ if os.environ.get("ST_WORKER_SLEEP"):
         return _batch(*args, **kwargs)
     _sim.simulate_batch = _slow_batch
     import securetrack_cli.workflows.optimize as _opt
-    _optimum = _opt._optimum_task
-    def _slow_optimum(ev, task, wait, alpha, *args):
+    _optimum = _opt.optimum_task
+    def _slow_optimum(ev, wait, alpha, *args):
         _mark()
         crash = os.environ.get("ST_CRASH_ALPHA")
         if crash and abs(alpha - float(crash)) < 1e-9:
             os.kill(os.getpid(), signal.SIGSEGV)
-        return _optimum(ev, task, wait, alpha, *args)
-    _opt._optimum_task = _slow_optimum
-    _boundary, _exact = _opt._boundary_task, _opt._exact_task
+        return _optimum(ev, wait, alpha, *args)
+    _opt.optimum_task = _slow_optimum
+    _boundary = _opt.boundary_task
     def _slow_boundary(*args):
         _mark()
         return _boundary(*args)
-    def _slow_exact(*args):
-        _mark()
-        return _exact(*args)
-    _opt._boundary_task, _opt._exact_task = _slow_boundary, _slow_exact
+    _opt.boundary_task = _slow_boundary
 '''
 
 

@@ -266,9 +266,10 @@ def test_probe_floor():
 
 
 def test_defence_datasets_round_trip(tmp_path):
+    from securetrack_cli.data.provenance import result_info
+    from securetrack_cli.data.simulate import Adaptation, PolicyRun, SimulateData
     from securetrack_cli.scenario.load import default_scenario
-    from securetrack_cli.store.common import Provenance, atomic_h5
-    from securetrack_cli.store.simulate import (read_simulate, read_simulate_defences, write_simulate, write_simulate_defences)
+    from securetrack_cli.store.files import read_simulate, save
 
     runs, steps = 3, 5
     rng = np.random.default_rng(0)
@@ -276,31 +277,34 @@ def test_defence_datasets_round_trip(tmp_path):
                error=rng.random((runs, steps + 1)), trace_cov=rng.random((runs, steps + 1)),
                sensor=np.ones((runs, steps), np.int8), attack=np.zeros((runs, steps), bool),
                cost=rng.random(runs))
-    attrs = dict(alpha=0.475, wait=0, runs=runs, steps=steps, seed=1, plant="linear",
-                 sample_time=0.1)
-    s = default_scenario()
     path = tmp_path / "s.h5"
     ah, pp = rng.random((runs, steps)), rng.random((runs, steps, 2))
     at = np.array([0.1, 0.1, 0.85, 0.85, 0.85])
-    with atomic_h5(path, Provenance(s.to_yaml(), s.config_sha256(), s.physics_sha256())) as f:
-        write_simulate(f, np.arange(steps + 1) * 0.1, np.zeros((steps + 1, 3)), attrs,
-                       {"adaptive": pol, "gps": dict(pol, p=0.0, q=1.0, J_bound=1.0)})
-        write_simulate_defences(f, at, {"adaptive": {"alpha_hat": ah, "policy": pp}})
-    d = read_simulate_defences(path)
+    policies = {"adaptive": PolicyRun(**pol, adaptive=Adaptation(ah, pp)),
+                "gps": PolicyRun(**dict(pol, p=0.0, q=1.0, J_bound=1.0))}
+    save(SimulateData(info=result_info(default_scenario(), "simulate"), alpha=0.475, wait=0,
+                      runs=runs, steps=steps, seed=1, plant="linear", sample_time=0.1,
+                      time=np.arange(steps + 1) * 0.1, reference=np.zeros((steps + 1, 3)),
+                      policies=policies, alpha_true=at), path)
+    d = read_simulate(path)
     np.testing.assert_array_equal(d.alpha_true, at)
-    assert list(d.adaptive) == ["adaptive"]
-    np.testing.assert_array_equal(d.adaptive["adaptive"]["policy"], pp)
-    assert set(read_simulate(path).policies) == {"adaptive", "gps"}  # still a simulate file
+    assert [k for k, run in d.policies.items() if run.adaptive is not None] == ["adaptive"]
+    np.testing.assert_array_equal(d.policies["adaptive"].adaptive.policy, pp)
+    assert set(d.policies) == {"adaptive", "gps"} and d.policies["gps"].adaptive is None
 
 
 def test_adaptive_figures_draw_the_estimate_and_policy():
     from securetrack_cli.plots.simulate import defence_figures
 
+    from securetrack_cli.data.simulate import Adaptation, PolicyRun, SimulateData
+
     rng = np.random.default_rng(1)
     ah = rng.random((20, 30))
     pol = rng.random((20, 30, 2))
-    figs = defence_figures(np.arange(31) * 0.1, np.full(30, 0.3),
-                           {"adaptive": {"alpha_hat": ah, "policy": pol}})
+    run = PolicyRun(np.nan, np.nan, np.nan, *(np.zeros(1),) * 6, adaptive=Adaptation(ah, pol))
+    data = SimulateData(None, 0.3, 0, 20, 30, 0, "linear", 0.1, np.arange(31) * 0.1,
+                        np.zeros((31, 3)), {"adaptive": run}, alpha_true=np.full(30, 0.3))
+    figs = defence_figures(data)
     assert set(figs) == {"adaptive-alpha-hat", "adaptive-policy"}
     lines = {ln.get_label(): ln for ln in figs["adaptive-alpha-hat"].axes[0].get_lines()}
     np.testing.assert_allclose(lines["α̂ (mean)"].get_ydata(), ah.mean(axis=0))
@@ -388,8 +392,8 @@ def test_run_policies_flies_the_adaptive_sampler_on_the_common_draws():
                                                       ad.table_q, 5, 0.05, Prior(0.5, 5))
     r = res.policies["adaptive"]
     np.testing.assert_array_equal(r.sensor, modes)
-    np.testing.assert_array_equal(r.extra["alpha_hat"], ahat)
-    np.testing.assert_array_equal(r.extra["policy"], pol)
+    np.testing.assert_array_equal(r.adaptive.alpha_hat, ahat)
+    np.testing.assert_array_equal(r.adaptive.policy, pol)
     for name in ("gps", "adaptive", "const"):
         np.testing.assert_array_equal(res.policies[name].attack, attack)
     _, _, c, v_gps, v_camera = inputs.system.paper_matrices()

@@ -18,6 +18,7 @@ from securetrack_cli.errors import UserError
 from securetrack_cli.bound.reference import j_est_reference
 
 from clikit import GRID, run, write
+from records import assert_same
 
 README = Path(__file__).resolve().parents[1] / "README.md"
 TINY = {"name": "tiny", "wait": [0, 1], "alpha": [0.2, 0.8],
@@ -234,15 +235,11 @@ def test_run_simulation_equals_the_cli_file(capsys):
     assert (mine.alpha, mine.wait, mine.runs, mine.steps, mine.seed, mine.plant) == \
         (theirs.alpha, theirs.wait, theirs.runs, theirs.steps, theirs.seed, theirs.plant)
     assert list(mine.policies) == list(theirs.policies) == ["gps", "p=0.3,q=0.7"]
-    for label, pol in mine.policies.items():
-        for key, value in pol.items():
-            assert _same(value, theirs.policies[label][key]), (label, key)
+    assert_same(mine.policies, theirs.policies)
     assert mine.info.config_sha256 == theirs.info.config_sha256
     assert repr(st.summarize(mine)) == repr(st.summarize(theirs))  # NaN-aware
     st.save(mine, "api.h5")
-    back = st.read_simulate("api.h5")
-    assert all(_same(back.policies["gps"][k], mine.policies["gps"][k])
-               for k in mine.policies["gps"])
+    assert_same(st.read_simulate("api.h5"), mine, skip=("path", "groups"))
 
 
 def test_run_simulation_optimal_from_a_sweep_in_memory_and_policy_mappings():
@@ -250,10 +247,10 @@ def test_run_simulation_optimal_from_a_sweep_in_memory_and_policy_mappings():
     sim = st.run_simulation(TINY, policies={"best": "optimal", "mine": (0.5, 0.5)},
                             alpha=0.8, wait=0, sweep=sweep, runs=3)
     best = sim.policies["best"]
-    assert (best["p"], best["q"]) == (sweep.p_star[0, 1], sweep.q_star[0, 1])
-    assert best["J_bound"] == pytest.approx(sweep.J_star[0, 1], rel=1e-9)
-    assert (sim.policies["mine"]["p"], sim.policies["mine"]["q"]) == (0.5, 0.5)
-    assert sim.runs == 3 and sim.policies["mine"]["cost"].shape == (3,)
+    assert (best.p, best.q) == (sweep.p_star[0, 1], sweep.q_star[0, 1])
+    assert best.J_bound == pytest.approx(sweep.J_star[0, 1], rel=1e-9)
+    assert (sim.policies["mine"].p, sim.policies["mine"].q) == (0.5, 0.5)
+    assert sim.runs == 3 and sim.policies["mine"].cost.shape == (3,)
     # defaults: the scenario's simulation.alpha / simulation.wait
     default = st.run_simulation(TINY, policies=["camera"])
     assert (default.alpha, default.wait) == (0.2, 0)
@@ -266,7 +263,7 @@ def test_run_simulation_optimal_from_a_sweep_in_memory_and_policy_mappings():
     (dict(policies={"x": (0.0, 0.0)}), "p = q = 0"),
     (dict(policies=[]), "none given"),
     (dict(alpha=1.2), "alpha = 1.2"),
-    (dict(runs=0), "simulation.runs"),
+    (dict(runs=0), "runs = 0: must be positive"),
 ])
 def test_run_simulation_errors(kwargs, fragment):
     with pytest.raises(UserError, match=re.escape(fragment)):
@@ -274,7 +271,7 @@ def test_run_simulation_errors(kwargs, fragment):
 
 
 def test_save_refuses_other_objects():
-    with pytest.raises(TypeError, match="SweepData, SimulateData, OptimizeData or RobustData"):
+    with pytest.raises(TypeError, match="SweepData, OptimizeData, SimulateData, DetectData"):
         st.save({"J": 1}, "x.h5")
     assert not Path("x.h5").exists()
 

@@ -19,7 +19,7 @@ PKG = ROOT / "securetrack_cli"
 #: Each room's floor: a module may import from its own room and from rooms on lower floors.
 FLOORS = {
     "errors": 0, "version": 0,
-    "model": 1,
+    "model": 1, "data": 1,
     "scenario": 2, "store": 2,
     "bound": 3, "plots": 3,
     "policy": 4, "simulation": 4,

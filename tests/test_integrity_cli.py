@@ -15,8 +15,7 @@ from securetrack_cli.simulation.detection import run_figures
 from securetrack_cli.simulation.inputs import SensorLayout, SimulationInputs, draw_runs
 from securetrack_cli.simulation.montecarlo import simulate_batch
 from securetrack_cli.simulation.tracker import Tracker
-from securetrack_cli.store.detect import read_detect
-from securetrack_cli.store.integrity import read_simulate_integrity
+from securetrack_cli.store.files import read_detect, read_simulate
 from securetrack_cli.workflows.integrity import integrity_for
 
 from clikit import GRID, assert_one_line_error, run, write
@@ -51,14 +50,14 @@ def test_simulate_writes_and_prints_the_detection_figures(capsys):
             for name in ("detection_time", "deviation_at_detection", "max_deviation"):
                 assert pg[name].shape == (6,)
             assert "false_alarm_rate" in pg.attrs
-    data = read_simulate_integrity("s.h5").detection["gps"]
+    data = read_simulate("s.h5").policies["gps"].detection
     # the stored figures are those of the stored alarms and errors
     with h5py.File("s.h5", "r") as f:
         error = f["simulate/gps/error"][()]
         time = f["simulate/time"][()]
-    again = run_figures(time, error, data["statistic"], data["alarm"], 10)
-    np.testing.assert_array_equal(again["max_deviation"], data["max_deviation"])
-    assert np.all(data["max_deviation"] == error[:, 10:].max(axis=1))
+    again = run_figures(time, error, data.statistic, data.alarm, 10)
+    np.testing.assert_array_equal(again["max_deviation"], data.max_deviation)
+    assert np.all(data.max_deviation == error[:, 10:].max(axis=1))
     try:  # netCDF readers see named dimensions (the optional xarray extra)
         import xarray as xr
     except ImportError:
@@ -143,10 +142,10 @@ def test_the_adaptive_and_robust_policies_fly_under_a_spoof(capsys):
                        "robust", "--robust", "0.3:0.7", "-o", "d.h5", "-q", "-j", "1")
     assert rc == 0, err
     assert "false alarms" in out
-    det = read_simulate_integrity("d.h5").detection
+    det = {label: run.detection for label, run in read_simulate("d.h5").policies.items()}
     assert set(det) == {"adaptive", "robust"}
     for label, data in det.items():
-        stat, alarm = data["statistic"], data["alarm"]
+        stat, alarm = data.statistic, data.alarm
         assert stat.shape == alarm.shape == (6, 30)
         assert not alarm[np.isnan(stat)].any()       # no test, no alarm
-        assert np.isfinite(data["false_alarm_rate"])
+        assert np.isfinite(data.false_alarm_rate)

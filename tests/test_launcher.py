@@ -52,6 +52,6 @@ def test_ctrl_c_inside_compiled_code_is_an_interrupt():
         raise SystemError("something else")
 
     with pytest.raises(Interrupted):
-        interruptible(compiled_call_interrupted)()
+        interruptible()(compiled_call_interrupted)()
     with pytest.raises(SystemError):
-        interruptible(other)()
+        interruptible()(other)()

@@ -82,16 +82,16 @@ def test_simulation_initial_shifts_every_run_by_the_mean_start():
     origin = st.run_simulation(_plane(), policies=["gps"])
     ref = st.run_simulation(_plane(initial="reference"), policies=["gps"])
     given = st.run_simulation(_plane(initial=[1.0, 2.0, 0.0, 0.0]), policies=["gps"])
-    p0 = origin.policies["gps"]["position"][:, 0]
+    p0 = origin.policies["gps"].position[:, 0]
     c = np.array([5.0, -2.0])
     first = c - 20.0 * c / np.linalg.norm(c)
-    np.testing.assert_allclose(ref.policies["gps"]["position"][:, 0] - p0, [first] * 2,
+    np.testing.assert_allclose(ref.policies["gps"].position[:, 0] - p0, [first] * 2,
                                atol=1e-12)
-    np.testing.assert_allclose(given.policies["gps"]["position"][:, 0] - p0,
+    np.testing.assert_allclose(given.policies["gps"].position[:, 0] - p0,
                                [[1.0, 2.0]] * 2, atol=1e-12)
     # on the reference from the start, the start is no longer the largest error
-    e = ref.policies["gps"]["error"]
-    assert e[:, 0].mean() < 0.2 * origin.policies["gps"]["error"][:, 0].mean()
+    e = ref.policies["gps"].error
+    assert e[:, 0].mean() < 0.2 * origin.policies["gps"].error[:, 0].mean()
     with pytest.raises(UserError, match="simulation.initial"):
         _plane(initial="somewhere")
     with pytest.raises(UserError, match="simulation.initial"):
@@ -107,7 +107,7 @@ def test_the_papers_figures_keep_the_papers_words():
     from securetrack_cli.cli.text import names_of_file
     from securetrack_cli.plots.simulate import fig_trajectories
     from securetrack_cli.plots.sweep import fig_optimal_policy, sweep_regime_names
-    from securetrack_cli.store.common import result_info
+    from securetrack_cli.data.provenance import result_info
 
     words = names_of_file(result_info(default_scenario(), "sweep"))
     assert words is PAPER_NAMES

@@ -295,14 +295,3 @@ def test_descent_leaves_a_corner_on_a_flat_bound():
     assert grad.J <= pat.J * (1 + 1e-15)
     assert grad.x[1] == pytest.approx(pat.x[1], rel=0.1)  # pattern's q* is within 1e-6
     assert abs(grad.gradient[1]) <= 1e-12 * grad.J        # stationary in q
-
-
-def test_chunk_size_follows_the_workers_asked_for():
-    """About four worker calls per worker, at most ``most`` slices each: -j 5 over 40
-    slices is 2 a call whatever the machine's core count; -1 means every core."""
-    import os
-
-    assert optimize_flow.chunk_size(40, 5, 16) == 2
-    assert optimize_flow.chunk_size(303, 2, 16) == 16
-    assert optimize_flow.chunk_size(3, 2, 16) == 1
-    assert optimize_flow.chunk_size(400, -1, 100) == -(-400 // (4 * (os.cpu_count() or 1)))

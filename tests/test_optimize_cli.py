@@ -20,8 +20,9 @@ from securetrack_cli.policy import regimes
 from securetrack_cli.plots import optimize as plots
 from securetrack_cli.bound.solve import j_est_points
 from securetrack_cli.scenario.load import load_config, parse_config
-from securetrack_cli.store.common import Provenance, atomic_h5
-from securetrack_cli.store.optimize import read_optimize, write_optimize
+from securetrack_cli.data.optimize import OPTIMUM_FIELDS, OptimizeData
+from securetrack_cli.data.provenance import result_info
+from securetrack_cli.store.files import read_optimize, save
 
 from clikit import assert_one_line_error, entries, finish, run, spawn, temps, wait_for, write
 
@@ -100,8 +101,8 @@ def test_rerun_is_served_from_the_cache_with_identical_numbers(capsys):
     assert rc == 0, err
     assert "all from cache" in out
     a, b = read_optimize("a.h5"), read_optimize("b.h5")
-    for name in a.arrays:
-        np.testing.assert_array_equal(a.arrays[name], b.arrays[name])
+    for name in OPTIMUM_FIELDS:
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
     rc, out, err = run(capsys, "optimize", cfg, "-q", "-j", "1", "-o", "c.h5", "--no-cache")
     assert rc == 0 and "2 computed" in out
     np.testing.assert_array_equal(read_optimize("c.h5").J_star, a.J_star)
@@ -234,24 +235,27 @@ def _synthetic_three_sensor_file(path: Path) -> None:
     arrays = dict(policy=pol, J_star=rng.random((2, 5)) + 10, usage=usage, regime=regime,
                   x=box.box_from_policy(pol), active=np.zeros((2, 5, d), np.int8),
                   multiplier=np.full((2, 5, d), np.nan), J_grid=np.full((2, 5), 11.0),
-                  x_grid=np.zeros((2, 5, d)))
+                  x_grid=np.zeros((2, 5, d)), gradient=np.full((2, 5, d + 1), np.nan))
     bounds = dict(wait=np.array([0, 2]), alpha=np.array([0.6, 0.61]),
                   alpha_lo=np.array([0.6, 0.61]), alpha_hi=np.array([0.6, 0.61]) + 5e-7,
                   regime_below=np.array([7, 7]), regime_above=np.array([6, 6]),
                   x_below=np.zeros((2, d)), x_above=np.zeros((2, d)),
-                  J_below=np.ones(2), J_above=np.ones(2))
+                  J_below=np.ones(2), J_above=np.ones(2), method=np.array(["bisection"] * 2))
+    samples = dict(wait=np.zeros(0, np.int64), alpha=np.zeros(0), J_star=np.zeros(0),
+                   regime=np.zeros(0, np.int64), x=np.zeros((0, d)))
     cfg = load_config(write("tiny3.yaml", "name: three\n"))
-    prov = Provenance(cfg.to_yaml(), cfg.config_sha256(), cfg.physics_sha256())
-    with atomic_h5(path, prov) as f:
-        write_optimize(f, wait, alpha, arrays, bounds, regimes.regime_names(3),
-                       {"start_grid": "27 starts (seed 12)"})
+    save(OptimizeData(info=result_info(cfg, "optimize"), wait=wait, alpha=alpha,
+                      boundaries=bounds, samples=samples, regime_names=regimes.regime_names(3),
+                      attrs={"start_grid": "27 starts (seed 12)"}, **arrays), path)
 
 
 def test_three_sensor_file_round_trip_show_and_usage_plots(capsys):
     path = Path("three.h5")
     _synthetic_three_sensor_file(path)
     o = read_optimize(path)
-    assert o.n_sensors == 3 and "p_star" not in o.arrays
+    assert o.n_sensors == 3
+    with pytest.raises(AttributeError, match="two sensors"):
+        o.p_star
     assert o.regime_names[7] == "S1+S2+S3"
     rc, out, err = run(capsys, "show", path)
     assert rc == 0, err
@@ -300,8 +304,8 @@ def test_search_methods_are_recorded_keyed_apart_and_checked(capsys):
     assert (g.attrs["search"], g.attrs["boundaries"]) == ("gradient", "exact")
     assert (p.attrs["search"], p.attrs["boundaries"]) == ("pattern", "bisection")
     np.testing.assert_allclose(g.J_star, p.J_star, rtol=1e-9)
-    assert np.all(np.isfinite(g.arrays["gradient"]))
-    assert np.all(np.isnan(p.arrays["gradient"]))  # not asked for: not computed
+    assert np.all(np.isfinite(g.gradient))
+    assert np.all(np.isnan(p.gradient))  # not asked for: not computed
     rc, out, err = run(capsys, "optimize", cfg, "--search", "newton", "-o", "x.h5")
     assert_one_line_error(rc, out, err, "--search newton", "auto, gradient, pattern")
     three = Path(__file__).resolve().parents[1].joinpath("configs/three-sensors.yaml")

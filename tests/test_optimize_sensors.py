@@ -18,7 +18,7 @@ from securetrack_cli.model.system import EstimationProblem
 from securetrack_cli.policy import regimes
 from securetrack_cli.policy import search
 from securetrack_cli.model.system import Attack, Sensor, System
-from securetrack_cli.store.optimize import read_optimize
+from securetrack_cli.store.files import read_optimize
 
 from clikit import run
 
@@ -122,7 +122,7 @@ def test_simulate_three_sensors_with_a_matrix_policy_and_the_optimize_file(capsy
     """simulate on a planar three-sensor plant: --policy P=[[...]], --policy optimal from an
     optimize file (its P* exactly) or computed for the slice, two reference states stored."""
     from securetrack_cli.scenario.load import load_config
-    from securetrack_cli.store.simulate import read_simulate
+    from securetrack_cli.store.files import read_simulate
 
     text = Path(__file__).resolve().parents[1].joinpath("configs/three-sensors.yaml").read_text()
     text = text.replace("alpha: {start: 0.0, stop: 1.0, step: 0.1}", "alpha: [0.9]")
@@ -137,21 +137,21 @@ def test_simulate_three_sensors_with_a_matrix_policy_and_the_optimize_file(capsy
                        "results/three-sensors-optimize.h5", "-o", "sim.h5", "-q", "-j", "1")
     assert rc == 0, err
     data = read_simulate("sim.h5")
-    np.testing.assert_array_equal(data.policies["optimal"]["policy"], o.policy[0, 0])
+    np.testing.assert_array_equal(data.policies["optimal"].policy, o.policy[0, 0])
     label = [k for k in data.policies if k != "optimal"][0]
-    np.testing.assert_allclose(data.policies[label]["policy"],
+    np.testing.assert_allclose(data.policies[label].policy,
                                [[0.5, 0.25, 0.25], [0.5, 0.5, 0], [0.5, 0, 0.5]])
     assert data.reference.shape == (data.steps + 1, 2)
-    assert data.policies["optimal"]["position"].shape == (8, data.steps + 1, 2)
+    assert data.policies["optimal"].position.shape == (8, data.steps + 1, 2)
     system = load_config("three.yaml").system()
     j = bound.j_est_matrices(system, o.policy[0, 0][None], alpha=0.9, wait=2)
-    assert data.policies["optimal"]["J_bound"] == pytest.approx(float(j[0]), rel=1e-12)
+    assert data.policies["optimal"].J_bound == pytest.approx(float(j[0]), rel=1e-12)
     # without the file, optimal is computed for this slice: the same optimum
     rc, out, err = run(capsys, "simulate", "three.yaml", "--alpha", "0.9", "--wait", "2",
                        "--policy", "optimal", "-o", "sim2.h5", "-q", "-j", "1")
     assert rc == 0, err
     again = read_simulate("sim2.h5").policies["optimal"]
-    assert again["J_bound"] == pytest.approx(o.J_star[0, 0], rel=1e-9)
+    assert again.J_bound == pytest.approx(o.J_star[0, 0], rel=1e-9)
     rc, out, err = run(capsys, "plot", "sim.h5", "-o", "figs")
     assert rc == 0, err
     for bad, fragment in (("P=[[0.5,0.5],[1,0]]", "a 2 x 2 matrix for 3"),

@@ -11,9 +11,13 @@ import pytest
 from securetrack_cli.plots.simulate import simulate_figures
 from securetrack_cli.plots.sweep import sweep_figures
 from securetrack_cli.policy.regimes import sweep_regimes
+from securetrack_cli.data.provenance import result_info
+from securetrack_cli.data.simulate import PolicyRun, SimulateData
+from securetrack_cli.data.sweep import SweepData
 from securetrack_cli.store import common as store
-from securetrack_cli.store.simulate import read_simulate, write_simulate
-from securetrack_cli.store.sweep import write_sweep
+from securetrack_cli.store import simulate as simulate_layout
+from securetrack_cli.store import sweep as sweep_layout
+from securetrack_cli.store.files import read_simulate
 from securetrack_cli.bound.solve import optimum
 from securetrack_cli.scenario.load import default_scenario
 
@@ -28,8 +32,7 @@ LABELS = ("optimal", "camera", "gps")
 
 
 def _prov():
-    s = default_scenario()
-    return store.Provenance(s.to_yaml(), s.config_sha256(), s.physics_sha256())
+    return result_info(default_scenario(), "sweep")
 
 
 def _sweep_arrays():
@@ -50,7 +53,7 @@ def _sweep_arrays():
 
 def _write_sweep(f):
     J, ps, qs, js = _sweep_arrays()
-    write_sweep(f, ALPHA, WAIT, P, Q, J, ps, qs, js, 1e-9, 1000)
+    sweep_layout.write(f, SweepData(_prov(), ALPHA, WAIT, P, Q, J, ps, qs, js, 1e-9, 1000))
 
 
 def _write_sim(f, runs=4, steps=10):
@@ -62,13 +65,13 @@ def _write_sim(f, runs=4, steps=10):
     for k, label in enumerate(LABELS):
         pos = ref[None] + 0.1 * (k + 1) * rng.standard_normal((runs, steps + 1, 3))
         err = np.linalg.norm(pos - ref[None], axis=2)
-        policies[label] = dict(p=0.5, q=0.5, J_bound=[2.0, 3.0, np.inf][k], position=pos,
-                               error=err, trace_cov=2.0 + rng.random((runs, steps + 1)),
-                               sensor=np.ones((runs, steps), np.int8),
-                               attack=np.zeros((runs, steps), bool), cost=err.mean(axis=1))
-    attrs = dict(alpha=0.2, wait=0, runs=runs, steps=steps, seed=0, plant="linear",
-                 sample_time=0.1)
-    write_simulate(f, time, ref, attrs, policies)
+        policies[label] = PolicyRun(p=0.5, q=0.5, J_bound=[2.0, 3.0, np.inf][k], position=pos,
+                                    error=err, trace_cov=2.0 + rng.random((runs, steps + 1)),
+                                    sensor=np.ones((runs, steps), np.int8),
+                                    attack=np.zeros((runs, steps), bool), cost=err.mean(axis=1))
+    simulate_layout.write(f, SimulateData(_prov(), alpha=0.2, wait=0, runs=runs, steps=steps,
+                                          seed=0, plant="linear", sample_time=0.1, time=time,
+                                          reference=ref, policies=policies))
 
 
 @pytest.fixture(autouse=True)
@@ -155,7 +158,7 @@ def test_simulate_figures_match_file(sim_file):
     labels = [ln.get_label() for ln in top.get_lines()]
     assert labels == ["reference", *LABELS]
     np.testing.assert_allclose(top.get_lines()[1].get_xdata(),
-                               s.policies["optimal"]["position"][0, :, 0])
+                               s.policies["optimal"].position[0, :, 0])
 
 
 def test_dpi_changes_png_size(sweep_file, tmp_path, capsys):

@@ -13,6 +13,7 @@ from matplotlib.collections import PolyCollection, QuadMesh
 from matplotlib.colors import LogNorm, to_rgba
 from matplotlib.figure import Figure
 
+from securetrack_cli.data.simulate import PolicyRun
 from securetrack_cli.plots.simulate import (fig_cost_distribution, fig_covariance,
                                             fig_tracking_error, fig_trajectories,
                                             simulate_figures)
@@ -79,12 +80,13 @@ def sim():
     policies = {}
     for k, label in enumerate(["gps", "optimal", "camera", "p=0.3,q=0.7"]):
         pos = reference[None] + rng.normal(0, 1 + k, (runs, steps + 1, 3))
-        policies[label] = dict(
+        policies[label] = PolicyRun(
             position=pos,
             error=np.linalg.norm(pos - reference[None], axis=2),
             trace_cov=1 + k + rng.random((runs, steps + 1)),
             cost=10 * (1 + k) + rng.random(runs),
-            J_bound=2.0 + k, p=0.1 * k, q=1 - 0.1 * k)
+            J_bound=2.0 + k, p=0.1 * k, q=1 - 0.1 * k,
+            sensor=np.ones((runs, steps), np.int8), attack=np.zeros((runs, steps), bool))
     return time, reference, policies
 
 
@@ -230,7 +232,7 @@ def test_fig_cost_heatmap_without_optimum(sweep):
 # --------------------------------------------------------------------------- simulate
 def test_fig_trajectories_data_and_colours(sim):
     time, reference, policies = sim
-    positions = {k: v["position"][0] for k, v in policies.items()}
+    positions = {k: v.position[0] for k, v in policies.items()}
     fig = fig_trajectories(time, reference, positions, 0.2, 3)
     ax3, ax2 = fig.axes
     assert ax3.name == "3d" and ax2.name == "rectilinear"
@@ -255,7 +257,7 @@ def test_fig_trajectories_data_and_colours(sim):
 
 def test_fig_tracking_error_mean_and_band(sim):
     time, _, policies = sim
-    errors = {k: v["error"] for k, v in policies.items()}
+    errors = {k: v.error for k, v in policies.items()}
     fig = fig_tracking_error(time, errors)
     (ax,) = fig.axes
     for label, e in errors.items():
@@ -276,7 +278,7 @@ def test_fig_tracking_error_mean_and_band(sim):
 
 def test_fig_cost_distribution_boxes(sim):
     _, _, policies = sim
-    costs = {k: v["cost"] for k, v in policies.items()}
+    costs = {k: v.cost for k, v in policies.items()}
     costs["camera"] = np.r_[costs["camera"], np.inf]
     fig = fig_cost_distribution(costs, alpha=0.2, wait=0)
     (ax,) = fig.axes
@@ -297,8 +299,8 @@ def test_fig_cost_distribution_boxes(sim):
 
 def test_fig_covariance_mean_and_bound(sim):
     time, _, policies = sim
-    tr = {k: v["trace_cov"] for k, v in policies.items()}
-    jb = {k: v["J_bound"] for k, v in policies.items()}
+    tr = {k: v.trace_cov for k, v in policies.items()}
+    jb = {k: v.J_bound for k, v in policies.items()}
     jb["camera"] = np.inf  # a divergent bound is not drawn
     fig = fig_covariance(time, tr, jb)
     (ax,) = fig.axes
@@ -333,11 +335,11 @@ def test_fig_covariance_every_line_shows_when_curves_coincide(sim):
     """optimal == gps (same p, q: identical runs) and a mean equal to its bound (camera):
     each colour must still reach the rendered image."""
     time, _, policies = sim
-    tr = {k: v["trace_cov"] for k, v in policies.items()}
+    tr = {k: v.trace_cov for k, v in policies.items()}
     tr["optimal"] = tr["gps"].copy()
     flat = np.full_like(tr["camera"], 7.5)
     tr["camera"] = flat
-    jb = {k: v["J_bound"] for k, v in policies.items()}
+    jb = {k: v.J_bound for k, v in policies.items()}
     jb["optimal"] = jb["gps"]
     jb["camera"] = 7.5
     fig = fig_covariance(time, tr, jb)
@@ -393,7 +395,7 @@ def test_end_markers_are_not_clipped_and_data_stay_inside(sweep):
 
 def test_coincident_policies_are_named_and_optimal_stays_visible(sim):
     time, reference, policies = sim
-    policies["gps"] = dict(policies["optimal"])  # p* = 0, q* = 1: the same runs
+    policies["gps"] = policies["optimal"]  # p* = 0, q* = 1: the same runs
     figs = simulate_figures(time, reference, policies, 0.2, 0)
     for name in ("trajectories", "tracking-error", "covariance"):
         texts = _legend_texts(figs[name])
@@ -419,17 +421,10 @@ def test_policy_colour_same_in_all_simulate_figures(sim):
             == to_rgba(box.get_facecolor(), 1)
     # the trajectories figure shows the first run
     xs, ys, zs = _line(figs["trajectories"].axes[0], "gps").get_data_3d()
-    np.testing.assert_array_equal(np.c_[xs, ys, zs], policies["gps"]["position"][0])
+    np.testing.assert_array_equal(np.c_[xs, ys, zs], policies["gps"].position[0])
     for name, fig in figs.items():
         title = fig.get_suptitle() or fig.axes[0].get_title()
         assert "α = 0.85" in title and "D = 2" in title, name
-
-
-def test_simulate_figures_missing_key(sim):
-    time, reference, policies = sim
-    del policies["gps"]["trace_cov"]
-    with pytest.raises(ValueError, match="trace_cov"):
-        simulate_figures(time, reference, policies, 0.2, 0)
 
 
 # --------------------------------------------------------------------------- bundles

@@ -145,44 +145,34 @@ def test_bad_interval():
 # --------------------------------------------------------------------------- file and figure
 
 
-def _prov():
-    from securetrack_cli.scenario.load import default_scenario
-    from securetrack_cli.store.common import Provenance
-
-    s = default_scenario()
-    return Provenance(s.to_yaml(), s.config_sha256(), s.physics_sha256())
-
-
-def test_robust_file_round_trip_and_damage(tmp_path):
+def test_robust_layout_round_trip_and_damage(tmp_path):
     import h5py
 
+    from securetrack_cli.data.optimize import RobustData
     from securetrack_cli.errors import UserError
-    from securetrack_cli.store.common import atomic_h5, verify_file
-    from securetrack_cli.store.robust import read_robust, write_robust
+    from securetrack_cli.store.optimize import read_robust, write_robust
 
-    rob = dict(p=np.array([1.0, 0.5]), q=np.array([0.70, 0.9]), regret=np.array([0.24, 0.3]),
-               alpha_worst=np.array([0.1, 0.85]))
-    wc = dict(p=np.array([1.0, 1.0]), q=np.array([0.0, 0.0]), J_worst=np.array([32.8, 47.3]))
+    rob = RobustData(wait=np.array([0, 1]), low=0.1, high=0.85, p=np.array([1.0, 0.5]),
+                     q=np.array([0.70, 0.9]), regret=np.array([0.24, 0.3]),
+                     alpha_worst=np.array([0.1, 0.85]), worst_p=np.array([1.0, 1.0]),
+                     worst_q=np.array([0.0, 0.0]), J_worst=np.array([32.8, 47.3]))
     path = tmp_path / "r.h5"
-    with atomic_h5(path, _prov()) as f:
-        write_robust(f, np.array([0, 1]), 0.1, 0.85, rob, wc)
-    data = read_robust(path)
-    assert (data.low, data.high) == (0.1, 0.85)
-    np.testing.assert_array_equal(data.q, rob["q"])
-    np.testing.assert_array_equal(data.J_worst, wc["J_worst"])
-    assert verify_file(path)
+    with h5py.File(path, "w") as f:
+        write_robust(f.create_group("optimize"), rob)
     with h5py.File(path, "r") as f:
+        data = read_robust(f["optimize/robust"], path)
         assert f["optimize/robust/p"].dims[0][0].name == "/optimize/robust/wait"
         assert f["optimize/robust/worst_case/J_worst"].dims[0][0].name == "/optimize/robust/wait"
-        assert "config" in f.attrs and "securetrack_version" in f.attrs
+    assert (data.low, data.high) == (0.1, 0.85)
+    for name in ("wait", "p", "q", "regret", "alpha_worst", "worst_p", "worst_q", "J_worst"):
+        np.testing.assert_array_equal(getattr(data, name), getattr(rob, name))
     with h5py.File(path, "r+") as f:
         f["optimize/robust/regret"][0] = 0.0
-    with pytest.raises(UserError, match="checksum"):
-        read_robust(path)
-    with pytest.raises(ValueError):
-        with atomic_h5(tmp_path / "bad.h5", _prov()) as f:
-            write_robust(f, np.array([0]), 0.1, 0.85, rob, wc)
-    assert not (tmp_path / "bad.h5").exists()
+    with h5py.File(path, "r") as f, pytest.raises(UserError, match="checksum"):
+        read_robust(f["optimize/robust"], path)
+    with h5py.File(tmp_path / "bad.h5", "w") as f, pytest.raises(ValueError):
+        write_robust(f.create_group("optimize"),
+                     RobustData(**{**rob.__dict__, "wait": np.array([0])}))
 
 
 def test_robust_figure_draws_the_curves():
@@ -199,14 +189,12 @@ def test_robust_figure_draws_the_curves():
 
 def test_robust_from_a_sweep_matches_brute_force(tmp_path, capsys):
     """The robust policies on a sweep's J cube (the grid answer of ``optimize --sweep S
-    --robust``) equal a brute-force loop over the cube; the file reads back, shows and plots."""
+    --robust``) equal a brute-force loop over the cube."""
     from clikit import run, write
 
-    from securetrack_cli.workflows import defences
     from securetrack_cli.scenario.load import load_config
-    from securetrack_cli.store.common import Provenance, atomic_h5
-    from securetrack_cli.store.robust import read_robust, write_robust
-    from securetrack_cli.store.sweep import read_sweep
+    from securetrack_cli.store.files import read_sweep
+    from securetrack_cli.workflows import defences
 
     cfg = write(tmp_path / "g.yaml", "name: g\nwait: [0, 1]\nalpha: [0.0, 0.2, 0.4, 0.6]\n"
                 "grid:\n  p: {start: 0.0, stop: 1.0, step: 0.25}\n"
@@ -215,12 +203,7 @@ def test_robust_from_a_sweep_matches_brute_force(tmp_path, capsys):
     rc, _, se = run(capsys, "sweep", cfg, "-o", sweep_path, "-q", "-j", "1", "--no-cache")
     assert rc == 0, se
     s = read_sweep(sweep_path)
-    out = tmp_path / "rob.h5"
-    scenario = load_config(cfg)
-    got = defences.compute_robust(scenario, 0.2, 0.6, s)
-    prov = Provenance(scenario.to_yaml(), scenario.config_sha256(), scenario.physics_sha256())
-    with atomic_h5(out, prov) as f:
-        write_robust(f, got["wait"], 0.2, 0.6, got["robust"], got["worst_case"], got["curves"])
+    got = defences.robust_policies(load_config(cfg), 0.2, 0.6, s)
     for i in range(len(s.wait)):
         best = (np.inf, None)
         worst = (np.inf, None)
@@ -234,19 +217,12 @@ def test_robust_from_a_sweep_matches_brute_force(tmp_path, capsys):
                     best = (reg, (s.p[a], s.q[b]))
                 if wj < worst[0]:
                     worst = (wj, (s.p[a], s.q[b]))
-        assert got["robust"]["regret"][i] == pytest.approx(best[0], rel=1e-12)
-        assert (got["robust"]["p"][i], got["robust"]["q"][i]) == best[1]
-        assert got["worst_case"]["J_worst"][i] == pytest.approx(worst[0], rel=1e-12)
+        assert got.regret[i] == pytest.approx(best[0], rel=1e-12)
+        assert (got.p[i], got.q[i]) == best[1]
+        assert got.J_worst[i] == pytest.approx(worst[0], rel=1e-12)
         # worst case = the grid optimum at HIGH (J non-decreasing in alpha)
-        assert got["worst_case"]["J_worst"][i] == pytest.approx(s.J_star[i, 3], rel=1e-12)
-    r = read_robust(out)
-    np.testing.assert_array_equal(r.regret, got["robust"]["regret"])
-    assert r.curves is not None and r.curves["alpha"].shape == (2, 3)
-    rc, so, se = run(capsys, "show", out, "--check")
-    assert rc == 0 and "robust     alpha in [0.2, 0.6]" in so, se
-    rc, so, se = run(capsys, "plot", out, "-o", tmp_path / "pl")
-    assert rc == 0, se
-    assert (tmp_path / "pl" / "robust-D0.png").exists() and (tmp_path / "pl" / "robust-D1.png").exists()
+        assert got.J_worst[i] == pytest.approx(s.J_star[i, 3], rel=1e-12)
+    assert got.curves is not None and got.curves["alpha"].shape == (2, 3)
 
 
 def test_optimize_robust_writes_both_groups_in_one_file(isolated, capsys):
@@ -254,9 +230,7 @@ def test_optimize_robust_writes_both_groups_in_one_file(isolated, capsys):
     the optimize file; the robust policy is the sweep grid's minimax-regret policy."""
     from clikit import run, write
 
-    from securetrack_cli.store.optimize import read_optimize
-    from securetrack_cli.store.robust import read_robust
-    from securetrack_cli.store.sweep import read_sweep
+    from securetrack_cli.store.files import read_optimize, read_sweep
 
     cfg = write("s.yaml", "name: rob\nwait: [0]\nalpha: [0.1, 0.3, 0.5]\n"
                           "grid:\n  p: {start: 0.0, stop: 1.0, step: 0.25}\n"
@@ -267,7 +241,7 @@ def test_optimize_robust_writes_both_groups_in_one_file(isolated, capsys):
                      "0.1:0.5", "-q", "-j", "1", "--cache-dir", "cache")
     assert rc == 0, se
     o = read_optimize("results/rob-optimize.h5")
-    r = read_robust("results/rob-optimize.h5")
+    r = o.robust
     assert o.J_star.shape == (1, 3) and (r.low, r.high) == (0.1, 0.5)
     s = read_sweep("results/rob.h5")
     best = min((max(s.J[0, k, a, b] / s.J_star[0, k] - 1 for k in range(3)), a, b)

@@ -29,7 +29,7 @@ def paper_inputs(**kw) -> SimulationInputs:
     return SimulationInputs.from_matrices(**args)
 
 
-def _summaries(res: sm.SimulationResult) -> list[dict]:
+def _summaries(res) -> list[dict]:
     return sm.policy_summaries(res.time, res.policies)
 
 

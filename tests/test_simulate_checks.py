@@ -6,10 +6,12 @@ import h5py
 import numpy as np
 import pytest
 
-from securetrack_cli.store import common as store
-from securetrack_cli.store.simulate import read_simulate
-from securetrack_cli.store.sweep import read_sweep, write_sweep
+import dataclasses
+from pathlib import Path
+
+from securetrack_cli.data.provenance import result_info
 from securetrack_cli.scenario.load import load_config
+from securetrack_cli.store.files import read_simulate, read_sweep, save
 
 from clikit import GRID, assert_one_line_error, run, write
 
@@ -41,7 +43,7 @@ def _config(isolated):
 def test_bad_options_are_one_line_and_write_nothing(capsys, args, fragment):
     rc, out, err = run(capsys, "simulate", "s.yaml", *args, "-o", "sim.h5")
     assert_one_line_error(rc, out, err, fragment)
-    assert not (store.Path("sim.h5")).exists()
+    assert not (Path("sim.h5")).exists()
 
 
 def test_policy_text_is_normalised_and_each_given_policy_is_simulated(capsys):
@@ -50,7 +52,7 @@ def test_policy_text_is_normalised_and_each_given_policy_is_simulated(capsys):
     assert rc == 0, err
     data = read_simulate("sim.h5")
     assert list(data.policies) == ["p=0.3,q=0.7", "gps", "periodic"]
-    got = {k: (v["p"], v["q"]) for k, v in data.policies.items()}
+    got = {k: (v.p, v.q) for k, v in data.policies.items()}
     assert got == {"p=0.3,q=0.7": (0.3, 0.7), "gps": (0.0, 1.0), "periodic": (1.0, 1.0)}
     assert (data.runs, data.seed, data.alpha, data.wait) == (2, 2017, 0.5, 0)
 
@@ -61,7 +63,7 @@ def test_runs_seed_and_plant_override_the_config(capsys):
     assert rc == 0, err
     data = read_simulate("sim.h5")
     assert (data.runs, data.seed, data.plant) == (3, 11, "nonlinear")
-    assert data.policies["gps"]["cost"].shape == (3,)
+    assert data.policies["gps"].cost.shape == (3,)
 
 
 def test_no_optimum_when_the_bound_is_infinite_on_the_whole_grid(capsys):
@@ -72,7 +74,7 @@ def test_no_optimum_when_the_bound_is_infinite_on_the_whole_grid(capsys):
     rc, out, err = run(capsys, "simulate", "g.yaml", "--alpha", "1", "--wait", "0", "-q",
                        "-j", "1", "--policy", "optimal", "-o", "sim.h5")
     assert_one_line_error(rc, out, err, "no optimal policy exists", "alpha = 1, D = 0")
-    assert not store.Path("sim.h5").exists()
+    assert not Path("sim.h5").exists()
 
 
 def test_a_sweep_file_of_other_physics_is_refused(capsys):
@@ -85,7 +87,7 @@ def test_a_sweep_file_of_other_physics_is_refused(capsys):
     rc, out, err = run(capsys, "simulate", "s.yaml", "--alpha", "0.25", "--wait", "0", "-q",
                        "-j", "1", "--policy", "optimal", "--sweep", "sweep.h5", "-o", "sim.h5")
     assert_one_line_error(rc, out, err, "holds no slice for alpha = 0.25")
-    assert not store.Path("sim.h5").exists()
+    assert not Path("sim.h5").exists()
 
 
 def test_sweep_option_takes_p_star_q_star_from_the_file(capsys):
@@ -99,11 +101,8 @@ def test_sweep_option_takes_p_star_q_star_from_the_file(capsys):
     assert (true.p_star[0, k], true.q_star[0, k]) != (0.5, 0.5)
     fake_p, fake_q = true.p_star.copy(), true.q_star.copy()
     fake_p[0, k], fake_q[0, k] = 0.5, 0.5
-    prov = store.Provenance(scenario.to_yaml(), scenario.config_sha256(),
-                            scenario.physics_sha256())
-    with store.atomic_h5("fake.h5", prov) as f:
-        write_sweep(f, true.alpha, true.wait, true.p, true.q, true.J, fake_p, fake_q,
-                          true.J_star, true.tol, true.max_iter)
+    save(dataclasses.replace(true, info=result_info(scenario, "sweep"), p_star=fake_p,
+                             q_star=fake_q), "fake.h5")
     rc, out, err = run(capsys, "simulate", "s.yaml", *SIM, "--policy", "optimal", "--sweep",
                        "fake.h5", "-o", "from-file.h5")
     assert rc == 0, err
@@ -115,4 +114,4 @@ def test_sweep_option_takes_p_star_q_star_from_the_file(capsys):
                        "-o", "computed.h5")
     assert rc == 0, err
     computed = read_simulate("computed.h5").policies["optimal"]
-    assert (computed["p"], computed["q"]) == (true.p_star[0, k], true.q_star[0, k])
+    assert (computed.p, computed.q) == (true.p_star[0, k], true.q_star[0, k])

@@ -10,7 +10,7 @@ import yaml
 
 from securetrack_cli.bound.solve import j_est_points
 from securetrack_cli.scenario.load import default_scenario, load_config, parse_config
-from securetrack_cli.store.simulate import read_simulate
+from securetrack_cli.store.files import read_simulate
 
 from clikit import GRID, assert_one_line_error, run, write
 
@@ -73,7 +73,7 @@ def test_bad_values_are_one_line_errors_naming_the_key(capsys, key, value, fragm
 
 
 def _attack_rate(path, label: str) -> float:
-    return float(np.mean(read_simulate(path).policies[label]["attack"]))
+    return float(np.mean(read_simulate(path).policies[label].attack))
 
 
 def test_alpha_and_wait_come_from_the_config(capsys):
@@ -88,7 +88,7 @@ def test_alpha_and_wait_come_from_the_config(capsys):
     # the bound of the camera-only chain depends on D: it was computed with D = 2
     problem = load_config(cfg).system()
     want = j_est_points(problem, 2, 0.5, np.array([1.0]), np.array([0.0]))[0]
-    assert s.policies["camera"]["J_bound"] == pytest.approx(want, rel=1e-9)
+    assert s.policies["camera"].J_bound == pytest.approx(want, rel=1e-9)
     assert _recorded("sim.h5")["alpha"] == 0.5 and _recorded("sim.h5")["wait"] == 2
 
 
@@ -102,7 +102,7 @@ def test_options_override_the_config_and_are_recorded(capsys):
     assert abs(_attack_rate("sim.h5", "camera") - 0.1) < 0.08
     problem = load_config(cfg).system()
     want = j_est_points(problem, 0, 0.1, np.array([1.0]), np.array([0.0]))[0]
-    assert s.policies["camera"]["J_bound"] == pytest.approx(want, rel=1e-9)
+    assert s.policies["camera"].J_bound == pytest.approx(want, rel=1e-9)
     rec = _recorded("sim.h5")
     assert (rec["alpha"], rec["wait"]) == (0.1, 0)
     # the recorded config reproduces the run without the options
@@ -113,7 +113,8 @@ def test_options_override_the_config_and_are_recorded(capsys):
     assert rc == 0, err
     a = read_simulate("again.h5").policies["camera"]
     b = s.policies["camera"]
-    assert all(np.array_equal(a[k], b[k]) for k in ("position", "attack", "sensor"))
+    assert all(np.array_equal(getattr(a, k), getattr(b, k))
+               for k in ("position", "attack", "sensor"))
 
 
 def test_defaults_without_any_option(capsys):

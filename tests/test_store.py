@@ -10,10 +10,12 @@ import pytest
 
 from securetrack_cli.errors import UserError
 from securetrack_cli.store.cache import CACHE_ENV, SliceCache, resolve_cache_dir
-from securetrack_cli.store.common import (Provenance, array_sha256, atomic_h5, open_result,
-                                          read_checked, verify_file, write_dataset)
+from securetrack_cli.data.provenance import ResultFile
+from securetrack_cli.store.common import (array_sha256, atomic_h5, open_result, read_checked,
+                                          verify_file, write_dataset)
 
-PROV = Provenance("name: t\n", "c" * 64, "p" * 64)
+PROV = ResultFile(None, "0.2.0", "2026-01-01T00:00:00+00:00", "name: t\n", "c" * 64,
+                  "p" * 64, ())
 KEY = "ab" + "0" * 62
 
 
@@ -33,7 +35,8 @@ def test_atomic_h5_writes_provenance_and_leaves_no_temp(tmp_path):
         assert f.attrs["config"] == "name: t\n"
         assert f.attrs["config_sha256"] == "c" * 64
         assert f.attrs["physics_sha256"] == "p" * 64
-        assert "securetrack_version" in f.attrs and "created" in f.attrs
+        assert f.attrs["securetrack_version"] == "0.2.0"
+        assert f.attrs["created"] == "2026-01-01T00:00:00+00:00"
         np.testing.assert_array_equal(f["x"][()], np.arange(3.0))
 
 

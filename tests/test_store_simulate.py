@@ -1,26 +1,29 @@
-"""write_simulate / read_simulate: the /simulate layout, checksums, clear errors."""
+"""The /simulate layout: written and read back, checksums, clear errors."""
 from __future__ import annotations
+
+import dataclasses
 
 import h5py
 import numpy as np
 import pytest
 
-from securetrack_cli.store import common as store
-from securetrack_cli.store.simulate import (POLICY_DATASETS, SimulateData, read_simulate,
-                                            write_simulate)
-from securetrack_cli.scenario.load import default_scenario
+from securetrack_cli.data.provenance import result_info
+from securetrack_cli.data.simulate import PolicyRun, SimulateData
 from securetrack_cli.errors import UserError
+from securetrack_cli.scenario.load import default_scenario
+from securetrack_cli.store import common as store
+from securetrack_cli.store.files import read_simulate, save
+from securetrack_cli.store.simulate import POLICY_DATASETS
 
 RUNS, STEPS = 3, 8
 LABELS = ("optimal", "gps", "p=0.3,q=0.7")
 
 
 def _prov():
-    s = default_scenario()
-    return store.Provenance(s.to_yaml(), s.config_sha256(), s.physics_sha256())
+    return result_info(default_scenario(), "simulate")
 
 
-def _sim(runs=RUNS, steps=STEPS, seed=1):
+def _sim(runs=RUNS, steps=STEPS, seed=1) -> SimulateData:
     rng = np.random.default_rng(seed)
     time = np.arange(steps + 1) * 0.1
     ang = 2 * np.pi * time / time[-1]
@@ -29,42 +32,40 @@ def _sim(runs=RUNS, steps=STEPS, seed=1):
     for k, label in enumerate(LABELS):
         pos = reference[None] + 0.05 * (k + 1) * rng.standard_normal((runs, steps + 1, 3))
         err = np.linalg.norm(pos - reference[None], axis=2)
-        policies[label] = dict(
+        policies[label] = PolicyRun(
             p=0.1 * (k + 1), q=1.0 - 0.1 * k, J_bound=[1.5, np.inf, 2.5][k],
             position=pos, error=err, trace_cov=1.0 + rng.random((runs, steps + 1)),
             sensor=rng.integers(1, 3, (runs, steps)).astype(np.int8),
             attack=rng.random((runs, steps)) < 0.3, cost=err.mean(axis=1))
-    attrs = dict(alpha=0.2, wait=0, runs=runs, steps=steps, seed=seed, plant="linear",
-                 sample_time=0.1)
-    return time, reference, attrs, policies
+    return SimulateData(_prov(), alpha=0.2, wait=0, runs=runs, steps=steps, seed=seed,
+                        plant="linear", sample_time=0.1, time=time, reference=reference,
+                        policies=policies)
 
 
-def _write(path, *sim):
+def _write(path, sim=None):
     sim = sim or _sim()
-    with store.atomic_h5(path, _prov()) as f:
-        write_simulate(f, *sim)
+    save(sim, path)
     return sim
 
 
 def test_round_trip(tmp_path):
     path = tmp_path / "sim.h5"
-    time, reference, attrs, policies = _write(path)
+    sim = _write(path)
     s = read_simulate(path)
     assert isinstance(s, SimulateData)
     assert (s.alpha, s.wait, s.runs, s.steps, s.seed, s.plant, s.sample_time) == (
         0.2, 0, RUNS, STEPS, 1, "linear", 0.1)
-    np.testing.assert_array_equal(s.time, time)
-    np.testing.assert_array_equal(s.reference, reference)
+    np.testing.assert_array_equal(s.time, sim.time)
+    np.testing.assert_array_equal(s.reference, sim.reference)
     assert list(s.policies) == list(LABELS)  # written order kept
-    for label, pol in policies.items():
+    for label, pol in sim.policies.items():
         got = s.policies[label]
-        assert set(got) == set(pol)
         for key in ("p", "q", "J_bound"):
-            assert got[key] == pol[key]
+            assert getattr(got, key) == getattr(pol, key)
         for name in POLICY_DATASETS:
-            np.testing.assert_array_equal(got[name], pol[name])
-        assert got["sensor"].dtype == np.int8
-        assert got["attack"].dtype == np.bool_
+            np.testing.assert_array_equal(getattr(got, name), getattr(pol, name))
+        assert got.sensor.dtype == np.int8
+        assert got.attack.dtype == np.bool_
     assert s.info.groups == ("simulate",)
     # every dataset carries a checksum, and the big ones are chunked + compressed
     # time, reference and the run, step, axis dimension scales, then the policies' arrays
@@ -120,18 +121,19 @@ def test_shape_mismatch_on_read(tmp_path):
 
 
 def test_writer_rejects_bad_input(tmp_path):
-    time, reference, attrs, policies = _sim()
-    bad = {k: v for k, v in attrs.items() if k != "seed"}
-    with pytest.raises(ValueError, match="attrs missing seed"):
-        _write(tmp_path / "a.h5", time, reference, bad, policies)
-    pol = dict(policies, gps=dict(policies["gps"], cost=np.zeros(RUNS + 1)))
+    sim = _sim()
+    with pytest.raises(ValueError, match=r"time \(10,\)"):
+        _write(tmp_path / "a.h5", dataclasses.replace(sim, time=np.zeros(STEPS + 2)))
+    gps = dataclasses.replace(sim.policies["gps"], cost=np.zeros(RUNS + 1))
     with pytest.raises(ValueError, match=r"gps/cost has shape"):
-        _write(tmp_path / "b.h5", time, reference, attrs, pol)
-    pol = dict(policies, gps={k: v for k, v in policies["gps"].items() if k != "attack"})
-    with pytest.raises(ValueError, match=r"missing \['attack'\]"):
-        _write(tmp_path / "c.h5", time, reference, attrs, pol)
+        _write(tmp_path / "b.h5", dataclasses.replace(sim, policies={**sim.policies,
+                                                                     "gps": gps}))
+    gps = dataclasses.replace(sim.policies["gps"], attack=np.zeros((RUNS, STEPS - 1), bool))
+    with pytest.raises(ValueError, match=r"gps/attack has shape"):
+        _write(tmp_path / "c.h5", dataclasses.replace(sim, policies={**sim.policies,
+                                                                     "gps": gps}))
     with pytest.raises(ValueError, match="cannot be a policy group name"):
-        _write(tmp_path / "d.h5", time, reference, attrs, {"a/b": policies["gps"]})
+        _write(tmp_path / "d.h5", dataclasses.replace(sim, policies={"a/b": gps}))
     assert not list(tmp_path.iterdir())  # atomic_h5 leaves nothing behind
 
 

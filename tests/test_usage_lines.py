@@ -21,8 +21,7 @@ import pytest
 
 from securetrack_cli.scenario.load import default_scenario, load_config
 from securetrack_cli.bound.reference import j_est_reference
-from securetrack_cli.store.simulate import read_simulate
-from securetrack_cli.store.sweep import read_sweep
+from securetrack_cli.store.files import read_simulate, read_sweep
 
 from clikit import run, run_process
 
@@ -71,12 +70,12 @@ def test_the_three_usage_lines_in_a_fresh_directory(tmp_path):
     sim = read_simulate(tmp_path / "results" / "paper-fig2-simulate.h5")
     assert (sim.alpha, sim.wait, sim.runs, sim.steps) == (0.2, 0, 100, 600)
     opt = sim.policies["optimal"]
-    assert (opt["p"], opt["q"]) == (0.0, 1.0)
+    assert (opt.p, opt.q) == (0.0, 1.0)
     j_ref = j_est_reference(default_scenario().system(), 0.0, 1.0, 0.2, 0)
-    assert opt["J_bound"] == pytest.approx(j_ref, rel=1e-6)
-    settled = opt["trace_cov"][:, sim.time >= 10.0].mean()
+    assert opt.J_bound == pytest.approx(j_ref, rel=1e-6)
+    settled = opt.trace_cov[:, sim.time >= 10.0].mean()
     assert settled == pytest.approx(j_ref, rel=0.03)  # the bound holds within MC error
-    assert np.mean(opt["attack"]) == pytest.approx(0.2, abs=0.01)  # 60000 draws
+    assert np.mean(opt.attack) == pytest.approx(0.2, abs=0.01)  # 60000 draws
 
     # 3. the plot of "results.h5": found in results/, figures beside it
     out, err = _run("securetrack plot results.h5", tmp_path)

@@ -10,9 +10,10 @@ import pytest
 xr = pytest.importorskip("xarray")
 pytest.importorskip("h5netcdf")
 
+from securetrack_cli.data.simulate import PolicyRun, SimulateData  # noqa: E402
 from securetrack_cli.store import common as store  # noqa: E402
-from securetrack_cli.store.simulate import read_simulate, write_simulate  # noqa: E402
-from securetrack_cli.store.sweep import read_sweep  # noqa: E402
+from securetrack_cli.store import simulate as simulate_layout  # noqa: E402
+from securetrack_cli.store.files import read_simulate, read_sweep  # noqa: E402
 
 from clikit import GRID, assert_one_line_error, run, write  # noqa: E402
 
@@ -58,7 +59,8 @@ def test_simulate_groups_have_named_dimensions(files):
                 "attack": ("run", "step"), "cost": ("run",)}
         assert {k: ds[k].dims for k in want} == want
         for k in want:
-            assert np.array_equal(ds[k].values, sim.policies["camera"][k], equal_nan=True), k
+            assert np.array_equal(ds[k].values, getattr(sim.policies["camera"], k),
+                                  equal_nan=True), k
         assert ds.attrs["p"] == 1.0 and ds.attrs["q"] == 0.0
     with xr.open_dataset(files[1], group="simulate", engine="h5netcdf") as top:
         assert top["reference"].dims == ("time", "axis")
@@ -75,7 +77,7 @@ def test_datatree_gives_policy_groups_their_coordinates(files):
     try:
         gps = tree["simulate/gps"]
         z = gps["position"].sel(axis="z", run=3)
-        assert np.array_equal(z.values, sim.policies["gps"]["position"][3, :, 2])
+        assert np.array_equal(z.values, sim.policies["gps"].position[3, :, 2])
         assert np.array_equal(z["time"].values, sim.time)
         late = gps["error"].sel(time=slice(1.0, None))
         assert late.sizes["time"] == int(np.sum(sim.time >= 1.0 - 1e-9))
@@ -100,15 +102,15 @@ def test_scales_are_checksummed_and_files_stay_plain_hdf5(files, capsys):
 @pytest.mark.parametrize("label", ["run", "step", "axis", "time", "reference"])
 def test_scale_names_cannot_be_policy_labels(tmp_path, label):
     steps, runs = 2, 1
-    pol = dict(p=0.0, q=1.0, J_bound=1.0, position=np.zeros((runs, steps + 1, 3)),
-               error=np.zeros((runs, steps + 1)), trace_cov=np.zeros((runs, steps + 1)),
-               sensor=np.ones((runs, steps), np.int8), attack=np.zeros((runs, steps), bool),
-               cost=np.zeros(runs))
-    attrs = dict(alpha=0.1, wait=0, runs=runs, steps=steps, seed=0, plant="linear",
-                 sample_time=0.1)
+    pol = PolicyRun(p=0.0, q=1.0, J_bound=1.0, position=np.zeros((runs, steps + 1, 3)),
+                    error=np.zeros((runs, steps + 1)), trace_cov=np.zeros((runs, steps + 1)),
+                    sensor=np.ones((runs, steps), np.int8),
+                    attack=np.zeros((runs, steps), bool), cost=np.zeros(runs))
+    data = SimulateData(info=None, alpha=0.1, wait=0, runs=runs, steps=steps, seed=0,
+                        plant="linear", sample_time=0.1, time=np.arange(steps + 1) * 0.1,
+                        reference=np.zeros((steps + 1, 3)), policies={label: pol})
     with h5py.File(tmp_path / "x.h5", "w") as f, pytest.raises(ValueError, match="policy group"):
-        write_simulate(f, np.arange(steps + 1) * 0.1, np.zeros((steps + 1, 3)), attrs,
-                             {label: pol})
+        simulate_layout.write(f, data)
 
 
 def test_the_readme_xarray_example_runs(capsys):

@@ -18,7 +18,7 @@ from ..version import __version__
 from ..errors import UserError, missing_dependency
 from ..workflows import parallel
 from . import detect, optimize, plot, show, simulate, sweep, validate
-from .console import Interrupted, err
+from .console import KEPT_IN_CACHE, Interrupted, err
 
 app = typer.Typer(add_completion=True, no_args_is_help=True, rich_markup_mode=None,
                   help="Optimal GPS/camera sensor selection for a UAV under GPS denial of "
@@ -68,7 +68,6 @@ def _exception_types(name: str) -> tuple[type, ...]:
 _EXIT = _exception_types("Exit")
 _CLICK_ERROR = _exception_types("ClickException")
 _ABORT = _exception_types("Abort")
-_INTERRUPTED = "interrupted: finished slices are kept in the cache; rerun to resume"
 
 
 _NO_SPACE = {errno.ENOSPC, errno.EFBIG, getattr(errno, "EDQUOT", errno.ENOSPC)}
@@ -101,8 +100,11 @@ def main(argv: Optional[List[str]] = None) -> int:
     except _CLICK_ERROR as exc:
         exc.show()
         return exc.exit_code
-    except (Interrupted, KeyboardInterrupt, *_ABORT):
-        err.print(_INTERRUPTED)
+    except Interrupted as exc:
+        err.print(str(exc) or KEPT_IN_CACHE)
+        return 130
+    except (KeyboardInterrupt, *_ABORT):
+        err.print(KEPT_IN_CACHE)
         return 130
     except UserError as exc:
         err.print(f"error: {exc}")

@@ -48,18 +48,30 @@ def _is_interrupt(exc: BaseException) -> bool:
     return False
 
 
-def interruptible(func):
-    @functools.wraps(func)
-    def wrapper(*args, **kwargs):
-        try:
-            return func(*args, **kwargs)
-        except KeyboardInterrupt:
-            raise Interrupted() from None
-        except SystemError as exc:
-            if _is_interrupt(exc):
-                raise Interrupted() from None
-            raise
-    return wrapper
+#: What a command interrupted by Ctrl-C says it kept (exit 130): the cached tasks, never a
+#: half-written file.
+KEPT_IN_CACHE = "interrupted: finished slices are kept in the cache; rerun to resume"
+NOTHING_WRITTEN = ("interrupted: nothing was written (finished slices are kept in the "
+                   "cache); rerun")
+FIGURES_KEPT = "interrupted: the figures listed are complete; rerun for the rest"
+
+
+def interruptible(message: str = KEPT_IN_CACHE):
+    """Every long command's Ctrl-C: exit 130 with ``message``, also when the interrupt
+    arrived inside compiled code."""
+    def wrap(func):
+        @functools.wraps(func)
+        def wrapper(*args, **kwargs):
+            try:
+                return func(*args, **kwargs)
+            except KeyboardInterrupt:
+                raise Interrupted(message) from None
+            except SystemError as exc:
+                if _is_interrupt(exc):
+                    raise Interrupted(message) from None
+                raise
+        return wrapper
+    return wrap
 
 
 class RateColumn(ProgressColumn):
@@ -132,20 +144,8 @@ def slice_cache(no_cache: bool, cache_dir: Optional[Path]):
                       on_damaged=lambda msg: err.print(f"warning: {msg}"))
 
 
-BACKEND_HELP = ("Where the work runs: loky (local processes, the default), threading, or dask "
-                 "(a Dask cluster: --scheduler, else $SECURETRACK_SCHEDULER, else a local one "
-                 "with --jobs workers).")
-SCHEDULER_HELP = "Dask scheduler address, e.g. tcp://host:8786 (implies --backend dask)."
-
-
 def log(quiet: bool):
     return None if quiet else (lambda msg: err.print(msg))
-
-
-def check_jobs(jobs: int) -> int:
-    if jobs == 0 or jobs < -1:
-        raise UserError(f"--jobs {jobs}: must be a positive number of workers or -1 (all cores)")
-    return jobs
 
 
 def choices(*values: str):

@@ -1,7 +1,9 @@
 """``securetrack plot``: every figure a result file supports, from the file alone."""
 from __future__ import annotations
 
+import contextlib
 import os
+import tempfile
 from pathlib import Path
 from typing import List, Optional
 
@@ -9,10 +11,10 @@ import numpy as np
 import typer
 
 from ..errors import UserError
-from .console import choices, input_path, out
-from .show import has_optimum, read_defences
+from .console import FIGURES_KEPT, choices, input_path, interruptible, out
 
 
+@interruptible(FIGURES_KEPT)
 def plot(
     file: Path = typer.Argument(..., help="A securetrack HDF5 file (sweep and/or simulate)."),
     output: Optional[Path] = typer.Option(None, "-o", "--output", help="Output directory (default: <stem>-plots/ next to FILE)."),
@@ -23,57 +25,47 @@ def plot(
     simulate_file: Optional[Path] = typer.Option(None, "--simulate", help="Detect: a simulate file of the same scenario (and seed) whose Monte Carlo share of runs with an alarm is drawn on the exact curves."),
 ) -> None:
     """Draw the figures of a result file (read only, never recomputed): one image each."""
-    import contextlib
-    import tempfile
-
-    file = input_path(file)
-
     from ..plots.optimize import robust_figures
     from ..plots.simulate import defence_figures, simulate_figures
     from ..plots.sweep import sweep_figures
     from ..policy.regimes import sweep_regimes
-    from ..store.common import (DETECT_GROUP, SIMULATE_GROUP, SWEEP_GROUP, open_result,
-                                prepare_directory, probe_readable)
-    from ..store.simulate import read_simulate
-    from ..store.sweep import read_sweep
+    from ..store.common import prepare_directory, probe_readable
+    from ..store.files import read_file
+    from .text import names_of_file
 
+    file = input_path(file)
     # checked here, not by a typer choice: this typer's usage errors bypass main()'s exit 2
     if fmt not in ("png", "pdf", "svg"):
         raise UserError(f"--format {fmt!r}: must be one of png, pdf, svg")
     if dpi <= 0:
         raise UserError(f"--dpi {dpi}: must be a positive number of dots per inch")
     probe_readable(file)  # a file that crashes libhdf5 is one line, not a segfault
-    with open_result(file) as (_f, info):
-        groups = info.groups
-    from .text import names_of_file
-
-    words = names_of_file(info)  # the scenario's own names on every axis and legend
+    found = read_file(file)
+    words = names_of_file(found.info)  # the scenario's own names on every axis and legend
     alphas = list(alpha) if alpha else None
-    if simulate_file is not None and DETECT_GROUP not in groups:
+    if simulate_file is not None and found.detect is None:
         raise UserError(f"{file}: --simulate draws the Monte Carlo share on a detect file's "
                         "curves, but the file has no /detect group")
-    if alphas is not None and SWEEP_GROUP not in groups:
+    if alphas is not None and found.sweep is None:
         raise UserError(f"{file}: --alpha selects sweep heatmaps, but the file has no /sweep group")
     figures = {}
     try:
-        if SWEEP_GROUP in groups:
-            s = read_sweep(file)
+        s = found.sweep
+        if s is not None:
             figures.update(sweep_figures(s.alpha, s.wait, s.p, s.q, s.J, s.p_star, s.q_star,
                                          s.J_star, regime=sweep_regimes(s.p_star, s.q_star),
                                          alphas=alphas, paper_scale=paper_scale, words=words))
-        if has_optimum(file, info):
-            figures.update(_optimize_plots(file, groups, words))
-        if SIMULATE_GROUP in groups:
-            sim = read_simulate(file)
+        if found.optimize is not None:
+            figures.update(_optimize_plots(found.optimize, words))
+            if found.optimize.robust is not None:
+                figures.update(robust_figures(found.optimize.robust, words))
+        sim = found.simulate
+        if sim is not None:
             figures.update(simulate_figures(sim.time, sim.reference, sim.policies,
                                             sim.alpha, sim.wait, words))
-        rob, dfc = read_defences(file, info)
-        if dfc is not None:
-            figures.update(defence_figures(sim.time, dfc.alpha_true, dfc.adaptive, words))
-        if rob is not None:
-            figures.update(robust_figures(rob, words))
-        if DETECT_GROUP in groups:
-            figures.update(_detect_plots(file, simulate_file))
+            figures.update(defence_figures(sim, words))
+        if found.detect is not None:
+            figures.update(_detect_plots(found.detect, simulate_file))
     except ValueError as exc:  # e.g. an --alpha the sweep does not hold (names the nearest)
         raise UserError(f"{file}: {exc}") from None
     directory = output if output is not None else file.parent / f"{file.stem}-plots"
@@ -95,15 +87,10 @@ def plot(
         out.print(str(target), markup=False)
 
 
-def _optimize_plots(file, groups, words) -> dict:
-    """The optimize figures of a file (none if it has no /optimize group)."""
+def _optimize_plots(o, words) -> dict:
+    """The optimize figures of an :class:`~securetrack_cli.data.optimize.OptimizeData`."""
     from ..plots.optimize import optimize_figures
-    from ..store.common import OPTIMIZE_GROUP
-    from ..store.optimize import read_optimize
 
-    if OPTIMIZE_GROUP not in groups:
-        return {}
-    o = read_optimize(file)
     return optimize_figures(
         o.alpha, o.wait, o.policy, o.J_star, o.usage, o.regime, o.x_grid, o.regime_names,
         o.boundaries["wait"], o.boundaries["alpha"], o.boundaries["regime_above"],
@@ -114,17 +101,15 @@ def _optimize_plots(file, groups, words) -> dict:
         samples=o.samples, words=words)
 
 
-def _detect_plots(file, simulate_file) -> dict:
+def _detect_plots(data, simulate_file) -> dict:
     """The detect figures of a file, with a simulate file's Monte Carlo on top."""
     from ..plots.detect import detect_figures
-    from ..store.detect import read_detect
-    from ..store.integrity import read_simulate_integrity
+    from ..store.files import read_simulate
 
-    data = read_detect(file)
     mc = None
     if simulate_file is not None:
-        mc = read_simulate_integrity(input_path(simulate_file))
-        if not mc.detection:
+        mc = read_simulate(input_path(simulate_file))
+        if not any(run.detection is not None for run in mc.policies.values()):
             raise UserError(f"{simulate_file}: holds no detection figures (simulate a scenario "
                             "with simulation.detector)")
     return detect_figures(data, mc)

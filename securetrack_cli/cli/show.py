@@ -13,31 +13,21 @@ from .text import (integrity_lines, optima_table, optimize_lines, robust_block,
                    simulate_lines)
 
 
-@interruptible
+@interruptible()
 def show(file: Path = typer.Argument(..., help="A securetrack HDF5 file."),
          check: bool = typer.Option(False, "--check", help="Verify every checksum too."),
          as_json: bool = typer.Option(False, "--json", help="Print one JSON document (for scripts): provenance, the optimum for every (D, alpha), simulate summaries.")) -> None:
     """Summarise a result file: scenario, grids, optima, provenance."""
     import yaml
 
+    from ..store.common import probe_readable
+    from ..store.files import read_file
+
     file = input_path(file)
-
-    from ..store.common import (DETECT_GROUP, SIMULATE_GROUP, SWEEP_GROUP, open_result,
-                                probe_readable)
-    from ..store.sweep import read_sweep
-
     probe_readable(file)  # a file that crashes libhdf5 is one line, not a segfault
-    with open_result(file) as (f, info):
-        sim_attrs = dict(f[SIMULATE_GROUP].attrs) if SIMULATE_GROUP in f else None
     # read (and verify) the data before printing anything: nothing from a damaged file
-    s = read_sweep(file) if SWEEP_GROUP in info.groups else None
-    opt = _read_optimize_for_show(file, info)
-    rob, dfc = read_defences(file, info)
-    det = None
-    if DETECT_GROUP in info.groups:
-        from ..store.detect import read_detect
-
-        det = read_detect(file)
+    found = read_file(file, check=check)
+    info = found.info
     try:
         cfg = yaml.safe_load(info.config_yaml)
     except yaml.YAMLError:
@@ -46,20 +36,18 @@ def show(file: Path = typer.Argument(..., help="A securetrack HDF5 file."),
     if not isinstance(cfg, dict):
         raise UserError(f"{file}: damaged securetrack file (the 'config' attribute is not a "
                         "mapping)")
+    scenario = _recorded(cfg)
     if as_json:  # everything verified and read first: one whole document or an error
-        names = _check_file(file, info, cfg) if check else None
-        doc = _show_document(file, info, cfg, s, names, opt)
-        doc.update(_plain(_defences_document(rob, dfc)))
-        if det is not None:
-            doc["detect"] = _plain(_detect_document(det))
-        # plain echo, not rich: nothing in the document is ever taken as markup or emoji
-        typer.echo(json.dumps(doc, indent=2, allow_nan=False))
+        names = _check_file(found, cfg) if check else None
+        typer.echo(json.dumps(_show_document(file, found, cfg, names), indent=2,
+                              allow_nan=False))
         return
     out.print(f"file       {file}", markup=False)
     out.print(f"scenario   {cfg.get('name', '?')}", markup=False)
     out.print(f"version    securetrack {info.version}", markup=False)
     out.print(f"created    {info.created}", markup=False)
     out.print(f"config     sha256 {info.config_sha256}", markup=False)
+    s, opt, sim, det = found.sweep, found.optimize, found.simulate, found.detect
     if s is not None:
         out.print(f"sweep      D {list(map(int, s.wait))}, {len(s.alpha)} alpha "
                   f"[{s.alpha.min():g}, {s.alpha.max():g}], p {len(s.p)} x q {len(s.q)} "
@@ -74,18 +62,12 @@ def show(file: Path = typer.Argument(..., help="A securetrack HDF5 file."),
                   f"{opt.attrs.get('start_grid', '?')}; search: "
                   f"{opt.attrs.get('search', 'pattern')}; boundaries: "
                   f"{opt.attrs.get('boundaries', 'bisection')}", markup=False)
-        for line in optimize_lines(opt.wait, opt.alpha, opt.arrays, opt.boundaries,
-                                    opt.regime_names):
+        for line in optimize_lines(opt):
             out.print("  " + line, markup=False)
-    if sim_attrs is not None:  # the table simulate printed when it wrote the file
-        from .. import api
-        from ..scenario.load import parse_config
-
-        sim = _read_simulate_for_show(file)
-        try:
-            scenario = parse_config(cfg, "config")
-        except UserError:
-            scenario = None
+        if opt.robust is not None:
+            for line in robust_block(opt.robust):
+                out.print(line, markup=False)
+    if sim is not None:  # the table simulate printed when it wrote the file
         settings = None if scenario is None else scenario.simulation
         schedule = () if settings is None else settings.attack_schedule
         flight = ("hover", "kf") if settings is None else (settings.controller,
@@ -96,51 +78,43 @@ def show(file: Path = typer.Argument(..., help="A securetrack HDF5 file."),
             lines += integrity_lines(sim, scenario)
         for line in lines:
             out.print("  " + line, markup=False)
-    _show_defences(rob, dfc)
+        _show_defences(sim)
     if det is not None:
         from .text import detect_lines
 
         for i, line in enumerate(detect_lines(det)):
             out.print(("detect     " if i == 0 else "  ") + line, markup=False)
     if check:
-        names = _check_file(file, info, cfg)
+        names = _check_file(found, cfg)
         out.print(f"checksums  ok ({len(names)} datasets)", markup=False)
 
 
-def has_optimum(file, info) -> bool:
-    """Does the file hold /optimize's optima (not only /optimize/robust)?"""
-    from ..store.common import OPTIMIZE_GROUP, open_result
-
-    if OPTIMIZE_GROUP not in info.groups:
-        return False
-    with open_result(file) as (f, _info):
-        return "J_star" in f[OPTIMIZE_GROUP]
-
-
-def _read_optimize_for_show(file, info):
-    from ..store.optimize import read_optimize
-
-    return read_optimize(file) if has_optimum(file, info) else None
-
-
-def _check_file(file: Path, info, cfg: dict) -> list[str]:
-    """show --check: every dataset's checksum, the provenance, the config hashes."""
+def _recorded(cfg: dict):
+    """The scenario a file records, or None if its config no longer reads as one."""
     from ..scenario.load import parse_config
-    from ..store.common import verify_file, verify_provenance
 
-    names = verify_file(file)
-    verify_provenance(info)
     try:
-        recorded = parse_config(cfg, f"{file}: config attribute")
+        return parse_config(cfg, "config attribute")
     except UserError:
-        recorded = None
+        return None
+
+
+def _check_file(found, cfg: dict) -> tuple[str, ...]:
+    """show --check: every dataset's checksum (verified as the file was read), the
+    provenance, the config hashes."""
+    from ..store.common import verify_provenance
+
+    info = found.info
+    file = info.path
+    verify_provenance(info)
+    recorded = _recorded(cfg)
     if recorded is None or recorded.config_sha256() != info.config_sha256:
         raise UserError(f"{file}: the 'config' attribute does not match config_sha256: "
                         "the file is damaged")
     if recorded.physics_sha256() != info.physics_sha256:
         raise UserError(f"{file}: the 'config' attribute does not match physics_sha256: "
                         "the file is damaged")
-    return names
+    return found.checked
 
 
 def _plain(value):
@@ -160,12 +134,11 @@ def _plain(value):
     return value
 
 
-def _show_document(file: Path, info, cfg: dict, s, checked: list[str] | None,
-                   opt=None) -> dict:
+def _show_document(file: Path, found, cfg: dict, checked: list[str] | None) -> dict:
     """What ``show --json`` prints (see docs/files.md, "show --json")."""
     from .. import api
-    from ..store.common import SIMULATE_GROUP
 
+    info, s, opt, sim = found.info, found.sweep, found.optimize, found.simulate
     doc: dict = {
         "file": str(file),
         "scenario": cfg.get("name"),
@@ -200,51 +173,28 @@ def _show_document(file: Path, info, cfg: dict, s, checked: list[str] | None,
                            zip(opt.boundaries["wait"], opt.boundaries["alpha"],
                                opt.boundaries["method"])],
         }
-    if SIMULATE_GROUP in info.groups:
-        sim = _read_simulate_for_show(file)
+        if opt.robust is not None:
+            doc["robust"] = _robust_document(opt.robust)
+    if sim is not None:
         doc["simulate"] = {
             "alpha": sim.alpha, "wait": sim.wait, "runs": sim.runs, "steps": sim.steps,
             "seed": sim.seed, "plant": sim.plant, "sample_time": sim.sample_time,
             "policies": {row["policy"]: {k: v for k, v in row.items() if k != "policy"}
                          for row in api.summarize(sim)},
         }
-        if sim.detection:  # the integrity figures simulate printed
+        detection = {label: run.detection for label, run in sim.policies.items()
+                     if run.detection is not None}
+        if detection:  # the integrity figures simulate printed
             from ..workflows.integrity import summary
 
-            doc["simulate"]["detection"] = {label: summary(figs)
-                                            for label, figs in sim.detection.items()}
+            doc["simulate"]["detection"] = {label: summary(d) for label, d in detection.items()}
+        doc.update(_defences_document(sim))
+    if found.detect is not None:
+        doc["detect"] = _detect_document(found.detect)
     doc["config"] = cfg
     if checked is not None:
         doc["checked"] = {"ok": True, "datasets": len(checked)}
     return _plain(doc)
-
-
-def read_defences(file: Path, info):
-    """/optimize/robust and the /simulate defence datasets, read and verified."""
-    from ..store.common import OPTIMIZE_GROUP, SIMULATE_GROUP, open_result
-    from ..store.robust import read_robust
-    from ..store.simulate import read_simulate_defences
-
-    rob = dfc = None
-    if OPTIMIZE_GROUP in info.groups:
-        with open_result(file) as (f, _info):
-            has = "robust" in f[OPTIMIZE_GROUP]
-        rob = read_robust(file) if has else None
-    if SIMULATE_GROUP in info.groups:
-        dfc = read_simulate_defences(file)
-    return rob, dfc
-
-
-def _read_simulate_for_show(file: Path):
-    """/simulate with its integrity figures (:func:`store.integrity.read_simulate_integrity`)."""
-    import dataclasses
-
-    from .. import api
-    from ..store.integrity import read_simulate_integrity
-
-    sim = api.read_simulate(file)
-    detection = read_simulate_integrity(file).detection
-    return dataclasses.replace(sim, detection=detection) if detection else sim
 
 
 def _detect_document(det) -> dict:
@@ -256,45 +206,47 @@ def _detect_document(det) -> dict:
             "policies": detect_rows(det)}
 
 
-def _defences_document(rob, dfc) -> dict:
-    """show --json's blocks of what ``_show_defences`` prints: ``robust`` (the interval and,
-    per D, the minimax-regret and the worst-case policy), ``attacker`` (the true alpha's
-    pieces) and ``adaptive`` (per label, the estimate's and the policy's means)."""
-    doc: dict = {}
-    if rob is not None:
-        doc["robust"] = {
-            "low": rob.low, "high": rob.high,
+def _robust_document(rob) -> dict:
+    """show --json's ``robust`` block: the interval and, per D, the minimax-regret and the
+    worst-case policy."""
+    return {"low": rob.low, "high": rob.high,
             "policies": [{"wait": d, "minimax_regret": {"p": rob.p[i], "q": rob.q[i],
                                                         "regret": rob.regret[i],
                                                         "alpha_worst": rob.alpha_worst[i]},
                           "worst_case": {"p": rob.worst_p[i], "q": rob.worst_q[i],
                                          "J_worst": rob.J_worst[i]}}
                          for i, d in enumerate(np.asarray(rob.wait))]}
-    if dfc is not None and dfc.alpha_true is not None:
-        at = dfc.alpha_true
+
+
+def _defences_document(sim) -> dict:
+    """show --json's blocks of what :func:`_show_defences` prints: ``attacker`` (the true
+    alpha's pieces) and ``adaptive`` (per label, the estimate's and the policy's means)."""
+    doc: dict = {}
+    if sim.alpha_true is not None:
+        at = sim.alpha_true
         starts = np.concatenate([[0], np.flatnonzero(np.diff(at)) + 1])
         doc["attacker"] = [{"from_step": k, "alpha": at[k]} for k in starts]
-    if dfc is not None and dfc.adaptive:
-        doc["adaptive"] = {label: {"alpha_hat_mean": d["alpha_hat"].mean(),
-                                   "alpha_hat_last": d["alpha_hat"][:, -1].mean(),
-                                   "p_mean": d["policy"][..., 0].mean(),
-                                   "q_mean": d["policy"][..., 1].mean()}
-                           for label, d in dfc.adaptive.items()}
+    adaptive = {label: run.adaptive for label, run in sim.policies.items()
+                if run.adaptive is not None}
+    if adaptive:
+        doc["adaptive"] = {label: {"alpha_hat_mean": a.alpha_hat.mean(),
+                                   "alpha_hat_last": a.alpha_hat[:, -1].mean(),
+                                   "p_mean": a.policy[..., 0].mean(),
+                                   "q_mean": a.policy[..., 1].mean()}
+                           for label, a in adaptive.items()}
     return doc
 
 
-def _show_defences(rob, dfc) -> None:
-    if rob is not None:
-        for line in robust_block(rob):
-            out.print(line, markup=False)
-    if dfc is not None and dfc.alpha_true is not None:
-        at = dfc.alpha_true
+def _show_defences(sim) -> None:
+    if sim.alpha_true is not None:
+        at = sim.alpha_true
         change = np.flatnonzero(np.diff(at)) + 1
         segs = ", ".join(f"{at[k]:g} from step {k}" for k in np.concatenate([[0], change]))
         out.print(f"  attacker   alpha {segs}", markup=False)
-    for label, d in (dfc.adaptive.items() if dfc is not None else ()):
-        ah = d["alpha_hat"]
+    for label, run in sim.policies.items():
+        if run.adaptive is None:
+            continue
+        ah, pol = run.adaptive.alpha_hat, run.adaptive.policy
         out.print(f"  {label:<14} adaptive: alpha_hat mean {ah.mean():.4f} (last step "
-                  f"{ah[:, -1].mean():.4f}), mean p {d['policy'][..., 0].mean():.4f}, "
-                  f"mean q {d['policy'][..., 1].mean():.4f}", markup=False)
-
+                  f"{ah[:, -1].mean():.4f}), mean p {pol[..., 0].mean():.4f}, "
+                  f"mean q {pol[..., 1].mean():.4f}", markup=False)

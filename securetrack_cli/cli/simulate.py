@@ -6,62 +6,51 @@ from typing import List, Optional
 
 import typer
 
-from ..errors import UserError
 from ..workflows import parallel
-from .console import (BACKEND_HELP, SCHEDULER_HELP, check_jobs, choices, input_path, load,
-                      log, notice, out, output_path, progress_bar, slice_cache)
+from ..workflows.options import check_jobs
+from . import options
+from .console import (NOTHING_WRITTEN, choices, input_path, interruptible, load, log, notice,
+                      out, output_path, progress_bar, slice_cache)
 
 
+@interruptible(NOTHING_WRITTEN)
 def simulate(
-    config: Optional[Path] = typer.Argument(None, help="Scenario YAML (default: the paper's)."),
-    policy: Optional[List[str]] = typer.Option(None, "--policy", autocompletion=choices("optimal", "gps", "camera", "periodic", "adaptive", "robust"), help="optimal | the name of S1 or S2 (that sensor alone; gps and camera also mean S1 and S2) | periodic | adaptive | robust | p=0.3,q=0.7 | P=[[...],...] (an N x N switching matrix; repeatable; default: optimal, S1 alone, S2 alone)."),
-    alpha: Optional[float] = typer.Option(None, "--alpha", help="Attack probability in [0, 1] (default: the scenario's `simulation.alpha`; with simulation.attack_schedule: the design alpha of the fixed policies, default the schedule's time average)."),
-    wait: Optional[int] = typer.Option(None, "--wait", help="Wait D >= 0 [steps] of S2 (the camera) (default: the scenario's `simulation.wait`)."),
+    config: Optional[Path] = options.config("Scenario YAML (default: the paper's)."),
+    policy: Optional[List[str]] = options.policy("optimal | the name of S1 or S2 (that sensor alone; gps and camera also mean S1 and S2) | periodic | adaptive | robust | p=0.3,q=0.7 | P=[[...],...] (an N x N switching matrix; repeatable; default: optimal, S1 alone, S2 alone)."),
+    alpha: Optional[float] = options.alpha("Attack probability in [0, 1] (default: the scenario's `simulation.alpha`; with simulation.attack_schedule: the design alpha of the fixed policies, default the schedule's time average)."),
+    wait: Optional[int] = options.wait("Wait D >= 0 [steps] of S2 (the camera) (default: the scenario's `simulation.wait`)."),
     runs: Optional[int] = typer.Option(None, "--runs", help="Monte Carlo runs (default: the scenario's `simulation.runs`)."),
     seed: Optional[int] = typer.Option(None, "--seed", help="Seed (default: the scenario's `simulation.seed`)."),
-    sweep_file: Optional[Path] = typer.Option(None, "--sweep", help="Sweep file to take (p*, q*) from."),
+    sweep_file: Optional[Path] = options.sweep_file("Sweep file to take (p*, q*) from."),
     plant: Optional[str] = typer.Option(None, "--plant", autocompletion=choices("linear", "nonlinear"), help="linear | nonlinear (default: the scenario's `simulation.plant`)."),
     controller: Optional[str] = typer.Option(None, "--controller", autocompletion=choices("hover", "trajectory"), help="hover | trajectory (the time-varying LQR along the flatness nominal; --plant nonlinear only) (default: simulation.controller, hover)."),
     estimator: Optional[str] = typer.Option(None, "--estimator", autocompletion=choices("kf", "ekf"), help="kf | ekf (the extended Kalman filter; --plant nonlinear only) (default: simulation.estimator, kf)."),
-    cache_dir: Optional[Path] = typer.Option(None, "--cache-dir", help="Sweep cache for 'optimal' without --sweep."),
-    output: Optional[Path] = typer.Option(None, "-o", "--output", help="Output HDF5 (default results/<name>-simulate.h5)."),
-    jobs: int = typer.Option(-1, "-j", "--jobs", help="Parallel workers (-1: all cores)."),
-    quiet: bool = typer.Option(False, "-q", "--quiet", help="No progress bar."),
-    backend: Optional[str] = typer.Option(None, "--backend", metavar="loky|threading|dask", help=BACKEND_HELP),
-    scheduler: Optional[str] = typer.Option(None, "--scheduler", metavar="ADDRESS", help=SCHEDULER_HELP),
-    robust_interval: Optional[str] = typer.Option(None, "--robust", metavar="LOW:HIGH", help="Interval of alpha for --policy robust (default: the scenario's `simulation.robust`)."),
-    optimize_file: Optional[Path] = typer.Option(None, "--optimize", help="Optimize file whose optimum P* (at this alpha and D) is --policy optimal (same physics); any number of sensors."),
+    cache_dir: Optional[Path] = options.cache_dir("Sweep cache for 'optimal' without --sweep"),
+    output: Optional[Path] = options.output("results/<name>-simulate.h5"),
+    jobs: int = options.jobs(),
+    quiet: bool = options.quiet(),
+    backend: Optional[str] = options.backend(),
+    scheduler: Optional[str] = options.scheduler(),
+    robust_interval: Optional[str] = options.robust("Interval of alpha for --policy robust (default: the scenario's `simulation.robust`)."),
+    optimize_file: Optional[Path] = options.optimize_file("Optimize file whose optimum P* (at this alpha and D) is --policy optimal (same physics); any number of sensors."),
 ) -> None:
     """Monte Carlo closed-loop LQG tracking of the circle while the jammer attacks."""
     from ..bound.kernels.compile import ensure_compiled
     from ..bound.solve import prepare
     from ..simulation.montecarlo import SIMULATION
     from ..store.common import begin_run, prepare_output, probe_readable
-    from ..store.save import save
-    from ..workflows import defences
-    from ..workflows.simulate import (DEFAULT_POLICIES, prepare_simulation, run_simulation,
+    from ..store.files import save
+    from ..workflows.simulate import (DEFAULT_POLICIES, plan_simulation, run_simulation,
                                       settings)
     from .text import integrity_lines, simulate_lines
 
-    if robust_interval is not None:
-        defences.parse_interval(robust_interval)  # a bad option fails now
     begin_run()
-    if alpha is not None and not 0.0 <= alpha <= 1.0:
-        raise UserError(f"--alpha {alpha:g}: must be in [0, 1]")
-    if wait is not None and wait < 0:
-        raise UserError(f"--wait {wait}: the camera wait D must be >= 0")
-    if runs is not None and runs <= 0:
-        raise UserError(f"--runs {runs}: must be positive")
-    if seed is not None and seed < 0:
-        raise UserError(f"--seed {seed}: must be a non-negative integer")
-    if plant is not None and plant not in ("linear", "nonlinear"):
-        raise UserError(f"--plant {plant!r}: must be linear or nonlinear")
-    n_jobs = check_jobs(jobs)
+    n_jobs = check_jobs(jobs, flags=True)
     parallel.resolve_backend(backend, scheduler)  # a bad option fails now
     # alpha, wait, runs, seed, plant, controller, estimator: None -> the scenario's
     # simulation.* keys; the values used are recorded in the file's config
     scenario = settings(load(config), alpha=alpha, wait=wait, runs=runs, seed=seed, plant=plant,
-                        controller=controller, estimator=estimator)
+                        controller=controller, estimator=estimator, flags=True)
     path = output_path(output, scenario.name, "-simulate")
     prepare_output(path)  # a bad -o fails now, not after the Monte Carlo
     files = []
@@ -69,12 +58,9 @@ def simulate(
         files.append(None if option is None else input_path(option))
         if option is not None:
             probe_readable(files[-1])  # a file that crashes libhdf5: one line, no segfault
-    sweep_path, optimize_path = files
-    policies = policy or DEFAULT_POLICIES
-    # every policy checked against the scenario before anything is computed
-    _, _, sweep_data = prepare_simulation(scenario, policies, robust=robust_interval,
-                                          sweep=sweep_path, optimize=optimize_path,
-                                          plant=scenario.simulation.plant)
+    # every policy checked against the scenario, the inputs and the tracker built, once
+    plan = plan_simulation(scenario, policy or DEFAULT_POLICIES, robust=robust_interval,
+                           sweep=files[0], optimize=files[1], flags=True)
     prepare(scenario.system(), notice)  # the bound (J_bound, optimal) needs its kernel
     ensure_compiled(SIMULATION, notice)
     bar, update = progress_bar(quiet, "simulate", unit="runs")
@@ -83,9 +69,8 @@ def simulate(
     sim_backend = backend if (backend is not None or scheduler is not None) else "threading"
     with parallel.session(sim_backend, scheduler, n_jobs, log=log(quiet)) as n_jobs:
         try:  # the bar starts with the Monte Carlo, after the policies are resolved
-            data = run_simulation(scenario, policies, cache=slice_cache(False, cache_dir),
-                                  n_jobs=n_jobs, progress=update, robust=robust_interval,
-                                  sweep=sweep_data, optimize=optimize_path,
+            data = run_simulation(plan, cache=slice_cache(False, cache_dir), n_jobs=n_jobs,
+                                  progress=update,
                                   log=lambda line: out.print(line, markup=False))
         finally:
             if bar is not None and bar.live.is_started:

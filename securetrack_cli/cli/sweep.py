@@ -11,63 +11,66 @@ import typer
 
 from ..errors import UserError
 from ..workflows import parallel
-from .console import (BACKEND_HELP, SCHEDULER_HELP, check_jobs, err, interruptible, load, log,
-                      notice, out, output_path, progress_bar, slice_cache)
+from ..workflows.options import check_jobs
+from . import options
+from .console import (err, interruptible, load, log, notice, out, output_path, progress_bar,
+                      slice_cache)
 from .text import optima_table
 
 
-@interruptible
+@interruptible()
 def sweep(
-    config: Optional[Path] = typer.Argument(None, help="Scenario YAML (default: the paper's Fig. 2)."),
-    output: Optional[Path] = typer.Option(None, "-o", "--output", help="Output HDF5 (default results/<name>.h5)."),
-    jobs: int = typer.Option(-1, "-j", "--jobs", help="Parallel workers (-1: all cores)."),
+    config: Optional[Path] = options.config(),
+    output: Optional[Path] = options.output("results/<name>.h5"),
+    jobs: int = options.jobs(),
     force: bool = typer.Option(False, "--force", help="Recompute every slice and refresh the cache."),
-    no_cache: bool = typer.Option(False, "--no-cache", help="Neither read nor write the cache."),
-    cache_dir: Optional[Path] = typer.Option(None, "--cache-dir", help="Cache directory (else $SECURETRACK_CACHE_DIR, else results/.cache)."),
-    quiet: bool = typer.Option(False, "-q", "--quiet", help="No progress bar and no table of optima."),
-    backend: Optional[str] = typer.Option(None, "--backend", metavar="loky|threading|dask", help=BACKEND_HELP),
-    scheduler: Optional[str] = typer.Option(None, "--scheduler", metavar="ADDRESS", help=SCHEDULER_HELP),
+    no_cache: bool = options.no_cache(),
+    cache_dir: Optional[Path] = options.cache_dir(),
+    quiet: bool = options.quiet("No progress bar and no table of optima."),
+    backend: Optional[str] = options.backend(),
+    scheduler: Optional[str] = options.scheduler(),
     yes: bool = typer.Option(False, "--yes", help="Start a very large sweep (more than 1e8 points or four hours of work at the measured speed) without asking."),
 ) -> None:
     """Evaluate the bound J_est(p, q) over the p-q grid for every (D, alpha); write HDF5."""
     from ..store.common import begin_run, prepare_output
-    from ..store.save import save
-    from ..workflows.sweep import check_sweep, run_sweep, sweep_data
+    from ..store.files import save
+    from ..workflows.sweep import check_sweep, run_sweep
+    from ..workflows.tasks import Progress
 
     begin_run()
     scenario = load(config)
     check_sweep(scenario)  # a scenario the p-q sweep has no meaning for: refused now
     path = output_path(output, scenario.name)
     cache = slice_cache(no_cache, cache_dir)
-    n_jobs = check_jobs(jobs)
+    n_jobs = check_jobs(jobs, flags=True)
     parallel.resolve_backend(backend, scheduler)  # a bad option fails now
     prepare_output(path)  # a bad -o fails now, not after the whole sweep
     _confirm_size(scenario, cache, force, n_jobs, yes, quiet)
     start = time.perf_counter()
     bar, update = progress_bar(quiet, "sweep")
+    tally = Progress(update)
     with parallel.session(backend, scheduler, n_jobs, log=log(quiet)) as n_jobs:
         if bar is not None:
             bar.start()
         try:
-            result = run_sweep(scenario, cache=cache, n_jobs=n_jobs, force=force, progress=update,
-                               log=log(quiet), notice=notice)
+            data = run_sweep(scenario, cache=cache, n_jobs=n_jobs, force=force, progress=tally,
+                             log=log(quiet), notice=notice)
         finally:
             if bar is not None:
                 bar.stop()
-    save(sweep_data(scenario, result), path)
+    save(data, path)
     elapsed = time.perf_counter() - start
     if not quiet:
-        for line in optima_table(result.wait, result.alpha, result.p_star, result.q_star,
-                                  result.J_star):
+        for line in optima_table(data.wait, data.alpha, data.p_star, data.q_star, data.J_star):
             out.print(line)
-    source = ("all from cache" if result.n_computed == 0 else
-              f"{result.n_computed} computed, {result.n_cached} from cache")
-    if result.worker_deaths:
-        source += (f"; {result.worker_deaths} worker process"
-                   f"{'es' if result.worker_deaths > 1 else ''} died, "
+    source = ("all from cache" if tally.computed == 0 else
+              f"{tally.computed} computed, {tally.cached} from cache")
+    if tally.worker_deaths:
+        source += (f"; {tally.worker_deaths} worker process"
+                   f"{'es' if tally.worker_deaths > 1 else ''} died, "
                    "their slices were computed again")
-    out.print(f"wrote {path}  ({result.J.size} points in "
-              f"{len(result.wait) * len(result.alpha)} slices: {source}; {elapsed:.1f} s)")
+    out.print(f"wrote {path}  ({data.J.size} points in "
+              f"{len(data.wait) * len(data.alpha)} slices: {source}; {elapsed:.1f} s)")
 
 
 def _confirm_size(scenario, cache, force: bool, n_jobs: int, yes: bool, quiet: bool) -> None:

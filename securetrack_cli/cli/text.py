@@ -18,38 +18,40 @@ def optima_table(wait, alpha, p_star, q_star, j_star) -> list[str]:
     return lines
 
 
-def optimize_lines(wait, alpha, arrays, bounds, names) -> list[str]:
-    """The optimum where its regime changes along alpha, the boundaries, the grid's gap."""
+def optimize_lines(data) -> list[str]:
+    """The optimum where its regime changes along alpha, the boundaries, the grid's gap, of
+    an :class:`~securetrack_cli.data.optimize.OptimizeData`."""
     from ..policy.box import constraint_name, coordinate_names
     from ..workflows.optimize import grid_gap
 
-    x, j, reg = arrays["x"], arrays["J_star"], arrays["regime"]
-    n = arrays["policy"].shape[-1]
+    wait, alpha, bounds, names = data.wait, data.alpha, data.boundaries, data.regime_names
+    x, j, reg = data.x, data.J_star, data.regime
+    n = data.n_sensors
     two = n == 2
     head = f"{'D':>3} {'alpha':>6} " + (f"{'p*':>9} {'q*':>9}" if two else
                                         " ".join(f"{'use S' + str(s + 1):>8}" for s in range(n)))
     lines = [head + f" {'J*':>14}  regime; bounds it sits on (J's inward slope there)"]
-    rel, dx = grid_gap(j, arrays["J_grid"], x, arrays["x_grid"])
+    rel, dx = grid_gap(data)
     for i, d in enumerate(wait):
         for k, a in enumerate(alpha):
             if k == 0 or reg[i, k] != reg[i, k - 1] or k == len(alpha) - 1:
                 vals = (f"{x[i, k, 0]:>9.6f} {x[i, k, 1]:>9.6f}" if two else
-                        " ".join(f"{u:>8.4f}" for u in arrays["usage"][i, k]))
-                act = [f"{constraint_name(n, c, arrays['active'][i, k, c] == 2)} "
-                       + (f"({arrays['multiplier'][i, k, c]:.3g})"
-                          if arrays["multiplier"][i, k, c] != 0 else "(J flat in it)")
-                       for c in np.flatnonzero(arrays["active"][i, k])]
+                        " ".join(f"{u:>8.4f}" for u in data.usage[i, k]))
+                act = [f"{constraint_name(n, c, data.active[i, k, c] == 2)} "
+                       + (f"({data.multiplier[i, k, c]:.3g})"
+                          if data.multiplier[i, k, c] != 0 else "(J flat in it)")
+                       for c in np.flatnonzero(data.active[i, k])]
                 lines.append(f"{int(d):>3} {a:>6.3f} {vals} {j[i, k]:>14.10g}  "
                              f"{names.get(int(reg[i, k]), reg[i, k])}"
                              + (f"; {', '.join(act)}" if act else ""))
-                grad = arrays.get("gradient")
-                if grad is not None and np.all(np.isfinite(grad[i, k])):
+                grad = data.gradient
+                if np.all(np.isfinite(grad[i, k])):
                     lines.append(f"{'':>11}gradient: " + ", ".join(
                         f"dJ/d{c} = {v:.6g}" for c, v in
                         zip(coordinate_names(n) + ["alpha"], grad[i, k])))
         rows = np.flatnonzero(bounds["wait"] == d)
         for r in rows:
-            method = str(bounds["method"][r]) if "method" in bounds else "bisection"
+            method = str(bounds["method"][r])
             if method == "bisection":
                 lines.append(f"    boundary alpha = {bounds['alpha'][r]:.7f} "
                              f"[{bounds['alpha_lo'][r]:.7f}, {bounds['alpha_hi'][r]:.7f}]: "
@@ -96,7 +98,7 @@ def names_of_file(info):
 
 
 def robust_block(rob) -> list[str]:
-    """:func:`robust_lines` of a :class:`~securetrack_cli.store.robust.RobustData`."""
+    """:func:`robust_lines` of a :class:`~securetrack_cli.data.optimize.RobustData`."""
     return robust_lines(rob.wait, rob.low, rob.high,
                         dict(p=rob.p, q=rob.q, regret=rob.regret, alpha_worst=rob.alpha_worst),
                         dict(p=rob.worst_p, q=rob.worst_q, J_worst=rob.J_worst))
@@ -135,7 +137,7 @@ def simulate_lines(data, schedule=(), names=None, flight=("hover", "kf")) -> lis
     if schedule:
         lines.append("mean tr P per schedule segment (from 10 s into it):")
         for label, r in data.policies.items():
-            segs = segment_means(data.time, r["trace_cov"], schedule)
+            segs = segment_means(data.time, r.trace_cov, schedule)
             lines.append(f"  {label:<14} " + "  ".join(f"[{t0:g}, {t1:g}) s a={a:g}: {m:.3f}"
                                                        for t0, t1, a, m in segs))
     return lines
@@ -147,7 +149,9 @@ def integrity_lines(data, scenario) -> list[str]:
     and the median max_deviation (the spoofer's largest drag despite the reaction)."""
     from ..workflows.integrity import summary
 
-    if not data.detection:
+    detection = {label: run.detection for label, run in data.policies.items()
+                 if run.detection is not None}
+    if not detection:
         return []
     sim = scenario.simulation
     sp, dc = sim.spoof, sim.detector
@@ -158,8 +162,8 @@ def integrity_lines(data, scenario) -> list[str]:
     lines = [f"{what}; {how}",
              f"{'policy':<14} {'false alarms':>12} {'detected':>9} {'median t_det [s]':>17} "
              f"{'median max dev [m]':>19}"]
-    for label, figs in data.detection.items():
-        row = summary(figs)
+    for label, found in detection.items():
+        row = summary(found)
         lines.append(f"{label:<14} {row['false_alarm_rate']:>12.4f} {row['detected']:>9.1%} "
                      f"{row['median_detection_time']:>17.2f} "
                      f"{row['median_max_deviation']:>19.2f}")

@@ -14,7 +14,7 @@ from .text import _matrix_summary, describe_scenario
 SMALL_PLANT = 6
 
 
-@interruptible
+@interruptible()
 def validate(config: Path = typer.Argument(..., help="Scenario YAML to check."),
              full: bool = typer.Option(False, "--full", help="Print the whole resolved scenario (every key, as YAML) and the summary as comments.")) -> None:
     """Check a scenario file and print what it resolves to and what each command will do."""
@@ -141,7 +141,7 @@ def _axis(values) -> str:
     return f"{v.size} values in [{v.min():g}, {v.max():g}]"
 
 
-@interruptible
+@interruptible()
 def schema() -> None:
     """Print the JSON Schema of scenario files (for editors: yaml-language-server)."""
     import json

@@ -99,16 +99,17 @@ def fig_roc(labels: Sequence[str], false_alarm: np.ndarray, p_detect: np.ndarray
 
 
 def detect_figures(data, simulate=None) -> dict[str, Figure]:
-    """{name: Figure} of a :class:`store.detect.DetectData`; ``simulate``: the
-    :class:`store.integrity.DetectionData` of a simulate run of the same scenario (its
-    Monte Carlo share and alarm times are drawn on top), or None."""
+    """{name: Figure} of a :class:`~securetrack_cli.data.detect.DetectData`; ``simulate``:
+    the :class:`~securetrack_cli.data.simulate.SimulateData` of a simulate run of the same
+    scenario (its Monte Carlo share and alarm times are drawn on top), or None."""
     start = float(data.attrs.get("start", 0.0))
     share = alarms = None
     if simulate is not None:
-        share = {lab: monte_carlo_share(data.time, start, d["detection_time"])
-                 for lab, d in simulate.detection.items() if lab in data.policy}
-        alarms = {lab: d["detection_time"] for lab, d in simulate.detection.items()
-                  if lab in data.policy}
+        found = {lab: run.detection for lab, run in simulate.policies.items()
+                 if run.detection is not None and lab in data.policy}
+        share = {lab: monte_carlo_share(data.time, start, d.detection_time)
+                 for lab, d in found.items()}
+        alarms = {lab: d.detection_time for lab, d in found.items()}
     return {
         "detect_probability": fig_detect_probability(data.time, data.policy, data.p_detect,
                                                      start, share),

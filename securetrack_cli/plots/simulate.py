@@ -15,6 +15,7 @@ from matplotlib.lines import Line2D
 
 import mpl_toolkits.mplot3d  # noqa: F401  (registers the '3d' projection)
 
+from ..data.simulate import PolicyRun, SimulateData
 from ..model.naming import PAPER_NAMES, Names
 
 from .style import (COLUMN_WIDTH, DOUBLE_WIDTH, OPTIMAL_COLOR, _FS_LABEL, _FS_LEGEND,
@@ -303,32 +304,28 @@ def fig_covariance(time, trace_cov: Mapping[str, np.ndarray], j_bound: Mapping[s
     return fig
 
 # --------------------------------------------------------------------------- bundle
-def simulate_figures(time, reference, policies: Mapping[str, Mapping[str, np.ndarray | float]],
+def simulate_figures(time, reference, policies: Mapping[str, PolicyRun],
                      alpha, wait, names: Names = PAPER_NAMES) -> dict[str, Figure]:
     """All figures of a simulation: ``'trajectories'`` (Figs. 3-4, first run of each
     policy), ``'tracking-error'``, ``'cost'`` and ``'covariance'``.
 
-    ``policies[label]`` holds ``position`` (runs, steps+1, 3), ``error`` and
-    ``trace_cov`` (runs, steps+1), ``cost`` (runs,), ``J_bound``, ``p``, ``q``.
+    ``policies[label]``: a :class:`~securetrack_cli.data.simulate.PolicyRun` (its
+    ``position`` (runs, steps+1, n_ref), ``error`` and ``trace_cov`` (runs, steps+1),
+    ``cost`` (runs,), ``J_bound``).
     """
-    missing = {label: sorted({"position", "error", "trace_cov", "cost", "J_bound"} - set(d))
-               for label, d in policies.items()}
-    missing = {k: v for k, v in missing.items() if v}
-    if missing:
-        raise ValueError(f"policies missing keys: {missing}")
     positions = {}
     for label, d in policies.items():
-        pos = np.asarray(d["position"], dtype=float)
+        pos = np.asarray(d.position, dtype=float)
         positions[label] = pos[0] if pos.ndim == 3 else pos
     return {
         "trajectories": fig_trajectories(time, reference, positions, alpha, wait, names),
         "tracking-error": fig_tracking_error(
-            time, {k: d["error"] for k, d in policies.items()}, alpha, wait, names),
-        "cost": fig_cost_distribution({k: d["cost"] for k, d in policies.items()}, alpha, wait,
+            time, {k: d.error for k, d in policies.items()}, alpha, wait, names),
+        "cost": fig_cost_distribution({k: d.cost for k, d in policies.items()}, alpha, wait,
                                       names),
         "covariance": fig_covariance(
-            time, {k: d["trace_cov"] for k, d in policies.items()},
-            {k: float(d["J_bound"]) for k, d in policies.items()}, alpha, wait, names),
+            time, {k: d.trace_cov for k, d in policies.items()},
+            {k: float(d.J_bound) for k, d in policies.items()}, alpha, wait, names),
     }
 
 # --------------------------------------------------------------------------- adaptive defence
@@ -382,17 +379,18 @@ def fig_adaptive_policy(time, policy, names: Names = PAPER_NAMES) -> Figure:
     return fig
 
 
-def defence_figures(time, alpha_true, adaptive: Mapping[str, Mapping[str, np.ndarray]],
-                    names: Names = PAPER_NAMES) -> dict[str, Figure]:
-    """The simulate file's defence figures: per adaptive label ``'<label>-alpha-hat'`` and
-    ``'<label>-policy'``. ``time`` (steps+1,) as in /simulate (the chain uses the first
-    steps); ``alpha_true`` (steps,) or None (then the estimate is drawn against NaN)."""
-    time = _vec("time", time)
+def defence_figures(data: SimulateData, names: Names = PAPER_NAMES) -> dict[str, Figure]:
+    """A simulation's defence figures: per adaptive policy ``'<label>-alpha-hat'`` and
+    ``'<label>-policy'`` (the chain's steps of ``data.time``; the estimate against the true
+    alpha_k of a time-varying attacker, else against NaN)."""
+    time = _vec("time", data.time)
     figs = {}
-    for label, d in adaptive.items():
-        ah = np.asarray(d["alpha_hat"], dtype=float)
+    for label, run in data.policies.items():
+        if run.adaptive is None:
+            continue
+        ah = np.asarray(run.adaptive.alpha_hat, dtype=float)
         t = time[:ah.shape[1]]
-        at = np.full(t.size, np.nan) if alpha_true is None else alpha_true
+        at = np.full(t.size, np.nan) if data.alpha_true is None else data.alpha_true
         figs[f"{label}-alpha-hat"] = fig_adaptive_estimate(t, at, ah)
-        figs[f"{label}-policy"] = fig_adaptive_policy(t, d["policy"], names)
+        figs[f"{label}-policy"] = fig_adaptive_policy(t, run.adaptive.policy, names)
     return figs

@@ -131,7 +131,7 @@ def simulate_integrity(inputs: SimulationInputs, tracker, modes: np.ndarray,
     """The runs of ``draws`` on the base mode path ``modes`` (runs, steps) of a policy
     (jam path ``attack``) under ``integrity`` (None: no spoof, no detector). ``tracker``:
     anything with K ((l, n) or (steps, l, n)), ff (steps, l) and d (steps+2, n);
-    ``estimator`` kf or ekf. Returns the PolicyResult arrays (position, error, trace_cov,
+    ``estimator`` kf or ekf. Returns the PolicyRun arrays (position, error, trace_cov,
     sensor: the modes flown, attack, cost) and ``statistic`` (runs, steps; g_k, NaN where
     no tested row measured), ``alarm`` (runs, steps) bool."""
     check_estimator(estimator)

@@ -35,13 +35,14 @@ every sensor reads states by name; the kernel works block by block on sparse A a
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Callable, Mapping
 
 import numpy as np
 
 from ..bound import solve as bound
 from ..bound.kernels.compile import Kernel, ensure_compiled
+from ..data.simulate import Adaptation, Detection, PolicyRun, SimulateData
 from ..model import chain
 from ..model.system import CONTROLLERS, ESTIMATORS, Plant, Sensor, System
 from .inputs import (Draws, SensorLayout, SimulationInputs, _factor, _mode_dtype, as_policy,
@@ -174,7 +175,7 @@ def simulate_batch(inputs: SimulationInputs, tracker: Tracker, policy, alpha: fl
                    integrity=None) -> dict:
     """One policy (P (N, N), or (p, q) for N = 2) on the runs of ``draws``, in the compiled
     kernel :func:`kernel.run_steps` (each run on its own). Returns a dict of the
-    PolicyResult arrays (position, error, trace_cov, sensor, attack, cost).
+    PolicyRun arrays (position, error, trace_cov, sensor, attack, cost).
 
     ``policy`` may also be a mode sampler (e.g. :class:`policy.adaptive.AdaptivePolicy`):
     an object whose ``sample(attack, u_switch, layout) -> (modes, extra)`` gives the mode path
@@ -263,43 +264,6 @@ def simulate_batch(inputs: SimulationInputs, tracker: Tracker, policy, alpha: fl
                 sensor=sensor, attack=attack, cost=cost / steps, **extra)
 
 
-# --------------------------------------------------------------------------- results
-
-
-@dataclass(frozen=True, eq=False)
-class PolicyResult:
-    """One policy's Monte Carlo. Arrays over runs; k = 0..steps for states, 0..steps-1
-    for the chain. ``J_bound`` = J_est of eq. (22) for this policy (+inf if the bound
-    diverges). ``policy`` the switching
-    matrix P (N, N); p = P[0, 1], q = P[1, 0] for N = 2 (else NaN)."""
-
-    p: float
-    q: float
-    J_bound: float
-    position: np.ndarray   # (runs, steps+1, n_ref) the reference states
-    error: np.ndarray      # (runs, steps+1) ||position - reference position||
-    trace_cov: np.ndarray  # (runs, steps+1) tr(Pi_k), eq. (18)
-    sensor: np.ndarray     # (runs, steps) int8, the mode r_k (1-based; see :mod:`inputs`)
-    attack: np.ndarray     # (runs, steps) bool, a_k
-    cost: np.ndarray       # (runs,) eq. (7) for one run
-    policy: np.ndarray | None = None
-    extra: dict = field(default_factory=dict)  # a mode sampler's own arrays (adaptive.py)
-
-
-@dataclass(frozen=True, eq=False)
-class SimulationResult:
-    """time (steps+1,) [s]; reference (steps+1, n_ref) positions d_k; policies by name."""
-
-    time: np.ndarray
-    reference: np.ndarray
-    policies: dict[str, PolicyResult]
-    alpha: float
-    wait: int
-    plant: str
-    seed: int
-    alpha_true: np.ndarray | None = None  # (steps,) true alpha_k of a time-varying attacker
-
-
 # --------------------------------------------------------------------------- driver
 
 
@@ -343,8 +307,10 @@ def run_policies(inputs: SimulationInputs, policies: Mapping[str, object],
                  progress: Callable[[int], None] | None = None,
                  chunk_runs: int = CHUNK_RUNS, alpha_true: np.ndarray | None = None,
                  map_chunks: Callable | None = None, controller: str = "hover",
-                 estimator: str = "kf", integrity=None) -> SimulationResult:
-    """Monte Carlo of every policy {name: P (N, N) or (p, q)} on the same ``runs`` runs.
+                 estimator: str = "kf", integrity=None, tracker=None) -> SimulateData:
+    """Monte Carlo of every policy {name: P (N, N) or (p, q)} on the same ``runs`` runs, as
+    a :class:`~securetrack_cli.data.simulate.SimulateData` (``info`` None: the core knows no
+    provenance).
 
     alpha: stationary jam probability; wait: S2's wait (the paper's D); plant: "linear"
     (eq. 1) or "nonlinear" (eqs. 25-26, the quadrotor only); the runs are computed in
@@ -352,15 +318,16 @@ def run_policies(inputs: SimulationInputs, policies: Mapping[str, object],
     for every args of calls, in any order: e.g. on worker threads; default here, one after
     another); results do not depend on it. progress: called in this process as progress(k)
     each time k more runs (all policies) are done, k summing to ``runs``.
-    Defences: a policy may be a mode sampler (see :func:`simulate_batch`; its
-    p, q and J_bound are NaN, its extra arrays land in PolicyResult.extra); ``alpha_true``
+    Defences: a policy may be a mode sampler (see :func:`simulate_batch`; its p, q and
+    J_bound are NaN, its alpha_hat and policy arrays are its PolicyRun.adaptive); ``alpha_true``
     (steps,): the true jam rate per step (a time-varying attacker); ``alpha`` is then the
     design alpha, and J_bound is NaN unless alpha_true is constant.
     ``controller``: "hover" (:class:`tracker.Tracker`, Lemma 4.2) or "trajectory"
-    (:class:`ltv.TrajectoryTracker`); ``estimator``: "kf" or "ekf" (:mod:`ekf`).
-    ``integrity``: a
-    :class:`spoof.Integrity` (see :func:`simulate_batch`; its statistic and alarm arrays
-    land in PolicyResult.extra).
+    (:class:`ltv.TrajectoryTracker`), built here unless ``tracker`` is given (built for
+    these inputs and controller); ``estimator``: "kf" or "ekf" (:mod:`ekf`).
+    ``integrity``: a :class:`spoof.Integrity` (see :func:`simulate_batch`): each policy's
+    statistic, alarms and per-run figures (:func:`detection.run_figures`) are its
+    PolicyRun.detection, the spoof's offset the result's spoof_offset.
     """
     _check_plant(inputs, plant)
     if controller not in CONTROLLERS or estimator not in ESTIMATORS:
@@ -393,9 +360,9 @@ def run_policies(inputs: SimulationInputs, policies: Mapping[str, object],
         alpha_true = np.asarray(alpha_true, dtype=float)
         if alpha_true.shape != (steps,) or np.any((alpha_true < 0) | (alpha_true > 1)):
             raise ValueError(f"alpha_true must be ({steps},) values in [0, 1]")
-    if controller == "hover":
+    if tracker is None and controller == "hover":
         tracker = Tracker.build(inputs)
-    else:
+    elif tracker is None:
         from .ltv import TrajectoryTracker
 
         tracker = TrajectoryTracker.build(inputs)
@@ -435,18 +402,33 @@ def run_policies(inputs: SimulationInputs, policies: Mapping[str, object],
         alpha_b = float(alpha) if alpha_true is None else float(alpha_true[0])
         jf = policy_bounds(inputs, np.stack([mats[k] for k in fixed]), alpha_b, wait)
         jb.update({k: float(v) for k, v in zip(fixed, jf)})
+    time = np.arange(steps + 1) * inputs.sample_time
+    start = None if integrity is None or integrity.spoof is None else integrity.spoof.start
     pol = {}
     for name in names:
         P = mats.get(name)
         p, q = (float(P[0, 1]), float(P[1, 0])) if P is not None and n_sel == 2 \
             else (math.nan, math.nan)
-        pol[name] = PolicyResult(p=p, q=q, J_bound=jb[name], policy=P, extra=extra[name],
-                                 **out[name])
-    time = np.arange(steps + 1) * inputs.sample_time
-    return SimulationResult(time=time,
-                            reference=tracker.d[:steps + 1, list(inputs.position_index)].copy(),
-                            policies=pol, alpha=float(alpha), wait=wait, plant=plant,
-                            seed=int(seed), alpha_true=alpha_true)
+        own = extra[name]
+        adaptive = detection = None
+        if "alpha_hat" in own:
+            adaptive = Adaptation(alpha_hat=own["alpha_hat"], policy=own["policy"])
+        if "statistic" in own:
+            from .detection import run_figures
+
+            figures = run_figures(time, out[name]["error"], own["statistic"], own["alarm"],
+                                  start)
+            detection = Detection(statistic=own["statistic"], alarm=own["alarm"], **figures)
+        pol[name] = PolicyRun(p=p, q=q, J_bound=jb[name], policy=P, adaptive=adaptive,
+                              detection=detection, **out[name])
+    offset = None
+    if integrity is not None and integrity.spoof is not None:
+        offset = integrity.spoof.offset(steps, inputs.sample_time)
+    return SimulateData(info=None, alpha=float(alpha), wait=wait, runs=int(runs),
+                        steps=int(steps), seed=int(seed), plant=str(plant),
+                        sample_time=float(inputs.sample_time), time=time,
+                        reference=tracker.d[:steps + 1, list(inputs.position_index)].copy(),
+                        policies=pol, alpha_true=alpha_true, spoof_offset=offset)
 
 
 # --------------------------------------------------------------------------- summary
@@ -455,7 +437,7 @@ def run_policies(inputs: SimulationInputs, policies: Mapping[str, object],
 def policy_summaries(time: np.ndarray, policies: Mapping[str, object],
                      settle_time: float = SETTLE_TIME) -> list[dict]:
     """Per policy of ``policies`` {label: an object with attributes p, q, J_bound, error,
-    cost, trace_cov, such as a :class:`PolicyResult`} on the time axis ``time``
+    cost, trace_cov, such as a :class:`~securetrack_cli.data.simulate.PolicyRun`} on the time axis ``time``
     (steps+1,) [s]: RMS position error over the run and for t >= settle_time, mean cost
     with a 95 % t confidence interval, the steady-state mean of tr(Pi_k) (over runs and
     the second half of the steps, with its Monte Carlo standard error over runs) and

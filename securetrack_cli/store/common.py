@@ -8,10 +8,11 @@ Files are written to a temporary name beside the target and renamed into place o
 complete: a good file is never replaced by a half-written one.
 
 This module writes that frame (:func:`atomic_h5`, :func:`write_dataset`) and opens and
-checks it (:func:`open_result`, :func:`read_checked`, :func:`verify_file`); the groups
-inside live beside it: ``/sweep`` in :mod:`.sweep`, ``/simulate`` in :mod:`.simulate`,
-``/optimize`` in :mod:`.optimize`, ``/optimize/robust`` in :mod:`.robust`. The slice cache
-is :mod:`.cache`.
+checks it (:func:`open_result`, :func:`read_checked`, :func:`require_group`,
+:func:`verify_file`); the layout of each group lives beside it, its writer and its reader
+side by side: ``/sweep`` in :mod:`.sweep`, ``/optimize`` (with ``/optimize/robust``) in
+:mod:`.optimize`, ``/simulate`` in :mod:`.simulate`, ``/detect`` in :mod:`.detect`;
+:mod:`.files` saves and reads whole files. The slice cache is :mod:`.cache`.
 """
 from __future__ import annotations
 
@@ -24,15 +25,14 @@ import re
 import stat
 import tempfile
 import time
-from dataclasses import dataclass
-from datetime import datetime, timezone
+from datetime import datetime
 from pathlib import Path
 from typing import Iterator
 
 import h5py
 import numpy as np
 
-from ..version import __version__
+from ..data.provenance import ResultFile
 from ..errors import UserError
 
 SWEEP_GROUP = "sweep"
@@ -42,15 +42,6 @@ DETECT_GROUP = "detect"
 
 
 # --------------------------------------------------------------------------- writing
-
-
-@dataclass(frozen=True)
-class Provenance:
-    """What every result file records about how it was made."""
-
-    config_yaml: str
-    config_sha256: str
-    physics_sha256: str
 
 
 def prepare_directory(directory: str | os.PathLike) -> Path:
@@ -151,10 +142,11 @@ def remove_leftovers(directory: Path, prefix: str) -> list[Path]:
 
 
 @contextlib.contextmanager
-def atomic_h5(path: str | os.PathLike, provenance: Provenance) -> Iterator[h5py.File]:
+def atomic_h5(path: str | os.PathLike, info: ResultFile) -> Iterator[h5py.File]:
     """Build a new HDF5 file in memory, write its bytes to a temporary name beside ``path``
-    and rename it into place on success; delete the temporary on any error. Root
-    provenance attributes are written first. Temporary files of this path left by a
+    and rename it into place on success; delete the temporary on any error. The root
+    provenance attributes are ``info``'s (version, created, config and its hashes),
+    written first. Temporary files of this path left by a
     killed run are removed first (:func:`remove_leftovers`).
 
     The file is built with h5py's in-memory ``core`` driver: libhdf5 itself never writes
@@ -170,11 +162,11 @@ def atomic_h5(path: str | os.PathLike, provenance: Provenance) -> Iterator[h5py.
     try:
         fcntl.flock(fd, fcntl.LOCK_EX)  # ours until renamed: no other run removes it
         with h5py.File(f"{tmp}.mem", "w", driver="core", backing_store=False) as f:
-            f.attrs["securetrack_version"] = __version__
-            f.attrs["created"] = datetime.now(timezone.utc).isoformat(timespec="seconds")
-            f.attrs["config"] = provenance.config_yaml
-            f.attrs["config_sha256"] = provenance.config_sha256
-            f.attrs["physics_sha256"] = provenance.physics_sha256
+            f.attrs["securetrack_version"] = info.version
+            f.attrs["created"] = info.created
+            f.attrs["config"] = info.config_yaml
+            f.attrs["config_sha256"] = info.config_sha256
+            f.attrs["physics_sha256"] = info.physics_sha256
             yield f
             f.flush()
             image = f.id.get_file_image()
@@ -227,28 +219,6 @@ def write_dataset(group: h5py.Group, name: str, data: np.ndarray, *,
 # --------------------------------------------------------------------------- reading
 
 
-@dataclass(frozen=True)
-class ResultFile:
-    """Root attributes of a securetrack file and the groups it holds."""
-
-    path: Path
-    version: str
-    created: str
-    config_yaml: str
-    config_sha256: str
-    physics_sha256: str
-    groups: tuple[str, ...]
-
-
-def result_info(scenario, group: str) -> ResultFile:
-    """The provenance a file of ``scenario``'s result records, for a result still in memory
-    (``path`` None): this version, the time now, the config and its hashes."""
-    return ResultFile(path=None, version=__version__,
-                      created=datetime.now(timezone.utc).isoformat(timespec="seconds"),
-                      config_yaml=scenario.to_yaml(), config_sha256=scenario.config_sha256(),
-                      physics_sha256=scenario.physics_sha256(), groups=(group,))
-
-
 def require_physics(info: ResultFile, physics_sha256: str, remedy: str) -> None:
     """UserError unless the file was made with this physics (the config's hash); a file
     without a recorded hash passes. ``remedy``: what to rerun ("rerun the sweep")."""
@@ -284,9 +254,10 @@ def open_result(path: str | os.PathLike) -> Iterator[tuple[h5py.File, ResultFile
         if missing or not groups:
             raise UserError(f"{path}: not a securetrack file (no securetrack provenance or "
                             "/sweep, /simulate, /optimize or /detect group)")
-        info = ResultFile(path, _text(attrs["securetrack_version"]), _text(attrs["created"]),
-                          _text(attrs["config"]), _text(attrs["config_sha256"]),
-                          _text(attrs.get("physics_sha256", "")), groups)
+        info = ResultFile(path, as_text(attrs["securetrack_version"]),
+                          as_text(attrs["created"]), as_text(attrs["config"]),
+                          as_text(attrs["config_sha256"]),
+                          as_text(attrs.get("physics_sha256", "")), groups)
         yield f, info
     except (OSError, RuntimeError, KeyError, ValueError, TypeError) as exc:  # h5py: damaged
         raise UserError(f"{path}: damaged securetrack file ({exc})") from None
@@ -352,8 +323,31 @@ def _read_everything(path: Path) -> None:
         pass
 
 
-def _text(value) -> str:
+def as_text(value) -> str:
+    """An HDF5 string attribute or element as str (h5py may give bytes)."""
     return value.decode() if isinstance(value, bytes) else str(value)
+
+
+def require_group(f: h5py.File, path: Path, name: str, what: str) -> h5py.Group:
+    """The group ``name`` of a result file, or one UserError: not a ``what`` file."""
+    g = f.get(name)
+    if not isinstance(g, h5py.Group):
+        raise UserError(f"{path}: not {what} (no /{name} group)")
+    return g
+
+
+def require_members(g: h5py.Group, path: Path, datasets=(), attrs=(), groups=()) -> None:
+    """One UserError naming what ``g`` lacks of its datasets, attributes and subgroups."""
+    missing = [n for n in datasets if not isinstance(g.get(n), h5py.Dataset)]
+    missing += [n for n in groups if not isinstance(g.get(n), h5py.Group)]
+    missing += [n for n in attrs if n not in g.attrs]
+    if missing:
+        raise UserError(f"{path}: {g.name} is incomplete (missing {', '.join(missing)})")
+
+
+def read_all(g: h5py.Group, names, path: Path) -> dict[str, np.ndarray]:
+    """The named datasets of ``g``, each read and verified (:func:`read_checked`)."""
+    return {n: read_checked(g[n], path) for n in names}
 
 
 def read_checked(ds: h5py.Dataset, path: Path) -> np.ndarray:
@@ -365,7 +359,7 @@ def read_checked(ds: h5py.Dataset, path: Path) -> np.ndarray:
     want = ds.attrs.get("sha256")
     if want is None:
         raise UserError(f"{path}: {ds.name}: no checksum: not written by securetrack")
-    if array_sha256(np.asarray(data)) != _text(want):
+    if array_sha256(np.asarray(data)) != as_text(want):
         raise UserError(f"{path}: {ds.name}: checksum mismatch: the file is damaged")
     return np.asarray(data)
 
@@ -392,11 +386,18 @@ def verify_provenance(info: ResultFile) -> None:
 def verify_file(path: str | os.PathLike) -> list[str]:
     """Check every dataset's checksum; returns the names checked (raises UserError)."""
     path = Path(path)
-    checked: list[str] = []
     with open_result(path) as (f, _info):
-        def visit(name, obj):
-            if isinstance(obj, h5py.Dataset):
-                read_checked(obj, path)
-                checked.append("/" + name)
-        f.visititems(visit)
+        return verify_datasets(f, path)
+
+
+def verify_datasets(f: h5py.File, path: Path) -> list[str]:
+    """Check the checksum of every dataset of an open file; returns their names."""
+    checked: list[str] = []
+
+    def visit(name, obj):
+        if isinstance(obj, h5py.Dataset):
+            read_checked(obj, path)
+            checked.append("/" + name)
+
+    f.visititems(visit)
     return checked

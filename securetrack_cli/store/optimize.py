@@ -1,21 +1,27 @@
 """The ``/optimize`` layout: the optimal switching matrix P* per (D, alpha) (eq. (24) for any
 number of sensors), its J*, regime, box coordinates and KKT multipliers, the regime
-boundaries along alpha and the optima the boundary bisection computed."""
+boundaries along alpha and the optima the boundary search computed; and
+``/optimize/robust``: the robust policies for an interval of alpha. Writer and reader."""
 from __future__ import annotations
 
-import os
-from dataclasses import dataclass
 from pathlib import Path
 
 import h5py
 import numpy as np
 
+from ..data.optimize import BOUNDARY_FIELDS, SAMPLE_FIELDS, OptimizeData, RobustData
+from ..data.provenance import ResultFile
 from ..errors import UserError
-from .common import OPTIMIZE_GROUP, ResultFile, _text, open_result, read_checked, write_dataset
+from .common import (OPTIMIZE_GROUP, as_text, read_all, read_checked, require_group, require_members,
+                     write_dataset)
+
+GROUP = OPTIMIZE_GROUP
+WHAT = "an optimize file"
+DATA = OptimizeData
 
 #: Datasets of ``/optimize`` indexed (D, alpha, ...), with their trailing shape in terms of
-#: N (sensors) and d = N (N - 1) (box coordinates), and dtype.
-OPTIMIZE_DATASETS = {
+#: N (sensors) and d = N (N - 1) (box coordinates), dtype and long name.
+DATASETS = {
     "policy": (lambda n, d: (n, n), np.float64,
                "optimal switching matrix P* (row i: after sensor i, the next sensor)"),
     "J_star": (lambda n, d: (), np.float64, "J* = J_est(P*), eq. (22); +inf if none is finite"),
@@ -35,176 +41,199 @@ OPTIMIZE_DATASETS = {
                  "(one-sided into the box on a bound), then dJ/dalpha; NaN if J* = +inf "
                  "(written with --boundaries exact or --gradient)"),
 }
-#: Datasets written only when computed (not all NaN); a file without them reads as NaN.
-OPTIONAL_DATASETS = ("gradient",)
-BOUNDARY_DATASETS = ("wait", "alpha", "alpha_lo", "alpha_hi", "regime_below", "regime_above",
-                     "x_below", "x_above", "J_below", "J_above", "method")
-SAMPLE_DATASETS = ("wait", "alpha", "J_star", "regime", "x")
+#: Written only when computed (not all NaN); a file without it reads as NaN.
+OPTIONAL = ("gradient",)
+_INTEGER = ("wait", "regime_below", "regime_above", "regime")
+_BOUNDARIES_DOC = (
+    "one row per change of the optimal policy's regime along alpha: the regime is "
+    "regime_below at alpha_lo and regime_above at alpha_hi (codes: the /optimize "
+    "attributes regime_codes, regime_labels); x_below, J_below (x_above, J_above): the "
+    "optimum's box coordinates and J* at alpha_lo (alpha_hi); method: 'bisection' (alpha = "
+    "(alpha_lo + alpha_hi) / 2), 'derivative' (alpha is the root of the derivative "
+    "condition) or 'crossing' (alpha is where two local minima's J cross)")
+_SAMPLES_DOC = ("optima computed by the boundary bisection between the alpha axis points "
+                "(one row each): wait, alpha, J_star, regime, x (box coordinates, (p*, q*) "
+                "for N = 2)")
 
 
-@dataclass(frozen=True)
-class OptimizeData:
-    """The arrays of ``/optimize`` (names as in :data:`OPTIMIZE_DATASETS`), the axes, the
-    boundaries (dict of 1-D arrays, :data:`BOUNDARY_DATASETS`), the regime names by code and
-    the group's attributes."""
-
-    info: ResultFile
-    wait: np.ndarray
-    alpha: np.ndarray
-    n_sensors: int
-    arrays: dict[str, np.ndarray]
-    boundaries: dict[str, np.ndarray]
-    regime_names: dict[int, str]
-    attrs: dict
-    samples: dict[str, np.ndarray]
-
-    def __getattr__(self, name: str):
-        arrays = self.__dict__.get("arrays", {})
-        if name in arrays:
-            return arrays[name]
-        raise AttributeError(name)
-
-
-def write_optimize(f: h5py.File, wait: np.ndarray, alpha: np.ndarray, arrays: dict,
-                   boundaries: dict, regime_names: dict[int, str], attrs: dict,
-                   samples: dict | None = None) -> None:
-    """The ``/optimize`` layout (read back by :func:`read_optimize`).
-
-    ``arrays``: every name of :data:`OPTIMIZE_DATASETS`, shape (n_D, n_alpha, ...);
-    ``p_star``/``q_star`` are added for N = 2 (from ``x``). ``boundaries``: the 1-D arrays
-    of :data:`BOUNDARY_DATASETS` (one row per boundary). ``samples``: the optima the
-    bisection computed between axis points, :data:`SAMPLE_DATASETS` (x: (n_s, d)), or
-    None (none). ``regime_names``: code -> name,
-    stored as the attributes ``regime_codes``/``regime_labels``. Shapes are checked before
-    anything is written (ValueError).
-    """
-    wait = np.asarray(wait, dtype=np.int64)
-    alpha = np.asarray(alpha, dtype=float)
-    n = int(np.asarray(arrays["policy"]).shape[-1])
+def write(f: h5py.File, data: OptimizeData) -> None:
+    """``/optimize`` (and ``/optimize/robust`` when ``data.robust``); shapes are checked
+    before anything is written (ValueError: a programming error)."""
+    n, lead = data.n_sensors, (len(data.wait), len(data.alpha))
     d = n * (n - 1)
-    lead = (len(wait), len(alpha))
-    data = {}
-    for name, (tail, dtype, _doc) in OPTIMIZE_DATASETS.items():
-        if name in OPTIONAL_DATASETS and (name not in arrays
-                                          or np.all(np.isnan(np.asarray(arrays[name])))):
+    arrays = {}
+    for name, (tail, dtype, _doc) in DATASETS.items():
+        arr = np.asarray(getattr(data, name)).astype(dtype, copy=False)
+        if name in OPTIONAL and np.all(np.isnan(arr)):
             continue  # not computed: not written (read back as NaN)
-        arr = np.asarray(arrays[name]).astype(dtype, copy=False)
         if arr.shape != lead + tail(n, d):
-            raise ValueError(f"write_optimize: {name} has shape {arr.shape}, expected "
+            raise ValueError(f"optimize: {name} has shape {arr.shape}, expected "
                              f"{lead + tail(n, d)}")
-        data[name] = arr
-    if "method" not in boundaries:
-        boundaries = {**boundaries, "method": ["bisection"] * len(boundaries["alpha"])}
-    rows = {name: np.asarray(boundaries[name]) for name in BOUNDARY_DATASETS}
+        arrays[name] = arr
+    rows = {name: np.asarray(data.boundaries[name]) for name in BOUNDARY_FIELDS}
     rows["method"] = np.array([str(m).encode("ascii") for m in rows["method"]], dtype="S12")
-    if len({len(v) for v in rows.values()}) != 1 or rows["alpha"].ndim != 1 \
-            or rows["x_below"].shape != (len(rows["alpha"]), d) \
-            or rows["x_above"].shape != (len(rows["alpha"]), d):
-        raise ValueError("write_optimize: boundary arrays must have one row per boundary "
-                         f"(x_below, x_above: (n, {d}))")
-    if samples is None:
-        samples = {"wait": np.zeros(0, np.int64), "alpha": np.zeros(0), "J_star": np.zeros(0),
-                   "regime": np.zeros(0, np.int64), "x": np.zeros((0, d))}
-    smp = {name: np.asarray(samples[name]) for name in SAMPLE_DATASETS}
-    if len({len(v) for v in smp.values()}) != 1 or smp["x"].shape != (len(smp["alpha"]), d):
-        raise ValueError(f"write_optimize: sample arrays must have one row per sample "
-                         f"(x: (n, {d}))")
-    g = f.create_group(OPTIMIZE_GROUP)
-    for key, val in attrs.items():
+    smp = {name: np.asarray(data.samples[name]) for name in SAMPLE_FIELDS}
+    for label, table, wide in (("boundary", rows, ("x_below", "x_above")),
+                               ("sample", smp, ("x",))):
+        count = len(table["alpha"])
+        if len({len(v) for v in table.values()}) != 1 or \
+                any(table[k].shape != (count, d) for k in wide):
+            raise ValueError(f"optimize: {label} arrays must have one row each ({wide}: "
+                             f"(n, {d}))")
+    g = f.create_group(GROUP)
+    for key, val in data.attrs.items():
         g.attrs[key] = val
     g.attrs["n_sensors"] = n
-    codes = sorted(regime_names)
+    codes = sorted(data.regime_names)
     g.attrs["regime_codes"] = np.array(codes, dtype=np.int64)
-    g.attrs["regime_labels"] = [regime_names[c] for c in codes]
+    g.attrs["regime_labels"] = [data.regime_names[c] for c in codes]
     axes = {
-        "wait": write_dataset(g, "wait", wait, long_name="camera wait D [steps]"),
-        "alpha": write_dataset(g, "alpha", alpha, long_name="attack probability alpha"),
+        "wait": write_dataset(g, "wait", np.asarray(data.wait, np.int64),
+                              long_name="camera wait D [steps]"),
+        "alpha": write_dataset(g, "alpha", np.asarray(data.alpha, float),
+                               long_name="attack probability alpha"),
     }
     for ax in axes.values():
         ax.make_scale(ax.name.rsplit("/", 1)[-1])
+    docs = {k: v[2] for k, v in DATASETS.items()}
     if n == 2:
-        data["p_star"] = data["x"][..., 0]
-        data["q_star"] = data["x"][..., 1]
-    docs = {k: v[2] for k, v in OPTIMIZE_DATASETS.items()}
-    docs.update(p_star="optimal P(GPS -> camera) p*", q_star="optimal P(camera -> GPS) q*")
-    for name, arr in data.items():
+        arrays["p_star"], arrays["q_star"] = arrays["x"][..., 0], arrays["x"][..., 1]
+        docs.update(p_star="optimal P(GPS -> camera) p*", q_star="optimal P(camera -> GPS) q*")
+    for name, arr in arrays.items():
         ds = write_dataset(g, name, arr, long_name=docs[name])
         ds.dims[0].attach_scale(axes["wait"])
         ds.dims[1].attach_scale(axes["alpha"])
-    b = g.create_group("boundaries")
-    b.attrs["description"] = ("one row per change of the optimal policy's regime along alpha: "
-                              "the regime is regime_below at alpha_lo and regime_above at "
-                              "alpha_hi (codes: the /optimize attributes regime_codes, "
-                              "regime_labels); x_below, J_below (x_above, J_above): the "
-                              "optimum's box coordinates and J* at alpha_lo (alpha_hi); "
-                              "method: 'bisection' (alpha = (alpha_lo + alpha_hi) / 2), "
-                              "'derivative' (alpha is the root of the derivative condition) "
-                              "or 'crossing' (alpha is where two local minima's J cross)")
-    for name, arr in rows.items():
-        if name == "method":
-            write_dataset(b, name, arr)
-            continue
-        write_dataset(b, name, arr.astype(np.int64 if name in ("wait", "regime_below",
-                                                               "regime_above") else float))
-    sg = g.create_group("samples")
-    sg.attrs["description"] = ("optima computed by the boundary bisection between the alpha "
-                               "axis points (one row each): wait, alpha, J_star, regime, x "
-                               "(box coordinates, (p*, q*) for N = 2)")
-    for name, arr in smp.items():
-        write_dataset(sg, name, arr.astype(np.int64 if name in ("wait", "regime") else float))
+    for sub, table, doc in (("boundaries", rows, _BOUNDARIES_DOC),
+                            ("samples", smp, _SAMPLES_DOC)):
+        sg = g.create_group(sub)
+        sg.attrs["description"] = doc
+        for name, arr in table.items():
+            if name != "method":
+                arr = arr.astype(np.int64 if name in _INTEGER else float)
+            write_dataset(sg, name, arr)
+    if data.robust is not None:
+        write_robust(g, data.robust)
 
 
-def read_optimize(path: str | os.PathLike) -> OptimizeData:
-    """Read and verify ``/optimize`` of a securetrack file."""
-    path = Path(path)
-    with open_result(path) as (f, info):
-        if OPTIMIZE_GROUP not in f:
-            raise UserError(f"{path}: not an optimize file (no /optimize group)")
-        g = f[OPTIMIZE_GROUP]
-        names = ("wait", "alpha") + tuple(k for k in OPTIMIZE_DATASETS
-                                          if k not in OPTIONAL_DATASETS)
-        missing = [k for k in names if not isinstance(g.get(k), h5py.Dataset)]
-        bg = g.get("boundaries")
-        if not isinstance(bg, h5py.Group):
-            missing.append("boundaries")
-        else:
-            missing += [f"boundaries/{k}" for k in BOUNDARY_DATASETS
-                        if k != "method" and not isinstance(bg.get(k), h5py.Dataset)]
-        if missing or "regime_codes" not in g.attrs or "regime_labels" not in g.attrs:
-            raise UserError(f"{path}: /optimize is incomplete (missing "
-                            f"{', '.join(missing) or 'regime attributes'})")
-        wait = read_checked(g["wait"], path)
-        alpha = read_checked(g["alpha"], path)
-        arrays = {k: read_checked(g[k], path) for k in OPTIMIZE_DATASETS if k in g}
-        n = int(arrays["policy"].shape[-1]) if arrays["policy"].ndim == 4 else -1
-        d = n * (n - 1)
-        lead = (len(wait), len(alpha))
-        if "gradient" not in arrays and n >= 2:
-            arrays["gradient"] = np.full(lead + (d + 1,), np.nan)
-        for name, (tail, _dtype, _doc) in OPTIMIZE_DATASETS.items():
-            if n < 2 or arrays[name].shape != lead + tail(n, d):
-                raise UserError(f"{path}: /optimize/{name} has shape {arrays[name].shape}, "
-                                f"the axes say {lead + tail(max(n, 2), max(d, 2))}")
-        for name in ("p_star", "q_star"):
-            if name in g:
-                arrays[name] = read_checked(g[name], path)
-        bounds = {k: read_checked(bg[k], path) for k in BOUNDARY_DATASETS if k in bg}
-        bounds["method"] = (np.array([_text(m) for m in bounds["method"]], dtype=str)
-                            if "method" in bounds else
-                            np.array(["bisection"] * len(bounds["alpha"]), dtype=str))
-        sg = g.get("samples")
-        samples = ({k: read_checked(sg[k], path) for k in SAMPLE_DATASETS if k in sg}
-                   if isinstance(sg, h5py.Group) else {})
-        if len(samples) != len(SAMPLE_DATASETS) or len({len(v) for v in samples.values()}) != 1:
-            raise UserError(f"{path}: /optimize/samples is missing or incomplete")
-        if len({len(v) for v in bounds.values()}) != 1:
-            raise UserError(f"{path}: /optimize/boundaries datasets differ in length")
-        codes = [int(c) for c in np.asarray(g.attrs["regime_codes"]).ravel()]
-        labels = [_text(v) for v in np.asarray(g.attrs["regime_labels"]).ravel()]
-        if len(codes) != len(labels):
-            raise UserError(f"{path}: /optimize regime_codes and regime_labels differ in length")
-        attrs = {k: (_text(v) if isinstance(v, (bytes, str)) else v) for k, v in g.attrs.items()
-                 if k not in ("regime_codes", "regime_labels")}
-        return OptimizeData(info=info, wait=wait, alpha=alpha, n_sensors=n, arrays=arrays,
-                            boundaries=bounds, regime_names=dict(zip(codes, labels)),
-                            attrs=attrs, samples=samples)
+def read(f: h5py.File, info: ResultFile) -> OptimizeData:
+    """``/optimize`` of an open file (with ``/optimize/robust`` if it holds one), every
+    dataset verified."""
+    path = Path(info.path)
+    g = require_group(f, path, GROUP, WHAT)
+    require_members(g, path, datasets=("wait", "alpha") + tuple(
+        k for k in DATASETS if k not in OPTIONAL), attrs=("regime_codes", "regime_labels"),
+        groups=("boundaries", "samples"))
+    require_members(g["boundaries"], path, datasets=[k for k in BOUNDARY_FIELDS
+                                                     if k != "method"])
+    require_members(g["samples"], path, datasets=SAMPLE_FIELDS)
+    wait, alpha = read_checked(g["wait"], path), read_checked(g["alpha"], path)
+    arrays = read_all(g, [k for k in DATASETS if k in g], path)
+    n = int(arrays["policy"].shape[-1]) if arrays["policy"].ndim == 4 else -1
+    d, lead = n * (n - 1), (len(wait), len(alpha))
+    if "gradient" not in arrays and n >= 2:
+        arrays["gradient"] = np.full(lead + (d + 1,), np.nan)
+    for name, (tail, _dtype, _doc) in DATASETS.items():
+        if n < 2 or arrays[name].shape != lead + tail(n, d):
+            raise UserError(f"{path}: /optimize/{name} has shape {arrays[name].shape}, "
+                            f"the axes say {lead + tail(max(n, 2), max(d, 2))}")
+    bg = g["boundaries"]
+    bounds = read_all(bg, [k for k in BOUNDARY_FIELDS if k in bg], path)
+    bounds["method"] = (np.array([as_text(m) for m in bounds["method"]], dtype=str)
+                        if "method" in bounds else
+                        np.array(["bisection"] * len(bounds["alpha"]), dtype=str))
+    samples = read_all(g["samples"], SAMPLE_FIELDS, path)
+    for sub, table in (("boundaries", bounds), ("samples", samples)):
+        if len({len(v) for v in table.values()}) != 1:
+            raise UserError(f"{path}: /optimize/{sub} datasets differ in length")
+    codes = [int(c) for c in np.asarray(g.attrs["regime_codes"]).ravel()]
+    labels = [as_text(v) for v in np.asarray(g.attrs["regime_labels"]).ravel()]
+    if len(codes) != len(labels):
+        raise UserError(f"{path}: /optimize regime_codes and regime_labels differ in length")
+    attrs = {k: (as_text(v) if isinstance(v, (bytes, str)) else v) for k, v in g.attrs.items()
+             if k not in ("regime_codes", "regime_labels", "n_sensors")}
+    robust = read_robust(g[ROBUST], path) if isinstance(g.get(ROBUST), h5py.Group) else None
+    return OptimizeData(info=info, wait=wait, alpha=alpha, boundaries=bounds,
+                        samples=samples, regime_names=dict(zip(codes, labels)), attrs=attrs,
+                        robust=robust, **arrays)
+
+
+# --------------------------------------------------------------------------- /optimize/robust
+
+ROBUST = "robust"
+#: Per-D datasets of ``/optimize/robust``, of ``/optimize/robust/worst_case`` (the
+#: RobustData field each holds) and of the optional ``/optimize/robust/curves``.
+ROBUST_DATASETS = {"p": "p", "q": "q", "regret": "regret", "alpha_worst": "alpha_worst"}
+WORST_CASE_DATASETS = {"p": "worst_p", "q": "worst_q", "J_worst": "J_worst"}
+CURVE_DATASETS = ("alpha", "J_star", "J_robust", "J_worst_case")
+_ROBUST_LONG = {"p": "P(GPS -> camera) p", "q": "P(camera -> GPS) q",
+                "regret": "max over alpha of J / J* - 1", "alpha_worst": "alpha of that max",
+                "J_worst": "max over alpha in [low, high] of J (= J*(high))"}
+
+
+def write_robust(g: h5py.Group, rob: RobustData) -> None:
+    """``robust/{wait, low, high, p, q, regret, alpha_worst}``, ``robust/worst_case/{p, q,
+    J_worst}`` and ``robust/curves`` inside the group ``g`` (``/optimize``), every per-D
+    dataset on the dimension scale ``wait``; shapes checked first (ValueError)."""
+    wait = np.asarray(rob.wait, dtype=np.int64)
+    if not 0.0 <= float(rob.low) <= float(rob.high) <= 1.0:
+        raise ValueError(f"robust: need 0 <= low <= high <= 1, got {rob.low}, {rob.high}")
+    for field in list(ROBUST_DATASETS.values()) + list(WORST_CASE_DATASETS.values()):
+        if np.shape(getattr(rob, field)) != wait.shape:
+            raise ValueError(f"robust: {field} has shape {np.shape(getattr(rob, field))}, "
+                             f"expected {wait.shape}")
+    if rob.curves is not None:
+        shape = np.shape(rob.curves["alpha"])
+        if set(rob.curves) != set(CURVE_DATASETS) or len(shape) != 2 or \
+                shape[0] != wait.size or any(np.shape(rob.curves[k]) != shape
+                                             for k in CURVE_DATASETS):
+            raise ValueError(f"robust: curves need exactly {CURVE_DATASETS}, all "
+                             f"({wait.size}, n)")
+    rg = g.create_group(ROBUST)
+    rg.attrs["description"] = ("minimax regret: the policy minimising max over alpha in "
+                               "[low, high] of J(p, q, alpha) / J*(alpha) - 1 (continuous "
+                               "alpha); worst_case: min over policies of max over alpha of J "
+                               "(the optimum at high, J being non-decreasing in alpha)")
+    scale = write_dataset(rg, "wait", wait, long_name="camera wait D [steps]")
+    scale.make_scale("wait")
+    write_dataset(rg, "low", np.float64(rob.low), long_name="lowest alpha of the interval")
+    write_dataset(rg, "high", np.float64(rob.high), long_name="highest alpha of the interval")
+    wg = rg.create_group("worst_case")
+    for grp, names in ((rg, ROBUST_DATASETS), (wg, WORST_CASE_DATASETS)):
+        for name, field in names.items():
+            ds = write_dataset(grp, name, np.asarray(getattr(rob, field), dtype=float),
+                               long_name=_ROBUST_LONG[name])
+            ds.dims[0].attach_scale(scale)
+    if rob.curves is not None:
+        cg = rg.create_group("curves")
+        cg.attrs["description"] = ("J over alpha in [low, high] for the plot: J*(alpha), the "
+                                   "minimax-regret and the worst-case policy's J")
+        for name in CURVE_DATASETS:
+            ds = write_dataset(cg, name, np.asarray(rob.curves[name], dtype=float))
+            ds.dims[0].attach_scale(scale)
+
+
+def read_robust(rg: h5py.Group, path: Path) -> RobustData:
+    """The :class:`RobustData` of an ``/optimize/robust`` group, every dataset verified."""
+    require_members(rg, path, datasets=("wait", "low", "high") + tuple(ROBUST_DATASETS),
+                    groups=("worst_case",))
+    require_members(rg["worst_case"], path, datasets=WORST_CASE_DATASETS)
+    a = read_all(rg, ("wait", "low", "high") + tuple(ROBUST_DATASETS), path)
+    w = read_all(rg["worst_case"], WORST_CASE_DATASETS, path)
+    n_d = a["wait"].shape
+    bad = [n for n in ROBUST_DATASETS if a[n].shape != n_d]
+    bad += [f"worst_case/{n}" for n in WORST_CASE_DATASETS if w[n].shape != n_d]
+    if bad or a["low"].shape != () or a["high"].shape != ():
+        raise UserError(f"{path}: /optimize/robust: {', '.join(bad) or 'low/high'} do not "
+                        f"match wait {n_d}")
+    curves = None
+    if isinstance(rg.get("curves"), h5py.Group):
+        require_members(rg["curves"], path, datasets=CURVE_DATASETS)
+        curves = read_all(rg["curves"], CURVE_DATASETS, path)
+        shapes = {c.shape for c in curves.values()}
+        if len(shapes) != 1 or len(next(iter(shapes))) != 2 or \
+                next(iter(shapes))[0] != n_d[0]:
+            raise UserError(f"{path}: /optimize/robust/curves shapes {sorted(shapes)} do not "
+                            f"match wait {n_d}")
+    return RobustData(wait=a["wait"], low=float(a["low"]), high=float(a["high"]),
+                      curves=curves, **{f: a[n] for n, f in ROBUST_DATASETS.items()},
+                      **{f: w[n] for n, f in WORST_CASE_DATASETS.items()})

@@ -1,128 +1,129 @@
-"""The ``/simulate`` layout: Monte Carlo runs of the LQG tracker (eqs. 15, 17-19) for each
-sensor selection policy, one group ``/simulate/<label>`` per policy, on the dimension scales
-time, run, step and axis; and the defence datasets beside them (the true attack rate of a
-time-varying attacker, the adaptive policies' estimates and the (p_k, q_k) they flew)."""
+"""The ``/simulate`` layout: Monte Carlo runs of the LQG tracker (eqs. 15, 17-19), one group
+``/simulate/<label>`` per policy, on the dimension scales time, run, step and axis (so
+netCDF readers, xarray + h5netcdf, see named dimensions, in the policy groups too); in a
+policy group, an adaptive policy's estimate and (p_k, q_k) and the detector's statistic,
+alarms and per-run figures; beside them the true attack rate of a time-varying attacker
+and the spoof's offset. Its writer and its reader."""
 from __future__ import annotations
 
-import os
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import h5py
 import numpy as np
 
+from ..data.provenance import ResultFile
+from ..data.simulate import Adaptation, Detection, PolicyRun, SimulateData
 from ..errors import UserError
-from .common import SIMULATE_GROUP, ResultFile, _text, open_result, read_checked, write_dataset
+from .common import SIMULATE_GROUP, as_text, read_all, read_checked, require_group, require_members, \
+    write_dataset
 
-#: Root attributes of ``/simulate`` (all required).
-SIMULATE_ATTRS = ("alpha", "wait", "runs", "steps", "seed", "plant", "sample_time")
-#: Attributes of each policy group ``/simulate/<label>``.
+GROUP = SIMULATE_GROUP
+WHAT = "a simulate file"
+DATA = SimulateData
+
+#: Attributes of ``/simulate`` (all required), each a SimulateData field, and its type.
+ATTRS = {"alpha": float, "wait": int, "runs": int, "steps": int, "seed": int, "plant": str,
+         "sample_time": float}
+#: Attributes of each policy group.
 POLICY_ATTRS = ("p", "q", "J_bound")
-#: Datasets of each policy group: name -> (dtype, shape as a function of runs, steps).
+#: Datasets of each policy group: name -> (dtype, shape for runs r, steps s, n_ref k).
 POLICY_DATASETS = {
-    "position": (np.float64, lambda r, s, k=3: (r, s + 1, k)),
-    "error": (np.float64, lambda r, s, k=3: (r, s + 1)),
-    "trace_cov": (np.float64, lambda r, s, k=3: (r, s + 1)),
-    "sensor": (np.int8, lambda r, s, k=3: (r, s)),
-    "attack": (np.bool_, lambda r, s, k=3: (r, s)),
-    "cost": (np.float64, lambda r, s, k=3: (r,)),
+    "position": (np.float64, lambda r, s, k: (r, s + 1, k)),
+    "error": (np.float64, lambda r, s, k: (r, s + 1)),
+    "trace_cov": (np.float64, lambda r, s, k: (r, s + 1)),
+    "sensor": (np.int8, lambda r, s, k: (r, s)),
+    "attack": (np.bool_, lambda r, s, k: (r, s)),
+    "cost": (np.float64, lambda r, s, k: (r,)),
 }
-_SIM_DATASETS = ("time", "reference")
-#: Dimension scales of ``/simulate`` besides ``time`` (optional when reading), so
-#: that netCDF readers (xarray + h5netcdf) see named dimensions, in ``/simulate/<label>``
-#: too (netCDF dimensions are visible in subgroups).
-_SIM_SCALES = ("run", "step", "axis")
 #: The dimensions of each policy dataset, in order.
 POLICY_DIMS = {"position": ("run", "time", "axis"), "error": ("run", "time"),
                "trace_cov": ("run", "time"), "sensor": ("run", "step"),
                "attack": ("run", "step"), "cost": ("run",)}
+_SCALES = ("time", "run", "step", "axis")
+#: An adaptive policy's datasets in its group: name -> (Adaptation field, long name).
+ADAPTIVE_DATASETS = {"alpha_hat": ("alpha_hat", "estimated alpha after observing r_k"),
+                     "policy": ("policy", "(p_k, q_k) flown at step k")}
+#: The detector's per-step datasets and per-run figures in a policy group.
+STEP_DATASETS = {
+    "statistic": "the detector's statistic g_k (NaN: no tested sensor measured)",
+    "alarm": "the detector alarmed at step k",
+}
+RUN_FIGURES = {
+    "detection_time": ("seconds from the spoof's start to the first alarm at or after it "
+                       "(NaN: none)", "s"),
+    "deviation_at_detection": ("position error at that alarm", "m"),
+    "max_deviation": ("largest position error from the spoof's start to the end", "m"),
+}
 
 
-@dataclass(frozen=True)
-class SimulateData:
-    """The arrays of ``/simulate``.
-
-    ``policies[label]`` is a dict with floats ``p``, ``q``, ``J_bound`` and arrays
-    ``position`` (runs, steps+1, 3), ``error`` and ``trace_cov`` (runs, steps+1),
-    ``sensor`` (runs, steps; int8, 1-based chain state), ``attack`` (runs, steps; bool)
-    and ``cost`` (runs,): the mapping :func:`securetrack_cli.plots.simulate.simulate_figures`
-    takes. Policies are in the order they were written.
-    """
-
-    info: ResultFile
-    alpha: float
-    wait: int
-    runs: int
-    steps: int
-    seed: int
-    plant: str
-    sample_time: float
-    time: np.ndarray
-    reference: np.ndarray
-    policies: dict[str, dict[str, np.ndarray | float]]
-    #: defences: the true alpha per step of a time-varying attacker, and the
-    #: adaptive policies' own arrays {label: {alpha_hat, policy}} (see read_simulate_defences)
-    alpha_true: np.ndarray | None = None
-    adaptive: dict = field(default_factory=dict)
-    #: integrity attacks: per policy label {statistic, alarm, detection_time,
-    #: deviation_at_detection, max_deviation, false_alarm_rate}, and the spoof's offset
-    #: (steps, corrupted rows) (see store.integrity)
-    detection: dict = field(default_factory=dict)
-    spoof_offset: np.ndarray | None = None
-
-
-def _run_chunks(shape: tuple[int, ...], itemsize: int, target: int = 1 << 18) -> tuple[int, ...]:
+def run_chunks(shape: tuple[int, ...], itemsize: int, target: int = 1 << 18) -> tuple[int, ...]:
     """Chunks of whole runs (full time axis), about ``target`` bytes each."""
     row = int(np.prod(shape[1:], dtype=np.int64)) * itemsize or 1
     return (max(1, min(shape[0], target // row)),) + tuple(shape[1:])
 
 
-def write_simulate(f: h5py.File, time: np.ndarray, reference: np.ndarray, attrs: dict,
-                   policies: dict[str, dict]) -> None:
-    """The ``/simulate`` layout (read back by :func:`read_simulate`).
-
-    ``attrs`` must hold ``alpha``, ``wait``, ``runs``, ``steps``, ``seed``, ``plant`` and
-    ``sample_time`` (further keys are stored as extra attributes). ``policies[label]``
-    holds exactly ``p``, ``q``, ``J_bound`` (stored as attributes of ``/simulate/<label>``)
-    and the arrays of :data:`POLICY_DATASETS`; the (runs, ...) arrays are chunked by run
-    and compressed. Shapes are checked against ``runs`` and ``steps``: a mismatch is a
-    programming error (ValueError), raised before anything is written.
-    """
-    missing = [k for k in SIMULATE_ATTRS if k not in attrs]
-    if missing:
-        raise ValueError(f"write_simulate: attrs missing {', '.join(missing)}")
-    runs, steps = int(attrs["runs"]), int(attrs["steps"])
-    time = np.asarray(time, dtype=np.float64)
-    reference = np.asarray(reference, dtype=np.float64)
+def _checked(data: SimulateData) -> dict[str, dict[str, np.ndarray]]:
+    """Every policy's arrays as stored, shapes checked against runs and steps before
+    anything is written (ValueError: a programming error)."""
+    runs, steps = int(data.runs), int(data.steps)
+    reference = np.asarray(data.reference, dtype=np.float64)
     k_ref = reference.shape[1] if reference.ndim == 2 else 0
-    if time.shape != (steps + 1,) or reference.shape != (steps + 1, k_ref) or k_ref not in (2, 3):
-        raise ValueError(f"write_simulate: time {time.shape} / reference {reference.shape}, "
-                         f"expected ({steps + 1},) / ({steps + 1}, 2 or 3)")
-    if not policies:
-        raise ValueError("write_simulate: no policies")
-    arrays: dict[str, dict[str, np.ndarray]] = {}
-    for label, pol in policies.items():
+    if np.shape(data.time) != (steps + 1,) or reference.shape != (steps + 1, k_ref) \
+            or k_ref not in (2, 3):
+        raise ValueError(f"simulate: time {np.shape(data.time)} / reference "
+                         f"{reference.shape}, expected ({steps + 1},) / ({steps + 1}, 2 or 3)")
+    if not data.policies:
+        raise ValueError("simulate: no policies")
+    out = {}
+    for label, run in data.policies.items():
         if (not isinstance(label, str) or not label or "/" in label or label in (".", "..")
-                or label in _SIM_DATASETS or label in _SIM_SCALES):
-            raise ValueError(f"write_simulate: {label!r} cannot be a policy group name")
-        want = set(POLICY_ATTRS) | set(POLICY_DATASETS)
-        if set(pol) - {"policy"} != want:
-            raise ValueError(f"write_simulate: policy {label!r}: missing "
-                             f"{sorted(want - set(pol))}, unknown {sorted(set(pol) - want)}")
-        arrays[label] = {}
+                or label in _SCALES or label in ("reference", "alpha_true", "spoof_offset")):
+            raise ValueError(f"simulate: {label!r} cannot be a policy group name")
+        arrays = {}
         for name, (dtype, shape) in POLICY_DATASETS.items():
-            arr = np.asarray(pol[name])
+            arr = np.asarray(getattr(run, name))
             if arr.shape != shape(runs, steps, k_ref):
-                raise ValueError(f"write_simulate: {label}/{name} has shape {arr.shape}, "
+                raise ValueError(f"simulate: {label}/{name} has shape {arr.shape}, "
                                  f"expected {shape(runs, steps, k_ref)}")
             if name == "sensor" and arr.size and int(arr.max()) > np.iinfo(np.int8).max:
                 dtype = np.int16  # more than 127 modes (long waits x jam states): no wrap
-            arrays[label][name] = arr.astype(dtype, copy=False)
-    g = f.create_group(SIMULATE_GROUP, track_order=True)
-    for key, val in attrs.items():
-        g.attrs[key] = val
+            arrays[name] = arr.astype(dtype, copy=False)
+        if run.adaptive is not None:
+            ah, pol = np.asarray(run.adaptive.alpha_hat), np.asarray(run.adaptive.policy)
+            if ah.shape != (runs, steps) or pol.shape != (runs, steps, 2):
+                raise ValueError(f"simulate: {label}: alpha_hat {ah.shape}, policy "
+                                 f"{pol.shape}, expected ({runs}, {steps}) and "
+                                 f"({runs}, {steps}, 2)")
+        det = run.detection
+        if det is not None and (np.shape(det.statistic) != (runs, steps)
+                                or np.shape(det.alarm) != (runs, steps)
+                                or any(np.shape(getattr(det, n)) != (runs,)
+                                       for n in RUN_FIGURES)):
+            raise ValueError(f"simulate: {label}: detection arrays do not match "
+                             f"({runs}, {steps})")
+        out[label] = arrays
+    if data.alpha_true is not None and np.shape(data.alpha_true) != (steps,):
+        raise ValueError(f"simulate: alpha_true {np.shape(data.alpha_true)}, "
+                         f"expected ({steps},)")
+    if data.spoof_offset is not None and (np.ndim(data.spoof_offset) != 2
+                                          or np.shape(data.spoof_offset)[0] != steps):
+        raise ValueError(f"simulate: spoof_offset {np.shape(data.spoof_offset)}, "
+                         f"expected ({steps}, rows)")
+    return out
+
+
+def write(f: h5py.File, data: SimulateData) -> None:
+    """``/simulate`` of the module docstring (the policy groups in ``data.policies``'
+    order)."""
+    arrays = _checked(data)
+    runs, steps = int(data.runs), int(data.steps)
+    g = f.create_group(GROUP, track_order=True)
+    for key, kind in ATTRS.items():
+        g.attrs[key] = kind(getattr(data, key))
+    k_ref = np.shape(data.reference)[1]
     scales = {
-        "time": write_dataset(g, "time", time, long_name="time [s]", units="s"),
+        "time": write_dataset(g, "time", np.asarray(data.time, np.float64),
+                              long_name="time [s]", units="s"),
         "run": write_dataset(g, "run", np.arange(runs, dtype=np.int64),
                              long_name="Monte Carlo run i (draws from SeedSequence(seed).spawn(runs)[i])"),
         "step": write_dataset(g, "step", np.arange(steps, dtype=np.int64),
@@ -134,130 +135,112 @@ def write_simulate(f: h5py.File, time: np.ndarray, reference: np.ndarray, attrs:
     }
     for name, ds in scales.items():
         ds.make_scale(name)
-    ref = write_dataset(g, "reference", reference, long_name="reference position [m]",
-                        units="m")
+    ref = write_dataset(g, "reference", np.asarray(data.reference, np.float64),
+                        long_name="reference position [m]", units="m")
     ref.dims[0].attach_scale(scales["time"])
     ref.dims[1].attach_scale(scales["axis"])
-    for label, pol in policies.items():
+    for label, run in data.policies.items():
         pg = g.create_group(label)
         for key in POLICY_ATTRS:
-            pg.attrs[key] = float(pol[key])
-        if pol.get("policy") is not None:  # the switching matrix (any number of sensors)
-            pg.attrs["policy"] = np.asarray(pol["policy"], dtype=np.float64)
+            pg.attrs[key] = float(getattr(run, key))
+        if run.policy is not None:  # the switching matrix (any number of sensors)
+            pg.attrs["policy"] = np.asarray(run.policy, dtype=np.float64)
         for name, arr in arrays[label].items():
-            chunks = _run_chunks(arr.shape, arr.itemsize) if arr.ndim > 1 else None
+            chunks = run_chunks(arr.shape, arr.itemsize) if arr.ndim > 1 else None
             ds = write_dataset(pg, name, arr, chunks=chunks)
             for dim, scale in enumerate(POLICY_DIMS[name]):
                 ds.dims[dim].attach_scale(scales[scale])
+    if data.alpha_true is not None:
+        write_dataset(g, "alpha_true", np.asarray(data.alpha_true, dtype=float),
+                      long_name="true attack rate alpha_k")
+    for label, run in data.policies.items():
+        if run.adaptive is not None:
+            for name, (field, long_name) in ADAPTIVE_DATASETS.items():
+                arr = np.asarray(getattr(run.adaptive, field), float)
+                write_dataset(g[label], name, arr, chunks=run_chunks(arr.shape, 8),
+                              long_name=long_name)
+    if data.spoof_offset is not None:
+        write_dataset(g, "spoof_offset", np.asarray(data.spoof_offset, dtype=float),
+                      long_name="the spoof's offset on the corrupted rows (NaN: replay, flip)")
+    for label, run in data.policies.items():
+        if run.detection is not None:
+            _write_detection(g, g[label], run.detection)
 
 
-def read_simulate(path: str | os.PathLike) -> SimulateData:
-    """Read and verify ``/simulate`` of a securetrack file."""
-    path = Path(path)
-    with open_result(path) as (f, info):
-        if SIMULATE_GROUP not in f:
-            raise UserError(f"{path}: not a simulate file (no /simulate group)")
-        g = f[SIMULATE_GROUP]
-        missing = [k for k in SIMULATE_ATTRS if k not in g.attrs]
-        missing += [n for n in _SIM_DATASETS if not isinstance(g.get(n), h5py.Dataset)]
-        if missing:
-            raise UserError(f"{path}: /simulate is incomplete (missing {', '.join(missing)})")
-        runs, steps = int(g.attrs["runs"]), int(g.attrs["steps"])
-        time = read_checked(g["time"], path)
-        reference = read_checked(g["reference"], path)
-        k_ref = reference.shape[1] if reference.ndim == 2 else 0
-        if time.shape != (steps + 1,) or reference.shape != (steps + 1, k_ref) \
-                or k_ref not in (2, 3):
-            raise UserError(f"{path}: /simulate/time {time.shape} or reference "
-                            f"{reference.shape} does not match steps = {steps}")
-        policies: dict[str, dict[str, np.ndarray | float]] = {}
-        for label, pg in g.items():
-            if not isinstance(pg, h5py.Group):
-                continue
-            gone = [k for k in POLICY_ATTRS if k not in pg.attrs]
-            gone += [n for n in POLICY_DATASETS if not isinstance(pg.get(n), h5py.Dataset)]
-            if gone:
-                raise UserError(f"{path}: /simulate/{label} is incomplete "
-                                f"(missing {', '.join(gone)})")
-            pol: dict[str, np.ndarray | float] = {k: float(pg.attrs[k]) for k in POLICY_ATTRS}
-            if "policy" in pg.attrs:
-                pol["policy"] = np.asarray(pg.attrs["policy"], dtype=float)
-            for name, (_dtype, shape) in POLICY_DATASETS.items():
-                arr = read_checked(pg[name], path)
-                if arr.shape != shape(runs, steps, k_ref):
-                    raise UserError(f"{path}: /simulate/{label}/{name} has shape {arr.shape}, "
-                                    f"expected {shape(runs, steps, k_ref)} (runs = {runs}, "
-                                    f"steps = {steps})")
-                pol[name] = arr
-            policies[label] = pol
-        if not policies:
-            raise UserError(f"{path}: /simulate holds no policy groups")
-        return SimulateData(info=info, alpha=float(g.attrs["alpha"]), wait=int(g.attrs["wait"]),
-                            runs=runs, steps=steps, seed=int(g.attrs["seed"]),
-                            plant=_text(g.attrs["plant"]),
-                            sample_time=float(g.attrs["sample_time"]),
-                            time=time, reference=reference, policies=policies)
+def _write_detection(g: h5py.Group, pg: h5py.Group, det: Detection) -> None:
+    for name, long_name in STEP_DATASETS.items():
+        arr = np.asarray(getattr(det, name), dtype=bool if name == "alarm" else float)
+        ds = write_dataset(pg, name, arr, chunks=run_chunks(arr.shape, arr.itemsize),
+                           long_name=long_name)
+        ds.dims[0].attach_scale(g["run"])   # the dimensions netCDF readers see
+        ds.dims[1].attach_scale(g["step"])
+    for name, (long_name, units) in RUN_FIGURES.items():
+        ds = write_dataset(pg, name, np.asarray(getattr(det, name), dtype=float),
+                           long_name=long_name, units=units)
+        ds.dims[0].attach_scale(g["run"])
+    pg.attrs["false_alarm_rate"] = float(det.false_alarm_rate)
 
 
-@dataclass(frozen=True)
-class DefenceData:
-    """The defence datasets of ``/simulate``: ``alpha_true`` (steps,) or None, and per
-    adaptive policy label ``adaptive[label] = {"alpha_hat": (runs, steps),
-    "policy": (runs, steps, 2)}``."""
-
-    alpha_true: np.ndarray | None
-    adaptive: dict[str, dict[str, np.ndarray]]
-
-
-def write_simulate_defences(f: h5py.File, alpha_true: np.ndarray | None,
-                            adaptive: dict[str, dict[str, np.ndarray]]) -> None:
-    """After :func:`write_simulate`: ``/simulate/alpha_true`` (steps,) and, inside each
-    adaptive policy's group (``/simulate/adaptive``), ``alpha_hat`` (runs, steps) and
-    ``policy`` (runs, steps, 2) (p_k, q_k)."""
-    g = f[SIMULATE_GROUP]
+def read(f: h5py.File, info: ResultFile) -> SimulateData:
+    """``/simulate`` of an open file, everything it holds, every dataset verified."""
+    path = Path(info.path)
+    g = require_group(f, path, GROUP, WHAT)
+    require_members(g, path, datasets=("time", "reference"), attrs=ATTRS)
     runs, steps = int(g.attrs["runs"]), int(g.attrs["steps"])
-    if alpha_true is not None:
-        at = np.asarray(alpha_true, dtype=float)
-        if at.shape != (steps,):
-            raise ValueError(f"write_simulate_defences: alpha_true {at.shape}, expected ({steps},)")
-        write_dataset(g, "alpha_true", at, long_name="true attack rate alpha_k")
-    for label, data in adaptive.items():
-        if label not in g or set(data) != {"alpha_hat", "policy"}:
-            raise ValueError(f"write_simulate_defences: {label!r}: need an existing policy "
-                             "group and exactly alpha_hat, policy")
-        ah, pol = np.asarray(data["alpha_hat"], float), np.asarray(data["policy"], float)
-        if ah.shape != (runs, steps) or pol.shape != (runs, steps, 2):
-            raise ValueError(f"write_simulate_defences: {label}: alpha_hat {ah.shape}, policy "
-                             f"{pol.shape}, expected ({runs}, {steps}) and ({runs}, {steps}, 2)")
-        write_dataset(g[label], "alpha_hat", ah, chunks=_run_chunks(ah.shape, 8),
-                      long_name="estimated alpha after observing r_k")
-        write_dataset(g[label], "policy", pol, chunks=_run_chunks(pol.shape, 8),
-                      long_name="(p_k, q_k) flown at step k")
+    time, reference = read_checked(g["time"], path), read_checked(g["reference"], path)
+    k_ref = reference.shape[1] if reference.ndim == 2 else 0
+    if time.shape != (steps + 1,) or reference.shape != (steps + 1, k_ref) \
+            or k_ref not in (2, 3):
+        raise UserError(f"{path}: /simulate/time {time.shape} or reference "
+                        f"{reference.shape} does not match steps = {steps}")
+    policies = {label: _read_policy(pg, path, runs, steps, k_ref)
+                for label, pg in g.items() if isinstance(pg, h5py.Group)}
+    if not policies:
+        raise UserError(f"{path}: /simulate holds no policy groups")
+    extra = {}
+    for name, want in (("alpha_true", (steps,)), ("spoof_offset", None)):
+        if isinstance(g.get(name), h5py.Dataset):
+            arr = read_checked(g[name], path)
+            if (want is not None and arr.shape != want) or \
+                    (want is None and (arr.ndim != 2 or arr.shape[0] != steps)):
+                raise UserError(f"{path}: /simulate/{name} has shape {arr.shape}, which "
+                                f"does not match steps = {steps}")
+            extra[name] = arr
+    attrs = {key: (as_text if kind is str else kind)(g.attrs[key])
+             for key, kind in ATTRS.items()}
+    return SimulateData(info=info, time=time, reference=reference, policies=policies,
+                        **attrs, **extra)
 
 
-def read_simulate_defences(path: str | os.PathLike) -> DefenceData:
-    """Read and verify the defence datasets of ``/simulate`` (None / {} if absent)."""
-    path = Path(path)
-    with open_result(path) as (f, info):
-        if SIMULATE_GROUP not in f:
-            raise UserError(f"{path}: not a simulate file (no /simulate group)")
-        g = f[SIMULATE_GROUP]
-        runs, steps = int(g.attrs["runs"]), int(g.attrs["steps"])
-        at = None
-        if isinstance(g.get("alpha_true"), h5py.Dataset):
-            at = read_checked(g["alpha_true"], path)
-            if at.shape != (steps,):
-                raise UserError(f"{path}: /simulate/alpha_true has shape {at.shape}, "
-                                f"expected ({steps},)")
-        out: dict[str, dict[str, np.ndarray]] = {}
-        for label, pg in g.items():
-            if not isinstance(pg, h5py.Group) or "alpha_hat" not in pg:
-                continue
-            if not isinstance(pg.get("policy"), h5py.Dataset):
-                raise UserError(f"{path}: /simulate/{label} has alpha_hat but no policy")
-            ah, pol = read_checked(pg["alpha_hat"], path), read_checked(pg["policy"], path)
-            if ah.shape != (runs, steps) or pol.shape != (runs, steps, 2):
-                raise UserError(f"{path}: /simulate/{label}: alpha_hat {ah.shape} or policy "
-                                f"{pol.shape} does not match runs = {runs}, steps = {steps}")
-            out[label] = {"alpha_hat": ah, "policy": pol}
-        return DefenceData(at, out)
+def _read_policy(pg: h5py.Group, path: Path, runs: int, steps: int, k_ref: int) -> PolicyRun:
+    label = pg.name
+    require_members(pg, path, datasets=POLICY_DATASETS, attrs=POLICY_ATTRS)
+    arrays = read_all(pg, POLICY_DATASETS, path)
+    for name, (_dtype, shape) in POLICY_DATASETS.items():
+        if arrays[name].shape != shape(runs, steps, k_ref):
+            raise UserError(f"{path}: {label}/{name} has shape {arrays[name].shape}, "
+                            f"expected {shape(runs, steps, k_ref)} (runs = {runs}, "
+                            f"steps = {steps})")
+    adaptive = detection = None
+    if "alpha_hat" in pg:
+        require_members(pg, path, datasets=ADAPTIVE_DATASETS)
+        a = read_all(pg, ADAPTIVE_DATASETS, path)
+        if a["alpha_hat"].shape != (runs, steps) or a["policy"].shape != (runs, steps, 2):
+            raise UserError(f"{path}: {label}: alpha_hat {a['alpha_hat'].shape} or policy "
+                            f"{a['policy'].shape} does not match runs = {runs}, "
+                            f"steps = {steps}")
+        adaptive = Adaptation(alpha_hat=a["alpha_hat"], policy=a["policy"])
+    if "statistic" in pg:
+        names = list(STEP_DATASETS) + list(RUN_FIGURES)
+        require_members(pg, path, datasets=names)
+        d = read_all(pg, names, path)
+        for name, arr in d.items():
+            want = (runs, steps) if name in STEP_DATASETS else (runs,)
+            if arr.shape != want:
+                raise UserError(f"{path}: {label}/{name} has shape {arr.shape}, "
+                                f"expected {want}")
+        detection = Detection(false_alarm_rate=float(pg.attrs.get("false_alarm_rate",
+                                                                  np.nan)), **d)
+    matrix = np.asarray(pg.attrs["policy"], dtype=float) if "policy" in pg.attrs else None
+    return PolicyRun(**{k: float(pg.attrs[k]) for k in POLICY_ATTRS}, policy=matrix,
+                     adaptive=adaptive, detection=detection, **arrays)

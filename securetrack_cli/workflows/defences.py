@@ -7,51 +7,74 @@ files and calls them, like :mod:`securetrack_cli.workflows.sweep` does for the b
 """
 from __future__ import annotations
 
-import math
 from typing import Callable
 
 import numpy as np
 
+from ..data.optimize import RobustData
 from ..errors import UserError
 from ..policy import adaptive, robust
 
 
-def parse_interval(text: str, option: str = "--robust") -> tuple[float, float]:
-    """'LOW:HIGH' -> (LOW, HIGH) with 0 <= LOW <= HIGH <= 1 (UserError otherwise)."""
-    parts = str(text).split(":")
+def regret_task(ev, wait: int, low: float, high: float, tol: float, max_iter: int,
+                optimum: str) -> np.ndarray:
+    """One D's robust policies over [low, high], packed: (p, q, regret, alpha_worst) of the
+    minimax-regret policy and, for ``optimum`` 'optimize' (J*(alpha) by the optimiser of
+    ``ev``), the worst-case policy (p, q, J_worst), the largest decrease of J in alpha
+    found, then the curves alpha, J*, J_robust, J_worst_case over the alphas searched;
+    for 'grid' (J* by :class:`~securetrack_cli.policy.robust.OptimalCost`) the first four
+    only. A ValueError (no regret exists) names D and is left to the caller."""
     try:
-        if len(parts) != 2:
-            raise ValueError
-        low, high = float(parts[0]), float(parts[1])
-    except ValueError:
-        raise UserError(f"{option} {text!r}: expected LOW:HIGH, e.g. 0.1:0.85") from None
-    if not (math.isfinite(low) and math.isfinite(high) and 0.0 <= low <= high <= 1.0):
-        raise UserError(f"{option} {text!r}: need 0 <= LOW <= HIGH <= 1")
-    return low, high
-
-
-def scenario_interval(scenario, option: str | None) -> tuple[float, float] | None:
-    """The robust interval: ``--robust`` if given, else ``simulation.robust`` (or None)."""
-    if option is not None:
-        return parse_interval(option)
-    return scenario.simulation.robust
-
-
-def j_function(scenario, wait: int) -> robust.JFunction:
-    """J(p, q, alpha) of the scenario at D = wait (eq. 22, the scenario's solver settings,
-    tolerance at most 1e-10 for the refinements)."""
-    return robust.two_sensor_j(scenario.system(), int(wait), min(float(scenario.tol), 1e-10),
-                               int(scenario.max_iter))
-
-
-def robust_policy(scenario, wait: int, low: float, high: float,
-                  optimum: robust.Optimum | None = None) -> robust.RobustPolicy:
-    """The minimax-regret policy of the scenario over [low, high] at D = wait."""
-    j = j_function(scenario, wait)
-    try:
-        return robust.minimax_regret(j, low, high, optimum=optimum or robust.OptimalCost(j))
+        return _regret(ev, int(wait), low, high, tol, max_iter, optimum)
     except ValueError as exc:
-        raise UserError(f"robust policy for alpha in [{low:g}, {high:g}], D = {wait}: {exc}") from None
+        raise ValueError(f"D = {wait}: {exc}") from None
+
+
+def _regret(ev, wait, low, high, tol, max_iter, optimum) -> np.ndarray:
+    j = robust.two_sensor_j(ev.system, wait, tol, max_iter)
+    if optimum == "grid":
+        res = robust.minimax_regret(j, low, high, optimum=robust.OptimalCost(j))
+        return np.array([res.p, res.q, res.regret, res.alpha_worst])
+
+    def opt(a):
+        o = ev.optimum(wait, a)
+        return float(o.x[0]), float(o.x[1]), float(o.J)
+
+    res = robust.minimax_regret(j, low, high, optimum=opt)
+    w = robust.worst_case(j, low, high, optimum=opt)
+    order = np.argsort(res.alphas)
+    al = res.alphas[order]
+    j_robust = [float(j(np.array([res.p]), np.array([res.q]), a)[0]) for a in al]
+    j_worst = [float(j(np.array([w.p]), np.array([w.q]), a)[0]) for a in al]
+    return np.concatenate([[res.p, res.q, res.regret, res.alpha_worst, w.p, w.q, w.J_worst,
+                            w.monotone_violation], al, res.J_star[order], j_robust, j_worst])
+
+
+def robust_policy(scenario, wait: int, low: float, high: float, cache=None
+                  ) -> tuple[float, float, float, float]:
+    """(p, q, regret, alpha_worst) of the minimax-regret policy of the scenario over
+    [low, high] at D = wait (J* by the robust module's own search), through the cache."""
+    from ..bound.solve import prepare
+    from .keys import robust_key
+    from .tasks import Task, run_tasks
+
+    tol, max_iter = min(float(scenario.tol), 1e-10), int(scenario.max_iter)
+    task = Task(0, robust_key(scenario, wait, low, high, "grid"),
+                (int(wait), float(low), float(high), tol, max_iter, "grid"))
+    try:
+        value = run_tasks(regret_task, [task], cache=cache,
+                          setup=lambda: _SystemOnly(prepare(scenario.system())),
+                          valid=lambda v: v.shape == (4,))[0]
+    except ValueError as exc:
+        raise UserError(f"robust policy for alpha in [{low:g}, {high:g}], {exc}") from None
+    return tuple(float(v) for v in value)
+
+
+class _SystemOnly:
+    """What :func:`regret_task` needs of an evaluator for the robust module's own J*."""
+
+    def __init__(self, system):
+        self.system = system
 
 
 def adaptive_table(scenario, wait: int, sweep=None,
@@ -123,53 +146,58 @@ def robust_from_sweep(sweep, wait_index: int, low: float, high: float):
             (float(wp), float(wq), float(wj)))
 
 
-def compute_robust(scenario, low: float, high: float, sweep=None,
-                   log: Callable[[str], None] = print,
-                   optimum_for: Callable | None = None) -> dict:
-    """For every D of the scenario (of the sweep with ``sweep``), the minimax-regret and the
-    worst-case policy over [low, high]: dict(wait, robust, worst_case, curves), the
-    arguments of store.write_robust. With a sweep the answer is the grid's (its policies
-    and alphas); without, continuous (robust.minimax_regret). ``optimum_for(wait, j)``:
-    J*(alpha) provider per D (default robust.OptimalCost(j); optimize.py's can go here)."""
+def robust_policies(scenario, low: float, high: float, sweep=None, run=None,
+                    search: str = "auto", log: Callable[[str], None] | None = None) -> RobustData:
+    """For every D of the scenario (of the sweep with ``sweep``), the minimax-regret and
+    the worst-case policy over [low, high] with their curves (``optimize --robust``). With
+    a sweep the answer is the grid's (its policies and alphas); without, continuous: one
+    :func:`regret_task` per D through ``run`` (a :func:`~.tasks.run_tasks` with its cache,
+    workers and evaluator; J*(alpha) by that evaluator's optimiser, whose resolved
+    ``search`` is part of the key)."""
+    from .keys import robust_key
+    from .tasks import Task
+
     waits = np.asarray(sweep.wait if sweep is not None else scenario.wait, dtype=np.int64)
-    rob = {k: np.empty(len(waits)) for k in ("p", "q", "regret", "alpha_worst")}
-    wc = {k: np.empty(len(waits)) for k in ("p", "q", "J_worst")}
-    curves = []
-    for i, d in enumerate(waits):
-        if sweep is not None:
+    if sweep is not None:
+        rows, curves = [], []
+        alpha = np.asarray(sweep.alpha, float)
+        sel = (alpha >= low - 1e-12) & (alpha <= high + 1e-12)
+        for i in range(len(waits)):
             (rp, rq, rr, ra), (wp, wq, wj) = robust_from_sweep(sweep, i, low, high)
-            alpha = np.asarray(sweep.alpha, float)
-            sel = (alpha >= low - 1e-12) & (alpha <= high + 1e-12)
             ip, iq = np.argmin(np.abs(sweep.p - rp)), np.argmin(np.abs(sweep.q - rq))
             jp, jq = np.argmin(np.abs(sweep.p - wp)), np.argmin(np.abs(sweep.q - wq))
+            rows.append((rp, rq, rr, ra, wp, wq, wj))
             curves.append((alpha[sel], np.asarray(sweep.J_star[i], float)[sel],
                            np.asarray(sweep.J[i][:, ip, iq], float)[sel],
                            np.asarray(sweep.J[i][:, jp, jq], float)[sel]))
-        else:
-            j = j_function(scenario, int(d))
-            opt = optimum_for(int(d), j) if optimum_for is not None else robust.OptimalCost(j)
-            res = robust_policy(scenario, int(d), low, high, optimum=opt)
-            w = robust.worst_case(j, low, high, optimum=opt)
-            if w.monotone_violation > 1e-8:
-                log(f"warning: D = {d}: J decreases in alpha by {w.monotone_violation:.1e} "
-                    "(relative) somewhere in the interval; J_worst is the largest J found")
-            rp, rq, rr, ra = res.p, res.q, res.regret, res.alpha_worst
-            wp, wq, wj = w.p, w.q, w.J_worst
-            order = np.argsort(res.alphas)
-            al = res.alphas[order]
-            curves.append((al, res.J_star[order],
-                           np.array([float(j(np.array([rp]), np.array([rq]), a)[0]) for a in al]),
-                           np.array([float(j(np.array([wp]), np.array([wq]), a)[0]) for a in al])))
-        for k, v in zip(("p", "q", "regret", "alpha_worst"), (rp, rq, rr, ra)):
-            rob[k][i] = v
-        for k, v in zip(("p", "q", "J_worst"), (wp, wq, wj)):
-            wc[k][i] = v
+    else:
+        tol, max_iter = min(float(scenario.tol), 1e-10), int(scenario.max_iter)
+        source = f"optimize {search}"
+        tasks = [Task(i, robust_key(scenario, d, low, high, source),
+                      (int(d), float(low), float(high), tol, max_iter, "optimize"))
+                 for i, d in enumerate(waits)]
+        try:
+            found = run(regret_task, tasks,
+                        valid=lambda v: v.ndim == 1 and v.size >= 8 and (v.size - 8) % 4 == 0)
+        except ValueError as exc:
+            raise UserError(f"robust policy for alpha in [{low:g}, {high:g}], {exc}") from None
+        rows, curves = [], []
+        for i, d in enumerate(waits):
+            v = found[i]
+            if v[7] > 1e-8 and log is not None:
+                log(f"warning: D = {d}: J decreases in alpha by {v[7]:.1e} (relative) "
+                    "somewhere in the interval; J_worst is the largest J found")
+            rows.append(tuple(v[:7]))
+            curves.append(tuple(np.split(v[8:], 4)))
     n = max(len(c[0]) for c in curves)
     pad = [np.concatenate([np.asarray(x, float), np.full(n - len(x), np.nan)])
            for c in curves for x in c]   # per D: alpha, J*, J_robust, J_worst (NaN-padded)
     cv = {name: np.stack(pad[k::4]) for k, name in
           enumerate(("alpha", "J_star", "J_robust", "J_worst_case"))}
-    return dict(wait=waits, robust=rob, worst_case=wc, curves=cv)
+    col = np.array(rows, dtype=float).reshape(len(waits), 7)
+    return RobustData(wait=waits, low=float(low), high=float(high), p=col[:, 0], q=col[:, 1],
+                      regret=col[:, 2], alpha_worst=col[:, 3], worst_p=col[:, 4],
+                      worst_q=col[:, 5], J_worst=col[:, 6], curves=cv)
 
 
 def segment_means(time: np.ndarray, trace_cov: np.ndarray, schedule, settle: float = 10.0
@@ -185,32 +213,3 @@ def segment_means(time: np.ndarray, trace_cov: np.ndarray, schedule, settle: flo
         out.append((float(start), float(min(end, time[-1])), float(a),
                     float(np.mean(trace_cov[:, sel]))))
     return out
-
-
-def robust_data(scenario, low: float, high: float, sweep=None,
-                log: Callable[[str], None] | None = None):
-    """``optimize --robust LOW:HIGH``: :func:`compute_robust` as a
-    :class:`~securetrack_cli.store.robust.RobustData`. Without a sweep, J*(alpha) at any
-    alpha of the interval comes from the optimiser (eq. 24 past the grid); with one, the
-    answer is the sweep grid's."""
-    from ..store.common import result_info
-    from ..store.robust import RobustData
-    from .optimize import evaluator_for
-
-    optimum_for = None
-    if sweep is None:
-        ev = evaluator_for(scenario)
-
-        def optimum_for(d, j):
-            def at(a):
-                o = ev.optimum(d, a)
-                return float(o.x[0]), float(o.x[1]), float(o.J)
-            return at
-
-    res = compute_robust(scenario, low, high, sweep, log=log or (lambda line: None),
-                         optimum_for=optimum_for)
-    rob, wc = res["robust"], res["worst_case"]
-    return RobustData(info=result_info(scenario, "optimize"), wait=res["wait"], low=float(low),
-                      high=float(high), p=rob["p"], q=rob["q"], regret=rob["regret"],
-                      alpha_worst=rob["alpha_worst"], worst_p=wc["p"], worst_q=wc["q"],
-                      J_worst=wc["J_worst"], curves=res["curves"])

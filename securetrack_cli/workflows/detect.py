@@ -11,16 +11,17 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..data.detect import DetectData
+from ..data.provenance import result_info
 from ..errors import UserError
-from ..store.common import result_info
-from ..store.detect import DetectData
 
 #: The ROC's detection probability is taken this long after the spoof's start [s].
 ROC_AFTER = 10.0
 
 
 def check_detect(scenario) -> None:
-    """Refuse, before any work, what detect cannot compute (one line, UserError)."""
+    """Refuse, before any work, what detect cannot compute (one line, UserError):
+    called by :func:`plan_detect`."""
     sim = scenario.simulation
     dc = sim.detector
     if dc is None or dc.type == "none":
@@ -50,25 +51,27 @@ def policy_modes(inputs, layout, policy, alpha: float, draws, alpha_true=None) -
                                alpha, draws)[0]
 
 
-def run_detect(scenario, policies, *, cache=None, log=None, sweep=None,
-               optimize=None) -> DetectData:
-    """The figures of ``/detect`` for every policy (checked and resolved as simulate's)
-    at the scenario's simulation.alpha and .wait, over simulation.runs mode paths."""
-    from ..policy.adaptive import alpha_schedule
-    from ..simulation import detection
-    from ..simulation.inputs import SensorLayout, SimulationInputs, draw_runs
-    from ..simulation.tracker import Tracker
-    from .integrity import integrity_for
-    from .simulate import prepare_simulation, resolve_policies
+def plan_detect(scenario, policies, *, sweep=None, optimize=None, flags: bool = False):
+    """The :class:`~.simulate.SimulationPlan` of ``detect``: the checks of simulate and of
+    :func:`check_detect`, for a scenario whose options are applied on the linear plant."""
+    from .simulate import plan_simulation
 
     check_detect(scenario)
+    return plan_simulation(scenario, policies, sweep=sweep, optimize=optimize, flags=flags)
+
+
+def run_detect(plan, *, cache=None, log=None) -> DetectData:
+    """The figures of ``/detect`` for every policy of ``plan`` (:func:`plan_detect`) at
+    the scenario's simulation.alpha and .wait, over simulation.runs mode paths."""
+    from ..policy.adaptive import alpha_schedule
+    from ..simulation import detection
+    from ..simulation.inputs import SensorLayout, draw_runs
+    from .integrity import integrity_for
+    from .simulate import resolve_policies
+
+    scenario, inputs, tracker = plan.scenario, plan.inputs, plan.tracker
     sim = scenario.simulation
-    requests, interval, sweep_data = prepare_simulation(scenario, policies, sweep=sweep,
-                                                        optimize=optimize, plant="linear")
-    pq = resolve_policies(scenario, requests, sim.alpha, sim.wait, sweep=sweep_data,
-                          cache=cache, robust=interval, log=log, optimize=optimize)
-    inputs = SimulationInputs.from_scenario(scenario)
-    tracker = Tracker.build(inputs)
+    pq = resolve_policies(plan, cache=cache, log=log)
     layout = SensorLayout.build(inputs.system, sim.wait)
     integ = integrity_for(scenario, inputs)
     det = integ.detector

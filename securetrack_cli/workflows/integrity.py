@@ -1,5 +1,5 @@
 """The integrity keys of a scenario as numbers (:mod:`simulation.spoof`), and the
-per-policy detection figures simulate stores and prints."""
+per-policy detection figures simulate prints."""
 from __future__ import annotations
 
 import numpy as np
@@ -42,25 +42,15 @@ def integrity_for(scenario, inputs) -> Integrity | None:
     return Integrity(spoof, detector)
 
 
-def policy_figures(time: np.ndarray, error: np.ndarray, extra: dict,
-                   integrity: Integrity) -> dict:
-    """One policy's stored detection arrays: statistic, alarm (runs, steps) and the
-    per-run figures of :func:`simulation.detection.run_figures`."""
-    from ..simulation.detection import run_figures
-
-    start = None if integrity.spoof is None else integrity.spoof.start
-    figs = run_figures(time, error, extra["statistic"], extra["alarm"], start)
-    return dict(statistic=extra["statistic"], alarm=extra["alarm"], **figs)
-
-
-def summary(figures: dict) -> dict:
-    """The printed figures of one policy: false-alarm rate, share of runs with a
-    detection, median detection time [s] and median max_deviation [m] (NaN without)."""
-    det = np.asarray(figures["detection_time"])
+def summary(detection) -> dict:
+    """The printed figures of one policy's :class:`~securetrack_cli.data.simulate.Detection`:
+    false-alarm rate, share of runs with a detection, median detection time [s] and median
+    max_deviation [m] (NaN without)."""
+    det = np.asarray(detection.detection_time)
     hit = np.isfinite(det)
-    dev = np.asarray(figures["max_deviation"])
+    dev = np.asarray(detection.max_deviation)
     finite = dev[np.isfinite(dev)]
-    return dict(false_alarm_rate=float(figures["false_alarm_rate"]),
+    return dict(false_alarm_rate=float(detection.false_alarm_rate),
                 detected=float(hit.mean()) if det.size else float("nan"),
                 median_detection_time=float(np.median(det[hit])) if hit.any() else float("nan"),
                 median_max_deviation=float(np.median(finite)) if finite.size else float("nan"))

@@ -3,7 +3,8 @@
 A key is the sha256 of a JSON payload (sorted keys) of exactly what determines the
 numbers: the physics hash of the scenario, the grids, the solver settings and the
 algorithms' versions, never names or file paths. The sweep caches one (D, alpha) slice of
-J per key, ``optimize`` one slice optimum and one boundary bisection per key.
+J per key; ``optimize`` one slice optimum, one boundary search, one slice's derivatives
+and one D's robust policies per key; ``simulate`` one D's robust policy per key.
 """
 from __future__ import annotations
 
@@ -19,6 +20,11 @@ SOLVER_VERSION = "2"
 #: The same for the general-scenario kernel, recorded in the keys of the scenarios it solves
 #: only: "3" moved its numbers at the 1e-15 level.
 GENERAL_SOLVER_VERSION = "3"
+#: Bumped whenever the exact boundaries, the stored derivatives or the robust policies
+#: could change.
+EXACT_VERSION = "1"
+GRADIENT_VERSION = "1"
+ROBUST_VERSION = "1"
 
 
 def digest(payload: dict) -> str:
@@ -78,10 +84,38 @@ def optimize_slice_key(scenario, wait: int, alpha: float, start: str,
 
 
 def optimize_boundary_key(scenario, wait: int, lo: float, hi: float, x_lo, x_hi,
-                          search: str = "pattern") -> str:
-    """The key of the bisections between two slice optima (value: rows of (alpha_lo,
-    alpha_hi, class below, class above))."""
-    return digest({**_optimize_base(scenario, "coarse", search), "what": "optimize-boundary",
-                   "wait": int(wait), "lo": repr(float(lo)), "hi": repr(float(hi)),
-                   "x_lo": [repr(float(v)) for v in x_lo],
-                   "x_hi": [repr(float(v)) for v in x_hi], "xtol": repr(ALPHA_XTOL)})
+                          search: str = "pattern", exact: bool = False) -> str:
+    """The key of the boundary search between two slice optima (value: rows of (alpha_lo,
+    alpha_hi, class below, class above), ``exact``: with each root and its method)."""
+    key = digest({**_optimize_base(scenario, "coarse", search), "what": "optimize-boundary",
+                  "wait": int(wait), "lo": repr(float(lo)), "hi": repr(float(hi)),
+                  "x_lo": [repr(float(v)) for v in x_lo],
+                  "x_hi": [repr(float(v)) for v in x_hi], "xtol": repr(ALPHA_XTOL)})
+    if not exact:
+        return key
+    return digest({"what": "optimize-boundary-exact", "bisection": key,
+                   "version": EXACT_VERSION})
+
+
+def optimize_gradient_key(slice_key: str) -> str:
+    """The key of the exact derivatives at the optimum stored under ``slice_key``."""
+    return digest({"what": "optimize-gradient", "slice": slice_key,
+                   "version": GRADIENT_VERSION})
+
+
+def start_grid_key(p, q, tol) -> str:
+    """The ``start`` of the optimize keys when a sweep's p-q slices start the search."""
+    return digest({"p": [repr(float(v)) for v in p], "q": [repr(float(v)) for v in q],
+                   "tol": repr(float(tol))})
+
+
+def robust_key(scenario, wait: int, low: float, high: float, optimum: str) -> str:
+    """The key of one D's robust policies over [low, high]: the physics, the solver, the
+    interval and where J*(alpha) comes from (``optimum``: 'optimize <search>' for the
+    optimiser, 'grid' for the robust module's own search)."""
+    return digest({"what": "robust", "physics": scenario.physics_sha256(),
+                   "wait": int(wait), "low": repr(float(low)), "high": repr(float(high)),
+                   "tol": repr(min(float(scenario.tol), 1e-10)),
+                   "max_iter": int(scenario.max_iter), "solver": solver_version(scenario),
+                   "optimum": optimum, "optimizer": f"{OPTIMIZER_VERSION} {DESCENT_VERSION}",
+                   "version": ROBUST_VERSION})

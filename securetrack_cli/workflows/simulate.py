@@ -1,14 +1,16 @@
 """``securetrack simulate``: which policies a scenario can fly, their (p, q) or switching
 matrix, and the Monte Carlo of all of them on the same runs, as :class:`SimulateData`.
 
-Every policy is checked against the scenario before anything is computed
-(:func:`check_simulation`): a combination without meaning (a (p, q) pair for three
-selectable sensors, the adaptive policy without a jammable S1, a robust policy without an
-interval) is refused in one line naming the option or key. Then the policies that need
-computing are resolved (:func:`resolve_policies`): ``optimal`` from a sweep file, an
-optimize file or this one slice through the cache; ``robust`` (minimax regret over an
-interval of alpha) from the sweep's grid or by the exchange method; ``adaptive`` as an
-in-flight estimator with its table alpha -> (p*, q*).
+:func:`settings` applies the options to the scenario's ``simulation`` keys; then
+:func:`plan_simulation` checks every policy against the scenario before anything is
+computed (a combination without meaning, such as a (p, q) pair for three selectable
+sensors, the adaptive policy without a jammable S1 or a robust policy without an interval,
+is refused in one line naming the option or key) and builds the run's inputs and its
+tracker (the LQR of eq. 9) once. :func:`run_simulation` resolves the policies that need
+computing (:func:`resolve_policies`: ``optimal`` from a sweep file, an optimize file or
+this one slice through the cache; ``robust``, the minimax regret over an interval of
+alpha, from the sweep's grid or by the exchange method; ``adaptive`` as an in-flight
+estimator with its table alpha -> (p*, q*)) and flies them all on the same runs.
 """
 from __future__ import annotations
 
@@ -20,14 +22,18 @@ from typing import Callable
 
 import numpy as np
 
+from ..data.optimize import OptimizeData
+from ..data.provenance import result_info
+from ..data.simulate import SimulateData
+from ..data.sweep import SweepData
 from ..errors import UserError
 from ..scenario.load import with_updates
-from ..store.common import require_physics, result_info
-from ..store.optimize import OptimizeData, read_optimize
-from ..store.simulate import SimulateData
-from ..store.sweep import SweepData, read_sweep
+from ..store.common import require_physics
+from ..store.files import read_optimize, read_sweep
 from . import defences
-from .integrity import integrity_for, policy_figures
+from .integrity import integrity_for
+from .options import (check_alpha, check_choice, check_runs, check_seed, check_wait,
+                      parse_interval)
 
 #: Policies by name: (p, q) of eq. (5); ``gps`` / ``camera`` are S1 / S2 alone in any
 #: scenario (the paper's spellings), as are the names of the scenario's S1 and S2
@@ -188,27 +194,6 @@ def check_stabilisable(scenario) -> None:
                         "a column that drives it")
 
 
-def check_simulable(scenario, plant: str | None = None) -> None:
-    """One-line errors a scenario can meet in simulate before any work: (A, B) not
-    stabilisable (naming the states), no reference states for a `plant`, no LQR for
-    (A, B, Q, R), --plant nonlinear on a plant that is not the quadrotor. (The filter's
-    side, (A, every sensor's rows) observable, and Q, R positive definite, hence (A, Q^1/2)
-    observable, are checked when the scenario is read.)"""
-    from ..simulation.inputs import SimulationInputs
-    from ..simulation.tracker import Tracker
-
-    check_stabilisable(scenario)
-    try:
-        inputs = SimulationInputs.from_scenario(scenario)
-        Tracker.build(inputs)   # the LQR of eq. (9) must exist
-    except ValueError as exc:   # (numpy's LinAlgError is a ValueError)
-        raise UserError(f"{scenario.name}: cannot simulate this scenario: {exc}") from None
-    if (plant or scenario.simulation.plant) == "nonlinear" and inputs.params is None:
-        raise UserError("--plant nonlinear: the nonlinear dynamics (eqs. 25-26) exist only for "
-                        "the quadrotor; this scenario's `plant` is a linear model "
-                        "(use --plant linear)")
-
-
 def check_policies(scenario, requests: list[PolicyRequest], *, wait: int,
                    robust: tuple[float, float] | None = None, sweep: SweepData | None = None,
                    optimize=None) -> None:
@@ -252,18 +237,18 @@ def check_policies(scenario, requests: list[PolicyRequest], *, wait: int,
 # --------------------------------------------------------------------------- resolving
 
 
-def _optimal_matrix(scenario, alpha: float, wait: int, optimize) -> np.ndarray:
-    """P* for (alpha, D): from an optimize file (same physics, this slice held), else the
-    optimiser on this one slice."""
+def _optimal_matrix(scenario, alpha: float, wait: int, optimize: OptimizeData | None
+                    ) -> np.ndarray:
+    """P* for (alpha, D): from an optimize file's data (same physics, this slice held),
+    else the optimiser on this one slice."""
     if optimize is not None:
-        data = optimize if isinstance(optimize, OptimizeData) else read_optimize(optimize)
-        path = data.info.path
-        require_physics(data.info, scenario.physics_sha256(), "rerun optimize")
-        di = np.flatnonzero(data.wait == int(wait))
-        ai = np.flatnonzero(np.abs(data.alpha - float(alpha)) <= 1e-9)
+        path = optimize.info.path
+        require_physics(optimize.info, scenario.physics_sha256(), "rerun optimize")
+        di = np.flatnonzero(optimize.wait == int(wait))
+        ai = np.flatnonzero(np.abs(optimize.alpha - float(alpha)) <= 1e-9)
         if not di.size or not ai.size:
             raise UserError(f"{path}: holds no optimum for alpha = {alpha:g}, D = {wait}")
-        P = np.asarray(data.policy[di[0], ai[0]], float)
+        P = np.asarray(optimize.policy[di[0], ai[0]], float)
         if not np.all(np.isfinite(P)):
             raise UserError(f"alpha = {alpha:g}, D = {wait}: no optimal policy exists")
         return P
@@ -277,21 +262,21 @@ def _optimal_matrix(scenario, alpha: float, wait: int, optimize) -> np.ndarray:
     return np.asarray(opt.policy, float)
 
 
-def resolve_policies(scenario, requests: list[PolicyRequest], alpha: float, wait: int, *,
-                     sweep: SweepData | None = None, cache=None,
-                     robust: tuple[float, float] | None = None,
-                     log: Callable[[str], None] | None = None,
-                     optimize=None) -> dict[str, object]:
-    """{label: (p, q), an N x N matrix, or a mode sampler} for the checked ``requests``:
-    'optimal' from ``sweep``, ``optimize`` or the one slice through ``cache``; 'robust' the
-    minimax-regret (p, q) over ``robust`` (the sweep grid's with a sweep); 'adaptive' an
+def resolve_policies(plan: "SimulationPlan", cache=None,
+                     log: Callable[[str], None] | None = None) -> dict[str, object]:
+    """{label: (p, q), an N x N matrix, or a mode sampler} for the plan's checked
+    requests: 'optimal' from the plan's sweep or optimize data or the one slice through
+    ``cache``; 'robust' the minimax-regret (p, q) over the plan's interval (the sweep
+    grid's with a sweep); 'adaptive' an
     :class:`~securetrack_cli.policy.adaptive.AdaptivePolicy`."""
     from .sweep import optimum_from_sweep, slice_optimum
 
+    scenario, sweep = plan.scenario, plan.sweep
+    alpha, wait = scenario.simulation.alpha, scenario.simulation.wait
     n = scenario.system().n_selectable
     sensors = selectable_names(scenario.system())
     out: dict[str, object] = {}
-    for req in requests:
+    for req in plan.requests:
         kind = _kind(req)
         if kind == "matrix":
             out[req.label] = np.asarray(req.value, float)
@@ -301,8 +286,8 @@ def resolve_policies(scenario, requests: list[PolicyRequest], alpha: float, wait
             out[req.label] = mat
         elif kind == "pair":
             out[req.label] = req.value
-        elif kind == "optimal" and (optimize is not None or n != 2):
-            out[req.label] = _optimal_matrix(scenario, alpha, wait, optimize)
+        elif kind == "optimal" and (plan.optimize is not None or n != 2):
+            out[req.label] = _optimal_matrix(scenario, alpha, wait, plan.optimize)
         elif kind == "optimal":
             if sweep is not None:
                 ps, qs, js = optimum_from_sweep(sweep, scenario, wait, alpha)
@@ -317,13 +302,12 @@ def resolve_policies(scenario, requests: list[PolicyRequest], alpha: float, wait
                 scenario, wait, sweep, lambda a: slice_optimum(scenario, wait, a, cache))
             out[req.label] = defences.make_adaptive(scenario, table, alpha)
         elif kind == "robust":
-            low, high = robust
+            low, high = plan.robust
             if sweep is not None:
                 index = int(np.flatnonzero(sweep.wait == int(wait))[0])
                 (p, q, regret, worst), _ = defences.robust_from_sweep(sweep, index, low, high)
             else:
-                res = defences.robust_policy(scenario, wait, low, high)
-                p, q, regret, worst = res.p, res.q, res.regret, res.alpha_worst
+                p, q, regret, worst = defences.robust_policy(scenario, wait, low, high, cache)
             if log is not None:
                 log(f"robust for alpha in [{low:g}, {high:g}], D = {wait}: p = {p:.4f}, "
                     f"q = {q:.4f}, regret {regret:.2%} at alpha {worst:.4f}")
@@ -344,43 +328,62 @@ def _as_sweep(sweep) -> SweepData | None:
     return data
 
 
+def _as_optimize(optimize) -> OptimizeData | None:
+    if optimize is None or isinstance(optimize, OptimizeData):
+        return optimize
+    return read_optimize(optimize)
+
+
 def settings(scenario, *, alpha=None, wait=None, runs=None, seed=None, plant=None,
-             controller=None, estimator=None):
+             controller=None, estimator=None, flags: bool = False):
     """The scenario with simulate's options applied to its ``simulation`` keys (None: the
-    key's value; with an attack schedule, alpha defaults to its time average)."""
+    key's value; with an attack schedule, alpha defaults to its time average). Each option
+    is checked (:mod:`.options`; ``flags``: messages name the command-line flags)."""
     from ..policy.adaptive import time_average
 
     sim = scenario.simulation
-    check_flight(scenario, plant=plant, controller=controller, estimator=estimator)
+    if alpha is not None:
+        alpha = check_alpha(alpha, flags)
+    if wait is not None:
+        wait = check_wait(wait, flags)
+    if runs is not None:
+        runs = check_runs(runs, flags)
+    if seed is not None:
+        seed = check_seed(seed, flags)
+    check_flight(scenario, plant=plant, controller=controller, estimator=estimator,
+                 flags=flags)
     if alpha is None and sim.attack_schedule:
         alpha = time_average(sim.attack_schedule, sim.duration)
-    if alpha is not None:
-        _check_alpha(alpha)
-    if wait is not None:
-        _check_wait(wait)
     changes = {k: v for k, v in (("alpha", None if alpha is None else float(alpha)),
-                                 ("wait", None if wait is None else int(wait)), ("runs", runs),
-                                 ("seed", seed), ("plant", plant),
-                                 ("controller", controller), ("estimator", estimator))
+                                 ("wait", wait), ("runs", runs), ("seed", seed),
+                                 ("plant", plant), ("controller", controller),
+                                 ("estimator", estimator))
                if v is not None}
     if not changes:
         return scenario
     return with_updates(scenario, simulation=dataclasses.replace(sim, **changes))
 
 
-def check_flight(scenario, *, plant=None, controller=None, estimator=None) -> None:
-    """Refuse in one line, naming the option (or the key), a controller or estimator that
-    has no meaning for the plant flown: ``trajectory`` and ``ekf`` linearise the
-    quadrotor's rigid body and need the nonlinear plant (None: the scenario's key)."""
+def check_flight(scenario, *, plant=None, controller=None, estimator=None,
+                 flags: bool = True) -> None:
+    """Refuse in one line, naming the option (or the key), a plant, controller or
+    estimator that is not one, or that has no meaning for the plant flown: ``trajectory``
+    and ``ekf`` linearise the quadrotor's rigid body and need the nonlinear plant (None:
+    the scenario's key)."""
     from ..model.system import CONTROLLERS, ESTIMATORS, PLANTS
 
     sim = scenario.simulation
-    for option, value, allowed in (("--plant", plant, PLANTS),
-                                   ("--controller", controller, CONTROLLERS),
-                                   ("--estimator", estimator, ESTIMATORS)):
-        if value is not None and value not in allowed:
-            raise UserError(f"{option} {value!r}: must be {' or '.join(allowed)}")
+    for option, value, allowed in (("plant", plant, PLANTS),
+                                   ("controller", controller, CONTROLLERS),
+                                   ("estimator", estimator, ESTIMATORS)):
+        if value is not None:
+            check_choice(value, allowed, flags, option)
     flown = plant or sim.plant
+    if flown == "nonlinear" and not scenario.is_quadrotor:
+        where = "--plant nonlinear" if plant is not None else "simulation.plant: nonlinear"
+        raise UserError(f"{where}: the nonlinear dynamics (eqs. 25-26) exist only for the "
+                        "quadrotor; this scenario's `plant` is a linear model (use --plant "
+                        "linear)")
     for option, value, default in (("controller", controller, "hover"),
                                    ("estimator", estimator, "kf")):
         given = value is not None
@@ -398,56 +401,80 @@ def check_flight(scenario, *, plant=None, controller=None, estimator=None) -> No
                         f"positions x, y, z; the reference states are {', '.join(sim.states)}")
 
 
-def _check_alpha(alpha) -> None:
-    import numbers
+@dataclass(frozen=True, eq=False)
+class SimulationPlan:
+    """One Monte Carlo, checked and prepared: the scenario (options applied), the policy
+    requests, the robust interval (or None), the sweep and optimize data the policies come
+    from (or None), the numeric inputs and the tracker, each built once."""
 
-    if isinstance(alpha, bool) or not isinstance(alpha, numbers.Real) \
-            or not 0.0 <= float(alpha) <= 1.0:
-        raise UserError(f"alpha = {alpha!r}: must be a number in [0, 1]")
-
-
-def _check_wait(wait) -> None:
-    import numbers
-
-    if isinstance(wait, bool) or not isinstance(wait, numbers.Real) \
-            or not float(wait).is_integer() or wait < 0:
-        raise UserError(f"wait = {wait!r}: the camera wait D must be an integer >= 0")
-
-
-def prepare_simulation(scenario, policies=DEFAULT_POLICIES, *, robust: str | None = None,
-                       sweep=None, optimize=None, plant: str | None = None):
-    """Everything ``run_simulation`` checks before computing, for a scenario whose
-    simulate options are applied (:func:`settings`): (requests, interval, sweep data)."""
-    check_simulable(scenario, plant)
-    requests = policy_requests(policies, selectable_names(scenario.system()))
-    interval = defences.scenario_interval(scenario, robust)
-    sweep_data = _as_sweep(sweep)
-    check_policies(scenario, requests, wait=scenario.simulation.wait, robust=interval,
-                   sweep=sweep_data, optimize=optimize)
-    return requests, interval, sweep_data
+    scenario: object
+    requests: tuple[PolicyRequest, ...]
+    robust: tuple[float, float] | None
+    sweep: SweepData | None
+    optimize: OptimizeData | None
+    inputs: object
+    tracker: object
 
 
-def run_simulation(scenario, policies=DEFAULT_POLICIES, *, cache=None, n_jobs: int = 1,
-                   progress: Callable[[int, int], None] | None = None, robust: str | None = None,
-                   sweep=None, optimize=None, log: Callable[[str], None] | None = None
-                   ) -> SimulateData:
-    """Monte Carlo closed-loop tracking of every policy on the same runs (common random
-    numbers) at the scenario's ``simulation.alpha`` and ``simulation.wait`` (apply options
-    with :func:`settings`), as :class:`SimulateData`. ``robust``: "LOW:HIGH", else
-    simulation.robust; ``sweep``/``optimize``: where 'optimal' (and with a sweep 'robust'
-    and the adaptive table) come from; ``cache``: the slice cache for the rest;
-    ``progress(done, total)`` counts runs."""
-    from ..policy.adaptive import alpha_schedule
+def plan_simulation(scenario, policies=DEFAULT_POLICIES, *, robust: str | None = None,
+                    sweep=None, optimize=None, flags: bool = False) -> SimulationPlan:
+    """Everything a Monte Carlo checks before computing, for a scenario whose simulate
+    options are applied (:func:`settings`): (A, B) stabilisable (naming the states), the
+    reference states of a `plant`, the LQR of eq. (9) for (A, B, Q, R), the plant flown,
+    every policy against the scenario, the sweep and optimize files (read here, once).
+    The filter's side, (A, every sensor's rows) observable and Q, R positive definite, is
+    checked when the scenario is read."""
     from ..simulation.inputs import SimulationInputs
+
+    sim = scenario.simulation
+    check_flight(scenario, flags=flags)
+    check_stabilisable(scenario)
+    try:
+        inputs = SimulationInputs.from_scenario(scenario)
+        tracker = _tracker(inputs, sim.controller)
+    except ValueError as exc:   # (numpy's LinAlgError is a ValueError)
+        raise UserError(f"{scenario.name}: cannot simulate this scenario: {exc}") from None
+    requests = policy_requests(policies, selectable_names(scenario.system()))
+    interval = None
+    if robust is not None:
+        interval = parse_interval(robust, flags) if isinstance(robust, str) else \
+            tuple(robust)
+    elif sim.robust is not None:
+        interval = sim.robust
+    sweep_data, optimize_data = _as_sweep(sweep), _as_optimize(optimize)
+    check_policies(scenario, requests, wait=sim.wait, robust=interval, sweep=sweep_data,
+                   optimize=optimize_data)
+    return SimulationPlan(scenario, tuple(requests), interval, sweep_data, optimize_data,
+                          inputs, tracker)
+
+
+def _tracker(inputs, controller: str):
+    """The tracker flown: Lemma 4.2's (hover) or the time-varying LQR along the flatness
+    nominal (trajectory)."""
+    if controller == "trajectory":
+        from ..simulation.ltv import TrajectoryTracker
+
+        return TrajectoryTracker.build(inputs)
+    from ..simulation.tracker import Tracker
+
+    return Tracker.build(inputs)
+
+
+def run_simulation(plan: SimulationPlan, *, cache=None, n_jobs: int = 1,
+                   progress: Callable[[int, int], None] | None = None,
+                   log: Callable[[str], None] | None = None) -> SimulateData:
+    """Monte Carlo closed-loop tracking of every policy of ``plan``
+    (:func:`plan_simulation`) on the same runs (common random numbers) at the scenario's
+    ``simulation.alpha`` and ``simulation.wait``, as :class:`SimulateData`. ``cache``: the
+    slice cache for the policies computed here; ``progress(done, total)`` counts runs;
+    ``log`` gets the robust policy's line."""
+    from ..policy.adaptive import alpha_schedule
     from ..simulation.montecarlo import run_policies
     from .parallel import chunk_mapper
 
+    scenario, inputs = plan.scenario, plan.inputs
     sim = scenario.simulation
-    requests, interval, sweep_data = prepare_simulation(
-        scenario, policies, robust=robust, sweep=sweep, optimize=optimize, plant=sim.plant)
-    pq = resolve_policies(scenario, requests, sim.alpha, sim.wait, sweep=sweep_data,
-                          cache=cache, robust=interval, log=log, optimize=optimize)
-    inputs = SimulationInputs.from_scenario(scenario)
+    pq = resolve_policies(plan, cache=cache, log=log)
     alpha_true = None
     if sim.attack_schedule:
         alpha_true = alpha_schedule(sim.attack_schedule, inputs.steps, inputs.sample_time)
@@ -460,30 +487,8 @@ def run_simulation(scenario, policies=DEFAULT_POLICIES, *, cache=None, n_jobs: i
 
     if progress is not None:
         progress(0, sim.runs)
-    integrity = integrity_for(scenario, inputs)
-    r = run_policies(inputs, pq, sim.alpha, sim.wait, sim.runs, sim.seed, sim.plant,
-                     progress=step, alpha_true=alpha_true, map_chunks=chunk_mapper(n_jobs),
-                     integrity=integrity, controller=sim.controller,
-                     estimator=sim.estimator)
-    detection, offset = {}, None
-    if integrity is not None:
-        detection = {label: policy_figures(r.time, pr.error, pr.extra, integrity)
-                     for label, pr in r.policies.items()}
-        if integrity.spoof is not None:
-            offset = integrity.spoof.offset(inputs.steps, inputs.sample_time)
-    pols = {label: dict(p=pr.p, q=pr.q, J_bound=pr.J_bound, position=pr.position,
-                        error=pr.error, trace_cov=pr.trace_cov, sensor=pr.sensor,
-                        attack=pr.attack, cost=pr.cost,
-                        **({"policy": pr.policy} if pr.policy is not None else {}))
-            for label, pr in r.policies.items()}
-    return SimulateData(info=result_info(scenario, "simulate"), alpha=float(sim.alpha),
-                        wait=int(sim.wait), runs=int(sim.runs), steps=int(inputs.steps),
-                        seed=int(sim.seed), plant=str(sim.plant),
-                        sample_time=float(inputs.sample_time), time=r.time,
-                        reference=r.reference, policies=pols, alpha_true=alpha_true,
-                        adaptive={k: own for k, pr in r.policies.items()
-                                  if (own := {n: v for n, v in pr.extra.items()
-                                              if n not in ("statistic", "alarm")})},
-                        detection=detection, spoof_offset=offset)
-
-
+    data = run_policies(inputs, pq, sim.alpha, sim.wait, sim.runs, sim.seed, sim.plant,
+                        progress=step, alpha_true=alpha_true, map_chunks=chunk_mapper(n_jobs),
+                        integrity=integrity_for(scenario, inputs), controller=sim.controller,
+                        estimator=sim.estimator, tracker=plan.tracker)
+    return dataclasses.replace(data, info=result_info(scenario, "simulate"))

@@ -33,10 +33,10 @@ def test_debug_shows_the_traceback_in_process(capsys, monkeypatch):
 
 DRIVER = """\
 import sys
-import securetrack_cli.store.sweep as sweep_store
+import securetrack_cli.store.files as files
 def _boom(*a, **k):
     raise RuntimeError("injected failure")
-sweep_store.read_sweep = _boom
+files.read_file = _boom
 from securetrack_cli.cli import main
 sys.exit(main(sys.argv[1:]))
 """

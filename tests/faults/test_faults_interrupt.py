@@ -85,18 +85,18 @@ def test_sigkill_at_random_moments_then_resume(capsys, jobs, sleep, seed):
 
 
 def test_sigkill_during_final_write_keeps_the_old_file(capsys):
-    """Kill exactly while the output file is being written (write_sweep slowed down)."""
+    """Kill exactly while the output file is being written (the /sweep writer slowed down)."""
     good = _good_file(capsys)
     cfg = write("many.yaml", MANY)
     driver = """\
 import sys, time
 import securetrack_cli.store.sweep as sweep_store
-_write = sweep_store.write_sweep
+_write = sweep_store.write
 def _slow(*a, **k):
     _write(*a, **k)
     open("writing", "w").close()
     time.sleep(30)
-sweep_store.write_sweep = _slow
+sweep_store.write = _slow
 from securetrack_cli.cli import main
 sys.exit(main(sys.argv[1:]))
 """

@@ -13,16 +13,16 @@ from pathlib import Path
 from faultkit import (GRID, finish, run, spawn, temps, wait_for, write)
 
 CFG = "name: x\nwait: [0]\nalpha: [0.0, 0.5]\n" + GRID
-#: write_sweep done, then a 30 s pause: the kill lands while the temporary file exists
+#: the /sweep writer done, then a 30 s pause: the kill lands while the temporary file exists
 SLOW_WRITE = """\
 import sys, time
 import securetrack_cli.store.sweep as sweep_store
-_write = sweep_store.write_sweep
+_write = sweep_store.write
 def _slow(*a, **k):
     _write(*a, **k)
     open("writing", "w").close()
     time.sleep(30)
-sweep_store.write_sweep = _slow
+sweep_store.write = _slow
 from securetrack_cli.cli import main
 sys.exit(main(sys.argv[1:]))
 """

@@ -25,7 +25,7 @@ import numpy as np
 
 from faultkit import (assert_one_line_error, entries, finish, marked_pids, run, run_process,
                       spawn_slow_workers, temps, wait_for, write)
-from securetrack_cli.store.optimize import read_optimize
+from securetrack_cli.store.files import read_optimize
 
 CACHE = Path("results/.cache")
 G = """\
@@ -56,7 +56,7 @@ def _clean(capsys) -> dict:
 
 def _numbers(path) -> dict:
     data = read_optimize(path)
-    got = {name: np.asarray(data.arrays[name]) for name in FIELDS}
+    got = {name: np.asarray(getattr(data, name)) for name in FIELDS}
     got.update({f"boundary/{k}": np.asarray(v) for k, v in data.boundaries.items()})
     assert len(got["boundary/alpha"]) >= 2  # G has class changes: boundary tasks ran
     return got

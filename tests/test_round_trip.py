@@ -1,0 +1,105 @@
+"""Files read back what was written: for every kind of result file, the object a workflow
+returns, saved and read again, equals it field by field (every array, every attribute,
+the provenance), so a script that reads a file sees what the command computed."""
+from __future__ import annotations
+
+import h5py
+import numpy as np
+import pytest
+
+import securetrack_cli as st
+from records import assert_same, differences
+
+GRID = {"p": {"start": 0.0, "stop": 1.0, "step": 0.25},
+        "q": {"start": 0.0, "stop": 1.0, "step": 0.25}}
+#: The paper's physics on a coarse grid, with every optional part of /simulate in play:
+#: a time-varying attacker (alpha_true), the adaptive policy (its estimate and policy), a
+#: spoof with a detector and a reaction (statistic, alarms, figures, the spoof's offset).
+SCENARIO = {
+    "name": "round-trip", "wait": [0, 1], "alpha": [0.1, 0.4, 0.7], "grid": GRID,
+    "simulation": {
+        "runs": 4, "duration": 6.0,
+        "attack_schedule": [{"from": 0.0, "alpha": 0.2}, {"from": 3.0, "alpha": 0.6}],
+        "spoof": {"sensor": "gps", "kind": "ramp", "states": ["x"], "start": 2.0,
+                  "rate": [0.5]},
+        "detector": {"type": "chi2", "sensors": ["gps"], "on_alarm": "switch", "hold": 1.0},
+    },
+}
+#: Only the file's own path and group list are new once the result is written.
+NEW_ON_DISK = ("path", "groups")
+
+
+def _back(data, path):
+    """The object read from ``path`` after ``st.save(data, path)``."""
+    st.save(data, path)
+    reader = {st.SweepData: st.read_sweep, st.OptimizeData: st.read_optimize,
+              st.SimulateData: st.read_simulate, st.DetectData: st.read_detect}[type(data)]
+    return reader(path)
+
+
+def test_the_comparison_sees_a_difference():
+    """The field-by-field comparison the tests below rely on can fail."""
+    a = st.SimulateData(None, 0.2, 0, 1, 1, 0, "linear", 0.1, np.zeros(2), np.zeros((2, 3)))
+    b = st.SimulateData(None, 0.2, 0, 1, 1, 0, "linear", 0.1, np.array([0.0, np.nan]),
+                        np.zeros((2, 3)))
+    assert differences(a, b) == [".time: values differ"]
+    assert differences(b, b) == []
+
+
+def test_sweep(tmp_path):
+    data = st.run_sweep(SCENARIO)
+    assert_same(_back(data, tmp_path / "s.h5"), data, skip=NEW_ON_DISK)
+
+
+def test_optimize_with_its_robust_policies(tmp_path):
+    data = st.run_optimize(SCENARIO, robust="0.2:0.5")
+    assert data.robust is not None and data.boundaries["alpha"].size >= 1
+    back = _back(data, tmp_path / "o.h5")
+    assert_same(back, data, skip=NEW_ON_DISK)
+    np.testing.assert_array_equal(back.p_star, data.policy[..., 0, 1])
+
+
+def test_simulate_with_its_defences_and_detector(tmp_path):
+    data = st.run_simulation(SCENARIO, policies=["adaptive", "gps", "p=0.3,q=0.6"],
+                             alpha=0.4, wait=1)
+    assert data.alpha_true is not None and data.spoof_offset is not None
+    assert data.policies["adaptive"].adaptive is not None
+    assert all(run.detection is not None for run in data.policies.values())
+    back = _back(data, tmp_path / "sim.h5")
+    assert_same(back, data, skip=NEW_ON_DISK)
+    assert list(back.policies) == list(data.policies)  # in the order flown
+
+
+def test_detect(tmp_path):
+    data = st.run_detect(SCENARIO, policies=["gps", "camera"], alpha=0.4, wait=0)
+    assert_same(_back(data, tmp_path / "d.h5"), data, skip=NEW_ON_DISK)
+
+
+def test_one_open_reads_every_group(tmp_path):
+    """A file holding several groups (written by hand here) reads back whole in one open,
+    each group as its own reader gives it."""
+    from securetrack_cli.store import simulate as simulate_layout
+    from securetrack_cli.store import sweep as sweep_layout
+    from securetrack_cli.store.common import atomic_h5
+    from securetrack_cli.store.files import read_file
+
+    sweep = st.run_sweep(SCENARIO)
+    sim = st.run_simulation(SCENARIO, policies=["gps"], runs=2)
+    path = tmp_path / "both.h5"
+    with atomic_h5(path, sweep.info) as f:
+        sweep_layout.write(f, sweep)
+        simulate_layout.write(f, sim)
+    found = read_file(path, check=True)
+    assert found.info.groups == ("sweep", "simulate")
+    assert_same(found.sweep, sweep, skip=NEW_ON_DISK)
+    assert_same(found.simulate, sim, skip=NEW_ON_DISK + ("info",))
+    with h5py.File(path) as f:
+        names = []
+        f.visititems(lambda n, o: names.append(n) if isinstance(o, h5py.Dataset) else None)
+    assert len(found.checked) == len(names)
+
+
+def test_save_refuses_what_it_cannot_write(tmp_path):
+    with pytest.raises(TypeError, match="SweepData, OptimizeData, SimulateData, DetectData"):
+        st.save({"J": 1}, tmp_path / "x.h5")
+    assert not list(tmp_path.iterdir())

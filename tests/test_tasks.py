@@ -1,0 +1,101 @@
+"""The task engine (workflows.tasks.run_tasks): each keyed task read from the cache or
+computed once, in parallel or here, whatever the workers; what it counts. (Its behaviour
+under killed workers, Ctrl-C and concurrent runs is in tests/faults.)"""
+from __future__ import annotations
+
+import os
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from securetrack_cli.store.cache import SliceCache
+from securetrack_cli.workflows.tasks import Progress, Task, chunk_size, run_tasks
+
+
+def square(shared, x):
+    """A task: its value depends on its argument and the shared offset only."""
+    return np.array([shared + x * x], float)
+
+
+def _tasks(n=7):
+    return [Task(("t", k), f"{k:064x}", (float(k),)) for k in range(n)]
+
+
+def test_chunk_size_follows_the_workers_asked_for():
+    """About four worker calls per worker, at most ``most`` tasks each: -j 5 over 40
+    tasks is 2 a call whatever the machine's core count; -1 means every core."""
+    assert chunk_size(40, 5, 16) == 2
+    assert chunk_size(303, 2, 16) == 16
+    assert chunk_size(3, 2, 16) == 1
+    assert chunk_size(400, -1, 100) == -(-400 // (4 * (os.cpu_count() or 1)))
+
+
+@pytest.mark.parametrize("n_jobs,chunk", [(1, 1), (2, 1), (2, 3)])
+def test_every_task_once_with_its_own_value(tmp_path, n_jobs, chunk):
+    cache = SliceCache(tmp_path)
+    calls = []
+    progress = Progress(lambda done, total: calls.append((done, total)))
+    out = run_tasks(square, _tasks(), cache=cache, n_jobs=n_jobs, chunk=chunk,
+                    setup=lambda: 10.0, progress=progress)
+    assert out == {("t", k): pytest.approx(np.array([10.0 + k * k])) for k in range(7)}
+    assert (progress.computed, progress.cached, progress.done, progress.total) == (7, 0, 7, 7)
+    assert calls[-1] == (7, 7) and [d for d, _ in calls] == sorted(d for d, _ in calls)
+    for k in range(7):  # each value is in the cache under its own key
+        np.testing.assert_array_equal(cache.get(f"{k:064x}"), [10.0 + k * k])
+
+
+def test_cached_tasks_are_read_and_nothing_is_set_up(tmp_path):
+    cache = SliceCache(tmp_path)
+    run_tasks(square, _tasks(), cache=cache, setup=lambda: 1.0)
+
+    def never():
+        raise AssertionError("set up with nothing to compute")
+
+    progress = Progress()
+    again = run_tasks(square, _tasks(), cache=cache, setup=never, progress=progress)
+    assert again[("t", 3)][0] == 10.0 and (progress.cached, progress.computed) == (7, 0)
+
+
+def test_an_invalid_entry_is_computed_again_and_force_recomputes(tmp_path):
+    cache = SliceCache(tmp_path)
+    cache.put(f"{2:064x}", np.zeros((2, 2)))  # wrong shape: not this task's value
+    progress = Progress()
+    out = run_tasks(square, _tasks(3), cache=cache, setup=lambda: 0.0,
+                    valid=lambda v: v.shape == (1,), progress=progress)
+    assert out[("t", 2)][0] == 4.0 and progress.computed == 3
+    forced = run_tasks(square, _tasks(3), cache=cache, setup=lambda: 5.0, force=True)
+    assert forced[("t", 2)][0] == 9.0  # a new offset: recomputed, not read
+    np.testing.assert_array_equal(cache.get(f"{2:064x}"), [9.0])
+
+
+def test_a_task_another_run_holds_is_waited_for_and_read(tmp_path):
+    """A task whose lock another run holds is not computed here: its value is read from
+    the cache once that run has written it and let go."""
+    cache = SliceCache(tmp_path)
+    key = f"{4:064x}"
+    lock = cache.try_lock(key)
+    logged = []
+
+    def other_run():
+        time.sleep(0.3)
+        cache.put(key, np.array([-1.0]))  # the other run's value, recognisably its own
+        lock.release()
+
+    thread = threading.Thread(target=other_run)
+    thread.start()
+    progress = Progress()
+    out = run_tasks(square, _tasks(6), cache=cache, setup=lambda: 0.0, progress=progress,
+                    log=logged.append, what="slices", whose="this sweep")
+    thread.join()
+    assert out[("t", 4)][0] == -1.0 and out[("t", 5)][0] == 25.0
+    assert (progress.computed, progress.cached) == (5, 1)
+    assert logged == ["waiting for another securetrack run that is computing 1 slices of "
+                      "this sweep (they will be read from the cache)"]
+
+
+def test_without_a_cache_everything_is_computed(tmp_path):
+    out = run_tasks(square, _tasks(4), cache=None, n_jobs=2, setup=lambda: 0.5)
+    assert sorted(v[0] for v in out.values()) == [0.5, 1.5, 4.5, 9.5]
+    assert not list(tmp_path.iterdir())
