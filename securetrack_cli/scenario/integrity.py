@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from .reader import Reader, _describe, _fmt
+from .reader import Reader, describe, fmt
 
 
 @dataclass(frozen=True)
@@ -71,7 +71,7 @@ def spoof(r: Reader, value: Any, sensors, states: tuple[str, ...],
     if m.get("states") is not None:
         v = m["states"]
         if not isinstance(v, list):
-            r.fail(f"{key}.states", f"must be a list of state names, got {_describe(v)}")
+            r.fail(f"{key}.states", f"must be a list of state names, got {describe(v)}")
         chosen = r.state_list(v, f"{key}.states", states, what="spoofed state")
         outside = [s for s in chosen if s not in own]
         if outside:
@@ -79,13 +79,13 @@ def spoof(r: Reader, value: Any, sensors, states: tuple[str, ...],
                                     f"measures {', '.join(own)})")
     start = r.nonnegative(m["start"], f"{key}.start") if m.get("start") is not None else 0.0
     if start >= duration:
-        r.fail(f"{key}.start", f"{_fmt(start)} s is not before the end of the flight "
-                               f"(simulation.duration = {_fmt(duration)} s)")
+        r.fail(f"{key}.start", f"{fmt(start)} s is not before the end of the flight "
+                               f"(simulation.duration = {fmt(duration)} s)")
     stop = None
     if m.get("stop") is not None:
         stop = r.number(m["stop"], f"{key}.stop")
         if stop <= start:
-            r.fail(f"{key}.stop", f"must be after start ({_fmt(start)} s), got {_fmt(stop)}")
+            r.fail(f"{key}.stop", f"must be after start ({fmt(start)} s), got {fmt(stop)}")
     vectors = {}
     for name, needed_by in (("bias", "bias"), ("rate", "ramp")):
         vectors[name] = ()
@@ -98,9 +98,9 @@ def spoof(r: Reader, value: Any, sensors, states: tuple[str, ...],
     if m.get("replay_from") is not None:
         replay_from = r.nonnegative(m["replay_from"], f"{key}.replay_from")
         if replay_from >= start:
-            r.fail(f"{key}.replay_from", f"must be before start ({_fmt(start)} s): the "
+            r.fail(f"{key}.replay_from", f"must be before start ({fmt(start)} s): the "
                                          f"recording is played back from start on, got "
-                                         f"{_fmt(replay_from)}")
+                                         f"{fmt(replay_from)}")
     elif kind == "replay":
         r.fail(key, "kind replay needs 'replay_from' (the time the recording starts [s])")
     return SpoofConfig(sensor=sensor, kind=kind, states=tuple(chosen), start=start, stop=stop,
@@ -122,7 +122,7 @@ def detector(r: Reader, value: Any, sensors) -> DetectorConfig | None:
         v = m["sensors"]
         if not isinstance(v, list) or not v:
             r.fail(f"{key}.sensors", f"must be a non-empty list of sensor names, got "
-                                     f"{_describe(v)}")
+                                     f"{describe(v)}")
         seen: list[str] = []
         for i, s in enumerate(v):
             s = r.name(s, f"{key}.sensors[{i}]", "sensor")
@@ -137,7 +137,7 @@ def detector(r: Reader, value: Any, sensors) -> DetectorConfig | None:
     if "false_alarm" in m:
         level = r.number(m["false_alarm"], f"{key}.false_alarm")
         if not 0.0 < level < 1.0:
-            r.fail(f"{key}.false_alarm", f"must be in (0, 1), got {_fmt(level)}")
+            r.fail(f"{key}.false_alarm", f"must be in (0, 1), got {fmt(level)}")
     drift = r.nonnegative(m["drift"], f"{key}.drift") if "drift" in m else d.drift
     threshold = r.positive(m["threshold"], f"{key}.threshold") if "threshold" in m \
         else d.threshold

@@ -23,7 +23,7 @@ import yaml
 
 from . import sections
 from ..errors import UserError
-from .reader import Reader, _describe, _one_line, _short
+from .reader import Reader, describe, one_line, short
 from .scenario import Scenario
 
 #: Config files larger than this are refused unread.
@@ -32,7 +32,7 @@ MAX_FILE_BYTES = 10 * 2**20
 
 def parse_config(data: object, source: str = "<config>") -> Scenario:
     """Validate plain data (as from ``yaml.safe_load``) into a Scenario; raises UserError."""
-    source = _one_line(str(source))
+    source = one_line(str(source))
     try:
         return sections.scenario(Reader(source), data)
     except UserError:
@@ -41,7 +41,7 @@ def parse_config(data: object, source: str = "<config>") -> Scenario:
         raise UserError(f"{source}: the config is nested too deeply") from None
     except Exception as exc:  # noqa: BLE001 - safety net: never a traceback for a config
         raise UserError(f"{source}: internal error while validating the config "
-                        f"({type(exc).__name__}: {_one_line(str(exc))})") from None
+                        f"({type(exc).__name__}: {one_line(str(exc))})") from None
 
 
 _SAFE_TAG_PREFIX = "tag:yaml.org,2002:"
@@ -58,12 +58,12 @@ def _yaml_error(source: str, exc: yaml.YAMLError) -> UserError:
             tag = m.group(1)
             if tag.startswith(_SAFE_TAG_PREFIX):
                 tag = "!!" + tag[len(_SAFE_TAG_PREFIX):]
-            return UserError(_one_line(f"{source}: {where}YAML tag '{tag}' is not allowed "
+            return UserError(one_line(f"{source}: {where}YAML tag '{tag}' is not allowed "
                                        "(only plain data: mappings, lists, numbers, strings)"))
-        return UserError(_one_line(f"{source}: {where}invalid YAML value: {problem}"))
+        return UserError(one_line(f"{source}: {where}invalid YAML value: {problem}"))
     context = getattr(exc, "context", None)
     extra = f" ({context})" if context else ""
-    return UserError(_one_line(f"{source}: {where}YAML syntax error: {problem}{extra}"))
+    return UserError(one_line(f"{source}: {where}YAML syntax error: {problem}{extra}"))
 
 
 def _check_duplicate_keys(node: yaml.Node, source: str) -> None:
@@ -82,9 +82,9 @@ def _check_duplicate_keys(node: yaml.Node, source: str) -> None:
                     ident = (k.tag, k.value)
                     if k.tag != _SAFE_TAG_PREFIX + "merge" and ident in keys:
                         where = f"{path}: " if path else ""
-                        raise UserError(_one_line(
+                        raise UserError(one_line(
                             f"{source}: {where}line {k.start_mark.line + 1}: duplicate key "
-                            f"{_short(k.value)}"))
+                            f"{short(k.value)}"))
                     keys.add(ident)
                     sub = f"{path}.{k.value}" if path else str(k.value)
                 else:
@@ -98,7 +98,7 @@ def _check_duplicate_keys(node: yaml.Node, source: str) -> None:
 
 def loads_config(text: str, source: str = "<string>") -> Scenario:
     """Parse YAML text (safe_load only) and validate it; raises UserError."""
-    source = _one_line(str(source))
+    source = one_line(str(source))
     # This is yaml.safe_load(text) split in its two halves (yaml.load with SafeLoader:
     # get_single_node, then construct_document) so that duplicate keys can be refused on
     # the node tree in between without parsing twice. Only SafeLoader constructors run.
@@ -120,7 +120,7 @@ def loads_config(text: str, source: str = "<string>") -> Scenario:
     except RecursionError:
         raise UserError(f"{source}: the YAML is nested too deeply") from None
     except (ValueError, TypeError, OverflowError, MemoryError) as exc:
-        raise UserError(f"{source}: invalid YAML ({_one_line(str(exc))})") from None
+        raise UserError(f"{source}: invalid YAML ({one_line(str(exc))})") from None
     finally:
         loader.dispose()
     return parse_config(data, source)
@@ -131,8 +131,8 @@ def load_config(path: str | os.PathLike) -> Scenario:
     try:
         fspath = os.fspath(path)
     except TypeError:
-        raise UserError(f"{_describe(path)}: not a file path") from None
-    source = _one_line(os.fsdecode(fspath))
+        raise UserError(f"{describe(path)}: not a file path") from None
+    source = one_line(os.fsdecode(fspath))
     if os.path.isdir(fspath):
         raise UserError(f"{source}: is a directory, not a config file")
     try:
@@ -144,7 +144,7 @@ def load_config(path: str | os.PathLike) -> Scenario:
         raise UserError(f"{source}: cannot read the file (permission denied)") from None
     except (OSError, ValueError) as exc:
         reason = getattr(exc, "strerror", None) or str(exc)
-        raise UserError(_one_line(f"{source}: cannot read the file ({reason})")) from None
+        raise UserError(one_line(f"{source}: cannot read the file ({reason})")) from None
     if len(raw) > MAX_FILE_BYTES:
         raise UserError(f"{source}: the file is larger than {MAX_FILE_BYTES // 2**20} MiB; "
                         "not a scenario file?")
@@ -170,5 +170,5 @@ def with_updates(scenario: Scenario, **changes) -> Scenario:
     try:
         data = dataclasses.replace(scenario, **changes).to_dict()
     except (TypeError, ValueError) as exc:
-        raise UserError(f"with_updates: {_one_line(str(exc))}") from None
+        raise UserError(f"with_updates: {one_line(str(exc))}") from None
     return parse_config(data, source="with_updates")

@@ -49,7 +49,7 @@ class Reader:
 
     def fail(self, path: str, message: str) -> "None":
         prefix = f"{self.source}: {path}: " if path else f"{self.source}: "
-        raise UserError(_one_line(prefix + message))
+        raise UserError(one_line(prefix + message))
 
     # ---- containers
     def mapping(self, value: Any, path: str, allowed: tuple[str, ...] | None = None,
@@ -62,10 +62,10 @@ class Reader:
             required = spec.required if required is None else required
         if not isinstance(value, dict):
             lead = "must be a mapping" if path else "the top level must be a mapping"
-            self.fail(path, f"{lead} (key: value pairs), got {_describe(value)}")
+            self.fail(path, f"{lead} (key: value pairs), got {describe(value)}")
         for key in value:
             if not isinstance(key, str) or key not in allowed:
-                shown = _short(key) if isinstance(key, str) else _describe(key)
+                shown = short(key) if isinstance(key, str) else describe(key)
                 hint = ""
                 close = difflib.get_close_matches(key, allowed, n=1, cutoff=0.6) \
                     if isinstance(key, str) else []
@@ -90,11 +90,11 @@ class Reader:
                             " or sign, like 1e-9 or 1.0e5, as strings: write 1.0e-9, 1.0e+5)")
                 except ValueError:
                     pass
-            self.fail(path, f"must be a number, got {_describe(value)}{hint}")
+            self.fail(path, f"must be a number, got {describe(value)}{hint}")
         try:
             x = float(value)
         except (OverflowError, ValueError, TypeError):
-            self.fail(path, f"must be a finite number, got {_describe(value)}")
+            self.fail(path, f"must be a finite number, got {describe(value)}")
         if not math.isfinite(x):
             self.fail(path, f"must be a finite number, got {x}")
         return x + 0.0  # -0.0 -> 0.0
@@ -102,39 +102,39 @@ class Reader:
     def positive(self, value: Any, path: str) -> float:
         x = self.number(value, path)
         if x <= 0:
-            self.fail(path, f"must be > 0, got {_fmt(x)}")
+            self.fail(path, f"must be > 0, got {fmt(x)}")
         return x
 
     def nonnegative(self, value: Any, path: str) -> float:
         x = self.number(value, path)
         if x < 0:
-            self.fail(path, f"must be >= 0, got {_fmt(x)}")
+            self.fail(path, f"must be >= 0, got {fmt(x)}")
         return x
 
     def integer(self, value: Any, path: str, minimum: int = 0, maximum: int = MAX_INT) -> int:
         if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
-            self.fail(path, f"must be an integer, got {_describe(value)}")
+            self.fail(path, f"must be an integer, got {describe(value)}")
         if isinstance(value, numbers.Integral):
             i = int(value)
         else:
             try:
                 x = float(value)
             except (OverflowError, ValueError, TypeError):
-                self.fail(path, f"must be an integer, got {_describe(value)}")
+                self.fail(path, f"must be an integer, got {describe(value)}")
             if not math.isfinite(x) or x != math.floor(x):
-                self.fail(path, f"must be an integer, got {_describe(value)}")
+                self.fail(path, f"must be an integer, got {describe(value)}")
             if abs(x) > MAX_INT:
-                self.fail(path, f"must be at most {maximum}, got {_fmt(x)}")
+                self.fail(path, f"must be at most {maximum}, got {fmt(x)}")
             i = int(x)
         if i < minimum:
-            self.fail(path, f"must be an integer >= {minimum}, got {_describe(i)}")
+            self.fail(path, f"must be an integer >= {minimum}, got {describe(i)}")
         if i > maximum:
-            self.fail(path, f"must be at most {maximum}, got {_describe(i)}")
+            self.fail(path, f"must be at most {maximum}, got {describe(i)}")
         return i
 
     def vector(self, value: Any, path: str, n: int, kind: str) -> tuple[float, ...]:
         if not isinstance(value, list):
-            self.fail(path, f"must be a list of {n} numbers, got {_describe(value)}")
+            self.fail(path, f"must be a list of {n} numbers, got {describe(value)}")
         if len(value) != n:
             self.fail(path, f"must be a list of {n} numbers, got {len(value)}")
         check = {"positive": self.positive, "nonnegative": self.nonnegative,
@@ -154,7 +154,7 @@ class Reader:
                 for i, row in enumerate(value):
                     if not isinstance(row, list):
                         self.fail(f"{path}[{i}]", "must be a list (a matrix row), got "
-                                                  f"{_describe(row)}")
+                                                  f"{describe(row)}")
                     if len(row) != n:
                         self.fail(f"{path}[{i}]", f"must be {n} x {n}{size_note}, "
                                                   f"got a row of {len(row)}")
@@ -169,14 +169,14 @@ class Reader:
             m = self.number(value, path) * np.eye(n)
         else:
             self.fail(path, "must be a number (s: s*I), a list (diagonal) or a list of "
-                            f"lists (the matrix), got {_describe(value)}")
+                            f"lists (the matrix), got {describe(value)}")
         with np.errstate(all="ignore"):
             scale = float(np.max(np.abs(m)))
             asym = np.abs(m - m.T)
             if float(np.max(asym)) > SYMMETRY_RTOL * scale:
                 i, j = np.unravel_index(int(np.argmax(asym)), asym.shape)
                 self.fail(path, f"must be symmetric {what} (not symmetric: "
-                                f"[{i}][{j}] = {_fmt(m[i, j])} but [{j}][{i}] = {_fmt(m[j, i])})")
+                                f"[{i}][{j}] = {fmt(m[i, j])} but [{j}][{i}] = {fmt(m[j, i])})")
             m = 0.5 * m + 0.5 * m.T
             try:
                 lam = np.linalg.eigvalsh(m)
@@ -188,12 +188,12 @@ class Reader:
         lo, hi = float(lam[0]), float(np.max(np.abs(lam)))
         if definite:
             if lo <= 0:
-                self.fail(path, f"must be symmetric positive definite (min eigenvalue {_fmt(lo)})")
+                self.fail(path, f"must be symmetric positive definite (min eigenvalue {fmt(lo)})")
             if lo <= PD_RCOND * hi:
                 self.fail(path, "must be symmetric positive definite (numerically singular: "
-                                f"min eigenvalue {_fmt(lo)}, max {_fmt(hi)})")
+                                f"min eigenvalue {fmt(lo)}, max {fmt(hi)})")
         elif lo < -PD_RCOND * hi:
-            self.fail(path, f"must be symmetric positive semi-definite (min eigenvalue {_fmt(lo)})")
+            self.fail(path, f"must be symmetric positive semi-definite (min eigenvalue {fmt(lo)})")
         return tuple(tuple(float(x) + 0.0 for x in row) for row in m)
 
     # ---- grids
@@ -205,18 +205,18 @@ class Reader:
             stop = self.number(value["stop"], f"{path}.stop")
             step = self.number(value["step"], f"{path}.step")
             if step <= 0:
-                self.fail(f"{path}.step", f"must be > 0, got {_fmt(step)}")
+                self.fail(f"{path}.step", f"must be > 0, got {fmt(step)}")
             if start < 0 or start > 1:
-                self.fail(f"{path}.start", f"must be in [0, 1], got {_fmt(start)}")
+                self.fail(f"{path}.start", f"must be in [0, 1], got {fmt(start)}")
             if stop < 0 or stop > 1:
-                self.fail(f"{path}.stop", f"must be in [0, 1], got {_fmt(stop)}")
+                self.fail(f"{path}.stop", f"must be in [0, 1], got {fmt(stop)}")
             if stop < start:
-                self.fail(path, f"the range is empty (stop {_fmt(stop)} < start {_fmt(start)})")
+                self.fail(path, f"the range is empty (stop {fmt(stop)} < start {fmt(start)})")
             with np.errstate(all="ignore"):
                 span = (stop - start) / step + 1e-9
             if not math.isfinite(span) or span + 1 > MAX_AXIS_VALUES:
                 self.fail(path, f"the range has more than {MAX_AXIS_VALUES} values "
-                                f"(step {_fmt(step)} is too small)")
+                                f"(step {fmt(step)} is too small)")
             count = int(math.floor(span)) + 1
             values = [min(round(start + k * step, 12), stop) for k in range(count)]
             for k in range(1, count):
@@ -233,19 +233,19 @@ class Reader:
             for i, v in enumerate(value):
                 x = self.number(v, f"{path}[{i}]")
                 if x < 0 or x > 1:
-                    self.fail(f"{path}[{i}]", f"must be in [0, 1], got {_fmt(x)}")
+                    self.fail(f"{path}[{i}]", f"must be in [0, 1], got {fmt(x)}")
                 if values and x <= values[-1]:
                     self.fail(f"{path}[{i}]", "values must be strictly increasing, without "
-                                              f"duplicates ({_fmt(x)} follows {_fmt(values[-1])})")
+                                              f"duplicates ({fmt(x)} follows {fmt(values[-1])})")
                 values.append(x)
             return tuple(values)
         if isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_)):
             x = self.number(value, path)
             if x < 0 or x > 1:
-                self.fail(path, f"must be in [0, 1], got {_fmt(x)}")
+                self.fail(path, f"must be in [0, 1], got {fmt(x)}")
             return (x,)
         self.fail(path, "must be a range {start, stop, step}, a list of numbers or a number, "
-                        f"got {_describe(value)}")
+                        f"got {describe(value)}")
 
     def waits(self, value: Any, path: str) -> tuple[int, ...]:
         items = value if isinstance(value, list) else [value]
@@ -258,18 +258,18 @@ class Reader:
         for i, v in enumerate(items):
             sub = path if single else f"{path}[{i}]"
             if isinstance(v, (bool, np.bool_)) or not isinstance(v, numbers.Real):
-                self.fail(sub, f"D must be a non-negative integer, got {_describe(v)}")
+                self.fail(sub, f"D must be a non-negative integer, got {describe(v)}")
             if isinstance(v, numbers.Integral):
                 d = int(v)
             else:
                 x = float(v)
                 if not math.isfinite(x) or x != math.floor(x):
-                    self.fail(sub, f"D must be a non-negative integer, got {_describe(v)}")
+                    self.fail(sub, f"D must be a non-negative integer, got {describe(v)}")
                 d = int(x)
             if d < 0:
-                self.fail(sub, f"D must be a non-negative integer, got {_describe(d)}")
+                self.fail(sub, f"D must be a non-negative integer, got {describe(d)}")
             if d > MAX_WAIT:
-                self.fail(sub, f"D = {_describe(d)} is too large (at most {MAX_WAIT})")
+                self.fail(sub, f"D = {describe(d)} is too large (at most {MAX_WAIT})")
             if out and d <= out[-1]:
                 self.fail(sub, f"values must be strictly increasing, without duplicates "
                                f"({d} follows {out[-1]})")
@@ -287,18 +287,18 @@ class Reader:
         hint = f" (did you mean '{close[0]}'?)" if close else ""
         quoted = [f"'{v}'" for v in allowed]
         what = " or ".join(quoted) if len(quoted) == 2 else "one of " + ", ".join(quoted)
-        self.fail(path, f"must be {what}, got {_describe(value)}{hint}")
+        self.fail(path, f"must be {what}, got {describe(value)}{hint}")
 
     def boolean(self, value: Any, path: str) -> bool:
         if not isinstance(value, (bool, np.bool_)):
-            self.fail(path, f"must be true or false, got {_describe(value)}")
+            self.fail(path, f"must be true or false, got {describe(value)}")
         return bool(value)
 
     def name(self, value: Any, path: str, what: str) -> str:
         """A sensor or state name: a letter, then letters, digits or _ (at most 40)."""
         if not isinstance(value, str) or not re.match(_keys.NAME_PATTERN, value):
             self.fail(path, f"must be a {what} name (a letter, then letters, digits or _, at "
-                            f"most 40 characters), got {_describe(value)}")
+                            f"most 40 characters), got {describe(value)}")
         if value == "all":
             self.fail(path, f"'all' is reserved (measured: all), not a {what} name")
         return value
@@ -310,20 +310,20 @@ class Reader:
             return tuple(states)
         names = [value] if isinstance(value, str) else value
         if not isinstance(names, list):
-            self.fail(path, f"must be 'all' or a list of state names, got {_describe(value)}")
+            self.fail(path, f"must be 'all' or a list of state names, got {describe(value)}")
         if not names:
             self.fail(path, "must name at least one state (or be 'all')")
         seen: list[str] = []
         for i, s in enumerate(names):
             sub = path if isinstance(value, str) else f"{path}[{i}]"
             if not isinstance(s, str):
-                self.fail(sub, f"must be a state name, got {_describe(s)}")
+                self.fail(sub, f"must be a state name, got {describe(s)}")
             if s not in states:
                 close = difflib.get_close_matches(s, states, n=1, cutoff=0.6)
                 listed = ", ".join(states[:20]) + (", ..." if len(states) > 20 else "")
                 valid = f"all, {listed}" if what == "measured state" else listed
                 hint = f" (did you mean '{close[0]}'?)" if close else f" (valid: {valid})"
-                self.fail(sub, f"unknown state {_short(s)}{hint}")
+                self.fail(sub, f"unknown state {short(s)}{hint}")
             if s in seen:
                 self.fail(sub, f"duplicate {what} '{s}'")
             seen.append(s)
@@ -334,7 +334,7 @@ class Reader:
         if not isinstance(value, list) or not value or \
                 not all(isinstance(row, list) for row in value):
             self.fail(path, f"must be a matrix: a list of rows (lists of numbers), e.g. "
-                            f"[[1.0, 0.1], [0.0, 1.0]], got {_describe(value)}")
+                            f"[[1.0, 0.1], [0.0, 1.0]], got {describe(value)}")
         if len(value) > MAX_PLANT_STATES:
             self.fail(path, f"has {len(value)} rows, more than {MAX_PLANT_STATES}")
         cols = len(value[0])
@@ -351,23 +351,23 @@ class Reader:
 # --------------------------------------------------------------------- value descriptions
 
 
-def _one_line(text: str) -> str:
+def one_line(text: str) -> str:
     return " ".join(str(text).split())
 
 
-def _short(text: str, limit: int = 40) -> str:
+def short(text: str, limit: int = 40) -> str:
     r = repr(text)
     return r if len(r) <= limit else r[: limit - 4] + "...'"
 
 
-def _describe(value: Any) -> str:
+def describe(value: Any) -> str:
     """A short description of a YAML value that never walks a (possibly huge) container."""
     if value is None:
         return "null"
     if isinstance(value, (bool, np.bool_)):
         return f"boolean {str(bool(value)).lower()}"
     if isinstance(value, str):
-        return f"string {_short(value)}"
+        return f"string {short(value)}"
     if isinstance(value, numbers.Integral) and abs(int(value)).bit_length() > 128:
         digits = int(abs(int(value)).bit_length() * math.log10(2)) + 1
         return f"{'a negative' if value < 0 else 'an'} integer of about {digits} digits"
@@ -381,5 +381,5 @@ def _describe(value: Any) -> str:
     return f"a {type(value).__name__}"
 
 
-def _fmt(x: float) -> str:
+def fmt(x: float) -> str:
     return f"{x:.6g}"

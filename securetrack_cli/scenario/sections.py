@@ -26,7 +26,7 @@ from ..model import quadrotor as _quadrotor
 from ..model.quadrotor import STATE_NAMES
 from ..model.system import Plant
 from .keys import MAX_WAIT
-from .reader import Matrix, Reader, _describe, _fmt, _one_line
+from .reader import Matrix, Reader, describe, fmt, one_line
 from .scenario import (
     AttackConfig, ModelConfig, PlantConfig, Scenario, SensorConfig, SimulationConfig, _eye,
     _selection,
@@ -74,7 +74,7 @@ def _model_checks(source: "ModelConfig | PlantConfig",
             a, b = _quiet(source.discrete)
             states = source.states
     except Exception as exc:  # noqa: BLE001 - extreme parameters inside scipy
-        return where, f"cannot discretise the model ({_one_line(str(exc))})"
+        return where, f"cannot discretise the model ({one_line(str(exc))})"
     if not (np.all(np.isfinite(a)) and np.all(np.isfinite(b))):
         if where == "model":
             return where, ("the discretised model (A, B) is not finite: check the magnitudes "
@@ -87,7 +87,7 @@ def _model_checks(source: "ModelConfig | PlantConfig",
         bad = _quiet(_linalg.unobservable_states, a, c, tuple(states))
     except Exception as exc:  # noqa: BLE001
         return "measured", (f"cannot check the observability of (A, C) "
-                            f"({_one_line(str(exc))}): check the model parameters")
+                            f"({one_line(str(exc))}): check the model parameters")
     return "ok", tuple(bad)
 
 
@@ -135,7 +135,7 @@ def plant(r: Reader, value: Any) -> PlantConfig:
         v = m["states"]
         if not isinstance(v, list):
             r.fail("plant.states", f"must be a list of {n} state names, got "
-                                   f"{_describe(v)}")
+                                   f"{describe(v)}")
         if len(v) != n:
             r.fail("plant.states", f"must name all {n} states (A is {n} x {n}), got "
                                    f"{len(v)}")
@@ -152,11 +152,11 @@ def plant(r: Reader, value: Any) -> PlantConfig:
         v = m["units"]
         if not isinstance(v, list) or len(v) != n:
             r.fail("plant.units", f"must be a list of {n} units (one per state), got "
-                                  f"{_describe(v)}")
+                                  f"{describe(v)}")
         for i, u in enumerate(v):
             if not isinstance(u, str) or not u.strip() or "\n" in u or len(u) > 20:
                 r.fail(f"plant.units[{i}]", f"must be a unit such as m or m/s (a short "
-                                            f"string), got {_describe(u)}")
+                                            f"string), got {describe(u)}")
             units.append(u.strip())
     return PlantConfig(a=_matrix_tuple(a), b=_matrix_tuple(b), time=time, sample_time=ts,
                        states=tuple(states), units=tuple(units))
@@ -175,7 +175,7 @@ def sensors(r: Reader, value: Any, states: tuple[str, ...]) -> tuple[SensorConfi
     path = "sensors"
     if not isinstance(value, list):
         r.fail(path, "must be a list of sensors (mappings with name, measured, noise), "
-                     f"got {_describe(value)}")
+                     f"got {describe(value)}")
     out: list[SensorConfig] = []
     for i, item in enumerate(value):
         sp = f"{path}[{i}]"
@@ -227,7 +227,7 @@ def attack(r: Reader, value: Any, jams: dict[str, str]) -> AttackConfig | None:
                                          "jamming has no memory)")
         correlation = r.number(m["correlation"], "attack.correlation")
         if not 0 <= correlation < 1:
-            r.fail("attack.correlation", f"must be in [0, 1), got {_fmt(correlation)}")
+            r.fail("attack.correlation", f"must be in [0, 1), got {fmt(correlation)}")
     elif model == "bursty":
         r.fail("attack", "model: bursty needs 'correlation' (c in [0, 1): "
                          "P(jammed next | jammed) = alpha + c (1 - alpha))")
@@ -235,7 +235,7 @@ def attack(r: Reader, value: Any, jams: dict[str, str]) -> AttackConfig | None:
     if "inflation" in m:
         inflation = r.number(m["inflation"], "attack.inflation")
         if inflation <= 1:
-            r.fail("attack.inflation", f"must be > 1, got {_fmt(inflation)}")
+            r.fail("attack.inflation", f"must be > 1, got {fmt(inflation)}")
         if not noisy:
             r.fail("attack.inflation", "applies only to a sensor with jam: noise, and "
                                        "no sensor has it")
@@ -292,7 +292,7 @@ def simulation(r: Reader, value: Any, plant: Plant, quadrotor: bool) -> Simulati
         v = ref["states"]
         if not isinstance(v, list) or not 2 <= len(v) <= 3:
             r.fail(path, f"must be a list of 2 or 3 state names (the plane or space of "
-                         f"the circle), got {_describe(v)}")
+                         f"the circle), got {describe(v)}")
         states = r.state_list(v, path, plant.states, what="reference state")
     if "center" in ref:
         v = ref["center"]
@@ -312,7 +312,7 @@ def simulation(r: Reader, value: Any, plant: Plant, quadrotor: bool) -> Simulati
     if duration < sample_time:
         key = "model.sample_time" if quadrotor else "plant.sample_time"
         r.fail("simulation.duration", f"must be at least {key} "
-                                      f"({_fmt(sample_time)} s), got {_fmt(duration)}")
+                                      f"({fmt(sample_time)} s), got {fmt(duration)}")
     qw, rw = (d.state_weight, d.input_weight) if quadrotor else (_eye(n), _eye(m_in))
     if s.get("weights") is not None:
         w = r.mapping(s["weights"], "simulation.weights")
@@ -346,7 +346,7 @@ def simulation(r: Reader, value: Any, plant: Plant, quadrotor: bool) -> Simulati
     if "alpha" in s:
         alpha = r.number(s["alpha"], "simulation.alpha")
         if not 0 <= alpha <= 1:
-            r.fail("simulation.alpha", f"must be in [0, 1], got {_fmt(alpha)}")
+            r.fail("simulation.alpha", f"must be in [0, 1], got {fmt(alpha)}")
     wait = r.integer(s["wait"], "simulation.wait", 0, MAX_WAIT) if "wait" in s else d.wait
     initial = _initial(r, s["initial"], n) if "initial" in s else d.initial
     return SimulationConfig(center=center, radius=radius, period=period, duration=duration,
@@ -363,7 +363,7 @@ def _initial(r: Reader, value: Any, n: int) -> "str | tuple[float, ...]":
     if isinstance(value, list):
         return tuple(r.vector(value, key, n, "any"))
     r.fail(key, f"must be {' or '.join(_keys.INITIAL_STARTS)} or a list of {n} numbers "
-                f"(the mean initial state), got {_describe(value)}")
+                f"(the mean initial state), got {describe(value)}")
 
 
 def defences(r: Reader, s: dict[str, Any], duration: float) -> dict[str, Any]:
@@ -376,7 +376,7 @@ def defences(r: Reader, s: dict[str, Any], duration: float) -> dict[str, Any]:
         value = s["attack_schedule"]
         if not isinstance(value, list) or not value:
             r.fail(key, "must be a non-empty list of {from: SECONDS, alpha: A}, got "
-                        f"{_describe(value)}")
+                        f"{describe(value)}")
         segs = []
         for i, seg in enumerate(value):
             m = r.mapping(seg, f"{key}[{i}]", ("from", "alpha"))
@@ -386,15 +386,15 @@ def defences(r: Reader, s: dict[str, Any], duration: float) -> dict[str, Any]:
             t = r.nonnegative(m["from"], f"{key}[{i}].from")
             a = r.number(m["alpha"], f"{key}[{i}].alpha")
             if not 0.0 <= a <= 1.0:
-                r.fail(f"{key}[{i}].alpha", f"must be in [0, 1], got {_fmt(a)}")
+                r.fail(f"{key}[{i}].alpha", f"must be in [0, 1], got {fmt(a)}")
             if i == 0 and t != 0.0:
-                r.fail(f"{key}[0].from", f"the schedule must start at 0 s, got {_fmt(t)}")
+                r.fail(f"{key}[0].from", f"the schedule must start at 0 s, got {fmt(t)}")
             if i > 0 and t <= segs[-1][0]:
                 r.fail(f"{key}[{i}].from", f"must be after the previous segment's "
-                                           f"{_fmt(segs[-1][0])} s, got {_fmt(t)}")
+                                           f"{fmt(segs[-1][0])} s, got {fmt(t)}")
             if t >= duration:
-                r.fail(f"{key}[{i}].from", f"{_fmt(t)} s is not before the end of the "
-                                           f"flight (simulation.duration = {_fmt(duration)} s)")
+                r.fail(f"{key}[{i}].from", f"{fmt(t)} s is not before the end of the "
+                                           f"flight (simulation.duration = {fmt(duration)} s)")
             segs.append((t, a))
         out["attack_schedule"] = tuple(segs)
     if s.get("adaptive") is not None:
@@ -405,16 +405,16 @@ def defences(r: Reader, s: dict[str, Any], duration: float) -> dict[str, Any]:
         if "probe" in m:
             probe = r.number(m["probe"], "simulation.adaptive.probe")
             if not 0.0 <= probe < 1.0:
-                r.fail("simulation.adaptive.probe", f"must be in [0, 1), got {_fmt(probe)}")
+                r.fail("simulation.adaptive.probe", f"must be in [0, 1), got {fmt(probe)}")
             out["adaptive_probe"] = probe
     if s.get("robust") is not None:
         key = "simulation.robust"
         value = s["robust"]
         if not isinstance(value, list) or len(value) != 2:
-            r.fail(key, f"must be a list [LOW, HIGH], got {_describe(value)}")
+            r.fail(key, f"must be a list [LOW, HIGH], got {describe(value)}")
         low, high = (r.number(v, f"{key}[{i}]") for i, v in enumerate(value))
         if not 0.0 <= low <= high <= 1.0:
-            r.fail(key, f"need 0 <= LOW <= HIGH <= 1, got [{_fmt(low)}, {_fmt(high)}]")
+            r.fail(key, f"need 0 <= LOW <= HIGH <= 1, got [{fmt(low)}, {fmt(high)}]")
         out["robust"] = (low, high)
     return out
 
@@ -426,7 +426,7 @@ def scenario(r: Reader, data: Any) -> Scenario:
     top = r.mapping(data, "")
     name = top["name"]
     if not isinstance(name, str) or not name.strip():
-        r.fail("name", f"must be a non-empty string, got {_describe(name)}")
+        r.fail("name", f"must be a non-empty string, got {describe(name)}")
     if len(name) > 200 or any(ord(ch) < 32 or ord(ch) == 127 for ch in name):
         r.fail("name", "must be a single line of at most 200 characters")
     exclusions(r, top)
@@ -486,7 +486,7 @@ def scenario(r: Reader, data: Any) -> Scenario:
         if "tol" in sv:
             tol = r.number(sv["tol"], "solver.tol")
             if not 0 < tol <= 1e-3:
-                r.fail("solver.tol", f"must be in (0, 1e-3], got {_fmt(tol)}")
+                r.fail("solver.tol", f"must be in (0, 1e-3], got {fmt(tol)}")
         if "max_iter" in sv:
             max_iter = r.integer(sv["max_iter"], "solver.max_iter", 1)
 
