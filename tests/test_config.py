@@ -15,10 +15,10 @@ import yaml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from securetrack_cli.model.system import EstimationProblem
+from securetrack_cli.model.system import Attack, EstimationProblem
 from securetrack_cli.scenario.load import (default_scenario, load_config, loads_config,
                                            parse_config)
-from securetrack_cli.scenario.scenario import ModelConfig, Scenario, SimulationConfig
+from securetrack_cli.scenario.scenario import AttackConfig, ModelConfig, Scenario, SimulationConfig
 from securetrack_cli.errors import UserError
 from securetrack_cli.model.quadrotor import STATE_NAMES, QuadrotorParams, linear_model, output_matrix
 
@@ -62,7 +62,10 @@ def test_default_is_the_papers_scenario():
     s = default_scenario()
     assert s.name == "paper-fig2"
     assert s.wait == (0, 1, 2)
-    assert s.measured == STATE_NAMES
+    assert [(x.name, x.jam, x.measured, x.always_on, x.wait) for x in s.sensors] == \
+        [("gps", "loss", STATE_NAMES, False, 0), ("camera", "none", STATE_NAMES, False, 0)]
+    assert s.attack == AttackConfig() and s.attack.resolved() == Attack()
+    assert s.is_quadrotor and s.plant_config == ModelConfig()
     m = s.matrices()
     np.testing.assert_array_equal(m["W"], np.eye(12))
     np.testing.assert_array_equal(m["V1"], np.eye(12))
@@ -142,10 +145,11 @@ def test_full_matrix_with_off_diagonal():
     v[:3, :3] = 2.0 * np.eye(3) + 0.5 * (np.ones((3, 3)) - np.eye(3))
     s = loads_config("name: x\nmeasured: [x, y, z, roll, pitch, yaw]\n"
                      f"noise: {{gps: {v.tolist()}}}\n")
-    np.testing.assert_array_equal(np.array(s.gps), v)
-    assert s.measured == ("x", "y", "z", "roll", "pitch", "yaw")
-    np.testing.assert_array_equal(s.matrices()["C"], output_matrix(list(s.measured)))
-    np.testing.assert_array_equal(np.array(s.camera), 4 * np.eye(6))  # 4.0 -> 4 I_b
+    gps, camera = s.sensors
+    np.testing.assert_array_equal(np.array(gps.noise), v)
+    assert gps.measured == camera.measured == ("x", "y", "z", "roll", "pitch", "yaw")
+    np.testing.assert_array_equal(s.matrices()["C"], output_matrix(list(gps.measured)))
+    np.testing.assert_array_equal(np.array(camera.noise), 4 * np.eye(6))  # 4.0 -> 4 I_b
 
 
 def test_weights_forms():
@@ -200,14 +204,14 @@ def test_frozen():
     with pytest.raises(dataclasses.FrozenInstanceError):
         s.name = "other"  # type: ignore[misc]
     with pytest.raises(dataclasses.FrozenInstanceError):
-        s.model.mass = 1.0  # type: ignore[misc]
+        s.plant_config.mass = 1.0  # type: ignore[misc]
     assert hash(s) == hash(load_config(PAPER))
 
 
 def test_model_params():
     s = loads_config("name: x\nmodel: {mass: 1.5, gravity: 9.0, drag: [0, 0, 0.5],"
                      " inertia: [0.01, 0.02, 0.03], sample_time: 0.05}")
-    p = s.model.params()
+    p = s.plant_config.params()
     assert (p.mass, p.gravity, p.drag, p.inertia, p.sample_time) == \
         (1.5, 9.0, (0.0, 0.0, 0.5), (0.01, 0.02, 0.03), 0.05)
     np.testing.assert_array_equal(s.matrices()["A"], linear_model(p)[0])
@@ -242,7 +246,7 @@ def test_with_updates_validates():
     with pytest.raises(UserError, match=r"alpha\[0\]: must be in \[0, 1\]"):
         with_updates(s, alpha=(1.5,))
     with pytest.raises(UserError, match="model.mass: must be > 0"):
-        with_updates(s, model=ModelConfig(mass=-1.0))
+        with_updates(s, plant_config=ModelConfig(mass=-1.0))
 
 
 def test_bool_and_yaml_cast_strings_not_numbers(tmp_path):
@@ -525,7 +529,7 @@ def test_physical_parameters(tmp_path, text, path, nature):
 
 
 def test_zero_drag_allowed():
-    assert loads_config("name: x\nmodel: {drag: [0, 0, 0]}").model.drag == (0.0, 0.0, 0.0)
+    assert loads_config("name: x\nmodel: {drag: [0, 0, 0]}").plant_config.drag == (0.0, 0.0, 0.0)
 
 
 def test_model_overflow_refused(tmp_path):

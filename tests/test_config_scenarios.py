@@ -14,7 +14,7 @@ import yaml
 
 from securetrack_cli.scenario import sections
 from securetrack_cli.scenario.load import default_scenario, load_config, loads_config, parse_config
-from securetrack_cli.scenario.scenario import Scenario
+from securetrack_cli.scenario.scenario import AttackConfig, Scenario
 from securetrack_cli.errors import UserError
 from securetrack_cli.model.quadrotor import STATE_NAMES, QuadrotorParams, linear_model
 from securetrack_cli.model.system import System
@@ -107,7 +107,7 @@ def test_physics_hash_of_paper_style_configs_is_pinned(name):
     assert s.physics_sha256() == PAPER_STYLE_PHYSICS_SHA256[name]
     assert list(s.to_dict()) == PAPER_STYLE_TOP_KEYS
     assert "states" not in s.to_dict()["simulation"]["reference"]
-    assert not s.is_general
+    assert s.written == frozenset() and s.is_quadrotor
 
 
 def test_paper_style_config_system_is_the_papers():
@@ -174,7 +174,8 @@ def test_defaults_of_plant_sensors_and_attack():
     assert [x.jam for x in sens] == ["loss", "none"]
     assert [x.always_on for x in sens] == [False, False]
     assert [x.wait for x in sens] == [0, 0]
-    assert s.system().attack.model == "bernoulli" and s.attack is None
+    assert s.system().attack.model == "bernoulli" and s.attack == AttackConfig()
+    assert "attack" not in s.to_dict() and s.written == frozenset({"sensors"})
     assert s.simulation.states == () and s.simulation.center == (0.0, 0.0, 0.0)
     np.testing.assert_array_equal(s.simulation.Q, np.eye(1))
     np.testing.assert_array_equal(s.simulation.R, np.eye(1))
@@ -282,7 +283,7 @@ def test_round_trip_realistic():
 def test_with_updates_keeps_the_general_keys():
     s = parse(GENERAL)
     t = with_updates(s, name="other")
-    assert t.sensors == s.sensors and t.attack == s.attack
+    assert t.sensors == s.sensors and t.attack == s.attack and t.written == s.written
     assert t.physics_sha256() == s.physics_sha256()
 
 

@@ -46,6 +46,15 @@ def _frozen(x, ndim: int) -> np.ndarray:
     return arr
 
 
+def selection_matrix(measured: tuple[str, ...], states: tuple[str, ...]) -> np.ndarray:
+    """C of a sensor that reads the named states (eqs. 2-3): one row per name, in the order
+    given, with a 1 in that state's column; shape (len(measured), len(states))."""
+    c = np.zeros((len(measured), len(states)))
+    for row, name in enumerate(measured):
+        c[row, states.index(name)] = 1.0
+    return c
+
+
 @dataclass(frozen=True, eq=False)
 class Plant:
     """x(k+1) = A x(k) + B u(k) + w(k) (eq. 1). a (n, n), b (n, l); ``sample_time`` [s];

@@ -2,15 +2,18 @@
 
 A :class:`Scenario` is what a scenario file resolves to (:mod:`load` reads and validates
 the file, :mod:`sections` fills in the defaults). Every key is optional except ``name``;
-the defaults are the paper's scenario (Section V, Fig. 2): the quadrotor of ``model``
-(eq. 1), gps and camera reading one C (eqs. 2-3) and a Bernoulli jammer on the gps. The
-keys ``plant``, ``sensors`` and ``attack`` describe a general linear system instead;
-:meth:`Scenario.plant` and :meth:`Scenario.system` give the model's objects
-(:mod:`~securetrack_cli.model.system`) for either.
+the defaults are the paper's scenario (Section V, Fig. 2). Whatever keys the file used,
+a Scenario holds one representation: a plant (the quadrotor's parameters, key ``model``,
+or the matrices of key ``plant``), a tuple of sensors, one attacker, the process noise.
+The paper's keys are read into it: gps and camera are two sensors reading the states of
+``measured`` (one C) with the noises ``noise.gps`` and ``noise.camera``, the gps lost while
+jammed (eq. 4), and the attacker is Bernoulli. :meth:`Scenario.plant` and
+:meth:`Scenario.system` give the model's objects (:mod:`~securetrack_cli.model.system`).
 
-:meth:`Scenario.to_dict` is the full resolved config in the file's schema (written into
-every result file as YAML); :meth:`Scenario.physics_dict` is the part that determines the
-bound, and its SHA-256 keys the sweep cache.
+:meth:`Scenario.to_dict` is the full resolved config in the file's own keys (written into
+every result file as YAML; ``written`` records which keys the file described its sensors
+and attacker with); :meth:`Scenario.physics_dict` is the part that determines the bound,
+and its SHA-256 keys the sweep cache.
 """
 from __future__ import annotations
 
@@ -26,17 +29,20 @@ import yaml
 from ..errors import UserError
 from ..model import linalg as _linalg
 from ..model import quadrotor as _quadrotor
-from ..model.quadrotor import N_INPUTS, N_STATES, STATE_NAMES, QuadrotorParams
 from ..model.naming import PAPER_NAMES, Names, names_of
-from ..model.system import Attack, Plant, Sensor, System
+from ..model.quadrotor import N_INPUTS, N_STATES, STATE_NAMES, STATE_UNITS, QuadrotorParams
+from ..model.system import Attack, Plant, Sensor, System, selection_matrix
 from .integrity import DetectorConfig, SpoofConfig, integrity_dict
 from .reader import Matrix
 
 #: The quadrotor's circle is tracked on these states unless simulation.reference.states.
 QUADROTOR_REFERENCE_STATES = ("x", "y", "z")
+#: The paper's two sensors (key ``measured``): name and what the jammer does to each.
+PAPER_SENSORS = (("gps", "loss"), ("camera", "none"))
 
 
-def _eye(n: int, scale: float = 1.0) -> Matrix:
+def identity(n: int, scale: float = 1.0) -> Matrix:
+    """scale I (n x n) as a config holds a matrix."""
     return tuple(tuple(scale if i == j else 0.0 for j in range(n)) for i in range(n))
 
 
@@ -45,7 +51,8 @@ def _eye(n: int, scale: float = 1.0) -> Matrix:
 
 @dataclass(frozen=True)
 class ModelConfig:
-    """Physical parameters of the quadrotor (paper Section V-A)."""
+    """Key ``model``: the quadrotor's physical parameters (paper Section V-A); its plant is
+    the hover linearisation, discretised by a zero-order hold (eq. 1)."""
 
     mass: float = 0.468
     gravity: float = 9.81
@@ -53,14 +60,34 @@ class ModelConfig:
     inertia: tuple[float, float, float] = (4.85e-3, 4.85e-3, 8.801e-3)
     sample_time: float = 0.1
 
+    #: The file's key, the state names and units, the default reference states.
+    key = "model"
+    states = STATE_NAMES
+    units = STATE_UNITS
+    reference_states = QUADROTOR_REFERENCE_STATES
+
     def params(self) -> QuadrotorParams:
         return QuadrotorParams(mass=self.mass, gravity=self.gravity, drag=tuple(self.drag),
                                inertia=tuple(self.inertia), sample_time=self.sample_time)
 
+    def quadrotor(self) -> QuadrotorParams:
+        """The rigid body's parameters (the nonlinear simulation flies them)."""
+        return self.params()
+
+    def discrete(self) -> tuple[np.ndarray, np.ndarray]:
+        """(A (12, 12), B (12, 4)) of eq. (1)."""
+        return _quadrotor.linear_model(self.params())
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"mass": float(self.mass), "gravity": float(self.gravity),
+                "drag": [float(x) for x in self.drag],
+                "inertia": [float(x) for x in self.inertia],
+                "sample_time": float(self.sample_time)}
+
 
 @dataclass(frozen=True)
 class PlantConfig:
-    """A linear plant given by its matrices (key ``plant``): x+ = A x + B u + w, or
+    """Key ``plant``: a linear plant given by its matrices, x+ = A x + B u + w, or
     dx/dt = A x + B u with ``time: continuous`` (zero-order hold with ``sample_time``)."""
 
     a: Matrix
@@ -70,6 +97,14 @@ class PlantConfig:
     states: tuple[str, ...] = ()
     units: tuple[str, ...] = ()
 
+    #: The file's key; no default reference states (simulate needs them given).
+    key = "plant"
+    reference_states = ()
+
+    def quadrotor(self) -> None:
+        """None: not the quadrotor (no rigid body to fly)."""
+        return None
+
     def discrete(self) -> tuple[np.ndarray, np.ndarray]:
         """(A (n, n), B (n, m)) of the discrete-time model (eq. 1)."""
         a, b = np.array(self.a, dtype=float), np.array(self.b, dtype=float)
@@ -77,11 +112,19 @@ class PlantConfig:
             return _linalg.zoh(a, b, self.sample_time)
         return a, b
 
+    def to_dict(self) -> dict[str, Any]:
+        out = {"A": _plain_matrix(self.a), "B": _plain_matrix(self.b), "time": str(self.time),
+               "sample_time": float(self.sample_time), "states": [str(x) for x in self.states]}
+        if self.units:  # only when given: a plant without units keeps its config hash
+            out["units"] = [str(u) for u in self.units]
+        return out
+
 
 @dataclass(frozen=True)
 class SensorConfig:
-    """One entry of ``sensors``: the state names it measures (its C selects them), its
-    noise covariance, what the jammer does to it, always_on, its fixed wait."""
+    """One sensor: the state names it measures (its C selects them), its noise covariance,
+    what the jammer does to it, always_on, its fixed wait (an entry of ``sensors``, or gps
+    and camera from ``measured``, ``noise.gps``, ``noise.camera``)."""
 
     name: str
     measured: tuple[str, ...]
@@ -89,6 +132,14 @@ class SensorConfig:
     jam: str = "none"
     always_on: bool = False
     wait: int = 0
+
+
+def paper_sensors(measured: tuple[str, ...], gps: Matrix,
+                  camera: Matrix) -> tuple[SensorConfig, SensorConfig]:
+    """The paper's gps (lost while jammed, eq. 4) and camera, both reading ``measured``."""
+    (s1, jam1), (s2, jam2) = PAPER_SENSORS
+    return (SensorConfig(s1, tuple(measured), gps, jam=jam1),
+            SensorConfig(s2, tuple(measured), camera, jam=jam2))
 
 
 @dataclass(frozen=True)
@@ -112,8 +163,8 @@ class SimulationConfig:
     radius: float = 30.0
     period: float = 60.0
     duration: float = 60.0
-    state_weight: Matrix = _eye(N_STATES)
-    input_weight: Matrix = _eye(N_INPUTS)
+    state_weight: Matrix = identity(N_STATES)
+    input_weight: Matrix = identity(N_INPUTS)
     runs: int = 100
     seed: int = 2017
     plant: str = "linear"
@@ -144,18 +195,27 @@ class SimulationConfig:
         return np.array(self.input_weight, dtype=float)
 
 
+#: The keys a file may describe its sensors and attacker with beyond the paper's.
+GENERAL_WORDS = ("sensors", "attack")
+
+
 @dataclass(frozen=True)
 class Scenario:
     """A fully resolved, validated scenario. Build it with :func:`load.parse_config`,
-    :func:`load.load_config` or :func:`load.default_scenario`; :func:`load.with_updates`
-    re-validates."""
+    :func:`load.load_config` or :func:`load.default_scenario`; :func:`load.with_options`
+    applies simulate's options, :func:`load.with_updates` re-validates other changes.
+
+    ``plant_config``: the quadrotor's parameters (key ``model``) or the plant's matrices
+    (key ``plant``); ``sensors``: every sensor in file order (S1, S2, ... the selectable
+    ones); ``attack``: the jammer (Bernoulli unless the file says otherwise); ``process``:
+    W; ``initial``: X0. ``written``: which of :data:`GENERAL_WORDS` the file used (without
+    ``sensors`` the sensors are the paper's gps and camera of ``measured``), kept so that
+    :meth:`to_dict` writes back the file's own keys."""
 
     name: str
-    model: ModelConfig
-    measured: tuple[str, ...]
+    plant_config: ModelConfig | PlantConfig
+    sensors: tuple[SensorConfig, ...]
     process: Matrix
-    gps: Matrix
-    camera: Matrix
     initial: Matrix
     wait: tuple[int, ...]
     alpha: tuple[float, ...]
@@ -164,60 +224,49 @@ class Scenario:
     tol: float = 1e-9
     max_iter: int = 100_000
     simulation: SimulationConfig = field(default_factory=SimulationConfig)
-    #: The keys plant, sensors, attack of a general scenario; None when absent. With
-    #: ``plant_config`` the ``model`` field is unused; with ``sensors`` ``measured``,
-    #: ``gps``, ``camera`` are empty.
-    plant_config: PlantConfig | None = None
-    sensors: tuple[SensorConfig, ...] | None = None
-    attack: AttackConfig | None = None
+    attack: AttackConfig = field(default_factory=AttackConfig)
+    written: frozenset[str] = frozenset()
+
+    def __post_init__(self) -> None:
+        if not set(self.written) <= set(GENERAL_WORDS):
+            raise ValueError(f"written: {sorted(self.written)} not among {GENERAL_WORDS}")
+        if "sensors" not in self.written and (
+                len(self.sensors) != 2 or self.sensors != paper_sensors(
+                    self.sensors[0].measured, self.sensors[0].noise, self.sensors[1].noise)):
+            raise ValueError("without `sensors` written, the sensors are the paper's gps "
+                             "and camera reading one `measured`")
+        if "attack" not in self.written and self.attack != AttackConfig():
+            raise ValueError("without `attack` written, the attacker is the default one")
 
     @property
     def is_quadrotor(self) -> bool:
-        return self.plant_config is None
-
-    @property
-    def is_general(self) -> bool:
-        """True if any of the keys plant, sensors, attack is given."""
-        return not (self.plant_config is None and self.sensors is None and self.attack is None)
+        """The plant is the paper's quadrotor (key ``model``): its rigid body can be flown."""
+        return isinstance(self.plant_config, ModelConfig)
 
     # ---- numerical views
     def plant(self) -> Plant:
         """The plant of eq. (1): the quadrotor of ``model`` or the ``plant`` matrices."""
-        if self.plant_config is None:
-            params = self.model.params()
-            a, b = _discretised(self.model)
-            return Plant(a, b, params.sample_time, STATE_NAMES, quadrotor=params)
         pc = self.plant_config
         a, b = _discretised(pc)
-        return Plant(a, b, pc.sample_time, pc.states)
+        return Plant(a, b, pc.sample_time, tuple(pc.states), quadrotor=pc.quadrotor())
 
     def sensor_list(self) -> tuple[Sensor, ...]:
-        """The sensors, in file order (gps, camera for a config without ``sensors``)."""
-        if self.sensors is None:
-            c = _selection(self.measured, self.plant().states)
-            return (Sensor("gps", c, np.array(self.gps, dtype=float), jam="loss"),
-                    Sensor("camera", c, np.array(self.camera, dtype=float)))
-        states = self.plant().states
-        return tuple(Sensor(s.name, _selection(s.measured, states),
+        """The sensors of eqs. (2-3), in file order."""
+        states = tuple(self.plant_config.states)
+        return tuple(Sensor(s.name, selection_matrix(s.measured, states),
                             np.array(s.noise, dtype=float), jam=s.jam,
                             always_on=s.always_on, wait=s.wait)
                      for s in self.sensors)
 
     def system(self) -> System:
-        """The estimation side of the MJLS (A, W, sensors, attacker). For the paper's
-        scenario (none of plant, sensors, attack) this is ``System.paper(A, W, C, V1, V2)``
-        of :meth:`matrices`. Built once per Scenario (it is immutable): callers along one
-        command share it, and with it the bound's per-System caches (decoupling)."""
+        """The estimation side of the MJLS (A, W, sensors, attacker). Built once per
+        Scenario (it is immutable): callers along one command share it, and with it the
+        bound's per-System caches (decoupling)."""
         cached = self.__dict__.get("_system")
         if cached is not None:
             return cached
-        w = np.array(self.process, dtype=float)
-        if not self.is_general:
-            m = self.matrices()
-            system = System.paper(m["A"], m["W"], m["C"], m["V1"], m["V2"])
-        else:
-            attack = (self.attack or AttackConfig()).resolved()
-            system = System(self.plant().a, w, self.sensor_list(), attack)
+        system = System(self.plant().a, np.array(self.process, dtype=float),
+                        self.sensor_list(), self.attack.resolved())
         object.__setattr__(self, "_system", system)  # not a field: eq, hash, repr unchanged
         return system
 
@@ -228,17 +277,13 @@ class Scenario:
         system = self.system()
         sensors = tuple(system.sensors[i].name for i in system.selectable)
         states = tuple(self.simulation.states)
-        if self.is_quadrotor:
-            if sensors == ("gps", "camera") and states == QUADROTOR_REFERENCE_STATES:
-                return PAPER_NAMES
-            units = dict(zip(STATE_NAMES, _quadrotor.STATE_UNITS))
-            all_units = _quadrotor.STATE_UNITS
-        else:
-            pc = self.plant_config
-            units = dict(zip(pc.states, pc.units))
-            all_units = pc.units
-        return names_of(sensors, states, tuple(units.get(x, "") for x in states), all_units,
-                        quadrotor=self.is_quadrotor)
+        pc = self.plant_config
+        if self.is_quadrotor and sensors == tuple(n for n, _ in PAPER_SENSORS) \
+                and states == pc.reference_states:
+            return PAPER_NAMES
+        units = dict(zip(pc.states, pc.units))
+        return names_of(sensors, states, tuple(units.get(x, "") for x in states),
+                        tuple(pc.units), quadrotor=self.is_quadrotor)
 
     def reference_states(self) -> tuple[int, ...]:
         """Indices of the 2 or 3 states that track the circle (simulation.reference.states);
@@ -248,21 +293,12 @@ class Scenario:
         if not states:
             raise UserError(f"scenario {self.name}: simulation.reference.states: required to "
                             "simulate a `plant` (2 or 3 state names that track the circle)")
-        names = self.plant().states
+        names = tuple(self.plant_config.states)
         return tuple(names.index(x) for x in states)
 
     def matrices(self) -> dict[str, np.ndarray]:
         """A, B (eq. 1), W, X0 and, for the paper's structure (gps and camera reading one
         C, Bernoulli jamming), C (eqs. 2-3), V1, V2, as fresh float arrays."""
-        if not self.is_general:
-            a, b = _quadrotor.linear_model(self.model.params())
-            return {
-                "A": a, "B": b, "C": _quadrotor.output_matrix(list(self.measured)),
-                "W": np.array(self.process, dtype=float),
-                "V1": np.array(self.gps, dtype=float),
-                "V2": np.array(self.camera, dtype=float),
-                "X0": np.array(self.initial, dtype=float),
-            }
         plant = self.plant()
         out = {"A": np.array(plant.a), "B": np.array(plant.b),
                "W": np.array(self.process, dtype=float),
@@ -274,28 +310,24 @@ class Scenario:
 
     # ---- serialisation
     def to_dict(self) -> dict[str, Any]:
-        """The full resolved config in the YAML schema, plain Python types only. The keys
-        plant, sensors and attack appear only when given: the paper's scenario has model,
-        measured and the gps and camera noise instead."""
-        mc, sc = self.model, self.simulation
-        out: dict[str, Any] = {"name": str(self.name)}
-        if self.plant_config is None:
-            out["model"] = _model_dict(mc)
-        else:
-            out["plant"] = _plant_dict(self.plant_config)
-        if self.sensors is None:
-            out["measured"] = [str(s) for s in self.measured]
-        else:
-            out["sensors"] = _sensors_dict(self.sensors)
-        if self.attack is not None:
-            out["attack"] = _attack_dict(self.attack)
+        """The full resolved config in the YAML schema and the file's own keys, plain
+        Python types only: ``model`` or ``plant``; ``sensors`` if the file listed them,
+        else ``measured`` and the gps and camera noise; ``attack`` only when given."""
+        pc, sc = self.plant_config, self.simulation
+        out: dict[str, Any] = {"name": str(self.name), pc.key: pc.to_dict()}
         noise = {"process": _plain_matrix(self.process)}
-        if self.sensors is None:
-            noise.update(gps=_plain_matrix(self.gps), camera=_plain_matrix(self.camera))
+        if "sensors" in self.written:
+            out["sensors"] = _sensors_dict(self.sensors)
+        else:
+            gps, camera = self.sensors
+            out["measured"] = [str(s) for s in gps.measured]
+            noise.update(gps=_plain_matrix(gps.noise), camera=_plain_matrix(camera.noise))
+        if "attack" in self.written:
+            out["attack"] = _attack_dict(self.attack)
         noise["initial"] = _plain_matrix(self.initial)
         reference: dict[str, Any] = {"center": [float(x) for x in sc.center],
                                      "radius": float(sc.radius), "period": float(sc.period)}
-        if sc.states and (not self.is_quadrotor or tuple(sc.states) != QUADROTOR_REFERENCE_STATES):
+        if sc.states and tuple(sc.states) != pc.reference_states:
             reference["states"] = [str(x) for x in sc.states]
         out.update({
             "noise": noise,
@@ -324,34 +356,34 @@ class Scenario:
         return yaml.safe_dump(self.to_dict(), sort_keys=False)
 
     def physics_dict(self) -> dict[str, Any]:
-        """What determines the bound apart from D, alpha, the grid and the solver. For the
-        paper's scenario: the model, the measured states and the noise covariances W, V1,
-        V2. With any of plant, sensors, attack: the resolved plant (discrete A, B), every
-        sensor (its C rows, noise, jam, always_on, wait), the attacker, W and, for the
-        quadrotor, the model, so changing any misses the cache."""
-        if not self.is_general:
-            return {
-                "model": _model_dict(self.model),
-                "measured": [str(s) for s in self.measured],
-                "noise": {"process": _plain_matrix(self.process),
-                          "gps": _plain_matrix(self.gps),
-                          "camera": _plain_matrix(self.camera)},
-            }
+        """What determines the bound apart from D, alpha, the grid and the solver: the
+        resolved plant (discrete A, B), every sensor (its C rows, noise, jam, always_on,
+        wait), the attacker, W and, for the quadrotor, the model, so changing any misses
+        the cache. A file in the paper's keys alone (the quadrotor, ``measured``, neither
+        ``sensors`` nor ``attack``) keeps the form its hash has always had: the model, the
+        measured states and W, V1, V2."""
+        pc = self.plant_config
+        if self.is_quadrotor and not self.written:
+            gps, camera = self.sensors
+            return {"model": pc.to_dict(), "measured": [str(s) for s in gps.measured],
+                    "noise": {"process": _plain_matrix(self.process),
+                              "gps": _plain_matrix(gps.noise),
+                              "camera": _plain_matrix(camera.noise)}}
         plant = self.plant()
-        attack = (self.attack or AttackConfig()).resolved()
+        attack = self.attack.resolved()
         out: dict[str, Any] = {
             "plant": {"A": _plain_matrix(plant.a), "B": _plain_matrix(plant.b),
                       "sample_time": float(plant.sample_time),
                       "states": [str(x) for x in plant.states]},
             "sensors": [{"name": s.name, "C": _plain_matrix(s.c), "noise": _plain_matrix(s.noise),
                          "jam": s.jam, "always_on": bool(s.always_on), "wait": int(s.wait)}
-                        for s in self.sensor_list()],
+                        for s in self.system().sensors],
             "attack": {"model": attack.model, "correlation": float(attack.correlation),
                        "inflation": float(attack.inflation)},
             "noise": {"process": _plain_matrix(self.process)},
         }
         if self.is_quadrotor:
-            out["model"] = _model_dict(self.model)
+            out["model"] = pc.to_dict()
         return out
 
     def physics_sha256(self) -> str:
@@ -393,20 +425,6 @@ def _defences_dict(sc: SimulationConfig) -> dict[str, Any]:
     return out
 
 
-def _model_dict(mc: ModelConfig) -> dict[str, Any]:
-    return {"mass": float(mc.mass), "gravity": float(mc.gravity),
-            "drag": [float(x) for x in mc.drag], "inertia": [float(x) for x in mc.inertia],
-            "sample_time": float(mc.sample_time)}
-
-
-def _plant_dict(pc: PlantConfig) -> dict[str, Any]:
-    out = {"A": _plain_matrix(pc.a), "B": _plain_matrix(pc.b), "time": str(pc.time),
-           "sample_time": float(pc.sample_time), "states": [str(x) for x in pc.states]}
-    if pc.units:  # only when given: a plant without units keeps its config hash
-        out["units"] = [str(u) for u in pc.units]
-    return out
-
-
 def _sensors_dict(sensors: tuple[SensorConfig, ...]) -> list[dict[str, Any]]:
     """The sensors as in the file; ``wait`` only where it applies (not on S2, whose wait
     is the ``wait`` axis, nor on an always_on sensor)."""
@@ -442,27 +460,14 @@ def _sha256(obj: Any) -> str:
     return hashlib.sha256(text.encode("utf-8")).hexdigest()
 
 
-# ----------------------------------------------------------------------- describe helpers
-
-
 # ---------------------------------------------------------------------- numerical helpers
 
 
 @lru_cache(maxsize=64)
-def _discretised(source: "ModelConfig | PlantConfig") -> tuple[np.ndarray, np.ndarray]:
+def _discretised(source: ModelConfig | PlantConfig) -> tuple[np.ndarray, np.ndarray]:
     """(A, B) of eq. (1), read-only (cached: the matrix exponential once per physics)."""
-    if isinstance(source, ModelConfig):
-        a, b = _quadrotor.linear_model(source.params())
-    else:
-        a, b = source.discrete()
+    a, b = source.discrete()
     a.setflags(write=False)
     b.setflags(write=False)
     return a, b
 
-
-def _selection(measured: tuple[str, ...], states: tuple[str, ...]) -> np.ndarray:
-    """C selecting the named states (one row per name, in order), shape (b, n)."""
-    c = np.zeros((len(measured), len(states)))
-    for row, name in enumerate(measured):
-        c[row, states.index(name)] = 1.0
-    return c

@@ -22,14 +22,13 @@ import numpy as np
 from . import integrity as _integrity
 from . import keys as _keys
 from ..model import linalg as _linalg
-from ..model import quadrotor as _quadrotor
 from ..model.quadrotor import STATE_NAMES
-from ..model.system import Plant
+from ..model.system import Plant, selection_matrix
 from .keys import MAX_WAIT
 from .reader import Matrix, Reader, describe, fmt, one_line
 from .scenario import (
-    AttackConfig, ModelConfig, PlantConfig, Scenario, SensorConfig, SimulationConfig, _eye,
-    _selection,
+    PAPER_SENSORS, AttackConfig, ModelConfig, PlantConfig, Scenario, SensorConfig,
+    SimulationConfig, identity, paper_sensors,
 )
 
 #: Refuse sweeps whose result array (n_D * n_alpha * n_p * n_q float64) exceeds this.
@@ -39,6 +38,8 @@ MAX_GRID_BYTES = 4 * 2**30
 MAX_SELECTABLE = 4
 #: Fewest selectable sensors (p and q need two).
 MIN_SELECTABLE = 2
+#: The keys of ``simulation`` that simulate's options set as well (:func:`options`).
+OPTIONS = ("alpha", "wait", "runs", "seed", "plant", "controller", "estimator")
 
 
 def _paper_range() -> tuple[float, ...]:
@@ -65,26 +66,20 @@ def _model_checks(source: "ModelConfig | PlantConfig",
     Cached: repeated parses of the same physics (round trips, sweeps over one file) skip
     the matrix exponential and the SVD.
     """
-    where = "model" if isinstance(source, ModelConfig) else "plant"
+    where = source.key
     try:
-        if isinstance(source, ModelConfig):
-            a, b = _quiet(_quadrotor.linear_model, source.params())
-            states = STATE_NAMES
-        else:
-            a, b = _quiet(source.discrete)
-            states = source.states
+        a, b = _quiet(source.discrete)
     except Exception as exc:  # noqa: BLE001 - extreme parameters inside scipy
         return where, f"cannot discretise the model ({one_line(str(exc))})"
     if not (np.all(np.isfinite(a)) and np.all(np.isfinite(b))):
-        if where == "model":
-            return where, ("the discretised model (A, B) is not finite: check the magnitudes "
-                           "of mass, drag, inertia and sample_time")
+        given = "mass, drag, inertia" if where == "model" else "A, B"
         return where, ("the discretised model (A, B) is not finite: check the magnitudes "
-                       "of A, B and sample_time")
+                       f"of {given} and sample_time")
+    states = tuple(source.states)
     names = tuple(dict.fromkeys(name for r in rows for name in r))
-    c = _selection(names, tuple(states))
+    c = selection_matrix(names, states)
     try:
-        bad = _quiet(_linalg.unobservable_states, a, c, tuple(states))
+        bad = _quiet(_linalg.unobservable_states, a, c, states)
     except Exception as exc:  # noqa: BLE001
         return "measured", (f"cannot check the observability of (A, C) "
                             f"({one_line(str(exc))}): check the model parameters")
@@ -313,7 +308,7 @@ def simulation(r: Reader, value: Any, plant: Plant, quadrotor: bool) -> Simulati
         key = "model.sample_time" if quadrotor else "plant.sample_time"
         r.fail("simulation.duration", f"must be at least {key} "
                                       f"({fmt(sample_time)} s), got {fmt(duration)}")
-    qw, rw = (d.state_weight, d.input_weight) if quadrotor else (_eye(n), _eye(m_in))
+    qw, rw = identity(n), identity(m_in)
     if s.get("weights") is not None:
         w = r.mapping(s["weights"], "simulation.weights")
         if "state" in w:
@@ -322,16 +317,34 @@ def simulation(r: Reader, value: Any, plant: Plant, quadrotor: bool) -> Simulati
         if "input" in w:
             rw = r.matrix(w["input"], "simulation.weights.input", m_in, True,
                           f" (R, one row per input, {m_in})")
-    runs = r.integer(s["runs"], "simulation.runs", 1) if "runs" in s else d.runs
-    seed = r.integer(s["seed"], "simulation.seed", 0) if "seed" in s else d.seed
-    sim_plant = r.enum(s["plant"], "simulation.plant") if "plant" in s else d.plant
+    flown = options(r, s, d, quadrotor, states)
+    initial = _initial(r, s["initial"], n) if "initial" in s else d.initial
+    return SimulationConfig(center=center, radius=radius, period=period, duration=duration,
+                            state_weight=qw, input_weight=rw, states=states, initial=initial,
+                            **flown, **defences(r, s, duration))
+
+
+def options(r: Reader, given: dict[str, Any], base: SimulationConfig, quadrotor: bool,
+            states: tuple[str, ...]) -> dict[str, Any]:
+    """The keys of ``simulation`` that simulate's options also set (:data:`OPTIONS`): each
+    one in ``given`` (a raw value, as in a file) checked at its key, the others kept from
+    ``base``; then the flight as a whole: the nonlinear plant is the quadrotor's, a
+    controller or estimator that linearises the rigid body needs it, and ``trajectory``
+    a circle in x, y, z (``states``). Returns the SimulationConfig fields."""
+    d = SimulationConfig()
+    runs = r.integer(given["runs"], "simulation.runs", 1) if "runs" in given \
+        else base.runs
+    seed = r.integer(given["seed"], "simulation.seed", 0) if "seed" in given \
+        else base.seed
+    sim_plant = r.enum(given["plant"], "simulation.plant") if "plant" in given \
+        else base.plant
     if sim_plant == "nonlinear" and not quadrotor:
         r.fail("simulation.plant", "nonlinear simulates the quadrotor's rigid body "
                                    "(eqs. 25-26); this scenario has a `plant`: use linear")
-    controller = r.enum(s["controller"], "simulation.controller") if "controller" in s \
-        else d.controller
-    estimator = r.enum(s["estimator"], "simulation.estimator") if "estimator" in s \
-        else d.estimator
+    controller = r.enum(given["controller"], "simulation.controller") \
+        if "controller" in given else base.controller
+    estimator = r.enum(given["estimator"], "simulation.estimator") \
+        if "estimator" in given else base.estimator
     for key, value, default in (("controller", controller, d.controller),
                                 ("estimator", estimator, d.estimator)):
         if value != default and sim_plant != "nonlinear":
@@ -342,17 +355,15 @@ def simulation(r: Reader, value: Any, plant: Plant, quadrotor: bool) -> Simulati
         r.fail("simulation.controller", "trajectory flies the flatness nominal of a circle "
                                         f"of positions x, y, z; the reference states are "
                                         f"{', '.join(states)}")
-    alpha = d.alpha
-    if "alpha" in s:
-        alpha = r.number(s["alpha"], "simulation.alpha")
+    alpha = base.alpha
+    if "alpha" in given:
+        alpha = r.number(given["alpha"], "simulation.alpha")
         if not 0 <= alpha <= 1:
             r.fail("simulation.alpha", f"must be in [0, 1], got {fmt(alpha)}")
-    wait = r.integer(s["wait"], "simulation.wait", 0, MAX_WAIT) if "wait" in s else d.wait
-    initial = _initial(r, s["initial"], n) if "initial" in s else d.initial
-    return SimulationConfig(center=center, radius=radius, period=period, duration=duration,
-                            state_weight=qw, input_weight=rw, runs=runs, seed=seed,
-                            plant=sim_plant, controller=controller, estimator=estimator,
-                            states=states, alpha=alpha, wait=wait, initial=initial, **defences(r, s, duration))
+    wait = r.integer(given["wait"], "simulation.wait", 0, MAX_WAIT) if "wait" in given \
+        else base.wait
+    return {"runs": runs, "seed": seed, "plant": sim_plant, "controller": controller,
+            "estimator": estimator, "alpha": alpha, "wait": wait}
 
 
 def _initial(r: Reader, value: Any, n: int) -> "str | tuple[float, ...]":
@@ -431,37 +442,31 @@ def scenario(r: Reader, data: Any) -> Scenario:
         r.fail("name", "must be a single line of at most 200 characters")
     exclusions(r, top)
 
-    mc, pc = ModelConfig(), None
-    if "plant" in top:
-        pc = plant(r, top["plant"])
-        states = pc.states
-    else:
-        mc = model(r, top.get("model"))
-        states = STATE_NAMES
+    pc = plant(r, top["plant"]) if "plant" in top else model(r, top.get("model"))
+    states = tuple(pc.states)
     n = len(states)
-    sensor_configs = None
-    measured_states: tuple[str, ...] = ()
     if "sensors" in top:
-        sensor_configs = sensors(r, top["sensors"], states)
-        physics(r, pc or mc, tuple(s.measured for s in sensor_configs), "sensors")
-        jams = {s.name: s.jam for s in sensor_configs}
+        listed = sensors(r, top["sensors"], states)
+        physics(r, pc, tuple(s.measured for s in listed), "sensors")
+        jams = {s.name: s.jam for s in listed}
     else:
         measured_states = measured(r, top.get("measured"), states)
-        physics(r, pc or mc, (measured_states,), "measured")
-        jams = {"gps": "loss", "camera": "none"}
+        physics(r, pc, (measured_states,), "measured")
+        jams = dict(PAPER_SENSORS)
     ac = attack(r, top.get("attack"), jams)
-    b = len(measured_states)
 
     noise = {}
     if top.get("noise") is not None:
         noise = r.mapping(top["noise"], "noise")
     note_n = f" (one row per state, {n})"
-    note_b = f" (one row per measured state, {b})"
     process = r.matrix(noise.get("process", 1.0), "noise.process", n, True, note_n)
-    gps = camera = ()
-    if sensor_configs is None:
-        gps = r.matrix(noise.get("gps", 1.0), "noise.gps", b, True, note_b)
-        camera = r.matrix(noise.get("camera", 4.0), "noise.camera", b, True, note_b)
+    if "sensors" not in top:
+        b = len(measured_states)
+        note_b = f" (one row per measured state, {b})"
+        listed = paper_sensors(
+            measured_states,
+            r.matrix(noise.get("gps", 1.0), "noise.gps", b, True, note_b),
+            r.matrix(noise.get("camera", 4.0), "noise.camera", b, True, note_b))
     initial = r.matrix(noise.get("initial", 1.0), "noise.initial", n, False, note_n)
 
     wait = r.waits(top["wait"], "wait") if "wait" in top else (0, 1, 2)
@@ -490,16 +495,16 @@ def scenario(r: Reader, data: Any) -> Scenario:
         if "max_iter" in sv:
             max_iter = r.integer(sv["max_iter"], "solver.max_iter", 1)
 
-    scenario = Scenario(name=name, model=mc, measured=measured_states, process=process,
-                        gps=gps, camera=camera, initial=initial, wait=wait, alpha=alpha,
-                        p=p, q=q, tol=tol, max_iter=max_iter, plant_config=pc,
-                        sensors=sensor_configs, attack=ac)
-    sim = simulation(r, top.get("simulation"), scenario.plant(), pc is None)
+    written = frozenset(k for k, given in (("sensors", "sensors" in top),
+                                           ("attack", ac is not None)) if given)
+    scenario = Scenario(name=name, plant_config=pc, sensors=listed, process=process,
+                        initial=initial, wait=wait, alpha=alpha, p=p, q=q, tol=tol,
+                        max_iter=max_iter, attack=ac or AttackConfig(), written=written)
+    sim = simulation(r, top.get("simulation"), scenario.plant(), scenario.is_quadrotor)
     raw = top.get("simulation") or {}
     if raw.get("spoof") is not None or raw.get("detector") is not None:
-        listed = scenario.sensor_list()
+        built = scenario.sensor_list()
         sim = dataclasses.replace(
-            sim, spoof=_integrity.spoof(r, raw.get("spoof"), listed, scenario.plant().states,
-                                        sim.duration),
-            detector=_integrity.detector(r, raw.get("detector"), listed))
+            sim, spoof=_integrity.spoof(r, raw.get("spoof"), built, states, sim.duration),
+            detector=_integrity.detector(r, raw.get("detector"), built))
     return dataclasses.replace(scenario, simulation=sim)

@@ -31,9 +31,7 @@ def solver_version(scenario) -> str:
     structure, plus the general kernel's for every other scenario."""
     from ..bound.solve import uses_paper_kernel
 
-    # a config with the paper's keys only is the paper's structure: no System is built (and
-    # no scipy imported) for a cached re-run
-    if not scenario.is_general or uses_paper_kernel(scenario.system()):
+    if uses_paper_kernel(scenario.system()):
         return SOLVER_VERSION
     return f"{SOLVER_VERSION}+general{GENERAL_SOLVER_VERSION}"
 
