@@ -9,7 +9,8 @@ and what is wrong, e.g.::
     config.yaml: noise.gps: must be symmetric positive definite (min eigenvalue -0.5)
 
 :func:`load_config` reads a file, :func:`loads_config` YAML text, :func:`parse_config`
-plain data (:mod:`sections` validates it); :func:`default_scenario` is the paper's.
+plain data (:mod:`sections` validates it); :func:`default_scenario` is the paper's;
+:func:`with_options` applies simulate's options to a Scenario.
 The numerical core never imports this package; this package imports the core's model.
 """
 from __future__ import annotations
@@ -18,6 +19,7 @@ import dataclasses
 import os
 import re
 from functools import lru_cache
+from typing import Any
 
 import yaml
 
@@ -164,9 +166,30 @@ def default_scenario() -> Scenario:
     return parse_config({"name": "paper-fig2"}, source="<default>")
 
 
+def with_options(scenario: Scenario, source: str = "options", **options: Any) -> Scenario:
+    """The scenario with simulate's options applied to its ``simulation`` keys: alpha,
+    wait, runs, seed, plant, controller, estimator (:data:`sections.OPTIONS`; None keeps
+    the scenario's value), each checked by the code that checks the file's key
+    (:func:`sections.options`), so a bad value is one UserError line naming the key
+    (``source``: what the message names, e.g. the file). A new frozen Scenario; nothing
+    else is parsed again."""
+    unknown = sorted(set(options) - set(sections.OPTIONS))
+    if unknown:
+        raise TypeError(f"with_options: unknown option(s) {', '.join(unknown)}")
+    given = {k: v for k, v in options.items() if v is not None}
+    if not given:
+        return scenario
+    sim = scenario.simulation
+    fields = sections.options(Reader(one_line(str(source))), given, sim,
+                              scenario.is_quadrotor, tuple(sim.states))
+    return dataclasses.replace(scenario, simulation=dataclasses.replace(sim, **fields))
+
+
 def with_updates(scenario: Scenario, **changes) -> Scenario:
     """``dataclasses.replace(scenario, **changes)`` validated again like a file (raises
-    UserError on bad values)."""
+    UserError on bad values): for changes whose checks reach other keys (the grid, the
+    flight's duration, which bounds the attack schedule and the spoof, the plant, whose
+    observability the sensors decide)."""
     try:
         data = dataclasses.replace(scenario, **changes).to_dict()
     except (TypeError, ValueError) as exc:

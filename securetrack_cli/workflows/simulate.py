@@ -21,7 +21,7 @@ from typing import Callable
 import numpy as np
 
 from ..errors import UserError
-from ..scenario.load import with_updates
+from ..scenario.load import with_options
 from ..store.common import require_physics, result_info
 from ..store.optimize import OptimizeData, read_optimize
 from ..store.simulate import SimulateData
@@ -365,7 +365,7 @@ def settings(scenario, *, alpha=None, wait=None, runs=None, seed=None, plant=Non
                if v is not None}
     if not changes:
         return scenario
-    return with_updates(scenario, simulation=dataclasses.replace(sim, **changes))
+    return with_options(scenario, **changes)
 
 
 def check_flight(scenario, *, plant=None, controller=None, estimator=None) -> None:
