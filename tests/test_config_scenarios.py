@@ -4,6 +4,7 @@ which the cache keys are built) of paper-style configs, which use none of them."
 from __future__ import annotations
 
 import copy
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -362,6 +363,47 @@ def test_general_physics_differs_from_paper():
         np.testing.assert_array_equal(x, y)
     # ... but a file with sensors: is its own cache entry
     assert s.physics_sha256() != default_scenario().physics_sha256()
+
+
+@pytest.mark.parametrize("measured", ["all", ["x", "y", "z", "roll", "pitch", "yaw"]])
+def test_the_papers_keys_and_the_general_ones_are_one_representation(measured):
+    """The paper's keys and the same sensors written as `sensors` (and `attack`) resolve
+    to one Scenario but for `written`: the same sensors, attacker, plant and System; only
+    the words written back and the form of the physics hash differ."""
+    paper = parse({"name": "p", "measured": measured,
+                   "noise": {"gps": 2.0, "camera": 5.0, "process": 0.5}})
+    listed = parse({"name": "p", "sensors": [
+        {"name": "gps", "measured": measured, "noise": 2.0, "jam": "loss"},
+        {"name": "camera", "measured": measured, "noise": 5.0}],
+        "attack": {"model": "bernoulli"}, "noise": {"process": 0.5}})
+    assert paper.written == frozenset() and listed.written == {"sensors", "attack"}
+    assert dataclasses.replace(listed, written=frozenset()) == paper
+    a, b = paper.system(), listed.system()
+    for x, y in [(a.a, b.a), (a.w, b.w)] + [(s.c, t.c) for s, t in zip(a.sensors, b.sensors)] \
+            + [(s.noise, t.noise) for s, t in zip(a.sensors, b.sensors)]:
+        assert x.tobytes() == y.tobytes()
+    assert a.attack == b.attack and paper.names() == listed.names()
+    assert "measured" in paper.to_dict() and "sensors" not in paper.to_dict()
+    assert "sensors" in listed.to_dict() and "measured" not in listed.to_dict()
+    assert list(paper.physics_dict()) == ["model", "measured", "noise"]
+    assert paper.physics_sha256() != listed.physics_sha256()
+
+
+def test_what_was_written_must_fit_the_sensors_and_attacker():
+    s = default_scenario()
+    three = s.sensors + (dataclasses.replace(s.sensors[1], name="imu", always_on=True),)
+    with pytest.raises(ValueError, match="the paper's gps and camera"):
+        dataclasses.replace(s, sensors=three)
+    with pytest.raises(ValueError, match="the paper's gps and camera"):
+        dataclasses.replace(s, sensors=(dataclasses.replace(s.sensors[0], jam="noise"),
+                                        s.sensors[1]))
+    with pytest.raises(ValueError, match="the attacker is the default"):
+        dataclasses.replace(s, attack=AttackConfig("bursty", correlation=0.5))
+    with pytest.raises(ValueError, match="not among"):
+        dataclasses.replace(s, written=frozenset({"plant"}))
+    both = dataclasses.replace(s, sensors=three, attack=AttackConfig("bursty", 0.5),
+                               written=frozenset({"sensors", "attack"}))
+    assert parse_config(both.to_dict()) == both
 
 
 # --------------------------------------------------------------------------- bad input

@@ -195,8 +195,10 @@ class SimulationConfig:
         return np.array(self.input_weight, dtype=float)
 
 
-#: The keys a file may describe its sensors and attacker with beyond the paper's.
-GENERAL_WORDS = ("sensors", "attack")
+#: The keys whose presence ``Scenario.written`` records: with ``sensors`` the file listed
+#: its sensors (without, gps and camera came from measured, noise.gps, noise.camera); with
+#: ``attack`` it had that key (without, the attacker is the default and none is written).
+WRITTEN_KEYS = ("sensors", "attack")
 
 
 @dataclass(frozen=True)
@@ -208,7 +210,7 @@ class Scenario:
     ``plant_config``: the quadrotor's parameters (key ``model``) or the plant's matrices
     (key ``plant``); ``sensors``: every sensor in file order (S1, S2, ... the selectable
     ones); ``attack``: the jammer (Bernoulli unless the file says otherwise); ``process``:
-    W; ``initial``: X0. ``written``: which of :data:`GENERAL_WORDS` the file used (without
+    W; ``initial``: X0. ``written``: which of :data:`WRITTEN_KEYS` the file used (without
     ``sensors`` the sensors are the paper's gps and camera of ``measured``), kept so that
     :meth:`to_dict` writes back the file's own keys."""
 
@@ -228,8 +230,8 @@ class Scenario:
     written: frozenset[str] = frozenset()
 
     def __post_init__(self) -> None:
-        if not set(self.written) <= set(GENERAL_WORDS):
-            raise ValueError(f"written: {sorted(self.written)} not among {GENERAL_WORDS}")
+        if not set(self.written) <= set(WRITTEN_KEYS):
+            raise ValueError(f"written: {sorted(self.written)} not among {WRITTEN_KEYS}")
         if "sensors" not in self.written and (
                 len(self.sensors) != 2 or self.sensors != paper_sensors(
                     self.sensors[0].measured, self.sensors[0].noise, self.sensors[1].noise)):
