@@ -4,6 +4,7 @@ which the cache keys are built) of paper-style configs, which use none of them."
 from __future__ import annotations
 
 import copy
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -14,7 +15,7 @@ import yaml
 
 from securetrack_cli.scenario import sections
 from securetrack_cli.scenario.load import default_scenario, load_config, loads_config, parse_config
-from securetrack_cli.scenario.scenario import Scenario
+from securetrack_cli.scenario.scenario import AttackConfig, Scenario
 from securetrack_cli.errors import UserError
 from securetrack_cli.model.quadrotor import STATE_NAMES, QuadrotorParams, linear_model
 from securetrack_cli.model.system import System
@@ -107,7 +108,7 @@ def test_physics_hash_of_paper_style_configs_is_pinned(name):
     assert s.physics_sha256() == PAPER_STYLE_PHYSICS_SHA256[name]
     assert list(s.to_dict()) == PAPER_STYLE_TOP_KEYS
     assert "states" not in s.to_dict()["simulation"]["reference"]
-    assert not s.is_general
+    assert s.written == frozenset() and s.is_quadrotor
 
 
 def test_paper_style_config_system_is_the_papers():
@@ -174,7 +175,8 @@ def test_defaults_of_plant_sensors_and_attack():
     assert [x.jam for x in sens] == ["loss", "none"]
     assert [x.always_on for x in sens] == [False, False]
     assert [x.wait for x in sens] == [0, 0]
-    assert s.system().attack.model == "bernoulli" and s.attack is None
+    assert s.system().attack.model == "bernoulli" and s.attack == AttackConfig()
+    assert "attack" not in s.to_dict() and s.written == frozenset({"sensors"})
     assert s.simulation.states == () and s.simulation.center == (0.0, 0.0, 0.0)
     np.testing.assert_array_equal(s.simulation.Q, np.eye(1))
     np.testing.assert_array_equal(s.simulation.R, np.eye(1))
@@ -282,7 +284,7 @@ def test_round_trip_realistic():
 def test_with_updates_keeps_the_general_keys():
     s = parse(GENERAL)
     t = with_updates(s, name="other")
-    assert t.sensors == s.sensors and t.attack == s.attack
+    assert t.sensors == s.sensors and t.attack == s.attack and t.written == s.written
     assert t.physics_sha256() == s.physics_sha256()
 
 
@@ -361,6 +363,47 @@ def test_general_physics_differs_from_paper():
         np.testing.assert_array_equal(x, y)
     # ... but a file with sensors: is its own cache entry
     assert s.physics_sha256() != default_scenario().physics_sha256()
+
+
+@pytest.mark.parametrize("measured", ["all", ["x", "y", "z", "roll", "pitch", "yaw"]])
+def test_the_papers_keys_and_the_general_ones_are_one_representation(measured):
+    """The paper's keys and the same sensors written as `sensors` (and `attack`) resolve
+    to one Scenario but for `written`: the same sensors, attacker, plant and System; only
+    the words written back and the form of the physics hash differ."""
+    paper = parse({"name": "p", "measured": measured,
+                   "noise": {"gps": 2.0, "camera": 5.0, "process": 0.5}})
+    listed = parse({"name": "p", "sensors": [
+        {"name": "gps", "measured": measured, "noise": 2.0, "jam": "loss"},
+        {"name": "camera", "measured": measured, "noise": 5.0}],
+        "attack": {"model": "bernoulli"}, "noise": {"process": 0.5}})
+    assert paper.written == frozenset() and listed.written == {"sensors", "attack"}
+    assert dataclasses.replace(listed, written=frozenset()) == paper
+    a, b = paper.system(), listed.system()
+    for x, y in [(a.a, b.a), (a.w, b.w)] + [(s.c, t.c) for s, t in zip(a.sensors, b.sensors)] \
+            + [(s.noise, t.noise) for s, t in zip(a.sensors, b.sensors)]:
+        assert x.tobytes() == y.tobytes()
+    assert a.attack == b.attack and paper.names() == listed.names()
+    assert "measured" in paper.to_dict() and "sensors" not in paper.to_dict()
+    assert "sensors" in listed.to_dict() and "measured" not in listed.to_dict()
+    assert list(paper.physics_dict()) == ["model", "measured", "noise"]
+    assert paper.physics_sha256() != listed.physics_sha256()
+
+
+def test_what_was_written_must_fit_the_sensors_and_attacker():
+    s = default_scenario()
+    three = s.sensors + (dataclasses.replace(s.sensors[1], name="imu", always_on=True),)
+    with pytest.raises(ValueError, match="the paper's gps and camera"):
+        dataclasses.replace(s, sensors=three)
+    with pytest.raises(ValueError, match="the paper's gps and camera"):
+        dataclasses.replace(s, sensors=(dataclasses.replace(s.sensors[0], jam="noise"),
+                                        s.sensors[1]))
+    with pytest.raises(ValueError, match="the attacker is the default"):
+        dataclasses.replace(s, attack=AttackConfig("bursty", correlation=0.5))
+    with pytest.raises(ValueError, match="not among"):
+        dataclasses.replace(s, written=frozenset({"plant"}))
+    both = dataclasses.replace(s, sensors=three, attack=AttackConfig("bursty", 0.5),
+                               written=frozenset({"sensors", "attack"}))
+    assert parse_config(both.to_dict()) == both
 
 
 # --------------------------------------------------------------------------- bad input

@@ -22,14 +22,13 @@ import numpy as np
 from . import integrity as _integrity
 from . import keys as _keys
 from ..model import linalg as _linalg
-from ..model import quadrotor as _quadrotor
 from ..model.quadrotor import STATE_NAMES
-from ..model.system import Plant
+from ..model.system import Plant, selection_matrix
 from .keys import MAX_WAIT
-from .reader import Matrix, Reader, _describe, _fmt, _one_line
+from .reader import Matrix, Reader, describe, fmt, one_line
 from .scenario import (
-    AttackConfig, ModelConfig, PlantConfig, Scenario, SensorConfig, SimulationConfig, _eye,
-    _selection,
+    PAPER_SENSORS, AttackConfig, ModelConfig, PlantConfig, Scenario, SensorConfig,
+    SimulationConfig, identity, paper_sensors,
 )
 
 #: Refuse sweeps whose result array (n_D * n_alpha * n_p * n_q float64) exceeds this.
@@ -39,6 +38,8 @@ MAX_GRID_BYTES = 4 * 2**30
 MAX_SELECTABLE = 4
 #: Fewest selectable sensors (p and q need two).
 MIN_SELECTABLE = 2
+#: The keys of ``simulation`` that simulate's options set as well (:func:`options`).
+OPTIONS = ("alpha", "wait", "runs", "seed", "plant", "controller", "estimator")
 
 
 def _paper_range() -> tuple[float, ...]:
@@ -65,29 +66,23 @@ def _model_checks(source: "ModelConfig | PlantConfig",
     Cached: repeated parses of the same physics (round trips, sweeps over one file) skip
     the matrix exponential and the SVD.
     """
-    where = "model" if isinstance(source, ModelConfig) else "plant"
+    where = source.key
     try:
-        if isinstance(source, ModelConfig):
-            a, b = _quiet(_quadrotor.linear_model, source.params())
-            states = STATE_NAMES
-        else:
-            a, b = _quiet(source.discrete)
-            states = source.states
+        a, b = _quiet(source.discrete)
     except Exception as exc:  # noqa: BLE001 - extreme parameters inside scipy
-        return where, f"cannot discretise the model ({_one_line(str(exc))})"
+        return where, f"cannot discretise the model ({one_line(str(exc))})"
     if not (np.all(np.isfinite(a)) and np.all(np.isfinite(b))):
-        if where == "model":
-            return where, ("the discretised model (A, B) is not finite: check the magnitudes "
-                           "of mass, drag, inertia and sample_time")
+        given = "mass, drag, inertia" if where == "model" else "A, B"
         return where, ("the discretised model (A, B) is not finite: check the magnitudes "
-                       "of A, B and sample_time")
+                       f"of {given} and sample_time")
+    states = tuple(source.states)
     names = tuple(dict.fromkeys(name for r in rows for name in r))
-    c = _selection(names, tuple(states))
+    c = selection_matrix(names, states)
     try:
-        bad = _quiet(_linalg.unobservable_states, a, c, tuple(states))
+        bad = _quiet(_linalg.unobservable_states, a, c, states)
     except Exception as exc:  # noqa: BLE001
         return "measured", (f"cannot check the observability of (A, C) "
-                            f"({_one_line(str(exc))}): check the model parameters")
+                            f"({one_line(str(exc))}): check the model parameters")
     return "ok", tuple(bad)
 
 
@@ -135,7 +130,7 @@ def plant(r: Reader, value: Any) -> PlantConfig:
         v = m["states"]
         if not isinstance(v, list):
             r.fail("plant.states", f"must be a list of {n} state names, got "
-                                   f"{_describe(v)}")
+                                   f"{describe(v)}")
         if len(v) != n:
             r.fail("plant.states", f"must name all {n} states (A is {n} x {n}), got "
                                    f"{len(v)}")
@@ -152,11 +147,11 @@ def plant(r: Reader, value: Any) -> PlantConfig:
         v = m["units"]
         if not isinstance(v, list) or len(v) != n:
             r.fail("plant.units", f"must be a list of {n} units (one per state), got "
-                                  f"{_describe(v)}")
+                                  f"{describe(v)}")
         for i, u in enumerate(v):
             if not isinstance(u, str) or not u.strip() or "\n" in u or len(u) > 20:
                 r.fail(f"plant.units[{i}]", f"must be a unit such as m or m/s (a short "
-                                            f"string), got {_describe(u)}")
+                                            f"string), got {describe(u)}")
             units.append(u.strip())
     return PlantConfig(a=_matrix_tuple(a), b=_matrix_tuple(b), time=time, sample_time=ts,
                        states=tuple(states), units=tuple(units))
@@ -175,7 +170,7 @@ def sensors(r: Reader, value: Any, states: tuple[str, ...]) -> tuple[SensorConfi
     path = "sensors"
     if not isinstance(value, list):
         r.fail(path, "must be a list of sensors (mappings with name, measured, noise), "
-                     f"got {_describe(value)}")
+                     f"got {describe(value)}")
     out: list[SensorConfig] = []
     for i, item in enumerate(value):
         sp = f"{path}[{i}]"
@@ -227,7 +222,7 @@ def attack(r: Reader, value: Any, jams: dict[str, str]) -> AttackConfig | None:
                                          "jamming has no memory)")
         correlation = r.number(m["correlation"], "attack.correlation")
         if not 0 <= correlation < 1:
-            r.fail("attack.correlation", f"must be in [0, 1), got {_fmt(correlation)}")
+            r.fail("attack.correlation", f"must be in [0, 1), got {fmt(correlation)}")
     elif model == "bursty":
         r.fail("attack", "model: bursty needs 'correlation' (c in [0, 1): "
                          "P(jammed next | jammed) = alpha + c (1 - alpha))")
@@ -235,7 +230,7 @@ def attack(r: Reader, value: Any, jams: dict[str, str]) -> AttackConfig | None:
     if "inflation" in m:
         inflation = r.number(m["inflation"], "attack.inflation")
         if inflation <= 1:
-            r.fail("attack.inflation", f"must be > 1, got {_fmt(inflation)}")
+            r.fail("attack.inflation", f"must be > 1, got {fmt(inflation)}")
         if not noisy:
             r.fail("attack.inflation", "applies only to a sensor with jam: noise, and "
                                        "no sensor has it")
@@ -292,7 +287,7 @@ def simulation(r: Reader, value: Any, plant: Plant, quadrotor: bool) -> Simulati
         v = ref["states"]
         if not isinstance(v, list) or not 2 <= len(v) <= 3:
             r.fail(path, f"must be a list of 2 or 3 state names (the plane or space of "
-                         f"the circle), got {_describe(v)}")
+                         f"the circle), got {describe(v)}")
         states = r.state_list(v, path, plant.states, what="reference state")
     if "center" in ref:
         v = ref["center"]
@@ -312,8 +307,8 @@ def simulation(r: Reader, value: Any, plant: Plant, quadrotor: bool) -> Simulati
     if duration < sample_time:
         key = "model.sample_time" if quadrotor else "plant.sample_time"
         r.fail("simulation.duration", f"must be at least {key} "
-                                      f"({_fmt(sample_time)} s), got {_fmt(duration)}")
-    qw, rw = (d.state_weight, d.input_weight) if quadrotor else (_eye(n), _eye(m_in))
+                                      f"({fmt(sample_time)} s), got {fmt(duration)}")
+    qw, rw = identity(n), identity(m_in)
     if s.get("weights") is not None:
         w = r.mapping(s["weights"], "simulation.weights")
         if "state" in w:
@@ -322,16 +317,34 @@ def simulation(r: Reader, value: Any, plant: Plant, quadrotor: bool) -> Simulati
         if "input" in w:
             rw = r.matrix(w["input"], "simulation.weights.input", m_in, True,
                           f" (R, one row per input, {m_in})")
-    runs = r.integer(s["runs"], "simulation.runs", 1) if "runs" in s else d.runs
-    seed = r.integer(s["seed"], "simulation.seed", 0) if "seed" in s else d.seed
-    sim_plant = r.enum(s["plant"], "simulation.plant") if "plant" in s else d.plant
+    flown = options(r, s, d, quadrotor, states)
+    initial = _initial(r, s["initial"], n) if "initial" in s else d.initial
+    return SimulationConfig(center=center, radius=radius, period=period, duration=duration,
+                            state_weight=qw, input_weight=rw, states=states, initial=initial,
+                            **flown, **defences(r, s, duration))
+
+
+def options(r: Reader, given: dict[str, Any], base: SimulationConfig, quadrotor: bool,
+            states: tuple[str, ...]) -> dict[str, Any]:
+    """The keys of ``simulation`` that simulate's options also set (:data:`OPTIONS`): each
+    one in ``given`` (a raw value, as in a file) checked at its key, the others kept from
+    ``base``; then the flight as a whole: the nonlinear plant is the quadrotor's, a
+    controller or estimator that linearises the rigid body needs it, and ``trajectory``
+    a circle in x, y, z (``states``). Returns the SimulationConfig fields."""
+    d = SimulationConfig()
+    runs = r.integer(given["runs"], "simulation.runs", 1) if "runs" in given \
+        else base.runs
+    seed = r.integer(given["seed"], "simulation.seed", 0) if "seed" in given \
+        else base.seed
+    sim_plant = r.enum(given["plant"], "simulation.plant") if "plant" in given \
+        else base.plant
     if sim_plant == "nonlinear" and not quadrotor:
         r.fail("simulation.plant", "nonlinear simulates the quadrotor's rigid body "
                                    "(eqs. 25-26); this scenario has a `plant`: use linear")
-    controller = r.enum(s["controller"], "simulation.controller") if "controller" in s \
-        else d.controller
-    estimator = r.enum(s["estimator"], "simulation.estimator") if "estimator" in s \
-        else d.estimator
+    controller = r.enum(given["controller"], "simulation.controller") \
+        if "controller" in given else base.controller
+    estimator = r.enum(given["estimator"], "simulation.estimator") \
+        if "estimator" in given else base.estimator
     for key, value, default in (("controller", controller, d.controller),
                                 ("estimator", estimator, d.estimator)):
         if value != default and sim_plant != "nonlinear":
@@ -342,17 +355,15 @@ def simulation(r: Reader, value: Any, plant: Plant, quadrotor: bool) -> Simulati
         r.fail("simulation.controller", "trajectory flies the flatness nominal of a circle "
                                         f"of positions x, y, z; the reference states are "
                                         f"{', '.join(states)}")
-    alpha = d.alpha
-    if "alpha" in s:
-        alpha = r.number(s["alpha"], "simulation.alpha")
+    alpha = base.alpha
+    if "alpha" in given:
+        alpha = r.number(given["alpha"], "simulation.alpha")
         if not 0 <= alpha <= 1:
-            r.fail("simulation.alpha", f"must be in [0, 1], got {_fmt(alpha)}")
-    wait = r.integer(s["wait"], "simulation.wait", 0, MAX_WAIT) if "wait" in s else d.wait
-    initial = _initial(r, s["initial"], n) if "initial" in s else d.initial
-    return SimulationConfig(center=center, radius=radius, period=period, duration=duration,
-                            state_weight=qw, input_weight=rw, runs=runs, seed=seed,
-                            plant=sim_plant, controller=controller, estimator=estimator,
-                            states=states, alpha=alpha, wait=wait, initial=initial, **defences(r, s, duration))
+            r.fail("simulation.alpha", f"must be in [0, 1], got {fmt(alpha)}")
+    wait = r.integer(given["wait"], "simulation.wait", 0, MAX_WAIT) if "wait" in given \
+        else base.wait
+    return {"runs": runs, "seed": seed, "plant": sim_plant, "controller": controller,
+            "estimator": estimator, "alpha": alpha, "wait": wait}
 
 
 def _initial(r: Reader, value: Any, n: int) -> "str | tuple[float, ...]":
@@ -363,7 +374,7 @@ def _initial(r: Reader, value: Any, n: int) -> "str | tuple[float, ...]":
     if isinstance(value, list):
         return tuple(r.vector(value, key, n, "any"))
     r.fail(key, f"must be {' or '.join(_keys.INITIAL_STARTS)} or a list of {n} numbers "
-                f"(the mean initial state), got {_describe(value)}")
+                f"(the mean initial state), got {describe(value)}")
 
 
 def defences(r: Reader, s: dict[str, Any], duration: float) -> dict[str, Any]:
@@ -376,7 +387,7 @@ def defences(r: Reader, s: dict[str, Any], duration: float) -> dict[str, Any]:
         value = s["attack_schedule"]
         if not isinstance(value, list) or not value:
             r.fail(key, "must be a non-empty list of {from: SECONDS, alpha: A}, got "
-                        f"{_describe(value)}")
+                        f"{describe(value)}")
         segs = []
         for i, seg in enumerate(value):
             m = r.mapping(seg, f"{key}[{i}]", ("from", "alpha"))
@@ -386,15 +397,15 @@ def defences(r: Reader, s: dict[str, Any], duration: float) -> dict[str, Any]:
             t = r.nonnegative(m["from"], f"{key}[{i}].from")
             a = r.number(m["alpha"], f"{key}[{i}].alpha")
             if not 0.0 <= a <= 1.0:
-                r.fail(f"{key}[{i}].alpha", f"must be in [0, 1], got {_fmt(a)}")
+                r.fail(f"{key}[{i}].alpha", f"must be in [0, 1], got {fmt(a)}")
             if i == 0 and t != 0.0:
-                r.fail(f"{key}[0].from", f"the schedule must start at 0 s, got {_fmt(t)}")
+                r.fail(f"{key}[0].from", f"the schedule must start at 0 s, got {fmt(t)}")
             if i > 0 and t <= segs[-1][0]:
                 r.fail(f"{key}[{i}].from", f"must be after the previous segment's "
-                                           f"{_fmt(segs[-1][0])} s, got {_fmt(t)}")
+                                           f"{fmt(segs[-1][0])} s, got {fmt(t)}")
             if t >= duration:
-                r.fail(f"{key}[{i}].from", f"{_fmt(t)} s is not before the end of the "
-                                           f"flight (simulation.duration = {_fmt(duration)} s)")
+                r.fail(f"{key}[{i}].from", f"{fmt(t)} s is not before the end of the "
+                                           f"flight (simulation.duration = {fmt(duration)} s)")
             segs.append((t, a))
         out["attack_schedule"] = tuple(segs)
     if s.get("adaptive") is not None:
@@ -405,16 +416,16 @@ def defences(r: Reader, s: dict[str, Any], duration: float) -> dict[str, Any]:
         if "probe" in m:
             probe = r.number(m["probe"], "simulation.adaptive.probe")
             if not 0.0 <= probe < 1.0:
-                r.fail("simulation.adaptive.probe", f"must be in [0, 1), got {_fmt(probe)}")
+                r.fail("simulation.adaptive.probe", f"must be in [0, 1), got {fmt(probe)}")
             out["adaptive_probe"] = probe
     if s.get("robust") is not None:
         key = "simulation.robust"
         value = s["robust"]
         if not isinstance(value, list) or len(value) != 2:
-            r.fail(key, f"must be a list [LOW, HIGH], got {_describe(value)}")
+            r.fail(key, f"must be a list [LOW, HIGH], got {describe(value)}")
         low, high = (r.number(v, f"{key}[{i}]") for i, v in enumerate(value))
         if not 0.0 <= low <= high <= 1.0:
-            r.fail(key, f"need 0 <= LOW <= HIGH <= 1, got [{_fmt(low)}, {_fmt(high)}]")
+            r.fail(key, f"need 0 <= LOW <= HIGH <= 1, got [{fmt(low)}, {fmt(high)}]")
         out["robust"] = (low, high)
     return out
 
@@ -426,42 +437,36 @@ def scenario(r: Reader, data: Any) -> Scenario:
     top = r.mapping(data, "")
     name = top["name"]
     if not isinstance(name, str) or not name.strip():
-        r.fail("name", f"must be a non-empty string, got {_describe(name)}")
+        r.fail("name", f"must be a non-empty string, got {describe(name)}")
     if len(name) > 200 or any(ord(ch) < 32 or ord(ch) == 127 for ch in name):
         r.fail("name", "must be a single line of at most 200 characters")
     exclusions(r, top)
 
-    mc, pc = ModelConfig(), None
-    if "plant" in top:
-        pc = plant(r, top["plant"])
-        states = pc.states
-    else:
-        mc = model(r, top.get("model"))
-        states = STATE_NAMES
+    pc = plant(r, top["plant"]) if "plant" in top else model(r, top.get("model"))
+    states = tuple(pc.states)
     n = len(states)
-    sensor_configs = None
-    measured_states: tuple[str, ...] = ()
     if "sensors" in top:
-        sensor_configs = sensors(r, top["sensors"], states)
-        physics(r, pc or mc, tuple(s.measured for s in sensor_configs), "sensors")
-        jams = {s.name: s.jam for s in sensor_configs}
+        listed = sensors(r, top["sensors"], states)
+        physics(r, pc, tuple(s.measured for s in listed), "sensors")
+        jams = {s.name: s.jam for s in listed}
     else:
         measured_states = measured(r, top.get("measured"), states)
-        physics(r, pc or mc, (measured_states,), "measured")
-        jams = {"gps": "loss", "camera": "none"}
+        physics(r, pc, (measured_states,), "measured")
+        jams = dict(PAPER_SENSORS)
     ac = attack(r, top.get("attack"), jams)
-    b = len(measured_states)
 
     noise = {}
     if top.get("noise") is not None:
         noise = r.mapping(top["noise"], "noise")
     note_n = f" (one row per state, {n})"
-    note_b = f" (one row per measured state, {b})"
     process = r.matrix(noise.get("process", 1.0), "noise.process", n, True, note_n)
-    gps = camera = ()
-    if sensor_configs is None:
-        gps = r.matrix(noise.get("gps", 1.0), "noise.gps", b, True, note_b)
-        camera = r.matrix(noise.get("camera", 4.0), "noise.camera", b, True, note_b)
+    if "sensors" not in top:
+        b = len(measured_states)
+        note_b = f" (one row per measured state, {b})"
+        listed = paper_sensors(
+            measured_states,
+            r.matrix(noise.get("gps", 1.0), "noise.gps", b, True, note_b),
+            r.matrix(noise.get("camera", 4.0), "noise.camera", b, True, note_b))
     initial = r.matrix(noise.get("initial", 1.0), "noise.initial", n, False, note_n)
 
     wait = r.waits(top["wait"], "wait") if "wait" in top else (0, 1, 2)
@@ -486,20 +491,20 @@ def scenario(r: Reader, data: Any) -> Scenario:
         if "tol" in sv:
             tol = r.number(sv["tol"], "solver.tol")
             if not 0 < tol <= 1e-3:
-                r.fail("solver.tol", f"must be in (0, 1e-3], got {_fmt(tol)}")
+                r.fail("solver.tol", f"must be in (0, 1e-3], got {fmt(tol)}")
         if "max_iter" in sv:
             max_iter = r.integer(sv["max_iter"], "solver.max_iter", 1)
 
-    scenario = Scenario(name=name, model=mc, measured=measured_states, process=process,
-                        gps=gps, camera=camera, initial=initial, wait=wait, alpha=alpha,
-                        p=p, q=q, tol=tol, max_iter=max_iter, plant_config=pc,
-                        sensors=sensor_configs, attack=ac)
-    sim = simulation(r, top.get("simulation"), scenario.plant(), pc is None)
+    written = frozenset(k for k, given in (("sensors", "sensors" in top),
+                                           ("attack", ac is not None)) if given)
+    scenario = Scenario(name=name, plant_config=pc, sensors=listed, process=process,
+                        initial=initial, wait=wait, alpha=alpha, p=p, q=q, tol=tol,
+                        max_iter=max_iter, attack=ac or AttackConfig(), written=written)
+    sim = simulation(r, top.get("simulation"), scenario.plant(), scenario.is_quadrotor)
     raw = top.get("simulation") or {}
     if raw.get("spoof") is not None or raw.get("detector") is not None:
-        listed = scenario.sensor_list()
+        built = scenario.sensor_list()
         sim = dataclasses.replace(
-            sim, spoof=_integrity.spoof(r, raw.get("spoof"), listed, scenario.plant().states,
-                                        sim.duration),
-            detector=_integrity.detector(r, raw.get("detector"), listed))
+            sim, spoof=_integrity.spoof(r, raw.get("spoof"), built, states, sim.duration),
+            detector=_integrity.detector(r, raw.get("detector"), built))
     return dataclasses.replace(scenario, simulation=sim)

@@ -27,7 +27,7 @@ from ..data.provenance import result_info
 from ..data.simulate import SimulateData
 from ..data.sweep import SweepData
 from ..errors import UserError
-from ..scenario.load import with_updates
+from ..scenario.load import with_options
 from ..store.common import require_physics
 from ..store.files import read_optimize, read_sweep
 from . import defences
@@ -361,7 +361,7 @@ def settings(scenario, *, alpha=None, wait=None, runs=None, seed=None, plant=Non
                if v is not None}
     if not changes:
         return scenario
-    return with_updates(scenario, simulation=dataclasses.replace(sim, **changes))
+    return with_options(scenario, **changes)
 
 
 def check_flight(scenario, *, plant=None, controller=None, estimator=None,
