@@ -462,7 +462,7 @@ def test_cli_simulate_adaptive_under_a_schedule(tmp_path, capsys):
 
 @pytest.mark.parametrize("args,msg", [
     (["--policy", "robust"], "--policy robust: needs an interval"),
-    (["--policy", "robust", "--robust", "0.9:0.1"], "--robust '0.9:0.1': need 0 <= LOW"),
+    (["--policy", "robust", "--robust", "0.9:0.1"], "--robust: need 0 <= LOW <= HIGH <= 1, got string '0.9:0.1'"),
     (["--policy", "robust", "--robust", "0.1-0.9"], "expected LOW:HIGH"),
 ])
 def test_cli_simulate_defence_errors(tmp_path, capsys, args, msg):

@@ -143,11 +143,11 @@ def test_tol_defaults_to_the_scenarios_solver_tol():
 
 
 @pytest.mark.parametrize("kwargs, fragment", [
-    (dict(alpha=1.5, wait=0), "alpha = 1.5"),
-    (dict(alpha="high", wait=0), "alpha = 'high'"),
-    (dict(alpha=0.2, wait=-1), "wait = -1"),
-    (dict(alpha=0.2, wait=1.5), "wait = 1.5"),
-    (dict(alpha=0.2, wait=True), "wait = True"),
+    (dict(alpha=1.5, wait=0), "alpha: must be in [0, 1], got 1.5"),
+    (dict(alpha="high", wait=0), "alpha: must be a number, got string 'high'"),
+    (dict(alpha=0.2, wait=-1), "wait: must be an integer >= 0, got -1"),
+    (dict(alpha=0.2, wait=1.5), "wait: must be an integer, got 1.5"),
+    (dict(alpha=0.2, wait=True), "wait: must be an integer, got boolean"),
 ])
 def test_bad_alpha_wait(kwargs, fragment):
     with pytest.raises(UserError, match=re.escape(fragment)):
@@ -262,8 +262,8 @@ def test_run_simulation_optimal_from_a_sweep_in_memory_and_policy_mappings():
     (dict(policies=["bogus"]), "policy 'bogus': unknown policy"),
     (dict(policies={"x": (0.0, 0.0)}), "p = q = 0"),
     (dict(policies=[]), "none given"),
-    (dict(alpha=1.2), "alpha = 1.2"),
-    (dict(runs=0), "runs = 0: must be positive"),
+    (dict(alpha=1.2), "alpha: must be in [0, 1], got 1.2"),
+    (dict(runs=0), "runs: must be an integer >= 1, got 0"),
 ])
 def test_run_simulation_errors(kwargs, fragment):
     with pytest.raises(UserError, match=re.escape(fragment)):

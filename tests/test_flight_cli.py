@@ -38,11 +38,11 @@ def _refused(capsys, *args) -> str:
 def test_linear_plant_refuses_trajectory_and_ekf_in_one_line(capsys, tmp_path):
     out = tmp_path / "x.h5"
     err = _refused(capsys, "simulate", "--controller", "trajectory", "-q", "-o", out)
-    assert "--controller trajectory" in err and "nonlinear plant" in err
+    assert "--controller: trajectory" in err and "nonlinear plant" in err
     err = _refused(capsys, "simulate", "--estimator", "ekf", "--plant", "linear", "-q", "-o", out)
-    assert "--estimator ekf" in err and "--plant linear" in err
+    assert "--estimator: ekf" in err and "set --plant to nonlinear" in err
     err = _refused(capsys, "simulate", "--controller", "lqr", "-q", "-o", out)
-    assert "--controller 'lqr'" in err and "hover or trajectory" in err
+    assert "--controller: must be 'hover' or 'trajectory', got string 'lqr'" in err
     err = _refused(capsys, "simulate", "--estimator", "ukf", "-q", "-o", out)
     assert "ekf" in err
     cfg = tmp_path / "c.yaml"

@@ -185,7 +185,7 @@ def test_sweep_start_grid_and_its_checks(capsys):
 
 @pytest.mark.parametrize("args, fragment", [
     (["--sweep", "missing.h5"], "missing.h5: no such file"),
-    (["-j", "0"], "--jobs 0"),
+    (["-j", "0"], "--jobs: must be a positive number of workers or -1 (all cores), got 0"),
     (["--backend", "nope"], "--backend 'nope'"),
     (["nope.yaml"], "nope.yaml"),
 ])
@@ -307,8 +307,8 @@ def test_search_methods_are_recorded_keyed_apart_and_checked(capsys):
     assert np.all(np.isfinite(g.gradient))
     assert np.all(np.isnan(p.gradient))  # not asked for: not computed
     rc, out, err = run(capsys, "optimize", cfg, "--search", "newton", "-o", "x.h5")
-    assert_one_line_error(rc, out, err, "--search newton", "auto, gradient, pattern")
+    assert_one_line_error(rc, out, err, "--search: must be one of auto, gradient, pattern, got string 'newton'")
     three = Path(__file__).resolve().parents[1].joinpath("configs/three-sensors.yaml")
     rc, out, err = run(capsys, "optimize", str(three), "--search", "gradient", "-o", "y.h5")
-    assert_one_line_error(rc, out, err, "--search gradient", "has 3")
+    assert_one_line_error(rc, out, err, "--search: gradient is the descent", "has 3")
     assert not Path("x.h5").exists() and not Path("y.h5").exists()

@@ -26,13 +26,13 @@ def _config(isolated):
 
 
 @pytest.mark.parametrize("args,fragment", [
-    (["--alpha", "-0.1", "--wait", "0"], "--alpha -0.1: must be in [0, 1]"),
-    (["--alpha", "1.5", "--wait", "0"], "--alpha 1.5: must be in [0, 1]"),
-    (["--alpha", "0.5", "--wait", "-1"], "--wait -1"),
-    (["--alpha", "0.5", "--wait", "0", "--runs", "0"], "--runs 0: must be positive"),
-    (["--alpha", "0.5", "--wait", "0", "--runs", "-3"], "--runs -3: must be positive"),
-    (["--alpha", "0.5", "--wait", "0", "--seed", "-1"], "--seed -1"),
-    (["--alpha", "0.5", "--wait", "0", "--plant", "rigid"], "--plant 'rigid'"),
+    (["--alpha", "-0.1", "--wait", "0"], "--alpha: must be in [0, 1], got -0.1"),
+    (["--alpha", "1.5", "--wait", "0"], "--alpha: must be in [0, 1], got 1.5"),
+    (["--alpha", "0.5", "--wait", "-1"], "--wait: must be an integer >= 0, got -1"),
+    (["--alpha", "0.5", "--wait", "0", "--runs", "0"], "--runs: must be an integer >= 1, got 0"),
+    (["--alpha", "0.5", "--wait", "0", "--runs", "-3"], "--runs: must be an integer >= 1, got -3"),
+    (["--alpha", "0.5", "--wait", "0", "--seed", "-1"], "--seed: must be an integer >= 0"),
+    (["--alpha", "0.5", "--wait", "0", "--plant", "rigid"], "--plant: must be 'linear' or 'nonlinear', got string 'rigid'"),
     (["--alpha", "0.5", "--wait", "0", "--policy", "bogus"], "unknown policy"),
     (["--alpha", "0.5", "--wait", "0", "--policy", "p=0.3"], "unknown policy"),
     (["--alpha", "0.5", "--wait", "0", "--policy", "p=0.3,q=0.2,r=1"], "unknown policy"),

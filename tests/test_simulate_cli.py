@@ -128,8 +128,8 @@ def test_defaults_without_any_option(capsys):
 
 
 @pytest.mark.parametrize("args, fragment", [
-    (["--alpha", "1.5"], "--alpha 1.5: must be in [0, 1]"),
-    (["--wait", "-1"], "--wait -1"),
+    (["--alpha", "1.5"], "--alpha: must be in [0, 1], got 1.5"),
+    (["--wait", "-1"], "--wait: must be an integer >= 0, got -1"),
 ])
 def test_bad_overrides(capsys, args, fragment):
     rc, out, err = run(capsys, "simulate", _config(""), "--policy", "gps", "-q", *args)

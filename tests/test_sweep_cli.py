@@ -404,7 +404,7 @@ def test_python_tag_refused_in_a_real_process():
 @pytest.mark.parametrize("jobs", ["0", "-5"])
 def test_bad_jobs(capsys, jobs):
     rc, out, err = run(capsys, "sweep", write("tiny.yaml", TINY), "-q", "--jobs", jobs)
-    assert_one_line_error(rc, out, err, f"--jobs {jobs}")
+    assert_one_line_error(rc, out, err, "--jobs: must be", f"got {jobs}")
     assert_nothing_written()
 
 

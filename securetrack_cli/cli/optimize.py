@@ -54,7 +54,7 @@ def optimize(
     interval = None if robust_interval is None else parse_interval(robust_interval)
     # what has no meaning for the scenario is refused now, before any work
     plan = plan_optimize(scenario, sweep_data, interval, search, boundary_method,
-                         True if with_gradient else None)
+                         True if with_gradient else None, flags=True)
     prepare_output(path)
     start = time.perf_counter()
     bar, update = progress_bar(quiet, "optimize", unit="tasks")

@@ -166,13 +166,15 @@ def default_scenario() -> Scenario:
     return parse_config({"name": "paper-fig2"}, source="<default>")
 
 
-def with_options(scenario: Scenario, source: str = "options", **options: Any) -> Scenario:
+def with_options(scenario: Scenario, source: str = "options",
+                 names: dict[str, str] | None = None, **options: Any) -> Scenario:
     """The scenario with simulate's options applied to its ``simulation`` keys: alpha,
     wait, runs, seed, plant, controller, estimator (:data:`sections.OPTIONS`; None keeps
     the scenario's value), each checked by the code that checks the file's key
     (:func:`sections.options`), so a bad value is one UserError line naming the key
-    (``source``: what the message names, e.g. the file). A new frozen Scenario; nothing
-    else is parsed again."""
+    (``source``: what the message names, e.g. the file; ``names``: how the caller spells
+    each option, e.g. {"alpha": "--alpha"}, named in place of its key). A new frozen
+    Scenario; nothing else is parsed again."""
     unknown = sorted(set(options) - set(sections.OPTIONS))
     if unknown:
         raise TypeError(f"with_options: unknown option(s) {', '.join(unknown)}")
@@ -180,7 +182,8 @@ def with_options(scenario: Scenario, source: str = "options", **options: Any) ->
     if not given:
         return scenario
     sim = scenario.simulation
-    fields = sections.options(Reader(one_line(str(source))), given, sim,
+    renamed = {f"simulation.{k}": v for k, v in (names or {}).items()}
+    fields = sections.options(Reader(one_line(str(source)), renamed), given, sim,
                               scenario.is_quadrotor, tuple(sim.states))
     return dataclasses.replace(scenario, simulation=dataclasses.replace(sim, **fields))
 

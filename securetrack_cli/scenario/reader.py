@@ -41,15 +41,30 @@ PD_RCOND = 1e-12
 
 class Reader:
     """Reads the values of one config: each method checks one kind of value at a key path
-    and returns it in plain Python types, or raises UserError naming the file (``source``)
-    and the key path. One instance per parse."""
+    and returns it in plain Python types, or raises UserError naming the file (``source``;
+    none if empty) and the key path. ``names`` renames key paths in the messages, for
+    values that are a command's options rather than a file's keys (``simulation.alpha``
+    -> ``--alpha``). One instance per parse."""
 
-    def __init__(self, source: str):
+    def __init__(self, source: str, names: dict[str, str] | None = None):
         self.source = source
+        self.names = names or {}
+
+    def named(self, path: str) -> str:
+        """How messages name the key at ``path`` (its option, where it is one)."""
+        return self.names.get(path, path)
 
     def fail(self, path: str, message: str) -> "None":
-        prefix = f"{self.source}: {path}: " if path else f"{self.source}: "
-        raise UserError(one_line(prefix + message))
+        path = self.named(path)
+        where = [part for part in (self.source, path) if part]
+        raise UserError(one_line(": ".join(where + [message])))
+
+    def probability(self, value: Any, path: str) -> float:
+        """A number in [0, 1] (an attack probability alpha)."""
+        x = self.number(value, path)
+        if not 0 <= x <= 1:
+            self.fail(path, f"must be in [0, 1], got {fmt(x)}")
+        return x
 
     # ---- containers
     def mapping(self, value: Any, path: str, allowed: tuple[str, ...] | None = None,

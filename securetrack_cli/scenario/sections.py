@@ -349,17 +349,16 @@ def options(r: Reader, given: dict[str, Any], base: SimulationConfig, quadrotor:
                                 ("estimator", estimator, d.estimator)):
         if value != default and sim_plant != "nonlinear":
             r.fail(f"simulation.{key}", f"{value} linearises the quadrotor's rigid body "
-                                        "(eqs. 25-26) and needs simulation.plant: nonlinear "
-                                        "(a linear plant gains nothing from it)")
+                                        "(eqs. 25-26) and needs the nonlinear plant (set "
+                                        f"{r.named('simulation.plant')} to nonlinear; a "
+                                        "linear plant gains nothing from it)")
     if controller == "trajectory" and not set(states) <= {"x", "y", "z"}:
         r.fail("simulation.controller", "trajectory flies the flatness nominal of a circle "
                                         f"of positions x, y, z; the reference states are "
                                         f"{', '.join(states)}")
     alpha = base.alpha
     if "alpha" in given:
-        alpha = r.number(given["alpha"], "simulation.alpha")
-        if not 0 <= alpha <= 1:
-            r.fail("simulation.alpha", f"must be in [0, 1], got {fmt(alpha)}")
+        alpha = r.probability(given["alpha"], "simulation.alpha")
     wait = r.integer(given["wait"], "simulation.wait", 0, MAX_WAIT) if "wait" in given \
         else base.wait
     return {"runs": runs, "seed": seed, "plant": sim_plant, "controller": controller,

@@ -27,6 +27,7 @@ from ..policy.regimes import (ALPHA_XTOL, USAGE_ATOL, Boundary, bisect_boundary,
                               classify, regime_names, sensor_usage)
 from ..policy.search import (COARSE_POINTS, H_MIN, OPTIMIZER_VERSION, REFINE_TOL, START_SEED,
                              SliceOptimum, random_starts)
+from .options import check_choice, spelled
 from .keys import (optimize_boundary_key, optimize_gradient_key, optimize_slice_key,
                    start_grid_key)
 from .tasks import Progress, Task, as_progress, run_tasks
@@ -63,17 +64,16 @@ def compiled_derivatives(scenario) -> bool:
     return system.n_selectable == 2 and uses_paper_kernel(system)
 
 
-def resolve_search(scenario, search: str) -> str:
+def resolve_search(scenario, search: str, flags: bool = True) -> str:
     """'gradient' (descent on the exact gradient, two sensors) or 'pattern' (the pattern
     search, any number); 'auto' is 'gradient' where the derivatives are compiled."""
-    if search not in SEARCH_METHODS:
-        raise UserError(f"--search {search}: must be one of {', '.join(SEARCH_METHODS)}")
+    check_choice(search, SEARCH_METHODS, flags, "search")
     if search == "auto":
         return "gradient" if compiled_derivatives(scenario) else "pattern"
     n = n_sensors(scenario)
     if search == "gradient" and n != 2:
-        raise UserError(f"--search gradient: the descent is over (p, q) of two selectable "
-                        f"sensors; this scenario has {n}; use --search pattern")
+        raise UserError(f"{spelled('search', flags)}: gradient is the descent over (p, q) "
+                        f"of two selectable sensors; this scenario has {n}; use pattern")
     return search
 
 
@@ -119,11 +119,13 @@ class OptimizePlan:
 
 def plan_optimize(scenario, sweep: SweepData | None = None,
                   robust: tuple[float, float] | None = None, search: str = "auto",
-                  boundaries: str = "exact", gradient: bool | None = None) -> OptimizePlan:
+                  boundaries: str = "exact", gradient: bool | None = None,
+                  flags: bool = False) -> OptimizePlan:
     """Refuse, before any computing, what ``optimize`` cannot mean for this scenario (a
     p-q sweep as the start of more than two sensors, robust policies of more than two, a
     sweep of other physics or without every (D, alpha) of the scenario, an unknown or
-    impossible method: UserError), and resolve the rest. ``gradient`` None: the
+    impossible method: UserError, naming the options as the command line spells them with
+    ``flags``, else as the API's keywords), and resolve the rest. ``gradient`` None: the
     derivatives are stored with the gradient search (which has them) or exact boundaries
     of two sensors (which use them)."""
     from .sweep import optimum_from_sweep
@@ -131,16 +133,15 @@ def plan_optimize(scenario, sweep: SweepData | None = None,
     system = scenario.system()
     n = system.n_selectable
     names = ", ".join(system.sensors[i].name for i in system.selectable)
-    search = resolve_search(scenario, search)
-    if boundaries not in BOUNDARY_METHODS:
-        raise UserError(f"--boundaries {boundaries}: must be one of "
-                        f"{', '.join(BOUNDARY_METHODS)}")
+    search = resolve_search(scenario, search, flags)
+    check_choice(boundaries, BOUNDARY_METHODS, flags, "boundaries")
     if sweep is not None and n != 2:
-        raise UserError(f"--sweep {sweep.info.path}: a p-q sweep cannot start the optimisation "
-                        f"of {n} selectable sensors ({names}); run optimize without --sweep")
+        raise UserError(f"{spelled('sweep', flags)} {sweep.info.path}: a p-q sweep cannot "
+                        f"start the optimisation of {n} selectable sensors ({names}); run "
+                        "optimize without it")
     if robust is not None and n != 2:
-        raise UserError(f"--robust: robust policies are (p, q) policies of two selectable "
-                        f"sensors; this scenario has {n} ({names})")
+        raise UserError(f"{spelled('robust', flags)}: robust policies are (p, q) policies of "
+                        f"two selectable sensors; this scenario has {n} ({names})")
     if sweep is not None:
         for dd in scenario.wait:
             for a in scenario.alpha:

@@ -32,8 +32,7 @@ from ..store.common import require_physics
 from ..store.files import read_optimize, read_sweep
 from . import defences
 from .integrity import integrity_for
-from .options import (check_alpha, check_choice, check_runs, check_seed, check_wait,
-                      parse_interval)
+from .options import parse_interval, spellings
 
 #: Policies by name: (p, q) of eq. (5); ``gps`` / ``camera`` are S1 / S2 alone in any
 #: scenario (the paper's spellings), as are the names of the scenario's S1 and S2
@@ -337,68 +336,19 @@ def _as_optimize(optimize) -> OptimizeData | None:
 def settings(scenario, *, alpha=None, wait=None, runs=None, seed=None, plant=None,
              controller=None, estimator=None, flags: bool = False):
     """The scenario with simulate's options applied to its ``simulation`` keys (None: the
-    key's value; with an attack schedule, alpha defaults to its time average). Each option
-    is checked (:mod:`.options`; ``flags``: messages name the command-line flags)."""
+    key's value; with an attack schedule, alpha defaults to its time average), each
+    checked by the code that checks its key in a file, the flight as a whole too (a
+    controller or estimator that needs the nonlinear plant, the nonlinear plant of a
+    linear model); ``flags``: messages name the command-line flags, else the keywords."""
     from ..policy.adaptive import time_average
 
     sim = scenario.simulation
-    if alpha is not None:
-        alpha = check_alpha(alpha, flags)
-    if wait is not None:
-        wait = check_wait(wait, flags)
-    if runs is not None:
-        runs = check_runs(runs, flags)
-    if seed is not None:
-        seed = check_seed(seed, flags)
-    check_flight(scenario, plant=plant, controller=controller, estimator=estimator,
-                 flags=flags)
     if alpha is None and sim.attack_schedule:
         alpha = time_average(sim.attack_schedule, sim.duration)
-    changes = {k: v for k, v in (("alpha", None if alpha is None else float(alpha)),
-                                 ("wait", wait), ("runs", runs), ("seed", seed),
-                                 ("plant", plant), ("controller", controller),
-                                 ("estimator", estimator))
-               if v is not None}
-    if not changes:
-        return scenario
-    return with_options(scenario, **changes)
-
-
-def check_flight(scenario, *, plant=None, controller=None, estimator=None,
-                 flags: bool = True) -> None:
-    """Refuse in one line, naming the option (or the key), a plant, controller or
-    estimator that is not one, or that has no meaning for the plant flown: ``trajectory``
-    and ``ekf`` linearise the quadrotor's rigid body and need the nonlinear plant (None:
-    the scenario's key)."""
-    from ..model.system import CONTROLLERS, ESTIMATORS, PLANTS
-
-    sim = scenario.simulation
-    for option, value, allowed in (("plant", plant, PLANTS),
-                                   ("controller", controller, CONTROLLERS),
-                                   ("estimator", estimator, ESTIMATORS)):
-        if value is not None:
-            check_choice(value, allowed, flags, option)
-    flown = plant or sim.plant
-    if flown == "nonlinear" and not scenario.is_quadrotor:
-        where = "--plant nonlinear" if plant is not None else "simulation.plant: nonlinear"
-        raise UserError(f"{where}: the nonlinear dynamics (eqs. 25-26) exist only for the "
-                        "quadrotor; this scenario's `plant` is a linear model (use --plant "
-                        "linear)")
-    for option, value, default in (("controller", controller, "hover"),
-                                   ("estimator", estimator, "kf")):
-        given = value is not None
-        value = value if given else getattr(sim, option)
-        if value == default or flown == "nonlinear":
-            continue
-        where = f"--{option} {value}" if given else f"simulation.{option}: {value}"
-        how = "--plant linear" if plant is not None else "simulation.plant: linear"
-        raise UserError(f"{where}: linearises the quadrotor's rigid body (eqs. 25-26) and "
-                        f"needs the nonlinear plant ({how} here; a linear plant gains "
-                        "nothing from it): use --plant nonlinear")
-    if (controller or sim.controller) == "trajectory" and scenario.is_quadrotor \
-            and not set(sim.states) <= {"x", "y", "z"}:
-        raise UserError("--controller trajectory: flies the flatness nominal of a circle of "
-                        f"positions x, y, z; the reference states are {', '.join(sim.states)}")
+    given = {k: v for k, v in (("alpha", alpha), ("wait", wait), ("runs", runs),
+                                ("seed", seed), ("plant", plant), ("controller", controller),
+                                ("estimator", estimator)) if v is not None}
+    return with_options(scenario, source="", names=spellings(given, flags), **given)
 
 
 @dataclass(frozen=True, eq=False)
@@ -427,7 +377,6 @@ def plan_simulation(scenario, policies=DEFAULT_POLICIES, *, robust: str | None =
     from ..simulation.inputs import SimulationInputs
 
     sim = scenario.simulation
-    check_flight(scenario, flags=flags)
     check_stabilisable(scenario)
     try:
         inputs = SimulationInputs.from_scenario(scenario)
