@@ -1,4 +1,4 @@
-"""The worked example of the README's "Tracking past hover": the paper's physics and
+"""The worked example of docs/tracking.md (tracking past hover): the paper's physics and
 sensors with physically sized noises (configs/nonlinear-demo.yaml) at alpha = 0.2, D = 0,
 laps of 120, 60 and 30 s on the nonlinear plant, hover + kf against trajectory + ekf.
 

@@ -227,7 +227,7 @@ def _table(scenarios=SCENARIOS) -> str:
 
 
 def test_the_readme_table_is_this_tests_expectation():
-    text = README.read_text(encoding="utf-8")
+    text = (ROOT / "docs" / "commands.md").read_text(encoding="utf-8")
     begin, end = "<!-- what runs on which scenario -->", "<!-- end of what runs -->"
     assert begin in text and end in text
     table = text.split(begin, 1)[1].split(end, 1)[0].strip()
