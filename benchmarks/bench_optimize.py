@@ -1,11 +1,11 @@
-"""Benchmark: the optimiser (securetrack_cli.policy.search) vs plain references on the same slices.
+"""Benchmark: the optimizer (securetrack_cli.policy.search) vs plain references on the same slices.
 
 Run:  python benchmarks/bench_optimize.py [--repeat R]
 
 For (D, alpha) slices of the paper's Fig. 2 across every regime (the transition region
 included), starting from the paper's 101 x 101 grid slice:
 
-* production: ``search.optimise_slice`` (pattern search from the grid's local minima,
+* production: ``search.optimize_slice`` (pattern search from the grid's local minima,
   snapping, parabolic polish, KKT certificate);
 * reference 1: scipy's Nelder-Mead from the grid optimum on the box (clipped to it, +inf
   for divergent points), xatol 1e-9, fatol 1e-13;
@@ -93,7 +93,7 @@ def main() -> None:
         times = {"opt": [], "nm": [], "grid": []}
         for _ in range(args.repeat):
             t = time.perf_counter()
-            res = search.optimise_slice(ev.at(d, a), 2, jg, GRID, GRID)
+            res = search.optimize_slice(ev.at(d, a), 2, jg, GRID, GRID)
             times["opt"].append(time.perf_counter() - t)
             t = time.perf_counter()
             nm = nelder_mead(problem, d, a, x0)
@@ -104,7 +104,7 @@ def main() -> None:
         best = min(res.J, nm[1], lg[1])
         med = {k: float(np.median(v)) for k, v in times.items()}
         rows.append((d, a, res, nm, lg, best, med))
-        print(f"D={d} alpha={a:.3f}  optimiser: {med['opt']:.3f} s {res.n_points:5d} evals "
+        print(f"D={d} alpha={a:.3f}  optimizer: {med['opt']:.3f} s {res.n_points:5d} evals "
               f"J/best-1 {res.J / best - 1:+.1e} p* {res.x[0]:.7f} q* {res.x[1]:.4f} | "
               f"Nelder-Mead: {med['nm']:.3f} s {nm[2]:5d} evals J/best-1 {nm[1] / best - 1:+.1e}"
               f" |dp| {abs(nm[0][0] - res.x[0]):.1e} | 1e-4 grid: {med['grid']:.3f} s "
@@ -114,10 +114,10 @@ def main() -> None:
     worst = {"opt": max(r[2].J / r[5] - 1 for r in rows),
              "nm": max(r[3][1] / r[5] - 1 for r in rows),
              "grid": max(r[4][1] / r[5] - 1 for r in rows)}
-    print(f"total: optimiser {tot['opt']:.2f} s (worst J/best-1 {worst['opt']:.1e}), "
+    print(f"total: optimizer {tot['opt']:.2f} s (worst J/best-1 {worst['opt']:.1e}), "
           f"Nelder-Mead {tot['nm']:.2f} s ({worst['nm']:.1e}), 1e-4 local grid "
-          f"{tot['grid']:.2f} s ({worst['grid']:.1e}); ratios: Nelder-Mead / optimiser "
-          f"{tot['nm'] / tot['opt']:.2f}, grid / optimiser {tot['grid'] / tot['opt']:.2f}")
+          f"{tot['grid']:.2f} s ({worst['grid']:.1e}); ratios: Nelder-Mead / optimizer "
+          f"{tot['nm'] / tot['opt']:.2f}, grid / optimizer {tot['grid'] / tot['opt']:.2f}")
 
 
 if __name__ == "__main__":

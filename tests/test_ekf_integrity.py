@@ -13,7 +13,7 @@ from scipy import stats
 
 from securetrack_cli.scenario.load import load_config
 from securetrack_cli.simulation.flatness import step_with_jacobian
-from securetrack_cli.simulation.inputs import SensorLayout, SimulationInputs, _factor, draw_runs
+from securetrack_cli.simulation.inputs import SensorLayout, SimulationInputs, square_root_factor, draw_runs
 from securetrack_cli.simulation.ltv import TrajectoryTracker
 from securetrack_cli.simulation.montecarlo import simulate_batch
 from securetrack_cli.simulation.spoof import Detector, Integrity, Spoof
@@ -39,8 +39,8 @@ def _plain_ekf(inputs, tracker, modes, draws, layout):
     step's mode (eqs. 17-19), x^+ = f(x^_f, u), Pi+ = F Pi_f F' + W (F by the complex
     step), x+ = f(x, u) + w."""
     steps, (runs, n) = inputs.steps, draws.z0.shape
-    fw = _factor(np.asarray(inputs.W, float))
-    x = draws.z0 @ _factor(inputs.X0).T
+    fw = square_root_factor(np.asarray(inputs.W, float))
+    x = draws.z0 @ square_root_factor(inputs.X0).T
     xhat = np.zeros((runs, n))
     pi = np.broadcast_to(np.asarray(inputs.X0, float), (runs, n, n)).copy()
     pos = list(inputs.position_index)
@@ -140,7 +140,7 @@ def test_a_covariance_that_is_not_positive_definite_is_not_tested():
     (no test, no crash) for a run whose S lost positive definiteness."""
     from scipy.linalg import cholesky, solve_triangular
 
-    from securetrack_cli.simulation.integrity import whitened
+    from securetrack_cli.simulation.flight import whitened
 
     rng = np.random.default_rng(0)
     m = rng.normal(size=(3, 4, 4))

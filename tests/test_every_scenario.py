@@ -7,7 +7,7 @@ The scenarios are the repository's configs on coarse grids (two values of alpha,
 two of D, p and q in steps of 0.25, three short Monte Carlo runs) and a bursty variant of
 the paper's.
 Where a sweep exists, optimize starts from it and robust policies are its grid's (the
-continuous forms and the optimiser's own start grid have their own tests). ``detect`` runs
+continuous forms and the optimizer's own start grid have their own tests). ``detect`` runs
 on each scenario with a bias on S1's first measured state and a chi2 detector added (the
 shipped configs have no detector, which detect refuses).
 """
@@ -33,7 +33,7 @@ SHORT = {"runs": 3, "duration": 6.0}
 #: scenario -> (file in configs/, changes, wait values)
 #: (two values of D where a second one reaches other code: the paper's D = 0 and 1 kernels,
 #: gaps in the D axis, a camera slower than the rest; one elsewhere, since every D costs
-#: an optimisation and a row of figures)
+#: an optimization and a row of figures)
 SCENARIOS = {
     "paper-fig2": ("paper-fig2.yaml", {}, [0, 1]),
     "quick": ("quick.yaml", {}, [0]),

@@ -10,8 +10,8 @@ import securetrack_cli as st
 from clikit import run
 from securetrack_cli.bound.solve import j_est_points
 from securetrack_cli.policy.exact import exact_boundaries
-from securetrack_cli.policy.regimes import classify
-from securetrack_cli.policy.search import optimise_slice
+from securetrack_cli.policy.regimes import regime_of
+from securetrack_cli.policy.search import optimize_slice
 from securetrack_cli.workflows.optimize import evaluator_for, sensor_waits
 
 #: The bisection's Fig. 2 boundaries (midpoints of brackets <= 6.1e-7 wide), per D.
@@ -29,9 +29,9 @@ def paper():
 def _boundaries(paper, wait, lo, hi):
     scenario, ev = paper
     waits = sensor_waits(scenario, wait)
-    o_lo, o_hi = optimise_slice(ev.at(wait, lo), 2), optimise_slice(ev.at(wait, hi), 2)
-    return exact_boundaries(ev, waits, wait, lo, hi, o_lo.x, o_hi.x, classify(o_lo, waits),
-                            classify(o_hi, waits), o_lo.J, o_hi.J)
+    o_lo, o_hi = optimize_slice(ev.at(wait, lo), 2), optimize_slice(ev.at(wait, hi), 2)
+    return exact_boundaries(ev, waits, wait, lo, hi, o_lo.x, o_hi.x, regime_of(o_lo, waits),
+                            regime_of(o_hi, waits), o_lo.J, o_hi.J)
 
 
 def _j(system, wait, alpha, p, q):
@@ -40,7 +40,7 @@ def _j(system, wait, alpha, p, q):
 
 def test_all_gps_to_mixed_is_where_the_multiplier_of_p_vanishes(paper):
     (row,) = _boundaries(paper, 0, 0.37, 0.38)
-    assert row.method == "derivative" and (row.code_lo, row.code_hi) == (1, 3)
+    assert row.method == "derivative" and (row.regime_lo, row.regime_hi) == (1, 3)
     assert abs(row.alpha - BISECTION[0][0]) <= HALF_BRACKET
     system = paper[0].system()
     # the one-sided dJ/dp at p = 0 (q = 1) changes sign there: differences of the kernel
@@ -53,7 +53,7 @@ def test_all_gps_to_mixed_is_where_the_multiplier_of_p_vanishes(paper):
 
 def test_periodic_to_all_camera_is_where_the_two_minima_cross(paper):
     (row,) = _boundaries(paper, 0, 0.44, 0.45)
-    assert row.method == "crossing" and (row.code_lo, row.code_hi) == (7, 2)
+    assert row.method == "crossing" and (row.regime_lo, row.regime_hi) == (7, 2)
     assert abs(row.alpha - BISECTION[0][2]) <= HALF_BRACKET
     system = paper[0].system()
     j_periodic, j_camera = _j(system, 0, row.alpha, 1.0, 1.0), _j(system, 0, row.alpha, 1.0, 0.0)
@@ -88,7 +88,7 @@ def test_optimize_exact_writes_gradient_and_method(tmp_path, capsys):
         g = st.gradient(p, q, alpha=float(a), wait=0)
         np.testing.assert_allclose(back.gradient[0, k], [g.dp, g.dq, g.dalpha], rtol=1e-9)
     rc, out, err = run(capsys, "show", path)
-    assert rc == 0 and "(crossing; classes certified at" in out and "dJ/dalpha" in out
+    assert rc == 0 and "(crossing; regimes certified at" in out and "dJ/dalpha" in out
     rc, out, err = run(capsys, "optimize", "--boundaries", "newton", "-o", tmp_path / "x.h5")
     assert rc == 2 and len(err.strip().splitlines()) == 1 and "--boundaries" in err
     assert not (tmp_path / "x.h5").exists()
@@ -99,6 +99,6 @@ def test_a_change_not_found_exactly_is_bisected(paper, monkeypatch):
 
     monkeypatch.setattr(exact, "MAX_GRADIENTS", 0)  # no derivative evaluation allowed
     (row,) = _boundaries(paper, 0, 0.44, 0.45)
-    assert row.method == "bisection" and (row.code_lo, row.code_hi) == (7, 2)
+    assert row.method == "bisection" and (row.regime_lo, row.regime_hi) == (7, 2)
     assert row.alpha_hi - row.alpha_lo <= 1e-6
     assert row.alpha_lo - 1e-9 <= BISECTION[0][2] <= row.alpha_hi + 1e-7

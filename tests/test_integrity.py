@@ -16,7 +16,7 @@ from securetrack_cli.simulation.inputs import SensorLayout, SimulationInputs, dr
 from securetrack_cli.simulation.montecarlo import simulate_batch
 from securetrack_cli.simulation.spoof import Detector, Integrity, Spoof
 from securetrack_cli.simulation.tracker import Tracker
-from securetrack_cli.workflows.integrity import integrity_for
+from securetrack_cli.simulation.spoof import Integrity
 
 #: A planar double integrator with a GPS (jammed, lost) and a camera reading x, y.
 PLANAR = {
@@ -95,13 +95,13 @@ def test_keys_enter_the_config_not_the_physics():
 def test_the_integrity_loop_without_spoof_equals_the_kernel():
     """The numpy loop itself (no spoof, a chi2 detector that only watches) against the
     compiled kernel on the same mode paths."""
-    from securetrack_cli.simulation.integrity import simulate_integrity
+    from securetrack_cli.simulation.flight import fly
 
     sc = planar()
     inputs, tracker, layout, draws = _setup(sc, 30)
     ref = simulate_batch(inputs, tracker, (0.3, 0.6), 0.2, 0, draws, layout=layout)
     modes = ref["sensor"].astype(np.int64)
-    got = simulate_integrity(inputs, tracker, modes, ref["attack"], draws, layout,
+    got = fly(inputs, tracker, modes, ref["attack"], draws, layout,
                              Integrity(None, Detector("chi2", (0,))), "linear")
     for key in ("position", "error", "trace_cov", "cost"):
         np.testing.assert_allclose(got[key], ref[key], rtol=0, atol=1e-9)

@@ -16,7 +16,7 @@ from securetrack_cli.simulation.inputs import SensorLayout, SimulationInputs, dr
 from securetrack_cli.simulation.montecarlo import simulate_batch
 from securetrack_cli.simulation.tracker import Tracker
 from securetrack_cli.store.files import read_detect, read_simulate
-from securetrack_cli.workflows.integrity import integrity_for
+from securetrack_cli.simulation.spoof import Integrity
 
 from clikit import GRID, assert_one_line_error, run, write
 
@@ -105,7 +105,7 @@ def test_nonlinear_plant_without_spoof_equals_the_kernel():
     draws = draw_runs(5, 4, range(4), 12, layout.b_max, inputs.steps)
     ref = simulate_batch(inputs, tracker, (0.0, 1.0), 0.2, 0, draws, "nonlinear", layout)
     got = simulate_batch(inputs, tracker, (0.0, 1.0), 0.2, 0, draws, "nonlinear", layout,
-                         integrity=integrity_for(sc, inputs))
+                         integrity=Integrity.from_scenario(sc, inputs))
     assert np.all(np.isfinite(ref["position"]))
     np.testing.assert_allclose(got["position"], ref["position"], rtol=0, atol=1e-7)
 
@@ -127,7 +127,7 @@ def test_switch_lowers_the_median_max_deviation_of_the_worked_example():
         layout = SensorLayout.build(inputs.system, 0)
         draws = draw_runs(2017, 16, range(16), 12, layout.b_max, inputs.steps)
         res = simulate_batch(inputs, Tracker.build(inputs), (0.0, 1.0), 0.2, 0, draws,
-                             layout=layout, integrity=integrity_for(sc, inputs))
+                             layout=layout, integrity=Integrity.from_scenario(sc, inputs))
         time = np.arange(inputs.steps + 1) * inputs.sample_time
         figs = run_figures(time, res["error"], res["statistic"], res["alarm"], 200)
         medians[reaction] = np.median(figs["max_deviation"])

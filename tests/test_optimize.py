@@ -1,4 +1,4 @@
-"""The optimiser (securetrack_cli.optimize): parametrisation, usage, refinement, certificate,
+"""The optimizer (securetrack_cli.optimize): parametrisation, usage, refinement, certificate,
 boundaries. Real-bound checks use a few slices of the paper's Fig. 2 scenario; the
 references are independent: scipy's bounded scalar minimiser, fine local grids evaluated
 by the bound directly, the closed-form stationary distribution of eq. (5)."""
@@ -111,7 +111,7 @@ def test_three_sensor_path_finds_an_interior_policy():
         j = 5.0 + np.sum((pol - p0) ** 2, axis=(1, 2))
         return np.where(pol[:, 0, 0] > 0.9, np.inf, j)
 
-    res = search.optimise_slice(evaluate, 3)
+    res = search.optimize_slice(evaluate, 3)
     np.testing.assert_allclose(res.policy, p0, atol=2e-6)
     assert res.J <= 5.0 + 1e-10
     assert not res.active.any()
@@ -125,7 +125,7 @@ def test_three_sensor_boundary_optimum_is_certified():
         return (10.0 - pol[:, 0, 1] - 2 * pol[:, 1, 2] + (pol[:, 2, 0] - 0.4) ** 2
                 + (pol[:, 2, 1] - 0.3) ** 2)
 
-    res = search.optimise_slice(evaluate, 3)
+    res = search.optimize_slice(evaluate, 3)
     assert res.policy[0, 1] == pytest.approx(1.0, abs=1e-9)
     assert res.policy[1, 2] == pytest.approx(1.0, abs=1e-9)
     np.testing.assert_allclose(res.policy[2], [0.4, 0.3, 0.3], atol=2e-6)
@@ -214,7 +214,7 @@ def test_the_two_searches_agree(solved, scenario, d, a):
     waits = optimize_flow.sensor_waits(scenario, d)
     (_, pat), (_, grad) = solved["pattern", d, a], solved["gradient", d, a]
     assert grad.J == pytest.approx(pat.J, rel=1e-9)
-    assert regimes.classify(grad, waits) == regimes.classify(pat, waits)
+    assert regimes.regime_of(grad, waits) == regimes.regime_of(pat, waits)
     np.testing.assert_array_equal(grad.active, pat.active)
     problem = scenario.system()
     h = 1e-5
@@ -240,28 +240,28 @@ def ev_gradient(scenario, d, a, x):
 
 
 def test_locate_boundary_brackets_a_step():
-    a_lo, a_hi, c_lo, c_hi = regimes.locate_boundary(lambda a: 1 if a < 0.4123456 else 3,
+    a_lo, a_hi, r_lo, r_hi = regimes.locate_boundary(lambda a: 1 if a < 0.4123456 else 3,
                                                  0.4, 0.5, 1, 3)
-    assert a_hi - a_lo <= 1e-6 and a_lo < 0.4123456 <= a_hi and (c_lo, c_hi) == (1, 3)
-    # a third class on the way: the first change above lo is located
+    assert a_hi - a_lo <= 1e-6 and a_lo < 0.4123456 <= a_hi and (r_lo, r_hi) == (1, 3)
+    # a third regime on the way: the first change above lo is located
     cls = lambda a: 1 if a < 0.42 else (3 if a < 0.43 else 7)  # noqa: E731
-    a_lo, a_hi, c_lo, c_hi = regimes.locate_boundary(cls, 0.4, 0.5, 1, 7)
-    assert a_lo < 0.42 <= a_hi and (c_lo, c_hi) == (1, 3)
+    a_lo, a_hi, r_lo, r_hi = regimes.locate_boundary(cls, 0.4, 0.5, 1, 7)
+    assert a_lo < 0.42 <= a_hi and (r_lo, r_hi) == (1, 3)
 
 
 def test_real_boundary_bracket_holds_a_class_change(scenario, ev):
     """All-GPS -> mixed at D = 0: both ends of the bracket, re-solved independently from
-    the own coarse grid, have the two classes; J* is continuous across it."""
+    the own coarse grid, have the two regimes; J* is continuous across it."""
     waits = optimize_flow.sensor_waits(scenario, 0)
-    lo = search.optimise_slice(ev.at(0, 0.375), 2)
-    hi = search.optimise_slice(ev.at(0, 0.377), 2)
-    c_lo, c_hi = regimes.classify(lo, waits), regimes.classify(hi, waits)
-    assert (c_lo, c_hi) == (1, 3)
-    (b,) = regimes.bisect_boundary(ev, waits, 0, 0.375, 0.377, lo.x, hi.x, c_lo, c_hi, lo.J, hi.J)
+    lo = search.optimize_slice(ev.at(0, 0.375), 2)
+    hi = search.optimize_slice(ev.at(0, 0.377), 2)
+    r_lo, r_hi = regimes.regime_of(lo, waits), regimes.regime_of(hi, waits)
+    assert (r_lo, r_hi) == (1, 3)
+    (b,) = regimes.bisect_boundary(ev, waits, 0, 0.375, 0.377, lo.x, hi.x, r_lo, r_hi, lo.J, hi.J)
     assert b.alpha_hi - b.alpha_lo <= 1e-6 and 0.375 < b.alpha_lo < b.alpha_hi < 0.377
-    again_lo = search.optimise_slice(ev.at(0, b.alpha_lo), 2)
-    again_hi = search.optimise_slice(ev.at(0, b.alpha_hi), 2)
-    assert regimes.classify(again_lo, waits) == 1 and regimes.classify(again_hi, waits) == 3
+    again_lo = search.optimize_slice(ev.at(0, b.alpha_lo), 2)
+    again_hi = search.optimize_slice(ev.at(0, b.alpha_hi), 2)
+    assert regimes.regime_of(again_lo, waits) == 1 and regimes.regime_of(again_hi, waits) == 3
     # continuity: J* changes by about slope * width across the bracket (slope ~ 60 here)
     assert abs(again_hi.J - again_lo.J) <= 100 * (b.alpha_hi - b.alpha_lo)
     assert b.J_lo == pytest.approx(again_lo.J, rel=1e-12)
@@ -272,7 +272,7 @@ def test_real_boundary_bracket_holds_a_class_change(scenario, ev):
 def test_j_star_is_continuous_in_alpha(ev):
     """J* on a fine alpha grid across the D = 0 transitions: steps bounded by the slope."""
     alphas = np.linspace(0.370, 0.392, 12)
-    js = np.array([search.optimise_slice(ev.at(0, a), 2).J for a in alphas])
+    js = np.array([search.optimize_slice(ev.at(0, a), 2).J for a in alphas])
     slopes = np.diff(js) / np.diff(alphas)
     assert np.all(slopes > 0)  # more jamming never helps
     assert slopes.max() < 3 * np.median(slopes)  # no jump anywhere
@@ -291,7 +291,7 @@ def test_descent_leaves_a_corner_on_a_flat_bound():
     waits = optimize_flow.sensor_waits(scenario, 2)
     grad = optimize_flow.evaluator_for(scenario, search="gradient").optimum(2, 0.7325492)
     pat = optimize_flow.evaluator_for(scenario, search="pattern").optimum(2, 0.7325492)
-    assert regimes.classify(grad, waits) == regimes.classify(pat, waits) == 3
+    assert regimes.regime_of(grad, waits) == regimes.regime_of(pat, waits) == 3
     assert grad.J <= pat.J * (1 + 1e-15)
     assert grad.x[1] == pytest.approx(pat.x[1], rel=0.1)  # pattern's q* is within 1e-6
     assert abs(grad.gradient[1]) <= 1e-12 * grad.J        # stationary in q

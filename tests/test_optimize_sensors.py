@@ -1,4 +1,4 @@
-"""The optimiser with more than two selectable sensors, on the real bound.
+"""The optimizer with more than two selectable sensors, on the real bound.
 
 Each check compares the N-sensor optimum with something computed another way: the
 two-sensor optimum (a twin camera adds nothing), a dominance argument (a strictly better
@@ -35,8 +35,8 @@ def test_a_twin_of_the_camera_leaves_j_star_unchanged(alpha, wait):
     cam = TWO.sensors[1]
     three = System(TWO.a, TWO.w, TWO.sensors + (Sensor("camera2", cam.c, cam.noise,
                                                        wait=wait),), TWO.attack)
-    two = search.optimise_slice(evaluator(TWO, alpha, wait), 2)
-    opt = search.optimise_slice(evaluator(three, alpha, wait), 3)
+    two = search.optimize_slice(evaluator(TWO, alpha, wait), 2)
+    opt = search.optimize_slice(evaluator(three, alpha, wait), 3)
     assert opt.J == pytest.approx(two.J, rel=1e-7)
     # and the two cameras together get the camera's share of the two-sensor optimum
     u2 = regimes.sensor_usage(two.policy, [0, wait])
@@ -50,7 +50,7 @@ def test_a_strictly_better_sensor_is_used_all_the_time(alpha):
     """Less noise than the GPS, no wait, never jammed: every other choice is worse."""
     rtk = Sensor("rtk", PAPER.c, 0.25 * PAPER.v_gps)
     three = System(TWO.a, TWO.w, TWO.sensors + (rtk,), TWO.attack)
-    opt = search.optimise_slice(evaluator(three, alpha, 1), 3)
+    opt = search.optimize_slice(evaluator(three, alpha, 1), 3)
     usage = regimes.sensor_usage(opt.policy, [0, 1, 0])
     assert usage[2] == pytest.approx(1.0, abs=1e-6)
     alone = bound.j_est_matrices(three, np.array([[[0, 0, 1.0]] * 3]), alpha=alpha, wait=1)
@@ -70,7 +70,7 @@ def coarse_three_sensor_system() -> System:
 def test_never_worse_than_exhaustive_search_over_a_01_grid():
     """Every 3 x 3 switching matrix whose entries are multiples of 0.1 (66 rows per sensor:
     66^3 = 287 496 policies; the six free probabilities P[i, j], j != i, on a 0.1 grid).
-    (The issue counts 11^6 = 1.77 M points of the optimiser's stick-breaking box; those
+    (The issue counts 11^6 = 1.77 M points of the optimizer's stick-breaking box; those
     hold the same policies many times over, and more that are not on this grid, at 6x the
     time: about a minute on this machine.)"""
     system = coarse_three_sensor_system()
@@ -90,7 +90,7 @@ def test_never_worse_than_exhaustive_search_over_a_01_grid():
         j = bound.j_est_matrices(system, pols, alpha=alpha, wait=wait)
         best = min(best, float(np.min(np.where(np.isfinite(j), j, np.inf))))
     assert np.isfinite(best) and len(rows) == 66
-    opt = search.optimise_slice(evaluator(system, alpha, wait), 3)
+    opt = search.optimize_slice(evaluator(system, alpha, wait), 3)
     assert opt.J <= best * (1 + 1e-9)
 
 

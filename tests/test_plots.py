@@ -17,7 +17,7 @@ from securetrack_cli.data.simulate import PolicyRun
 from securetrack_cli.plots.simulate import (fig_cost_distribution, fig_covariance,
                                             fig_tracking_error, fig_trajectories,
                                             simulate_figures)
-from securetrack_cli.plots.style import _REGIME_COLORS_2, OPTIMAL_COLOR, policy_colors
+from securetrack_cli.plots.style import REGIME_COLORS_2, OPTIMAL_COLOR, policy_colors
 from securetrack_cli.plots.sweep import (SWEEP_REGIME_NAMES, fig_cost_heatmap,
                                          fig_optimal_cost, fig_optimal_policy,
                                          fig_regime_map, sweep_figures)
@@ -167,7 +167,7 @@ def test_regime_codes_and_map_cells(sweep):
     np.testing.assert_array_equal(cells, expect)
     # discrete colours: each code maps to its regime colour
     colours = {N: "#d9d9d9", G: "#e69f00", C: "#56b4e9", P: "#009e73", M: "#cc79a7"}
-    assert colours == _REGIME_COLORS_2
+    assert colours == REGIME_COLORS_2
     rgba = mesh.cmap(mesh.norm(cells))
     for code, colour in colours.items():
         assert (cells == code).any()

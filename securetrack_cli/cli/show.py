@@ -185,9 +185,10 @@ def _show_document(file: Path, found, cfg: dict, checked: list[str] | None) -> d
         detection = {label: run.detection for label, run in sim.policies.items()
                      if run.detection is not None}
         if detection:  # the integrity figures simulate printed
-            from ..workflows.integrity import summary
+            from .text import detection_summary
 
-            doc["simulate"]["detection"] = {label: summary(d) for label, d in detection.items()}
+            doc["simulate"]["detection"] = {label: detection_summary(d)
+                                            for label, d in detection.items()}
         doc.update(_defences_document(sim))
     if found.detect is not None:
         doc["detect"] = _detect_document(found.detect)

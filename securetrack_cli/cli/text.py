@@ -59,7 +59,7 @@ def optimize_lines(data) -> list[str]:
                              f"{names.get(int(bounds['regime_above'][r]))}")
             else:
                 lines.append(f"    boundary alpha = {bounds['alpha'][r]:.10f} ({method}; "
-                             f"classes certified at {bounds['alpha_lo'][r]:.10f}, "
+                             f"regimes certified at {bounds['alpha_lo'][r]:.10f}, "
                              f"{bounds['alpha_hi'][r]:.10f}): "
                              f"{names.get(int(bounds['regime_below'][r]))} -> "
                              f"{names.get(int(bounds['regime_above'][r]))}")
@@ -147,8 +147,6 @@ def integrity_lines(data, scenario) -> list[str]:
     """Per policy under an integrity attack (``simulate``): the detector's false-alarm
     rate before the spoof, the share of runs with a detection, the median detection time
     and the median max_deviation (the spoofer's largest drag despite the reaction)."""
-    from ..workflows.integrity import summary
-
     detection = {label: run.detection for label, run in data.policies.items()
                  if run.detection is not None}
     if not detection:
@@ -163,11 +161,25 @@ def integrity_lines(data, scenario) -> list[str]:
              f"{'policy':<14} {'false alarms':>12} {'detected':>9} {'median t_det [s]':>17} "
              f"{'median max dev [m]':>19}"]
     for label, found in detection.items():
-        row = summary(found)
+        row = detection_summary(found)
         lines.append(f"{label:<14} {row['false_alarm_rate']:>12.4f} {row['detected']:>9.1%} "
                      f"{row['median_detection_time']:>17.2f} "
                      f"{row['median_max_deviation']:>19.2f}")
     return lines
+
+
+def detection_summary(detection) -> dict:
+    """The printed figures of one policy's :class:`~securetrack_cli.data.simulate.Detection`:
+    false-alarm rate, share of runs with a detection, median detection time [s] and median
+    max_deviation [m] (NaN without)."""
+    det = np.asarray(detection.detection_time)
+    hit = np.isfinite(det)
+    dev = np.asarray(detection.max_deviation)
+    finite = dev[np.isfinite(dev)]
+    return dict(false_alarm_rate=float(detection.false_alarm_rate),
+                detected=float(hit.mean()) if det.size else float("nan"),
+                median_detection_time=float(np.median(det[hit])) if hit.any() else float("nan"),
+                median_max_deviation=float(np.median(finite)) if finite.size else float("nan"))
 
 
 #: The times after the spoof's start at which ``detect`` reports its figures [s].
@@ -224,7 +236,7 @@ def describe_scenario(scenario) -> list[str]:
             wait = f"wait {int(sen.wait)}"
         lines.append(f"  {sen.name} [{role}]: measures {', '.join(names)} "
                      f"({_count(sen.rows, 'row')});"
-                     f" noise {_matrix_summary(sen.noise)}; jam {sen.jam}; {wait}")
+                     f" noise {matrix_summary(sen.noise)}; jam {sen.jam}; {wait}")
     attack = system.attack
     text = f"attack: {attack.model}"
     if attack.model == "bursty":
@@ -249,7 +261,7 @@ def _count(k: int, what: str) -> str:
     return f"{k} {what}{'' if k == 1 else 's'}"
 
 
-def _matrix_summary(m: np.ndarray) -> str:
+def matrix_summary(m: np.ndarray) -> str:
     """'s I', 'diag [..]' or 'full b x b, eigenvalues lo .. hi'."""
     d = np.diag(m)
     if np.array_equal(m, np.diag(d)):

@@ -8,7 +8,7 @@ import numpy as np
 import typer
 
 from .console import interruptible, load, out
-from .text import _matrix_summary, describe_scenario
+from .text import matrix_summary, describe_scenario
 
 #: The discretised A and B are printed in full up to this many states.
 SMALL_PLANT = 6
@@ -29,12 +29,12 @@ def validate(config: Path = typer.Argument(..., help="Scenario YAML to check."),
         out.print(f"# {config}: ok ({len(scenario.wait)} D x {len(scenario.alpha)} alpha x "
                   f"{len(scenario.p)} p x {len(scenario.q)} q)", markup=False)
         return
-    for line in summary(scenario):
+    for line in scenario_summary(scenario):
         out.print(line, markup=False)
     out.print(f"{config}: ok (the whole resolved scenario: --full)", markup=False)
 
 
-def summary(scenario) -> list[str]:
+def scenario_summary(scenario) -> list[str]:
     """The resolved scenario in about 30 lines: the plant (its discretised A and B when
     small), the sensors, the attacker, the grid, and what each command will do."""
     from ..workflows.simulate import DEFAULT_POLICIES, policy_requests, selectable_names
@@ -53,9 +53,9 @@ def summary(scenario) -> list[str]:
         lines += _matrix("A", plant.a) + _matrix("B", plant.b)
     lines += [x for x in described[1:] if not x.startswith("simulate:")]
     sim = scenario.simulation
-    lines.append(f"noise: process W {_matrix_summary(system.w)}, initial X0 "
-                 f"{_matrix_summary(np.asarray(scenario.initial, float))}; LQR weights Q "
-                 f"{_matrix_summary(sim.Q)}, R {_matrix_summary(sim.R)}")
+    lines.append(f"noise: process W {matrix_summary(system.w)}, initial X0 "
+                 f"{matrix_summary(np.asarray(scenario.initial, float))}; LQR weights Q "
+                 f"{matrix_summary(sim.Q)}, R {matrix_summary(sim.R)}")
     n_points = len(scenario.wait) * len(scenario.alpha) * len(scenario.p) * len(scenario.q)
     lines.append(f"grid: D {_list(scenario.wait)}; alpha {_axis(scenario.alpha)}; "
                  f"p {_axis(scenario.p)}; q {_axis(scenario.q)}")

@@ -10,8 +10,8 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 from matplotlib.figure import Figure
 
-from .style import (COLUMN_WIDTH, _FS_LEGEND, _new_figure, _policy_linestyle, _policy_order,
-                    _style, policy_colors)
+from .style import (COLUMN_WIDTH, FS_LEGEND, new_figure, policy_colors, policy_linestyle,
+                    policy_order, style_axes)
 
 __all__ = ["detect_figures", "fig_detect_probability", "fig_deviation", "fig_roc",
            "monte_carlo_share"]
@@ -31,20 +31,20 @@ def fig_detect_probability(time, labels: Sequence[str], p_detect: np.ndarray, st
     detection by t (markers, ``share[label]`` on ``time``) where given."""
     labels = list(labels)
     colours = policy_colors(labels)
-    fig = _new_figure(COLUMN_WIDTH, 2.6)
+    fig = new_figure(COLUMN_WIDTH, 2.6)
     ax = fig.add_subplot()
-    for i in (labels.index(lab) for lab in _policy_order(labels)):
+    for i in (labels.index(lab) for lab in policy_order(labels)):
         lab = labels[i]
-        ax.plot(time, p_detect[i], color=colours[lab], linestyle=_policy_linestyle(lab),
+        ax.plot(time, p_detect[i], color=colours[lab], linestyle=policy_linestyle(lab),
                 label=f"{lab} (exact)")
         if share is not None and lab in share:
             every = max(1, len(time) // 30)
             ax.plot(time[::every], share[lab][::every], "o", color=colours[lab], markersize=3,
                     label=f"{lab} (Monte Carlo)")
     ax.axvline(start, color="grey", linewidth=0.8, linestyle=":")
-    _style(ax, "time [s]", "P(alarm by t)", "Detection of the spoof\n(an alarm at or after its start)")
+    style_axes(ax, "time [s]", "P(alarm by t)", "Detection of the spoof\n(an alarm at or after its start)")
     ax.set_ylim(-0.02, 1.02)
-    ax.legend(fontsize=_FS_LEGEND, frameon=False)
+    ax.legend(fontsize=FS_LEGEND, frameon=False)
     return fig
 
 
@@ -56,12 +56,12 @@ def fig_deviation(time, labels: Sequence[str], deviation: np.ndarray, start: flo
     runs' alarm times (ticks at the bottom, ``alarms[label]`` in seconds after start)."""
     labels = list(labels)
     colours = policy_colors(labels)
-    fig = _new_figure(COLUMN_WIDTH, 2.6)
+    fig = new_figure(COLUMN_WIDTH, 2.6)
     ax = fig.add_subplot()
     top = float(np.nanmax(deviation)) if np.size(deviation) else 1.0
-    for i in (labels.index(lab) for lab in _policy_order(labels)):
+    for i in (labels.index(lab) for lab in policy_order(labels)):
         lab = labels[i]
-        ax.plot(time, deviation[i], color=colours[lab], linestyle=_policy_linestyle(lab),
+        ax.plot(time, deviation[i], color=colours[lab], linestyle=policy_linestyle(lab),
                 label=lab)
         if p_detect is not None and np.any(p_detect[i] >= 0.5):
             ax.axvline(time[int(np.argmax(p_detect[i] >= 0.5))], color=colours[lab],
@@ -72,9 +72,9 @@ def fig_deviation(time, labels: Sequence[str], deviation: np.ndarray, start: flo
             ax.plot(t, np.full(t.size, -0.03 * max(top, 1e-9)), "|", color=colours[lab],
                     markersize=6)
     ax.axvline(start, color="grey", linewidth=0.8, linestyle=":")
-    _style(ax, "time [s]", "deviation [m]",
+    style_axes(ax, "time [s]", "deviation [m]",
            "Deviation caused by the spoof\n(dashed: median alarm; ticks: MC alarms)")
-    ax.legend(fontsize=_FS_LEGEND, frameon=False)
+    ax.legend(fontsize=FS_LEGEND, frameon=False)
     return fig
 
 
@@ -84,17 +84,17 @@ def fig_roc(labels: Sequence[str], false_alarm: np.ndarray, p_detect: np.ndarray
     the range of detector thresholds, per policy."""
     labels = list(labels)
     colours = policy_colors(labels)
-    fig = _new_figure(COLUMN_WIDTH, 2.6)
+    fig = new_figure(COLUMN_WIDTH, 2.6)
     ax = fig.add_subplot()
-    for i in (labels.index(lab) for lab in _policy_order(labels)):
+    for i in (labels.index(lab) for lab in policy_order(labels)):
         lab = labels[i]
         ax.plot(false_alarm, p_detect[i], marker="o", markersize=3, color=colours[lab],
-                linestyle=_policy_linestyle(lab), label=lab)
+                linestyle=policy_linestyle(lab), label=lab)
     ax.set_xscale("log")
-    _style(ax, "false alarms per tested step", f"P(alarm by {roc_time - start:g} s after start)",
+    style_axes(ax, "false alarms per tested step", f"P(alarm by {roc_time - start:g} s after start)",
            "ROC over the detector's threshold")
     ax.set_ylim(-0.02, 1.02)
-    ax.legend(fontsize=_FS_LEGEND, frameon=False)
+    ax.legend(fontsize=FS_LEGEND, frameon=False)
     return fig
 
 

@@ -16,9 +16,9 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 
 from ..model.naming import PAPER_NAMES, Names
-from .style import (COLUMN_WIDTH, DOUBLE_WIDTH, _FS_LEGEND, _FS_TICK, _SENSOR_COLORS,
-                    _ascending, _edges, _finite_or_nan, _new_figure, _regime_colors, _style,
-                    _vec)
+from .style import (COLUMN_WIDTH, DOUBLE_WIDTH, FS_LEGEND, FS_TICK, SENSOR_COLORS,
+                    as_vector, cell_edges, check_ascending, finite_or_nan, new_figure,
+                    regime_colors, style_axes)
 
 __all__ = [
     "fig_optimize_policy",
@@ -47,7 +47,7 @@ def _draw_policy(ax, alpha, p_star, q_star, j_plot, boundaries, ga, p_grid, q_gr
     ax2 = ax.twinx()
     (jl,) = ax2.plot(alpha, j_plot, color="tab:green", linewidth=1.2, linestyle="-.",
                      label="J*")
-    ax2.tick_params(axis="y", colors="tab:green", labelsize=_FS_TICK)
+    ax2.tick_params(axis="y", colors="tab:green", labelsize=FS_TICK)
     return [h for h in ax.get_lines() if not h.get_label().startswith("_")] + [jl], ax2
 
 
@@ -62,22 +62,22 @@ def fig_optimize_policy(alpha, p_star, q_star, j_star, wait: int, boundaries=(),
     zooms on them (from 0.01 below the first to 0.01 above the last). Lines are labelled
     ``'p*'``, ``'q*'``, ``'J*'``; markers ``'p* grid'``, ``'q* grid'``; +inf values of
     J* are gaps."""
-    alpha = _vec("alpha", alpha)
+    alpha = as_vector("alpha", alpha)
     n = alpha.size
-    p_star = _vec("p_star", p_star, n)
-    q_star = _vec("q_star", q_star, n)
-    j_plot = _finite_or_nan(_vec("j_star", j_star, n))
+    p_star = as_vector("p_star", p_star, n)
+    q_star = as_vector("q_star", q_star, n)
+    j_plot = finite_or_nan(as_vector("j_star", j_star, n))
     bnds = np.asarray(boundaries, dtype=float).ravel()
     markers = p_grid is not None and q_grid is not None
-    ga = alpha if grid_alpha is None else _vec("grid_alpha", grid_alpha)
-    pg = _vec("p_grid", p_grid, ga.size) if markers else None
-    qg = _vec("q_grid", q_grid, ga.size) if markers else None
+    ga = alpha if grid_alpha is None else as_vector("grid_alpha", grid_alpha)
+    pg = as_vector("p_grid", p_grid, ga.size) if markers else None
+    qg = as_vector("q_grid", q_grid, ga.size) if markers else None
     zoom = bnds.size > 0 and n > 0
-    fig = _new_figure(DOUBLE_WIDTH if zoom else COLUMN_WIDTH, 2.8)
+    fig = new_figure(DOUBLE_WIDTH if zoom else COLUMN_WIDTH, 2.8)
     axes = fig.subplots(1, 2) if zoom else [fig.add_subplot()]
     handles, ax2 = _draw_policy(axes[0], alpha, p_star, q_star, j_plot, bnds, ga, pg, qg,
                                 markers)
-    _style(axes[0], "attack probability α [-]", "p*, q* [-]",
+    style_axes(axes[0], "attack probability α [-]", "p*, q* [-]",
            f"Optimal policy (refined), D = {int(wait)}")
     if n:
         axes[0].set_xlim(alpha.min(), alpha.max())
@@ -91,19 +91,19 @@ def fig_optimize_policy(alpha, p_star, q_star, j_star, wait: int, boundaries=(),
             jlo, jhi = np.min(j_plot[inside]), np.max(j_plot[inside])
             pad = 0.05 * (jhi - jlo) or 0.05 * abs(jhi) or 1.0
             ax2z.set_ylim(jlo - pad, jhi + pad)
-        _style(axes[1], "attack probability α [-]", None, "transition (zoom)")
-        _style(ax2z, None, words.with_unit(r"$J^*$", words.j_unit()))
+        style_axes(axes[1], "attack probability α [-]", None, "transition (zoom)")
+        style_axes(ax2z, None, words.with_unit(r"$J^*$", words.j_unit()))
         ax2z.yaxis.label.set_color("tab:green")
-        _style(ax2, None, words.with_unit(r"$J^*$", words.j_unit()))
+        style_axes(ax2, None, words.with_unit(r"$J^*$", words.j_unit()))
         ax2.yaxis.label.set_color("tab:green")
         handles.append(Line2D([], [], color="0.4", linestyle=":", linewidth=0.8,
                               label="boundary"))
     else:
-        _style(ax2, None, words.with_unit(r"$J^* = \mathrm{tr}\,\bar{\Pi}(p^*, q^*)$",
+        style_axes(ax2, None, words.with_unit(r"$J^* = \mathrm{tr}\,\bar{\Pi}(p^*, q^*)$",
                                           words.j_unit()))
         ax2.yaxis.label.set_color("tab:green")
     fig.legend(handles=handles, loc="outside lower center", ncols=min(len(handles), 6),
-               fontsize=_FS_LEGEND, frameon=False)
+               fontsize=FS_LEGEND, frameon=False)
     return fig
 
 
@@ -111,7 +111,7 @@ def regime_segments(alpha, regime_row, boundary_alpha=(), boundary_above=()) -> 
     """The regime of one D along α as segments [(start, end, code)]: from the first α
     (its regime) to the first boundary, then each boundary's regime above it up to the
     next. Without boundaries, segments follow the α axis (cell edges half-way)."""
-    alpha = _vec("alpha", alpha)
+    alpha = as_vector("alpha", alpha)
     row = np.asarray(regime_row).astype(int).ravel()
     ba = np.asarray(boundary_alpha, dtype=float).ravel()
     bc = np.asarray(boundary_above).astype(int).ravel()
@@ -119,7 +119,7 @@ def regime_segments(alpha, regime_row, boundary_alpha=(), boundary_above=()) -> 
     ba, bc = ba[order], bc[order]
     if not alpha.size:
         return []
-    edges = _edges(alpha) if alpha.size > 1 else np.array([alpha[0] - 0.005, alpha[0] + 0.005])
+    edges = cell_edges(alpha) if alpha.size > 1 else np.array([alpha[0] - 0.005, alpha[0] + 0.005])
     # alpha is a probability: the first and last cells end at 0 and 1, not beyond
     lo = float(min(alpha[0], max(edges[0], 0.0)))
     hi = float(max(alpha[-1], min(edges[-1], 1.0)))
@@ -146,8 +146,8 @@ def fig_optimize_regime_map(alpha, wait, regime, names: Mapping[int, str], n_sen
     carry gid ``'regime-<code>'``)."""
     from matplotlib.patches import Rectangle
 
-    alpha = _vec("alpha", alpha)
-    _ascending("alpha", alpha)
+    alpha = as_vector("alpha", alpha)
+    check_ascending("alpha", alpha)
     wait = np.asarray(wait).astype(int).ravel()
     regime = np.asarray(regime).astype(int)
     if regime.shape != (wait.size, alpha.size):
@@ -160,8 +160,8 @@ def fig_optimize_regime_map(alpha, wait, regime, names: Mapping[int, str], n_sen
     rows_segs = [regime_segments(alpha, regime[i], ba[bw == d], bc[bw == d])
                  for i, d in enumerate(wait)]
     present = sorted({c for segs in rows_segs for _, _, c in segs})
-    colors = _regime_colors(present, n_sensors)
-    fig = _new_figure(COLUMN_WIDTH, 1.7 + 0.25 * wait.size)
+    colors = regime_colors(present, n_sensors)
+    fig = new_figure(COLUMN_WIDTH, 1.7 + 0.25 * wait.size)
     ax = fig.add_subplot()
     for r, segs in enumerate(rows_segs):
         for start, end, c in segs:
@@ -175,13 +175,13 @@ def fig_optimize_regime_map(alpha, wait, regime, names: Mapping[int, str], n_sen
     ax.set_yticks(np.arange(wait.size), [str(d) for d in wait])
     for r in range(1, wait.size):  # one band per computed D, apart: no D lies between
         ax.axhline(r - 0.5, color="white", linewidth=2.5, gid="row-gap")
-    _style(ax, "attack probability α [-]", "wait time D [steps]",
+    style_axes(ax, "attack probability α [-]", "wait time D [steps]",
            "Optimal-policy regime (refined)")
     handles = [Patch(facecolor=colors[c], edgecolor="0.3", linewidth=0.5,
                      label=str(names.get(c, c))) for c in present]
     if ba.size:
         handles.append(Line2D([], [], color="black", linewidth=0.8, label="exact boundary"))
-    fig.legend(handles=handles, loc="outside lower center", ncols=2, fontsize=_FS_LEGEND,
+    fig.legend(handles=handles, loc="outside lower center", ncols=2, fontsize=FS_LEGEND,
                frameon=False)
     return fig
 
@@ -191,14 +191,14 @@ def fig_sensor_usage(alpha, usage, wait: int, boundaries=(),
     """Stationary share of time on each sensor (its waits included) under the optimal
     policy against α, one line per sensor (labelled with its name in ``sensors``, else
     ``'S1'``, ``'S2'``, ...), boundaries dotted."""
-    alpha = _vec("alpha", alpha)
+    alpha = as_vector("alpha", alpha)
     usage = np.asarray(usage, dtype=float)
     if usage.ndim != 2 or usage.shape[0] != alpha.size:
         raise ValueError(f"usage has shape {usage.shape}, expected ({alpha.size}, N)")
-    fig = _new_figure(COLUMN_WIDTH, 2.6)
+    fig = new_figure(COLUMN_WIDTH, 2.6)
     ax = fig.add_subplot()
     for s in range(usage.shape[1]):
-        ax.plot(alpha, usage[:, s], color=_SENSOR_COLORS[s % len(_SENSOR_COLORS)],
+        ax.plot(alpha, usage[:, s], color=SENSOR_COLORS[s % len(SENSOR_COLORS)],
                 linewidth=1.3, linestyle=("-", "--", "-.", ":")[s % 4],
                 label=sensors[s] if s < len(sensors) else f"S{s + 1}")
     for b in np.asarray(boundaries, dtype=float).ravel():
@@ -206,9 +206,9 @@ def fig_sensor_usage(alpha, usage, wait: int, boundaries=(),
     ax.set_ylim(-0.05, 1.05)
     if alpha.size:
         ax.set_xlim(alpha.min(), alpha.max())
-    _style(ax, "attack probability α [-]", "share of time [-]",
+    style_axes(ax, "attack probability α [-]", "share of time [-]",
            f"Sensor usage of the optimal policy, D = {int(wait)}")
-    ax.legend(fontsize=_FS_LEGEND, ncols=min(usage.shape[1], 4))
+    ax.legend(fontsize=FS_LEGEND, ncols=min(usage.shape[1], 4))
     return fig
 
 
@@ -229,7 +229,7 @@ def optimize_figures(alpha, wait, policy, J_star, usage, regime, x_grid,
     the optima at both ends, and ``samples`` (``wait``, ``alpha``, ``J_star``, ``x``: the
     optima the bisection computed between axis points) are drawn into the policy lines.
     """
-    alpha = _vec("alpha", alpha)
+    alpha = as_vector("alpha", alpha)
     wait = np.asarray(wait).astype(int).ravel()
     policy = np.asarray(policy, dtype=float)
     if policy.ndim != 4 or policy.shape[:2] != (wait.size, alpha.size):
@@ -278,24 +278,24 @@ def fig_robust(alpha, j_star, curves: Mapping[str, np.ndarray], low: float, high
     """J(alpha) of fixed policies (e.g. ``'minimax regret'``, ``'worst case'``) next to
     J*(alpha) over [low, high] (shaded). ``alpha`` (n,), ``j_star`` (n,), each curve (n,);
     the J* line has gid ``'J_star'``, each curve's line is labelled with its key."""
-    alpha = _vec("alpha", alpha)
-    j_star = _vec("j_star", j_star, alpha.size)
-    fig = _new_figure(COLUMN_WIDTH, 2.6)
+    alpha = as_vector("alpha", alpha)
+    j_star = as_vector("j_star", j_star, alpha.size)
+    fig = new_figure(COLUMN_WIDTH, 2.6)
     ax = fig.add_subplot()
     ax.axvspan(low, high, color="0.9", linewidth=0, zorder=0)
-    line, = ax.plot(alpha, _finite_or_nan(j_star), color="black", linewidth=1.4,
+    line, = ax.plot(alpha, finite_or_nan(j_star), color="black", linewidth=1.4,
                     label="J*(α) (α known)")
     line.set_gid("J_star")
     shades = ("#1f77b4", "#d62728", "#2ca02c", "#9467bd")
     for i, (label, jj) in enumerate(curves.items()):
-        ax.plot(alpha, _finite_or_nan(_vec(label, jj, alpha.size)), color=shades[i % 4],
+        ax.plot(alpha, finite_or_nan(as_vector(label, jj, alpha.size)), color=shades[i % 4],
                 linestyle=("--", ":", "-.", "-")[i % 4], linewidth=1.2, label=label)
-    _style(ax, "attack probability α [-]",
+    style_axes(ax, "attack probability α [-]",
            words.with_unit(r"bound $J = \mathrm{tr}\,\bar{\Pi}$", words.j_unit()),
            f"Robust policies for α in [{low:g}, {high:g}], D = {int(wait)}")
     ax.set_xlim(alpha[0], alpha[-1])
     fig.legend(handles=ax.get_lines(), loc="outside lower center", ncols=2,
-               fontsize=_FS_LEGEND, frameon=False)
+               fontsize=FS_LEGEND, frameon=False)
     return fig
 
 

@@ -18,9 +18,9 @@ import mpl_toolkits.mplot3d  # noqa: F401  (registers the '3d' projection)
 from ..data.simulate import PolicyRun, SimulateData
 from ..model.naming import PAPER_NAMES, Names
 
-from .style import (COLUMN_WIDTH, DOUBLE_WIDTH, OPTIMAL_COLOR, _FS_LABEL, _FS_LEGEND,
-                    _FS_TICK, _FS_TITLE, _REFERENCE_STYLE, _new_figure, _policy_linestyle,
-                    _policy_order, _style, _title_suffix, _vec, policy_colors)
+from .style import (COLUMN_WIDTH, DOUBLE_WIDTH, FS_LABEL, FS_LEGEND, FS_TICK, FS_TITLE,
+                    OPTIMAL_COLOR, REFERENCE_STYLE, as_vector, new_figure, policy_colors,
+                    policy_linestyle, policy_order, style_axes, title_suffix)
 
 __all__ = [
     "defence_figures",
@@ -45,62 +45,62 @@ def fig_trajectories(time, reference, positions: Mapping[str, np.ndarray], alpha
     ``positions[label]`` is ``(steps+1, 3)``, or ``(steps+1, 2)`` for a planar reference
     (a generic plant's two reference states: the top view alone).
     """
-    time = _vec("time", time)
+    time = as_vector("time", time)
     reference = np.asarray(reference, dtype=float)
     k = reference.shape[1] if reference.ndim == 2 else 0
     if reference.shape != (time.size, k) or k not in (2, 3):
         raise ValueError(f"reference has shape {reference.shape}, expected {(time.size, 3)}")
-    labels = _policy_order(positions)
+    labels = policy_order(positions)
     colours = policy_colors(labels, names.sensors)
 
-    fig = _new_figure(DOUBLE_WIDTH if k == 3 else COLUMN_WIDTH, 3.4)
+    fig = new_figure(DOUBLE_WIDTH if k == 3 else COLUMN_WIDTH, 3.4)
     if k == 3:
         fig.get_layout_engine().set(wspace=0.12)
         ax3 = fig.add_subplot(1, 2, 1, projection="3d")
         ax2 = fig.add_subplot(1, 2, 2)
-        ax3.plot(reference[:, 0], reference[:, 1], reference[:, 2], **_REFERENCE_STYLE)
+        ax3.plot(reference[:, 0], reference[:, 1], reference[:, 2], **REFERENCE_STYLE)
     else:
         ax3 = None
         ax2 = fig.add_subplot()
-    ax2.plot(reference[:, 0], reference[:, 1], **_REFERENCE_STYLE)
+    ax2.plot(reference[:, 0], reference[:, 1], **REFERENCE_STYLE)
     for label in labels:
         pos = np.asarray(positions[label], dtype=float)
         if pos.shape != reference.shape:
             raise ValueError(f"positions[{label!r}] has shape {pos.shape}, "
                              f"expected {reference.shape}")
-        style = dict(color=colours[label], linestyle=_policy_linestyle(label),
+        style = dict(color=colours[label], linestyle=policy_linestyle(label),
                      linewidth=1.3 if label == "optimal" else 1.0, label=label)
         if ax3 is not None:
             ax3.plot(pos[:, 0], pos[:, 1], pos[:, 2], **style)
         ax2.plot(pos[:, 0], pos[:, 1], **style)
     if ax3 is None:
         ax2.set_aspect("equal", adjustable="datalim")
-        _style(ax2, names.state_label(0), names.state_label(1), "trajectories")
-        fig.suptitle(f"Trajectories{_title_suffix(alpha, wait)}", fontsize=_FS_TITLE + 1)
+        style_axes(ax2, names.state_label(0), names.state_label(1), "trajectories")
+        fig.suptitle(f"Trajectories{title_suffix(alpha, wait)}", fontsize=FS_TITLE + 1)
         same = _coincident_groups({k_: np.asarray(positions[k_], float) for k_ in labels},
                                   labels)
         long = max(len(x) for x in labels) > 16  # e.g. P=[[...]]: one entry per line
         fig.legend(handles=_legend_lines(ax2.get_lines(), same), loc="outside lower center",
-                   ncols=1 if long else min(len(labels) + 1, 4), fontsize=_FS_LEGEND,
+                   ncols=1 if long else min(len(labels) + 1, 4), fontsize=FS_LEGEND,
                    frameon=False)
         return fig
-    ax3.set_xlabel(names.state_label(0), fontsize=_FS_LABEL)
-    ax3.set_ylabel(names.state_label(1), fontsize=_FS_LABEL)
-    ax3.set_zlabel(names.state_label(2), fontsize=_FS_LABEL)
-    ax3.tick_params(labelsize=_FS_TICK)
-    ax3.set_title("3-D view", fontsize=_FS_TITLE)
+    ax3.set_xlabel(names.state_label(0), fontsize=FS_LABEL)
+    ax3.set_ylabel(names.state_label(1), fontsize=FS_LABEL)
+    ax3.set_zlabel(names.state_label(2), fontsize=FS_LABEL)
+    ax3.tick_params(labelsize=FS_TICK)
+    ax3.set_title("3-D view", fontsize=FS_TITLE)
     try:
         ax3.set_aspect("equalxy")
     except (NotImplementedError, ValueError):  # pragma: no cover - matplotlib < 3.6
         pass
     ax3.set_box_aspect(None, zoom=0.85)
     ax2.set_aspect("equal", adjustable="datalim")
-    _style(ax2, names.state_label(0), names.state_label(1), names.view_title())
-    fig.suptitle(f"{names.title('trajectories')}{_title_suffix(alpha, wait)}",
-                 fontsize=_FS_TITLE + 1)
+    style_axes(ax2, names.state_label(0), names.state_label(1), names.view_title())
+    fig.suptitle(f"{names.title('trajectories')}{title_suffix(alpha, wait)}",
+                 fontsize=FS_TITLE + 1)
     same = _coincident_groups({k: np.asarray(positions[k], float) for k in labels}, labels)
     fig.legend(handles=_legend_lines(ax2.get_lines(), same), loc="outside lower center",
-               ncols=min(len(labels) + 1, 6), fontsize=_FS_LEGEND, frameon=False)
+               ncols=min(len(labels) + 1, 6), fontsize=FS_LEGEND, frameon=False)
     return fig
 
 
@@ -120,10 +120,10 @@ def fig_tracking_error(time, errors: Mapping[str, np.ndarray], alpha=None,
     drawn faintly (gid ``'start-<label>'``, no label) and the y axis is scaled to the
     settled part, so the steady difference between policies shows.
     """
-    time = _vec("time", time)
-    labels = _policy_order(errors)
+    time = as_vector("time", time)
+    labels = policy_order(errors)
     colours = policy_colors(labels, names.sensors)
-    fig = _new_figure(COLUMN_WIDTH, 2.6)
+    fig = new_figure(COLUMN_WIDTH, 2.6)
     ax = fig.add_subplot()
     runs = set()
     top = 0.0
@@ -148,21 +148,21 @@ def fig_tracking_error(time, errors: Mapping[str, np.ndarray], alpha=None,
                              linewidth=0.8, label="_start")
             faint.set_gid(f"start-{label}")
         # optimal wider, under the others' dashes: it shows even where the means coincide
-        ax.plot(time[on], mean[on], color=colours[label], linestyle=_policy_linestyle(label),
+        ax.plot(time[on], mean[on], color=colours[label], linestyle=policy_linestyle(label),
                 linewidth=2.0 if label == "optimal" else 1.1, label=label)
     nruns = f" over {runs.pop()} runs" if len(runs) == 1 else ""
     if time[-1] > settle:
         legend = f"(mean, 5–95 % band{nruns}; faint: t < {settle:g} s)"
     else:
         legend = f"(line: mean, band: 5–95 %{nruns})"
-    _style(ax, "time [s]", names.with_unit("position error", names.position_unit()),
-           f"Tracking error{_title_suffix(alpha, wait)}\n{legend}")
+    style_axes(ax, "time [s]", names.with_unit("position error", names.position_unit()),
+           f"Tracking error{title_suffix(alpha, wait)}\n{legend}")
     ax.set_xlim(time[0], time[-1])
     ax.set_ylim(0, 1.1 * top if top > 0 else None)
     same = _coincident_groups({k: np.asarray(errors[k], float) for k in labels}, labels)
     drawn = [ln for ln in ax.get_lines() if not ln.get_label().startswith("_")]
     fig.legend(handles=_legend_lines(drawn, same), loc="outside lower center",
-               ncols=min(len(labels), 3), fontsize=_FS_LEGEND, frameon=False)
+               ncols=min(len(labels), 3), fontsize=FS_LEGEND, frameon=False)
     return fig
 
 
@@ -173,7 +173,7 @@ def fig_cost_distribution(costs: Mapping[str, np.ndarray], alpha=None, wait=None
     Box = quartiles, line = median, whiskers = 5-95 %; non-finite costs are left out
     and counted in the tick label.
     """
-    labels = _policy_order(costs)
+    labels = policy_order(costs)
     colours = policy_colors(labels, names.sensors)
     data, ticks = [], []
     for label in labels:
@@ -181,7 +181,7 @@ def fig_cost_distribution(costs: Mapping[str, np.ndarray], alpha=None, wait=None
         bad = int((~np.isfinite(c)).sum())
         data.append(c[np.isfinite(c)])
         ticks.append(label + (f"\n({bad} diverged)" if bad else ""))
-    fig = _new_figure(COLUMN_WIDTH, 2.6)
+    fig = new_figure(COLUMN_WIDTH, 2.6)
     ax = fig.add_subplot()
     positions = np.arange(1, len(labels) + 1)
     bp = ax.boxplot(data, positions=positions, whis=(5, 95), patch_artist=True,
@@ -197,8 +197,8 @@ def fig_cost_distribution(costs: Mapping[str, np.ndarray], alpha=None, wait=None
         flier.set_markeredgecolor(colours[label])
         flier.set_markersize(3)
     ax.set_xticks(positions, ticks)
-    _style(ax, "policy", "cost [-]" if names.paper else "cost (Q- and R-weighted sum)",
-           f"Realised cost{_title_suffix(alpha, wait)}\n(box: quartiles, whiskers: 5–95 %)")
+    style_axes(ax, "policy", "cost [-]" if names.paper else "cost (Q- and R-weighted sum)",
+           f"Realised cost{title_suffix(alpha, wait)}\n(box: quartiles, whiskers: 5–95 %)")
     return fig
 
 
@@ -260,10 +260,10 @@ def fig_covariance(time, trace_cov: Mapping[str, np.ndarray], j_bound: Mapping[s
     'optimal' and 'gps' at p* = 0, q* = 1) are drawn widest first, so each shows as a
     band around the next; equal bounds alternate their dashes.
     """
-    time = _vec("time", time)
-    labels = _policy_order(trace_cov)
+    time = as_vector("time", time)
+    labels = policy_order(trace_cov)
     colours = policy_colors(labels, names.sensors)
-    fig = _new_figure(COLUMN_WIDTH, 2.6)
+    fig = new_figure(COLUMN_WIDTH, 2.6)
     ax = fig.add_subplot()
     means = {}
     for label in labels:
@@ -293,14 +293,14 @@ def fig_covariance(time, trace_cov: Mapping[str, np.ndarray], j_bound: Mapping[s
         lo, hi = min(lo, min(finite.values())), max(hi, max(finite.values()))
         pad = 0.05 * (hi - lo if hi > lo else 1.0)
         ax.set_ylim(lo - pad, hi + pad)
-    _style(ax, "time [s]", names.with_unit(r"mean tr($\Pi_k$)", names.j_unit()),
-           f"Estimation error covariance{_title_suffix(alpha, wait)}\n"
+    style_axes(ax, "time [s]", names.with_unit(r"mean tr($\Pi_k$)", names.j_unit()),
+           f"Estimation error covariance{title_suffix(alpha, wait)}\n"
            r"(solid: mean over runs, dashed: bound tr$\,\bar{\Pi}$)")
     ax.set_xlim(time[0], time[-1])
     legend.append(Line2D([], [], color="black", label="bound (same colour)",
                          **{k: v for k, v in _bound_style(0, 1).items() if k != "zorder"}))
     fig.legend(handles=legend, loc="outside lower center", ncols=2,
-               fontsize=_FS_LEGEND, frameon=False)
+               fontsize=FS_LEGEND, frameon=False)
     return fig
 
 # --------------------------------------------------------------------------- bundle
@@ -333,35 +333,35 @@ def fig_adaptive_estimate(time, alpha_true, alpha_hat) -> Figure:
     """The adaptive policy's estimate alpha_hat (mean and 5-95 % band over runs) against
     the true alpha_k. ``time`` (steps,) [s]; ``alpha_true`` (steps,); ``alpha_hat``
     (runs, steps). Band gid ``'band-alpha_hat'``; lines labelled."""
-    time = _vec("time", time)
-    alpha_true = _vec("alpha_true", alpha_true, time.size)
+    time = as_vector("time", time)
+    alpha_true = as_vector("alpha_true", alpha_true, time.size)
     ah = np.asarray(alpha_hat, dtype=float)
     if ah.ndim != 2 or ah.shape[1] != time.size:
         raise ValueError(f"alpha_hat has shape {ah.shape}, expected (runs, {time.size})")
-    fig = _new_figure(COLUMN_WIDTH, 2.4)
+    fig = new_figure(COLUMN_WIDTH, 2.4)
     ax = fig.add_subplot()
     lo, hi = np.percentile(ah, [5, 95], axis=0)
     band = ax.fill_between(time, lo, hi, color=OPTIMAL_COLOR, alpha=0.25, linewidth=0)
     band.set_gid("band-alpha_hat")
     ax.plot(time, ah.mean(axis=0), color=OPTIMAL_COLOR, linewidth=1.2, label="α̂ (mean)")
     ax.plot(time, alpha_true, color="black", linestyle="--", linewidth=1.0, label="true α")
-    _style(ax, "time [s]", "attack probability",
+    style_axes(ax, "time [s]", "attack probability",
            f"In-flight estimate of α\n(line: mean, band: 5–95 % over {ah.shape[0]} runs)")
     ax.set_xlim(time[0], time[-1])
     ax.set_ylim(-0.02, 1.02)
     fig.legend(handles=ax.get_lines(), loc="outside lower center", ncols=2,
-               fontsize=_FS_LEGEND, frameon=False)
+               fontsize=FS_LEGEND, frameon=False)
     return fig
 
 
 def fig_adaptive_policy(time, policy, names: Names = PAPER_NAMES) -> Figure:
     """The adaptive policy over time: mean p_k and q_k over runs with 5-95 % bands.
     ``policy`` (runs, steps, 2). Lines with gid ``'p'`` and ``'q'``."""
-    time = _vec("time", time)
+    time = as_vector("time", time)
     pol = np.asarray(policy, dtype=float)
     if pol.ndim != 3 or pol.shape[1:] != (time.size, 2):
         raise ValueError(f"policy has shape {pol.shape}, expected (runs, {time.size}, 2)")
-    fig = _new_figure(COLUMN_WIDTH, 2.4)
+    fig = new_figure(COLUMN_WIDTH, 2.4)
     ax = fig.add_subplot()
     for k, (name, colour, text) in enumerate((("p", "#d62728", names.p_label()),
                                               ("q", OPTIMAL_COLOR, names.q_label()))):
@@ -370,12 +370,12 @@ def fig_adaptive_policy(time, policy, names: Names = PAPER_NAMES) -> Figure:
         band.set_gid(f"band-{name}")
         line, = ax.plot(time, pol[..., k].mean(axis=0), color=colour, linewidth=1.2, label=text)
         line.set_gid(name)
-    _style(ax, "time [s]", "switching probability",
+    style_axes(ax, "time [s]", "switching probability",
            f"Adaptive policy over time\n(line: mean, band: 5–95 % over {pol.shape[0]} runs)")
     ax.set_xlim(time[0], time[-1])
     ax.set_ylim(-0.02, 1.02)
     fig.legend(handles=ax.get_lines(), loc="outside lower center", ncols=2,
-               fontsize=_FS_LEGEND, frameon=False)
+               fontsize=FS_LEGEND, frameon=False)
     return fig
 
 
@@ -383,7 +383,7 @@ def defence_figures(data: SimulateData, names: Names = PAPER_NAMES) -> dict[str,
     """A simulation's defence figures: per adaptive policy ``'<label>-alpha-hat'`` and
     ``'<label>-policy'`` (the chain's steps of ``data.time``; the estimate against the true
     alpha_k of a time-varying attacker, else against NaN)."""
-    time = _vec("time", data.time)
+    time = as_vector("time", data.time)
     figs = {}
     for label, run in data.policies.items():
         if run.adaptive is None:

@@ -15,30 +15,29 @@ import numpy as np
 from matplotlib import colormaps
 from matplotlib.figure import Figure
 
-__all__ = ["COLUMN_WIDTH", "DOUBLE_WIDTH", "OPTIMAL_COLOR", "policy_colors"]
 
 # --------------------------------------------------------------------------- sizes
 #: Width of one journal column and of a two-column (two-panel) figure, inches.
 COLUMN_WIDTH = 3.5
 DOUBLE_WIDTH = 7.0
-_FS_LABEL = 9
-_FS_TICK = 8
-_FS_LEGEND = 7
-_FS_TITLE = 9
+FS_LABEL = 9
+FS_TICK = 8
+FS_LEGEND = 7
+FS_TITLE = 9
 
 # --------------------------------------------------------------------------- colours
 #: The optimal policy is blue in the paper's Figs. 3-4.
 OPTIMAL_COLOR = "#1f77b4"
 #: Fixed red shades for the policies the project names itself.
-_KNOWN_POLICY_COLORS = {
+KNOWN_POLICY_COLORS = {
     "gps": "#d62728",       # red
     "camera": "#8b0000",    # dark red
     "periodic": "#f08080",  # light coral
 }
 #: Further red shades for any other label (e.g. 'p=0.3,q=0.7'), picked by a hash
 #: of the label so the choice does not depend on which other policies are drawn.
-_RED_SHADES = ("#e6550d", "#c51b7d", "#7f2704", "#fb6a4a", "#f4a582", "#a50026")
-_REFERENCE_STYLE = dict(color="black", linestyle="--", linewidth=1.0, label="reference")
+RED_SHADES = ("#e6550d", "#c51b7d", "#7f2704", "#fb6a4a", "#f4a582", "#a50026")
+REFERENCE_STYLE = dict(color="black", linestyle="--", linewidth=1.0, label="reference")
 
 
 def policy_colors(labels: Sequence[str],
@@ -58,17 +57,17 @@ def policy_colors(labels: Sequence[str],
         if label == "optimal":
             out[label] = OPTIMAL_COLOR
         elif label in tuple(sensors)[:2]:  # S1 / S2 alone by name: gps's, camera's red
-            out[label] = _KNOWN_POLICY_COLORS[("gps", "camera")[tuple(sensors).index(label)]]
-        elif label in _KNOWN_POLICY_COLORS:
-            out[label] = _KNOWN_POLICY_COLORS[label]
+            out[label] = KNOWN_POLICY_COLORS[("gps", "camera")[tuple(sensors).index(label)]]
+        elif label in KNOWN_POLICY_COLORS:
+            out[label] = KNOWN_POLICY_COLORS[label]
         else:
             continue
         used.add(out[label])
     for label in sorted({lab for lab in labels if lab not in out}):
-        start = zlib.crc32(str(label).encode("utf-8")) % len(_RED_SHADES)
-        colour = _RED_SHADES[start]
-        for k in range(len(_RED_SHADES)):
-            candidate = _RED_SHADES[(start + k) % len(_RED_SHADES)]
+        start = zlib.crc32(str(label).encode("utf-8")) % len(RED_SHADES)
+        colour = RED_SHADES[start]
+        for k in range(len(RED_SHADES)):
+            candidate = RED_SHADES[(start + k) % len(RED_SHADES)]
             if candidate not in used:
                 colour = candidate
                 break
@@ -77,35 +76,35 @@ def policy_colors(labels: Sequence[str],
     return {label: out[label] for label in labels}
 
 
-def _policy_order(labels: Sequence[str]) -> list[str]:
+def policy_order(labels: Sequence[str]) -> list[str]:
     """'optimal' first, then the others in the given order."""
     labels = list(labels)
     return (["optimal"] if "optimal" in labels else []) + [l for l in labels if l != "optimal"]
 
 
-def _policy_linestyle(label: str) -> str:
+def policy_linestyle(label: str) -> str:
     """Solid for 'optimal', otherwise a dash pattern (readable in greyscale too)."""
     if label == "optimal":
         return "-"
     styles = ("--", "-.", ":", (0, (5, 1, 1, 1)))
-    if label in _KNOWN_POLICY_COLORS:
-        return styles[list(_KNOWN_POLICY_COLORS).index(label)]
+    if label in KNOWN_POLICY_COLORS:
+        return styles[list(KNOWN_POLICY_COLORS).index(label)]
     return styles[3 if zlib.crc32(str(label).encode("utf-8")) % 2 else 1]
 
 
 # --------------------------------------------------------------------------- regime colours
 #: Colours of the regime codes (securetrack_cli.policy.regimes) for N = 2, Okabe-Ito:
 #: 0 none, 1 all-GPS, 2 all-camera, 3 mixed, 7 periodic.
-_REGIME_COLORS_2 = {0: "#d9d9d9", 1: "#e69f00", 2: "#56b4e9", 3: "#cc79a7", 7: "#009e73"}
+REGIME_COLORS_2 = {0: "#d9d9d9", 1: "#e69f00", 2: "#56b4e9", 3: "#cc79a7", 7: "#009e73"}
 #: One colour per sensor (S1, S2, ...).
-_SENSOR_COLORS = ("#0072b2", "#d55e00", "#009e73", "#cc79a7", "#e69f00", "#56b4e9", "#000000")
+SENSOR_COLORS = ("#0072b2", "#d55e00", "#009e73", "#cc79a7", "#e69f00", "#56b4e9", "#000000")
 
 
-def _regime_colors(codes: Sequence[int], n_sensors: int) -> dict[int, str]:
+def regime_colors(codes: Sequence[int], n_sensors: int) -> dict[int, str]:
     """Colour of each regime code: the fixed two-sensor colours when they cover the codes,
     otherwise grey for 0 (none) and tab20 shades in code order for the rest."""
-    if n_sensors == 2 and set(codes) <= set(_REGIME_COLORS_2):
-        return {c: _REGIME_COLORS_2[c] for c in codes}
+    if n_sensors == 2 and set(codes) <= set(REGIME_COLORS_2):
+        return {c: REGIME_COLORS_2[c] for c in codes}
     cmap = colormaps["tab20"]
     out, k = {}, 0
     for c in sorted(codes):
@@ -118,22 +117,22 @@ def _regime_colors(codes: Sequence[int], n_sensors: int) -> dict[int, str]:
 
 
 # --------------------------------------------------------------------------- helpers
-def _new_figure(width: float, height: float) -> Figure:
+def new_figure(width: float, height: float) -> Figure:
     return Figure(figsize=(width, height), layout="constrained")
 
 
-def _style(ax, xlabel: str | None = None, ylabel: str | None = None,
+def style_axes(ax, xlabel: str | None = None, ylabel: str | None = None,
            title: str | None = None) -> None:
     if xlabel is not None:
-        ax.set_xlabel(xlabel, fontsize=_FS_LABEL)
+        ax.set_xlabel(xlabel, fontsize=FS_LABEL)
     if ylabel is not None:
-        ax.set_ylabel(ylabel, fontsize=_FS_LABEL)
+        ax.set_ylabel(ylabel, fontsize=FS_LABEL)
     if title is not None:
-        ax.set_title(title, fontsize=_FS_TITLE)
-    ax.tick_params(labelsize=_FS_TICK)
+        ax.set_title(title, fontsize=FS_TITLE)
+    ax.tick_params(labelsize=FS_TICK)
 
 
-def _vec(name: str, x, n: int | None = None) -> np.ndarray:
+def as_vector(name: str, x, n: int | None = None) -> np.ndarray:
     a = np.asarray(x, dtype=float)
     if a.ndim != 1:
         raise ValueError(f"{name} must be 1-D, got shape {a.shape}")
@@ -142,13 +141,13 @@ def _vec(name: str, x, n: int | None = None) -> np.ndarray:
     return a
 
 
-def _finite_or_nan(x: np.ndarray) -> np.ndarray:
+def finite_or_nan(x: np.ndarray) -> np.ndarray:
     """+-inf -> NaN so that a diverging value is a gap in a line, not a spike."""
     x = np.asarray(x, dtype=float)
     return np.where(np.isfinite(x), x, np.nan)
 
 
-def _edges(centres: np.ndarray) -> np.ndarray:
+def cell_edges(centres: np.ndarray) -> np.ndarray:
     """Cell edges around ascending cell centres (midpoints; end cells mirrored)."""
     c = np.asarray(centres, dtype=float)
     if c.size == 1:
@@ -157,22 +156,22 @@ def _edges(centres: np.ndarray) -> np.ndarray:
     return np.concatenate([[c[0] - (mid[0] - c[0])], mid, [c[-1] + (c[-1] - mid[-1])]])
 
 
-def _ascending(name: str, x: np.ndarray) -> None:
+def check_ascending(name: str, x: np.ndarray) -> None:
     if x.size > 1 and not np.all(np.diff(x) > 0):
         raise ValueError(f"{name} must be strictly increasing")
 
 
-def _fmt_alpha(a: float) -> str:
+def format_alpha(a: float) -> str:
     """0.4 -> '0.40', 0.425 -> '0.425': at least two decimals, exact up to 1e-6."""
     s = f"{a:.6f}".rstrip("0")
     whole, _, frac = s.partition(".")
     return f"{whole}.{frac.ljust(2, '0')}"
 
 
-def _title_suffix(alpha: float | None, wait: int | None) -> str:
+def title_suffix(alpha: float | None, wait: int | None) -> str:
     parts = []
     if alpha is not None:
-        parts.append(f"α = {_fmt_alpha(float(alpha))}")
+        parts.append(f"α = {format_alpha(float(alpha))}")
     if wait is not None:
         parts.append(f"D = {int(wait)}")
     return (", " + ", ".join(parts)) if parts else ""

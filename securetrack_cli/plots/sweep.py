@@ -19,9 +19,9 @@ from matplotlib.patches import Patch
 from matplotlib.ticker import FuncFormatter
 
 from ..model.naming import PAPER_NAMES, Names
-from .style import (COLUMN_WIDTH, _FS_LABEL, _FS_LEGEND, _FS_TICK, _FS_TITLE, _ascending,
-                    _edges, _finite_or_nan, _fmt_alpha, _new_figure, _regime_colors, _style,
-                    _title_suffix, _vec)
+from .style import (COLUMN_WIDTH, FS_LABEL, FS_LEGEND, FS_TICK, FS_TITLE, as_vector,
+                    cell_edges, check_ascending, finite_or_nan, format_alpha, new_figure,
+                    regime_colors, style_axes, title_suffix)
 
 __all__ = [
     "SWEEP_REGIME_NAMES",
@@ -66,14 +66,14 @@ def fig_optimal_policy(alpha, p_star, q_star, j_star, wait: int,
     ``'J*/20'``). Lines are labelled ``'p*'``, ``'q*'``, ``'J*'``/``'J*/20'``; +inf
     values of J* (no optimum) are gaps.
     """
-    alpha = _vec("alpha", alpha)
+    alpha = as_vector("alpha", alpha)
     n = alpha.size
-    p_star = _vec("p_star", p_star, n)
-    q_star = _vec("q_star", q_star, n)
-    j_star = _vec("j_star", j_star, n)
-    j_plot = _finite_or_nan(j_star)
+    p_star = as_vector("p_star", p_star, n)
+    q_star = as_vector("q_star", q_star, n)
+    j_star = as_vector("j_star", j_star, n)
+    j_plot = finite_or_nan(j_star)
 
-    fig = _new_figure(COLUMN_WIDTH, 2.6)
+    fig = new_figure(COLUMN_WIDTH, 2.6)
     ax = fig.add_subplot()
     # clip_on=False: the markers at alpha = 0 and 1 (the x limits) are drawn whole; every
     # value lies inside the limits, so nothing else leaves the axes
@@ -88,27 +88,27 @@ def fig_optimal_policy(alpha, p_star, q_star, j_star, wait: int,
         handles.append(jl)
         top = max(1.05, float(np.nanmax(j_plot / 20.0)) * 1.05) if np.isfinite(j_plot).any() else 1.05
         ax.set_ylim(-0.05, top)
-        _style(ax, "attack probability α [-]", "p*, q*, J*/20 [-]")
+        style_axes(ax, "attack probability α [-]", "p*, q*, J*/20 [-]")
     else:
         ax.set_ylim(-0.05, 1.05)
-        _style(ax, "attack probability α [-]", "p*, q* [-]")
+        style_axes(ax, "attack probability α [-]", "p*, q* [-]")
         ax2 = ax.twinx()
         (jl,) = ax2.plot(alpha, j_plot, color="tab:green", marker="^", markersize=2.5,
                          linewidth=1.2, linestyle="-.", label="J*", clip_on=False)
         handles.append(jl)
-        _style(ax2, None, words.with_unit(_J_STAR, words.j_unit()))
+        style_axes(ax2, None, words.with_unit(_J_STAR, words.j_unit()))
         ax2.yaxis.label.set_color("tab:green")
         ax2.tick_params(axis="y", colors="tab:green")
     ax.set_xlim(alpha.min() if n else 0, alpha.max() if n else 1)
     none = ~np.isfinite(j_star)
     if none.any():
         handles.append(Patch(facecolor="0.85", label="no optimum"))
-        edges = _edges(alpha) if np.all(np.diff(alpha) > 0) else np.r_[alpha, alpha[-1]]
+        edges = cell_edges(alpha) if np.all(np.diff(alpha) > 0) else np.r_[alpha, alpha[-1]]
         for i in np.flatnonzero(none):
             ax.axvspan(edges[i], edges[i + 1], color="0.85", linewidth=0, zorder=0)
     fig.legend(handles=handles, loc="outside lower center", ncols=len(handles),
-               fontsize=_FS_LEGEND, frameon=False)
-    ax.set_title(f"Optimal policy, D = {int(wait)}", fontsize=_FS_TITLE)
+               fontsize=FS_LEGEND, frameon=False)
+    ax.set_title(f"Optimal policy, D = {int(wait)}", fontsize=FS_TITLE)
     return fig
 
 
@@ -117,25 +117,25 @@ def fig_optimal_cost(alpha, wait, j_star, words: Names = PAPER_NAMES) -> Figure:
 
     One line per D, labelled ``'D = <d>'``; +inf (no optimum) values are gaps.
     """
-    alpha = _vec("alpha", alpha)
+    alpha = as_vector("alpha", alpha)
     wait = np.asarray(wait).astype(int).ravel()
     j_star = np.asarray(j_star, dtype=float)
     if j_star.shape != (wait.size, alpha.size):
         raise ValueError(f"j_star has shape {j_star.shape}, expected {(wait.size, alpha.size)}")
-    fig = _new_figure(COLUMN_WIDTH, 2.6)
+    fig = new_figure(COLUMN_WIDTH, 2.6)
     ax = fig.add_subplot()
     markers = ("o", "s", "^", "D", "v", "P", "X")
     styles = ("-", "--", "-.", ":")
     cmap_colours = ("#0072b2", "#d55e00", "#009e73", "#cc79a7", "#e69f00", "#56b4e9",
                     "#000000")
     for i, d in enumerate(wait):
-        ax.plot(alpha, _finite_or_nan(j_star[i]), color=cmap_colours[i % len(cmap_colours)],
+        ax.plot(alpha, finite_or_nan(j_star[i]), color=cmap_colours[i % len(cmap_colours)],
                 marker=markers[i % len(markers)], markersize=2.5, linewidth=1.2,
                 linestyle=styles[i % len(styles)], label=f"D = {d}",
                 clip_on=False)  # end markers at the x limits drawn whole
-    _style(ax, "attack probability α [-]", words.with_unit(_J_STAR, words.j_unit()),
+    style_axes(ax, "attack probability α [-]", words.with_unit(_J_STAR, words.j_unit()),
            "Optimal estimation cost")
-    ax.legend(fontsize=_FS_LEGEND, title="wait time", title_fontsize=_FS_LEGEND)
+    ax.legend(fontsize=FS_LEGEND, title="wait time", title_fontsize=FS_LEGEND)
     if alpha.size:
         ax.set_xlim(alpha.min(), alpha.max())
     return fig
@@ -151,16 +151,16 @@ def fig_regime_map(alpha, wait, regime, names: Mapping[int, str]) -> Figure:
     lists the ``names`` (code -> text, e.g. :data:`SWEEP_REGIME_NAMES`) of the codes
     drawn, in its order.
     """
-    alpha = _vec("alpha", alpha)
-    _ascending("alpha", alpha)
+    alpha = as_vector("alpha", alpha)
+    check_ascending("alpha", alpha)
     wait = np.asarray(wait).astype(int).ravel()
     codes = np.asarray(regime).astype(int)
     if codes.shape != (wait.size, alpha.size):
         raise ValueError(f"regime has shape {codes.shape}, expected {(wait.size, alpha.size)}")
     classes = sorted(set(names) | set(np.unique(codes).tolist()))
-    colors = _regime_colors(classes, 2)
+    colors = regime_colors(classes, 2)
 
-    fig = _new_figure(COLUMN_WIDTH, 1.6 + 0.25 * wait.size)
+    fig = new_figure(COLUMN_WIDTH, 1.6 + 0.25 * wait.size)
     ax = fig.add_subplot()
     cmap = ListedColormap([colors[c] for c in classes])
     cuts = np.asarray(classes, dtype=float)  # one bin per code, split half-way between codes
@@ -168,18 +168,18 @@ def fig_regime_map(alpha, wait, regime, names: Mapping[int, str]) -> Figure:
                         cmap.N)
     rows = np.arange(wait.size)
     # alpha is a probability: the first and last cells end at 0 and 1, not beyond
-    edges = np.clip(_edges(alpha), min(0.0, alpha[0]), max(1.0, alpha[-1]))
-    mesh = ax.pcolormesh(edges, _edges(rows), codes, cmap=cmap, norm=norm,
+    edges = np.clip(cell_edges(alpha), min(0.0, alpha[0]), max(1.0, alpha[-1]))
+    mesh = ax.pcolormesh(edges, cell_edges(rows), codes, cmap=cmap, norm=norm,
                          edgecolors="face", linewidth=0)
     mesh.set_gid("regime-mesh")
     ax.set_yticks(rows, [str(d) for d in wait])
     for r in rows[1:]:  # one band per computed D, apart: no D lies between
         ax.axhline(r - 0.5, color="white", linewidth=2.5, gid="row-gap")
-    _style(ax, "attack probability α [-]", "wait time D [steps]", "Optimal-policy regime")
+    style_axes(ax, "attack probability α [-]", "wait time D [steps]", "Optimal-policy regime")
     drawn = set(np.unique(codes).tolist())
     handles = [Patch(facecolor=colors[c], edgecolor="0.3", linewidth=0.5, label=name)
                for c, name in names.items() if c in drawn]
-    fig.legend(handles=handles, loc="outside lower center", ncols=3, fontsize=_FS_LEGEND,
+    fig.legend(handles=handles, loc="outside lower center", ncols=3, fontsize=FS_LEGEND,
                frameon=False)
     return fig
 
@@ -193,10 +193,10 @@ def fig_cost_heatmap(p, q, J_slice, alpha: float, wait: int, p_star, q_star,
     legend); NaN cells (p = q = 0) are left blank. The optimum is the Line2D
     labelled ``'optimum ...'``.
     """
-    p = _vec("p", p)
-    q = _vec("q", q)
-    _ascending("p", p)
-    _ascending("q", q)
+    p = as_vector("p", p)
+    q = as_vector("q", q)
+    check_ascending("p", p)
+    check_ascending("q", q)
     J = np.asarray(J_slice, dtype=float)
     if J.shape != (p.size, q.size):
         raise ValueError(f"J_slice has shape {J.shape}, expected (n_p, n_q) = {(p.size, q.size)}")
@@ -215,16 +215,16 @@ def fig_cost_heatmap(p, q, J_slice, alpha: float, wait: int, p_star, q_star,
     data = np.where(np.isposinf(J), vmax * 10.0, J)
     data = np.ma.masked_invalid(data).T  # rows = q, columns = p
 
-    fig = _new_figure(COLUMN_WIDTH, 3.4)
+    fig = new_figure(COLUMN_WIDTH, 3.4)
     ax = fig.add_subplot()
-    mesh = ax.pcolormesh(_edges(p), _edges(q), data, cmap=cmap,
+    mesh = ax.pcolormesh(cell_edges(p), cell_edges(q), data, cmap=cmap,
                          norm=LogNorm(vmin=vmin, vmax=vmax), edgecolors="face", linewidth=0,
                          rasterized=p.size * q.size > 40000)
     mesh.set_gid("cost-mesh")
     cbar = fig.colorbar(mesh, ax=ax, extend="max", pad=0.02, shrink=0.9)
     cbar.set_label(words.with_unit("J(p, q)", words.j_unit()) + "   (grey ▲: +∞, diverges)",
-                   fontsize=_FS_LABEL)
-    cbar.ax.tick_params(which="both", labelsize=_FS_TICK)
+                   fontsize=FS_LABEL)
+    cbar.ax.tick_params(which="both", labelsize=FS_TICK)
     if vmax / vmin < 10.0:  # under a decade: plain numbers instead of 2×10^1 labels
         fmt = FuncFormatter(lambda v, _pos: f"{v:.3g}")
         cbar.ax.yaxis.set_major_formatter(fmt)
@@ -243,12 +243,12 @@ def fig_cost_heatmap(p, q, J_slice, alpha: float, wait: int, p_star, q_star,
         handles.insert(0, opt)
     else:
         handles.insert(0, Line2D([], [], linestyle="none", marker="", label="no optimum"))
-    ax.set_xlim(_edges(p)[0], _edges(p)[-1])
-    ax.set_ylim(_edges(q)[0], _edges(q)[-1])
-    ax.set_aspect("equal" if np.ptp(_edges(p)) == np.ptp(_edges(q)) else "auto")
-    _style(ax, f"{words.p_label()} [-]", f"{words.q_label()} [-]",
-           f"J(p, q){_title_suffix(alpha, wait)}")
-    fig.legend(handles=handles, loc="outside lower center", ncols=2, fontsize=_FS_LEGEND,
+    ax.set_xlim(cell_edges(p)[0], cell_edges(p)[-1])
+    ax.set_ylim(cell_edges(q)[0], cell_edges(q)[-1])
+    ax.set_aspect("equal" if np.ptp(cell_edges(p)) == np.ptp(cell_edges(q)) else "auto")
+    style_axes(ax, f"{words.p_label()} [-]", f"{words.q_label()} [-]",
+           f"J(p, q){title_suffix(alpha, wait)}")
+    fig.legend(handles=handles, loc="outside lower center", ncols=2, fontsize=FS_LEGEND,
                frameon=False)
     return fig
 
@@ -300,10 +300,10 @@ def sweep_figures(alpha, wait, p, q, J, p_star, q_star, j_star, regime,
     for some D). A requested α not held by the sweep (tolerance 1e-9) raises
     :class:`ValueError` naming the nearest held value.
     """
-    alpha = _vec("alpha", alpha)
+    alpha = as_vector("alpha", alpha)
     wait = np.asarray(wait).astype(int).ravel()
-    p = _vec("p", p)
-    q = _vec("q", q)
+    p = as_vector("p", p)
+    q = as_vector("q", q)
     J = np.asarray(J, dtype=float)
     shape = (wait.size, alpha.size, p.size, q.size)
     if J.shape != shape:
@@ -331,7 +331,7 @@ def sweep_figures(alpha, wait, p, q, J, p_star, q_star, j_star, regime,
     figs["regime-map"] = fig_regime_map(alpha, wait, regime, names)
     for i, d in enumerate(wait):
         for k in idx:
-            figs[f"heatmap-D{d}-alpha{_fmt_alpha(alpha[k])}"] = fig_cost_heatmap(
+            figs[f"heatmap-D{d}-alpha{format_alpha(alpha[k])}"] = fig_cost_heatmap(
                 p, q, J[i, k], float(alpha[k]), int(d), p_star[i, k], q_star[i, k], words)
     return figs
 
@@ -344,11 +344,11 @@ def fig_burstiness(alpha, wait, results: Mapping[float, Mapping[str, np.ndarray]
     per D, one line per c; bottom row: the optimal policy's share of time on the camera,
     (D+1) p* / (q* + (D+1) p*).
     """
-    alpha = _vec("alpha", alpha)
+    alpha = as_vector("alpha", alpha)
     wait = np.asarray(wait).astype(int).ravel()
     colours = ("#0072b2", "#d55e00", "#009e73", "#cc79a7", "#e69f00")
     styles = ("-", "--", "-.", ":", (0, (1, 1)))
-    fig = _new_figure(max(COLUMN_WIDTH, 2.4 * wait.size), 4.4)
+    fig = new_figure(max(COLUMN_WIDTH, 2.4 * wait.size), 4.4)
     axes = fig.subplots(2, wait.size, squeeze=False, sharex=True)
     for col, d in enumerate(wait):
         for i, (c, res) in enumerate(sorted(results.items())):
@@ -360,15 +360,15 @@ def fig_burstiness(alpha, wait, results: Mapping[float, Mapping[str, np.ndarray]
                                  f"{(wait.size, alpha.size)}")
             style = dict(color=colours[i % len(colours)], linestyle=styles[i % len(styles)],
                          linewidth=1.3, label=f"c = {c:g}")
-            axes[0, col].plot(alpha, _finite_or_nan(j_star[col]), **style)
+            axes[0, col].plot(alpha, finite_or_nan(j_star[col]), **style)
             with np.errstate(invalid="ignore", divide="ignore"):
                 share = (d + 1) * p_star[col] / (q_star[col] + (d + 1) * p_star[col])
             axes[1, col].plot(alpha, share, drawstyle="steps-mid", **style)
-        _style(axes[0, col], None, r"$J^*$ [-]" if col == 0 else None, f"D = {d}")
-        _style(axes[1, col], "average jam rate α [-]",
+        style_axes(axes[0, col], None, r"$J^*$ [-]" if col == 0 else None, f"D = {d}")
+        style_axes(axes[1, col], "average jam rate α [-]",
                "camera share of time [-]" if col == 0 else None)
         axes[1, col].set_ylim(-0.04, 1.04)
         axes[1, col].set_xlim(alpha.min(), alpha.max())
-    axes[0, 0].legend(fontsize=_FS_LEGEND, title="burst memory", title_fontsize=_FS_LEGEND)
+    axes[0, 0].legend(fontsize=FS_LEGEND, title="burst memory", title_fontsize=FS_LEGEND)
     return fig
 

@@ -17,7 +17,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from .search import (NOISE_RTOL, SliceOptimum, _less, policy_from_box, snap)
+from .search import (NOISE_RTOL, SliceOptimum, clearly_less, policy_from_box, snap)
 
 #: Bumped whenever the descent could give different numbers for the same inputs.
 DESCENT_VERSION = "1"
@@ -179,7 +179,7 @@ def certify_exact(oracle: Oracle, x: np.ndarray) -> tuple[np.ndarray, np.ndarray
     return active, mult, g
 
 
-def optimise_descent(grad: Gradient, starts: Sequence[tuple[np.ndarray, float]],
+def optimize_descent(grad: Gradient, starts: Sequence[tuple[np.ndarray, float]],
                      grid_best: tuple[np.ndarray, float] | None = None) -> SliceOptimum:
     """Minimise J over (p, q) from box starts [(x, J(x)), ...] (see the module docstring);
     the grid optimum ``grid_best`` (default the first start) is returned itself if nothing
@@ -191,7 +191,7 @@ def optimise_descent(grad: Gradient, starts: Sequence[tuple[np.ndarray, float]],
     best_x, best_f = xg, np.inf
     for x0, _ in starts:
         x, fx = descend(oracle, np.asarray(x0, float))
-        if _less(fx, best_f):
+        if clearly_less(fx, best_f):
             best_x, best_f = x, fx
     if not np.isfinite(best_f):
         nan = np.full(2, np.nan)
@@ -207,7 +207,7 @@ def optimise_descent(grad: Gradient, starts: Sequence[tuple[np.ndarray, float]],
         x0 = best_x.copy()
         x0[bad] += np.where(active[bad] == 1, 1.0, -1.0) * 1e-6
         x, fx = descend(oracle, x0)
-        if not _less(fx, best_f):
+        if not clearly_less(fx, best_f):
             break
         best_x, best_f = snap(oracle.values, x, fx, 2)
         active, mult, grad_x = certify_exact(oracle, best_x)

@@ -7,8 +7,8 @@ from typing import Sequence
 
 import numpy as np
 
-from .descent import DESCENT_POINTS, optimise_descent
-from .search import Evaluate, SliceOptimum, optimise_slice
+from .descent import DESCENT_POINTS, optimize_descent
+from .search import Evaluate, SliceOptimum, optimize_slice
 
 
 @dataclass(frozen=True, eq=False)
@@ -63,13 +63,13 @@ class PolicyEvaluator:
                 p: np.ndarray | None = None, q: np.ndarray | None = None,
                 extra: Sequence[np.ndarray] = ()) -> SliceOptimum:
         """The optimum at one (D, alpha) by this evaluator's search
-        (:func:`~securetrack_cli.policy.search.optimise_slice`; the gradient search's own
+        (:func:`~securetrack_cli.policy.search.optimize_slice`; the gradient search's own
         start grid is DESCENT_POINTS^2)."""
         evaluate = self.at(wait, alpha)
         if self.search == "gradient" and self.n_sensors == 2:
             grad = self.gradient_at(wait, alpha)
-            return optimise_slice(evaluate, 2, j_grid, p, q, extra,
-                                  refine=lambda starts, best: optimise_descent(grad, starts,
+            return optimize_slice(evaluate, 2, j_grid, p, q, extra,
+                                  refine=lambda starts, best: optimize_descent(grad, starts,
                                                                                 best),
                                   grid_points=DESCENT_POINTS)
-        return optimise_slice(evaluate, self.n_sensors, j_grid, p, q, extra)
+        return optimize_slice(evaluate, self.n_sensors, j_grid, p, q, extra)

@@ -1,7 +1,7 @@
 """Regime boundaries of two-sensor policies from the exact derivatives of the bound.
 
-A change of the optimal policy's class along alpha is either continuous (the optimum
-leaves a face of the box: a KKT multiplier of the constrained class crosses zero) or a
+A change of the optimal policy's regime along alpha is either continuous (the optimum
+leaves a face of the box: a KKT multiplier of the constrained regime crosses zero) or a
 jump between two local minima (their J cross). With the exact sensitivities of
 :mod:`securetrack_cli.bound.gradient` both are roots of smooth scalar functions:
 
@@ -17,7 +17,7 @@ jump between two local minima (their J cross). With the exact sensitivities of
   dpsi/dalpha = dJ/dalpha(x_a) - dJ/dalpha(x_b) (envelope theorem at a KKT point),
   safeguarded by bisection.
 
-Each root is certified by the class of the global optimum (:meth:`PolicyEvaluator.optimum`,
+Each root is certified by the regime of the global optimum (:meth:`PolicyEvaluator.optimum`,
 as the bisection uses) at root -+ 1e-7, else -+ 1e-6 (CERT_EPS); a root that is not is not
 reported (the caller then bisects).
 """
@@ -28,10 +28,10 @@ from typing import Callable
 import numpy as np
 
 from ..bound.gradient import gradient_points
-from .regimes import ALPHA_XTOL, Boundary, bisect_boundary, classify
+from .regimes import ALPHA_XTOL, Boundary, bisect_boundary, regime_of
 from .evaluator import PolicyEvaluator
 
-#: The class changes are first separated by bisection to this.
+#: The regime changes are first separated by bisection to this.
 COARSE_XTOL = 1e-3
 #: Classes are certified at the root -+ the first of these that shows them (the second
 #: is the bisection's own resolution, ALPHA_XTOL).
@@ -76,8 +76,8 @@ def _budgeted(system, wait: int, limit: int) -> Callable:
 
 
 def condition(g: Callable, pair: frozenset) -> Callable | None:
-    """phi(alpha, hint) of the continuous change between the classes of ``pair`` (see the
-    module docstring; the constrained class is locally optimal iff phi >= 0), returning
+    """phi(alpha, hint) of the continuous change between the regimes of ``pair`` (see the
+    module docstring; the constrained regime is locally optimal iff phi >= 0), returning
     (phi, argmin on the tie line); None for a pair that has no such condition.
     ``g(p, q, alpha)`` is the :class:`~securetrack_cli.bound.gradient.Gradient`."""
 
@@ -170,17 +170,17 @@ def crossing(grad: Callable, lo: float, hi: float, x_a: np.ndarray,
 
 
 def exact_boundaries(ev: PolicyEvaluator, waits: np.ndarray, wait: int, lo: float, hi: float,
-                     x_lo: np.ndarray, x_hi: np.ndarray, code_lo: int, code_hi: int,
+                     x_lo: np.ndarray, x_hi: np.ndarray, regime_lo: int, regime_hi: int,
                      j_lo: float = np.nan, j_hi: float = np.nan,
                      samples: list | None = None) -> list[Boundary]:
-    """Every class change between alpha = lo and hi (optima x_lo, x_hi; classes code_lo,
-    code_hi), lowest first: the changes are first separated by bisection to COARSE_XTOL
+    """Every regime change between alpha = lo and hi (optima x_lo, x_hi; regimes regime_lo,
+    regime_hi), lowest first: the changes are first separated by bisection to COARSE_XTOL
     (:func:`bisect_boundary`, its optima appended to ``samples``), then each is the
     certified root of its derivative condition or crossing (:class:`Boundary` with
-    ``root`` and ``method``, the classes checked at root -+ CERT_EPS); one that is neither
+    ``root`` and ``method``, the regimes checked at root -+ CERT_EPS); one that is neither
     is bisected on to ALPHA_XTOL (method 'bisection'). Two-sensor scenarios; for more
     every change is bisected."""
-    coarse = bisect_boundary(ev, waits, wait, lo, hi, x_lo, x_hi, code_lo, code_hi, j_lo,
+    coarse = bisect_boundary(ev, waits, wait, lo, hi, x_lo, x_hi, regime_lo, regime_hi, j_lo,
                              j_hi, samples, xtol=COARSE_XTOL if ev.n_sensors == 2
                              else ALPHA_XTOL)
     if ev.n_sensors != 2:
@@ -188,10 +188,10 @@ def exact_boundaries(ev: PolicyEvaluator, waits: np.ndarray, wait: int, lo: floa
     out = []
     for row in coarse:
         exact = _one(ev, ev.system, waits, wait, row.alpha_lo, row.alpha_hi, row.x_lo,
-                     row.x_hi, row.code_lo, row.code_hi)
+                     row.x_hi, row.regime_lo, row.regime_hi)
         if exact is None:
             exact = bisect_boundary(ev, waits, wait, row.alpha_lo, row.alpha_hi, row.x_lo,
-                                    row.x_hi, row.code_lo, row.code_hi, row.J_lo, row.J_hi,
+                                    row.x_hi, row.regime_lo, row.regime_hi, row.J_lo, row.J_hi,
                                     samples)
         else:
             exact = [exact]
@@ -199,37 +199,37 @@ def exact_boundaries(ev: PolicyEvaluator, waits: np.ndarray, wait: int, lo: floa
     return out
 
 
-def _certify(ev, waits, wait, root, method, x_hint, code_lo, code_hi) -> Boundary | None:
-    """The boundary at ``root`` if the optimum's class is code_lo at root - eps and code_hi
+def _certify(ev, waits, wait, root, method, x_hint, regime_lo, regime_hi) -> Boundary | None:
+    """The boundary at ``root`` if the optimum's regime is regime_lo at root - eps and regime_hi
     at root + eps for the first eps of CERT_EPS that shows it, else None. (Near a
     continuous change the optimum leaves the face linearly in alpha - root and J by its
     square, which a flat bound hides in the search's noise within 1e-7.)"""
     for eps in CERT_EPS:
         below = ev.optimum(wait, root - eps, extra=x_hint)
         above = ev.optimum(wait, root + eps, extra=x_hint)
-        if classify(below, waits) == code_lo and classify(above, waits) == code_hi:
-            return Boundary(int(wait), root - eps, root + eps, code_lo, code_hi, below.x,
+        if regime_of(below, waits) == regime_lo and regime_of(above, waits) == regime_hi:
+            return Boundary(int(wait), root - eps, root + eps, regime_lo, regime_hi, below.x,
                             above.x, float(below.J), float(above.J), root=root,
                             method=method)
     return None
 
 
-def _one(ev, system, waits, wait, lo, hi, x_lo, x_hi, code_lo, code_hi) -> Boundary | None:
-    """The one class change in [lo, hi]: a certified root of its derivative condition,
+def _one(ev, system, waits, wait, lo, hi, x_lo, x_hi, regime_lo, regime_hi) -> Boundary | None:
+    """The one regime change in [lo, hi]: a certified root of its derivative condition,
     else a certified crossing, else None (also past MAX_GRADIENTS evaluations)."""
     hint = [x_lo, x_hi]
     grad = _budgeted(system, wait, MAX_GRADIENTS)
     try:
-        phi = condition(grad, frozenset({code_lo, code_hi}))
+        phi = condition(grad, frozenset({regime_lo, regime_hi}))
         if phi is not None:
             root = _root(phi, lo, hi)
             if root is not None:
-                row = _certify(ev, waits, wait, root, "derivative", hint, code_lo, code_hi)
+                row = _certify(ev, waits, wait, root, "derivative", hint, regime_lo, regime_hi)
                 if row is not None:
                     return row
         root = crossing(grad, lo, hi, x_lo, x_hi)
     except _OverBudget:
         return None
     if root is not None:
-        return _certify(ev, waits, wait, root, "crossing", hint, code_lo, code_hi)
+        return _certify(ev, waits, wait, root, "crossing", hint, regime_lo, regime_hi)
     return None

@@ -1,4 +1,4 @@
-"""The class of an optimal policy (its regime) and the alpha where it changes.
+"""The regime of an optimal policy and the alpha where it changes.
 
 One regime code, the one stored in result files: the bit mask sum 2^i over the selectable
 sensors i the policy uses (stationary share of time > USAGE_ATOL), plus 2^N when the policy
@@ -6,8 +6,8 @@ is a deterministic cycle over two or more sensors; 0 when no policy has a finite
 For two sensors: 1 all-S1 (p* = 0, the paper's all-GPS), 2 all-S2 (q* = 0, all-camera),
 3 mixed, 7 periodic (p* = q* = 1).
 
-A boundary is located by bisection on the class (:func:`locate_boundary`), each midpoint
-optimised afresh (:func:`bisect_boundary`).
+A boundary is located by bisection on the regime (:func:`locate_boundary`), each midpoint
+optimized afresh (:func:`bisect_boundary`).
 """
 from __future__ import annotations
 
@@ -116,7 +116,7 @@ def sweep_regimes(p_star: np.ndarray, q_star: np.ndarray, atol: float = 1e-12) -
     return codes
 
 
-def classify(opt: SliceOptimum, waits: np.ndarray) -> int:
+def regime_of(opt: SliceOptimum, waits: np.ndarray) -> int:
     """Regime code of an optimum."""
     usage = sensor_usage(opt.policy, waits)
     return regime_code(opt.policy, usage, opt.J)
@@ -124,17 +124,17 @@ def classify(opt: SliceOptimum, waits: np.ndarray) -> int:
 
 @dataclass(frozen=True)
 class Boundary:
-    """A change of the optimal policy's class between alpha_lo and alpha_hi (width <=
-    ALPHA_XTOL): ``code_lo`` at alpha_lo, ``code_hi`` at alpha_hi; x_lo, x_hi (d,) and
+    """A change of the optimal policy's regime between alpha_lo and alpha_hi (width <=
+    ALPHA_XTOL): ``regime_lo`` at alpha_lo, ``regime_hi`` at alpha_hi; x_lo, x_hi (d,) and
     J_lo, J_hi: the optima there. ``method``: 'bisection' (alpha is the bracket's middle),
     or 'derivative' / 'crossing' (:mod:`securetrack_cli.policy.exact`: alpha is ``root``,
-    certified by the classes at alpha_lo, alpha_hi)."""
+    certified by the regimes at alpha_lo, alpha_hi)."""
 
     wait: int
     alpha_lo: float
     alpha_hi: float
-    code_lo: int
-    code_hi: int
+    regime_lo: int
+    regime_hi: int
     x_lo: np.ndarray
     x_hi: np.ndarray
     J_lo: float
@@ -149,8 +149,8 @@ class Boundary:
         return 0.5 * (self.alpha_lo + self.alpha_hi)
 
     def pack(self) -> np.ndarray:
-        return np.concatenate([[self.wait, self.alpha_lo, self.alpha_hi, self.code_lo,
-                                self.code_hi, self.J_lo, self.J_hi], self.x_lo, self.x_hi])
+        return np.concatenate([[self.wait, self.alpha_lo, self.alpha_hi, self.regime_lo,
+                                self.regime_hi, self.J_lo, self.J_hi], self.x_lo, self.x_hi])
 
     @classmethod
     def unpack(cls, v: np.ndarray, d: int) -> "Boundary":
@@ -159,47 +159,47 @@ class Boundary:
                    v[7 + d:7 + 2 * d], float(v[5]), float(v[6]))
 
 
-def locate_boundary(classify: Callable[[float], int], lo: float, hi: float, code_lo: int,
-                    code_hi: int, xtol: float = ALPHA_XTOL) -> tuple[float, float, int, int]:
-    """Bisection on the class: (lo, hi, class at lo, class at hi) with hi - lo <= xtol.
+def locate_boundary(regime_of: Callable[[float], int], lo: float, hi: float, regime_lo: int,
+                    regime_hi: int, xtol: float = ALPHA_XTOL) -> tuple[float, float, int, int]:
+    """Bisection on the regime: (lo, hi, regime at lo, regime at hi) with hi - lo <= xtol.
 
-    ``classify(alpha)`` is the class of the optimum at alpha; the classes at lo and hi
-    differ. A third class found in between becomes the new ``hi`` end (the first change
+    ``regime_of(alpha)`` is the regime of the optimum at alpha; the regimes at lo and hi
+    differ. A third regime found in between becomes the new ``hi`` end (the first change
     above lo is located).
     """
-    if code_lo == code_hi:
-        raise ValueError("locate_boundary: the classes at both ends are equal")
+    if regime_lo == regime_hi:
+        raise ValueError("locate_boundary: the regimes at both ends are equal")
     for _ in range(MAX_BISECTIONS):
         if hi - lo <= xtol:
             break
         mid = 0.5 * (lo + hi)
-        c = classify(mid)
-        if c == code_lo:
+        c = regime_of(mid)
+        if c == regime_lo:
             lo = mid
         else:
-            hi, code_hi = mid, c
-    return lo, hi, code_lo, code_hi
+            hi, regime_hi = mid, c
+    return lo, hi, regime_lo, regime_hi
 
 
-def class_changes(codes: np.ndarray) -> list[int]:
+def regime_changes(codes: np.ndarray) -> list[int]:
     """Indices k with codes[k] != codes[k + 1] (1-D)."""
     codes = np.asarray(codes)
     return [int(k) for k in np.flatnonzero(codes[1:] != codes[:-1])]
 
 
 def bisect_boundary(ev: PolicyEvaluator, waits: np.ndarray, wait: int, lo: float, hi: float,
-                    x_lo: np.ndarray, x_hi: np.ndarray, code_lo: int, code_hi: int,
+                    x_lo: np.ndarray, x_hi: np.ndarray, regime_lo: int, regime_hi: int,
                     j_lo: float = np.nan, j_hi: float = np.nan,
                     samples: list | None = None, xtol: float = ALPHA_XTOL) -> list[Boundary]:
-    """Every class change between alpha = lo and hi (optima x_lo, x_hi; classes code_lo,
-    code_hi), each located by bisection to ``xtol`` (:class:`Boundary` rows, lowest
+    """Every regime change between alpha = lo and hi (optima x_lo, x_hi; regimes regime_lo,
+    regime_hi), each located by bisection to ``xtol`` (:class:`Boundary` rows, lowest
     first).
 
-    The first change above lo is located; if the class found just above it is not yet
-    code_hi, the search goes on from there to hi, and so on (a class that appears and
+    The first change above lo is located; if the regime found just above it is not yet
+    regime_hi, the search goes on from there to hi, and so on (a regime that appears and
     vanishes again between two bisection points is not seen). The optimum at each
     midpoint starts from the own coarse grid and the optima at both current ends; each is
-    appended to ``samples`` (if given) as (alpha, J*, class, x*).
+    appended to ``samples`` (if given) as (alpha, J*, regime, x*).
     """
     found: list[Boundary] = []
     left = (np.asarray(x_lo, float), float(j_lo))
@@ -209,16 +209,16 @@ def bisect_boundary(ev: PolicyEvaluator, waits: np.ndarray, wait: int, lo: float
 
         def at(a: float) -> int:
             opt = ev.optimum(wait, a, extra=[ends["lo"][0], ends["hi"][0]])
-            code = classify(opt, waits)
-            ends["lo" if code == code_lo else "hi"] = (opt.x, opt.J)
+            code = regime_of(opt, waits)
+            ends["lo" if code == regime_lo else "hi"] = (opt.x, opt.J)
             if samples is not None:
                 samples.append((a, opt.J, code, opt.x))
             return code
 
-        a_lo, a_hi, c_lo, c_hi = locate_boundary(at, lo, hi, code_lo, code_hi, xtol)
+        a_lo, a_hi, r_lo, r_hi = locate_boundary(at, lo, hi, regime_lo, regime_hi, xtol)
         (xl, jl), (xh, jh) = ends["lo"], ends["hi"]
-        found.append(Boundary(int(wait), a_lo, a_hi, c_lo, c_hi, xl, xh, float(jl), float(jh)))
-        if c_hi == code_hi:
+        found.append(Boundary(int(wait), a_lo, a_hi, r_lo, r_hi, xl, xh, float(jl), float(jh)))
+        if r_hi == regime_hi:
             break
-        lo, code_lo, left = a_hi, c_hi, ends["hi"]
+        lo, regime_lo, left = a_hi, r_hi, ends["hi"]
     return found

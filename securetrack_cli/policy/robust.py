@@ -20,7 +20,7 @@ Inputs are callables, so the module has no idea of the scenario (pure numerics, 
 ``J(p, q, alpha) -> array`` vectorised over arrays p, q (+inf where the bound diverges, NaN
 at p = q = 0), e.g. :func:`two_sensor_j`; ``optimum(alpha) -> (p*, q*, J*)``, by default
 :class:`OptimalCost` (a coarse grid plus bounded Nelder-Mead, to ~1e-9 relative), which
-optimize.py's optimiser can replace (any callable with that signature).
+optimize.py's optimizer can replace (any callable with that signature).
 """
 from __future__ import annotations
 
@@ -43,7 +43,7 @@ RTOL = 1e-9
 GAP_RTOL = 1e-7
 #: At most this many alphas are added by the exchange method.
 MAX_EXCHANGES = 8
-#: Stand-in for +inf / NaN inside the local optimisers (they need finite values).
+#: Stand-in for +inf / NaN inside the local optimizers (they need finite values).
 _BIG = 1e30
 
 
@@ -302,7 +302,7 @@ def minimax_regret(j: JFunction, low: float, high: float, optimum: OptimalCost |
         raise ValueError(f"no policy has a finite J at alpha = {bad:g}: no regret exists")
     pg, qg = policy_grid(points)
     table = np.stack([_finite(jc(pg, qg, a)) for a in alphas], axis=1)   # (policies, alphas)
-    # lower J* where the grid found better (the optimiser's answer is then not the optimum)
+    # lower J* where the grid found better (the optimizer's answer is then not the optimum)
     for k, a in enumerate(alphas):
         i = int(np.argmin(table[:, k]))
         if table[i, k] < jstar[k]:

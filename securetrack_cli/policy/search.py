@@ -11,7 +11,7 @@ diverges, NaN where the chain has no unique stationary distribution);
 to it. The search runs in the
 box coordinates of :mod:`securetrack_cli.policy.box` (for N = 2 exactly (p, q)).
 
-* :func:`optimise` refines several starts (grid optimum, other grid local minima) by a
+* :func:`optimize` refines several starts (grid optimum, other grid local minima) by a
   batched pattern search in the box (a (2m+1)^d stencil of step h around the incumbent,
   h divided by 4 when the incumbent is the stencil's best, until h < H_MIN); +inf and NaN
   count as worse than any finite value, so divergent regions and regime kinks need no
@@ -34,7 +34,7 @@ import numpy as np
 
 from .box import box_dim, box_from_policy, policy_from_box
 
-#: Bumped whenever the optimiser could give different numbers for the same inputs.
+#: Bumped whenever the optimizer could give different numbers for the same inputs.
 OPTIMIZER_VERSION = "5"
 #: Pattern search stops when its step falls below this (resolution in the probabilities).
 H_MIN = 1e-7
@@ -89,7 +89,7 @@ def _stencil(d: int, m: int = STENCIL_M) -> np.ndarray:
     return np.array(rows)
 
 
-def _less(a: float, b: float) -> bool:
+def clearly_less(a: float, b: float) -> bool:
     """a is a strict improvement on b (NaN and +inf are worse than any finite value)."""
     if not np.isfinite(a):
         return False
@@ -141,7 +141,7 @@ def pattern_search(f: Callable[[np.ndarray], np.ndarray], x0: np.ndarray, fx0: f
             continue
         fc = f(cand)
         i = int(np.argmin(fc))
-        if _less(float(fc[i]), fx):
+        if clearly_less(float(fc[i]), fx):
             x, fx = cand[i], float(fc[i])
         else:
             h /= 4.0
@@ -328,7 +328,7 @@ def certify(f: Callable[[np.ndarray], np.ndarray], x: np.ndarray,
     return active, mult
 
 
-def optimise(evaluate: Evaluate, n: int, starts: Sequence[tuple[np.ndarray, float]],
+def optimize(evaluate: Evaluate, n: int, starts: Sequence[tuple[np.ndarray, float]],
              h0: float, grid_best: tuple[np.ndarray, float] | None = None) -> SliceOptimum:
     """Minimise J over the switching matrices from box starts [(x, J(x)), ...].
 
@@ -347,7 +347,7 @@ def optimise(evaluate: Evaluate, n: int, starts: Sequence[tuple[np.ndarray, floa
         x0 = np.asarray(x0, float)
         f0 = float(f(x0)[0])  # at the refinement tolerance, not the start grid's
         x, fx = pattern_search(f, x0, f0, h0)
-        if _less(fx, best_f):
+        if clearly_less(fx, best_f):
             best_x, best_f = x, fx
     if not np.isfinite(best_f):
         nan = np.full(d, np.nan)
@@ -364,7 +364,7 @@ def optimise(evaluate: Evaluate, n: int, starts: Sequence[tuple[np.ndarray, floa
         for k in bad:
             x0[k] += (1.0 if active[k] == 1 else -1.0) * CERT_STEPS[0]
         x, fx = pattern_search(f, x0, float(f(x0)[0]), 16 * CERT_STEPS[0])
-        if not _less(fx, best_f):
+        if not clearly_less(fx, best_f):
             break
         best_x, best_f = snap(f, x, fx, n)
         active, mult = certify(f, best_x, best_f)
@@ -377,7 +377,7 @@ def coarse_grid(n_points: int = COARSE_POINTS) -> np.ndarray:
     return np.linspace(0.0, 1.0, n_points)
 
 
-def optimise_slice(evaluate: Evaluate, n: int, j_grid: np.ndarray | None = None,
+def optimize_slice(evaluate: Evaluate, n: int, j_grid: np.ndarray | None = None,
                    p: np.ndarray | None = None, q: np.ndarray | None = None,
                    extra: Sequence[np.ndarray] = (), refine: Callable | None = None,
                    grid_points: int = COARSE_POINTS) -> SliceOptimum:
@@ -386,7 +386,7 @@ def optimise_slice(evaluate: Evaluate, n: int, j_grid: np.ndarray | None = None,
     here (``grid_points`` per coordinate); for N >= 3 the :func:`random_starts`.
     ``extra``: more box starts (e.g. the optima of neighbouring alphas). The starts are
     refined by ``refine(starts, grid_best) -> SliceOptimum`` (e.g. the descent of
-    :mod:`securetrack_cli.policy.descent`), by default by :func:`optimise`."""
+    :mod:`securetrack_cli.policy.descent`), by default by :func:`optimize`."""
     if n == 2:
         if j_grid is None:
             p = q = coarse_grid(grid_points)
@@ -415,4 +415,4 @@ def optimise_slice(evaluate: Evaluate, n: int, j_grid: np.ndarray | None = None,
                             np.inf, nan, 0)
     if refine is not None:
         return refine(starts, grid_best)
-    return optimise(evaluate, n, starts, h0, grid_best)
+    return optimize(evaluate, n, starts, h0, grid_best)

@@ -1,6 +1,6 @@
 """The time update of the closed loop's filter (``simulation.estimator``), for every run
 of a chunk at once (numpy), and the plant's step under the same input: the part of the
-numpy closed loop (:func:`integrity.simulate_integrity`) that tells the Kalman filter
+numpy closed loop (:func:`flight.fly`) that tells the Kalman filter
 from the extended one.
 
 Per step k (x^_f, Pi_f the filtered estimate and covariance of eqs. 17-19, u(k) the

@@ -237,10 +237,10 @@ class SensorLayout:
             if not parts:
                 return None
             c = np.vstack([p[0] for p in parts])
-            r = _block_diag([p[1] for p in parts])
+            r = block_diagonal([p[1] for p in parts])
             cols = np.concatenate([p[2] for p in parts])
             full = cols.size == b_max and np.array_equal(cols, np.arange(b_max))
-            return Pattern(c, r, _factor(r), None if full else cols)
+            return Pattern(c, r, square_root_factor(r), None if full else cols)
 
         codes, patterns, nxt = [], {}, 1
         jam_always = any(a.jam != "none" for a in always)
@@ -271,7 +271,7 @@ class SensorLayout:
         return out
 
 
-def _block_diag(blocks) -> np.ndarray:
+def block_diagonal(blocks) -> np.ndarray:
     if len(blocks) == 1:
         return np.array(blocks[0], dtype=float)
     import scipy.linalg
@@ -303,7 +303,7 @@ def as_policy(policy, n_sensors: int) -> np.ndarray:
     return arr.copy()
 
 
-def _factor(m: np.ndarray) -> np.ndarray:
+def square_root_factor(m: np.ndarray) -> np.ndarray:
     """F with F F' = m for m >= 0 (Cholesky, or a symmetric square root if singular)."""
     try:
         return np.linalg.cholesky(m)
@@ -399,6 +399,6 @@ def mode_paths_compiled(inputs: SimulationInputs, layout: SensorLayout, policy: 
     return modes, jam
 
 
-def _mode_dtype(n_modes: int):
+def mode_dtype(n_modes: int):
     return np.int8 if n_modes < 127 else np.int16
 

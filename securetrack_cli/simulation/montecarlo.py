@@ -45,9 +45,9 @@ from ..bound.kernels.compile import Kernel, ensure_compiled
 from ..data.simulate import Adaptation, Detection, PolicyRun, SimulateData
 from ..model import chain
 from ..model.system import CONTROLLERS, ESTIMATORS, Plant, Sensor, System
-from .inputs import (Draws, SensorLayout, SimulationInputs, _factor, _mode_dtype, as_policy,
+from .inputs import (Draws, SensorLayout, SimulationInputs, square_root_factor, mode_dtype, as_policy,
                      draw_runs, mode_paths_compiled, scheduled_attack)
-from .plant import _check_plant, nonlinear_step
+from .plant import check_plant, nonlinear_step
 from .tracker import Tracker
 
 #: Runs per work unit (one chunk); fixed so the partition never depends on the workers.
@@ -124,14 +124,14 @@ class _Compiled:
             c_ptr[k, ptr.size:] = ptr[-1]
             c_idx[k, :idx.size] = idx
             c_val[k, :val.size] = val
-        fw = _factor(inputs.W)
+        fw = square_root_factor(inputs.W)
         args = (np.ascontiguousarray(tracker.K[:, perm]), *csr(sq(inputs.Q)),
                 np.ascontiguousarray(inputs.R, dtype=float),
                 *csr(np.asarray(inputs.B)[perm]), *csr(sq(inputs.A)), sq(inputs.W),
                 *csr(fw[perm]), blo, bhi, mode_pat, rptr, c_ptr, c_idx, c_val, rpat, fpat,
                 cols)
         pos = iperm[list(inputs.position_index)].astype(np.int64)
-        return cls(perm, args, _factor(inputs.X0), fw, pos)
+        return cls(perm, args, square_root_factor(inputs.X0), fw, pos)
 
 
 def _covariance_blocks(n: int, matrices, patterns) -> list[np.ndarray]:
@@ -184,11 +184,11 @@ def simulate_batch(inputs: SimulationInputs, tracker: Tracker, policy, alpha: fl
     attacker, :func:`scheduled_attack`); ``alpha`` is then not used for the draws.
     ``estimator`` "ekf", a time-varying ``tracker`` (:class:`ltv.TrajectoryTracker`) or
     ``integrity`` (a :class:`spoof.Integrity`: spoofer, detector; adds statistic, alarm):
-    the numpy loop of :func:`integrity.simulate_integrity` on the same modes and draws,
+    the numpy loop of :func:`flight.fly` on the same modes and draws,
     with any of them together."""
     from . import kernel as simkernel
 
-    _check_plant(inputs, plant)
+    check_plant(inputs, plant)
     layout = layout or SensorLayout.build(inputs.system, wait)
     steps = inputs.steps
     runs, n = draws.z0.shape
@@ -206,11 +206,11 @@ def simulate_batch(inputs: SimulationInputs, tracker: Tracker, policy, alpha: fl
     else:
         policy = as_policy(policy, inputs.system.n_selectable)
         modes, attack = mode_paths_compiled(inputs, layout, policy, alpha, draws)
-    sensor = modes.astype(_mode_dtype(layout.n_modes))
+    sensor = modes.astype(mode_dtype(layout.n_modes))
     if integrity is not None or estimator != "kf" or not isinstance(tracker, Tracker):
-        from .integrity import simulate_integrity
+        from .flight import fly
 
-        res = simulate_integrity(inputs, tracker, modes, attack, draws, layout, integrity,
+        res = fly(inputs, tracker, modes, attack, draws, layout, integrity,
                                  plant, estimator)
         if integrity is None:   # no detector: the loop's arrays, nothing more
             del res["statistic"], res["alarm"]
@@ -329,7 +329,7 @@ def run_policies(inputs: SimulationInputs, policies: Mapping[str, object],
     statistic, alarms and per-run figures (:func:`detection.run_figures`) are its
     PolicyRun.detection, the spoof's offset the result's spoof_offset.
     """
-    _check_plant(inputs, plant)
+    check_plant(inputs, plant)
     if controller not in CONTROLLERS or estimator not in ESTIMATORS:
         raise ValueError(f"controller must be one of {CONTROLLERS} and estimator one of "
                          f"{ESTIMATORS}, got {controller!r}, {estimator!r}")
@@ -372,7 +372,7 @@ def run_policies(inputs: SimulationInputs, policies: Mapping[str, object],
     out = {name: dict(position=np.empty((runs, steps + 1, n_ref)),
                       error=np.empty((runs, steps + 1)),
                       trace_cov=np.empty((runs, steps + 1)),
-                      sensor=np.empty((runs, steps), _mode_dtype(layout.n_modes)),
+                      sensor=np.empty((runs, steps), mode_dtype(layout.n_modes)),
                       attack=np.empty((runs, steps), bool), cost=np.empty(runs))
            for name in list(mats) + list(samplers)}
     bounds = [(lo, min(lo + chunk_runs, runs)) for lo in range(0, runs, chunk_runs)]

@@ -10,8 +10,8 @@ import numpy as np
 
 from ..model.system import System
 from . import tracker as control
-from .inputs import Draws, SensorLayout, SimulationInputs, _block_diag, _factor, _mode_dtype, as_policy
-from .plant import _check_plant, nonlinear_step
+from .inputs import Draws, SensorLayout, SimulationInputs, block_diagonal, square_root_factor, mode_dtype, as_policy
+from .plant import check_plant, nonlinear_step
 from .tracker import Tracker
 
 
@@ -23,7 +23,7 @@ def simulate_plain(inputs: SimulationInputs, policy, alpha: float, wait: int,
     mode's stacked C_r, R_r built here from the sensors: the yardstick of
     :func:`montecarlo.simulate_batch` for tests and benchmarks; never used by
     :func:`montecarlo.run_policies`."""
-    _check_plant(inputs, plant)
+    check_plant(inputs, plant)
     system = inputs.system
     P = as_policy(policy, system.n_selectable)
     waits = system.waits(wait)
@@ -37,13 +37,13 @@ def simulate_plain(inputs: SimulationInputs, policy, alpha: float, wait: int,
     s, ell, z = control.lqr_steady_state(a, b, inputs.Q, inputs.R)
     tracker = Tracker.build(inputs)  # for the (extended) reference and q only
     d, qff = tracker.d, tracker.qff
-    fw, fx0 = np.linalg.cholesky(inputs.W), _factor(inputs.X0)
+    fw, fx0 = np.linalg.cholesky(inputs.W), square_root_factor(inputs.X0)
     c_mem = system.attack.memory
     infl = system.attack.inflation
     layout = SensorLayout.build(system, wait)   # only to number the modes in the output
     out = dict(position=np.empty((runs, steps + 1, len(pos))),
                trace_cov=np.empty((runs, steps + 1)), cost=np.zeros(runs),
-               sensor=np.empty((runs, steps), dtype=_mode_dtype(layout.n_modes)),
+               sensor=np.empty((runs, steps), dtype=mode_dtype(layout.n_modes)),
                attack=np.empty((runs, steps), dtype=bool))
     for i in range(runs):
         x = fx0 @ draws.z0[i]
@@ -90,7 +90,7 @@ def simulate_plain(inputs: SimulationInputs, policy, alpha: float, wait: int,
                 vs.append(np.linalg.cholesky(r_s) @ draws.zv[i, k, off:off + sensor.rows])
             if cs:
                 c = np.vstack(cs)
-                rr = _block_diag(rs)
+                rr = block_diagonal(rs)
                 y = c @ x + np.concatenate(vs)
                 lt = c @ pi @ c.T + rr                            # eq. (19)
                 gain = pi @ c.T @ np.linalg.inv(lt)               # K_k

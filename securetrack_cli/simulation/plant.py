@@ -24,7 +24,7 @@ if TYPE_CHECKING:
 NONLINEAR_SUBSTEPS = 4
 
 
-def _check_plant(inputs: SimulationInputs, plant: str) -> None:
+def check_plant(inputs: SimulationInputs, plant: str) -> None:
     if plant not in PLANTS:
         raise ValueError(f"plant must be one of {PLANTS}, got {plant!r}")
     if plant == "nonlinear" and inputs.params is None:

@@ -131,3 +131,39 @@ class Integrity:
 
     spoof: Spoof | None
     detector: Detector
+
+    @classmethod
+    def from_scenario(cls, scenario, inputs) -> "Integrity | None":
+        """The spoofer and detector of ``scenario.simulation.spoof`` / ``.detector`` on the
+        time axis of ``inputs`` (None when neither is given: the jammer alone)."""
+        sim = scenario.simulation
+        if sim.spoof is None and sim.detector is None:
+            return None
+        system = inputs.system
+        names = [s.name for s in system.sensors]
+        dt, steps = inputs.sample_time, inputs.steps
+        spoof = None
+        if sim.spoof is not None:
+            sp = sim.spoof
+            i = names.index(sp.sensor)
+            own = [inputs.plant.states[int(np.flatnonzero(row)[0])]  # its rows' states
+                   for row in np.asarray(system.sensors[i].c)]
+            rows = np.array([own.index(s) for s in sp.states], dtype=np.int64)
+            order = np.argsort(rows)
+            start = first_step(sp.start, dt)
+            stop = steps if sp.stop is None else max(start + 1, first_step(sp.stop, dt))
+            lag = 0 if sp.replay_from is None else max(
+                1, int(round((sp.start - sp.replay_from) / dt)))
+            spoof = Spoof(i, rows[order], sp.kind, min(start, steps - 1), stop, sp.start,
+                          np.asarray(sp.bias)[order] if sp.bias else None,
+                          np.asarray(sp.rate)[order] if sp.rate else None, min(lag, start))
+        dc = sim.detector
+        if dc is None:
+            detector = Detector("none", tuple(system.selectable))
+        else:
+            tested = tuple(names.index(s) for s in dc.sensors)
+            free = [j for j, i in enumerate(system.selectable) if i not in tested]
+            detector = Detector(dc.type, tested, dc.false_alarm, dc.drift, dc.threshold,
+                                dc.on_alarm, max(1, int(round(dc.hold / dt))),
+                                free[0] if free else 0)
+        return cls(spoof, detector)

@@ -1,6 +1,6 @@
 """The slice cache: one file per sweep slice, named by its key, and per-slice locks.
 
-A sweep (or an optimisation's start grid) computes J over (p, q) one slice per (D, alpha);
+A sweep (or an optimization's start grid) computes J over (p, q) one slice per (D, alpha);
 each slice is stored under its key (``workflows.keys``) so a rerun, or another process
 running at the same time, reads it instead of computing it again. Entries are checksummed
 and written atomically; a per-slice flock makes one process compute a slice while the

@@ -19,7 +19,7 @@ from ..policy import adaptive, robust
 def regret_task(ev, wait: int, low: float, high: float, tol: float, max_iter: int,
                 optimum: str) -> np.ndarray:
     """One D's robust policies over [low, high], packed: (p, q, regret, alpha_worst) of the
-    minimax-regret policy and, for ``optimum`` 'optimize' (J*(alpha) by the optimiser of
+    minimax-regret policy and, for ``optimum`` 'optimize' (J*(alpha) by the optimizer of
     ``ev``), the worst-case policy (p, q, J_worst), the largest decrease of J in alpha
     found, then the curves alpha, J*, J_robust, J_worst_case over the alphas searched;
     for 'grid' (J* by :class:`~securetrack_cli.policy.robust.OptimalCost`) the first four
@@ -152,7 +152,7 @@ def robust_policies(scenario, low: float, high: float, sweep=None, run=None,
     the worst-case policy over [low, high] with their curves (``optimize --robust``). With
     a sweep the answer is the grid's (its policies and alphas); without, continuous: one
     :func:`regret_task` per D through ``run`` (a :func:`~.tasks.run_tasks` with its cache,
-    workers and evaluator; J*(alpha) by that evaluator's optimiser, whose resolved
+    workers and evaluator; J*(alpha) by that evaluator's optimizer, whose resolved
     ``search`` is part of the key)."""
     from .keys import robust_key
     from .tasks import Task

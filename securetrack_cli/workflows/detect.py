@@ -66,14 +66,14 @@ def run_detect(plan, *, cache=None, log=None) -> DetectData:
     from ..policy.adaptive import alpha_schedule
     from ..simulation import detection
     from ..simulation.inputs import SensorLayout, draw_runs
-    from .integrity import integrity_for
+    from ..simulation.spoof import Integrity
     from .simulate import resolve_policies
 
     scenario, inputs, tracker = plan.scenario, plan.inputs, plan.tracker
     sim = scenario.simulation
     pq = resolve_policies(plan, cache=cache, log=log)
     layout = SensorLayout.build(inputs.system, sim.wait)
-    integ = integrity_for(scenario, inputs)
+    integ = Integrity.from_scenario(scenario, inputs)
     det = integ.detector
     steps = inputs.steps
     start = 0 if integ.spoof is None else integ.spoof.start

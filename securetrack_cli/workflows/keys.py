@@ -76,7 +76,7 @@ def _optimize_base(scenario, start: str, search: str = "pattern") -> dict:
 def optimize_slice_key(scenario, wait: int, alpha: float, start: str,
                        search: str = "pattern") -> str:
     """The key of one (D, alpha) optimum: physics, D, alpha, the start grid, the search
-    ('pattern' or 'gradient'), solver and optimiser versions."""
+    ('pattern' or 'gradient'), solver and optimizer versions."""
     return digest({**_optimize_base(scenario, start, search), "wait": int(wait),
                    "alpha": repr(float(alpha))})
 
@@ -110,7 +110,7 @@ def start_grid_key(p, q, tol) -> str:
 def robust_key(scenario, wait: int, low: float, high: float, optimum: str) -> str:
     """The key of one D's robust policies over [low, high]: the physics, the solver, the
     interval and where J*(alpha) comes from (``optimum``: 'optimize <search>' for the
-    optimiser, 'grid' for the robust module's own search)."""
+    optimizer, 'grid' for the robust module's own search)."""
     return digest({"what": "robust", "physics": scenario.physics_sha256(),
                    "wait": int(wait), "low": repr(float(low)), "high": repr(float(high)),
                    "tol": repr(min(float(scenario.tol), 1e-10)),

@@ -5,7 +5,7 @@ policies, as the :class:`~securetrack_cli.data.optimize.OptimizeData` ``/optimiz
 :func:`plan_optimize` checks everything first (what has no meaning for the scenario is one
 line, before any work) and resolves the methods; :func:`run_optimize` then runs four
 phases of keyed, cached, parallel tasks (:func:`~securetrack_cli.workflows.tasks.run_tasks`):
-the slice optima, one boundary search per class change on the alpha axis, the derivatives
+the slice optima, one boundary search per regime change on the alpha axis, the derivatives
 the search did not leave behind, and the robust policies per D.
 """
 from __future__ import annotations
@@ -23,8 +23,8 @@ from ..errors import UserError
 from ..policy.box import box_dim, coordinate_names
 from ..policy.descent import DESCENT_POINTS
 from ..policy.evaluator import PolicyEvaluator
-from ..policy.regimes import (ALPHA_XTOL, USAGE_ATOL, Boundary, bisect_boundary, class_changes,
-                              classify, regime_names, sensor_usage)
+from ..policy.regimes import (ALPHA_XTOL, USAGE_ATOL, Boundary, bisect_boundary, regime_changes,
+                              regime_of, regime_names, sensor_usage)
 from ..policy.search import (COARSE_POINTS, H_MIN, OPTIMIZER_VERSION, REFINE_TOL, START_SEED,
                              SliceOptimum, random_starts)
 from .options import check_choice, spelled
@@ -137,7 +137,7 @@ def plan_optimize(scenario, sweep: SweepData | None = None,
     check_choice(boundaries, BOUNDARY_METHODS, flags, "boundaries")
     if sweep is not None and n != 2:
         raise UserError(f"{spelled('sweep', flags)} {sweep.info.path}: a p-q sweep cannot "
-                        f"start the optimisation of {n} selectable sensors ({names}); run "
+                        f"start the optimization of {n} selectable sensors ({names}); run "
                         "optimize without it")
     if robust is not None and n != 2:
         raise UserError(f"{spelled('robust', flags)}: robust policies are (p, q) policies of "
@@ -177,7 +177,7 @@ def run_optimize(plan: OptimizePlan, cache=None, n_jobs: int = -1,
                             setup=evaluator, progress=progress, whose="this optimize")
     opts = slice_optima(plan, run)
     waits = [sensor_waits(scenario, int(dd)) for dd in scenario.wait]
-    regime = np.array([[classify(o, waits[i]) for o in row] for i, row in enumerate(opts)],
+    regime = np.array([[regime_of(o, waits[i]) for o in row] for i, row in enumerate(opts)],
                       dtype=np.int64).reshape(len(opts), len(scenario.alpha))
     rows, samples = regime_boundaries(plan, run, opts, regime, waits)
     gradient = optimum_gradients(plan, run, opts) if plan.gradient else None
@@ -221,26 +221,26 @@ def slice_optima(plan: OptimizePlan, run) -> list[list[SliceOptimum]]:
 
 
 def boundary_task(ev: PolicyEvaluator, exact: bool, waits, wait, lo, hi, x_lo, x_hi,
-                  code_lo, code_hi, j_lo, j_hi) -> np.ndarray:
-    """Every class change between two slice optima (bisection, or ``exact``: roots and
+                  regime_lo, regime_hi, j_lo, j_hi) -> np.ndarray:
+    """Every regime change between two slice optima (bisection, or ``exact``: roots and
     crossings, :mod:`securetrack_cli.policy.exact`), packed (:func:`pack_boundaries`)."""
     samples: list = []
     if exact:
         from ..policy.exact import exact_boundaries as locate
     else:
         locate = bisect_boundary
-    rows = locate(ev, waits, wait, lo, hi, x_lo, x_hi, code_lo, code_hi, j_lo, j_hi, samples)
+    rows = locate(ev, waits, wait, lo, hi, x_lo, x_hi, regime_lo, regime_hi, j_lo, j_hi, samples)
     return pack_boundaries(rows, samples, ev.n_sensors, exact=exact)
 
 
 def regime_boundaries(plan: OptimizePlan, run, opts, regime, waits) -> tuple[list, list]:
-    """(boundary rows, the optima the searches computed) of every class change on the alpha
+    """(boundary rows, the optima the searches computed) of every regime change on the alpha
     axis, one task each."""
     scenario, n, exact = plan.scenario, plan.n, plan.boundaries == "exact"
     alpha = scenario.alpha
     tasks = []
     for i, dd in enumerate(scenario.wait):
-        for k in class_changes(regime[i]):
+        for k in regime_changes(regime[i]):
             lo, hi = opts[i][k], opts[i][k + 1]
             key = optimize_boundary_key(scenario, dd, alpha[k], alpha[k + 1], lo.x, hi.x,
                                         plan.search, exact=exact)
@@ -313,7 +313,7 @@ def slice_gradient(ev: PolicyEvaluator, wait: int, alpha: float, x: np.ndarray) 
 def pack_boundaries(rows: list[Boundary], samples: list, n: int,
                     exact: bool = False) -> np.ndarray:
     """One 2-D float array (the cache entry of a boundary task): boundary rows
-    [0, *Boundary.pack()] and sample rows [1, alpha, J, class, *x, NaN padding]; with
+    [0, *Boundary.pack()] and sample rows [1, alpha, J, regime, *x, NaN padding]; with
     ``exact``, two more columns: each boundary's root and method (index in METHODS)."""
     d = box_dim(n)
     width = 1 + 7 + 2 * d + (2 if exact else 0)
@@ -331,7 +331,7 @@ def pack_boundaries(rows: list[Boundary], samples: list, n: int,
 
 
 def unpack_boundaries(v: np.ndarray, n: int, wait: int) -> tuple[list[Boundary], list]:
-    """Inverse of :func:`pack_boundaries`: (boundaries, [(wait, alpha, J, class, x)])."""
+    """Inverse of :func:`pack_boundaries`: (boundaries, [(wait, alpha, J, regime, x)])."""
     from dataclasses import replace
 
     d = box_dim(n)
@@ -384,8 +384,8 @@ def optimize_data(plan: OptimizePlan, opts, regime, rows, samples, gradient,
             "alpha": np.array([b.alpha for b in rows], dtype=float),
             "alpha_lo": np.array([b.alpha_lo for b in rows], dtype=float),
             "alpha_hi": np.array([b.alpha_hi for b in rows], dtype=float),
-            "regime_below": np.array([b.code_lo for b in rows], dtype=np.int64),
-            "regime_above": np.array([b.code_hi for b in rows], dtype=np.int64),
+            "regime_below": np.array([b.regime_lo for b in rows], dtype=np.int64),
+            "regime_above": np.array([b.regime_hi for b in rows], dtype=np.int64),
             "x_below": np.array([b.x_lo for b in rows], dtype=float).reshape(len(rows), d),
             "x_above": np.array([b.x_hi for b in rows], dtype=float).reshape(len(rows), d),
             "J_below": np.array([b.J_lo for b in rows], dtype=float),

@@ -29,9 +29,9 @@ from ..data.sweep import SweepData
 from ..errors import UserError
 from ..scenario.load import with_options
 from ..store.common import require_physics
+from ..simulation.spoof import Integrity
 from ..store.files import read_optimize, read_sweep
 from . import defences
-from .integrity import integrity_for
 from .options import parse_interval, spellings
 
 #: Policies by name: (p, q) of eq. (5); ``gps`` / ``camera`` are S1 / S2 alone in any
@@ -239,7 +239,7 @@ def check_policies(scenario, requests: list[PolicyRequest], *, wait: int,
 def _optimal_matrix(scenario, alpha: float, wait: int, optimize: OptimizeData | None
                     ) -> np.ndarray:
     """P* for (alpha, D): from an optimize file's data (same physics, this slice held),
-    else the optimiser on this one slice."""
+    else the optimizer on this one slice."""
     if optimize is not None:
         path = optimize.info.path
         require_physics(optimize.info, scenario.physics_sha256(), "rerun optimize")
@@ -438,6 +438,7 @@ def run_simulation(plan: SimulationPlan, *, cache=None, n_jobs: int = 1,
         progress(0, sim.runs)
     data = run_policies(inputs, pq, sim.alpha, sim.wait, sim.runs, sim.seed, sim.plant,
                         progress=step, alpha_true=alpha_true, map_chunks=chunk_mapper(n_jobs),
-                        integrity=integrity_for(scenario, inputs), controller=sim.controller,
-                        estimator=sim.estimator, tracker=plan.tracker)
+                        integrity=Integrity.from_scenario(scenario, inputs),
+                        controller=sim.controller, estimator=sim.estimator,
+                        tracker=plan.tracker)
     return dataclasses.replace(data, info=result_info(scenario, "simulate"))

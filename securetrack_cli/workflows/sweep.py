@@ -150,7 +150,7 @@ def check_sweep(scenario: Scenario) -> None:
         names = ", ".join(system.sensors[i].name for i in system.selectable)
         raise UserError(f"{scenario.name}: sensors: the p-q sweep needs exactly two selectable "
                         f"sensors (p = P(S1 -> S2), q = P(S2 -> S1)); this scenario has {n} "
-                        f"({names}): use `securetrack optimize`, which optimises the whole "
+                        f"({names}): use `securetrack optimize`, which optimizes the whole "
                         "switching matrix")
 
 

@@ -1,4 +1,4 @@
-"""The numpy closed loop: the tracker (eq. 15, or the time-varying gain and feed-forward
+"""The numpy closed loop of a flight: the tracker (eq. 15, or the time-varying gain and feed-forward
 of :mod:`ltv`), the Kalman filter of eqs. (17)-(19) or the extended one (its time update
 in :mod:`ekf`) and the plant (linear, eq. 1, or the quadrotor's rigid body, eqs. 25-26),
 with the integrity attack (:mod:`spoof`): the spoofed readings, the residual detector and
@@ -29,7 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .ekf import check_estimator, predict, rows_times, time_update
-from .inputs import Draws, SensorLayout, SimulationInputs, _factor, _mode_dtype
+from .inputs import Draws, SensorLayout, SimulationInputs, square_root_factor, mode_dtype
 from .spoof import Detector, Integrity
 
 
@@ -124,10 +124,9 @@ def _sensor_columns(system, sensor: int) -> np.ndarray:
     raise ValueError(f"sensor {sensor} is not a sensor of the system")
 
 
-def simulate_integrity(inputs: SimulationInputs, tracker, modes: np.ndarray,
-                       attack: np.ndarray, draws: Draws, layout: SensorLayout,
-                       integrity: Integrity | None, plant: str = "linear",
-                       estimator: str = "kf") -> dict:
+def fly(inputs: SimulationInputs, tracker, modes: np.ndarray, attack: np.ndarray,
+        draws: Draws, layout: SensorLayout, integrity: Integrity | None,
+        plant: str = "linear", estimator: str = "kf") -> dict:
     """The runs of ``draws`` on the base mode path ``modes`` (runs, steps) of a policy
     (jam path ``attack``) under ``integrity`` (None: no spoof, no detector). ``tracker``:
     anything with K ((l, n) or (steps, l, n)), ff (steps, l) and d (steps+2, n);
@@ -162,11 +161,11 @@ def simulate_integrity(inputs: SimulationInputs, tracker, modes: np.ndarray,
                 spoofed[m] = (np.flatnonzero(hit), np.searchsorted(spoof.rows, lr.row[hit]))
         sen = system.sensors[spoof.sensor]
         rec_c = np.asarray(sen.c)[spoof.rows]
-        rec_f = _factor(np.asarray(sen.noise))[spoof.rows]
+        rec_f = square_root_factor(np.asarray(sen.noise))[spoof.rows]
         rec_cols = _sensor_columns(system, spoof.sensor)
         recorded = np.empty((runs, steps, spoof.rows.size)) if spoof.kind == "replay" else None
 
-    x = np.einsum("ij,kj->ik", draws.z0, _factor(inputs.X0))
+    x = np.einsum("ij,kj->ik", draws.z0, square_root_factor(inputs.X0))
     xhat = np.zeros((runs, n))
     # flip: the spoofer's own filter on the true readings (same updates), whose innovation
     # it reverses (Guo et al.: the reversed innovation keeps the law N(0, S))
@@ -176,7 +175,7 @@ def simulate_integrity(inputs: SimulationInputs, tracker, modes: np.ndarray,
         x, xhat = x + mean, xhat + mean
         shadow = None if shadow is None else shadow + mean
     pi = np.broadcast_to(np.asarray(inputs.X0, float), (runs, n, n)).copy()
-    fw = _factor(w)
+    fw = square_root_factor(w)
     ff, d = np.asarray(tracker.ff, float), np.asarray(tracker.d, float)
     kgain = np.asarray(tracker.K, float)
     alive = np.ones(runs, bool)
@@ -298,5 +297,5 @@ def simulate_integrity(inputs: SimulationInputs, tracker, modes: np.ndarray,
     trace_cov[:, steps] = np.trace(pi, axis1=1, axis2=2)
     error = np.linalg.norm(position - d[None, :steps + 1, pos], axis=2)
     return dict(position=position, error=error, trace_cov=trace_cov,
-                sensor=flown.astype(_mode_dtype(layout.n_modes)), attack=attack,
+                sensor=flown.astype(mode_dtype(layout.n_modes)), attack=attack,
                 cost=cost / steps, statistic=statistic, alarm=alarm)
