@@ -1,8 +1,7 @@
 """Compiled helpers shared by the bound's kernels: small in-place array loops, a dense LU
 solve, a Cholesky test of positive definiteness and the stopping rule of policy iteration.
 
-Compiled with the paper kernel's flags (numpy's error model; fast-math reassociation and
-contraction, never 'nnan'/'ninf', so the non-finite checks stay exact).
+One compiled copy, with :data:`~.flags.FAST`, called by both kernels (why: :mod:`.flags`).
 """
 from __future__ import annotations
 
@@ -11,13 +10,13 @@ import math
 import numpy as np
 from numba import njit
 
-#: See :mod:`securetrack_cli.bound.kernels.paper`: the same flags, for the same machine code.
-_JIT = dict(cache=True, error_model="numpy", fastmath={"reassoc", "contract", "nsz", "arcp"})
-_INNER = dict(_JIT, no_cpython_wrapper=True)
+from .flags import FAST, inner
+
+_INNER = inner(FAST)
 
 
 @njit(**_INNER)
-def _zero2(x):
+def zero2(x):
     """x[:] = 0 for a 2-D array (a loop: numpy's slice assignment is one more compiled
     overload per array type; the kernel keeps to plain loops to compile fast)."""
     for i in range(x.shape[0]):
@@ -26,7 +25,7 @@ def _zero2(x):
 
 
 @njit(**_INNER)
-def _copy3(dst, src):
+def copy3(dst, src):
     """dst[:] = src for (k, n, n) arrays."""
     for k in range(dst.shape[0]):
         for i in range(dst.shape[1]):
@@ -35,7 +34,7 @@ def _copy3(dst, src):
 
 
 @njit(**_INNER)
-def _zero3(x):
+def zero3(x):
     for k in range(x.shape[0]):
         for i in range(x.shape[1]):
             for j in range(x.shape[2]):
@@ -43,7 +42,7 @@ def _zero3(x):
 
 
 @njit(**_INNER)
-def _lu_solve(m, v):
+def lu_solve(m, v):
     """Solve m x = v by Gaussian elimination with partial pivoting, in place: m (k, k) is
     destroyed, v (k, r) receives x. False if m is singular or not finite."""
     k, nr = v.shape
@@ -84,7 +83,7 @@ def _lu_solve(m, v):
 
 
 @njit(**_INNER)
-def _posdef_above(x, delta, l):
+def posdef_above(x, delta, l):
     """True iff lambda_min(x) > delta (Cholesky of x - delta I into the buffer l)."""
     n = x.shape[0]
     for i in range(n):
@@ -102,7 +101,7 @@ def _posdef_above(x, delta, l):
 
 
 @njit(**_INNER)
-def _newton_step(j, jnew, r_prev, tol):
+def newton_step(j, jnew, r_prev, tol):
     """The stopping rule of policy iteration (both kernels): a step took J from j to jnew,
     the previous step's relative decrement was r_prev. (state, r): state 0 = failed (not
     finite, or J grew), 1 = go on, 2 = converged; r = this step's relative decrement.

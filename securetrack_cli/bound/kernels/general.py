@@ -13,10 +13,11 @@ non-measuring wait modes were folded (S_d = sum_{l<d} A^l W A^l'). So
     Y_j = sum_{t: target j} h_j(X_t, pi_t),
     h_j(X, pi) = A X A' + pi W - A X C_j' (C_j X C_j' + pi R_j)^-1 C_j X A'.
 
-Algorithm as in :mod:`securetrack_cli.bound.kernels.paper`: certified policy iteration (Newton) warm
-started from the previous point (extrapolated along equally spaced points), else from
-value iteration at iterations 1, 2, 3, 4, 6, 9, ...; +inf on divergence; one linear
-evaluation when no recurrent mode measures.
+The algorithm is the skeleton both kernels share (:mod:`.fixed_point`): certified policy
+iteration (Newton) warm started from the previous points (extrapolated along equally
+spaced points), else from value iteration tried at iterations 1, 2, 3, 4, 6, 9, ...; +inf
+on divergence. Here: the maps of the sum of terms, and one linear evaluation when no
+recurrent mode measures.
 
 What makes it fast:
 
@@ -38,16 +39,14 @@ import math
 import numpy as np
 from numba import njit
 
-from .common import _copy3, _lu_solve, _newton_step, _posdef_above, _zero2, _zero3
+from . import fixed_point
+from .common import lu_solve, posdef_above, zero2, zero3
+from .flags import PLAIN, inline, inner
 
-_MAX_NEWTON = 60
-#: cache the machine code on disk (see :mod:`securetrack_cli.bound.kernels.compile`).
-_JIT = dict(cache=True)
-#: helpers called only from compiled code: no CPython wrapper to compile (compile time).
-_INNER = dict(cache=True, no_cpython_wrapper=True)
-#: the tiniest helpers, called per term: inlined by numba (no call, and the reference
-#: counting of their array arguments pruned with it).
-_INLINE = dict(_INNER, inline="always")
+#: Every function: the general kernel's flags (:mod:`.flags`); the tiniest helpers, called
+#: per term, inlined.
+_INNER = inner(PLAIN)
+_INLINE = inline(PLAIN)
 
 
 @njit(**_INLINE)
@@ -123,7 +122,7 @@ def _gain_solve(xs, xi, pi, a, cs, rs, b, mi, gb, sml, ktl):
             for t in range(n):
                 acc += gb[0, i, t] * cs[mi, j, t]
             sm[i, j] = acc + pis * rs[mi, i, j]
-    return _lu_solve(sm, kt)
+    return lu_solve(sm, kt)
 
 
 @njit(**_INNER)
@@ -198,12 +197,14 @@ def _h(xs, xi, pi, a, w, cs, rs, b, mi, gb, sml, ktl, out, oi):
 
 
 @njit(**_INNER)
-def _apply(y, new, pis, coef, a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, ads, sds, gb,
-           sml, ktl, hs, done, mb):
-    """new = F(y): one value iteration of eq. (22) as a sum of terms, y and new (u, n, n).
-    hs (u * types + 1, n, n) caches h per (source, measurement), its last slot a buffer;
-    done (u * types,) flags. False if an innovation covariance is singular."""
-    _zero3(new)
+def _apply(y, new, ctx):
+    """new = F(y): one value iteration of eq. (22) as a sum of terms, y and new (u, n, n);
+    ctx of :func:`solve_points`. hs (u * types + 1, n, n) caches h per (source,
+    measurement), its last slot a buffer; done (u * types,) flags (the slots' flags). False
+    if an innovation covariance is singular."""
+    (pis, coef, _, a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, _, ads, sds, _, _, _, _, gb,
+     sml, ktl, _, done, mb, _, hs, _, _) = ctx
+    zero3(new)
     n = y.shape[1]
     nt = bs.shape[0]
     hb = hs.shape[0] - 1
@@ -236,8 +237,9 @@ def _apply(y, new, pis, coef, a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, ads,
 
 
 @njit(**_INNER)
-def _trace(y, pis, ent, grams, stot):
+def _trace(y, ctx):
     """J = tr(sum of every mode's Y): the unknowns plus the folded wait modes."""
+    pis, ent, grams, stot = ctx[0], ctx[2], ctx[16], ctx[17]
     j = 0.0
     for u in range(y.shape[0]):
         for i in range(y.shape[1]):
@@ -258,10 +260,11 @@ def _trace(y, pis, ent, grams, stot):
 
 
 @njit(**_INNER)
-def _certified(z, pis, margin, lam_w, l):
-    """Every recurrent Y_u > margin * pi_u * lambda_min(W) (see kernel._certified)."""
+def _certified(z, ctx):
+    """Every recurrent Y_u > margin * pi_u * lambda_min(W) (:mod:`.fixed_point`)."""
+    pis, l, margin, lam_w = ctx[0], ctx[25][3], ctx[28], ctx[29]
     for u in range(z.shape[0]):
-        if pis[u] > 0.0 and not _posdef_above(z[u], margin * pis[u] * lam_w, l):
+        if pis[u] > 0.0 and not posdef_above(z[u], margin * pis[u] * lam_w, l):
             return False
     return True
 
@@ -349,7 +352,7 @@ def _solve_linear(lhs, const, pis, zt, aop, iu0, iu1, out):
                         - ccache[r // s, c // s] * aop[r % s, c % s]
                     izz[r, c] = 1.0 if r == c else 0.0
                     izz[r, nzs + c] = aop[r % s, c % s] if r // s == c // s else 0.0
-            if not _lu_solve(lzz, izz):
+            if not lu_solve(lzz, izz):
                 return False
             zprev[0] = nz
         for i in range(nk):
@@ -390,7 +393,7 @@ def _solve_linear(lhs, const, pis, zt, aop, iu0, iu1, out):
                         for f in range(s):
                             red[ri, j2 * s + f] += c * uu[ri, a_ * s + f]
             red[ri, ri] += 1.0
-    if not _lu_solve(red, rred):
+    if not lu_solve(red, rred):
         return False
     for i in range(nk):
         for e in range(s):
@@ -417,8 +420,7 @@ def _solve_linear(lhs, const, pis, zt, aop, iu0, iu1, out):
 
 
 @njit(**_INNER)
-def _evaluate(y, out, pis, coef, a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, grp, ads, sds,
-              iu0, iu1, gb, sml, ktl, ev, flags, mb, zt):
+def _evaluate(y, out, ctx):
     """Policy evaluation at the gains optimal for y: eq. (22) is then linear in vech(Y_u);
     solved into out (u, n, n). False if singular or not finite (certify with
     :func:`_certified`). ev = (lhs, const, phis, noises, ops): the linear system and
@@ -426,15 +428,17 @@ def _evaluate(y, out, pis, coef, a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, g
     operator (folded wait modes after the u * types sources); ops[-1] holds the open
     loop's operator (set by :func:`solve_points`). flags: done per slot. zt: the
     unknowns that measure nothing, eliminated first (:func:`_solve_linear`)."""
+    (pis, coef, _, a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, grp, ads, sds, _, _, iu0, iu1,
+     gb, sml, ktl, ev, flags, mb, zt, _, _, _) = ctx
     lhs, const, phis, noises, ops = ev
     nu, n = y.shape[0], y.shape[1]
     nt = bs.shape[0]
     s = iu0.shape[0]
     a_slot = ops.shape[0] - 1
     cmat, gainless = zt[2], zt[14]
-    _zero2(lhs)
-    _zero3(const)
-    _zero2(cmat)
+    zero2(lhs)
+    zero3(const)
+    zero2(cmat)
     for e in range(flags.shape[0]):
         flags[e] = False
     for t in range(tgt.shape[0]):
@@ -500,47 +504,11 @@ def _evaluate(y, out, pis, coef, a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, g
     return _solve_linear(lhs, const, pis, zt, ops[a_slot], iu0, iu1, out)
 
 
-@njit(**_INNER)
-def _newton(z, znew, pis, coef, ent, a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, grp, ads,
-            sds, grams, stot, iu0, iu1, margin, lam_w, tol, gb, sml, ktl, ev, flags, mb, zt):
-    """Policy iteration from a certified z (overwritten, the solution on success);
-    (J, converged); stopping rule: :func:`securetrack_cli.bound.kernels.common._newton_step`."""
-    j = _trace(z, pis, ent, grams, stot)
-    r_prev = np.inf
-    for _ in range(_MAX_NEWTON):
-        ok = _evaluate(z, znew, pis, coef, a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, grp,
-                       ads, sds, iu0, iu1, gb, sml, ktl, ev, flags, mb, zt)
-        if not ok:
-            return np.nan, False
-        jnew = _trace(znew, pis, ent, grams, stot)
-        state, r = _newton_step(j, jnew, r_prev, tol)
-        if state == 0:
-            return np.nan, False
-        _copy3(z, znew)
-        if state == 2:
-            if not _certified(z, pis, margin, lam_w, mb[3]):
-                return np.nan, False
-            return jnew, True
-        j, r_prev = jnew, r
-    return np.nan, False
+#: The fixed-point skeleton on these maps (:mod:`.fixed_point`).
+_solve_point, _push = fixed_point.build(PLAIN, _evaluate, _apply, _trace, _certified)
 
 
-@njit(**_INNER)
-def _equal_steps(pos, idx, back):
-    """pos[idx] - pos[idx-1] == pos[idx-1-k] - pos[idx-2-k] for every k < back (equally
-    spaced points: the last solutions can be extrapolated)."""
-    if idx < back + 1:
-        return False
-    for k in range(back):
-        for c in range(pos.shape[1]):
-            d1 = pos[idx, c] - pos[idx - 1, c]
-            d2 = pos[idx - 1 - k, c] - pos[idx - 2 - k, c]
-            if abs(d1 - d2) > 1e-9:
-                return False
-    return True
-
-
-@njit(**_JIT)
+@njit(**PLAIN)
 def solve_points(a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, grp, ads, sds, grams, stot,
                  coef_all, pis_all, ent_all, valid, pos, tol, max_iter, limit, margin, lam_w,
                  iu0, iu1, gainless):
@@ -550,9 +518,11 @@ def solve_points(a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, grp, ads, sds, gr
     probabilities of the unknowns (transient ones exactly 0), ent_all[i] (nk, u) the flow
     into each folded wait chain; valid[i] False gives NaN; pos[i] the point's coordinates
     (its policy); gainless[u] True for the unknowns solved by elimination (they measure
-    nothing and every term into them is direct: :func:`_solve_linear`). Along equally spaced points Newton starts from the last two or three
-    solutions extrapolated (quadratic, else linear), else from the last solution; an
-    extrapolated start that does not certify falls back to the last solution.
+    nothing and every term into them is direct: :func:`_solve_linear`). Each point by the
+    fixed-point skeleton (:mod:`.fixed_point`: warm started from the last solutions,
+    extrapolated along equally spaced points). The maps read ctx = (pis, coef, ent, a, w,
+    cs, rs, bs, meas, tgt, srcs, nsrc, dix, grp, ads, sds, grams, stot, iu0, iu1, gb, sml,
+    ktl, ev, flags, mb, zt, hs, margin, lam_w).
     """
     nu, n = meas.shape[0], a.shape[0]
     nt = bs.shape[0]
@@ -601,106 +571,34 @@ def solve_points(a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, grp, ads, sds, gr
           np.full(nz + 1, -1, dtype=np.int64), np.zeros((nk * s, nz * s)),
           np.zeros((nz * s, 1)), np.zeros((nk, nz)), np.zeros(nk, dtype=np.int64),
           np.zeros(nz, dtype=np.int64), gainless)
-    vi = np.zeros((8, nu, n, n))
-    warm, h2, h3, start, z, znew, y, ynew = vi[0], vi[1], vi[2], vi[3], vi[4], vi[5], vi[6], vi[7]
+    hist = np.zeros((3, nu, n, n))  # the last certified solutions, newest first
+    hpos = np.zeros((3, pos.shape[1]))
+    vi = np.zeros((5, nu, n, n))
+    warm, z, znew, y, ynew = vi[0], vi[1], vi[2], vi[3], vi[4]
     out = np.empty(npts)
-    have_warm = False
-    n_hist = 0  # converged solutions in a row: warm (latest), h2, h3
+    n_hist = 0
     for idx in range(npts):
         if not valid[idx]:
             n_hist = 0
             out[idx] = np.nan
-            have_warm = False
             continue
         coef, pis, ent = coef_all[idx], pis_all[idx], ent_all[idx]
+        ctx = (pis, coef, ent, a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, grp, ads, sds,
+               grams, stot, iu0, iu1, gb, sml, ktl, ev, flags, mb, zt, hs, margin, lam_w)
         measures = False
         for u in range(nu):
             if pis[u] > 0.0 and bs[meas[u]] > 0:
                 measures = True
         if not measures:  # eq. (22) is linear: one evaluation decides it
-            _zero3(y)
-            ok = _evaluate(y, z, pis, coef, a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, grp,
-                           ads, sds, iu0, iu1, gb, sml, ktl, ev, flags, mb, zt) \
-                and _certified(z, pis, margin, lam_w, mb[3])
-            jz = _trace(z, pis, ent, grams, stot) if ok else np.inf
+            zero3(y)
+            ok = _evaluate(y, z, ctx) and _certified(z, ctx)
+            jz = _trace(z, ctx) if ok else np.inf
             # A not stable and no measurement: the Stein system is singular, and a solve
             # can still return a huge "certified" matrix (e.g. 4.6e73): that is divergence
             out[idx] = jz if jz <= limit else np.inf
-            have_warm = False
             n_hist = 0
             continue
-        result = np.nan
-        if have_warm:
-            order = 0
-            if n_hist >= 2 and _equal_steps(pos, idx, 1):
-                order = 2 if (n_hist >= 3 and _equal_steps(pos, idx, 2)) else 1
-            ok = False
-            if order > 0:
-                c0, c1, c2 = (2.0, -1.0, 0.0) if order == 1 else (3.0, -3.0, 1.0)
-                for u in range(nu):
-                    for i in range(n):
-                        for k in range(n):
-                            start[u, i, k] = c0 * warm[u, i, k] + c1 * h2[u, i, k] \
-                                + c2 * h3[u, i, k]
-                ok = _evaluate(start, z, pis, coef, a, w, cs, rs, bs, meas, tgt, srcs, nsrc,
-                               dix, grp, ads, sds, iu0, iu1, gb, sml, ktl, ev, flags, mb, zt) \
-                    and _certified(z, pis, margin, lam_w, mb[3])
-            if not ok:
-                ok = _evaluate(warm, z, pis, coef, a, w, cs, rs, bs, meas, tgt, srcs, nsrc,
-                               dix, grp, ads, sds, iu0, iu1, gb, sml, ktl, ev, flags, mb, zt) \
-                    and _certified(z, pis, margin, lam_w, mb[3])
-            if ok:
-                jn, conv = _newton(z, znew, pis, coef, ent, a, w, cs, rs, bs, meas, tgt, srcs,
-                                   nsrc, dix, grp, ads, sds, grams, stot, iu0, iu1, margin,
-                                   lam_w, tol, gb, sml, ktl, ev, flags, mb, zt)
-                if conv:
-                    result = jn
-                    _copy3(h3, h2)
-                    _copy3(h2, warm)
-                    _copy3(warm, z)
-                    n_hist += 1
-        if math.isnan(result):
-            have_warm = False
-            n_hist = 0
-            _zero3(y)
-            j_prev = 0.0
-            inc_prev = np.nan
-            next_try = 1
-            result = np.inf
-            for k in range(1, max_iter + 1):
-                if not _apply(y, ynew, pis, coef, a, w, cs, rs, bs, meas, tgt, srcs, nsrc,
-                              dix, ads, sds, gb, sml, ktl, hs, flags, mb):
-                    break
-                _copy3(y, ynew)
-                if k == next_try:
-                    next_try = max(next_try + 1, int(next_try * 1.5))
-                    ok = _evaluate(y, z, pis, coef, a, w, cs, rs, bs, meas, tgt, srcs, nsrc,
-                                   dix, grp, ads, sds, iu0, iu1, gb, sml, ktl, ev, flags, mb, zt) \
-                        and _certified(z, pis, margin, lam_w, mb[3])
-                    if ok:
-                        jn, conv = _newton(z, znew, pis, coef, ent, a, w, cs, rs, bs, meas,
-                                           tgt, srcs, nsrc, dix, grp, ads, sds, grams, stot,
-                                           iu0, iu1, margin, lam_w, tol, gb, sml, ktl, ev, flags, mb, zt)
-                        if conv:
-                            result = jn
-                            _copy3(warm, z)
-                            have_warm = True
-                            n_hist = 1
-                            break
-                jv = _trace(y, pis, ent, grams, stot)
-                if not math.isfinite(jv) or jv > limit:
-                    break
-                inc = jv - j_prev
-                if inc == 0.0:
-                    result = jv
-                    break
-                if inc_prev > 0.0:
-                    r = inc / inc_prev
-                    if r < 1.0 and inc * r / (1.0 - r) <= tol * jv and inc <= tol * jv:
-                        result = jv
-                        break
-                j_prev, inc_prev = jv, inc
-        else:
-            have_warm = True
+        result, n_hist = _solve_point(ctx, hist, hpos, n_hist, pos[idx], warm, z, znew, y,
+                                      ynew, tol, max_iter, limit, True)
         out[idx] = result if result <= limit else np.inf
     return out

@@ -7,9 +7,11 @@ matrices; numpy's per-call overhead on such tiny arrays dominated the batched ve
 machine pays the compile time (see :mod:`securetrack_cli.bound.kernels.compile`).
 
 The algorithm is the one described in :mod:`securetrack_cli.bound.paper`: folded unknowns
-(Y_1, Y_2, Y_m); certified policy iteration (Newton); value iteration from 0, tried for
-a certificate at iterations 1, 2, 3, 4, 6, 9, ..., where no warm start is certified; value
-iteration accepted when it converges on its own; +inf on divergence. What makes it fast:
+(Y_1, Y_2, Y_m), solved point by point by the fixed-point skeleton both kernels share
+(:mod:`.fixed_point`: certified policy iteration (Newton); value iteration from 0, tried
+for a certificate at iterations 1, 2, 3, 4, 6, 9, ..., where no warm start is certified;
+value iteration accepted when it converges on its own; +inf on divergence); here are the
+maps of the folded system. What makes it fast:
 
 * warm starts extrapolated along the grid line: points are visited in order; when the last
   two or three points lie on a line with equal steps, the start is the linear or quadratic
@@ -33,48 +35,44 @@ import math
 import numpy as np
 from numba import njit
 
-from .common import _copy3, _lu_solve, _newton_step, _posdef_above, _zero2, _zero3
+from . import fixed_point
+from .common import copy3, lu_solve, posdef_above, zero2, zero3
+from .flags import FAST, inner
 from .paper_adjoint import MM_SLOTS, adjoint_points
-from .paper_maps import (_add_noise, _closed_loop, _gain, _products, _sandwich, _stationary,
-                         _trace, _vech_op, _wait_prior)
+from .paper_maps import (add_noise, closed_loop, gain, products, sandwich, stationary, trace,
+                         vech_op, wait_prior)
 
-_MAX_NEWTON = 60
-#: Compiler options of every function: numpy's error model (no Python exception check on
-#: each division) and the fast-math flags that let LLVM reassociate and fuse the small
-#: reductions (no 'nnan'/'ninf': the non-finite checks stay exact). Results move at the
-#: 1e-15 level, far below the solver's tolerance.
-_JIT = dict(cache=True, error_model="numpy", fastmath={"reassoc", "contract", "nsz", "arcp"})
-#: Helpers called only from compiled code: no CPython wrapper to compile (boxing code for
-#: tuples of arrays is a good part of the compile time).
-_INNER = dict(_JIT, no_cpython_wrapper=True)
-#: Points (p, q) closer than this are treated as equally spaced / equal (grid rounding).
-_GRID_EPS = 1e-9
+#: Every function: the paper kernel's flags (:mod:`.flags`).
+_INNER = inner(FAST)
 
 
 @njit(**_INNER)
-def _apply(y, new, pis, p, q, alpha, wait, mats, bufs, ws):
-    """new = F(y): one value iteration of the folded eq. (22), y and new (3, n, n).
+def _apply(y, new, ctx):
+    """new = F(y): one value iteration of the folded eq. (22), y and new (3, n, n); ctx of
+    :func:`solve_points`.
 
-    h(Y, pi) = A Y A' + pi W - K C Y A' with the optimal K of :func:`_gain`. False if an
+    h(Y, pi) = A Y A' + pi W - K C Y A' with the optimal K of :func:`gain`. False if an
     innovation covariance is singular."""
+    pis, p, q, alpha, wait, mats, bufs, ws = ctx[0], ctx[1], ctx[2], ctx[3], ctx[4], ctx[5], \
+        ctx[6], ctx[7]
     a, w, c, v1, v2, ad, sd = mats[0], mats[1], mats[2], mats[3], mats[4], mats[5], mats[6]
     cy, cya, cyc, sm, kt = bufs[0], bufs[1], bufs[2], bufs[3], bufs[4]
     n, b = a.shape[0], c.shape[0]
     aya, pre, tmp, mtmp = ws[0], ws[1], ws[2], ws[3]
-    _zero3(new)
+    zero3(new)
     wsum = (1 - p, 1 - p, q)
     wcam = (p, p, 1 - q)
     for i in range(3 if wait == 0 else 4):
         src = y[i] if i < 3 else pre
         pi = pis[i] if i < 3 else pis[2]
         if i == 3:
-            _wait_prior(y, p, q, pis[2], ad, sd, mtmp, tmp, pre)
-        _sandwich(a, src, a, tmp, aya, 1.0)
-        _products(src, a, c, cy, cya, cyc)
+            wait_prior(y, p, q, pis[2], ad, sd, mtmp, tmp, pre)
+        sandwich(a, src, a, tmp, aya, 1.0)
+        products(src, a, c, cy, cya, cyc)
         for slot in range(2):
             if (i < 3 and slot == 1 and wait > 0) or (i == 3 and slot == 0):
                 continue
-            if not _gain(pi, v1 if slot == 0 else v2, cya, cyc, sm, kt):
+            if not gain(pi, v1 if slot == 0 else v2, cya, cyc, sm, kt):
                 return False
             wt = ((1 - alpha) * wsum[i] if slot == 0 else wcam[i]) if i < 3 else 1.0
             dest = 0 if slot == 0 else 2
@@ -113,54 +111,57 @@ def _y2_elimination(alpha, p, mats, bufs, iu0, iu1):
             m[i, j] = (1.0 if i == j else 0.0) - beta * a_op[i, j]
             bl[i, j] = a_op[i, j]
         bl[i, s] = w[iu0[i], iu1[i]]
-    return _lu_solve(m, bl)
+    return lu_solve(m, bl)
 
 
 @njit(**_INNER)
-def _evaluate(y, out, pis, p, q, alpha, wait, mats, bufs, ws, iu0, iu1):
+def _evaluate(y, out, ctx):
     """Policy evaluation at the gains optimal for y: the linear eq. (22) solved for
     vech(Y_1), vech(Y_m), with Y_2 eliminated through bufs[9] (:func:`_y2_elimination`);
     out (3, n, n). False if singular or not finite (certify with :func:`_certified`).
     """
+    pis, p, q, alpha, wait, mats, bufs, ws = ctx[0], ctx[1], ctx[2], ctx[3], ctx[4], ctx[5], \
+        ctx[6], ctx[7]
+    iu0, iu1 = ctx[8], ctx[9]
     a, w, c, v1, v2, ad, sd = mats[0], mats[1], mats[2], mats[3], mats[4], mats[5], mats[6]
     cy, cya, cyc, sm, kt = bufs[0], bufs[1], bufs[2], bufs[3], bufs[4]
     lhs, rhs, opb, pext, bl = bufs[5], bufs[6], bufs[7], bufs[8], bufs[9]
     const1, constm, phi, psi, pre, tmp, mtmp = ws[0], ws[1], ws[2], ws[3], ws[4], ws[5], ws[6]
     n = a.shape[0]
     s = iu0.shape[0]
-    _zero2(lhs)
-    _zero2(rhs)
-    _zero2(const1)
-    _zero2(constm)
+    zero2(lhs)
+    zero2(rhs)
+    zero2(const1)
+    zero2(constm)
     beta = alpha * (1 - p)
     wsum = (1 - p, 1 - p, q)
     wcam = (p, p, 1 - q)
     if wait > 0 and pis[2] > 0.0:  # one camera gain, from the prior after the wait modes
-        _wait_prior(y, p, q, pis[2], ad, sd, mtmp, tmp, pre)
-        _products(pre, a, c, cy, cya, cyc)
-        if not _gain(pis[2], v2, cya, cyc, sm, kt):
+        wait_prior(y, p, q, pis[2], ad, sd, mtmp, tmp, pre)
+        products(pre, a, c, cy, cya, cyc)
+        if not gain(pis[2], v2, cya, cyc, sm, kt):
             return False
-        _closed_loop(a, c, kt, phi)
+        closed_loop(a, c, kt, phi)
         for u in range(n):
             for v in range(n):
                 acc = 0.0
                 for t in range(n):
                     acc += phi[u, t] * ad[t, v]
                 psi[u, v] = acc
-        _sandwich(phi, sd, phi, tmp, constm, pis[2])
-        _add_noise(constm, pis[2], w, kt, v2, bufs[11])
+        sandwich(phi, sd, phi, tmp, constm, pis[2])
+        add_noise(constm, pis[2], w, kt, v2, bufs[11])
     for i in range(3):
         if pis[i] == 0.0:
             continue  # a transient source: Y_i = 0 and its noise weight is 0
-        _products(y[i], a, c, cy, cya, cyc)
+        products(y[i], a, c, cy, cya, cyc)
         for slot in range(2):
             row0 = 0 if slot == 0 else s
             wt = (1 - alpha) * wsum[i] if slot == 0 else wcam[i]
             if slot == 0 or wait == 0:
-                if not _gain(pis[i], v1 if slot == 0 else v2, cya, cyc, sm, kt):
+                if not gain(pis[i], v1 if slot == 0 else v2, cya, cyc, sm, kt):
                     return False
-                _closed_loop(a, c, kt, phi)
-                _add_noise(const1 if slot == 0 else constm, wt * pis[i], w, kt,
+                closed_loop(a, c, kt, phi)
+                add_noise(const1 if slot == 0 else constm, wt * pis[i], w, kt,
                            v1 if slot == 0 else v2, bufs[11])
                 op = phi
             else:
@@ -170,12 +171,12 @@ def _evaluate(y, out, pis, p, q, alpha, wait, mats, bufs, ws, iu0, iu1):
             col_i = 0 if i == 0 else s
             if i != 1:
                 if wt == 0.0:
-                    continue  # (a zero weight would mean "write", see _vech_op)
-                _vech_op(op, lhs, row0, col_i, wt)
+                    continue  # (a zero weight would mean "write", see vech_op)
+                vech_op(op, lhs, row0, col_i, wt)
                 continue
             # source Y_2 = beta B Y_1 + alpha q B Y_m + pi_2 l_w, [B | l_w] = bl
-            _vech_op(op, opb, row0, col_i, 0.0)
-            _zero2(pext)
+            vech_op(op, opb, row0, col_i, 0.0)
+            zero2(pext)
             for u in range(s):
                 for t in range(s):
                     f = opb[u, t]
@@ -197,7 +198,7 @@ def _evaluate(y, out, pis, p, q, alpha, wait, mats, bufs, ws, iu0, iu1):
                     lhs[blk * s + e, f] = 0.0
     for e in range(2 * s):
         lhs[e, e] += 1.0
-    if not _lu_solve(lhs, rhs):
+    if not lu_solve(lhs, rhs):
         return False
     for e in range(2 * s):
         if not math.isfinite(rhs[e, 0]):
@@ -219,67 +220,27 @@ def _evaluate(y, out, pis, p, q, alpha, wait, mats, bufs, ws, iu0, iu1):
 
 
 @njit(**_INNER)
-def _certified(z, pis, margin, lam_w, l):
+def _certified(z, ctx):
     """Every recurrent Y_j > margin * pi_j * lambda_min(W): the gains stabilise the jump
-    system (a policy evaluation is positive definite iff they do). l (n, n) is a buffer."""
+    system (a policy evaluation is positive definite iff they do)."""
+    pis, margin, lam_w, l = ctx[0], ctx[10], ctx[11], ctx[7][5]
     for j in range(3):
-        if pis[j] > 0.0 and not _posdef_above(z[j], margin * pis[j] * lam_w, l):
+        if pis[j] > 0.0 and not posdef_above(z[j], margin * pis[j] * lam_w, l):
             return False
     return True
 
 
 @njit(**_INNER)
-def _newton(z, znew, pis, p, q, alpha, wait, mats, bufs, ws, iu0, iu1, margin, lam_w,
-            s_total, tol):
-    """Policy iteration from a certified z (overwritten); (J, converged), solution in z.
-
-    J decreases monotonically; stopping rule: :func:`_newton_step`.
-    """
-    gram = mats[7]
-    j = _trace(z, p, q, wait, pis[2], gram, s_total)
-    r_prev = np.inf
-    for _ in range(_MAX_NEWTON):
-        if not _evaluate(z, znew, pis, p, q, alpha, wait, mats, bufs, ws, iu0, iu1):
-            return np.nan, False
-        jnew = _trace(znew, p, q, wait, pis[2], gram, s_total)
-        state, r = _newton_step(j, jnew, r_prev, tol)
-        if state == 0:
-            return np.nan, False
-        _copy3(z, znew)
-        if state == 2:
-            if not _certified(z, pis, margin, lam_w, ws[5]):
-                return np.nan, False
-            return jnew, True
-        j, r_prev = jnew, r
-    return np.nan, False
+def _trace(y, ctx):
+    """J = tr(sum over all modes) (:func:`~.paper_maps.trace`)."""
+    return trace(y, ctx[1], ctx[2], ctx[4], ctx[0][2], ctx[5][7], ctx[12])
 
 
-@njit(**_INNER)
-def _extrapolate(hist, hp, hq, count, p, q, warm):
-    """warm = the quadratic (3 points) or linear (2 points) extrapolation of the last
-    solutions to (p, q) if they lie on one line with equal steps, else the last solution.
-    hist (3, 3, n, n), newest first, count[0] of them valid; returns the order used."""
-    n_hist = int(count[0])
-    order = 0
-    if n_hist >= 2:
-        dp, dq = hp[0] - hp[1], hq[0] - hq[1]
-        if abs(p - hp[0] - dp) <= _GRID_EPS and abs(q - hq[0] - dq) <= _GRID_EPS:
-            order = 1
-            if n_hist >= 3 and abs(hp[1] - hp[2] - dp) <= _GRID_EPS \
-                    and abs(hq[1] - hq[2] - dq) <= _GRID_EPS:
-                order = 2
-    c0, c1, c2 = (1.0, 0.0, 0.0) if order == 0 else ((2.0, -1.0, 0.0) if order == 1
-                                                        else (3.0, -3.0, 1.0))
-    m, n = warm.shape[0], warm.shape[1]
-    for k in range(m):
-        for i in range(n):
-            for j in range(n):
-                warm[k, i, j] = c0 * hist[0, k, i, j] + c1 * hist[1, k, i, j] \
-                    + c2 * hist[2, k, i, j]
-    return order
+#: The fixed-point skeleton on these maps (:mod:`.fixed_point`).
+_solve_point, _push = fixed_point.build(FAST, _evaluate, _apply, _trace, _certified)
 
 
-@njit(**_JIT)
+@njit(**FAST)
 def solve_points(mats, wait, alpha, p_arr, q_arr, tol, max_iter, limit, pi_transient,
                  margin, s_total, lam_w, iu0, iu1, bufs, ws, work, hist, vecs, out, zs,
                  stored):
@@ -295,12 +256,13 @@ def solve_points(mats, wait, alpha, p_arr, q_arr, tol, max_iter, limit, pi_trans
     :func:`~securetrack_cli.bound.kernels.paper_adjoint.adjoint_points`, compiled apart so
     that a run that needs none never compiles them). (Allocated by numpy:
     every numpy function used in here is one more overload for numba to compile.)
+    The maps read ctx = (pis, p, q, alpha, wait, mats, bufs, ws, iu0, iu1, margin, lam_w,
+    s_total).
     """
-    gram = mats[7]
     measures = mats[2].shape[0] > 0
     npts = p_arr.shape[0]
     z, znew, warm, y, ynew, z_p0, z_q0 = work
-    pis, hp, hq, count = vecs[0], vecs[1], vecs[2], vecs[3]
+    pis, hpos, count, pos = vecs
     n_hist = int(count[0])  # solutions of an earlier call on these buffers (0 when fresh)
     beta_done = -1.0
     elim_ok = False
@@ -314,6 +276,7 @@ def solve_points(mats, wait, alpha, p_arr, q_arr, tol, max_iter, limit, pi_trans
     want = zs.shape[0] > 0
     for idx in range(npts):
         p, q = p_arr[idx], q_arr[idx]
+        pos[0], pos[1] = p, q
         if want:
             stored[idx] = False
         denom = q + (wait + 1) * p
@@ -321,102 +284,40 @@ def solve_points(mats, wait, alpha, p_arr, q_arr, tol, max_iter, limit, pi_trans
             out[idx] = np.nan
             n_hist = 0
             continue
-        _stationary(p, q, alpha, wait, pi_transient, pis)
+        stationary(p, q, alpha, wait, pi_transient, pis)
+        ctx = (pis, p, q, alpha, wait, mats, bufs, ws, iu0, iu1, margin, lam_w, s_total)
         edge = 1 if p == 0.0 else (2 if q == 0.0 else 0)
-        certified = False
+        beta = alpha * (1 - p)
+        if not ((edge == 1 and have_p0) or (edge == 2 and have_q0)) and beta != beta_done:
+            elim_ok = _y2_elimination(alpha, p, mats, bufs, iu0, iu1)
+            beta_done = beta
         if (edge == 1 and have_p0) or (edge == 2 and have_q0):
             result = j_p0 if edge == 1 else j_q0
-            _copy3(z, z_p0 if edge == 1 else z_q0)
-            certified = math.isfinite(result) and (cert_p0 if edge == 1 else cert_q0)
+            copy3(z, z_p0 if edge == 1 else z_q0)
+            if math.isfinite(result) and (cert_p0 if edge == 1 else cert_q0):
+                n_hist = _push(hist, hpos, n_hist, z, pos)
+            else:
+                n_hist = 0
         elif not measures or (pis[0] == 0.0 and pis[2] == 0.0):
             # nothing recurrent measures: eq. (22) is linear, one evaluation decides it
-            beta = alpha * (1 - p)
-            if beta != beta_done:
-                elim_ok = _y2_elimination(alpha, p, mats, bufs, iu0, iu1)
-                beta_done = beta
-            _zero3(y)
-            ok = elim_ok and _evaluate(y, z, pis, p, q, alpha, wait, mats, bufs, ws, iu0,
-                                       iu1) and _certified(z, pis, margin, lam_w, ws[5])
-            out[idx] = _trace(z, p, q, wait, pis[2], gram, s_total) if ok else np.inf
+            zero3(y)
+            ok = elim_ok and _evaluate(y, z, ctx) and _certified(z, ctx)
+            out[idx] = _trace(z, ctx) if ok else np.inf
             n_hist = 0
             continue
         else:
-            beta = alpha * (1 - p)
-            if beta != beta_done:
-                elim_ok = _y2_elimination(alpha, p, mats, bufs, iu0, iu1)
-                beta_done = beta
-            result = np.nan
-            if elim_ok and n_hist > 0:
-                count[0] = float(n_hist)
-                order = _extrapolate(hist, hp, hq, count, p, q, warm)
-                for attempt in range(2):
-                    if attempt == 1:
-                        if order == 0:
-                            break
-                        _copy3(warm, hist[0])  # the extrapolation was not certified
-                    if _evaluate(warm, z, pis, p, q, alpha, wait, mats, bufs, ws, iu0, iu1) \
-                            and _certified(z, pis, margin, lam_w, ws[5]):
-                        jn, conv = _newton(z, znew, pis, p, q, alpha, wait, mats, bufs, ws,
-                                           iu0, iu1, margin, lam_w, s_total, tol)
-                        if conv:
-                            result = jn
-                            certified = True
-                            break
-            if math.isnan(result):
-                n_hist = 0
-                _zero3(y)
-                j_prev = 0.0
-                inc_prev = np.nan
-                next_try = 1
-                result = np.inf
-                for k in range(1, max_iter + 1):
-                    if not _apply(y, ynew, pis, p, q, alpha, wait, mats, bufs, ws):
-                        break
-                    _copy3(y, ynew)
-                    if k == next_try and elim_ok:
-                        next_try = max(next_try + 1, int(next_try * 1.5))
-                        if _evaluate(y, z, pis, p, q, alpha, wait, mats, bufs, ws, iu0, iu1) \
-                                and _certified(z, pis, margin, lam_w, ws[5]):
-                            jn, conv = _newton(z, znew, pis, p, q, alpha, wait, mats, bufs,
-                                               ws, iu0, iu1, margin, lam_w, s_total, tol)
-                            if conv:
-                                result = jn
-                                certified = True
-                                break
-                    jv = _trace(y, p, q, wait, pis[2], gram, s_total)
-                    if not math.isfinite(jv) or jv > limit:
-                        break
-                    inc = jv - j_prev
-                    if inc == 0.0:
-                        result = jv
-                        _copy3(z, y)
-                        break
-                    if inc_prev > 0.0:
-                        r = inc / inc_prev
-                        if r < 1.0 and inc * r / (1.0 - r) <= tol * jv and inc <= tol * jv:
-                            result = jv
-                            _copy3(z, y)
-                            break
-                    j_prev, inc_prev = jv, inc
+            result, n_hist = _solve_point(ctx, hist, hpos, n_hist, pos, warm, z, znew, y,
+                                          ynew, tol, max_iter, limit, elim_ok)
             if edge == 1:
-                j_p0, have_p0, cert_p0 = result, True, certified
-                _copy3(z_p0, z)
+                j_p0, have_p0, cert_p0 = result, True, n_hist > 0
+                copy3(z_p0, z)
             elif edge == 2:
-                j_q0, have_q0, cert_q0 = result, True, certified
-                _copy3(z_q0, z)
+                j_q0, have_q0, cert_q0 = result, True, n_hist > 0
+                copy3(z_q0, z)
         out[idx] = result
         if want and math.isfinite(result):
-            _copy3(zs[idx], z)
+            copy3(zs[idx], z)
             stored[idx] = True
-        if certified:  # a certified solution: the warm-start history, newest first
-            _copy3(hist[2], hist[1])
-            _copy3(hist[1], hist[0])
-            _copy3(hist[0], z)
-            hp[2], hp[1], hp[0] = hp[1], hp[0], p
-            hq[2], hq[1], hq[0] = hq[1], hq[0], q
-            n_hist = min(n_hist + 1, 3)
-        else:
-            n_hist = 0
     count[0] = float(n_hist)  # the history stays valid for a next call at the same alpha
     return out
 
@@ -507,7 +408,8 @@ def _buffers(n: int, b: int) -> tuple:
         (2 * s, 2 * s), (2 * s, 1), (s, s), (s, s + 1),    # system, rhs, op, op [B | l_w]
         (s, s + 1), (s, s), (b, n)))                       # [B | l_w], its LU, R K'
     work = tuple(np.zeros((3, n, n)) for _ in range(7))    # z, znew, warm, y, ynew, edges
-    vecs = (np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(1))  # pi, history p, q, count
+    # pi, the history's points (p, q), its length, this point (p, q)
+    vecs = (np.zeros(3), np.zeros((3, 2)), np.zeros(1), np.zeros(2))
     return bufs, np.zeros((8, n, n)), work, np.zeros((3, 3, n, n)), vecs
 
 

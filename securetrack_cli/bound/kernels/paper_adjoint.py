@@ -27,21 +27,23 @@ import math
 
 import numpy as np
 
-from .common import _INNER, _JIT, _lu_solve
-from .paper_maps import (_add_noise, _closed_loop, _gain, _products, _sandwich,
-                         _stationary, _vech_op, _wait_prior)
+from .common import lu_solve
+from .flags import FAST, inner
+from .paper_maps import (add_noise, closed_loop, gain, products, sandwich,
+                         stationary, vech_op, wait_prior)
 
 #: Slots of the (MM_SLOTS, n, n) work array: per source i the GPS update h_1 (0-2) and its
 #: noise W + K V1 K' (3-5), the camera update h_c (6-8) and noise (9-11), A Y_i A'
 #: (12-14); the camera gain from the wait modes' prior: closed loop (15), noise (16),
 #: closed loop times A^D (17); scratch (18-20); the three dR/dtheta (21-23).
 MM_SLOTS = 24
+_INNER = inner(FAST)
 
 
 @njit(**_INNER)
 def _update(phi, y, pi, noise, tmp, out):
     """out = phi y phi' + pi * noise."""
-    _sandwich(phi, y, phi, tmp, out, 1.0)
+    sandwich(phi, y, phi, tmp, out, 1.0)
     n = y.shape[0]
     for u in range(n):
         for v in range(n):
@@ -55,7 +57,7 @@ def _noise(out, w, kt, r, rk):
     for u in range(n):
         for v in range(n):
             out[u, v] = 0.0
-    _add_noise(out, 1.0, w, kt, r, rk)
+    add_noise(out, 1.0, w, kt, r, rk)
 
 
 @njit(**_INNER)
@@ -82,33 +84,33 @@ def adjoint(z, pis, p, q, alpha, wait, mats, s_total, bufs, ws, iu0, iu1, mm, mt
     for i in range(3):
         if pis[i] == 0.0:
             continue  # a transient source: Y_i = 0, no column
-        _products(z[i], a, c, cy, cya, cyc)
-        if not _gain(pis[i], v1, cya, cyc, sm, kt):
+        products(z[i], a, c, cy, cya, cyc)
+        if not gain(pis[i], v1, cya, cyc, sm, kt):
             return False
-        _closed_loop(a, c, kt, phi)
+        closed_loop(a, c, kt, phi)
         _noise(mm[3 + i], w, kt, v1, rk)
         _update(phi, z[i], pis[i], mm[3 + i], tmp, mm[i])
         wt = (1 - alpha) * wsum[i]
         if wt != 0.0:
-            _vech_op(phi, mt, 0, i * s, wt)
-        _sandwich(a, z[i], a, tmp, mm[12 + i], 1.0)
+            vech_op(phi, mt, 0, i * s, wt)
+        sandwich(a, z[i], a, tmp, mm[12 + i], 1.0)
         wt = alpha * wsum[i]
         if wt != 0.0:
-            _vech_op(a, mt, s, i * s, wt)
+            vech_op(a, mt, s, i * s, wt)
         if wait == 0:
-            if not _gain(pis[i], v2, cya, cyc, sm, kt):
+            if not gain(pis[i], v2, cya, cyc, sm, kt):
                 return False
-            _closed_loop(a, c, kt, phi)
+            closed_loop(a, c, kt, phi)
             _noise(mm[9 + i], w, kt, v2, rk)
             _update(phi, z[i], pis[i], mm[9 + i], tmp, mm[6 + i])
             if wcam[i] != 0.0:
-                _vech_op(phi, mt, 2 * s, i * s, wcam[i])
+                vech_op(phi, mt, 2 * s, i * s, wcam[i])
     if wait > 0 and pis[2] > 0.0:  # one camera gain, at the prior after the wait modes
-        _wait_prior(z, p, q, pis[2], ad, sd, mtmp, tmp, pre)
-        _products(pre, a, c, cy, cya, cyc)
-        if not _gain(pis[2], v2, cya, cyc, sm, kt):
+        wait_prior(z, p, q, pis[2], ad, sd, mtmp, tmp, pre)
+        products(pre, a, c, cy, cya, cyc)
+        if not gain(pis[2], v2, cya, cyc, sm, kt):
             return False
-        _closed_loop(a, c, kt, mm[15])
+        closed_loop(a, c, kt, mm[15])
         _noise(mm[16], w, kt, v2, rk)
         for u in range(n):
             for v in range(n):
@@ -118,7 +120,7 @@ def adjoint(z, pis, p, q, alpha, wait, mats, s_total, bufs, ws, iu0, iu1, mm, mt
                 mm[17, u, v] = acc
         for i in range(3):
             if pis[i] > 0.0 and wcam[i] != 0.0:
-                _vech_op(mm[17], mt, 2 * s, i * s, wcam[i])
+                vech_op(mm[17], mt, 2 * s, i * s, wcam[i])
     for blk in range(3):  # a transient mode's row: Y_j = 0
         if pis[blk] == 0.0:
             for e in range(s):
@@ -136,7 +138,7 @@ def adjoint(z, pis, p, q, alpha, wait, mats, s_total, bufs, ws, iu0, iu1, mm, mt
             u, v = iu0[e], iu1[e]
             val = (1.0 if u == v else 0.0) + wm * gram[u, v]
             lam[blk * s + e, 0] = val if u == v else 2.0 * val
-    if not _lu_solve(mtt, lam):
+    if not lu_solve(mtt, lam):
         return False
     den = q + (wait + 1) * p
     g = q / den
@@ -176,11 +178,11 @@ def adjoint(z, pis, p, q, alpha, wait, mats, s_total, bufs, ws, iu0, iu1, mm, mt
                     total += gram[u, v] * mtmp[u, v]
             total += dpic[th] * s_total
             if pis[2] > 0.0:
-                _sandwich(ad, mtmp, ad, tmp, mm[18], 1.0)
+                sandwich(ad, mtmp, ad, tmp, mm[18], 1.0)
                 for u in range(n):
                     for v in range(n):
                         mm[18, u, v] += dpic[th] * sd[u, v]
-                _sandwich(mm[15], mm[18], mm[15], tmp, dm, 1.0)
+                sandwich(mm[15], mm[18], mm[15], tmp, dm, 1.0)
                 for u in range(n):
                     for v in range(n):
                         dm[u, v] += dpic[th] * mm[16, u, v]
@@ -192,13 +194,13 @@ def adjoint(z, pis, p, q, alpha, wait, mats, s_total, bufs, ws, iu0, iu1, mm, mt
     return True
 
 
-@njit(**_JIT)
+@njit(**FAST)
 def adjoint_points(zs, stored, p_arr, q_arr, alpha, wait, mats, s_total, pi_transient, bufs,
                    ws, iu0, iu1, mm, mt, mtt, lam, pis, grads):
     """grads (N, 3) = dJ/dp, dJ/dq, dJ/dalpha at each point whose converged solution
     zs[i] (3, n, n) :func:`~securetrack_cli.bound.kernels.paper.solve_points` stored
     (stored[i]); NaN elsewhere and where the adjoint system is singular. The stationary
-    probabilities are solve_points' (:func:`~.paper_maps._stationary`); bufs,
+    probabilities are solve_points' (:func:`~.paper_maps.stationary`); bufs,
     ws: its work arrays, reused; mm, mt, mtt, lam, pis (3,): work arrays of
     :func:`adjoint`."""
     for idx in range(p_arr.shape[0]):
@@ -207,7 +209,7 @@ def adjoint_points(zs, stored, p_arr, q_arr, alpha, wait, mats, s_total, pi_tran
         if not stored[idx]:
             continue
         p, q = p_arr[idx], q_arr[idx]
-        _stationary(p, q, alpha, wait, pi_transient, pis)
+        stationary(p, q, alpha, wait, pi_transient, pis)
         if not adjoint(zs[idx], pis, p, q, alpha, wait, mats, s_total, bufs, ws, iu0, iu1,
                        mm, mt, mtt, lam, grads[idx]):
             for th in range(3):

@@ -7,11 +7,14 @@ from __future__ import annotations
 
 from numba import njit
 
-from .common import _INNER, _lu_solve
+from .common import lu_solve
+from .flags import FAST, inner
+
+_INNER = inner(FAST)
 
 
 @njit(**_INNER)
-def _vech_op(phi, out, row0, col0, wt):
+def vech_op(phi, out, row0, col0, wt):
     """out[row0:, col0:] -= wt * (the matrix of Y -> Phi Y Phi' acting on vech(Y), the
     upper triangle row by row); wt = 0 writes the matrix itself into out[:s, :s]."""
     n = phi.shape[0]
@@ -33,9 +36,9 @@ def _vech_op(phi, out, row0, col0, wt):
 
 
 @njit(**_INNER)
-def _gain(pi, r, cya, cyc, sm, kt):
+def gain(pi, r, cya, cyc, sm, kt):
     """kt = K' with K = A Y C' (C Y C' + pi R)^-1, from cya = C Y A' and cyc = C Y C'
-    (:func:`_products`, shared by the GPS and the camera gain); pi -> 1 where pi = 0 (then
+    (:func:`products`, shared by the GPS and the camera gain); pi -> 1 where pi = 0 (then
     Y = 0 and K = 0). sm (b, b) is a buffer. False if C Y C' + pi R is singular."""
     b, n = cya.shape
     pis = pi if pi > 0.0 else 1.0
@@ -44,11 +47,11 @@ def _gain(pi, r, cya, cyc, sm, kt):
             sm[i, j] = cyc[i, j] + pis * r[i, j]
         for j in range(n):
             kt[i, j] = cya[i, j]
-    return _lu_solve(sm, kt)
+    return lu_solve(sm, kt)
 
 
 @njit(**_INNER)
-def _products(y, a, c, cy, cya, cyc):
+def products(y, a, c, cy, cya, cyc):
     """cy = C Y, cya = C Y A', cyc[:b] = C Y C' (for the gains of one Y)."""
     b, n = cy.shape
     for i in range(b):
@@ -71,7 +74,7 @@ def _products(y, a, c, cy, cya, cyc):
 
 
 @njit(**_INNER)
-def _closed_loop(a, c, kt, phi):
+def closed_loop(a, c, kt, phi):
     """phi = A - K C with K = kt'."""
     b, n = kt.shape
     for i in range(n):
@@ -83,7 +86,7 @@ def _closed_loop(a, c, kt, phi):
 
 
 @njit(**_INNER)
-def _add_noise(out, wt, w, kt, r, rk):
+def add_noise(out, wt, w, kt, r, rk):
     """out += wt * (W + K R K'), K = kt'; rk (b, n) is a buffer (R K')."""
     b, n = kt.shape
     for j in range(n):
@@ -101,7 +104,7 @@ def _add_noise(out, wt, w, kt, r, rk):
 
 
 @njit(**_INNER)
-def _sandwich(x, y, z, tmp, out, wt):
+def sandwich(x, y, z, tmp, out, wt):
     """out = wt * x y z' (all n x n; tmp is a buffer)."""
     n = x.shape[0]
     for i in range(n):
@@ -119,7 +122,7 @@ def _sandwich(x, y, z, tmp, out, wt):
 
 
 @njit(**_INNER)
-def _trace(y, p, q, wait, pic, gram, s_total):
+def trace(y, p, q, wait, pic, gram, s_total):
     """J = tr(sum over all m modes): the folded three plus the D wait modes."""
     n = y.shape[1]
     j = 0.0
@@ -136,20 +139,20 @@ def _trace(y, p, q, wait, pic, gram, s_total):
 
 
 @njit(**_INNER)
-def _wait_prior(y, p, q, pic, ad, sd, mtmp, tmp, pre):
+def wait_prior(y, p, q, pic, ad, sd, mtmp, tmp, pre):
     """pre = A^D M A^D' + pi_c S_D, M = p (Y_1 + Y_2) + (1 - q) Y_m (the D wait modes)."""
     n = ad.shape[0]
     for i in range(n):
         for k in range(n):
             mtmp[i, k] = p * (y[0, i, k] + y[1, i, k]) + (1 - q) * y[2, i, k]
-    _sandwich(ad, mtmp, ad, tmp, pre, 1.0)
+    sandwich(ad, mtmp, ad, tmp, pre, 1.0)
     for i in range(n):
         for k in range(n):
             pre[i, k] += pic * sd[i, k]
 
 
 @njit(**_INNER)
-def _stationary(p, q, alpha, wait, pi_transient, pis):
+def stationary(p, q, alpha, wait, pi_transient, pis):
     """pis = (pi_1, pi_2, pi_c): the stationary probabilities of the folded modes (eq. 6:
     GPS clear, GPS jammed, the camera's D + 1 modes together), each below pi_transient
     set to 0 (transient). Needs q + (D + 1) p > 0."""

@@ -1,0 +1,42 @@
+"""The compiler flags of every compiled function of the bound, defined once.
+
+Two sets, side by side, because the numbers are pinned (the Fig. 2 cube, a bursty cube,
+the optima of every shipped scenario and the cache keys that name them):
+
+* :data:`FAST`: the paper kernel (:mod:`.paper`, :mod:`.paper_maps`,
+  :mod:`.paper_adjoint`), the dense helpers both kernels call (:mod:`.common`) and the
+  paper's copy of the fixed-point skeleton (:mod:`.fixed_point`). numpy's error model (no
+  Python exception check on each division) and the fast-math flags that let LLVM
+  reassociate and fuse the small reductions (never 'nnan'/'ninf': the non-finite checks
+  stay exact). Results move at the 1e-15 level, far below the solver's tolerance.
+* :data:`PLAIN`: the general kernel's own functions (:mod:`.general`) and its copy of the
+  skeleton: numba's defaults.
+
+Why not one set (measured on a bursty cube: the paper's scenario with
+``attack: {model: bursty, correlation: 0.5}``, D = 0, 1, 2, alpha step 0.1, p and q step
+0.05, 14553 cells): the general kernel's own functions compiled with FAST move 6489
+cells (by up to 4.2e-15 relative); the dense LU of :mod:`.common` compiled with PLAIN
+moves 4173 (up to 2.4e-13). Under FAST LLVM fuses the LU's multiply-adds and vectorises
+its back substitution in a reassociated order that no plain copy reproduces. So the
+helpers of :mod:`.common` have one compiled copy, FAST, called by both kernels; the rest
+of them are flag-neutral for these numbers (copies and zeros do no arithmetic;
+``posdef_above`` and ``newton_step`` compiled with PLAIN moved no cell of that cube).
+"""
+from __future__ import annotations
+
+#: The paper kernel's set (see the module docstring).
+FAST = dict(cache=True, error_model="numpy", fastmath={"reassoc", "contract", "nsz", "arcp"})
+#: The general kernel's set: numba's defaults, cached on disk.
+PLAIN = dict(cache=True)
+
+
+def inner(flags: dict) -> dict:
+    """``flags`` for a helper called only from compiled code: no CPython wrapper to
+    compile (boxing code for tuples of arrays is a good part of the compile time)."""
+    return dict(flags, no_cpython_wrapper=True)
+
+
+def inline(flags: dict) -> dict:
+    """``flags`` for the tiniest helpers, inlined by numba (no call, and the reference
+    counting of their array arguments pruned with it)."""
+    return dict(inner(flags), inline="always")
