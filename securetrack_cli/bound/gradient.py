@@ -364,13 +364,13 @@ def gradient_arrays(system: System, p: np.ndarray, q: np.ndarray, *, alpha: floa
     numpy here for every other system and every point the compiled one leaves out.
     ``work``: a dict one caller keeps across calls at one (D, alpha): the compiled
     kernel's buffers, whose solutions warm-start the next call."""
-    from .solve import gradient_paper_points, uses_paper_kernel
+    from .solve import capabilities, gradient_paper_points
 
     p = np.atleast_1d(np.asarray(p, dtype=float))
     q = np.atleast_1d(np.asarray(q, dtype=float))
     if system.n_selectable != 2:
         raise ValueError("gradient_points: (p, q) needs two selectable sensors")
-    if uses_paper_kernel(system):
+    if capabilities(system).compiled_derivatives:
         j, g = gradient_paper_points(system, int(wait), float(alpha), p, q, tol, max_iter,
                                      work)
         todo = np.flatnonzero(np.isfinite(j) & ~np.all(np.isfinite(g), axis=1))

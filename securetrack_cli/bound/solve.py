@@ -32,6 +32,7 @@ A system with the paper's structure goes to the specialised kernel
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
@@ -41,10 +42,28 @@ from .decouple import decouple
 from .limits import CERT_MARGIN, DIVERGENCE_RATIO
 
 
+@dataclass(frozen=True)
+class Capabilities:
+    """What the bound does for one system, so no caller asks how: ``kernel``, the
+    compiled solver of eq. (22) ('paper': the specialised kernel of the paper's structure,
+    :mod:`.paper`; 'general': :mod:`.general`); ``compiled_derivatives``, whether the
+    exact dJ/dp, dJ/dq, dJ/dalpha are compiled (two selectable sensors and the paper's
+    kernel; elsewhere :mod:`.gradient` computes them in numpy)."""
+
+    kernel: str
+    compiled_derivatives: bool
+
+
+def capabilities(system: System) -> Capabilities:
+    """The :class:`Capabilities` of ``system``'s bound."""
+    paper = system.paper_matrices() is not None
+    return Capabilities("paper" if paper else "general", paper and system.n_selectable == 2)
+
+
 def uses_paper_kernel(system: System) -> bool:
-    """Whether the bound of ``system`` is solved by the paper's specialised kernel (its
-    structure is the paper's) rather than the general one."""
-    return system.paper_matrices() is not None
+    """Whether the bound of ``system`` is solved by the paper's specialised kernel:
+    ``capabilities(system).kernel == "paper"`` (kept for the callers that ask it)."""
+    return capabilities(system).kernel == "paper"
 
 
 def prepare(system: System, notice: Callable[[str], None] | None = None,
@@ -59,9 +78,9 @@ def prepare(system: System, notice: Callable[[str], None] | None = None,
     system (the blocks travel with it when it is pickled). Returns the system."""
     from .kernels.compile import ADJOINT, GENERAL, PAPER, ensure_compiled, is_compiled
 
-    paper = uses_paper_kernel(system)
-    for kernel in (PAPER if paper else GENERAL,) + ((ADJOINT,) if paper and derivatives
-                                                    else ()):
+    can = capabilities(system)
+    for kernel in (PAPER if can.kernel == "paper" else GENERAL,) + (
+            (ADJOINT,) if can.compiled_derivatives and derivatives else ()):
         if load or not is_compiled(kernel):
             ensure_compiled(kernel, notice)
     decouple(system)
@@ -84,7 +103,7 @@ def j_est_matrices(system: System, policies: np.ndarray, *, alpha: float, wait: 
                          f"sensors, got {policies.shape}")
     shape = policies.shape[:-2]
     flat = policies.reshape((-1, n_sel, n_sel))
-    if uses_paper_kernel(system):
+    if capabilities(system).kernel == "paper":
         return _paper_points(system, wait, alpha, flat[:, 0, 1], flat[:, 1, 0], tol,
                              max_iter).reshape(shape)
     total = np.zeros(flat.shape[0])
@@ -102,7 +121,7 @@ def j_est_points(system: System, wait: int, alpha: float, p: np.ndarray, q: np.n
                  tol: float = 1e-9, max_iter: int = 100_000) -> np.ndarray:
     """J_est = tr(Pibar(p, q)) of eq. (22) at points p, q (same shape) of a two-sensor
     system; +inf if divergent, NaN at p = q = 0 (no unique stationary distribution)."""
-    if not uses_paper_kernel(system):
+    if capabilities(system).kernel != "paper":
         from ..model.chain import policy_matrix
 
         return j_est_matrices(system, policy_matrix(p, q), alpha=alpha, wait=wait, tol=tol,
