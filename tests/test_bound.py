@@ -213,3 +213,25 @@ def test_cold_start_far_from_fixed_point_is_not_stopped_early():
     got = j_est_points(prob, 0, 0.4, pts[:, 0], pts[:, 1])
     one = [j_est(p, q, 0.4, 0, prob) for p, q in pts]
     np.testing.assert_allclose(got, one, rtol=1e-9)
+
+
+@pytest.mark.parametrize("config, kernel, derivatives", [
+    (None, "paper", True),
+    ({"name": "bursty", "attack": {"model": "bursty", "correlation": 0.5}}, "general", False),
+    ("configs/realistic.yaml", "general", False),
+    ("configs/three-sensors.yaml", "general", False),
+])
+def test_capabilities_name_the_kernel_that_solves_the_system(config, kernel, derivatives):
+    """capabilities() names the paper kernel exactly where the system has the paper's
+    structure (paper_matrices()), the general one elsewhere; compiled derivatives only
+    with the paper kernel (the shipped three-sensor and bursty scenarios have none)."""
+    import securetrack_cli as st_
+    from securetrack_cli.bound.solve import capabilities, uses_paper_kernel
+
+    system = st_.load_scenario(config).system()
+    can = capabilities(system)
+    assert (can.kernel, can.compiled_derivatives) == (kernel, derivatives)
+    assert uses_paper_kernel(system) == (kernel == "paper")
+    assert (system.paper_matrices() is not None) == (kernel == "paper")
+    with pytest.raises(Exception):
+        can.kernel = "other"  # frozen
