@@ -43,9 +43,8 @@ from ..model.chain import (chain_modes, general_transition_matrix, mode_measurem
                            stationary_from_matrix, unique_stationary)
 from ..model.system import System
 from .decouple import decouple
-from .limits import DIVERGENCE_RATIO, PI_TRANSIENT
+from .limits import DIVERGENCE_RATIO, MAX_NEWTON, PI_TRANSIENT
 
-_MAX_NEWTON = 60
 #: Derivatives of the stationary probability of a transient mode below this are 0.
 _DPI_ZERO = 1e-14
 
@@ -177,7 +176,7 @@ def _newton(y, P, wts, meas, a, w, src, pairs, tol, lam_w):
     """Policy iteration from y if its first evaluation is certified: (Y, gains) or None."""
     k, n = P.shape[0], a.shape[0]
     j_old = np.inf
-    for _ in range(_MAX_NEWTON):
+    for _ in range(MAX_NEWTON):
         gains = _gains(y, wts, meas, a, w, pairs)
         M, b = _stein(P, wts, gains, src, n)
         try:

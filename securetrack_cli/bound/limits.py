@@ -7,3 +7,6 @@ CERT_MARGIN = 0.5
 #: Stationary probabilities below this are treated as transient (exactly 0): such a mode
 #: changes J by O(pi_j) relative, far below any tolerance, and would underflow the solver.
 PI_TRANSIENT = 1e-13
+#: Policy-iteration (Newton) steps from one start before it is abandoned: convergence is
+#: quadratic near the fixed point, so a start that needs more is not close enough.
+MAX_NEWTON = 60

@@ -37,11 +37,10 @@ import math
 import numpy as np
 from numba import njit
 
+from ..limits import MAX_NEWTON
 from .common import copy3, newton_step, zero3
 from .flags import inner
 
-#: Policy-iteration steps before a start is abandoned (quadratic convergence needs a few).
-MAX_NEWTON = 60
 #: Points closer than this in every coordinate are treated as equally spaced (grid rounding).
 GRID_EPS = 1e-9
 
