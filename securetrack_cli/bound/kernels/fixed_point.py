@@ -27,8 +27,10 @@ both kernels share:
   ``tol`` relative; +inf when the trace is not finite or exceeds ``limit`` (divergence) or
   after ``max_iter`` iterations.
 
-The skeleton is compiled into each kernel's entry point (its machine code is cached with
-the entry); it is not cached on its own (one source, two flag sets).
+The skeleton is inlined by numba into each kernel's entry point (its machine code is
+cached with the entry, not on its own: one source, two flag sets). Inlined, the ctx tuple
+costs nothing; a map called through a plain call pays for unpacking it (reference counts
+of its arrays), so a kernel whose points are cheap inlines its maps too (:mod:`.paper`).
 """
 from __future__ import annotations
 
@@ -39,7 +41,7 @@ from numba import njit
 
 from ..limits import MAX_NEWTON
 from .common import copy3, newton_step, zero3
-from .flags import inner
+from .flags import inline
 
 #: Points closer than this in every coordinate are treated as equally spaced (grid rounding).
 GRID_EPS = 1e-9
@@ -59,7 +61,7 @@ def build(flags: dict, evaluate, apply, trace, certified) -> tuple:
     * ``push(hist, hpos, n_hist, z, pos) -> n_hist``: z, certified at pos, into the
       history.
     """
-    jit = njit(**dict(inner(flags), cache=False))
+    jit = njit(**dict(inline(flags), cache=False))
 
     @jit
     def newton(ctx, z, znew, tol):

@@ -236,7 +236,7 @@ def _apply(y, new, ctx):
     return True
 
 
-@njit(**_INNER)
+@njit(**_INLINE)
 def _trace(y, ctx):
     """J = tr(sum of every mode's Y): the unknowns plus the folded wait modes."""
     pis, ent, grams, stot = ctx[0], ctx[2], ctx[16], ctx[17]
@@ -259,7 +259,7 @@ def _trace(y, ctx):
     return j
 
 
-@njit(**_INNER)
+@njit(**_INLINE)
 def _certified(z, ctx):
     """Every recurrent Y_u > margin * pi_u * lambda_min(W) (:mod:`.fixed_point`)."""
     pis, l, margin, lam_w = ctx[0], ctx[25][3], ctx[28], ctx[29]

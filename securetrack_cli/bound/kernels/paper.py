@@ -37,16 +37,19 @@ from numba import njit
 
 from . import fixed_point
 from .common import copy3, lu_solve, posdef_above, zero2, zero3
-from .flags import FAST, inner
+from .flags import FAST, inline, inner
 from .paper_adjoint import MM_SLOTS, adjoint_points
 from .paper_maps import (add_noise, closed_loop, gain, products, sandwich, stationary, trace,
                          vech_op, wait_prior)
 
-#: Every function: the paper kernel's flags (:mod:`.flags`).
+#: Every function: the paper kernel's flags (:mod:`.flags`). The four maps of the skeleton
+#: are inlined into it: a point costs a few microseconds, and a plain call that unpacks
+#: ctx made the Fig. 2 slices 8-10 % slower (CPU time).
 _INNER = inner(FAST)
+_INLINE = inline(FAST)
 
 
-@njit(**_INNER)
+@njit(**_INLINE)
 def _apply(y, new, ctx):
     """new = F(y): one value iteration of the folded eq. (22), y and new (3, n, n); ctx of
     :func:`solve_points`.
@@ -114,7 +117,7 @@ def _y2_elimination(alpha, p, mats, bufs, iu0, iu1):
     return lu_solve(m, bl)
 
 
-@njit(**_INNER)
+@njit(**_INLINE)
 def _evaluate(y, out, ctx):
     """Policy evaluation at the gains optimal for y: the linear eq. (22) solved for
     vech(Y_1), vech(Y_m), with Y_2 eliminated through bufs[9] (:func:`_y2_elimination`);
@@ -219,7 +222,7 @@ def _evaluate(y, out, ctx):
     return True
 
 
-@njit(**_INNER)
+@njit(**_INLINE)
 def _certified(z, ctx):
     """Every recurrent Y_j > margin * pi_j * lambda_min(W): the gains stabilise the jump
     system (a policy evaluation is positive definite iff they do)."""
@@ -230,7 +233,7 @@ def _certified(z, ctx):
     return True
 
 
-@njit(**_INNER)
+@njit(**_INLINE)
 def _trace(y, ctx):
     """J = tr(sum over all modes) (:func:`~.paper_maps.trace`)."""
     return trace(y, ctx[1], ctx[2], ctx[4], ctx[0][2], ctx[5][7], ctx[12])
