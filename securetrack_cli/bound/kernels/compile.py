@@ -27,11 +27,11 @@ class Kernel:
 
 
 PAPER = Kernel("the bound solver", "securetrack_cli.bound.kernels.paper", "solve_points",
-               "securetrack_cli.bound.kernels.paper:warmup", 15)
+               "securetrack_cli.bound.kernels.paper:warmup", 20)
 ADJOINT = Kernel("the bound's derivatives", "securetrack_cli.bound.kernels.paper_adjoint",
                  "adjoint_points", "securetrack_cli.bound.kernels.paper:warmup_adjoint", 10)
 GENERAL = Kernel("the general-scenario solver", "securetrack_cli.bound.kernels.general",
-                 "solve_points", "securetrack_cli.bound.general:warmup", 20)
+                 "solve_points", "securetrack_cli.bound.general:warmup", 25)
 NOTICE = "compiling {what} once for this installation (about {seconds} s; later runs load it from numba's cache)..."
 
 

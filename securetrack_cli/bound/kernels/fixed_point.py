@@ -27,10 +27,14 @@ both kernels share:
   ``tol`` relative; +inf when the trace is not finite or exceeds ``limit`` (divergence) or
   after ``max_iter`` iterations.
 
-The skeleton is inlined by numba into each kernel's entry point (its machine code is
-cached with the entry, not on its own: one source, two flag sets). Inlined, the ctx tuple
-costs nothing; a map called through a plain call pays for unpacking it (reference counts
-of its arrays), so a kernel whose points are cheap inlines its maps too (:mod:`.paper`).
+How it is compiled (measured on the Fig. 2 slices, CPU time against the kernels that each
+wrote this loop themselves): Newton is one compiled function per kernel, and every other
+part is inlined by numba into the kernel's entry point; a kernel whose points cost a few
+microseconds inlines its maps into them too (:mod:`.paper`). With every part a plain call
+the slices took 35-45 % longer (each call unpacks ctx: a reference count per array); with
+Newton inlined as well, as fast as this, but the paper kernel's first compile took three
+times as long (a copy of its policy evaluation per inlined call). Nothing here is cached
+on its own (one source, two flag sets): the machine code is cached with the entry point.
 """
 from __future__ import annotations
 
@@ -41,7 +45,7 @@ from numba import njit
 
 from ..limits import MAX_NEWTON
 from .common import copy3, newton_step, zero3
-from .flags import inline
+from .flags import inline, inner
 
 #: Points closer than this in every coordinate are treated as equally spaced (grid rounding).
 GRID_EPS = 1e-9
@@ -61,18 +65,25 @@ def build(flags: dict, evaluate, apply, trace, certified) -> tuple:
     * ``push(hist, hpos, n_hist, z, pos) -> n_hist``: z, certified at pos, into the
       history.
     """
-    jit = njit(**dict(inline(flags), cache=False))
+    jit = njit(**dict(inline(flags), cache=False))  # inlined into the entry point
 
-    @jit
-    def newton(ctx, z, znew, tol):
-        """Policy iteration from a certified z (overwritten, the solution on success);
-        (J, converged)."""
-        j = trace(z, ctx)
+    @njit(**dict(inner(flags), cache=False))  # a call: one copy of the inlined maps
+    def newton(ctx, start, z, znew, tol):
+        """Policy iteration from the gains of start, whose evaluation must be certified;
+        (J, converged), the solution into z. (One call of evaluate: a kernel's inlined
+        maps are compiled once per call site.)"""
+        j = np.inf
         r_prev = np.inf
-        for _ in range(MAX_NEWTON):
-            if not evaluate(z, znew, ctx):
+        for k in range(MAX_NEWTON + 1):
+            if not evaluate(start if k == 0 else z, znew, ctx):
                 return np.nan, False
             jnew = trace(znew, ctx)
+            if k == 0:  # the start's evaluation
+                if not certified(znew, ctx):
+                    return np.nan, False
+                copy3(z, znew)
+                j = jnew
+                continue
             state, r = newton_step(j, jnew, r_prev, tol)
             if state == 0:
                 return np.nan, False
@@ -122,10 +133,9 @@ def build(flags: dict, evaluate, apply, trace, certified) -> tuple:
                 if order == 0:
                     break
                 copy3(warm, hist[0])  # the extrapolation failed: the last solution
-            if evaluate(warm, z, ctx) and certified(z, ctx):
-                jn, conv = newton(ctx, z, znew, tol)
-                if conv:
-                    return jn
+            jn, conv = newton(ctx, warm, z, znew, tol)
+            if conv:
+                return jn
         return np.nan
 
     @jit
@@ -142,10 +152,9 @@ def build(flags: dict, evaluate, apply, trace, certified) -> tuple:
             copy3(y, ynew)
             if k == next_try and try_newton:
                 next_try = max(next_try + 1, int(next_try * 1.5))
-                if evaluate(y, z, ctx) and certified(z, ctx):
-                    jn, conv = newton(ctx, z, znew, tol)
-                    if conv:
-                        return jn, True
+                jn, conv = newton(ctx, y, z, znew, tol)
+                if conv:
+                    return jn, True
             jv = trace(y, ctx)
             if not math.isfinite(jv) or jv > limit:
                 break

@@ -43,8 +43,8 @@ from .paper_maps import (add_noise, closed_loop, gain, products, sandwich, stati
                          vech_op, wait_prior)
 
 #: Every function: the paper kernel's flags (:mod:`.flags`). The four maps of the skeleton
-#: are inlined into it: a point costs a few microseconds, and a plain call that unpacks
-#: ctx made the Fig. 2 slices 8-10 % slower (CPU time).
+#: are inlined into it: a point costs a few microseconds, and maps called through a plain
+#: call that unpacks ctx made the Fig. 2 slices 8-10 % slower (CPU time).
 _INNER = inner(FAST)
 _INLINE = inline(FAST)
 
