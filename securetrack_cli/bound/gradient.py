@@ -43,9 +43,8 @@ from ..model.chain import (chain_modes, general_transition_matrix, mode_measurem
                            stationary_from_matrix, unique_stationary)
 from ..model.system import System
 from .decouple import decouple
-from .limits import DIVERGENCE_RATIO, PI_TRANSIENT
+from .limits import DIVERGENCE_RATIO, MAX_NEWTON, PI_TRANSIENT
 
-_MAX_NEWTON = 60
 #: Derivatives of the stationary probability of a transient mode below this are 0.
 _DPI_ZERO = 1e-14
 
@@ -177,7 +176,7 @@ def _newton(y, P, wts, meas, a, w, src, pairs, tol, lam_w):
     """Policy iteration from y if its first evaluation is certified: (Y, gains) or None."""
     k, n = P.shape[0], a.shape[0]
     j_old = np.inf
-    for _ in range(_MAX_NEWTON):
+    for _ in range(MAX_NEWTON):
         gains = _gains(y, wts, meas, a, w, pairs)
         M, b = _stein(P, wts, gains, src, n)
         try:
@@ -364,13 +363,13 @@ def gradient_arrays(system: System, p: np.ndarray, q: np.ndarray, *, alpha: floa
     numpy here for every other system and every point the compiled one leaves out.
     ``work``: a dict one caller keeps across calls at one (D, alpha): the compiled
     kernel's buffers, whose solutions warm-start the next call."""
-    from .solve import gradient_paper_points, uses_paper_kernel
+    from .solve import capabilities, gradient_paper_points
 
     p = np.atleast_1d(np.asarray(p, dtype=float))
     q = np.atleast_1d(np.asarray(q, dtype=float))
     if system.n_selectable != 2:
         raise ValueError("gradient_points: (p, q) needs two selectable sensors")
-    if uses_paper_kernel(system):
+    if capabilities(system).compiled_derivatives:
         j, g = gradient_paper_points(system, int(wait), float(alpha), p, q, tol, max_iter,
                                      work)
         todo = np.flatnonzero(np.isfinite(j) & ~np.all(np.isfinite(g), axis=1))
