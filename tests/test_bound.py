@@ -226,12 +226,11 @@ def test_capabilities_name_the_kernel_that_solves_the_system(config, kernel, der
     structure (paper_matrices()), the general one elsewhere; compiled derivatives only
     with the paper kernel (the shipped three-sensor and bursty scenarios have none)."""
     import securetrack_cli as st_
-    from securetrack_cli.bound.solve import capabilities, uses_paper_kernel
+    from securetrack_cli.bound.solve import capabilities
 
     system = st_.load_scenario(config).system()
     can = capabilities(system)
     assert (can.kernel, can.compiled_derivatives) == (kernel, derivatives)
-    assert uses_paper_kernel(system) == (kernel == "paper")
     assert (system.paper_matrices() is not None) == (kernel == "paper")
     with pytest.raises(Exception):
         can.kernel = "other"  # frozen

@@ -60,12 +60,6 @@ def capabilities(system: System) -> Capabilities:
     return Capabilities("paper" if paper else "general", paper and system.n_selectable == 2)
 
 
-def uses_paper_kernel(system: System) -> bool:
-    """Whether the bound of ``system`` is solved by the paper's specialised kernel:
-    ``capabilities(system).kernel == "paper"`` (kept for the callers that ask it)."""
-    return capabilities(system).kernel == "paper"
-
-
 def prepare(system: System, notice: Callable[[str], None] | None = None,
             derivatives: bool = False, load: bool = True) -> System:
     """Get ``system`` ready for many evaluations, possibly on worker processes: compile

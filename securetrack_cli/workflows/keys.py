@@ -33,11 +33,11 @@ def digest(payload: dict) -> str:
 
 
 def solver_version(scenario) -> str:
-    """The solver version in a scenario's keys: the paper kernel's for the paper's
-    structure, plus the general kernel's for every other scenario."""
-    from ..bound.solve import uses_paper_kernel
+    """The solver version in a scenario's keys: the paper kernel's where the bound solves
+    the system with it, plus the general kernel's for every other scenario."""
+    from ..bound.solve import capabilities
 
-    if uses_paper_kernel(scenario.system()):
+    if capabilities(scenario.system()).kernel == "paper":
         return SOLVER_VERSION
     return f"{SOLVER_VERSION}+general{GENERAL_SOLVER_VERSION}"
 

@@ -55,21 +55,15 @@ def sensor_waits(scenario, wait: int) -> np.ndarray:
     return np.array(scenario.system().waits(int(wait)), dtype=np.int64)
 
 
-def compiled_derivatives(scenario) -> bool:
-    """Whether the bound's exact derivatives are compiled for this scenario: two selectable
-    sensors and the paper's structure (:func:`securetrack_cli.bound.solve.uses_paper_kernel`)."""
-    from ..bound.solve import uses_paper_kernel
-
-    system = scenario.system()
-    return system.n_selectable == 2 and uses_paper_kernel(system)
-
-
 def resolve_search(scenario, search: str, flags: bool = True) -> str:
     """'gradient' (descent on the exact gradient, two sensors) or 'pattern' (the pattern
     search, any number); 'auto' is 'gradient' where the derivatives are compiled."""
     check_choice(search, SEARCH_METHODS, flags, "search")
     if search == "auto":
-        return "gradient" if compiled_derivatives(scenario) else "pattern"
+        from ..bound.solve import capabilities
+
+        return "gradient" if capabilities(scenario.system()).compiled_derivatives \
+            else "pattern"
     n = n_sensors(scenario)
     if search == "gradient" and n != 2:
         raise UserError(f"{spelled('search', flags)}: gradient is the descent over (p, q) "
