@@ -35,7 +35,7 @@ from scipy.optimize import minimize  # noqa: E402
 from securetrack_cli.bound.kernels import paper as kernel
 from securetrack_cli.workflows import optimize as optimize_flow  # noqa: E402
 from securetrack_cli.policy import search  # noqa: E402
-from securetrack_cli.bound.solve import j_est_slice, j_est_points, optimum  # noqa: E402
+from securetrack_cli.bound.solve import j_est_slice, j_est_points, grid_optimum  # noqa: E402
 from securetrack_cli.scenario.load import default_scenario  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))

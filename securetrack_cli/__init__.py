@@ -30,6 +30,7 @@ from .version import __version__
 #: public name -> module that defines it (imported lazily, PEP 562)
 _EXPORTS = {
     "load_scenario": "api", "j_est": "api", "j_est_grid": "api", "optimum": "api",
+    "grid_optimum": "api",
     "run_sweep": "api", "run_simulation": "api", "save": "api", "read_sweep": "api",
     "read_simulate": "api", "read_optimize": "api", "summarize": "api", "parse_policy": "api",
     "Scenario": "scenario.scenario", "SweepData": "data.sweep", "SimulateData": "data.simulate",

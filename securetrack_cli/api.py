@@ -31,7 +31,7 @@ from typing import Callable, Union
 import numpy as np
 
 from .bound.gradient import Gradient, PolicyGradient
-from .bound.solve import j_est_points, optimum
+from .bound.solve import j_est_points, grid_optimum
 from .data.detect import DetectData
 from .data.optimize import OptimizeData
 from .data.simulate import SimulateData
@@ -46,7 +46,8 @@ from .workflows.simulate import DEFAULT_POLICIES, NAMED_POLICIES, parse_policy
 
 ScenarioLike = Union[None, Scenario, Mapping, str, os.PathLike]
 
-__all__ = ["ScenarioLike", "load_scenario", "j_est", "j_est_grid", "j_est_policies", "optimum",
+__all__ = ["ScenarioLike", "load_scenario", "j_est", "j_est_grid", "j_est_policies",
+           "grid_optimum", "optimum",
            "gradient", "gradient_policy", "Gradient", "PolicyGradient",
            "run_sweep", "run_optimize", "run_simulation", "run_detect", "save", "read_sweep",
            "read_simulate", "read_optimize", "read_detect", "summarize", "parse_policy",
@@ -254,6 +255,14 @@ def _probabilities(x, name: str) -> np.ndarray:
     if not np.all((arr >= 0) & (arr <= 1)):
         raise UserError(f"{name}: every value must be in [0, 1]")
     return arr
+
+
+def optimum(j, p, q, rtol: float = 1e-7) -> tuple[float, float, float]:
+    """The earlier name of :func:`grid_optimum` (eq. 24 on a grid), with a
+    DeprecationWarning."""
+    warnings.warn("optimum(j, p, q): use grid_optimum(j, p, q); this name will be removed",
+                  DeprecationWarning, stacklevel=2)
+    return grid_optimum(j, p, q, rtol)
 
 
 # --------------------------------------------------------------------------- workflows

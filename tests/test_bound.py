@@ -6,7 +6,7 @@ from hypothesis import given, settings, strategies as st
 
 from securetrack_cli.bound.decouple import decouple
 from securetrack_cli.bound.maps import riccati_map
-from securetrack_cli.bound.solve import j_est_slice, j_est_points, optimum
+from securetrack_cli.bound.solve import j_est_slice, j_est_points, grid_optimum
 from securetrack_cli.model.system import EstimationProblem
 from securetrack_cli.model.chain import mode_matrices, stationary_distribution, transition_matrix
 from securetrack_cli.model.quadrotor import linear_model, output_matrix
@@ -176,19 +176,19 @@ def test_grid_shape_and_nan_corner():
 def test_optimum_ties_and_inf():
     p = np.array([0.0, 0.5, 1.0]); q = np.array([0.0, 0.5, 1.0])
     j = np.array([[np.nan, 3.0, 3.0], [5.0, 4.0, 6.0], [5.0, 7.0, 8.0]])
-    assert optimum(j, p, q) == (0.0, 1.0, 3.0)  # tie at p = 0: largest q
+    assert grid_optimum(j, p, q) == (0.0, 1.0, 3.0)  # tie at p = 0: largest q
     j2 = np.array([[np.nan, 9.0, 9.0], [2.0, 4.0, 6.0], [2.0 * (1 + 1e-9), 7.0, 8.0]])
-    assert optimum(j2, p, q)[:2] == (1.0, 0.0)  # tie within 1e-7: largest p + q
-    assert optimum(np.full((3, 3), np.inf), p, q)[2] == np.inf
-    assert np.isnan(optimum(np.full((3, 3), np.inf), p, q)[0])
+    assert grid_optimum(j2, p, q)[:2] == (1.0, 0.0)  # tie within 1e-7: largest p + q
+    assert grid_optimum(np.full((3, 3), np.inf), p, q)[2] == np.inf
+    assert np.isnan(grid_optimum(np.full((3, 3), np.inf), p, q)[0])
 
 
 def test_paper_optima_regimes():
     g = np.linspace(0, 1, 21)
     for wait in (0, 2):
-        p0, q0, _ = optimum(j_est_slice(PAPER, wait, 0.0, g, g), g, g)
+        p0, q0, _ = grid_optimum(j_est_slice(PAPER, wait, 0.0, g, g), g, g)
         assert (p0, q0) == (0.0, 1.0)   # no attack: always GPS
-        p1, q1, _ = optimum(j_est_slice(PAPER, wait, 1.0, g, g), g, g)
+        p1, q1, _ = grid_optimum(j_est_slice(PAPER, wait, 1.0, g, g), g, g)
         assert (p1, q1) == (1.0, 0.0)   # GPS always jammed: always camera
 
 

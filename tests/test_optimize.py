@@ -12,7 +12,7 @@ from securetrack_cli.policy import box
 from securetrack_cli.workflows import optimize as optimize_flow
 from securetrack_cli.policy import regimes
 from securetrack_cli.policy import search
-from securetrack_cli.bound.solve import j_est_slice, j_est_points, optimum
+from securetrack_cli.bound.solve import j_est_slice, j_est_points, grid_optimum
 from securetrack_cli.model.chain import stationary_distribution
 from securetrack_cli.scenario.load import default_scenario
 
@@ -164,7 +164,7 @@ def solved(scenario):
 @pytest.mark.parametrize("d, a", SLICES)
 def test_never_worse_than_the_grid(solved, scenario, how, d, a):
     jg, res = solved[how, d, a]
-    ps, qs, js = optimum(jg, GRID, GRID)
+    ps, qs, js = grid_optimum(jg, GRID, GRID)
     assert res.J <= js * (1 + 1e-12)
     # J* is the bound at the reported policy (not a stale value)
     again = j_est_points(scenario.system(), d, a, res.x[:1], res.x[1:], 1e-12)[0]

@@ -18,7 +18,7 @@ from securetrack_cli.store import common as store
 from securetrack_cli.store import simulate as simulate_layout
 from securetrack_cli.store import sweep as sweep_layout
 from securetrack_cli.store.files import read_simulate
-from securetrack_cli.bound.solve import optimum
+from securetrack_cli.bound.solve import grid_optimum
 from securetrack_cli.scenario.load import default_scenario
 
 from clikit import run
@@ -46,7 +46,7 @@ def _sweep_arrays():
             j[(pp < 0.3) & (a > 0.35)] = np.inf
             j[0, 0] = np.nan
             J[i, k] = j
-    star = np.array([[optimum(J[i, k], P, Q) for k in range(ALPHA.size)]
+    star = np.array([[grid_optimum(J[i, k], P, Q) for k in range(ALPHA.size)]
                      for i in range(WAIT.size)])
     return J, star[..., 0], star[..., 1], star[..., 2]
 

@@ -32,7 +32,7 @@ def solve_block(block: System, wait: int, alpha: float, p: np.ndarray, q: np.nda
     from .kernels import paper as kernel
 
     prepared, limit = _prepared(block, int(wait))
-    return kernel.solve_prepared(prepared, alpha, p, q, tol, max_iter, limit, PI_TRANSIENT,
+    return kernel.solve_block_arrays(prepared, alpha, p, q, tol, max_iter, limit, PI_TRANSIENT,
                                  CERT_MARGIN)
 
 
@@ -45,7 +45,7 @@ def _prepared(block: System, wait: int) -> tuple:
     if wait not in memo:
         a, w, c, v_gps, v_camera = block.paper_matrices()
         limit = DIVERGENCE_RATIO * max(float(np.trace(w)), 1e-300)
-        memo[wait] = kernel.prepare(a, w, c, v_gps, v_camera, wait), limit
+        memo[wait] = kernel.block_arrays(a, w, c, v_gps, v_camera, wait), limit
     return memo[wait]
 
 
@@ -77,7 +77,7 @@ def gradient_block(block: System, wait: int, alpha: float, p: np.ndarray, q: np.
             buffers = work.get("buffers")
             if buffers is None:
                 buffers = work["buffers"] = kernel.new_work(prepared, gradient=True)
-        return kernel.solve_prepared(prepared, a, pp, qq, tol, max_iter, limit, PI_TRANSIENT,
+        return kernel.solve_block_arrays(prepared, a, pp, qq, tol, max_iter, limit, PI_TRANSIENT,
                                      CERT_MARGIN, gradient=True, work=buffers)
 
     p = np.asarray(p, dtype=float)

@@ -60,7 +60,7 @@ def capabilities(system: System) -> Capabilities:
     return Capabilities("paper" if paper else "general", paper and system.n_selectable == 2)
 
 
-def prepare(system: System, notice: Callable[[str], None] | None = None,
+def ready(system: System, notice: Callable[[str], None] | None = None,
             derivatives: bool = False, load: bool = True) -> System:
     """Get ``system`` ready for many evaluations, possibly on worker processes: compile
     (or, with ``load``, load) the kernel it needs, once, here (``notice(line)`` first if it
@@ -176,7 +176,7 @@ def j_est_slice(system: System, wait: int, alpha: float, p: np.ndarray, q: np.nd
     return j_est_points(system, wait, alpha, pp, qq, tol, max_iter)
 
 
-def optimum(j: np.ndarray, p: np.ndarray, q: np.ndarray,
+def grid_optimum(j: np.ndarray, p: np.ndarray, q: np.ndarray,
             rtol: float = 1e-7) -> tuple[float, float, float]:
     """Optimal policy (p*, q*, J*) over a grid J (n_p, n_q) (eq. 24).
 

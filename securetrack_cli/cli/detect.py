@@ -21,7 +21,7 @@ def detect(
 ) -> None:
     """Exact P(detect by t), ARL0 and the spoof's deviation, on the linear plant."""
     from ..bound.kernels.compile import ensure_compiled
-    from ..bound.solve import prepare
+    from ..bound.solve import ready
     from ..simulation.montecarlo import SIMULATION
     from ..store.common import begin_run, prepare_output
     from ..store.files import save
@@ -34,7 +34,7 @@ def detect(
     plan = plan_detect(scenario, policy or DEFAULT_POLICIES, flags=True)
     path = output_path(output, scenario.name, "-detect")
     prepare_output(path)
-    prepare(scenario.system(), notice)
+    ready(scenario.system(), notice)
     ensure_compiled(SIMULATION, notice)
     data = run_detect(plan, cache=slice_cache(False, cache_dir),
                       log=lambda line: out.print(line, markup=False))

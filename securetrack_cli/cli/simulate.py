@@ -36,7 +36,7 @@ def simulate(
 ) -> None:
     """Monte Carlo closed-loop LQG tracking of the circle while the jammer attacks."""
     from ..bound.kernels.compile import ensure_compiled
-    from ..bound.solve import prepare
+    from ..bound.solve import ready
     from ..simulation.montecarlo import SIMULATION
     from ..store.common import begin_run, prepare_output, probe_readable
     from ..store.files import save
@@ -61,7 +61,7 @@ def simulate(
     # every policy checked against the scenario, the inputs and the tracker built, once
     plan = plan_simulation(scenario, policy or DEFAULT_POLICIES, robust=robust_interval,
                            sweep=files[0], optimize=files[1], flags=True)
-    prepare(scenario.system(), notice)  # the bound (J_bound, optimal) needs its kernel
+    ready(scenario.system(), notice)  # the bound (J_bound, optimal) needs its kernel
     ensure_compiled(SIMULATION, notice)
     bar, update = progress_bar(quiet, "simulate", unit="runs")
     # threads by default: the compiled Monte Carlo kernel releases the GIL, and threads

@@ -153,10 +153,10 @@ def grid_starts(j_grid: np.ndarray, p: np.ndarray, q: np.ndarray,
     """Starts from a p x q grid of J (N = 2): the grid optimum (eq. 24 with the sweep's tie
     rule) first, then up to ``n_extra`` other local minima of the grid (J <= its 8
     neighbours), best first, at least 3 cells apart. Each as ((p, q), J)."""
-    from ..bound.solve import optimum
+    from ..bound.solve import grid_optimum
 
     j = _key(j_grid)
-    ps, qs, js = optimum(j_grid, p, q)
+    ps, qs, js = grid_optimum(j_grid, p, q)
     if not np.isfinite(js):
         return []
     starts = [(np.array([ps, qs]), float(js))]

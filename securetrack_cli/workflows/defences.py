@@ -54,7 +54,7 @@ def robust_policy(scenario, wait: int, low: float, high: float, cache=None
                   ) -> tuple[float, float, float, float]:
     """(p, q, regret, alpha_worst) of the minimax-regret policy of the scenario over
     [low, high] at D = wait (J* by the robust module's own search), through the cache."""
-    from ..bound.solve import prepare
+    from ..bound.solve import ready
     from .keys import robust_key
     from .tasks import Task, run_tasks
 
@@ -63,7 +63,7 @@ def robust_policy(scenario, wait: int, low: float, high: float, cache=None
                 (int(wait), float(low), float(high), tol, max_iter, "grid"))
     try:
         value = run_tasks(regret_task, [task], cache=cache,
-                          setup=lambda: _SystemOnly(prepare(scenario.system())),
+                          setup=lambda: _SystemOnly(ready(scenario.system())),
                           valid=lambda v: v.shape == (4,))[0]
     except ValueError as exc:
         raise UserError(f"robust policy for alpha in [{low:g}, {high:g}], {exc}") from None
@@ -78,10 +78,10 @@ class _SystemOnly:
 
 
 def adaptive_table(scenario, wait: int, sweep=None,
-                   slice_optimum: Callable | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                   grid_optimum_at: Callable | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The adaptive policy's table alpha -> (p*, q*) at D = wait: from a sweep file's
     optimum along its alpha axis (``sweep``: store.SweepData of the same physics), else
-    ``slice_optimum(alpha) -> (p*, q*, J*)`` on the scenario's alpha axis (the CLI passes
+    ``grid_optimum_at(alpha) -> (p*, q*, J*)`` on the scenario's alpha axis (the CLI passes
     the cached sweep slice). Alphas without an optimum (J infinite everywhere) are left
     out; none left is a UserError."""
     if sweep is not None:
@@ -97,7 +97,7 @@ def adaptive_table(scenario, wait: int, sweep=None,
         p, q = sweep.p_star[di[0]], sweep.q_star[di[0]]
     else:
         alpha = np.asarray(scenario.alpha, float)
-        rows = np.array([slice_optimum(float(a))[:2] for a in alpha], dtype=float).reshape(-1, 2)
+        rows = np.array([grid_optimum_at(float(a))[:2] for a in alpha], dtype=float).reshape(-1, 2)
         p, q = rows[:, 0], rows[:, 1]
     ok = np.isfinite(p) & np.isfinite(q)
     if not ok.any():
@@ -123,7 +123,7 @@ def robust_from_sweep(sweep, wait_index: int, low: float, high: float):
     """Minimax regret and worst case on a sweep's grid only (its policies and its alphas
     in [low, high], J* = the sweep's J_star): (p, q, regret, alpha_worst), (p, q, J_worst);
     the worst case's ties go to the largest p + q, then q, as the sweep's optima."""
-    from ..bound.solve import optimum
+    from ..bound.solve import grid_optimum
     alpha = np.asarray(sweep.alpha, float)
     sel = np.flatnonzero((alpha >= low - 1e-12) & (alpha <= high + 1e-12))
     if not sel.size:
@@ -139,9 +139,9 @@ def robust_from_sweep(sweep, wait_index: int, low: float, high: float):
     ip, iq = np.unravel_index(int(np.argmin(reg)), reg.shape)
     ka = int(np.argmax(ratio[:, ip, iq]))
     worst = jj.max(axis=0)
-    # the sweep's tie rule (bound.solve.optimum): J(p, 0) does not depend on p, nor
+    # the sweep's tie rule (bound.solve.grid_optimum): J(p, 0) does not depend on p, nor
     # J(0, q) on q, so a grid's rounding must not pick the policy among them
-    wp, wq, wj = optimum(np.where(np.isinf(worst), np.inf, worst), sweep.p, sweep.q)
+    wp, wq, wj = grid_optimum(np.where(np.isinf(worst), np.inf, worst), sweep.p, sweep.q)
     return ((float(sweep.p[ip]), float(sweep.q[iq]), float(reg[ip, iq]), float(alpha[sel][ka])),
             (float(wp), float(wq), float(wj)))
 

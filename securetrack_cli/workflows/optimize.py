@@ -78,9 +78,9 @@ def evaluator_for(scenario, tol: float | None = None, search: str = "auto",
     too, for two sensors) are compiled here, once, before any worker starts, if numba's
     cache does not hold them (``notice(line)`` first); a cached one is loaded where it is
     first called."""
-    from ..bound.solve import prepare
+    from ..bound.solve import ready
 
-    system = prepare(scenario.system(), notice, derivatives=n_sensors(scenario) == 2,
+    system = ready(scenario.system(), notice, derivatives=n_sensors(scenario) == 2,
                      load=False)
     tol = min(float(scenario.tol), REFINE_TOL) if tol is None else float(tol)
     return PolicyEvaluator(system, system.n_selectable, tol, int(scenario.max_iter),
@@ -122,7 +122,7 @@ def plan_optimize(scenario, sweep: SweepData | None = None,
     ``flags``, else as the API's keywords), and resolve the rest. ``gradient`` None: the
     derivatives are stored with the gradient search (which has them) or exact boundaries
     of two sensors (which use them)."""
-    from .sweep import optimum_from_sweep
+    from .sweep import grid_optimum_from_sweep
 
     system = scenario.system()
     n = system.n_selectable
@@ -139,7 +139,7 @@ def plan_optimize(scenario, sweep: SweepData | None = None,
     if sweep is not None:
         for dd in scenario.wait:
             for a in scenario.alpha:
-                optimum_from_sweep(sweep, scenario, int(dd), float(a))  # physics, presence
+                grid_optimum_from_sweep(sweep, scenario, int(dd), float(a))  # physics, presence
         start = start_grid_key(sweep.p, sweep.q, sweep.tol)
         start_grid = (f"sweep p-q grid {len(sweep.p)} x {len(sweep.q)} "
                       f"({sweep.info.path.name if sweep.info.path else 'in memory'})")

@@ -268,7 +268,7 @@ def resolve_policies(plan: "SimulationPlan", cache=None,
     ``cache``; 'robust' the minimax-regret (p, q) over the plan's interval (the sweep
     grid's with a sweep); 'adaptive' an
     :class:`~securetrack_cli.policy.adaptive.AdaptivePolicy`."""
-    from .sweep import optimum_from_sweep, slice_optimum
+    from .sweep import grid_optimum_from_sweep, grid_optimum_at
 
     scenario, sweep = plan.scenario, plan.sweep
     alpha, wait = scenario.simulation.alpha, scenario.simulation.wait
@@ -289,16 +289,16 @@ def resolve_policies(plan: "SimulationPlan", cache=None,
             out[req.label] = _optimal_matrix(scenario, alpha, wait, plan.optimize)
         elif kind == "optimal":
             if sweep is not None:
-                ps, qs, js = optimum_from_sweep(sweep, scenario, wait, alpha)
+                ps, qs, js = grid_optimum_from_sweep(sweep, scenario, wait, alpha)
             else:
-                ps, qs, js = slice_optimum(scenario, wait, alpha, cache)
+                ps, qs, js = grid_optimum_at(scenario, wait, alpha, cache)
             if not np.isfinite(js) or np.isnan(ps):
                 raise UserError(f"alpha = {alpha:g}, D = {wait}: no optimal policy exists "
                                 "(the bound is infinite for every (p, q) of the grid)")
             out[req.label] = (ps, qs)
         elif kind == "adaptive":
             table = defences.adaptive_table(
-                scenario, wait, sweep, lambda a: slice_optimum(scenario, wait, a, cache))
+                scenario, wait, sweep, lambda a: grid_optimum_at(scenario, wait, a, cache))
             out[req.label] = defences.make_adaptive(scenario, table, alpha)
         elif kind == "robust":
             low, high = plan.robust

@@ -13,7 +13,7 @@ from typing import Callable
 
 import numpy as np
 
-from ..bound.solve import j_est_slice, optimum, prepare
+from ..bound.solve import j_est_slice, grid_optimum, ready
 from ..errors import UserError
 from ..model.system import System
 from ..scenario.scenario import Scenario
@@ -105,7 +105,7 @@ def estimate_sweep(scenario: Scenario, points: int, workers: int,
 
     from ..bound.solve import j_est_points
 
-    system = prepare(scenario.system())  # compiles/loads the kernel first
+    system = ready(scenario.system())  # compiles/loads the kernel first
     wait, alpha = int(scenario.wait[0]), float(scenario.alpha[0])
     p, q = np.asarray(scenario.p, float), np.asarray(scenario.q, float)
     start = time.perf_counter()
@@ -179,7 +179,7 @@ def run_sweep(scenario: Scenario, cache: SliceCache | None = None, n_jobs: int =
                                 scenario.max_iter))
              for (i, k), key in zip(pairs, keys)]
     found = run_tasks(slice_task, tasks, cache=cache, n_jobs=n_jobs, backend=backend,
-                      setup=lambda: prepare(scenario.system(), notice),
+                      setup=lambda: ready(scenario.system(), notice),
                       valid=_slice_shape(len(p), len(q)), force=force,
                       progress=as_progress(progress), log=log, what="slices",
                       whose="this sweep")
@@ -191,7 +191,7 @@ def run_sweep(scenario: Scenario, cache: SliceCache | None = None, n_jobs: int =
     j_star = np.full_like(p_star, np.inf)
     for i in range(len(wait)):
         for k in range(len(alpha)):
-            p_star[i, k], q_star[i, k], j_star[i, k] = optimum(j[i, k], p, q)
+            p_star[i, k], q_star[i, k], j_star[i, k] = grid_optimum(j[i, k], p, q)
     return SweepData(info=result_info(scenario, "sweep"), alpha=alpha, wait=wait, p=p, q=q,
                      J=j, p_star=p_star, q_star=q_star, J_star=j_star,
                      tol=float(scenario.tol), max_iter=int(scenario.max_iter))
@@ -202,7 +202,7 @@ def _slice_shape(n_p: int, n_q: int) -> Callable[[np.ndarray], bool]:
     return lambda value: value.shape == (n_p, n_q)
 
 
-def slice_optimum(scenario: Scenario, wait: int, alpha: float,
+def grid_optimum_at(scenario: Scenario, wait: int, alpha: float,
                   cache: SliceCache | None = None) -> tuple[float, float, float]:
     """(p*, q*, J*) for one (D, alpha) on the scenario's p-q grid: the sweep's slice task,
     through the cache (a sweep computing it right now is waited for, then read)."""
@@ -210,12 +210,12 @@ def slice_optimum(scenario: Scenario, wait: int, alpha: float,
     task = Task(0, sweep_slice_key(scenario, wait, alpha),
                 (int(wait), float(alpha), p, q, scenario.tol, scenario.max_iter))
     value = run_tasks(slice_task, [task], cache=cache,
-                      setup=lambda: prepare(scenario.system()),
+                      setup=lambda: ready(scenario.system()),
                       valid=_slice_shape(len(p), len(q)))[0]
-    return optimum(value, p, q)
+    return grid_optimum(value, p, q)
 
 
-def optimum_from_sweep(data: SweepData, scenario: Scenario, wait: int,
+def grid_optimum_from_sweep(data: SweepData, scenario: Scenario, wait: int,
                        alpha: float) -> tuple[float, float, float]:
     """(p*, q*, J*) for (D, alpha) read from a sweep file made with the same physics."""
     path = data.info.path

@@ -251,7 +251,7 @@ def solve_points(mats, wait, alpha, p_arr, q_arr, tol, max_iter, limit, pi_trans
 
     mats = (A, W, C, V1, V2, A^D, S_D, gram, A (x) A on vech) with
     gram = sum_{l=1..D} A^l' A^l, s_total = sum_{l=1..D} tr(S_l), lam_w = lambda_min(W),
-    (iu0, iu1) the upper-triangle indices: see :func:`prepare`; bufs, ws, work, hist,
+    (iu0, iu1) the upper-triangle indices: see :func:`block_arrays`; bufs, ws, work, hist,
     vecs: buffers from :func:`_buffers` (zeroed, or of an earlier call at the same
     alpha: its last certified solutions then warm-start the first point); out (N,)
     receives J. Unless zs (N, 3, n, n) has no rows, it receives each point's converged
@@ -348,7 +348,7 @@ def block_constants(a: np.ndarray, w: np.ndarray, wait: int) -> tuple:
             np.ascontiguousarray(a_op), s_total, lam_w, iu0, iu1)
 
 
-def prepare(a, w, c, v1, v2, wait: int) -> tuple:
+def block_arrays(a, w, c, v1, v2, wait: int) -> tuple:
     """What :func:`solve_points` takes of one block at one D, computed once in numpy: the
     matrices C-contiguous, writable float64 (one compiled variant) with the constants of
     :func:`block_constants`, as (mats, wait, s_total, lam_w, iu0, iu1)."""
@@ -359,10 +359,10 @@ def prepare(a, w, c, v1, v2, wait: int) -> tuple:
     return (*arr, ad, sd, gram, a_op), int(wait), s_total, lam_w, iu0, iu1
 
 
-def solve_prepared(prepared: tuple, alpha: float, p: np.ndarray, q: np.ndarray, tol: float,
+def solve_block_arrays(prepared: tuple, alpha: float, p: np.ndarray, q: np.ndarray, tol: float,
                    max_iter: int, limit: float, pi_transient: float, margin: float,
                    gradient: bool = False, work: tuple | None = None):
-    """J at the points (p, q) (K,) of a block made ready by :func:`prepare`; with
+    """J at the points (p, q) (K,) of a block made ready by :func:`block_arrays`; with
     ``gradient`` also (K, 3): dJ/dp, dJ/dq, dJ/dalpha there (exact along directions that
     keep transient modes transient, NaN where not computed), as (J, grads). Fresh work
     buffers on every call (threads may share ``prepared``), unless ``work``
@@ -389,7 +389,7 @@ def solve_prepared(prepared: tuple, alpha: float, p: np.ndarray, q: np.ndarray, 
 
 def new_work(prepared: tuple, gradient: bool = False) -> tuple:
     """Zeroed work buffers of :func:`solve_points` for a block made ready by
-    :func:`prepare` (and of the adjoint with ``gradient``)."""
+    :func:`block_arrays` (and of the adjoint with ``gradient``)."""
     mats = prepared[0]
     n = mats[0].shape[0]
     return _buffers(n, mats[2].shape[0]), _gradient_buffers(n if gradient else 1)
@@ -399,7 +399,7 @@ def solve(a, w, c, v1, v2, wait: int, alpha: float, p: np.ndarray, q: np.ndarray
           tol: float, max_iter: int, limit: float, pi_transient: float,
           margin: float) -> np.ndarray:
     """J at the points (p, q) (K,) of the block (a, w, c, v1, v2) at D = ``wait``."""
-    return solve_prepared(prepare(a, w, c, v1, v2, wait), alpha, p, q, tol, max_iter, limit,
+    return solve_block_arrays(block_arrays(a, w, c, v1, v2, wait), alpha, p, q, tol, max_iter, limit,
                           pi_transient, margin)
 
 
@@ -438,6 +438,6 @@ def warmup_adjoint() -> None:
     (:func:`~securetrack_cli.bound.kernels.paper_adjoint.adjoint_points`) as
     :func:`solve_prepared` calls it."""
     eye = np.eye(2)
-    prepared = prepare(eye, eye, eye, eye, 4 * eye, 1)
-    solve_prepared(prepared, 0.5, np.array([0.5]), np.array([0.5]), 1e-9, 100, 1e12, 1e-13,
+    prepared = block_arrays(eye, eye, eye, eye, 4 * eye, 1)
+    solve_block_arrays(prepared, 0.5, np.array([0.5]), np.array([0.5]), 1e-9, 100, 1e12, 1e-13,
                    0.5, gradient=True)
