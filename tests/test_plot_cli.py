@@ -258,11 +258,13 @@ def test_alpha_on_simulate_only(sim_file, capsys):
 
 @pytest.mark.parametrize("dpi", ["0", "-5"])
 def test_bad_dpi(sweep_file, capsys, dpi):
-    _one_line_error(*_run(capsys, sweep_file, "--dpi", dpi), f"--dpi {dpi}")
+    _one_line_error(*_run(capsys, sweep_file, "--dpi", dpi), "--dpi: must be an integer >= 1",
+                    f"got {dpi}")
 
 
 def test_bad_format(sweep_file, capsys):
-    _one_line_error(*_run(capsys, sweep_file, "--format", "jpg"), "--format 'jpg'", "png, pdf, svg")
+    _one_line_error(*_run(capsys, sweep_file, "--format", "jpg"), "--format: must be one of png, pdf, svg",
+                    "got string 'jpg'")
     assert not (sweep_file.parent / "sw-plots").exists()
 
 

@@ -11,6 +11,7 @@ import numpy as np
 import typer
 
 from ..errors import UserError
+from ..workflows.options import FORMATS, check_choice, check_dpi
 from .console import FIGURES_KEPT, choices, input_path, interruptible, out
 
 
@@ -18,7 +19,7 @@ from .console import FIGURES_KEPT, choices, input_path, interruptible, out
 def plot(
     file: Path = typer.Argument(..., help="A securetrack HDF5 file (sweep and/or simulate)."),
     output: Optional[Path] = typer.Option(None, "-o", "--output", help="Output directory (default: <stem>-plots/ next to FILE)."),
-    fmt: str = typer.Option("png", "--format", metavar="png|pdf|svg", autocompletion=choices("png", "pdf", "svg"), help="Image format: png, pdf or svg."),
+    fmt: str = typer.Option("png", "--format", metavar="png|pdf|svg", autocompletion=choices(*FORMATS), help="Image format: png, pdf or svg."),
     dpi: int = typer.Option(150, "--dpi", help="Resolution [dots per inch] (raster parts)."),
     alpha: Optional[List[float]] = typer.Option(None, "--alpha", help="Sweep: draw the J(p, q) heatmaps at this alpha (repeatable; default 3-4 values over the transition region)."),
     paper_scale: bool = typer.Option(False, "--paper-scale", help="Sweep: draw J*/20 on the p*, q* axis as in the paper's Fig. 2."),
@@ -35,10 +36,8 @@ def plot(
 
     file = input_path(file)
     # checked here, not by a typer choice: this typer's usage errors bypass main()'s exit 2
-    if fmt not in ("png", "pdf", "svg"):
-        raise UserError(f"--format {fmt!r}: must be one of png, pdf, svg")
-    if dpi <= 0:
-        raise UserError(f"--dpi {dpi}: must be a positive number of dots per inch")
+    check_choice(fmt, FORMATS, flags=True, name="format")
+    check_dpi(dpi, flags=True)
     probe_readable(file)  # a file that crashes libhdf5 is one line, not a segfault
     found = read_file(file)
     words = names_of_file(found.info)  # the scenario's own names on every axis and legend

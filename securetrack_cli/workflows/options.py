@@ -47,6 +47,15 @@ def check_jobs(value, flags: bool = False, name: str = "jobs") -> int:
     return jobs
 
 
+#: The image formats ``plot`` writes.
+FORMATS = ("png", "pdf", "svg")
+
+
+def check_dpi(value, flags: bool = False, name: str = "dpi") -> int:
+    """A figure's resolution, a positive number of dots per inch."""
+    return Reader("").integer(value, spelled(name, flags), 1)
+
+
 def check_choice(value, allowed: Sequence[str], flags: bool = False, name: str = "") -> str:
     """One of ``allowed``."""
     if value not in allowed:
