@@ -1,6 +1,7 @@
 """The one way the tests run the CLI, and helpers around it.
 
-* ``run(capsys, *args)``: the CLI in this process; (exit code, stdout, stderr).
+* ``run(capsys, *args)``: the CLI in this process; (exit code, stdout, stderr);
+  ``isolate(monkeypatch, directory)``: in a fresh directory, none of our variables set.
 * ``spawn(*args)`` / ``run_process(*args)``: the CLI as a real process (``python -m
   securetrack_cli``, or the console script with ``console=True``); with ``sleep=s`` each
   sweep slice is slowed down by a wrapper script (SLOW_DRIVER), which can also record when
@@ -81,6 +82,19 @@ def write(name: str | Path, text: str) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(text, encoding="utf-8")
     return path
+
+
+def isolate(monkeypatch, directory: Path) -> None:
+    """Run in ``directory`` as a user in a fresh directory would: no $SECURETRACK_CACHE_DIR
+    (the cache is ./results/.cache unless the caller sets it), no $SECURETRACK_SCHEDULER
+    (local workers), and --debug off (a run that passes it does not leave it on for the
+    next); undone with ``monkeypatch``."""
+    from securetrack_cli.workflows.parallel import SCHEDULER_ENV
+
+    monkeypatch.chdir(directory)
+    monkeypatch.delenv(CACHE_ENV, raising=False)
+    monkeypatch.delenv(SCHEDULER_ENV, raising=False)
+    monkeypatch.setitem(cli._STATE, "debug", False)
 
 
 def run(capsys, *args) -> tuple[int, str, str]:

@@ -34,14 +34,25 @@ def _compiled_kernel():
 def isolated(tmp_path, monkeypatch):
     """The test runs in ``tmp_path`` (returned), as a user in a fresh directory would: no
     $SECURETRACK_CACHE_DIR (the cache is ./results/.cache unless a test says otherwise),
-    no $SECURETRACK_SCHEDULER (local workers), and --debug off (a test that passes it
-    does not leave it on for the next)."""
-    from securetrack_cli import cli
-    from securetrack_cli.store.cache import CACHE_ENV
-    from securetrack_cli.workflows.parallel import SCHEDULER_ENV
+    no $SECURETRACK_SCHEDULER (local workers), and --debug off (clikit.isolate)."""
+    from clikit import isolate
 
-    monkeypatch.chdir(tmp_path)
-    monkeypatch.delenv(CACHE_ENV, raising=False)
-    monkeypatch.delenv(SCHEDULER_ENV, raising=False)
-    monkeypatch.setitem(cli._STATE, "debug", False)
+    isolate(monkeypatch, tmp_path)
     return tmp_path
+
+
+@pytest.fixture(scope="session")
+def flights(tmp_path_factory):
+    """``flights(scenario)``: the scenario of the every-scenario table flown once per session
+    (scenariokit.fly: every command that runs there, each file shown and plotted)."""
+    from scenariokit import fly
+
+    flown = {}
+
+    def flight(scenario: str):
+        if scenario not in flown:
+            directory = tmp_path_factory.mktemp(scenario.replace(" ", "-"))
+            flown[scenario] = fly(scenario, directory)
+        return flown[scenario]
+
+    return flight

@@ -5,9 +5,11 @@ sensors and states, and none of the paper's quadrotor words (UAV, x [m], camera,
 J_bound, ...) appears. The paper's scenario keeps its words (tests/test_plots.py and the
 figures of docs/figures).
 
-The scenario runs on a coarse grid (alpha = 0.2 and 0.3, D = 0, p and q in steps of 0.5,
-three 12-second Monte Carlo runs), so the whole chain takes seconds; the regime maps of
-two computed D (0 and 2) are drawn from synthetic data in tests/test_names.py.
+The commands are the every-scenario table's flight of the fixed-wing (tests/scenariokit.py:
+alpha = 0.2 and 0.3, D = 0, p and q in steps of 0.25, three 12-second Monte Carlo runs
+flying every policy, `vo_camera` and `camera` both), so the whole chain takes seconds; the
+regime maps of two computed D (0 and 2) are drawn from synthetic data in
+tests/test_names.py.
 """
 from __future__ import annotations
 
@@ -15,12 +17,13 @@ import json
 import re
 from pathlib import Path
 
-import matplotlib.figure
 import numpy as np
 import pytest
-import yaml
 
-from clikit import run
+from scenariokit import run_cli
+
+#: the fixed-wing's flight is shared with tests/test_every_scenario.py: one worker flies it
+pytestmark = pytest.mark.xdist_group("flights")
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -29,8 +32,6 @@ ROOT = Path(__file__).resolve().parents[1]
 FORBIDDEN = [r"\bUAV\b", r"\bquadrotor\b", r"(?<![\w])camera(?![\w])", r"GPS",
              r"\b[xyz] \[m\]", r"top view \(x-y\)", r"J_bound", r"tr\(Pi\) ss", r"J_est",
              r"S1 → S2", r"S2 → S1", r"\[-\]   \(grey"]
-POLICIES = ("optimal", "gps", "vo_camera", "camera", "periodic", "p=0.3,q=0.6", "adaptive",
-            "robust")
 
 
 def _forbidden(text: str) -> list[str]:
@@ -44,17 +45,6 @@ def _strings(value) -> list[str]:
     if isinstance(value, list):
         return [s for v in value for s in _strings(v)]
     return [value] if isinstance(value, str) else []
-
-
-def _config(tmp: Path) -> Path:
-    data = yaml.safe_load((ROOT / "configs" / "fixed-wing.yaml").read_text(encoding="utf-8"))
-    data.update(wait=[0], alpha=[0.2, 0.3],
-                grid={"p": {"start": 0.0, "stop": 1.0, "step": 0.5},
-                      "q": {"start": 0.0, "stop": 1.0, "step": 0.5}})
-    data["simulation"].update(runs=3, duration=12.0)
-    path = tmp / "fixed-wing.yaml"
-    path.write_text(yaml.safe_dump(data, sort_keys=False), encoding="utf-8")
-    return path
 
 
 def _words(fig) -> list[str]:
@@ -74,76 +64,17 @@ def _words(fig) -> list[str]:
 
 
 @pytest.fixture(scope="module")
-def fixed_wing(tmp_path_factory):
-    """Every command on the fixed-wing: (printed text per command, figures by file name)."""
-    tmp = tmp_path_factory.mktemp("fixed-wing")
-    mp = pytest.MonkeyPatch()
-    mp.chdir(tmp)
-    mp.setenv("SECURETRACK_CACHE_DIR", str(tmp / "cache"))
-    figures: dict[str, matplotlib.figure.Figure] = {}
-    save = matplotlib.figure.Figure.savefig
-
-    def keep(fig, fname, *args, **kwargs):  # plot writes each figure once, under its name
-        figures[Path(str(fname)).name.split(".")[1]] = fig
-        return save(fig, fname, *args, **kwargs)
-
-    mp.setattr(matplotlib.figure.Figure, "savefig", keep)
-    cfg = _config(tmp)
-    capsys = _Capture()
-    printed = {}
-    commands = {
-        "validate": ["validate", cfg],
-        "sweep": ["sweep", cfg, "-o", "sweep.h5"],
-        "optimize": ["optimize", cfg, "--sweep", "sweep.h5", "--robust", "0.2:0.3", "-o",
-                     "optimize.h5"],
-        "simulate": ["simulate", cfg, *[a for p in POLICIES for a in ("--policy", p)],
-                     "--sweep", "sweep.h5", "-o", "simulate.h5"],
-    }
-    for name, args in commands.items():
-        rc, out, err = run(capsys, *args, "-j", "1") if name != "validate" else \
-            run(capsys, *args)
-        assert rc == 0, f"{name}: {err}"
-        printed[name] = out
-    for file in ("sweep.h5", "optimize.h5", "simulate.h5"):
-        rc, out, err = run(capsys, "show", file)
-        assert rc == 0, err
-        printed[f"show {file}"] = out
-        rc, out, err = run(capsys, "show", file, "--json")
-        assert rc == 0, err
-        printed[f"show --json {file}"] = out
-        rc, out, err = run(capsys, "plot", file, "-o", f"plots-{Path(file).stem}")
-        assert rc == 0, err
-    yield printed, figures
-    mp.undo()
-
-
-class _Capture:
-    """A capsys for a module-scoped fixture: run() reads what the CLI printed from it."""
-
-    def __init__(self):
-        import io
-        import sys
-
-        self._sys, self._io = sys, io
-
-    def readouterr(self):
-        out, err = self._sys.stdout.getvalue(), self._sys.stderr.getvalue()
-        self._sys.stdout.seek(0), self._sys.stdout.truncate()
-        self._sys.stderr.seek(0), self._sys.stderr.truncate()
-        from collections import namedtuple
-
-        return namedtuple("Captured", "out err")(out, err)
-
-
-@pytest.fixture(autouse=True, scope="module")
-def _capture_streams():
-    import io
-    import sys
-
-    saved = sys.stdout, sys.stderr
-    sys.stdout, sys.stderr = io.StringIO(), io.StringIO()
-    yield
-    sys.stdout, sys.stderr = saved
+def fixed_wing(flights):
+    """Every command on the fixed-wing (the every-scenario table's flight of it, and
+    validate): (printed text per command, figures by name)."""
+    flight = flights("fixed-wing")
+    printed = {"validate": run_cli("validate", flight.config)}
+    printed.update(flight.commands)
+    for file, (text, doc) in flight.shown.items():
+        printed[f"show {file}"], printed[f"show --json {file}"] = text, doc
+    for name, ran in printed.items():
+        assert ran.rc == 0, f"{name}: {ran.err}"
+    return {name: ran.out for name, ran in printed.items()}, flight.figures
 
 
 def test_printed_text_speaks_the_scenarios_words(fixed_wing):
@@ -164,12 +95,12 @@ def test_printed_text_speaks_the_scenarios_words(fixed_wing):
     rows = [line for line in table.splitlines() if line.startswith(("optimal ", "gps "))]
     shown = printed["show simulate.h5"]
     assert all(row in shown for row in rows) and "[[" not in shown
-    assert "all-gps (p* = 0)" in printed["optimize"]
+    assert "all-gps (p* = 0)" in printed["optimize --robust"]
     # optimize prints the robust table that show prints of its file
-    robust = [line for line in printed["optimize"].splitlines() if "alpha in [" in line]
-    assert robust and robust[0] in printed["show optimize.h5"]
+    robust = [line for line in printed["optimize --robust"].splitlines() if "alpha in [" in line]
+    assert robust and robust[0] in printed["show optimize_robust.h5"]
     # show --json carries the blocks the text shows: the robust policies too
-    doc = json.loads(printed["show --json optimize.h5"])
+    doc = json.loads(printed["show --json optimize_robust.h5"])
     assert [r["wait"] for r in doc["robust"]["policies"]] == [0]
     assert doc["robust"]["low"] == 0.2 and doc["robust"]["high"] == 0.3
     sim = json.loads(printed["show --json simulate.h5"])
