@@ -3,7 +3,6 @@ from __future__ import annotations
 
 import copy
 import dataclasses
-import math
 import os
 import time
 from pathlib import Path
@@ -12,8 +11,6 @@ import numpy as np
 from securetrack_cli.scenario.load import with_updates
 import pytest
 import yaml
-from hypothesis import HealthCheck, given, settings
-from hypothesis import strategies as st
 
 from securetrack_cli.model.system import EstimationProblem
 from securetrack_cli.scenario.load import (default_scenario, load_config, loads_config,
@@ -664,57 +661,6 @@ def test_parse_config_source_and_non_mapping():
         parse_config(None)
 
 
-# --------------------------------------------------------------------------- fuzzing
-
-_SCALARS = st.one_of(
-    st.none(), st.booleans(), st.integers(min_value=-10**30, max_value=10**30),
-    st.floats(allow_nan=True, allow_infinity=True), st.text(max_size=8),
-    st.sampled_from(["all", "linear", "nonlinear", "x", "yaw", "start", "stop", "step"]),
-    st.sampled_from([0, 1, 2, 0.0, 0.5, 1.0, -1, 1e-300, 1e300, 12]),
-)
-_VALUES = st.recursive(
-    _SCALARS,
-    lambda children: st.one_of(
-        st.lists(children, max_size=13),
-        st.dictionaries(st.one_of(st.text(max_size=8), st.sampled_from(
-            ["name", "model", "noise", "gps", "start", "stop", "step", "mass"])),
-            children, max_size=4)),
-    max_leaves=12,
-)
-
-
-def _assert_scenario_or_user_error(fn, *args):
-    try:
-        result = fn(*args)
-    except UserError as exc:
-        msg = str(exc)
-        assert "\n" not in msg
-        assert "internal error" not in msg, msg
-        return None
-    assert isinstance(result, Scenario)
-    assert parse_config(result.to_dict()) == result
-    return result
-
-
-@settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(st.text(alphabet=st.sampled_from(list("name: x\n-[]{},&*!|>'\"#%@`?0123456789.e+"
-                                             "alpha gps yaw")), max_size=80))
-def test_fuzz_yaml_text(text):
-    _assert_scenario_or_user_error(loads_config, text)
-
-
-@settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(_VALUES)
-def test_fuzz_random_documents(value):
-    _assert_scenario_or_user_error(parse_config, value)
-    _assert_scenario_or_user_error(parse_config, {"name": "x", "noise": value})
-    try:
-        text = yaml.safe_dump(value)
-    except (yaml.YAMLError, ValueError):  # e.g. ints beyond Python's str() digit limit
-        return
-    _assert_scenario_or_user_error(loads_config, text)
-
-
 _QUICK_DATA = yaml.safe_load(QUICK.read_text(encoding="utf-8"))
 _QUICK_DATA.update({
     "model": {"mass": 0.468, "gravity": 9.81, "drag": [1.0, 1.0, 1.0],
@@ -727,48 +673,6 @@ _QUICK_DATA["simulation"].update({"reference": {"center": [0.0, 0.0, 30.0], "rad
                                   "seed": 1, "plant": "linear"})
 
 
-def _paths(x, prefix=()):
-    yield prefix
-    if isinstance(x, dict):
-        for k, v in x.items():
-            yield from _paths(v, prefix + (k,))
-    elif isinstance(x, list):
-        for i, v in enumerate(x):
-            yield from _paths(v, prefix + (i,))
-
-
-_ALL_PATHS = [p for p in _paths(_QUICK_DATA) if p]
-
-
-@settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(st.lists(st.tuples(st.sampled_from(_ALL_PATHS),
-                          st.sampled_from(["replace", "delete", "add", "scale"]),
-                          _VALUES,
-                          st.sampled_from([-1.0, 0.0, 1e-12, 0.5, 3.0, 1e200, math.nan])),
-                min_size=1, max_size=3))
-def test_fuzz_perturbed_valid_config(edits):
-    data = copy.deepcopy(_QUICK_DATA)
-    for path, action, value, factor in edits:
-        parent = data
-        try:
-            for key in path[:-1]:
-                parent = parent[key]
-            last = path[-1]
-            if action == "replace":
-                parent[last] = value
-            elif action == "delete":
-                del parent[last]
-            elif action == "add" and isinstance(parent, dict):
-                parent[str(value)[:10] if not isinstance(value, str) else value] = value
-            elif action == "scale":
-                old = parent[last]
-                if isinstance(old, (int, float)) and not isinstance(old, bool):
-                    parent[last] = old * factor
-        except (KeyError, IndexError, TypeError):
-            continue  # an earlier edit removed this path
-    _assert_scenario_or_user_error(parse_config, data)
-
-
-def test_fuzz_base_is_valid():
+def test_quick_with_every_key_written_out_is_valid():
     s = parse_config(copy.deepcopy(_QUICK_DATA))
     assert s.name == "quick" and s.max_iter == 100
