@@ -9,8 +9,8 @@
   test opens a gate (``gate=``): how the concurrency tests know two runs overlapped.
 * ``spawn_slow_workers(*args, sleep=s)``: every task slowed down in whichever process
   computes it, workers included (WORKER_SITE), each leaving a mark first, so a test knows
-  which worker is mid-task; ``slow_worker_env`` gives the variables for processes started
-  otherwise (a Dask cluster's workers).
+  which worker is mid-task, and held at a gate with ``gate=``; ``slow_worker_env`` gives
+  the variables for processes started otherwise (a Dask cluster's workers).
 * waiting for conditions, comparing sweep results, one-line errors.
 
 Subprocesses import the same copy of the package as the test process (installed or the
@@ -217,10 +217,10 @@ def assert_overlapped(*paths: str | Path) -> None:
 
 
 def run_gated_sweeps(cfg: str | Path, runs: dict[str, list]) -> list[tuple[int, str, str]]:
-    """One sweep of ``cfg`` per name in ``runs`` (with those extra options), slices slowed and
-    held at a gate: once every run is inside a slice the gate opens; their (exit code,
-    stdout, stderr) after checking that they all ran at one moment."""
-    procs = [spawn("sweep", cfg, "-q", "-j", "1", "-o", f"{n}.h5", *extra, sleep=0.1,
+    """One sweep of ``cfg`` per name in ``runs`` (with those extra options), every slice held
+    at a gate (its lock taken) that opens once every run is inside a slice; their (exit
+    code, stdout, stderr) after checking that they all ran at one moment."""
+    procs = [spawn("sweep", cfg, "-q", "-j", "1", "-o", f"{n}.h5", *extra,
                    events=f"{n}.events", gate="go") for n, extra in runs.items()]
     try:
         wait_for(lambda: all(slices_started(f"{n}.events") for n in runs)
@@ -249,9 +249,10 @@ def computed(out: str) -> int:
 #: Imported at start-up by every Python process of a run (parent, loky or Dask workers,
 #: resource trackers) through PYTHONPATH: with ST_WORKER_SLEEP set, every slice (sweep),
 #: every batch (simulate) and every slice or bisection task (optimize) first leaves a mark
-#: ``<ST_MARK_DIR>/start-<pid>-<n>`` and sleeps, in whichever process computes it, so a
-#: test knows a worker is mid-task and which one; a sweep or optimize slice at alpha =
-#: ST_CRASH_ALPHA then kills its process with SIGSEGV, as a crash in compiled code would.
+#: ``<ST_MARK_DIR>/start-<pid>-<n>``, waits for the file ST_WORKER_GATE if that is set, and
+#: sleeps, in whichever process computes it, so a test knows a worker is mid-task and which
+#: one; a sweep or optimize slice at alpha = ST_CRASH_ALPHA then kills its process with
+#: SIGSEGV, as a crash in compiled code would.
 WORKER_SITE = '''\
 import os
 if os.environ.get("ST_WORKER_SLEEP"):
@@ -262,6 +263,10 @@ if os.environ.get("ST_WORKER_SLEEP"):
     def _mark():
         path = os.path.join(os.environ["ST_MARK_DIR"], f"start-{os.getpid()}-{next(_count)}")
         open(path, "w").close()
+        gate = os.environ.get("ST_WORKER_GATE")
+        end = time.monotonic() + 120
+        while gate and not os.path.exists(gate) and time.monotonic() < end:
+            time.sleep(0.01)
         time.sleep(float(os.environ["ST_WORKER_SLEEP"]))
     _slice = _sweep.compute_slice
     def _slow_slice(problem, wait, alpha, *args, **kwargs):
@@ -296,10 +301,11 @@ if os.environ.get("ST_WORKER_SLEEP"):
 '''
 
 
-def slow_worker_env(sleep: float, crash_alpha: float | None = None) -> dict[str, str]:
+def slow_worker_env(sleep: float, crash_alpha: float | None = None,
+                    gate: str | Path | None = None) -> dict[str, str]:
     """The variables under which every Python process started with them slows down each
-    slice / simulate batch it computes by ``sleep`` s (WORKER_SITE, written to
-    ./site/sitecustomize.py); marks go to ./marks."""
+    slice / simulate batch it computes by ``sleep`` s, after the file ``gate`` appears if
+    given (WORKER_SITE, written to ./site/sitecustomize.py); marks go to ./marks."""
     site = Path("site").resolve()
     site.mkdir(exist_ok=True)
     (site / "sitecustomize.py").write_text(WORKER_SITE)
@@ -309,14 +315,17 @@ def slow_worker_env(sleep: float, crash_alpha: float | None = None) -> dict[str,
              "ST_WORKER_SLEEP": str(sleep), "ST_MARK_DIR": str(marks)}
     if crash_alpha is not None:
         extra["ST_CRASH_ALPHA"] = repr(float(crash_alpha))
+    if gate is not None:
+        extra["ST_WORKER_GATE"] = str(Path(gate).resolve())
     return extra
 
 
 def spawn_slow_workers(*args, sleep: float, crash_alpha: float | None = None,
-                       **kw) -> subprocess.Popen:
-    """Start the CLI with every slice / simulate batch slowed by ``sleep`` s in the process
-    that computes it (workers included; see WORKER_SITE); marks go to ./marks."""
-    return spawn(*args, extra_env=slow_worker_env(sleep, crash_alpha), **kw)
+                       gate: str | Path | None = None, **kw) -> subprocess.Popen:
+    """Start the CLI with every slice / simulate batch slowed by ``sleep`` s (held until
+    the file ``gate`` appears, if given) in the process that computes it (workers
+    included; see WORKER_SITE); marks go to ./marks."""
+    return spawn(*args, extra_env=slow_worker_env(sleep, crash_alpha, gate), **kw)
 
 
 def marks() -> list[Path]:

@@ -151,7 +151,10 @@ def test_worker_killed_mid_sweep_costs_only_its_slices(slow_cluster, capsys):
 
 def test_unreachable_scheduler_is_exit_2_after_the_connect_timeout(capsys, monkeypatch):
     """The client is asked to give up after parallel.CONNECT_TIMEOUT (5 s, not distributed's
-    default 30 s): checked on the call itself, not by the wall clock of a loaded machine."""
+    default 30 s): checked on the call itself, not by the wall clock of a loaded machine
+    (and the run here gives up after 0.5 s: the constant is read at the call)."""
+    assert parallel.CONNECT_TIMEOUT <= 5
+    monkeypatch.setattr(parallel, "CONNECT_TIMEOUT", 0.5)
     address = f"tcp://127.0.0.1:{free_port()}"
     timeouts = []
     real_client = distributed.Client
@@ -164,7 +167,7 @@ def test_unreachable_scheduler_is_exit_2_after_the_connect_timeout(capsys, monke
     rc, _out, err = run(capsys, "sweep", QUICK, "--no-cache", "-q", "-o", "x.h5",
                         "--scheduler", address)
     assert rc == 2, err
-    assert timeouts == [parallel.CONNECT_TIMEOUT] and parallel.CONNECT_TIMEOUT <= 5
+    assert timeouts == [0.5]
     assert err.startswith(f"error: --scheduler {address}: cannot reach the Dask scheduler")
     assert not Path("x.h5").exists()
 

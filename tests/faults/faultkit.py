@@ -9,6 +9,7 @@ sleep in a wrapper script (``spawn(..., sleep=s)``), or in whichever process com
 """
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import h5py
@@ -77,6 +78,12 @@ def children(pid: int) -> list[tuple[int, str]]:
             continue
         found.append((int(stat.parent.name), cmdline))
     return found
+
+
+def blocked_on_flock(pid: int) -> bool:
+    """Whether ``pid`` waits for an flock (a '->' line of /proc/locks)."""
+    return any(re.search(rf"->\s+FLOCK\s+\S+\s+\S+\s+{pid}\s", line)
+               for line in Path("/proc/locks").read_text().splitlines())
 
 
 def alive(pid: int) -> bool:

@@ -6,14 +6,14 @@ waits for it and then reads it from the cache. A lock held by a dead process nev
 """
 from __future__ import annotations
 
-import re
 import signal
 import subprocess
 import sys
 from pathlib import Path
 
-from faultkit import (GRID, assert_overlapped, clean_j, computed, entries, env, finish, read_j,
-                      run, same, slices_started, spawn, temps, wait_for, write)
+from faultkit import (GRID, assert_overlapped, blocked_on_flock, clean_j, computed, entries,
+                      env, finish, read_j, run, same, slices_started, spawn, temps,
+                      wait_for, write)
 
 CACHE = Path("results/.cache")
 ONE = "name: one\nwait: [0]\nalpha: [0.5]\n" + GRID
@@ -50,18 +50,12 @@ def _holder(cfg: Path) -> subprocess.Popen:
     return proc
 
 
-def _blocked_on_flock(pid: int) -> bool:
-    """Whether ``pid`` waits for an flock (a '->' line of /proc/locks)."""
-    return any(re.search(rf"->\s+FLOCK\s+\S+\s+\S+\s+{pid}\s", line)
-               for line in Path("/proc/locks").read_text().splitlines())
-
-
 def test_a_second_sweep_waits_for_the_slice_another_computes_and_reuses_it(capsys):
     cfg = write("one.yaml", ONE)
     holder = _holder(cfg)
     try:
         sweep = spawn("sweep", cfg, "-j", "1")  # not -q: the waiting line
-        wait_for(lambda: _blocked_on_flock(sweep.pid) or sweep.poll() is not None, 60,
+        wait_for(lambda: blocked_on_flock(sweep.pid) or sweep.poll() is not None, 60,
                  "the sweep to wait for the slice lock")
         assert sweep.poll() is None, finish(sweep)
         assert not entries(CACHE)

@@ -23,8 +23,8 @@ from pathlib import Path
 
 import numpy as np
 
-from faultkit import (assert_one_line_error, entries, finish, marked_pids, run, run_process,
-                      spawn_slow_workers, temps, wait_for, write)
+from faultkit import (assert_one_line_error, blocked_on_flock, entries, finish, marked_pids,
+                      run, run_process, spawn_slow_workers, temps, wait_for, write)
 from securetrack_cli.store.optimize import read_optimize
 
 CACHE = Path("results/.cache")
@@ -193,14 +193,19 @@ def test_full_disk_during_the_write_keeps_the_old_file(capsys):
 
 
 def test_two_concurrent_runs_compute_each_task_once(capsys):
-    """Two runs of G started together, every task slowed down by 1 s (-j 1, so a run takes
-    5 s at least and the other looks its tasks up while the first is computing them): each
-    task is computed once in all (one mark per computed task, faultkit.WORKER_SITE), the
-    other run waits for it and reads it, and both files equal a clean run."""
+    """Two runs of G started together (-j 1), every task held at a gate (its lock taken)
+    until both runs are at work on it: each computing one, or one waiting for the lock of
+    a task the other computes. Each task is computed once in all (one mark per computed
+    task, faultkit.WORKER_SITE), the other run waits for it and reads it, and both files
+    equal a clean run."""
     clean = _clean(capsys)
     procs = [spawn_slow_workers("optimize", "g.yaml", "-q", "-j", "1", "-o", f"{n}.h5",
-                                sleep=1.0) for n in "ab"]
+                                sleep=0.05, gate="go") for n in "ab"]
     try:
+        wait_for(lambda: len(marked_pids()) == 2 or any(blocked_on_flock(p.pid) for p in procs)
+                 or any(p.poll() is not None for p in procs), 90, "both runs at work")
+        assert all(p.poll() is None for p in procs), [finish(p) for p in procs]
+        write("go", "")
         results = [finish(p, 180) for p in procs]
     finally:
         for p in procs:
