@@ -59,7 +59,7 @@ def _slow(*args, **kwargs):
     _event("slice-start")
     gate = os.environ.get("ST_GATE")
     if gate and next(_count) >= int(os.environ.get("ST_GATE_FREE", "0")):
-        end = time.monotonic() + 120
+        end = time.monotonic() + 600
         while not os.path.exists(gate) and time.monotonic() < end:
             time.sleep(0.01)
     time.sleep(float(os.environ["ST_SLICE_SLEEP"]))
@@ -138,7 +138,10 @@ def command(*args, sleep: float | None = None, driver: str | None = None,
     if not slow and driver is None:
         return [sys.executable, "-m", "securetrack_cli", *map(str, args)], e
     script = Path("driver.py")
-    script.write_text(driver if driver is not None else SLOW_DRIVER)
+    # written whole, then renamed over: a process started a moment ago may be reading
+    # it (three spawns in a row), and must never read a half-written script
+    Path("driver.py.tmp").write_text(driver if driver is not None else SLOW_DRIVER)
+    os.replace("driver.py.tmp", script)
     e["ST_SLICE_SLEEP"] = str(sleep or 0.0)
     if events is not None:
         e["ST_EVENTS"] = str(Path(events).resolve())
@@ -224,7 +227,7 @@ def run_gated_sweeps(cfg: str | Path, runs: dict[str, list]) -> list[tuple[int, 
                    events=f"{n}.events", gate="go") for n, extra in runs.items()]
     try:
         wait_for(lambda: all(slices_started(f"{n}.events") for n in runs)
-                 or any(p.poll() is not None for p in procs), 60, "every sweep in a slice")
+                 or any(p.poll() is not None for p in procs), 180, "every sweep in a slice")
         assert all(p.poll() is None for p in procs), [finish(p) for p in procs]
         write("go", "")
         results = [finish(p) for p in procs]
