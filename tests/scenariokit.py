@@ -88,6 +88,9 @@ OUTPUT = {"sweep": "sweep.h5", "optimize": "optimize.h5",
           FROM_CACHE: "optimal.h5", "detect": "detect.h5", FLIGHT: "flight.h5"}
 #: The files plotted: one of each kind (the optimize file with its robust group).
 PLOTTED = ("sweep.h5", "optimize_robust.h5", "simulate.h5")
+#: The scenarios whose figures a flight keeps (tests/test_own_scenario.py reads their
+#: words); the others' are dropped once written.
+FIGURES_KEPT = ("fixed-wing",)
 
 
 def expected(scenario: str, cell: str) -> str | None:
@@ -221,8 +224,8 @@ class Ran:
 @dataclass
 class Flight:
     """A scenario flown: its config, the commands run (by name, see OUTPUT), ``show`` and
-    ``show --json`` of every file written, ``plot`` of PLOTTED, every figure drawn (by its
-    name in the plot directory, e.g. "trajectories")."""
+    ``show --json`` of every file written, ``plot`` of PLOTTED, and on FIGURES_KEPT every
+    figure drawn (by its name in the plot directory, e.g. "trajectories")."""
 
     scenario: str
     directory: Path
@@ -291,7 +294,8 @@ def fly(scenario: str, directory: Path) -> Flight:
             flight.figures[Path(str(fname)).name.split(".")[1]] = fig
             return save(fig, fname, *args, **kwargs)
 
-        mp.setattr(matplotlib.figure.Figure, "savefig", keep)
+        if scenario in FIGURES_KEPT:
+            mp.setattr(matplotlib.figure.Figure, "savefig", keep)
         for name, args in _commands(scenario, cfg).items():
             flight.commands[name] = run_cli(*args)
         for file in flight.written():
