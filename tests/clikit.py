@@ -1,6 +1,7 @@
 """The one way the tests run the CLI, and helpers around it.
 
-* ``run(capsys, *args)``: the CLI in this process; (exit code, stdout, stderr).
+* ``run(capsys, *args)``: the CLI in this process; (exit code, stdout, stderr);
+  ``isolate(monkeypatch, directory)``: in a fresh directory, none of our variables set.
 * ``spawn(*args)`` / ``run_process(*args)``: the CLI as a real process (``python -m
   securetrack_cli``, or the console script with ``console=True``); with ``sleep=s`` each
   sweep slice is slowed down by a wrapper script (SLOW_DRIVER), which can also record when
@@ -8,8 +9,8 @@
   test opens a gate (``gate=``): how the concurrency tests know two runs overlapped.
 * ``spawn_slow_workers(*args, sleep=s)``: every task slowed down in whichever process
   computes it, workers included (WORKER_SITE), each leaving a mark first, so a test knows
-  which worker is mid-task; ``slow_worker_env`` gives the variables for processes started
-  otherwise (a Dask cluster's workers).
+  which worker is mid-task, and held at a gate with ``gate=``; ``slow_worker_env`` gives
+  the variables for processes started otherwise (a Dask cluster's workers).
 * waiting for conditions, comparing sweep results, one-line errors.
 
 Subprocesses import the same copy of the package as the test process (installed or the
@@ -58,7 +59,7 @@ def _slow(*args, **kwargs):
     _event("slice-start")
     gate = os.environ.get("ST_GATE")
     if gate and next(_count) >= int(os.environ.get("ST_GATE_FREE", "0")):
-        end = time.monotonic() + 120
+        end = time.monotonic() + 600
         while not os.path.exists(gate) and time.monotonic() < end:
             time.sleep(0.01)
     time.sleep(float(os.environ["ST_SLICE_SLEEP"]))
@@ -81,6 +82,19 @@ def write(name: str | Path, text: str) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(text, encoding="utf-8")
     return path
+
+
+def isolate(monkeypatch, directory: Path) -> None:
+    """Run in ``directory`` as a user in a fresh directory would: no $SECURETRACK_CACHE_DIR
+    (the cache is ./results/.cache unless the caller sets it), no $SECURETRACK_SCHEDULER
+    (local workers), and --debug off (a run that passes it does not leave it on for the
+    next); undone with ``monkeypatch``."""
+    from securetrack_cli.workflows.parallel import SCHEDULER_ENV
+
+    monkeypatch.chdir(directory)
+    monkeypatch.delenv(CACHE_ENV, raising=False)
+    monkeypatch.delenv(SCHEDULER_ENV, raising=False)
+    monkeypatch.setitem(cli._STATE, "debug", False)
 
 
 def run(capsys, *args) -> tuple[int, str, str]:
@@ -124,7 +138,10 @@ def command(*args, sleep: float | None = None, driver: str | None = None,
     if not slow and driver is None:
         return [sys.executable, "-m", "securetrack_cli", *map(str, args)], e
     script = Path("driver.py")
-    script.write_text(driver if driver is not None else SLOW_DRIVER)
+    # written whole, then renamed over: a process started a moment ago may be reading
+    # it (three spawns in a row), and must never read a half-written script
+    Path("driver.py.tmp").write_text(driver if driver is not None else SLOW_DRIVER)
+    os.replace("driver.py.tmp", script)
     e["ST_SLICE_SLEEP"] = str(sleep or 0.0)
     if events is not None:
         e["ST_EVENTS"] = str(Path(events).resolve())
@@ -203,14 +220,14 @@ def assert_overlapped(*paths: str | Path) -> None:
 
 
 def run_gated_sweeps(cfg: str | Path, runs: dict[str, list]) -> list[tuple[int, str, str]]:
-    """One sweep of ``cfg`` per name in ``runs`` (with those extra options), slices slowed and
-    held at a gate: once every run is inside a slice the gate opens; their (exit code,
-    stdout, stderr) after checking that they all ran at one moment."""
-    procs = [spawn("sweep", cfg, "-q", "-j", "1", "-o", f"{n}.h5", *extra, sleep=0.1,
+    """One sweep of ``cfg`` per name in ``runs`` (with those extra options), every slice held
+    at a gate (its lock taken) that opens once every run is inside a slice; their (exit
+    code, stdout, stderr) after checking that they all ran at one moment."""
+    procs = [spawn("sweep", cfg, "-q", "-j", "1", "-o", f"{n}.h5", *extra,
                    events=f"{n}.events", gate="go") for n, extra in runs.items()]
     try:
         wait_for(lambda: all(slices_started(f"{n}.events") for n in runs)
-                 or any(p.poll() is not None for p in procs), 60, "every sweep in a slice")
+                 or any(p.poll() is not None for p in procs), 180, "every sweep in a slice")
         assert all(p.poll() is None for p in procs), [finish(p) for p in procs]
         write("go", "")
         results = [finish(p) for p in procs]
@@ -235,9 +252,10 @@ def computed(out: str) -> int:
 #: Imported at start-up by every Python process of a run (parent, loky or Dask workers,
 #: resource trackers) through PYTHONPATH: with ST_WORKER_SLEEP set, every slice (sweep),
 #: every batch (simulate) and every slice or bisection task (optimize) first leaves a mark
-#: ``<ST_MARK_DIR>/start-<pid>-<n>`` and sleeps, in whichever process computes it, so a
-#: test knows a worker is mid-task and which one; a sweep or optimize slice at alpha =
-#: ST_CRASH_ALPHA then kills its process with SIGSEGV, as a crash in compiled code would.
+#: ``<ST_MARK_DIR>/start-<pid>-<n>``, waits for the file ST_WORKER_GATE if that is set, and
+#: sleeps, in whichever process computes it, so a test knows a worker is mid-task and which
+#: one; a sweep or optimize slice at alpha = ST_CRASH_ALPHA then kills its process with
+#: SIGSEGV, as a crash in compiled code would.
 WORKER_SITE = '''\
 import os
 if os.environ.get("ST_WORKER_SLEEP"):
@@ -248,6 +266,10 @@ if os.environ.get("ST_WORKER_SLEEP"):
     def _mark():
         path = os.path.join(os.environ["ST_MARK_DIR"], f"start-{os.getpid()}-{next(_count)}")
         open(path, "w").close()
+        gate = os.environ.get("ST_WORKER_GATE")
+        end = time.monotonic() + 120
+        while gate and not os.path.exists(gate) and time.monotonic() < end:
+            time.sleep(0.01)
         time.sleep(float(os.environ["ST_WORKER_SLEEP"]))
     _slice = _sweep.compute_slice
     def _slow_slice(problem, wait, alpha, *args, **kwargs):
@@ -279,10 +301,11 @@ if os.environ.get("ST_WORKER_SLEEP"):
 '''
 
 
-def slow_worker_env(sleep: float, crash_alpha: float | None = None) -> dict[str, str]:
+def slow_worker_env(sleep: float, crash_alpha: float | None = None,
+                    gate: str | Path | None = None) -> dict[str, str]:
     """The variables under which every Python process started with them slows down each
-    slice / simulate batch it computes by ``sleep`` s (WORKER_SITE, written to
-    ./site/sitecustomize.py); marks go to ./marks."""
+    slice / simulate batch it computes by ``sleep`` s, after the file ``gate`` appears if
+    given (WORKER_SITE, written to ./site/sitecustomize.py); marks go to ./marks."""
     site = Path("site").resolve()
     site.mkdir(exist_ok=True)
     (site / "sitecustomize.py").write_text(WORKER_SITE)
@@ -292,14 +315,17 @@ def slow_worker_env(sleep: float, crash_alpha: float | None = None) -> dict[str,
              "ST_WORKER_SLEEP": str(sleep), "ST_MARK_DIR": str(marks)}
     if crash_alpha is not None:
         extra["ST_CRASH_ALPHA"] = repr(float(crash_alpha))
+    if gate is not None:
+        extra["ST_WORKER_GATE"] = str(Path(gate).resolve())
     return extra
 
 
 def spawn_slow_workers(*args, sleep: float, crash_alpha: float | None = None,
-                       **kw) -> subprocess.Popen:
-    """Start the CLI with every slice / simulate batch slowed by ``sleep`` s in the process
-    that computes it (workers included; see WORKER_SITE); marks go to ./marks."""
-    return spawn(*args, extra_env=slow_worker_env(sleep, crash_alpha), **kw)
+                       gate: str | Path | None = None, **kw) -> subprocess.Popen:
+    """Start the CLI with every slice / simulate batch slowed by ``sleep`` s (held until
+    the file ``gate`` appears, if given) in the process that computes it (workers
+    included; see WORKER_SITE); marks go to ./marks."""
+    return spawn(*args, extra_env=slow_worker_env(sleep, crash_alpha, gate), **kw)
 
 
 def marks() -> list[Path]:
