@@ -9,7 +9,6 @@ from typing import Optional
 import typer
 
 from ..workflows import parallel
-from ..workflows.options import check_jobs, parse_interval
 from . import options
 from .console import (input_path, interruptible, load, log, notice, out, output_path,
                       progress_bar, recorded_scenario, slice_cache)
@@ -36,6 +35,7 @@ def optimize(
     from ..store.common import prepare_output, probe_readable
     from ..store.files import read_sweep, save
     from ..workflows.optimize import plan_optimize, run_optimize
+    from ..workflows.options import check_jobs, parse_interval
     from ..workflows.tasks import Progress
 
     sweep_data = None

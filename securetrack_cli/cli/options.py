@@ -7,6 +7,8 @@ import typer
 
 from .console import choices
 
+#: The image formats ``plot`` writes.
+FORMATS = ("png", "pdf", "svg")
 #: The fixed names ``--policy`` completes (a scenario's own sensor names work too).
 POLICY_NAMES = ("optimal", "gps", "camera", "periodic", "adaptive", "robust")
 

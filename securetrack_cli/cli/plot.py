@@ -11,8 +11,8 @@ import numpy as np
 import typer
 
 from ..errors import UserError
-from ..workflows.options import FORMATS, check_choice, check_dpi
 from .console import FIGURES_KEPT, choices, input_path, interruptible, out
+from .options import FORMATS
 
 
 @interruptible(FIGURES_KEPT)
@@ -32,6 +32,7 @@ def plot(
     from ..policy.regimes import sweep_regimes
     from ..store.common import prepare_directory, probe_readable
     from ..store.files import read_file
+    from ..workflows.options import check_choice, check_dpi
     from .text import names_of_file
 
     file = input_path(file)

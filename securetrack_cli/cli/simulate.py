@@ -7,7 +7,6 @@ from typing import List, Optional
 import typer
 
 from ..workflows import parallel
-from ..workflows.options import check_jobs
 from . import options
 from .console import (NOTHING_WRITTEN, choices, input_path, interruptible, load, log, notice,
                       out, output_path, progress_bar, slice_cache)
@@ -40,6 +39,7 @@ def simulate(
     from ..simulation.montecarlo import SIMULATION
     from ..store.common import begin_run, prepare_output, probe_readable
     from ..store.files import save
+    from ..workflows.options import check_jobs
     from ..workflows.simulate import (DEFAULT_POLICIES, plan_simulation, run_simulation,
                                       settings)
     from .text import integrity_lines, simulate_lines

@@ -11,7 +11,6 @@ import typer
 
 from ..errors import UserError
 from ..workflows import parallel
-from ..workflows.options import check_jobs
 from . import options
 from .console import (err, interruptible, load, log, notice, out, output_path, progress_bar,
                       slice_cache)
@@ -34,6 +33,7 @@ def sweep(
     """Evaluate the bound J_est(p, q) over the p-q grid for every (D, alpha); write HDF5."""
     from ..store.common import begin_run, prepare_output
     from ..store.files import save
+    from ..workflows.options import check_jobs
     from ..workflows.sweep import check_sweep, run_sweep
     from ..workflows.tasks import Progress
 

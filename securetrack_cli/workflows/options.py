@@ -47,10 +47,6 @@ def check_jobs(value, flags: bool = False, name: str = "jobs") -> int:
     return jobs
 
 
-#: The image formats ``plot`` writes.
-FORMATS = ("png", "pdf", "svg")
-
-
 def check_dpi(value, flags: bool = False, name: str = "dpi") -> int:
     """A figure's resolution, a positive number of dots per inch."""
     return Reader("").integer(value, spelled(name, flags), 1)

@@ -178,14 +178,11 @@ def run_sweep(scenario: Scenario, cache: SliceCache | None = None, n_jobs: int =
     tasks = [Task((i, k), key, (int(wait[i]), float(alpha[k]), p, q, scenario.tol,
                                 scenario.max_iter))
              for (i, k), key in zip(pairs, keys)]
-    found = run_tasks(slice_task, tasks, cache=cache, n_jobs=n_jobs, backend=backend,
-                      setup=lambda: ready(scenario.system(), notice),
-                      valid=_slice_shape(len(p), len(q)), force=force,
-                      progress=as_progress(progress), log=log, what="slices",
-                      whose="this sweep")
     j = np.full((len(wait), len(alpha), len(p), len(q)), np.nan)
-    for (i, k), value in found.items():
-        j[i, k] = value
+    run_tasks(slice_task, tasks, cache=cache, n_jobs=n_jobs, backend=backend,
+              setup=lambda: ready(scenario.system(), notice),
+              valid=_slice_shape(len(p), len(q)), force=force, progress=as_progress(progress),
+              log=log, what="slices", whose="this sweep", keep=j.__setitem__)
     p_star = np.full((len(wait), len(alpha)), np.nan)
     q_star = np.full_like(p_star, np.nan)
     j_star = np.full_like(p_star, np.inf)

@@ -96,7 +96,9 @@ def run_tasks(func: Callable, tasks: Sequence[Task], *, cache=None, n_jobs: int 
               valid: Callable[[np.ndarray], bool] | None = None, force: bool = False,
               chunk: int = 1, progress: Progress | None = None,
               log: Callable[[str], None] | None = None, what: str = "tasks",
-              whose: str = "this run") -> dict[Hashable, np.ndarray]:
+              whose: str = "this run",
+              keep: Callable[[Hashable, np.ndarray], None] | None = None
+              ) -> dict[Hashable, np.ndarray]:
     """{task.tag: value} for every task, value = ``func(shared, *task.args)`` (an array),
     read from ``cache`` or computed as the module docstring says.
 
@@ -107,20 +109,28 @@ def run_tasks(func: Callable, tasks: Sequence[Task], *, cache=None, n_jobs: int 
     when there are few (:func:`chunk_size`); one job computes here, one task at a time.
     ``progress`` counts every task as it is read or finishes; ``log`` gets the one line
     "waiting for another securetrack run"; ``what`` and ``whose`` name the tasks in
-    messages ("slices", "this sweep").
+    messages ("slices", "this sweep"). ``keep(tag, value)``: each value is handed to it as
+    it comes instead of being returned (a caller that stores large values where they
+    belong holds each once); the dict returned is then empty.
     """
     progress = Progress() if progress is None else progress
     check = valid or (lambda value: True)
     out: dict[Hashable, np.ndarray] = {}
+    stored = [0]
+
+    def store(tag, value):
+        (keep or out.__setitem__)(tag, value)
+        stored[0] += 1
+
     todo: list[Task] = []
     for task in tasks:
         hit = None if (cache is None or force) else _entry(cache, task.key, check)
         if hit is not None:
-            out[task.tag] = hit
+            store(task.tag, hit)
         else:
             todo.append(task)
-    total = len(out) + len(todo)
-    progress.expect(total, cached=len(out))
+    total = len(tasks)
+    progress.expect(total, cached=total - len(todo))
     if not todo:
         return out
     shared = setup() if setup is not None else None
@@ -135,7 +145,7 @@ def run_tasks(func: Callable, tasks: Sequence[Task], *, cache=None, n_jobs: int 
         try:
             for batch in itertools.chain(results, [None]):  # None: the last hits
                 for task, hit in claim.drain_hits():  # finished by another run meanwhile
-                    out[task.tag] = hit
+                    store(task.tag, hit)
                     finished.add(task.key)
                     progress.finish(cached=True)
                 for key, value in batch or ():
@@ -143,7 +153,7 @@ def run_tasks(func: Callable, tasks: Sequence[Task], *, cache=None, n_jobs: int 
                     if cache is not None:
                         put_uninterrupted(cache, key, value)
                     claim.release(key)
-                    out[task.tag] = value
+                    store(task.tag, value)
                     finished.add(key)
                     progress.finish(cached=False)
             remaining = claim.busy
@@ -161,7 +171,7 @@ def run_tasks(func: Callable, tasks: Sequence[Task], *, cache=None, n_jobs: int 
                         if cache is not None else "finished, not kept (--no-cache)")
                 raise WorkerDied(f"a worker process died {deaths} times "
                                  f"({death_detail(exc)}: killed, e.g. by the out-of-memory "
-                                 f"killer, or crashed); {len(out)} of {total} {what} are "
+                                 f"killer, or crashed); {stored[0]} of {total} {what} are "
                                  f"{kept}") from None
             continue
         finally:
