@@ -37,7 +37,7 @@ class Key:
     ``kind``: section (a mapping of ``children``), list (a list of ``item``), number,
     integer, string, boolean, enum (one of ``enum``), name (a sensor or state name),
     matrix (s, a diagonal list or the full matrix), array (a full matrix, list of rows),
-    vector (``size`` numbers), axis (alpha/p/q), waits, states (``all``, a name or a list
+    vector (``size`` numbers), axis (alpha/p/q), waits, study (parameter paths to values), states (``all``, a name or a list
     of names), initial (one of ``enum`` or a list of numbers). ``minimum``/``exclusive_minimum``/``maximum``/``exclusive_maximum`` bound
     numbers; ``default`` is the value used when the key is absent (None: no default or one
     that depends on other keys, described in ``default_doc``).
@@ -161,6 +161,12 @@ SPEC: Key = _section(
                 exclusive_minimum=0, maximum=1e-3),
         max_iter=Key("integer", "Value-iteration cap.", 100_000, minimum=1),
     ),
+    study=Key("study", "A design study (securetrack study): a mapping from a parameter's dotted "
+                       "key path (noise.gps, sensors.NAME.noise, model.sample_time, "
+                       "attack.correlation, a simulation key) to its values: a list, "
+                       "{start, stop, step}, {start, stop, num, scale: log}, or {scale: "
+                       "VALUES}, factors of the scenario's own value (a noise matrix); the "
+                       "study points are the product of the parameters."),
     simulation=_section(
         "Closed-loop Monte Carlo (Section V-B).",
         reference=_section(
@@ -349,6 +355,20 @@ def _schema(key: Key) -> dict:
     elif k == "initial":
         out = {"anyOf": [{"enum": list(key.enum)},
                          {"type": "array", "minItems": 1, "items": _NUM}]}
+    elif k == "study":
+        values = {"anyOf": [{"type": "array", "minItems": 1, "items": _NUM},
+                            {"type": "object", "additionalProperties": False,
+                             "required": ["start", "stop", "step"],
+                             "properties": {"start": _NUM, "stop": _NUM, "step": _NUM}},
+                            {"type": "object", "additionalProperties": False,
+                             "required": ["start", "stop", "num"],
+                             "properties": {"start": _NUM, "stop": _NUM,
+                                            "num": {"type": "integer", "minimum": 1},
+                                            "scale": {"enum": ["linear", "log"]}}}]}
+        out = {"type": "object", "minProperties": 1,
+               "additionalProperties": {"anyOf": values["anyOf"] + [
+                   {"type": "object", "additionalProperties": False, "required": ["scale"],
+                    "properties": {"scale": values}}]}}
     elif k == "states":
         name = {"type": "string", "pattern": NAME_PATTERN}
         out = {"anyOf": [{"const": "all"}, name,

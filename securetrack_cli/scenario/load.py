@@ -10,7 +10,8 @@ and what is wrong, e.g.::
 
 :func:`load_config` reads a file, :func:`loads_config` YAML text, :func:`parse_config`
 plain data (:mod:`sections` validates it); :func:`default_scenario` is the paper's;
-:func:`with_options` applies simulate's options to a Scenario.
+:func:`with_options` applies simulate's options to a Scenario; :func:`study_points` builds
+the scenarios of a ``study`` section.
 The numerical core never imports this package; this package imports the core's model.
 """
 from __future__ import annotations
@@ -198,3 +199,71 @@ def with_updates(scenario: Scenario, **changes) -> Scenario:
     except (TypeError, ValueError) as exc:
         raise UserError(f"with_updates: {one_line(str(exc))}") from None
     return parse_config(data, source="with_updates")
+
+
+def study_point(scenario: Scenario, values: tuple[float, ...],
+                source: str | None = None) -> Scenario:
+    """The scenario at one point of its study (one value per parameter of
+    ``scenario.study``, in order): the values applied to its data as written
+    (:meth:`Scenario.to_dict`, :func:`.study.apply_value`), without the ``study`` section,
+    and checked again like a file; a bad point is one UserError line naming each path and
+    value."""
+    from copy import deepcopy
+
+    from .study import apply_value
+
+    params = scenario.study
+    where = "study point " + ", ".join(f"{p.path} = {fmt_value(v)}"
+                                       for p, v in zip(params, values))
+    where = f"{one_line(source)}: {where}" if source else where
+    data = deepcopy(_plain(scenario))
+    for p, v in zip(params, values):
+        try:
+            apply_value(data, p, v)
+        except (KeyError, StopIteration, TypeError):
+            raise UserError(f"{where}: the scenario gives no value at {p.path} to "
+                            "scale") from None
+    return parse_config(data, source=where)
+
+
+def study_points(scenario: Scenario, paired: bool = False, source: str | None = None
+                 ) -> list[tuple[tuple[float, ...], Scenario]]:
+    """(values, scenario) of every point of the scenario's study: the product of its
+    parameters' values (the last varying fastest), or with ``paired`` the i-th values of
+    every parameter together (equal lengths); each value is first checked alone, then every
+    point whole (:func:`study_point`), all before any work."""
+    import itertools
+
+    params = scenario.study
+    if not params:
+        raise UserError(f"{one_line(source or 'scenario ' + scenario.name)}: has no study "
+                        "section (study: {PATH: VALUES})")
+    if paired:
+        lengths = {len(p.values) for p in params}
+        if len(lengths) != 1:
+            raise UserError(f"{one_line(source or 'study')}: --zip pairs lists of equal "
+                            "length; the study's have " + ", ".join(
+                                f"{p.path}: {len(p.values)}" for p in params))
+        combos = list(zip(*(p.values for p in params)))
+    else:
+        combos = list(itertools.product(*(p.values for p in params)))
+    if len(params) > 1:  # a bad value alone names its one path
+        for i, p in enumerate(params):
+            for v in p.values:
+                study_point(_only(scenario, i), (v,), source)
+    return [(tuple(c), study_point(scenario, tuple(c), source)) for c in combos]
+
+
+def _only(scenario: Scenario, index: int) -> Scenario:
+    return dataclasses.replace(scenario, study=(scenario.study[index],))
+
+
+def _plain(scenario: Scenario) -> dict:
+    data = scenario.to_dict()
+    data.pop("study", None)
+    return data
+
+
+def fmt_value(x: float) -> str:
+    """A study value as its messages show it."""
+    return f"{x:g}" if float(x) == float(f"{x:g}") else repr(float(x))

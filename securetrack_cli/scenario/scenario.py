@@ -34,6 +34,7 @@ from ..model.quadrotor import N_INPUTS, N_STATES, STATE_NAMES, STATE_UNITS, Quad
 from ..model.system import Attack, Plant, Sensor, System, selection_matrix
 from .integrity import DetectorConfig, SpoofConfig, integrity_dict
 from .reader import Matrix
+from .study import StudyParameter
 
 #: The quadrotor's circle is tracked on these states unless simulation.reference.states.
 QUADROTOR_REFERENCE_STATES = ("x", "y", "z")
@@ -212,7 +213,8 @@ class Scenario:
     ones); ``attack``: the jammer (Bernoulli unless the file says otherwise); ``process``:
     W; ``initial``: X0. ``written``: which of :data:`WRITTEN_KEYS` the file used (without
     ``sensors`` the sensors are the paper's gps and camera of ``measured``), kept so that
-    :meth:`to_dict` writes back the file's own keys."""
+    :meth:`to_dict` writes back the file's own keys. ``study``: the parameters of the
+    ``study`` section (:mod:`.study`), none for a plain scenario."""
 
     name: str
     plant_config: ModelConfig | PlantConfig
@@ -228,6 +230,7 @@ class Scenario:
     simulation: SimulationConfig = field(default_factory=SimulationConfig)
     attack: AttackConfig = field(default_factory=AttackConfig)
     written: frozenset[str] = frozenset()
+    study: tuple[StudyParameter, ...] = ()
 
     def __post_init__(self) -> None:
         if not set(self.written) <= set(WRITTEN_KEYS):
@@ -352,6 +355,8 @@ class Scenario:
                 **integrity_dict(sc.spoof, sc.detector),
             },
         })
+        if self.study:
+            out["study"] = {p.path: p.to_dict() for p in self.study}
         return out
 
     def to_yaml(self) -> str:

@@ -21,6 +21,7 @@ import numpy as np
 
 from . import integrity as _integrity
 from . import keys as _keys
+from . import study as _study
 from ..model import linalg as _linalg
 from ..model.quadrotor import STATE_NAMES
 from ..model.system import Plant, selection_matrix
@@ -494,11 +495,14 @@ def scenario(r: Reader, data: Any) -> Scenario:
         if "max_iter" in sv:
             max_iter = r.integer(sv["max_iter"], "solver.max_iter", 1)
 
+    study = _study.study_section(r, top.get("study"), tuple(s.name for s in listed)
+                                 if "sensors" in top else None)
     written = frozenset(k for k, given in (("sensors", "sensors" in top),
                                            ("attack", ac is not None)) if given)
     scenario = Scenario(name=name, plant_config=pc, sensors=listed, process=process,
                         initial=initial, wait=wait, alpha=alpha, p=p, q=q, tol=tol,
-                        max_iter=max_iter, attack=ac or AttackConfig(), written=written)
+                        max_iter=max_iter, attack=ac or AttackConfig(), written=written,
+                        study=study)
     sim = simulation(r, top.get("simulation"), scenario.plant(), scenario.is_quadrotor)
     raw = top.get("simulation") or {}
     if raw.get("spoof") is not None or raw.get("detector") is not None:

@@ -2,7 +2,7 @@
 everything a file holds in one open, ``read_sweep`` and the others one group.
 
 Every kind of result has one layout module (:mod:`.sweep`, :mod:`.optimize`,
-:mod:`.simulate`, :mod:`.detect`): its group name, its data class, ``write(f, data)`` and
+:mod:`.simulate`, :mod:`.detect`, :mod:`.study`): its group name, its data class, ``write(f, data)`` and
 ``read(f, info)``, side by side, so what is read back is what was written, field by field.
 """
 from __future__ import annotations
@@ -15,12 +15,13 @@ from ..data.detect import DetectData
 from ..data.optimize import OptimizeData
 from ..data.provenance import ResultFile
 from ..data.simulate import SimulateData
+from ..data.study import StudyData
 from ..data.sweep import SweepData
-from . import detect, optimize, simulate, sweep
+from . import detect, optimize, simulate, study, sweep
 from .common import atomic_h5, open_result, verify_datasets
 
 #: The layout of each group, in the order a file lists them.
-LAYOUTS = (sweep, optimize, simulate, detect)
+LAYOUTS = (sweep, optimize, simulate, detect, study)
 _BY_DATA = {layout.DATA: layout for layout in LAYOUTS}
 
 
@@ -48,6 +49,7 @@ class ResultSet:
     optimize: OptimizeData | None = None
     simulate: SimulateData | None = None
     detect: DetectData | None = None
+    study: StudyData | None = None
     #: with ``read_file(check=True)``: every dataset of the file, its checksum verified
     checked: tuple[str, ...] | None = None
 
@@ -87,3 +89,8 @@ def read_simulate(path: str | os.PathLike) -> SimulateData:
 def read_detect(path: str | os.PathLike) -> DetectData:
     """``/detect`` of a securetrack file, verified."""
     return _read_group(path, detect)
+
+
+def read_study(path: str | os.PathLike) -> StudyData:
+    """``/study`` of a securetrack file, verified."""
+    return _read_group(path, study)

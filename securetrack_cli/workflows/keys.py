@@ -4,7 +4,8 @@ A key is the sha256 of a JSON payload (sorted keys) of exactly what determines t
 numbers: the physics hash of the scenario, the grids, the solver settings and the
 algorithms' versions, never names or file paths. The sweep caches one (D, alpha) slice of
 J per key; ``optimize`` one slice optimum, one boundary search, one slice's derivatives
-and one D's robust policies per key; ``simulate`` one D's robust policy per key.
+and one D's robust policies per key; ``simulate`` one D's robust policy per key;
+``study`` the keys of ``optimize`` for its points and one break-even search per key.
 """
 from __future__ import annotations
 
@@ -117,3 +118,21 @@ def robust_key(scenario, wait: int, low: float, high: float, optimum: str) -> st
                    "max_iter": int(scenario.max_iter), "solver": solver_version(scenario),
                    "optimum": optimum, "optimizer": f"{OPTIMIZER_VERSION} {DESCENT_VERSION}",
                    "version": ROBUST_VERSION})
+
+
+#: Bumped whenever a study's break-even values could change.
+BREAK_EVEN_VERSION = "1"
+
+
+def study_break_even_key(lo_scenario, hi_scenario, param, lo: float, hi: float, wait: int,
+                         alpha: float, search: str) -> str:
+    """The key of one break-even search of a study parameter between two of its values at
+    (D, alpha): the physics at both ends, the parameter's path and whether it is a scale
+    factor, the two values, the optimizer's settings (as the optimize keys of the lower
+    end) and the version."""
+    return digest({"what": "study-break-even",
+                   "optimize": _optimize_base(lo_scenario, "coarse", search),
+                   "physics_hi": hi_scenario.physics_sha256(), "path": param.path,
+                   "scale": bool(param.scale), "lo": repr(float(lo)), "hi": repr(float(hi)),
+                   "wait": int(wait), "alpha": repr(float(alpha)),
+                   "version": BREAK_EVEN_VERSION})
