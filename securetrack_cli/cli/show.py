@@ -84,6 +84,16 @@ def show(file: Path = typer.Argument(..., help="A securetrack HDF5 file."),
 
         for i, line in enumerate(detect_lines(det)):
             out.print(("detect     " if i == 0 else "  ") + line, markup=False)
+    if found.study is not None:
+        from .text import study_lines
+
+        st = found.study
+        out.print(f"study      {', '.join(st.parameters)}{' (paired)' if st.paired else ''}: "
+                  f"{int(np.prod(st.shape))} points, D {list(map(int, st.wait))}, "
+                  f"{len(st.alpha)} alpha, {len(st.break_even['value'])} break-even values",
+                  markup=False)
+        for line in study_lines(st):
+            out.print("  " + line, markup=False)
     if check:
         names = _check_file(found, cfg)
         out.print(f"checksums  ok ({len(names)} datasets)", markup=False)
@@ -192,6 +202,14 @@ def _show_document(file: Path, found, cfg: dict, checked: list[str] | None) -> d
         doc.update(_defences_document(sim))
     if found.detect is not None:
         doc["detect"] = _detect_document(found.detect)
+    if found.study is not None:
+        from .text import break_even_rows, study_rows
+
+        st = found.study
+        doc["study"] = {"parameters": list(st.parameters), "paired": st.paired,
+                        "values": st.values, "wait": st.wait, "alpha": st.alpha,
+                        "points": study_rows(st), "break_even": break_even_rows(st),
+                        "simulation": st.simulation}
     doc["config"] = cfg
     if checked is not None:
         doc["checked"] = {"ok": True, "datasets": len(checked)}

@@ -274,3 +274,83 @@ def matrix_summary(m: np.ndarray) -> str:
 
 def _fmt(x: float) -> str:
     return f"{x:.6g}"
+
+
+def study_rows(data) -> list[dict]:
+    """Per point and D: the point's values, the regime of the optimum at each alpha
+    (compressed to its changes) and the J* range; the rows of ``show``'s study table."""
+    rows = []
+    n_points = int(np.prod(data.shape))
+    names = data.regime_names
+    for flat in range(n_points):
+        idx = np.unravel_index(flat, data.shape)
+        for i, d in enumerate(data.wait):
+            reg = data.regime[idx + (i,)]
+            spans, start = [], 0
+            for k in range(1, len(data.alpha) + 1):
+                if k == len(data.alpha) or reg[k] != reg[start]:
+                    spans.append({"alpha_from": float(data.alpha[start]),
+                                  "alpha_to": float(data.alpha[k - 1]),
+                                  "regime": names.get(int(reg[start]), str(int(reg[start])))})
+                    start = k
+            j = data.J_star[idx + (i,)]
+            rows.append({"point": flat, "values": data.point_values(flat), "wait": int(d),
+                         "regimes": spans, "J_star_min": float(np.nanmin(j)) if
+                         np.isfinite(j).any() else float("inf"),
+                         "J_star_max": float(np.nanmax(np.where(np.isfinite(j), j, -np.inf)))
+                         if np.isfinite(j).any() else float("inf")})
+    return rows
+
+
+def break_even_rows(data) -> list[dict]:
+    """The break-even values of a study, one dict each: the parameter, the other
+    parameters' values, D, alpha, the value (its bracket), the regimes and the method."""
+    b, names = data.break_even, data.regime_names
+    out = []
+    for r in range(len(b["value"])):
+        path = data.parameters[int(b["parameter"][r])]
+        others = {k: v for k, v in data.point_values(int(b["point"][r])).items() if k != path}
+        out.append({"parameter": path, "others": others, "wait": int(b["wait"][r]),
+                    "alpha": float(b["alpha"][r]), "value": float(b["value"][r]),
+                    "value_lo": float(b["value_lo"][r]), "value_hi": float(b["value_hi"][r]),
+                    "regime_below": names.get(int(b["regime_below"][r])),
+                    "regime_above": names.get(int(b["regime_above"][r])),
+                    "method": str(b["method"][r])})
+    return out
+
+
+def study_lines(data) -> list[str]:
+    """The table of a :class:`~securetrack_cli.data.study.StudyData`: per point and D the
+    regimes over alpha, then the break-even values."""
+    lines = []
+    for row in study_rows(data):
+        vals = ", ".join(f"{k} = {v:g}" for k, v in row["values"].items())
+        spans = "; ".join(f"{s['regime']} alpha {s['alpha_from']:g}-{s['alpha_to']:g}"
+                          for s in row["regimes"])
+        lines.append(f"{vals}  D {row['wait']}: J* {row['J_star_min']:.6g}.."
+                     f"{row['J_star_max']:.6g}; {spans}")
+    rows = break_even_rows(data)
+    if rows:
+        lines.append("break-even (where the optimal policy's regime changes between two "
+                     "values of a parameter):")
+    for r in rows:
+        others = "".join(f", {k} = {v:g}" for k, v in r["others"].items())
+        if r["method"] == "grid":
+            where = f"between {r['value_lo']:g} and {r['value_hi']:g}"
+        else:
+            where = (f"{r['value']:.10g} ({r['method']}; regimes at {r['value_lo']:.10g}, "
+                     f"{r['value_hi']:.10g})")
+        lines.append(f"  {r['parameter']} = {where}  at D {r['wait']}, alpha "
+                     f"{r['alpha']:g}{others}: {r['regime_below']} -> {r['regime_above']}")
+    sim = data.simulation
+    if sim is not None:
+        lines.append(f"Monte Carlo of the optimal policy ({sim['runs']} runs, seed "
+                     f"{sim['seed']}, alpha {sim['alpha']:g}, D {sim['wait']}):")
+        for flat in range(int(np.prod(data.shape))):
+            idx = np.unravel_index(flat, data.shape)
+            vals = ", ".join(f"{k} = {v:g}" for k, v in data.point_values(flat).items())
+            lines.append(f"  {vals}: RMS error {sim['rms_error'][idx]:.4g} (settled "
+                         f"{sim['rms_error_settled'][idx]:.4g}), mean tr(Pi) "
+                         f"{sim['trace_cov_ss'][idx]:.4g} +- {sim['trace_cov_ss_se'][idx]:.2g}"
+                         f" vs J_bound {sim['J_bound'][idx]:.4g}")
+    return lines

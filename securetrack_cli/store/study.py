@@ -77,9 +77,15 @@ def write(f: h5py.File, data: StudyData) -> None:
               "policy": np.asarray(data.policy, float)}
     if n == 2:
         arrays["p_star"], arrays["q_star"] = data.p_star, data.q_star
+    rows_of = []
+    for name in ("from_sensor", "to_sensor"):  # the switching matrix's row and column
+        ax = write_dataset(g, name, np.arange(n, dtype=np.int64),
+                           long_name=f"{name.split('_')[0]} selectable sensor (from 0)")
+        ax.make_scale(name)
+        rows_of.append(ax)
     for name, arr in arrays.items():
         ds = write_dataset(g, name, arr, long_name=_DOCS[name])
-        for k, ax in enumerate(dims):
+        for k, ax in enumerate(dims + (rows_of if name == "policy" else [])):
             ds.dims[k].attach_scale(ax)
     for sub, table, fields in (("boundaries", data.boundaries, BOUNDARY_FIELDS),
                                ("break_even", data.break_even, BREAK_EVEN_FIELDS)):
@@ -100,13 +106,15 @@ def _write_table(g: h5py.Group, table: dict, fields: tuple[str, ...]) -> None:
     lengths = {len(np.asarray(table[k])) for k in fields}
     if len(lengths) != 1:
         raise ValueError(f"study: the {g.name} arrays differ in length")
+    row = write_dataset(g, "row", np.arange(lengths.pop(), dtype=np.int64))
+    row.make_scale("row")
     for name in fields:
         arr = np.asarray(table[name])
         if name in _TEXT:
             arr = np.array([str(m).encode("ascii") for m in arr], dtype="S12")
         else:
             arr = arr.astype(np.int64 if name in _INTEGER else float)
-        write_dataset(g, name, arr)
+        write_dataset(g, name, arr).dims[0].attach_scale(row)
 
 
 def read(f: h5py.File, info: ResultFile) -> StudyData:

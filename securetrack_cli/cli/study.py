@@ -1,0 +1,68 @@
+"""``securetrack study``: the optimal policy over a scenario's ``study`` section (its
+parameters over their values), the regime maps and the break-even values, to HDF5."""
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Optional
+
+import typer
+
+from ..workflows import parallel
+from . import options
+from .console import (interruptible, load, log, notice, out, output_path, progress_bar,
+                      slice_cache)
+from .text import study_lines
+
+
+@interruptible()
+def study(
+    config: Optional[Path] = options.config("Scenario YAML with a study section (study: {PATH: VALUES})."),
+    output: Optional[Path] = options.output("results/<name>-study.h5"),
+    paired: bool = typer.Option(False, "--zip", help="Pair the parameters' i-th values (lists of equal length) instead of taking their product."),
+    simulate: Optional[int] = typer.Option(None, "--simulate", metavar="RUNS", help="Also fly the optimal policy RUNS times at every point (at simulation.alpha and simulation.wait, the same seeds at every point): tracking error and mean tr(Pi) beside J_bound."),
+    jobs: int = options.jobs(),
+    backend: Optional[str] = options.backend(),
+    scheduler: Optional[str] = options.scheduler(),
+    cache_dir: Optional[Path] = options.cache_dir(),
+    no_cache: bool = options.no_cache(),
+    quiet: bool = options.quiet("No progress bar and no table."),
+    search: str = typer.Option("auto", "--search", metavar="auto|gradient|pattern", help="How each optimum is refined (as optimize --search)."),
+    boundary_method: str = typer.Option("exact", "--boundaries", metavar="exact|bisection", help="How the regime boundaries in alpha are located (as optimize --boundaries)."),
+) -> None:
+    """The optimal policy at every (D, alpha) of every study point, its regimes and the break-even values of each parameter."""
+    from ..store.common import prepare_output
+    from ..store.files import save
+    from ..workflows.options import check_jobs
+    from ..workflows.study import plan_study, run_study
+    from ..workflows.tasks import Progress
+
+    scenario = load(config)
+    path = output_path(output, scenario.name, "-study")
+    cache = slice_cache(no_cache, cache_dir)
+    n_jobs = check_jobs(jobs, flags=True)
+    parallel.resolve_backend(backend, scheduler)  # a bad option fails now
+    # every point built and checked, what has no meaning refused: before any work
+    plan = plan_study(scenario, paired, search, boundary_method, simulate, flags=True,
+                      source=str(config) if config is not None else None)
+    prepare_output(path)
+    start = time.perf_counter()
+    bar, update = progress_bar(quiet, "study", unit="tasks")
+    tally = Progress(update)
+    with parallel.session(backend, scheduler, n_jobs, log=log(quiet)) as n_jobs:
+        if bar is not None:
+            bar.start()
+        try:
+            data = run_study(plan, cache=cache, n_jobs=n_jobs, progress=tally, notice=notice)
+        finally:
+            if bar is not None:
+                bar.stop()
+    save(data, path)
+    elapsed = time.perf_counter() - start
+    if not quiet:
+        for line in study_lines(data):
+            out.print(line, markup=False)
+    source = ("all from cache" if tally.computed == 0 else
+              f"{tally.computed} computed, {tally.cached} from cache")
+    out.print(f"wrote {path}  ({len(plan.points)} points, {len(data.break_even['value'])} "
+              f"break-even values, {tally.total} tasks: {source}; {elapsed:.1f} s)")
