@@ -43,6 +43,7 @@ _EXPORTS = {
     "linear_model": "model.quadrotor", "run_detect": "api",
     "gradient": "api", "gradient_policy": "api", "Gradient": "bound.gradient",
     "PolicyGradient": "bound.gradient",
+    "run_study": "api", "read_study": "api", "StudyData": "data.study",
 }
 
 __all__ = ["__version__", *_EXPORTS]

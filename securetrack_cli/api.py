@@ -9,9 +9,9 @@ Conventions, the same in every function:
   in the scenario-file schema, a path to a scenario YAML file, or (for the bound) a
   :class:`~securetrack_cli.model.system.System` of bare matrices such as
   :class:`EstimationProblem`; see :func:`load_scenario`;
-* :func:`run_sweep`, :func:`run_optimize`, :func:`run_simulation` and :func:`run_detect`
-  return the very objects :func:`read_sweep`, :func:`read_optimize`, :func:`read_simulate`
-  and :func:`read_detect` return for the files the CLI writes (``securetrack_cli.data``);
+* :func:`run_sweep`, :func:`run_optimize`, :func:`run_simulation`, :func:`run_detect` and
+  :func:`run_study` return the very objects :func:`read_sweep`, :func:`read_optimize`,
+  :func:`read_simulate`, :func:`read_detect` and :func:`read_study` return for the files the CLI writes (``securetrack_cli.data``);
   :func:`save` writes them exactly as the commands do, and reading back gives them again,
   field by field.
 
@@ -34,13 +34,14 @@ from .bound.gradient import Gradient, PolicyGradient
 from .bound.solve import j_est_points, grid_optimum
 from .data.detect import DetectData
 from .data.optimize import OptimizeData
+from .data.study import StudyData
 from .data.simulate import SimulateData
 from .data.sweep import SweepData
 from .errors import UserError
 from .model.system import EstimationProblem, System
 from .scenario.load import default_scenario, load_config, parse_config
 from .scenario.scenario import Scenario
-from .store.files import read_detect, read_optimize, read_simulate, read_sweep
+from .store.files import read_detect, read_optimize, read_simulate, read_study, read_sweep
 from .workflows.options import check_alpha, check_jobs, check_wait, parse_interval
 from .workflows.simulate import DEFAULT_POLICIES, NAMED_POLICIES, parse_policy
 
@@ -51,7 +52,8 @@ __all__ = ["ScenarioLike", "load_scenario", "j_est", "j_est_grid", "j_est_polici
            "gradient", "gradient_policy", "Gradient", "PolicyGradient",
            "run_sweep", "run_optimize", "run_simulation", "run_detect", "save", "read_sweep",
            "read_simulate", "read_optimize", "read_detect", "summarize", "parse_policy",
-           "NAMED_POLICIES", "DEFAULT_POLICIES", "EstimationProblem"]
+           "NAMED_POLICIES", "DEFAULT_POLICIES", "EstimationProblem", "run_study",
+           "read_study"]
 
 
 # --------------------------------------------------------------------------- scenarios
@@ -324,6 +326,25 @@ def run_optimize(scenario: ScenarioLike = None, *, sweep=None, robust: str | Non
     return _run(plan, cache=_cache(cache), n_jobs=check_jobs(n_jobs), progress=progress)
 
 
+def run_study(scenario: ScenarioLike = None, *, paired: bool = False,
+              simulate: int | None = None, cache=None, n_jobs: int = 1,
+              progress: Callable[[int, int], None] | None = None, boundaries: str = "exact",
+              search: str = "auto") -> StudyData:
+    """``securetrack study``: the optimum at every (D, alpha) of every point of the
+    scenario's ``study`` section (the product of its parameters' values; ``paired``: their
+    i-th values together, ``study --zip``), as :class:`StudyData` (``J_star``, ``regime``,
+    ``policy``, ``p_star``/``q_star`` for two sensors, each (*shape, n_D, n_alpha[, ...])
+    with one dimension per parameter; ``values`` {path: values}; ``boundaries`` the regime
+    changes in alpha per point; ``break_even`` the parameter values where the regime
+    changes at each (D, alpha)). ``simulate``: also the Monte Carlo of the optimal policy
+    with that many runs per point (``study --simulate``); ``cache``, ``n_jobs``,
+    ``progress``, ``search`` and ``boundaries`` as :func:`run_optimize`."""
+    from .workflows.study import plan_study, run_study as _run
+
+    plan = plan_study(load_scenario(scenario), paired, search, boundaries, simulate)
+    return _run(plan, cache=_cache(cache), n_jobs=check_jobs(n_jobs), progress=progress)
+
+
 def run_simulation(scenario: ScenarioLike = None, *, policies=DEFAULT_POLICIES,
                    alpha: float | None = None, wait: int | None = None,
                    runs: int | None = None, seed: int | None = None, plant: str | None = None,
@@ -392,7 +413,8 @@ def save(data, path: str | os.PathLike) -> Path:
     """Write a result as the CLI does (HDF5 with provenance and checksums, atomically:
     a good file at ``path`` is never replaced by a half-written one); returns the path.
     ``data``: a SweepData, OptimizeData (with its robust policies, if any), SimulateData or
-    DetectData. Read it back with :func:`read_sweep`, :func:`read_optimize`,
+    DetectData or StudyData. Read it back with :func:`read_sweep`, :func:`read_optimize`,
+    :func:`read_study`,
     :func:`read_simulate` or :func:`read_detect`."""
     from .store.files import save as _save
 

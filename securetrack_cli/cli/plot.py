@@ -17,7 +17,7 @@ from .options import FORMATS
 
 @interruptible(FIGURES_KEPT)
 def plot(
-    file: Path = typer.Argument(..., help="A securetrack HDF5 file (sweep and/or simulate)."),
+    file: Path = typer.Argument(..., help="A securetrack HDF5 file (sweep, optimize, simulate, detect or study)."),
     output: Optional[Path] = typer.Option(None, "-o", "--output", help="Output directory (default: <stem>-plots/ next to FILE)."),
     fmt: str = typer.Option("png", "--format", metavar="png|pdf|svg", autocompletion=choices(*FORMATS), help="Image format: png, pdf or svg."),
     dpi: int = typer.Option(150, "--dpi", help="Resolution [dots per inch] (raster parts)."),
@@ -66,6 +66,13 @@ def plot(
             figures.update(defence_figures(sim, words))
         if found.detect is not None:
             figures.update(_detect_plots(found.detect, simulate_file))
+        if found.study is not None:
+            from ..plots.study import study_figures
+            from ..scenario.study import parameter_label
+
+            st = found.study
+            figures.update(study_figures(st, {p: parameter_label(p, st.scale[p])
+                                              for p in st.parameters}))
     except ValueError as exc:  # e.g. an --alpha the sweep does not hold (names the nearest)
         raise UserError(f"{file}: {exc}") from None
     directory = output if output is not None else file.parent / f"{file.stem}-plots"

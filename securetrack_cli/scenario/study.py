@@ -193,3 +193,16 @@ def _scaled(x: Any, s: float) -> Any:
     if isinstance(x, list):
         return [_scaled(v, s) for v in x]
     return float(x) * s
+
+
+def parameter_label(path: str, scale: bool = False) -> str:
+    """A study parameter as a figure's axis names it: its path and unit (from the key's
+    description, e.g. ``model.sample_time [s]``), or ``(factor)`` for a scale factor."""
+    if scale:
+        return f"{path} (factor)"
+    try:
+        doc = _keys.lookup(spec_path(path)).doc
+    except KeyError:
+        return path
+    units = re.findall(r"\[([^\]]+)\]", doc)
+    return f"{path} [{units[-1]}]" if units else path

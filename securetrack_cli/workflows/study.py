@@ -36,8 +36,6 @@ SIMULATION_KEYS = ("rms_error", "rms_error_settled", "trace_cov_ss", "trace_cov_
                    "J_bound")
 #: The stored code of a break-even between two integer values (no root between them).
 GRID_METHOD = "grid"
-#: Regimes the break-even reports: S1 only (1) against mixed (3) and every other change.
-S1_ONLY = 1
 
 
 @dataclass(frozen=True, eq=False)
@@ -221,7 +219,8 @@ def run_study(plan: StudyPlan, cache=None, n_jobs: int = -1,
         rows.append(tuple(tag) + (float(v[0]), float(v[1]), float(v[2]), int(v[3]),
                                   int(v[4]), METHODS[int(v[5])]))
     simulation = simulate_points(plan, datas, cache, n_jobs) if plan.simulations else None
-    return study_data(plan, datas, sorted(rows, key=lambda r: r[:4]), simulation)
+    return study_data(plan, datas, sorted(rows, key=lambda r: (r[0], r[2], r[3], r[1])),
+                      simulation)
 
 
 def simulate_points(plan: StudyPlan, datas, cache, n_jobs: int) -> dict:
@@ -306,10 +305,13 @@ def plans_attrs(plan: StudyPlan) -> dict:
                      "search), its regime, the regime boundaries in alpha per point, and "
                      "per parameter the break-even value where the regime changes between "
                      "two of its values"),
-        break_even_rule=("S1 only <-> mixed: the root in the parameter of the KKT "
-                         "multiplier min_q dJ/dp(0+, q) (exact derivatives, Brent's method "
-                         f"to {ROOT_XTOL:g}), certified by the regime at value -+ "
-                         f"{CERT_STEP:g} (method derivative); any other change, or an "
+        break_even_rule=("S1 only <-> mixed (mixed <-> S2 only, mixed <-> periodic): the "
+                         "root in the parameter of the KKT multiplier, e.g. min_q "
+                         "dJ/dp(0+, q) (exact derivatives, Brent's method to "
+                         f"{ROOT_XTOL:g}; method derivative); a jump between two fixed "
+                         "policies (all-S1, all-S2, periodic): the root of the gap of their "
+                         "J (method crossing); each certified by the regime at value -+ "
+                         f"{CERT_STEP:g}; any other change, or an "
                          "uncertified root: bisection on the regime to "
                          f"{CERT_STEP:g} (method bisection); between two integer values: "
                          "the bracket (method grid, value NaN)"),
