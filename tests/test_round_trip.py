@@ -33,7 +33,8 @@ def _back(data, path):
     """The object read from ``path`` after ``st.save(data, path)``."""
     st.save(data, path)
     reader = {st.SweepData: st.read_sweep, st.OptimizeData: st.read_optimize,
-              st.SimulateData: st.read_simulate, st.DetectData: st.read_detect}[type(data)]
+              st.SimulateData: st.read_simulate, st.DetectData: st.read_detect,
+              st.StudyData: st.read_study}[type(data)]
     return reader(path)
 
 
@@ -73,6 +74,16 @@ def test_simulate_with_its_defences_and_detector(tmp_path):
 def test_detect(tmp_path):
     data = st.run_detect(SCENARIO, policies=["gps", "camera"], alpha=0.4, wait=0)
     assert_same(_back(data, tmp_path / "d.h5"), data, skip=NEW_ON_DISK)
+
+
+def test_study_with_its_monte_carlo(tmp_path):
+    study = {"name": "round-trip-study", "wait": [0], "alpha": [0.2], "grid": GRID,
+             "simulation": {"runs": 2, "duration": 2.0},
+             "study": {"noise.gps": {"scale": [1.0, 3.0]}, "model.sample_time": [0.1]}}
+    data = st.run_study(study, simulate=2)
+    assert data.shape == (2, 1) and data.simulation is not None
+    assert data.break_even["value"].size >= 1
+    assert_same(_back(data, tmp_path / "study.h5"), data, skip=NEW_ON_DISK)
 
 
 def test_one_open_reads_every_group(tmp_path):

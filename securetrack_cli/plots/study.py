@@ -59,7 +59,7 @@ def fig_study_regime_map(data: StudyData, j: int, label: str) -> Figure:
     n_d = len(data.wait)
     fig = new_figure(DOUBLE_WIDTH if n_d > 1 else COLUMN_WIDTH, 2.6)
     axes = fig.subplots(1, n_d, squeeze=False)[0]
-    logy = bool(np.all(values > 0) and values.size > 2 and values[-1] / values[0] >= 100)
+    logy = bool(np.all(values > 0) and values.size > 2 and values[-1] / values[0] >= 10)
     for i, ax in enumerate(axes):
         codes = regime[:, i, :]
         for c in present:
