@@ -329,7 +329,7 @@ def run_optimize(scenario: ScenarioLike = None, *, sweep=None, robust: str | Non
 def run_study(scenario: ScenarioLike = None, *, paired: bool = False,
               simulate: int | None = None, cache=None, n_jobs: int = 1,
               progress: Callable[[int, int], None] | None = None, boundaries: str = "exact",
-              search: str = "auto") -> StudyData:
+              search: str = "auto", sweep: bool = False) -> StudyData:
     """``securetrack study``: the optimum at every (D, alpha) of every point of the
     scenario's ``study`` section (the product of its parameters' values; ``paired``: their
     i-th values together, ``study --zip``), as :class:`StudyData` (``J_star``, ``regime``,
@@ -338,10 +338,12 @@ def run_study(scenario: ScenarioLike = None, *, paired: bool = False,
     changes in alpha per point; ``break_even`` the parameter values where the regime
     changes at each (D, alpha)). ``simulate``: also the Monte Carlo of the optimal policy
     with that many runs per point (``study --simulate``); ``cache``, ``n_jobs``,
-    ``progress``, ``search`` and ``boundaries`` as :func:`run_optimize`."""
+    ``progress``, ``search`` and ``boundaries`` as :func:`run_optimize`; ``sweep``: the
+    whole p-q sweep of every point instead (``study --sweep``: ``J``, the grid optima)."""
     from .workflows.study import plan_study, run_study as _run
 
-    plan = plan_study(load_scenario(scenario), paired, search, boundaries, simulate)
+    plan = plan_study(load_scenario(scenario), paired, search, boundaries, simulate,
+                      sweep=sweep)
     return _run(plan, cache=_cache(cache), n_jobs=check_jobs(n_jobs), progress=progress)
 
 

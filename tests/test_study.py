@@ -143,3 +143,20 @@ def test_zip_pairs_equal_lengths_and_refuses_others():
     with pytest.raises(UserError, match="--zip pairs lists of equal length"):
         st.run_study(dict(s, study={"noise.gps": [1.0, 2.0], "noise.camera": [4.0]}),
                      paired=True)
+
+
+def test_sweep_points_are_the_plain_sweep_of_the_hand_edited_scenario(tmp_path):
+    from records import assert_same
+
+    grid = {"p": {"start": 0.0, "stop": 1.0, "step": 0.25},
+            "q": {"start": 0.0, "stop": 1.0, "step": 0.25}}
+    base = dict(BASE, wait=[0], alpha=[0.2], grid=grid)
+    data = st.run_study(dict(base, study={"noise.gps": [1.0, 3.0]}), sweep=True)
+    hand = st.run_sweep(dict(base, noise={"gps": 3.0}))
+    assert data.J.shape == (2, 1, 1, 5, 5)
+    np.testing.assert_array_equal(data.J[1], hand.J)
+    np.testing.assert_array_equal(data.J_star[1], hand.J_star)
+    np.testing.assert_array_equal(data.p_star[1], hand.p_star)
+    np.testing.assert_array_equal(data.q_star[1], hand.q_star)
+    st.save(data, tmp_path / "sweep-study.h5")
+    assert_same(st.read_study(tmp_path / "sweep-study.h5"), data, skip=("path", "groups"))

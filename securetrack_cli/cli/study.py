@@ -21,6 +21,7 @@ def study(
     output: Optional[Path] = options.output("results/<name>-study.h5"),
     paired: bool = typer.Option(False, "--zip", help="Pair the parameters' i-th values (lists of equal length) instead of taking their product."),
     simulate: Optional[int] = typer.Option(None, "--simulate", metavar="RUNS", help="Also fly the optimal policy RUNS times at every point (at simulation.alpha and simulation.wait, the same seeds at every point): tracking error and mean tr(Pi) beside J_bound."),
+    sweep: bool = typer.Option(False, "--sweep", help="The whole p-q sweep of every point (two selectable sensors; the sweep's cache), its cube written to /study/J, the optima the grid's (eq. 24) instead of optimize's."),
     jobs: int = options.jobs(),
     backend: Optional[str] = options.backend(),
     scheduler: Optional[str] = options.scheduler(),
@@ -44,7 +45,7 @@ def study(
     parallel.resolve_backend(backend, scheduler)  # a bad option fails now
     # every point built and checked, what has no meaning refused: before any work
     plan = plan_study(scenario, paired, search, boundary_method, simulate, flags=True,
-                      source=str(config) if config is not None else None)
+                      source=str(config) if config is not None else None, sweep=sweep)
     prepare_output(path)
     start = time.perf_counter()
     bar, update = progress_bar(quiet, "study", unit="tasks")

@@ -32,7 +32,9 @@ class StudyData:
     (the code named by ``regime_names``). ``boundaries``, ``break_even``: 1-D arrays
     (:data:`BOUNDARY_FIELDS`, :data:`BREAK_EVEN_FIELDS`). ``simulation``: per point
     (:data:`SIMULATION_FIELDS`, shape ``shape``) with ``runs``, ``seed``, ``alpha``,
-    ``wait`` of the Monte Carlo, or None. ``attrs``: how it was found."""
+    ``wait`` of the Monte Carlo, or None. ``J`` (*shape, n_D, n_alpha, n_p, n_q): with
+    ``study --sweep``, every point's p-q sweep over the grid ``p``, ``q`` (else None; the
+    optima are then the grid's, eq. 24). ``attrs``: how it was found."""
 
     info: ResultFile
     parameters: tuple[str, ...]
@@ -49,6 +51,9 @@ class StudyData:
     regime_names: dict
     attrs: dict
     simulation: dict | None = None
+    J: np.ndarray | None = None
+    p: np.ndarray | None = None
+    q: np.ndarray | None = None
 
     @property
     def shape(self) -> tuple[int, ...]:

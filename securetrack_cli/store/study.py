@@ -87,6 +87,18 @@ def write(f: h5py.File, data: StudyData) -> None:
         ds = write_dataset(g, name, arr, long_name=_DOCS[name])
         for k, ax in enumerate(dims + (rows_of if name == "policy" else [])):
             ds.dims[k].attach_scale(ax)
+    if data.J is not None:
+        grid = []
+        for name in ("p", "q"):
+            ax = write_dataset(g, name, np.asarray(getattr(data, name), float),
+                               long_name=f"policy grid {name}")
+            ax.make_scale(name)
+            grid.append(ax)
+        cube = np.asarray(data.J, float)
+        ds = write_dataset(g, "J", cube, chunks=(1,) * (cube.ndim - 2) + cube.shape[-2:],
+                           compress=False, long_name="J_est = tr(Pibar(p, q)) per point")
+        for k, ax in enumerate(dims + grid):
+            ds.dims[k].attach_scale(ax)
     for sub, table, fields in (("boundaries", data.boundaries, BOUNDARY_FIELDS),
                                ("break_even", data.break_even, BREAK_EVEN_FIELDS)):
         _write_table(g.create_group(sub), table, fields)
@@ -156,6 +168,13 @@ def read(f: h5py.File, info: ResultFile) -> StudyData:
         simulation = {k: int(sg.attrs[k]) for k in ("runs", "seed", "wait")}
         simulation["alpha"] = float(sg.attrs["alpha"])
         simulation.update({k: read_checked(sg[k], path) for k in SIMULATION_FIELDS})
+    cube = {}
+    if isinstance(g.get("J"), h5py.Dataset):
+        require_members(g, path, datasets=("p", "q"))
+        cube = read_all(g, ("J", "p", "q"), path)
+        if cube["J"].shape != lead + (len(cube["p"]), len(cube["q"])):
+            raise UserError(f"{path}: /study/J has shape {cube['J'].shape}, the dimensions "
+                            f"say {lead + (len(cube['p']), len(cube['q']))}")
     codes = [int(c) for c in np.asarray(g.attrs["regime_codes"]).ravel()]
     labels = [as_text(v) for v in np.asarray(g.attrs["regime_labels"]).ravel()]
     skip = ("parameters", "scale", "paired", "n_sensors", "regime_codes", "regime_labels")
@@ -165,4 +184,4 @@ def read(f: h5py.File, info: ResultFile) -> StudyData:
                      scale=dict(zip(params, scale)), paired=paired,
                      boundaries=tables["boundaries"], break_even=tables["break_even"],
                      regime_names=dict(zip(codes, labels)), attrs=attrs,
-                     simulation=simulation, **arrays)
+                     simulation=simulation, **arrays, **cube)

@@ -50,6 +50,7 @@ class StudyPlan:
     plans: tuple[OptimizePlan, ...]
     paired: bool
     simulations: tuple | None = None
+    sweep: bool = False
 
     @property
     def shape(self) -> tuple[int, ...]:
@@ -60,7 +61,7 @@ class StudyPlan:
 
 def plan_study(scenario, paired: bool = False, search: str = "auto",
                boundaries: str = "exact", simulate: int | None = None, flags: bool = False,
-               source: str | None = None) -> StudyPlan:
+               source: str | None = None, sweep: bool = False) -> StudyPlan:
     """Every study point built and checked (:func:`~securetrack_cli.scenario.load.
     study_points`: a bad point is one UserError line naming its paths and values),
     ``optimize`` planned for each (:func:`~.optimize.plan_optimize`, refusing what it
@@ -73,6 +74,11 @@ def plan_study(scenario, paired: bool = False, search: str = "auto",
     if len({p.n for p in plans}) != 1:
         raise UserError(f"{source or 'study'}: the study points differ in their number of "
                         "selectable sensors")
+    if sweep:
+        from .sweep import check_sweep
+
+        for _, sc in points:
+            check_sweep(sc)
     sims = None
     if simulate is not None:
         from .simulate import plan_simulation
@@ -81,7 +87,7 @@ def plan_study(scenario, paired: bool = False, search: str = "auto",
         sims = tuple(plan_simulation(with_options(sc, source="", names={"runs": name},
                                                   runs=simulate), ["optimal"], flags=flags)
                      for _, sc in points)
-    return StudyPlan(scenario, points, plans, bool(paired), sims)
+    return StudyPlan(scenario, points, plans, bool(paired), sims, bool(sweep))
 
 
 # --------------------------------------------------------------------------- the phases
@@ -199,17 +205,22 @@ def run_study(plan: StudyPlan, cache=None, n_jobs: int = -1,
         evaluator_for(p.scenario, search=p.search, notice=notice) for p in plans))
     run = functools.partial(run_tasks, cache=cache, n_jobs=n_jobs, backend=backend,
                             setup=evaluators, progress=progress, whose="this study")
-    opts = over_points(slice_optima, plans, run, [()] * len(plans))
-    waits = [[sensor_waits(p.scenario, int(dd)) for dd in p.scenario.wait] for p in plans]
-    from ..policy.regimes import regime_of
+    cube = None
+    if plan.sweep:
+        cube, datas = sweep_points(plan, cache, n_jobs, backend, progress, notice)
+    else:
+        opts = over_points(slice_optima, plans, run, [()] * len(plans))
+        waits = [[sensor_waits(p.scenario, int(dd)) for dd in p.scenario.wait]
+                 for p in plans]
+        from ..policy.regimes import regime_of
 
-    regimes = [np.array([[regime_of(o, waits[j][i]) for o in row]
-                         for i, row in enumerate(opts[j])], dtype=np.int64)
-               for j in range(len(plans))]
-    found = over_points(regime_boundaries, plans, run,
-                        [(opts[j], regimes[j], waits[j]) for j in range(len(plans))])
-    datas = [optimize_data(p, opts[j], regimes[j], found[j][0], found[j][1], None, None)
-             for j, p in enumerate(plans)]
+        regimes = [np.array([[regime_of(o, waits[j][i]) for o in row]
+                             for i, row in enumerate(opts[j])], dtype=np.int64)
+                   for j in range(len(plans))]
+        found = over_points(regime_boundaries, plans, run,
+                            [(opts[j], regimes[j], waits[j]) for j in range(len(plans))])
+        datas = [optimize_data(p, opts[j], regimes[j], found[j][0], found[j][1], None, None)
+                 for j, p in enumerate(plans)]
     shape = plan.shape
     n_d, n_a = len(plans[0].scenario.wait), len(plans[0].scenario.alpha)
     regime = np.stack([d.regime for d in datas]).reshape(shape + (n_d, n_a))
@@ -220,7 +231,75 @@ def run_study(plan: StudyPlan, cache=None, n_jobs: int = -1,
                                   int(v[4]), METHODS[int(v[5])]))
     simulation = simulate_points(plan, datas, cache, n_jobs) if plan.simulations else None
     return study_data(plan, datas, sorted(rows, key=lambda r: (r[0], r[2], r[3], r[1])),
-                      simulation)
+                      simulation, cube)
+
+
+@dataclass(frozen=True, eq=False)
+class GridOptima:
+    """The grid optima (eq. 24) of one point's sweep, in the fields the study reads of an
+    optimize result (no boundaries: the sweep locates none)."""
+
+    wait: np.ndarray
+    alpha: np.ndarray
+    J_star: np.ndarray
+    policy: np.ndarray
+    regime: np.ndarray
+    regime_names: dict
+    boundaries: dict
+
+    @property
+    def n_sensors(self) -> int:
+        return 2
+
+
+def on_system(systems: tuple, point: int, *args) -> np.ndarray:
+    """A sweep slice of one study point (:func:`~.sweep.slice_task`)."""
+    from .sweep import slice_task
+
+    return slice_task(systems[point], *args)
+
+
+def sweep_points(plan: StudyPlan, cache, n_jobs: int, backend, progress, notice):
+    """The p-q sweep of every point (the sweep's own slice tasks and keys, one run of the
+    engine) and its grid optima: (J (*shape, n_D, n_alpha, n_p, n_q), [GridOptima])."""
+    from ..bound.solve import grid_optimum, ready
+    from ..policy.box import policy_from_box
+    from ..policy.regimes import regime_names, sweep_regimes
+    from .keys import sweep_slice_keys
+
+    first = plan.plans[0].scenario
+    wait, alpha = np.asarray(first.wait, np.int64), np.asarray(first.alpha, float)
+    p, q = np.asarray(first.p, float), np.asarray(first.q, float)
+    cube = np.full((len(plan.points), len(wait), len(alpha), len(p), len(q)), np.nan)
+    tasks, seen = [], {}
+    for j, (_, sc) in enumerate(plan.points):
+        pairs = [(i, k) for i in range(len(wait)) for k in range(len(alpha))]
+        keys = sweep_slice_keys(sc, [(wait[i], alpha[k]) for i, k in pairs])
+        for (i, k), key in zip(pairs, keys):
+            seen.setdefault(key, []).append((j, i, k))
+            if len(seen[key]) == 1:
+                tasks.append(Task(key, key, (j, int(wait[i]), float(alpha[k]), p, q, sc.tol,
+                                             sc.max_iter)))
+
+    def keep(key, value):
+        for j, i, k in seen[key]:
+            cube[j, i, k] = value
+
+    run_tasks(on_system, tasks, cache=cache, n_jobs=n_jobs, backend=backend,
+              setup=lambda: tuple(ready(sc.system(), notice) for _, sc in plan.points),
+              valid=lambda v: v.shape == (len(p), len(q)), progress=progress,
+              what="slices", whose="this study", keep=keep)
+    datas = []
+    names = regime_names(2, first.names())
+    for j in range(len(plan.points)):
+        opt = np.array([[grid_optimum(cube[j, i, k], p, q) for k in range(len(alpha))]
+                        for i in range(len(wait))]).reshape(len(wait), len(alpha), 3)
+        datas.append(GridOptima(
+            wait, alpha, opt[..., 2], policy_from_box(opt[..., :2], 2),
+            sweep_regimes(opt[..., 0], opt[..., 1]), names,
+            {k: np.zeros(0) for k in ("wait", "alpha", "regime_below", "regime_above",
+                                      "method")}))
+    return cube.reshape(plan.shape + cube.shape[1:]), datas
 
 
 def simulate_points(plan: StudyPlan, datas, cache, n_jobs: int) -> dict:
@@ -250,9 +329,11 @@ def _flown(data):
     return data.time, data.policies
 
 
-def study_data(plan: StudyPlan, datas, rows: list, simulation: dict | None) -> StudyData:
-    """The :class:`StudyData` of the points' optima, the break-even rows and the Monte
-    Carlo, with the provenance of a result not yet written."""
+def study_data(plan: StudyPlan, datas, rows: list, simulation: dict | None,
+               cube: np.ndarray | None = None) -> StudyData:
+    """The :class:`StudyData` of the points' optima, the break-even rows, the Monte Carlo
+    and (``sweep``) the p-q cube of every point, with the provenance of a result not yet
+    written."""
     shape, study = plan.shape, plan.scenario.study
     n = datas[0].n_sensors
     n_d, n_a = len(datas[0].wait), len(datas[0].alpha)
@@ -277,7 +358,9 @@ def study_data(plan: StudyPlan, datas, rows: list, simulation: dict | None) -> S
         boundaries=_columns(bounds, ("point", "wait", "alpha", "regime_below",
                                      "regime_above", "method")),
         break_even=_columns(rows, BREAK_EVEN_FIELDS),
-        regime_names=dict(datas[0].regime_names), attrs=first, simulation=simulation)
+        regime_names=dict(datas[0].regime_names), attrs=first, simulation=simulation,
+        J=cube, p=None if cube is None else np.asarray(plan.plans[0].scenario.p, float),
+        q=None if cube is None else np.asarray(plan.plans[0].scenario.q, float))
 
 
 def _columns(rows: list, fields: tuple[str, ...]) -> dict:
@@ -315,5 +398,7 @@ def plans_attrs(plan: StudyPlan) -> dict:
                          "uncertified root: bisection on the regime to "
                          f"{CERT_STEP:g} (method bisection); between two integer values: "
                          "the bracket (method grid, value NaN)"),
-        cert_step=CERT_STEP, points=int(math.prod(plan.shape)))
+        cert_step=CERT_STEP, points=int(math.prod(plan.shape)),
+        optimum=("the p-q grid's (eq. 24) of every point's sweep" if plan.sweep else
+                 "optimize's search"))
     return attrs
