@@ -160,3 +160,12 @@ def test_sweep_points_are_the_plain_sweep_of_the_hand_edited_scenario(tmp_path):
     np.testing.assert_array_equal(data.q_star[1], hand.q_star)
     st.save(data, tmp_path / "sweep-study.h5")
     assert_same(st.read_study(tmp_path / "sweep-study.h5"), data, skip=("path", "groups"))
+
+
+def test_validate_checks_every_study_point(isolated, capsys):
+    cfg = write("bad.yaml", "name: b\nstudy:\n  noise.gps: [-1, 1]\n")
+    rc, out, err = run(capsys, "validate", cfg)
+    assert_one_line_error(rc, out, err, "bad.yaml: study point noise.gps = -1")
+    cfg = write("good.yaml", "name: g\nstudy:\n  noise.gps: {scale: [1, 2]}\n")
+    rc, out, err = run(capsys, "validate", cfg)
+    assert rc == 0 and "study: optimize at 2 points" in out

@@ -22,6 +22,10 @@ def validate(config: Path = typer.Argument(..., help="Scenario YAML to check."),
 
     scenario = load(config)
     check_stabilisable(scenario)  # simulate's tracker must exist: refused now, in words
+    if scenario.study:  # every study point is a scenario of its own, checked like this one
+        from ..scenario.load import study_points
+
+        study_points(scenario, source=str(config))
     if full:
         out.print(scenario.to_yaml(), end="", markup=False)
         for line in describe_scenario(scenario):
@@ -84,6 +88,14 @@ def scenario_summary(scenario) -> list[str]:
         lines += _integrity(sim)
     else:
         lines.append("  simulate: needs simulation.reference.states (2 or 3 state names)")
+    if scenario.study:
+        import math
+
+        params = ", ".join(f"{p.path} ({len(p.values)} {'factors' if p.scale else 'values'})"
+                           for p in scenario.study)
+        lines.append(f"  study: optimize at {math.prod(len(p.values) for p in scenario.study)}"
+                     f" points (the product of {params}; --zip pairs them), the break-even "
+                     "values of each")
     return lines
 
 
