@@ -220,3 +220,34 @@ def test_two_concurrent_runs_compute_each_task_once(capsys):
     assert len(list(Path("marks").glob("start-*"))) == N_TASKS
     for n in "ab":
         assert _same(_numbers(f"{n}.h5"), clean), n
+
+
+def test_a_study_killed_halfway_resumes_and_equals_a_clean_run(capsys):
+    """A study of G over the GPS noise (two points, five tasks each), SIGKILLed once at
+    least three tasks are cached (every task sleeps 0.3 s, -j 1): no file is written, the
+    rerun computes only the missing tasks, and its numbers equal an uncached run's."""
+    cfg = write("gs.yaml", G.replace("name: g\n", "name: gs\n", 1)
+                + "study:\n  sensors.gps.noise: [1.0, 2.0]\n")
+    out_path = Path("results/gs-study.h5")
+    rc, out, err = run(capsys, "study", cfg, "-q", "-j", "1", "--no-cache", "-o", "clean.h5")
+    assert rc == 0 and "10 tasks: 10 computed" in out, (out, err)
+    proc = spawn_slow_workers("study", cfg, "-q", "-j", "1", sleep=0.3)
+    try:
+        wait_for(lambda: len(entries(CACHE)) >= 3 or proc.poll() is not None, 90,
+                 "three cached tasks")
+        assert proc.poll() is None, ("finished before the kill", finish(proc))
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert not out_path.exists(), "a partial file was written"
+    done = len(entries(CACHE))
+    assert 3 <= done < 10
+    rc, out, err = run(capsys, "study", cfg, "-q", "-j", "1")
+    assert rc == 0 and f"{10 - done} computed, {done} from cache" in out, (out, err)
+    from securetrack_cli.store.files import read_study
+    got, want = read_study(out_path), read_study("clean.h5")
+    for name in ("J_star", "p_star", "q_star", "regime"):
+        assert np.array_equal(np.asarray(getattr(got, name)), np.asarray(getattr(want, name)),
+                              equal_nan=True), name
