@@ -238,8 +238,10 @@ class _Point:
                       np.zeros((rec.size, n, n)), n)
         self.lam = np.linalg.solve(M.T, np.tile(_vech(np.eye(n)), rec.size))
 
-    def derivative(self, dpolicy: np.ndarray, dalpha: float) -> float:
-        """One-sided derivative of this block's J along (dpolicy (N, N), dalpha)."""
+    def derivative(self, dpolicy: np.ndarray, dalpha: float,
+                   dcorrelation: float = 0.0) -> float:
+        """One-sided derivative of this block's J along (dpolicy (N, N), dalpha,
+        dcorrelation); the last only for a bursty attack."""
         sys_, m, n = self.system, len(self.modes), self.a.shape[0]
         if not hasattr(self, "_p_fixed"):  # the policy-free part; the alpha slope
             zero = np.zeros_like(self.policy)
@@ -250,6 +252,8 @@ class _Point:
                 general_transition_matrix(sys_, self.policy, 1.0, self.wait, self.modes)
                 - general_transition_matrix(sys_, self.policy, 0.0, self.wait, self.modes))
         dP = dalpha * self._p_alpha
+        if dcorrelation:
+            dP = dP + dcorrelation * self._correlation_slope()
         if np.any(dpolicy):
             dP = dP + general_transition_matrix(sys_, dpolicy, self.alpha, self.wait,
                                                 self.modes) - self._p_fixed
@@ -288,6 +292,19 @@ class _Point:
         total += float(self.lam @ _vech(rhs[self.rec]).reshape(-1))
         return total
 
+    def _correlation_slope(self) -> np.ndarray:
+        """dP/dc of the bursty jam chain (affine in its correlation c at fixed alpha)."""
+        from dataclasses import replace
+
+        attack = self.system.attack
+        if attack.model != "bursty":
+            raise ValueError("derivative: the correlation moves a bursty attack only")
+        at = [general_transition_matrix(replace(self.system, attack=replace(attack,
+                                                                            correlation=c)),
+                                        self.policy, self.alpha, self.wait, self.modes)
+              for c in (0.0, 0.5)]
+        return 2.0 * (at[1] - at[0])
+
 
 # --------------------------------------------------------------------- entry points
 
@@ -312,8 +329,9 @@ def _blocks(system, policy, alpha, wait, tol, max_iter):
     return pts
 
 
-def _along(pts, dpolicy, dalpha, side=1.0) -> float:
-    return side * sum(mult * pt.derivative(side * dpolicy, side * dalpha) for mult, pt in pts)
+def _along(pts, dpolicy, dalpha, side=1.0, dcorrelation=0.0) -> float:
+    return side * sum(mult * pt.derivative(side * dpolicy, side * dalpha,
+                                           side * dcorrelation) for mult, pt in pts)
 
 
 def gradient_policy(system: System, policy: np.ndarray, *, alpha: float, wait: int,
@@ -405,3 +423,34 @@ def _numpy_gradient_points(system: System, p: float, q: float, *, alpha: float, 
     return Gradient(J, _along(pts, e_p, 0.0, -1.0 if p >= 1.0 else 1.0),
                     _along(pts, e_q, 0.0, -1.0 if q >= 1.0 else 1.0),
                     _along(pts, zero, 1.0, -1.0 if alpha >= 1.0 else 1.0))
+
+
+class JammerGradient(NamedTuple):
+    """J_est at one policy and its derivatives in the jammer's choices: the stationary
+    jam rate alpha and (bursty attacks) the burst correlation c; one-sided into [0, 1]
+    at alpha = 1 (from below) and into [0, 1) at c (from above). J = +inf, derivatives
+    NaN where J diverges."""
+
+    J: float
+    dalpha: float
+    dcorrelation: float
+
+
+def gradient_jammer(system: System, policy: np.ndarray, *, alpha: float, wait: int,
+                    tol: float = 1e-12, max_iter: int = 100_000) -> JammerGradient:
+    """J_est and dJ/dalpha, dJ/dc at switching matrix ``policy`` (N, N) of a system whose
+    attack is bursty (dJ/dc by the same adjoint solve as dJ/dalpha: the jam chain of
+    :meth:`~securetrack_cli.model.system.Attack.jam_matrix` is affine in c); dJ/dc is 0
+    for a Bernoulli attack, whose law has no correlation."""
+    policy = np.asarray(policy, dtype=float)
+    nan = float("nan")
+    if not unique_stationary(policy):
+        return JammerGradient(nan, nan, nan)
+    pts = _blocks(system, policy, float(alpha), int(wait), tol, max_iter)
+    if pts is None:
+        return JammerGradient(float("inf"), nan, nan)
+    J = sum(mult * pt.J for mult, pt in pts)
+    zero = np.zeros_like(policy)
+    d_alpha = _along(pts, zero, 1.0, -1.0 if alpha >= 1.0 else 1.0)
+    d_corr = _along(pts, zero, 0.0, 1.0, 1.0) if system.attack.model == "bursty" else 0.0
+    return JammerGradient(J, d_alpha, d_corr)
