@@ -136,6 +136,24 @@ SPEC: Key = _section(
         inflation=Key("number", "Covariance factor (> 1) of a jam: noise sensor while jammed; "
                                 "required exactly when a sensor has jam: noise.",
                       exclusive_minimum=1),
+        strategic=_section(
+            "The strategic jammer of `securetrack game`: it chooses its law within a budget "
+            "to hurt the most (it does not change the attacker of the other commands).",
+            budget=Key("axis", "The largest average share of steps it may jam, in [0, 1]: "
+                               "one number, a list or a range {start, stop, step} (a budget "
+                               "sweep); required unless `cost` is given (then 1).",
+                       minimum=0, maximum=1),
+            family=Key("enum", "bernoulli: a rate alpha <= budget, jammed i.i.d.; bursty: "
+                               "the bursty law (attack.model bursty) with stationary rate "
+                               "alpha <= budget and a correlation in `correlation`.",
+                       "bernoulli", enum=ATTACK_MODELS),
+            correlation=Key("vector", "bursty only (required there): [low, high] within "
+                                      "[0, 1), the burst correlations it may choose.",
+                            size=2, minimum=0, exclusive_maximum=1),
+            cost=Key("number", "The price of one jammed step, in J's units: the jammer "
+                               "maximises J - cost alpha (within the budget, if given).",
+                     minimum=0),
+        ),
     ),
     noise=_section(
         "Covariances: " + _MATRIX + ".",

@@ -156,6 +156,28 @@ class AttackConfig:
 
 
 @dataclass(frozen=True)
+class StrategicConfig:
+    """Key ``attack.strategic``: the jammer of ``securetrack game``. ``budget``: the
+    largest stationary jam rates it may use (one per game of a budget sweep); ``family``
+    'bernoulli' or 'bursty'; ``correlation`` (low, high) of the bursty family (None for
+    bernoulli); ``cost`` per jammed step (None: none)."""
+
+    budget: tuple[float, ...]
+    family: str = "bernoulli"
+    correlation: tuple[float, float] | None = None
+    cost: float | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        out: dict[str, Any] = {"budget": [float(b) for b in self.budget],
+                               "family": str(self.family)}
+        if self.correlation is not None:
+            out["correlation"] = [float(c) for c in self.correlation]
+        if self.cost is not None:
+            out["cost"] = float(self.cost)
+        return out
+
+
+@dataclass(frozen=True)
 class SimulationConfig:
     """Closed-loop Monte Carlo settings: circular reference, LQR weights, runs."""
 
@@ -228,6 +250,8 @@ class Scenario:
     simulation: SimulationConfig = field(default_factory=SimulationConfig)
     attack: AttackConfig = field(default_factory=AttackConfig)
     written: frozenset[str] = frozenset()
+    #: The strategic jammer of ``securetrack game`` (key ``attack.strategic``), or None.
+    strategic: StrategicConfig | None = None
 
     def __post_init__(self) -> None:
         if not set(self.written) <= set(WRITTEN_KEYS):
@@ -326,6 +350,8 @@ class Scenario:
             noise.update(gps=_plain_matrix(gps.noise), camera=_plain_matrix(camera.noise))
         if "attack" in self.written:
             out["attack"] = _attack_dict(self.attack)
+        if self.strategic is not None:
+            out.setdefault("attack", {})["strategic"] = self.strategic.to_dict()
         noise["initial"] = _plain_matrix(self.initial)
         reference: dict[str, Any] = {"center": [float(x) for x in sc.center],
                                      "radius": float(sc.radius), "period": float(sc.period)}

@@ -28,7 +28,7 @@ from .keys import MAX_WAIT
 from .reader import Matrix, Reader, describe, fmt, one_line
 from .scenario import (
     PAPER_SENSORS, AttackConfig, ModelConfig, PlantConfig, Scenario, SensorConfig,
-    SimulationConfig, identity, paper_sensors,
+    SimulationConfig, StrategicConfig, identity, paper_sensors,
 )
 
 #: Refuse sweeps whose result array (n_D * n_alpha * n_p * n_q float64) exceeds this.
@@ -238,9 +238,44 @@ def attack(r: Reader, value: Any, jams: dict[str, str]) -> AttackConfig | None:
         where = "attack" if value is not None else "sensors"
         r.fail(where, f"sensor '{noisy[0]}' has jam: noise, which needs "
                       "attack.inflation (> 1, its covariance factor while jammed)")
-    if value is None:
+    if value is None or set(m) <= {"strategic"}:  # the strategic jammer alone: no law
         return None
     return AttackConfig(model=model, correlation=correlation, inflation=inflation)
+
+
+def strategic(r: Reader, value: Any) -> StrategicConfig | None:
+    """Key ``attack.strategic`` (None when absent)."""
+    if value is None:
+        return None
+    key = "attack.strategic"
+    m = r.mapping(value, key)
+    family = r.enum(m["family"], f"{key}.family") if "family" in m else "bernoulli"
+    cost = r.nonnegative(m["cost"], f"{key}.cost") if "cost" in m else None
+    if "budget" in m:
+        budget = budget_axis(r, m["budget"], f"{key}.budget")
+    elif cost is None:
+        r.fail(key, "needs 'budget' (the largest share of steps it may jam, in [0, 1]) "
+                    "or 'cost' (the price of one jammed step)")
+    else:
+        budget = (1.0,)
+    correlation = None
+    if "correlation" in m:
+        if family != "bursty":
+            r.fail(f"{key}.correlation", "applies only to family: bursty (bernoulli "
+                                         "jamming has no memory)")
+        correlation = r.vector(m["correlation"], f"{key}.correlation", 2, "any")
+        low, high = correlation
+        if not 0 <= low <= high < 1:
+            r.fail(f"{key}.correlation", f"must be [low, high] with 0 <= low <= high < 1, "
+                                         f"got [{fmt(low)}, {fmt(high)}]")
+    elif family == "bursty":
+        r.fail(key, "family: bursty needs 'correlation' ([low, high] within [0, 1))")
+    return StrategicConfig(budget=budget, family=family, correlation=correlation, cost=cost)
+
+
+def budget_axis(r: Reader, value: Any, path: str) -> tuple[float, ...]:
+    """A budget (one number in [0, 1]), an increasing list or a range of them."""
+    return r.axis(value, path)
 
 
 def physics(r: Reader, source: "ModelConfig | PlantConfig",
@@ -453,6 +488,8 @@ def scenario(r: Reader, data: Any) -> Scenario:
         physics(r, pc, (measured_states,), "measured")
         jams = dict(PAPER_SENSORS)
     ac = attack(r, top.get("attack"), jams)
+    raw_attack = top.get("attack")
+    jammer = strategic(r, raw_attack.get("strategic")) if isinstance(raw_attack, dict) else None
 
     noise = {}
     if top.get("noise") is not None:
@@ -498,7 +535,8 @@ def scenario(r: Reader, data: Any) -> Scenario:
                                            ("attack", ac is not None)) if given)
     scenario = Scenario(name=name, plant_config=pc, sensors=listed, process=process,
                         initial=initial, wait=wait, alpha=alpha, p=p, q=q, tol=tol,
-                        max_iter=max_iter, attack=ac or AttackConfig(), written=written)
+                        max_iter=max_iter, attack=ac or AttackConfig(), written=written,
+                        strategic=jammer)
     sim = simulation(r, top.get("simulation"), scenario.plant(), scenario.is_quadrotor)
     raw = top.get("simulation") or {}
     if raw.get("spoof") is not None or raw.get("detector") is not None:
