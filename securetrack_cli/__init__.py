@@ -43,6 +43,7 @@ _EXPORTS = {
     "linear_model": "model.quadrotor", "run_detect": "api",
     "gradient": "api", "gradient_policy": "api", "Gradient": "bound.gradient",
     "PolicyGradient": "bound.gradient",
+    "run_game": "api", "read_game": "api", "GameData": "data.game",
 }
 
 __all__ = ["__version__", *_EXPORTS]

@@ -33,6 +33,7 @@ import numpy as np
 from .bound.gradient import Gradient, PolicyGradient
 from .bound.solve import j_est_points, grid_optimum
 from .data.detect import DetectData
+from .data.game import GameData
 from .data.optimize import OptimizeData
 from .data.simulate import SimulateData
 from .data.sweep import SweepData
@@ -40,7 +41,7 @@ from .errors import UserError
 from .model.system import EstimationProblem, System
 from .scenario.load import default_scenario, load_config, parse_config
 from .scenario.scenario import Scenario
-from .store.files import read_detect, read_optimize, read_simulate, read_sweep
+from .store.files import read_detect, read_game, read_optimize, read_simulate, read_sweep
 from .workflows.options import check_alpha, check_jobs, check_wait, parse_interval
 from .workflows.simulate import DEFAULT_POLICIES, NAMED_POLICIES, parse_policy
 
@@ -51,7 +52,8 @@ __all__ = ["ScenarioLike", "load_scenario", "j_est", "j_est_grid", "j_est_polici
            "gradient", "gradient_policy", "Gradient", "PolicyGradient",
            "run_sweep", "run_optimize", "run_simulation", "run_detect", "save", "read_sweep",
            "read_simulate", "read_optimize", "read_detect", "summarize", "parse_policy",
-           "NAMED_POLICIES", "DEFAULT_POLICIES", "EstimationProblem"]
+           "NAMED_POLICIES", "DEFAULT_POLICIES", "EstimationProblem", "run_game", "read_game",
+           "GameData"]
 
 
 # --------------------------------------------------------------------------- scenarios
@@ -373,6 +375,20 @@ def run_detect(scenario: ScenarioLike = None, *, policies=DEFAULT_POLICIES,
     s = settings(load_scenario(scenario), alpha=alpha, wait=wait, plant="linear")
     return _run(plan_detect(s, policies, sweep=sweep, optimize=optimize),
                 cache=_cache(cache), log=log)
+
+
+def run_game(scenario: ScenarioLike = None, *, budget=None, cache=None, n_jobs: int = 1,
+             progress: Callable[[int, int], None] | None = None) -> GameData:
+    """``securetrack game``: the game between the (p, q) policy and the strategic jammer
+    of the scenario's ``attack.strategic`` (or of ``budget``: a number, a list of numbers
+    for a budget sweep, or "LOW:HIGH:STEP"), per D and budget, as
+    :class:`~securetrack_cli.data.game.GameData` (``V_lead``, ``V_follow``, ``saddle``,
+    ``policy``, ``alpha_best``, ``correlation_best``, ``follower_policy``,
+    ``J_iid_policy``, ... (n_budget, n_D)), what :func:`read_game` reads back."""
+    from .workflows.game import plan_game, run_game as _run
+
+    plan = plan_game(load_scenario(scenario), budget)
+    return _run(plan, cache=_cache(cache), n_jobs=check_jobs(n_jobs), progress=progress)
 
 
 def summarize(data: SimulateData) -> list[dict]:

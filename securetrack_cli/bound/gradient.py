@@ -299,8 +299,9 @@ class _Point:
         attack = self.system.attack
         if attack.model != "bursty":
             raise ValueError("derivative: the correlation moves a bursty attack only")
-        at = [general_transition_matrix(replace(self.system, attack=replace(attack,
-                                                                            correlation=c)),
+        sys_ = self.system
+        at = [general_transition_matrix(System(sys_.a, sys_.w, sys_.sensors,
+                                               replace(attack, correlation=c)),
                                         self.policy, self.alpha, self.wait, self.modes)
               for c in (0.0, 0.5)]
         return 2.0 * (at[1] - at[0])

@@ -84,6 +84,11 @@ def show(file: Path = typer.Argument(..., help="A securetrack HDF5 file."),
 
         for i, line in enumerate(detect_lines(det)):
             out.print(("detect     " if i == 0 else "  ") + line, markup=False)
+    if found.game is not None:
+        from .text import game_lines
+
+        for i, line in enumerate(game_lines(found.game)):
+            out.print(("game       " if i == 0 else "  ") + line, markup=False)
     if check:
         names = _check_file(found, cfg)
         out.print(f"checksums  ok ({len(names)} datasets)", markup=False)
@@ -192,6 +197,13 @@ def _show_document(file: Path, found, cfg: dict, checked: list[str] | None) -> d
         doc.update(_defences_document(sim))
     if found.detect is not None:
         doc["detect"] = _detect_document(found.detect)
+    if found.game is not None:
+        from .text import game_rows
+
+        g = found.game
+        doc["game"] = {"family": g.family, "correlation": g.correlation, "cost": g.cost,
+                       "budget": g.budget, "wait": g.wait, "budget_sweep": g.budget_sweep,
+                       "games": game_rows(g)}
     doc["config"] = cfg
     if checked is not None:
         doc["checked"] = {"ok": True, "datasets": len(checked)}

@@ -274,3 +274,47 @@ def matrix_summary(m: np.ndarray) -> str:
 
 def _fmt(x: float) -> str:
     return f"{x:.6g}"
+
+
+def game_rows(data) -> list[dict]:
+    """Per (budget, D), what ``game`` prints and ``show --json`` carries."""
+    rows = []
+    for b, budget in enumerate(data.budget):
+        for i, d in enumerate(data.wait):
+            rows.append({
+                "budget": float(budget), "wait": int(d),
+                "V_lead": float(data.V_lead[b, i]), "V_follow": float(data.V_follow[b, i]),
+                "saddle": bool(data.saddle[b, i]),
+                "policy": [float(v) for v in data.policy[b, i]],
+                "alpha_best": float(data.alpha_best[b, i]),
+                "correlation_best": float(data.correlation_best[b, i]),
+                "certified": bool(data.certified[b, i]),
+                "follower_policy": [float(v) for v in data.follower_policy[b, i]],
+                "follower_alpha": float(data.follower_alpha[b, i]),
+                "follower_correlation": float(data.follower_correlation[b, i]),
+                "iid_policy": [float(v) for v in data.iid_policy[b, i]],
+                "J_iid_policy": float(data.J_iid_policy[b, i]),
+            })
+    return rows
+
+
+def game_lines(data) -> list[str]:
+    """What ``game`` prints: the jammer, then per (budget, D) both values, the saddle
+    flag, the leader policy and the jammer's best response, and the i.i.d.-optimal
+    policy's payoff against its best jammer."""
+    fam = data.family + (f", correlation in [{data.correlation[0]:g}, "
+                         f"{data.correlation[1]:g}]" if data.family == "bursty" else "")
+    cost = f", cost {data.cost:g} per jammed step" if data.cost else ""
+    lines = [f"jammer: {fam}{cost}",
+             f"{'budget':>6} {'D':>3} {'V_lead':>11} {'V_follow':>11} {'saddle':>6} "
+             f"{'p':>7} {'q':>7} {'alpha*':>7} {'corr*':>6} {'cert':>4} {'J_iid_policy':>12} "
+             f"{'worse':>8}"]
+    for r in game_rows(data):
+        with np.errstate(invalid="ignore", divide="ignore"):
+            worse = r["J_iid_policy"] / r["V_lead"] - 1.0
+        lines.append(f"{r['budget']:>6g} {r['wait']:>3} {r['V_lead']:>11.5g} "
+                     f"{r['V_follow']:>11.5g} {'yes' if r['saddle'] else 'no':>6} "
+                     f"{r['policy'][0]:>7.4f} {r['policy'][1]:>7.4f} {r['alpha_best']:>7.4f} "
+                     f"{r['correlation_best']:>6.3f} {'ok' if r['certified'] else 'no':>4} "
+                     f"{r['J_iid_policy']:>12.5g} {worse:>+8.1%}")
+    return lines

@@ -117,3 +117,18 @@ def robust_key(scenario, wait: int, low: float, high: float, optimum: str) -> st
                    "max_iter": int(scenario.max_iter), "solver": solver_version(scenario),
                    "optimum": optimum, "optimizer": f"{OPTIMIZER_VERSION} {DESCENT_VERSION}",
                    "version": ROBUST_VERSION})
+
+
+def game_key(scenario, wait: int, budget: float, family: str, correlation, cost: float) -> str:
+    """The key of the game at one (budget, D): the physics (the attacker's law is the
+    jammer's choice, its inflation and the sensors it jams stay the scenario's), the
+    solver, the jammer's family and the game's version."""
+    from ..policy.game import GAME_VERSION
+
+    return digest({"what": "game", "physics": scenario.physics_sha256(),
+                   "wait": int(wait), "budget": repr(float(budget)), "family": family,
+                   "correlation": [repr(float(c)) for c in correlation],
+                   "cost": repr(float(cost)), "tol": repr(min(float(scenario.tol), REFINE_TOL)),
+                   "max_iter": int(scenario.max_iter), "solver": solver_version(scenario),
+                   "optimizer": f"{OPTIMIZER_VERSION} {DESCENT_VERSION}",
+                   "version": GAME_VERSION})
