@@ -343,7 +343,10 @@ def run_simulation(scenario: ScenarioLike = None, *, policies=DEFAULT_POLICIES,
     (runs,), and an adaptive policy's ``adaptive``, a detector's ``detection``).
 
     ``policies``: names ('optimal', 'gps', 'camera', 'periodic', 'p=0.3,q=0.7',
-    'P=[[...]]', 'adaptive', 'robust') or a mapping {label: (p, q), a matrix, or 'optimal'}.
+    'P=[[...]]', 'adaptive', 'robust', 'game') or a mapping {label: (p, q), a matrix, or
+    'optimal'}; 'game' flies the leader policy of the scenario's attack.strategic (one
+    budget) and every policy flies against the jammer's best response to it (then
+    ``alpha`` is the jammer's, not an argument).
     ``alpha``, ``wait``, ``runs``, ``seed``, ``plant``, ``controller`` ('hover' |
     'trajectory'), ``estimator`` ('kf' | 'ekf') default to the scenario's
     ``simulation.*`` keys (the recorded config holds the values used); with
@@ -357,7 +360,8 @@ def run_simulation(scenario: ScenarioLike = None, *, policies=DEFAULT_POLICIES,
 
     s = settings(load_scenario(scenario), alpha=alpha, wait=wait, runs=runs, seed=seed,
                  plant=plant, controller=controller, estimator=estimator)
-    plan = plan_simulation(s, policies, robust=robust, sweep=sweep, optimize=optimize)
+    plan = plan_simulation(s, policies, robust=robust, sweep=sweep, optimize=optimize,
+                           alpha_given=alpha is not None)
     return _run(plan, cache=_cache(cache), n_jobs=check_jobs(n_jobs), progress=progress,
                 log=log)
 

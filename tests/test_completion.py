@@ -61,7 +61,7 @@ def _complete(words: list[str]) -> list[str]:
     (["securetrack", "s"], ["sweep", "simulate", "show", "schema"]),
     (["securetrack", "simulate", "--pol"], ["--policy"]),
     (["securetrack", "simulate", "--policy", ""], ["optimal", "gps", "camera", "periodic",
-                                                   "adaptive", "robust"]),
+                                                   "adaptive", "robust", "game"]),
     (["securetrack", "simulate", "--plant", "n"], ["nonlinear"]),
     (["securetrack", "plot", "x.h5", "--format", "p"], ["png", "pdf"]),
 ])

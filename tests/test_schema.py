@@ -184,6 +184,8 @@ def test_table_defaults_are_the_parsers(path, key):
         data = copy.deepcopy(TWO)
     elif path.startswith("sensors"):
         data = copy.deepcopy(SCALAR)
+    elif path.startswith("attack.strategic"):
+        data = {"name": "x", "attack": {"strategic": {"budget": 0.5}}}
     elif path.startswith("attack"):
         data = {"name": "x", "attack": {}}
     elif path.startswith(("simulation.spoof", "simulation.detector")):

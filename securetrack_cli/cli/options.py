@@ -10,7 +10,7 @@ from .console import choices
 #: The image formats ``plot`` writes.
 FORMATS = ("png", "pdf", "svg")
 #: The fixed names ``--policy`` completes (a scenario's own sensor names work too).
-POLICY_NAMES = ("optimal", "gps", "camera", "periodic", "adaptive", "robust")
+POLICY_NAMES = ("optimal", "gps", "camera", "periodic", "adaptive", "robust", "game")
 
 BACKEND_HELP = ("Where the work runs: loky (local processes, the default), threading, or dask "
                 "(a Dask cluster: --scheduler, else $SECURETRACK_SCHEDULER, else a local one "

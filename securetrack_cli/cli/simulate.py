@@ -15,7 +15,7 @@ from .console import (NOTHING_WRITTEN, choices, input_path, interruptible, load,
 @interruptible(NOTHING_WRITTEN)
 def simulate(
     config: Optional[Path] = options.config("Scenario YAML (default: the paper's)."),
-    policy: Optional[List[str]] = options.policy("optimal | the name of S1 or S2 (that sensor alone; gps and camera also mean S1 and S2) | periodic | adaptive | robust | p=0.3,q=0.7 | P=[[...],...] (an N x N switching matrix; repeatable; default: optimal, S1 alone, S2 alone)."),
+    policy: Optional[List[str]] = options.policy("optimal | the name of S1 or S2 (that sensor alone; gps and camera also mean S1 and S2) | periodic | adaptive | robust | game (the leader policy of attack.strategic; every policy then flies against the jammer's best response to it) | p=0.3,q=0.7 | P=[[...],...] (an N x N switching matrix; repeatable; default: optimal, S1 alone, S2 alone)."),
     alpha: Optional[float] = options.alpha("Attack probability in [0, 1] (default: the scenario's `simulation.alpha`; with simulation.attack_schedule: the design alpha of the fixed policies, default the schedule's time average)."),
     wait: Optional[int] = options.wait("Wait D >= 0 [steps] of S2 (the camera) (default: the scenario's `simulation.wait`)."),
     runs: Optional[int] = typer.Option(None, "--runs", help="Monte Carlo runs (default: the scenario's `simulation.runs`)."),
@@ -60,7 +60,8 @@ def simulate(
             probe_readable(files[-1])  # a file that crashes libhdf5: one line, no segfault
     # every policy checked against the scenario, the inputs and the tracker built, once
     plan = plan_simulation(scenario, policy or DEFAULT_POLICIES, robust=robust_interval,
-                           sweep=files[0], optimize=files[1], flags=True)
+                           sweep=files[0], optimize=files[1], flags=True,
+                           alpha_given=alpha is not None)
     ready(scenario.system(), notice)  # the bound (J_bound, optimal) needs its kernel
     ensure_compiled(SIMULATION, notice)
     bar, update = progress_bar(quiet, "simulate", unit="runs")

@@ -49,6 +49,8 @@ MAX_EXCHANGES = 8
 CERT_RTOL = 1e-6
 #: Step of the central difference of the exact derivative (the second-order sign).
 CURVATURE_STEP = 1e-4
+#: Values closer than this (relative) are a tie, and a step must gain more to be taken.
+TIE_RTOL = 1e-10
 #: The map of J at the leader policy over the jammer's box: alphas x correlations.
 MAP_ALPHAS = 11
 MAP_CORRELATIONS = 6
@@ -106,6 +108,17 @@ class BestResponse:
     certified: bool
 
 
+def _first_best(values: np.ndarray, largest: bool) -> int:
+    """The first index whose value is within TIE_RTOL of the best: a tie at round-off
+    keeps the earlier (preferred) candidate."""
+    v = np.where(np.isnan(values), -np.inf if largest else np.inf, values)
+    v = v if largest else -v
+    best = float(np.max(v))
+    if not np.isfinite(best):
+        return int(np.argmax(v))
+    return int(np.flatnonzero(v >= best - TIE_RTOL * (1.0 + abs(best)))[0])
+
+
 def _grid(fam: Family) -> np.ndarray:
     """The jammer's start grid, from the top of its box down: a tie (J flat in alpha,
     as for a policy that never uses the jammed sensor) goes to the whole budget."""
@@ -131,7 +144,7 @@ def _ascend(value_grad: Callable, fam: Family, s, v, g, max_steps: int):
         while t > 1e-10:
             sn = np.clip(s + t * u * (hi - lo), lo, hi)
             vn, gn = value_grad(sn)
-            if np.isfinite(vn) and vn > v:
+            if np.isfinite(vn) and vn > v + TIE_RTOL * (1.0 + abs(v)):
                 s, v, g = sn, vn, gn
                 t = min(1.0, 2.0 * t)
                 break
@@ -155,8 +168,7 @@ def best_response(oracle: Oracle, fam: Family, x: np.ndarray,
     x = np.asarray(x, float)
     grid = _grid(fam)
     vals = np.array([fam.payoff(oracle.j(x[None], s)[0], s[0]) for s in grid])
-    vals = np.where(np.isnan(vals), -np.inf, vals)
-    s = grid[int(np.argmax(vals))]
+    s = grid[_first_best(vals, largest=True)]
     vg = _payoff_grad(oracle, fam, x)
     v, g = vg(s)
     if not np.isfinite(v):
@@ -216,7 +228,7 @@ def leader(oracle: Oracle, fam: Family, starts: Sequence[np.ndarray] = ()
     best = None
     for exchange in range(1, MAX_EXCHANGES + 1):
         fg = f(grid)
-        i = int(np.argmin(fg))
+        i = _first_best(fg, largest=False)
         x, fx = pattern_search(f, grid[i], float(fg[i]), 0.05)
         if best is not None and f(best[0][None])[0] < fx:
             x, fx = best[0], float(f(best[0][None])[0])
@@ -254,7 +266,7 @@ def follower(oracle: Oracle, fam: Family, max_steps: int = 20
     if np.any(np.isinf(vals) & (vals > 0)):  # the jammer can make every policy diverge
         s = grid[int(np.argmax(vals))]
         return s, float("inf"), cache[tuple(np.round(s, 14))][2]
-    s = grid[int(np.argmax(np.where(np.isnan(vals), -np.inf, vals)))]
+    s = grid[_first_best(vals, largest=True)]
     v, g = vg(s)
     s, v, g = _ascend(vg, fam, s, v, g, max_steps)
     return s, float(v), cache[tuple(np.round(s, 14))][2]

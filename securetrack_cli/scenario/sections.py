@@ -238,7 +238,7 @@ def attack(r: Reader, value: Any, jams: dict[str, str]) -> AttackConfig | None:
         where = "attack" if value is not None else "sensors"
         r.fail(where, f"sensor '{noisy[0]}' has jam: noise, which needs "
                       "attack.inflation (> 1, its covariance factor while jammed)")
-    if value is None or set(m) <= {"strategic"}:  # the strategic jammer alone: no law
+    if value is None or (m and set(m) <= {"strategic"}):  # the strategic jammer alone
         return None
     return AttackConfig(model=model, correlation=correlation, inflation=inflation)
 
@@ -251,13 +251,7 @@ def strategic(r: Reader, value: Any) -> StrategicConfig | None:
     m = r.mapping(value, key)
     family = r.enum(m["family"], f"{key}.family") if "family" in m else "bernoulli"
     cost = r.nonnegative(m["cost"], f"{key}.cost") if "cost" in m else None
-    if "budget" in m:
-        budget = budget_axis(r, m["budget"], f"{key}.budget")
-    elif cost is None:
-        r.fail(key, "needs 'budget' (the largest share of steps it may jam, in [0, 1]) "
-                    "or 'cost' (the price of one jammed step)")
-    else:
-        budget = (1.0,)
+    budget = budget_axis(r, m["budget"], f"{key}.budget") if "budget" in m else (1.0,)
     correlation = None
     if "correlation" in m:
         if family != "bursty":
@@ -270,6 +264,9 @@ def strategic(r: Reader, value: Any) -> StrategicConfig | None:
                                          f"got [{fmt(low)}, {fmt(high)}]")
     elif family == "bursty":
         r.fail(key, "family: bursty needs 'correlation' ([low, high] within [0, 1))")
+    if "budget" not in m and cost is None:
+        r.fail(key, "needs 'budget' (the largest share of steps it may jam, in [0, 1]) "
+                    "or 'cost' (the price of one jammed step)")
     return StrategicConfig(budget=budget, family=family, correlation=correlation, cost=cost)
 
 

@@ -39,7 +39,7 @@ from .options import parse_interval, spellings
 #: (:func:`sensor_policy`), which then label them.
 NAMED_POLICIES = {"gps": (0.0, 1.0), "camera": (1.0, 0.0), "periodic": (1.0, 1.0)}
 #: The policies computed from the scenario (and their options), not given by numbers.
-COMPUTED_POLICIES = ("optimal", "adaptive", "robust")
+COMPUTED_POLICIES = ("optimal", "adaptive", "robust", "game")
 #: The policies ``securetrack simulate`` runs when none are given.
 DEFAULT_POLICIES = ("optimal", "gps", "camera")
 
@@ -57,7 +57,7 @@ class PolicyRequest:
 
 
 def parse_policy(text: str) -> tuple[str, object]:
-    """'optimal' | 'adaptive' | 'robust' -> (name, None); 'gps' | 'camera' | 'periodic' |
+    """'optimal' | 'adaptive' | 'robust' | 'game' -> (name, None); 'gps' | 'camera' | 'periodic' |
     'p=0.3,q=0.7' -> (label, (p, q)); 'P=[[...], ...]' -> (label, the N x N switching
     matrix). Raises UserError."""
     t = str(text).strip().lower().replace(" ", "")
@@ -87,7 +87,7 @@ def parse_policy(text: str) -> tuple[str, object]:
     parts = dict(kv.split("=", 1) for kv in t.split(",") if "=" in kv)
     if set(parts) != {"p", "q"} or t.count(",") != 1:
         raise UserError(f"policy {text!r}: unknown policy; use optimal, gps, camera, "
-                        "periodic, adaptive, robust or p=<0..1>,q=<0..1>")
+                        "periodic, adaptive, robust, game or p=<0..1>,q=<0..1>")
     try:
         p, q = float(parts["p"]), float(parts["q"])
     except ValueError:
@@ -158,7 +158,7 @@ def policy_requests(policies, sensors: tuple[str, ...] = ("gps", "camera")
 
 
 def _kind(req: PolicyRequest) -> str:
-    """'optimal', 'adaptive', 'robust' (computed), 'pair' or 'matrix'."""
+    """'optimal', 'adaptive', 'robust', 'game' (computed), 'pair' or 'matrix'."""
     if isinstance(req.value, str):
         return req.value
     if req.value is None:
@@ -195,9 +195,10 @@ def check_stabilisable(scenario) -> None:
 
 def check_policies(scenario, requests: list[PolicyRequest], *, wait: int,
                    robust: tuple[float, float] | None = None, sweep: SweepData | None = None,
-                   optimize=None) -> None:
+                   optimize=None, alpha_given: bool = False) -> None:
     """Refuse, before any computing, every requested policy that has no meaning on this
-    scenario, in one line naming the policy and the reason (UserError)."""
+    scenario, in one line naming the policy and the reason (UserError); ``alpha_given``:
+    the caller set alpha (which the game's jammer chooses itself)."""
     system = scenario.system()
     n = system.n_selectable
     names = _sensor_names(system)
@@ -220,6 +221,8 @@ def check_policies(scenario, requests: list[PolicyRequest], *, wait: int,
         if kind == "adaptive" and s1.jam == "none":
             raise UserError(f"{what}: the adaptive policy estimates alpha from the jammed "
                             f"attempts of S1 ('{s1.name}'), which is never jammed (jam: none)")
+        if kind == "game":
+            check_game(scenario, what, alpha_given)
         if kind == "robust" and robust is None:
             raise UserError(f"{what}: needs an interval of alpha: --robust LOW:HIGH or "
                             "simulation.robust: [LOW, HIGH]")
@@ -231,6 +234,62 @@ def check_policies(scenario, requests: list[PolicyRequest], *, wait: int,
             if not np.any(sweep.wait == int(wait)):
                 raise UserError(f"{sweep.info.path}: holds no slice for D = {wait} (it has D "
                                 f"{list(map(int, sweep.wait))})")
+
+
+def check_game(scenario, what: str, alpha_given: bool) -> None:
+    """The checks of ``--policy game``: the game's own (:func:`~.game.plan_game`: two
+    selectable sensors, a jammable sensor, attack.strategic), one budget, and no alpha of
+    the caller's or attack schedule (the jammer chooses its law: its best response)."""
+    from .game import plan_game
+
+    try:
+        plan_game(scenario)
+    except UserError as exc:
+        raise UserError(f"{what}: {str(exc).removeprefix('game: ')}") from None
+    if len(scenario.strategic.budget) != 1:
+        raise UserError(f"{what}: attack.strategic.budget is a sweep "
+                        f"({len(scenario.strategic.budget)} budgets); simulate flies one")
+    if alpha_given:
+        raise UserError(f"{what}: the jammer chooses its rate (its best response to the "
+                        "leader policy): leave alpha out")
+    if scenario.simulation.attack_schedule:
+        raise UserError(f"{what}: the jammer chooses its law (its best response to the "
+                        "leader policy), so simulation.attack_schedule has no meaning here")
+
+
+def against_best_jammer(plan: "SimulationPlan", cache=None,
+                        log: Callable[[str], None] | None = None) -> "SimulationPlan":
+    """The plan of a run with ``--policy game``: the game at the scenario's budget and
+    simulation.wait (a cached task), the request 'game' as the leader policy (p, q), and
+    the scenario's attacker and simulation.alpha replaced by the jammer's best response
+    to it (bursty with its correlation for the bursty family), which every policy of the
+    run flies against; the inputs built again for that attacker."""
+    from ..scenario.scenario import AttackConfig
+    from ..simulation.inputs import SimulationInputs
+    from .game import plan_game, run_game
+
+    scenario = plan.scenario
+    sim = scenario.simulation
+    one = dataclasses.replace(scenario, wait=(int(sim.wait),))
+    game = run_game(plan_game(one), cache=cache)
+    p, q = (float(v) for v in game.policy[0, 0])
+    alpha, corr = float(game.alpha_best[0, 0]), float(game.correlation_best[0, 0])
+    bursty = game.family == "bursty"
+    attack = AttackConfig(model="bursty" if bursty else "bernoulli",
+                          correlation=corr if bursty else None,
+                          inflation=scenario.attack.inflation)
+    written = scenario.written | ({"attack"} if attack != AttackConfig() else set())
+    jammed = dataclasses.replace(scenario, attack=attack, written=frozenset(written),
+                                 simulation=dataclasses.replace(sim, alpha=alpha))
+    if log is not None:
+        law = f"alpha = {alpha:.4f}" + (f", correlation {corr:.4f}" if bursty else "")
+        log(f"game at budget {float(game.budget[0]):g}, D = {sim.wait}: leader policy "
+            f"p = {p:.4f}, q = {q:.4f}, V_lead {float(game.V_lead[0, 0]):.5g}; every policy "
+            f"flies against the jammer's best response ({law})")
+    requests = tuple(PolicyRequest(r.label, (p, q)) if _kind(r) == "game" else r
+                     for r in plan.requests)
+    return dataclasses.replace(plan, scenario=jammed, requests=requests,
+                               inputs=SimulationInputs.from_scenario(jammed))
 
 
 # --------------------------------------------------------------------------- resolving
@@ -367,7 +426,8 @@ class SimulationPlan:
 
 
 def plan_simulation(scenario, policies=DEFAULT_POLICIES, *, robust: str | None = None,
-                    sweep=None, optimize=None, flags: bool = False) -> SimulationPlan:
+                    sweep=None, optimize=None, flags: bool = False,
+                    alpha_given: bool = False) -> SimulationPlan:
     """Everything a Monte Carlo checks before computing, for a scenario whose simulate
     options are applied (:func:`settings`): (A, B) stabilisable (naming the states), the
     reference states of a `plant`, the LQR of eq. (9) for (A, B, Q, R), the plant flown,
@@ -392,7 +452,7 @@ def plan_simulation(scenario, policies=DEFAULT_POLICIES, *, robust: str | None =
         interval = sim.robust
     sweep_data, optimize_data = _as_sweep(sweep), _as_optimize(optimize)
     check_policies(scenario, requests, wait=sim.wait, robust=interval, sweep=sweep_data,
-                   optimize=optimize_data)
+                   optimize=optimize_data, alpha_given=alpha_given)
     return SimulationPlan(scenario, tuple(requests), interval, sweep_data, optimize_data,
                           inputs, tracker)
 
@@ -421,6 +481,8 @@ def run_simulation(plan: SimulationPlan, *, cache=None, n_jobs: int = 1,
     from ..simulation.montecarlo import run_policies
     from .parallel import chunk_mapper
 
+    if any(_kind(r) == "game" for r in plan.requests):
+        plan = against_best_jammer(plan, cache, log)
     scenario, inputs = plan.scenario, plan.inputs
     sim = scenario.simulation
     pq = resolve_policies(plan, cache=cache, log=log)
