@@ -33,7 +33,8 @@ def _back(data, path):
     """The object read from ``path`` after ``st.save(data, path)``."""
     st.save(data, path)
     reader = {st.SweepData: st.read_sweep, st.OptimizeData: st.read_optimize,
-              st.SimulateData: st.read_simulate, st.DetectData: st.read_detect}[type(data)]
+              st.SimulateData: st.read_simulate, st.DetectData: st.read_detect,
+              st.GameData: st.read_game}[type(data)]
     return reader(path)
 
 
@@ -75,6 +76,21 @@ def test_detect(tmp_path):
     assert_same(_back(data, tmp_path / "d.h5"), data, skip=NEW_ON_DISK)
 
 
+@pytest.mark.parametrize("budget", [0.3, [0.2, 0.4]], ids=["one budget", "budget sweep"])
+def test_game(tmp_path, budget):
+    """/game, with one budget (its datasets one entry per D) and a budget sweep (the
+    leading axis budget); a scalar plant and the bursty family keep it quick."""
+    scenario = {"name": "game", "plant": {"A": [[1.2]], "B": [[1.0]]},
+                "sensors": [{"name": "s1", "measured": "all", "noise": 1.0, "jam": "loss"},
+                            {"name": "s2", "measured": ["x1"], "noise": 4.0}],
+                "wait": [1], "alpha": [0.3],
+                "attack": {"strategic": {"budget": budget, "family": "bursty",
+                                         "correlation": [0.2, 0.6]}}}
+    data = st.run_game(scenario)
+    assert data.budget_sweep == isinstance(budget, list)
+    assert_same(_back(data, tmp_path / "g.h5"), data, skip=NEW_ON_DISK)
+
+
 def test_one_open_reads_every_group(tmp_path):
     """A file holding several groups (written by hand here) reads back whole in one open,
     each group as its own reader gives it."""
@@ -100,6 +116,6 @@ def test_one_open_reads_every_group(tmp_path):
 
 
 def test_save_refuses_what_it_cannot_write(tmp_path):
-    with pytest.raises(TypeError, match="SweepData, OptimizeData, SimulateData, DetectData"):
+    with pytest.raises(TypeError, match="SweepData, OptimizeData, SimulateData, DetectData, GameData"):
         st.save({"J": 1}, tmp_path / "x.h5")
     assert not list(tmp_path.iterdir())

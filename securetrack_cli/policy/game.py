@@ -40,6 +40,9 @@ SADDLE_RTOL = 1e-6
 #: The best responses' starting grids: this many rates alpha and correlations c.
 ALPHA_STARTS = 5
 CORRELATION_STARTS = 3
+#: The follower's start grid (each point costs the UAV's optimum): rates x correlations.
+FOLLOWER_ALPHAS = 3
+FOLLOWER_CORRELATIONS = 2
 #: The leader's start grid: this many p and q values (p = q = 0 left out).
 POLICY_STARTS = 11
 #: The exchange stops when the best response raises the value by less than this (relative).
@@ -47,6 +50,8 @@ EXCHANGE_RTOL = 1e-9
 MAX_EXCHANGES = 8
 #: A certificate's tolerance on a derivative, relative to 1 + |U|.
 CERT_RTOL = 1e-6
+#: Half-width (share of the box) of the bracket around an interior ascent's end.
+ROOT_BRACKET = 1e-3
 #: Step of the central difference of the exact derivative (the second-order sign).
 CURVATURE_STEP = 1e-4
 #: Values closer than this (relative) are a tie, and a step must gain more to be taken.
@@ -119,12 +124,13 @@ def _first_best(values: np.ndarray, largest: bool) -> int:
     return int(np.flatnonzero(v >= best - TIE_RTOL * (1.0 + abs(best)))[0])
 
 
-def _grid(fam: Family) -> np.ndarray:
+def _grid(fam: Family, n_alpha: int = ALPHA_STARTS, n_corr: int = CORRELATION_STARTS
+          ) -> np.ndarray:
     """The jammer's start grid, from the top of its box down: a tie (J flat in alpha,
     as for a policy that never uses the jammed sensor) goes to the whole budget."""
-    alphas = np.linspace(fam.budget, 0.0, ALPHA_STARTS if fam.budget > 0 else 1)
+    alphas = np.linspace(fam.budget, 0.0, n_alpha if fam.budget > 0 else 1)
     lo, hi = fam.correlation
-    cs = np.linspace(hi, lo, CORRELATION_STARTS if hi > lo else 1)
+    cs = np.linspace(hi, lo, n_corr if hi > lo else 1)
     return np.array([(a, c) for a in alphas for c in cs])
 
 
@@ -174,8 +180,46 @@ def best_response(oracle: Oracle, fam: Family, x: np.ndarray,
     if not np.isfinite(v):
         return BestResponse(s, float(v), np.full(2, np.nan), np.full(2, np.nan), False)
     s, v, g = _ascend(vg, fam, s, v, g, max_steps)
+    s, v, g = _interior_roots(vg, fam, s, v, g)
     curv, ok = certify(vg, fam, s, v, g)
     return BestResponse(s, float(v), g, curv, ok)
+
+
+def _interior_roots(vg: Callable, fam: Family, s, v, g, sweeps: int = 3):
+    """An ascent's end inside the box made a root: each interior coordinate's derivative
+    bracketed around it (+ below, - above) and solved for 0 (Brent), coordinate by
+    coordinate, a few sweeps; kept if the payoff did not fall (the ascent alone stops
+    about sqrt(TIE_RTOL) from an interior maximum)."""
+    from scipy.optimize import brentq
+
+    lo, hi = fam.low, fam.high
+    best = (s, v, g)
+    for _ in range(sweeps):
+        moved = False
+        for k in range(2):
+            if not lo[k] < s[k] < hi[k]:
+                continue
+            h = ROOT_BRACKET * (hi[k] - lo[k])
+            a, b = max(lo[k], s[k] - h), min(hi[k], s[k] + h)
+
+            def d(t, k=k):
+                e = s.copy()
+                e[k] = t
+                return float(vg(e)[1][k])
+
+            da, db = d(a), d(b)
+            if not (np.isfinite(da) and np.isfinite(db) and da > 0 > db):
+                continue
+            s = s.copy()
+            s[k] = brentq(d, a, b, xtol=1e-14, rtol=4 * np.finfo(float).eps)
+            moved = True
+        if not moved:
+            break
+    if moved or s is not best[0]:
+        v, g = vg(s)
+        if np.isfinite(v) and v >= best[1] - TIE_RTOL * (1.0 + abs(best[1])):
+            return s, v, g
+    return best
 
 
 def certify(vg: Callable, fam: Family, s: np.ndarray, v: float, g: np.ndarray
@@ -261,7 +305,7 @@ def follower(oracle: Oracle, fam: Family, max_steps: int = 20
         v, g, _ = cache[key]
         return v, g
 
-    grid = _grid(fam)
+    grid = _grid(fam, FOLLOWER_ALPHAS, FOLLOWER_CORRELATIONS)  # each point: one optimum
     vals = np.array([vg(s)[0] for s in grid])
     if np.any(np.isinf(vals) & (vals > 0)):  # the jammer can make every policy diverge
         s = grid[int(np.argmax(vals))]
