@@ -7,7 +7,7 @@
 * :func:`fly` runs every cell that runs on a scenario once, in one directory: sweep,
   optimize, optimize --robust, ONE simulate flying every policy that runs there (from
   the sweep file where there is one; and `optimal` once more alone, through the sweep
-  cache), detect and the trajectory flight; then ``show`` and ``show --json`` of every file and ``plot``
+  cache), detect, the trajectory flight and the game (at budget GAME_BUDGET); then ``show`` and ``show --json`` of every file and ``plot``
   of one file of each kind, keeping what each printed and every figure drawn
   (a :class:`Flight`). tests/conftest.py's ``flights`` flies each scenario once per
   session, for the table's tests and for tests/test_own_scenario.py (the fixed-wing).
@@ -62,8 +62,11 @@ OWN_WORDS = {"fixed-wing": ("vo_camera",)}
 ROBUST = "0.2:0.3"
 #: The trajectory controller and the EKF (with --policy gps): the nonlinear plant only.
 FLIGHT = "simulate --controller trajectory --estimator ekf"
+#: The strategic jammer's budget of the `game` cell (the shipped configs have no
+#: attack.strategic).
+GAME_BUDGET = "0.3"
 CELLS = ("sweep", "optimize", "optimize --robust",
-         *(f"simulate --policy {p}" for p in POLICIES), "detect", FLIGHT)
+         *(f"simulate --policy {p}" for p in POLICIES), "detect", FLIGHT, "game")
 #: The scenarios whose simulation.plant is nonlinear (the others refuse FLIGHT).
 NONLINEAR = ("nonlinear-demo",)
 LINEAR_PLANT = "needs the nonlinear plant"
@@ -77,6 +80,7 @@ REFUSED_FOR_THREE = {
     "simulate --policy p=0.3,q=0.6": TWO_ONLY,
     "simulate --policy adaptive": "--policy adaptive: the adaptive policy flies (p, q) of two",
     "simulate --policy robust": "--policy robust: the robust policy flies (p, q) of two",
+    "game": "the game's policy is a (p, q) policy of two selectable sensors",
 }
 
 #: `optimal` alone without --sweep: the one slice through the sweep cache (the one
@@ -85,9 +89,10 @@ FROM_CACHE = "simulate --policy optimal"
 #: The file each command writes; the simulate policies' cells are one command.
 OUTPUT = {"sweep": "sweep.h5", "optimize": "optimize.h5",
           "optimize --robust": "optimize_robust.h5", "simulate": "simulate.h5",
-          FROM_CACHE: "optimal.h5", "detect": "detect.h5", FLIGHT: "flight.h5"}
+          FROM_CACHE: "optimal.h5", "detect": "detect.h5", FLIGHT: "flight.h5",
+          "game": "game.h5"}
 #: The files plotted: one of each kind (the optimize file with its robust group).
-PLOTTED = ("sweep.h5", "optimize_robust.h5", "simulate.h5")
+PLOTTED = ("sweep.h5", "optimize_robust.h5", "simulate.h5", "game.h5")
 #: The scenarios whose figures a flight keeps (tests/test_own_scenario.py reads their
 #: words); the others' are dropped once written.
 FIGURES_KEPT = ("fixed-wing",)
@@ -182,6 +187,8 @@ def cell_args(cell: str, cfg: Path) -> list:
         return ["optimize", cfg, "--robust", ROBUST, "-o", out, "-j", "1"]
     if cell == FLIGHT:
         return ["simulate", cfg, "--policy", "gps", *cell.split()[1:], "-o", out, "-j", "1"]
+    if cell == "game":
+        return ["game", cfg, "--budget", GAME_BUDGET, "-o", out, "-j", "1"]
     policy = cell.split()[-1]
     robust = ["--robust", ROBUST] if policy == "robust" else []
     return ["simulate", cfg, "--policy", policy, *robust, "-o", out, "-j", "1"]
@@ -274,6 +281,7 @@ def _commands(scenario: str, cfg: Path) -> dict[str, list]:
         FROM_CACHE: ["simulate", cfg, "--policy", "optimal", "-j", "1"],
         "detect": ["detect", with_spoof(cfg), "--policy", "gps"],
         FLIGHT: ["simulate", cfg, "--policy", "gps", *FLIGHT.split()[1:], "-j", "1"],
+        "game": ["game", cfg, "--budget", GAME_BUDGET, "-j", "1"],
     }
     wanted = {command_of(c) for c in cells} | ({FROM_CACHE} if start else set())
     return {name: [*args, "-o", OUTPUT[name]] for name, args in commands.items()

@@ -232,6 +232,7 @@ def test_simulate_game_flies_the_leader_against_the_best_jammer(tmp_path):
     per_run = run.trace_cov[:, steps - 2 * (steps // 4):].mean(axis=1)  # whole camera cycles
     mean, se = per_run.mean(), per_run.std(ddof=1) / np.sqrt(per_run.size)
     assert mean <= run.J_bound + 3 * se
+    assert mean >= 0.95 * run.J_bound - 5 * se   # and not vacuous (measured: 0.994 J)
     cfg = st.load_scenario(yaml.safe_load(sim.info.config_yaml))
     assert cfg.attack.model == "bursty"
     assert cfg.attack.correlation == pytest.approx(float(game.correlation_best[0, 0]))
@@ -273,7 +274,7 @@ def test_the_command_its_file_show_json_and_plot(tmp_path, capsys):
     assert "V_lead" in capsys.readouterr().out
     assert cli.main(["plot", str(out), "-o", str(tmp_path / "plots")]) == 0
     names = sorted(p.name for p in (tmp_path / "plots").iterdir())
-    assert names == ["game_budget.png", "game_map_D1_budget0.2.png", "game_map_D1_budget0.4.png"]
+    assert names == ["game-budget.png", "game-map-D1-budget0.2.png", "game-map-D1-budget0.4.png"]
 
 
 @pytest.mark.parametrize("args,fragment", [

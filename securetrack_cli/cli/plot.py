@@ -69,7 +69,7 @@ def plot(
         if found.game is not None:
             from ..plots.game import game_figures
 
-            figures.update(game_figures(found.game))
+            figures.update(game_figures(found.game, words))
     except ValueError as exc:  # e.g. an --alpha the sweep does not hold (names the nearest)
         raise UserError(f"{file}: {exc}") from None
     directory = output if output is not None else file.parent / f"{file.stem}-plots"

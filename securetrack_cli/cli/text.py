@@ -251,6 +251,16 @@ def describe_scenario(scenario) -> list[str]:
     jammed = [sen.name for sen in system.sensors if sen.jam != "none"]
     text += f"; jams {', '.join(jammed) if jammed else 'no sensor'}"
     lines.append(text)
+    jammer = scenario.strategic
+    if jammer is not None:  # the strategic jammer of `game`
+        budget = ", ".join(_fmt(b) for b in jammer.budget)
+        text = f"game: a strategic {jammer.family} jammer, budget {budget}"
+        if jammer.correlation is not None:
+            text += (f", correlation in [{_fmt(jammer.correlation[0])}, "
+                     f"{_fmt(jammer.correlation[1])}]")
+        if jammer.cost is not None:
+            text += f", cost {_fmt(jammer.cost)} per jammed step"
+        lines.append(text)
     states = scenario.simulation.states
     lines.append(f"simulate: the circle on {', '.join(states)}" if states else
                  "simulate: needs simulation.reference.states (2 or 3 state names)")
