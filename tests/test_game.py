@@ -246,6 +246,10 @@ def test_simulate_game_refusals():
         st.run_simulation(bare, policies=["game"])
     with pytest.raises(st.UserError, match="--policy game: the jammer chooses its rate"):
         st.run_simulation(TWO, policies=["game"], alpha=0.3)
+    sweep = st.run_sweep(dict(TWO, wait=[1], alpha=[0.3],
+                              grid={"p": [0.0, 1.0], "q": [0.0, 1.0]}))
+    with pytest.raises(st.UserError, match="--policy game: the jammer's best response replaces"):
+        st.run_simulation(TWO, policies=["game", "optimal"], sweep=sweep)
     swept = copy.deepcopy(TWO)
     swept["attack"]["strategic"]["budget"] = [0.2, 0.4]
     with pytest.raises(st.UserError, match="budget is a sweep"):

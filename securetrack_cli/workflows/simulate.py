@@ -10,7 +10,9 @@ tracker (the LQR of eq. 9) once. :func:`run_simulation` resolves the policies th
 computing (:func:`resolve_policies`: ``optimal`` from a sweep file, an optimize file or
 this one slice through the cache; ``robust``, the minimax regret over an interval of
 alpha, from the sweep's grid or by the exchange method; ``adaptive`` as an in-flight
-estimator with its table alpha -> (p*, q*)) and flies them all on the same runs.
+estimator with its table alpha -> (p*, q*); ``game``, the leader policy of the game
+against ``attack.strategic``, whose jammer's best response then replaces the attacker of
+the whole run: :func:`against_best_jammer`) and flies them all on the same runs.
 """
 from __future__ import annotations
 
@@ -223,6 +225,11 @@ def check_policies(scenario, requests: list[PolicyRequest], *, wait: int,
                             f"attempts of S1 ('{s1.name}'), which is never jammed (jam: none)")
         if kind == "game":
             check_game(scenario, what, alpha_given)
+            if sweep is not None or optimize is not None:
+                given = "--sweep" if sweep is not None else "--optimize"
+                raise UserError(f"{what}: the jammer's best response replaces the "
+                                f"scenario's attacker, which the {given} file was computed "
+                                "for; leave it out")
         if kind == "robust" and robust is None:
             raise UserError(f"{what}: needs an interval of alpha: --robust LOW:HIGH or "
                             "simulation.robust: [LOW, HIGH]")
