@@ -24,7 +24,7 @@ SCALAR = {
     "plant": {"A": [[1.2]], "B": [[1.0]]},
     "sensors": [{"name": "s1", "measured": "all", "noise": 1.0, "jam": "loss"},
                 {"name": "s2", "measured": ["x1"], "noise": 4.0}],
-    "wait": [0, 2],
+    "wait": [2],
     "alpha": [0.3],
     "attack": {"strategic": {"budget": [0.3, 0.6], "family": "bursty",
                              "correlation": [0.0, 0.8]}},
@@ -43,7 +43,7 @@ def _with(**strategic) -> dict:
 
 @pytest.fixture(scope="module")
 def bursty_game():
-    """The scalar scenario's game: bursty family, budgets 0.3 and 0.6 (a sweep), D 0, 2."""
+    """The scalar scenario's game: bursty family, budgets 0.3 and 0.6 (a sweep), D = 2."""
     return st.run_game(SCALAR)
 
 
@@ -194,7 +194,7 @@ def test_without_a_saddle_point_the_gap_is_the_price_of_being_learned():
 def test_solve_game_packs_and_unpacks():
     from securetrack_cli.policy.game import GameResult
 
-    r = solve_game(BoundOracle(SYSTEM, 0, True, 1e-10, 100_000), Family(0.4, True, (0.1, 0.5)))
+    r = solve_game(Separable(), Family(0.4, True, (0.1, 0.5)))
     back = GameResult.unpack(r.pack())
     assert GameResult.valid(r.pack())
     for name in ("V_lead", "V_follow", "exchanges"):
@@ -242,7 +242,8 @@ def test_simulate_game_refusals():
     """--policy game needs attack.strategic, and the jammer chooses alpha itself."""
     bare = copy.deepcopy(TWO)
     bare.pop("attack")
-    with pytest.raises(st.UserError, match="--policy game: the scenario has no attack.strategic"):
+    with pytest.raises(st.UserError, match="--policy game: needs the strategic jammer of the "
+                                           "scenario's attack.strategic"):
         st.run_simulation(bare, policies=["game"])
     with pytest.raises(st.UserError, match="--policy game: the jammer chooses its rate"):
         st.run_simulation(TWO, policies=["game"], alpha=0.3)

@@ -76,16 +76,18 @@ def test_detect(tmp_path):
     assert_same(_back(data, tmp_path / "d.h5"), data, skip=NEW_ON_DISK)
 
 
-@pytest.mark.parametrize("budget", [0.3, [0.2, 0.4]], ids=["one budget", "budget sweep"])
-def test_game(tmp_path, budget):
+@pytest.mark.parametrize("budget, family", [(0.3, "bursty"), ([0.2, 0.4], "bernoulli")],
+                         ids=["one budget", "budget sweep"])
+def test_game(tmp_path, budget, family):
     """/game, with one budget (its datasets one entry per D) and a budget sweep (the
-    leading axis budget); a scalar plant and the bursty family keep it quick."""
+    leading axis budget); a scalar plant keeps it quick."""
     scenario = {"name": "game", "plant": {"A": [[1.2]], "B": [[1.0]]},
                 "sensors": [{"name": "s1", "measured": "all", "noise": 1.0, "jam": "loss"},
                             {"name": "s2", "measured": ["x1"], "noise": 4.0}],
                 "wait": [1], "alpha": [0.3],
-                "attack": {"strategic": {"budget": budget, "family": "bursty",
-                                         "correlation": [0.2, 0.6]}}}
+                "attack": {"strategic": {"budget": budget, "family": family,
+                                         **({"correlation": [0.2, 0.6]}
+                                            if family == "bursty" else {})}}}
     data = st.run_game(scenario)
     assert data.budget_sweep == isinstance(budget, list)
     assert_same(_back(data, tmp_path / "g.h5"), data, skip=NEW_ON_DISK)

@@ -249,6 +249,9 @@ def check_game(scenario, what: str, alpha_given: bool) -> None:
     the caller's or attack schedule (the jammer chooses its law: its best response)."""
     from .game import plan_game
 
+    if scenario.strategic is None:
+        raise UserError(f"{what}: needs the strategic jammer of the scenario's "
+                        "attack.strategic (its budget, at least)")
     try:
         plan_game(scenario)
     except UserError as exc:
