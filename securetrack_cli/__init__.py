@@ -44,6 +44,7 @@ _EXPORTS = {
     "gradient": "api", "gradient_policy": "api", "Gradient": "bound.gradient",
     "PolicyGradient": "bound.gradient",
     "run_study": "api", "read_study": "api", "StudyData": "data.study",
+    "run_game": "api", "read_game": "api", "GameData": "data.game",
 }
 
 __all__ = ["__version__", *_EXPORTS]

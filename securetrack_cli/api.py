@@ -33,6 +33,7 @@ import numpy as np
 from .bound.gradient import Gradient, PolicyGradient
 from .bound.solve import j_est_points, grid_optimum
 from .data.detect import DetectData
+from .data.game import GameData
 from .data.optimize import OptimizeData
 from .data.study import StudyData
 from .data.simulate import SimulateData
@@ -41,7 +42,8 @@ from .errors import UserError
 from .model.system import EstimationProblem, System
 from .scenario.load import default_scenario, load_config, parse_config
 from .scenario.scenario import Scenario
-from .store.files import read_detect, read_optimize, read_simulate, read_study, read_sweep
+from .store.files import (read_detect, read_game, read_optimize, read_simulate, read_study,
+                          read_sweep)
 from .workflows.options import check_alpha, check_jobs, check_wait, parse_interval
 from .workflows.simulate import DEFAULT_POLICIES, NAMED_POLICIES, parse_policy
 
@@ -53,7 +55,7 @@ __all__ = ["ScenarioLike", "load_scenario", "j_est", "j_est_grid", "j_est_polici
            "run_sweep", "run_optimize", "run_simulation", "run_detect", "save", "read_sweep",
            "read_simulate", "read_optimize", "read_detect", "summarize", "parse_policy",
            "NAMED_POLICIES", "DEFAULT_POLICIES", "EstimationProblem", "run_study",
-           "read_study"]
+           "read_study", "run_game", "read_game", "GameData"]
 
 
 # --------------------------------------------------------------------------- scenarios
@@ -364,7 +366,10 @@ def run_simulation(scenario: ScenarioLike = None, *, policies=DEFAULT_POLICIES,
     (runs,), and an adaptive policy's ``adaptive``, a detector's ``detection``).
 
     ``policies``: names ('optimal', 'gps', 'camera', 'periodic', 'p=0.3,q=0.7',
-    'P=[[...]]', 'adaptive', 'robust') or a mapping {label: (p, q), a matrix, or 'optimal'}.
+    'P=[[...]]', 'adaptive', 'robust', 'game') or a mapping {label: (p, q), a matrix, or
+    'optimal'}; 'game' flies the leader policy of the scenario's attack.strategic (one
+    budget) and every policy flies against the jammer's best response to it (then
+    ``alpha`` is the jammer's, not an argument).
     ``alpha``, ``wait``, ``runs``, ``seed``, ``plant``, ``controller`` ('hover' |
     'trajectory'), ``estimator`` ('kf' | 'ekf') default to the scenario's
     ``simulation.*`` keys (the recorded config holds the values used); with
@@ -378,7 +383,8 @@ def run_simulation(scenario: ScenarioLike = None, *, policies=DEFAULT_POLICIES,
 
     s = settings(load_scenario(scenario), alpha=alpha, wait=wait, runs=runs, seed=seed,
                  plant=plant, controller=controller, estimator=estimator)
-    plan = plan_simulation(s, policies, robust=robust, sweep=sweep, optimize=optimize)
+    plan = plan_simulation(s, policies, robust=robust, sweep=sweep, optimize=optimize,
+                           alpha_given=alpha is not None)
     return _run(plan, cache=_cache(cache), n_jobs=check_jobs(n_jobs), progress=progress,
                 log=log)
 
@@ -396,6 +402,20 @@ def run_detect(scenario: ScenarioLike = None, *, policies=DEFAULT_POLICIES,
     s = settings(load_scenario(scenario), alpha=alpha, wait=wait, plant="linear")
     return _run(plan_detect(s, policies, sweep=sweep, optimize=optimize),
                 cache=_cache(cache), log=log)
+
+
+def run_game(scenario: ScenarioLike = None, *, budget=None, cache=None, n_jobs: int = 1,
+             progress: Callable[[int, int], None] | None = None) -> GameData:
+    """``securetrack game``: the game between the (p, q) policy and the strategic jammer
+    of the scenario's ``attack.strategic`` (or of ``budget``: a number, a list of numbers
+    for a budget sweep, or "LOW:HIGH:STEP"), per D and budget, as
+    :class:`~securetrack_cli.data.game.GameData` (``V_lead``, ``V_follow``, ``saddle``,
+    ``policy``, ``alpha_best``, ``correlation_best``, ``follower_policy``,
+    ``J_iid_policy``, ... (n_budget, n_D)), what :func:`read_game` reads back."""
+    from .workflows.game import plan_game, run_game as _run
+
+    plan = plan_game(load_scenario(scenario), budget)
+    return _run(plan, cache=_cache(cache), n_jobs=check_jobs(n_jobs), progress=progress)
 
 
 def summarize(data: SimulateData) -> list[dict]:

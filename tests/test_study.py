@@ -101,7 +101,8 @@ def test_the_file_reads_back_and_xarray_names_the_dimensions(study, tmp_path):
                                       data.J_star[1, 1])
 
 
-def test_the_command_writes_shows_and_plots(isolated, capsys, cache):
+def test_the_command_writes_shows_and_plots(isolated, capsys, cache, study):
+    """The command on the fixture's study (its cache filled by ``study``) reads every task."""
     cfg = write("gps.yaml", "name: gps-study\nwait: [0, 1]\nalpha: [0.2, 0.4]\n"
                             "study:\n  noise.gps: {scale: [1, 2, 4]}\n")
     rc, out, err = run(capsys, "study", cfg, "-q", "-j", "1", "-o", "s.h5",

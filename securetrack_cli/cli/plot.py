@@ -73,6 +73,10 @@ def plot(
             st = found.study
             figures.update(study_figures(st, {p: parameter_label(p, st.scale[p])
                                               for p in st.parameters}))
+        if found.game is not None:
+            from ..plots.game import game_figures
+
+            figures.update(game_figures(found.game, words))
     except ValueError as exc:  # e.g. an --alpha the sweep does not hold (names the nearest)
         raise UserError(f"{file}: {exc}") from None
     directory = output if output is not None else file.parent / f"{file.stem}-plots"

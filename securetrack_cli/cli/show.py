@@ -94,6 +94,11 @@ def show(file: Path = typer.Argument(..., help="A securetrack HDF5 file."),
                   markup=False)
         for line in study_lines(st):
             out.print("  " + line, markup=False)
+    if found.game is not None:
+        from .text import game_lines
+
+        for i, line in enumerate(game_lines(found.game)):
+            out.print(("game       " if i == 0 else "  ") + line, markup=False)
     if check:
         names = _check_file(found, cfg)
         out.print(f"checksums  ok ({len(names)} datasets)", markup=False)
@@ -210,6 +215,13 @@ def _show_document(file: Path, found, cfg: dict, checked: list[str] | None) -> d
                         "values": st.values, "wait": st.wait, "alpha": st.alpha,
                         "points": study_rows(st), "break_even": break_even_rows(st),
                         "simulation": st.simulation}
+    if found.game is not None:
+        from .text import game_rows
+
+        g = found.game
+        doc["game"] = {"family": g.family, "correlation": g.correlation, "cost": g.cost,
+                       "budget": g.budget, "wait": g.wait, "budget_sweep": g.budget_sweep,
+                       "games": game_rows(g)}
     doc["config"] = cfg
     if checked is not None:
         doc["checked"] = {"ok": True, "datasets": len(checked)}

@@ -40,6 +40,7 @@ SIMULATE_GROUP = "simulate"
 OPTIMIZE_GROUP = "optimize"
 DETECT_GROUP = "detect"
 STUDY_GROUP = "study"
+GAME_GROUP = "game"
 
 
 # --------------------------------------------------------------------------- writing
@@ -251,10 +252,10 @@ def open_result(path: str | os.PathLike) -> Iterator[tuple[h5py.File, ResultFile
         needed = ("securetrack_version", "created", "config", "config_sha256")
         missing = [k for k in needed if k not in attrs]
         groups = tuple(k for k in (SWEEP_GROUP, SIMULATE_GROUP, OPTIMIZE_GROUP, DETECT_GROUP,
-                                   STUDY_GROUP) if k in f)
+                                   STUDY_GROUP, GAME_GROUP) if k in f)
         if missing or not groups:
             raise UserError(f"{path}: not a securetrack file (no securetrack provenance or "
-                            "/sweep, /simulate, /optimize, /detect or /study group)")
+                            "/sweep, /simulate, /optimize, /detect, /study or /game group)")
         info = ResultFile(path, as_text(attrs["securetrack_version"]),
                           as_text(attrs["created"]), as_text(attrs["config"]),
                           as_text(attrs["config_sha256"]),

@@ -12,22 +12,23 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..data.detect import DetectData
+from ..data.game import GameData
 from ..data.optimize import OptimizeData
 from ..data.provenance import ResultFile
 from ..data.simulate import SimulateData
 from ..data.study import StudyData
 from ..data.sweep import SweepData
-from . import detect, optimize, simulate, study, sweep
+from . import detect, game, optimize, simulate, study, sweep
 from .common import atomic_h5, open_result, verify_datasets
 
 #: The layout of each group, in the order a file lists them.
-LAYOUTS = (sweep, optimize, simulate, detect, study)
+LAYOUTS = (sweep, optimize, simulate, detect, study, game)
 _BY_DATA = {layout.DATA: layout for layout in LAYOUTS}
 
 
 def save(data, path: str | os.PathLike) -> Path:
-    """Write a result object (SweepData, OptimizeData, SimulateData or DetectData) to
-    ``path`` atomically (a good file at ``path`` is never replaced by a half-written one),
+    """Write a result object (SweepData, OptimizeData, SimulateData, DetectData, StudyData
+    or GameData) to ``path`` atomically (a good file at ``path`` is never replaced by a half-written one),
     with the provenance of ``data.info``. Returns the path."""
     layout = _BY_DATA.get(type(data))
     if layout is None:
@@ -50,6 +51,7 @@ class ResultSet:
     simulate: SimulateData | None = None
     detect: DetectData | None = None
     study: StudyData | None = None
+    game: GameData | None = None
     #: with ``read_file(check=True)``: every dataset of the file, its checksum verified
     checked: tuple[str, ...] | None = None
 
@@ -94,3 +96,8 @@ def read_detect(path: str | os.PathLike) -> DetectData:
 def read_study(path: str | os.PathLike) -> StudyData:
     """``/study`` of a securetrack file, verified."""
     return _read_group(path, study)
+
+
+def read_game(path: str | os.PathLike) -> GameData:
+    """``/game`` of a securetrack file, verified."""
+    return _read_group(path, game)

@@ -136,3 +136,18 @@ def study_break_even_key(lo_scenario, hi_scenario, param, lo: float, hi: float, 
                    "scale": bool(param.scale), "lo": repr(float(lo)), "hi": repr(float(hi)),
                    "wait": int(wait), "alpha": repr(float(alpha)),
                    "version": BREAK_EVEN_VERSION})
+
+
+def game_key(scenario, wait: int, budget: float, family: str, correlation, cost: float) -> str:
+    """The key of the game at one (budget, D): the physics (the attacker's law is the
+    jammer's choice, its inflation and the sensors it jams stay the scenario's), the
+    solver, the jammer's family and the game's version."""
+    from ..policy.game import GAME_VERSION
+
+    return digest({"what": "game", "physics": scenario.physics_sha256(),
+                   "wait": int(wait), "budget": repr(float(budget)), "family": family,
+                   "correlation": [repr(float(c)) for c in correlation],
+                   "cost": repr(float(cost)), "tol": repr(min(float(scenario.tol), REFINE_TOL)),
+                   "max_iter": int(scenario.max_iter), "solver": solver_version(scenario),
+                   "optimizer": f"{OPTIMIZER_VERSION} {DESCENT_VERSION}",
+                   "version": GAME_VERSION})
