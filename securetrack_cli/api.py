@@ -375,14 +375,18 @@ def run_detect(scenario: ScenarioLike = None, *, policies=DEFAULT_POLICIES,
                 cache=_cache(cache), log=log)
 
 
-def summarize(data: SimulateData) -> list[dict]:
+def summarize(data: SimulateData, settle: float | None = None) -> list[dict]:
     """Per policy, what ``securetrack simulate`` prints: RMS position error (whole run and
-    after 10 s), mean cost with a 95 % interval, steady-state mean tr(Pi_k) with its
-    standard error, J_bound, diverged runs (see
-    :func:`securetrack_cli.simulation.montecarlo.policy_summaries`)."""
-    from .simulation.montecarlo import policy_summaries
+    from ``settle`` seconds on), mean cost with a 95 % interval, the steady mean tr(Pi_k)
+    over t >= settle with its standard error and whether it had settled, J_bound, diverged
+    runs (see :func:`securetrack_cli.simulation.montecarlo.policy_summaries`). ``settle``:
+    default the recorded scenario's ``simulation.settle`` (10 s)."""
+    from .scenario.load import recorded_settle
+    from .simulation.montecarlo import SETTLE_TIME, policy_summaries
 
-    return policy_summaries(data.time, data.policies)
+    if settle is None:
+        settle = SETTLE_TIME if data.info is None else recorded_settle(data.info.config_yaml)
+    return policy_summaries(data.time, data.policies, settle)
 
 
 # --------------------------------------------------------------------------- files

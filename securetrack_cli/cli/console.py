@@ -91,8 +91,8 @@ def progress_bar(quiet: bool, what: str, unit: str = "slices"):
     if quiet:
         return None, (lambda done, total: None)
     bar = Progress(TextColumn(f"[bold]{what}"), BarColumn(), MofNCompleteColumn(),
-                   TextColumn(unit), RateColumn(unit), TimeElapsedColumn(), TextColumn("left"),
-                   TimeRemainingColumn(), console=err, transient=False)
+                   TextColumn(unit), RateColumn(unit), TextColumn("elapsed"),
+                   TimeElapsedColumn(), TextColumn("left"), TimeRemainingColumn(), console=err, transient=False)
     task = bar.add_task(what, total=None)
 
     def update(done: int, total: int) -> None:
@@ -119,6 +119,17 @@ def output_path(option: Optional[Path], name: str, suffix: str = "") -> Path:
         raise UserError(f"name {name!r}: cannot be used as a file name (no path separators, "
                         "no leading dot); pass -o")
     return RESULTS_DIR / f"{name}{suffix}.h5"
+
+
+def save_result(data, path: Path) -> None:
+    """Write a result object to ``path`` (:func:`store.files.save`); one line on stderr when
+    it replaces a file that was there."""
+    from ..store.files import save
+
+    existed = Path(path).exists()
+    save(data, path)
+    if existed:
+        err.print(f"{path}: replaced the file that was there")
 
 
 def input_path(file: Path) -> Path:

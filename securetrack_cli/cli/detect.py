@@ -7,7 +7,7 @@ from typing import List, Optional
 
 from . import options
 from .console import (NOTHING_WRITTEN, interruptible, load, notice, out, output_path,
-                      slice_cache)
+                      save_result, slice_cache)
 
 
 @interruptible(NOTHING_WRITTEN)
@@ -24,7 +24,6 @@ def detect(
     from ..bound.solve import ready
     from ..simulation.montecarlo import SIMULATION
     from ..store.common import begin_run, prepare_output
-    from ..store.files import save
     from ..workflows.detect import plan_detect, run_detect
     from ..workflows.simulate import DEFAULT_POLICIES, settings
     from .text import detect_lines
@@ -38,7 +37,7 @@ def detect(
     ensure_compiled(SIMULATION, notice)
     data = run_detect(plan, cache=slice_cache(False, cache_dir),
                       log=lambda line: out.print(line, markup=False))
-    save(data, path)
+    save_result(data, path)
     for line in detect_lines(data):
         out.print(line, markup=False)
     out.print(f"wrote {path}", markup=False)

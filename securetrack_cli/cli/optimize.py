@@ -11,7 +11,7 @@ import typer
 from ..workflows import parallel
 from . import options
 from .console import (input_path, interruptible, load, log, notice, out, output_path,
-                      progress_bar, recorded_scenario, slice_cache)
+                      progress_bar, recorded_scenario, save_result, slice_cache)
 from .text import optimize_lines, robust_block
 
 
@@ -33,7 +33,7 @@ def optimize(
 ) -> None:
     """The optimal policy at every (D, alpha) past the grid, its certificate and the regime boundaries."""
     from ..store.common import prepare_output, probe_readable
-    from ..store.files import read_sweep, save
+    from ..store.files import read_sweep
     from ..workflows.optimize import plan_optimize, run_optimize
     from ..workflows.options import check_jobs, parse_interval
     from ..workflows.tasks import Progress
@@ -68,7 +68,7 @@ def optimize(
         finally:
             if bar is not None:
                 bar.stop()
-    save(data, path)
+    save_result(data, path)
     elapsed = time.perf_counter() - start
     if not quiet:
         for line in optimize_lines(data):

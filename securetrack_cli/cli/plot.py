@@ -30,7 +30,7 @@ def plot(
     from ..plots.simulate import defence_figures, simulate_figures
     from ..plots.sweep import sweep_figures
     from ..policy.regimes import sweep_regimes
-    from ..store.common import prepare_directory, probe_readable
+    from ..store.common import as_umask_says, prepare_directory, probe_readable
     from ..store.files import read_file
     from ..workflows.options import check_choice, check_dpi
     from .text import names_of_file
@@ -75,6 +75,7 @@ def plot(
         tmp = None
         try:  # write beside the target, rename when complete: never a half-written image
             fd, tmp = tempfile.mkstemp(prefix=f".{name}.", suffix=".tmp", dir=directory)
+            as_umask_says(fd)
             os.close(fd)
             fig.savefig(tmp, format=fmt, dpi=dpi)
             os.replace(tmp, target)

@@ -248,6 +248,7 @@ def _show_defences(sim) -> None:
         if run.adaptive is None:
             continue
         ah, pol = run.adaptive.alpha_hat, run.adaptive.policy
-        out.print(f"  {label:<14} adaptive: alpha_hat mean {ah.mean():.4f} (last step "
+        who = "adaptive" if label == "adaptive" else f"{label} (adaptive)"
+        out.print(f"  {who}: alpha_hat mean {ah.mean():.4f} (last step "
                   f"{ah[:, -1].mean():.4f}), mean p {pol[..., 0].mean():.4f}, "
                   f"mean q {pol[..., 1].mean():.4f}", markup=False)

@@ -9,7 +9,7 @@ import typer
 from ..workflows import parallel
 from . import options
 from .console import (NOTHING_WRITTEN, choices, input_path, interruptible, load, log, notice,
-                      out, output_path, progress_bar, slice_cache)
+                      out, output_path, progress_bar, save_result, slice_cache)
 
 
 @interruptible(NOTHING_WRITTEN)
@@ -38,7 +38,6 @@ def simulate(
     from ..bound.solve import ready
     from ..simulation.montecarlo import SIMULATION
     from ..store.common import begin_run, prepare_output, probe_readable
-    from ..store.files import save
     from ..workflows.options import check_jobs
     from ..workflows.simulate import (DEFAULT_POLICIES, plan_simulation, run_simulation,
                                       settings)
@@ -75,7 +74,7 @@ def simulate(
         finally:
             if bar is not None and bar.live.is_started:
                 bar.stop()
-    save(data, path)
+    save_result(data, path)
     sim = scenario.simulation
     for line in simulate_lines(data, sim.attack_schedule,
                                 flight=(sim.controller, sim.estimator)):

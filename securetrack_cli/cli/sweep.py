@@ -13,7 +13,7 @@ from ..errors import UserError
 from ..workflows import parallel
 from . import options
 from .console import (err, interruptible, load, log, notice, out, output_path, progress_bar,
-                      slice_cache)
+                      save_result, slice_cache)
 from .text import optima_table
 
 
@@ -32,7 +32,6 @@ def sweep(
 ) -> None:
     """Evaluate the bound J_est(p, q) over the p-q grid for every (D, alpha); write HDF5."""
     from ..store.common import begin_run, prepare_output
-    from ..store.files import save
     from ..workflows.options import check_jobs
     from ..workflows.sweep import check_sweep, run_sweep
     from ..workflows.tasks import Progress
@@ -58,7 +57,7 @@ def sweep(
         finally:
             if bar is not None:
                 bar.stop()
-    save(data, path)
+    save_result(data, path)
     elapsed = time.perf_counter() - start
     if not quiet:
         for line in optima_table(data.wait, data.alpha, data.p_star, data.q_star, data.J_star):

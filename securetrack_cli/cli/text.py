@@ -47,7 +47,7 @@ def optimize_lines(data) -> list[str]:
                 grad = data.gradient
                 if np.all(np.isfinite(grad[i, k])):
                     lines.append(f"{'':>11}gradient: " + ", ".join(
-                        f"dJ/d{c} = {v:.6g}" for c, v in
+                        f"dJ/d{c} = {v + 0.0:.6g}" for c, v in
                         zip(coordinate_names(n) + ["alpha"], grad[i, k])))
         rows = np.flatnonzero(bounds["wait"] == d)
         for r in rows:
@@ -107,37 +107,44 @@ def robust_block(rob) -> list[str]:
 def simulate_lines(data, schedule=(), names=None, flight=("hover", "kf")) -> list[str]:
     """What ``simulate`` prints after the Monte Carlo: the run (with the controller and
     estimator ``flight`` when they are not hover + kf), the attacker's schedule, per
-    policy the RMS position error, the cost with its 95 % interval, the steady-state mean
-    tr(Pi_k) next to the bound J_est(p, q) of eq. (22), and with a schedule the mean
-    tr(Pi_k) per segment. ``names``: the scenario's words (default: from ``data.info``)."""
+    policy the RMS position error, the cost with its 95 % interval, the steady mean
+    tr(Pi_k) over t >= simulation.settle next to the bound J_est(p, q) of eq. (22) ("not
+    settled" where the window's mean still moves), and with a schedule the mean tr(Pi_k)
+    per segment. ``names``: the scenario's words (default: from ``data.info``)."""
     from ..api import summarize
     from ..model.naming import BOUND, TRACE_STEADY
+    from ..scenario.load import recorded_settle
     from ..workflows.defences import segment_means
 
     names = names_of_file(data.info) if names is None else names
     rms = names.with_unit("RMS", names.position_unit())
+    settle = recorded_settle(data.info.config_yaml) if data.info is not None else 10.0
 
     how = "" if tuple(flight) == ("hover", "kf") else f", {flight[0]} + {flight[1]}"
     lines = [f"alpha = {data.alpha:g}, D = {data.wait}, {data.runs} runs x {data.steps} steps, "
-             f"{data.plant} plant{how}, seed {data.seed}"]
+             f"{data.plant} plant{how}, seed {data.seed}; steady: t >= {settle:g} s"]
     if schedule:
         lines.append("attack schedule: " + ", ".join(f"alpha {a:g} from {t:g} s"
                                                      for t, a in schedule)
                      + f" (alpha = {data.alpha:g} is the fixed policies' design alpha)")
-    lines.append(f"{'policy':<14} {'p':>5} {'q':>5} {rms:>8} {'RMS>10s':>8} "
+    lines.append(f"{'policy':<14} {'p':>5} {'q':>5} {rms:>8} {'RMS>' + format(settle, 'g') + 's':>8} "
                  f"{'cost (95% CI)':>26} {TRACE_STEADY:>18} {BOUND:>9}")
-    for row in summarize(data):
+    for row in summarize(data, settle):
         lo, hi = row["cost_ci95"]
+        notes = []
+        if row["settled"] is False:
+            notes.append("not settled: the mean still moves, not comparable with the bound")
+        if row["diverged_runs"]:
+            notes.append(f"{row['diverged_runs']} runs diverged")
         lines.append(f"{row['policy']:<14} {row['p']:>5.2f} {row['q']:>5.2f} "
                      f"{row['rms_error']:>8.3f} {row['rms_error_settled']:>8.3f} "
                      f"{row['cost_mean']:>9.2f} [{lo:>7.2f}, {hi:>7.2f}] "
                      f"{row['trace_cov_ss']:>11.3f}+-{row['trace_cov_ss_se']:<5.3f} "
-                     f"{row['J_bound']:>9.3f}" + (f"  ({row['diverged_runs']} runs diverged)"
-                                                   if row["diverged_runs"] else ""))
+                     f"{row['J_bound']:>9.3f}" + (f"  ({'; '.join(notes)})" if notes else ""))
     if schedule:
-        lines.append("mean tr P per schedule segment (from 10 s into it):")
+        lines.append(f"mean tr P per schedule segment (from {settle:g} s into it):")
         for label, r in data.policies.items():
-            segs = segment_means(data.time, r.trace_cov, schedule)
+            segs = segment_means(data.time, r.trace_cov, schedule, settle)
             lines.append(f"  {label:<14} " + "  ".join(f"[{t0:g}, {t1:g}) s a={a:g}: {m:.3f}"
                                                        for t0, t1, a, m in segs))
     return lines

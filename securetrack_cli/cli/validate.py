@@ -81,7 +81,7 @@ def scenario_summary(scenario) -> list[str]:
         if (sim.controller, sim.estimator) != ("hover", "kf"):
             lines.append(f"    flown by {sim.controller} + {sim.estimator} on the "
                          f"{sim.plant} plant")
-        lines += _integrity(sim)
+        lines += _integrity(sim, dict(zip(plant.states, names.state_units)))
     else:
         lines.append("  simulate: needs simulation.reference.states (2 or 3 state names)")
     return lines
@@ -105,16 +105,33 @@ def _detectability(scenario, plant, system) -> str:
     return "detectable alone: " + "; ".join(parts)
 
 
-def _integrity(sim) -> list[str]:
-    """The spoof and the detector, as simulate and detect will fly them."""
+def _integrity(sim, units: dict | None = None) -> list[str]:
+    """The spoof and the detector, as simulate and detect will fly them: every parameter,
+    the offsets and rates in the corrupted states' ``units`` {state: unit}."""
     sp, dc = sim.spoof, sim.detector
     if sp is None and (dc is None or dc.type == "none"):
         return []
+    units = units or {}
     lines = []
     if sp is not None:
         stop = "the end" if sp.stop is None else f"{sp.stop:g} s"
-        lines.append(f"    spoof: {sp.kind} on {sp.sensor} {', '.join(sp.states)} from "
-                     f"{sp.start:g} s to {stop}")
+        text = (f"    spoof: {sp.kind} on {sp.sensor} {', '.join(sp.states)} from "
+                f"{sp.start:g} s to {stop}")
+
+        def each(values, per: str = "") -> str:
+            return ", ".join(f"{state} {v:g}" + (f" {units[state]}{per}" if units.get(state)
+                                                 else (" per s" if per else ""))
+                             for state, v in zip(sp.states, values))
+        if sp.kind == "bias":
+            text += f"; bias {each(sp.bias)}"
+        elif sp.kind == "ramp":
+            text += f"; rate {each(sp.rate, '/s')} (offset 0 at {sp.start:g} s)"
+        elif sp.kind == "replay":
+            text += (f"; replays the readings from {sp.replay_from:g} s (lag "
+                     f"{sp.start - sp.replay_from:g} s)")
+        else:
+            text += "; the innovation of the true readings reversed"
+        lines.append(text)
     if dc is not None and dc.type != "none":
         test = (f"level {dc.false_alarm:g}" if dc.type == "chi2"
                 else f"drift {dc.drift:g}, threshold {dc.threshold:g}")

@@ -1,7 +1,7 @@
 """Provenance: what every result records about how it was made (:class:`ResultFile`)."""
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
 
@@ -11,7 +11,9 @@ from ..version import __version__
 @dataclass(frozen=True)
 class ResultFile:
     """The root attributes of a result file and the groups it holds; ``path`` is None for
-    a result still in memory."""
+    a result still in memory. ``names``: the scenario's words
+    (:class:`~securetrack_cli.model.naming.Names`) for the file's attributes and
+    coordinates, known for a result still in memory (None for one read from a file)."""
 
     path: Path | None
     version: str
@@ -20,6 +22,7 @@ class ResultFile:
     config_sha256: str
     physics_sha256: str
     groups: tuple[str, ...]
+    names: object = field(default=None, compare=False, repr=False)
 
 
 def result_info(scenario, group: str) -> ResultFile:
@@ -28,4 +31,5 @@ def result_info(scenario, group: str) -> ResultFile:
     return ResultFile(path=None, version=__version__,
                       created=datetime.now(timezone.utc).isoformat(timespec="seconds"),
                       config_yaml=scenario.to_yaml(), config_sha256=scenario.config_sha256(),
-                      physics_sha256=scenario.physics_sha256(), groups=(group,))
+                      physics_sha256=scenario.physics_sha256(), groups=(group,),
+                      names=scenario.names())

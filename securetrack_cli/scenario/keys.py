@@ -174,6 +174,10 @@ SPEC: Key = _section(
                        item=Key("name", "A state name."), min_items=2, max_items=3),
         ),
         duration=Key("number", "Simulated time per run [s].", 60.0, exclusive_minimum=0),
+        settle=Key("number", "Start of the steady window [s]: the steady mean of tr(Pi_k), "
+                             "the RMS error after the transient and the steady part of the "
+                             "figures are over t >= settle (before simulation.duration).",
+                   10.0, minimum=0),
         initial=Key("initial", "The mean initial state of every run (its spread is "
                                "noise.initial; the filter starts from it): origin (all "
                                "states 0), reference (on the circle's first point, with its "

@@ -198,3 +198,17 @@ def with_updates(scenario: Scenario, **changes) -> Scenario:
     except (TypeError, ValueError) as exc:
         raise UserError(f"with_updates: {one_line(str(exc))}") from None
     return parse_config(data, source="with_updates")
+
+
+def recorded_settle(config_yaml: str) -> float:
+    """The start of the steady window [s] (``simulation.settle``) of the config a result
+    file records, the default where it has none or cannot be read."""
+    from .scenario import SimulationConfig
+
+    try:
+        data = yaml.safe_load(config_yaml)
+        value = data["simulation"]["settle"]
+    except (yaml.YAMLError, TypeError, KeyError):
+        return SimulationConfig.settle
+    return float(value) if isinstance(value, (int, float)) and not isinstance(value, bool) \
+        else SimulationConfig.settle

@@ -163,6 +163,8 @@ class SimulationConfig:
     radius: float = 30.0
     period: float = 60.0
     duration: float = 60.0
+    #: The steady window starts here [s] (simulation.settle).
+    settle: float = 10.0
     state_weight: Matrix = identity(N_STATES)
     input_weight: Matrix = identity(N_INPUTS)
     runs: int = 100
@@ -340,6 +342,7 @@ class Scenario:
             "simulation": {
                 "reference": reference,
                 "duration": float(sc.duration),
+                **({"settle": float(sc.settle)} if sc.settle != SimulationConfig.settle else {}),
                 "weights": {"state": _plain_matrix(sc.state_weight),
                             "input": _plain_matrix(sc.input_weight)},
                 "runs": int(sc.runs),

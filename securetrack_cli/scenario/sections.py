@@ -308,6 +308,12 @@ def simulation(r: Reader, value: Any, plant: Plant, quadrotor: bool) -> Simulati
         key = "model.sample_time" if quadrotor else "plant.sample_time"
         r.fail("simulation.duration", f"must be at least {key} "
                                       f"({fmt(sample_time)} s), got {fmt(duration)}")
+    settle = d.settle
+    if "settle" in s:
+        settle = r.nonnegative(s["settle"], "simulation.settle")
+        if settle >= duration:
+            r.fail("simulation.settle", f"must be below simulation.duration "
+                                        f"({fmt(duration)} s), got {fmt(settle)}")
     qw, rw = identity(n), identity(m_in)
     if s.get("weights") is not None:
         w = r.mapping(s["weights"], "simulation.weights")
@@ -320,7 +326,7 @@ def simulation(r: Reader, value: Any, plant: Plant, quadrotor: bool) -> Simulati
     flown = options(r, s, d, quadrotor, states)
     initial = _initial(r, s["initial"], n) if "initial" in s else d.initial
     return SimulationConfig(center=center, radius=radius, period=period, duration=duration,
-                            state_weight=qw, input_weight=rw, states=states, initial=initial,
+                            settle=settle, state_weight=qw, input_weight=rw, states=states, initial=initial,
                             **flown, **defences(r, s, duration))
 
 

@@ -52,7 +52,8 @@ from .tracker import Tracker
 
 #: Runs per work unit (one chunk); fixed so the partition never depends on the workers.
 CHUNK_RUNS = 125
-#: The position error statistics "after the transient" start at this time [s].
+#: The steady window's start when no simulation.settle is given [s]: the position error
+#: statistics "after the transient" and the steady mean of tr(Pi_k) start at this time.
 SETTLE_TIME = 10.0
 
 #: The compiled closed loop (:mod:`securetrack_cli.simulation.kernel`), for
@@ -439,14 +440,17 @@ def policy_summaries(time: np.ndarray, policies: Mapping[str, object],
     """Per policy of ``policies`` {label: an object with attributes p, q, J_bound, error,
     cost, trace_cov, such as a :class:`~securetrack_cli.data.simulate.PolicyRun`} on the time axis ``time``
     (steps+1,) [s]: RMS position error over the run and for t >= settle_time, mean cost
-    with a 95 % t confidence interval, the steady-state mean of tr(Pi_k) (over runs and
-    the second half of the steps, with its Monte Carlo standard error over runs) and
-    J_bound = J_est(p, q) (eq. 22), and the number of runs whose state diverged (NaN or
-    inf, possible on the nonlinear plant; the error statistics then are NaN)."""
+    with a 95 % t confidence interval, the steady mean of tr(Pi_k) over runs and the
+    steps with t >= settle_time, with its Monte Carlo standard error over runs and whether
+    it had settled there (:func:`.steady.steady_trace`), J_bound = J_est(p, q) (eq. 22)
+    and their ratio (NaN where J_bound is not finite), and the number of runs whose state
+    diverged (NaN or inf, possible on the nonlinear plant; the error statistics then are
+    NaN)."""
     from scipy import stats
 
+    from .steady import steady_trace
+
     rows = []
-    steps = len(time) - 1
     late = time >= settle_time - 1e-9
     for name, pr in policies.items():
         runs = pr.cost.shape[0]
@@ -455,18 +459,18 @@ def policy_summaries(time: np.ndarray, policies: Mapping[str, object],
             half = float(stats.t.ppf(0.975, runs - 1) * np.std(pr.cost, ddof=1) / math.sqrt(runs))
         else:
             half = float("nan")
-        ss = pr.trace_cov[:, steps // 2 + 1:] if steps >= 2 else pr.trace_cov
-        per_run = ss.mean(axis=1)
-        ss_se = float(np.std(per_run, ddof=1) / math.sqrt(runs)) if runs > 1 else float("nan")
+        steady = steady_trace(time, pr.trace_cov, settle_time)
+        bound = float(pr.J_bound)
         rows.append(dict(
             policy=name, p=pr.p, q=pr.q,
             rms_error=float(np.sqrt(np.mean(pr.error ** 2))),
             rms_error_settled=float(np.sqrt(np.mean(pr.error[:, late] ** 2))) if late.any() else float("nan"),
             cost_mean=mean, cost_ci95=(mean - half, mean + half),
-            trace_cov_ss=float(per_run.mean()), trace_cov_ss_se=ss_se,
+            trace_cov_ss=steady["mean"], trace_cov_ss_se=steady["se"],
+            settled=steady["settled"], steady_window=steady["window"],
             J_bound=pr.J_bound,
-            ratio_to_bound=float(per_run.mean() / pr.J_bound) if np.isfinite(pr.J_bound) else 0.0,
+            ratio_to_bound=(steady["mean"] / bound if np.isfinite(bound) and bound != 0
+                            else float("nan")),
             diverged_runs=int(np.sum(~np.all(np.isfinite(pr.error), axis=1))),
         ))
     return rows
-

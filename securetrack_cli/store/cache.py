@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import UserError
-from .common import is_no_space, no_space_message, remove_leftovers
+from .common import as_umask_says, is_no_space, no_space_message, remove_leftovers
 
 DEFAULT_CACHE_DIR = Path("results") / ".cache"
 CACHE_ENV = "SECURETRACK_CACHE_DIR"
@@ -92,6 +92,7 @@ class SliceCache:
             np.save(buf, np.ascontiguousarray(value), allow_pickle=False)
             body = buf.getvalue()
             fd, tmp = tempfile.mkstemp(prefix=f".{key[:12]}.", suffix=".tmp", dir=path.parent)
+            as_umask_says(fd)
             with os.fdopen(fd, "wb") as fh:
                 fh.write(hashlib.sha256(body).digest())
                 fh.write(body)

@@ -90,6 +90,28 @@ def no_space_message(path: str | os.PathLike, exc: OSError, kept: str = "") -> s
             f"file-size limit reached){kept}; free some space and rerun")
 
 
+def user_mode() -> int:
+    """The mode a file created now gets from the process's umask (0o666 & ~umask): what
+    ``open()`` would give it. Read from /proc on Linux (threads may be writing: the umask is
+    never changed); elsewhere the umask is set and restored once."""
+    try:
+        with open("/proc/self/status", encoding="ascii") as fh:
+            for line in fh:
+                if line.startswith("Umask:"):
+                    return 0o666 & ~int(line.split()[1], 8)
+    except (OSError, ValueError, IndexError):
+        pass
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return 0o666 & ~mask
+
+
+def as_umask_says(fd: int) -> None:
+    """Give a temporary file made by ``tempfile.mkstemp`` (mode 0600) the mode the umask
+    gives an ordinary new file, before it is renamed into place."""
+    os.fchmod(fd, user_mode())
+
+
 def _write_all(fd: int, data: bytes) -> None:
     view = memoryview(data)
     while view:
@@ -161,6 +183,7 @@ def atomic_h5(path: str | os.PathLike, info: ResultFile) -> Iterator[h5py.File]:
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=directory)
     try:
         fcntl.flock(fd, fcntl.LOCK_EX)  # ours until renamed: no other run removes it
+        as_umask_says(fd)
         with h5py.File(f"{tmp}.mem", "w", driver="core", backing_store=False) as f:
             f.attrs["securetrack_version"] = info.version
             f.attrs["created"] = info.created
@@ -188,6 +211,23 @@ def atomic_h5(path: str | os.PathLike, info: ResultFile) -> Iterator[h5py.File]:
         with contextlib.suppress(OSError):
             os.unlink(tmp)
         raise
+
+
+def file_words(info: ResultFile | None):
+    """The :class:`~securetrack_cli.model.naming.Names` a file's attributes and coordinates
+    are written in: the scenario's (``info.names``), or neutral words (S1, S2, axes x, y,
+    z, no unit) for a result whose scenario's words are not known."""
+    from ..model.naming import Names
+
+    if info is not None and info.names is not None:
+        return info.names
+    return Names(sensors=("S1", "S2"), states=("x", "y", "z"), units=("", "", ""),
+                 vehicle="", paper=False)
+
+
+def transition_name(words, i: int, j: int) -> str:
+    """'P(GPS -> camera)': the switch from selectable sensor i to j, in plain ASCII."""
+    return f"P({words.sensor_word(i)} -> {words.sensor_word(j)})"
 
 
 def array_sha256(arr: np.ndarray) -> str:

@@ -15,7 +15,7 @@ import numpy as np
 from ..data.detect import DetectData
 from ..data.provenance import ResultFile
 from ..errors import UserError
-from .common import DETECT_GROUP, as_text, read_all, read_checked, require_group, require_members, \
+from .common import DETECT_GROUP, as_text, file_words, read_all, read_checked, require_group, require_members, \
     write_dataset
 
 GROUP = DETECT_GROUP
@@ -48,8 +48,10 @@ def write(f: h5py.File, data: DetectData) -> None:
     }
     for name, ds in scales.items():   # named dimensions for netCDF readers
         ds.make_scale(name)
+    unit = file_words(data.info).position_unit()
     two = {"p_detect": "P(an alarm at or after the spoof's start by time t)",
-           "deviation": "noise-free position deviation caused by the spoof [m]"}
+           "deviation": "noise-free position deviation caused by the spoof"
+                        + (f" [{unit}]" if unit else "")}
     for name, long_name in two.items():
         ds = write_dataset(g, name, np.asarray(getattr(data, name), float), long_name=long_name)
         ds.dims[0].attach_scale(scales["policy"])

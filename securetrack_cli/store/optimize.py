@@ -12,8 +12,8 @@ import numpy as np
 from ..data.optimize import BOUNDARY_FIELDS, SAMPLE_FIELDS, OptimizeData, RobustData
 from ..data.provenance import ResultFile
 from ..errors import UserError
-from .common import (OPTIMIZE_GROUP, as_text, read_all, read_checked, require_group, require_members,
-                     write_dataset)
+from .common import (OPTIMIZE_GROUP, as_text, file_words, read_all, read_checked, require_group,
+                     require_members, transition_name, write_dataset)
 
 GROUP = OPTIMIZE_GROUP
 WHAT = "an optimize file"
@@ -87,9 +87,10 @@ def write(f: h5py.File, data: OptimizeData) -> None:
     codes = sorted(data.regime_names)
     g.attrs["regime_codes"] = np.array(codes, dtype=np.int64)
     g.attrs["regime_labels"] = [data.regime_names[c] for c in codes]
+    words = file_words(data.info)
     axes = {
         "wait": write_dataset(g, "wait", np.asarray(data.wait, np.int64),
-                              long_name="camera wait D [steps]"),
+                              long_name=f"{words.sensor_word(1)} wait D [steps]"),
         "alpha": write_dataset(g, "alpha", np.asarray(data.alpha, float),
                                long_name="attack probability alpha"),
     }
@@ -98,7 +99,8 @@ def write(f: h5py.File, data: OptimizeData) -> None:
     docs = {k: v[2] for k, v in DATASETS.items()}
     if n == 2:
         arrays["p_star"], arrays["q_star"] = arrays["x"][..., 0], arrays["x"][..., 1]
-        docs.update(p_star="optimal P(GPS -> camera) p*", q_star="optimal P(camera -> GPS) q*")
+        docs.update(p_star=f"optimal {transition_name(words, 0, 1)} p*",
+                    q_star=f"optimal {transition_name(words, 1, 0)} q*")
     for name, arr in arrays.items():
         ds = write_dataset(g, name, arr, long_name=docs[name])
         ds.dims[0].attach_scale(axes["wait"])
@@ -112,7 +114,7 @@ def write(f: h5py.File, data: OptimizeData) -> None:
                 arr = arr.astype(np.int64 if name in _INTEGER else float)
             write_dataset(sg, name, arr)
     if data.robust is not None:
-        write_robust(g, data.robust)
+        write_robust(g, data.robust, words)
 
 
 def read(f: h5py.File, info: ResultFile) -> OptimizeData:
@@ -165,15 +167,15 @@ ROBUST = "robust"
 ROBUST_DATASETS = {"p": "p", "q": "q", "regret": "regret", "alpha_worst": "alpha_worst"}
 WORST_CASE_DATASETS = {"p": "worst_p", "q": "worst_q", "J_worst": "J_worst"}
 CURVE_DATASETS = ("alpha", "J_star", "J_robust", "J_worst_case")
-_ROBUST_LONG = {"p": "P(GPS -> camera) p", "q": "P(camera -> GPS) q",
-                "regret": "max over alpha of J / J* - 1", "alpha_worst": "alpha of that max",
+_ROBUST_LONG = {"regret": "max over alpha of J / J* - 1", "alpha_worst": "alpha of that max",
                 "J_worst": "max over alpha in [low, high] of J (= J*(high))"}
 
 
-def write_robust(g: h5py.Group, rob: RobustData) -> None:
+def write_robust(g: h5py.Group, rob: RobustData, words=None) -> None:
     """``robust/{wait, low, high, p, q, regret, alpha_worst}``, ``robust/worst_case/{p, q,
     J_worst}`` and ``robust/curves`` inside the group ``g`` (``/optimize``), every per-D
-    dataset on the dimension scale ``wait``; shapes checked first (ValueError)."""
+    dataset on the dimension scale ``wait``; shapes checked first (ValueError). ``words``:
+    the scenario's :class:`~securetrack_cli.model.naming.Names` for the attributes."""
     wait = np.asarray(rob.wait, dtype=np.int64)
     if not 0.0 <= float(rob.low) <= float(rob.high) <= 1.0:
         raise ValueError(f"robust: need 0 <= low <= high <= 1, got {rob.low}, {rob.high}")
@@ -193,7 +195,10 @@ def write_robust(g: h5py.Group, rob: RobustData) -> None:
                                "[low, high] of J(p, q, alpha) / J*(alpha) - 1 (continuous "
                                "alpha); worst_case: min over policies of max over alpha of J "
                                "(the optimum at high, J being non-decreasing in alpha)")
-    scale = write_dataset(rg, "wait", wait, long_name="camera wait D [steps]")
+    words = file_words(None) if words is None else words
+    long = dict(_ROBUST_LONG, p=f"{transition_name(words, 0, 1)} p",
+                q=f"{transition_name(words, 1, 0)} q")
+    scale = write_dataset(rg, "wait", wait, long_name=f"{words.sensor_word(1)} wait D [steps]")
     scale.make_scale("wait")
     write_dataset(rg, "low", np.float64(rob.low), long_name="lowest alpha of the interval")
     write_dataset(rg, "high", np.float64(rob.high), long_name="highest alpha of the interval")
@@ -201,7 +206,7 @@ def write_robust(g: h5py.Group, rob: RobustData) -> None:
     for grp, names in ((rg, ROBUST_DATASETS), (wg, WORST_CASE_DATASETS)):
         for name, field in names.items():
             ds = write_dataset(grp, name, np.asarray(getattr(rob, field), dtype=float),
-                               long_name=_ROBUST_LONG[name])
+                               long_name=long[name])
             ds.dims[0].attach_scale(scale)
     if rob.curves is not None:
         cg = rg.create_group("curves")

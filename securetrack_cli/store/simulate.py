@@ -14,7 +14,7 @@ import numpy as np
 from ..data.provenance import ResultFile
 from ..data.simulate import Adaptation, Detection, PolicyRun, SimulateData
 from ..errors import UserError
-from .common import SIMULATE_GROUP, as_text, read_all, read_checked, require_group, require_members, \
+from .common import SIMULATE_GROUP, as_text, file_words, read_all, read_checked, require_group, require_members, \
     write_dataset
 
 GROUP = SIMULATE_GROUP
@@ -121,6 +121,10 @@ def write(f: h5py.File, data: SimulateData) -> None:
     for key, kind in ATTRS.items():
         g.attrs[key] = kind(getattr(data, key))
     k_ref = np.shape(data.reference)[1]
+    words = file_words(data.info)
+    axis = list(words.states) if len(words.states) == k_ref else ["x", "y", "z"][:k_ref]
+    unit = words.position_unit() if len(words.states) == k_ref else ""
+    width = max(len(a.encode()) for a in axis)
     scales = {
         "time": write_dataset(g, "time", np.asarray(data.time, np.float64),
                               long_name="time [s]", units="s"),
@@ -129,14 +133,15 @@ def write(f: h5py.File, data: SimulateData) -> None:
         "step": write_dataset(g, "step", np.arange(steps, dtype=np.int64),
                               long_name="time step k of the chain (r_k, a_k)"),
         # fixed-length bytes (checksummed like any array); _Encoding: xarray decodes to str
-        "axis": write_dataset(g, "axis", np.array([b"x", b"y", b"z"][:k_ref], dtype="S1"),
+        "axis": write_dataset(g, "axis", np.array([a.encode() for a in axis], dtype=f"S{width}"),
                               long_name="position axis (the reference states, in order)",
                               _Encoding="utf-8"),
     }
     for name, ds in scales.items():
         ds.make_scale(name)
     ref = write_dataset(g, "reference", np.asarray(data.reference, np.float64),
-                        long_name="reference position [m]", units="m")
+                        long_name="reference position" + (f" [{unit}]" if unit else ""),
+                        **({"units": unit} if unit else {}))
     ref.dims[0].attach_scale(scales["time"])
     ref.dims[1].attach_scale(scales["axis"])
     for label, run in data.policies.items():
@@ -164,10 +169,10 @@ def write(f: h5py.File, data: SimulateData) -> None:
                       long_name="the spoof's offset on the corrupted rows (NaN: replay, flip)")
     for label, run in data.policies.items():
         if run.detection is not None:
-            _write_detection(g, g[label], run.detection)
+            _write_detection(g, g[label], run.detection, unit)
 
 
-def _write_detection(g: h5py.Group, pg: h5py.Group, det: Detection) -> None:
+def _write_detection(g: h5py.Group, pg: h5py.Group, det: Detection, unit: str) -> None:
     for name, long_name in STEP_DATASETS.items():
         arr = np.asarray(getattr(det, name), dtype=bool if name == "alarm" else float)
         ds = write_dataset(pg, name, arr, chunks=run_chunks(arr.shape, arr.itemsize),
@@ -175,8 +180,9 @@ def _write_detection(g: h5py.Group, pg: h5py.Group, det: Detection) -> None:
         ds.dims[0].attach_scale(g["run"])   # the dimensions netCDF readers see
         ds.dims[1].attach_scale(g["step"])
     for name, (long_name, units) in RUN_FIGURES.items():
+        units = unit if units == "m" else units  # a position error: the reference's unit
         ds = write_dataset(pg, name, np.asarray(getattr(det, name), dtype=float),
-                           long_name=long_name, units=units)
+                           long_name=long_name, **({"units": units} if units else {}))
         ds.dims[0].attach_scale(g["run"])
     pg.attrs["false_alarm_rate"] = float(det.false_alarm_rate)
 

@@ -11,7 +11,8 @@ import numpy as np
 from ..data.provenance import ResultFile
 from ..data.sweep import SweepData
 from ..errors import UserError
-from .common import SWEEP_GROUP, read_all, require_group, require_members, write_dataset
+from .common import (SWEEP_GROUP, file_words, read_all, require_group, require_members,
+                     transition_name, write_dataset)
 
 GROUP = SWEEP_GROUP
 WHAT = "a sweep file"
@@ -21,6 +22,7 @@ _ARRAYS = ("alpha", "wait", "p", "q", "J", "p_star", "q_star", "J_star")
 
 def write(f: h5py.File, data: SweepData) -> None:
     """``/sweep``: the axes as dimension scales of J (n_D, n_alpha, n_p, n_q)."""
+    words = file_words(data.info)
     g = f.create_group(GROUP)
     g.attrs["tol"] = float(data.tol)
     g.attrs["max_iter"] = int(data.max_iter)
@@ -28,11 +30,11 @@ def write(f: h5py.File, data: SweepData) -> None:
                               "NaN at p = q = 0; optima per eq. (24)")
     axes = {
         "wait": write_dataset(g, "wait", np.asarray(data.wait, dtype=np.int64),
-                              long_name="camera wait D [steps]"),
+                              long_name=f"{words.sensor_word(1)} wait D [steps]"),
         "alpha": write_dataset(g, "alpha", np.asarray(data.alpha, float),
                                long_name="attack probability alpha"),
-        "p": write_dataset(g, "p", np.asarray(data.p, float), long_name="P(GPS -> camera) p"),
-        "q": write_dataset(g, "q", np.asarray(data.q, float), long_name="P(camera -> GPS) q"),
+        "p": write_dataset(g, "p", np.asarray(data.p, float), long_name=f"{transition_name(words, 0, 1)} p"),
+        "q": write_dataset(g, "q", np.asarray(data.q, float), long_name=f"{transition_name(words, 1, 0)} q"),
     }
     for ax in axes.values():
         ax.make_scale(ax.name.rsplit("/", 1)[-1])

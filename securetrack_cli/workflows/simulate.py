@@ -56,10 +56,11 @@ class PolicyRequest:
 # --------------------------------------------------------------------------- parsing
 
 
-def parse_policy(text: str) -> tuple[str, object]:
+def parse_policy(text: str, sensors: tuple[str, ...] = ("gps", "camera")
+                 ) -> tuple[str, object]:
     """'optimal' | 'adaptive' | 'robust' -> (name, None); 'gps' | 'camera' | 'periodic' |
     'p=0.3,q=0.7' -> (label, (p, q)); 'P=[[...], ...]' -> (label, the N x N switching
-    matrix). Raises UserError."""
+    matrix). Raises UserError, listing the policies by the selectable ``sensors``' names."""
     t = str(text).strip().lower().replace(" ", "")
     if t.startswith("p=[["):
         try:
@@ -86,7 +87,8 @@ def parse_policy(text: str) -> tuple[str, object]:
         return t, NAMED_POLICIES[t]
     parts = dict(kv.split("=", 1) for kv in t.split(",") if "=" in kv)
     if set(parts) != {"p", "q"} or t.count(",") != 1:
-        raise UserError(f"policy {text!r}: unknown policy; use optimal, gps, camera, "
+        raise UserError(f"policy {text!r}: unknown policy; use optimal, "
+                        f"{', '.join(sensors[:2])}, "
                         "periodic, adaptive, robust or p=<0..1>,q=<0..1>")
     try:
         p, q = float(parts["p"]), float(parts["q"])
@@ -150,7 +152,7 @@ def policy_requests(policies, sensors: tuple[str, ...] = ("gps", "camera")
                 out.append(PolicyRequest(str(k), check_pair(k, *map(float, v))))
         requests = out
     else:
-        requests = [sensor_policy(t, sensors) or PolicyRequest(*parse_policy(t))
+        requests = [sensor_policy(t, sensors) or PolicyRequest(*parse_policy(t, sensors))
                     for t in policies]
     if not requests:
         raise UserError("policies: none given")
