@@ -89,6 +89,8 @@ def test_detect_writes_its_group_and_plot_draws_it(capsys):
     ("", "detect needs simulation.detector"),
     ("  spoof: {sensor: gps, kind: replay, start: 2.0, replay_from: 1.0}\n"
      "  detector: {type: chi2}\n", "kind replay"),
+    (SPOOF, "simulation.detector.on_alarm: switch"),
+    (SPOOF.replace("switch", "reject"), "simulation.detector.on_alarm: reject"),
 ])
 def test_detect_refuses_in_one_line(capsys, extra, words):
     rc, out, err = run(capsys, "detect", _config(extra), "-o", "d.h5")

@@ -72,7 +72,9 @@ def test_simulate_with_its_defences_and_detector(tmp_path):
 
 
 def test_detect(tmp_path):
-    data = st.run_detect(SCENARIO, policies=["gps", "camera"], alpha=0.4, wait=0)
+    scenario = {**SCENARIO, "simulation": {**SCENARIO["simulation"], "detector": {
+        **SCENARIO["simulation"]["detector"], "on_alarm": "none"}}}
+    data = st.run_detect(scenario, policies=["gps", "camera"], alpha=0.4, wait=0)
     assert_same(_back(data, tmp_path / "d.h5"), data, skip=NEW_ON_DISK)
 
 

@@ -27,7 +27,6 @@ def plot(
 ) -> None:
     """Draw the figures of a result file (read only, never recomputed): one image each."""
     from ..plots.optimize import robust_figures
-    from ..plots.simulate import defence_figures, simulate_figures
     from ..plots.sweep import sweep_figures
     from ..policy.regimes import sweep_regimes
     from ..store.common import as_umask_says, prepare_directory, probe_readable
@@ -61,11 +60,10 @@ def plot(
                 figures.update(robust_figures(found.optimize.robust, words))
         sim = found.simulate
         if sim is not None:
-            figures.update(simulate_figures(sim.time, sim.reference, sim.policies,
-                                            sim.alpha, sim.wait, words))
-            figures.update(defence_figures(sim, words))
+            figures.update(_simulate_plots(sim, words))
         if found.detect is not None:
-            figures.update(_detect_plots(found.detect, simulate_file))
+            figures.update(_detect_plots(found.detect, simulate_file,
+                                         words.position_unit()))
     except ValueError as exc:  # e.g. an --alpha the sweep does not hold (names the nearest)
         raise UserError(f"{file}: {exc}") from None
     directory = output if output is not None else file.parent / f"{file.stem}-plots"
@@ -88,6 +86,55 @@ def plot(
         out.print(str(target), markup=False)
 
 
+def _simulate_plots(sim, words) -> dict:
+    """The figures of a simulate file: the Monte Carlo's, steady from the recorded
+    simulation.settle on, the spoof's start marked, and with a detector its statistic
+    against its threshold per policy that flies a tested sensor."""
+    from ..plots.integrity import integrity_figures
+    from ..plots.simulate import defence_figures, simulate_figures
+    from ..scenario.load import recorded_settle
+
+    settle = recorded_settle(sim.info.config_yaml)
+    scenario = _scenario_of(sim.info)
+    integrity = None if scenario is None else scenario.simulation
+    spoof = None if integrity is None or integrity.spoof is None else integrity.spoof.start
+    figures = simulate_figures(sim.time, sim.reference, sim.policies, sim.alpha, sim.wait,
+                               words, settle, spoof)
+    figures.update(defence_figures(sim, words))
+    dc = None if integrity is None else integrity.detector
+    if dc is not None and any(run.detection is not None for run in sim.policies.values()):
+        figures.update(integrity_figures(sim, detector_thresholds(scenario), spoof,
+                                         dc.hold if dc.on_alarm == "switch" else None,
+                                         words))
+    return figures
+
+
+def _scenario_of(info):
+    """The scenario a file records, or None where its config no longer reads as one."""
+    from .console import recorded_scenario
+
+    try:
+        return recorded_scenario(info)
+    except UserError:
+        return None
+
+
+def detector_thresholds(scenario) -> dict[str, float]:
+    """The alarm thresholds of the scenario's detector on its statistic g_k, by legend
+    label: chi2's chi2.ppf(1 - false_alarm, b) for the rows b of each tested sensor (and
+    of all of them together); none for the cusum, whose alarm is on its sums."""
+    from scipy import stats
+
+    dc = scenario.simulation.detector
+    if dc is None or dc.type != "chi2":
+        return {}
+    system = scenario.system()
+    rows = {s.name: s.rows for s in system.sensors if s.name in dc.sensors}
+    counts = sorted(set(rows.values()) | ({sum(rows.values())} if len(rows) > 1 else set()))
+    return {f"threshold ({b} rows, level {dc.false_alarm:g})":
+            float(stats.chi2.isf(dc.false_alarm, b)) for b in counts}
+
+
 def _optimize_plots(o, words) -> dict:
     """The optimize figures of an :class:`~securetrack_cli.data.optimize.OptimizeData`."""
     from ..plots.optimize import optimize_figures
@@ -102,7 +149,7 @@ def _optimize_plots(o, words) -> dict:
         samples=o.samples, words=words)
 
 
-def _detect_plots(data, simulate_file) -> dict:
+def _detect_plots(data, simulate_file, unit: str) -> dict:
     """The detect figures of a file, with a simulate file's Monte Carlo on top."""
     from ..plots.detect import detect_figures
     from ..store.files import read_simulate
@@ -113,4 +160,4 @@ def _detect_plots(data, simulate_file) -> dict:
         if not any(run.detection is not None for run in mc.policies.values()):
             raise UserError(f"{simulate_file}: holds no detection figures (simulate a scenario "
                             "with simulation.detector)")
-    return detect_figures(data, mc)
+    return detect_figures(data, mc, unit)

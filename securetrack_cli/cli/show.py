@@ -185,9 +185,11 @@ def _show_document(file: Path, found, cfg: dict, checked: list[str] | None) -> d
         detection = {label: run.detection for label, run in sim.policies.items()
                      if run.detection is not None}
         if detection:  # the integrity figures simulate printed
-            from .text import detection_summary
+            from .text import detection_summary, spoof_step
 
-            doc["simulate"]["detection"] = {label: detection_summary(d)
+            recorded = _recorded(cfg)
+            start = None if recorded is None else spoof_step(sim, recorded)
+            doc["simulate"]["detection"] = {label: detection_summary(d, start)
                                             for label, d in detection.items()}
         doc.update(_defences_document(sim))
     if found.detect is not None:

@@ -153,7 +153,8 @@ def simulate_lines(data, schedule=(), names=None, flight=("hover", "kf")) -> lis
 def integrity_lines(data, scenario) -> list[str]:
     """Per policy under an integrity attack (``simulate``): the detector's false-alarm
     rate before the spoof, the share of runs with a detection, the median detection time
-    and the median max_deviation (the spoofer's largest drag despite the reaction)."""
+    and the median max_deviation (the spoofer's largest drag despite the reaction); "not
+    tested" where the policy flew no tested sensor (:func:`detection_summary`)."""
     detection = {label: run.detection for label, run in data.policies.items()
                  if run.detection is not None}
     if not detection:
@@ -164,29 +165,49 @@ def integrity_lines(data, scenario) -> list[str]:
         f"spoof: {sp.kind} on {sp.sensor} {', '.join(sp.states)} from {sp.start:g} s")
     how = "detector: none" if dc is None or dc.type == "none" else (
         f"detector: {dc.type} on {', '.join(dc.sensors)}, on alarm {dc.on_alarm}")
+    unit = names_of_file(data.info).position_unit()
+    dev = "median max dev" + (f" [{unit}]" if unit else "")
     lines = [f"{what}; {how}",
-             f"{'policy':<14} {'false alarms':>12} {'detected':>9} {'median t_det [s]':>17} "
-             f"{'median max dev [m]':>19}"]
+             f"{'policy':<14} {'false alarms':>12} {'detected':>10} {'median t_det [s]':>17} "
+             f"{dev:>19}"]
+    start = spoof_step(data, scenario)
     for label, found in detection.items():
-        row = detection_summary(found)
-        lines.append(f"{label:<14} {row['false_alarm_rate']:>12.4f} {row['detected']:>9.1%} "
-                     f"{row['median_detection_time']:>17.2f} "
-                     f"{row['median_max_deviation']:>19.2f}")
+        row = detection_summary(found, start)
+        alarms = (f"{row['false_alarm_rate']:>12.4f}" if row["tested_before_start"]
+                  else f"{'not tested':>12}")
+        if row["tested_after_start"]:
+            after = (f"{row['detected']:>10.1%} {row['median_detection_time']:>17.2f}")
+        else:
+            after = f"{'not tested':>10} {'':>17}"
+        lines.append(f"{label:<14} {alarms} {after} {row['median_max_deviation']:>19.2f}")
     return lines
 
 
-def detection_summary(detection) -> dict:
+def spoof_step(data, scenario) -> int | None:
+    """The spoof's first step in a simulate result of ``scenario`` (None: no spoof)."""
+    sp = scenario.simulation.spoof
+    return None if sp is None else int(round(sp.start / data.sample_time))
+
+
+def detection_summary(detection, start: int | None = None) -> dict:
     """The printed figures of one policy's :class:`~securetrack_cli.data.simulate.Detection`:
     false-alarm rate, share of runs with a detection, median detection time [s] and median
-    max_deviation [m] (NaN without)."""
+    max_deviation [m] (NaN without), and whether a tested sensor measured at any step
+    before and from the spoof's first step ``start`` on (None: no spoof, every step is
+    before it); the figures of a part never tested are NaN."""
     det = np.asarray(detection.detection_time)
+    measured = np.isfinite(np.asarray(detection.statistic))
+    first = measured.shape[1] if start is None else min(int(start), measured.shape[1])
+    before, after = bool(measured[:, :first].any()), bool(measured[:, first:].any())
     hit = np.isfinite(det)
     dev = np.asarray(detection.max_deviation)
     finite = dev[np.isfinite(dev)]
-    return dict(false_alarm_rate=float(detection.false_alarm_rate),
-                detected=float(hit.mean()) if det.size else float("nan"),
-                median_detection_time=float(np.median(det[hit])) if hit.any() else float("nan"),
-                median_max_deviation=float(np.median(finite)) if finite.size else float("nan"))
+    nan = float("nan")
+    return dict(false_alarm_rate=float(detection.false_alarm_rate) if before else nan,
+                detected=float(hit.mean()) if det.size and after else nan,
+                median_detection_time=float(np.median(det[hit])) if hit.any() else nan,
+                median_max_deviation=float(np.median(finite)) if finite.size else nan,
+                tested_before_start=before, tested_after_start=after)
 
 
 #: The times after the spoof's start at which ``detect`` reports its figures [s].
@@ -195,11 +216,13 @@ DETECT_MARKS = (1.0, 5.0, 10.0)
 
 def detect_rows(data) -> dict:
     """Per policy of a detect file: P(detect by start + m) and the deviation then, for m in
-    :data:`DETECT_MARKS` (what ``detect`` prints and ``show --json`` carries)."""
+    :data:`DETECT_MARKS` (what ``detect`` prints and ``show --json`` carries); ``tested``
+    False (and P(detect) NaN) for a policy that flies no tested sensor after the start."""
     start = float(data.attrs.get("start", 0.0))
     idx = [min(int(np.searchsorted(data.time, start + m - 1e-9)), data.time.size - 1)
            for m in DETECT_MARKS]
     return {str(label): {"after_start": list(DETECT_MARKS),
+                         "tested": bool(np.all(np.isfinite(data.p_detect[i]))),
                          "p_detect": [float(data.p_detect[i, k]) for k in idx],
                          "deviation": [float(data.deviation[i, k]) for k in idx]}
             for i, label in enumerate(data.policy)}
@@ -207,16 +230,21 @@ def detect_rows(data) -> dict:
 
 def detect_lines(data) -> list[str]:
     """What ``detect`` prints: the ARL0 and per policy P(detect) by 1, 5, 10 s after the
-    start and the deviation then."""
+    start and the deviation then (without a reaction to the alarms)."""
     start = float(data.attrs.get("start", 0.0))
+    unit = names_of_file(data.info).position_unit()
+    unit = f" [{unit}]" if unit else ""
     lines = [f"detector {data.attrs.get('detector')}: ARL0 = {data.arl0:.1f} tested steps; "
-             f"spoof from {start:g} s; {data.attrs.get('paths')} mode paths",
+             f"spoof from {start:g} s; {data.attrs.get('paths')} mode paths; deviation "
+             "without a reaction",
              f"{'policy':<14} " + " ".join(f"{'P(det by +' + format(m, 'g') + ' s)':>16}"
                                            for m in DETECT_MARKS)
-             + " " + " ".join(f"{'dev +' + format(m, 'g') + ' s [m]':>14}"
+             + " " + " ".join(f"{'dev +' + format(m, 'g') + ' s' + unit:>14}"
                               for m in DETECT_MARKS)]
     for label, row in detect_rows(data).items():
-        lines.append(f"{label:<14} " + " ".join(f"{v:>16.4f}" for v in row["p_detect"])
+        cells = (" ".join(f"{v:>16.4f}" for v in row["p_detect"]) if row["tested"]
+                 else f"{'not tested (flies no tested sensor)':>50}")
+        lines.append(f"{label:<14} " + cells
                      + " " + " ".join(f"{v:>14.2f}" for v in row["deviation"]))
     return lines
 

@@ -16,7 +16,7 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 
 from ..model.naming import PAPER_NAMES, Names
-from .style import (COLUMN_WIDTH, DOUBLE_WIDTH, FS_LEGEND, FS_TICK, SENSOR_COLORS,
+from .style import (fit_legend, COLUMN_WIDTH, DOUBLE_WIDTH, FS_LEGEND, FS_TICK, SENSOR_COLORS,
                     as_vector, cell_edges, check_ascending, finite_or_nan, new_figure,
                     regime_colors, style_axes)
 
@@ -102,7 +102,7 @@ def fig_optimize_policy(alpha, p_star, q_star, j_star, wait: int, boundaries=(),
         style_axes(ax2, None, words.with_unit(r"$J^* = \mathrm{tr}\,\bar{\Pi}(p^*, q^*)$",
                                           words.j_unit()))
         ax2.yaxis.label.set_color("tab:green")
-    fig.legend(handles=handles, loc="outside lower center", ncols=min(len(handles), 6),
+    fit_legend(fig, handles=handles, loc="outside lower center", ncols=min(len(handles), 6),
                fontsize=FS_LEGEND, frameon=False)
     return fig
 
@@ -181,7 +181,7 @@ def fig_optimize_regime_map(alpha, wait, regime, names: Mapping[int, str], n_sen
                      label=str(names.get(c, c))) for c in present]
     if ba.size:
         handles.append(Line2D([], [], color="black", linewidth=0.8, label="exact boundary"))
-    fig.legend(handles=handles, loc="outside lower center", ncols=2, fontsize=FS_LEGEND,
+    fit_legend(fig, handles=handles, loc="outside lower center", ncols=2, fontsize=FS_LEGEND,
                frameon=False)
     return fig
 
@@ -208,7 +208,7 @@ def fig_sensor_usage(alpha, usage, wait: int, boundaries=(),
         ax.set_xlim(alpha.min(), alpha.max())
     style_axes(ax, "attack probability α [-]", "share of time [-]",
            f"Sensor usage of the optimal policy, D = {int(wait)}")
-    ax.legend(fontsize=FS_LEGEND, ncols=min(usage.shape[1], 4))
+    fit_legend(ax, fontsize=FS_LEGEND, ncols=min(usage.shape[1], 4))
     return fig
 
 
@@ -294,7 +294,7 @@ def fig_robust(alpha, j_star, curves: Mapping[str, np.ndarray], low: float, high
            words.with_unit(r"bound $J = \mathrm{tr}\,\bar{\Pi}$", words.j_unit()),
            f"Robust policies for α in [{low:g}, {high:g}], D = {int(wait)}")
     ax.set_xlim(alpha[0], alpha[-1])
-    fig.legend(handles=ax.get_lines(), loc="outside lower center", ncols=2,
+    fit_legend(fig, handles=ax.get_lines(), loc="outside lower center", ncols=2,
                fontsize=FS_LEGEND, frameon=False)
     return fig
 

@@ -18,7 +18,7 @@ import mpl_toolkits.mplot3d  # noqa: F401  (registers the '3d' projection)
 from ..data.simulate import PolicyRun, SimulateData
 from ..model.naming import PAPER_NAMES, Names
 
-from .style import (COLUMN_WIDTH, DOUBLE_WIDTH, FS_LABEL, FS_LEGEND, FS_TICK, FS_TITLE,
+from .style import (fit_legend, COLUMN_WIDTH, DOUBLE_WIDTH, FS_LABEL, FS_LEGEND, FS_TICK, FS_TITLE,
                     OPTIMAL_COLOR, REFERENCE_STYLE, as_vector, new_figure, policy_colors,
                     policy_linestyle, policy_order, style_axes, title_suffix)
 
@@ -36,8 +36,11 @@ __all__ = [
 
 # --------------------------------------------------------------------------- figures
 def fig_trajectories(time, reference, positions: Mapping[str, np.ndarray], alpha,
-                     wait, names: Names = PAPER_NAMES) -> Figure:
-    """Paper Figs. 3-4: reference circle (dashed black) and one run per policy.
+                     wait, names: Names = PAPER_NAMES, runs: int | None = None,
+                     spoof_start: float | None = None) -> Figure:
+    """Paper Figs. 3-4: reference circle (dashed black) and one run per policy (run 1 of
+    ``runs``, said in the title when given; the spoof's start marked on each run with
+    ``spoof_start`` [s]).
 
     Left a 3-D view (mpl_toolkits.mplot3d), right the top view of the first two
     reference states; each policy's line is labelled with the policy name and coloured by
@@ -73,14 +76,23 @@ def fig_trajectories(time, reference, positions: Mapping[str, np.ndarray], alpha
         if ax3 is not None:
             ax3.plot(pos[:, 0], pos[:, 1], pos[:, 2], **style)
         ax2.plot(pos[:, 0], pos[:, 1], **style)
+    if spoof_start is not None:
+        k0 = min(int(np.searchsorted(time, spoof_start - 1e-9)), time.size - 1)
+        for j, label in enumerate(labels):
+            pos = np.asarray(positions[label], dtype=float)
+            ax2.plot(pos[k0, 0], pos[k0, 1], "*", color=colours[label], markersize=8,
+                     markeredgecolor="black", markeredgewidth=0.5,
+                     label=f"spoof starts ({spoof_start:g} s)" if j == 0 else "_spoof")
+    drawn = "" if runs is None else f" (run 1 of {runs})"
     if ax3 is None:
         ax2.set_aspect("equal", adjustable="datalim")
-        style_axes(ax2, names.state_label(0), names.state_label(1), "trajectories")
-        fig.suptitle(f"Trajectories{title_suffix(alpha, wait)}", fontsize=FS_TITLE + 1)
+        style_axes(ax2, names.state_label(0), names.state_label(1))
+        fig.suptitle(f"{names.title('trajectories')}{title_suffix(alpha, wait)}{drawn}",
+                     fontsize=FS_TITLE + 1)
         same = _coincident_groups({k_: np.asarray(positions[k_], float) for k_ in labels},
                                   labels)
         long = max(len(x) for x in labels) > 16  # e.g. P=[[...]]: one entry per line
-        fig.legend(handles=_legend_lines(ax2.get_lines(), same), loc="outside lower center",
+        fit_legend(fig, handles=_legend_lines(ax2.get_lines(), same), loc="outside lower center",
                    ncols=1 if long else min(len(labels) + 1, 4), fontsize=FS_LEGEND,
                    frameon=False)
         return fig
@@ -96,10 +108,10 @@ def fig_trajectories(time, reference, positions: Mapping[str, np.ndarray], alpha
     ax3.set_box_aspect(None, zoom=0.85)
     ax2.set_aspect("equal", adjustable="datalim")
     style_axes(ax2, names.state_label(0), names.state_label(1), names.view_title())
-    fig.suptitle(f"{names.title('trajectories')}{title_suffix(alpha, wait)}",
+    fig.suptitle(f"{names.title('trajectories')}{title_suffix(alpha, wait)}{drawn}",
                  fontsize=FS_TITLE + 1)
     same = _coincident_groups({k: np.asarray(positions[k], float) for k in labels}, labels)
-    fig.legend(handles=_legend_lines(ax2.get_lines(), same), loc="outside lower center",
+    fit_legend(fig, handles=_legend_lines(ax2.get_lines(), same), loc="outside lower center",
                ncols=min(len(labels) + 1, 6), fontsize=FS_LEGEND, frameon=False)
     return fig
 
@@ -110,7 +122,8 @@ SETTLING_TIME = 10.0
 
 def fig_tracking_error(time, errors: Mapping[str, np.ndarray], alpha=None,
                        wait=None, names: Names = PAPER_NAMES,
-                       settle: float = SETTLING_TIME) -> Figure:
+                       settle: float = SETTLING_TIME,
+                       spoof_start: float | None = None) -> Figure:
     """Tracking error over time (complements Figs. 3-4): mean and 5-95 % band per policy.
 
     ``errors[label]`` is ``(runs, steps+1)`` Euclidean position error (in the reference
@@ -118,8 +131,11 @@ def fig_tracking_error(time, errors: Mapping[str, np.ndarray], alpha=None,
     labelled with the policy, the band a fill (PolyCollection) with gid
     ``'band-<label>'``; before ``settle`` (the start from the initial state) the mean is
     drawn faintly (gid ``'start-<label>'``, no label) and the y axis is scaled to the
-    settled part, so the steady difference between policies shows.
+    settled part, so the steady difference between policies shows. ``spoof_start`` [s]:
+    the spoof's start, a labelled vertical line.
     """
+    from .integrity import mark_spoof
+
     time = as_vector("time", time)
     labels = policy_order(errors)
     colours = policy_colors(labels, names.sensors)
@@ -152,16 +168,19 @@ def fig_tracking_error(time, errors: Mapping[str, np.ndarray], alpha=None,
                 linewidth=2.0 if label == "optimal" else 1.1, label=label)
     nruns = f" over {runs.pop()} runs" if len(runs) == 1 else ""
     if time[-1] > settle:
-        legend = f"(mean, 5–95 % band{nruns}; faint: t < {settle:g} s)"
+        legend = f"(mean, 5–95 %{nruns}; faint: t < {settle:g} s)"
     else:
         legend = f"(line: mean, band: 5–95 %{nruns})"
+    mark_spoof(ax, spoof_start)
     style_axes(ax, "time [s]", names.with_unit("position error", names.position_unit()),
            f"Tracking error{title_suffix(alpha, wait)}\n{legend}")
     ax.set_xlim(time[0], time[-1])
     ax.set_ylim(0, 1.1 * top if top > 0 else None)
     same = _coincident_groups({k: np.asarray(errors[k], float) for k in labels}, labels)
-    drawn = [ln for ln in ax.get_lines() if not ln.get_label().startswith("_")]
-    fig.legend(handles=_legend_lines(drawn, same), loc="outside lower center",
+    drawn = [ln for ln in ax.get_lines() if not ln.get_label().startswith("_")
+             and ln.get_label() in same]
+    spoof = [ln for ln in ax.get_lines() if ln.get_label().startswith("spoof starts")]
+    fit_legend(fig, handles=_legend_lines(drawn, same) + spoof, loc="outside lower center",
                ncols=min(len(labels), 3), fontsize=FS_LEGEND, frameon=False)
     return fig
 
@@ -209,8 +228,13 @@ def _legend_lines(lines, groups: Mapping[str, tuple[int, int, str]]) -> list[Lin
     for ln in lines:
         label = ln.get_label()
         k, _n, first = groups.get(label, (0, 1, label))
+        if label.startswith("_"):
+            continue
         out.append(Line2D([], [], color=ln.get_color(), linestyle=ln.get_linestyle(),
-                          linewidth=ln.get_linewidth(),
+                          linewidth=ln.get_linewidth(), marker=ln.get_marker(),
+                          markersize=ln.get_markersize(),
+                          markeredgecolor=ln.get_markeredgecolor(),
+                          markeredgewidth=ln.get_markeredgewidth(),
                           label=label if k == 0 else f"{label} (= {first})"))
     return out
 
@@ -288,39 +312,47 @@ def fig_covariance(time, trace_cov: Mapping[str, np.ndarray], j_bound: Mapping[s
     for label, b in finite.items():
         k, n, _first = same_bound[label]
         ax.axhline(b, color=colours[label], label=f"{label} bound", **_bound_style(k, n))
-    if finite:  # axhline does not autoscale: keep every bound inside the axes
-        lo, hi = ax.get_ylim()
-        lo, hi = min(lo, min(finite.values())), max(hi, max(finite.values()))
-        pad = 0.05 * (hi - lo if hi > lo else 1.0)
-        ax.set_ylim(lo - pad, hi + pad)
+    # a log axis: the start from X0 (often 10-100 times the steady value) and the bounds
+    # both readable; axhline does not autoscale: every bound kept inside the axes
+    values = np.concatenate([m[np.isfinite(m) & (m > 0)] for m in means.values()]
+                            + [np.array(list(finite.values()), float)])
+    values = values[values > 0]
+    if values.size:
+        ax.set_yscale("log")
+        ax.set_ylim(values.min() / 1.25, values.max() * 1.25)
     style_axes(ax, "time [s]", names.with_unit(r"mean tr($\Pi_k$)", names.j_unit()),
            f"Estimation error covariance{title_suffix(alpha, wait)}\n"
            r"(solid: mean over runs, dashed: bound tr$\,\bar{\Pi}$)")
     ax.set_xlim(time[0], time[-1])
     legend.append(Line2D([], [], color="black", label="bound (same colour)",
                          **{k: v for k, v in _bound_style(0, 1).items() if k != "zorder"}))
-    fig.legend(handles=legend, loc="outside lower center", ncols=2,
+    fit_legend(fig, handles=legend, loc="outside lower center", ncols=2,
                fontsize=FS_LEGEND, frameon=False)
     return fig
 
 # --------------------------------------------------------------------------- bundle
 def simulate_figures(time, reference, policies: Mapping[str, PolicyRun],
-                     alpha, wait, names: Names = PAPER_NAMES) -> dict[str, Figure]:
+                     alpha, wait, names: Names = PAPER_NAMES, settle: float = SETTLING_TIME,
+                     spoof_start: float | None = None) -> dict[str, Figure]:
     """All figures of a simulation: ``'trajectories'`` (Figs. 3-4, first run of each
-    policy), ``'tracking-error'``, ``'cost'`` and ``'covariance'``.
+    policy), ``'tracking-error'`` (steady from ``settle`` [s] on), ``'cost'`` and
+    ``'covariance'``; a spoof's start (``spoof_start`` [s]) marked on the first two.
 
     ``policies[label]``: a :class:`~securetrack_cli.data.simulate.PolicyRun` (its
     ``position`` (runs, steps+1, n_ref), ``error`` and ``trace_cov`` (runs, steps+1),
     ``cost`` (runs,), ``J_bound``).
     """
-    positions = {}
+    positions, runs = {}, set()
     for label, d in policies.items():
         pos = np.asarray(d.position, dtype=float)
         positions[label] = pos[0] if pos.ndim == 3 else pos
+        runs.add(pos.shape[0] if pos.ndim == 3 else 1)
     return {
-        "trajectories": fig_trajectories(time, reference, positions, alpha, wait, names),
+        "trajectories": fig_trajectories(time, reference, positions, alpha, wait, names,
+                                         runs=max(runs), spoof_start=spoof_start),
         "tracking-error": fig_tracking_error(
-            time, {k: d.error for k, d in policies.items()}, alpha, wait, names),
+            time, {k: d.error for k, d in policies.items()}, alpha, wait, names, settle,
+            spoof_start),
         "cost": fig_cost_distribution({k: d.cost for k, d in policies.items()}, alpha, wait,
                                       names),
         "covariance": fig_covariance(
@@ -343,13 +375,19 @@ def fig_adaptive_estimate(time, alpha_true, alpha_hat) -> Figure:
     lo, hi = np.percentile(ah, [5, 95], axis=0)
     band = ax.fill_between(time, lo, hi, color=OPTIMAL_COLOR, alpha=0.25, linewidth=0)
     band.set_gid("band-alpha_hat")
-    ax.plot(time, ah.mean(axis=0), color=OPTIMAL_COLOR, linewidth=1.2, label="α̂ (mean)")
-    ax.plot(time, alpha_true, color="black", linestyle="--", linewidth=1.0, label="true α")
+    from matplotlib import patheffects
+
+    ax.plot(time, ah.mean(axis=0), color=OPTIMAL_COLOR, linewidth=1.2, label="α̂ (mean)",
+            zorder=2)
+    # the true alpha over the mean, dashed with a white halo: it shows where they coincide
+    ax.plot(time, alpha_true, color="black", linestyle=(0, (4, 3)), linewidth=1.2,
+            label="true α", zorder=3,
+            path_effects=[patheffects.withStroke(linewidth=2.6, foreground="white")])
     style_axes(ax, "time [s]", "attack probability",
            f"In-flight estimate of α\n(line: mean, band: 5–95 % over {ah.shape[0]} runs)")
     ax.set_xlim(time[0], time[-1])
     ax.set_ylim(-0.02, 1.02)
-    fig.legend(handles=ax.get_lines(), loc="outside lower center", ncols=2,
+    fit_legend(fig, handles=ax.get_lines(), loc="outside lower center", ncols=2,
                fontsize=FS_LEGEND, frameon=False)
     return fig
 
@@ -374,7 +412,7 @@ def fig_adaptive_policy(time, policy, names: Names = PAPER_NAMES) -> Figure:
            f"Adaptive policy over time\n(line: mean, band: 5–95 % over {pol.shape[0]} runs)")
     ax.set_xlim(time[0], time[-1])
     ax.set_ylim(-0.02, 1.02)
-    fig.legend(handles=ax.get_lines(), loc="outside lower center", ncols=2,
+    fit_legend(fig, handles=ax.get_lines(), loc="outside lower center", ncols=2,
                fontsize=FS_LEGEND, frameon=False)
     return fig
 
@@ -382,7 +420,7 @@ def fig_adaptive_policy(time, policy, names: Names = PAPER_NAMES) -> Figure:
 def defence_figures(data: SimulateData, names: Names = PAPER_NAMES) -> dict[str, Figure]:
     """A simulation's defence figures: per adaptive policy ``'<label>-alpha-hat'`` and
     ``'<label>-policy'`` (the chain's steps of ``data.time``; the estimate against the true
-    alpha_k of a time-varying attacker, else against NaN)."""
+    alpha_k of a time-varying attacker, else against the constant ``data.alpha``)."""
     time = as_vector("time", data.time)
     figs = {}
     for label, run in data.policies.items():
@@ -390,7 +428,7 @@ def defence_figures(data: SimulateData, names: Names = PAPER_NAMES) -> dict[str,
             continue
         ah = np.asarray(run.adaptive.alpha_hat, dtype=float)
         t = time[:ah.shape[1]]
-        at = np.full(t.size, np.nan) if data.alpha_true is None else data.alpha_true
+        at = np.full(t.size, data.alpha) if data.alpha_true is None else data.alpha_true
         figs[f"{label}-alpha-hat"] = fig_adaptive_estimate(t, at, ah)
         figs[f"{label}-policy"] = fig_adaptive_policy(t, run.adaptive.policy, names)
     return figs

@@ -116,9 +116,113 @@ def regime_colors(codes: Sequence[int], n_sensors: int) -> dict[int, str]:
     return out
 
 
+# --------------------------------------------------------------------------- readable figures
+#: A value axis whose span is below this share of its magnitude draws a constant: it is
+#: widened to +-5 % of the value, so the ticks read the value (not an offset and rounding).
+CONSTANT_SPAN = 1e-9
+
+
+class ReadableFigure(Figure):
+    """A figure that cannot be misread: no additive offset on any axis (a constant series
+    is drawn with its value on the ticks), and every text and legend inside the canvas
+    (a title or label too wide is broken into lines when it is drawn, after every artist
+    is in place; a legend made by :func:`fit_legend` has as many columns as fit)."""
+
+    def draw(self, renderer):
+        for ax in self.axes:
+            readable_axes(ax)
+        super().draw(renderer)
+        if fit_inside(self, renderer):
+            super().draw(renderer)
+
+
+def readable_axes(ax) -> None:
+    """No offset on ``ax``'s linear axes; an axis that autoscales onto a constant is widened
+    to the value +-5 % (+-1 at 0)."""
+    from matplotlib.ticker import ScalarFormatter
+
+    names = ("x", "y", "z") if hasattr(ax, "get_zlim") else ("x", "y")
+    for name in names:
+        axis = getattr(ax, f"{name}axis")
+        formatter = axis.get_major_formatter()
+        if isinstance(formatter, ScalarFormatter):
+            formatter.set_useOffset(False)
+        if name == "z" or getattr(ax, f"get_{name}scale")() != "linear" \
+                or not getattr(ax, f"get_autoscale{name}_on")():
+            continue
+        lo, hi = getattr(ax, f"get_{name}lim")()
+        size = max(abs(lo), abs(hi))
+        if np.isfinite(size) and abs(hi - lo) <= CONSTANT_SPAN * size:
+            mid = 0.5 * (lo + hi)
+            half = 0.05 * abs(mid) if mid != 0 else 1.0
+            getattr(ax, f"set_{name}lim")(mid - half, mid + half)
+
+
+def _overflows(extent, width: float) -> bool:
+    return extent.x0 < -0.5 or extent.x1 > width + 0.5
+
+
+def fit_inside(fig: Figure, renderer) -> bool:
+    """Make every title and axis label of ``fig`` fit its width, broken into lines (True if
+    something changed, so the figure is drawn once more)."""
+    from matplotlib.text import Text
+
+    width = fig.bbox.width
+    changed = False
+    texts = [fig._suptitle] if getattr(fig, "_suptitle", None) is not None else []
+    for ax in fig.axes:
+        texts += [ax.title, ax.xaxis.label, ax.yaxis.label]
+    for text in texts:
+        if not isinstance(text, Text) or not text.get_text() or not text.get_visible():
+            continue
+        for _ in range(4):
+            extent = text.get_window_extent(renderer)
+            if extent.width <= 0.98 * width and not _overflows(extent, width):
+                break
+            wrapped = break_line(text.get_text())
+            if wrapped == text.get_text():
+                break
+            text.set_text(wrapped)
+            changed = True
+    return changed
+
+
+def break_line(text: str) -> str:
+    """The longest line of ``text`` broken in two at the separator (', ', '; ', ' ')
+    nearest its middle; the text unchanged if it has none."""
+    lines = text.split("\n")
+    k = max(range(len(lines)), key=lambda i: len(lines[i]))
+    line = lines[k]
+    for sep in ("; ", ", ", " "):
+        cuts = [i for i in range(len(line)) if line.startswith(sep, i)]
+        if cuts:
+            i = min(cuts, key=lambda c: abs(c - len(line) / 2))
+            lines[k:k + 1] = [line[:i + len(sep.rstrip())], line[i + len(sep):]]
+            return "\n".join(lines)
+    return text
+
+
+def fit_legend(owner, ncols: int = 1, **kwargs):
+    """``owner.legend(ncols=..., **kwargs)`` (a figure or an axes) with at most ``ncols``
+    columns, fewer while it is wider than the figure."""
+    from matplotlib.backends.backend_agg import RendererAgg
+
+    fig = owner.get_figure(root=True) if hasattr(owner, "get_figure") else owner
+    renderer = RendererAgg(int(fig.bbox.width), int(fig.bbox.height), fig.dpi)
+    ncols = max(1, int(ncols))
+    while True:
+        leg = owner.legend(ncols=ncols, **kwargs)
+        if ncols == 1 or leg.get_window_extent(renderer).width <= 0.98 * fig.bbox.width:
+            return leg
+        leg.remove()
+        ncols -= 1
+
+
 # --------------------------------------------------------------------------- helpers
 def new_figure(width: float, height: float) -> Figure:
-    return Figure(figsize=(width, height), layout="constrained")
+    """An empty :class:`ReadableFigure` of ``width`` x ``height`` inches, laid out by
+    constrained layout."""
+    return ReadableFigure(figsize=(width, height), layout="constrained")
 
 
 def style_axes(ax, xlabel: str | None = None, ylabel: str | None = None,

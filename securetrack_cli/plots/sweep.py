@@ -19,7 +19,7 @@ from matplotlib.patches import Patch
 from matplotlib.ticker import FuncFormatter
 
 from ..model.naming import PAPER_NAMES, Names
-from .style import (COLUMN_WIDTH, FS_LABEL, FS_LEGEND, FS_TICK, FS_TITLE, as_vector,
+from .style import (fit_legend, COLUMN_WIDTH, FS_LABEL, FS_LEGEND, FS_TICK, FS_TITLE, as_vector,
                     cell_edges, check_ascending, finite_or_nan, format_alpha, new_figure,
                     regime_colors, style_axes, title_suffix)
 
@@ -106,7 +106,7 @@ def fig_optimal_policy(alpha, p_star, q_star, j_star, wait: int,
         edges = cell_edges(alpha) if np.all(np.diff(alpha) > 0) else np.r_[alpha, alpha[-1]]
         for i in np.flatnonzero(none):
             ax.axvspan(edges[i], edges[i + 1], color="0.85", linewidth=0, zorder=0)
-    fig.legend(handles=handles, loc="outside lower center", ncols=len(handles),
+    fit_legend(fig, handles=handles, loc="outside lower center", ncols=len(handles),
                fontsize=FS_LEGEND, frameon=False)
     ax.set_title(f"Optimal policy, D = {int(wait)}", fontsize=FS_TITLE)
     return fig
@@ -135,7 +135,7 @@ def fig_optimal_cost(alpha, wait, j_star, words: Names = PAPER_NAMES) -> Figure:
                 clip_on=False)  # end markers at the x limits drawn whole
     style_axes(ax, "attack probability α [-]", words.with_unit(_J_STAR, words.j_unit()),
            "Optimal estimation cost")
-    ax.legend(fontsize=FS_LEGEND, title="wait time", title_fontsize=FS_LEGEND)
+    fit_legend(ax, fontsize=FS_LEGEND, title="wait time", title_fontsize=FS_LEGEND)
     if alpha.size:
         ax.set_xlim(alpha.min(), alpha.max())
     return fig
@@ -179,7 +179,7 @@ def fig_regime_map(alpha, wait, regime, names: Mapping[int, str]) -> Figure:
     drawn = set(np.unique(codes).tolist())
     handles = [Patch(facecolor=colors[c], edgecolor="0.3", linewidth=0.5, label=name)
                for c, name in names.items() if c in drawn]
-    fig.legend(handles=handles, loc="outside lower center", ncols=3, fontsize=FS_LEGEND,
+    fit_legend(fig, handles=handles, loc="outside lower center", ncols=3, fontsize=FS_LEGEND,
                frameon=False)
     return fig
 
@@ -248,7 +248,7 @@ def fig_cost_heatmap(p, q, J_slice, alpha: float, wait: int, p_star, q_star,
     ax.set_aspect("equal" if np.ptp(cell_edges(p)) == np.ptp(cell_edges(q)) else "auto")
     style_axes(ax, f"{words.p_label()} [-]", f"{words.q_label()} [-]",
            f"J(p, q){title_suffix(alpha, wait)}")
-    fig.legend(handles=handles, loc="outside lower center", ncols=2, fontsize=FS_LEGEND,
+    fit_legend(fig, handles=handles, loc="outside lower center", ncols=2, fontsize=FS_LEGEND,
                frameon=False)
     return fig
 
@@ -369,6 +369,6 @@ def fig_burstiness(alpha, wait, results: Mapping[float, Mapping[str, np.ndarray]
                "camera share of time [-]" if col == 0 else None)
         axes[1, col].set_ylim(-0.04, 1.04)
         axes[1, col].set_xlim(alpha.min(), alpha.max())
-    axes[0, 0].legend(fontsize=FS_LEGEND, title="burst memory", title_fontsize=FS_LEGEND)
+    fit_legend(axes[0, 0], fontsize=FS_LEGEND, title="burst memory", title_fontsize=FS_LEGEND)
     return fig
 

@@ -4,9 +4,10 @@ paths of simulate's runs (common random numbers: run i's draws), the spoof's
 deterministic effect on the innovations along each (superposition,
 :func:`simulation.detection.spoof_response`), the first-alarm probability along each path
 (noncentral chi2 products, or Brook and Evans' chain for the cusum) averaged over the
-paths, and the detector's in-control ARL0. Reactions (on_alarm) are not modelled: the
-first alarm after the start does not depend on them, except through false alarms before
-it."""
+paths, and the detector's in-control ARL0. The deviation is the spoof's without a
+reaction: a scenario with ``simulation.detector.on_alarm`` reject or switch is refused
+(simulate flies the reaction). A policy that flies no tested sensor from the spoof's
+start on on any path is not tested: its P(detect) is NaN."""
 from __future__ import annotations
 
 import numpy as np
@@ -27,6 +28,11 @@ def check_detect(scenario) -> None:
     if dc is None or dc.type == "none":
         raise UserError(f"{scenario.name}: detect needs simulation.detector with type chi2 "
                         "or cusum")
+    if dc.on_alarm != "none":
+        raise UserError(f"{scenario.name}: simulation.detector.on_alarm: {dc.on_alarm}: detect "
+                        "computes the spoof's deviation without a reaction; set on_alarm: "
+                        f"none for detect (the first alarm does not depend on it), simulate "
+                        f"flies {dc.on_alarm}")
     if sim.spoof is not None and sim.spoof.kind in ("replay", "flip"):
         raise UserError(f"{scenario.name}: simulation.spoof.kind {sim.spoof.kind}: its effect "
                         "on the innovations depends on the noise (no exact figure); use "
@@ -99,8 +105,11 @@ def run_detect(plan, *, cache=None, log=None) -> DetectData:
         else:
             first = detection.cusum_first_alarm(resp["shift"], det.drift, det.threshold,
                                                 start)
-        p_detect.append(first.mean(axis=0))
-        if det.kind == "chi2":
+        tested = bool(np.any(resp["rows"][:, start:] > 0))
+        p_detect.append(first.mean(axis=0) if tested else np.full(steps, np.nan))
+        if not tested:
+            roc.append(np.full(roc_x.size, np.nan))
+        elif det.kind == "chi2":
             roc.append([detection.chi2_first_alarm(resp["lam"][:, :k_roc + 1],
                                                    resp["rows"][:, :k_roc + 1], a,
                                                    start)[:, -1].mean() for a in roc_x])
