@@ -8,8 +8,8 @@
   optimize, optimize --robust, ONE simulate flying every policy that runs there (from
   the sweep file where there is one; and `optimal` once more alone, through the sweep
   cache), detect and the trajectory flight; then ``show`` and ``show --json`` of every file and ``plot``
-  of one file of each kind, keeping what each printed and every figure drawn
-  (a :class:`Flight`). tests/conftest.py's ``flights`` flies each scenario once per
+  of one file of each kind, keeping what each printed, every figure drawn and what would
+  make one of each kind misread (a :class:`Flight`). tests/conftest.py's ``flights`` flies each scenario once per
   session, for the table's tests and for tests/test_own_scenario.py (the fixed-wing).
 * :func:`cell_args` and :class:`Counter`: one refused cell alone, and the calls of the
   functions that compute, to show that a refusal computes nothing.
@@ -24,6 +24,7 @@ from __future__ import annotations
 import contextlib
 import io
 import json
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -32,6 +33,7 @@ import pytest
 import yaml
 
 from clikit import isolate
+from figurecheck import figure_faults
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIGS = ROOT / "configs"
@@ -87,7 +89,7 @@ OUTPUT = {"sweep": "sweep.h5", "optimize": "optimize.h5",
           "optimize --robust": "optimize_robust.h5", "simulate": "simulate.h5",
           FROM_CACHE: "optimal.h5", "detect": "detect.h5", FLIGHT: "flight.h5"}
 #: The files plotted: one of each kind (the optimize file with its robust group).
-PLOTTED = ("sweep.h5", "optimize_robust.h5", "simulate.h5")
+PLOTTED = ("sweep.h5", "optimize_robust.h5", "simulate.h5", "detect.h5")
 #: The scenarios whose figures a flight keeps (tests/test_own_scenario.py reads their
 #: words); the others' are dropped once written.
 FIGURES_KEPT = ("fixed-wing",)
@@ -234,6 +236,9 @@ class Flight:
     shown: dict[str, tuple[Ran, Ran]] = field(default_factory=dict)
     plotted: dict[str, Ran] = field(default_factory=dict)
     figures: dict[str, matplotlib.figure.Figure] = field(default_factory=dict)
+    #: one figure of each kind drawn (by its name): what would make it misread
+    #: (tests/figurecheck.py)
+    faults: dict[str, list[str]] = field(default_factory=dict)
 
     def ran(self, cell: str) -> Ran:
         return self.commands[command_of(cell)]
@@ -291,11 +296,17 @@ def fly(scenario: str, directory: Path) -> Flight:
         save = matplotlib.figure.Figure.savefig
 
         def keep(fig, fname, *args, **kwargs):  # plot writes each figure once, as .NAME.*
-            flight.figures[Path(str(fname)).name.split(".")[1]] = fig
-            return save(fig, fname, *args, **kwargs)
+            name = Path(str(fname)).name.split(".")[1]
+            if scenario in FIGURES_KEPT:
+                flight.figures[name] = fig
+            fig.set_dpi(kwargs.get("dpi", fig.dpi))  # laid out as saved: its extents, read
+            done = save(fig, fname, *args, **kwargs)  # after the save, are the image's
+            kind = re.sub(r"\d+(\.\d+)?", "#", name)  # heatmap-D#-alpha#: one of each kind
+            if kind not in {re.sub(r"\d+(\.\d+)?", "#", n) for n in flight.faults}:
+                flight.faults[name] = figure_faults(fig, drawn=True)
+            return done
 
-        if scenario in FIGURES_KEPT:
-            mp.setattr(matplotlib.figure.Figure, "savefig", keep)
+        mp.setattr(matplotlib.figure.Figure, "savefig", keep)
         for name, args in _commands(scenario, cfg).items():
             flight.commands[name] = run_cli(*args)
         for file in flight.written():

@@ -87,6 +87,16 @@ def test_one_file_of_each_kind_plots(scenario, flights):
         assert all((flight.directory / line).is_file() for line in drawn), drawn
 
 
+@pytest.mark.parametrize("scenario", list(SCENARIOS))
+def test_every_figure_reads_true(scenario, flights):
+    """No offset on an axis, no repeated ticks, nothing outside the canvas, one title per
+    panel, every legend entry drawn (tests/figurecheck.py), in every figure of the flight."""
+    flight = flights(scenario)
+    assert {"trajectories", "covariance", "detect_roc"} <= set(flight.faults)
+    bad = {name: faults for name, faults in flight.faults.items() if faults}
+    assert not bad, f"{scenario}: {bad}"
+
+
 def test_the_api_on_every_scenario(tmp_path, monkeypatch):
     """The API functions take every scenario they mean something for, and refuse the rest
     with the same one-line UserError, before computing."""

@@ -162,6 +162,34 @@ def test_tracking_error_is_drawn_from_the_settling_time(fixed_wing):
     assert max(np.max(ln.get_xdata()) for ln in faint) == pytest.approx(10.0)
 
 
+def test_the_files_speak_the_scenarios_words_and_the_umask(flights):
+    """The HDF5 long names name the fixed-wing's sensors, the position coordinate its
+    reference states (xarray selects north by name), and every result file and figure has
+    the mode the umask gives a new file."""
+    import os
+
+    import h5py
+
+    flight = flights("fixed-wing")
+    with h5py.File(flight.directory / "sweep.h5", "r") as f:
+        assert f["sweep/p"].attrs["long_name"] == "P(gps -> vo_camera) p"
+        assert f["sweep/q"].attrs["long_name"] == "P(vo_camera -> gps) q"
+        assert f["sweep/wait"].attrs["long_name"] == "vo_camera wait D [steps]"
+    with h5py.File(flight.directory / "simulate.h5", "r") as f:
+        assert [a.decode() for a in f["simulate/axis"][()]] == ["north", "east", "alt"]
+        assert f["simulate/reference"].attrs["units"] == "m"
+    xr = pytest.importorskip("xarray")
+    pytest.importorskip("h5netcdf")
+    tree = xr.open_datatree(flight.directory / "simulate.h5", engine="h5netcdf")
+    north = tree["simulate/gps"].position.sel(axis="north")
+    np.testing.assert_array_equal(north.values, tree["simulate/gps"].position.values[..., 0])
+    mask = os.umask(0)
+    os.umask(mask)
+    files = [flight.directory / name for name in flight.written()]
+    files += sorted((flight.directory / "plots").rglob("*.png"))
+    assert files and {oct(p.stat().st_mode & 0o777) for p in files} == {oct(0o666 & ~mask)}
+
+
 def test_the_robust_worst_case_follows_the_documented_tie_rule():
     """On q = 0 the bound does not depend on p (the chain stays on S2): a grid's rounding
     noise must not choose among them; the README's rule takes the largest p + q, (1, 0),

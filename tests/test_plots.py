@@ -515,3 +515,46 @@ def test_no_pyplot_import():
             "import io; f.savefig(io.BytesIO(), format='pdf'); "
             "assert 'matplotlib.pyplot' not in sys.modules, 'pyplot was imported'")
     subprocess.run([sys.executable, "-c", code], cwd=REPO, check=True)
+
+
+# --------------------------------------------------------------------------- read true
+def test_a_constant_optimum_reads_its_value_without_an_offset():
+    """J* = 0.0626 for every alpha, with the 1e-15 of rounding a sweep gives: the right
+    axis reads 0.0626 (its ticks are the values, about it), no offset, no repeated tick."""
+    from figurecheck import figure_faults
+
+    alpha = np.linspace(0, 1, 21)
+    j = 0.0626 + 1e-15 * np.sin(np.arange(21))
+    fig = fig_optimal_policy(alpha, np.ones(21), np.zeros(21), j, 2)
+    assert figure_faults(fig) == []
+    right = fig.axes[1]
+    lo, hi = right.get_ylim()
+    assert lo < 0.0626 < hi and 0.05 < (hi - lo) / 0.0626 < 0.2
+    ticks = [float(t.get_text().replace("−", "-")) for t in right.get_yticklabels()
+             if t.get_text() and lo <= t.get_position()[1] <= hi]
+    assert ticks and all(abs(t - 0.0626) < 0.01 for t in ticks)
+
+
+def test_the_detector_figure_draws_the_threshold_alarms_and_switch_periods():
+    from figurecheck import figure_faults
+    from securetrack_cli.plots.integrity import fig_detector, switch_periods
+
+    time = np.arange(300) * 0.1
+    g = np.full(300, 1.0)
+    g[200:] = 30.0
+    g[150:160] = np.nan        # no tested sensor measured
+    alarm = np.zeros(300, bool)
+    alarm[[200, 205, 260]] = True
+    # chi2 with 2 rows at 1 %: -2 ln 0.01 (the closed form of chi2.isf for 2 dof)
+    tau = -2 * np.log(0.01)
+    fig = fig_detector(time, g, alarm, {"threshold": tau}, "gnss", 1, 50,
+                       spoof_start=12.0, hold=5.0)
+    assert figure_faults(fig) == []
+    ax = fig.axes[0]
+    assert any(np.allclose(ln.get_ydata(), tau) for ln in ax.get_lines()
+               if ln.get_label() == "threshold")
+    marks = [ln for ln in ax.get_lines() if ln.get_label().startswith("alarms")]
+    np.testing.assert_allclose(marks[0].get_xdata(), [20.0, 20.5, 26.0])
+    assert switch_periods(time, alarm, 5.0) == [(20.0, 25.5), (26.0, 31.0)]
+    assert any(ln.get_label() == "spoof starts (12 s)" for ln in ax.get_lines())
+    assert "run 1 of 50" in ax.get_title()

@@ -76,6 +76,9 @@ def test_detect(tmp_path):
         **SCENARIO["simulation"]["detector"], "on_alarm": "none"}}}
     data = st.run_detect(scenario, policies=["gps", "camera"], alpha=0.4, wait=0)
     assert_same(_back(data, tmp_path / "d.h5"), data, skip=NEW_ON_DISK)
+    # the camera alone flies no gps after the start: not tested (NaN), not P = 0
+    assert np.all(np.isfinite(data.p_detect[0])) and np.all(np.isnan(data.p_detect[1]))
+    assert np.all(np.isnan(data.roc["p_detect"][1]))
 
 
 def test_one_open_reads_every_group(tmp_path):

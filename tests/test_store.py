@@ -290,3 +290,31 @@ def test_an_unwritable_cache_gives_a_no_op_lock(tmp_path):
     lock.release()
     with pytest.raises(UserError, match="cannot write the cache"):
         SliceCache(blocker / "cache").put("ab" + "0" * 62, np.zeros((2, 2)))
+
+
+@pytest.mark.parametrize("umask", [0o022, 0o027])
+def test_files_and_cache_entries_take_the_umask_and_a_replace_is_said(tmp_path, capsys, umask):
+    from securetrack_cli.cli.console import save_result
+    from securetrack_cli.data.provenance import result_info
+    from securetrack_cli.data.sweep import SweepData
+    from securetrack_cli.scenario.load import default_scenario
+
+    one = np.ones((1, 1))
+    data = SweepData(info=result_info(default_scenario(), "sweep"), alpha=np.array([0.5]),
+                     wait=np.array([0]), p=np.array([0.5]), q=np.array([0.5]),
+                     J=np.ones((1, 1, 1, 1)), p_star=0.5 * one, q_star=0.5 * one,
+                     J_star=one, tol=1e-9, max_iter=10)
+    old = os.umask(umask)
+    try:
+        save_result(data, tmp_path / "s.h5")
+        assert capsys.readouterr().err == ""
+        save_result(data, tmp_path / "s.h5")
+        assert capsys.readouterr().err.strip() == f"{tmp_path / 's.h5'}: replaced the file that was there"
+        cache = SliceCache(tmp_path / "cache")
+        cache.put("ab" * 32, np.arange(3.0))
+        entries = [p for p in (tmp_path / "cache").rglob("*") if p.is_file()
+                   and not p.name.endswith(".lock")]
+    finally:
+        os.umask(old)
+    assert (tmp_path / "s.h5").stat().st_mode & 0o777 == 0o666 & ~umask
+    assert entries and all(p.stat().st_mode & 0o777 == 0o666 & ~umask for p in entries)

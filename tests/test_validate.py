@@ -145,3 +145,16 @@ def test_the_summary_names_what_a_sensor_alone_cannot_see(capsys, tmp_path):
     c = {s.name: np.asarray(s.c, float) for s in system.sensors}
     assert _pbh_undetectable(a, np.vstack([c["vo_camera"], c["baro"]]))
     assert not _pbh_undetectable(a, np.vstack([c["gps"], c["baro"]]))
+
+
+def test_the_boat_reads_in_its_own_words(isolated, capsys):
+    """tests/data/boat.yaml: validate names every spoof parameter (a ramp's rate in its
+    state's unit), and an unknown --policy lists the scenario's policies."""
+    boat = ROOT / "tests" / "data" / "boat.yaml"
+    rc, out, err = run(capsys, "validate", boat)
+    assert rc == 0, err
+    assert ("spoof: ramp on gnss north from 30 s to the end; rate north 0.3 m/s "
+            "(offset 0 at 30 s)") in out
+    assert "detector: chi2 on gnss (level 0.01), on alarm switch (hold 5 s)" in out
+    rc, out, err = run(capsys, "simulate", boat, "--policy", "lidar", "-o", "s.h5")
+    assert rc == 2 and "use optimal, gnss, lidar_slam, periodic" in err, err
