@@ -1,7 +1,8 @@
 """Field-by-field equality of result objects (``securetrack_cli.data``), for the tests that
 read back what was written: arrays equal with NaN equal to NaN and of the same shape,
 dicts key by key (in any order, as dict equality), dataclasses field by field (``skip`` names fields left out, e.g. the
-provenance's path, which a result in memory does not have)."""
+provenance's path, which a result in memory does not have; a field declared with
+``compare=False``, such as the provenance's ``names``, is not part of the value)."""
 from __future__ import annotations
 
 import dataclasses
@@ -16,7 +17,7 @@ def differences(a, b, where: str = "", skip: tuple[str, ...] = ()) -> list[str]:
             return [f"{where}: {type(a).__name__} vs {type(b).__name__}"]
         out = []
         for f in dataclasses.fields(a):
-            if f.name not in skip:
+            if f.name not in skip and f.compare:  # compare=False: not the result's value
                 out += differences(getattr(a, f.name), getattr(b, f.name),
                                    f"{where}.{f.name}", skip)
         return out

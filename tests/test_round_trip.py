@@ -25,9 +25,8 @@ SCENARIO = {
         "detector": {"type": "chi2", "sensors": ["gps"], "on_alarm": "switch", "hold": 1.0},
     },
 }
-#: Only the file's own path and group list are new once the result is written; the
-#: scenario's words (``names``) are written into the attributes, not read back as an object.
-NEW_ON_DISK = ("path", "groups", "names")
+#: Only the file's own path and group list are new once the result is written.
+NEW_ON_DISK = ("path", "groups")
 
 
 def _back(data, path):

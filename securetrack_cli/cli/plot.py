@@ -62,8 +62,7 @@ def plot(
         if sim is not None:
             figures.update(_simulate_plots(sim, words))
         if found.detect is not None:
-            figures.update(_detect_plots(found.detect, simulate_file,
-                                         words.position_unit()))
+            figures.update(_detect_plots(found.detect, simulate_file, words))
     except ValueError as exc:  # e.g. an --alpha the sweep does not hold (names the nearest)
         raise UserError(f"{file}: {exc}") from None
     directory = output if output is not None else file.parent / f"{file.stem}-plots"
@@ -149,7 +148,7 @@ def _optimize_plots(o, words) -> dict:
         samples=o.samples, words=words)
 
 
-def _detect_plots(data, simulate_file, unit: str) -> dict:
+def _detect_plots(data, simulate_file, words) -> dict:
     """The detect figures of a file, with a simulate file's Monte Carlo on top."""
     from ..plots.detect import detect_figures
     from ..store.files import read_simulate
@@ -160,4 +159,4 @@ def _detect_plots(data, simulate_file, unit: str) -> dict:
         if not any(run.detection is not None for run in mc.policies.values()):
             raise UserError(f"{simulate_file}: holds no detection figures (simulate a scenario "
                             "with simulation.detector)")
-    return detect_figures(data, mc, unit)
+    return detect_figures(data, mc, words.position_unit(), words.sensors)

@@ -41,12 +41,13 @@ def monte_carlo_share(time: np.ndarray, start: float, detection_time: np.ndarray
 
 
 def fig_detect_probability(time, labels: Sequence[str], p_detect: np.ndarray, start: float,
-                           share: Mapping[str, np.ndarray] | None = None) -> Figure:
+                           share: Mapping[str, np.ndarray] | None = None,
+                           sensors: Sequence[str] = ("gps", "camera")) -> Figure:
     """P(detect by t) (lines, exact) per policy, and the Monte Carlo share of runs with a
     detection by t (markers, ``share[label]`` on ``time``) where given; the policies not
     tested (NaN) are named in the legend's title."""
     labels = list(labels)
-    colours = policy_colors(labels)
+    colours = policy_colors(labels, sensors)  # the simulate figures' colours
     missing = untested(labels, p_detect)
     fig = new_figure(COLUMN_WIDTH, 2.6)
     ax = fig.add_subplot()
@@ -70,13 +71,14 @@ def fig_detect_probability(time, labels: Sequence[str], p_detect: np.ndarray, st
 
 def fig_deviation(time, labels: Sequence[str], deviation: np.ndarray, start: float,
                   alarms: Mapping[str, np.ndarray] | None = None,
-                  p_detect: np.ndarray | None = None, unit: str = "m") -> Figure:
+                  p_detect: np.ndarray | None = None, unit: str = "m",
+                  sensors: Sequence[str] = ("gps", "camera")) -> Figure:
     """The noise-free position deviation the spoof causes per policy without a reaction
     to the alarms (in ``unit``), with the median
     first-alarm time (where P(detect by t) crosses 1/2: a dashed line) and the Monte Carlo
     runs' alarm times (ticks at the bottom, ``alarms[label]`` in seconds after start)."""
     labels = list(labels)
-    colours = policy_colors(labels)
+    colours = policy_colors(labels, sensors)  # the simulate figures' colours
     fig = new_figure(COLUMN_WIDTH, 2.6)
     ax = fig.add_subplot()
     top = float(np.nanmax(deviation)) if np.size(deviation) else 1.0
@@ -102,12 +104,13 @@ def fig_deviation(time, labels: Sequence[str], deviation: np.ndarray, start: flo
 
 
 def fig_roc(labels: Sequence[str], false_alarm: np.ndarray, p_detect: np.ndarray,
-            roc_time: float, start: float) -> Figure:
+            roc_time: float, start: float,
+            sensors: Sequence[str] = ("gps", "camera")) -> Figure:
     """The ROC: in-control alarms per tested step against P(detect by roc_time), over
     the range of detector thresholds, per policy; the policies not tested (NaN) are named
     in the legend's title."""
     labels = list(labels)
-    colours = policy_colors(labels)
+    colours = policy_colors(labels, sensors)  # the simulate figures' colours
     missing = untested(labels, p_detect)
     fig = new_figure(COLUMN_WIDTH, 2.6)
     ax = fig.add_subplot()
@@ -125,10 +128,12 @@ def fig_roc(labels: Sequence[str], false_alarm: np.ndarray, p_detect: np.ndarray
     return fig
 
 
-def detect_figures(data, simulate=None, unit: str = "m") -> dict[str, Figure]:
+def detect_figures(data, simulate=None, unit: str = "m",
+                   sensors: Sequence[str] = ("gps", "camera")) -> dict[str, Figure]:
     """{name: Figure} of a :class:`~securetrack_cli.data.detect.DetectData`; ``simulate``:
     the :class:`~securetrack_cli.data.simulate.SimulateData` of a simulate run of the same
-    scenario (its Monte Carlo share and alarm times are drawn on top), or None."""
+    scenario (its Monte Carlo share and alarm times are drawn on top), or None; ``unit``
+    the deviation's, ``sensors`` the scenario's S1 and S2 (their policies' colours)."""
     start = float(data.attrs.get("start", 0.0))
     share = alarms = None
     if simulate is not None:
@@ -139,9 +144,9 @@ def detect_figures(data, simulate=None, unit: str = "m") -> dict[str, Figure]:
         alarms = {lab: d.detection_time for lab, d in found.items()}
     return {
         "detect_probability": fig_detect_probability(data.time, data.policy, data.p_detect,
-                                                     start, share),
+                                                     start, share, sensors),
         "detect_deviation": fig_deviation(data.time, data.policy, data.deviation, start,
-                                          alarms, data.p_detect, unit),
+                                          alarms, data.p_detect, unit, sensors),
         "detect_roc": fig_roc(data.policy, data.roc["false_alarm"], data.roc["p_detect"],
-                              float(data.attrs.get("roc_time", start)), start),
+                              float(data.attrs.get("roc_time", start)), start, sensors),
     }

@@ -55,7 +55,9 @@ def test_yes_starts_it_and_a_cached_rerun_does_not_ask():
     assert rc == 0 and "2 computed" in out, err
     rc, out, err = run_process("sweep", cfg, "-j", "1", "-q", stdin=subprocess.DEVNULL,
                                driver=_driver())
-    assert rc == 0 and "all from cache" in out and err == "", (out, err)
+    # nothing asked, nothing computed; the file written again is said
+    assert rc == 0 and "all from cache" in out, (out, err)
+    assert err.strip() == "results/tiny.h5: replaced the file that was there", err
 
 
 def _at_terminal(answer: str) -> tuple[int, str, str]:
