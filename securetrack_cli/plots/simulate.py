@@ -217,7 +217,9 @@ def fig_cost_distribution(costs: Mapping[str, np.ndarray], alpha=None, wait=None
         flier.set_markersize(3)
     ax.set_xticks(positions, ticks)
     style_axes(ax, "policy", "cost [-]" if names.paper else "cost (Q- and R-weighted sum)",
-           f"Realised cost{title_suffix(alpha, wait)}\n(box: quartiles, whiskers: 5–95 %)")
+           f"Realised cost{title_suffix(alpha, wait)}\n(box: quartiles, whiskers: 5–95 %"
+           + (f" of {np.size(costs[labels[0]])} runs)"
+              if len({np.size(costs[k]) for k in labels}) == 1 else ")"))
     return fig
 
 
@@ -289,14 +291,16 @@ def fig_covariance(time, trace_cov: Mapping[str, np.ndarray], j_bound: Mapping[s
     colours = policy_colors(labels, names.sensors)
     fig = new_figure(COLUMN_WIDTH, 2.6)
     ax = fig.add_subplot()
-    means = {}
+    means, counts = {}, set()
     for label in labels:
         t = np.asarray(trace_cov[label], dtype=float)
         if t.ndim == 1:
             t = t[None, :]
+        counts.add(t.shape[0])
         if t.shape[1] != time.size:
             raise ValueError(f"trace_cov[{label!r}] has {t.shape[1]} steps, expected {time.size}")
         means[label] = t.mean(axis=0)
+    nruns = f"{counts.pop()} " if len(counts) == 1 else ""
     same_mean = _coincident_groups(means, labels)
     legend = []
     for label in labels:
@@ -322,7 +326,7 @@ def fig_covariance(time, trace_cov: Mapping[str, np.ndarray], j_bound: Mapping[s
         ax.set_ylim(values.min() / 1.25, values.max() * 1.25)
     style_axes(ax, "time [s]", names.with_unit(r"mean tr($\Pi_k$)", names.j_unit()),
            f"Estimation error covariance{title_suffix(alpha, wait)}\n"
-           r"(solid: mean over runs, dashed: bound tr$\,\bar{\Pi}$)")
+           f"(solid: mean over {nruns}runs, " + r"dashed: bound tr$\,\bar{\Pi}$)")
     ax.set_xlim(time[0], time[-1])
     legend.append(Line2D([], [], color="black", label="bound (same colour)",
                          **{k: v for k, v in _bound_style(0, 1).items() if k != "zorder"}))
