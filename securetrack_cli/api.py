@@ -382,10 +382,10 @@ def summarize(data: SimulateData, settle: float | None = None) -> list[dict]:
     runs (see :func:`securetrack_cli.simulation.montecarlo.policy_summaries`). ``settle``:
     default the recorded scenario's ``simulation.settle`` (10 s)."""
     from .scenario.load import recorded_settle
-    from .simulation.montecarlo import SETTLE_TIME, policy_summaries
+    from .simulation.montecarlo import policy_summaries
 
     if settle is None:
-        settle = SETTLE_TIME if data.info is None else recorded_settle(data.info.config_yaml)
+        settle = recorded_settle("" if data.info is None else data.info.config_yaml)
     return policy_summaries(data.time, data.policies, settle)
 
 

@@ -118,7 +118,7 @@ def simulate_lines(data, schedule=(), names=None, flight=("hover", "kf")) -> lis
 
     names = names_of_file(data.info) if names is None else names
     rms = names.with_unit("RMS", names.position_unit())
-    settle = recorded_settle(data.info.config_yaml) if data.info is not None else 10.0
+    settle = recorded_settle("" if data.info is None else data.info.config_yaml)
 
     how = "" if tuple(flight) == ("hover", "kf") else f", {flight[0]} + {flight[1]}"
     lines = [f"alpha = {data.alpha:g}, D = {data.wait}, {data.runs} runs x {data.steps} steps, "
