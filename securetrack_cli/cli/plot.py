@@ -102,9 +102,11 @@ def _simulate_plots(sim, words) -> dict:
     figures.update(defence_figures(sim, words))
     dc = None if integrity is None else integrity.detector
     if dc is not None and any(run.detection is not None for run in sim.policies.values()):
+        note = ("" if dc.type == "chi2" else
+                f"the cusum alarms when a sum passes h = {dc.threshold:g}")
         figures.update(integrity_figures(sim, detector_thresholds(scenario), spoof,
                                          dc.hold if dc.on_alarm == "switch" else None,
-                                         words))
+                                         words, note))
     return figures
 
 

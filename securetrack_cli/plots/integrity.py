@@ -44,12 +44,13 @@ def mark_spoof(ax, start: float | None) -> None:
 def fig_detector(time, statistic, alarm, thresholds: Mapping[str, float], label: str,
                  run: int, runs: int, spoof_start: float | None = None,
                  hold: float | None = None, colour: str = "#1f77b4", alpha=None,
-                 wait=None) -> Figure:
+                 wait=None, note: str = "") -> Figure:
     """One run's detector statistic (``statistic`` (steps,), NaN where no tested sensor
     measured; ``alarm`` (steps,)) on ``time`` (steps,) [s], on a log axis, with the
     thresholds {legend label: value} as horizontal lines, the alarms as markers, the spoof's
     start and, with ``hold`` [s], the switch periods shaded; the title names the policy and
-    the run drawn (``run`` of ``runs``, 1-based)."""
+    the run drawn (``run`` of ``runs``, 1-based) and ``note`` (e.g. where the alarm rule is
+    not a threshold on g_k)."""
     time = np.asarray(time, float)
     g = np.asarray(statistic, float)
     hit = np.asarray(alarm, bool)
@@ -73,7 +74,8 @@ def fig_detector(time, statistic, alarm, thresholds: Mapping[str, float], label:
     mark_spoof(ax, spoof_start)
     ax.set_yscale("log")
     style_axes(ax, "time [s]", "detector statistic",
-               f"Detector, {label}{title_suffix(alpha, wait)}\n(run {run} of {runs})")
+               f"Detector, {label}{title_suffix(alpha, wait)}\n(run {run} of {runs}"
+               + (f"; {note})" if note else ")"))
     ax.set_xlim(time[0], time[-1])
     fit_legend(fig, handles=[h for h in ax.get_legend_handles_labels()[0]],
                loc="outside lower center", ncols=2, fontsize=FS_LEGEND, frameon=False)
@@ -82,9 +84,9 @@ def fig_detector(time, statistic, alarm, thresholds: Mapping[str, float], label:
 
 def integrity_figures(data: SimulateData, thresholds: Mapping[str, float],
                       spoof_start: float | None, hold: float | None,
-                      names: Names = PAPER_NAMES) -> dict[str, Figure]:
+                      names: Names = PAPER_NAMES, note: str = "") -> dict[str, Figure]:
     """``'<label>-detector'`` per policy of ``data`` with a detector that flew a tested
-    sensor (run 1 drawn)."""
+    sensor (run 1 drawn); ``note`` as :func:`fig_detector`'s."""
     figs = {}
     colours = policy_colors(list(data.policies), names.sensors)
     for label, run in data.policies.items():
@@ -93,5 +95,5 @@ def integrity_figures(data: SimulateData, thresholds: Mapping[str, float],
             continue
         figs[f"{label}-detector"] = fig_detector(
             np.asarray(data.time)[:-1], det.statistic[0], det.alarm[0], thresholds, label,
-            1, data.runs, spoof_start, hold, colours[label], data.alpha, data.wait)
+            1, data.runs, spoof_start, hold, colours[label], data.alpha, data.wait, note)
     return figs
