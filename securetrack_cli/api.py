@@ -418,14 +418,18 @@ def run_game(scenario: ScenarioLike = None, *, budget=None, cache=None, n_jobs: 
     return _run(plan, cache=_cache(cache), n_jobs=check_jobs(n_jobs), progress=progress)
 
 
-def summarize(data: SimulateData) -> list[dict]:
+def summarize(data: SimulateData, settle: float | None = None) -> list[dict]:
     """Per policy, what ``securetrack simulate`` prints: RMS position error (whole run and
-    after 10 s), mean cost with a 95 % interval, steady-state mean tr(Pi_k) with its
-    standard error, J_bound, diverged runs (see
-    :func:`securetrack_cli.simulation.montecarlo.policy_summaries`)."""
+    from ``settle`` seconds on), mean cost with a 95 % interval, the steady mean tr(Pi_k)
+    over t >= settle with its standard error and whether it had settled, J_bound, diverged
+    runs (see :func:`securetrack_cli.simulation.montecarlo.policy_summaries`). ``settle``:
+    default the recorded scenario's ``simulation.settle`` (10 s)."""
+    from .scenario.load import recorded_settle
     from .simulation.montecarlo import policy_summaries
 
-    return policy_summaries(data.time, data.policies)
+    if settle is None:
+        settle = recorded_settle("" if data.info is None else data.info.config_yaml)
+    return policy_summaries(data.time, data.policies, settle)
 
 
 # --------------------------------------------------------------------------- files

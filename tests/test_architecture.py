@@ -184,3 +184,18 @@ def test_tests_say_what_they_check_not_history():
     here = Path(__file__).resolve()
     hits = _history_lines(p for p in sorted((ROOT / "tests").rglob("*.py")) if p != here)
     assert not hits, "\n".join(hits)
+
+
+def test_commands_write_result_files_one_way():
+    """Every command writes its result file through cli.console.save_result (the umask's
+    permissions, the line saying a file was replaced), never store.files.save directly."""
+    direct = []
+    for path in sorted((PKG / "cli").glob("*.py")):
+        if path.name == "console.py":
+            continue
+        tree = ast.parse(path.read_text())
+        for node in ast.walk(tree):
+            if isinstance(node, ast.ImportFrom) and (node.module or "").endswith("store.files") \
+                    and any(a.name == "save" for a in node.names):
+                direct.append(path.name)
+    assert direct == []

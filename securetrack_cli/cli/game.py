@@ -11,7 +11,7 @@ import typer
 from ..workflows import parallel
 from . import options
 from .console import (interruptible, load, log, notice, out, output_path, progress_bar,
-                      slice_cache)
+                      save_result, slice_cache)
 from .text import game_lines
 
 
@@ -29,7 +29,6 @@ def game(
 ) -> None:
     """The policy against a strategic jammer: V_lead, V_follow, the saddle point, the best responses."""
     from ..store.common import prepare_output
-    from ..store.files import save
     from ..workflows.game import plan_game, run_game
     from ..workflows.options import check_jobs
     from ..workflows.tasks import Progress
@@ -53,7 +52,7 @@ def game(
         finally:
             if bar is not None:
                 bar.stop()
-    save(data, path)
+    save_result(data, path)
     elapsed = time.perf_counter() - start
     if not quiet:
         for line in game_lines(data):

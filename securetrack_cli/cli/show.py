@@ -200,9 +200,11 @@ def _show_document(file: Path, found, cfg: dict, checked: list[str] | None) -> d
         detection = {label: run.detection for label, run in sim.policies.items()
                      if run.detection is not None}
         if detection:  # the integrity figures simulate printed
-            from .text import detection_summary
+            from .text import detection_summary, spoof_step
 
-            doc["simulate"]["detection"] = {label: detection_summary(d)
+            recorded = _recorded(cfg)
+            start = None if recorded is None else spoof_step(sim, recorded)
+            doc["simulate"]["detection"] = {label: detection_summary(d, start)
                                             for label, d in detection.items()}
         doc.update(_defences_document(sim))
     if found.detect is not None:
@@ -278,6 +280,7 @@ def _show_defences(sim) -> None:
         if run.adaptive is None:
             continue
         ah, pol = run.adaptive.alpha_hat, run.adaptive.policy
-        out.print(f"  {label:<14} adaptive: alpha_hat mean {ah.mean():.4f} (last step "
+        who = "adaptive" if label == "adaptive" else f"{label} (adaptive)"
+        out.print(f"  {who}: alpha_hat mean {ah.mean():.4f} (last step "
                   f"{ah[:, -1].mean():.4f}), mean p {pol[..., 0].mean():.4f}, "
                   f"mean q {pol[..., 1].mean():.4f}", markup=False)

@@ -11,7 +11,7 @@ import typer
 from ..workflows import parallel
 from . import options
 from .console import (interruptible, load, log, notice, out, output_path, progress_bar,
-                      slice_cache)
+                      save_result, slice_cache)
 from .text import study_lines
 
 
@@ -33,7 +33,6 @@ def study(
 ) -> None:
     """The optimal policy at every (D, alpha) of every study point, its regimes and the break-even values of each parameter."""
     from ..store.common import prepare_output
-    from ..store.files import save
     from ..workflows.options import check_jobs
     from ..workflows.study import plan_study, run_study
     from ..workflows.tasks import Progress
@@ -58,7 +57,7 @@ def study(
         finally:
             if bar is not None:
                 bar.stop()
-    save(data, path)
+    save_result(data, path)
     elapsed = time.perf_counter() - start
     if not quiet:
         for line in study_lines(data):

@@ -267,3 +267,17 @@ def _plain(scenario: Scenario) -> dict:
 def fmt_value(x: float) -> str:
     """A study value as its messages show it."""
     return f"{x:g}" if float(x) == float(f"{x:g}") else repr(float(x))
+
+
+def recorded_settle(config_yaml: str) -> float:
+    """The start of the steady window [s] (``simulation.settle``) of the config a result
+    file records, the default where it has none or cannot be read."""
+    from .scenario import SimulationConfig
+
+    try:
+        data = yaml.safe_load(config_yaml)
+        value = data["simulation"]["settle"]
+    except (yaml.YAMLError, TypeError, KeyError):
+        return SimulationConfig.settle
+    return float(value) if isinstance(value, (int, float)) and not isinstance(value, bool) \
+        else SimulationConfig.settle
