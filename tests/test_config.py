@@ -680,3 +680,15 @@ _QUICK_DATA["simulation"].update({"reference": {"center": [0.0, 0.0, 30.0], "rad
 def test_quick_with_every_key_written_out_is_valid():
     s = parse_config(copy.deepcopy(_QUICK_DATA))
     assert s.name == "quick" and s.max_iter == 100
+
+
+@pytest.mark.parametrize("big", [1.0e+300, 1.0e+80])
+def test_a_plant_too_large_for_float64_is_one_line_naming_the_plant(tmp_path, big):
+    """Entries whose Krylov products overflow float64 (the rank tests would meet inf or an
+    SVD that does not converge) are refused by name; the shipped plants are far below."""
+    b = f"{big:.1e}"
+    msg = error_of(tmp_path, f"name: big\nplant:\n  A: [[{b}, {b}], [{b}, -{b}]]\n"
+                             f"  B: [[1.0], [{b}]]\nsensors:\n"
+                             "  - {name: gps, measured: all, noise: 1.0, jam: loss}\n"
+                             "  - {name: camera, measured: [x1], noise: 6.0}\n")
+    assert ": plant: the discretised model is too large to analyse in float64" in msg, msg

@@ -57,6 +57,21 @@ def _quiet(func, *args):
         return func(*args)
 
 
+#: The largest log10 of ||A||^(n-1) ||B|| the rank tests take: their Gram products square
+#: it, and float64 ends near 1e308.
+_MAX_KRYLOV_LOG10 = 150.0
+
+
+def _krylov_magnitude(a: np.ndarray, b: np.ndarray) -> float:
+    """log10 of a bound on ||A||^(n-1) max(||B||, 1) (||M|| <= size x its largest entry,
+    ||A|| taken at least 1): how large the controllability and observability matrices'
+    entries can be."""
+    with np.errstate(all="ignore"):
+        na = max(float(np.abs(a).max(initial=0.0)) * a.shape[0], 1.0)
+        nb = max(float(np.abs(b).max(initial=0.0)) * max(b.shape), 1.0)
+    return (a.shape[0] - 1) * np.log10(na) + np.log10(nb)
+
+
 @lru_cache(maxsize=64)
 def _model_checks(source: "ModelConfig | PlantConfig",
                   rows: tuple[tuple[str, ...], ...]) -> tuple[str, Any]:
@@ -76,6 +91,12 @@ def _model_checks(source: "ModelConfig | PlantConfig",
         given = "mass, drag, inertia" if where == "model" else "A, B"
         return where, ("the discretised model (A, B) is not finite: check the magnitudes "
                        f"of {given} and sample_time")
+    scale = _krylov_magnitude(a, b)
+    if scale > _MAX_KRYLOV_LOG10:
+        given = "mass, drag, inertia" if where == "model" else "A, B"
+        return where, (f"the discretised model is too large to analyse in float64 (the "
+                       f"powers of A times B reach about 1e{scale:.0f}): check the magnitudes "
+                       f"of {given} and sample_time, or rescale the units")
     states = tuple(source.states)
     names = tuple(dict.fromkeys(name for r in rows for name in r))
     c = selection_matrix(names, states)
