@@ -209,13 +209,22 @@ def _detect_document(det) -> dict:
 
 def _robust_document(rob) -> dict:
     """show --json's ``robust`` block: the interval and, per D, the minimax-regret and the
-    worst-case policy."""
+    worst-case policy, each with ``free``: the coordinates J does not depend on (set by
+    the tie rule)."""
+    from ..model.chain import free_coordinates
+
+    def free(p, q):
+        fp, fq = free_coordinates(p, q)
+        return [name for name, f in (("p", fp), ("q", fq)) if f]
+
     return {"low": rob.low, "high": rob.high,
             "policies": [{"wait": d, "minimax_regret": {"p": rob.p[i], "q": rob.q[i],
                                                         "regret": rob.regret[i],
-                                                        "alpha_worst": rob.alpha_worst[i]},
+                                                        "alpha_worst": rob.alpha_worst[i],
+                                                        "free": free(rob.p[i], rob.q[i])},
                           "worst_case": {"p": rob.worst_p[i], "q": rob.worst_q[i],
-                                         "J_worst": rob.J_worst[i]}}
+                                         "J_worst": rob.J_worst[i],
+                                         "free": free(rob.worst_p[i], rob.worst_q[i])}}
                          for i, d in enumerate(np.asarray(rob.wait))]}
 
 

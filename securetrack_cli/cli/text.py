@@ -70,14 +70,24 @@ def optimize_lines(data) -> list[str]:
 
 
 def robust_lines(wait, low, high, rob: dict, wc: dict) -> list[str]:
-    """The text block of ``show`` (and of the command) for /optimize/robust."""
+    """The text block of ``show`` (and of the command) for /optimize/robust; a coordinate
+    J does not depend on is printed as free, at its tie-rule value."""
+    from ..model.chain import free_coordinates
+
+    def cell(v, free, width):
+        return f"{f'{v:g} (free)' if free else f'{v:.4f}':>{width}}"
+
     lines = [f"robust     alpha in [{low:g}, {high:g}]",
              f"  {'D':>3} {'minimax regret (p, q)':>22} {'regret':>8} {'alpha_worst':>11}   "
              f"{'worst case (p, q)':>18} {'J_worst':>9}"]
+    rf = free_coordinates(rob['p'], rob['q'])
+    wf = free_coordinates(wc['p'], wc['q'])
     for i, d in enumerate(np.asarray(wait)):
-        lines.append(f"  {int(d):>3} {rob['p'][i]:>10.4f} {rob['q'][i]:>10.4f}  "
+        lines.append(f"  {int(d):>3} {cell(rob['p'][i], rf[0][i], 10)} "
+                     f"{cell(rob['q'][i], rf[1][i], 10)}  "
                      f"{rob['regret'][i]:>7.2%} {rob['alpha_worst'][i]:>11.4f}   "
-                     f"{wc['p'][i]:>8.4f} {wc['q'][i]:>8.4f}  {wc['J_worst'][i]:>9.4f}")
+                     f"{cell(wc['p'][i], wf[0][i], 8)} {cell(wc['q'][i], wf[1][i], 8)}  "
+                     f"{wc['J_worst'][i]:>9.4f}")
     return lines
 
 

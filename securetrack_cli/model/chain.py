@@ -165,6 +165,14 @@ def chain_modes(system, wait: int) -> tuple[Mode, ...]:
     return tuple(out)
 
 
+def free_coordinates(p, q) -> tuple[np.ndarray, np.ndarray]:
+    """(p free, q free) of two-sensor policies, booleans: on q = 0 the chain of eq. (5)
+    never leaves S2 once there, so nothing depends on p > 0 (p is free); on p = 0 it never
+    leaves S1, so nothing depends on q > 0."""
+    p, q = np.asarray(p, float), np.asarray(q, float)
+    return (q == 0.0) & (p > 0.0), (p == 0.0) & (q > 0.0)
+
+
 def policy_matrix(p, q) -> np.ndarray:
     """The two-sensor switching matrix [[1-p, p], [q, 1-q]] of eq. (5), shape (..., 2, 2)."""
     p = np.asarray(p, dtype=float)

@@ -1,150 +1,152 @@
 """Robust policies when alpha is only known to lie in an interval [LOW, HIGH].
 
-Two answers, both for one camera wait D and the two-sensor chain of eq. (5):
+Two answers, both for one camera wait D and the two-sensor chain of eq. (5), both from the
+one :class:`~securetrack_cli.policy.evaluator.PolicyEvaluator` (its optimizer gives
+J*(alpha), its exact gradient dJ/dp, dJ/dq, dJ/dalpha the descents):
 
 * Worst case: min over (p, q) of max over alpha in [LOW, HIGH] of J(p, q, alpha). For a
   fixed policy J_est is non-decreasing in alpha (more jamming never helps the filter:
   a jammed GPS is a GPS measurement replaced by none, and eq. (22)'s map is monotone), so
   the inner max is at HIGH and the worst-case policy is the optimum at HIGH.
-  :func:`worst_case` relies on that and checks it on an alpha grid over the interval.
+  :func:`worst_case` relies on that and checks it on the alphas searched.
 * Minimax regret: the policy minimising
-      R(p, q) = max over alpha in [LOW, HIGH] of J(p, q, alpha) / J*(alpha) - 1,
-  over continuous alpha, with J*(alpha) the optimal cost at that alpha (eq. 24 without the
-  grid). Solved as a semi-infinite programme by the exchange method: minimise the regret
-  over a finite alpha set S (start: an alpha grid; a coarse policy grid, then Nelder-Mead
-  and SLSQP on the epigraph form), find the continuous inner max of the answer (grid plus
-  bounded scalar maximisation around the best grid alphas), add that alpha to S, repeat
-  until the continuous regret exceeds the one over S by less than ``gap_rtol``.
+      R(p, q) = max over alpha in [LOW, HIGH] of r(p, q, alpha) = J(p, q, alpha) / J*(alpha) - 1
+  over continuous alpha, J*(alpha) the optimal cost (eq. 24 without the grid). Solved as
+  a semi-infinite programme by the exchange method: minimise the regret over a finite
+  alpha set S (the epigraph form min t s.t. r(x, alpha) <= t for alpha in S, by SLSQP on
+  the exact dJ/dp, dJ/dq), find the continuous inner max of the answer, add its alpha to
+  S, repeat until the continuous regret exceeds the one over S by less than ``gap_rtol``.
+  The inner max is a boundary of the interval or a root of
 
-Inputs are callables, so the module has no idea of the scenario (pure numerics, no I/O):
-``J(p, q, alpha) -> array`` vectorised over arrays p, q (+inf where the bound diverges, NaN
-at p = q = 0), e.g. :func:`two_sensor_j`; ``optimum(alpha) -> (p*, q*, J*)``, by default
-:class:`OptimalCost` (a coarse grid plus bounded Nelder-Mead, to ~1e-9 relative), which
-optimize.py's optimizer can replace (any callable with that signature).
+      dr/dalpha = (dJ/dalpha J* - J dJ*/dalpha) / J*^2,   dJ*/dalpha = dJ/dalpha at the optimum
+
+  (the envelope theorem), bracketed on an alpha grid and found by safeguarded secant steps.
+
+Tie rule (as the optimum's, :func:`~securetrack_cli.policy.search.snap`): on q = 0 the
+chain never leaves S2, so J does not depend on p (p is *free*, set to 1); on p = 0 J does
+not depend on q (q free, set to 1). Among alphas whose regret ties with the max (to the
+solver's noise) alpha_worst is the smallest.
+
+Pure numerics (no I/O); calls are batched over points at one alpha: the policy grid, the
+regret curve's gradients.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-from typing import Callable
+from dataclasses import dataclass
 
 import numpy as np
 from scipy import optimize as _opt
 
-JFunction = Callable[[np.ndarray, np.ndarray, float], np.ndarray]
-Optimum = Callable[[float], tuple[float, float, float]]
+from ..model.chain import policy_matrix
 
-#: Points per coordinate of the coarse policy grids.
+#: Points per coordinate of the policy grid the searches start from.
 POLICY_GRID_POINTS = 21
-#: Alphas of the starting set S over [LOW, HIGH].
-ALPHA_POINTS = 21
-#: Relative accuracy asked of J* (and of the regret's local refinements).
-RTOL = 1e-9
+#: Alpha spacing of the grid on which J* is computed and the inner max bracketed
+#: (at least 3, at most 21 alphas over the interval).
+ALPHA_STEP = 0.04
+MAX_ALPHA_POINTS = 21
 #: Stop the exchange method when continuous regret - regret over S < GAP_RTOL (1 + regret).
 GAP_RTOL = 1e-7
 #: At most this many alphas are added by the exchange method.
 MAX_EXCHANGES = 8
-#: Stand-in for +inf / NaN inside the local optimizers (they need finite values).
+#: The inner max's root of dr/dalpha is located to this width in alpha.
+ALPHA_XTOL = 1e-8
+#: Regrets within this (times 1 + regret) are ties (the solver's noise).
+TIE_RTOL = 1e-10
+#: Starts of the minimax-regret search (the best distinct grid policies).
+STARTS = 3
+#: Stand-in for +inf / NaN inside SLSQP (it needs finite values).
 _BIG = 1e30
 
 
-def two_sensor_j(problem, wait: int, tol: float = 1e-10, max_iter: int = 100_000) -> JFunction:
-    """J(p, q, alpha) = J_est of eq. (22) for the paper's two-sensor chain at wait D
-    (:func:`securetrack_cli.bound.solve.j_est_points`; ``problem``: a two-sensor System)."""
-    from ..bound import solve as bound
-
-    def j(p, q, alpha):
-        p = np.asarray(p, dtype=float)
-        q = np.asarray(q, dtype=float)
-        return bound.j_est_points(problem, int(wait), float(alpha), p, q, tol, max_iter)
-
-    return j
+# --------------------------------------------------------------------------- the bound
 
 
-def _finite(x) -> np.ndarray:
-    x = np.asarray(x, dtype=float)
-    return np.where(np.isfinite(x), x, _BIG)
+class RegretBound:
+    """J, its exact gradient and the optimum at one wait D for the robust searches, from a
+    :class:`~securetrack_cli.policy.evaluator.PolicyEvaluator` (two sensors), memoised
+    per alpha. Counts the points solved (``points``, ``gradient_points``)."""
+
+    def __init__(self, evaluator, wait: int):
+        self.ev, self.wait = evaluator, int(wait)
+        self._grad: dict = {}
+        self._opt: dict = {}
+        self.points = 0
+        self.gradient_points = 0
+
+    def values(self, alpha: float, x: np.ndarray) -> np.ndarray:
+        """J at policies x (K, 2) at alpha: (K,), +inf where it diverges or is NaN."""
+        x = np.atleast_2d(np.asarray(x, float))
+        self.points += len(x)
+        j = self.ev.at(self.wait, float(alpha))(policy_matrix(x[:, 0], x[:, 1]))
+        return np.where(np.isnan(j), np.inf, j)
+
+    def gradients(self, alpha: float, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(J (K,), dJ/dp, dJ/dq, dJ/dalpha (K, 3)) at policies x (K, 2): one batched call
+        (the kernel's buffers kept per alpha)."""
+        alpha = float(alpha)
+        if alpha not in self._grad:
+            self._grad[alpha] = self.ev.gradient_at(self.wait, alpha)
+        x = np.atleast_2d(np.asarray(x, float))
+        self.gradient_points += len(x)
+        j, g = self._grad[alpha](x)
+        return np.asarray(j, float), np.asarray(g, float)
+
+    def optimum(self, alpha: float) -> tuple[np.ndarray, float, float]:
+        """(x* (2,), J*, dJ*/dalpha) at alpha by the evaluator's optimizer; J* = +inf where
+        no policy has a finite J."""
+        alpha = float(alpha)
+        if alpha not in self._opt:
+            o = self.ev.optimum(self.wait, alpha)
+            x, js = np.asarray(o.x, float), float(o.J)
+            slope = float("nan")
+            if np.isfinite(js):
+                if o.gradient is not None and np.isfinite(o.gradient[-1]):
+                    slope = float(o.gradient[-1])
+                else:
+                    slope = float(self.gradients(alpha, x)[1][0, 2])
+            self._opt[alpha] = (x, js if np.isfinite(js) else np.inf, slope)
+        return self._opt[alpha]
+
+    def known(self) -> tuple[np.ndarray, np.ndarray]:
+        """Every alpha whose J* was computed (sorted) and J* there."""
+        al = np.array(sorted(self._opt), dtype=float)
+        return al, np.array([self._opt[a][1] for a in al], dtype=float)
+
+    def improve(self, alpha: float, x: np.ndarray, j: float, slope: float) -> None:
+        """Lower the stored J* at alpha to a policy found better than the optimizer's."""
+        alpha = float(alpha)
+        if np.isfinite(j) and j < self.optimum(alpha)[1]:
+            self._opt[alpha] = (np.asarray(x, float), float(j), float(slope))
 
 
-def policy_grid(n: int = POLICY_GRID_POINTS) -> tuple[np.ndarray, np.ndarray]:
-    """The n x n policy grid on [0, 1]^2 without p = q = 0, flattened: (p, q) each (n^2 - 1,)."""
+def alpha_grid(low: float, high: float) -> np.ndarray:
+    """The alphas over [low, high] where J* is computed first: spacing about ALPHA_STEP,
+    3 to MAX_ALPHA_POINTS points ([low] for a point interval)."""
+    _check_interval(low, high)
+    if high == low:
+        return np.array([float(low)])
+    n = int(np.clip(np.ceil((high - low) / ALPHA_STEP - 1e-9) + 1, 3, MAX_ALPHA_POINTS))
+    return np.linspace(float(low), float(high), n)
+
+
+def policy_grid(n: int = POLICY_GRID_POINTS) -> np.ndarray:
+    """The n x n policy grid on [0, 1]^2 without p = q = 0: (n^2 - 1, 2)."""
     ax = np.linspace(0.0, 1.0, n)
     pp, qq = np.meshgrid(ax, ax, indexing="ij")
     keep = (pp + qq) > 0
-    return pp[keep], qq[keep]
+    return np.stack([pp[keep], qq[keep]], axis=1)
 
 
-# --------------------------------------------------------------------------- J*(alpha)
-
-
-@dataclass
-class OptimalCost:
-    """J*(alpha) = min over (p, q) of J(p, q, alpha) at any alpha, memoised.
-
-    A coarse ``points`` x ``points`` grid, then bounded Nelder-Mead from its best
-    ``starts`` points (x and f tolerances ~ ``rtol``); the best of all. Calling it returns
-    (p*, q*, J*). :meth:`improve` lowers a stored J* when some other search found a lower J
-    at the same alpha (so J / J* - 1 >= 0 holds for every policy ever evaluated).
-    """
-
-    j: JFunction
-    points: int = POLICY_GRID_POINTS
-    starts: int = 3
-    rtol: float = RTOL
-    memo: dict = field(default_factory=dict)
-
-    def __call__(self, alpha: float) -> tuple[float, float, float]:
-        alpha = float(alpha)
-        if alpha in self.memo:
-            return self.memo[alpha]
-        pg, qg = policy_grid(self.points)
-        jg = _finite(self.j(pg, qg, alpha))
-        best = (float(pg[np.argmin(jg)]), float(qg[np.argmin(jg)]), float(np.min(jg)))
-        order = np.argsort(jg, kind="stable")[:self.starts]
-
-        def f(x):
-            return float(_finite(self.j(np.array([x[0]]), np.array([x[1]]), alpha))[0])
-
-        for i in order:
-            if jg[i] >= _BIG:
-                continue
-            res = _opt.minimize(f, np.array([pg[i], qg[i]]), method="Nelder-Mead",
-                                bounds=[(0.0, 1.0), (0.0, 1.0)],
-                                options=dict(xatol=1e-10, fatol=self.rtol * 0.1 * jg[i],
-                                             maxfev=600, initial_simplex=_simplex(pg[i], qg[i],
-                                                                                   0.5 / (self.points - 1))))
-            if res.fun < best[2]:
-                best = (float(np.clip(res.x[0], 0, 1)), float(np.clip(res.x[1], 0, 1)),
-                        float(res.fun))
-        if best[2] >= _BIG:
-            best = (float("nan"), float("nan"), float("inf"))
-        else:
-            best = self._tie_rule(best, alpha)
-        self.memo[alpha] = best
-        return best
-
-    def _tie_rule(self, best, alpha):
-        """bound.optimum's tie rule: on p = 0 J does not depend on q (take q = 1), on q = 0
-        not on p (take p = 1); kept only if J does not grow by more than rtol."""
-        p, q, jb = best
-        alt = (0.0, 1.0) if p <= 1e-9 else (1.0, 0.0) if q <= 1e-9 else None
-        if alt is not None and alt != (p, q):
-            ja = float(self.j(np.array([alt[0]]), np.array([alt[1]]), alpha)[0])
-            if np.isfinite(ja) and ja <= jb * (1.0 + self.rtol):
-                return (alt[0], alt[1], min(ja, jb))
-        return best
-
-    def improve(self, alpha: float, p: float, q: float, j: float) -> None:
-        alpha = float(alpha)
-        if alpha in self.memo and np.isfinite(j) and j < self.memo[alpha][2]:
-            self.memo[alpha] = (float(p), float(q), float(j))
-
-
-def _simplex(p: float, q: float, h: float) -> np.ndarray:
-    """A small simplex around (p, q) kept inside the box."""
-    pts = np.array([[p, q], [p + h, q], [p, q + h]])
-    pts[1, 0] = p - h if p + h > 1 else p + h
-    pts[2, 1] = q - h if q + h > 1 else q + h
-    return np.clip(pts, 0.0, 1.0)
+def tie_rule(x: np.ndarray) -> np.ndarray:
+    """The documented tie rule: q = 0 -> p = 1, p = 0 -> q = 1 (J does not depend on the
+    other coordinate there)."""
+    x = np.asarray(x, float).copy()
+    if x[1] == 0.0:
+        x[0] = 1.0
+    elif x[0] == 0.0:
+        x[1] = 1.0
+    return x
 
 
 # --------------------------------------------------------------------------- worst case
@@ -153,8 +155,8 @@ def _simplex(p: float, q: float, h: float) -> np.ndarray:
 @dataclass(frozen=True)
 class WorstCase:
     """The worst-case policy over [low, high]: (p, q) = optimum at high, J_worst its worst
-    J; ``alphas`` / ``J`` its J over the check grid; ``monotone_violation``: the largest
-    relative decrease of J between consecutive grid alphas (0 if J is non-decreasing)."""
+    J; ``alphas`` / ``J`` its J over the alphas checked; ``monotone_violation``: the
+    largest relative decrease of J between consecutive alphas (0 if J is non-decreasing)."""
 
     p: float
     q: float
@@ -164,22 +166,24 @@ class WorstCase:
     monotone_violation: float
 
 
-def worst_case(j: JFunction, low: float, high: float, optimum: Optimum | None = None,
-               n_alpha: int = ALPHA_POINTS) -> WorstCase:
+def worst_case(bound: RegretBound, low: float, high: float,
+               alphas: np.ndarray | None = None) -> WorstCase:
     """min over policies of max over alpha in [low, high] of J: the optimum at ``high``,
-    since J is non-decreasing in alpha; the property is checked on ``n_alpha`` alphas and
-    the check's worst J is returned as J_worst (= J*(high) when it holds)."""
+    since J is non-decreasing in alpha; the property is checked at ``alphas`` (default
+    :func:`alpha_grid`) and the check's worst J is returned as J_worst (= J*(high) when it
+    holds)."""
     _check_interval(low, high)
-    optimum = optimum or OptimalCost(j)
-    p, q, jh = optimum(high)
-    alphas = np.linspace(low, high, n_alpha if high > low else 1)
+    x, jh, _ = bound.optimum(high)
+    alphas = np.sort(np.asarray(alpha_grid(low, high) if alphas is None else alphas, float))
     if not np.isfinite(jh):
-        return WorstCase(p, q, float("inf"), alphas, np.full(alphas.size, np.inf), 0.0)
-    jj = np.array([float(j(np.array([p]), np.array([q]), a)[0]) for a in alphas])
+        return WorstCase(float(x[0]), float(x[1]), float("inf"), alphas,
+                         np.full(alphas.size, np.inf), 0.0)
+    jj = np.array([float(bound.values(a, x[None])[0]) for a in alphas])
     with np.errstate(invalid="ignore"):
         drops = (jj[:-1] - jj[1:]) / np.abs(jj[:-1])
     violation = float(max(0.0, np.nanmax(drops))) if drops.size else 0.0
-    return WorstCase(p, q, float(max(jh, np.max(jj))), alphas, jj, violation)
+    return WorstCase(float(x[0]), float(x[1]), float(max(jh, np.max(jj))), alphas, jj,
+                     violation)
 
 
 # --------------------------------------------------------------------------- minimax regret
@@ -189,8 +193,9 @@ def worst_case(j: JFunction, low: float, high: float, optimum: Optimum | None = 
 class RobustPolicy:
     """The minimax-regret policy over [low, high]: (p, q); ``regret`` = max over alpha of
     J(p, q, alpha) / J*(alpha) - 1 (continuous alpha); ``alpha_worst`` where that max is;
-    ``alphas`` the final exchange set S with ``J_star`` there; ``regret_set`` the regret
-    over S; ``evaluations`` the J points evaluated."""
+    ``alphas`` every alpha whose J* was computed (sorted) with ``J_star`` there;
+    ``regret_set`` the regret over the final set S; ``evaluations`` the J points solved
+    (values and gradients)."""
 
     p: float
     q: float
@@ -202,130 +207,183 @@ class RobustPolicy:
     evaluations: int
 
 
-class _Counted:
-    def __init__(self, j: JFunction):
-        self.j, self.n = j, 0
-
-    def __call__(self, p, q, alpha):
-        p = np.asarray(p, dtype=float)
-        self.n += p.size
-        return self.j(p, q, alpha)
-
-
-def regret_curve(j: JFunction, optimum: Optimum, p: float, q: float,
-                 alphas: np.ndarray) -> np.ndarray:
-    """J(p, q, alpha) / J*(alpha) - 1 at each alpha (+inf where J diverges)."""
-    out = np.empty(len(alphas))
-    for i, a in enumerate(alphas):
-        js = optimum(a)[2]
-        ja = float(j(np.array([p]), np.array([q]), a)[0])
-        out[i] = ja / js - 1.0 if np.isfinite(ja) and np.isfinite(js) else np.inf
-    return out
+def _regret_slope(bound: RegretBound, x: np.ndarray, alpha: float) -> tuple[float, float]:
+    """(r, dr/dalpha) of policy x at alpha (+inf, NaN where J diverges)."""
+    _, js, djs = bound.optimum(alpha)
+    j, g = bound.gradients(alpha, x[None])
+    j, ja = float(j[0]), float(g[0, 2])
+    if not (np.isfinite(j) and np.isfinite(js)):
+        return float("inf"), float("nan")
+    return j / js - 1.0, (ja * js - j * djs) / js ** 2
 
 
-def max_regret(j: JFunction, optimum: Optimum, p: float, q: float, low: float, high: float,
-               n_alpha: int = ALPHA_POINTS, refine: int = 3) -> tuple[float, float]:
-    """max over continuous alpha in [low, high] of J(p, q, alpha) / J*(alpha) - 1 and its
-    arg max: an alpha grid, then bounded scalar maximisation (xatol 1e-7) between the grid
-    neighbours of the ``refine`` best grid alphas that are local maxima."""
+def max_regret(bound: RegretBound, x: np.ndarray, low: float, high: float,
+               alphas: np.ndarray | None = None) -> tuple[float, float]:
+    """max over continuous alpha in [low, high] of the regret of policy x, and its arg max:
+    r and dr/dalpha at ``alphas`` (default :func:`alpha_grid`), then in every grid
+    interval where dr/dalpha changes sign from + to - its root by safeguarded secant steps
+    (bisection when a step leaves the bracket or does not shrink it enough)."""
     _check_interval(low, high)
-    if high == low:
-        return float(regret_curve(j, optimum, p, q, np.array([low]))[0]), float(low)
-    grid = np.linspace(low, high, n_alpha)
-    r = regret_curve(j, optimum, p, q, grid)
-    best_i = int(np.argmax(r))
-    best = (float(r[best_i]), float(grid[best_i]))
-    if not np.isfinite(best[0]):
-        return best
-    peaks = [i for i in range(n_alpha)
-             if (i == 0 or r[i] >= r[i - 1]) and (i == n_alpha - 1 or r[i] >= r[i + 1])]
-    peaks = sorted(peaks, key=lambda i: -r[i])[:refine]
-    for i in peaks:
-        lo, hi = grid[max(i - 1, 0)], grid[min(i + 1, n_alpha - 1)]
-        res = _opt.minimize_scalar(
-            lambda a: -float(regret_curve(j, optimum, p, q, np.array([a]))[0]),
-            bounds=(lo, hi), method="bounded", options=dict(xatol=1e-7))
-        if -res.fun > best[0]:
-            best = (float(-res.fun), float(res.x))
+    x = np.asarray(x, float)
+    grid = np.sort(np.asarray(alpha_grid(low, high) if alphas is None else alphas, float))
+    rs = [_regret_slope(bound, x, a) for a in grid]
+    r = np.array([v[0] for v in rs])
+    d = np.array([v[1] for v in rs])
+    cands = list(zip(r, grid))
+    if np.all(np.isfinite(r)):
+        for k in range(grid.size - 1):
+            if d[k] > 0 and d[k + 1] < 0:
+                cands.append(_slope_root(bound, x, grid[k], grid[k + 1], d[k], d[k + 1]))
+    return _tied_max(cands)
+
+
+def _slope_root(bound, x, a, b, da, db) -> tuple[float, float]:
+    """(r, alpha) at the root of dr/dalpha in [a, b] (da > 0 > db)."""
+    best = max((_regret_slope(bound, x, a)[0], a), (_regret_slope(bound, x, b)[0], b))
+    for _ in range(60):
+        if b - a <= ALPHA_XTOL:
+            break
+        c = a - da * (b - a) / (db - da)  # the secant through the bracket's slopes
+        if not (a + 0.05 * (b - a) < c < b - 0.05 * (b - a)):
+            c = 0.5 * (a + b)
+        rc, dc = _regret_slope(bound, x, c)
+        if rc > best[0]:
+            best = (rc, c)
+        if not np.isfinite(dc) or dc == 0.0:
+            break
+        if dc > 0:
+            a, da = c, dc
+        else:
+            b, db = c, dc
     return best
 
 
-def _minimise_over_set(j: JFunction, alphas: np.ndarray, jstar: np.ndarray,
-                       starts: list[tuple[float, float]]) -> tuple[float, float, float]:
-    """min over (p, q) of max over the alpha set of J / J* - 1: Nelder-Mead on the max
-    from each start, then SLSQP on the epigraph form (min t s.t. J_a / J*_a - 1 <= t)."""
+def _tied_max(cands) -> tuple[float, float]:
+    """The largest regret of (r, alpha) candidates and the smallest alpha tying with it."""
+    r_max = max(r for r, _ in cands)
+    if not np.isfinite(r_max):
+        return float(r_max), float(min(a for r, a in cands if r == r_max))
+    tie = TIE_RTOL * (1.0 + abs(r_max))
+    return float(r_max), float(min(a for r, a in cands if r >= r_max - tie))
+
+
+def _minimise_over_set(bound: RegretBound, alphas: list[float], x0: np.ndarray
+                       ) -> tuple[np.ndarray, float]:
+    """min over x in [0, 1]^2 of max over alpha in S of r(x, alpha): SLSQP on the epigraph
+    form (min t s.t. r(x, alpha) <= t) with the exact dr/dp, dr/dq; (x, regret over S)."""
+    jstar = np.array([bound.optimum(a)[1] for a in alphas])
+    memo: dict = {}
+
     def ratios(x):
-        x = np.clip(x, 0.0, 1.0)
-        return np.array([float(_finite(j(np.array([x[0]]), np.array([x[1]]), a))[0]) / js - 1.0
-                         for a, js in zip(alphas, jstar)])
+        x = np.clip(np.asarray(x, float), 0.0, 1.0)
+        key = (float(x[0]), float(x[1]))
+        if key not in memo:
+            r, jac = np.full(len(alphas), _BIG), np.zeros((len(alphas), 2))
+            if x.sum() > 0:
+                for k, a in enumerate(alphas):
+                    j, g = bound.gradients(a, x[None])
+                    if np.isfinite(j[0]) and np.all(np.isfinite(g[0, :2])):
+                        r[k], jac[k] = j[0] / jstar[k] - 1.0, g[0, :2] / jstar[k]
+            memo.clear()
+            memo[key] = (r, jac)
+        return memo[key]
 
-    def obj(x):
-        return float(np.max(ratios(x)))
-
-    best_x, best_f = None, np.inf
-    for p0, q0 in starts:
-        res = _opt.minimize(obj, np.array([p0, q0]), method="Nelder-Mead",
-                            bounds=[(0.0, 1.0), (0.0, 1.0)],
-                            options=dict(xatol=1e-9, fatol=1e-12, maxfev=500,
-                                         initial_simplex=_simplex(p0, q0, 0.05)))
-        if res.fun < best_f:
-            best_x, best_f = np.clip(res.x, 0, 1), float(res.fun)
-    if best_x is None or best_f >= _BIG / 2:
-        return float("nan"), float("nan"), float("inf")
-    z0 = np.array([best_x[0], best_x[1], best_f])
+    r0 = float(np.max(ratios(x0)[0]))
+    best_x, best_f = np.asarray(x0, float), r0
+    if r0 >= _BIG:
+        return best_x, float("inf")
     try:
-        res = _opt.minimize(lambda z: z[2], z0, method="SLSQP",
-                            bounds=[(0.0, 1.0), (0.0, 1.0), (None, None)],
-                            constraints=[dict(type="ineq", fun=lambda z: z[2] - ratios(z[:2]))],
-                            options=dict(ftol=1e-13, maxiter=100))
-        x = np.clip(res.x[:2], 0, 1)
-        f = obj(x)
+        res = _opt.minimize(
+            lambda z: z[2], np.array([x0[0], x0[1], r0]), jac=lambda z: np.array([0, 0, 1.0]),
+            method="SLSQP", bounds=[(0.0, 1.0), (0.0, 1.0), (None, None)],
+            constraints=[dict(type="ineq", fun=lambda z: z[2] - ratios(z[:2])[0],
+                              jac=lambda z: np.column_stack([-ratios(z[:2])[1],
+                                                             np.ones(len(alphas))]))],
+            options=dict(ftol=1e-15, maxiter=100))
+        x = np.clip(res.x[:2], 0.0, 1.0)
+        f = float(np.max(ratios(x)[0]))
         if f < best_f:
             best_x, best_f = x, f
     except (ValueError, FloatingPointError):
         pass
-    return float(best_x[0]), float(best_x[1]), best_f
+    return _snap(bound, alphas, best_x, best_f, ratios)
 
 
-def minimax_regret(j: JFunction, low: float, high: float, optimum: OptimalCost | Optimum | None = None,
-                   n_alpha: int = ALPHA_POINTS, points: int = POLICY_GRID_POINTS,
-                   starts: int = 4, gap_rtol: float = GAP_RTOL,
-                   max_exchanges: int = MAX_EXCHANGES) -> RobustPolicy:
-    """The minimax-regret policy over [low, high] (see the module docstring)."""
+def _snap(bound, alphas, x, f, ratios) -> tuple[np.ndarray, float]:
+    """Coordinates within 1e-7 of a bound onto it, then the tie rule, each kept if the
+    regret over S does not grow beyond the solver's noise."""
+    for k in range(2):
+        for edge in (0.0, 1.0):
+            if 0 < abs(x[k] - edge) <= 1e-7:
+                y = x.copy()
+                y[k] = edge
+                fy = float(np.max(ratios(y)[0])) if y.sum() > 0 else np.inf
+                if fy <= f + TIE_RTOL * (1 + abs(f)):
+                    x, f = y, min(f, fy)
+    y = tie_rule(x)
+    if not np.array_equal(y, x):
+        fy = float(np.max(ratios(y)[0]))
+        if fy <= f + TIE_RTOL * (1 + abs(f)):
+            x, f = y, min(f, fy)
+    return x, f
+
+
+def minimax_regret(bound: RegretBound, low: float, high: float,
+                   points: int = POLICY_GRID_POINTS, starts: int = STARTS,
+                   gap_rtol: float = GAP_RTOL, max_exchanges: int = MAX_EXCHANGES
+                   ) -> RobustPolicy:
+    """The minimax-regret policy over [low, high] (see the module docstring). A ValueError
+    if some alpha of the interval has no policy of finite J (no regret exists)."""
     _check_interval(low, high)
-    jc = _Counted(j)
-    optimum = optimum or OptimalCost(jc)
-    alphas = np.linspace(low, high, n_alpha if high > low else 1)
-    jstar = np.array([optimum(a)[2] for a in alphas])
-    if not np.all(np.isfinite(jstar)):
-        bad = alphas[~np.isfinite(jstar)][0]
-        raise ValueError(f"no policy has a finite J at alpha = {bad:g}: no regret exists")
-    pg, qg = policy_grid(points)
-    table = np.stack([_finite(jc(pg, qg, a)) for a in alphas], axis=1)   # (policies, alphas)
-    # lower J* where the grid found better (the optimizer's answer is then not the optimum)
-    for k, a in enumerate(alphas):
+    n0 = bound.points + bound.gradient_points
+    grid = alpha_grid(low, high)
+    opts = [bound.optimum(a) for a in grid]
+    bad = [a for a, o in zip(grid, opts) if not np.isfinite(o[1])]
+    if bad:
+        raise ValueError(f"no policy has a finite J at alpha = {bad[0]:g}: no regret exists")
+    if high == low:  # the optimum is the robust policy, with no regret
+        x = tie_rule(opts[0][0])
+        r, a = max_regret(bound, x, low, high, grid)
+        return _result(bound, x, max(r, 0.0), a, r, n0)
+    pol = policy_grid(points)
+    table = np.stack([bound.values(a, pol) for a in grid], axis=1)   # (policies, alphas)
+    for k, a in enumerate(grid):  # a grid policy better than the optimizer: J* is lower
         i = int(np.argmin(table[:, k]))
-        if table[i, k] < jstar[k]:
-            jstar[k] = table[i, k]
-            if isinstance(optimum, OptimalCost):
-                optimum.improve(a, pg[i], qg[i], table[i, k])
-    grid_regret = np.max(table / jstar - 1.0, axis=1)
-    order = np.argsort(grid_regret, kind="stable")[:starts]
-    start_pts = [(float(pg[i]), float(qg[i])) for i in order]
-    p = q = float("nan")
-    r_set = r_cont = alpha_worst = float("inf")
+        if table[i, k] < opts[k][1]:
+            bound.improve(a, pol[i], table[i, k], float(bound.gradients(a, pol[i][None])[1][0, 2]))
+    jstar = np.array([bound.optimum(a)[1] for a in grid])
+    grid_regret = table / jstar - 1.0
+    order = np.argsort(np.max(grid_regret, axis=1), kind="stable")
+    start_pts = [pol[i] for i in order[:starts]]
+    # S: the interval's ends and the alpha of the best start's largest grid regret
+    s = sorted({float(grid[0]), float(grid[-1]),
+                float(grid[int(np.argmax(grid_regret[order[0]]))])})
+    x, r_set, r_cont, a_worst = None, np.inf, np.inf, float(low)
     for _ in range(max_exchanges + 1):
-        p, q, r_set = _minimise_over_set(jc, alphas, jstar, start_pts)
+        found = [_minimise_over_set(bound, s, x0) for x0 in start_pts]
+        x, r_set = min(found, key=lambda v: v[1])
         if not np.isfinite(r_set):
             break
-        r_cont, alpha_worst = max_regret(jc, optimum, p, q, low, high, max(n_alpha, 2))
-        if r_cont - r_set <= gap_rtol * (1.0 + r_set) or alpha_worst in alphas:
+        r_cont, a_worst = max_regret(bound, x, low, high, _searched(bound, low, high, grid))
+        if r_cont - r_set <= gap_rtol * (1.0 + r_set) or a_worst in s:
             break
-        alphas = np.append(alphas, alpha_worst)
-        jstar = np.append(jstar, optimum(alpha_worst)[2])
-        start_pts = [(p, q)] + start_pts[:starts - 1]
-    return RobustPolicy(p=p, q=q, regret=float(max(r_cont, r_set)), alpha_worst=float(alpha_worst),
-                        alphas=alphas, J_star=jstar, regret_set=float(r_set), evaluations=jc.n)
+        s = sorted(set(s) | {a_worst})
+        start_pts = [x]  # the next round starts from this answer
+    return _result(bound, x, max(r_cont, r_set), a_worst, r_set, n0)
+
+
+def _searched(bound, low, high, grid) -> np.ndarray:
+    """The grid plus every alpha in [low, high] whose J* is known."""
+    known = bound.known()[0]
+    return np.unique(np.concatenate([grid, known[(known >= low) & (known <= high)]]))
+
+
+def _result(bound, x, regret, alpha_worst, r_set, n0) -> RobustPolicy:
+    al, js = bound.known()
+    return RobustPolicy(p=float(x[0]), q=float(x[1]), regret=float(regret),
+                        alpha_worst=float(alpha_worst), alphas=al, J_star=js,
+                        regret_set=float(r_set),
+                        evaluations=bound.points + bound.gradient_points - n0)
 
 
 def _check_interval(low: float, high: float) -> None:

@@ -12,6 +12,7 @@ import numpy as np
 from ..data.optimize import BOUNDARY_FIELDS, SAMPLE_FIELDS, OptimizeData, RobustData
 from ..data.provenance import ResultFile
 from ..errors import UserError
+from ..model.chain import free_coordinates
 from .common import (OPTIMIZE_GROUP, as_text, read_all, read_checked, require_group, require_members,
                      write_dataset)
 
@@ -192,17 +193,23 @@ def write_robust(g: h5py.Group, rob: RobustData) -> None:
     rg.attrs["description"] = ("minimax regret: the policy minimising max over alpha in "
                                "[low, high] of J(p, q, alpha) / J*(alpha) - 1 (continuous "
                                "alpha); worst_case: min over policies of max over alpha of J "
-                               "(the optimum at high, J being non-decreasing in alpha)")
+                               "(the optimum at high, J being non-decreasing in alpha); "
+                               "the attribute free of p and q: 1 where J does not depend on "
+                               "it (p on q = 0, q on p = 0), set to 1 by the tie rule")
     scale = write_dataset(rg, "wait", wait, long_name="camera wait D [steps]")
     scale.make_scale("wait")
     write_dataset(rg, "low", np.float64(rob.low), long_name="lowest alpha of the interval")
     write_dataset(rg, "high", np.float64(rob.high), long_name="highest alpha of the interval")
     wg = rg.create_group("worst_case")
+    free = {rg.name: dict(zip("pq", free_coordinates(rob.p, rob.q))),
+            wg.name: dict(zip("pq", free_coordinates(rob.worst_p, rob.worst_q)))}
     for grp, names in ((rg, ROBUST_DATASETS), (wg, WORST_CASE_DATASETS)):
         for name, field in names.items():
             ds = write_dataset(grp, name, np.asarray(getattr(rob, field), dtype=float),
                                long_name=_ROBUST_LONG[name])
             ds.dims[0].attach_scale(scale)
+            if name in free[grp.name]:  # per D: 1 where J does not depend on it
+                ds.attrs["free"] = free[grp.name][name].astype(np.int8)
     if rob.curves is not None:
         cg = rg.create_group("curves")
         cg.attrs["description"] = ("J over alpha in [low, high] for the plot: J*(alpha), the "

@@ -13,68 +13,71 @@ import numpy as np
 
 from ..data.optimize import RobustData
 from ..errors import UserError
+from ..model.chain import free_coordinates
 from ..policy import adaptive, robust
 
 
-def regret_task(ev, wait: int, low: float, high: float, tol: float, max_iter: int,
-                optimum: str) -> np.ndarray:
-    """One D's robust policies over [low, high], packed: (p, q, regret, alpha_worst) of the
-    minimax-regret policy and, for ``optimum`` 'optimize' (J*(alpha) by the optimizer of
-    ``ev``), the worst-case policy (p, q, J_worst), the largest decrease of J in alpha
-    found, then the curves alpha, J*, J_robust, J_worst_case over the alphas searched;
-    for 'grid' (J* by :class:`~securetrack_cli.policy.robust.OptimalCost`) the first four
-    only. A ValueError (no regret exists) names D and is left to the caller."""
+#: Tags of the packed value of :func:`regret_task` (then the curves).
+PACKED = ("p", "q", "regret", "alpha_worst", "worst_p", "worst_q", "J_worst",
+          "monotone_violation")
+
+
+def regret_task(ev, wait: int, low: float, high: float) -> np.ndarray:
+    """One D's robust policies over [low, high] by the evaluator ``ev`` (J*(alpha) by its
+    optimizer, the descents on its exact gradient), packed: :data:`PACKED`, then the
+    curves alpha, J*, J_robust, J_worst_case over the alphas searched. A ValueError (no
+    regret exists) names D and is left to the caller."""
+    bound = robust.RegretBound(ev, int(wait))
     try:
-        return _regret(ev, int(wait), low, high, tol, max_iter, optimum)
+        res = robust.minimax_regret(bound, float(low), float(high))
     except ValueError as exc:
         raise ValueError(f"D = {wait}: {exc}") from None
-
-
-def _regret(ev, wait, low, high, tol, max_iter, optimum) -> np.ndarray:
-    j = robust.two_sensor_j(ev.system, wait, tol, max_iter)
-    if optimum == "grid":
-        res = robust.minimax_regret(j, low, high, optimum=robust.OptimalCost(j))
-        return np.array([res.p, res.q, res.regret, res.alpha_worst])
-
-    def opt(a):
-        o = ev.optimum(wait, a)
-        return float(o.x[0]), float(o.x[1]), float(o.J)
-
-    res = robust.minimax_regret(j, low, high, optimum=opt)
-    w = robust.worst_case(j, low, high, optimum=opt)
-    order = np.argsort(res.alphas)
-    al = res.alphas[order]
-    j_robust = [float(j(np.array([res.p]), np.array([res.q]), a)[0]) for a in al]
-    j_worst = [float(j(np.array([w.p]), np.array([w.q]), a)[0]) for a in al]
+    w = robust.worst_case(bound, float(low), float(high), res.alphas)
+    al = res.alphas
+    j_robust = [float(bound.values(a, [[res.p, res.q]])[0]) for a in al]
     return np.concatenate([[res.p, res.q, res.regret, res.alpha_worst, w.p, w.q, w.J_worst,
-                            w.monotone_violation], al, res.J_star[order], j_robust, j_worst])
+                            w.monotone_violation], al, res.J_star, j_robust, w.J])
 
 
-def robust_policy(scenario, wait: int, low: float, high: float, cache=None
-                  ) -> tuple[float, float, float, float]:
-    """(p, q, regret, alpha_worst) of the minimax-regret policy of the scenario over
-    [low, high] at D = wait (J* by the robust module's own search), through the cache."""
-    from ..bound.solve import ready
+def valid_regret(value: np.ndarray) -> bool:
+    """A usable cache entry of :func:`regret_task`."""
+    n = len(PACKED)
+    return value.ndim == 1 and value.size >= n and (value.size - n) % 4 == 0
+
+
+def regret_tasks(scenario, waits, low: float, high: float, search: str) -> list:
+    """The :func:`regret_task` of each D (tag: its index), keyed on the physics, the
+    interval and the resolved ``search`` of the evaluator that runs them."""
     from .keys import robust_key
-    from .tasks import Task, run_tasks
+    from .tasks import Task
 
-    tol, max_iter = min(float(scenario.tol), 1e-10), int(scenario.max_iter)
-    task = Task(0, robust_key(scenario, wait, low, high, "grid"),
-                (int(wait), float(low), float(high), tol, max_iter, "grid"))
-    try:
-        value = run_tasks(regret_task, [task], cache=cache,
-                          setup=lambda: _SystemOnly(ready(scenario.system())),
-                          valid=lambda v: v.shape == (4,))[0]
-    except ValueError as exc:
-        raise UserError(f"robust policy for alpha in [{low:g}, {high:g}], {exc}") from None
-    return tuple(float(v) for v in value)
+    return [Task(i, robust_key(scenario, int(d), low, high, f"optimize {search}"),
+                 (int(d), float(low), float(high))) for i, d in enumerate(waits)]
 
 
-class _SystemOnly:
-    """What :func:`regret_task` needs of an evaluator for the robust module's own J*."""
+def stored_robust(optimize, scenario, wait: int, low: float, high: float):
+    """The packed head (:data:`PACKED`) of the robust policies an optimize file holds for
+    this interval, physics and D, or None."""
+    rob = optimize.robust if optimize is not None else None
+    if rob is None or (float(rob.low), float(rob.high)) != (float(low), float(high)):
+        return None
+    if optimize.info.physics_sha256 != scenario.physics_sha256():
+        return None
+    di = np.flatnonzero(np.asarray(rob.wait) == int(wait))
+    if not di.size:
+        return None
+    i = int(di[0])
+    return np.array([rob.p[i], rob.q[i], rob.regret[i], rob.alpha_worst[i], rob.worst_p[i],
+                     rob.worst_q[i], rob.J_worst[i], 0.0])
 
-    def __init__(self, system):
-        self.system = system
+
+def policy_words(p: float, q: float) -> str:
+    """'p = 0.3604, q = 1 (free)': a (p, q) policy with its free coordinate named (q on
+    p = 0, p on q = 0, set by the tie rule of :mod:`~securetrack_cli.policy.robust`)."""
+    fp, fq = free_coordinates(p, q)
+    pw = f"p = {p:.4g} (free)" if fp else f"p = {p:.4f}"
+    qw = f"q = {q:.4g} (free)" if fq else f"q = {q:.4f}"
+    return f"{pw}, {qw}"
 
 
 def adaptive_table(scenario, wait: int, sweep=None,
@@ -122,7 +125,9 @@ def make_adaptive(scenario, table: tuple[np.ndarray, np.ndarray, np.ndarray],
 def robust_from_sweep(sweep, wait_index: int, low: float, high: float):
     """Minimax regret and worst case on a sweep's grid only (its policies and its alphas
     in [low, high], J* = the sweep's J_star): (p, q, regret, alpha_worst), (p, q, J_worst);
-    the worst case's ties go to the largest p + q, then q, as the sweep's optima."""
+    the minimax regret's free coordinate (p on q = 0, q on p = 0) is the largest of the
+    grid's that tie, the worst case's ties go to the largest p + q, then q, as the sweep's
+    optima."""
     from ..bound.solve import grid_optimum
     alpha = np.asarray(sweep.alpha, float)
     sel = np.flatnonzero((alpha >= low - 1e-12) & (alpha <= high + 1e-12))
@@ -137,6 +142,13 @@ def robust_from_sweep(sweep, wait_index: int, low: float, high: float):
     ratio = jj / js[:, None, None] - 1.0
     reg = ratio.max(axis=0)
     ip, iq = np.unravel_index(int(np.argmin(reg)), reg.shape)
+    # the tie rule of policy.robust: on q = 0 the regret does not depend on p (take the
+    # largest p of the tie), on p = 0 not on q (the largest q)
+    tie = reg[ip, iq] + robust.TIE_RTOL * (1.0 + abs(reg[ip, iq]))
+    if sweep.q[iq] == 0.0 and sweep.p[ip] > 0.0:
+        ip = int(np.flatnonzero((reg[:, iq] <= tie) & (np.asarray(sweep.p) > 0))[-1])
+    elif sweep.p[ip] == 0.0:
+        iq = int(np.flatnonzero((reg[ip, :] <= tie) & (np.asarray(sweep.q) > 0))[-1])
     ka = int(np.argmax(ratio[:, ip, iq]))
     worst = jj.max(axis=0)
     # the sweep's tie rule (bound.solve.grid_optimum): J(p, 0) does not depend on p, nor
@@ -154,9 +166,6 @@ def robust_policies(scenario, low: float, high: float, sweep=None, run=None,
     :func:`regret_task` per D through ``run`` (a :func:`~.tasks.run_tasks` with its cache,
     workers and evaluator; J*(alpha) by that evaluator's optimizer, whose resolved
     ``search`` is part of the key)."""
-    from .keys import robust_key
-    from .tasks import Task
-
     waits = np.asarray(sweep.wait if sweep is not None else scenario.wait, dtype=np.int64)
     if sweep is not None:
         rows, curves = [], []
@@ -171,14 +180,9 @@ def robust_policies(scenario, low: float, high: float, sweep=None, run=None,
                            np.asarray(sweep.J[i][:, ip, iq], float)[sel],
                            np.asarray(sweep.J[i][:, jp, jq], float)[sel]))
     else:
-        tol, max_iter = min(float(scenario.tol), 1e-10), int(scenario.max_iter)
-        source = f"optimize {search}"
-        tasks = [Task(i, robust_key(scenario, d, low, high, source),
-                      (int(d), float(low), float(high), tol, max_iter, "optimize"))
-                 for i, d in enumerate(waits)]
+        tasks = regret_tasks(scenario, waits, low, high, search)
         try:
-            found = run(regret_task, tasks,
-                        valid=lambda v: v.ndim == 1 and v.size >= 8 and (v.size - 8) % 4 == 0)
+            found = run(regret_task, tasks, valid=valid_regret)
         except ValueError as exc:
             raise UserError(f"robust policy for alpha in [{low:g}, {high:g}], {exc}") from None
         rows, curves = [], []
@@ -188,7 +192,7 @@ def robust_policies(scenario, low: float, high: float, sweep=None, run=None,
                 log(f"warning: D = {d}: J decreases in alpha by {v[7]:.1e} (relative) "
                     "somewhere in the interval; J_worst is the largest J found")
             rows.append(tuple(v[:7]))
-            curves.append(tuple(np.split(v[8:], 4)))
+            curves.append(tuple(np.split(v[len(PACKED):], 4)))
     n = max(len(c[0]) for c in curves)
     pad = [np.concatenate([np.asarray(x, float), np.full(n - len(x), np.nan)])
            for c in curves for x in c]   # per D: alpha, J*, J_robust, J_worst (NaN-padded)

@@ -24,7 +24,7 @@ GENERAL_SOLVER_VERSION = "3"
 #: could change.
 EXACT_VERSION = "1"
 GRADIENT_VERSION = "1"
-ROBUST_VERSION = "1"
+ROBUST_VERSION = "2"
 
 
 def digest(payload: dict) -> str:
@@ -109,11 +109,11 @@ def start_grid_key(p, q, tol) -> str:
 
 def robust_key(scenario, wait: int, low: float, high: float, optimum: str) -> str:
     """The key of one D's robust policies over [low, high]: the physics, the solver, the
-    interval and where J*(alpha) comes from (``optimum``: 'optimize <search>' for the
-    optimizer, 'grid' for the robust module's own search)."""
+    interval and the evaluator whose optimizer gives J*(alpha) and whose gradient the
+    descents follow (``optimum``: 'optimize <search>', the resolved search)."""
     return digest({"what": "robust", "physics": scenario.physics_sha256(),
                    "wait": int(wait), "low": repr(float(low)), "high": repr(float(high)),
-                   "tol": repr(min(float(scenario.tol), 1e-10)),
+                   "tol": repr(min(float(scenario.tol), REFINE_TOL)),
                    "max_iter": int(scenario.max_iter), "solver": solver_version(scenario),
                    "optimum": optimum, "optimizer": f"{OPTIMIZER_VERSION} {DESCENT_VERSION}",
                    "version": ROBUST_VERSION})

@@ -261,12 +261,28 @@ def _optimal_matrix(scenario, alpha: float, wait: int, optimize: OptimizeData | 
     return np.asarray(opt.policy, float)
 
 
+def _robust_task(scenario, wait: int, low: float, high: float, cache=None) -> np.ndarray:
+    """The packed robust policies (:data:`~.defences.PACKED`, then the curves) over [low,
+    high] at D = wait through the cache: the task ``optimize --robust`` runs for that D
+    with the default search, so both commands give one answer."""
+    from .optimize import evaluator_for, resolve_search
+    from .tasks import run_tasks
+
+    tasks = defences.regret_tasks(scenario, [wait], low, high, resolve_search(scenario, "auto"))
+    try:
+        return run_tasks(defences.regret_task, tasks, cache=cache,
+                         setup=lambda: evaluator_for(scenario), valid=defences.valid_regret)[0]
+    except ValueError as exc:
+        raise UserError(f"robust policy for alpha in [{low:g}, {high:g}], {exc}") from None
+
+
 def resolve_policies(plan: "SimulationPlan", cache=None,
                      log: Callable[[str], None] | None = None) -> dict[str, object]:
     """{label: (p, q), an N x N matrix, or a mode sampler} for the plan's checked
     requests: 'optimal' from the plan's sweep or optimize data or the one slice through
     ``cache``; 'robust' the minimax-regret (p, q) over the plan's interval (the sweep
-    grid's with a sweep); 'adaptive' an
+    grid's with a sweep; the one an optimize file holds for this interval and physics;
+    else the cached task ``optimize --robust`` runs); 'adaptive' an
     :class:`~securetrack_cli.policy.adaptive.AdaptivePolicy`."""
     from .sweep import grid_optimum_from_sweep, grid_optimum_at
 
@@ -302,14 +318,21 @@ def resolve_policies(plan: "SimulationPlan", cache=None,
             out[req.label] = defences.make_adaptive(scenario, table, alpha)
         elif kind == "robust":
             low, high = plan.robust
+            source = ""
             if sweep is not None:
                 index = int(np.flatnonzero(sweep.wait == int(wait))[0])
                 (p, q, regret, worst), _ = defences.robust_from_sweep(sweep, index, low, high)
             else:
-                p, q, regret, worst = defences.robust_policy(scenario, wait, low, high, cache)
+                v = defences.stored_robust(plan.optimize, scenario, wait, low, high)
+                if v is not None:
+                    source = f" (read from {plan.optimize.info.path})"
+                else:
+                    v = _robust_task(scenario, wait, low, high, cache)
+                p, q, regret, worst = (float(x) for x in v[:4])
             if log is not None:
-                log(f"robust for alpha in [{low:g}, {high:g}], D = {wait}: p = {p:.4f}, "
-                    f"q = {q:.4f}, regret {regret:.2%} at alpha {worst:.4f}")
+                log(f"robust for alpha in [{low:g}, {high:g}], D = {wait}: "
+                    f"{defences.policy_words(p, q)}, regret {regret:.2%} at alpha "
+                    f"{worst:.4f}{source}")
             out[req.label] = (p, q)
     return out
 
