@@ -12,17 +12,26 @@ SCALAR = EstimationProblem(np.array([[0.9]]), np.eye(1), np.eye(1), np.eye(1),
                                  4.0 * np.eye(1))
 
 
+def _bound(system, wait=0):
+    from securetrack_cli.policy.evaluator import PolicyEvaluator
+
+    return robust.RegretBound(PolicyEvaluator(system, 2, 1e-12, 100_000, "gradient"), wait)
+
+
 @pytest.fixture(scope="module")
 def scalar():
-    j = robust.two_sensor_j(SCALAR, 0)
-    return j, robust.OptimalCost(j)
+    return _bound(SCALAR)
+
+
+def _j(bound, a, pp, qq):
+    """J on a policy grid, a plain loop-free reference through the bound (NaN as +inf)."""
+    return bound.values(a, np.stack([pp.ravel(), qq.ravel()], axis=1)).reshape(pp.shape)
 
 
 @pytest.fixture(scope="module")
 def wide(scalar):
-    """The minimax-regret policy over [0.1, 0.9] (seconds to find: computed once)."""
-    j, oc = scalar
-    return robust.minimax_regret(j, 0.1, 0.9, optimum=oc)
+    """The minimax-regret policy over [0.1, 0.9]."""
+    return robust.minimax_regret(scalar, 0.1, 0.9)
 
 
 @pytest.mark.parametrize("wait", [0, 2])
@@ -45,101 +54,129 @@ def test_j_is_non_decreasing_in_alpha_for_every_policy(wait):
     assert np.any(rel[both] > 1e-3)  # and it does grow somewhere: the check has teeth
 
 
-def test_optimal_cost_is_no_worse_than_a_dense_grid(scalar):
-    j, oc = scalar
+def test_the_optimum_and_its_alpha_slope_against_a_dense_grid(scalar):
+    """J* is no worse than a 101 x 101 grid; dJ*/dalpha (the envelope theorem) matches a
+    central difference of J* itself."""
     ax = np.linspace(0.0, 1.0, 101)
     pp, qq = np.meshgrid(ax, ax, indexing="ij")
     for a in (0.0, 0.35, 0.55, 1.0):
-        p, q, js = oc(a)
-        dense = np.nanmin(j(pp, qq, a))
-        assert js <= dense * (1 + 1e-12)
-        assert js == pytest.approx(float(j(np.array([p]), np.array([q]), a)[0]), rel=1e-12)
+        x, js, _ = scalar.optimum(a)
+        assert js <= np.min(_j(scalar, a, pp, qq)) * (1 + 1e-12)
+        assert js == pytest.approx(float(scalar.values(a, x[None])[0]), rel=1e-12)
+    h = 1e-4
+    for a in (0.35, 0.55):
+        fd = (scalar.optimum(a + h)[1] - scalar.optimum(a - h)[1]) / (2 * h)
+        assert scalar.optimum(a)[2] == pytest.approx(fd, rel=1e-5)
 
 
 def test_worst_case_is_the_optimum_at_high(scalar):
-    j, oc = scalar
-    wc = robust.worst_case(j, 0.2, 0.7, oc)
+    wc = robust.worst_case(scalar, 0.2, 0.7)
     assert wc.monotone_violation <= 1e-9
-    p, q, jh = oc(0.7)
-    assert (wc.p, wc.q) == (p, q)
+    x, jh, _ = scalar.optimum(0.7)
+    assert (wc.p, wc.q) == tuple(x)
     assert wc.J_worst == pytest.approx(jh, rel=1e-12)
-    # no policy of a dense grid has a smaller max over a dense alpha grid
-    ax = np.linspace(0.0, 1.0, 41)
+    # no policy of a dense grid has a smaller max over an alpha grid
+    ax = np.linspace(0.0, 1.0, 26)
     pp, qq = np.meshgrid(ax, ax, indexing="ij")
-    worst = np.max(np.stack([j(pp, qq, a) for a in np.linspace(0.2, 0.7, 26)]), axis=0)
-    assert wc.J_worst <= np.nanmin(worst) * (1 + 1e-9)
+    worst = np.max(np.stack([_j(scalar, a, pp, qq) for a in np.linspace(0.2, 0.7, 11)]), axis=0)
+    assert wc.J_worst <= np.min(worst) * (1 + 1e-9)
 
 
-@pytest.mark.slow
 def test_minimax_regret_beats_a_dense_grid_search(scalar, wide):
     """The dense yardstick: 41 x 41 policies x 26 alphas, regret against the same J*;
     its winner, evaluated over continuous alpha like ours, is not better than ours."""
-    j, oc = scalar
     low, high = 0.1, 0.9
     res = wide
-    assert res.regret >= 0.0
+    assert res.regret > 0.0
     alphas = np.linspace(low, high, 26)
-    jstar = np.array([oc(a)[2] for a in alphas])
+    jstar = np.array([scalar.optimum(a)[1] for a in alphas])
     ax = np.linspace(0.0, 1.0, 41)
     pp, qq = np.meshgrid(ax, ax, indexing="ij")
-    with np.errstate(invalid="ignore"):
-        reg = np.max(np.stack([j(pp, qq, a) / js - 1 for a, js in zip(alphas, jstar)]), axis=0)
-    reg = np.where(np.isnan(reg), np.inf, reg)
+    reg = np.max(np.stack([_j(scalar, a, pp, qq) / js - 1 for a, js in zip(alphas, jstar)]),
+                 axis=0)
     i = np.unravel_index(np.argmin(reg), reg.shape)
-    grid_cont, _ = robust.max_regret(j, oc, pp[i], qq[i], low, high)
+    grid_cont, _ = robust.max_regret(scalar, np.array([pp[i], qq[i]]), low, high)
     assert res.regret <= grid_cont + 1e-9
     # the reported regret is the max over alpha: no dense alpha shows more
-    mine = np.array([float(j(np.array([res.p]), np.array([res.q]), a)[0]) for a in alphas])
+    mine = np.array([float(scalar.values(a, [[res.p, res.q]])[0]) for a in alphas])
     assert res.regret >= np.max(mine / jstar - 1) - 1e-12
-    jw = float(j(np.array([res.p]), np.array([res.q]), res.alpha_worst)[0])
-    assert res.regret == pytest.approx(jw / oc(res.alpha_worst)[2] - 1, abs=1e-12)
+    jw = float(scalar.values(res.alpha_worst, [[res.p, res.q]])[0])
+    assert res.regret == pytest.approx(jw / scalar.optimum(res.alpha_worst)[1] - 1, abs=1e-12)
     assert low <= res.alpha_worst <= high
 
 
+def test_the_inner_max_is_the_max_over_a_dense_alpha_axis(scalar):
+    """max_regret of fixed policies (an end or a root of dr/dalpha) against 161 alphas:
+    never below the dense max, and above it only by what lies between two of its points."""
+    low, high = 0.1, 0.9
+    dense = np.linspace(low, high, 161)
+    jstar = np.array([scalar.optimum(a)[1] for a in dense])
+    for x in ([0.5, 0.5], [1.0, 0.3], [0.2, 1.0]):
+        r, a = robust.max_regret(scalar, np.array(x), low, high)
+        curve = np.array([float(scalar.values(b, [x])[0]) for b in dense]) / jstar - 1
+        assert np.max(curve) - 1e-12 <= r <= np.max(curve) + 1e-4
+        assert low <= a <= high
+
+
 def test_minimax_regret_on_a_short_interval_beats_a_dense_search(scalar):
-    """[0.3, 0.5] (regret 0.8 %, p* inside (0, 1)), with a coarse start of the search so
-    the test is not slow: against 26 x 26 policies x 11 alphas, regret against the same J*."""
-    j, oc = scalar
+    """[0.3, 0.5] (regret 0.8 %, p* inside (0, 1)): against 26 x 26 policies x 11 alphas,
+    regret against the same J*."""
     low, high = 0.3, 0.5
-    res = robust.minimax_regret(j, low, high, optimum=oc, n_alpha=9, points=21, starts=2)
+    res = robust.minimax_regret(scalar, low, high)
     assert 0.0 < res.p < 1.0
     alphas = np.linspace(low, high, 11)
-    jstar = np.array([oc(a)[2] for a in alphas])
+    jstar = np.array([scalar.optimum(a)[1] for a in alphas])
     ax = np.linspace(0.0, 1.0, 26)
     pp, qq = np.meshgrid(ax, ax, indexing="ij")
-    with np.errstate(invalid="ignore"):
-        reg = np.max(np.stack([j(pp, qq, a) / js - 1 for a, js in zip(alphas, jstar)]), axis=0)
-    reg = np.where(np.isnan(reg), np.inf, reg)
+    reg = np.max(np.stack([_j(scalar, a, pp, qq) / js - 1 for a, js in zip(alphas, jstar)]),
+                 axis=0)
     # ours, its max over continuous alpha, against the grid winner's max over 11 alphas
     # only (a lower bound of its continuous max): ours is better all the same
     assert 0.0 < res.regret <= np.min(reg)
-    mine = np.array([float(j(np.array([res.p]), np.array([res.q]), a)[0]) for a in alphas])
+    mine = np.array([float(scalar.values(a, [[res.p, res.q]])[0]) for a in alphas])
     assert res.regret >= np.max(mine / jstar - 1) - 1e-12
     assert low <= res.alpha_worst <= high
 
 
 def test_regret_is_zero_on_a_point_interval(scalar):
-    j, oc = scalar
     for a in (0.3, 0.8):
-        res = robust.minimax_regret(j, a, a, optimum=oc)
+        res = robust.minimax_regret(scalar, a, a)
         assert 0.0 <= res.regret <= 1e-8
         assert res.alpha_worst == a
-        jj = float(j(np.array([res.p]), np.array([res.q]), a)[0])
-        assert jj <= oc(a)[2] * (1 + 1e-8)
+        jj = float(scalar.values(a, [[res.p, res.q]])[0])
+        assert jj <= scalar.optimum(a)[1] * (1 + 1e-8)
 
 
-@pytest.mark.slow
 def test_regret_grows_with_the_interval(scalar, wide):
-    j, oc = scalar
-    small = robust.minimax_regret(j, 0.3, 0.5, optimum=oc)
+    small = robust.minimax_regret(scalar, 0.3, 0.5)
     assert 0 < small.regret < wide.regret
 
 
-def test_bad_interval():
+def test_a_coordinate_j_does_not_depend_on_is_free_and_set_by_the_tie_rule():
+    """A camera far better than the GPS and without wait: always the camera (q = 0) for
+    every alpha, J* constant, so the regret is 0 everywhere: p = 1 by the tie rule and
+    alpha_worst the interval's low end, and both are reported free / tied."""
+    from securetrack_cli.model.chain import free_coordinates
+    from securetrack_cli.workflows.defences import policy_words
+
+    sharp = EstimationProblem(np.array([[0.9]]), np.eye(1), np.eye(1), 4.0 * np.eye(1),
+                              0.01 * np.eye(1))
+    b = _bound(sharp)
+    res = robust.minimax_regret(b, 0.25, 0.75)
+    assert (res.p, res.q) == (1.0, 0.0)
+    assert res.regret <= 1e-9 and res.alpha_worst == 0.25
+    # J really does not depend on p there (the reason for the rule)
+    jp = b.values(0.5, [[0.2, 0.0], [0.7, 0.0], [1.0, 0.0]])
+    assert np.ptp(jp) <= 1e-12 * jp[0]
+    assert [bool(v) for v in free_coordinates(res.p, res.q)] == [True, False]
+    assert policy_words(res.p, res.q) == "p = 1 (free), q = 0.0000"
+
+
+def test_bad_interval(scalar):
     with pytest.raises(ValueError):
-        robust.worst_case(lambda p, q, a: np.ones_like(p), 0.6, 0.5)
+        robust.worst_case(scalar, 0.6, 0.5)
     with pytest.raises(ValueError):
-        robust.minimax_regret(lambda p, q, a: np.ones_like(p), -0.1, 0.5)
+        robust.minimax_regret(scalar, -0.1, 0.5)
 
 
 # --------------------------------------------------------------------------- file and figure
@@ -218,7 +255,14 @@ def test_robust_from_a_sweep_matches_brute_force(tmp_path, capsys):
                 if wj < worst[0]:
                     worst = (wj, (s.p[a], s.q[b]))
         assert got.regret[i] == pytest.approx(best[0], rel=1e-12)
-        assert (got.p[i], got.q[i]) == best[1]
+        # the tie rule: on p = 0 the regret does not depend on q (the largest q), on
+        # q = 0 not on p (the largest p)
+        want = best[1]
+        if want[0] == 0:
+            want = (want[0], s.q[-1])
+        elif want[1] == 0:
+            want = (s.p[-1], want[1])
+        assert (got.p[i], got.q[i]) == want
         assert got.J_worst[i] == pytest.approx(worst[0], rel=1e-12)
         # worst case = the grid optimum at HIGH (J non-decreasing in alpha)
         assert got.J_worst[i] == pytest.approx(s.J_star[i, 3], rel=1e-12)

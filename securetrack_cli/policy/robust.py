@@ -40,7 +40,7 @@ from scipy import optimize as _opt
 from ..model.chain import policy_matrix
 
 #: Points per coordinate of the policy grid the searches start from.
-POLICY_GRID_POINTS = 21
+POLICY_GRID_POINTS = 11
 #: Alpha spacing of the grid on which J* is computed and the inner max bracketed
 #: (at least 3, at most 21 alphas over the interval).
 ALPHA_STEP = 0.04
@@ -347,10 +347,11 @@ def minimax_regret(bound: RegretBound, low: float, high: float,
         return _result(bound, x, max(r, 0.0), a, r, n0)
     pol = policy_grid(points)
     table = np.stack([bound.values(a, pol) for a in grid], axis=1)   # (policies, alphas)
-    for k, a in enumerate(grid):  # a grid policy better than the optimizer: J* is lower
+    for k, a in enumerate(grid):  # a grid policy clearly better than the optimizer's
         i = int(np.argmin(table[:, k]))
-        if table[i, k] < opts[k][1]:
-            bound.improve(a, pol[i], table[i, k], float(bound.gradients(a, pol[i][None])[1][0, 2]))
+        if table[i, k] < opts[k][1] * (1.0 - TIE_RTOL):
+            slope = float(bound.gradients(a, pol[i][None])[1][0, 2])
+            bound.improve(a, pol[i], table[i, k], slope)
     jstar = np.array([bound.optimum(a)[1] for a in grid])
     grid_regret = table / jstar - 1.0
     order = np.argsort(np.max(grid_regret, axis=1), kind="stable")
