@@ -172,6 +172,24 @@ def test_a_coordinate_j_does_not_depend_on_is_free_and_set_by_the_tie_rule():
     assert policy_words(res.p, res.q) == "p = 1 (free), q = 0.0000"
 
 
+#: The previous method's answers on configs/quick.yaml (Nelder-Mead and SLSQP on single
+#: points, J* by a grid plus Nelder-Mead): (D, low, high) -> (p, q, regret).
+BEFORE = {(0, 0.2, 0.8): (0.9999999999999994, 0.623735412779573, 0.1944524020065439),
+          (1, 0.3, 0.7): (0.36048597351563344, 0.9999999999999998, 0.24198118722107997)}
+
+
+@pytest.mark.parametrize("case", sorted(BEFORE))
+def test_the_regret_is_never_larger_than_the_previous_methods(case):
+    """On the paper's physics (configs/quick.yaml): our regret is no larger than the one
+    the previous method reported, nor than its policy's regret under our J*."""
+    wait, low, high = case
+    b = _bound(EstimationProblem.paper(), wait)
+    res = robust.minimax_regret(b, low, high)
+    p, q, before = BEFORE[case]
+    assert res.regret <= before + 1e-12
+    assert res.regret <= robust.max_regret(b, np.array([p, q]), low, high)[0] + 1e-12
+
+
 def test_bad_interval(scalar):
     with pytest.raises(ValueError):
         robust.worst_case(scalar, 0.6, 0.5)
@@ -200,7 +218,16 @@ def test_robust_layout_round_trip_and_damage(tmp_path):
         data = read_robust(f["optimize/robust"], path)
         assert f["optimize/robust/p"].dims[0][0].name == "/optimize/robust/wait"
         assert f["optimize/robust/worst_case/J_worst"].dims[0][0].name == "/optimize/robust/wait"
+        # the worst case has q = 0: p is free there (the file says so), the rest is not
+        np.testing.assert_array_equal(f["optimize/robust/worst_case/p"].attrs["free"], [1, 1])
+        for name in ("robust/p", "robust/q", "robust/worst_case/q"):
+            np.testing.assert_array_equal(f[f"optimize/{name}"].attrs["free"], [0, 0])
     assert (data.low, data.high) == (0.1, 0.85)
+    from securetrack_cli.cli.text import robust_block
+
+    rows = robust_block(data)[2:]
+    assert [r.split()[5:7] for r in rows] == [["1", "(free)"]] * 2
+    assert all("(free)" not in " ".join(r.split()[:5]) for r in rows)
     for name in ("wait", "p", "q", "regret", "alpha_worst", "worst_p", "worst_q", "J_worst"):
         np.testing.assert_array_equal(getattr(data, name), getattr(rob, name))
     with h5py.File(path, "r+") as f:
@@ -298,3 +325,37 @@ def test_optimize_robust_writes_both_groups_in_one_file(isolated, capsys):
     assert rc == 0, se
     made = {p.name for p in Path("figs").iterdir()}
     assert {"robust-D0.png", "optimize-fig2-D0.png"} <= made, made
+
+
+def test_one_robust_policy_whichever_command_asks(isolated, capsys, monkeypatch):
+    """`optimize --robust` and `simulate --policy robust` on the same interval and physics
+    run one cached task: simulate reads optimize's entry (its own computation is never
+    called), and with `--optimize OPT.h5` reads the file's policy and says so."""
+    from clikit import run, write
+
+    from securetrack_cli.store.files import read_optimize
+    from securetrack_cli.workflows import defences
+
+    cfg = write("r.yaml", "name: r\nwait: [1]\nalpha: [0.3, 0.5]\n"
+                          "simulation: {duration: 3.0, runs: 2, wait: 1, alpha: 0.4}\n")
+    rc, so, se = run(capsys, "optimize", cfg, "--robust", "0.3:0.5", "-o", "opt.h5", "-q",
+                     "-j", "1", "--cache-dir", "cache")
+    assert rc == 0, se
+    rob = read_optimize("opt.h5").robust
+
+    def never(*args):
+        raise AssertionError("the robust policy was computed again")
+
+    monkeypatch.setattr(defences, "regret_task", never)
+    lines = {}
+    for how, extra in (("cache", ["--cache-dir", "cache"]),
+                       ("file", ["--optimize", "opt.h5", "--cache-dir", "empty"])):
+        rc, so, se = run(capsys, "simulate", cfg, "--policy", "robust", "--robust", "0.3:0.5",
+                         "-o", f"{how}.h5", "-q", "-j", "1", *extra)
+        assert rc == 0, se
+        lines[how] = [ln for ln in (so + se).splitlines() if ln.startswith("robust for")]
+    want = (f"robust for alpha in [0.3, 0.5], D = 1: "
+            f"{defences.policy_words(rob.p[0], rob.q[0])}, regret {rob.regret[0]:.2%} at "
+            f"alpha {rob.alpha_worst[0]:.4f}")
+    assert lines["cache"] == [want]
+    assert lines["file"] == [want + " (read from opt.h5)"]
