@@ -21,6 +21,7 @@ from securetrack_cli.bound import solve as bound
 from securetrack_cli.model.system import EstimationProblem
 from securetrack_cli.model import chain
 from securetrack_cli.policy import robust
+from securetrack_cli.policy.evaluator import PolicyEvaluator
 from securetrack_cli.simulation.inputs import draw_runs
 from securetrack_cli.simulation.plain import kalman_covariances
 from securetrack_cli.model.quadrotor import linear_model
@@ -36,16 +37,21 @@ def main() -> None:
     n = a.shape[0]
     eye = np.eye(n)
     problem = EstimationProblem(a, eye, eye, eye, 4 * eye)
-    j = robust.two_sensor_j(problem, WAIT)
-    opt = robust.OptimalCost(j)
+    evaluator = PolicyEvaluator(problem, 2, 1e-12, 100_000, "gradient")
+    bound_d = robust.RegretBound(evaluator, WAIT)
+
+    def opt(x):
+        (p, q), js, _ = bound_d.optimum(x)
+        return p, q, js
+
     alpha_true = adaptive.alpha_schedule(SCHEDULE, STEPS, TS)
     alpha_avg = adaptive.time_average(SCHEDULE, STEPS * TS)
     # the adaptive policy's table: the optimum on a 0.01 alpha axis (as a sweep's)
     table_alpha = np.round(np.linspace(0.0, 1.0, 101), 12)
     table = np.array([opt(x)[:2] for x in table_alpha])
     low, high = SCHEDULE[0][1], SCHEDULE[1][1]
-    rob = robust.minimax_regret(j, low, high, optimum=opt)
-    wc = robust.worst_case(j, low, high, optimum=opt)
+    rob = robust.minimax_regret(bound_d, low, high)
+    wc = robust.worst_case(bound_d, low, high, rob.alphas)
     p_lo, q_lo, _ = opt(low)
     p_hi, q_hi, _ = opt(high)
     p_av, q_av, _ = opt(alpha_avg)
