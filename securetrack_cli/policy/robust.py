@@ -53,6 +53,9 @@ MAX_EXCHANGES = 8
 ALPHA_XTOL = 1e-8
 #: Regrets within this (times 1 + regret) are ties (the solver's noise).
 TIE_RTOL = 1e-10
+#: SLSQP's stopping level on the regret (absolute; far below GAP_RTOL) and its iterations.
+SLSQP_FTOL = 1e-13
+SLSQP_MAX_ITER = 60
 #: Starts of the minimax-regret search (the best distinct grid policies).
 STARTS = 3
 #: Stand-in for +inf / NaN inside SLSQP (it needs finite values).
@@ -222,7 +225,8 @@ def max_regret(bound: RegretBound, x: np.ndarray, low: float, high: float,
     """max over continuous alpha in [low, high] of the regret of policy x, and its arg max:
     r and dr/dalpha at ``alphas`` (default :func:`alpha_grid`), then in every grid
     interval where dr/dalpha changes sign from + to - its root by safeguarded secant steps
-    (bisection when a step leaves the bracket or does not shrink it enough)."""
+    (bisection when a step leaves the bracket), as long as the tangents at the bracket's
+    ends leave room above the best regret found (beyond the solver's noise)."""
     _check_interval(low, high)
     x = np.asarray(x, float)
     grid = np.sort(np.asarray(alpha_grid(low, high) if alphas is None else alphas, float))
@@ -233,29 +237,41 @@ def max_regret(bound: RegretBound, x: np.ndarray, low: float, high: float,
     if np.all(np.isfinite(r)):
         for k in range(grid.size - 1):
             if d[k] > 0 and d[k + 1] < 0:
-                cands.append(_slope_root(bound, x, grid[k], grid[k + 1], d[k], d[k + 1]))
+                best = max(c[0] for c in cands)
+                cands.append(_slope_root(bound, x, (grid[k], r[k], d[k]),
+                                         (grid[k + 1], r[k + 1], d[k + 1]), best))
     return _tied_max(cands)
 
 
-def _slope_root(bound, x, a, b, da, db) -> tuple[float, float]:
-    """(r, alpha) at the root of dr/dalpha in [a, b] (da > 0 > db)."""
-    best = max((_regret_slope(bound, x, a)[0], a), (_regret_slope(bound, x, b)[0], b))
+def _room(lo, hi) -> float:
+    """The largest regret the tangents at a bracket's ends (alpha, r, dr/dalpha) allow."""
+    (a, ra, da), (b, rb, db) = lo, hi
+    c = (rb - ra + da * a - db * b) / (da - db)
+    return ra + da * (min(max(c, a), b) - a)
+
+
+def _slope_root(bound, x, lo, hi, best: float) -> tuple[float, float]:
+    """(r, alpha) at the root of dr/dalpha in a bracket lo = (a, r_a, dr_a > 0), hi = (b,
+    r_b, dr_b < 0); the bracket's better end if the tangents leave no room above
+    ``best``."""
+    out = max((lo[1], lo[0]), (hi[1], hi[0]))
     for _ in range(60):
-        if b - a <= ALPHA_XTOL:
+        (a, ra, da), (b, rb, db) = lo, hi
+        if b - a <= ALPHA_XTOL or _room(lo, hi) <= max(best, out[0]) + TIE_RTOL * (1 + abs(best)):
             break
         c = a - da * (b - a) / (db - da)  # the secant through the bracket's slopes
         if not (a + 0.05 * (b - a) < c < b - 0.05 * (b - a)):
             c = 0.5 * (a + b)
         rc, dc = _regret_slope(bound, x, c)
-        if rc > best[0]:
-            best = (rc, c)
+        if rc > out[0]:
+            out = (rc, c)
         if not np.isfinite(dc) or dc == 0.0:
             break
         if dc > 0:
-            a, da = c, dc
+            lo = (c, rc, dc)
         else:
-            b, db = c, dc
-    return best
+            hi = (c, rc, dc)
+    return out
 
 
 def _tied_max(cands) -> tuple[float, float]:
@@ -292,6 +308,8 @@ def _minimise_over_set(bound: RegretBound, alphas: list[float], x0: np.ndarray
     best_x, best_f = np.asarray(x0, float), r0
     if r0 >= _BIG:
         return best_x, float("inf")
+    if r0 <= TIE_RTOL:  # no regret over S (the optimum of each of its alphas): nothing to gain
+        return _snap(bound, alphas, best_x, best_f, ratios)
     try:
         res = _opt.minimize(
             lambda z: z[2], np.array([x0[0], x0[1], r0]), jac=lambda z: np.array([0, 0, 1.0]),
@@ -299,7 +317,7 @@ def _minimise_over_set(bound: RegretBound, alphas: list[float], x0: np.ndarray
             constraints=[dict(type="ineq", fun=lambda z: z[2] - ratios(z[:2])[0],
                               jac=lambda z: np.column_stack([-ratios(z[:2])[1],
                                                              np.ones(len(alphas))]))],
-            options=dict(ftol=1e-15, maxiter=100))
+            options=dict(ftol=SLSQP_FTOL, maxiter=SLSQP_MAX_ITER))
         x = np.clip(res.x[:2], 0.0, 1.0)
         f = float(np.max(ratios(x)[0]))
         if f < best_f:
@@ -354,7 +372,8 @@ def minimax_regret(bound: RegretBound, low: float, high: float,
             bound.improve(a, pol[i], table[i, k], slope)
     jstar = np.array([bound.optimum(a)[1] for a in grid])
     grid_regret = table / jstar - 1.0
-    order = np.argsort(np.max(grid_regret, axis=1), kind="stable")
+    worst = np.max(grid_regret, axis=1)
+    order = _basins(pol, worst, points)
     start_pts = [pol[i] for i in order[:starts]]
     # S: the interval's ends and the alpha of the best start's largest grid regret
     s = sorted({float(grid[0]), float(grid[-1]),
@@ -371,6 +390,22 @@ def minimax_regret(bound: RegretBound, low: float, high: float,
         s = sorted(set(s) | {a_worst})
         start_pts = [x]  # the next round starts from this answer
     return _result(bound, x, max(r_cont, r_set), a_worst, r_set, n0)
+
+
+def _basins(pol: np.ndarray, value: np.ndarray, points: int) -> np.ndarray:
+    """Indices of the grid policies ``pol`` (from :func:`policy_grid`) that are local
+    minima of ``value`` among their grid neighbours (one start per basin), best first;
+    then every other policy, best first."""
+    idx = np.rint(pol * (points - 1)).astype(int)
+    full = np.full((points, points), np.inf)
+    full[idx[:, 0], idx[:, 1]] = value
+    pad = np.pad(full, 1, constant_values=np.inf)
+    i, j = idx[:, 0] + 1, idx[:, 1] + 1
+    neighbours = np.min([pad[i + di, j + dj] for di in (-1, 0, 1) for dj in (-1, 0, 1)
+                         if di or dj], axis=0)
+    local = np.isfinite(value) & (value <= neighbours)
+    order = np.argsort(value, kind="stable")
+    return np.concatenate([order[local[order]], order[~local[order]]])
 
 
 def _searched(bound, low, high, grid) -> np.ndarray:

@@ -55,9 +55,10 @@ def regret_tasks(scenario, waits, low: float, high: float, search: str) -> list:
                  (int(d), float(low), float(high))) for i, d in enumerate(waits)]
 
 
-def stored_robust(optimize, scenario, wait: int, low: float, high: float):
-    """The packed head (:data:`PACKED`) of the robust policies an optimize file holds for
-    this interval, physics and D, or None."""
+def stored_robust(optimize, scenario, wait: int, low: float, high: float
+                  ) -> tuple[float, float, float, float] | None:
+    """(p, q, regret, alpha_worst) of the minimax-regret policy an optimize file holds
+    (``optimize``: its OptimizeData, or None) for this interval, physics and D, or None."""
     rob = optimize.robust if optimize is not None else None
     if rob is None or (float(rob.low), float(rob.high)) != (float(low), float(high)):
         return None
@@ -67,8 +68,8 @@ def stored_robust(optimize, scenario, wait: int, low: float, high: float):
     if not di.size:
         return None
     i = int(di[0])
-    return np.array([rob.p[i], rob.q[i], rob.regret[i], rob.alpha_worst[i], rob.worst_p[i],
-                     rob.worst_q[i], rob.J_worst[i], 0.0])
+    return (float(rob.p[i]), float(rob.q[i]), float(rob.regret[i]),
+            float(rob.alpha_worst[i]))
 
 
 def policy_words(p: float, q: float) -> str:
