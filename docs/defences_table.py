@@ -41,7 +41,7 @@ def main() -> None:
     bound_d = robust.RegretBound(evaluator, WAIT)
 
     def opt(x):
-        (p, q), js, _ = bound_d.optimum(x)
+        (p, q), js = bound_d.optimum(x)
         return p, q, js
 
     alpha_true = adaptive.alpha_schedule(SCHEDULE, STEPS, TS)

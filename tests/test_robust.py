@@ -60,19 +60,19 @@ def test_the_optimum_and_its_alpha_slope_against_a_dense_grid(scalar):
     ax = np.linspace(0.0, 1.0, 101)
     pp, qq = np.meshgrid(ax, ax, indexing="ij")
     for a in (0.0, 0.35, 0.55, 1.0):
-        x, js, _ = scalar.optimum(a)
+        x, js = scalar.optimum(a)
         assert js <= np.min(_j(scalar, a, pp, qq)) * (1 + 1e-12)
         assert js == pytest.approx(float(scalar.values(a, x[None])[0]), rel=1e-12)
     h = 1e-4
     for a in (0.35, 0.55):
         fd = (scalar.optimum(a + h)[1] - scalar.optimum(a - h)[1]) / (2 * h)
-        assert scalar.optimum(a)[2] == pytest.approx(fd, rel=1e-5)
+        assert scalar.optimum_slope(a) == pytest.approx(fd, rel=1e-5)
 
 
 def test_worst_case_is_the_optimum_at_high(scalar):
     wc = robust.worst_case(scalar, 0.2, 0.7)
     assert wc.monotone_violation <= 1e-9
-    x, jh, _ = scalar.optimum(0.7)
+    x, jh = scalar.optimum(0.7)
     assert (wc.p, wc.q) == tuple(x)
     assert wc.J_worst == pytest.approx(jh, rel=1e-12)
     # no policy of a dense grid has a smaller max over an alpha grid

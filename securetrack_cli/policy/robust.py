@@ -74,6 +74,7 @@ class RegretBound:
         self.ev, self.wait = evaluator, int(wait)
         self._grad: dict = {}
         self._opt: dict = {}
+        self._slope: dict = {}
         self.points = 0
         self.gradient_points = 0
 
@@ -95,32 +96,39 @@ class RegretBound:
         j, g = self._grad[alpha](x)
         return np.asarray(j, float), np.asarray(g, float)
 
-    def optimum(self, alpha: float) -> tuple[np.ndarray, float, float]:
-        """(x* (2,), J*, dJ*/dalpha) at alpha by the evaluator's optimizer; J* = +inf where
-        no policy has a finite J."""
+    def optimum(self, alpha: float) -> tuple[np.ndarray, float]:
+        """(x* (2,), J*) at alpha by the evaluator's optimizer; J* = +inf where no policy
+        has a finite J."""
         alpha = float(alpha)
         if alpha not in self._opt:
             o = self.ev.optimum(self.wait, alpha)
             x, js = np.asarray(o.x, float), float(o.J)
-            slope = float("nan")
-            if np.isfinite(js):
-                if o.gradient is not None and np.isfinite(o.gradient[-1]):
-                    slope = float(o.gradient[-1])
-                else:
-                    slope = float(self.gradients(alpha, x)[1][0, 2])
-            self._opt[alpha] = (x, js if np.isfinite(js) else np.inf, slope)
+            if o.gradient is not None and np.isfinite(o.gradient[-1]):
+                self._slope[alpha] = float(o.gradient[-1])
+            self._opt[alpha] = (x, js if np.isfinite(js) else np.inf)
         return self._opt[alpha]
+
+    def optimum_slope(self, alpha: float) -> float:
+        """dJ*/dalpha = dJ/dalpha at the optimum (the envelope theorem); the optimizer's
+        own where it computed it, else one gradient call; NaN where J* = +inf."""
+        alpha = float(alpha)
+        x, js = self.optimum(alpha)
+        if alpha not in self._slope:
+            self._slope[alpha] = (float(self.gradients(alpha, x)[1][0, 2]) if np.isfinite(js)
+                                  else float("nan"))
+        return self._slope[alpha]
 
     def known(self) -> tuple[np.ndarray, np.ndarray]:
         """Every alpha whose J* was computed (sorted) and J* there."""
         al = np.array(sorted(self._opt), dtype=float)
         return al, np.array([self._opt[a][1] for a in al], dtype=float)
 
-    def improve(self, alpha: float, x: np.ndarray, j: float, slope: float) -> None:
+    def improve(self, alpha: float, x: np.ndarray, j: float) -> None:
         """Lower the stored J* at alpha to a policy found better than the optimizer's."""
         alpha = float(alpha)
         if np.isfinite(j) and j < self.optimum(alpha)[1]:
-            self._opt[alpha] = (np.asarray(x, float), float(j), float(slope))
+            self._opt[alpha] = (np.asarray(x, float), float(j))
+            self._slope.pop(alpha, None)
 
 
 def alpha_grid(low: float, high: float) -> np.ndarray:
@@ -176,7 +184,7 @@ def worst_case(bound: RegretBound, low: float, high: float,
     :func:`alpha_grid`) and the check's worst J is returned as J_worst (= J*(high) when it
     holds)."""
     _check_interval(low, high)
-    x, jh, _ = bound.optimum(high)
+    x, jh = bound.optimum(high)
     alphas = np.sort(np.asarray(alpha_grid(low, high) if alphas is None else alphas, float))
     if not np.isfinite(jh):
         return WorstCase(float(x[0]), float(x[1]), float("inf"), alphas,
@@ -212,7 +220,10 @@ class RobustPolicy:
 
 def _regret_slope(bound: RegretBound, x: np.ndarray, alpha: float) -> tuple[float, float]:
     """(r, dr/dalpha) of policy x at alpha (+inf, NaN where J diverges)."""
-    _, js, djs = bound.optimum(alpha)
+    js = bound.optimum(alpha)[1]
+    if not np.isfinite(js):
+        return float("inf"), float("nan")
+    djs = bound.optimum_slope(alpha)
     j, g = bound.gradients(alpha, x[None])
     j, ja = float(j[0]), float(g[0, 2])
     if not (np.isfinite(j) and np.isfinite(js)):
@@ -223,24 +234,47 @@ def _regret_slope(bound: RegretBound, x: np.ndarray, alpha: float) -> tuple[floa
 def max_regret(bound: RegretBound, x: np.ndarray, low: float, high: float,
                alphas: np.ndarray | None = None) -> tuple[float, float]:
     """max over continuous alpha in [low, high] of the regret of policy x, and its arg max:
-    r and dr/dalpha at ``alphas`` (default :func:`alpha_grid`), then in every grid
-    interval where dr/dalpha changes sign from + to - its root by safeguarded secant steps
-    (bisection when a step leaves the bracket), as long as the tangents at the bracket's
-    ends leave room above the best regret found (beyond the solver's noise)."""
+    r at ``alphas`` (default :func:`alpha_grid`); at each local max of r on them,
+    dr/dalpha there and at the neighbour it points to, and where it changes sign from + to
+    - the root between them by safeguarded secant steps (bisection when a step leaves the
+    bracket), as long as the tangents at the bracket's ends leave room above the best
+    regret found (beyond the solver's noise)."""
     _check_interval(low, high)
     x = np.asarray(x, float)
     grid = np.sort(np.asarray(alpha_grid(low, high) if alphas is None else alphas, float))
-    rs = [_regret_slope(bound, x, a) for a in grid]
-    r = np.array([v[0] for v in rs])
-    d = np.array([v[1] for v in rs])
+    r = np.array([_regret(bound, x, a) for a in grid])
     cands = list(zip(r, grid))
-    if np.all(np.isfinite(r)):
-        for k in range(grid.size - 1):
-            if d[k] > 0 and d[k + 1] < 0:
-                best = max(c[0] for c in cands)
-                cands.append(_slope_root(bound, x, (grid[k], r[k], d[k]),
-                                         (grid[k + 1], r[k + 1], d[k + 1]), best))
+    if not np.all(np.isfinite(r)) or grid.size < 2:
+        return _tied_max(cands)
+    slopes: dict = {}
+
+    def at(k):
+        if k not in slopes:
+            slopes[k] = (grid[k], *_regret_slope(bound, x, grid[k]))
+        return slopes[k]
+
+    n = grid.size
+    peaks = [k for k in range(n) if (k == 0 or r[k] >= r[k - 1]) and
+             (k == n - 1 or r[k] >= r[k + 1])]
+    for k in sorted(peaks, key=lambda i: -r[i]):
+        d = at(k)[2]
+        if not np.isfinite(d):
+            continue
+        j = k + 1 if d > 0 else k - 1
+        if not 0 <= j < n:
+            continue
+        lo, hi = (at(k), at(j)) if j > k else (at(j), at(k))
+        if lo[2] > 0 > hi[2]:
+            best = max(c[0] for c in cands)
+            cands.append(_slope_root(bound, x, lo, hi, best))
     return _tied_max(cands)
+
+
+def _regret(bound: RegretBound, x: np.ndarray, alpha: float) -> float:
+    """r of policy x at alpha, from J alone (+inf where J diverges)."""
+    js = bound.optimum(alpha)[1]
+    j = float(bound.values(alpha, x[None])[0])
+    return j / js - 1.0 if np.isfinite(j) and np.isfinite(js) else float("inf")
 
 
 def _room(lo, hi) -> float:
@@ -368,8 +402,7 @@ def minimax_regret(bound: RegretBound, low: float, high: float,
     for k, a in enumerate(grid):  # a grid policy clearly better than the optimizer's
         i = int(np.argmin(table[:, k]))
         if table[i, k] < opts[k][1] * (1.0 - TIE_RTOL):
-            slope = float(bound.gradients(a, pol[i][None])[1][0, 2])
-            bound.improve(a, pol[i], table[i, k], slope)
+            bound.improve(a, pol[i], table[i, k])
     jstar = np.array([bound.optimum(a)[1] for a in grid])
     grid_regret = table / jstar - 1.0
     worst = np.max(grid_regret, axis=1)
