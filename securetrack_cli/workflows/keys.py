@@ -4,7 +4,7 @@ A key is the sha256 of a JSON payload (sorted keys) of exactly what determines t
 numbers: the physics hash of the scenario, the grids, the solver settings and the
 algorithms' versions, never names or file paths. The sweep caches one (D, alpha) slice of
 J per key; ``optimize`` one slice optimum, one boundary search, one slice's derivatives
-and one D's robust policies per key; ``simulate`` one D's robust policy per key;
+and one D's robust policies per key, the key ``simulate --policy robust`` reads too;
 ``study`` the keys of ``optimize`` for its points and one break-even search per key.
 """
 from __future__ import annotations
