@@ -194,3 +194,16 @@ def test_batched_compiled_gradient_is_the_pointwise_one(paper):
         one = gradient_points(paper, p[k], q[k], alpha=0.41, wait=1)
         assert j[k] == pytest.approx(one.J, rel=1e-11)
         np.testing.assert_allclose(g[k], one[1:], rtol=1e-8, atol=1e-9)
+
+
+def test_a_rounding_policy_entry_is_a_transient_mode():
+    """p = 1.4e-17 (a boundary search's rounding of p = 0) on the realistic scenario (loss
+    jamming, an always-on IMU, bursts): the camera's modes are transient to the kernels
+    (below PI_TRANSIENT), and so to the adjoint, in every direction: the gradient is the
+    one at p = 0, finite (it ended in an IndexError of the Stein system)."""
+    system = st.load_scenario("configs/realistic.yaml").system()
+    at_zero = gradient_points(system, 0.0, 1.0, alpha=0.8375, wait=2, compiled=False)
+    rounded = gradient_points(system, 1.3877787807814457e-17, 1.0, alpha=0.8375, wait=2,
+                              compiled=False)
+    assert np.all(np.isfinite(at_zero))
+    np.testing.assert_allclose(rounded, at_zero, rtol=1e-12, atol=0)

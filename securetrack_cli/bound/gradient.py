@@ -206,6 +206,10 @@ class _Point:
         self.P = general_transition_matrix(system, policy, alpha, wait, self.modes)
         pi = stationary_from_matrix(self.P)
         self.pi = np.where(pi < PI_TRANSIENT, 0.0, pi)
+        # a recurrent mode's flow into a mode below PI_TRANSIENT is rounding (a policy
+        # entry of 1e-17 from the searches' arithmetic): dropped, as the kernels drop
+        # that mode, so the recurrent modes stay closed under the chain
+        self.P[np.ix_(self.pi > 0, self.pi == 0)] = 0.0
         m = len(self.modes)
         self.Zf = np.linalg.inv(np.eye(m) - self.P + np.outer(np.ones(m), self.pi))
         self.meas = [mode_measurement(system, md, wait) for md in self.modes]
@@ -302,6 +306,19 @@ def _directions(policy: np.ndarray) -> list[tuple[int, int, int]]:
     return out
 
 
+def _rounded(policy: np.ndarray) -> np.ndarray:
+    """``policy`` with its entries below PI_TRANSIENT (rounding, e.g. p = 1e-17 from a
+    search's arithmetic) put to 0, their mass on the row's largest entry: the modes they
+    would feed are transient to the kernels, and so they are here, in every direction."""
+    small = (policy > 0) & (policy < PI_TRANSIENT)
+    if not small.any():
+        return policy
+    out = np.where(small, 0.0, policy)
+    rows = np.arange(out.shape[0])
+    out[rows, np.argmax(out, axis=1)] += 1.0 - out.sum(axis=1)
+    return out
+
+
 def _blocks(system, policy, alpha, wait, tol, max_iter):
     pts = []
     for blk in decouple(system):
@@ -325,7 +342,7 @@ def gradient_policy(system: System, policy: np.ndarray, *, alpha: float, wait: i
     nan = PolicyGradient(float("nan"), np.full((n_sel, n_sel), np.nan), float("nan"))
     if not unique_stationary(policy):
         return nan
-    pts = _blocks(system, policy, float(alpha), int(wait), tol, max_iter)
+    pts = _blocks(system, _rounded(policy), float(alpha), int(wait), tol, max_iter)
     if pts is None:
         return nan._replace(J=float("inf"))
     J = sum(mult * pt.J for mult, pt in pts)
@@ -394,7 +411,7 @@ def _numpy_gradient_points(system: System, p: float, q: float, *, alpha: float, 
     nan = float("nan")
     if p + q <= 0:
         return Gradient(nan, nan, nan, nan)
-    policy = policy_matrix(p, q)
+    policy = _rounded(policy_matrix(p, q))
     pts = _blocks(system, policy, alpha, int(wait), tol, max_iter)
     if pts is None:
         return Gradient(float("inf"), nan, nan, nan)
