@@ -37,7 +37,8 @@ WORKERS = 2
 KERNEL_GROUPS = ((("securetrack_cli.bound.kernels.compile", "PAPER"),
                   ("securetrack_cli.bound.kernels.compile", "ADJOINT")),
                  (("securetrack_cli.bound.kernels.compile", "GENERAL"),
-                  ("securetrack_cli.simulation.montecarlo", "SIMULATION")))
+                  ("securetrack_cli.simulation.montecarlo", "SIMULATION"),
+                  ("securetrack_cli.bound.kernels.compile", "GENERAL_ADJOINT")))
 #: compiles (or loads) the kernels named by its arguments, "module:name" each
 COMPILE = """\
 import sys

@@ -207,3 +207,31 @@ def test_a_rounding_policy_entry_is_a_transient_mode():
                               compiled=False)
     assert np.all(np.isfinite(at_zero))
     np.testing.assert_allclose(rounded, at_zero, rtol=1e-12, atol=0)
+
+
+# the general kernel's faces: interior, p = 0, q = 0, p = q = 1, alpha = 0 and 1
+GENERAL_POINTS = [(0.37, 0.81, 0.45, 0), (0.0, 0.7, 0.3, 1), (0.6, 0.0, 0.7, 2),
+                  (1.0, 1.0, 0.6, 1), (0.3, 1.0, 0.0, 2), (0.3, 0.6, 1.0, 0),
+                  (0.0, 1.0, 0.0, 1)]
+
+
+@pytest.fixture(scope="module")
+def realistic():
+    return st.load_scenario("configs/realistic.yaml").system()
+
+
+@pytest.mark.parametrize("which", ["bursty", "realistic"])
+def test_compiled_general_adjoint_equals_the_numpy_one(which, request):
+    """The compiled adjoint of the general kernel's folded system
+    (kernels/general_adjoint.py, complex-step weights, the limit from inside on the faces)
+    against the adjoint on the unfolded chain in numpy: two independent derivations, on
+    Bernoulli-free bursty jamming and on loss jamming with an always-on IMU."""
+    from securetrack_cli.bound.solve import capabilities, gradient_general_points
+
+    system = request.getfixturevalue(which)
+    assert capabilities(system) == type(capabilities(system))("general", True)
+    for p, q, alpha, wait in GENERAL_POINTS:
+        j, g = gradient_general_points(system, wait, alpha, [p], [q])
+        plain = gradient_points(system, p, q, alpha=alpha, wait=wait, compiled=False)
+        assert j[0] == pytest.approx(plain.J, rel=1e-12)
+        np.testing.assert_allclose(g[0], plain[1:], rtol=1e-7, atol=1e-9 * plain.J)

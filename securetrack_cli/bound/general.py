@@ -116,10 +116,19 @@ def gainless(f: Folded) -> np.ndarray:
 def folded_weights(f: Folded, P: np.ndarray, pi: np.ndarray) -> tuple:
     """Per-point coefficients for the kernel from the full transition matrices P (K, m, m)
     and stationary distributions pi (K, m): (coef (K, T, S), pis (K, u), ent (K, nk, u))."""
+    coef, ent = _flows(f, P)
+    pis = pi[:, list(f.unknown)].copy()
+    pis[~(pis >= PI_TRANSIENT)] = 0.0
+    return coef, pis, ent
+
+
+def _flows(f: Folded, P: np.ndarray) -> tuple:
+    """(coef, ent) of :func:`folded_weights`: sums of products of P's entries, in P's
+    dtype (a complex P gives their complex-step derivatives)."""
     K = P.shape[0]
     unknown = list(f.unknown)
     n_src = max(len(t[2]) for t in f.terms)
-    coef = np.zeros((K, len(f.terms), n_src))
+    coef = np.zeros((K, len(f.terms), n_src), dtype=P.dtype)
     # flow from the unknowns into every folded wait mode (E of the module docstring)
     flow: dict[int, np.ndarray] = {}
     for k, d, entry, by_phase in f.chains:
@@ -135,12 +144,45 @@ def folded_weights(f: Folded, P: np.ndarray, pi: np.ndarray) -> tuple:
             w, j = recipe[1], recipe[2]
             full = P[:, [w], j] * flow[w]  # (K, u) over all unknowns
             coef[:, t, :len(srcs)] = full[:, list(srcs)]
-    pis = pi[:, unknown].copy()
-    pis[~(pis >= PI_TRANSIENT)] = 0.0
-    ent = np.zeros((K, len(f.chains), len(unknown)))
+    ent = np.zeros((K, len(f.chains), len(unknown)), dtype=P.dtype)
     for c, (k, d, entry, _) in enumerate(f.chains):
         ent[:, c, :] = sum(P[:, unknown, i] for i in entry)
-    return coef, pis, ent
+    return coef, ent
+
+
+#: Step of the complex-step derivatives of the folded weights (exact: no difference).
+COMPLEX_STEP = 1e-20
+
+
+def weight_derivatives(system: System, f: Folded, wait: int, alpha: float,
+                       policies: np.ndarray, state: tuple) -> tuple:
+    """d/dp, d/dq, d/dalpha of :func:`folded_weights` at two-sensor policies (K, 2, 2):
+    (dcoef (K, 3, T, S), dpis (K, 3, u), dent (K, 3, nk, u)). P is affine in p, q and
+    alpha (eq. 5 and the jam chain), dpi = pi dP Z with Z = (I - P + 1 pi')^-1 (the
+    fundamental matrix), and coef, ent are sums of products of P's entries, so their
+    derivatives are exact by a complex step along dP. NaN at points without a unique
+    stationary distribution."""
+    _, P, unique, pi = state
+    K, m = P.shape[0], P.shape[1]
+    gtm = chain.general_transition_matrix
+    zero = gtm(system, np.zeros((1, 2, 2)), alpha, wait, f.modes)[0]
+    d_p = gtm(system, np.array([[[-1.0, 1.0], [0.0, 0.0]]]), alpha, wait, f.modes)[0] - zero
+    d_q = gtm(system, np.array([[[0.0, 0.0], [1.0, -1.0]]]), alpha, wait, f.modes)[0] - zero
+    d_a = (gtm(system, policies, 1.0, wait, f.modes)
+           - gtm(system, policies, 0.0, wait, f.modes))
+    dP = np.stack([np.broadcast_to(d_p, (K, m, m)), np.broadcast_to(d_q, (K, m, m)), d_a],
+                  axis=1)
+    ok = unique & np.isfinite(pi).all(-1)
+    pi0 = np.where(ok[:, None], np.nan_to_num(pi), 1.0 / m)
+    P0 = np.where(ok[:, None, None], P, 1.0 / m)
+    Z = np.linalg.inv(np.eye(m) - P0 + pi0[:, None, :])
+    dpi = np.einsum("km,ktmn,kno->kto", pi0, dP, Z)
+    dpi[~ok] = np.nan
+    step = (P[:, None] + 1j * COMPLEX_STEP * dP).reshape(K * 3, m, m)
+    coef, ent = _flows(f, step)
+    dcoef = coef.imag.reshape((K, 3) + coef.shape[1:]) / COMPLEX_STEP
+    dent = ent.imag.reshape((K, 3) + ent.shape[1:]) / COMPLEX_STEP
+    return dcoef, dpi[:, :, list(f.unknown)], dent
 
 
 def _wait_constants(a: np.ndarray, w: np.ndarray, d_values, chains):
@@ -182,6 +224,16 @@ def solve_block(system: System, wait: int, alpha: float, policies: np.ndarray, t
     ``state``: :func:`chain_state` of the whole system at these policies, if known."""
     from .kernels import general as kernel
 
+    f, state, args = _kernel_arrays(system, wait, alpha, policies, state)
+    none = np.zeros((0, 1, 1, 1)), np.zeros(0, dtype=np.bool_)
+    return kernel.solve_points(*args[:20], float(tol), int(max_iter), float(limit),
+                               float(margin), *args[20:], *none)
+
+
+def _kernel_arrays(system: System, wait: int, alpha: float, policies: np.ndarray,
+                   state: tuple | None) -> tuple:
+    """(folded system, chain state, the arrays of
+    :func:`securetrack_cli.bound.kernels.general.solve_points` but its four numbers)."""
     f = fold(system, wait)
     if state is None or state[0] != f.modes:
         state = chain_state(system, wait, alpha, policies)
@@ -209,12 +261,45 @@ def solve_block(system: System, wait: int, alpha: float, policies: np.ndarray, t
     iu0, iu1 = (np.ascontiguousarray(i, dtype=np.int64) for i in np.triu_indices(n))
     lam_w = float(np.linalg.eigvalsh(system.w)[0])
     c_ = np.ascontiguousarray
-    return kernel.solve_points(
+    return f, state, (
         c_(system.a, dtype=float), c_(system.w, dtype=float), cs, rs, bs,
         np.array(f.meas, dtype=np.int64), tgt, srcs, nsrc, dix, grp, c_(ads), c_(sds), c_(grams),
         c_(stot), c_(coef), c_(pis), c_(ent), c_(unique.reshape(-1) & np.isfinite(pi).all(-1)),
         c_(policies.reshape(policies.shape[0], -1), dtype=float),
-        float(tol), int(max_iter), float(limit), float(margin), lam_w, iu0, iu1, gainless(f))
+        lam_w, iu0, iu1, gainless(f))
+
+
+#: A transient unknown whose stationary probability moves by less than this along a
+#: direction stays transient (its derivative there is 0).
+DPI_ZERO = 1e-14
+
+
+def gradient_block(system: System, wait: int, alpha: float, policies: np.ndarray,
+                   tol: float, max_iter: int, limit: float, margin: float,
+                   state: tuple | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """J (K,) and (K, 3) dJ/dp, dJ/dq, dJ/dalpha of one block of a two-sensor system at
+    policies (K, 2, 2): the general kernel's solve, then its compiled adjoint
+    (:mod:`securetrack_cli.bound.kernels.general_adjoint`) on the derivatives of the
+    folded weights (:func:`weight_derivatives`). NaN derivatives where not computed: J
+    not finite, and along a direction that makes a transient unknown recurrent."""
+    from .kernels import general as kernel
+    from .kernels.general_adjoint import adjoint_points
+
+    f, state, args = _kernel_arrays(system, wait, alpha, policies, state)
+    K, nu, n = policies.shape[0], len(f.unknown), system.n_states
+    zs, stored = np.zeros((K, nu, n, n)), np.zeros(K, dtype=np.bool_)
+    j = kernel.solve_points(*args[:20], float(tol), int(max_iter), float(limit), float(margin),
+                            *args[20:], zs, stored)
+    dcoef, dpis, dent = weight_derivatives(system, f, wait, alpha, policies, state)
+    stored &= np.all(np.isfinite(dpis), axis=(1, 2))
+    grads = np.empty((K, 3))
+    (a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, _, ads, sds, grams, stot, coef, pis,
+     ent) = args[:18]
+    c_ = np.ascontiguousarray
+    adjoint_points(zs, stored, a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, ads, sds, grams,
+                   stot, coef, pis, ent, c_(dcoef), c_(np.nan_to_num(dpis)), c_(dent),
+                   args[21], args[22], DPI_ZERO, grads)
+    return j, grads
 
 
 def warmup() -> None:
@@ -227,3 +312,16 @@ def warmup() -> None:
     s = System(s.a, s.w, s.sensors, Attack("bursty", 0.5))
     solve_block(s, 1, 0.5, chain.policy_matrix(np.array([0.5]), np.array([0.5])), 1e-9, 100,
                 1e12, 0.5)
+
+
+def warmup_adjoint() -> None:
+    """Compile (or load) the general kernel's adjoint
+    (:func:`~securetrack_cli.bound.kernels.general_adjoint.adjoint_points`) with the
+    argument types :func:`gradient_block` passes."""
+    from ..model.system import Attack
+
+    eye = np.eye(2)
+    s = System.paper(eye, eye, eye, eye, 4 * eye)
+    s = System(s.a, s.w, s.sensors, Attack("bursty", 0.5))
+    gradient_block(s, 1, 0.5, chain.policy_matrix(np.array([0.5]), np.array([0.5])), 1e-9,
+                   100, 1e12, 0.5)

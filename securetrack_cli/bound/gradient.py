@@ -375,20 +375,26 @@ def gradient_arrays(system: System, p: np.ndarray, q: np.ndarray, *, alpha: floa
                     wait: int, tol: float = 1e-12, max_iter: int = 100_000,
                     work: dict | None = None) -> tuple[np.ndarray, np.ndarray]:
     """J_est (K,) and (K, 3) dJ/dp, dJ/dq, dJ/dalpha at points (p, q) (K,) of a two-sensor
-    system, as :func:`gradient_points` gives them: the compiled adjoint for the paper's
-    structure (:func:`securetrack_cli.bound.solve.gradient_paper_points`), the adjoint in
-    numpy here for every other system and every point the compiled one leaves out.
+    system, as :func:`gradient_points` gives them: the compiled adjoint of the system's
+    kernel (:func:`securetrack_cli.bound.solve.gradient_paper_points`,
+    :func:`~securetrack_cli.bound.solve.gradient_general_points`), the adjoint in numpy
+    here for every point the compiled one leaves out.
     ``work``: a dict one caller keeps across calls at one (D, alpha): the compiled
     kernel's buffers, whose solutions warm-start the next call."""
-    from .solve import capabilities, gradient_paper_points
+    from .solve import capabilities, gradient_general_points, gradient_paper_points
 
     p = np.atleast_1d(np.asarray(p, dtype=float))
     q = np.atleast_1d(np.asarray(q, dtype=float))
     if system.n_selectable != 2:
         raise ValueError("gradient_points: (p, q) needs two selectable sensors")
-    if capabilities(system).compiled_derivatives:
-        j, g = gradient_paper_points(system, int(wait), float(alpha), p, q, tol, max_iter,
-                                     work)
+    can = capabilities(system)
+    if can.compiled_derivatives:
+        if can.kernel == "paper":
+            j, g = gradient_paper_points(system, int(wait), float(alpha), p, q, tol,
+                                         max_iter, work)
+        else:
+            j, g = gradient_general_points(system, int(wait), float(alpha), p, q, tol,
+                                           max_iter)
         todo = np.flatnonzero(np.isfinite(j) & ~np.all(np.isfinite(g), axis=1))
     else:
         j, g = np.full(p.size, np.nan), np.full((p.size, 3), np.nan)

@@ -47,8 +47,9 @@ class Capabilities:
     """What the bound does for one system, so no caller asks how: ``kernel``, the
     compiled solver of eq. (22) ('paper': the specialised kernel of the paper's structure,
     :mod:`.paper`; 'general': :mod:`.general`); ``compiled_derivatives``, whether the
-    exact dJ/dp, dJ/dq, dJ/dalpha are compiled (two selectable sensors and the paper's
-    kernel; elsewhere :mod:`.gradient` computes them in numpy)."""
+    exact dJ/dp, dJ/dq, dJ/dalpha are compiled (two selectable sensors, either kernel:
+    :mod:`.kernels.paper_adjoint`, :mod:`.kernels.general_adjoint`; for more
+    :mod:`.gradient` computes dJ/dP in numpy)."""
 
     kernel: str
     compiled_derivatives: bool
@@ -57,7 +58,7 @@ class Capabilities:
 def capabilities(system: System) -> Capabilities:
     """The :class:`Capabilities` of ``system``'s bound."""
     paper = system.paper_matrices() is not None
-    return Capabilities("paper" if paper else "general", paper and system.n_selectable == 2)
+    return Capabilities("paper" if paper else "general", system.n_selectable == 2)
 
 
 def ready(system: System, notice: Callable[[str], None] | None = None,
@@ -70,11 +71,14 @@ def ready(system: System, notice: Callable[[str], None] | None = None,
     process calls it first (a parallel run whose parent never calls it saves the second
     or more of loading; a run that times its first points must load first). Decouples the
     system (the blocks travel with it when it is pickled). Returns the system."""
-    from .kernels.compile import ADJOINT, GENERAL, PAPER, ensure_compiled, is_compiled
+    from .kernels.compile import (ADJOINT, GENERAL, GENERAL_ADJOINT, PAPER, ensure_compiled,
+                                  is_compiled)
 
     can = capabilities(system)
-    for kernel in (PAPER if can.kernel == "paper" else GENERAL,) + (
-            (ADJOINT,) if can.compiled_derivatives and derivatives else ()):
+    paper = can.kernel == "paper"
+    for kernel in (PAPER if paper else GENERAL,) + (
+            ((ADJOINT if paper else GENERAL_ADJOINT),)
+            if can.compiled_derivatives and derivatives else ()):
         if load or not is_compiled(kernel):
             ensure_compiled(kernel, notice)
     decouple(system)
@@ -165,6 +169,66 @@ def gradient_paper_points(system: System, wait: int, alpha: float, p, q, tol: fl
     total[~valid] = np.nan
     grads[~valid] = np.nan
     grads[~np.isfinite(total)] = np.nan
+    return total, grads
+
+
+def gradient_general_points(system: System, wait: int, alpha: float, p, q,
+                            tol: float = 1e-12, max_iter: int = 100_000
+                            ) -> tuple[np.ndarray, np.ndarray]:
+    """J_est (K,) and (K, 3) dJ/dp, dJ/dq, dJ/dalpha at points (p, q) (K,) of a two-sensor
+    system of the general kernel, from the compiled adjoint of each block
+    (:func:`securetrack_cli.bound.general.gradient_block`), one-sided into the box on its
+    faces; NaN where not computed. Where a direction makes a transient mode recurrent
+    (dJ/dp at p = 0, dJ/dq at q = 0, dJ/dalpha at alpha = 0 or 1) the derivative is the
+    limit of the interior one, extrapolated (Richardson) from FACE_STEP and 2 FACE_STEP
+    inside, as :func:`securetrack_cli.bound.paper.gradient_block` takes it."""
+    from .paper import FACE_STEP
+
+    p = np.atleast_1d(np.asarray(p, dtype=float))
+    q = np.atleast_1d(np.asarray(q, dtype=float))
+    j, g = _general_gradient(system, int(wait), float(alpha), p, q, tol, max_iter)
+    h = FACE_STEP
+    for k, x in ((0, p), (1, q)):
+        idx = np.flatnonzero(np.isfinite(j) & np.isnan(g[:, k]) & ((x == 0.0) | (x == 1.0)))
+        if idx.size:
+            pp, qq = np.repeat(p[idx], 2), np.repeat(q[idx], 2)
+            inward = np.where(x[idx] == 0.0, 1.0, -1.0)
+            (pp if k == 0 else qq)[:] += np.repeat(inward, 2) * np.tile([h, 2 * h], idx.size)
+            _, inside = _general_gradient(system, int(wait), float(alpha), pp, qq, tol,
+                                          max_iter)
+            g[idx, k] = 2 * inside[0::2, k] - inside[1::2, k]
+    idx = np.flatnonzero(np.isfinite(j) & np.isnan(g[:, 2]))
+    if idx.size and alpha in (0.0, 1.0):
+        side = 1.0 if alpha == 0.0 else -1.0
+        _, g1 = _general_gradient(system, int(wait), alpha + side * h, p[idx], q[idx], tol,
+                                  max_iter)
+        _, g2 = _general_gradient(system, int(wait), alpha + 2 * side * h, p[idx], q[idx],
+                                  tol, max_iter)
+        g[idx, 2] = 2 * g1[:, 2] - g2[:, 2]
+    g[~np.isfinite(j)] = np.nan
+    return j, g
+
+
+def _general_gradient(system, wait, alpha, p, q, tol, max_iter):
+    """:func:`gradient_general_points` without the faces' limits."""
+    from ..model.chain import policy_matrix
+    from . import general
+
+    valid = (p + q) > 0
+    idx = np.flatnonzero(valid)
+    total = np.zeros(p.size)
+    grads = np.zeros((p.size, 3))
+    if idx.size:
+        pols = policy_matrix(p[idx], q[idx])
+        state = general.chain_state(system, wait, alpha, pols)
+        for blk in decouple(system):
+            limit = DIVERGENCE_RATIO * max(float(np.trace(blk.system.w)), 1e-300)
+            j, g = general.gradient_block(blk.system, wait, alpha, pols, tol, max_iter, limit,
+                                          CERT_MARGIN, state)
+            total[idx] += blk.multiplicity * j
+            grads[idx] += blk.multiplicity * g
+    total[~valid] = np.nan
+    grads[~valid] = np.nan
     return total, grads
 
 

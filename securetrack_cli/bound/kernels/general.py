@@ -40,7 +40,7 @@ import numpy as np
 from numba import njit
 
 from . import fixed_point
-from .common import lu_solve, posdef_above, zero2, zero3
+from .common import copy3, lu_solve, posdef_above, zero2, zero3
 from .flags import PLAIN, inline, inner
 
 #: Every function: the general kernel's flags (:mod:`.flags`); the tiniest helpers, called
@@ -50,14 +50,14 @@ _INLINE = inline(PLAIN)
 
 
 @njit(**_INLINE)
-def _direct(t, dix, nsrc):
+def direct(t, dix, nsrc):
     """A term whose input is one unknown: X = coef Y_u (d = 0). By homogeneity of the
     perspective map its gain, closed loop and h depend on (u, target measurement) only."""
     return dix[t] == 0 and nsrc[t] == 1
 
 
 @njit(**_INLINE)
-def _term_weight(t, pis, coef, srcs, nsrc):
+def term_weight(t, pis, coef, srcs, nsrc):
     """pi_t of the module docstring."""
     pit = 0.0
     for k in range(nsrc[t]):
@@ -68,7 +68,7 @@ def _term_weight(t, pis, coef, srcs, nsrc):
 
 
 @njit(**_INNER)
-def _term_input(t, y, pit, coef, srcs, nsrc, dix, ads, sds, mb):
+def term_input(t, y, pit, coef, srcs, nsrc, dix, ads, sds, mb):
     """mb[0] = X_t of the module docstring (mb[1] is a buffer)."""
     n = y.shape[1]
     for i in range(n):
@@ -126,7 +126,7 @@ def _gain_solve(xs, xi, pi, a, cs, rs, b, mi, gb, sml, ktl):
 
 
 @njit(**_INNER)
-def _linearise(xs, xi, pi, a, w, cs, rs, b, mi, gb, sml, ktl, phis, noises, oi):
+def linearise(xs, xi, pi, a, w, cs, rs, b, mi, gb, sml, ktl, phis, noises, oi):
     """At the gain optimal for (X = xs[xi], pi) and measurement type mi: phis[oi] = A - K C
     and noises[oi] = W + K R K' (b = 0, no measurement: A and W). False if singular."""
     n = a.shape[0]
@@ -213,7 +213,7 @@ def _apply(y, new, ctx):
     for t in range(tgt.shape[0]):
         j = tgt[t]
         mi = meas[j]
-        if _direct(t, dix, nsrc):
+        if direct(t, dix, nsrc):
             cf = coef[t, 0]
             if cf == 0.0:
                 continue
@@ -226,8 +226,8 @@ def _apply(y, new, ctx):
         else:
             cf = 1.0
             oi = hb
-            pit = _term_weight(t, pis, coef, srcs, nsrc)
-            _term_input(t, y, pit, coef, srcs, nsrc, dix, ads, sds, mb)
+            pit = term_weight(t, pis, coef, srcs, nsrc)
+            term_input(t, y, pit, coef, srcs, nsrc, dix, ads, sds, mb)
             if not _h(mb, 0, pit, a, w, cs, rs, bs[mi], mi, gb, sml, ktl, hs, oi):
                 return False
         for u_ in range(n):
@@ -270,7 +270,7 @@ def _certified(z, ctx):
 
 
 @njit(**_INNER)
-def _vech_op(phis, oi, ops, iu0, iu1):
+def vech_op(phis, oi, ops, iu0, iu1):
     """ops[oi] = the matrix (s, s) of Y -> Phi Y Phi' on vech(Y), Phi = phis[oi]."""
     s = iu0.shape[0]
     for a_ in range(s):
@@ -447,18 +447,18 @@ def _evaluate(y, out, ctx):
         b = bs[mi]
         if not pis[j] > 0.0:
             continue  # a transient target: Y_j = 0, its rows are not solved for
-        if _direct(t, dix, nsrc):
+        if direct(t, dix, nsrc):
             cf = coef[t, 0]
             u = srcs[t, 0]
             if cf == 0.0 or not pis[u] > 0.0:
                 continue  # (a transient source: Y_u = 0, its columns vanish)
             oi = u * nt + mi
             if not flags[oi]:
-                if not _linearise(y, u, pis[u], a, w, cs, rs, b, mi, gb, sml, ktl, phis,
+                if not linearise(y, u, pis[u], a, w, cs, rs, b, mi, gb, sml, ktl, phis,
                                   noises, oi):
                     return False
                 if b > 0:
-                    _vech_op(phis, oi, ops, iu0, iu1)
+                    vech_op(phis, oi, ops, iu0, iu1)
                 flags[oi] = True
             if gainless[j]:  # a row of an eliminated unknown: its coefficients
                 cmat[u, j] += cf
@@ -466,13 +466,13 @@ def _evaluate(y, out, ctx):
                 _sub_block(lhs, j * s, u * s, ops, oi if b > 0 else a_slot, cf)
             _add_const(const, j, cf * pis[u], noises, oi)
             continue
-        pit = _term_weight(t, pis, coef, srcs, nsrc)
+        pit = term_weight(t, pis, coef, srcs, nsrc)
         if pit == 0.0:
             continue  # a transient input: X = 0 exactly
         oi = (nu + grp[t]) * nt + mi
         if not flags[oi]:  # terms from one folded wait mode share the gain
-            _term_input(t, y, pit, coef, srcs, nsrc, dix, ads, sds, mb)
-            if not _linearise(mb, 0, pit, a, w, cs, rs, b, mi, gb, sml, ktl, phis, noises, oi):
+            term_input(t, y, pit, coef, srcs, nsrc, dix, ads, sds, mb)
+            if not linearise(mb, 0, pit, a, w, cs, rs, b, mi, gb, sml, ktl, phis, noises, oi):
                 return False
             d = dix[t]
             # noise += Phi S_d Phi'; the operator acts through Phi A^d
@@ -494,7 +494,7 @@ def _evaluate(y, out, ctx):
             for u in range(n):
                 for v in range(n):
                     phis[oi, u, v] = mb[2, u, v]
-            _vech_op(phis, oi, ops, iu0, iu1)
+            vech_op(phis, oi, ops, iu0, iu1)
             flags[oi] = True
         for kk in range(nsrc[t]):
             cf = coef[t, kk]
@@ -511,7 +511,7 @@ _solve_point, _push = fixed_point.build(PLAIN, _evaluate, _apply, _trace, _certi
 @njit(**PLAIN)
 def solve_points(a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, grp, ads, sds, grams, stot,
                  coef_all, pis_all, ent_all, valid, pos, tol, max_iter, limit, margin, lam_w,
-                 iu0, iu1, gainless):
+                 iu0, iu1, gainless, zs, stored):
     """J_est of one block at every point (visited in order, warm started), shape (K,).
 
     Per point: coef_all[i] (T, S) term coefficients, pis_all[i] (u,) stationary
@@ -522,7 +522,9 @@ def solve_points(a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, grp, ads, sds, gr
     fixed-point skeleton (:mod:`.fixed_point`: warm started from the last solutions,
     extrapolated along equally spaced points). The maps read ctx = (pis, coef, ent, a, w,
     cs, rs, bs, meas, tgt, srcs, nsrc, dix, grp, ads, sds, grams, stot, iu0, iu1, gb, sml,
-    ktl, ev, flags, mb, zt, hs, margin, lam_w).
+    ktl, ev, flags, mb, zt, hs, margin, lam_w). Unless zs (K, u, n, n) has no rows, it
+    receives each finite point's solution and stored (K,) whether it did (for the
+    derivatives of :func:`~securetrack_cli.bound.kernels.general_adjoint.adjoint_points`).
     """
     nu, n = meas.shape[0], a.shape[0]
     nt = bs.shape[0]
@@ -542,7 +544,7 @@ def solve_points(a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, grp, ads, sds, gr
     for i in range(n):
         for k in range(n):
             mb[0, i, k] = a[i, k]
-    _vech_op(mb, 0, ev[4], iu0, iu1)  # the open loop's operator, into the last slot
+    vech_op(mb, 0, ev[4], iu0, iu1)  # the open loop's operator, into the last slot
     for i in range(s):
         for k in range(s):
             ev[4][slots, i, k] = ev[4][0, i, k]
@@ -576,8 +578,11 @@ def solve_points(a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, grp, ads, sds, gr
     vi = np.zeros((5, nu, n, n))
     warm, z, znew, y, ynew = vi[0], vi[1], vi[2], vi[3], vi[4]
     out = np.empty(npts)
+    want = zs.shape[0] > 0
     n_hist = 0
     for idx in range(npts):
+        if want:
+            stored[idx] = False
         if not valid[idx]:
             n_hist = 0
             out[idx] = np.nan
@@ -597,8 +602,11 @@ def solve_points(a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, grp, ads, sds, gr
             # can still return a huge "certified" matrix (e.g. 4.6e73): that is divergence
             out[idx] = jz if jz <= limit else np.inf
             n_hist = 0
-            continue
-        result, n_hist = _solve_point(ctx, hist, hpos, n_hist, pos[idx], warm, z, znew, y,
-                                      ynew, tol, max_iter, limit, True)
-        out[idx] = result if result <= limit else np.inf
+        else:
+            result, n_hist = _solve_point(ctx, hist, hpos, n_hist, pos[idx], warm, z, znew,
+                                          y, ynew, tol, max_iter, limit, True)
+            out[idx] = result if result <= limit else np.inf
+        if want and math.isfinite(out[idx]):
+            copy3(zs[idx], z)
+            stored[idx] = True
     return out
