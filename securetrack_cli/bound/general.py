@@ -154,22 +154,24 @@ def _flows(f: Folded, P: np.ndarray) -> tuple:
 COMPLEX_STEP = 1e-20
 
 
-def weight_derivatives(system: System, f: Folded, wait: int, alpha: float,
-                       policies: np.ndarray, state: tuple) -> tuple:
-    """d/dp, d/dq, d/dalpha of :func:`folded_weights` at two-sensor policies (K, 2, 2):
-    (dcoef (K, 3, T, S), dpis (K, 3, u), dent (K, 3, nk, u)). P is affine in p, q and
-    alpha (eq. 5 and the jam chain), dpi = pi dP Z with Z = (I - P + 1 pi')^-1 (the
-    fundamental matrix), and coef, ent are sums of products of P's entries, so their
-    derivatives are exact by a complex step along dP. NaN at points without a unique
+def chain_derivatives(system: System, wait: int, alpha: float, policies: np.ndarray,
+                      state: tuple) -> tuple:
+    """(dP (K, 3, m, m), dpi (K, 3, m)): d/dp, d/dq, d/dalpha of the chain at two-sensor
+    policies (K, 2, 2) (``state``: its :func:`chain_state`; the same for every block).
+    P is affine in p, q and alpha (eq. 5 and the jam chain); dpi = pi dP Z with
+    Z = (I - P + 1 pi')^-1, the fundamental matrix; NaN at points without a unique
     stationary distribution."""
-    _, P, unique, pi = state
+    modes, P, unique, pi = state
     K, m = P.shape[0], P.shape[1]
     gtm = chain.general_transition_matrix
-    zero = gtm(system, np.zeros((1, 2, 2)), alpha, wait, f.modes)[0]
-    d_p = gtm(system, np.array([[[-1.0, 1.0], [0.0, 0.0]]]), alpha, wait, f.modes)[0] - zero
-    d_q = gtm(system, np.array([[[0.0, 0.0], [1.0, -1.0]]]), alpha, wait, f.modes)[0] - zero
-    d_a = (gtm(system, policies, 1.0, wait, f.modes)
-           - gtm(system, policies, 0.0, wait, f.modes))
+    memo = system.__dict__.setdefault("_general_dpolicy", {})  # not a field: eq, repr
+    if (wait, alpha) not in memo:
+        pols = np.array([[[0.0, 0.0], [0.0, 0.0]], [[-1.0, 1.0], [0.0, 0.0]],
+                         [[0.0, 0.0], [1.0, -1.0]]])
+        zero, e_p, e_q = gtm(system, pols, alpha, wait, modes)
+        memo[(wait, alpha)] = e_p - zero, e_q - zero
+    d_p, d_q = memo[(wait, alpha)]
+    d_a = gtm(system, policies, 1.0, wait, modes) - gtm(system, policies, 0.0, wait, modes)
     dP = np.stack([np.broadcast_to(d_p, (K, m, m)), np.broadcast_to(d_q, (K, m, m)), d_a],
                   axis=1)
     ok = unique & np.isfinite(pi).all(-1)
@@ -178,6 +180,15 @@ def weight_derivatives(system: System, f: Folded, wait: int, alpha: float,
     Z = np.linalg.inv(np.eye(m) - P0 + pi0[:, None, :])
     dpi = np.einsum("km,ktmn,kno->kto", pi0, dP, Z)
     dpi[~ok] = np.nan
+    return dP, dpi
+
+
+def weight_derivatives(f: Folded, P: np.ndarray, dP: np.ndarray, dpi: np.ndarray) -> tuple:
+    """d/dp, d/dq, d/dalpha of :func:`folded_weights` from those of the chain
+    (:func:`chain_derivatives`): (dcoef (K, 3, T, S), dpis (K, 3, u), dent (K, 3, nk, u)).
+    coef and ent are sums of products of P's entries, so their derivatives are exact by
+    a complex step along dP."""
+    K, m = P.shape[0], P.shape[1]
     step = (P[:, None] + 1j * COMPLEX_STEP * dP).reshape(K * 3, m, m)
     coef, ent = _flows(f, step)
     dcoef = coef.imag.reshape((K, 3) + coef.shape[1:]) / COMPLEX_STEP
@@ -234,11 +245,28 @@ def _kernel_arrays(system: System, wait: int, alpha: float, policies: np.ndarray
                    state: tuple | None) -> tuple:
     """(folded system, chain state, the arrays of
     :func:`securetrack_cli.bound.kernels.general.solve_points` but its four numbers)."""
-    f = fold(system, wait)
+    f, const = _structure(system, int(wait))
     if state is None or state[0] != f.modes:
         state = chain_state(system, wait, alpha, policies)
     _, P, unique, pi = state
     coef, pis, ent = folded_weights(f, P, np.nan_to_num(pi))
+    (a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, grp, ads, sds, grams, stot, lam_w, iu0,
+     iu1, gl) = const
+    c_ = np.ascontiguousarray
+    return f, state, (
+        a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, grp, ads, sds, grams, stot, c_(coef),
+        c_(pis), c_(ent), c_(unique.reshape(-1) & np.isfinite(pi).all(-1)),
+        c_(policies.reshape(policies.shape[0], -1), dtype=float), lam_w, iu0, iu1, gl)
+
+
+def _structure(system: System, wait: int) -> tuple:
+    """(:func:`fold`, the kernel's arrays that do not depend on the policy or alpha) of
+    one block and D, made once and kept on the block (a search evaluates one point at a
+    time)."""
+    memo = system.__dict__.setdefault("_general_structure", {})  # not a field: eq, repr
+    if wait in memo:
+        return memo[wait]
+    f = fold(system, wait)
     n = system.n_states
     bmax = max([1] + [c.shape[0] for c, _ in f.types])
     cs = np.zeros((len(f.types), bmax, n))
@@ -254,19 +282,17 @@ def _kernel_arrays(system: System, wait: int, alpha: float, policies: np.ndarray
     waits_used = sorted({t[3][1] for t in f.terms if t[3][0] == "fold"})
     grp = np.array([waits_used.index(t[3][1]) if t[3][0] == "fold" else -1
                     for t in f.terms], dtype=np.int64)
-    srcs = np.zeros((len(f.terms), coef.shape[2]), dtype=np.int64)
+    srcs = np.zeros((len(f.terms), max(len(t[2]) for t in f.terms)), dtype=np.int64)
     for t, term in enumerate(f.terms):
         srcs[t, :len(term[2])] = term[2]
     ads, sds, grams, stot = _wait_constants(system.a, system.w, f.d_values, f.chains)
     iu0, iu1 = (np.ascontiguousarray(i, dtype=np.int64) for i in np.triu_indices(n))
     lam_w = float(np.linalg.eigvalsh(system.w)[0])
     c_ = np.ascontiguousarray
-    return f, state, (
-        c_(system.a, dtype=float), c_(system.w, dtype=float), cs, rs, bs,
-        np.array(f.meas, dtype=np.int64), tgt, srcs, nsrc, dix, grp, c_(ads), c_(sds), c_(grams),
-        c_(stot), c_(coef), c_(pis), c_(ent), c_(unique.reshape(-1) & np.isfinite(pi).all(-1)),
-        c_(policies.reshape(policies.shape[0], -1), dtype=float),
-        lam_w, iu0, iu1, gainless(f))
+    memo[wait] = f, (c_(system.a, dtype=float), c_(system.w, dtype=float), cs, rs, bs,
+                     np.array(f.meas, dtype=np.int64), tgt, srcs, nsrc, dix, grp, c_(ads),
+                     c_(sds), c_(grams), c_(stot), lam_w, iu0, iu1, gainless(f))
+    return memo[wait]
 
 
 #: A transient unknown whose stationary probability moves by less than this along a
@@ -276,12 +302,15 @@ DPI_ZERO = 1e-14
 
 def gradient_block(system: System, wait: int, alpha: float, policies: np.ndarray,
                    tol: float, max_iter: int, limit: float, margin: float,
-                   state: tuple | None = None) -> tuple[np.ndarray, np.ndarray]:
+                   state: tuple | None = None, dchain: tuple | None = None
+                   ) -> tuple[np.ndarray, np.ndarray]:
     """J (K,) and (K, 3) dJ/dp, dJ/dq, dJ/dalpha of one block of a two-sensor system at
     policies (K, 2, 2): the general kernel's solve, then its compiled adjoint
     (:mod:`securetrack_cli.bound.kernels.general_adjoint`) on the derivatives of the
     folded weights (:func:`weight_derivatives`). NaN derivatives where not computed: J
-    not finite, and along a direction that makes a transient unknown recurrent."""
+    not finite, and along a direction that makes a transient unknown recurrent.
+    ``state``, ``dchain``: :func:`chain_state` and :func:`chain_derivatives` of the whole
+    system at these policies, if known."""
     from .kernels import general as kernel
     from .kernels.general_adjoint import adjoint_points
 
@@ -290,7 +319,9 @@ def gradient_block(system: System, wait: int, alpha: float, policies: np.ndarray
     zs, stored = np.zeros((K, nu, n, n)), np.zeros(K, dtype=np.bool_)
     j = kernel.solve_points(*args[:20], float(tol), int(max_iter), float(limit), float(margin),
                             *args[20:], zs, stored)
-    dcoef, dpis, dent = weight_derivatives(system, f, wait, alpha, policies, state)
+    if dchain is None:
+        dchain = chain_derivatives(system, wait, alpha, policies, state)
+    dcoef, dpis, dent = weight_derivatives(f, state[1], *dchain)
     stored &= np.all(np.isfinite(dpis), axis=(1, 2))
     grads = np.empty((K, 3))
     (a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, _, ads, sds, grams, stot, coef, pis,

@@ -220,11 +220,12 @@ def _general_gradient(system, wait, alpha, p, q, tol, max_iter):
     grads = np.zeros((p.size, 3))
     if idx.size:
         pols = policy_matrix(p[idx], q[idx])
-        state = general.chain_state(system, wait, alpha, pols)
+        state = general.chain_state(system, wait, alpha, pols)  # shared by the blocks
+        dchain = general.chain_derivatives(system, wait, alpha, pols, state)
         for blk in decouple(system):
             limit = DIVERGENCE_RATIO * max(float(np.trace(blk.system.w)), 1e-300)
             j, g = general.gradient_block(blk.system, wait, alpha, pols, tol, max_iter, limit,
-                                          CERT_MARGIN, state)
+                                          CERT_MARGIN, state, dchain)
             total[idx] += blk.multiplicity * j
             grads[idx] += blk.multiplicity * g
     total[~valid] = np.nan

@@ -25,6 +25,10 @@ GENERAL_SOLVER_VERSION = "3"
 EXACT_VERSION = "1"
 GRADIENT_VERSION = "1"
 ROBUST_VERSION = "1"
+#: Bumped whenever the general kernel's compiled derivatives could change; recorded, in
+#: the keys of what they compute (the descent, the exact boundaries, the stored
+#: derivatives), for the scenarios of that kernel only.
+GENERAL_ADJOINT_VERSION = "1"
 
 
 def digest(payload: dict) -> str:
@@ -40,6 +44,17 @@ def solver_version(scenario) -> str:
     if capabilities(scenario.system()).kernel == "paper":
         return SOLVER_VERSION
     return f"{SOLVER_VERSION}+general{GENERAL_SOLVER_VERSION}"
+
+
+def _derivatives(scenario) -> dict:
+    """The derivatives' part of a key: the general kernel's compiled adjoint version for
+    the two-sensor scenarios it serves, nothing for the paper's (their keys unchanged)."""
+    from ..bound.solve import capabilities
+
+    can = capabilities(scenario.system())
+    if can.kernel == "general" and can.compiled_derivatives:
+        return {"derivatives": f"general-adjoint {GENERAL_ADJOINT_VERSION}"}
+    return {}
 
 
 def sweep_slice_keys(scenario, slices: list[tuple[int, float]]) -> list[str]:
@@ -70,6 +85,7 @@ def _optimize_base(scenario, start: str, search: str = "pattern") -> dict:
             "solver": solver_version(scenario)}
     if search != "pattern":  # the pattern search's keys are what they always were
         base["search"] = f"{search} {DESCENT_VERSION}"
+        base.update(_derivatives(scenario))
     return base
 
 
@@ -92,13 +108,15 @@ def optimize_boundary_key(scenario, wait: int, lo: float, hi: float, x_lo, x_hi,
     if not exact:
         return key
     return digest({"what": "optimize-boundary-exact", "bisection": key,
-                   "version": EXACT_VERSION})
+                   "version": EXACT_VERSION, **_derivatives(scenario)})
 
 
-def optimize_gradient_key(slice_key: str) -> str:
-    """The key of the exact derivatives at the optimum stored under ``slice_key``."""
+def optimize_gradient_key(slice_key: str, scenario=None) -> str:
+    """The key of the exact derivatives at the optimum stored under ``slice_key`` (of
+    ``scenario``: the version of its derivatives, :func:`_derivatives`)."""
     return digest({"what": "optimize-gradient", "slice": slice_key,
-                   "version": GRADIENT_VERSION})
+                   "version": GRADIENT_VERSION,
+                   **({} if scenario is None else _derivatives(scenario))})
 
 
 def start_grid_key(p, q, tol) -> str:
@@ -116,4 +134,5 @@ def robust_key(scenario, wait: int, low: float, high: float, optimum: str) -> st
                    "tol": repr(min(float(scenario.tol), 1e-10)),
                    "max_iter": int(scenario.max_iter), "solver": solver_version(scenario),
                    "optimum": optimum, "optimizer": f"{OPTIMIZER_VERSION} {DESCENT_VERSION}",
-                   "version": ROBUST_VERSION})
+                   "version": ROBUST_VERSION,
+                   **(_derivatives(scenario) if "gradient" in optimum else {})})

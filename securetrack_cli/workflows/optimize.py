@@ -271,7 +271,7 @@ def optimum_gradients(plan: OptimizePlan, run, opts) -> np.ndarray:
                 out[i, k] = o.gradient
             elif np.all(np.isfinite(o.x)):
                 key = optimize_gradient_key(optimize_slice_key(scenario, dd, a, plan.start,
-                                                               plan.search))
+                                                               plan.search), scenario)
                 tasks.append(Task((i, k), key, (int(dd), float(a), o.x)))
     found = run(gradient_task, tasks, valid=lambda v: v.shape == (d + 1,),
                 chunk=GRADIENT_CHUNK)
