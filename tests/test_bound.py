@@ -219,12 +219,12 @@ def test_cold_start_far_from_fixed_point_is_not_stopped_early():
     (None, "paper", True),
     ({"name": "bursty", "attack": {"model": "bursty", "correlation": 0.5}}, "general", True),
     ("configs/realistic.yaml", "general", True),
-    ("configs/three-sensors.yaml", "general", False),
+    ("configs/three-sensors.yaml", "general", True),
 ])
 def test_capabilities_name_the_kernel_that_solves_the_system(config, kernel, derivatives):
     """capabilities() names the paper kernel exactly where the system has the paper's
     structure (paper_matrices()), the general one elsewhere; compiled derivatives for every
-    two-sensor system (the shipped three-sensor scenario has none)."""
+    shipped system (the general kernel's adjoint takes any number of sensors)."""
     import securetrack_cli as st_
     from securetrack_cli.bound.solve import capabilities
 

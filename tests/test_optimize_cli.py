@@ -308,7 +308,4 @@ def test_search_methods_are_recorded_keyed_apart_and_checked(capsys):
     assert np.all(np.isnan(p.gradient))  # not asked for: not computed
     rc, out, err = run(capsys, "optimize", cfg, "--search", "newton", "-o", "x.h5")
     assert_one_line_error(rc, out, err, "--search: must be one of auto, gradient, pattern, got string 'newton'")
-    three = Path(__file__).resolve().parents[1].joinpath("configs/three-sensors.yaml")
-    rc, out, err = run(capsys, "optimize", str(three), "--search", "gradient", "-o", "y.h5")
-    assert_one_line_error(rc, out, err, "--search: gradient is the descent", "has 3")
-    assert not Path("x.h5").exists() and not Path("y.h5").exists()
+    assert not Path("x.h5").exists()

@@ -155,25 +155,33 @@ COMPLEX_STEP = 1e-20
 
 
 def chain_derivatives(system: System, wait: int, alpha: float, policies: np.ndarray,
-                      state: tuple) -> tuple:
-    """(dP (K, 3, m, m), dpi (K, 3, m)): d/dp, d/dq, d/dalpha of the chain at two-sensor
-    policies (K, 2, 2) (``state``: its :func:`chain_state`; the same for every block).
-    P is affine in p, q and alpha (eq. 5 and the jam chain); dpi = pi dP Z with
-    Z = (I - P + 1 pi')^-1, the fundamental matrix; NaN at points without a unique
-    stationary distribution."""
+                      state: tuple, directions: np.ndarray | None = None) -> tuple:
+    """(dP (K, D + 1, m, m), dpi (K, D + 1, m)): the chain's derivatives at policies
+    (K, N, N) along ``directions`` (K, D, N, N) of the policy (rows summing to 0; None:
+    d/dp, d/dq of two sensors), then along alpha (``state``: its :func:`chain_state`;
+    the same for every block). P is affine in the policy and in alpha (eq. 5 and the jam
+    chain), so dP = P(E) - P(0); dpi = pi dP Z with Z = (I - P + 1 pi')^-1, the
+    fundamental matrix; NaN at points without a unique stationary distribution."""
     modes, P, unique, pi = state
     K, m = P.shape[0], P.shape[1]
     gtm = chain.general_transition_matrix
-    memo = system.__dict__.setdefault("_general_dpolicy", {})  # not a field: eq, repr
-    if (wait, alpha) not in memo:
-        pols = np.array([[[0.0, 0.0], [0.0, 0.0]], [[-1.0, 1.0], [0.0, 0.0]],
-                         [[0.0, 0.0], [1.0, -1.0]]])
-        zero, e_p, e_q = gtm(system, pols, alpha, wait, modes)
-        memo[(wait, alpha)] = e_p - zero, e_q - zero
-    d_p, d_q = memo[(wait, alpha)]
+    n_sel = policies.shape[-1]
+    zero = None
+    if directions is None:
+        memo = system.__dict__.setdefault("_general_dpolicy", {})  # not a field: eq, repr
+        if (wait, alpha) not in memo:
+            pols = np.array([[[0.0, 0.0], [0.0, 0.0]], [[-1.0, 1.0], [0.0, 0.0]],
+                             [[0.0, 0.0], [1.0, -1.0]]])
+            zero, e_p, e_q = gtm(system, pols, alpha, wait, modes)
+            memo[(wait, alpha)] = np.stack([e_p - zero, e_q - zero])
+        d_pol = np.broadcast_to(memo[(wait, alpha)], (K, 2, m, m))
+    else:
+        n_dir = directions.shape[1]
+        zero = gtm(system, np.zeros((1, n_sel, n_sel)), alpha, wait, modes)
+        d_pol = (gtm(system, directions.reshape(-1, n_sel, n_sel), alpha, wait, modes)
+                 - zero).reshape(K, n_dir, m, m)
     d_a = gtm(system, policies, 1.0, wait, modes) - gtm(system, policies, 0.0, wait, modes)
-    dP = np.stack([np.broadcast_to(d_p, (K, m, m)), np.broadcast_to(d_q, (K, m, m)), d_a],
-                  axis=1)
+    dP = np.concatenate([d_pol, d_a[:, None]], axis=1)
     ok = unique & np.isfinite(pi).all(-1)
     pi0 = np.where(ok[:, None], np.nan_to_num(pi), 1.0 / m)
     P0 = np.where(ok[:, None, None], P, 1.0 / m)
@@ -185,14 +193,14 @@ def chain_derivatives(system: System, wait: int, alpha: float, policies: np.ndar
 
 def weight_derivatives(f: Folded, P: np.ndarray, dP: np.ndarray, dpi: np.ndarray) -> tuple:
     """d/dp, d/dq, d/dalpha of :func:`folded_weights` from those of the chain
-    (:func:`chain_derivatives`): (dcoef (K, 3, T, S), dpis (K, 3, u), dent (K, 3, nk, u)).
+    (:func:`chain_derivatives`): (dcoef (K, D, T, S), dpis (K, D, u), dent (K, D, nk, u)).
     coef and ent are sums of products of P's entries, so their derivatives are exact by
     a complex step along dP."""
-    K, m = P.shape[0], P.shape[1]
-    step = (P[:, None] + 1j * COMPLEX_STEP * dP).reshape(K * 3, m, m)
+    K, D, m = P.shape[0], dP.shape[1], P.shape[1]
+    step = (P[:, None] + 1j * COMPLEX_STEP * dP).reshape(K * D, m, m)
     coef, ent = _flows(f, step)
-    dcoef = coef.imag.reshape((K, 3) + coef.shape[1:]) / COMPLEX_STEP
-    dent = ent.imag.reshape((K, 3) + ent.shape[1:]) / COMPLEX_STEP
+    dcoef = coef.imag.reshape((K, D) + coef.shape[1:]) / COMPLEX_STEP
+    dent = ent.imag.reshape((K, D) + ent.shape[1:]) / COMPLEX_STEP
     return dcoef, dpi[:, :, list(f.unknown)], dent
 
 
@@ -304,13 +312,13 @@ def gradient_block(system: System, wait: int, alpha: float, policies: np.ndarray
                    tol: float, max_iter: int, limit: float, margin: float,
                    state: tuple | None = None, dchain: tuple | None = None
                    ) -> tuple[np.ndarray, np.ndarray]:
-    """J (K,) and (K, 3) dJ/dp, dJ/dq, dJ/dalpha of one block of a two-sensor system at
-    policies (K, 2, 2): the general kernel's solve, then its compiled adjoint
+    """J (K,) and (K, D + 1) its derivatives of one block at policies (K, N, N) along the
+    directions of ``dchain`` (:func:`chain_derivatives`; default: two sensors' d/dp,
+    d/dq, d/dalpha): the general kernel's solve, then its compiled adjoint
     (:mod:`securetrack_cli.bound.kernels.general_adjoint`) on the derivatives of the
     folded weights (:func:`weight_derivatives`). NaN derivatives where not computed: J
     not finite, and along a direction that makes a transient unknown recurrent.
-    ``state``, ``dchain``: :func:`chain_state` and :func:`chain_derivatives` of the whole
-    system at these policies, if known."""
+    ``state``: :func:`chain_state` of the whole system at these policies, if known."""
     from .kernels import general as kernel
     from .kernels.general_adjoint import adjoint_points
 
@@ -323,7 +331,7 @@ def gradient_block(system: System, wait: int, alpha: float, policies: np.ndarray
         dchain = chain_derivatives(system, wait, alpha, policies, state)
     dcoef, dpis, dent = weight_derivatives(f, state[1], *dchain)
     stored &= np.all(np.isfinite(dpis), axis=(1, 2))
-    grads = np.empty((K, 3))
+    grads = np.empty((K, dchain[0].shape[1]))
     (a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, _, ads, sds, grams, stot, coef, pis,
      ent) = args[:18]
     c_ = np.ascontiguousarray

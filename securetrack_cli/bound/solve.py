@@ -47,9 +47,9 @@ class Capabilities:
     """What the bound does for one system, so no caller asks how: ``kernel``, the
     compiled solver of eq. (22) ('paper': the specialised kernel of the paper's structure,
     :mod:`.paper`; 'general': :mod:`.general`); ``compiled_derivatives``, whether the
-    exact dJ/dp, dJ/dq, dJ/dalpha are compiled (two selectable sensors, either kernel:
-    :mod:`.kernels.paper_adjoint`, :mod:`.kernels.general_adjoint`; for more
-    :mod:`.gradient` computes dJ/dP in numpy)."""
+    exact derivatives are compiled (dJ/dp, dJ/dq, dJ/dalpha of two selectable sensors,
+    and for the general kernel along any direction of an N x N policy:
+    :mod:`.kernels.paper_adjoint`, :mod:`.kernels.general_adjoint`)."""
 
     kernel: str
     compiled_derivatives: bool
@@ -58,7 +58,8 @@ class Capabilities:
 def capabilities(system: System) -> Capabilities:
     """The :class:`Capabilities` of ``system``'s bound."""
     paper = system.paper_matrices() is not None
-    return Capabilities("paper" if paper else "general", system.n_selectable == 2)
+    return Capabilities("paper" if paper else "general",
+                        system.n_selectable == 2 or not paper)
 
 
 def ready(system: System, notice: Callable[[str], None] | None = None,
@@ -230,6 +231,38 @@ def _general_gradient(system, wait, alpha, p, q, tol, max_iter):
             grads[idx] += blk.multiplicity * g
     total[~valid] = np.nan
     grads[~valid] = np.nan
+    return total, grads
+
+
+def gradient_matrices(system: System, policies: np.ndarray, directions: np.ndarray, *,
+                      alpha: float, wait: int, tol: float = 1e-12,
+                      max_iter: int = 100_000) -> tuple[np.ndarray, np.ndarray]:
+    """J_est (K,) at switching matrices ``policies`` (K, N, N) of a system of the general
+    kernel and (K, D + 1) its derivatives along ``directions`` (K, D, N, N) of each
+    policy (rows summing to 0), then along alpha, from the compiled adjoint of each block
+    (:func:`securetrack_cli.bound.general.gradient_block`). NaN where not computed: no
+    unique stationary distribution, J not finite, or a direction that makes a transient
+    mode recurrent (the caller takes the limit from inside)."""
+    from . import general
+
+    if capabilities(system).kernel != "general":
+        raise ValueError("gradient_matrices: the general kernel's systems only")
+    policies = np.asarray(policies, dtype=float)
+    directions = np.asarray(directions, dtype=float)
+    K, D = directions.shape[0], directions.shape[1]
+    total = np.zeros(K)
+    grads = np.zeros((K, D + 1))
+    if K:
+        state = general.chain_state(system, int(wait), float(alpha), policies)
+        dchain = general.chain_derivatives(system, int(wait), float(alpha), policies, state,
+                                           directions)
+        for blk in decouple(system):
+            limit = DIVERGENCE_RATIO * max(float(np.trace(blk.system.w)), 1e-300)
+            j, g = general.gradient_block(blk.system, int(wait), float(alpha), policies, tol,
+                                          max_iter, limit, CERT_MARGIN, state, dchain)
+            total += blk.multiplicity * j
+            grads += blk.multiplicity * g
+    grads[~np.isfinite(total)] = np.nan
     return total, grads
 
 

@@ -26,7 +26,7 @@ def optimize(
     cache_dir: Optional[Path] = options.cache_dir(),
     no_cache: bool = options.no_cache(),
     quiet: bool = options.quiet("No progress bar and no table of optima."),
-    search: str = typer.Option("auto", "--search", metavar="auto|gradient|pattern", help="How each optimum is refined from its starts: gradient: projected quasi-Newton descent on the exact gradient of the bound (two sensors); pattern: pattern search (any number of sensors); auto: gradient where the derivatives are compiled (two sensors of the paper's structure), else pattern."),
+    search: str = typer.Option("auto", "--search", metavar="auto|gradient|pattern", help="How each optimum is refined from its starts: gradient: projected quasi-Newton descent on the exact gradient of the bound (any number of sensors: (p, q), or each row's simplex of the switching matrix); pattern: pattern search; auto: gradient where the derivatives are compiled (every scenario shipped), else pattern."),
     boundary_method: str = typer.Option("exact", "--boundaries", metavar="exact|bisection", help="How the regime boundaries are located: exact: roots of the derivative conditions or crossings of two local minima, to 1e-12, each certified by the regime on both sides (a change it cannot certify, and every change of three or more sensors, is bisected); bisection: on the regime, to 1e-6."),
     with_gradient: bool = typer.Option(False, "--gradient", help="Also write the exact derivatives of J at every optimum (/optimize/gradient; always with the gradient search or exact boundaries)."),
     robust_interval: Optional[str] = options.robust("Also the robust policies for alpha known only to lie in [LOW, HIGH] (minimax regret and worst case, per D), written to /optimize/robust."),

@@ -1,11 +1,12 @@
-"""The optimum of a two-sensor policy by descent on the exact gradient of the bound, and its
-exact KKT certificate.
+"""The optimum of a policy by descent on the exact gradient of the bound, and its exact KKT
+certificate.
 
 The alternative to the pattern search of :mod:`securetrack_cli.policy.search` where the
 bound's derivatives are exact and cheap (:func:`securetrack_cli.bound.gradient.gradient_points`,
 compiled for the paper's structure): each start is refined by a projected quasi-Newton
-method in the box [0, 1]^2 (BFGS on the free coordinates, J and dJ/dp, dJ/dq one-sided into
-the box on its faces; :func:`descend`), interior coordinates are finished by Newton steps
+method in the box [0, 1]^d of :mod:`securetrack_cli.policy.box` ((p, q) for two sensors;
+for N >= 3 the stick-breaking coordinates of each row's simplex) (BFGS on the free
+coordinates, J and dJ/dx one-sided into the box on its faces; :func:`descend`), interior coordinates are finished by Newton steps
 (:func:`polish`); the best point is snapped onto nearby bounds and the tie rule as the pattern
 search does (:func:`~securetrack_cli.policy.search.snap`); the KKT multiplier of each
 active bound is the exact inward derivative there (0 exactly where J does not depend on the
@@ -17,6 +18,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 
+from .box import box_dim
 from .search import (NOISE_RTOL, SliceOptimum, clearly_less, policy_from_box, snap)
 
 #: Bumped whenever the descent could give different numbers for the same inputs.
@@ -24,7 +26,7 @@ DESCENT_VERSION = "1"
 #: Own start grid per coordinate: the grid only has to put a start in each basin of J,
 #: the descent does the rest (the pattern search's is COARSE_POINTS).
 DESCENT_POINTS = 11
-#: (x (K, 2)) -> (J (K,), dJ/dp, dJ/dq, dJ/dalpha (K, 3)); J = +inf (NaN derivatives) where
+#: (x (K, d)) -> (J (K,), dJ/dx, dJ/dalpha (K, d + 1)); J = +inf (NaN derivatives) where
 #: it diverges.
 Gradient = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
 #: The descent's settings (:func:`descend`): the free derivatives' stopping level
@@ -55,21 +57,21 @@ class Oracle:
         self.seen: dict = {}
 
     def __call__(self, x: np.ndarray, full: bool = False) -> tuple[float, np.ndarray]:
-        """(J, (dJ/dp, dJ/dq)) at x, with dJ/dalpha too if ``full``; a point asked for
-        again (a projected step clipped onto the same corner) is not solved again."""
+        """(J, dJ/dx) at x, with dJ/dalpha too if ``full``; a point asked for again (a
+        projected step clipped onto the same corner) is not solved again."""
         x = np.clip(np.asarray(x, float), 0.0, 1.0)
-        key = (float(x[0]), float(x[1]))
+        key = tuple(float(v) for v in x)
         if key not in self.seen:
             self.points += 1
             j, g = self.grad(x[None, :])
             self.seen = {key: (float(j[0]), np.asarray(g[0], float))}  # the last point only
         j, g = self.seen[key]
         if not np.isfinite(j) or not np.all(np.isfinite(g[:2])):
-            return np.inf, np.zeros(3 if full else 2)
-        return j, (g if full else g[:2])
+            return np.inf, np.zeros(x.size + 1 if full else x.size)
+        return j, (g if full else g[:x.size])
 
     def values(self, x: np.ndarray) -> np.ndarray:
-        """J at points (K, 2), NaN as +inf (the pattern search's convention)."""
+        """J at points (K, d), NaN as +inf (the pattern search's convention)."""
         x = np.atleast_2d(x)
         self.points += len(x)
         j = np.asarray(self.grad(x)[0], float)
@@ -77,7 +79,7 @@ class Oracle:
 
 
 def descend(oracle: Oracle, x0: np.ndarray) -> tuple[np.ndarray, float]:
-    """The local minimum of J in [0, 1]^2 reached from x0: (x, J(x)).
+    """The local minimum of J in [0, 1]^d reached from x0: (x, J(x)).
 
     Projected quasi-Newton: the coordinates on a bound whose derivative points out of the
     box are held (the binding set), the others move along -H g (H the BFGS inverse
@@ -99,10 +101,10 @@ def descend(oracle: Oracle, x0: np.ndarray) -> tuple[np.ndarray, float]:
         if held is None or not np.array_equal(free, held):
             h, held = None, free  # another binding set: its curvature is learnt afresh
         if h is None:
-            h = np.eye(2) * (FIRST_STEP / np.max(np.abs(gf)))
+            h = np.eye(x.size) * (FIRST_STEP / np.max(np.abs(gf)))
         d = -(h @ gf) * free
         if not gf @ d < 0:  # not a descent direction: steepest descent again
-            h = np.eye(2) * (FIRST_STEP / np.max(np.abs(gf)))
+            h = np.eye(x.size) * (FIRST_STEP / np.max(np.abs(gf)))
             d = -(h @ gf) * free
         if -(gf @ d) <= NOISE_DECREASE * abs(f):
             break  # what is left to gain is below the solver's noise
@@ -126,7 +128,7 @@ def descend(oracle: Oracle, x0: np.ndarray) -> tuple[np.ndarray, float]:
         sy = sk @ yk
         if sy > 0:  # BFGS update of the inverse Hessian
             rho = 1.0 / sy
-            v = np.eye(2) - rho * np.outer(sk, yk)
+            v = np.eye(x.size) - rho * np.outer(sk, yk)
             h = v @ h @ v.T + rho * np.outer(sk, sk)
         x, f, g = xn, fn, gn
     return x, f
@@ -142,7 +144,7 @@ def polish(oracle: Oracle, x: np.ndarray, fx: float,
     _, g = oracle(x)
     for _ in range(sweeps):
         moved = False
-        for k in range(2):
+        for k in range(x.size):
             if not (0.0 < x[k] < 1.0) or g[k] == 0.0:
                 continue
             h = CURVATURE_STEP if x[k] + CURVATURE_STEP <= 1.0 else -CURVATURE_STEP
@@ -164,14 +166,14 @@ def polish(oracle: Oracle, x: np.ndarray, fx: float,
 
 
 def certify_exact(oracle: Oracle, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Exact KKT certificate of the box at x: (active (2,) int8, multiplier (2,), gradient
-    (3,): dJ/dp, dJ/dq, dJ/dalpha). Active 1 on the lower bound (multiplier dJ/dx_k,
+    """Exact KKT certificate of the box at x: (active (d,) int8, multiplier (d,), gradient
+    (d + 1,): dJ/dx, dJ/dalpha). Active 1 on the lower bound (multiplier dJ/dx_k,
     one-sided), 2 on the upper (multiplier -dJ/dx_k: J's inward slope); interior
     coordinates 0 and NaN."""
     _, g = oracle(x, full=True)
-    active = np.zeros(2, dtype=np.int8)
-    mult = np.full(2, np.nan)
-    for k in range(2):
+    active = np.zeros(x.size, dtype=np.int8)
+    mult = np.full(x.size, np.nan)
+    for k in range(x.size):
         if x[k] == 0.0:
             active[k], mult[k] = 1, g[k]
         elif x[k] == 1.0:
@@ -180,13 +182,15 @@ def certify_exact(oracle: Oracle, x: np.ndarray) -> tuple[np.ndarray, np.ndarray
 
 
 def optimize_descent(grad: Gradient, starts: Sequence[tuple[np.ndarray, float]],
-                     grid_best: tuple[np.ndarray, float] | None = None) -> SliceOptimum:
-    """Minimise J over (p, q) from box starts [(x, J(x)), ...] (see the module docstring);
-    the grid optimum ``grid_best`` (default the first start) is returned itself if nothing
-    better was found."""
+                     grid_best: tuple[np.ndarray, float] | None = None,
+                     n: int = 2) -> SliceOptimum:
+    """Minimise J over the switching matrices of N = ``n`` sensors from box starts
+    [(x, J(x)), ...] (see the module docstring); the grid optimum ``grid_best`` (default
+    the first start) is returned itself if nothing better was found."""
     oracle = Oracle(grad)
+    d = box_dim(n)
     if grid_best is None:
-        grid_best = starts[0] if starts else (np.full(2, np.nan), np.inf)
+        grid_best = starts[0] if starts else (np.full(d, np.nan), np.inf)
     xg, jg = np.asarray(grid_best[0], float), float(grid_best[1])
     best_x, best_f = xg, np.inf
     for x0, _ in starts:
@@ -194,10 +198,10 @@ def optimize_descent(grad: Gradient, starts: Sequence[tuple[np.ndarray, float]],
         if clearly_less(fx, best_f):
             best_x, best_f = x, fx
     if not np.isfinite(best_f):
-        nan = np.full(2, np.nan)
-        return SliceOptimum(nan, np.full((2, 2), np.nan), np.inf, np.zeros(2, np.int8), nan,
-                            jg, xg, oracle.points, np.full(3, np.nan))
-    best_x, best_f = snap(oracle.values, best_x, best_f, 2)
+        nan = np.full(d, np.nan)
+        return SliceOptimum(nan, np.full((n, n), np.nan), np.inf, np.zeros(d, np.int8), nan,
+                            jg, xg, oracle.points, np.full(d + 1, np.nan))
+    best_x, best_f = snap(oracle.values, best_x, best_f, n)
     best_x, best_f = polish(oracle, best_x, best_f)
     active, mult, grad_x = certify_exact(oracle, best_x)
     for _ in range(3):  # a negative multiplier: J decreases into the box, descend from there
@@ -209,9 +213,9 @@ def optimize_descent(grad: Gradient, starts: Sequence[tuple[np.ndarray, float]],
         x, fx = descend(oracle, x0)
         if not clearly_less(fx, best_f):
             break
-        best_x, best_f = snap(oracle.values, x, fx, 2)
+        best_x, best_f = snap(oracle.values, x, fx, n)
         active, mult, grad_x = certify_exact(oracle, best_x)
     mult = np.where(active.astype(bool) & (np.abs(mult) <= NOISE_RTOL * abs(best_f)), 0.0,
                     mult)
-    return SliceOptimum(best_x, policy_from_box(best_x, 2), best_f, active, mult, jg, xg,
+    return SliceOptimum(best_x, policy_from_box(best_x, n), best_f, active, mult, jg, xg,
                         oracle.points, grad_x)

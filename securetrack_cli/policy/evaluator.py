@@ -7,6 +7,7 @@ from typing import Sequence
 
 import numpy as np
 
+from .box import box_dim, policy_from_box, policy_jacobian
 from .descent import DESCENT_POINTS, optimize_descent
 from .search import Evaluate, SliceOptimum, optimize_slice
 
@@ -17,8 +18,7 @@ class PolicyEvaluator:
 
     ``system``: the estimation side of the MJLS (:class:`~securetrack_cli.model.system.System`;
     the bound picks its kernel). ``at(wait, alpha)`` returns ``evaluate(policies (K, N, N))
-    -> J (K,)``; ``search``: 'gradient' (descent on the exact gradient, two sensors) or
-    'pattern' (:mod:`securetrack_cli.policy.search`), used by :meth:`optimum`.
+    -> J (K,)``; ``search``: 'gradient' (descent on the exact gradient) or 'pattern' (:mod:`securetrack_cli.policy.search`), used by :meth:`optimum`.
     """
 
     system: object
@@ -42,11 +42,13 @@ class PolicyEvaluator:
         return evaluate
 
     def gradient_at(self, wait: int, alpha: float):
-        """``grad(x (K, 2)) -> (J (K,), dJ/dp, dJ/dq, dJ/dalpha (K, 3))`` of a two-sensor
-        system (:func:`securetrack_cli.bound.gradient.gradient_arrays`)."""
-        if self.n_sensors != 2:
-            raise ValueError("gradient_at: the gradient in (p, q) needs two sensors")
+        """``grad(x (K, d)) -> (J (K,), dJ/dx, dJ/dalpha (K, d + 1))`` in box coordinates:
+        for two sensors (p, q) (:func:`securetrack_cli.bound.gradient.gradient_arrays`),
+        for N >= 3 :func:`box_gradient`."""
         wait, alpha = int(wait), float(alpha)
+        if self.n_sensors != 2:
+            return lambda x: box_gradient(self.system, self.n_sensors, x, alpha=alpha,
+                                          wait=wait, tol=self.tol, max_iter=self.max_iter)
         work: dict = {}  # the kernel's buffers: each call warm-starts from the last
 
         def grad(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -66,10 +68,57 @@ class PolicyEvaluator:
         (:func:`~securetrack_cli.policy.search.optimize_slice`; the gradient search's own
         start grid is DESCENT_POINTS^2)."""
         evaluate = self.at(wait, alpha)
-        if self.search == "gradient" and self.n_sensors == 2:
-            grad = self.gradient_at(wait, alpha)
-            return optimize_slice(evaluate, 2, j_grid, p, q, extra,
+        if self.search == "gradient":
+            grad, n = self.gradient_at(wait, alpha), self.n_sensors
+            return optimize_slice(evaluate, n, j_grid, p, q, extra,
                                   refine=lambda starts, best: optimize_descent(grad, starts,
-                                                                                best),
+                                                                                best, n),
                                   grid_points=DESCENT_POINTS)
         return optimize_slice(evaluate, self.n_sensors, j_grid, p, q, extra)
+
+
+def box_gradient(system, n: int, x: np.ndarray, *, alpha: float, wait: int, tol: float,
+                 max_iter: int) -> tuple[np.ndarray, np.ndarray]:
+    """J (K,) and (K, d + 1) dJ/dx, dJ/dalpha at box points x (K, d) of N = ``n`` >= 3
+    sensors: the compiled adjoint along the columns of dP/dx
+    (:func:`securetrack_cli.bound.solve.gradient_matrices`,
+    :func:`~securetrack_cli.policy.box.policy_jacobian`), one-sided into the box on its
+    faces. Where a direction makes a transient mode recurrent (a coordinate on a bound,
+    alpha at 0 or 1) the derivative is the limit of the interior one, extrapolated
+    (Richardson) from FACE_STEP and 2 FACE_STEP inside; what is still missing, from the
+    adjoint in numpy (:func:`securetrack_cli.bound.gradient.gradient_policy`)."""
+    from ..bound.gradient import gradient_policy
+    from ..bound.paper import FACE_STEP
+    from ..bound.solve import gradient_matrices
+
+    def compiled(xs, a):
+        pols = policy_from_box(xs, n)
+        jac = np.array([policy_jacobian(xi, n) for xi in xs]).reshape(
+            (len(xs), box_dim(n), n, n))
+        return gradient_matrices(system, pols, jac, alpha=a, wait=wait, tol=tol,
+                                 max_iter=max_iter)
+
+    x = np.clip(np.atleast_2d(np.asarray(x, dtype=float)), 0.0, 1.0)
+    d, h = box_dim(n), FACE_STEP
+    j, g = compiled(x, alpha)
+    for i, k in zip(*np.nonzero(np.isfinite(j)[:, None] & np.isnan(g[:, :d]))):
+        if x[i, k] in (0.0, 1.0):
+            inward = 1.0 if x[i, k] == 0.0 else -1.0
+            pts = np.repeat(x[i:i + 1], 2, axis=0)
+            pts[:, k] += inward * np.array([h, 2 * h])
+            _, inside = compiled(pts, alpha)
+            g[i, k] = 2 * inside[0, k] - inside[1, k]
+    if alpha in (0.0, 1.0):
+        idx = np.flatnonzero(np.isfinite(j) & np.isnan(g[:, d]))
+        if idx.size:
+            side = 1.0 if alpha == 0.0 else -1.0
+            _, g1 = compiled(x[idx], alpha + side * h)
+            _, g2 = compiled(x[idx], alpha + 2 * side * h)
+            g[idx, d] = 2 * g1[:, d] - g2[:, d]
+    for i in np.flatnonzero(np.isfinite(j) & ~np.all(np.isfinite(g), axis=1)):
+        r = gradient_policy(system, policy_from_box(x[i], n), alpha=alpha, wait=wait,
+                            tol=tol, max_iter=max_iter)
+        dx = np.einsum("kij,ij->k", policy_jacobian(x[i], n), r.dP)
+        g[i] = np.where(np.isfinite(g[i]), g[i], np.concatenate([dx, [r.dalpha]]))
+    g[~np.isfinite(j)] = np.nan
+    return j, g

@@ -56,18 +56,14 @@ def sensor_waits(scenario, wait: int) -> np.ndarray:
 
 
 def resolve_search(scenario, search: str, flags: bool = True) -> str:
-    """'gradient' (descent on the exact gradient, two sensors) or 'pattern' (the pattern
-    search, any number); 'auto' is 'gradient' where the derivatives are compiled."""
+    """'gradient' (descent on the exact gradient) or 'pattern' (the pattern search), for
+    any number of sensors; 'auto' is 'gradient' where the derivatives are compiled."""
     check_choice(search, SEARCH_METHODS, flags, "search")
     if search == "auto":
         from ..bound.solve import capabilities
 
         return "gradient" if capabilities(scenario.system()).compiled_derivatives \
             else "pattern"
-    n = n_sensors(scenario)
-    if search == "gradient" and n != 2:
-        raise UserError(f"{spelled('search', flags)}: gradient is the descent over (p, q) "
-                        f"of two selectable sensors; this scenario has {n}; use pattern")
     return search
 
 
@@ -75,12 +71,12 @@ def evaluator_for(scenario, tol: float | None = None, search: str = "auto",
                   notice: Callable[[str], None] | None = None) -> PolicyEvaluator:
     """The :class:`PolicyEvaluator` of a scenario (refinement tolerance by default) searching
     by ``search`` (:func:`resolve_search`); the kernels its system needs (the derivatives'
-    too, for two sensors) are compiled here, once, before any worker starts, if numba's
+    too) are compiled here, once, before any worker starts, if numba's
     cache does not hold them (``notice(line)`` first); a cached one is loaded where it is
     first called."""
     from ..bound.solve import ready
 
-    system = ready(scenario.system(), notice, derivatives=n_sensors(scenario) == 2,
+    system = ready(scenario.system(), notice, derivatives=True,
                      load=False)
     tol = min(float(scenario.tol), REFINE_TOL) if tol is None else float(tol)
     return PolicyEvaluator(system, system.n_selectable, tol, int(scenario.max_iter),

@@ -1,10 +1,11 @@
-"""Compiled exact derivatives of one block's J_est(p, q, alpha) for a general system.
+"""Compiled exact derivatives of one block's J_est for a general system, along any
+directions of the policy and alpha (for two sensors d/dp, d/dq, d/dalpha).
 
 The general counterpart of :mod:`.paper_adjoint`, on the folded eq. (22) of
 :mod:`securetrack_cli.bound.kernels.general`: unknowns Y_u, each target a sum of terms
 h_j(X_t, pi_t) with X_t = A^d (sum_k coef_tk Y_src_tk) A^d' + pi_t S_d. At the converged
 fixed point each h_j is a minimum over its gain, so by the envelope (Danskin's) theorem
-the derivative in theta in {p, q, alpha} is the partial derivative at the optimal gains.
+the derivative along a direction theta (of the policy and alpha) is the partial derivative at the optimal gains.
 With the gains fixed eq. (22) is the linear coupled Stein system y = T y + b on
 vech(Y_u), M = I - T, and
 
@@ -41,12 +42,14 @@ from .general import direct, linearise, term_input, term_weight, vech_op
 def adjoint_points(zs, stored, a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, ads, sds, grams,
                    stot, coef_all, pis_all, ent_all, dcoef_all, dpis_all, dent_all, iu0, iu1,
                    dpi_zero, grads):
-    """grads (K, 3) = dJ/dp, dJ/dq, dJ/dalpha of one block at each point whose converged
+    """grads (K, D) = dJ along D directions (for two sensors p, q, alpha) of one block at
+    each point whose converged
     solution zs[i] (u, n, n) :func:`~securetrack_cli.bound.kernels.general.solve_points`
     stored (stored[i]); NaN elsewhere, where the adjoint system is singular and along a
     direction that makes a transient unknown recurrent (module docstring). The arrays
     are solve_points' (per point: coef_all[i], pis_all[i], ent_all[i]) and their
-    derivatives dcoef_all[i] (3, T, S), dpis_all[i] (3, u), dent_all[i] (3, nk, u)."""
+    derivatives along the directions dcoef_all[i] (D, T, S), dpis_all[i] (D, u),
+    dent_all[i] (D, nk, u)."""
     nu, n = meas.shape[0], a.shape[0]
     nt = bs.shape[0]
     s = iu0.shape[0]
@@ -63,25 +66,25 @@ def adjoint_points(zs, stored, a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, ads
     mt = np.zeros((big, big))
     mtt = np.zeros((big, big))
     lam = np.zeros((big, 1))
-    dr = np.zeros((3, nu, n, n))
-    bad = np.zeros(3, dtype=np.bool_)
+    n_dir = grads.shape[1]
+    dr = np.zeros((n_dir, nu, n, n))
+    bad = np.zeros(n_dir, dtype=np.bool_)
     for idx in range(zs.shape[0]):
-        for th in range(3):
+        for th in range(n_dir):
             grads[idx, th] = np.nan
         if not stored[idx]:
             continue
         y = zs[idx]
         pis, coef, ent = pis_all[idx], coef_all[idx], ent_all[idx]
         dcoef, dpis, dent = dcoef_all[idx], dpis_all[idx], dent_all[idx]
-        for th in range(3):
+        for th in range(n_dir):
             bad[th] = False
             for u in range(nu):
                 if not pis[u] > 0.0 and abs(dpis[th, u]) > dpi_zero:
                     bad[th] = True  # a transient unknown made recurrent
         zero2(mt)
-        zero3(dr[0])
-        zero3(dr[1])
-        zero3(dr[2])
+        for th in range(n_dir):
+            zero3(dr[th])
         ok = True
         for t in range(n_terms):
             j = tgt[t]
@@ -92,8 +95,13 @@ def adjoint_points(zs, stored, a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, ads
             if direct(t, dix, nsrc):
                 u = srcs[t, 0]
                 cf = coef[t, 0]
-                if not pis[u] > 0.0 or (cf == 0.0 and dcoef[0, t, 0] == 0.0
-                                        and dcoef[1, t, 0] == 0.0 and dcoef[2, t, 0] == 0.0):
+                if not pis[u] > 0.0:
+                    continue
+                opens = False
+                for th in range(n_dir):
+                    if dcoef[th, t, 0] != 0.0:
+                        opens = True
+                if cf == 0.0 and not opens:
                     continue
                 if not linearise(y, u, pis[u], a, w, cs, rs, b, mi, gb, sml, ktl, phis,
                                  noises, t):
@@ -103,7 +111,7 @@ def adjoint_points(zs, stored, a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, ads
                 for e in range(s):
                     for f in range(s):
                         mt[j * s + e, u * s + f] -= cf * ops[t, e, f]
-                for th in range(3):
+                for th in range(n_dir):
                     dc = dcoef[th, t, 0]
                     dpit = dc * pis[u] + cf * dpis[th, u]
                     for r in range(n):
@@ -117,7 +125,7 @@ def adjoint_points(zs, stored, a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, ads
                 continue
             pit = term_weight(t, pis, coef, srcs, nsrc)
             if pit == 0.0:  # X_t = 0: a direction that opens the term is left to the caller
-                for th in range(3):
+                for th in range(n_dir):
                     for k in range(nsrc[t]):
                         if dcoef[th, t, k] != 0.0 and pis[srcs[t, k]] > 0.0:
                             bad[th] = True
@@ -153,7 +161,7 @@ def adjoint_points(zs, stored, a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, ads
                     for e in range(s):
                         for f in range(s):
                             mt[j * s + e, u * s + f] -= cf * ops[t, e, f]
-            for th in range(3):
+            for th in range(n_dir):
                 dpit = 0.0
                 any_dx = False
                 for r in range(n):
@@ -192,7 +200,7 @@ def adjoint_points(zs, stored, a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, ads
                 lam[u * s + e, 0] = val if r == c else 2.0 * val
         if not lu_solve(mtt, lam):
             continue
-        for th in range(3):
+        for th in range(n_dir):
             if bad[th]:
                 continue
             total = 0.0
