@@ -162,3 +162,55 @@ def test_simulate_three_sensors_with_a_matrix_policy_and_the_optimize_file(capsy
                            "--policy", bad, "-o", "bad.h5", "-q")
         assert rc == 2 and fragment in err and len(err.strip().splitlines()) == 1, (bad, err)
         assert not Path("bad.h5").exists()
+
+
+@pytest.mark.parametrize("alpha, wait", [(0.5, 1), (0.15, 0)])
+def test_the_descent_on_each_rows_simplex_is_no_worse_than_the_pattern_search(alpha, wait):
+    """N = 3 by descent on the compiled adjoint (box coordinates, stick-breaking): J* no
+    worse than the pattern search's from the same starts, and certified: every active
+    bound's multiplier (the exact inward derivative) >= 0, every interior derivative 0
+    (to 1e-6 J), the stored gradient the compiled one."""
+    from securetrack_cli.policy.evaluator import PolicyEvaluator
+
+    system = coarse_three_sensor_system()
+    grad = PolicyEvaluator(system, 3, 1e-12, 100_000, "gradient").optimum(wait, alpha)
+    patt = PolicyEvaluator(system, 3, 1e-12, 100_000, "pattern").optimum(wait, alpha)
+    assert grad.J <= patt.J * (1 + 1e-12)
+    assert grad.n_points < patt.n_points / 10
+    on = grad.active > 0
+    assert np.all(grad.multiplier[on] >= -1e-9 * grad.J)
+    assert np.all(np.abs(grad.gradient[:6][~on]) <= 1e-6 * grad.J)
+
+
+def test_the_box_gradient_of_three_sensors_equals_differences():
+    """dJ/dx of the compiled adjoint along dP/dx (policy/evaluator.py:box_gradient) at an
+    interior point and on two faces (u = 0: a transient mode made recurrent, the limit from
+    inside; u = 1) against central (one-sided second-order on the faces) differences of
+    the bound in box coordinates, and dJ/dalpha."""
+    from securetrack_cli.policy.box import policy_from_box
+    from securetrack_cli.policy.evaluator import box_gradient
+
+    system = coarse_three_sensor_system()
+    alpha, wait, h = 0.4, 1, 1e-6
+
+    def j_at(x, a=alpha):
+        return float(bound.j_est_matrices(system, policy_from_box(x, 3)[None], alpha=a,
+                                          wait=wait, tol=1e-13)[0])
+
+    for x in ([0.3, 0.5, 0.2, 0.7, 0.4, 0.6], [0.0, 0.5, 0.2, 1.0, 0.4, 0.6]):
+        x = np.array(x)
+        j, g = box_gradient(system, 3, x, alpha=alpha, wait=wait, tol=1e-13,
+                            max_iter=100_000)
+        assert j[0] == pytest.approx(j_at(x), rel=1e-11)
+        for k in range(6):
+            e = np.zeros(6)
+            e[k] = h
+            if x[k] == 0.0:
+                fd = (-3 * j_at(x) + 4 * j_at(x + e) - j_at(x + 2 * e)) / (2 * h)
+            elif x[k] == 1.0:
+                fd = (3 * j_at(x) - 4 * j_at(x - e) + j_at(x - 2 * e)) / (2 * h)
+            else:
+                fd = (j_at(x + e) - j_at(x - e)) / (2 * h)
+            assert g[0, k] == pytest.approx(fd, rel=1e-5, abs=1e-8 * j[0])
+        fd = (j_at(x, alpha + h) - j_at(x, alpha - h)) / (2 * h)
+        assert g[0, 6] == pytest.approx(fd, rel=1e-5, abs=1e-8 * j[0])
