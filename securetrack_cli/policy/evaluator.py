@@ -101,13 +101,16 @@ def box_gradient(system, n: int, x: np.ndarray, *, alpha: float, wait: int, tol:
     x = np.clip(np.atleast_2d(np.asarray(x, dtype=float)), 0.0, 1.0)
     d, h = box_dim(n), FACE_STEP
     j, g = compiled(x, alpha)
-    for i, k in zip(*np.nonzero(np.isfinite(j)[:, None] & np.isnan(g[:, :d]))):
-        if x[i, k] in (0.0, 1.0):
-            inward = 1.0 if x[i, k] == 0.0 else -1.0
-            pts = np.repeat(x[i:i + 1], 2, axis=0)
-            pts[:, k] += inward * np.array([h, 2 * h])
-            _, inside = compiled(pts, alpha)
-            g[i, k] = 2 * inside[0, k] - inside[1, k]
+    face = np.isfinite(j)[:, None] & np.isnan(g[:, :d]) & ((x == 0.0) | (x == 1.0))
+    ii, kk = np.nonzero(face)
+    if ii.size:  # every face's two inside points in one call
+        pts = np.repeat(x[ii], 2, axis=0)
+        inward = np.where(x[ii, kk] == 0.0, 1.0, -1.0)
+        pts[np.arange(pts.shape[0]), np.repeat(kk, 2)] += (
+            np.repeat(inward, 2) * np.tile([h, 2 * h], ii.size))
+        _, inside = compiled(pts, alpha)
+        rows = np.arange(ii.size)
+        g[ii, kk] = 2 * inside[0::2][rows, kk] - inside[1::2][rows, kk]
     if alpha in (0.0, 1.0):
         idx = np.flatnonzero(np.isfinite(j) & np.isnan(g[:, d]))
         if idx.size:
