@@ -34,7 +34,7 @@ GENERAL = Kernel("the general-scenario solver", "securetrack_cli.bound.kernels.g
                  "solve_points", "securetrack_cli.bound.general:warmup", 25)
 GENERAL_ADJOINT = Kernel("the general scenarios' derivatives",
                          "securetrack_cli.bound.kernels.general_adjoint", "adjoint_points",
-                         "securetrack_cli.bound.general:warmup_adjoint", 15)
+                         "securetrack_cli.bound.general:warmup_adjoint", 5)
 NOTICE = "compiling {what} once for this installation (about {seconds} s; later runs load it from numba's cache)..."
 
 
