@@ -3,11 +3,12 @@ certificate.
 
 The alternative to the pattern search of :mod:`securetrack_cli.policy.search` where the
 bound's derivatives are exact and cheap (:func:`securetrack_cli.bound.gradient.gradient_points`,
-compiled for the paper's structure): each start is refined by a projected quasi-Newton
-method in the box [0, 1]^d of :mod:`securetrack_cli.policy.box` ((p, q) for two sensors;
-for N >= 3 the stick-breaking coordinates of each row's simplex) (BFGS on the free
-coordinates, J and dJ/dx one-sided into the box on its faces; :func:`descend`), interior coordinates are finished by Newton steps
-(:func:`polish`); the best point is snapped onto nearby bounds and the tie rule as the pattern
+:func:`securetrack_cli.policy.evaluator.box_gradient`, compiled for both kernels): each
+start is refined by a projected quasi-Newton method in the box [0, 1]^d of
+:mod:`securetrack_cli.policy.box` ((p, q) for two sensors; for N >= 3 the stick-breaking
+coordinates of each row's simplex) (BFGS on the free coordinates, J and dJ/dx one-sided
+into the box on its faces; :func:`descend`), interior coordinates are finished by Newton
+steps (:func:`polish`); the best point is snapped onto nearby bounds and the tie rule as the pattern
 search does (:func:`~securetrack_cli.policy.search.snap`); the KKT multiplier of each
 active bound is the exact inward derivative there (0 exactly where J does not depend on the
 coordinate: p = 0 for q, q = 0 for p).

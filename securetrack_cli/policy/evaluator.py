@@ -18,7 +18,8 @@ class PolicyEvaluator:
 
     ``system``: the estimation side of the MJLS (:class:`~securetrack_cli.model.system.System`;
     the bound picks its kernel). ``at(wait, alpha)`` returns ``evaluate(policies (K, N, N))
-    -> J (K,)``; ``search``: 'gradient' (descent on the exact gradient) or 'pattern' (:mod:`securetrack_cli.policy.search`), used by :meth:`optimum`.
+    -> J (K,)``; ``search``: 'gradient' (descent on the exact gradient) or 'pattern'
+    (:mod:`securetrack_cli.policy.search`), used by :meth:`optimum`.
     """
 
     system: object

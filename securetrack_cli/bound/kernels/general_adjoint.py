@@ -5,9 +5,9 @@ The general counterpart of :mod:`.paper_adjoint`, on the folded eq. (22) of
 :mod:`securetrack_cli.bound.kernels.general`: unknowns Y_u, each target a sum of terms
 h_j(X_t, pi_t) with X_t = A^d (sum_k coef_tk Y_src_tk) A^d' + pi_t S_d. At the converged
 fixed point each h_j is a minimum over its gain, so by the envelope (Danskin's) theorem
-the derivative along a direction theta (of the policy and alpha) is the partial derivative at the optimal gains.
-With the gains fixed eq. (22) is the linear coupled Stein system y = T y + b on
-vech(Y_u), M = I - T, and
+the derivative along a direction theta (of the policy and alpha) is the partial
+derivative at the optimal gains. With the gains fixed eq. (22) is the linear coupled
+Stein system y = T y + b on vech(Y_u), M = I - T, and
 
     J = sum_u tr(Y_u) + sum_k [sum_u ent_ku <G_k, Y_u> + (sum_u ent_ku pi_u) s_k]
 
@@ -42,14 +42,13 @@ from .general import direct, linearise, term_input, term_weight, vech_op
 def adjoint_points(zs, stored, a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, ads, sds, grams,
                    stot, coef_all, pis_all, ent_all, dcoef_all, dpis_all, dent_all, iu0, iu1,
                    dpi_zero, grads):
-    """grads (K, D) = dJ along D directions (for two sensors p, q, alpha) of one block at
-    each point whose converged
-    solution zs[i] (u, n, n) :func:`~securetrack_cli.bound.kernels.general.solve_points`
-    stored (stored[i]); NaN elsewhere, where the adjoint system is singular and along a
-    direction that makes a transient unknown recurrent (module docstring). The arrays
-    are solve_points' (per point: coef_all[i], pis_all[i], ent_all[i]) and their
-    derivatives along the directions dcoef_all[i] (D, T, S), dpis_all[i] (D, u),
-    dent_all[i] (D, nk, u)."""
+    """grads (K, D) = the derivatives of one block's J along D directions (for two
+    sensors p, q, alpha) at each point whose converged solution zs[i] (u, n, n)
+    :func:`~securetrack_cli.bound.kernels.general.solve_points` stored (stored[i]); NaN
+    elsewhere, where the adjoint system is singular and along a direction that makes a
+    transient unknown recurrent (module docstring). The arrays are solve_points' (per
+    point: coef_all[i], pis_all[i], ent_all[i]) and their derivatives along the
+    directions dcoef_all[i] (D, T, S), dpis_all[i] (D, u), dent_all[i] (D, nk, u)."""
     nu, n = meas.shape[0], a.shape[0]
     nt = bs.shape[0]
     s = iu0.shape[0]
