@@ -187,10 +187,12 @@ def timed(args: list[str], work: Path, jobs: int) -> tuple[float, float]:
 
 
 def warm(work: Path) -> None:
-    """Compile (or load) every kernel the rows use, once, before any is timed."""
+    """Compile (or load) every kernel the rows use, once, before any is timed (those this
+    checkout has: the script also times a checkout from before some of them)."""
     code = ("from securetrack_cli.bound.kernels import compile as c\n"
             "from securetrack_cli.simulation import montecarlo as m\n"
-            "for k in (c.PAPER, c.ADJOINT, c.GENERAL, c.GENERAL_ADJOINT, m.SIMULATION):\n"
+            "names = ('PAPER', 'ADJOINT', 'GENERAL', 'GENERAL_ADJOINT')\n"
+            "for k in [getattr(c, n) for n in names if hasattr(c, n)] + [m.SIMULATION]:\n"
             "    c.ensure_compiled(k, print)\n")
     subprocess.run([sys.executable, "-c", code], cwd=work, check=True)
 
