@@ -116,10 +116,19 @@ def gainless(f: Folded) -> np.ndarray:
 def folded_weights(f: Folded, P: np.ndarray, pi: np.ndarray) -> tuple:
     """Per-point coefficients for the kernel from the full transition matrices P (K, m, m)
     and stationary distributions pi (K, m): (coef (K, T, S), pis (K, u), ent (K, nk, u))."""
+    coef, ent = _flows(f, P)
+    pis = pi[:, list(f.unknown)].copy()
+    pis[~(pis >= PI_TRANSIENT)] = 0.0
+    return coef, pis, ent
+
+
+def _flows(f: Folded, P: np.ndarray) -> tuple:
+    """(coef, ent) of :func:`folded_weights`: sums of products of P's entries, in P's
+    dtype (a complex P gives their complex-step derivatives)."""
     K = P.shape[0]
     unknown = list(f.unknown)
     n_src = max(len(t[2]) for t in f.terms)
-    coef = np.zeros((K, len(f.terms), n_src))
+    coef = np.zeros((K, len(f.terms), n_src), dtype=P.dtype)
     # flow from the unknowns into every folded wait mode (E of the module docstring)
     flow: dict[int, np.ndarray] = {}
     for k, d, entry, by_phase in f.chains:
@@ -135,12 +144,64 @@ def folded_weights(f: Folded, P: np.ndarray, pi: np.ndarray) -> tuple:
             w, j = recipe[1], recipe[2]
             full = P[:, [w], j] * flow[w]  # (K, u) over all unknowns
             coef[:, t, :len(srcs)] = full[:, list(srcs)]
-    pis = pi[:, unknown].copy()
-    pis[~(pis >= PI_TRANSIENT)] = 0.0
-    ent = np.zeros((K, len(f.chains), len(unknown)))
+    ent = np.zeros((K, len(f.chains), len(unknown)), dtype=P.dtype)
     for c, (k, d, entry, _) in enumerate(f.chains):
         ent[:, c, :] = sum(P[:, unknown, i] for i in entry)
-    return coef, pis, ent
+    return coef, ent
+
+
+#: Step of the complex-step derivatives of the folded weights (exact: no difference).
+COMPLEX_STEP = 1e-20
+
+
+def chain_derivatives(system: System, wait: int, alpha: float, policies: np.ndarray,
+                      state: tuple, directions: np.ndarray | None = None) -> tuple:
+    """(dP (K, D + 1, m, m), dpi (K, D + 1, m)): the chain's derivatives at policies
+    (K, N, N) along ``directions`` (K, D, N, N) of the policy (rows summing to 0; None:
+    d/dp, d/dq of two sensors), then along alpha (``state``: its :func:`chain_state`;
+    the same for every block). P is affine in the policy and in alpha (eq. 5 and the jam
+    chain), so dP = P(E) - P(0); dpi = pi dP Z with Z = (I - P + 1 pi')^-1, the
+    fundamental matrix; NaN at points without a unique stationary distribution."""
+    modes, P, unique, pi = state
+    K, m = P.shape[0], P.shape[1]
+    gtm = chain.general_transition_matrix
+    n_sel = policies.shape[-1]
+    zero = None
+    if directions is None:
+        memo = system.__dict__.setdefault("_general_dpolicy", {})  # not a field: eq, repr
+        if (wait, alpha) not in memo:
+            pols = np.array([[[0.0, 0.0], [0.0, 0.0]], [[-1.0, 1.0], [0.0, 0.0]],
+                             [[0.0, 0.0], [1.0, -1.0]]])
+            zero, e_p, e_q = gtm(system, pols, alpha, wait, modes)
+            memo[(wait, alpha)] = np.stack([e_p - zero, e_q - zero])
+        d_pol = np.broadcast_to(memo[(wait, alpha)], (K, 2, m, m))
+    else:
+        n_dir = directions.shape[1]
+        zero = gtm(system, np.zeros((1, n_sel, n_sel)), alpha, wait, modes)
+        d_pol = (gtm(system, directions.reshape(-1, n_sel, n_sel), alpha, wait, modes)
+                 - zero).reshape(K, n_dir, m, m)
+    d_a = gtm(system, policies, 1.0, wait, modes) - gtm(system, policies, 0.0, wait, modes)
+    dP = np.concatenate([d_pol, d_a[:, None]], axis=1)
+    ok = unique & np.isfinite(pi).all(-1)
+    pi0 = np.where(ok[:, None], np.nan_to_num(pi), 1.0 / m)
+    P0 = np.where(ok[:, None, None], P, 1.0 / m)
+    Z = np.linalg.inv(np.eye(m) - P0 + pi0[:, None, :])
+    dpi = np.einsum("km,ktmn,kno->kto", pi0, dP, Z)
+    dpi[~ok] = np.nan
+    return dP, dpi
+
+
+def weight_derivatives(f: Folded, P: np.ndarray, dP: np.ndarray, dpi: np.ndarray) -> tuple:
+    """d/dp, d/dq, d/dalpha of :func:`folded_weights` from those of the chain
+    (:func:`chain_derivatives`): (dcoef (K, D, T, S), dpis (K, D, u), dent (K, D, nk, u)).
+    coef and ent are sums of products of P's entries, so their derivatives are exact by
+    a complex step along dP."""
+    K, D, m = P.shape[0], dP.shape[1], P.shape[1]
+    step = (P[:, None] + 1j * COMPLEX_STEP * dP).reshape(K * D, m, m)
+    coef, ent = _flows(f, step)
+    dcoef = coef.imag.reshape((K, D) + coef.shape[1:]) / COMPLEX_STEP
+    dent = ent.imag.reshape((K, D) + ent.shape[1:]) / COMPLEX_STEP
+    return dcoef, dpi[:, :, list(f.unknown)], dent
 
 
 def _wait_constants(a: np.ndarray, w: np.ndarray, d_values, chains):
@@ -182,11 +243,38 @@ def solve_block(system: System, wait: int, alpha: float, policies: np.ndarray, t
     ``state``: :func:`chain_state` of the whole system at these policies, if known."""
     from .kernels import general as kernel
 
-    f = fold(system, wait)
+    f, state, args = _kernel_arrays(system, wait, alpha, policies, state)
+    none = np.zeros((0, 1, 1, 1)), np.zeros(0, dtype=np.bool_)
+    return kernel.solve_points(*args[:20], float(tol), int(max_iter), float(limit),
+                               float(margin), *args[20:], *none)
+
+
+def _kernel_arrays(system: System, wait: int, alpha: float, policies: np.ndarray,
+                   state: tuple | None) -> tuple:
+    """(folded system, chain state, the arrays of
+    :func:`securetrack_cli.bound.kernels.general.solve_points` but its four numbers)."""
+    f, const = _structure(system, int(wait))
     if state is None or state[0] != f.modes:
         state = chain_state(system, wait, alpha, policies)
     _, P, unique, pi = state
     coef, pis, ent = folded_weights(f, P, np.nan_to_num(pi))
+    (a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, grp, ads, sds, grams, stot, lam_w, iu0,
+     iu1, gl) = const
+    c_ = np.ascontiguousarray
+    return f, state, (
+        a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, grp, ads, sds, grams, stot, c_(coef),
+        c_(pis), c_(ent), c_(unique.reshape(-1) & np.isfinite(pi).all(-1)),
+        c_(policies.reshape(policies.shape[0], -1), dtype=float), lam_w, iu0, iu1, gl)
+
+
+def _structure(system: System, wait: int) -> tuple:
+    """(:func:`fold`, the kernel's arrays that do not depend on the policy or alpha) of
+    one block and D, made once and kept on the block (a search evaluates one point at a
+    time)."""
+    memo = system.__dict__.setdefault("_general_structure", {})  # not a field: eq, repr
+    if wait in memo:
+        return memo[wait]
+    f = fold(system, wait)
     n = system.n_states
     bmax = max([1] + [c.shape[0] for c, _ in f.types])
     cs = np.zeros((len(f.types), bmax, n))
@@ -202,19 +290,55 @@ def solve_block(system: System, wait: int, alpha: float, policies: np.ndarray, t
     waits_used = sorted({t[3][1] for t in f.terms if t[3][0] == "fold"})
     grp = np.array([waits_used.index(t[3][1]) if t[3][0] == "fold" else -1
                     for t in f.terms], dtype=np.int64)
-    srcs = np.zeros((len(f.terms), coef.shape[2]), dtype=np.int64)
+    srcs = np.zeros((len(f.terms), max(len(t[2]) for t in f.terms)), dtype=np.int64)
     for t, term in enumerate(f.terms):
         srcs[t, :len(term[2])] = term[2]
     ads, sds, grams, stot = _wait_constants(system.a, system.w, f.d_values, f.chains)
     iu0, iu1 = (np.ascontiguousarray(i, dtype=np.int64) for i in np.triu_indices(n))
     lam_w = float(np.linalg.eigvalsh(system.w)[0])
     c_ = np.ascontiguousarray
-    return kernel.solve_points(
-        c_(system.a, dtype=float), c_(system.w, dtype=float), cs, rs, bs,
-        np.array(f.meas, dtype=np.int64), tgt, srcs, nsrc, dix, grp, c_(ads), c_(sds), c_(grams),
-        c_(stot), c_(coef), c_(pis), c_(ent), c_(unique.reshape(-1) & np.isfinite(pi).all(-1)),
-        c_(policies.reshape(policies.shape[0], -1), dtype=float),
-        float(tol), int(max_iter), float(limit), float(margin), lam_w, iu0, iu1, gainless(f))
+    memo[wait] = f, (c_(system.a, dtype=float), c_(system.w, dtype=float), cs, rs, bs,
+                     np.array(f.meas, dtype=np.int64), tgt, srcs, nsrc, dix, grp, c_(ads),
+                     c_(sds), c_(grams), c_(stot), lam_w, iu0, iu1, gainless(f))
+    return memo[wait]
+
+
+#: A transient unknown whose stationary probability moves by less than this along a
+#: direction stays transient (its derivative there is 0).
+DPI_ZERO = 1e-14
+
+
+def gradient_block(system: System, wait: int, alpha: float, policies: np.ndarray,
+                   tol: float, max_iter: int, limit: float, margin: float,
+                   state: tuple | None = None, dchain: tuple | None = None
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """J (K,) and (K, D + 1) its derivatives of one block at policies (K, N, N) along the
+    directions of ``dchain`` (:func:`chain_derivatives`; default: two sensors' d/dp,
+    d/dq, d/dalpha): the general kernel's solve, then its compiled adjoint
+    (:mod:`securetrack_cli.bound.kernels.general_adjoint`) on the derivatives of the
+    folded weights (:func:`weight_derivatives`). NaN derivatives where not computed: J
+    not finite, and along a direction that makes a transient unknown recurrent.
+    ``state``: :func:`chain_state` of the whole system at these policies, if known."""
+    from .kernels import general as kernel
+    from .kernels.general_adjoint import adjoint_points
+
+    f, state, args = _kernel_arrays(system, wait, alpha, policies, state)
+    K, nu, n = policies.shape[0], len(f.unknown), system.n_states
+    zs, stored = np.zeros((K, nu, n, n)), np.zeros(K, dtype=np.bool_)
+    j = kernel.solve_points(*args[:20], float(tol), int(max_iter), float(limit), float(margin),
+                            *args[20:], zs, stored)
+    if dchain is None:
+        dchain = chain_derivatives(system, wait, alpha, policies, state)
+    dcoef, dpis, dent = weight_derivatives(f, state[1], *dchain)
+    stored &= np.all(np.isfinite(dpis), axis=(1, 2))
+    grads = np.empty((K, dchain[0].shape[1]))
+    (a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, _, ads, sds, grams, stot, coef, pis,
+     ent) = args[:18]
+    c_ = np.ascontiguousarray
+    adjoint_points(zs, stored, a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, ads, sds, grams,
+                   stot, coef, pis, ent, c_(dcoef), c_(np.nan_to_num(dpis)), c_(dent),
+                   args[21], args[22], DPI_ZERO, grads)
+    return j, grads
 
 
 def warmup() -> None:
@@ -227,3 +351,16 @@ def warmup() -> None:
     s = System(s.a, s.w, s.sensors, Attack("bursty", 0.5))
     solve_block(s, 1, 0.5, chain.policy_matrix(np.array([0.5]), np.array([0.5])), 1e-9, 100,
                 1e12, 0.5)
+
+
+def warmup_adjoint() -> None:
+    """Compile (or load) the general kernel's adjoint
+    (:func:`~securetrack_cli.bound.kernels.general_adjoint.adjoint_points`) with the
+    argument types :func:`gradient_block` passes."""
+    from ..model.system import Attack
+
+    eye = np.eye(2)
+    s = System.paper(eye, eye, eye, eye, 4 * eye)
+    s = System(s.a, s.w, s.sensors, Attack("bursty", 0.5))
+    gradient_block(s, 1, 0.5, chain.policy_matrix(np.array([0.5]), np.array([0.5])), 1e-9,
+                   100, 1e12, 0.5)
