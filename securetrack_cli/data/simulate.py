@@ -45,7 +45,9 @@ class PolicyRun:
     ``error`` (runs, steps+1) the distance to the reference, ``trace_cov`` (runs, steps+1)
     tr(Pi_k) of eq. (18), ``sensor`` (runs, steps) the 1-based mode r_k, ``attack`` (runs,
     steps) a_k, ``cost`` (runs,) eq. (7) for one run; ``policy`` the switching matrix
-    (N, N) or None (a mode sampler); ``adaptive`` and ``detection`` where they apply."""
+    (N, N) or None (a mode sampler); ``adaptive`` and ``detection`` where they apply;
+    ``spoof_effect`` (runs, steps+1, n_ref) with a spoof: the position minus that of the
+    same run (same draws) unspoofed, the deviation the spoof itself causes."""
 
     p: float
     q: float
@@ -59,6 +61,7 @@ class PolicyRun:
     policy: np.ndarray | None = None
     adaptive: Adaptation | None = None
     detection: Detection | None = None
+    spoof_effect: np.ndarray | None = None
 
 
 @dataclass(frozen=True, eq=False)

@@ -18,9 +18,10 @@ from .reader import Reader, describe, fmt
 @dataclass(frozen=True)
 class SpoofConfig:
     """simulation.spoof: ``sensor`` (a sensor name), ``kind`` (bias | ramp | replay |
-    flip), the corrupted ``states`` (names among those the sensor measures), ``start`` and
+    flip | stealthy), the corrupted ``states`` (names among those the sensor measures), ``start`` and
     ``stop`` [s] (None: the end), ``bias`` / ``rate`` (one number per corrupted state, or
-    empty when not given), ``replay_from`` [s] (None when not given)."""
+    empty when not given), ``replay_from`` [s] (None when not given), ``level`` (stealthy's
+    accepted alarm probability per step; None when not given)."""
 
     sensor: str
     kind: str
@@ -30,6 +31,7 @@ class SpoofConfig:
     bias: tuple[float, ...] = ()
     rate: tuple[float, ...] = ()
     replay_from: float | None = None
+    level: float | None = None
 
 
 @dataclass(frozen=True)
@@ -103,8 +105,40 @@ def spoof(r: Reader, value: Any, sensors, states: tuple[str, ...],
                                          f"{fmt(replay_from)}")
     elif kind == "replay":
         r.fail(key, "kind replay needs 'replay_from' (the time the recording starts [s])")
+    level = None
+    if m.get("level") is not None:
+        level = r.number(m["level"], f"{key}.level")
+        if not 0.0 < level < 1.0:
+            r.fail(f"{key}.level", f"must be in (0, 1), got {fmt(level)}")
+    elif kind == "stealthy":
+        r.fail(key, "kind stealthy needs 'level' (the per-step alarm probability it "
+                    "accepts, e.g. 0.02 against a detector at 0.01)")
     return SpoofConfig(sensor=sensor, kind=kind, states=tuple(chosen), start=start, stop=stop,
-                       bias=vectors["bias"], rate=vectors["rate"], replay_from=replay_from)
+                       bias=vectors["bias"], rate=vectors["rate"], replay_from=replay_from,
+                       level=level)
+
+
+def check_stealthy(r: Reader, sp: SpoofConfig | None, dc: DetectorConfig | None, sensors,
+                   plant: str, estimator: str) -> None:
+    """The stealthy spoof's needs: a level above the detector's false-alarm level, the
+    spoofed sensor tested (else no level bounds it), the linear plant and the Kalman
+    filter (its push is computed on that closed loop)."""
+    if sp is None or sp.kind != "stealthy":
+        return
+    key = "simulation.spoof"
+    dc = dc or DetectorConfig()
+    tested = dc.sensors or tuple(s.name for s in sensors if not s.always_on)
+    if sp.level <= dc.false_alarm:
+        r.fail(f"{key}.level", f"{fmt(sp.level)} is not above the detector's false-alarm "
+                               f"level ({fmt(dc.false_alarm)}): a stealthy spoof accepts "
+                               "more alarms than no spoof")
+    if sp.sensor not in tested:
+        r.fail(f"{key}.sensor", f"'{sp.sensor}' is not tested by the detector "
+                                f"(simulation.detector.sensors: {', '.join(tested)}): no "
+                                "level bounds a spoof of it")
+    if plant != "linear" or estimator != "kf":
+        r.fail(f"{key}.kind", "stealthy pushes along the linear closed loop: it needs "
+                              "simulation.plant linear and simulation.estimator kf")
 
 
 def detector(r: Reader, value: Any, sensors) -> DetectorConfig | None:
@@ -170,6 +204,8 @@ def integrity_dict(spoof_config: SpoofConfig | None,
             out["spoof"]["rate"] = [float(x) for x in sp.rate]
         if sp.replay_from is not None:
             out["spoof"]["replay_from"] = float(sp.replay_from)
+        if sp.level is not None:
+            out["spoof"]["level"] = float(sp.level)
     dc = detector_config
     if dc is not None:
         out["detector"] = {"type": dc.type, "sensors": list(dc.sensors),

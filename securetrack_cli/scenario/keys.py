@@ -21,7 +21,7 @@ TIMES = ("discrete", "continuous")
 #: Where simulate starts the vehicle (``simulation.initial``), besides a list of numbers.
 INITIAL_STARTS = ("origin", "reference")
 #: The spoofer's kinds (simulation.spoof.kind), the detectors and their reactions.
-SPOOF_KINDS = ("bias", "ramp", "replay", "flip")
+SPOOF_KINDS = ("bias", "ramp", "replay", "flip", "stealthy")
 DETECTOR_TYPES = ("none", "chi2", "cusum")
 ON_ALARM = ("none", "reject", "switch")
 #: Largest camera wait D (the Markov chain has D + 3 modes).
@@ -224,7 +224,9 @@ SPEC: Key = _section(
             sensor=Key("name", "The spoofed sensor (any sensor of the scenario)."),
             kind=Key("enum", "bias: a fixed offset; ramp: an offset growing at `rate`; "
                              "replay: readings recorded from `replay_from` played back; flip: "
-                             "the innovation's sign reversed on the corrupted rows.",
+                             "the innovation's sign reversed on the corrupted rows; stealthy: the "
+                             "innovation shifted at the noncentrality of `level` every step, "
+                             "where it grows the deviation most.",
                      enum=SPOOF_KINDS),
             states=Key("list", "The sensor's measured states whose readings are corrupted "
                                "(default: all it measures).",
@@ -238,6 +240,10 @@ SPEC: Key = _section(
             replay_from=Key("number", "replay: the readings recorded from this time [s] "
                                       "(before `start`) are played back from `start` on.",
                             minimum=0),
+            level=Key("number", "stealthy: the per-step alarm probability the spoofer "
+                                "accepts (above detector.false_alarm); its noncentrality "
+                                "is the one at which the chi2 test alarms this often.",
+                      exclusive_minimum=0, exclusive_maximum=1),
         ),
         detector=_section(
             "A residual detector on the Kalman filter's innovations, and what an alarm does.",

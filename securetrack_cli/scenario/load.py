@@ -23,7 +23,7 @@ from typing import Any
 
 import yaml
 
-from . import sections
+from . import integrity, sections
 from ..errors import UserError
 from .reader import Reader, describe, one_line, short
 from .scenario import Scenario
@@ -183,9 +183,12 @@ def with_options(scenario: Scenario, source: str = "options",
         return scenario
     sim = scenario.simulation
     renamed = {f"simulation.{k}": v for k, v in (names or {}).items()}
-    fields = sections.options(Reader(one_line(str(source)), renamed), given, sim,
-                              scenario.is_quadrotor, tuple(sim.states))
-    return dataclasses.replace(scenario, simulation=dataclasses.replace(sim, **fields))
+    reader = Reader(one_line(str(source)), renamed)
+    fields = sections.options(reader, given, sim, scenario.is_quadrotor, tuple(sim.states))
+    new = dataclasses.replace(sim, **fields)
+    integrity.check_stealthy(reader, new.spoof, new.detector, scenario.sensor_list(),
+                             new.plant, new.estimator)
+    return dataclasses.replace(scenario, simulation=new)
 
 
 def with_updates(scenario: Scenario, **changes) -> Scenario:

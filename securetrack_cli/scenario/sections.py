@@ -506,4 +506,5 @@ def scenario(r: Reader, data: Any) -> Scenario:
         sim = dataclasses.replace(
             sim, spoof=_integrity.spoof(r, raw.get("spoof"), built, states, sim.duration),
             detector=_integrity.detector(r, raw.get("detector"), built))
+        _integrity.check_stealthy(r, sim.spoof, sim.detector, built, sim.plant, sim.estimator)
     return dataclasses.replace(scenario, simulation=sim)

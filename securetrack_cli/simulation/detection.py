@@ -92,7 +92,8 @@ def spoof_response(inputs, tracker, modes: np.ndarray, layout, integrity) -> dic
     ``shift`` (paths, steps, tested slots) the whitened mean L_TT^-1 dr_T per tested
     (sensor, row) slot (NaN where not measured), and ``deviation`` (paths, steps+1)
     ||dx|| on the reference states."""
-    from .flight import labelled_rows, tested_slots
+    from .flight import tested_slots
+    from .rows import labelled_rows
 
     system = inputs.system
     spoof, det = integrity.spoof, integrity.detector

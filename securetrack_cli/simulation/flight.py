@@ -13,7 +13,8 @@ state stops being finite is frozen as NaN; under the EKF it is no longer updated
 Per step k and mode r (rows C_r, R_r; innovation r = C_r (x - x^) + F_r z_v, eq. 19):
     S = C_r Pi C_r' + R_r;  spoofed rows: r + offset_k (bias, ramp), the recorded reading
     minus C x^ (replay), -r_s (flip: r_s the innovation of a filter fed the true readings
-    with the same updates, the spoofer's own);
+    with the same updates, the spoofer's own), r + the offset of
+    :func:`stealthy.stealthy_step` (stealthy: called once per step with the modes flown);
     g_k = r_T' S_TT^-1 r_T on the tested rows T; the alarm (chi2 or cusum, :mod:`spoof`);
     update on the kept rows K (all; without T at a rejected step):
     x^_f = x^ + Pi C_K' S_KK^-1 r_K,  Pi_f = Pi - Pi C_K' S_KK^-1 C_K Pi,
@@ -24,76 +25,19 @@ then chi2 only as far as the linearisation holds.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
 from .ekf import check_estimator, predict, rows_times, time_update
 from .inputs import Draws, SensorLayout, SimulationInputs, square_root_factor, mode_dtype
-from .spoof import Detector, Integrity
-
-
-@dataclass(frozen=True, eq=False)
-class _Rows:
-    """One mode's measurement, labelled: C (b, n), R (b, b), F (b, b), the noise columns,
-    the sensor (index in system.sensors) and its row of each of the b rows."""
-
-    c: np.ndarray
-    r: np.ndarray
-    f: np.ndarray
-    cols: np.ndarray
-    sensor: np.ndarray
-    row: np.ndarray
-
-
-def mode_table(layout: SensorLayout) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(sensor, phase, jam) of each mode 1..n_modes (index 0 unused), from the layout's
-    code tables (a mode that does not depend on the jam gets jam 0)."""
-    sensor = np.zeros(layout.n_modes + 1, np.int64)
-    phase = np.zeros(layout.n_modes + 1, np.int64)
-    jam = np.zeros(layout.n_modes + 1, np.int64)
-    for s, table in enumerate(layout.code):
-        for ph in range(table.shape[0]):
-            for a in (1, 0):
-                m = table[ph, a]
-                sensor[m], phase[m], jam[m] = s, ph, a
-    return sensor, phase, jam
+from .rows import labelled_rows
+from .spoof import Detector, Integrity, Spoof
+from .stealthy import StealthyLaw, initial_state, stealthy_step
 
 
 def tested_slots(system, tested) -> dict[tuple[int, int], int]:
     """The cusum's slot of each tested (sensor, row): 0, 1, ... in sensor then row order."""
     return {(i, j): k for k, (i, j) in enumerate(
         (i, j) for i in sorted(tested) for j in range(system.sensors[i].rows))}
-
-
-def labelled_rows(system, layout: SensorLayout) -> dict[int, _Rows]:
-    """Every measuring mode's rows with their sensor and sensor row, in the order of
-    :meth:`SensorLayout.build` (the active selectable sensor's rows at its measuring
-    phase, then each always-on sensor's, each unless jammed with loss)."""
-    sel, always = list(system.selectable), list(system.always_on)
-    b_sel = max(system.sensors[i].rows for i in sel)
-    offsets, off = {}, b_sel
-    for i in always:
-        offsets[i] = off
-        off += system.sensors[i].rows
-    ms, mph, mjam = mode_table(layout)
-    out = {}
-    for m, pat in layout.patterns.items():
-        s, ph, a = int(ms[m]), int(mph[m]), bool(mjam[m])
-        ids, rows = [], []
-        parts = ([sel[s]] if ph == layout.waits[s] else []) + always
-        for i in parts:
-            sen = system.sensors[i]
-            if a and sen.jam == "loss":
-                continue
-            ids += [i] * sen.rows
-            rows += list(range(sen.rows))
-        cols = np.arange(layout.b_max) if pat.columns is None else np.asarray(pat.columns)
-        if len(ids) != pat.c.shape[0]:  # pragma: no cover - the layout's rule changed
-            raise ValueError(f"mode {m}: {len(ids)} labelled rows for {pat.c.shape[0]}")
-        out[m] = _Rows(pat.c, pat.r, pat.f, cols[:len(ids)], np.array(ids, np.int64),
-                       np.array(rows, np.int64))
-    return out
 
 
 def whitened(s: np.ndarray, r: np.ndarray) -> np.ndarray:
@@ -126,13 +70,15 @@ def _sensor_columns(system, sensor: int) -> np.ndarray:
 
 def fly(inputs: SimulationInputs, tracker, modes: np.ndarray, attack: np.ndarray,
         draws: Draws, layout: SensorLayout, integrity: Integrity | None,
-        plant: str = "linear", estimator: str = "kf") -> dict:
+        plant: str = "linear", estimator: str = "kf", law: np.ndarray | None = None) -> dict:
     """The runs of ``draws`` on the base mode path ``modes`` (runs, steps) of a policy
     (jam path ``attack``) under ``integrity`` (None: no spoof, no detector). ``tracker``:
     anything with K ((l, n) or (steps, l, n)), ff (steps, l) and d (steps+2, n);
     ``estimator`` kf or ekf. Returns the PolicyRun arrays (position, error, trace_cov,
     sensor: the modes flown, attack, cost) and ``statistic`` (runs, steps; g_k, NaN where
-    no tested row measured), ``alarm`` (runs, steps) bool."""
+    no tested row measured), ``alarm`` (runs, steps) bool. ``law`` (n_modes + 1,): the
+    stationary probability of each mode, the stealthy spoofer's knowledge of the future
+    (None: every mode alike)."""
     check_estimator(estimator)
     system = inputs.system
     if integrity is None:
@@ -165,6 +111,10 @@ def fly(inputs: SimulationInputs, tracker, modes: np.ndarray, attack: np.ndarray
         rec_cols = _sensor_columns(system, spoof.sensor)
         recorded = np.empty((runs, steps, spoof.rows.size)) if spoof.kind == "replay" else None
 
+    stealthy = None
+    if spoof is not None and spoof.kind == "stealthy":
+        stealthy = stealthy_law(inputs, tracker, layout, spoof, det, law)
+        attacker = initial_state(stealthy, inputs.X0, runs)
     x = np.einsum("ij,kj->ik", draws.z0, square_root_factor(inputs.X0))
     xhat = np.zeros((runs, n))
     # flip: the spoofer's own filter on the true readings (same updates), whose innovation
@@ -206,6 +156,8 @@ def fly(inputs: SimulationInputs, tracker, modes: np.ndarray, attack: np.ndarray
             mode[idx] = [code[s][ph, int(j)] for s, ph, j in
                          zip(held_s[idx], held_ph[idx], attack[idx, k])]
         flown[:, k] = mode
+        if stealthy is not None:
+            attacker, push = stealthy_step(stealthy, attacker, k, mode)
         if recorded is not None:
             recorded[:, k] = rows_times(x, rec_c) + rows_times(draws.zv[:, k][:, rec_cols], rec_f)
         xf = xhat.copy()
@@ -228,6 +180,8 @@ def fly(inputs: SimulationInputs, tracker, modes: np.ndarray, attack: np.ndarray
                 at, which = spoofed[int(m)]
                 if spoof.kind in ("bias", "ramp"):
                     innov[:, at] += offset[k, which]
+                elif spoof.kind == "stealthy":
+                    innov[:, at] += push[idx][:, which]
                 elif spoof.kind == "flip":   # minus the innovation of the true readings
                     innov[:, at] = -innov_s[:, at]
                 else:  # replay: the recorded reading minus the prediction C x^
@@ -299,3 +253,25 @@ def fly(inputs: SimulationInputs, tracker, modes: np.ndarray, attack: np.ndarray
     return dict(position=position, error=error, trace_cov=trace_cov,
                 sensor=flown.astype(mode_dtype(layout.n_modes)), attack=attack,
                 cost=cost / steps, statistic=statistic, alarm=alarm)
+
+
+def stealthy_law(inputs: SimulationInputs, tracker, layout: SensorLayout, spoof: Spoof,
+                 detector: Detector, law: np.ndarray | None = None) -> StealthyLaw:
+    """What the stealthy spoofer of ``spoof`` knows for these inputs: the closed loop, the
+    rows of every mode against ``detector``'s chi2 test at its level, the chain's ``law``
+    (None: every mode alike)."""
+    from .reach import attacked_rows
+
+    system = inputs.system
+    rows = attacked_rows(system, layout, spoof.sensor, spoof.rows, detector.sensors,
+                         spoof.level, detector.level)
+    if law is None:
+        law = np.ones(layout.n_modes + 1) / layout.n_modes
+        law[0] = 0.0
+    kg = np.asarray(tracker.K, float)
+    b = np.asarray(inputs.B, float)
+    bk = b @ kg if kg.ndim == 2 else np.einsum("ij,kjl->kil", b, kg)
+    return StealthyLaw(np.asarray(inputs.A, float), b, np.asarray(inputs.W, float), bk, rows,
+                       np.asarray(system.sensors[spoof.sensor].c, float)[spoof.rows],
+                       spoof.active(inputs.steps), tuple(inputs.position_index),
+                       np.asarray(law, float), spoof.push)

@@ -183,7 +183,8 @@ def simulate_batch(inputs: SimulationInputs, tracker: Tracker, policy, alpha: fl
     returned too. ``alpha_true`` (steps,): the true jam rate per step (a time-varying
     attacker, :func:`scheduled_attack`); ``alpha`` is then not used for the draws.
     ``estimator`` "ekf", a time-varying ``tracker`` (:class:`ltv.TrajectoryTracker`) or
-    ``integrity`` (a :class:`spoof.Integrity`: spoofer, detector; adds statistic, alarm):
+    ``integrity`` (a :class:`spoof.Integrity`: spoofer, detector; adds statistic, alarm
+    and, with a spoof, spoof_effect: position minus that of the same runs unspoofed):
     the numpy loop of :func:`flight.fly` on the same modes and draws,
     with any of them together."""
     from . import kernel as simkernel
@@ -209,9 +210,15 @@ def simulate_batch(inputs: SimulationInputs, tracker: Tracker, policy, alpha: fl
     sensor = modes.astype(mode_dtype(layout.n_modes))
     if integrity is not None or estimator != "kf" or not isinstance(tracker, Tracker):
         from .flight import fly
+        from .spoof import Integrity
 
-        res = fly(inputs, tracker, modes, attack, draws, layout, integrity,
-                                 plant, estimator)
+        law = None
+        if integrity is not None and integrity.spoof is not None and \
+                integrity.spoof.kind == "stealthy" and not hasattr(policy, "sample"):
+            law = mode_law(inputs.system, as_policy(policy, inputs.system.n_selectable),
+                           alpha, wait)
+        res = fly(inputs, tracker, modes, attack, draws, layout, integrity, plant, estimator,
+                  law)
         if integrity is None:   # no detector: the loop's arrays, nothing more
             del res["statistic"], res["alarm"]
         elif integrity.spoof is None:
@@ -224,6 +231,10 @@ def simulate_batch(inputs: SimulationInputs, tracker: Tracker, policy, alpha: fl
                     else ~res["alarm"].any(axis=1))
             for key in ("position", "error", "trace_cov", "cost"):
                 res[key][same] = clean[key][same]
+        else:   # the deviation the spoof causes: the same runs flown without it
+            clean = simulate_batch(inputs, tracker, policy, alpha, wait, draws, plant, layout,
+                                   alpha_true, estimator, Integrity(None, integrity.detector))
+            res["spoof_effect"] = res["position"] - clean["position"]
         return dict(res, **extra)
     comp = _Compiled.build(inputs, tracker, layout)
     perm = comp.perm
@@ -277,6 +288,14 @@ def _chunk_job(inputs: SimulationInputs, tracker: Tracker, policies: dict, alpha
                                 alpha_true, estimator, integrity)
            for name, pol in policies.items()}
     return lo, hi, res
+
+
+def mode_law(system: System, policy: np.ndarray, alpha: float, wait: int) -> np.ndarray:
+    """(n_modes + 1,) the stationary probability of each 1-based mode of the chain of
+    ``policy`` (N, N) at ``alpha``, ``wait`` (index 0 unused)."""
+    law = chain.stationary_from_matrix(chain.general_transition_matrix(system, policy,
+                                                                       alpha, wait))
+    return np.concatenate([[0.0], np.asarray(law, float)])
 
 
 def warmup() -> None:
@@ -420,7 +439,8 @@ def run_policies(inputs: SimulationInputs, policies: Mapping[str, object],
                                   start)
             detection = Detection(statistic=own["statistic"], alarm=own["alarm"], **figures)
         pol[name] = PolicyRun(p=p, q=q, J_bound=jb[name], policy=P, adaptive=adaptive,
-                              detection=detection, **out[name])
+                              detection=detection, spoof_effect=own.get("spoof_effect"),
+                              **out[name])
     offset = None
     if integrity is not None and integrity.spoof is not None:
         offset = integrity.spoof.offset(steps, inputs.sample_time)

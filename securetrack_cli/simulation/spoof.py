@@ -10,7 +10,10 @@ A spoofer corrupts some rows of one sensor's readings from step ``start`` to ``s
 * ``flip``: the innovation r = y - C x^ is replaced by -r on those rows (the optimal linear
   deception attack of Guo, Shi, Johansson and Shi, IEEE TCNS 2017), r being the innovation
   of a filter fed the true readings (the spoofer's own copy): -r keeps r's law, so a
-  detector whose statistic is symmetric in r does not see a flip of all tested rows.
+  detector whose statistic is symmetric in r does not see a flip of all tested rows;
+* ``stealthy``: the innovation of those rows shifted by v_k with v_k' S^-1 v_k = lam at
+  every step (``level``: the alarm probability of the chi2 test at that noncentrality), in
+  the direction that grows the deviation most (:mod:`stealthy`).
 
 The detector tests the Kalman filter's innovations of some sensors (their rows of each
 step's pattern, eq. 19's innovation covariance restricted to them): ``chi2`` alarms when
@@ -30,7 +33,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-SPOOF_KINDS = ("bias", "ramp", "replay", "flip")
+SPOOF_KINDS = ("bias", "ramp", "replay", "flip", "stealthy")
 DETECTOR_TYPES = ("none", "chi2", "cusum")
 ON_ALARM = ("none", "reject", "switch")
 
@@ -44,7 +47,9 @@ def first_step(seconds: float, sample_time: float) -> int:
 class Spoof:
     """sensor: its index in ``system.sensors``; rows: the corrupted rows of its C (indices,
     ascending); kind; start, stop: steps [start, stop) spoofed; bias, rate (len(rows),)
-    (rate per second); lag: replay's steps between recording and playback; start_time [s]."""
+    (rate per second); lag: replay's steps between recording and playback; start_time [s];
+    level: stealthy's accepted alarm probability per step; push: stealthy's direction
+    rule (None: :mod:`stealthy`'s steering; see :class:`stealthy.StealthyLaw`)."""
 
     sensor: int
     rows: np.ndarray
@@ -55,6 +60,8 @@ class Spoof:
     bias: np.ndarray
     rate: np.ndarray
     lag: int = 0
+    level: float = 0.0
+    push: object = None
 
     def __post_init__(self) -> None:
         if self.kind not in SPOOF_KINDS:
@@ -71,6 +78,8 @@ class Spoof:
             raise ValueError("need 0 <= start < stop")
         if self.kind == "replay" and not 0 < self.lag <= self.start:
             raise ValueError("replay needs 0 < lag <= start")
+        if self.kind == "stealthy" and not 0 < self.level < 1:
+            raise ValueError("stealthy needs a level in (0, 1)")
 
     def active(self, steps: int) -> np.ndarray:
         """(steps,) bool: the spoofed steps."""
@@ -79,8 +88,8 @@ class Spoof:
 
     def offset(self, steps: int, sample_time: float) -> np.ndarray:
         """(steps, len(rows)) the offset added to the corrupted readings: 0 outside the
-        window; bias b; ramp rate (k Ts - start_time); NaN for replay and flip (their
-        offset depends on the state and the noise)."""
+        window; bias b; ramp rate (k Ts - start_time); NaN for replay, flip and stealthy
+        (their offset depends on the state, the noise or the modes)."""
         out = np.zeros((steps, self.rows.size))
         on = self.active(steps)
         if self.kind == "bias":
@@ -156,7 +165,8 @@ class Integrity:
                 1, int(round((sp.start - sp.replay_from) / dt)))
             spoof = Spoof(i, rows[order], sp.kind, min(start, steps - 1), stop, sp.start,
                           np.asarray(sp.bias)[order] if sp.bias else None,
-                          np.asarray(sp.rate)[order] if sp.rate else None, min(lag, start))
+                          np.asarray(sp.rate)[order] if sp.rate else None, min(lag, start),
+                          0.0 if sp.level is None else float(sp.level))
         dc = sim.detector
         if dc is None:
             detector = Detector("none", tuple(system.selectable))

@@ -2,7 +2,7 @@
 ``/simulate/<label>`` per policy, on the dimension scales time, run, step and axis (so
 netCDF readers, xarray + h5netcdf, see named dimensions, in the policy groups too); in a
 policy group, an adaptive policy's estimate and (p_k, q_k) and the detector's statistic,
-alarms and per-run figures; beside them the true attack rate of a time-varying attacker
+alarms and per-run figures, the deviation a spoof causes (``spoof_effect``); beside them the true attack rate of a time-varying attacker
 and the spoof's offset. Its writer and its reader."""
 from __future__ import annotations
 
@@ -48,6 +48,8 @@ STEP_DATASETS = {
     "statistic": "the detector's statistic g_k (NaN: no tested sensor measured)",
     "alarm": "the detector alarmed at step k",
 }
+#: A spoofed flight's deviation in a policy group (runs, steps+1, axis).
+SPOOF_EFFECT = "spoof_effect"
 RUN_FIGURES = {
     "detection_time": ("seconds from the spoof's start to the first alarm at or after it "
                        "(NaN: none)", "s"),
@@ -101,6 +103,10 @@ def _checked(data: SimulateData) -> dict[str, dict[str, np.ndarray]]:
                                        for n in RUN_FIGURES)):
             raise ValueError(f"simulate: {label}: detection arrays do not match "
                              f"({runs}, {steps})")
+        if run.spoof_effect is not None and \
+                np.shape(run.spoof_effect) != (runs, steps + 1, k_ref):
+            raise ValueError(f"simulate: {label}: spoof_effect {np.shape(run.spoof_effect)}, "
+                             f"expected ({runs}, {steps + 1}, {k_ref})")
         out[label] = arrays
     if data.alpha_true is not None and np.shape(data.alpha_true) != (steps,):
         raise ValueError(f"simulate: alpha_true {np.shape(data.alpha_true)}, "
@@ -165,6 +171,13 @@ def write(f: h5py.File, data: SimulateData) -> None:
     for label, run in data.policies.items():
         if run.detection is not None:
             _write_detection(g, g[label], run.detection)
+        if run.spoof_effect is not None:
+            arr = np.asarray(run.spoof_effect, np.float64)
+            ds = write_dataset(g[label], SPOOF_EFFECT, arr, chunks=run_chunks(arr.shape, 8),
+                               long_name="position spoofed minus the same run unspoofed",
+                               units="m")
+            for dim, scale in enumerate(POLICY_DIMS["position"]):
+                ds.dims[dim].attach_scale(scales[scale])
 
 
 def _write_detection(g: h5py.Group, pg: h5py.Group, det: Detection) -> None:
@@ -241,6 +254,12 @@ def _read_policy(pg: h5py.Group, path: Path, runs: int, steps: int, k_ref: int) 
                                 f"expected {want}")
         detection = Detection(false_alarm_rate=float(pg.attrs.get("false_alarm_rate",
                                                                   np.nan)), **d)
+    effect = None
+    if SPOOF_EFFECT in pg:
+        effect = read_checked(pg[SPOOF_EFFECT], path)
+        if effect.shape != (runs, steps + 1, k_ref):
+            raise UserError(f"{path}: {label}/{SPOOF_EFFECT} has shape {effect.shape}, "
+                            f"expected {(runs, steps + 1, k_ref)}")
     matrix = np.asarray(pg.attrs["policy"], dtype=float) if "policy" in pg.attrs else None
     return PolicyRun(**{k: float(pg.attrs[k]) for k in POLICY_ATTRS}, policy=matrix,
-                     adaptive=adaptive, detection=detection, **arrays)
+                     adaptive=adaptive, detection=detection, spoof_effect=effect, **arrays)
