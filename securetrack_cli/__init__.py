@@ -43,6 +43,7 @@ _EXPORTS = {
     "linear_model": "model.quadrotor", "run_detect": "api",
     "gradient": "api", "gradient_policy": "api", "Gradient": "bound.gradient",
     "PolicyGradient": "bound.gradient",
+    "stealthy_reach": "api", "read_stealth": "api", "StealthData": "data.stealth",
 }
 
 __all__ = ["__version__", *_EXPORTS]

@@ -40,7 +40,8 @@ from .errors import UserError
 from .model.system import EstimationProblem, System
 from .scenario.load import default_scenario, load_config, parse_config
 from .scenario.scenario import Scenario
-from .store.files import read_detect, read_optimize, read_simulate, read_sweep
+from .data.stealth import StealthData
+from .store.files import read_detect, read_optimize, read_simulate, read_stealth, read_sweep
 from .workflows.options import check_alpha, check_jobs, check_wait, parse_interval
 from .workflows.simulate import DEFAULT_POLICIES, NAMED_POLICIES, parse_policy
 
@@ -51,7 +52,8 @@ __all__ = ["ScenarioLike", "load_scenario", "j_est", "j_est_grid", "j_est_polici
            "gradient", "gradient_policy", "Gradient", "PolicyGradient",
            "run_sweep", "run_optimize", "run_simulation", "run_detect", "save", "read_sweep",
            "read_simulate", "read_optimize", "read_detect", "summarize", "parse_policy",
-           "NAMED_POLICIES", "DEFAULT_POLICIES", "EstimationProblem"]
+           "NAMED_POLICIES", "DEFAULT_POLICIES", "EstimationProblem", "stealthy_reach",
+           "read_stealth"]
 
 
 # --------------------------------------------------------------------------- scenarios
@@ -375,6 +377,29 @@ def run_detect(scenario: ScenarioLike = None, *, policies=DEFAULT_POLICIES,
                 cache=_cache(cache), log=log)
 
 
+def stealthy_reach(scenario: ScenarioLike = None, *, policies=DEFAULT_POLICIES,
+                   level: float | None = None, alpha: float | None = None,
+                   wait: int | None = None, runs: int | None = None, seed: int | None = None,
+                   frontier: bool = False, reach_limit: float | None = None, cache=None,
+                   n_jobs: int = 1, progress: Callable[[int, int], None] | None = None,
+                   log: Callable[[str], None] | None = None) -> StealthData:
+    """``securetrack stealth``: the clairvoyant stealthy reach of every policy against the
+    scenario's spoof (``simulation.spoof``: sensor, rows) and chi2 detector
+    (``simulation.detector``) at alarm probability ``level`` per step (default
+    ``simulation.spoof.level``), run i on simulate's mode path i, as
+    :class:`~securetrack_cli.data.stealth.StealthData` (``time``, ``policy``, ``reach``
+    (policies, runs, times), ``reach_mean``, ``reach_p95``, ``reach_steady``, ``J``,
+    ``attrs``; with ``frontier`` the (p, q) grid's trade-off and, with ``reach_limit``
+    [m], the policy chosen). ``policies`` and the rest as :func:`run_simulation`."""
+    from .workflows.simulate import settings
+    from .workflows.stealth import plan_stealth, run_stealth
+
+    s = settings(load_scenario(scenario), alpha=alpha, wait=wait, runs=runs, seed=seed)
+    plan = plan_stealth(s, policies, level=level, frontier=frontier, reach_limit=reach_limit)
+    return run_stealth(plan, cache=_cache(cache), n_jobs=check_jobs(n_jobs),
+                       progress=progress, log=log)
+
+
 def summarize(data: SimulateData) -> list[dict]:
     """Per policy, what ``securetrack simulate`` prints: RMS position error (whole run and
     after 10 s), mean cost with a 95 % interval, steady-state mean tr(Pi_k) with its
@@ -391,9 +416,9 @@ def summarize(data: SimulateData) -> list[dict]:
 def save(data, path: str | os.PathLike) -> Path:
     """Write a result as the CLI does (HDF5 with provenance and checksums, atomically:
     a good file at ``path`` is never replaced by a half-written one); returns the path.
-    ``data``: a SweepData, OptimizeData (with its robust policies, if any), SimulateData or
-    DetectData. Read it back with :func:`read_sweep`, :func:`read_optimize`,
-    :func:`read_simulate` or :func:`read_detect`."""
+    ``data``: a SweepData, OptimizeData (with its robust policies, if any), SimulateData,
+    DetectData or StealthData. Read it back with :func:`read_sweep`, :func:`read_optimize`,
+    :func:`read_simulate`, :func:`read_detect` or :func:`read_stealth`."""
     from .store.files import save as _save
 
     return _save(data, path)

@@ -17,7 +17,7 @@ import typer
 from ..version import __version__
 from ..errors import UserError, missing_dependency
 from ..workflows import parallel
-from . import detect, optimize, plot, show, simulate, sweep, validate
+from . import detect, optimize, plot, show, simulate, stealth, sweep, validate
 from .console import KEPT_IN_CACHE, Interrupted, err
 
 app = typer.Typer(add_completion=True, no_args_is_help=True, rich_markup_mode=None,
@@ -47,6 +47,7 @@ app.command()(validate.validate)
 app.command()(validate.schema)
 app.command()(show.show)
 app.command()(plot.plot)
+app.command()(stealth.stealth)
 
 
 def _exception_types(name: str) -> tuple[type, ...]:

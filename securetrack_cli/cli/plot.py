@@ -66,6 +66,10 @@ def plot(
             figures.update(defence_figures(sim, words))
         if found.detect is not None:
             figures.update(_detect_plots(found.detect, simulate_file))
+        if found.stealth is not None:
+            from ..plots.stealth import stealth_figures
+
+            figures.update(stealth_figures(found.stealth))
     except ValueError as exc:  # e.g. an --alpha the sweep does not hold (names the nearest)
         raise UserError(f"{file}: {exc}") from None
     directory = output if output is not None else file.parent / f"{file.stem}-plots"

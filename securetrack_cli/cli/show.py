@@ -84,6 +84,11 @@ def show(file: Path = typer.Argument(..., help="A securetrack HDF5 file."),
 
         for i, line in enumerate(detect_lines(det)):
             out.print(("detect     " if i == 0 else "  ") + line, markup=False)
+    if found.stealth is not None:
+        from .text import stealth_lines
+
+        for i, line in enumerate(stealth_lines(found.stealth)):
+            out.print(("stealth    " if i == 0 else "  ") + line, markup=False)
     if check:
         names = _check_file(found, cfg)
         out.print(f"checksums  ok ({len(names)} datasets)", markup=False)
@@ -192,10 +197,30 @@ def _show_document(file: Path, found, cfg: dict, checked: list[str] | None) -> d
         doc.update(_defences_document(sim))
     if found.detect is not None:
         doc["detect"] = _detect_document(found.detect)
+    if found.stealth is not None:
+        doc["stealth"] = _stealth_document(found.stealth)
     doc["config"] = cfg
     if checked is not None:
         doc["checked"] = {"ok": True, "datasets": len(checked)}
     return _plain(doc)
+
+
+def _stealth_document(data) -> dict:
+    """show --json's ``stealth`` block: what ``show`` prints of a stealth file."""
+    from .text import stealth_rows
+
+    doc = {"attrs": dict(data.attrs), "time": data.time, "policies": stealth_rows(data)}
+    fr = data.frontier
+    if fr is not None:
+        doc["frontier"] = {
+            "grid": [{"p": fr.p[i], "q": fr.q[i], "J": fr.J[i],
+                      "reach_steady": fr.reach_steady[i]} for i in range(fr.p.size)],
+            "pareto": [int(i) for i in fr.pareto],
+            "chosen": None if fr.chosen < 0 else {
+                "index": int(fr.chosen), "reach_limit": fr.reach_limit, "p": fr.p[fr.chosen],
+                "q": fr.q[fr.chosen], "J": fr.J[fr.chosen],
+                "reach_steady": fr.reach_steady[fr.chosen]}}
+    return doc
 
 
 def _detect_document(det) -> dict:

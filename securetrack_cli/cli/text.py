@@ -274,3 +274,45 @@ def matrix_summary(m: np.ndarray) -> str:
 
 def _fmt(x: float) -> str:
     return f"{x:.6g}"
+
+
+def stealth_rows(data) -> dict:
+    """Per policy of a stealth file: J_est, the steady reach (the mean at the last time)
+    and the 95th percentile there (what ``stealth`` prints and ``show --json`` carries)."""
+    return {str(label): {"J": float(data.J[i]), "reach_steady": float(data.reach_steady[i]),
+                         "reach_p95_end": float(data.reach_p95[i, -1])}
+            for i, label in enumerate(data.policy)}
+
+
+def stealth_lines(data) -> list[str]:
+    """What ``stealth`` prints: the attack and test, per policy J_est and the reach, and
+    with a frontier its Pareto policies and the one chosen at the reach limit."""
+    a = data.attrs
+    lines = [f"stealthy spoof of {a.get('sensor')} ({a.get('rows')}) from {a.get('start', 0):g} s "
+             f"at level {a.get('level'):g} against chi2 at {a.get('false_alarm'):g} on "
+             f"{a.get('tested') or 'nothing'}; alpha = {a.get('alpha'):g}, D = {a.get('wait')}, "
+             f"{a.get('runs')} mode paths"]
+    if a.get("unbounded"):
+        lines.append(f"reach unbounded: {a['unbounded']}")
+    lines.append(f"{'policy':<16} {'J_est':>12} {'steady reach [m]':>17} "
+                 f"{'p95 at end [m]':>15}")
+    for label, row in stealth_rows(data).items():
+        lines.append(f"{label:<16} {_fmt(row['J']):>12} {row['reach_steady']:>17.4g} "
+                     f"{row['reach_p95_end']:>15.4g}")
+    fr = data.frontier
+    if fr is not None:
+        lines.append(f"frontier over {fr.p.size} (p, q) policies (J_est against the steady "
+                     "reach):")
+        lines.append(f"{'p':>6} {'q':>6} {'J_est':>12} {'steady reach [m]':>17}")
+        for i in fr.pareto:
+            lines.append(f"{fr.p[i]:>6.3f} {fr.q[i]:>6.3f} {_fmt(fr.J[i]):>12} "
+                         f"{fr.reach_steady[i]:>17.4g}")
+        if fr.chosen >= 0:
+            c = int(fr.chosen)
+            fits = fr.reach_steady[c] <= fr.reach_limit
+            lines.append(f"reach limit {fr.reach_limit:g} m: p = {fr.p[c]:.3f}, q = "
+                         f"{fr.q[c]:.3f}, J_est = {_fmt(fr.J[c])}, reach "
+                         f"{fr.reach_steady[c]:.4g} m" + ("" if fits else
+                                                           " (no policy meets the limit: "
+                                                           "the least reach)"))
+    return lines

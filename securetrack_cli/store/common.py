@@ -39,6 +39,7 @@ SWEEP_GROUP = "sweep"
 SIMULATE_GROUP = "simulate"
 OPTIMIZE_GROUP = "optimize"
 DETECT_GROUP = "detect"
+STEALTH_GROUP = "stealth"
 
 
 # --------------------------------------------------------------------------- writing
@@ -249,11 +250,11 @@ def open_result(path: str | os.PathLike) -> Iterator[tuple[h5py.File, ResultFile
         attrs = f.attrs
         needed = ("securetrack_version", "created", "config", "config_sha256")
         missing = [k for k in needed if k not in attrs]
-        groups = tuple(k for k in (SWEEP_GROUP, SIMULATE_GROUP, OPTIMIZE_GROUP, DETECT_GROUP)
-                       if k in f)
+        groups = tuple(k for k in (SWEEP_GROUP, SIMULATE_GROUP, OPTIMIZE_GROUP, DETECT_GROUP,
+                                   STEALTH_GROUP) if k in f)
         if missing or not groups:
             raise UserError(f"{path}: not a securetrack file (no securetrack provenance or "
-                            "/sweep, /simulate, /optimize or /detect group)")
+                            "/sweep, /simulate, /optimize, /detect or /stealth group)")
         info = ResultFile(path, as_text(attrs["securetrack_version"]),
                           as_text(attrs["created"]), as_text(attrs["config"]),
                           as_text(attrs["config_sha256"]),

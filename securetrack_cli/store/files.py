@@ -15,17 +15,19 @@ from ..data.detect import DetectData
 from ..data.optimize import OptimizeData
 from ..data.provenance import ResultFile
 from ..data.simulate import SimulateData
+from ..data.stealth import StealthData
 from ..data.sweep import SweepData
-from . import detect, optimize, simulate, sweep
+from . import detect, optimize, simulate, stealth, sweep
 from .common import atomic_h5, open_result, verify_datasets
 
 #: The layout of each group, in the order a file lists them.
-LAYOUTS = (sweep, optimize, simulate, detect)
+LAYOUTS = (sweep, optimize, simulate, detect, stealth)
 _BY_DATA = {layout.DATA: layout for layout in LAYOUTS}
 
 
 def save(data, path: str | os.PathLike) -> Path:
-    """Write a result object (SweepData, OptimizeData, SimulateData or DetectData) to
+    """Write a result object (SweepData, OptimizeData, SimulateData, DetectData or
+    StealthData) to
     ``path`` atomically (a good file at ``path`` is never replaced by a half-written one),
     with the provenance of ``data.info``. Returns the path."""
     layout = _BY_DATA.get(type(data))
@@ -48,6 +50,7 @@ class ResultSet:
     optimize: OptimizeData | None = None
     simulate: SimulateData | None = None
     detect: DetectData | None = None
+    stealth: StealthData | None = None
     #: with ``read_file(check=True)``: every dataset of the file, its checksum verified
     checked: tuple[str, ...] | None = None
 
@@ -87,3 +90,8 @@ def read_simulate(path: str | os.PathLike) -> SimulateData:
 def read_detect(path: str | os.PathLike) -> DetectData:
     """``/detect`` of a securetrack file, verified."""
     return _read_group(path, detect)
+
+
+def read_stealth(path: str | os.PathLike) -> StealthData:
+    """``/stealth`` (with its frontier, if any) of a securetrack file, verified."""
+    return _read_group(path, stealth)

@@ -31,6 +31,10 @@ def check_detect(scenario) -> None:
         raise UserError(f"{scenario.name}: simulation.spoof.kind {sim.spoof.kind}: its effect "
                         "on the innovations depends on the noise (no exact figure); use "
                         "simulate")
+    if sim.spoof is not None and sim.spoof.kind == "stealthy":
+        raise UserError(f"{scenario.name}: simulation.spoof.kind stealthy: its shift is "
+                        "the noncentrality of its level at every step; use simulate (its "
+                        "alarms) or stealth (its reach)")
 
 
 def policy_modes(inputs, layout, policy, alpha: float, draws, alpha_true=None) -> np.ndarray:

@@ -117,3 +117,21 @@ def robust_key(scenario, wait: int, low: float, high: float, optimum: str) -> st
                    "max_iter": int(scenario.max_iter), "solver": solver_version(scenario),
                    "optimum": optimum, "optimizer": f"{OPTIMIZER_VERSION} {DESCENT_VERSION}",
                    "version": ROBUST_VERSION})
+
+
+#: Bumped whenever the clairvoyant stealthy reach could change for the same inputs.
+REACH_VERSION = "1"
+
+
+def reach_key(scenario, level: float, policy, lo: int, hi: int, times) -> str:
+    """The key of the reach of runs lo..hi-1 of one policy (its switching matrix) at
+    ``times`` (steps): the physics, the flight (the scenario's ``simulation`` keys: alpha,
+    D, seed, the reference, the weights, the spoof and the detector) and ``level``."""
+    import numpy as np
+
+    return digest({"what": "stealth-reach", "physics": scenario.physics_sha256(),
+                   "simulation": scenario.to_dict().get("simulation"),
+                   "level": repr(float(level)),
+                   "policy": [repr(float(v)) for v in np.asarray(policy, float).ravel()],
+                   "runs": [int(lo), int(hi)], "times": [int(t) for t in times],
+                   "version": REACH_VERSION})
