@@ -33,7 +33,8 @@ def _back(data, path):
     """The object read from ``path`` after ``st.save(data, path)``."""
     st.save(data, path)
     reader = {st.SweepData: st.read_sweep, st.OptimizeData: st.read_optimize,
-              st.SimulateData: st.read_simulate, st.DetectData: st.read_detect}[type(data)]
+              st.SimulateData: st.read_simulate, st.DetectData: st.read_detect,
+              st.StealthData: st.read_stealth}[type(data)]
     return reader(path)
 
 
@@ -65,6 +66,7 @@ def test_simulate_with_its_defences_and_detector(tmp_path):
     assert data.alpha_true is not None and data.spoof_offset is not None
     assert data.policies["adaptive"].adaptive is not None
     assert all(run.detection is not None for run in data.policies.values())
+    assert all(run.spoof_effect is not None for run in data.policies.values())
     back = _back(data, tmp_path / "sim.h5")
     assert_same(back, data, skip=NEW_ON_DISK)
     assert list(back.policies) == list(data.policies)  # in the order flown
@@ -73,6 +75,13 @@ def test_simulate_with_its_defences_and_detector(tmp_path):
 def test_detect(tmp_path):
     data = st.run_detect(SCENARIO, policies=["gps", "camera"], alpha=0.4, wait=0)
     assert_same(_back(data, tmp_path / "d.h5"), data, skip=NEW_ON_DISK)
+
+
+def test_stealth_with_its_frontier(tmp_path):
+    data = st.stealthy_reach(SCENARIO, policies=["gps", "camera"], level=0.02, frontier=True,
+                             reach_limit=5.0, cache=False)
+    assert data.frontier is not None and data.frontier.chosen >= 0
+    assert_same(_back(data, tmp_path / "st.h5"), data, skip=NEW_ON_DISK)
 
 
 def test_one_open_reads_every_group(tmp_path):
