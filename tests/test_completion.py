@@ -58,7 +58,7 @@ def _complete(words: list[str]) -> list[str]:
 @pytest.mark.skipif(BASH is None, reason="needs bash")
 @pytest.mark.parametrize("words, want", [
     (["securetrack", "sim"], ["simulate"]),
-    (["securetrack", "s"], ["sweep", "simulate", "show", "schema"]),
+    (["securetrack", "s"], ["sweep", "simulate", "show", "schema", "stealth"]),
     (["securetrack", "simulate", "--pol"], ["--policy"]),
     (["securetrack", "simulate", "--policy", ""], ["optimal", "gps", "camera", "periodic",
                                                    "adaptive", "robust"]),

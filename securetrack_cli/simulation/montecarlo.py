@@ -231,9 +231,12 @@ def simulate_batch(inputs: SimulationInputs, tracker: Tracker, policy, alpha: fl
                     else ~res["alarm"].any(axis=1))
             for key in ("position", "error", "trace_cov", "cost"):
                 res[key][same] = clean[key][same]
-        else:   # the deviation the spoof causes: the same runs flown without it
+        else:   # the deviation the spoof causes: the same runs flown without it (without
+            # a reaction, the detector changes nothing: the runs without it, bit for bit)
+            unspoofed = None if integrity.detector.on_alarm == "none" else \
+                Integrity(None, integrity.detector)
             clean = simulate_batch(inputs, tracker, policy, alpha, wait, draws, plant, layout,
-                                   alpha_true, estimator, Integrity(None, integrity.detector))
+                                   alpha_true, estimator, unspoofed)
             res["spoof_effect"] = res["position"] - clean["position"]
         return dict(res, **extra)
     comp = _Compiled.build(inputs, tracker, layout)
