@@ -103,6 +103,26 @@ def test_no_random_stealthy_attack_exceeds_the_reach(flight):
     assert np.all(dev <= reach * (1 + 1e-9) + 1e-9)
 
 
+@pytest.mark.parametrize("kind", ["bias", "ramp"])
+def test_a_bias_or_ramp_scaled_to_the_level_stays_within_the_reach(flight, kind):
+    """A bias or ramp scaled so that its shift's noncentrality on the GPS steps (where the
+    spoofed rows are all the tested rows) peaks at lam, flown by simulate's loop."""
+    _, inputs, tracker, integ, layout, draws = flight
+    unit = dataclasses.replace(integ.spoof, kind=kind, bias=np.array([1.0, -0.5]),
+                               rate=np.array([0.3, 0.4]))
+    res = _fly(flight, unit)
+    resp = detection.spoof_response(inputs, tracker, res["sensor"].astype(np.int64), layout,
+                                    Integrity(unit, integ.detector))
+    gps = res["sensor"] == 1
+    lam = noncentrality(LEVEL, FALSE_ALARM, 2)
+    scale = np.sqrt(lam / resp["lam"][gps].max())
+    scaled = dataclasses.replace(unit, bias=unit.bias * scale, rate=unit.rate * scale)
+    dev = np.linalg.norm(_fly(flight, scaled)["spoof_effect"], axis=2)
+    reach = _reach(flight)
+    assert dev.max() > 0.01 * reach.max()
+    assert np.all(dev <= reach * (1 + 1e-9) + 1e-9)
+
+
 def test_the_stealthy_spoof_alarms_at_its_level_and_stays_within_the_reach(flight):
     _, inputs, _, integ, layout, _ = flight
     res = _fly(flight, integ.spoof)
