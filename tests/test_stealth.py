@@ -206,3 +206,27 @@ def test_the_reach_is_infinite_where_the_spoofed_rows_are_not_tested():
                      ["gps"])
     with pytest.raises(UserError, match="needs simulation.spoof"):
         plan_stealth(settings(planar()), ["gps"], level=0.02)
+
+
+def test_the_stealth_command_writes_shows_and_plots(capsys, isolated):
+    """`stealth` writes /stealth with its frontier, `show --json` carries it, `plot` draws
+    the frontier and the reach, and a bad level is one line, exit 2."""
+    import json
+
+    from clikit import GRID, assert_one_line_error, run, write
+
+    cfg = write("c.yaml", "name: tiny\nwait: [0]\nalpha: [0.5]\n" + GRID + "simulation:\n"
+                "  runs: 3\n  duration: 2.0\n"
+                "  spoof: {sensor: gps, kind: stealthy, level: 0.05}\n"
+                "  detector: {type: chi2, false_alarm: 0.01}\n")
+    rc, out, err = run(capsys, "stealth", cfg, "--policy", "gps", "--policy", "camera",
+                       "--frontier", "--reach-limit", "1", "-o", "st.h5", "-q", "--no-cache")
+    assert rc == 0, err
+    assert "steady reach" in out and "reach limit 1 m" in out
+    rc, out, err = run(capsys, "show", "st.h5", "--json")
+    doc = json.loads(out)["stealth"]
+    assert set(doc["policies"]) == {"gps", "camera"} and doc["frontier"]["chosen"] is not None
+    rc, out, err = run(capsys, "plot", "st.h5", "-o", "figs")
+    assert rc == 0 and "stealth_frontier" in out and "stealth_reach" in out
+    assert_one_line_error(*run(capsys, "stealth", cfg, "--level", "0.001", "-o", "x.h5"),
+                          "--level")
