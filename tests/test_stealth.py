@@ -206,6 +206,10 @@ def test_the_reach_is_infinite_where_the_spoofed_rows_are_not_tested():
                      ["gps"])
     with pytest.raises(UserError, match="needs simulation.spoof"):
         plan_stealth(settings(planar()), ["gps"], level=0.02)
+    from securetrack_cli.workflows.detect import check_detect
+
+    with pytest.raises(UserError, match="stealthy"):
+        check_detect(planar(spoof=STEALTHY, detector=CHI2))
 
 
 def test_the_stealth_command_writes_shows_and_plots(capsys, isolated):

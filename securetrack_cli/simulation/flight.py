@@ -30,8 +30,8 @@ import numpy as np
 from .ekf import check_estimator, predict, rows_times, time_update
 from .inputs import Draws, SensorLayout, SimulationInputs, square_root_factor, mode_dtype
 from .rows import labelled_rows
-from .spoof import Detector, Integrity, Spoof
-from .stealthy import StealthyLaw, initial_state, stealthy_step
+from .spoof import Detector, Integrity
+from .stealthy import initial_state, stealthy_law, stealthy_step
 
 
 def tested_slots(system, tested) -> dict[tuple[int, int], int]:
@@ -254,24 +254,3 @@ def fly(inputs: SimulationInputs, tracker, modes: np.ndarray, attack: np.ndarray
                 sensor=flown.astype(mode_dtype(layout.n_modes)), attack=attack,
                 cost=cost / steps, statistic=statistic, alarm=alarm)
 
-
-def stealthy_law(inputs: SimulationInputs, tracker, layout: SensorLayout, spoof: Spoof,
-                 detector: Detector, law: np.ndarray | None = None) -> StealthyLaw:
-    """What the stealthy spoofer of ``spoof`` knows for these inputs: the closed loop, the
-    rows of every mode against ``detector``'s chi2 test at its level, the chain's ``law``
-    (None: every mode alike)."""
-    from .reach import attacked_rows
-
-    system = inputs.system
-    rows = attacked_rows(system, layout, spoof.sensor, spoof.rows, detector.sensors,
-                         spoof.level, detector.level)
-    if law is None:
-        law = np.ones(layout.n_modes + 1) / layout.n_modes
-        law[0] = 0.0
-    kg = np.asarray(tracker.K, float)
-    b = np.asarray(inputs.B, float)
-    bk = b @ kg if kg.ndim == 2 else np.einsum("ij,kjl->kil", b, kg)
-    return StealthyLaw(np.asarray(inputs.A, float), b, np.asarray(inputs.W, float), bk, rows,
-                       np.asarray(system.sensors[spoof.sensor].c, float)[spoof.rows],
-                       spoof.active(inputs.steps), tuple(inputs.position_index),
-                       np.asarray(law, float), spoof.push)

@@ -23,7 +23,7 @@ from typing import Callable
 
 import numpy as np
 
-from .reach import ModeRows, gain_step
+from .reach import ModeRows, attacked_rows, gain_step
 
 #: Steps ahead the spoofer weighs (its horizon H).
 HORIZON = 50
@@ -143,3 +143,24 @@ def _sensitivity(law: StealthyLaw, pi_next: np.ndarray, dx: np.ndarray, bk: np.n
         lam_h = lam_h @ at.T - ahty - (lam_x + lam_h) @ bk
         lam_x = new_x
     return lam_h
+
+
+def stealthy_law(inputs, tracker, layout, spoof, detector,
+                 law: np.ndarray | None = None) -> StealthyLaw:
+    """What the stealthy spoofer of ``spoof`` (a :class:`spoof.Spoof`) knows for these
+    :class:`inputs.SimulationInputs`, tracker and :class:`inputs.SensorLayout`: the closed
+    loop, the rows of every mode against ``detector``'s chi2 test at its level, the
+    chain's ``law`` (None: every mode alike)."""
+    system = inputs.system
+    rows = attacked_rows(system, layout, spoof.sensor, spoof.rows, detector.sensors,
+                         spoof.level, detector.level)
+    if law is None:
+        law = np.ones(layout.n_modes + 1) / layout.n_modes
+        law[0] = 0.0
+    kg = np.asarray(tracker.K, float)
+    b = np.asarray(inputs.B, float)
+    bk = b @ kg if kg.ndim == 2 else np.einsum("ij,kjl->kil", b, kg)
+    return StealthyLaw(np.asarray(inputs.A, float), b, np.asarray(inputs.W, float), bk, rows,
+                       np.asarray(system.sensors[spoof.sensor].c, float)[spoof.rows],
+                       spoof.active(inputs.steps), tuple(inputs.position_index),
+                       np.asarray(law, float), spoof.push)
