@@ -204,6 +204,9 @@ def test_the_reach_is_infinite_where_the_spoofed_rows_are_not_tested():
     with pytest.raises(UserError, match="cusum"):
         plan_stealth(settings(planar(spoof=STEALTHY, detector=dict(CHI2, type="cusum"))),
                      ["gps"])
+    with pytest.raises(UserError, match="attack_schedule"):
+        plan_stealth(settings(planar(spoof=STEALTHY, detector=CHI2, attack_schedule=[
+            {"from": 0.0, "alpha": 0.1}, {"from": 2.0, "alpha": 0.4}])), ["gps"])
     with pytest.raises(UserError, match="needs simulation.spoof"):
         plan_stealth(settings(planar()), ["gps"], level=0.02)
     from securetrack_cli.workflows.detect import check_detect

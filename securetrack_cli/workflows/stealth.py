@@ -4,8 +4,8 @@ sensor and rows) and chi2 detector (``simulation.detector``: the tested sensors 
 false-alarm level), as :class:`StealthData`.
 
 :func:`plan_stealth` refuses what has no meaning before any work (no spoof, a cusum, a
-nonlinear plant or the EKF, a level not above the false-alarm level, a mode sampler, a
-frontier for more than two selectable sensors); :func:`run_stealth` computes each policy's
+nonlinear plant or the EKF, an attack schedule, a level not above the false-alarm level, a
+mode sampler, a frontier for more than two selectable sensors); :func:`run_stealth` computes each policy's
 reach over chunks of runs as cached tasks (:func:`reach_task`, key
 :func:`keys.reach_key`), run i on simulate's mode path i (the same seed, alpha, D), and
 J_est of each policy. The trade-off: J_est (jamming) against the steady reach (spoofing)
@@ -63,6 +63,10 @@ def plan_stealth(scenario, policies, *, level: float | None = None, frontier: bo
     if dc is not None and dc.type == "cusum":
         raise UserError(f"{scenario.name}: simulation.detector.type cusum: the reach is "
                         "bounded by a chi2 test's noncentrality; use type chi2")
+    if sim.attack_schedule:
+        raise UserError(f"{scenario.name}: simulation.attack_schedule: the reach is computed "
+                        "on the mode paths of a constant alpha; give --alpha without a "
+                        "schedule")
     if sim.plant != "linear" or sim.estimator != "kf":
         raise UserError(f"{scenario.name}: the reach is the linear closed loop's: it needs "
                         "simulation.plant linear and simulation.estimator kf")
