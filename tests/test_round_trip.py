@@ -3,6 +3,8 @@ returns, saved and read again, equals it field by field (every array, every attr
 the provenance), so a script that reads a file sees what the command computed."""
 from __future__ import annotations
 
+import copy
+
 import h5py
 import numpy as np
 import pytest
@@ -78,7 +80,9 @@ def test_detect(tmp_path):
 
 
 def test_stealth_with_its_frontier(tmp_path):
-    data = st.stealthy_reach(SCENARIO, policies=["gps", "camera"], level=0.02, frontier=True,
+    constant = copy.deepcopy(SCENARIO)   # the reach is for a constant alpha
+    del constant["simulation"]["attack_schedule"]
+    data = st.stealthy_reach(constant, policies=["gps", "camera"], level=0.02, frontier=True,
                              reach_limit=5.0, cache=False)
     assert data.frontier is not None and data.frontier.chosen >= 0
     assert_same(_back(data, tmp_path / "st.h5"), data, skip=NEW_ON_DISK)

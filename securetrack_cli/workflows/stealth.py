@@ -65,8 +65,8 @@ def plan_stealth(scenario, policies, *, level: float | None = None, frontier: bo
                         "bounded by a chi2 test's noncentrality; use type chi2")
     if sim.attack_schedule:
         raise UserError(f"{scenario.name}: simulation.attack_schedule: the reach is computed "
-                        "on the mode paths of a constant alpha; give --alpha without a "
-                        "schedule")
+                        "on the mode paths of a constant alpha (simulation.alpha); leave the "
+                        "schedule out")
     if sim.plant != "linear" or sim.estimator != "kf":
         raise UserError(f"{scenario.name}: the reach is the linear closed loop's: it needs "
                         "simulation.plant linear and simulation.estimator kf")
