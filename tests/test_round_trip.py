@@ -3,6 +3,8 @@ returns, saved and read again, equals it field by field (every array, every attr
 the provenance), so a script that reads a file sees what the command computed."""
 from __future__ import annotations
 
+import copy
+
 import h5py
 import numpy as np
 import pytest
@@ -34,7 +36,8 @@ def _back(data, path):
     st.save(data, path)
     reader = {st.SweepData: st.read_sweep, st.OptimizeData: st.read_optimize,
               st.SimulateData: st.read_simulate, st.DetectData: st.read_detect,
-              st.StudyData: st.read_study, st.GameData: st.read_game}[type(data)]
+              st.StudyData: st.read_study, st.GameData: st.read_game,
+              st.StealthData: st.read_stealth}[type(data)]
     return reader(path)
 
 
@@ -66,6 +69,7 @@ def test_simulate_with_its_defences_and_detector(tmp_path):
     assert data.alpha_true is not None and data.spoof_offset is not None
     assert data.policies["adaptive"].adaptive is not None
     assert all(run.detection is not None for run in data.policies.values())
+    assert all(run.spoof_effect is not None for run in data.policies.values())
     back = _back(data, tmp_path / "sim.h5")
     assert_same(back, data, skip=NEW_ON_DISK)
     assert list(back.policies) == list(data.policies)  # in the order flown
@@ -106,6 +110,15 @@ def test_game(tmp_path, budget, family):
     data = st.run_game(scenario)
     assert data.budget_sweep == isinstance(budget, list)
     assert_same(_back(data, tmp_path / "g.h5"), data, skip=NEW_ON_DISK)
+
+
+def test_stealth_with_its_frontier(tmp_path):
+    constant = copy.deepcopy(SCENARIO)   # the reach is for a constant alpha
+    del constant["simulation"]["attack_schedule"]
+    data = st.stealthy_reach(constant, policies=["gps", "camera"], level=0.02, frontier=True,
+                             reach_limit=5.0, cache=False)
+    assert data.frontier is not None and data.frontier.chosen >= 0
+    assert_same(_back(data, tmp_path / "st.h5"), data, skip=NEW_ON_DISK)
 
 
 def test_one_open_reads_every_group(tmp_path):

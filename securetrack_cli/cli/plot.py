@@ -74,6 +74,10 @@ def plot(
             from ..plots.game import game_figures
 
             figures.update(game_figures(found.game, words))
+        if found.stealth is not None:
+            from ..plots.stealth import stealth_figures
+
+            figures.update(stealth_figures(found.stealth))
     except ValueError as exc:  # e.g. an --alpha the sweep does not hold (names the nearest)
         raise UserError(f"{file}: {exc}") from None
     directory = output if output is not None else file.parent / f"{file.stem}-plots"

@@ -41,6 +41,7 @@ OPTIMIZE_GROUP = "optimize"
 DETECT_GROUP = "detect"
 STUDY_GROUP = "study"
 GAME_GROUP = "game"
+STEALTH_GROUP = "stealth"
 
 
 # --------------------------------------------------------------------------- writing
@@ -292,10 +293,12 @@ def open_result(path: str | os.PathLike) -> Iterator[tuple[h5py.File, ResultFile
         needed = ("securetrack_version", "created", "config", "config_sha256")
         missing = [k for k in needed if k not in attrs]
         groups = tuple(k for k in (SWEEP_GROUP, SIMULATE_GROUP, OPTIMIZE_GROUP, DETECT_GROUP,
-                                   STUDY_GROUP, GAME_GROUP) if k in f)
+                                   STUDY_GROUP, GAME_GROUP,
+                                   STEALTH_GROUP) if k in f)
         if missing or not groups:
             raise UserError(f"{path}: not a securetrack file (no securetrack provenance or "
-                            "/sweep, /simulate, /optimize, /detect, /study or /game group)")
+                            "/sweep, /simulate, /optimize, /detect, /study, /game or "
+                            "/stealth group)")
         info = ResultFile(path, as_text(attrs["securetrack_version"]),
                           as_text(attrs["created"]), as_text(attrs["config"]),
                           as_text(attrs["config_sha256"]),

@@ -16,19 +16,21 @@ from ..data.game import GameData
 from ..data.optimize import OptimizeData
 from ..data.provenance import ResultFile
 from ..data.simulate import SimulateData
+from ..data.stealth import StealthData
 from ..data.study import StudyData
 from ..data.sweep import SweepData
-from . import detect, game, optimize, simulate, study, sweep
+from . import detect, game, optimize, simulate, stealth, study, sweep
 from .common import atomic_h5, open_result, verify_datasets
 
 #: The layout of each group, in the order a file lists them.
-LAYOUTS = (sweep, optimize, simulate, detect, study, game)
+LAYOUTS = (sweep, optimize, simulate, detect, study, game, stealth)
 _BY_DATA = {layout.DATA: layout for layout in LAYOUTS}
 
 
 def save(data, path: str | os.PathLike) -> Path:
-    """Write a result object (SweepData, OptimizeData, SimulateData, DetectData, StudyData
-    or GameData) to ``path`` atomically (a good file at ``path`` is never replaced by a half-written one),
+    """Write a result object (SweepData, OptimizeData, SimulateData, DetectData, StudyData,
+    GameData or StealthData) to ``path`` atomically (a good file at ``path`` is never
+    replaced by a half-written one),
     with the provenance of ``data.info``. Returns the path."""
     layout = _BY_DATA.get(type(data))
     if layout is None:
@@ -52,6 +54,7 @@ class ResultSet:
     detect: DetectData | None = None
     study: StudyData | None = None
     game: GameData | None = None
+    stealth: StealthData | None = None
     #: with ``read_file(check=True)``: every dataset of the file, its checksum verified
     checked: tuple[str, ...] | None = None
 
@@ -101,3 +104,8 @@ def read_study(path: str | os.PathLike) -> StudyData:
 def read_game(path: str | os.PathLike) -> GameData:
     """``/game`` of a securetrack file, verified."""
     return _read_group(path, game)
+
+
+def read_stealth(path: str | os.PathLike) -> StealthData:
+    """``/stealth`` (with its frontier, if any) of a securetrack file, verified."""
+    return _read_group(path, stealth)
