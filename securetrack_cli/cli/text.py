@@ -452,6 +452,7 @@ def game_lines(data) -> list[str]:
                      f"{r['policy'][0]:>7.4f} {r['policy'][1]:>7.4f} {r['alpha_best']:>7.4f} "
                      f"{r['correlation_best']:>6.3f} {'ok' if r['certified'] else 'no':>4} "
                      f"{r['J_iid_policy']:>12.5g} {worse:>+8.1%}")
+    return lines
 
 
 def stealth_rows(data) -> dict:
