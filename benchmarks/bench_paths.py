@@ -110,8 +110,8 @@ def rows(cfg: dict[str, Path]) -> list[tuple[str, float, list[str], list[str]]]:
     real, quick = str(CONFIGS / "realistic.yaml"), str(CONFIGS / "quick.yaml")
     demo = str(CONFIGS / "nonlinear-demo.yaml")
     return [
-        ("simulate realistic --policy robust vs optimal (100 runs)", 1.5,
-         ["simulate", real, "--policy", "robust", "--runs", "100"],
+        ("simulate realistic --policy robust --robust 0.2:0.8 vs optimal (100 runs)", 1.5,
+         ["simulate", real, "--policy", "robust", "--robust", "0.2:0.8", "--runs", "100"],
          ["simulate", real, "--policy", "optimal", "--runs", "100"]),
         ("simulate quick --policy robust --robust 0.3:0.7 vs optimal", 1.5,
          ["simulate", quick, "--policy", "robust", "--robust", "0.3:0.7"],
