@@ -116,6 +116,28 @@ def test_the_summary_names_the_spoof_the_detector_and_the_flight(capsys, tmp_pat
     assert "spoof: ramp on gps x from 20 s to 40 s" in out
     assert "detector: cusum on gps (drift 0.5, threshold 4), on alarm switch (hold 3 s)" in out
     assert "flown by trajectory + ekf on the nonlinear plant" in out
+    assert "detect: refuses it (simulation.detector.on_alarm: switch" in out
+
+
+@pytest.mark.parametrize("spoof, says", [
+    ({"kind": "stealthy", "level": 0.02}, ("stealthy at level 0.02", "detect: refuses it")),
+    ({"kind": "bias", "states": ["x"], "bias": [2.0]}, ("bias x 2",
+                                                         "detect: its exact detection")),
+])
+def test_the_summary_says_each_spoof_kind_and_what_detect_does(capsys, tmp_path, spoof, says):
+    """Each spoof kind is named by its own parameters (a stealthy spoof by its level, not
+    as another kind), and the detector line says whether detect computes its figures or
+    refuses the scenario (detect's own check)."""
+    text = yaml.safe_dump({"name": "s", "simulation": {
+        "spoof": dict({"sensor": "gps", "start": 5.0}, **spoof),
+        "detector": {"type": "chi2", "sensors": ["gps"], "false_alarm": 0.01}}})
+    path = tmp_path / "s.yaml"
+    path.write_text(text, encoding="utf-8")
+    rc, out, err = run(capsys, "validate", path)
+    assert rc == 0, err
+    for words in says:
+        assert words in out, out
+    assert "reversed" not in out
 
 
 def _pbh_undetectable(a, c) -> bool:

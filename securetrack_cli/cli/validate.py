@@ -85,7 +85,8 @@ def scenario_summary(scenario) -> list[str]:
         if (sim.controller, sim.estimator) != ("hover", "kf"):
             lines.append(f"    flown by {sim.controller} + {sim.estimator} on the "
                          f"{sim.plant} plant")
-        lines += _integrity(sim, dict(zip(plant.states, names.state_units)))
+        lines += _integrity(sim, dict(zip(plant.states, names.state_units)),
+                            _detect_verdict(scenario))
     else:
         lines.append("  simulate: needs simulation.reference.states (2 or 3 state names)")
     if scenario.study:
@@ -117,9 +118,24 @@ def _detectability(scenario, plant, system) -> str:
     return "detectable alone: " + "; ".join(parts)
 
 
-def _integrity(sim, units: dict | None = None) -> list[str]:
+def _detect_verdict(scenario) -> str:
+    """What ``detect`` does with the scenario: its figures, or its one-line refusal."""
+    from ..errors import UserError
+    from ..workflows.detect import check_detect
+
+    try:
+        check_detect(scenario)
+    except UserError as exc:
+        why = str(exc).split(": ", 1)[-1]
+        return f"refuses it ({why})"
+    return "its exact detection figures"
+
+
+def _integrity(sim, units: dict | None = None,
+               detect: str = "its exact detection figures") -> list[str]:
     """The spoof and the detector, as simulate and detect will fly them: every parameter,
-    the offsets and rates in the corrupted states' ``units`` {state: unit}."""
+    the offsets and rates in the corrupted states' ``units`` {state: unit}; ``detect``:
+    what detect does with them."""
     sp, dc = sim.spoof, sim.detector
     if sp is None and (dc is None or dc.type == "none"):
         return []
@@ -141,6 +157,9 @@ def _integrity(sim, units: dict | None = None) -> list[str]:
         elif sp.kind == "replay":
             text += (f"; replays the readings from {sp.replay_from:g} s (lag "
                      f"{sp.start - sp.replay_from:g} s)")
+        elif sp.kind == "stealthy":
+            text += (f"; stealthy at level {sp.level:g} (each step's innovation shift at the "
+                     "chi2 noncentrality of that alarm probability)")
         else:
             text += "; the innovation of the true readings reversed"
         lines.append(text)
@@ -149,7 +168,7 @@ def _integrity(sim, units: dict | None = None) -> list[str]:
                 else f"drift {dc.drift:g}, threshold {dc.threshold:g}")
         react = dc.on_alarm + (f" (hold {dc.hold:g} s)" if dc.on_alarm == "switch" else "")
         lines.append(f"    detector: {dc.type} on {', '.join(dc.sensors)} ({test}), on alarm "
-                     f"{react}; detect: its exact detection figures")
+                     f"{react}; detect: {detect}")
     return lines
 
 
