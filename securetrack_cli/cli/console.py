@@ -102,6 +102,32 @@ def progress_bar(quiet: bool, what: str, unit: str = "slices"):
     return bar, update
 
 
+def run_tracked(what: str, unit: str, quiet: bool, backend, scheduler, n_jobs: int, work):
+    """``work(n_jobs, progress)`` in the parallel session of ``backend``/``scheduler``, with
+    the command's progress bar counting ``unit``: (its result, the
+    :class:`~securetrack_cli.workflows.tasks.Progress` tally of computed and cached tasks)."""
+    from ..workflows import parallel
+    from ..workflows.tasks import Progress as Tally
+
+    bar, update = progress_bar(quiet, what, unit=unit)
+    tally = Tally(update)
+    with parallel.session(backend, scheduler, n_jobs, log=log(quiet)) as n_jobs:
+        if bar is not None:
+            bar.start()
+        try:
+            data = work(n_jobs, tally)
+        finally:
+            if bar is not None:
+                bar.stop()
+    return data, tally
+
+
+def cache_words(tally) -> str:
+    """How a command's tasks were got: 'all from cache' or 'N computed, M from cache'."""
+    return ("all from cache" if tally.computed == 0 else
+            f"{tally.computed} computed, {tally.cached} from cache")
+
+
 def load(config: Optional[Path]):
     from ..scenario.load import default_scenario, load_config
 

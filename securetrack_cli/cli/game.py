@@ -10,8 +10,8 @@ import typer
 
 from ..workflows import parallel
 from . import options
-from .console import (interruptible, load, log, notice, out, output_path, progress_bar,
-                      save_result, slice_cache)
+from .console import (cache_words, interruptible, load, notice, out, output_path,
+                      run_tracked, save_result, slice_cache)
 from .text import game_lines
 
 
@@ -31,7 +31,6 @@ def game(
     from ..store.common import prepare_output
     from ..workflows.game import plan_game, run_game
     from ..workflows.options import check_jobs
-    from ..workflows.tasks import Progress
 
     scenario = load(config)
     # what has no meaning for the scenario is refused now, before any work
@@ -42,22 +41,15 @@ def game(
     parallel.resolve_backend(backend, scheduler)
     prepare_output(path)
     start = time.perf_counter()
-    bar, update = progress_bar(quiet, "game", unit="games")
-    tally = Progress(update)
-    with parallel.session(backend, scheduler, n_jobs, log=log(quiet)) as n_jobs:
-        if bar is not None:
-            bar.start()
-        try:
-            data = run_game(plan, cache=cache, n_jobs=n_jobs, progress=tally, notice=notice)
-        finally:
-            if bar is not None:
-                bar.stop()
+    data, tally = run_tracked(
+        "game", "games", quiet, backend, scheduler, n_jobs,
+        lambda n_jobs, tally: run_game(plan, cache=cache, n_jobs=n_jobs, progress=tally,
+                                       notice=notice))
     save_result(data, path)
     elapsed = time.perf_counter() - start
     if not quiet:
         for line in game_lines(data):
             out.print(line, markup=False)
-    source = ("all from cache" if tally.computed == 0 else
-              f"{tally.computed} computed, {tally.cached} from cache")
+    source = cache_words(tally)
     out.print(f"wrote {path}  ({tally.total} games: {source}; {elapsed:.1f} s)",
               markup=False)

@@ -10,8 +10,8 @@ import typer
 
 from ..workflows import parallel
 from . import options
-from .console import (input_path, interruptible, load, log, notice, out, output_path,
-                      progress_bar, recorded_scenario, save_result, slice_cache)
+from .console import (cache_words, input_path, interruptible, load, notice, out,
+                      output_path, recorded_scenario, run_tracked, save_result, slice_cache)
 from .text import optimize_lines, robust_block
 
 
@@ -36,7 +36,6 @@ def optimize(
     from ..store.files import read_sweep
     from ..workflows.optimize import plan_optimize, run_optimize
     from ..workflows.options import check_jobs, parse_interval
-    from ..workflows.tasks import Progress
 
     sweep_data = None
     if sweep_file is not None:
@@ -57,17 +56,11 @@ def optimize(
                          True if with_gradient else None, flags=True)
     prepare_output(path)
     start = time.perf_counter()
-    bar, update = progress_bar(quiet, "optimize", unit="tasks")
-    tally = Progress(update)
-    with parallel.session(backend, scheduler, n_jobs, log=log(quiet)) as n_jobs:
-        if bar is not None:
-            bar.start()
-        try:
-            data = run_optimize(plan, cache=cache, n_jobs=n_jobs, progress=tally,
-                                notice=notice, log=lambda line: out.print(line, markup=False))
-        finally:
-            if bar is not None:
-                bar.stop()
+    data, tally = run_tracked(
+        "optimize", "tasks", quiet, backend, scheduler, n_jobs,
+        lambda n_jobs, tally: run_optimize(plan, cache=cache, n_jobs=n_jobs, progress=tally,
+                                           notice=notice,
+                                           log=lambda line: out.print(line, markup=False)))
     save_result(data, path)
     elapsed = time.perf_counter() - start
     if not quiet:
@@ -76,8 +69,7 @@ def optimize(
         if data.robust is not None:  # the table show prints of /optimize/robust
             for line in robust_block(data.robust):
                 out.print(line, markup=False)
-    source = ("all from cache" if tally.computed == 0 else
-              f"{tally.computed} computed, {tally.cached} from cache")
+    source = cache_words(tally)
     out.print(f"wrote {path}  ({len(data.wait) * len(data.alpha)} slices and "
               f"{len(data.boundaries['alpha'])} boundaries, {tally.total} tasks: {source}; "
               f"{elapsed:.1f} s)")

@@ -10,8 +10,8 @@ import typer
 
 from ..workflows import parallel
 from . import options
-from .console import (interruptible, load, log, notice, out, output_path, progress_bar,
-                      save_result, slice_cache)
+from .console import (cache_words, interruptible, load, notice, out, output_path,
+                      run_tracked, save_result, slice_cache)
 from .text import study_lines
 
 
@@ -35,7 +35,6 @@ def study(
     from ..store.common import prepare_output
     from ..workflows.options import check_jobs
     from ..workflows.study import plan_study, run_study
-    from ..workflows.tasks import Progress
 
     scenario = load(config)
     path = output_path(output, scenario.name, "-study")
@@ -47,22 +46,15 @@ def study(
                       source=str(config) if config is not None else None, sweep=sweep)
     prepare_output(path)
     start = time.perf_counter()
-    bar, update = progress_bar(quiet, "study", unit="tasks")
-    tally = Progress(update)
-    with parallel.session(backend, scheduler, n_jobs, log=log(quiet)) as n_jobs:
-        if bar is not None:
-            bar.start()
-        try:
-            data = run_study(plan, cache=cache, n_jobs=n_jobs, progress=tally, notice=notice)
-        finally:
-            if bar is not None:
-                bar.stop()
+    data, tally = run_tracked(
+        "study", "tasks", quiet, backend, scheduler, n_jobs,
+        lambda n_jobs, tally: run_study(plan, cache=cache, n_jobs=n_jobs, progress=tally,
+                                        notice=notice))
     save_result(data, path)
     elapsed = time.perf_counter() - start
     if not quiet:
         for line in study_lines(data):
             out.print(line, markup=False)
-    source = ("all from cache" if tally.computed == 0 else
-              f"{tally.computed} computed, {tally.cached} from cache")
+    source = cache_words(tally)
     out.print(f"wrote {path}  ({len(plan.points)} points, {len(data.break_even['value'])} "
               f"break-even values, {tally.total} tasks: {source}; {elapsed:.1f} s)")

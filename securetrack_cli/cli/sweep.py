@@ -12,8 +12,8 @@ import typer
 from ..errors import UserError
 from ..workflows import parallel
 from . import options
-from .console import (err, interruptible, load, log, notice, out, output_path, progress_bar,
-                      save_result, slice_cache)
+from .console import (cache_words, err, interruptible, load, log, notice, out, output_path,
+                      run_tracked, save_result, slice_cache)
 from .text import optima_table
 
 
@@ -34,7 +34,6 @@ def sweep(
     from ..store.common import begin_run, prepare_output
     from ..workflows.options import check_jobs
     from ..workflows.sweep import check_sweep, run_sweep
-    from ..workflows.tasks import Progress
 
     begin_run()
     scenario = load(config)
@@ -46,24 +45,16 @@ def sweep(
     prepare_output(path)  # a bad -o fails now, not after the whole sweep
     _confirm_size(scenario, cache, force, n_jobs, yes, quiet)
     start = time.perf_counter()
-    bar, update = progress_bar(quiet, "sweep")
-    tally = Progress(update)
-    with parallel.session(backend, scheduler, n_jobs, log=log(quiet)) as n_jobs:
-        if bar is not None:
-            bar.start()
-        try:
-            data = run_sweep(scenario, cache=cache, n_jobs=n_jobs, force=force, progress=tally,
-                             log=log(quiet), notice=notice)
-        finally:
-            if bar is not None:
-                bar.stop()
+    data, tally = run_tracked(
+        "sweep", "slices", quiet, backend, scheduler, n_jobs,
+        lambda n_jobs, tally: run_sweep(scenario, cache=cache, n_jobs=n_jobs, force=force,
+                                        progress=tally, log=log(quiet), notice=notice))
     save_result(data, path)
     elapsed = time.perf_counter() - start
     if not quiet:
         for line in optima_table(data.wait, data.alpha, data.p_star, data.q_star, data.J_star):
             out.print(line)
-    source = ("all from cache" if tally.computed == 0 else
-              f"{tally.computed} computed, {tally.cached} from cache")
+    source = cache_words(tally)
     if tally.worker_deaths:
         source += (f"; {tally.worker_deaths} worker process"
                    f"{'es' if tally.worker_deaths > 1 else ''} died, "
