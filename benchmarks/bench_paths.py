@@ -190,9 +190,10 @@ def warm(work: Path) -> None:
     """Compile (or load) every kernel the rows use, once, before any is timed (those this
     checkout has: the script also times a checkout from before some of them)."""
     code = ("from securetrack_cli.bound.kernels import compile as c\n"
-            "from securetrack_cli.simulation import montecarlo as m\n"
+            "from securetrack_cli.simulation import montecarlo as m, plant as p\n"
             "names = ('PAPER', 'ADJOINT', 'GENERAL', 'GENERAL_ADJOINT')\n"
-            "for k in [getattr(c, n) for n in names if hasattr(c, n)] + [m.SIMULATION]:\n"
+            "extra = [p.RIGID_BODY] if hasattr(p, 'RIGID_BODY') else []\n"
+            "for k in [getattr(c, n) for n in names if hasattr(c, n)] + [m.SIMULATION] + extra:\n"
             "    c.ensure_compiled(k, print)\n")
     subprocess.run([sys.executable, "-c", code], cwd=work, check=True)
 

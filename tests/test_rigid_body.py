@@ -96,3 +96,45 @@ def test_batched_dynamics_and_rk4_step_equal_newton_euler():
     for k in range(len(STARTS)):
         # RK4 with the simulation's substeps: local error ~ (h |rate|)^5, here < 1e-6
         _compare(x[k], _reference(STARTS[k], INPUTS[k], steps * 0.1), 1e-6)
+
+
+def _plain_step(x: np.ndarray, u: np.ndarray, substeps: int = 4, dt: float = 0.1) -> np.ndarray:
+    """One sample of RK4 on model.continuous_dynamics, written out (real or complex x)."""
+    h = dt / substeps
+    for _ in range(substeps):
+        k1 = continuous_dynamics(x, u, PARAMS)
+        k2 = continuous_dynamics(x + 0.5 * h * k1, u, PARAMS)
+        k3 = continuous_dynamics(x + 0.5 * h * k2, u, PARAMS)
+        k4 = continuous_dynamics(x + h * k3, u, PARAMS)
+        x = x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    return x
+
+
+def test_compiled_step_and_jacobians_equal_the_plain_numpy_step():
+    """The compiled step to rounding; A by the complex step of the plain step (exact to
+    rounding), B by a five-point central difference (error ~ h^4)."""
+    from securetrack_cli.simulation.flatness import step_jacobians, step_with_jacobian
+
+    x = np.stack(STARTS)
+    u = np.stack(INPUTS)
+    u_dev = u - np.array([PARAMS.mass * PARAMS.gravity, 0.0, 0.0, 0.0])
+    a, b = step_jacobians(x, u_dev, PARAMS, 0.1)
+    f, jac, other = step_with_jacobian(x, u_dev, PARAMS, 0.1, x[::-1])
+    np.testing.assert_array_equal(jac, a)
+    for k in range(len(STARTS)):
+        ref = _plain_step(x[k], u[k])
+        np.testing.assert_allclose(f[k], ref, rtol=1e-13, atol=1e-13)
+        np.testing.assert_allclose(other[k], _plain_step(x[::-1][k], u[k]), rtol=1e-13,
+                                   atol=1e-13)
+        cs = np.stack([_plain_step(x[k] + 1e-30j * e, u[k]).imag / 1e-30 for e in np.eye(12)], 1)
+        np.testing.assert_allclose(a[k], cs, rtol=0, atol=1e-12 * np.abs(cs).max())
+        h = 1e-3
+        fd = np.stack([(-_plain_step(x[k], u[k] + 2 * h * e) + 8 * _plain_step(x[k], u[k] + h * e)
+                        - 8 * _plain_step(x[k], u[k] - h * e) + _plain_step(x[k], u[k] - 2 * h * e))
+                       / (12 * h) for e in np.eye(4)], 1)
+        np.testing.assert_allclose(b[k], fd, rtol=0, atol=1e-9 * np.abs(fd).max())
+    # a run gone astray: NaN in, NaN out (no exception), its neighbour untouched
+    bad = x.copy()
+    bad[0, 4] = np.nan
+    stepped = nonlinear_step(bad, u_dev, PARAMS, 0.1)
+    assert np.isnan(stepped[0]).all() and np.array_equal(stepped[1], f[1])

@@ -69,7 +69,7 @@ def test_jacobians_equal_central_differences():
                            - nonlinear_step(xs[i:i + 1], us[i:i + 1] - e, PARAMS, 0.1))[0] / (2 * h)
         np.testing.assert_allclose(a[i], num_a, rtol=0, atol=1e-6 * max(1, np.abs(a[i]).max()))
         np.testing.assert_allclose(b[i], num_b, rtol=0, atol=1e-6 * max(1, np.abs(b[i]).max()))
-    # the real part of the combined evaluation is the step itself, its Jacobian the same
+    # the step beside the Jacobian is the step itself, its Jacobian the same
     f, jac, other = flatness.step_with_jacobian(xs, us, PARAMS, 0.1, xs[::-1])
     np.testing.assert_allclose(f, nonlinear_step(xs, us, PARAMS, 0.1), rtol=1e-14, atol=1e-12)
     np.testing.assert_allclose(other, nonlinear_step(xs[::-1], us, PARAMS, 0.1), rtol=1e-14,

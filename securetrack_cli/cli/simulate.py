@@ -37,6 +37,7 @@ def simulate(
     from ..bound.kernels.compile import ensure_compiled
     from ..bound.solve import ready
     from ..simulation.montecarlo import SIMULATION
+    from ..simulation.plant import RIGID_BODY
     from ..store.common import begin_run, prepare_output, probe_readable
     from ..workflows.options import check_jobs
     from ..workflows.simulate import (DEFAULT_POLICIES, plan_simulation, run_simulation,
@@ -57,6 +58,8 @@ def simulate(
         files.append(None if option is None else input_path(option))
         if option is not None:
             probe_readable(files[-1])  # a file that crashes libhdf5: one line, no segfault
+    if scenario.simulation.plant == "nonlinear":  # the trajectory tracker is built next
+        ensure_compiled(RIGID_BODY, notice)
     # every policy checked against the scenario, the inputs and the tracker built, once
     plan = plan_simulation(scenario, policy or DEFAULT_POLICIES, robust=robust_interval,
                            sweep=files[0], optimize=files[1], flags=True,

@@ -9,12 +9,11 @@ input):
     kf:  x^(k+1) = A x^_f + B u,  Pi_{k+1} = A Pi_f A' + W                     (eq. 18)
     ekf: x^(k+1) = f(x^_f, u),    Pi_{k+1} = F Pi_f F' + W,  F = df/dx at (x^_f, u)
 
-with f the plant's step: the nonlinear rigid body (:func:`plant.nonlinear_step`, F by the
-complex step, :func:`flatness.step_jacobians`) or, on the linear plant, x -> A x + B u
-(F = A: the EKF is the Kalman filter). The estimate's step, F and the plant's step come
-from one complex-step evaluation (:func:`flatness.step_with_jacobian`). A run that is no
-longer alive (its state stopped being finite) is not stepped: its state is NaN, and
-under the EKF so are its estimate and covariance.
+with f the plant's step: the nonlinear rigid body (:func:`plant.nonlinear_step`, F its
+exact derivative through the RK4 stages, compiled: :func:`flatness.step_with_jacobian`)
+or, on the linear plant, x -> A x + B u (F = A: the EKF is the Kalman filter). A run
+that is no longer alive (its state stopped being finite) is not stepped: its state is
+NaN, and under the EKF so are its estimate and covariance.
 """
 from __future__ import annotations
 

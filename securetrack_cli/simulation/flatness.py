@@ -11,20 +11,17 @@ derivatives carried through every operation, :class:`_Jet`), and eq. (26) gives 
 torques tau = M(eta) eta'' + C(eta, eta') eta'.
 
 The Jacobians of the step (RK4 of eqs. 25-26 over one sample with the input held,
-:func:`plant.nonlinear_step`) are taken by the complex step,
-df/dx_j = Im f(x + i h e_j) / h: exact to rounding, no subtraction, no step to tune.
+:func:`plant.nonlinear_step`) are its exact derivative, carried through the RK4 stages by
+the compiled rigid body (:mod:`rigid_body`): exact to rounding, no step to tune.
 
-Pure numpy: arrays in, arrays out.
+Arrays in, arrays out (numpy; the step and its Jacobians compiled).
 """
 from __future__ import annotations
 
 import numpy as np
 
 from ..model.quadrotor import QuadrotorParams
-from .plant import NONLINEAR_SUBSTEPS, nonlinear_step
-
-#: Complex-step size (any tiny h works: no cancellation).
-COMPLEX_STEP = 1e-30
+from .plant import NONLINEAR_SUBSTEPS, linearised_step, nonlinear_step
 
 
 class _Jet:
@@ -162,43 +159,22 @@ def step_jacobians(x: np.ndarray, u_dev: np.ndarray, params: QuadrotorParams, dt
                    inputs: bool = True, substeps: int = NONLINEAR_SUBSTEPS
                    ) -> tuple[np.ndarray, np.ndarray | None]:
     """A_k = df/dx, B_k = df/du of the step f = :func:`plant.nonlinear_step` at each row
-    of x (K, 12), u_dev (K, 4) (deviation from hover), by the complex step. Returns
-    (A (K, 12, 12), B (K, 12, 4) or None when ``inputs`` is False)."""
-    x = np.asarray(x, dtype=float)
-    u_dev = np.asarray(u_dev, dtype=float)
-    k, n = x.shape
-    l = u_dev.shape[1] if inputs else 0
-    h = COMPLEX_STEP
-    xs = np.repeat(x[:, None, :], n + l, axis=1).astype(complex)
-    us = np.repeat(u_dev[:, None, :], n + l, axis=1).astype(complex)
-    xs[:, np.arange(n), np.arange(n)] += 1j * h
-    if inputs:
-        us[:, n + np.arange(l), np.arange(l)] += 1j * h
-    out = nonlinear_step(xs.reshape(-1, n), us.reshape(-1, u_dev.shape[1]), params, dt,
-                         substeps).reshape(k, n + l, n).imag / h
-    jac = np.swapaxes(out, 1, 2)          # (K, n, n + l): column j = df/dz_j
-    return np.ascontiguousarray(jac[:, :, :n]), (np.ascontiguousarray(jac[:, :, n:])
-                                                 if inputs else None)
-
+    of x (K, 12), u_dev (K, 4) (deviation from hover), exact to rounding
+    (:func:`plant.linearised_step`). Returns (A (K, 12, 12), B (K, 12, 4) or None when
+    ``inputs`` is False)."""
+    _, jac = linearised_step(np.asarray(x, dtype=float), np.asarray(u_dev, dtype=float),
+                             params, dt, inputs, substeps)
+    n = jac.shape[1]
+    return (np.ascontiguousarray(jac[:, :, :n]),
+            np.ascontiguousarray(jac[:, :, n:]) if inputs else None)
 
 
 def step_with_jacobian(x: np.ndarray, u_dev: np.ndarray, params: QuadrotorParams, dt: float,
                        x_other: np.ndarray | None = None
                        ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
-    """f(x), A = df/dx at x (complex step) and f(x_other) under the same inputs, from one
-    evaluation of :func:`plant.nonlinear_step` (f(x) is the real part of a perturbed row:
-    the complex step's error in it is O(h^2)). x, x_other (K, 12), u_dev (K, 4)."""
-    x = np.asarray(x, dtype=float)
-    k, n = x.shape
-    extra = 0 if x_other is None else 1
-    h = COMPLEX_STEP
-    xs = np.empty((k, n + extra, n), dtype=complex)
-    xs[:, :n] = x[:, None, :]
-    xs[:, np.arange(n), np.arange(n)] += 1j * h
-    if extra:
-        xs[:, n] = x_other
-    us = np.repeat(np.asarray(u_dev, dtype=complex)[:, None, :], n + extra, axis=1)
-    out = nonlinear_step(xs.reshape(-1, n), us.reshape(-1, us.shape[2]), params,
-                         dt).reshape(k, n + extra, n)
-    jac = np.ascontiguousarray(np.swapaxes(out[:, :n].imag / h, 1, 2))
-    return out[:, 0].real.copy(), jac, (out[:, n].real.copy() if extra else None)
+    """f(x), A = df/dx at x and f(x_other) under the same inputs (the EKF's predicted
+    estimate, its Jacobian and the true state's step). x, x_other (K, 12), u_dev (K, 4)."""
+    fx, jac = linearised_step(np.asarray(x, dtype=float), np.asarray(u_dev, dtype=float),
+                              params, dt, False)
+    other = None if x_other is None else nonlinear_step(x_other, u_dev, params, dt)
+    return fx, jac, other
