@@ -9,18 +9,18 @@ Per run, with T = m g + u_T the thrust and tau the torques:
              C eta' = W^T (I (dW/dt) eta' + omega x I omega),  omega = W eta'     (eq. 26)
 
 (as :func:`model.quadrotor.continuous_dynamics`). M^-1 is applied as W^-1 I^-1 W^-T:
-W's rows for pitch and yaw are a rotation by the roll scaled by cos(theta) in one column,
-det W = cos(theta), so both solves are in closed form (singular only at theta = +-pi/2,
-the Euler angles' own singularity).
+W's lower 2 x 2 block is a rotation by the roll with its second column scaled by
+cos(theta) (det W = cos(theta)), so both solves are in closed form, singular only at
+theta = +-pi/2 (the Euler angles' own singularity).
 
 The Jacobians of the step, A = df/dx (and B = df/du), are its exact derivative: the
 tangent (dx_s/dx0, dx_s/du) is carried through every RK4 stage by the chain rule,
-dk_i = J(X_i) (dX_i/dx0) (+ J_u), with J = d(dx/dt)/d(x, u) at the stage's state: the
-translational rows in closed form, the rotational rows (eta'' against roll, pitch, the
-three angle rates and the torques) by the complex step of the same compiled eq. (26),
-Im eta''(z + i h e_j) / h, exact to rounding (no subtraction, no step to tune). The
-position and the yaw do not enter the derivative's right-hand side except through R e3
-(yaw) and zeta' (velocities), which the translational rows hold.
+dk_i = J(X_i) (dX_i/dx0) (+ J_u), with J = d(dx/dt)/d(x, u) at the stage's state in
+closed form: the translational rows from d(R e3)/d(roll, pitch, yaw) and the drag, the
+rotational rows (eta'' against roll, pitch, the three angle rates and the torques) by
+differentiating the lines of eq. (26) one by one (forward mode). The position enters no
+derivative, the yaw only R e3. The tests check A and B against the complex step and
+finite differences of a plain numpy RK4 of :func:`model.quadrotor.continuous_dynamics`.
 
 Why compiled: at every step of every run the EKF needs the step and its 12 x 12 Jacobian;
 numpy's batched complex step spent milliseconds a step on arrays of a few runs.
@@ -35,18 +35,12 @@ from ..bound.kernels.flags import PLAIN, inner
 #: numba's defaults, cached, with numpy's error model (a division by zero gives inf/NaN,
 #: as numpy does, with no exception check) and the GIL released (threads run chunks).
 FLAGS = dict(PLAIN, nogil=True, error_model="numpy")
-#: The complex step of the rotational rows (any tiny h works: no cancellation).
-COMPLEX_STEP = 1e-30
-#: The rotational rows' complex-step directions: roll, pitch and the three angle rates
-#: (state indices); then the three torques (input indices 1..3).
-_ROT_STATES = (3, 4, 9, 10, 11)
 
 
 @njit(**inner(FLAGS))
 def _rotational(cf, sf, ct, st, a0, a1, a2, t0, t1, t2, ixx, iyy, izz):
     """eta'' of eq. (26) at the cosines and sines of roll (cf, sf) and pitch (ct, st),
-    rates a = eta', torques t (real or complex scalars, one compiled copy each).
-    Returns (eta''_0, eta''_1, eta''_2)."""
+    rates a = eta', torques t. Returns (eta''_0, eta''_1, eta''_2)."""
     # omega = W a
     w0 = a0 - st * a2
     w1 = cf * a1 + sf * ct * a2
@@ -92,9 +86,66 @@ def _derivative(x, thrust, tau, mass, gravity, drag, inertia, out):
 
 
 @njit(**inner(FLAGS))
-def _im(j, k, h):
-    """The complex step i h in direction k of direction j's evaluation, else 0."""
-    return 1j * h if j == k else 0j
+def _rotational_partials(cf, sf, ct, st, a0, a1, a2, t0, t1, t2, ixx, iyy, izz, n_dir, rot):
+    """rot[:, j] = d eta''/d z_j of :func:`_rotational` (eq. 26) for the directions z =
+    (roll, pitch, the three rates, the three torques), the first ``n_dir`` of them: the
+    lines of :func:`_rotational` differentiated one by one (forward mode)."""
+    w0 = a0 - st * a2
+    w1 = cf * a1 + sf * ct * a2
+    w2 = -sf * a1 + cf * ct * a2
+    pv = cf * ct * a0 - sf * st * a1
+    qv = -sf * ct * a0 - cf * st * a1
+    v0 = -ct * a1 * a2
+    v1 = -sf * a0 * a1 + pv * a2
+    v2 = -cf * a0 * a1 + qv * a2
+    iw0, iw1, iw2 = ixx * w0, iyy * w1, izz * w2
+    g0 = ixx * v0 + (w1 * iw2 - w2 * iw1)
+    g1 = iyy * v1 + (w2 * iw0 - w0 * iw2)
+    g2 = izz * v2 + (w0 * iw1 - w1 * iw0)
+    r0 = t0 - g0
+    r1 = t1 - (cf * g1 - sf * g2)
+    r2 = t2 - (-st * g0 + sf * ct * g1 + cf * ct * g2)
+    s = (r2 + st * r0) / ct
+    y1, y2 = cf * r1 + sf * s, -sf * r1 + cf * s
+    z1, z2 = y1 / iyy, y2 / izz
+    e2 = (sf * z1 + cf * z2) / ct
+    for j in range(n_dir):
+        dcf = -sf if j == 0 else 0.0
+        dsf = cf if j == 0 else 0.0
+        dct = -st if j == 1 else 0.0
+        dst = ct if j == 1 else 0.0
+        da0 = 1.0 if j == 2 else 0.0
+        da1 = 1.0 if j == 3 else 0.0
+        da2 = 1.0 if j == 4 else 0.0
+        dt0 = 1.0 if j == 5 else 0.0
+        dt1 = 1.0 if j == 6 else 0.0
+        dt2 = 1.0 if j == 7 else 0.0
+        dsfct = dsf * ct + sf * dct
+        dcfct = dcf * ct + cf * dct
+        dw0 = da0 - dst * a2 - st * da2
+        dw1 = dcf * a1 + cf * da1 + dsfct * a2 + sf * ct * da2
+        dw2 = -dsf * a1 - sf * da1 + dcfct * a2 + cf * ct * da2
+        dpv = dcfct * a0 + cf * ct * da0 - (dsf * st + sf * dst) * a1 - sf * st * da1
+        dqv = -dsfct * a0 - sf * ct * da0 - (dcf * st + cf * dst) * a1 - cf * st * da1
+        dv0 = -dct * a1 * a2 - ct * (da1 * a2 + a1 * da2)
+        dv1 = -dsf * a0 * a1 - sf * (da0 * a1 + a0 * da1) + dpv * a2 + pv * da2
+        dv2 = -dcf * a0 * a1 - cf * (da0 * a1 + a0 * da1) + dqv * a2 + qv * da2
+        diw0, diw1, diw2 = ixx * dw0, iyy * dw1, izz * dw2
+        dg0 = ixx * dv0 + (dw1 * iw2 + w1 * diw2 - dw2 * iw1 - w2 * diw1)
+        dg1 = iyy * dv1 + (dw2 * iw0 + w2 * diw0 - dw0 * iw2 - w0 * diw2)
+        dg2 = izz * dv2 + (dw0 * iw1 + w0 * diw1 - dw1 * iw0 - w1 * diw0)
+        dr0 = dt0 - dg0
+        dr1 = dt1 - (dcf * g1 + cf * dg1 - dsf * g2 - sf * dg2)
+        dr2 = dt2 - (-dst * g0 - st * dg0 + dsfct * g1 + sf * ct * dg1 + dcfct * g2
+                     + cf * ct * dg2)
+        ds = (dr2 + dst * r0 + st * dr0 - s * dct) / ct
+        dz0 = dr0 / ixx
+        dz1 = (dcf * r1 + cf * dr1 + dsf * s + sf * ds) / iyy
+        dz2 = (-dsf * r1 - sf * dr1 + dcf * s + cf * ds) / izz
+        de2 = (dsf * z1 + sf * dz1 + dcf * z2 + cf * dz2 - e2 * dct) / ct
+        rot[0, j] = dz0 + dst * e2 + st * de2
+        rot[1, j] = dcf * z1 + cf * dz1 - dsf * z2 - sf * dz2
+        rot[2, j] = de2
 
 
 @njit(**inner(FLAGS))
@@ -103,7 +154,6 @@ def _tangent(x, thrust, tau, mass, drag, inertia, phi_t, dk, re3, rot):
     also the input's, whose direct term J_u = d(dx/dt)/du is added), J = d(dx/dt)/dx at
     x (12,) under thrust T and torques tau (3,). ``re3`` (3, 3), ``rot`` (3, 8): work
     space."""
-    h = COMPLEX_STEP
     cols = phi_t.shape[1]
     cf, sf = np.cos(x[3]), np.sin(x[3])
     ct, st = np.cos(x[4]), np.sin(x[4])
@@ -112,18 +162,9 @@ def _tangent(x, thrust, tau, mass, drag, inertia, phi_t, dk, re3, rot):
     re3[0, 0], re3[0, 1], re3[0, 2] = -cp * st * sf + sp * cf, cp * ct * cf, -sp * st * cf + cp * sf
     re3[1, 0], re3[1, 1], re3[1, 2] = -sp * st * sf - cp * cf, sp * ct * cf, cp * st * cf + sp * sf
     re3[2, 0], re3[2, 1], re3[2, 2] = -ct * sf, -st * cf, 0.0
-    # eta'' against roll, pitch, the rates and (with inputs) the torques, by complex step
-    n_dir = 8 if cols > 12 else 5
-    for j in range(n_dir):
-        # cos(a + i h) = cos a - i h sin a, sin(a + i h) = sin a + i h cos a (exact
-        # for h this small: cosh h = 1, sinh h = h)
-        e0, e1, e2 = _rotational(cf - sf * _im(j, 0, h), sf + cf * _im(j, 0, h),
-                                 ct - st * _im(j, 1, h), st + ct * _im(j, 1, h),
-                                 x[9] + _im(j, 2, h), x[10] + _im(j, 3, h),
-                                 x[11] + _im(j, 4, h), tau[0] + _im(j, 5, h),
-                                 tau[1] + _im(j, 6, h), tau[2] + _im(j, 7, h),
-                                 inertia[0], inertia[1], inertia[2])
-        rot[0, j], rot[1, j], rot[2, j] = e0.imag / h, e1.imag / h, e2.imag / h
+    # eta'' against roll, pitch, the rates and (with inputs) the torques
+    _rotational_partials(cf, sf, ct, st, x[9], x[10], x[11], tau[0], tau[1], tau[2],
+                         inertia[0], inertia[1], inertia[2], 8 if cols > 12 else 5, rot)
     t_m = thrust / mass
     for c in range(cols):
         for i in range(3):
