@@ -89,7 +89,9 @@ def _derivative(x, thrust, tau, mass, gravity, drag, inertia, out):
 def _rotational_partials(cf, sf, ct, st, a0, a1, a2, t0, t1, t2, ixx, iyy, izz, n_dir, rot):
     """rot[:, j] = d eta''/d z_j of :func:`_rotational` (eq. 26) for the directions z =
     (roll, pitch, the three rates, the three torques), the first ``n_dir`` of them: the
-    lines of :func:`_rotational` differentiated one by one (forward mode)."""
+    lines of :func:`_rotational` differentiated one by one (forward mode). The primal
+    lines are :func:`_rotational`'s again: one function doing both (no directions for
+    the step) measured 20 % slower on the Jacobians."""
     w0 = a0 - st * a2
     w1 = cf * a1 + sf * ct * a2
     w2 = -sf * a1 + cf * ct * a2
