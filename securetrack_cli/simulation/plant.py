@@ -45,6 +45,7 @@ def _params(params: QuadrotorParams) -> tuple[float, float, np.ndarray, np.ndarr
 
 
 def _rows(a: np.ndarray) -> np.ndarray:
+    """``a`` as the compiled rigid body takes it: float64, C-contiguous (one variant)."""
     return np.ascontiguousarray(a, dtype=float)
 
 
