@@ -142,7 +142,7 @@ def path_terms(a: np.ndarray, b: np.ndarray, k_gain: np.ndarray, w: np.ndarray,
     gamma = np.zeros((steps, runs, n, n_slots))
     free = np.zeros((steps, runs), bool)
     for k in range(steps):
-        nxt = np.einsum("ij,rjk,lk->ril", a, pi, a) + w   # no measurement
+        nxt = a @ pi @ a.T + w                            # no measurement
         nxt = 0.5 * (nxt + np.swapaxes(nxt, 1, 2))
         for m in np.unique(modes[:, k]):
             mr = rows.get(int(m))
@@ -210,7 +210,8 @@ def largest_sum_of_norms(grams: np.ndarray) -> np.ndarray:
     step raises the convex sum)."""
     k_terms, runs, p, _ = grams.shape
     dirs = _directions(p)
-    vals = np.sqrt(np.maximum(np.einsum("krij,di,dj->krd", grams, dirs, dirs), 0)).sum(0)
+    outer = (dirs[:, :, None] * dirs[:, None, :]).reshape(len(dirs), p * p)
+    vals = np.sqrt(np.maximum(grams.reshape(k_terms, runs, p * p) @ outer.T, 0)).sum(0)
     w = dirs[np.argmax(vals, axis=1)]                                  # (runs, p)
     best = vals.max(axis=1)
     for _ in range(ASCENT_STEPS):

@@ -173,7 +173,7 @@ def game_key(scenario, wait: int, budget: float, family: str, correlation, cost:
 
 
 #: Bumped whenever the clairvoyant stealthy reach could change for the same inputs.
-REACH_VERSION = "1"
+REACH_VERSION = "2"
 
 
 def reach_key(scenario, level: float, policy, lo: int, hi: int, times) -> str:
