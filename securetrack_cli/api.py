@@ -310,7 +310,7 @@ def run_optimize(scenario: ScenarioLike = None, *, sweep=None, robust: str | Non
                  cache=None, n_jobs: int = 1,
                  progress: Callable[[int, int], None] | None = None,
                  boundaries: str = "exact", gradient: bool | None = None,
-                 search: str = "auto") -> OptimizeData:
+                 search: str = "auto", reach_limit: float | None = None) -> OptimizeData:
     """``securetrack optimize``: the optimal switching policy at every (D, alpha) past the
     grid (any number of selectable sensors), its KKT certificate and the regime boundaries,
     as :class:`OptimizeData` (``policy`` (n_D, n_alpha, N, N), ``J_star``, ``regime``,
@@ -320,14 +320,23 @@ def run_optimize(scenario: ScenarioLike = None, *, sweep=None, robust: str | Non
     result's ``robust``. ``search``: "auto", "gradient" or "pattern" (``optimize
     --search``); ``boundaries``: "exact" or "bisection" (``optimize --boundaries``);
     ``gradient``: also the exact derivatives at every optimum (``optimize --gradient``;
-    default: with the gradient search or exact boundaries)."""
+    default: with the gradient search or exact boundaries). ``reach_limit`` [m]: also the
+    least-J policy whose stealthy steady reach is at most it, per (D, alpha), as the
+    result's ``reach_limited`` (``optimize --reach-limit``; the reach is
+    :func:`stealthy_reach`'s, on the scenario's ``simulation`` section)."""
     from .workflows.optimize import plan_optimize, run_optimize as _run
+    from .workflows.reach_limit import plan_reach_limit, with_reach_limit
+    from .workflows.tasks import Progress
 
     s = load_scenario(scenario)
     sweep_data = sweep if (sweep is None or isinstance(sweep, SweepData)) else read_sweep(sweep)
     interval = parse_interval(robust, flags=False) if robust is not None else None
     plan = plan_optimize(s, sweep_data, interval, search, boundaries, gradient)
-    return _run(plan, cache=_cache(cache), n_jobs=check_jobs(n_jobs), progress=progress)
+    limit = None if reach_limit is None else plan_reach_limit(s, reach_limit)
+    jobs, tally, kept = check_jobs(n_jobs), Progress(progress), _cache(cache)
+    data = _run(plan, cache=kept, n_jobs=jobs, progress=tally)
+    return data if limit is None else with_reach_limit(data, limit, cache=kept, n_jobs=jobs,
+                                                       progress=tally)
 
 
 def run_study(scenario: ScenarioLike = None, *, paired: bool = False,

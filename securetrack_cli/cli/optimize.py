@@ -12,7 +12,7 @@ from ..workflows import parallel
 from . import options
 from .console import (cache_words, input_path, interruptible, load, notice, out,
                       output_path, recorded_scenario, run_tracked, save_result, slice_cache)
-from .text import optimize_lines, robust_block
+from .text import optimize_lines, reach_limited_lines, robust_block
 
 
 @interruptible()
@@ -30,11 +30,13 @@ def optimize(
     boundary_method: str = typer.Option("exact", "--boundaries", metavar="exact|bisection", help="How the regime boundaries are located: exact: roots of the derivative conditions or crossings of two local minima, to 1e-12, each certified by the regime on both sides (a change it cannot certify, and every change of three or more sensors, is bisected); bisection: on the regime, to 1e-6."),
     with_gradient: bool = typer.Option(False, "--gradient", help="Also write the exact derivatives of J at every optimum (/optimize/gradient; always with the gradient search or exact boundaries)."),
     robust_interval: Optional[str] = options.robust("Also the robust policies for alpha known only to lie in [LOW, HIGH] (minimax regret and worst case, per D), written to /optimize/robust."),
+    reach_limit: Optional[float] = typer.Option(None, "--reach-limit", metavar="R", help="Also, per (D, alpha), the policy of least J_est whose clairvoyant stealthy steady reach is at most R [m] (else the least reach), among P* and the (p, q) grid of stealth --frontier, against the scenario's simulation.spoof (with its level) and simulation.detector, on simulation.runs runs of simulation.duration; written to /optimize/reach_limited. Policies are tried in increasing J and a policy's runs stop once their mean exceeds R; each reach costs about 0.15 s CPU per 25 runs of 60 s, cached."),
 ) -> None:
     """The optimal policy at every (D, alpha) past the grid, its certificate and the regime boundaries."""
     from ..store.common import prepare_output, probe_readable
     from ..store.files import read_sweep
-    from ..workflows.optimize import plan_optimize, run_optimize
+    from ..workflows.optimize import plan_optimize
+    from ..workflows.reach_limit import plan_reach_limit
     from ..workflows.options import check_jobs, parse_interval
 
     sweep_data = None
@@ -54,13 +56,13 @@ def optimize(
     # what has no meaning for the scenario is refused now, before any work
     plan = plan_optimize(scenario, sweep_data, interval, search, boundary_method,
                          True if with_gradient else None, flags=True)
+    limit = None if reach_limit is None else plan_reach_limit(scenario, reach_limit, flags=True)
     prepare_output(path)
     start = time.perf_counter()
     data, tally = run_tracked(
         "optimize", "tasks", quiet, backend, scheduler, n_jobs,
-        lambda n_jobs, tally: run_optimize(plan, cache=cache, n_jobs=n_jobs, progress=tally,
-                                           notice=notice,
-                                           log=lambda line: out.print(line, markup=False)))
+        lambda n_jobs, tally: _optimize(plan, limit, cache=cache, n_jobs=n_jobs,
+                                        progress=tally))
     save_result(data, path)
     elapsed = time.perf_counter() - start
     if not quiet:
@@ -69,7 +71,24 @@ def optimize(
         if data.robust is not None:  # the table show prints of /optimize/robust
             for line in robust_block(data.robust):
                 out.print(line, markup=False)
+        if data.reach_limited is not None:
+            for line in reach_limited_lines(data):
+                out.print(line, markup=False)
     source = cache_words(tally)
     out.print(f"wrote {path}  ({len(data.wait) * len(data.alpha)} slices and "
               f"{len(data.boundaries['alpha'])} boundaries, {tally.total} tasks: {source}; "
               f"{elapsed:.1f} s)")
+
+
+def _optimize(plan, limit, *, cache, n_jobs: int, progress):
+    """The optimize run of ``plan`` and, with a reach ``limit``, its reach-limited policies,
+    on one progress tally."""
+    from ..workflows.optimize import run_optimize
+    from ..workflows.reach_limit import with_reach_limit
+
+    log = lambda line: out.print(line, markup=False)  # noqa: E731
+    data = run_optimize(plan, cache=cache, n_jobs=n_jobs, progress=progress, notice=notice,
+                        log=log)
+    return data if limit is None else with_reach_limit(data, limit, cache=cache,
+                                                       n_jobs=n_jobs, progress=progress,
+                                                       log=log)

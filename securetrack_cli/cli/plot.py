@@ -26,7 +26,7 @@ def plot(
     simulate_file: Optional[Path] = typer.Option(None, "--simulate", help="Detect: a simulate file of the same scenario (and seed) whose Monte Carlo share of runs with an alarm is drawn on the exact curves."),
 ) -> None:
     """Draw the figures of a result file (read only, never recomputed): one image each."""
-    from ..plots.optimize import robust_figures
+    from ..plots.optimize import reach_limit_figures, robust_figures
     from ..plots.sweep import sweep_figures
     from ..policy.regimes import sweep_regimes
     from ..store.common import as_umask_says, prepare_directory, probe_readable
@@ -58,6 +58,8 @@ def plot(
             figures.update(_optimize_plots(found.optimize, words))
             if found.optimize.robust is not None:
                 figures.update(robust_figures(found.optimize.robust, words))
+            if found.optimize.reach_limited is not None:
+                figures.update(reach_limit_figures(found.optimize, words))
         sim = found.simulate
         if sim is not None:
             figures.update(_simulate_plots(sim, words))

@@ -9,7 +9,8 @@ import typer
 
 from ..errors import UserError
 from .console import input_path, interruptible, out
-from .text import (integrity_lines, optima_table, optimize_lines, robust_block,
+from .text import (integrity_lines, optima_table, optimize_lines, reach_limited_lines,
+                   robust_block,
                    simulate_lines)
 
 
@@ -66,6 +67,9 @@ def show(file: Path = typer.Argument(..., help="A securetrack HDF5 file."),
             out.print("  " + line, markup=False)
         if opt.robust is not None:
             for line in robust_block(opt.robust):
+                out.print(line, markup=False)
+        if opt.reach_limited is not None:
+            for line in reach_limited_lines(opt):
                 out.print(line, markup=False)
     if sim is not None:  # the table simulate printed when it wrote the file
         settings = None if scenario is None else scenario.simulation
@@ -195,6 +199,8 @@ def _show_document(file: Path, found, cfg: dict, checked: list[str] | None) -> d
         }
         if opt.robust is not None:
             doc["robust"] = _robust_document(opt.robust)
+        if opt.reach_limited is not None:
+            doc["reach_limited"] = _reach_limited_document(opt)
     if sim is not None:
         doc["simulate"] = {
             "alpha": sim.alpha, "wait": sim.wait, "runs": sim.runs, "steps": sim.steps,
@@ -283,6 +289,20 @@ def _robust_document(rob) -> dict:
                                          "J_worst": rob.J_worst[i],
                                          "free": free(rob.worst_p[i], rob.worst_q[i])}}
                          for i, d in enumerate(np.asarray(rob.wait))]}
+
+
+def _reach_limited_document(opt) -> dict:
+    """show --json's ``reach_limited`` block: the limit, the level, the flight, and per (D,
+    alpha) the chosen policy, its J and reach, P*'s J and reach."""
+    rl = opt.reach_limited
+    return {"reach_limit": rl.limit, "level": rl.level, "grid_step": rl.grid_step,
+            **{k: v for k, v in rl.attrs.items()},
+            "policies": [{"wait": d, "alpha": a, "p": rl.p[i, k], "q": rl.q[i, k],
+                          "J": rl.J[i, k], "reach": rl.reach[i, k],
+                          "within": bool(rl.reach[i, k] <= rl.limit),
+                          "J_star": opt.J_star[i, k], "reach_star": rl.reach_star[i, k],
+                          "evaluated": rl.evaluated[i, k]}
+                         for i, d in enumerate(opt.wait) for k, a in enumerate(opt.alpha)]}
 
 
 def _defences_document(sim) -> dict:

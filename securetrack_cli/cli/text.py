@@ -91,6 +91,36 @@ def robust_lines(wait, low, high, rob: dict, wc: dict) -> list[str]:
     return lines
 
 
+def reach_limited_lines(data) -> list[str]:
+    """The text block of ``optimize --reach-limit`` (and of ``show``) for
+    /optimize/reach_limited: per D, the rows where the chosen policy changes along alpha
+    (and the last), its J_est price over J* and its reach next to P*'s."""
+    rl = data.reach_limited
+    a = rl.attrs
+    lines = [f"reach limit {rl.limit:g} m: least J_est with steady stealthy reach <= the "
+             f"limit (level {rl.level:g}, {a.get('runs')} runs, seed {a.get('seed')}; "
+             f"P* and the (p, q) grid of step {rl.grid_step:g})",
+             f"  {'D':>3} {'alpha':>6} {'p':>5} {'q':>5} {'J':>12} {'price':>8} "
+             f"{'reach [m]':>11} {'P* reach [m]':>12} {'tried':>5}"]
+    if a.get("unbounded"):
+        lines.insert(1, f"  unbounded where the spoofed sensor is used: {a['unbounded']}")
+    with np.errstate(invalid="ignore", divide="ignore"):
+        price = rl.J / data.J_star - 1
+    for i, d in enumerate(data.wait):
+        prev = None
+        for k, al in enumerate(data.alpha):
+            pol = (rl.p[i, k], rl.q[i, k])
+            if pol != prev or k == len(data.alpha) - 1:
+                over = "  (above the limit: the least reach)" if rl.reach[i, k] > rl.limit \
+                    else ""
+                lines.append(f"  {int(d):>3} {al:>6.3f} {rl.p[i, k]:>5.3g} {rl.q[i, k]:>5.3g} "
+                             f"{rl.J[i, k]:>12.6g} {price[i, k]:>+8.1%} "
+                             f"{rl.reach[i, k]:>11.4g} {rl.reach_star[i, k]:>12.4g} "
+                             f"{int(rl.evaluated[i, k]):>5}{over}")
+            prev = pol
+    return lines
+
+
 def names_of_file(info):
     """The :class:`~securetrack_cli.model.naming.Names` of the scenario a result records
     (its ``config`` attribute); neutral names if it cannot be read."""

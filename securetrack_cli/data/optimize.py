@@ -1,5 +1,6 @@
 """The optimal policy past the grid (eq. 24 for any number of sensors), its certificate and
-regime boundaries; the robust policies for an interval of alpha."""
+regime boundaries; the robust policies for an interval of alpha; the least-J policy within
+a stealthy-reach limit."""
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -40,6 +41,28 @@ class RobustData:
 
 
 @dataclass(frozen=True, eq=False)
+class ReachLimited:
+    """At every (D, alpha) (arrays (n_D, n_alpha)): the policy ``p``, ``q`` with the least
+    J_est (``J``) whose clairvoyant stealthy steady reach ``reach`` [m] is at most ``limit``
+    (else the least-reach policy: ``reach > limit`` there), among the optimum P* and the
+    (p, q) grid of ``grid_step``; ``reach_star`` the reach of P*; ``evaluated`` the policies
+    whose reach was computed (in increasing J, up to the first within the limit).
+    ``level``: the spoofer's per-step alarm probability; ``attrs``: the flight the reach is
+    computed on (runs, seed, duration, spoof and detector words)."""
+
+    limit: float
+    level: float
+    grid_step: float
+    p: np.ndarray
+    q: np.ndarray
+    J: np.ndarray
+    reach: np.ndarray
+    reach_star: np.ndarray
+    evaluated: np.ndarray
+    attrs: dict
+
+
+@dataclass(frozen=True, eq=False)
 class OptimizeData:
     """The optimum at every (D, alpha), arrays (n_D, n_alpha, ...): ``policy`` (N, N) the
     switching matrix P*; ``J_star``; ``usage`` (N,) the share of time on each sensor;
@@ -49,7 +72,9 @@ class OptimizeData:
     start grid's optimum; ``gradient`` (d + 1,) dJ/dx then dJ/dalpha (NaN where not
     computed). ``boundaries`` and ``samples``: 1-D arrays (:data:`BOUNDARY_FIELDS`,
     :data:`SAMPLE_FIELDS`). ``attrs``: how it was found (search, boundaries, start grid,
-    tolerances). ``robust``: the robust policies (``optimize --robust``) or None."""
+    tolerances). ``robust``: the robust policies (``optimize --robust``) or None;
+    ``reach_limited``: the least-J policies within a stealthy-reach limit (``optimize
+    --reach-limit``) or None."""
 
     info: ResultFile
     wait: np.ndarray
@@ -69,6 +94,7 @@ class OptimizeData:
     regime_names: dict
     attrs: dict
     robust: RobustData | None = None
+    reach_limited: ReachLimited | None = None
 
     @property
     def n_sensors(self) -> int:

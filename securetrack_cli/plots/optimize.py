@@ -1,7 +1,8 @@
 """The figures of an optimize file: the refined Fig. 2 per D (continuous p*(α), q*(α) with
 the exact regime boundaries), the regime map from those boundaries and, for three or more
 sensors, each sensor's share of time (:func:`optimize_figures`); and the robust defence's
-J(α) of fixed policies next to J*(α) (:func:`robust_figures`, from a stored robust result).
+J(α) of fixed policies next to J*(α) (:func:`robust_figures`, from a stored robust result);
+the price in J of a stealthy-reach limit (:func:`reach_limit_figures`).
 
 Regimes are the codes of :mod:`securetrack_cli.policy.regimes`, coloured as in
 :mod:`securetrack_cli.plots.style`.
@@ -26,6 +27,7 @@ __all__ = [
     "fig_robust",
     "fig_sensor_usage",
     "optimize_figures",
+    "reach_limit_figures",
     "regime_segments",
     "robust_figures",
 ]
@@ -314,3 +316,32 @@ def robust_figures(data, words: Names = PAPER_NAMES) -> dict:
              f"worst case ({data.worst_p[i]:.3g}, {data.worst_q[i]:.3g})": c["J_worst_case"][ok]},
             data.low, data.high, int(d), words)
     return figs
+
+
+# --------------------------------------------------------------------------- reach limit
+def reach_limit_figures(data, words: Names = PAPER_NAMES) -> dict:
+    """``plot``'s figure of /optimize/reach_limited: ``reach-limit``, per D J*(alpha)
+    (thin) and the J of the least-J policy within the reach limit (thick; an open marker
+    where no policy is within it, the least reach's J)."""
+    rl = data.reach_limited
+    alpha = as_vector("alpha", data.alpha)
+    fig = new_figure(COLUMN_WIDTH, 2.6)
+    ax = fig.add_subplot()
+    shades = ("#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e")
+    for i, d in enumerate(np.asarray(data.wait)):
+        c = shades[i % len(shades)]
+        ax.plot(alpha, finite_or_nan(data.J_star[i]), color=c, linewidth=0.9, linestyle=":",
+                marker=".", label=f"J* (D = {int(d)})")
+        line, = ax.plot(alpha, finite_or_nan(rl.J[i]), color=c, linewidth=1.6, marker="o",
+                        markersize=3, label=f"reach <= {rl.limit:g} m (D = {int(d)})")
+        line.set_gid(f"reach_limited-D{int(d)}")
+        over = rl.reach[i] > rl.limit
+        if over.any():
+            ax.plot(alpha[over], rl.J[i][over], linestyle="none", marker="o", markersize=6,
+                    markerfacecolor="none", markeredgecolor=c)
+    style_axes(ax, "attack probability α [-]",
+               words.with_unit(r"bound $J = \mathrm{tr}\,\bar{\Pi}$", words.j_unit()),
+               f"Least J with stealthy reach at most {rl.limit:g} m (level {rl.level:g})")
+    fit_legend(fig, handles=ax.get_lines(), loc="outside lower center", ncols=2,
+               fontsize=FS_LEGEND, frameon=False)
+    return {"reach-limit": fig}

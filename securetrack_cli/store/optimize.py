@@ -1,7 +1,8 @@
 """The ``/optimize`` layout: the optimal switching matrix P* per (D, alpha) (eq. (24) for any
 number of sensors), its J*, regime, box coordinates and KKT multipliers, the regime
 boundaries along alpha and the optima the boundary search computed; and
-``/optimize/robust``: the robust policies for an interval of alpha. Writer and reader."""
+``/optimize/robust``: the robust policies for an interval of alpha; ``/optimize/reach_limited``:
+the least-J policy within a stealthy-reach limit. Writer and reader."""
 from __future__ import annotations
 
 from pathlib import Path
@@ -9,7 +10,8 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from ..data.optimize import BOUNDARY_FIELDS, SAMPLE_FIELDS, OptimizeData, RobustData
+from ..data.optimize import (BOUNDARY_FIELDS, SAMPLE_FIELDS, OptimizeData, ReachLimited,
+                             RobustData)
 from ..data.provenance import ResultFile
 from ..errors import UserError
 from ..model.chain import free_coordinates
@@ -116,6 +118,8 @@ def write(f: h5py.File, data: OptimizeData) -> None:
             write_dataset(sg, name, arr)
     if data.robust is not None:
         write_robust(g, data.robust, words)
+    if data.reach_limited is not None:
+        write_reach_limited(g, data.reach_limited, axes)
 
 
 def read(f: h5py.File, info: ResultFile) -> OptimizeData:
@@ -155,9 +159,11 @@ def read(f: h5py.File, info: ResultFile) -> OptimizeData:
     attrs = {k: (as_text(v) if isinstance(v, (bytes, str)) else v) for k, v in g.attrs.items()
              if k not in ("regime_codes", "regime_labels", "n_sensors")}
     robust = read_robust(g[ROBUST], path) if isinstance(g.get(ROBUST), h5py.Group) else None
+    limited = (read_reach_limited(g[REACH_LIMITED], path, lead)
+               if isinstance(g.get(REACH_LIMITED), h5py.Group) else None)
     return OptimizeData(info=info, wait=wait, alpha=alpha, boundaries=bounds,
                         samples=samples, regime_names=dict(zip(codes, labels)), attrs=attrs,
-                        robust=robust, **arrays)
+                        robust=robust, reach_limited=limited, **arrays)
 
 
 # --------------------------------------------------------------------------- /optimize/robust
@@ -249,3 +255,60 @@ def read_robust(rg: h5py.Group, path: Path) -> RobustData:
     return RobustData(wait=a["wait"], low=float(a["low"]), high=float(a["high"]),
                       curves=curves, **{f: a[n] for n, f in ROBUST_DATASETS.items()},
                       **{f: w[n] for n, f in WORST_CASE_DATASETS.items()})
+
+
+# --------------------------------------------------------------------------- /optimize/reach_limited
+
+REACH_LIMITED = "reach_limited"
+#: Datasets of ``/optimize/reach_limited``, each (D, alpha), with their long names.
+REACH_DATASETS = {
+    "p": "p of the least-J policy within the reach limit (else of the least reach)",
+    "q": "q of that policy",
+    "J": "its J_est (eq. 22)",
+    "reach": "its clairvoyant stealthy steady reach [m] (mean over the runs at the end)",
+    "reach_star": "the steady reach of the optimum P* [m]",
+    "evaluated": "policies whose reach was computed (in increasing J, P* first)",
+}
+#: Scalar attributes of the group (the ReachLimited field each holds).
+REACH_ATTRS = {"reach_limit": "limit", "level": "level", "grid_step": "grid_step"}
+
+
+def write_reach_limited(g: h5py.Group, rl: ReachLimited, axes: dict) -> None:
+    """``reach_limited/{p, q, J, reach, reach_star, evaluated}`` (D, alpha) inside ``g``
+    (``/optimize``) on its dimension scales ``axes``, the limit, level, grid step and the
+    flight as attributes; shapes checked first (ValueError)."""
+    lead = (axes["wait"].shape[0], axes["alpha"].shape[0])
+    for name in REACH_DATASETS:
+        if np.shape(getattr(rl, name)) != lead:
+            raise ValueError(f"reach_limited: {name} has shape {np.shape(getattr(rl, name))}, "
+                             f"expected {lead}")
+    rg = g.create_group(REACH_LIMITED)
+    rg.attrs["description"] = (
+        "at every (D, alpha): the policy with the least J_est whose clairvoyant stealthy "
+        "steady reach is at most reach_limit, among P* and the (p, q) grid of step "
+        "grid_step (p = q = 0 left out); where none is, the least reach (reach > "
+        "reach_limit); the spoofer accepts the per-step alarm probability level")
+    for attr, field in REACH_ATTRS.items():
+        rg.attrs[attr] = float(getattr(rl, field))
+    for key, val in rl.attrs.items():
+        rg.attrs[key] = val
+    for name, long in REACH_DATASETS.items():
+        arr = np.asarray(getattr(rl, name), np.int64 if name == "evaluated" else float)
+        ds = write_dataset(rg, name, arr, long_name=long)
+        ds.dims[0].attach_scale(axes["wait"])
+        ds.dims[1].attach_scale(axes["alpha"])
+
+
+def read_reach_limited(rg: h5py.Group, path: Path, lead: tuple[int, int]) -> ReachLimited:
+    """The :class:`ReachLimited` of an ``/optimize/reach_limited`` group, every dataset
+    verified against the axes (``lead``: (n_D, n_alpha))."""
+    require_members(rg, path, datasets=tuple(REACH_DATASETS), attrs=tuple(REACH_ATTRS))
+    a = read_all(rg, tuple(REACH_DATASETS), path)
+    bad = [n for n in REACH_DATASETS if a[n].shape != lead]
+    if bad:
+        raise UserError(f"{path}: /optimize/reach_limited: {', '.join(bad)} do not match the "
+                        f"axes {lead}")
+    attrs = {k: (as_text(v) if isinstance(v, (bytes, str)) else v) for k, v in rg.attrs.items()
+             if k not in REACH_ATTRS and k != "description"}
+    return ReachLimited(attrs=attrs, **{f: float(rg.attrs[k]) for k, f in REACH_ATTRS.items()},
+                        **a)

@@ -48,16 +48,19 @@ class StealthPlan:
 
 
 def plan_stealth(scenario, policies, *, level: float | None = None, frontier: bool = False,
-                 reach_limit: float | None = None, flags: bool = False) -> StealthPlan:
+                 reach_limit: float | None = None, flags: bool = False,
+                 what: str = "stealth") -> StealthPlan:
     """Everything ``stealth`` checks before computing, for a scenario whose simulate
-    options are applied (:func:`simulate.settings`); UserError in one line otherwise."""
+    options are applied (:func:`simulate.settings`); UserError in one line otherwise.
+    ``what``: who asks for the reach, as the messages name it (``optimize --reach-limit``
+    asks with no policies and no frontier)."""
     from ..simulation.spoof import Detector, Integrity
     from .simulate import plan_simulation
 
     sim = scenario.simulation
     opt = (lambda name: f"--{name.replace('_', '-')}") if flags else (lambda name: name)
     if sim.spoof is None:
-        raise UserError(f"{scenario.name}: stealth needs simulation.spoof (the spoofed sensor "
+        raise UserError(f"{scenario.name}: {what} needs simulation.spoof (the spoofed sensor "
                         "and its rows)")
     dc = sim.detector
     if dc is not None and dc.type == "cusum":
@@ -72,9 +75,9 @@ def plan_stealth(scenario, policies, *, level: float | None = None, frontier: bo
                         "simulation.plant linear and simulation.estimator kf")
     level = sim.spoof.level if level is None else level
     if level is None:
-        raise UserError(f"{scenario.name}: stealth needs {opt('level')} or "
-                        "simulation.spoof.level (the per-step alarm probability the spoofer "
-                        "accepts)")
+        given = f"{opt('level')} or " if what == "stealth" else ""
+        raise UserError(f"{scenario.name}: {what} needs {given}simulation.spoof.level (the "
+                        "per-step alarm probability the spoofer accepts)")
     false_alarm = 0.01 if dc is None else dc.false_alarm
     if not false_alarm < float(level) < 1:
         raise UserError(f"{opt('level')}: must be in ({false_alarm:g}, 1) (above the "
@@ -117,7 +120,9 @@ def reach_task(shared, policy: np.ndarray, lo: int, hi: int, times) -> np.ndarra
                         np.asarray(times, np.int64), lo, hi)
 
 
-def _grid() -> list[tuple[float, float]]:
+def frontier_grid() -> list[tuple[float, float]]:
+    """The frontier's (p, q) grid: 0, FRONTIER_STEP, ..., 1 on both axes, p = q = 0 left
+    out."""
     axis = np.round(np.arange(0.0, 1.0 + 1e-9, FRONTIER_STEP), 12)
     return [(float(p), float(q)) for p in axis for q in axis if p + q > 0]
 
@@ -166,7 +171,7 @@ def run_stealth(plan: StealthPlan, *, cache=None, n_jobs: int = 1,
             resolve_policies(sp, cache=cache, log=log).items()}
     times = reach_times(inputs.steps, TIME_POINTS)
     last = np.array([inputs.steps])
-    grid = _grid() if plan.frontier else []
+    grid = frontier_grid() if plan.frontier else []
     grid_mats = [as_policy(pq, n_sel) for pq in grid]
     bounds = [(lo, min(lo + CHUNK_RUNS, sim.runs)) for lo in range(0, sim.runs, CHUNK_RUNS)]
     wanted = {}    # tag -> key; one task per key (the same policy asked twice, or on the grid)

@@ -1,0 +1,189 @@
+"""``optimize --reach-limit R``: at every (D, alpha) of an optimize result, the policy with
+the least J_est (eq. 22) whose clairvoyant stealthy steady reach (``stealth``'s: the mean
+over simulate's runs of the reach at the end of the flight) is at most R, among the slice's
+optimum P* and the (p, q) grid of ``stealth --frontier``; where every one's reach is above
+R, the one with the least reach.
+
+A slice's candidates are tried in increasing J, P* first: the first whose reach is at most
+R is the answer over all of them, so a slice costs one reach per candidate cheaper than its
+answer, plus its own. Each round computes the next candidate of every open slice as cached
+tasks through the engine (key :func:`keys.reach_key`, the same as ``stealth --frontier``'s
+at that alpha and D, in the same chunks of runs); the answer depends only on the
+candidates' J and reach, so it is the same for any number of jobs.
+"""
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from ..data.optimize import OptimizeData, ReachLimited
+from ..errors import UserError
+from .options import spelled
+
+
+@dataclass(frozen=True, eq=False)
+class ReachLimitPlan:
+    """A checked reach limit: the stealth plan of the scenario (no policies: its inputs,
+    tracker, level and integrity attack) and the limit R [m]."""
+
+    stealth: object
+    limit: float
+
+
+def plan_reach_limit(scenario, limit, *, flags: bool = False) -> ReachLimitPlan:
+    """Everything ``optimize --reach-limit`` checks before computing: a positive limit, two
+    selectable sensors, and what ``stealth`` checks of the spoof, the detector and the
+    flight (:func:`stealth.plan_stealth`); UserError in one line otherwise."""
+    from .simulate import selectable_names, settings
+    from .stealth import plan_stealth
+
+    name = spelled("reach_limit", flags)
+    try:
+        value = float(limit)
+    except (TypeError, ValueError):
+        value = float("nan")
+    if not (np.isfinite(value) and value > 0):
+        raise UserError(f"{name}: must be a positive distance [m], got {limit!r}")
+    system = scenario.system()
+    if system.n_selectable != 2:
+        raise UserError(f"{name}: the policies weighed are P* and the (p, q) grid of two "
+                        f"selectable sensors; this scenario has {system.n_selectable} (use "
+                        "stealth --policy P=[[...]] for the reach of given matrices)")
+    flight = settings(scenario)
+    some = selectable_names(system)[:1]     # the plan's inputs need a policy; none is flown
+    return ReachLimitPlan(plan_stealth(flight, some, flags=flags, what=name), value)
+
+
+def slice_reach_task(shared, policy: np.ndarray, alpha: float, wait: int, lo: int, hi: int,
+                     times) -> np.ndarray:
+    """(hi - lo, len(times)) the reach of runs lo..hi-1 of ``policy`` at (alpha, D): the
+    values of :func:`stealth.reach_task` for that alpha and D (a cached task)."""
+    from ..simulation.reach import policy_reach
+
+    inputs, tracker, integrity, seed, runs = shared
+    return policy_reach(inputs, tracker, policy, alpha, wait, seed, runs, integrity,
+                        np.asarray(times, np.int64), lo, hi)
+
+
+def candidates(data: OptimizeData, inputs, i: int, k: int) -> list[tuple[float, float, float,
+                                                                          np.ndarray]]:
+    """The policies weighed at slice (i, k): [(J, p, q, P)], P* first, then the grid's by
+    increasing J (ties: grid order; a J that is not finite last)."""
+    from ..simulation.inputs import as_policy
+    from ..simulation.montecarlo import policy_bounds
+    from .stealth import frontier_grid
+
+    grid = frontier_grid()
+    mats = np.stack([as_policy(pq, 2) for pq in grid])
+    j = policy_bounds(inputs, mats, float(data.alpha[k]), int(data.wait[i]))
+    order = sorted(range(len(grid)), key=lambda g: (not np.isfinite(j[g]), j[g], g))
+    star = (float(data.J_star[i, k]), float(data.x[i, k, 0]), float(data.x[i, k, 1]),
+            np.asarray(data.policy[i, k], float))
+    return [star] + [(float(j[g]), grid[g][0], grid[g][1], mats[g]) for g in order]
+
+
+def with_reach_limit(data: OptimizeData, plan: ReachLimitPlan, *, cache=None, n_jobs: int = 1,
+                     backend: str | None = None, progress=None,
+                     log: Callable[[str], None] | None = None) -> OptimizeData:
+    """``data`` with its ``reach_limited``: the least-J policy within the reach limit at
+    every (D, alpha) (module docstring)."""
+    from ..simulation.reach import noncentrality
+    from .keys import reach_key
+    from .stealth import CHUNK_RUNS, FRONTIER_STEP
+    from .tasks import Task, as_progress, run_tasks
+
+    progress = as_progress(progress)
+    sp = plan.stealth.simulation
+    scenario, inputs = sp.scenario, sp.inputs
+    sim = scenario.simulation
+    level, limit = plan.stealth.level, plan.limit
+    slices = [(i, k) for i in range(len(data.wait)) for k in range(len(data.alpha))]
+    cands = {s: candidates(data, inputs, *s) for s in slices}
+    flights = {s: dataclasses.replace(scenario, simulation=dataclasses.replace(
+        sim, alpha=float(data.alpha[s[1]]), wait=int(data.wait[s[0]]))) for s in slices}
+    bounds = [(lo, min(lo + CHUNK_RUNS, sim.runs)) for lo in range(0, sim.runs, CHUNK_RUNS)]
+    last = np.array([inputs.steps])
+    shared = (inputs, sp.tracker, plan.stealth.integrity, int(sim.seed), int(sim.runs))
+    n_runs = int(sim.runs)
+
+    def batch(requests) -> dict[tuple, np.ndarray]:
+        """{(slice, candidate, lo): the reach at the end of runs lo..hi-1} of [(slice,
+        candidate, lo, hi)], one engine run."""
+        tasks, wanted = {}, {}
+        for s, c, lo, hi in requests:
+            mat = cands[s][c][3]
+            key = reach_key(flights[s], level, mat, lo, hi, last)
+            wanted[s, c, lo] = key
+            tasks.setdefault(key, Task(key, key, (mat, float(data.alpha[s[1]]),
+                                                  int(data.wait[s[0]]), lo, hi, last)))
+        found = run_tasks(slice_reach_task, list(tasks.values()), cache=cache, n_jobs=n_jobs,
+                          backend=backend, setup=lambda: shared, progress=progress, log=log,
+                          valid=lambda v: v.ndim == 2 and v.shape[1] == 1,
+                          what="reach tasks", whose="this optimize")
+        return {r: found[key][:, -1] for r, key in wanted.items()}
+
+    total: dict[tuple, float] = {}      # (slice, candidate) -> sum of the runs' reach so far
+    chunks: dict[tuple, int] = {}       # (slice, candidate) -> chunks of runs computed
+    open_at = {s: 0 for s in slices}    # slice -> the candidate it tries
+    chosen: dict[tuple, int] = {}
+    fallback = []                       # slices where every candidate is above the limit
+
+    def add(values) -> None:
+        for (s, c, _lo), v in values.items():
+            total[s, c] = total.get((s, c), 0.0) + float(np.sum(v))
+            chunks[s, c] = chunks.get((s, c), 0) + 1
+
+    best: dict[tuple, int] = {}         # slice -> the best candidate within the limit so far
+
+    def tied(s, c) -> bool:             # the next candidate has the same J as the best
+        return s in best and c + 1 < len(cands[s]) and cands[s][c + 1][0] == cands[s][best[s]][0]
+
+    while open_at:     # one chunk of runs of every open slice's candidate per round
+        add(batch([(s, c) + bounds[chunks.get((s, c), 0)] for s, c in open_at.items()]))
+        for s, c in list(open_at.items()):
+            done = chunks[s, c] == len(bounds)
+            mean = total[s, c] / n_runs         # a reach is >= 0: the mean is at least this
+            if done and mean <= limit:
+                if s not in best or mean < total[s, best[s]] / n_runs:   # ties: the smaller
+                    best[s] = c                                           # reach, then order
+            elif not (done or (c > 0 and mean > limit)):
+                continue                         # its next chunk of runs
+            if tied(s, c) or (s not in best and c + 1 < len(cands[s])):
+                open_at[s] = c + 1
+                continue
+            if s in best:
+                chosen[s] = best[s]
+            else:
+                fallback.append(s)
+            del open_at[s]
+    # every candidate above the limit: the least reach needs all the runs of each
+    add(batch([(s, c) + bounds[h] for s in fallback for c in range(len(cands[s]))
+               for h in range(chunks.get((s, c), 0), len(bounds))]))
+    for s in fallback:
+        chosen[s] = min(range(len(cands[s])), key=lambda e: (total[s, e], cands[s][e][0], e))
+    tried = {s: 1 + max(c for (t, c) in chunks if t == s) for s in slices}
+    reach = {sc: v / n_runs for sc, v in total.items()}
+    shape = (len(data.wait), len(data.alpha))
+
+    def table(f, dtype=float):
+        return np.array([f(s) for s in slices], dtype=dtype).reshape(shape)
+
+    spoof, det = plan.stealth.integrity.spoof, plan.stealth.integrity.detector
+    system = inputs.system
+    tested = int(sum(system.sensors[i].rows for i in det.sensors if i == spoof.sensor))
+    attrs = dict(runs=int(sim.runs), seed=int(sim.seed), duration=float(sim.duration),
+                 false_alarm=float(det.level), sensor=system.sensors[spoof.sensor].name,
+                 rows=",".join(sim.spoof.states),
+                 tested=",".join(system.sensors[i].name for i in det.sensors),
+                 noncentrality=float(noncentrality(level, det.level, tested))
+                 if tested else float("nan"), unbounded=plan.stealth.unbounded)
+    return dataclasses.replace(data, reach_limited=ReachLimited(
+        limit=float(limit), level=float(level), grid_step=float(FRONTIER_STEP),
+        p=table(lambda s: cands[s][chosen[s]][1]), q=table(lambda s: cands[s][chosen[s]][2]),
+        J=table(lambda s: cands[s][chosen[s]][0]), reach=table(lambda s: reach[s, chosen[s]]),
+        reach_star=table(lambda s: reach[s, 0]),
+        evaluated=table(lambda s: tried[s], np.int64),
+        attrs=attrs))
