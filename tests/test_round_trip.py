@@ -63,6 +63,15 @@ def test_optimize_with_its_robust_policies(tmp_path):
     np.testing.assert_array_equal(back.p_star, data.policy[..., 0, 1])
 
 
+def test_optimize_with_its_reach_limited_policies(tmp_path):
+    scenario = {"name": "round-trip-reach", "wait": [0, 1], "alpha": [0.2, 0.6], "grid": GRID,
+                "simulation": {"runs": 3, "duration": 1.0, "detector": {"type": "chi2"},
+                               "spoof": {"sensor": "gps", "kind": "stealthy", "level": 0.05}}}
+    data = st.run_optimize(scenario, reach_limit=0.5)
+    assert data.reach_limited is not None and data.reach_limited.attrs["unbounded"] == ""
+    assert_same(_back(data, tmp_path / "o.h5"), data, skip=NEW_ON_DISK)
+
+
 def test_simulate_with_its_defences_and_detector(tmp_path):
     data = st.run_simulation(SCENARIO, policies=["adaptive", "gps", "p=0.3,q=0.6"],
                              alpha=0.4, wait=1)

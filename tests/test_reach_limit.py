@@ -1,0 +1,141 @@
+"""``optimize --reach-limit``: against a plain loop over every policy weighed (P* and the
+frontier's grid, each policy's reach over all its runs), the chosen policy is the least-J
+one within the limit (ties: the smaller reach), the least reach below every policy's, the
+jamming optimum above all; the same for one job and two; its refusals are one line."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import securetrack_cli as st
+from securetrack_cli.errors import UserError
+from securetrack_cli.simulation.inputs import as_policy
+from securetrack_cli.simulation.reach import largest_sum_of_norms, policy_reach
+from securetrack_cli.workflows.stealth import frontier_grid
+
+SPOOF = {"sensor": "gps", "kind": "stealthy", "level": 0.02}
+CHI2 = {"type": "chi2", "false_alarm": 0.01}
+#: The paper's physics, two slices, a short flight of few runs.
+TINY = {"name": "reach-limit", "wait": [0], "alpha": [0.2, 0.5],
+        "simulation": {"runs": 30, "duration": 2.0, "spoof": SPOOF, "detector": CHI2}}
+
+
+@pytest.fixture(scope="module")
+def plain(tmp_path_factory):
+    """Per slice: every policy weighed [(J, p, q, steady reach)] by a plain loop, and the
+    optimize result whose P* they start from."""
+    from securetrack_cli.workflows.reach_limit import plan_reach_limit
+
+    cache = tmp_path_factory.mktemp("cache")
+    base = st.run_optimize(TINY, cache=cache)
+    plan = plan_reach_limit(st.load_scenario(TINY), 1.0)
+    sp = plan.stealth.simulation
+    sim = sp.scenario.simulation
+    out = {}
+    for k, a in enumerate(base.alpha):
+        mats = [np.asarray(base.policy[0, k])] + [as_policy(pq, 2) for pq in frontier_grid()]
+        pq = [tuple(base.x[0, k])] + frontier_grid()
+        j = st.j_est_policies(np.stack(mats), alpha=a, wait=0, scenario=TINY)
+        rows = []
+        for m, (p, q), jj in zip(mats, pq, j):
+            r = policy_reach(sp.inputs, sp.tracker, m, a, 0, sim.seed, sim.runs,
+                             plan.stealth.integrity, [sp.inputs.steps])
+            rows.append((float(jj), p, q, float(r[:, -1].mean())))
+        out[k] = rows
+    return base, out, cache
+
+
+def _expected(rows, limit):
+    within = [r for r in rows if r[3] <= limit * (1 + 1e-12)]
+    if within:
+        j = min(r[0] for r in within)
+        return min((r for r in within if r[0] <= j * (1 + 1e-12)), key=lambda r: r[3])
+    return min(rows, key=lambda r: (r[3], r[0]))
+
+
+@pytest.mark.parametrize("where", ["middle", "below all", "above all"])
+def test_the_choice_is_the_plain_loops(plain, where):
+    base, rows, cache = plain
+    reaches = sorted(r[3] for rr in rows.values() for r in rr if r[3] > 0)
+    limit = {"middle": float(np.median(reaches)), "below all": reaches[0] / 10,
+             "above all": 10 * reaches[-1]}[where]
+    rl = st.run_optimize(TINY, reach_limit=limit, cache=cache).reach_limited
+    for k, rr in rows.items():
+        j, p, q, reach = _expected(rr, limit)
+        assert (rl.p[0, k], rl.q[0, k]) == pytest.approx((p, q), abs=1e-12)
+        assert rl.J[0, k] == pytest.approx(j, rel=1e-9)
+        assert rl.reach[0, k] == pytest.approx(reach, rel=1e-9, abs=1e-300)
+        assert rl.reach_star[0, k] == pytest.approx(rr[0][3], rel=1e-9, abs=1e-300)
+        if where == "above all":  # the jamming optimum, found first
+            assert rl.J[0, k] == base.J_star[0, k] and rl.evaluated[0, k] == 1
+        if where == "below all":  # the least reach, every policy's runs computed
+            assert rl.reach[0, k] > limit and rl.evaluated[0, k] == len(rr)
+    if where == "middle":
+        assert np.any(rl.J > base.J_star) and np.all(rl.reach <= limit)
+
+
+def test_one_job_or_two_the_same_numbers(plain):
+    _, rows, _ = plain
+    limit = float(np.median([r[3] for r in rows[0]]))
+    one = st.run_optimize(TINY, reach_limit=limit).reach_limited
+    two = st.run_optimize(TINY, reach_limit=limit, n_jobs=2).reach_limited
+    for name in ("p", "q", "J", "reach", "reach_star", "evaluated"):
+        np.testing.assert_array_equal(getattr(one, name), getattr(two, name))
+
+
+@pytest.mark.parametrize("change, words", [
+    ({"simulation": {"runs": 2}}, "needs simulation.spoof"),
+    ({"simulation": {"runs": 2, "spoof": SPOOF, "detector": dict(CHI2, type="cusum")}},
+     "cusum"),
+    ({"simulation": {"runs": 2, "spoof": SPOOF, "detector": CHI2, "estimator": "ekf",
+                     "plant": "nonlinear"}}, "linear"),
+])
+def test_what_the_reach_cannot_do_is_one_line(change, words):
+    with pytest.raises(UserError) as exc:
+        st.run_optimize({**TINY, **change}, reach_limit=1.0)
+    assert words in str(exc.value) and "\n" not in str(exc.value)
+    assert "reach_limit" in str(exc.value) or words != "needs simulation.spoof"
+
+
+@pytest.mark.parametrize("limit", [0.0, -1.0, float("nan"), "far"])
+def test_a_limit_that_is_no_distance_is_one_line(limit):
+    with pytest.raises(UserError, match="reach_limit: must be a positive distance"):
+        st.run_optimize(TINY, reach_limit=limit)
+
+
+def test_the_direction_scan_is_the_plain_maximum():
+    """max over unit w of sum_k sqrt(w' G_k w) against a dense scan of the half-circle."""
+    rng = np.random.default_rng(3)
+    f = rng.normal(size=(40, 5, 2, 3))
+    grams = f @ np.swapaxes(f, 2, 3)
+    th = np.linspace(0, np.pi, 20001)
+    w = np.stack([np.cos(th), np.sin(th)], axis=1)
+    plain = np.sqrt(np.einsum("krij,di,dj->krd", grams, w, w)).sum(0).max(axis=1)
+    got = largest_sum_of_norms(grams)
+    np.testing.assert_allclose(got, plain, rtol=1e-7)
+    assert np.all(got >= plain * (1 - 1e-8))     # the ascent stops within 1e-9 of it
+
+
+def test_the_optimize_command_writes_shows_and_plots(capsys, isolated):
+    """`optimize --reach-limit` writes /optimize/reach_limited, `show` prints it, `show
+    --json` carries it, `plot` draws its J price; a limit without a spoof is one line."""
+    import json
+
+    from clikit import GRID, assert_one_line_error, run, write
+
+    body = "wait: [0]\nalpha: [0.2, 0.5]\n" + GRID + "simulation:\n  runs: 3\n  duration: 1.0\n"
+    cfg = write("c.yaml", "name: tiny\n" + body + "  spoof: {sensor: gps, kind: stealthy, "
+                "level: 0.05}\n  detector: {type: chi2, false_alarm: 0.01}\n")
+    rc, out, err = run(capsys, "optimize", cfg, "--reach-limit", "1", "-o", "o.h5", "-q",
+                       "--no-cache")
+    assert rc == 0, err
+    rc, out, err = run(capsys, "show", "o.h5")
+    assert "reach limit 1 m" in out and "P* reach" in out
+    rc, out, err = run(capsys, "show", "o.h5", "--json")
+    doc = json.loads(out)["reach_limited"]
+    assert doc["reach_limit"] == 1 and len(doc["policies"]) == 2
+    rc, out, err = run(capsys, "plot", "o.h5", "-o", "figs")
+    assert rc == 0 and "reach-limit" in out
+    bare = write("b.yaml", "name: bare\n" + body)
+    assert_one_line_error(*run(capsys, "optimize", bare, "--reach-limit", "1", "-o", "x.h5"),
+                          "--reach-limit needs simulation.spoof")
