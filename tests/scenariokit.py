@@ -7,7 +7,8 @@
 * :func:`fly` runs every cell that runs on a scenario once, in one directory: sweep,
   optimize, optimize --robust, ONE simulate flying every policy that runs there (from
   the sweep file where there is one; and `optimal` once more alone, through the sweep
-  cache), detect, the trajectory flight and the game (at budget GAME_BUDGET); then ``show``
+  cache), detect, the trajectory flight, the game (at budget GAME_BUDGET), the stealthy
+  reach's frontier and optimize's reach-limited policies (a stealthy S1); then ``show``
   and ``show --json`` of every file and ``plot`` of one file of each kind, keeping what
   each printed, every figure drawn and what would make one of each kind misread (a
   :class:`Flight`). tests/conftest.py's ``flights`` flies each scenario once per
@@ -68,8 +69,14 @@ FLIGHT = "simulate --controller trajectory --estimator ekf"
 #: The strategic jammer's budget of the `game` cell (the shipped configs have no
 #: attack.strategic).
 GAME_BUDGET = "0.3"
+#: The stealthy reach's cells: S1 spoofed by a stealthy spoofer at this level, a chi2
+#: detector (:func:`with_stealthy`), the trade-off at this limit [m].
+STEALTH = "stealth --frontier"
+REACH_LIMIT = "optimize --reach-limit"
+LEVEL, LIMIT = "0.02", "5"
 CELLS = ("sweep", "optimize", "optimize --robust",
-         *(f"simulate --policy {p}" for p in POLICIES), "detect", FLIGHT, "game")
+         *(f"simulate --policy {p}" for p in POLICIES), "detect", FLIGHT, "game", STEALTH,
+         REACH_LIMIT)
 #: The scenarios whose simulation.plant is nonlinear (the others refuse FLIGHT).
 NONLINEAR = ("nonlinear-demo",)
 LINEAR_PLANT = "needs the nonlinear plant"
@@ -84,7 +91,12 @@ REFUSED_FOR_THREE = {
     "simulate --policy adaptive": "--policy adaptive: the adaptive policy flies (p, q) of two",
     "simulate --policy robust": "--policy robust: the robust policy flies (p, q) of two",
     "game": "the game's policy is a (p, q) policy of two selectable sensors",
+    STEALTH: "--frontier: the (p, q) grid is for two selectable sensors",
+    REACH_LIMIT: "--reach-limit: the policies weighed are P* and the (p, q) grid of two",
 }
+#: What the stealthy cells say on a nonlinear plant (its stealthy spoof is refused where
+#: the scenario is read).
+STEALTH_LINEAR = "stealthy pushes along the linear closed loop"
 
 #: `optimal` alone without --sweep: the one slice through the sweep cache (the one
 #: simulate takes it, and the robust policy, from the sweep file)
@@ -93,9 +105,11 @@ FROM_CACHE = "simulate --policy optimal"
 OUTPUT = {"sweep": "sweep.h5", "optimize": "optimize.h5",
           "optimize --robust": "optimize_robust.h5", "simulate": "simulate.h5",
           FROM_CACHE: "optimal.h5", "detect": "detect.h5", FLIGHT: "flight.h5",
-          "game": "game.h5"}
-#: The files plotted: one of each kind (the optimize file with its robust group).
-PLOTTED = ("sweep.h5", "optimize_robust.h5", "simulate.h5", "detect.h5", "game.h5")
+          "game": "game.h5", STEALTH: "stealth.h5", REACH_LIMIT: "optimize_reach.h5"}
+#: The files plotted: one of each kind (the optimize file with its robust group, and with
+#: its reach-limited policies).
+PLOTTED = ("sweep.h5", "optimize_robust.h5", "simulate.h5", "detect.h5", "game.h5",
+           "stealth.h5", "optimize_reach.h5")
 #: The scenarios whose figures a flight keeps (tests/test_own_scenario.py reads their
 #: words); the others' are dropped once written.
 FIGURES_KEPT = ("fixed-wing",)
@@ -105,6 +119,8 @@ def expected(scenario: str, cell: str) -> str | None:
     """None: the cell runs; else a fragment of its one-line refusal."""
     if cell == FLIGHT:
         return None if scenario in NONLINEAR else LINEAR_PLANT
+    if cell in (STEALTH, REACH_LIMIT) and scenario in NONLINEAR:
+        return STEALTH_LINEAR
     return REFUSED_FOR_THREE.get(cell) if scenario == "three-sensors" else None
 
 
@@ -167,6 +183,22 @@ def with_spoof(cfg: Path) -> Path:
     return path
 
 
+def with_stealthy(cfg: Path) -> Path:
+    """The scenario with a stealthy spoofer on every row of S1 (at LEVEL) and a chi2
+    detector, for the stealthy reach's cells."""
+    from securetrack_cli.scenario.load import load_config
+
+    system = load_config(cfg).system()
+    data = yaml.safe_load(cfg.read_text(encoding="utf-8"))
+    data["simulation"].update(
+        spoof={"sensor": system.sensors[system.selectable[0]].name, "kind": "stealthy",
+               "level": float(LEVEL)},
+        detector={"type": "chi2"})
+    path = cfg.with_name(cfg.stem + "-stealthy.yaml")
+    path.write_text(yaml.safe_dump(data, sort_keys=False), encoding="utf-8")
+    return path
+
+
 def policy_label(cfg: Path, policy: str) -> str:
     """The name ``policy`` carries in the simulate file: `gps` and `camera` are S1's and
     S2's own names."""
@@ -192,6 +224,11 @@ def cell_args(cell: str, cfg: Path) -> list:
         return ["simulate", cfg, "--policy", "gps", *cell.split()[1:], "-o", out, "-j", "1"]
     if cell == "game":
         return ["game", cfg, "--budget", GAME_BUDGET, "-o", out, "-j", "1"]
+    if cell == STEALTH:
+        return ["stealth", with_stealthy(cfg), "--policy", "gps", "--frontier",
+                "--reach-limit", LIMIT, "-o", out, "-j", "1"]
+    if cell == REACH_LIMIT:
+        return ["optimize", with_stealthy(cfg), "--reach-limit", LIMIT, "-o", out, "-j", "1"]
     policy = cell.split()[-1]
     robust = ["--robust", ROBUST] if policy == "robust" else []
     return ["simulate", cfg, "--policy", policy, *robust, "-o", out, "-j", "1"]
@@ -288,6 +325,10 @@ def _commands(scenario: str, cfg: Path) -> dict[str, list]:
         "detect": ["detect", with_spoof(cfg), "--policy", "gps"],
         FLIGHT: ["simulate", cfg, "--policy", "gps", *FLIGHT.split()[1:], "-j", "1"],
         "game": ["game", cfg, "--budget", GAME_BUDGET, "-j", "1"],
+        STEALTH: ["stealth", with_stealthy(cfg), "--policy", "gps", "--frontier",
+                  "--reach-limit", LIMIT, "-j", "1"],
+        REACH_LIMIT: ["optimize", with_stealthy(cfg), "--reach-limit", LIMIT, *start,
+                      "-j", "1"],
     }
     wanted = {command_of(c) for c in cells} | ({FROM_CACHE} if start else set())
     return {name: [*args, "-o", OUTPUT[name]] for name, args in commands.items()

@@ -116,14 +116,15 @@ def test_the_direction_scan_is_the_plain_maximum():
     assert np.all(got >= plain * (1 - 1e-8))     # the ascent stops within 1e-9 of it
 
 
-def test_the_optimize_command_writes_shows_and_plots(capsys, isolated):
+def test_the_optimize_command_writes_and_shows(capsys, isolated):
     """`optimize --reach-limit` writes /optimize/reach_limited, `show` prints it, `show
-    --json` carries it, `plot` draws its J price; a limit without a spoof is one line."""
+    --json` carries it (tests/test_every_scenario.py plots it); a limit without a spoof is
+    one line."""
     import json
 
     from clikit import GRID, assert_one_line_error, run, write
 
-    body = "wait: [0]\nalpha: [0.2, 0.5]\n" + GRID + "simulation:\n  runs: 3\n  duration: 1.0\n"
+    body = "wait: [0]\nalpha: [0.5]\n" + GRID + "simulation:\n  runs: 3\n  duration: 1.0\n"
     cfg = write("c.yaml", "name: tiny\n" + body + "  spoof: {sensor: gps, kind: stealthy, "
                 "level: 0.05}\n  detector: {type: chi2, false_alarm: 0.01}\n")
     rc, out, err = run(capsys, "optimize", cfg, "--reach-limit", "1", "-o", "o.h5", "-q",
@@ -133,9 +134,7 @@ def test_the_optimize_command_writes_shows_and_plots(capsys, isolated):
     assert "reach limit 1 m" in out and "P* reach" in out
     rc, out, err = run(capsys, "show", "o.h5", "--json")
     doc = json.loads(out)["reach_limited"]
-    assert doc["reach_limit"] == 1 and len(doc["policies"]) == 2
-    rc, out, err = run(capsys, "plot", "o.h5", "-o", "figs")
-    assert rc == 0 and "reach-limit" in out
+    assert doc["reach_limit"] == 1 and len(doc["policies"]) == 1
     bare = write("b.yaml", "name: bare\n" + body)
     assert_one_line_error(*run(capsys, "optimize", bare, "--reach-limit", "1", "-o", "x.h5"),
                           "--reach-limit needs simulation.spoof")
