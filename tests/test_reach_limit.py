@@ -138,3 +138,21 @@ def test_the_optimize_command_writes_and_shows(capsys, isolated):
     bare = write("b.yaml", "name: bare\n" + body)
     assert_one_line_error(*run(capsys, "optimize", bare, "--reach-limit", "1", "-o", "x.h5"),
                           "--reach-limit needs simulation.spoof")
+
+
+def test_stealth_takes_a_switching_matrix_of_three_sensors():
+    """`stealth --policy P=[[...]]` on three selectable sensors (the policies the reach
+    limit's refusal points to): always-S1 as a matrix reaches what `gps` reaches."""
+    from pathlib import Path
+
+    import yaml
+
+    path = Path(__file__).resolve().parents[1] / "configs" / "three-sensors.yaml"
+    three = yaml.safe_load(path.read_text(encoding="utf-8"))
+    three["simulation"].update(runs=2, duration=1.0, spoof=SPOOF, detector=CHI2)
+    data = st.stealthy_reach(three, policies=["gps", "P=[[1,0,0],[1,0,0],[1,0,0]]"],
+                             cache=False)
+    assert data.reach_steady[0] > 0
+    np.testing.assert_allclose(data.reach[1], data.reach[0], rtol=1e-12)
+    with pytest.raises(UserError, match="reach_limit: the policies weighed"):
+        st.run_optimize(three, reach_limit=1.0)

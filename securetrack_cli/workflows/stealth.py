@@ -87,7 +87,8 @@ def plan_stealth(scenario, policies, *, level: float | None = None, frontier: bo
                         f"limit [m], got {reach_limit!r}")
     plan = plan_simulation(scenario, policies, flags=flags)
     for req in plan.requests:
-        if "adaptive" in (req.value, req.label if req.value is None else None):
+        if (req.value if isinstance(req.value, str) else
+                req.label if req.value is None else None) == "adaptive":
             raise UserError(f"--policy {req.label}: the adaptive policy's path depends on "
                             "its jam observations; give (p, q) or P=[[...]] policies")
     system = scenario.system()
