@@ -92,7 +92,6 @@ REFUSED_FOR_THREE = {
     "simulate --policy robust": "--policy robust: the robust policy flies (p, q) of two",
     "game": "the game's policy is a (p, q) policy of two selectable sensors",
     STEALTH: "--frontier: the (p, q) grid is for two selectable sensors",
-    REACH_LIMIT: "--reach-limit: the policies weighed are P* and the (p, q) grid of two",
 }
 #: What the stealthy cells say on a nonlinear plant (its stealthy spoof is refused where
 #: the scenario is read).

@@ -1,7 +1,8 @@
 """``optimize --reach-limit``: against a plain loop over every policy weighed (P* and the
-frontier's grid, each policy's reach over all its runs), the chosen policy is the least-J
-one within the limit (ties: the smaller reach), the least reach below every policy's, the
-jamming optimum above all; the same for one job and two; its refusals are one line."""
+frontier's grid; for three sensors P* moved toward each sensor alone; each policy's reach
+over all its runs), the chosen policy is the least-J one within the limit (ties: the
+smaller reach), the least reach below every policy's, the jamming optimum above all; the
+same for one job and two; its refusals are one line."""
 from __future__ import annotations
 
 import numpy as np
@@ -20,52 +21,60 @@ TINY = {"name": "reach-limit", "wait": [0], "alpha": [0.2, 0.5],
         "simulation": {"runs": 30, "duration": 2.0, "spoof": SPOOF, "detector": CHI2}}
 
 
-@pytest.fixture(scope="module")
-def plain(tmp_path_factory):
-    """Per slice: every policy weighed [(J, p, q, steady reach)] by a plain loop, and the
-    optimize result whose P* they start from."""
+def _plain(scenario, base, others):
+    """Per slice k (D = 0): [(J, P, steady reach)] of P* and of ``others(P*)``, each reach
+    over all the runs, by a plain loop."""
     from securetrack_cli.workflows.reach_limit import plan_reach_limit
 
-    cache = tmp_path_factory.mktemp("cache")
-    base = st.run_optimize(TINY, cache=cache)
-    plan = plan_reach_limit(st.load_scenario(TINY), 1.0)
+    plan = plan_reach_limit(st.load_scenario(scenario), 1.0)
     sp = plan.stealth.simulation
     sim = sp.scenario.simulation
     out = {}
     for k, a in enumerate(base.alpha):
-        mats = [np.asarray(base.policy[0, k])] + [as_policy(pq, 2) for pq in frontier_grid()]
-        pq = [tuple(base.x[0, k])] + frontier_grid()
-        j = st.j_est_policies(np.stack(mats), alpha=a, wait=0, scenario=TINY)
-        rows = []
-        for m, (p, q), jj in zip(mats, pq, j):
-            r = policy_reach(sp.inputs, sp.tracker, m, a, 0, sim.seed, sim.runs,
-                             plan.stealth.integrity, [sp.inputs.steps])
-            rows.append((float(jj), p, q, float(r[:, -1].mean())))
-        out[k] = rows
-    return base, out, cache
+        mats = [np.asarray(base.policy[0, k])] + list(others(np.asarray(base.policy[0, k])))
+        j = st.j_est_policies(np.stack(mats), alpha=a, wait=0, scenario=scenario)
+        out[k] = [(float(jj), m, float(policy_reach(
+            sp.inputs, sp.tracker, m, a, 0, sim.seed, sim.runs, plan.stealth.integrity,
+            [sp.inputs.steps])[:, -1].mean())) for m, jj in zip(mats, j)]
+    return out
+
+
+@pytest.fixture(scope="module")
+def plain(tmp_path_factory):
+    """Every policy weighed on TINY, by a plain loop, and the optimize result whose P* they
+    start from."""
+    cache = tmp_path_factory.mktemp("cache")
+    base = st.run_optimize(TINY, cache=cache)
+    grid = [as_policy(pq, 2) for pq in frontier_grid()]
+    return base, _plain(TINY, base, lambda star: grid), cache
 
 
 def _expected(rows, limit):
-    within = [r for r in rows if r[3] <= limit * (1 + 1e-12)]
+    within = [r for r in rows if r[2] <= limit * (1 + 1e-12)]
     if within:
         j = min(r[0] for r in within)
-        return min((r for r in within if r[0] <= j * (1 + 1e-12)), key=lambda r: r[3])
-    return min(rows, key=lambda r: (r[3], r[0]))
+        return min((r for r in within if r[0] <= j * (1 + 1e-12)), key=lambda r: r[2])
+    return min(rows, key=lambda r: (r[2], r[0]))
+
+
+def _check(rl, rows, limit):
+    for k, rr in rows.items():
+        j, policy, reach = _expected(rr, limit)
+        np.testing.assert_allclose(rl.policy[0, k], policy, atol=1e-12)
+        assert rl.J[0, k] == pytest.approx(j, rel=1e-9)
+        assert rl.reach[0, k] == pytest.approx(reach, rel=1e-9, abs=1e-300)
+        assert rl.reach_star[0, k] == pytest.approx(rr[0][2], rel=1e-9, abs=1e-300)
 
 
 @pytest.mark.parametrize("where", ["middle", "below all", "above all"])
 def test_the_choice_is_the_plain_loops(plain, where):
     base, rows, cache = plain
-    reaches = sorted(r[3] for rr in rows.values() for r in rr if r[3] > 0)
+    reaches = sorted(r[2] for rr in rows.values() for r in rr if r[2] > 0)
     limit = {"middle": float(np.median(reaches)), "below all": reaches[0] / 10,
              "above all": 10 * reaches[-1]}[where]
     rl = st.run_optimize(TINY, reach_limit=limit, cache=cache).reach_limited
+    _check(rl, rows, limit)
     for k, rr in rows.items():
-        j, p, q, reach = _expected(rr, limit)
-        assert (rl.p[0, k], rl.q[0, k]) == pytest.approx((p, q), abs=1e-12)
-        assert rl.J[0, k] == pytest.approx(j, rel=1e-9)
-        assert rl.reach[0, k] == pytest.approx(reach, rel=1e-9, abs=1e-300)
-        assert rl.reach_star[0, k] == pytest.approx(rr[0][3], rel=1e-9, abs=1e-300)
         if where == "above all":  # the jamming optimum, found first
             assert rl.J[0, k] == base.J_star[0, k] and rl.evaluated[0, k] == 1
         if where == "below all":  # the least reach, every policy's runs computed
@@ -76,7 +85,7 @@ def test_the_choice_is_the_plain_loops(plain, where):
 
 def test_one_job_or_two_the_same_numbers(plain):
     _, rows, _ = plain
-    limit = float(np.median([r[3] for r in rows[0]]))
+    limit = float(np.median([r[2] for r in rows[0]]))
     one = st.run_optimize(TINY, reach_limit=limit).reach_limited
     two = st.run_optimize(TINY, reach_limit=limit, n_jobs=2).reach_limited
     for name in ("p", "q", "J", "reach", "reach_star", "evaluated"):
@@ -140,19 +149,26 @@ def test_the_optimize_command_writes_and_shows(capsys, isolated):
                           "--reach-limit needs simulation.spoof")
 
 
-def test_stealth_takes_a_switching_matrix_of_three_sensors():
-    """`stealth --policy P=[[...]]` on three selectable sensors (the policies the reach
-    limit's refusal points to): always-S1 as a matrix reaches what `gps` reaches."""
+def test_three_sensors_weigh_p_star_moved_toward_each_sensor():
+    """Three selectable sensors: the choice is the plain loop's over P* and (1 - t) P* +
+    t 1 e_j' (t = 0.25, ..., 1, each sensor j); `stealth --policy P=[[...]]` takes their
+    matrices (always-S1 as a matrix reaches what `gps` reaches)."""
     from pathlib import Path
 
     import yaml
 
     path = Path(__file__).resolve().parents[1] / "configs" / "three-sensors.yaml"
     three = yaml.safe_load(path.read_text(encoding="utf-8"))
-    three["simulation"].update(runs=2, duration=1.0, spoof=SPOOF, detector=CHI2)
+    three.update(wait=[0], alpha=[0.0, 0.4])
+    three["simulation"].update(runs=4, duration=1.0, spoof=SPOOF, detector=CHI2)
+    base = st.run_optimize(three)
+    corners = [np.outer(np.ones(3), np.eye(3)[j]) for j in range(3)]
+    rows = _plain(three, base, lambda star: [(1 - t) * star + t * e for e in corners
+                                            for t in (0.25, 0.5, 0.75, 1.0)])
+    limit = float(np.median([r[2] for rr in rows.values() for r in rr]))
+    rl = st.run_optimize(three, reach_limit=limit).reach_limited
+    _check(rl, rows, limit)
     data = st.stealthy_reach(three, policies=["gps", "P=[[1,0,0],[1,0,0],[1,0,0]]"],
                              cache=False)
     assert data.reach_steady[0] > 0
     np.testing.assert_allclose(data.reach[1], data.reach[0], rtol=1e-12)
-    with pytest.raises(UserError, match="reach_limit: the policies weighed"):
-        st.run_optimize(three, reach_limit=1.0)

@@ -293,11 +293,14 @@ def _robust_document(rob) -> dict:
 
 def _reach_limited_document(opt) -> dict:
     """show --json's ``reach_limited`` block: the limit, the level, the flight, and per (D,
-    alpha) the chosen policy, its J and reach, P*'s J and reach."""
+    alpha) the chosen policy (``p``, ``q`` too for two sensors), its J and reach, P*'s J
+    and reach."""
     rl = opt.reach_limited
-    return {"reach_limit": rl.limit, "level": rl.level, "grid_step": rl.grid_step,
+    two = opt.n_sensors == 2
+    return {"reach_limit": rl.limit, "level": rl.level, "step": rl.step,
             **{k: v for k, v in rl.attrs.items()},
-            "policies": [{"wait": d, "alpha": a, "p": rl.p[i, k], "q": rl.q[i, k],
+            "policies": [{"wait": d, "alpha": a, "policy": rl.policy[i, k],
+                          **({"p": rl.p[i, k], "q": rl.q[i, k]} if two else {}),
                           "J": rl.J[i, k], "reach": rl.reach[i, k],
                           "within": bool(rl.reach[i, k] <= rl.limit),
                           "J_star": opt.J_star[i, k], "reach_star": rl.reach_star[i, k],

@@ -97,11 +97,15 @@ def reach_limited_lines(data) -> list[str]:
     (and the last), its J_est price over J* and its reach next to P*'s."""
     rl = data.reach_limited
     a = rl.attrs
+    two = data.n_sensors == 2
+    weighed = (f"the (p, q) grid of step {rl.step:g}" if two else
+               f"P* moved toward each sensor alone in steps of {rl.step:g}")
     lines = [f"reach limit {rl.limit:g} m: least J_est with steady stealthy reach <= the "
              f"limit (level {rl.level:g}, {a.get('runs')} runs, seed {a.get('seed')}; "
-             f"P* and the (p, q) grid of step {rl.grid_step:g})",
-             f"  {'D':>3} {'alpha':>6} {'p':>5} {'q':>5} {'J':>12} {'price':>8} "
-             f"{'reach [m]':>11} {'P* reach [m]':>12} {'tried':>5}"]
+             f"P* and {weighed})",
+             f"  {'D':>3} {'alpha':>6} " + (f"{'p':>5} {'q':>5}" if two else
+                                            f"{'policy (rows)':<24}")
+             + f" {'J':>12} {'price':>8} {'reach [m]':>11} {'P* reach [m]':>12} {'tried':>5}"]
     if a.get("unbounded"):
         lines.insert(1, f"  unbounded where the spoofed sensor is used: {a['unbounded']}")
     with np.errstate(invalid="ignore", divide="ignore"):
@@ -109,11 +113,13 @@ def reach_limited_lines(data) -> list[str]:
     for i, d in enumerate(data.wait):
         prev = None
         for k, al in enumerate(data.alpha):
-            pol = (rl.p[i, k], rl.q[i, k])
+            pol = tuple(np.round(rl.policy[i, k].ravel(), 12))
             if pol != prev or k == len(data.alpha) - 1:
                 over = "  (above the limit: the least reach)" if rl.reach[i, k] > rl.limit \
                     else ""
-                lines.append(f"  {int(d):>3} {al:>6.3f} {rl.p[i, k]:>5.3g} {rl.q[i, k]:>5.3g} "
+                rows = "; ".join(" ".join(f"{v:.3g}" for v in row) for row in rl.policy[i, k])
+                what = f"{rl.p[i, k]:>5.3g} {rl.q[i, k]:>5.3g}" if two else f"{rows:<24}"
+                lines.append(f"  {int(d):>3} {al:>6.3f} {what} "
                              f"{rl.J[i, k]:>12.6g} {price[i, k]:>+8.1%} "
                              f"{rl.reach[i, k]:>11.4g} {rl.reach_star[i, k]:>12.4g} "
                              f"{int(rl.evaluated[i, k]):>5}{over}")

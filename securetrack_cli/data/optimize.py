@@ -42,24 +42,34 @@ class RobustData:
 
 @dataclass(frozen=True, eq=False)
 class ReachLimited:
-    """At every (D, alpha) (arrays (n_D, n_alpha)): the policy ``p``, ``q`` with the least
-    J_est (``J``) whose clairvoyant stealthy steady reach ``reach`` [m] is at most ``limit``
-    (else the least-reach policy: ``reach > limit`` there), among the optimum P* and the
-    (p, q) grid of ``grid_step``; ``reach_star`` the reach of P*; ``evaluated`` the policies
-    whose reach was computed (in increasing J, up to the first within the limit).
-    ``level``: the spoofer's per-step alarm probability; ``attrs``: the flight the reach is
-    computed on (runs, seed, duration, spoof and detector words)."""
+    """At every (D, alpha) (arrays (n_D, n_alpha, ...)): the switching matrix ``policy``
+    (N, N) with the least J_est (``J``) whose clairvoyant stealthy steady reach ``reach``
+    [m] is at most ``limit`` (else the least-reach one: ``reach > limit`` there), among the
+    optimum P* and, for two sensors, the (p, q) grid of ``step``, for more, P* moved toward
+    each sensor alone by ``step``, 2 ``step``, ..., 1; ``reach_star`` the reach of P*;
+    ``evaluated`` the policies whose reach was computed (in increasing J, up to the first
+    within the limit). ``level``: the spoofer's per-step alarm probability; ``attrs``: the
+    flight the reach is computed on (runs, seed, duration, spoof and detector words)."""
 
     limit: float
     level: float
-    grid_step: float
-    p: np.ndarray
-    q: np.ndarray
+    step: float
+    policy: np.ndarray
     J: np.ndarray
     reach: np.ndarray
     reach_star: np.ndarray
     evaluated: np.ndarray
     attrs: dict
+
+    @property
+    def p(self) -> np.ndarray:
+        """p = policy[0, 1] (n_D, n_alpha), two sensors."""
+        return self.policy[..., 0, 1]
+
+    @property
+    def q(self) -> np.ndarray:
+        """q = policy[1, 0] (n_D, n_alpha), two sensors."""
+        return self.policy[..., 1, 0]
 
 
 @dataclass(frozen=True, eq=False)

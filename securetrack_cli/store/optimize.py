@@ -260,41 +260,51 @@ def read_robust(rg: h5py.Group, path: Path) -> RobustData:
 # --------------------------------------------------------------------------- /optimize/reach_limited
 
 REACH_LIMITED = "reach_limited"
-#: Datasets of ``/optimize/reach_limited``, each (D, alpha), with their long names.
+#: Datasets of ``/optimize/reach_limited``, each (D, alpha, ...), with their long names
+#: (``policy`` (N, N); for two sensors ``p`` and ``q`` are written beside it).
 REACH_DATASETS = {
-    "p": "p of the least-J policy within the reach limit (else of the least reach)",
-    "q": "q of that policy",
+    "policy": "switching matrix of the least-J policy within the reach limit (else of the "
+              "least reach)",
     "J": "its J_est (eq. 22)",
     "reach": "its clairvoyant stealthy steady reach [m] (mean over the runs at the end)",
     "reach_star": "the steady reach of the optimum P* [m]",
     "evaluated": "policies whose reach was computed (in increasing J, P* first)",
 }
 #: Scalar attributes of the group (the ReachLimited field each holds).
-REACH_ATTRS = {"reach_limit": "limit", "level": "level", "grid_step": "grid_step"}
+REACH_ATTRS = {"reach_limit": "limit", "level": "level", "step": "step"}
 
 
 def write_reach_limited(g: h5py.Group, rl: ReachLimited, axes: dict) -> None:
-    """``reach_limited/{p, q, J, reach, reach_star, evaluated}`` (D, alpha) inside ``g``
-    (``/optimize``) on its dimension scales ``axes``, the limit, level, grid step and the
-    flight as attributes; shapes checked first (ValueError)."""
+    """``reach_limited/{policy, J, reach, reach_star, evaluated}`` (D, alpha, ...) inside
+    ``g`` (``/optimize``) on its dimension scales ``axes`` (and ``p``, ``q`` for two
+    sensors), the limit, level, step and the flight as attributes; shapes checked first
+    (ValueError)."""
     lead = (axes["wait"].shape[0], axes["alpha"].shape[0])
+    n = np.shape(rl.policy)[-1]
     for name in REACH_DATASETS:
-        if np.shape(getattr(rl, name)) != lead:
+        want = lead + ((n, n) if name == "policy" else ())
+        if np.shape(getattr(rl, name)) != want:
             raise ValueError(f"reach_limited: {name} has shape {np.shape(getattr(rl, name))}, "
-                             f"expected {lead}")
+                             f"expected {want}")
     rg = g.create_group(REACH_LIMITED)
     rg.attrs["description"] = (
         "at every (D, alpha): the policy with the least J_est whose clairvoyant stealthy "
-        "steady reach is at most reach_limit, among P* and the (p, q) grid of step "
-        "grid_step (p = q = 0 left out); where none is, the least reach (reach > "
+        "steady reach is at most reach_limit, among P* and, for two sensors, the (p, q) "
+        "grid of step `step` (p = q = 0 left out), for more, P* moved toward each sensor "
+        "alone by step, 2 step, ..., 1; where none is, the least reach (reach > "
         "reach_limit); the spoofer accepts the per-step alarm probability level")
     for attr, field in REACH_ATTRS.items():
         rg.attrs[attr] = float(getattr(rl, field))
     for key, val in rl.attrs.items():
         rg.attrs[key] = val
-    for name, long in REACH_DATASETS.items():
-        arr = np.asarray(getattr(rl, name), np.int64 if name == "evaluated" else float)
-        ds = write_dataset(rg, name, arr, long_name=long)
+    arrays = {name: np.asarray(getattr(rl, name), np.int64 if name == "evaluated" else float)
+              for name in REACH_DATASETS}
+    long = dict(REACH_DATASETS)
+    if n == 2:
+        arrays.update(p=arrays["policy"][..., 0, 1], q=arrays["policy"][..., 1, 0])
+        long.update(p="p of that policy", q="q of that policy")
+    for name, arr in arrays.items():
+        ds = write_dataset(rg, name, arr, long_name=long[name])
         ds.dims[0].attach_scale(axes["wait"])
         ds.dims[1].attach_scale(axes["alpha"])
 
@@ -304,7 +314,9 @@ def read_reach_limited(rg: h5py.Group, path: Path, lead: tuple[int, int]) -> Rea
     verified against the axes (``lead``: (n_D, n_alpha))."""
     require_members(rg, path, datasets=tuple(REACH_DATASETS), attrs=tuple(REACH_ATTRS))
     a = read_all(rg, tuple(REACH_DATASETS), path)
-    bad = [n for n in REACH_DATASETS if a[n].shape != lead]
+    n = a["policy"].shape[-1] if a["policy"].ndim == 4 else -1
+    bad = [k for k in REACH_DATASETS
+           if a[k].shape != lead + ((n, n) if k == "policy" else ())]
     if bad:
         raise UserError(f"{path}: /optimize/reach_limited: {', '.join(bad)} do not match the "
                         f"axes {lead}")

@@ -1,8 +1,9 @@
 """``optimize --reach-limit R``: at every (D, alpha) of an optimize result, the policy with
 the least J_est (eq. 22) whose clairvoyant stealthy steady reach (``stealth``'s: the mean
 over simulate's runs of the reach at the end of the flight) is at most R, among the slice's
-optimum P* and the (p, q) grid of ``stealth --frontier``; where every one's reach is above
-R, the one with the least reach.
+optimum P* and, for two selectable sensors, the (p, q) grid of ``stealth --frontier``, for
+more, P* moved toward each sensor alone (:func:`toward_each_sensor`); where every one's
+reach is above R, the one with the least reach.
 
 A slice's candidates are tried in increasing J, P* first: the first whose reach is at most
 R is the answer over all of them, so a slice costs one reach per candidate cheaper than its
@@ -34,9 +35,9 @@ class ReachLimitPlan:
 
 
 def plan_reach_limit(scenario, limit, *, flags: bool = False) -> ReachLimitPlan:
-    """Everything ``optimize --reach-limit`` checks before computing: a positive limit, two
-    selectable sensors, and what ``stealth`` checks of the spoof, the detector and the
-    flight (:func:`stealth.plan_stealth`); UserError in one line otherwise."""
+    """Everything ``optimize --reach-limit`` checks before computing: a positive limit and
+    what ``stealth`` checks of the spoof, the detector and the flight
+    (:func:`stealth.plan_stealth`); UserError in one line otherwise."""
     from .simulate import selectable_names, settings
     from .stealth import plan_stealth
 
@@ -48,10 +49,6 @@ def plan_reach_limit(scenario, limit, *, flags: bool = False) -> ReachLimitPlan:
     if not (np.isfinite(value) and value > 0):
         raise UserError(f"{name}: must be a positive distance [m], got {limit!r}")
     system = scenario.system()
-    if system.n_selectable != 2:
-        raise UserError(f"{name}: the policies weighed are P* and the (p, q) grid of two "
-                        f"selectable sensors; this scenario has {system.n_selectable} (use "
-                        "stealth --policy P=[[...]] for the reach of given matrices)")
     flight = settings(scenario)
     some = selectable_names(system)[:1]     # the plan's inputs need a policy; none is flown
     return ReachLimitPlan(plan_stealth(flight, some, flags=flags, what=name), value)
@@ -68,21 +65,32 @@ def slice_reach_task(shared, policy: np.ndarray, alpha: float, wait: int, lo: in
                         np.asarray(times, np.int64), lo, hi)
 
 
-def candidates(data: OptimizeData, inputs, i: int, k: int) -> list[tuple[float, float, float,
-                                                                          np.ndarray]]:
-    """The policies weighed at slice (i, k): [(J, p, q, P)], P* first, then the grid's by
-    increasing J (ties: grid order; a J that is not finite last)."""
+def toward_each_sensor(policy: np.ndarray, step: float) -> np.ndarray:
+    """(N * m, N, N) the switching matrix ``policy`` moved toward each sensor j alone (every
+    row e_j): (1 - t) P + t 1 e_j' for t = step, 2 step, ..., 1 (m values), sensor by
+    sensor: a sample of each row's simplex around P, from P to every corner."""
+    n = policy.shape[0]
+    ts = np.arange(1, int(round(1 / step)) + 1) * step
+    return np.array([(1 - t) * policy + t * np.outer(np.ones(n), np.eye(n)[j])
+                     for j in range(n) for t in ts])
+
+
+def candidates(data: OptimizeData, inputs, i: int, k: int) -> list[tuple[float, np.ndarray]]:
+    """The policies weighed at slice (i, k): [(J, P)], P* first, then the (p, q) grid's
+    (two sensors) or :func:`toward_each_sensor`'s (more) by increasing J (ties: their
+    order; a J that is not finite last)."""
     from ..simulation.inputs import as_policy
     from ..simulation.montecarlo import policy_bounds
-    from .stealth import frontier_grid
+    from .stealth import FRONTIER_STEP, frontier_grid
 
-    grid = frontier_grid()
-    mats = np.stack([as_policy(pq, 2) for pq in grid])
+    star = np.asarray(data.policy[i, k], float)
+    if data.n_sensors == 2:
+        mats = np.stack([as_policy(pq, 2) for pq in frontier_grid()])
+    else:
+        mats = toward_each_sensor(star, FRONTIER_STEP)
     j = policy_bounds(inputs, mats, float(data.alpha[k]), int(data.wait[i]))
-    order = sorted(range(len(grid)), key=lambda g: (not np.isfinite(j[g]), j[g], g))
-    star = (float(data.J_star[i, k]), float(data.x[i, k, 0]), float(data.x[i, k, 1]),
-            np.asarray(data.policy[i, k], float))
-    return [star] + [(float(j[g]), grid[g][0], grid[g][1], mats[g]) for g in order]
+    order = sorted(range(len(mats)), key=lambda g: (not np.isfinite(j[g]), j[g], g))
+    return [(float(data.J_star[i, k]), star)] + [(float(j[g]), mats[g]) for g in order]
 
 
 def with_reach_limit(data: OptimizeData, plan: ReachLimitPlan, *, cache=None, n_jobs: int = 1,
@@ -114,7 +122,7 @@ def with_reach_limit(data: OptimizeData, plan: ReachLimitPlan, *, cache=None, n_
         candidate, lo, hi)], one engine run."""
         tasks, wanted = {}, {}
         for s, c, lo, hi in requests:
-            mat = cands[s][c][3]
+            mat = cands[s][c][1]
             key = reach_key(flights[s], level, mat, lo, hi, last)
             wanted[s, c, lo] = key
             tasks.setdefault(key, Task(key, key, (mat, float(data.alpha[s[1]]),
@@ -139,7 +147,8 @@ def with_reach_limit(data: OptimizeData, plan: ReachLimitPlan, *, cache=None, n_
     best: dict[tuple, int] = {}         # slice -> the best candidate within the limit so far
 
     def tied(s, c) -> bool:             # the next candidate has the same J as the best
-        return s in best and c + 1 < len(cands[s]) and cands[s][c + 1][0] == cands[s][best[s]][0]
+        return (s in best and c + 1 < len(cands[s])
+                and cands[s][c + 1][0] == cands[s][best[s]][0])
 
     while open_at:     # one chunk of runs of every open slice's candidate per round
         add(batch([(s, c) + bounds[chunks.get((s, c), 0)] for s, c in open_at.items()]))
@@ -181,8 +190,9 @@ def with_reach_limit(data: OptimizeData, plan: ReachLimitPlan, *, cache=None, n_
                  noncentrality=float(noncentrality(level, det.level, tested))
                  if tested else float("nan"), unbounded=plan.stealth.unbounded)
     return dataclasses.replace(data, reach_limited=ReachLimited(
-        limit=float(limit), level=float(level), grid_step=float(FRONTIER_STEP),
-        p=table(lambda s: cands[s][chosen[s]][1]), q=table(lambda s: cands[s][chosen[s]][2]),
+        limit=float(limit), level=float(level), step=float(FRONTIER_STEP),
+        policy=np.array([cands[s][chosen[s]][1] for s in slices]).reshape(
+            shape + (data.n_sensors, data.n_sensors)),
         J=table(lambda s: cands[s][chosen[s]][0]), reach=table(lambda s: reach[s, chosen[s]]),
         reach_star=table(lambda s: reach[s, 0]),
         evaluated=table(lambda s: tried[s], np.int64),

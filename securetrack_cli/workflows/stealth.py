@@ -94,7 +94,8 @@ def plan_stealth(scenario, policies, *, level: float | None = None, frontier: bo
     system = scenario.system()
     if frontier and system.n_selectable != 2:
         raise UserError(f"{opt('frontier')}: the (p, q) grid is for two selectable sensors; "
-                        f"this scenario has {system.n_selectable}")
+                        f"this scenario has {system.n_selectable} (optimize --reach-limit "
+                        "weighs the optimum moved toward each sensor)")
     integ = Integrity.from_scenario(scenario, plan.inputs)
     spoof = dataclasses.replace(integ.spoof, level=float(level))
     det = integ.detector
