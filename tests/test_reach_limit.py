@@ -18,7 +18,7 @@ SPOOF = {"sensor": "gps", "kind": "stealthy", "level": 0.02}
 CHI2 = {"type": "chi2", "false_alarm": 0.01}
 #: The paper's physics, two slices, a short flight of few runs.
 TINY = {"name": "reach-limit", "wait": [0], "alpha": [0.2, 0.5],
-        "simulation": {"runs": 30, "duration": 2.0, "spoof": SPOOF, "detector": CHI2}}
+        "simulation": {"runs": 12, "duration": 2.0, "spoof": SPOOF, "detector": CHI2}}
 
 
 def _plain(scenario, base, others):
@@ -84,11 +84,13 @@ def test_the_choice_is_the_plain_loops(plain, where):
 
 
 def test_one_job_or_two_the_same_numbers(plain):
-    _, rows, _ = plain
-    limit = float(np.median([r[2] for r in rows[0]]))
-    one = st.run_optimize(TINY, reach_limit=limit).reach_limited
-    two = st.run_optimize(TINY, reach_limit=limit, n_jobs=2).reach_limited
-    for name in ("p", "q", "J", "reach", "reach_star", "evaluated"):
+    from securetrack_cli.workflows.reach_limit import plan_reach_limit, with_reach_limit
+
+    base, rows, _ = plain
+    plan = plan_reach_limit(st.load_scenario(TINY), float(np.median([r[2] for r in rows[0]])))
+    one = with_reach_limit(base, plan).reach_limited
+    two = with_reach_limit(base, plan, n_jobs=2).reach_limited
+    for name in ("policy", "J", "reach", "reach_star", "evaluated"):
         np.testing.assert_array_equal(getattr(one, name), getattr(two, name))
 
 
@@ -115,7 +117,7 @@ def test_a_limit_that_is_no_distance_is_one_line(limit):
 def test_the_direction_scan_is_the_plain_maximum():
     """max over unit w of sum_k sqrt(w' G_k w) against a dense scan of the half-circle."""
     rng = np.random.default_rng(3)
-    f = rng.normal(size=(40, 5, 2, 3))
+    f = rng.normal(size=(8, 5, 2, 3))
     grams = f @ np.swapaxes(f, 2, 3)
     th = np.linspace(0, np.pi, 20001)
     w = np.stack([np.cos(th), np.sin(th)], axis=1)

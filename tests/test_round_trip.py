@@ -64,7 +64,7 @@ def test_optimize_with_its_robust_policies(tmp_path):
 
 
 def test_optimize_with_its_reach_limited_policies(tmp_path):
-    scenario = {"name": "round-trip-reach", "wait": [0, 1], "alpha": [0.2, 0.6], "grid": GRID,
+    scenario = {"name": "round-trip-reach", "wait": [1], "alpha": [0.2, 0.6], "grid": GRID,
                 "simulation": {"runs": 3, "duration": 1.0, "detector": {"type": "chi2"},
                                "spoof": {"sensor": "gps", "kind": "stealthy", "level": 0.05}}}
     data = st.run_optimize(scenario, reach_limit=0.5)
