@@ -95,12 +95,14 @@ def reach_limited_lines(data) -> list[str]:
     """The text block of ``optimize --reach-limit`` (and of ``show``) for
     /optimize/reach_limited: per D, the rows where the chosen policy changes along alpha
     (and the last), its J_est price over J* and its reach next to P*'s."""
+    from ..model.naming import BOUND
+
     rl = data.reach_limited
     a = rl.attrs
     two = data.n_sensors == 2
     weighed = (f"the (p, q) grid of step {rl.step:g}" if two else
                f"P* moved toward each sensor alone in steps of {rl.step:g}")
-    lines = [f"reach limit {rl.limit:g} m: least J_est with steady stealthy reach <= the "
+    lines = [f"reach limit {rl.limit:g} m: the least {BOUND} with steady stealthy reach <= the "
              f"limit (level {rl.level:g}, {a.get('runs')} runs, seed {a.get('seed')}; "
              f"P* and {weighed})",
              f"  {'D':>3} {'alpha':>6} " + (f"{'p':>5} {'q':>5}" if two else
@@ -500,8 +502,10 @@ def stealth_rows(data) -> dict:
 
 
 def stealth_lines(data) -> list[str]:
-    """What ``stealth`` prints: the attack and test, per policy J_est and the reach, and
-    with a frontier its Pareto policies and the one chosen at the reach limit."""
+    """What ``stealth`` prints: the attack and test, per policy J_est (the bound) and the
+    reach, and with a frontier its Pareto policies and the one chosen at the reach limit."""
+    from ..model.naming import BOUND
+
     a = data.attrs
     lines = [f"stealthy spoof of {a.get('sensor')} ({a.get('rows')}) from {a.get('start', 0):g} s "
              f"at level {a.get('level'):g} against chi2 at {a.get('false_alarm'):g} on "
@@ -509,16 +513,16 @@ def stealth_lines(data) -> list[str]:
              f"{a.get('runs')} mode paths"]
     if a.get("unbounded"):
         lines.append(f"reach unbounded: {a['unbounded']}")
-    lines.append(f"{'policy':<16} {'J_est':>12} {'steady reach [m]':>17} "
+    lines.append(f"{'policy':<16} {BOUND:>12} {'steady reach [m]':>17} "
                  f"{'p95 at end [m]':>15}")
     for label, row in stealth_rows(data).items():
         lines.append(f"{label:<16} {_fmt(row['J']):>12} {row['reach_steady']:>17.4g} "
                      f"{row['reach_p95_end']:>15.4g}")
     fr = data.frontier
     if fr is not None:
-        lines.append(f"frontier over {fr.p.size} (p, q) policies (J_est against the steady "
-                     "reach):")
-        lines.append(f"{'p':>6} {'q':>6} {'J_est':>12} {'steady reach [m]':>17}")
+        lines.append(f"frontier over {fr.p.size} (p, q) policies (the {BOUND} against the "
+                     "steady reach):")
+        lines.append(f"{'p':>6} {'q':>6} {BOUND:>12} {'steady reach [m]':>17}")
         for i in fr.pareto:
             lines.append(f"{fr.p[i]:>6.3f} {fr.q[i]:>6.3f} {_fmt(fr.J[i]):>12} "
                          f"{fr.reach_steady[i]:>17.4g}")
@@ -526,7 +530,7 @@ def stealth_lines(data) -> list[str]:
             c = int(fr.chosen)
             fits = fr.reach_steady[c] <= fr.reach_limit
             lines.append(f"reach limit {fr.reach_limit:g} m: p = {fr.p[c]:.3f}, q = "
-                         f"{fr.q[c]:.3f}, J_est = {_fmt(fr.J[c])}, reach "
+                         f"{fr.q[c]:.3f}, {BOUND} = {_fmt(fr.J[c])}, reach "
                          f"{fr.reach_steady[c]:.4g} m" + ("" if fits else
                                                            " (no policy meets the limit: "
                                                            "the least reach)"))

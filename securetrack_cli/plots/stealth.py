@@ -7,6 +7,7 @@ from __future__ import annotations
 import numpy as np
 from matplotlib.figure import Figure
 
+from ..model.naming import BOUND
 from .style import (COLUMN_WIDTH, FS_LEGEND, new_figure, policy_colors, policy_linestyle,
                     policy_order, style_axes)
 
@@ -59,7 +60,7 @@ def fig_frontier(frontier, labels, J: np.ndarray, reach_steady: np.ndarray) -> F
                 label=f"chosen (reach <= {frontier.reach_limit:g} m)")
         ax.axhline(frontier.reach_limit, color="C3", linewidth=0.8, linestyle=":")
     ax.set_yscale("log")
-    style_axes(ax, "J_est (jamming)", "steady reach [m] (spoofing)",
+    style_axes(ax, f"{BOUND} J (jamming)", "steady reach [m] (spoofing)",
                "Jamming against spoofing")
     ax.legend(fontsize=FS_LEGEND, frameon=False)
     return fig
