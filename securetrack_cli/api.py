@@ -321,7 +321,8 @@ def run_optimize(scenario: ScenarioLike = None, *, sweep=None, robust: str | Non
     --search``); ``boundaries``: "exact" or "bisection" (``optimize --boundaries``);
     ``gradient``: also the exact derivatives at every optimum (``optimize --gradient``;
     default: with the gradient search or exact boundaries). ``reach_limit`` [m]: also the
-    least-J policy whose stealthy steady reach is at most it, per (D, alpha), as the
+    least-J policy whose stealthy steady reach is at most it, per (D, alpha), among P* and
+    the (p, q) grid (three or more sensors: P* moved toward each sensor alone), as the
     result's ``reach_limited`` (``optimize --reach-limit``; the reach is
     :func:`stealthy_reach`'s, on the scenario's ``simulation`` section)."""
     from .workflows.optimize import plan_optimize, run_optimize as _run
