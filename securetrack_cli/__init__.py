@@ -46,6 +46,7 @@ _EXPORTS = {
     "run_study": "api", "read_study": "api", "StudyData": "data.study",
     "run_game": "api", "read_game": "api", "GameData": "data.game",
     "stealthy_reach": "api", "read_stealth": "api", "StealthData": "data.stealth",
+    "ReachLimited": "data.optimize",
 }
 
 __all__ = ["__version__", *_EXPORTS]
