@@ -56,7 +56,7 @@ def whitened(s: np.ndarray, r: np.ndarray) -> np.ndarray:
         return z
 
 
-def _sensor_columns(system, sensor: int) -> np.ndarray:
+def sensor_columns(system, sensor: int) -> np.ndarray:
     """The noise-draw columns of one sensor's rows (inputs' module docstring)."""
     if sensor in system.selectable:
         return np.arange(system.sensors[sensor].rows)
@@ -108,7 +108,7 @@ def fly(inputs: SimulationInputs, tracker, modes: np.ndarray, attack: np.ndarray
         sen = system.sensors[spoof.sensor]
         rec_c = np.asarray(sen.c)[spoof.rows]
         rec_f = square_root_factor(np.asarray(sen.noise))[spoof.rows]
-        rec_cols = _sensor_columns(system, spoof.sensor)
+        rec_cols = sensor_columns(system, spoof.sensor)
         recorded = np.empty((runs, steps, spoof.rows.size)) if spoof.kind == "replay" else None
 
     stealthy = None

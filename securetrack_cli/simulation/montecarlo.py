@@ -60,6 +60,9 @@ SETTLE_TIME = 10.0
 #: :func:`~securetrack_cli.bound.kernels.compile.ensure_compiled`.
 SIMULATION = Kernel("the Monte Carlo kernel", "securetrack_cli.simulation.kernel", "run_steps",
                     "securetrack_cli.simulation.montecarlo:warmup", 15)
+#: The compiled closed loop under an integrity attack (:mod:`.guarded`).
+INTEGRITY = Kernel("the integrity closed loop", "securetrack_cli.simulation.guarded",
+                   "run_integrity", "securetrack_cli.simulation.montecarlo:warmup_integrity", 30)
 
 
 def _rowmul(x: np.ndarray, m: np.ndarray) -> np.ndarray:
@@ -78,6 +81,8 @@ class _Compiled:
     x0_factor: np.ndarray
     fw: np.ndarray
     pos: np.ndarray
+    codes: tuple         # the mode of each pattern, in the kernel's pattern order
+    row_order: tuple     # per pattern: its rows (the layout's order) in the kernel's order
 
     @classmethod
     def build(cls, inputs: SimulationInputs, tracker: Tracker, layout: SensorLayout) -> "_Compiled":
@@ -102,7 +107,7 @@ class _Compiled:
         rpat = np.zeros((n_pat, bmax, bmax))
         fpat = np.zeros((n_pat, bmax, layout.b_max))
         cols = np.zeros((n_pat, layout.b_max), dtype=np.int64)
-        sparse = []
+        sparse, orders = [], []
         for k, (code, pat) in enumerate(zip(codes, pats)):
             m = pat.c.shape[0]
             mode_pat[code] = k
@@ -110,6 +115,7 @@ class _Compiled:
             row_block = np.array([block_of[np.flatnonzero(pat.c[r])].min()
                                   if np.any(pat.c[r]) else 0 for r in range(m)])
             order = np.argsort(row_block, kind="stable")
+            orders.append(order)
             rptr[k] = np.searchsorted(row_block[order], np.arange(len(blocks) + 1))
             sparse.append(csr(c[order]))
             rpat[k, :m, :m] = pat.r[order][:, order]
@@ -132,7 +138,19 @@ class _Compiled:
                 *csr(fw[perm]), blo, bhi, mode_pat, rptr, c_ptr, c_idx, c_val, rpat, fpat,
                 cols)
         pos = iperm[list(inputs.position_index)].astype(np.int64)
-        return cls(perm, args, square_root_factor(inputs.X0), fw, pos)
+        return cls(perm, args, square_root_factor(inputs.X0), fw, pos, tuple(codes),
+                   tuple(orders))
+
+    def integrity_arguments(self, inputs: SimulationInputs, layout: SensorLayout,
+                            integrity) -> tuple:
+        """The arguments of :func:`guarded.run_integrity` after ``pos``."""
+        from . import guarded
+        from .rows import labelled_rows
+
+        rows = labelled_rows(inputs.system, layout)
+        labels = [(rows[c].sensor[o], rows[c].row[o]) for c, o in zip(self.codes, self.row_order)]
+        return guarded.arguments(integrity, inputs.system, layout, labels, self.perm,
+                                 inputs.steps, inputs.sample_time)
 
 
 def _covariance_blocks(n: int, matrices, patterns) -> list[np.ndarray]:
@@ -209,7 +227,11 @@ def simulate_batch(inputs: SimulationInputs, tracker: Tracker, policy, alpha: fl
         policy = as_policy(policy, inputs.system.n_selectable)
         modes, attack = mode_paths_compiled(inputs, layout, policy, alpha, draws)
     sensor = modes.astype(mode_dtype(layout.n_modes))
-    if integrity is not None or estimator != "kf" or not isinstance(tracker, Tracker):
+    from .guarded import flies
+
+    guarded = integrity is not None and plant == "linear" and flies(integrity)
+    if (integrity is not None and not guarded) or estimator != "kf" or \
+            not isinstance(tracker, Tracker):
         from .flight import fly
         from .spoof import Integrity
 
@@ -232,13 +254,10 @@ def simulate_batch(inputs: SimulationInputs, tracker: Tracker, policy, alpha: fl
                     else ~res["alarm"].any(axis=1))
             for key in ("position", "error", "trace_cov", "cost"):
                 res[key][same] = clean[key][same]
-        else:   # the deviation the spoof causes: the same runs flown without it (without
-            # a reaction, the detector changes nothing: the runs without it, bit for bit)
-            unspoofed = None if integrity.detector.on_alarm == "none" else \
-                Integrity(None, integrity.detector)
-            clean = simulate_batch(inputs, tracker, policy, alpha, wait, draws, plant, layout,
-                                   alpha_true, estimator, unspoofed)
-            res["spoof_effect"] = res["position"] - clean["position"]
+        else:
+            res["spoof_effect"] = _spoof_effect(res, inputs, tracker, policy, alpha, wait,
+                                                draws, plant, layout, alpha_true, estimator,
+                                                integrity)
         return dict(res, **extra)
     comp = _Compiled.build(inputs, tracker, layout)
     perm = comp.perm
@@ -259,7 +278,19 @@ def simulate_batch(inputs: SimulationInputs, tracker: Tracker, policy, alpha: fl
     zv = np.ascontiguousarray(draws.zv, dtype=float)
     zw = np.ascontiguousarray(draws.zw, dtype=float)
     run = simkernel.run_steps
-    if plant == "linear":
+    if guarded:   # the spoof, the detector and its reaction beside the kernel's step
+        from .guarded import run_integrity
+
+        flown = np.empty((runs, steps), np.int64)
+        statistic = np.empty((runs, steps))
+        alarm = np.empty((runs, steps), np.bool_)
+        run_integrity(modes64, np.ascontiguousarray(attack, dtype=np.bool_), pi, xhat, x, zv,
+                      zw, ff, d, *comp.args, comp.pos,
+                      *comp.integrity_arguments(inputs, layout, integrity),
+                      trace_cov, position, cost, flown, statistic, alarm)
+        sensor = flown.astype(mode_dtype(layout.n_modes))
+        extra = dict(extra, statistic=statistic, alarm=alarm)
+    elif plant == "linear":
         run(0, steps, modes64, pi, xhat, x, zv, zw, ff, d, *comp.args, comp.pos, True,
             trace_cov, position, cost, u)
     else:  # the kernel filters, numpy flies the rigid body; NaN runs are counted later
@@ -275,8 +306,26 @@ def simulate_batch(inputs: SimulationInputs, tracker: Tracker, policy, alpha: fl
     trace_cov[:, steps] = np.trace(pi, axis1=1, axis2=2)
     error = np.linalg.norm(position - tracker.d[None, :steps + 1, list(inputs.position_index)],
                            axis=2)
-    return dict(position=position, error=error, trace_cov=trace_cov,
-                sensor=sensor, attack=attack, cost=cost / steps, **extra)
+    res = dict(position=position, error=error, trace_cov=trace_cov,
+               sensor=sensor, attack=attack, cost=cost / steps, **extra)
+    if guarded and integrity.spoof is not None:
+        res["spoof_effect"] = _spoof_effect(res, inputs, tracker, policy, alpha, wait, draws,
+                                            plant, layout, alpha_true, estimator, integrity)
+    return res
+
+
+def _spoof_effect(res: dict, inputs, tracker, policy, alpha, wait, draws, plant, layout,
+                  alpha_true, estimator, integrity) -> np.ndarray:
+    """The deviation the spoof causes (runs, steps + 1, reference states): the position of
+    ``res`` minus that of the same runs flown without the spoof (without a reaction the
+    detector changes nothing: the runs without it, bit for bit)."""
+    from .spoof import Integrity
+
+    unspoofed = None if integrity.detector.on_alarm == "none" else \
+        Integrity(None, integrity.detector)
+    clean = simulate_batch(inputs, tracker, policy, alpha, wait, draws, plant, layout,
+                           alpha_true, estimator, unspoofed)
+    return res["position"] - clean["position"]
 
 
 # --------------------------------------------------------------------------- driver
@@ -315,6 +364,24 @@ def warmup() -> None:
     simulate_batch(inputs, Tracker.build(inputs), (0.5, 0.5), 0.5, 0, draws)
     mode_paths_compiled(inputs, SensorLayout.build(system, 0),
                         as_policy((0.5, 0.5), 2), 0.5, draws)
+
+
+def warmup_integrity() -> None:
+    """Compile (or load) the integrity closed loop (:mod:`.guarded`) with the argument
+    types :func:`simulate_batch` passes (one compiled variant)."""
+    from .spoof import Detector, Integrity, Spoof
+
+    a = np.array([[1.0, 0.1], [0.0, 1.0]])
+    plant = Plant(a, np.array([[0.0], [0.1]]), 0.1, ("s1", "s2"))
+    eye = np.eye(2)
+    system = System(a, eye, (Sensor("one", eye, eye, jam="loss"), Sensor("two", eye[:1], eye[:1, :1])))
+    inputs = SimulationInputs(plant, system, eye, eye, np.eye(1), reference_states=("s1", "s2"),
+                              center=(0.0, 0.0), radius=1.0, period=1.0, duration=0.2)
+    draws = draw_runs(0, 1, [0], 2, 2, inputs.steps)
+    integrity = Integrity(Spoof(0, np.array([0]), "bias", 0, 2, 0.0, np.ones(1), None),
+                          Detector("chi2", (0,)))
+    simulate_batch(inputs, Tracker.build(inputs), (0.5, 0.5), 0.5, 0, draws,
+                   integrity=integrity)
 
 
 def policy_bounds(inputs: SimulationInputs, policies: np.ndarray, alpha: float,
@@ -391,6 +458,8 @@ def run_policies(inputs: SimulationInputs, policies: Mapping[str, object],
         tracker = TrajectoryTracker.build(inputs)
     layout = SensorLayout.build(inputs.system, wait)
     ensure_compiled(SIMULATION)  # compile/load once here, so workers only load the on-disk cache
+    if integrity is not None:
+        ensure_compiled(INTEGRITY)
     n_ref = len(inputs.reference_states)
     out = {name: dict(position=np.empty((runs, steps + 1, n_ref)),
                       error=np.empty((runs, steps + 1)),

@@ -1,0 +1,411 @@
+"""Compiled closed loop under an integrity attack (numba, cached on disk): the step of
+:func:`kernel.run_steps` (eq. 15, the Kalman filter of eqs. 17-19 block by block, the
+linear plant of eq. 1) with the spoofed readings, the residual detector and its reaction
+of :mod:`spoof`, one run at a time, in the block order and with the arrays of
+:func:`kernel.run_steps`.
+
+Per run and step k (mode r, rows in the kernel's order, innovation
+r_j = C_j (x - x^) + F_j z_v):
+
+* the spoof (from ``start`` to ``stop``) on its rows: r_j + offset_k (bias, ramp), the
+  reading recorded ``lag`` steps earlier minus C_j x^ (replay), -r_j^s (flip: the
+  innovation of the spoofer's own filter fed the true readings, updated with the same
+  gains);
+* the test on the tested rows T: z = L_T^-1 r_T (S_TT = L_T L_T', S = C Pi C' + R of
+  eq. 19; block diagonal over the covariance blocks, so per block), g_k = z'z; chi2 alarms
+  when g_k > tau_b (b the tested rows measured), the cusum keeps C+, C- per tested
+  (sensor, row) slot and alarms when one exceeds h (all sums restart at 0);
+* the update on all rows, or at an alarmed step under ``reject`` on the untested rows
+  only; ``switch``: from the next step on, selectable sensor ``switch_to`` for at least
+  ``hold`` steps (to the end of its cycle), then the policy's mode path.
+
+An update on all rows does the arithmetic of :func:`kernel.run_steps` in its order, so a
+run the attack and the reaction never touched is the kernel's run bit for bit. The numpy
+loop :func:`flight.fly` is the reference the tests compare this loop against.
+"""
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+#: the spoof kinds this loop flies (the stealthy spoofer flies in :func:`flight.fly`)
+SPOOF_CODE = {None: 0, "bias": 1, "ramp": 1, "replay": 2, "flip": 3}
+DETECTOR_CODE = {"none": 0, "chi2": 1, "cusum": 2}
+REACTION_CODE = {"none": 0, "reject": 1, "switch": 2}
+
+
+def flies(integrity) -> bool:
+    """Whether this loop flies ``integrity`` (a :class:`spoof.Integrity`)."""
+    spoof = integrity.spoof
+    return (None if spoof is None else spoof.kind) in SPOOF_CODE
+
+
+def arguments(integrity, system, layout, row_labels, perm: np.ndarray, steps: int,
+              sample_time: float) -> tuple:
+    """The integrity arguments of :func:`run_integrity` after ``pos``, in its order.
+    ``row_labels``: per pattern of the kernel, (sensor, sensor row) of each of its rows
+    in the kernel's order (arrays); ``perm`` the kernel's state order."""
+    from .flight import sensor_columns, tested_slots
+    from .inputs import square_root_factor
+
+    spoof, det = integrity.spoof, integrity.detector
+    n = perm.size
+    n_pat = max(len(row_labels), 1)
+    bmax = max([1] + [lab[0].size for lab in row_labels])
+    tested = set(det.sensors)
+    slot = tested_slots(system, tested)
+    sp_slot = np.full((n_pat, bmax), -1, np.int64)
+    test_slot = np.full((n_pat, bmax), -1, np.int64)
+    for k, (sensor, row) in enumerate(row_labels):
+        for j, (s, r) in enumerate(zip(sensor.tolist(), row.tolist())):
+            if s in tested:
+                test_slot[k, j] = slot[(s, r)]
+            if spoof is not None and s == spoof.sensor and r in spoof.rows:
+                sp_slot[k, j] = int(np.searchsorted(spoof.rows, r))
+    n_sp = 1 if spoof is None else spoof.rows.size
+    window = np.zeros(steps, np.bool_)
+    offset = np.zeros((steps, n_sp))
+    lag = 0
+    rec_c, rec_f, rec_cols = np.zeros((n_sp, n)), np.zeros((n_sp, 1)), np.zeros(1, np.int64)
+    if spoof is not None:
+        window = spoof.active(steps)
+        if spoof.kind in ("bias", "ramp"):
+            offset = np.ascontiguousarray(spoof.offset(steps, sample_time))
+        if spoof.kind == "replay":
+            sen = system.sensors[spoof.sensor]
+            lag = int(spoof.lag)
+            rec_c = np.ascontiguousarray(np.asarray(sen.c, float)[spoof.rows][:, perm])
+            rec_f = np.ascontiguousarray(square_root_factor(np.asarray(sen.noise))[spoof.rows])
+            rec_cols = np.asarray(sensor_columns(system, spoof.sensor), np.int64)
+    tau = det.chi2_thresholds(max(1, len(slot)))
+    waits = np.asarray(layout.waits, np.int64)
+    code = np.zeros((len(layout.code), int(waits.max()) + 1, 2), np.int64)
+    for s, table in enumerate(layout.code):
+        code[s, :table.shape[0]] = table
+    return (SPOOF_CODE[None if spoof is None else spoof.kind], window, offset, lag, sp_slot,
+            rec_c, rec_f, rec_cols, DETECTOR_CODE[det.kind], test_slot, tau,
+            float(det.drift), float(det.threshold), REACTION_CODE[det.on_alarm],
+            int(det.hold), int(det.switch_to), code, waits, max(1, len(slot)))
+
+
+@njit(cache=True, nogil=True)
+def run_integrity(modes, attack, pi, xhat, x, zv, zw, ff, d, kgain, q_ptr, q_idx, q_val,
+                  r_w, b_ptr, b_idx, b_val, a_ptr, a_idx, a_val, w, f_ptr, f_idx, f_val,
+                  blo, bhi, mode_pat, rptr, c_ptr, c_idx, c_val, rpat, fpat, cols, pos,
+                  kind, window, offset, lag, sp_slot, rec_c, rec_f, rec_cols, det_kind,
+                  test_slot, tau, drift, threshold, on_alarm, hold, switch_to, code, waits,
+                  n_slots, trace_cov, position, cost, flown, statistic, alarm):
+    """All steps of every run (the per-run state updated in place), the arguments of
+    :func:`kernel.run_steps` up to ``pos`` (the plant linear), then those of
+    :func:`arguments`: kind 0 none, 1 offset (bias, ramp), 2 replay, 3 flip; window
+    (steps,) the spoofed steps; offset (steps, spoofed rows); lag; sp_slot, test_slot
+    (patterns, b_max) each kernel row's spoofed row or cusum slot (-1: none); rec_c
+    (spoofed rows, n), rec_f, rec_cols: replay's recorded reading; det_kind 0 none,
+    1 chi2, 2 cusum; tau (slots + 1,); drift, threshold; on_alarm 0 none, 1 reject,
+    2 switch; hold, switch_to; code (N, w_max + 1, 2) the modes; waits (N,); attack
+    (runs, K) the jam path. Writes trace_cov[:, k], position[:, k] (k < K), cost (runs,)
+    the summed stage costs, flown (runs, K) the modes flown, statistic (runs, K) g_k (NaN
+    where no tested row measured) and alarm (runs, K)."""
+    runs, n = x.shape
+    steps = modes.shape[1]
+    ell = r_w.shape[0]
+    bmax = rpat.shape[1]
+    nblk = blo.shape[0]
+    n_sp = offset.shape[1]
+    cp = np.empty((bmax, n))
+    lt = np.empty((bmax, bmax))
+    filt = np.empty((n, n))
+    tmp = np.empty((n, n))
+    xf = np.empty(n)
+    sf = np.empty(n)
+    sh = np.empty(n)
+    e = np.empty(n)
+    u = np.empty(ell)
+    raw = np.empty(bmax)        # the innovation of every row, spoofed
+    raw_s = np.empty(bmax)      # flip: the spoofer's filter's innovation
+    innov = np.empty(bmax)
+    innov_s = np.empty(bmax)
+    sel = np.empty(bmax, np.int64)
+    zrow = np.empty(bmax)
+    cpl = np.empty(n_slots)
+    cmi = np.empty(n_slots)
+    c_plus = np.empty(n_slots)
+    c_minus = np.empty(n_slots)
+    rec = np.empty((steps, n_sp))
+    for i in range(runs):
+        p_ = pi[i]
+        xi = x[i]
+        xh = xhat[i]
+        for s in range(n):
+            sh[s] = xh[s]
+        for s in range(n_slots):
+            c_plus[s] = 0.0
+            c_minus[s] = 0.0
+        held = False
+        held_s = 0
+        held_ph = 0
+        hold_left = 0
+        for k in range(steps):
+            for j in range(pos.shape[0]):
+                position[i, k, j] = xi[pos[j]]
+            tr = 0.0
+            for s in range(n):
+                tr += p_[s, s]
+            trace_cov[i, k] = tr
+            for j in range(ell):                      # eq. (15)
+                acc = ff[k, j]
+                for t in range(n):
+                    acc -= kgain[j, t] * xh[t]
+                u[j] = acc
+            for s in range(n):
+                e[s] = xi[s] - d[k, s]
+            c = 0.0
+            for s in range(n):
+                acc = 0.0
+                for z in range(q_ptr[s], q_ptr[s + 1]):
+                    acc += q_val[z] * e[q_idx[z]]
+                c += e[s] * acc
+            for s in range(ell):
+                acc = 0.0
+                for t in range(ell):
+                    acc += r_w[s, t] * u[t]
+                c += u[s] * acc
+            cost[i] += c
+            mode = modes[i, k]
+            if held:
+                mode = code[held_s, held_ph, 1 if attack[i, k] else 0]
+            flown[i, k] = mode
+            if kind == 2:                             # replay: record this reading
+                for j in range(n_sp):
+                    acc = 0.0
+                    for t in range(n):
+                        acc += rec_c[j, t] * xi[t]
+                    for t in range(rec_cols.shape[0]):
+                        acc += rec_f[j, t] * zv[i, k, rec_cols[t]]
+                    rec[k, j] = acc
+            for s in range(n):
+                xf[s] = xh[s]
+                sf[s] = sh[s]
+            pat = mode_pat[mode]
+            nrow = rptr[pat, nblk] if pat >= 0 else 0
+            for r in range(nrow):                     # innovation C (x - x^) + F z
+                acc = 0.0
+                for z in range(c_ptr[pat, r], c_ptr[pat, r + 1]):
+                    col = c_idx[pat, z]
+                    acc += c_val[pat, z] * (xi[col] - xh[col])
+                for s2 in range(bmax):
+                    f = fpat[pat, r, s2]
+                    if f != 0.0:
+                        acc += f * zv[i, k, cols[pat, s2]]
+                raw[r] = acc
+                if kind == 3:
+                    acc = 0.0
+                    for z in range(c_ptr[pat, r], c_ptr[pat, r + 1]):
+                        col = c_idx[pat, z]
+                        acc += c_val[pat, z] * (xi[col] - sh[col])
+                    for s2 in range(bmax):
+                        f = fpat[pat, r, s2]
+                        if f != 0.0:
+                            acc += f * zv[i, k, cols[pat, s2]]
+                    raw_s[r] = acc
+                j = sp_slot[pat, r]
+                if window[k] and j >= 0:
+                    if kind == 1:
+                        raw[r] += offset[k, j]
+                    elif kind == 3:
+                        raw[r] = -raw_s[r]
+                    elif kind == 2:
+                        acc = 0.0
+                        for z in range(c_ptr[pat, r], c_ptr[pat, r + 1]):
+                            acc += c_val[pat, z] * xh[c_idx[pat, z]]
+                        raw[r] = rec[k - lag, j] - acc
+            # the test: z = L_T^-1 r_T per block on the tested rows
+            g = 0.0
+            nt = 0
+            for jb in range(nblk):
+                r0 = rptr[pat, jb] if pat >= 0 else 0
+                r1 = rptr[pat, jb + 1] if pat >= 0 else 0
+                m = 0
+                for r in range(r0, r1):
+                    if test_slot[pat, r] >= 0:
+                        sel[m] = r
+                        m += 1
+                if m == 0:
+                    continue
+                _factor(sel, m, blo[jb], bhi[jb], pat, p_, c_ptr, c_idx, c_val, rpat, cp, lt)
+                for a in range(m):
+                    innov[a] = raw[sel[a]]
+                _whiten(innov, m, lt)
+                for a in range(m):
+                    zrow[sel[a]] = innov[a]
+                    g += innov[a] * innov[a]
+                nt += m
+            bad = False
+            if nt > 0:
+                statistic[i, k] = g
+                if det_kind == 1:
+                    bad = g > tau[nt]
+                elif det_kind == 2:
+                    for s in range(n_slots):
+                        cpl[s] = c_plus[s]
+                        cmi[s] = c_minus[s]
+                    for r in range(nrow):
+                        sl = test_slot[pat, r]
+                        if sl < 0 or np.isnan(zrow[r]):
+                            continue
+                        cpl[sl] = max(0.0, c_plus[sl] + zrow[r] - drift)
+                        cmi[sl] = max(0.0, c_minus[sl] - zrow[r] - drift)
+                        if cpl[sl] > threshold or cmi[sl] > threshold:
+                            bad = True
+                    for s in range(n_slots):
+                        c_plus[s] = 0.0 if bad else cpl[s]
+                        c_minus[s] = 0.0 if bad else cmi[s]
+            else:
+                statistic[i, k] = np.nan
+            alarm[i, k] = bad
+            reject = bad and on_alarm == 1
+            for jb in range(nblk):                    # the update on the kept rows
+                lo, hi = blo[jb], bhi[jb]
+                r0 = rptr[pat, jb] if pat >= 0 else 0
+                r1 = rptr[pat, jb + 1] if pat >= 0 else 0
+                m = 0
+                for r in range(r0, r1):
+                    if not (reject and test_slot[pat, r] >= 0):
+                        sel[m] = r
+                        m += 1
+                if m == 0:                            # this block receives nothing
+                    for s in range(lo, hi):
+                        for t in range(lo, hi):
+                            filt[s, t] = p_[s, t]
+                    continue
+                _factor(sel, m, lo, hi, pat, p_, c_ptr, c_idx, c_val, rpat, cp, lt)
+                for a in range(m):
+                    innov[a] = raw[sel[a]]
+                    innov_s[a] = raw_s[sel[a]]
+                for a in range(m):                    # M = L^-1 C Pi, v = L^-1 innov
+                    for t in range(a):
+                        f = lt[a, t]
+                        innov[a] -= f * innov[t]
+                        if kind == 3:
+                            innov_s[a] -= f * innov_s[t]
+                        for s2 in range(lo, hi):
+                            cp[a, s2] -= f * cp[t, s2]
+                    dd = lt[a, a]
+                    innov[a] /= dd
+                    if kind == 3:
+                        innov_s[a] /= dd
+                    for s2 in range(lo, hi):
+                        cp[a, s2] /= dd
+                for s in range(lo, hi):               # x^_f = x^ + M' v
+                    acc = 0.0
+                    for a in range(m):
+                        acc += cp[a, s] * innov[a]
+                    xf[s] += acc
+                    if kind == 3:
+                        acc = 0.0
+                        for a in range(m):
+                            acc += cp[a, s] * innov_s[a]
+                        sf[s] += acc
+                for s in range(lo, hi):               # Pi_f = Pi - M' M
+                    for t in range(s, hi):
+                        acc = p_[s, t]
+                        for a in range(m):
+                            acc -= cp[a, s] * cp[a, t]
+                        filt[s, t] = acc
+                        filt[t, s] = acc
+            for jb in range(nblk):                    # Pi+ = A Pi_f A' + W (eq. 18)
+                lo, hi = blo[jb], bhi[jb]
+                for s in range(lo, hi):
+                    for t in range(lo, hi):
+                        tmp[s, t] = 0.0
+                    for z in range(a_ptr[s], a_ptr[s + 1]):
+                        col = a_idx[z]
+                        v = a_val[z]
+                        for t in range(lo, hi):
+                            tmp[s, t] += v * filt[col, t]
+                for s in range(lo, hi):
+                    for t in range(s, hi):
+                        acc = w[s, t]
+                        for z in range(a_ptr[t], a_ptr[t + 1]):
+                            acc += tmp[s, a_idx[z]] * a_val[z]
+                        p_[s, t] = acc
+                        p_[t, s] = acc
+            for s in range(n):                        # x^+ = A x^_f + B u (eq. 17)
+                acc = 0.0
+                for z in range(a_ptr[s], a_ptr[s + 1]):
+                    acc += a_val[z] * xf[a_idx[z]]
+                for z in range(b_ptr[s], b_ptr[s + 1]):
+                    acc += b_val[z] * u[b_idx[z]]
+                xh[s] = acc
+                if kind == 3:
+                    acc = 0.0
+                    for z in range(a_ptr[s], a_ptr[s + 1]):
+                        acc += a_val[z] * sf[a_idx[z]]
+                    for z in range(b_ptr[s], b_ptr[s + 1]):
+                        acc += b_val[z] * u[b_idx[z]]
+                    sh[s] = acc
+            for s in range(n):                        # x+ = A x + B u + w (eq. 1)
+                acc = 0.0
+                for z in range(a_ptr[s], a_ptr[s + 1]):
+                    acc += a_val[z] * xi[a_idx[z]]
+                for z in range(b_ptr[s], b_ptr[s + 1]):
+                    acc += b_val[z] * u[b_idx[z]]
+                for z in range(f_ptr[s], f_ptr[s + 1]):
+                    acc += f_val[z] * zw[i, k, f_idx[z]]
+                e[s] = acc
+            for s in range(n):
+                xi[s] = e[s]
+            if on_alarm == 2:                         # switch's override of the chain
+                if held:
+                    end = held_ph == waits[held_s]
+                    held_ph = 0 if end else held_ph + 1
+                    hold_left -= 1
+                    if end and hold_left <= 0:
+                        held = False
+                if bad:
+                    if not held:
+                        held_s = switch_to
+                        held_ph = 0
+                        held = True
+                    hold_left = hold
+
+
+@njit(cache=True, nogil=True)
+def _factor(sel, m, lo, hi, pat, p_, c_ptr, c_idx, c_val, rpat, cp, lt):
+    """cp[:m] = C Pi on the rows sel[:m] of one block (columns lo..hi-1) and lt[:m, :m]
+    the lower Cholesky factor of their S = C Pi C' + R (eq. 19), in the order of
+    :func:`kernel.run_steps`."""
+    for a in range(m):                                # C Pi
+        r = sel[a]
+        for t in range(lo, hi):
+            cp[a, t] = 0.0
+        for z in range(c_ptr[pat, r], c_ptr[pat, r + 1]):
+            col = c_idx[pat, z]
+            v = c_val[pat, z]
+            for t in range(lo, hi):
+                cp[a, t] += v * p_[col, t]
+    for a in range(m):                                # Lt = C Pi C' + R (eq. 19)
+        for b in range(m):
+            s2 = sel[b]
+            acc = rpat[pat, sel[a], s2]
+            for z in range(c_ptr[pat, s2], c_ptr[pat, s2 + 1]):
+                acc += cp[a, c_idx[pat, z]] * c_val[pat, z]
+            lt[a, b] = acc
+    for a in range(m):                                # Lt = L L' in place (lower)
+        for b in range(a + 1):
+            acc = lt[a, b]
+            for t in range(b):
+                acc -= lt[a, t] * lt[b, t]
+            if b == a:
+                lt[a, a] = np.sqrt(acc)
+            else:
+                lt[a, b] = acc / lt[b, b]
+
+
+@njit(cache=True, nogil=True)
+def _whiten(v, m, lt):
+    """v[:m] = L^-1 v[:m] (forward substitution on the factor of :func:`_factor`)."""
+    for a in range(m):
+        for t in range(a):
+            v[a] -= lt[a, t] * v[t]
+        v[a] /= lt[a, a]
