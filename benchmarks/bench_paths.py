@@ -192,7 +192,8 @@ def warm(work: Path) -> None:
     code = ("from securetrack_cli.bound.kernels import compile as c\n"
             "from securetrack_cli.simulation import montecarlo as m\n"
             "names = ('PAPER', 'ADJOINT', 'GENERAL', 'GENERAL_ADJOINT')\n"
-            "for k in [getattr(c, n) for n in names if hasattr(c, n)] + [m.SIMULATION]:\n"
+            "sims = [getattr(m, n) for n in ('SIMULATION', 'INTEGRITY') if hasattr(m, n)]\n"
+            "for k in [getattr(c, n) for n in names if hasattr(c, n)] + sims:\n"
             "    c.ensure_compiled(k, print)\n")
     subprocess.run([sys.executable, "-c", code], cwd=work, check=True)
 

@@ -35,7 +35,8 @@ WORKERS = 2
 #: the kernels compiled at the start (module, name), one process per group (a group in
 #: order: the derivatives reuse the bound solver's compiled maps)
 KERNEL_GROUPS = ((("securetrack_cli.bound.kernels.compile", "PAPER"),
-                  ("securetrack_cli.bound.kernels.compile", "ADJOINT")),
+                  ("securetrack_cli.bound.kernels.compile", "ADJOINT"),
+                  ("securetrack_cli.simulation.montecarlo", "INTEGRITY")),
                  (("securetrack_cli.bound.kernels.compile", "GENERAL"),
                   ("securetrack_cli.simulation.montecarlo", "SIMULATION"),
                   ("securetrack_cli.bound.kernels.compile", "GENERAL_ADJOINT")))

@@ -36,7 +36,7 @@ def simulate(
     """Monte Carlo closed-loop LQG tracking of the circle while the jammer attacks."""
     from ..bound.kernels.compile import ensure_compiled
     from ..bound.solve import ready
-    from ..simulation.montecarlo import SIMULATION
+    from ..simulation.montecarlo import INTEGRITY, SIMULATION
     from ..store.common import begin_run, prepare_output, probe_readable
     from ..workflows.options import check_jobs
     from ..workflows.simulate import (DEFAULT_POLICIES, plan_simulation, run_simulation,
@@ -63,6 +63,9 @@ def simulate(
                            alpha_given=alpha is not None)
     ready(scenario.system(), notice)  # the bound (J_bound, optimal) needs its kernel
     ensure_compiled(SIMULATION, notice)
+    sim = scenario.simulation
+    if (sim.spoof is not None or sim.detector is not None) and sim.plant == "linear":
+        ensure_compiled(INTEGRITY, notice)   # the integrity closed loop's kernel
     bar, update = progress_bar(quiet, "simulate", unit="runs")
     # threads by default: the compiled Monte Carlo kernel releases the GIL, and threads
     # need no worker start-up (processes: --backend loky)

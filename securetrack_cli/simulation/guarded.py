@@ -94,7 +94,8 @@ def run_integrity(modes, attack, pi, xhat, x, zv, zw, ff, d, kgain, q_ptr, q_idx
                   blo, bhi, mode_pat, rptr, c_ptr, c_idx, c_val, rpat, fpat, cols, pos,
                   kind, window, offset, lag, sp_slot, rec_c, rec_f, rec_cols, det_kind,
                   test_slot, tau, drift, threshold, on_alarm, hold, switch_to, code, waits,
-                  n_slots, trace_cov, position, cost, flown, statistic, alarm):
+                  n_slots, twin, trace_cov, position, cost, flown, statistic, alarm,
+                  twin_position):
     """All steps of every run (the per-run state updated in place), the arguments of
     :func:`kernel.run_steps` up to ``pos`` (the plant linear), then those of
     :func:`arguments`: kind 0 none, 1 offset (bias, ramp), 2 replay, 3 flip; window
@@ -103,17 +104,42 @@ def run_integrity(modes, attack, pi, xhat, x, zv, zw, ff, d, kgain, q_ptr, q_idx
     (spoofed rows, n), rec_f, rec_cols: replay's recorded reading; det_kind 0 none,
     1 chi2, 2 cusum; tau (slots + 1,); drift, threshold; on_alarm 0 none, 1 reject,
     2 switch; hold, switch_to; code (N, w_max + 1, 2) the modes; waits (N,); attack
-    (runs, K) the jam path. Writes trace_cov[:, k], position[:, k] (k < K), cost (runs,)
-    the summed stage costs, flown (runs, K) the modes flown, statistic (runs, K) g_k (NaN
-    where no tested row measured) and alarm (runs, K)."""
+    (runs, K) the jam path; twin: also fly each run unspoofed. Writes trace_cov[:, k],
+    position[:, k] (k < K; position[:, K] too), cost (runs,) the summed stage costs,
+    flown (runs, K) the modes flown, statistic (runs, K) g_k (NaN where no tested row
+    measured), alarm (runs, K) and, with twin, twin_position (runs, K + 1, len(pos)) the
+    positions of the same run without the spoof (the same draws, detector and reaction):
+    flown again from the first step the spoof reaches a measured row (before it, and for
+    a run it never reaches, the two flights are one)."""
     runs, n = x.shape
     steps = modes.shape[1]
     ell = r_w.shape[0]
     bmax = rpat.shape[1]
     nblk = blo.shape[0]
+    n_pat = rptr.shape[0]
     n_sp = offset.shape[1]
+    npos = pos.shape[0]
+    # per pattern and block: the tested rows, m if they are its first m rows (their
+    # factor is then the leading block of the update's), -1 if not; whether it is spoofed
+    prefix = np.zeros((n_pat, nblk), np.int64)
+    spoofed = np.zeros(n_pat, np.bool_)
+    for p in range(n_pat):
+        for jb in range(nblk):
+            m = 0
+            for r in range(rptr[p, jb], rptr[p, jb + 1]):
+                if test_slot[p, r] >= 0:
+                    if r != rptr[p, jb] + m:
+                        prefix[p, jb] = -1
+                    m += 1
+            if prefix[p, jb] == 0:
+                prefix[p, jb] = m
+        for r in range(rptr[p, nblk]):
+            if sp_slot[p, r] >= 0:
+                spoofed[p] = True
     cp = np.empty((bmax, n))
     lt = np.empty((bmax, bmax))
+    cp2 = np.empty((bmax, n))
+    lt2 = np.empty((bmax, bmax))
     filt = np.empty((n, n))
     tmp = np.empty((n, n))
     xf = np.empty(n)
@@ -122,9 +148,11 @@ def run_integrity(modes, attack, pi, xhat, x, zv, zw, ff, d, kgain, q_ptr, q_idx
     e = np.empty(n)
     u = np.empty(ell)
     raw = np.empty(bmax)        # the innovation of every row, spoofed
-    raw_s = np.empty(bmax)      # flip: the spoofer's filter's innovation
+    raw_s = np.zeros(bmax)      # flip: the spoofer's filter's innovation
     innov = np.empty(bmax)
-    innov_s = np.empty(bmax)
+    innov_s = np.zeros(bmax)
+    v = np.empty(bmax)
+    v_s = np.zeros(bmax)
     sel = np.empty(bmax, np.int64)
     zrow = np.empty(bmax)
     cpl = np.empty(n_slots)
@@ -132,269 +160,325 @@ def run_integrity(modes, attack, pi, xhat, x, zv, zw, ff, d, kgain, q_ptr, q_idx
     c_plus = np.empty(n_slots)
     c_minus = np.empty(n_slots)
     rec = np.empty((steps, n_sp))
+    # the state at the first step the spoof reaches, where the unspoofed twin starts
+    s_x = np.empty(n)
+    s_xh = np.empty(n)
+    s_p = np.empty((n, n))
+    s_cp = np.empty(n_slots)
+    s_cm = np.empty(n_slots)
     for i in range(runs):
         p_ = pi[i]
         xi = x[i]
         xh = xhat[i]
-        for s in range(n):
-            sh[s] = xh[s]
-        for s in range(n_slots):
-            c_plus[s] = 0.0
-            c_minus[s] = 0.0
-        held = False
-        held_s = 0
-        held_ph = 0
-        hold_left = 0
-        for k in range(steps):
-            for j in range(pos.shape[0]):
-                position[i, k, j] = xi[pos[j]]
-            tr = 0.0
-            for s in range(n):
-                tr += p_[s, s]
-            trace_cov[i, k] = tr
-            for j in range(ell):                      # eq. (15)
-                acc = ff[k, j]
-                for t in range(n):
-                    acc -= kgain[j, t] * xh[t]
-                u[j] = acc
-            for s in range(n):
-                e[s] = xi[s] - d[k, s]
-            c = 0.0
-            for s in range(n):
-                acc = 0.0
-                for z in range(q_ptr[s], q_ptr[s + 1]):
-                    acc += q_val[z] * e[q_idx[z]]
-                c += e[s] * acc
-            for s in range(ell):
-                acc = 0.0
-                for t in range(ell):
-                    acc += r_w[s, t] * u[t]
-                c += u[s] * acc
-            cost[i] += c
-            mode = modes[i, k]
-            if held:
-                mode = code[held_s, held_ph, 1 if attack[i, k] else 0]
-            flown[i, k] = mode
-            if kind == 2:                             # replay: record this reading
-                for j in range(n_sp):
-                    acc = 0.0
+        k_twin = steps + 1          # no step reached: the twin is this run
+        s_held = False
+        s_hs = 0
+        s_hph = 0
+        s_hl = 0
+        for phase in range(2 if twin else 1):
+            if phase == 0:
+                for s in range(n):
+                    sh[s] = xh[s]
+                for s in range(n_slots):
+                    c_plus[s] = 0.0
+                    c_minus[s] = 0.0
+                held = False
+                held_s = 0
+                held_ph = 0
+                hold_left = 0
+                k_begin = 0
+                sp_kind = kind
+            else:
+                for k in range(min(k_twin, steps + 1)):
+                    for j in range(npos):
+                        twin_position[i, k, j] = position[i, k, j]
+                if k_twin > steps:
+                    break
+                xi = s_x                       # from the state where the spoof began (the
+                xh = s_xh                      # run's own arrays keep the spoofed flight)
+                p_ = s_p
+                for s in range(n_slots):
+                    c_plus[s] = s_cp[s]
+                    c_minus[s] = s_cm[s]
+                held = s_held
+                held_s = s_hs
+                held_ph = s_hph
+                hold_left = s_hl
+                k_begin = k_twin
+                sp_kind = 0
+            testing = phase == 0 or on_alarm > 0   # the twin's test only for its reaction
+            for k in range(k_begin, steps):
+                mode = modes[i, k]
+                if held:
+                    mode = code[held_s, held_ph, 1 if attack[i, k] else 0]
+                pat = mode_pat[mode]
+                if phase == 0 and k_twin > steps and window[k] and pat >= 0 and spoofed[pat]:
+                    k_twin = k                 # the spoof reaches a reading: keep the state
+                    for s in range(n):
+                        s_x[s] = xi[s]
+                        s_xh[s] = xh[s]
+                        for t in range(n):
+                            s_p[s, t] = p_[s, t]
+                    for s in range(n_slots):
+                        s_cp[s] = c_plus[s]
+                        s_cm[s] = c_minus[s]
+                    s_held = held
+                    s_hs = held_s
+                    s_hph = held_ph
+                    s_hl = hold_left
+                if phase == 0:
+                    for j in range(npos):
+                        position[i, k, j] = xi[pos[j]]
+                    tr = 0.0
+                    for s in range(n):
+                        tr += p_[s, s]
+                    trace_cov[i, k] = tr
+                    flown[i, k] = mode
+                else:
+                    for j in range(npos):
+                        twin_position[i, k, j] = xi[pos[j]]
+                for j in range(ell):                      # eq. (15)
+                    acc = ff[k, j]
                     for t in range(n):
-                        acc += rec_c[j, t] * xi[t]
-                    for t in range(rec_cols.shape[0]):
-                        acc += rec_f[j, t] * zv[i, k, rec_cols[t]]
-                    rec[k, j] = acc
-            for s in range(n):
-                xf[s] = xh[s]
-                sf[s] = sh[s]
-            pat = mode_pat[mode]
-            nrow = rptr[pat, nblk] if pat >= 0 else 0
-            for r in range(nrow):                     # innovation C (x - x^) + F z
-                acc = 0.0
-                for z in range(c_ptr[pat, r], c_ptr[pat, r + 1]):
-                    col = c_idx[pat, z]
-                    acc += c_val[pat, z] * (xi[col] - xh[col])
-                for s2 in range(bmax):
-                    f = fpat[pat, r, s2]
-                    if f != 0.0:
-                        acc += f * zv[i, k, cols[pat, s2]]
-                raw[r] = acc
-                if kind == 3:
+                        acc -= kgain[j, t] * xh[t]
+                    u[j] = acc
+                if phase == 0:
+                    for s in range(n):
+                        e[s] = xi[s] - d[k, s]
+                    c = 0.0
+                    for s in range(n):
+                        acc = 0.0
+                        for z in range(q_ptr[s], q_ptr[s + 1]):
+                            acc += q_val[z] * e[q_idx[z]]
+                        c += e[s] * acc
+                    for s in range(ell):
+                        acc = 0.0
+                        for t in range(ell):
+                            acc += r_w[s, t] * u[t]
+                        c += u[s] * acc
+                    cost[i] += c
+                if sp_kind == 2:                          # replay: record this reading
+                    for j in range(n_sp):
+                        acc = 0.0
+                        for t in range(n):
+                            acc += rec_c[j, t] * xi[t]
+                        for t in range(rec_cols.shape[0]):
+                            acc += rec_f[j, t] * zv[i, k, rec_cols[t]]
+                        rec[k, j] = acc
+                for s in range(n):
+                    xf[s] = xh[s]
+                    sf[s] = sh[s]
+                nrow = rptr[pat, nblk] if pat >= 0 else 0
+                for r in range(nrow):                     # innovation C (x - x^) + F z
                     acc = 0.0
                     for z in range(c_ptr[pat, r], c_ptr[pat, r + 1]):
                         col = c_idx[pat, z]
-                        acc += c_val[pat, z] * (xi[col] - sh[col])
+                        acc += c_val[pat, z] * (xi[col] - xh[col])
                     for s2 in range(bmax):
                         f = fpat[pat, r, s2]
                         if f != 0.0:
                             acc += f * zv[i, k, cols[pat, s2]]
-                    raw_s[r] = acc
-                j = sp_slot[pat, r]
-                if window[k] and j >= 0:
-                    if kind == 1:
-                        raw[r] += offset[k, j]
-                    elif kind == 3:
-                        raw[r] = -raw_s[r]
-                    elif kind == 2:
+                    raw[r] = acc
+                    if sp_kind == 3:
                         acc = 0.0
                         for z in range(c_ptr[pat, r], c_ptr[pat, r + 1]):
-                            acc += c_val[pat, z] * xh[c_idx[pat, z]]
-                        raw[r] = rec[k - lag, j] - acc
-            # the test: z = L_T^-1 r_T per block on the tested rows
-            g = 0.0
-            nt = 0
-            for jb in range(nblk):
-                r0 = rptr[pat, jb] if pat >= 0 else 0
-                r1 = rptr[pat, jb + 1] if pat >= 0 else 0
-                m = 0
-                for r in range(r0, r1):
-                    if test_slot[pat, r] >= 0:
-                        sel[m] = r
-                        m += 1
-                if m == 0:
-                    continue
-                _factor(sel, m, blo[jb], bhi[jb], pat, p_, c_ptr, c_idx, c_val, rpat, cp, lt)
-                for a in range(m):
-                    innov[a] = raw[sel[a]]
-                _whiten(innov, m, lt)
-                for a in range(m):
-                    zrow[sel[a]] = innov[a]
-                    g += innov[a] * innov[a]
-                nt += m
-            bad = False
-            if nt > 0:
-                statistic[i, k] = g
-                if det_kind == 1:
-                    bad = g > tau[nt]
-                elif det_kind == 2:
-                    for s in range(n_slots):
-                        cpl[s] = c_plus[s]
-                        cmi[s] = c_minus[s]
-                    for r in range(nrow):
-                        sl = test_slot[pat, r]
-                        if sl < 0 or np.isnan(zrow[r]):
-                            continue
-                        cpl[sl] = max(0.0, c_plus[sl] + zrow[r] - drift)
-                        cmi[sl] = max(0.0, c_minus[sl] - zrow[r] - drift)
-                        if cpl[sl] > threshold or cmi[sl] > threshold:
-                            bad = True
-                    for s in range(n_slots):
-                        c_plus[s] = 0.0 if bad else cpl[s]
-                        c_minus[s] = 0.0 if bad else cmi[s]
-            else:
-                statistic[i, k] = np.nan
-            alarm[i, k] = bad
-            reject = bad and on_alarm == 1
-            for jb in range(nblk):                    # the update on the kept rows
-                lo, hi = blo[jb], bhi[jb]
-                r0 = rptr[pat, jb] if pat >= 0 else 0
-                r1 = rptr[pat, jb + 1] if pat >= 0 else 0
-                m = 0
-                for r in range(r0, r1):
-                    if not (reject and test_slot[pat, r] >= 0):
-                        sel[m] = r
-                        m += 1
-                if m == 0:                            # this block receives nothing
+                            col = c_idx[pat, z]
+                            acc += c_val[pat, z] * (xi[col] - sh[col])
+                        for s2 in range(bmax):
+                            f = fpat[pat, r, s2]
+                            if f != 0.0:
+                                acc += f * zv[i, k, cols[pat, s2]]
+                        raw_s[r] = acc
+                    j = sp_slot[pat, r]
+                    if sp_kind > 0 and window[k] and j >= 0:
+                        if sp_kind == 1:
+                            raw[r] += offset[k, j]
+                        elif sp_kind == 3:
+                            raw[r] = -raw_s[r]
+                        else:
+                            acc = 0.0
+                            for z in range(c_ptr[pat, r], c_ptr[pat, r + 1]):
+                                acc += c_val[pat, z] * xh[c_idx[pat, z]]
+                            raw[r] = rec[k - lag, j] - acc
+                # the update's factor on every row (kernel.run_steps' arithmetic) and the
+                # test: z = L_T^-1 r_T per block on the tested rows
+                g = 0.0
+                nt = 0
+                for jb in range(nblk):
+                    lo, hi = blo[jb], bhi[jb]
+                    r0 = rptr[pat, jb] if pat >= 0 else 0
+                    r1 = rptr[pat, jb + 1] if pat >= 0 else 0
+                    if r0 == r1:
+                        continue
+                    m = r1 - r0
+                    for a in range(m):
+                        sel[a] = r0 + a
+                        innov[a] = raw[r0 + a]
+                        innov_s[a] = raw_s[r0 + a]
+                    _factor(sel, m, r0, lo, hi, pat, p_, c_ptr, c_idx, c_val, rpat, cp, lt)
+                    _solve(cp, lt, innov, innov_s, m, r0, lo, hi, sp_kind == 3)
+                    for a in range(m):
+                        v[r0 + a] = innov[a]
+                        v_s[r0 + a] = innov_s[a]
+                    if not testing or pat < 0 or prefix[pat, jb] == 0:
+                        continue
+                    mt = prefix[pat, jb]
+                    if mt > 0:                            # the leading rows: their z is v
+                        for a in range(mt):
+                            zrow[r0 + a] = v[r0 + a]
+                    else:
+                        mt = 0
+                        for r in range(r0, r1):
+                            if test_slot[pat, r] >= 0:
+                                sel[mt] = r
+                                innov[mt] = raw[r]
+                                mt += 1
+                        _factor(sel, mt, 0, lo, hi, pat, p_, c_ptr, c_idx, c_val, rpat, cp2, lt2)
+                        _whiten(innov, mt, lt2)
+                        for a in range(mt):
+                            zrow[sel[a]] = innov[a]
+                    for r in range(r0, r1):
+                        if test_slot[pat, r] >= 0:
+                            g += zrow[r] * zrow[r]
+                    nt += mt
+                bad = False
+                if nt > 0:
+                    if phase == 0:
+                        statistic[i, k] = g
+                    if det_kind == 1:
+                        bad = g > tau[nt]
+                    elif det_kind == 2:
+                        for s in range(n_slots):
+                            cpl[s] = c_plus[s]
+                            cmi[s] = c_minus[s]
+                        for r in range(nrow):
+                            sl = test_slot[pat, r]
+                            if sl < 0 or np.isnan(zrow[r]):
+                                continue
+                            cpl[sl] = max(0.0, c_plus[sl] + zrow[r] - drift)
+                            cmi[sl] = max(0.0, c_minus[sl] - zrow[r] - drift)
+                            if cpl[sl] > threshold or cmi[sl] > threshold:
+                                bad = True
+                        for s in range(n_slots):
+                            c_plus[s] = 0.0 if bad else cpl[s]
+                            c_minus[s] = 0.0 if bad else cmi[s]
+                elif phase == 0:
+                    statistic[i, k] = np.nan
+                if phase == 0:
+                    alarm[i, k] = bad
+                reject = bad and on_alarm == 1
+                for jb in range(nblk):                    # the update on the kept rows
+                    lo, hi = blo[jb], bhi[jb]
+                    r0 = rptr[pat, jb] if pat >= 0 else 0
+                    r1 = rptr[pat, jb + 1] if pat >= 0 else 0
+                    if reject and prefix[pat, jb] != 0:   # refactor without the tested rows
+                        m = 0
+                        for r in range(r0, r1):
+                            if test_slot[pat, r] < 0:
+                                sel[m] = r
+                                innov[m] = raw[r]
+                                innov_s[m] = raw_s[r]
+                                m += 1
+                        if m > 0:
+                            _factor(sel, m, 0, lo, hi, pat, p_, c_ptr, c_idx, c_val, rpat, cp2,
+                                    lt2)
+                            _solve(cp2, lt2, innov, innov_s, m, 0, lo, hi, sp_kind == 3)
+                            _apply(cp2, innov, innov_s, m, 0, lo, hi, p_, xf, sf, filt,
+                                   sp_kind == 3)
+                        else:
+                            _keep(p_, filt, lo, hi)
+                    elif r0 == r1:                        # this block receives nothing
+                        _keep(p_, filt, lo, hi)
+                    else:
+                        _apply(cp, v, v_s, r1 - r0, r0, lo, hi, p_, xf, sf, filt,
+                               sp_kind == 3)
+                for jb in range(nblk):                    # Pi+ = A Pi_f A' + W (eq. 18)
+                    lo, hi = blo[jb], bhi[jb]
                     for s in range(lo, hi):
                         for t in range(lo, hi):
-                            filt[s, t] = p_[s, t]
-                    continue
-                _factor(sel, m, lo, hi, pat, p_, c_ptr, c_idx, c_val, rpat, cp, lt)
-                for a in range(m):
-                    innov[a] = raw[sel[a]]
-                    innov_s[a] = raw_s[sel[a]]
-                for a in range(m):                    # M = L^-1 C Pi, v = L^-1 innov
-                    for t in range(a):
-                        f = lt[a, t]
-                        innov[a] -= f * innov[t]
-                        if kind == 3:
-                            innov_s[a] -= f * innov_s[t]
-                        for s2 in range(lo, hi):
-                            cp[a, s2] -= f * cp[t, s2]
-                    dd = lt[a, a]
-                    innov[a] /= dd
-                    if kind == 3:
-                        innov_s[a] /= dd
-                    for s2 in range(lo, hi):
-                        cp[a, s2] /= dd
-                for s in range(lo, hi):               # x^_f = x^ + M' v
-                    acc = 0.0
-                    for a in range(m):
-                        acc += cp[a, s] * innov[a]
-                    xf[s] += acc
-                    if kind == 3:
-                        acc = 0.0
-                        for a in range(m):
-                            acc += cp[a, s] * innov_s[a]
-                        sf[s] += acc
-                for s in range(lo, hi):               # Pi_f = Pi - M' M
-                    for t in range(s, hi):
-                        acc = p_[s, t]
-                        for a in range(m):
-                            acc -= cp[a, s] * cp[a, t]
-                        filt[s, t] = acc
-                        filt[t, s] = acc
-            for jb in range(nblk):                    # Pi+ = A Pi_f A' + W (eq. 18)
-                lo, hi = blo[jb], bhi[jb]
-                for s in range(lo, hi):
-                    for t in range(lo, hi):
-                        tmp[s, t] = 0.0
-                    for z in range(a_ptr[s], a_ptr[s + 1]):
-                        col = a_idx[z]
-                        v = a_val[z]
-                        for t in range(lo, hi):
-                            tmp[s, t] += v * filt[col, t]
-                for s in range(lo, hi):
-                    for t in range(s, hi):
-                        acc = w[s, t]
-                        for z in range(a_ptr[t], a_ptr[t + 1]):
-                            acc += tmp[s, a_idx[z]] * a_val[z]
-                        p_[s, t] = acc
-                        p_[t, s] = acc
-            for s in range(n):                        # x^+ = A x^_f + B u (eq. 17)
-                acc = 0.0
-                for z in range(a_ptr[s], a_ptr[s + 1]):
-                    acc += a_val[z] * xf[a_idx[z]]
-                for z in range(b_ptr[s], b_ptr[s + 1]):
-                    acc += b_val[z] * u[b_idx[z]]
-                xh[s] = acc
-                if kind == 3:
+                            tmp[s, t] = 0.0
+                        for z in range(a_ptr[s], a_ptr[s + 1]):
+                            col = a_idx[z]
+                            vv = a_val[z]
+                            for t in range(lo, hi):
+                                tmp[s, t] += vv * filt[col, t]
+                    for s in range(lo, hi):
+                        for t in range(s, hi):
+                            acc = w[s, t]
+                            for z in range(a_ptr[t], a_ptr[t + 1]):
+                                acc += tmp[s, a_idx[z]] * a_val[z]
+                            p_[s, t] = acc
+                            p_[t, s] = acc
+                for s in range(n):                        # x^+ = A x^_f + B u (eq. 17)
                     acc = 0.0
                     for z in range(a_ptr[s], a_ptr[s + 1]):
-                        acc += a_val[z] * sf[a_idx[z]]
+                        acc += a_val[z] * xf[a_idx[z]]
                     for z in range(b_ptr[s], b_ptr[s + 1]):
                         acc += b_val[z] * u[b_idx[z]]
-                    sh[s] = acc
-            for s in range(n):                        # x+ = A x + B u + w (eq. 1)
-                acc = 0.0
-                for z in range(a_ptr[s], a_ptr[s + 1]):
-                    acc += a_val[z] * xi[a_idx[z]]
-                for z in range(b_ptr[s], b_ptr[s + 1]):
-                    acc += b_val[z] * u[b_idx[z]]
-                for z in range(f_ptr[s], f_ptr[s + 1]):
-                    acc += f_val[z] * zw[i, k, f_idx[z]]
-                e[s] = acc
-            for s in range(n):
-                xi[s] = e[s]
-            if on_alarm == 2:                         # switch's override of the chain
-                if held:
-                    end = held_ph == waits[held_s]
-                    held_ph = 0 if end else held_ph + 1
-                    hold_left -= 1
-                    if end and hold_left <= 0:
-                        held = False
-                if bad:
-                    if not held:
-                        held_s = switch_to
-                        held_ph = 0
-                        held = True
-                    hold_left = hold
+                    xh[s] = acc
+                    if sp_kind == 3:
+                        acc = 0.0
+                        for z in range(a_ptr[s], a_ptr[s + 1]):
+                            acc += a_val[z] * sf[a_idx[z]]
+                        for z in range(b_ptr[s], b_ptr[s + 1]):
+                            acc += b_val[z] * u[b_idx[z]]
+                        sh[s] = acc
+                for s in range(n):                        # x+ = A x + B u + w (eq. 1)
+                    acc = 0.0
+                    for z in range(a_ptr[s], a_ptr[s + 1]):
+                        acc += a_val[z] * xi[a_idx[z]]
+                    for z in range(b_ptr[s], b_ptr[s + 1]):
+                        acc += b_val[z] * u[b_idx[z]]
+                    for z in range(f_ptr[s], f_ptr[s + 1]):
+                        acc += f_val[z] * zw[i, k, f_idx[z]]
+                    e[s] = acc
+                for s in range(n):
+                    xi[s] = e[s]
+                if on_alarm == 2:                         # switch's override of the chain
+                    if held:
+                        end = held_ph == waits[held_s]
+                        held_ph = 0 if end else held_ph + 1
+                        hold_left -= 1
+                        if end and hold_left <= 0:
+                            held = False
+                    if bad:
+                        if not held:
+                            held_s = switch_to
+                            held_ph = 0
+                            held = True
+                        hold_left = hold
+            for j in range(npos):
+                if phase == 0:
+                    position[i, steps, j] = xi[pos[j]]
+                else:
+                    twin_position[i, steps, j] = xi[pos[j]]
 
 
-@njit(cache=True, nogil=True)
-def _factor(sel, m, lo, hi, pat, p_, c_ptr, c_idx, c_val, rpat, cp, lt):
-    """cp[:m] = C Pi on the rows sel[:m] of one block (columns lo..hi-1) and lt[:m, :m]
-    the lower Cholesky factor of their S = C Pi C' + R (eq. 19), in the order of
-    :func:`kernel.run_steps`."""
+@njit(cache=True, nogil=True, inline='always')
+def _factor(sel, m, base, lo, hi, pat, p_, c_ptr, c_idx, c_val, rpat, cp, lt):
+    """cp[base + a] = C Pi on the rows sel[:m] of one block (columns lo..hi-1) and
+    lt[base:base + m, base:base + m] the lower Cholesky factor of their
+    S = C Pi C' + R (eq. 19), in the order of :func:`kernel.run_steps`."""
     for a in range(m):                                # C Pi
         r = sel[a]
         for t in range(lo, hi):
-            cp[a, t] = 0.0
+            cp[base + a, t] = 0.0
         for z in range(c_ptr[pat, r], c_ptr[pat, r + 1]):
             col = c_idx[pat, z]
             v = c_val[pat, z]
             for t in range(lo, hi):
-                cp[a, t] += v * p_[col, t]
+                cp[base + a, t] += v * p_[col, t]
     for a in range(m):                                # Lt = C Pi C' + R (eq. 19)
         for b in range(m):
             s2 = sel[b]
             acc = rpat[pat, sel[a], s2]
             for z in range(c_ptr[pat, s2], c_ptr[pat, s2 + 1]):
-                acc += cp[a, c_idx[pat, z]] * c_val[pat, z]
-            lt[a, b] = acc
-    for a in range(m):                                # Lt = L L' in place (lower)
-        for b in range(a + 1):
+                acc += cp[base + a, c_idx[pat, z]] * c_val[pat, z]
+            lt[base + a, base + b] = acc
+    for a in range(base, base + m):                   # Lt = L L' in place (lower)
+        for b in range(base, a + 1):
             acc = lt[a, b]
-            for t in range(b):
+            for t in range(base, b):
                 acc -= lt[a, t] * lt[b, t]
             if b == a:
                 lt[a, a] = np.sqrt(acc)
@@ -402,9 +486,61 @@ def _factor(sel, m, lo, hi, pat, p_, c_ptr, c_idx, c_val, rpat, cp, lt):
                 lt[a, b] = acc / lt[b, b]
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline='always')
+def _solve(cp, lt, innov, innov_s, m, base, lo, hi, shadow):
+    """M = L^-1 C Pi in place in cp[base:base + m] and v = L^-1 innov[:m] (and the
+    shadow filter's innov_s with ``shadow``), in the order of :func:`kernel.run_steps`."""
+    for a in range(m):
+        ra = base + a
+        for t in range(a):
+            f = lt[ra, base + t]
+            innov[a] -= f * innov[t]
+            if shadow:
+                innov_s[a] -= f * innov_s[t]
+            for s2 in range(lo, hi):
+                cp[ra, s2] -= f * cp[base + t, s2]
+        dd = lt[ra, ra]
+        innov[a] /= dd
+        if shadow:
+            innov_s[a] /= dd
+        for s2 in range(lo, hi):
+            cp[ra, s2] /= dd
+
+
+@njit(cache=True, nogil=True, inline='always')
+def _apply(cp, v, v_s, m, base, lo, hi, p_, xf, sf, filt, shadow):
+    """x^_f += M' v (sf += M' v_s with ``shadow``) and Pi_f = Pi - M' M on one block (M
+    in cp[base:base + m], v in v[base:base + m]... with base 0 for a compact M)."""
+    for s in range(lo, hi):                           # x^_f = x^ + M' v
+        acc = 0.0
+        for a in range(m):
+            acc += cp[base + a, s] * v[base + a]
+        xf[s] += acc
+        if shadow:
+            acc = 0.0
+            for a in range(m):
+                acc += cp[base + a, s] * v_s[base + a]
+            sf[s] += acc
+    for s in range(lo, hi):                           # Pi_f = Pi - M' M
+        for t in range(s, hi):
+            acc = p_[s, t]
+            for a in range(m):
+                acc -= cp[base + a, s] * cp[base + a, t]
+            filt[s, t] = acc
+            filt[t, s] = acc
+
+
+@njit(cache=True, nogil=True, inline='always')
+def _keep(p_, filt, lo, hi):
+    """Pi_f = Pi on a block that receives no reading."""
+    for s in range(lo, hi):
+        for t in range(lo, hi):
+            filt[s, t] = p_[s, t]
+
+
+@njit(cache=True, nogil=True, inline='always')
 def _whiten(v, m, lt):
-    """v[:m] = L^-1 v[:m] (forward substitution on the factor of :func:`_factor`)."""
+    """v[:m] = L^-1 v[:m] (forward substitution on a factor of :func:`_factor`, base 0)."""
     for a in range(m):
         for t in range(a):
             v[a] -= lt[a, t] * v[t]

@@ -284,12 +284,16 @@ def simulate_batch(inputs: SimulationInputs, tracker: Tracker, policy, alpha: fl
         flown = np.empty((runs, steps), np.int64)
         statistic = np.empty((runs, steps))
         alarm = np.empty((runs, steps), np.bool_)
+        twin = integrity.spoof is not None   # and the same runs unspoofed, in one pass
+        twin_position = np.empty_like(position) if twin else np.empty((0, 0, 0))
         run_integrity(modes64, np.ascontiguousarray(attack, dtype=np.bool_), pi, xhat, x, zv,
                       zw, ff, d, *comp.args, comp.pos,
-                      *comp.integrity_arguments(inputs, layout, integrity),
-                      trace_cov, position, cost, flown, statistic, alarm)
+                      *comp.integrity_arguments(inputs, layout, integrity), twin,
+                      trace_cov, position, cost, flown, statistic, alarm, twin_position)
         sensor = flown.astype(mode_dtype(layout.n_modes))
         extra = dict(extra, statistic=statistic, alarm=alarm)
+        if twin:   # the deviation the spoof causes
+            extra["spoof_effect"] = position - twin_position
     elif plant == "linear":
         run(0, steps, modes64, pi, xhat, x, zv, zw, ff, d, *comp.args, comp.pos, True,
             trace_cov, position, cost, u)
@@ -306,12 +310,8 @@ def simulate_batch(inputs: SimulationInputs, tracker: Tracker, policy, alpha: fl
     trace_cov[:, steps] = np.trace(pi, axis1=1, axis2=2)
     error = np.linalg.norm(position - tracker.d[None, :steps + 1, list(inputs.position_index)],
                            axis=2)
-    res = dict(position=position, error=error, trace_cov=trace_cov,
-               sensor=sensor, attack=attack, cost=cost / steps, **extra)
-    if guarded and integrity.spoof is not None:
-        res["spoof_effect"] = _spoof_effect(res, inputs, tracker, policy, alpha, wait, draws,
-                                            plant, layout, alpha_true, estimator, integrity)
-    return res
+    return dict(position=position, error=error, trace_cov=trace_cov,
+                sensor=sensor, attack=attack, cost=cost / steps, **extra)
 
 
 def _spoof_effect(res: dict, inputs, tracker, policy, alpha, wait, draws, plant, layout,
