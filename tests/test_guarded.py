@@ -71,6 +71,36 @@ def test_the_compiled_loop_flies_as_the_numpy_loop(setup, kind):
     assert alarms > 0
 
 
+def test_a_tested_sensor_after_an_untested_one_in_a_block(setup):
+    """An always-on altimeter on x, tested, after the GPS's untested x row in the same
+    block (the test's own factor of a subset of the block's rows), spoofed, rejected."""
+    import copy
+
+    from securetrack_cli.scenario.load import parse_config
+    from test_integrity import PLANAR
+
+    data = copy.deepcopy(PLANAR)
+    data["sensors"].append({"name": "alt", "measured": ["x"], "noise": 2.0,
+                            "always_on": True})
+    data["simulation"]["duration"] = 4.0
+    inputs, tracker, layout, draws = _setup(parse_config(data), RUNS, seed=5, wait=1)
+    base = simulate_batch(inputs, tracker, POLICY, ALPHA, 1, draws, layout=layout)
+    spoof = Spoof(2, np.array([0]), "bias", 12, inputs.steps, 1.2, np.array([6.0]), None)
+    for det in (Detector("chi2", (2,), level=0.02, on_alarm="reject"),
+                Detector("cusum", (2,), drift=0.5, threshold=3.0, on_alarm="switch",
+                         hold=4, switch_to=1)):
+        integrity = Integrity(spoof, det)
+        got = simulate_batch(inputs, tracker, POLICY, ALPHA, 1, draws, layout=layout,
+                             integrity=integrity)
+        ref = fly(inputs, tracker, base["sensor"].astype(np.int64), base["attack"], draws,
+                  layout, integrity)
+        assert got["alarm"].sum() > 0
+        np.testing.assert_array_equal(got["alarm"], ref["alarm"])
+        for key in ("position", "trace_cov", "cost", "statistic"):
+            np.testing.assert_allclose(got[key], ref[key], rtol=1e-9, atol=1e-9,
+                                       equal_nan=True, err_msg=f"{det.kind}: {key}")
+
+
 @pytest.mark.parametrize("det", [DETECTORS[1], DETECTORS[3], DETECTORS[6]],
                          ids=["chi2", "switch", "cusum-switch"])
 def test_a_run_nothing_touched_is_the_kernels_run_bit_for_bit(setup, det):

@@ -310,16 +310,46 @@ def run_integrity(modes, attack, pi, xhat, x, zv, zw, ff, d, kgain, q_ptr, q_idx
                     r1 = rptr[pat, jb + 1] if pat >= 0 else 0
                     if r0 == r1:
                         continue
-                    m = r1 - r0
-                    for a in range(m):
-                        sel[a] = r0 + a
-                        innov[a] = raw[r0 + a]
-                        innov_s[a] = raw_s[r0 + a]
-                    _factor(sel, m, r0, lo, hi, pat, p_, c_ptr, c_idx, c_val, rpat, cp, lt)
-                    _solve(cp, lt, innov, innov_s, m, r0, lo, hi, sp_kind == 3)
-                    for a in range(m):
-                        v[r0 + a] = innov[a]
-                        v_s[r0 + a] = innov_s[a]
+                    for r in range(r0, r1):               # C Pi
+                        for t in range(lo, hi):
+                            cp[r, t] = 0.0
+                        for z in range(c_ptr[pat, r], c_ptr[pat, r + 1]):
+                            col = c_idx[pat, z]
+                            vv = c_val[pat, z]
+                            for t in range(lo, hi):
+                                cp[r, t] += vv * p_[col, t]
+                    for r in range(r0, r1):               # Lt = C Pi C' + R (eq. 19)
+                        for s2 in range(r0, r1):
+                            acc = rpat[pat, r, s2]
+                            for z in range(c_ptr[pat, s2], c_ptr[pat, s2 + 1]):
+                                acc += cp[r, c_idx[pat, z]] * c_val[pat, z]
+                            lt[r, s2] = acc
+                    for r in range(r0, r1):               # Lt = L L' in place (lower)
+                        for s2 in range(r0, r + 1):
+                            acc = lt[r, s2]
+                            for t in range(r0, s2):
+                                acc -= lt[r, t] * lt[s2, t]
+                            if s2 == r:
+                                lt[r, r] = np.sqrt(acc)
+                            else:
+                                lt[r, s2] = acc / lt[s2, s2]
+                    for r in range(r0, r1):
+                        v[r] = raw[r]
+                        v_s[r] = raw_s[r]
+                    for r in range(r0, r1):               # M = L^-1 C Pi, v = L^-1 innov
+                        for t in range(r0, r):
+                            f = lt[r, t]
+                            v[r] -= f * v[t]
+                            if sp_kind == 3:
+                                v_s[r] -= f * v_s[t]
+                            for s2 in range(lo, hi):
+                                cp[r, s2] -= f * cp[t, s2]
+                        dd = lt[r, r]
+                        v[r] /= dd
+                        if sp_kind == 3:
+                            v_s[r] /= dd
+                        for s2 in range(lo, hi):
+                            cp[r, s2] /= dd
                     if not testing or pat < 0 or prefix[pat, jb] == 0:
                         continue
                     mt = prefix[pat, jb]
@@ -333,7 +363,7 @@ def run_integrity(modes, attack, pi, xhat, x, zv, zw, ff, d, kgain, q_ptr, q_idx
                                 sel[mt] = r
                                 innov[mt] = raw[r]
                                 mt += 1
-                        _factor(sel, mt, 0, lo, hi, pat, p_, c_ptr, c_idx, c_val, rpat, cp2, lt2)
+                        _factor(sel, mt, lo, hi, pat, p_, c_ptr, c_idx, c_val, rpat, cp2, lt2)
                         _whiten(innov, mt, lt2)
                         for a in range(mt):
                             zrow[sel[a]] = innov[a]
@@ -380,18 +410,33 @@ def run_integrity(modes, attack, pi, xhat, x, zv, zw, ff, d, kgain, q_ptr, q_idx
                                 innov_s[m] = raw_s[r]
                                 m += 1
                         if m > 0:
-                            _factor(sel, m, 0, lo, hi, pat, p_, c_ptr, c_idx, c_val, rpat, cp2,
+                            _factor(sel, m, lo, hi, pat, p_, c_ptr, c_idx, c_val, rpat, cp2,
                                     lt2)
-                            _solve(cp2, lt2, innov, innov_s, m, 0, lo, hi, sp_kind == 3)
-                            _apply(cp2, innov, innov_s, m, 0, lo, hi, p_, xf, sf, filt,
+                            _solve(cp2, lt2, innov, innov_s, m, lo, hi, sp_kind == 3)
+                            _apply(cp2, innov, innov_s, m, lo, hi, p_, xf, sf, filt,
                                    sp_kind == 3)
                         else:
                             _keep(p_, filt, lo, hi)
                     elif r0 == r1:                        # this block receives nothing
                         _keep(p_, filt, lo, hi)
                     else:
-                        _apply(cp, v, v_s, r1 - r0, r0, lo, hi, p_, xf, sf, filt,
-                               sp_kind == 3)
+                        for s in range(lo, hi):           # x^_f = x^ + M' v
+                            acc = 0.0
+                            for r in range(r0, r1):
+                                acc += cp[r, s] * v[r]
+                            xf[s] += acc
+                            if sp_kind == 3:
+                                acc = 0.0
+                                for r in range(r0, r1):
+                                    acc += cp[r, s] * v_s[r]
+                                sf[s] += acc
+                        for s in range(lo, hi):           # Pi_f = Pi - M' M
+                            for t in range(s, hi):
+                                acc = p_[s, t]
+                                for r in range(r0, r1):
+                                    acc -= cp[r, s] * cp[r, t]
+                                filt[s, t] = acc
+                                filt[t, s] = acc
                 for jb in range(nblk):                    # Pi+ = A Pi_f A' + W (eq. 18)
                     lo, hi = blo[jb], bhi[jb]
                     for s in range(lo, hi):
@@ -454,31 +499,31 @@ def run_integrity(modes, attack, pi, xhat, x, zv, zw, ff, d, kgain, q_ptr, q_idx
                     twin_position[i, steps, j] = xi[pos[j]]
 
 
-@njit(cache=True, nogil=True, inline='always')
-def _factor(sel, m, base, lo, hi, pat, p_, c_ptr, c_idx, c_val, rpat, cp, lt):
-    """cp[base + a] = C Pi on the rows sel[:m] of one block (columns lo..hi-1) and
-    lt[base:base + m, base:base + m] the lower Cholesky factor of their
-    S = C Pi C' + R (eq. 19), in the order of :func:`kernel.run_steps`."""
+@njit(cache=True, nogil=True)
+def _factor(sel, m, lo, hi, pat, p_, c_ptr, c_idx, c_val, rpat, cp, lt):
+    """cp[:m] = C Pi on the rows sel[:m] of one block (columns lo..hi-1) and lt[:m, :m]
+    the lower Cholesky factor of their S = C Pi C' + R (eq. 19): a subset of a block's
+    rows (the tested ones, or those a rejected step keeps)."""
     for a in range(m):                                # C Pi
         r = sel[a]
         for t in range(lo, hi):
-            cp[base + a, t] = 0.0
+            cp[a, t] = 0.0
         for z in range(c_ptr[pat, r], c_ptr[pat, r + 1]):
             col = c_idx[pat, z]
             v = c_val[pat, z]
             for t in range(lo, hi):
-                cp[base + a, t] += v * p_[col, t]
+                cp[a, t] += v * p_[col, t]
     for a in range(m):                                # Lt = C Pi C' + R (eq. 19)
         for b in range(m):
             s2 = sel[b]
             acc = rpat[pat, sel[a], s2]
             for z in range(c_ptr[pat, s2], c_ptr[pat, s2 + 1]):
-                acc += cp[base + a, c_idx[pat, z]] * c_val[pat, z]
-            lt[base + a, base + b] = acc
-    for a in range(base, base + m):                   # Lt = L L' in place (lower)
-        for b in range(base, a + 1):
+                acc += cp[a, c_idx[pat, z]] * c_val[pat, z]
+            lt[a, b] = acc
+    for a in range(m):                                # Lt = L L' in place (lower)
+        for b in range(a + 1):
             acc = lt[a, b]
-            for t in range(base, b):
+            for t in range(b):
                 acc -= lt[a, t] * lt[b, t]
             if b == a:
                 lt[a, a] = np.sqrt(acc)
@@ -486,51 +531,50 @@ def _factor(sel, m, base, lo, hi, pat, p_, c_ptr, c_idx, c_val, rpat, cp, lt):
                 lt[a, b] = acc / lt[b, b]
 
 
-@njit(cache=True, nogil=True, inline='always')
-def _solve(cp, lt, innov, innov_s, m, base, lo, hi, shadow):
-    """M = L^-1 C Pi in place in cp[base:base + m] and v = L^-1 innov[:m] (and the
-    shadow filter's innov_s with ``shadow``), in the order of :func:`kernel.run_steps`."""
+@njit(cache=True, nogil=True)
+def _solve(cp, lt, innov, innov_s, m, lo, hi, shadow):
+    """M = L^-1 C Pi in place in cp[:m] and v = L^-1 innov[:m] (and the shadow
+    filter's innov_s with ``shadow``) on the factor of :func:`_factor`."""
     for a in range(m):
-        ra = base + a
         for t in range(a):
-            f = lt[ra, base + t]
+            f = lt[a, t]
             innov[a] -= f * innov[t]
             if shadow:
                 innov_s[a] -= f * innov_s[t]
             for s2 in range(lo, hi):
-                cp[ra, s2] -= f * cp[base + t, s2]
-        dd = lt[ra, ra]
+                cp[a, s2] -= f * cp[t, s2]
+        dd = lt[a, a]
         innov[a] /= dd
         if shadow:
             innov_s[a] /= dd
         for s2 in range(lo, hi):
-            cp[ra, s2] /= dd
+            cp[a, s2] /= dd
 
 
-@njit(cache=True, nogil=True, inline='always')
-def _apply(cp, v, v_s, m, base, lo, hi, p_, xf, sf, filt, shadow):
-    """x^_f += M' v (sf += M' v_s with ``shadow``) and Pi_f = Pi - M' M on one block (M
-    in cp[base:base + m], v in v[base:base + m]... with base 0 for a compact M)."""
+@njit(cache=True, nogil=True)
+def _apply(cp, v, v_s, m, lo, hi, p_, xf, sf, filt, shadow):
+    """x^_f += M' v (sf += M' v_s with ``shadow``) and Pi_f = Pi - M' M on one block,
+    M in cp[:m] (from :func:`_solve`)."""
     for s in range(lo, hi):                           # x^_f = x^ + M' v
         acc = 0.0
         for a in range(m):
-            acc += cp[base + a, s] * v[base + a]
+            acc += cp[a, s] * v[a]
         xf[s] += acc
         if shadow:
             acc = 0.0
             for a in range(m):
-                acc += cp[base + a, s] * v_s[base + a]
+                acc += cp[a, s] * v_s[a]
             sf[s] += acc
     for s in range(lo, hi):                           # Pi_f = Pi - M' M
         for t in range(s, hi):
             acc = p_[s, t]
             for a in range(m):
-                acc -= cp[base + a, s] * cp[base + a, t]
+                acc -= cp[a, s] * cp[a, t]
             filt[s, t] = acc
             filt[t, s] = acc
 
 
-@njit(cache=True, nogil=True, inline='always')
+@njit(cache=True, nogil=True)
 def _keep(p_, filt, lo, hi):
     """Pi_f = Pi on a block that receives no reading."""
     for s in range(lo, hi):
@@ -538,9 +582,9 @@ def _keep(p_, filt, lo, hi):
             filt[s, t] = p_[s, t]
 
 
-@njit(cache=True, nogil=True, inline='always')
+@njit(cache=True, nogil=True)
 def _whiten(v, m, lt):
-    """v[:m] = L^-1 v[:m] (forward substitution on a factor of :func:`_factor`, base 0)."""
+    """v[:m] = L^-1 v[:m] (forward substitution on a factor of :func:`_factor`)."""
     for a in range(m):
         for t in range(a):
             v[a] -= lt[a, t] * v[t]
