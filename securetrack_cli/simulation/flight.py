@@ -4,8 +4,10 @@ in :mod:`ekf`) and the plant (linear, eq. 1, or the quadrotor's rigid body, eqs.
 with the integrity attack (:mod:`spoof`): the spoofed readings, the residual detector and
 its reaction, all runs of a chunk at once (numpy, grouped by each step's mode).
 
-It flies every combination but the default (hover + kf without ``simulation.spoof`` or
-``simulation.detector``), which the compiled kernel (:mod:`kernel`) flies. The draws, the
+It flies what the compiled loops do not: the default (hover + kf without
+``simulation.spoof`` or ``simulation.detector``) flies in :mod:`kernel`, the linear plant
+with the kf under a bias, ramp, replay or flip spoof or a detector in :mod:`guarded`; this
+loop is their reference in the tests. The draws, the
 mode path of the policy and the formulas are those of :mod:`montecarlo`: with no spoof
 and no alarm the runs equal the kernel's to rounding (the tests check it). A run whose
 state stops being finite is frozen as NaN; under the EKF it is no longer updated.

@@ -204,8 +204,9 @@ def simulate_batch(inputs: SimulationInputs, tracker: Tracker, policy, alpha: fl
     ``estimator`` "ekf", a time-varying ``tracker`` (:class:`ltv.TrajectoryTracker`) or
     ``integrity`` (a :class:`spoof.Integrity`: spoofer, detector; adds statistic, alarm
     and, with a spoof, spoof_effect: position minus that of the same runs unspoofed):
-    the numpy loop of :func:`flight.fly` on the same modes and draws,
-    with any of them together."""
+    the numpy loop of :func:`flight.fly` on the same modes and draws, with any of them
+    together; the integrity attack alone on the linear plant (but the stealthy spoofer)
+    flies in the compiled :func:`guarded.run_integrity`."""
     from . import kernel as simkernel
 
     check_plant(inputs, plant)
