@@ -228,9 +228,7 @@ def simulate_batch(inputs: SimulationInputs, tracker: Tracker, policy, alpha: fl
         policy = as_policy(policy, inputs.system.n_selectable)
         modes, attack = mode_paths_compiled(inputs, layout, policy, alpha, draws)
     sensor = modes.astype(mode_dtype(layout.n_modes))
-    from .guarded import flies
-
-    guarded = integrity is not None and plant == "linear" and flies(integrity)
+    guarded = integrity is not None and plant == "linear" and _guarded_flies(integrity)
     if (integrity is not None and not guarded) or estimator != "kf" or \
             not isinstance(tracker, Tracker):
         from .flight import fly
@@ -313,6 +311,13 @@ def simulate_batch(inputs: SimulationInputs, tracker: Tracker, policy, alpha: fl
                            axis=2)
     return dict(position=position, error=error, trace_cov=trace_cov,
                 sensor=sensor, attack=attack, cost=cost / steps, **extra)
+
+
+def _guarded_flies(integrity) -> bool:
+    """Whether :mod:`.guarded` flies ``integrity`` (imported only for an integrity attack)."""
+    from .guarded import flies
+
+    return flies(integrity)
 
 
 def _spoof_effect(res: dict, inputs, tracker, policy, alpha, wait, draws, plant, layout,
