@@ -357,18 +357,23 @@ def mode_law(system: System, policy: np.ndarray, alpha: float, wait: int) -> np.
     return np.concatenate([[0.0], np.asarray(law, float)])
 
 
-def warmup() -> None:
-    """Compile (or load from numba's on-disk cache) the closed-loop kernel before workers
-    start, with the argument types :func:`simulate_batch` passes (one compiled variant)."""
+def _warmup_case() -> tuple[SimulationInputs, Draws]:
+    """A two-state system of two sensors and one run of two steps: the kernels' warm-up."""
     a = np.array([[1.0, 0.1], [0.0, 1.0]])
     plant = Plant(a, np.array([[0.0], [0.1]]), 0.1, ("s1", "s2"))
     eye = np.eye(2)
     system = System(a, eye, (Sensor("one", eye, eye, jam="loss"), Sensor("two", eye[:1], eye[:1, :1])))
     inputs = SimulationInputs(plant, system, eye, eye, np.eye(1), reference_states=("s1", "s2"),
                               center=(0.0, 0.0), radius=1.0, period=1.0, duration=0.2)
-    draws = draw_runs(0, 1, [0], 2, 2, inputs.steps)
+    return inputs, draw_runs(0, 1, [0], 2, 2, inputs.steps)
+
+
+def warmup() -> None:
+    """Compile (or load from numba's on-disk cache) the closed-loop kernel before workers
+    start, with the argument types :func:`simulate_batch` passes (one compiled variant)."""
+    inputs, draws = _warmup_case()
     simulate_batch(inputs, Tracker.build(inputs), (0.5, 0.5), 0.5, 0, draws)
-    mode_paths_compiled(inputs, SensorLayout.build(system, 0),
+    mode_paths_compiled(inputs, SensorLayout.build(inputs.system, 0),
                         as_policy((0.5, 0.5), 2), 0.5, draws)
 
 
@@ -377,13 +382,7 @@ def warmup_integrity() -> None:
     types :func:`simulate_batch` passes (one compiled variant)."""
     from .spoof import Detector, Integrity, Spoof
 
-    a = np.array([[1.0, 0.1], [0.0, 1.0]])
-    plant = Plant(a, np.array([[0.0], [0.1]]), 0.1, ("s1", "s2"))
-    eye = np.eye(2)
-    system = System(a, eye, (Sensor("one", eye, eye, jam="loss"), Sensor("two", eye[:1], eye[:1, :1])))
-    inputs = SimulationInputs(plant, system, eye, eye, np.eye(1), reference_states=("s1", "s2"),
-                              center=(0.0, 0.0), radius=1.0, period=1.0, duration=0.2)
-    draws = draw_runs(0, 1, [0], 2, 2, inputs.steps)
+    inputs, draws = _warmup_case()
     integrity = Integrity(Spoof(0, np.array([0]), "bias", 0, 2, 0.0, np.ones(1), None),
                           Detector("chi2", (0,)))
     simulate_batch(inputs, Tracker.build(inputs), (0.5, 0.5), 0.5, 0, draws,
