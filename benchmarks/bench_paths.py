@@ -193,7 +193,8 @@ def warm(work: Path) -> None:
             "from securetrack_cli.simulation import montecarlo as m, plant as p\n"
             "names = ('PAPER', 'ADJOINT', 'GENERAL', 'GENERAL_ADJOINT')\n"
             "extra = [p.RIGID_BODY] if hasattr(p, 'RIGID_BODY') else []\n"
-            "for k in [getattr(c, n) for n in names if hasattr(c, n)] + [m.SIMULATION] + extra:\n"
+            "sims = [getattr(m, n) for n in ('SIMULATION', 'INTEGRITY') if hasattr(m, n)]\n"
+            "for k in [getattr(c, n) for n in names if hasattr(c, n)] + sims + extra:\n"
             "    c.ensure_compiled(k, print)\n")
     subprocess.run([sys.executable, "-c", code], cwd=work, check=True)
 

@@ -39,7 +39,8 @@ KERNEL_GROUPS = ((("securetrack_cli.bound.kernels.compile", "PAPER"),
                   ("securetrack_cli.simulation.plant", "RIGID_BODY")),
                  (("securetrack_cli.bound.kernels.compile", "GENERAL"),
                   ("securetrack_cli.simulation.montecarlo", "SIMULATION"),
-                  ("securetrack_cli.bound.kernels.compile", "GENERAL_ADJOINT")))
+                  ("securetrack_cli.bound.kernels.compile", "GENERAL_ADJOINT"),
+                  ("securetrack_cli.simulation.montecarlo", "INTEGRITY")))
 #: compiles (or loads) the kernels named by its arguments, "module:name" each
 COMPILE = """\
 import sys
