@@ -246,7 +246,21 @@ def solve_block(system: System, wait: int, alpha: float, policies: np.ndarray, t
     f, state, args = _kernel_arrays(system, wait, alpha, policies, state)
     none = np.zeros((0, 1, 1, 1)), np.zeros(0, dtype=np.bool_)
     return kernel.solve_points(*args[:20], float(tol), int(max_iter), float(limit),
-                               float(margin), *args[20:], *none)
+                               float(margin), *args[20:], *none,
+                               *history(len(f.unknown), system.n_states, policies))
+
+
+def history(nu: int, n: int, policies: np.ndarray, work: dict | None = None) -> tuple:
+    """(hist (3, u, n, n), hpos (3, N * N), count (1,)): the kernel's last certified
+    solutions and their positions (:func:`~securetrack_cli.bound.kernels.general.solve_points`);
+    fresh, or those ``work`` keeps (one caller, one (D, alpha) and block: each call then
+    warm-starts from the last, as a search's points are close to each other)."""
+    if work is not None and "history" in work:
+        return work["history"]
+    found = (np.zeros((3, nu, n, n)), np.zeros((3, policies[0].size)), np.zeros(1))
+    if work is not None:
+        work["history"] = found
+    return found
 
 
 def _kernel_arrays(system: System, wait: int, alpha: float, policies: np.ndarray,
@@ -310,15 +324,16 @@ DPI_ZERO = 1e-14
 
 def gradient_block(system: System, wait: int, alpha: float, policies: np.ndarray,
                    tol: float, max_iter: int, limit: float, margin: float,
-                   state: tuple | None = None, dchain: tuple | None = None
-                   ) -> tuple[np.ndarray, np.ndarray]:
+                   state: tuple | None = None, dchain: tuple | None = None,
+                   work: dict | None = None) -> tuple[np.ndarray, np.ndarray]:
     """J (K,) and (K, D + 1) its derivatives of one block at policies (K, N, N) along the
     directions of ``dchain`` (:func:`chain_derivatives`; default: two sensors' d/dp,
     d/dq, d/dalpha): the general kernel's solve, then its compiled adjoint
     (:mod:`securetrack_cli.bound.kernels.general_adjoint`) on the derivatives of the
     folded weights (:func:`weight_derivatives`). NaN derivatives where not computed: J
     not finite, and along a direction that makes a transient unknown recurrent.
-    ``state``: :func:`chain_state` of the whole system at these policies, if known."""
+    ``state``: :func:`chain_state` of the whole system at these policies, if known;
+    ``work``: a dict one caller keeps across calls at one (D, alpha) (:func:`history`)."""
     from .kernels import general as kernel
     from .kernels.general_adjoint import adjoint_points
 
@@ -326,7 +341,7 @@ def gradient_block(system: System, wait: int, alpha: float, policies: np.ndarray
     K, nu, n = policies.shape[0], len(f.unknown), system.n_states
     zs, stored = np.zeros((K, nu, n, n)), np.zeros(K, dtype=np.bool_)
     j = kernel.solve_points(*args[:20], float(tol), int(max_iter), float(limit), float(margin),
-                            *args[20:], zs, stored)
+                            *args[20:], zs, stored, *history(nu, n, policies, work))
     if dchain is None:
         dchain = chain_derivatives(system, wait, alpha, policies, state)
     dcoef, dpis, dent = weight_derivatives(f, state[1], *dchain)

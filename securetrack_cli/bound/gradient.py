@@ -413,7 +413,7 @@ def gradient_arrays(system: System, p: np.ndarray, q: np.ndarray, *, alpha: floa
                                          max_iter, work)
         else:
             j, g = gradient_general_points(system, int(wait), float(alpha), p, q, tol,
-                                           max_iter)
+                                           max_iter, work)
         todo = np.flatnonzero(np.isfinite(j) & ~np.all(np.isfinite(g), axis=1))
     else:
         j, g = np.full(p.size, np.nan), np.full((p.size, 3), np.nan)

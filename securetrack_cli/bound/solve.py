@@ -174,20 +174,21 @@ def gradient_paper_points(system: System, wait: int, alpha: float, p, q, tol: fl
 
 
 def gradient_general_points(system: System, wait: int, alpha: float, p, q,
-                            tol: float = 1e-12, max_iter: int = 100_000
-                            ) -> tuple[np.ndarray, np.ndarray]:
+                            tol: float = 1e-12, max_iter: int = 100_000,
+                            work: dict | None = None) -> tuple[np.ndarray, np.ndarray]:
     """J_est (K,) and (K, 3) dJ/dp, dJ/dq, dJ/dalpha at points (p, q) (K,) of a two-sensor
     system of the general kernel, from the compiled adjoint of each block
     (:func:`securetrack_cli.bound.general.gradient_block`), one-sided into the box on its
     faces; NaN where not computed. Where a direction makes a transient mode recurrent
     (dJ/dp at p = 0, dJ/dq at q = 0, dJ/dalpha at alpha = 0 or 1) the derivative is the
     limit of the interior one, extrapolated (Richardson) from FACE_STEP and 2 FACE_STEP
-    inside, as :func:`securetrack_cli.bound.paper.gradient_block` takes it."""
+    inside, as :func:`securetrack_cli.bound.paper.gradient_block` takes it. ``work``: a
+    dict one caller keeps across calls at one (D, alpha) (warm starts at this alpha)."""
     from .paper import FACE_STEP
 
     p = np.atleast_1d(np.asarray(p, dtype=float))
     q = np.atleast_1d(np.asarray(q, dtype=float))
-    j, g = _general_gradient(system, int(wait), float(alpha), p, q, tol, max_iter)
+    j, g = _general_gradient(system, int(wait), float(alpha), p, q, tol, max_iter, work)
     h = FACE_STEP
     for k, x in ((0, p), (1, q)):
         idx = np.flatnonzero(np.isfinite(j) & np.isnan(g[:, k]) & ((x == 0.0) | (x == 1.0)))
@@ -196,7 +197,7 @@ def gradient_general_points(system: System, wait: int, alpha: float, p, q,
             inward = np.where(x[idx] == 0.0, 1.0, -1.0)
             (pp if k == 0 else qq)[:] += np.repeat(inward, 2) * np.tile([h, 2 * h], idx.size)
             _, inside = _general_gradient(system, int(wait), float(alpha), pp, qq, tol,
-                                          max_iter)
+                                          max_iter, work)
             g[idx, k] = 2 * inside[0::2, k] - inside[1::2, k]
     idx = np.flatnonzero(np.isfinite(j) & np.isnan(g[:, 2]))
     if idx.size and alpha in (0.0, 1.0):
@@ -210,8 +211,9 @@ def gradient_general_points(system: System, wait: int, alpha: float, p, q,
     return j, g
 
 
-def _general_gradient(system, wait, alpha, p, q, tol, max_iter):
-    """:func:`gradient_general_points` without the faces' limits."""
+def _general_gradient(system, wait, alpha, p, q, tol, max_iter, work=None):
+    """:func:`gradient_general_points` without the faces' limits (``work``: its own, at
+    this alpha only)."""
     from ..model.chain import policy_matrix
     from . import general
 
@@ -223,10 +225,12 @@ def _general_gradient(system, wait, alpha, p, q, tol, max_iter):
         pols = policy_matrix(p[idx], q[idx])
         state = general.chain_state(system, wait, alpha, pols)  # shared by the blocks
         dchain = general.chain_derivatives(system, wait, alpha, pols, state)
-        for blk in decouple(system):
+        for k, blk in enumerate(decouple(system)):
             limit = DIVERGENCE_RATIO * max(float(np.trace(blk.system.w)), 1e-300)
             j, g = general.gradient_block(blk.system, wait, alpha, pols, tol, max_iter, limit,
-                                          CERT_MARGIN, state, dchain)
+                                          CERT_MARGIN, state, dchain,
+                                          None if work is None else
+                                          work.setdefault((wait, alpha, k), {}))
             total[idx] += blk.multiplicity * j
             grads[idx] += blk.multiplicity * g
     total[~valid] = np.nan
@@ -236,13 +240,15 @@ def _general_gradient(system, wait, alpha, p, q, tol, max_iter):
 
 def gradient_matrices(system: System, policies: np.ndarray, directions: np.ndarray, *,
                       alpha: float, wait: int, tol: float = 1e-12,
-                      max_iter: int = 100_000) -> tuple[np.ndarray, np.ndarray]:
+                      max_iter: int = 100_000,
+                      work: dict | None = None) -> tuple[np.ndarray, np.ndarray]:
     """J_est (K,) at switching matrices ``policies`` (K, N, N) of a system of the general
     kernel and (K, D + 1) its derivatives along ``directions`` (K, D, N, N) of each
     policy (rows summing to 0), then along alpha, from the compiled adjoint of each block
     (:func:`securetrack_cli.bound.general.gradient_block`). NaN where not computed: no
     unique stationary distribution, J not finite, or a direction that makes a transient
-    mode recurrent (the caller takes the limit from inside)."""
+    mode recurrent (the caller takes the limit from inside). ``work``: a dict one caller
+    keeps across calls at one (D, alpha) (warm starts)."""
     from . import general
 
     if capabilities(system).kernel != "general":
@@ -256,10 +262,12 @@ def gradient_matrices(system: System, policies: np.ndarray, directions: np.ndarr
         state = general.chain_state(system, int(wait), float(alpha), policies)
         dchain = general.chain_derivatives(system, int(wait), float(alpha), policies, state,
                                            directions)
-        for blk in decouple(system):
+        for k, blk in enumerate(decouple(system)):
             limit = DIVERGENCE_RATIO * max(float(np.trace(blk.system.w)), 1e-300)
             j, g = general.gradient_block(blk.system, int(wait), float(alpha), policies, tol,
-                                          max_iter, limit, CERT_MARGIN, state, dchain)
+                                          max_iter, limit, CERT_MARGIN, state, dchain,
+                                          None if work is None else
+                                          work.setdefault((int(wait), float(alpha), k), {}))
             total += blk.multiplicity * j
             grads += blk.multiplicity * g
     grads[~np.isfinite(total)] = np.nan

@@ -47,10 +47,11 @@ class PolicyEvaluator:
         for two sensors (p, q) (:func:`securetrack_cli.bound.gradient.gradient_arrays`),
         for N >= 3 :func:`box_gradient`."""
         wait, alpha = int(wait), float(alpha)
+        work: dict = {}  # the kernel's buffers: each call warm-starts from the last
         if self.n_sensors != 2:
             return lambda x: box_gradient(self.system, self.n_sensors, x, alpha=alpha,
-                                          wait=wait, tol=self.tol, max_iter=self.max_iter)
-        work: dict = {}  # the kernel's buffers: each call warm-starts from the last
+                                          wait=wait, tol=self.tol, max_iter=self.max_iter,
+                                          work=work)
 
         def grad(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
             from ..bound.gradient import gradient_arrays
@@ -79,7 +80,7 @@ class PolicyEvaluator:
 
 
 def box_gradient(system, n: int, x: np.ndarray, *, alpha: float, wait: int, tol: float,
-                 max_iter: int) -> tuple[np.ndarray, np.ndarray]:
+                 max_iter: int, work: dict | None = None) -> tuple[np.ndarray, np.ndarray]:
     """J (K,) and (K, d + 1) dJ/dx, dJ/dalpha at box points x (K, d) of N = ``n`` >= 3
     sensors: the compiled adjoint along the columns of dP/dx
     (:func:`securetrack_cli.bound.solve.gradient_matrices`,
@@ -87,7 +88,8 @@ def box_gradient(system, n: int, x: np.ndarray, *, alpha: float, wait: int, tol:
     faces. Where a direction makes a transient mode recurrent (a coordinate on a bound,
     alpha at 0 or 1) the derivative is the limit of the interior one, extrapolated
     (Richardson) from FACE_STEP and 2 FACE_STEP inside; what is still missing, from the
-    adjoint in numpy (:func:`securetrack_cli.bound.gradient.gradient_policy`)."""
+    adjoint in numpy (:func:`securetrack_cli.bound.gradient.gradient_policy`). ``work``: a
+    dict one caller keeps across calls at this alpha (the kernel's warm starts)."""
     from ..bound.gradient import gradient_policy
     from ..bound.paper import FACE_STEP
     from ..bound.solve import gradient_matrices
@@ -97,7 +99,7 @@ def box_gradient(system, n: int, x: np.ndarray, *, alpha: float, wait: int, tol:
         jac = np.array([policy_jacobian(xi, n) for xi in xs]).reshape(
             (len(xs), box_dim(n), n, n))
         return gradient_matrices(system, pols, jac, alpha=a, wait=wait, tol=tol,
-                                 max_iter=max_iter)
+                                 max_iter=max_iter, work=work if a == alpha else None)
 
     x = np.clip(np.atleast_2d(np.asarray(x, dtype=float)), 0.0, 1.0)
     d, h = box_dim(n), FACE_STEP

@@ -27,7 +27,7 @@ from typing import Callable
 
 import numpy as np
 
-from ..bound.gradient import gradient_points
+from ..bound.gradient import Gradient, gradient_arrays, gradient_points
 from .regimes import ALPHA_XTOL, Boundary, bisect_boundary, regime_of
 from .evaluator import PolicyEvaluator
 
@@ -63,14 +63,24 @@ class _OverBudget(Exception):
 
 
 def _budgeted(system, wait: int, limit: int) -> Callable:
-    """g(p, q, alpha) -> Gradient, raising _OverBudget after ``limit`` calls."""
+    """g(p, q, alpha) -> Gradient, raising _OverBudget after ``limit`` calls. On the
+    general kernel each alpha's calls warm-start from its last (the tie-line searches
+    and the local minima probe one alpha many times); the paper kernel's start cold, as
+    its pinned boundaries were found."""
+    from ..bound.solve import capabilities
+
     calls = [0]
+    works: dict | None = {} if capabilities(system).kernel == "general" else None
 
     def g(p, q, a):
         calls[0] += 1
         if calls[0] > limit:
             raise _OverBudget
-        return gradient_points(system, p, q, alpha=a, wait=wait)
+        if works is None:
+            return gradient_points(system, p, q, alpha=a, wait=wait)
+        j, d = gradient_arrays(system, np.array([p], float), np.array([q], float), alpha=a,
+                               wait=wait, work=works.setdefault(float(a), {}))
+        return Gradient(float(j[0]), *(float(v) for v in d[0]))
 
     return g
 

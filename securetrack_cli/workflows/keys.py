@@ -28,8 +28,9 @@ GRADIENT_VERSION = "1"
 ROBUST_VERSION = "2"
 #: Bumped whenever the general kernel's compiled derivatives could change; recorded, in
 #: the keys of what they compute (the descent, the exact boundaries, the stored
-#: derivatives), for the scenarios of that kernel only.
-GENERAL_ADJOINT_VERSION = "1"
+#: derivatives), for the scenarios of that kernel only. "2": a search's calls at one
+#: (D, alpha) warm-start from its last solutions (numbers move at the solver's noise).
+GENERAL_ADJOINT_VERSION = "2"
 
 
 def digest(payload: dict) -> str:

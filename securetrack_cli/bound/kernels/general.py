@@ -511,7 +511,7 @@ _solve_point, _push = fixed_point.build(PLAIN, _evaluate, _apply, _trace, _certi
 @njit(**PLAIN)
 def solve_points(a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, grp, ads, sds, grams, stot,
                  coef_all, pis_all, ent_all, valid, pos, tol, max_iter, limit, margin, lam_w,
-                 iu0, iu1, gainless, zs, stored):
+                 iu0, iu1, gainless, zs, stored, hist, hpos, count):
     """J_est of one block at every point (visited in order, warm started), shape (K,).
 
     Per point: coef_all[i] (T, S) term coefficients, pis_all[i] (u,) stationary
@@ -525,6 +525,9 @@ def solve_points(a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, grp, ads, sds, gr
     ktl, ev, flags, mb, zt, hs, margin, lam_w). Unless zs (K, u, n, n) has no rows, it
     receives each finite point's solution and stored (K,) whether it did (for the
     derivatives of :func:`~securetrack_cli.bound.kernels.general_adjoint.adjoint_points`).
+    hist (3, u, n, n), hpos (3, N * N) and count (1,) hold the last count[0] certified
+    solutions and their positions, newest first (count[0] = 0: a fresh start; one caller
+    that keeps them across calls at one (D, alpha) warm-starts each call from the last).
     """
     nu, n = meas.shape[0], a.shape[0]
     nt = bs.shape[0]
@@ -573,13 +576,11 @@ def solve_points(a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, grp, ads, sds, gr
           np.full(nz + 1, -1, dtype=np.int64), np.zeros((nk * s, nz * s)),
           np.zeros((nz * s, 1)), np.zeros((nk, nz)), np.zeros(nk, dtype=np.int64),
           np.zeros(nz, dtype=np.int64), gainless)
-    hist = np.zeros((3, nu, n, n))  # the last certified solutions, newest first
-    hpos = np.zeros((3, pos.shape[1]))
     vi = np.zeros((5, nu, n, n))
     warm, z, znew, y, ynew = vi[0], vi[1], vi[2], vi[3], vi[4]
     out = np.empty(npts)
     want = zs.shape[0] > 0
-    n_hist = 0
+    n_hist = int(count[0])
     for idx in range(npts):
         if want:
             stored[idx] = False
@@ -609,4 +610,5 @@ def solve_points(a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, grp, ads, sds, gr
         if want and math.isfinite(out[idx]):
             copy3(zs[idx], z)
             stored[idx] = True
+    count[0] = n_hist
     return out
