@@ -6,6 +6,7 @@ state 3 measures). Arrays index them 0..m-1.
 """
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -190,29 +191,52 @@ def general_transition_matrix(system, policy: np.ndarray, alpha: float, wait: in
                               modes: tuple[Mode, ...] | None = None) -> np.ndarray:
     """Transition matrix of the general chain, shape (..., m, m) for policy (..., N, N).
 
-    For the paper's system and policy_matrix(p, q) this is eq. (5) exactly.
+    For the paper's system and policy_matrix(p, q) this is eq. (5) exactly. Each entry is
+    one product, weight x jam factor (weight: 1 along a wait, else the policy's entry;
+    factor: the jam chain's row, alpha's marginal, or 1 where the jam is not tracked), set
+    for every entry at once from :func:`_transition_layout`.
     """
     policy = np.asarray(policy, dtype=float)
     modes = chain_modes(system, wait) if modes is None else modes
-    waits = system.waits(wait)
+    n_sel = policy.shape[-1]
+    rows, cols, weight, factor = _transition_layout(modes, tuple(system.waits(wait)), n_sel)
     jm = system.attack.jam_matrix(float(alpha))
-    marginal = np.array([1.0 - alpha, alpha])
-    index = {(md.sensor, md.phase, md.jam): i for i, md in enumerate(modes)}
-    out = np.zeros(policy.shape[:-2] + (len(modes), len(modes)))
-    for i, md in enumerate(modes):
-        if md.phase < waits[md.sensor]:
-            targets = [(md.sensor, md.phase + 1, 1.0)]
-        else:
-            targets = [(j, 0, None) for j in range(len(waits))]
-        for j, phase, _ in targets:
-            weight = 1.0 if md.phase < waits[md.sensor] else policy[..., md.sensor, j]
-            if (j, phase, -1) in index:
-                out[..., i, index[(j, phase, -1)]] += weight
-                continue
-            row = jm[md.jam] if md.jam >= 0 else marginal
-            for s in (0, 1):
-                out[..., i, index[(j, phase, s)]] += weight * row[s]
+    factors = np.array([1.0, jm[0, 0], jm[0, 1], jm[1, 0], jm[1, 1], 1.0 - alpha, alpha])
+    lead = policy.shape[:-2]
+    weights = np.concatenate([policy.reshape(lead + (n_sel * n_sel,)),
+                              np.ones(lead + (1,))], axis=-1)
+    out = np.zeros(lead + (len(modes), len(modes)))
+    out[..., rows, cols] = weights[..., weight] * factors[factor]
     return out
+
+
+@functools.lru_cache(maxsize=256)
+def _transition_layout(modes: tuple[Mode, ...], waits: tuple[int, ...], n_sel: int) -> tuple:
+    """The entries of :func:`general_transition_matrix`: (rows, cols, weight, factor) with
+    weight the index of the entry's policy element in the flattened (N * N) policy (N * N:
+    the weight 1 of a wait), factor its jam factor's index in (1, jam matrix row-major,
+    1 - alpha, alpha). Each (row, col) once: a mode's successors are distinct modes."""
+    index = {(md.sensor, md.phase, md.jam): i for i, md in enumerate(modes)}
+    rows, cols, weight, factor = [], [], [], []
+    for i, md in enumerate(modes):
+        waiting = md.phase < waits[md.sensor]
+        targets = [(md.sensor, md.phase + 1)] if waiting else \
+            [(j, 0) for j in range(len(waits))]
+        for j, phase in targets:
+            w = n_sel * n_sel if waiting else md.sensor * n_sel + j
+            if (j, phase, -1) in index:
+                entries = [(index[(j, phase, -1)], 0)]
+            else:
+                entries = [(index[(j, phase, s)], 1 + 2 * md.jam + s if md.jam >= 0 else 5 + s)
+                           for s in (0, 1)]
+            for col, f in entries:
+                rows.append(i)
+                cols.append(col)
+                weight.append(w)
+                factor.append(f)
+    if len(set(zip(rows, cols))) != len(rows):
+        raise ValueError("general_transition_matrix: an entry with two terms")
+    return tuple(np.array(v, dtype=np.int64) for v in (rows, cols, weight, factor))
 
 
 def unique_stationary(policy: np.ndarray) -> np.ndarray:
