@@ -65,18 +65,19 @@ class PolicyEvaluator:
 
     def optimum(self, wait: int, alpha: float, j_grid: np.ndarray | None = None,
                 p: np.ndarray | None = None, q: np.ndarray | None = None,
-                extra: Sequence[np.ndarray] = ()) -> SliceOptimum:
+                extra: Sequence[np.ndarray] = (), own_starts: bool = True) -> SliceOptimum:
         """The optimum at one (D, alpha) by this evaluator's search
         (:func:`~securetrack_cli.policy.search.optimize_slice`; the gradient search's own
-        start grid is DESCENT_POINTS^2)."""
+        start grid is DESCENT_POINTS^2; without ``own_starts``, from ``extra`` alone)."""
         evaluate = self.at(wait, alpha)
         if self.search == "gradient":
             grad, n = self.gradient_at(wait, alpha), self.n_sensors
             return optimize_slice(evaluate, n, j_grid, p, q, extra,
                                   refine=lambda starts, best: optimize_descent(grad, starts,
                                                                                 best, n),
-                                  grid_points=DESCENT_POINTS)
-        return optimize_slice(evaluate, self.n_sensors, j_grid, p, q, extra)
+                                  grid_points=DESCENT_POINTS, own_starts=own_starts)
+        return optimize_slice(evaluate, self.n_sensors, j_grid, p, q, extra,
+                              own_starts=own_starts)
 
 
 def box_gradient(system, n: int, x: np.ndarray, *, alpha: float, wait: int, tol: float,

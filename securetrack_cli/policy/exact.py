@@ -189,17 +189,50 @@ def exact_boundaries(ev: PolicyEvaluator, waits: np.ndarray, wait: int, lo: floa
     certified root of its derivative condition or crossing (:class:`Boundary` with
     ``root`` and ``method``, the regimes checked at root -+ CERT_EPS); one that is neither
     is bisected on to ALPHA_XTOL (method 'bisection'). Two-sensor scenarios; for more
-    every change is bisected."""
+    every change is bisected.
+
+    On the general kernel, whose start grid costs a hundred times the paper's, the
+    bisection's midpoints start from the optima at the current ends alone (a local search,
+    :func:`located`), and every change is then confirmed by the full search: the
+    roots' certificates for two sensors, the regimes at both ends of each bracket for
+    more; anything not confirmed is searched again as on the paper kernel."""
+    from ..bound.solve import capabilities
+
+    if capabilities(ev.system).kernel == "general":
+        first = len(samples) if samples is not None else 0
+        rows = located(ev, waits, wait, lo, hi, x_lo, x_hi, regime_lo, regime_hi, j_lo, j_hi,
+                       samples, local=True)
+        if rows is not None:
+            return rows
+        if samples is not None:  # the local search's optima are not kept
+            del samples[first:]
+    return located(ev, waits, wait, lo, hi, x_lo, x_hi, regime_lo, regime_hi, j_lo, j_hi,
+                   samples, local=False)
+
+
+def located(ev: PolicyEvaluator, waits: np.ndarray, wait: int, lo: float, hi: float,
+            x_lo: np.ndarray, x_hi: np.ndarray, regime_lo: int, regime_hi: int, j_lo: float,
+            j_hi: float, samples: list | None, local: bool) -> list[Boundary] | None:
+    """:func:`exact_boundaries` with the bisection's midpoints started from the own start
+    grid and the ends' optima (``local`` False) or from the ends' optima alone; None if a
+    change the local bisection found is not confirmed by the full search."""
     coarse = bisect_boundary(ev, waits, wait, lo, hi, x_lo, x_hi, regime_lo, regime_hi, j_lo,
                              j_hi, samples, xtol=COARSE_XTOL if ev.n_sensors == 2
-                             else ALPHA_XTOL)
+                             else ALPHA_XTOL, own_starts=not local)
     if ev.n_sensors != 2:
-        return coarse
+        if not local:
+            return coarse
+        try:
+            return [_confirmed(ev, waits, row, samples) for row in coarse]
+        except _Unconfirmed:
+            return None
     out = []
     for row in coarse:
         exact = _one(ev, ev.system, waits, wait, row.alpha_lo, row.alpha_hi, row.x_lo,
                      row.x_hi, row.regime_lo, row.regime_hi)
         if exact is None:
+            if local:
+                return None
             exact = bisect_boundary(ev, waits, wait, row.alpha_lo, row.alpha_hi, row.x_lo,
                                     row.x_hi, row.regime_lo, row.regime_hi, row.J_lo, row.J_hi,
                                     samples)
@@ -207,6 +240,27 @@ def exact_boundaries(ev: PolicyEvaluator, waits: np.ndarray, wait: int, lo: floa
             exact = [exact]
         out.extend(exact)
     return out
+
+
+class _Unconfirmed(Exception):
+    """The full search disagrees with a local bisection's regime."""
+
+
+def _confirmed(ev, waits, row: Boundary, samples: list | None) -> Boundary:
+    """``row`` of a local bisection with both ends' optima by the full search (their
+    samples replaced); raises _Unconfirmed if their regimes are not the row's."""
+    hint = [row.x_lo, row.x_hi]
+    below = ev.optimum(row.wait, row.alpha_lo, extra=hint)
+    above = ev.optimum(row.wait, row.alpha_hi, extra=hint)
+    if regime_of(below, waits) != row.regime_lo or regime_of(above, waits) != row.regime_hi:
+        raise _Unconfirmed
+    if samples is not None:
+        for k, (a, _, c, _) in enumerate(samples):
+            for alpha, opt in ((row.alpha_lo, below), (row.alpha_hi, above)):
+                if a == alpha and c == regime_of(opt, waits):
+                    samples[k] = (a, opt.J, c, opt.x)
+    return Boundary(row.wait, row.alpha_lo, row.alpha_hi, row.regime_lo, row.regime_hi,
+                    below.x, above.x, float(below.J), float(above.J))
 
 
 def _certify(ev, waits, wait, root, method, x_hint, regime_lo, regime_hi) -> Boundary | None:

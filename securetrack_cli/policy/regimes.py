@@ -190,7 +190,8 @@ def regime_changes(codes: np.ndarray) -> list[int]:
 def bisect_boundary(ev: PolicyEvaluator, waits: np.ndarray, wait: int, lo: float, hi: float,
                     x_lo: np.ndarray, x_hi: np.ndarray, regime_lo: int, regime_hi: int,
                     j_lo: float = np.nan, j_hi: float = np.nan,
-                    samples: list | None = None, xtol: float = ALPHA_XTOL) -> list[Boundary]:
+                    samples: list | None = None, xtol: float = ALPHA_XTOL,
+                    own_starts: bool = True) -> list[Boundary]:
     """Every regime change between alpha = lo and hi (optima x_lo, x_hi; regimes regime_lo,
     regime_hi), each located by bisection to ``xtol`` (:class:`Boundary` rows, lowest
     first).
@@ -198,8 +199,9 @@ def bisect_boundary(ev: PolicyEvaluator, waits: np.ndarray, wait: int, lo: float
     The first change above lo is located; if the regime found just above it is not yet
     regime_hi, the search goes on from there to hi, and so on (a regime that appears and
     vanishes again between two bisection points is not seen). The optimum at each
-    midpoint starts from the own coarse grid and the optima at both current ends; each is
-    appended to ``samples`` (if given) as (alpha, J*, regime, x*).
+    midpoint starts from the own coarse grid (without ``own_starts``: not) and the optima
+    at both current ends; each is appended to ``samples`` (if given) as (alpha, J*,
+    regime, x*).
     """
     found: list[Boundary] = []
     left = (np.asarray(x_lo, float), float(j_lo))
@@ -208,7 +210,8 @@ def bisect_boundary(ev: PolicyEvaluator, waits: np.ndarray, wait: int, lo: float
         ends = {"lo": left, "hi": right}
 
         def at(a: float) -> int:
-            opt = ev.optimum(wait, a, extra=[ends["lo"][0], ends["hi"][0]])
+            opt = ev.optimum(wait, a, extra=[ends["lo"][0], ends["hi"][0]],
+                             own_starts=own_starts)
             code = regime_of(opt, waits)
             ends["lo" if code == regime_lo else "hi"] = (opt.x, opt.J)
             if samples is not None:

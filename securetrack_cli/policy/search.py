@@ -380,14 +380,19 @@ def coarse_grid(n_points: int = COARSE_POINTS) -> np.ndarray:
 def optimize_slice(evaluate: Evaluate, n: int, j_grid: np.ndarray | None = None,
                    p: np.ndarray | None = None, q: np.ndarray | None = None,
                    extra: Sequence[np.ndarray] = (), refine: Callable | None = None,
-                   grid_points: int = COARSE_POINTS) -> SliceOptimum:
+                   grid_points: int = COARSE_POINTS, own_starts: bool = True) -> SliceOptimum:
     """The optimum at one (D, alpha) from a start grid: for N = 2 the p x q grid J
     ``j_grid`` on axes ``p``, ``q`` (a sweep slice), else the own coarse grid evaluated
     here (``grid_points`` per coordinate); for N >= 3 the :func:`random_starts`.
-    ``extra``: more box starts (e.g. the optima of neighbouring alphas). The starts are
+    ``extra``: more box starts (e.g. the optima of neighbouring alphas); without
+    ``own_starts`` (and no ``j_grid``) they are the only starts: a local search from them
+    (the pattern search's first step then 1 / (COARSE_POINTS - 1)). The starts are
     refined by ``refine(starts, grid_best) -> SliceOptimum`` (e.g. the descent of
     :mod:`securetrack_cli.policy.descent`), by default by :func:`optimize`."""
-    if n == 2:
+    if j_grid is None and not own_starts:
+        starts: list = []
+        h0 = 1.0 / (COARSE_POINTS - 1)
+    elif n == 2:
         if j_grid is None:
             p = q = coarse_grid(grid_points)
             pp, qq = np.meshgrid(p, q, indexing="ij")

@@ -29,7 +29,8 @@ ROBUST_VERSION = "2"
 #: Bumped whenever the general kernel's compiled derivatives could change; recorded, in
 #: the keys of what they compute (the descent, the exact boundaries, the stored
 #: derivatives), for the scenarios of that kernel only. "2": a search's calls at one
-#: (D, alpha) warm-start from its last solutions (numbers move at the solver's noise).
+#: (D, alpha) warm-start from its last solutions (numbers move at the solver's noise),
+#: and the exact boundaries bisect from the ends' optima, confirmed by the full search.
 GENERAL_ADJOINT_VERSION = "2"
 
 
