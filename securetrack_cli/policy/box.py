@@ -5,6 +5,8 @@ eq. (5)'s (p, q) and P = [[1 - p, p], [q, 1 - q]].
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 
@@ -45,9 +47,9 @@ def policy_jacobian(x: np.ndarray, n: int) -> np.ndarray:
             for kk, j in enumerate(cols):  # P[i, j_kk] = prod_{l < kk} (1 - u_l) u_kk
                 if kk < m:
                     continue
-                rest = np.prod([1.0 - u[l] for l in range(kk) if l != m])
+                rest = math.prod([1.0 - u[l] for l in range(kk) if l != m])
                 out[k, i, j] = rest if kk == m else -rest * u[kk]
-            out[k, i, i] = -np.prod([1.0 - u[l] for l in range(n - 1) if l != m])
+            out[k, i, i] = -math.prod([1.0 - u[l] for l in range(n - 1) if l != m])
     return out
 
 
