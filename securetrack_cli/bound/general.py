@@ -20,6 +20,7 @@ and handles everything else.
 """
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -124,30 +125,67 @@ def folded_weights(f: Folded, P: np.ndarray, pi: np.ndarray) -> tuple:
 
 def _flows(f: Folded, P: np.ndarray) -> tuple:
     """(coef, ent) of :func:`folded_weights`: sums of products of P's entries, in P's
-    dtype (a complex P gives their complex-step derivatives)."""
+    dtype (a complex P gives their complex-step derivatives). Every term of one kind at
+    once (:func:`_flow_layout`), each sum in the order of the chains' phases."""
     K = P.shape[0]
-    unknown = list(f.unknown)
-    n_src = max(len(t[2]) for t in f.terms)
+    unknown, n_src, direct, phases, folds, entries = _flow_layout(f)
     coef = np.zeros((K, len(f.terms), n_src), dtype=P.dtype)
-    # flow from the unknowns into every folded wait mode (E of the module docstring)
-    flow: dict[int, np.ndarray] = {}
-    for k, d, entry, by_phase in f.chains:
-        for i in by_phase[0]:
-            flow[i] = P[:, unknown, i]
-        for l in range(1, d):
-            for i in by_phase[l]:
-                flow[i] = sum(P[:, [src], i] * flow[src] for src in by_phase[l - 1])
-    for t, (_, _, srcs, recipe) in enumerate(f.terms):
-        if recipe[0] == "direct":
-            coef[:, t, 0] = P[:, recipe[1], recipe[2]]
+    terms, rows, cols = direct
+    coef[:, terms, 0] = P[:, rows, cols]
+    # flow from the unknowns into every folded wait mode (E of the module docstring),
+    # phase by phase: (K, modes of the phase, u)
+    flows = []
+    for cur, prev in phases:
+        if prev is None:  # a chain's first phase
+            flow = np.swapaxes(P[:, unknown][:, :, cur], 1, 2)
         else:
-            w, j = recipe[1], recipe[2]
-            full = P[:, [w], j] * flow[w]  # (K, u) over all unknowns
-            coef[:, t, :len(srcs)] = full[:, list(srcs)]
+            flow = 0
+            for k, src in enumerate(prev):
+                flow = flow + P[:, src, cur][:, :, None] * flows[-1][:, k, None, :]
+        flows.append(flow)
+    if folds is not None:
+        terms, phase, pos, rows, cols, srcs = folds
+        full = P[:, rows, cols][:, :, None] * np.stack(
+            [flows[ph][:, k] for ph, k in zip(phase, pos)], axis=1)
+        coef[:, terms, :len(srcs)] = full[:, :, srcs]
     ent = np.zeros((K, len(f.chains), len(unknown)), dtype=P.dtype)
-    for c, (k, d, entry, _) in enumerate(f.chains):
+    for c, entry in enumerate(entries):
         ent[:, c, :] = sum(P[:, unknown, i] for i in entry)
     return coef, ent
+
+
+@functools.lru_cache(maxsize=64)
+def _flow_layout(f: Folded) -> tuple:
+    """The index arrays of :func:`_flows` for one folded block: (unknown, the terms' most
+    sources, the direct terms (term, row, col), the folded wait modes by phase across
+    every chain ((modes, the modes of the phase before or None), ...), the fold terms
+    (term, phase and position of their wait mode, row, col, sources) or None, each
+    chain's entry modes)."""
+    unknown = np.array(f.unknown, dtype=np.int64)
+    n_src = max(len(t[2]) for t in f.terms)
+    where: dict = {}
+    phases = []
+    for k, d, entry, by_phase in f.chains:
+        for l in range(d):
+            for k_, i in enumerate(by_phase[l]):
+                where[i] = (len(phases), k_)
+            phases.append((np.array(by_phase[l], dtype=np.int64),
+                           tuple(by_phase[l - 1]) if l > 0 else None))
+    direct = [(t, r[1], r[2]) for t, (_, _, _, r) in enumerate(f.terms) if r[0] == "direct"]
+    fold = [(t, srcs, r) for t, (_, _, srcs, r) in enumerate(f.terms) if r[0] == "fold"]
+    direct_arrays = tuple(np.array([d[i] for d in direct], dtype=np.int64) for i in range(3))
+    folds = None
+    if fold:
+        srcs = fold[0][1]
+        if any(s != srcs for _, s, _ in fold):
+            raise ValueError("_flows: fold terms with different sources")
+        folds = (np.array([t for t, _, _ in fold], dtype=np.int64),
+                 [where[r[1]][0] for _, _, r in fold], [where[r[1]][1] for _, _, r in fold],
+                 np.array([r[1] for _, _, r in fold], dtype=np.int64),
+                 np.array([r[2] for _, _, r in fold], dtype=np.int64),
+                 np.array(srcs, dtype=np.int64))
+    entries = tuple(tuple(entry) for _, _, entry, _ in f.chains)
+    return unknown, n_src, direct_arrays, tuple(phases), folds, entries
 
 
 #: Step of the complex-step derivatives of the folded weights (exact: no difference).
