@@ -20,6 +20,7 @@ and handles everything else.
 """
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -124,30 +125,67 @@ def folded_weights(f: Folded, P: np.ndarray, pi: np.ndarray) -> tuple:
 
 def _flows(f: Folded, P: np.ndarray) -> tuple:
     """(coef, ent) of :func:`folded_weights`: sums of products of P's entries, in P's
-    dtype (a complex P gives their complex-step derivatives)."""
+    dtype (a complex P gives their complex-step derivatives). Every term of one kind at
+    once (:func:`_flow_layout`), each sum in the order of the chains' phases."""
     K = P.shape[0]
-    unknown = list(f.unknown)
-    n_src = max(len(t[2]) for t in f.terms)
+    unknown, n_src, direct, phases, folds, entries = _flow_layout(f)
     coef = np.zeros((K, len(f.terms), n_src), dtype=P.dtype)
-    # flow from the unknowns into every folded wait mode (E of the module docstring)
-    flow: dict[int, np.ndarray] = {}
-    for k, d, entry, by_phase in f.chains:
-        for i in by_phase[0]:
-            flow[i] = P[:, unknown, i]
-        for l in range(1, d):
-            for i in by_phase[l]:
-                flow[i] = sum(P[:, [src], i] * flow[src] for src in by_phase[l - 1])
-    for t, (_, _, srcs, recipe) in enumerate(f.terms):
-        if recipe[0] == "direct":
-            coef[:, t, 0] = P[:, recipe[1], recipe[2]]
+    terms, rows, cols = direct
+    coef[:, terms, 0] = P[:, rows, cols]
+    # flow from the unknowns into every folded wait mode (E of the module docstring),
+    # phase by phase: (K, modes of the phase, u)
+    flows = []
+    for cur, prev in phases:
+        if prev is None:  # a chain's first phase
+            flow = np.swapaxes(P[:, unknown][:, :, cur], 1, 2)
         else:
-            w, j = recipe[1], recipe[2]
-            full = P[:, [w], j] * flow[w]  # (K, u) over all unknowns
-            coef[:, t, :len(srcs)] = full[:, list(srcs)]
+            flow = 0
+            for k, src in enumerate(prev):
+                flow = flow + P[:, src, cur][:, :, None] * flows[-1][:, k, None, :]
+        flows.append(flow)
+    if folds is not None:
+        terms, phase, pos, rows, cols, srcs = folds
+        full = P[:, rows, cols][:, :, None] * np.stack(
+            [flows[ph][:, k] for ph, k in zip(phase, pos)], axis=1)
+        coef[:, terms, :len(srcs)] = full[:, :, srcs]
     ent = np.zeros((K, len(f.chains), len(unknown)), dtype=P.dtype)
-    for c, (k, d, entry, _) in enumerate(f.chains):
+    for c, entry in enumerate(entries):
         ent[:, c, :] = sum(P[:, unknown, i] for i in entry)
     return coef, ent
+
+
+@functools.lru_cache(maxsize=64)
+def _flow_layout(f: Folded) -> tuple:
+    """The index arrays of :func:`_flows` for one folded block: (unknown, the terms' most
+    sources, the direct terms (term, row, col), the folded wait modes by phase across
+    every chain ((modes, the modes of the phase before or None), ...), the fold terms
+    (term, phase and position of their wait mode, row, col, sources) or None, each
+    chain's entry modes)."""
+    unknown = np.array(f.unknown, dtype=np.int64)
+    n_src = max(len(t[2]) for t in f.terms)
+    where: dict = {}
+    phases = []
+    for k, d, entry, by_phase in f.chains:
+        for l in range(d):
+            for k_, i in enumerate(by_phase[l]):
+                where[i] = (len(phases), k_)
+            phases.append((np.array(by_phase[l], dtype=np.int64),
+                           tuple(by_phase[l - 1]) if l > 0 else None))
+    direct = [(t, r[1], r[2]) for t, (_, _, _, r) in enumerate(f.terms) if r[0] == "direct"]
+    fold = [(t, srcs, r) for t, (_, _, srcs, r) in enumerate(f.terms) if r[0] == "fold"]
+    direct_arrays = tuple(np.array([d[i] for d in direct], dtype=np.int64) for i in range(3))
+    folds = None
+    if fold:
+        srcs = fold[0][1]
+        if any(s != srcs for _, s, _ in fold):
+            raise ValueError("_flows: fold terms with different sources")
+        folds = (np.array([t for t, _, _ in fold], dtype=np.int64),
+                 [where[r[1]][0] for _, _, r in fold], [where[r[1]][1] for _, _, r in fold],
+                 np.array([r[1] for _, _, r in fold], dtype=np.int64),
+                 np.array([r[2] for _, _, r in fold], dtype=np.int64),
+                 np.array(srcs, dtype=np.int64))
+    entries = tuple(tuple(entry) for _, _, entry, _ in f.chains)
+    return unknown, n_src, direct_arrays, tuple(phases), folds, entries
 
 
 #: Step of the complex-step derivatives of the folded weights (exact: no difference).
@@ -246,7 +284,21 @@ def solve_block(system: System, wait: int, alpha: float, policies: np.ndarray, t
     f, state, args = _kernel_arrays(system, wait, alpha, policies, state)
     none = np.zeros((0, 1, 1, 1)), np.zeros(0, dtype=np.bool_)
     return kernel.solve_points(*args[:20], float(tol), int(max_iter), float(limit),
-                               float(margin), *args[20:], *none)
+                               float(margin), *args[20:], *none,
+                               *history(len(f.unknown), system.n_states, policies))
+
+
+def history(nu: int, n: int, policies: np.ndarray, work: dict | None = None) -> tuple:
+    """(hist (3, u, n, n), hpos (3, N * N), count (1,)): the kernel's last certified
+    solutions and their positions (:func:`~securetrack_cli.bound.kernels.general.solve_points`);
+    fresh, or those ``work`` keeps (one caller, one (D, alpha) and block: each call then
+    warm-starts from the last, as a search's points are close to each other)."""
+    if work is not None and "history" in work:
+        return work["history"]
+    found = (np.zeros((3, nu, n, n)), np.zeros((3, policies[0].size)), np.zeros(1))
+    if work is not None:
+        work["history"] = found
+    return found
 
 
 def _kernel_arrays(system: System, wait: int, alpha: float, policies: np.ndarray,
@@ -310,15 +362,16 @@ DPI_ZERO = 1e-14
 
 def gradient_block(system: System, wait: int, alpha: float, policies: np.ndarray,
                    tol: float, max_iter: int, limit: float, margin: float,
-                   state: tuple | None = None, dchain: tuple | None = None
-                   ) -> tuple[np.ndarray, np.ndarray]:
+                   state: tuple | None = None, dchain: tuple | None = None,
+                   work: dict | None = None) -> tuple[np.ndarray, np.ndarray]:
     """J (K,) and (K, D + 1) its derivatives of one block at policies (K, N, N) along the
     directions of ``dchain`` (:func:`chain_derivatives`; default: two sensors' d/dp,
     d/dq, d/dalpha): the general kernel's solve, then its compiled adjoint
     (:mod:`securetrack_cli.bound.kernels.general_adjoint`) on the derivatives of the
     folded weights (:func:`weight_derivatives`). NaN derivatives where not computed: J
     not finite, and along a direction that makes a transient unknown recurrent.
-    ``state``: :func:`chain_state` of the whole system at these policies, if known."""
+    ``state``: :func:`chain_state` of the whole system at these policies, if known;
+    ``work``: a dict one caller keeps across calls at one (D, alpha) (:func:`history`)."""
     from .kernels import general as kernel
     from .kernels.general_adjoint import adjoint_points
 
@@ -326,7 +379,7 @@ def gradient_block(system: System, wait: int, alpha: float, policies: np.ndarray
     K, nu, n = policies.shape[0], len(f.unknown), system.n_states
     zs, stored = np.zeros((K, nu, n, n)), np.zeros(K, dtype=np.bool_)
     j = kernel.solve_points(*args[:20], float(tol), int(max_iter), float(limit), float(margin),
-                            *args[20:], zs, stored)
+                            *args[20:], zs, stored, *history(nu, n, policies, work))
     if dchain is None:
         dchain = chain_derivatives(system, wait, alpha, policies, state)
     dcoef, dpis, dent = weight_derivatives(f, state[1], *dchain)

@@ -47,10 +47,11 @@ class PolicyEvaluator:
         for two sensors (p, q) (:func:`securetrack_cli.bound.gradient.gradient_arrays`),
         for N >= 3 :func:`box_gradient`."""
         wait, alpha = int(wait), float(alpha)
+        work: dict = {}  # the kernel's buffers: each call warm-starts from the last
         if self.n_sensors != 2:
             return lambda x: box_gradient(self.system, self.n_sensors, x, alpha=alpha,
-                                          wait=wait, tol=self.tol, max_iter=self.max_iter)
-        work: dict = {}  # the kernel's buffers: each call warm-starts from the last
+                                          wait=wait, tol=self.tol, max_iter=self.max_iter,
+                                          work=work)
 
         def grad(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
             from ..bound.gradient import gradient_arrays
@@ -64,22 +65,23 @@ class PolicyEvaluator:
 
     def optimum(self, wait: int, alpha: float, j_grid: np.ndarray | None = None,
                 p: np.ndarray | None = None, q: np.ndarray | None = None,
-                extra: Sequence[np.ndarray] = ()) -> SliceOptimum:
+                extra: Sequence[np.ndarray] = (), own_starts: bool = True) -> SliceOptimum:
         """The optimum at one (D, alpha) by this evaluator's search
         (:func:`~securetrack_cli.policy.search.optimize_slice`; the gradient search's own
-        start grid is DESCENT_POINTS^2)."""
+        start grid is DESCENT_POINTS^2; without ``own_starts``, from ``extra`` alone)."""
         evaluate = self.at(wait, alpha)
         if self.search == "gradient":
             grad, n = self.gradient_at(wait, alpha), self.n_sensors
             return optimize_slice(evaluate, n, j_grid, p, q, extra,
                                   refine=lambda starts, best: optimize_descent(grad, starts,
                                                                                 best, n),
-                                  grid_points=DESCENT_POINTS)
-        return optimize_slice(evaluate, self.n_sensors, j_grid, p, q, extra)
+                                  grid_points=DESCENT_POINTS, own_starts=own_starts)
+        return optimize_slice(evaluate, self.n_sensors, j_grid, p, q, extra,
+                              own_starts=own_starts)
 
 
 def box_gradient(system, n: int, x: np.ndarray, *, alpha: float, wait: int, tol: float,
-                 max_iter: int) -> tuple[np.ndarray, np.ndarray]:
+                 max_iter: int, work: dict | None = None) -> tuple[np.ndarray, np.ndarray]:
     """J (K,) and (K, d + 1) dJ/dx, dJ/dalpha at box points x (K, d) of N = ``n`` >= 3
     sensors: the compiled adjoint along the columns of dP/dx
     (:func:`securetrack_cli.bound.solve.gradient_matrices`,
@@ -87,7 +89,8 @@ def box_gradient(system, n: int, x: np.ndarray, *, alpha: float, wait: int, tol:
     faces. Where a direction makes a transient mode recurrent (a coordinate on a bound,
     alpha at 0 or 1) the derivative is the limit of the interior one, extrapolated
     (Richardson) from FACE_STEP and 2 FACE_STEP inside; what is still missing, from the
-    adjoint in numpy (:func:`securetrack_cli.bound.gradient.gradient_policy`)."""
+    adjoint in numpy (:func:`securetrack_cli.bound.gradient.gradient_policy`). ``work``: a
+    dict one caller keeps across calls at this alpha (the kernel's warm starts)."""
     from ..bound.gradient import gradient_policy
     from ..bound.paper import FACE_STEP
     from ..bound.solve import gradient_matrices
@@ -97,7 +100,7 @@ def box_gradient(system, n: int, x: np.ndarray, *, alpha: float, wait: int, tol:
         jac = np.array([policy_jacobian(xi, n) for xi in xs]).reshape(
             (len(xs), box_dim(n), n, n))
         return gradient_matrices(system, pols, jac, alpha=a, wait=wait, tol=tol,
-                                 max_iter=max_iter)
+                                 max_iter=max_iter, work=work if a == alpha else None)
 
     x = np.clip(np.atleast_2d(np.asarray(x, dtype=float)), 0.0, 1.0)
     d, h = box_dim(n), FACE_STEP
