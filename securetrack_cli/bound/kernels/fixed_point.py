@@ -31,10 +31,13 @@ How it is compiled (measured on the Fig. 2 slices, CPU time against the kernels 
 wrote this loop themselves): Newton is one compiled function per kernel, and every other
 part is inlined by numba into the kernel's entry point; a kernel whose points cost a few
 microseconds inlines its maps into them too (:mod:`.paper`). With every part a plain call
-the slices took 35-45 % longer (each call passes and unpacks the ctx tuple); with
-Newton inlined as well, as fast as this, but the paper kernel's first compile took three
-times as long (a copy of its policy evaluation per inlined call). Nothing here is cached
-on its own (one source, two flag sets): the machine code is cached with the entry point.
+the slices took 35-45 % longer (each call passes and unpacks the ctx tuple, a reference
+count update for every array in it); with Newton inlined as well, 4-5 % faster, but the
+paper kernel's first compile took twice as long (a copy of its policy evaluation per
+inlined call). The paper kernel's copy is compiled without reference counting
+(:data:`.flags.FAST`), which makes that call cheap: its slices then take 27 % less CPU
+than with Newton inlined and counted. Nothing here is cached on its own (one source, two
+flag sets): the machine code is cached with the entry point.
 """
 from __future__ import annotations
 

@@ -8,9 +8,16 @@ the optima of every shipped scenario and the cache keys that name them):
   paper's copy of the fixed-point skeleton (:mod:`.fixed_point`). numpy's error model (no
   Python exception check on each division) and the fast-math flags that let LLVM
   reassociate and fuse the small reductions (never 'nnan'/'ninf': the non-finite checks
-  stay exact). Results move at the 1e-15 level, far below the solver's tolerance.
+  stay exact). Results move at the 1e-15 level, far below the solver's tolerance. And
+  no reference counting (numba's ``_nrt=False``): these functions allocate nothing (every
+  buffer comes from numpy in the caller, which holds it for the call), yet each array
+  view, tuple item and call argument cost an atomic ``NRT_incref``/``NRT_decref`` pair:
+  35-37 % of the Fig. 2 slices' samples (``perf record``), more than the LU solves.
+  Without it the slices take 27 % less CPU, every number bit for bit; an allocation
+  added to one of these functions fails to compile ("NRT required but not enabled").
 * :data:`PLAIN`: the general kernel's own functions (:mod:`.general`) and its copy of the
-  skeleton: numba's defaults.
+  skeleton: numba's defaults (its entry point allocates its buffers and its maps read
+  lists of arrays: reference counted).
 
 Why not one set (measured on a bursty cube: the paper's scenario with
 ``attack: {model: bursty, correlation: 0.5}``, D = 0, 1, 2, alpha step 0.1, p and q step
@@ -25,7 +32,8 @@ of them are flag-neutral for these numbers (copies and zeros do no arithmetic;
 from __future__ import annotations
 
 #: The paper kernel's set (see the module docstring).
-FAST = dict(cache=True, error_model="numpy", fastmath={"reassoc", "contract", "nsz", "arcp"})
+FAST = dict(cache=True, error_model="numpy", fastmath={"reassoc", "contract", "nsz", "arcp"},
+            _nrt=False)
 #: The general kernel's set: numba's defaults, cached on disk.
 PLAIN = dict(cache=True)
 

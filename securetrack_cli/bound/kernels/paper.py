@@ -26,7 +26,10 @@ maps of the folded system. What makes it fast:
   evaluation solves 2 s instead of 3 s unknowns (s = n (n + 1) / 2).
 * J(0, q) does not depend on q (the camera modes are transient) and J(p, 0) not on p (the
   GPS modes are): within one call such points are solved once and copied.
-* no allocation in the per-point loop: every buffer is made once per call.
+* no allocation in the per-point loop: every buffer is made once per call (by numpy,
+  in the caller), so the kernel is compiled without reference counting
+  (:data:`~.flags.FAST`): numba's atomic count updates on every array view, tuple item
+  and call argument were a third of its time.
 """
 from __future__ import annotations
 
@@ -44,7 +47,8 @@ from .paper_maps import (add_noise, closed_loop, gain, products, sandwich, stati
 
 #: Every function: the paper kernel's flags (:mod:`.flags`). The four maps of the skeleton
 #: are inlined into it: a point costs a few microseconds, and maps called through a plain
-#: call that unpacks ctx made the Fig. 2 slices 8-10 % slower (CPU time).
+#: call that unpacks ctx made the Fig. 2 slices 8-10 % slower (CPU time; 11 % without
+#: reference counting, for a first compile only 5 % shorter).
 _INNER = inner(FAST)
 _INLINE = inline(FAST)
 
