@@ -1,7 +1,8 @@
 """Compiled helpers shared by the bound's kernels: small in-place array loops, a dense LU
 solve, a Cholesky test of positive definiteness and the stopping rule of policy iteration.
 
-One compiled copy, with :data:`~.flags.FAST`, called by both kernels (why: :mod:`.flags`).
+One compiled copy, with :data:`~.flags.FAST`, called by both kernels (why: :mod:`.flags`):
+no allocation, no reference counting (the caller holds every array).
 """
 from __future__ import annotations
 

@@ -13,8 +13,9 @@ the optima of every shipped scenario and the cache keys that name them):
   buffer comes from numpy in the caller, which holds it for the call), yet each array
   view, tuple item and call argument cost an atomic ``NRT_incref``/``NRT_decref`` pair:
   35-37 % of the Fig. 2 slices' samples (``perf record``), more than the LU solves.
-  Without it the slices take 27 % less CPU, every number bit for bit; an allocation
-  added to one of these functions fails to compile ("NRT required but not enabled").
+  Without it the slices take 30 % less CPU (11 slices at D = 1: 1.60 s against 2.31 s),
+  every number bit for bit; an allocation added to one of these functions fails to
+  compile ("NRT required but not enabled").
 * :data:`PLAIN`: the general kernel's own functions (:mod:`.general`) and its copy of the
   skeleton: numba's defaults (its entry point allocates its buffers and its maps read
   lists of arrays: reference counted).

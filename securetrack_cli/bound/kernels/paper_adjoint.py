@@ -18,6 +18,9 @@ A mode with pi_j = 0 (transient: the camera at p = 0, the GPS at q = 0, the jamm
 alpha = 0) is Y_j = 0 and its row of M the identity: the derivatives are exact along
 every direction that keeps it at probability zero; along one that makes it recurrent the
 caller takes the limit from inside (:func:`securetrack_cli.bound.paper.gradient_block`).
+
+Every buffer comes from numpy in the caller: compiled with :data:`~.flags.FAST`, without
+reference counting.
 """
 from __future__ import annotations
 

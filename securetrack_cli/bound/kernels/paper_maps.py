@@ -2,7 +2,7 @@
 optimal gains of eq. (21), the measurement updates and the vech operators that the
 solver (:mod:`securetrack_cli.bound.kernels.paper`) and its adjoint
 (:mod:`securetrack_cli.bound.kernels.paper_adjoint`) share. Plain loops on small arrays,
-no allocation."""
+no allocation, no reference counting (:data:`~.flags.FAST`)."""
 from __future__ import annotations
 
 from numba import njit
