@@ -36,7 +36,8 @@ def simulate(
     """Monte Carlo closed-loop LQG tracking of the circle while the jammer attacks."""
     from ..bound.kernels.compile import ensure_compiled
     from ..bound.solve import ready
-    from ..simulation.montecarlo import INTEGRITY, SIMULATION
+    from ..simulation.montecarlo import INTEGRITY, SIMULATION, guarded_flight
+    from ..simulation.spoof import Integrity
     from ..simulation.plant import RIGID_BODY
     from ..store.common import begin_run, prepare_output, probe_readable
     from ..workflows.options import check_jobs
@@ -67,7 +68,8 @@ def simulate(
     ready(scenario.system(), notice)  # the bound (J_bound, optimal) needs its kernel
     ensure_compiled(SIMULATION, notice)
     sim = scenario.simulation
-    if (sim.spoof is not None or sim.detector is not None) and sim.plant == "linear":
+    if guarded_flight(Integrity.from_scenario(plan.scenario, plan.inputs), sim.plant,
+                      sim.estimator, plan.tracker):
         ensure_compiled(INTEGRITY, notice)   # the integrity closed loop's kernel
     bar, update = progress_bar(quiet, "simulate", unit="runs")
     # threads by default: the compiled Monte Carlo kernel releases the GIL, and threads

@@ -228,7 +228,7 @@ def simulate_batch(inputs: SimulationInputs, tracker: Tracker, policy, alpha: fl
         policy = as_policy(policy, inputs.system.n_selectable)
         modes, attack = mode_paths_compiled(inputs, layout, policy, alpha, draws)
     sensor = modes.astype(mode_dtype(layout.n_modes))
-    guarded = integrity is not None and plant == "linear" and _guarded_flies(integrity)
+    guarded = guarded_flight(integrity, plant, estimator, tracker)
     if (integrity is not None and not guarded) or estimator != "kf" or \
             not isinstance(tracker, Tracker):
         from .flight import fly
@@ -313,8 +313,14 @@ def simulate_batch(inputs: SimulationInputs, tracker: Tracker, policy, alpha: fl
                 sensor=sensor, attack=attack, cost=cost / steps, **extra)
 
 
-def _guarded_flies(integrity) -> bool:
-    """Whether :mod:`.guarded` flies ``integrity`` (imported only for an integrity attack)."""
+def guarded_flight(integrity, plant: str, estimator: str, tracker) -> bool:
+    """Whether the compiled integrity loop (:mod:`.guarded`, imported only for an integrity
+    attack) flies ``integrity`` on this plant, estimator and tracker: the linear plant, the
+    KF and the hover tracker; every other flight with an integrity attack is
+    :func:`flight.fly`'s."""
+    if integrity is None or plant != "linear" or estimator != "kf" or \
+            not isinstance(tracker, Tracker):
+        return False
     from .guarded import flies
 
     return flies(integrity)
@@ -465,7 +471,7 @@ def run_policies(inputs: SimulationInputs, policies: Mapping[str, object],
         tracker = TrajectoryTracker.build(inputs)
     layout = SensorLayout.build(inputs.system, wait)
     ensure_compiled(SIMULATION)  # compile/load once here, so workers only load the on-disk cache
-    if integrity is not None:
+    if guarded_flight(integrity, plant, estimator, tracker):
         ensure_compiled(INTEGRITY)
     n_ref = len(inputs.reference_states)
     out = {name: dict(position=np.empty((runs, steps + 1, n_ref)),
