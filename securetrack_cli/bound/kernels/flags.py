@@ -16,9 +16,12 @@ the optima of every shipped scenario and the cache keys that name them):
   Without it the slices take 30 % less CPU (11 slices at D = 1: 1.60 s against 2.31 s),
   every number bit for bit; an allocation added to one of these functions fails to
   compile ("NRT required but not enabled").
-* :data:`PLAIN`: the general kernel's own functions (:mod:`.general`) and its copy of the
-  skeleton: numba's defaults (its entry point allocates its buffers and its maps read
-  lists of arrays: reference counted).
+* :data:`PLAIN`: the general kernel's entry points (:mod:`.general`,
+  :mod:`.general_adjoint`), which allocate its buffers: numba's defaults.
+* :data:`LEAN`: PLAIN without reference counting, for the general kernel's functions
+  that allocate nothing (its maps, its copy of the skeleton and its point loop, fed the
+  buffers by the counted entry point; lists of arrays stacked in one buffer each, since
+  reading a list needs the runtime). No arithmetic changes: every number bit for bit.
 
 Why not one set (measured on a bursty cube: the paper's scenario with
 ``attack: {model: bursty, correlation: 0.5}``, D = 0, 1, 2, alpha step 0.1, p and q step
@@ -37,6 +40,8 @@ FAST = dict(cache=True, error_model="numpy", fastmath={"reassoc", "contract", "n
             _nrt=False)
 #: The general kernel's set: numba's defaults, cached on disk.
 PLAIN = dict(cache=True)
+#: The general kernel's functions that allocate nothing: PLAIN without reference counting.
+LEAN = dict(PLAIN, _nrt=False)
 
 
 def inner(flags: dict) -> dict:

@@ -30,7 +30,8 @@ What makes it fast:
   flat arrays indexed by source * n_types + type, so the hot helpers take few arrays and
   make no views: each array argument of a compiled call costs two atomic reference-count
   updates, which, not the arithmetic, dominated the 2 x 2 and 4 x 4 products;
-* no allocation per point: :func:`solve_points` makes every buffer once.
+* no allocation per point: :func:`solve_points` makes every buffer once and hands them
+  to its point loop, compiled without reference counting (:data:`.flags.LEAN`).
 """
 from __future__ import annotations
 
@@ -41,12 +42,38 @@ from numba import njit
 
 from . import fixed_point
 from .common import copy3, lu_solve, posdef_above, zero2, zero3
-from .flags import PLAIN, inline, inner
+from .flags import LEAN, PLAIN, inline, inner
 
-#: Every function: the general kernel's flags (:mod:`.flags`); the tiniest helpers, called
-#: per term, inlined.
-_INNER = inner(PLAIN)
-_INLINE = inline(PLAIN)
+#: Every function that allocates nothing: the general kernel's uncounted flags
+#: (:mod:`.flags`); the tiniest helpers, called per term, inlined. The entry point,
+#: which makes the buffers, is counted (PLAIN).
+_INNER = inner(LEAN)
+_INLINE = inline(LEAN)
+
+
+@njit(**_INLINE)
+def carve(stack, i, rows, cols):
+    """Matrix i (rows, cols) of stack = (flat, off): flat[off[i]:off[i] + rows * cols]
+    as a C-contiguous view (a list of arrays in one buffer: reading a list needs reference
+    counting, a view of one array does not)."""
+    flat, off = stack
+    return flat[off[i]:off[i] + rows * cols].reshape((rows, cols))
+
+
+@njit(**PLAIN)
+def stacked(sizes):
+    """(flat, off) for :func:`carve`: zeros of sizes[i] entries per matrix i."""
+    off = np.zeros(sizes.shape[0] + 1, dtype=np.int64)
+    for i in range(sizes.shape[0]):
+        off[i + 1] = off[i] + sizes[i]
+    return np.zeros(off[-1]), off
+
+
+@njit(**PLAIN)
+def gain_buffers(bs, n):
+    """(sml, ktl) of :func:`_gain_solve`: per measurement type i, C X C' + pi R
+    (bs[i], bs[i]) and K' (bs[i], n), each stacked for :func:`carve`."""
+    return stacked(bs * bs), stacked(bs * n)
 
 
 @njit(**_INLINE)
@@ -102,7 +129,7 @@ def _gain_solve(xs, xi, pi, a, cs, rs, b, mi, gb, sml, ktl):
     Index-based, without array views or helper calls: every array argument of a compiled
     call costs two atomic reference-count updates, which dominated these tiny products."""
     n = a.shape[0]
-    sm, kt = sml[mi], ktl[mi]
+    sm, kt = carve(sml, mi, b, b), carve(ktl, mi, b, n)
     pis = pi if pi > 0.0 else 1.0
     for i in range(b):
         for j in range(n):
@@ -138,7 +165,7 @@ def linearise(xs, xi, pi, a, w, cs, rs, b, mi, gb, sml, ktl, phis, noises, oi):
         return True
     if not _gain_solve(xs, xi, pi, a, cs, rs, b, mi, gb, sml, ktl):
         return False
-    kt = ktl[mi]
+    kt = carve(ktl, mi, b, n)
     for i in range(n):
         for j in range(n):
             acc = a[i, j]
@@ -181,7 +208,7 @@ def _h(xs, xi, pi, a, w, cs, rs, b, mi, gb, sml, ktl, out, oi):
     if b > 0:
         if not _gain_solve(xs, xi, pi, a, cs, rs, b, mi, gb, sml, ktl):
             return False
-        kt = ktl[mi]
+        kt = carve(ktl, mi, b, n)
         for u in range(n):
             for v in range(n):
                 acc = 0.0
@@ -332,7 +359,7 @@ def _solve_linear(lhs, const, pis, zt, aop, iu0, iu1, out):
                 for j in range(out.shape[2]):
                     out[u, i, j] = 0.0
     nzs = nz * s
-    lzz, izz = lzzs[nz], izzs[nz]
+    lzz, izz = carve(lzzs, nz, nzs, nzs), carve(izzs, nz, nzs, 2 * nzs)
     if nz > 0:
         same = zprev[0] == nz
         for a_ in range(nz):
@@ -365,7 +392,7 @@ def _solve_linear(lhs, const, pis, zt, aop, iu0, iu1, out):
                     for f in range(s):
                         acc += izz[a_ * s + e, b_ * s + f] * const[zb[b_], iu0[f], iu1[f]]
                 vz[a_ * s + e, 0] = acc
-    red, rred = reds[nk], rreds[nk]
+    red, rred = carve(reds, nk, nk * s, nk * s), carve(rreds, nk, nk * s, 1)
     for i in range(nk):
         k = kb[i]
         for e in range(s):
@@ -505,7 +532,7 @@ def _evaluate(y, out, ctx):
 
 
 #: The fixed-point skeleton on these maps (:mod:`.fixed_point`).
-_solve_point, _push = fixed_point.build(PLAIN, _evaluate, _apply, _trace, _certified)
+_solve_point, _push = fixed_point.build(LEAN, _evaluate, _apply, _trace, _certified)
 
 
 @njit(**PLAIN)
@@ -534,8 +561,7 @@ def solve_points(a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, grp, ads, sds, gr
     s = iu0.shape[0]
     npts = coef_all.shape[0]
     bmax = cs.shape[1]
-    sml = [np.zeros((bs[i], bs[i])) for i in range(nt)]  # C X C' + pi R per type
-    ktl = [np.zeros((bs[i], n)) for i in range(nt)]  # K' per type
+    sml, ktl = gain_buffers(bs, n)  # C X C' + pi R and K' per type
     gb = np.zeros((3, max(bmax, n), n))
     ng = 0
     for t in range(grp.shape[0]):
@@ -569,18 +595,32 @@ def solve_points(a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, grp, ads, sds, gr
         else:
             kidx[ik] = u
             ik += 1
-    zt = (kidx, zidx, np.zeros((nu, nu)), [np.zeros((m * s, m * s)) for m in range(nk + 1)],
-          [np.zeros((m * s, 1)) for m in range(nk + 1)],
-          [np.zeros((m * s, m * s)) for m in range(nz + 1)],
-          [np.zeros((m * s, 2 * m * s)) for m in range(nz + 1)], np.zeros((nz, nz)),
+    mk, mz = np.arange(nk + 1) * s, np.arange(nz + 1) * s  # systems of m unknowns, m s rows
+    zt = (kidx, zidx, np.zeros((nu, nu)), stacked(mk * mk), stacked(mk),
+          stacked(mz * mz), stacked(2 * mz * mz), np.zeros((nz, nz)),
           np.full(nz + 1, -1, dtype=np.int64), np.zeros((nk * s, nz * s)),
           np.zeros((nz * s, 1)), np.zeros((nk, nz)), np.zeros(nk, dtype=np.int64),
           np.zeros(nz, dtype=np.int64), gainless)
     vi = np.zeros((5, nu, n, n))
-    warm, z, znew, y, ynew = vi[0], vi[1], vi[2], vi[3], vi[4]
     out = np.empty(npts)
+    count[0] = _solve_all(a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, grp, ads, sds, grams,
+                          stot, coef_all, pis_all, ent_all, valid, pos, tol, max_iter, limit,
+                          margin, lam_w, iu0, iu1, zs, stored, hist, hpos, int(count[0]), gb,
+                          sml, ktl, ev, flags, mb, zt, hs, vi, out)
+    return out
+
+
+@njit(**_INNER)
+def _solve_all(a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, grp, ads, sds, grams, stot,
+               coef_all, pis_all, ent_all, valid, pos, tol, max_iter, limit, margin, lam_w,
+               iu0, iu1, zs, stored, hist, hpos, n_hist, gb, sml, ktl, ev, flags, mb, zt, hs,
+               vi, out):
+    """The point loop of :func:`solve_points` on its buffers (vi (5, u, n, n): warm, z,
+    znew, y, ynew), J into out (K,); returns the history's count. Allocates nothing."""
+    nu = meas.shape[0]
+    npts = coef_all.shape[0]
+    warm, z, znew, y, ynew = vi[0], vi[1], vi[2], vi[3], vi[4]
     want = zs.shape[0] > 0
-    n_hist = int(count[0])
     for idx in range(npts):
         if want:
             stored[idx] = False
@@ -610,5 +650,4 @@ def solve_points(a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, grp, ads, sds, gr
         if want and math.isfinite(out[idx]):
             copy3(zs[idx], z)
             stored[idx] = True
-    count[0] = n_hist
-    return out
+    return n_hist

@@ -35,7 +35,7 @@ from numba import njit
 
 from .common import lu_solve, zero2, zero3
 from .flags import PLAIN
-from .general import direct, linearise, term_input, term_weight, vech_op
+from .general import direct, gain_buffers, linearise, term_input, term_weight, vech_op
 
 
 @njit(**PLAIN)
@@ -54,8 +54,7 @@ def adjoint_points(zs, stored, a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, ads
     s = iu0.shape[0]
     n_terms = tgt.shape[0]
     bmax = cs.shape[1]
-    sml = [np.zeros((bs[i], bs[i])) for i in range(nt)]
-    ktl = [np.zeros((bs[i], n)) for i in range(nt)]
+    sml, ktl = gain_buffers(bs, n)
     gb = np.zeros((3, max(bmax, n), n))
     phis = np.zeros((n_terms, n, n))
     noises = np.zeros((n_terms, n, n))
