@@ -34,7 +34,7 @@ import numpy as np
 from numba import njit
 
 from .common import lu_solve, zero2, zero3
-from .flags import PLAIN
+from .flags import LEAN, PLAIN, inner
 from .general import direct, gain_buffers, linearise, term_input, term_weight, vech_op
 
 
@@ -50,7 +50,6 @@ def adjoint_points(zs, stored, a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, ads
     point: coef_all[i], pis_all[i], ent_all[i]) and their derivatives along the
     directions dcoef_all[i] (D, T, S), dpis_all[i] (D, u), dent_all[i] (D, nk, u)."""
     nu, n = meas.shape[0], a.shape[0]
-    nt = bs.shape[0]
     s = iu0.shape[0]
     n_terms = tgt.shape[0]
     bmax = cs.shape[1]
@@ -67,6 +66,21 @@ def adjoint_points(zs, stored, a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, ads
     n_dir = grads.shape[1]
     dr = np.zeros((n_dir, nu, n, n))
     bad = np.zeros(n_dir, dtype=np.bool_)
+    _adjoint_all(zs, stored, a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, ads, sds, grams,
+                 stot, coef_all, pis_all, ent_all, dcoef_all, dpis_all, dent_all, iu0, iu1,
+                 dpi_zero, grads, sml, ktl, gb, phis, noises, ops, mb, mt, mtt, lam, dr, bad)
+
+
+@njit(**inner(LEAN))
+def _adjoint_all(zs, stored, a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, ads, sds, grams,
+                 stot, coef_all, pis_all, ent_all, dcoef_all, dpis_all, dent_all, iu0, iu1,
+                 dpi_zero, grads, sml, ktl, gb, phis, noises, ops, mb, mt, mtt, lam, dr, bad):
+    """The point loop of :func:`adjoint_points` on its buffers; allocates nothing."""
+    nu, n = meas.shape[0], a.shape[0]
+    s = iu0.shape[0]
+    n_terms = tgt.shape[0]
+    big = nu * s
+    n_dir = grads.shape[1]
     for idx in range(zs.shape[0]):
         for th in range(n_dir):
             grads[idx, th] = np.nan
