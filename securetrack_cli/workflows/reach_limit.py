@@ -54,17 +54,6 @@ def plan_reach_limit(scenario, limit, *, flags: bool = False) -> ReachLimitPlan:
     return ReachLimitPlan(plan_stealth(flight, some, flags=flags, what=name), value)
 
 
-def slice_reach_task(shared, policy: np.ndarray, alpha: float, wait: int, lo: int, hi: int,
-                     times) -> np.ndarray:
-    """(hi - lo, len(times)) the reach of runs lo..hi-1 of ``policy`` at (alpha, D): the
-    values of :func:`stealth.reach_task` for that alpha and D (a cached task)."""
-    from ..simulation.reach import policy_reach
-
-    inputs, tracker, integrity, seed, runs = shared
-    return policy_reach(inputs, tracker, policy, alpha, wait, seed, runs, integrity,
-                        np.asarray(times, np.int64), lo, hi)
-
-
 def toward_each_sensor(policy: np.ndarray, step: float) -> np.ndarray:
     """(N * m, N, N) the switching matrix ``policy`` moved toward each sensor j alone (every
     row e_j): (1 - t) P + t 1 e_j' for t = step, 2 step, ..., 1 (m values), sensor by
@@ -98,9 +87,8 @@ def with_reach_limit(data: OptimizeData, plan: ReachLimitPlan, *, cache=None, n_
                      log: Callable[[str], None] | None = None) -> OptimizeData:
     """``data`` with its ``reach_limited``: the least-J policy within the reach limit at
     every (D, alpha) (module docstring)."""
-    from ..simulation.reach import noncentrality
     from .keys import reach_key
-    from .stealth import CHUNK_RUNS, FRONTIER_STEP
+    from .stealth import FRONTIER_STEP, flight_attrs, reach_task, run_chunks
     from .tasks import Task, as_progress, run_tasks
 
     progress = as_progress(progress)
@@ -112,7 +100,7 @@ def with_reach_limit(data: OptimizeData, plan: ReachLimitPlan, *, cache=None, n_
     cands = {s: candidates(data, inputs, *s) for s in slices}
     flights = {s: dataclasses.replace(scenario, simulation=dataclasses.replace(
         sim, alpha=float(data.alpha[s[1]]), wait=int(data.wait[s[0]]))) for s in slices}
-    bounds = [(lo, min(lo + CHUNK_RUNS, sim.runs)) for lo in range(0, sim.runs, CHUNK_RUNS)]
+    bounds = run_chunks(sim.runs)
     last = np.array([inputs.steps])
     shared = (inputs, sp.tracker, plan.stealth.integrity, int(sim.seed), int(sim.runs))
     n_runs = int(sim.runs)
@@ -127,7 +115,7 @@ def with_reach_limit(data: OptimizeData, plan: ReachLimitPlan, *, cache=None, n_
             wanted[s, c, lo] = key
             tasks.setdefault(key, Task(key, key, (mat, float(data.alpha[s[1]]),
                                                   int(data.wait[s[0]]), lo, hi, last)))
-        found = run_tasks(slice_reach_task, list(tasks.values()), cache=cache, n_jobs=n_jobs,
+        found = run_tasks(reach_task, list(tasks.values()), cache=cache, n_jobs=n_jobs,
                           backend=backend, setup=lambda: shared, progress=progress, log=log,
                           valid=lambda v: v.ndim == 2 and v.shape[1] == 1,
                           what="reach tasks", whose="this optimize")
@@ -180,15 +168,8 @@ def with_reach_limit(data: OptimizeData, plan: ReachLimitPlan, *, cache=None, n_
     def table(f, dtype=float):
         return np.array([f(s) for s in slices], dtype=dtype).reshape(shape)
 
-    spoof, det = plan.stealth.integrity.spoof, plan.stealth.integrity.detector
-    system = inputs.system
-    tested = int(sum(system.sensors[i].rows for i in det.sensors if i == spoof.sensor))
-    attrs = dict(runs=int(sim.runs), seed=int(sim.seed), duration=float(sim.duration),
-                 false_alarm=float(det.level), sensor=system.sensors[spoof.sensor].name,
-                 rows=",".join(sim.spoof.states),
-                 tested=",".join(system.sensors[i].name for i in det.sensors),
-                 noncentrality=float(noncentrality(level, det.level, tested))
-                 if tested else float("nan"), unbounded=plan.stealth.unbounded)
+    attrs = dict(flight_attrs(plan.stealth.integrity, inputs.system, sim, level,
+                              plan.stealth.unbounded), duration=float(sim.duration))
     return dataclasses.replace(data, reach_limited=ReachLimited(
         limit=float(limit), level=float(level), step=float(FRONTIER_STEP),
         policy=np.array([cands[s][chosen[s]][1] for s in slices]).reshape(

@@ -113,13 +113,35 @@ def plan_stealth(scenario, policies, *, level: float | None = None, frontier: bo
                        None if reach_limit is None else float(reach_limit))
 
 
-def reach_task(shared, policy: np.ndarray, lo: int, hi: int, times) -> np.ndarray:
-    """(hi - lo, len(times)) the reach of runs lo..hi-1 of ``policy`` (a cached task)."""
+def reach_task(shared, policy: np.ndarray, alpha: float, wait: int, lo: int, hi: int,
+               times) -> np.ndarray:
+    """(hi - lo, len(times)) the reach of runs lo..hi-1 of ``policy`` at (alpha, D) (a
+    cached task; ``shared``: inputs, tracker, integrity attack, seed, runs)."""
     from ..simulation.reach import policy_reach
 
-    inputs, tracker, integrity, alpha, wait, seed, runs = shared
+    inputs, tracker, integrity, seed, runs = shared
     return policy_reach(inputs, tracker, policy, alpha, wait, seed, runs, integrity,
                         np.asarray(times, np.int64), lo, hi)
+
+
+def run_chunks(runs: int) -> list[tuple[int, int]]:
+    """The chunks of runs (lo, hi) a policy's reach is computed in (one task each)."""
+    return [(lo, min(lo + CHUNK_RUNS, runs)) for lo in range(0, runs, CHUNK_RUNS)]
+
+
+def flight_attrs(integrity, system, sim, level: float, unbounded: str) -> dict:
+    """The attributes every reach result records of its flight: the spoofed sensor and
+    rows, the test, its false-alarm level and the per-step noncentrality of ``level``,
+    runs, seed and why the reach is unbounded ('' if it is not)."""
+    from ..simulation.reach import noncentrality
+
+    spoof, det = integrity.spoof, integrity.detector
+    tested = int(sum(system.sensors[i].rows for i in det.sensors if i == spoof.sensor))
+    return dict(false_alarm=float(det.level), runs=int(sim.runs), seed=int(sim.seed),
+                sensor=system.sensors[spoof.sensor].name, rows=",".join(sim.spoof.states),
+                tested=",".join(system.sensors[i].name for i in det.sensors),
+                noncentrality=float(noncentrality(level, det.level, tested))
+                if tested else float("nan"), unbounded=unbounded)
 
 
 def frontier_grid() -> list[tuple[float, float]]:
@@ -159,7 +181,7 @@ def run_stealth(plan: StealthPlan, *, cache=None, n_jobs: int = 1,
     simulation.alpha and .wait over simulation.runs runs, as :class:`StealthData`."""
     from ..simulation.inputs import as_policy
     from ..simulation.montecarlo import policy_bounds
-    from ..simulation.reach import noncentrality, reach_times
+    from ..simulation.reach import reach_times
     from .keys import reach_key
     from .simulate import resolve_policies
     from .tasks import Progress, Task, run_tasks
@@ -175,7 +197,7 @@ def run_stealth(plan: StealthPlan, *, cache=None, n_jobs: int = 1,
     last = np.array([inputs.steps])
     grid = frontier_grid() if plan.frontier else []
     grid_mats = [as_policy(pq, n_sel) for pq in grid]
-    bounds = [(lo, min(lo + CHUNK_RUNS, sim.runs)) for lo in range(0, sim.runs, CHUNK_RUNS)]
+    bounds = run_chunks(sim.runs)
     wanted = {}    # tag -> key; one task per key (the same policy asked twice, or on the grid)
     tasks = {}
     for tag, mat, at in ([(("policy", label), mat, times) for label, mat in mats.items()]
@@ -183,9 +205,9 @@ def run_stealth(plan: StealthPlan, *, cache=None, n_jobs: int = 1,
         for lo, hi in bounds:
             key = reach_key(scenario, plan.level, mat, lo, hi, at)
             wanted[tag + (lo,)] = key
-            tasks.setdefault(key, Task(key, key, (mat, lo, hi, at)))
-    shared = (inputs, sp.tracker, plan.integrity, float(sim.alpha), int(sim.wait),
-              int(sim.seed), int(sim.runs))
+            tasks.setdefault(key, Task(key, key, (mat, float(sim.alpha), int(sim.wait),
+                                                  lo, hi, at)))
+    shared = (inputs, sp.tracker, plan.integrity, int(sim.seed), int(sim.runs))
     by_key = run_tasks(reach_task, list(tasks.values()), cache=cache, n_jobs=n_jobs,
                        setup=lambda: shared, progress=Progress(progress), log=log,
                        what="reach tasks", whose="this stealth run")
@@ -207,16 +229,9 @@ def run_stealth(plan: StealthPlan, *, cache=None, n_jobs: int = 1,
                             pareto=pareto(g_j, g_reach), chosen=chosen,
                             reach_limit=np.nan if plan.reach_limit is None
                             else plan.reach_limit)
-    spoof, det = plan.integrity.spoof, plan.integrity.detector
-    tested = int(sum(system.sensors[i].rows for i in det.sensors if i == spoof.sensor))
-    attrs = dict(level=float(plan.level), false_alarm=float(det.level), alpha=float(sim.alpha),
-                 wait=int(sim.wait), runs=int(sim.runs), seed=int(sim.seed),
-                 sensor=system.sensors[spoof.sensor].name,
-                 rows=",".join(scenario.simulation.spoof.states),
-                 tested=",".join(system.sensors[i].name for i in det.sensors),
-                 noncentrality=float(noncentrality(plan.level, det.level, tested))
-                 if tested else float("nan"),
-                 start=float(spoof.start_time), unbounded=plan.unbounded)
+    attrs = dict(flight_attrs(plan.integrity, system, sim, plan.level, plan.unbounded),
+                 level=float(plan.level), alpha=float(sim.alpha), wait=int(sim.wait),
+                 start=float(plan.integrity.spoof.start_time))
     return StealthData(info=result_info(scenario, "stealth"), policy=tuple(mats),
                        time=times * inputs.sample_time, reach=reach, reach_mean=mean,
                        reach_p95=p95, reach_steady=steady, J=np.asarray(j, float),
