@@ -232,7 +232,6 @@ def simulate_batch(inputs: SimulationInputs, tracker: Tracker, policy, alpha: fl
     if (integrity is not None and not guarded) or estimator != "kf" or \
             not isinstance(tracker, Tracker):
         from .flight import fly
-        from .spoof import Integrity
 
         law = None
         if integrity is not None and integrity.spoof is not None and \
