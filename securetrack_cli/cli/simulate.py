@@ -38,7 +38,7 @@ def simulate(
     from ..bound.solve import ready
     from ..simulation.montecarlo import INTEGRITY, SIMULATION, guarded_flight
     from ..simulation.spoof import Integrity
-    from ..simulation.plant import RIGID_BODY
+    from ..simulation.plant import RIGID_BODY, uses_rigid_body
     from ..store.common import begin_run, prepare_output, probe_readable
     from ..workflows.options import check_jobs
     from ..workflows.simulate import (DEFAULT_POLICIES, plan_simulation, run_simulation,
@@ -59,8 +59,8 @@ def simulate(
         files.append(None if option is None else input_path(option))
         if option is not None:
             probe_readable(files[-1])  # a file that crashes libhdf5: one line, no segfault
-    if scenario.simulation.plant == "nonlinear":  # the trajectory tracker is built next
-        ensure_compiled(RIGID_BODY, notice)
+    if uses_rigid_body(scenario.simulation.plant, scenario.simulation.controller):
+        ensure_compiled(RIGID_BODY, notice)   # before the trajectory tracker is built
     # every policy checked against the scenario, the inputs and the tracker built, once
     plan = plan_simulation(scenario, policy or DEFAULT_POLICIES, robust=robust_interval,
                            sweep=files[0], optimize=files[1], flags=True,

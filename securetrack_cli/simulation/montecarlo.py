@@ -47,7 +47,7 @@ from ..model import chain
 from ..model.system import CONTROLLERS, ESTIMATORS, Plant, Sensor, System
 from .inputs import (Draws, SensorLayout, SimulationInputs, square_root_factor, mode_dtype, as_policy,
                      draw_runs, mode_paths_compiled, scheduled_attack)
-from .plant import RIGID_BODY, check_plant, nonlinear_step
+from .plant import RIGID_BODY, check_plant, nonlinear_step, uses_rigid_body
 from .tracker import Tracker
 
 #: Runs per work unit (one chunk); fixed so the partition never depends on the workers.
@@ -460,7 +460,7 @@ def run_policies(inputs: SimulationInputs, policies: Mapping[str, object],
         alpha_true = np.asarray(alpha_true, dtype=float)
         if alpha_true.shape != (steps,) or np.any((alpha_true < 0) | (alpha_true > 1)):
             raise ValueError(f"alpha_true must be ({steps},) values in [0, 1]")
-    if plant == "nonlinear" or controller != "hover":
+    if uses_rigid_body(plant, controller):
         ensure_compiled(RIGID_BODY)  # the rigid body's step and Jacobians, before workers
     if tracker is None and controller == "hover":
         tracker = Tracker.build(inputs)

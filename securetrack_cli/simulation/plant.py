@@ -30,6 +30,12 @@ RIGID_BODY = Kernel("the quadrotor's rigid body", "securetrack_cli.simulation.ri
                     "rk4_jacobians", "securetrack_cli.simulation.rigid_body:warmup", 10)
 
 
+def uses_rigid_body(plant: str, controller: str) -> bool:
+    """Whether a flight needs :data:`RIGID_BODY`: the nonlinear plant's step, or the
+    trajectory controller's Jacobians along its nominal."""
+    return plant == "nonlinear" or controller != "hover"
+
+
 def check_plant(inputs: SimulationInputs, plant: str) -> None:
     if plant not in PLANTS:
         raise ValueError(f"plant must be one of {PLANTS}, got {plant!r}")
