@@ -83,6 +83,87 @@ def lu_solve(m, v):
     return True
 
 
+#: Zero gaps up to this length inside a pivot row are swept with their neighbours
+#: (:func:`lu_solve_sparse`): one contiguous loop costs less than two short ones.
+RUN_GAP = 4
+
+
+@njit(**_INNER)
+def lu_solve_sparse(m, v, work):
+    """:func:`lu_solve` for a sparse m: the same arithmetic in the same order, so the
+    same numbers bit for bit, without the work an exact zero makes: a row whose first
+    nonzero entry lies right of the pivot column is neither read for the pivot nor
+    updated (m is row-major, so reading a column costs a cache line per row), and each
+    row update sweeps only the runs of the pivot row's nonzero entries. For the
+    block-sparse systems of the general kernel (a mode's row has blocks only for its
+    predecessors) ~3x fewer operations at 14 modes. work (3, k) int64 is a buffer (the
+    runs, and each row's first possibly nonzero column). False as :func:`lu_solve`."""
+    k, nr = v.shape
+    first = work[2]
+    for r in range(k):
+        j = 0
+        while j < k and m[r, j] == 0.0:
+            j += 1
+        first[r] = j
+    for col in range(k):
+        piv = col
+        best = abs(m[col, col]) if first[col] <= col else 0.0
+        for r in range(col + 1, k):
+            if first[r] <= col:
+                x = abs(m[r, col])
+                if x > best:
+                    best = x
+                    piv = r
+        if not (best > 0.0) or not math.isfinite(best):
+            return False
+        if piv != col:
+            for j in range(col, k):
+                tmp = m[col, j]
+                m[col, j] = m[piv, j]
+                m[piv, j] = tmp
+            for j in range(nr):
+                tmp = v[col, j]
+                v[col, j] = v[piv, j]
+                v[piv, j] = tmp
+            tmp_i = first[col]
+            first[col] = first[piv]
+            first[piv] = tmp_i
+        n_runs = 0
+        for j in range(col + 1, k):
+            if m[col, j] != 0.0:
+                if n_runs > 0 and j - work[1, n_runs - 1] <= RUN_GAP:
+                    work[1, n_runs - 1] = j + 1
+                else:
+                    work[0, n_runs] = j
+                    work[1, n_runs] = j + 1
+                    n_runs += 1
+        inv = 1.0 / m[col, col]
+        for r in range(col + 1, k):
+            if first[r] > col:
+                continue  # m[r, col] is 0: nothing to do, nothing read
+            f = m[r, col] * inv
+            if f != 0.0:
+                for e in range(n_runs):
+                    for j in range(work[0, e], work[1, e]):
+                        m[r, j] -= f * m[col, j]
+                for j in range(nr):
+                    v[r, j] -= f * v[col, j]
+                first[r] = col + 1
+            else:
+                j = col + 1
+                while j < k and m[r, j] == 0.0:
+                    j += 1
+                first[r] = j
+    for col in range(k - 1, -1, -1):
+        inv = 1.0 / m[col, col]
+        for t in range(nr):
+            acc = v[col, t]
+            for j in range(col + 1, k):
+                acc -= m[col, j] * v[j, t]
+            v[col, t] = acc * inv
+    return True
+
+
 @njit(**_INNER)
 def posdef_above(x, delta, l):
     """True iff lambda_min(x) > delta (Cholesky of x - delta I into the buffer l)."""

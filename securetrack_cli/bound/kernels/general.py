@@ -41,7 +41,7 @@ import numpy as np
 from numba import njit
 
 from . import fixed_point
-from .common import copy3, lu_solve, posdef_above, zero2, zero3
+from .common import copy3, lu_solve, lu_solve_sparse, posdef_above, zero2, zero3
 from .flags import LEAN, PLAIN, inline, inner
 
 #: Every function that allocates nothing: the general kernel's uncounted flags
@@ -341,7 +341,7 @@ def _solve_linear(lhs, const, pis, zt, aop, iu0, iu1, out):
     y_Z = Inv r_Z + sum_k sum_z c_kz IA[:, z] y_k, and the other unknowns solve their Schur
     complement L_KK + sum_z c_kz (L_KZ IA)[:, z]: one LU of nk s unknowns instead of nu s.
     False if singular or not finite."""
-    kidx, zidx, cmat, reds, rreds, lzzs, izzs, ccache, zprev, uu, vz, ck, kb, zb, _ = zt
+    kidx, zidx, cmat, reds, rreds, lzzs, izzs, ccache, zprev, uu, vz, ck, kb, zb, _, runs = zt
     s = iu0.shape[0]
     nk = 0
     for i in range(kidx.shape[0]):
@@ -420,7 +420,7 @@ def _solve_linear(lhs, const, pis, zt, aop, iu0, iu1, out):
                         for f in range(s):
                             red[ri, j2 * s + f] += c * uu[ri, a_ * s + f]
             red[ri, ri] += 1.0
-    if not lu_solve(red, rred):
+    if not lu_solve_sparse(red, rred, runs):
         return False
     for i in range(nk):
         for e in range(s):
@@ -600,7 +600,7 @@ def solve_points(a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, grp, ads, sds, gr
           stacked(mz * mz), stacked(2 * mz * mz), np.zeros((nz, nz)),
           np.full(nz + 1, -1, dtype=np.int64), np.zeros((nk * s, nz * s)),
           np.zeros((nz * s, 1)), np.zeros((nk, nz)), np.zeros(nk, dtype=np.int64),
-          np.zeros(nz, dtype=np.int64), gainless)
+          np.zeros(nz, dtype=np.int64), gainless, np.zeros((3, nk * s), dtype=np.int64))
     vi = np.zeros((5, nu, n, n))
     out = np.empty(npts)
     count[0] = _solve_all(a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, grp, ads, sds, grams,

@@ -33,7 +33,7 @@ import math
 import numpy as np
 from numba import njit
 
-from .common import lu_solve, zero2, zero3
+from .common import lu_solve_sparse, zero2, zero3
 from .flags import LEAN, PLAIN, inner
 from .general import direct, gain_buffers, linearise, term_input, term_weight, vech_op
 
@@ -63,19 +63,23 @@ def adjoint_points(zs, stored, a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, ads
     mt = np.zeros((big, big))
     mtt = np.zeros((big, big))
     lam = np.zeros((big, 1))
+    work = np.zeros((3, big), dtype=np.int64)
     n_dir = grads.shape[1]
     dr = np.zeros((n_dir, nu, n, n))
     bad = np.zeros(n_dir, dtype=np.bool_)
     _adjoint_all(zs, stored, a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, ads, sds, grams,
                  stot, coef_all, pis_all, ent_all, dcoef_all, dpis_all, dent_all, iu0, iu1,
-                 dpi_zero, grads, sml, ktl, gb, phis, noises, ops, mb, mt, mtt, lam, dr, bad)
+                 dpi_zero, grads, sml, ktl, gb, phis, noises, ops, mb, mt, mtt, lam, dr, bad,
+                 work)
 
 
 @njit(**inner(LEAN))
 def _adjoint_all(zs, stored, a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, ads, sds, grams,
                  stot, coef_all, pis_all, ent_all, dcoef_all, dpis_all, dent_all, iu0, iu1,
-                 dpi_zero, grads, sml, ktl, gb, phis, noises, ops, mb, mt, mtt, lam, dr, bad):
-    """The point loop of :func:`adjoint_points` on its buffers; allocates nothing."""
+                 dpi_zero, grads, sml, ktl, gb, phis, noises, ops, mb, mt, mtt, lam, dr, bad,
+                 work):
+    """The point loop of :func:`adjoint_points` on its buffers (work: of
+    :func:`~.common.lu_solve_sparse`); allocates nothing."""
     nu, n = meas.shape[0], a.shape[0]
     s = iu0.shape[0]
     n_terms = tgt.shape[0]
@@ -210,7 +214,7 @@ def _adjoint_all(zs, stored, a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, ads, 
                 for k in range(grams.shape[0]):
                     val += ent[k, u] * grams[k, r, c]
                 lam[u * s + e, 0] = val if r == c else 2.0 * val
-        if not lu_solve(mtt, lam):
+        if not lu_solve_sparse(mtt, lam, work):
             continue
         for th in range(n_dir):
             if bad[th]:
