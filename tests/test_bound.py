@@ -234,3 +234,37 @@ def test_capabilities_name_the_kernel_that_solves_the_system(config, kernel, der
     assert (system.paper_matrices() is not None) == (kernel == "paper")
     with pytest.raises(Exception):
         can.kernel = "other"  # frozen
+
+
+def test_sparse_lu_equals_the_dense_one_bit_for_bit():
+    """lu_solve_sparse skips only exact zeros: on block-sparse systems like the general
+    kernel's (a band of blocks and a closing column, with zeros inside the blocks, and a
+    row swap forced by a zero pivot) it gives lu_solve's solution bit for bit, which
+    solves the system (numpy's solve to 1e-12); a singular matrix is refused by both."""
+    from numba import njit
+
+    from securetrack_cli.bound.kernels.common import lu_solve, lu_solve_sparse
+
+    @njit(cache=False)
+    def both(m, v):
+        m1, v1, m2, v2 = m.copy(), v.copy(), m.copy(), v.copy()
+        work = np.zeros((3, m.shape[0]), dtype=np.int64)
+        return lu_solve(m1, v1), v1, lu_solve_sparse(m2, v2, work), v2
+
+    rng = np.random.default_rng(3)
+    nb, s = 9, 6
+    pattern = np.eye(nb, dtype=bool) | np.eye(nb, k=-1, dtype=bool)
+    pattern[:2, -1] = True
+    for trial in range(5):
+        m = np.kron(pattern, np.ones((s, s))) * rng.uniform(-0.3, 0.3, (nb * s, nb * s))
+        m *= rng.random(m.shape) < 0.6  # zeros inside the blocks too
+        m += np.eye(nb * s)
+        if trial == 0:
+            m[0, 0] = 0.0  # a zero pivot: the first column's row swap
+        v = rng.normal(size=(nb * s, 2))
+        ok1, x1, ok2, x2 = both(m, v)
+        assert ok1 and ok2
+        assert np.array_equal(x1, x2)
+        np.testing.assert_allclose(x2, np.linalg.solve(m, v), rtol=1e-12, atol=1e-12)
+    m[:, 3] = 0.0
+    assert not both(m, v)[0] and not both(m, v)[2]

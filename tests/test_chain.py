@@ -87,3 +87,32 @@ def test_mode_matrices_eq6():
         assert not cs[i].any()  # "nothing" is exactly C_i = 0
     np.testing.assert_array_equal(rs[4], 4 * np.eye(2))
     np.testing.assert_array_equal(rs[0], np.eye(2))
+
+
+def test_unique_stationary_of_one_policy_equals_the_batched_test():
+    """A single policy is decided by its pattern of links (kept per pattern); every
+    pattern of a 3 x 3 switching matrix gives the batched test's answer."""
+    import itertools
+
+    from securetrack_cli.model.chain import unique_stationary
+
+    pats = np.array(list(itertools.product([0.0, 0.5], repeat=9))).reshape(-1, 3, 3)
+    batched = unique_stationary(pats)
+    single = np.array([unique_stationary(p[None])[0] for p in pats])
+    assert np.array_equal(single, batched)
+    assert 0 < batched.sum() < len(pats)  # both answers occur
+    assert not unique_stationary(np.array([[[1.0, 0.0], [0.0, 1.0]]]))[0]  # p = q = 0
+
+
+def test_chain_modes_shared_by_a_system_and_its_blocks():
+    """A system and its decoupled blocks have one tuple of modes (an identity test
+    compares them), equal to the modes built afresh."""
+    from securetrack_cli.api import load_scenario
+    from securetrack_cli.bound.decouple import decouple
+    from securetrack_cli.model.chain import Mode, chain_modes
+
+    system = load_scenario("configs/realistic.yaml").system()
+    modes = chain_modes(system, 2)
+    assert all(chain_modes(b.system, 2) is modes for b in decouple(system))
+    assert modes == tuple(Mode(k, ph, j) for k, d in enumerate((0, 2)) for ph in range(d + 1)
+                          for j in (0, 1))

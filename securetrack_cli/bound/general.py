@@ -188,6 +188,12 @@ def _flow_layout(f: Folded) -> tuple:
     return unknown, n_src, direct_arrays, tuple(phases), folds, entries
 
 
+def zero_nan(x: np.ndarray) -> np.ndarray:
+    """``np.nan_to_num(x)``, returning x itself where every entry is finite (the usual
+    case: a search's point has a unique stationary distribution)."""
+    return x if np.isfinite(x).all() else np.nan_to_num(x)
+
+
 #: Step of the complex-step derivatives of the folded weights (exact: no difference).
 COMPLEX_STEP = 1e-20
 
@@ -215,13 +221,18 @@ def chain_derivatives(system: System, wait: int, alpha: float, policies: np.ndar
         d_pol = np.broadcast_to(memo[(wait, alpha)], (K, 2, m, m))
     else:
         n_dir = directions.shape[1]
-        zero = gtm(system, np.zeros((1, n_sel, n_sel)), alpha, wait, modes)
+        memo = system.__dict__.setdefault("_general_zero_policy", {})  # not a field
+        if (wait, alpha) not in memo:
+            if len(memo) >= 256:
+                memo.clear()
+            memo[(wait, alpha)] = gtm(system, np.zeros((1, n_sel, n_sel)), alpha, wait, modes)
+        zero = memo[(wait, alpha)]
         d_pol = (gtm(system, directions.reshape(-1, n_sel, n_sel), alpha, wait, modes)
                  - zero).reshape(K, n_dir, m, m)
     d_a = gtm(system, policies, 1.0, wait, modes) - gtm(system, policies, 0.0, wait, modes)
     dP = np.concatenate([d_pol, d_a[:, None]], axis=1)
     ok = unique & np.isfinite(pi).all(-1)
-    pi0 = np.where(ok[:, None], np.nan_to_num(pi), 1.0 / m)
+    pi0 = np.where(ok[:, None], zero_nan(pi), 1.0 / m)
     P0 = np.where(ok[:, None, None], P, 1.0 / m)
     Z = np.linalg.inv(np.eye(m) - P0 + pi0[:, None, :])
     dpi = np.einsum("km,ktmn,kno->kto", pi0, dP, Z)
@@ -309,7 +320,7 @@ def _kernel_arrays(system: System, wait: int, alpha: float, policies: np.ndarray
     if state is None or state[0] != f.modes:
         state = chain_state(system, wait, alpha, policies)
     _, P, unique, pi = state
-    coef, pis, ent = folded_weights(f, P, np.nan_to_num(pi))
+    coef, pis, ent = folded_weights(f, P, zero_nan(pi))
     (a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, grp, ads, sds, grams, stot, lam_w, iu0,
      iu1, gl) = const
     c_ = np.ascontiguousarray
@@ -389,7 +400,7 @@ def gradient_block(system: System, wait: int, alpha: float, policies: np.ndarray
      ent) = args[:18]
     c_ = np.ascontiguousarray
     adjoint_points(zs, stored, a, w, cs, rs, bs, meas, tgt, srcs, nsrc, dix, ads, sds, grams,
-                   stot, coef, pis, ent, c_(dcoef), c_(np.nan_to_num(dpis)), c_(dent),
+                   stot, coef, pis, ent, c_(dcoef), c_(zero_nan(dpis)), c_(dent),
                    args[21], args[22], DPI_ZERO, grads)
     return j, grads
 

@@ -153,13 +153,30 @@ def _jam_matters(system, k: int, phase: int, waits: tuple[int, ...]) -> bool:
 def chain_modes(system, wait: int) -> tuple[Mode, ...]:
     """The modes of the general chain for S2's wait ``wait``, in the order (sensor, phase,
     jam). For the paper's system this is eq. (5)'s order: (S1, clear), (S1, jammed), then
-    the camera's D + 1 phases."""
-    waits = system.waits(wait)
-    bursty = system.attack.model == "bursty"
+    the camera's D + 1 phases.
+
+    Kept with the system (a search asks at every point), and one tuple for all systems
+    whose chains are equal (a system and its decoupled blocks), so comparing them is an
+    identity test."""
+    memo = system.__dict__.setdefault("_chain_modes", {})  # not a field: eq, repr unchanged
+    wait = int(wait)
+    if wait not in memo:
+        waits = system.waits(wait)
+        tracked = tuple(system.attack.model == "bursty" or _jam_matters(system, k, phase, waits)
+                        for k, d in enumerate(waits) for phase in range(d + 1))
+        memo[wait] = _modes(waits, tracked)
+    return memo[wait]
+
+
+@functools.lru_cache(maxsize=256)
+def _modes(waits: tuple[int, ...], tracked: tuple[bool, ...]) -> tuple[Mode, ...]:
+    """:func:`chain_modes` from the waits and, per (sensor, phase), whether the jam state
+    is tracked."""
     out = []
+    flags = iter(tracked)
     for k, d in enumerate(waits):
         for phase in range(d + 1):
-            if bursty or _jam_matters(system, k, phase, waits):
+            if next(flags):
                 out.extend((Mode(k, phase, 0), Mode(k, phase, 1)))
             else:
                 out.append(Mode(k, phase, -1))
@@ -197,16 +214,34 @@ def general_transition_matrix(system, policy: np.ndarray, alpha: float, wait: in
     for every entry at once from :func:`_transition_layout`.
     """
     policy = np.asarray(policy, dtype=float)
-    modes = chain_modes(system, wait) if modes is None else modes
     n_sel = policy.shape[-1]
-    rows, cols, weight, factor = _transition_layout(modes, tuple(system.waits(wait)), n_sel)
-    jm = system.attack.jam_matrix(float(alpha))
-    factors = np.array([1.0, jm[0, 0], jm[0, 1], jm[1, 0], jm[1, 1], 1.0 - alpha, alpha])
+    own = chain_modes(system, wait)
+    modes = own if modes is None else modes
+    if modes is own:  # kept with the system: no hashing of the modes per call
+        memo = system.__dict__.setdefault("_transition_layouts", {})  # not a field
+        key = (int(wait), n_sel)
+        if key not in memo:
+            memo[key] = _transition_layout(modes, tuple(system.waits(wait)), n_sel)
+        rows, cols, weight, factor = memo[key]
+    else:
+        rows, cols, weight, factor = _transition_layout(modes, tuple(system.waits(wait)),
+                                                        n_sel)
+    factors = _jam_factors(system.attack, float(alpha))
     lead = policy.shape[:-2]
     weights = np.concatenate([policy.reshape(lead + (n_sel * n_sel,)),
                               np.ones(lead + (1,))], axis=-1)
     out = np.zeros(lead + (len(modes), len(modes)))
     out[..., rows, cols] = weights[..., weight] * factors[factor]
+    return out
+
+
+@functools.lru_cache(maxsize=1024)
+def _jam_factors(attack, alpha: float) -> np.ndarray:
+    """The jam factors of :func:`_transition_layout`'s entries: (1, the jam matrix
+    row-major, 1 - alpha, alpha) (read only)."""
+    jm = attack.jam_matrix(alpha)
+    out = np.array([1.0, jm[0, 0], jm[0, 1], jm[1, 0], jm[1, 1], 1.0 - alpha, alpha])
+    out.setflags(write=False)
     return out
 
 
@@ -246,7 +281,23 @@ def unique_stationary(policy: np.ndarray) -> np.ndarray:
     n = policy.shape[-1]
     # a switching probability below LEAK_ZERO cannot be told from 0 in the stationary
     # equations (they become singular to working precision): it counts as 0 here
-    reach = (policy > LEAK_ZERO) | np.eye(n, dtype=bool)
+    links = policy > LEAK_ZERO
+    if links.ndim == 3 and links.shape[0] == 1:  # one policy (a search's point): by pattern
+        return np.array([_unique_pattern(links[0].tobytes(), n)])
+    return _unique_links(links)
+
+
+@functools.lru_cache(maxsize=4096)
+def _unique_pattern(links: bytes, n: int) -> bool:
+    """:func:`unique_stationary` of one policy's pattern of links (an (n, n) boolean
+    array's bytes)."""
+    return bool(_unique_links(np.frombuffer(links, dtype=bool).reshape(n, n)))
+
+
+def _unique_links(links: np.ndarray) -> np.ndarray:
+    """:func:`unique_stationary` from the links (..., N, N) (policy > LEAK_ZERO)."""
+    n = links.shape[-1]
+    reach = links | np.eye(n, dtype=bool)
     for _ in range(max(1, int(np.ceil(np.log2(max(n, 2))))) + 1):
         reach = reach | (np.einsum("...ij,...jk->...ik", reach.astype(np.int64),
                                    reach.astype(np.int64)) > 0)
