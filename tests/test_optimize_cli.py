@@ -309,3 +309,32 @@ def test_search_methods_are_recorded_keyed_apart_and_checked(capsys):
     rc, out, err = run(capsys, "optimize", cfg, "--search", "newton", "-o", "x.h5")
     assert_one_line_error(rc, out, err, "--search: must be one of auto, gradient, pattern, got string 'newton'")
     assert not Path("x.h5").exists()
+
+
+NO_REGRET = """\
+name: no-regret
+plant:
+  time: discrete
+  states: [x, y]
+  A: [[1.5, 0], [0, 0.5]]
+  B: [[1], [1]]
+sensors:
+  - {name: gps, measured: [x], noise: 1.0, jam: loss}
+  - {name: camera, measured: [y], noise: 1.0}
+noise: {process: [1.0, 1.0], initial: [1.0, 1.0]}
+wait: [0]
+alpha: {start: 0.0, stop: 1.0, step: 0.5}
+"""
+
+
+@pytest.mark.parametrize("jobs", ["1", "2"])
+def test_robust_without_a_finite_regret_is_one_line_exit_2(capsys, jobs):
+    """The camera reads only the stable state, so at alpha = 0.5 the unstable one is lost
+    for every policy (the GPS alone needs alpha < 1 - 1 / 1.5^2): no regret exists over
+    [0.5, 1], said in one line whether the robust tasks ran here or on workers beside the
+    boundaries', and nothing is written."""
+    cfg = write("nr.yaml", NO_REGRET)
+    rc, out, err = run(capsys, "optimize", cfg, "--robust", "0.5:1", "-q", "-j", jobs)
+    assert_one_line_error(rc, out, err, "robust policy for alpha in [0.5, 1], D = 0: no "
+                          "policy has a finite J at alpha = 0.5: no regret exists")
+    assert not Path("results/no-regret-optimize.h5").exists()

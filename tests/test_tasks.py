@@ -99,3 +99,28 @@ def test_without_a_cache_everything_is_computed(tmp_path):
     out = run_tasks(square, _tasks(4), cache=None, n_jobs=2, setup=lambda: 0.5)
     assert sorted(v[0] for v in out.values()) == [0.5, 1.5, 4.5, 9.5]
     assert not list(tmp_path.iterdir())
+
+
+def cube(shared, x):
+    """A task of another kind: two numbers."""
+    return np.array([shared + x ** 3, -1.0], float)
+
+
+@pytest.mark.parametrize("n_jobs", [1, 2])
+def test_tasks_of_two_kinds_in_one_call_each_with_its_function_and_check(tmp_path, n_jobs):
+    """A task that names its own function and cache check is computed and checked by
+    them, the others by the run's: both kinds in one call, every value its own; a cached
+    entry only its own kind's check rejects is computed again."""
+    cache = SliceCache(tmp_path)
+    two = lambda v: v.shape == (2,)  # noqa: E731
+    cubes = [Task(("c", k), f"{100 + k:064x}", (float(k),), func=cube, valid=two)
+             for k in range(3)]
+    cache.put(f"{100 + 1:064x}", np.array([5.0]))  # a one-number entry: not a cube's
+    cache.put(f"{2:064x}", np.array([14.0]))  # a square's, valid under the run's check
+    progress = Progress()
+    out = run_tasks(square, cubes + _tasks(4), cache=cache, n_jobs=n_jobs, setup=lambda: 10.0,
+                    valid=lambda v: v.shape == (1,), progress=progress)
+    assert {k: list(v) for k, v in out.items()} == {
+        **{("c", k): [10.0 + k ** 3, -1.0] for k in range(3)},
+        **{("t", k): [10.0 + k * k] for k in range(4)}}
+    assert (progress.cached, progress.computed) == (1, 6)

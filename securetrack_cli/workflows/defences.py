@@ -22,16 +22,25 @@ PACKED = ("p", "q", "regret", "alpha_worst", "worst_p", "worst_q", "J_worst",
           "monotone_violation")
 
 
+class NoRegret(ValueError):
+    """Some alpha of the interval has no policy of finite J at one D: no regret exists."""
+
+
+def no_regret_error(exc: NoRegret, low: float, high: float) -> UserError:
+    """The one line a :class:`NoRegret` of :func:`regret_task` becomes for the user."""
+    return UserError(f"robust policy for alpha in [{low:g}, {high:g}], {exc}")
+
+
 def regret_task(ev, wait: int, low: float, high: float) -> np.ndarray:
     """One D's robust policies over [low, high] by the evaluator ``ev`` (J*(alpha) by its
     optimizer, the descents on its exact gradient), packed: :data:`PACKED`, then the
-    curves alpha, J*, J_robust, J_worst_case over the alphas searched. A ValueError (no
-    regret exists) names D and is left to the caller."""
+    curves alpha, J*, J_robust, J_worst_case over the alphas searched. A
+    :class:`NoRegret` (no regret exists) names D and is left to the caller."""
     bound = robust.RegretBound(ev, int(wait))
     try:
         res = robust.minimax_regret(bound, float(low), float(high))
     except ValueError as exc:
-        raise ValueError(f"D = {wait}: {exc}") from None
+        raise NoRegret(f"D = {wait}: {exc}") from None
     w = robust.worst_case(bound, float(low), float(high), res.alphas)
     al = res.alphas
     j_robust = [float(bound.values(a, [[res.p, res.q]])[0]) for a in al]
@@ -47,12 +56,14 @@ def valid_regret(value: np.ndarray) -> bool:
 
 def regret_tasks(scenario, waits, low: float, high: float, search: str) -> list:
     """The :func:`regret_task` of each D (tag: its index), keyed on the physics, the
-    interval and the resolved ``search`` of the evaluator that runs them."""
+    interval and the resolved ``search`` of the evaluator that runs them (each task names
+    its function and check, so another phase's run can take them along)."""
     from .keys import robust_key
     from .tasks import Task
 
     return [Task(i, robust_key(scenario, int(d), low, high, f"optimize {search}"),
-                 (int(d), float(low), float(high))) for i, d in enumerate(waits)]
+                 (int(d), float(low), float(high)), func=regret_task, valid=valid_regret)
+            for i, d in enumerate(waits)]
 
 
 def stored_robust(optimize, scenario, wait: int, low: float, high: float
@@ -160,13 +171,15 @@ def robust_from_sweep(sweep, wait_index: int, low: float, high: float):
 
 
 def robust_policies(scenario, low: float, high: float, sweep=None, run=None,
-                    search: str = "auto", log: Callable[[str], None] | None = None) -> RobustData:
+                    search: str = "auto", log: Callable[[str], None] | None = None,
+                    found: dict | None = None) -> RobustData:
     """For every D of the scenario (of the sweep with ``sweep``), the minimax-regret and
     the worst-case policy over [low, high] with their curves (``optimize --robust``). With
     a sweep the answer is the grid's (its policies and alphas); without, continuous: one
     :func:`regret_task` per D through ``run`` (a :func:`~.tasks.run_tasks` with its cache,
     workers and evaluator; J*(alpha) by that evaluator's optimizer, whose resolved
-    ``search`` is part of the key)."""
+    ``search`` is part of the key), or their values ``found`` ({tag: value}) where another
+    phase's run took the tasks of :func:`regret_tasks` along."""
     waits = np.asarray(sweep.wait if sweep is not None else scenario.wait, dtype=np.int64)
     if sweep is not None:
         rows, curves = [], []
@@ -181,11 +194,12 @@ def robust_policies(scenario, low: float, high: float, sweep=None, run=None,
                            np.asarray(sweep.J[i][:, ip, iq], float)[sel],
                            np.asarray(sweep.J[i][:, jp, jq], float)[sel]))
     else:
-        tasks = regret_tasks(scenario, waits, low, high, search)
-        try:
-            found = run(regret_task, tasks, valid=valid_regret)
-        except ValueError as exc:
-            raise UserError(f"robust policy for alpha in [{low:g}, {high:g}], {exc}") from None
+        if found is None:
+            try:
+                found = run(regret_task, regret_tasks(scenario, waits, low, high, search),
+                            valid=valid_regret)
+            except NoRegret as exc:
+                raise no_regret_error(exc, low, high) from None
         rows, curves = [], []
         for i, d in enumerate(waits):
             v = found[i]

@@ -28,6 +28,7 @@ from ..policy.regimes import (ALPHA_XTOL, USAGE_ATOL, Boundary, bisect_boundary,
 from ..policy.search import (COARSE_POINTS, H_MIN, OPTIMIZER_VERSION, REFINE_TOL, START_SEED,
                              SliceOptimum, random_starts)
 from .options import check_choice, spelled
+from .defences import NoRegret, no_regret_error, regret_tasks, robust_policies
 from .keys import (optimize_boundary_key, optimize_gradient_key, optimize_slice_key,
                    start_grid_key)
 from .tasks import Progress, Task, as_progress, run_tasks
@@ -169,14 +170,20 @@ def run_optimize(plan: OptimizePlan, cache=None, n_jobs: int = -1,
     waits = [sensor_waits(scenario, int(dd)) for dd in scenario.wait]
     regime = np.array([[regime_of(o, waits[i]) for o in row] for i, row in enumerate(opts)],
                       dtype=np.int64).reshape(len(opts), len(scenario.alpha))
-    rows, samples = regime_boundaries(plan, run, opts, regime, waits)
+    # the robust policies need none of the optima: their tasks run beside the boundaries'
+    robust_tasks = []
+    if plan.robust is not None and plan.sweep is None:
+        robust_tasks = regret_tasks(scenario, scenario.wait, *plan.robust, plan.search)
+    try:
+        rows, samples, found = regime_boundaries(plan, run, opts, regime, waits, robust_tasks)
+    except NoRegret as exc:
+        raise no_regret_error(exc, *plan.robust) from None
     gradient = optimum_gradients(plan, run, opts) if plan.gradient else None
     robust = None
     if plan.robust is not None:
-        from .defences import robust_policies
-
         robust = robust_policies(scenario, *plan.robust, sweep=plan.sweep, run=run,
-                                 search=plan.search, log=log)
+                                 search=plan.search, log=log,
+                                 found=found if robust_tasks else None)
     return optimize_data(plan, opts, regime, rows, samples, gradient, robust)
 
 
@@ -223,9 +230,11 @@ def boundary_task(ev: PolicyEvaluator, exact: bool, waits, wait, lo, hi, x_lo, x
     return pack_boundaries(rows, samples, ev.n_sensors, exact=exact)
 
 
-def regime_boundaries(plan: OptimizePlan, run, opts, regime, waits) -> tuple[list, list]:
-    """(boundary rows, the optima the searches computed) of every regime change on the alpha
-    axis, one task each."""
+def regime_boundaries(plan: OptimizePlan, run, opts, regime, waits, first=()
+                      ) -> tuple[list, list, dict]:
+    """(boundary rows, the optima the searches computed, {tag: value} of ``first``) of
+    every regime change on the alpha axis, one task each; ``first``: tasks of another kind
+    (their own function and check) run in the same call, ahead of the boundaries."""
     scenario, n, exact = plan.scenario, plan.n, plan.boundaries == "exact"
     alpha = scenario.alpha
     tasks = []
@@ -239,13 +248,14 @@ def regime_boundaries(plan: OptimizePlan, run, opts, regime, waits) -> tuple[lis
                                             int(regime[i, k]), int(regime[i, k + 1]),
                                             lo.J, hi.J)))
     width = 8 + 2 * box_dim(n) + (2 if exact else 0)  # a boundary row's numbers
-    found = run(boundary_task, tasks, valid=lambda v: _boundary_entry(v, width))
+    found = run(boundary_task, list(first) + tasks, valid=lambda v: _boundary_entry(v, width))
+    others = {t.tag: found.pop(t.tag) for t in first}
     rows, samples = [], []
     for (i, _k), value in sorted(found.items()):
         r, s = unpack_boundaries(value, n, int(scenario.wait[i]))
         rows.extend(r)
         samples.extend(s)
-    return rows, samples
+    return rows, samples, others
 
 
 def gradient_task(ev: PolicyEvaluator, wait: int, alpha: float, x: np.ndarray) -> np.ndarray:

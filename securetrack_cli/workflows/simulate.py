@@ -343,8 +343,8 @@ def _robust_task(scenario, wait: int, low: float, high: float, cache=None) -> np
     try:
         return run_tasks(defences.regret_task, tasks, cache=cache,
                          setup=lambda: evaluator_for(scenario), valid=defences.valid_regret)[0]
-    except ValueError as exc:
-        raise UserError(f"robust policy for alpha in [{low:g}, {high:g}], {exc}") from None
+    except defences.NoRegret as exc:
+        raise defences.no_regret_error(exc, low, high) from None
 
 
 def resolve_policies(plan: "SimulationPlan", cache=None,

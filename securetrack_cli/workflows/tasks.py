@@ -42,11 +42,16 @@ MAX_WORKER_DEATHS = 3
 @dataclass(frozen=True)
 class Task:
     """One cached computation: ``func(shared, *args)`` (see :func:`run_tasks`) stored under
-    ``key``; ``tag`` identifies it to the caller."""
+    ``key``; ``tag`` identifies it to the caller. ``func`` and ``valid``, if given, are
+    this task's own function and cache check instead of the run's: one call of
+    :func:`run_tasks` then runs tasks of several kinds side by side (the workers never
+    wait at the end of one kind while the other could start)."""
 
     tag: Hashable
     key: str
     args: tuple = ()
+    func: Callable | None = None
+    valid: Callable[[np.ndarray], bool] | None = None
 
 
 class Progress:
@@ -124,7 +129,8 @@ def run_tasks(func: Callable, tasks: Sequence[Task], *, cache=None, n_jobs: int 
 
     todo: list[Task] = []
     for task in tasks:
-        hit = None if (cache is None or force) else _entry(cache, task.key, check)
+        hit = None if (cache is None or force) else _entry(cache, task.key,
+                                                            task.valid or check)
         if hit is not None:
             store(task.tag, hit)
         else:
@@ -188,7 +194,7 @@ def run_tasks(func: Callable, tasks: Sequence[Task], *, cache=None, n_jobs: int 
 
 def compute_group(func: Callable, shared, tasks: Sequence[Task]) -> list[tuple[str, object]]:
     """(key, func(shared, *args)) for the tasks of one worker call."""
-    return [(task.key, func(shared, *task.args)) for task in tasks]
+    return [(task.key, (task.func or func)(shared, *task.args)) for task in tasks]
 
 
 def _entry(cache, key: str, check: Callable) -> np.ndarray | None:
@@ -232,7 +238,8 @@ class _Claim:
             if lock is None:
                 self.busy.append(task)
                 continue
-            hit = None if self.force else _entry(self.cache, task.key, self.check)
+            hit = None if self.force else _entry(self.cache, task.key,
+                                                 task.valid or self.check)
             if hit is not None:
                 lock.release()
                 with self._mutex:
