@@ -340,7 +340,8 @@ def _solve_linear(lhs, const, pis, zt, aop, iu0, iu1, out):
     (along a grid line it often is), Inv = L_ZZ^-1 and IA = Inv (I (x) Aop),
     y_Z = Inv r_Z + sum_k sum_z c_kz IA[:, z] y_k, and the other unknowns solve their Schur
     complement L_KK + sum_z c_kz (L_KZ IA)[:, z]: one LU of nk s unknowns instead of nu s.
-    False if singular or not finite."""
+    When every unknown is recurrent and none is eliminated the LU runs on lhs itself, in
+    place (no copy). False if singular or not finite."""
     kidx, zidx, cmat, reds, rreds, lzzs, izzs, ccache, zprev, uu, vz, ck, kb, zb, _, runs = zt
     s = iu0.shape[0]
     nk = 0
@@ -393,33 +394,39 @@ def _solve_linear(lhs, const, pis, zt, aop, iu0, iu1, out):
                         acc += izz[a_ * s + e, b_ * s + f] * const[zb[b_], iu0[f], iu1[f]]
                 vz[a_ * s + e, 0] = acc
     red, rred = carve(reds, nk, nk * s, nk * s), carve(rreds, nk, nk * s, 1)
-    for i in range(nk):
-        k = kb[i]
-        for e in range(s):
-            ri = i * s + e
-            row = k * s + e
-            acc = const[k, iu0[e], iu1[e]]
-            for col in range(nzs):
-                uu[ri, col] = 0.0
-            for a_ in range(nz):  # U row = L_KZ row @ IA; rhs = r_k - L_KZ row @ vz
-                zc = zb[a_] * s
-                for f in range(s):
-                    v = lhs[row, zc + f]
-                    if v != 0.0:
-                        acc -= v * vz[a_ * s + f, 0]
-                        for col in range(nzs):
-                            uu[ri, col] += v * izz[a_ * s + f, nzs + col]
-            rred[ri, 0] = acc
-            for j2 in range(nk):
-                kc = kb[j2] * s
-                for f in range(s):
-                    red[ri, j2 * s + f] = lhs[row, kc + f]
-                for a_ in range(nz):
-                    c = ck[j2, a_]
-                    if c != 0.0:
-                        for f in range(s):
-                            red[ri, j2 * s + f] += c * uu[ri, a_ * s + f]
-            red[ri, ri] += 1.0
+    if nk == out.shape[0]:  # every unknown recurrent and none eliminated: lhs is the system
+        red = lhs
+        for r in range(nk * s):
+            rred[r, 0] = const[r // s, iu0[r % s], iu1[r % s]]
+            lhs[r, r] += 1.0
+    else:
+        for i in range(nk):
+            k = kb[i]
+            for e in range(s):
+                ri = i * s + e
+                row = k * s + e
+                acc = const[k, iu0[e], iu1[e]]
+                for col in range(nzs):
+                    uu[ri, col] = 0.0
+                for a_ in range(nz):  # U row = L_KZ row @ IA; rhs = r_k - L_KZ row @ vz
+                    zc = zb[a_] * s
+                    for f in range(s):
+                        v = lhs[row, zc + f]
+                        if v != 0.0:
+                            acc -= v * vz[a_ * s + f, 0]
+                            for col in range(nzs):
+                                uu[ri, col] += v * izz[a_ * s + f, nzs + col]
+                rred[ri, 0] = acc
+                for j2 in range(nk):
+                    kc = kb[j2] * s
+                    for f in range(s):
+                        red[ri, j2 * s + f] = lhs[row, kc + f]
+                    for a_ in range(nz):
+                        c = ck[j2, a_]
+                        if c != 0.0:
+                            for f in range(s):
+                                red[ri, j2 * s + f] += c * uu[ri, a_ * s + f]
+                red[ri, ri] += 1.0
     if not lu_solve_sparse(red, rred, runs):
         return False
     for i in range(nk):
