@@ -62,7 +62,7 @@ def test_simulate_writes_and_prints_the_detection_figures(capsys):
         import xarray as xr
     except ImportError:
         return
-    tree = xr.open_datatree("s.h5", engine="h5netcdf", phony_dims="sort")
+    tree = xr.open_datatree("s.h5", engine="h5netcdf")
     assert tree["simulate/gps"].statistic.dims == ("run", "step")
     assert tree["simulate/gps"].max_deviation.dims == ("run",)
 

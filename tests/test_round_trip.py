@@ -82,6 +82,13 @@ def test_simulate_with_its_defences_and_detector(tmp_path):
     back = _back(data, tmp_path / "sim.h5")
     assert_same(back, data, skip=NEW_ON_DISK)
     assert list(back.policies) == list(data.policies)  # in the order flown
+    unnamed = []  # netCDF readers see every axis by name: each is a dimension scale
+    with h5py.File(tmp_path / "sim.h5", "r") as f:
+        f["simulate"].visititems(lambda name, obj: unnamed.extend(
+            f"{name}[{k}]" for k in range(getattr(obj, "ndim", 0))
+            if obj.attrs.get("CLASS") != b"DIMENSION_SCALE" and not len(obj.dims[k])))
+        assert [c.decode() for c in f["simulate/adaptive/coordinate"][()]] == ["p", "q"]
+    assert unnamed == []
 
 
 def test_detect(tmp_path):

@@ -40,6 +40,9 @@ POLICY_DIMS = {"position": ("run", "time", "axis"), "error": ("run", "time"),
                "trace_cov": ("run", "time"), "sensor": ("run", "step"),
                "attack": ("run", "step"), "cost": ("run",)}
 _SCALES = ("time", "run", "step", "axis")
+#: The scales of the short last axes: an adaptive policy's (p_k, q_k) (in its group), the
+#: spoof's corrupted rows (in /simulate).
+COORDINATE_SCALE, ROW_SCALE = "coordinate", "corrupted_row"
 #: An adaptive policy's datasets in its group: name -> (Adaptation field, long name).
 ADAPTIVE_DATASETS = {"alpha_hat": ("alpha_hat", "estimated alpha after observing r_k"),
                      "policy": ("policy", "(p_k, q_k) flown at step k")}
@@ -79,7 +82,8 @@ def _checked(data: SimulateData) -> dict[str, dict[str, np.ndarray]]:
     out = {}
     for label, run in data.policies.items():
         if (not isinstance(label, str) or not label or "/" in label or label in (".", "..")
-                or label in _SCALES or label in ("reference", "alpha_true", "spoof_offset")):
+                or label in _SCALES or label in ("reference", "alpha_true", "spoof_offset",
+                                                  ROW_SCALE)):
             raise ValueError(f"simulate: {label!r} cannot be a policy group name")
         arrays = {}
         for name, (dtype, shape) in POLICY_DATASETS.items():
@@ -162,17 +166,31 @@ def write(f: h5py.File, data: SimulateData) -> None:
             for dim, scale in enumerate(POLICY_DIMS[name]):
                 ds.dims[dim].attach_scale(scales[scale])
     if data.alpha_true is not None:
-        write_dataset(g, "alpha_true", np.asarray(data.alpha_true, dtype=float),
-                      long_name="true attack rate alpha_k")
+        ds = write_dataset(g, "alpha_true", np.asarray(data.alpha_true, dtype=float),
+                           long_name="true attack rate alpha_k")
+        ds.dims[0].attach_scale(scales["step"])
     for label, run in data.policies.items():
         if run.adaptive is not None:
+            coordinate = write_dataset(g[label], COORDINATE_SCALE, np.array([b"p", b"q"]),
+                                       long_name="policy coordinate", _Encoding="utf-8")
+            coordinate.make_scale(COORDINATE_SCALE)
             for name, (field, long_name) in ADAPTIVE_DATASETS.items():
                 arr = np.asarray(getattr(run.adaptive, field), float)
-                write_dataset(g[label], name, arr, chunks=run_chunks(arr.shape, 8),
-                              long_name=long_name)
+                ds = write_dataset(g[label], name, arr, chunks=run_chunks(arr.shape, 8),
+                                   long_name=long_name)
+                for dim, scale in enumerate((scales["run"], scales["step"], coordinate)[
+                        :arr.ndim]):
+                    ds.dims[dim].attach_scale(scale)
     if data.spoof_offset is not None:
-        write_dataset(g, "spoof_offset", np.asarray(data.spoof_offset, dtype=float),
-                      long_name="the spoof's offset on the corrupted rows (NaN: replay, flip)")
+        arr = np.asarray(data.spoof_offset, dtype=float)
+        rows = write_dataset(g, ROW_SCALE, np.arange(arr.shape[1], dtype=np.int64),
+                             long_name="corrupted row j (in the order of simulation.spoof's "
+                             "states)")
+        rows.make_scale(ROW_SCALE)
+        ds = write_dataset(g, "spoof_offset", arr,
+                           long_name="the spoof's offset on the corrupted rows (NaN: replay, flip)")
+        ds.dims[0].attach_scale(scales["step"])
+        ds.dims[1].attach_scale(rows)
     for label, run in data.policies.items():
         if run.detection is not None:
             _write_detection(g, g[label], run.detection, unit)
