@@ -35,7 +35,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import optimize as _opt
 
 from ..model.chain import policy_matrix
 
@@ -344,8 +343,10 @@ def _minimise_over_set(bound: RegretBound, alphas: list[float], x0: np.ndarray
         return best_x, float("inf")
     if r0 <= TIE_RTOL:  # no regret over S (the optimum of each of its alphas): nothing to gain
         return _snap(bound, alphas, best_x, best_f, ratios)
+    from scipy import optimize  # here: importing it costs 0.2 s, and few runs get this far
+
     try:
-        res = _opt.minimize(
+        res = optimize.minimize(
             lambda z: z[2], np.array([x0[0], x0[1], r0]), jac=lambda z: np.array([0, 0, 1.0]),
             method="SLSQP", bounds=[(0.0, 1.0), (0.0, 1.0), (None, None)],
             constraints=[dict(type="ineq", fun=lambda z: z[2] - ratios(z[:2])[0],

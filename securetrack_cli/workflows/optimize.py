@@ -28,6 +28,7 @@ from ..policy.regimes import (ALPHA_XTOL, USAGE_ATOL, Boundary, bisect_boundary,
 from ..policy.search import (COARSE_POINTS, H_MIN, OPTIMIZER_VERSION, REFINE_TOL, START_SEED,
                              SliceOptimum, random_starts)
 from .options import check_choice, spelled
+from .defences import NoRegret, no_regret_error, regret_tasks, robust_policies
 from .keys import (optimize_boundary_key, optimize_gradient_key, optimize_slice_key,
                    start_grid_key)
 from .tasks import Progress, Task, as_progress, run_tasks
@@ -170,10 +171,6 @@ def run_optimize(plan: OptimizePlan, cache=None, n_jobs: int = -1,
     regime = np.array([[regime_of(o, waits[i]) for o in row] for i, row in enumerate(opts)],
                       dtype=np.int64).reshape(len(opts), len(scenario.alpha))
     # the robust policies need none of the optima: their tasks run beside the boundaries'
-    # (imported here: the robust search imports scipy.optimize, which every worker of an
-    # optimize without --robust would pay for)
-    from .defences import NoRegret, no_regret_error, regret_tasks, robust_policies
-
     robust_tasks = []
     if plan.robust is not None and plan.sweep is None:
         robust_tasks = regret_tasks(scenario, scenario.wait, *plan.robust, plan.search)
