@@ -11,9 +11,10 @@ import math
 import numpy as np
 from numba import njit
 
-from .flags import FAST, inner
+from .flags import FAST, inline, inner
 
 _INNER = inner(FAST)
+_INLINE = inline(FAST)
 
 
 @njit(**_INNER)
@@ -42,6 +43,33 @@ def zero3(x):
                 x[k, i, j] = 0.0
 
 
+@njit(**_INLINE)
+def swap_rows(m, v, a, b):
+    """Rows a < b of m (from column a on: left of it both are eliminated) and of v,
+    exchanged (a pivot of :func:`lu_solve`)."""
+    for j in range(a, m.shape[1]):
+        tmp = m[a, j]
+        m[a, j] = m[b, j]
+        m[b, j] = tmp
+    for j in range(v.shape[1]):
+        tmp = v[a, j]
+        v[a, j] = v[b, j]
+        v[b, j] = tmp
+
+
+@njit(**_INLINE)
+def back_substitute(m, v):
+    """v = U^-1 v, U the upper triangle of m (the end of :func:`lu_solve`)."""
+    k, nr = v.shape
+    for col in range(k - 1, -1, -1):
+        inv = 1.0 / m[col, col]
+        for t in range(nr):
+            acc = v[col, t]
+            for j in range(col + 1, k):
+                acc -= m[col, j] * v[j, t]
+            v[col, t] = acc * inv
+
+
 @njit(**_INNER)
 def lu_solve(m, v):
     """Solve m x = v by Gaussian elimination with partial pivoting, in place: m (k, k) is
@@ -57,14 +85,7 @@ def lu_solve(m, v):
         if not (best > 0.0) or not math.isfinite(best):
             return False
         if piv != col:
-            for j in range(col, k):
-                tmp = m[col, j]
-                m[col, j] = m[piv, j]
-                m[piv, j] = tmp
-            for j in range(nr):
-                tmp = v[col, j]
-                v[col, j] = v[piv, j]
-                v[piv, j] = tmp
+            swap_rows(m, v, col, piv)
         inv = 1.0 / m[col, col]
         for r in range(col + 1, k):
             f = m[r, col] * inv
@@ -73,13 +94,7 @@ def lu_solve(m, v):
                     m[r, j] -= f * m[col, j]
                 for j in range(nr):
                     v[r, j] -= f * v[col, j]
-    for col in range(k - 1, -1, -1):
-        inv = 1.0 / m[col, col]
-        for t in range(nr):
-            acc = v[col, t]
-            for j in range(col + 1, k):
-                acc -= m[col, j] * v[j, t]
-            v[col, t] = acc * inv
+    back_substitute(m, v)
     return True
 
 
@@ -117,14 +132,7 @@ def lu_solve_sparse(m, v, work):
         if not (best > 0.0) or not math.isfinite(best):
             return False
         if piv != col:
-            for j in range(col, k):
-                tmp = m[col, j]
-                m[col, j] = m[piv, j]
-                m[piv, j] = tmp
-            for j in range(nr):
-                tmp = v[col, j]
-                v[col, j] = v[piv, j]
-                v[piv, j] = tmp
+            swap_rows(m, v, col, piv)
             tmp_i = first[col]
             first[col] = first[piv]
             first[piv] = tmp_i
@@ -154,13 +162,7 @@ def lu_solve_sparse(m, v, work):
                 while j < k and m[r, j] == 0.0:
                     j += 1
                 first[r] = j
-    for col in range(k - 1, -1, -1):
-        inv = 1.0 / m[col, col]
-        for t in range(nr):
-            acc = v[col, t]
-            for j in range(col + 1, k):
-                acc -= m[col, j] * v[j, t]
-            v[col, t] = acc * inv
+    back_substitute(m, v)
     return True
 
 
