@@ -30,6 +30,10 @@ What makes it fast:
   flat arrays indexed by source * n_types + type, so the hot helpers take few arrays and
   make no views: each array argument of a compiled call costs two atomic reference-count
   updates, which, not the arithmetic, dominated the 2 x 2 and 4 x 4 products;
+* the policy evaluation's linear system solved by :func:`~.common.lu_solve_sparse`: a
+  mode's rows have blocks only for its predecessors (13 % of the entries at 14 modes),
+  so the LU skips the exact zeros (the dense LU's arithmetic, a third of its work), on
+  the system itself when nothing is eliminated;
 * no allocation per point: :func:`solve_points` makes every buffer once and hands them
   to its point loop, compiled without reference counting (:data:`.flags.LEAN`).
 """
