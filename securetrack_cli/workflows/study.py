@@ -122,7 +122,8 @@ def over_points(phase: Callable, plans, run, extra) -> list:
     unique: dict[str, Task] = {}
     for j, c in enumerate(calls):
         for t in c["tasks"]:
-            unique.setdefault(t.key, Task(t.key, t.key, (j, c["func"]) + tuple(t.args)))
+            func = t.func or c["func"]  # a task of its own kind keeps its function
+            unique.setdefault(t.key, Task(t.key, t.key, (j, func) + tuple(t.args), valid=t.valid))
     found = run(on_point, list(unique.values()), **calls[0]["kw"])
     return [phase(plan, lambda func, tasks, **kw: {t.tag: found[t.key] for t in tasks},
                   *extra[j]) for j, plan in enumerate(plans)]
