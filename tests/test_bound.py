@@ -268,3 +268,8 @@ def test_sparse_lu_equals_the_dense_one_bit_for_bit():
         np.testing.assert_allclose(x2, np.linalg.solve(m, v), rtol=1e-12, atol=1e-12)
     m[:, 3] = 0.0
     assert not both(m, v)[0] and not both(m, v)[2]
+    m = np.kron(pattern, np.ones((s, s))) * rng.uniform(-0.3, 0.3, (nb * s, nb * s))
+    m += np.eye(nb * s)
+    m[7, 1] = np.nan  # a NaN multiplier: it reaches every entry of its row, zeros too
+    ok1, x1, ok2, x2 = both(m, v)
+    assert ok1 == ok2 and np.array_equal(x1, x2, equal_nan=True)

@@ -151,8 +151,12 @@ def lu_solve_sparse(m, v, work):
                 continue  # m[r, col] is 0: nothing to do, nothing read
             f = m[r, col] * inv
             if f != 0.0:
-                for e in range(n_runs):
-                    for j in range(work[0, e], work[1, e]):
+                if math.isfinite(f):
+                    for e in range(n_runs):
+                        for j in range(work[0, e], work[1, e]):
+                            m[r, j] -= f * m[col, j]
+                else:  # inf * 0 is NaN: the zeros count too, as in lu_solve
+                    for j in range(col + 1, k):
                         m[r, j] -= f * m[col, j]
                 for j in range(nr):
                     v[r, j] -= f * v[col, j]
