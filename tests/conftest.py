@@ -33,14 +33,16 @@ settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
 #: workers of a whole-suite run
 WORKERS = 2
 #: the kernels compiled at the start (module, name), one process per group (a group in
-#: order: the derivatives reuse the bound solver's compiled maps)
+#: order: the derivatives reuse the bound solver's compiled maps), the groups about equal
+#: (with an empty cache here: 41 s for both against 29 s and 51 s with the integrity
+#: loop in the second)
 KERNEL_GROUPS = ((("securetrack_cli.bound.kernels.compile", "PAPER"),
                   ("securetrack_cli.bound.kernels.compile", "ADJOINT"),
-                  ("securetrack_cli.simulation.plant", "RIGID_BODY")),
+                  ("securetrack_cli.simulation.plant", "RIGID_BODY"),
+                  ("securetrack_cli.simulation.montecarlo", "INTEGRITY")),
                  (("securetrack_cli.bound.kernels.compile", "GENERAL"),
                   ("securetrack_cli.simulation.montecarlo", "SIMULATION"),
-                  ("securetrack_cli.bound.kernels.compile", "GENERAL_ADJOINT"),
-                  ("securetrack_cli.simulation.montecarlo", "INTEGRITY")))
+                  ("securetrack_cli.bound.kernels.compile", "GENERAL_ADJOINT")))
 #: compiles (or loads) the kernels named by its arguments, "module:name" each
 COMPILE = """\
 import sys
