@@ -270,25 +270,11 @@ def run_integrity(modes, attack, pi, xhat, x, zv, zw, ff, d, kgain, q_ptr, q_idx
                     sf[s] = sh[s]
                 nrow = rptr[pat, nblk] if pat >= 0 else 0
                 for r in range(nrow):                     # innovation C (x - x^) + F z
-                    acc = 0.0
-                    for z in range(c_ptr[pat, r], c_ptr[pat, r + 1]):
-                        col = c_idx[pat, z]
-                        acc += c_val[pat, z] * (xi[col] - xh[col])
-                    for s2 in range(bmax):
-                        f = fpat[pat, r, s2]
-                        if f != 0.0:
-                            acc += f * zv[i, k, cols[pat, s2]]
-                    raw[r] = acc
+                    raw[r] = _innovation(pat, r, xi, xh, c_ptr, c_idx, c_val, fpat, cols,
+                                         zv, i, k, bmax)
                     if sp_kind == 3:
-                        acc = 0.0
-                        for z in range(c_ptr[pat, r], c_ptr[pat, r + 1]):
-                            col = c_idx[pat, z]
-                            acc += c_val[pat, z] * (xi[col] - sh[col])
-                        for s2 in range(bmax):
-                            f = fpat[pat, r, s2]
-                            if f != 0.0:
-                                acc += f * zv[i, k, cols[pat, s2]]
-                        raw_s[r] = acc
+                        raw_s[r] = _innovation(pat, r, xi, sh, c_ptr, c_idx, c_val, fpat,
+                                               cols, zv, i, k, bmax)
                     j = sp_slot[pat, r]
                     if sp_kind > 0 and window[k] and j >= 0:
                         if sp_kind == 1:
@@ -497,6 +483,21 @@ def run_integrity(modes, attack, pi, xhat, x, zv, zw, ff, d, kgain, q_ptr, q_idx
                     position[i, steps, j] = xi[pos[j]]
                 else:
                     twin_position[i, steps, j] = xi[pos[j]]
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _innovation(pat, r, xi, est, c_ptr, c_idx, c_val, fpat, cols, zv, i, k, bmax):
+    """Row r of the innovation C (x - est) + F z_v (eq. 19) of run i at step k, est the
+    filter's estimate (or the spoofer's own filter's)."""
+    acc = 0.0
+    for z in range(c_ptr[pat, r], c_ptr[pat, r + 1]):
+        col = c_idx[pat, z]
+        acc += c_val[pat, z] * (xi[col] - est[col])
+    for s2 in range(bmax):
+        f = fpat[pat, r, s2]
+        if f != 0.0:
+            acc += f * zv[i, k, cols[pat, s2]]
+    return acc
 
 
 @njit(cache=True, nogil=True)
