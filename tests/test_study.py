@@ -170,3 +170,31 @@ def test_validate_checks_every_study_point(isolated, capsys):
     cfg = write("good.yaml", "name: g\nstudy:\n  noise.gps: {scale: [1, 2]}\n")
     rc, out, err = run(capsys, "validate", cfg)
     assert rc == 0 and "study: optimize at 2 points" in out
+
+
+def _twice(shared, x):
+    return np.array([2.0 * x])
+
+
+def _thrice(shared, x):
+    return np.array([3.0 * x, shared])
+
+
+def test_every_points_tasks_in_one_call_keep_their_own_function_and_check():
+    """over_points runs the tasks a phase records for every point in one call of the
+    engine; a task that names its own function and check is computed by them (the other
+    by the phase's function), and each point's replay reads its own values."""
+    import functools
+
+    from securetrack_cli.workflows.study import over_points
+    from securetrack_cli.workflows.tasks import Task, run_tasks
+
+    def phase(plan, run):
+        return run(_twice, [Task("a", f"{plan:064x}", (float(plan),)),
+                            Task("b", f"{plan + 100:064x}", (float(plan),), func=_thrice,
+                                 valid=lambda v: v.shape == (2,))])
+
+    run = functools.partial(run_tasks, setup=lambda: (10.0, 20.0))
+    found = over_points(phase, [1, 2], run, [(), ()])
+    assert [{k: list(v) for k, v in f.items()} for f in found] == [
+        {"a": [2.0], "b": [3.0, 10.0]}, {"a": [4.0], "b": [6.0, 20.0]}]
