@@ -138,6 +138,31 @@ def test_compile_notice_only_when_the_cache_is_missing(monkeypatch, capsys, tmp_
             assert f"about {jit.PAPER.seconds} s" in lines[0]
 
 
+def test_compile_notice_when_the_size_estimate_compiles_first(monkeypatch, capsys, tmp_path):
+    """A sweep large enough to be timed first (the paper's Fig. 2: `securetrack sweep`
+    right after an install) compiles the kernel in its size estimate: the notice comes
+    there, once, and not again when the sweep finds the kernel compiled."""
+    from securetrack_cli.bound.kernels import compile as jit
+    from securetrack_cli.workflows import sweep as sw
+    from clikit import TINY, run, write
+
+    cfg = write(tmp_path / "tiny.yaml", TINY)
+    compiled = set()
+    ensure = jit.ensure_compiled
+
+    def ensure_and_mark(kernel, notice=None):
+        ensure(kernel, notice)
+        compiled.add(kernel)
+
+    monkeypatch.setattr(jit, "is_compiled", lambda kernel: kernel in compiled)
+    monkeypatch.setattr(jit, "ensure_compiled", ensure_and_mark)
+    monkeypatch.setattr(sw, "needs_estimate", lambda scenario, points: True)
+    rc, out, err = run(capsys, "sweep", cfg, "-q", "--no-cache", "-o", tmp_path / "t.h5")
+    assert rc == 0, err
+    assert [line for line in err.splitlines() if "compiling" in line] == [
+        jit.notice_text(jit.PAPER)], err
+
+
 def test_the_sweep_estimate_times_the_kernel_not_its_loading():
     """In a fresh process (kernel not yet loaded) the sweep's size estimate of the paper's
     Fig. 2 measures a point in milliseconds, not the second or more numba takes to load the

@@ -72,7 +72,7 @@ def _confirm_size(scenario, cache, force: bool, n_jobs: int, yes: bool, quiet: b
     if not points or not sw.needs_estimate(scenario, points):
         return
     workers = n_jobs if n_jobs > 0 else (os.cpu_count() or 1)
-    est = sw.estimate_sweep(scenario, points, workers)
+    est = sw.estimate_sweep(scenario, points, workers, notice=notice)
     if est.slow_points:
         err.print(f"note: one point of this scenario takes about {est.seconds_per_point:.2g} s "
                   "(the cost grows with the state dimension of its largest independent block "

@@ -97,15 +97,18 @@ def needs_estimate(scenario: Scenario, points: int) -> bool:
 
 
 def estimate_sweep(scenario: Scenario, points: int, workers: int,
-                   calibration: int = 16) -> SweepEstimate:
+                   calibration: int = 16,
+                   notice: Callable[[str], None] | None = None) -> SweepEstimate:
     """Measure the seconds per point of this scenario on this machine: one cold point,
     and, when that is quick, a ``calibration`` x ``calibration`` window in the middle of the
-    p-q grid (neighbouring points: warm starts, as in a real slice) at the first (D, alpha)."""
+    p-q grid (neighbouring points: warm starts, as in a real slice) at the first (D, alpha).
+    ``notice(line)`` is told first if the kernel must be compiled (the sweep itself then
+    finds it compiled)."""
     import time
 
     from ..bound.solve import j_est_points
 
-    system = ready(scenario.system())  # compiles/loads the kernel first
+    system = ready(scenario.system(), notice)  # compiles/loads the kernel first
     wait, alpha = int(scenario.wait[0]), float(scenario.alpha[0])
     p, q = np.asarray(scenario.p, float), np.asarray(scenario.q, float)
     start = time.perf_counter()
