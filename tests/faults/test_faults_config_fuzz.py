@@ -166,7 +166,11 @@ def edited_configs(draw) -> str:
             if isinstance(node, dict):
                 node[draw(st.text(max_size=10) | st.sampled_from(KEYS))] = draw(values)
         elif action == "scale":
-            parent[last] = parent[last] * draw(st.sampled_from(SCALE))
+            factor = draw(st.sampled_from(SCALE))
+            try:
+                parent[last] = parent[last] * factor
+            except OverflowError:  # an int past float's range (an earlier edit's 10**400)
+                parent[last] = -parent[last]
         elif action == "edge":
             parent[last] = draw(st.sampled_from(EDGES))
         elif special is None:
