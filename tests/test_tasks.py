@@ -124,3 +124,52 @@ def test_tasks_of_two_kinds_in_one_call_each_with_its_function_and_check(tmp_pat
         **{("c", k): [10.0 + k ** 3, -1.0] for k in range(3)},
         **{("t", k): [10.0 + k * k] for k in range(4)}}
     assert (progress.cached, progress.computed) == (1, 6)
+
+
+def pid_after(shared, seconds):
+    """A task: the process that computed it, after ``seconds`` of sleep."""
+    time.sleep(seconds)
+    return np.array([os.getpid()], float)
+
+
+def _timed_tasks(n, seconds, first=0):
+    return [Task(("p", k), f"{first + k:064x}", (seconds,)) for k in range(n)]
+
+
+@pytest.fixture
+def no_pool_yet(monkeypatch):
+    """This process has started no worker pool, and has two cores to start one on."""
+    from securetrack_cli.workflows import parallel
+
+    monkeypatch.setitem(parallel.pool_state, "started", False)
+    monkeypatch.setattr(os, "cpu_count", lambda: 2)
+    return parallel
+
+
+def test_the_default_jobs_compute_a_small_run_here(no_pool_yet):
+    """-j -1 (every core) on calls of a few milliseconds: starting workers (about a second)
+    would cost more than the whole run, so every task is computed in this process, and no
+    pool is started for the next run."""
+    out = run_tasks(pid_after, _timed_tasks(9, 0.002), n_jobs=-1)
+    assert {v[0] for v in out.values()} == {os.getpid()}
+    assert not no_pool_yet.pool_state["started"]
+
+
+def test_the_default_jobs_start_workers_once_they_save_their_start(no_pool_yet, monkeypatch):
+    """-j -1 on calls that each take longer than the workers' start: the first is computed
+    here (timed), the rest on the workers; every task once. A later run then goes to the
+    running pool at once, even a small one."""
+    monkeypatch.setattr(no_pool_yet, "POOL_START", 0.1)
+    out = run_tasks(pid_after, _timed_tasks(7, 0.2), n_jobs=-1)
+    pids = [out["p", k][0] for k in range(7)]
+    assert pids[0] == os.getpid() and os.getpid() not in pids[1:]
+    assert no_pool_yet.pool_state["started"]
+    again = run_tasks(pid_after, _timed_tasks(3, 0.002, first=10), n_jobs=-1)
+    assert os.getpid() not in {v[0] for v in again.values()}
+
+
+def test_explicit_jobs_start_workers_whatever_the_work(no_pool_yet):
+    """-j 2 is obeyed even for calls of a few milliseconds (what a user who names the
+    workers, or a test of them, asks for)."""
+    out = run_tasks(pid_after, _timed_tasks(4, 0.002), n_jobs=2)
+    assert os.getpid() not in {v[0] for v in out.values()}

@@ -14,6 +14,7 @@ import contextlib
 import contextvars
 import os
 import re
+import time
 import warnings
 from typing import Iterator
 
@@ -31,15 +32,46 @@ _REMOTE: contextvars.ContextVar[bool] = contextvars.ContextVar("securetrack_remo
                                                                 default=False)
 
 
+#: Wall seconds a pool of local worker processes costs before its first result (starting
+#: them, their imports, the kernel loaded in each): measured 1.0-1.4 s for two on 2 cores.
+POOL_START = 1.0
+#: Whether this process has started its pool of local worker processes (loky keeps it
+#: for the next call: a later phase of the command pays no start).
+pool_state = {"started": False}
+
+
 def run_in_process(n_jobs: int, n_tasks: int) -> bool:
     """Whether to skip joblib and run the tasks here, one after another.
 
-    True for ``n_jobs == 1`` or a single task, unless a cluster session is active: then even
-    one task goes to the workers (that is what the user asked for).
+    True for ``n_jobs == 1``, a single task, or the default ``n_jobs`` on one core, unless a
+    cluster session is active: then even one task goes to the workers (that is what the
+    user asked for).
     """
     if _REMOTE.get():
         return False
-    return n_jobs == 1 or n_tasks == 1
+    return n_jobs == 1 or n_tasks == 1 or (n_jobs < 0 and workers_for(n_jobs) == 1)
+
+
+def workers_for(n_jobs: int) -> int:
+    """The workers ``n_jobs`` stands for (joblib's count: -1 every core, -2 all but one)."""
+    cores = os.cpu_count() or 1
+    return max(1, n_jobs if n_jobs > 0 else cores + 1 + n_jobs)
+
+
+def starts_here(n_jobs: int, backend: str | None, prefer: str | None) -> bool:
+    """Whether a run may begin in this process and start workers only when its work is
+    seen to be worth them: the default ``n_jobs`` (< 0, every core) on local worker
+    processes (no backend named, none hinted) whose pool is not running yet."""
+    return (n_jobs < 0 and backend is None and prefer is None and not _REMOTE.get()
+            and not pool_state["started"] and workers_for(n_jobs) > 1)
+
+
+def worth_a_pool(slowest: float, left: int, workers: int) -> bool:
+    """Whether starting ``workers`` local processes for the ``left`` calls still to run, each
+    taking up to ``slowest`` s here, saves more than their start costs (POOL_START): in
+    this process they would take about slowest * left, on the pool POOL_START +
+    slowest * ceil(left / workers)."""
+    return slowest * (left - -(-left // workers)) > POOL_START
 
 
 def as_finished(func, calls, n_jobs: int, n_tasks: int, backend: str | None,
@@ -48,13 +80,34 @@ def as_finished(func, calls, n_jobs: int, n_tasks: int, backend: str | None,
     this process when :func:`run_in_process` says so, else on joblib workers, each made
     quiet first (:func:`quiet_worker`). ``prefer`` ("threads") is joblib's hint where no
     backend is configured. joblib is imported only then (0.2 s: not on an all-from-cache
-    run)."""
+    run).
+
+    With the default ``n_jobs`` on local processes (:func:`starts_here`) the calls begin
+    here, one after another, timed; the rest go to the workers as soon as they would save
+    more than the workers cost to start (:func:`worth_a_pool`), so a small run never waits
+    for a pool and a large one loses half of one call. The numbers are the same either
+    way (each call is computed alone, wherever it runs)."""
+    calls = iter(calls)
     if run_in_process(n_jobs, n_tasks):
         for args in calls:
             yield func(*args)
         return
+    if starts_here(n_jobs, backend, prefer):
+        workers, left, slowest = workers_for(n_jobs), n_tasks, 0.0
+        for args in calls:
+            start = time.perf_counter()
+            value = func(*args)
+            slowest = max(slowest, time.perf_counter() - start)
+            left -= 1
+            yield value
+            if left > 0 and worth_a_pool(slowest, left, workers):
+                break
+        else:
+            return
     from joblib import Parallel, delayed
 
+    if backend is None and prefer is None:
+        pool_state["started"] = True
     parent = os.getpid()
     parallel = Parallel(n_jobs=n_jobs, backend=watched_backend(backend, prefer, parent),
                         return_as="generator_unordered", batch_size=1,

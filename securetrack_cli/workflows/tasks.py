@@ -10,7 +10,8 @@ caller's index, e.g. (D index, alpha index)) and the arguments of one call.
   (:meth:`~securetrack_cli.store.cache.SliceCache.try_lock`), lazily, as workers pull
   work; a task another run is computing is waited for and read from the cache (or computed
   here, if that run died before it finished);
-* on joblib or Dask workers (:func:`~securetrack_cli.workflows.parallel.as_finished`), up
+* on joblib or Dask workers (:func:`~securetrack_cli.workflows.parallel.as_finished`;
+  with the default ``n_jobs`` = -1, here until the workers are worth their start), up
   to ``chunk`` tasks per worker call (:func:`chunk_size`), each value put in the cache by
   this process as soon as its call returns, with SIGINT held back during the write (an
   interrupted run resumes from what it finished, never from a half-written entry);
