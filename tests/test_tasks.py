@@ -147,10 +147,10 @@ def no_pool_yet(monkeypatch):
 
 
 def test_the_default_jobs_compute_a_small_run_here(no_pool_yet):
-    """-j -1 (every core) on calls of a few milliseconds: starting workers (about a second)
-    would cost more than the whole run, so every task is computed in this process, and no
-    pool is started for the next run."""
-    out = run_tasks(pid_after, _timed_tasks(9, 0.002), n_jobs=-1)
+    """-j -1 (every core) on calls of a few milliseconds, from a caller ready to compute
+    (start_here, the sweep's): starting workers (about a second) would cost more than the
+    whole run, so every task is computed in this process, and no pool is started."""
+    out = run_tasks(pid_after, _timed_tasks(9, 0.002), n_jobs=-1, start_here=True)
     assert {v[0] for v in out.values()} == {os.getpid()}
     assert not no_pool_yet.pool_state["started"]
 
@@ -160,16 +160,18 @@ def test_the_default_jobs_start_workers_once_they_save_their_start(no_pool_yet, 
     here (timed), the rest on the workers; every task once. A later run then goes to the
     running pool at once, even a small one."""
     monkeypatch.setattr(no_pool_yet, "POOL_START", 0.1)
-    out = run_tasks(pid_after, _timed_tasks(7, 0.2), n_jobs=-1)
+    out = run_tasks(pid_after, _timed_tasks(7, 0.2), n_jobs=-1, start_here=True)
     pids = [out["p", k][0] for k in range(7)]
     assert pids[0] == os.getpid() and os.getpid() not in pids[1:]
     assert no_pool_yet.pool_state["started"]
-    again = run_tasks(pid_after, _timed_tasks(3, 0.002, first=10), n_jobs=-1)
+    again = run_tasks(pid_after, _timed_tasks(3, 0.002, first=10), n_jobs=-1, start_here=True)
     assert os.getpid() not in {v[0] for v in again.values()}
 
 
-def test_explicit_jobs_start_workers_whatever_the_work(no_pool_yet):
+@pytest.mark.parametrize("n_jobs,start_here", [(2, True), (-1, False)])
+def test_workers_at_once_when_named_or_not_ready_here(no_pool_yet, n_jobs, start_here):
     """-j 2 is obeyed even for calls of a few milliseconds (what a user who names the
-    workers, or a test of them, asks for)."""
-    out = run_tasks(pid_after, _timed_tasks(4, 0.002), n_jobs=2)
+    workers, or a test of them, asks for); a caller not ready to compute here (optimize's
+    parent does not load the kernel) goes to the workers at once with -j -1 too."""
+    out = run_tasks(pid_after, _timed_tasks(4, 0.002), n_jobs=n_jobs, start_here=start_here)
     assert os.getpid() not in {v[0] for v in out.values()}

@@ -27,7 +27,7 @@ def output(default_file: str):
 
 
 def jobs():
-    return typer.Option(-1, "-j", "--jobs", help="Parallel workers (-1: all cores, started once the work is seen to be worth their start-up; a short run computes in this process).")
+    return typer.Option(-1, "-j", "--jobs", help="Parallel workers (-1: all cores; a small sweep starts them only once its work is seen to be worth their start-up).")
 
 
 def cache_dir(use: str = "Cache directory"):

@@ -59,9 +59,9 @@ def workers_for(n_jobs: int) -> int:
 
 
 def starts_here(n_jobs: int, backend: str | None, prefer: str | None) -> bool:
-    """Whether a run may begin in this process and start workers only when its work is
-    seen to be worth them: the default ``n_jobs`` (< 0, every core) on local worker
-    processes (no backend named, none hinted) whose pool is not running yet."""
+    """Whether a run that may begin here (``as_finished(start_here=True)``) does: the
+    default ``n_jobs`` (< 0, every core) on local worker processes (no backend named,
+    none hinted) whose pool is not running yet."""
     return (n_jobs < 0 and backend is None and prefer is None and not _REMOTE.get()
             and not pool_state["started"] and workers_for(n_jobs) > 1)
 
@@ -75,24 +75,27 @@ def worth_a_pool(slowest: float, left: int, workers: int) -> bool:
 
 
 def as_finished(func, calls, n_jobs: int, n_tasks: int, backend: str | None,
-                prefer: str | None = None) -> Iterator:
+                prefer: str | None = None, start_here: bool = False) -> Iterator:
     """func(*args) for every args in ``calls`` (read lazily), yielded as they finish: in
     this process when :func:`run_in_process` says so, else on joblib workers, each made
     quiet first (:func:`quiet_worker`). ``prefer`` ("threads") is joblib's hint where no
     backend is configured. joblib is imported only then (0.2 s: not on an all-from-cache
     run).
 
-    With the default ``n_jobs`` on local processes (:func:`starts_here`) the calls begin
-    here, one after another, timed; the rest go to the workers as soon as they would save
-    more than the workers cost to start (:func:`worth_a_pool`), so a small run never waits
-    for a pool and a large one loses half of one call. The numbers are the same either
-    way (each call is computed alone, wherever it runs)."""
+    ``start_here``, for a caller whose process already holds what the calls need (the
+    sweep's parent loads the kernel): with the default ``n_jobs`` on local processes
+    (:func:`starts_here`) the calls begin here, one after another, timed; the rest go to
+    the workers as soon as they would save more than the workers cost to start
+    (:func:`worth_a_pool`), so a small run never waits for a pool and a large one loses
+    about half of one call. (Where the parent would first have to load the kernel, as
+    optimize's does not, that load, about 0.5 s, would be lost on every large run.) The
+    numbers are the same either way (each call is computed alone, wherever it runs)."""
     calls = iter(calls)
     if run_in_process(n_jobs, n_tasks):
         for args in calls:
             yield func(*args)
         return
-    if starts_here(n_jobs, backend, prefer):
+    if start_here and starts_here(n_jobs, backend, prefer):
         workers, left, slowest = workers_for(n_jobs), n_tasks, 0.0
         for args in calls:
             start = time.perf_counter()

@@ -31,6 +31,12 @@ LARGE_SWEEP_POINTS = 10**8
 #: LONG_SWEEP_SECONDS is not started silently either.
 SLOW_POINT_SECONDS = 1.0
 LONG_SWEEP_SECONDS = 4 * 3600.0
+#: A sweep of at most this many points begins in this process, and starts its workers
+#: only once they are worth their start (:func:`~.parallel.as_finished`): at about 15 us a
+#: point on the paper's kernel its work is then at most ~1.5 s, which the workers' start
+#: (~1 s) would not shorten; a larger one (the paper's Fig. 2, 3.1 million points) starts
+#: them at once, as the half of a slice its first would lose here is then all loss.
+SMALL_SWEEP_POINTS = 100_000
 #: Independent blocks of this many states or more are measured before a sweep (a point
 #: costs about states^6: 12 coupled states 40 ms, 16 about 0.2 s, 21 about 1 s).
 SLOW_BLOCK_STATES = 12
@@ -185,7 +191,8 @@ def run_sweep(scenario: Scenario, cache: SliceCache | None = None, n_jobs: int =
     run_tasks(slice_task, tasks, cache=cache, n_jobs=n_jobs, backend=backend,
               setup=lambda: ready(scenario.system(), notice),
               valid=_slice_shape(len(p), len(q)), force=force, progress=as_progress(progress),
-              log=log, what="slices", whose="this sweep", keep=j.__setitem__)
+              log=log, what="slices", whose="this sweep", keep=j.__setitem__,
+              start_here=j.size <= SMALL_SWEEP_POINTS)  # ready() loads the kernel here
     p_star = np.full((len(wait), len(alpha)), np.nan)
     q_star = np.full_like(p_star, np.nan)
     j_star = np.full_like(p_star, np.inf)

@@ -11,7 +11,7 @@ caller's index, e.g. (D index, alpha index)) and the arguments of one call.
   work; a task another run is computing is waited for and read from the cache (or computed
   here, if that run died before it finished);
 * on joblib or Dask workers (:func:`~securetrack_cli.workflows.parallel.as_finished`;
-  with the default ``n_jobs`` = -1, here until the workers are worth their start), up
+  ``start_here``: here until the workers are worth their start), up
   to ``chunk`` tasks per worker call (:func:`chunk_size`), each value put in the cache by
   this process as soon as its call returns, with SIGINT held back during the write (an
   interrupted run resumes from what it finished, never from a half-written entry);
@@ -103,8 +103,8 @@ def run_tasks(func: Callable, tasks: Sequence[Task], *, cache=None, n_jobs: int 
               chunk: int = 1, progress: Progress | None = None,
               log: Callable[[str], None] | None = None, what: str = "tasks",
               whose: str = "this run",
-              keep: Callable[[Hashable, np.ndarray], None] | None = None
-              ) -> dict[Hashable, np.ndarray]:
+              keep: Callable[[Hashable, np.ndarray], None] | None = None,
+              start_here: bool = False) -> dict[Hashable, np.ndarray]:
     """{task.tag: value} for every task, value = ``func(shared, *task.args)`` (an array),
     read from ``cache`` or computed as the module docstring says.
 
@@ -117,7 +117,10 @@ def run_tasks(func: Callable, tasks: Sequence[Task], *, cache=None, n_jobs: int 
     "waiting for another securetrack run"; ``what`` and ``whose`` name the tasks in
     messages ("slices", "this sweep"). ``keep(tag, value)``: each value is handed to it as
     it comes instead of being returned (a caller that stores large values where they
-    belong holds each once); the dict returned is then empty.
+    belong holds each once); the dict returned is then empty. ``start_here``: ``setup``
+    made this process ready to compute (e.g. loaded the kernel), so with the default
+    ``n_jobs`` the first tasks run here and workers start only once they are worth it
+    (:func:`~securetrack_cli.workflows.parallel.as_finished`).
     """
     progress = Progress() if progress is None else progress
     check = valid or (lambda value: True)
@@ -148,7 +151,7 @@ def run_tasks(func: Callable, tasks: Sequence[Task], *, cache=None, n_jobs: int 
         size = chunk_size(len(remaining), n_jobs, chunk) if n_jobs != 1 else 1
         calls = ((func, shared, group) for group in claim.groups(size))
         results = as_finished(compute_group, calls, n_jobs, -(-len(remaining) // size),
-                              backend)
+                              backend, start_here=start_here)
         try:
             for batch in itertools.chain(results, [None]):  # None: the last hits
                 for task, hit in claim.drain_hits():  # finished by another run meanwhile
