@@ -18,7 +18,22 @@ def main(argv=None) -> int:
             raise
         print(message, file=sys.stderr)
         return 1
-    return cli_main(argv)
+    code = cli_main(argv)
+    _let_go()
+    return code
+
+
+def _let_go() -> None:
+    """Before the interpreter exits (the command's files are written): the idle workers of
+    its local pool killed instead of joined one by one, and the objects it made kept out
+    of the interpreter's last garbage collections (numba's graphs of types and code cost
+    about 0.4 s to walk at exit). Memory is the system's to reclaim."""
+    import gc
+
+    from .workflows.parallel import stop_local_pool
+
+    stop_local_pool()
+    gc.freeze()
 
 
 if __name__ == "__main__":

@@ -175,3 +175,31 @@ def test_workers_at_once_when_named_or_not_ready_here(no_pool_yet, n_jobs, start
     parent does not load the kernel) goes to the workers at once with -j -1 too."""
     out = run_tasks(pid_after, _timed_tasks(4, 0.002), n_jobs=n_jobs, start_here=start_here)
     assert os.getpid() not in {v[0] for v in out.values()}
+
+
+def _gone(pid: int, seconds: float = 10.0) -> bool:
+    """Whether process ``pid`` has exited (or is a zombie) within ``seconds``."""
+    deadline = time.monotonic() + seconds
+    while time.monotonic() < deadline:
+        try:
+            with open(f"/proc/{pid}/stat") as fh:
+                if fh.read().split(")")[-1].split()[0] == "Z":
+                    return True
+        except FileNotFoundError:
+            return True
+        time.sleep(0.05)
+    return False
+
+
+@pytest.mark.skipif(not os.path.isdir("/proc/self"), reason="reads /proc")
+def test_stopping_the_local_pool_ends_its_workers_and_a_next_run_starts_another(no_pool_yet):
+    """What a command does before it exits: the idle workers of its pool are killed (none
+    is left running), the pool counts as not started, and a later run gets new workers."""
+    out = run_tasks(pid_after, _timed_tasks(4, 0.002), n_jobs=2)
+    workers = {int(v[0]) for v in out.values()}
+    assert os.getpid() not in workers and no_pool_yet.pool_state["started"]
+    no_pool_yet.stop_local_pool()
+    assert not no_pool_yet.pool_state["started"]
+    assert all(_gone(pid) for pid in workers)
+    again = run_tasks(pid_after, _timed_tasks(2, 0.002, first=20), n_jobs=2)
+    assert not {int(v[0]) for v in again.values()} & (workers | {os.getpid()})

@@ -109,13 +109,27 @@ def as_finished(func, calls, n_jobs: int, n_tasks: int, backend: str | None,
             return
     from joblib import Parallel, delayed
 
-    if backend is None and prefer is None:
-        pool_state["started"] = True
     parent = os.getpid()
-    parallel = Parallel(n_jobs=n_jobs, backend=watched_backend(backend, prefer, parent),
+    chosen = watched_backend(backend, prefer, parent)
+    if chosen is not None and not isinstance(chosen, str):  # loky's worker processes
+        pool_state["started"] = True
+    parallel = Parallel(n_jobs=n_jobs, backend=chosen,
                         return_as="generator_unordered", batch_size=1,
                         pre_dispatch="2*n_jobs", prefer=prefer)
     yield from parallel(delayed(_in_worker)(parent, func, *args) for args in calls)
+
+
+def stop_local_pool() -> None:
+    """Kill the idle workers of this process's local pool, if it started one: for a
+    command that has written its results and is about to exit (loky's own exit joins each
+    worker as it finalizes, about 0.5 s). Never raises."""
+    if not pool_state["started"]:
+        return
+    pool_state["started"] = False
+    with contextlib.suppress(Exception):
+        from joblib.externals.loky import get_reusable_executor
+
+        get_reusable_executor(reuse=True).shutdown(wait=True, kill_workers=True)
 
 
 def watched_backend(backend: str | None, prefer: str | None, parent_pid: int):
