@@ -27,7 +27,9 @@ def output(default_file: str):
 
 
 def jobs():
-    return typer.Option(-1, "-j", "--jobs", help="Parallel workers (-1: all cores; a small sweep starts them only once its work is seen to be worth their start-up).")
+    return typer.Option(-1, "-j", "--jobs",
+                        help="Parallel workers (-1: all cores; a small sweep starts them "
+                             "only once its work is seen to be worth their start-up).")
 
 
 def cache_dir(use: str = "Cache directory"):

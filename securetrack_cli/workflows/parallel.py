@@ -87,8 +87,8 @@ def as_finished(func, calls, n_jobs: int, n_tasks: int, backend: str | None,
     (:func:`starts_here`) the calls begin here, one after another, timed; the rest go to
     the workers as soon as they would save more than the workers cost to start
     (:func:`worth_a_pool`), so a small run never waits for a pool and a large one loses
-    about half of one call. (Where the parent would first have to load the kernel, as
-    optimize's does not, that load, about 0.5 s, would be lost on every large run.) The
+    about half of one call. (A caller whose process does not load the kernel, as
+    optimize's does not, would lose that load, about 0.5 s, on every large run.) The
     numbers are the same either way (each call is computed alone, wherever it runs)."""
     calls = iter(calls)
     if run_in_process(n_jobs, n_tasks):

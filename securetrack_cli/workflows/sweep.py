@@ -34,8 +34,8 @@ LONG_SWEEP_SECONDS = 4 * 3600.0
 #: A sweep of at most this many points begins in this process, and starts its workers
 #: only once they are worth their start (:func:`~.parallel.as_finished`): at about 15 us a
 #: point on the paper's kernel its work is then at most ~1.5 s, which the workers' start
-#: (~1 s) would not shorten; a larger one (the paper's Fig. 2, 3.1 million points) starts
-#: them at once, as the half of a slice its first would lose here is then all loss.
+#: (~1 s) would not shorten; a larger one (the paper's Fig. 2, 3.1 million points) needs
+#: them and starts them at once (a first slice computed here would only delay them).
 SMALL_SWEEP_POINTS = 100_000
 #: Independent blocks of this many states or more are measured before a sweep (a point
 #: costs about states^6: 12 coupled states 40 ms, 16 about 0.2 s, 21 about 1 s).
