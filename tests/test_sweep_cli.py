@@ -22,7 +22,8 @@ from securetrack_cli.scenario.load import default_scenario, load_config, parse_c
 from securetrack_cli.store.cache import CACHE_ENV, SliceCache
 
 from clikit import (GRID, TINY, assert_one_line_error, clean_j, computed, entries, finish,
-                    read_j, run, run_gated_sweeps, same, spawn, temps, wait_for, write)
+                    read_j, run, run_gated_sweeps, same, spawn, spawn_slow_workers, temps,
+                    wait_for, write)
 
 TINY3 = "name: tiny\nwait: [0]\nalpha: [0.0, 0.25, 0.5]\n" + GRID
 
@@ -308,6 +309,36 @@ def test_sigint_exits_130_and_keeps_finished_slices(capsys):
     rc, out, err = run(capsys, "sweep", cfg, "-q", "-j", "1")
     assert rc == 0, err
     assert f"{21 - done} computed, {done} from cache" in out
+
+
+def test_sigint_during_a_small_sweep_with_the_default_jobs_keeps_finished_slices(capsys):
+    """The default -j on a small sweep computes its first slices in this process (a slice
+    of 0.08 s: the workers' start would not pay off): Ctrl-C there is exit 130, one line,
+    the finished slices kept and a resume computes only the rest (whether or not the run
+    had gone on to its workers by then)."""
+    cache = Path("results/.cache")
+    cfg = write("many.yaml", MANY.replace("step: 0.1}", "step: 0.05}"))
+    proc = spawn_slow_workers("sweep", cfg, "-q", sleep=0.08)
+    try:
+        wait_for(lambda: len(entries(cache)) >= 2 or proc.poll() is not None,
+                 what="two cached slices")
+        assert proc.poll() is None, "the sweep finished before it could be interrupted"
+        kept = len(entries(cache))
+        proc.send_signal(signal.SIGINT)
+        rc, out, err = finish(proc, timeout=20)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert rc == 130, err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("interrupted"), err
+    done = len(entries(cache))
+    assert kept <= done < 21
+    assert not Path("results/many.h5").exists()
+    rc, out, err = run(capsys, "sweep", cfg, "-q", "-j", "1")
+    assert rc == 0, err
+    assert f"{21 - done} computed, {done} from cache" in out
+    assert same(read_j("results/many.h5"), clean_j(capsys, cfg))
 
 
 def test_two_concurrent_sweeps_share_the_cache(capsys):
