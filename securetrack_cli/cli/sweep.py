@@ -1,7 +1,6 @@
 """``securetrack sweep``: the bound over the p-q grid for every (D, alpha), to HDF5."""
 from __future__ import annotations
 
-import os
 import sys
 import time
 from pathlib import Path
@@ -71,7 +70,7 @@ def _confirm_size(scenario, cache, force: bool, n_jobs: int, yes: bool, quiet: b
     points = sw.points_to_compute(scenario, cache, force)
     if not points or not sw.needs_estimate(scenario, points):
         return
-    workers = n_jobs if n_jobs > 0 else (os.cpu_count() or 1)
+    workers = parallel.workers_for(n_jobs)
     est = sw.estimate_sweep(scenario, points, workers, notice=notice)
     if est.slow_points:
         err.print(f"note: one point of this scenario takes about {est.seconds_per_point:.2g} s "

@@ -243,7 +243,7 @@ def _dask_client(scheduler: str | None, n_jobs: int, log):
 
     cluster = None
     if scheduler is None:
-        n_workers = n_jobs if n_jobs > 0 else (os.cpu_count() or 1)
+        n_workers = workers_for(n_jobs)
         cluster = distributed.LocalCluster(n_workers=n_workers, threads_per_worker=1,
                                            processes=True, host="127.0.0.1",
                                            dashboard_address=None)

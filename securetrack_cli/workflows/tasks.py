@@ -25,7 +25,6 @@ and how many came from the cache, were computed, lost a worker).
 from __future__ import annotations
 
 import itertools
-import os
 import threading
 import warnings
 from dataclasses import dataclass
@@ -33,7 +32,7 @@ from typing import Callable, Hashable, Iterable, Iterator, Sequence
 
 import numpy as np
 
-from .parallel import WorkerDied, as_finished, death_detail, is_worker_death
+from .parallel import WorkerDied, as_finished, death_detail, is_worker_death, workers_for
 
 #: A run stops (one line, exit 3) at this many worker deaths, or at two in a row with no
 #: task finished between them; before that, the lost tasks are resubmitted.
@@ -93,7 +92,7 @@ def as_progress(progress: "Progress | Callable[[int, int], None] | None") -> Pro
 def chunk_size(n_tasks: int, n_jobs: int, most: int) -> int:
     """Tasks per worker call: about four calls per worker, at most ``most`` tasks each (a
     task of a few milliseconds costs less than its own dispatch to a worker)."""
-    workers = (os.cpu_count() or 1) if n_jobs < 0 else max(1, n_jobs)
+    workers = workers_for(n_jobs)
     return max(1, min(most, -(-n_tasks // (4 * workers))))
 
 
