@@ -284,10 +284,16 @@ def test_sigkill_then_resume_matches_uninterrupted_run(capsys):
     assert temps(Path("results")) == []
 
 
-def test_sigint_exits_130_and_keeps_finished_slices(capsys):
+@pytest.mark.parametrize("jobs,sleep", [(["-j", "1"], 0.25), ([], 0.08)],
+                         ids=["j1", "default-jobs-here"])
+def test_sigint_exits_130_and_keeps_finished_slices(capsys, jobs, sleep):
+    """Ctrl-C mid-sweep: exit 130, one line, the finished slices kept and a resume
+    computes only the rest. With -j 1, and with the default -j on a small sweep, which
+    computes its first slices in this process (0.08 s a slice: the workers' start would
+    not pay off; the test holds whether or not the run has gone on to workers)."""
     cache = Path("results/.cache")
     cfg = write("many.yaml", MANY.replace("step: 0.1}", "step: 0.05}"))  # 21 slices: margin under load
-    proc = spawn("sweep", cfg, "-q", "-j", "1", sleep=0.25)
+    proc = spawn_slow_workers("sweep", cfg, "-q", *jobs, sleep=sleep)
     try:
         wait_for(lambda: len(entries(cache)) >= 2 or proc.poll() is not None,
                  what="two cached slices")
@@ -306,35 +312,6 @@ def test_sigint_exits_130_and_keeps_finished_slices(capsys):
     assert kept <= done < 21
     assert not Path("results/many.h5").exists()
     assert temps(Path("results")) == []
-    rc, out, err = run(capsys, "sweep", cfg, "-q", "-j", "1")
-    assert rc == 0, err
-    assert f"{21 - done} computed, {done} from cache" in out
-
-
-def test_sigint_during_a_small_sweep_with_the_default_jobs_keeps_finished_slices(capsys):
-    """The default -j on a small sweep computes its first slices in this process (a slice
-    of 0.08 s: the workers' start would not pay off): Ctrl-C there is exit 130, one line,
-    the finished slices kept and a resume computes only the rest (whether or not the run
-    had gone on to its workers by then)."""
-    cache = Path("results/.cache")
-    cfg = write("many.yaml", MANY.replace("step: 0.1}", "step: 0.05}"))
-    proc = spawn_slow_workers("sweep", cfg, "-q", sleep=0.08)
-    try:
-        wait_for(lambda: len(entries(cache)) >= 2 or proc.poll() is not None,
-                 what="two cached slices")
-        assert proc.poll() is None, "the sweep finished before it could be interrupted"
-        kept = len(entries(cache))
-        proc.send_signal(signal.SIGINT)
-        rc, out, err = finish(proc, timeout=20)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-    assert rc == 130, err
-    lines = err.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("interrupted"), err
-    done = len(entries(cache))
-    assert kept <= done < 21
-    assert not Path("results/many.h5").exists()
     rc, out, err = run(capsys, "sweep", cfg, "-q", "-j", "1")
     assert rc == 0, err
     assert f"{21 - done} computed, {done} from cache" in out
