@@ -28,6 +28,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from .kernel import innovation_row
+
 #: the spoof kinds this loop flies (the stealthy spoofer flies in :func:`flight.fly`)
 SPOOF_CODE = {None: 0, "bias": 1, "ramp": 1, "replay": 2, "flip": 3}
 DETECTOR_CODE = {"none": 0, "chi2": 1, "cusum": 2}
@@ -270,11 +272,11 @@ def run_integrity(modes, attack, pi, xhat, x, zv, zw, ff, d, kgain, q_ptr, q_idx
                     sf[s] = sh[s]
                 nrow = rptr[pat, nblk] if pat >= 0 else 0
                 for r in range(nrow):                     # innovation C (x - x^) + F z
-                    raw[r] = _innovation(pat, r, xi, xh, c_ptr, c_idx, c_val, fpat, cols,
+                    raw[r] = innovation_row(pat, r, xi, xh, c_ptr, c_idx, c_val, fpat, cols,
                                          zv, i, k, bmax)
                     if sp_kind == 3:
-                        raw_s[r] = _innovation(pat, r, xi, sh, c_ptr, c_idx, c_val, fpat,
-                                               cols, zv, i, k, bmax)
+                        raw_s[r] = innovation_row(pat, r, xi, sh, c_ptr, c_idx, c_val, fpat,
+                                                  cols, zv, i, k, bmax)
                     j = sp_slot[pat, r]
                     if sp_kind > 0 and window[k] and j >= 0:
                         if sp_kind == 1:
@@ -483,21 +485,6 @@ def run_integrity(modes, attack, pi, xhat, x, zv, zw, ff, d, kgain, q_ptr, q_idx
                     position[i, steps, j] = xi[pos[j]]
                 else:
                     twin_position[i, steps, j] = xi[pos[j]]
-
-
-@njit(cache=True, nogil=True, inline="always")
-def _innovation(pat, r, xi, est, c_ptr, c_idx, c_val, fpat, cols, zv, i, k, bmax):
-    """Row r of the innovation C (x - est) + F z_v (eq. 19) of run i at step k, est the
-    filter's estimate (or the spoofer's own filter's)."""
-    acc = 0.0
-    for z in range(c_ptr[pat, r], c_ptr[pat, r + 1]):
-        col = c_idx[pat, z]
-        acc += c_val[pat, z] * (xi[col] - est[col])
-    for s2 in range(bmax):
-        f = fpat[pat, r, s2]
-        if f != 0.0:
-            acc += f * zv[i, k, cols[pat, s2]]
-    return acc
 
 
 @njit(cache=True, nogil=True)

@@ -39,6 +39,22 @@ def csr(m: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return ptr, np.array(idx, dtype=np.int64), np.array(val, dtype=float)
 
 
+@njit(cache=True, nogil=True, inline="always")
+def innovation_row(pat, r, xi, est, c_ptr, c_idx, c_val, fpat, cols, zv, i, k, bmax):
+    """Row r of the innovation C (x - est) + F z_v (eq. 19) of run i at step k, est the
+    filter's estimate (or, in the integrity loop, the spoofer's own filter's); C and F of
+    measurement pattern pat as compressed rows (c_ptr, c_idx, c_val) and dense fpat."""
+    acc = 0.0
+    for z in range(c_ptr[pat, r], c_ptr[pat, r + 1]):
+        col = c_idx[pat, z]
+        acc += c_val[pat, z] * (xi[col] - est[col])
+    for s2 in range(bmax):
+        f = fpat[pat, r, s2]
+        if f != 0.0:
+            acc += f * zv[i, k, cols[pat, s2]]
+    return acc
+
+
 @njit(cache=True, nogil=True)
 def run_steps(k0, k1, modes, pi, xhat, x, zv, zw, ff, d, kgain, q_ptr, q_idx, q_val, r_w,
               b_ptr, b_idx, b_val, a_ptr, a_idx, a_val, w, f_ptr, f_idx, f_val, blo, bhi,
@@ -137,15 +153,8 @@ def run_steps(k0, k1, modes, pi, xhat, x, zv, zw, ff, d, kgain, q_ptr, q_idx, q_
                         else:
                             lt[r, s2] = acc / lt[s2, s2]
                 for r in range(r0, r1):               # innovation C (x - x^) + F z
-                    acc = 0.0
-                    for z in range(c_ptr[pat, r], c_ptr[pat, r + 1]):
-                        col = c_idx[pat, z]
-                        acc += c_val[pat, z] * (xi[col] - xh[col])
-                    for s2 in range(bmax):
-                        f = fpat[pat, r, s2]
-                        if f != 0.0:
-                            acc += f * zv[i, k, cols[pat, s2]]
-                    innov[r] = acc
+                    innov[r] = innovation_row(pat, r, xi, xh, c_ptr, c_idx, c_val, fpat,
+                                              cols, zv, i, k, bmax)
                 for r in range(r0, r1):               # M = L^-1 C Pi, v = L^-1 innov
                     for t in range(r0, r):
                         f = lt[r, t]
